@@ -1,0 +1,255 @@
+//! The whole arm: segment lengths under the tendon, each segment's equilibrium, and the
+//! composition of plate frames into the end-effector pose (Eq. 5, base first).
+
+use nalgebra::{Matrix3, Quaternion, Vector3};
+
+use crate::error::{Error, Result};
+use crate::geometry::ArmGeometry;
+use crate::lengths::{springs_in_series, LengthModel};
+use crate::segment::{solve, RingSums, SegmentPose, Workspace};
+
+/// The model choices of a forward solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ForwardOptions {
+    pub lengths: LengthModel,
+    pub workspace: Workspace,
+}
+
+impl Default for ForwardOptions {
+    /// The paper's model: Eq. 18 lengths and the radial projection onto the collision limit.
+    fn default() -> Self {
+        ForwardOptions {
+            lengths: LengthModel::Paper,
+            workspace: Workspace::Project,
+        }
+    }
+}
+
+/// A plate frame in the global (base) frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    pub rotation: Matrix3<f64>,
+    /// Centre of the plate, mm.
+    pub origin: Vector3<f64>,
+    /// The same rotation as a quaternion `[w, x, y, z]`, kept to avoid a matrix-to-quaternion
+    /// conversion.
+    pub orientation: Quaternion<f64>,
+}
+
+impl Frame {
+    pub fn identity() -> Self {
+        Frame {
+            rotation: Matrix3::identity(),
+            origin: Vector3::zeros(),
+            orientation: Quaternion::identity(),
+        }
+    }
+}
+
+/// The full equilibrium of one configuration. Allocated once by [`ArmGeometry::new_pose`] and
+/// overwritten by every [`ArmGeometry::forward`], so batch loops do not allocate.
+#[derive(Debug, Clone)]
+pub struct ArmPose {
+    /// Per segment, base to tip.
+    pub segments: Vec<SegmentPose>,
+    /// Per segment, the ring sums `A`, `b`, `K_eq` (Eq. 15-17).
+    pub sums: Vec<RingSums>,
+    /// `n_segments + 1` plate frames: the base plate (identity), then each segment's top plate.
+    pub frames: Vec<Frame>,
+    /// Tendon force `F` (N); 0 when the tendon is slack.
+    pub tendon_force: f64,
+    /// Total energy, the sum of Eq. 13 over segments (N mm).
+    pub energy: f64,
+    axial_stiffness: Vec<f64>,
+    lengths: Vec<f64>,
+}
+
+impl ArmPose {
+    /// Segment lengths `d_i` (mm) of the last [`ArmGeometry::segment_lengths`] or forward solve.
+    pub fn lengths(&self) -> &[f64] {
+        &self.lengths
+    }
+
+    /// The end-effector (last plate) frame.
+    pub fn tip(&self) -> &Frame {
+        self.frames.last().expect("an arm has at least one segment")
+    }
+}
+
+impl ArmGeometry {
+    /// A zeroed pose with room for this arm's segments.
+    pub fn new_pose(&self) -> ArmPose {
+        let n = self.n_segments();
+        ArmPose {
+            segments: vec![SegmentPose::straight(0.0); n],
+            sums: vec![RingSums::new(&[], &[]); n],
+            frames: vec![Frame::identity(); n + 1],
+            tendon_force: 0.0,
+            energy: 0.0,
+            axial_stiffness: vec![0.0; n],
+            lengths: vec![0.0; n],
+        }
+    }
+
+    /// Validate one configuration and fill the ring sums, the segment lengths under the tendon
+    /// and the tendon force of `pose` (everything but the bending). `stiffness` holds
+    /// `n_segments * n_springs` values, N/mm, segment-major (segment 0 is the base);
+    /// `tendon_length` is in mm.
+    pub fn segment_lengths(
+        &self,
+        stiffness: &[f64],
+        tendon_length: f64,
+        model: LengthModel,
+        pose: &mut ArmPose,
+    ) -> Result<()> {
+        if stiffness.len() != self.n_stiffness() {
+            return Err(Error::InvalidArgument {
+                argument: "stiffness",
+                message: format!(
+                    "got {} values, expected n_segments * n_springs = {}",
+                    stiffness.len(),
+                    self.n_stiffness()
+                ),
+            });
+        }
+        self.validate_stiffness(stiffness)?;
+        let directions = self.directions();
+        for (i, ring) in stiffness.chunks_exact(self.n_springs()).enumerate() {
+            pose.sums[i] = RingSums::new(ring, directions);
+            pose.axial_stiffness[i] = pose.sums[i].total;
+        }
+        pose.tendon_force = match model {
+            LengthModel::Paper => springs_in_series(
+                self.segments().iter().map(|s| s.rest_length),
+                &pose.axial_stiffness,
+                tendon_length,
+                &mut pose.lengths,
+            )?,
+            LengthModel::Exact => {
+                return Err(Error::Unsupported(
+                    "lengths='exact' (the true energy minimum under the tendon) is not \
+                     implemented yet; use lengths='paper' (Eq. 17-18)"
+                        .into(),
+                ))
+            }
+        };
+        Ok(())
+    }
+
+    /// Forward kinematics (Problem 2.1) of one configuration, written into `pose`.
+    /// Arguments as in [`ArmGeometry::segment_lengths`].
+    pub fn forward(
+        &self,
+        stiffness: &[f64],
+        tendon_length: f64,
+        options: ForwardOptions,
+        pose: &mut ArmPose,
+    ) -> Result<()> {
+        self.segment_lengths(stiffness, tendon_length, options.lengths, pose)?;
+        let directions = self.directions();
+        pose.energy = 0.0;
+        for (i, (geometry, ring)) in self
+            .segments()
+            .iter()
+            .zip(stiffness.chunks_exact(self.n_springs()))
+            .enumerate()
+        {
+            let segment = solve(
+                &pose.sums[i],
+                geometry,
+                pose.lengths[i],
+                options.workspace,
+                i,
+            )?;
+            pose.energy += segment.energy(geometry, ring, directions);
+            // Compose base first: T_global,i = T_global,i-1 * T(S_i) (DESIGN.md reading of Eq. 5).
+            let parent = pose.frames[i];
+            pose.frames[i + 1] = Frame {
+                rotation: parent.rotation * segment.rotation(),
+                origin: parent.origin + parent.rotation * segment.tip(),
+                orientation: parent.orientation * segment.quaternion(),
+            };
+            pose.segments[i] = segment;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table1_config2() -> (ArmGeometry, Vec<f64>) {
+        let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
+        let k = vec![
+            1.62, 1.60, 1.60, 0.58, 0.52, 0.52, //
+            2.08, 1.83, 2.35, 1.94, 2.19, 1.86, //
+            1.02, 1.37, 1.41, 1.42, 1.41, 1.27,
+        ];
+        (arm, k)
+    }
+
+    #[test]
+    fn uniform_rings_stand_straight() {
+        let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
+        let mut pose = arm.new_pose();
+        arm.forward(&[1.0; 12], 40.0, ForwardOptions::default(), &mut pose).unwrap();
+        let tip = pose.tip();
+        assert!(tip.origin.xy().norm() < 1e-12);
+        assert!((tip.origin.z - 40.0).abs() < 1e-12);
+        assert!((tip.orientation.w - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn frames_compose_base_first_eq5() {
+        let (arm, k) = table1_config2();
+        let mut pose = arm.new_pose();
+        arm.forward(&k, 60.0, ForwardOptions::default(), &mut pose).unwrap();
+        // Build T_1 T_2 T_3 as 4x4 matrices and compare with the stored frames.
+        let mut total = nalgebra::Matrix4::<f64>::identity();
+        for (i, seg) in pose.segments.iter().enumerate() {
+            let mut t = nalgebra::Matrix4::identity();
+            t.fixed_view_mut::<3, 3>(0, 0).copy_from(&seg.rotation());
+            t.fixed_view_mut::<3, 1>(0, 3).copy_from(&seg.tip());
+            total *= t;
+            let frame = pose.frames[i + 1];
+            assert!((total.fixed_view::<3, 1>(0, 3) - frame.origin).norm() < 1e-12);
+            assert!((total.fixed_view::<3, 3>(0, 0) - frame.rotation).norm() < 1e-12);
+            let from_q = nalgebra::UnitQuaternion::from_quaternion(frame.orientation)
+                .to_rotation_matrix()
+                .into_inner();
+            assert!((from_q - frame.rotation).norm() < 1e-12);
+        }
+        let lengths: f64 = pose.segments.iter().map(|s| s.length).sum();
+        assert!((lengths - 60.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn worked_example_paper_lengths() {
+        // DESIGN.md: Table I configuration II, l_t = 40: paper lengths [8.359, 19.097, 12.543].
+        let (arm, k) = table1_config2();
+        let mut pose = arm.new_pose();
+        arm.forward(&k, 40.0, ForwardOptions::default(), &mut pose).unwrap();
+        let expected = [8.359, 19.097, 12.543];
+        for (seg, want) in pose.segments.iter().zip(expected) {
+            assert!((seg.length - want).abs() < 5e-4, "{} vs {want}", seg.length);
+        }
+    }
+
+    #[test]
+    fn unsupported_modes_say_so() {
+        let (arm, k) = table1_config2();
+        let mut pose = arm.new_pose();
+        let exact = ForwardOptions { lengths: LengthModel::Exact, ..Default::default() };
+        assert!(matches!(arm.forward(&k, 40.0, exact, &mut pose), Err(Error::Unsupported(_))));
+    }
+
+    #[test]
+    fn bad_stiffness_names_segment_and_spring() {
+        let (arm, mut k) = table1_config2();
+        k[7] = -1.0;
+        let mut pose = arm.new_pose();
+        let err = arm.forward(&k, 40.0, ForwardOptions::default(), &mut pose).unwrap_err();
+        assert!(err.to_string().contains("segment 2, spring 2"), "{err}");
+    }
+}

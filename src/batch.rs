@@ -1,0 +1,194 @@
+//! The one batch driver every vectorised function runs through: contiguous row-major inputs in,
+//! contiguous outputs out, one per-configuration kernel, rayon over large batches, and the first
+//! failing batch index (the lowest, deterministically) reported with the error.
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+
+/// Configurations handled by one task. Large enough that rayon's overhead is negligible against
+/// even the cheapest kernel (~20 ns per configuration), small enough to balance two cores.
+const CHUNK: usize = 2048;
+
+/// The inputs of one configuration: input `k` has `sizes[k]` values per configuration.
+pub struct InputRow<'a> {
+    data: &'a [&'a [f64]],
+    sizes: &'a [usize],
+    row: usize,
+}
+
+impl<'a> InputRow<'a> {
+    #[inline]
+    pub fn get(&self, k: usize) -> &'a [f64] {
+        let size = self.sizes[k];
+        &self.data[k][self.row * size..(self.row + 1) * size]
+    }
+
+    /// Input `k` when it has one value per configuration.
+    #[inline]
+    pub fn scalar(&self, k: usize) -> f64 {
+        self.get(k)[0]
+    }
+}
+
+/// The outputs of one configuration, within its chunk.
+pub struct OutputRow<'a, 'b> {
+    chunks: &'a mut [&'b mut [f64]],
+    sizes: &'a [usize],
+    row: usize,
+}
+
+impl OutputRow<'_, '_> {
+    #[inline]
+    pub fn get(&mut self, k: usize) -> &mut [f64] {
+        let size = self.sizes[k];
+        &mut self.chunks[k][self.row * size..(self.row + 1) * size]
+    }
+}
+
+/// A per-configuration computation.
+pub trait Kernel: Sync {
+    /// Working memory reused across the configurations of one chunk.
+    type Scratch;
+    fn scratch(&self) -> Self::Scratch;
+    /// Values per configuration of each output.
+    fn output_sizes(&self) -> Vec<usize>;
+    fn run(
+        &self,
+        scratch: &mut Self::Scratch,
+        inputs: &InputRow<'_>,
+        outputs: &mut OutputRow<'_, '_>,
+    ) -> Result<()>;
+}
+
+/// An input array: `data` holds `n * size` values, row-major.
+#[derive(Clone, Copy)]
+pub struct Input<'a> {
+    pub data: &'a [f64],
+    pub size: usize,
+}
+
+/// Run `kernel` over `n` configurations. Returns one buffer per output (`n * size` values,
+/// row-major). The error of the lowest failing configuration wins, tagged with its flat index.
+pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Result<Vec<Vec<f64>>> {
+    for input in inputs {
+        if input.data.len() != n * input.size {
+            return Err(Error::InvalidArgument {
+                argument: "batch",
+                message: format!(
+                    "an input holds {} values, expected {n} configurations of {}",
+                    input.data.len(),
+                    input.size
+                ),
+            });
+        }
+    }
+    let in_sizes: Vec<usize> = inputs.iter().map(|i| i.size).collect();
+    let in_data: Vec<&[f64]> = inputs.iter().map(|i| i.data).collect();
+    let out_sizes = kernel.output_sizes();
+    let mut outputs: Vec<Vec<f64>> = out_sizes.iter().map(|&s| vec![0.0; n * s]).collect();
+
+    // Split every output into per-chunk slices, then regroup them by chunk.
+    let n_chunks = n.div_ceil(CHUNK);
+    let mut jobs: Vec<(usize, Vec<&mut [f64]>)> =
+        (0..n_chunks).map(|c| (c * CHUNK, Vec::with_capacity(out_sizes.len()))).collect();
+    for (buffer, &size) in outputs.iter_mut().zip(&out_sizes) {
+        let mut rest: &mut [f64] = buffer.as_mut_slice();
+        for (start, slices) in jobs.iter_mut() {
+            let rows = CHUNK.min(n - *start);
+            let (head, tail) = rest.split_at_mut(rows * size);
+            slices.push(head);
+            rest = tail;
+        }
+    }
+
+    let process = |(start, mut slices): (usize, Vec<&mut [f64]>)| -> Result<()> {
+        let rows = CHUNK.min(n - start);
+        let mut scratch = kernel.scratch();
+        let chunk_inputs: Vec<&[f64]> = in_data
+            .iter()
+            .zip(&in_sizes)
+            .map(|(data, &size)| &data[start * size..(start + rows) * size])
+            .collect();
+        for row in 0..rows {
+            let input_row = InputRow {
+                data: &chunk_inputs,
+                sizes: &in_sizes,
+                row,
+            };
+            let mut output_row = OutputRow {
+                chunks: &mut slices,
+                sizes: &out_sizes,
+                row,
+            };
+            kernel
+                .run(&mut scratch, &input_row, &mut output_row)
+                .map_err(|e| e.at_batch_index(start + row))?;
+        }
+        Ok(())
+    };
+
+    let results: Vec<Result<()>> = if n_chunks > 1 {
+        jobs.into_par_iter().map(process).collect()
+    } else {
+        jobs.into_iter().map(process).collect()
+    };
+    results.into_iter().collect::<Result<Vec<()>>>()?;
+    Ok(outputs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Doubles its input and adds a second input; fails on negative values.
+    struct Affine;
+    impl Kernel for Affine {
+        type Scratch = ();
+        fn scratch(&self) {}
+        fn output_sizes(&self) -> Vec<usize> {
+            vec![2, 1]
+        }
+        fn run(&self, _: &mut (), inputs: &InputRow<'_>, outputs: &mut OutputRow<'_, '_>) -> Result<()> {
+            let x = inputs.get(0);
+            if x[0] < 0.0 {
+                return Err(Error::invalid("x", "", x[0], ">= 0"));
+            }
+            outputs.get(0).copy_from_slice(&[2.0 * x[0], 2.0 * x[1]]);
+            outputs.get(1)[0] = x[0] + inputs.scalar(1);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn serial_and_parallel_batches_agree() {
+        for n in [0, 1, 5, CHUNK, CHUNK + 1, 3 * CHUNK + 7] {
+            let x: Vec<f64> = (0..2 * n).map(|i| i as f64).collect();
+            let y: Vec<f64> = (0..n).map(|i| 0.5 * i as f64).collect();
+            let out = run_batch(&Affine, n, &[Input { data: &x, size: 2 }, Input { data: &y, size: 1 }]).unwrap();
+            assert_eq!(out[0].len(), 2 * n);
+            for j in 0..n {
+                assert_eq!(out[0][2 * j], 2.0 * x[2 * j]);
+                assert_eq!(out[0][2 * j + 1], 2.0 * x[2 * j + 1]);
+                assert_eq!(out[1][j], x[2 * j] + y[j]);
+            }
+        }
+    }
+
+    #[test]
+    fn lowest_failing_index_is_reported() {
+        let n = 4 * CHUNK;
+        let mut x = vec![1.0; 2 * n];
+        x[2 * (3 * CHUNK + 1)] = -1.0;
+        x[2 * (CHUNK + 5)] = -2.0;
+        let y = vec![0.0; n];
+        let err = run_batch(&Affine, n, &[Input { data: &x, size: 2 }, Input { data: &y, size: 1 }]).unwrap_err();
+        assert!(matches!(err, Error::AtBatchIndex { index, .. } if index == CHUNK + 5));
+    }
+
+    #[test]
+    fn mismatched_input_length_is_an_error() {
+        let err = run_batch(&Affine, 3, &[Input { data: &[1.0; 5], size: 2 }, Input { data: &[0.0; 3], size: 1 }]);
+        assert!(err.is_err());
+    }
+}

@@ -1,0 +1,159 @@
+//! The one error type of the core. The binding layer maps it to Python exceptions in one place.
+
+use std::fmt;
+
+/// Everything that can go wrong in the core. Messages name the argument and the allowed range.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// A value outside its allowed range (NaN and infinity included).
+    InvalidValue {
+        /// Argument name as the user spells it (`stiffness`, `tendon_length`, ...).
+        argument: &'static str,
+        /// Where inside one configuration, e.g. `segment 2, spring 4`; empty for a scalar.
+        location: String,
+        value: f64,
+        /// The allowed range in words, with units.
+        allowed: String,
+    },
+    /// A malformed argument that is not a single bad value (shape, count, unknown option).
+    InvalidArgument {
+        argument: &'static str,
+        message: String,
+    },
+    /// The tendon is shorter than the springs-in-series lengths (Eq. 18) admit.
+    TendonTooShort {
+        tendon_length: f64,
+        /// Every segment length stays positive only for tendons longer than this, mm.
+        minimum: f64,
+    },
+    /// With `workspace="none"` the closed-form equilibrium (Eq. 14) of a segment needs
+    /// `|xi| >= d`, which no pose has.
+    NoPose {
+        /// 1-based segment number.
+        segment: usize,
+        /// `|xi| / d` of the closed-form solution (must be < 1 for a pose to exist).
+        inclination_sine: f64,
+    },
+    /// A model option that this version does not implement yet.
+    Unsupported(String),
+    /// The error of one configuration of a batch; `index` is the flat (row-major) batch index.
+    AtBatchIndex { index: usize, source: Box<Error> },
+}
+
+impl Error {
+    pub(crate) fn invalid(
+        argument: &'static str,
+        location: impl Into<String>,
+        value: f64,
+        allowed: impl Into<String>,
+    ) -> Self {
+        Error::InvalidValue {
+            argument,
+            location: location.into(),
+            value,
+            allowed: allowed.into(),
+        }
+    }
+
+    /// The error with the batch position rendered by the caller (`"(2, 0)"`), or none.
+    pub fn describe(&self, batch_index: Option<&str>) -> String {
+        let at = |extra: &str| -> String {
+            let mut parts: Vec<String> = Vec::new();
+            if let Some(index) = batch_index {
+                parts.push(format!("batch index {index}"));
+            }
+            if !extra.is_empty() {
+                parts.push(extra.to_string());
+            }
+            if parts.is_empty() {
+                String::new()
+            } else {
+                format!(" at {}", parts.join(", "))
+            }
+        };
+        match self {
+            Error::InvalidValue {
+                argument,
+                location,
+                value,
+                allowed,
+            } => format!(
+                "{argument}{}: got {value}, allowed: {allowed}",
+                at(location)
+            ),
+            Error::InvalidArgument { argument, message } => {
+                format!("{argument}{}: {message}", at(""))
+            }
+            Error::TendonTooShort {
+                tendon_length,
+                minimum,
+            } => format!(
+                "tendon_length{}: got {tendon_length} mm, but the springs-in-series segment \
+                 lengths (Eq. 18) stay positive only for tendon_length > {minimum} mm with this \
+                 stiffness",
+                at("")
+            ),
+            Error::NoPose {
+                segment,
+                inclination_sine,
+            } => format!(
+                "workspace='none'{}: the closed-form equilibrium (Eq. 14) of segment {segment} \
+                 has |xi|/d = {inclination_sine}, but a pose needs |xi|/d < 1; use \
+                 workspace='project' to apply the plate-collision limit (Eq. 3)",
+                at("")
+            ),
+            Error::Unsupported(what) => format!("{what}{}", at("")),
+            Error::AtBatchIndex { source, .. } => source.describe(batch_index),
+        }
+    }
+
+    /// Attach the flat batch index of the configuration that failed.
+    pub(crate) fn at_batch_index(self, index: usize) -> Self {
+        match self {
+            already @ Error::AtBatchIndex { .. } => already,
+            other => Error::AtBatchIndex {
+                index,
+                source: Box::new(other),
+            },
+        }
+    }
+
+    /// The underlying error, without the batch position.
+    pub fn root(&self) -> &Error {
+        match self {
+            Error::AtBatchIndex { source, .. } => source.root(),
+            other => other,
+        }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::AtBatchIndex { index, source } => {
+                f.write_str(&source.describe(Some(&format!("{index}"))))
+            }
+            other => f.write_str(&other.describe(None)),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_name_argument_index_and_range() {
+        let err = Error::invalid("stiffness", "segment 2, spring 4", -0.5, "finite and > 0 N/mm")
+            .at_batch_index(7);
+        let text = err.describe(Some("(1, 3)"));
+        assert!(text.starts_with("stiffness at batch index (1, 3), segment 2, spring 4"));
+        assert!(text.contains("-0.5") && text.contains("> 0 N/mm"));
+        assert_eq!(format!("{err}").contains("batch index 7"), true);
+        assert!(matches!(err.root(), Error::InvalidValue { .. }));
+    }
+}

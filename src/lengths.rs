@@ -1,0 +1,125 @@
+//! Segment lengths under the tendon: the paper's springs in series (Eq. 17-18).
+
+use crate::error::{Error, Result};
+
+/// How the tendon's shortening is shared among the segments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LengthModel {
+    /// Eq. 17-18: each segment is an axial spring of stiffness `K_eq = sum_v k_v`.
+    Paper,
+    /// The true minimum of the arm's energy under the tendon (not implemented yet).
+    Exact,
+}
+
+impl std::str::FromStr for LengthModel {
+    type Err = Error;
+    fn from_str(text: &str) -> Result<Self> {
+        match text {
+            "paper" => Ok(LengthModel::Paper),
+            "exact" => Ok(LengthModel::Exact),
+            other => Err(Error::InvalidArgument {
+                argument: "lengths",
+                message: format!("got {other:?}, allowed: 'paper' or 'exact'"),
+            }),
+        }
+    }
+}
+
+/// Springs in series (Eq. 18) under a tendon of length `l_t` (mm): writes each segment's length
+/// `d_i = l0_i - F / K_i` into `lengths` and returns the tendon force
+/// `F = (sum l0_i - l_t) / sum 1/K_i` (N). A tendon at least as long as the relaxed arm is slack:
+/// every `d_i = l0_i` and `F = 0` (a tendon pulls, never pushes).
+///
+/// `axial_stiffness[i]` is `K_i` (N/mm, positive). A tendon too short for every `d_i > 0` is
+/// [`Error::TendonTooShort`], naming the shortest admissible length.
+pub fn springs_in_series(
+    rest_lengths: impl Iterator<Item = f64> + Clone,
+    axial_stiffness: &[f64],
+    tendon_length: f64,
+    lengths: &mut [f64],
+) -> Result<f64> {
+    if !(tendon_length.is_finite() && tendon_length > 0.0) {
+        return Err(Error::invalid(
+            "tendon_length",
+            "",
+            tendon_length,
+            "finite and > 0 mm",
+        ));
+    }
+    let rest_total: f64 = rest_lengths.clone().sum();
+    let compliance: f64 = axial_stiffness.iter().map(|k| 1.0 / k).sum();
+    let force = ((rest_total - tendon_length) / compliance).max(0.0);
+    let mut shortest_ok = true;
+    for ((length, rest), &k) in lengths.iter_mut().zip(rest_lengths.clone()).zip(axial_stiffness) {
+        *length = rest - force / k;
+        shortest_ok &= *length > 0.0;
+    }
+    if !shortest_ok {
+        return Err(Error::TendonTooShort {
+            tendon_length,
+            minimum: shortest_tendon(rest_lengths, axial_stiffness),
+        });
+    }
+    Ok(force)
+}
+
+/// The tendon length (mm) at which Eq. 18 first drives a segment length to zero:
+/// `d_i > 0` for all `i` iff `F < min_i l0_i K_i`, i.e. `l_t > sum l0 - min_i(l0_i K_i) sum 1/K`.
+pub fn shortest_tendon(
+    rest_lengths: impl Iterator<Item = f64> + Clone,
+    axial_stiffness: &[f64],
+) -> f64 {
+    let rest_total: f64 = rest_lengths.clone().sum();
+    let compliance: f64 = axial_stiffness.iter().map(|k| 1.0 / k).sum();
+    let max_force = rest_lengths
+        .zip(axial_stiffness)
+        .map(|(rest, k)| rest * k)
+        .fold(f64::INFINITY, f64::min);
+    (rest_total - max_force * compliance).max(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eq18_lengths_sum_to_the_tendon_and_share_one_force() {
+        let rest = [31.0, 31.0, 31.0];
+        let k = [6.44, 12.25, 7.9];
+        let mut d = [0.0; 3];
+        let force = springs_in_series(rest.iter().copied(), &k, 40.0, &mut d).unwrap();
+        assert!((d.iter().sum::<f64>() - 40.0).abs() < 1e-12);
+        for i in 0..3 {
+            assert!((k[i] * (rest[i] - d[i]) - force).abs() < 1e-10);
+        }
+        // Eq. 18 as the paper writes it.
+        let inv_sum: f64 = k.iter().map(|v| 1.0 / v).sum();
+        for i in 0..3 {
+            let paper = 31.0 - ((3.0 * 31.0 - 40.0) / k[i]) / inv_sum;
+            assert!((paper - d[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn slack_tendon_rests_straight() {
+        let mut d = [0.0; 2];
+        let force = springs_in_series([10.0, 12.0].into_iter(), &[1.0, 2.0], 30.0, &mut d).unwrap();
+        assert_eq!(force, 0.0);
+        assert_eq!(d, [10.0, 12.0]);
+    }
+
+    #[test]
+    fn too_short_names_the_minimum() {
+        let rest = [31.0, 31.0];
+        let k = [1.0, 3.0];
+        let minimum = shortest_tendon(rest.iter().copied(), &k);
+        // At the minimum the softer segment is at zero length.
+        let mut d = [0.0; 2];
+        springs_in_series(rest.iter().copied(), &k, minimum * 1.0001, &mut d).unwrap();
+        assert!(d[0] > 0.0 && d[0] < 0.01);
+        let err = springs_in_series(rest.iter().copied(), &k, minimum * 0.99, &mut d).unwrap_err();
+        assert!(matches!(err, Error::TendonTooShort { minimum: m, .. } if (m - minimum).abs() < 1e-12));
+        assert!(springs_in_series(rest.iter().copied(), &k, 0.0, &mut d).is_err());
+        assert!(springs_in_series(rest.iter().copied(), &k, f64::NAN, &mut d).is_err());
+    }
+}

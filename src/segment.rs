@@ -1,0 +1,348 @@
+//! One segment at a fixed length `d`: the paper's closed-form equilibrium (Eq. 14-16), the
+//! plate-collision limit (Eq. 3), and the pose that follows (Eq. 11-12, 32-35, 13).
+//!
+//! The tip is `p = d (s_x, s_y, sqrt(1 - |s|^2))` in the segment's own frame, with
+//! `s = xi / d` and `|s| = sin(inclination)`; the no-torsion and no-shear constraints
+//! (Sec. II-A) leave exactly these two bending degrees of freedom at a given length.
+
+use nalgebra::{Matrix2, Matrix3, Quaternion, Vector2, Vector3};
+
+use crate::error::{Error, Result};
+use crate::geometry::SegmentGeometry;
+
+/// How the plate-collision limit of Eq. 3 is treated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Workspace {
+    /// The paper's rule (Sec. III-A): a closed-form tip beyond the limit is moved radially onto
+    /// it, keeping its azimuth and the segment length.
+    Project,
+    /// The true energy minimum on the collision disc (not implemented yet).
+    Exact,
+    /// Ignore the plates; the closed form must still describe a pose (`|xi| < d`).
+    None,
+}
+
+impl std::str::FromStr for Workspace {
+    type Err = Error;
+    fn from_str(text: &str) -> Result<Self> {
+        match text {
+            "project" => Ok(Workspace::Project),
+            "exact" => Ok(Workspace::Exact),
+            "none" => Ok(Workspace::None),
+            other => Err(Error::InvalidArgument {
+                argument: "workspace",
+                message: format!("got {other:?}, allowed: 'project', 'exact' or 'none'"),
+            }),
+        }
+    }
+}
+
+/// Stiffness sums of one ring that every quantity of the segment is built from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RingSums {
+    /// `A = sum_v k_v e_v e_v^T` (Eq. 15), N/mm.
+    pub a: Matrix2<f64>,
+    /// `b = sum_v k_v e_v`; the paper's `B` (Eq. 16) is `c b` with `c = d (l0 - d) / (2R)`. N/mm.
+    pub b: Vector2<f64>,
+    /// `K_eq = sum_v k_v` (Eq. 17), N/mm.
+    pub total: f64,
+}
+
+impl RingSums {
+    /// Sums of one ring's stiffness (N/mm) over its spring directions.
+    pub fn new(stiffness: &[f64], directions: &[[f64; 2]]) -> Self {
+        let (mut axx, mut axy, mut ayy, mut bx, mut by, mut total) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for (&k, &[c, s]) in stiffness.iter().zip(directions) {
+            axx += k * c * c;
+            axy += k * c * s;
+            ayy += k * s * s;
+            bx += k * c;
+            by += k * s;
+            total += k;
+        }
+        RingSums {
+            a: Matrix2::new(axx, axy, axy, ayy),
+            b: Vector2::new(bx, by),
+            total,
+        }
+    }
+
+    /// `A^-1 b`. `A` is positive definite for positive stiffness on >= 3 evenly spaced springs
+    /// (no two non-antipodal directions are parallel), so the explicit 2x2 inverse is safe.
+    #[inline]
+    pub fn a_inverse_b(&self) -> Vector2<f64> {
+        let a = &self.a;
+        let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
+        Vector2::new(
+            (a[(1, 1)] * self.b.x - a[(0, 1)] * self.b.y) / det,
+            (a[(0, 0)] * self.b.y - a[(1, 0)] * self.b.x) / det,
+        )
+    }
+}
+
+/// The scalar `c = d (l0 - d) / (2R)` of Eq. 16 (mm^2 / mm = mm).
+#[inline]
+pub fn bending_scale(geometry: &SegmentGeometry, length: f64) -> f64 {
+    length * (geometry.rest_length - length) / (2.0 * geometry.spring_radius)
+}
+
+/// The paper's `A` and `B` (Eq. 15-16) at segment length `d` (mm).
+pub fn equilibrium_matrices(
+    sums: &RingSums,
+    geometry: &SegmentGeometry,
+    length: f64,
+) -> (Matrix2<f64>, Vector2<f64>) {
+    (sums.a, sums.b * bending_scale(geometry, length))
+}
+
+/// The equilibrium of one segment at a fixed length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SegmentPose {
+    /// Segment length `d = |p|` (Eq. 4), mm.
+    pub length: f64,
+    /// `s = xi / d`, the horizontal tip direction scaled by `sin(inclination)`.
+    pub s: Vector2<f64>,
+    /// Whether the plate-collision limit (Eq. 3) holds the tip.
+    pub at_limit: bool,
+}
+
+impl SegmentPose {
+    /// The straight segment of length `d`.
+    pub fn straight(length: f64) -> Self {
+        SegmentPose {
+            length,
+            s: Vector2::zeros(),
+            at_limit: false,
+        }
+    }
+
+    /// `cos(inclination) = z / d`.
+    #[inline]
+    pub fn cos_inclination(&self) -> f64 {
+        (1.0 - self.s.norm_squared()).max(0.0).sqrt()
+    }
+
+    /// Tip `p = (x, y, z)` in the segment's frame (mm).
+    #[inline]
+    pub fn tip(&self) -> Vector3<f64> {
+        self.length * Vector3::new(self.s.x, self.s.y, self.cos_inclination())
+    }
+
+    /// `xi = (x, y)` (mm).
+    #[inline]
+    pub fn xi(&self) -> Vector2<f64> {
+        self.s * self.length
+    }
+
+    /// Top-plate orientation `[w, x, y, z] = [z/d, -y/d, x/d, 0]` (Eq. 11-12): a turn by twice
+    /// the inclination about the horizontal axis perpendicular to the tilt.
+    #[inline]
+    pub fn quaternion(&self) -> Quaternion<f64> {
+        Quaternion::new(self.cos_inclination(), -self.s.y, self.s.x, 0.0)
+    }
+
+    /// Top-plate rotation (Eq. 32-33), written in `s` and `cos(inclination)`.
+    #[inline]
+    pub fn rotation(&self) -> Matrix3<f64> {
+        let (sx, sy, cz) = (self.s.x, self.s.y, self.cos_inclination());
+        Matrix3::new(
+            1.0 - 2.0 * sx * sx,
+            -2.0 * sx * sy,
+            2.0 * sx * cz,
+            -2.0 * sx * sy,
+            1.0 - 2.0 * sy * sy,
+            2.0 * sy * cz,
+            -2.0 * sx * cz,
+            -2.0 * sy * cz,
+            1.0 - 2.0 * (sx * sx + sy * sy),
+        )
+    }
+
+    /// Length of spring `v` with direction `e_v` (Eq. 35): `|l_v| = d - 2R e_v . s` (mm).
+    #[inline]
+    pub fn spring_length(&self, geometry: &SegmentGeometry, direction: [f64; 2]) -> f64 {
+        self.length
+            - 2.0 * geometry.spring_radius * (direction[0] * self.s.x + direction[1] * self.s.y)
+    }
+
+    /// Segment energy (Eq. 13): `1/2 sum_v k_v (l0 - |l_v|)^2` (N mm).
+    pub fn energy(
+        &self,
+        geometry: &SegmentGeometry,
+        stiffness: &[f64],
+        directions: &[[f64; 2]],
+    ) -> f64 {
+        0.5 * stiffness
+            .iter()
+            .zip(directions)
+            .map(|(&k, &e)| {
+                let stretch = geometry.rest_length - self.spring_length(geometry, e);
+                k * stretch * stretch
+            })
+            .sum::<f64>()
+    }
+}
+
+/// The equilibrium of one segment at length `d` (mm): Eq. 14 in the variable `s = xi / d`,
+/// `s* = -(l0 - d)/(2R) A^-1 b`, then the collision limit as `workspace` says.
+/// `segment` is 0-based and only used in error messages.
+pub fn solve(
+    sums: &RingSums,
+    geometry: &SegmentGeometry,
+    length: f64,
+    workspace: Workspace,
+    segment: usize,
+) -> Result<SegmentPose> {
+    // Eq. 14 divided by d: xi/d = -A^-1 B / d, and B / d = (l0 - d)/(2R) b.
+    let s = -(geometry.rest_length - length) / (2.0 * geometry.spring_radius) * sums.a_inverse_b();
+    let sine = s.norm();
+    match workspace {
+        Workspace::Project => {
+            let limit = geometry.max_inclination_sine(length);
+            if sine > limit {
+                Ok(SegmentPose {
+                    length,
+                    s: s * (limit / sine),
+                    at_limit: true,
+                })
+            } else {
+                Ok(SegmentPose {
+                    length,
+                    s,
+                    at_limit: false,
+                })
+            }
+        }
+        Workspace::None => {
+            if sine < 1.0 {
+                Ok(SegmentPose {
+                    length,
+                    s,
+                    at_limit: false,
+                })
+            } else {
+                Err(Error::NoPose {
+                    segment: segment + 1,
+                    inclination_sine: sine,
+                })
+            }
+        }
+        Workspace::Exact => Err(Error::Unsupported(
+            "workspace='exact' (the true energy minimum on the collision boundary) is not \
+             implemented yet; use workspace='project' (the paper's rule) or 'none'"
+                .into(),
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::ArmGeometry;
+
+    fn fig3() -> (ArmGeometry, [f64; 6]) {
+        (
+            ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap(),
+            [1.93, 0.83, 0.62, 0.50, 0.60, 0.60],
+        )
+    }
+
+    /// Eq. 13 by its definition, for a numerical derivative.
+    fn energy_at(geometry: &SegmentGeometry, k: &[f64], dirs: &[[f64; 2]], d: f64, xi: Vector2<f64>) -> f64 {
+        SegmentPose { length: d, s: xi / d, at_limit: false }.energy(geometry, k, dirs)
+    }
+
+    #[test]
+    fn closed_form_zeroes_the_energy_gradient_eq14() {
+        let (arm, k) = fig3();
+        let geometry = arm.segments()[0];
+        let sums = RingSums::new(&k, arm.directions());
+        let d = 20.0;
+        let pose = solve(&sums, &geometry, d, Workspace::None, 0).unwrap();
+        let xi = pose.xi();
+        let h = 1e-5;
+        for axis in 0..2 {
+            let mut step = Vector2::zeros();
+            step[axis] = h;
+            let grad = (energy_at(&geometry, &k, arm.directions(), d, xi + step)
+                - energy_at(&geometry, &k, arm.directions(), d, xi - step))
+                / (2.0 * h);
+            assert!(grad.abs() < 1e-7, "dE/dxi_{axis} = {grad}");
+        }
+        // Eq. 14 literally: A xi + B = 0.
+        let (a, b) = equilibrium_matrices(&sums, &geometry, d);
+        assert!((a * xi + b).norm() < 1e-12);
+    }
+
+    #[test]
+    fn bends_towards_the_soft_springs() {
+        let (arm, k) = fig3();
+        let sums = RingSums::new(&k, arm.directions());
+        let pose = solve(&sums, &arm.segments()[0], 25.0, Workspace::None, 0).unwrap();
+        // The softest springs (v = 3, 4, 5) sit at 180-300 degrees: the tip goes to -x.
+        assert!(pose.xi().x < 0.0);
+    }
+
+    #[test]
+    fn quaternion_matches_rotation_and_tip_eq11_12_32() {
+        let pose = SegmentPose { length: 12.0, s: Vector2::new(0.3, -0.2), at_limit: false };
+        let q = nalgebra::UnitQuaternion::from_quaternion(pose.quaternion());
+        let rot = q.to_rotation_matrix().into_inner();
+        assert!((rot - pose.rotation()).norm() < 1e-14);
+        // Eq. 32 in x, y, z, d.
+        let p = pose.tip();
+        let (x, y, z, d2) = (p.x, p.y, p.z, p.norm_squared());
+        let eq32 = Matrix3::new(
+            -x * x + y * y + z * z, -2.0 * x * y, 2.0 * x * z,
+            -2.0 * x * y, x * x - y * y + z * z, 2.0 * y * z,
+            -2.0 * x * z, -2.0 * y * z, -x * x - y * y + z * z,
+        ) / d2;
+        assert!((eq32 - pose.rotation()).norm() < 1e-14);
+        assert!((p.norm() - 12.0).abs() < 1e-12);
+        // No shear: the top plate's normal turns by twice the inclination.
+        let normal = pose.rotation().column(2).into_owned();
+        let inclination = (p.z / 12.0).acos();
+        assert!((normal.z - (2.0 * inclination).cos()).abs() < 1e-14);
+    }
+
+    #[test]
+    fn spring_vectors_from_eq2_match_eq34_35() {
+        let geometry = SegmentGeometry { rest_length: 31.0, spring_radius: 25.0, plate_radius: 63.0 };
+        let pose = SegmentPose { length: 20.0, s: Vector2::new(0.1, 0.05), at_limit: false };
+        let rot = pose.rotation();
+        let p = pose.tip();
+        for v in 1..=6 {
+            let theta = 2.0 * std::f64::consts::PI * v as f64 / 6.0;
+            let r = Vector3::new(theta.cos(), theta.sin(), 0.0) * 25.0;
+            let spring = p + rot * r - r; // Eq. 2
+            let e = [theta.cos(), theta.sin()];
+            let expected_len = pose.spring_length(&geometry, e);
+            assert!((spring.norm() - expected_len).abs() < 1e-12);
+            // Eq. 34: parallel to p.
+            assert!(spring.cross(&p).norm() < 1e-10);
+        }
+    }
+
+    #[test]
+    fn projection_keeps_azimuth_and_lands_on_eq3_boundary() {
+        let (arm, k) = fig3();
+        let geometry = arm.segments()[0];
+        let sums = RingSums::new(&k, arm.directions());
+        let free = solve(&sums, &geometry, 11.0, Workspace::None, 0).unwrap();
+        let projected = solve(&sums, &geometry, 11.0, Workspace::Project, 0).unwrap();
+        assert!(projected.at_limit);
+        assert!((projected.s.norm() - 11.0 / 126.0).abs() < 1e-15);
+        assert!((free.s.normalize() - projected.s.normalize()).norm() < 1e-14);
+        // Eq. 3 in its own form, at equality.
+        let p = projected.tip();
+        assert!(((p.z / 11.0).acos() - (11.0f64 / 126.0).asin()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn no_pose_without_plates_is_an_error() {
+        let arm = ArmGeometry::new(3, &[10.0], &[1.0], &[1.0]).unwrap();
+        let sums = RingSums::new(&[1.0, 1.0, 1e-3], arm.directions());
+        let err = solve(&sums, &arm.segments()[0], 5.0, Workspace::None, 0).unwrap_err();
+        assert!(matches!(err, Error::NoPose { segment: 1, .. }));
+    }
+}
