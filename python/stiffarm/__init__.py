@@ -1,0 +1,24 @@
+"""stiffarm: kinematics of segmented tunable-stiffness continuum manipulators.
+
+A Python interface to a Rust core implementing the paper "Forward Kinematics and Control of a
+Segmented Tunable-Stiffness 3-D Continuum Manipulator": an arm of ``n_segments`` segments, each
+two rigid plates joined by ``n_springs`` springs of tunable stiffness on a circle, and a central
+tendon that sets the arm's total length.
+
+Units: millimetres, N/mm for spring stiffness, N for the tendon force, N*mm for energy.
+Spring ``v`` (1-based, as in the paper) of a ring sits at ``theta_v = 2*pi*v/n_springs`` and is
+stored at array index ``v - 1``; segments run from the base (index 0) to the tip.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+from ._arm import Arm, Pose
+
+try:
+    __version__ = version("stiffarm")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
+    __version__ = "0+unknown"
+
+__all__ = ["Arm", "Pose", "__version__"]

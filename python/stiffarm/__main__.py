@@ -1,0 +1,56 @@
+"""Command line: ``python -m stiffarm demo``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Optional, Sequence
+
+import numpy as np
+
+from ._arm import Arm
+
+FIG3_STIFFNESS = (1.93, 0.83, 0.62, 0.50, 0.60, 0.60)  # N/mm, springs v = 1..6 (Fig. 3)
+
+
+def demo(steps: int = 11) -> str:
+    """The paper's Fig. 3 segment contracted from 31 to 11 mm: a table of its tip pose."""
+    arm = Arm(n_segments=1, n_springs=6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
+    tendon = np.linspace(31.0, 11.0, steps)
+    pose = arm.forward(np.array(FIG3_STIFFNESS), tendon)  # one call, the whole sweep
+    inclination = np.degrees(np.arccos(pose.position[:, 2] / pose.segment_lengths[:, 0]))
+    lines = [
+        "stiffarm demo: the paper's Fig. 3 segment (R = 25 mm, R_o = 63 mm, l0 = 31 mm)",
+        f"stiffness k_1..k_6 = {list(FIG3_STIFFNESS)} N/mm (spring 6 on +x)",
+        "",
+        f"{'tendon mm':>10} {'x mm':>9} {'y mm':>9} {'z mm':>9} {'tilt deg':>9} "
+        f"{'force N':>9} {'energy Nmm':>11}  limit",
+    ]
+    for j in range(steps):
+        x, y, z = pose.position[j]
+        lines.append(
+            f"{tendon[j]:10.2f} {x:9.4f} {y:9.4f} {z:9.4f} {inclination[j]:9.4f} "
+            f"{pose.tendon_force[j]:9.4f} {pose.energy[j]:11.4f}  "
+            f"{'yes' if pose.at_limit[j, 0] else 'no'}"
+        )
+    lines.append("")
+    lines.append("The tip bends towards the soft springs (-x); 'limit' marks the plate-collision"
+                 " limit of Eq. 3 (tip projected radially onto it, as in the paper).")
+    return "\n".join(lines)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m stiffarm", description=__doc__)
+    commands = parser.add_subparsers(dest="command")
+    run_demo = commands.add_parser("demo", help="print the Fig. 3 segment's tendon sweep")
+    run_demo.add_argument("--steps", type=int, default=11, help="tendon lengths (default 11)")
+    args = parser.parse_args(argv)
+    if args.command in (None, "demo"):
+        print(demo(getattr(args, "steps", 11)))
+        return 0
+    parser.error(f"unknown command {args.command!r}")  # pragma: no cover
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

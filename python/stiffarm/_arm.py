@@ -1,0 +1,254 @@
+"""The `Arm` class and its `Pose` result."""
+
+from __future__ import annotations
+
+import operator
+from typing import NamedTuple, Optional, Tuple, Union
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import _core
+from ._arrays import as_float_array
+
+_LENGTHS = ("paper", "exact")
+_WORKSPACES = ("project", "exact", "none")
+
+
+class Pose(NamedTuple):
+    """Equilibrium pose of an arm; every field broadcasts over the call's batch shape ``...``.
+
+    Attributes:
+        position: ``(..., 3)`` end-effector (top plate centre) position in the base frame, mm.
+        quaternion: ``(..., 4)`` end-effector orientation ``[w, x, y, z]`` in the base frame.
+        segment_tips: ``(..., n_segments, 3)`` each segment's top plate centre, base frame, mm.
+        segment_lengths: ``(..., n_segments)`` each segment's length ``d = |p|`` (Eq. 4), mm.
+        tendon_force: ``(...)`` tendon tension ``F`` (Eq. 18), N; 0 when the tendon is slack.
+        energy: ``(...)`` stored spring energy, the sum of Eq. 13 over segments, N*mm.
+        at_limit: ``(..., n_segments)`` bool, whether the plate-collision limit (Eq. 3) holds
+            that segment.
+        spring_lengths: ``(..., n_segments, n_springs)`` spring lengths ``d - 2R e_v . s``
+            (Eq. 35), mm.
+    """
+
+    position: np.ndarray
+    quaternion: np.ndarray
+    segment_tips: np.ndarray
+    segment_lengths: np.ndarray
+    tendon_force: Union[np.ndarray, np.float64]
+    energy: Union[np.ndarray, np.float64]
+    at_limit: np.ndarray
+    spring_lengths: np.ndarray
+
+
+def _per_segment(name: str, value: ArrayLike, n_segments: int) -> list:
+    array = as_float_array(name, value)
+    if array.ndim > 1 or (array.ndim == 1 and array.shape[0] not in (1, n_segments)):
+        raise ValueError(
+            f"{name}: expected a scalar or one value per segment (shape ({n_segments},)), "
+            f"got shape {array.shape}"
+        )
+    return np.broadcast_to(array, (n_segments,)).tolist()
+
+
+def _check_mode(name: str, value: str, allowed: Tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise ValueError(f"{name}: got {value!r}, allowed: {', '.join(map(repr, allowed))}")
+    return value
+
+
+class Arm:
+    """A segmented tunable-stiffness continuum manipulator (paper Sec. II).
+
+    ``n_segments`` segments are stacked from the base (index 0) to the tip; each is two rigid
+    plates joined by ``n_springs`` springs on a circle of radius ``spring_radius``. A central
+    tendon sets the total length.
+
+    Args:
+        n_segments: number of segments, ``>= 1``.
+        n_springs: springs per segment ring ``N_v``, ``>= 3``. Spring ``v`` (1-based) sits at
+            angle ``2*pi*v/n_springs``, array index ``v - 1``.
+        rest_length: natural spring length ``l0`` = relaxed segment length, mm, ``> 0``;
+            a scalar or one value per segment.
+        spring_radius: radius ``R`` of the spring circle, mm, ``> 0``; scalar or per segment.
+        plate_radius: outer plate radius ``R_o`` of the collision limit (Eq. 3), mm,
+            ``>= spring_radius``; scalar or per segment. Defaults to ``spring_radius``.
+
+    The defaults are the paper's hardware segment (``l0 = 31``, ``R = 25`` mm); its plates have
+    ``R_o = 63`` mm (pass ``plate_radius=63.0``).
+
+    Example:
+        >>> arm = Arm(n_segments=1, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
+        >>> pose = arm.forward([1.93, 0.83, 0.62, 0.50, 0.60, 0.60], tendon_length=20.0)
+        >>> bool(pose.position[0] < 0)  # bends towards the soft springs at -x
+        True
+    """
+
+    __slots__ = ("_core", "_n_segments", "_n_springs", "_rest_length", "_spring_radius",
+                 "_plate_radius")
+
+    def __init__(
+        self,
+        n_segments: int = 1,
+        n_springs: int = 6,
+        rest_length: ArrayLike = 31.0,
+        spring_radius: ArrayLike = 25.0,
+        plate_radius: Optional[ArrayLike] = None,
+    ) -> None:
+        n_segments = operator.index(n_segments)
+        n_springs = operator.index(n_springs)
+        if n_segments < 1:
+            raise ValueError(f"n_segments: got {n_segments}, allowed: an integer >= 1")
+        rest = _per_segment("rest_length", rest_length, n_segments)
+        radius = _per_segment("spring_radius", spring_radius, n_segments)
+        plate = radius if plate_radius is None else _per_segment(
+            "plate_radius", plate_radius, n_segments)
+        self._core = _core.ArmCore(n_springs, rest, radius, plate)
+        self._n_segments = n_segments
+        self._n_springs = n_springs
+        self._rest_length = np.array(rest)
+        self._spring_radius = np.array(radius)
+        self._plate_radius = np.array(plate)
+        for array in (self._rest_length, self._spring_radius, self._plate_radius):
+            array.flags.writeable = False
+
+    # -- geometry -------------------------------------------------------------------------
+    @property
+    def n_segments(self) -> int:
+        """Number of segments."""
+        return self._n_segments
+
+    @property
+    def n_springs(self) -> int:
+        """Springs per segment ring ``N_v``."""
+        return self._n_springs
+
+    @property
+    def rest_length(self) -> np.ndarray:
+        """``(n_segments,)`` natural spring length ``l0`` per segment, mm (read-only)."""
+        return self._rest_length
+
+    @property
+    def spring_radius(self) -> np.ndarray:
+        """``(n_segments,)`` spring-circle radius ``R`` per segment, mm (read-only)."""
+        return self._spring_radius
+
+    @property
+    def plate_radius(self) -> np.ndarray:
+        """``(n_segments,)`` outer plate radius ``R_o`` per segment, mm (read-only)."""
+        return self._plate_radius
+
+    @property
+    def spring_angles(self) -> np.ndarray:
+        """``(n_springs,)`` spring angles ``theta_v = 2*pi*v/N_v``, ``v = 1..N_v``, radians."""
+        return 2.0 * np.pi * np.arange(1, self._n_springs + 1) / self._n_springs
+
+    def __repr__(self) -> str:
+        def show(a: np.ndarray) -> str:
+            return repr(float(a[0])) if np.all(a == a[0]) else repr(a.tolist())
+
+        return (f"Arm(n_segments={self._n_segments}, n_springs={self._n_springs}, "
+                f"rest_length={show(self._rest_length)}, "
+                f"spring_radius={show(self._spring_radius)}, "
+                f"plate_radius={show(self._plate_radius)})")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Arm):
+            return NotImplemented
+        return (self._n_segments == other._n_segments and self._n_springs == other._n_springs
+                and np.array_equal(self._rest_length, other._rest_length)
+                and np.array_equal(self._spring_radius, other._spring_radius)
+                and np.array_equal(self._plate_radius, other._plate_radius))
+
+    def __hash__(self) -> int:
+        return hash((self._n_segments, self._n_springs, self._rest_length.tobytes(),
+                     self._spring_radius.tobytes(), self._plate_radius.tobytes()))
+
+    def __reduce__(self):
+        return (Arm, (self._n_segments, self._n_springs, self._rest_length.tolist(),
+                      self._spring_radius.tolist(), self._plate_radius.tolist()))
+
+    # -- kinematics -----------------------------------------------------------------------
+    def forward(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: str = "paper",
+        workspace: str = "project",
+    ) -> Pose:
+        """Forward kinematics (Problem 2.1): the equilibrium pose for given spring stiffnesses.
+
+        Args:
+            stiffness: ``(..., n_segments, n_springs)`` spring stiffness, N/mm, finite and
+                ``> 0``. A one-segment arm also takes ``(..., n_springs)``; there an array whose
+                second-to-last axis has length 1 is read as ``(..., 1, n_springs)``.
+            tendon_length: ``(...)`` tendon length ``l_t``, mm, ``> 0``. At or above the relaxed
+                length ``sum(rest_length)`` the tendon is slack and the arm rests straight.
+            lengths: how the tendon's shortening is shared among segments. ``"paper"``:
+                springs in series with ``K_eq = sum_v k_v`` (Eq. 17-18). ``"exact"``: the true
+                energy minimum (not implemented yet: ``NotImplementedError``).
+            workspace: the plate-collision limit of Eq. 3. ``"project"`` (the paper's rule,
+                Sec. III-A): a closed-form tip beyond the limit is moved radially onto it.
+                ``"none"``: ignore the plates (``ValueError`` where the closed form has no pose,
+                ``|xi| >= d``). ``"exact"``: the energy minimum on the boundary (not
+                implemented yet).
+
+        The leading axes of ``stiffness`` and ``tendon_length`` broadcast together (NumPy
+        rules) into the batch shape ``...`` of every field of the returned :class:`Pose`.
+
+        Raises:
+            ValueError: bad values (NaN/inf, non-positive stiffness or tendon length, a tendon
+                so short that Eq. 18 needs a non-positive segment length), wrong trailing shapes
+                or non-broadcasting batch shapes. The message names the argument, the first
+                offending batch index and the allowed range.
+        """
+        _check_mode("lengths", lengths, _LENGTHS)
+        _check_mode("workspace", workspace, _WORKSPACES)
+        out = self._core.forward(as_float_array("stiffness", stiffness),
+                                 as_float_array("tendon_length", tendon_length),
+                                 lengths, workspace)
+        position, quaternion, tips, seg_lengths, force, energy, at_limit, springs = out
+        if force.ndim == 0:
+            force, energy = force[()], energy[()]
+        return Pose(position, quaternion, tips, seg_lengths, force, energy, at_limit, springs)
+
+    def frames(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: str = "paper",
+        workspace: str = "project",
+    ) -> np.ndarray:
+        """Homogeneous transforms of every plate in the base frame.
+
+        Arguments as in :meth:`forward`. Returns ``(..., n_segments + 1, 4, 4)``: index 0 is the
+        base plate (identity), index ``i`` the top plate of segment ``i`` (1-based), i.e. the
+        product ``T_1 @ ... @ T_i`` of the segment transforms of Eq. 5 taken base first.
+        Translations in mm.
+        """
+        _check_mode("lengths", lengths, _LENGTHS)
+        _check_mode("workspace", workspace, _WORKSPACES)
+        return self._core.frames(as_float_array("stiffness", stiffness),
+                                 as_float_array("tendon_length", tendon_length),
+                                 lengths, workspace)
+
+    def equilibrium_matrices(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: str = "paper",
+    ) -> Tuple[np.ndarray, np.ndarray]:
+        """The paper's ``A`` and ``B`` (Eq. 15-16) of every segment at its length.
+
+        ``A = sum_v k_v e_v e_v^T`` (N/mm) and ``B = d (l0 - d)/(2R) sum_v k_v e_v`` (N) with
+        ``e_v = (cos theta_v, sin theta_v)`` and ``d`` the segment length from ``lengths``; the
+        unconstrained equilibrium is ``xi = -A^-1 B`` (Eq. 14). Arguments as in :meth:`forward`.
+
+        Returns:
+            ``(A, B)`` of shapes ``(..., n_segments, 2, 2)`` and ``(..., n_segments, 2)``.
+        """
+        _check_mode("lengths", lengths, _LENGTHS)
+        a, b = self._core.equilibrium_matrices(as_float_array("stiffness", stiffness),
+                                               as_float_array("tendon_length", tendon_length),
+                                               lengths)
+        return a, b

@@ -1,0 +1,31 @@
+"""Coercion of array arguments to float64, with clear errors for what cannot be numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+
+_REAL_KINDS = frozenset("biuf")
+
+
+def as_float_array(name: str, value: object) -> np.ndarray:
+    """``value`` as a float64 ndarray (any contiguity), or ``ValueError`` naming ``name``.
+
+    Booleans and integers are accepted and converted; complex, string and non-numeric object
+    arrays are rejected rather than silently truncated.
+    """
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return value  # the common fast path: no copy, no checks
+    array = np.asarray(value)
+    if array.dtype.kind in _REAL_KINDS:
+        return array.astype(np.float64, copy=False)
+    if array.dtype.kind == "O":
+        try:
+            converted = array.astype(np.float64)
+        except (TypeError, ValueError):
+            pass
+        else:
+            return converted
+    raise ValueError(
+        f"{name}: expected real numbers, got an array of dtype {array.dtype}"
+        + (" (complex values have no physical meaning here)" if array.dtype.kind == "c" else "")
+    )

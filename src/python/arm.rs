@@ -1,0 +1,148 @@
+//! `ArmCore`: the validated geometry and the vectorised functions over it. The Python class
+//! `stiffarm.Arm` wraps it and documents the public API.
+
+use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+use super::batch::{run_vectorised, ArrayArg, OutputSpec};
+use super::errors::to_py_err;
+use crate::arm::ForwardOptions;
+use crate::error::Error;
+use crate::geometry::ArmGeometry;
+use crate::kernels::{EquilibriumKernel, ForwardKernel, FramesKernel};
+
+#[pyclass(frozen, module = "stiffarm._core")]
+pub struct ArmCore {
+    geometry: ArmGeometry,
+}
+
+fn parse_options(lengths: &str, workspace: &str) -> PyResult<ForwardOptions> {
+    Ok(ForwardOptions {
+        lengths: lengths.parse().map_err(|e| to_py_err(e, &[]))?,
+        workspace: workspace.parse().map_err(|e| to_py_err(e, &[]))?,
+    })
+}
+
+impl ArmCore {
+    /// The `(stiffness, tendon_length)` arguments. A one-segment arm also takes stiffness as
+    /// `(..., n_springs)`: unless its second-to-last axis has length 1, that is how it is read.
+    fn stiffness_tendon<'py>(
+        &self,
+        stiffness: PyReadonlyArrayDyn<'py, f64>,
+        tendon_length: PyReadonlyArrayDyn<'py, f64>,
+    ) -> [ArrayArg<'py>; 2] {
+        let (n_segments, n_springs) = (self.geometry.n_segments(), self.geometry.n_springs());
+        let shape = stiffness.shape();
+        let ring_only = n_segments == 1 && (shape.len() < 2 || shape[shape.len() - 2] != 1);
+        let core_shape = if ring_only { vec![n_springs] } else { vec![n_segments, n_springs] };
+        [
+            ArrayArg { name: "stiffness", array: stiffness, core_shape },
+            ArrayArg { name: "tendon_length", array: tendon_length, core_shape: vec![] },
+        ]
+    }
+}
+
+#[pymethods]
+impl ArmCore {
+    #[new]
+    fn new(
+        n_springs: i64,
+        rest_length: Vec<f64>,
+        spring_radius: Vec<f64>,
+        plate_radius: Vec<f64>,
+    ) -> PyResult<Self> {
+        let n_springs = usize::try_from(n_springs).map_err(|_| {
+            to_py_err(
+                Error::InvalidArgument {
+                    argument: "n_springs",
+                    message: format!("got {n_springs}, allowed: an integer >= 3"),
+                },
+                &[],
+            )
+        })?;
+        ArmGeometry::new(n_springs, &rest_length, &spring_radius, &plate_radius)
+            .map(|geometry| ArmCore { geometry })
+            .map_err(|e| to_py_err(e, &[]))
+    }
+
+    #[getter]
+    fn n_segments(&self) -> usize {
+        self.geometry.n_segments()
+    }
+
+    #[getter]
+    fn n_springs(&self) -> usize {
+        self.geometry.n_springs()
+    }
+
+    /// (position, quaternion, segment_tips, segment_lengths, tendon_force, energy, at_limit,
+    /// spring_lengths), each shaped `batch + trailing`.
+    fn forward<'py>(
+        &self,
+        py: Python<'py>,
+        stiffness: PyReadonlyArrayDyn<'py, f64>,
+        tendon_length: PyReadonlyArrayDyn<'py, f64>,
+        lengths: &str,
+        workspace: &str,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let options = parse_options(lengths, workspace)?;
+        let (n, m) = (self.geometry.n_segments(), self.geometry.n_springs());
+        let kernel = ForwardKernel { arm: &self.geometry, options };
+        run_vectorised(
+            py,
+            kernel,
+            &self.stiffness_tendon(stiffness, tendon_length),
+            &[
+                OutputSpec::real(&[3]),
+                OutputSpec::real(&[4]),
+                OutputSpec::real(&[n, 3]),
+                OutputSpec::real(&[n]),
+                OutputSpec::real(&[]),
+                OutputSpec::real(&[]),
+                OutputSpec::flags(&[n]),
+                OutputSpec::real(&[n, m]),
+            ],
+        )
+    }
+
+    /// The `(..., n_segments + 1, 4, 4)` plate transforms, base first.
+    fn frames<'py>(
+        &self,
+        py: Python<'py>,
+        stiffness: PyReadonlyArrayDyn<'py, f64>,
+        tendon_length: PyReadonlyArrayDyn<'py, f64>,
+        lengths: &str,
+        workspace: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let options = parse_options(lengths, workspace)?;
+        let n = self.geometry.n_segments();
+        let kernel = FramesKernel { arm: &self.geometry, options };
+        let out = run_vectorised(
+            py,
+            kernel,
+            &self.stiffness_tendon(stiffness, tendon_length),
+            &[OutputSpec::real(&[n + 1, 4, 4])],
+        )?;
+        out.get_item(0)
+    }
+
+    /// (A (..., n_segments, 2, 2), B (..., n_segments, 2)) of Eq. 15-16.
+    fn equilibrium_matrices<'py>(
+        &self,
+        py: Python<'py>,
+        stiffness: PyReadonlyArrayDyn<'py, f64>,
+        tendon_length: PyReadonlyArrayDyn<'py, f64>,
+        lengths: &str,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let options = parse_options(lengths, "project")?;
+        let n = self.geometry.n_segments();
+        let kernel = EquilibriumKernel { arm: &self.geometry, options };
+        run_vectorised(
+            py,
+            kernel,
+            &self.stiffness_tendon(stiffness, tendon_length),
+            &[OutputSpec::real(&[n, 2, 2]), OutputSpec::real(&[n, 2])],
+        )
+    }
+}
