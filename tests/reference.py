@@ -1,0 +1,136 @@
+"""An independent NumPy/SciPy implementation of the paper's model, for checking the library.
+
+Nothing here calls stiffarm. The segment pose is built from the constraints of Sec. II-A
+(no torsion, no shear: the top plate turns by twice the inclination about the horizontal axis
+perpendicular to the tilt) with Rodrigues' rotation formula, the springs from Eq. 2, and the
+energy from Eq. 7 with true vector norms; the closed form of Eq. 13-14 is not used.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import least_squares
+
+
+def spring_angles(n_springs: int) -> np.ndarray:
+    """theta_v = 2 pi v / N_v for v = 1..N_v (paper Sec. II-A)."""
+    return 2.0 * np.pi * np.arange(1, n_springs + 1) / n_springs
+
+
+def rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
+    axis = np.asarray(axis, dtype=float)
+    kx, ky, kz = axis / np.linalg.norm(axis)
+    cross = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
+    return np.eye(3) + np.sin(angle) * cross + (1.0 - np.cos(angle)) * cross @ cross
+
+
+def segment_transform(tip: np.ndarray) -> np.ndarray:
+    """4x4 transform of a segment with top-plate centre ``tip`` under the constraints."""
+    x, y, z = tip
+    rho = np.hypot(x, y)
+    t = np.eye(4)
+    if rho > 0.0:
+        inclination = np.arctan2(rho, z)
+        t[:3, :3] = rodrigues([-y, x, 0.0], 2.0 * inclination)
+    t[:3, 3] = tip
+    return t
+
+
+def spring_vectors(tip: np.ndarray, n_springs: int, spring_radius: float) -> np.ndarray:
+    """Eq. 2: l_v = p + Rot(q) r_v - r_v, one row per spring."""
+    theta = spring_angles(n_springs)
+    r = spring_radius * np.stack([np.cos(theta), np.sin(theta), np.zeros_like(theta)], axis=1)
+    rot = segment_transform(tip)[:3, :3]
+    return tip[None, :] + r @ rot.T - r
+
+
+def segment_energy(tip, stiffness, rest_length, spring_radius) -> float:
+    """Eq. 7 for one segment, with the true spring lengths |l_v|."""
+    lengths = np.linalg.norm(spring_vectors(np.asarray(tip, float), len(stiffness),
+                                            spring_radius), axis=1)
+    return 0.5 * float(np.sum(np.asarray(stiffness) * (rest_length - lengths) ** 2))
+
+
+def tip_from_xi(xi: np.ndarray, length: float) -> np.ndarray:
+    # Clipped so that a search wandering past |xi| = d sees a finite (if unphysical) value.
+    return np.array([xi[0], xi[1], np.sqrt(max(length ** 2 - xi[0] ** 2 - xi[1] ** 2, 0.0))])
+
+
+def brute_force_segment(stiffness, rest_length, spring_radius, length) -> np.ndarray:
+    """Minimise Eq. 7 over the tip at a fixed segment length; returns the tip (mm).
+
+    Least squares on the residuals sqrt(k_v) (l0 - |l_v|), whose squared sum is twice the
+    energy: this resolves the minimiser to ~1e-9 mm where minimising the energy directly
+    cannot (it is flat to machine precision within ~1e-7 mm of the minimum).
+    """
+    stiffness = np.asarray(stiffness, float)
+    weights = np.sqrt(stiffness)
+
+    def residuals(xi):
+        tip = tip_from_xi(xi, length)
+        lengths = np.linalg.norm(spring_vectors(tip, len(stiffness), spring_radius), axis=1)
+        return weights * (rest_length - lengths)
+
+    start = np.array([1e-3 * length, 0.0])
+    fit = least_squares(residuals, start, jac="3-point", method="trf", x_scale=length,
+                        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
+    return tip_from_xi(fit.x, length)
+
+
+def paper_lengths(stiffness, rest_length, tendon_length) -> tuple[np.ndarray, float]:
+    """Eq. 17-18 as the paper writes them (per-segment rest lengths allowed)."""
+    k_eq = np.asarray(stiffness, float).sum(axis=-1)
+    rest = np.broadcast_to(np.asarray(rest_length, float), k_eq.shape)
+    shortening = max(rest.sum() - tendon_length, 0.0)
+    force = shortening / np.sum(1.0 / k_eq)
+    return rest - force / k_eq, force
+
+
+def compose(tips: list[np.ndarray]) -> list[np.ndarray]:
+    """Global plate transforms, base first: T_1, T_1 T_2, ..."""
+    frames = [np.eye(4)]
+    for tip in tips:
+        frames.append(frames[-1] @ segment_transform(tip))
+    return frames
+
+
+def brute_force_arm(stiffness, rest_length, spring_radius, tendon_length):
+    """The paper's multi-segment model: Eq. 18 lengths, each segment minimised by brute force.
+
+    Returns (end-effector position, list of global frames, segment lengths, tendon force).
+    """
+    stiffness = np.asarray(stiffness, float)
+    n_segments = stiffness.shape[0]
+    rest = np.broadcast_to(np.asarray(rest_length, float), (n_segments,))
+    radius = np.broadcast_to(np.asarray(spring_radius, float), (n_segments,))
+    lengths, force = paper_lengths(stiffness, rest, tendon_length)
+    tips = [brute_force_segment(stiffness[i], rest[i], radius[i], lengths[i])
+            for i in range(n_segments)]
+    frames = compose(tips)
+    return frames[-1][:3, 3], frames, lengths, force
+
+
+def rotation_to_quaternion(rot: np.ndarray) -> np.ndarray:
+    """[w, x, y, z] with w >= 0 (Shepperd's method)."""
+    m = rot
+    trace = np.trace(m)
+    candidates = [trace, m[0, 0], m[1, 1], m[2, 2]]
+    i = int(np.argmax(candidates))
+    if i == 0:
+        w = 0.5 * np.sqrt(1.0 + trace)
+        q = [w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w),
+             (m[1, 0] - m[0, 1]) / (4 * w)]
+    elif i == 1:
+        x = 0.5 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [(m[2, 1] - m[1, 2]) / (4 * x), x, (m[0, 1] + m[1, 0]) / (4 * x),
+             (m[0, 2] + m[2, 0]) / (4 * x)]
+    elif i == 2:
+        y = 0.5 * np.sqrt(1.0 - m[0, 0] + m[1, 1] - m[2, 2])
+        q = [(m[0, 2] - m[2, 0]) / (4 * y), (m[0, 1] + m[1, 0]) / (4 * y), y,
+             (m[1, 2] + m[2, 1]) / (4 * y)]
+    else:
+        z = 0.5 * np.sqrt(1.0 - m[0, 0] - m[1, 1] + m[2, 2])
+        q = [(m[1, 0] - m[0, 1]) / (4 * z), (m[0, 2] + m[2, 0]) / (4 * z),
+             (m[1, 2] + m[2, 1]) / (4 * z), z]
+    q = np.array(q)
+    return q if q[0] >= 0 else -q
