@@ -1,0 +1,130 @@
+"""Bad input raises a ValueError naming the argument, the batch index and the allowed range."""
+
+import numpy as np
+import pytest
+
+import stiffarm
+from conftest import TABLE1
+
+
+def _batch(k=TABLE1["I"], n=4):
+    return np.stack([k] * n).copy()
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, -0.5, 0.0])
+def test_bad_stiffness_value_names_batch_index_segment_and_spring(table1_arm, bad):
+    stiffness = _batch()
+    stiffness[2, 1, 4] = bad
+    with pytest.raises(ValueError) as info:
+        table1_arm.forward(stiffness, 50.0)
+    message = str(info.value)
+    assert message.startswith("stiffness at batch index (2,), segment 2, spring 5")
+    assert "> 0 N/mm" in message
+
+
+def test_all_zero_ring(table1_arm):
+    stiffness = TABLE1["I"].copy()
+    stiffness[0] = 0.0
+    with pytest.raises(ValueError, match="stiffness at segment 1, spring 1"):
+        table1_arm.forward(stiffness, 50.0)
+
+
+def test_first_offending_index_of_two_batch_axes(table1_arm):
+    stiffness = np.broadcast_to(TABLE1["I"], (3, 5, 3, 6)).copy()
+    stiffness[2, 3, 0, 0] = -1
+    stiffness[1, 4, 2, 5] = np.nan
+    with pytest.raises(ValueError, match=r"batch index \(1, 4\), segment 3, spring 6"):
+        table1_arm.forward(stiffness, 50.0)
+
+
+@pytest.mark.parametrize("tendon", [np.nan, np.inf, -3.0, 0.0])
+def test_bad_tendon_length(table1_arm, tendon):
+    lengths = np.array([60.0, 50.0, tendon])
+    with pytest.raises(ValueError, match=r"tendon_length at batch index \(2,\).*> 0 mm"):
+        table1_arm.forward(TABLE1["I"], lengths)
+
+
+def test_too_short_tendon_names_the_shortest_admissible_length(table1_arm):
+    k_eq = TABLE1["II"].sum(axis=1)
+    minimum = 93.0 - np.min(31.0 * k_eq) * np.sum(1.0 / k_eq)  # Eq. 18 with d_i -> 0
+    table1_arm.forward(TABLE1["II"], minimum + 1e-6)  # just admissible
+    with pytest.raises(ValueError) as info:
+        table1_arm.forward(TABLE1["II"], [50.0, minimum - 0.1])
+    message = str(info.value)
+    assert "batch index (1,)" in message and "Eq. 18" in message
+    stated = float(message.split("tendon_length > ")[1].split(" mm")[0])
+    assert stated == pytest.approx(minimum, rel=1e-12)
+
+
+@pytest.mark.parametrize("kwargs, argument", [
+    (dict(n_springs=2), "n_springs"),
+    (dict(n_springs=-1), "n_springs"),
+    (dict(n_segments=0), "n_segments"),
+    (dict(rest_length=0.0), "rest_length"),
+    (dict(rest_length=-31.0), "rest_length"),
+    (dict(rest_length=np.nan), "rest_length"),
+    (dict(spring_radius=0.0), "spring_radius"),
+    (dict(spring_radius=np.inf), "spring_radius"),
+    (dict(plate_radius=-1.0), "plate_radius"),
+    (dict(plate_radius=10.0), "plate_radius"),  # smaller than spring_radius = 25
+    (dict(n_segments=3, rest_length=[31.0, 31.0]), "rest_length"),
+    (dict(rest_length=[[31.0]]), "rest_length"),
+    (dict(rest_length="long"), "rest_length"),
+])
+def test_bad_geometry(kwargs, argument):
+    with pytest.raises(ValueError, match=argument):
+        stiffarm.Arm(**kwargs)
+
+
+def test_non_integer_counts_are_type_errors():
+    with pytest.raises(TypeError):
+        stiffarm.Arm(n_springs=6.5)
+
+
+@pytest.mark.parametrize("shape", [(3, 5), (2, 6), (6,), (3, 6, 1), ()])
+def test_wrong_trailing_shape(table1_arm, shape):
+    with pytest.raises(ValueError, match=r"stiffness: got shape .*expected \(\.\.\., 3, 6\)"):
+        table1_arm.forward(np.ones(shape), 50.0)
+
+
+def test_batch_shapes_that_do_not_broadcast(table1_arm):
+    with pytest.raises(ValueError, match=r"do not broadcast.*stiffness \(4,\).*tendon_length \(3,\)"):
+        table1_arm.forward(_batch(), np.full(3, 50.0))
+
+
+@pytest.mark.parametrize("value", [np.array([1 + 1j] * 18).reshape(3, 6),
+                                   np.array([["a"] * 6] * 3)])
+def test_non_real_dtypes(table1_arm, value):
+    with pytest.raises(ValueError, match="stiffness: expected real numbers"):
+        table1_arm.forward(value, 50.0)
+
+
+def test_none_is_reported_as_nan(table1_arm):
+    with pytest.raises(ValueError, match="stiffness at segment 1, spring 1: got NaN"):
+        table1_arm.forward(np.array([[None] * 6] * 3), 50.0)
+
+
+def test_object_arrays_of_numbers_are_accepted(table1_arm):
+    objects = TABLE1["I"].astype(object)
+    np.testing.assert_array_equal(table1_arm.forward(objects, 50.0).position,
+                                  table1_arm.forward(TABLE1["I"], 50.0).position)
+
+
+def test_unknown_modes_and_unimplemented_modes(table1_arm):
+    with pytest.raises(ValueError, match="lengths: got 'fast'"):
+        table1_arm.forward(TABLE1["I"], 50.0, lengths="fast")
+    with pytest.raises(ValueError, match="workspace: got 'clip'"):
+        table1_arm.forward(TABLE1["I"], 50.0, workspace="clip")
+    with pytest.raises(NotImplementedError, match="lengths='exact'"):
+        table1_arm.forward(TABLE1["I"], 50.0, lengths="exact")
+    with pytest.raises(NotImplementedError, match="workspace='exact'"):
+        table1_arm.forward(TABLE1["I"], 50.0, workspace="exact")
+
+
+def test_workspace_none_without_a_pose_is_an_error():
+    arm = stiffarm.Arm(1, 3, rest_length=10.0, spring_radius=1.0)
+    with pytest.raises(ValueError, match=r"batch index \(1,\).*segment 1.*\|xi\|/d"):
+        arm.forward([[1.0, 1.0, 1.0], [1.0, 1.0, 1e-3]], 5.0, workspace="none")
+    # The paper's projection keeps it on the plate limit instead.
+    pose = arm.forward([1.0, 1.0, 1e-3], 5.0)
+    assert pose.at_limit[0] and np.all(np.isfinite(pose.position))
