@@ -193,7 +193,8 @@ mod tests {
     fn uniform_rings_stand_straight() {
         let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
         let mut pose = arm.new_pose();
-        arm.forward(&[1.0; 12], 40.0, ForwardOptions::default(), &mut pose).unwrap();
+        arm.forward(&[1.0; 12], 40.0, ForwardOptions::default(), &mut pose)
+            .unwrap();
         let tip = pose.tip();
         assert!(tip.origin.xy().norm() < 1e-12);
         assert!((tip.origin.z - 40.0).abs() < 1e-12);
@@ -204,7 +205,8 @@ mod tests {
     fn frames_compose_base_first_eq5() {
         let (arm, k) = table1_config2();
         let mut pose = arm.new_pose();
-        arm.forward(&k, 60.0, ForwardOptions::default(), &mut pose).unwrap();
+        arm.forward(&k, 60.0, ForwardOptions::default(), &mut pose)
+            .unwrap();
         // Build T_1 T_2 T_3 as 4x4 matrices and compare with the stored frames.
         let mut total = nalgebra::Matrix4::<f64>::identity();
         for (i, seg) in pose.segments.iter().enumerate() {
@@ -229,7 +231,8 @@ mod tests {
         // DESIGN.md: Table I configuration II, l_t = 40: paper lengths [8.359, 19.097, 12.543].
         let (arm, k) = table1_config2();
         let mut pose = arm.new_pose();
-        arm.forward(&k, 40.0, ForwardOptions::default(), &mut pose).unwrap();
+        arm.forward(&k, 40.0, ForwardOptions::default(), &mut pose)
+            .unwrap();
         let expected = [8.359, 19.097, 12.543];
         for (seg, want) in pose.segments.iter().zip(expected) {
             assert!((seg.length - want).abs() < 5e-4, "{} vs {want}", seg.length);
@@ -240,8 +243,14 @@ mod tests {
     fn unsupported_modes_say_so() {
         let (arm, k) = table1_config2();
         let mut pose = arm.new_pose();
-        let exact = ForwardOptions { lengths: LengthModel::Exact, ..Default::default() };
-        assert!(matches!(arm.forward(&k, 40.0, exact, &mut pose), Err(Error::Unsupported(_))));
+        let exact = ForwardOptions {
+            lengths: LengthModel::Exact,
+            ..Default::default()
+        };
+        assert!(matches!(
+            arm.forward(&k, 40.0, exact, &mut pose),
+            Err(Error::Unsupported(_))
+        ));
     }
 
     #[test]
@@ -249,7 +258,9 @@ mod tests {
         let (arm, mut k) = table1_config2();
         k[7] = -1.0;
         let mut pose = arm.new_pose();
-        let err = arm.forward(&k, 40.0, ForwardOptions::default(), &mut pose).unwrap_err();
+        let err = arm
+            .forward(&k, 40.0, ForwardOptions::default(), &mut pose)
+            .unwrap_err();
         assert!(err.to_string().contains("segment 2, spring 2"), "{err}");
     }
 }

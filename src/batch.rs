@@ -90,8 +90,9 @@ pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Resul
 
     // Split every output into per-chunk slices, then regroup them by chunk.
     let n_chunks = n.div_ceil(CHUNK);
-    let mut jobs: Vec<(usize, Vec<&mut [f64]>)> =
-        (0..n_chunks).map(|c| (c * CHUNK, Vec::with_capacity(out_sizes.len()))).collect();
+    let mut jobs: Vec<(usize, Vec<&mut [f64]>)> = (0..n_chunks)
+        .map(|c| (c * CHUNK, Vec::with_capacity(out_sizes.len())))
+        .collect();
     for (buffer, &size) in outputs.iter_mut().zip(&out_sizes) {
         let mut rest: &mut [f64] = buffer.as_mut_slice();
         for (start, slices) in jobs.iter_mut() {
@@ -149,7 +150,12 @@ mod tests {
         fn output_sizes(&self) -> Vec<usize> {
             vec![2, 1]
         }
-        fn run(&self, _: &mut (), inputs: &InputRow<'_>, outputs: &mut OutputRow<'_, '_>) -> Result<()> {
+        fn run(
+            &self,
+            _: &mut (),
+            inputs: &InputRow<'_>,
+            outputs: &mut OutputRow<'_, '_>,
+        ) -> Result<()> {
             let x = inputs.get(0);
             if x[0] < 0.0 {
                 return Err(Error::invalid("x", "", x[0], ">= 0"));
@@ -165,7 +171,12 @@ mod tests {
         for n in [0, 1, 5, CHUNK, CHUNK + 1, 3 * CHUNK + 7] {
             let x: Vec<f64> = (0..2 * n).map(|i| i as f64).collect();
             let y: Vec<f64> = (0..n).map(|i| 0.5 * i as f64).collect();
-            let out = run_batch(&Affine, n, &[Input { data: &x, size: 2 }, Input { data: &y, size: 1 }]).unwrap();
+            let out = run_batch(
+                &Affine,
+                n,
+                &[Input { data: &x, size: 2 }, Input { data: &y, size: 1 }],
+            )
+            .unwrap();
             assert_eq!(out[0].len(), 2 * n);
             for j in 0..n {
                 assert_eq!(out[0][2 * j], 2.0 * x[2 * j]);
@@ -182,13 +193,31 @@ mod tests {
         x[2 * (3 * CHUNK + 1)] = -1.0;
         x[2 * (CHUNK + 5)] = -2.0;
         let y = vec![0.0; n];
-        let err = run_batch(&Affine, n, &[Input { data: &x, size: 2 }, Input { data: &y, size: 1 }]).unwrap_err();
+        let err = run_batch(
+            &Affine,
+            n,
+            &[Input { data: &x, size: 2 }, Input { data: &y, size: 1 }],
+        )
+        .unwrap_err();
         assert!(matches!(err, Error::AtBatchIndex { index, .. } if index == CHUNK + 5));
     }
 
     #[test]
     fn mismatched_input_length_is_an_error() {
-        let err = run_batch(&Affine, 3, &[Input { data: &[1.0; 5], size: 2 }, Input { data: &[0.0; 3], size: 1 }]);
+        let err = run_batch(
+            &Affine,
+            3,
+            &[
+                Input {
+                    data: &[1.0; 5],
+                    size: 2,
+                },
+                Input {
+                    data: &[0.0; 3],
+                    size: 1,
+                },
+            ],
+        );
         assert!(err.is_err());
     }
 }

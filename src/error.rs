@@ -148,12 +148,17 @@ mod tests {
 
     #[test]
     fn messages_name_argument_index_and_range() {
-        let err = Error::invalid("stiffness", "segment 2, spring 4", -0.5, "finite and > 0 N/mm")
-            .at_batch_index(7);
+        let err = Error::invalid(
+            "stiffness",
+            "segment 2, spring 4",
+            -0.5,
+            "finite and > 0 N/mm",
+        )
+        .at_batch_index(7);
         let text = err.describe(Some("(1, 3)"));
         assert!(text.starts_with("stiffness at batch index (1, 3), segment 2, spring 4"));
         assert!(text.contains("-0.5") && text.contains("> 0 N/mm"));
-        assert_eq!(format!("{err}").contains("batch index 7"), true);
+        assert!(format!("{err}").contains("batch index 7"));
         assert!(matches!(err.root(), Error::InvalidValue { .. }));
     }
 }

@@ -42,17 +42,36 @@ impl Kernel for ForwardKernel<'_> {
         vec![3, 4, 3 * n, n, 1, 1, n, self.arm.n_stiffness()]
     }
 
-    fn run(&self, pose: &mut ArmPose, inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
-        self.arm
-            .forward(inputs.get(STIFFNESS), inputs.scalar(TENDON), self.options, pose)?;
+    fn run(
+        &self,
+        pose: &mut ArmPose,
+        inputs: &InputRow<'_>,
+        out: &mut OutputRow<'_, '_>,
+    ) -> Result<()> {
+        self.arm.forward(
+            inputs.get(STIFFNESS),
+            inputs.scalar(TENDON),
+            self.options,
+            pose,
+        )?;
         let tip = pose.tip();
-        out.get(Self::POSITION).copy_from_slice(tip.origin.as_slice());
+        out.get(Self::POSITION)
+            .copy_from_slice(tip.origin.as_slice());
         let q = tip.orientation;
-        out.get(Self::QUATERNION).copy_from_slice(&[q.w, q.i, q.j, q.k]);
-        for (slot, frame) in out.get(Self::SEGMENT_TIPS).chunks_exact_mut(3).zip(&pose.frames[1..]) {
+        out.get(Self::QUATERNION)
+            .copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        for (slot, frame) in out
+            .get(Self::SEGMENT_TIPS)
+            .chunks_exact_mut(3)
+            .zip(&pose.frames[1..])
+        {
             slot.copy_from_slice(frame.origin.as_slice());
         }
-        for (slot, segment) in out.get(Self::SEGMENT_LENGTHS).iter_mut().zip(&pose.segments) {
+        for (slot, segment) in out
+            .get(Self::SEGMENT_LENGTHS)
+            .iter_mut()
+            .zip(&pose.segments)
+        {
             *slot = segment.length;
         }
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
@@ -92,9 +111,18 @@ impl Kernel for FramesKernel<'_> {
         vec![16 * (self.arm.n_segments() + 1)]
     }
 
-    fn run(&self, pose: &mut ArmPose, inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
-        self.arm
-            .forward(inputs.get(STIFFNESS), inputs.scalar(TENDON), self.options, pose)?;
+    fn run(
+        &self,
+        pose: &mut ArmPose,
+        inputs: &InputRow<'_>,
+        out: &mut OutputRow<'_, '_>,
+    ) -> Result<()> {
+        self.arm.forward(
+            inputs.get(STIFFNESS),
+            inputs.scalar(TENDON),
+            self.options,
+            pose,
+        )?;
         for (slot, frame) in out.get(0).chunks_exact_mut(16).zip(&pose.frames) {
             for row in 0..3 {
                 for col in 0..3 {
@@ -127,7 +155,12 @@ impl Kernel for EquilibriumKernel<'_> {
         vec![4 * n, 2 * n]
     }
 
-    fn run(&self, pose: &mut ArmPose, inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
+    fn run(
+        &self,
+        pose: &mut ArmPose,
+        inputs: &InputRow<'_>,
+        out: &mut OutputRow<'_, '_>,
+    ) -> Result<()> {
         self.arm.segment_lengths(
             inputs.get(STIFFNESS),
             inputs.scalar(TENDON),
@@ -136,8 +169,14 @@ impl Kernel for EquilibriumKernel<'_> {
         )?;
         let n = self.arm.n_segments();
         for i in 0..n {
-            let (a, b) = equilibrium_matrices(&pose.sums[i], &self.arm.segments()[i], pose.lengths()[i]);
-            out.get(0)[4 * i..4 * i + 4].copy_from_slice(&[a[(0, 0)], a[(0, 1)], a[(1, 0)], a[(1, 1)]]);
+            let (a, b) =
+                equilibrium_matrices(&pose.sums[i], &self.arm.segments()[i], pose.lengths()[i]);
+            out.get(0)[4 * i..4 * i + 4].copy_from_slice(&[
+                a[(0, 0)],
+                a[(0, 1)],
+                a[(1, 0)],
+                a[(1, 1)],
+            ]);
             out.get(1)[2 * i..2 * i + 2].copy_from_slice(&[b.x, b.y]);
         }
         Ok(())
@@ -152,29 +191,59 @@ mod tests {
     #[test]
     fn forward_kernel_writes_every_output() {
         let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
-        let k = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0];
+        let k = [
+            1.93, 0.83, 0.62, 0.50, 0.60, 0.60, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0,
+        ];
         let tendon = [11.0, 31.0];
-        let kernel = ForwardKernel { arm: &arm, options: ForwardOptions::default() };
-        let out = run_batch(&kernel, 2, &[Input { data: &k, size: 6 }, Input { data: &tendon, size: 1 }]).unwrap();
+        let kernel = ForwardKernel {
+            arm: &arm,
+            options: ForwardOptions::default(),
+        };
+        let out = run_batch(
+            &kernel,
+            2,
+            &[
+                Input { data: &k, size: 6 },
+                Input {
+                    data: &tendon,
+                    size: 1,
+                },
+            ],
+        )
+        .unwrap();
         // First configuration: at the collision limit and bent to -x; second straight.
         assert_eq!(out[ForwardKernel::AT_LIMIT], vec![1.0, 0.0]);
         assert!(out[ForwardKernel::POSITION][0] < 0.0);
         assert_eq!(&out[ForwardKernel::POSITION][3..], &[0.0, 0.0, 31.0]);
         assert_eq!(out[ForwardKernel::SEGMENT_LENGTHS], vec![11.0, 31.0]);
         // Spring lengths of the straight segment all equal the rest length.
-        assert!(out[ForwardKernel::SPRING_LENGTHS][6..].iter().all(|&l| l == 31.0));
+        assert!(out[ForwardKernel::SPRING_LENGTHS][6..]
+            .iter()
+            .all(|&l| l == 31.0));
     }
 
     #[test]
     fn frames_end_at_the_position_and_matrices_satisfy_eq14() {
         let arm = ArmGeometry::new(4, &[20.0, 25.0], &[5.0, 6.0], &[9.0, 9.0]).unwrap();
         let k = [1.0, 2.0, 3.0, 4.0, 4.0, 1.0, 1.0, 2.0];
-        let options = ForwardOptions { workspace: crate::segment::Workspace::None, ..Default::default() };
-        let inputs = [Input { data: &k, size: 8 }, Input { data: &[40.0], size: 1 }];
+        let options = ForwardOptions {
+            workspace: crate::segment::Workspace::None,
+            ..Default::default()
+        };
+        let inputs = [
+            Input { data: &k, size: 8 },
+            Input {
+                data: &[40.0],
+                size: 1,
+            },
+        ];
         let frames = run_batch(&FramesKernel { arm: &arm, options }, 1, &inputs).unwrap();
         let forward = run_batch(&ForwardKernel { arm: &arm, options }, 1, &inputs).unwrap();
         let last = &frames[0][32..48];
-        assert_eq!([last[3], last[7], last[11]], forward[ForwardKernel::POSITION][..]);
+        assert_eq!(
+            [last[3], last[7], last[11]],
+            forward[ForwardKernel::POSITION][..]
+        );
         let matrices = run_batch(&EquilibriumKernel { arm: &arm, options }, 1, &inputs).unwrap();
         let mut pose = arm.new_pose();
         arm.forward(&k, 40.0, options, &mut pose).unwrap();

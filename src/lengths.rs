@@ -50,7 +50,11 @@ pub fn springs_in_series(
     let compliance: f64 = axial_stiffness.iter().map(|k| 1.0 / k).sum();
     let force = ((rest_total - tendon_length) / compliance).max(0.0);
     let mut shortest_ok = true;
-    for ((length, rest), &k) in lengths.iter_mut().zip(rest_lengths.clone()).zip(axial_stiffness) {
+    for ((length, rest), &k) in lengths
+        .iter_mut()
+        .zip(rest_lengths.clone())
+        .zip(axial_stiffness)
+    {
         *length = rest - force / k;
         shortest_ok &= *length > 0.0;
     }
@@ -118,7 +122,9 @@ mod tests {
         springs_in_series(rest.iter().copied(), &k, minimum * 1.0001, &mut d).unwrap();
         assert!(d[0] > 0.0 && d[0] < 0.01);
         let err = springs_in_series(rest.iter().copied(), &k, minimum * 0.99, &mut d).unwrap_err();
-        assert!(matches!(err, Error::TendonTooShort { minimum: m, .. } if (m - minimum).abs() < 1e-12));
+        assert!(
+            matches!(err, Error::TendonTooShort { minimum: m, .. } if (m - minimum).abs() < 1e-12)
+        );
         assert!(springs_in_series(rest.iter().copied(), &k, 0.0, &mut d).is_err());
         assert!(springs_in_series(rest.iter().copied(), &k, f64::NAN, &mut d).is_err());
     }

@@ -248,8 +248,19 @@ mod tests {
     }
 
     /// Eq. 13 by its definition, for a numerical derivative.
-    fn energy_at(geometry: &SegmentGeometry, k: &[f64], dirs: &[[f64; 2]], d: f64, xi: Vector2<f64>) -> f64 {
-        SegmentPose { length: d, s: xi / d, at_limit: false }.energy(geometry, k, dirs)
+    fn energy_at(
+        geometry: &SegmentGeometry,
+        k: &[f64],
+        dirs: &[[f64; 2]],
+        d: f64,
+        xi: Vector2<f64>,
+    ) -> f64 {
+        SegmentPose {
+            length: d,
+            s: xi / d,
+            at_limit: false,
+        }
+        .energy(geometry, k, dirs)
     }
 
     #[test]
@@ -285,7 +296,11 @@ mod tests {
 
     #[test]
     fn quaternion_matches_rotation_and_tip_eq11_12_32() {
-        let pose = SegmentPose { length: 12.0, s: Vector2::new(0.3, -0.2), at_limit: false };
+        let pose = SegmentPose {
+            length: 12.0,
+            s: Vector2::new(0.3, -0.2),
+            at_limit: false,
+        };
         let q = nalgebra::UnitQuaternion::from_quaternion(pose.quaternion());
         let rot = q.to_rotation_matrix().into_inner();
         assert!((rot - pose.rotation()).norm() < 1e-14);
@@ -293,9 +308,15 @@ mod tests {
         let p = pose.tip();
         let (x, y, z, d2) = (p.x, p.y, p.z, p.norm_squared());
         let eq32 = Matrix3::new(
-            -x * x + y * y + z * z, -2.0 * x * y, 2.0 * x * z,
-            -2.0 * x * y, x * x - y * y + z * z, 2.0 * y * z,
-            -2.0 * x * z, -2.0 * y * z, -x * x - y * y + z * z,
+            -x * x + y * y + z * z,
+            -2.0 * x * y,
+            2.0 * x * z,
+            -2.0 * x * y,
+            x * x - y * y + z * z,
+            2.0 * y * z,
+            -2.0 * x * z,
+            -2.0 * y * z,
+            -x * x - y * y + z * z,
         ) / d2;
         assert!((eq32 - pose.rotation()).norm() < 1e-14);
         assert!((p.norm() - 12.0).abs() < 1e-12);
@@ -307,8 +328,16 @@ mod tests {
 
     #[test]
     fn spring_vectors_from_eq2_match_eq34_35() {
-        let geometry = SegmentGeometry { rest_length: 31.0, spring_radius: 25.0, plate_radius: 63.0 };
-        let pose = SegmentPose { length: 20.0, s: Vector2::new(0.1, 0.05), at_limit: false };
+        let geometry = SegmentGeometry {
+            rest_length: 31.0,
+            spring_radius: 25.0,
+            plate_radius: 63.0,
+        };
+        let pose = SegmentPose {
+            length: 20.0,
+            s: Vector2::new(0.1, 0.05),
+            at_limit: false,
+        };
         let rot = pose.rotation();
         let p = pose.tip();
         for v in 1..=6 {

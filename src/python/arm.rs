@@ -35,10 +35,22 @@ impl ArmCore {
         let (n_segments, n_springs) = (self.geometry.n_segments(), self.geometry.n_springs());
         let shape = stiffness.shape();
         let ring_only = n_segments == 1 && (shape.len() < 2 || shape[shape.len() - 2] != 1);
-        let core_shape = if ring_only { vec![n_springs] } else { vec![n_segments, n_springs] };
+        let core_shape = if ring_only {
+            vec![n_springs]
+        } else {
+            vec![n_segments, n_springs]
+        };
         [
-            ArrayArg { name: "stiffness", array: stiffness, core_shape },
-            ArrayArg { name: "tendon_length", array: tendon_length, core_shape: vec![] },
+            ArrayArg {
+                name: "stiffness",
+                array: stiffness,
+                core_shape,
+            },
+            ArrayArg {
+                name: "tendon_length",
+                array: tendon_length,
+                core_shape: vec![],
+            },
         ]
     }
 }
@@ -88,7 +100,10 @@ impl ArmCore {
     ) -> PyResult<Bound<'py, PyTuple>> {
         let options = parse_options(lengths, workspace)?;
         let (n, m) = (self.geometry.n_segments(), self.geometry.n_springs());
-        let kernel = ForwardKernel { arm: &self.geometry, options };
+        let kernel = ForwardKernel {
+            arm: &self.geometry,
+            options,
+        };
         run_vectorised(
             py,
             kernel,
@@ -117,7 +132,10 @@ impl ArmCore {
     ) -> PyResult<Bound<'py, PyAny>> {
         let options = parse_options(lengths, workspace)?;
         let n = self.geometry.n_segments();
-        let kernel = FramesKernel { arm: &self.geometry, options };
+        let kernel = FramesKernel {
+            arm: &self.geometry,
+            options,
+        };
         let out = run_vectorised(
             py,
             kernel,
@@ -137,7 +155,10 @@ impl ArmCore {
     ) -> PyResult<Bound<'py, PyTuple>> {
         let options = parse_options(lengths, "project")?;
         let n = self.geometry.n_segments();
-        let kernel = EquilibriumKernel { arm: &self.geometry, options };
+        let kernel = EquilibriumKernel {
+            arm: &self.geometry,
+            options,
+        };
         run_vectorised(
             py,
             kernel,

@@ -25,10 +25,16 @@ pub struct OutputSpec {
 
 impl OutputSpec {
     pub fn real(core_shape: &[usize]) -> Self {
-        OutputSpec { core_shape: core_shape.to_vec(), boolean: false }
+        OutputSpec {
+            core_shape: core_shape.to_vec(),
+            boolean: false,
+        }
     }
     pub fn flags(core_shape: &[usize]) -> Self {
-        OutputSpec { core_shape: core_shape.to_vec(), boolean: true }
+        OutputSpec {
+            core_shape: core_shape.to_vec(),
+            boolean: true,
+        }
     }
 }
 
@@ -37,7 +43,11 @@ fn format_shape(shape: &[usize]) -> String {
         [one] => format!("({one},)"),
         _ => format!(
             "({})",
-            shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+            shape
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     }
 }
@@ -91,7 +101,10 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
                 &format!(
                     "got shape {}, expected (..., {}) with the trailing axes fixed by the arm",
                     format_shape(shape),
-                    core.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+                    core.iter()
+                        .map(|s| s.to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ),
             ));
         }

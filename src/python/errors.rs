@@ -16,7 +16,11 @@ fn unravel(mut index: usize, batch: &[usize]) -> String {
         [one] => format!("({one},)"),
         _ => format!(
             "({})",
-            parts.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(", ")
+            parts
+                .iter()
+                .map(|p| p.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     }
 }

@@ -1,0 +1,50 @@
+"""The README's Python examples run, and its quick-start commands are the ones CI runs."""
+
+import pathlib
+import re
+
+import numpy as np
+
+import stiffarm
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+README = (ROOT / "README.md").read_text()
+
+
+def test_python_examples_run():
+    blocks = re.findall(r"```python\n(.*?)```", README, flags=re.S)
+    assert blocks
+    for block in blocks:
+        namespace = {}
+        exec(compile(block, "README.md", "exec"), namespace)
+    pose = namespace["pose"]
+    assert pose.position.shape == (66, 3)
+
+
+def test_quoted_error_message_is_real():
+    arm = stiffarm.Arm(n_segments=3, n_springs=6, rest_length=31.0, spring_radius=25.0,
+                       plate_radius=63.0)
+    k = np.array([[1.62, 1.60, 1.60, 0.58, 0.52, 0.52], [2.08, 1.83, 2.35, 1.94, 2.19, 1.86],
+                  [1.02, 1.37, 1.41, 1.42, 1.41, 1.27]])
+    try:
+        arm.forward(k, [40.0, 20.0])
+    except ValueError as error:
+        assert str(error) in README
+    else:  # pragma: no cover
+        raise AssertionError("expected ValueError")
+
+
+def test_ci_runs_the_readme_test_command():
+    commands = re.findall(r"```bash\n(.*?)\n```", README, flags=re.S)
+    install_and_test = commands[1].strip()
+    assert install_and_test == 'python3 -m pip install ".[test]" && python3 -m pytest'
+    assert install_and_test in (ROOT / ".ci" / "run").read_text()
+
+
+def test_demo_prints_the_fig3_sweep():
+    from stiffarm.__main__ import demo
+
+    text = demo()
+    rows = [line.split() for line in text.splitlines() if re.match(r"\s+\d+\.\d\d\s", line)]
+    assert len(rows) == 11 and rows[0][0] == "31.00" and rows[-1][0] == "11.00"
+    assert rows[-1][-1] == "yes" and rows[0][-1] == "no"
