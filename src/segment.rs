@@ -165,6 +165,12 @@ impl SegmentPose {
             - 2.0 * geometry.spring_radius * (direction[0] * self.s.x + direction[1] * self.s.y)
     }
 
+    /// Vector along spring `v` (Eq. 34): parallel to `p`, `l_v = p |l_v| / d` (mm).
+    #[inline]
+    pub fn spring_vector(&self, geometry: &SegmentGeometry, direction: [f64; 2]) -> Vector3<f64> {
+        self.tip() * (self.spring_length(geometry, direction) / self.length)
+    }
+
     /// Segment energy (Eq. 13): `1/2 sum_v k_v (l0 - |l_v|)^2` (N mm).
     pub fn energy(
         &self,
@@ -347,7 +353,8 @@ mod tests {
             let e = [theta.cos(), theta.sin()];
             let expected_len = pose.spring_length(&geometry, e);
             assert!((spring.norm() - expected_len).abs() < 1e-12);
-            // Eq. 34: parallel to p.
+            // Eq. 34: the whole vector, parallel to p.
+            assert!((spring - pose.spring_vector(&geometry, e)).norm() < 1e-12);
             assert!(spring.cross(&p).norm() < 1e-10);
         }
     }
