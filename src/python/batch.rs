@@ -7,7 +7,7 @@ use numpy::{IntoPyArray, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
-use super::errors::{shape_error, to_py_err};
+use super::errors::{format_tuple, shape_error, to_py_err};
 use crate::batch::{run_batch, Input, Kernel};
 
 /// One array argument and the number of trailing (per-configuration) axes it must have.
@@ -38,20 +38,6 @@ impl OutputSpec {
     }
 }
 
-fn format_shape(shape: &[usize]) -> String {
-    match shape {
-        [one] => format!("({one},)"),
-        _ => format!(
-            "({})",
-            shape
-                .iter()
-                .map(|s| s.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-    }
-}
-
 /// NumPy's broadcasting rule over the batch (leading) axes of every argument.
 fn broadcast_batch(args: &[ArrayArg<'_>], batches: &[&[usize]]) -> PyResult<Vec<usize>> {
     let ndim = batches.iter().map(|b| b.len()).max().unwrap_or(0);
@@ -66,7 +52,7 @@ fn broadcast_batch(args: &[ArrayArg<'_>], batches: &[&[usize]]) -> PyResult<Vec<
                 let all: Vec<String> = args
                     .iter()
                     .zip(batches)
-                    .map(|(a, b)| format!("{} {}", a.name, format_shape(b)))
+                    .map(|(a, b)| format!("{} {}", a.name, format_tuple(b)))
                     .collect();
                 return Err(shape_error(
                     arg.name,
@@ -100,7 +86,7 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
                 arg.name,
                 &format!(
                     "got shape {}, expected (..., {}) with the trailing axes fixed by the arm",
-                    format_shape(shape),
+                    format_tuple(shape),
                     core.iter()
                         .map(|s| s.to_string())
                         .collect::<Vec<_>>()

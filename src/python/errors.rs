@@ -5,6 +5,21 @@ use pyo3::PyErr;
 
 use crate::error::Error;
 
+/// A shape or multi-index as Python prints a tuple: `()`, `(3,)`, `(2, 4)`.
+pub fn format_tuple(values: &[usize]) -> String {
+    match values {
+        [one] => format!("({one},)"),
+        _ => format!(
+            "({})",
+            values
+                .iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
 /// Render a flat batch index as NumPy's multi-index for `batch` (row-major).
 fn unravel(mut index: usize, batch: &[usize]) -> String {
     let mut parts = vec![0usize; batch.len()];
@@ -12,17 +27,7 @@ fn unravel(mut index: usize, batch: &[usize]) -> String {
         *slot = index % extent.max(1);
         index /= extent.max(1);
     }
-    match parts.as_slice() {
-        [one] => format!("({one},)"),
-        _ => format!(
-            "({})",
-            parts
-                .iter()
-                .map(|p| p.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-    }
+    format_tuple(&parts)
 }
 
 /// A core error as a Python exception: `NotImplementedError` for modes not built yet,
