@@ -65,6 +65,11 @@ pub struct ArmPose {
 }
 
 impl ArmPose {
+    /// Axial stiffness `K_eq,i = sum_v k_{i,v}` (Eq. 17) of each segment, N/mm.
+    pub fn axial_stiffness(&self) -> &[f64] {
+        &self.axial_stiffness
+    }
+
     /// Segment lengths `d_i` (mm) of the last [`ArmGeometry::segment_lengths`] or forward solve.
     pub fn lengths(&self) -> &[f64] {
         &self.lengths

@@ -44,6 +44,22 @@ impl OutputRow<'_, '_> {
         let size = self.sizes[k];
         &mut self.chunks[k][self.row * size..(self.row + 1) * size]
     }
+
+    /// Several distinct outputs of this configuration at once (panics on a repeated slot,
+    /// which is a programming error of the kernel).
+    pub fn get_disjoint<const N: usize>(&mut self, slots: [usize; N]) -> [&mut [f64]; N] {
+        let (row, sizes) = (self.row, self.sizes);
+        let chunks = self
+            .chunks
+            .get_disjoint_mut(slots)
+            .expect("kernel output slots are distinct and in range");
+        let mut index = 0;
+        chunks.map(|chunk| {
+            let size = sizes[slots[index]];
+            index += 1;
+            &mut chunk[row * size..(row + 1) * size]
+        })
+    }
 }
 
 /// A per-configuration computation.

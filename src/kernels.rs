@@ -6,6 +6,7 @@ use crate::arm::{ArmPose, ForwardOptions};
 use crate::batch::{InputRow, Kernel, OutputRow};
 use crate::error::Result;
 use crate::geometry::ArmGeometry;
+use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
 use crate::segment::equilibrium_matrices;
 
 /// Input slots shared by every kernel here.
@@ -179,6 +180,167 @@ impl Kernel for EquilibriumKernel<'_> {
             ]);
             out.get(1)[2 * i..2 * i + 2].copy_from_slice(&[b.x, b.y]);
         }
+        Ok(())
+    }
+}
+
+/// `control_matrix`: the paper's `M` (Eq. 19) of every segment at its pose, `(n, 2, m)`.
+pub struct ControlMatrixKernel<'a> {
+    pub arm: &'a ArmGeometry,
+    pub options: ForwardOptions,
+}
+
+impl Kernel for ControlMatrixKernel<'_> {
+    type Scratch = ArmPose;
+
+    fn scratch(&self) -> ArmPose {
+        self.arm.new_pose()
+    }
+
+    fn output_sizes(&self) -> Vec<usize> {
+        vec![2 * self.arm.n_stiffness()]
+    }
+
+    fn run(
+        &self,
+        pose: &mut ArmPose,
+        inputs: &InputRow<'_>,
+        out: &mut OutputRow<'_, '_>,
+    ) -> Result<()> {
+        self.arm.forward(
+            inputs.get(STIFFNESS),
+            inputs.scalar(TENDON),
+            self.options,
+            pose,
+        )?;
+        let block = 2 * self.arm.n_springs();
+        for ((slot, geometry), segment) in out
+            .get(0)
+            .chunks_exact_mut(block)
+            .zip(self.arm.segments())
+            .zip(&pose.segments)
+        {
+            control_matrix(geometry, self.arm.directions(), segment, slot);
+        }
+        Ok(())
+    }
+}
+
+/// `tip_sensitivity`: `dxi_i/dk_{i,v}` of every segment at its fixed length (Eq. 26 where the
+/// collision limit is inactive, the slide along the boundary where it is), `(n, 2, m)`.
+pub struct TipSensitivityKernel<'a> {
+    pub arm: &'a ArmGeometry,
+    pub options: ForwardOptions,
+}
+
+impl Kernel for TipSensitivityKernel<'_> {
+    type Scratch = (ArmPose, Vec<nalgebra::Vector2<f64>>);
+
+    fn scratch(&self) -> Self::Scratch {
+        (
+            self.arm.new_pose(),
+            vec![nalgebra::Vector2::zeros(); self.arm.n_springs()],
+        )
+    }
+
+    fn output_sizes(&self) -> Vec<usize> {
+        vec![2 * self.arm.n_stiffness()]
+    }
+
+    fn run(
+        &self,
+        scratch: &mut Self::Scratch,
+        inputs: &InputRow<'_>,
+        out: &mut OutputRow<'_, '_>,
+    ) -> Result<()> {
+        let (pose, by_stiffness) = scratch;
+        self.arm.forward(
+            inputs.get(STIFFNESS),
+            inputs.scalar(TENDON),
+            self.options,
+            pose,
+        )?;
+        let m = self.arm.n_springs();
+        for (i, slot) in out.get(0).chunks_exact_mut(2 * m).enumerate() {
+            let segment = &pose.segments[i];
+            bending_derivatives(
+                &pose.sums[i],
+                &self.arm.segments()[i],
+                self.arm.directions(),
+                segment,
+                self.options.workspace,
+                by_stiffness,
+            );
+            // xi = d s at fixed d.
+            for (v, ds) in by_stiffness.iter().enumerate() {
+                slot[v] = segment.length * ds.x;
+                slot[m + v] = segment.length * ds.y;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `jacobian`: the pose and its derivatives with respect to every stiffness and the tendon.
+pub struct JacobianKernel<'a> {
+    pub arm: &'a ArmGeometry,
+    pub options: ForwardOptions,
+}
+
+impl JacobianKernel<'_> {
+    pub const POSITION: usize = 0;
+    pub const QUATERNION: usize = 1;
+    pub const POSITION_BY_STIFFNESS: usize = 2;
+    pub const POSITION_BY_TENDON: usize = 3;
+    pub const QUATERNION_BY_STIFFNESS: usize = 4;
+    pub const QUATERNION_BY_TENDON: usize = 5;
+}
+
+impl Kernel for JacobianKernel<'_> {
+    type Scratch = (ArmPose, JacobianScratch);
+
+    fn scratch(&self) -> Self::Scratch {
+        (self.arm.new_pose(), self.arm.new_jacobian_scratch())
+    }
+
+    fn output_sizes(&self) -> Vec<usize> {
+        let columns = self.arm.n_stiffness();
+        vec![3, 4, 3 * columns, 3, 4 * columns, 4]
+    }
+
+    fn run(
+        &self,
+        scratch: &mut Self::Scratch,
+        inputs: &InputRow<'_>,
+        out: &mut OutputRow<'_, '_>,
+    ) -> Result<()> {
+        let (pose, jacobian) = scratch;
+        let [position_by_stiffness, position_by_tendon, quaternion_by_stiffness, quaternion_by_tendon] =
+            out.get_disjoint([
+                Self::POSITION_BY_STIFFNESS,
+                Self::POSITION_BY_TENDON,
+                Self::QUATERNION_BY_STIFFNESS,
+                Self::QUATERNION_BY_TENDON,
+            ]);
+        self.arm.jacobian(
+            inputs.get(STIFFNESS),
+            inputs.scalar(TENDON),
+            self.options,
+            pose,
+            jacobian,
+            JacobianOut {
+                position_by_stiffness,
+                position_by_tendon,
+                quaternion_by_stiffness,
+                quaternion_by_tendon,
+            },
+        )?;
+        let tip = pose.tip();
+        out.get(Self::POSITION)
+            .copy_from_slice(tip.origin.as_slice());
+        let q = tip.orientation;
+        out.get(Self::QUATERNION)
+            .copy_from_slice(&[q.w, q.i, q.j, q.k]);
         Ok(())
     }
 }

@@ -82,6 +82,35 @@ pub fn shortest_tendon(
     (rest_total - max_force * compliance).max(0.0)
 }
 
+/// Derivatives of the springs-in-series lengths (Eq. 18) at tendon force `force` (N):
+/// `lengths_by_stiffness[i * n + j] = d d_i / d K_j` (mm per N/mm) and
+/// `lengths_by_tendon[i] = d d_i / d l_t` (dimensionless). A slack tendon (`force == 0`) gives
+/// zeros: the lengths sit at their rest values whatever the stiffness or tendon.
+///
+/// From `d_i = l0_i - F / K_i`, `F = (sum l0 - l_t) / C`, `C = sum_j 1/K_j`:
+/// `dF/dK_j = F / (C K_j^2)`, `dF/dl_t = -1/C`.
+pub fn springs_in_series_derivatives(
+    axial_stiffness: &[f64],
+    force: f64,
+    lengths_by_stiffness: &mut [f64],
+    lengths_by_tendon: &mut [f64],
+) {
+    let n = axial_stiffness.len();
+    if force <= 0.0 {
+        lengths_by_stiffness.fill(0.0);
+        lengths_by_tendon.fill(0.0);
+        return;
+    }
+    let compliance: f64 = axial_stiffness.iter().map(|k| 1.0 / k).sum();
+    for (i, &ki) in axial_stiffness.iter().enumerate() {
+        lengths_by_tendon[i] = 1.0 / (compliance * ki);
+        for (j, &kj) in axial_stiffness.iter().enumerate() {
+            let direct = if i == j { force / (ki * ki) } else { 0.0 };
+            lengths_by_stiffness[i * n + j] = direct - force / (compliance * ki * kj * kj);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -102,6 +131,38 @@ mod tests {
             let paper = 31.0 - ((3.0 * 31.0 - 40.0) / k[i]) / inv_sum;
             assert!((paper - d[i]).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn eq18_derivatives_match_finite_differences() {
+        let rest = [31.0, 25.0, 28.0];
+        let k = [6.44, 12.25, 7.9];
+        let tendon = 45.0;
+        let mut d = [0.0; 3];
+        let force = springs_in_series(rest.iter().copied(), &k, tendon, &mut d).unwrap();
+        let (mut by_k, mut by_l) = ([0.0; 9], [0.0; 3]);
+        springs_in_series_derivatives(&k, force, &mut by_k, &mut by_l);
+        let lengths_at = |k: &[f64], l: f64| {
+            let mut out = [0.0; 3];
+            springs_in_series(rest.iter().copied(), k, l, &mut out).unwrap();
+            out
+        };
+        let h = 1e-6;
+        for j in 0..3 {
+            let (mut up, mut down) = (k, k);
+            up[j] += h;
+            down[j] -= h;
+            let (a, b) = (lengths_at(&up, tendon), lengths_at(&down, tendon));
+            for i in 0..3 {
+                assert!(((a[i] - b[i]) / (2.0 * h) - by_k[i * 3 + j]).abs() < 1e-7);
+            }
+        }
+        let (a, b) = (lengths_at(&k, tendon + h), lengths_at(&k, tendon - h));
+        for i in 0..3 {
+            assert!(((a[i] - b[i]) / (2.0 * h) - by_l[i]).abs() < 1e-8);
+        }
+        // Lengths always sum to the tendon: the tendon derivatives sum to 1, the others to 0.
+        assert!((by_l.iter().sum::<f64>() - 1.0).abs() < 1e-14);
     }
 
     #[test]

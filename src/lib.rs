@@ -11,6 +11,7 @@ pub mod arm;
 pub mod batch;
 pub mod error;
 pub mod geometry;
+pub mod gradients;
 pub mod kernels;
 pub mod lengths;
 pub mod segment;

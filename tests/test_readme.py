@@ -14,11 +14,13 @@ README = (ROOT / "README.md").read_text()
 def test_python_examples_run():
     blocks = re.findall(r"```python\n(.*?)```", README, flags=re.S)
     assert blocks
+    namespace = {}  # shared: later blocks continue the tour
     for block in blocks:
-        namespace = {}
         exec(compile(block, "README.md", "exec"), namespace)
     pose = namespace["pose"]
     assert pose.position.shape == (66, 3)
+    assert namespace["jac"].stiffness.shape == (3, 3, 6)
+    assert namespace["M"].shape == namespace["S"].shape == (3, 2, 6)
 
 
 def test_quoted_error_message_is_real():

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from ._arm import Arm, Pose
+from ._arm import Arm, Jacobian, Pose
 
 try:
     __version__ = version("stiffarm")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
     __version__ = "0+unknown"
 
-__all__ = ["Arm", "Pose", "__version__"]
+__all__ = ["Arm", "Jacobian", "Pose", "__version__"]

@@ -41,6 +41,28 @@ class Pose(NamedTuple):
     spring_lengths: np.ndarray
 
 
+class Jacobian(NamedTuple):
+    """Derivatives of the end-effector pose (from :meth:`Arm.jacobian`), batch shape ``...``.
+
+    Attributes:
+        stiffness: ``(..., 3, n_segments, n_springs)`` ``dP/dk``, the end-effector position's
+            derivative with respect to every spring stiffness, mm per N/mm.
+        tendon_length: ``(..., 3)`` ``dP/dl_t``, dimensionless (mm per mm).
+        quaternion_stiffness: ``(..., 4, n_segments, n_springs)`` ``dq/dk`` of the quaternion
+            ``[w, x, y, z]``, per N/mm.
+        quaternion_tendon_length: ``(..., 4)`` ``dq/dl_t``, per mm.
+        position: ``(..., 3)`` the end-effector position the derivatives are taken at, mm.
+        quaternion: ``(..., 4)`` the end-effector quaternion there.
+    """
+
+    stiffness: np.ndarray
+    tendon_length: np.ndarray
+    quaternion_stiffness: np.ndarray
+    quaternion_tendon_length: np.ndarray
+    position: np.ndarray
+    quaternion: np.ndarray
+
+
 def _per_segment(name: str, value: ArrayLike, n_segments: int) -> list:
     array = as_float_array(name, value)
     if array.ndim > 1 or (array.ndim == 1 and array.shape[0] not in (1, n_segments)):
@@ -202,11 +224,7 @@ class Arm:
                 or non-broadcasting batch shapes. The message names the argument, the first
                 offending batch index and the allowed range.
         """
-        _check_mode("lengths", lengths, _LENGTHS)
-        _check_mode("workspace", workspace, _WORKSPACES)
-        out = self._core.forward(as_float_array("stiffness", stiffness),
-                                 as_float_array("tendon_length", tendon_length),
-                                 lengths, workspace)
+        out = self._core.forward(*self._core_args(stiffness, tendon_length, lengths, workspace))
         position, quaternion, tips, seg_lengths, force, energy, at_limit, springs = out
         if force.ndim == 0:
             force, energy = force[()], energy[()]
@@ -226,11 +244,87 @@ class Arm:
         product ``T_1 @ ... @ T_i`` of the segment transforms of Eq. 5 taken base first.
         Translations in mm.
         """
+        return self._core.frames(*self._core_args(stiffness, tendon_length, lengths, workspace))
+
+    def _core_args(self, stiffness: ArrayLike, tendon_length: ArrayLike, lengths: str,
+                   workspace: str) -> Tuple[np.ndarray, np.ndarray, str, str]:
         _check_mode("lengths", lengths, _LENGTHS)
         _check_mode("workspace", workspace, _WORKSPACES)
-        return self._core.frames(as_float_array("stiffness", stiffness),
-                                 as_float_array("tendon_length", tendon_length),
-                                 lengths, workspace)
+        return (as_float_array("stiffness", stiffness),
+                as_float_array("tendon_length", tendon_length), lengths, workspace)
+
+    def control_matrix(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: str = "paper",
+        workspace: str = "project",
+    ) -> np.ndarray:
+        """The paper's control matrix ``M`` (Eq. 19) of every segment at its equilibrium.
+
+        ``M = dA/dK xi + dB/dK``: the derivative of the equilibrium residual ``A xi + B``
+        (Eq. 14-16) with respect to each spring stiffness at a fixed tip. Column ``v`` is
+        ``e_v (e_v . xi + c)`` with ``e_v = (cos theta_v, sin theta_v)`` and
+        ``c = d (l0 - d) / (2R)``. Units: mm (N per N/mm). Arguments as in :meth:`forward`.
+
+        ``M`` has full row rank for positive stiffness whenever a segment is compressed
+        (``d < l0``); at the rest length (a slack tendon) it is exactly zero: stiffness changes
+        then have no authority over the bending, and anything that inverts ``M`` must treat
+        that case separately.
+
+        Returns:
+            ``(..., n_segments, 2, n_springs)``.
+        """
+        return self._core.control_matrix(*self._core_args(stiffness, tendon_length, lengths,
+                                                          workspace))
+
+    def tip_sensitivity(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: str = "paper",
+        workspace: str = "project",
+    ) -> np.ndarray:
+        """``dxi/dK``: how each segment's tip ``xi = (x, y)`` (in its own frame) moves with its
+        own ring's stiffnesses, at that segment's fixed length.
+
+        Where the collision limit is inactive this is the paper's Eq. 26, ``-A^-1 M``; where
+        ``workspace="project"`` holds a tip on the limit it is the derivative of the projected
+        tip, which slides along the boundary circle. Units: mm per N/mm. Arguments as in
+        :meth:`forward`.
+
+        Returns:
+            ``(..., n_segments, 2, n_springs)``.
+        """
+        return self._core.tip_sensitivity(*self._core_args(stiffness, tendon_length, lengths,
+                                                           workspace))
+
+    def jacobian(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: str = "paper",
+        workspace: str = "project",
+    ) -> Jacobian:
+        """Analytical derivatives of the end-effector pose, computed with the pose in one pass.
+
+        Includes every path by which a stiffness moves the tip: its own segment's bending
+        (Eq. 26), every segment's length through the shared tendon force (Eq. 18), the
+        composition of frames (Eq. 5), and, where the collision limit holds a segment
+        (``workspace="project"``), the slide of its tip along the boundary. A slack tendon
+        gives zero derivatives (the arm rests straight whatever the stiffness). Arguments as
+        in :meth:`forward`.
+
+        Scaling every stiffness by one factor does not move the tip, so
+        ``np.einsum("...rnv,...nv->...r", jac.stiffness, stiffness)`` is zero.
+
+        Returns:
+            a :class:`Jacobian`.
+        """
+        out = self._core.jacobian(*self._core_args(stiffness, tendon_length, lengths,
+                                                   workspace))
+        position, quaternion, by_k, by_l, q_by_k, q_by_l = out
+        return Jacobian(by_k, by_l, q_by_k, q_by_l, position, quaternion)
 
     def equilibrium_matrices(
         self,
@@ -247,8 +341,7 @@ class Arm:
         Returns:
             ``(A, B)`` of shapes ``(..., n_segments, 2, 2)`` and ``(..., n_segments, 2)``.
         """
-        _check_mode("lengths", lengths, _LENGTHS)
-        a, b = self._core.equilibrium_matrices(as_float_array("stiffness", stiffness),
-                                               as_float_array("tendon_length", tendon_length),
-                                               lengths)
+        stiffness, tendon_length, lengths, _ = self._core_args(stiffness, tendon_length, lengths,
+                                                               "project")
+        a, b = self._core.equilibrium_matrices(stiffness, tendon_length, lengths)
         return a, b

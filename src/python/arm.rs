@@ -10,7 +10,10 @@ use super::errors::to_py_err;
 use crate::arm::ForwardOptions;
 use crate::error::Error;
 use crate::geometry::ArmGeometry;
-use crate::kernels::{EquilibriumKernel, ForwardKernel, FramesKernel};
+use crate::kernels::{
+    ControlMatrixKernel, EquilibriumKernel, ForwardKernel, FramesKernel, JacobianKernel,
+    TipSensitivityKernel,
+};
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ArmCore {
@@ -164,6 +167,85 @@ impl ArmCore {
             kernel,
             &self.stiffness_tendon(stiffness, tendon_length),
             &[OutputSpec::real(&[n, 2, 2]), OutputSpec::real(&[n, 2])],
+        )
+    }
+
+    /// M (..., n_segments, 2, n_springs) of Eq. 19 at the pose.
+    fn control_matrix<'py>(
+        &self,
+        py: Python<'py>,
+        stiffness: PyReadonlyArrayDyn<'py, f64>,
+        tendon_length: PyReadonlyArrayDyn<'py, f64>,
+        lengths: &str,
+        workspace: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let options = parse_options(lengths, workspace)?;
+        let (n, m) = (self.geometry.n_segments(), self.geometry.n_springs());
+        let kernel = ControlMatrixKernel {
+            arm: &self.geometry,
+            options,
+        };
+        run_vectorised(
+            py,
+            kernel,
+            &self.stiffness_tendon(stiffness, tendon_length),
+            &[OutputSpec::real(&[n, 2, m])],
+        )?
+        .get_item(0)
+    }
+
+    /// dxi/dK (..., n_segments, 2, n_springs) at fixed segment lengths (Eq. 26).
+    fn tip_sensitivity<'py>(
+        &self,
+        py: Python<'py>,
+        stiffness: PyReadonlyArrayDyn<'py, f64>,
+        tendon_length: PyReadonlyArrayDyn<'py, f64>,
+        lengths: &str,
+        workspace: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let options = parse_options(lengths, workspace)?;
+        let (n, m) = (self.geometry.n_segments(), self.geometry.n_springs());
+        let kernel = TipSensitivityKernel {
+            arm: &self.geometry,
+            options,
+        };
+        run_vectorised(
+            py,
+            kernel,
+            &self.stiffness_tendon(stiffness, tendon_length),
+            &[OutputSpec::real(&[n, 2, m])],
+        )?
+        .get_item(0)
+    }
+
+    /// (position, quaternion, dP/dK (..., 3, n, m), dP/dl_t (..., 3), dq/dK (..., 4, n, m),
+    /// dq/dl_t (..., 4)).
+    fn jacobian<'py>(
+        &self,
+        py: Python<'py>,
+        stiffness: PyReadonlyArrayDyn<'py, f64>,
+        tendon_length: PyReadonlyArrayDyn<'py, f64>,
+        lengths: &str,
+        workspace: &str,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let options = parse_options(lengths, workspace)?;
+        let (n, m) = (self.geometry.n_segments(), self.geometry.n_springs());
+        let kernel = JacobianKernel {
+            arm: &self.geometry,
+            options,
+        };
+        run_vectorised(
+            py,
+            kernel,
+            &self.stiffness_tendon(stiffness, tendon_length),
+            &[
+                OutputSpec::real(&[3]),
+                OutputSpec::real(&[4]),
+                OutputSpec::real(&[3, n, m]),
+                OutputSpec::real(&[3]),
+                OutputSpec::real(&[4, n, m]),
+                OutputSpec::real(&[4]),
+            ],
         )
     }
 }
