@@ -36,6 +36,10 @@ pub enum Error {
     },
     /// A model option that this version does not implement yet.
     Unsupported(String),
+    /// A numerical solver failed (not an infeasible problem: that has its own variant).
+    Solver(String),
+    /// No stiffness within the bounds puts the tip at the target.
+    Unreachable(String),
     /// The error of one configuration of a batch; `index` is the flat (row-major) batch index.
     AtBatchIndex { index: usize, source: Box<Error> },
 }
@@ -103,6 +107,8 @@ impl Error {
                 at("")
             ),
             Error::Unsupported(what) => format!("{what}{}", at("")),
+            Error::Solver(what) => format!("solver failure{}: {what}", at("")),
+            Error::Unreachable(what) => format!("unreachable target{}: {what}", at("")),
             Error::AtBatchIndex { source, .. } => source.describe(batch_index),
         }
     }

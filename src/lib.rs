@@ -9,12 +9,16 @@
 
 pub mod arm;
 pub mod batch;
+pub mod control;
 pub mod error;
 pub mod geometry;
 pub mod gradients;
+pub mod inverse;
 pub mod kernels;
 pub mod lengths;
+pub mod qp;
 pub mod segment;
+pub mod simulate;
 
 #[cfg(feature = "python")]
 mod python;

@@ -15,10 +15,12 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from ._arm import Arm, Jacobian, Pose
+from ._control import ControlResult, StiffnessController, simulate
 
 try:
     __version__ = version("stiffarm")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
     __version__ = "0+unknown"
 
-__all__ = ["Arm", "Jacobian", "Pose", "__version__"]
+__all__ = ["Arm", "ControlResult", "Jacobian", "Pose", "StiffnessController", "__version__",
+           "simulate"]

@@ -17,7 +17,7 @@ use crate::kernels::{
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ArmCore {
-    geometry: ArmGeometry,
+    pub(super) geometry: ArmGeometry,
 }
 
 fn parse_options(lengths: &str, workspace: &str) -> PyResult<ForwardOptions> {

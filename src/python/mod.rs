@@ -2,6 +2,7 @@
 
 mod arm;
 mod batch;
+mod control;
 mod errors;
 
 use pyo3::prelude::*;
@@ -11,6 +12,9 @@ use pyo3::prelude::*;
 mod _core {
     #[pymodule_export]
     use super::arm::ArmCore;
+
+    #[pymodule_export]
+    use super::control::ControllerCore;
 
     #[pymodule_export]
     const CORE_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,0 +1,220 @@
+"""The stiffness controller (paper Sec. IV) and the quasi-static closed-loop simulation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import _core
+from ._arm import Arm
+from ._arrays import as_float_array
+
+_METHODS = ("qp", "pinv", "lyapunov")
+
+
+def _per_spring(name: str, value: ArrayLike, arm: Arm) -> list:
+    array = as_float_array(name, value)
+    shape = (arm.n_segments, arm.n_springs)
+    try:
+        full = np.broadcast_to(array, shape)
+    except ValueError:
+        raise ValueError(f"{name}: expected a scalar or an array broadcastable to {shape} "
+                         f"(n_segments, n_springs), got shape {array.shape}") from None
+    return full.reshape(-1).tolist()
+
+
+def _target(value: ArrayLike) -> list:
+    target = as_float_array("target", value)
+    if target.shape != (3,):
+        raise ValueError(f"target: expected a position of shape (3,) in mm, got shape "
+                         f"{target.shape}")
+    return target.tolist()
+
+
+def _stiffness(arm: Arm, name: str, value: ArrayLike) -> list:
+    array = as_float_array(name, value)
+    shape = (arm.n_segments, arm.n_springs)
+    if array.shape not in (shape, (arm.n_springs,) if arm.n_segments == 1 else shape):
+        raise ValueError(f"{name}: expected shape {shape} (n_segments, n_springs), got "
+                         f"{array.shape}")
+    return array.reshape(-1).tolist()
+
+
+class StiffnessController:
+    """Moves the end effector to a target by changing spring stiffnesses alone (Sec. IV).
+
+    One segment (the paper's controller, Lemma 4.1): the tendon is set to ``|p_des|`` so the
+    segment length is fixed, and the stiffness rate ``Kdot`` makes the control matrix's
+    prediction match the error, ``M Kdot = gain (xi - xi_des)`` (Eq. 20, 27). The tip then moves
+    as ``dxi/dt = -gain A^-1 (xi - xi_des)`` and ``V = |xi - xi_des|^2`` (Eq. 22) decreases.
+
+    Several segments (beyond the paper): ``Kdot`` (and, with ``tendon_limits``, the tendon rate)
+    makes the whole-arm Jacobian's predicted tip velocity match ``-gain (P - P_des)``. Its
+    convergence is local, not guaranteed like Lemma 4.1.
+
+    Args:
+        arm: the :class:`Arm`.
+        k_min, k_max: stiffness bounds, N/mm; scalars or broadcastable to
+            ``(n_segments, n_springs)``; ``0 < k_min <= k_max``.
+        method: ``"qp"`` (default): Eq. 21 as bounded least squares,
+            ``min |M Kdot - gain (xi - xi_des)|^2`` subject to the bounds, solved by clarabel
+            (the paper used MATLAB's lsqlin). ``"pinv"``: Eq. 20, the pseudo-inverse solution,
+            clipped componentwise to the bounds. ``"lyapunov"``: the QP with the residual
+            weighted by ``A^-1``, which matches the predicted tip velocity in the ``A`` norm;
+            since ``Kdot = 0`` is always feasible, ``dV/dt <= 0`` then holds under any active
+            bounds (Eq. 31), which the plain ``"qp"`` does not guarantee.
+        gain: one segment: N/(mm s), the factor in ``M Kdot = gain (xi - xi_des)``; several
+            segments: 1/s, the rate of the target tip velocity ``-gain (P - P_des)``.
+        rate_limit: largest ``|dk_v/dt|``, N/mm/s, or ``None``.
+        uniformity: 1/s; pulls each ring's spread around its mean out at this rate within the
+            freedom the tracking leaves (the null space of ``M``), the paper's closing wish that
+            "the variation in stiffness around the segment is minimized". 0 (default) gives the
+            minimum-norm rate.
+        tendon_limits: several segments only: ``(low, high)`` tendon lengths in mm between
+            which the controller may also move the tendon; ``None`` keeps it fixed.
+
+    Every step keeps ``k_min <= K + dt Kdot <= k_max`` and ``|Kdot| <= rate_limit``.
+    """
+
+    __slots__ = ("_arm", "_core", "method", "gain", "rate_limit", "uniformity", "k_min",
+                 "k_max", "tendon_limits")
+
+    def __init__(self, arm: Arm, k_min: ArrayLike, k_max: ArrayLike, method: str = "qp",
+                 gain: float = 1.0, rate_limit: Optional[float] = None,
+                 uniformity: float = 0.0,
+                 tendon_limits: Optional[Tuple[float, float]] = None) -> None:
+        if not isinstance(arm, Arm):
+            raise TypeError(f"arm: expected a stiffarm.Arm, got {type(arm).__name__}")
+        if method not in _METHODS:
+            raise ValueError(f"method: got {method!r}, allowed: {', '.join(map(repr, _METHODS))}")
+        if tendon_limits is not None:
+            if arm.n_segments == 1:
+                raise ValueError("tendon_limits: a one-segment controller sets the tendon to "
+                                 "|target| (Sec. IV); pass None")
+            tendon_limits = tuple(float(v) for v in tendon_limits)
+            if len(tendon_limits) != 2:
+                raise ValueError("tendon_limits: expected (low, high) in mm")
+        low, high = _per_spring("k_min", k_min, arm), _per_spring("k_max", k_max, arm)
+        self._core = _core.ControllerCore(arm._core, method, float(gain),
+                                          None if rate_limit is None else float(rate_limit),
+                                          float(uniformity), low, high, tendon_limits)
+        self._arm = arm
+        self.method = method
+        self.gain = float(gain)
+        self.rate_limit = rate_limit
+        self.uniformity = float(uniformity)
+        self.k_min = np.array(low).reshape(arm.n_segments, arm.n_springs)
+        self.k_max = np.array(high).reshape(arm.n_segments, arm.n_springs)
+        self.tendon_limits = tendon_limits
+
+    @property
+    def arm(self) -> Arm:
+        return self._arm
+
+    def __repr__(self) -> str:
+        return (f"StiffnessController({self._arm!r}, method={self.method!r}, gain={self.gain}, "
+                f"rate_limit={self.rate_limit}, uniformity={self.uniformity})")
+
+    def __reduce__(self):
+        return (StiffnessController, (self._arm, self.k_min, self.k_max, self.method, self.gain,
+                                      self.rate_limit, self.uniformity, self.tendon_limits))
+
+    def rate(self, stiffness: ArrayLike, target: ArrayLike, dt: float = 0.01,
+             tendon_length: Optional[float] = None) -> np.ndarray:
+        """One control action: ``Kdot`` (N/mm/s), shape ``(n_segments, n_springs)``.
+
+        Args:
+            stiffness: current stiffness ``(n_segments, n_springs)`` N/mm, within the bounds
+                (a one-segment arm also takes ``(n_springs,)``).
+            target: desired end-effector position ``(3,)``, mm.
+            dt: the time (s) the rate will be applied for; it sets how near the bounds are.
+            tendon_length: several segments: the current tendon length, mm (default
+                ``|target|``); one segment always runs at ``|target|``.
+
+        Raises:
+            ValueError: bad input, or a pose where stiffness has no authority (a segment at
+                its rest length).
+        """
+        kdot, _, _, _ = self._step(stiffness, target, dt, tendon_length)
+        return kdot
+
+    def _step(self, stiffness, target, dt, tendon_length):
+        target = _target(target)
+        tendon = float(np.linalg.norm(target)) if tendon_length is None else float(tendon_length)
+        kdot, tendon_rate, error, bound = self._core.rate(
+            _stiffness(self._arm, "stiffness", stiffness), target, float(dt), tendon)
+        return kdot.reshape(self._arm.n_segments, self._arm.n_springs), tendon_rate, error, bound
+
+
+@dataclass(frozen=True)
+class ControlResult:
+    """A closed-loop run (from :func:`simulate`); arrays have one row per step, start included.
+
+    Attributes:
+        converged: whether ``error < tol`` was reached.
+        time: seconds until ``error < tol`` first held, ``nan`` if never.
+        status: ``"converged"``, ``"unreachable"`` (no stiffness within the bounds holds the tip
+            at the target; nothing is simulated), ``"stalled"`` (the controller stopped moving
+            above ``tol``) or ``"time_limit"``.
+        reason: why it did not converge, in words ("" when it did).
+        t: ``(steps,)`` s.  stiffness: ``(steps, n_segments, n_springs)`` N/mm.
+        position: ``(steps, 3)`` mm.  error: ``(steps,)`` ``|P - P_des|`` mm.
+        tendon_length: ``(steps,)`` mm.  bound_active: ``(steps,)`` whether a stiffness or rate
+            bound limited the step taken from that state.
+        target: ``(3,)`` the target position, mm.
+    """
+
+    converged: bool
+    time: float
+    status: str
+    reason: str
+    t: np.ndarray
+    stiffness: np.ndarray
+    position: np.ndarray
+    error: np.ndarray
+    tendon_length: np.ndarray
+    bound_active: np.ndarray
+    target: np.ndarray
+
+    @property
+    def lyapunov(self) -> np.ndarray:
+        """``(steps,)`` the Lyapunov function: ``|xi - xi_des|^2`` (Eq. 22) for one segment,
+        ``|P - P_des|^2`` for several, mm^2."""
+        if self.stiffness.shape[1] == 1:
+            return np.sum((self.position[:, :2] - self.target[:2]) ** 2, axis=1)
+        return self.error ** 2
+
+
+def simulate(controller: StiffnessController, initial_stiffness: ArrayLike, target: ArrayLike,
+             dt: float = 0.01, t_max: float = 600.0, tol: float = 0.05,
+             tendon_length: Optional[float] = None) -> ControlResult:
+    """Quasi-static closed loop (paper Sec. IV-A, V-B), run entirely in Rust, GIL released.
+
+    Each step computes ``Kdot`` with ``controller``, applies it for ``dt`` seconds and
+    recomputes the equilibrium, until the end effector is within ``tol`` mm of ``target`` or
+    ``t_max`` seconds pass. One segment runs at the tendon ``|target|``; for several segments
+    ``tendon_length`` (mm, default ``|target|``) is the starting tendon. A one-segment target
+    that no stiffness within the bounds can hold (beyond the plate-collision limit, or outside
+    the bounds' reach) is reported as ``status="unreachable"`` without simulating.
+
+    Args:
+        controller: a :class:`StiffnessController`.
+        initial_stiffness: ``(n_segments, n_springs)`` N/mm within the bounds.
+        target: ``(3,)`` mm.
+        dt: time step, s, ``> 0``.  t_max: s, ``> 0``.  tol: mm, ``> 0``.
+    """
+    arm = controller.arm
+    target_list = _target(target)
+    tendon = float(np.linalg.norm(target_list)) if tendon_length is None else float(tendon_length)
+    status, reason, t, stiffness, position, error, tendon_path, bound = controller._core.simulate(
+        _stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon, float(dt),
+        float(t_max), float(tol))
+    converged = status == "converged"
+    return ControlResult(
+        converged=converged, time=float(t[-1]) if converged else float("nan"), status=status,
+        reason=reason, t=t, stiffness=stiffness.reshape(-1, arm.n_segments, arm.n_springs),
+        position=position, error=error, tendon_length=tendon_path, bound_active=bound,
+        target=np.array(target_list))

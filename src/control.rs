@@ -1,0 +1,501 @@
+//! The stiffness controller (paper Sec. IV, Eq. 20-21) and its multi-segment extension.
+//!
+//! One segment (the paper's case): the tendon is set to `|p_des|`, so the segment length is
+//! fixed, and `Kdot` is chosen so that `M Kdot` matches `gain (xi - xi_des)` (Eq. 27). Then the
+//! tip moves as `dxi/dt = -A^-1 M Kdot = -gain A^-1 (xi - xi_des)` (Eq. 26), and
+//! `V = |xi - xi_des|^2` (Eq. 22) decreases because `A` is positive definite (Eq. 29-30).
+//!
+//! Several segments (beyond the paper): `Kdot` (and optionally the tendon rate) is chosen so
+//! that the whole-arm Jacobian's predicted tip velocity matches `-gain (P - P_des)`. The
+//! convergence there is local, not guaranteed like Lemma 4.1.
+
+use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
+
+use crate::arm::{ArmPose, ForwardOptions};
+use crate::error::{Error, Result};
+use crate::geometry::ArmGeometry;
+use crate::gradients::{control_matrix, JacobianOut, JacobianScratch};
+use crate::qp::{BoxQp, QpOutcome};
+
+/// How `Kdot` is chosen each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ControlMethod {
+    /// Eq. 20: the pseudo-inverse solution, then clipped componentwise to the bounds.
+    Pinv,
+    /// Eq. 21 as bounded least squares: `min |M Kdot - gain (xi - xi_des)|^2`.
+    Qp,
+    /// The same residual weighted by `A^-1`, i.e. matching the predicted tip velocity in the
+    /// `A` norm. `Kdot = 0` is always feasible, so `dV/dt <= 0` holds under any bounds.
+    Lyapunov,
+}
+
+impl std::str::FromStr for ControlMethod {
+    type Err = Error;
+    fn from_str(text: &str) -> Result<Self> {
+        match text {
+            "pinv" => Ok(ControlMethod::Pinv),
+            "qp" => Ok(ControlMethod::Qp),
+            "lyapunov" => Ok(ControlMethod::Lyapunov),
+            other => Err(Error::InvalidArgument {
+                argument: "method",
+                message: format!("got {other:?}, allowed: 'qp', 'pinv' or 'lyapunov'"),
+            }),
+        }
+    }
+}
+
+/// Controller parameters, validated by [`StiffnessController::new`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerSettings {
+    pub method: ControlMethod,
+    /// One segment: N/(mm s), `M Kdot = gain (xi - xi_des)`. Several: 1/s, the target tip
+    /// velocity is `-gain (P - P_des)`.
+    pub gain: f64,
+    /// Largest `|dk_v/dt|`, N/mm/s.
+    pub rate_limit: Option<f64>,
+    /// Rate (1/s) at which each ring's spread around its mean is pulled out, within what the
+    /// tracking leaves free (the null space of `M`); 0 for the plain controller.
+    pub uniformity: f64,
+    /// Per-spring bounds, `n_segments * n_springs` values each, N/mm.
+    pub k_min: Vec<f64>,
+    pub k_max: Vec<f64>,
+    /// Several segments: the tendon moves within these bounds (mm) when given.
+    pub tendon_limits: Option<(f64, f64)>,
+}
+
+/// The chosen rates of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// Tendon rate, mm/s (0 unless the tendon moves).
+    pub tendon_rate: f64,
+    /// End-effector position at this step, mm.
+    pub position: Vector3<f64>,
+    /// `|P - P_des|`, mm.
+    pub error: f64,
+    /// Whether any spring sits on a stiffness or rate bound of this step.
+    pub bound_active: bool,
+}
+
+/// Working memory of the controller, reused across steps.
+pub struct ControlScratch {
+    pub pose: ArmPose,
+    jacobian: JacobianScratch,
+    position_by_stiffness: Vec<f64>,
+}
+
+/// The stiffness controller of one arm.
+#[derive(Debug, Clone)]
+pub struct StiffnessController {
+    arm: ArmGeometry,
+    settings: ControllerSettings,
+}
+
+fn check_finite_positive(argument: &'static str, value: f64, allowed: &str) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(argument, "", value, allowed))
+    }
+}
+
+/// Spring label for messages.
+fn spring_label(index: usize, n_springs: usize) -> String {
+    format!(
+        "segment {}, spring {}",
+        index / n_springs + 1,
+        index % n_springs + 1
+    )
+}
+
+impl StiffnessController {
+    pub fn new(arm: ArmGeometry, settings: ControllerSettings) -> Result<Self> {
+        let n = arm.n_stiffness();
+        for (argument, bounds) in [("k_min", &settings.k_min), ("k_max", &settings.k_max)] {
+            if bounds.len() != n {
+                return Err(Error::InvalidArgument {
+                    argument,
+                    message: format!("got {} values, expected {n} (one per spring)", bounds.len()),
+                });
+            }
+        }
+        for i in 0..n {
+            let (lo, hi) = (settings.k_min[i], settings.k_max[i]);
+            if !(lo.is_finite() && lo > 0.0) {
+                return Err(Error::invalid(
+                    "k_min",
+                    spring_label(i, arm.n_springs()),
+                    lo,
+                    "finite and > 0 N/mm",
+                ));
+            }
+            if !(hi.is_finite() && hi >= lo) {
+                return Err(Error::invalid(
+                    "k_max",
+                    spring_label(i, arm.n_springs()),
+                    hi,
+                    format!("finite and >= k_min ({lo} N/mm)"),
+                ));
+            }
+        }
+        check_finite_positive("gain", settings.gain, "finite and > 0")?;
+        if let Some(rate) = settings.rate_limit {
+            check_finite_positive("rate_limit", rate, "finite and > 0 N/mm/s, or None")?;
+        }
+        if !(settings.uniformity.is_finite() && settings.uniformity >= 0.0) {
+            return Err(Error::invalid(
+                "uniformity",
+                "",
+                settings.uniformity,
+                "finite and >= 0 (1/s)",
+            ));
+        }
+        if let Some((lo, hi)) = settings.tendon_limits {
+            check_finite_positive("tendon_limits", lo, "0 < low <= high mm")?;
+            if !(hi.is_finite() && hi >= lo) {
+                return Err(Error::invalid(
+                    "tendon_limits",
+                    "high",
+                    hi,
+                    format!(">= low ({lo} mm)"),
+                ));
+            }
+        }
+        Ok(StiffnessController { arm, settings })
+    }
+
+    pub fn arm(&self) -> &ArmGeometry {
+        &self.arm
+    }
+
+    pub fn settings(&self) -> &ControllerSettings {
+        &self.settings
+    }
+
+    pub fn new_scratch(&self) -> ControlScratch {
+        ControlScratch {
+            pose: self.arm.new_pose(),
+            jacobian: self.arm.new_jacobian_scratch(),
+            position_by_stiffness: vec![0.0; 3 * self.arm.n_stiffness()],
+        }
+    }
+
+    /// Whether the tendon is a control variable (several segments with `tendon_limits`).
+    pub fn moves_tendon(&self) -> bool {
+        self.arm.n_segments() > 1 && self.settings.tendon_limits.is_some()
+    }
+
+    /// The tendon length a step runs at: `|p_des|` for one segment (Sec. IV), else `tendon`.
+    pub fn tendon_for(&self, target: &Vector3<f64>, tendon: f64) -> f64 {
+        if self.arm.n_segments() == 1 {
+            target.norm()
+        } else {
+            tendon
+        }
+    }
+
+    pub fn validate_target(&self, target: &Vector3<f64>) -> Result<()> {
+        for (axis, &value) in ["x", "y", "z"].iter().zip(target.iter()) {
+            if !value.is_finite() {
+                return Err(Error::invalid("target", *axis, value, "finite (mm)"));
+            }
+        }
+        if self.arm.n_segments() == 1 && !(target.z > 0.0) {
+            return Err(Error::invalid(
+                "target",
+                "z",
+                target.z,
+                "> 0 mm (the tip of one segment stays above its base)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Check that `stiffness` lies within the bounds (to a relative 1e-12).
+    pub fn validate_stiffness(&self, argument: &'static str, stiffness: &[f64]) -> Result<()> {
+        self.arm.validate_stiffness(stiffness)?;
+        for (i, &k) in stiffness.iter().enumerate() {
+            let (lo, hi) = (self.settings.k_min[i], self.settings.k_max[i]);
+            if k < lo * (1.0 - 1e-12) || k > hi * (1.0 + 1e-12) {
+                return Err(Error::invalid(
+                    argument,
+                    spring_label(i, self.arm.n_springs()),
+                    k,
+                    format!("within [k_min, k_max] = [{lo}, {hi}] N/mm"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The per-spring box on `Kdot` for a step of `dt` seconds: the stiffness bounds reached in
+    /// `dt` and the rate limit. Contains 0 whenever the stiffness is within its bounds.
+    fn rate_box(&self, stiffness: &[f64], dt: f64, lower: &mut [f64], upper: &mut [f64]) {
+        let limit = self.settings.rate_limit.unwrap_or(f64::INFINITY);
+        for i in 0..stiffness.len() {
+            lower[i] = ((self.settings.k_min[i] - stiffness[i]) / dt)
+                .max(-limit)
+                .min(0.0);
+            upper[i] = ((self.settings.k_max[i] - stiffness[i]) / dt)
+                .min(limit)
+                .max(0.0);
+        }
+    }
+
+    /// The null-space drift `z = -uniformity (K - mean(K))`, ring by ring.
+    fn uniformity_drift(&self, stiffness: &[f64]) -> DVector<f64> {
+        let m = self.arm.n_springs();
+        let mut z = DVector::zeros(stiffness.len());
+        if self.settings.uniformity > 0.0 {
+            for (ring, drift) in stiffness
+                .chunks_exact(m)
+                .zip(z.as_mut_slice().chunks_exact_mut(m))
+            {
+                let mean = ring.iter().sum::<f64>() / m as f64;
+                for (slot, &k) in drift.iter_mut().zip(ring) {
+                    *slot = -self.settings.uniformity * (k - mean);
+                }
+            }
+        }
+        z
+    }
+
+    /// One control step: writes `Kdot` (N/mm/s, `n_segments * n_springs`) into `rate`.
+    ///
+    /// `tendon` (mm) is used by arms of several segments; one segment runs at `|target|`.
+    /// `dt` (s) is the step the rate will be applied for, which sets how far the stiffness
+    /// bounds are.
+    pub fn step(
+        &self,
+        scratch: &mut ControlScratch,
+        stiffness: &[f64],
+        tendon: f64,
+        target: &Vector3<f64>,
+        dt: f64,
+        rate: &mut [f64],
+    ) -> Result<StepInfo> {
+        check_finite_positive("dt", dt, "finite and > 0 s")?;
+        self.validate_target(target)?;
+        self.validate_stiffness("stiffness", stiffness)?;
+        let tendon = self.tendon_for(target, tendon);
+        let n = self.arm.n_stiffness();
+        let mut lower = vec![0.0; n];
+        let mut upper = vec![0.0; n];
+        self.rate_box(stiffness, dt, &mut lower, &mut upper);
+        let drift = self.uniformity_drift(stiffness);
+
+        let (info, tendon_rate) = if self.arm.n_segments() == 1 {
+            (
+                self.single_segment(
+                    scratch, stiffness, tendon, target, &lower, &upper, &drift, rate,
+                )?,
+                0.0,
+            )
+        } else {
+            self.whole_arm(
+                scratch, stiffness, tendon, target, dt, &lower, &upper, &drift, rate,
+            )?
+        };
+        let bound_active = rate
+            .iter()
+            .zip(lower.iter().zip(&upper))
+            .any(|(&r, (&lo, &hi))| (r <= lo && lo < 0.0) || (r >= hi && hi > 0.0) || lo == hi);
+        Ok(StepInfo {
+            tendon_rate,
+            bound_active,
+            ..info
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn single_segment(
+        &self,
+        scratch: &mut ControlScratch,
+        stiffness: &[f64],
+        tendon: f64,
+        target: &Vector3<f64>,
+        lower: &[f64],
+        upper: &[f64],
+        drift: &DVector<f64>,
+        rate: &mut [f64],
+    ) -> Result<StepInfo> {
+        let pose = &mut scratch.pose;
+        self.arm
+            .forward(stiffness, tendon, ForwardOptions::default(), pose)?;
+        let m = self.arm.n_springs();
+        let segment = pose.segments[0];
+        let residual = segment.xi() - Vector2::new(target.x, target.y);
+        let position = pose.tip().origin;
+        let info = StepInfo {
+            tendon_rate: 0.0,
+            position,
+            error: (position - target).norm(),
+            bound_active: false,
+        };
+        let mut control = vec![0.0; 2 * m];
+        control_matrix(
+            &self.arm.segments()[0],
+            self.arm.directions(),
+            &segment,
+            &mut control,
+        );
+        let control = DMatrix::from_row_slice(2, m, &control);
+        let wanted = residual * self.settings.gain;
+        let weight = match self.settings.method {
+            ControlMethod::Lyapunov => pose.sums[0]
+                .a
+                .try_inverse()
+                .expect("A is positive definite for positive stiffness"),
+            _ => Matrix2::identity(),
+        };
+        let weight = DMatrix::from_column_slice(2, 2, weight.as_slice());
+        let wanted = DVector::from_column_slice(wanted.as_slice());
+        self.solve_rates(&control, &weight, &wanted, lower, upper, drift, rate)?;
+        Ok(info)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn whole_arm(
+        &self,
+        scratch: &mut ControlScratch,
+        stiffness: &[f64],
+        tendon: f64,
+        target: &Vector3<f64>,
+        dt: f64,
+        lower: &[f64],
+        upper: &[f64],
+        drift: &DVector<f64>,
+        rate: &mut [f64],
+    ) -> Result<(StepInfo, f64)> {
+        let n = self.arm.n_stiffness();
+        let (mut by_tendon, mut q_by_k, mut q_by_l) = ([0.0; 3], vec![0.0; 4 * n], [0.0; 4]);
+        self.arm.jacobian(
+            stiffness,
+            tendon,
+            ForwardOptions::default(),
+            &mut scratch.pose,
+            &mut scratch.jacobian,
+            JacobianOut {
+                position_by_stiffness: &mut scratch.position_by_stiffness,
+                position_by_tendon: &mut by_tendon,
+                quaternion_by_stiffness: &mut q_by_k,
+                quaternion_by_tendon: &mut q_by_l,
+            },
+        )?;
+        let position = scratch.pose.tip().origin;
+        let info = StepInfo {
+            tendon_rate: 0.0,
+            position,
+            error: (position - target).norm(),
+            bound_active: false,
+        };
+        let moves = self.moves_tendon();
+        let columns = n + usize::from(moves);
+        let mut jac = DMatrix::<f64>::zeros(3, columns);
+        for r in 0..3 {
+            for c in 0..n {
+                jac[(r, c)] = scratch.position_by_stiffness[r * n + c];
+            }
+            if moves {
+                jac[(r, n)] = by_tendon[r];
+            }
+        }
+        // Target velocity -gain (P - P_des): the residual to match is J x - (-gain e).
+        let wanted =
+            DVector::from_column_slice((-(position - target) * self.settings.gain).as_slice());
+        let mut lo = lower.to_vec();
+        let mut hi = upper.to_vec();
+        let mut z = drift.clone();
+        if moves {
+            let (t_lo, t_hi) = self.settings.tendon_limits.expect("moves_tendon");
+            // The tendon must also stay above what Eq. 18 admits for this stiffness.
+            let admissible = crate::lengths::shortest_tendon(
+                self.arm.segments().iter().map(|s| s.rest_length),
+                scratch.pose.axial_stiffness(),
+            ) * 1.02;
+            lo.push(((t_lo.max(admissible) - tendon) / dt).min(0.0));
+            hi.push(((t_hi - tendon) / dt).max(0.0));
+            z = z.push(0.0);
+        }
+        let mut x = vec![0.0; columns];
+        self.solve_rates(
+            &jac,
+            &DMatrix::identity(3, 3),
+            &wanted,
+            &lo,
+            &hi,
+            &z,
+            &mut x,
+        )?;
+        rate.copy_from_slice(&x[..n]);
+        Ok((info, if moves { x[n] } else { 0.0 }))
+    }
+
+    /// Rates `x` within `[lower, upper]` making `J x` match `wanted` in the `W` norm, with the
+    /// remaining freedom pulled towards `drift`.
+    #[allow(clippy::too_many_arguments)]
+    fn solve_rates(
+        &self,
+        jac: &DMatrix<f64>,
+        weight: &DMatrix<f64>,
+        wanted: &DVector<f64>,
+        lower: &[f64],
+        upper: &[f64],
+        drift: &DVector<f64>,
+        x: &mut [f64],
+    ) -> Result<()> {
+        let normal = jac.transpose() * weight * jac;
+        let size = normal.trace() / x.len() as f64;
+        let singular = {
+            let gram = jac * jac.transpose();
+            gram.clone().cholesky().is_none()
+                || gram.determinant().abs() <= 1e-24 * gram.norm().powi(gram.nrows() as i32)
+        };
+        if !(size > 0.0) || singular {
+            return Err(Error::Unreachable(
+                "the stiffness has no authority over the tip here (a segment at its rest \
+                 length, d = l0, cannot be bent by stiffness changes): shorten the tendon"
+                    .into(),
+            ));
+        }
+        match self.settings.method {
+            ControlMethod::Pinv => {
+                // Eq. 20 with the null-space drift: x = J+ w + (I - J+ J) z.
+                let pinv = jac.transpose()
+                    * (jac * jac.transpose())
+                        .try_inverse()
+                        .expect("checked non-singular above");
+                let solution =
+                    &pinv * wanted + (DMatrix::identity(x.len(), x.len()) - &pinv * jac) * drift;
+                for i in 0..x.len() {
+                    x[i] = solution[i].clamp(lower[i], upper[i]);
+                }
+            }
+            ControlMethod::Qp | ControlMethod::Lyapunov => {
+                // min |J x - w|_W^2 + rho |x - z|^2, rho tiny against J^T W J: it only picks
+                // the point of the exact-match set closest to the drift.
+                let rho = 1e-5 * size;
+                let hessian = (&normal + DMatrix::identity(x.len(), x.len()) * rho) * 2.0;
+                let linear = -(jac.transpose() * weight * wanted + drift * rho) * 2.0;
+                match (BoxQp {
+                    hessian: &hessian,
+                    linear: &linear,
+                    equality: None,
+                    lower,
+                    upper,
+                })
+                .solve()?
+                {
+                    QpOutcome::Solved(solution) => x.copy_from_slice(&solution),
+                    QpOutcome::Infeasible => {
+                        return Err(Error::Solver(
+                            "the bounded least-squares step (Eq. 21) was reported infeasible, \
+                             although Kdot = 0 is always feasible"
+                                .into(),
+                        ))
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}

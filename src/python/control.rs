@@ -1,0 +1,140 @@
+//! `ControllerCore`: the stiffness controller and the closed-loop simulation, GIL released.
+
+use nalgebra::Vector3;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1};
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+use super::arm::ArmCore;
+use super::errors::to_py_err;
+use crate::control::{ControlMethod, ControllerSettings, StiffnessController};
+use crate::simulate::{simulate, Outcome, SimulationSettings};
+
+#[pyclass(frozen, module = "stiffarm._core")]
+pub struct ControllerCore {
+    inner: StiffnessController,
+}
+
+fn vector(values: [f64; 3]) -> Vector3<f64> {
+    Vector3::new(values[0], values[1], values[2])
+}
+
+#[pymethods]
+impl ControllerCore {
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        arm: PyRef<'_, ArmCore>,
+        method: &str,
+        gain: f64,
+        rate_limit: Option<f64>,
+        uniformity: f64,
+        k_min: Vec<f64>,
+        k_max: Vec<f64>,
+        tendon_limits: Option<(f64, f64)>,
+    ) -> PyResult<Self> {
+        let method: ControlMethod = method.parse().map_err(|e| to_py_err(e, &[]))?;
+        let settings = ControllerSettings {
+            method,
+            gain,
+            rate_limit,
+            uniformity,
+            k_min,
+            k_max,
+            tendon_limits,
+        };
+        StiffnessController::new(arm.geometry.clone(), settings)
+            .map(|inner| ControllerCore { inner })
+            .map_err(|e| to_py_err(e, &[]))
+    }
+
+    /// (Kdot flat, tendon rate, error, bound_active) of one step.
+    fn rate<'py>(
+        &self,
+        py: Python<'py>,
+        stiffness: Vec<f64>,
+        target: [f64; 3],
+        dt: f64,
+        tendon_length: f64,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, f64, bool)> {
+        let mut rate = vec![0.0; self.inner.arm().n_stiffness()];
+        let mut scratch = self.inner.new_scratch();
+        let info = self
+            .inner
+            .step(
+                &mut scratch,
+                &stiffness,
+                tendon_length,
+                &vector(target),
+                dt,
+                &mut rate,
+            )
+            .map_err(|e| to_py_err(e, &[]))?;
+        Ok((
+            rate.into_pyarray(py),
+            info.tendon_rate,
+            info.error,
+            info.bound_active,
+        ))
+    }
+
+    /// (status, reason, t, stiffness (steps, n_stiffness), position (steps, 3), error,
+    /// tendon, bound_active).
+    #[allow(clippy::too_many_arguments)]
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        initial_stiffness: Vec<f64>,
+        target: [f64; 3],
+        tendon_length: f64,
+        dt: f64,
+        t_max: f64,
+        tol: f64,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let settings = SimulationSettings { dt, t_max, tol };
+        let target = vector(target);
+        let run = py
+            .detach(|| {
+                simulate(
+                    &self.inner,
+                    &initial_stiffness,
+                    &target,
+                    tendon_length,
+                    settings,
+                )
+            })
+            .map_err(|e| to_py_err(e, &[]))?;
+        let (status, reason) = match &run.outcome {
+            Outcome::Converged => ("converged", String::new()),
+            Outcome::Unreachable(why) => ("unreachable", why.clone()),
+            Outcome::Stalled => (
+                "stalled",
+                "the controller stopped moving with the error above tol (stiffness or rate \
+                 bounds active)"
+                    .to_string(),
+            ),
+            Outcome::TimeLimit => (
+                "time_limit",
+                "t_max reached before the error fell below tol".to_string(),
+            ),
+        };
+        let steps = run.time.len();
+        let n = self.inner.arm().n_stiffness();
+        let stiffness = Array2::from_shape_vec((steps, n), run.stiffness).expect("steps x n");
+        let position = Array2::from_shape_vec((steps, 3), run.position).expect("steps x 3");
+        PyTuple::new(
+            py,
+            [
+                status.into_pyobject(py)?.into_any(),
+                reason.into_pyobject(py)?.into_any(),
+                run.time.into_pyarray(py).into_any(),
+                stiffness.into_pyarray(py).into_any(),
+                position.into_pyarray(py).into_any(),
+                run.error.into_pyarray(py).into_any(),
+                run.tendon.into_pyarray(py).into_any(),
+                run.bound_active.into_pyarray(py).into_any(),
+            ],
+        )
+    }
+}

@@ -1,0 +1,303 @@
+//! Quasi-static closed-loop simulation (paper Sec. IV-A, V-B): apply `Kdot` for `dt`, recompute
+//! the equilibrium, repeat until the tip is within `tol` of the target or time runs out.
+
+use nalgebra::{Vector2, Vector3};
+
+use crate::control::StiffnessController;
+use crate::error::{Error, Result};
+use crate::inverse::ring_for_tip;
+use crate::qp::QpOutcome;
+
+/// Settings of one simulation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimulationSettings {
+    /// Time step, s.
+    pub dt: f64,
+    /// Give up after this long, s.
+    pub t_max: f64,
+    /// Converged once `|P - P_des| < tol`, mm.
+    pub tol: f64,
+}
+
+/// Why a simulation stopped.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    Converged,
+    /// The target cannot be reached with these bounds (checked before the first step).
+    Unreachable(String),
+    /// The controller stopped moving while the error was above `tol`.
+    Stalled,
+    TimeLimit,
+}
+
+/// The recorded trajectory: one entry per step, the initial state included.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    pub time: Vec<f64>,
+    /// `steps * n_segments * n_springs`, N/mm.
+    pub stiffness: Vec<f64>,
+    /// `steps * 3`, mm.
+    pub position: Vec<f64>,
+    /// `|P - P_des|` per step, mm.
+    pub error: Vec<f64>,
+    /// Tendon length per step, mm.
+    pub tendon: Vec<f64>,
+    /// Whether a stiffness or rate bound was active in the step taken from this state.
+    pub bound_active: Vec<bool>,
+    pub outcome: Outcome,
+}
+
+/// Before simulating one segment: can any ring within the bounds hold the tip at the target
+/// (at the tendon `|p_des|`)? `None` when it can, otherwise the reason.
+pub fn single_segment_unreachable(
+    controller: &StiffnessController,
+    target: &Vector3<f64>,
+) -> Result<Option<String>> {
+    let arm = controller.arm();
+    let geometry = &arm.segments()[0];
+    let length = target.norm();
+    let tip = Vector2::new(target.x, target.y);
+    let sine = tip.norm() / length;
+    if sine > geometry.max_inclination_sine(length) {
+        return Ok(Some(format!(
+            "the target's inclination (sin = {sine:.6}) exceeds the plate-collision limit \
+             d/(2 R_o) = {:.6} (Eq. 3) at d = |p_des| = {length} mm",
+            geometry.max_inclination_sine(length)
+        )));
+    }
+    if length >= geometry.rest_length && sine > 0.0 {
+        return Ok(Some(format!(
+            "|p_des| = {length} mm is not shorter than the rest length {} mm: the segment is \
+             straight there and stiffness cannot bend it",
+            geometry.rest_length
+        )));
+    }
+    let settings = controller.settings();
+    let reference: Vec<f64> = settings
+        .k_min
+        .iter()
+        .zip(&settings.k_max)
+        .map(|(lo, hi)| 0.5 * (lo + hi))
+        .collect();
+    match ring_for_tip(
+        geometry,
+        arm.directions(),
+        tip,
+        length,
+        &settings.k_min,
+        &settings.k_max,
+        &reference,
+    )? {
+        QpOutcome::Solved(_) => Ok(None),
+        QpOutcome::Infeasible => Ok(Some(
+            "no stiffness within [k_min, k_max] holds the tip at the target (the equilibrium \
+             M(xi_des) K = 0 of Eq. 14 has no solution within the bounds)"
+                .into(),
+        )),
+    }
+}
+
+/// Steps without movement before a simulation counts as stalled.
+const STALL_STEPS: usize = 50;
+
+/// Run the controller from `initial` (N/mm) towards `target` (mm). `tendon` (mm) is the
+/// starting tendon of an arm of several segments; one segment runs at `|target|`.
+pub fn simulate(
+    controller: &StiffnessController,
+    initial: &[f64],
+    target: &Vector3<f64>,
+    tendon: f64,
+    settings: SimulationSettings,
+) -> Result<Trajectory> {
+    check("dt", settings.dt, "finite and > 0 s")?;
+    check("t_max", settings.t_max, "finite and > 0 s")?;
+    check("tol", settings.tol, "finite and > 0 mm")?;
+    controller.validate_target(target)?;
+    controller.validate_stiffness("initial_stiffness", initial)?;
+    let arm = controller.arm();
+    let mut tendon = controller.tendon_for(target, tendon);
+    check("tendon_length", tendon, "finite and > 0 mm")?;
+
+    let n = arm.n_stiffness();
+    let steps = (settings.t_max / settings.dt).ceil() as usize;
+    let mut trajectory = Trajectory {
+        time: Vec::new(),
+        stiffness: Vec::new(),
+        position: Vec::new(),
+        error: Vec::new(),
+        tendon: Vec::new(),
+        bound_active: Vec::new(),
+        outcome: Outcome::TimeLimit,
+    };
+    let mut stiffness = initial.to_vec();
+    let mut rate = vec![0.0; n];
+    let mut scratch = controller.new_scratch();
+    let unreachable = if arm.n_segments() == 1 {
+        single_segment_unreachable(controller, target)?
+    } else {
+        None
+    };
+    let mut still = 0;
+    for step in 0..=steps {
+        let time = step as f64 * settings.dt;
+        let info = match controller.step(
+            &mut scratch,
+            &stiffness,
+            tendon,
+            target,
+            settings.dt,
+            &mut rate,
+        ) {
+            Ok(info) => info,
+            Err(Error::Unreachable(reason)) if step == 0 => {
+                trajectory.outcome = Outcome::Unreachable(reason);
+                record_pose_only(
+                    controller,
+                    &mut trajectory,
+                    &stiffness,
+                    tendon,
+                    target,
+                    time,
+                )?;
+                return Ok(trajectory);
+            }
+            Err(other) => return Err(other),
+        };
+        trajectory.time.push(time);
+        trajectory.stiffness.extend_from_slice(&stiffness);
+        trajectory
+            .position
+            .extend_from_slice(info.position.as_slice());
+        trajectory.error.push(info.error);
+        trajectory.tendon.push(tendon);
+        trajectory.bound_active.push(info.bound_active);
+        if info.error < settings.tol {
+            trajectory.outcome = Outcome::Converged;
+            return Ok(trajectory);
+        }
+        if let Some(reason) = &unreachable {
+            trajectory.outcome = Outcome::Unreachable(reason.clone());
+            return Ok(trajectory);
+        }
+        if step == steps {
+            break;
+        }
+        let moved = rate.iter().any(|&r| r != 0.0) || info.tendon_rate != 0.0;
+        still = if moved { 0 } else { still + 1 };
+        if still >= STALL_STEPS {
+            trajectory.outcome = Outcome::Stalled;
+            return Ok(trajectory);
+        }
+        for (i, k) in stiffness.iter_mut().enumerate() {
+            // The rate box already keeps K within bounds; clamp away rounding.
+            let s = controller.settings();
+            *k = (*k + settings.dt * rate[i]).clamp(s.k_min[i], s.k_max[i]);
+        }
+        tendon += settings.dt * info.tendon_rate;
+    }
+    trajectory.outcome = Outcome::TimeLimit;
+    Ok(trajectory)
+}
+
+fn record_pose_only(
+    controller: &StiffnessController,
+    trajectory: &mut Trajectory,
+    stiffness: &[f64],
+    tendon: f64,
+    target: &Vector3<f64>,
+    time: f64,
+) -> Result<()> {
+    let arm = controller.arm();
+    let mut pose = arm.new_pose();
+    arm.forward(stiffness, tendon, Default::default(), &mut pose)?;
+    let position = pose.tip().origin;
+    trajectory.time.push(time);
+    trajectory.stiffness.extend_from_slice(stiffness);
+    trajectory.position.extend_from_slice(position.as_slice());
+    trajectory.error.push((position - target).norm());
+    trajectory.tendon.push(tendon);
+    trajectory.bound_active.push(false);
+    Ok(())
+}
+
+fn check(argument: &'static str, value: f64, allowed: &str) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(argument, "", value, allowed))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::{ControlMethod, ControllerSettings};
+    use crate::geometry::ArmGeometry;
+
+    fn controller(method: ControlMethod) -> StiffnessController {
+        let arm = ArmGeometry::new(6, &[10.0], &[8.0], &[8.0]).unwrap();
+        StiffnessController::new(
+            arm,
+            ControllerSettings {
+                method,
+                gain: 1.0,
+                rate_limit: None,
+                uniformity: 0.0,
+                k_min: vec![0.05; 6],
+                k_max: vec![2.0; 6],
+                tendon_limits: None,
+            },
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn fig5_goal_is_reached_by_every_method() {
+        let target = Vector3::new(0.9, 0.3, 4.5);
+        for method in [
+            ControlMethod::Pinv,
+            ControlMethod::Qp,
+            ControlMethod::Lyapunov,
+        ] {
+            let ctrl = controller(method);
+            let settings = SimulationSettings {
+                dt: 0.01,
+                t_max: 600.0,
+                tol: 0.05,
+            };
+            let run = simulate(
+                &ctrl,
+                &[0.9, 0.1, 0.9, 0.1, 0.9, 0.1],
+                &target,
+                0.0,
+                settings,
+            )
+            .unwrap();
+            assert_eq!(run.outcome, Outcome::Converged, "{method:?}");
+            assert!(*run.error.last().unwrap() < 0.05);
+            // Bounds hold at every step.
+            assert!(run.stiffness.iter().all(|&k| (0.05..=2.0).contains(&k)));
+        }
+    }
+
+    #[test]
+    fn unreachable_targets_are_reported_not_simulated() {
+        let ctrl = controller(ControlMethod::Qp);
+        let settings = SimulationSettings {
+            dt: 0.01,
+            t_max: 600.0,
+            tol: 0.05,
+        };
+        // Past the plate limit: sin(inclination) = 0.8 > d / (2 R_o).
+        let run = simulate(
+            &ctrl,
+            &[0.5; 6],
+            &Vector3::new(4.0, 0.0, 3.0),
+            0.0,
+            settings,
+        )
+        .unwrap();
+        assert!(matches!(run.outcome, Outcome::Unreachable(_)));
+        assert_eq!(run.time.len(), 1);
+    }
+}
