@@ -15,7 +15,7 @@ use crate::arm::{ArmPose, ForwardOptions};
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
 use crate::gradients::{control_matrix, JacobianOut, JacobianScratch};
-use crate::qp::{BoxQp, QpOutcome};
+use crate::qp::{QpOutcome, RepeatedBoxQp};
 
 /// How `Kdot` is chosen each step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,6 +81,7 @@ pub struct ControlScratch {
     pub pose: ArmPose,
     jacobian: JacobianScratch,
     position_by_stiffness: Vec<f64>,
+    qp: RepeatedBoxQp,
 }
 
 /// The stiffness controller of one arm.
@@ -176,6 +177,7 @@ impl StiffnessController {
             pose: self.arm.new_pose(),
             jacobian: self.arm.new_jacobian_scratch(),
             position_by_stiffness: vec![0.0; 3 * self.arm.n_stiffness()],
+            qp: RepeatedBoxQp::default(),
         }
     }
 
@@ -199,7 +201,7 @@ impl StiffnessController {
                 return Err(Error::invalid("target", *axis, value, "finite (mm)"));
             }
         }
-        if self.arm.n_segments() == 1 && !(target.z > 0.0) {
+        if self.arm.n_segments() == 1 && target.z <= 0.0 {
             return Err(Error::invalid(
                 "target",
                 "z",
@@ -295,10 +297,14 @@ impl StiffnessController {
                 scratch, stiffness, tendon, target, dt, &lower, &upper, &drift, rate,
             )?
         };
+        // Interior-point solutions stop within ~1e-8 of an active bound: count those as on it.
         let bound_active = rate
             .iter()
             .zip(lower.iter().zip(&upper))
-            .any(|(&r, (&lo, &hi))| (r <= lo && lo < 0.0) || (r >= hi && hi > 0.0) || lo == hi);
+            .any(|(&r, (&lo, &hi))| {
+                let slack = 1e-6 * (hi - lo).max(f64::MIN_POSITIVE);
+                lo == hi || r <= lo + slack || r >= hi - slack
+            });
         Ok(StepInfo {
             tendon_rate,
             bound_active,
@@ -349,7 +355,16 @@ impl StiffnessController {
         };
         let weight = DMatrix::from_column_slice(2, 2, weight.as_slice());
         let wanted = DVector::from_column_slice(wanted.as_slice());
-        self.solve_rates(&control, &weight, &wanted, lower, upper, drift, rate)?;
+        self.solve_rates(
+            &mut scratch.qp,
+            &control,
+            &weight,
+            &wanted,
+            lower,
+            upper,
+            drift,
+            rate,
+        )?;
         Ok(info)
     }
 
@@ -418,6 +433,7 @@ impl StiffnessController {
         }
         let mut x = vec![0.0; columns];
         self.solve_rates(
+            &mut scratch.qp,
             &jac,
             &DMatrix::identity(3, 3),
             &wanted,
@@ -435,6 +451,7 @@ impl StiffnessController {
     #[allow(clippy::too_many_arguments)]
     fn solve_rates(
         &self,
+        qp: &mut RepeatedBoxQp,
         jac: &DMatrix<f64>,
         weight: &DMatrix<f64>,
         wanted: &DVector<f64>,
@@ -450,7 +467,7 @@ impl StiffnessController {
             gram.clone().cholesky().is_none()
                 || gram.determinant().abs() <= 1e-24 * gram.norm().powi(gram.nrows() as i32)
         };
-        if !(size > 0.0) || singular {
+        if size <= 0.0 || singular {
             return Err(Error::Unreachable(
                 "the stiffness has no authority over the tip here (a segment at its rest \
                  length, d = l0, cannot be bent by stiffness changes): shorten the tendon"
@@ -476,15 +493,7 @@ impl StiffnessController {
                 let rho = 1e-5 * size;
                 let hessian = (&normal + DMatrix::identity(x.len(), x.len()) * rho) * 2.0;
                 let linear = -(jac.transpose() * weight * wanted + drift * rho) * 2.0;
-                match (BoxQp {
-                    hessian: &hessian,
-                    linear: &linear,
-                    equality: None,
-                    lower,
-                    upper,
-                })
-                .solve()?
-                {
+                match qp.solve(&hessian, &linear, lower, upper)? {
                     QpOutcome::Solved(solution) => x.copy_from_slice(&solution),
                     QpOutcome::Infeasible => {
                         return Err(Error::Solver(

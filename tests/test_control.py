@@ -1,0 +1,228 @@
+"""The stiffness controller (Sec. IV) and the paper's control experiments (Sec. V-B, Fig. 5).
+
+The paper's simulated segment: R = 8 mm, l0 = 10 mm, N_v = 6 (plates of the spring radius).
+Our bounds: 0.05 <= k <= 2.0 N/mm (they hold Fig. 5's initial values 0.1 and 0.9).
+"""
+
+import numpy as np
+import pytest
+
+import stiffarm
+
+K_MIN, K_MAX = 0.05, 2.0
+FIG5_GOAL = np.array([0.9, 0.3, 4.5])
+FIG5_INITIAL = {"case 1": np.array([0.9, 0.1, 0.9, 0.1, 0.9, 0.1]),
+                "case 2": np.full(6, 0.5)}
+
+
+@pytest.fixture(scope="module")
+def segment():
+    return stiffarm.Arm(n_segments=1, n_springs=6, rest_length=10.0, spring_radius=8.0)
+
+
+def _random_reachable_goal(arm, rng):
+    """The tip of a random ring within the bounds at a random compression: reachable."""
+    ring = rng.uniform(K_MIN, K_MAX, 6)
+    return arm.forward(ring, rng.uniform(4.0, 9.5)).position
+
+
+def _ring_spread(stiffness):
+    return stiffness.std(axis=-1) / stiffness.mean(axis=-1)
+
+
+@pytest.fixture(scope="module")
+def forty_trials(segment):
+    """Sec. V-B: 40 trials from random stiffness to random reachable goals (qp, gain 1)."""
+    rng = np.random.default_rng(40)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method="qp")
+    return [stiffarm.simulate(ctrl, rng.uniform(K_MIN, K_MAX, 6), _random_reachable_goal(segment, rng))
+            for _ in range(40)]
+
+
+def test_forty_random_trials_all_converge(forty_trials):
+    assert all(run.converged for run in forty_trials), [run.status for run in forty_trials]
+    for run in forty_trials:
+        assert run.error[-1] < 0.05
+        assert np.linalg.norm(run.position[-1] - run.target) < 0.05
+        assert run.time == run.t[-1]
+
+
+def test_twenty_trials_to_the_fig5_goal(segment):
+    rng = np.random.default_rng(20)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method="qp")
+    runs = [stiffarm.simulate(ctrl, rng.uniform(K_MIN, K_MAX, 6), FIG5_GOAL) for _ in range(20)]
+    assert all(run.converged for run in runs)
+    # One segment runs at the tendon |p_des| (Sec. IV).
+    assert all(np.allclose(run.tendon_length, np.linalg.norm(FIG5_GOAL)) for run in runs)
+
+
+@pytest.mark.parametrize("method", ["qp", "pinv", "lyapunov"])
+@pytest.mark.parametrize("case", sorted(FIG5_INITIAL))
+def test_fig5_initialisations_converge(segment, method, case):
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method=method)
+    run = stiffarm.simulate(ctrl, FIG5_INITIAL[case], FIG5_GOAL)
+    assert run.converged and run.error[-1] < 0.05
+
+
+def test_uniformity_makes_fig5_end_alike_and_pass_near_uniform(segment):
+    """Fig. 5's observations need the uniformity penalty.
+
+    Similarity metric: the largest difference between the two final rings, each divided by its
+    mean (dimensionless). Near-uniform: the ring's spread std/mean.
+    """
+    def runs(uniformity):
+        ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, uniformity=uniformity)
+        return [stiffarm.simulate(ctrl, FIG5_INITIAL[c], FIG5_GOAL) for c in sorted(FIG5_INITIAL)]
+
+    def final_difference(pair):
+        a, b = (run.stiffness[-1, 0] / run.stiffness[-1, 0].mean() for run in pair)
+        return np.abs(a - b).max()
+
+    plain, penalised = runs(0.0), runs(3.0)
+    assert all(run.converged for run in plain + penalised)
+    # The plain controller ends at clearly different rings; with the penalty they agree.
+    assert final_difference(plain) > 0.5
+    assert final_difference(penalised) < 0.05
+    # Case 1 starts with spread 0.8; with the penalty it passes close to uniform on the way.
+    case1_plain, case1 = plain[0], penalised[0]
+    assert _ring_spread(case1.stiffness[0, 0]) == pytest.approx(0.8)
+    assert _ring_spread(case1.stiffness[:, 0]).min() < 0.25
+    assert _ring_spread(case1_plain.stiffness[:, 0]).min() > 0.5
+
+
+def test_lyapunov_function_decreases_while_no_bound_is_active(forty_trials):
+    decreasing_steps = 0
+    for run in forty_trials:
+        v = run.lyapunov
+        free = ~run.bound_active[:-1]
+        change = np.diff(v)
+        assert np.all(change[free] < 0), np.max(change[free])
+        decreasing_steps += int(free.sum())
+    assert decreasing_steps > 1000
+
+
+def test_lyapunov_method_never_increases_v_under_active_bounds(segment):
+    """Tight bounds and a rate limit keep bounds active; V (Eq. 22) still never increases
+    (Eq. 31), up to the O(dt^2) of the step."""
+    rng = np.random.default_rng(31)
+    ctrl = stiffarm.StiffnessController(segment, 0.3, 1.2, method="lyapunov", rate_limit=0.05)
+    active = 0
+    for _ in range(10):
+        # Reachable within these tighter bounds: the tip of a ring drawn within them.
+        goal = segment.forward(rng.uniform(0.3, 1.2, 6), rng.uniform(5.0, 9.0)).position
+        run = stiffarm.simulate(ctrl, rng.uniform(0.3, 1.2, 6), goal, dt=0.01, t_max=300.0)
+        v = run.lyapunov
+        dt = 0.01
+        assert np.all(np.diff(v) <= 10 * dt ** 2 * v[:-1] + 1e-14)
+        active += int(run.bound_active.sum())
+    assert active > 100  # the bounds really were active
+
+
+@pytest.mark.parametrize("method", ["qp", "pinv", "lyapunov"])
+def test_bounds_and_rate_limits_hold_at_every_step(segment, method):
+    rng = np.random.default_rng(7)
+    rate_limit, dt = 0.3, 0.02
+    ctrl = stiffarm.StiffnessController(segment, 0.2, 1.5, method=method, rate_limit=rate_limit)
+    for _ in range(5):
+        goal = segment.forward(rng.uniform(0.2, 1.5, 6), rng.uniform(5.0, 9.0)).position
+        run = stiffarm.simulate(ctrl, rng.uniform(0.2, 1.5, 6), goal, dt=dt, t_max=200.0)
+        assert run.stiffness.min() >= 0.2 and run.stiffness.max() <= 1.5
+        rates = np.diff(run.stiffness, axis=0) / dt
+        assert np.abs(rates).max() <= rate_limit * (1 + 1e-9)
+
+
+def test_rate_matches_eq27_away_from_bounds(segment):
+    stiffness = np.array([0.8, 0.6, 0.7, 0.9, 1.0, 0.75])
+    target = np.array([0.3, -0.2, 7.0])
+    pose = segment.forward(stiffness, np.linalg.norm(target))
+    m = segment.control_matrix(stiffness, np.linalg.norm(target))[0]
+    wanted = 0.7 * (pose.position[:2] - target[:2])
+    for method, rel in [("pinv", 1e-12), ("qp", 1e-4), ("lyapunov", 1e-4)]:
+        ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method=method, gain=0.7)
+        kdot = ctrl.rate(stiffness, target, dt=1e-3)
+        assert kdot.shape == (1, 6)
+        np.testing.assert_allclose(m @ kdot[0], wanted, rtol=rel, atol=rel * np.abs(wanted).max())
+    # The pseudo-inverse is the minimum-norm solution: orthogonal to M's null space.
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method="pinv", gain=0.7)
+    kdot = ctrl.rate(stiffness, target, dt=1e-3)[0]
+    null = np.linalg.svd(m)[2][2:]
+    assert np.abs(null @ kdot).max() < 1e-12 * np.abs(kdot).max()
+
+
+def test_unreachable_targets_are_reported_without_hanging(segment):
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    beyond_plates = stiffarm.simulate(ctrl, np.full(6, 0.5), [4.0, 0.0, 3.0])
+    assert beyond_plates.status == "unreachable" and "collision" in beyond_plates.reason
+    assert not beyond_plates.converged and np.isnan(beyond_plates.time)
+    tight = stiffarm.StiffnessController(segment, 0.9, 1.1)
+    out_of_reach = stiffarm.simulate(tight, np.full(6, 1.0), [1.0, 0.0, 6.0])
+    assert out_of_reach.status == "unreachable" and "k_min, k_max" in out_of_reach.reason
+    at_rest = stiffarm.simulate(ctrl, np.full(6, 0.5), [0.5, 0.0, 10.0])
+    assert at_rest.status == "unreachable"
+    with pytest.raises(ValueError, match="no authority"):
+        ctrl.rate(np.full(6, 0.5), [0.0, 0.0, 10.0])
+
+
+def test_multi_segment_control_reaches_random_targets():
+    """Beyond the paper: a 3-segment arm (Table I geometry) driven by the whole-arm Jacobian,
+    tendon moving within (40, 93) mm. Local convergence, so "most", not all, is the claim."""
+    arm = stiffarm.Arm(3, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
+    rng = np.random.default_rng(3)
+    results = {}
+    for method in ("qp", "pinv"):
+        ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0, method=method, tendon_limits=(40, 93))
+        converged = 0
+        for _ in range(15):
+            tendon = rng.uniform(45.0, 85.0)
+            goal = arm.forward(rng.uniform(0.3, 3.0, (3, 6)), tendon).position
+            run = stiffarm.simulate(ctrl, rng.uniform(0.3, 3.0, (3, 6)), goal, t_max=200.0,
+                                    tendon_length=rng.uniform(45.0, 85.0))
+            assert run.stiffness.min() >= 0.3 and run.stiffness.max() <= 3.0
+            assert run.tendon_length.min() >= 40.0 - 1e-9 and run.tendon_length.max() <= 93.0
+            converged += run.converged
+        results[method] = converged
+    assert results["qp"] >= 12 and results["pinv"] >= 12, results
+
+
+def test_controller_bad_input(segment):
+    with pytest.raises(ValueError, match="k_max at segment 1, spring 1.*>= k_min"):
+        stiffarm.StiffnessController(segment, 1.0, 0.5)
+    with pytest.raises(ValueError, match="k_min.*> 0"):
+        stiffarm.StiffnessController(segment, 0.0, 0.5)
+    with pytest.raises(ValueError, match="k_min: expected a scalar or an array broadcastable"):
+        stiffarm.StiffnessController(segment, [0.1, 0.2], 0.5)
+    with pytest.raises(ValueError, match="method: got 'lsqlin'"):
+        stiffarm.StiffnessController(segment, 0.1, 1.0, method="lsqlin")
+    with pytest.raises(ValueError, match="gain"):
+        stiffarm.StiffnessController(segment, 0.1, 1.0, gain=-1.0)
+    with pytest.raises(ValueError, match="rate_limit"):
+        stiffarm.StiffnessController(segment, 0.1, 1.0, rate_limit=0.0)
+    with pytest.raises(ValueError, match="uniformity"):
+        stiffarm.StiffnessController(segment, 0.1, 1.0, uniformity=np.nan)
+    with pytest.raises(ValueError, match="tendon_limits"):
+        stiffarm.StiffnessController(segment, 0.1, 1.0, tendon_limits=(5, 10))
+    ctrl = stiffarm.StiffnessController(segment, 0.1, 1.0)
+    with pytest.raises(ValueError, match=r"initial_stiffness at segment 1, spring 3.*\[k_min, k_max\]"):
+        stiffarm.simulate(ctrl, [0.5, 0.5, 1.5, 0.5, 0.5, 0.5], FIG5_GOAL)
+    with pytest.raises(ValueError, match="dt"):
+        stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, dt=0.0)
+    with pytest.raises(ValueError, match="dt"):
+        ctrl.rate(np.full(6, 0.5), FIG5_GOAL, dt=-1.0)
+    with pytest.raises(ValueError, match="t_max"):
+        stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, t_max=np.inf)
+    with pytest.raises(ValueError, match="target: expected a position of shape"):
+        stiffarm.simulate(ctrl, np.full(6, 0.5), [1.0, 2.0])
+    with pytest.raises(ValueError, match="target at z.*> 0 mm"):
+        stiffarm.simulate(ctrl, np.full(6, 0.5), [0.1, 0.0, -4.0])
+    with pytest.raises(ValueError, match="target at x"):
+        ctrl.rate(np.full(6, 0.5), [np.nan, 0.0, 4.0])
+    with pytest.raises(ValueError, match="stiffness: expected shape"):
+        ctrl.rate(np.full(5, 0.5), FIG5_GOAL)
+
+
+def test_controller_pickles(segment):
+    import pickle
+    ctrl = stiffarm.StiffnessController(segment, 0.1, 1.0, method="pinv", uniformity=2.0)
+    again = pickle.loads(pickle.dumps(ctrl))
+    np.testing.assert_array_equal(again.rate(np.full(6, 0.5), FIG5_GOAL),
+                                  ctrl.rate(np.full(6, 0.5), FIG5_GOAL))
