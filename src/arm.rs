@@ -1,9 +1,10 @@
 //! The whole arm: segment lengths under the tendon, each segment's equilibrium, and the
 //! composition of plate frames into the end-effector pose (Eq. 5, base first).
 
-use nalgebra::{Matrix3, Quaternion, Vector3};
+use nalgebra::{Matrix3, Quaternion, Vector2, Vector3};
 
 use crate::error::{Error, Result};
+use crate::exact::{effective_axial_stiffness, solve_arm_program, SegmentProblem};
 use crate::geometry::ArmGeometry;
 use crate::lengths::{springs_in_series, LengthModel};
 use crate::segment::{solve, RingSums, SegmentPose, Workspace};
@@ -62,10 +63,19 @@ pub struct ArmPose {
     pub energy: f64,
     axial_stiffness: Vec<f64>,
     lengths: Vec<f64>,
+    /// Whether the lengths (and `bending`) came from the whole-arm program of `lengths='exact'`.
+    by_program: bool,
+    bending: Vec<Vector2<f64>>,
 }
 
 impl ArmPose {
-    /// Axial stiffness `K_eq,i = sum_v k_{i,v}` (Eq. 17) of each segment, N/mm.
+    /// Whether the last solve needed the whole-arm program of `lengths='exact'`.
+    pub fn solved_by_program(&self) -> bool {
+        self.by_program
+    }
+
+    /// Axial stiffness of each segment in the last solve's length model (N/mm): `K_eq,i =
+    /// sum_v k_{i,v}` (Eq. 17) for `lengths='paper'`, `K_eff,i` for `'exact'`.
     pub fn axial_stiffness(&self) -> &[f64] {
         &self.axial_stiffness
     }
@@ -93,18 +103,23 @@ impl ArmGeometry {
             energy: 0.0,
             axial_stiffness: vec![0.0; n],
             lengths: vec![0.0; n],
+            by_program: false,
+            bending: vec![Vector2::zeros(); n],
         }
     }
 
     /// Validate one configuration and fill the ring sums, the segment lengths under the tendon
-    /// and the tendon force of `pose` (everything but the bending). `stiffness` holds
-    /// `n_segments * n_springs` values, N/mm, segment-major (segment 0 is the base);
-    /// `tendon_length` is in mm.
+    /// and the tendon force of `pose`. `stiffness` holds `n_segments * n_springs` values, N/mm,
+    /// segment-major (segment 0 is the base); `tendon_length` is in mm.
+    ///
+    /// With `lengths = Exact` the closed form (Eq. 18 with `K_eff`) holds while every length
+    /// stays positive and, for `workspace = Exact`, no collision cone binds; otherwise the
+    /// whole-arm program is solved and its bending kept in `pose` for [`ArmGeometry::forward`].
     pub fn segment_lengths(
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        model: LengthModel,
+        options: ForwardOptions,
         pose: &mut ArmPose,
     ) -> Result<()> {
         if stiffness.len() != self.n_stiffness() {
@@ -119,25 +134,77 @@ impl ArmGeometry {
         }
         self.validate_stiffness(stiffness)?;
         let directions = self.directions();
+        pose.by_program = false;
         for (i, ring) in stiffness.chunks_exact(self.n_springs()).enumerate() {
             pose.sums[i] = RingSums::new(ring, directions);
-            pose.axial_stiffness[i] = pose.sums[i].total;
+            pose.axial_stiffness[i] = match options.lengths {
+                LengthModel::Paper => pose.sums[i].total,
+                LengthModel::Exact => effective_axial_stiffness(&pose.sums[i]),
+            };
         }
-        pose.tendon_force = match model {
-            LengthModel::Paper => springs_in_series(
-                self.segments().iter().map(|s| s.rest_length),
-                &pose.axial_stiffness,
-                tendon_length,
-                &mut pose.lengths,
-            )?,
-            LengthModel::Exact => {
-                return Err(Error::Unsupported(
-                    "lengths='exact' (the true energy minimum under the tendon) is not \
-                     implemented yet; use lengths='paper' (Eq. 17-18)"
-                        .into(),
-                ))
+        let rest = self.segments().iter().map(|s| s.rest_length);
+        match options.lengths {
+            LengthModel::Paper => {
+                pose.tendon_force = springs_in_series(
+                    rest,
+                    &pose.axial_stiffness,
+                    tendon_length,
+                    &mut pose.lengths,
+                )?;
             }
-        };
+            LengthModel::Exact => {
+                if options.workspace == Workspace::Project {
+                    return Err(Error::InvalidArgument {
+                        argument: "workspace",
+                        message: "lengths='exact' is the true energy minimum, which with the \
+                                  plate limit is workspace='exact' (without it, 'none'); the \
+                                  paper's radial projection ('project') is not an energy \
+                                  minimum to combine it with"
+                            .into(),
+                    });
+                }
+                let closed_form = match springs_in_series(
+                    rest,
+                    &pose.axial_stiffness,
+                    tendon_length,
+                    &mut pose.lengths,
+                ) {
+                    Ok(force) => Some(force),
+                    Err(Error::TendonTooShort { .. }) => None,
+                    Err(other) => return Err(other),
+                };
+                let cones_free = closed_form.is_some()
+                    && (options.workspace != Workspace::Exact
+                        || self.segments().iter().enumerate().all(|(i, geometry)| {
+                            let d = pose.lengths[i];
+                            let free = -(geometry.rest_length - d) / (2.0 * geometry.spring_radius)
+                                * pose.sums[i].a_inverse_b();
+                            free.norm() <= geometry.max_inclination_sine(d)
+                        }));
+                if let (Some(force), true) = (closed_form, cones_free) {
+                    pose.tendon_force = force;
+                } else {
+                    let problems: Vec<SegmentProblem<'_>> = self
+                        .segments()
+                        .iter()
+                        .zip(stiffness.chunks_exact(self.n_springs()))
+                        .map(|(geometry, ring)| SegmentProblem {
+                            geometry,
+                            stiffness: ring,
+                            cone: options.workspace == Workspace::Exact,
+                        })
+                        .collect();
+                    pose.tendon_force = solve_arm_program(
+                        &problems,
+                        directions,
+                        tendon_length,
+                        &mut pose.lengths,
+                        &mut pose.bending,
+                    )?;
+                    pose.by_program = true;
+                }
+            }
+        }
         Ok(())
     }
 
@@ -150,7 +217,7 @@ impl ArmGeometry {
         options: ForwardOptions,
         pose: &mut ArmPose,
     ) -> Result<()> {
-        self.segment_lengths(stiffness, tendon_length, options.lengths, pose)?;
+        self.segment_lengths(stiffness, tendon_length, options, pose)?;
         let directions = self.directions();
         pose.energy = 0.0;
         for (i, (geometry, ring)) in self
@@ -159,13 +226,36 @@ impl ArmGeometry {
             .zip(stiffness.chunks_exact(self.n_springs()))
             .enumerate()
         {
-            let segment = solve(
-                &pose.sums[i],
-                geometry,
-                pose.lengths[i],
-                options.workspace,
-                i,
-            )?;
+            let segment = if pose.by_program {
+                let limit = geometry.max_inclination_sine(pose.lengths[i]);
+                let s = pose.bending[i];
+                // The program's iterate meets its cone to solver tolerance: land it inside.
+                let (s, at_limit) = if s.norm() >= limit * (1.0 - 1e-7) {
+                    (
+                        if s.norm() > 0.0 {
+                            s * (limit / s.norm())
+                        } else {
+                            s
+                        },
+                        options.workspace == Workspace::Exact,
+                    )
+                } else {
+                    (s, false)
+                };
+                SegmentPose {
+                    length: pose.lengths[i],
+                    s,
+                    at_limit,
+                }
+            } else {
+                solve(
+                    &pose.sums[i],
+                    geometry,
+                    pose.lengths[i],
+                    options.workspace,
+                    i,
+                )?
+            };
             pose.energy += segment.energy(geometry, ring, directions);
             // Compose base first: T_global,i = T_global,i-1 * T(S_i) (DESIGN.md reading of Eq. 5).
             let parent = pose.frames[i];
@@ -245,7 +335,7 @@ mod tests {
     }
 
     #[test]
-    fn unsupported_modes_say_so() {
+    fn exact_lengths_do_not_combine_with_the_projection() {
         let (arm, k) = table1_config2();
         let mut pose = arm.new_pose();
         let exact = ForwardOptions {
@@ -254,7 +344,10 @@ mod tests {
         };
         assert!(matches!(
             arm.forward(&k, 40.0, exact, &mut pose),
-            Err(Error::Unsupported(_))
+            Err(Error::InvalidArgument {
+                argument: "workspace",
+                ..
+            })
         ));
     }
 
@@ -267,5 +360,74 @@ mod tests {
             .forward(&k, 40.0, ForwardOptions::default(), &mut pose)
             .unwrap_err();
         assert!(err.to_string().contains("segment 2, spring 2"), "{err}");
+    }
+}
+
+#[cfg(test)]
+mod exact_tests {
+    use super::*;
+
+    #[test]
+    fn worked_example_exact_lengths() {
+        // DESIGN.md: Table I configuration II, l_t = 40, no plate limit: exact lengths
+        // [5.127, 20.410, 14.463] mm.
+        let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
+        let k = [
+            1.62, 1.60, 1.60, 0.58, 0.52, 0.52, 2.08, 1.83, 2.35, 1.94, 2.19, 1.86, 1.02, 1.37,
+            1.41, 1.42, 1.41, 1.27,
+        ];
+        let mut pose = arm.new_pose();
+        let options = ForwardOptions {
+            lengths: LengthModel::Exact,
+            workspace: Workspace::None,
+        };
+        arm.forward(&k, 40.0, options, &mut pose).unwrap();
+        assert!(!pose.solved_by_program());
+        for (seg, want) in pose.segments.iter().zip([5.127, 20.410, 14.463]) {
+            assert!((seg.length - want).abs() < 5e-4, "{} vs {want}", seg.length);
+        }
+        let closed_form_energy = pose.energy;
+        // The same arm through the program (forced by a tendon too short for the closed form
+        // would change the answer, so compare the program on this input directly).
+        let problems: Vec<SegmentProblem<'_>> = arm
+            .segments()
+            .iter()
+            .zip(k.chunks_exact(6))
+            .map(|(geometry, ring)| SegmentProblem {
+                geometry,
+                stiffness: ring,
+                cone: false,
+            })
+            .collect();
+        let (mut lengths, mut bending) = ([0.0; 3], [Vector2::zeros(); 3]);
+        let force = solve_arm_program(
+            &problems,
+            arm.directions(),
+            40.0,
+            &mut lengths,
+            &mut bending,
+        )
+        .unwrap();
+        for (a, seg) in lengths.iter().zip(&pose.segments) {
+            assert!((a - seg.length).abs() < 1e-6, "{a} vs {}", seg.length);
+        }
+        assert!(
+            (force - pose.tendon_force).abs() < 1e-6 * pose.tendon_force,
+            "{force} vs {}",
+            pose.tendon_force
+        );
+        // Lower energy than the paper's lengths.
+        let mut paper = arm.new_pose();
+        arm.forward(
+            &k,
+            40.0,
+            ForwardOptions {
+                lengths: LengthModel::Paper,
+                workspace: Workspace::None,
+            },
+            &mut paper,
+        )
+        .unwrap();
+        assert!(closed_form_energy < paper.energy);
     }
 }

@@ -12,7 +12,7 @@ use nalgebra::{Matrix2, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3}
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
-use crate::lengths::springs_in_series_derivatives;
+use crate::lengths::{springs_in_series_derivatives, LengthModel};
 use crate::segment::{bending_scale, RingSums, SegmentPose, Workspace};
 
 /// Position (3) and quaternion (4) stacked: the outputs the Jacobian differentiates.
@@ -68,8 +68,11 @@ pub fn bending_derivatives(
         let e = Vector2::new(ex, ey);
         *slot = -beta * (1.0 - e.dot(&g)) * (a_inv * e);
     }
-    if !(pose.at_limit && workspace == Workspace::Project) {
+    if !pose.at_limit || workspace == Workspace::None {
         return by_length_free;
+    }
+    if workspace == Workspace::Exact {
+        return disc_boundary_derivatives(sums, geometry, directions, pose, by_stiffness);
     }
     let free = -beta * g;
     let free_norm = free.norm();
@@ -88,6 +91,57 @@ pub fn bending_derivatives(
     tangent * by_length_free + n * sigma_by_length
 }
 
+/// `ds/dk_v` and `ds/dd` of the energy minimum on the disc's boundary (`workspace='exact'`
+/// with the limit active), by implicit differentiation of its optimality conditions
+/// `(H + mu I) s = -g`, `s . s = sigma^2` with `H = 4 R^2 A`, `g = 2 R (l0 - d) b`:
+/// `[H + mu I, s; s^T, 0] [ds; dmu] = [-dg - dH s; sigma dsigma]`.
+fn disc_boundary_derivatives(
+    sums: &RingSums,
+    geometry: &SegmentGeometry,
+    directions: &[[f64; 2]],
+    pose: &SegmentPose,
+    by_stiffness: &mut [Vector2<f64>],
+) -> Vector2<f64> {
+    let r = geometry.spring_radius;
+    let u = geometry.rest_length - pose.length;
+    let s = pose.s;
+    let sigma = s.norm();
+    let h = sums.a * (4.0 * r * r);
+    let g = sums.b * (2.0 * r * u);
+    let mu = (-s.dot(&(h * s + g)) / (sigma * sigma)).max(0.0);
+    let shifted = h + Matrix2::identity() * mu;
+    let system = nalgebra::Matrix3::new(
+        shifted[(0, 0)],
+        shifted[(0, 1)],
+        s.x, //
+        shifted[(1, 0)],
+        shifted[(1, 1)],
+        s.y, //
+        s.x,
+        s.y,
+        0.0,
+    );
+    let lu = system.lu();
+    for (slot, &[ex, ey]) in by_stiffness.iter_mut().zip(directions) {
+        let e = Vector2::new(ex, ey);
+        let top = -e * (2.0 * r * (u + 2.0 * r * e.dot(&s)));
+        let x = lu
+            .solve(&Vector3::new(top.x, top.y, 0.0))
+            .expect("KKT system is regular");
+        *slot = Vector2::new(x.x, x.y);
+    }
+    let sigma_by_length = if pose.length < 2.0 * geometry.plate_radius {
+        1.0 / (2.0 * geometry.plate_radius)
+    } else {
+        0.0
+    };
+    let top = sums.b * (2.0 * r);
+    let x = lu
+        .solve(&Vector3::new(top.x, top.y, sigma * sigma_by_length))
+        .expect("KKT system is regular");
+    Vector2::new(x.x, x.y)
+}
+
 /// Working memory of [`ArmGeometry::jacobian`], allocated once per batch chunk.
 #[derive(Debug, Clone)]
 pub struct JacobianScratch {
@@ -99,6 +153,9 @@ pub struct JacobianScratch {
     lengths_by_stiffness: Vec<f64>,
     /// `dd_i/dl_t`.
     lengths_by_tendon: Vec<f64>,
+    /// `dK_i/dk_{i,v}` of each segment's axial stiffness in the length model: 1 for `K_eq`
+    /// (Eq. 17), `(1 - e_v . A^-1 b)^2` for `K_eff`.
+    axial_by_stiffness: Vec<f64>,
     /// Effect on the pose of each segment's bending coordinates (7 x 2).
     pose_by_bending: Vec<SMatrix<f64, 7, 2>>,
     /// Total effect on the pose of each segment's length, bending included.
@@ -125,6 +182,7 @@ impl ArmGeometry {
             bending_by_length: vec![Vector2::zeros(); n],
             lengths_by_stiffness: vec![0.0; n * n],
             lengths_by_tendon: vec![0.0; n],
+            axial_by_stiffness: vec![1.0; self.n_stiffness()],
             pose_by_bending: vec![SMatrix::zeros(); n],
             pose_by_length: vec![PoseVector::zeros(); n],
         }
@@ -142,8 +200,29 @@ impl ArmGeometry {
         out: JacobianOut<'_>,
     ) -> Result<()> {
         self.forward(stiffness, tendon_length, options, pose)?;
+        if pose.solved_by_program() {
+            return Err(Error::Unsupported(
+                "jacobian with lengths='exact' where a plate-collision limit binds or a segment \
+                 length reaches zero (the whole-arm program) is not implemented yet"
+                    .into(),
+            ));
+        }
         let (n, m) = (self.n_segments(), self.n_springs());
         let directions = self.directions();
+        for i in 0..n {
+            let factors = &mut scratch.axial_by_stiffness[i * m..(i + 1) * m];
+            match options.lengths {
+                LengthModel::Paper => factors.fill(1.0),
+                LengthModel::Exact => {
+                    // dK_eff/dk_v = 1 - 2 e_v.g + (e_v.g)^2 with g = A^-1 b.
+                    let g = pose.sums[i].a_inverse_b();
+                    for (factor, &[ex, ey]) in factors.iter_mut().zip(directions) {
+                        let t = 1.0 - (ex * g.x + ey * g.y);
+                        *factor = t * t;
+                    }
+                }
+            }
+        }
 
         springs_in_series_derivatives(
             pose.axial_stiffness(),
@@ -255,7 +334,10 @@ impl ArmGeometry {
             for v in 0..m {
                 let column = j * m + v;
                 let direct = scratch.pose_by_bending[j] * scratch.bending_by_stiffness[column];
-                write(column, &(through_lengths + direct));
+                write(
+                    column,
+                    &(through_lengths * scratch.axial_by_stiffness[column] + direct),
+                );
             }
         }
         let mut by_tendon = PoseVector::zeros();
@@ -395,6 +477,44 @@ mod tests {
             free >= 10 && limited >= 10,
             "free {free}, at limit {limited}"
         );
+    }
+
+    #[test]
+    fn jacobian_of_the_exact_modes_matches_central_differences() {
+        let mut rng = Lcg(11);
+        let modes = [
+            (LengthModel::Paper, Workspace::Exact),
+            (LengthModel::Exact, Workspace::None),
+            (LengthModel::Exact, Workspace::Exact),
+        ];
+        for (lengths, workspace) in modes {
+            let options = ForwardOptions { lengths, workspace };
+            let (mut free, mut limited) = (0, 0);
+            for trial in 0..80 {
+                let n = 1 + trial % 4;
+                let m = [3, 4, 6, 8][trial % 4];
+                let rest: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 40.0)).collect();
+                let radius: Vec<f64> = (0..n).map(|_| rng.uniform(3.0, 20.0)).collect();
+                let plate: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 6.0)).collect();
+                let arm = ArmGeometry::new(m, &rest, &radius, &plate).unwrap();
+                let k: Vec<f64> = (0..n * m).map(|_| rng.uniform(0.3, 2.0)).collect();
+                let tendon = rest.iter().sum::<f64>() * rng.uniform(0.6, 0.95);
+                let mut pose = arm.new_pose();
+                if arm.forward(&k, tendon, options, &mut pose).is_err() || pose.solved_by_program()
+                {
+                    continue;
+                }
+                if check_against_central_differences(&arm, &k, tendon, options) {
+                    limited += 1;
+                } else {
+                    free += 1;
+                }
+            }
+            assert!(free >= 5, "{lengths:?} {workspace:?}: free {free}");
+            if workspace == Workspace::Exact && lengths == LengthModel::Paper {
+                assert!(limited >= 5, "at the limit {limited}");
+            }
+        }
     }
 
     #[test]

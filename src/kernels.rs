@@ -4,10 +4,12 @@
 
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::batch::{InputRow, Kernel, OutputRow};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
+use crate::geometry::SegmentGeometry;
 use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
-use crate::segment::equilibrium_matrices;
+use crate::segment::{equilibrium_matrices, SegmentPose};
+use nalgebra::Vector2;
 
 /// Input slots shared by every kernel here.
 const STIFFNESS: usize = 0;
@@ -165,7 +167,7 @@ impl Kernel for EquilibriumKernel<'_> {
         self.arm.segment_lengths(
             inputs.get(STIFFNESS),
             inputs.scalar(TENDON),
-            self.options.lengths,
+            self.options,
             pose,
         )?;
         let n = self.arm.n_segments();
@@ -341,6 +343,57 @@ impl Kernel for JacobianKernel<'_> {
         let q = tip.orientation;
         out.get(Self::QUATERNION)
             .copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        Ok(())
+    }
+}
+
+/// `energy_landscape`: Eq. 13 of one segment at tip `(x, y)` (mm) and length `d` (mm), with
+/// inputs `(ring [n_springs], d, x, y)`. NaN where no pose exists (`x^2 + y^2 >= d^2`).
+pub struct LandscapeKernel<'a> {
+    pub geometry: SegmentGeometry,
+    pub directions: &'a [[f64; 2]],
+}
+
+impl Kernel for LandscapeKernel<'_> {
+    type Scratch = ();
+
+    fn scratch(&self) {}
+
+    fn output_sizes(&self) -> Vec<usize> {
+        vec![1]
+    }
+
+    fn run(&self, _: &mut (), inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
+        let ring = inputs.get(0);
+        let (d, x, y) = (inputs.scalar(1), inputs.scalar(2), inputs.scalar(3));
+        for (index, &k) in ring.iter().enumerate() {
+            if !(k.is_finite() && k > 0.0) {
+                return Err(Error::invalid(
+                    "stiffness",
+                    format!("spring {}", index + 1),
+                    k,
+                    "finite and > 0 N/mm",
+                ));
+            }
+        }
+        if !(d.is_finite() && d > 0.0) {
+            return Err(Error::invalid("length", "", d, "finite and > 0 mm"));
+        }
+        for (name, value) in [("x", x), ("y", y)] {
+            if !value.is_finite() {
+                return Err(Error::invalid(name, "", value, "finite (mm)"));
+            }
+        }
+        out.get(0)[0] = if x * x + y * y < d * d {
+            let pose = SegmentPose {
+                length: d,
+                s: Vector2::new(x, y) / d,
+                at_limit: false,
+            };
+            pose.energy(&self.geometry, ring, self.directions)
+        } else {
+            f64::NAN
+        };
         Ok(())
     }
 }

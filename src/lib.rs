@@ -11,6 +11,7 @@ pub mod arm;
 pub mod batch;
 pub mod control;
 pub mod error;
+pub mod exact;
 pub mod geometry;
 pub mod gradients;
 pub mod inverse;

@@ -8,6 +8,7 @@
 use nalgebra::{Matrix2, Matrix3, Quaternion, Vector2, Vector3};
 
 use crate::error::{Error, Result};
+use crate::exact::disc_minimum;
 use crate::geometry::SegmentGeometry;
 
 /// How the plate-collision limit of Eq. 3 is treated.
@@ -233,11 +234,19 @@ pub fn solve(
                 })
             }
         }
-        Workspace::Exact => Err(Error::Unsupported(
-            "workspace='exact' (the true energy minimum on the collision boundary) is not \
-             implemented yet; use workspace='project' (the paper's rule) or 'none'"
-                .into(),
-        )),
+        Workspace::Exact => {
+            let (s, multiplier) = disc_minimum(
+                sums,
+                geometry,
+                length,
+                geometry.max_inclination_sine(length),
+            );
+            Ok(SegmentPose {
+                length,
+                s,
+                at_limit: multiplier > 0.0,
+            })
+        }
     }
 }
 

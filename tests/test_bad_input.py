@@ -110,15 +110,14 @@ def test_object_arrays_of_numbers_are_accepted(table1_arm):
                                   table1_arm.forward(TABLE1["I"], 50.0).position)
 
 
-def test_unknown_modes_and_unimplemented_modes(table1_arm):
+def test_unknown_and_incompatible_modes(table1_arm):
     with pytest.raises(ValueError, match="lengths: got 'fast'"):
         table1_arm.forward(TABLE1["I"], 50.0, lengths="fast")
     with pytest.raises(ValueError, match="workspace: got 'clip'"):
         table1_arm.forward(TABLE1["I"], 50.0, workspace="clip")
-    with pytest.raises(NotImplementedError, match="lengths='exact'"):
+    # The true energy minimum does not combine with the paper's projection rule.
+    with pytest.raises(ValueError, match="workspace: lengths='exact' is the true energy minimum"):
         table1_arm.forward(TABLE1["I"], 50.0, lengths="exact")
-    with pytest.raises(NotImplementedError, match="workspace='exact'"):
-        table1_arm.forward(TABLE1["I"], 50.0, workspace="exact")
 
 
 def test_workspace_none_without_a_pose_is_an_error():

@@ -176,11 +176,19 @@ def test_jacobian_broadcasts(table1_arm, fig3_arm):
     assert one.stiffness.shape == (2, 3, 1, 6)
 
 
+def test_jacobian_of_the_whole_arm_program_is_not_implemented(fig3_arm):
+    # At 11 mm the Fig. 3 segment's plate limit binds: lengths='exact' needs the program.
+    pose = fig3_arm.forward(FIG3_STIFFNESS, 11.0, lengths="exact", workspace="exact")
+    assert pose.at_limit[0]
+    with pytest.raises(NotImplementedError, match="whole-arm program"):
+        fig3_arm.jacobian(FIG3_STIFFNESS, 11.0, lengths="exact", workspace="exact")
+
+
 def test_gradient_functions_validate_like_forward(table1_arm):
     bad = TABLE1["I"].copy()
     bad[1, 1] = -1.0
     for function in (table1_arm.jacobian, table1_arm.control_matrix, table1_arm.tip_sensitivity):
         with pytest.raises(ValueError, match="stiffness at segment 2, spring 2"):
             function(bad, 50.0)
-        with pytest.raises(NotImplementedError):
+        with pytest.raises(ValueError, match="workspace"):
             function(TABLE1["I"], 50.0, lengths="exact")

@@ -208,21 +208,24 @@ class Arm:
                 length ``sum(rest_length)`` the tendon is slack and the arm rests straight.
             lengths: how the tendon's shortening is shared among segments. ``"paper"``:
                 springs in series with ``K_eq = sum_v k_v`` (Eq. 17-18). ``"exact"``: the true
-                energy minimum (not implemented yet: ``NotImplementedError``).
+                minimum of the arm's energy under the tendon (a bent segment is axially softer:
+                ``K_eff = K_eq - b^T A^-1 b``; where a plate limit binds or a length would reach
+                zero, the whole-arm convex program). Needs ``workspace="exact"`` or ``"none"``.
             workspace: the plate-collision limit of Eq. 3. ``"project"`` (the paper's rule,
                 Sec. III-A): a closed-form tip beyond the limit is moved radially onto it.
-                ``"none"``: ignore the plates (``ValueError`` where the closed form has no pose,
-                ``|xi| >= d``). ``"exact"``: the energy minimum on the boundary (not
-                implemented yet).
+                ``"exact"``: the energy minimum on the collision disc. ``"none"``: ignore the
+                plates (``ValueError`` where the closed form has no pose, ``|xi| >= d``).
 
         The leading axes of ``stiffness`` and ``tendon_length`` broadcast together (NumPy
         rules) into the batch shape ``...`` of every field of the returned :class:`Pose`.
 
         Raises:
             ValueError: bad values (NaN/inf, non-positive stiffness or tendon length, a tendon
-                so short that Eq. 18 needs a non-positive segment length), wrong trailing shapes
-                or non-broadcasting batch shapes. The message names the argument, the first
-                offending batch index and the allowed range.
+                so short that Eq. 18 needs a non-positive segment length in ``lengths="paper"``;
+                the message names the shortest admissible tendon), wrong trailing shapes,
+                non-broadcasting batch shapes, or ``lengths="exact"`` with
+                ``workspace="project"``. The message names the argument, the first offending
+                batch index and the allowed range.
         """
         out = self._core.forward(*self._core_args(stiffness, tendon_length, lengths, workspace))
         position, quaternion, tips, seg_lengths, force, energy, at_limit, springs = out
@@ -331,17 +334,63 @@ class Arm:
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
         lengths: str = "paper",
+        workspace: str = "project",
     ) -> Tuple[np.ndarray, np.ndarray]:
         """The paper's ``A`` and ``B`` (Eq. 15-16) of every segment at its length.
 
         ``A = sum_v k_v e_v e_v^T`` (N/mm) and ``B = d (l0 - d)/(2R) sum_v k_v e_v`` (N) with
-        ``e_v = (cos theta_v, sin theta_v)`` and ``d`` the segment length from ``lengths``; the
-        unconstrained equilibrium is ``xi = -A^-1 B`` (Eq. 14). Arguments as in :meth:`forward`.
+        ``e_v = (cos theta_v, sin theta_v)`` and ``d`` the segment length from ``lengths``
+        (``workspace`` matters only for ``lengths="exact"``); the unconstrained equilibrium is
+        ``xi = -A^-1 B`` (Eq. 14). Arguments as in :meth:`forward`.
 
         Returns:
             ``(A, B)`` of shapes ``(..., n_segments, 2, 2)`` and ``(..., n_segments, 2)``.
         """
-        stiffness, tendon_length, lengths, _ = self._core_args(stiffness, tendon_length, lengths,
-                                                               "project")
-        a, b = self._core.equilibrium_matrices(stiffness, tendon_length, lengths)
+        a, b = self._core.equilibrium_matrices(*self._core_args(stiffness, tendon_length,
+                                                                lengths, workspace))
         return a, b
+
+    def energy(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: str = "paper",
+        workspace: str = "project",
+    ) -> Union[np.ndarray, np.float64]:
+        """Stored spring energy at equilibrium, N*mm: Eq. 13 summed over segments (equal to
+        Eq. 7 there, since every spring keeps a positive length). Same as
+        ``forward(...).energy``; arguments as in :meth:`forward`."""
+        return self.forward(stiffness, tendon_length, lengths, workspace).energy
+
+    def energy_landscape(
+        self,
+        stiffness: ArrayLike,
+        segment: int,
+        length: ArrayLike,
+        x: ArrayLike,
+        y: ArrayLike,
+    ) -> np.ndarray:
+        """The energy (Eq. 13, N*mm) of one segment over tip positions at a fixed length.
+
+        For the paper's Fig. 3b: ``E(x, y) = 1/2 sum_v k_v (l0 - d + 2R e_v . (x, y)/d)^2`` with
+        the tip at ``(x, y, sqrt(d^2 - x^2 - y^2))`` in the segment's own frame.
+
+        Args:
+            stiffness: that segment's ring ``(..., n_springs)`` N/mm, or the whole arm's
+                ``(..., n_segments, n_springs)`` (its row ``segment`` is used).
+            segment: 0-based segment index (selects ``rest_length`` and ``spring_radius``).
+            length: segment length ``d``, mm. ``x``, ``y``: tip coordinates, mm.
+                ``stiffness``' batch axes, ``length``, ``x`` and ``y`` broadcast together.
+
+        Returns:
+            the energy, NaN where no pose exists (``x^2 + y^2 >= d^2``), so plots mask it.
+        """
+        segment = operator.index(segment)
+        ring = as_float_array("stiffness", stiffness)
+        if (self._n_segments > 1 and ring.ndim >= 2 and ring.shape[-2] == self._n_segments
+                and 0 <= segment < self._n_segments):
+            ring = ring[..., segment, :]
+        elif self._n_segments == 1 and ring.ndim >= 2 and ring.shape[-2] == 1:
+            ring = ring[..., 0, :]
+        return self._core.energy_landscape(ring, segment, as_float_array("length", length),
+                                           as_float_array("x", x), as_float_array("y", y))

@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension (private; use the `stiffarm` package)."""
 
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -19,7 +19,9 @@ class ArmCore:
     def frames(self, stiffness: np.ndarray, tendon_length: np.ndarray, lengths: str,
                workspace: str) -> np.ndarray: ...
     def equilibrium_matrices(self, stiffness: np.ndarray, tendon_length: np.ndarray,
-                             lengths: str) -> Tuple[np.ndarray, np.ndarray]: ...
+                             lengths: str, workspace: str) -> Tuple[np.ndarray, np.ndarray]: ...
+    def energy_landscape(self, ring: np.ndarray, segment: int, length: np.ndarray,
+                         x: np.ndarray, y: np.ndarray) -> np.ndarray: ...
     def control_matrix(self, stiffness: np.ndarray, tendon_length: np.ndarray, lengths: str,
                        workspace: str) -> np.ndarray: ...
     def tip_sensitivity(self, stiffness: np.ndarray, tendon_length: np.ndarray, lengths: str,
@@ -27,3 +29,14 @@ class ArmCore:
     def jacobian(self, stiffness: np.ndarray, tendon_length: np.ndarray, lengths: str,
                  workspace: str) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           np.ndarray, np.ndarray]: ...
+
+class ControllerCore:
+    def __init__(self, arm: ArmCore, method: str, gain: float, rate_limit: Optional[float],
+                 uniformity: float, k_min: list[float], k_max: list[float],
+                 tendon_limits: Optional[Tuple[float, float]]) -> None: ...
+    def rate(self, stiffness: list[float], target: list[float], dt: float,
+             tendon_length: float) -> Tuple[np.ndarray, float, float, bool]: ...
+    def simulate(self, initial_stiffness: list[float], target: list[float],
+                 tendon_length: float, dt: float, t_max: float,
+                 tol: float) -> Tuple[str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                      np.ndarray, np.ndarray]: ...

@@ -12,7 +12,7 @@ use crate::error::Error;
 use crate::geometry::ArmGeometry;
 use crate::kernels::{
     ControlMatrixKernel, EquilibriumKernel, ForwardKernel, FramesKernel, JacobianKernel,
-    TipSensitivityKernel,
+    LandscapeKernel, TipSensitivityKernel,
 };
 
 #[pyclass(frozen, module = "stiffarm._core")]
@@ -155,8 +155,9 @@ impl ArmCore {
         stiffness: PyReadonlyArrayDyn<'py, f64>,
         tendon_length: PyReadonlyArrayDyn<'py, f64>,
         lengths: &str,
+        workspace: &str,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let options = parse_options(lengths, "project")?;
+        let options = parse_options(lengths, workspace)?;
         let n = self.geometry.n_segments();
         let kernel = EquilibriumKernel {
             arm: &self.geometry,
@@ -247,5 +248,57 @@ impl ArmCore {
                 OutputSpec::real(&[4]),
             ],
         )
+    }
+
+    /// Eq. 13 of segment `segment` (0-based) over tips `(x, y)` at length `length`; the inputs
+    /// broadcast; NaN where no pose exists.
+    fn energy_landscape<'py>(
+        &self,
+        py: Python<'py>,
+        ring: PyReadonlyArrayDyn<'py, f64>,
+        segment: usize,
+        length: PyReadonlyArrayDyn<'py, f64>,
+        x: PyReadonlyArrayDyn<'py, f64>,
+        y: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let geometry = *self.geometry.segments().get(segment).ok_or_else(|| {
+            to_py_err(
+                Error::InvalidArgument {
+                    argument: "segment",
+                    message: format!(
+                        "got {segment}, allowed: 0 <= segment < n_segments = {}",
+                        self.geometry.n_segments()
+                    ),
+                },
+                &[],
+            )
+        })?;
+        let kernel = LandscapeKernel {
+            geometry,
+            directions: self.geometry.directions(),
+        };
+        let args = [
+            ArrayArg {
+                name: "stiffness",
+                array: ring,
+                core_shape: vec![self.geometry.n_springs()],
+            },
+            ArrayArg {
+                name: "length",
+                array: length,
+                core_shape: vec![],
+            },
+            ArrayArg {
+                name: "x",
+                array: x,
+                core_shape: vec![],
+            },
+            ArrayArg {
+                name: "y",
+                array: y,
+                core_shape: vec![],
+            },
+        ];
+        run_vectorised(py, kernel, &args, &[OutputSpec::real(&[])])?.get_item(0)
     }
 }
