@@ -4,7 +4,9 @@
 use nalgebra::{Matrix3, Quaternion, Vector2, Vector3};
 
 use crate::error::{Error, Result};
-use crate::exact::{effective_axial_stiffness, solve_arm_program, SegmentProblem};
+use crate::exact::{effective_axial_stiffness, solve_by_force_search};
+#[cfg(test)]
+use crate::exact::{solve_arm_program, SegmentProblem};
 use crate::geometry::ArmGeometry;
 use crate::lengths::{springs_in_series, LengthModel};
 use crate::segment::{solve, RingSums, SegmentPose, Workspace};
@@ -184,23 +186,16 @@ impl ArmGeometry {
                 if let (Some(force), true) = (closed_form, cones_free) {
                     pose.tendon_force = force;
                 } else {
-                    let problems: Vec<SegmentProblem<'_>> = self
-                        .segments()
-                        .iter()
-                        .zip(stiffness.chunks_exact(self.n_springs()))
-                        .map(|(geometry, ring)| SegmentProblem {
-                            geometry,
-                            stiffness: ring,
-                            cone: options.workspace == Workspace::Exact,
-                        })
-                        .collect();
-                    pose.tendon_force = solve_arm_program(
-                        &problems,
-                        directions,
+                    let geometries = self.segments();
+                    pose.tendon_force = solve_by_force_search(
+                        &pose.sums,
+                        geometries,
+                        options.workspace == Workspace::Exact,
                         tendon_length,
+                        closed_form.unwrap_or(0.0),
                         &mut pose.lengths,
                         &mut pose.bending,
-                    )?;
+                    );
                     pose.by_program = true;
                 }
             }
@@ -227,21 +222,11 @@ impl ArmGeometry {
             .enumerate()
         {
             let segment = if pose.by_program {
+                // The force search lands limited tips exactly on their disc's boundary.
                 let limit = geometry.max_inclination_sine(pose.lengths[i]);
                 let s = pose.bending[i];
-                // The program's iterate meets its cone to solver tolerance: land it inside.
-                let (s, at_limit) = if s.norm() >= limit * (1.0 - 1e-7) {
-                    (
-                        if s.norm() > 0.0 {
-                            s * (limit / s.norm())
-                        } else {
-                            s
-                        },
-                        options.workspace == Workspace::Exact,
-                    )
-                } else {
-                    (s, false)
-                };
+                let at_limit =
+                    options.workspace == Workspace::Exact && s.norm() >= limit * (1.0 - 1e-12);
                 SegmentPose {
                     length: pose.lengths[i],
                     s,
@@ -416,6 +401,69 @@ mod exact_tests {
             "{force} vs {}",
             pose.tendon_force
         );
+        // The force search (forced here by the plates) agrees with the SOCP oracle.
+        let mut rng = 0x2545F4914F6CDD1Du64;
+        let mut uniform = |lo: f64, hi: f64| {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            lo + (hi - lo) * ((rng >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        let mut searched = 0;
+        for trial in 0..40 {
+            let n = 1 + trial % 4;
+            let rest: Vec<f64> = (0..n).map(|_| uniform(10.0, 40.0)).collect();
+            let radius: Vec<f64> = (0..n).map(|_| uniform(3.0, 20.0)).collect();
+            let plate: Vec<f64> = radius.iter().map(|r| r * uniform(2.0, 6.0)).collect();
+            let arm = ArmGeometry::new(6, &rest, &radius, &plate).unwrap();
+            let k: Vec<f64> = (0..6 * n).map(|_| uniform(0.3, 2.0)).collect();
+            let tendon = rest.iter().sum::<f64>() * uniform(0.3, 0.9);
+            let mut pose = arm.new_pose();
+            let options = ForwardOptions {
+                lengths: LengthModel::Exact,
+                workspace: Workspace::Exact,
+            };
+            arm.forward(&k, tendon, options, &mut pose).unwrap();
+            if !pose.solved_by_program() {
+                continue;
+            }
+            searched += 1;
+            let problems: Vec<SegmentProblem<'_>> = arm
+                .segments()
+                .iter()
+                .zip(k.chunks_exact(6))
+                .map(|(geometry, ring)| SegmentProblem {
+                    geometry,
+                    stiffness: ring,
+                    cone: true,
+                })
+                .collect();
+            let (mut lengths, mut bending) = (vec![0.0; n], vec![Vector2::zeros(); n]);
+            let force = solve_arm_program(
+                &problems,
+                arm.directions(),
+                tendon,
+                &mut lengths,
+                &mut bending,
+            )
+            .unwrap();
+            let sum: f64 = pose.segments.iter().map(|s| s.length).sum();
+            assert!((sum - tendon).abs() < 1e-10 * tendon);
+            for i in 0..n {
+                assert!(
+                    (lengths[i] - pose.segments[i].length).abs() < 1e-5,
+                    "{lengths:?} {:?}",
+                    pose.segments
+                );
+                assert!((bending[i] - pose.segments[i].s).norm() < 1e-5);
+            }
+            assert!(
+                (force - pose.tendon_force).abs() < 1e-5 * force.max(1.0),
+                "{force} {}",
+                pose.tendon_force
+            );
+        }
+        assert!(searched >= 10, "{searched}");
         // Lower energy than the paper's lengths.
         let mut paper = arm.new_pose();
         arm.forward(

@@ -12,11 +12,11 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use nalgebra::{Matrix2, Vector2};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
 use crate::error::{Error, Result};
 use crate::geometry::SegmentGeometry;
-use crate::segment::RingSums;
+use crate::segment::{RingSums, SegmentPose};
 
 /// The minimiser of Eq. 13 over the disc `|s| <= radius` at length `d`, and the disc's
 /// multiplier `mu >= 0` (`(H + mu I) s = -g`; 0 when the free minimum lies inside).
@@ -67,6 +67,228 @@ pub fn disc_minimum(
     let s = eigen.eigenvectors * solved;
     // Land exactly on the boundary.
     (s * (radius / s.norm()), mu)
+}
+
+/// The optimality system of the disc minimum on its boundary, `(H + mu I) s = -g`,
+/// `s . s = sigma^2`, linearised: `[H + mu I, s; s^T, 0] [ds; dmu] = [top; bottom]`.
+pub struct DiscKkt {
+    lu: nalgebra::LU<f64, nalgebra::U3, nalgebra::U3>,
+    /// The disc multiplier `mu >= 0`.
+    pub mu: f64,
+}
+
+impl DiscKkt {
+    pub fn new(sums: &RingSums, geometry: &SegmentGeometry, pose: &SegmentPose) -> Self {
+        let r = geometry.spring_radius;
+        let s = pose.s;
+        let h = sums.a * (4.0 * r * r);
+        let g = sums.b * (2.0 * r * (geometry.rest_length - pose.length));
+        let mu = (-s.dot(&(h * s + g)) / s.norm_squared()).max(0.0);
+        let shifted = h + Matrix2::identity() * mu;
+        let system = Matrix3::new(
+            shifted[(0, 0)],
+            shifted[(0, 1)],
+            s.x,
+            shifted[(1, 0)],
+            shifted[(1, 1)],
+            s.y,
+            s.x,
+            s.y,
+            0.0,
+        );
+        DiscKkt {
+            lu: system.lu(),
+            mu,
+        }
+    }
+
+    /// `(ds, dmu)` for a perturbation with right-hand side `[top; bottom]`.
+    pub fn solve(&self, top: Vector2<f64>, bottom: f64) -> (Vector2<f64>, f64) {
+        let x = self
+            .lu
+            .solve(&Vector3::new(top.x, top.y, bottom))
+            .expect("the disc's optimality system is regular on its boundary");
+        (Vector2::new(x.x, x.y), x.z)
+    }
+
+    /// `(ds/dd, dmu/dd)`: `dg/dd = -2R b`, `dsigma/dd = 1/(2 R_o)` below the cap.
+    pub fn by_length(
+        &self,
+        sums: &RingSums,
+        geometry: &SegmentGeometry,
+        pose: &SegmentPose,
+    ) -> (Vector2<f64>, f64) {
+        let sigma = pose.s.norm();
+        self.solve(
+            sums.b * (2.0 * geometry.spring_radius),
+            sigma * radius_slope(geometry, pose.length),
+        )
+    }
+}
+
+/// `dsigma/dd` of the disc radius `sigma = min(d / (2 R_o), 1)`.
+fn radius_slope(geometry: &SegmentGeometry, length: f64) -> f64 {
+    if length < 2.0 * geometry.plate_radius {
+        1.0 / (2.0 * geometry.plate_radius)
+    } else {
+        0.0
+    }
+}
+
+/// One segment's energy minimised over its bending at length `d`, `e(d)`, differentiated:
+/// `(e'(d), e''(d), pose)`. With the disc (`cone`): `e' = -(K u + 2R b.s) - mu sigma sigma'`,
+/// `e'' = K - 2R b.ds/dd - sigma' (sigma dmu/dd + mu sigma')`; free: `e' = -K_eff u`,
+/// `e'' = K_eff`. `e` is convex, so `e'` increases with `d`.
+fn reduced_energy_slope(
+    sums: &RingSums,
+    geometry: &SegmentGeometry,
+    length: f64,
+    cone: bool,
+) -> (f64, f64, SegmentPose) {
+    let u = geometry.rest_length - length;
+    let radius = if cone {
+        geometry.max_inclination_sine(length)
+    } else {
+        f64::INFINITY
+    };
+    let (s, mu) = disc_minimum(sums, geometry, length, radius);
+    let pose = SegmentPose {
+        length,
+        s,
+        at_limit: mu > 0.0,
+    };
+    if mu == 0.0 {
+        let k_eff = effective_axial_stiffness(sums);
+        return (-k_eff * u, k_eff, pose);
+    }
+    let r = geometry.spring_radius;
+    let sigma = s.norm();
+    let slope = radius_slope(geometry, length);
+    let first = -(sums.total * u + 2.0 * r * sums.b.dot(&s)) - mu * sigma * slope;
+    let kkt = DiscKkt::new(sums, geometry, &pose);
+    let (ds, dmu) = kkt.by_length(sums, geometry, &pose);
+    let second = sums.total - 2.0 * r * sums.b.dot(&ds) - slope * (sigma * dmu + kkt.mu * slope);
+    (first, second, pose)
+}
+
+/// The length `d in [0, l0]` where `e'(d) = -F` (a segment pulled by force `F`), by Newton's
+/// method kept inside a shrinking bracket; `0` when even a closed segment pushes back less.
+fn length_under_force(
+    sums: &RingSums,
+    geometry: &SegmentGeometry,
+    force: f64,
+    cone: bool,
+    guess: f64,
+) -> (f64, f64, SegmentPose) {
+    let l0 = geometry.rest_length;
+    let floor = 1e-12 * l0;
+    let (slope_at_floor, curvature_floor, pose_floor) =
+        reduced_energy_slope(sums, geometry, floor, cone);
+    if slope_at_floor + force >= 0.0 {
+        return (
+            0.0,
+            curvature_floor,
+            SegmentPose {
+                length: 0.0,
+                ..pose_floor
+            },
+        );
+    }
+    let (mut lo, mut hi) = (floor, l0);
+    let mut d = guess.clamp(floor, l0);
+    let mut last = reduced_energy_slope(sums, geometry, d, cone);
+    for _ in 0..200 {
+        let (slope, curvature, _) = last;
+        let residual = slope + force;
+        if residual > 0.0 {
+            hi = d;
+        } else {
+            lo = d;
+        }
+        let newton = d - residual / curvature;
+        let next = if curvature > 0.0 && newton > lo && newton < hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
+        if (next - d).abs() <= 1e-15 * l0 || hi - lo <= 1e-15 * l0 {
+            d = next;
+            last = reduced_energy_slope(sums, geometry, d, cone);
+            break;
+        }
+        d = next;
+        last = reduced_energy_slope(sums, geometry, d, cone);
+    }
+    (d, last.1, last.2)
+}
+
+/// The whole arm's energy minimum under the tendon (`lengths='exact'`) by a monotone 1-D
+/// search on the tendon force: each segment's length `d_i(F)` solves `e_i'(d) = -F`, and
+/// `sum_i d_i(F)` decreases with `F`, so safeguarded Newton on `F` finds `sum d_i = l_t`.
+/// Exact to rounding, with the collision discs (`cone`) and `d_i >= 0`. Writes the lengths and
+/// bending; returns `F` (N). `start` is a first guess of `F` (the closed form's).
+pub fn solve_by_force_search(
+    sums: &[RingSums],
+    geometries: &[SegmentGeometry],
+    cone: bool,
+    tendon_length: f64,
+    start: f64,
+    lengths: &mut [f64],
+    bending: &mut [Vector2<f64>],
+) -> f64 {
+    let n = sums.len();
+    // Beyond the largest closed-segment push-back every length is 0.
+    let mut hi = (0..n)
+        .map(|i| {
+            -reduced_energy_slope(
+                &sums[i],
+                &geometries[i],
+                1e-12 * geometries[i].rest_length,
+                cone,
+            )
+            .0
+        })
+        .fold(0.0, f64::max);
+    let mut lo = 0.0;
+    let mut force = if start > lo && start < hi {
+        start
+    } else {
+        0.5 * hi
+    };
+    for (i, d) in lengths.iter_mut().enumerate() {
+        *d = (geometries[i].rest_length - force / sums[i].total.max(f64::MIN_POSITIVE))
+            .clamp(0.0, geometries[i].rest_length);
+    }
+    for _ in 0..200 {
+        let mut total = 0.0;
+        let mut rate = 0.0; // d(sum d_i)/dF = -sum 1/e_i''
+        for i in 0..n {
+            let (d, curvature, pose) =
+                length_under_force(&sums[i], &geometries[i], force, cone, lengths[i]);
+            lengths[i] = d;
+            bending[i] = pose.s;
+            total += d;
+            if d > 0.0 {
+                rate -= 1.0 / curvature;
+            }
+        }
+        let residual = total - tendon_length;
+        if residual > 0.0 {
+            lo = force;
+        } else {
+            hi = force;
+        }
+        if residual.abs() <= 1e-14 * tendon_length || hi - lo <= 1e-15 * hi {
+            break;
+        }
+        let newton = force - residual / rate;
+        force = if rate < 0.0 && newton > lo && newton < hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
+    }
+    force
 }
 
 /// The axial stiffness of a segment whose bending relaxes freely, `K_eff = K - b^T A^-1 b`
@@ -125,9 +347,9 @@ pub fn solve_arm_program(
     let mut nzval = Vec::new();
     for col in 0..size {
         let block = col / 3;
-        for row in 3 * block..=col {
+        for (row, values) in p_dense.iter().enumerate().take(col + 1).skip(3 * block) {
             rowval.push(row);
-            nzval.push(p_dense[row][col % 3] * scale);
+            nzval.push(values[col % 3] * scale);
         }
         colptr.push(rowval.len());
     }

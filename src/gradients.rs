@@ -11,6 +11,7 @@ use nalgebra::{Matrix2, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3}
 
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::error::{Error, Result};
+use crate::exact::DiscKkt;
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::lengths::{springs_in_series_derivatives, LengthModel};
 use crate::segment::{bending_scale, RingSums, SegmentPose, Workspace};
@@ -102,44 +103,15 @@ fn disc_boundary_derivatives(
     pose: &SegmentPose,
     by_stiffness: &mut [Vector2<f64>],
 ) -> Vector2<f64> {
-    let r = geometry.spring_radius;
-    let u = geometry.rest_length - pose.length;
-    let s = pose.s;
-    let sigma = s.norm();
-    let h = sums.a * (4.0 * r * r);
-    let g = sums.b * (2.0 * r * u);
-    let mu = (-s.dot(&(h * s + g)) / (sigma * sigma)).max(0.0);
-    let shifted = h + Matrix2::identity() * mu;
-    let system = nalgebra::Matrix3::new(
-        shifted[(0, 0)],
-        shifted[(0, 1)],
-        s.x, //
-        shifted[(1, 0)],
-        shifted[(1, 1)],
-        s.y, //
-        s.x,
-        s.y,
-        0.0,
-    );
-    let lu = system.lu();
+    let kkt = DiscKkt::new(sums, geometry, pose);
+    let (r, u) = (geometry.spring_radius, geometry.rest_length - pose.length);
     for (slot, &[ex, ey]) in by_stiffness.iter_mut().zip(directions) {
         let e = Vector2::new(ex, ey);
-        let top = -e * (2.0 * r * (u + 2.0 * r * e.dot(&s)));
-        let x = lu
-            .solve(&Vector3::new(top.x, top.y, 0.0))
-            .expect("KKT system is regular");
-        *slot = Vector2::new(x.x, x.y);
+        *slot = kkt
+            .solve(-e * (2.0 * r * (u + 2.0 * r * e.dot(&pose.s))), 0.0)
+            .0;
     }
-    let sigma_by_length = if pose.length < 2.0 * geometry.plate_radius {
-        1.0 / (2.0 * geometry.plate_radius)
-    } else {
-        0.0
-    };
-    let top = sums.b * (2.0 * r);
-    let x = lu
-        .solve(&Vector3::new(top.x, top.y, sigma * sigma_by_length))
-        .expect("KKT system is regular");
-    Vector2::new(x.x, x.y)
+    kkt.by_length(sums, geometry, pose).0
 }
 
 /// Working memory of [`ArmGeometry::jacobian`], allocated once per batch chunk.

@@ -44,6 +44,13 @@ def spring_vectors(tip: np.ndarray, n_springs: int, spring_radius: float) -> np.
     return tip[None, :] + r @ rot.T - r
 
 
+def signed_spring_lengths(tip: np.ndarray, n_springs: int, spring_radius: float) -> np.ndarray:
+    """Eq. 2's spring vectors measured along the segment axis p / |p|. Without shear they are
+    parallel to p, so this is +-|l_v|; negative means a spring pushed through zero length,
+    which the plates forbid physically (where Eq. 7's |l_v| would reward it)."""
+    return spring_vectors(tip, n_springs, spring_radius) @ (tip / np.linalg.norm(tip))
+
+
 def segment_energy(tip, stiffness, rest_length, spring_radius) -> float:
     """Eq. 7 for one segment, with the true spring lengths |l_v|."""
     lengths = np.linalg.norm(spring_vectors(np.asarray(tip, float), len(stiffness),
@@ -134,3 +141,99 @@ def rotation_to_quaternion(rot: np.ndarray) -> np.ndarray:
              (m[1, 2] + m[2, 1]) / (4 * z), z]
     q = np.array(q)
     return q if q[0] >= 0 else -q
+
+
+def tip_from_s(s: np.ndarray, length: float) -> np.ndarray:
+    return length * np.array([s[0], s[1], np.sqrt(max(1.0 - s[0] ** 2 - s[1] ** 2, 0.0))])
+
+
+def brute_force_disc(stiffness, rest_length, spring_radius, plate_radius, length):
+    """Minimise Eq. 7 over the tip at a fixed length on the collision disc
+    |s| <= min(d / (2 R_o), 1) (Eq. 3). Returns (tip, on_boundary).
+
+    A convex function's minimum over a disc is its free minimum when that lies inside, and
+    otherwise on the boundary circle, where it is a 1-D search over the azimuth.
+    """
+    from scipy.optimize import minimize_scalar
+
+    radius = min(length / (2.0 * plate_radius), 1.0)
+    free = brute_force_segment(stiffness, rest_length, spring_radius, length)
+    if np.hypot(*free[:2]) / length <= radius and np.hypot(*free[:2]) < 0.999 * length:
+        return free, False
+
+    def on_circle(angle):
+        s = radius * np.array([np.cos(angle), np.sin(angle)])
+        return segment_energy(tip_from_s(s, length), stiffness, rest_length, spring_radius)
+
+    grid = np.linspace(-np.pi, np.pi, 721)
+    start = grid[np.argmin([on_circle(a) for a in grid])]
+    best = minimize_scalar(on_circle, bounds=(start - 0.01, start + 0.01), method="bounded",
+                           options={"xatol": 1e-13})
+    s = radius * np.array([np.cos(best.x), np.sin(best.x)])
+    return tip_from_s(s, length), True
+
+
+def arm_energy(stiffness, rest_length, spring_radius, lengths, bending):
+    """Eq. 7 of the whole arm for segment lengths d_i and bending s_i (= xi_i / d_i)."""
+    return sum(segment_energy(tip_from_s(bending[i], lengths[i]), stiffness[i], rest_length[i],
+                              spring_radius[i]) for i in range(len(lengths)))
+
+
+def brute_force_exact_lengths_free(stiffness, rest_length, spring_radius, tendon_length,
+                                   start_lengths):
+    """The whole arm's minimum of Eq. 7 under sum d_i = l_t with free bending (no plates):
+    least squares on every spring's residual over lengths d = l_t softmax(z) (positive, summing
+    to the tendon) and bending s_1..s_N. Springs keep their sign (``signed_spring_lengths``):
+    without plates, Eq. 7's |l_v| has spurious minima with springs pushed through zero."""
+    stiffness = np.asarray(stiffness, float)
+    n = stiffness.shape[0]
+    weights = np.sqrt(stiffness)
+
+    def unpack(z):
+        w = np.exp(z[:n] - z[:n].max())
+        return tendon_length * w / w.sum(), z[n:].reshape(n, 2)
+
+    def residuals(z):
+        lengths, bending = unpack(z)
+        out = []
+        for i in range(n):
+            tip = tip_from_s(bending[i], lengths[i])
+            springs = signed_spring_lengths(tip, stiffness.shape[1], spring_radius[i])
+            out.append(weights[i] * (rest_length[i] - springs))
+        return np.concatenate(out)
+
+    z0 = np.concatenate([np.log(np.asarray(start_lengths, float)), np.full(2 * n, 1e-3)])
+    fit = least_squares(residuals, z0, jac="3-point", xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                        max_nfev=20000)
+    lengths, bending = unpack(fit.x)
+    tips = [tip_from_s(bending[i], lengths[i]) for i in range(n)]
+    return compose(tips)[-1][:3, 3], lengths, 0.5 * float(np.sum(fit.fun ** 2))
+
+
+def brute_force_exact_with_plates(stiffness, rest_length, spring_radius, plate_radius,
+                                  tendon_length, start_lengths):
+    """The whole arm's minimum of Eq. 7 under sum d_i = l_t, |s_i| <= d_i/(2 R_o), d_i >= 0,
+    by SciPy's SLSQP (a general constrained solver: energies compare, positions to ~1e-5)."""
+    from scipy.optimize import minimize
+
+    stiffness = np.asarray(stiffness, float)
+    n = stiffness.shape[0]
+
+    def unpack(z):
+        return z[:n], z[n:].reshape(n, 2)
+
+    def energy(z):
+        lengths, bending = unpack(z)
+        return arm_energy(stiffness, rest_length, spring_radius, lengths, bending)
+
+    constraints = [{"type": "eq", "fun": lambda z: np.sum(z[:n]) - tendon_length}]
+    for i in range(n):
+        constraints.append({"type": "ineq", "fun": lambda z, i=i: (
+            (z[i] / (2 * plate_radius[i])) ** 2 - z[n + 2 * i] ** 2 - z[n + 2 * i + 1] ** 2)})
+    z0 = np.concatenate([np.asarray(start_lengths, float), np.zeros(2 * n)])
+    fit = minimize(energy, z0, method="SLSQP", constraints=constraints,
+                   bounds=[(0, None)] * n + [(-1, 1)] * (2 * n),
+                   options={"ftol": 1e-16, "maxiter": 2000})
+    lengths, bending = unpack(fit.x)
+    tips = [tip_from_s(bending[i], lengths[i]) for i in range(n)]
+    return compose(tips)[-1][:3, 3], lengths, float(fit.fun)

@@ -16,10 +16,10 @@ def _free_inclination_ratio(arm, stiffness, tendon):
     return np.linalg.norm(xi, axis=-1) / (d * d / (2 * arm.plate_radius))
 
 
-def _central_jacobian(arm, stiffness, tendon, workspace):
+def _central_jacobian(arm, stiffness, tendon, workspace, lengths="paper"):
     """dP/dk, dq/dk, dP/dl, dq/dl by central differences of forward, step scaled per value."""
     def pose_vector(k, t):
-        pose = arm.forward(k, t, workspace=workspace)
+        pose = arm.forward(k, t, lengths=lengths, workspace=workspace)
         return np.concatenate([pose.position, pose.quaternion])
 
     columns = []
@@ -79,6 +79,27 @@ def test_jacobian_without_plate_limit(seed):
     jac = arm.jacobian(stiffness, tendon, workspace="none")
     p_k, _, p_l, _ = _central_jacobian(arm, stiffness, tendon, "none")
     _assert_close_relative(jac.stiffness, p_k)
+    _assert_close_relative(jac.tendon_length, p_l)
+
+
+@pytest.mark.parametrize("lengths, workspace", [("paper", "exact"), ("exact", "none"),
+                                                ("exact", "exact")])
+@pytest.mark.parametrize("seed", range(8))
+def test_jacobian_of_the_exact_modes(seed, lengths, workspace):
+    rng = np.random.default_rng(2500 + seed)
+    while True:
+        arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 5.0))
+        try:
+            arm.jacobian(stiffness, tendon, lengths=lengths, workspace=workspace)
+        except (ValueError, NotImplementedError):
+            continue  # no pose without plates, or the whole-arm program (no Jacobian yet)
+        ratio = _free_inclination_ratio(arm, stiffness, tendon)
+        if np.all(np.abs(ratio - 1) > 1e-2):
+            break
+    jac = arm.jacobian(stiffness, tendon, lengths=lengths, workspace=workspace)
+    p_k, q_k, p_l, q_l = _central_jacobian(arm, stiffness, tendon, workspace, lengths)
+    _assert_close_relative(jac.stiffness, p_k)
+    _assert_close_relative(jac.quaternion_stiffness, q_k)
     _assert_close_relative(jac.tendon_length, p_l)
 
 
