@@ -38,6 +38,10 @@ def test_quoted_error_message_is_real():
 
 def test_ci_runs_the_readme_test_command():
     commands = re.findall(r"```bash\n(.*?)\n```", README, flags=re.S)
+    main_job = commands[0].strip()
+    assert main_job == ('python3 -m pip install ".[plot]" && python3 -m stiffarm reproduce '
+                        '--out stiffarm-figures')
+    assert "stiffarm reproduce" in (ROOT / ".ci" / "run").read_text()
     install_and_test = commands[1].strip()
     assert install_and_test == 'python3 -m pip install ".[test]" && python3 -m pytest'
     assert install_and_test in (ROOT / ".ci" / "run").read_text()

@@ -16,6 +16,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from ._arm import Arm, Jacobian, Pose
 from ._control import ControlResult, StiffnessController, simulate
+from . import paper
 
 try:
     __version__ = version("stiffarm")
@@ -23,4 +24,13 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
     __version__ = "0+unknown"
 
 __all__ = ["Arm", "ControlResult", "Jacobian", "Pose", "StiffnessController", "__version__",
-           "simulate"]
+           "paper", "plotting", "simulate"]
+
+
+def __getattr__(name: str) -> object:
+    # stiffarm.plotting without an explicit import; matplotlib loads only when a helper runs.
+    if name == "plotting":
+        import importlib
+
+        return importlib.import_module(".plotting", __name__)
+    raise AttributeError(f"module 'stiffarm' has no attribute {name!r}")

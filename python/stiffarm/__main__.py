@@ -1,4 +1,5 @@
-"""Command line: ``python -m stiffarm demo``."""
+"""Command line: ``python -m stiffarm reproduce --out DIR`` (also ``stiffarm reproduce``) and
+``python -m stiffarm demo``."""
 
 from __future__ import annotations
 
@@ -42,9 +43,21 @@ def demo(steps: int = 11) -> str:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stiffarm", description=__doc__)
     commands = parser.add_subparsers(dest="command")
+    run_reproduce = commands.add_parser(
+        "reproduce", help="regenerate the paper's figures as PNG and print a comparison table")
+    run_reproduce.add_argument("--out", default="stiffarm-figures",
+                               help="output folder (default ./stiffarm-figures)")
     run_demo = commands.add_parser("demo", help="print the Fig. 3 segment's tendon sweep")
     run_demo.add_argument("--steps", type=int, default=11, help="tendon lengths (default 11)")
     args = parser.parse_args(argv)
+    if args.command == "reproduce":
+        from ._reproduce import format_table, reproduce
+
+        rows = reproduce(args.out)
+        print()
+        print(format_table(rows))
+        print(f"\nFigures and summary.md written to {args.out}")
+        return 0
     if args.command in (None, "demo"):
         print(demo(getattr(args, "steps", 11)))
         return 0

@@ -1,0 +1,42 @@
+"""`python -m stiffarm reproduce` end to end into a temporary folder."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from stiffarm._reproduce import FIGURES
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("figures")
+    done = subprocess.run([sys.executable, "-m", "stiffarm", "reproduce", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300,
+                          env={**__import__("os").environ, "MPLBACKEND": "Agg"})
+    assert done.returncode == 0, done.stderr
+    return out, done.stdout
+
+
+def test_every_figure_is_a_real_image(reproduced):
+    import matplotlib.image as mpimg
+
+    out, _ = reproduced
+    for name in FIGURES:
+        image = mpimg.imread(out / name)
+        height, width = image.shape[:2]
+        assert width >= 500 and height >= 350, name
+        assert np.std(image[..., :3]) > 0.05, f"{name} looks blank"
+
+
+def test_summary_holds_the_computed_values(reproduced):
+    out, stdout = reproduced
+    summary = (out / "summary.md").read_text()
+    assert "| 40 random trials converge to < 0.05 mm | 40/40 | 40/40 |" in summary
+    assert "| 20 trials to the goal [0.9, 0.3, 4.5] converge | 20/20 | 20/20 |" in summary
+    assert "0.7705 mm" in summary and "2.2918 mm" in summary
+    for name in FIGURES:
+        assert name in summary
+    # Progress lines and the table on stdout.
+    assert "[10/10] summary table" in stdout and "| quantity |" in stdout
