@@ -147,6 +147,44 @@ pub struct JacobianOut<'a> {
 }
 
 impl ArmGeometry {
+    /// Derivatives of the tendon force `F` (N) of the pose last solved into `pose`: writes
+    /// `dF/dk` (N per N/mm, `n_segments * n_springs`) and returns `dF/dl_t` (N/mm). From
+    /// `F = (sum l0 - l_t) / C`, `C = sum_j 1/K_j`: `dF/dK_j = F / (C K_j^2)`, `dF/dl_t = -1/C`,
+    /// with `K_j` the length model's axial stiffness. Zero when the tendon is slack.
+    pub fn tendon_force_derivatives(
+        &self,
+        pose: &ArmPose,
+        lengths: LengthModel,
+        by_stiffness: &mut [f64],
+    ) -> Result<f64> {
+        if pose.solved_by_program() {
+            return Err(Error::Unsupported(
+                "tendon-force derivatives with lengths='exact' where a plate-collision limit \
+                 binds or a length reaches zero are not implemented yet"
+                    .into(),
+            ));
+        }
+        let axial = pose.axial_stiffness();
+        if pose.tendon_force <= 0.0 {
+            by_stiffness.fill(0.0);
+            return Ok(0.0);
+        }
+        let m = self.n_springs();
+        let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
+        for (i, ring) in by_stiffness.chunks_exact_mut(m).enumerate() {
+            let by_axial = pose.tendon_force / (compliance * axial[i] * axial[i]);
+            let g = pose.sums[i].a_inverse_b();
+            for (slot, &[ex, ey]) in ring.iter_mut().zip(self.directions()) {
+                let factor = match lengths {
+                    LengthModel::Paper => 1.0,
+                    LengthModel::Exact => (1.0 - (ex * g.x + ey * g.y)).powi(2),
+                };
+                *slot = by_axial * factor;
+            }
+        }
+        Ok(-1.0 / compliance)
+    }
+
     pub fn new_jacobian_scratch(&self) -> JacobianScratch {
         let n = self.n_segments();
         JacobianScratch {

@@ -2,11 +2,15 @@
 //! equilibrium condition `A xi* + B = M(xi*) K = 0` (Eq. 14-16, 19) is linear in `K`, so the
 //! ring that puts a free tip exactly at `xi*` is one QP.
 
-use nalgebra::{DMatrix, DVector, Vector2};
+use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
-use crate::error::Result;
-use crate::geometry::SegmentGeometry;
-use crate::qp::{BoxQp, QpOutcome};
+use crate::arm::ForwardOptions;
+use crate::batch::{InputRow, Kernel, OutputRow};
+use crate::error::{Error, Result};
+use crate::geometry::{ArmGeometry, SegmentGeometry};
+use crate::gradients::JacobianOut;
+use crate::lengths::shortest_tendon;
+use crate::qp::{BoxQp, QpOutcome, RepeatedBoxQp};
 use crate::segment::bending_scale;
 
 /// The ring stiffness closest to `reference` (N/mm) with `M(xi*) K = 0` and
@@ -41,6 +45,234 @@ pub fn ring_for_tip(
         upper,
     }
     .solve()
+}
+
+/// How far a one-segment tip can lean in direction `angle` (radians from +x) at segment length
+/// `length` with ring stiffness within `[lower, upper]`, under the paper's rule: the largest
+/// `rho` such that a free equilibrium (Eq. 14) lies at `rho (cos, sin)`, capped at the
+/// plate-collision radius `d^2 / (2 R_o)` (a free tip beyond it is projected onto it). Bisection
+/// on `rho` with the feasibility of the direct solve; `rho` is resolved to `1e-9 d`.
+pub fn reach_along(
+    geometry: &SegmentGeometry,
+    directions: &[[f64; 2]],
+    lower: &[f64],
+    upper: &[f64],
+    length: f64,
+    angle: f64,
+) -> Result<f64> {
+    let unit = Vector2::new(angle.cos(), angle.sin());
+    let cap = geometry.max_inclination_sine(length) * length;
+    let reference: Vec<f64> = lower
+        .iter()
+        .zip(upper)
+        .map(|(lo, hi)| 0.5 * (lo + hi))
+        .collect();
+    // At the boundary the feasibility QP is degenerate and the interior-point solver may stop
+    // without a verdict: count that as outside, which errs by at most the bisection step.
+    let feasible = |rho: f64| -> Result<bool> {
+        match ring_for_tip(
+            geometry,
+            directions,
+            unit * rho,
+            length,
+            lower,
+            upper,
+            &reference,
+        ) {
+            Ok(QpOutcome::Solved(_)) => Ok(true),
+            Ok(QpOutcome::Infeasible) | Err(Error::Solver(_)) => Ok(false),
+            Err(other) => Err(other),
+        }
+    };
+    if feasible(cap)? {
+        return Ok(cap);
+    }
+    let (mut inside, mut outside) = (0.0, cap);
+    while outside - inside > 1e-9 * length {
+        let middle = 0.5 * (inside + outside);
+        if feasible(middle)? {
+            inside = middle;
+        } else {
+            outside = middle;
+        }
+    }
+    Ok(inside)
+}
+
+/// `reach_boundary`: [`reach_along`] for a batch of directions (input: angle, rad).
+pub struct ReachKernel<'a> {
+    pub geometry: SegmentGeometry,
+    pub directions: &'a [[f64; 2]],
+    pub lower: &'a [f64],
+    pub upper: &'a [f64],
+    pub length: f64,
+}
+
+impl Kernel for ReachKernel<'_> {
+    type Scratch = ();
+
+    fn scratch(&self) {}
+
+    fn output_sizes(&self) -> Vec<usize> {
+        vec![1]
+    }
+
+    fn run(&self, _: &mut (), inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
+        out.get(0)[0] = reach_along(
+            &self.geometry,
+            self.directions,
+            self.lower,
+            self.upper,
+            self.length,
+            inputs.scalar(0),
+        )?;
+        Ok(())
+    }
+}
+
+/// The tendon of a whole-arm stiffness solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TendonChoice {
+    Fixed(f64),
+    /// Chosen by the solve within `[low, high]` mm, starting at `start`.
+    Free {
+        low: f64,
+        high: f64,
+        start: f64,
+    },
+}
+
+/// Result of [`solve_arm_stiffness`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmSolution {
+    pub stiffness: Vec<f64>,
+    pub tendon: f64,
+    /// `|P - target|` at the end, mm.
+    pub residual: f64,
+    pub iterations: usize,
+}
+
+/// Stiffness (and tendon) putting the end effector of an arm at `target` (mm): a bounded
+/// Gauss-Newton iteration on the whole-arm Jacobian from `reference`, each step the box QP
+/// `min |J delta + r|^2 + rho |delta|^2` within the bounds (the damping vanishes at a solution,
+/// so the residual goes to zero where the target is reachable), with a backtracking line search.
+/// Returns the last iterate; `residual > tol` means the local search found no solution.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_arm_stiffness(
+    arm: &ArmGeometry,
+    target: &Vector3<f64>,
+    lower: &[f64],
+    upper: &[f64],
+    reference: &[f64],
+    tendon: TendonChoice,
+    options: ForwardOptions,
+    tol: f64,
+    max_iterations: usize,
+) -> Result<ArmSolution> {
+    let n = arm.n_stiffness();
+    let moves = matches!(tendon, TendonChoice::Free { .. });
+    let columns = n + usize::from(moves);
+    let mut stiffness: Vec<f64> = reference
+        .iter()
+        .zip(lower.iter().zip(upper))
+        .map(|(r, (lo, hi))| r.clamp(*lo, *hi))
+        .collect();
+    let mut length = match tendon {
+        TendonChoice::Fixed(l) => l,
+        TendonChoice::Free { low, high, start } => start.clamp(low, high),
+    };
+    let mut pose = arm.new_pose();
+    let mut scratch = arm.new_jacobian_scratch();
+    let (mut pk, mut pl, mut qk, mut ql) = (vec![0.0; 3 * n], [0.0; 3], vec![0.0; 4 * n], [0.0; 4]);
+    let mut qp = RepeatedBoxQp::default();
+    let residual_at = |k: &[f64], l: f64, pose: &mut crate::arm::ArmPose| -> Result<f64> {
+        arm.forward(k, l, options, pose)?;
+        Ok((pose.tip().origin - target).norm())
+    };
+    let mut residual = f64::INFINITY;
+    let mut damping = 1e-9;
+    for iteration in 0..max_iterations {
+        arm.jacobian(
+            &stiffness,
+            length,
+            options,
+            &mut pose,
+            &mut scratch,
+            JacobianOut {
+                position_by_stiffness: &mut pk,
+                position_by_tendon: &mut pl,
+                quaternion_by_stiffness: &mut qk,
+                quaternion_by_tendon: &mut ql,
+            },
+        )?;
+        let r = pose.tip().origin - target;
+        residual = r.norm();
+        if residual <= tol {
+            return Ok(ArmSolution {
+                stiffness,
+                tendon: length,
+                residual,
+                iterations: iteration,
+            });
+        }
+        let mut jac = DMatrix::<f64>::zeros(3, columns);
+        for row in 0..3 {
+            for c in 0..n {
+                jac[(row, c)] = pk[row * n + c];
+            }
+            if moves {
+                jac[(row, n)] = pl[row];
+            }
+        }
+        let mut lo: Vec<f64> = (0..n).map(|i| lower[i] - stiffness[i]).collect();
+        let mut hi: Vec<f64> = (0..n).map(|i| upper[i] - stiffness[i]).collect();
+        if let TendonChoice::Free { low, high, .. } = tendon {
+            let admissible = shortest_tendon(
+                arm.segments().iter().map(|s| s.rest_length),
+                pose.axial_stiffness(),
+            ) * 1.001;
+            lo.push((low.max(admissible) - length).min(0.0));
+            hi.push((high - length).max(0.0));
+        }
+        let normal = jac.transpose() * &jac;
+        let scale = normal.trace() / columns as f64 + f64::MIN_POSITIVE;
+        let linear = jac.transpose() * DVector::from_column_slice(r.as_slice()) * 2.0;
+        // Levenberg-Marquardt: damping relative to J^T J, lowered after a successful step and
+        // raised (retrying from the same point) when a step does not lower the residual.
+        let mut accepted = false;
+        for _ in 0..24 {
+            let hessian = (&normal + DMatrix::identity(columns, columns) * (damping * scale)) * 2.0;
+            let QpOutcome::Solved(step) = qp.solve(&hessian, &linear, &lo, &hi)? else {
+                return Err(Error::Solver(
+                    "the Gauss-Newton step QP was infeasible".into(),
+                ));
+            };
+            let trial: Vec<f64> = (0..n)
+                .map(|i| (stiffness[i] + step[i]).clamp(lower[i], upper[i]))
+                .collect();
+            let trial_length = if moves { length + step[n] } else { length };
+            if let Ok(value) = residual_at(&trial, trial_length, &mut pose) {
+                if value < residual {
+                    stiffness = trial;
+                    length = trial_length;
+                    damping = (damping * 0.1).max(1e-12);
+                    accepted = true;
+                    break;
+                }
+            }
+            damping *= 10.0;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    let residual = residual_at(&stiffness, length, &mut pose).unwrap_or(residual);
+    Ok(ArmSolution {
+        stiffness,
+        tendon: length,
+        residual,
+        iterations: max_iterations,
+    })
 }
 
 #[cfg(test)]
@@ -86,5 +318,66 @@ mod tests {
         )
         .unwrap();
         assert!(matches!(far, QpOutcome::Infeasible));
+    }
+
+    #[test]
+    fn reach_boundary_points_are_feasible_and_beyond_is_not() {
+        let arm = ArmGeometry::new(6, &[10.0], &[8.0], &[8.0]).unwrap();
+        let geometry = &arm.segments()[0];
+        let (lo, hi) = ([0.3; 6], [1.2; 6]);
+        for angle in [0.0, 0.7, 2.0, 4.0] {
+            let rho = reach_along(geometry, arm.directions(), &lo, &hi, 6.0, angle).unwrap();
+            assert!(rho > 0.0);
+            let unit = Vector2::new(angle.cos(), angle.sin());
+            let at = ring_for_tip(
+                geometry,
+                arm.directions(),
+                unit * rho * 0.999,
+                6.0,
+                &lo,
+                &hi,
+                &[0.75; 6],
+            )
+            .unwrap();
+            let past = ring_for_tip(
+                geometry,
+                arm.directions(),
+                unit * rho * 1.01,
+                6.0,
+                &lo,
+                &hi,
+                &[0.75; 6],
+            )
+            .unwrap();
+            assert!(matches!(at, QpOutcome::Solved(_)) && matches!(past, QpOutcome::Infeasible));
+        }
+    }
+
+    #[test]
+    fn arm_solve_hits_a_reachable_target() {
+        let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
+        let truth: Vec<f64> = (0..18).map(|i| 0.5 + 0.1 * ((i * 7) % 11) as f64).collect();
+        let mut pose = arm.new_pose();
+        arm.forward(&truth, 60.0, ForwardOptions::default(), &mut pose)
+            .unwrap();
+        let target = pose.tip().origin;
+        let solution = solve_arm_stiffness(
+            &arm,
+            &target,
+            &[0.3; 18],
+            &[3.0; 18],
+            &[1.0; 18],
+            TendonChoice::Free {
+                low: 30.0,
+                high: 93.0,
+                start: 70.0,
+            },
+            ForwardOptions::default(),
+            1e-9,
+            100,
+        )
+        .unwrap();
+        assert!(solution.residual <= 1e-9, "{solution:?}");
+        assert!(solution.stiffness.iter().all(|&k| (0.3..=3.0).contains(&k)));
     }
 }

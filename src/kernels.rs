@@ -296,6 +296,9 @@ impl JacobianKernel<'_> {
     pub const POSITION_BY_TENDON: usize = 3;
     pub const QUATERNION_BY_STIFFNESS: usize = 4;
     pub const QUATERNION_BY_TENDON: usize = 5;
+    pub const TENDON_FORCE: usize = 6;
+    pub const FORCE_BY_STIFFNESS: usize = 7;
+    pub const FORCE_BY_TENDON: usize = 8;
 }
 
 impl Kernel for JacobianKernel<'_> {
@@ -307,7 +310,7 @@ impl Kernel for JacobianKernel<'_> {
 
     fn output_sizes(&self) -> Vec<usize> {
         let columns = self.arm.n_stiffness();
-        vec![3, 4, 3 * columns, 3, 4 * columns, 4]
+        vec![3, 4, 3 * columns, 3, 4 * columns, 4, 1, columns, 1]
     }
 
     fn run(
@@ -343,6 +346,13 @@ impl Kernel for JacobianKernel<'_> {
         let q = tip.orientation;
         out.get(Self::QUATERNION)
             .copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
+        let by_tendon = self.arm.tendon_force_derivatives(
+            pose,
+            self.options.lengths,
+            out.get(Self::FORCE_BY_STIFFNESS),
+        )?;
+        out.get(Self::FORCE_BY_TENDON)[0] = by_tendon;
         Ok(())
     }
 }

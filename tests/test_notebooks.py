@@ -13,7 +13,7 @@ NOTEBOOKS = sorted((pathlib.Path(__file__).resolve().parent.parent / "notebooks"
 def test_the_notebooks_are_there():
     names = [path.name for path in NOTEBOOKS]
     assert names == ["01_single_segment.ipynb", "02_three_segments.ipynb",
-                     "03_stiffness_control.ipynb", "04_paper_vs_exact.ipynb"]
+                     "03_stiffness_control.ipynb", "04_paper_vs_exact.ipynb", "05_fitting.ipynb"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)

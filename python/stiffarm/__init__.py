@@ -16,6 +16,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from ._arm import Arm, Jacobian, Pose
 from ._control import ControlResult, StiffnessController, simulate
+from ._inverse import FitResult, Reachable, UnreachableError, fit_stiffness, reachable, solve_stiffness
 from . import paper
 
 try:
@@ -23,8 +24,9 @@ try:
 except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
     __version__ = "0+unknown"
 
-__all__ = ["Arm", "ControlResult", "Jacobian", "Pose", "StiffnessController", "__version__",
-           "paper", "plotting", "simulate"]
+__all__ = ["Arm", "ControlResult", "FitResult", "Jacobian", "Pose", "Reachable",
+           "StiffnessController", "UnreachableError", "__version__", "fit_stiffness", "paper",
+           "plotting", "reachable", "simulate", "solve_stiffness"]
 
 
 def __getattr__(name: str) -> object:

@@ -53,6 +53,9 @@ class Jacobian(NamedTuple):
         quaternion_tendon_length: ``(..., 4)`` ``dq/dl_t``, per mm.
         position: ``(..., 3)`` the end-effector position the derivatives are taken at, mm.
         quaternion: ``(..., 4)`` the end-effector quaternion there.
+        tendon_force: ``(...)`` the tendon force there, N.
+        tendon_force_stiffness: ``(..., n_segments, n_springs)`` ``dF/dk``, N per N/mm.
+        tendon_force_tendon_length: ``(...)`` ``dF/dl_t``, N/mm.
     """
 
     stiffness: np.ndarray
@@ -61,6 +64,9 @@ class Jacobian(NamedTuple):
     quaternion_tendon_length: np.ndarray
     position: np.ndarray
     quaternion: np.ndarray
+    tendon_force: np.ndarray
+    tendon_force_stiffness: np.ndarray
+    tendon_force_tendon_length: np.ndarray
 
 
 def _per_segment(name: str, value: ArrayLike, n_segments: int) -> list:
@@ -326,8 +332,8 @@ class Arm:
         """
         out = self._core.jacobian(*self._core_args(stiffness, tendon_length, lengths,
                                                    workspace))
-        position, quaternion, by_k, by_l, q_by_k, q_by_l = out
-        return Jacobian(by_k, by_l, q_by_k, q_by_l, position, quaternion)
+        position, quaternion, by_k, by_l, q_by_k, q_by_l, force, f_by_k, f_by_l = out
+        return Jacobian(by_k, by_l, q_by_k, q_by_l, position, quaternion, force, f_by_k, f_by_l)
 
     def equilibrium_matrices(
         self,

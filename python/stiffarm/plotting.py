@@ -16,9 +16,10 @@ from numpy.typing import ArrayLike
 
 from ._arm import Arm
 from ._control import ControlResult
+from ._inverse import Reachable
 
 __all__ = ["plot_arm", "plot_trajectory", "plot_energy_landscape", "plot_stiffness_history",
-           "plot_control_error"]
+           "plot_control_error", "plot_reachable"]
 
 
 def _axes(ax: Any, three_d: bool) -> Any:
@@ -260,4 +261,29 @@ def plot_control_error(results: Union[ControlResult, Sequence[ControlResult]], a
     ax.grid(True, alpha=0.3)
     if labels is not None or tol is not None:
         ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def plot_reachable(region: Reachable, ax: Any = None, *, color: str = "tab:blue",
+                   label: Optional[str] = None) -> Any:
+    """The reachable end-effector positions of :func:`stiffarm.reachable`, seen from above:
+    one segment's exact boundary as a closed curve (``gid="reachable"``), several segments'
+    Monte-Carlo samples as points."""
+    ax = _axes(ax, False)
+    if region.boundary is not None:
+        closed = np.vstack([region.boundary, region.boundary[:1]])
+        (line,) = ax.plot(closed[:, 0], closed[:, 1], color=color,
+                          label=label or f"reachable at {region.tendon_length:g} mm")
+        line.set_gid("reachable")
+    else:
+        assert region.samples is not None
+        (points,) = ax.plot(region.samples[:, 0], region.samples[:, 1], ".", markersize=1.5,
+                            color=color, alpha=0.4,
+                            label=label or f"samples at {region.tendon_length:g} mm")
+        points.set_gid("reachable")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
     return ax

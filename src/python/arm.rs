@@ -10,10 +10,12 @@ use super::errors::to_py_err;
 use crate::arm::ForwardOptions;
 use crate::error::Error;
 use crate::geometry::ArmGeometry;
+use crate::inverse::{ring_for_tip, solve_arm_stiffness, ReachKernel, TendonChoice};
 use crate::kernels::{
     ControlMatrixKernel, EquilibriumKernel, ForwardKernel, FramesKernel, JacobianKernel,
     LandscapeKernel, TipSensitivityKernel,
 };
+use crate::qp::QpOutcome;
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ArmCore {
@@ -220,7 +222,7 @@ impl ArmCore {
     }
 
     /// (position, quaternion, dP/dK (..., 3, n, m), dP/dl_t (..., 3), dq/dK (..., 4, n, m),
-    /// dq/dl_t (..., 4)).
+    /// dq/dl_t (..., 4), F (...), dF/dK (..., n, m), dF/dl_t (...)).
     fn jacobian<'py>(
         &self,
         py: Python<'py>,
@@ -246,6 +248,9 @@ impl ArmCore {
                 OutputSpec::real(&[3]),
                 OutputSpec::real(&[4, n, m]),
                 OutputSpec::real(&[4]),
+                OutputSpec::real(&[]),
+                OutputSpec::real(&[n, m]),
+                OutputSpec::real(&[]),
             ],
         )
     }
@@ -261,18 +266,7 @@ impl ArmCore {
         x: PyReadonlyArrayDyn<'py, f64>,
         y: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let geometry = *self.geometry.segments().get(segment).ok_or_else(|| {
-            to_py_err(
-                Error::InvalidArgument {
-                    argument: "segment",
-                    message: format!(
-                        "got {segment}, allowed: 0 <= segment < n_segments = {}",
-                        self.geometry.n_segments()
-                    ),
-                },
-                &[],
-            )
-        })?;
+        let geometry = self.segment(segment)?;
         let kernel = LandscapeKernel {
             geometry,
             directions: self.geometry.directions(),
@@ -300,5 +294,130 @@ impl ArmCore {
             },
         ];
         run_vectorised(py, kernel, &args, &[OutputSpec::real(&[])])?.get_item(0)
+    }
+
+    /// The ring (N/mm) closest to `reference` with its free equilibrium at tip `(x, y)` (mm) at
+    /// segment length `length` (mm), within `[lower, upper]`; `None` if no such ring exists.
+    #[allow(clippy::too_many_arguments)]
+    fn ring_for_tip(
+        &self,
+        py: Python<'_>,
+        segment: usize,
+        tip: [f64; 2],
+        length: f64,
+        lower: Vec<f64>,
+        upper: Vec<f64>,
+        reference: Vec<f64>,
+    ) -> PyResult<Option<Vec<f64>>> {
+        let geometry = self.segment(segment)?;
+        let directions = self.geometry.directions();
+        let tip = nalgebra::Vector2::new(tip[0], tip[1]);
+        let outcome = py
+            .detach(|| {
+                ring_for_tip(
+                    &geometry, directions, tip, length, &lower, &upper, &reference,
+                )
+            })
+            .map_err(|e| to_py_err(e, &[]))?;
+        Ok(match outcome {
+            QpOutcome::Solved(k) => Some(k),
+            QpOutcome::Infeasible => None,
+        })
+    }
+
+    /// Reach radius (mm) of segment `segment`'s tip along each angle (rad) at length `length`.
+    fn reach_boundary<'py>(
+        &self,
+        py: Python<'py>,
+        segment: usize,
+        angles: PyReadonlyArrayDyn<'py, f64>,
+        length: f64,
+        lower: Vec<f64>,
+        upper: Vec<f64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let geometry = self.segment(segment)?;
+        let kernel = ReachKernel {
+            geometry,
+            directions: self.geometry.directions(),
+            lower: &lower,
+            upper: &upper,
+            length,
+        };
+        let args = [ArrayArg {
+            name: "angles",
+            array: angles,
+            core_shape: vec![],
+        }];
+        run_vectorised(py, kernel, &args, &[OutputSpec::real(&[])])?.get_item(0)
+    }
+
+    /// (stiffness flat, tendon, residual, iterations) of the whole-arm Gauss-Newton solve.
+    #[allow(clippy::too_many_arguments)]
+    fn solve_arm_stiffness(
+        &self,
+        py: Python<'_>,
+        target: [f64; 3],
+        lower: Vec<f64>,
+        upper: Vec<f64>,
+        reference: Vec<f64>,
+        tendon: Option<f64>,
+        tendon_limits: (f64, f64, f64),
+        lengths: &str,
+        workspace: &str,
+        tol: f64,
+        max_iterations: usize,
+    ) -> PyResult<(Vec<f64>, f64, f64, usize)> {
+        let options = parse_options(lengths, workspace)?;
+        let choice = match tendon {
+            Some(l) => TendonChoice::Fixed(l),
+            None => TendonChoice::Free {
+                low: tendon_limits.0,
+                high: tendon_limits.1,
+                start: tendon_limits.2,
+            },
+        };
+        let target = nalgebra::Vector3::new(target[0], target[1], target[2]);
+        let solution = py
+            .detach(|| {
+                solve_arm_stiffness(
+                    &self.geometry,
+                    &target,
+                    &lower,
+                    &upper,
+                    &reference,
+                    choice,
+                    options,
+                    tol,
+                    max_iterations,
+                )
+            })
+            .map_err(|e| to_py_err(e, &[]))?;
+        Ok((
+            solution.stiffness,
+            solution.tendon,
+            solution.residual,
+            solution.iterations,
+        ))
+    }
+}
+
+impl ArmCore {
+    fn segment(&self, segment: usize) -> PyResult<crate::geometry::SegmentGeometry> {
+        self.geometry
+            .segments()
+            .get(segment)
+            .copied()
+            .ok_or_else(|| {
+                to_py_err(
+                    Error::InvalidArgument {
+                        argument: "segment",
+                        message: format!(
+                            "got {segment}, allowed: 0 <= segment < n_segments = {}",
+                            self.geometry.n_segments()
+                        ),
+                    },
+                    &[],
+                )
+            })
     }
 }

@@ -1,0 +1,190 @@
+"""Inverse problems: the direct stiffness solve, the reachable workspace, identification."""
+
+import numpy as np
+import pytest
+
+import stiffarm
+from stiffarm import paper
+
+LOW, HIGH = 0.3, 1.2
+
+
+@pytest.fixture(scope="module")
+def segment():
+    return paper.control_segment()
+
+
+def _ring_invariants(arm, stiffness):
+    """What a tendon sweep identifies: each ring's bending vector A^-1 b, and K_eq = sum k."""
+    theta = arm.spring_angles
+    e = np.stack([np.cos(theta), np.sin(theta)])
+    a = np.einsum("nv,iv,jv->nij", stiffness, e, e)
+    b = stiffness @ e.T
+    return np.linalg.solve(a, b[..., None])[..., 0], stiffness.sum(axis=1)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_one_segment_round_trip(segment, seed):
+    rng = np.random.default_rng(seed)
+    tendon = rng.uniform(4.0, 9.5)
+    goal = segment.forward(rng.uniform(LOW, HIGH, 6), tendon).position
+    for prefer in ("uniform", "soft", "stiff"):
+        ring, length = stiffarm.solve_stiffness(segment, goal, LOW, HIGH, prefer=prefer,
+                                                return_tendon_length=True)
+        assert length == pytest.approx(tendon, rel=1e-12)
+        assert ring.shape == (1, 6) and ring.min() >= LOW and ring.max() <= HIGH
+        np.testing.assert_allclose(segment.forward(ring, length).position, goal, atol=1e-6)
+
+
+def test_reference_is_the_closest_solution(segment):
+    goal = segment.forward([0.5, 0.7, 0.9, 1.1, 0.8, 0.6], 7.0).position
+    reference = np.array([0.6, 0.6, 1.0, 1.0, 0.7, 0.7])
+    ring = stiffarm.solve_stiffness(segment, goal, LOW, HIGH, reference=reference)[0]
+    # Any other ring holding the tip (here: a perturbation within M(xi) K = 0 and the box) is
+    # no closer to the reference.
+    m = segment.control_matrix(ring, 7.0)[0]
+    null = np.linalg.svd(m)[2][2:]
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        other = ring + 0.05 * rng.normal(size=4) @ null
+        if other.min() >= LOW and other.max() <= HIGH:
+            assert np.linalg.norm(other - reference) >= np.linalg.norm(ring - reference) - 1e-9
+
+
+def test_unreachable_targets_raise_with_the_distance(segment):
+    d = 6.0
+    region = stiffarm.reachable(segment, LOW, HIGH, d)
+    reach = np.interp(0.0, region.angles, region.radius)
+    far = np.array([reach + 0.5, 0.0, np.sqrt(d * d - (reach + 0.5) ** 2)])
+    with pytest.raises(stiffarm.UnreachableError) as info:
+        stiffarm.solve_stiffness(segment, far, LOW, HIGH)
+    assert isinstance(info.value, ValueError)
+    assert info.value.distance == pytest.approx(0.5, abs=0.02)
+    with pytest.raises(stiffarm.UnreachableError, match="rest length"):
+        stiffarm.solve_stiffness(segment, [0.5, 0.0, 10.0], LOW, HIGH)
+    with pytest.raises(stiffarm.UnreachableError, match="tendon length"):
+        stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], LOW, HIGH, tendon_length=7.0)
+    with pytest.raises(ValueError, match="k_min/k_max"):
+        stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], 1.0, 0.5)
+    with pytest.raises(ValueError, match="prefer"):
+        stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], LOW, HIGH, prefer="random")
+
+
+def test_reachable_boundary_agrees_with_brute_force(segment):
+    d = 6.0
+    region = stiffarm.reachable(segment, LOW, HIGH, d, n_directions=90)
+    np.testing.assert_allclose(np.linalg.norm(region.boundary, axis=1), d, rtol=1e-12)
+    rng = np.random.default_rng(1)
+    # Random rings within the bounds: every tip lies inside the boundary (up to its 1e-9 d
+    # resolution and the linear interpolation between directions).
+    tips = segment.forward(rng.uniform(LOW, HIGH, (4000, 6)), d).position
+    ratio = np.hypot(tips[:, 0], tips[:, 1]) / np.interp(
+        np.mod(np.arctan2(tips[:, 1], tips[:, 0]), 2 * np.pi),
+        np.append(region.angles, 2 * np.pi), np.append(region.radius, region.radius[0]))
+    assert ratio.max() <= 1.002
+    assert ratio.max() > 0.9  # and the sample comes close to it
+    # Points just inside are hit by solve_stiffness; points clearly outside raise.
+    for angle, radius in list(zip(region.angles, region.radius))[::9]:
+        for factor, reachable in ((0.98, True), (1.05, False)):
+            rho = factor * radius
+            point = np.array([rho * np.cos(angle), rho * np.sin(angle), np.sqrt(d * d - rho * rho)])
+            assert bool(region.contains(point)) == reachable
+            if reachable:
+                ring = stiffarm.solve_stiffness(segment, point, LOW, HIGH)
+                np.testing.assert_allclose(segment.forward(ring, d).position, point, atol=1e-6)
+            else:
+                with pytest.raises(stiffarm.UnreachableError):
+                    stiffarm.solve_stiffness(segment, point, LOW, HIGH)
+
+
+def test_reachable_samples_several_segments():
+    arm = paper.hardware_arm()
+    region = stiffarm.reachable(arm, 0.3, 3.0, 60.0, n_samples=2000, seed=3)
+    assert region.samples.shape == (2000, 3) and region.boundary is None
+    with pytest.raises(ValueError, match="one-segment"):
+        region.contains([0, 0, 60.0])
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_three_segment_round_trip(seed):
+    arm = paper.hardware_arm()
+    rng = np.random.default_rng(100 + seed)
+    goal = arm.forward(rng.uniform(0.3, 3.0, (3, 6)), rng.uniform(45, 85)).position
+    stiffness, tendon = stiffarm.solve_stiffness(arm, goal, 0.3, 3.0, return_tendon_length=True)
+    assert stiffness.min() >= 0.3 and stiffness.max() <= 3.0
+    np.testing.assert_allclose(arm.forward(stiffness, tendon).position, goal, atol=1e-6)
+    fixed = stiffarm.solve_stiffness(arm, goal, 0.3, 3.0, tendon_length=tendon)
+    np.testing.assert_allclose(arm.forward(fixed, tendon).position, goal, atol=1e-6)
+
+
+def test_three_segment_unreachable_reports_a_distance():
+    arm = paper.hardware_arm()
+    with pytest.raises(stiffarm.UnreachableError) as info:
+        stiffarm.solve_stiffness(arm, [40.0, 0.0, 40.0], 0.9, 1.1)
+    assert info.value.distance > 1.0
+
+
+@pytest.mark.parametrize("n_segments", [1, 3])
+def test_noise_free_identification_recovers_what_is_identifiable(n_segments):
+    arm = paper.hardware_segment() if n_segments == 1 else paper.hardware_arm()
+    rng = np.random.default_rng(7)
+    truth = rng.uniform(0.4, 2.5, (n_segments, 6))
+    sweep = np.linspace(30, 12, 30) if n_segments == 1 else np.linspace(90, 35, 40)
+    clean = arm.forward(truth, sweep)
+    fit = stiffarm.fit_stiffness(arm, sweep, clean.position, 0.1, 5.0, regularization=1e-7)
+    assert fit.success and fit.scale_pinned
+    assert fit.rank == 3 * n_segments - 1
+    assert fit.rms_mm < 1e-5
+    g_true, keq_true = _ring_invariants(arm, truth)
+    g_fit, keq_fit = _ring_invariants(arm, fit.x)
+    np.testing.assert_allclose(g_fit, g_true, rtol=1e-3, atol=1e-5)
+    np.testing.assert_allclose(keq_fit / keq_fit.sum(), keq_true / keq_true.sum(), rtol=1e-3)
+    assert fit.x.mean() == pytest.approx(np.full_like(truth, 2.55).mean(), rel=1e-6)
+    # With the tendon force the absolute scale follows too.
+    forced = stiffarm.fit_stiffness(arm, sweep, clean.position, 0.1, 5.0, regularization=1e-7,
+                                    tendon_forces=clean.tendon_force)
+    assert not forced.scale_pinned and forced.rank == 3 * n_segments
+    np.testing.assert_allclose(_ring_invariants(arm, forced.x)[1], keq_true, rtol=1e-3)
+
+
+@pytest.mark.parametrize("n_segments", [1, 3])
+def test_identification_with_noise(n_segments):
+    arm = paper.hardware_segment() if n_segments == 1 else paper.hardware_arm()
+    rng = np.random.default_rng(11)
+    truth = rng.uniform(0.4, 2.5, (n_segments, 6))
+    sweep = np.linspace(30, 12, 30) if n_segments == 1 else np.linspace(90, 35, 40)
+    clean = arm.forward(truth, sweep)
+    noisy = clean.position + rng.normal(0.0, 0.5, clean.position.shape)
+    fit = stiffarm.fit_stiffness(arm, sweep, noisy, 0.1, 5.0)
+    truth_rms = np.sqrt(np.mean(np.sum((noisy - clean.position) ** 2, axis=1)))
+    # At least as good as the truth on the data, and the trajectory within the noise level.
+    assert fit.rms_mm <= truth_rms + 1e-3
+    model = arm.forward(fit.x, sweep).position
+    assert np.sqrt(np.mean(np.sum((model - clean.position) ** 2, axis=1))) < 0.5
+    forces = clean.tendon_force * (1 + rng.normal(0.0, 0.01, sweep.size))
+    forced = stiffarm.fit_stiffness(arm, sweep, noisy, 0.1, 5.0, tendon_forces=forces)
+    if n_segments == 1:
+        # One segment: K_eq = F / (l0 - d) follows from the forces alone, to about their noise.
+        assert _ring_invariants(arm, forced.x)[1][0] == pytest.approx(truth.sum(), rel=0.01)
+
+
+def test_robust_loss_resists_outliers():
+    arm = paper.hardware_segment()
+    rng = np.random.default_rng(2)
+    truth = rng.uniform(0.4, 2.5, (1, 6))
+    sweep = np.linspace(30, 12, 30)
+    clean = arm.forward(truth, sweep).position
+    data = clean + rng.normal(0, 0.05, clean.shape)
+    data[::7] += 5.0  # gross outliers
+    plain = stiffarm.fit_stiffness(arm, sweep, data, 0.1, 5.0)
+    robust = stiffarm.fit_stiffness(arm, sweep, data, 0.1, 5.0, loss="soft_l1", f_scale=0.1)
+    error = lambda fit: np.sqrt(np.mean(np.sum((arm.forward(fit.x, sweep).position - clean) ** 2, 1)))  # noqa: E731
+    assert error(robust) < 0.5 * error(plain)
+
+
+def test_fit_bad_input():
+    arm = paper.hardware_segment()
+    with pytest.raises(ValueError, match="positions: expected shape"):
+        stiffarm.fit_stiffness(arm, [20.0, 15.0], np.zeros((3, 3)), 0.1, 5.0)
+    with pytest.raises(ValueError, match="weights"):
+        stiffarm.fit_stiffness(arm, [20.0, 15.0], np.zeros((2, 3)), 0.1, 5.0, weights=[1, -1])
