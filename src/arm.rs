@@ -243,11 +243,20 @@ impl ArmGeometry {
             };
             pose.energy += segment.energy(geometry, ring, directions);
             // Compose base first: T_global,i = T_global,i-1 * T(S_i) (DESIGN.md reading of Eq. 5).
-            let parent = pose.frames[i];
-            pose.frames[i + 1] = Frame {
-                rotation: parent.rotation * segment.rotation(),
-                origin: parent.origin + parent.rotation * segment.tip(),
-                orientation: parent.orientation * segment.quaternion(),
+            let (rotation, tip, orientation) = segment.frame_parts();
+            pose.frames[i + 1] = if i == 0 {
+                Frame {
+                    rotation,
+                    origin: tip,
+                    orientation,
+                }
+            } else {
+                let parent = pose.frames[i];
+                Frame {
+                    rotation: parent.rotation * rotation,
+                    origin: parent.origin + parent.rotation * tip,
+                    orientation: parent.orientation * orientation,
+                }
             };
             pose.segments[i] = segment;
         }

@@ -2,9 +2,61 @@
 //! contiguous outputs out, one per-configuration kernel, rayon over large batches, and the first
 //! failing batch index (the lowest, deterministically) reported with the error.
 
+use std::sync::{Arc, Mutex};
+
 use rayon::prelude::*;
+use rayon::ThreadPool;
 
 use crate::error::{Error, Result};
+
+/// The worker pool of large batches: `(threads, pool)`, built on first use with the
+/// `STIFFARM_THREADS` environment variable or the machine's parallelism, rebuilt by
+/// [`set_threads`].
+static POOL: Mutex<Option<(usize, Option<Arc<ThreadPool>>)>> = Mutex::new(None);
+
+fn build_pool(threads: usize) -> Result<(usize, Option<Arc<ThreadPool>>)> {
+    if threads <= 1 {
+        return Ok((1, None));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("stiffarm-{i}"))
+        .build()
+        .map(|pool| (threads, Some(Arc::new(pool))))
+        .map_err(|e| Error::Solver(format!("could not start {threads} threads: {e}")))
+}
+
+fn current_pool() -> Result<(usize, Option<Arc<ThreadPool>>)> {
+    let mut guard = POOL.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    if guard.is_none() {
+        let threads = std::env::var("STIFFARM_THREADS")
+            .ok()
+            .and_then(|v| v.trim().parse::<usize>().ok())
+            .filter(|&n| n >= 1)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        *guard = Some(build_pool(threads)?);
+    }
+    Ok(guard.clone().expect("set above"))
+}
+
+/// Use `threads` worker threads for large batches (1: everything on the calling thread).
+/// Results do not depend on it: every configuration is computed alone, bit for bit the same.
+pub fn set_threads(threads: usize) -> Result<()> {
+    if threads == 0 {
+        return Err(Error::InvalidArgument {
+            argument: "threads",
+            message: "got 0, allowed: an integer >= 1".into(),
+        });
+    }
+    let built = build_pool(threads)?;
+    *POOL.lock().unwrap_or_else(|poisoned| poisoned.into_inner()) = Some(built);
+    Ok(())
+}
+
+/// The number of worker threads large batches use.
+pub fn threads() -> usize {
+    current_pool().map_or(1, |(n, _)| n)
+}
 
 /// Configurations handled by one task. Large enough that rayon's overhead is negligible against
 /// even the cheapest kernel (~20 ns per configuration), small enough to balance two cores.
@@ -145,10 +197,14 @@ pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Resul
         Ok(())
     };
 
-    let results: Vec<Result<()>> = if n_chunks > 1 {
-        jobs.into_par_iter().map(process).collect()
+    let (_, pool) = if n_chunks > 1 {
+        current_pool()?
     } else {
-        jobs.into_iter().map(process).collect()
+        (1, None)
+    };
+    let results: Vec<Result<()>> = match pool {
+        Some(pool) => pool.install(|| jobs.into_par_iter().map(process).collect()),
+        None => jobs.into_iter().map(process).collect(),
     };
     results.into_iter().collect::<Result<Vec<()>>>()?;
     Ok(outputs)
@@ -200,6 +256,21 @@ mod tests {
                 assert_eq!(out[1][j], x[2 * j] + y[j]);
             }
         }
+    }
+
+    #[test]
+    fn thread_count_does_not_change_results() {
+        let n = 5 * CHUNK + 3;
+        let x: Vec<f64> = (0..2 * n).map(|i| (i as f64).sin().abs()).collect();
+        let y: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
+        let inputs = [Input { data: &x, size: 2 }, Input { data: &y, size: 1 }];
+        set_threads(1).unwrap();
+        let serial = run_batch(&Affine, n, &inputs).unwrap();
+        set_threads(3).unwrap();
+        assert_eq!(threads(), 3);
+        let parallel = run_batch(&Affine, n, &inputs).unwrap();
+        assert_eq!(serial, parallel);
+        assert!(set_threads(0).is_err());
     }
 
     #[test]

@@ -51,6 +51,7 @@ pub struct RingSums {
 
 impl RingSums {
     /// Sums of one ring's stiffness (N/mm) over its spring directions.
+    #[inline]
     pub fn new(stiffness: &[f64], directions: &[[f64; 2]]) -> Self {
         let (mut axx, mut axy, mut ayy, mut bx, mut by, mut total) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         for (&k, &[c, s]) in stiffness.iter().zip(directions) {
@@ -159,6 +160,25 @@ impl SegmentPose {
         )
     }
 
+    /// `(rotation, tip, quaternion)` together, sharing one square root.
+    #[inline]
+    pub fn frame_parts(&self) -> (Matrix3<f64>, Vector3<f64>, Quaternion<f64>) {
+        let (sx, sy, cz) = (self.s.x, self.s.y, self.cos_inclination());
+        let rotation = Matrix3::new(
+            1.0 - 2.0 * sx * sx,
+            -2.0 * sx * sy,
+            2.0 * sx * cz,
+            -2.0 * sx * sy,
+            1.0 - 2.0 * sy * sy,
+            2.0 * sy * cz,
+            -2.0 * sx * cz,
+            -2.0 * sy * cz,
+            1.0 - 2.0 * (sx * sx + sy * sy),
+        );
+        let tip = self.length * Vector3::new(sx, sy, cz);
+        (rotation, tip, Quaternion::new(cz, -sy, sx, 0.0))
+    }
+
     /// Length of spring `v` with direction `e_v` (Eq. 35): `|l_v| = d - 2R e_v . s` (mm).
     #[inline]
     pub fn spring_length(&self, geometry: &SegmentGeometry, direction: [f64; 2]) -> f64 {
@@ -173,6 +193,7 @@ impl SegmentPose {
     }
 
     /// Segment energy (Eq. 13): `1/2 sum_v k_v (l0 - |l_v|)^2` (N mm).
+    #[inline]
     pub fn energy(
         &self,
         geometry: &SegmentGeometry,
@@ -193,6 +214,7 @@ impl SegmentPose {
 /// The equilibrium of one segment at length `d` (mm): Eq. 14 in the variable `s = xi / d`,
 /// `s* = -(l0 - d)/(2R) A^-1 b`, then the collision limit as `workspace` says.
 /// `segment` is 0-based and only used in error messages.
+#[inline]
 pub fn solve(
     sums: &RingSums,
     geometry: &SegmentGeometry,

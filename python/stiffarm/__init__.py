@@ -15,6 +15,7 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from ._arm import Arm, Jacobian, Pose
+from ._core import get_threads, set_threads
 from ._control import ControlResult, StiffnessController, simulate
 from ._inverse import FitResult, Reachable, UnreachableError, fit_stiffness, reachable, solve_stiffness
 from . import paper
@@ -25,8 +26,9 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
     __version__ = "0+unknown"
 
 __all__ = ["Arm", "ControlResult", "FitResult", "Jacobian", "Pose", "Reachable",
-           "StiffnessController", "UnreachableError", "__version__", "fit_stiffness", "paper",
-           "plotting", "reachable", "simulate", "solve_stiffness"]
+           "StiffnessController", "UnreachableError", "__version__", "fit_stiffness",
+           "get_threads", "paper", "plotting", "reachable", "set_threads", "simulate",
+           "solve_stiffness"]
 
 
 def __getattr__(name: str) -> object:

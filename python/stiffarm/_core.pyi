@@ -6,6 +6,9 @@ import numpy as np
 
 CORE_VERSION: str
 
+def set_threads(threads: int) -> None: ...
+def get_threads() -> int: ...
+
 class ArmCore:
     def __init__(self, n_springs: int, rest_length: list[float], spring_radius: list[float],
                  plate_radius: list[float]) -> None: ...

@@ -18,4 +18,23 @@ mod _core {
 
     #[pymodule_export]
     const CORE_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+    #[pymodule_export]
+    use super::set_threads;
+
+    #[pymodule_export]
+    use super::get_threads;
+}
+
+/// Use `threads` worker threads for large batches (1: all on the calling thread).
+#[pyfunction]
+fn set_threads(threads: i64) -> PyResult<()> {
+    let threads = usize::try_from(threads).unwrap_or(0);
+    crate::batch::set_threads(threads).map_err(|e| errors::to_py_err(e, &[]))
+}
+
+/// The number of worker threads large batches use.
+#[pyfunction]
+fn get_threads() -> usize {
+    crate::batch::threads()
 }
