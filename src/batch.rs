@@ -139,6 +139,18 @@ pub struct Input<'a> {
 /// Run `kernel` over `n` configurations. Returns one buffer per output (`n * size` values,
 /// row-major). The error of the lowest failing configuration wins, tagged with its flat index.
 pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Result<Vec<Vec<f64>>> {
+    run_batch_checked(kernel, n, inputs, &mut || true)
+}
+
+/// [`run_batch`], asking `keep_going` between groups of chunks (about every 50 ms of work)
+/// whether to continue; a `false` stops the batch with [`Error::Interrupted`]. The binding
+/// layer checks for Ctrl-C there.
+pub fn run_batch_checked<K: Kernel>(
+    kernel: &K,
+    n: usize,
+    inputs: &[Input<'_>],
+    keep_going: &mut dyn FnMut() -> bool,
+) -> Result<Vec<Vec<f64>>> {
     for input in inputs {
         if input.data.len() != n * input.size {
             return Err(Error::InvalidArgument {
@@ -197,16 +209,33 @@ pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Resul
         Ok(())
     };
 
-    let (_, pool) = if n_chunks > 1 {
+    let (threads, pool) = if n_chunks > 1 {
         current_pool()?
     } else {
         (1, None)
     };
-    let results: Vec<Result<()>> = match pool {
-        Some(pool) => pool.install(|| jobs.into_par_iter().map(process).collect()),
-        None => jobs.into_iter().map(process).collect(),
-    };
-    results.into_iter().collect::<Result<Vec<()>>>()?;
+    // Groups of chunks, growing while a group takes under 50 ms, so that `keep_going` is asked
+    // often enough to answer Ctrl-C quickly and rarely enough to cost nothing.
+    let mut group = threads.max(1);
+    let mut jobs = jobs.into_iter();
+    loop {
+        let batch: Vec<(usize, Vec<&mut [f64]>)> = jobs.by_ref().take(group).collect();
+        if batch.is_empty() {
+            break;
+        }
+        let started = std::time::Instant::now();
+        let results: Vec<Result<()>> = match &pool {
+            Some(pool) => pool.install(|| batch.into_par_iter().map(process).collect()),
+            None => batch.into_iter().map(process).collect(),
+        };
+        results.into_iter().collect::<Result<Vec<()>>>()?;
+        if started.elapsed() < std::time::Duration::from_millis(50) {
+            group = (group * 2).min(1 << 16);
+        }
+        if !keep_going() {
+            return Err(Error::Interrupted);
+        }
+    }
     Ok(outputs)
 }
 
@@ -287,6 +316,22 @@ mod tests {
         )
         .unwrap_err();
         assert!(matches!(err, Error::AtBatchIndex { index, .. } if index == CHUNK + 5));
+    }
+
+    #[test]
+    fn a_batch_stops_when_asked() {
+        let n = 10 * CHUNK;
+        let x = vec![1.0; 2 * n];
+        let y = vec![0.0; n];
+        let mut asked = 0;
+        let inputs = [Input { data: &x, size: 2 }, Input { data: &y, size: 1 }];
+        let err = run_batch_checked(&Affine, n, &inputs, &mut || {
+            asked += 1;
+            false
+        })
+        .unwrap_err();
+        assert_eq!(err, Error::Interrupted);
+        assert_eq!(asked, 1);
     }
 
     #[test]

@@ -40,6 +40,8 @@ pub enum Error {
     Solver(String),
     /// No stiffness within the bounds puts the tip at the target.
     Unreachable(String),
+    /// The caller asked a long computation to stop (Ctrl-C in Python).
+    Interrupted,
     /// The error of one configuration of a batch; `index` is the flat (row-major) batch index.
     AtBatchIndex { index: usize, source: Box<Error> },
 }
@@ -109,6 +111,7 @@ impl Error {
             Error::Unsupported(what) => format!("{what}{}", at("")),
             Error::Solver(what) => format!("solver failure{}: {what}", at("")),
             Error::Unreachable(what) => format!("unreachable target{}: {what}", at("")),
+            Error::Interrupted => "interrupted".to_string(),
             Error::AtBatchIndex { source, .. } => source.describe(batch_index),
         }
     }

@@ -109,6 +109,19 @@ pub fn simulate(
     tendon: f64,
     settings: SimulationSettings,
 ) -> Result<Trajectory> {
+    simulate_checked(controller, initial, target, tendon, settings, &mut || true)
+}
+
+/// [`simulate`], asking `keep_going` every 1000 steps whether to continue (a `false` stops it
+/// with [`Error::Interrupted`]).
+pub fn simulate_checked(
+    controller: &StiffnessController,
+    initial: &[f64],
+    target: &Vector3<f64>,
+    tendon: f64,
+    settings: SimulationSettings,
+    keep_going: &mut dyn FnMut() -> bool,
+) -> Result<Trajectory> {
     check("dt", settings.dt, "finite and > 0 s")?;
     check("t_max", settings.t_max, "finite and > 0 s")?;
     check("tol", settings.tol, "finite and > 0 mm")?;
@@ -139,6 +152,9 @@ pub fn simulate(
     };
     let mut still = 0;
     for step in 0..=steps {
+        if step % 1000 == 999 && !keep_going() {
+            return Err(Error::Interrupted);
+        }
         let time = step as f64 * settings.dt;
         let info = match controller.step(
             &mut scratch,

@@ -8,7 +8,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
 use super::errors::{format_tuple, shape_error, to_py_err};
-use crate::batch::{run_batch, Input, Kernel};
+use crate::batch::{run_batch_checked, Input, Kernel};
+use crate::error::Result as CoreResult;
 
 /// One array argument and the number of trailing (per-configuration) axes it must have.
 pub struct ArrayArg<'py> {
@@ -68,6 +69,32 @@ fn broadcast_batch(args: &[ArrayArg<'_>], batches: &[&[usize]]) -> PyResult<Vec<
     Ok(shape)
 }
 
+/// Run `work` with the GIL released, giving it a `keep_going` callback that re-attaches briefly
+/// to run Python's signal handlers: a Ctrl-C (`KeyboardInterrupt`) stops the work and is
+/// re-raised here, leaving the interpreter usable.
+pub fn with_interrupts<T: Send>(
+    py: Python<'_>,
+    work: impl FnOnce(&mut dyn FnMut() -> bool) -> CoreResult<T> + Send,
+) -> PyResult<CoreResult<T>> {
+    let mut pending: Option<PyErr> = None;
+    let result = py.detach(|| {
+        let mut keep_going = || {
+            Python::attach(|py| match py.check_signals() {
+                Ok(()) => true,
+                Err(error) => {
+                    pending = Some(error);
+                    false
+                }
+            })
+        };
+        work(&mut keep_going)
+    });
+    match pending {
+        Some(error) => Err(error),
+        None => Ok(result),
+    }
+}
+
 /// Broadcast every argument to the common batch shape, run `kernel` with the GIL released, and
 /// return the outputs as NumPy arrays shaped `batch + spec.core_shape`.
 pub fn run_vectorised<'py, K: Kernel + Send>(
@@ -123,8 +150,10 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
         })
         .collect();
 
-    let result = py.detach(|| run_batch(&kernel, n, &inputs));
-    let buffers_out = result.map_err(|e| to_py_err(e, &batch))?;
+    let buffers_out = with_interrupts(py, |keep_going| {
+        run_batch_checked(&kernel, n, &inputs, keep_going)
+    })?
+    .map_err(|e| to_py_err(e, &batch))?;
 
     let mut arrays: Vec<Bound<'py, PyAny>> = Vec::with_capacity(outputs.len());
     for (values, spec) in buffers_out.into_iter().zip(outputs) {

@@ -7,9 +7,10 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
 use super::arm::ArmCore;
+use super::batch::with_interrupts;
 use super::errors::to_py_err;
 use crate::control::{ControlMethod, ControllerSettings, StiffnessController};
-use crate::simulate::{simulate, Outcome, SimulationSettings};
+use crate::simulate::{simulate_checked, Outcome, SimulationSettings};
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ControllerCore {
@@ -94,17 +95,17 @@ impl ControllerCore {
     ) -> PyResult<Bound<'py, PyTuple>> {
         let settings = SimulationSettings { dt, t_max, tol };
         let target = vector(target);
-        let run = py
-            .detach(|| {
-                simulate(
-                    &self.inner,
-                    &initial_stiffness,
-                    &target,
-                    tendon_length,
-                    settings,
-                )
-            })
-            .map_err(|e| to_py_err(e, &[]))?;
+        let run = with_interrupts(py, |keep_going| {
+            simulate_checked(
+                &self.inner,
+                &initial_stiffness,
+                &target,
+                tendon_length,
+                settings,
+                keep_going,
+            )
+        })?
+        .map_err(|e| to_py_err(e, &[]))?;
         let (status, reason) = match &run.outcome {
             Outcome::Converged => ("converged", String::new()),
             Outcome::Unreachable(why) => ("unreachable", why.clone()),
