@@ -93,6 +93,33 @@ impl ArmPose {
     }
 }
 
+/// The largest condition number of `A` (Eq. 15) the library solves with. `A` is singular only
+/// when the springs carrying the stiffness all lie on one diameter; close to that, `A^-1 b`
+/// loses every digit.
+pub const MAX_CONDITION: f64 = 1e13;
+
+/// `A`'s condition number (2x2, symmetric positive definite) must stay below [`MAX_CONDITION`].
+fn check_conditioning(sums: &RingSums, segment: usize) -> Result<()> {
+    let a = &sums.a;
+    let trace = a[(0, 0)] + a[(1, 1)];
+    let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
+    let gap = (trace * trace - 4.0 * det).max(0.0).sqrt();
+    let (high, low) = (0.5 * (trace + gap), 0.5 * (trace - gap));
+    let condition = if low > 0.0 { high / low } else { f64::INFINITY };
+    if condition <= MAX_CONDITION {
+        Ok(())
+    } else {
+        Err(Error::invalid(
+            "stiffness",
+            format!("segment {}", segment + 1),
+            condition,
+            "a ring whose matrix A = sum k e e^T (Eq. 15) has condition number <= 1e13 (the \
+             springs on one diameter carry nearly all of this ring's stiffness; the value \
+             shown is the condition number)",
+        ))
+    }
+}
+
 impl ArmGeometry {
     /// A zeroed pose with room for this arm's segments.
     pub fn new_pose(&self) -> ArmPose {
@@ -139,6 +166,7 @@ impl ArmGeometry {
         pose.by_program = false;
         for (i, ring) in stiffness.chunks_exact(self.n_springs()).enumerate() {
             pose.sums[i] = RingSums::new(ring, directions);
+            check_conditioning(&pose.sums[i], i)?;
             pose.axial_stiffness[i] = match options.lengths {
                 LengthModel::Paper => pose.sums[i].total,
                 LengthModel::Exact => effective_axial_stiffness(&pose.sums[i]),
@@ -259,6 +287,19 @@ impl ArmGeometry {
                 }
             };
             pose.segments[i] = segment;
+        }
+        // A safety net: whatever the input, never hand back NaN or infinity as a pose.
+        let tip = pose.tip();
+        if !(tip.origin.iter().all(|v| v.is_finite())
+            && tip.orientation.coords.iter().all(|v| v.is_finite())
+            && pose.energy.is_finite()
+            && pose.tendon_force.is_finite())
+        {
+            return Err(Error::Solver(
+                "the equilibrium is not representable in floating point for this input (a \
+                 non-finite value appeared); rescale the stiffness or geometry"
+                    .into(),
+            ));
         }
         Ok(())
     }

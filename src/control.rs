@@ -13,7 +13,7 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::error::{Error, Result};
-use crate::geometry::ArmGeometry;
+use crate::geometry::{check_stiffness, ArmGeometry};
 use crate::gradients::{control_matrix, JacobianOut, JacobianScratch};
 use crate::qp::{QpOutcome, RepeatedBoxQp};
 
@@ -121,15 +121,9 @@ impl StiffnessController {
         }
         for i in 0..n {
             let (lo, hi) = (settings.k_min[i], settings.k_max[i]);
-            if !(lo.is_finite() && lo > 0.0) {
-                return Err(Error::invalid(
-                    "k_min",
-                    spring_label(i, arm.n_springs()),
-                    lo,
-                    "finite and > 0 N/mm",
-                ));
-            }
-            if !(hi.is_finite() && hi >= lo) {
+            check_stiffness("k_min", spring_label(i, arm.n_springs()), lo)?;
+            check_stiffness("k_max", spring_label(i, arm.n_springs()), hi)?;
+            if hi < lo {
                 return Err(Error::invalid(
                     "k_max",
                     spring_label(i, arm.n_springs()),
@@ -350,7 +344,7 @@ impl StiffnessController {
             ControlMethod::Lyapunov => pose.sums[0]
                 .a
                 .try_inverse()
-                .expect("A is positive definite for positive stiffness"),
+                .ok_or_else(|| Error::Solver("A is not invertible for this stiffness".into()))?,
             _ => Matrix2::identity(),
         };
         let weight = DMatrix::from_column_slice(2, 2, weight.as_slice());
@@ -480,7 +474,7 @@ impl StiffnessController {
                 let pinv = jac.transpose()
                     * (jac * jac.transpose())
                         .try_inverse()
-                        .expect("checked non-singular above");
+                        .ok_or_else(|| Error::Solver("J J^T is not invertible".into()))?;
                 let solution =
                     &pinv * wanted + (DMatrix::identity(x.len(), x.len()) - &pinv * jac) * drift;
                 for i in 0..x.len() {

@@ -60,10 +60,9 @@ pub fn disc_minimum(
         }
     }
     let mu = mu.max(0.0);
-    let solved = -(Matrix2::from_diagonal(&(h.add_scalar(mu)))
-        .try_inverse()
-        .expect("h + mu > 0")
-        * g);
+    // Componentwise: h_i + mu > 0 since A is positive definite (its conditioning is checked
+    // before any solve); a non-finite result is caught by the forward solve's final check.
+    let solved = Vector2::new(-g[0] / (h[0] + mu), -g[1] / (h[1] + mu));
     let s = eigen.eigenvectors * solved;
     // Land exactly on the boundary.
     (s * (radius / s.norm()), mu)
@@ -104,11 +103,12 @@ impl DiscKkt {
 
     /// `(ds, dmu)` for a perturbation with right-hand side `[top; bottom]`.
     pub fn solve(&self, top: Vector2<f64>, bottom: f64) -> (Vector2<f64>, f64) {
-        let x = self
-            .lu
-            .solve(&Vector3::new(top.x, top.y, bottom))
-            .expect("the disc's optimality system is regular on its boundary");
-        (Vector2::new(x.x, x.y), x.z)
+        // Regular whenever s != 0 and H + mu I is positive definite; otherwise NaN, which the
+        // Jacobian's final finiteness check turns into an error.
+        match self.lu.solve(&Vector3::new(top.x, top.y, bottom)) {
+            Some(x) => (Vector2::new(x.x, x.y), x.z),
+            None => (Vector2::repeat(f64::NAN), f64::NAN),
+        }
     }
 
     /// `(ds/dd, dmu/dd)`: `dg/dd = -2R b`, `dsigma/dd = 1/(2 R_o)` below the cap.

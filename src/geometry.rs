@@ -2,6 +2,23 @@
 
 use crate::error::{Error, Result};
 
+/// Stiffness values the library accepts, N/mm: positive, and far enough from the ends of the
+/// floating-point range that products of two of them (as in `det A`) neither underflow nor
+/// overflow. Real springs sit many orders of magnitude inside.
+pub const STIFFNESS_RANGE: (f64, f64) = (1e-100, 1e100);
+
+/// The allowed range of a stiffness, in words.
+pub const STIFFNESS_ALLOWED: &str = "finite, within [1e-100, 1e100] N/mm";
+
+/// Check one stiffness value (N/mm) against [`STIFFNESS_RANGE`].
+pub fn check_stiffness(argument: &'static str, location: String, value: f64) -> Result<()> {
+    if value.is_finite() && value >= STIFFNESS_RANGE.0 && value <= STIFFNESS_RANGE.1 {
+        Ok(())
+    } else {
+        Err(Error::invalid(argument, location, value, STIFFNESS_ALLOWED))
+    }
+}
+
 /// The geometry of one segment (paper Sec. II-A), all in mm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SegmentGeometry {
@@ -143,11 +160,11 @@ impl ArmGeometry {
         self.segments.iter().map(|s| s.rest_length).sum()
     }
 
-    /// Check one configuration's stiffness: every value finite and strictly positive.
+    /// Check one configuration's stiffness: every value within [`STIFFNESS_RANGE`].
     pub fn validate_stiffness(&self, stiffness: &[f64]) -> Result<()> {
         for (index, &k) in stiffness.iter().enumerate() {
-            if !(k.is_finite() && k > 0.0) {
-                return Err(Error::invalid(
+            if !(k.is_finite() && (STIFFNESS_RANGE.0..=STIFFNESS_RANGE.1).contains(&k)) {
+                return check_stiffness(
                     "stiffness",
                     format!(
                         "segment {}, spring {}",
@@ -155,8 +172,7 @@ impl ArmGeometry {
                         index % self.n_springs + 1
                     ),
                     k,
-                    "finite and > 0 N/mm",
-                ));
+                );
             }
         }
         Ok(())

@@ -358,6 +358,18 @@ impl ArmGeometry {
             .copy_from_slice(&by_tendon.as_slice()[..3]);
         out.quaternion_by_tendon
             .copy_from_slice(&by_tendon.as_slice()[3..]);
+        let finite = |values: &[f64]| values.iter().all(|v| v.is_finite());
+        if !(finite(out.position_by_stiffness)
+            && finite(out.position_by_tendon)
+            && finite(out.quaternion_by_stiffness)
+            && finite(out.quaternion_by_tendon))
+        {
+            return Err(Error::Solver(
+                "the Jacobian is not representable in floating point here (a non-finite \
+                 derivative appeared, e.g. next to a fully folded segment)"
+                    .into(),
+            ));
+        }
         Ok(())
     }
 }

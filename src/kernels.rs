@@ -6,7 +6,7 @@ use crate::arm::{ArmPose, ForwardOptions};
 use crate::batch::{InputRow, Kernel, OutputRow};
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
-use crate::geometry::SegmentGeometry;
+use crate::geometry::{check_stiffness, SegmentGeometry};
 use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
 use crate::segment::{equilibrium_matrices, SegmentPose};
 use nalgebra::Vector2;
@@ -358,7 +358,7 @@ impl Kernel for JacobianKernel<'_> {
 }
 
 /// `energy_landscape`: Eq. 13 of one segment at tip `(x, y)` (mm) and length `d` (mm), with
-/// inputs `(ring [n_springs], d, x, y)`. NaN where no pose exists (`x^2 + y^2 >= d^2`).
+/// inputs `(ring [n_springs], d, x, y)`. NaN where no pose exists (`x^2 + y^2 > d^2`).
 pub struct LandscapeKernel<'a> {
     pub geometry: SegmentGeometry,
     pub directions: &'a [[f64; 2]],
@@ -377,14 +377,7 @@ impl Kernel for LandscapeKernel<'_> {
         let ring = inputs.get(0);
         let (d, x, y) = (inputs.scalar(1), inputs.scalar(2), inputs.scalar(3));
         for (index, &k) in ring.iter().enumerate() {
-            if !(k.is_finite() && k > 0.0) {
-                return Err(Error::invalid(
-                    "stiffness",
-                    format!("spring {}", index + 1),
-                    k,
-                    "finite and > 0 N/mm",
-                ));
-            }
+            check_stiffness("stiffness", format!("spring {}", index + 1), k)?;
         }
         if !(d.is_finite() && d > 0.0) {
             return Err(Error::invalid("length", "", d, "finite and > 0 mm"));
@@ -394,7 +387,7 @@ impl Kernel for LandscapeKernel<'_> {
                 return Err(Error::invalid(name, "", value, "finite (mm)"));
             }
         }
-        out.get(0)[0] = if x * x + y * y < d * d {
+        out.get(0)[0] = if x * x + y * y <= d * d {
             let pose = SegmentPose {
                 length: d,
                 s: Vector2::new(x, y) / d,

@@ -17,6 +17,8 @@ pub mod gradients;
 pub mod inverse;
 pub mod kernels;
 pub mod lengths;
+#[cfg(test)]
+mod properties;
 pub mod qp;
 pub mod segment;
 pub mod simulate;

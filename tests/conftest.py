@@ -7,6 +7,14 @@ import pytest
 sys.path.insert(0, os.path.dirname(__file__))
 
 import stiffarm  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+# Property tests: a bounded number of examples in CI; HYPOTHESIS_PROFILE=long for a local soak.
+settings.register_profile("ci", max_examples=40, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("long", max_examples=3000, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 FIG3_STIFFNESS = np.array([1.93, 0.83, 0.62, 0.50, 0.60, 0.60])
 TABLE1 = {

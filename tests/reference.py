@@ -235,5 +235,15 @@ def brute_force_exact_with_plates(stiffness, rest_length, spring_radius, plate_r
                    bounds=[(0, None)] * n + [(-1, 1)] * (2 * n),
                    options={"ftol": 1e-16, "maxiter": 2000})
     lengths, bending = unpack(fit.x)
+    # SLSQP meets its constraints only to a tolerance, and a violated plate limit lowers the
+    # energy: land the answer on the feasible set (lengths summing to the tendon, every tip
+    # inside its disc) and report that point's energy, an honest upper bound of the minimum.
+    lengths = np.maximum(lengths, 0.0) * tendon_length / np.maximum(lengths, 0.0).sum()
+    for i in range(n):
+        limit = min(lengths[i] / (2 * plate_radius[i]), 1.0)
+        norm = np.hypot(*bending[i])
+        if norm > limit:
+            bending[i] = bending[i] * (limit / norm)
     tips = [tip_from_s(bending[i], lengths[i]) for i in range(n)]
-    return compose(tips)[-1][:3, 3], lengths, float(fit.fun)
+    energy = arm_energy(stiffness, rest_length, spring_radius, lengths, bending)
+    return compose(tips)[-1][:3, 3], lengths, float(energy)

@@ -19,7 +19,7 @@ def test_bad_stiffness_value_names_batch_index_segment_and_spring(table1_arm, ba
         table1_arm.forward(stiffness, 50.0)
     message = str(info.value)
     assert message.startswith("stiffness at batch index (2,), segment 2, spring 5")
-    assert "> 0 N/mm" in message
+    assert "within [1e-100, 1e100] N/mm" in message
 
 
 def test_all_zero_ring(table1_arm):

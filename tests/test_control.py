@@ -187,7 +187,7 @@ def test_multi_segment_control_reaches_random_targets():
 def test_controller_bad_input(segment):
     with pytest.raises(ValueError, match="k_max at segment 1, spring 1.*>= k_min"):
         stiffarm.StiffnessController(segment, 1.0, 0.5)
-    with pytest.raises(ValueError, match="k_min.*> 0"):
+    with pytest.raises(ValueError, match=r"k_min.*within \[1e-100, 1e100\] N/mm"):
         stiffarm.StiffnessController(segment, 0.0, 0.5)
     with pytest.raises(ValueError, match="k_min: expected a scalar or an array broadcastable"):
         stiffarm.StiffnessController(segment, [0.1, 0.2], 0.5)

@@ -101,7 +101,8 @@ def test_exact_lengths_with_plates_against_slsqp(seed):
     _, lengths, energy = reference.brute_force_exact_with_plates(
         stiffness, arm.rest_length, arm.spring_radius, arm.plate_radius, tendon,
         pose.segment_lengths * 0.9 + 0.1 * tendon / arm.n_segments)
-    # A general solver stalls near 1e-5 mm on these flat minima: compare energies.
+    # A general solver stalls near 1e-5 mm on these flat minima: compare energies (SLSQP's
+    # landed on the feasible set, see the reference).
     assert pose.energy <= energy * (1 + 1e-9)
     assert pose.energy == pytest.approx(energy, rel=1e-7)
     np.testing.assert_allclose(pose.segment_lengths.sum(), tendon, rtol=1e-9)

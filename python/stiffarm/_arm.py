@@ -389,7 +389,7 @@ class Arm:
                 ``stiffness``' batch axes, ``length``, ``x`` and ``y`` broadcast together.
 
         Returns:
-            the energy, NaN where no pose exists (``x^2 + y^2 >= d^2``), so plots mask it.
+            the energy, NaN where no pose exists (``x^2 + y^2 > d^2``), so plots mask it.
         """
         segment = operator.index(segment)
         ring = as_float_array("stiffness", stiffness)
