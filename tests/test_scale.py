@@ -67,6 +67,32 @@ def test_many_python_threads_at_once_match_serial_calls():
         np.testing.assert_array_equal(got, want)
 
 
+def test_jacobian_and_simulate_from_many_threads_match_serial_calls():
+    arm = paper.hardware_arm()
+    segment = paper.control_segment()
+    ctrl = stiffarm.StiffnessController(segment, 0.05, 2.0)
+    rng = np.random.default_rng(3)
+    jobs = [(rng.uniform(0.5, 2.0, (500, 3, 6)), rng.uniform(40.0, 90.0, 500),
+             rng.uniform(0.05, 2.0, 6)) for _ in range(6)]
+    expected = [(arm.jacobian(k, t).stiffness, stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness)
+                for k, t, k0 in jobs]
+    results = [None] * len(jobs)
+
+    def work(i):
+        k, t, k0 = jobs[i]
+        results[i] = (arm.jacobian(k, t).stiffness,
+                      stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(jobs))]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for (jac, run), (want_jac, want_run) in zip(results, expected):
+        np.testing.assert_array_equal(jac, want_jac)
+        np.testing.assert_array_equal(run, want_run)
+
+
 def test_dask_apply_gufunc_on_chunked_arrays():
     da = pytest.importorskip("dask.array")
     arm = paper.hardware_arm()

@@ -8,7 +8,10 @@ mod errors;
 use pyo3::prelude::*;
 
 /// Rust core of stiffarm. Use the `stiffarm` package, not this module, directly.
-#[pymodule]
+// Free-threaded Python: declared supported (`gil_used = false`, PyO3's default, stated here on
+// purpose): the classes are frozen and immutable, the one global (the worker pool) sits behind
+// a mutex. The abi3 wheel itself serves GIL-enabled CPython; untested on a free-threaded build.
+#[pymodule(gil_used = false)]
 mod _core {
     #[pymodule_export]
     use super::arm::ArmCore;

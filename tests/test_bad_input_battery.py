@@ -1,0 +1,97 @@
+"""The bad-input battery: one case per row of the README's table ("Bad input"). Each raises a
+ValueError (or the documented subclass) naming the argument and the allowed range."""
+
+import pathlib
+import re
+
+import numpy as np
+import pytest
+
+import stiffarm
+from stiffarm import paper
+
+ARM = paper.hardware_arm()
+K = paper.TABLE1["I"]
+SEGMENT = paper.control_segment()
+CTRL = stiffarm.StiffnessController(SEGMENT, 0.05, 2.0)
+
+
+def _with(index, value, base=K):
+    k = np.array(base, dtype=float)
+    k[index] = value
+    return k
+
+
+BATTERY = [
+    ("NaN in stiffness", lambda: ARM.forward(_with((1, 2), np.nan), 50.0), ValueError,
+     r"stiffness at segment 2, spring 3: got NaN, allowed: finite, within"),
+    ("inf in stiffness", lambda: ARM.jacobian(_with((0, 0), np.inf), 50.0), ValueError,
+     r"stiffness at segment 1, spring 1: got inf"),
+    ("NaN or inf tendon length", lambda: ARM.forward(K, [50.0, np.nan]), ValueError,
+     r"tendon_length at batch index \(1,\): got NaN, allowed: finite and > 0 mm"),
+    ("NaN or inf in the geometry", lambda: stiffarm.Arm(3, 6, [31.0, np.inf, 31.0], 25.0),
+     ValueError, r"rest_length at segment 2: got inf, allowed: finite and > 0 mm"),
+    ("NaN or inf in a target", lambda: stiffarm.solve_stiffness(SEGMENT, [np.nan, 0, 5], 0.1, 1),
+     ValueError, r"target: expected a finite position"),
+    ("negative stiffness", lambda: ARM.forward(_with((2, 5), -1.0), 50.0), ValueError,
+     r"stiffness at segment 3, spring 6: got -1"),
+    ("zero stiffness", lambda: ARM.forward(_with((0, 3), 0.0), 50.0), ValueError,
+     r"stiffness at segment 1, spring 4: got 0"),
+    ("all-zero ring", lambda: ARM.forward(_with(1, 0.0), 50.0), ValueError,
+     r"stiffness at segment 2, spring 1: got 0"),
+    ("stiffness outside [1e-100, 1e100] N/mm", lambda: ARM.forward(_with((0, 0), 1e-200), 50.0),
+     ValueError, r"within \[1e-100, 1e100\] N/mm"),
+    ("a ring with A numerically singular", lambda: stiffarm.Arm(1, 4).forward(
+        [1.0, 1e-15, 1.0, 1e-15], 20.0), ValueError, r"condition number <= 1e13"),
+    ("n_springs < 3", lambda: stiffarm.Arm(1, 2), ValueError, r"n_springs: got 2, allowed"),
+    ("non-positive geometry", lambda: stiffarm.Arm(1, 6, 31.0, 0.0), ValueError,
+     r"spring_radius at segment 1: got 0, allowed: finite and > 0 mm"),
+    ("plate_radius < spring_radius", lambda: stiffarm.Arm(1, 6, 31.0, 25.0, 20.0), ValueError,
+     r"plate_radius at segment 1: got 20, allowed: >= spring_radius \(25 mm\)"),
+    ("wrong trailing shape", lambda: ARM.forward(np.ones((3, 5)), 50.0), ValueError,
+     r"stiffness: got shape \(3, 5\), expected \(\.\.\., 3, 6\)"),
+    ("mismatched batch shapes", lambda: ARM.forward(np.stack([K] * 4), np.full(3, 50.0)),
+     ValueError, r"batch shapes do not broadcast"),
+    ("object dtype", lambda: ARM.forward(np.array([["x"] * 6] * 3, dtype=object), 50.0),
+     ValueError, r"stiffness: expected real numbers, got an array of dtype object"),
+    ("complex dtype", lambda: ARM.forward(K + 1j, 50.0), ValueError,
+     r"stiffness: expected real numbers.*complex"),
+    ("negative tendon length", lambda: ARM.forward(K, -1.0), ValueError,
+     r"tendon_length: got -1, allowed: finite and > 0 mm"),
+    ("zero tendon length", lambda: ARM.forward(K, 0.0), ValueError,
+     r"tendon_length: got 0, allowed: finite and > 0 mm"),
+    ("tendon too short for Eq. 18", lambda: ARM.forward(paper.TABLE1["II"], 15.0), ValueError,
+     r"tendon_length: got 15 mm, .*only for tendon_length > [0-9.]+ mm"),
+    ("unknown option", lambda: ARM.forward(K, 50.0, lengths="approx"), ValueError,
+     r"lengths: got 'approx', allowed: 'paper', 'exact'"),
+    ("k_min > k_max", lambda: stiffarm.StiffnessController(SEGMENT, 1.0, 0.5), ValueError,
+     r"k_max at segment 1, spring 1: got 0.5, allowed: finite and >= k_min \(1 N/mm\)"),
+    ("initial stiffness outside the bounds", lambda: stiffarm.simulate(
+        CTRL, [3.0, 1, 1, 1, 1, 1], paper.FIG5_GOAL), ValueError,
+     r"initial_stiffness at segment 1, spring 1: got 3, allowed: within \[k_min, k_max\]"),
+    ("dt <= 0", lambda: stiffarm.simulate(CTRL, np.full(6, 0.5), paper.FIG5_GOAL, dt=-0.01),
+     ValueError, r"dt: got -0.01, allowed: finite and > 0 s"),
+    ("unreachable target", lambda: stiffarm.solve_stiffness(SEGMENT, [4.0, 0.0, 3.0], 0.05, 2.0),
+     stiffarm.UnreachableError, r"no stiffness within the bounds holds the tip there"),
+]
+
+
+@pytest.mark.parametrize("label, call, error, pattern", BATTERY, ids=[row[0] for row in BATTERY])
+def test_bad_input_raises_a_clear_error(label, call, error, pattern):
+    with pytest.raises(error) as info:
+        call()
+    assert isinstance(info.value, ValueError)
+    assert re.search(pattern, str(info.value)), str(info.value)
+
+
+def test_the_readme_table_lists_exactly_these_cases():
+    readme = (pathlib.Path(__file__).resolve().parent.parent / "README.md").read_text()
+    section = readme.split("### Bad input")[1].split("\n## ")[0]
+    rows = [line.split("|")[1].strip() for line in section.splitlines()
+            if line.startswith("| ") and not line.startswith("| case") and "---" not in line]
+    assert rows == [row[0] for row in BATTERY]
+
+
+def test_an_unreachable_simulation_is_reported_not_raised():
+    run = stiffarm.simulate(CTRL, np.full(6, 0.5), [4.0, 0.0, 3.0])
+    assert run.status == "unreachable" and not run.converged
