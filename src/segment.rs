@@ -146,18 +146,7 @@ impl SegmentPose {
     /// Top-plate rotation (Eq. 32-33), written in `s` and `cos(inclination)`.
     #[inline]
     pub fn rotation(&self) -> Matrix3<f64> {
-        let (sx, sy, cz) = (self.s.x, self.s.y, self.cos_inclination());
-        Matrix3::new(
-            1.0 - 2.0 * sx * sx,
-            -2.0 * sx * sy,
-            2.0 * sx * cz,
-            -2.0 * sx * sy,
-            1.0 - 2.0 * sy * sy,
-            2.0 * sy * cz,
-            -2.0 * sx * cz,
-            -2.0 * sy * cz,
-            1.0 - 2.0 * (sx * sx + sy * sy),
-        )
+        self.frame_parts().0
     }
 
     /// `(rotation, tip, quaternion)` together, sharing one square root.

@@ -154,4 +154,5 @@ def test_jacobian_matches_central_differences_on_random_draws(config):
     assume(np.array_equal(a.at_limit, base.at_limit) and np.array_equal(b.at_limit, base.at_limit))
     fd = (a.position - b.position) / (2 * h)
     scale = max(np.abs(jac.stiffness).max(), 1e-9)
-    np.testing.assert_allclose(jac.stiffness[:, 0, 0], fd, atol=1e-5 * scale)
+    roundoff = 10 * np.finfo(float).eps * np.abs(base.position).max() / h  # the FD's own noise
+    np.testing.assert_allclose(jac.stiffness[:, 0, 0], fd, atol=max(1e-5 * scale, roundoff))

@@ -8,6 +8,7 @@ use pyo3::types::PyTuple;
 use super::batch::{run_vectorised, ArrayArg, OutputSpec};
 use super::errors::to_py_err;
 use crate::arm::ForwardOptions;
+use crate::batch::Kernel;
 use crate::error::Error;
 use crate::geometry::ArmGeometry;
 use crate::inverse::{ring_for_tip, solve_arm_stiffness, ReachKernel, TendonChoice};
@@ -30,6 +31,24 @@ fn parse_options(lengths: &str, workspace: &str) -> PyResult<ForwardOptions> {
 }
 
 impl ArmCore {
+    /// Run a `(stiffness, tendon_length)` kernel with one output of trailing shape `shape`.
+    fn single_output<'py, K: Kernel + Send>(
+        &self,
+        py: Python<'py>,
+        kernel: K,
+        stiffness: PyReadonlyArrayDyn<'py, f64>,
+        tendon_length: PyReadonlyArrayDyn<'py, f64>,
+        shape: &[usize],
+    ) -> PyResult<Bound<'py, PyAny>> {
+        run_vectorised(
+            py,
+            kernel,
+            &self.stiffness_tendon(stiffness, tendon_length),
+            &[OutputSpec::real(shape)],
+        )?
+        .get_item(0)
+    }
+
     /// The `(stiffness, tendon_length)` arguments. A one-segment arm also takes stiffness as
     /// `(..., n_springs)`: unless its second-to-last axis has length 1, that is how it is read.
     fn stiffness_tendon<'py>(
@@ -141,13 +160,7 @@ impl ArmCore {
             arm: &self.geometry,
             options,
         };
-        let out = run_vectorised(
-            py,
-            kernel,
-            &self.stiffness_tendon(stiffness, tendon_length),
-            &[OutputSpec::real(&[n + 1, 4, 4])],
-        )?;
-        out.get_item(0)
+        self.single_output(py, kernel, stiffness, tendon_length, &[n + 1, 4, 4])
     }
 
     /// (A (..., n_segments, 2, 2), B (..., n_segments, 2)) of Eq. 15-16.
@@ -188,13 +201,7 @@ impl ArmCore {
             arm: &self.geometry,
             options,
         };
-        run_vectorised(
-            py,
-            kernel,
-            &self.stiffness_tendon(stiffness, tendon_length),
-            &[OutputSpec::real(&[n, 2, m])],
-        )?
-        .get_item(0)
+        self.single_output(py, kernel, stiffness, tendon_length, &[n, 2, m])
     }
 
     /// dxi/dK (..., n_segments, 2, n_springs) at fixed segment lengths (Eq. 26).
@@ -212,13 +219,7 @@ impl ArmCore {
             arm: &self.geometry,
             options,
         };
-        run_vectorised(
-            py,
-            kernel,
-            &self.stiffness_tendon(stiffness, tendon_length),
-            &[OutputSpec::real(&[n, 2, m])],
-        )?
-        .get_item(0)
+        self.single_output(py, kernel, stiffness, tendon_length, &[n, 2, m])
     }
 
     /// (position, quaternion, dP/dK (..., 3, n, m), dP/dl_t (..., 3), dq/dK (..., 4, n, m),
