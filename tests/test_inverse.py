@@ -188,3 +188,11 @@ def test_fit_bad_input():
         stiffarm.fit_stiffness(arm, [20.0, 15.0], np.zeros((3, 3)), 0.1, 5.0)
     with pytest.raises(ValueError, match="weights"):
         stiffarm.fit_stiffness(arm, [20.0, 15.0], np.zeros((2, 3)), 0.1, 5.0, weights=[1, -1])
+
+
+def test_a_missing_optional_dependency_says_how_to_install_it(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "scipy.optimize", None)  # as if SciPy were absent
+    with pytest.raises(ImportError, match=r"fit_stiffness needs scipy: pip install 'stiffarm\[fit\]'"):
+        stiffarm.fit_stiffness(paper.hardware_segment(), [20.0], [[0.0, 0.0, 20.0]], 0.1, 5.0)

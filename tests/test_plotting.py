@@ -102,3 +102,11 @@ def test_plot_reachable_draws_the_boundary_and_samples():
     ax = plotting.plot_reachable(samples)
     (points,) = _by_gid(ax, "reachable")
     assert len(points.get_xdata()) == 500
+
+
+def test_plotting_without_matplotlib_says_how_to_install_it(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
+    with pytest.raises(ImportError, match=r"needs matplotlib: pip install 'stiffarm\[plot\]'"):
+        plotting.plot_arm(paper.hardware_segment(), paper.FIG3_STIFFNESS, 20.0)

@@ -28,7 +28,7 @@ def demo(steps: int = 11) -> str:
         f"{'force N':>9} {'energy Nmm':>11}  limit",
     ]
     for j in range(steps):
-        x, y, z = pose.position[j]
+        x, y, z = pose.position[j] + 0.0  # + 0.0 prints -0.0 as 0.0
         lines.append(
             f"{tendon[j]:10.2f} {x:9.4f} {y:9.4f} {z:9.4f} {inclination[j]:9.4f} "
             f"{pose.tendon_force[j]:9.4f} {pose.energy[j]:11.4f}  "
@@ -52,6 +52,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "reproduce":
         from ._reproduce import format_table, reproduce
+
+        try:
+            __import__("matplotlib")
+        except ImportError:
+            print("stiffarm reproduce needs matplotlib: pip install 'stiffarm[plot]'",
+                  file=sys.stderr)
+            return 2
 
         rows = reproduce(args.out)
         print()

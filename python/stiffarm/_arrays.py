@@ -29,3 +29,14 @@ def as_float_array(name: str, value: object) -> np.ndarray:
         f"{name}: expected real numbers, got an array of dtype {array.dtype}"
         + (" (complex values have no physical meaning here)" if array.dtype.kind == "c" else "")
     )
+
+
+def require(module: str, extra: str, purpose: str) -> object:
+    """Import an optional dependency, or raise ImportError saying how to install it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as error:
+        raise ImportError(f"{purpose} needs {module.split('.')[0]}: "
+                          f"pip install 'stiffarm[{extra}]'") from error

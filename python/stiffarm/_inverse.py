@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._arm import Arm
-from ._arrays import as_float_array
+from ._arrays import as_float_array, require
 
 _PREFER = ("uniform", "soft", "stiff")
 
@@ -288,7 +288,7 @@ def fit_stiffness(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike,
             (seeded) and keeps the lowest cost.
         loss, f_scale: a robust loss for outliers, as in ``least_squares`` (e.g. ``"soft_l1"``).
     """
-    from scipy.optimize import least_squares
+    least_squares = require("scipy.optimize", "fit", "fit_stiffness").least_squares  # type: ignore[attr-defined]
 
     tendons = as_float_array("tendon_lengths", tendon_lengths).reshape(-1)
     measured = as_float_array("positions", positions)

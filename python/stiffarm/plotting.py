@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._arm import Arm
+from ._arrays import require
 from ._control import ControlResult
 from ._inverse import Reachable
 
@@ -25,7 +26,7 @@ __all__ = ["plot_arm", "plot_trajectory", "plot_energy_landscape", "plot_stiffne
 def _axes(ax: Any, three_d: bool) -> Any:
     if ax is not None:
         return ax
-    import matplotlib.pyplot as plt
+    plt: Any = require("matplotlib.pyplot", "plot", "stiffarm.plotting")
 
     figure = plt.figure(figsize=(6.0, 5.5) if three_d else (6.0, 4.5))
     return figure.add_subplot(projection="3d") if three_d else figure.add_subplot()
@@ -71,7 +72,8 @@ def plot_arm(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax: Any =
     circle_angles = np.linspace(0.0, 2.0 * np.pi, 73)
     circle = np.stack([np.cos(circle_angles), np.sin(circle_angles),
                        np.zeros_like(circle_angles)], axis=1)
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    Poly3DCollection = require("mpl_toolkits.mplot3d.art3d", "plot",
+                               "plot_arm").Poly3DCollection  # type: ignore[attr-defined]
 
     drawn = []
     for index, frame in enumerate(transforms):
