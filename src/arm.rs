@@ -255,6 +255,24 @@ impl ArmGeometry {
                 let s = pose.bending[i];
                 let at_limit =
                     options.workspace == Workspace::Exact && s.norm() >= limit * (1.0 - 1e-12);
+                if options.workspace == Workspace::None && s.norm() >= 1.0 {
+                    return Err(Error::NoPose {
+                        segment: i + 1,
+                        inclination_sine: s.norm(),
+                    });
+                }
+                if options.workspace == Workspace::None && pose.lengths[i] <= 0.0 {
+                    // Without plates nothing stops the bending of a closed segment: no pose.
+                    return Err(Error::InvalidArgument {
+                        argument: "tendon_length",
+                        message: format!(
+                            "got {tendon_length} mm: the energy minimum closes segment {} to \
+                             zero length, which has no pose without the plates \
+                             (workspace='none'); use workspace='exact'",
+                            i + 1
+                        ),
+                    });
+                }
                 SegmentPose {
                     length: pose.lengths[i],
                     s,

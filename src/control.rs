@@ -195,6 +195,14 @@ impl StiffnessController {
                 return Err(Error::invalid("target", *axis, value, "finite (mm)"));
             }
         }
+        if !target.norm().is_finite() {
+            return Err(Error::invalid(
+                "target",
+                "",
+                target.norm(),
+                "a finite distance from the base (mm)",
+            ));
+        }
         if self.arm.n_segments() == 1 && target.z <= 0.0 {
             return Err(Error::invalid(
                 "target",
@@ -456,12 +464,10 @@ impl StiffnessController {
     ) -> Result<()> {
         let normal = jac.transpose() * weight * jac;
         let size = normal.trace() / x.len() as f64;
-        let singular = {
-            let gram = jac * jac.transpose();
-            gram.clone().cholesky().is_none()
-                || gram.determinant().abs() <= 1e-24 * gram.norm().powi(gram.nrows() as i32)
-        };
-        if size <= 0.0 || singular {
+        // No authority only where the Jacobian vanishes (every segment at its rest length). A
+        // rank-deficient one (a straight arm cannot move its tip along z by stiffness alone)
+        // still gives the best step within reach: least squares, or the SVD pseudo-inverse.
+        if size <= 0.0 {
             return Err(Error::Unreachable(
                 "the stiffness has no authority over the tip here (a segment at its rest \
                  length, d = l0, cannot be bent by stiffness changes): shorten the tendon"
@@ -471,10 +477,11 @@ impl StiffnessController {
         match self.settings.method {
             ControlMethod::Pinv => {
                 // Eq. 20 with the null-space drift: x = J+ w + (I - J+ J) z.
-                let pinv = jac.transpose()
-                    * (jac * jac.transpose())
-                        .try_inverse()
-                        .ok_or_else(|| Error::Solver("J J^T is not invertible".into()))?;
+                let largest = jac.singular_values().max();
+                let pinv = jac
+                    .clone()
+                    .pseudo_inverse(1e-10 * largest)
+                    .map_err(|e| Error::Solver(format!("pseudo-inverse: {e}")))?;
                 let solution =
                     &pinv * wanted + (DMatrix::identity(x.len(), x.len()) - &pinv * jac) * drift;
                 for i in 0..x.len() {

@@ -46,6 +46,16 @@ pub enum Error {
     AtBatchIndex { index: usize, source: Box<Error> },
 }
 
+/// A value as people read it: plain for ordinary magnitudes, scientific for tiny or huge ones
+/// (Rust's `{}` would print 1e-300 with 300 zeros).
+fn show(value: f64) -> String {
+    if value != 0.0 && value.is_finite() && !(1e-4..1e15).contains(&value.abs()) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
+    }
+}
+
 impl Error {
     pub(crate) fn invalid(
         argument: &'static str,
@@ -84,8 +94,9 @@ impl Error {
                 value,
                 allowed,
             } => format!(
-                "{argument}{}: got {value}, allowed: {allowed}",
-                at(location)
+                "{argument}{}: got {}, allowed: {allowed}",
+                at(location),
+                show(*value)
             ),
             Error::InvalidArgument { argument, message } => {
                 format!("{argument}{}: {message}", at(""))
@@ -94,10 +105,11 @@ impl Error {
                 tendon_length,
                 minimum,
             } => format!(
-                "tendon_length{}: got {tendon_length} mm, but the springs-in-series segment \
-                 lengths (Eq. 18) stay positive only for tendon_length > {minimum} mm with this \
-                 stiffness",
-                at("")
+                "tendon_length{}: got {} mm, but the springs-in-series segment lengths (Eq. \
+                 18) stay positive only for tendon_length > {} mm with this stiffness",
+                at(""),
+                show(*tendon_length),
+                show(*minimum)
             ),
             Error::NoPose {
                 segment,

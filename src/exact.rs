@@ -182,15 +182,16 @@ fn length_under_force(
 ) -> (f64, f64, SegmentPose) {
     let l0 = geometry.rest_length;
     let floor = 1e-12 * l0;
-    let (slope_at_floor, curvature_floor, pose_floor) =
-        reduced_energy_slope(sums, geometry, floor, cone);
+    let (slope_at_floor, curvature_floor, _) = reduced_energy_slope(sums, geometry, floor, cone);
     if slope_at_floor + force >= 0.0 {
         return (
             0.0,
             curvature_floor,
+            // Closed: the plates lie flat on each other (the disc has radius 0).
             SegmentPose {
                 length: 0.0,
-                ..pose_floor
+                s: Vector2::zeros(),
+                at_limit: cone,
             },
         );
     }

@@ -7,6 +7,11 @@ use crate::error::{Error, Result};
 /// overflow. Real springs sit many orders of magnitude inside.
 pub const STIFFNESS_RANGE: (f64, f64) = (1e-100, 1e100);
 
+/// The most springs per ring and segments per arm (far beyond any hardware; the bounds keep
+/// absurd requests from exhausting memory).
+pub const MAX_SPRINGS: usize = 4096;
+pub const MAX_SEGMENTS: usize = 4096;
+
 /// The allowed range of a stiffness, in words.
 pub const STIFFNESS_ALLOWED: &str = "finite, within [1e-100, 1e100] N/mm";
 
@@ -77,13 +82,19 @@ impl ArmGeometry {
                 message: "got 0, allowed: an integer >= 1".into(),
             });
         }
-        if n_springs < 3 {
+        if !(3..=MAX_SPRINGS).contains(&n_springs) {
             return Err(Error::InvalidArgument {
                 argument: "n_springs",
                 message: format!(
-                    "got {n_springs}, allowed: an integer >= 3 (fewer springs cannot hold a \
-                     plate against bending in every direction)"
+                    "got {n_springs}, allowed: an integer from 3 (fewer springs cannot hold a \
+                     plate against bending in every direction) to {MAX_SPRINGS}"
                 ),
+            });
+        }
+        if n_segments > MAX_SEGMENTS {
+            return Err(Error::InvalidArgument {
+                argument: "n_segments",
+                message: format!("got {n_segments}, allowed: 1 to {MAX_SEGMENTS}"),
             });
         }
         for (argument, values) in [

@@ -7,7 +7,7 @@ use crate::error::{Error, Result};
 pub enum LengthModel {
     /// Eq. 17-18: each segment is an axial spring of stiffness `K_eq = sum_v k_v`.
     Paper,
-    /// The true minimum of the arm's energy under the tendon (not implemented yet).
+    /// The true minimum of the arm's energy under the tendon (see `exact`).
     Exact,
 }
 

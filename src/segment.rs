@@ -17,7 +17,7 @@ pub enum Workspace {
     /// The paper's rule (Sec. III-A): a closed-form tip beyond the limit is moved radially onto
     /// it, keeping its azimuth and the segment length.
     Project,
-    /// The true energy minimum on the collision disc (not implemented yet).
+    /// The true energy minimum on the collision disc (see `exact::disc_minimum`).
     Exact,
     /// Ignore the plates; the closed form must still describe a pose (`|xi| < d`).
     None,

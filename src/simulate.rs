@@ -166,7 +166,6 @@ pub fn simulate_checked(
         ) {
             Ok(info) => info,
             Err(Error::Unreachable(reason)) if step == 0 => {
-                trajectory.outcome = Outcome::Unreachable(reason);
                 record_pose_only(
                     controller,
                     &mut trajectory,
@@ -175,6 +174,12 @@ pub fn simulate_checked(
                     target,
                     time,
                 )?;
+                // Already there (the rest pose, say): converged, whatever the authority.
+                trajectory.outcome = if trajectory.error[0] < settings.tol {
+                    Outcome::Converged
+                } else {
+                    Outcome::Unreachable(reason)
+                };
                 return Ok(trajectory);
             }
             Err(other) => return Err(other),

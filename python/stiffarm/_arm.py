@@ -123,10 +123,13 @@ class Arm:
         spring_radius: ArrayLike = 25.0,
         plate_radius: Optional[ArrayLike] = None,
     ) -> None:
+        for name, value in (("n_segments", n_segments), ("n_springs", n_springs)):
+            if isinstance(value, (bool, np.bool_)):
+                raise TypeError(f"{name}: expected an integer, got {value!r}")
         n_segments = operator.index(n_segments)
         n_springs = operator.index(n_springs)
-        if n_segments < 1:
-            raise ValueError(f"n_segments: got {n_segments}, allowed: an integer >= 1")
+        if not 1 <= n_segments <= 4096:
+            raise ValueError(f"n_segments: got {n_segments}, allowed: an integer from 1 to 4096")
         rest = _per_segment("rest_length", rest_length, n_segments)
         radius = _per_segment("spring_radius", spring_radius, n_segments)
         plate = radius if plate_radius is None else _per_segment(
@@ -392,6 +395,9 @@ class Arm:
             the energy, NaN where no pose exists (``x^2 + y^2 > d^2``), so plots mask it.
         """
         segment = operator.index(segment)
+        if not 0 <= segment < self._n_segments:
+            raise ValueError(f"segment: got {segment}, allowed: 0 <= segment < n_segments = "
+                             f"{self._n_segments}")
         ring = as_float_array("stiffness", stiffness)
         if (self._n_segments > 1 and ring.ndim >= 2 and ring.shape[-2] == self._n_segments
                 and 0 <= segment < self._n_segments):

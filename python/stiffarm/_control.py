@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
@@ -143,7 +144,7 @@ class StiffnessController:
 
     def _step(self, stiffness, target, dt, tendon_length):
         target = _target(target)
-        tendon = float(np.linalg.norm(target)) if tendon_length is None else float(tendon_length)
+        tendon = math.hypot(*target) if tendon_length is None else float(tendon_length)
         kdot, tendon_rate, error, bound = self._core.rate(
             _stiffness(self._arm, "stiffness", stiffness), target, float(dt), tendon)
         return kdot.reshape(self._arm.n_segments, self._arm.n_springs), tendon_rate, error, bound
@@ -208,7 +209,7 @@ def simulate(controller: StiffnessController, initial_stiffness: ArrayLike, targ
     """
     arm = controller.arm
     target_list = _target(target)
-    tendon = float(np.linalg.norm(target_list)) if tendon_length is None else float(tendon_length)
+    tendon = math.hypot(*target_list) if tendon_length is None else float(tendon_length)
     status, reason, t, stiffness, position, error, tendon_path, bound = controller._core.simulate(
         _stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon, float(dt),
         float(t_max), float(tol))

@@ -88,8 +88,12 @@ def solve_stiffness(arm: Arm, target: ArrayLike, k_min: ArrayLike, k_max: ArrayL
     point = as_float_array("target", target)
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise ValueError(f"target: expected a finite position of shape (3,) in mm, got {point!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol: got {tol}, allowed: finite and > 0 mm")
     low, high = _bounds(arm, k_min, k_max)
     ref = _reference(arm, low, high, reference, prefer)
+    if not np.all(np.isfinite(ref) & (ref > 0)):
+        raise ValueError("reference: expected finite stiffnesses > 0 N/mm")
     if arm.n_segments == 1:
         ring = _solve_one_segment(arm, point, low, high, ref, tendon_length)
         return (ring, float(np.linalg.norm(point))) if return_tendon_length else ring
@@ -176,15 +180,18 @@ class Reachable:
     samples: Optional[np.ndarray]
 
     def contains(self, points: ArrayLike) -> np.ndarray:
-        """One segment: whether each ``(..., 3)`` point (on the sphere of the tendon length)
-        lies within the reachable boundary."""
+        """One segment: whether each ``(..., 3)`` point is reachable: at the tendon length
+        from the base (to 1e-9 relative) and within the boundary's lean at its azimuth."""
         if self.radius is None or self.angles is None:
             raise ValueError("contains: only a one-segment Reachable has an exact boundary")
         p = np.asarray(points, dtype=float)
         azimuth = np.mod(np.arctan2(p[..., 1], p[..., 0]), 2 * np.pi)
         reach = np.interp(azimuth, np.append(self.angles, 2 * np.pi),
                           np.append(self.radius, self.radius[0]))
-        return np.asarray(np.hypot(p[..., 0], p[..., 1]) <= reach)
+        on_sphere = np.abs(np.linalg.norm(p, axis=-1) - self.tendon_length) <= (
+            1e-9 * self.tendon_length)
+        return np.asarray(on_sphere & (p[..., 2] > 0)
+                          & (np.hypot(p[..., 0], p[..., 1]) <= reach * (1 + 1e-12) + 1e-300))
 
 
 def reachable(arm: Arm, k_min: ArrayLike, k_max: ArrayLike, tendon_length: float,
@@ -200,8 +207,14 @@ def reachable(arm: Arm, k_min: ArrayLike, k_max: ArrayLike, tendon_length: float
     """
     low, high = _bounds(arm, k_min, k_max)
     length = float(tendon_length)
+    if not (np.isfinite(length) and length > 0):
+        raise ValueError(f"tendon_length: got {length}, allowed: finite and > 0 mm")
     if arm.n_segments == 1:
         angles = np.linspace(0.0, 2 * np.pi, int(n_directions), endpoint=False)
+        if length >= arm.rest_length[0]:  # a slack tendon: the segment rests straight
+            boundary = np.tile([0.0, 0.0, float(arm.rest_length[0])], (angles.size, 1))
+            return Reachable(float(arm.rest_length[0]), boundary, angles,
+                             np.zeros(angles.size), None)
         radius = np.asarray(arm._core.reach_boundary(0, angles, length, low.tolist(),
                                                      high.tolist()))
         z = np.sqrt(np.maximum(length ** 2 - radius ** 2, 0.0))
@@ -304,9 +317,15 @@ def fit_stiffness(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike,
     w = np.ones(tendons.size) if weights is None else as_float_array("weights", weights)
     if w.shape != tendons.shape or np.any(w < 0) or not np.all(np.isfinite(w)):
         raise ValueError(f"weights: expected {tendons.size} finite values >= 0")
+    if tendons.size == 0:
+        raise ValueError("tendon_lengths: expected at least one pose")
+    if not np.all(np.isfinite(measured)):
+        raise ValueError("positions: expected finite values (mm)")
     forces = None if tendon_forces is None else as_float_array("tendon_forces", tendon_forces)
     if forces is not None and forces.shape != tendons.shape:
         raise ValueError(f"tendon_forces: expected shape {tendons.shape}, got {forces.shape}")
+    if forces is not None and not np.all(np.isfinite(forces)):
+        raise ValueError("tendon_forces: expected finite values (N)")
     workspace = "project" if lengths == "paper" else "none"
     shape = (arm.n_segments, arm.n_springs)
     pin = forces is None
