@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::error::{Error, Result};
 use crate::geometry::{check_stiffness, ArmGeometry};
-use crate::gradients::{control_matrix, JacobianOut, JacobianScratch};
+use crate::gradients::{control_matrix, PositionJacobian};
 use crate::qp::{QpOutcome, RepeatedBoxQp};
 
 /// How `Kdot` is chosen each step.
@@ -79,8 +79,7 @@ pub struct StepInfo {
 /// Working memory of the controller, reused across steps.
 pub struct ControlScratch {
     pub pose: ArmPose,
-    jacobian: JacobianScratch,
-    position_by_stiffness: Vec<f64>,
+    jacobian: PositionJacobian,
     qp: RepeatedBoxQp,
 }
 
@@ -169,8 +168,7 @@ impl StiffnessController {
     pub fn new_scratch(&self) -> ControlScratch {
         ControlScratch {
             pose: self.arm.new_pose(),
-            jacobian: self.arm.new_jacobian_scratch(),
-            position_by_stiffness: vec![0.0; 3 * self.arm.n_stiffness()],
+            jacobian: self.arm.new_position_jacobian(),
             qp: RepeatedBoxQp::default(),
         }
     }
@@ -384,20 +382,16 @@ impl StiffnessController {
         rate: &mut [f64],
     ) -> Result<(StepInfo, f64)> {
         let n = self.arm.n_stiffness();
-        let (mut by_tendon, mut q_by_k, mut q_by_l) = ([0.0; 3], vec![0.0; 4 * n], [0.0; 4]);
-        self.arm.jacobian(
+        let moves = self.moves_tendon();
+        let jac = self.arm.position_jacobian(
             stiffness,
             tendon,
             ForwardOptions::default(),
             &mut scratch.pose,
             &mut scratch.jacobian,
-            JacobianOut {
-                position_by_stiffness: &mut scratch.position_by_stiffness,
-                position_by_tendon: &mut by_tendon,
-                quaternion_by_stiffness: &mut q_by_k,
-                quaternion_by_tendon: &mut q_by_l,
-            },
+            moves,
         )?;
+        let columns = jac.ncols();
         let position = scratch.pose.tip().origin;
         let info = StepInfo {
             tendon_rate: 0.0,
@@ -405,17 +399,6 @@ impl StiffnessController {
             error: (position - target).norm(),
             bound_active: false,
         };
-        let moves = self.moves_tendon();
-        let columns = n + usize::from(moves);
-        let mut jac = DMatrix::<f64>::zeros(3, columns);
-        for r in 0..3 {
-            for c in 0..n {
-                jac[(r, c)] = scratch.position_by_stiffness[r * n + c];
-            }
-            if moves {
-                jac[(r, n)] = by_tendon[r];
-            }
-        }
         // Target velocity -gain (P - P_des): the residual to match is J x - (-gain e).
         let wanted =
             DVector::from_column_slice((-(position - target) * self.settings.gain).as_slice());

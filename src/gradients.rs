@@ -7,7 +7,7 @@
 //! `s_i` depends on ring `i` directly and on `d_i`; every `d_i` depends on every ring's
 //! `K_eq` and on the tendon through Eq. 18.
 
-use nalgebra::{Matrix2, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3};
+use nalgebra::{DMatrix, Matrix2, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::error::{Error, Result};
@@ -146,7 +146,62 @@ pub struct JacobianOut<'a> {
     pub quaternion_by_tendon: &'a mut [f64],
 }
 
+/// Reusable memory of [`ArmGeometry::position_jacobian`].
+#[derive(Debug, Clone)]
+pub struct PositionJacobian {
+    scratch: JacobianScratch,
+    by_stiffness: Vec<f64>,
+    quaternion_by_stiffness: Vec<f64>,
+}
+
 impl ArmGeometry {
+    pub fn new_position_jacobian(&self) -> PositionJacobian {
+        PositionJacobian {
+            scratch: self.new_jacobian_scratch(),
+            by_stiffness: vec![0.0; 3 * self.n_stiffness()],
+            quaternion_by_stiffness: vec![0.0; 4 * self.n_stiffness()],
+        }
+    }
+
+    /// The end-effector position's Jacobian as a `3 x (n_stiffness [+ 1])` matrix: `dP/dk`,
+    /// then `dP/dl_t` as a last column when `with_tendon`. The pose is left in `pose`. What
+    /// the controller and the whole-arm stiffness solve step with.
+    pub fn position_jacobian(
+        &self,
+        stiffness: &[f64],
+        tendon_length: f64,
+        options: ForwardOptions,
+        pose: &mut ArmPose,
+        work: &mut PositionJacobian,
+        with_tendon: bool,
+    ) -> Result<DMatrix<f64>> {
+        let (mut by_tendon, mut quaternion_by_tendon) = ([0.0; 3], [0.0; 4]);
+        self.jacobian(
+            stiffness,
+            tendon_length,
+            options,
+            pose,
+            &mut work.scratch,
+            JacobianOut {
+                position_by_stiffness: &mut work.by_stiffness,
+                position_by_tendon: &mut by_tendon,
+                quaternion_by_stiffness: &mut work.quaternion_by_stiffness,
+                quaternion_by_tendon: &mut quaternion_by_tendon,
+            },
+        )?;
+        let n = self.n_stiffness();
+        let mut jac = DMatrix::<f64>::zeros(3, n + usize::from(with_tendon));
+        for row in 0..3 {
+            for c in 0..n {
+                jac[(row, c)] = work.by_stiffness[row * n + c];
+            }
+            if with_tendon {
+                jac[(row, n)] = by_tendon[row];
+            }
+        }
+        Ok(jac)
+    }
+
     /// Derivatives of the tendon force `F` (N) of the pose last solved into `pose`: writes
     /// `dF/dk` (N per N/mm, `n_segments * n_springs`) and returns `dF/dl_t` (N/mm). From
     /// `F = (sum l0 - l_t) / C`, `C = sum_j 1/K_j`: `dF/dK_j = F / (C K_j^2)`, `dF/dl_t = -1/C`,

@@ -8,7 +8,6 @@ use crate::arm::ForwardOptions;
 use crate::batch::{InputRow, Kernel, OutputRow};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
-use crate::gradients::JacobianOut;
 use crate::lengths::shortest_tendon;
 use crate::qp::{BoxQp, QpOutcome, RepeatedBoxQp};
 use crate::segment::bending_scale;
@@ -182,8 +181,7 @@ pub fn solve_arm_stiffness(
         TendonChoice::Free { low, high, start } => start.clamp(low, high),
     };
     let mut pose = arm.new_pose();
-    let mut scratch = arm.new_jacobian_scratch();
-    let (mut pk, mut pl, mut qk, mut ql) = (vec![0.0; 3 * n], [0.0; 3], vec![0.0; 4 * n], [0.0; 4]);
+    let mut work = arm.new_position_jacobian();
     let mut qp = RepeatedBoxQp::default();
     let residual_at = |k: &[f64], l: f64, pose: &mut crate::arm::ArmPose| -> Result<f64> {
         arm.forward(k, l, options, pose)?;
@@ -192,19 +190,8 @@ pub fn solve_arm_stiffness(
     let mut residual = f64::INFINITY;
     let mut damping = 1e-9;
     for iteration in 0..max_iterations {
-        arm.jacobian(
-            &stiffness,
-            length,
-            options,
-            &mut pose,
-            &mut scratch,
-            JacobianOut {
-                position_by_stiffness: &mut pk,
-                position_by_tendon: &mut pl,
-                quaternion_by_stiffness: &mut qk,
-                quaternion_by_tendon: &mut ql,
-            },
-        )?;
+        let jac =
+            arm.position_jacobian(&stiffness, length, options, &mut pose, &mut work, moves)?;
         let r = pose.tip().origin - target;
         residual = r.norm();
         if residual <= tol {
@@ -214,15 +201,6 @@ pub fn solve_arm_stiffness(
                 residual,
                 iterations: iteration,
             });
-        }
-        let mut jac = DMatrix::<f64>::zeros(3, columns);
-        for row in 0..3 {
-            for c in 0..n {
-                jac[(row, c)] = pk[row * n + c];
-            }
-            if moves {
-                jac[(row, n)] = pl[row];
-            }
         }
         let mut lo: Vec<f64> = (0..n).map(|i| lower[i] - stiffness[i]).collect();
         let mut hi: Vec<f64> = (0..n).map(|i| upper[i] - stiffness[i]).collect();
