@@ -10,6 +10,7 @@ use crate::exact::{solve_arm_program, SegmentProblem};
 use crate::geometry::ArmGeometry;
 use crate::lengths::{springs_in_series, LengthModel};
 use crate::segment::{solve, RingSums, SegmentPose, Workspace};
+use crate::tension::axial_force;
 
 /// The model choices of a forward solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -59,8 +60,13 @@ pub struct ArmPose {
     pub sums: Vec<RingSums>,
     /// `n_segments + 1` plate frames: the base plate (identity), then each segment's top plate.
     pub frames: Vec<Frame>,
-    /// Tendon force `F` (N); 0 when the tendon is slack.
+    /// Tendon force `F = -dE/dl_t` (N), the tension that holds this pose; 0 when the tendon
+    /// is slack.
     pub tendon_force: f64,
+    /// `lengths='paper'`: the springs-in-series force of Eq. 18, `(sum l0 - l_t) / sum 1/K_eq`
+    /// (N), which sets the lengths but is not the tension of the pose; `lengths='exact'`: the
+    /// tendon force.
+    pub series_force: f64,
     /// Total energy, the sum of Eq. 13 over segments (N mm).
     pub energy: f64,
     axial_stiffness: Vec<f64>,
@@ -129,6 +135,7 @@ impl ArmGeometry {
             sums: vec![RingSums::new(&[], &[]); n],
             frames: vec![Frame::identity(); n + 1],
             tendon_force: 0.0,
+            series_force: 0.0,
             energy: 0.0,
             axial_stiffness: vec![0.0; n],
             lengths: vec![0.0; n],
@@ -162,10 +169,9 @@ impl ArmGeometry {
             });
         }
         self.validate_stiffness(stiffness)?;
-        let directions = self.directions();
         pose.by_program = false;
         for (i, ring) in stiffness.chunks_exact(self.n_springs()).enumerate() {
-            pose.sums[i] = RingSums::new(ring, directions);
+            pose.sums[i] = RingSums::new(ring, self.directions(i));
             check_conditioning(&pose.sums[i], i)?;
             pose.axial_stiffness[i] = match options.lengths {
                 LengthModel::Paper => pose.sums[i].total,
@@ -175,12 +181,14 @@ impl ArmGeometry {
         let rest = self.segments().iter().map(|s| s.rest_length);
         match options.lengths {
             LengthModel::Paper => {
-                pose.tendon_force = springs_in_series(
+                // The tension of the pose follows from the bending (see `forward`).
+                pose.series_force = springs_in_series(
                     rest,
                     &pose.axial_stiffness,
                     tendon_length,
                     &mut pose.lengths,
                 )?;
+                pose.tendon_force = pose.series_force;
             }
             LengthModel::Exact => {
                 if options.workspace == Workspace::Project {
@@ -213,6 +221,7 @@ impl ArmGeometry {
                         }));
                 if let (Some(force), true) = (closed_form, cones_free) {
                     pose.tendon_force = force;
+                    pose.series_force = force;
                 } else {
                     let geometries = self.segments();
                     pose.tendon_force = solve_by_force_search(
@@ -224,6 +233,7 @@ impl ArmGeometry {
                         &mut pose.lengths,
                         &mut pose.bending,
                     );
+                    pose.series_force = pose.tendon_force;
                     pose.by_program = true;
                 }
             }
@@ -241,8 +251,10 @@ impl ArmGeometry {
         pose: &mut ArmPose,
     ) -> Result<()> {
         self.segment_lengths(stiffness, tendon_length, options, pose)?;
-        let directions = self.directions();
         pose.energy = 0.0;
+        // lengths='paper': F = -dE/dl_t = sum_i f_i dd_i/dl_t with dd_i/dl_t = 1/(K_i C) (Eq. 18).
+        let compliance: f64 = pose.axial_stiffness.iter().map(|k| 1.0 / k).sum();
+        let mut tension = 0.0;
         for (i, (geometry, ring)) in self
             .segments()
             .iter()
@@ -287,9 +299,16 @@ impl ArmGeometry {
                     i,
                 )?
             };
+            let directions = self.directions(i);
             pose.energy += segment.energy(geometry, ring, directions);
-            // Compose base first: T_global,i = T_global,i-1 * T(S_i) (DESIGN.md reading of Eq. 5).
-            let (rotation, tip, orientation) = segment.frame_parts();
+            if options.lengths == LengthModel::Paper && pose.series_force > 0.0 {
+                tension += axial_force(geometry, ring, directions, &segment)
+                    / (pose.axial_stiffness[i] * compliance);
+            }
+            // Compose base first: T_global,i = T_global,i-1 * T(S_i) (DESIGN.md reading of Eq. 5),
+            // the top plate's thickness a rigid offset along its normal.
+            let (rotation, chord, orientation) = segment.frame_parts();
+            let tip = chord + rotation.column(2) * geometry.plate_thickness;
             pose.frames[i + 1] = if i == 0 {
                 Frame {
                     rotation,
@@ -305,6 +324,9 @@ impl ArmGeometry {
                 }
             };
             pose.segments[i] = segment;
+        }
+        if options.lengths == LengthModel::Paper {
+            pose.tendon_force = tension;
         }
         // A safety net: whatever the input, never hand back NaN or infinity as a pose.
         let tip = pose.tip();
@@ -449,18 +471,12 @@ mod exact_tests {
             .map(|(geometry, ring)| SegmentProblem {
                 geometry,
                 stiffness: ring,
+                directions: arm.directions(0),
                 cone: false,
             })
             .collect();
         let (mut lengths, mut bending) = ([0.0; 3], [Vector2::zeros(); 3]);
-        let force = solve_arm_program(
-            &problems,
-            arm.directions(),
-            40.0,
-            &mut lengths,
-            &mut bending,
-        )
-        .unwrap();
+        let force = solve_arm_program(&problems, 40.0, &mut lengths, &mut bending).unwrap();
         for (a, seg) in lengths.iter().zip(&pose.segments) {
             assert!((a - seg.length).abs() < 1e-6, "{a} vs {}", seg.length);
         }
@@ -503,18 +519,12 @@ mod exact_tests {
                 .map(|(geometry, ring)| SegmentProblem {
                     geometry,
                     stiffness: ring,
+                    directions: arm.directions(0),
                     cone: true,
                 })
                 .collect();
             let (mut lengths, mut bending) = (vec![0.0; n], vec![Vector2::zeros(); n]);
-            let force = solve_arm_program(
-                &problems,
-                arm.directions(),
-                tendon,
-                &mut lengths,
-                &mut bending,
-            )
-            .unwrap();
+            let force = solve_arm_program(&problems, tendon, &mut lengths, &mut bending).unwrap();
             let sum: f64 = pose.segments.iter().map(|s| s.length).sum();
             assert!((sum - tendon).abs() < 1e-10 * tendon);
             for i in 0..n {

@@ -178,13 +178,23 @@ impl StiffnessController {
         self.arm.n_segments() > 1 && self.settings.tendon_limits.is_some()
     }
 
-    /// The tendon length a step runs at: `|p_des|` for one segment (Sec. IV), else `tendon`.
+    /// The tendon length a step runs at: for one segment the length of the chord that puts the
+    /// top plate's face at the target (`|p_des|` for a thin plate, Sec. IV), else `tendon`.
     pub fn tendon_for(&self, target: &Vector3<f64>, tendon: f64) -> f64 {
         if self.arm.n_segments() == 1 {
-            target.norm()
+            self.chord_target(target).norm()
         } else {
             tendon
         }
+    }
+
+    /// One segment: the chord tip (bottom-plate centre to the top plate's spring face) whose
+    /// plate face is at `target`; the target itself for a thin plate. Validated targets always
+    /// have one.
+    pub fn chord_target(&self, target: &Vector3<f64>) -> Vector3<f64> {
+        self.arm.segments()[0]
+            .chord_for_face(*target)
+            .unwrap_or(*target)
     }
 
     pub fn validate_target(&self, target: &Vector3<f64>) -> Result<()> {
@@ -208,6 +218,13 @@ impl StiffnessController {
                 target.z,
                 "> 0 mm (the tip of one segment stays above its base)",
             ));
+        }
+        if self.arm.n_segments() == 1 && self.arm.segments()[0].chord_for_face(*target).is_none() {
+            return Err(Error::Unreachable(format!(
+                "no pose of positive length puts the {} mm thick top plate's face at {:?} mm",
+                self.arm.segments()[0].plate_thickness,
+                target.as_slice()
+            )));
         }
         Ok(())
     }
@@ -329,7 +346,8 @@ impl StiffnessController {
             .forward(stiffness, tendon, ForwardOptions::default(), pose)?;
         let m = self.arm.n_springs();
         let segment = pose.segments[0];
-        let residual = segment.xi() - Vector2::new(target.x, target.y);
+        let chord = self.chord_target(target);
+        let residual = segment.xi() - Vector2::new(chord.x, chord.y);
         let position = pose.tip().origin;
         let info = StepInfo {
             tendon_rate: 0.0,
@@ -340,7 +358,7 @@ impl StiffnessController {
         let mut control = vec![0.0; 2 * m];
         control_matrix(
             &self.arm.segments()[0],
-            self.arm.directions(),
+            self.arm.directions(0),
             &segment,
             &mut control,
         );

@@ -17,6 +17,7 @@ use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use crate::error::{Error, Result};
 use crate::geometry::SegmentGeometry;
 use crate::segment::{RingSums, SegmentPose};
+use crate::tension::radius_slope;
 
 /// The minimiser of Eq. 13 over the disc `|s| <= radius` at length `d`, and the disc's
 /// multiplier `mu >= 0` (`(H + mu I) s = -g`; 0 when the free minimum lies inside).
@@ -123,15 +124,6 @@ impl DiscKkt {
             sums.b * (2.0 * geometry.spring_radius),
             sigma * radius_slope(geometry, pose.length),
         )
-    }
-}
-
-/// `dsigma/dd` of the disc radius `sigma = min(d / (2 R_o), 1)`.
-fn radius_slope(geometry: &SegmentGeometry, length: f64) -> f64 {
-    if length < 2.0 * geometry.plate_radius {
-        1.0 / (2.0 * geometry.plate_radius)
-    } else {
-        0.0
     }
 }
 
@@ -303,6 +295,8 @@ pub fn effective_axial_stiffness(sums: &RingSums) -> f64 {
 pub struct SegmentProblem<'a> {
     pub geometry: &'a SegmentGeometry,
     pub stiffness: &'a [f64],
+    /// The ring's spring directions.
+    pub directions: &'a [[f64; 2]],
     /// Whether the collision cone `|s| <= d / (2 R_o)` applies.
     pub cone: bool,
 }
@@ -313,7 +307,6 @@ pub struct SegmentProblem<'a> {
 /// the tendon force `F` (N), the multiplier of the tendon constraint.
 pub fn solve_arm_program(
     segments: &[SegmentProblem<'_>],
-    directions: &[[f64; 2]],
     tendon_length: f64,
     lengths: &mut [f64],
     bending: &mut [Vector2<f64>],
@@ -326,7 +319,7 @@ pub fn solve_arm_program(
     let mut q = vec![0.0; size];
     for (i, segment) in segments.iter().enumerate() {
         let r2 = 2.0 * segment.geometry.spring_radius;
-        for (&k, &[c, s]) in segment.stiffness.iter().zip(directions) {
+        for (&k, &[c, s]) in segment.stiffness.iter().zip(segment.directions) {
             let w = [-1.0, r2 * c, r2 * s];
             for a in 0..3 {
                 for b in 0..3 {
@@ -460,16 +453,16 @@ mod tests {
         let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
         let k = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];
         let geometry = &arm.segments()[0];
-        let sums = RingSums::new(&k, arm.directions());
+        let sums = RingSums::new(&k, arm.directions(0));
         for d in [11.0, 13.0, 15.0] {
             let radius = geometry.max_inclination_sine(d);
             let (s, mu) = disc_minimum(&sums, geometry, d, radius);
             assert!(mu > 0.0 && (s.norm() - radius).abs() < 1e-15);
-            let best = energy(geometry, &k, arm.directions(), d, s);
+            let best = energy(geometry, &k, arm.directions(0), d, s);
             for step in 0..3600 {
                 let angle = step as f64 * std::f64::consts::TAU / 3600.0;
                 let other = Vector2::new(angle.cos(), angle.sin()) * radius;
-                assert!(energy(geometry, &k, arm.directions(), d, other) >= best - 1e-9);
+                assert!(energy(geometry, &k, arm.directions(0), d, other) >= best - 1e-9);
             }
             // KKT: the gradient H s + g = -mu s points into the disc.
             let h = sums.a * (4.0 * 625.0);
@@ -482,15 +475,15 @@ mod tests {
     fn effective_stiffness_is_the_schur_complement() {
         let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
         let k = [1.62, 1.60, 1.60, 0.58, 0.52, 0.52];
-        let sums = RingSums::new(&k, arm.directions());
+        let sums = RingSums::new(&k, arm.directions(0));
         let k_eff = effective_axial_stiffness(&sums);
         assert!(k_eff > 0.0 && k_eff < sums.total);
         // Minimised over s, Eq. 13 is 1/2 K_eff (l0 - d)^2.
         let geometry = &arm.segments()[0];
         let (s, _) = disc_minimum(&sums, geometry, 20.0, f64::INFINITY);
-        let e = energy(geometry, &k, arm.directions(), 20.0, s);
+        let e = energy(geometry, &k, arm.directions(0), 20.0, s);
         assert!((e - 0.5 * k_eff * 121.0).abs() < 1e-9 * e);
-        let uniform = RingSums::new(&[1.0; 6], arm.directions());
+        let uniform = RingSums::new(&[1.0; 6], arm.directions(0));
         assert!((effective_axial_stiffness(&uniform) - 6.0).abs() < 1e-12);
     }
 }

@@ -33,24 +33,77 @@ pub struct SegmentGeometry {
     pub spring_radius: f64,
     /// Outer plate radius `R_o` of the collision limit (Eq. 3); `>= spring_radius`.
     pub plate_radius: f64,
+    /// Thickness of the segment's top plate: a rigid offset along that plate's normal between
+    /// where this segment's springs end and where the next segment's begin (or, for the last
+    /// segment, the end effector on the plate's outer face). 0 is the paper's thin plate.
+    pub plate_thickness: f64,
 }
 
 impl SegmentGeometry {
+    /// A segment with a thin top plate (the paper's model).
+    pub fn new(rest_length: f64, spring_radius: f64, plate_radius: f64) -> Self {
+        SegmentGeometry {
+            rest_length,
+            spring_radius,
+            plate_radius,
+            plate_thickness: 0.0,
+        }
+    }
+
     /// Largest admissible `|s| = sin(inclination)` at length `d` (Eq. 3: `sin(alpha) <= d/(2 R_o)`).
-    /// Capped at 1, where the plate has turned by 180 degrees and `z = 0`.
+    /// Eq. 3 is undefined for `d > 2 R_o` (`asin` of more than 1); there the only bound left is
+    /// `|s| <= 1`, where the plate has turned by 180 degrees and `z = 0` (a long segment with
+    /// small plates can fold flat).
     #[inline]
     pub fn max_inclination_sine(&self, length: f64) -> f64 {
         (length / (2.0 * self.plate_radius)).min(1.0)
     }
+
+    /// The segment's chord `p` (bottom-plate centre to the top plate's spring face, segment
+    /// frame) whose top plate's outer face centre is at `face` (mm); `None` where no pose of
+    /// positive length has its face there.
+    ///
+    /// With thickness `t` the face is `p + t n`, `n` the plate normal. In the bending plane
+    /// `p = d (sin a, cos a)` and `n = (sin 2a, cos 2a)`, so `face + t z = (d + 2 t cos a)
+    /// (sin a, cos a)`: the chord points along `face + t z`, and
+    /// `d = |face + t z| - 2 t cos a`.
+    pub fn chord_for_face(&self, face: nalgebra::Vector3<f64>) -> Option<nalgebra::Vector3<f64>> {
+        let t = self.plate_thickness;
+        let lifted = face + nalgebra::Vector3::new(0.0, 0.0, t);
+        let reach = lifted.norm();
+        if !(reach > 0.0 && lifted.z >= 0.0) {
+            return None;
+        }
+        let length = reach - 2.0 * t * lifted.z / reach;
+        (length > 0.0).then(|| lifted * (length / reach))
+    }
 }
 
-/// A whole arm: `n_segments` segments stacked base to tip, each with the same `n_springs` ring.
+/// The paper's evenly spaced ring with spring 1 on +x: array index `j` at `2 pi j / N_v`.
+/// (The paper prints `theta_v = 2 pi v / N_v`: the same ring turned by one spring; pass
+/// `spring_angles` to use it.)
+pub fn default_spring_angles(n_springs: usize) -> Vec<f64> {
+    (0..n_springs)
+        .map(|j| std::f64::consts::TAU * j as f64 / n_springs as f64)
+        .collect()
+}
+
+/// The smallest angular separation (rad) two springs of one ring may have: closer, they are one
+/// spring counted twice.
+const MIN_SPRING_SEPARATION: f64 = 1e-9;
+
+/// The largest condition number of a ring's unit-stiffness `sum e e^T`: stiffness can only make
+/// `A` worse, and the forward solve refuses `cond(A) > 1e13`.
+const MAX_RING_CONDITION: f64 = 1e10;
+
+/// A whole arm: `n_segments` segments stacked base to tip, each with a ring of `n_springs`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmGeometry {
     n_springs: usize,
     segments: Vec<SegmentGeometry>,
-    /// Unit spring directions `e_v = (cos theta_v, sin theta_v)`, `theta_v = 2 pi v / N_v`,
-    /// `v = 1..=N_v` stored at index `v - 1` (so the last spring lies on +x).
+    /// Spring angles (rad) of every ring, segment-major, ring offsets included.
+    angles: Vec<f64>,
+    /// Unit spring directions `e_v = (cos theta_v, sin theta_v)`, segment-major.
     directions: Vec<[f64; 2]>,
 }
 
@@ -67,8 +120,16 @@ fn check_positive(argument: &'static str, segment: usize, value: f64) -> Result<
     }
 }
 
+fn count_error(argument: &'static str, got: usize, expected: &str) -> Error {
+    Error::InvalidArgument {
+        argument,
+        message: format!("got {got} values, expected {expected}"),
+    }
+}
+
 impl ArmGeometry {
-    /// Build and validate an arm. Each per-segment slice has one value per segment.
+    /// Build and validate an arm with the default ring (spring 1 on +x, even spacing) and thin
+    /// plates. Each per-segment slice has one value per segment.
     pub fn new(
         n_springs: usize,
         rest_length: &[f64],
@@ -102,13 +163,11 @@ impl ArmGeometry {
             ("plate_radius", plate_radius),
         ] {
             if values.len() != n_segments {
-                return Err(Error::InvalidArgument {
+                return Err(count_error(
                     argument,
-                    message: format!(
-                        "got {} values, expected one per segment ({n_segments})",
-                        values.len()
-                    ),
-                });
+                    values.len(),
+                    &format!("one per segment ({n_segments})"),
+                ));
             }
         }
         let mut segments = Vec::with_capacity(n_segments);
@@ -126,23 +185,93 @@ impl ArmGeometry {
                     format!(">= spring_radius ({} mm)", spring_radius[i]),
                 ));
             }
-            segments.push(SegmentGeometry {
-                rest_length: rest_length[i],
-                spring_radius: spring_radius[i],
-                plate_radius: plate_radius[i],
-            });
+            segments.push(SegmentGeometry::new(
+                rest_length[i],
+                spring_radius[i],
+                plate_radius[i],
+            ));
         }
-        let directions = (1..=n_springs)
-            .map(|v| {
-                let theta = 2.0 * std::f64::consts::PI * v as f64 / n_springs as f64;
-                [theta.cos(), theta.sin()]
-            })
-            .collect();
+        let ring = default_spring_angles(n_springs);
+        let angles: Vec<f64> = (0..n_segments).flat_map(|_| ring.iter().copied()).collect();
+        let directions = angles.iter().map(|t| [t.cos(), t.sin()]).collect();
         Ok(ArmGeometry {
             n_springs,
             segments,
+            angles,
             directions,
         })
+    }
+
+    /// The same arm with explicit spring angles (rad): `n_springs` values shared by every ring
+    /// or `n_segments * n_springs` (segment-major), each ring then turned by its
+    /// `ring_offset` (rad, one per segment). Every ring's angles must be finite, distinct
+    /// modulo `2 pi`, and not all on one line through the centre (which makes `A` of Eq. 15
+    /// singular for every stiffness).
+    pub fn with_spring_angles(mut self, angles: &[f64], ring_offset: &[f64]) -> Result<Self> {
+        let (n, m) = (self.n_segments(), self.n_springs);
+        let shared = angles.len() == m;
+        if !shared && angles.len() != n * m {
+            return Err(count_error(
+                "spring_angles",
+                angles.len(),
+                &format!("n_springs ({m}) or n_segments * n_springs ({})", n * m),
+            ));
+        }
+        if ring_offset.len() != n {
+            return Err(count_error(
+                "ring_offset",
+                ring_offset.len(),
+                &format!("one per segment ({n})"),
+            ));
+        }
+        for (i, &offset) in ring_offset.iter().enumerate() {
+            if !offset.is_finite() {
+                return Err(Error::invalid(
+                    "ring_offset",
+                    format!("segment {}", i + 1),
+                    offset,
+                    "finite (rad)",
+                ));
+            }
+        }
+        let mut all = Vec::with_capacity(n * m);
+        for i in 0..n {
+            let ring = if shared {
+                angles
+            } else {
+                &angles[i * m..(i + 1) * m]
+            };
+            check_ring(ring, i, shared)?;
+            all.extend(ring.iter().map(|a| a + ring_offset[i]));
+        }
+        self.directions = all.iter().map(|t| [t.cos(), t.sin()]).collect();
+        self.angles = all;
+        Ok(self)
+    }
+
+    /// The same arm with thick plates: one thickness (mm, finite and `>= 0`) per segment's top
+    /// plate (see [`SegmentGeometry::plate_thickness`]).
+    pub fn with_plate_thickness(mut self, thickness: &[f64]) -> Result<Self> {
+        let n = self.n_segments();
+        if thickness.len() != n {
+            return Err(count_error(
+                "plate_thickness",
+                thickness.len(),
+                &format!("one per segment's top plate ({n})"),
+            ));
+        }
+        for (i, (segment, &t)) in self.segments.iter_mut().zip(thickness).enumerate() {
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(Error::invalid(
+                    "plate_thickness",
+                    format!("segment {}", i + 1),
+                    t,
+                    "finite and >= 0 mm",
+                ));
+            }
+            segment.plate_thickness = t;
+        }
+        Ok(self)
     }
 
     pub fn n_segments(&self) -> usize {
@@ -157,8 +286,14 @@ impl ArmGeometry {
         &self.segments
     }
 
-    pub fn directions(&self) -> &[[f64; 2]] {
-        &self.directions
+    /// Spring directions `e_v` of segment `segment`'s ring (0-based).
+    pub fn directions(&self, segment: usize) -> &[[f64; 2]] {
+        &self.directions[segment * self.n_springs..(segment + 1) * self.n_springs]
+    }
+
+    /// Spring angles (rad) of every ring, segment-major, ring offsets included.
+    pub fn spring_angles(&self) -> &[f64] {
+        &self.angles
     }
 
     /// Number of stiffness values of one configuration (`n_segments * n_springs`).
@@ -190,17 +325,173 @@ impl ArmGeometry {
     }
 }
 
+/// Validate one ring's angles (rad). `shared`: the same row serves every segment (messages then
+/// name no segment).
+fn check_ring(ring: &[f64], segment: usize, shared: bool) -> Result<()> {
+    let place = |v: usize| {
+        if shared {
+            format!("spring {}", v + 1)
+        } else {
+            format!("segment {}, spring {}", segment + 1, v + 1)
+        }
+    };
+    for (v, &angle) in ring.iter().enumerate() {
+        if !angle.is_finite() {
+            return Err(Error::invalid(
+                "spring_angles",
+                place(v),
+                angle,
+                "finite (rad)",
+            ));
+        }
+    }
+    let mut wrapped: Vec<(f64, usize)> = ring
+        .iter()
+        .enumerate()
+        .map(|(v, a)| (a.rem_euclid(std::f64::consts::TAU), v))
+        .collect();
+    wrapped.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (index, &(angle, v)) in wrapped.iter().enumerate() {
+        let (next, w) = wrapped[(index + 1) % wrapped.len()];
+        let gap = (next - angle).rem_euclid(std::f64::consts::TAU);
+        if gap < MIN_SPRING_SEPARATION {
+            return Err(Error::InvalidArgument {
+                argument: "spring_angles",
+                message: format!(
+                    "at {}: springs {} and {} sit at the same angle modulo 2 pi ({} rad); \
+                     allowed: distinct angles",
+                    place(v.min(w)),
+                    v.min(w) + 1,
+                    v.max(w) + 1,
+                    angle
+                ),
+            });
+        }
+    }
+    // Distinct angles on >= 3 springs cannot all lie on one line through the centre, but they
+    // can come close: then A (Eq. 15) is near-singular for every stiffness. Measured on the
+    // unit-stiffness ring, sum e e^T.
+    let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
+    for &angle in ring {
+        let (s, c) = angle.sin_cos();
+        xx += c * c;
+        xy += c * s;
+        yy += s * s;
+    }
+    let trace = xx + yy;
+    let gap = ((xx - yy) * (xx - yy) + 4.0 * xy * xy).sqrt();
+    let condition = (trace + gap) / (trace - gap).max(f64::MIN_POSITIVE);
+    if condition > MAX_RING_CONDITION {
+        return Err(Error::InvalidArgument {
+            argument: "spring_angles",
+            message: format!(
+                "{}the springs lie (nearly) on one line through the centre (sum e e^T has \
+                 condition number {condition:.3e}), which leaves the plate almost no stiffness \
+                 against bending across that line; allowed: condition number <= 1e10",
+                if shared {
+                    String::new()
+                } else {
+                    format!("at segment {}: ", segment + 1)
+                }
+            ),
+        });
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn last_spring_lies_on_plus_x() {
+    fn first_spring_lies_on_plus_x() {
+        // DESIGN.md / issue 12: the paper's descriptions fit only spring 1 on +x.
         let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
-        let [c, s] = arm.directions()[5];
-        assert!((c - 1.0).abs() < 1e-15 && s.abs() < 1e-15);
-        let [c1, s1] = arm.directions()[0];
+        let [c, s] = arm.directions(0)[0];
+        assert!(c == 1.0 && s == 0.0);
+        let [c1, s1] = arm.directions(0)[1];
         assert!((c1 - 0.5).abs() < 1e-15 && (s1 - 3f64.sqrt() / 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn explicit_angles_are_validated_and_offset() {
+        let arm = ArmGeometry::new(4, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
+        let quarter = std::f64::consts::FRAC_PI_2;
+        let angles = [0.0, quarter, 2.0 * quarter, 3.0 * quarter];
+        let turned = arm
+            .clone()
+            .with_spring_angles(&angles, &[0.0, 0.5])
+            .unwrap();
+        assert!((turned.spring_angles()[5] - (quarter + 0.5)).abs() < 1e-15);
+        assert!((turned.directions(1)[0][0] - 0.5f64.cos()).abs() < 1e-15);
+        for bad in [
+            [0.0, 1.0, f64::NAN, 2.0],
+            [0.0, 1.0, 1.0 + std::f64::consts::TAU, 2.0],
+            [
+                0.0,
+                std::f64::consts::PI,
+                0.0 + 4.0 * quarter * 2.0 + 1e-12,
+                3.0,
+            ],
+            [
+                0.0,
+                std::f64::consts::PI,
+                std::f64::consts::TAU * 2.0 + 1e-3,
+                3.0 * std::f64::consts::PI,
+            ],
+        ] {
+            assert!(
+                arm.clone().with_spring_angles(&bad, &[0.0, 0.0]).is_err(),
+                "{bad:?}"
+            );
+        }
+        let err = arm
+            .clone()
+            .with_spring_angles(
+                &[0.0, std::f64::consts::PI, 0.0, std::f64::consts::PI],
+                &[0.0; 2],
+            )
+            .unwrap_err();
+        assert!(err.to_string().contains("same angle"), "{err}");
+        // Nearly on one line through the centre (x axis).
+        let err = arm
+            .clone()
+            .with_spring_angles(
+                &[0.0, 1e-6, std::f64::consts::PI, std::f64::consts::PI + 1e-6],
+                &[0.0; 2],
+            )
+            .unwrap_err();
+        assert!(err.to_string().contains("one line"), "{err}");
+        assert!(arm
+            .clone()
+            .with_spring_angles(&[0.0; 3], &[0.0; 2])
+            .is_err());
+        assert!(arm
+            .clone()
+            .with_spring_angles(&angles, &[0.0, f64::INFINITY])
+            .is_err());
+        assert!(arm.clone().with_plate_thickness(&[1.0, -1.0]).is_err());
+        assert!(arm.with_plate_thickness(&[1.0]).is_err());
+    }
+
+    #[test]
+    fn chord_for_face_inverts_the_plate_offset() {
+        let mut seg = SegmentGeometry::new(31.0, 25.0, 63.0);
+        seg.plate_thickness = 4.0;
+        for (d, s) in [(20.0, [0.1, -0.05]), (11.0, [0.0, 0.0]), (5.0, [-0.3, 0.2])] {
+            let pose = crate::segment::SegmentPose {
+                length: d,
+                s: nalgebra::Vector2::new(s[0], s[1]),
+                at_limit: false,
+            };
+            let (rotation, chord, _) = pose.frame_parts();
+            let face = chord + rotation.column(2) * 4.0;
+            let back = seg.chord_for_face(face).unwrap();
+            assert!((back - chord).norm() < 1e-12, "{back} vs {chord}");
+        }
+        assert!(seg
+            .chord_for_face(nalgebra::Vector3::new(0.0, 0.0, -3.0))
+            .is_none());
     }
 
     #[test]
@@ -215,12 +506,10 @@ mod tests {
 
     #[test]
     fn collision_limit_is_eq3_capped_at_one() {
-        let seg = SegmentGeometry {
-            rest_length: 31.0,
-            spring_radius: 25.0,
-            plate_radius: 63.0,
-        };
+        let seg = SegmentGeometry::new(31.0, 25.0, 63.0);
         assert!((seg.max_inclination_sine(11.0) - 11.0 / 126.0).abs() < 1e-15);
+        // Beyond d = 2 R_o Eq. 3 is undefined: |s| <= 1 is all that is left.
+        assert_eq!(seg.max_inclination_sine(126.0), 1.0);
         assert_eq!(seg.max_inclination_sine(500.0), 1.0);
     }
 }

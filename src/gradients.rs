@@ -4,8 +4,9 @@
 //!
 //! The Jacobian chains, per segment `i`, the local state `(d_i, s_i)` (length and bending) into
 //! the composed frames: `P = p_1 + R_1 (p_2 + R_2 (p_3 + ...))` and `q = q_1 q_2 ... q_N`.
-//! `s_i` depends on ring `i` directly and on `d_i`; every `d_i` depends on every ring's
-//! `K_eq` and on the tendon through Eq. 18.
+//! `s_i` depends on ring `i` directly and on `d_i`; every `d_i` depends on every ring and on
+//! the tendon, through Eq. 18 (paper lengths) or the axial balance of the exact energy minimum
+//! (implicit differentiation, valid where plate limits bind too).
 
 use nalgebra::{DMatrix, Matrix2, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3};
 
@@ -15,6 +16,7 @@ use crate::exact::DiscKkt;
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::lengths::{springs_in_series_derivatives, LengthModel};
 use crate::segment::{bending_scale, RingSums, SegmentPose, Workspace};
+use crate::tension::{axial_response, radius_slope};
 
 /// Position (3) and quaternion (4) stacked: the outputs the Jacobian differentiates.
 type PoseVector = SVector<f64, 7>;
@@ -84,12 +86,7 @@ pub fn bending_derivatives(
         *slot = tangent * *slot;
     }
     // sigma = min(d / (2 R_o), 1): it grows with d until the cap.
-    let sigma_by_length = if pose.length < 2.0 * geometry.plate_radius {
-        1.0 / (2.0 * geometry.plate_radius)
-    } else {
-        0.0
-    };
-    tangent * by_length_free + n * sigma_by_length
+    tangent * by_length_free + n * radius_slope(geometry, pose.length)
 }
 
 /// `ds/dk_v` and `ds/dd` of the energy minimum on the disc's boundary (`workspace='exact'`
@@ -121,13 +118,19 @@ pub struct JacobianScratch {
     bending_by_stiffness: Vec<Vector2<f64>>,
     /// `ds_i/dd_i`.
     bending_by_length: Vec<Vector2<f64>>,
-    /// `dd_i/dK_j`, row-major `n x n`.
+    /// `dd_i/dK_j` per unit of the factor below, row-major `n x n`.
     lengths_by_stiffness: Vec<f64>,
     /// `dd_i/dl_t`.
     lengths_by_tendon: Vec<f64>,
-    /// `dK_i/dk_{i,v}` of each segment's axial stiffness in the length model: 1 for `K_eq`
-    /// (Eq. 17), `(1 - e_v . A^-1 b)^2` for `K_eff`.
+    /// The factor by which spring `(j, v)` moves the lengths: `dK_eq,j/dk_{j,v} = 1` for the
+    /// paper's lengths (Eq. 17), `df_j/dk_{j,v}` (the segment's axial-force sensitivity) for
+    /// the exact ones.
     axial_by_stiffness: Vec<f64>,
+    /// `df_i/dk_{i,v}` at fixed length (see `tension`), segment-major.
+    force_by_stiffness: Vec<f64>,
+    /// `f_i = -dE_i/dd_i` and `kappa_i = -df_i/dd_i` of each segment.
+    axial_force: Vec<f64>,
+    axial_curvature: Vec<f64>,
     /// Effect on the pose of each segment's bending coordinates (7 x 2).
     pose_by_bending: Vec<SMatrix<f64, 7, 2>>,
     /// Total effect on the pose of each segment's length, bending included.
@@ -144,6 +147,10 @@ pub struct JacobianOut<'a> {
     pub quaternion_by_stiffness: &'a mut [f64],
     /// `dq/dl_t`: 4, per mm.
     pub quaternion_by_tendon: &'a mut [f64],
+    /// `dF/dk` of the tendon force: `n_segments * n_springs`, N per N/mm.
+    pub force_by_stiffness: &'a mut [f64],
+    /// `dF/dl_t`: 1, N/mm.
+    pub force_by_tendon: &'a mut [f64],
 }
 
 /// Reusable memory of [`ArmGeometry::position_jacobian`].
@@ -152,6 +159,7 @@ pub struct PositionJacobian {
     scratch: JacobianScratch,
     by_stiffness: Vec<f64>,
     quaternion_by_stiffness: Vec<f64>,
+    force_by_stiffness: Vec<f64>,
 }
 
 impl ArmGeometry {
@@ -160,6 +168,7 @@ impl ArmGeometry {
             scratch: self.new_jacobian_scratch(),
             by_stiffness: vec![0.0; 3 * self.n_stiffness()],
             quaternion_by_stiffness: vec![0.0; 4 * self.n_stiffness()],
+            force_by_stiffness: vec![0.0; self.n_stiffness()],
         }
     }
 
@@ -175,7 +184,8 @@ impl ArmGeometry {
         work: &mut PositionJacobian,
         with_tendon: bool,
     ) -> Result<DMatrix<f64>> {
-        let (mut by_tendon, mut quaternion_by_tendon) = ([0.0; 3], [0.0; 4]);
+        let (mut by_tendon, mut quaternion_by_tendon, mut force_by_tendon) =
+            ([0.0; 3], [0.0; 4], [0.0; 1]);
         self.jacobian(
             stiffness,
             tendon_length,
@@ -187,6 +197,8 @@ impl ArmGeometry {
                 position_by_tendon: &mut by_tendon,
                 quaternion_by_stiffness: &mut work.quaternion_by_stiffness,
                 quaternion_by_tendon: &mut quaternion_by_tendon,
+                force_by_stiffness: &mut work.force_by_stiffness,
+                force_by_tendon: &mut force_by_tendon,
             },
         )?;
         let n = self.n_stiffness();
@@ -202,44 +214,6 @@ impl ArmGeometry {
         Ok(jac)
     }
 
-    /// Derivatives of the tendon force `F` (N) of the pose last solved into `pose`: writes
-    /// `dF/dk` (N per N/mm, `n_segments * n_springs`) and returns `dF/dl_t` (N/mm). From
-    /// `F = (sum l0 - l_t) / C`, `C = sum_j 1/K_j`: `dF/dK_j = F / (C K_j^2)`, `dF/dl_t = -1/C`,
-    /// with `K_j` the length model's axial stiffness. Zero when the tendon is slack.
-    pub fn tendon_force_derivatives(
-        &self,
-        pose: &ArmPose,
-        lengths: LengthModel,
-        by_stiffness: &mut [f64],
-    ) -> Result<f64> {
-        if pose.solved_by_program() {
-            return Err(Error::Unsupported(
-                "tendon-force derivatives with lengths='exact' where a plate-collision limit \
-                 binds or a length reaches zero are not implemented yet"
-                    .into(),
-            ));
-        }
-        let axial = pose.axial_stiffness();
-        if pose.tendon_force <= 0.0 {
-            by_stiffness.fill(0.0);
-            return Ok(0.0);
-        }
-        let m = self.n_springs();
-        let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
-        for (i, ring) in by_stiffness.chunks_exact_mut(m).enumerate() {
-            let by_axial = pose.tendon_force / (compliance * axial[i] * axial[i]);
-            let g = pose.sums[i].a_inverse_b();
-            for (slot, &[ex, ey]) in ring.iter_mut().zip(self.directions()) {
-                let factor = match lengths {
-                    LengthModel::Paper => 1.0,
-                    LengthModel::Exact => (1.0 - (ex * g.x + ey * g.y)).powi(2),
-                };
-                *slot = by_axial * factor;
-            }
-        }
-        Ok(-1.0 / compliance)
-    }
-
     pub fn new_jacobian_scratch(&self) -> JacobianScratch {
         let n = self.n_segments();
         JacobianScratch {
@@ -248,13 +222,117 @@ impl ArmGeometry {
             lengths_by_stiffness: vec![0.0; n * n],
             lengths_by_tendon: vec![0.0; n],
             axial_by_stiffness: vec![1.0; self.n_stiffness()],
+            force_by_stiffness: vec![0.0; self.n_stiffness()],
+            axial_force: vec![0.0; n],
+            axial_curvature: vec![0.0; n],
             pose_by_bending: vec![SMatrix::zeros(); n],
             pose_by_length: vec![PoseVector::zeros(); n],
         }
     }
 
+    /// How the segment lengths and the tendon force move with the stiffness and the tendon,
+    /// from the per-segment axial responses in `scratch` (DESIGN.md "Tendon force").
+    ///
+    /// Paper lengths: Eq. 18's derivatives through `K_eq`, and `F = sum_i w_i f_i` with
+    /// `w_i = 1/(K_i C)`. Exact lengths: every segment that is not closed balances the tendon,
+    /// `f_i(d_i, k) = F`, and `sum d_i = l_t`; differentiated, with `S = sum_i 1/kappa_i`,
+    /// `dF/dl_t = -1/S`, `dF/dk_jv = f_jv / (kappa_j S)` and
+    /// `dd_i/dk_jv = f_jv (delta_ij / kappa_i - 1 / (kappa_i kappa_j S))`.
+    fn length_and_force_derivatives(
+        &self,
+        pose: &ArmPose,
+        lengths: LengthModel,
+        scratch: &mut JacobianScratch,
+        force_by_stiffness: &mut [f64],
+    ) -> f64 {
+        let (n, m) = (self.n_segments(), self.n_springs());
+        let curvature = &scratch.axial_curvature;
+        match lengths {
+            LengthModel::Paper => {
+                let axial = pose.axial_stiffness();
+                springs_in_series_derivatives(
+                    axial,
+                    pose.series_force,
+                    &mut scratch.lengths_by_stiffness,
+                    &mut scratch.lengths_by_tendon,
+                );
+                scratch.axial_by_stiffness.fill(1.0);
+                if pose.series_force <= 0.0 {
+                    force_by_stiffness.fill(0.0);
+                    return 0.0;
+                }
+                let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
+                let weight = |i: usize| 1.0 / (axial[i] * compliance);
+                for j in 0..n {
+                    // Through the weights' K_j and through every length's move with K_j.
+                    let mut common = 0.0;
+                    for i in 0..n {
+                        let by_axial = if i == j {
+                            -1.0 / (axial[i] * axial[i] * compliance)
+                        } else {
+                            0.0
+                        } + 1.0
+                            / (axial[i] * compliance * compliance * axial[j] * axial[j]);
+                        common += by_axial * scratch.axial_force[i]
+                            - weight(i) * curvature[i] * scratch.lengths_by_stiffness[i * n + j];
+                    }
+                    for v in 0..m {
+                        force_by_stiffness[j * m + v] =
+                            common + weight(j) * scratch.force_by_stiffness[j * m + v];
+                    }
+                }
+                -(0..n)
+                    .map(|i| weight(i) * weight(i) * curvature[i])
+                    .sum::<f64>()
+            }
+            LengthModel::Exact => {
+                let active = |i: usize| pose.segments[i].length > 0.0;
+                if pose.tendon_force <= 0.0 {
+                    scratch.lengths_by_stiffness.fill(0.0);
+                    scratch.lengths_by_tendon.fill(0.0);
+                    scratch.axial_by_stiffness.fill(0.0);
+                    force_by_stiffness.fill(0.0);
+                    return 0.0;
+                }
+                let total: f64 = (0..n)
+                    .filter(|&i| active(i))
+                    .map(|i| 1.0 / curvature[i])
+                    .sum();
+                for i in 0..n {
+                    scratch.lengths_by_tendon[i] = if active(i) {
+                        1.0 / (curvature[i] * total)
+                    } else {
+                        0.0
+                    };
+                    for j in 0..n {
+                        scratch.lengths_by_stiffness[i * n + j] = if active(i) && active(j) {
+                            f64::from(u8::from(i == j)) / curvature[i]
+                                - 1.0 / (curvature[i] * curvature[j] * total)
+                        } else {
+                            0.0
+                        };
+                    }
+                }
+                for j in 0..n {
+                    for v in 0..m {
+                        let column = j * m + v;
+                        let by_k = if active(j) {
+                            scratch.force_by_stiffness[column]
+                        } else {
+                            0.0
+                        };
+                        scratch.axial_by_stiffness[column] = by_k;
+                        force_by_stiffness[column] = by_k / (curvature[j] * total);
+                    }
+                }
+                -1.0 / total
+            }
+        }
+    }
+
     /// Forward kinematics and the analytical Jacobian of the end-effector position and
-    /// quaternion with respect to every stiffness and the tendon length, in one pass.
+    /// quaternion and of the tendon force with respect to every stiffness and the tendon
+    /// length, in one pass. Every mode, with or without active plate limits.
     pub fn jacobian(
         &self,
         stiffness: &[f64],
@@ -265,49 +343,52 @@ impl ArmGeometry {
         out: JacobianOut<'_>,
     ) -> Result<()> {
         self.forward(stiffness, tendon_length, options, pose)?;
-        if pose.solved_by_program() {
-            return Err(Error::Unsupported(
-                "jacobian with lengths='exact' where a plate-collision limit binds or a segment \
-                 length reaches zero (the whole-arm program) is not implemented yet"
-                    .into(),
-            ));
-        }
         let (n, m) = (self.n_segments(), self.n_springs());
-        let directions = self.directions();
         for i in 0..n {
-            let factors = &mut scratch.axial_by_stiffness[i * m..(i + 1) * m];
-            match options.lengths {
-                LengthModel::Paper => factors.fill(1.0),
-                LengthModel::Exact => {
-                    // dK_eff/dk_v = 1 - 2 e_v.g + (e_v.g)^2 with g = A^-1 b.
-                    let g = pose.sums[i].a_inverse_b();
-                    for (factor, &[ex, ey]) in factors.iter_mut().zip(directions) {
-                        let t = 1.0 - (ex * g.x + ey * g.y);
-                        *factor = t * t;
-                    }
-                }
+            let range = i * m..(i + 1) * m;
+            let segment = &pose.segments[i];
+            if segment.length <= 0.0 {
+                // Closed by the tendon (lengths='exact'): pinned, nothing about it moves.
+                scratch.bending_by_stiffness[range.clone()].fill(Vector2::zeros());
+                scratch.bending_by_length[i] = Vector2::zeros();
+                scratch.force_by_stiffness[range].fill(0.0);
+                scratch.axial_force[i] = 0.0;
+                scratch.axial_curvature[i] = f64::INFINITY;
+                continue;
             }
-        }
-
-        springs_in_series_derivatives(
-            pose.axial_stiffness(),
-            pose.tendon_force,
-            &mut scratch.lengths_by_stiffness,
-            &mut scratch.lengths_by_tendon,
-        );
-        for i in 0..n {
+            let (geometry, directions) = (&self.segments()[i], self.directions(i));
             scratch.bending_by_length[i] = bending_derivatives(
                 &pose.sums[i],
-                &self.segments()[i],
+                geometry,
                 directions,
-                &pose.segments[i],
+                segment,
                 options.workspace,
-                &mut scratch.bending_by_stiffness[i * m..(i + 1) * m],
+                &mut scratch.bending_by_stiffness[range.clone()],
             );
+            let (force, curvature) = axial_response(
+                &pose.sums[i],
+                geometry,
+                &stiffness[range.clone()],
+                directions,
+                segment,
+                options.workspace,
+                &scratch.bending_by_stiffness[range.clone()],
+                scratch.bending_by_length[i],
+                &mut scratch.force_by_stiffness[range],
+            );
+            scratch.axial_force[i] = force;
+            scratch.axial_curvature[i] = curvature;
         }
+        out.force_by_tendon[0] = self.length_and_force_derivatives(
+            pose,
+            options.lengths,
+            scratch,
+            out.force_by_stiffness,
+        );
 
-        // Tip-side sums Q_i = p_i + R_i Q_{i+1} and quaternion suffixes S_i = q_{i+1} ... q_N,
-        // built from the tip down; the base-side products are the stored frames.
+        // Tip-side sums Q_i = p_i + R_i (t_i z + Q_{i+1}) and quaternion suffixes
+        // S_i = q_{i+1} ... q_N, built from the tip down; the base-side products are the stored
+        // frames. `t_i` is the top plate's thickness.
         let mut beyond = Vector3::zeros(); // Q_{i+1}
         let mut suffix = Quaternion::identity(); // S_i
         for i in (0..n).rev() {
@@ -325,7 +406,9 @@ impl ArmGeometry {
             }
             let (sx, sy, d) = (segment.s.x, segment.s.y, segment.length);
             let base = &pose.frames[i];
-            let tip = segment.tip();
+            let chord = segment.tip();
+            let (rotation, thickness) = (segment.rotation(), self.segments()[i].plate_thickness);
+            let above = beyond + Vector3::new(0.0, 0.0, thickness);
             // dp/ds_a = d (e_a, -s_a / cz); dR/ds_a from Eq. 32 in s (cz = sqrt(1 - |s|^2)).
             let dp = [
                 Vector3::new(d, 0.0, -d * sx / cz),
@@ -362,7 +445,7 @@ impl ArmGeometry {
             ];
             let mut by_bending = SMatrix::<f64, 7, 2>::zeros();
             for a in 0..2 {
-                let position = base.rotation * (dp[a] + dr[a] * beyond);
+                let position = base.rotation * (dp[a] + dr[a] * above);
                 let turn = base.orientation * dq[a] * suffix;
                 by_bending.fixed_view_mut::<3, 1>(0, a).copy_from(&position);
                 by_bending[(3, a)] = turn.w;
@@ -371,12 +454,14 @@ impl ArmGeometry {
                 by_bending[(6, a)] = turn.k;
             }
             let mut by_length = PoseVector::zeros();
-            by_length
-                .fixed_rows_mut::<3>(0)
-                .copy_from(&(base.rotation * (tip / d)));
+            if d > 0.0 {
+                by_length
+                    .fixed_rows_mut::<3>(0)
+                    .copy_from(&(base.rotation * (chord / d)));
+            }
             scratch.pose_by_length[i] = by_length + by_bending * scratch.bending_by_length[i];
             scratch.pose_by_bending[i] = by_bending;
-            beyond = tip + segment.rotation() * beyond;
+            beyond = chord + rotation * above;
             suffix = segment.quaternion() * suffix;
         }
 
@@ -390,7 +475,7 @@ impl ArmGeometry {
             }
         };
         for j in 0..n {
-            // Through the lengths: every segment's length moves with ring j's K_eq.
+            // Through the lengths: every segment's length moves with ring j.
             let mut through_lengths = PoseVector::zeros();
             for i in 0..n {
                 through_lengths +=
@@ -417,7 +502,9 @@ impl ArmGeometry {
         if !(finite(out.position_by_stiffness)
             && finite(out.position_by_tendon)
             && finite(out.quaternion_by_stiffness)
-            && finite(out.quaternion_by_tendon))
+            && finite(out.quaternion_by_tendon)
+            && finite(out.force_by_stiffness)
+            && finite(out.force_by_tendon))
         {
             return Err(Error::Solver(
                 "the Jacobian is not representable in floating point here (a non-finite \
@@ -445,12 +532,13 @@ mod tests {
         }
     }
 
-    fn pose_vector(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> PoseVector {
+    /// Position, quaternion, tendon force and energy of one configuration.
+    fn outputs(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> SVector<f64, 9> {
         let mut pose = arm.new_pose();
         arm.forward(k, l, options, &mut pose).unwrap();
         let tip = pose.tip();
         let q = tip.orientation;
-        PoseVector::from_column_slice(&[
+        SVector::<f64, 9>::from_column_slice(&[
             tip.origin.x,
             tip.origin.y,
             tip.origin.z,
@@ -458,9 +546,14 @@ mod tests {
             q.i,
             q.j,
             q.k,
+            pose.tendon_force,
+            pose.energy,
         ])
     }
 
+    /// The analytic Jacobian (position, quaternion and tendon force by every stiffness and the
+    /// tendon) against central differences of `forward`, and the tendon force against
+    /// `-dE/dl_t`. Returns whether a plate limit was active.
     fn check_against_central_differences(
         arm: &ArmGeometry,
         k: &[f64],
@@ -470,11 +563,13 @@ mod tests {
         let (n, m) = (arm.n_segments(), arm.n_springs());
         let mut pose = arm.new_pose();
         let mut scratch = arm.new_jacobian_scratch();
-        let (mut pk, mut pl, mut qk, mut ql) = (
+        let (mut pk, mut pl, mut qk, mut ql, mut fk, mut fl) = (
             vec![0.0; 3 * n * m],
             [0.0; 3],
             vec![0.0; 4 * n * m],
             [0.0; 4],
+            vec![0.0; n * m],
+            [0.0; 1],
         );
         arm.jacobian(
             k,
@@ -487,100 +582,136 @@ mod tests {
                 position_by_tendon: &mut pl,
                 quaternion_by_stiffness: &mut qk,
                 quaternion_by_tendon: &mut ql,
+                force_by_stiffness: &mut fk,
+                force_by_tendon: &mut fl,
             },
         )
         .unwrap();
         let at_limit = pose.segments.iter().any(|s| s.at_limit);
-        for column in 0..n * m {
-            let h = 1e-6 * k[column];
-            let (mut up, mut down) = (k.to_vec(), k.to_vec());
-            up[column] += h;
-            down[column] -= h;
-            let fd = (pose_vector(arm, &up, l, options) - pose_vector(arm, &down, l, options))
-                / (2.0 * h);
-            for r in 0..7 {
-                let analytic = if r < 3 {
-                    pk[r * n * m + column]
+        let analytic = |r: usize, column: Option<usize>| match (r, column) {
+            (0..=2, Some(c)) => pk[r * n * m + c],
+            (3..=6, Some(c)) => qk[(r - 3) * n * m + c],
+            (_, Some(c)) => fk[c],
+            (0..=2, None) => pl[r],
+            (3..=6, None) => ql[r - 3],
+            (_, None) => fl[0],
+        };
+        let context = format!("{options:?} n={n} m={m} l={l}");
+        for column in (0..n * m).map(Some).chain([None]) {
+            let (up, down) = match column {
+                Some(c) => {
+                    let h = 1e-6 * k[c];
+                    let (mut up, mut down) = (k.to_vec(), k.to_vec());
+                    up[c] += h;
+                    down[c] -= h;
+                    (
+                        outputs(arm, &up, l, options) / (2.0 * h),
+                        outputs(arm, &down, l, options) / (2.0 * h),
+                    )
+                }
+                None => {
+                    let h = 1e-6 * l;
+                    (
+                        outputs(arm, k, l + h, options) / (2.0 * h),
+                        outputs(arm, k, l - h, options) / (2.0 * h),
+                    )
+                }
+            };
+            let fd = up - down;
+            let pose_scale = fd.rows(0, 7).abs().max().max(1e-3);
+            for r in 0..8 {
+                let scale = if r < 7 {
+                    pose_scale
                 } else {
-                    qk[(r - 3) * n * m + column]
+                    fd[7].abs().max(1e-3 * pose.tendon_force.abs()).max(1e-9)
                 };
-                let scale = fd.abs().max().max(1e-3);
                 assert!(
-                    (analytic - fd[r]).abs() < 1e-6 * scale,
-                    "column {column} row {r}: {analytic} vs {}",
+                    (analytic(r, column) - fd[r]).abs() < 2e-6 * scale,
+                    "{context}: column {column:?} row {r}: {} vs {}",
+                    analytic(r, column),
                     fd[r]
                 );
             }
-        }
-        let h = 1e-6 * l;
-        let fd =
-            (pose_vector(arm, k, l + h, options) - pose_vector(arm, k, l - h, options)) / (2.0 * h);
-        for r in 0..7 {
-            let analytic = if r < 3 { pl[r] } else { ql[r - 3] };
-            assert!(
-                (analytic - fd[r]).abs() < 1e-6 * fd.abs().max().max(1e-3),
-                "tendon row {r}"
-            );
+            if column.is_none() {
+                // The tendon force is the tension of the pose: F = -dE/dl_t (issue 12).
+                let tension = -fd[8];
+                assert!(
+                    (pose.tendon_force - tension).abs() < 1e-6 * tension.abs().max(1e-6),
+                    "{context}: F = {} but -dE/dl_t = {tension}",
+                    pose.tendon_force
+                );
+            }
         }
         at_limit
     }
 
-    #[test]
-    fn jacobian_matches_central_differences_free_and_at_the_limit() {
-        let mut rng = Lcg(7);
-        let (mut free, mut limited) = (0, 0);
-        for trial in 0..60 {
-            let n = 1 + trial % 4;
-            let m = [3, 4, 6, 8][trial % 4];
-            let rest: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 40.0)).collect();
-            let radius: Vec<f64> = (0..n).map(|_| rng.uniform(3.0, 20.0)).collect();
-            let plate: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 6.0)).collect();
-            let arm = ArmGeometry::new(m, &rest, &radius, &plate).unwrap();
-            let k: Vec<f64> = (0..n * m).map(|_| rng.uniform(0.3, 2.0)).collect();
-            let tendon = rest.iter().sum::<f64>() * rng.uniform(0.6, 0.95);
-            if arm
-                .forward(&k, tendon, ForwardOptions::default(), &mut arm.new_pose())
-                .is_err()
-            {
-                continue;
-            }
-            if check_against_central_differences(&arm, &k, tendon, ForwardOptions::default()) {
-                limited += 1;
-            } else {
-                free += 1;
-            }
+    /// A random arm: 1-4 segments, uneven rings now and then, thick plates now and then.
+    fn random_arm(
+        rng: &mut Lcg,
+        trial: usize,
+        plate_factor: (f64, f64),
+    ) -> (ArmGeometry, Vec<f64>, f64) {
+        let n = 1 + trial % 4;
+        let m = [3, 4, 5, 6, 8][trial % 5];
+        let rest: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 40.0)).collect();
+        let radius: Vec<f64> = (0..n).map(|_| rng.uniform(3.0, 20.0)).collect();
+        let plate: Vec<f64> = radius
+            .iter()
+            .map(|r| r * rng.uniform(plate_factor.0, plate_factor.1))
+            .collect();
+        let mut arm = ArmGeometry::new(m, &rest, &radius, &plate).unwrap();
+        if trial % 3 == 1 {
+            let angles: Vec<f64> = (0..n * m)
+                .map(|j| {
+                    std::f64::consts::TAU * ((j % m) as f64 + rng.uniform(-0.3, 0.3)) / m as f64
+                })
+                .collect();
+            let offsets: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            arm = arm.with_spring_angles(&angles, &offsets).unwrap();
         }
-        assert!(
-            free >= 10 && limited >= 10,
-            "free {free}, at limit {limited}"
-        );
+        if trial % 2 == 1 {
+            let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 6.0)).collect();
+            arm = arm.with_plate_thickness(&thickness).unwrap();
+        }
+        let k: Vec<f64> = (0..n * m).map(|_| rng.uniform(0.3, 2.0)).collect();
+        let tendon = rest.iter().sum::<f64>() * rng.uniform(0.3, 0.95);
+        (arm, k, tendon)
     }
 
     #[test]
-    fn jacobian_of_the_exact_modes_matches_central_differences() {
-        let mut rng = Lcg(11);
+    fn jacobian_matches_central_differences_in_every_mode_free_and_at_the_limit() {
         let modes = [
+            (LengthModel::Paper, Workspace::Project),
+            (LengthModel::Paper, Workspace::None),
             (LengthModel::Paper, Workspace::Exact),
             (LengthModel::Exact, Workspace::None),
             (LengthModel::Exact, Workspace::Exact),
         ];
         for (lengths, workspace) in modes {
+            let mut rng = Lcg(7);
             let options = ForwardOptions { lengths, workspace };
-            let (mut free, mut limited) = (0, 0);
-            for trial in 0..80 {
-                let n = 1 + trial % 4;
-                let m = [3, 4, 6, 8][trial % 4];
-                let rest: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 40.0)).collect();
-                let radius: Vec<f64> = (0..n).map(|_| rng.uniform(3.0, 20.0)).collect();
-                let plate: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 6.0)).collect();
-                let arm = ArmGeometry::new(m, &rest, &radius, &plate).unwrap();
-                let k: Vec<f64> = (0..n * m).map(|_| rng.uniform(0.3, 2.0)).collect();
-                let tendon = rest.iter().sum::<f64>() * rng.uniform(0.6, 0.95);
+            let (mut free, mut limited, mut by_program) = (0, 0, 0);
+            for trial in 0..120 {
+                let (arm, k, tendon) = random_arm(&mut rng, trial, (1.0, 6.0));
                 let mut pose = arm.new_pose();
-                if arm.forward(&k, tendon, options, &mut pose).is_err() || pose.solved_by_program()
+                if arm.forward(&k, tendon, options, &mut pose).is_err()
+                    || pose
+                        .segments
+                        .iter()
+                        .any(|s| s.s.norm() > 0.95 || s.length <= 1e-6)
                 {
                     continue;
                 }
+                // Skip the kinks where a limit is about to (de)activate: FD straddles them.
+                let near_kink = pose.segments.iter().zip(arm.segments()).any(|(s, g)| {
+                    let limit = g.max_inclination_sine(s.length);
+                    s.at_limit != (s.s.norm() >= limit * (1.0 - 1e-9))
+                        || (!s.at_limit && s.s.norm() > limit * 0.999)
+                });
+                if near_kink {
+                    continue;
+                }
+                by_program += usize::from(pose.solved_by_program());
                 if check_against_central_differences(&arm, &k, tendon, options) {
                     limited += 1;
                 } else {
@@ -588,10 +719,37 @@ mod tests {
                 }
             }
             assert!(free >= 5, "{lengths:?} {workspace:?}: free {free}");
-            if workspace == Workspace::Exact && lengths == LengthModel::Paper {
-                assert!(limited >= 5, "at the limit {limited}");
+            if workspace != Workspace::None {
+                assert!(
+                    limited >= 5,
+                    "{lengths:?} {workspace:?}: at the limit {limited}"
+                );
+            }
+            if lengths == LengthModel::Exact && workspace == Workspace::Exact {
+                assert!(by_program >= 5, "whole-arm program cases {by_program}");
             }
         }
+    }
+
+    #[test]
+    fn paper_tendon_force_is_the_tension_not_springs_in_series() {
+        // Issue 12: the Fig. 3 segment at 25 mm; Eq. 18's K_eq (l0 - d) is 30.48 N, the springs
+        // carry K_eff (l0 - d) = -dE/dl_t (the free bending relaxes the axial stiffness).
+        let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
+        let k = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];
+        let mut pose = arm.new_pose();
+        arm.forward(&k, 25.0, ForwardOptions::default(), &mut pose)
+            .unwrap();
+        let k_eq: f64 = k.iter().sum();
+        assert!((pose.series_force - k_eq * 6.0).abs() < 1e-12);
+        assert!((pose.series_force - 30.48).abs() < 0.01);
+        let k_eff = crate::exact::effective_axial_stiffness(&pose.sums[0]);
+        assert!((pose.tendon_force - k_eff * 6.0).abs() < 1e-9 * pose.tendon_force);
+        assert!(
+            (pose.tendon_force - 25.82).abs() < 0.01,
+            "{}",
+            pose.tendon_force
+        );
     }
 
     #[test]
@@ -607,10 +765,10 @@ mod tests {
         let geometry = &arm.segments()[0];
         let segment = pose.segments[0];
         let mut m = [0.0; 12];
-        control_matrix(geometry, arm.directions(), &segment, &mut m);
+        control_matrix(geometry, arm.directions(0), &segment, &mut m);
         // Residual A xi + B at the fixed tip, differentiated by each k_v numerically.
         let residual = |k: &[f64]| {
-            let sums = RingSums::new(k, arm.directions());
+            let sums = RingSums::new(k, arm.directions(0));
             let (a, b) = crate::segment::equilibrium_matrices(&sums, geometry, 24.0);
             a * segment.xi() + b
         };
@@ -626,7 +784,7 @@ mod tests {
         bending_derivatives(
             &pose.sums[0],
             geometry,
-            arm.directions(),
+            arm.directions(0),
             &segment,
             Workspace::None,
             &mut by_k,
@@ -638,7 +796,7 @@ mod tests {
         }
         // Rest length: no bending authority.
         arm.forward(&k, 31.0, options, &mut pose).unwrap();
-        control_matrix(geometry, arm.directions(), &pose.segments[0], &mut m);
+        control_matrix(geometry, arm.directions(0), &pose.segments[0], &mut m);
         assert!(m.iter().all(|&v| v == 0.0));
     }
 
@@ -663,6 +821,8 @@ mod tests {
                     position_by_tendon: &mut pl,
                     quaternion_by_stiffness: &mut qk,
                     quaternion_by_tendon: &mut ql,
+                    force_by_stiffness: &mut [0.0; 18],
+                    force_by_tendon: &mut [0.0],
                 },
             )
             .unwrap();

@@ -266,7 +266,7 @@ mod tests {
         let length = (0.9f64 * 0.9 + 0.3 * 0.3 + 4.5 * 4.5).sqrt();
         let QpOutcome::Solved(k) = ring_for_tip(
             &arm.segments()[0],
-            arm.directions(),
+            arm.directions(0),
             target,
             length,
             &[0.05; 6],
@@ -287,7 +287,7 @@ mod tests {
         // Far outside what the bounds allow: infeasible.
         let far = ring_for_tip(
             &arm.segments()[0],
-            arm.directions(),
+            arm.directions(0),
             Vector2::new(3.0, 0.0),
             length,
             &[0.9; 6],
@@ -304,12 +304,12 @@ mod tests {
         let geometry = &arm.segments()[0];
         let (lo, hi) = ([0.3; 6], [1.2; 6]);
         for angle in [0.0, 0.7, 2.0, 4.0] {
-            let rho = reach_along(geometry, arm.directions(), &lo, &hi, 6.0, angle).unwrap();
+            let rho = reach_along(geometry, arm.directions(0), &lo, &hi, 6.0, angle).unwrap();
             assert!(rho > 0.0);
             let unit = Vector2::new(angle.cos(), angle.sin());
             let at = ring_for_tip(
                 geometry,
-                arm.directions(),
+                arm.directions(0),
                 unit * rho * 0.999,
                 6.0,
                 &lo,
@@ -319,7 +319,7 @@ mod tests {
             .unwrap();
             let past = ring_for_tip(
                 geometry,
-                arm.directions(),
+                arm.directions(0),
                 unit * rho * 1.01,
                 6.0,
                 &lo,

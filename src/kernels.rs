@@ -31,6 +31,7 @@ impl ForwardKernel<'_> {
     pub const ENERGY: usize = 5;
     pub const AT_LIMIT: usize = 6;
     pub const SPRING_LENGTHS: usize = 7;
+    pub const SPRING_FORCES: usize = 8;
 }
 
 impl Kernel for ForwardKernel<'_> {
@@ -42,7 +43,17 @@ impl Kernel for ForwardKernel<'_> {
 
     fn output_sizes(&self) -> Vec<usize> {
         let n = self.arm.n_segments();
-        vec![3, 4, 3 * n, n, 1, 1, n, self.arm.n_stiffness()]
+        vec![
+            3,
+            4,
+            3 * n,
+            n,
+            1,
+            1,
+            n,
+            self.arm.n_stiffness(),
+            self.arm.n_stiffness(),
+        ]
     }
 
     fn run(
@@ -83,14 +94,19 @@ impl Kernel for ForwardKernel<'_> {
             *slot = if segment.at_limit { 1.0 } else { 0.0 };
         }
         let n_springs = self.arm.n_springs();
-        let springs = out.get(Self::SPRING_LENGTHS);
-        for ((ring, segment), geometry) in springs
-            .chunks_exact_mut(n_springs)
-            .zip(&pose.segments)
-            .zip(self.arm.segments())
-        {
-            for (slot, &direction) in ring.iter_mut().zip(self.arm.directions()) {
-                *slot = segment.spring_length(geometry, direction);
+        let stiffness = inputs.get(STIFFNESS);
+        let [lengths, forces] = out.get_disjoint([Self::SPRING_LENGTHS, Self::SPRING_FORCES]);
+        for (i, (segment, geometry)) in pose.segments.iter().zip(self.arm.segments()).enumerate() {
+            let ring = i * n_springs..(i + 1) * n_springs;
+            for (((length, force), &k), &direction) in lengths[ring.clone()]
+                .iter_mut()
+                .zip(&mut forces[ring.clone()])
+                .zip(&stiffness[ring])
+                .zip(self.arm.directions(i))
+            {
+                *length = segment.spring_length(geometry, direction);
+                // Compression positive: k (l0 - |l_v|), N.
+                *force = k * (geometry.rest_length - *length);
             }
         }
         Ok(())
@@ -216,13 +232,14 @@ impl Kernel for ControlMatrixKernel<'_> {
             pose,
         )?;
         let block = 2 * self.arm.n_springs();
-        for ((slot, geometry), segment) in out
+        for (i, ((slot, geometry), segment)) in out
             .get(0)
             .chunks_exact_mut(block)
             .zip(self.arm.segments())
             .zip(&pose.segments)
+            .enumerate()
         {
-            control_matrix(geometry, self.arm.directions(), segment, slot);
+            control_matrix(geometry, self.arm.directions(i), segment, slot);
         }
         Ok(())
     }
@@ -268,7 +285,7 @@ impl Kernel for TipSensitivityKernel<'_> {
             bending_derivatives(
                 &pose.sums[i],
                 &self.arm.segments()[i],
-                self.arm.directions(),
+                self.arm.directions(i),
                 segment,
                 self.options.workspace,
                 by_stiffness,
@@ -320,12 +337,14 @@ impl Kernel for JacobianKernel<'_> {
         out: &mut OutputRow<'_, '_>,
     ) -> Result<()> {
         let (pose, jacobian) = scratch;
-        let [position_by_stiffness, position_by_tendon, quaternion_by_stiffness, quaternion_by_tendon] =
+        let [position_by_stiffness, position_by_tendon, quaternion_by_stiffness, quaternion_by_tendon, force_by_stiffness, force_by_tendon] =
             out.get_disjoint([
                 Self::POSITION_BY_STIFFNESS,
                 Self::POSITION_BY_TENDON,
                 Self::QUATERNION_BY_STIFFNESS,
                 Self::QUATERNION_BY_TENDON,
+                Self::FORCE_BY_STIFFNESS,
+                Self::FORCE_BY_TENDON,
             ]);
         self.arm.jacobian(
             inputs.get(STIFFNESS),
@@ -338,6 +357,8 @@ impl Kernel for JacobianKernel<'_> {
                 position_by_tendon,
                 quaternion_by_stiffness,
                 quaternion_by_tendon,
+                force_by_stiffness,
+                force_by_tendon,
             },
         )?;
         let tip = pose.tip();
@@ -347,12 +368,6 @@ impl Kernel for JacobianKernel<'_> {
         out.get(Self::QUATERNION)
             .copy_from_slice(&[q.w, q.i, q.j, q.k]);
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
-        let by_tendon = self.arm.tendon_force_derivatives(
-            pose,
-            self.options.lengths,
-            out.get(Self::FORCE_BY_STIFFNESS),
-        )?;
-        out.get(Self::FORCE_BY_TENDON)[0] = by_tendon;
         Ok(())
     }
 }

@@ -4,8 +4,9 @@
 //! Pure Rust; the Python bindings live in [`python`] behind the `python` cargo feature, so
 //! `cargo test` needs no Python.
 //!
-//! Units: mm, N/mm, N, N mm. Spring `v` (1-based) sits at `theta_v = 2 pi v / N_v` and is stored
-//! at index `v - 1`; segments run from the base (index 0) to the tip.
+//! Units: mm, N/mm, N, N mm. Spring `v` (1-based) is stored at index `j = v - 1` and by default
+//! sits at `theta = 2 pi j / N_v` (spring 1 on +x; the paper prints `2 pi v / N_v`, the same
+//! ring turned by one spring); segments run from the base (index 0) to the tip.
 
 pub mod arm;
 pub mod batch;
@@ -22,6 +23,7 @@ mod properties;
 pub mod qp;
 pub mod segment;
 pub mod simulate;
+pub mod tension;
 
 #[cfg(feature = "python")]
 mod python;

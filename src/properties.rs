@@ -163,14 +163,14 @@ proptest! {
         for (i, segment) in pose.segments.iter().enumerate() {
             let geometry = &arm.segments()[i];
             let ring = &k[i * m..(i + 1) * m];
-            let best = segment.energy(geometry, ring, arm.directions());
+            let best = segment.energy(geometry, ring, arm.directions(i));
             let limit = geometry.max_inclination_sine(segment.length);
             let mut s = segment.s + Vector2::new(dx, dy) * (0.05 * limit);
             if s.norm() > limit {
                 s *= limit / s.norm();
             }
             let other = SegmentPose { s, ..*segment };
-            prop_assert!(other.energy(geometry, ring, arm.directions()) >= best - 1e-9 * (1.0 + best));
+            prop_assert!(other.energy(geometry, ring, arm.directions(i)) >= best - 1e-9 * (1.0 + best));
         }
     }
 
@@ -183,6 +183,7 @@ proptest! {
         let solved = arm.jacobian(&k, tendon, options, &mut pose, &mut arm.new_jacobian_scratch(), JacobianOut {
             position_by_stiffness: &mut pk, position_by_tendon: &mut pl,
             quaternion_by_stiffness: &mut qk, quaternion_by_tendon: &mut ql,
+            force_by_stiffness: &mut vec![0.0; n], force_by_tendon: &mut [0.0],
         });
         // A segment folded flat (|s| = 1, possible where d > 2 R_o) has no derivative; the
         // Jacobian says so rather than divide by zero. (Found by this property.)

@@ -293,7 +293,7 @@ mod tests {
     fn closed_form_zeroes_the_energy_gradient_eq14() {
         let (arm, k) = fig3();
         let geometry = arm.segments()[0];
-        let sums = RingSums::new(&k, arm.directions());
+        let sums = RingSums::new(&k, arm.directions(0));
         let d = 20.0;
         let pose = solve(&sums, &geometry, d, Workspace::None, 0).unwrap();
         let xi = pose.xi();
@@ -301,8 +301,8 @@ mod tests {
         for axis in 0..2 {
             let mut step = Vector2::zeros();
             step[axis] = h;
-            let grad = (energy_at(&geometry, &k, arm.directions(), d, xi + step)
-                - energy_at(&geometry, &k, arm.directions(), d, xi - step))
+            let grad = (energy_at(&geometry, &k, arm.directions(0), d, xi + step)
+                - energy_at(&geometry, &k, arm.directions(0), d, xi - step))
                 / (2.0 * h);
             assert!(grad.abs() < 1e-7, "dE/dxi_{axis} = {grad}");
         }
@@ -314,10 +314,20 @@ mod tests {
     #[test]
     fn bends_towards_the_soft_springs() {
         let (arm, k) = fig3();
-        let sums = RingSums::new(&k, arm.directions());
+        let sums = RingSums::new(&k, arm.directions(0));
         let pose = solve(&sums, &arm.segments()[0], 25.0, Workspace::None, 0).unwrap();
-        // The softest springs (v = 3, 4, 5) sit at 180-300 degrees: the tip goes to -x.
-        assert!(pose.xi().x < 0.0);
+        // Spring 1 on +x (DESIGN.md): the softest springs (v = 3..6) sit at 120-300 degrees and
+        // the paper says the ring bends towards -x; the azimuth is ~190 degrees.
+        let azimuth = pose
+            .xi()
+            .y
+            .atan2(pose.xi().x)
+            .to_degrees()
+            .rem_euclid(360.0);
+        assert!(
+            pose.xi().x < 0.0 && (185.0..195.0).contains(&azimuth),
+            "{azimuth}"
+        );
     }
 
     #[test]
@@ -354,11 +364,7 @@ mod tests {
 
     #[test]
     fn spring_vectors_from_eq2_match_eq34_35() {
-        let geometry = SegmentGeometry {
-            rest_length: 31.0,
-            spring_radius: 25.0,
-            plate_radius: 63.0,
-        };
+        let geometry = SegmentGeometry::new(31.0, 25.0, 63.0);
         let pose = SegmentPose {
             length: 20.0,
             s: Vector2::new(0.1, 0.05),
@@ -367,7 +373,8 @@ mod tests {
         let rot = pose.rotation();
         let p = pose.tip();
         for v in 1..=6 {
-            let theta = 2.0 * std::f64::consts::PI * v as f64 / 6.0;
+            // Any angle: Eq. 34-35 hold for every spring placement.
+            let theta = 2.0 * std::f64::consts::PI * v as f64 / 6.0 + 0.1 * v as f64;
             let r = Vector3::new(theta.cos(), theta.sin(), 0.0) * 25.0;
             let spring = p + rot * r - r; // Eq. 2
             let e = [theta.cos(), theta.sin()];
@@ -383,7 +390,7 @@ mod tests {
     fn projection_keeps_azimuth_and_lands_on_eq3_boundary() {
         let (arm, k) = fig3();
         let geometry = arm.segments()[0];
-        let sums = RingSums::new(&k, arm.directions());
+        let sums = RingSums::new(&k, arm.directions(0));
         let free = solve(&sums, &geometry, 11.0, Workspace::None, 0).unwrap();
         let projected = solve(&sums, &geometry, 11.0, Workspace::Project, 0).unwrap();
         assert!(projected.at_limit);
@@ -397,7 +404,7 @@ mod tests {
     #[test]
     fn no_pose_without_plates_is_an_error() {
         let arm = ArmGeometry::new(3, &[10.0], &[1.0], &[1.0]).unwrap();
-        let sums = RingSums::new(&[1.0, 1.0, 1e-3], arm.directions());
+        let sums = RingSums::new(&[1.0, 1.0, 1e-3], arm.directions(0));
         let err = solve(&sums, &arm.segments()[0], 5.0, Workspace::None, 0).unwrap_err();
         assert!(matches!(err, Error::NoPose { segment: 1, .. }));
     }

@@ -48,15 +48,17 @@ pub struct Trajectory {
 }
 
 /// Before simulating one segment: can any ring within the bounds hold the tip at the target
-/// (at the tendon `|p_des|`)? `None` when it can, otherwise the reason.
+/// (at the tendon `|p_des|`, the chord's length with a thick plate)? `None` when it can,
+/// otherwise the reason.
 pub fn single_segment_unreachable(
     controller: &StiffnessController,
     target: &Vector3<f64>,
 ) -> Result<Option<String>> {
     let arm = controller.arm();
     let geometry = &arm.segments()[0];
-    let length = target.norm();
-    let tip = Vector2::new(target.x, target.y);
+    let chord = controller.chord_target(target);
+    let length = chord.norm();
+    let tip = Vector2::new(chord.x, chord.y);
     let sine = tip.norm() / length;
     if sine > geometry.max_inclination_sine(length) {
         return Ok(Some(format!(
@@ -81,7 +83,7 @@ pub fn single_segment_unreachable(
         .collect();
     match ring_for_tip(
         geometry,
-        arm.directions(),
+        arm.directions(0),
         tip,
         length,
         &settings.k_min,
