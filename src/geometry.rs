@@ -67,6 +67,22 @@ impl SegmentGeometry {
     /// `p = d (sin a, cos a)` and `n = (sin 2a, cos 2a)`, so `face + t z = (d + 2 t cos a)
     /// (sin a, cos a)`: the chord points along `face + t z`, and
     /// `d = |face + t z| - 2 t cos a`.
+    /// The centre of the top plate's outer face (segment frame, mm) of the segment whose chord
+    /// is `chord`: `chord + t n`, `n` the plate normal (the third column of Eq. 32).
+    pub fn face_for_chord(&self, chord: nalgebra::Vector3<f64>) -> nalgebra::Vector3<f64> {
+        let length = chord.norm();
+        if length == 0.0 {
+            return nalgebra::Vector3::new(0.0, 0.0, self.plate_thickness);
+        }
+        let (sx, sy, cz) = (chord.x / length, chord.y / length, chord.z / length);
+        let normal = nalgebra::Vector3::new(
+            2.0 * sx * cz,
+            2.0 * sy * cz,
+            1.0 - 2.0 * (sx * sx + sy * sy),
+        );
+        chord + normal * self.plate_thickness
+    }
+
     pub fn chord_for_face(&self, face: nalgebra::Vector3<f64>) -> Option<nalgebra::Vector3<f64>> {
         let t = self.plate_thickness;
         let lifted = face + nalgebra::Vector3::new(0.0, 0.0, t);
@@ -488,6 +504,7 @@ mod tests {
             let face = chord + rotation.column(2) * 4.0;
             let back = seg.chord_for_face(face).unwrap();
             assert!((back - chord).norm() < 1e-12, "{back} vs {chord}");
+            assert!((seg.face_for_chord(chord) - face).norm() < 1e-12);
         }
         assert!(seg
             .chord_for_face(nalgebra::Vector3::new(0.0, 0.0, -3.0))

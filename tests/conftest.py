@@ -40,14 +40,25 @@ def table1_arm():
                         plate_radius=63.0)
 
 
-def random_arm(rng, n_segments=None, n_springs=None, plate_factor=(1.0, 3.0)):
-    """A random arm with a random stiffness and a taut, admissible tendon length."""
+def random_layout(rng, n_segments, n_springs):
+    """Uneven spring angles per segment (each spring up to a third of the even spacing off its
+    place), random ring offsets, and plates up to 6 mm thick."""
+    even = 2.0 * np.pi * np.arange(n_springs) / n_springs
+    jitter = rng.uniform(-1.0, 1.0, (n_segments, n_springs)) * (2.0 * np.pi / n_springs) / 3.0
+    return dict(spring_angles=even + jitter, ring_offset=rng.uniform(-np.pi, np.pi, n_segments),
+                plate_thickness=rng.uniform(0.0, 6.0, n_segments))
+
+
+def random_arm(rng, n_segments=None, n_springs=None, plate_factor=(1.0, 3.0), layout=False):
+    """A random arm with a random stiffness and a taut, admissible tendon length; with
+    ``layout`` also uneven rings and thick plates (``random_layout``)."""
     n_segments = n_segments or int(rng.integers(1, 5))
     n_springs = n_springs or int(rng.choice([3, 4, 6, 8]))
     rest = rng.uniform(10.0, 40.0, n_segments)
     radius = rng.uniform(3.0, 30.0, n_segments)
     plate = radius * rng.uniform(*plate_factor, n_segments)
-    arm = stiffarm.Arm(n_segments, n_springs, rest, radius, plate)
+    extra = random_layout(rng, n_segments, n_springs) if layout else {}
+    arm = stiffarm.Arm(n_segments, n_springs, rest, radius, plate, **extra)
     while True:
         stiffness = rng.uniform(0.3, 2.0, (n_segments, n_springs))
         tendon = rest.sum() * rng.uniform(0.45, 0.98)

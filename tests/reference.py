@@ -12,9 +12,14 @@ import numpy as np
 from scipy.optimize import least_squares
 
 
-def spring_angles(n_springs: int) -> np.ndarray:
-    """theta_v = 2 pi v / N_v for v = 1..N_v (paper Sec. II-A)."""
-    return 2.0 * np.pi * np.arange(1, n_springs + 1) / n_springs
+def spring_angles(n_springs) -> np.ndarray:
+    """Spring angles of a ring: an array is used as given; a count ``N_v`` gives the evenly
+    spaced ring with spring 1 on +x, index j at 2 pi j / N_v. (The paper prints 2 pi v / N_v,
+    the same ring turned by one spring; its own descriptions fix spring 1 on +x: the Fig. 3
+    ring has "lower stiffnesses in the -x direction", which only this numbering gives.)"""
+    if np.ndim(n_springs) > 0:
+        return np.asarray(n_springs, float)
+    return 2.0 * np.pi * np.arange(int(n_springs)) / int(n_springs)
 
 
 def rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -24,8 +29,9 @@ def rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * cross + (1.0 - np.cos(angle)) * cross @ cross
 
 
-def segment_transform(tip: np.ndarray) -> np.ndarray:
-    """4x4 transform of a segment with top-plate centre ``tip`` under the constraints."""
+def segment_transform(tip: np.ndarray, thickness: float = 0.0) -> np.ndarray:
+    """4x4 transform of a segment with top-plate centre ``tip`` under the constraints, then a
+    rigid plate of ``thickness`` (mm) along the top plate's own z axis."""
     x, y, z = tip
     rho = np.hypot(x, y)
     t = np.eye(4)
@@ -33,28 +39,31 @@ def segment_transform(tip: np.ndarray) -> np.ndarray:
         inclination = np.arctan2(rho, z)
         t[:3, :3] = rodrigues([-y, x, 0.0], 2.0 * inclination)
     t[:3, 3] = tip
-    return t
+    plate = np.eye(4)
+    plate[2, 3] = thickness
+    return t @ plate
 
 
-def spring_vectors(tip: np.ndarray, n_springs: int, spring_radius: float) -> np.ndarray:
-    """Eq. 2: l_v = p + Rot(q) r_v - r_v, one row per spring."""
+def spring_vectors(tip: np.ndarray, n_springs, spring_radius: float) -> np.ndarray:
+    """Eq. 2: l_v = p + Rot(q) r_v - r_v, one row per spring (``n_springs`` a count or the
+    ring's angles)."""
     theta = spring_angles(n_springs)
     r = spring_radius * np.stack([np.cos(theta), np.sin(theta), np.zeros_like(theta)], axis=1)
     rot = segment_transform(tip)[:3, :3]
     return tip[None, :] + r @ rot.T - r
 
 
-def signed_spring_lengths(tip: np.ndarray, n_springs: int, spring_radius: float) -> np.ndarray:
+def signed_spring_lengths(tip: np.ndarray, n_springs, spring_radius: float) -> np.ndarray:
     """Eq. 2's spring vectors measured along the segment axis p / |p|. Without shear they are
     parallel to p, so this is +-|l_v|; negative means a spring pushed through zero length,
     which the plates forbid physically (where Eq. 7's |l_v| would reward it)."""
     return spring_vectors(tip, n_springs, spring_radius) @ (tip / np.linalg.norm(tip))
 
 
-def segment_energy(tip, stiffness, rest_length, spring_radius) -> float:
+def segment_energy(tip, stiffness, rest_length, spring_radius, angles=None) -> float:
     """Eq. 7 for one segment, with the true spring lengths |l_v|."""
-    lengths = np.linalg.norm(spring_vectors(np.asarray(tip, float), len(stiffness),
-                                            spring_radius), axis=1)
+    ring = len(stiffness) if angles is None else angles
+    lengths = np.linalg.norm(spring_vectors(np.asarray(tip, float), ring, spring_radius), axis=1)
     return 0.5 * float(np.sum(np.asarray(stiffness) * (rest_length - lengths) ** 2))
 
 
@@ -63,7 +72,7 @@ def tip_from_xi(xi: np.ndarray, length: float) -> np.ndarray:
     return np.array([xi[0], xi[1], np.sqrt(max(length ** 2 - xi[0] ** 2 - xi[1] ** 2, 0.0))])
 
 
-def brute_force_segment(stiffness, rest_length, spring_radius, length) -> np.ndarray:
+def brute_force_segment(stiffness, rest_length, spring_radius, length, angles=None) -> np.ndarray:
     """Minimise Eq. 7 over the tip at a fixed segment length; returns the tip (mm).
 
     Least squares on the residuals sqrt(k_v) (l0 - |l_v|), whose squared sum is twice the
@@ -72,10 +81,11 @@ def brute_force_segment(stiffness, rest_length, spring_radius, length) -> np.nda
     """
     stiffness = np.asarray(stiffness, float)
     weights = np.sqrt(stiffness)
+    ring = len(stiffness) if angles is None else angles
 
     def residuals(xi):
         tip = tip_from_xi(xi, length)
-        lengths = np.linalg.norm(spring_vectors(tip, len(stiffness), spring_radius), axis=1)
+        lengths = np.linalg.norm(spring_vectors(tip, ring, spring_radius), axis=1)
         return weights * (rest_length - lengths)
 
     start = np.array([1e-3 * length, 0.0])
@@ -93,27 +103,34 @@ def paper_lengths(stiffness, rest_length, tendon_length) -> tuple[np.ndarray, fl
     return rest - force / k_eq, force
 
 
-def compose(tips: list[np.ndarray]) -> list[np.ndarray]:
-    """Global plate transforms, base first: T_1, T_1 T_2, ..."""
+def compose(tips: list[np.ndarray], thickness=None) -> list[np.ndarray]:
+    """Global plate transforms, base first: T_1, T_1 T_2, ... (plate thickness per segment)."""
+    thickness = np.zeros(len(tips)) if thickness is None else np.broadcast_to(thickness,
+                                                                              (len(tips),))
     frames = [np.eye(4)]
-    for tip in tips:
-        frames.append(frames[-1] @ segment_transform(tip))
+    for tip, t in zip(tips, thickness):
+        frames.append(frames[-1] @ segment_transform(tip, t))
     return frames
 
 
-def brute_force_arm(stiffness, rest_length, spring_radius, tendon_length):
+def brute_force_arm(stiffness, rest_length, spring_radius, tendon_length, angles=None,
+                    thickness=None):
     """The paper's multi-segment model: Eq. 18 lengths, each segment minimised by brute force.
+    ``angles``: ``(n_segments, n_springs)`` spring angles (default ring when None);
+    ``thickness``: per-segment top-plate thickness, mm.
 
-    Returns (end-effector position, list of global frames, segment lengths, tendon force).
+    Returns (end-effector position, list of global frames, segment lengths, springs-in-series
+    force of Eq. 18).
     """
     stiffness = np.asarray(stiffness, float)
     n_segments = stiffness.shape[0]
     rest = np.broadcast_to(np.asarray(rest_length, float), (n_segments,))
     radius = np.broadcast_to(np.asarray(spring_radius, float), (n_segments,))
+    rings = [None] * n_segments if angles is None else list(np.asarray(angles, float))
     lengths, force = paper_lengths(stiffness, rest, tendon_length)
-    tips = [brute_force_segment(stiffness[i], rest[i], radius[i], lengths[i])
+    tips = [brute_force_segment(stiffness[i], rest[i], radius[i], lengths[i], rings[i])
             for i in range(n_segments)]
-    frames = compose(tips)
+    frames = compose(tips, thickness)
     return frames[-1][:3, 3], frames, lengths, force
 
 

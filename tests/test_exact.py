@@ -83,9 +83,9 @@ def test_exact_lengths_without_plates_are_the_brute_force_minimum(seed):
     assert pose.energy == pytest.approx(energy, rel=1e-9)
     # Optimality: one tendon force in every segment, K_eff (l0 - d) = F.
     a, _ = arm.equilibrium_matrices(stiffness, tendon, lengths="exact", workspace="none")
-    theta = arm.spring_angles
-    e = np.stack([np.cos(theta), np.sin(theta)])
-    b = stiffness @ e.T
+    theta = arm.spring_angles  # (n_segments, n_springs)
+    e = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    b = np.einsum("nv,nvi->ni", stiffness, e)
     k_eff = stiffness.sum(axis=1) - np.einsum("ni,ni->n", b, np.linalg.solve(a, b[..., None])[..., 0])
     np.testing.assert_allclose(k_eff * (arm.rest_length - pose.segment_lengths),
                                pose.tendon_force, rtol=1e-9)

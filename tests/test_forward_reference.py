@@ -7,23 +7,47 @@ import reference
 from conftest import random_arm
 
 
-def _local_tips(frames):
-    """Each segment's tip in its own (bottom-plate) frame, from global frames."""
-    return [np.linalg.solve(frames[i], frames[i + 1])[:3, 3] for i in range(len(frames) - 1)]
+def _local_tips(frames, thickness=None):
+    """Each segment's chord tip (where its springs end) in its own bottom frame, from global
+    plate frames (outer faces): the top plate's thickness back along its own z axis."""
+    thickness = np.zeros(len(frames) - 1) if thickness is None else thickness
+    tips = []
+    for i in range(len(frames) - 1):
+        local = np.linalg.solve(frames[i], frames[i + 1])
+        tips.append(local[:3, 3] - local[:3, 2] * thickness[i])
+    return tips
+
+
+def _reference_energy(arm, stiffness, tendon):
+    """Eq. 7 of the whole arm at the brute-force pose of the paper's model (Eq. 18 lengths)."""
+    _, frames, lengths, _ = reference.brute_force_arm(
+        stiffness, arm.rest_length, arm.spring_radius, tendon, arm.spring_angles)
+    return sum(reference.segment_energy(tip, stiffness[i], arm.rest_length[i],
+                                        arm.spring_radius[i], arm.spring_angles[i])
+               for i, tip in enumerate(_local_tips(frames)))
 
 
 @pytest.mark.parametrize("seed", range(40))
 def test_closed_form_equals_brute_force_minimum_of_eq7(seed):
+    # Odd seeds: uneven rings turned by random offsets and thick plates (issue 12), which the
+    # reference builds from Eq. 2 with the arm's angles and rigid plate transforms.
     rng = np.random.default_rng(seed)
     while True:  # draw until no plate limit binds: Eq. 7's free minimum is then the answer
-        arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 1.0))
+        arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 1.0), layout=seed % 2 == 1)
         pose = arm.forward(stiffness, tendon)
         if not pose.at_limit.any():
             break
-    position, frames, lengths, force = reference.brute_force_arm(
-        stiffness, arm.rest_length, arm.spring_radius, tendon)
+    position, frames, lengths, series_force = reference.brute_force_arm(
+        stiffness, arm.rest_length, arm.spring_radius, tendon, arm.spring_angles,
+        arm.plate_thickness)
     np.testing.assert_allclose(pose.segment_lengths, lengths, rtol=0, atol=1e-10)
-    assert pose.tendon_force == pytest.approx(force, rel=1e-12)
+    # The tendon force is the tension of the pose, -dE/dl_t along the paper's path (not Eq.
+    # 18's springs-in-series value, which overstates it wherever a segment bends).
+    h = 1e-4 * tendon
+    tension = -(_reference_energy(arm, stiffness, tendon + h)
+                - _reference_energy(arm, stiffness, tendon - h)) / (2 * h)
+    assert pose.tendon_force == pytest.approx(tension, rel=1e-6)
+    assert pose.tendon_force <= series_force * (1 + 1e-12)
     np.testing.assert_allclose(pose.position, position, rtol=0, atol=1e-6)
     ours = arm.frames(stiffness, tendon)
     for i, frame in enumerate(frames):
@@ -33,15 +57,19 @@ def test_closed_form_equals_brute_force_minimum_of_eq7(seed):
     ours_q = pose.quaternion if pose.quaternion[0] >= 0 else -pose.quaternion
     np.testing.assert_allclose(ours_q, q, rtol=0, atol=1e-7)
     # The energy is Eq. 7 with true spring lengths at the closed-form pose.
-    tips = _local_tips(ours)
+    tips = _local_tips(ours, arm.plate_thickness)
     energy = sum(reference.segment_energy(tips[i], stiffness[i], arm.rest_length[i],
-                                          arm.spring_radius[i]) for i in range(arm.n_segments))
+                                          arm.spring_radius[i], arm.spring_angles[i])
+                 for i in range(arm.n_segments))
     assert pose.energy == pytest.approx(energy, rel=1e-10)
-    # Spring lengths (Eq. 35) against Eq. 2's vectors.
+    # Spring lengths (Eq. 35) against Eq. 2's vectors, and their forces, compression positive.
     for i in range(arm.n_segments):
-        vectors = reference.spring_vectors(tips[i], arm.n_springs, arm.spring_radius[i])
+        vectors = reference.spring_vectors(tips[i], arm.spring_angles[i], arm.spring_radius[i])
         np.testing.assert_allclose(pose.spring_lengths[i], np.linalg.norm(vectors, axis=1),
                                    rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            pose.spring_forces[i],
+            stiffness[i] * (arm.rest_length[i] - np.linalg.norm(vectors, axis=1)), atol=1e-8)
 
 
 @pytest.mark.parametrize("seed", range(10))

@@ -149,7 +149,7 @@ def test_control_matrix_definition_and_rank(table1_arm):
     m = table1_arm.control_matrix(stiffness, tendon)
     pose = table1_arm.forward(stiffness, tendon)
     frames = table1_arm.frames(stiffness, tendon)
-    theta = table1_arm.spring_angles
+    theta = table1_arm.spring_angles[0]  # every ring has the default angles
     e = np.stack([np.cos(theta), np.sin(theta)])  # (2, n_springs)
     for j in range(len(tendon)):
         for i in range(3):
@@ -197,12 +197,70 @@ def test_jacobian_broadcasts(table1_arm, fig3_arm):
     assert one.stiffness.shape == (2, 3, 1, 6)
 
 
-def test_jacobian_of_the_whole_arm_program_is_not_implemented(fig3_arm):
-    # At 11 mm the Fig. 3 segment's plate limit binds: lengths='exact' needs the program.
-    pose = fig3_arm.forward(FIG3_STIFFNESS, 11.0, lengths="exact", workspace="exact")
-    assert pose.at_limit[0]
-    with pytest.raises(NotImplementedError, match="whole-arm program"):
-        fig3_arm.jacobian(FIG3_STIFFNESS, 11.0, lengths="exact", workspace="exact")
+def _central_differences(arm, stiffness, tendon, **mode):
+    """Central differences of position, quaternion and tendon force by every stiffness and the
+    tendon, shaped like the Jacobian's fields."""
+    def outputs(k, l):
+        pose = arm.forward(k, l, **mode)
+        return np.concatenate([pose.position, pose.quaternion, [pose.tendon_force]])
+
+    by_k = np.zeros((8,) + stiffness.shape)
+    for index in np.ndindex(stiffness.shape):
+        h = 1e-6 * stiffness[index]
+        up, down = stiffness.copy(), stiffness.copy()
+        up[index] += h
+        down[index] -= h
+        by_k[(slice(None),) + index] = (outputs(up, tendon) - outputs(down, tendon)) / (2 * h)
+    h = 1e-6 * tendon
+    by_l = (outputs(stiffness, tendon + h) - outputs(stiffness, tendon - h)) / (2 * h)
+    return by_k, by_l
+
+
+@pytest.mark.parametrize("n_segments", [1, 2, 3, 4])
+def test_exact_mode_jacobian_with_limits_binding(n_segments):
+    # Issue 12: lengths='exact', workspace='exact' where plate limits bind (the whole-arm
+    # problem): implicit differentiation of every segment's axial balance, against central
+    # differences of forward. Small plates so that the limits bind early.
+    rng = np.random.default_rng(40 + n_segments)
+    checked = 0
+    for _ in range(400):
+        arm, stiffness, tendon = random_arm(rng, n_segments=n_segments, plate_factor=(1.0, 1.5),
+                                            layout=bool(rng.integers(2)))
+        mode = dict(lengths="exact", workspace="exact")
+        pose = arm.forward(stiffness, tendon, **mode)
+        sine = np.linalg.norm(_local_bending(arm, stiffness, tendon, mode), axis=-1)
+        bound = np.minimum(pose.segment_lengths / (2 * arm.plate_radius), 1.0)
+        if not pose.at_limit.any() or np.any(sine > 0.95) or np.any(
+                pose.segment_lengths < 1e-3):
+            continue
+        # FD straddles a kink where a limit is about to (de)activate: keep clear of it.
+        if np.any(~pose.at_limit & (sine > 0.999 * bound)):
+            continue
+        jac = arm.jacobian(stiffness, tendon, **mode)
+        by_k, by_l = _central_differences(arm, stiffness, tendon, **mode)
+        analytic_k = np.concatenate([jac.stiffness, jac.quaternion_stiffness,
+                                     jac.tendon_force_stiffness[None]])
+        analytic_l = np.concatenate([jac.tendon_length, jac.quaternion_tendon_length,
+                                     [jac.tendon_force_tendon_length]])
+        scale = np.abs(by_k[:7]).max()
+        np.testing.assert_allclose(analytic_k[:7], by_k[:7], atol=2e-6 * scale)
+        np.testing.assert_allclose(analytic_k[7], by_k[7], atol=2e-6 * np.abs(by_k[7]).max())
+        np.testing.assert_allclose(analytic_l, by_l, atol=2e-6 * np.abs(by_l).max())
+        checked += 1
+        if checked == 3:
+            break
+    assert checked == 3
+
+
+def _local_bending(arm, stiffness, tendon, mode):
+    """Each segment's s = xi / d in its own frame (chord direction), from the frames."""
+    frames = arm.frames(stiffness, tendon, **mode)
+    s = []
+    for i in range(arm.n_segments):
+        local = np.linalg.solve(frames[i], frames[i + 1])
+        chord = local[:3, 3] - local[:3, 2] * arm.plate_thickness[i]
+        s.append(chord[:2] / max(np.linalg.norm(chord), 1e-300))
+    return np.array(s)
 
 
 def test_gradient_functions_validate_like_forward(table1_arm):

@@ -113,10 +113,16 @@ def test_segment_lengths_sum_to_a_taut_tendon(seed):
     pose = arm.forward(stiffness, tendon)
     assert pose.segment_lengths.sum() == pytest.approx(tendon, rel=1e-13)
     assert pose.tendon_force > 0
-    # The same force in every segment's axial spring (Eq. 17-18).
+    # Eq. 17-18: one springs-in-series force K_eq (l0 - d) shared by every segment.
     k_eq = stiffness.sum(axis=1)
-    np.testing.assert_allclose(k_eq * (arm.rest_length - pose.segment_lengths),
-                               pose.tendon_force, rtol=1e-10)
+    series = k_eq * (arm.rest_length - pose.segment_lengths)
+    np.testing.assert_allclose(series, series[0], rtol=1e-10)
+    # The reported force is the tension of the pose, -dE/dl_t along the paper's path; bending
+    # relaxes a segment axially, so it never exceeds the springs-in-series value.
+    h = 1e-5 * tendon
+    tension = -(arm.energy(stiffness, tendon + h) - arm.energy(stiffness, tendon - h)) / (2 * h)
+    assert pose.tendon_force == pytest.approx(tension, rel=1e-6)
+    assert pose.tendon_force <= series[0] * (1 + 1e-12)
 
 
 def test_slack_tendon_rests_straight(table1_arm):

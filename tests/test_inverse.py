@@ -14,12 +14,21 @@ def segment():
     return paper.control_segment()
 
 
+def _effective_axial(arm, stiffness):
+    """K_eff = K_eq - b^T A^-1 b per segment (DESIGN.md): the axial stiffness of a freely
+    bending segment."""
+    g, k_eq = _ring_invariants(arm, stiffness)
+    theta = arm.spring_angles
+    b = np.einsum("nv,nvi->ni", stiffness, np.stack([np.cos(theta), np.sin(theta)], axis=-1))
+    return k_eq - np.einsum("ni,ni->n", b, g)
+
+
 def _ring_invariants(arm, stiffness):
     """What a tendon sweep identifies: each ring's bending vector A^-1 b, and K_eq = sum k."""
-    theta = arm.spring_angles
-    e = np.stack([np.cos(theta), np.sin(theta)])
-    a = np.einsum("nv,iv,jv->nij", stiffness, e, e)
-    b = stiffness @ e.T
+    theta = arm.spring_angles  # (n_segments, n_springs)
+    e = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    a = np.einsum("nv,nvi,nvj->nij", stiffness, e, e)
+    b = np.einsum("nv,nvi->ni", stiffness, e)
     return np.linalg.solve(a, b[..., None])[..., 0], stiffness.sum(axis=1)
 
 
@@ -143,7 +152,12 @@ def test_noise_free_identification_recovers_what_is_identifiable(n_segments):
     # With the tendon force the absolute scale follows too.
     forced = stiffarm.fit_stiffness(arm, sweep, clean.position, 0.1, 5.0, regularization=1e-7,
                                     tendon_forces=clean.tendon_force)
-    assert not forced.scale_pinned and forced.rank == 3 * n_segments
+    # The tendon force is the tension of the pose, -dE/dl_t (issue 12): beyond the scale it
+    # carries each bent segment's relaxed axial stiffness (K_eff = K_eq - b^T A^-1 b, and the
+    # plate limit's share where it binds), so it fixes more than the one scale factor that
+    # Eq. 18's springs-in-series value did.
+    assert not forced.scale_pinned and forced.rank > 3 * n_segments - 1
+    np.testing.assert_allclose(forced.tendon_force_residuals, 0.0, atol=1e-6)
     np.testing.assert_allclose(_ring_invariants(arm, forced.x)[1], keq_true, rtol=1e-3)
 
 
@@ -164,8 +178,11 @@ def test_identification_with_noise(n_segments):
     forces = clean.tendon_force * (1 + rng.normal(0.0, 0.01, sweep.size))
     forced = stiffarm.fit_stiffness(arm, sweep, noisy, 0.1, 5.0, tendon_forces=forces)
     if n_segments == 1:
-        # One segment: K_eq = F / (l0 - d) follows from the forces alone, to about their noise.
-        assert _ring_invariants(arm, forced.x)[1][0] == pytest.approx(truth.sum(), rel=0.01)
+        # One segment bending freely pulls with F = K_eff (l0 - d), K_eff = K_eq - b^T A^-1 b
+        # (the tension of the pose, -dE/dl_t): K_eff follows from the forces alone, to about
+        # their noise.
+        assert _effective_axial(arm, forced.x)[0] == pytest.approx(
+            _effective_axial(arm, truth)[0], rel=0.01)
 
 
 def test_robust_loss_resists_outliers():

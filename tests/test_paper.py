@@ -9,13 +9,18 @@ from conftest import FIG3_STIFFNESS, TABLE1, TABLE1_FINAL_TENDON
 def test_fig3_segment_bends_towards_soft_springs_and_reaches_the_limit(fig3_arm):
     tendon = np.linspace(31.0, 11.0, 81)
     pose = fig3_arm.forward(FIG3_STIFFNESS, tendon)
-    theta = fig3_arm.spring_angles
+    theta = fig3_arm.spring_angles[0]
     stiff_direction = np.array([np.sum(FIG3_STIFFNESS * np.cos(theta)),
                                 np.sum(FIG3_STIFFNESS * np.sin(theta))])
     bent = pose.position[1:, :2]
-    # Away from the stiff side: towards the soft springs, and to -x as the paper says.
+    # Away from the stiff side: towards the soft springs, and to -x as the paper says ("lower
+    # stiffnesses in the -x direction"): with spring 1 on +x the free bending direction is
+    # -A^-1 b, azimuth ~190 deg, and the plate limit's projection keeps that azimuth.
     assert np.all(bent @ stiff_direction < 0)
     assert np.all(pose.position[1:, 0] < 0)
+    azimuth = np.degrees(np.arctan2(bent[:, 1], bent[:, 0])) % 360
+    np.testing.assert_allclose(azimuth, azimuth[0], atol=1e-9)  # one bending plane
+    assert 185.0 < azimuth[0] < 195.0
     # Straight and free at the start; the collision limit becomes active as it contracts and
     # stays active to the end.
     assert not pose.at_limit[0, 0]

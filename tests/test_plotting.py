@@ -34,7 +34,7 @@ def test_plot_arm_draws_every_spring_plate_and_the_tip():
     frames = arm.frames(k, 28.0)
     first_spring = _by_gid(ax, "spring")[2 * arm.n_segments * arm.n_springs]
     x, y, z = first_spring.get_data_3d()
-    theta = arm.spring_angles[0]
+    theta = arm.spring_angles[0, 0]
     attach = np.array([25.0 * np.cos(theta), 25.0 * np.sin(theta), 0.0, 1.0])
     np.testing.assert_allclose([x[0], y[0], z[0]], (frames[0] @ attach)[:3], atol=1e-12)
     np.testing.assert_allclose([x[1], y[1], z[1]], (frames[1] @ attach)[:3], atol=1e-12)

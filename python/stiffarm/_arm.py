@@ -23,12 +23,19 @@ class Pose(NamedTuple):
         quaternion: ``(..., 4)`` end-effector orientation ``[w, x, y, z]`` in the base frame.
         segment_tips: ``(..., n_segments, 3)`` each segment's top plate centre, base frame, mm.
         segment_lengths: ``(..., n_segments)`` each segment's length ``d = |p|`` (Eq. 4), mm.
-        tendon_force: ``(...)`` tendon tension ``F`` (Eq. 18), N; 0 when the tendon is slack.
+        tendon_force: ``(...)`` tendon tension ``F = -dE/dl_t``, N: the force that holds this
+            pose, the derivative of ``energy`` along the mode's own equilibrium path (in the
+            exact modes also every segment's axial balance). 0 when the tendon is slack. In
+            ``lengths="paper"`` it is not Eq. 18's springs-in-series value
+            ``(sum l0 - l_t) / sum(1/K_eq)``, which sets the paper's lengths but overstates the
+            tension of a bent segment (``K_eq`` ignores that bending relaxes it axially).
         energy: ``(...)`` stored spring energy, the sum of Eq. 13 over segments, N*mm.
         at_limit: ``(..., n_segments)`` bool, whether the plate-collision limit (Eq. 3) holds
             that segment.
         spring_lengths: ``(..., n_segments, n_springs)`` spring lengths ``d - 2R e_v . s``
             (Eq. 35), mm.
+        spring_forces: ``(..., n_segments, n_springs)`` spring forces ``k_v (l0 - |l_v|)``, N,
+            compression positive.
     """
 
     position: np.ndarray
@@ -39,6 +46,7 @@ class Pose(NamedTuple):
     energy: Union[np.ndarray, np.float64]
     at_limit: np.ndarray
     spring_lengths: np.ndarray
+    spring_forces: np.ndarray
 
 
 class Jacobian(NamedTuple):
@@ -53,7 +61,7 @@ class Jacobian(NamedTuple):
         quaternion_tendon_length: ``(..., 4)`` ``dq/dl_t``, per mm.
         position: ``(..., 3)`` the end-effector position the derivatives are taken at, mm.
         quaternion: ``(..., 4)`` the end-effector quaternion there.
-        tendon_force: ``(...)`` the tendon force there, N.
+        tendon_force: ``(...)`` the tendon force there, N (``Pose.tendon_force``).
         tendon_force_stiffness: ``(..., n_segments, n_springs)`` ``dF/dk``, N per N/mm.
         tendon_force_tendon_length: ``(...)`` ``dF/dl_t``, N/mm.
     """
@@ -79,6 +87,18 @@ def _per_segment(name: str, value: ArrayLike, n_segments: int) -> list:
     return np.broadcast_to(array, (n_segments,)).tolist()
 
 
+def _spring_angles(value: Optional[ArrayLike], n_segments: int, n_springs: int) -> Optional[list]:
+    if value is None:
+        return None
+    array = as_float_array("spring_angles", value)
+    if array.shape not in ((n_springs,), (n_segments, n_springs)):
+        raise ValueError(
+            f"spring_angles: expected radians of shape ({n_springs},) (one ring for every "
+            f"segment) or ({n_segments}, {n_springs}) (one row per segment), got shape "
+            f"{array.shape}")
+    return array.reshape(-1).tolist()
+
+
 def _check_mode(name: str, value: str, allowed: Tuple[str, ...]) -> str:
     if value not in allowed:
         raise ValueError(f"{name}: got {value!r}, allowed: {', '.join(map(repr, allowed))}")
@@ -94,13 +114,31 @@ class Arm:
 
     Args:
         n_segments: number of segments, ``>= 1``.
-        n_springs: springs per segment ring ``N_v``, ``>= 3``. Spring ``v`` (1-based) sits at
-            angle ``2*pi*v/n_springs``, array index ``v - 1``.
+        n_springs: springs per segment ring ``N_v``, ``>= 3``. Spring ``v`` (1-based, array
+            index ``j = v - 1``) sits at angle ``2*pi*j/n_springs`` by default: spring 1 on
+            +x. (The paper prints ``theta_v = 2*pi*v/N_v``, the same ring turned by one spring;
+            its descriptions of Fig. 3 and Table I fit spring 1 on +x. To use the printed
+            formula pass ``spring_angles=2*np.pi*np.arange(1, n_springs + 1)/n_springs``.)
         rest_length: natural spring length ``l0`` = relaxed segment length, mm, ``> 0``;
             a scalar or one value per segment.
         spring_radius: radius ``R`` of the spring circle, mm, ``> 0``; scalar or per segment.
         plate_radius: outer plate radius ``R_o`` of the collision limit (Eq. 3), mm,
             ``>= spring_radius``; scalar or per segment. Defaults to ``spring_radius``.
+        spring_angles: explicit spring angles, radians, measured from +x about the segment
+            axis: ``(n_springs,)`` for every ring or ``(n_segments, n_springs)`` one row per
+            segment. Any placement (uneven spacing, a ring with a spring removed): finite,
+            distinct modulo ``2*pi``, and not (nearly) all on one line through the centre.
+        ring_offset: a rotation of each segment's ring about its axis, radians (segments
+            mounted turned against each other); scalar or per segment. Added to the angles.
+        plate_thickness: thickness of each segment's top plate, mm, ``>= 0``; scalar or per
+            segment. A rigid offset along the plate's normal between where a segment's
+            springs end and where the next segment's begin; the last segment's is the offset
+            from its springs to the end effector on the tip plate's outer face. Poses
+            (``position``, ``segment_tips``, ``frames``) are at the plates' outer faces; the
+            base frame is the base plate's top face, so its thickness never enters.
+            ``tendon_length`` measures the spring gaps only, ``sum_i d_i`` (Eq. 6), in every
+            function: a tendon measured anchor to anchor through the plates is longer by the
+            thickness of the plates it passes.
 
     The defaults are the paper's hardware segment (``l0 = 31``, ``R = 25`` mm); its plates have
     ``R_o = 63`` mm (pass ``plate_radius=63.0``).
@@ -113,7 +151,7 @@ class Arm:
     """
 
     __slots__ = ("_core", "_n_segments", "_n_springs", "_rest_length", "_spring_radius",
-                 "_plate_radius")
+                 "_plate_radius", "_spring_angles", "_plate_thickness")
 
     def __init__(
         self,
@@ -122,6 +160,9 @@ class Arm:
         rest_length: ArrayLike = 31.0,
         spring_radius: ArrayLike = 25.0,
         plate_radius: Optional[ArrayLike] = None,
+        spring_angles: Optional[ArrayLike] = None,
+        ring_offset: ArrayLike = 0.0,
+        plate_thickness: ArrayLike = 0.0,
     ) -> None:
         for name, value in (("n_segments", n_segments), ("n_springs", n_springs)):
             if isinstance(value, (bool, np.bool_)):
@@ -134,13 +175,19 @@ class Arm:
         radius = _per_segment("spring_radius", spring_radius, n_segments)
         plate = radius if plate_radius is None else _per_segment(
             "plate_radius", plate_radius, n_segments)
-        self._core = _core.ArmCore(n_springs, rest, radius, plate)
+        angles = _spring_angles(spring_angles, n_segments, n_springs)
+        offset = _per_segment("ring_offset", ring_offset, n_segments)
+        thickness = _per_segment("plate_thickness", plate_thickness, n_segments)
+        self._core = _core.ArmCore(n_springs, rest, radius, plate, angles, offset, thickness)
         self._n_segments = n_segments
         self._n_springs = n_springs
         self._rest_length = np.array(rest)
         self._spring_radius = np.array(radius)
         self._plate_radius = np.array(plate)
-        for array in (self._rest_length, self._spring_radius, self._plate_radius):
+        self._spring_angles = np.array(self._core.spring_angles).reshape(n_segments, n_springs)
+        self._plate_thickness = np.array(thickness)
+        for array in (self._rest_length, self._spring_radius, self._plate_radius,
+                      self._spring_angles, self._plate_thickness):
             array.flags.writeable = False
 
     # -- geometry -------------------------------------------------------------------------
@@ -171,33 +218,53 @@ class Arm:
 
     @property
     def spring_angles(self) -> np.ndarray:
-        """``(n_springs,)`` spring angles ``theta_v = 2*pi*v/N_v``, ``v = 1..N_v``, radians."""
-        return 2.0 * np.pi * np.arange(1, self._n_springs + 1) / self._n_springs
+        """``(n_segments, n_springs)`` every ring's spring angles, radians, ring offsets
+        included (read-only). By default row ``i`` is ``2*pi*j/N_v``, ``j = 0..N_v-1``: spring
+        1 (index 0) on +x."""
+        return self._spring_angles
+
+    @property
+    def plate_thickness(self) -> np.ndarray:
+        """``(n_segments,)`` thickness of each segment's top plate, mm (read-only)."""
+        return self._plate_thickness
+
+    def _default_ring(self) -> bool:
+        default = 2.0 * np.pi * np.arange(self._n_springs) / self._n_springs
+        return bool(np.array_equal(self._spring_angles, np.broadcast_to(default,
+                                                                         self._spring_angles.shape)))
 
     def __repr__(self) -> str:
         def show(a: np.ndarray) -> str:
-            return repr(float(a[0])) if np.all(a == a[0]) else repr(a.tolist())
+            return repr(float(a.flat[0])) if np.all(a == a.flat[0]) else repr(a.tolist())
 
+        extra = ""
+        if not self._default_ring():
+            rows = self._spring_angles
+            extra += f", spring_angles={show(rows[0]) if np.all(rows == rows[0]) else show(rows)}"
+        if np.any(self._plate_thickness != 0):
+            extra += f", plate_thickness={show(self._plate_thickness)}"
         return (f"Arm(n_segments={self._n_segments}, n_springs={self._n_springs}, "
                 f"rest_length={show(self._rest_length)}, "
                 f"spring_radius={show(self._spring_radius)}, "
-                f"plate_radius={show(self._plate_radius)})")
+                f"plate_radius={show(self._plate_radius)}{extra})")
+
+    def _key(self) -> tuple:
+        return (self._n_segments, self._n_springs, self._rest_length.tobytes(),
+                self._spring_radius.tobytes(), self._plate_radius.tobytes(),
+                self._spring_angles.tobytes(), self._plate_thickness.tobytes())
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Arm):
             return NotImplemented
-        return (self._n_segments == other._n_segments and self._n_springs == other._n_springs
-                and np.array_equal(self._rest_length, other._rest_length)
-                and np.array_equal(self._spring_radius, other._spring_radius)
-                and np.array_equal(self._plate_radius, other._plate_radius))
+        return self._key() == other._key()
 
     def __hash__(self) -> int:
-        return hash((self._n_segments, self._n_springs, self._rest_length.tobytes(),
-                     self._spring_radius.tobytes(), self._plate_radius.tobytes()))
+        return hash(self._key())
 
     def __reduce__(self):
         return (Arm, (self._n_segments, self._n_springs, self._rest_length.tolist(),
-                      self._spring_radius.tolist(), self._plate_radius.tolist()))
+                      self._spring_radius.tolist(), self._plate_radius.tolist(),
+                      self._spring_angles.tolist(), 0.0, self._plate_thickness.tolist()))
 
     # -- kinematics -----------------------------------------------------------------------
     def forward(
@@ -220,10 +287,14 @@ class Arm:
                 minimum of the arm's energy under the tendon (a bent segment is axially softer:
                 ``K_eff = K_eq - b^T A^-1 b``; where a plate limit binds or a length would reach
                 zero, the whole-arm convex program). Needs ``workspace="exact"`` or ``"none"``.
+                Either way ``tendon_length`` is the sum of the segment lengths (spring gaps).
             workspace: the plate-collision limit of Eq. 3. ``"project"`` (the paper's rule,
                 Sec. III-A): a closed-form tip beyond the limit is moved radially onto it.
                 ``"exact"``: the energy minimum on the collision disc. ``"none"``: ignore the
                 plates (``ValueError`` where the closed form has no pose, ``|xi| >= d``).
+                Eq. 3 bounds ``sin(inclination) <= d/(2 R_o)`` and is undefined for
+                ``d > 2 R_o``; there the library's bound is ``sin(inclination) <= 1`` (a long
+                segment with small plates may fold flat, and has no Jacobian there).
 
         The leading axes of ``stiffness`` and ``tendon_length`` broadcast together (NumPy
         rules) into the batch shape ``...`` of every field of the returned :class:`Pose`.
@@ -237,10 +308,11 @@ class Arm:
                 batch index and the allowed range.
         """
         out = self._core.forward(*self._core_args(stiffness, tendon_length, lengths, workspace))
-        position, quaternion, tips, seg_lengths, force, energy, at_limit, springs = out
+        position, quaternion, tips, seg_lengths, force, energy, at_limit, springs, forces = out
         if force.ndim == 0:
             force, energy = force[()], energy[()]
-        return Pose(position, quaternion, tips, seg_lengths, force, energy, at_limit, springs)
+        return Pose(position, quaternion, tips, seg_lengths, force, energy, at_limit, springs,
+                    forces)
 
     def frames(
         self,
@@ -321,11 +393,13 @@ class Arm:
         """Analytical derivatives of the end-effector pose, computed with the pose in one pass.
 
         Includes every path by which a stiffness moves the tip: its own segment's bending
-        (Eq. 26), every segment's length through the shared tendon force (Eq. 18), the
-        composition of frames (Eq. 5), and, where the collision limit holds a segment
-        (``workspace="project"``), the slide of its tip along the boundary. A slack tendon
-        gives zero derivatives (the arm rests straight whatever the stiffness). Arguments as
-        in :meth:`forward`.
+        (Eq. 26), every segment's length through the shared tendon (Eq. 18, or the axial
+        balance of the exact energy minimum, differentiated implicitly), the composition of
+        frames (Eq. 5, plate thickness included), and, where a collision limit holds a segment,
+        the slide of its tip along the boundary (the projection's, or the exact disc
+        minimum's). Every mode, limits binding or not; also the tendon force's derivatives.
+        A slack tendon gives zero derivatives (the arm rests straight whatever the
+        stiffness). Arguments as in :meth:`forward`.
 
         Scaling every stiffness by one factor does not move the tip, so
         ``np.einsum("...rnv,...nv->...r", jac.stiffness, stiffness)`` is zero.

@@ -67,8 +67,8 @@ def plot_arm(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax: Any =
     transforms = np.asarray(arm.frames(stiffness, tendon_length, lengths=lengths,
                                        workspace=workspace))
     transforms = transforms.reshape(-1, arm.n_segments + 1, 4, 4)
-    angles = arm.spring_angles
-    ring = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
+    angles = arm.spring_angles  # (n_segments, n_springs)
+    rings = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
     circle_angles = np.linspace(0.0, 2.0 * np.pi, 73)
     circle = np.stack([np.cos(circle_angles), np.sin(circle_angles),
                        np.zeros_like(circle_angles)], axis=1)
@@ -88,9 +88,11 @@ def plot_arm(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax: Any =
             ax.add_collection3d(disc)
             drawn.append(outline)
         for segment in range(arm.n_segments):
-            attach = arm.spring_radius[segment] * ring
+            attach = arm.spring_radius[segment] * rings[segment]
             bottom = _apply(frame[segment], attach)
-            top = _apply(frame[segment + 1], attach)
+            # The springs end on the top plate's inner face, its thickness below the frame.
+            top = _apply(frame[segment + 1],
+                         attach - [0.0, 0.0, float(arm.plate_thickness[segment])])
             for v in range(arm.n_springs):
                 (line,) = ax.plot(*np.stack([bottom[v], top[v]]).T, color=color or "0.35",
                                   alpha=alpha, linewidth=1.2)

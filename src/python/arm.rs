@@ -81,12 +81,18 @@ impl ArmCore {
 
 #[pymethods]
 impl ArmCore {
+    /// `spring_angles`: `n_springs` or `n_segments * n_springs` values (rad) or `None` for the
+    /// default ring; `ring_offset` and `plate_thickness` one value per segment.
     #[new]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         n_springs: i64,
         rest_length: Vec<f64>,
         spring_radius: Vec<f64>,
         plate_radius: Vec<f64>,
+        spring_angles: Option<Vec<f64>>,
+        ring_offset: Vec<f64>,
+        plate_thickness: Vec<f64>,
     ) -> PyResult<Self> {
         let n_springs = usize::try_from(n_springs).map_err(|_| {
             to_py_err(
@@ -97,7 +103,16 @@ impl ArmCore {
                 &[],
             )
         })?;
-        ArmGeometry::new(n_springs, &rest_length, &spring_radius, &plate_radius)
+        let build = || -> crate::error::Result<ArmGeometry> {
+            let geometry =
+                ArmGeometry::new(n_springs, &rest_length, &spring_radius, &plate_radius)?;
+            let angles =
+                spring_angles.unwrap_or_else(|| geometry.spring_angles()[..n_springs].to_vec());
+            geometry
+                .with_spring_angles(&angles, &ring_offset)?
+                .with_plate_thickness(&plate_thickness)
+        };
+        build()
             .map(|geometry| ArmCore { geometry })
             .map_err(|e| to_py_err(e, &[]))
     }
@@ -112,8 +127,31 @@ impl ArmCore {
         self.geometry.n_springs()
     }
 
+    /// Every ring's spring angles (rad), segment-major, ring offsets included.
+    #[getter]
+    fn spring_angles(&self) -> Vec<f64> {
+        self.geometry.spring_angles().to_vec()
+    }
+
+    /// One segment: the chord tip (mm, segment frame) whose top plate's outer face centre is at
+    /// `face`; `None` where no pose of positive length has it there.
+    fn chord_for_face(&self, segment: usize, face: [f64; 3]) -> PyResult<Option<[f64; 3]>> {
+        let geometry = self.segment(segment)?;
+        Ok(geometry
+            .chord_for_face(nalgebra::Vector3::from(face))
+            .map(|p| [p.x, p.y, p.z]))
+    }
+
+    /// The top plate's outer face centre (mm) of the segment whose chord tip is `chord`.
+    fn face_for_chord(&self, segment: usize, chord: [f64; 3]) -> PyResult<[f64; 3]> {
+        let face = self
+            .segment(segment)?
+            .face_for_chord(nalgebra::Vector3::from(chord));
+        Ok([face.x, face.y, face.z])
+    }
+
     /// (position, quaternion, segment_tips, segment_lengths, tendon_force, energy, at_limit,
-    /// spring_lengths), each shaped `batch + trailing`.
+    /// spring_lengths, spring_forces), each shaped `batch + trailing`.
     fn forward<'py>(
         &self,
         py: Python<'py>,
@@ -140,6 +178,7 @@ impl ArmCore {
                 OutputSpec::real(&[]),
                 OutputSpec::real(&[]),
                 OutputSpec::flags(&[n]),
+                OutputSpec::real(&[n, m]),
                 OutputSpec::real(&[n, m]),
             ],
         )
@@ -270,7 +309,7 @@ impl ArmCore {
         let geometry = self.segment(segment)?;
         let kernel = LandscapeKernel {
             geometry,
-            directions: self.geometry.directions(),
+            directions: self.geometry.directions(segment),
         };
         let args = [
             ArrayArg {
@@ -311,7 +350,7 @@ impl ArmCore {
         reference: Vec<f64>,
     ) -> PyResult<Option<Vec<f64>>> {
         let geometry = self.segment(segment)?;
-        let directions = self.geometry.directions();
+        let directions = self.geometry.directions(segment);
         let tip = nalgebra::Vector2::new(tip[0], tip[1]);
         let outcome = py
             .detach(|| {
@@ -339,7 +378,7 @@ impl ArmCore {
         let geometry = self.segment(segment)?;
         let kernel = ReachKernel {
             geometry,
-            directions: self.geometry.directions(),
+            directions: self.geometry.directions(segment),
             lower: &lower,
             upper: &upper,
             length,
