@@ -73,6 +73,23 @@ BATTERY = [
      ValueError, r"dt: got -0.01, allowed: finite and > 0 s"),
     ("unreachable target", lambda: stiffarm.solve_stiffness(SEGMENT, [4.0, 0.0, 3.0], 0.05, 2.0),
      stiffarm.UnreachableError, r"no stiffness within the bounds holds the tip there"),
+    ("spring_angles of the wrong shape", lambda: stiffarm.Arm(3, 6, spring_angles=np.zeros(5)),
+     ValueError, r"spring_angles: expected radians of shape \(6,\) .* or \(3, 6\)"),
+    ("NaN or inf in spring_angles", lambda: stiffarm.Arm(1, 3, spring_angles=[0, 1, np.nan]),
+     ValueError, r"spring_angles at spring 3: got NaN, allowed: finite \(rad\)"),
+    ("two springs at one angle", lambda: stiffarm.Arm(
+        2, 3, spring_angles=[[0, 1, 2], [0, 2, 2 + 2 * np.pi]]), ValueError,
+     r"spring_angles: at segment 2, spring 2: springs 2 and 3 sit at the same angle"),
+    ("springs on one line through the centre", lambda: stiffarm.Arm(
+        1, 4, spring_angles=[0, 1e-6, np.pi, np.pi + 1e-6]), ValueError,
+     r"spring_angles: the springs lie \(nearly\) on one line through the centre"),
+    ("NaN or inf ring_offset", lambda: stiffarm.Arm(2, 6, ring_offset=[0.0, np.inf]), ValueError,
+     r"ring_offset at segment 2: got inf, allowed: finite \(rad\)"),
+    ("negative plate_thickness", lambda: stiffarm.Arm(2, 6, plate_thickness=[4.0, -1.0]),
+     ValueError, r"plate_thickness at segment 2: got -1, allowed: finite and >= 0 mm"),
+    ("plate_thickness per plate of the wrong length", lambda: stiffarm.Arm(
+        3, 6, plate_thickness=[4.0, 4.0]), ValueError,
+     r"plate_thickness: expected a scalar or one value per segment \(shape \(3,\)\)"),
 ]
 
 

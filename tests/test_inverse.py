@@ -213,3 +213,39 @@ def test_a_missing_optional_dependency_says_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "scipy.optimize", None)  # as if SciPy were absent
     with pytest.raises(ImportError, match=r"fit_stiffness needs scipy: pip install 'stiffarm\[fit\]'"):
         stiffarm.fit_stiffness(paper.hardware_segment(), [20.0], [[0.0, 0.0, 20.0]], 0.1, 5.0)
+
+
+def test_fit_in_exact_mode_across_the_plate_limit():
+    # Issue 12: a sweep that reaches the plate limit, fitted with lengths='exact' (default
+    # workspace 'exact'): the whole-arm Jacobian exists there now. Positions and forces of the
+    # true exact model are reproduced.
+    arm = paper.hardware_segment()
+    truth = np.array([[1.93, 0.83, 0.62, 0.50, 0.60, 0.60]])
+    sweep = np.linspace(30.0, 9.0, 25)
+    clean = arm.forward(truth, sweep, lengths="exact", workspace="exact")
+    assert clean.at_limit[:, 0].sum() >= 5
+    fit = stiffarm.fit_stiffness(arm, sweep, clean.position, 0.1, 5.0, lengths="exact",
+                                 tendon_forces=clean.tendon_force, regularization=1e-7,
+                                 n_starts=3)
+    assert fit.success
+    assert fit.rms_mm < 1e-4
+    np.testing.assert_allclose(fit.tendon_force_residuals, 0.0, atol=1e-4)
+    with pytest.raises(ValueError, match="workspace"):
+        stiffarm.fit_stiffness(arm, sweep, clean.position, 0.1, 5.0, lengths="exact",
+                               workspace="project")
+
+
+def test_one_segment_inverse_with_a_thick_top_plate():
+    # The target is the top plate's outer face: solve_stiffness and reachable map it to the
+    # chord (closed form, DESIGN: face + t z is parallel to the chord) and back.
+    arm = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0, plate_thickness=4.0)
+    ring = np.array([1.2, 0.9, 0.7, 0.6, 0.8, 1.1])
+    pose = arm.forward(ring, 20.0)
+    k, tendon = stiffarm.solve_stiffness(arm, pose.position, 0.3, 3.0,
+                                         return_tendon_length=True)
+    assert tendon == pytest.approx(20.0, rel=1e-12)
+    np.testing.assert_allclose(arm.forward(k, tendon).position, pose.position, atol=1e-9)
+    region = stiffarm.reachable(arm, 0.3, 3.0, 20.0, n_directions=36)
+    assert region.contains(pose.position)
+    lean = region.boundary[0]
+    assert not region.contains(lean * [1.05, 1.05, 1.0])

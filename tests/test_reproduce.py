@@ -40,3 +40,23 @@ def test_summary_holds_the_computed_values(reproduced):
         assert name in summary
     # Progress lines and the table on stdout.
     assert "[10/10] summary table" in stdout and "| quantity |" in stdout
+
+
+def test_summary_reports_the_fig3_bend_towards_minus_x(reproduced):
+    # Issue 12: spring 1 on +x, so the Fig. 3 ring ("lower stiffnesses in the -x direction")
+    # bends to azimuth ~190 deg; the summary states the azimuth it computed.
+    import re
+
+    out, _ = reproduced
+    row = next(line for line in (out / "summary.md").read_text().splitlines()
+               if line.startswith("| Fig. 3: bends"))
+    azimuth = float(re.search(r"azimuth (\d+) deg", row).group(1))
+    assert 185 <= azimuth <= 195
+
+
+def test_demo_bends_towards_minus_x():
+    from stiffarm.__main__ import demo
+
+    text = demo(5)
+    rows = [line.split() for line in text.splitlines() if line.strip()[:1].isdigit()]
+    assert float(rows[-1][1]) < 0 and abs(float(rows[-1][2])) < abs(float(rows[-1][1]))

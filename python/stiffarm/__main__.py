@@ -22,7 +22,7 @@ def demo(steps: int = 11) -> str:
     inclination = np.degrees(np.arccos(pose.position[:, 2] / pose.segment_lengths[:, 0]))
     lines = [
         "stiffarm demo: the paper's Fig. 3 segment (R = 25 mm, R_o = 63 mm, l0 = 31 mm)",
-        f"stiffness k_1..k_6 = {list(FIG3_STIFFNESS)} N/mm (spring 6 on +x)",
+        f"stiffness k_1..k_6 = {list(FIG3_STIFFNESS)} N/mm (spring 1 on +x, 60 deg apart)",
         "",
         f"{'tendon mm':>10} {'x mm':>9} {'y mm':>9} {'z mm':>9} {'tilt deg':>9} "
         f"{'force N':>9} {'energy Nmm':>11}  limit",
@@ -35,8 +35,10 @@ def demo(steps: int = 11) -> str:
             f"{'yes' if pose.at_limit[j, 0] else 'no'}"
         )
     lines.append("")
-    lines.append("The tip bends towards the soft springs (-x); 'limit' marks the plate-collision"
-                 " limit of Eq. 3 (tip projected radially onto it, as in the paper).")
+    azimuth = float(np.degrees(np.arctan2(pose.position[-1, 1], pose.position[-1, 0])) % 360)
+    lines.append(f"The tip bends towards the soft springs (-x, azimuth {azimuth:.0f} deg); 'limit'"
+                 " marks the plate-collision limit of Eq. 3 (tip projected radially onto it, as"
+                 " in the paper). 'force' is the tendon tension -dE/dl_t.")
     return "\n".join(lines)
 
 

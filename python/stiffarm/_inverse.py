@@ -9,7 +9,7 @@ from typing import Any, Optional, Tuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._arm import Arm
+from ._arm import _LENGTHS, _WORKSPACES, Arm, _check_mode
 from ._arrays import as_float_array, require
 
 _PREFER = ("uniform", "soft", "stiff")
@@ -68,8 +68,9 @@ def solve_stiffness(arm: Arm, target: ArrayLike, k_min: ArrayLike, k_max: ArrayL
 
     One segment: at a fixed length the equilibrium ``A xi + B = M(xi) K = 0`` (Eq. 14, 19) is
     linear in ``K``, so this is one QP (clarabel): the ring closest to ``reference`` with
-    ``M(xi_target) K = 0`` and ``k_min <= K <= k_max``; the tendon is ``|target|``. Several
-    segments: a bounded Gauss-Newton iteration on the whole-arm Jacobian from ``reference``,
+    ``M(xi_target) K = 0`` and ``k_min <= K <= k_max``; the tendon is ``|target|`` (with a
+    thick top plate, the length of the chord that puts the plate's face at the target).
+    Several segments: a bounded Gauss-Newton iteration on the whole-arm Jacobian from ``reference``,
     choosing the tendon too unless ``tendon_length`` is given; it is a local method.
 
     Args:
@@ -96,7 +97,8 @@ def solve_stiffness(arm: Arm, target: ArrayLike, k_min: ArrayLike, k_max: ArrayL
         raise ValueError("reference: expected finite stiffnesses > 0 N/mm")
     if arm.n_segments == 1:
         ring = _solve_one_segment(arm, point, low, high, ref, tendon_length)
-        return (ring, float(np.linalg.norm(point))) if return_tendon_length else ring
+        tendon = float(np.linalg.norm(_chord(arm, point)))
+        return (ring, tendon) if return_tendon_length else ring
     rest = float(arm.rest_length.sum())
     start = float(np.clip(np.linalg.norm(point), 0.3 * rest, rest))
     limits = (0.05 * rest, rest, start)
@@ -125,8 +127,20 @@ def solve_stiffness(arm: Arm, target: ArrayLike, k_min: ArrayLike, k_max: ArrayL
     return (stiffness, float(tendon)) if return_tendon_length else stiffness
 
 
-def _solve_one_segment(arm: Arm, point: np.ndarray, low: np.ndarray, high: np.ndarray,
+def _chord(arm: Arm, point: np.ndarray) -> np.ndarray:
+    """One segment: the chord tip (where the springs end) that puts the top plate's outer face
+    at ``point``; ``point`` itself for a thin plate."""
+    chord = arm._core.chord_for_face(0, point.tolist())
+    if chord is None:
+        raise UnreachableError(
+            f"target {point.tolist()} mm: no pose of positive length puts the "
+            f"{arm.plate_thickness[0]} mm thick top plate's face there")
+    return np.array(chord)
+
+
+def _solve_one_segment(arm: Arm, face: np.ndarray, low: np.ndarray, high: np.ndarray,
                        ref: np.ndarray, tendon_length: Optional[float]) -> np.ndarray:
+    point = _chord(arm, face)
     d = float(np.linalg.norm(point))
     if tendon_length is not None and not np.isclose(tendon_length, d, rtol=1e-12):
         raise UnreachableError(
@@ -144,9 +158,13 @@ def _solve_one_segment(arm: Arm, point: np.ndarray, low: np.ndarray, high: np.nd
     ring = arm._core.ring_for_tip(0, xi.tolist(), d, low.tolist(), high.tolist(), ref.tolist())
     if ring is None:
         boundary = reachable(arm, low, high, d).boundary
+        lean = reachable(arm, low, high, d).radius
+        angles = np.linspace(0.0, 2 * np.pi, lean.size, endpoint=False)
+        chords = np.stack([lean * np.cos(angles), lean * np.sin(angles)], axis=1)
         raise UnreachableError(
-            f"target {point.tolist()} mm: no stiffness within the bounds holds the tip there "
-            f"at tendon length {d} mm", distance=_distance_to_polygon(xi, boundary[:, :2]))
+            f"target {face.tolist()} mm: no stiffness within the bounds holds the tip there "
+            f"at tendon length {d} mm", distance=_distance_to_polygon(xi, chords)
+            if arm.plate_thickness[0] == 0 else None)
     return np.array(ring).reshape(1, arm.n_springs)
 
 
@@ -166,9 +184,13 @@ class Reachable:
     Attributes:
         tendon_length: mm.
         boundary: one segment: ``(n_directions, 3)`` points of the exact boundary of the
-            reachable tips (a closed curve on the sphere ``|p| = tendon_length``), else None.
+            reachable end-effector positions (a closed curve; on the sphere
+            ``|p| = tendon_length`` for a thin plate, the top plate's outer face otherwise),
+            else None.
         angles: one segment: ``(n_directions,)`` their azimuths, rad.
-        radius: one segment: ``(n_directions,)`` the reach ``|xi|`` along each azimuth, mm.
+        radius: one segment: ``(n_directions,)`` the reach ``|xi|`` of the segment's chord
+            (where its springs end) along each azimuth, mm.
+        arm: the arm it was computed for.
         samples: several segments: ``(n_samples, 3)`` tips of random stiffness within the
             bounds (a Monte-Carlo sample of the reachable set), else None.
     """
@@ -178,13 +200,19 @@ class Reachable:
     angles: Optional[np.ndarray]
     radius: Optional[np.ndarray]
     samples: Optional[np.ndarray]
+    arm: Optional[Arm] = None
 
     def contains(self, points: ArrayLike) -> np.ndarray:
-        """One segment: whether each ``(..., 3)`` point is reachable: at the tendon length
-        from the base (to 1e-9 relative) and within the boundary's lean at its azimuth."""
+        """One segment: whether each ``(..., 3)`` point is reachable: its chord (the point
+        itself for a thin plate) at the tendon length from the base (to 1e-9 relative) and
+        within the boundary's lean at its azimuth."""
         if self.radius is None or self.angles is None:
             raise ValueError("contains: only a one-segment Reachable has an exact boundary")
         p = np.asarray(points, dtype=float)
+        if self.arm is not None and self.arm.plate_thickness[0] > 0:
+            flat = p.reshape(-1, 3)
+            chords = [self.arm._core.chord_for_face(0, q.tolist()) for q in flat]
+            p = np.array([c if c is not None else [np.nan] * 3 for c in chords]).reshape(p.shape)
         azimuth = np.mod(np.arctan2(p[..., 1], p[..., 0]), 2 * np.pi)
         reach = np.interp(azimuth, np.append(self.angles, 2 * np.pi),
                           np.append(self.radius, self.radius[0]))
@@ -212,14 +240,17 @@ def reachable(arm: Arm, k_min: ArrayLike, k_max: ArrayLike, tendon_length: float
     if arm.n_segments == 1:
         angles = np.linspace(0.0, 2 * np.pi, int(n_directions), endpoint=False)
         if length >= arm.rest_length[0]:  # a slack tendon: the segment rests straight
-            boundary = np.tile([0.0, 0.0, float(arm.rest_length[0])], (angles.size, 1))
-            return Reachable(float(arm.rest_length[0]), boundary, angles,
-                             np.zeros(angles.size), None)
+            rest = float(arm.rest_length[0])
+            boundary = np.tile([0.0, 0.0, rest + float(arm.plate_thickness[0])],
+                               (angles.size, 1))
+            return Reachable(rest, boundary, angles, np.zeros(angles.size), None, arm)
         radius = np.asarray(arm._core.reach_boundary(0, angles, length, low.tolist(),
                                                      high.tolist()))
         z = np.sqrt(np.maximum(length ** 2 - radius ** 2, 0.0))
         boundary = np.stack([radius * np.cos(angles), radius * np.sin(angles), z], axis=1)
-        return Reachable(length, boundary, angles, radius, None)
+        if arm.plate_thickness[0] > 0:  # the top plate's outer face, not the chord
+            boundary = np.array([arm._core.face_for_chord(0, p.tolist()) for p in boundary])
+        return Reachable(length, boundary, angles, radius, None, arm)
     rng = np.random.default_rng(seed)
     shape = (int(n_samples), arm.n_segments, arm.n_springs)
     stiffness = rng.uniform(low.reshape(shape[1:]), high.reshape(shape[1:]), size=shape)
@@ -271,7 +302,8 @@ def fit_stiffness(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike,
                   tendon_forces: Optional[ArrayLike] = None, lengths: str = "paper",
                   weights: Optional[ArrayLike] = None, force_weight: float = 1.0,
                   regularization: float = 1e-3, loss: str = "linear", f_scale: float = 1.0,
-                  n_starts: int = 8, seed: int = 0, **least_squares_options: Any) -> FitResult:
+                  n_starts: int = 8, seed: int = 0, workspace: Optional[str] = None,
+                  **least_squares_options: Any) -> FitResult:
     """Fit every spring stiffness to measured end-effector positions over a tendon sweep, by
     bounded nonlinear least squares (``scipy.optimize.least_squares``, ``trf``) with the
     library's analytical Jacobian.
@@ -292,7 +324,12 @@ def fit_stiffness(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike,
         k_min, k_max: bounds, N/mm (scalars or per spring).
         initial: the starting stiffness (default: mid-bounds uniform rings).
         tendon_forces: ``(n_poses,)`` measured tendon forces, N, or None.
-        lengths: the length model, ``"paper"`` or ``"exact"`` (exact uses ``workspace="none"``).
+        lengths: the length model, ``"paper"`` or ``"exact"``.
+        workspace: the plate-collision model (as in :meth:`Arm.forward`); default
+            ``"project"`` for the paper's lengths and ``"exact"`` for the exact ones, so that a
+            sweep that reaches the plate limit is fitted in either model. Measured tendon forces
+            are consistent with every mode: the model's ``tendon_force`` is always the tension
+            of its pose, ``-dE/dl_t``.
         weights: ``(n_poses,)`` per-pose weights of the position residuals.
         force_weight: mm of position residual per N of force residual.
         regularization: weight (mm per N/mm) of the pull towards ``initial``.
@@ -326,7 +363,14 @@ def fit_stiffness(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike,
         raise ValueError(f"tendon_forces: expected shape {tendons.shape}, got {forces.shape}")
     if forces is not None and not np.all(np.isfinite(forces)):
         raise ValueError("tendon_forces: expected finite values (N)")
-    workspace = "project" if lengths == "paper" else "none"
+    if workspace is None:
+        workspace = "project" if lengths == "paper" else "exact"
+    _check_mode("lengths", lengths, _LENGTHS)
+    _check_mode("workspace", workspace, _WORKSPACES)
+    if lengths == "exact" and workspace == "project":
+        raise ValueError("workspace: lengths='exact' is the true energy minimum, which with the "
+                         "plate limit is workspace='exact' (without it, 'none'); 'project' is "
+                         "not an energy minimum to combine it with")
     shape = (arm.n_segments, arm.n_springs)
     pin = forces is None
     mean0 = float(start.mean())
@@ -369,7 +413,7 @@ def fit_stiffness(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike,
         shape_only = fit_stiffness(arm, tendons, measured, low.reshape(shape),
                                    high.reshape(shape), start, None, lengths,
                                    weights, force_weight, regularization, loss, f_scale,
-                                   n_starts, seed, **least_squares_options)
+                                   n_starts, seed, workspace, **least_squares_options)
         model = np.asarray(arm.forward(shape_only.x, tendons, lengths=lengths,
                                        workspace=workspace).tendon_force)
         factor = float(model @ forces / (model @ model)) if model @ model > 0 else 1.0

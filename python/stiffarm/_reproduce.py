@@ -85,8 +85,10 @@ def reproduce(out_dir: "str | pathlib.Path", progress: Callable[[str], None] = p
     azimuth = float(np.degrees(np.arctan2(pose.position[1, 1], pose.position[1, 0])) % 360.0)
     rows.append(("Fig. 3: bends towards the soft (-x) springs, then meets the plate limit",
                  "tip to -x; final pose at the collision limit",
-                 f"x < 0 along the sweep; limit active from {first_limit:.2f} mm on",
-                 f"the tip's azimuth is {azimuth:.0f} deg under theta_v = 2 pi v / N_v"))
+                 f"x < 0 along the sweep (azimuth {azimuth:.0f} deg); limit active from "
+                 f"{first_limit:.2f} mm on",
+                 "spring 1 on +x (the paper's printed theta_v = 2 pi v / N_v would turn the "
+                 "ring by one spring, to azimuth ~250 deg, mostly -y)"))
     rows.append(("Fig. 3c: model vs experiment RMSE", f"{paper.REPORTED.fig3_rmse_mm} mm",
                  "not computable", "the paper's motion-capture data are not published"))
     done("Fig. 3c trajectory")
