@@ -226,3 +226,14 @@ def test_controller_pickles(segment):
     again = pickle.loads(pickle.dumps(ctrl))
     np.testing.assert_array_equal(again.rate(np.full(6, 0.5), FIG5_GOAL),
                                   ctrl.rate(np.full(6, 0.5), FIG5_GOAL))
+
+
+def test_one_segment_control_with_a_thick_top_plate():
+    # The target is the plate's outer face (issue 12): the controller runs at the chord's
+    # length and brings the face there.
+    arm = stiffarm.Arm(1, 6, 10.0, 8.0, 8.0, plate_thickness=2.0)
+    goal_ring = np.array([0.9, 0.5, 0.3, 0.4, 0.6, 0.8])
+    target = arm.forward(goal_ring, 5.0).position
+    run = stiffarm.simulate(stiffarm.StiffnessController(arm, 0.05, 2.0), np.full(6, 0.5), target)
+    assert run.converged
+    assert np.linalg.norm(arm.forward(run.stiffness[-1], 5.0).position - target) < 0.05

@@ -196,7 +196,8 @@ def simulate(controller: StiffnessController, initial_stiffness: ArrayLike, targ
 
     Each step computes ``Kdot`` with ``controller``, applies it for ``dt`` seconds and
     recomputes the equilibrium, until the end effector is within ``tol`` mm of ``target`` or
-    ``t_max`` seconds pass. One segment runs at the tendon ``|target|``; for several segments
+    ``t_max`` seconds pass. One segment runs at the tendon ``|target|`` (with a thick top
+    plate, the length of the chord that puts its face at the target); for several segments
     ``tendon_length`` (mm, default ``|target|``) is the starting tendon. A one-segment target
     that no stiffness within the bounds can hold (beyond the plate-collision limit, or outside
     the bounds' reach) is reported as ``status="unreachable"`` without simulating.
