@@ -38,7 +38,7 @@ def median(function: Callable[[], object], repeat: int = 5, number: int = 1) -> 
 def numpy_forward_one_segment(stiffness, tendon, rest, radius, plate):
     """Eq. 13-16, 3, 11-12 and 35 for one segment, vectorised: pose, quaternion, energy."""
     n = stiffness.shape[-1]
-    theta = 2 * np.pi * np.arange(1, n + 1) / n
+    theta = 2 * np.pi * np.arange(n) / n  # spring 1 on +x, as the library
     c, s = np.cos(theta), np.sin(theta)
     axx, axy, ayy = stiffness @ (c * c), stiffness @ (c * s), stiffness @ (s * s)
     bx, by = stiffness @ c, stiffness @ s
@@ -61,7 +61,7 @@ def numpy_forward_one_segment(stiffness, tendon, rest, radius, plate):
 def numpy_forward_arm(stiffness, tendon, rest, radius, plate):
     """The 3-segment forward with frames: Eq. 18 lengths, each segment's pose, composition."""
     batch, n_seg, n = stiffness.shape
-    theta = 2 * np.pi * np.arange(1, n + 1) / n
+    theta = 2 * np.pi * np.arange(n) / n  # spring 1 on +x, as the library
     c, s = np.cos(theta), np.sin(theta)
     k_eq = stiffness.sum(axis=-1)
     force = np.maximum((rest * n_seg - tendon) / np.sum(1 / k_eq, axis=-1), 0)

@@ -3,13 +3,14 @@
 
 use nalgebra::{Matrix3, Quaternion, Vector2, Vector3};
 
-use crate::error::{Error, Result};
-use crate::exact::{effective_axial_stiffness, solve_by_force_search};
 #[cfg(test)]
-use crate::exact::{solve_arm_program, SegmentProblem};
+use crate::convex::{solve_arm_program, SegmentProblem};
+use crate::error::{Error, Result};
+use crate::exact::solve_by_force_search;
 use crate::geometry::ArmGeometry;
 use crate::lengths::{springs_in_series, LengthModel};
-use crate::segment::{solve, RingSums, SegmentPose, Workspace};
+use crate::ring::{check_conditioning, RingSums};
+use crate::segment::{solve, SegmentPose, Workspace};
 use crate::tension::axial_force;
 
 /// The model choices of a forward solve.
@@ -99,33 +100,6 @@ impl ArmPose {
     }
 }
 
-/// The largest condition number of `A` (Eq. 15) the library solves with. `A` is singular only
-/// when the springs carrying the stiffness all lie on one diameter; close to that, `A^-1 b`
-/// loses every digit.
-pub const MAX_CONDITION: f64 = 1e13;
-
-/// `A`'s condition number (2x2, symmetric positive definite) must stay below [`MAX_CONDITION`].
-fn check_conditioning(sums: &RingSums, segment: usize) -> Result<()> {
-    let a = &sums.a;
-    let trace = a[(0, 0)] + a[(1, 1)];
-    let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
-    let gap = (trace * trace - 4.0 * det).max(0.0).sqrt();
-    let (high, low) = (0.5 * (trace + gap), 0.5 * (trace - gap));
-    let condition = if low > 0.0 { high / low } else { f64::INFINITY };
-    if condition <= MAX_CONDITION {
-        Ok(())
-    } else {
-        Err(Error::invalid(
-            "stiffness",
-            format!("segment {}", segment + 1),
-            condition,
-            "a ring whose matrix A = sum k e e^T (Eq. 15) has condition number <= 1e13 (the \
-             springs on one diameter carry nearly all of this ring's stiffness; the value \
-             shown is the condition number)",
-        ))
-    }
-}
-
 impl ArmGeometry {
     /// A zeroed pose with room for this arm's segments.
     pub fn new_pose(&self) -> ArmPose {
@@ -175,7 +149,7 @@ impl ArmGeometry {
             check_conditioning(&pose.sums[i], i)?;
             pose.axial_stiffness[i] = match options.lengths {
                 LengthModel::Paper => pose.sums[i].total,
-                LengthModel::Exact => effective_axial_stiffness(&pose.sums[i]),
+                LengthModel::Exact => pose.sums[i].effective_axial_stiffness(),
             };
         }
         let rest = self.segments().iter().map(|s| s.rest_length);
@@ -215,9 +189,8 @@ impl ArmGeometry {
                     && (options.workspace != Workspace::Exact
                         || self.segments().iter().enumerate().all(|(i, geometry)| {
                             let d = pose.lengths[i];
-                            let free = -(geometry.rest_length - d) / (2.0 * geometry.spring_radius)
-                                * pose.sums[i].a_inverse_b();
-                            free.norm() <= geometry.max_inclination_sine(d)
+                            pose.sums[i].free_bending(geometry, d).norm()
+                                <= geometry.max_inclination_sine(d)
                         }));
                 if let (Some(force), true) = (closed_form, cones_free) {
                     pose.tendon_force = force;

@@ -12,10 +12,10 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
+use crate::convex::{QpOutcome, RepeatedBoxQp};
 use crate::error::{Error, Result};
 use crate::geometry::{check_stiffness, ArmGeometry};
 use crate::gradients::{control_matrix, PositionJacobian};
-use crate::qp::{QpOutcome, RepeatedBoxQp};
 
 /// How `Kdot` is chosen each step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -11,11 +11,12 @@
 use nalgebra::{DMatrix, Matrix2, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
+use crate::disc::DiscKkt;
 use crate::error::{Error, Result};
-use crate::exact::DiscKkt;
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::lengths::{springs_in_series_derivatives, LengthModel};
-use crate::segment::{bending_scale, RingSums, SegmentPose, Workspace};
+use crate::ring::RingSums;
+use crate::segment::{bending_scale, SegmentPose, Workspace};
 use crate::tension::{axial_response, radius_slope};
 
 /// Position (3) and quaternion (4) stacked: the outputs the Jacobian differentiates.
@@ -100,7 +101,7 @@ fn disc_boundary_derivatives(
     pose: &SegmentPose,
     by_stiffness: &mut [Vector2<f64>],
 ) -> Vector2<f64> {
-    let kkt = DiscKkt::new(sums, geometry, pose);
+    let kkt = DiscKkt::new(sums, geometry, pose.length, pose.s);
     let (r, u) = (geometry.spring_radius, geometry.rest_length - pose.length);
     for (slot, &[ex, ey]) in by_stiffness.iter_mut().zip(directions) {
         let e = Vector2::new(ex, ey);
@@ -108,7 +109,7 @@ fn disc_boundary_derivatives(
             .solve(-e * (2.0 * r * (u + 2.0 * r * e.dot(&pose.s))), 0.0)
             .0;
     }
-    kkt.by_length(sums, geometry, pose).0
+    kkt.by_length(sums, geometry, pose.length, pose.s).0
 }
 
 /// Working memory of [`ArmGeometry::jacobian`], allocated once per batch chunk.
@@ -743,7 +744,7 @@ mod tests {
         let k_eq: f64 = k.iter().sum();
         assert!((pose.series_force - k_eq * 6.0).abs() < 1e-12);
         assert!((pose.series_force - 30.48).abs() < 0.01);
-        let k_eff = crate::exact::effective_axial_stiffness(&pose.sums[0]);
+        let k_eff = pose.sums[0].effective_axial_stiffness();
         assert!((pose.tendon_force - k_eff * 6.0).abs() < 1e-9 * pose.tendon_force);
         assert!(
             (pose.tendon_force - 25.82).abs() < 0.01,

@@ -6,10 +6,10 @@ use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
 use crate::arm::ForwardOptions;
 use crate::batch::{InputRow, Kernel, OutputRow};
+use crate::convex::{BoxQp, QpOutcome, RepeatedBoxQp};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::lengths::shortest_tendon;
-use crate::qp::{BoxQp, QpOutcome, RepeatedBoxQp};
 use crate::segment::bending_scale;
 
 /// The ring stiffness closest to `reference` (N/mm) with `M(xi*) K = 0` and

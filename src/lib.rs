@@ -9,18 +9,23 @@
 //! ring turned by one spring); segments run from the base (index 0) to the tip.
 
 pub mod arm;
-pub mod batch;
+// The batch driver and the kernels serve the Python binding (and their own tests).
+#[cfg_attr(not(feature = "python"), allow(dead_code))]
+pub(crate) mod batch;
 pub mod control;
+pub mod convex;
+pub mod disc;
 pub mod error;
 pub mod exact;
 pub mod geometry;
 pub mod gradients;
 pub mod inverse;
-pub mod kernels;
+#[cfg_attr(not(feature = "python"), allow(dead_code))]
+pub(crate) mod kernels;
 pub mod lengths;
 #[cfg(test)]
 mod properties;
-pub mod qp;
+pub mod ring;
 pub mod segment;
 pub mod simulate;
 pub mod tension;
@@ -29,7 +34,9 @@ pub mod tension;
 mod python;
 
 pub use arm::{ArmPose, ForwardOptions, Frame};
+pub use batch::{set_threads, threads};
 pub use error::{Error, Result};
 pub use geometry::{ArmGeometry, SegmentGeometry};
 pub use lengths::LengthModel;
-pub use segment::{RingSums, SegmentPose, Workspace};
+pub use ring::RingSums;
+pub use segment::{SegmentPose, Workspace};

@@ -7,9 +7,10 @@
 
 use nalgebra::{Matrix2, Matrix3, Quaternion, Vector2, Vector3};
 
+use crate::disc::disc_minimum;
 use crate::error::{Error, Result};
-use crate::exact::disc_minimum;
 use crate::geometry::SegmentGeometry;
+use crate::ring::RingSums;
 
 /// How the plate-collision limit of Eq. 3 is treated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,50 +36,6 @@ impl std::str::FromStr for Workspace {
                 message: format!("got {other:?}, allowed: 'project', 'exact' or 'none'"),
             }),
         }
-    }
-}
-
-/// Stiffness sums of one ring that every quantity of the segment is built from.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RingSums {
-    /// `A = sum_v k_v e_v e_v^T` (Eq. 15), N/mm.
-    pub a: Matrix2<f64>,
-    /// `b = sum_v k_v e_v`; the paper's `B` (Eq. 16) is `c b` with `c = d (l0 - d) / (2R)`. N/mm.
-    pub b: Vector2<f64>,
-    /// `K_eq = sum_v k_v` (Eq. 17), N/mm.
-    pub total: f64,
-}
-
-impl RingSums {
-    /// Sums of one ring's stiffness (N/mm) over its spring directions.
-    #[inline]
-    pub fn new(stiffness: &[f64], directions: &[[f64; 2]]) -> Self {
-        let (mut axx, mut axy, mut ayy, mut bx, mut by, mut total) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for (&k, &[c, s]) in stiffness.iter().zip(directions) {
-            axx += k * c * c;
-            axy += k * c * s;
-            ayy += k * s * s;
-            bx += k * c;
-            by += k * s;
-            total += k;
-        }
-        RingSums {
-            a: Matrix2::new(axx, axy, axy, ayy),
-            b: Vector2::new(bx, by),
-            total,
-        }
-    }
-
-    /// `A^-1 b`. `A` is positive definite for positive stiffness on >= 3 evenly spaced springs
-    /// (no two non-antipodal directions are parallel), so the explicit 2x2 inverse is safe.
-    #[inline]
-    pub fn a_inverse_b(&self) -> Vector2<f64> {
-        let a = &self.a;
-        let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
-        Vector2::new(
-            (a[(1, 1)] * self.b.x - a[(0, 1)] * self.b.y) / det,
-            (a[(0, 0)] * self.b.y - a[(1, 0)] * self.b.x) / det,
-        )
     }
 }
 
@@ -211,8 +168,7 @@ pub fn solve(
     workspace: Workspace,
     segment: usize,
 ) -> Result<SegmentPose> {
-    // Eq. 14 divided by d: xi/d = -A^-1 B / d, and B / d = (l0 - d)/(2R) b.
-    let s = -(geometry.rest_length - length) / (2.0 * geometry.spring_radius) * sums.a_inverse_b();
+    let s = sums.free_bending(geometry, length);
     let sine = s.norm();
     match workspace {
         Workspace::Project => {

@@ -4,9 +4,9 @@
 use nalgebra::{Vector2, Vector3};
 
 use crate::control::StiffnessController;
+use crate::convex::QpOutcome;
 use crate::error::{Error, Result};
 use crate::inverse::ring_for_tip;
-use crate::qp::QpOutcome;
 
 /// Settings of one simulation.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -21,7 +21,8 @@
 use nalgebra::Vector2;
 
 use crate::geometry::SegmentGeometry;
-use crate::segment::{RingSums, SegmentPose, Workspace};
+use crate::ring::RingSums;
+use crate::segment::{SegmentPose, Workspace};
 
 /// `dsigma/dd` of the collision disc's radius `sigma = min(d / (2 R_o), 1)`.
 pub fn radius_slope(geometry: &SegmentGeometry, length: f64) -> f64 {

@@ -9,6 +9,7 @@ use super::batch::{run_vectorised, ArrayArg, OutputSpec};
 use super::errors::to_py_err;
 use crate::arm::ForwardOptions;
 use crate::batch::Kernel;
+use crate::convex::QpOutcome;
 use crate::error::Error;
 use crate::geometry::ArmGeometry;
 use crate::inverse::{ring_for_tip, solve_arm_stiffness, ReachKernel, TendonChoice};
@@ -16,7 +17,6 @@ use crate::kernels::{
     ControlMatrixKernel, EquilibriumKernel, ForwardKernel, FramesKernel, JacobianKernel,
     LandscapeKernel, TipSensitivityKernel,
 };
-use crate::qp::QpOutcome;
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ArmCore {

@@ -1,13 +1,82 @@
-//! Small dense quadratic programs solved by clarabel: the controller's bounded least squares
-//! (Eq. 21) and the direct stiffness solve.
+//! The one adapter for clarabel: sparse matrices from triplets, the solver settings, and the
+//! convex programs the library solves with it: the controller's bounded least squares
+//! (Eq. 21), the direct stiffness solve, and the whole-arm energy SOCP of `lengths='exact'`
+//! (kept as the oracle of the exact force search).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Vector2};
 
 use crate::error::{Error, Result};
+use crate::geometry::SegmentGeometry;
+
+/// Entries of a sparse matrix in any order; repeated entries add up.
+#[derive(Default)]
+struct Triplets {
+    rows: Vec<usize>,
+    columns: Vec<usize>,
+    values: Vec<f64>,
+}
+
+impl Triplets {
+    /// Add an entry, skipping exact zeros.
+    fn push(&mut self, row: usize, column: usize, value: f64) {
+        if value != 0.0 {
+            self.push_kept(row, column, value);
+        }
+    }
+
+    /// Add an entry even when it is zero (a pattern that later updates fill).
+    fn push_kept(&mut self, row: usize, column: usize, value: f64) {
+        self.rows.push(row);
+        self.columns.push(column);
+        self.values.push(value);
+    }
+
+    fn into_csc(self, rows: usize, columns: usize) -> CscMatrix<f64> {
+        CscMatrix::new_from_triplets(rows, columns, self.rows, self.columns, self.values)
+    }
+}
+
+/// The accuracy a program is solved to.
+#[derive(Clone, Copy)]
+enum Tolerance {
+    /// clarabel's defaults (the retry of a stalled tight solve).
+    Default,
+    /// 1e-10: the QPs.
+    Tight,
+    /// 1e-13, more iterations: the whole-arm SOCP oracle.
+    Program,
+}
+
+/// Quiet clarabel settings (its default prints to stdout); `presolve` off for solvers whose
+/// data is updated in place.
+fn settings(tolerance: Tolerance, presolve: bool) -> Result<DefaultSettings<f64>> {
+    let mut builder = DefaultSettingsBuilder::default();
+    builder.verbose(false).presolve_enable(presolve);
+    match tolerance {
+        Tolerance::Default => {}
+        Tolerance::Tight => {
+            builder
+                .tol_gap_abs(1e-10)
+                .tol_gap_rel(1e-10)
+                .tol_feas(1e-10);
+        }
+        Tolerance::Program => {
+            builder
+                .tol_gap_abs(1e-13)
+                .tol_gap_rel(1e-13)
+                .tol_feas(1e-13)
+                .tol_ktratio(1e-10)
+                .max_iter(400);
+        }
+    }
+    builder
+        .build()
+        .map_err(|e| Error::Solver(format!("clarabel settings: {e}")))
+}
 
 /// `min 1/2 x^T H x + f^T x` subject to `E x = 0` (if `equality` has rows) and
 /// `lower <= x <= upper`. `H` must be symmetric positive semidefinite.
@@ -28,28 +97,23 @@ pub enum QpOutcome {
 /// Column-compressed copy of the upper triangle (`upper_only`) or all of a dense matrix,
 /// dropping exact zeros.
 fn to_csc(matrix: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
-    let (rows, cols) = matrix.shape();
-    let mut colptr = Vec::with_capacity(cols + 1);
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    colptr.push(0);
-    for c in 0..cols {
-        let last = if upper_only { (c + 1).min(rows) } else { rows };
+    let mut triplets = Triplets::default();
+    for c in 0..matrix.ncols() {
+        let last = if upper_only {
+            (c + 1).min(matrix.nrows())
+        } else {
+            matrix.nrows()
+        };
         for r in 0..last {
-            let v = matrix[(r, c)];
-            if v != 0.0 {
-                rowval.push(r);
-                nzval.push(v);
-            }
+            triplets.push(r, c, matrix[(r, c)]);
         }
-        colptr.push(rowval.len());
     }
-    CscMatrix::new(rows, cols, colptr, rowval, nzval)
+    triplets.into_csc(matrix.nrows(), matrix.ncols())
 }
 
 impl BoxQp<'_> {
     pub fn solve(&self) -> Result<QpOutcome> {
-        self.solve_with(settings(true)?)
+        self.solve_with(settings(Tolerance::Tight, true)?)
     }
 
     fn solve_with(&self, settings: clarabel::solver::DefaultSettings<f64>) -> Result<QpOutcome> {
@@ -154,14 +218,15 @@ impl RepeatedBoxQp {
                 .map_err(|e| Error::Solver(format!("clarabel update: {e}")))?;
         } else {
             // Every upper-triangle entry stored, zeros included, so later updates keep the
-            // sparsity pattern.
-            let mut colptr = vec![0];
-            let mut rowval = Vec::new();
+            // sparsity pattern (the values come in the same column-major order).
+            let mut triplets = Triplets::default();
+            let mut values = self.hessian_values.iter();
             for c in 0..n {
-                rowval.extend(0..=c);
-                colptr.push(rowval.len());
+                for r in 0..=c {
+                    triplets.push_kept(r, c, *values.next().unwrap_or(&0.0));
+                }
             }
-            let p = CscMatrix::new(n, n, colptr, rowval, self.hessian_values.clone());
+            let p = triplets.into_csc(n, n);
             let mut a = DMatrix::<f64>::zeros(2 * n, n);
             for i in 0..n {
                 a[(i, i)] = 1.0;
@@ -173,7 +238,7 @@ impl RepeatedBoxQp {
                 &to_csc(&a, false),
                 &self.bounds,
                 &[SupportedConeT::NonnegativeConeT(2 * n)],
-                settings(false)?,
+                settings(Tolerance::Tight, false)?,
             )
             .map_err(|e| Error::Solver(format!("clarabel setup: {e}")))?;
             self.solver = Some((n, solver));
@@ -193,32 +258,12 @@ impl RepeatedBoxQp {
                     lower,
                     upper,
                 }
-                .solve_with(settings_default_tolerance()?)
+                .solve_with(settings(Tolerance::Default, true)?)
                 .map_err(|e| Error::Solver(format!("{first}; retry: {e}")))
             }
             other => other,
         }
     }
-}
-
-/// Quiet clarabel settings with its default tolerances.
-fn settings_default_tolerance() -> Result<clarabel::solver::DefaultSettings<f64>> {
-    DefaultSettingsBuilder::default()
-        .verbose(false)
-        .build()
-        .map_err(|e| Error::Solver(format!("clarabel settings: {e}")))
-}
-
-/// Quiet, tight clarabel settings; `presolve` off for solvers whose data is updated.
-fn settings(presolve: bool) -> Result<clarabel::solver::DefaultSettings<f64>> {
-    DefaultSettingsBuilder::default()
-        .verbose(false)
-        .presolve_enable(presolve)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
-        .build()
-        .map_err(|e| Error::Solver(format!("clarabel settings: {e}")))
 }
 
 /// The solution of a solved QP, landed inside its box; infeasibility; or an error.
@@ -240,6 +285,120 @@ fn finish(status: &SolverStatus, x: &[f64], lower: &[f64], upper: &[f64]) -> Res
             "clarabel stopped with status {other:?}"
         ))),
     }
+}
+
+/// Inputs of the whole-arm program for one segment.
+pub struct SegmentProblem<'a> {
+    pub geometry: &'a SegmentGeometry,
+    pub stiffness: &'a [f64],
+    /// The ring's spring directions.
+    pub directions: &'a [[f64; 2]],
+    /// Whether the collision cone `|s| <= d / (2 R_o)` applies.
+    pub cone: bool,
+}
+
+/// The whole arm's energy minimum under the tendon with the collision cones and `d_i >= 0`
+/// (DESIGN.md): `min sum_i E_i(d_i, s_i)` s.t. `sum d_i = l_t`, `|s_i| <= d_i / (2 R_o)`,
+/// `|s_i| <= 1`, `d_i >= 0`, a convex SOCP solved by clarabel. Writes `(d_i, s_i)` and returns
+/// the tendon force `F` (N), the multiplier of the tendon constraint.
+pub fn solve_arm_program(
+    segments: &[SegmentProblem<'_>],
+    tendon_length: f64,
+    lengths: &mut [f64],
+    bending: &mut [Vector2<f64>],
+) -> Result<f64> {
+    let n = segments.len();
+    let size = 3 * n;
+    // Objective: E_i = 1/2 sum_v k_v (l0 + w_v . x_i)^2 with x_i = (d, s_x, s_y),
+    // w_v = (-1, 2R cos, 2R sin): P_i = sum k w w^T, q_i = l0 sum k w.
+    let mut p_dense = vec![[0.0; 3]; size];
+    let mut q = vec![0.0; size];
+    for (i, segment) in segments.iter().enumerate() {
+        let r2 = 2.0 * segment.geometry.spring_radius;
+        for (&k, &[c, s]) in segment.stiffness.iter().zip(segment.directions) {
+            let w = [-1.0, r2 * c, r2 * s];
+            for a in 0..3 {
+                for b in 0..3 {
+                    p_dense[3 * i + a][b] += k * w[a] * w[b];
+                }
+                q[3 * i + a] += segment.geometry.rest_length * k * w[a];
+            }
+        }
+    }
+    // Scale the objective to O(1) for the solver.
+    let scale = 1.0
+        / p_dense
+            .iter()
+            .map(|row| row[0])
+            .fold(0.0, f64::max)
+            .max(f64::MIN_POSITIVE);
+    let mut objective = Triplets::default();
+    for col in 0..size {
+        let block = col / 3;
+        for (row, values) in p_dense.iter().enumerate().take(col + 1).skip(3 * block) {
+            objective.push(row, col, values[col % 3] * scale);
+        }
+    }
+    let p = objective.into_csc(size, size);
+    let q: Vec<f64> = q.iter().map(|v| v * scale).collect();
+
+    // Constraints, as rows of A x + s = b:
+    let mut rows: Vec<(Vec<(usize, f64)>, f64)> = Vec::new();
+    let mut cones = Vec::new();
+    rows.push(((0..n).map(|i| (3 * i, 1.0)).collect(), tendon_length));
+    cones.push(SupportedConeT::ZeroConeT(1));
+    for i in 0..n {
+        rows.push((vec![(3 * i, -1.0)], 0.0)); // d_i >= 0
+    }
+    cones.push(SupportedConeT::NonnegativeConeT(n));
+    for (i, segment) in segments.iter().enumerate() {
+        if !segment.cone {
+            continue;
+        }
+        // (d / (2 R_o), s_x, s_y) in the second-order cone.
+        rows.push((
+            vec![(3 * i, -1.0 / (2.0 * segment.geometry.plate_radius))],
+            0.0,
+        ));
+        rows.push((vec![(3 * i + 1, -1.0)], 0.0));
+        rows.push((vec![(3 * i + 2, -1.0)], 0.0));
+        cones.push(SupportedConeT::SecondOrderConeT(3));
+        if segment.geometry.rest_length >= 2.0 * segment.geometry.plate_radius {
+            // |s| <= 1 where d may exceed 2 R_o.
+            rows.push((vec![], 1.0));
+            rows.push((vec![(3 * i + 1, -1.0)], 0.0));
+            rows.push((vec![(3 * i + 2, -1.0)], 0.0));
+            cones.push(SupportedConeT::SecondOrderConeT(3));
+        }
+    }
+    let mut constraints = Triplets::default();
+    let mut b = Vec::with_capacity(rows.len());
+    for (r, (entries, rhs)) in rows.iter().enumerate() {
+        for &(c, v) in entries {
+            constraints.push(r, c, v);
+        }
+        b.push(*rhs);
+    }
+    let a = constraints.into_csc(rows.len(), size);
+    let mut solver =
+        DefaultSolver::new(&p, &q, &a, &b, &cones, settings(Tolerance::Program, true)?)
+            .map_err(|e| Error::Solver(format!("clarabel setup: {e}")))?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+        other => {
+            return Err(Error::Solver(format!(
+                "the whole-arm energy program (lengths='exact') stopped with status {other:?}"
+            )))
+        }
+    }
+    let x = &solver.solution.x;
+    for i in 0..n {
+        lengths[i] = x[3 * i].max(0.0);
+        bending[i] = Vector2::new(x[3 * i + 1], x[3 * i + 2]);
+    }
+    // Stationarity in d carries z_0 (the tendon row) with the objective's scale.
+    Ok(solver.solution.z[0] / scale)
 }
 
 #[cfg(test)]

@@ -1,0 +1,163 @@
+//! The energy minimum of one segment on its plate-collision disc `|s| <= sigma(d)` (Eq. 3) at a
+//! fixed length, and the optimality system that differentiates it (`workspace='exact'`).
+//!
+//! At a fixed length `d` with `u = l0 - d`, Eq. 13 is the quadratic
+//! `E(s) = 1/2 s^T H s + g^T s + 1/2 K u^2` with `H = 4 R^2 A`, `g = 2 R u b`.
+
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+
+use crate::geometry::SegmentGeometry;
+use crate::ring::RingSums;
+use crate::tension::radius_slope;
+
+/// The minimiser of Eq. 13 over the disc `|s| <= radius` at length `d`, and the disc's
+/// multiplier `mu >= 0` (`(H + mu I) s = -g`; 0 when the free minimum lies inside).
+/// A 2x2 trust-region problem: the closed form, or a Newton solve of the secular equation
+/// `|(H + mu I)^-1 g| = radius` on the eigenbasis of `A`.
+pub fn disc_minimum(
+    sums: &RingSums,
+    geometry: &SegmentGeometry,
+    length: f64,
+    radius: f64,
+) -> (Vector2<f64>, f64) {
+    let r = geometry.spring_radius;
+    let u = geometry.rest_length - length;
+    let free = sums.free_bending(geometry, length);
+    if free.norm() <= radius {
+        return (free, 0.0);
+    }
+    if radius <= 0.0 {
+        return (Vector2::zeros(), f64::INFINITY);
+    }
+    let eigen = sums.a.symmetric_eigen();
+    let h = eigen.eigenvalues * (4.0 * r * r);
+    let g = eigen.eigenvectors.transpose() * (sums.b * (2.0 * r * u));
+    let norm_at = |mu: f64| -> (f64, f64) {
+        let (a, b) = (g[0] / (h[0] + mu), g[1] / (h[1] + mu));
+        let q = (a * a + b * b).sqrt();
+        // d|s|/dmu = -(sum g_i^2 / (h_i + mu)^3) / |s|
+        let dq = -(a * a / (h[0] + mu) + b * b / (h[1] + mu)) / q;
+        (q, dq)
+    };
+    // Newton on phi(mu) = 1/radius - 1/|s(mu)|, nearly linear in mu: from mu = 0 (where
+    // |s| > radius) the iterates increase monotonically to the root.
+    let mut mu = 0.0;
+    for _ in 0..100 {
+        let (q, dq) = norm_at(mu);
+        let phi = 1.0 / radius - 1.0 / q;
+        let step = phi / (dq / (q * q));
+        mu -= step;
+        if step.abs() <= 1e-15 * mu.abs().max(f64::MIN_POSITIVE) {
+            break;
+        }
+    }
+    let mu = mu.max(0.0);
+    // Componentwise: h_i + mu > 0 since A is positive definite (its conditioning is checked
+    // before any solve); a non-finite result is caught by the forward solve's final check.
+    let solved = Vector2::new(-g[0] / (h[0] + mu), -g[1] / (h[1] + mu));
+    let s = eigen.eigenvectors * solved;
+    // Land exactly on the boundary.
+    (s * (radius / s.norm()), mu)
+}
+
+/// The optimality system of the disc minimum on its boundary, `(H + mu I) s = -g`,
+/// `s . s = sigma^2`, linearised: `[H + mu I, s; s^T, 0] [ds; dmu] = [top; bottom]`.
+pub struct DiscKkt {
+    lu: nalgebra::LU<f64, nalgebra::U3, nalgebra::U3>,
+    /// The disc multiplier `mu >= 0`.
+    pub mu: f64,
+}
+
+impl DiscKkt {
+    /// The system at a boundary optimum `s` (`|s| = sigma(d)`) of the segment at length `d`.
+    pub fn new(sums: &RingSums, geometry: &SegmentGeometry, length: f64, s: Vector2<f64>) -> Self {
+        let r = geometry.spring_radius;
+        let h = sums.a * (4.0 * r * r);
+        let g = sums.b * (2.0 * r * (geometry.rest_length - length));
+        let mu = (-s.dot(&(h * s + g)) / s.norm_squared()).max(0.0);
+        let shifted = h + Matrix2::identity() * mu;
+        let system = Matrix3::new(
+            shifted[(0, 0)],
+            shifted[(0, 1)],
+            s.x,
+            shifted[(1, 0)],
+            shifted[(1, 1)],
+            s.y,
+            s.x,
+            s.y,
+            0.0,
+        );
+        DiscKkt {
+            lu: system.lu(),
+            mu,
+        }
+    }
+
+    /// `(ds, dmu)` for a perturbation with right-hand side `[top; bottom]`.
+    pub fn solve(&self, top: Vector2<f64>, bottom: f64) -> (Vector2<f64>, f64) {
+        // Regular whenever s != 0 and H + mu I is positive definite; otherwise NaN, which the
+        // Jacobian's final finiteness check turns into an error.
+        match self.lu.solve(&Vector3::new(top.x, top.y, bottom)) {
+            Some(x) => (Vector2::new(x.x, x.y), x.z),
+            None => (Vector2::repeat(f64::NAN), f64::NAN),
+        }
+    }
+
+    /// `(ds/dd, dmu/dd)`: `dg/dd = -2R b`, `dsigma/dd = 1/(2 R_o)` below the cap.
+    pub fn by_length(
+        &self,
+        sums: &RingSums,
+        geometry: &SegmentGeometry,
+        length: f64,
+        s: Vector2<f64>,
+    ) -> (Vector2<f64>, f64) {
+        self.solve(
+            sums.b * (2.0 * geometry.spring_radius),
+            s.norm() * radius_slope(geometry, length),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::ArmGeometry;
+
+    fn energy(
+        geometry: &SegmentGeometry,
+        k: &[f64],
+        dirs: &[[f64; 2]],
+        d: f64,
+        s: Vector2<f64>,
+    ) -> f64 {
+        crate::segment::SegmentPose {
+            length: d,
+            s,
+            at_limit: false,
+        }
+        .energy(geometry, k, dirs)
+    }
+
+    #[test]
+    fn disc_minimum_beats_every_boundary_point_and_the_projection() {
+        let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
+        let k = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];
+        let geometry = &arm.segments()[0];
+        let sums = RingSums::new(&k, arm.directions(0));
+        for d in [11.0, 13.0, 15.0] {
+            let radius = geometry.max_inclination_sine(d);
+            let (s, mu) = disc_minimum(&sums, geometry, d, radius);
+            assert!(mu > 0.0 && (s.norm() - radius).abs() < 1e-15);
+            let best = energy(geometry, &k, arm.directions(0), d, s);
+            for step in 0..3600 {
+                let angle = step as f64 * std::f64::consts::TAU / 3600.0;
+                let other = Vector2::new(angle.cos(), angle.sin()) * radius;
+                assert!(energy(geometry, &k, arm.directions(0), d, other) >= best - 1e-9);
+            }
+            // KKT: the gradient H s + g = -mu s points into the disc.
+            let h = sums.a * (4.0 * 625.0);
+            let g = sums.b * (2.0 * 25.0 * (31.0 - d));
+            assert!((h * s + g + s * mu).norm() < 1e-9 * g.norm());
+        }
+    }
+}

@@ -1,0 +1,131 @@
+//! One ring's stiffness sums (Eq. 15-17) and what follows from them alone: the free bending of
+//! Eq. 14, the relaxed axial stiffness, and the conditioning the solves need.
+
+use nalgebra::{Matrix2, Vector2};
+
+use crate::error::{Error, Result};
+use crate::geometry::SegmentGeometry;
+
+/// Stiffness sums of one ring that every quantity of the segment is built from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RingSums {
+    /// `A = sum_v k_v e_v e_v^T` (Eq. 15), N/mm.
+    pub a: Matrix2<f64>,
+    /// `b = sum_v k_v e_v`; the paper's `B` (Eq. 16) is `c b` with `c = d (l0 - d) / (2R)`. N/mm.
+    pub b: Vector2<f64>,
+    /// `K_eq = sum_v k_v` (Eq. 17), N/mm.
+    pub total: f64,
+}
+
+impl RingSums {
+    /// Sums of one ring's stiffness (N/mm) over its spring directions.
+    #[inline]
+    pub fn new(stiffness: &[f64], directions: &[[f64; 2]]) -> Self {
+        let (mut axx, mut axy, mut ayy, mut bx, mut by, mut total) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for (&k, &[c, s]) in stiffness.iter().zip(directions) {
+            axx += k * c * c;
+            axy += k * c * s;
+            ayy += k * s * s;
+            bx += k * c;
+            by += k * s;
+            total += k;
+        }
+        RingSums {
+            a: Matrix2::new(axx, axy, axy, ayy),
+            b: Vector2::new(bx, by),
+            total,
+        }
+    }
+
+    /// `A^-1 b`. `A` is positive definite for positive stiffness on a ring that is not on one
+    /// line through the centre (the geometry checks that, [`check_conditioning`] the stiffness),
+    /// so the explicit 2x2 inverse is safe.
+    #[inline]
+    pub fn a_inverse_b(&self) -> Vector2<f64> {
+        let a = &self.a;
+        let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
+        Vector2::new(
+            (a[(1, 1)] * self.b.x - a[(0, 1)] * self.b.y) / det,
+            (a[(0, 0)] * self.b.y - a[(1, 0)] * self.b.x) / det,
+        )
+    }
+
+    /// The paper's free equilibrium (Eq. 14) in `s = xi / d` at length `d` (mm):
+    /// `s* = -(l0 - d)/(2R) A^-1 b` (Eq. 14 divided by `d`, since `B / d = (l0 - d)/(2R) b`).
+    #[inline]
+    pub fn free_bending(&self, geometry: &SegmentGeometry, length: f64) -> Vector2<f64> {
+        -(geometry.rest_length - length) / (2.0 * geometry.spring_radius) * self.a_inverse_b()
+    }
+
+    /// The axial stiffness of a segment whose bending relaxes freely, `K_eff = K - b^T A^-1 b`
+    /// (the Schur complement: minimising Eq. 13 over `s` leaves `1/2 K_eff (l0 - d)^2`), N/mm.
+    /// Positive for positive stiffness on `>= 3` springs. Equal to `K_eq` for `b = 0`.
+    pub fn effective_axial_stiffness(&self) -> f64 {
+        self.total - self.b.dot(&self.a_inverse_b())
+    }
+}
+
+/// The largest condition number of `A` (Eq. 15) the library solves with. `A` is singular only
+/// when the springs carrying the stiffness all lie on one diameter; close to that, `A^-1 b`
+/// loses every digit.
+pub const MAX_CONDITION: f64 = 1e13;
+
+/// `A`'s condition number (2x2, symmetric positive definite) must stay below [`MAX_CONDITION`].
+pub fn check_conditioning(sums: &RingSums, segment: usize) -> Result<()> {
+    let a = &sums.a;
+    let trace = a[(0, 0)] + a[(1, 1)];
+    let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
+    let gap = (trace * trace - 4.0 * det).max(0.0).sqrt();
+    let (high, low) = (0.5 * (trace + gap), 0.5 * (trace - gap));
+    let condition = if low > 0.0 { high / low } else { f64::INFINITY };
+    if condition <= MAX_CONDITION {
+        Ok(())
+    } else {
+        Err(Error::invalid(
+            "stiffness",
+            format!("segment {}", segment + 1),
+            condition,
+            "a ring whose matrix A = sum k e e^T (Eq. 15) has condition number <= 1e13 (the \
+             springs on one diameter carry nearly all of this ring's stiffness; the value \
+             shown is the condition number)",
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::disc::disc_minimum;
+    use crate::geometry::ArmGeometry;
+
+    fn energy(
+        geometry: &SegmentGeometry,
+        k: &[f64],
+        dirs: &[[f64; 2]],
+        d: f64,
+        s: Vector2<f64>,
+    ) -> f64 {
+        crate::segment::SegmentPose {
+            length: d,
+            s,
+            at_limit: false,
+        }
+        .energy(geometry, k, dirs)
+    }
+
+    #[test]
+    fn effective_stiffness_is_the_schur_complement() {
+        let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
+        let k = [1.62, 1.60, 1.60, 0.58, 0.52, 0.52];
+        let sums = RingSums::new(&k, arm.directions(0));
+        let k_eff = sums.effective_axial_stiffness();
+        assert!(k_eff > 0.0 && k_eff < sums.total);
+        // Minimised over s, Eq. 13 is 1/2 K_eff (l0 - d)^2.
+        let geometry = &arm.segments()[0];
+        let (s, _) = disc_minimum(&sums, geometry, 20.0, f64::INFINITY);
+        let e = energy(geometry, &k, arm.directions(0), 20.0, s);
+        assert!((e - 0.5 * k_eff * 121.0).abs() < 1e-9 * e);
+        let uniform = RingSums::new(&[1.0; 6], arm.directions(0));
+        assert!((uniform.effective_axial_stiffness() - 6.0).abs() < 1e-12);
+    }
+}
