@@ -13,11 +13,41 @@ use crate::ring::{check_conditioning, RingSums};
 use crate::segment::{solve, SegmentPose, Workspace};
 use crate::tension::axial_force;
 
-/// The model choices of a forward solve.
+/// The model choices of a forward solve, validated together once per call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ForwardOptions {
-    pub lengths: LengthModel,
-    pub workspace: Workspace,
+    lengths: LengthModel,
+    workspace: Workspace,
+}
+
+impl ForwardOptions {
+    /// Check that the two choices combine: `lengths='exact'` is the true energy minimum, which
+    /// the paper's radial projection (`workspace='project'`) is not.
+    pub fn new(lengths: LengthModel, workspace: Workspace) -> Result<Self> {
+        if lengths == LengthModel::Exact && workspace == Workspace::Project {
+            return Err(Error::InvalidOption {
+                argument: "workspace",
+                message: "lengths='exact' is the true energy minimum, which with the plate \
+                          limit is workspace='exact' (without it, 'none'); the paper's radial \
+                          projection ('project') is not an energy minimum to combine it with"
+                    .into(),
+            });
+        }
+        Ok(ForwardOptions { lengths, workspace })
+    }
+
+    /// Parse and check the options as Python spells them (`'paper'`, `'project'`, ...).
+    pub fn parse(lengths: &str, workspace: &str) -> Result<Self> {
+        ForwardOptions::new(lengths.parse()?, workspace.parse()?)
+    }
+
+    pub fn lengths(&self) -> LengthModel {
+        self.lengths
+    }
+
+    pub fn workspace(&self) -> Workspace {
+        self.workspace
+    }
 }
 
 impl Default for ForwardOptions {
@@ -147,13 +177,13 @@ impl ArmGeometry {
         for (i, ring) in stiffness.chunks_exact(self.n_springs()).enumerate() {
             pose.sums[i] = RingSums::new(ring, self.directions(i));
             check_conditioning(&pose.sums[i], i)?;
-            pose.axial_stiffness[i] = match options.lengths {
+            pose.axial_stiffness[i] = match options.lengths() {
                 LengthModel::Paper => pose.sums[i].total,
                 LengthModel::Exact => pose.sums[i].effective_axial_stiffness(),
             };
         }
         let rest = self.segments().iter().map(|s| s.rest_length);
-        match options.lengths {
+        match options.lengths() {
             LengthModel::Paper => {
                 // The tension of the pose follows from the bending (see `forward`).
                 pose.series_force = springs_in_series(
@@ -165,16 +195,6 @@ impl ArmGeometry {
                 pose.tendon_force = pose.series_force;
             }
             LengthModel::Exact => {
-                if options.workspace == Workspace::Project {
-                    return Err(Error::InvalidArgument {
-                        argument: "workspace",
-                        message: "lengths='exact' is the true energy minimum, which with the \
-                                  plate limit is workspace='exact' (without it, 'none'); the \
-                                  paper's radial projection ('project') is not an energy \
-                                  minimum to combine it with"
-                            .into(),
-                    });
-                }
                 let closed_form = match springs_in_series(
                     rest,
                     &pose.axial_stiffness,
@@ -186,7 +206,7 @@ impl ArmGeometry {
                     Err(other) => return Err(other),
                 };
                 let cones_free = closed_form.is_some()
-                    && (options.workspace != Workspace::Exact
+                    && (options.workspace() != Workspace::Exact
                         || self.segments().iter().enumerate().all(|(i, geometry)| {
                             let d = pose.lengths[i];
                             pose.sums[i].free_bending(geometry, d).norm()
@@ -200,7 +220,7 @@ impl ArmGeometry {
                     pose.tendon_force = solve_by_force_search(
                         &pose.sums,
                         geometries,
-                        options.workspace == Workspace::Exact,
+                        options.workspace() == Workspace::Exact,
                         tendon_length,
                         closed_form.unwrap_or(0.0),
                         &mut pose.lengths,
@@ -239,14 +259,14 @@ impl ArmGeometry {
                 let limit = geometry.max_inclination_sine(pose.lengths[i]);
                 let s = pose.bending[i];
                 let at_limit =
-                    options.workspace == Workspace::Exact && s.norm() >= limit * (1.0 - 1e-12);
-                if options.workspace == Workspace::None && s.norm() >= 1.0 {
+                    options.workspace() == Workspace::Exact && s.norm() >= limit * (1.0 - 1e-12);
+                if options.workspace() == Workspace::None && s.norm() >= 1.0 {
                     return Err(Error::NoPose {
                         segment: i + 1,
                         inclination_sine: s.norm(),
                     });
                 }
-                if options.workspace == Workspace::None && pose.lengths[i] <= 0.0 {
+                if options.workspace() == Workspace::None && pose.lengths[i] <= 0.0 {
                     // Without plates nothing stops the bending of a closed segment: no pose.
                     return Err(Error::InvalidArgument {
                         argument: "tendon_length",
@@ -268,13 +288,13 @@ impl ArmGeometry {
                     &pose.sums[i],
                     geometry,
                     pose.lengths[i],
-                    options.workspace,
+                    options.workspace(),
                     i,
                 )?
             };
             let directions = self.directions(i);
             pose.energy += segment.energy(geometry, ring, directions);
-            if options.lengths == LengthModel::Paper && pose.series_force > 0.0 {
+            if options.lengths() == LengthModel::Paper && pose.series_force > 0.0 {
                 tension += axial_force(geometry, ring, directions, &segment)
                     / (pose.axial_stiffness[i] * compliance);
             }
@@ -298,7 +318,7 @@ impl ArmGeometry {
             };
             pose.segments[i] = segment;
         }
-        if options.lengths == LengthModel::Paper {
+        if options.lengths() == LengthModel::Paper {
             pose.tendon_force = tension;
         }
         // A safety net: whatever the input, never hand back NaN or infinity as a pose.
@@ -385,18 +405,17 @@ mod tests {
     #[test]
     fn exact_lengths_do_not_combine_with_the_projection() {
         let (arm, k) = table1_config2();
-        let mut pose = arm.new_pose();
-        let exact = ForwardOptions {
-            lengths: LengthModel::Exact,
-            ..Default::default()
-        };
+        let _ = (arm, k);
+        // Checked once, when the options are made, not per configuration.
         assert!(matches!(
-            arm.forward(&k, 40.0, exact, &mut pose),
-            Err(Error::InvalidArgument {
+            ForwardOptions::new(LengthModel::Exact, Workspace::Project),
+            Err(Error::InvalidOption {
                 argument: "workspace",
                 ..
             })
         ));
+        assert!(ForwardOptions::parse("exact", "none").is_ok());
+        assert!(ForwardOptions::parse("approx", "none").is_err());
     }
 
     #[test]
@@ -425,10 +444,7 @@ mod exact_tests {
             1.41, 1.42, 1.41, 1.27,
         ];
         let mut pose = arm.new_pose();
-        let options = ForwardOptions {
-            lengths: LengthModel::Exact,
-            workspace: Workspace::None,
-        };
+        let options = ForwardOptions::new(LengthModel::Exact, Workspace::None).unwrap();
         arm.forward(&k, 40.0, options, &mut pose).unwrap();
         assert!(!pose.solved_by_program());
         for (seg, want) in pose.segments.iter().zip([5.127, 20.410, 14.463]) {
@@ -476,10 +492,7 @@ mod exact_tests {
             let k: Vec<f64> = (0..6 * n).map(|_| uniform(0.3, 2.0)).collect();
             let tendon = rest.iter().sum::<f64>() * uniform(0.3, 0.9);
             let mut pose = arm.new_pose();
-            let options = ForwardOptions {
-                lengths: LengthModel::Exact,
-                workspace: Workspace::Exact,
-            };
+            let options = ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap();
             arm.forward(&k, tendon, options, &mut pose).unwrap();
             if !pose.solved_by_program() {
                 continue;
@@ -520,10 +533,7 @@ mod exact_tests {
         arm.forward(
             &k,
             40.0,
-            ForwardOptions {
-                lengths: LengthModel::Paper,
-                workspace: Workspace::None,
-            },
+            ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap(),
             &mut paper,
         )
         .unwrap();

@@ -114,13 +114,51 @@ impl OutputRow<'_, '_> {
     }
 }
 
+/// What an output holds: numbers, or flags (0 or 1, handed to Python as `bool`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Values {
+    Real,
+    Flag,
+}
+
+/// One named output of a kernel and its trailing (per-configuration) shape.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Output {
+    pub name: &'static str,
+    pub shape: Vec<usize>,
+    pub values: Values,
+}
+
+impl Output {
+    pub fn real(name: &'static str, shape: &[usize]) -> Self {
+        Output {
+            name,
+            shape: shape.to_vec(),
+            values: Values::Real,
+        }
+    }
+
+    pub fn flag(name: &'static str, shape: &[usize]) -> Self {
+        Output {
+            name,
+            shape: shape.to_vec(),
+            values: Values::Flag,
+        }
+    }
+
+    /// Values per configuration.
+    pub fn size(&self) -> usize {
+        self.shape.iter().product()
+    }
+}
+
 /// A per-configuration computation.
 pub trait Kernel: Sync {
     /// Working memory reused across the configurations of one chunk.
     type Scratch;
     fn scratch(&self) -> Self::Scratch;
-    /// Values per configuration of each output.
-    fn output_sizes(&self) -> Vec<usize>;
+    /// The outputs, in the order of the slots `run` writes; declared once per kernel.
+    fn outputs(&self) -> Vec<Output>;
     fn run(
         &self,
         scratch: &mut Self::Scratch,
@@ -138,6 +176,7 @@ pub struct Input<'a> {
 
 /// Run `kernel` over `n` configurations. Returns one buffer per output (`n * size` values,
 /// row-major). The error of the lowest failing configuration wins, tagged with its flat index.
+#[cfg(test)]
 pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Result<Vec<Vec<f64>>> {
     run_batch_checked(kernel, n, inputs, &mut || true)
 }
@@ -165,7 +204,7 @@ pub fn run_batch_checked<K: Kernel>(
     }
     let in_sizes: Vec<usize> = inputs.iter().map(|i| i.size).collect();
     let in_data: Vec<&[f64]> = inputs.iter().map(|i| i.data).collect();
-    let out_sizes = kernel.output_sizes();
+    let out_sizes: Vec<usize> = kernel.outputs().iter().map(Output::size).collect();
     let mut outputs: Vec<Vec<f64>> = out_sizes.iter().map(|&s| vec![0.0; n * s]).collect();
 
     // Split every output into per-chunk slices, then regroup them by chunk.
@@ -248,8 +287,8 @@ mod tests {
     impl Kernel for Affine {
         type Scratch = ();
         fn scratch(&self) {}
-        fn output_sizes(&self) -> Vec<usize> {
-            vec![2, 1]
+        fn outputs(&self) -> Vec<Output> {
+            vec![Output::real("double", &[2]), Output::real("sum", &[])]
         }
         fn run(
             &self,

@@ -14,8 +14,9 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::convex::{QpOutcome, RepeatedBoxQp};
 use crate::error::{Error, Result};
-use crate::geometry::{check_stiffness, ArmGeometry};
+use crate::geometry::ArmGeometry;
 use crate::gradients::{control_matrix, PositionJacobian};
+use crate::validate::{check_bounds, check_finite_positive, spring_label};
 
 /// How `Kdot` is chosen each step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -36,9 +37,9 @@ impl std::str::FromStr for ControlMethod {
             "pinv" => Ok(ControlMethod::Pinv),
             "qp" => Ok(ControlMethod::Qp),
             "lyapunov" => Ok(ControlMethod::Lyapunov),
-            other => Err(Error::InvalidArgument {
+            other => Err(Error::InvalidOption {
                 argument: "method",
-                message: format!("got {other:?}, allowed: 'qp', 'pinv' or 'lyapunov'"),
+                message: format!("got '{other}', allowed: 'qp', 'pinv', 'lyapunov'"),
             }),
         }
     }
@@ -90,23 +91,6 @@ pub struct StiffnessController {
     settings: ControllerSettings,
 }
 
-fn check_finite_positive(argument: &'static str, value: f64, allowed: &str) -> Result<()> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid(argument, "", value, allowed))
-    }
-}
-
-/// Spring label for messages.
-fn spring_label(index: usize, n_springs: usize) -> String {
-    format!(
-        "segment {}, spring {}",
-        index / n_springs + 1,
-        index % n_springs + 1
-    )
-}
-
 impl StiffnessController {
     pub fn new(arm: ArmGeometry, settings: ControllerSettings) -> Result<Self> {
         let n = arm.n_stiffness();
@@ -118,19 +102,7 @@ impl StiffnessController {
                 });
             }
         }
-        for i in 0..n {
-            let (lo, hi) = (settings.k_min[i], settings.k_max[i]);
-            check_stiffness("k_min", spring_label(i, arm.n_springs()), lo)?;
-            check_stiffness("k_max", spring_label(i, arm.n_springs()), hi)?;
-            if hi < lo {
-                return Err(Error::invalid(
-                    "k_max",
-                    spring_label(i, arm.n_springs()),
-                    hi,
-                    format!("finite and >= k_min ({lo} N/mm)"),
-                ));
-            }
-        }
+        check_bounds(arm.n_springs(), &settings.k_min, &settings.k_max)?;
         check_finite_positive("gain", settings.gain, "finite and > 0")?;
         if let Some(rate) = settings.rate_limit {
             check_finite_positive("rate_limit", rate, "finite and > 0 N/mm/s, or None")?;

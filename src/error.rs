@@ -15,8 +15,13 @@ pub enum Error {
         /// The allowed range in words, with units.
         allowed: String,
     },
-    /// A malformed argument that is not a single bad value (shape, count, unknown option).
+    /// A malformed argument that is not a single bad value (shape, count).
     InvalidArgument {
+        argument: &'static str,
+        message: String,
+    },
+    /// An unknown model option, or options that do not combine.
+    InvalidOption {
         argument: &'static str,
         message: String,
     },
@@ -34,8 +39,12 @@ pub enum Error {
         /// `|xi| / d` of the closed-form solution (must be < 1 for a pose to exist).
         inclination_sine: f64,
     },
-    /// A model option that this version does not implement yet.
-    Unsupported(String),
+    /// The pose has no derivative here (e.g. a segment folded flat).
+    NotDifferentiable {
+        /// 1-based segment number.
+        segment: usize,
+        reason: String,
+    },
     /// A numerical solver failed (not an infeasible problem: that has its own variant).
     Solver(String),
     /// No stiffness within the bounds puts the tip at the target.
@@ -98,7 +107,8 @@ impl Error {
                 at(location),
                 show(*value)
             ),
-            Error::InvalidArgument { argument, message } => {
+            Error::InvalidArgument { argument, message }
+            | Error::InvalidOption { argument, message } => {
                 format!("{argument}{}: {message}", at(""))
             }
             Error::TendonTooShort {
@@ -120,7 +130,9 @@ impl Error {
                  workspace='project' to apply the plate-collision limit (Eq. 3)",
                 at("")
             ),
-            Error::Unsupported(what) => format!("{what}{}", at("")),
+            Error::NotDifferentiable { segment, reason } => {
+                format!("not differentiable{}: segment {segment} {reason}", at(""))
+            }
             Error::Solver(what) => format!("solver failure{}: {what}", at("")),
             Error::Unreachable(what) => format!("unreachable target{}: {what}", at("")),
             Error::Interrupted => "interrupted".to_string(),
@@ -136,6 +148,27 @@ impl Error {
                 index,
                 source: Box::new(other),
             },
+        }
+    }
+
+    /// The argument the error is about, where one is to blame.
+    pub fn argument(&self) -> Option<&'static str> {
+        match self.root() {
+            Error::InvalidValue { argument, .. }
+            | Error::InvalidArgument { argument, .. }
+            | Error::InvalidOption { argument, .. } => Some(argument),
+            Error::TendonTooShort { .. } => Some("tendon_length"),
+            Error::NoPose { .. } => Some("workspace"),
+            Error::Unreachable(_) => Some("target"),
+            _ => None,
+        }
+    }
+
+    /// The flat batch index of the configuration that failed, if the error is tied to one.
+    pub fn batch_index(&self) -> Option<usize> {
+        match self {
+            Error::AtBatchIndex { index, .. } => Some(*index),
+            _ => None,
         }
     }
 

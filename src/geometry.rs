@@ -1,28 +1,10 @@
 //! Arm geometry: segment count, springs per ring, and per-segment rest length and radii.
 
 use crate::error::{Error, Result};
-
-/// Stiffness values the library accepts, N/mm: positive, and far enough from the ends of the
-/// floating-point range that products of two of them (as in `det A`) neither underflow nor
-/// overflow. Real springs sit many orders of magnitude inside.
-pub const STIFFNESS_RANGE: (f64, f64) = (1e-100, 1e100);
-
-/// The most springs per ring and segments per arm (far beyond any hardware; the bounds keep
-/// absurd requests from exhausting memory).
-pub const MAX_SPRINGS: usize = 4096;
-pub const MAX_SEGMENTS: usize = 4096;
-
-/// The allowed range of a stiffness, in words.
-pub const STIFFNESS_ALLOWED: &str = "finite, within [1e-100, 1e100] N/mm";
-
-/// Check one stiffness value (N/mm) against [`STIFFNESS_RANGE`].
-pub fn check_stiffness(argument: &'static str, location: String, value: f64) -> Result<()> {
-    if value.is_finite() && value >= STIFFNESS_RANGE.0 && value <= STIFFNESS_RANGE.1 {
-        Ok(())
-    } else {
-        Err(Error::invalid(argument, location, value, STIFFNESS_ALLOWED))
-    }
-}
+use crate::validate::{
+    check_positive, check_ring, check_stiffness, count_error, MAX_SEGMENTS, MAX_SPRINGS,
+    STIFFNESS_RANGE,
+};
 
 /// The geometry of one segment (paper Sec. II-A), all in mm.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -104,14 +86,6 @@ pub fn default_spring_angles(n_springs: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The smallest angular separation (rad) two springs of one ring may have: closer, they are one
-/// spring counted twice.
-const MIN_SPRING_SEPARATION: f64 = 1e-9;
-
-/// The largest condition number of a ring's unit-stiffness `sum e e^T`: stiffness can only make
-/// `A` worse, and the forward solve refuses `cond(A) > 1e13`.
-const MAX_RING_CONDITION: f64 = 1e10;
-
 /// A whole arm: `n_segments` segments stacked base to tip, each with a ring of `n_springs`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmGeometry {
@@ -121,26 +95,6 @@ pub struct ArmGeometry {
     angles: Vec<f64>,
     /// Unit spring directions `e_v = (cos theta_v, sin theta_v)`, segment-major.
     directions: Vec<[f64; 2]>,
-}
-
-fn check_positive(argument: &'static str, segment: usize, value: f64) -> Result<()> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid(
-            argument,
-            format!("segment {}", segment + 1),
-            value,
-            "finite and > 0 mm",
-        ))
-    }
-}
-
-fn count_error(argument: &'static str, got: usize, expected: &str) -> Error {
-    Error::InvalidArgument {
-        argument,
-        message: format!("got {got} values, expected {expected}"),
-    }
 }
 
 impl ArmGeometry {
@@ -339,80 +293,6 @@ impl ArmGeometry {
         }
         Ok(())
     }
-}
-
-/// Validate one ring's angles (rad). `shared`: the same row serves every segment (messages then
-/// name no segment).
-fn check_ring(ring: &[f64], segment: usize, shared: bool) -> Result<()> {
-    let place = |v: usize| {
-        if shared {
-            format!("spring {}", v + 1)
-        } else {
-            format!("segment {}, spring {}", segment + 1, v + 1)
-        }
-    };
-    for (v, &angle) in ring.iter().enumerate() {
-        if !angle.is_finite() {
-            return Err(Error::invalid(
-                "spring_angles",
-                place(v),
-                angle,
-                "finite (rad)",
-            ));
-        }
-    }
-    let mut wrapped: Vec<(f64, usize)> = ring
-        .iter()
-        .enumerate()
-        .map(|(v, a)| (a.rem_euclid(std::f64::consts::TAU), v))
-        .collect();
-    wrapped.sort_by(|a, b| a.0.total_cmp(&b.0));
-    for (index, &(angle, v)) in wrapped.iter().enumerate() {
-        let (next, w) = wrapped[(index + 1) % wrapped.len()];
-        let gap = (next - angle).rem_euclid(std::f64::consts::TAU);
-        if gap < MIN_SPRING_SEPARATION {
-            return Err(Error::InvalidArgument {
-                argument: "spring_angles",
-                message: format!(
-                    "at {}: springs {} and {} sit at the same angle modulo 2 pi ({} rad); \
-                     allowed: distinct angles",
-                    place(v.min(w)),
-                    v.min(w) + 1,
-                    v.max(w) + 1,
-                    angle
-                ),
-            });
-        }
-    }
-    // Distinct angles on >= 3 springs cannot all lie on one line through the centre, but they
-    // can come close: then A (Eq. 15) is near-singular for every stiffness. Measured on the
-    // unit-stiffness ring, sum e e^T.
-    let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
-    for &angle in ring {
-        let (s, c) = angle.sin_cos();
-        xx += c * c;
-        xy += c * s;
-        yy += s * s;
-    }
-    let trace = xx + yy;
-    let gap = ((xx - yy) * (xx - yy) + 4.0 * xy * xy).sqrt();
-    let condition = (trace + gap) / (trace - gap).max(f64::MIN_POSITIVE);
-    if condition > MAX_RING_CONDITION {
-        return Err(Error::InvalidArgument {
-            argument: "spring_angles",
-            message: format!(
-                "{}the springs lie (nearly) on one line through the centre (sum e e^T has \
-                 condition number {condition:.3e}), which leaves the plate almost no stiffness \
-                 against bending across that line; allowed: condition number <= 1e10",
-                if shared {
-                    String::new()
-                } else {
-                    format!("at segment {}: ", segment + 1)
-                }
-            ),
-        });
-    }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -363,7 +363,7 @@ impl ArmGeometry {
                 geometry,
                 directions,
                 segment,
-                options.workspace,
+                options.workspace(),
                 &mut scratch.bending_by_stiffness[range.clone()],
             );
             let (force, curvature) = axial_response(
@@ -372,7 +372,7 @@ impl ArmGeometry {
                 &stiffness[range.clone()],
                 directions,
                 segment,
-                options.workspace,
+                options.workspace(),
                 &scratch.bending_by_stiffness[range.clone()],
                 scratch.bending_by_length[i],
                 &mut scratch.force_by_stiffness[range],
@@ -382,7 +382,7 @@ impl ArmGeometry {
         }
         out.force_by_tendon[0] = self.length_and_force_derivatives(
             pose,
-            options.lengths,
+            options.lengths(),
             scratch,
             out.force_by_stiffness,
         );
@@ -396,13 +396,11 @@ impl ArmGeometry {
             let segment = &pose.segments[i];
             let cz = segment.cos_inclination();
             if cz <= 1e-12 {
-                return Err(Error::InvalidArgument {
-                    argument: "jacobian",
-                    message: format!(
-                        "segment {} is folded flat (inclination 90 degrees): the pose is not \
-                         differentiable there",
-                        i + 1
-                    ),
+                return Err(Error::NotDifferentiable {
+                    segment: i + 1,
+                    reason: "is folded flat (inclination 90 degrees): the pose has no \
+                             derivative there"
+                        .into(),
                 });
             }
             let (sx, sy, d) = (segment.s.x, segment.s.y, segment.length);
@@ -690,7 +688,7 @@ mod tests {
         ];
         for (lengths, workspace) in modes {
             let mut rng = Lcg(7);
-            let options = ForwardOptions { lengths, workspace };
+            let options = ForwardOptions::new(lengths, workspace).unwrap();
             let (mut free, mut limited, mut by_program) = (0, 0, 0);
             for trial in 0..120 {
                 let (arm, k, tendon) = random_arm(&mut rng, trial, (1.0, 6.0));
@@ -758,10 +756,7 @@ mod tests {
         let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
         let k = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];
         let mut pose = arm.new_pose();
-        let options = ForwardOptions {
-            workspace: Workspace::None,
-            ..Default::default()
-        };
+        let options = ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap();
         arm.forward(&k, 24.0, options, &mut pose).unwrap();
         let geometry = &arm.segments()[0];
         let segment = pose.segments[0];

@@ -5,12 +5,30 @@
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
 use crate::arm::ForwardOptions;
-use crate::batch::{InputRow, Kernel, OutputRow};
 use crate::convex::{BoxQp, QpOutcome, RepeatedBoxQp};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::lengths::shortest_tendon;
 use crate::segment::bending_scale;
+
+/// Per-spring stiffness bounds, N/mm, for one ring or a whole arm (segment-major), checked by
+/// [`crate::validate::check_bounds`] where they enter.
+#[derive(Debug, Clone, Copy)]
+pub struct SpringBounds<'a> {
+    pub lower: &'a [f64],
+    pub upper: &'a [f64],
+}
+
+impl SpringBounds<'_> {
+    /// The middle of the bounds, spring by spring.
+    pub fn middle(&self) -> Vec<f64> {
+        self.lower
+            .iter()
+            .zip(self.upper)
+            .map(|(lo, hi)| 0.5 * (lo + hi))
+            .collect()
+    }
+}
 
 /// The ring stiffness closest to `reference` (N/mm) with `M(xi*) K = 0` and
 /// `lower <= K <= upper`, for tip `xi*` (mm) at segment length `length` (mm).
@@ -20,8 +38,7 @@ pub fn ring_for_tip(
     directions: &[[f64; 2]],
     tip: Vector2<f64>,
     length: f64,
-    lower: &[f64],
-    upper: &[f64],
+    bounds: SpringBounds<'_>,
     reference: &[f64],
 ) -> Result<QpOutcome> {
     let n = directions.len();
@@ -40,8 +57,8 @@ pub fn ring_for_tip(
         hessian: &hessian,
         linear: &linear,
         equality: Some(&m),
-        lower,
-        upper,
+        lower: bounds.lower,
+        upper: bounds.upper,
     }
     .solve()
 }
@@ -54,30 +71,17 @@ pub fn ring_for_tip(
 pub fn reach_along(
     geometry: &SegmentGeometry,
     directions: &[[f64; 2]],
-    lower: &[f64],
-    upper: &[f64],
+    bounds: SpringBounds<'_>,
     length: f64,
     angle: f64,
 ) -> Result<f64> {
     let unit = Vector2::new(angle.cos(), angle.sin());
     let cap = geometry.max_inclination_sine(length) * length;
-    let reference: Vec<f64> = lower
-        .iter()
-        .zip(upper)
-        .map(|(lo, hi)| 0.5 * (lo + hi))
-        .collect();
+    let reference = bounds.middle();
     // At the boundary the feasibility QP is degenerate and the interior-point solver may stop
     // without a verdict: count that as outside, which errs by at most the bisection step.
     let feasible = |rho: f64| -> Result<bool> {
-        match ring_for_tip(
-            geometry,
-            directions,
-            unit * rho,
-            length,
-            lower,
-            upper,
-            &reference,
-        ) {
+        match ring_for_tip(geometry, directions, unit * rho, length, bounds, &reference) {
             Ok(QpOutcome::Solved(_)) => Ok(true),
             Ok(QpOutcome::Infeasible) | Err(Error::Solver(_)) => Ok(false),
             Err(other) => Err(other),
@@ -98,37 +102,6 @@ pub fn reach_along(
     Ok(inside)
 }
 
-/// `reach_boundary`: [`reach_along`] for a batch of directions (input: angle, rad).
-pub struct ReachKernel<'a> {
-    pub geometry: SegmentGeometry,
-    pub directions: &'a [[f64; 2]],
-    pub lower: &'a [f64],
-    pub upper: &'a [f64],
-    pub length: f64,
-}
-
-impl Kernel for ReachKernel<'_> {
-    type Scratch = ();
-
-    fn scratch(&self) {}
-
-    fn output_sizes(&self) -> Vec<usize> {
-        vec![1]
-    }
-
-    fn run(&self, _: &mut (), inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
-        out.get(0)[0] = reach_along(
-            &self.geometry,
-            self.directions,
-            self.lower,
-            self.upper,
-            self.length,
-            inputs.scalar(0),
-        )?;
-        Ok(())
-    }
-}
-
 /// The tendon of a whole-arm stiffness solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TendonChoice {
@@ -139,6 +112,21 @@ pub enum TendonChoice {
         high: f64,
         start: f64,
     },
+}
+
+/// What [`solve_arm_stiffness`] solves.
+#[derive(Debug, Clone, Copy)]
+pub struct ArmSolve<'a> {
+    /// The end-effector target, mm.
+    pub target: Vector3<f64>,
+    pub bounds: SpringBounds<'a>,
+    /// The stiffness to start from and stay close to, N/mm.
+    pub reference: &'a [f64],
+    pub tendon: TendonChoice,
+    pub options: ForwardOptions,
+    /// The accepted end-effector error, mm.
+    pub tol: f64,
+    pub max_iterations: usize,
 }
 
 /// Result of [`solve_arm_stiffness`].
@@ -156,18 +144,17 @@ pub struct ArmSolution {
 /// `min |J delta + r|^2 + rho |delta|^2` within the bounds (the damping vanishes at a solution,
 /// so the residual goes to zero where the target is reachable), with a backtracking line search.
 /// Returns the last iterate; `residual > tol` means the local search found no solution.
-#[allow(clippy::too_many_arguments)]
-pub fn solve_arm_stiffness(
-    arm: &ArmGeometry,
-    target: &Vector3<f64>,
-    lower: &[f64],
-    upper: &[f64],
-    reference: &[f64],
-    tendon: TendonChoice,
-    options: ForwardOptions,
-    tol: f64,
-    max_iterations: usize,
-) -> Result<ArmSolution> {
+pub fn solve_arm_stiffness(arm: &ArmGeometry, problem: &ArmSolve<'_>) -> Result<ArmSolution> {
+    let ArmSolve {
+        target,
+        bounds: SpringBounds { lower, upper },
+        reference,
+        tendon,
+        options,
+        tol,
+        max_iterations,
+    } = *problem;
+    let target = &target;
     let n = arm.n_stiffness();
     let moves = matches!(tendon, TendonChoice::Free { .. });
     let columns = n + usize::from(moves);
@@ -269,8 +256,10 @@ mod tests {
             arm.directions(0),
             target,
             length,
-            &[0.05; 6],
-            &[2.0; 6],
+            SpringBounds {
+                lower: &[0.05; 6],
+                upper: &[2.0; 6],
+            },
             &[1.0; 6],
         )
         .unwrap() else {
@@ -290,8 +279,10 @@ mod tests {
             arm.directions(0),
             Vector2::new(3.0, 0.0),
             length,
-            &[0.9; 6],
-            &[1.1; 6],
+            SpringBounds {
+                lower: &[0.9; 6],
+                upper: &[1.1; 6],
+            },
             &[1.0; 6],
         )
         .unwrap();
@@ -303,8 +294,12 @@ mod tests {
         let arm = ArmGeometry::new(6, &[10.0], &[8.0], &[8.0]).unwrap();
         let geometry = &arm.segments()[0];
         let (lo, hi) = ([0.3; 6], [1.2; 6]);
-        for angle in [0.0, 0.7, 2.0, 4.0] {
-            let rho = reach_along(geometry, arm.directions(0), &lo, &hi, 6.0, angle).unwrap();
+        for angle in [0.0f64, 0.7, 2.0, 4.0] {
+            let bounds = SpringBounds {
+                lower: &lo,
+                upper: &hi,
+            };
+            let rho = reach_along(geometry, arm.directions(0), bounds, 6.0, angle).unwrap();
             assert!(rho > 0.0);
             let unit = Vector2::new(angle.cos(), angle.sin());
             let at = ring_for_tip(
@@ -312,8 +307,10 @@ mod tests {
                 arm.directions(0),
                 unit * rho * 0.999,
                 6.0,
-                &lo,
-                &hi,
+                SpringBounds {
+                    lower: &lo,
+                    upper: &hi,
+                },
                 &[0.75; 6],
             )
             .unwrap();
@@ -322,8 +319,10 @@ mod tests {
                 arm.directions(0),
                 unit * rho * 1.01,
                 6.0,
-                &lo,
-                &hi,
+                SpringBounds {
+                    lower: &lo,
+                    upper: &hi,
+                },
                 &[0.75; 6],
             )
             .unwrap();
@@ -341,18 +340,22 @@ mod tests {
         let target = pose.tip().origin;
         let solution = solve_arm_stiffness(
             &arm,
-            &target,
-            &[0.3; 18],
-            &[3.0; 18],
-            &[1.0; 18],
-            TendonChoice::Free {
-                low: 30.0,
-                high: 93.0,
-                start: 70.0,
+            &ArmSolve {
+                target,
+                bounds: SpringBounds {
+                    lower: &[0.3; 18],
+                    upper: &[3.0; 18],
+                },
+                reference: &[1.0; 18],
+                tendon: TendonChoice::Free {
+                    low: 30.0,
+                    high: 93.0,
+                    start: 70.0,
+                },
+                options: ForwardOptions::default(),
+                tol: 1e-9,
+                max_iterations: 100,
             },
-            ForwardOptions::default(),
-            1e-9,
-            100,
         )
         .unwrap();
         assert!(solution.residual <= 1e-9, "{solution:?}");

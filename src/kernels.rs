@@ -1,79 +1,138 @@
-//! Per-configuration kernels of the vectorised API: each takes the inputs
-//! `(stiffness [n_segments * n_springs], tendon_length [1])` and writes flat outputs whose
-//! trailing shapes the binding layer documents.
+//! The per-configuration kernels of the vectorised API. Every quantity of an arm's pose is a
+//! [`Quantity`] that declares its named outputs once ([`declare_outputs!`]); the one generic
+//! [`ArmKernel`] runs any of them over `(stiffness [n_segments * n_springs], tendon_length)`
+//! inputs, and the binding layer returns the outputs by those names.
 
-use crate::arm::{ArmPose, ForwardOptions};
-use crate::batch::{InputRow, Kernel, OutputRow};
-use crate::error::{Error, Result};
-use crate::geometry::ArmGeometry;
-use crate::geometry::{check_stiffness, SegmentGeometry};
-use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
-use crate::segment::{equilibrium_matrices, SegmentPose};
 use nalgebra::Vector2;
 
-/// Input slots shared by every kernel here.
-const STIFFNESS: usize = 0;
-const TENDON: usize = 1;
+use crate::arm::{ArmPose, ForwardOptions};
+use crate::batch::{InputRow, Kernel, Output, OutputRow};
+use crate::error::{Error, Result};
+use crate::geometry::{ArmGeometry, SegmentGeometry};
+use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
+use crate::inverse::{reach_along, SpringBounds};
+use crate::segment::{equilibrium_matrices, SegmentPose};
+use crate::validate::check_stiffness;
 
-/// `forward`: the pose and everything a `Pose` reports.
-pub struct ForwardKernel<'a> {
+/// Declares a quantity's outputs once, in slot order: a slot constant for each, and
+/// `declared(arm)` with each output's name, kind (`real` or `flag`) and trailing shape, which
+/// may depend on the arm.
+macro_rules! declare_outputs {
+    ($quantity:ty, |$arm:ident| { $($slot:ident: $kind:ident $name:literal [$($dim:expr),*]),+ $(,)? }) => {
+        impl $quantity {
+            declare_outputs!(@slots 0usize; $($slot),+);
+
+            /// The outputs, in slot order.
+            fn declared($arm: &ArmGeometry) -> Vec<Output> {
+                vec![$(Output::$kind($name, &[$($dim),*])),+]
+            }
+        }
+    };
+    (@slots $index:expr; $first:ident $(, $rest:ident)*) => {
+        #[allow(dead_code)]
+        pub(crate) const $first: usize = $index;
+        declare_outputs!(@slots $index + 1usize; $($rest),*);
+    };
+    (@slots $index:expr;) => {};
+}
+
+/// One quantity of an arm's equilibrium, computed per configuration.
+pub(crate) trait Quantity: Sync {
+    type Scratch;
+    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output>;
+    fn scratch(&self, arm: &ArmGeometry) -> Self::Scratch;
+    fn compute(
+        &self,
+        arm: &ArmGeometry,
+        options: ForwardOptions,
+        stiffness: &[f64],
+        tendon_length: f64,
+        scratch: &mut Self::Scratch,
+        out: &mut OutputRow<'_, '_>,
+    ) -> Result<()>;
+}
+
+/// Any [`Quantity`] over `(stiffness, tendon_length)` inputs.
+pub(crate) struct ArmKernel<'a, Q> {
     pub arm: &'a ArmGeometry,
     pub options: ForwardOptions,
+    pub quantity: Q,
 }
 
-impl ForwardKernel<'_> {
-    /// Output slots, in the order of [`Kernel::output_sizes`].
-    pub const POSITION: usize = 0;
-    pub const QUATERNION: usize = 1;
-    pub const SEGMENT_TIPS: usize = 2;
-    pub const SEGMENT_LENGTHS: usize = 3;
-    pub const TENDON_FORCE: usize = 4;
-    pub const ENERGY: usize = 5;
-    pub const AT_LIMIT: usize = 6;
-    pub const SPRING_LENGTHS: usize = 7;
-    pub const SPRING_FORCES: usize = 8;
-}
+impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
+    type Scratch = Q::Scratch;
 
-impl Kernel for ForwardKernel<'_> {
-    type Scratch = ArmPose;
-
-    fn scratch(&self) -> ArmPose {
-        self.arm.new_pose()
+    fn scratch(&self) -> Q::Scratch {
+        self.quantity.scratch(self.arm)
     }
 
-    fn output_sizes(&self) -> Vec<usize> {
-        let n = self.arm.n_segments();
-        vec![
-            3,
-            4,
-            3 * n,
-            n,
-            1,
-            1,
-            n,
-            self.arm.n_stiffness(),
-            self.arm.n_stiffness(),
-        ]
+    fn outputs(&self) -> Vec<Output> {
+        self.quantity.outputs(self.arm)
     }
 
     fn run(
         &self,
-        pose: &mut ArmPose,
+        scratch: &mut Q::Scratch,
         inputs: &InputRow<'_>,
         out: &mut OutputRow<'_, '_>,
     ) -> Result<()> {
-        self.arm.forward(
-            inputs.get(STIFFNESS),
-            inputs.scalar(TENDON),
+        self.quantity.compute(
+            self.arm,
             self.options,
-            pose,
-        )?;
-        let tip = pose.tip();
-        out.get(Self::POSITION)
-            .copy_from_slice(tip.origin.as_slice());
-        let q = tip.orientation;
-        out.get(Self::QUATERNION)
-            .copy_from_slice(&[q.w, q.i, q.j, q.k]);
+            inputs.get(0),
+            inputs.scalar(1),
+            scratch,
+            out,
+        )
+    }
+}
+
+/// Copy the end-effector position and quaternion `[w, x, y, z]` of `pose`.
+fn write_tip(pose: &ArmPose, position: &mut [f64], quaternion: &mut [f64]) {
+    let tip = pose.tip();
+    position.copy_from_slice(tip.origin.as_slice());
+    let q = tip.orientation;
+    quaternion.copy_from_slice(&[q.w, q.i, q.j, q.k]);
+}
+
+/// `forward`: everything a `Pose` reports.
+pub(crate) struct Forward;
+
+declare_outputs!(Forward, |arm| {
+    POSITION: real "position" [3],
+    QUATERNION: real "quaternion" [4],
+    SEGMENT_TIPS: real "segment_tips" [arm.n_segments(), 3],
+    SEGMENT_LENGTHS: real "segment_lengths" [arm.n_segments()],
+    TENDON_FORCE: real "tendon_force" [],
+    ENERGY: real "energy" [],
+    AT_LIMIT: flag "at_limit" [arm.n_segments()],
+    SPRING_LENGTHS: real "spring_lengths" [arm.n_segments(), arm.n_springs()],
+    SPRING_FORCES: real "spring_forces" [arm.n_segments(), arm.n_springs()],
+});
+
+impl Quantity for Forward {
+    type Scratch = ArmPose;
+
+    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
+        Self::declared(arm)
+    }
+
+    fn scratch(&self, arm: &ArmGeometry) -> ArmPose {
+        arm.new_pose()
+    }
+
+    fn compute(
+        &self,
+        arm: &ArmGeometry,
+        options: ForwardOptions,
+        stiffness: &[f64],
+        tendon_length: f64,
+        pose: &mut ArmPose,
+        out: &mut OutputRow<'_, '_>,
+    ) -> Result<()> {
+        arm.forward(stiffness, tendon_length, options, pose)?;
+        let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
+        write_tip(pose, position, quaternion);
         for (slot, frame) in out
             .get(Self::SEGMENT_TIPS)
             .chunks_exact_mut(3)
@@ -93,16 +152,15 @@ impl Kernel for ForwardKernel<'_> {
         for (slot, segment) in out.get(Self::AT_LIMIT).iter_mut().zip(&pose.segments) {
             *slot = if segment.at_limit { 1.0 } else { 0.0 };
         }
-        let n_springs = self.arm.n_springs();
-        let stiffness = inputs.get(STIFFNESS);
+        let n_springs = arm.n_springs();
         let [lengths, forces] = out.get_disjoint([Self::SPRING_LENGTHS, Self::SPRING_FORCES]);
-        for (i, (segment, geometry)) in pose.segments.iter().zip(self.arm.segments()).enumerate() {
+        for (i, (segment, geometry)) in pose.segments.iter().zip(arm.segments()).enumerate() {
             let ring = i * n_springs..(i + 1) * n_springs;
             for (((length, force), &k), &direction) in lengths[ring.clone()]
                 .iter_mut()
                 .zip(&mut forces[ring.clone()])
                 .zip(&stiffness[ring])
-                .zip(self.arm.directions(i))
+                .zip(arm.directions(i))
             {
                 *length = segment.spring_length(geometry, direction);
                 // Compression positive: k (l0 - |l_v|), N.
@@ -114,35 +172,34 @@ impl Kernel for ForwardKernel<'_> {
 }
 
 /// `frames`: the `n_segments + 1` plate transforms as row-major 4x4 matrices, base first.
-pub struct FramesKernel<'a> {
-    pub arm: &'a ArmGeometry,
-    pub options: ForwardOptions,
-}
+pub(crate) struct Frames;
 
-impl Kernel for FramesKernel<'_> {
+declare_outputs!(Frames, |arm| {
+    FRAMES: real "frames" [arm.n_segments() + 1, 4, 4],
+});
+
+impl Quantity for Frames {
     type Scratch = ArmPose;
 
-    fn scratch(&self) -> ArmPose {
-        self.arm.new_pose()
+    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
+        Self::declared(arm)
     }
 
-    fn output_sizes(&self) -> Vec<usize> {
-        vec![16 * (self.arm.n_segments() + 1)]
+    fn scratch(&self, arm: &ArmGeometry) -> ArmPose {
+        arm.new_pose()
     }
 
-    fn run(
+    fn compute(
         &self,
+        arm: &ArmGeometry,
+        options: ForwardOptions,
+        stiffness: &[f64],
+        tendon_length: f64,
         pose: &mut ArmPose,
-        inputs: &InputRow<'_>,
         out: &mut OutputRow<'_, '_>,
     ) -> Result<()> {
-        self.arm.forward(
-            inputs.get(STIFFNESS),
-            inputs.scalar(TENDON),
-            self.options,
-            pose,
-        )?;
-        for (slot, frame) in out.get(0).chunks_exact_mut(16).zip(&pose.frames) {
+        arm.forward(stiffness, tendon_length, options, pose)?;
+        for (slot, frame) in out.get(Self::FRAMES).chunks_exact_mut(16).zip(&pose.frames) {
             for row in 0..3 {
                 for col in 0..3 {
                     slot[4 * row + col] = frame.rotation[(row, col)];
@@ -157,89 +214,80 @@ impl Kernel for FramesKernel<'_> {
 
 /// `equilibrium_matrices`: the paper's `A` (2x2, row-major) and `B` (2) of every segment at its
 /// length under the tendon (Eq. 15-16).
-pub struct EquilibriumKernel<'a> {
-    pub arm: &'a ArmGeometry,
-    pub options: ForwardOptions,
-}
+pub(crate) struct Equilibrium;
 
-impl Kernel for EquilibriumKernel<'_> {
+declare_outputs!(Equilibrium, |arm| {
+    A: real "A" [arm.n_segments(), 2, 2],
+    B: real "B" [arm.n_segments(), 2],
+});
+
+impl Quantity for Equilibrium {
     type Scratch = ArmPose;
 
-    fn scratch(&self) -> ArmPose {
-        self.arm.new_pose()
+    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
+        Self::declared(arm)
     }
 
-    fn output_sizes(&self) -> Vec<usize> {
-        let n = self.arm.n_segments();
-        vec![4 * n, 2 * n]
+    fn scratch(&self, arm: &ArmGeometry) -> ArmPose {
+        arm.new_pose()
     }
 
-    fn run(
+    fn compute(
         &self,
+        arm: &ArmGeometry,
+        options: ForwardOptions,
+        stiffness: &[f64],
+        tendon_length: f64,
         pose: &mut ArmPose,
-        inputs: &InputRow<'_>,
         out: &mut OutputRow<'_, '_>,
     ) -> Result<()> {
-        self.arm.segment_lengths(
-            inputs.get(STIFFNESS),
-            inputs.scalar(TENDON),
-            self.options,
-            pose,
-        )?;
-        let n = self.arm.n_segments();
-        for i in 0..n {
-            let (a, b) =
-                equilibrium_matrices(&pose.sums[i], &self.arm.segments()[i], pose.lengths()[i]);
-            out.get(0)[4 * i..4 * i + 4].copy_from_slice(&[
-                a[(0, 0)],
-                a[(0, 1)],
-                a[(1, 0)],
-                a[(1, 1)],
-            ]);
-            out.get(1)[2 * i..2 * i + 2].copy_from_slice(&[b.x, b.y]);
+        arm.segment_lengths(stiffness, tendon_length, options, pose)?;
+        let [a_out, b_out] = out.get_disjoint([Self::A, Self::B]);
+        for i in 0..arm.n_segments() {
+            let (a, b) = equilibrium_matrices(&pose.sums[i], &arm.segments()[i], pose.lengths()[i]);
+            a_out[4 * i..4 * i + 4].copy_from_slice(&[a[(0, 0)], a[(0, 1)], a[(1, 0)], a[(1, 1)]]);
+            b_out[2 * i..2 * i + 2].copy_from_slice(&[b.x, b.y]);
         }
         Ok(())
     }
 }
 
 /// `control_matrix`: the paper's `M` (Eq. 19) of every segment at its pose, `(n, 2, m)`.
-pub struct ControlMatrixKernel<'a> {
-    pub arm: &'a ArmGeometry,
-    pub options: ForwardOptions,
-}
+pub(crate) struct ControlMatrix;
 
-impl Kernel for ControlMatrixKernel<'_> {
+declare_outputs!(ControlMatrix, |arm| {
+    M: real "M" [arm.n_segments(), 2, arm.n_springs()],
+});
+
+impl Quantity for ControlMatrix {
     type Scratch = ArmPose;
 
-    fn scratch(&self) -> ArmPose {
-        self.arm.new_pose()
+    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
+        Self::declared(arm)
     }
 
-    fn output_sizes(&self) -> Vec<usize> {
-        vec![2 * self.arm.n_stiffness()]
+    fn scratch(&self, arm: &ArmGeometry) -> ArmPose {
+        arm.new_pose()
     }
 
-    fn run(
+    fn compute(
         &self,
+        arm: &ArmGeometry,
+        options: ForwardOptions,
+        stiffness: &[f64],
+        tendon_length: f64,
         pose: &mut ArmPose,
-        inputs: &InputRow<'_>,
         out: &mut OutputRow<'_, '_>,
     ) -> Result<()> {
-        self.arm.forward(
-            inputs.get(STIFFNESS),
-            inputs.scalar(TENDON),
-            self.options,
-            pose,
-        )?;
-        let block = 2 * self.arm.n_springs();
-        for (i, ((slot, geometry), segment)) in out
-            .get(0)
-            .chunks_exact_mut(block)
-            .zip(self.arm.segments())
-            .zip(&pose.segments)
-            .enumerate()
-        {
-            control_matrix(geometry, self.arm.directions(i), segment, slot);
+        arm.forward(stiffness, tendon_length, options, pose)?;
+        let block = 2 * arm.n_springs();
+        for (i, slot) in out.get(Self::M).chunks_exact_mut(block).enumerate() {
+            control_matrix(
+                &arm.segments()[i],
+                arm.directions(i),
+                &pose.segments[i],
+                slot,
+            );
         }
         Ok(())
     }
@@ -247,47 +295,46 @@ impl Kernel for ControlMatrixKernel<'_> {
 
 /// `tip_sensitivity`: `dxi_i/dk_{i,v}` of every segment at its fixed length (Eq. 26 where the
 /// collision limit is inactive, the slide along the boundary where it is), `(n, 2, m)`.
-pub struct TipSensitivityKernel<'a> {
-    pub arm: &'a ArmGeometry,
-    pub options: ForwardOptions,
-}
+pub(crate) struct TipSensitivity;
 
-impl Kernel for TipSensitivityKernel<'_> {
-    type Scratch = (ArmPose, Vec<nalgebra::Vector2<f64>>);
+declare_outputs!(TipSensitivity, |arm| {
+    SENSITIVITY: real "tip_sensitivity" [arm.n_segments(), 2, arm.n_springs()],
+});
 
-    fn scratch(&self) -> Self::Scratch {
-        (
-            self.arm.new_pose(),
-            vec![nalgebra::Vector2::zeros(); self.arm.n_springs()],
-        )
+impl Quantity for TipSensitivity {
+    type Scratch = (ArmPose, Vec<Vector2<f64>>);
+
+    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
+        Self::declared(arm)
     }
 
-    fn output_sizes(&self) -> Vec<usize> {
-        vec![2 * self.arm.n_stiffness()]
+    fn scratch(&self, arm: &ArmGeometry) -> Self::Scratch {
+        (arm.new_pose(), vec![Vector2::zeros(); arm.n_springs()])
     }
 
-    fn run(
+    fn compute(
         &self,
-        scratch: &mut Self::Scratch,
-        inputs: &InputRow<'_>,
+        arm: &ArmGeometry,
+        options: ForwardOptions,
+        stiffness: &[f64],
+        tendon_length: f64,
+        (pose, by_stiffness): &mut Self::Scratch,
         out: &mut OutputRow<'_, '_>,
     ) -> Result<()> {
-        let (pose, by_stiffness) = scratch;
-        self.arm.forward(
-            inputs.get(STIFFNESS),
-            inputs.scalar(TENDON),
-            self.options,
-            pose,
-        )?;
-        let m = self.arm.n_springs();
-        for (i, slot) in out.get(0).chunks_exact_mut(2 * m).enumerate() {
+        arm.forward(stiffness, tendon_length, options, pose)?;
+        let m = arm.n_springs();
+        for (i, slot) in out
+            .get(Self::SENSITIVITY)
+            .chunks_exact_mut(2 * m)
+            .enumerate()
+        {
             let segment = &pose.segments[i];
             bending_derivatives(
                 &pose.sums[i],
-                &self.arm.segments()[i],
-                self.arm.directions(i),
+                &arm.segments()[i],
+                arm.directions(i),
                 segment,
-                self.options.workspace,
+                options.workspace(),
                 by_stiffness,
             );
             // xi = d s at fixed d.
@@ -300,43 +347,42 @@ impl Kernel for TipSensitivityKernel<'_> {
     }
 }
 
-/// `jacobian`: the pose and its derivatives with respect to every stiffness and the tendon.
-pub struct JacobianKernel<'a> {
-    pub arm: &'a ArmGeometry,
-    pub options: ForwardOptions,
-}
+/// `jacobian`: the pose and the derivatives of its tip and tendon force with respect to every
+/// stiffness and the tendon.
+pub(crate) struct Jacobian;
 
-impl JacobianKernel<'_> {
-    pub const POSITION: usize = 0;
-    pub const QUATERNION: usize = 1;
-    pub const POSITION_BY_STIFFNESS: usize = 2;
-    pub const POSITION_BY_TENDON: usize = 3;
-    pub const QUATERNION_BY_STIFFNESS: usize = 4;
-    pub const QUATERNION_BY_TENDON: usize = 5;
-    pub const TENDON_FORCE: usize = 6;
-    pub const FORCE_BY_STIFFNESS: usize = 7;
-    pub const FORCE_BY_TENDON: usize = 8;
-}
+declare_outputs!(Jacobian, |arm| {
+    POSITION: real "position" [3],
+    QUATERNION: real "quaternion" [4],
+    TENDON_FORCE: real "tendon_force" [],
+    POSITION_BY_STIFFNESS: real "position_by_stiffness" [3, arm.n_segments(), arm.n_springs()],
+    POSITION_BY_TENDON: real "position_by_tendon_length" [3],
+    QUATERNION_BY_STIFFNESS: real "quaternion_by_stiffness" [4, arm.n_segments(), arm.n_springs()],
+    QUATERNION_BY_TENDON: real "quaternion_by_tendon_length" [4],
+    FORCE_BY_STIFFNESS: real "tendon_force_by_stiffness" [arm.n_segments(), arm.n_springs()],
+    FORCE_BY_TENDON: real "tendon_force_by_tendon_length" [],
+});
 
-impl Kernel for JacobianKernel<'_> {
+impl Quantity for Jacobian {
     type Scratch = (ArmPose, JacobianScratch);
 
-    fn scratch(&self) -> Self::Scratch {
-        (self.arm.new_pose(), self.arm.new_jacobian_scratch())
+    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
+        Self::declared(arm)
     }
 
-    fn output_sizes(&self) -> Vec<usize> {
-        let columns = self.arm.n_stiffness();
-        vec![3, 4, 3 * columns, 3, 4 * columns, 4, 1, columns, 1]
+    fn scratch(&self, arm: &ArmGeometry) -> Self::Scratch {
+        (arm.new_pose(), arm.new_jacobian_scratch())
     }
 
-    fn run(
+    fn compute(
         &self,
-        scratch: &mut Self::Scratch,
-        inputs: &InputRow<'_>,
+        arm: &ArmGeometry,
+        options: ForwardOptions,
+        stiffness: &[f64],
+        tendon_length: f64,
+        (pose, jacobian): &mut Self::Scratch,
         out: &mut OutputRow<'_, '_>,
     ) -> Result<()> {
-        let (pose, jacobian) = scratch;
         let [position_by_stiffness, position_by_tendon, quaternion_by_stiffness, quaternion_by_tendon, force_by_stiffness, force_by_tendon] =
             out.get_disjoint([
                 Self::POSITION_BY_STIFFNESS,
@@ -346,10 +392,10 @@ impl Kernel for JacobianKernel<'_> {
                 Self::FORCE_BY_STIFFNESS,
                 Self::FORCE_BY_TENDON,
             ]);
-        self.arm.jacobian(
-            inputs.get(STIFFNESS),
-            inputs.scalar(TENDON),
-            self.options,
+        arm.jacobian(
+            stiffness,
+            tendon_length,
+            options,
             pose,
             jacobian,
             JacobianOut {
@@ -361,12 +407,8 @@ impl Kernel for JacobianKernel<'_> {
                 force_by_tendon,
             },
         )?;
-        let tip = pose.tip();
-        out.get(Self::POSITION)
-            .copy_from_slice(tip.origin.as_slice());
-        let q = tip.orientation;
-        out.get(Self::QUATERNION)
-            .copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
+        write_tip(pose, position, quaternion);
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
         Ok(())
     }
@@ -374,7 +416,7 @@ impl Kernel for JacobianKernel<'_> {
 
 /// `energy_landscape`: Eq. 13 of one segment at tip `(x, y)` (mm) and length `d` (mm), with
 /// inputs `(ring [n_springs], d, x, y)`. NaN where no pose exists (`x^2 + y^2 > d^2`).
-pub struct LandscapeKernel<'a> {
+pub(crate) struct LandscapeKernel<'a> {
     pub geometry: SegmentGeometry,
     pub directions: &'a [[f64; 2]],
 }
@@ -384,8 +426,8 @@ impl Kernel for LandscapeKernel<'_> {
 
     fn scratch(&self) {}
 
-    fn output_sizes(&self) -> Vec<usize> {
-        vec![1]
+    fn outputs(&self) -> Vec<Output> {
+        vec![Output::real("energy", &[])]
     }
 
     fn run(&self, _: &mut (), inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
@@ -416,10 +458,71 @@ impl Kernel for LandscapeKernel<'_> {
     }
 }
 
+/// `reach_boundary`: [`reach_along`] for a batch of directions (input: angle, rad).
+pub(crate) struct ReachKernel<'a> {
+    pub geometry: SegmentGeometry,
+    pub directions: &'a [[f64; 2]],
+    pub bounds: SpringBounds<'a>,
+    pub length: f64,
+}
+
+impl Kernel for ReachKernel<'_> {
+    type Scratch = ();
+
+    fn scratch(&self) {}
+
+    fn outputs(&self) -> Vec<Output> {
+        vec![Output::real("reach", &[])]
+    }
+
+    fn run(&self, _: &mut (), inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
+        out.get(0)[0] = reach_along(
+            &self.geometry,
+            self.directions,
+            self.bounds,
+            self.length,
+            inputs.scalar(0),
+        )?;
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::batch::{run_batch, Input};
+    use crate::lengths::LengthModel;
+    use crate::segment::Workspace;
+
+    fn kernel<Q: Quantity>(
+        arm: &ArmGeometry,
+        options: ForwardOptions,
+        quantity: Q,
+    ) -> ArmKernel<'_, Q> {
+        ArmKernel {
+            arm,
+            options,
+            quantity,
+        }
+    }
+
+    #[test]
+    fn outputs_are_declared_once_with_their_shapes() {
+        let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
+        let outputs = Forward.outputs(&arm);
+        assert_eq!(outputs[Forward::SPRING_FORCES].name, "spring_forces");
+        assert_eq!(outputs[Forward::SPRING_FORCES].shape, vec![3, 6]);
+        assert_eq!(outputs[Forward::TENDON_FORCE].size(), 1);
+        let jacobian = Jacobian.outputs(&arm);
+        assert_eq!(
+            jacobian[Jacobian::POSITION_BY_STIFFNESS].shape,
+            vec![3, 3, 6]
+        );
+        let mut names: Vec<_> = jacobian.iter().map(|o| o.name).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), jacobian.len());
+    }
 
     #[test]
     fn forward_kernel_writes_every_output() {
@@ -428,12 +531,8 @@ mod tests {
             1.93, 0.83, 0.62, 0.50, 0.60, 0.60, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0,
         ];
         let tendon = [11.0, 31.0];
-        let kernel = ForwardKernel {
-            arm: &arm,
-            options: ForwardOptions::default(),
-        };
         let out = run_batch(
-            &kernel,
+            &kernel(&arm, ForwardOptions::default(), Forward),
             2,
             &[
                 Input { data: &k, size: 6 },
@@ -445,24 +544,19 @@ mod tests {
         )
         .unwrap();
         // First configuration: at the collision limit and bent to -x; second straight.
-        assert_eq!(out[ForwardKernel::AT_LIMIT], vec![1.0, 0.0]);
-        assert!(out[ForwardKernel::POSITION][0] < 0.0);
-        assert_eq!(&out[ForwardKernel::POSITION][3..], &[0.0, 0.0, 31.0]);
-        assert_eq!(out[ForwardKernel::SEGMENT_LENGTHS], vec![11.0, 31.0]);
+        assert_eq!(out[Forward::AT_LIMIT], vec![1.0, 0.0]);
+        assert!(out[Forward::POSITION][0] < 0.0);
+        assert_eq!(&out[Forward::POSITION][3..], &[0.0, 0.0, 31.0]);
+        assert_eq!(out[Forward::SEGMENT_LENGTHS], vec![11.0, 31.0]);
         // Spring lengths of the straight segment all equal the rest length.
-        assert!(out[ForwardKernel::SPRING_LENGTHS][6..]
-            .iter()
-            .all(|&l| l == 31.0));
+        assert!(out[Forward::SPRING_LENGTHS][6..].iter().all(|&l| l == 31.0));
     }
 
     #[test]
     fn frames_end_at_the_position_and_matrices_satisfy_eq14() {
         let arm = ArmGeometry::new(4, &[20.0, 25.0], &[5.0, 6.0], &[9.0, 9.0]).unwrap();
         let k = [1.0, 2.0, 3.0, 4.0, 4.0, 1.0, 1.0, 2.0];
-        let options = ForwardOptions {
-            workspace: crate::segment::Workspace::None,
-            ..Default::default()
-        };
+        let options = ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap();
         let inputs = [
             Input { data: &k, size: 8 },
             Input {
@@ -470,19 +564,16 @@ mod tests {
                 size: 1,
             },
         ];
-        let frames = run_batch(&FramesKernel { arm: &arm, options }, 1, &inputs).unwrap();
-        let forward = run_batch(&ForwardKernel { arm: &arm, options }, 1, &inputs).unwrap();
-        let last = &frames[0][32..48];
-        assert_eq!(
-            [last[3], last[7], last[11]],
-            forward[ForwardKernel::POSITION][..]
-        );
-        let matrices = run_batch(&EquilibriumKernel { arm: &arm, options }, 1, &inputs).unwrap();
+        let frames = run_batch(&kernel(&arm, options, Frames), 1, &inputs).unwrap();
+        let forward = run_batch(&kernel(&arm, options, Forward), 1, &inputs).unwrap();
+        let last = &frames[Frames::FRAMES][32..48];
+        assert_eq!([last[3], last[7], last[11]], forward[Forward::POSITION][..]);
+        let matrices = run_batch(&kernel(&arm, options, Equilibrium), 1, &inputs).unwrap();
         let mut pose = arm.new_pose();
         arm.forward(&k, 40.0, options, &mut pose).unwrap();
         for i in 0..2 {
-            let a = &matrices[0][4 * i..4 * i + 4];
-            let b = &matrices[1][2 * i..2 * i + 2];
+            let a = &matrices[Equilibrium::A][4 * i..4 * i + 4];
+            let b = &matrices[Equilibrium::B][2 * i..2 * i + 2];
             let xi = pose.segments[i].xi();
             assert!((a[0] * xi.x + a[1] * xi.y + b[0]).abs() < 1e-12);
             assert!((a[2] * xi.x + a[3] * xi.y + b[1]).abs() < 1e-12);

@@ -17,9 +17,9 @@ impl std::str::FromStr for LengthModel {
         match text {
             "paper" => Ok(LengthModel::Paper),
             "exact" => Ok(LengthModel::Exact),
-            other => Err(Error::InvalidArgument {
+            other => Err(Error::InvalidOption {
                 argument: "lengths",
-                message: format!("got {other:?}, allowed: 'paper' or 'exact'"),
+                message: format!("got '{other}', allowed: 'paper', 'exact'"),
             }),
         }
     }

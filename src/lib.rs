@@ -29,6 +29,7 @@ pub mod ring;
 pub mod segment;
 pub mod simulate;
 pub mod tension;
+pub mod validate;
 
 #[cfg(feature = "python")]
 mod python;

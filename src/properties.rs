@@ -40,14 +40,8 @@ fn arm_strategy() -> impl Strategy<Value = (ArmGeometry, Vec<f64>, f64)> {
                     // hold only to that amplified precision. (Found by these properties.)
                     for options in [
                         ForwardOptions::default(),
-                        ForwardOptions {
-                            lengths: LengthModel::Paper,
-                            workspace: Workspace::Exact,
-                        },
-                        ForwardOptions {
-                            lengths: LengthModel::Exact,
-                            workspace: Workspace::Exact,
-                        },
+                        ForwardOptions::new(LengthModel::Paper, Workspace::Exact).unwrap(),
+                        ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap(),
                     ] {
                         let mut pose = arm.new_pose();
                         arm.forward(&k, tendon, options, &mut pose).ok()?;
@@ -63,18 +57,9 @@ fn arm_strategy() -> impl Strategy<Value = (ArmGeometry, Vec<f64>, f64)> {
 
 fn modes() -> impl Strategy<Value = ForwardOptions> {
     prop::sample::select(vec![
-        ForwardOptions {
-            lengths: LengthModel::Paper,
-            workspace: Workspace::Project,
-        },
-        ForwardOptions {
-            lengths: LengthModel::Paper,
-            workspace: Workspace::Exact,
-        },
-        ForwardOptions {
-            lengths: LengthModel::Exact,
-            workspace: Workspace::Exact,
-        },
+        ForwardOptions::new(LengthModel::Paper, Workspace::Project).unwrap(),
+        ForwardOptions::new(LengthModel::Paper, Workspace::Exact).unwrap(),
+        ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap(),
     ])
 }
 
@@ -156,7 +141,7 @@ proptest! {
         (arm, k, tendon) in arm_strategy(), dx in -1.0f64..1.0, dy in -1.0f64..1.0,
     ) {
         // workspace='exact': no feasible perturbation of a segment's bending lowers Eq. 13.
-        let options = ForwardOptions { lengths: LengthModel::Paper, workspace: Workspace::Exact };
+        let options = ForwardOptions::new(LengthModel::Paper, Workspace::Exact).unwrap();
         let mut pose = arm.new_pose();
         arm.forward(&k, tendon, options, &mut pose).unwrap();
         let m = arm.n_springs();
@@ -187,7 +172,7 @@ proptest! {
         });
         // A segment folded flat (|s| = 1, possible where d > 2 R_o) has no derivative; the
         // Jacobian says so rather than divide by zero. (Found by this property.)
-        prop_assume!(!matches!(solved, Err(crate::error::Error::InvalidArgument { argument: "jacobian", .. })));
+        prop_assume!(!matches!(solved.as_ref().map_err(|e| e.root()), Err(crate::error::Error::NotDifferentiable { .. })));
         solved.unwrap();
         let tip = |k: &[f64]| {
             let mut p = arm.new_pose();

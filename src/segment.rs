@@ -31,9 +31,9 @@ impl std::str::FromStr for Workspace {
             "project" => Ok(Workspace::Project),
             "exact" => Ok(Workspace::Exact),
             "none" => Ok(Workspace::None),
-            other => Err(Error::InvalidArgument {
+            other => Err(Error::InvalidOption {
                 argument: "workspace",
-                message: format!("got {other:?}, allowed: 'project', 'exact' or 'none'"),
+                message: format!("got '{other}', allowed: 'project', 'exact', 'none'"),
             }),
         }
     }

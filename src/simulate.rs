@@ -6,7 +6,7 @@ use nalgebra::{Vector2, Vector3};
 use crate::control::StiffnessController;
 use crate::convex::QpOutcome;
 use crate::error::{Error, Result};
-use crate::inverse::ring_for_tip;
+use crate::inverse::{ring_for_tip, SpringBounds};
 
 /// Settings of one simulation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -75,20 +75,17 @@ pub fn single_segment_unreachable(
         )));
     }
     let settings = controller.settings();
-    let reference: Vec<f64> = settings
-        .k_min
-        .iter()
-        .zip(&settings.k_max)
-        .map(|(lo, hi)| 0.5 * (lo + hi))
-        .collect();
+    let bounds = SpringBounds {
+        lower: &settings.k_min,
+        upper: &settings.k_max,
+    };
     match ring_for_tip(
         geometry,
         arm.directions(0),
         tip,
         length,
-        &settings.k_min,
-        &settings.k_max,
-        &reference,
+        bounds,
+        &bounds.middle(),
     )? {
         QpOutcome::Solved(_) => Ok(None),
         QpOutcome::Infeasible => Ok(Some(

@@ -16,7 +16,7 @@ def test_tendon_exactly_at_the_rest_length_has_no_bending_authority():
     assert pose.tendon_force == 0.0
     assert np.all(arm.control_matrix(k, 93.0) == 0.0)
     jac = arm.jacobian(k, 93.0)
-    assert np.all(jac.stiffness == 0.0) and np.all(np.isfinite(jac.tendon_length))
+    assert np.all(jac.position_by_stiffness == 0.0) and np.all(np.isfinite(jac.position_by_tendon_length))
     segment = paper.control_segment()
     ctrl = stiffarm.StiffnessController(segment, 0.05, 2.0)
     with pytest.raises(ValueError, match="no authority"):
@@ -76,8 +76,8 @@ def test_many_springs(n_springs):
     turn = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
     np.testing.assert_allclose(rolled.position, turn @ pose.position, atol=1e-10)
     jac = arm.jacobian(k, 30.0)
-    assert jac.stiffness.shape == (3, 2, n_springs)
-    np.testing.assert_allclose(np.einsum("rnv,nv->r", jac.stiffness, k), 0.0, atol=1e-10)
+    assert jac.position_by_stiffness.shape == (3, 2, n_springs)
+    np.testing.assert_allclose(np.einsum("rnv,nv->r", jac.position_by_stiffness, k), 0.0, atol=1e-10)
 
 
 def test_a_batch_of_one():

@@ -57,10 +57,10 @@ def test_jacobian_matches_central_differences(seed):
     jac = arm.jacobian(stiffness, tendon)
     assert arm.forward(stiffness, tendon).at_limit.any() == at_limit
     p_k, q_k, p_l, q_l = _central_jacobian(arm, stiffness, tendon, "project")
-    _assert_close_relative(jac.stiffness, p_k)
-    _assert_close_relative(jac.quaternion_stiffness, q_k)
-    _assert_close_relative(jac.tendon_length, p_l)
-    _assert_close_relative(jac.quaternion_tendon_length, q_l)
+    _assert_close_relative(jac.position_by_stiffness, p_k)
+    _assert_close_relative(jac.quaternion_by_stiffness, q_k)
+    _assert_close_relative(jac.position_by_tendon_length, p_l)
+    _assert_close_relative(jac.quaternion_by_tendon_length, q_l)
     pose = arm.forward(stiffness, tendon)
     np.testing.assert_array_equal(jac.position, pose.position)
     np.testing.assert_array_equal(jac.quaternion, pose.quaternion)
@@ -78,8 +78,8 @@ def test_jacobian_without_plate_limit(seed):
             break
     jac = arm.jacobian(stiffness, tendon, workspace="none")
     p_k, _, p_l, _ = _central_jacobian(arm, stiffness, tendon, "none")
-    _assert_close_relative(jac.stiffness, p_k)
-    _assert_close_relative(jac.tendon_length, p_l)
+    _assert_close_relative(jac.position_by_stiffness, p_k)
+    _assert_close_relative(jac.position_by_tendon_length, p_l)
 
 
 @pytest.mark.parametrize("lengths, workspace", [("paper", "exact"), ("exact", "none"),
@@ -98,9 +98,9 @@ def test_jacobian_of_the_exact_modes(seed, lengths, workspace):
             break
     jac = arm.jacobian(stiffness, tendon, lengths=lengths, workspace=workspace)
     p_k, q_k, p_l, q_l = _central_jacobian(arm, stiffness, tendon, workspace, lengths)
-    _assert_close_relative(jac.stiffness, p_k)
-    _assert_close_relative(jac.quaternion_stiffness, q_k)
-    _assert_close_relative(jac.tendon_length, p_l)
+    _assert_close_relative(jac.position_by_stiffness, p_k)
+    _assert_close_relative(jac.quaternion_by_stiffness, q_k)
+    _assert_close_relative(jac.position_by_tendon_length, p_l)
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -160,7 +160,7 @@ def test_control_matrix_definition_and_rank(table1_arm):
             assert np.linalg.matrix_rank(m[j, i]) == 2  # compressed: full row rank
     # A slack tendon leaves every segment at its rest length: no bending authority.
     assert np.all(table1_arm.control_matrix(stiffness, 93.0) == 0.0)
-    assert np.all(table1_arm.jacobian(stiffness, 100.0).stiffness == 0.0)
+    assert np.all(table1_arm.jacobian(stiffness, 100.0).position_by_stiffness == 0.0)
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -177,9 +177,9 @@ def test_scaling_every_stiffness_is_a_null_direction_of_the_jacobian(seed):
     rng = np.random.default_rng(6000 + seed)
     arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 8.0))
     jac = arm.jacobian(stiffness, tendon)
-    contracted = np.einsum("rnv,nv->r", jac.stiffness, stiffness)
-    assert np.abs(contracted).max() < 1e-10 * max(np.abs(jac.stiffness).max(), 1.0)
-    q_contracted = np.einsum("rnv,nv->r", jac.quaternion_stiffness, stiffness)
+    contracted = np.einsum("rnv,nv->r", jac.position_by_stiffness, stiffness)
+    assert np.abs(contracted).max() < 1e-10 * max(np.abs(jac.position_by_stiffness).max(), 1.0)
+    q_contracted = np.einsum("rnv,nv->r", jac.quaternion_by_stiffness, stiffness)
     assert np.abs(q_contracted).max() < 1e-12
 
 
@@ -187,14 +187,14 @@ def test_jacobian_broadcasts(table1_arm, fig3_arm):
     stiffness = np.stack([TABLE1["I"], TABLE1["II"]])[:, None]
     tendon = np.linspace(80.0, 40.0, 3)
     jac = table1_arm.jacobian(stiffness, tendon)
-    assert jac.stiffness.shape == (2, 3, 3, 3, 6) and jac.tendon_length.shape == (2, 3, 3)
-    assert jac.quaternion_stiffness.shape == (2, 3, 4, 3, 6)
+    assert jac.position_by_stiffness.shape == (2, 3, 3, 3, 6) and jac.position_by_tendon_length.shape == (2, 3, 3)
+    assert jac.quaternion_by_stiffness.shape == (2, 3, 4, 3, 6)
     single = table1_arm.jacobian(TABLE1["II"], tendon[2])
-    np.testing.assert_array_equal(jac.stiffness[1, 2], single.stiffness)
+    np.testing.assert_array_equal(jac.position_by_stiffness[1, 2], single.position_by_stiffness)
     assert table1_arm.control_matrix(stiffness, tendon).shape == (2, 3, 3, 2, 6)
     assert table1_arm.tip_sensitivity(stiffness, tendon).shape == (2, 3, 3, 2, 6)
     one = fig3_arm.jacobian(FIG3_STIFFNESS, [20.0, 15.0])
-    assert one.stiffness.shape == (2, 3, 1, 6)
+    assert one.position_by_stiffness.shape == (2, 3, 1, 6)
 
 
 def _central_differences(arm, stiffness, tendon, **mode):
@@ -238,10 +238,10 @@ def test_exact_mode_jacobian_with_limits_binding(n_segments):
             continue
         jac = arm.jacobian(stiffness, tendon, **mode)
         by_k, by_l = _central_differences(arm, stiffness, tendon, **mode)
-        analytic_k = np.concatenate([jac.stiffness, jac.quaternion_stiffness,
-                                     jac.tendon_force_stiffness[None]])
-        analytic_l = np.concatenate([jac.tendon_length, jac.quaternion_tendon_length,
-                                     [jac.tendon_force_tendon_length]])
+        analytic_k = np.concatenate([jac.position_by_stiffness, jac.quaternion_by_stiffness,
+                                     jac.tendon_force_by_stiffness[None]])
+        analytic_l = np.concatenate([jac.position_by_tendon_length, jac.quaternion_by_tendon_length,
+                                     [jac.tendon_force_by_tendon_length]])
         scale = np.abs(by_k[:7]).max()
         np.testing.assert_allclose(analytic_k[:7], by_k[:7], atol=2e-6 * scale)
         np.testing.assert_allclose(analytic_k[7], by_k[7], atol=2e-6 * np.abs(by_k[7]).max())

@@ -38,8 +38,9 @@ def test_one_segment_round_trip(segment, seed):
     tendon = rng.uniform(4.0, 9.5)
     goal = segment.forward(rng.uniform(LOW, HIGH, 6), tendon).position
     for prefer in ("uniform", "soft", "stiff"):
-        ring, length = stiffarm.solve_stiffness(segment, goal, LOW, HIGH, prefer=prefer,
-                                                return_tendon_length=True)
+        solution = stiffarm.solve_stiffness(segment, goal, LOW, HIGH, prefer=prefer)
+        ring, length = solution.stiffness, solution.tendon_length
+        assert solution.success and solution.residual < 1e-6 and solution["iterations"] == 0
         assert length == pytest.approx(tendon, rel=1e-12)
         assert ring.shape == (1, 6) and ring.min() >= LOW and ring.max() <= HIGH
         np.testing.assert_allclose(segment.forward(ring, length).position, goal, atol=1e-6)
@@ -48,7 +49,7 @@ def test_one_segment_round_trip(segment, seed):
 def test_reference_is_the_closest_solution(segment):
     goal = segment.forward([0.5, 0.7, 0.9, 1.1, 0.8, 0.6], 7.0).position
     reference = np.array([0.6, 0.6, 1.0, 1.0, 0.7, 0.7])
-    ring = stiffarm.solve_stiffness(segment, goal, LOW, HIGH, reference=reference)[0]
+    ring = stiffarm.solve_stiffness(segment, goal, LOW, HIGH, reference=reference).stiffness[0]
     # Any other ring holding the tip (here: a perturbation within M(xi) K = 0 and the box) is
     # no closer to the reference.
     m = segment.control_matrix(ring, 7.0)[0]
@@ -73,7 +74,8 @@ def test_unreachable_targets_raise_with_the_distance(segment):
         stiffarm.solve_stiffness(segment, [0.5, 0.0, 10.0], LOW, HIGH)
     with pytest.raises(stiffarm.UnreachableError, match="tendon length"):
         stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], LOW, HIGH, tendon_length=7.0)
-    with pytest.raises(ValueError, match="k_min/k_max"):
+    # The bounds are checked in the core (issue 13), which names the bound at fault.
+    with pytest.raises(stiffarm.StiffarmError, match=r"k_max at segment 1, spring 1: got 0.5"):
         stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], 1.0, 0.5)
     with pytest.raises(ValueError, match="prefer"):
         stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], LOW, HIGH, prefer="random")
@@ -99,7 +101,7 @@ def test_reachable_boundary_agrees_with_brute_force(segment):
             point = np.array([rho * np.cos(angle), rho * np.sin(angle), np.sqrt(d * d - rho * rho)])
             assert bool(region.contains(point)) == reachable
             if reachable:
-                ring = stiffarm.solve_stiffness(segment, point, LOW, HIGH)
+                ring = stiffarm.solve_stiffness(segment, point, LOW, HIGH).stiffness
                 np.testing.assert_allclose(segment.forward(ring, d).position, point, atol=1e-6)
             else:
                 with pytest.raises(stiffarm.UnreachableError):
@@ -109,9 +111,10 @@ def test_reachable_boundary_agrees_with_brute_force(segment):
 def test_reachable_samples_several_segments():
     arm = paper.hardware_arm()
     region = stiffarm.reachable(arm, 0.3, 3.0, 60.0, n_samples=2000, seed=3)
-    assert region.samples.shape == (2000, 3) and region.boundary is None
-    with pytest.raises(ValueError, match="one-segment"):
-        region.contains([0, 0, 60.0])
+    # Reachable is split by what it holds (issue 13): several segments give a sample only.
+    assert isinstance(region, stiffarm.ReachableSample) and isinstance(region, stiffarm.Reachable)
+    assert region.samples.shape == (2000, 3)
+    assert not hasattr(region, "boundary") and not hasattr(region, "contains")
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -119,10 +122,12 @@ def test_three_segment_round_trip(seed):
     arm = paper.hardware_arm()
     rng = np.random.default_rng(100 + seed)
     goal = arm.forward(rng.uniform(0.3, 3.0, (3, 6)), rng.uniform(45, 85)).position
-    stiffness, tendon = stiffarm.solve_stiffness(arm, goal, 0.3, 3.0, return_tendon_length=True)
+    solution = stiffarm.solve_stiffness(arm, goal, 0.3, 3.0)
+    stiffness, tendon = solution.stiffness, solution.tendon_length
+    assert solution.success and solution.residual <= 1e-9 and solution.iterations >= 1
     assert stiffness.min() >= 0.3 and stiffness.max() <= 3.0
     np.testing.assert_allclose(arm.forward(stiffness, tendon).position, goal, atol=1e-6)
-    fixed = stiffarm.solve_stiffness(arm, goal, 0.3, 3.0, tendon_length=tendon)
+    fixed = stiffarm.solve_stiffness(arm, goal, 0.3, 3.0, tendon_length=tendon).stiffness
     np.testing.assert_allclose(arm.forward(fixed, tendon).position, goal, atol=1e-6)
 
 
@@ -241,8 +246,8 @@ def test_one_segment_inverse_with_a_thick_top_plate():
     arm = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0, plate_thickness=4.0)
     ring = np.array([1.2, 0.9, 0.7, 0.6, 0.8, 1.1])
     pose = arm.forward(ring, 20.0)
-    k, tendon = stiffarm.solve_stiffness(arm, pose.position, 0.3, 3.0,
-                                         return_tendon_length=True)
+    solution = stiffarm.solve_stiffness(arm, pose.position, 0.3, 3.0)
+    k, tendon = solution.stiffness, solution.tendon_length
     assert tendon == pytest.approx(20.0, rel=1e-12)
     np.testing.assert_allclose(arm.forward(k, tendon).position, pose.position, atol=1e-9)
     region = stiffarm.reachable(arm, 0.3, 3.0, 20.0, n_directions=36)

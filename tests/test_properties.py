@@ -153,6 +153,6 @@ def test_jacobian_matches_central_differences_on_random_draws(config):
     a, b = arm.forward(up, t), arm.forward(down, t)
     assume(np.array_equal(a.at_limit, base.at_limit) and np.array_equal(b.at_limit, base.at_limit))
     fd = (a.position - b.position) / (2 * h)
-    scale = max(np.abs(jac.stiffness).max(), 1e-9)
+    scale = max(np.abs(jac.position_by_stiffness).max(), 1e-9)
     roundoff = 10 * np.finfo(float).eps * np.abs(base.position).max() / h  # the FD's own noise
-    np.testing.assert_allclose(jac.stiffness[:, 0, 0], fd, atol=max(1e-5 * scale, roundoff))
+    np.testing.assert_allclose(jac.position_by_stiffness[:, 0, 0], fd, atol=max(1e-5 * scale, roundoff))

@@ -19,7 +19,7 @@ def test_python_examples_run():
         exec(compile(block, "README.md", "exec"), namespace)
     pose = namespace["pose"]
     assert pose.position.shape == (66, 3)
-    assert namespace["jac"].stiffness.shape == (3, 3, 6)
+    assert namespace["jac"].position_by_stiffness.shape == (3, 3, 6)
     assert namespace["M"].shape == namespace["S"].shape == (3, 2, 6)
 
 

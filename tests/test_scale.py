@@ -30,7 +30,7 @@ def test_thread_count_gives_bit_identical_results(restore_threads):
     parallel = arm.forward(k, t, lengths="exact", workspace="exact")
     for a, b in zip(serial, parallel):
         np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(serial_jac.stiffness, arm.jacobian(k, t).stiffness)
+    np.testing.assert_array_equal(serial_jac.position_by_stiffness, arm.jacobian(k, t).position_by_stiffness)
     with pytest.raises(ValueError, match="threads"):
         stiffarm.set_threads(0)
 
@@ -74,13 +74,13 @@ def test_jacobian_and_simulate_from_many_threads_match_serial_calls():
     rng = np.random.default_rng(3)
     jobs = [(rng.uniform(0.5, 2.0, (500, 3, 6)), rng.uniform(40.0, 90.0, 500),
              rng.uniform(0.05, 2.0, 6)) for _ in range(6)]
-    expected = [(arm.jacobian(k, t).stiffness, stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness)
+    expected = [(arm.jacobian(k, t).position_by_stiffness, stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness)
                 for k, t, k0 in jobs]
     results = [None] * len(jobs)
 
     def work(i):
         k, t, k0 = jobs[i]
-        results[i] = (arm.jacobian(k, t).stiffness,
+        results[i] = (arm.jacobian(k, t).position_by_stiffness,
                       stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness)
 
     threads = [threading.Thread(target=work, args=(i,)) for i in range(len(jobs))]

@@ -10,7 +10,7 @@ from stiffarm import paper
 def tip_height(arm: stiffarm.Arm, stiffness: npt.NDArray[np.float64], tendon: float) -> float:
     pose: stiffarm.Pose = arm.forward(stiffness, tendon, lengths="exact", workspace="exact")
     jacobian: stiffarm.Jacobian = arm.jacobian(stiffness, tendon)
-    return float(pose.position[2] + 0.0 * jacobian.tendon_length[2])
+    return float(pose.position[2] + 0.0 * jacobian.position_by_tendon_length[2])
 
 
 def control() -> bool:

@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import operator
-from typing import NamedTuple, Optional, Tuple, Union
+from typing import Literal, NamedTuple, Optional, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core
 from ._arrays import as_float_array
+from ._errors import invalid
 
-_LENGTHS = ("paper", "exact")
-_WORKSPACES = ("project", "exact", "none")
+Lengths = Literal["paper", "exact"]
+Workspace = Literal["project", "exact", "none"]
 
 
 class Pose(NamedTuple):
@@ -50,41 +51,49 @@ class Pose(NamedTuple):
 
 
 class Jacobian(NamedTuple):
-    """Derivatives of the end-effector pose (from :meth:`Arm.jacobian`), batch shape ``...``.
+    """Derivatives of the end-effector pose and the tendon force (from :meth:`Arm.jacobian`),
+    batch shape ``...``; the names are the core's.
 
     Attributes:
-        stiffness: ``(..., 3, n_segments, n_springs)`` ``dP/dk``, the end-effector position's
-            derivative with respect to every spring stiffness, mm per N/mm.
-        tendon_length: ``(..., 3)`` ``dP/dl_t``, dimensionless (mm per mm).
-        quaternion_stiffness: ``(..., 4, n_segments, n_springs)`` ``dq/dk`` of the quaternion
-            ``[w, x, y, z]``, per N/mm.
-        quaternion_tendon_length: ``(..., 4)`` ``dq/dl_t``, per mm.
         position: ``(..., 3)`` the end-effector position the derivatives are taken at, mm.
         quaternion: ``(..., 4)`` the end-effector quaternion there.
         tendon_force: ``(...)`` the tendon force there, N (``Pose.tendon_force``).
-        tendon_force_stiffness: ``(..., n_segments, n_springs)`` ``dF/dk``, N per N/mm.
-        tendon_force_tendon_length: ``(...)`` ``dF/dl_t``, N/mm.
+        position_by_stiffness: ``(..., 3, n_segments, n_springs)`` ``dP/dk``, the end-effector
+            position's derivative with respect to every spring stiffness, mm per N/mm.
+        position_by_tendon_length: ``(..., 3)`` ``dP/dl_t``, dimensionless (mm per mm).
+        quaternion_by_stiffness: ``(..., 4, n_segments, n_springs)`` ``dq/dk`` of the
+            quaternion ``[w, x, y, z]``, per N/mm.
+        quaternion_by_tendon_length: ``(..., 4)`` ``dq/dl_t``, per mm.
+        tendon_force_by_stiffness: ``(..., n_segments, n_springs)`` ``dF/dk``, N per N/mm.
+        tendon_force_by_tendon_length: ``(...)`` ``dF/dl_t``, N/mm.
     """
 
-    stiffness: np.ndarray
-    tendon_length: np.ndarray
-    quaternion_stiffness: np.ndarray
-    quaternion_tendon_length: np.ndarray
     position: np.ndarray
     quaternion: np.ndarray
-    tendon_force: np.ndarray
-    tendon_force_stiffness: np.ndarray
-    tendon_force_tendon_length: np.ndarray
+    tendon_force: Union[np.ndarray, np.float64]
+    position_by_stiffness: np.ndarray
+    position_by_tendon_length: np.ndarray
+    quaternion_by_stiffness: np.ndarray
+    quaternion_by_tendon_length: np.ndarray
+    tendon_force_by_stiffness: np.ndarray
+    tendon_force_by_tendon_length: Union[np.ndarray, np.float64]
 
 
-def _per_segment(name: str, value: ArrayLike, n_segments: int) -> list:
+def _scalars(fields: dict, *names: str) -> dict:
+    """Zero-dimensional outputs (a call without batch axes) as NumPy scalars."""
+    for name in names:
+        if fields[name].ndim == 0:
+            fields[name] = fields[name][()]
+    return fields
+
+
+def _per_segment(name: str, value: ArrayLike) -> list:
+    """A scalar or one value per segment, as a list (the core checks the count)."""
     array = as_float_array(name, value)
-    if array.ndim > 1 or (array.ndim == 1 and array.shape[0] not in (1, n_segments)):
-        raise ValueError(
-            f"{name}: expected a scalar or one value per segment (shape ({n_segments},)), "
-            f"got shape {array.shape}"
-        )
-    return np.broadcast_to(array, (n_segments,)).tolist()
+    if array.ndim > 1:
+        raise invalid(name, f"expected a scalar or one value per segment, got shape "
+                            f"{array.shape}")
+    return array.reshape(-1).tolist()
 
 
 def _spring_angles(value: Optional[ArrayLike], n_segments: int, n_springs: int) -> Optional[list]:
@@ -92,17 +101,11 @@ def _spring_angles(value: Optional[ArrayLike], n_segments: int, n_springs: int) 
         return None
     array = as_float_array("spring_angles", value)
     if array.shape not in ((n_springs,), (n_segments, n_springs)):
-        raise ValueError(
-            f"spring_angles: expected radians of shape ({n_springs},) (one ring for every "
-            f"segment) or ({n_segments}, {n_springs}) (one row per segment), got shape "
-            f"{array.shape}")
+        raise invalid("spring_angles",
+                      f"expected radians of shape ({n_springs},) (one ring for every segment) "
+                      f"or ({n_segments}, {n_springs}) (one row per segment), got shape "
+                      f"{array.shape}")
     return array.reshape(-1).tolist()
-
-
-def _check_mode(name: str, value: str, allowed: Tuple[str, ...]) -> str:
-    if value not in allowed:
-        raise ValueError(f"{name}: got {value!r}, allowed: {', '.join(map(repr, allowed))}")
-    return value
 
 
 class Arm:
@@ -169,18 +172,16 @@ class Arm:
                 raise TypeError(f"{name}: expected an integer, got {value!r}")
         n_segments = operator.index(n_segments)
         n_springs = operator.index(n_springs)
-        if not 1 <= n_segments <= 4096:
-            raise ValueError(f"n_segments: got {n_segments}, allowed: an integer from 1 to 4096")
-        rest = _per_segment("rest_length", rest_length, n_segments)
-        radius = _per_segment("spring_radius", spring_radius, n_segments)
-        plate = radius if plate_radius is None else _per_segment(
-            "plate_radius", plate_radius, n_segments)
-        angles = _spring_angles(spring_angles, n_segments, n_springs)
-        offset = _per_segment("ring_offset", ring_offset, n_segments)
-        thickness = _per_segment("plate_thickness", plate_thickness, n_segments)
-        self._core = _core.ArmCore(n_springs, rest, radius, plate, angles, offset, thickness)
+        self._core = _core.ArmCore(
+            n_segments, n_springs, _per_segment("rest_length", rest_length),
+            _per_segment("spring_radius", spring_radius),
+            None if plate_radius is None else _per_segment("plate_radius", plate_radius),
+            _spring_angles(spring_angles, n_segments, n_springs),
+            _per_segment("ring_offset", ring_offset),
+            _per_segment("plate_thickness", plate_thickness))
         self._n_segments = n_segments
         self._n_springs = n_springs
+        rest, radius, plate, thickness = self._core.segment_geometry
         self._rest_length = np.array(rest)
         self._spring_radius = np.array(radius)
         self._plate_radius = np.array(plate)
@@ -271,8 +272,8 @@ class Arm:
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: str = "paper",
-        workspace: str = "project",
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
     ) -> Pose:
         """Forward kinematics (Problem 2.1): the equilibrium pose for given spring stiffnesses.
 
@@ -307,19 +308,15 @@ class Arm:
                 ``workspace="project"``. The message names the argument, the first offending
                 batch index and the allowed range.
         """
-        out = self._core.forward(*self._core_args(stiffness, tendon_length, lengths, workspace))
-        position, quaternion, tips, seg_lengths, force, energy, at_limit, springs, forces = out
-        if force.ndim == 0:
-            force, energy = force[()], energy[()]
-        return Pose(position, quaternion, tips, seg_lengths, force, energy, at_limit, springs,
-                    forces)
+        fields = self._evaluate("forward", stiffness, tendon_length, lengths, workspace)
+        return Pose(**_scalars(fields, "tendon_force", "energy"))
 
     def frames(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: str = "paper",
-        workspace: str = "project",
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
     ) -> np.ndarray:
         """Homogeneous transforms of every plate in the base frame.
 
@@ -328,21 +325,21 @@ class Arm:
         product ``T_1 @ ... @ T_i`` of the segment transforms of Eq. 5 taken base first.
         Translations in mm.
         """
-        return self._core.frames(*self._core_args(stiffness, tendon_length, lengths, workspace))
+        return self._evaluate("frames", stiffness, tendon_length, lengths, workspace)["frames"]
 
-    def _core_args(self, stiffness: ArrayLike, tendon_length: ArrayLike, lengths: str,
-                   workspace: str) -> Tuple[np.ndarray, np.ndarray, str, str]:
-        _check_mode("lengths", lengths, _LENGTHS)
-        _check_mode("workspace", workspace, _WORKSPACES)
-        return (as_float_array("stiffness", stiffness),
-                as_float_array("tendon_length", tendon_length), lengths, workspace)
+    def _evaluate(self, quantity: str, stiffness: ArrayLike, tendon_length: ArrayLike,
+                  lengths: str, workspace: str) -> dict:
+        """The core's outputs of ``quantity`` by name (the core validates everything)."""
+        return self._core.evaluate(quantity, as_float_array("stiffness", stiffness),
+                                   as_float_array("tendon_length", tendon_length), lengths,
+                                   workspace)
 
     def control_matrix(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: str = "paper",
-        workspace: str = "project",
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
     ) -> np.ndarray:
         """The paper's control matrix ``M`` (Eq. 19) of every segment at its equilibrium.
 
@@ -359,15 +356,15 @@ class Arm:
         Returns:
             ``(..., n_segments, 2, n_springs)``.
         """
-        return self._core.control_matrix(*self._core_args(stiffness, tendon_length, lengths,
-                                                          workspace))
+        return self._evaluate("control_matrix", stiffness, tendon_length, lengths,
+                              workspace)["M"]
 
     def tip_sensitivity(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: str = "paper",
-        workspace: str = "project",
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
     ) -> np.ndarray:
         """``dxi/dK``: how each segment's tip ``xi = (x, y)`` (in its own frame) moves with its
         own ring's stiffnesses, at that segment's fixed length.
@@ -380,15 +377,15 @@ class Arm:
         Returns:
             ``(..., n_segments, 2, n_springs)``.
         """
-        return self._core.tip_sensitivity(*self._core_args(stiffness, tendon_length, lengths,
-                                                           workspace))
+        return self._evaluate("tip_sensitivity", stiffness, tendon_length, lengths,
+                              workspace)["tip_sensitivity"]
 
     def jacobian(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: str = "paper",
-        workspace: str = "project",
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
     ) -> Jacobian:
         """Analytical derivatives of the end-effector pose, computed with the pose in one pass.
 
@@ -402,22 +399,20 @@ class Arm:
         stiffness). Arguments as in :meth:`forward`.
 
         Scaling every stiffness by one factor does not move the tip, so
-        ``np.einsum("...rnv,...nv->...r", jac.stiffness, stiffness)`` is zero.
+        ``np.einsum("...rnv,...nv->...r", jac.position_by_stiffness, stiffness)`` is zero.
 
         Returns:
             a :class:`Jacobian`.
         """
-        out = self._core.jacobian(*self._core_args(stiffness, tendon_length, lengths,
-                                                   workspace))
-        position, quaternion, by_k, by_l, q_by_k, q_by_l, force, f_by_k, f_by_l = out
-        return Jacobian(by_k, by_l, q_by_k, q_by_l, position, quaternion, force, f_by_k, f_by_l)
+        fields = self._evaluate("jacobian", stiffness, tendon_length, lengths, workspace)
+        return Jacobian(**_scalars(fields, "tendon_force", "tendon_force_by_tendon_length"))
 
     def equilibrium_matrices(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: str = "paper",
-        workspace: str = "project",
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
     ) -> Tuple[np.ndarray, np.ndarray]:
         """The paper's ``A`` and ``B`` (Eq. 15-16) of every segment at its length.
 
@@ -429,16 +424,16 @@ class Arm:
         Returns:
             ``(A, B)`` of shapes ``(..., n_segments, 2, 2)`` and ``(..., n_segments, 2)``.
         """
-        a, b = self._core.equilibrium_matrices(*self._core_args(stiffness, tendon_length,
-                                                                lengths, workspace))
-        return a, b
+        fields = self._evaluate("equilibrium_matrices", stiffness, tendon_length, lengths,
+                                workspace)
+        return fields["A"], fields["B"]
 
     def energy(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: str = "paper",
-        workspace: str = "project",
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
     ) -> Union[np.ndarray, np.float64]:
         """Stored spring energy at equilibrium, N*mm: Eq. 13 summed over segments (equal to
         Eq. 7 there, since every spring keeps a positive length). Same as
@@ -469,9 +464,6 @@ class Arm:
             the energy, NaN where no pose exists (``x^2 + y^2 > d^2``), so plots mask it.
         """
         segment = operator.index(segment)
-        if not 0 <= segment < self._n_segments:
-            raise ValueError(f"segment: got {segment}, allowed: 0 <= segment < n_segments = "
-                             f"{self._n_segments}")
         ring = as_float_array("stiffness", stiffness)
         if (self._n_segments > 1 and ring.ndim >= 2 and ring.shape[-2] == self._n_segments
                 and 0 <= segment < self._n_segments):

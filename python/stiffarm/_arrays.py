@@ -8,7 +8,7 @@ _REAL_KINDS = frozenset("biuf")
 
 
 def as_float_array(name: str, value: object) -> np.ndarray:
-    """``value`` as a float64 ndarray (any contiguity), or ``ValueError`` naming ``name``.
+    """``value`` as a float64 ndarray (any contiguity), or ``StiffarmError`` naming ``name``.
 
     Booleans and integers are accepted and converted; complex, string and non-numeric object
     arrays are rejected rather than silently truncated.
@@ -25,10 +25,11 @@ def as_float_array(name: str, value: object) -> np.ndarray:
             pass
         else:
             return converted
-    raise ValueError(
-        f"{name}: expected real numbers, got an array of dtype {array.dtype}"
-        + (" (complex values have no physical meaning here)" if array.dtype.kind == "c" else "")
-    )
+    from ._errors import invalid
+
+    raise invalid(name, f"expected real numbers, got an array of dtype {array.dtype}"
+                  + (" (complex values have no physical meaning here)"
+                     if array.dtype.kind == "c" else ""))
 
 
 def require(module: str, extra: str, purpose: str) -> object:

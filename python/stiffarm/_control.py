@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Literal, Optional, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -12,26 +12,17 @@ from numpy.typing import ArrayLike
 from . import _core
 from ._arm import Arm
 from ._arrays import as_float_array
+from ._bounds import per_spring
+from ._errors import invalid
 
-_METHODS = ("qp", "pinv", "lyapunov")
-
-
-def _per_spring(name: str, value: ArrayLike, arm: Arm) -> list:
-    array = as_float_array(name, value)
-    shape = (arm.n_segments, arm.n_springs)
-    try:
-        full = np.broadcast_to(array, shape)
-    except ValueError:
-        raise ValueError(f"{name}: expected a scalar or an array broadcastable to {shape} "
-                         f"(n_segments, n_springs), got shape {array.shape}") from None
-    return full.reshape(-1).tolist()
+Method = Literal["qp", "pinv", "lyapunov"]
 
 
 def _target(value: ArrayLike) -> list:
     target = as_float_array("target", value)
     if target.shape != (3,):
-        raise ValueError(f"target: expected a position of shape (3,) in mm, got shape "
-                         f"{target.shape}")
+        raise invalid("target", f"expected a position of shape (3,) in mm, got shape "
+                                f"{target.shape}")
     return target.tolist()
 
 
@@ -39,8 +30,8 @@ def _stiffness(arm: Arm, name: str, value: ArrayLike) -> list:
     array = as_float_array(name, value)
     shape = (arm.n_segments, arm.n_springs)
     if array.shape not in (shape, (arm.n_springs,) if arm.n_segments == 1 else shape):
-        raise ValueError(f"{name}: expected shape {shape} (n_segments, n_springs), got "
-                         f"{array.shape}")
+        raise invalid(name, f"expected shape {shape} (n_segments, n_springs), got "
+                            f"{array.shape}")
     return array.reshape(-1).tolist()
 
 
@@ -77,43 +68,81 @@ class StiffnessController:
         tendon_limits: several segments only: ``(low, high)`` tendon lengths in mm between
             which the controller may also move the tendon; ``None`` keeps it fixed.
 
-    Every step keeps ``k_min <= K + dt Kdot <= k_max`` and ``|Kdot| <= rate_limit``.
+    Every step keeps ``k_min <= K + dt Kdot <= k_max`` and ``|Kdot| <= rate_limit``. The
+    settings are read-only (the core holds them): make a new controller to change one.
     """
 
-    __slots__ = ("_arm", "_core", "method", "gain", "rate_limit", "uniformity", "k_min",
-                 "k_max", "tendon_limits")
+    __slots__ = ("_arm", "_core", "_method", "_gain", "_rate_limit", "_uniformity", "_k_min",
+                 "_k_max", "_tendon_limits")
 
-    def __init__(self, arm: Arm, k_min: ArrayLike, k_max: ArrayLike, method: str = "qp",
+    def __init__(self, arm: Arm, k_min: ArrayLike, k_max: ArrayLike, method: Method = "qp",
                  gain: float = 1.0, rate_limit: Optional[float] = None,
                  uniformity: float = 0.0,
                  tendon_limits: Optional[Tuple[float, float]] = None) -> None:
         if not isinstance(arm, Arm):
             raise TypeError(f"arm: expected a stiffarm.Arm, got {type(arm).__name__}")
-        if method not in _METHODS:
-            raise ValueError(f"method: got {method!r}, allowed: {', '.join(map(repr, _METHODS))}")
         if tendon_limits is not None:
             if arm.n_segments == 1:
-                raise ValueError("tendon_limits: a one-segment controller sets the tendon to "
-                                 "|target| (Sec. IV); pass None")
+                raise invalid("tendon_limits", "a one-segment controller sets the tendon to "
+                                               "|target| (Sec. IV); pass None")
             tendon_limits = tuple(float(v) for v in tendon_limits)
             if len(tendon_limits) != 2:
-                raise ValueError("tendon_limits: expected (low, high) in mm")
-        low, high = _per_spring("k_min", k_min, arm), _per_spring("k_max", k_max, arm)
+                raise invalid("tendon_limits", "expected (low, high) in mm")
+        low, high = per_spring("k_min", k_min, arm), per_spring("k_max", k_max, arm)
         self._core = _core.ControllerCore(arm._core, method, float(gain),
                                           None if rate_limit is None else float(rate_limit),
-                                          float(uniformity), low, high, tendon_limits)
+                                          float(uniformity), low.tolist(), high.tolist(),
+                                          tendon_limits)
         self._arm = arm
-        self.method = method
-        self.gain = float(gain)
-        self.rate_limit = rate_limit
-        self.uniformity = float(uniformity)
-        self.k_min = np.array(low).reshape(arm.n_segments, arm.n_springs)
-        self.k_max = np.array(high).reshape(arm.n_segments, arm.n_springs)
-        self.tendon_limits = tendon_limits
+        self._method = method
+        self._gain = float(gain)
+        self._rate_limit = None if rate_limit is None else float(rate_limit)
+        self._uniformity = float(uniformity)
+        self._k_min = low.reshape(arm.n_segments, arm.n_springs)
+        self._k_max = high.reshape(arm.n_segments, arm.n_springs)
+        for bounds in (self._k_min, self._k_max):
+            bounds.flags.writeable = False
+        self._tendon_limits = tendon_limits
 
     @property
     def arm(self) -> Arm:
+        """The arm the controller drives."""
         return self._arm
+
+    @property
+    def method(self) -> str:
+        """``"qp"``, ``"pinv"`` or ``"lyapunov"``."""
+        return self._method
+
+    @property
+    def gain(self) -> float:
+        """N/(mm s) for one segment, 1/s for several."""
+        return self._gain
+
+    @property
+    def rate_limit(self) -> Optional[float]:
+        """Largest ``|dk_v/dt|``, N/mm/s, or None."""
+        return self._rate_limit
+
+    @property
+    def uniformity(self) -> float:
+        """1/s, the pull of each ring towards its mean within the tracking's freedom."""
+        return self._uniformity
+
+    @property
+    def k_min(self) -> np.ndarray:
+        """``(n_segments, n_springs)`` lower stiffness bounds, N/mm (read-only)."""
+        return self._k_min
+
+    @property
+    def k_max(self) -> np.ndarray:
+        """``(n_segments, n_springs)`` upper stiffness bounds, N/mm (read-only)."""
+        return self._k_max
+
+    @property
+    def tendon_limits(self) -> Optional[Tuple[float, float]]:
+        """``(low, high)`` mm within which the tendon moves (several segments), or None."""
+        return self._tendon_limits
 
     def __repr__(self) -> str:
         return (f"StiffnessController({self._arm!r}, method={self.method!r}, gain={self.gain}, "

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 from ._arm import Arm
 from ._arrays import require
 from ._control import ControlResult
-from ._inverse import Reachable
+from ._reach import ReachableBoundary, ReachableSample
 
 __all__ = ["plot_arm", "plot_trajectory", "plot_energy_landscape", "plot_stiffness_history",
            "plot_control_error", "plot_reachable"]
@@ -268,19 +268,18 @@ def plot_control_error(results: Union[ControlResult, Sequence[ControlResult]], a
     return ax
 
 
-def plot_reachable(region: Reachable, ax: Any = None, *, color: str = "tab:blue",
+def plot_reachable(region: Union[ReachableBoundary, ReachableSample], ax: Any = None, *, color: str = "tab:blue",
                    label: Optional[str] = None) -> Any:
     """The reachable end-effector positions of :func:`stiffarm.reachable`, seen from above:
     one segment's exact boundary as a closed curve (``gid="reachable"``), several segments'
     Monte-Carlo samples as points."""
     ax = _axes(ax, False)
-    if region.boundary is not None:
+    if isinstance(region, ReachableBoundary):
         closed = np.vstack([region.boundary, region.boundary[:1]])
         (line,) = ax.plot(closed[:, 0], closed[:, 1], color=color,
                           label=label or f"reachable at {region.tendon_length:g} mm")
         line.set_gid("reachable")
     else:
-        assert region.samples is not None
         (points,) = ax.plot(region.samples[:, 0], region.samples[:, 1], ".", markersize=1.5,
                             color=color, alpha=0.4,
                             label=label or f"samples at {region.tendon_length:g} mm")

@@ -3,20 +3,20 @@
 
 use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::PyDict;
 
-use super::batch::{run_vectorised, ArrayArg, OutputSpec};
+use super::batch::{run_vectorised, ArrayArg};
 use super::errors::to_py_err;
 use crate::arm::ForwardOptions;
-use crate::batch::Kernel;
 use crate::convex::QpOutcome;
 use crate::error::Error;
 use crate::geometry::ArmGeometry;
-use crate::inverse::{ring_for_tip, solve_arm_stiffness, ReachKernel, TendonChoice};
+use crate::inverse::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, TendonChoice};
 use crate::kernels::{
-    ControlMatrixKernel, EquilibriumKernel, ForwardKernel, FramesKernel, JacobianKernel,
-    LandscapeKernel, TipSensitivityKernel,
+    ArmKernel, ControlMatrix, Equilibrium, Forward, Frames, Jacobian, LandscapeKernel, Quantity,
+    ReachKernel, TipSensitivity,
 };
+use crate::validate::{check_bounds, check_segment_count, per_segment};
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ArmCore {
@@ -24,29 +24,24 @@ pub struct ArmCore {
 }
 
 fn parse_options(lengths: &str, workspace: &str) -> PyResult<ForwardOptions> {
-    Ok(ForwardOptions {
-        lengths: lengths.parse().map_err(|e| to_py_err(e, &[]))?,
-        workspace: workspace.parse().map_err(|e| to_py_err(e, &[]))?,
-    })
+    ForwardOptions::parse(lengths, workspace).map_err(|e| to_py_err(e, &[]))
 }
 
 impl ArmCore {
-    /// Run a `(stiffness, tendon_length)` kernel with one output of trailing shape `shape`.
-    fn single_output<'py, K: Kernel + Send>(
+    /// Run `quantity` over the `(stiffness, tendon_length)` arguments.
+    fn run<'py, Q: Quantity + Send>(
         &self,
         py: Python<'py>,
-        kernel: K,
-        stiffness: PyReadonlyArrayDyn<'py, f64>,
-        tendon_length: PyReadonlyArrayDyn<'py, f64>,
-        shape: &[usize],
-    ) -> PyResult<Bound<'py, PyAny>> {
-        run_vectorised(
-            py,
-            kernel,
-            &self.stiffness_tendon(stiffness, tendon_length),
-            &[OutputSpec::real(shape)],
-        )?
-        .get_item(0)
+        quantity: Q,
+        options: ForwardOptions,
+        args: &[ArrayArg<'py>],
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let kernel = ArmKernel {
+            arm: &self.geometry,
+            options,
+            quantity,
+        };
+        run_vectorised(py, kernel, args)
     }
 
     /// The `(stiffness, tendon_length)` arguments. A one-segment arm also takes stiffness as
@@ -81,40 +76,61 @@ impl ArmCore {
 
 #[pymethods]
 impl ArmCore {
-    /// `spring_angles`: `n_springs` or `n_segments * n_springs` values (rad) or `None` for the
-    /// default ring; `ring_offset` and `plate_thickness` one value per segment.
+    /// Every per-segment value is one value for all segments or `n_segments` values;
+    /// `plate_radius` `None` means `spring_radius`; `spring_angles` `n_springs` or
+    /// `n_segments * n_springs` values (rad), or `None` for the default ring.
     #[new]
+    #[pyo3(signature = (n_segments, n_springs, rest_length, spring_radius, plate_radius, spring_angles, ring_offset, plate_thickness))]
     #[allow(clippy::too_many_arguments)]
     fn new(
+        n_segments: i64,
         n_springs: i64,
         rest_length: Vec<f64>,
         spring_radius: Vec<f64>,
-        plate_radius: Vec<f64>,
+        plate_radius: Option<Vec<f64>>,
         spring_angles: Option<Vec<f64>>,
         ring_offset: Vec<f64>,
         plate_thickness: Vec<f64>,
     ) -> PyResult<Self> {
-        let n_springs = usize::try_from(n_springs).map_err(|_| {
-            to_py_err(
-                Error::InvalidArgument {
-                    argument: "n_springs",
-                    message: format!("got {n_springs}, allowed: an integer >= 3"),
-                },
-                &[],
-            )
-        })?;
         let build = || -> crate::error::Result<ArmGeometry> {
-            let geometry =
-                ArmGeometry::new(n_springs, &rest_length, &spring_radius, &plate_radius)?;
-            let angles =
-                spring_angles.unwrap_or_else(|| geometry.spring_angles()[..n_springs].to_vec());
+            let n = check_segment_count(n_segments)?;
+            let n_springs = usize::try_from(n_springs).map_err(|_| Error::InvalidArgument {
+                argument: "n_springs",
+                message: format!("got {n_springs}, allowed: an integer >= 3"),
+            })?;
+            let radius = per_segment("spring_radius", &spring_radius, n)?;
+            let plate = match &plate_radius {
+                Some(values) => per_segment("plate_radius", values, n)?,
+                None => radius.clone(),
+            };
+            let geometry = ArmGeometry::new(
+                n_springs,
+                &per_segment("rest_length", &rest_length, n)?,
+                &radius,
+                &plate,
+            )?;
+            let angles = spring_angles
+                .clone()
+                .unwrap_or_else(|| geometry.spring_angles()[..n_springs].to_vec());
             geometry
-                .with_spring_angles(&angles, &ring_offset)?
-                .with_plate_thickness(&plate_thickness)
+                .with_spring_angles(&angles, &per_segment("ring_offset", &ring_offset, n)?)?
+                .with_plate_thickness(&per_segment("plate_thickness", &plate_thickness, n)?)
         };
         build()
             .map(|geometry| ArmCore { geometry })
             .map_err(|e| to_py_err(e, &[]))
+    }
+
+    /// `(rest_length, spring_radius, plate_radius, plate_thickness)`, one value per segment, mm.
+    #[getter]
+    fn segment_geometry(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let segments = self.geometry.segments();
+        (
+            segments.iter().map(|s| s.rest_length).collect(),
+            segments.iter().map(|s| s.spring_radius).collect(),
+            segments.iter().map(|s| s.plate_radius).collect(),
+            segments.iter().map(|s| s.plate_thickness).collect(),
+        )
     }
 
     #[getter]
@@ -135,164 +151,55 @@ impl ArmCore {
 
     /// One segment: the chord tip (mm, segment frame) whose top plate's outer face centre is at
     /// `face`; `None` where no pose of positive length has it there.
-    fn chord_for_face(&self, segment: usize, face: [f64; 3]) -> PyResult<Option<[f64; 3]>> {
-        let geometry = self.segment(segment)?;
+    fn chord_for_face(&self, segment: i64, face: [f64; 3]) -> PyResult<Option<[f64; 3]>> {
+        let (_, geometry) = self.segment(segment)?;
         Ok(geometry
             .chord_for_face(nalgebra::Vector3::from(face))
             .map(|p| [p.x, p.y, p.z]))
     }
 
     /// The top plate's outer face centre (mm) of the segment whose chord tip is `chord`.
-    fn face_for_chord(&self, segment: usize, chord: [f64; 3]) -> PyResult<[f64; 3]> {
+    fn face_for_chord(&self, segment: i64, chord: [f64; 3]) -> PyResult<[f64; 3]> {
         let face = self
             .segment(segment)?
+            .1
             .face_for_chord(nalgebra::Vector3::from(chord));
         Ok([face.x, face.y, face.z])
     }
 
-    /// (position, quaternion, segment_tips, segment_lengths, tendon_force, energy, at_limit,
-    /// spring_lengths, spring_forces), each shaped `batch + trailing`.
-    fn forward<'py>(
+    /// One quantity of the pose of every configuration, by name: `"forward"` (the fields of a
+    /// `Pose`), `"frames"`, `"equilibrium_matrices"` (`A`, `B`), `"control_matrix"` (`M`),
+    /// `"tip_sensitivity"` or `"jacobian"`. Returns the quantity's outputs as a dict of arrays
+    /// shaped `batch + trailing`, under the names its kernel declares.
+    fn evaluate<'py>(
         &self,
         py: Python<'py>,
+        quantity: &str,
         stiffness: PyReadonlyArrayDyn<'py, f64>,
         tendon_length: PyReadonlyArrayDyn<'py, f64>,
         lengths: &str,
         workspace: &str,
-    ) -> PyResult<Bound<'py, PyTuple>> {
+    ) -> PyResult<Bound<'py, PyDict>> {
         let options = parse_options(lengths, workspace)?;
-        let (n, m) = (self.geometry.n_segments(), self.geometry.n_springs());
-        let kernel = ForwardKernel {
-            arm: &self.geometry,
-            options,
-        };
-        run_vectorised(
-            py,
-            kernel,
-            &self.stiffness_tendon(stiffness, tendon_length),
-            &[
-                OutputSpec::real(&[3]),
-                OutputSpec::real(&[4]),
-                OutputSpec::real(&[n, 3]),
-                OutputSpec::real(&[n]),
-                OutputSpec::real(&[]),
-                OutputSpec::real(&[]),
-                OutputSpec::flags(&[n]),
-                OutputSpec::real(&[n, m]),
-                OutputSpec::real(&[n, m]),
-            ],
-        )
-    }
-
-    /// The `(..., n_segments + 1, 4, 4)` plate transforms, base first.
-    fn frames<'py>(
-        &self,
-        py: Python<'py>,
-        stiffness: PyReadonlyArrayDyn<'py, f64>,
-        tendon_length: PyReadonlyArrayDyn<'py, f64>,
-        lengths: &str,
-        workspace: &str,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        let options = parse_options(lengths, workspace)?;
-        let n = self.geometry.n_segments();
-        let kernel = FramesKernel {
-            arm: &self.geometry,
-            options,
-        };
-        self.single_output(py, kernel, stiffness, tendon_length, &[n + 1, 4, 4])
-    }
-
-    /// (A (..., n_segments, 2, 2), B (..., n_segments, 2)) of Eq. 15-16.
-    fn equilibrium_matrices<'py>(
-        &self,
-        py: Python<'py>,
-        stiffness: PyReadonlyArrayDyn<'py, f64>,
-        tendon_length: PyReadonlyArrayDyn<'py, f64>,
-        lengths: &str,
-        workspace: &str,
-    ) -> PyResult<Bound<'py, PyTuple>> {
-        let options = parse_options(lengths, workspace)?;
-        let n = self.geometry.n_segments();
-        let kernel = EquilibriumKernel {
-            arm: &self.geometry,
-            options,
-        };
-        run_vectorised(
-            py,
-            kernel,
-            &self.stiffness_tendon(stiffness, tendon_length),
-            &[OutputSpec::real(&[n, 2, 2]), OutputSpec::real(&[n, 2])],
-        )
-    }
-
-    /// M (..., n_segments, 2, n_springs) of Eq. 19 at the pose.
-    fn control_matrix<'py>(
-        &self,
-        py: Python<'py>,
-        stiffness: PyReadonlyArrayDyn<'py, f64>,
-        tendon_length: PyReadonlyArrayDyn<'py, f64>,
-        lengths: &str,
-        workspace: &str,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        let options = parse_options(lengths, workspace)?;
-        let (n, m) = (self.geometry.n_segments(), self.geometry.n_springs());
-        let kernel = ControlMatrixKernel {
-            arm: &self.geometry,
-            options,
-        };
-        self.single_output(py, kernel, stiffness, tendon_length, &[n, 2, m])
-    }
-
-    /// dxi/dK (..., n_segments, 2, n_springs) at fixed segment lengths (Eq. 26).
-    fn tip_sensitivity<'py>(
-        &self,
-        py: Python<'py>,
-        stiffness: PyReadonlyArrayDyn<'py, f64>,
-        tendon_length: PyReadonlyArrayDyn<'py, f64>,
-        lengths: &str,
-        workspace: &str,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        let options = parse_options(lengths, workspace)?;
-        let (n, m) = (self.geometry.n_segments(), self.geometry.n_springs());
-        let kernel = TipSensitivityKernel {
-            arm: &self.geometry,
-            options,
-        };
-        self.single_output(py, kernel, stiffness, tendon_length, &[n, 2, m])
-    }
-
-    /// (position, quaternion, dP/dK (..., 3, n, m), dP/dl_t (..., 3), dq/dK (..., 4, n, m),
-    /// dq/dl_t (..., 4), F (...), dF/dK (..., n, m), dF/dl_t (...)).
-    fn jacobian<'py>(
-        &self,
-        py: Python<'py>,
-        stiffness: PyReadonlyArrayDyn<'py, f64>,
-        tendon_length: PyReadonlyArrayDyn<'py, f64>,
-        lengths: &str,
-        workspace: &str,
-    ) -> PyResult<Bound<'py, PyTuple>> {
-        let options = parse_options(lengths, workspace)?;
-        let (n, m) = (self.geometry.n_segments(), self.geometry.n_springs());
-        let kernel = JacobianKernel {
-            arm: &self.geometry,
-            options,
-        };
-        run_vectorised(
-            py,
-            kernel,
-            &self.stiffness_tendon(stiffness, tendon_length),
-            &[
-                OutputSpec::real(&[3]),
-                OutputSpec::real(&[4]),
-                OutputSpec::real(&[3, n, m]),
-                OutputSpec::real(&[3]),
-                OutputSpec::real(&[4, n, m]),
-                OutputSpec::real(&[4]),
-                OutputSpec::real(&[]),
-                OutputSpec::real(&[n, m]),
-                OutputSpec::real(&[]),
-            ],
-        )
+        let args = self.stiffness_tendon(stiffness, tendon_length);
+        match quantity {
+            "forward" => self.run(py, Forward, options, &args),
+            "frames" => self.run(py, Frames, options, &args),
+            "equilibrium_matrices" => self.run(py, Equilibrium, options, &args),
+            "control_matrix" => self.run(py, ControlMatrix, options, &args),
+            "tip_sensitivity" => self.run(py, TipSensitivity, options, &args),
+            "jacobian" => self.run(py, Jacobian, options, &args),
+            other => Err(to_py_err(
+                Error::InvalidOption {
+                    argument: "quantity",
+                    message: format!(
+                        "got '{other}', allowed: 'forward', 'frames', 'equilibrium_matrices', \
+                         'control_matrix', 'tip_sensitivity', 'jacobian'"
+                    ),
+                },
+                &[],
+            )),
+        }
     }
 
     /// Eq. 13 of segment `segment` (0-based) over tips `(x, y)` at length `length`; the inputs
@@ -301,15 +208,15 @@ impl ArmCore {
         &self,
         py: Python<'py>,
         ring: PyReadonlyArrayDyn<'py, f64>,
-        segment: usize,
+        segment: i64,
         length: PyReadonlyArrayDyn<'py, f64>,
         x: PyReadonlyArrayDyn<'py, f64>,
         y: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let geometry = self.segment(segment)?;
+        let (index, geometry) = self.segment(segment)?;
         let kernel = LandscapeKernel {
             geometry,
-            directions: self.geometry.directions(segment),
+            directions: self.geometry.directions(index),
         };
         let args = [
             ArrayArg {
@@ -333,7 +240,35 @@ impl ArmCore {
                 core_shape: vec![],
             },
         ];
-        run_vectorised(py, kernel, &args, &[OutputSpec::real(&[])])?.get_item(0)
+        run_vectorised(py, kernel, &args)?
+            .as_any()
+            .get_item("energy")
+    }
+
+    /// Check that the model options are known and combine.
+    fn check_options(&self, lengths: &str, workspace: &str) -> PyResult<()> {
+        parse_options(lengths, workspace).map(|_| ())
+    }
+
+    /// Check per-spring stiffness bounds (N/mm, `n_segments * n_springs` each): every value in
+    /// range and `k_min <= k_max`.
+    fn check_bounds(&self, k_min: Vec<f64>, k_max: Vec<f64>) -> PyResult<()> {
+        let n = self.geometry.n_stiffness();
+        for (argument, values) in [("k_min", &k_min), ("k_max", &k_max)] {
+            if values.len() != n {
+                return Err(to_py_err(
+                    Error::InvalidArgument {
+                        argument,
+                        message: format!(
+                            "got {} values, expected {n} (one per spring)",
+                            values.len()
+                        ),
+                    },
+                    &[],
+                ));
+            }
+        }
+        check_bounds(self.geometry.n_springs(), &k_min, &k_max).map_err(|e| to_py_err(e, &[]))
     }
 
     /// The ring (N/mm) closest to `reference` with its free equilibrium at tip `(x, y)` (mm) at
@@ -342,22 +277,22 @@ impl ArmCore {
     fn ring_for_tip(
         &self,
         py: Python<'_>,
-        segment: usize,
+        segment: i64,
         tip: [f64; 2],
         length: f64,
         lower: Vec<f64>,
         upper: Vec<f64>,
         reference: Vec<f64>,
     ) -> PyResult<Option<Vec<f64>>> {
-        let geometry = self.segment(segment)?;
-        let directions = self.geometry.directions(segment);
+        let (index, geometry) = self.segment(segment)?;
+        let directions = self.geometry.directions(index);
         let tip = nalgebra::Vector2::new(tip[0], tip[1]);
+        let bounds = SpringBounds {
+            lower: &lower,
+            upper: &upper,
+        };
         let outcome = py
-            .detach(|| {
-                ring_for_tip(
-                    &geometry, directions, tip, length, &lower, &upper, &reference,
-                )
-            })
+            .detach(|| ring_for_tip(&geometry, directions, tip, length, bounds, &reference))
             .map_err(|e| to_py_err(e, &[]))?;
         Ok(match outcome {
             QpOutcome::Solved(k) => Some(k),
@@ -369,18 +304,20 @@ impl ArmCore {
     fn reach_boundary<'py>(
         &self,
         py: Python<'py>,
-        segment: usize,
+        segment: i64,
         angles: PyReadonlyArrayDyn<'py, f64>,
         length: f64,
         lower: Vec<f64>,
         upper: Vec<f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let geometry = self.segment(segment)?;
+        let (index, geometry) = self.segment(segment)?;
         let kernel = ReachKernel {
             geometry,
-            directions: self.geometry.directions(segment),
-            lower: &lower,
-            upper: &upper,
+            directions: self.geometry.directions(index),
+            bounds: SpringBounds {
+                lower: &lower,
+                upper: &upper,
+            },
             length,
         };
         let args = [ArrayArg {
@@ -388,7 +325,9 @@ impl ArmCore {
             array: angles,
             core_shape: vec![],
         }];
-        run_vectorised(py, kernel, &args, &[OutputSpec::real(&[])])?.get_item(0)
+        run_vectorised(py, kernel, &args)?
+            .as_any()
+            .get_item("reach")
     }
 
     /// (stiffness flat, tendon, residual, iterations) of the whole-arm Gauss-Newton solve.
@@ -416,21 +355,20 @@ impl ArmCore {
                 start: tendon_limits.2,
             },
         };
-        let target = nalgebra::Vector3::new(target[0], target[1], target[2]);
+        let problem = ArmSolve {
+            target: nalgebra::Vector3::from(target),
+            bounds: SpringBounds {
+                lower: &lower,
+                upper: &upper,
+            },
+            reference: &reference,
+            tendon: choice,
+            options,
+            tol,
+            max_iterations,
+        };
         let solution = py
-            .detach(|| {
-                solve_arm_stiffness(
-                    &self.geometry,
-                    &target,
-                    &lower,
-                    &upper,
-                    &reference,
-                    choice,
-                    options,
-                    tol,
-                    max_iterations,
-                )
-            })
+            .detach(|| solve_arm_stiffness(&self.geometry, &problem))
             .map_err(|e| to_py_err(e, &[]))?;
         Ok((
             solution.stiffness,
@@ -442,11 +380,11 @@ impl ArmCore {
 }
 
 impl ArmCore {
-    fn segment(&self, segment: usize) -> PyResult<crate::geometry::SegmentGeometry> {
-        self.geometry
-            .segments()
-            .get(segment)
-            .copied()
+    /// Segment `segment` (0-based), validated: its index and geometry.
+    fn segment(&self, segment: i64) -> PyResult<(usize, crate::geometry::SegmentGeometry)> {
+        usize::try_from(segment)
+            .ok()
+            .and_then(|i| self.geometry.segments().get(i).map(|g| (i, *g)))
             .ok_or_else(|| {
                 to_py_err(
                     Error::InvalidArgument {

@@ -5,10 +5,10 @@
 use numpy::ndarray::{ArrayD, ArrayViewD, CowArray, IxDyn};
 use numpy::{IntoPyArray, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::PyDict;
 
-use super::errors::{format_tuple, shape_error, to_py_err};
-use crate::batch::{run_batch_checked, Input, Kernel};
+use super::errors::{format_tuple, shape_error, to_py_err, SolverError};
+use crate::batch::{run_batch_checked, Input, Kernel, Values};
 use crate::error::Result as CoreResult;
 
 /// One array argument and the number of trailing (per-configuration) axes it must have.
@@ -16,27 +16,6 @@ pub struct ArrayArg<'py> {
     pub name: &'static str,
     pub array: PyReadonlyArrayDyn<'py, f64>,
     pub core_shape: Vec<usize>,
-}
-
-/// How to shape each output: its trailing axes, and whether it is boolean.
-pub struct OutputSpec {
-    pub core_shape: Vec<usize>,
-    pub boolean: bool,
-}
-
-impl OutputSpec {
-    pub fn real(core_shape: &[usize]) -> Self {
-        OutputSpec {
-            core_shape: core_shape.to_vec(),
-            boolean: false,
-        }
-    }
-    pub fn flags(core_shape: &[usize]) -> Self {
-        OutputSpec {
-            core_shape: core_shape.to_vec(),
-            boolean: true,
-        }
-    }
 }
 
 /// NumPy's broadcasting rule over the batch (leading) axes of every argument.
@@ -96,13 +75,13 @@ pub fn with_interrupts<T: Send>(
 }
 
 /// Broadcast every argument to the common batch shape, run `kernel` with the GIL released, and
-/// return the outputs as NumPy arrays shaped `batch + spec.core_shape`.
+/// return its outputs by the names it declares, as NumPy arrays shaped `batch + trailing`.
 pub fn run_vectorised<'py, K: Kernel + Send>(
     py: Python<'py>,
     kernel: K,
     args: &[ArrayArg<'py>],
-    outputs: &[OutputSpec],
-) -> PyResult<Bound<'py, PyTuple>> {
+) -> PyResult<Bound<'py, PyDict>> {
+    let outputs = kernel.outputs();
     let views: Vec<ArrayViewD<'_, f64>> = args.iter().map(|a| a.array.as_array()).collect();
     let mut batches: Vec<&[usize]> = Vec::with_capacity(args.len());
     for (arg, view) in args.iter().zip(&views) {
@@ -155,23 +134,28 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
     })?
     .map_err(|e| to_py_err(e, &batch))?;
 
-    let mut arrays: Vec<Bound<'py, PyAny>> = Vec::with_capacity(outputs.len());
-    for (values, spec) in buffers_out.into_iter().zip(outputs) {
+    let fields = PyDict::new(py);
+    for (values, output) in buffers_out.into_iter().zip(&outputs) {
         let mut shape = batch.clone();
-        shape.extend_from_slice(&spec.core_shape);
-        let array = if spec.boolean {
-            let flags: Vec<bool> = values.iter().map(|&v| v != 0.0).collect();
-            ArrayD::from_shape_vec(IxDyn(&shape), flags)
-                .expect("kernel output sizes match their specs")
-                .into_pyarray(py)
-                .into_any()
-        } else {
-            ArrayD::from_shape_vec(IxDyn(&shape), values)
-                .expect("kernel output sizes match their specs")
-                .into_pyarray(py)
-                .into_any()
+        shape.extend_from_slice(&output.shape);
+        // The driver allocated exactly `n * output.size()` values for this shape.
+        let shaped = |error: numpy::ndarray::ShapeError| {
+            SolverError::new_err(format!("output {}: {error}", output.name))
         };
-        arrays.push(array);
+        let array = match output.values {
+            Values::Flag => {
+                let flags: Vec<bool> = values.iter().map(|&v| v != 0.0).collect();
+                ArrayD::from_shape_vec(IxDyn(&shape), flags)
+                    .map_err(shaped)?
+                    .into_pyarray(py)
+                    .into_any()
+            }
+            Values::Real => ArrayD::from_shape_vec(IxDyn(&shape), values)
+                .map_err(shaped)?
+                .into_pyarray(py)
+                .into_any(),
+        };
+        fields.set_item(output.name, array)?;
     }
-    PyTuple::new(py, arrays)
+    Ok(fields)
 }

@@ -1,9 +1,69 @@
-//! The one place core errors become Python exceptions.
+//! The one place core errors become Python exceptions, and the exception hierarchy itself
+//! (re-exported from `stiffarm`):
+//!
+//! - `StiffarmError(ValueError)`: bad input; `.argument` (the argument to blame or `None`) and
+//!   `.batch_index` (the first failing configuration's index tuple or `None`).
+//!   - `InvalidOptionError`: an unknown model option, or options that do not combine.
+//!   - `NoPoseError`: `workspace='none'` and the closed form has no pose.
+//!   - `TendonTooShortError`: Eq. 18 needs a non-positive segment length (`.minimum`, mm).
+//!   - `UnreachableError`: no stiffness within the bounds reaches the target (`.distance`, mm,
+//!     where known).
+//!   - `NotDifferentiableError`: the pose has no derivative there (a segment folded flat).
+//! - `SolverError(RuntimeError)`: a numerical solver failed on valid input.
 
-use pyo3::exceptions::{PyNotImplementedError, PyValueError};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
 use pyo3::PyErr;
 
 use crate::error::Error;
+
+create_exception!(
+    stiffarm,
+    StiffarmError,
+    PyValueError,
+    "Bad input to stiffarm: `.argument` names the argument to blame (or None), \
+     `.batch_index` the first failing configuration's index (or None)."
+);
+create_exception!(
+    stiffarm,
+    InvalidOptionError,
+    StiffarmError,
+    "An unknown model option, or options that do not combine."
+);
+create_exception!(
+    stiffarm,
+    NoPoseError,
+    StiffarmError,
+    "workspace='none' and the closed-form equilibrium (Eq. 14) has no pose (|xi| >= d)."
+);
+create_exception!(
+    stiffarm,
+    TendonTooShortError,
+    StiffarmError,
+    "The springs-in-series lengths (Eq. 18) need a non-positive segment length; `.minimum` is \
+     the shortest admissible tendon, mm."
+);
+create_exception!(
+    stiffarm,
+    UnreachableError,
+    StiffarmError,
+    "No stiffness within the bounds puts the end effector at the target; `.distance` is the \
+     distance (mm) to the nearest reachable point where it is known, else None."
+);
+create_exception!(
+    stiffarm,
+    NotDifferentiableError,
+    StiffarmError,
+    "The pose has no derivative here (e.g. a segment folded flat)."
+);
+create_exception!(
+    stiffarm,
+    SolverError,
+    PyRuntimeError,
+    "A numerical solver failed on valid input."
+);
 
 /// A shape or multi-index as Python prints a tuple: `()`, `(3,)`, `(2, 4)`.
 pub fn format_tuple(values: &[usize]) -> String {
@@ -20,29 +80,59 @@ pub fn format_tuple(values: &[usize]) -> String {
     }
 }
 
-/// Render a flat batch index as NumPy's multi-index for `batch` (row-major).
-fn unravel(mut index: usize, batch: &[usize]) -> String {
+/// A flat batch index as NumPy's multi-index for `batch` (row-major).
+fn unravel(mut index: usize, batch: &[usize]) -> Vec<usize> {
     let mut parts = vec![0usize; batch.len()];
     for (slot, &extent) in parts.iter_mut().zip(batch).rev() {
         *slot = index % extent.max(1);
         index /= extent.max(1);
     }
-    format_tuple(&parts)
+    parts
 }
 
-/// A core error as a Python exception: `NotImplementedError` for modes not built yet,
-/// `ValueError` for everything else. `batch` is the broadcast batch shape of the call.
+/// A core error as a Python exception of the hierarchy above. `batch` is the broadcast batch
+/// shape of the call (empty for a call without batch axes).
 pub fn to_py_err(error: Error, batch: &[usize]) -> PyErr {
-    let message = match &error {
-        Error::AtBatchIndex { index, .. } if !batch.is_empty() => {
-            error.describe(Some(&unravel(*index, batch)))
+    let index = error
+        .batch_index()
+        .filter(|_| !batch.is_empty())
+        .map(|flat| unravel(flat, batch));
+    let message = error.describe(index.as_deref().map(format_tuple).as_deref());
+    let root = error.root();
+    let err = match root {
+        // (`root()` has stripped the batch index already.)
+        Error::InvalidValue { .. } | Error::InvalidArgument { .. } | Error::AtBatchIndex { .. } => {
+            StiffarmError::new_err(message)
         }
-        _ => error.describe(None),
+        Error::InvalidOption { .. } => InvalidOptionError::new_err(message),
+        Error::NoPose { .. } => NoPoseError::new_err(message),
+        Error::TendonTooShort { .. } => TendonTooShortError::new_err(message),
+        Error::Unreachable(_) => UnreachableError::new_err(message),
+        Error::NotDifferentiable { .. } => NotDifferentiableError::new_err(message),
+        Error::Solver(_) => SolverError::new_err(message),
+        Error::Interrupted => return PyKeyboardInterrupt::new_err(message),
     };
-    match error.root() {
-        Error::Unsupported(_) => PyNotImplementedError::new_err(message),
-        _ => PyValueError::new_err(message),
-    }
+    Python::attach(|py| {
+        let value = err.value(py);
+        let attach = || -> PyResult<()> {
+            value.setattr("argument", error.argument())?;
+            let index = match &index {
+                Some(parts) => Some(PyTuple::new(py, parts)?),
+                None => None,
+            };
+            value.setattr("batch_index", index)?;
+            match root {
+                Error::TendonTooShort { minimum, .. } => value.setattr("minimum", *minimum)?,
+                Error::Unreachable(_) => value.setattr("distance", None::<f64>)?,
+                _ => {}
+            }
+            Ok(())
+        };
+        // Setting attributes on a fresh exception instance cannot fail short of memory
+        // exhaustion; the exception is raised either way.
+        let _ = attach();
+    });
+    err
 }
 
 /// A malformed array argument (shape, broadcasting).

@@ -27,6 +27,12 @@ mod _core {
 
     #[pymodule_export]
     use super::get_threads;
+
+    #[pymodule_export]
+    use super::errors::{
+        InvalidOptionError, NoPoseError, NotDifferentiableError, SolverError, StiffarmError,
+        TendonTooShortError, UnreachableError,
+    };
 }
 
 /// Use `threads` worker threads for large batches (1: all on the calling thread).

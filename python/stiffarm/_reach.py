@@ -1,0 +1,117 @@
+"""The reachable end-effector positions at one tendon length (beyond the paper)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._arm import Arm
+from ._bounds import spring_bounds
+from ._errors import invalid
+
+
+def distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
+    """Distance from ``point`` to the closed polygon's edges (the target lies outside)."""
+    a = polygon
+    b = np.roll(polygon, -1, axis=0)
+    edge = b - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, edge) / np.einsum("ij,ij->i", edge, edge), 0, 1)
+    return float(np.min(np.linalg.norm(a + t[:, None] * edge - point, axis=1)))
+
+
+@dataclass(frozen=True)
+class Reachable:
+    """Reachable end-effector positions at one tendon length (from :func:`reachable`): a
+    :class:`ReachableBoundary` (one segment) or a :class:`ReachableSample` (several).
+
+    Attributes:
+        tendon_length: mm.
+    """
+
+    tendon_length: float
+
+
+@dataclass(frozen=True)
+class ReachableBoundary(Reachable):
+    """One segment's reachable end-effector positions, exactly: the boundary azimuth by
+    azimuth.
+
+    Attributes:
+        boundary: ``(n_directions, 3)`` points of the boundary of the reachable end-effector
+            positions (a closed curve; on the sphere ``|p| = tendon_length`` for a thin plate,
+            the top plate's outer face otherwise), mm.
+        angles: ``(n_directions,)`` their azimuths, rad.
+        radius: ``(n_directions,)`` the reach ``|xi|`` of the segment's chord (where its
+            springs end) along each azimuth, mm.
+        arm: the arm it was computed for.
+    """
+
+    boundary: np.ndarray
+    angles: np.ndarray
+    radius: np.ndarray
+    arm: Arm
+
+    def contains(self, points: ArrayLike) -> np.ndarray:
+        """Whether each ``(..., 3)`` point is reachable: its chord (the point itself for a thin
+        plate) at the tendon length from the base (to 1e-9 relative) and within the
+        boundary's lean at its azimuth."""
+        p = np.asarray(points, dtype=float)
+        if self.arm.plate_thickness[0] > 0:
+            flat = p.reshape(-1, 3)
+            chords = [self.arm._core.chord_for_face(0, q.tolist()) for q in flat]
+            p = np.array([c if c is not None else [np.nan] * 3 for c in chords]).reshape(p.shape)
+        azimuth = np.mod(np.arctan2(p[..., 1], p[..., 0]), 2 * np.pi)
+        reach = np.interp(azimuth, np.append(self.angles, 2 * np.pi),
+                          np.append(self.radius, self.radius[0]))
+        on_sphere = np.abs(np.linalg.norm(p, axis=-1) - self.tendon_length) <= (
+            1e-9 * self.tendon_length)
+        return np.asarray(on_sphere & (p[..., 2] > 0)
+                          & (np.hypot(p[..., 0], p[..., 1]) <= reach * (1 + 1e-12) + 1e-300))
+
+
+@dataclass(frozen=True)
+class ReachableSample(Reachable):
+    """Several segments' reachable end-effector positions, sampled.
+
+    Attributes:
+        samples: ``(n_samples, 3)`` end-effector positions of random stiffnesses within the
+            bounds (a Monte-Carlo sample of the reachable set), mm.
+    """
+
+    samples: np.ndarray
+
+
+def reachable(arm: Arm, k_min: ArrayLike, k_max: ArrayLike, tendon_length: float,
+              n_directions: int = 180, n_samples: int = 20000, seed: int = 0) -> Reachable:
+    """The end-effector positions reachable with stiffness in ``[k_min, k_max]`` at a tendon
+    length (mm), in the paper's model.
+
+    One segment (a :class:`ReachableBoundary`): the exact boundary, azimuth by azimuth: the
+    largest lean ``|xi|`` whose free equilibrium some ring within the bounds holds (the
+    feasibility of ``M(xi) K = 0``, bisected to 1e-9 of the length), capped at the
+    plate-collision limit (beyond it the paper projects onto the limit). Several segments (a
+    :class:`ReachableSample`): a Monte-Carlo sample of ``n_samples`` random stiffnesses (uniform
+    within the bounds) through the batched ``forward``.
+    """
+    low, high = spring_bounds(arm, k_min, k_max)
+    length = float(tendon_length)
+    if not (np.isfinite(length) and length > 0):
+        raise invalid("tendon_length", f"got {length}, allowed: finite and > 0 mm")
+    if arm.n_segments > 1:
+        rng = np.random.default_rng(seed)
+        shape = (int(n_samples), arm.n_segments, arm.n_springs)
+        stiffness = rng.uniform(low.reshape(shape[1:]), high.reshape(shape[1:]), size=shape)
+        return ReachableSample(length, np.asarray(arm.forward(stiffness, length).position))
+    angles = np.linspace(0.0, 2 * np.pi, int(n_directions), endpoint=False)
+    if length >= arm.rest_length[0]:  # a slack tendon: the segment rests straight
+        rest = float(arm.rest_length[0])
+        boundary = np.tile([0.0, 0.0, rest + float(arm.plate_thickness[0])], (angles.size, 1))
+        return ReachableBoundary(rest, boundary, angles, np.zeros(angles.size), arm)
+    radius = np.asarray(arm._core.reach_boundary(0, angles, length, low.tolist(), high.tolist()))
+    z = np.sqrt(np.maximum(length ** 2 - radius ** 2, 0.0))
+    boundary = np.stack([radius * np.cos(angles), radius * np.sin(angles), z], axis=1)
+    if arm.plate_thickness[0] > 0:  # the top plate's outer face, not the chord
+        boundary = np.array([arm._core.face_for_chord(0, p.tolist()) for p in boundary])
+    return ReachableBoundary(length, boundary, angles, radius, arm)

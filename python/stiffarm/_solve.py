@@ -1,0 +1,165 @@
+"""The direct stiffness solve (beyond the paper): the stiffness that puts the end effector at a
+target."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, Optional
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._arm import Arm
+from ._arrays import as_float_array
+from ._bounds import reference_ring, spring_bounds
+from ._errors import invalid, unreachable
+from ._reach import distance_to_polygon, reachable
+
+
+@dataclass(frozen=True)
+class StiffnessSolution:
+    """The result of :func:`solve_stiffness`, in the style of ``scipy.optimize.OptimizeResult``
+    (``result.stiffness`` or ``result["stiffness"]``).
+
+    Attributes:
+        stiffness: ``(n_segments, n_springs)`` N/mm.
+        tendon_length: the tendon length the solution needs, mm (one segment: the chord to
+            the target, ``|target|`` for a thin plate).
+        residual: the end-effector distance from the target at the solution, mm.
+        iterations: the solver's iterations (0 for one segment's single QP).
+        success: whether the residual is within ``tol`` (an unreachable target raises
+            :class:`UnreachableError` instead, so a returned solution always succeeded).
+        message: what happened, in words.
+    """
+
+    stiffness: np.ndarray
+    tendon_length: float
+    residual: float
+    iterations: int
+    success: bool
+    message: str
+
+    def __getitem__(self, name: str) -> Any:
+        return getattr(self, name)
+
+    def keys(self) -> list:
+        return [f.name for f in fields(self)]
+
+    def __repr__(self) -> str:
+        return (f"StiffnessSolution(success={self.success}, residual={self.residual:.3g} mm, "
+                f"tendon_length={self.tendon_length:.6g} mm, iterations={self.iterations}, "
+                f"stiffness shape {self.stiffness.shape})")
+
+
+def solve_stiffness(arm: Arm, target: ArrayLike, k_min: ArrayLike, k_max: ArrayLike,
+                    tendon_length: Optional[float] = None, reference: Optional[ArrayLike] = None,
+                    prefer: str = "uniform", tol: float = 1e-9) -> StiffnessSolution:
+    """The stiffness ``(n_segments, n_springs)`` N/mm that puts the end effector exactly at
+    ``target`` (mm), in the paper's model.
+
+    One segment: at a fixed length the equilibrium ``A xi + B = M(xi) K = 0`` (Eq. 14, 19) is
+    linear in ``K``, so this is one QP (clarabel): the ring closest to ``reference`` with
+    ``M(xi_target) K = 0`` and ``k_min <= K <= k_max``; the tendon is ``|target|`` (with a
+    thick top plate, the length of the chord that puts the plate's face at the target).
+    Several segments: a bounded Gauss-Newton iteration on the whole-arm Jacobian from
+    ``reference``, choosing the tendon too unless ``tendon_length`` is given; it is a local
+    method.
+
+    Args:
+        reference: the stiffness to stay close to; default set by ``prefer``: a uniform ring
+            per segment at the middle of its bounds (``"uniform"``), at ``k_min`` (``"soft"``)
+            or at ``k_max`` (``"stiff"``).
+        tol: several segments: the accepted end-effector error, mm.
+
+    Returns:
+        a :class:`StiffnessSolution`.
+
+    Raises:
+        UnreachableError: (a ``ValueError``) no stiffness within the bounds reaches the target;
+            ``.distance`` is the distance to the nearest reachable point where computable.
+    """
+    point = as_float_array("target", target)
+    if point.shape != (3,) or not np.all(np.isfinite(point)):
+        raise invalid("target", f"expected a finite position of shape (3,) in mm, got {point!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise invalid("tol", f"got {tol}, allowed: finite and > 0 mm")
+    low, high = spring_bounds(arm, k_min, k_max)
+    ref = reference_ring(arm, low, high, reference, prefer)
+    if not np.all(np.isfinite(ref) & (ref > 0)):
+        raise invalid("reference", "expected finite stiffnesses > 0 N/mm")
+    if arm.n_segments == 1:
+        return _solve_one_segment(arm, point, low, high, ref, tendon_length)
+    return _solve_arm(arm, point, low, high, ref, tendon_length, tol)
+
+
+def chord(arm: Arm, point: np.ndarray) -> np.ndarray:
+    """One segment: the chord tip (where the springs end) that puts the top plate's outer face
+    at ``point``; ``point`` itself for a thin plate."""
+    tip = arm._core.chord_for_face(0, point.tolist())
+    if tip is None:
+        raise unreachable(f"target {point.tolist()} mm: no pose of positive length puts the "
+                          f"{arm.plate_thickness[0]} mm thick top plate's face there")
+    return np.array(tip)
+
+
+def _solve_one_segment(arm: Arm, face: np.ndarray, low: np.ndarray, high: np.ndarray,
+                       ref: np.ndarray, tendon_length: Optional[float]) -> StiffnessSolution:
+    point = chord(arm, face)
+    d = float(np.linalg.norm(point))
+    if tendon_length is not None and not np.isclose(tendon_length, d, rtol=1e-12):
+        raise unreachable(
+            f"target at distance {d} mm from the base, but a one-segment tip always lies at "
+            f"the tendon length ({tendon_length} mm) from it",
+            distance=abs(d - float(tendon_length)))
+    if not point[2] > 0:
+        raise unreachable(f"target z = {point[2]} mm: a segment's tip stays above its base")
+    l0 = float(arm.rest_length[0])
+    xi = point[:2]
+    if d >= l0 and np.hypot(*xi) > 0:
+        raise unreachable(
+            f"|target| = {d} mm is not shorter than the rest length {l0} mm: the segment is "
+            "straight there and stiffness cannot bend it", distance=float(np.hypot(*xi)))
+    ring = arm._core.ring_for_tip(0, xi.tolist(), d, low.tolist(), high.tolist(), ref.tolist())
+    if ring is None:
+        region = reachable(arm, low, high, d)
+        chords = np.stack([region.radius * np.cos(region.angles),
+                           region.radius * np.sin(region.angles)], axis=1)
+        raise unreachable(
+            f"target {face.tolist()} mm: no stiffness within the bounds holds the tip there "
+            f"at tendon length {d} mm",
+            distance=distance_to_polygon(xi, chords) if arm.plate_thickness[0] == 0 else None)
+    stiffness = np.array(ring).reshape(1, arm.n_springs)
+    residual = float(np.linalg.norm(arm.forward(stiffness, d).position - face))
+    return StiffnessSolution(stiffness, d, residual, 0, True,
+                             "the ring closest to the reference with its equilibrium there")
+
+
+def _solve_arm(arm: Arm, point: np.ndarray, low: np.ndarray, high: np.ndarray, ref: np.ndarray,
+               tendon_length: Optional[float], tol: float) -> StiffnessSolution:
+    rest = float(arm.rest_length.sum())
+    start = float(np.clip(np.linalg.norm(point), 0.3 * rest, rest))
+    limits = (0.05 * rest, rest, start)
+    # A local method that can stall (at a kink where a plate limit starts to bind, say): from
+    # the reference first, then from a few seeded perturbations of it; the best is kept.
+    rng = np.random.default_rng(0)
+    best = None
+    for attempt in range(6):
+        start_k = ref if attempt == 0 else np.clip(ref * rng.uniform(0.5, 1.5, ref.size), low, high)
+        solved = arm._core.solve_arm_stiffness(
+            point.tolist(), low.tolist(), high.tolist(), start_k.tolist(),
+            None if tendon_length is None else float(tendon_length), limits, "paper",
+            "project", float(tol), 200)
+        if best is None or solved[2] < best[2]:
+            best = solved
+        if solved[2] <= tol:
+            break
+    assert best is not None
+    k, tendon, residual, iterations = best
+    if residual > tol:
+        raise unreachable(
+            f"target {point.tolist()} mm: the bounded Gauss-Newton solve stopped "
+            f"{residual:.6g} mm away (a local method: the target may be unreachable with "
+            "these bounds, or need another start via `reference`)", distance=float(residual))
+    return StiffnessSolution(np.array(k).reshape(arm.n_segments, arm.n_springs), float(tendon),
+                             float(residual), int(iterations), True,
+                             f"converged to within tol = {tol} mm")
