@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import stiffarm
-from conftest import TABLE1
+from stiffarm import paper
+from stiffarm.paper import TABLE1
 
 
 def _batch(k=TABLE1["I"], n=4):
@@ -127,3 +128,23 @@ def test_workspace_none_without_a_pose_is_an_error():
     # The paper's projection keeps it on the plate limit instead.
     pose = arm.forward([1.0, 1.0, 1e-3], 5.0)
     assert pose.at_limit[0] and np.all(np.isfinite(pose.position))
+
+
+# An independent review found this defect (the test failed before its fix).
+def test_absurd_counts_are_value_errors_not_aborts():
+    with pytest.raises(ValueError, match="n_springs: got 1000000000000, allowed"):
+        stiffarm.Arm(n_segments=1, n_springs=10 ** 12)
+    with pytest.raises(ValueError, match="n_segments"):
+        stiffarm.Arm(n_segments=10 ** 12)
+    with pytest.raises(TypeError):
+        stiffarm.Arm(n_segments=True)
+
+
+# An independent review found this defect (the test failed before its fix).
+def test_messages_blame_the_right_argument_and_stay_readable():
+    ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
+    with pytest.raises(ValueError, match="^target"):
+        ctrl.rate(np.full(6, 0.5), [1e300, 0.0, 1e300])
+    with pytest.raises(ValueError) as info:
+        paper.hardware_arm().forward(paper.TABLE1["I"], 1e-300)
+    assert "1e-300" in str(info.value) and len(str(info.value)) < 200

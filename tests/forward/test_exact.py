@@ -5,7 +5,8 @@ import pytest
 
 import reference
 import stiffarm
-from conftest import FIG3_STIFFNESS, TABLE1, random_arm
+from stiffarm import paper
+from stiffarm.paper import FIG3_STIFFNESS, TABLE1
 
 
 def _local_tips(arm, stiffness, tendon, **modes):
@@ -14,7 +15,7 @@ def _local_tips(arm, stiffness, tendon, **modes):
 
 
 @pytest.mark.parametrize("seed", range(24))
-def test_exact_workspace_is_the_minimum_on_the_collision_disc(seed):
+def test_exact_workspace_is_the_minimum_on_the_collision_disc(seed, random_arm):
     rng = np.random.default_rng(7000 + seed)
     arm, stiffness, tendon = random_arm(rng, plate_factor=(2.0, 8.0))
     pose = arm.forward(stiffness, tendon, workspace="exact")
@@ -63,7 +64,7 @@ def test_exact_disc_optimality_conditions(fig3_arm):
 
 
 @pytest.mark.parametrize("seed", range(16))
-def test_exact_lengths_without_plates_are_the_brute_force_minimum(seed):
+def test_exact_lengths_without_plates_are_the_brute_force_minimum(seed, random_arm):
     rng = np.random.default_rng(8000 + seed)
     while True:
         arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 1.0))
@@ -94,7 +95,7 @@ def test_exact_lengths_without_plates_are_the_brute_force_minimum(seed):
 
 
 @pytest.mark.parametrize("seed", range(12))
-def test_exact_lengths_with_plates_against_slsqp(seed):
+def test_exact_lengths_with_plates_against_slsqp(seed, random_arm):
     rng = np.random.default_rng(9000 + seed)
     arm, stiffness, tendon = random_arm(rng, plate_factor=(2.0, 6.0))
     pose = arm.forward(stiffness, tendon, lengths="exact", workspace="exact")
@@ -170,3 +171,17 @@ def test_whole_arm_program_shares_one_tendon_force(table1_arm):
         h = 1e-4 * d
         slope = (reduced(d + h) - reduced(d - h)) / (2 * h)
         assert -slope == pytest.approx(pose.tendon_force, rel=1e-5)
+
+
+# An independent review found this defect (the test failed before its fix).
+def test_exact_lengths_without_plates_never_return_an_impossible_pose():
+    arm = stiffarm.Arm(2, 6, rest_length=31.0, spring_radius=10.0, plate_radius=10.0)
+    k = np.array([[2, .3, .3, .3, .3, 2], [1, 1, 1, 1, 1, 1.0]])
+    with pytest.raises(ValueError, match=r"\|xi\|/d|zero length"):
+        arm.forward(k, 10.0, lengths="exact", workspace="none")
+    with pytest.raises(ValueError, match=r"closes segment 1 to zero length"):
+        paper.hardware_arm().forward(paper.TABLE1["II"], 15.0, lengths="exact", workspace="none")
+    # With the plates the same tendon is fine: the segment closes, its plates flat.
+    pose = paper.hardware_arm().forward(paper.TABLE1["II"], 15.0, lengths="exact",
+                                        workspace="exact")
+    assert pose.segment_lengths[0] == 0.0 and np.all(pose.spring_lengths >= 0)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import stiffarm
+from stiffarm import paper
 
 K_MIN, K_MAX = 0.05, 2.0
 FIG5_GOAL = np.array([0.9, 0.3, 4.5])
@@ -237,3 +238,21 @@ def test_one_segment_control_with_a_thick_top_plate():
     run = stiffarm.simulate(stiffarm.StiffnessController(arm, 0.05, 2.0), np.full(6, 0.5), target)
     assert run.converged
     assert np.linalg.norm(arm.forward(run.stiffness[-1], 5.0).position - target) < 0.05
+
+
+# An independent review found this defect (the test failed before its fix).
+def test_a_straight_start_of_several_segments_is_controllable():
+    arm = paper.hardware_arm()
+    for method in ("qp", "pinv"):
+        ctrl = stiffarm.StiffnessController(arm, 0.5, 2.5, method=method)
+        goal = arm.forward(np.array([[1.6] + [1.5] * 5, [1.5] * 6, [1.5] * 6]), 60.0).position
+        run = stiffarm.simulate(ctrl, np.full((3, 6), 1.5), goal, tendon_length=60.0)
+        assert run.status != "unreachable", run.reason
+        assert run.converged
+
+
+# An independent review found this defect (the test failed before its fix).
+def test_a_target_at_the_rest_pose_is_already_reached():
+    ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
+    run = stiffarm.simulate(ctrl, np.full(6, 0.5), [0.0, 0.0, 10.0])
+    assert run.converged and run.time == 0.0

@@ -5,7 +5,7 @@ import pytest
 
 import reference
 import stiffarm
-from conftest import FIG3_STIFFNESS, TABLE1, random_arm
+from stiffarm.paper import FIG3_STIFFNESS, TABLE1
 
 
 def _free_inclination_ratio(arm, stiffness, tendon):
@@ -41,7 +41,7 @@ def _assert_close_relative(analytic, numeric, rel=1e-6):
 
 
 @pytest.mark.parametrize("seed", range(48))
-def test_jacobian_matches_central_differences(seed):
+def test_jacobian_matches_central_differences(seed, random_arm):
     rng = np.random.default_rng(1000 + seed)
     n_segments = 1 + seed % 4
     n_springs = [3, 4, 6, 8][(seed // 4) % 4]
@@ -67,7 +67,7 @@ def test_jacobian_matches_central_differences(seed):
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_jacobian_without_plate_limit(seed):
+def test_jacobian_without_plate_limit(seed, random_arm):
     rng = np.random.default_rng(2000 + seed)
     while True:  # draw until every closed-form tip is a pose well inside |xi| < d
         arm, stiffness, tendon = random_arm(rng, plate_factor=(3.0, 8.0))
@@ -85,7 +85,7 @@ def test_jacobian_without_plate_limit(seed):
 @pytest.mark.parametrize("lengths, workspace", [("paper", "exact"), ("exact", "none"),
                                                 ("exact", "exact")])
 @pytest.mark.parametrize("seed", range(8))
-def test_jacobian_of_the_exact_modes(seed, lengths, workspace):
+def test_jacobian_of_the_exact_modes(seed, lengths, workspace, random_arm):
     rng = np.random.default_rng(2500 + seed)
     while True:
         arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 5.0))
@@ -104,7 +104,7 @@ def test_jacobian_of_the_exact_modes(seed, lengths, workspace):
 
 
 @pytest.mark.parametrize("seed", range(10))
-def test_energy_is_stationary_in_the_tip_at_equilibrium(seed):
+def test_energy_is_stationary_in_the_tip_at_equilibrium(seed, random_arm):
     """Eq. 7 (the reference's full energy) has zero gradient in each free segment's tip."""
     rng = np.random.default_rng(3000 + seed)
     arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 1.0))
@@ -125,7 +125,7 @@ def test_energy_is_stationary_in_the_tip_at_equilibrium(seed):
 
 
 @pytest.mark.parametrize("seed", range(10))
-def test_tip_sensitivity_is_eq26_and_matches_finite_differences(seed):
+def test_tip_sensitivity_is_eq26_and_matches_finite_differences(seed, random_arm):
     rng = np.random.default_rng(4000 + seed)
     while True:  # draw away from the kink between free and limited
         arm, stiffness, tendon = random_arm(rng, n_segments=1,
@@ -164,7 +164,7 @@ def test_control_matrix_definition_and_rank(table1_arm):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_full_row_rank_of_m_for_random_compressed_segments(seed):
+def test_full_row_rank_of_m_for_random_compressed_segments(seed, random_arm):
     rng = np.random.default_rng(5000 + seed)
     arm, stiffness, tendon = random_arm(rng)
     m = arm.control_matrix(stiffness, tendon)
@@ -173,7 +173,7 @@ def test_full_row_rank_of_m_for_random_compressed_segments(seed):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_scaling_every_stiffness_is_a_null_direction_of_the_jacobian(seed):
+def test_scaling_every_stiffness_is_a_null_direction_of_the_jacobian(seed, random_arm):
     rng = np.random.default_rng(6000 + seed)
     arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 8.0))
     jac = arm.jacobian(stiffness, tendon)
@@ -217,7 +217,7 @@ def _central_differences(arm, stiffness, tendon, **mode):
 
 
 @pytest.mark.parametrize("n_segments", [1, 2, 3, 4])
-def test_exact_mode_jacobian_with_limits_binding(n_segments):
+def test_exact_mode_jacobian_with_limits_binding(n_segments, random_arm):
     # Issue 12: lengths='exact', workspace='exact' where plate limits bind (the whole-arm
     # problem): implicit differentiation of every segment's axial balance, against central
     # differences of forward. Small plates so that the limits bind early.

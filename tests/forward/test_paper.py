@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from conftest import FIG3_STIFFNESS, TABLE1, TABLE1_FINAL_TENDON
+from stiffarm.paper import FIG3_STIFFNESS, TABLE1, TABLE1_TENDON
 
 
 def test_fig3_segment_bends_towards_soft_springs_and_reaches_the_limit(fig3_arm):
@@ -38,7 +38,7 @@ def test_fig3_segment_bends_towards_soft_springs_and_reaches_the_limit(fig3_arm)
 
 @pytest.mark.parametrize("config", ["I", "II"])
 def test_table1_arms_evaluate_over_their_tendon_ranges(table1_arm, config):
-    tendon = np.linspace(93.0, TABLE1_FINAL_TENDON[config], 121)
+    tendon = np.linspace(93.0, TABLE1_TENDON[config][1], 121)
     pose = table1_arm.forward(TABLE1[config], tendon)
     for field in pose:
         assert np.all(np.isfinite(field))

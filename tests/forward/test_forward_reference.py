@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 import reference
-from conftest import random_arm
 
 
 def _local_tips(frames, thickness=None):
@@ -28,7 +27,7 @@ def _reference_energy(arm, stiffness, tendon):
 
 
 @pytest.mark.parametrize("seed", range(40))
-def test_closed_form_equals_brute_force_minimum_of_eq7(seed):
+def test_closed_form_equals_brute_force_minimum_of_eq7(seed, random_arm):
     # Odd seeds: uneven rings turned by random offsets and thick plates (issue 12), which the
     # reference builds from Eq. 2 with the arm's angles and rigid plate transforms.
     rng = np.random.default_rng(seed)
@@ -73,7 +72,7 @@ def test_closed_form_equals_brute_force_minimum_of_eq7(seed):
 
 
 @pytest.mark.parametrize("seed", range(10))
-def test_equilibrium_matrices_are_eq15_16(seed):
+def test_equilibrium_matrices_are_eq15_16(seed, random_arm):
     rng = np.random.default_rng(100 + seed)
     arm, stiffness, tendon = random_arm(rng)
     a, b = arm.equilibrium_matrices(stiffness, tendon)
@@ -90,7 +89,7 @@ def test_equilibrium_matrices_are_eq15_16(seed):
         np.testing.assert_allclose(b[i], expected_b, rtol=1e-12, atol=1e-12)
 
 
-def test_projection_is_the_papers_rule_against_brute_force():
+def test_projection_is_the_papers_rule_against_brute_force(random_arm):
     """At an active limit the tip is the brute-force free minimum moved radially onto Eq. 3."""
     rng = np.random.default_rng(7)
     checked = 0

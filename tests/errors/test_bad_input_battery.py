@@ -102,7 +102,7 @@ def test_bad_input_raises_a_clear_error(label, call, error, pattern):
 
 
 def test_the_readme_table_lists_exactly_these_cases():
-    readme = (pathlib.Path(__file__).resolve().parent.parent / "README.md").read_text()
+    readme = (pathlib.Path(__file__).resolve().parents[2] / "README.md").read_text()
     section = readme.split("### Bad input")[1].split("\n## ")[0]
     rows = [line.split("|")[1].strip() for line in section.splitlines()
             if line.startswith("| ") and not line.startswith("| case") and "---" not in line]

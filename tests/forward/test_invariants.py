@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 import stiffarm
-from conftest import random_arm
 
 
 def _rz(angle):
@@ -33,7 +32,7 @@ def test_uniform_stiffness_is_straight(n_segments):
 
 
 @pytest.mark.parametrize("seed", range(12))
-def test_rolling_the_rings_rotates_the_arm_about_base_z(seed):
+def test_rolling_the_rings_rotates_the_arm_about_base_z(seed, random_arm):
     rng = np.random.default_rng(seed)
     arm, stiffness, tendon = random_arm(rng)
     pose = arm.forward(stiffness, tendon)
@@ -50,7 +49,7 @@ def test_rolling_the_rings_rotates_the_arm_about_base_z(seed):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_scaling_one_segment_keeps_its_bending_at_its_length(seed):
+def test_scaling_one_segment_keeps_its_bending_at_its_length(seed, random_arm):
     rng = np.random.default_rng(20 + seed)
     arm, stiffness, tendon = random_arm(rng, n_segments=3)
     scaled = stiffness.copy()
@@ -65,7 +64,7 @@ def test_scaling_one_segment_keeps_its_bending_at_its_length(seed):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_one_segment_pose_ignores_the_stiffness_scale(seed):
+def test_one_segment_pose_ignores_the_stiffness_scale(seed, random_arm):
     rng = np.random.default_rng(40 + seed)
     arm, stiffness, tendon = random_arm(rng, n_segments=1)
     pose = arm.forward(stiffness, tendon)
@@ -74,7 +73,7 @@ def test_one_segment_pose_ignores_the_stiffness_scale(seed):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_scaling_every_stiffness_keeps_the_pose_and_scales_the_force(seed):
+def test_scaling_every_stiffness_keeps_the_pose_and_scales_the_force(seed, random_arm):
     rng = np.random.default_rng(60 + seed)
     arm, stiffness, tendon = random_arm(rng)
     pose = arm.forward(stiffness, tendon)
@@ -86,7 +85,7 @@ def test_scaling_every_stiffness_keeps_the_pose_and_scales_the_force(seed):
 
 
 @pytest.mark.parametrize("seed", range(12))
-def test_projected_tip_is_on_the_boundary_at_the_same_azimuth(seed):
+def test_projected_tip_is_on_the_boundary_at_the_same_azimuth(seed, random_arm):
     rng = np.random.default_rng(80 + seed)
     arm, stiffness, tendon = random_arm(rng, n_segments=1, plate_factor=(3.0, 8.0))
     a, b = arm.equilibrium_matrices(stiffness, tendon)
@@ -107,7 +106,7 @@ def test_projected_tip_is_on_the_boundary_at_the_same_azimuth(seed):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_segment_lengths_sum_to_a_taut_tendon(seed):
+def test_segment_lengths_sum_to_a_taut_tendon(seed, random_arm):
     rng = np.random.default_rng(100 + seed)
     arm, stiffness, tendon = random_arm(rng)
     pose = arm.forward(stiffness, tendon)
@@ -126,7 +125,7 @@ def test_segment_lengths_sum_to_a_taut_tendon(seed):
 
 
 def test_slack_tendon_rests_straight(table1_arm):
-    from conftest import TABLE1
+    from stiffarm.paper import TABLE1
     for tendon in [93.0, 100.0, 1e6]:
         pose = table1_arm.forward(TABLE1["II"], tendon)
         np.testing.assert_allclose(pose.position, [0, 0, 93.0], atol=1e-12)
@@ -135,7 +134,7 @@ def test_slack_tendon_rests_straight(table1_arm):
 
 
 def test_frames_are_rigid_and_end_at_the_pose(table1_arm):
-    from conftest import TABLE1
+    from stiffarm.paper import TABLE1
     tendon = np.linspace(93, 28, 7)
     frames = table1_arm.frames(TABLE1["II"], tendon)
     pose = table1_arm.forward(TABLE1["II"], tendon)

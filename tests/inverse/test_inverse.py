@@ -254,3 +254,41 @@ def test_one_segment_inverse_with_a_thick_top_plate():
     assert region.contains(pose.position)
     lean = region.boundary[0]
     assert not region.contains(lean * [1.05, 1.05, 1.0])
+
+
+# An independent review found this defect (the test failed before its fix).
+def test_reachable_validates_the_tendon_and_knows_a_slack_one():
+    segment = paper.control_segment()
+    for bad in (-3.0, 0.0, np.nan, np.inf):
+        with pytest.raises(ValueError, match="tendon_length"):
+            stiffarm.reachable(segment, 0.05, 2.0, bad)
+    slack = stiffarm.reachable(segment, 0.05, 2.0, 20.0)
+    np.testing.assert_array_equal(slack.radius, 0.0)
+    assert slack.contains([0.0, 0.0, 10.0]) and not slack.contains([1.0, 0.0, 0.5])
+    region = stiffarm.reachable(segment, 0.05, 2.0, 6.0, n_directions=36)
+    assert not region.contains([0.1, 0.1, 100.0]) and not region.contains([0.1, 0.1, -6.0])
+
+
+# An independent review found this defect (the test failed before its fix).
+def test_solver_arguments_are_validated():
+    arm = paper.hardware_arm()
+    goal = arm.forward(paper.TABLE1["I"], 60.0).position
+    for tol in (np.nan, -1.0, 0.0):
+        with pytest.raises(ValueError, match="tol"):
+            stiffarm.solve_stiffness(arm, goal, 0.5, 2.5, tol=tol)
+    with pytest.raises(ValueError, match="reference"):
+        stiffarm.solve_stiffness(paper.control_segment(), [0.9, 0.3, 4.5], 0.05, 2.0,
+                                 reference=[np.nan] * 6)
+    with pytest.raises(ValueError, match="segment: got -1"):
+        paper.hardware_segment().energy_landscape(paper.FIG3_STIFFNESS, -1, 20.0, 0.0, 0.0)
+
+
+# An independent review found this defect (the test failed before its fix).
+def test_fit_validates_its_data():
+    arm = paper.hardware_segment()
+    sweep = np.linspace(30, 12, 5)
+    positions = arm.forward(paper.FIG3_STIFFNESS, sweep).position
+    with pytest.raises(ValueError, match="tendon_forces"):
+        stiffarm.fit_stiffness(arm, sweep, positions, 0.1, 5.0, tendon_forces=np.full(5, np.nan))
+    with pytest.raises(ValueError, match="at least one pose"):
+        stiffarm.fit_stiffness(arm, [], np.zeros((0, 3)), 0.1, 5.0)

@@ -5,7 +5,7 @@ import pytest
 
 import reference
 import stiffarm
-from conftest import FIG3_STIFFNESS, TABLE1, random_arm, random_layout
+from stiffarm.paper import FIG3_STIFFNESS, TABLE1
 
 
 def _rz(angle):
@@ -36,7 +36,7 @@ def test_the_papers_printed_formula_is_the_default_ring_turned_by_one_spring(fig
 
 
 @pytest.mark.parametrize("seed", range(10))
-def test_turning_every_ring_turns_the_arm_about_base_z(seed):
+def test_turning_every_ring_turns_the_arm_about_base_z(seed, random_arm):
     # Generalises np.roll: with arbitrary (uneven) rings, adding one angle phi to every ring
     # turns the whole arm by phi about the base z axis (plates and all).
     rng = np.random.default_rng(300 + seed)
@@ -75,7 +75,7 @@ def test_a_five_spring_ring_with_one_spring_removed_against_the_reference():
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_plate_thickness_is_a_rigid_offset_along_each_plate_normal(seed):
+def test_plate_thickness_is_a_rigid_offset_along_each_plate_normal(seed, random_arm):
     rng = np.random.default_rng(500 + seed)
     arm, stiffness, tendon = random_arm(rng, layout=True)
     thin = stiffarm.Arm(arm.n_segments, arm.n_springs, arm.rest_length, arm.spring_radius,
@@ -122,7 +122,7 @@ MODES = [dict(lengths="paper", workspace="project"), dict(lengths="paper", works
 
 @pytest.mark.parametrize("mode", MODES, ids=lambda m: f"{m['lengths']}-{m['workspace']}")
 @pytest.mark.parametrize("seed", range(6))
-def test_tendon_force_is_minus_the_energy_derivative_in_every_mode(mode, seed):
+def test_tendon_force_is_minus_the_energy_derivative_in_every_mode(mode, seed, random_arm):
     rng = np.random.default_rng(700 + seed)
     checked = 0
     for _ in range(50):
@@ -168,7 +168,7 @@ def test_beyond_two_plate_radii_a_segment_may_fold_flat():
         np.arcsin(60.0 / 80.0), abs=1e-12)
 
 
-def test_random_layout_is_used(table1_arm):
+def test_random_layout_is_used(table1_arm, random_layout):
     layout = random_layout(np.random.default_rng(0), 3, 6)
     arm = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, **layout)
     assert arm != table1_arm

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import stiffarm
-from conftest import FIG3_STIFFNESS, TABLE1
+from stiffarm.paper import FIG3_STIFFNESS, TABLE1
 
 FIELDS_TRAILING = {
     "position": (3,), "quaternion": (4,), "segment_tips": (3, 3), "segment_lengths": (3,),

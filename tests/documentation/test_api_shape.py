@@ -1,0 +1,58 @@
+"""The shape of the public API (issue 13): outputs declared once, result objects in scipy's
+style, read-only settings."""
+
+import copy
+
+import numpy as np
+import pytest
+
+import stiffarm
+from stiffarm import paper
+
+
+def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
+    fields = table1_arm._core.evaluate("forward", np.ones((3, 6)), np.array(60.0), "paper",
+                                       "project")
+    assert list(fields) == list(stiffarm.Pose._fields)
+    jacobian = table1_arm._core.evaluate("jacobian", np.ones((3, 6)), np.array(60.0), "paper",
+                                         "project")
+    assert set(jacobian) == set(stiffarm.Jacobian._fields)
+    with pytest.raises(stiffarm.InvalidOptionError, match="quantity"):
+        table1_arm._core.evaluate("everything", np.ones((3, 6)), np.array(60.0), "paper",
+                                  "project")
+
+
+def test_solve_stiffness_returns_a_result_object():
+    segment = paper.control_segment()
+    solution = stiffarm.solve_stiffness(segment, paper.FIG5_GOAL, 0.05, 2.0)
+    assert isinstance(solution, stiffarm.StiffnessSolution)
+    assert solution.success and solution["stiffness"] is solution.stiffness
+    assert solution.tendon_length == pytest.approx(np.linalg.norm(paper.FIG5_GOAL))
+    np.testing.assert_allclose(segment.forward(solution.stiffness, solution.tendon_length)
+                               .position, paper.FIG5_GOAL, atol=1e-9)
+    assert "residual" in solution.keys() and "StiffnessSolution(success=True" in repr(solution)
+
+
+def test_reachable_is_split_by_what_it_holds():
+    one = stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, n_directions=12)
+    several = stiffarm.reachable(paper.hardware_arm(), 0.5, 2.0, 60.0, n_samples=50)
+    assert isinstance(one, stiffarm.ReachableBoundary) and one.boundary.shape == (12, 3)
+    assert isinstance(several, stiffarm.ReachableSample) and several.samples.shape == (50, 3)
+
+
+def test_fit_result_indexes_like_optimize_result():
+    arm = paper.hardware_segment()
+    tendon = np.linspace(30.0, 15.0, 6)
+    data = arm.forward(paper.FIG3_STIFFNESS, tendon).position
+    fit = stiffarm.fit_stiffness(arm, tendon, data, 0.3, 3.0, n_starts=1)
+    assert fit["x"] is fit.x and "rms_mm" in fit.keys()
+    assert repr(fit).startswith("FitResult(success=")
+
+
+def test_controller_settings_are_read_only():
+    ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0, gain=2.0)
+    with pytest.raises(AttributeError):
+        ctrl.gain = 100.0
+    with pytest.raises(ValueError):
+        ctrl.k_min[0, 0] = 1.0  # a read-only array
+    assert ctrl.gain == 2.0 and copy.deepcopy(ctrl).gain == 2.0
