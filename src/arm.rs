@@ -72,6 +72,26 @@ pub struct Frame {
 }
 
 impl Frame {
+    /// This plate's frame followed by a segment and its top plate of `thickness` (mm): base
+    /// first, `T_global,i = T_global,i-1 * T(S_i)` (DESIGN.md reading of Eq. 5), the plate a
+    /// rigid offset along its normal. `first`: this frame is the base (identity), taken as is.
+    fn then(&self, segment: &SegmentPose, thickness: f64, first: bool) -> Frame {
+        let (rotation, chord, orientation) = segment.frame_parts();
+        let tip = chord + rotation.column(2) * thickness;
+        if first {
+            return Frame {
+                rotation,
+                origin: tip,
+                orientation,
+            };
+        }
+        Frame {
+            rotation: self.rotation * rotation,
+            origin: self.origin + self.rotation * tip,
+            orientation: self.orientation * orientation,
+        }
+    }
+
     pub fn identity() -> Self {
         Frame {
             rotation: Matrix3::identity(),
@@ -194,44 +214,93 @@ impl ArmGeometry {
                 )?;
                 pose.tendon_force = pose.series_force;
             }
-            LengthModel::Exact => {
-                let closed_form = match springs_in_series(
-                    rest,
-                    &pose.axial_stiffness,
-                    tendon_length,
-                    &mut pose.lengths,
-                ) {
-                    Ok(force) => Some(force),
-                    Err(Error::TendonTooShort { .. }) => None,
-                    Err(other) => return Err(other),
-                };
-                let cones_free = closed_form.is_some()
-                    && (options.workspace() != Workspace::Exact
-                        || self.segments().iter().enumerate().all(|(i, geometry)| {
-                            let d = pose.lengths[i];
-                            pose.sums[i].free_bending(geometry, d).norm()
-                                <= geometry.max_inclination_sine(d)
-                        }));
-                if let (Some(force), true) = (closed_form, cones_free) {
-                    pose.tendon_force = force;
-                    pose.series_force = force;
-                } else {
-                    let geometries = self.segments();
-                    pose.tendon_force = solve_by_force_search(
-                        &pose.sums,
-                        geometries,
-                        options.workspace() == Workspace::Exact,
-                        tendon_length,
-                        closed_form.unwrap_or(0.0),
-                        &mut pose.lengths,
-                        &mut pose.bending,
-                    );
-                    pose.series_force = pose.tendon_force;
-                    pose.by_program = true;
-                }
-            }
+            LengthModel::Exact => self.exact_lengths(tendon_length, options.workspace(), pose)?,
         }
         Ok(())
+    }
+
+    /// `lengths='exact'`: the closed form `d_i = l0_i - F / K_eff_i` while every length stays
+    /// positive and (with the plates) no collision cone binds; otherwise the force search of
+    /// the whole-arm energy minimum, whose bending is kept in `pose`.
+    fn exact_lengths(
+        &self,
+        tendon_length: f64,
+        workspace: Workspace,
+        pose: &mut ArmPose,
+    ) -> Result<()> {
+        let rest = self.segments().iter().map(|s| s.rest_length);
+        let closed_form = match springs_in_series(
+            rest,
+            &pose.axial_stiffness,
+            tendon_length,
+            &mut pose.lengths,
+        ) {
+            Ok(force) => Some(force),
+            Err(Error::TendonTooShort { .. }) => None,
+            Err(other) => return Err(other),
+        };
+        let cones_free = closed_form.is_some()
+            && (workspace != Workspace::Exact
+                || self.segments().iter().enumerate().all(|(i, geometry)| {
+                    let d = pose.lengths[i];
+                    pose.sums[i].free_bending(geometry, d).norm()
+                        <= geometry.max_inclination_sine(d)
+                }));
+        pose.tendon_force = match (closed_form, cones_free) {
+            (Some(force), true) => force,
+            _ => {
+                pose.by_program = true;
+                solve_by_force_search(
+                    &pose.sums,
+                    self.segments(),
+                    workspace == Workspace::Exact,
+                    tendon_length,
+                    closed_form.unwrap_or(0.0),
+                    &mut pose.lengths,
+                    &mut pose.bending,
+                )
+            }
+        };
+        pose.series_force = pose.tendon_force;
+        Ok(())
+    }
+
+    /// Segment `i`'s pose as the whole-arm force search left it (`lengths='exact'` where a
+    /// limit binds or a segment closes).
+    fn searched_pose(
+        &self,
+        i: usize,
+        tendon_length: f64,
+        workspace: Workspace,
+        pose: &ArmPose,
+    ) -> Result<SegmentPose> {
+        let geometry = &self.segments()[i];
+        // The force search lands limited tips exactly on their disc's boundary.
+        let limit = geometry.max_inclination_sine(pose.lengths[i]);
+        let s = pose.bending[i];
+        if workspace == Workspace::None && s.norm() >= 1.0 {
+            return Err(Error::NoPose {
+                segment: i + 1,
+                inclination_sine: s.norm(),
+            });
+        }
+        if workspace == Workspace::None && pose.lengths[i] <= 0.0 {
+            // Without plates nothing stops the bending of a closed segment: no pose.
+            return Err(Error::InvalidArgument {
+                argument: "tendon_length",
+                message: format!(
+                    "got {tendon_length} mm: the energy minimum closes segment {} to zero \
+                     length, which has no pose without the plates (workspace='none'); use \
+                     workspace='exact'",
+                    i + 1
+                ),
+            });
+        }
+        Ok(SegmentPose {
+            length: pose.lengths[i],
+            s,
+            at_limit: workspace == Workspace::Exact && s.norm() >= limit * (1.0 - 1e-12),
+        })
     }
 
     /// Forward kinematics (Problem 2.1) of one configuration, written into `pose`.
@@ -255,34 +324,7 @@ impl ArmGeometry {
             .enumerate()
         {
             let segment = if pose.by_program {
-                // The force search lands limited tips exactly on their disc's boundary.
-                let limit = geometry.max_inclination_sine(pose.lengths[i]);
-                let s = pose.bending[i];
-                let at_limit =
-                    options.workspace() == Workspace::Exact && s.norm() >= limit * (1.0 - 1e-12);
-                if options.workspace() == Workspace::None && s.norm() >= 1.0 {
-                    return Err(Error::NoPose {
-                        segment: i + 1,
-                        inclination_sine: s.norm(),
-                    });
-                }
-                if options.workspace() == Workspace::None && pose.lengths[i] <= 0.0 {
-                    // Without plates nothing stops the bending of a closed segment: no pose.
-                    return Err(Error::InvalidArgument {
-                        argument: "tendon_length",
-                        message: format!(
-                            "got {tendon_length} mm: the energy minimum closes segment {} to \
-                             zero length, which has no pose without the plates \
-                             (workspace='none'); use workspace='exact'",
-                            i + 1
-                        ),
-                    });
-                }
-                SegmentPose {
-                    length: pose.lengths[i],
-                    s,
-                    at_limit,
-                }
+                self.searched_pose(i, tendon_length, options.workspace(), pose)?
             } else {
                 solve(
                     &pose.sums[i],
@@ -298,24 +340,7 @@ impl ArmGeometry {
                 tension += axial_force(geometry, ring, directions, &segment)
                     / (pose.axial_stiffness[i] * compliance);
             }
-            // Compose base first: T_global,i = T_global,i-1 * T(S_i) (DESIGN.md reading of Eq. 5),
-            // the top plate's thickness a rigid offset along its normal.
-            let (rotation, chord, orientation) = segment.frame_parts();
-            let tip = chord + rotation.column(2) * geometry.plate_thickness;
-            pose.frames[i + 1] = if i == 0 {
-                Frame {
-                    rotation,
-                    origin: tip,
-                    orientation,
-                }
-            } else {
-                let parent = pose.frames[i];
-                Frame {
-                    rotation: parent.rotation * rotation,
-                    origin: parent.origin + parent.rotation * tip,
-                    orientation: parent.orientation * orientation,
-                }
-            };
+            pose.frames[i + 1] = pose.frames[i].then(&segment, geometry.plate_thickness, i == 0);
             pose.segments[i] = segment;
         }
         if options.lengths() == LengthModel::Paper {

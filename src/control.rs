@@ -84,6 +84,30 @@ pub struct ControlScratch {
     qp: RepeatedBoxQp,
 }
 
+/// The box on one step's rates (`lower <= rate <= upper`, per N/mm/s, then the tendon rate
+/// when it moves) and the null-space drift the remaining freedom is pulled towards.
+#[derive(Clone)]
+struct RateBox {
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    drift: DVector<f64>,
+}
+
+/// What one step's rates must achieve: `J x` close to `wanted` in the `weight` norm.
+struct RateGoal<'a> {
+    jac: &'a DMatrix<f64>,
+    weight: &'a DMatrix<f64>,
+    wanted: &'a DVector<f64>,
+}
+
+/// The state a step starts from.
+struct StepState<'a> {
+    stiffness: &'a [f64],
+    tendon: f64,
+    target: &'a Vector3<f64>,
+    dt: f64,
+}
+
 /// The stiffness controller of one arm.
 #[derive(Debug, Clone)]
 pub struct StiffnessController {
@@ -267,33 +291,33 @@ impl StiffnessController {
         check_finite_positive("dt", dt, "finite and > 0 s")?;
         self.validate_target(target)?;
         self.validate_stiffness("stiffness", stiffness)?;
-        let tendon = self.tendon_for(target, tendon);
+        let state = StepState {
+            stiffness,
+            tendon: self.tendon_for(target, tendon),
+            target,
+            dt,
+        };
         let n = self.arm.n_stiffness();
-        let mut lower = vec![0.0; n];
-        let mut upper = vec![0.0; n];
-        self.rate_box(stiffness, dt, &mut lower, &mut upper);
-        let drift = self.uniformity_drift(stiffness);
+        let mut bounds = RateBox {
+            lower: vec![0.0; n],
+            upper: vec![0.0; n],
+            drift: self.uniformity_drift(stiffness),
+        };
+        self.rate_box(stiffness, dt, &mut bounds.lower, &mut bounds.upper);
 
         let (info, tendon_rate) = if self.arm.n_segments() == 1 {
-            (
-                self.single_segment(
-                    scratch, stiffness, tendon, target, &lower, &upper, &drift, rate,
-                )?,
-                0.0,
-            )
+            (self.single_segment(scratch, &state, &bounds, rate)?, 0.0)
         } else {
-            self.whole_arm(
-                scratch, stiffness, tendon, target, dt, &lower, &upper, &drift, rate,
-            )?
+            self.whole_arm(scratch, &state, bounds.clone(), rate)?
         };
         // Interior-point solutions stop within ~1e-8 of an active bound: count those as on it.
-        let bound_active = rate
-            .iter()
-            .zip(lower.iter().zip(&upper))
-            .any(|(&r, (&lo, &hi))| {
-                let slack = 1e-6 * (hi - lo).max(f64::MIN_POSITIVE);
-                lo == hi || r <= lo + slack || r >= hi - slack
-            });
+        let bound_active =
+            rate.iter()
+                .zip(bounds.lower.iter().zip(&bounds.upper))
+                .any(|(&r, (&lo, &hi))| {
+                    let slack = 1e-6 * (hi - lo).max(f64::MIN_POSITIVE);
+                    lo == hi || r <= lo + slack || r >= hi - slack
+                });
         Ok(StepInfo {
             tendon_rate,
             bound_active,
@@ -301,18 +325,19 @@ impl StiffnessController {
         })
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn single_segment(
         &self,
         scratch: &mut ControlScratch,
-        stiffness: &[f64],
-        tendon: f64,
-        target: &Vector3<f64>,
-        lower: &[f64],
-        upper: &[f64],
-        drift: &DVector<f64>,
+        state: &StepState<'_>,
+        bounds: &RateBox,
         rate: &mut [f64],
     ) -> Result<StepInfo> {
+        let StepState {
+            stiffness,
+            tendon,
+            target,
+            ..
+        } = *state;
         let pose = &mut scratch.pose;
         self.arm
             .forward(stiffness, tendon, ForwardOptions::default(), pose)?;
@@ -345,32 +370,28 @@ impl StiffnessController {
         };
         let weight = DMatrix::from_column_slice(2, 2, weight.as_slice());
         let wanted = DVector::from_column_slice(wanted.as_slice());
-        self.solve_rates(
-            &mut scratch.qp,
-            &control,
-            &weight,
-            &wanted,
-            lower,
-            upper,
-            drift,
-            rate,
-        )?;
+        let goal = RateGoal {
+            jac: &control,
+            weight: &weight,
+            wanted: &wanted,
+        };
+        self.solve_rates(&mut scratch.qp, &goal, bounds, rate)?;
         Ok(info)
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn whole_arm(
         &self,
         scratch: &mut ControlScratch,
-        stiffness: &[f64],
-        tendon: f64,
-        target: &Vector3<f64>,
-        dt: f64,
-        lower: &[f64],
-        upper: &[f64],
-        drift: &DVector<f64>,
+        state: &StepState<'_>,
+        mut bounds: RateBox,
         rate: &mut [f64],
     ) -> Result<(StepInfo, f64)> {
+        let StepState {
+            stiffness,
+            tendon,
+            target,
+            dt,
+        } = *state;
         let n = self.arm.n_stiffness();
         let moves = self.moves_tendon();
         let jac = self.arm.position_jacobian(
@@ -392,9 +413,6 @@ impl StiffnessController {
         // Target velocity -gain (P - P_des): the residual to match is J x - (-gain e).
         let wanted =
             DVector::from_column_slice((-(position - target) * self.settings.gain).as_slice());
-        let mut lo = lower.to_vec();
-        let mut hi = upper.to_vec();
-        let mut z = drift.clone();
         if moves {
             let (t_lo, t_hi) = self.settings.tendon_limits.expect("moves_tendon");
             // The tendon must also stay above what Eq. 18 admits for this stiffness.
@@ -402,39 +420,38 @@ impl StiffnessController {
                 self.arm.segments().iter().map(|s| s.rest_length),
                 scratch.pose.axial_stiffness(),
             ) * 1.02;
-            lo.push(((t_lo.max(admissible) - tendon) / dt).min(0.0));
-            hi.push(((t_hi - tendon) / dt).max(0.0));
-            z = z.push(0.0);
+            bounds
+                .lower
+                .push(((t_lo.max(admissible) - tendon) / dt).min(0.0));
+            bounds.upper.push(((t_hi - tendon) / dt).max(0.0));
+            bounds.drift = bounds.drift.push(0.0);
         }
         let mut x = vec![0.0; columns];
-        self.solve_rates(
-            &mut scratch.qp,
-            &jac,
-            &DMatrix::identity(3, 3),
-            &wanted,
-            &lo,
-            &hi,
-            &z,
-            &mut x,
-        )?;
+        let goal = RateGoal {
+            jac: &jac,
+            weight: &DMatrix::identity(3, 3),
+            wanted: &wanted,
+        };
+        self.solve_rates(&mut scratch.qp, &goal, &bounds, &mut x)?;
         rate.copy_from_slice(&x[..n]);
         Ok((info, if moves { x[n] } else { 0.0 }))
     }
 
     /// Rates `x` within `[lower, upper]` making `J x` match `wanted` in the `W` norm, with the
     /// remaining freedom pulled towards `drift`.
-    #[allow(clippy::too_many_arguments)]
     fn solve_rates(
         &self,
         qp: &mut RepeatedBoxQp,
-        jac: &DMatrix<f64>,
-        weight: &DMatrix<f64>,
-        wanted: &DVector<f64>,
-        lower: &[f64],
-        upper: &[f64],
-        drift: &DVector<f64>,
+        goal: &RateGoal<'_>,
+        bounds: &RateBox,
         x: &mut [f64],
     ) -> Result<()> {
+        let RateGoal {
+            jac,
+            weight,
+            wanted,
+        } = *goal;
+        let (lower, upper, drift) = (&bounds.lower, &bounds.upper, &bounds.drift);
         let normal = jac.transpose() * weight * jac;
         let size = normal.trace() / x.len() as f64;
         // No authority only where the Jacobian vanishes (every segment at its rest length). A

@@ -17,7 +17,7 @@ use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::lengths::{springs_in_series_derivatives, LengthModel};
 use crate::ring::RingSums;
 use crate::segment::{bending_scale, SegmentPose, Workspace};
-use crate::tension::{axial_response, radius_slope};
+use crate::tension::{axial_response, radius_slope, SegmentState};
 
 /// Position (3) and quaternion (4) stacked: the outputs the Jacobian differentiates.
 type PoseVector = SVector<f64, 7>;
@@ -314,16 +314,16 @@ impl ArmGeometry {
                         };
                     }
                 }
-                for j in 0..n {
-                    for v in 0..m {
-                        let column = j * m + v;
-                        let by_k = if active(j) {
-                            scratch.force_by_stiffness[column]
-                        } else {
-                            0.0
-                        };
-                        scratch.axial_by_stiffness[column] = by_k;
-                        force_by_stiffness[column] = by_k / (curvature[j] * total);
+                let rings = force_by_stiffness
+                    .chunks_exact_mut(m)
+                    .zip(scratch.axial_by_stiffness.chunks_exact_mut(m))
+                    .zip(scratch.force_by_stiffness.chunks_exact(m));
+                for (j, ((force, axial), by_k)) in rings.enumerate() {
+                    // A closed segment is pinned: its ring moves nothing.
+                    let weight = if active(j) { 1.0 } else { 0.0 };
+                    for ((force, axial), &by_k) in force.iter_mut().zip(axial).zip(by_k) {
+                        *axial = weight * by_k;
+                        *force = weight * by_k / (curvature[j] * total);
                     }
                 }
                 -1.0 / total
@@ -344,6 +344,26 @@ impl ArmGeometry {
         out: JacobianOut<'_>,
     ) -> Result<()> {
         self.forward(stiffness, tendon_length, options, pose)?;
+        self.segment_responses(stiffness, options.workspace(), pose, scratch);
+        out.force_by_tendon[0] = self.length_and_force_derivatives(
+            pose,
+            options.lengths(),
+            scratch,
+            out.force_by_stiffness,
+        );
+        self.chain_through_frames(pose, scratch)?;
+        self.write_columns(scratch, out)
+    }
+
+    /// Each segment's bending derivatives (`s_k`, `s_d`) and axial response (`f`, `kappa`,
+    /// `df/dk`) at the pose `forward` left in `pose`.
+    fn segment_responses(
+        &self,
+        stiffness: &[f64],
+        workspace: Workspace,
+        pose: &ArmPose,
+        scratch: &mut JacobianScratch,
+    ) {
         let (n, m) = (self.n_segments(), self.n_springs());
         for i in 0..n {
             let range = i * m..(i + 1) * m;
@@ -363,16 +383,19 @@ impl ArmGeometry {
                 geometry,
                 directions,
                 segment,
-                options.workspace(),
+                workspace,
                 &mut scratch.bending_by_stiffness[range.clone()],
             );
-            let (force, curvature) = axial_response(
-                &pose.sums[i],
+            let state = SegmentState {
+                sums: &pose.sums[i],
                 geometry,
-                &stiffness[range.clone()],
+                ring: &stiffness[range.clone()],
                 directions,
-                segment,
-                options.workspace(),
+                pose: segment,
+                workspace,
+            };
+            let (force, curvature) = axial_response(
+                &state,
                 &scratch.bending_by_stiffness[range.clone()],
                 scratch.bending_by_length[i],
                 &mut scratch.force_by_stiffness[range],
@@ -380,13 +403,12 @@ impl ArmGeometry {
             scratch.axial_force[i] = force;
             scratch.axial_curvature[i] = curvature;
         }
-        out.force_by_tendon[0] = self.length_and_force_derivatives(
-            pose,
-            options.lengths(),
-            scratch,
-            out.force_by_stiffness,
-        );
+    }
 
+    /// The pose's sensitivity to each segment's bending and length through the composed frames
+    /// (Eq. 5): `pose_by_bending[i]` (7 x 2) and `pose_by_length[i]` (bending included).
+    fn chain_through_frames(&self, pose: &ArmPose, scratch: &mut JacobianScratch) -> Result<()> {
+        let n = self.n_segments();
         // Tip-side sums Q_i = p_i + R_i (t_i z + Q_{i+1}) and quaternion suffixes
         // S_i = q_{i+1} ... q_N, built from the tip down; the base-side products are the stored
         // frames. `t_i` is the top plate's thickness.
@@ -464,6 +486,12 @@ impl ArmGeometry {
             suffix = segment.quaternion() * suffix;
         }
 
+        Ok(())
+    }
+
+    /// Assemble the columns of every stiffness and the tendon, and refuse non-finite ones.
+    fn write_columns(&self, scratch: &JacobianScratch, out: JacobianOut<'_>) -> Result<()> {
+        let (n, m) = (self.n_segments(), self.n_springs());
         let columns = n * m;
         let mut write = |column: usize, value: &PoseVector| {
             for r in 0..3 {

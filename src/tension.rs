@@ -67,21 +67,34 @@ pub fn axial_force(
     }
 }
 
+/// One segment at its equilibrium, as the axial response needs it.
+pub struct SegmentState<'a> {
+    pub sums: &'a RingSums,
+    pub geometry: &'a SegmentGeometry,
+    /// The ring's stiffness, N/mm, and its spring directions.
+    pub ring: &'a [f64],
+    pub directions: &'a [[f64; 2]],
+    pub pose: &'a SegmentPose,
+    pub workspace: Workspace,
+}
+
 /// One segment's axial behaviour for the Jacobian: `f` (N), `kappa = -df/dd` (N/mm), and
 /// `df/dk_v` at fixed length written into `force_by_stiffness` (N per N/mm). `bending_by_stiffness`
 /// (`s_kv`) and `bending_by_length` (`s_d`) are the mode's bending derivatives.
-#[allow(clippy::too_many_arguments)]
 pub fn axial_response(
-    sums: &RingSums,
-    geometry: &SegmentGeometry,
-    ring: &[f64],
-    directions: &[[f64; 2]],
-    pose: &SegmentPose,
-    workspace: Workspace,
+    state: &SegmentState<'_>,
     bending_by_stiffness: &[Vector2<f64>],
     bending_by_length: Vector2<f64>,
     force_by_stiffness: &mut [f64],
 ) -> (f64, f64) {
+    let SegmentState {
+        sums,
+        geometry,
+        ring,
+        directions,
+        pose,
+        workspace,
+    } = *state;
     let two_r = 2.0 * geometry.spring_radius;
     let u = geometry.rest_length - pose.length;
     let (pull, gradient) = compression_sums(geometry, ring, directions, pose);
