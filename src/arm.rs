@@ -368,13 +368,10 @@ mod tests {
     use super::*;
 
     fn table1_config2() -> (ArmGeometry, Vec<f64>) {
-        let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
-        let k = vec![
-            1.62, 1.60, 1.60, 0.58, 0.52, 0.52, //
-            2.08, 1.83, 2.35, 1.94, 2.19, 1.86, //
-            1.02, 1.37, 1.41, 1.42, 1.41, 1.27,
-        ];
-        (arm, k)
+        (
+            crate::test_support::hardware_arm(3),
+            crate::test_support::TABLE1_II.to_vec(),
+        )
     }
 
     #[test]
@@ -463,11 +460,10 @@ mod exact_tests {
     fn worked_example_exact_lengths() {
         // DESIGN.md: Table I configuration II, l_t = 40, no plate limit: exact lengths
         // [5.127, 20.410, 14.463] mm.
-        let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
-        let k = [
-            1.62, 1.60, 1.60, 0.58, 0.52, 0.52, 2.08, 1.83, 2.35, 1.94, 2.19, 1.86, 1.02, 1.37,
-            1.41, 1.42, 1.41, 1.27,
-        ];
+        let (arm, k) = (
+            crate::test_support::hardware_arm(3),
+            crate::test_support::TABLE1_II,
+        );
         let mut pose = arm.new_pose();
         let options = ForwardOptions::new(LengthModel::Exact, Workspace::None).unwrap();
         arm.forward(&k, 40.0, options, &mut pose).unwrap();
@@ -500,13 +496,8 @@ mod exact_tests {
             pose.tendon_force
         );
         // The force search (forced here by the plates) agrees with the SOCP oracle.
-        let mut rng = 0x2545F4914F6CDD1Du64;
-        let mut uniform = |lo: f64, hi: f64| {
-            rng ^= rng << 13;
-            rng ^= rng >> 7;
-            rng ^= rng << 17;
-            lo + (hi - lo) * ((rng >> 11) as f64 / (1u64 << 53) as f64)
-        };
+        let mut rng = crate::test_support::Rng(0x2545F4914F6CDD1D);
+        let mut uniform = |lo: f64, hi: f64| rng.uniform(lo, hi);
         let mut searched = 0;
         for trial in 0..40 {
             let n = 1 + trial % 4;

@@ -121,7 +121,6 @@ impl DiscKkt {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::ArmGeometry;
 
     fn energy(
         geometry: &SegmentGeometry,
@@ -140,8 +139,10 @@ mod tests {
 
     #[test]
     fn disc_minimum_beats_every_boundary_point_and_the_projection() {
-        let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
-        let k = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];
+        let (arm, k) = (
+            crate::test_support::hardware_arm(1),
+            crate::test_support::FIG3,
+        );
         let geometry = &arm.segments()[0];
         let sums = RingSums::new(&k, arm.directions(0));
         for d in [11.0, 13.0, 15.0] {

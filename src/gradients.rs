@@ -546,18 +546,7 @@ impl ArmGeometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A small deterministic generator, so the core's tests need no extra crates.
-    struct Lcg(u64);
-    impl Lcg {
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-        }
-    }
+    use crate::test_support::{hardware_arm, Rng as Lcg, FIG3, TABLE1_II};
 
     /// Position, quaternion, tendon force and energy of one configuration.
     fn outputs(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> SVector<f64, 9> {
@@ -762,8 +751,7 @@ mod tests {
     fn paper_tendon_force_is_the_tension_not_springs_in_series() {
         // Issue 12: the Fig. 3 segment at 25 mm; Eq. 18's K_eq (l0 - d) is 30.48 N, the springs
         // carry K_eff (l0 - d) = -dE/dl_t (the free bending relaxes the axial stiffness).
-        let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
-        let k = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];
+        let (arm, k) = (hardware_arm(1), FIG3);
         let mut pose = arm.new_pose();
         arm.forward(&k, 25.0, ForwardOptions::default(), &mut pose)
             .unwrap();
@@ -781,8 +769,7 @@ mod tests {
 
     #[test]
     fn control_matrix_is_the_residual_derivative_and_gives_eq26() {
-        let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
-        let k = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];
+        let (arm, k) = (hardware_arm(1), FIG3);
         let mut pose = arm.new_pose();
         let options = ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap();
         arm.forward(&k, 24.0, options, &mut pose).unwrap();
@@ -826,11 +813,7 @@ mod tests {
 
     #[test]
     fn scaling_every_stiffness_does_not_move_the_tip() {
-        let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
-        let k = [
-            1.62, 1.60, 1.60, 0.58, 0.52, 0.52, 2.08, 1.83, 2.35, 1.94, 2.19, 1.86, 1.02, 1.37,
-            1.41, 1.42, 1.41, 1.27,
-        ];
+        let (arm, k) = (hardware_arm(3), TABLE1_II);
         let mut pk = vec![0.0; 54];
         let (mut pl, mut qk, mut ql) = ([0.0; 3], vec![0.0; 72], [0.0; 4]);
         for tendon in [80.0, 60.0, 40.0, 30.0] {

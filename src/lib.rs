@@ -23,12 +23,12 @@ pub mod inverse;
 #[cfg_attr(not(feature = "python"), allow(dead_code))]
 pub(crate) mod kernels;
 pub mod lengths;
-#[cfg(test)]
-mod properties;
 pub mod ring;
 pub mod segment;
 pub mod simulate;
 pub mod tension;
+#[cfg(test)]
+mod test_support;
 pub mod validate;
 
 #[cfg(feature = "python")]

@@ -224,8 +224,8 @@ mod tests {
 
     fn fig3() -> (ArmGeometry, [f64; 6]) {
         (
-            ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap(),
-            [1.93, 0.83, 0.62, 0.50, 0.60, 0.60],
+            crate::test_support::hardware_arm(1),
+            crate::test_support::FIG3,
         )
     }
 

@@ -4,19 +4,32 @@
 
 use nalgebra::Vector2;
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 
-use crate::arm::ForwardOptions;
-use crate::control::{ControlMethod, ControllerSettings, StiffnessController};
-use crate::geometry::ArmGeometry;
-use crate::gradients::JacobianOut;
-use crate::lengths::LengthModel;
-use crate::segment::{SegmentPose, Workspace};
+use stiffarm::arm::ForwardOptions;
+use stiffarm::control::{ControlMethod, ControllerSettings, StiffnessController};
+use stiffarm::geometry::ArmGeometry;
+use stiffarm::gradients::JacobianOut;
+use stiffarm::lengths::LengthModel;
+use stiffarm::segment::{SegmentPose, Workspace};
 
 fn cases() -> u32 {
     std::env::var("PROPTEST_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(64)
+}
+
+/// `cases()` per property; failures kept beside this file (the library's `src/` layout rule
+/// does not apply to `tests/`).
+fn config() -> ProptestConfig {
+    ProptestConfig {
+        cases: cases(),
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "tests/properties.regressions",
+        ))),
+        ..ProptestConfig::default()
+    }
 }
 
 /// A random arm, stiffness and a taut, admissible tendon.
@@ -79,7 +92,7 @@ fn any_value() -> impl Strategy<Value = f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(cases()))]
+    #![proptest_config(config())]
 
     #[test]
     fn every_input_returns_finite_results_or_an_error(
@@ -172,7 +185,7 @@ proptest! {
         });
         // A segment folded flat (|s| = 1, possible where d > 2 R_o) has no derivative; the
         // Jacobian says so rather than divide by zero. (Found by this property.)
-        prop_assume!(!matches!(solved.as_ref().map_err(|e| e.root()), Err(crate::error::Error::NotDifferentiable { .. })));
+        prop_assume!(!matches!(solved.as_ref().map_err(|e| e.root()), Err(stiffarm::error::Error::NotDifferentiable { .. })));
         solved.unwrap();
         let tip = |k: &[f64]| {
             let mut p = arm.new_pose();

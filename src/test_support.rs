@@ -1,0 +1,38 @@
+//! What the core's unit tests share: the paper's arms and rings, and one small deterministic
+//! random generator (so the tests need no extra crates).
+
+use crate::geometry::ArmGeometry;
+
+/// Fig. 3's ring, N/mm.
+pub(crate) const FIG3: [f64; 6] = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];
+
+/// Table I, configuration II, base segment first, N/mm.
+pub(crate) const TABLE1_II: [f64; 18] = [
+    1.62, 1.60, 1.60, 0.58, 0.52, 0.52, //
+    2.08, 1.83, 2.35, 1.94, 2.19, 1.86, //
+    1.02, 1.37, 1.41, 1.42, 1.41, 1.27,
+];
+
+/// The paper's hardware arm of `n_segments` segments (`l0 = 31`, `R = 25`, `R_o = 63` mm).
+pub(crate) fn hardware_arm(n_segments: usize) -> ArmGeometry {
+    ArmGeometry::new(
+        6,
+        &vec![31.0; n_segments],
+        &vec![25.0; n_segments],
+        &vec![63.0; n_segments],
+    )
+    .expect("the paper's geometry is valid")
+}
+
+/// A linear congruential generator of uniform numbers.
+pub(crate) struct Rng(pub u64);
+
+impl Rng {
+    pub(crate) fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
