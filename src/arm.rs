@@ -41,10 +41,12 @@ impl ForwardOptions {
         ForwardOptions::new(lengths.parse()?, workspace.parse()?)
     }
 
+    /// How the tendon's shortening is shared among the segments.
     pub fn lengths(&self) -> LengthModel {
         self.lengths
     }
 
+    /// How the plate-collision limit is treated.
     pub fn workspace(&self) -> Workspace {
         self.workspace
     }
@@ -63,6 +65,7 @@ impl Default for ForwardOptions {
 /// A plate frame in the global (base) frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Frame {
+    /// Orientation of the plate in the base frame.
     pub rotation: Matrix3<f64>,
     /// Centre of the plate, mm.
     pub origin: Vector3<f64>,
@@ -92,6 +95,7 @@ impl Frame {
         }
     }
 
+    /// The base frame.
     pub fn identity() -> Self {
         Frame {
             rotation: Matrix3::identity(),

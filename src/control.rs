@@ -48,6 +48,7 @@ impl std::str::FromStr for ControlMethod {
 /// Controller parameters, validated by [`StiffnessController::new`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControllerSettings {
+    /// How `Kdot` is chosen.
     pub method: ControlMethod,
     /// One segment: N/(mm s), `M Kdot = gain (xi - xi_des)`. Several: 1/s, the target tip
     /// velocity is `-gain (P - P_des)`.
@@ -59,6 +60,7 @@ pub struct ControllerSettings {
     pub uniformity: f64,
     /// Per-spring bounds, `n_segments * n_springs` values each, N/mm.
     pub k_min: Vec<f64>,
+    /// Upper bounds, as `k_min`.
     pub k_max: Vec<f64>,
     /// Several segments: the tendon moves within these bounds (mm) when given.
     pub tendon_limits: Option<(f64, f64)>,
@@ -79,6 +81,7 @@ pub struct StepInfo {
 
 /// Working memory of the controller, reused across steps.
 pub struct ControlScratch {
+    /// The pose of the last step.
     pub pose: ArmPose,
     jacobian: PositionJacobian,
     qp: RepeatedBoxQp,
@@ -116,6 +119,7 @@ pub struct StiffnessController {
 }
 
 impl StiffnessController {
+    /// A controller of `arm` with validated `settings`.
     pub fn new(arm: ArmGeometry, settings: ControllerSettings) -> Result<Self> {
         let n = arm.n_stiffness();
         for (argument, bounds) in [("k_min", &settings.k_min), ("k_max", &settings.k_max)] {
@@ -153,14 +157,17 @@ impl StiffnessController {
         Ok(StiffnessController { arm, settings })
     }
 
+    /// The arm it controls.
     pub fn arm(&self) -> &ArmGeometry {
         &self.arm
     }
 
+    /// Its settings.
     pub fn settings(&self) -> &ControllerSettings {
         &self.settings
     }
 
+    /// Working memory for [`StiffnessController::step`].
     pub fn new_scratch(&self) -> ControlScratch {
         ControlScratch {
             pose: self.arm.new_pose(),
@@ -193,6 +200,7 @@ impl StiffnessController {
             .unwrap_or(*target)
     }
 
+    /// Check a target (mm): finite, and for one segment above the base with a pose that reaches it.
     pub fn validate_target(&self, target: &Vector3<f64>) -> Result<()> {
         for (axis, &value) in ["x", "y", "z"].iter().zip(target.iter()) {
             if !value.is_finite() {

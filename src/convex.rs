@@ -81,16 +81,23 @@ fn settings(tolerance: Tolerance, presolve: bool) -> Result<DefaultSettings<f64>
 /// `min 1/2 x^T H x + f^T x` subject to `E x = 0` (if `equality` has rows) and
 /// `lower <= x <= upper`. `H` must be symmetric positive semidefinite.
 pub struct BoxQp<'a> {
+    /// `H`, symmetric positive semidefinite.
     pub hessian: &'a DMatrix<f64>,
+    /// `f`.
     pub linear: &'a DVector<f64>,
+    /// `E` of the equality `E x = 0`, if any.
     pub equality: Option<&'a DMatrix<f64>>,
+    /// Lower bounds of `x`.
     pub lower: &'a [f64],
+    /// Upper bounds of `x`.
     pub upper: &'a [f64],
 }
 
 /// Outcome of a QP that may legitimately have no solution.
 pub enum QpOutcome {
+    /// The minimiser.
     Solved(Vec<f64>),
+    /// No point satisfies the constraints.
     Infeasible,
 }
 
@@ -112,6 +119,7 @@ fn to_csc(matrix: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
 }
 
 impl BoxQp<'_> {
+    /// Solve with tight tolerances.
     pub fn solve(&self) -> Result<QpOutcome> {
         self.solve_with(settings(Tolerance::Tight, true)?)
     }
@@ -169,6 +177,7 @@ pub struct RepeatedBoxQp {
     bounds: Vec<f64>,
     /// How many solves needed clarabel (an active bound), and how many in all.
     pub iterative_solves: usize,
+    /// Solves in all.
     pub solves: usize,
 }
 
@@ -182,6 +191,7 @@ impl RepeatedBoxQp {
         }
     }
 
+    /// Solve `min 1/2 x^T H x + f^T x` within `[lower, upper]`, reusing the kept solver.
     pub fn solve(
         &mut self,
         hessian: &DMatrix<f64>,
@@ -289,7 +299,9 @@ fn finish(status: &SolverStatus, x: &[f64], lower: &[f64], upper: &[f64]) -> Res
 
 /// Inputs of the whole-arm program for one segment.
 pub struct SegmentProblem<'a> {
+    /// The segment's geometry.
     pub geometry: &'a SegmentGeometry,
+    /// Its ring, N/mm.
     pub stiffness: &'a [f64],
     /// The ring's spring directions.
     pub directions: &'a [[f64; 2]],

@@ -11,22 +11,28 @@ pub enum Error {
         argument: &'static str,
         /// Where inside one configuration, e.g. `segment 2, spring 4`; empty for a scalar.
         location: String,
+        /// The value given.
         value: f64,
         /// The allowed range in words, with units.
         allowed: String,
     },
     /// A malformed argument that is not a single bad value (shape, count).
     InvalidArgument {
+        /// The argument.
         argument: &'static str,
+        /// What is wrong and what is allowed.
         message: String,
     },
     /// An unknown model option, or options that do not combine.
     InvalidOption {
+        /// The option.
         argument: &'static str,
+        /// What is wrong and what is allowed.
         message: String,
     },
     /// The tendon is shorter than the springs-in-series lengths (Eq. 18) admit.
     TendonTooShort {
+        /// The tendon length given, mm.
         tendon_length: f64,
         /// Every segment length stays positive only for tendons longer than this, mm.
         minimum: f64,
@@ -43,6 +49,7 @@ pub enum Error {
     NotDifferentiable {
         /// 1-based segment number.
         segment: usize,
+        /// Why, in words.
         reason: String,
     },
     /// A numerical solver failed (not an infeasible problem: that has its own variant).
@@ -52,7 +59,12 @@ pub enum Error {
     /// The caller asked a long computation to stop (Ctrl-C in Python).
     Interrupted,
     /// The error of one configuration of a batch; `index` is the flat (row-major) batch index.
-    AtBatchIndex { index: usize, source: Box<Error> },
+    AtBatchIndex {
+        /// The flat (row-major) batch index.
+        index: usize,
+        /// The configuration's own error.
+        source: Box<Error>,
+    },
 }
 
 /// A value as people read it: plain for ordinary magnitudes, scientific for tiny or huge ones
@@ -194,6 +206,7 @@ impl fmt::Display for Error {
 
 impl std::error::Error for Error {}
 
+/// The core's result type.
 pub type Result<T> = std::result::Result<T, Error>;
 
 #[cfg(test)]

@@ -41,14 +41,6 @@ impl SegmentGeometry {
         (length / (2.0 * self.plate_radius)).min(1.0)
     }
 
-    /// The segment's chord `p` (bottom-plate centre to the top plate's spring face, segment
-    /// frame) whose top plate's outer face centre is at `face` (mm); `None` where no pose of
-    /// positive length has its face there.
-    ///
-    /// With thickness `t` the face is `p + t n`, `n` the plate normal. In the bending plane
-    /// `p = d (sin a, cos a)` and `n = (sin 2a, cos 2a)`, so `face + t z = (d + 2 t cos a)
-    /// (sin a, cos a)`: the chord points along `face + t z`, and
-    /// `d = |face + t z| - 2 t cos a`.
     /// The centre of the top plate's outer face (segment frame, mm) of the segment whose chord
     /// is `chord`: `chord + t n`, `n` the plate normal (the third column of Eq. 32).
     pub fn face_for_chord(&self, chord: nalgebra::Vector3<f64>) -> nalgebra::Vector3<f64> {
@@ -65,6 +57,14 @@ impl SegmentGeometry {
         chord + normal * self.plate_thickness
     }
 
+    /// The segment's chord `p` (bottom-plate centre to the top plate's spring face, segment
+    /// frame) whose top plate's outer face centre is at `face` (mm); `None` where no pose of
+    /// positive length has its face there.
+    ///
+    /// With thickness `t` the face is `p + t n`, `n` the plate normal. In the bending plane
+    /// `p = d (sin a, cos a)` and `n = (sin 2a, cos 2a)`, so `face + t z = (d + 2 t cos a)
+    /// (sin a, cos a)`: the chord points along `face + t z`, and
+    /// `d = |face + t z| - 2 t cos a`.
     pub fn chord_for_face(&self, face: nalgebra::Vector3<f64>) -> Option<nalgebra::Vector3<f64>> {
         let t = self.plate_thickness;
         let lifted = face + nalgebra::Vector3::new(0.0, 0.0, t);
@@ -244,14 +244,17 @@ impl ArmGeometry {
         Ok(self)
     }
 
+    /// Number of segments.
     pub fn n_segments(&self) -> usize {
         self.segments.len()
     }
 
+    /// Springs per ring.
     pub fn n_springs(&self) -> usize {
         self.n_springs
     }
 
+    /// Every segment's geometry, base first.
     pub fn segments(&self) -> &[SegmentGeometry] {
         &self.segments
     }

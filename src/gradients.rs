@@ -164,6 +164,7 @@ pub struct PositionJacobian {
 }
 
 impl ArmGeometry {
+    /// Working memory for [`ArmGeometry::position_jacobian`].
     pub fn new_position_jacobian(&self) -> PositionJacobian {
         PositionJacobian {
             scratch: self.new_jacobian_scratch(),
@@ -215,6 +216,7 @@ impl ArmGeometry {
         Ok(jac)
     }
 
+    /// Working memory for [`ArmGeometry::jacobian`].
     pub fn new_jacobian_scratch(&self) -> JacobianScratch {
         let n = self.n_segments();
         JacobianScratch {

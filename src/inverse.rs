@@ -15,7 +15,9 @@ use crate::segment::bending_scale;
 /// [`crate::validate::check_bounds`] where they enter.
 #[derive(Debug, Clone, Copy)]
 pub struct SpringBounds<'a> {
+    /// Lower bounds, N/mm.
     pub lower: &'a [f64],
+    /// Upper bounds, N/mm.
     pub upper: &'a [f64],
 }
 
@@ -105,11 +107,15 @@ pub fn reach_along(
 /// The tendon of a whole-arm stiffness solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TendonChoice {
+    /// The tendon stays at this length, mm.
     Fixed(f64),
     /// Chosen by the solve within `[low, high]` mm, starting at `start`.
     Free {
+        /// Shortest tendon, mm.
         low: f64,
+        /// Longest tendon, mm.
         high: f64,
+        /// Where the solve starts, mm.
         start: f64,
     },
 }
@@ -119,23 +125,30 @@ pub enum TendonChoice {
 pub struct ArmSolve<'a> {
     /// The end-effector target, mm.
     pub target: Vector3<f64>,
+    /// The stiffness bounds.
     pub bounds: SpringBounds<'a>,
     /// The stiffness to start from and stay close to, N/mm.
     pub reference: &'a [f64],
+    /// Fixed or chosen tendon.
     pub tendon: TendonChoice,
+    /// The model the target is reached in.
     pub options: ForwardOptions,
     /// The accepted end-effector error, mm.
     pub tol: f64,
+    /// Gauss-Newton iterations at most.
     pub max_iterations: usize,
 }
 
 /// Result of [`solve_arm_stiffness`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmSolution {
+    /// The stiffness found, N/mm, segment-major.
     pub stiffness: Vec<f64>,
+    /// The tendon length, mm.
     pub tendon: f64,
     /// `|P - target|` at the end, mm.
     pub residual: f64,
+    /// Iterations taken.
     pub iterations: usize,
 }
 

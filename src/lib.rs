@@ -8,6 +8,8 @@
 //! sits at `theta = 2 pi j / N_v` (spring 1 on +x; the paper prints `2 pi v / N_v`, the same
 //! ring turned by one spring); segments run from the base (index 0) to the tip.
 
+#![warn(missing_docs)]
+
 pub mod arm;
 // The batch driver and the kernels serve the Python binding (and their own tests).
 #[cfg_attr(not(feature = "python"), allow(dead_code))]

@@ -22,17 +22,20 @@ pub struct SimulationSettings {
 /// Why a simulation stopped.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
+    /// The error fell below the tolerance.
     Converged,
     /// The target cannot be reached with these bounds (checked before the first step).
     Unreachable(String),
     /// The controller stopped moving while the error was above `tol`.
     Stalled,
+    /// `t_max` passed first.
     TimeLimit,
 }
 
 /// The recorded trajectory: one entry per step, the initial state included.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
+    /// Time of every step, s.
     pub time: Vec<f64>,
     /// `steps * n_segments * n_springs`, N/mm.
     pub stiffness: Vec<f64>,
@@ -44,6 +47,7 @@ pub struct Trajectory {
     pub tendon: Vec<f64>,
     /// Whether a stiffness or rate bound was active in the step taken from this state.
     pub bound_active: Vec<bool>,
+    /// How the run ended.
     pub outcome: Outcome,
 }
 

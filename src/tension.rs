@@ -69,12 +69,17 @@ pub fn axial_force(
 
 /// One segment at its equilibrium, as the axial response needs it.
 pub struct SegmentState<'a> {
+    /// The ring's sums.
     pub sums: &'a RingSums,
+    /// The segment's geometry.
     pub geometry: &'a SegmentGeometry,
     /// The ring's stiffness, N/mm, and its spring directions.
     pub ring: &'a [f64],
+    /// Its spring directions.
     pub directions: &'a [[f64; 2]],
+    /// Its equilibrium.
     pub pose: &'a SegmentPose,
+    /// The collision model that produced the pose.
     pub workspace: Workspace,
 }
 

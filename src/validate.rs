@@ -11,6 +11,7 @@ pub const STIFFNESS_RANGE: (f64, f64) = (1e-100, 1e100);
 /// The most springs per ring and segments per arm (far beyond any hardware; the bounds keep
 /// absurd requests from exhausting memory).
 pub const MAX_SPRINGS: usize = 4096;
+/// The most segments per arm.
 pub const MAX_SEGMENTS: usize = 4096;
 
 /// The allowed range of a stiffness, in words.
