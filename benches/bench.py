@@ -17,7 +17,6 @@ import time
 from typing import Callable, Dict, List
 
 import numpy as np
-
 import stiffarm
 from stiffarm import paper
 
@@ -34,6 +33,7 @@ def median(function: Callable[[], object], repeat: int = 5, number: int = 1) -> 
 
 
 # -- NumPy baselines -----------------------------------------------------------------------
+
 
 def numpy_forward_one_segment(stiffness, tendon, rest, radius, plate):
     """Eq. 13-16, 3, 11-12 and 35 for one segment, vectorised: pose, quaternion, energy."""
@@ -96,13 +96,22 @@ def numpy_forward_arm(stiffness, tendon, rest, radius, plate):
 
 # -- cases ---------------------------------------------------------------------------------
 
+
 def run(quick: bool) -> List[Dict[str, object]]:
     rows: List[Dict[str, object]] = []
     rng = np.random.default_rng(0)
 
     def row(case, ours, baseline_name, baseline, note=""):
-        rows.append({"case": case, "ours_s": ours, "baseline": baseline_name,
-                     "baseline_s": baseline, "ratio": baseline / ours, "note": note})
+        rows.append(
+            {
+                "case": case,
+                "ours_s": ours,
+                "baseline": baseline_name,
+                "baseline_s": baseline,
+                "ratio": baseline / ours,
+                "note": note,
+            }
+        )
 
     n1 = 200_000 if quick else 1_000_000
     segment = paper.hardware_segment()
@@ -116,14 +125,24 @@ def run(quick: bool) -> List[Dict[str, object]]:
     source = np.empty(moved // 8)
     target = np.empty_like(source)
     copy = median(lambda: np.copyto(target, source))
-    row(f"1. forward, 1 segment, {n1:,} configs", ours, "np.copyto of in+out bytes", copy,
-        f"{moved / n1:.0f} bytes per configuration")
+    row(
+        f"1. forward, 1 segment, {n1:,} configs",
+        ours,
+        "np.copyto of in+out bytes",
+        copy,
+        f"{moved / n1:.0f} bytes per configuration",
+    )
     if stiffarm.get_threads() > 1:
         stiffarm.set_threads(1)
         single = median(lambda: segment.forward(k1, t1))
         stiffarm.set_threads(os.cpu_count() or 1)
-        row(f"1. forward, 1 segment, {n1:,} configs", ours, "the same, 1 thread", single,
-            f"{stiffarm.get_threads()} threads against 1")
+        row(
+            f"1. forward, 1 segment, {n1:,} configs",
+            ours,
+            "the same, 1 thread",
+            single,
+            f"{stiffarm.get_threads()} threads against 1",
+        )
 
     n2 = 50_000 if quick else 200_000
     arm = paper.hardware_arm()
@@ -136,14 +155,23 @@ def run(quick: bool) -> List[Dict[str, object]]:
     forward = median(lambda: arm.forward(k3, t3))
     jacobian = median(lambda: arm.jacobian(k3, t3))
     row(f"3. jacobian, 3 segments, {n2:,} configs", jacobian, "one forward", forward)
-    row(f"3. jacobian, 3 segments, {n2:,} configs", jacobian, "37 forwards (central diff.)",
-        37 * forward)
+    row(
+        f"3. jacobian, 3 segments, {n2:,} configs",
+        jacobian,
+        "37 forwards (central diff.)",
+        37 * forward,
+    )
 
     single_k, single_t = np.array(paper.FIG3_STIFFNESS), 20.0
     call = median(lambda: segment.forward(single_k, single_t), number=20000)
     empty = median(lambda: None, number=20000)
-    row("4. forward, one configuration, per call", call, "an empty Python call", max(empty, 1e-9),
-        f"{call * 1e6:.2f} us per call")
+    row(
+        "4. forward, one configuration, per call",
+        call,
+        "an empty Python call",
+        max(empty, 1e-9),
+        f"{call * 1e6:.2f} us per call",
+    )
 
     control = paper.control_segment()
     qp = stiffarm.StiffnessController(control, 0.05, 2.0, method="qp")
@@ -157,8 +185,9 @@ def run(quick: bool) -> List[Dict[str, object]]:
     m = control.control_matrix(bound_state, d)[0]
     xi = control.forward(bound_state, d).position[:2]
     lower, upper = (0.05 - bound_state) / 0.01, (2.0 - bound_state) / 0.01
-    scipy_time = median(lambda: lsq_linear(m, xi - paper.FIG5_GOAL[:2], bounds=(lower, upper)),
-                        number=200)
+    scipy_time = median(
+        lambda: lsq_linear(m, xi - paper.FIG5_GOAL[:2], bounds=(lower, upper)), number=200
+    )
     for name, ctrl in (("qp", qp), ("pinv", pinv)):
         free = median(lambda c=ctrl: c.rate(start, paper.FIG5_GOAL, 0.01), number=2000)
         bound = median(lambda c=ctrl: c.rate(bound_state, paper.FIG5_GOAL, 0.01), number=500)
@@ -169,10 +198,16 @@ def run(quick: bool) -> List[Dict[str, object]]:
         bent = stiffarm.Arm(3, 6, 31.0, 25.0, plate)
         paper_time = median(lambda a=bent: a.forward(k3, t3))
         exact = median(lambda a=bent: a.forward(k3, t3, lengths="exact", workspace="exact"))
-        share = float(bent.forward(k3, t3, lengths="exact", workspace="exact")
-                      .at_limit.any(axis=-1).mean())
-        row(f"6. exact modes, 3 segments, {label}", exact, "paper modes", paper_time,
-            f"{share:.0%} of configurations with a limit active")
+        share = float(
+            bent.forward(k3, t3, lengths="exact", workspace="exact").at_limit.any(axis=-1).mean()
+        )
+        row(
+            f"6. exact modes, 3 segments, {label}",
+            exact,
+            "paper modes",
+            paper_time,
+            f"{share:.0%} of configurations with a limit active",
+        )
     return rows
 
 
@@ -182,17 +217,24 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="smaller batches")
     args = parser.parse_args()
     rows = run(args.quick)
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-          f"{platform.python_version()}, NumPy {np.__version__}, stiffarm "
-          f"{stiffarm.__version__}, {stiffarm.get_threads()} threads")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, NumPy {np.__version__}, stiffarm "
+        f"{stiffarm.__version__}, {stiffarm.get_threads()} threads"
+    )
     print(f"{'case':<46}{'ours':>12}  {'baseline':<30}{'baseline':>12}{'ratio':>9}  note")
     for r in rows:
-        print(f"{r['case']:<46}{r['ours_s'] * 1e3:>10.3f}ms  {r['baseline']:<30}"
-              f"{r['baseline_s'] * 1e3:>10.3f}ms{r['ratio']:>9.2f}  {r['note']}")
+        print(
+            f"{r['case']:<46}{r['ours_s'] * 1e3:>10.3f}ms  {r['baseline']:<30}"
+            f"{r['baseline_s'] * 1e3:>10.3f}ms{r['ratio']:>9.2f}  {r['note']}"
+        )
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"machine": platform.machine(), "cores": os.cpu_count(), "rows": rows},
-                      handle, indent=2)
+            json.dump(
+                {"machine": platform.machine(), "cores": os.cpu_count(), "rows": rows},
+                handle,
+                indent=2,
+            )
 
 
 if __name__ == "__main__":

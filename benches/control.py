@@ -12,9 +12,8 @@ import statistics
 import time
 
 import numpy as np
-from scipy.optimize import lsq_linear
-
 import stiffarm
+from scipy.optimize import lsq_linear
 
 K_MIN, K_MAX = 0.05, 2.0
 
@@ -34,8 +33,10 @@ def main() -> None:
     arm = stiffarm.Arm(1, 6, rest_length=10.0, spring_radius=8.0)
     stiffness = np.array([0.9, 0.1, 0.9, 0.1, 0.9, 0.1])
     goal = np.array([0.9, 0.3, 4.5])
-    controllers = {m: stiffarm.StiffnessController(arm, K_MIN, K_MAX, method=m)
-                   for m in ("qp", "pinv", "lyapunov")}
+    controllers = {
+        m: stiffarm.StiffnessController(arm, K_MIN, K_MAX, method=m)
+        for m in ("qp", "pinv", "lyapunov")
+    }
 
     # The same bounded least-squares problem in SciPy (M from the library, bounds for dt).
     dt = 0.01
@@ -52,10 +53,15 @@ def main() -> None:
 
     rows = []
     for name, ctrl in controllers.items():
-        rows.append((f"{name} step, no bound active",
-                     per_call(lambda c=ctrl: c.rate(stiffness, goal, dt))))
-        rows.append((f"{name} step, a bound active",
-                     per_call(lambda c=ctrl: c.rate(bound_state, goal, dt), calls=500)))
+        rows.append(
+            (f"{name} step, no bound active", per_call(lambda c=ctrl: c.rate(stiffness, goal, dt)))
+        )
+        rows.append(
+            (
+                f"{name} step, a bound active",
+                per_call(lambda c=ctrl: c.rate(bound_state, goal, dt), calls=500),
+            )
+        )
     scipy_time = per_call(lambda: lsq_linear(m, wanted, bounds=(lower, upper)), calls=300)
     rows.append(("scipy lsq_linear (same QP only)", scipy_time))
 
@@ -73,15 +79,20 @@ def main() -> None:
     trials = []
     for _ in range(40):
         ring = rng.uniform(K_MIN, K_MAX, 6)
-        trials.append((rng.uniform(K_MIN, K_MAX, 6),
-                       arm.forward(ring, rng.uniform(4.0, 9.5)).position))
+        trials.append(
+            (rng.uniform(K_MIN, K_MAX, 6), arm.forward(ring, rng.uniform(4.0, 9.5)).position)
+        )
     start = time.perf_counter()
     runs = [stiffarm.simulate(controllers["qp"], k0, target) for k0, target in trials]
     total = time.perf_counter() - start
 
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-          f"{platform.python_version()}, stiffarm {stiffarm.__version__}")
-    print("Python rate() calls include ~4 us of call overhead; 'inside simulate()' is the Rust loop")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, stiffarm {stiffarm.__version__}"
+    )
+    print(
+        "Python rate() calls include ~4 us of call overhead; 'inside simulate()' is the Rust loop"
+    )
     print(f"{'case':<36}{'microseconds':>14}{'x lsq_linear':>14}")
     for name, seconds in rows:
         print(f"{name:<36}{1e6 * seconds:>14.2f}{seconds / scipy_time:>14.4f}")
@@ -89,9 +100,12 @@ def main() -> None:
     times = [run.time for run in runs if run.converged]
     steps = sum(len(run.t) for run in runs)
     active = sum(int(run.bound_active.sum()) for run in runs)
-    print(f"40-trial experiment (qp, dt = 0.01 s): {total:.3f} s wall, {steps} steps, "
-          f"({active} with a bound active), {converged}/40 converged, simulated convergence time mean {np.mean(times):.2f} s "
-          f"(sd {np.std(times):.2f} s); paper: 91 s (sd 44.5 s), < 60 ms per control action")
+    print(
+        f"40-trial experiment (qp, dt = 0.01 s): {total:.3f} s wall, {steps} steps, "
+        f"({active} with a bound active), {converged}/40 converged, simulated convergence "
+        f"time mean {np.mean(times):.2f} s "
+        f"(sd {np.std(times):.2f} s); paper: 91 s (sd 44.5 s), < 60 ms per control action"
+    )
 
 
 if __name__ == "__main__":

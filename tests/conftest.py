@@ -10,10 +10,12 @@ import stiffarm  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
 
 # Property tests: a bounded number of examples in CI; HYPOTHESIS_PROFILE=long for a local soak.
-settings.register_profile("ci", max_examples=40, deadline=None,
-                          suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile("long", max_examples=3000, deadline=None,
-                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile(
+    "ci", max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.register_profile(
+    "long", max_examples=3000, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 # The paper's data (Fig. 3, Table I) come from `stiffarm.paper`, the one copy of them.
@@ -22,15 +24,17 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 @pytest.fixture
 def fig3_arm():
     """The paper's one-segment hardware arm (Fig. 3)."""
-    return stiffarm.Arm(n_segments=1, n_springs=6, rest_length=31.0, spring_radius=25.0,
-                        plate_radius=63.0)
+    return stiffarm.Arm(
+        n_segments=1, n_springs=6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0
+    )
 
 
 @pytest.fixture
 def table1_arm():
     """The paper's three-segment hardware arm (Table I)."""
-    return stiffarm.Arm(n_segments=3, n_springs=6, rest_length=31.0, spring_radius=25.0,
-                        plate_radius=63.0)
+    return stiffarm.Arm(
+        n_segments=3, n_springs=6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0
+    )
 
 
 @pytest.fixture
@@ -51,8 +55,11 @@ def _random_layout(rng, n_segments, n_springs):
     place), random ring offsets, and plates up to 6 mm thick."""
     even = 2.0 * np.pi * np.arange(n_springs) / n_springs
     jitter = rng.uniform(-1.0, 1.0, (n_segments, n_springs)) * (2.0 * np.pi / n_springs) / 3.0
-    return dict(spring_angles=even + jitter, ring_offset=rng.uniform(-np.pi, np.pi, n_segments),
-                plate_thickness=rng.uniform(0.0, 6.0, n_segments))
+    return dict(
+        spring_angles=even + jitter,
+        ring_offset=rng.uniform(-np.pi, np.pi, n_segments),
+        plate_thickness=rng.uniform(0.0, 6.0, n_segments),
+    )
 
 
 def _random_arm(rng, n_segments=None, n_springs=None, plate_factor=(1.0, 3.0), layout=False):

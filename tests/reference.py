@@ -69,7 +69,7 @@ def segment_energy(tip, stiffness, rest_length, spring_radius, angles=None) -> f
 
 def tip_from_xi(xi: np.ndarray, length: float) -> np.ndarray:
     # Clipped so that a search wandering past |xi| = d sees a finite (if unphysical) value.
-    return np.array([xi[0], xi[1], np.sqrt(max(length ** 2 - xi[0] ** 2 - xi[1] ** 2, 0.0))])
+    return np.array([xi[0], xi[1], np.sqrt(max(length**2 - xi[0] ** 2 - xi[1] ** 2, 0.0))])
 
 
 def brute_force_segment(stiffness, rest_length, spring_radius, length, angles=None) -> np.ndarray:
@@ -89,8 +89,17 @@ def brute_force_segment(stiffness, rest_length, spring_radius, length, angles=No
         return weights * (rest_length - lengths)
 
     start = np.array([1e-3 * length, 0.0])
-    fit = least_squares(residuals, start, jac="3-point", method="trf", x_scale=length,
-                        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
+    fit = least_squares(
+        residuals,
+        start,
+        jac="3-point",
+        method="trf",
+        x_scale=length,
+        xtol=1e-15,
+        ftol=1e-15,
+        gtol=1e-15,
+        max_nfev=2000,
+    )
     return tip_from_xi(fit.x, length)
 
 
@@ -105,16 +114,18 @@ def paper_lengths(stiffness, rest_length, tendon_length) -> tuple[np.ndarray, fl
 
 def compose(tips: list[np.ndarray], thickness=None) -> list[np.ndarray]:
     """Global plate transforms, base first: T_1, T_1 T_2, ... (plate thickness per segment)."""
-    thickness = np.zeros(len(tips)) if thickness is None else np.broadcast_to(thickness,
-                                                                              (len(tips),))
+    thickness = (
+        np.zeros(len(tips)) if thickness is None else np.broadcast_to(thickness, (len(tips),))
+    )
     frames = [np.eye(4)]
     for tip, t in zip(tips, thickness):
         frames.append(frames[-1] @ segment_transform(tip, t))
     return frames
 
 
-def brute_force_arm(stiffness, rest_length, spring_radius, tendon_length, angles=None,
-                    thickness=None):
+def brute_force_arm(
+    stiffness, rest_length, spring_radius, tendon_length, angles=None, thickness=None
+):
     """The paper's multi-segment model: Eq. 18 lengths, each segment minimised by brute force.
     ``angles``: ``(n_segments, n_springs)`` spring angles (default ring when None);
     ``thickness``: per-segment top-plate thickness, mm.
@@ -128,8 +139,10 @@ def brute_force_arm(stiffness, rest_length, spring_radius, tendon_length, angles
     radius = np.broadcast_to(np.asarray(spring_radius, float), (n_segments,))
     rings = [None] * n_segments if angles is None else list(np.asarray(angles, float))
     lengths, force = paper_lengths(stiffness, rest, tendon_length)
-    tips = [brute_force_segment(stiffness[i], rest[i], radius[i], lengths[i], rings[i])
-            for i in range(n_segments)]
+    tips = [
+        brute_force_segment(stiffness[i], rest[i], radius[i], lengths[i], rings[i])
+        for i in range(n_segments)
+    ]
     frames = compose(tips, thickness)
     return frames[-1][:3, 3], frames, lengths, force
 
@@ -142,20 +155,36 @@ def rotation_to_quaternion(rot: np.ndarray) -> np.ndarray:
     i = int(np.argmax(candidates))
     if i == 0:
         w = 0.5 * np.sqrt(1.0 + trace)
-        q = [w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w),
-             (m[1, 0] - m[0, 1]) / (4 * w)]
+        q = [
+            w,
+            (m[2, 1] - m[1, 2]) / (4 * w),
+            (m[0, 2] - m[2, 0]) / (4 * w),
+            (m[1, 0] - m[0, 1]) / (4 * w),
+        ]
     elif i == 1:
         x = 0.5 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [(m[2, 1] - m[1, 2]) / (4 * x), x, (m[0, 1] + m[1, 0]) / (4 * x),
-             (m[0, 2] + m[2, 0]) / (4 * x)]
+        q = [
+            (m[2, 1] - m[1, 2]) / (4 * x),
+            x,
+            (m[0, 1] + m[1, 0]) / (4 * x),
+            (m[0, 2] + m[2, 0]) / (4 * x),
+        ]
     elif i == 2:
         y = 0.5 * np.sqrt(1.0 - m[0, 0] + m[1, 1] - m[2, 2])
-        q = [(m[0, 2] - m[2, 0]) / (4 * y), (m[0, 1] + m[1, 0]) / (4 * y), y,
-             (m[1, 2] + m[2, 1]) / (4 * y)]
+        q = [
+            (m[0, 2] - m[2, 0]) / (4 * y),
+            (m[0, 1] + m[1, 0]) / (4 * y),
+            y,
+            (m[1, 2] + m[2, 1]) / (4 * y),
+        ]
     else:
         z = 0.5 * np.sqrt(1.0 - m[0, 0] - m[1, 1] + m[2, 2])
-        q = [(m[1, 0] - m[0, 1]) / (4 * z), (m[0, 2] + m[2, 0]) / (4 * z),
-             (m[1, 2] + m[2, 1]) / (4 * z), z]
+        q = [
+            (m[1, 0] - m[0, 1]) / (4 * z),
+            (m[0, 2] + m[2, 0]) / (4 * z),
+            (m[1, 2] + m[2, 1]) / (4 * z),
+            z,
+        ]
     q = np.array(q)
     return q if q[0] >= 0 else -q
 
@@ -184,20 +213,26 @@ def brute_force_disc(stiffness, rest_length, spring_radius, plate_radius, length
 
     grid = np.linspace(-np.pi, np.pi, 721)
     start = grid[np.argmin([on_circle(a) for a in grid])]
-    best = minimize_scalar(on_circle, bounds=(start - 0.01, start + 0.01), method="bounded",
-                           options={"xatol": 1e-13})
+    best = minimize_scalar(
+        on_circle, bounds=(start - 0.01, start + 0.01), method="bounded", options={"xatol": 1e-13}
+    )
     s = radius * np.array([np.cos(best.x), np.sin(best.x)])
     return tip_from_s(s, length), True
 
 
 def arm_energy(stiffness, rest_length, spring_radius, lengths, bending):
     """Eq. 7 of the whole arm for segment lengths d_i and bending s_i (= xi_i / d_i)."""
-    return sum(segment_energy(tip_from_s(bending[i], lengths[i]), stiffness[i], rest_length[i],
-                              spring_radius[i]) for i in range(len(lengths)))
+    return sum(
+        segment_energy(
+            tip_from_s(bending[i], lengths[i]), stiffness[i], rest_length[i], spring_radius[i]
+        )
+        for i in range(len(lengths))
+    )
 
 
-def brute_force_exact_lengths_free(stiffness, rest_length, spring_radius, tendon_length,
-                                   start_lengths):
+def brute_force_exact_lengths_free(
+    stiffness, rest_length, spring_radius, tendon_length, start_lengths
+):
     """The whole arm's minimum of Eq. 7 under sum d_i = l_t with free bending (no plates):
     least squares on every spring's residual over lengths d = l_t softmax(z) (positive, summing
     to the tendon) and bending s_1..s_N. Springs keep their sign (``signed_spring_lengths``):
@@ -220,15 +255,17 @@ def brute_force_exact_lengths_free(stiffness, rest_length, spring_radius, tendon
         return np.concatenate(out)
 
     z0 = np.concatenate([np.log(np.asarray(start_lengths, float)), np.full(2 * n, 1e-3)])
-    fit = least_squares(residuals, z0, jac="3-point", xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                        max_nfev=20000)
+    fit = least_squares(
+        residuals, z0, jac="3-point", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=20000
+    )
     lengths, bending = unpack(fit.x)
     tips = [tip_from_s(bending[i], lengths[i]) for i in range(n)]
-    return compose(tips)[-1][:3, 3], lengths, 0.5 * float(np.sum(fit.fun ** 2))
+    return compose(tips)[-1][:3, 3], lengths, 0.5 * float(np.sum(fit.fun**2))
 
 
-def brute_force_exact_with_plates(stiffness, rest_length, spring_radius, plate_radius,
-                                  tendon_length, start_lengths):
+def brute_force_exact_with_plates(
+    stiffness, rest_length, spring_radius, plate_radius, tendon_length, start_lengths
+):
     """The whole arm's minimum of Eq. 7 under sum d_i = l_t, |s_i| <= d_i/(2 R_o), d_i >= 0,
     by SciPy's SLSQP (a general constrained solver: energies compare, positions to ~1e-5)."""
     from scipy.optimize import minimize
@@ -245,12 +282,23 @@ def brute_force_exact_with_plates(stiffness, rest_length, spring_radius, plate_r
 
     constraints = [{"type": "eq", "fun": lambda z: np.sum(z[:n]) - tendon_length}]
     for i in range(n):
-        constraints.append({"type": "ineq", "fun": lambda z, i=i: (
-            (z[i] / (2 * plate_radius[i])) ** 2 - z[n + 2 * i] ** 2 - z[n + 2 * i + 1] ** 2)})
+        constraints.append(
+            {
+                "type": "ineq",
+                "fun": lambda z, i=i: (
+                    (z[i] / (2 * plate_radius[i])) ** 2 - z[n + 2 * i] ** 2 - z[n + 2 * i + 1] ** 2
+                ),
+            }
+        )
     z0 = np.concatenate([np.asarray(start_lengths, float), np.zeros(2 * n)])
-    fit = minimize(energy, z0, method="SLSQP", constraints=constraints,
-                   bounds=[(0, None)] * n + [(-1, 1)] * (2 * n),
-                   options={"ftol": 1e-16, "maxiter": 2000})
+    fit = minimize(
+        energy,
+        z0,
+        method="SLSQP",
+        constraints=constraints,
+        bounds=[(0, None)] * n + [(-1, 1)] * (2 * n),
+        options={"ftol": 1e-16, "maxiter": 2000},
+    )
     lengths, bending = unpack(fit.x)
     # SLSQP meets its constraints only to a tolerance, and a violated plate limit lowers the
     # energy: land the answer on the feasible set (lengths summing to the tendon, every tip

@@ -14,27 +14,56 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
+from . import paper
 from ._arm import Arm, Jacobian, Pose
 from ._control import ControlResult, StiffnessController, simulate
 from ._core import get_threads, set_threads
-from ._errors import (InvalidOptionError, NoPoseError, NotDifferentiableError, SolverError,
-                      StiffarmError, TendonTooShortError, UnreachableError)
+from ._errors import (
+    InvalidOptionError,
+    NoPoseError,
+    NotDifferentiableError,
+    SolverError,
+    StiffarmError,
+    TendonTooShortError,
+    UnreachableError,
+)
 from ._fit import FitResult, fit_stiffness
 from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
 from ._solve import StiffnessSolution, solve_stiffness
-from . import paper
 
 try:
     __version__ = version("stiffarm")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
     __version__ = "0+unknown"
 
-__all__ = ["Arm", "ControlResult", "FitResult", "InvalidOptionError", "Jacobian", "NoPoseError",
-           "NotDifferentiableError", "Pose", "Reachable", "ReachableBoundary", "ReachableSample",
-           "SolverError", "StiffarmError", "StiffnessController", "StiffnessSolution",
-           "TendonTooShortError", "UnreachableError", "__version__", "fit_stiffness",
-           "get_threads", "paper", "plotting", "reachable", "set_threads", "simulate",
-           "solve_stiffness"]
+__all__ = [
+    "Arm",
+    "ControlResult",
+    "FitResult",
+    "InvalidOptionError",
+    "Jacobian",
+    "NoPoseError",
+    "NotDifferentiableError",
+    "Pose",
+    "Reachable",
+    "ReachableBoundary",
+    "ReachableSample",
+    "SolverError",
+    "StiffarmError",
+    "StiffnessController",
+    "StiffnessSolution",
+    "TendonTooShortError",
+    "UnreachableError",
+    "__version__",
+    "fit_stiffness",
+    "get_threads",
+    "paper",
+    "plotting",
+    "reachable",
+    "set_threads",
+    "simulate",
+    "solve_stiffness",
+]
 
 
 def __getattr__(name: str) -> object:

@@ -36,9 +36,11 @@ def demo(steps: int = 11) -> str:
         )
     lines.append("")
     azimuth = float(np.degrees(np.arctan2(pose.position[-1, 1], pose.position[-1, 0])) % 360)
-    lines.append(f"The tip bends towards the soft springs (-x, azimuth {azimuth:.0f} deg); 'limit'"
-                 " marks the plate-collision limit of Eq. 3 (tip projected radially onto it, as"
-                 " in the paper). 'force' is the tendon tension -dE/dl_t.")
+    lines.append(
+        f"The tip bends towards the soft springs (-x, azimuth {azimuth:.0f} deg); 'limit'"
+        " marks the plate-collision limit of Eq. 3 (tip projected radially onto it, as"
+        " in the paper). 'force' is the tendon tension -dE/dl_t."
+    )
     return "\n".join(lines)
 
 
@@ -46,9 +48,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stiffarm", description=__doc__)
     commands = parser.add_subparsers(dest="command")
     run_reproduce = commands.add_parser(
-        "reproduce", help="regenerate the paper's figures as PNG and print a comparison table")
-    run_reproduce.add_argument("--out", default="stiffarm-figures",
-                               help="output folder (default ./stiffarm-figures)")
+        "reproduce", help="regenerate the paper's figures as PNG and print a comparison table"
+    )
+    run_reproduce.add_argument(
+        "--out", default="stiffarm-figures", help="output folder (default ./stiffarm-figures)"
+    )
     run_demo = commands.add_parser("demo", help="print the Fig. 3 segment's tendon sweep")
     run_demo.add_argument("--steps", type=int, default=11, help="tendon lengths (default 11)")
     args = parser.parse_args(argv)
@@ -58,8 +62,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         try:
             __import__("matplotlib")
         except ImportError:
-            print("stiffarm reproduce needs matplotlib: pip install 'stiffarm[plot]'",
-                  file=sys.stderr)
+            print(
+                "stiffarm reproduce needs matplotlib: pip install 'stiffarm[plot]'", file=sys.stderr
+            )
             return 2
 
         rows = reproduce(args.out)

@@ -91,8 +91,7 @@ def _per_segment(name: str, value: ArrayLike) -> list:
     """A scalar or one value per segment, as a list (the core checks the count)."""
     array = as_float_array(name, value)
     if array.ndim > 1:
-        raise invalid(name, f"expected a scalar or one value per segment, got shape "
-                            f"{array.shape}")
+        raise invalid(name, f"expected a scalar or one value per segment, got shape {array.shape}")
     return array.reshape(-1).tolist()
 
 
@@ -101,10 +100,12 @@ def _spring_angles(value: Optional[ArrayLike], n_segments: int, n_springs: int) 
         return None
     array = as_float_array("spring_angles", value)
     if array.shape not in ((n_springs,), (n_segments, n_springs)):
-        raise invalid("spring_angles",
-                      f"expected radians of shape ({n_springs},) (one ring for every segment) "
-                      f"or ({n_segments}, {n_springs}) (one row per segment), got shape "
-                      f"{array.shape}")
+        raise invalid(
+            "spring_angles",
+            f"expected radians of shape ({n_springs},) (one ring for every segment) "
+            f"or ({n_segments}, {n_springs}) (one row per segment), got shape "
+            f"{array.shape}",
+        )
     return array.reshape(-1).tolist()
 
 
@@ -153,8 +154,16 @@ class Arm:
         True
     """
 
-    __slots__ = ("_core", "_n_segments", "_n_springs", "_rest_length", "_spring_radius",
-                 "_plate_radius", "_spring_angles", "_plate_thickness")
+    __slots__ = (
+        "_core",
+        "_n_segments",
+        "_n_springs",
+        "_rest_length",
+        "_spring_radius",
+        "_plate_radius",
+        "_spring_angles",
+        "_plate_thickness",
+    )
 
     def __init__(
         self,
@@ -173,12 +182,15 @@ class Arm:
         n_segments = operator.index(n_segments)
         n_springs = operator.index(n_springs)
         self._core = _core.ArmCore(
-            n_segments, n_springs, _per_segment("rest_length", rest_length),
+            n_segments,
+            n_springs,
+            _per_segment("rest_length", rest_length),
             _per_segment("spring_radius", spring_radius),
             None if plate_radius is None else _per_segment("plate_radius", plate_radius),
             _spring_angles(spring_angles, n_segments, n_springs),
             _per_segment("ring_offset", ring_offset),
-            _per_segment("plate_thickness", plate_thickness))
+            _per_segment("plate_thickness", plate_thickness),
+        )
         self._n_segments = n_segments
         self._n_springs = n_springs
         rest, radius, plate, thickness = self._core.segment_geometry
@@ -187,8 +199,13 @@ class Arm:
         self._plate_radius = np.array(plate)
         self._spring_angles = np.array(self._core.spring_angles).reshape(n_segments, n_springs)
         self._plate_thickness = np.array(thickness)
-        for array in (self._rest_length, self._spring_radius, self._plate_radius,
-                      self._spring_angles, self._plate_thickness):
+        for array in (
+            self._rest_length,
+            self._spring_radius,
+            self._plate_radius,
+            self._spring_angles,
+            self._plate_thickness,
+        ):
             array.flags.writeable = False
 
     # -- geometry -------------------------------------------------------------------------
@@ -231,8 +248,9 @@ class Arm:
 
     def _default_ring(self) -> bool:
         default = 2.0 * np.pi * np.arange(self._n_springs) / self._n_springs
-        return bool(np.array_equal(self._spring_angles, np.broadcast_to(default,
-                                                                         self._spring_angles.shape)))
+        return bool(
+            np.array_equal(self._spring_angles, np.broadcast_to(default, self._spring_angles.shape))
+        )
 
     def __repr__(self) -> str:
         def show(a: np.ndarray) -> str:
@@ -244,15 +262,23 @@ class Arm:
             extra += f", spring_angles={show(rows[0]) if np.all(rows == rows[0]) else show(rows)}"
         if np.any(self._plate_thickness != 0):
             extra += f", plate_thickness={show(self._plate_thickness)}"
-        return (f"Arm(n_segments={self._n_segments}, n_springs={self._n_springs}, "
-                f"rest_length={show(self._rest_length)}, "
-                f"spring_radius={show(self._spring_radius)}, "
-                f"plate_radius={show(self._plate_radius)}{extra})")
+        return (
+            f"Arm(n_segments={self._n_segments}, n_springs={self._n_springs}, "
+            f"rest_length={show(self._rest_length)}, "
+            f"spring_radius={show(self._spring_radius)}, "
+            f"plate_radius={show(self._plate_radius)}{extra})"
+        )
 
     def _key(self) -> tuple:
-        return (self._n_segments, self._n_springs, self._rest_length.tobytes(),
-                self._spring_radius.tobytes(), self._plate_radius.tobytes(),
-                self._spring_angles.tobytes(), self._plate_thickness.tobytes())
+        return (
+            self._n_segments,
+            self._n_springs,
+            self._rest_length.tobytes(),
+            self._spring_radius.tobytes(),
+            self._plate_radius.tobytes(),
+            self._spring_angles.tobytes(),
+            self._plate_thickness.tobytes(),
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Arm):
@@ -263,9 +289,19 @@ class Arm:
         return hash(self._key())
 
     def __reduce__(self):
-        return (Arm, (self._n_segments, self._n_springs, self._rest_length.tolist(),
-                      self._spring_radius.tolist(), self._plate_radius.tolist(),
-                      self._spring_angles.tolist(), 0.0, self._plate_thickness.tolist()))
+        return (
+            Arm,
+            (
+                self._n_segments,
+                self._n_springs,
+                self._rest_length.tolist(),
+                self._spring_radius.tolist(),
+                self._plate_radius.tolist(),
+                self._spring_angles.tolist(),
+                0.0,
+                self._plate_thickness.tolist(),
+            ),
+        )
 
     # -- kinematics -----------------------------------------------------------------------
     def forward(
@@ -327,12 +363,22 @@ class Arm:
         """
         return self._evaluate("frames", stiffness, tendon_length, lengths, workspace)["frames"]
 
-    def _evaluate(self, quantity: str, stiffness: ArrayLike, tendon_length: ArrayLike,
-                  lengths: str, workspace: str) -> dict:
+    def _evaluate(
+        self,
+        quantity: str,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: str,
+        workspace: str,
+    ) -> dict:
         """The core's outputs of ``quantity`` by name (the core validates everything)."""
-        return self._core.evaluate(quantity, as_float_array("stiffness", stiffness),
-                                   as_float_array("tendon_length", tendon_length), lengths,
-                                   workspace)
+        return self._core.evaluate(
+            quantity,
+            as_float_array("stiffness", stiffness),
+            as_float_array("tendon_length", tendon_length),
+            lengths,
+            workspace,
+        )
 
     def control_matrix(
         self,
@@ -356,8 +402,7 @@ class Arm:
         Returns:
             ``(..., n_segments, 2, n_springs)``.
         """
-        return self._evaluate("control_matrix", stiffness, tendon_length, lengths,
-                              workspace)["M"]
+        return self._evaluate("control_matrix", stiffness, tendon_length, lengths, workspace)["M"]
 
     def tip_sensitivity(
         self,
@@ -377,8 +422,9 @@ class Arm:
         Returns:
             ``(..., n_segments, 2, n_springs)``.
         """
-        return self._evaluate("tip_sensitivity", stiffness, tendon_length, lengths,
-                              workspace)["tip_sensitivity"]
+        return self._evaluate("tip_sensitivity", stiffness, tendon_length, lengths, workspace)[
+            "tip_sensitivity"
+        ]
 
     def jacobian(
         self,
@@ -424,8 +470,9 @@ class Arm:
         Returns:
             ``(A, B)`` of shapes ``(..., n_segments, 2, 2)`` and ``(..., n_segments, 2)``.
         """
-        fields = self._evaluate("equilibrium_matrices", stiffness, tendon_length, lengths,
-                                workspace)
+        fields = self._evaluate(
+            "equilibrium_matrices", stiffness, tendon_length, lengths, workspace
+        )
         return fields["A"], fields["B"]
 
     def energy(
@@ -465,10 +512,19 @@ class Arm:
         """
         segment = operator.index(segment)
         ring = as_float_array("stiffness", stiffness)
-        if (self._n_segments > 1 and ring.ndim >= 2 and ring.shape[-2] == self._n_segments
-                and 0 <= segment < self._n_segments):
+        if (
+            self._n_segments > 1
+            and ring.ndim >= 2
+            and ring.shape[-2] == self._n_segments
+            and 0 <= segment < self._n_segments
+        ):
             ring = ring[..., segment, :]
         elif self._n_segments == 1 and ring.ndim >= 2 and ring.shape[-2] == 1:
             ring = ring[..., 0, :]
-        return self._core.energy_landscape(ring, segment, as_float_array("length", length),
-                                           as_float_array("x", x), as_float_array("y", y))
+        return self._core.energy_landscape(
+            ring,
+            segment,
+            as_float_array("length", length),
+            as_float_array("x", x),
+            as_float_array("y", y),
+        )

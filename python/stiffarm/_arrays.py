@@ -27,9 +27,11 @@ def as_float_array(name: str, value: object) -> np.ndarray:
             return converted
     from ._errors import invalid
 
-    raise invalid(name, f"expected real numbers, got an array of dtype {array.dtype}"
-                  + (" (complex values have no physical meaning here)"
-                     if array.dtype.kind == "c" else ""))
+    raise invalid(
+        name,
+        f"expected real numbers, got an array of dtype {array.dtype}"
+        + (" (complex values have no physical meaning here)" if array.dtype.kind == "c" else ""),
+    )
 
 
 def require(module: str, extra: str, purpose: str) -> object:
@@ -39,5 +41,6 @@ def require(module: str, extra: str, purpose: str) -> object:
     try:
         return importlib.import_module(module)
     except ImportError as error:
-        raise ImportError(f"{purpose} needs {module.split('.')[0]}: "
-                          f"pip install 'stiffarm[{extra}]'") from error
+        raise ImportError(
+            f"{purpose} needs {module.split('.')[0]}: pip install 'stiffarm[{extra}]'"
+        ) from error

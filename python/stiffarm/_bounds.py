@@ -21,8 +21,11 @@ def per_spring(name: str, value: ArrayLike, arm: Arm) -> np.ndarray:
     try:
         full = np.broadcast_to(array, shape)
     except ValueError:
-        raise invalid(name, f"expected a scalar or an array broadcastable to {shape} "
-                            f"(n_segments, n_springs), got shape {array.shape}") from None
+        raise invalid(
+            name,
+            f"expected a scalar or an array broadcastable to {shape} "
+            f"(n_segments, n_springs), got shape {array.shape}",
+        ) from None
     return full.reshape(-1)
 
 
@@ -34,15 +37,18 @@ def spring_bounds(arm: Arm, k_min: ArrayLike, k_max: ArrayLike) -> Tuple[np.ndar
     return low, high
 
 
-def reference_ring(arm: Arm, low: np.ndarray, high: np.ndarray, reference: Optional[ArrayLike],
-                   prefer: str) -> np.ndarray:
+def reference_ring(
+    arm: Arm, low: np.ndarray, high: np.ndarray, reference: Optional[ArrayLike], prefer: str
+) -> np.ndarray:
     """The stiffness to stay close to: ``reference`` itself, or a uniform ring per segment at
     the middle (``"uniform"``), the lower (``"soft"``) or the upper (``"stiff"``) bounds."""
     if reference is not None:
         ref = as_float_array("reference", reference)
         if ref.size != low.size:
-            raise invalid("reference", f"expected {low.size} values (n_segments, n_springs), "
-                                       f"got shape {ref.shape}")
+            raise invalid(
+                "reference",
+                f"expected {low.size} values (n_segments, n_springs), got shape {ref.shape}",
+            )
         return ref.reshape(-1)
     if prefer not in _PREFER:
         raise invalid("prefer", f"got {prefer!r}, allowed: {', '.join(map(repr, _PREFER))}")

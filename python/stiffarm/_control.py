@@ -21,8 +21,9 @@ Method = Literal["qp", "pinv", "lyapunov"]
 def _target(value: ArrayLike) -> list:
     target = as_float_array("target", value)
     if target.shape != (3,):
-        raise invalid("target", f"expected a position of shape (3,) in mm, got shape "
-                                f"{target.shape}")
+        raise invalid(
+            "target", f"expected a position of shape (3,) in mm, got shape {target.shape}"
+        )
     return target.tolist()
 
 
@@ -30,8 +31,7 @@ def _stiffness(arm: Arm, name: str, value: ArrayLike) -> list:
     array = as_float_array(name, value)
     shape = (arm.n_segments, arm.n_springs)
     if array.shape not in (shape, (arm.n_springs,) if arm.n_segments == 1 else shape):
-        raise invalid(name, f"expected shape {shape} (n_segments, n_springs), got "
-                            f"{array.shape}")
+        raise invalid(name, f"expected shape {shape} (n_segments, n_springs), got {array.shape}")
     return array.reshape(-1).tolist()
 
 
@@ -72,27 +72,51 @@ class StiffnessController:
     settings are read-only (the core holds them): make a new controller to change one.
     """
 
-    __slots__ = ("_arm", "_core", "_method", "_gain", "_rate_limit", "_uniformity", "_k_min",
-                 "_k_max", "_tendon_limits")
+    __slots__ = (
+        "_arm",
+        "_core",
+        "_method",
+        "_gain",
+        "_rate_limit",
+        "_uniformity",
+        "_k_min",
+        "_k_max",
+        "_tendon_limits",
+    )
 
-    def __init__(self, arm: Arm, k_min: ArrayLike, k_max: ArrayLike, method: Method = "qp",
-                 gain: float = 1.0, rate_limit: Optional[float] = None,
-                 uniformity: float = 0.0,
-                 tendon_limits: Optional[Tuple[float, float]] = None) -> None:
+    def __init__(
+        self,
+        arm: Arm,
+        k_min: ArrayLike,
+        k_max: ArrayLike,
+        method: Method = "qp",
+        gain: float = 1.0,
+        rate_limit: Optional[float] = None,
+        uniformity: float = 0.0,
+        tendon_limits: Optional[Tuple[float, float]] = None,
+    ) -> None:
         if not isinstance(arm, Arm):
             raise TypeError(f"arm: expected a stiffarm.Arm, got {type(arm).__name__}")
         if tendon_limits is not None:
             if arm.n_segments == 1:
-                raise invalid("tendon_limits", "a one-segment controller sets the tendon to "
-                                               "|target| (Sec. IV); pass None")
+                raise invalid(
+                    "tendon_limits",
+                    "a one-segment controller sets the tendon to |target| (Sec. IV); pass None",
+                )
             tendon_limits = tuple(float(v) for v in tendon_limits)
             if len(tendon_limits) != 2:
                 raise invalid("tendon_limits", "expected (low, high) in mm")
         low, high = per_spring("k_min", k_min, arm), per_spring("k_max", k_max, arm)
-        self._core = _core.ControllerCore(arm._core, method, float(gain),
-                                          None if rate_limit is None else float(rate_limit),
-                                          float(uniformity), low.tolist(), high.tolist(),
-                                          tendon_limits)
+        self._core = _core.ControllerCore(
+            arm._core,
+            method,
+            float(gain),
+            None if rate_limit is None else float(rate_limit),
+            float(uniformity),
+            low.tolist(),
+            high.tolist(),
+            tendon_limits,
+        )
         self._arm = arm
         self._method = method
         self._gain = float(gain)
@@ -145,15 +169,33 @@ class StiffnessController:
         return self._tendon_limits
 
     def __repr__(self) -> str:
-        return (f"StiffnessController({self._arm!r}, method={self.method!r}, gain={self.gain}, "
-                f"rate_limit={self.rate_limit}, uniformity={self.uniformity})")
+        return (
+            f"StiffnessController({self._arm!r}, method={self.method!r}, gain={self.gain}, "
+            f"rate_limit={self.rate_limit}, uniformity={self.uniformity})"
+        )
 
     def __reduce__(self):
-        return (StiffnessController, (self._arm, self.k_min, self.k_max, self.method, self.gain,
-                                      self.rate_limit, self.uniformity, self.tendon_limits))
+        return (
+            StiffnessController,
+            (
+                self._arm,
+                self.k_min,
+                self.k_max,
+                self.method,
+                self.gain,
+                self.rate_limit,
+                self.uniformity,
+                self.tendon_limits,
+            ),
+        )
 
-    def rate(self, stiffness: ArrayLike, target: ArrayLike, dt: float = 0.01,
-             tendon_length: Optional[float] = None) -> np.ndarray:
+    def rate(
+        self,
+        stiffness: ArrayLike,
+        target: ArrayLike,
+        dt: float = 0.01,
+        tendon_length: Optional[float] = None,
+    ) -> np.ndarray:
         """One control action: ``Kdot`` (N/mm/s), shape ``(n_segments, n_springs)``.
 
         Args:
@@ -175,7 +217,8 @@ class StiffnessController:
         target = _target(target)
         tendon = math.hypot(*target) if tendon_length is None else float(tendon_length)
         kdot, tendon_rate, error, bound = self._core.rate(
-            _stiffness(self._arm, "stiffness", stiffness), target, float(dt), tendon)
+            _stiffness(self._arm, "stiffness", stiffness), target, float(dt), tendon
+        )
         return kdot.reshape(self._arm.n_segments, self._arm.n_springs), tendon_rate, error, bound
 
 
@@ -215,12 +258,18 @@ class ControlResult:
         ``|P - P_des|^2`` for several, mm^2."""
         if self.stiffness.shape[1] == 1:
             return np.sum((self.position[:, :2] - self.target[:2]) ** 2, axis=1)
-        return self.error ** 2
+        return self.error**2
 
 
-def simulate(controller: StiffnessController, initial_stiffness: ArrayLike, target: ArrayLike,
-             dt: float = 0.01, t_max: float = 600.0, tol: float = 0.05,
-             tendon_length: Optional[float] = None) -> ControlResult:
+def simulate(
+    controller: StiffnessController,
+    initial_stiffness: ArrayLike,
+    target: ArrayLike,
+    dt: float = 0.01,
+    t_max: float = 600.0,
+    tol: float = 0.05,
+    tendon_length: Optional[float] = None,
+) -> ControlResult:
     """Quasi-static closed loop (paper Sec. IV-A, V-B), run entirely in Rust, GIL released.
 
     Each step computes ``Kdot`` with ``controller``, applies it for ``dt`` seconds and
@@ -241,11 +290,24 @@ def simulate(controller: StiffnessController, initial_stiffness: ArrayLike, targ
     target_list = _target(target)
     tendon = math.hypot(*target_list) if tendon_length is None else float(tendon_length)
     status, reason, t, stiffness, position, error, tendon_path, bound = controller._core.simulate(
-        _stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon, float(dt),
-        float(t_max), float(tol))
+        _stiffness(arm, "initial_stiffness", initial_stiffness),
+        target_list,
+        tendon,
+        float(dt),
+        float(t_max),
+        float(tol),
+    )
     converged = status == "converged"
     return ControlResult(
-        converged=converged, time=float(t[-1]) if converged else float("nan"), status=status,
-        reason=reason, t=t, stiffness=stiffness.reshape(-1, arm.n_segments, arm.n_springs),
-        position=position, error=error, tendon_length=tendon_path, bound_active=bound,
-        target=np.array(target_list))
+        converged=converged,
+        time=float(t[-1]) if converged else float("nan"),
+        status=status,
+        reason=reason,
+        t=t,
+        stiffness=stiffness.reshape(-1, arm.n_segments, arm.n_springs),
+        position=position,
+        error=error,
+        tendon_length=tendon_path,
+        bound_active=bound,
+        target=np.array(target_list),
+    )

@@ -8,8 +8,9 @@ CORE_VERSION: str
 
 Lengths = Literal["paper", "exact"]
 Workspace = Literal["project", "exact", "none"]
-Quantity = Literal["forward", "frames", "equilibrium_matrices", "control_matrix",
-                   "tip_sensitivity", "jacobian"]
+Quantity = Literal[
+    "forward", "frames", "equilibrium_matrices", "control_matrix", "tip_sensitivity", "jacobian"
+]
 Method = Literal["qp", "pinv", "lyapunov"]
 
 def set_threads(threads: int) -> None: ...
@@ -33,10 +34,17 @@ class SolverError(RuntimeError): ...
 
 @final
 class ArmCore:
-    def __new__(cls, n_segments: int, n_springs: int, rest_length: list[float],
-                spring_radius: list[float], plate_radius: Optional[list[float]],
-                spring_angles: Optional[list[float]], ring_offset: list[float],
-                plate_thickness: list[float]) -> "ArmCore": ...
+    def __new__(
+        cls,
+        n_segments: int,
+        n_springs: int,
+        rest_length: list[float],
+        spring_radius: list[float],
+        plate_radius: Optional[list[float]],
+        spring_angles: Optional[list[float]],
+        ring_offset: list[float],
+        plate_thickness: list[float],
+    ) -> ArmCore: ...
     @property
     def n_segments(self) -> int: ...
     @property
@@ -47,30 +55,74 @@ class ArmCore:
     def segment_geometry(self) -> Tuple[list[float], list[float], list[float], list[float]]: ...
     def chord_for_face(self, segment: int, face: list[float]) -> Optional[list[float]]: ...
     def face_for_chord(self, segment: int, chord: list[float]) -> list[float]: ...
-    def evaluate(self, quantity: Quantity, stiffness: np.ndarray, tendon_length: np.ndarray,
-                 lengths: Lengths, workspace: Workspace) -> dict[str, np.ndarray]: ...
-    def energy_landscape(self, ring: np.ndarray, segment: int, length: np.ndarray,
-                         x: np.ndarray, y: np.ndarray) -> np.ndarray: ...
+    def evaluate(
+        self,
+        quantity: Quantity,
+        stiffness: np.ndarray,
+        tendon_length: np.ndarray,
+        lengths: Lengths,
+        workspace: Workspace,
+    ) -> dict[str, np.ndarray]: ...
+    def energy_landscape(
+        self, ring: np.ndarray, segment: int, length: np.ndarray, x: np.ndarray, y: np.ndarray
+    ) -> np.ndarray: ...
     def check_options(self, lengths: str, workspace: str) -> None: ...
     def check_bounds(self, k_min: list[float], k_max: list[float]) -> None: ...
-    def ring_for_tip(self, segment: int, tip: list[float], length: float, lower: list[float],
-                     upper: list[float], reference: list[float]) -> Optional[list[float]]: ...
-    def reach_boundary(self, segment: int, angles: np.ndarray, length: float,
-                       lower: list[float], upper: list[float]) -> np.ndarray: ...
-    def solve_arm_stiffness(self, target: list[float], lower: list[float], upper: list[float],
-                            reference: list[float], tendon: Optional[float],
-                            tendon_limits: Tuple[float, float, float], lengths: Lengths,
-                            workspace: Workspace, tol: float,
-                            max_iterations: int) -> Tuple[list[float], float, float, int]: ...
+    def ring_for_tip(
+        self,
+        segment: int,
+        tip: list[float],
+        length: float,
+        lower: list[float],
+        upper: list[float],
+        reference: list[float],
+    ) -> Optional[list[float]]: ...
+    def reach_boundary(
+        self,
+        segment: int,
+        angles: np.ndarray,
+        length: float,
+        lower: list[float],
+        upper: list[float],
+    ) -> np.ndarray: ...
+    def solve_arm_stiffness(
+        self,
+        target: list[float],
+        lower: list[float],
+        upper: list[float],
+        reference: list[float],
+        tendon: Optional[float],
+        tendon_limits: Tuple[float, float, float],
+        lengths: Lengths,
+        workspace: Workspace,
+        tol: float,
+        max_iterations: int,
+    ) -> Tuple[list[float], float, float, int]: ...
 
 @final
 class ControllerCore:
-    def __new__(cls, arm: ArmCore, method: Method, gain: float, rate_limit: Optional[float],
-                uniformity: float, k_min: list[float], k_max: list[float],
-                tendon_limits: Optional[Tuple[float, float]]) -> "ControllerCore": ...
-    def rate(self, stiffness: list[float], target: list[float], dt: float,
-             tendon_length: float) -> Tuple[np.ndarray, float, float, bool]: ...
-    def simulate(self, initial_stiffness: list[float], target: list[float],
-                 tendon_length: float, dt: float, t_max: float,
-                 tol: float) -> Tuple[str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                      np.ndarray, np.ndarray]: ...
+    def __new__(
+        cls,
+        arm: ArmCore,
+        method: Method,
+        gain: float,
+        rate_limit: Optional[float],
+        uniformity: float,
+        k_min: list[float],
+        k_max: list[float],
+        tendon_limits: Optional[Tuple[float, float]],
+    ) -> ControllerCore: ...
+    def rate(
+        self, stiffness: list[float], target: list[float], dt: float, tendon_length: float
+    ) -> Tuple[np.ndarray, float, float, bool]: ...
+    def simulate(
+        self,
+        initial_stiffness: list[float],
+        target: list[float],
+        tendon_length: float,
+        dt: float,
+        t_max: float,
+        tol: float,
+    ) -> Tuple[
+        str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+    ]: ...

@@ -9,11 +9,27 @@ from __future__ import annotations
 
 from typing import Optional
 
-from ._core import (InvalidOptionError, NoPoseError, NotDifferentiableError, SolverError,
-                    StiffarmError, TendonTooShortError, UnreachableError)
+from ._core import (
+    InvalidOptionError,
+    NoPoseError,
+    NotDifferentiableError,
+    SolverError,
+    StiffarmError,
+    TendonTooShortError,
+    UnreachableError,
+)
 
-__all__ = ["InvalidOptionError", "NoPoseError", "NotDifferentiableError", "SolverError",
-           "StiffarmError", "TendonTooShortError", "UnreachableError", "invalid", "unreachable"]
+__all__ = [
+    "InvalidOptionError",
+    "NoPoseError",
+    "NotDifferentiableError",
+    "SolverError",
+    "StiffarmError",
+    "TendonTooShortError",
+    "UnreachableError",
+    "invalid",
+    "unreachable",
+]
 
 
 def invalid(argument: str, message: str) -> StiffarmError:

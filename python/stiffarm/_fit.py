@@ -60,9 +60,11 @@ class FitResult:
         return [f.name for f in fields(self)]
 
     def __repr__(self) -> str:
-        return (f"FitResult(success={self.success}, rms_mm={self.rms_mm:.4g}, rank={self.rank}, "
-                f"scale_pinned={self.scale_pinned}, nfev={self.nfev}, "
-                f"x shape {self.x.shape})")
+        return (
+            f"FitResult(success={self.success}, rms_mm={self.rms_mm:.4g}, rank={self.rank}, "
+            f"scale_pinned={self.scale_pinned}, nfev={self.nfev}, "
+            f"x shape {self.x.shape})"
+        )
 
 
 @dataclass(frozen=True)
@@ -90,18 +92,33 @@ class _Data:
         return self.tendons.size * 3 + (self.tendons.size if with_forces else 0)
 
 
-def _validate(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike, k_min: ArrayLike,
-              k_max: ArrayLike, initial: Optional[ArrayLike], tendon_forces: Optional[ArrayLike],
-              lengths: str, workspace: Optional[str], weights: Optional[ArrayLike],
-              force_weight: float, regularization: float) -> _Data:
+def _validate(
+    arm: Arm,
+    tendon_lengths: ArrayLike,
+    positions: ArrayLike,
+    k_min: ArrayLike,
+    k_max: ArrayLike,
+    initial: Optional[ArrayLike],
+    tendon_forces: Optional[ArrayLike],
+    lengths: str,
+    workspace: Optional[str],
+    weights: Optional[ArrayLike],
+    force_weight: float,
+    regularization: float,
+) -> _Data:
     tendons = as_float_array("tendon_lengths", tendon_lengths).reshape(-1)
     measured = as_float_array("positions", positions)
     if measured.shape != (tendons.size, 3):
-        raise invalid("positions", f"expected shape ({tendons.size}, 3) to match "
-                                   f"tendon_lengths, got {measured.shape}")
+        raise invalid(
+            "positions",
+            f"expected shape ({tendons.size}, 3) to match tendon_lengths, got {measured.shape}",
+        )
     low, high = spring_bounds(arm, k_min, k_max)
-    start = (reference_ring(arm, low, high, None, "uniform") if initial is None
-             else as_float_array("initial", initial).reshape(-1))
+    start = (
+        reference_ring(arm, low, high, None, "uniform")
+        if initial is None
+        else as_float_array("initial", initial).reshape(-1)
+    )
     if start.size != low.size:
         raise invalid("initial", f"expected {low.size} values, got {start.size}")
     w = np.ones(tendons.size) if weights is None else as_float_array("weights", weights)
@@ -119,9 +136,20 @@ def _validate(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike, k_min: 
     if workspace is None:
         workspace = "project" if lengths == "paper" else "exact"
     arm._core.check_options(lengths, workspace)
-    return _Data(arm, tendons, measured, forces, np.sqrt(w)[:, None], low, high,
-                 np.clip(start, low, high), lengths, workspace, float(force_weight),
-                 float(regularization))
+    return _Data(
+        arm,
+        tendons,
+        measured,
+        forces,
+        np.sqrt(w)[:, None],
+        low,
+        high,
+        np.clip(start, low, high),
+        lengths,
+        workspace,
+        float(force_weight),
+        float(regularization),
+    )
 
 
 def _problem(data: _Data, use_forces: bool, pin: bool, mean0: float):
@@ -131,8 +159,9 @@ def _problem(data: _Data, use_forces: bool, pin: bool, mean0: float):
     size = data.data_rows(forces is not None) + int(pin) + data.low.size
 
     def evaluate(k: np.ndarray) -> Any:
-        return data.arm.jacobian(k.reshape(data.shape), data.tendons, lengths=data.lengths,
-                                 workspace=data.workspace)
+        return data.arm.jacobian(
+            k.reshape(data.shape), data.tendons, lengths=data.lengths, workspace=data.workspace
+        )
 
     def residual(k: np.ndarray) -> np.ndarray:
         try:
@@ -151,8 +180,11 @@ def _problem(data: _Data, use_forces: bool, pin: bool, mean0: float):
 
     def jacobian(k: np.ndarray) -> np.ndarray:
         jac = evaluate(k)
-        rows = [(data.root_weights[:, :, None] * jac.position_by_stiffness.reshape(n, 3, -1))
-                .reshape(-1, k.size)]
+        rows = [
+            (data.root_weights[:, :, None] * jac.position_by_stiffness.reshape(n, 3, -1)).reshape(
+                -1, k.size
+            )
+        ]
         if forces is not None:
             rows.append(data.force_weight * jac.tendon_force_by_stiffness.reshape(n, -1))
         if pin:
@@ -163,8 +195,13 @@ def _problem(data: _Data, use_forces: bool, pin: bool, mean0: float):
     return residual, jacobian
 
 
-def _best_fit(data: _Data, starts: List[np.ndarray], use_forces: bool,
-              least_squares: Callable[..., Any], options: dict) -> Any:
+def _best_fit(
+    data: _Data,
+    starts: List[np.ndarray],
+    use_forces: bool,
+    least_squares: Callable[..., Any],
+    options: dict,
+) -> Any:
     """The lowest-cost bounded least-squares fit from several starts."""
     pin = not use_forces
     mean0 = float(data.start.mean())
@@ -173,21 +210,34 @@ def _best_fit(data: _Data, starts: List[np.ndarray], use_forces: bool,
     for first in starts:
         if pin:  # every start on the pinned scale
             first = np.clip(first * (mean0 / first.mean()), data.low, data.high)
-        trial = least_squares(residual, first, jac=jacobian, bounds=(data.low, data.high),
-                              method="trf", **options)
+        trial = least_squares(
+            residual, first, jac=jacobian, bounds=(data.low, data.high), method="trf", **options
+        )
         if best is None or trial.cost < best.cost:
             best = trial
     assert best is not None
     return best
 
 
-def fit_stiffness(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike,
-                  k_min: ArrayLike, k_max: ArrayLike, initial: Optional[ArrayLike] = None,
-                  tendon_forces: Optional[ArrayLike] = None, lengths: Lengths = "paper",
-                  weights: Optional[ArrayLike] = None, force_weight: float = 1.0,
-                  regularization: float = 1e-3, loss: str = "linear", f_scale: float = 1.0,
-                  n_starts: int = 8, seed: int = 0, workspace: Optional[Workspace] = None,
-                  **least_squares_options: Any) -> FitResult:
+def fit_stiffness(
+    arm: Arm,
+    tendon_lengths: ArrayLike,
+    positions: ArrayLike,
+    k_min: ArrayLike,
+    k_max: ArrayLike,
+    initial: Optional[ArrayLike] = None,
+    tendon_forces: Optional[ArrayLike] = None,
+    lengths: Lengths = "paper",
+    weights: Optional[ArrayLike] = None,
+    force_weight: float = 1.0,
+    regularization: float = 1e-3,
+    loss: str = "linear",
+    f_scale: float = 1.0,
+    n_starts: int = 8,
+    seed: int = 0,
+    workspace: Optional[Workspace] = None,
+    **least_squares_options: Any,
+) -> FitResult:
     """Fit every spring stiffness to measured end-effector positions over a tendon sweep, by
     bounded nonlinear least squares (``scipy.optimize.least_squares``, ``trf``) with the
     library's analytical Jacobian.
@@ -223,40 +273,68 @@ def fit_stiffness(arm: Arm, tendon_lengths: ArrayLike, positions: ArrayLike,
         loss, f_scale: a robust loss for outliers, as in ``least_squares`` (e.g. ``"soft_l1"``).
     """
     least_squares = require("scipy.optimize", "fit", "fit_stiffness").least_squares  # type: ignore[attr-defined]
-    data = _validate(arm, tendon_lengths, positions, k_min, k_max, initial, tendon_forces,
-                     lengths, workspace, weights, force_weight, regularization)
+    data = _validate(
+        arm,
+        tendon_lengths,
+        positions,
+        k_min,
+        k_max,
+        initial,
+        tendon_forces,
+        lengths,
+        workspace,
+        weights,
+        force_weight,
+        regularization,
+    )
     options = dict(loss=loss, f_scale=f_scale, **least_squares_options)
     rng = np.random.default_rng(seed)
-    starts = [data.start] + [rng.uniform(data.low, data.high)
-                             for _ in range(max(int(n_starts), 1) - 1)]
+    starts = [data.start] + [
+        rng.uniform(data.low, data.high) for _ in range(max(int(n_starts), 1) - 1)
+    ]
     # Positions fix the shape; without forces the overall scale is pinned to the start's.
     fit = _best_fit(data, starts, False, least_squares, options)
     if data.forces is not None:
         # The forces fix the scale (the force is proportional to it): rescale the
         # positions-only fit to the forces and refine with both from there.
         shape_only = fit.x
-        model = np.asarray(arm.forward(shape_only.reshape(data.shape), data.tendons,
-                                       lengths=data.lengths, workspace=data.workspace)
-                           .tendon_force)
+        model = np.asarray(
+            arm.forward(
+                shape_only.reshape(data.shape),
+                data.tendons,
+                lengths=data.lengths,
+                workspace=data.workspace,
+            ).tendon_force
+        )
         factor = float(model @ data.forces / (model @ model)) if model @ model > 0 else 1.0
-        fit = _best_fit(data, [np.clip(shape_only * factor, data.low, data.high)], True,
-                        least_squares, options)
+        fit = _best_fit(
+            data, [np.clip(shape_only * factor, data.low, data.high)], True, least_squares, options
+        )
     return _result(data, fit)
 
 
 def _result(data: _Data, fit: Any) -> FitResult:
     stiffness = fit.x.reshape(data.shape)
-    final = data.arm.forward(stiffness, data.tendons, lengths=data.lengths,
-                             workspace=data.workspace)
-    singular = np.linalg.svd(fit.jac[:data.data_rows(data.forces is not None)],
-                             compute_uv=False)
+    final = data.arm.forward(
+        stiffness, data.tendons, lengths=data.lengths, workspace=data.workspace
+    )
+    singular = np.linalg.svd(fit.jac[: data.data_rows(data.forces is not None)], compute_uv=False)
     rank = int(np.sum(singular > 1e-8 * singular[0])) if singular.size and singular[0] > 0 else 0
     residuals = np.asarray(final.position) - data.measured
     return FitResult(
-        x=stiffness, success=bool(fit.success), message=str(fit.message), status=int(fit.status),
-        fun=fit.fun, cost=float(fit.cost), nfev=int(fit.nfev), njev=int(fit.njev or 0),
-        residuals=residuals, rms_mm=float(np.sqrt(np.mean(np.sum(residuals ** 2, axis=1)))),
+        x=stiffness,
+        success=bool(fit.success),
+        message=str(fit.message),
+        status=int(fit.status),
+        fun=fit.fun,
+        cost=float(fit.cost),
+        nfev=int(fit.nfev),
+        njev=int(fit.njev or 0),
+        residuals=residuals,
+        rms_mm=float(np.sqrt(np.mean(np.sum(residuals**2, axis=1)))),
         scale_pinned=data.forces is None,
-        tendon_force_residuals=(None if data.forces is None
-                                else np.asarray(final.tendon_force) - data.forces),
-        rank=rank)
+        tendon_force_residuals=(
+            None if data.forces is None else np.asarray(final.tendon_force) - data.forces
+        ),
+        rank=rank,
+    )

@@ -63,12 +63,17 @@ class ReachableBoundary(Reachable):
             chords = [self.arm._core.chord_for_face(0, q.tolist()) for q in flat]
             p = np.array([c if c is not None else [np.nan] * 3 for c in chords]).reshape(p.shape)
         azimuth = np.mod(np.arctan2(p[..., 1], p[..., 0]), 2 * np.pi)
-        reach = np.interp(azimuth, np.append(self.angles, 2 * np.pi),
-                          np.append(self.radius, self.radius[0]))
+        reach = np.interp(
+            azimuth, np.append(self.angles, 2 * np.pi), np.append(self.radius, self.radius[0])
+        )
         on_sphere = np.abs(np.linalg.norm(p, axis=-1) - self.tendon_length) <= (
-            1e-9 * self.tendon_length)
-        return np.asarray(on_sphere & (p[..., 2] > 0)
-                          & (np.hypot(p[..., 0], p[..., 1]) <= reach * (1 + 1e-12) + 1e-300))
+            1e-9 * self.tendon_length
+        )
+        return np.asarray(
+            on_sphere
+            & (p[..., 2] > 0)
+            & (np.hypot(p[..., 0], p[..., 1]) <= reach * (1 + 1e-12) + 1e-300)
+        )
 
 
 @dataclass(frozen=True)
@@ -83,8 +88,15 @@ class ReachableSample(Reachable):
     samples: np.ndarray
 
 
-def reachable(arm: Arm, k_min: ArrayLike, k_max: ArrayLike, tendon_length: float,
-              n_directions: int = 180, n_samples: int = 20000, seed: int = 0) -> Reachable:
+def reachable(
+    arm: Arm,
+    k_min: ArrayLike,
+    k_max: ArrayLike,
+    tendon_length: float,
+    n_directions: int = 180,
+    n_samples: int = 20000,
+    seed: int = 0,
+) -> Reachable:
     """The end-effector positions reachable with stiffness in ``[k_min, k_max]`` at a tendon
     length (mm), in the paper's model.
 
@@ -110,7 +122,7 @@ def reachable(arm: Arm, k_min: ArrayLike, k_max: ArrayLike, tendon_length: float
         boundary = np.tile([0.0, 0.0, rest + float(arm.plate_thickness[0])], (angles.size, 1))
         return ReachableBoundary(rest, boundary, angles, np.zeros(angles.size), arm)
     radius = np.asarray(arm._core.reach_boundary(0, angles, length, low.tolist(), high.tolist()))
-    z = np.sqrt(np.maximum(length ** 2 - radius ** 2, 0.0))
+    z = np.sqrt(np.maximum(length**2 - radius**2, 0.0))
     boundary = np.stack([radius * np.cos(angles), radius * np.sin(angles), z], axis=1)
     if arm.plate_thickness[0] > 0:  # the top plate's outer face, not the chord
         boundary = np.array([arm._core.face_for_chord(0, p.tolist()) for p in boundary])

@@ -15,7 +15,7 @@ from ._control import StiffnessController, simulate
 FIGURES: Dict[str, str] = {
     "fig3a_segment_poses.png": "Fig. 3a: the Fig. 3 segment relaxed (31 mm) and contracted (11 mm)",
     "fig3b_energy_landscape.png": "Fig. 3b: its energy over tip positions at d = 20 mm, with the "
-                                  "equilibrium path of the contraction",
+    "equilibrium path of the contraction",
     "fig3c_trajectory.png": "Fig. 3c: its end-effector path, paper model vs exact physics",
     "fig4a_config_I.png": "Fig. 4a: the 3-segment arm, Table I configuration I, 93 and 33 mm",
     "fig4b_config_II.png": "Fig. 4b: configuration II, 93 and 28 mm",
@@ -41,8 +41,10 @@ def _save(figure, out: pathlib.Path, name: str) -> None:
     figure.savefig(out / name)
 
 
-def reproduce(out_dir: "str | pathlib.Path", progress: Callable[[str], None] = print,
-              ) -> List[Tuple[str, str, str, str]]:
+def reproduce(
+    out_dir: str | pathlib.Path,
+    progress: Callable[[str], None] = print,
+) -> List[Tuple[str, str, str, str]]:
     """Regenerate the paper's figures as PNGs in ``out_dir`` and return the comparison table
     ``(quantity, paper reports, stiffarm computes, note)``, also written to ``summary.md``."""
     from . import plotting
@@ -76,26 +78,47 @@ def reproduce(out_dir: "str | pathlib.Path", progress: Callable[[str], None] = p
 
     figure, ax = _figure(size=(6.4, 4.8))
     plotting.plot_trajectory(segment, k3, sweep3, ax, view="xy", label="paper model")
-    plotting.plot_trajectory(segment, k3, sweep3, ax, view="xy", lengths="exact",
-                             workspace="exact", label="exact physics", color="tab:green")
+    plotting.plot_trajectory(
+        segment,
+        k3,
+        sweep3,
+        ax,
+        view="xy",
+        lengths="exact",
+        workspace="exact",
+        label="exact physics",
+        color="tab:green",
+    )
     ax.set_title("Fig. 3c: end-effector path over the contraction 31 -> 11 mm")
     _save(figure, out, "fig3c_trajectory.png")
     pose = segment.forward(k3, sweep3)
     first_limit = float(sweep3[np.argmax(pose.at_limit[:, 0])])
     azimuth = float(np.degrees(np.arctan2(pose.position[1, 1], pose.position[1, 0])) % 360.0)
-    rows.append(("Fig. 3: bends towards the soft (-x) springs, then meets the plate limit",
-                 "tip to -x; final pose at the collision limit",
-                 f"x < 0 along the sweep (azimuth {azimuth:.0f} deg); limit active from "
-                 f"{first_limit:.2f} mm on",
-                 "spring 1 on +x (the paper's printed theta_v = 2 pi v / N_v would turn the "
-                 "ring by one spring, to azimuth ~250 deg, mostly -y)"))
-    rows.append(("Fig. 3c: model vs experiment RMSE", f"{paper.REPORTED.fig3_rmse_mm} mm",
-                 "not computable", "the paper's motion-capture data are not published"))
+    rows.append(
+        (
+            "Fig. 3: bends towards the soft (-x) springs, then meets the plate limit",
+            "tip to -x; final pose at the collision limit",
+            f"x < 0 along the sweep (azimuth {azimuth:.0f} deg); limit active from "
+            f"{first_limit:.2f} mm on",
+            "spring 1 on +x (the paper's printed theta_v = 2 pi v / N_v would turn the "
+            "ring by one spring, to azimuth ~250 deg, mostly -y)",
+        )
+    )
+    rows.append(
+        (
+            "Fig. 3c: model vs experiment RMSE",
+            f"{paper.REPORTED.fig3_rmse_mm} mm",
+            "not computable",
+            "the paper's motion-capture data are not published",
+        )
+    )
     done("Fig. 3c trajectory")
 
     arm = paper.hardware_arm()
-    names = {"I": ("fig4a_config_I.png", "fig4c_trajectory_I.png"),
-             "II": ("fig4b_config_II.png", "fig4d_trajectory_II.png")}
+    names = {
+        "I": ("fig4a_config_I.png", "fig4c_trajectory_I.png"),
+        "II": ("fig4b_config_II.png", "fig4d_trajectory_II.png"),
+    }
     for index, (config, (pose_file, path_file)) in enumerate(names.items()):
         k = paper.TABLE1[config]
         relaxed, final = paper.TABLE1_TENDON[config]
@@ -112,20 +135,35 @@ def reproduce(out_dir: "str | pathlib.Path", progress: Callable[[str], None] = p
         for panel, view in enumerate(("xy", "xz")):
             ax = figure.add_subplot(1, 2, panel + 1)
             plotting.plot_trajectory(arm, k, sweep, ax, view=view, label="paper model")
-            plotting.plot_trajectory(arm, k, sweep, ax, view=view, lengths="exact",
-                                     workspace="exact", label="exact physics",
-                                     color="tab:green")
+            plotting.plot_trajectory(
+                arm,
+                k,
+                sweep,
+                ax,
+                view=view,
+                lengths="exact",
+                workspace="exact",
+                label="exact physics",
+                color="tab:green",
+            )
             ax.set_title(f"{'top' if view == 'xy' else 'side'} view")
-        figure.suptitle(f"Fig. 4{'cd'[index]}: configuration {config}, end-effector path "
-                        f"{relaxed:g} -> {final:g} mm")
+        figure.suptitle(
+            f"Fig. 4{'cd'[index]}: configuration {config}, end-effector path "
+            f"{relaxed:g} -> {final:g} mm"
+        )
         _save(figure, out, path_file)
         model = arm.forward(k, sweep).position
         exact = arm.forward(k, sweep, lengths="exact", workspace="exact").position
         gap = np.linalg.norm(model - exact, axis=1)
-        rows.append((f"Table I config. {config}: model vs experiment RMSE",
-                     f"{paper.REPORTED.table1_rmse_mm[index]} mm", "not computable",
-                     "measurements not published; paper model vs exact physics along the "
-                     f"sweep: RMS {np.sqrt(np.mean(gap ** 2)):.2f} mm, max {gap.max():.2f} mm"))
+        rows.append(
+            (
+                f"Table I config. {config}: model vs experiment RMSE",
+                f"{paper.REPORTED.table1_rmse_mm[index]} mm",
+                "not computable",
+                "measurements not published; paper model vs exact physics along the "
+                f"sweep: RMS {np.sqrt(np.mean(gap**2)):.2f} mm, max {gap.max():.2f} mm",
+            )
+        )
         done(f"Fig. 4 configuration {config}")
 
     low, high = paper.CONTROL_BOUNDS
@@ -137,13 +175,17 @@ def reproduce(out_dir: "str | pathlib.Path", progress: Callable[[str], None] = p
         runs[case] = run
         figure, ax = _figure(size=(6.4, 4.2))
         plotting.plot_stiffness_history(run, ax)
-        ax.set_title(f"Fig. 5{'ab'[index]}: {case}, goal {list(paper.FIG5_GOAL)} mm, "
-                     f"converged in {run.time:.2f} s")
+        ax.set_title(
+            f"Fig. 5{'ab'[index]}: {case}, goal {list(paper.FIG5_GOAL)} mm, "
+            f"converged in {run.time:.2f} s"
+        )
         _save(figure, out, f"fig5{'ab'[index]}_stiffness_{case.replace(' ', '')}.png")
         done(f"Fig. 5 {case}")
     uniform = StiffnessController(control, low, high, method="qp", uniformity=3.0)
-    penalised = {case: simulate(uniform, paper.FIG5_INITIAL[case], paper.FIG5_GOAL)
-                 for case in sorted(paper.FIG5_INITIAL)}
+    penalised = {
+        case: simulate(uniform, paper.FIG5_INITIAL[case], paper.FIG5_GOAL)
+        for case in sorted(paper.FIG5_INITIAL)
+    }
     from matplotlib.figure import Figure
 
     figure = Figure(figsize=(10.0, 4.0), dpi=110)
@@ -161,13 +203,24 @@ def reproduce(out_dir: "str | pathlib.Path", progress: Callable[[str], None] = p
         ring = run.stiffness[:, 0]
         return float((ring.std(axis=1) / ring.mean(axis=1)).min())
 
-    rows.append(("Fig. 5: both starts end at similar rings", "similar",
-                 f"plain: differ by {final_difference(list(runs.values())):.2f}; "
-                 f"uniformity 3/s: {final_difference(list(penalised.values())):.3f}",
-                 "largest difference of the mean-normalised final rings"))
-    rows.append(("Fig. 5 case 1 passes near uniform stiffness", "yes",
-                 f"plain: min spread {spread(runs['case 1']):.2f}; uniformity 3/s: "
-                 f"{spread(penalised['case 1']):.2f} (start 0.80)", "ring std / mean"))
+    rows.append(
+        (
+            "Fig. 5: both starts end at similar rings",
+            "similar",
+            f"plain: differ by {final_difference(list(runs.values())):.2f}; "
+            f"uniformity 3/s: {final_difference(list(penalised.values())):.3f}",
+            "largest difference of the mean-normalised final rings",
+        )
+    )
+    rows.append(
+        (
+            "Fig. 5 case 1 passes near uniform stiffness",
+            "yes",
+            f"plain: min spread {spread(runs['case 1']):.2f}; uniformity 3/s: "
+            f"{spread(penalised['case 1']):.2f} (start 0.80)",
+            "ring std / mean",
+        )
+    )
     done("Fig. 5 with the uniformity penalty")
 
     rng = np.random.default_rng(40)
@@ -176,32 +229,54 @@ def reproduce(out_dir: "str | pathlib.Path", progress: Callable[[str], None] = p
     for _ in range(paper.REPORTED.random_trials):
         goal = control.forward(rng.uniform(low, high, 6), rng.uniform(4.0, 9.5)).position
         random_runs.append(simulate(plain, rng.uniform(low, high, 6), goal))
-    goal_runs = [simulate(plain, rng.uniform(low, high, 6), paper.FIG5_GOAL)
-                 for _ in range(paper.REPORTED.goal_trials)]
+    goal_runs = [
+        simulate(plain, rng.uniform(low, high, 6), paper.FIG5_GOAL)
+        for _ in range(paper.REPORTED.goal_trials)
+    ]
     elapsed = time.perf_counter() - clock
     steps = sum(len(r.t) for r in random_runs + goal_runs)
     times = np.array([r.time for r in random_runs if r.converged])
     figure = Figure(figsize=(10.0, 4.0), dpi=110)
-    for index, (title, batch) in enumerate((("40 random goals", random_runs),
-                                            ("20 trials to the Fig. 5 goal", goal_runs))):
+    for index, (title, batch) in enumerate(
+        (("40 random goals", random_runs), ("20 trials to the Fig. 5 goal", goal_runs))
+    ):
         ax = figure.add_subplot(1, 2, index + 1)
         plotting.plot_control_error(batch, ax, tol=paper.REPORTED.tolerance_mm)
         ax.set_title(title)
     _save(figure, out, "control_trials.png")
-    rows.append(("40 random trials converge to < 0.05 mm",
-                 f"{paper.REPORTED.random_trials_converged}/40",
-                 f"{sum(r.converged for r in random_runs)}/40", "qp controller, gain 1"))
-    rows.append(("Convergence time of the 40 trials",
-                 f"{paper.REPORTED.convergence_time_mean_s:g} s "
-                 f"(sd {paper.REPORTED.convergence_time_sd_s:g} s)",
-                 f"{times.mean():.2f} s (sd {times.std():.2f} s)",
-                 "simulated seconds; scales with 1/gain (the paper's gain is not stated)"))
-    rows.append(("20 trials to the goal [0.9, 0.3, 4.5] converge",
-                 f"{paper.REPORTED.goal_trials_converged}/20",
-                 f"{sum(r.converged for r in goal_runs)}/20", "random initial stiffness"))
-    rows.append(("Time of one control action", "< 60 ms (MATLAB lsqlin)",
-                 f"{1e6 * elapsed / steps:.1f} us mean over {steps} steps",
-                 "whole closed-loop step in Rust, this machine"))
+    rows.append(
+        (
+            "40 random trials converge to < 0.05 mm",
+            f"{paper.REPORTED.random_trials_converged}/40",
+            f"{sum(r.converged for r in random_runs)}/40",
+            "qp controller, gain 1",
+        )
+    )
+    rows.append(
+        (
+            "Convergence time of the 40 trials",
+            f"{paper.REPORTED.convergence_time_mean_s:g} s "
+            f"(sd {paper.REPORTED.convergence_time_sd_s:g} s)",
+            f"{times.mean():.2f} s (sd {times.std():.2f} s)",
+            "simulated seconds; scales with 1/gain (the paper's gain is not stated)",
+        )
+    )
+    rows.append(
+        (
+            "20 trials to the goal [0.9, 0.3, 4.5] converge",
+            f"{paper.REPORTED.goal_trials_converged}/20",
+            f"{sum(r.converged for r in goal_runs)}/20",
+            "random initial stiffness",
+        )
+    )
+    rows.append(
+        (
+            "Time of one control action",
+            "< 60 ms (MATLAB lsqlin)",
+            f"{1e6 * elapsed / steps:.1f} us mean over {steps} steps",
+            "whole closed-loop step in Rust, this machine",
+        )
+    )
     done("control trials")
 
     write_summary(out / "summary.md", rows)
@@ -217,5 +292,10 @@ def format_table(rows: List[Tuple[str, str, str, str]]) -> str:
 
 def write_summary(path: pathlib.Path, rows: List[Tuple[str, str, str, str]]) -> None:
     files = "\n".join(f"- `{name}`: {what}" for name, what in FIGURES.items())
-    path.write_text("# stiffarm: the paper's results, reproduced\n\n" + format_table(rows)
-                    + "\n\n## Figures\n\n" + files + "\n")
+    path.write_text(
+        "# stiffarm: the paper's results, reproduced\n\n"
+        + format_table(rows)
+        + "\n\n## Figures\n\n"
+        + files
+        + "\n"
+    )

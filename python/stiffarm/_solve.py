@@ -46,14 +46,23 @@ class StiffnessSolution:
         return [f.name for f in fields(self)]
 
     def __repr__(self) -> str:
-        return (f"StiffnessSolution(success={self.success}, residual={self.residual:.3g} mm, "
-                f"tendon_length={self.tendon_length:.6g} mm, iterations={self.iterations}, "
-                f"stiffness shape {self.stiffness.shape})")
+        return (
+            f"StiffnessSolution(success={self.success}, residual={self.residual:.3g} mm, "
+            f"tendon_length={self.tendon_length:.6g} mm, iterations={self.iterations}, "
+            f"stiffness shape {self.stiffness.shape})"
+        )
 
 
-def solve_stiffness(arm: Arm, target: ArrayLike, k_min: ArrayLike, k_max: ArrayLike,
-                    tendon_length: Optional[float] = None, reference: Optional[ArrayLike] = None,
-                    prefer: str = "uniform", tol: float = 1e-9) -> StiffnessSolution:
+def solve_stiffness(
+    arm: Arm,
+    target: ArrayLike,
+    k_min: ArrayLike,
+    k_max: ArrayLike,
+    tendon_length: Optional[float] = None,
+    reference: Optional[ArrayLike] = None,
+    prefer: str = "uniform",
+    tol: float = 1e-9,
+) -> StiffnessSolution:
     """The stiffness ``(n_segments, n_springs)`` N/mm that puts the end effector exactly at
     ``target`` (mm), in the paper's model.
 
@@ -97,20 +106,29 @@ def chord(arm: Arm, point: np.ndarray) -> np.ndarray:
     at ``point``; ``point`` itself for a thin plate."""
     tip = arm._core.chord_for_face(0, point.tolist())
     if tip is None:
-        raise unreachable(f"target {point.tolist()} mm: no pose of positive length puts the "
-                          f"{arm.plate_thickness[0]} mm thick top plate's face there")
+        raise unreachable(
+            f"target {point.tolist()} mm: no pose of positive length puts the "
+            f"{arm.plate_thickness[0]} mm thick top plate's face there"
+        )
     return np.array(tip)
 
 
-def _solve_one_segment(arm: Arm, face: np.ndarray, low: np.ndarray, high: np.ndarray,
-                       ref: np.ndarray, tendon_length: Optional[float]) -> StiffnessSolution:
+def _solve_one_segment(
+    arm: Arm,
+    face: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    ref: np.ndarray,
+    tendon_length: Optional[float],
+) -> StiffnessSolution:
     point = chord(arm, face)
     d = float(np.linalg.norm(point))
     if tendon_length is not None and not np.isclose(tendon_length, d, rtol=1e-12):
         raise unreachable(
             f"target at distance {d} mm from the base, but a one-segment tip always lies at "
             f"the tendon length ({tendon_length} mm) from it",
-            distance=abs(d - float(tendon_length)))
+            distance=abs(d - float(tendon_length)),
+        )
     if not point[2] > 0:
         raise unreachable(f"target z = {point[2]} mm: a segment's tip stays above its base")
     l0 = float(arm.rest_length[0])
@@ -118,24 +136,41 @@ def _solve_one_segment(arm: Arm, face: np.ndarray, low: np.ndarray, high: np.nda
     if d >= l0 and np.hypot(*xi) > 0:
         raise unreachable(
             f"|target| = {d} mm is not shorter than the rest length {l0} mm: the segment is "
-            "straight there and stiffness cannot bend it", distance=float(np.hypot(*xi)))
+            "straight there and stiffness cannot bend it",
+            distance=float(np.hypot(*xi)),
+        )
     ring = arm._core.ring_for_tip(0, xi.tolist(), d, low.tolist(), high.tolist(), ref.tolist())
     if ring is None:
         region = reachable(arm, low, high, d)
-        chords = np.stack([region.radius * np.cos(region.angles),
-                           region.radius * np.sin(region.angles)], axis=1)
+        chords = np.stack(
+            [region.radius * np.cos(region.angles), region.radius * np.sin(region.angles)], axis=1
+        )
         raise unreachable(
             f"target {face.tolist()} mm: no stiffness within the bounds holds the tip there "
             f"at tendon length {d} mm",
-            distance=distance_to_polygon(xi, chords) if arm.plate_thickness[0] == 0 else None)
+            distance=distance_to_polygon(xi, chords) if arm.plate_thickness[0] == 0 else None,
+        )
     stiffness = np.array(ring).reshape(1, arm.n_springs)
     residual = float(np.linalg.norm(arm.forward(stiffness, d).position - face))
-    return StiffnessSolution(stiffness, d, residual, 0, True,
-                             "the ring closest to the reference with its equilibrium there")
+    return StiffnessSolution(
+        stiffness,
+        d,
+        residual,
+        0,
+        True,
+        "the ring closest to the reference with its equilibrium there",
+    )
 
 
-def _solve_arm(arm: Arm, point: np.ndarray, low: np.ndarray, high: np.ndarray, ref: np.ndarray,
-               tendon_length: Optional[float], tol: float) -> StiffnessSolution:
+def _solve_arm(
+    arm: Arm,
+    point: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    ref: np.ndarray,
+    tendon_length: Optional[float],
+    tol: float,
+) -> StiffnessSolution:
     rest = float(arm.rest_length.sum())
     start = float(np.clip(np.linalg.norm(point), 0.3 * rest, rest))
     limits = (0.05 * rest, rest, start)
@@ -146,9 +181,17 @@ def _solve_arm(arm: Arm, point: np.ndarray, low: np.ndarray, high: np.ndarray, r
     for attempt in range(6):
         start_k = ref if attempt == 0 else np.clip(ref * rng.uniform(0.5, 1.5, ref.size), low, high)
         solved = arm._core.solve_arm_stiffness(
-            point.tolist(), low.tolist(), high.tolist(), start_k.tolist(),
-            None if tendon_length is None else float(tendon_length), limits, "paper",
-            "project", float(tol), 200)
+            point.tolist(),
+            low.tolist(),
+            high.tolist(),
+            start_k.tolist(),
+            None if tendon_length is None else float(tendon_length),
+            limits,
+            "paper",
+            "project",
+            float(tol),
+            200,
+        )
         if best is None or solved[2] < best[2]:
             best = solved
         if solved[2] <= tol:
@@ -159,7 +202,14 @@ def _solve_arm(arm: Arm, point: np.ndarray, low: np.ndarray, high: np.ndarray, r
         raise unreachable(
             f"target {point.tolist()} mm: the bounded Gauss-Newton solve stopped "
             f"{residual:.6g} mm away (a local method: the target may be unreachable with "
-            "these bounds, or need another start via `reference`)", distance=float(residual))
-    return StiffnessSolution(np.array(k).reshape(arm.n_segments, arm.n_springs), float(tendon),
-                             float(residual), int(iterations), True,
-                             f"converged to within tol = {tol} mm")
+            "these bounds, or need another start via `reference`)",
+            distance=float(residual),
+        )
+    return StiffnessSolution(
+        np.array(k).reshape(arm.n_segments, arm.n_springs),
+        float(tendon),
+        float(residual),
+        int(iterations),
+        True,
+        f"converged to within tol = {tol} mm",
+    )

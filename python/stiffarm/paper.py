@@ -22,9 +22,21 @@ import numpy as np
 from ._arm import Arm
 
 __all__ = [
-    "HARDWARE", "CONTROL_SEGMENT", "Geometry", "Reported", "REPORTED", "FIG3_STIFFNESS",
-    "FIG3_TENDON", "TABLE1", "TABLE1_TENDON", "FIG5_GOAL", "FIG5_INITIAL", "CONTROL_BOUNDS",
-    "hardware_segment", "hardware_arm", "control_segment",
+    "HARDWARE",
+    "CONTROL_SEGMENT",
+    "Geometry",
+    "Reported",
+    "REPORTED",
+    "FIG3_STIFFNESS",
+    "FIG3_TENDON",
+    "TABLE1",
+    "TABLE1_TENDON",
+    "FIG5_GOAL",
+    "FIG5_INITIAL",
+    "CONTROL_BOUNDS",
+    "hardware_segment",
+    "hardware_arm",
+    "control_segment",
 ]
 
 
@@ -45,8 +57,9 @@ class Geometry:
 
     def arm(self, n_segments: int = 1) -> Arm:
         """An :class:`~stiffarm.Arm` of ``n_segments`` such segments."""
-        return Arm(n_segments, self.n_springs, self.rest_length, self.spring_radius,
-                   self.plate_radius)
+        return Arm(
+            n_segments, self.n_springs, self.rest_length, self.spring_radius, self.plate_radius
+        )
 
 
 #: The hardware prototype (Sec. V-A, Fig. 1): TPU springs of rest length 31 mm on a circle of
@@ -64,12 +77,20 @@ FIG3_TENDON = (31.0, 11.0)
 
 #: Table I: the 3-segment arm's two stiffness configurations, (3, 6) N/mm, base segment first.
 TABLE1: Dict[str, np.ndarray] = {
-    "I": _frozen([[1.57, 1.59, 1.63, 1.58, 1.60, 1.52],
-                  [1.41, 1.51, 2.09, 2.35, 2.19, 1.42],
-                  [1.27, 1.37, 1.83, 1.95, 1.86, 1.41]]),
-    "II": _frozen([[1.62, 1.60, 1.60, 0.58, 0.52, 0.52],
-                   [2.08, 1.83, 2.35, 1.94, 2.19, 1.86],
-                   [1.02, 1.37, 1.41, 1.42, 1.41, 1.27]]),
+    "I": _frozen(
+        [
+            [1.57, 1.59, 1.63, 1.58, 1.60, 1.52],
+            [1.41, 1.51, 2.09, 2.35, 2.19, 1.42],
+            [1.27, 1.37, 1.83, 1.95, 1.86, 1.41],
+        ]
+    ),
+    "II": _frozen(
+        [
+            [1.62, 1.60, 1.60, 0.58, 0.52, 0.52],
+            [2.08, 1.83, 2.35, 1.94, 2.19, 1.86],
+            [1.02, 1.37, 1.41, 1.42, 1.41, 1.27],
+        ]
+    ),
 }
 #: Sec. V-A: the tendon pulled from the relaxed 93 mm to 33 mm (I) and 28 mm (II).
 TABLE1_TENDON: Dict[str, Tuple[float, float]] = {"I": (93.0, 33.0), "II": (93.0, 28.0)}

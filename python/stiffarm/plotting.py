@@ -19,8 +19,14 @@ from ._arrays import require
 from ._control import ControlResult
 from ._reach import ReachableBoundary, ReachableSample
 
-__all__ = ["plot_arm", "plot_trajectory", "plot_energy_landscape", "plot_stiffness_history",
-           "plot_control_error", "plot_reachable"]
+__all__ = [
+    "plot_arm",
+    "plot_trajectory",
+    "plot_energy_landscape",
+    "plot_stiffness_history",
+    "plot_control_error",
+    "plot_reachable",
+]
 
 
 def _axes(ax: Any, three_d: bool) -> Any:
@@ -49,10 +55,19 @@ def _apply(transform: np.ndarray, local: np.ndarray) -> np.ndarray:
     return local @ transform[:3, :3].T + transform[:3, 3]
 
 
-def plot_arm(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax: Any = None, *,
-             lengths: str = "paper", workspace: str = "project", frames: bool = False,
-             color: Optional[str] = None, alpha: float = 1.0,
-             label: Optional[str] = None) -> Any:
+def plot_arm(
+    arm: Arm,
+    stiffness: ArrayLike,
+    tendon_length: ArrayLike,
+    ax: Any = None,
+    *,
+    lengths: str = "paper",
+    workspace: str = "project",
+    frames: bool = False,
+    color: Optional[str] = None,
+    alpha: float = 1.0,
+    label: Optional[str] = None,
+) -> Any:
     """Draw the arm in 3-D: plates as discs of radius ``R_o``, springs as straight lines
     between their attachment points (Eq. 2), the tendon through the plate centres, and the
     end effector. A batch of configurations is drawn as overlays.
@@ -64,26 +79,35 @@ def plot_arm(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax: Any =
         alpha: opacity; label: legend label of the tendon line.
     """
     ax = _axes(ax, True)
-    transforms = np.asarray(arm.frames(stiffness, tendon_length, lengths=lengths,
-                                       workspace=workspace))
+    transforms = np.asarray(
+        arm.frames(stiffness, tendon_length, lengths=lengths, workspace=workspace)
+    )
     transforms = transforms.reshape(-1, arm.n_segments + 1, 4, 4)
     angles = arm.spring_angles  # (n_segments, n_springs)
     rings = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
     circle_angles = np.linspace(0.0, 2.0 * np.pi, 73)
-    circle = np.stack([np.cos(circle_angles), np.sin(circle_angles),
-                       np.zeros_like(circle_angles)], axis=1)
-    Poly3DCollection = require("mpl_toolkits.mplot3d.art3d", "plot",
-                               "plot_arm").Poly3DCollection  # type: ignore[attr-defined]
+    circle = np.stack(
+        [np.cos(circle_angles), np.sin(circle_angles), np.zeros_like(circle_angles)], axis=1
+    )
+    Poly3DCollection = require("mpl_toolkits.mplot3d.art3d", "plot", "plot_arm").Poly3DCollection  # type: ignore[attr-defined]
 
     drawn = []
     for index, frame in enumerate(transforms):
         for plate in range(arm.n_segments + 1):
-            radius = float(max(arm.plate_radius[min(plate, arm.n_segments - 1)],
-                               arm.plate_radius[max(plate - 1, 0)]))
+            radius = float(
+                max(
+                    arm.plate_radius[min(plate, arm.n_segments - 1)],
+                    arm.plate_radius[max(plate - 1, 0)],
+                )
+            )
             outline = _apply(frame[plate], radius * circle)
-            disc = Poly3DCollection([outline], facecolor=color or "#9ecae1",
-                                    edgecolor=color or "#3182bd", alpha=0.12 * alpha,
-                                    linewidth=0.6)
+            disc = Poly3DCollection(
+                [outline],
+                facecolor=color or "#9ecae1",
+                edgecolor=color or "#3182bd",
+                alpha=0.12 * alpha,
+                linewidth=0.6,
+            )
             disc.set_gid("plate")
             ax.add_collection3d(disc)
             drawn.append(outline)
@@ -91,26 +115,38 @@ def plot_arm(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax: Any =
             attach = arm.spring_radius[segment] * rings[segment]
             bottom = _apply(frame[segment], attach)
             # The springs end on the top plate's inner face, its thickness below the frame.
-            top = _apply(frame[segment + 1],
-                         attach - [0.0, 0.0, float(arm.plate_thickness[segment])])
+            top = _apply(
+                frame[segment + 1], attach - [0.0, 0.0, float(arm.plate_thickness[segment])]
+            )
             for v in range(arm.n_springs):
-                (line,) = ax.plot(*np.stack([bottom[v], top[v]]).T, color=color or "0.35",
-                                  alpha=alpha, linewidth=1.2)
+                (line,) = ax.plot(
+                    *np.stack([bottom[v], top[v]]).T,
+                    color=color or "0.35",
+                    alpha=alpha,
+                    linewidth=1.2,
+                )
                 line.set_gid("spring")
         centres = frame[:, :3, 3]
-        (tendon,) = ax.plot(*centres.T, color=color or "tab:red", alpha=alpha, linewidth=1.5,
-                            label=label if index == 0 else None)
+        (tendon,) = ax.plot(
+            *centres.T,
+            color=color or "tab:red",
+            alpha=alpha,
+            linewidth=1.5,
+            label=label if index == 0 else None,
+        )
         tendon.set_gid("tendon")
-        tip = ax.scatter(*centres[-1], color=color or "tab:red", alpha=alpha, s=18,
-                         depthshade=False)
+        tip = ax.scatter(
+            *centres[-1], color=color or "tab:red", alpha=alpha, s=18, depthshade=False
+        )
         tip.set_gid("tip")
         if frames:
             scale = 0.5 * float(np.min(arm.spring_radius))
             for plate_frame in frame:
                 for axis, axis_color in zip(range(3), ("tab:red", "tab:green", "tab:blue")):
                     end = plate_frame[:3, 3] + scale * plate_frame[:3, axis]
-                    (arrow,) = ax.plot(*np.stack([plate_frame[:3, 3], end]).T,
-                                       color=axis_color, linewidth=0.8)
+                    (arrow,) = ax.plot(
+                        *np.stack([plate_frame[:3, 3], end]).T, color=axis_color, linewidth=0.8
+                    )
                     arrow.set_gid("frame")
         drawn.append(centres)
     _equal_3d(ax, np.concatenate(drawn))
@@ -126,10 +162,19 @@ def _draw_path(ax: Any, points: np.ndarray, view: str, **style: Any) -> Any:
     return line
 
 
-def plot_trajectory(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax: Any = None,
-                    *, measured: Optional[ArrayLike] = None, lengths: str = "paper",
-                    workspace: str = "project", view: str = "3d", label: str = "model",
-                    color: Optional[str] = None) -> Any:
+def plot_trajectory(
+    arm: Arm,
+    stiffness: ArrayLike,
+    tendon_length: ArrayLike,
+    ax: Any = None,
+    *,
+    measured: Optional[ArrayLike] = None,
+    lengths: str = "paper",
+    workspace: str = "project",
+    view: str = "3d",
+    label: str = "model",
+    color: Optional[str] = None,
+) -> Any:
     """The end-effector path over a tendon sweep (Fig. 3c, 4c-d), optionally against measured
     points.
 
@@ -142,8 +187,9 @@ def plot_trajectory(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax
     if view not in ("3d", "xy", "xz", "yz"):
         raise ValueError(f"view: got {view!r}, allowed: '3d', 'xy', 'xz', 'yz'")
     ax = _axes(ax, view == "3d")
-    positions = np.asarray(arm.forward(stiffness, tendon_length, lengths=lengths,
-                                       workspace=workspace).position).reshape(-1, 3)
+    positions = np.asarray(
+        arm.forward(stiffness, tendon_length, lengths=lengths, workspace=workspace).position
+    ).reshape(-1, 3)
     line = _draw_path(ax, positions, view, color=color or "tab:blue", label=label)
     line.set_gid("trajectory")
     points = [positions]
@@ -153,8 +199,16 @@ def plot_trajectory(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax
         if data.shape == positions.shape:
             rmse = float(np.sqrt(np.mean(np.sum((data - positions) ** 2, axis=1))))
             text += f" (RMSE {rmse:.3f} mm)"
-        marker = _draw_path(ax, data, view, linestyle="none", marker="o", markersize=3,
-                            color="tab:orange", label=text)
+        marker = _draw_path(
+            ax,
+            data,
+            view,
+            linestyle="none",
+            marker="o",
+            markersize=3,
+            color="tab:orange",
+            label=text,
+        )
         marker.set_gid("measured")
         points.append(data)
     if view == "3d":
@@ -169,10 +223,18 @@ def plot_trajectory(arm: Arm, stiffness: ArrayLike, tendon_length: ArrayLike, ax
     return ax
 
 
-def plot_energy_landscape(arm: Arm, stiffness: ArrayLike, length: float, ax: Any = None, *,
-                          segment: int = 0, extent: Optional[float] = None,
-                          resolution: int = 201, path_lengths: Optional[ArrayLike] = None,
-                          levels: int = 30) -> Any:
+def plot_energy_landscape(
+    arm: Arm,
+    stiffness: ArrayLike,
+    length: float,
+    ax: Any = None,
+    *,
+    segment: int = 0,
+    extent: Optional[float] = None,
+    resolution: int = 201,
+    path_lengths: Optional[ArrayLike] = None,
+    levels: int = 30,
+) -> Any:
     """One segment's energy (Eq. 13) over tip positions ``(x, y)`` at a fixed length (Fig. 3b),
     with its minimum, the plate-collision limit and, optionally, the minimum-energy path.
 
@@ -189,8 +251,13 @@ def plot_energy_landscape(arm: Arm, stiffness: ArrayLike, length: float, ax: Any
     ring = np.asarray(stiffness, dtype=float)
     if ring.ndim == 2:
         ring = ring[segment]
-    single = Arm(1, arm.n_springs, float(arm.rest_length[segment]),
-                 float(arm.spring_radius[segment]), float(arm.plate_radius[segment]))
+    single = Arm(
+        1,
+        arm.n_springs,
+        float(arm.rest_length[segment]),
+        float(arm.spring_radius[segment]),
+        float(arm.plate_radius[segment]),
+    )
     try:
         free = np.asarray(single.forward(ring, length, workspace="none").position[:2])
     except ValueError:  # the closed form has no pose without plates: no free minimum to show
@@ -206,17 +273,31 @@ def plot_energy_landscape(arm: Arm, stiffness: ArrayLike, length: float, ax: Any
     contour.set_gid("landscape")
     ax.figure.colorbar(contour, ax=ax, label="energy [N mm]")
     best = np.unravel_index(np.nanargmin(energy), energy.shape)
-    (minimum,) = ax.plot(x[best], y[best], marker="*", markersize=12, color="white",
-                         markeredgecolor="black", linestyle="none", label="grid minimum")
+    (minimum,) = ax.plot(
+        x[best],
+        y[best],
+        marker="*",
+        markersize=12,
+        color="white",
+        markeredgecolor="black",
+        linestyle="none",
+        label="grid minimum",
+    )
     minimum.set_gid("minimum")
     angles = np.linspace(0.0, 2.0 * np.pi, 181)
-    (circle,) = ax.plot(limit * np.cos(angles), limit * np.sin(angles), "w--", linewidth=1.0,
-                        label="collision limit (Eq. 3)")
+    (circle,) = ax.plot(
+        limit * np.cos(angles),
+        limit * np.sin(angles),
+        "w--",
+        linewidth=1.0,
+        label="collision limit (Eq. 3)",
+    )
     circle.set_gid("limit")
     if path_lengths is not None:
         tips = np.asarray(single.forward(ring, np.asarray(path_lengths, dtype=float)).position)
-        (path,) = ax.plot(tips[:, 0], tips[:, 1], color="tab:red", linewidth=1.5,
-                          label="equilibrium path")
+        (path,) = ax.plot(
+            tips[:, 0], tips[:, 1], color="tab:red", linewidth=1.5, label="equilibrium path"
+        )
         path.set_gid("path")
     ax.set_xlim(-extent, extent)
     ax.set_ylim(-extent, extent)
@@ -228,8 +309,7 @@ def plot_energy_landscape(arm: Arm, stiffness: ArrayLike, length: float, ax: Any
     return ax
 
 
-def plot_stiffness_history(result: ControlResult, ax: Any = None, *,
-                           segment: int = 0) -> Any:
+def plot_stiffness_history(result: ControlResult, ax: Any = None, *, segment: int = 0) -> Any:
     """Each spring's stiffness over controller time (Fig. 5)."""
     ax = _axes(ax, False)
     stiffness = result.stiffness[:, segment, :]
@@ -243,9 +323,14 @@ def plot_stiffness_history(result: ControlResult, ax: Any = None, *,
     return ax
 
 
-def plot_control_error(results: Union[ControlResult, Sequence[ControlResult]], ax: Any = None,
-                       *, tol: Optional[float] = None, log: bool = True,
-                       labels: Optional[Sequence[str]] = None) -> Any:
+def plot_control_error(
+    results: Union[ControlResult, Sequence[ControlResult]],
+    ax: Any = None,
+    *,
+    tol: Optional[float] = None,
+    log: bool = True,
+    labels: Optional[Sequence[str]] = None,
+) -> Any:
     """End-effector error ``|P - P_des|`` over controller time, one line per run, with the
     convergence tolerance."""
     ax = _axes(ax, False)
@@ -255,8 +340,9 @@ def plot_control_error(results: Union[ControlResult, Sequence[ControlResult]], a
         (line,) = ax.plot(run.t, run.error, linewidth=1.0, label=label)
         line.set_gid("error")
     if tol is not None:
-        tolerance = ax.axhline(tol, color="black", linestyle="--", linewidth=0.8,
-                               label=f"tolerance {tol:g} mm")
+        tolerance = ax.axhline(
+            tol, color="black", linestyle="--", linewidth=0.8, label=f"tolerance {tol:g} mm"
+        )
         tolerance.set_gid("tolerance")
     if log:
         ax.set_yscale("log")
@@ -268,21 +354,36 @@ def plot_control_error(results: Union[ControlResult, Sequence[ControlResult]], a
     return ax
 
 
-def plot_reachable(region: Union[ReachableBoundary, ReachableSample], ax: Any = None, *, color: str = "tab:blue",
-                   label: Optional[str] = None) -> Any:
+def plot_reachable(
+    region: Union[ReachableBoundary, ReachableSample],
+    ax: Any = None,
+    *,
+    color: str = "tab:blue",
+    label: Optional[str] = None,
+) -> Any:
     """The reachable end-effector positions of :func:`stiffarm.reachable`, seen from above:
     one segment's exact boundary as a closed curve (``gid="reachable"``), several segments'
     Monte-Carlo samples as points."""
     ax = _axes(ax, False)
     if isinstance(region, ReachableBoundary):
         closed = np.vstack([region.boundary, region.boundary[:1]])
-        (line,) = ax.plot(closed[:, 0], closed[:, 1], color=color,
-                          label=label or f"reachable at {region.tendon_length:g} mm")
+        (line,) = ax.plot(
+            closed[:, 0],
+            closed[:, 1],
+            color=color,
+            label=label or f"reachable at {region.tendon_length:g} mm",
+        )
         line.set_gid("reachable")
     else:
-        (points,) = ax.plot(region.samples[:, 0], region.samples[:, 1], ".", markersize=1.5,
-                            color=color, alpha=0.4,
-                            label=label or f"samples at {region.tendon_length:g} mm")
+        (points,) = ax.plot(
+            region.samples[:, 0],
+            region.samples[:, 1],
+            ".",
+            markersize=1.5,
+            color=color,
+            alpha=0.4,
+            label=label or f"samples at {region.tendon_length:g} mm",
+        )
         points.set_gid("reachable")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [mm]")

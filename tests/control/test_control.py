@@ -6,14 +6,12 @@ Our bounds: 0.05 <= k <= 2.0 N/mm (they hold Fig. 5's initial values 0.1 and 0.9
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm import paper
 
 K_MIN, K_MAX = 0.05, 2.0
 FIG5_GOAL = np.array([0.9, 0.3, 4.5])
-FIG5_INITIAL = {"case 1": np.array([0.9, 0.1, 0.9, 0.1, 0.9, 0.1]),
-                "case 2": np.full(6, 0.5)}
+FIG5_INITIAL = {"case 1": np.array([0.9, 0.1, 0.9, 0.1, 0.9, 0.1]), "case 2": np.full(6, 0.5)}
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +34,10 @@ def forty_trials(segment):
     """Sec. V-B: 40 trials from random stiffness to random reachable goals (qp, gain 1)."""
     rng = np.random.default_rng(40)
     ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method="qp")
-    return [stiffarm.simulate(ctrl, rng.uniform(K_MIN, K_MAX, 6), _random_reachable_goal(segment, rng))
-            for _ in range(40)]
+    return [
+        stiffarm.simulate(ctrl, rng.uniform(K_MIN, K_MAX, 6), _random_reachable_goal(segment, rng))
+        for _ in range(40)
+    ]
 
 
 def test_forty_random_trials_all_converge(forty_trials):
@@ -71,6 +71,7 @@ def test_uniformity_makes_fig5_end_alike_and_pass_near_uniform(segment):
     Similarity metric: the largest difference between the two final rings, each divided by its
     mean (dimensionless). Near-uniform: the ring's spread std/mean.
     """
+
     def runs(uniformity):
         ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, uniformity=uniformity)
         return [stiffarm.simulate(ctrl, FIG5_INITIAL[c], FIG5_GOAL) for c in sorted(FIG5_INITIAL)]
@@ -114,7 +115,7 @@ def test_lyapunov_method_never_increases_v_under_active_bounds(segment):
         run = stiffarm.simulate(ctrl, rng.uniform(0.3, 1.2, 6), goal, dt=0.01, t_max=300.0)
         v = run.lyapunov
         dt = 0.01
-        assert np.all(np.diff(v) <= 10 * dt ** 2 * v[:-1] + 1e-14)
+        assert np.all(np.diff(v) <= 10 * dt**2 * v[:-1] + 1e-14)
         active += int(run.bound_active.sum())
     assert active > 100  # the bounds really were active
 
@@ -176,8 +177,13 @@ def test_multi_segment_control_reaches_random_targets():
         for _ in range(15):
             tendon = rng.uniform(45.0, 85.0)
             goal = arm.forward(rng.uniform(0.3, 3.0, (3, 6)), tendon).position
-            run = stiffarm.simulate(ctrl, rng.uniform(0.3, 3.0, (3, 6)), goal, t_max=200.0,
-                                    tendon_length=rng.uniform(45.0, 85.0))
+            run = stiffarm.simulate(
+                ctrl,
+                rng.uniform(0.3, 3.0, (3, 6)),
+                goal,
+                t_max=200.0,
+                tendon_length=rng.uniform(45.0, 85.0),
+            )
             assert run.stiffness.min() >= 0.3 and run.stiffness.max() <= 3.0
             assert run.tendon_length.min() >= 40.0 - 1e-9 and run.tendon_length.max() <= 93.0
             converged += run.converged
@@ -203,7 +209,9 @@ def test_controller_bad_input(segment):
     with pytest.raises(ValueError, match="tendon_limits"):
         stiffarm.StiffnessController(segment, 0.1, 1.0, tendon_limits=(5, 10))
     ctrl = stiffarm.StiffnessController(segment, 0.1, 1.0)
-    with pytest.raises(ValueError, match=r"initial_stiffness at segment 1, spring 3.*\[k_min, k_max\]"):
+    with pytest.raises(
+        ValueError, match=r"initial_stiffness at segment 1, spring 3.*\[k_min, k_max\]"
+    ):
         stiffarm.simulate(ctrl, [0.5, 0.5, 1.5, 0.5, 0.5, 0.5], FIG5_GOAL)
     with pytest.raises(ValueError, match="dt"):
         stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, dt=0.0)
@@ -223,10 +231,12 @@ def test_controller_bad_input(segment):
 
 def test_controller_pickles(segment):
     import pickle
+
     ctrl = stiffarm.StiffnessController(segment, 0.1, 1.0, method="pinv", uniformity=2.0)
     again = pickle.loads(pickle.dumps(ctrl))
-    np.testing.assert_array_equal(again.rate(np.full(6, 0.5), FIG5_GOAL),
-                                  ctrl.rate(np.full(6, 0.5), FIG5_GOAL))
+    np.testing.assert_array_equal(
+        again.rate(np.full(6, 0.5), FIG5_GOAL), ctrl.rate(np.full(6, 0.5), FIG5_GOAL)
+    )
 
 
 def test_one_segment_control_with_a_thick_top_plate():

@@ -5,21 +5,21 @@ import copy
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm import paper
 
 
 def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
-    fields = table1_arm._core.evaluate("forward", np.ones((3, 6)), np.array(60.0), "paper",
-                                       "project")
+    fields = table1_arm._core.evaluate(
+        "forward", np.ones((3, 6)), np.array(60.0), "paper", "project"
+    )
     assert list(fields) == list(stiffarm.Pose._fields)
-    jacobian = table1_arm._core.evaluate("jacobian", np.ones((3, 6)), np.array(60.0), "paper",
-                                         "project")
+    jacobian = table1_arm._core.evaluate(
+        "jacobian", np.ones((3, 6)), np.array(60.0), "paper", "project"
+    )
     assert set(jacobian) == set(stiffarm.Jacobian._fields)
     with pytest.raises(stiffarm.InvalidOptionError, match="quantity"):
-        table1_arm._core.evaluate("everything", np.ones((3, 6)), np.array(60.0), "paper",
-                                  "project")
+        table1_arm._core.evaluate("everything", np.ones((3, 6)), np.array(60.0), "paper", "project")
 
 
 def test_solve_stiffness_returns_a_result_object():
@@ -28,8 +28,11 @@ def test_solve_stiffness_returns_a_result_object():
     assert isinstance(solution, stiffarm.StiffnessSolution)
     assert solution.success and solution["stiffness"] is solution.stiffness
     assert solution.tendon_length == pytest.approx(np.linalg.norm(paper.FIG5_GOAL))
-    np.testing.assert_allclose(segment.forward(solution.stiffness, solution.tendon_length)
-                               .position, paper.FIG5_GOAL, atol=1e-9)
+    np.testing.assert_allclose(
+        segment.forward(solution.stiffness, solution.tendon_length).position,
+        paper.FIG5_GOAL,
+        atol=1e-9,
+    )
     assert "residual" in solution.keys() and "StiffnessSolution(success=True" in repr(solution)
 
 

@@ -6,7 +6,6 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-
 import stiffarm  # noqa: E402
 from stiffarm import paper, plotting  # noqa: E402
 
@@ -49,8 +48,7 @@ def test_plot_trajectory_follows_the_pose_and_reports_rmse():
     sweep = np.linspace(31, 11, 41)
     model = arm.forward(paper.FIG3_STIFFNESS, sweep).position
     measured = model + 0.1
-    ax = plotting.plot_trajectory(arm, paper.FIG3_STIFFNESS, sweep, measured=measured,
-                                  view="xz")
+    ax = plotting.plot_trajectory(arm, paper.FIG3_STIFFNESS, sweep, measured=measured, view="xz")
     (line,) = _by_gid(ax, "trajectory")
     np.testing.assert_allclose(line.get_xdata(), model[:, 0])
     np.testing.assert_allclose(line.get_ydata(), model[:, 2])
@@ -62,8 +60,9 @@ def test_plot_trajectory_follows_the_pose_and_reports_rmse():
 
 def test_energy_landscape_minimum_sits_at_the_closed_form_tip():
     arm = paper.hardware_segment()
-    ax = plotting.plot_energy_landscape(arm, paper.FIG3_STIFFNESS, 20.0, resolution=301,
-                                        path_lengths=np.linspace(31, 11, 21))
+    ax = plotting.plot_energy_landscape(
+        arm, paper.FIG3_STIFFNESS, 20.0, resolution=301, path_lengths=np.linspace(31, 11, 21)
+    )
     (minimum,) = _by_gid(ax, "minimum")
     grid_min = np.array([minimum.get_xdata()[0], minimum.get_ydata()[0]])
     free = arm.forward(paper.FIG3_STIFFNESS, 20.0, workspace="none").position[:2]

@@ -4,7 +4,6 @@ import pathlib
 import re
 
 import numpy as np
-
 import stiffarm
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -24,10 +23,16 @@ def test_python_examples_run():
 
 
 def test_quoted_error_message_is_real():
-    arm = stiffarm.Arm(n_segments=3, n_springs=6, rest_length=31.0, spring_radius=25.0,
-                       plate_radius=63.0)
-    k = np.array([[1.62, 1.60, 1.60, 0.58, 0.52, 0.52], [2.08, 1.83, 2.35, 1.94, 2.19, 1.86],
-                  [1.02, 1.37, 1.41, 1.42, 1.41, 1.27]])
+    arm = stiffarm.Arm(
+        n_segments=3, n_springs=6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0
+    )
+    k = np.array(
+        [
+            [1.62, 1.60, 1.60, 0.58, 0.52, 0.52],
+            [2.08, 1.83, 2.35, 1.94, 2.19, 1.86],
+            [1.02, 1.37, 1.41, 1.42, 1.41, 1.27],
+        ]
+    )
     try:
         arm.forward(k, [40.0, 20.0])
     except ValueError as error:
@@ -39,8 +44,9 @@ def test_quoted_error_message_is_real():
 def test_ci_runs_the_readme_test_command():
     commands = re.findall(r"```bash\n(.*?)\n```", README, flags=re.S)
     main_job = commands[0].strip()
-    assert main_job == ('python3 -m pip install ".[plot]" && python3 -m stiffarm reproduce '
-                        '--out stiffarm-figures')
+    assert main_job == (
+        'python3 -m pip install ".[plot]" && python3 -m stiffarm reproduce --out stiffarm-figures'
+    )
     assert "stiffarm reproduce" in (ROOT / ".ci" / "run").read_text()
     install_and_test = commands[1].strip()
     assert install_and_test == 'python3 -m pip install ".[test]" && python3 -m pytest'

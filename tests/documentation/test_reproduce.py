@@ -5,16 +5,19 @@ import sys
 
 import numpy as np
 import pytest
-
 from stiffarm._reproduce import FIGURES
 
 
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("figures")
-    done = subprocess.run([sys.executable, "-m", "stiffarm", "reproduce", "--out", str(out)],
-                          capture_output=True, text=True, timeout=300,
-                          env={**__import__("os").environ, "MPLBACKEND": "Agg"})
+    done = subprocess.run(
+        [sys.executable, "-m", "stiffarm", "reproduce", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**__import__("os").environ, "MPLBACKEND": "Agg"},
+    )
     assert done.returncode == 0, done.stderr
     return out, done.stdout
 
@@ -48,8 +51,11 @@ def test_summary_reports_the_fig3_bend_towards_minus_x(reproduced):
     import re
 
     out, _ = reproduced
-    row = next(line for line in (out / "summary.md").read_text().splitlines()
-               if line.startswith("| Fig. 3: bends"))
+    row = next(
+        line
+        for line in (out / "summary.md").read_text().splitlines()
+        if line.startswith("| Fig. 3: bends")
+    )
     azimuth = float(re.search(r"azimuth (\d+) deg", row).group(1))
     assert 185 <= azimuth <= 195
 

@@ -7,6 +7,10 @@ import sys
 
 def test_mypy_strict_on_a_usage_file():
     usage = pathlib.Path(__file__).with_name("typing_usage.py")
-    done = subprocess.run([sys.executable, "-m", "mypy", "--strict", "--no-incremental",
-                           str(usage)], capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [sys.executable, "-m", "mypy", "--strict", "--no-incremental", str(usage)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stdout + done.stderr

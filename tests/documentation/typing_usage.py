@@ -2,7 +2,6 @@
 
 import numpy as np
 import numpy.typing as npt
-
 import stiffarm
 from stiffarm import paper
 
@@ -15,8 +14,9 @@ def tip_height(arm: stiffarm.Arm, stiffness: npt.NDArray[np.float64], tendon: fl
 
 def control() -> bool:
     ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0, method="qp")
-    result: stiffarm.ControlResult = stiffarm.simulate(ctrl, paper.FIG5_INITIAL["case 2"],
-                                                       paper.FIG5_GOAL)
+    result: stiffarm.ControlResult = stiffarm.simulate(
+        ctrl, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL
+    )
     return result.converged
 
 

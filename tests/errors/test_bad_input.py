@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm import paper
 from stiffarm.paper import TABLE1
@@ -57,21 +56,24 @@ def test_too_short_tendon_names_the_shortest_admissible_length(table1_arm):
     assert stated == pytest.approx(minimum, rel=1e-12)
 
 
-@pytest.mark.parametrize("kwargs, argument", [
-    (dict(n_springs=2), "n_springs"),
-    (dict(n_springs=-1), "n_springs"),
-    (dict(n_segments=0), "n_segments"),
-    (dict(rest_length=0.0), "rest_length"),
-    (dict(rest_length=-31.0), "rest_length"),
-    (dict(rest_length=np.nan), "rest_length"),
-    (dict(spring_radius=0.0), "spring_radius"),
-    (dict(spring_radius=np.inf), "spring_radius"),
-    (dict(plate_radius=-1.0), "plate_radius"),
-    (dict(plate_radius=10.0), "plate_radius"),  # smaller than spring_radius = 25
-    (dict(n_segments=3, rest_length=[31.0, 31.0]), "rest_length"),
-    (dict(rest_length=[[31.0]]), "rest_length"),
-    (dict(rest_length="long"), "rest_length"),
-])
+@pytest.mark.parametrize(
+    "kwargs, argument",
+    [
+        (dict(n_springs=2), "n_springs"),
+        (dict(n_springs=-1), "n_springs"),
+        (dict(n_segments=0), "n_segments"),
+        (dict(rest_length=0.0), "rest_length"),
+        (dict(rest_length=-31.0), "rest_length"),
+        (dict(rest_length=np.nan), "rest_length"),
+        (dict(spring_radius=0.0), "spring_radius"),
+        (dict(spring_radius=np.inf), "spring_radius"),
+        (dict(plate_radius=-1.0), "plate_radius"),
+        (dict(plate_radius=10.0), "plate_radius"),  # smaller than spring_radius = 25
+        (dict(n_segments=3, rest_length=[31.0, 31.0]), "rest_length"),
+        (dict(rest_length=[[31.0]]), "rest_length"),
+        (dict(rest_length="long"), "rest_length"),
+    ],
+)
 def test_bad_geometry(kwargs, argument):
     with pytest.raises(ValueError, match=argument):
         stiffarm.Arm(**kwargs)
@@ -89,12 +91,15 @@ def test_wrong_trailing_shape(table1_arm, shape):
 
 
 def test_batch_shapes_that_do_not_broadcast(table1_arm):
-    with pytest.raises(ValueError, match=r"do not broadcast.*stiffness \(4,\).*tendon_length \(3,\)"):
+    with pytest.raises(
+        ValueError, match=r"do not broadcast.*stiffness \(4,\).*tendon_length \(3,\)"
+    ):
         table1_arm.forward(_batch(), np.full(3, 50.0))
 
 
-@pytest.mark.parametrize("value", [np.array([1 + 1j] * 18).reshape(3, 6),
-                                   np.array([["a"] * 6] * 3)])
+@pytest.mark.parametrize(
+    "value", [np.array([1 + 1j] * 18).reshape(3, 6), np.array([["a"] * 6] * 3)]
+)
 def test_non_real_dtypes(table1_arm, value):
     with pytest.raises(ValueError, match="stiffness: expected real numbers"):
         table1_arm.forward(value, 50.0)
@@ -107,8 +112,9 @@ def test_none_is_reported_as_nan(table1_arm):
 
 def test_object_arrays_of_numbers_are_accepted(table1_arm):
     objects = TABLE1["I"].astype(object)
-    np.testing.assert_array_equal(table1_arm.forward(objects, 50.0).position,
-                                  table1_arm.forward(TABLE1["I"], 50.0).position)
+    np.testing.assert_array_equal(
+        table1_arm.forward(objects, 50.0).position, table1_arm.forward(TABLE1["I"], 50.0).position
+    )
 
 
 def test_unknown_and_incompatible_modes(table1_arm):
@@ -133,9 +139,9 @@ def test_workspace_none_without_a_pose_is_an_error():
 # An independent review found this defect (the test failed before its fix).
 def test_absurd_counts_are_value_errors_not_aborts():
     with pytest.raises(ValueError, match="n_springs: got 1000000000000, allowed"):
-        stiffarm.Arm(n_segments=1, n_springs=10 ** 12)
+        stiffarm.Arm(n_segments=1, n_springs=10**12)
     with pytest.raises(ValueError, match="n_segments"):
-        stiffarm.Arm(n_segments=10 ** 12)
+        stiffarm.Arm(n_segments=10**12)
     with pytest.raises(TypeError):
         stiffarm.Arm(n_segments=True)
 

@@ -6,7 +6,6 @@ import re
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm import paper
 
@@ -23,73 +22,193 @@ def _with(index, value, base=K):
 
 
 BATTERY = [
-    ("NaN in stiffness", lambda: ARM.forward(_with((1, 2), np.nan), 50.0), ValueError,
-     r"stiffness at segment 2, spring 3: got NaN, allowed: finite, within"),
-    ("inf in stiffness", lambda: ARM.jacobian(_with((0, 0), np.inf), 50.0), ValueError,
-     r"stiffness at segment 1, spring 1: got inf"),
-    ("NaN or inf tendon length", lambda: ARM.forward(K, [50.0, np.nan]), ValueError,
-     r"tendon_length at batch index \(1,\): got NaN, allowed: finite and > 0 mm"),
-    ("NaN or inf in the geometry", lambda: stiffarm.Arm(3, 6, [31.0, np.inf, 31.0], 25.0),
-     ValueError, r"rest_length at segment 2: got inf, allowed: finite and > 0 mm"),
-    ("NaN or inf in a target", lambda: stiffarm.solve_stiffness(SEGMENT, [np.nan, 0, 5], 0.1, 1),
-     ValueError, r"target: expected a finite position"),
-    ("negative stiffness", lambda: ARM.forward(_with((2, 5), -1.0), 50.0), ValueError,
-     r"stiffness at segment 3, spring 6: got -1"),
-    ("zero stiffness", lambda: ARM.forward(_with((0, 3), 0.0), 50.0), ValueError,
-     r"stiffness at segment 1, spring 4: got 0"),
-    ("all-zero ring", lambda: ARM.forward(_with(1, 0.0), 50.0), ValueError,
-     r"stiffness at segment 2, spring 1: got 0"),
-    ("stiffness outside [1e-100, 1e100] N/mm", lambda: ARM.forward(_with((0, 0), 1e-200), 50.0),
-     ValueError, r"within \[1e-100, 1e100\] N/mm"),
-    ("a ring with A numerically singular", lambda: stiffarm.Arm(1, 4).forward(
-        [1.0, 1e-15, 1.0, 1e-15], 20.0), ValueError, r"condition number <= 1e13"),
+    (
+        "NaN in stiffness",
+        lambda: ARM.forward(_with((1, 2), np.nan), 50.0),
+        ValueError,
+        r"stiffness at segment 2, spring 3: got NaN, allowed: finite, within",
+    ),
+    (
+        "inf in stiffness",
+        lambda: ARM.jacobian(_with((0, 0), np.inf), 50.0),
+        ValueError,
+        r"stiffness at segment 1, spring 1: got inf",
+    ),
+    (
+        "NaN or inf tendon length",
+        lambda: ARM.forward(K, [50.0, np.nan]),
+        ValueError,
+        r"tendon_length at batch index \(1,\): got NaN, allowed: finite and > 0 mm",
+    ),
+    (
+        "NaN or inf in the geometry",
+        lambda: stiffarm.Arm(3, 6, [31.0, np.inf, 31.0], 25.0),
+        ValueError,
+        r"rest_length at segment 2: got inf, allowed: finite and > 0 mm",
+    ),
+    (
+        "NaN or inf in a target",
+        lambda: stiffarm.solve_stiffness(SEGMENT, [np.nan, 0, 5], 0.1, 1),
+        ValueError,
+        r"target: expected a finite position",
+    ),
+    (
+        "negative stiffness",
+        lambda: ARM.forward(_with((2, 5), -1.0), 50.0),
+        ValueError,
+        r"stiffness at segment 3, spring 6: got -1",
+    ),
+    (
+        "zero stiffness",
+        lambda: ARM.forward(_with((0, 3), 0.0), 50.0),
+        ValueError,
+        r"stiffness at segment 1, spring 4: got 0",
+    ),
+    (
+        "all-zero ring",
+        lambda: ARM.forward(_with(1, 0.0), 50.0),
+        ValueError,
+        r"stiffness at segment 2, spring 1: got 0",
+    ),
+    (
+        "stiffness outside [1e-100, 1e100] N/mm",
+        lambda: ARM.forward(_with((0, 0), 1e-200), 50.0),
+        ValueError,
+        r"within \[1e-100, 1e100\] N/mm",
+    ),
+    (
+        "a ring with A numerically singular",
+        lambda: stiffarm.Arm(1, 4).forward([1.0, 1e-15, 1.0, 1e-15], 20.0),
+        ValueError,
+        r"condition number <= 1e13",
+    ),
     ("n_springs < 3", lambda: stiffarm.Arm(1, 2), ValueError, r"n_springs: got 2, allowed"),
-    ("non-positive geometry", lambda: stiffarm.Arm(1, 6, 31.0, 0.0), ValueError,
-     r"spring_radius at segment 1: got 0, allowed: finite and > 0 mm"),
-    ("plate_radius < spring_radius", lambda: stiffarm.Arm(1, 6, 31.0, 25.0, 20.0), ValueError,
-     r"plate_radius at segment 1: got 20, allowed: >= spring_radius \(25 mm\)"),
-    ("wrong trailing shape", lambda: ARM.forward(np.ones((3, 5)), 50.0), ValueError,
-     r"stiffness: got shape \(3, 5\), expected \(\.\.\., 3, 6\)"),
-    ("mismatched batch shapes", lambda: ARM.forward(np.stack([K] * 4), np.full(3, 50.0)),
-     ValueError, r"batch shapes do not broadcast"),
-    ("object dtype", lambda: ARM.forward(np.array([["x"] * 6] * 3, dtype=object), 50.0),
-     ValueError, r"stiffness: expected real numbers, got an array of dtype object"),
-    ("complex dtype", lambda: ARM.forward(K + 1j, 50.0), ValueError,
-     r"stiffness: expected real numbers.*complex"),
-    ("negative tendon length", lambda: ARM.forward(K, -1.0), ValueError,
-     r"tendon_length: got -1, allowed: finite and > 0 mm"),
-    ("zero tendon length", lambda: ARM.forward(K, 0.0), ValueError,
-     r"tendon_length: got 0, allowed: finite and > 0 mm"),
-    ("tendon too short for Eq. 18", lambda: ARM.forward(paper.TABLE1["II"], 15.0), ValueError,
-     r"tendon_length: got 15 mm, .*only for tendon_length > [0-9.]+ mm"),
-    ("unknown option", lambda: ARM.forward(K, 50.0, lengths="approx"), ValueError,
-     r"lengths: got 'approx', allowed: 'paper', 'exact'"),
-    ("k_min > k_max", lambda: stiffarm.StiffnessController(SEGMENT, 1.0, 0.5), ValueError,
-     r"k_max at segment 1, spring 1: got 0.5, allowed: finite and >= k_min \(1 N/mm\)"),
-    ("initial stiffness outside the bounds", lambda: stiffarm.simulate(
-        CTRL, [3.0, 1, 1, 1, 1, 1], paper.FIG5_GOAL), ValueError,
-     r"initial_stiffness at segment 1, spring 1: got 3, allowed: within \[k_min, k_max\]"),
-    ("dt <= 0", lambda: stiffarm.simulate(CTRL, np.full(6, 0.5), paper.FIG5_GOAL, dt=-0.01),
-     ValueError, r"dt: got -0.01, allowed: finite and > 0 s"),
-    ("unreachable target", lambda: stiffarm.solve_stiffness(SEGMENT, [4.0, 0.0, 3.0], 0.05, 2.0),
-     stiffarm.UnreachableError, r"no stiffness within the bounds holds the tip there"),
-    ("spring_angles of the wrong shape", lambda: stiffarm.Arm(3, 6, spring_angles=np.zeros(5)),
-     ValueError, r"spring_angles: expected radians of shape \(6,\) .* or \(3, 6\)"),
-    ("NaN or inf in spring_angles", lambda: stiffarm.Arm(1, 3, spring_angles=[0, 1, np.nan]),
-     ValueError, r"spring_angles at spring 3: got NaN, allowed: finite \(rad\)"),
-    ("two springs at one angle", lambda: stiffarm.Arm(
-        2, 3, spring_angles=[[0, 1, 2], [0, 2, 2 + 2 * np.pi]]), ValueError,
-     r"spring_angles: at segment 2, spring 2: springs 2 and 3 sit at the same angle"),
-    ("springs on one line through the centre", lambda: stiffarm.Arm(
-        1, 4, spring_angles=[0, 1e-6, np.pi, np.pi + 1e-6]), ValueError,
-     r"spring_angles: the springs lie \(nearly\) on one line through the centre"),
-    ("NaN or inf ring_offset", lambda: stiffarm.Arm(2, 6, ring_offset=[0.0, np.inf]), ValueError,
-     r"ring_offset at segment 2: got inf, allowed: finite \(rad\)"),
-    ("negative plate_thickness", lambda: stiffarm.Arm(2, 6, plate_thickness=[4.0, -1.0]),
-     ValueError, r"plate_thickness at segment 2: got -1, allowed: finite and >= 0 mm"),
-    ("plate_thickness per plate of the wrong length", lambda: stiffarm.Arm(
-        3, 6, plate_thickness=[4.0, 4.0]), ValueError,
-     r"plate_thickness: expected a scalar or one value per segment \(shape \(3,\)\)"),
+    (
+        "non-positive geometry",
+        lambda: stiffarm.Arm(1, 6, 31.0, 0.0),
+        ValueError,
+        r"spring_radius at segment 1: got 0, allowed: finite and > 0 mm",
+    ),
+    (
+        "plate_radius < spring_radius",
+        lambda: stiffarm.Arm(1, 6, 31.0, 25.0, 20.0),
+        ValueError,
+        r"plate_radius at segment 1: got 20, allowed: >= spring_radius \(25 mm\)",
+    ),
+    (
+        "wrong trailing shape",
+        lambda: ARM.forward(np.ones((3, 5)), 50.0),
+        ValueError,
+        r"stiffness: got shape \(3, 5\), expected \(\.\.\., 3, 6\)",
+    ),
+    (
+        "mismatched batch shapes",
+        lambda: ARM.forward(np.stack([K] * 4), np.full(3, 50.0)),
+        ValueError,
+        r"batch shapes do not broadcast",
+    ),
+    (
+        "object dtype",
+        lambda: ARM.forward(np.array([["x"] * 6] * 3, dtype=object), 50.0),
+        ValueError,
+        r"stiffness: expected real numbers, got an array of dtype object",
+    ),
+    (
+        "complex dtype",
+        lambda: ARM.forward(K + 1j, 50.0),
+        ValueError,
+        r"stiffness: expected real numbers.*complex",
+    ),
+    (
+        "negative tendon length",
+        lambda: ARM.forward(K, -1.0),
+        ValueError,
+        r"tendon_length: got -1, allowed: finite and > 0 mm",
+    ),
+    (
+        "zero tendon length",
+        lambda: ARM.forward(K, 0.0),
+        ValueError,
+        r"tendon_length: got 0, allowed: finite and > 0 mm",
+    ),
+    (
+        "tendon too short for Eq. 18",
+        lambda: ARM.forward(paper.TABLE1["II"], 15.0),
+        ValueError,
+        r"tendon_length: got 15 mm, .*only for tendon_length > [0-9.]+ mm",
+    ),
+    (
+        "unknown option",
+        lambda: ARM.forward(K, 50.0, lengths="approx"),
+        ValueError,
+        r"lengths: got 'approx', allowed: 'paper', 'exact'",
+    ),
+    (
+        "k_min > k_max",
+        lambda: stiffarm.StiffnessController(SEGMENT, 1.0, 0.5),
+        ValueError,
+        r"k_max at segment 1, spring 1: got 0.5, allowed: finite and >= k_min \(1 N/mm\)",
+    ),
+    (
+        "initial stiffness outside the bounds",
+        lambda: stiffarm.simulate(CTRL, [3.0, 1, 1, 1, 1, 1], paper.FIG5_GOAL),
+        ValueError,
+        r"initial_stiffness at segment 1, spring 1: got 3, allowed: within \[k_min, k_max\]",
+    ),
+    (
+        "dt <= 0",
+        lambda: stiffarm.simulate(CTRL, np.full(6, 0.5), paper.FIG5_GOAL, dt=-0.01),
+        ValueError,
+        r"dt: got -0.01, allowed: finite and > 0 s",
+    ),
+    (
+        "unreachable target",
+        lambda: stiffarm.solve_stiffness(SEGMENT, [4.0, 0.0, 3.0], 0.05, 2.0),
+        stiffarm.UnreachableError,
+        r"no stiffness within the bounds holds the tip there",
+    ),
+    (
+        "spring_angles of the wrong shape",
+        lambda: stiffarm.Arm(3, 6, spring_angles=np.zeros(5)),
+        ValueError,
+        r"spring_angles: expected radians of shape \(6,\) .* or \(3, 6\)",
+    ),
+    (
+        "NaN or inf in spring_angles",
+        lambda: stiffarm.Arm(1, 3, spring_angles=[0, 1, np.nan]),
+        ValueError,
+        r"spring_angles at spring 3: got NaN, allowed: finite \(rad\)",
+    ),
+    (
+        "two springs at one angle",
+        lambda: stiffarm.Arm(2, 3, spring_angles=[[0, 1, 2], [0, 2, 2 + 2 * np.pi]]),
+        ValueError,
+        r"spring_angles: at segment 2, spring 2: springs 2 and 3 sit at the same angle",
+    ),
+    (
+        "springs on one line through the centre",
+        lambda: stiffarm.Arm(1, 4, spring_angles=[0, 1e-6, np.pi, np.pi + 1e-6]),
+        ValueError,
+        r"spring_angles: the springs lie \(nearly\) on one line through the centre",
+    ),
+    (
+        "NaN or inf ring_offset",
+        lambda: stiffarm.Arm(2, 6, ring_offset=[0.0, np.inf]),
+        ValueError,
+        r"ring_offset at segment 2: got inf, allowed: finite \(rad\)",
+    ),
+    (
+        "negative plate_thickness",
+        lambda: stiffarm.Arm(2, 6, plate_thickness=[4.0, -1.0]),
+        ValueError,
+        r"plate_thickness at segment 2: got -1, allowed: finite and >= 0 mm",
+    ),
+    (
+        "plate_thickness per plate of the wrong length",
+        lambda: stiffarm.Arm(3, 6, plate_thickness=[4.0, 4.0]),
+        ValueError,
+        r"plate_thickness: expected a scalar or one value per segment \(shape \(3,\)\)",
+    ),
 ]
 
 
@@ -104,8 +223,11 @@ def test_bad_input_raises_a_clear_error(label, call, error, pattern):
 def test_the_readme_table_lists_exactly_these_cases():
     readme = (pathlib.Path(__file__).resolve().parents[2] / "README.md").read_text()
     section = readme.split("### Bad input")[1].split("\n## ")[0]
-    rows = [line.split("|")[1].strip() for line in section.splitlines()
-            if line.startswith("| ") and not line.startswith("| case") and "---" not in line]
+    rows = [
+        line.split("|")[1].strip()
+        for line in section.splitlines()
+        if line.startswith("| ") and not line.startswith("| case") and "---" not in line
+    ]
     assert rows == [row[0] for row in BATTERY]
 
 

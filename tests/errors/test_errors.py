@@ -3,14 +3,18 @@ with the argument and batch index attached."""
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm import paper
 
 
 def test_the_hierarchy():
-    for name in ("InvalidOptionError", "NoPoseError", "TendonTooShortError", "UnreachableError",
-                 "NotDifferentiableError"):
+    for name in (
+        "InvalidOptionError",
+        "NoPoseError",
+        "TendonTooShortError",
+        "UnreachableError",
+        "NotDifferentiableError",
+    ):
         error = getattr(stiffarm, name)
         assert issubclass(error, stiffarm.StiffarmError) and issubclass(error, ValueError)
     assert issubclass(stiffarm.SolverError, RuntimeError)

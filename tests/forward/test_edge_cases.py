@@ -3,7 +3,6 @@ springs, batches of one and of ten million."""
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm import paper
 
@@ -16,7 +15,9 @@ def test_tendon_exactly_at_the_rest_length_has_no_bending_authority():
     assert pose.tendon_force == 0.0
     assert np.all(arm.control_matrix(k, 93.0) == 0.0)
     jac = arm.jacobian(k, 93.0)
-    assert np.all(jac.position_by_stiffness == 0.0) and np.all(np.isfinite(jac.position_by_tendon_length))
+    assert np.all(jac.position_by_stiffness == 0.0) and np.all(
+        np.isfinite(jac.position_by_tendon_length)
+    )
     segment = paper.control_segment()
     ctrl = stiffarm.StiffnessController(segment, 0.05, 2.0)
     with pytest.raises(ValueError, match="no authority"):
@@ -57,10 +58,11 @@ def test_length_scales_scale_exactly(scale):
     for modes in (dict(), dict(lengths="exact", workspace="exact")):
         a = base.forward(k, tendon, **modes)
         b = scaled.forward(k, tendon * scale, **modes)
-        np.testing.assert_allclose(b.position, a.position * scale, rtol=1e-12,
-                                   atol=1e-12 * scale * 93)
+        np.testing.assert_allclose(
+            b.position, a.position * scale, rtol=1e-12, atol=1e-12 * scale * 93
+        )
         np.testing.assert_allclose(b.tendon_force, a.tendon_force * scale, rtol=1e-11)
-        np.testing.assert_allclose(b.energy, a.energy * scale ** 2, rtol=1e-11)
+        np.testing.assert_allclose(b.energy, a.energy * scale**2, rtol=1e-11)
         np.testing.assert_array_equal(a.at_limit, b.at_limit)
 
 
@@ -73,11 +75,15 @@ def test_many_springs(n_springs):
     assert np.all(np.isfinite(pose.position))
     rolled = arm.forward(np.roll(k, 1, axis=-1), 30.0)
     angle = 2 * np.pi / n_springs
-    turn = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    turn = np.array(
+        [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]]
+    )
     np.testing.assert_allclose(rolled.position, turn @ pose.position, atol=1e-10)
     jac = arm.jacobian(k, 30.0)
     assert jac.position_by_stiffness.shape == (3, 2, n_springs)
-    np.testing.assert_allclose(np.einsum("rnv,nv->r", jac.position_by_stiffness, k), 0.0, atol=1e-10)
+    np.testing.assert_allclose(
+        np.einsum("rnv,nv->r", jac.position_by_stiffness, k), 0.0, atol=1e-10
+    )
 
 
 def test_a_batch_of_one():
@@ -93,5 +99,6 @@ def test_a_batch_of_ten_million():
     pose = arm.forward(paper.FIG3_STIFFNESS, tendon)
     assert pose.position.shape == (10_000_000, 3)
     for j in (0, 4_999_999, 9_999_999):
-        np.testing.assert_array_equal(pose.position[j],
-                                      arm.forward(paper.FIG3_STIFFNESS, tendon[j]).position)
+        np.testing.assert_array_equal(
+            pose.position[j], arm.forward(paper.FIG3_STIFFNESS, tendon[j]).position
+        )

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 import reference
 import stiffarm
 from stiffarm import paper
@@ -24,8 +23,8 @@ def test_exact_workspace_is_the_minimum_on_the_collision_disc(seed, random_arm):
     tips = _local_tips(arm, stiffness, tendon, workspace="exact")
     for i in range(arm.n_segments):
         expected, on_boundary = reference.brute_force_disc(
-            stiffness[i], arm.rest_length[i], arm.spring_radius[i], arm.plate_radius[i],
-            lengths[i])
+            stiffness[i], arm.rest_length[i], arm.spring_radius[i], arm.plate_radius[i], lengths[i]
+        )
         assert pose.at_limit[i] == on_boundary
         np.testing.assert_allclose(tips[i], expected, rtol=0, atol=1e-6)
 
@@ -37,8 +36,9 @@ def test_exact_workspace_beats_the_projection_where_the_limit_binds(fig3_arm):
     assert projected.at_limit.all() and exact.at_limit.all()
     assert np.all(exact.energy < projected.energy)
     # Both on the boundary circle, at different azimuths (A is anisotropic).
-    np.testing.assert_allclose(np.hypot(*exact.position[:, :2].T),
-                               np.hypot(*projected.position[:, :2].T), rtol=1e-12)
+    np.testing.assert_allclose(
+        np.hypot(*exact.position[:, :2].T), np.hypot(*projected.position[:, :2].T), rtol=1e-12
+    )
     azimuth = lambda p: np.arctan2(p[:, 1], p[:, 0])  # noqa: E731
     assert np.all(np.abs(azimuth(exact.position) - azimuth(projected.position)) > 1e-3)
 
@@ -50,8 +50,12 @@ def test_exact_disc_optimality_conditions(fig3_arm):
         pose = fig3_arm.forward(FIG3_STIFFNESS, tendon, workspace="exact")
         d = pose.segment_lengths[0]
         s = pose.position[:2] / d
-        energy = lambda s_: reference.segment_energy(reference.tip_from_s(s_, d), FIG3_STIFFNESS,  # noqa: E731
-                                                     31.0, 25.0)
+        energy = lambda s_: reference.segment_energy(
+            reference.tip_from_s(s_, d),
+            FIG3_STIFFNESS,  # noqa: E731
+            31.0,
+            25.0,
+        )
         h = 1e-6
         gradient = np.array([(energy(s + h * e) - energy(s - h * e)) / (2 * h) for e in np.eye(2)])
         scale = np.abs(gradient).max() + FIG3_STIFFNESS.sum() * 25.0 * (31.0 - d)
@@ -77,8 +81,12 @@ def test_exact_lengths_without_plates_are_the_brute_force_minimum(seed, random_a
         if np.all(pose.segment_lengths > 0.05 * arm.rest_length):
             break
     position, lengths, energy = reference.brute_force_exact_lengths_free(
-        stiffness, arm.rest_length, arm.spring_radius, tendon,
-        reference.paper_lengths(stiffness, arm.rest_length, tendon)[0])
+        stiffness,
+        arm.rest_length,
+        arm.spring_radius,
+        tendon,
+        reference.paper_lengths(stiffness, arm.rest_length, tendon)[0],
+    )
     np.testing.assert_allclose(pose.segment_lengths, lengths, atol=1e-6)
     np.testing.assert_allclose(pose.position, position, atol=1e-6)
     assert pose.energy == pytest.approx(energy, rel=1e-9)
@@ -87,9 +95,12 @@ def test_exact_lengths_without_plates_are_the_brute_force_minimum(seed, random_a
     theta = arm.spring_angles  # (n_segments, n_springs)
     e = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
     b = np.einsum("nv,nvi->ni", stiffness, e)
-    k_eff = stiffness.sum(axis=1) - np.einsum("ni,ni->n", b, np.linalg.solve(a, b[..., None])[..., 0])
-    np.testing.assert_allclose(k_eff * (arm.rest_length - pose.segment_lengths),
-                               pose.tendon_force, rtol=1e-9)
+    k_eff = stiffness.sum(axis=1) - np.einsum(
+        "ni,ni->n", b, np.linalg.solve(a, b[..., None])[..., 0]
+    )
+    np.testing.assert_allclose(
+        k_eff * (arm.rest_length - pose.segment_lengths), pose.tendon_force, rtol=1e-9
+    )
     # Never more energy than the paper's lengths.
     assert pose.energy <= arm.forward(stiffness, tendon, workspace="none").energy + 1e-12
 
@@ -100,8 +111,13 @@ def test_exact_lengths_with_plates_against_slsqp(seed, random_arm):
     arm, stiffness, tendon = random_arm(rng, plate_factor=(2.0, 6.0))
     pose = arm.forward(stiffness, tendon, lengths="exact", workspace="exact")
     _, lengths, energy = reference.brute_force_exact_with_plates(
-        stiffness, arm.rest_length, arm.spring_radius, arm.plate_radius, tendon,
-        pose.segment_lengths * 0.9 + 0.1 * tendon / arm.n_segments)
+        stiffness,
+        arm.rest_length,
+        arm.spring_radius,
+        arm.plate_radius,
+        tendon,
+        pose.segment_lengths * 0.9 + 0.1 * tendon / arm.n_segments,
+    )
     # A general solver stalls near 1e-5 mm on these flat minima: compare energies (SLSQP's
     # landed on the feasible set, see the reference).
     assert pose.energy <= energy * (1 + 1e-9)
@@ -116,9 +132,14 @@ def test_exact_modes_on_the_design_worked_example(table1_arm):
     np.testing.assert_allclose(pose.segment_lengths, [5.127, 20.410, 14.463], atol=6e-4)
 
 
-@pytest.mark.parametrize("modes", [dict(lengths="exact", workspace="exact"),
-                                   dict(lengths="exact", workspace="none"),
-                                   dict(lengths="paper", workspace="exact")])
+@pytest.mark.parametrize(
+    "modes",
+    [
+        dict(lengths="exact", workspace="exact"),
+        dict(lengths="exact", workspace="none"),
+        dict(lengths="paper", workspace="exact"),
+    ],
+)
 def test_slack_tendon_rests_straight_in_every_mode(table1_arm, modes):
     pose = table1_arm.forward(TABLE1["I"], [93.0, 120.0], **modes)
     np.testing.assert_allclose(pose.position, [[0, 0, 93.0]] * 2, atol=1e-12)
@@ -143,7 +164,8 @@ def test_energy_landscape_is_eq13_and_its_minimum_is_the_closed_form(fig3_arm):
     for j in [(0, 0), (150, 150), (37, 201)]:
         tip = reference.tip_from_xi(np.array([x[j], y[j]]), d)
         assert landscape[j] == pytest.approx(
-            reference.segment_energy(tip, FIG3_STIFFNESS, 31.0, 25.0), rel=1e-12)
+            reference.segment_energy(tip, FIG3_STIFFNESS, 31.0, 25.0), rel=1e-12
+        )
     free = fig3_arm.forward(FIG3_STIFFNESS, d, workspace="none").position[:2]
     best = np.unravel_index(np.argmin(landscape), landscape.shape)
     assert np.hypot(x[best] - free[0], y[best] - free[1]) <= 0.02 * np.sqrt(2) + 1e-12
@@ -176,12 +198,13 @@ def test_whole_arm_program_shares_one_tendon_force(table1_arm):
 # An independent review found this defect (the test failed before its fix).
 def test_exact_lengths_without_plates_never_return_an_impossible_pose():
     arm = stiffarm.Arm(2, 6, rest_length=31.0, spring_radius=10.0, plate_radius=10.0)
-    k = np.array([[2, .3, .3, .3, .3, 2], [1, 1, 1, 1, 1, 1.0]])
+    k = np.array([[2, 0.3, 0.3, 0.3, 0.3, 2], [1, 1, 1, 1, 1, 1.0]])
     with pytest.raises(ValueError, match=r"\|xi\|/d|zero length"):
         arm.forward(k, 10.0, lengths="exact", workspace="none")
     with pytest.raises(ValueError, match=r"closes segment 1 to zero length"):
         paper.hardware_arm().forward(paper.TABLE1["II"], 15.0, lengths="exact", workspace="none")
     # With the plates the same tendon is fine: the segment closes, its plates flat.
-    pose = paper.hardware_arm().forward(paper.TABLE1["II"], 15.0, lengths="exact",
-                                        workspace="exact")
+    pose = paper.hardware_arm().forward(
+        paper.TABLE1["II"], 15.0, lengths="exact", workspace="exact"
+    )
     assert pose.segment_lengths[0] == 0.0 and np.all(pose.spring_lengths >= 0)

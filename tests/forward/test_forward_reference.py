@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 import reference
 
 
@@ -20,10 +19,14 @@ def _local_tips(frames, thickness=None):
 def _reference_energy(arm, stiffness, tendon):
     """Eq. 7 of the whole arm at the brute-force pose of the paper's model (Eq. 18 lengths)."""
     _, frames, lengths, _ = reference.brute_force_arm(
-        stiffness, arm.rest_length, arm.spring_radius, tendon, arm.spring_angles)
-    return sum(reference.segment_energy(tip, stiffness[i], arm.rest_length[i],
-                                        arm.spring_radius[i], arm.spring_angles[i])
-               for i, tip in enumerate(_local_tips(frames)))
+        stiffness, arm.rest_length, arm.spring_radius, tendon, arm.spring_angles
+    )
+    return sum(
+        reference.segment_energy(
+            tip, stiffness[i], arm.rest_length[i], arm.spring_radius[i], arm.spring_angles[i]
+        )
+        for i, tip in enumerate(_local_tips(frames))
+    )
 
 
 @pytest.mark.parametrize("seed", range(40))
@@ -37,14 +40,21 @@ def test_closed_form_equals_brute_force_minimum_of_eq7(seed, random_arm):
         if not pose.at_limit.any():
             break
     position, frames, lengths, series_force = reference.brute_force_arm(
-        stiffness, arm.rest_length, arm.spring_radius, tendon, arm.spring_angles,
-        arm.plate_thickness)
+        stiffness,
+        arm.rest_length,
+        arm.spring_radius,
+        tendon,
+        arm.spring_angles,
+        arm.plate_thickness,
+    )
     np.testing.assert_allclose(pose.segment_lengths, lengths, rtol=0, atol=1e-10)
     # The tendon force is the tension of the pose, -dE/dl_t along the paper's path (not Eq.
     # 18's springs-in-series value, which overstates it wherever a segment bends).
     h = 1e-4 * tendon
-    tension = -(_reference_energy(arm, stiffness, tendon + h)
-                - _reference_energy(arm, stiffness, tendon - h)) / (2 * h)
+    tension = -(
+        _reference_energy(arm, stiffness, tendon + h)
+        - _reference_energy(arm, stiffness, tendon - h)
+    ) / (2 * h)
     assert pose.tendon_force == pytest.approx(tension, rel=1e-6)
     assert pose.tendon_force <= series_force * (1 + 1e-12)
     np.testing.assert_allclose(pose.position, position, rtol=0, atol=1e-6)
@@ -57,18 +67,24 @@ def test_closed_form_equals_brute_force_minimum_of_eq7(seed, random_arm):
     np.testing.assert_allclose(ours_q, q, rtol=0, atol=1e-7)
     # The energy is Eq. 7 with true spring lengths at the closed-form pose.
     tips = _local_tips(ours, arm.plate_thickness)
-    energy = sum(reference.segment_energy(tips[i], stiffness[i], arm.rest_length[i],
-                                          arm.spring_radius[i], arm.spring_angles[i])
-                 for i in range(arm.n_segments))
+    energy = sum(
+        reference.segment_energy(
+            tips[i], stiffness[i], arm.rest_length[i], arm.spring_radius[i], arm.spring_angles[i]
+        )
+        for i in range(arm.n_segments)
+    )
     assert pose.energy == pytest.approx(energy, rel=1e-10)
     # Spring lengths (Eq. 35) against Eq. 2's vectors, and their forces, compression positive.
     for i in range(arm.n_segments):
         vectors = reference.spring_vectors(tips[i], arm.spring_angles[i], arm.spring_radius[i])
-        np.testing.assert_allclose(pose.spring_lengths[i], np.linalg.norm(vectors, axis=1),
-                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            pose.spring_lengths[i], np.linalg.norm(vectors, axis=1), rtol=0, atol=1e-9
+        )
         np.testing.assert_allclose(
             pose.spring_forces[i],
-            stiffness[i] * (arm.rest_length[i] - np.linalg.norm(vectors, axis=1)), atol=1e-8)
+            stiffness[i] * (arm.rest_length[i] - np.linalg.norm(vectors, axis=1)),
+            atol=1e-8,
+        )
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -81,8 +97,9 @@ def test_equilibrium_matrices_are_eq15_16(seed, random_arm):
     c, s = np.cos(theta), np.sin(theta)
     for i in range(arm.n_segments):
         k = stiffness[i]
-        expected_a = np.array([[np.sum(k * c * c), np.sum(k * c * s)],
-                               [np.sum(k * c * s), np.sum(k * s * s)]])
+        expected_a = np.array(
+            [[np.sum(k * c * c), np.sum(k * c * s)], [np.sum(k * c * s), np.sum(k * s * s)]]
+        )
         d, l0, radius = lengths[i], arm.rest_length[i], arm.spring_radius[i]
         expected_b = d * (l0 - d) / (2 * radius) * np.array([np.sum(k * c), np.sum(k * s)])
         np.testing.assert_allclose(a[i], expected_a, rtol=1e-13, atol=1e-13)
@@ -99,8 +116,9 @@ def test_projection_is_the_papers_rule_against_brute_force(random_arm):
         if not pose.at_limit[0]:
             continue
         d = pose.segment_lengths[0]
-        free = reference.brute_force_segment(stiffness[0], arm.rest_length[0],
-                                             arm.spring_radius[0], d)
+        free = reference.brute_force_segment(
+            stiffness[0], arm.rest_length[0], arm.spring_radius[0], d
+        )
         if np.hypot(*free[:2]) >= 0.999 * d:
             continue  # no free pose exists; the azimuth is still checked in test_invariants
         limit = d / (2 * arm.plate_radius[0])

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 import reference
 import stiffarm
 from stiffarm.paper import FIG3_STIFFNESS, TABLE1
@@ -14,8 +13,7 @@ def _rz(angle):
 
 
 def test_explicit_default_angles_reproduce_the_default_bit_for_bit(table1_arm):
-    explicit = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0,
-                            spring_angles=2 * np.pi * np.arange(6) / 6)
+    explicit = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_angles=2 * np.pi * np.arange(6) / 6)
     tendon = np.linspace(93.0, 33.0, 7)
     for a, b in zip(table1_arm.forward(TABLE1["I"], tendon), explicit.forward(TABLE1["I"], tendon)):
         np.testing.assert_array_equal(a, b)
@@ -24,8 +22,7 @@ def test_explicit_default_angles_reproduce_the_default_bit_for_bit(table1_arm):
 
 def test_the_papers_printed_formula_is_the_default_ring_turned_by_one_spring(fig3_arm):
     # theta_v = 2 pi v / N_v (v = 1..N_v, as printed) is the default ring turned by 2 pi / N_v.
-    printed = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0,
-                           spring_angles=2 * np.pi * np.arange(1, 7) / 6)
+    printed = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0, spring_angles=2 * np.pi * np.arange(1, 7) / 6)
     turned = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0, ring_offset=2 * np.pi / 6)
     a = printed.forward(FIG3_STIFFNESS, 20.0)
     b = turned.forward(FIG3_STIFFNESS, 20.0)
@@ -42,11 +39,20 @@ def test_turning_every_ring_turns_the_arm_about_base_z(seed, random_arm):
     rng = np.random.default_rng(300 + seed)
     arm, stiffness, tendon = random_arm(rng, layout=True)
     phi = rng.uniform(-np.pi, np.pi)
-    turned = stiffarm.Arm(arm.n_segments, arm.n_springs, arm.rest_length, arm.spring_radius,
-                          arm.plate_radius, spring_angles=arm.spring_angles + phi,
-                          plate_thickness=arm.plate_thickness)
+    turned = stiffarm.Arm(
+        arm.n_segments,
+        arm.n_springs,
+        arm.rest_length,
+        arm.spring_radius,
+        arm.plate_radius,
+        spring_angles=arm.spring_angles + phi,
+        plate_thickness=arm.plate_thickness,
+    )
     for mode in ({}, dict(lengths="exact", workspace="exact")):
-        pose, other = arm.forward(stiffness, tendon, **mode), turned.forward(stiffness, tendon, **mode)
+        pose, other = (
+            arm.forward(stiffness, tendon, **mode),
+            turned.forward(stiffness, tendon, **mode),
+        )
         np.testing.assert_allclose(other.position, _rz(phi) @ pose.position, atol=1e-9)
         np.testing.assert_allclose(other.segment_tips, pose.segment_tips @ _rz(phi).T, atol=1e-9)
         np.testing.assert_allclose(other.segment_lengths, pose.segment_lengths, atol=1e-10)
@@ -57,14 +63,27 @@ def test_turning_every_ring_turns_the_arm_about_base_z(seed, random_arm):
 def test_a_five_spring_ring_with_one_spring_removed_against_the_reference():
     # A six-spring ring with spring 4 taken out: angles 0, 60, 120, 240, 300 degrees.
     angles = np.radians([0.0, 60.0, 120.0, 240.0, 300.0])
-    arm = stiffarm.Arm(2, 5, [31.0, 28.0], 25.0, 63.0, spring_angles=angles,
-                       ring_offset=[0.0, 0.4], plate_thickness=[4.0, 3.0])
+    arm = stiffarm.Arm(
+        2,
+        5,
+        [31.0, 28.0],
+        25.0,
+        63.0,
+        spring_angles=angles,
+        ring_offset=[0.0, 0.4],
+        plate_thickness=[4.0, 3.0],
+    )
     stiffness = np.array([[1.2, 0.8, 1.5, 0.7, 1.0], [0.9, 1.4, 1.1, 0.6, 1.3]])
     for tendon in (55.0, 48.0, 42.0):
         pose = arm.forward(stiffness, tendon, workspace="none")
         position, frames, lengths, _ = reference.brute_force_arm(
-            stiffness, arm.rest_length, arm.spring_radius, tendon, arm.spring_angles,
-            arm.plate_thickness)
+            stiffness,
+            arm.rest_length,
+            arm.spring_radius,
+            tendon,
+            arm.spring_angles,
+            arm.plate_thickness,
+        )
         np.testing.assert_allclose(pose.segment_lengths, lengths, atol=1e-10)
         np.testing.assert_allclose(pose.position, position, atol=1e-6)
         ours = arm.frames(stiffness, tendon, workspace="none")
@@ -78,8 +97,14 @@ def test_a_five_spring_ring_with_one_spring_removed_against_the_reference():
 def test_plate_thickness_is_a_rigid_offset_along_each_plate_normal(seed, random_arm):
     rng = np.random.default_rng(500 + seed)
     arm, stiffness, tendon = random_arm(rng, layout=True)
-    thin = stiffarm.Arm(arm.n_segments, arm.n_springs, arm.rest_length, arm.spring_radius,
-                        arm.plate_radius, spring_angles=arm.spring_angles)
+    thin = stiffarm.Arm(
+        arm.n_segments,
+        arm.n_springs,
+        arm.rest_length,
+        arm.spring_radius,
+        arm.plate_radius,
+        spring_angles=arm.spring_angles,
+    )
     thick_frames = arm.frames(stiffness, tendon)
     thin_frames = thin.frames(stiffness, tendon)
     # The same chords (the energy does not see rigid plates), composed with the plates.
@@ -111,13 +136,19 @@ def test_paper_plates_move_the_tip_by_millimetres(fig3_arm, table1_arm):
     # Three segments (Table I, configuration II at its final 28 mm): the inner plates tilt the
     # segments above them as well, a sideways error of the size of the paper's RMSEs.
     arm = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, plate_thickness=4.0)
-    moved = arm.forward(TABLE1["II"], 28.0).position - table1_arm.forward(TABLE1["II"], 28.0).position
+    moved = (
+        arm.forward(TABLE1["II"], 28.0).position - table1_arm.forward(TABLE1["II"], 28.0).position
+    )
     assert 0.5 < np.hypot(*moved[:2]) < 3.0
 
 
-MODES = [dict(lengths="paper", workspace="project"), dict(lengths="paper", workspace="exact"),
-         dict(lengths="paper", workspace="none"), dict(lengths="exact", workspace="exact"),
-         dict(lengths="exact", workspace="none")]
+MODES = [
+    dict(lengths="paper", workspace="project"),
+    dict(lengths="paper", workspace="exact"),
+    dict(lengths="paper", workspace="none"),
+    dict(lengths="exact", workspace="exact"),
+    dict(lengths="exact", workspace="none"),
+]
 
 
 @pytest.mark.parametrize("mode", MODES, ids=lambda m: f"{m['lengths']}-{m['workspace']}")
@@ -146,8 +177,9 @@ def test_tendon_force_is_minus_the_energy_derivative_in_every_mode(mode, seed, r
 
 def test_spring_forces_are_compression_times_stiffness(table1_arm):
     pose = table1_arm.forward(TABLE1["II"], 40.0)
-    np.testing.assert_allclose(pose.spring_forces,
-                               TABLE1["II"] * (31.0 - pose.spring_lengths), rtol=1e-14)
+    np.testing.assert_allclose(
+        pose.spring_forces, TABLE1["II"] * (31.0 - pose.spring_lengths), rtol=1e-14
+    )
     assert np.all(pose.spring_forces > 0)  # every spring compressed by the tendon
 
 
@@ -165,15 +197,17 @@ def test_beyond_two_plate_radii_a_segment_may_fold_flat():
     short = stiffarm.Arm(1, 3, rest_length=100.0, spring_radius=1.0, plate_radius=40.0)
     pose = short.forward(ring, 60.0)
     assert np.arcsin(np.hypot(*pose.position[:2]) / 60.0) == pytest.approx(
-        np.arcsin(60.0 / 80.0), abs=1e-12)
+        np.arcsin(60.0 / 80.0), abs=1e-12
+    )
 
 
 def test_random_layout_is_used(table1_arm, random_layout):
     layout = random_layout(np.random.default_rng(0), 3, 6)
     arm = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, **layout)
     assert arm != table1_arm
-    np.testing.assert_allclose(arm.spring_angles,
-                               layout["spring_angles"] + layout["ring_offset"][:, None])
+    np.testing.assert_allclose(
+        arm.spring_angles, layout["spring_angles"] + layout["ring_offset"][:, None]
+    )
     again = __import__("pickle").loads(__import__("pickle").dumps(arm))
     assert again == arm and hash(again) == hash(arm)
     assert "plate_thickness" in repr(arm) and "spring_angles" in repr(arm)

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 import stiffarm
 
 
@@ -14,10 +13,14 @@ def _rz(angle):
 def _qmul(a, b):
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
 
 
 @pytest.mark.parametrize("n_segments", [1, 2, 4])
@@ -39,12 +42,12 @@ def test_rolling_the_rings_rotates_the_arm_about_base_z(seed, random_arm):
     rolled = arm.forward(np.roll(stiffness, 1, axis=-1), tendon)
     angle = 2 * np.pi / arm.n_springs
     np.testing.assert_allclose(rolled.position, _rz(angle) @ pose.position, atol=1e-10)
-    np.testing.assert_allclose(rolled.segment_tips, pose.segment_tips @ _rz(angle).T,
-                               atol=1e-10)
+    np.testing.assert_allclose(rolled.segment_tips, pose.segment_tips @ _rz(angle).T, atol=1e-10)
     half = np.array([np.cos(angle / 2), 0, 0, np.sin(angle / 2)])
     conj = half * [1, -1, -1, -1]
-    np.testing.assert_allclose(rolled.quaternion, _qmul(_qmul(half, pose.quaternion), conj),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        rolled.quaternion, _qmul(_qmul(half, pose.quaternion), conj), atol=1e-12
+    )
     np.testing.assert_array_equal(rolled.at_limit, pose.at_limit)
 
 
@@ -58,8 +61,9 @@ def test_scaling_one_segment_keeps_its_bending_at_its_length(seed, random_arm):
     local = np.linalg.solve(frames[1], frames[2])[:3, 3]  # segment 2's tip in its own frame
     d = np.linalg.norm(local)
     # One segment of the same geometry with the unscaled ring, at that same length.
-    single = stiffarm.Arm(1, arm.n_springs, arm.rest_length[1], arm.spring_radius[1],
-                          arm.plate_radius[1])
+    single = stiffarm.Arm(
+        1, arm.n_springs, arm.rest_length[1], arm.spring_radius[1], arm.plate_radius[1]
+    )
     np.testing.assert_allclose(single.forward(stiffness[1], d).position, local, atol=1e-10)
 
 
@@ -97,8 +101,9 @@ def test_projected_tip_is_on_the_boundary_at_the_same_azimuth(seed, random_arm):
     if np.linalg.norm(free_xi) > limit:
         assert pose.at_limit[0]
         assert np.linalg.norm(xi) == pytest.approx(limit, rel=1e-12)
-        assert np.arctan2(xi[1], xi[0]) == pytest.approx(np.arctan2(free_xi[1], free_xi[0]),
-                                                         abs=1e-12)
+        assert np.arctan2(xi[1], xi[0]) == pytest.approx(
+            np.arctan2(free_xi[1], free_xi[0]), abs=1e-12
+        )
     else:
         assert not pose.at_limit[0]
         np.testing.assert_allclose(xi, free_xi, atol=1e-12)
@@ -126,6 +131,7 @@ def test_segment_lengths_sum_to_a_taut_tendon(seed, random_arm):
 
 def test_slack_tendon_rests_straight(table1_arm):
     from stiffarm.paper import TABLE1
+
     for tendon in [93.0, 100.0, 1e6]:
         pose = table1_arm.forward(TABLE1["II"], tendon)
         np.testing.assert_allclose(pose.position, [0, 0, 93.0], atol=1e-12)
@@ -135,14 +141,16 @@ def test_slack_tendon_rests_straight(table1_arm):
 
 def test_frames_are_rigid_and_end_at_the_pose(table1_arm):
     from stiffarm.paper import TABLE1
+
     tendon = np.linspace(93, 28, 7)
     frames = table1_arm.frames(TABLE1["II"], tendon)
     pose = table1_arm.forward(TABLE1["II"], tendon)
     assert frames.shape == (7, 4, 4, 4)
     np.testing.assert_allclose(frames[:, 0], np.broadcast_to(np.eye(4), (7, 4, 4)))
     rot = frames[..., :3, :3]
-    np.testing.assert_allclose(rot @ np.swapaxes(rot, -1, -2),
-                               np.broadcast_to(np.eye(3), rot.shape), atol=1e-13)
+    np.testing.assert_allclose(
+        rot @ np.swapaxes(rot, -1, -2), np.broadcast_to(np.eye(3), rot.shape), atol=1e-13
+    )
     np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-13)
     np.testing.assert_allclose(frames[:, -1, :3, 3], pose.position, atol=1e-12)
     np.testing.assert_allclose(frames[:, 1:, :3, 3], pose.segment_tips, atol=1e-12)

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from stiffarm.paper import FIG3_STIFFNESS, TABLE1, TABLE1_TENDON
 
 
@@ -10,8 +9,9 @@ def test_fig3_segment_bends_towards_soft_springs_and_reaches_the_limit(fig3_arm)
     tendon = np.linspace(31.0, 11.0, 81)
     pose = fig3_arm.forward(FIG3_STIFFNESS, tendon)
     theta = fig3_arm.spring_angles[0]
-    stiff_direction = np.array([np.sum(FIG3_STIFFNESS * np.cos(theta)),
-                                np.sum(FIG3_STIFFNESS * np.sin(theta))])
+    stiff_direction = np.array(
+        [np.sum(FIG3_STIFFNESS * np.cos(theta)), np.sum(FIG3_STIFFNESS * np.sin(theta))]
+    )
     bent = pose.position[1:, :2]
     # Away from the stiff side: towards the soft springs, and to -x as the paper says ("lower
     # stiffnesses in the -x direction"): with spring 1 on +x the free bending direction is

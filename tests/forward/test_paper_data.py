@@ -2,13 +2,16 @@
 
 import numpy as np
 import pytest
-
 from stiffarm import paper
 
 
 def test_paper_values():
-    assert (paper.HARDWARE.rest_length, paper.HARDWARE.spring_radius,
-            paper.HARDWARE.plate_radius, paper.HARDWARE.n_springs) == (31.0, 25.0, 63.0, 6)
+    assert (
+        paper.HARDWARE.rest_length,
+        paper.HARDWARE.spring_radius,
+        paper.HARDWARE.plate_radius,
+        paper.HARDWARE.n_springs,
+    ) == (31.0, 25.0, 63.0, 6)
     assert (paper.CONTROL_SEGMENT.rest_length, paper.CONTROL_SEGMENT.spring_radius) == (10.0, 8.0)
     assert paper.TABLE1["II"][0, 3] == 0.58 and paper.TABLE1["I"][1, 3] == 2.35
     assert paper.TABLE1_TENDON == {"I": (93.0, 33.0), "II": (93.0, 28.0)}

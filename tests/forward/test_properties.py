@@ -2,14 +2,17 @@
 lengths and batch shapes."""
 
 import numpy as np
+import stiffarm
 from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-import stiffarm
-
-MODES = [dict(), dict(workspace="exact"), dict(lengths="exact", workspace="exact"),
-         dict(workspace="none")]
+MODES = [
+    dict(),
+    dict(workspace="exact"),
+    dict(lengths="exact", workspace="exact"),
+    dict(workspace="none"),
+]
 
 
 @st.composite
@@ -26,8 +29,9 @@ def arms(draw):
 def configurations(draw):
     arm = draw(arms())
     batch = draw(st.lists(st.integers(0, 3), max_size=2).map(tuple))
-    stiffness = draw(arrays(float, batch + (arm.n_segments, arm.n_springs),
-                            elements=st.floats(0.2, 3.0)))
+    stiffness = draw(
+        arrays(float, batch + (arm.n_segments, arm.n_springs), elements=st.floats(0.2, 3.0))
+    )
     share = draw(arrays(float, batch, elements=st.floats(0.3, 1.2)))
     return arm, stiffness, share * arm.rest_length.sum()
 
@@ -45,15 +49,21 @@ def test_forward_returns_finite_results_or_a_value_error(config, modes):
     for field in pose:
         assert np.all(np.isfinite(field))
     taut = tendon < arm.rest_length.sum()
-    np.testing.assert_allclose(pose.segment_lengths.sum(axis=-1)[taut], np.asarray(tendon)[taut],
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        pose.segment_lengths.sum(axis=-1)[taut], np.asarray(tendon)[taut], rtol=1e-9
+    )
 
 
-@given(st.integers(1, 3), st.sampled_from([3, 4, 6]),
-       st.lists(st.sampled_from([np.nan, np.inf, -np.inf, -1.0, 0.0, 1e-300, 1e-100, 1e100,
-                                 1e300, 2.0]),
-                min_size=1, max_size=30),
-       st.sampled_from([np.nan, np.inf, -5.0, 0.0, 1e-9, 20.0, 1e9]))
+@given(
+    st.integers(1, 3),
+    st.sampled_from([3, 4, 6]),
+    st.lists(
+        st.sampled_from([np.nan, np.inf, -np.inf, -1.0, 0.0, 1e-300, 1e-100, 1e100, 1e300, 2.0]),
+        min_size=1,
+        max_size=30,
+    ),
+    st.sampled_from([np.nan, np.inf, -5.0, 0.0, 1e-9, 20.0, 1e9]),
+)
 def test_awkward_values_never_crash(n_segments, n_springs, values, tendon):
     arm = stiffarm.Arm(n_segments, n_springs, 20.0, 5.0, 8.0)
     size = n_segments * n_springs
@@ -76,20 +86,25 @@ def test_rolls_and_scales(config, factor, modes):
     assume(pose.position.size > 0)
     rolled = arm.forward(np.roll(stiffness, 1, axis=-1), tendon, **modes)
     angle = 2 * np.pi / arm.n_springs
-    turn = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0],
-                     [0, 0, 1]])
+    turn = np.array(
+        [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]]
+    )
     scale = 1 + np.abs(pose.position).max()
     np.testing.assert_allclose(rolled.position, pose.position @ turn.T, atol=1e-7 * scale)
     scaled = arm.forward(stiffness * factor, tendon, **modes)
     np.testing.assert_allclose(scaled.position, pose.position, atol=1e-7 * scale)
-    np.testing.assert_allclose(scaled.tendon_force, factor * pose.tendon_force,
-                               rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(
+        scaled.tendon_force, factor * pose.tendon_force, rtol=1e-7, atol=1e-9
+    )
 
 
 @given(configurations(), st.floats(-1, 1), st.floats(-1, 1))
 def test_exact_bending_is_minimal_against_perturbations(config, dx, dy):
     arm, stiffness, tendon = config
-    stiffness, tendon = stiffness.reshape(-1, arm.n_segments, arm.n_springs)[:1], np.ravel(tendon)[:1]
+    stiffness, tendon = (
+        stiffness.reshape(-1, arm.n_segments, arm.n_springs)[:1],
+        np.ravel(tendon)[:1],
+    )
     assume(stiffness.shape[0] == 1)
     try:
         pose = arm.forward(stiffness, tendon, workspace="exact")
@@ -111,13 +126,20 @@ def test_exact_bending_is_minimal_against_perturbations(config, dx, dy):
         assert worse >= best - 1e-9 * (1 + best)
 
 
-@given(arrays(float, 6, elements=st.floats(0.3, 1.2)), st.floats(-1, 1), st.floats(-1, 1),
-       st.floats(4.0, 9.0), st.floats(1e-3, 0.5), st.sampled_from(["qp", "pinv", "lyapunov"]),
-       st.one_of(st.none(), st.floats(0.01, 2.0)))
+@given(
+    arrays(float, 6, elements=st.floats(0.3, 1.2)),
+    st.floats(-1, 1),
+    st.floats(-1, 1),
+    st.floats(4.0, 9.0),
+    st.floats(1e-3, 0.5),
+    st.sampled_from(["qp", "pinv", "lyapunov"]),
+    st.one_of(st.none(), st.floats(0.01, 2.0)),
+)
 def test_every_controller_step_respects_the_bounds(k, x, y, z, dt, method, rate_limit):
     segment = stiffarm.paper.control_segment()
-    ctrl = stiffarm.StiffnessController(segment, 0.3, 1.2, method=method, rate_limit=rate_limit,
-                                        uniformity=0.5)
+    ctrl = stiffarm.StiffnessController(
+        segment, 0.3, 1.2, method=method, rate_limit=rate_limit, uniformity=0.5
+    )
     try:
         kdot = ctrl.rate(k, [x, y, z], dt)[0]
     except ValueError:
@@ -155,4 +177,6 @@ def test_jacobian_matches_central_differences_on_random_draws(config):
     fd = (a.position - b.position) / (2 * h)
     scale = max(np.abs(jac.position_by_stiffness).max(), 1e-9)
     roundoff = 10 * np.finfo(float).eps * np.abs(base.position).max() / h  # the FD's own noise
-    np.testing.assert_allclose(jac.position_by_stiffness[:, 0, 0], fd, atol=max(1e-5 * scale, roundoff))
+    np.testing.assert_allclose(
+        jac.position_by_stiffness[:, 0, 0], fd, atol=max(1e-5 * scale, roundoff)
+    )

@@ -5,7 +5,6 @@ import threading
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm import paper
 
@@ -30,7 +29,9 @@ def test_thread_count_gives_bit_identical_results(restore_threads):
     parallel = arm.forward(k, t, lengths="exact", workspace="exact")
     for a, b in zip(serial, parallel):
         np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(serial_jac.position_by_stiffness, arm.jacobian(k, t).position_by_stiffness)
+    np.testing.assert_array_equal(
+        serial_jac.position_by_stiffness, arm.jacobian(k, t).position_by_stiffness
+    )
     with pytest.raises(ValueError, match="threads"):
         stiffarm.set_threads(0)
 
@@ -41,16 +42,22 @@ def test_threads_environment_variable():
     import sys
 
     code = "import stiffarm; print(stiffarm.get_threads())"
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env={**os.environ, "STIFFARM_THREADS": "1"}, check=True)
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "STIFFARM_THREADS": "1"},
+        check=True,
+    )
     assert done.stdout.strip() == "1"
 
 
 def test_many_python_threads_at_once_match_serial_calls():
     arm = paper.hardware_arm()
     rng = np.random.default_rng(1)
-    inputs = [(rng.uniform(0.5, 2.0, (2000, 3, 6)), rng.uniform(40.0, 90.0, 2000))
-              for _ in range(8)]
+    inputs = [
+        (rng.uniform(0.5, 2.0, (2000, 3, 6)), rng.uniform(40.0, 90.0, 2000)) for _ in range(8)
+    ]
     expected = [arm.forward(k, t).position for k, t in inputs]
     results = [None] * len(inputs)
 
@@ -72,16 +79,29 @@ def test_jacobian_and_simulate_from_many_threads_match_serial_calls():
     segment = paper.control_segment()
     ctrl = stiffarm.StiffnessController(segment, 0.05, 2.0)
     rng = np.random.default_rng(3)
-    jobs = [(rng.uniform(0.5, 2.0, (500, 3, 6)), rng.uniform(40.0, 90.0, 500),
-             rng.uniform(0.05, 2.0, 6)) for _ in range(6)]
-    expected = [(arm.jacobian(k, t).position_by_stiffness, stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness)
-                for k, t, k0 in jobs]
+    jobs = [
+        (
+            rng.uniform(0.5, 2.0, (500, 3, 6)),
+            rng.uniform(40.0, 90.0, 500),
+            rng.uniform(0.05, 2.0, 6),
+        )
+        for _ in range(6)
+    ]
+    expected = [
+        (
+            arm.jacobian(k, t).position_by_stiffness,
+            stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness,
+        )
+        for k, t, k0 in jobs
+    ]
     results = [None] * len(jobs)
 
     def work(i):
         k, t, k0 = jobs[i]
-        results[i] = (arm.jacobian(k, t).position_by_stiffness,
-                      stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness)
+        results[i] = (
+            arm.jacobian(k, t).position_by_stiffness,
+            stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness,
+        )
 
     threads = [threading.Thread(target=work, args=(i,)) for i in range(len(jobs))]
     for thread in threads:
@@ -101,13 +121,22 @@ def test_dask_apply_gufunc_on_chunked_arrays():
     t = rng.uniform(40.0, 90.0, 10000)
     chunked_k = da.from_array(k, chunks=(2500, 3, 6))
     chunked_t = da.from_array(t, chunks=2500)
-    position = da.apply_gufunc(lambda kk, tt: arm.forward(kk, tt).position, "(s,v),()->(c)",
-                               chunked_k, chunked_t, output_dtypes=float,
-                               output_sizes={"c": 3})
-    np.testing.assert_array_equal(position.compute(scheduler="threads"),
-                                  arm.forward(k, t).position)
-    energy = da.apply_gufunc(lambda kk, tt: arm.forward(kk, tt).energy, "(s,v),()->()",
-                             chunked_k, chunked_t, output_dtypes=float)
+    position = da.apply_gufunc(
+        lambda kk, tt: arm.forward(kk, tt).position,
+        "(s,v),()->(c)",
+        chunked_k,
+        chunked_t,
+        output_dtypes=float,
+        output_sizes={"c": 3},
+    )
+    np.testing.assert_array_equal(position.compute(scheduler="threads"), arm.forward(k, t).position)
+    energy = da.apply_gufunc(
+        lambda kk, tt: arm.forward(kk, tt).energy,
+        "(s,v),()->()",
+        chunked_k,
+        chunked_t,
+        output_dtypes=float,
+    )
     np.testing.assert_array_equal(energy.compute(scheduler="threads"), arm.forward(k, t).energy)
 
 

@@ -4,13 +4,18 @@ import pickle
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm.paper import FIG3_STIFFNESS, TABLE1
 
 FIELDS_TRAILING = {
-    "position": (3,), "quaternion": (4,), "segment_tips": (3, 3), "segment_lengths": (3,),
-    "tendon_force": (), "energy": (), "at_limit": (3,), "spring_lengths": (3, 6),
+    "position": (3,),
+    "quaternion": (4,),
+    "segment_tips": (3, 3),
+    "segment_lengths": (3,),
+    "tendon_force": (),
+    "energy": (),
+    "at_limit": (3,),
+    "spring_lengths": (3, 6),
 }
 
 
@@ -44,8 +49,9 @@ def test_batched_tendon_with_one_stiffness(table1_arm):
     pose = table1_arm.forward(TABLE1["II"], tendon)
     _check_shapes(pose, (5,))
     for j, t in enumerate(tendon):
-        np.testing.assert_array_equal(pose.position[j], table1_arm.forward(TABLE1["II"],
-                                                                           t).position)
+        np.testing.assert_array_equal(
+            pose.position[j], table1_arm.forward(TABLE1["II"], t).position
+        )
 
 
 def test_two_batch_axes_broadcast(table1_arm):
@@ -80,15 +86,14 @@ def test_non_contiguous_float32_and_integer_inputs(table1_arm):
     big[::3, ::2, ::2] = TABLE1["I"]  # strided view of shape (2, 3, 6)
     view = big[::3, ::2, ::2]
     assert not view.flags.c_contiguous
-    np.testing.assert_array_equal(table1_arm.forward(view, [60.0, 45.0]).position,
-                                  base.position)
+    np.testing.assert_array_equal(table1_arm.forward(view, [60.0, 45.0]).position, base.position)
     fortran = np.asfortranarray(np.stack([TABLE1["I"]] * 2))
-    np.testing.assert_array_equal(table1_arm.forward(fortran, [60.0, 45.0]).position,
-                                  base.position)
+    np.testing.assert_array_equal(table1_arm.forward(fortran, [60.0, 45.0]).position, base.position)
     k32 = TABLE1["I"].astype(np.float32)
     pose32 = table1_arm.forward(k32, np.float32(60.0))
-    np.testing.assert_array_equal(pose32.position,
-                                  table1_arm.forward(k32.astype(np.float64), 60.0).position)
+    np.testing.assert_array_equal(
+        pose32.position, table1_arm.forward(k32.astype(np.float64), 60.0).position
+    )
     integer = table1_arm.forward(np.ones((3, 6), dtype=np.int64) * 2, 60)
     np.testing.assert_allclose(integer.position, [0, 0, 60.0], atol=1e-12)
     listed = table1_arm.forward(TABLE1["I"].tolist(), 60.0)
@@ -122,8 +127,7 @@ def test_arm_and_pose_pickle(table1_arm):
 
 
 def test_per_segment_geometry():
-    arm = stiffarm.Arm(2, 4, rest_length=[20.0, 30.0], spring_radius=[4.0, 6.0],
-                       plate_radius=7.0)
+    arm = stiffarm.Arm(2, 4, rest_length=[20.0, 30.0], spring_radius=[4.0, 6.0], plate_radius=7.0)
     np.testing.assert_array_equal(arm.plate_radius, [7.0, 7.0])
     pose = arm.forward(np.ones((2, 4)), 50.0)  # uniform: each segment keeps its share
     np.testing.assert_allclose(pose.segment_lengths, [20.0, 30.0])

@@ -2,9 +2,7 @@
 
 import numpy as np
 import pytest
-
 import reference
-import stiffarm
 from stiffarm.paper import FIG3_STIFFNESS, TABLE1
 
 
@@ -18,6 +16,7 @@ def _free_inclination_ratio(arm, stiffness, tendon):
 
 def _central_jacobian(arm, stiffness, tendon, workspace, lengths="paper"):
     """dP/dk, dq/dk, dP/dl, dq/dl by central differences of forward, step scaled per value."""
+
     def pose_vector(k, t):
         pose = arm.forward(k, t, lengths=lengths, workspace=workspace)
         return np.concatenate([pose.position, pose.quaternion])
@@ -47,8 +46,9 @@ def test_jacobian_matches_central_differences(seed, random_arm):
     n_springs = [3, 4, 6, 8][(seed // 4) % 4]
     at_limit = seed % 2 == 1  # alternate: free everywhere, or some segment held by the limit
     while True:
-        arm, stiffness, tendon = random_arm(rng, n_segments, n_springs,
-                                            plate_factor=(3.0, 8.0) if at_limit else (1.0, 1.0))
+        arm, stiffness, tendon = random_arm(
+            rng, n_segments, n_springs, plate_factor=(3.0, 8.0) if at_limit else (1.0, 1.0)
+        )
         ratio = _free_inclination_ratio(arm, stiffness, tendon)
         if np.any(np.abs(ratio - 1) < 1e-3):
             continue  # on the kink between free and limited: no derivative to compare
@@ -82,8 +82,9 @@ def test_jacobian_without_plate_limit(seed, random_arm):
     _assert_close_relative(jac.position_by_tendon_length, p_l)
 
 
-@pytest.mark.parametrize("lengths, workspace", [("paper", "exact"), ("exact", "none"),
-                                                ("exact", "exact")])
+@pytest.mark.parametrize(
+    "lengths, workspace", [("paper", "exact"), ("exact", "none"), ("exact", "exact")]
+)
 @pytest.mark.parametrize("seed", range(8))
 def test_jacobian_of_the_exact_modes(seed, lengths, workspace, random_arm):
     rng = np.random.default_rng(2500 + seed)
@@ -115,8 +116,9 @@ def test_energy_is_stationary_in_the_tip_at_equilibrium(seed, random_arm):
             continue
         d = pose.segment_lengths[i]
         xi = np.linalg.solve(frames[i], frames[i + 1])[:2, 3]
-        energy = lambda x: reference.segment_energy(reference.tip_from_xi(x, d), stiffness[i],
-                                                    arm.rest_length[i], arm.spring_radius[i])
+        energy = lambda x: reference.segment_energy(
+            reference.tip_from_xi(x, d), stiffness[i], arm.rest_length[i], arm.spring_radius[i]
+        )
         h = 1e-5 * d
         gradient = [(energy(xi + h * e) - energy(xi - h * e)) / (2 * h) for e in np.eye(2)]
         # Compared with the energy's own scale per mm of tip motion.
@@ -128,8 +130,9 @@ def test_energy_is_stationary_in_the_tip_at_equilibrium(seed, random_arm):
 def test_tip_sensitivity_is_eq26_and_matches_finite_differences(seed, random_arm):
     rng = np.random.default_rng(4000 + seed)
     while True:  # draw away from the kink between free and limited
-        arm, stiffness, tendon = random_arm(rng, n_segments=1,
-                                            plate_factor=(1.0, 1.0) if seed < 5 else (3.0, 8.0))
+        arm, stiffness, tendon = random_arm(
+            rng, n_segments=1, plate_factor=(1.0, 1.0) if seed < 5 else (3.0, 8.0)
+        )
         if np.all(np.abs(_free_inclination_ratio(arm, stiffness, tendon) - 1) > 1e-3):
             break
     sensitivity = arm.tip_sensitivity(stiffness, tendon)
@@ -187,7 +190,13 @@ def test_jacobian_broadcasts(table1_arm, fig3_arm):
     stiffness = np.stack([TABLE1["I"], TABLE1["II"]])[:, None]
     tendon = np.linspace(80.0, 40.0, 3)
     jac = table1_arm.jacobian(stiffness, tendon)
-    assert jac.position_by_stiffness.shape == (2, 3, 3, 3, 6) and jac.position_by_tendon_length.shape == (2, 3, 3)
+    assert jac.position_by_stiffness.shape == (
+        2,
+        3,
+        3,
+        3,
+        6,
+    ) and jac.position_by_tendon_length.shape == (2, 3, 3)
     assert jac.quaternion_by_stiffness.shape == (2, 3, 4, 3, 6)
     single = table1_arm.jacobian(TABLE1["II"], tendon[2])
     np.testing.assert_array_equal(jac.position_by_stiffness[1, 2], single.position_by_stiffness)
@@ -200,6 +209,7 @@ def test_jacobian_broadcasts(table1_arm, fig3_arm):
 def _central_differences(arm, stiffness, tendon, **mode):
     """Central differences of position, quaternion and tendon force by every stiffness and the
     tendon, shaped like the Jacobian's fields."""
+
     def outputs(k, l):
         pose = arm.forward(k, l, **mode)
         return np.concatenate([pose.position, pose.quaternion, [pose.tendon_force]])
@@ -224,24 +234,34 @@ def test_exact_mode_jacobian_with_limits_binding(n_segments, random_arm):
     rng = np.random.default_rng(40 + n_segments)
     checked = 0
     for _ in range(400):
-        arm, stiffness, tendon = random_arm(rng, n_segments=n_segments, plate_factor=(1.0, 1.5),
-                                            layout=bool(rng.integers(2)))
+        arm, stiffness, tendon = random_arm(
+            rng, n_segments=n_segments, plate_factor=(1.0, 1.5), layout=bool(rng.integers(2))
+        )
         mode = dict(lengths="exact", workspace="exact")
         pose = arm.forward(stiffness, tendon, **mode)
         sine = np.linalg.norm(_local_bending(arm, stiffness, tendon, mode), axis=-1)
         bound = np.minimum(pose.segment_lengths / (2 * arm.plate_radius), 1.0)
-        if not pose.at_limit.any() or np.any(sine > 0.95) or np.any(
-                pose.segment_lengths < 1e-3):
+        if not pose.at_limit.any() or np.any(sine > 0.95) or np.any(pose.segment_lengths < 1e-3):
             continue
         # FD straddles a kink where a limit is about to (de)activate: keep clear of it.
         if np.any(~pose.at_limit & (sine > 0.999 * bound)):
             continue
         jac = arm.jacobian(stiffness, tendon, **mode)
         by_k, by_l = _central_differences(arm, stiffness, tendon, **mode)
-        analytic_k = np.concatenate([jac.position_by_stiffness, jac.quaternion_by_stiffness,
-                                     jac.tendon_force_by_stiffness[None]])
-        analytic_l = np.concatenate([jac.position_by_tendon_length, jac.quaternion_by_tendon_length,
-                                     [jac.tendon_force_by_tendon_length]])
+        analytic_k = np.concatenate(
+            [
+                jac.position_by_stiffness,
+                jac.quaternion_by_stiffness,
+                jac.tendon_force_by_stiffness[None],
+            ]
+        )
+        analytic_l = np.concatenate(
+            [
+                jac.position_by_tendon_length,
+                jac.quaternion_by_tendon_length,
+                [jac.tendon_force_by_tendon_length],
+            ]
+        )
         scale = np.abs(by_k[:7]).max()
         np.testing.assert_allclose(analytic_k[:7], by_k[:7], atol=2e-6 * scale)
         np.testing.assert_allclose(analytic_k[7], by_k[7], atol=2e-6 * np.abs(by_k[7]).max())

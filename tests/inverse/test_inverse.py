@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm import paper
 
@@ -91,7 +90,9 @@ def test_reachable_boundary_agrees_with_brute_force(segment):
     tips = segment.forward(rng.uniform(LOW, HIGH, (4000, 6)), d).position
     ratio = np.hypot(tips[:, 0], tips[:, 1]) / np.interp(
         np.mod(np.arctan2(tips[:, 1], tips[:, 0]), 2 * np.pi),
-        np.append(region.angles, 2 * np.pi), np.append(region.radius, region.radius[0]))
+        np.append(region.angles, 2 * np.pi),
+        np.append(region.radius, region.radius[0]),
+    )
     assert ratio.max() <= 1.002
     assert ratio.max() > 0.9  # and the sample comes close to it
     # Points just inside are hit by solve_stiffness; points clearly outside raise.
@@ -155,8 +156,9 @@ def test_noise_free_identification_recovers_what_is_identifiable(n_segments):
     np.testing.assert_allclose(keq_fit / keq_fit.sum(), keq_true / keq_true.sum(), rtol=1e-3)
     assert fit.x.mean() == pytest.approx(np.full_like(truth, 2.55).mean(), rel=1e-6)
     # With the tendon force the absolute scale follows too.
-    forced = stiffarm.fit_stiffness(arm, sweep, clean.position, 0.1, 5.0, regularization=1e-7,
-                                    tendon_forces=clean.tendon_force)
+    forced = stiffarm.fit_stiffness(
+        arm, sweep, clean.position, 0.1, 5.0, regularization=1e-7, tendon_forces=clean.tendon_force
+    )
     # The tendon force is the tension of the pose, -dE/dl_t (issue 12): beyond the scale it
     # carries each bent segment's relaxed axial stiffness (K_eff = K_eq - b^T A^-1 b, and the
     # plate limit's share where it binds), so it fixes more than the one scale factor that
@@ -187,7 +189,8 @@ def test_identification_with_noise(n_segments):
         # (the tension of the pose, -dE/dl_t): K_eff follows from the forces alone, to about
         # their noise.
         assert _effective_axial(arm, forced.x)[0] == pytest.approx(
-            _effective_axial(arm, truth)[0], rel=0.01)
+            _effective_axial(arm, truth)[0], rel=0.01
+        )
 
 
 def test_robust_loss_resists_outliers():
@@ -200,7 +203,9 @@ def test_robust_loss_resists_outliers():
     data[::7] += 5.0  # gross outliers
     plain = stiffarm.fit_stiffness(arm, sweep, data, 0.1, 5.0)
     robust = stiffarm.fit_stiffness(arm, sweep, data, 0.1, 5.0, loss="soft_l1", f_scale=0.1)
-    error = lambda fit: np.sqrt(np.mean(np.sum((arm.forward(fit.x, sweep).position - clean) ** 2, 1)))  # noqa: E731
+    error = lambda fit: np.sqrt(
+        np.mean(np.sum((arm.forward(fit.x, sweep).position - clean) ** 2, 1))
+    )  # noqa: E731
     assert error(robust) < 0.5 * error(plain)
 
 
@@ -216,7 +221,9 @@ def test_a_missing_optional_dependency_says_how_to_install_it(monkeypatch):
     import sys
 
     monkeypatch.setitem(sys.modules, "scipy.optimize", None)  # as if SciPy were absent
-    with pytest.raises(ImportError, match=r"fit_stiffness needs scipy: pip install 'stiffarm\[fit\]'"):
+    with pytest.raises(
+        ImportError, match=r"fit_stiffness needs scipy: pip install 'stiffarm\[fit\]'"
+    ):
         stiffarm.fit_stiffness(paper.hardware_segment(), [20.0], [[0.0, 0.0, 20.0]], 0.1, 5.0)
 
 
@@ -229,15 +236,24 @@ def test_fit_in_exact_mode_across_the_plate_limit():
     sweep = np.linspace(30.0, 9.0, 25)
     clean = arm.forward(truth, sweep, lengths="exact", workspace="exact")
     assert clean.at_limit[:, 0].sum() >= 5
-    fit = stiffarm.fit_stiffness(arm, sweep, clean.position, 0.1, 5.0, lengths="exact",
-                                 tendon_forces=clean.tendon_force, regularization=1e-7,
-                                 n_starts=3)
+    fit = stiffarm.fit_stiffness(
+        arm,
+        sweep,
+        clean.position,
+        0.1,
+        5.0,
+        lengths="exact",
+        tendon_forces=clean.tendon_force,
+        regularization=1e-7,
+        n_starts=3,
+    )
     assert fit.success
     assert fit.rms_mm < 1e-4
     np.testing.assert_allclose(fit.tendon_force_residuals, 0.0, atol=1e-4)
     with pytest.raises(ValueError, match="workspace"):
-        stiffarm.fit_stiffness(arm, sweep, clean.position, 0.1, 5.0, lengths="exact",
-                               workspace="project")
+        stiffarm.fit_stiffness(
+            arm, sweep, clean.position, 0.1, 5.0, lengths="exact", workspace="project"
+        )
 
 
 def test_one_segment_inverse_with_a_thick_top_plate():
@@ -277,8 +293,9 @@ def test_solver_arguments_are_validated():
         with pytest.raises(ValueError, match="tol"):
             stiffarm.solve_stiffness(arm, goal, 0.5, 2.5, tol=tol)
     with pytest.raises(ValueError, match="reference"):
-        stiffarm.solve_stiffness(paper.control_segment(), [0.9, 0.3, 4.5], 0.05, 2.0,
-                                 reference=[np.nan] * 6)
+        stiffarm.solve_stiffness(
+            paper.control_segment(), [0.9, 0.3, 4.5], 0.05, 2.0, reference=[np.nan] * 6
+        )
     with pytest.raises(ValueError, match="segment: got -1"):
         paper.hardware_segment().energy_landscape(paper.FIG3_STIFFNESS, -1, 20.0, 0.0, 0.0)
 
