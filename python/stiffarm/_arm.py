@@ -449,6 +449,17 @@ class Arm:
 
         Returns:
             a :class:`Jacobian`.
+
+        Example:
+            >>> import numpy as np, stiffarm
+            >>> arm = stiffarm.paper.hardware_arm()
+            >>> jac = arm.jacobian(stiffarm.paper.TABLE1["II"], 40.0)
+            >>> jac.position_by_stiffness.shape
+            (3, 3, 6)
+            >>> contracted = np.einsum("rnv,nv->r", jac.position_by_stiffness,
+            ...                        stiffarm.paper.TABLE1["II"])
+            >>> bool(np.abs(contracted).max() < 1e-9)  # a common factor moves nothing
+            True
         """
         fields = self._evaluate("jacobian", stiffness, tendon_length, lengths, workspace)
         return Jacobian(**_scalars(fields, "tendon_force", "tendon_force_by_tendon_length"))

@@ -4,14 +4,29 @@ from typing import Literal, Optional, Tuple, final
 
 import numpy as np
 
+__all__ = [
+    "ArmCore",
+    "CORE_VERSION",
+    "ControllerCore",
+    "InvalidOptionError",
+    "NoPoseError",
+    "NotDifferentiableError",
+    "SolverError",
+    "StiffarmError",
+    "TendonTooShortError",
+    "UnreachableError",
+    "get_threads",
+    "set_threads",
+]
+
 CORE_VERSION: str
 
-Lengths = Literal["paper", "exact"]
-Workspace = Literal["project", "exact", "none"]
-Quantity = Literal[
+_Lengths = Literal["paper", "exact"]
+_Workspace = Literal["project", "exact", "none"]
+_Quantity = Literal[
     "forward", "frames", "equilibrium_matrices", "control_matrix", "tip_sensitivity", "jacobian"
 ]
-Method = Literal["qp", "pinv", "lyapunov"]
+_Method = Literal["qp", "pinv", "lyapunov"]
 
 def set_threads(threads: int) -> None: ...
 def get_threads() -> int: ...
@@ -57,11 +72,11 @@ class ArmCore:
     def face_for_chord(self, segment: int, chord: list[float]) -> list[float]: ...
     def evaluate(
         self,
-        quantity: Quantity,
+        quantity: _Quantity,
         stiffness: np.ndarray,
         tendon_length: np.ndarray,
-        lengths: Lengths,
-        workspace: Workspace,
+        lengths: _Lengths,
+        workspace: _Workspace,
     ) -> dict[str, np.ndarray]: ...
     def energy_landscape(
         self, ring: np.ndarray, segment: int, length: np.ndarray, x: np.ndarray, y: np.ndarray
@@ -93,8 +108,8 @@ class ArmCore:
         reference: list[float],
         tendon: Optional[float],
         tendon_limits: Tuple[float, float, float],
-        lengths: Lengths,
-        workspace: Workspace,
+        lengths: _Lengths,
+        workspace: _Workspace,
         tol: float,
         max_iterations: int,
     ) -> Tuple[list[float], float, float, int]: ...
@@ -104,7 +119,7 @@ class ControllerCore:
     def __new__(
         cls,
         arm: ArmCore,
-        method: Method,
+        method: _Method,
         gain: float,
         rate_limit: Optional[float],
         uniformity: float,

@@ -83,6 +83,16 @@ def solve_stiffness(
     Returns:
         a :class:`StiffnessSolution`.
 
+    Example:
+        >>> import stiffarm
+        >>> segment = stiffarm.paper.control_segment()
+        >>> solution = stiffarm.solve_stiffness(segment, [0.9, 0.3, 4.5], 0.05, 2.0)
+        >>> solution.success, solution.stiffness.shape
+        (True, (1, 6))
+        >>> pose = segment.forward(solution.stiffness, solution.tendon_length)
+        >>> [round(float(v), 9) for v in pose.position]
+        [0.9, 0.3, 4.5]
+
     Raises:
         UnreachableError: (a ``ValueError``) no stiffness within the bounds reaches the target;
             ``.distance`` is the distance to the nearest reachable point where computable.
