@@ -121,21 +121,7 @@ impl DiscKkt {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn energy(
-        geometry: &SegmentGeometry,
-        k: &[f64],
-        dirs: &[[f64; 2]],
-        d: f64,
-        s: Vector2<f64>,
-    ) -> f64 {
-        crate::segment::SegmentPose {
-            length: d,
-            s,
-            at_limit: false,
-        }
-        .energy(geometry, k, dirs)
-    }
+    use crate::test_support::segment_energy as energy;
 
     #[test]
     fn disc_minimum_beats_every_boundary_point_and_the_projection() {

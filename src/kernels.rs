@@ -21,8 +21,9 @@ macro_rules! declare_outputs {
     ($quantity:ty, |$arm:ident| { $($slot:ident: $kind:ident $name:literal [$($dim:expr),*]),+ $(,)? }) => {
         impl $quantity {
             declare_outputs!(@slots 0usize; $($slot),+);
+        }
 
-            /// The outputs, in slot order.
+        impl Declared for $quantity {
             fn declared($arm: &ArmGeometry) -> Vec<Output> {
                 vec![$(Output::$kind($name, &[$($dim),*])),+]
             }
@@ -36,19 +37,63 @@ macro_rules! declare_outputs {
     (@slots $index:expr;) => {};
 }
 
+/// A quantity's outputs, in slot order ([`declare_outputs!`] implements it).
+pub(crate) trait Declared {
+    fn declared(arm: &ArmGeometry) -> Vec<Output>;
+}
+
+/// Working memory sized for an arm.
+pub(crate) trait ForArm {
+    fn for_arm(arm: &ArmGeometry) -> Self;
+}
+
+impl ForArm for ArmPose {
+    fn for_arm(arm: &ArmGeometry) -> Self {
+        arm.new_pose()
+    }
+}
+
+impl ForArm for (ArmPose, Vec<Vector2<f64>>) {
+    fn for_arm(arm: &ArmGeometry) -> Self {
+        (arm.new_pose(), vec![Vector2::zeros(); arm.n_springs()])
+    }
+}
+
+impl ForArm for (ArmPose, JacobianScratch) {
+    fn for_arm(arm: &ArmGeometry) -> Self {
+        (arm.new_pose(), arm.new_jacobian_scratch())
+    }
+}
+
+/// One configuration of a call: the arm, the model options, and its inputs.
+pub(crate) struct At<'a> {
+    pub arm: &'a ArmGeometry,
+    pub options: ForwardOptions,
+    /// `n_segments * n_springs` values, N/mm.
+    pub stiffness: &'a [f64],
+    /// mm.
+    pub tendon_length: f64,
+}
+
+impl At<'_> {
+    /// The equilibrium of this configuration, into `pose`.
+    fn forward(&self, pose: &mut ArmPose) -> Result<()> {
+        self.arm
+            .forward(self.stiffness, self.tendon_length, self.options, pose)
+    }
+}
+
+/// The outputs of one configuration.
+type Row<'a, 'b> = OutputRow<'a, 'b>;
+
 /// One quantity of an arm's equilibrium, computed per configuration.
-pub(crate) trait Quantity: Sync {
-    type Scratch;
-    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output>;
-    fn scratch(&self, arm: &ArmGeometry) -> Self::Scratch;
+pub(crate) trait Quantity: Declared + Sync {
+    type Scratch: ForArm;
     fn compute(
         &self,
-        arm: &ArmGeometry,
-        options: ForwardOptions,
-        stiffness: &[f64],
-        tendon_length: f64,
+        at: &At<'_>,
         scratch: &mut Self::Scratch,
-        out: &mut OutputRow<'_, '_>,
+        out: &mut Row<'_, '_>,
     ) -> Result<()>;
 }
 
@@ -63,11 +108,11 @@ impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
     type Scratch = Q::Scratch;
 
     fn scratch(&self) -> Q::Scratch {
-        self.quantity.scratch(self.arm)
+        Q::Scratch::for_arm(self.arm)
     }
 
     fn outputs(&self) -> Vec<Output> {
-        self.quantity.outputs(self.arm)
+        Q::declared(self.arm)
     }
 
     fn run(
@@ -76,14 +121,13 @@ impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
         inputs: &InputRow<'_>,
         out: &mut OutputRow<'_, '_>,
     ) -> Result<()> {
-        self.quantity.compute(
-            self.arm,
-            self.options,
-            inputs.get(0),
-            inputs.scalar(1),
-            scratch,
-            out,
-        )
+        let at = At {
+            arm: self.arm,
+            options: self.options,
+            stiffness: inputs.get(0),
+            tendon_length: inputs.scalar(1),
+        };
+        self.quantity.compute(&at, scratch, out)
     }
 }
 
@@ -113,24 +157,9 @@ declare_outputs!(Forward, |arm| {
 impl Quantity for Forward {
     type Scratch = ArmPose;
 
-    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
-        Self::declared(arm)
-    }
-
-    fn scratch(&self, arm: &ArmGeometry) -> ArmPose {
-        arm.new_pose()
-    }
-
-    fn compute(
-        &self,
-        arm: &ArmGeometry,
-        options: ForwardOptions,
-        stiffness: &[f64],
-        tendon_length: f64,
-        pose: &mut ArmPose,
-        out: &mut OutputRow<'_, '_>,
-    ) -> Result<()> {
-        arm.forward(stiffness, tendon_length, options, pose)?;
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let arm = at.arm;
+        at.forward(pose)?;
         let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
         write_tip(pose, position, quaternion);
         for (slot, frame) in out
@@ -159,7 +188,7 @@ impl Quantity for Forward {
             for (((length, force), &k), &direction) in lengths[ring.clone()]
                 .iter_mut()
                 .zip(&mut forces[ring.clone()])
-                .zip(&stiffness[ring])
+                .zip(&at.stiffness[ring])
                 .zip(arm.directions(i))
             {
                 *length = segment.spring_length(geometry, direction);
@@ -181,24 +210,8 @@ declare_outputs!(Frames, |arm| {
 impl Quantity for Frames {
     type Scratch = ArmPose;
 
-    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
-        Self::declared(arm)
-    }
-
-    fn scratch(&self, arm: &ArmGeometry) -> ArmPose {
-        arm.new_pose()
-    }
-
-    fn compute(
-        &self,
-        arm: &ArmGeometry,
-        options: ForwardOptions,
-        stiffness: &[f64],
-        tendon_length: f64,
-        pose: &mut ArmPose,
-        out: &mut OutputRow<'_, '_>,
-    ) -> Result<()> {
-        arm.forward(stiffness, tendon_length, options, pose)?;
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        at.forward(pose)?;
         for (slot, frame) in out.get(Self::FRAMES).chunks_exact_mut(16).zip(&pose.frames) {
             for row in 0..3 {
                 for col in 0..3 {
@@ -224,24 +237,9 @@ declare_outputs!(Equilibrium, |arm| {
 impl Quantity for Equilibrium {
     type Scratch = ArmPose;
 
-    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
-        Self::declared(arm)
-    }
-
-    fn scratch(&self, arm: &ArmGeometry) -> ArmPose {
-        arm.new_pose()
-    }
-
-    fn compute(
-        &self,
-        arm: &ArmGeometry,
-        options: ForwardOptions,
-        stiffness: &[f64],
-        tendon_length: f64,
-        pose: &mut ArmPose,
-        out: &mut OutputRow<'_, '_>,
-    ) -> Result<()> {
-        arm.segment_lengths(stiffness, tendon_length, options, pose)?;
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let arm = at.arm;
+        arm.segment_lengths(at.stiffness, at.tendon_length, at.options, pose)?;
         let [a_out, b_out] = out.get_disjoint([Self::A, Self::B]);
         for i in 0..arm.n_segments() {
             let (a, b) = equilibrium_matrices(&pose.sums[i], &arm.segments()[i], pose.lengths()[i]);
@@ -262,24 +260,9 @@ declare_outputs!(ControlMatrix, |arm| {
 impl Quantity for ControlMatrix {
     type Scratch = ArmPose;
 
-    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
-        Self::declared(arm)
-    }
-
-    fn scratch(&self, arm: &ArmGeometry) -> ArmPose {
-        arm.new_pose()
-    }
-
-    fn compute(
-        &self,
-        arm: &ArmGeometry,
-        options: ForwardOptions,
-        stiffness: &[f64],
-        tendon_length: f64,
-        pose: &mut ArmPose,
-        out: &mut OutputRow<'_, '_>,
-    ) -> Result<()> {
-        arm.forward(stiffness, tendon_length, options, pose)?;
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let arm = at.arm;
+        at.forward(pose)?;
         let block = 2 * arm.n_springs();
         for (i, slot) in out.get(Self::M).chunks_exact_mut(block).enumerate() {
             control_matrix(
@@ -304,24 +287,14 @@ declare_outputs!(TipSensitivity, |arm| {
 impl Quantity for TipSensitivity {
     type Scratch = (ArmPose, Vec<Vector2<f64>>);
 
-    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
-        Self::declared(arm)
-    }
-
-    fn scratch(&self, arm: &ArmGeometry) -> Self::Scratch {
-        (arm.new_pose(), vec![Vector2::zeros(); arm.n_springs()])
-    }
-
     fn compute(
         &self,
-        arm: &ArmGeometry,
-        options: ForwardOptions,
-        stiffness: &[f64],
-        tendon_length: f64,
+        at: &At<'_>,
         (pose, by_stiffness): &mut Self::Scratch,
-        out: &mut OutputRow<'_, '_>,
+        out: &mut Row<'_, '_>,
     ) -> Result<()> {
-        arm.forward(stiffness, tendon_length, options, pose)?;
+        let arm = at.arm;
+        at.forward(pose)?;
         let m = arm.n_springs();
         for (i, slot) in out
             .get(Self::SENSITIVITY)
@@ -334,7 +307,7 @@ impl Quantity for TipSensitivity {
                 &arm.segments()[i],
                 arm.directions(i),
                 segment,
-                options.workspace(),
+                at.options.workspace(),
                 by_stiffness,
             );
             // xi = d s at fixed d.
@@ -366,23 +339,13 @@ declare_outputs!(Jacobian, |arm| {
 impl Quantity for Jacobian {
     type Scratch = (ArmPose, JacobianScratch);
 
-    fn outputs(&self, arm: &ArmGeometry) -> Vec<Output> {
-        Self::declared(arm)
-    }
-
-    fn scratch(&self, arm: &ArmGeometry) -> Self::Scratch {
-        (arm.new_pose(), arm.new_jacobian_scratch())
-    }
-
     fn compute(
         &self,
-        arm: &ArmGeometry,
-        options: ForwardOptions,
-        stiffness: &[f64],
-        tendon_length: f64,
+        at: &At<'_>,
         (pose, jacobian): &mut Self::Scratch,
-        out: &mut OutputRow<'_, '_>,
+        out: &mut Row<'_, '_>,
     ) -> Result<()> {
+        let arm = at.arm;
         let [position_by_stiffness, position_by_tendon, quaternion_by_stiffness, quaternion_by_tendon, force_by_stiffness, force_by_tendon] =
             out.get_disjoint([
                 Self::POSITION_BY_STIFFNESS,
@@ -393,9 +356,9 @@ impl Quantity for Jacobian {
                 Self::FORCE_BY_TENDON,
             ]);
         arm.jacobian(
-            stiffness,
-            tendon_length,
-            options,
+            at.stiffness,
+            at.tendon_length,
+            at.options,
             pose,
             jacobian,
             JacobianOut {
@@ -414,23 +377,34 @@ impl Quantity for Jacobian {
     }
 }
 
-/// `energy_landscape`: Eq. 13 of one segment at tip `(x, y)` (mm) and length `d` (mm), with
-/// inputs `(ring [n_springs], d, x, y)`. NaN where no pose exists (`x^2 + y^2 > d^2`).
-pub(crate) struct LandscapeKernel<'a> {
-    pub geometry: SegmentGeometry,
-    pub directions: &'a [[f64; 2]],
+/// A kernel with one scalar output, `value` of each configuration's inputs.
+pub(crate) struct Pointwise<F> {
+    name: &'static str,
+    value: F,
 }
 
-impl Kernel for LandscapeKernel<'_> {
+impl<F: Fn(&InputRow<'_>) -> Result<f64> + Sync> Kernel for Pointwise<F> {
     type Scratch = ();
 
     fn scratch(&self) {}
 
     fn outputs(&self) -> Vec<Output> {
-        vec![Output::real("energy", &[])]
+        vec![Output::real(self.name, &[])]
     }
 
     fn run(&self, _: &mut (), inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
+        out.get(0)[0] = (self.value)(inputs)?;
+        Ok(())
+    }
+}
+
+/// `energy_landscape`: Eq. 13 of one segment at tip `(x, y)` (mm) and length `d` (mm), with
+/// inputs `(ring [n_springs], d, x, y)`. NaN where no pose exists (`x^2 + y^2 > d^2`).
+pub(crate) fn landscape<'a>(
+    geometry: SegmentGeometry,
+    directions: &'a [[f64; 2]],
+) -> Pointwise<impl Fn(&InputRow<'_>) -> Result<f64> + Sync + 'a> {
+    let value = move |inputs: &InputRow<'_>| -> Result<f64> {
         let ring = inputs.get(0);
         let (d, x, y) = (inputs.scalar(1), inputs.scalar(2), inputs.scalar(3));
         for (index, &k) in ring.iter().enumerate() {
@@ -444,46 +418,35 @@ impl Kernel for LandscapeKernel<'_> {
                 return Err(Error::invalid(name, "", value, "finite (mm)"));
             }
         }
-        out.get(0)[0] = if x * x + y * y <= d * d {
+        Ok(if x * x + y * y <= d * d {
             let pose = SegmentPose {
                 length: d,
                 s: Vector2::new(x, y) / d,
                 at_limit: false,
             };
-            pose.energy(&self.geometry, ring, self.directions)
+            pose.energy(&geometry, ring, directions)
         } else {
             f64::NAN
-        };
-        Ok(())
+        })
+    };
+    Pointwise {
+        name: "energy",
+        value,
     }
 }
 
 /// `reach_boundary`: [`reach_along`] for a batch of directions (input: angle, rad).
-pub(crate) struct ReachKernel<'a> {
-    pub geometry: SegmentGeometry,
-    pub directions: &'a [[f64; 2]],
-    pub bounds: SpringBounds<'a>,
-    pub length: f64,
-}
-
-impl Kernel for ReachKernel<'_> {
-    type Scratch = ();
-
-    fn scratch(&self) {}
-
-    fn outputs(&self) -> Vec<Output> {
-        vec![Output::real("reach", &[])]
-    }
-
-    fn run(&self, _: &mut (), inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
-        out.get(0)[0] = reach_along(
-            &self.geometry,
-            self.directions,
-            self.bounds,
-            self.length,
-            inputs.scalar(0),
-        )?;
-        Ok(())
+pub(crate) fn reach<'a>(
+    geometry: SegmentGeometry,
+    directions: &'a [[f64; 2]],
+    bounds: SpringBounds<'a>,
+    length: f64,
+) -> Pointwise<impl Fn(&InputRow<'_>) -> Result<f64> + Sync + 'a> {
+    Pointwise {
+        name: "reach",
+        value: move |inputs: &InputRow<'_>| {
+            reach_along(&geometry, directions, bounds, length, inputs.scalar(0))
+        },
     }
 }
 
@@ -509,11 +472,11 @@ mod tests {
     #[test]
     fn outputs_are_declared_once_with_their_shapes() {
         let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
-        let outputs = Forward.outputs(&arm);
+        let outputs = Forward::declared(&arm);
         assert_eq!(outputs[Forward::SPRING_FORCES].name, "spring_forces");
         assert_eq!(outputs[Forward::SPRING_FORCES].shape, vec![3, 6]);
         assert_eq!(outputs[Forward::TENDON_FORCE].size(), 1);
-        let jacobian = Jacobian.outputs(&arm);
+        let jacobian = Jacobian::declared(&arm);
         assert_eq!(
             jacobian[Jacobian::POSITION_BY_STIFFNESS].shape,
             vec![3, 3, 6]

@@ -97,21 +97,7 @@ mod tests {
     use super::*;
     use crate::disc::disc_minimum;
     use crate::geometry::ArmGeometry;
-
-    fn energy(
-        geometry: &SegmentGeometry,
-        k: &[f64],
-        dirs: &[[f64; 2]],
-        d: f64,
-        s: Vector2<f64>,
-    ) -> f64 {
-        crate::segment::SegmentPose {
-            length: d,
-            s,
-            at_limit: false,
-        }
-        .energy(geometry, k, dirs)
-    }
+    use crate::test_support::segment_energy as energy;
 
     #[test]
     fn effective_stiffness_is_the_schur_complement() {

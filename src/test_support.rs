@@ -1,7 +1,10 @@
 //! What the core's unit tests share: the paper's arms and rings, and one small deterministic
 //! random generator (so the tests need no extra crates).
 
-use crate::geometry::ArmGeometry;
+use nalgebra::Vector2;
+
+use crate::geometry::{ArmGeometry, SegmentGeometry};
+use crate::segment::SegmentPose;
 
 /// Fig. 3's ring, N/mm.
 pub(crate) const FIG3: [f64; 6] = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];
@@ -35,4 +38,20 @@ impl Rng {
             .wrapping_add(1442695040888963407);
         lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
     }
+}
+
+/// Eq. 13 of one segment at length `d` (mm) and bending `s`, N mm.
+pub(crate) fn segment_energy(
+    geometry: &SegmentGeometry,
+    stiffness: &[f64],
+    directions: &[[f64; 2]],
+    length: f64,
+    s: Vector2<f64>,
+) -> f64 {
+    SegmentPose {
+        length,
+        s,
+        at_limit: false,
+    }
+    .energy(geometry, stiffness, directions)
 }

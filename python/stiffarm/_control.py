@@ -217,7 +217,7 @@ class StiffnessController:
         target = _target(target)
         tendon = math.hypot(*target) if tendon_length is None else float(tendon_length)
         kdot, tendon_rate, error, bound = self._core.rate(
-            _stiffness(self._arm, "stiffness", stiffness), target, float(dt), tendon
+            (_stiffness(self._arm, "stiffness", stiffness), target, tendon), float(dt)
         )
         return kdot.reshape(self._arm.n_segments, self._arm.n_springs), tendon_rate, error, bound
 
@@ -290,12 +290,8 @@ def simulate(
     target_list = _target(target)
     tendon = math.hypot(*target_list) if tendon_length is None else float(tendon_length)
     status, reason, t, stiffness, position, error, tendon_path, bound = controller._core.simulate(
-        _stiffness(arm, "initial_stiffness", initial_stiffness),
-        target_list,
-        tendon,
-        float(dt),
-        float(t_max),
-        float(tol),
+        (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon),
+        (float(dt), float(t_max), float(tol)),
     )
     converged = status == "converged"
     return ControlResult(

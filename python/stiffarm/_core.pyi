@@ -128,16 +128,12 @@ class ControllerCore:
         tendon_limits: Optional[Tuple[float, float]],
     ) -> ControllerCore: ...
     def rate(
-        self, stiffness: list[float], target: list[float], dt: float, tendon_length: float
+        self, state: Tuple[list[float], list[float], float], dt: float
     ) -> Tuple[np.ndarray, float, float, bool]: ...
     def simulate(
         self,
-        initial_stiffness: list[float],
-        target: list[float],
-        tendon_length: float,
-        dt: float,
-        t_max: float,
-        tol: float,
+        state: Tuple[list[float], list[float], float],
+        run: Tuple[float, float, float],
     ) -> Tuple[
         str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
     ]: ...

@@ -13,8 +13,8 @@ use crate::error::Error;
 use crate::geometry::ArmGeometry;
 use crate::inverse::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, TendonChoice};
 use crate::kernels::{
-    ArmKernel, ControlMatrix, Equilibrium, Forward, Frames, Jacobian, LandscapeKernel, Quantity,
-    ReachKernel, TipSensitivity,
+    landscape, reach, ArmKernel, ControlMatrix, Equilibrium, Forward, Frames, Jacobian, Quantity,
+    TipSensitivity,
 };
 use crate::validate::{check_bounds, check_segment_count, per_segment};
 
@@ -214,10 +214,7 @@ impl ArmCore {
         y: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let (index, geometry) = self.segment(segment)?;
-        let kernel = LandscapeKernel {
-            geometry,
-            directions: self.geometry.directions(index),
-        };
+        let kernel = landscape(geometry, self.geometry.directions(index));
         let args = [
             ArrayArg {
                 name: "stiffness",
@@ -311,15 +308,11 @@ impl ArmCore {
         upper: Vec<f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let (index, geometry) = self.segment(segment)?;
-        let kernel = ReachKernel {
-            geometry,
-            directions: self.geometry.directions(index),
-            bounds: SpringBounds {
-                lower: &lower,
-                upper: &upper,
-            },
-            length,
+        let bounds = SpringBounds {
+            lower: &lower,
+            upper: &upper,
         };
+        let kernel = reach(geometry, self.geometry.directions(index), bounds, length);
         let args = [ArrayArg {
             name: "angles",
             array: angles,

@@ -50,15 +50,15 @@ impl ControllerCore {
             .map_err(|e| to_py_err(e, &[]))
     }
 
-    /// (Kdot flat, tendon rate, error, bound_active) of one step.
+    /// (Kdot flat, tendon rate, error, bound_active) of one step of `dt` seconds from
+    /// `state` = (stiffness flat N/mm, target mm, tendon length mm).
     fn rate<'py>(
         &self,
         py: Python<'py>,
-        stiffness: Vec<f64>,
-        target: [f64; 3],
+        state: (Vec<f64>, [f64; 3], f64),
         dt: f64,
-        tendon_length: f64,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, f64, bool)> {
+        let (stiffness, target, tendon_length) = state;
         let mut rate = vec![0.0; self.inner.arm().n_stiffness()];
         let mut scratch = self.inner.new_scratch();
         let info = self
@@ -81,18 +81,16 @@ impl ControllerCore {
     }
 
     /// (status, reason, t, stiffness (steps, n_stiffness), position (steps, 3), error,
-    /// tendon, bound_active).
-    #[allow(clippy::too_many_arguments)]
+    /// tendon, bound_active) of a run from `state` = (initial stiffness flat N/mm, target mm,
+    /// tendon length mm) with `run` = (dt s, t_max s, tol mm).
     fn simulate<'py>(
         &self,
         py: Python<'py>,
-        initial_stiffness: Vec<f64>,
-        target: [f64; 3],
-        tendon_length: f64,
-        dt: f64,
-        t_max: f64,
-        tol: f64,
+        state: (Vec<f64>, [f64; 3], f64),
+        run: (f64, f64, f64),
     ) -> PyResult<Bound<'py, PyTuple>> {
+        let (initial_stiffness, target, tendon_length) = state;
+        let (dt, t_max, tol) = run;
         let settings = SimulationSettings { dt, t_max, tol };
         let target = vector(target);
         let run = with_interrupts(py, |keep_going| {
