@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pathlib
 import time
+from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Tuple
 
 import numpy as np
@@ -41,24 +42,43 @@ def _save(figure, out: pathlib.Path, name: str) -> None:
     figure.savefig(out / name)
 
 
+@dataclass
+class _Run:
+    """One `reproduce` run: where figures go, the comparison rows, and its progress."""
+
+    out: pathlib.Path
+    progress: Callable[[str], None]
+    rows: List[Tuple[str, str, str, str]] = field(default_factory=list)
+    started: float = field(default_factory=time.perf_counter)
+    step: int = 0
+
+    def done(self, message: str) -> None:
+        self.step += 1
+        self.progress(f"[{self.step:2d}/10] {message} ({time.perf_counter() - self.started:.1f} s)")
+
+
 def reproduce(
     out_dir: str | pathlib.Path,
     progress: Callable[[str], None] = print,
 ) -> List[Tuple[str, str, str, str]]:
     """Regenerate the paper's figures as PNGs in ``out_dir`` and return the comparison table
     ``(quantity, paper reports, stiffarm computes, note)``, also written to ``summary.md``."""
+    run = _Run(pathlib.Path(out_dir), progress)
+    run.out.mkdir(parents=True, exist_ok=True)
+    _fig3(run)
+    _fig4(run)
+    plain = _fig5(run)
+    _control_trials(run, plain)
+    write_summary(run.out / "summary.md", run.rows)
+    run.done("summary table")
+    return run.rows
+
+
+def _fig3(run: _Run) -> None:
+    """Fig. 3a-c: the single segment's poses, energy landscape and trajectory."""
     from . import plotting
 
-    out = pathlib.Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    started = time.perf_counter()
-    step = [0]
-
-    def done(message: str) -> None:
-        step[0] += 1
-        progress(f"[{step[0]:2d}/10] {message} ({time.perf_counter() - started:.1f} s)")
-
-    rows: List[Tuple[str, str, str, str]] = []
+    out, rows, done = run.out, run.rows, run.done
     segment = paper.hardware_segment()
     k3 = paper.FIG3_STIFFNESS
     sweep3 = np.linspace(*paper.FIG3_TENDON, 81)
@@ -114,6 +134,14 @@ def reproduce(
     )
     done("Fig. 3c trajectory")
 
+
+def _fig4(run: _Run) -> None:
+    """Fig. 4a-d: the three-segment arm in both Table I configurations."""
+    from matplotlib.figure import Figure
+
+    from . import plotting
+
+    out, rows, done = run.out, run.rows, run.done
     arm = paper.hardware_arm()
     names = {
         "I": ("fig4a_config_I.png", "fig4c_trajectory_I.png"),
@@ -129,8 +157,6 @@ def reproduce(
         ax.legend(loc="upper left", fontsize="small")
         _save(figure, out, pose_file)
         sweep = np.linspace(relaxed, final, 121)
-        from matplotlib.figure import Figure
-
         figure = Figure(figsize=(10.0, 4.4), dpi=110)
         for panel, view in enumerate(("xy", "xz")):
             ax = figure.add_subplot(1, 2, panel + 1)
@@ -166,6 +192,15 @@ def reproduce(
         )
         done(f"Fig. 4 configuration {config}")
 
+
+def _fig5(run: _Run) -> StiffnessController:
+    """Fig. 5a-c: the two initial rings to the common goal, plain and with uniformity.
+    Returns the plain controller, which the trials reuse."""
+    from matplotlib.figure import Figure
+
+    from . import plotting
+
+    out, rows, done = run.out, run.rows, run.done
     low, high = paper.CONTROL_BOUNDS
     control = paper.control_segment()
     plain = StiffnessController(control, low, high, method="qp")
@@ -186,8 +221,6 @@ def reproduce(
         case: simulate(uniform, paper.FIG5_INITIAL[case], paper.FIG5_GOAL)
         for case in sorted(paper.FIG5_INITIAL)
     }
-    from matplotlib.figure import Figure
-
     figure = Figure(figsize=(10.0, 4.0), dpi=110)
     for index, (case, run) in enumerate(penalised.items()):
         ax = figure.add_subplot(1, 2, index + 1)
@@ -223,6 +256,18 @@ def reproduce(
     )
     done("Fig. 5 with the uniformity penalty")
 
+    return plain
+
+
+def _control_trials(run: _Run, plain: StiffnessController) -> None:
+    """The 40 random-goal and 20 fixed-goal trials of Sec. V-B."""
+    from matplotlib.figure import Figure
+
+    from . import plotting
+
+    out, rows, done = run.out, run.rows, run.done
+    low, high = paper.CONTROL_BOUNDS
+    control = plain.arm
     rng = np.random.default_rng(40)
     random_runs = []
     clock = time.perf_counter()
@@ -278,10 +323,6 @@ def reproduce(
         )
     )
     done("control trials")
-
-    write_summary(out / "summary.md", rows)
-    done("summary table")
-    return rows
 
 
 def format_table(rows: List[Tuple[str, str, str, str]]) -> str:
