@@ -62,18 +62,20 @@ pub fn threads() -> usize {
 /// even the cheapest kernel (~20 ns per configuration), small enough to balance two cores.
 const CHUNK: usize = 2048;
 
-/// The inputs of one configuration: input `k` has `sizes[k]` values per configuration.
+/// The inputs of one configuration (its flat, row-major index `row` in the batch).
 pub struct InputRow<'a> {
-    data: &'a [&'a [f64]],
-    sizes: &'a [usize],
+    inputs: &'a [Input<'a>],
+    batch: &'a [usize],
     row: usize,
 }
 
 impl<'a> InputRow<'a> {
+    /// Input `k`'s values for this configuration.
     #[inline]
     pub fn get(&self, k: usize) -> &'a [f64] {
-        let size = self.sizes[k];
-        &self.data[k][self.row * size..(self.row + 1) * size]
+        let input = &self.inputs[k];
+        let start = input.row_of(self.row, self.batch) * input.size;
+        &input.data[start..start + input.size]
     }
 
     /// Input `k` when it has one value per configuration.
@@ -167,18 +169,79 @@ pub trait Kernel: Sync {
     ) -> Result<()>;
 }
 
-/// An input array: `data` holds `n * size` values, row-major.
-#[derive(Clone, Copy)]
+/// An input array of `size` values per configuration, row-major. `strides`: its row stride
+/// along each axis of the batch (0 where it broadcasts), so a broadcast input is indexed, not
+/// copied once per configuration; `None` when it holds one row per configuration in order.
+#[derive(Clone, Debug)]
 pub struct Input<'a> {
+    /// The values.
     pub data: &'a [f64],
+    /// Values per configuration.
     pub size: usize,
+    /// Row strides along the batch axes, or `None` for one row per configuration.
+    pub strides: Option<Vec<usize>>,
+}
+
+impl<'a> Input<'a> {
+    /// An input with one row of `size` values per configuration, in order.
+    #[cfg(test)]
+    pub fn full(data: &'a [f64], size: usize) -> Self {
+        Input {
+            data,
+            size,
+            strides: None,
+        }
+    }
+
+    /// The row that configuration `row` (flat, row-major in `batch`) reads.
+    #[inline]
+    fn row_of(&self, row: usize, batch: &[usize]) -> usize {
+        match &self.strides {
+            None => row,
+            Some(strides) => {
+                let (mut rest, mut offset) = (row, 0);
+                for (&extent, &stride) in batch.iter().zip(strides).rev() {
+                    offset += (rest % extent) * stride;
+                    rest /= extent;
+                }
+                offset
+            }
+        }
+    }
+
+    /// The rows this input must hold for a batch of shape `batch`.
+    fn rows_needed(&self, batch: &[usize], n: usize) -> usize {
+        match &self.strides {
+            None => n,
+            Some(strides) if n > 0 => {
+                1 + batch
+                    .iter()
+                    .zip(strides)
+                    .map(|(&extent, &stride)| (extent - 1) * stride)
+                    .sum::<usize>()
+            }
+            Some(_) => 0,
+        }
+    }
+}
+
+/// A zeroed buffer of `len` values, or [`Error::OutOfMemory`] (never an abort).
+pub fn try_zeros(len: usize) -> Result<Vec<f64>> {
+    let mut buffer = Vec::new();
+    buffer
+        .try_reserve_exact(len)
+        .map_err(|_| Error::OutOfMemory {
+            bytes: len.saturating_mul(8),
+        })?;
+    buffer.resize(len, 0.0);
+    Ok(buffer)
 }
 
 /// Run `kernel` over `n` configurations. Returns one buffer per output (`n * size` values,
 /// row-major). The error of the lowest failing configuration wins, tagged with its flat index.
 #[cfg(test)]
 pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Result<Vec<Vec<f64>>> {
-    run_batch_checked(kernel, n, inputs, &mut || true)
+    run_batch_checked(kernel, &[n], inputs, &mut || true)
 }
 
 /// [`run_batch`], asking `keep_going` between groups of chunks (about every 50 ms of work)
@@ -186,26 +249,38 @@ pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Resul
 /// layer checks for Ctrl-C there.
 pub fn run_batch_checked<K: Kernel>(
     kernel: &K,
-    n: usize,
+    batch: &[usize],
     inputs: &[Input<'_>],
     keep_going: &mut dyn FnMut() -> bool,
 ) -> Result<Vec<Vec<f64>>> {
+    let n = batch
+        .iter()
+        .try_fold(1usize, |n, &extent| n.checked_mul(extent))
+        .ok_or(Error::OutOfMemory { bytes: usize::MAX })?;
     for input in inputs {
-        if input.data.len() != n * input.size {
+        let strides_fit = input
+            .strides
+            .as_ref()
+            .is_none_or(|strides| strides.len() == batch.len());
+        if !strides_fit || input.data.len() < input.rows_needed(batch, n) * input.size {
             return Err(Error::InvalidArgument {
                 argument: "batch",
                 message: format!(
-                    "an input holds {} values, expected {n} configurations of {}",
+                    "an input holds {} values, too few for {n} configurations of {}",
                     input.data.len(),
                     input.size
                 ),
             });
         }
     }
-    let in_sizes: Vec<usize> = inputs.iter().map(|i| i.size).collect();
-    let in_data: Vec<&[f64]> = inputs.iter().map(|i| i.data).collect();
     let out_sizes: Vec<usize> = kernel.outputs().iter().map(Output::size).collect();
-    let mut outputs: Vec<Vec<f64>> = out_sizes.iter().map(|&s| vec![0.0; n * s]).collect();
+    let mut outputs = Vec::with_capacity(out_sizes.len());
+    for &size in &out_sizes {
+        let len = n
+            .checked_mul(size)
+            .ok_or(Error::OutOfMemory { bytes: usize::MAX })?;
+        outputs.push(try_zeros(len)?);
+    }
 
     // Split every output into per-chunk slices, then regroup them by chunk.
     let n_chunks = n.div_ceil(CHUNK);
@@ -225,16 +300,11 @@ pub fn run_batch_checked<K: Kernel>(
     let process = |(start, mut slices): (usize, Vec<&mut [f64]>)| -> Result<()> {
         let rows = CHUNK.min(n - start);
         let mut scratch = kernel.scratch();
-        let chunk_inputs: Vec<&[f64]> = in_data
-            .iter()
-            .zip(&in_sizes)
-            .map(|(data, &size)| &data[start * size..(start + rows) * size])
-            .collect();
         for row in 0..rows {
             let input_row = InputRow {
-                data: &chunk_inputs,
-                sizes: &in_sizes,
-                row,
+                inputs,
+                batch,
+                row: start + row,
             };
             let mut output_row = OutputRow {
                 chunks: &mut slices,
@@ -311,12 +381,7 @@ mod tests {
         for n in [0, 1, 5, CHUNK, CHUNK + 1, 3 * CHUNK + 7] {
             let x: Vec<f64> = (0..2 * n).map(|i| i as f64).collect();
             let y: Vec<f64> = (0..n).map(|i| 0.5 * i as f64).collect();
-            let out = run_batch(
-                &Affine,
-                n,
-                &[Input { data: &x, size: 2 }, Input { data: &y, size: 1 }],
-            )
-            .unwrap();
+            let out = run_batch(&Affine, n, &[Input::full(&x, 2), Input::full(&y, 1)]).unwrap();
             assert_eq!(out[0].len(), 2 * n);
             for j in 0..n {
                 assert_eq!(out[0][2 * j], 2.0 * x[2 * j]);
@@ -331,7 +396,7 @@ mod tests {
         let n = 5 * CHUNK + 3;
         let x: Vec<f64> = (0..2 * n).map(|i| (i as f64).sin().abs()).collect();
         let y: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
-        let inputs = [Input { data: &x, size: 2 }, Input { data: &y, size: 1 }];
+        let inputs = [Input::full(&x, 2), Input::full(&y, 1)];
         set_threads(1).unwrap();
         let serial = run_batch(&Affine, n, &inputs).unwrap();
         set_threads(3).unwrap();
@@ -348,12 +413,7 @@ mod tests {
         x[2 * (3 * CHUNK + 1)] = -1.0;
         x[2 * (CHUNK + 5)] = -2.0;
         let y = vec![0.0; n];
-        let err = run_batch(
-            &Affine,
-            n,
-            &[Input { data: &x, size: 2 }, Input { data: &y, size: 1 }],
-        )
-        .unwrap_err();
+        let err = run_batch(&Affine, n, &[Input::full(&x, 2), Input::full(&y, 1)]).unwrap_err();
         assert!(matches!(err, Error::AtBatchIndex { index, .. } if index == CHUNK + 5));
     }
 
@@ -363,8 +423,8 @@ mod tests {
         let x = vec![1.0; 2 * n];
         let y = vec![0.0; n];
         let mut asked = 0;
-        let inputs = [Input { data: &x, size: 2 }, Input { data: &y, size: 1 }];
-        let err = run_batch_checked(&Affine, n, &inputs, &mut || {
+        let inputs = [Input::full(&x, 2), Input::full(&y, 1)];
+        let err = run_batch_checked(&Affine, &[n], &inputs, &mut || {
             asked += 1;
             false
         })
@@ -374,20 +434,79 @@ mod tests {
     }
 
     #[test]
+    fn broadcast_inputs_are_indexed_not_copied() {
+        // A (2, 3) batch: x varies along both axes, y is one row for all, z one per column.
+        let x: Vec<f64> = (0..12).map(|i| i as f64).collect();
+        let y = [100.0];
+        let inputs = [
+            Input::full(&x, 2),
+            Input {
+                data: &y,
+                size: 1,
+                strides: Some(vec![0, 0]),
+            },
+        ];
+        let out = run_batch_checked(&Affine, &[2, 3], &inputs, &mut || true).unwrap();
+        for j in 0..6 {
+            assert_eq!(out[1][j], x[2 * j] + 100.0);
+        }
+        let column = [1.0, 2.0, 3.0];
+        let per_column = [
+            Input::full(&x, 2),
+            Input {
+                data: &column,
+                size: 1,
+                strides: Some(vec![0, 1]),
+            },
+        ];
+        let out = run_batch_checked(&Affine, &[2, 3], &per_column, &mut || true).unwrap();
+        for j in 0..6 {
+            assert_eq!(out[1][j], x[2 * j] + column[j % 3]);
+        }
+        // Too few rows for the strides: an error, not an out-of-bounds read.
+        let short = [
+            Input::full(&x, 2),
+            Input {
+                data: &column[..2],
+                size: 1,
+                strides: Some(vec![0, 1]),
+            },
+        ];
+        assert!(run_batch_checked(&Affine, &[2, 3], &short, &mut || true).is_err());
+    }
+
+    #[test]
+    fn an_impossible_allocation_is_an_error_not_an_abort() {
+        let x = [1.0, 2.0];
+        let inputs = [
+            Input {
+                data: &x,
+                size: 2,
+                strides: Some(vec![0]),
+            },
+            Input {
+                data: &x[..1],
+                size: 1,
+                strides: Some(vec![0]),
+            },
+        ];
+        let huge = 1usize << 60;
+        assert!(matches!(
+            run_batch_checked(&Affine, &[huge], &inputs, &mut || true),
+            Err(Error::OutOfMemory { .. })
+        ));
+        assert!(matches!(
+            run_batch_checked(&Affine, &[huge, huge], &inputs, &mut || true),
+            Err(Error::OutOfMemory { .. })
+        ));
+    }
+
+    #[test]
     fn mismatched_input_length_is_an_error() {
         let err = run_batch(
             &Affine,
             3,
-            &[
-                Input {
-                    data: &[1.0; 5],
-                    size: 2,
-                },
-                Input {
-                    data: &[0.0; 3],
-                    size: 1,
-                },
-            ],
+            &[Input::full(&[1.0; 5], 2), Input::full(&[0.0; 3], 1)],
         );
         assert!(err.is_err());
     }

@@ -58,6 +58,11 @@ pub enum Error {
     Unreachable(String),
     /// The caller asked a long computation to stop (Ctrl-C in Python).
     Interrupted,
+    /// An allocation of this many bytes failed (or its size overflowed).
+    OutOfMemory {
+        /// The bytes asked for.
+        bytes: usize,
+    },
     /// The error of one configuration of a batch; `index` is the flat (row-major) batch index.
     AtBatchIndex {
         /// The flat (row-major) batch index.
@@ -148,6 +153,15 @@ impl Error {
             Error::Solver(what) => format!("solver failure{}: {what}", at("")),
             Error::Unreachable(what) => format!("unreachable target{}: {what}", at("")),
             Error::Interrupted => "interrupted".to_string(),
+            Error::OutOfMemory { bytes } => format!(
+                "out of memory{}: could not allocate {} bytes for the results",
+                at(""),
+                if *bytes == usize::MAX {
+                    "more than usize::MAX".to_string()
+                } else {
+                    show(*bytes as f64)
+                }
+            ),
             Error::AtBatchIndex { source, .. } => source.describe(batch_index),
         }
     }

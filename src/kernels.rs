@@ -497,13 +497,7 @@ mod tests {
         let out = run_batch(
             &kernel(&arm, ForwardOptions::default(), Forward),
             2,
-            &[
-                Input { data: &k, size: 6 },
-                Input {
-                    data: &tendon,
-                    size: 1,
-                },
-            ],
+            &[Input::full(&k, 6), Input::full(&tendon, 1)],
         )
         .unwrap();
         // First configuration: at the collision limit and bent to -x; second straight.
@@ -520,13 +514,7 @@ mod tests {
         let arm = ArmGeometry::new(4, &[20.0, 25.0], &[5.0, 6.0], &[9.0, 9.0]).unwrap();
         let k = [1.0, 2.0, 3.0, 4.0, 4.0, 1.0, 1.0, 2.0];
         let options = ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap();
-        let inputs = [
-            Input { data: &k, size: 8 },
-            Input {
-                data: &[40.0],
-                size: 1,
-            },
-        ];
+        let inputs = [Input::full(&k, 8), Input::full(&[40.0], 1)];
         let frames = run_batch(&kernel(&arm, options, Frames), 1, &inputs).unwrap();
         let forward = run_batch(&kernel(&arm, options, Forward), 1, &inputs).unwrap();
         let last = &frames[Frames::FRAMES][32..48];

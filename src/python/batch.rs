@@ -2,7 +2,7 @@
 //! around the core's batch driver, and the outputs shaped `batch + trailing`. Written once for
 //! every vectorised function.
 
-use numpy::ndarray::{ArrayD, ArrayViewD, CowArray, IxDyn};
+use numpy::ndarray::{ArrayD, ArrayViewD, Axis, CowArray, IxDyn};
 use numpy::{IntoPyArray, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -16,6 +16,58 @@ pub struct ArrayArg<'py> {
     pub name: &'static str,
     pub array: PyReadonlyArrayDyn<'py, f64>,
     pub core_shape: Vec<usize>,
+}
+
+/// The most dimensions a NumPy array holds (`NPY_MAXDIMS` of NumPy 1; NumPy 2 allows more).
+const MAX_DIMENSIONS: usize = 32;
+
+/// An argument's distinct values, contiguous, and the row stride of each of its own batch
+/// axes (0 along axes NumPy already broadcasts with stride 0, e.g. `np.broadcast_to`).
+fn distinct_rows(
+    mut view: ArrayViewD<'_, f64>,
+    batch_axes: usize,
+) -> (CowArray<'_, f64, IxDyn>, Vec<usize>) {
+    let extents = view.shape()[..batch_axes].to_vec();
+    let mut kept = vec![true; batch_axes];
+    for axis in (0..batch_axes).rev() {
+        if view.strides()[axis] == 0 && extents[axis] > 1 {
+            view = view.index_axis_move(Axis(axis), 0);
+            kept[axis] = false;
+        }
+    }
+    let buffer: CowArray<'_, f64, IxDyn> = if view.is_standard_layout() {
+        view.into()
+    } else {
+        view.as_standard_layout().into_owned().into()
+    };
+    // Rows of the contiguous buffer along each kept axis, then 0 for the collapsed ones.
+    let mut strides = vec![0; batch_axes];
+    let mut stride = 1;
+    for axis in (0..batch_axes).rev() {
+        if kept[axis] {
+            if extents[axis] != 1 {
+                strides[axis] = stride;
+            }
+            stride *= extents[axis];
+        }
+    }
+    (buffer, strides)
+}
+
+/// Row strides of an argument with batch shape `own` (its own strides `own_strides`) within
+/// the broadcast `batch` (0 along axes it broadcasts over), or `None` when it has a row for
+/// every configuration in order.
+fn row_strides(own: &[usize], own_strides: &[usize], batch: &[usize]) -> Option<Vec<usize>> {
+    let offset = batch.len() - own.len();
+    let mut strides = vec![0; batch.len()];
+    strides[offset..].copy_from_slice(own_strides);
+    let mut standard = vec![0; batch.len()];
+    let mut stride = 1;
+    for axis in (0..batch.len()).rev() {
+        standard[axis] = if batch[axis] != 1 { stride } else { 0 };
+        stride *= batch[axis];
+    }
+    (strides != standard).then_some(strides)
 }
 
 /// NumPy's broadcasting rule over the batch (leading) axes of every argument.
@@ -103,34 +155,48 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
         batches.push(&shape[..shape.len() - core.len()]);
     }
     let batch = broadcast_batch(args, &batches)?;
-    let n: usize = batch.iter().product();
+    // NumPy holds at most 32 dimensions: refuse outputs with more, naming the argument whose
+    // batch axes make them (a panic in the conversion otherwise).
+    let most_trailing = outputs.iter().map(|o| o.shape.len()).max().unwrap_or(0);
+    if batch.len() + most_trailing > MAX_DIMENSIONS {
+        let (arg, _) = args
+            .iter()
+            .zip(&batches)
+            .max_by_key(|(_, b)| b.len())
+            .expect("a vectorised function has arguments");
+        return Err(shape_error(
+            arg.name,
+            &format!(
+                "{} batch axes make outputs of {} dimensions, but NumPy arrays hold at most \
+                 {MAX_DIMENSIONS}; allowed: at most {} batch axes",
+                batch.len(),
+                batch.len() + most_trailing,
+                MAX_DIMENSIONS - most_trailing
+            ),
+        ));
+    }
 
-    // Contiguous row-major data for the driver: borrowed when the array already is, copied
-    // when it is strided or broadcast.
-    let mut buffers: Vec<CowArray<'_, f64, IxDyn>> = Vec::with_capacity(args.len());
-    for (arg, view) in args.iter().zip(&views) {
-        let mut full = batch.clone();
-        full.extend_from_slice(&arg.core_shape);
-        let wide = view
-            .broadcast(IxDyn(&full))
-            .ok_or_else(|| shape_error(arg.name, "cannot broadcast to the batch shape"))?;
-        buffers.push(if wide.is_standard_layout() {
-            wide.into()
-        } else {
-            wide.as_standard_layout().into_owned().into()
+    // Each argument's distinct values once, contiguous (borrowed when they already are): a
+    // broadcast argument, or one NumPy broadcast itself (stride 0), is indexed by row strides,
+    // never copied once per configuration.
+    let mut buffers: Vec<(CowArray<'_, f64, IxDyn>, Vec<usize>)> = Vec::with_capacity(args.len());
+    for (view, own) in views.iter().zip(&batches) {
+        buffers.push(distinct_rows(view.view(), own.len()));
+    }
+    let mut inputs: Vec<Input<'_>> = Vec::with_capacity(args.len());
+    for (((buffer, own_strides), arg), own) in buffers.iter().zip(args).zip(&batches) {
+        let data = buffer
+            .as_slice()
+            .ok_or_else(|| shape_error(arg.name, "could not be laid out contiguously"))?;
+        inputs.push(Input {
+            data,
+            size: arg.core_shape.iter().product(),
+            strides: row_strides(own, own_strides, &batch),
         });
     }
-    let inputs: Vec<Input<'_>> = buffers
-        .iter()
-        .zip(args)
-        .map(|(buffer, arg)| Input {
-            data: buffer.as_slice().expect("standard layout is contiguous"),
-            size: arg.core_shape.iter().product(),
-        })
-        .collect();
 
     let buffers_out = with_interrupts(py, |keep_going| {
-        run_batch_checked(&kernel, n, &inputs, keep_going)
+        run_batch_checked(&kernel, &batch, &inputs, keep_going)
     })?
     .map_err(|e| to_py_err(e, &batch))?;
 

@@ -12,7 +12,7 @@
 //! - `SolverError(RuntimeError)`: a numerical solver failed on valid input.
 
 use pyo3::create_exception;
-use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use pyo3::PyErr;
@@ -111,6 +111,7 @@ pub fn to_py_err(error: Error, batch: &[usize]) -> PyErr {
         Error::NotDifferentiable { .. } => NotDifferentiableError::new_err(message),
         Error::Solver(_) => SolverError::new_err(message),
         Error::Interrupted => return PyKeyboardInterrupt::new_err(message),
+        Error::OutOfMemory { .. } => return PyMemoryError::new_err(message),
     };
     Python::attach(|py| {
         let value = err.value(py);
