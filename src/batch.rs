@@ -9,44 +9,80 @@ use rayon::ThreadPool;
 
 use crate::error::{Error, Result};
 
-/// The worker pool of large batches: `(threads, pool)`, built on first use with the
-/// `STIFFARM_THREADS` environment variable or the machine's parallelism, rebuilt by
-/// [`set_threads`].
-static POOL: Mutex<Option<(usize, Option<Arc<ThreadPool>>)>> = Mutex::new(None);
+/// The most worker threads (far beyond this library's use of them; thousands of threads only
+/// take seconds to start and then fail).
+pub const MAX_THREADS: usize = 256;
 
-fn build_pool(threads: usize) -> Result<(usize, Option<Arc<ThreadPool>>)> {
+/// The worker pool of large batches: `(process id, threads, pool)`, built on first use with the
+/// `STIFFARM_THREADS` environment variable or the machine's parallelism, rebuilt by
+/// [`set_threads`] and in a forked child (whose copy of the parent's threads does not exist).
+type Pool = (u32, usize, Option<Arc<ThreadPool>>);
+static POOL: Mutex<Option<Pool>> = Mutex::new(None);
+
+fn build_pool(threads: usize) -> Result<Pool> {
+    let pid = std::process::id();
     if threads <= 1 {
-        return Ok((1, None));
+        return Ok((pid, 1, None));
     }
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("stiffarm-{i}"))
         .build()
-        .map(|pool| (threads, Some(Arc::new(pool))))
+        .map(|pool| (pid, threads, Some(Arc::new(pool))))
         .map_err(|e| Error::Solver(format!("could not start {threads} threads: {e}")))
+}
+
+/// `STIFFARM_THREADS` as a thread count, `Ok(None)` when unset, or why it is unusable.
+pub fn threads_from_environment() -> std::result::Result<Option<usize>, String> {
+    match std::env::var("STIFFARM_THREADS") {
+        Err(std::env::VarError::NotPresent) => Ok(None),
+        Err(std::env::VarError::NotUnicode(_)) => Err("STIFFARM_THREADS is not text".into()),
+        Ok(text) => match text.trim().parse::<usize>() {
+            Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(Some(n)),
+            _ => Err(format!(
+                "STIFFARM_THREADS={text:?} is not an integer from 1 to {MAX_THREADS}; using the \
+                 machine's parallelism instead"
+            )),
+        },
+    }
 }
 
 fn current_pool() -> Result<(usize, Option<Arc<ThreadPool>>)> {
     let mut guard = POOL.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    if guard.is_none() {
-        let threads = std::env::var("STIFFARM_THREADS")
-            .ok()
-            .and_then(|v| v.trim().parse::<usize>().ok())
-            .filter(|&n| n >= 1)
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let forked = matches!(&*guard, Some((pid, _, _)) if *pid != std::process::id());
+    if forked {
+        // The parent's worker threads were not copied into this process: the pool would wait
+        // for them forever. Leak it (its threads' state is the parent's) and start afresh.
+        let (_, threads, pool) = guard.take().expect("checked");
+        std::mem::forget(pool);
         *guard = Some(build_pool(threads)?);
     }
-    Ok(guard.clone().expect("set above"))
+    if guard.is_none() {
+        let threads = threads_from_environment()
+            .ok()
+            .flatten()
+            .unwrap_or_else(|| {
+                std::thread::available_parallelism()
+                    .map_or(1, |n| n.get())
+                    .min(MAX_THREADS)
+            });
+        *guard = Some(build_pool(threads)?);
+    }
+    let (_, threads, pool) = guard.clone().expect("set above");
+    Ok((threads, pool))
 }
 
-/// Use `threads` worker threads for large batches (1: everything on the calling thread).
-/// Results do not depend on it: every configuration is computed alone, bit for bit the same.
+/// Use `threads` worker threads for large batches (1: everything on the calling thread), at
+/// most [`MAX_THREADS`]. Results do not depend on it: every configuration is computed alone,
+/// bit for bit the same.
 pub fn set_threads(threads: usize) -> Result<()> {
-    if threads == 0 {
-        return Err(Error::InvalidArgument {
-            argument: "threads",
-            message: "got 0, allowed: an integer >= 1".into(),
-        });
+    if !(1..=MAX_THREADS).contains(&threads) {
+        return Err(Error::invalid(
+            "threads",
+            "",
+            threads as f64,
+            format!("an integer from 1 to {MAX_THREADS}"),
+        ));
     }
     let built = build_pool(threads)?;
     *POOL.lock().unwrap_or_else(|poisoned| poisoned.into_inner()) = Some(built);
@@ -404,6 +440,8 @@ mod tests {
         let parallel = run_batch(&Affine, n, &inputs).unwrap();
         assert_eq!(serial, parallel);
         assert!(set_threads(0).is_err());
+        // Thousands of threads would only take seconds to start and then fail.
+        assert!(set_threads(MAX_THREADS + 1).is_err());
     }
 
     #[test]

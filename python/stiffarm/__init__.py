@@ -31,6 +31,13 @@ from ._fit import FitResult, fit_stiffness
 from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
 from ._solve import StiffnessSolution, solve_stiffness
 
+from ._core import thread_setting_problem as _thread_setting_problem
+
+if _thread_setting_problem() is not None:  # an unusable STIFFARM_THREADS is not silent
+    import warnings
+
+    warnings.warn(_thread_setting_problem(), RuntimeWarning, stacklevel=2)
+
 try:
     __version__ = version("stiffarm")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree without install

@@ -17,6 +17,7 @@ __all__ = [
     "UnreachableError",
     "get_threads",
     "set_threads",
+    "thread_setting_problem",
 ]
 
 CORE_VERSION: str
@@ -30,6 +31,7 @@ _Method = Literal["qp", "pinv", "lyapunov"]
 
 def set_threads(threads: int) -> None: ...
 def get_threads() -> int: ...
+def thread_setting_problem() -> Optional[str]: ...
 
 class StiffarmError(ValueError):
     argument: Optional[str]

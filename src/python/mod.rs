@@ -29,17 +29,33 @@ mod _core {
     use super::get_threads;
 
     #[pymodule_export]
+    use super::thread_setting_problem;
+
+    #[pymodule_export]
     use super::errors::{
         InvalidOptionError, NoPoseError, NotDifferentiableError, SolverError, StiffarmError,
         TendonTooShortError, UnreachableError,
     };
 }
 
-/// Use `threads` worker threads for large batches (1: all on the calling thread).
+/// Use `threads` worker threads for large batches (1: all on the calling thread; at most 256).
 #[pyfunction]
 fn set_threads(threads: i64) -> PyResult<()> {
-    let threads = usize::try_from(threads).unwrap_or(0);
-    crate::batch::set_threads(threads).map_err(|e| errors::to_py_err(e, &[]))
+    let checked = usize::try_from(threads).map_err(|_| crate::error::Error::InvalidValue {
+        argument: "threads",
+        location: String::new(),
+        value: threads as f64,
+        allowed: format!("an integer from 1 to {}", crate::batch::MAX_THREADS),
+    });
+    checked
+        .and_then(crate::batch::set_threads)
+        .map_err(|e| errors::to_py_err(e, &[]))
+}
+
+/// Why the `STIFFARM_THREADS` environment variable cannot be used, or `None`.
+#[pyfunction]
+fn thread_setting_problem() -> Option<String> {
+    crate::batch::threads_from_environment().err()
 }
 
 /// The number of worker threads large batches use.
