@@ -18,6 +18,7 @@ from . import paper
 from ._arm import Arm, Jacobian, Pose
 from ._control import ControlResult, StiffnessController, simulate
 from ._core import get_threads, set_threads
+from ._core import thread_setting_problem as _thread_setting_problem
 from ._errors import (
     InvalidOptionError,
     NoPoseError,
@@ -30,8 +31,6 @@ from ._errors import (
 from ._fit import FitResult, fit_stiffness
 from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
 from ._solve import StiffnessSolution, solve_stiffness
-
-from ._core import thread_setting_problem as _thread_setting_problem
 
 if _thread_setting_problem() is not None:  # an unusable STIFFARM_THREADS is not silent
     import warnings

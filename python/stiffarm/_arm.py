@@ -182,14 +182,17 @@ class Arm:
         n_segments = operator.index(n_segments)
         n_springs = operator.index(n_springs)
         self._core = _core.ArmCore(
-            n_segments,
-            n_springs,
-            _per_segment("rest_length", rest_length),
-            _per_segment("spring_radius", spring_radius),
-            None if plate_radius is None else _per_segment("plate_radius", plate_radius),
-            _spring_angles(spring_angles, n_segments, n_springs),
-            _per_segment("ring_offset", ring_offset),
-            _per_segment("plate_thickness", plate_thickness),
+            (n_segments, n_springs),
+            (
+                _per_segment("rest_length", rest_length),
+                _per_segment("spring_radius", spring_radius),
+                None if plate_radius is None else _per_segment("plate_radius", plate_radius),
+                _per_segment("plate_thickness", plate_thickness),
+            ),
+            (
+                _spring_angles(spring_angles, n_segments, n_springs),
+                _per_segment("ring_offset", ring_offset),
+            ),
         )
         self._n_segments = n_segments
         self._n_springs = n_springs

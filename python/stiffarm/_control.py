@@ -110,11 +110,8 @@ class StiffnessController:
         self._core = _core.ControllerCore(
             arm._core,
             method,
-            float(gain),
-            None if rate_limit is None else float(rate_limit),
-            float(uniformity),
-            low.tolist(),
-            high.tolist(),
+            (float(gain), None if rate_limit is None else float(rate_limit), float(uniformity)),
+            (low.tolist(), high.tolist()),
             tendon_limits,
         )
         self._arm = arm

@@ -53,14 +53,9 @@ class SolverError(RuntimeError): ...
 class ArmCore:
     def __new__(
         cls,
-        n_segments: int,
-        n_springs: int,
-        rest_length: list[float],
-        spring_radius: list[float],
-        plate_radius: Optional[list[float]],
-        spring_angles: Optional[list[float]],
-        ring_offset: list[float],
-        plate_thickness: list[float],
+        counts: Tuple[int, int],
+        segment: Tuple[list[float], list[float], Optional[list[float]], list[float]],
+        ring: Tuple[Optional[list[float]], list[float]],
     ) -> ArmCore: ...
     @property
     def n_segments(self) -> int: ...
@@ -88,10 +83,8 @@ class ArmCore:
     def ring_for_tip(
         self,
         segment: int,
-        tip: list[float],
-        length: float,
-        lower: list[float],
-        upper: list[float],
+        at: Tuple[list[float], float],
+        bounds: Tuple[list[float], list[float]],
         reference: list[float],
     ) -> Optional[list[float]]: ...
     def reach_boundary(
@@ -105,15 +98,10 @@ class ArmCore:
     def solve_arm_stiffness(
         self,
         target: list[float],
-        lower: list[float],
-        upper: list[float],
-        reference: list[float],
-        tendon: Optional[float],
-        tendon_limits: Tuple[float, float, float],
-        lengths: _Lengths,
-        workspace: _Workspace,
-        tol: float,
-        max_iterations: int,
+        stiffness: Tuple[list[float], list[float], list[float]],
+        tendon: Tuple[Optional[float], Tuple[float, float, float]],
+        modes: Tuple[_Lengths, _Workspace],
+        stop: Tuple[float, int],
     ) -> Tuple[list[float], float, float, int]: ...
 
 @final
@@ -122,11 +110,8 @@ class ControllerCore:
         cls,
         arm: ArmCore,
         method: _Method,
-        gain: float,
-        rate_limit: Optional[float],
-        uniformity: float,
-        k_min: list[float],
-        k_max: list[float],
+        rates: Tuple[float, Optional[float], float],
+        bounds: Tuple[list[float], list[float]],
         tendon_limits: Optional[Tuple[float, float]],
     ) -> ControllerCore: ...
     def rate(

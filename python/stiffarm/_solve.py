@@ -149,7 +149,7 @@ def _solve_one_segment(
             "straight there and stiffness cannot bend it",
             distance=float(np.hypot(*xi)),
         )
-    ring = arm._core.ring_for_tip(0, xi.tolist(), d, low.tolist(), high.tolist(), ref.tolist())
+    ring = arm._core.ring_for_tip(0, (xi.tolist(), d), (low.tolist(), high.tolist()), ref.tolist())
     if ring is None:
         region = reachable(arm, low, high, d)
         chords = np.stack(
@@ -192,15 +192,10 @@ def _solve_arm(
         start_k = ref if attempt == 0 else np.clip(ref * rng.uniform(0.5, 1.5, ref.size), low, high)
         solved = arm._core.solve_arm_stiffness(
             point.tolist(),
-            low.tolist(),
-            high.tolist(),
-            start_k.tolist(),
-            None if tendon_length is None else float(tendon_length),
-            limits,
-            "paper",
-            "project",
-            float(tol),
-            200,
+            (low.tolist(), high.tolist(), start_k.tolist()),
+            (None if tendon_length is None else float(tendon_length), limits),
+            ("paper", "project"),
+            (float(tol), 200),
         )
         if best is None or solved[2] < best[2]:
             best = solved

@@ -78,20 +78,18 @@ impl ArmCore {
 impl ArmCore {
     /// Every per-segment value is one value for all segments or `n_segments` values;
     /// `plate_radius` `None` means `spring_radius`; `spring_angles` `n_springs` or
-    /// `n_segments * n_springs` values (rad), or `None` for the default ring.
+    /// `n_segments * n_springs` values (rad), or `None` for the default ring. Arguments:
+    /// `(n_segments, n_springs)`, `(rest_length, spring_radius, plate_radius,
+    /// plate_thickness)`, `(spring_angles, ring_offset)`.
     #[new]
-    #[pyo3(signature = (n_segments, n_springs, rest_length, spring_radius, plate_radius, spring_angles, ring_offset, plate_thickness))]
-    #[allow(clippy::too_many_arguments)]
     fn new(
-        n_segments: i64,
-        n_springs: i64,
-        rest_length: Vec<f64>,
-        spring_radius: Vec<f64>,
-        plate_radius: Option<Vec<f64>>,
-        spring_angles: Option<Vec<f64>>,
-        ring_offset: Vec<f64>,
-        plate_thickness: Vec<f64>,
+        counts: (i64, i64),
+        segment: (Vec<f64>, Vec<f64>, Option<Vec<f64>>, Vec<f64>),
+        ring: (Option<Vec<f64>>, Vec<f64>),
     ) -> PyResult<Self> {
+        let (n_segments, n_springs) = counts;
+        let (rest_length, spring_radius, plate_radius, plate_thickness) = segment;
+        let (spring_angles, ring_offset) = ring;
         let build = || -> crate::error::Result<ArmGeometry> {
             let n = check_segment_count(n_segments)?;
             let n_springs = usize::try_from(n_springs).map_err(|_| Error::InvalidArgument {
@@ -270,17 +268,15 @@ impl ArmCore {
 
     /// The ring (N/mm) closest to `reference` with its free equilibrium at tip `(x, y)` (mm) at
     /// segment length `length` (mm), within `[lower, upper]`; `None` if no such ring exists.
-    #[allow(clippy::too_many_arguments)]
     fn ring_for_tip(
         &self,
         py: Python<'_>,
         segment: i64,
-        tip: [f64; 2],
-        length: f64,
-        lower: Vec<f64>,
-        upper: Vec<f64>,
+        at: ([f64; 2], f64),
+        bounds: (Vec<f64>, Vec<f64>),
         reference: Vec<f64>,
     ) -> PyResult<Option<Vec<f64>>> {
+        let ((tip, length), (lower, upper)) = (at, bounds);
         let (index, geometry) = self.segment(segment)?;
         let directions = self.geometry.directions(index);
         let tip = nalgebra::Vector2::new(tip[0], tip[1]);
@@ -323,22 +319,22 @@ impl ArmCore {
             .get_item("reach")
     }
 
-    /// (stiffness flat, tendon, residual, iterations) of the whole-arm Gauss-Newton solve.
-    #[allow(clippy::too_many_arguments)]
+    /// (stiffness flat, tendon, residual, iterations) of the whole-arm Gauss-Newton solve:
+    /// `tendon` fixed or `None` with `tendon_limits` (low, high, start) mm; `modes` (lengths,
+    /// workspace); `stop` (tol mm, max iterations).
     fn solve_arm_stiffness(
         &self,
         py: Python<'_>,
         target: [f64; 3],
-        lower: Vec<f64>,
-        upper: Vec<f64>,
-        reference: Vec<f64>,
-        tendon: Option<f64>,
-        tendon_limits: (f64, f64, f64),
-        lengths: &str,
-        workspace: &str,
-        tol: f64,
-        max_iterations: usize,
+        stiffness: (Vec<f64>, Vec<f64>, Vec<f64>),
+        tendon: (Option<f64>, (f64, f64, f64)),
+        modes: (String, String),
+        stop: (f64, usize),
     ) -> PyResult<(Vec<f64>, f64, f64, usize)> {
+        let (lower, upper, reference) = stiffness;
+        let (tendon, tendon_limits) = tendon;
+        let (lengths, workspace) = (modes.0.as_str(), modes.1.as_str());
+        let (tol, max_iterations) = stop;
         let options = parse_options(lengths, workspace)?;
         let choice = match tendon {
             Some(l) => TendonChoice::Fixed(l),

@@ -23,18 +23,16 @@ fn vector(values: [f64; 3]) -> Vector3<f64> {
 
 #[pymethods]
 impl ControllerCore {
+    /// `rates` = (gain, rate_limit, uniformity); `bounds` = (k_min, k_max) per spring, N/mm.
     #[new]
-    #[allow(clippy::too_many_arguments)]
     fn new(
         arm: PyRef<'_, ArmCore>,
         method: &str,
-        gain: f64,
-        rate_limit: Option<f64>,
-        uniformity: f64,
-        k_min: Vec<f64>,
-        k_max: Vec<f64>,
+        rates: (f64, Option<f64>, f64),
+        bounds: (Vec<f64>, Vec<f64>),
         tendon_limits: Option<(f64, f64)>,
     ) -> PyResult<Self> {
+        let ((gain, rate_limit, uniformity), (k_min, k_max)) = (rates, bounds);
         let method: ControlMethod = method.parse().map_err(|e| to_py_err(e, &[]))?;
         let settings = ControllerSettings {
             method,
