@@ -205,6 +205,15 @@ impl ArmGeometry {
                 LengthModel::Paper => pose.sums[i].total,
                 LengthModel::Exact => pose.sums[i].effective_axial_stiffness(),
             };
+            if !(pose.axial_stiffness[i] > 0.0 && pose.axial_stiffness[i].is_finite()) {
+                // Never a pose that contradicts its own tendon: say the precision is gone.
+                return Err(Error::Solver(format!(
+                    "segment {}'s axial stiffness is not representable for this ring (got {}); \
+                     its stiffness ratios are too extreme for double precision",
+                    i + 1,
+                    pose.axial_stiffness[i]
+                )));
+            }
         }
         let rest = self.segments().iter().map(|s| s.rest_length);
         match options.lengths() {
@@ -349,6 +358,13 @@ impl ArmGeometry {
         }
         if options.lengths() == LengthModel::Paper {
             pose.tendon_force = tension;
+        }
+        let total: f64 = pose.lengths.iter().sum();
+        if pose.tendon_force > 0.0 && (total - tendon_length).abs() > 1e-9 * tendon_length {
+            return Err(Error::Solver(format!(
+                "the segment lengths sum to {total} mm, not the taut tendon's {tendon_length} \
+                 mm: double precision is exhausted for this input"
+            )));
         }
         // A safety net: whatever the input, never hand back NaN or infinity as a pose.
         let tip = pose.tip();

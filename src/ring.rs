@@ -15,39 +15,54 @@ pub struct RingSums {
     pub b: Vector2<f64>,
     /// `K_eq = sum_v k_v` (Eq. 17), N/mm.
     pub total: f64,
+    /// `A^-1 b`, dimensionless.
+    bending: Vector2<f64>,
+    /// `K_eff = K - b^T A^-1 b`, N/mm.
+    relaxed: f64,
 }
 
 impl RingSums {
     /// Sums of one ring's stiffness (N/mm) over its spring directions.
+    ///
+    /// `A^-1 b` and `K_eff` are formed in the frame of the stiffest spring, where its share
+    /// cancels analytically: with `K_eq - b^T A^-1 b` written directly, a ring with one spring
+    /// 1e9 times stiffer than the rest loses every digit of `K_eff` (the two terms of size
+    /// `k_max` cancel). `K_eff = sum_v k_v (1 - e_v . A^-1 b)^2` is a sum of non-negative terms,
+    /// and the stiffest spring's `1 - e_p . A^-1 b` is computed without the cancellation.
     #[inline]
     pub fn new(stiffness: &[f64], directions: &[[f64; 2]]) -> Self {
         let (mut axx, mut axy, mut ayy, mut bx, mut by, mut total) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for (&k, &[c, s]) in stiffness.iter().zip(directions) {
+        let (mut pivot, mut stiffest) = (0, f64::NEG_INFINITY);
+        for (v, (&k, &[c, s])) in stiffness.iter().zip(directions).enumerate() {
             axx += k * c * c;
             axy += k * c * s;
             ayy += k * s * s;
             bx += k * c;
             by += k * s;
             total += k;
+            if k > stiffest {
+                (pivot, stiffest) = (v, k);
+            }
         }
+        let (bending, relaxed) = if stiffness.is_empty() {
+            (Vector2::zeros(), 0.0)
+        } else {
+            pivot_frame_solve(stiffness, directions, pivot)
+        };
         RingSums {
             a: Matrix2::new(axx, axy, axy, ayy),
             b: Vector2::new(bx, by),
             total,
+            bending,
+            relaxed,
         }
     }
 
     /// `A^-1 b`. `A` is positive definite for positive stiffness on a ring that is not on one
-    /// line through the centre (the geometry checks that, [`check_conditioning`] the stiffness),
-    /// so the explicit 2x2 inverse is safe.
+    /// line through the centre (the geometry checks that, [`check_conditioning`] the stiffness).
     #[inline]
     pub fn a_inverse_b(&self) -> Vector2<f64> {
-        let a = &self.a;
-        let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
-        Vector2::new(
-            (a[(1, 1)] * self.b.x - a[(0, 1)] * self.b.y) / det,
-            (a[(0, 0)] * self.b.y - a[(1, 0)] * self.b.x) / det,
-        )
+        self.bending
     }
 
     /// The paper's free equilibrium (Eq. 14) in `s = xi / d` at length `d` (mm):
@@ -61,8 +76,49 @@ impl RingSums {
     /// (the Schur complement: minimising Eq. 13 over `s` leaves `1/2 K_eff (l0 - d)^2`), N/mm.
     /// Positive for positive stiffness on `>= 3` springs. Equal to `K_eq` for `b = 0`.
     pub fn effective_axial_stiffness(&self) -> f64 {
-        self.total - self.b.dot(&self.a_inverse_b())
+        self.relaxed
     }
+}
+
+/// `(A^-1 b, K_eff)` in the frame whose x axis is spring `pivot`: there the pivot adds `k_p` to
+/// `A'_xx` and `b'_x` only, `det A' = k_p e_r + det A_r` (the rest's sums `A_r = [[a_r, c_r],
+/// [c_r, e_r]]`, `b_r`), and `1 - g'_x = (det A_r - e_r b_rx + c_r b_ry) / det A'` carries no
+/// term of size `k_p`.
+fn pivot_frame_solve(
+    stiffness: &[f64],
+    directions: &[[f64; 2]],
+    pivot: usize,
+) -> (Vector2<f64>, f64) {
+    let (kp, [cp, sp]) = (stiffness[pivot], directions[pivot]);
+    // Directions turned by -theta_p: e' = (c cp + s sp, s cp - c sp).
+    let turned = |[c, s]: [f64; 2]| (c * cp + s * sp, s * cp - c * sp);
+    let (mut a_r, mut c_r, mut e_r, mut bx_r, mut by_r) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (v, (&k, &direction)) in stiffness.iter().zip(directions).enumerate() {
+        if v != pivot {
+            let (c, s) = turned(direction);
+            a_r += k * c * c;
+            c_r += k * c * s;
+            e_r += k * s * s;
+            bx_r += k * c;
+            by_r += k * s;
+        }
+    }
+    let det_rest = a_r * e_r - c_r * c_r;
+    let det = kp * e_r + det_rest;
+    let (bx, by) = (kp + bx_r, by_r);
+    let pivot_slack = (det_rest - e_r * bx_r + c_r * by_r) / det; // 1 - g'_x
+    let g = (1.0 - pivot_slack, ((kp + a_r) * by - c_r * bx) / det);
+    let mut relaxed = kp * pivot_slack * pivot_slack;
+    for (v, (&k, &direction)) in stiffness.iter().zip(directions).enumerate() {
+        if v != pivot {
+            let (c, s) = turned(direction);
+            let slack = 1.0 - (c * g.0 + s * g.1);
+            relaxed += k * slack * slack;
+        }
+    }
+    // Back to the segment's frame.
+    let bending = Vector2::new(g.0 * cp - g.1 * sp, g.0 * sp + g.1 * cp);
+    (bending, relaxed)
 }
 
 /// The largest condition number of `A` (Eq. 15) the library solves with. `A` is singular only

@@ -169,7 +169,8 @@ pub fn solve(
     segment: usize,
 ) -> Result<SegmentPose> {
     let s = sums.free_bending(geometry, length);
-    let sine = s.norm();
+    // hypot, not norm(): |s| squared overflows for tiny spring radii long before |s| does.
+    let sine = s.x.hypot(s.y);
     match workspace {
         Workspace::Project => {
             let limit = geometry.max_inclination_sine(length);
