@@ -348,6 +348,19 @@ impl ArmGeometry {
                 )?
             };
             let directions = self.directions(i);
+            if options.workspace() == Workspace::None {
+                // Without plates nothing keeps a spring from passing through zero length.
+                for (v, &direction) in directions.iter().enumerate() {
+                    let length = segment.spring_length(geometry, direction);
+                    if length < 0.0 {
+                        return Err(Error::SpringThroughPlate {
+                            segment: i + 1,
+                            spring: v + 1,
+                            length,
+                        });
+                    }
+                }
+            }
             pose.energy += segment.energy(geometry, ring, directions);
             if options.lengths() == LengthModel::Paper && pose.series_force > 0.0 {
                 tension += axial_force(geometry, ring, directions, &segment)
@@ -486,12 +499,21 @@ mod exact_tests {
         );
         let mut pose = arm.new_pose();
         let options = ForwardOptions::new(LengthModel::Exact, Workspace::None).unwrap();
-        arm.forward(&k, 40.0, options, &mut pose).unwrap();
+        arm.segment_lengths(&k, 40.0, options, &mut pose).unwrap();
         assert!(!pose.solved_by_program());
-        for (seg, want) in pose.segments.iter().zip([5.127, 20.410, 14.463]) {
-            assert!((seg.length - want).abs() < 5e-4, "{} vs {want}", seg.length);
+        for (&length, want) in pose.lengths().iter().zip([5.127, 20.410, 14.463]) {
+            assert!((length - want).abs() < 5e-4, "{length} vs {want}");
         }
-        let closed_form_energy = pose.energy;
+        // Without plates this minimum needs segment 1's spring 4 at about -3.1 mm (through
+        // its plate): the length model is right, but no pose has it (issue 14).
+        assert!(matches!(
+            arm.forward(&k, 40.0, options, &mut arm.new_pose()),
+            Err(Error::SpringThroughPlate {
+                segment: 1,
+                spring: 4,
+                ..
+            })
+        ));
         // The same arm through the program (forced by a tendon too short for the closed form
         // would change the answer, so compare the program on this input directly).
         let problems: Vec<SegmentProblem<'_>> = arm
@@ -507,8 +529,8 @@ mod exact_tests {
             .collect();
         let (mut lengths, mut bending) = ([0.0; 3], [Vector2::zeros(); 3]);
         let force = solve_arm_program(&problems, 40.0, &mut lengths, &mut bending).unwrap();
-        for (a, seg) in lengths.iter().zip(&pose.segments) {
-            assert!((a - seg.length).abs() < 1e-6, "{a} vs {}", seg.length);
+        for (a, b) in lengths.iter().zip(pose.lengths()) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
         }
         assert!(
             (force - pose.tendon_force).abs() < 1e-6 * pose.tendon_force,
@@ -564,15 +586,5 @@ mod exact_tests {
             );
         }
         assert!(searched >= 10, "{searched}");
-        // Lower energy than the paper's lengths.
-        let mut paper = arm.new_pose();
-        arm.forward(
-            &k,
-            40.0,
-            ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap(),
-            &mut paper,
-        )
-        .unwrap();
-        assert!(closed_form_energy < paper.energy);
     }
 }

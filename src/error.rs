@@ -45,6 +45,15 @@ pub enum Error {
         /// `|xi| / d` of the closed-form solution (must be < 1 for a pose to exist).
         inclination_sine: f64,
     },
+    /// With `workspace="none"` a spring of the equilibrium would be shorter than zero.
+    SpringThroughPlate {
+        /// 1-based segment number.
+        segment: usize,
+        /// 1-based spring number.
+        spring: usize,
+        /// The spring's length there, mm.
+        length: f64,
+    },
     /// The pose has no derivative here (e.g. a segment folded flat).
     NotDifferentiable {
         /// 1-based segment number.
@@ -143,9 +152,20 @@ impl Error {
                 inclination_sine,
             } => format!(
                 "workspace='none'{}: the closed-form equilibrium (Eq. 14) of segment {segment} \
-                 has |xi|/d = {inclination_sine}, but a pose needs |xi|/d < 1; use \
+                 has |xi|/d = {inclination_sine:.6}, but a pose needs |xi|/d < 1; use \
                  workspace='project' to apply the plate-collision limit (Eq. 3)",
                 at("")
+            ),
+            Error::SpringThroughPlate {
+                segment,
+                spring,
+                length,
+            } => format!(
+                "workspace='none'{}: the equilibrium of segment {segment} needs spring {spring} \
+                 at length {} mm (< 0: through its plate), which no pose has; use \
+                 workspace='exact' or 'project' to apply the plate-collision limit (Eq. 3)",
+                at(""),
+                show(*length)
             ),
             Error::NotDifferentiable { segment, reason } => {
                 format!("not differentiable{}: segment {segment} {reason}", at(""))
@@ -184,7 +204,7 @@ impl Error {
             | Error::InvalidArgument { argument, .. }
             | Error::InvalidOption { argument, .. } => Some(argument),
             Error::TendonTooShort { .. } => Some("tendon_length"),
-            Error::NoPose { .. } => Some("workspace"),
+            Error::NoPose { .. } | Error::SpringThroughPlate { .. } => Some("workspace"),
             Error::Unreachable(_) => Some("target"),
             _ => None,
         }

@@ -419,7 +419,8 @@ impl ArmGeometry {
         for i in (0..n).rev() {
             let segment = &pose.segments[i];
             let cz = segment.cos_inclination();
-            if cz <= 1e-12 {
+            // 1 - |s|^2 carries rounding of ~1e-16, so cz below ~1e-7 is a flat fold to rounding.
+            if cz <= 1e-7 {
                 return Err(Error::NotDifferentiable {
                     segment: i + 1,
                     reason: "is folded flat (inclination 90 degrees): the pose has no \

@@ -30,7 +30,27 @@ pub enum Outcome {
     Stalled,
     /// `t_max` passed first.
     TimeLimit,
+    /// A step's solver failed (the reason); the trajectory up to it is kept.
+    SolverFailed(String),
 }
+
+/// The most steps one simulation records (`t_max / dt`); beyond, the trajectory alone would
+/// take tens of gigabytes.
+pub const MAX_STEPS: f64 = 1e8;
+
+/// Append to a recorded series, or [`Error::OutOfMemory`] instead of an abort.
+fn record<T: Copy>(series: &mut Vec<T>, values: &[T]) -> Result<()> {
+    series
+        .try_reserve(values.len())
+        .map_err(|_| Error::OutOfMemory {
+            bytes: (series.len() + values.len()).saturating_mul(std::mem::size_of::<T>()),
+        })?;
+    series.extend_from_slice(values);
+    Ok(())
+}
+
+/// How often a long run asks whether to go on (Ctrl-C): by elapsed time, whatever a step costs.
+const CHECK_EVERY: std::time::Duration = std::time::Duration::from_millis(50);
 
 /// The recorded trajectory: one entry per step, the initial state included.
 #[derive(Debug, Clone, PartialEq)]
@@ -115,8 +135,8 @@ pub fn simulate(
     simulate_checked(controller, initial, target, tendon, settings, &mut || true)
 }
 
-/// [`simulate`], asking `keep_going` every 1000 steps whether to continue (a `false` stops it
-/// with [`Error::Interrupted`]).
+/// [`simulate`], asking `keep_going` every 50 ms whether to continue (a `false` stops it with
+/// [`Error::Interrupted`]).
 pub fn simulate_checked(
     controller: &StiffnessController,
     initial: &[f64],
@@ -135,7 +155,19 @@ pub fn simulate_checked(
     check("tendon_length", tendon, "finite and > 0 mm")?;
 
     let n = arm.n_stiffness();
-    let steps = (settings.t_max / settings.dt).ceil() as usize;
+    let steps = (settings.t_max / settings.dt).ceil();
+    if steps > MAX_STEPS {
+        return Err(Error::invalid(
+            "t_max",
+            "",
+            settings.t_max,
+            format!(
+                "at most {MAX_STEPS:e} steps of dt = {} s (t_max / dt = {steps:e})",
+                settings.dt
+            ),
+        ));
+    }
+    let steps = steps as usize;
     let mut trajectory = Trajectory {
         time: Vec::new(),
         stiffness: Vec::new(),
@@ -154,9 +186,13 @@ pub fn simulate_checked(
         None
     };
     let mut still = 0;
+    let mut asked = std::time::Instant::now();
     for step in 0..=steps {
-        if step % 1000 == 999 && !keep_going() {
-            return Err(Error::Interrupted);
+        if asked.elapsed() >= CHECK_EVERY {
+            if !keep_going() {
+                return Err(Error::Interrupted);
+            }
+            asked = std::time::Instant::now();
         }
         let time = step as f64 * settings.dt;
         let info = match controller.step(
@@ -185,16 +221,18 @@ pub fn simulate_checked(
                 };
                 return Ok(trajectory);
             }
+            Err(Error::Solver(reason)) if step > 0 => {
+                trajectory.outcome = Outcome::SolverFailed(reason);
+                return Ok(trajectory);
+            }
             Err(other) => return Err(other),
         };
-        trajectory.time.push(time);
-        trajectory.stiffness.extend_from_slice(&stiffness);
-        trajectory
-            .position
-            .extend_from_slice(info.position.as_slice());
-        trajectory.error.push(info.error);
-        trajectory.tendon.push(tendon);
-        trajectory.bound_active.push(info.bound_active);
+        record(&mut trajectory.time, &[time])?;
+        record(&mut trajectory.stiffness, &stiffness)?;
+        record(&mut trajectory.position, info.position.as_slice())?;
+        record(&mut trajectory.error, &[info.error])?;
+        record(&mut trajectory.tendon, &[tendon])?;
+        record(&mut trajectory.bound_active, &[info.bound_active])?;
         if info.error < settings.tol {
             trajectory.outcome = Outcome::Converged;
             return Ok(trajectory);

@@ -111,6 +111,7 @@ impl ControllerCore {
                  bounds active)"
                     .to_string(),
             ),
+            Outcome::SolverFailed(why) => ("solver_failed", why.clone()),
             Outcome::TimeLimit => (
                 "time_limit",
                 "t_max reached before the error fell below tol".to_string(),

@@ -105,7 +105,7 @@ pub fn to_py_err(error: Error, batch: &[usize]) -> PyErr {
             StiffarmError::new_err(message)
         }
         Error::InvalidOption { .. } => InvalidOptionError::new_err(message),
-        Error::NoPose { .. } => NoPoseError::new_err(message),
+        Error::NoPose { .. } | Error::SpringThroughPlate { .. } => NoPoseError::new_err(message),
         Error::TendonTooShort { .. } => TendonTooShortError::new_err(message),
         Error::Unreachable(_) => UnreachableError::new_err(message),
         Error::NotDifferentiable { .. } => NotDifferentiableError::new_err(message),

@@ -189,7 +189,8 @@ def test_beyond_two_plate_radii_a_segment_may_fold_flat():
     ring = [1.0, 1.0, 1e-3]
     pose = arm.forward(ring, 60.0)  # d = 60 > 2 R_o = 2
     inclination = np.arcsin(np.hypot(*pose.position[:2]) / 60.0)
-    assert pose.at_limit[0] and inclination == pytest.approx(np.pi / 2, abs=1e-9)
+    # asin(1 - e) = pi/2 - sqrt(2 e): rounding of 1e-16 in |s| shows as 1.5e-8 rad here.
+    assert pose.at_limit[0] and inclination == pytest.approx(np.pi / 2, abs=1e-7)
     assert abs(pose.position[2]) < 1e-6  # the plate turned over, z = 0
     with pytest.raises(ValueError, match="folded flat"):
         arm.jacobian(ring, 60.0)

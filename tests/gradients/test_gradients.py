@@ -73,8 +73,14 @@ def test_jacobian_without_plate_limit(seed, random_arm):
         arm, stiffness, tendon = random_arm(rng, plate_factor=(3.0, 8.0))
         a, b = arm.equilibrium_matrices(stiffness, tendon)
         xi = -np.linalg.solve(a, b[..., None])[..., 0]
-        d = arm.forward(stiffness, tendon).segment_lengths
-        if np.all(np.linalg.norm(xi, axis=-1) < 0.9 * d):
+        pose = arm.forward(stiffness, tendon)
+        d = pose.segment_lengths
+        # ... and every spring keeps a positive length without the plates.
+        if np.all(np.linalg.norm(xi, axis=-1) < 0.9 * d) and not pose.at_limit.any():
+            try:
+                arm.forward(stiffness, tendon, workspace="none")
+            except stiffarm.NoPoseError:
+                continue
             break
     jac = arm.jacobian(stiffness, tendon, workspace="none")
     p_k, _, p_l, _ = _central_jacobian(arm, stiffness, tendon, "none")
