@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::convex::{QpOutcome, RepeatedBoxQp};
 use crate::error::{Error, Result};
-use crate::geometry::ArmGeometry;
+use crate::geometry::{length_of, ArmGeometry};
 use crate::gradients::{control_matrix, PositionJacobian};
 use crate::validate::{check_bounds, check_finite_positive, spring_label};
 
@@ -185,7 +185,7 @@ impl StiffnessController {
     /// top plate's face at the target (`|p_des|` for a thin plate, Sec. IV), else `tendon`.
     pub fn tendon_for(&self, target: &Vector3<f64>, tendon: f64) -> f64 {
         if self.arm.n_segments() == 1 {
-            self.chord_target(target).norm()
+            length_of(&self.chord_target(target))
         } else {
             tendon
         }
@@ -207,11 +207,11 @@ impl StiffnessController {
                 return Err(Error::invalid("target", *axis, value, "finite (mm)"));
             }
         }
-        if !target.norm().is_finite() {
+        if !length_of(target).is_finite() {
             return Err(Error::invalid(
                 "target",
                 "",
-                target.norm(),
+                length_of(target),
                 "a finite distance from the base (mm)",
             ));
         }

@@ -118,10 +118,107 @@ fn to_csc(matrix: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
     triplets.into_csc(matrix.nrows(), matrix.ncols())
 }
 
+/// A diagonal change of variables `x = D y` with `D_i` the size of variable `i`'s box, and the
+/// objective divided by its largest curvature: clarabel then sees O(1) data whatever the units
+/// (stiffness bounds of 1e-100 or 1e100 N/mm included).
+struct Scaling {
+    column: Vec<f64>,
+    objective: f64,
+}
+
+impl Scaling {
+    fn new(hessian: &DMatrix<f64>, linear: &DVector<f64>, lower: &[f64], upper: &[f64]) -> Self {
+        let column: Vec<f64> = lower
+            .iter()
+            .zip(upper)
+            .map(|(lo, hi)| {
+                let size = lo.abs().max(hi.abs());
+                if size.is_finite() && size > 0.0 {
+                    size
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        // The larger of the curvature and the slope over the unit box: an objective that is
+        // nearly linear there (a tiny box) stays O(1) too.
+        let size = (0..column.len())
+            .map(|i| (hessian[(i, i)] * column[i] * column[i]).max((linear[i] * column[i]).abs()))
+            .fold(0.0, f64::max);
+        let objective = if size.is_finite() && size > 0.0 {
+            size
+        } else {
+            1.0
+        };
+        Scaling { column, objective }
+    }
+
+    fn hessian(&self, hessian: &DMatrix<f64>) -> DMatrix<f64> {
+        DMatrix::from_fn(hessian.nrows(), hessian.ncols(), |r, c| {
+            hessian[(r, c)] * self.column[r] * self.column[c] / self.objective
+        })
+    }
+
+    fn linear(&self, linear: &DVector<f64>) -> DVector<f64> {
+        DVector::from_fn(linear.len(), |i, _| {
+            linear[i] * self.column[i] / self.objective
+        })
+    }
+
+    /// An equality `E x = 0` in the scaled variables, each row of unit length (its right-hand
+    /// side is 0, so rows scale freely).
+    fn equality(&self, matrix: &DMatrix<f64>) -> DMatrix<f64> {
+        let mut scaled = DMatrix::from_fn(matrix.nrows(), matrix.ncols(), |r, c| {
+            matrix[(r, c)] * self.column[c]
+        });
+        for mut row in scaled.row_iter_mut() {
+            let norm = row.norm();
+            if norm > 0.0 && norm.is_finite() {
+                row /= norm;
+            }
+        }
+        scaled
+    }
+
+    fn bound(&self, bound: &[f64]) -> Vec<f64> {
+        bound.iter().zip(&self.column).map(|(b, c)| b / c).collect()
+    }
+
+    /// The solution in the original variables, landed inside the original box.
+    fn undo(&self, outcome: QpOutcome, lower: &[f64], upper: &[f64]) -> QpOutcome {
+        match outcome {
+            QpOutcome::Solved(y) => QpOutcome::Solved(
+                y.iter()
+                    .zip(&self.column)
+                    .zip(lower.iter().zip(upper))
+                    .map(|((y, c), (&lo, &hi))| (y * c).clamp(lo, hi))
+                    .collect(),
+            ),
+            QpOutcome::Infeasible => QpOutcome::Infeasible,
+        }
+    }
+}
+
 impl BoxQp<'_> {
-    /// Solve with tight tolerances.
+    /// Solve with tight tolerances, in scaled variables.
     pub fn solve(&self) -> Result<QpOutcome> {
-        self.solve_with(settings(Tolerance::Tight, true)?)
+        self.solve_scaled(Tolerance::Tight)
+    }
+
+    fn solve_scaled(&self, tolerance: Tolerance) -> Result<QpOutcome> {
+        let scaling = Scaling::new(self.hessian, self.linear, self.lower, self.upper);
+        let (hessian, linear) = (scaling.hessian(self.hessian), scaling.linear(self.linear));
+        let equality = self.equality.map(|e| scaling.equality(e));
+        let (lower, upper) = (scaling.bound(self.lower), scaling.bound(self.upper));
+        let scaled = BoxQp {
+            hessian: &hessian,
+            linear: &linear,
+            equality: equality.as_ref(),
+            lower: &lower,
+            upper: &upper,
+        };
+        let outcome = scaled.solve_with(settings(tolerance, true)?)?;
+        Ok(scaling.undo(outcome, self.lower, self.upper))
     }
 
     fn solve_with(&self, settings: clarabel::solver::DefaultSettings<f64>) -> Result<QpOutcome> {
@@ -211,6 +308,24 @@ impl RepeatedBoxQp {
             }
         }
         self.iterative_solves += 1;
+        let scaling = Scaling::new(hessian, linear, lower, upper);
+        let outcome = self.solve_iteratively(
+            &scaling.hessian(hessian),
+            &scaling.linear(linear),
+            &scaling.bound(lower),
+            &scaling.bound(upper),
+        )?;
+        Ok(scaling.undo(outcome, lower, upper))
+    }
+
+    /// The clarabel part of [`RepeatedBoxQp::solve`], on scaled data.
+    fn solve_iteratively(
+        &mut self,
+        hessian: &DMatrix<f64>,
+        linear: &DVector<f64>,
+        lower: &[f64],
+        upper: &[f64],
+    ) -> Result<QpOutcome> {
         let n = linear.len();
         Self::dense_upper(hessian, &mut self.hessian_values);
         self.linear_values.clear();
@@ -268,7 +383,7 @@ impl RepeatedBoxQp {
                     lower,
                     upper,
                 }
-                .solve_with(settings(Tolerance::Default, true)?)
+                .solve_scaled(Tolerance::Default)
                 .map_err(|e| Error::Solver(format!("{first}; retry: {e}")))
             }
             other => other,

@@ -44,7 +44,7 @@ impl SegmentGeometry {
     /// The centre of the top plate's outer face (segment frame, mm) of the segment whose chord
     /// is `chord`: `chord + t n`, `n` the plate normal (the third column of Eq. 32).
     pub fn face_for_chord(&self, chord: nalgebra::Vector3<f64>) -> nalgebra::Vector3<f64> {
-        let length = chord.norm();
+        let length = length_of(&chord);
         if length == 0.0 {
             return nalgebra::Vector3::new(0.0, 0.0, self.plate_thickness);
         }
@@ -68,13 +68,23 @@ impl SegmentGeometry {
     pub fn chord_for_face(&self, face: nalgebra::Vector3<f64>) -> Option<nalgebra::Vector3<f64>> {
         let t = self.plate_thickness;
         let lifted = face + nalgebra::Vector3::new(0.0, 0.0, t);
-        let reach = lifted.norm();
+        let reach = length_of(&lifted);
         if !(reach > 0.0 && lifted.z >= 0.0) {
             return None;
         }
         let length = reach - 2.0 * t * lifted.z / reach;
         (length > 0.0).then(|| lifted * (length / reach))
     }
+}
+
+/// `|v|` without overflow or underflow in the squares (a target of 1e300 mm, or 1e-300 mm,
+/// has a length as well).
+pub fn length_of(v: &nalgebra::Vector3<f64>) -> f64 {
+    let scale = v.amax();
+    if scale == 0.0 || !scale.is_finite() {
+        return scale;
+    }
+    scale * (v / scale).norm()
 }
 
 /// The paper's evenly spaced ring with spring 1 on +x: array index `j` at `2 pi j / N_v`.

@@ -157,7 +157,20 @@ pub struct ArmSolution {
 /// `min |J delta + r|^2 + rho |delta|^2` within the bounds (the damping vanishes at a solution,
 /// so the residual goes to zero where the target is reachable), with a backtracking line search.
 /// Returns the last iterate; `residual > tol` means the local search found no solution.
-pub fn solve_arm_stiffness(arm: &ArmGeometry, problem: &ArmSolve<'_>) -> Result<ArmSolution> {
+/// `keep_going` is asked every 50 ms of work whether to go on (`false`: [`Error::Interrupted`]).
+pub fn solve_arm_stiffness(
+    arm: &ArmGeometry,
+    problem: &ArmSolve<'_>,
+    keep_going: &mut dyn FnMut() -> bool,
+) -> Result<ArmSolution> {
+    let mut asked = std::time::Instant::now();
+    let mut interrupted = move || -> bool {
+        if asked.elapsed() < std::time::Duration::from_millis(50) {
+            return false;
+        }
+        asked = std::time::Instant::now();
+        !keep_going()
+    };
     let ArmSolve {
         target,
         bounds: SpringBounds { lower, upper },
@@ -219,6 +232,9 @@ pub fn solve_arm_stiffness(arm: &ArmGeometry, problem: &ArmSolve<'_>) -> Result<
         // raised (retrying from the same point) when a step does not lower the residual.
         let mut accepted = false;
         for _ in 0..24 {
+            if interrupted() {
+                return Err(Error::Interrupted);
+            }
             let hessian = (&normal + DMatrix::identity(columns, columns) * (damping * scale)) * 2.0;
             let QpOutcome::Solved(step) = qp.solve(&hessian, &linear, &lo, &hi)? else {
                 return Err(Error::Solver(
@@ -369,6 +385,7 @@ mod tests {
                 tol: 1e-9,
                 max_iterations: 100,
             },
+            &mut || true,
         )
         .unwrap();
         assert!(solution.residual <= 1e-9, "{solution:?}");

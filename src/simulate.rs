@@ -81,9 +81,9 @@ pub fn single_segment_unreachable(
     let arm = controller.arm();
     let geometry = &arm.segments()[0];
     let chord = controller.chord_target(target);
-    let length = chord.norm();
+    let length = crate::geometry::length_of(&chord);
     let tip = Vector2::new(chord.x, chord.y);
-    let sine = tip.norm() / length;
+    let sine = tip.x.hypot(tip.y) / length;
     if sine > geometry.max_inclination_sine(length) {
         return Ok(Some(format!(
             "the target's inclination (sin = {sine:.6}) exceeds the plate-collision limit \

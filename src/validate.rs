@@ -149,8 +149,14 @@ pub(crate) fn check_ring(ring: &[f64], segment: usize, shared: bool) -> Result<(
     Ok(())
 }
 
+/// The widest stiffness box the solvers take, `k_max / k_min` over all springs: the
+/// interior-point QPs of the controller and the inverse problems resolve about eight orders of
+/// magnitude in double precision.
+pub const MAX_BOUND_RATIO: f64 = 1e8;
+
 /// Per-spring stiffness bounds (N/mm), one value each per spring of the arm, segment-major:
-/// every bound within the accepted stiffness range and `k_min <= k_max`.
+/// every bound within the accepted stiffness range, `k_min <= k_max`, and all of them within
+/// [`MAX_BOUND_RATIO`] of each other.
 pub fn check_bounds(n_springs: usize, lower: &[f64], upper: &[f64]) -> Result<()> {
     for (i, (&lo, &hi)) in lower.iter().zip(upper).enumerate() {
         check_stiffness("k_min", spring_label(i, n_springs), lo)?;
@@ -161,6 +167,20 @@ pub fn check_bounds(n_springs: usize, lower: &[f64], upper: &[f64]) -> Result<()
                 spring_label(i, n_springs),
                 hi,
                 format!("finite and >= k_min ({lo} N/mm)"),
+            ));
+        }
+    }
+    let smallest = lower.iter().copied().fold(f64::INFINITY, f64::min);
+    if let Some((i, &largest)) = upper.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) {
+        if largest > MAX_BOUND_RATIO * smallest {
+            return Err(Error::invalid(
+                "k_max",
+                spring_label(i, n_springs),
+                largest,
+                format!(
+                    "at most {MAX_BOUND_RATIO:e} times the smallest k_min ({smallest:e} N/mm): \
+                     the solvers resolve eight orders of magnitude of stiffness"
+                ),
             ));
         }
     }

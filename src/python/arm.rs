@@ -5,7 +5,7 @@ use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::batch::{run_vectorised, ArrayArg};
+use super::batch::{run_vectorised, with_interrupts, ArrayArg};
 use super::errors::to_py_err;
 use crate::arm::ForwardOptions;
 use crate::convex::QpOutcome;
@@ -356,9 +356,10 @@ impl ArmCore {
             tol,
             max_iterations,
         };
-        let solution = py
-            .detach(|| solve_arm_stiffness(&self.geometry, &problem))
-            .map_err(|e| to_py_err(e, &[]))?;
+        let solution = with_interrupts(py, |keep_going| {
+            solve_arm_stiffness(&self.geometry, &problem, keep_going)
+        })?
+        .map_err(|e| to_py_err(e, &[]))?;
         Ok((
             solution.stiffness,
             solution.tendon,
