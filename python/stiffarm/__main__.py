@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import pathlib
 import sys
 from typing import Optional, Sequence
 
@@ -44,6 +45,17 @@ def demo(steps: int = 11) -> str:
     return "\n".join(lines)
 
 
+def _steps(text: str) -> int:
+    """``--steps``: an integer from 2 to 10000."""
+    try:
+        steps = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 2 <= steps <= 10_000:
+        raise argparse.ArgumentTypeError(f"got {steps}, allowed: 2 to 10000")
+    return steps
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stiffarm", description=__doc__)
     commands = parser.add_subparsers(dest="command")
@@ -54,7 +66,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         "--out", default="stiffarm-figures", help="output folder (default ./stiffarm-figures)"
     )
     run_demo = commands.add_parser("demo", help="print the Fig. 3 segment's tendon sweep")
-    run_demo.add_argument("--steps", type=int, default=11, help="tendon lengths (default 11)")
+    run_demo.add_argument(
+        "--steps", type=_steps, default=11, help="tendon lengths, 2 to 10000 (default 11)"
+    )
     args = parser.parse_args(argv)
     if args.command == "reproduce":
         from ._reproduce import format_table, reproduce
@@ -67,7 +81,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             )
             return 2
 
-        rows = reproduce(args.out)
+        out = pathlib.Path(args.out)
+        if out.exists() and not out.is_dir():
+            print(f"stiffarm reproduce: --out {out} exists and is not a folder", file=sys.stderr)
+            return 2
+        try:
+            rows = reproduce(out)
+        except OSError as error:  # read-only, full disk, permissions
+            print(f"stiffarm reproduce: cannot write to {out}: {error}", file=sys.stderr)
+            return 1
         print()
         print(format_table(rows))
         print(f"\nFigures and summary.md written to {args.out}")

@@ -10,22 +10,34 @@ _REAL_KINDS = frozenset("biuf")
 def as_float_array(name: str, value: object) -> np.ndarray:
     """``value`` as a float64 ndarray (any contiguity), or ``StiffarmError`` naming ``name``.
 
-    Booleans and integers are accepted and converted; complex, string and non-numeric object
-    arrays are rejected rather than silently truncated.
+    Booleans and integers are accepted and converted; ``None`` (alone or inside an array),
+    complex, string and non-numeric object arrays are rejected rather than silently turned into
+    NaN or truncated, and so are masked arrays (whose masks the computation cannot honour).
     """
     if type(value) is np.ndarray and value.dtype == np.float64:
         return value  # the common fast path: no copy, no checks
+    from ._errors import invalid
+
+    if value is None:
+        raise invalid(name, "got None, expected real numbers")
+    if isinstance(value, np.ma.MaskedArray):
+        raise invalid(
+            name,
+            "got a masked array; its mask cannot be honoured: pass "
+            "`array.filled(...)` or the unmasked values",
+        )
     array = np.asarray(value)
     if array.dtype.kind in _REAL_KINDS:
         return array.astype(np.float64, copy=False)
     if array.dtype.kind == "O":
+        if any(item is None for item in array.flat):
+            raise invalid(name, "got None among the values, expected real numbers")
         try:
             converted = array.astype(np.float64)
         except (TypeError, ValueError):
             pass
         else:
             return converted
-    from ._errors import invalid
 
     raise invalid(
         name,

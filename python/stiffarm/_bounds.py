@@ -42,6 +42,8 @@ def reference_ring(
 ) -> np.ndarray:
     """The stiffness to stay close to: ``reference`` itself, or a uniform ring per segment at
     the middle (``"uniform"``), the lower (``"soft"``) or the upper (``"stiff"``) bounds."""
+    if prefer not in _PREFER:
+        raise invalid("prefer", f"got {prefer!r}, allowed: {', '.join(map(repr, _PREFER))}")
     if reference is not None:
         ref = as_float_array("reference", reference)
         if ref.size != low.size:
@@ -50,8 +52,6 @@ def reference_ring(
                 f"expected {low.size} values (n_segments, n_springs), got shape {ref.shape}",
             )
         return ref.reshape(-1)
-    if prefer not in _PREFER:
-        raise invalid("prefer", f"got {prefer!r}, allowed: {', '.join(map(repr, _PREFER))}")
     level = {"uniform": 0.5 * (low + high), "soft": low, "stiff": high}[prefer]
     ring = level.reshape(arm.n_segments, arm.n_springs).mean(axis=1, keepdims=True)
     return np.broadcast_to(ring, (arm.n_segments, arm.n_springs)).reshape(-1).copy()

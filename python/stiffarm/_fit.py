@@ -131,8 +131,13 @@ def _validate(
     forces = None if tendon_forces is None else as_float_array("tendon_forces", tendon_forces)
     if forces is not None and forces.shape != tendons.shape:
         raise invalid("tendon_forces", f"expected shape {tendons.shape}, got {forces.shape}")
-    if forces is not None and not np.all(np.isfinite(forces)):
-        raise invalid("tendon_forces", "expected finite values (N)")
+    if forces is not None and not (np.all(np.isfinite(forces)) and np.all(forces >= 0)):
+        raise invalid("tendon_forces", "expected finite values >= 0 (N; a tendon only pulls)")
+    for name, value in (("force_weight", force_weight), ("regularization", regularization)):
+        if not (np.isfinite(value) and value >= 0):
+            raise invalid(name, f"got {value}, allowed: finite and >= 0")
+    if not np.any(high > low):
+        raise invalid("k_max", "equals k_min for every spring: there is nothing to fit")
     if workspace is None:
         workspace = "project" if lengths == "paper" else "exact"
     arm._core.check_options(lengths, workspace)
@@ -179,7 +184,11 @@ def _problem(data: _Data, use_forces: bool, pin: bool, mean0: float):
         return np.concatenate(parts)
 
     def jacobian(k: np.ndarray) -> np.ndarray:
-        jac = evaluate(k)
+        try:
+            jac = evaluate(k)
+        except (NoPoseError, TendonTooShortError):
+            # Where the residual is the no-pose penalty the penalty is flat: no slope.
+            return np.zeros((size, k.size))
         rows = [
             (data.root_weights[:, :, None] * jac.position_by_stiffness.reshape(n, 3, -1)).reshape(
                 -1, k.size
@@ -202,20 +211,42 @@ def _best_fit(
     least_squares: Callable[..., Any],
     options: dict,
 ) -> Any:
-    """The lowest-cost bounded least-squares fit from several starts."""
+    """The lowest-cost bounded least-squares fit from several starts. Springs with
+    ``k_min == k_max`` are held there (SciPy needs ``lb < ub``); the result's ``x`` and
+    ``jac`` cover every spring."""
     pin = not use_forces
     mean0 = float(data.start.mean())
     residual, jacobian = _problem(data, use_forces, pin, mean0)
+    free = data.high > data.low
+
+    def full(y: np.ndarray) -> np.ndarray:
+        k = data.low.copy()
+        k[free] = y
+        return k
+
     best = None
     for first in starts:
         if pin:  # every start on the pinned scale
             first = np.clip(first * (mean0 / first.mean()), data.low, data.high)
         trial = least_squares(
-            residual, first, jac=jacobian, bounds=(data.low, data.high), method="trf", **options
+            lambda y: residual(full(y)),
+            first[free],
+            jac=lambda y: jacobian(full(y))[:, free],
+            bounds=(data.low[free], data.high[free]),
+            method="trf",
+            **options,
         )
         if best is None or trial.cost < best.cost:
             best = trial
     assert best is not None
+    best.x = full(best.x)
+    best.jac = jacobian(best.x)
+    if not np.all(np.isfinite(best.fun)) or np.max(np.abs(best.fun)) >= 1e6:
+        raise invalid(
+            "tendon_lengths",
+            "no start found stiffnesses with a pose at every tendon length of the sweep (the "
+            "model needs a longer tendon for them): narrow the bounds or pass `initial`",
+        )
     return best
 
 
@@ -273,6 +304,10 @@ def fit_stiffness(
         loss, f_scale: a robust loss for outliers, as in ``least_squares`` (e.g. ``"soft_l1"``).
     """
     least_squares = require("scipy.optimize", "fit", "fit_stiffness").least_squares  # type: ignore[attr-defined]
+    if isinstance(n_starts, (bool, np.bool_)) or not isinstance(n_starts, (int, np.integer)):
+        raise invalid("n_starts", f"expected an integer >= 1, got {n_starts!r}")
+    if n_starts < 1:
+        raise invalid("n_starts", f"got {n_starts}, allowed: an integer >= 1")
     data = _validate(
         arm,
         tendon_lengths,
@@ -289,9 +324,7 @@ def fit_stiffness(
     )
     options = dict(loss=loss, f_scale=f_scale, **least_squares_options)
     rng = np.random.default_rng(seed)
-    starts = [data.start] + [
-        rng.uniform(data.low, data.high) for _ in range(max(int(n_starts), 1) - 1)
-    ]
+    starts = [data.start] + [rng.uniform(data.low, data.high) for _ in range(int(n_starts) - 1)]
     # Positions fix the shape; without forces the overall scale is pinned to the start's.
     fit = _best_fit(data, starts, False, least_squares, options)
     if data.forces is not None:

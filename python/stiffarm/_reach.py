@@ -8,8 +8,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._arm import Arm
+from ._arrays import as_float_array
 from ._bounds import spring_bounds
-from ._errors import invalid
+from ._errors import TendonTooShortError, invalid
 
 
 def distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
@@ -17,7 +18,10 @@ def distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
     a = polygon
     b = np.roll(polygon, -1, axis=0)
     edge = b - a
-    t = np.clip(np.einsum("ij,ij->i", point - a, edge) / np.einsum("ij,ij->i", edge, edge), 0, 1)
+    squared = np.einsum("ij,ij->i", edge, edge)
+    # A degenerate edge (a boundary shrunk to a point, k_min == k_max) is its end point.
+    safe = np.where(squared > 0, squared, 1.0)
+    t = np.where(squared > 0, np.clip(np.einsum("ij,ij->i", point - a, edge) / safe, 0, 1), 0.0)
     return float(np.min(np.linalg.norm(a + t[:, None] * edge - point, axis=1)))
 
 
@@ -57,7 +61,9 @@ class ReachableBoundary(Reachable):
         """Whether each ``(..., 3)`` point is reachable: its chord (the point itself for a thin
         plate) at the tendon length from the base (to 1e-9 relative) and within the
         boundary's lean at its azimuth."""
-        p = np.asarray(points, dtype=float)
+        p = as_float_array("points", points)
+        if p.ndim == 0 or p.shape[-1] != 3:
+            raise invalid("points", f"expected shape (..., 3) in mm, got {p.shape}")
         if self.arm.plate_thickness[0] > 0:
             flat = p.reshape(-1, 3)
             chords = [self.arm._core.chord_for_face(0, q.tolist()) for q in flat]
@@ -88,6 +94,30 @@ class ReachableSample(Reachable):
     samples: np.ndarray
 
 
+def _count(name: str, value: object, smallest: int) -> int:
+    """A count argument: an integer (not a bool, not 1.5) of at least ``smallest``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise invalid(name, f"expected an integer >= {smallest}, got {value!r}")
+    if value < smallest:
+        raise invalid(name, f"got {value}, allowed: an integer >= {smallest}")
+    return int(value)
+
+
+def _positions(arm: Arm, stiffness: np.ndarray, length: float) -> np.ndarray:
+    """End-effector positions of the sampled stiffnesses that have a pose at this tendon
+    (Eq. 18 admits the tendon); the others are left out of the sample."""
+    try:
+        return np.asarray(arm.forward(stiffness, length).position)
+    except TendonTooShortError:
+        kept = []
+        for ring in stiffness:
+            try:
+                kept.append(arm.forward(ring, length).position)
+            except TendonTooShortError:
+                continue
+        return np.array(kept).reshape(-1, 3)
+
+
 def reachable(
     arm: Arm,
     k_min: ArrayLike,
@@ -108,15 +138,16 @@ def reachable(
     within the bounds) through the batched ``forward``.
     """
     low, high = spring_bounds(arm, k_min, k_max)
-    length = float(tendon_length)
+    length = float(as_float_array("tendon_length", tendon_length))
     if not (np.isfinite(length) and length > 0):
         raise invalid("tendon_length", f"got {length}, allowed: finite and > 0 mm")
     if arm.n_segments > 1:
+        count = _count("n_samples", n_samples, 1)
         rng = np.random.default_rng(seed)
-        shape = (int(n_samples), arm.n_segments, arm.n_springs)
+        shape = (count, arm.n_segments, arm.n_springs)
         stiffness = rng.uniform(low.reshape(shape[1:]), high.reshape(shape[1:]), size=shape)
-        return ReachableSample(length, np.asarray(arm.forward(stiffness, length).position))
-    angles = np.linspace(0.0, 2 * np.pi, int(n_directions), endpoint=False)
+        return ReachableSample(length, _positions(arm, stiffness, length))
+    angles = np.linspace(0.0, 2 * np.pi, _count("n_directions", n_directions, 3), endpoint=False)
     if length >= arm.rest_length[0]:  # a slack tendon: the segment rests straight
         rest = float(arm.rest_length[0])
         boundary = np.tile([0.0, 0.0, rest + float(arm.plate_thickness[0])], (angles.size, 1))

@@ -38,8 +38,14 @@ def _figure(three_d: bool = False, size: Tuple[float, float] = (6.4, 5.2)):
 
 
 def _save(figure, out: pathlib.Path, name: str) -> None:
+    # A temporary name, then a rename: a full or read-only disk never leaves a truncated PNG.
     figure.tight_layout()
-    figure.savefig(out / name)
+    partial = out / f".{name}.partial"
+    try:
+        figure.savefig(partial, format="png")
+        partial.replace(out / name)
+    finally:
+        partial.unlink(missing_ok=True)
 
 
 @dataclass
@@ -333,10 +339,12 @@ def format_table(rows: List[Tuple[str, str, str, str]]) -> str:
 
 def write_summary(path: pathlib.Path, rows: List[Tuple[str, str, str, str]]) -> None:
     files = "\n".join(f"- `{name}`: {what}" for name, what in FIGURES.items())
-    path.write_text(
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(
         "# stiffarm: the paper's results, reproduced\n\n"
         + format_table(rows)
         + "\n\n## Figures\n\n"
         + files
         + "\n"
     )
+    partial.replace(path)
