@@ -123,33 +123,70 @@ impl<'a> InputRow<'a> {
 
 /// The outputs of one configuration, within its chunk.
 pub struct OutputRow<'a, 'b> {
-    chunks: &'a mut [&'b mut [f64]],
-    sizes: &'a [usize],
+    /// The real outputs' chunks, in slot order among the real outputs.
+    reals: &'a mut [&'b mut [f64]],
+    /// The flag outputs' chunks.
+    flags: &'a mut [&'b mut [bool]],
+    /// Per slot: values per configuration and the position among its kind.
+    places: &'a [(usize, usize)],
     row: usize,
 }
 
 impl OutputRow<'_, '_> {
+    /// Real output `k` of this configuration (a slot declared `real`).
     #[inline]
     pub fn get(&mut self, k: usize) -> &mut [f64] {
-        let size = self.sizes[k];
-        &mut self.chunks[k][self.row * size..(self.row + 1) * size]
+        let (size, index) = self.places[k];
+        &mut self.reals[index][self.row * size..(self.row + 1) * size]
     }
 
-    /// Several distinct outputs of this configuration at once (panics on a repeated slot,
-    /// which is a programming error of the kernel).
+    /// Flag output `k` of this configuration (a slot declared `flag`).
+    #[inline]
+    pub fn flags(&mut self, k: usize) -> &mut [bool] {
+        let (size, index) = self.places[k];
+        &mut self.flags[index][self.row * size..(self.row + 1) * size]
+    }
+
+    /// Several distinct real outputs of this configuration at once (panics on a repeated
+    /// slot, which is a programming error of the kernel).
     pub fn get_disjoint<const N: usize>(&mut self, slots: [usize; N]) -> [&mut [f64]; N] {
-        let (row, sizes) = (self.row, self.sizes);
+        let (row, places) = (self.row, self.places);
         let chunks = self
-            .chunks
-            .get_disjoint_mut(slots)
+            .reals
+            .get_disjoint_mut(slots.map(|slot| places[slot].1))
             .expect("kernel output slots are distinct and in range");
         let mut index = 0;
         chunks.map(|chunk| {
-            let size = sizes[slots[index]];
+            let size = places[slots[index]].0;
             index += 1;
             &mut chunk[row * size..(row + 1) * size]
         })
     }
+}
+
+/// One output's values for the whole batch, in its own type.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Buffer {
+    Real(Vec<f64>),
+    Flag(Vec<bool>),
+}
+
+/// A chunk's slices of every real and every flag output.
+type ChunkSlices<'b> = (usize, Vec<&'b mut [f64]>, Vec<&'b mut [bool]>);
+
+/// Split `buffer` into one slice per chunk of `CHUNK` configurations (`size` values each).
+fn split_chunks<T>(buffer: &mut [T], size: usize, n: usize) -> Vec<&mut [T]> {
+    let mut rest = buffer;
+    let mut slices = Vec::with_capacity(n.div_ceil(CHUNK));
+    let mut start = 0;
+    while start < n {
+        let rows = CHUNK.min(n - start);
+        let (head, tail) = rest.split_at_mut(rows * size);
+        slices.push(head);
+        rest = tail;
+        start += rows;
+    }
+    slices
 }
 
 /// What an output holds: numbers, or flags (0 or 1, handed to Python as `bool`).
@@ -261,15 +298,15 @@ impl<'a> Input<'a> {
     }
 }
 
-/// A zeroed buffer of `len` values, or [`Error::OutOfMemory`] (never an abort).
-pub fn try_zeros(len: usize) -> Result<Vec<f64>> {
+/// A buffer of `len` default values, or [`Error::OutOfMemory`] (never an abort).
+pub fn try_filled<T: Clone + Default>(len: usize) -> Result<Vec<T>> {
     let mut buffer = Vec::new();
     buffer
         .try_reserve_exact(len)
         .map_err(|_| Error::OutOfMemory {
-            bytes: len.saturating_mul(8),
+            bytes: len.saturating_mul(std::mem::size_of::<T>()),
         })?;
-    buffer.resize(len, 0.0);
+    buffer.resize(len, T::default());
     Ok(buffer)
 }
 
@@ -277,7 +314,15 @@ pub fn try_zeros(len: usize) -> Result<Vec<f64>> {
 /// row-major). The error of the lowest failing configuration wins, tagged with its flat index.
 #[cfg(test)]
 pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Result<Vec<Vec<f64>>> {
-    run_batch_checked(kernel, &[n], inputs, &mut || true)
+    let buffers = run_batch_checked(kernel, &[n], inputs, &mut || true)?;
+    // Tests compare numbers: flags as 0.0 / 1.0.
+    Ok(buffers
+        .into_iter()
+        .map(|buffer| match buffer {
+            Buffer::Real(values) => values,
+            Buffer::Flag(flags) => flags.into_iter().map(|f| f64::from(u8::from(f))).collect(),
+        })
+        .collect())
 }
 
 /// [`run_batch`], asking `keep_going` between groups of chunks (about every 50 ms of work)
@@ -288,7 +333,7 @@ pub fn run_batch_checked<K: Kernel>(
     batch: &[usize],
     inputs: &[Input<'_>],
     keep_going: &mut dyn FnMut() -> bool,
-) -> Result<Vec<Vec<f64>>> {
+) -> Result<Vec<Buffer>> {
     let n = batch
         .iter()
         .try_fold(1usize, |n, &extent| n.checked_mul(extent))
@@ -309,31 +354,44 @@ pub fn run_batch_checked<K: Kernel>(
             });
         }
     }
-    let out_sizes: Vec<usize> = kernel.outputs().iter().map(Output::size).collect();
-    let mut outputs = Vec::with_capacity(out_sizes.len());
-    for &size in &out_sizes {
+    let declared = kernel.outputs();
+    let (mut reals, mut flags): (Vec<Vec<f64>>, Vec<Vec<bool>>) = (Vec::new(), Vec::new());
+    let mut places = Vec::with_capacity(declared.len());
+    for output in &declared {
         let len = n
-            .checked_mul(size)
+            .checked_mul(output.size())
             .ok_or(Error::OutOfMemory { bytes: usize::MAX })?;
-        outputs.push(try_zeros(len)?);
+        match output.values {
+            Values::Real => {
+                places.push((output.size(), reals.len()));
+                reals.push(try_filled(len)?);
+            }
+            Values::Flag => {
+                places.push((output.size(), flags.len()));
+                flags.push(try_filled(len)?);
+            }
+        }
     }
 
     // Split every output into per-chunk slices, then regroup them by chunk.
     let n_chunks = n.div_ceil(CHUNK);
-    let mut jobs: Vec<(usize, Vec<&mut [f64]>)> = (0..n_chunks)
-        .map(|c| (c * CHUNK, Vec::with_capacity(out_sizes.len())))
+    let mut jobs: Vec<ChunkSlices<'_>> = (0..n_chunks)
+        .map(|c| (c * CHUNK, Vec::new(), Vec::new()))
         .collect();
-    for (buffer, &size) in outputs.iter_mut().zip(&out_sizes) {
-        let mut rest: &mut [f64] = buffer.as_mut_slice();
-        for (start, slices) in jobs.iter_mut() {
-            let rows = CHUNK.min(n - *start);
-            let (head, tail) = rest.split_at_mut(rows * size);
-            slices.push(head);
-            rest = tail;
+    let real_sizes = declared.iter().filter(|o| o.values == Values::Real);
+    for (buffer, output) in reals.iter_mut().zip(real_sizes) {
+        for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer, output.size(), n)) {
+            job.1.push(slice);
+        }
+    }
+    let flag_sizes = declared.iter().filter(|o| o.values == Values::Flag);
+    for (buffer, output) in flags.iter_mut().zip(flag_sizes) {
+        for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer, output.size(), n)) {
+            job.2.push(slice);
         }
     }
 
-    let process = |(start, mut slices): (usize, Vec<&mut [f64]>)| -> Result<()> {
+    let process = |(start, mut real_slices, mut flag_slices): ChunkSlices<'_>| -> Result<()> {
         let rows = CHUNK.min(n - start);
         let mut scratch = kernel.scratch();
         for row in 0..rows {
@@ -343,8 +401,9 @@ pub fn run_batch_checked<K: Kernel>(
                 row: start + row,
             };
             let mut output_row = OutputRow {
-                chunks: &mut slices,
-                sizes: &out_sizes,
+                reals: &mut real_slices,
+                flags: &mut flag_slices,
+                places: &places,
                 row,
             };
             kernel
@@ -364,7 +423,7 @@ pub fn run_batch_checked<K: Kernel>(
     let mut group = threads.max(1);
     let mut jobs = jobs.into_iter();
     loop {
-        let batch: Vec<(usize, Vec<&mut [f64]>)> = jobs.by_ref().take(group).collect();
+        let batch: Vec<ChunkSlices<'_>> = jobs.by_ref().take(group).collect();
         if batch.is_empty() {
             break;
         }
@@ -381,7 +440,14 @@ pub fn run_batch_checked<K: Kernel>(
             return Err(Error::Interrupted);
         }
     }
-    Ok(outputs)
+    let (mut reals, mut flags) = (reals.into_iter(), flags.into_iter());
+    Ok(declared
+        .iter()
+        .filter_map(|output| match output.values {
+            Values::Real => reals.next().map(Buffer::Real),
+            Values::Flag => flags.next().map(Buffer::Flag),
+        })
+        .collect())
 }
 
 #[cfg(test)]
@@ -485,8 +551,11 @@ mod tests {
             },
         ];
         let out = run_batch_checked(&Affine, &[2, 3], &inputs, &mut || true).unwrap();
+        let Buffer::Real(sums) = &out[1] else {
+            panic!("a real output")
+        };
         for j in 0..6 {
-            assert_eq!(out[1][j], x[2 * j] + 100.0);
+            assert_eq!(sums[j], x[2 * j] + 100.0);
         }
         let column = [1.0, 2.0, 3.0];
         let per_column = [
@@ -498,8 +567,11 @@ mod tests {
             },
         ];
         let out = run_batch_checked(&Affine, &[2, 3], &per_column, &mut || true).unwrap();
+        let Buffer::Real(sums) = &out[1] else {
+            panic!("a real output")
+        };
         for j in 0..6 {
-            assert_eq!(out[1][j], x[2 * j] + column[j % 3]);
+            assert_eq!(sums[j], x[2 * j] + column[j % 3]);
         }
         // Too few rows for the strides: an error, not an out-of-bounds read.
         let short = [

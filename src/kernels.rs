@@ -178,8 +178,8 @@ impl Quantity for Forward {
         }
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
         out.get(Self::ENERGY)[0] = pose.energy;
-        for (slot, segment) in out.get(Self::AT_LIMIT).iter_mut().zip(&pose.segments) {
-            *slot = if segment.at_limit { 1.0 } else { 0.0 };
+        for (slot, segment) in out.flags(Self::AT_LIMIT).iter_mut().zip(&pose.segments) {
+            *slot = segment.at_limit;
         }
         let n_springs = arm.n_springs();
         let [lengths, forces] = out.get_disjoint([Self::SPRING_LENGTHS, Self::SPRING_FORCES]);

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::errors::{format_tuple, shape_error, to_py_err, SolverError};
-use crate::batch::{run_batch_checked, Input, Kernel, Values};
+use crate::batch::{run_batch_checked, Buffer, Input, Kernel};
 use crate::error::Result as CoreResult;
 
 /// One array argument and the number of trailing (per-configuration) axes it must have.
@@ -208,15 +208,13 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
         let shaped = |error: numpy::ndarray::ShapeError| {
             SolverError::new_err(format!("output {}: {error}", output.name))
         };
-        let array = match output.values {
-            Values::Flag => {
-                let flags: Vec<bool> = values.iter().map(|&v| v != 0.0).collect();
-                ArrayD::from_shape_vec(IxDyn(&shape), flags)
-                    .map_err(shaped)?
-                    .into_pyarray(py)
-                    .into_any()
-            }
-            Values::Real => ArrayD::from_shape_vec(IxDyn(&shape), values)
+        // Moved into NumPy as they are: no conversion pass, no copy.
+        let array = match values {
+            Buffer::Flag(flags) => ArrayD::from_shape_vec(IxDyn(&shape), flags)
+                .map_err(shaped)?
+                .into_pyarray(py)
+                .into_any(),
+            Buffer::Real(values) => ArrayD::from_shape_vec(IxDyn(&shape), values)
                 .map_err(shaped)?
                 .into_pyarray(py)
                 .into_any(),
