@@ -80,7 +80,8 @@ pub fn shortest_tendon(
         .zip(axial_stiffness)
         .map(|(rest, k)| rest * k)
         .fold(f64::INFINITY, f64::min);
-    (rest_total - max_force * compliance).max(0.0)
+    // Below a few rounding units of the rest length, d = l0 - F/K cannot resolve a length.
+    (rest_total - max_force * compliance).max(4.0 * f64::EPSILON * rest_total)
 }
 
 /// Derivatives of the springs-in-series lengths (Eq. 18) at tendon force `force` (N):

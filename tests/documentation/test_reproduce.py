@@ -1,5 +1,7 @@
 """`python -m stiffarm reproduce` end to end into a temporary folder."""
 
+import os
+import pathlib
 import subprocess
 import sys
 
@@ -66,3 +68,42 @@ def test_demo_bends_towards_minus_x():
     text = demo(5)
     rows = [line.split() for line in text.splitlines() if line.strip()[:1].isdigit()]
     assert float(rows[-1][1]) < 0 and abs(float(rows[-1][2])) < abs(float(rows[-1][1]))
+
+
+def test_the_command_line_explains_bad_arguments(tmp_path):
+    # Issue 14 item 14: raw tracebacks for a file as --out, a read-only folder, --steps -1.
+    run = lambda *args: subprocess.run(
+        [sys.executable, "-m", "stiffarm", *args],  # noqa: E731
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    done = run("reproduce", "--out", str(afile))
+    assert done.returncode == 2 and "not a folder" in done.stderr and "Traceback" not in done.stderr
+    done = run("demo", "--steps", "-1")
+    assert done.returncode == 2 and "allowed: 2 to 10000" in done.stderr
+    if os.geteuid() != 0:  # root writes anywhere: only an unprivileged user sees read-only
+        locked = tmp_path / "locked"
+        locked.mkdir()
+        locked.chmod(0o500)
+        done = run("reproduce", "--out", str(locked))
+        assert done.returncode == 1 and "cannot write" in done.stderr
+
+
+def test_figures_are_written_whole_or_not_at_all(tmp_path, monkeypatch):
+    # A failing write (a full disk, say) leaves no truncated PNG behind.
+    from matplotlib.figure import Figure
+    from stiffarm import _reproduce
+
+    def fail(self, *args, **kwargs):
+        pathlib.Path(args[0]).write_bytes(b"\\x89PNG partial")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Figure, "savefig", fail)
+    figure = Figure()
+    figure.add_subplot()
+    with pytest.raises(OSError):
+        _reproduce._save(figure, tmp_path, "figure.png")
+    assert list(tmp_path.iterdir()) == []

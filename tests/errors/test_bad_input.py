@@ -105,8 +105,9 @@ def test_non_real_dtypes(table1_arm, value):
         table1_arm.forward(value, 50.0)
 
 
-def test_none_is_reported_as_nan(table1_arm):
-    with pytest.raises(ValueError, match="stiffness at segment 1, spring 1: got NaN"):
+def test_none_is_reported_as_none(table1_arm):
+    # Issue 14 item 11: None inside an array used to become NaN ("got NaN").
+    with pytest.raises(ValueError, match="stiffness: got None among the values"):
         table1_arm.forward(np.array([[None] * 6] * 3), 50.0)
 
 
@@ -149,8 +150,100 @@ def test_absurd_counts_are_value_errors_not_aborts():
 # An independent review found this defect (the test failed before its fix).
 def test_messages_blame_the_right_argument_and_stay_readable():
     ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
-    with pytest.raises(ValueError, match="^target"):
+    # A target 1e300 mm away is finite (it said "got inf"): out of reach, blaming the target.
+    with pytest.raises(stiffarm.UnreachableError, match="target") as info:
         ctrl.rate(np.full(6, 0.5), [1e300, 0.0, 1e300])
+    assert info.value.argument == "target"
     with pytest.raises(ValueError) as info:
         paper.hardware_arm().forward(paper.TABLE1["I"], 1e-300)
     assert "1e-300" in str(info.value) and len(str(info.value)) < 200
+
+
+def test_none_is_named_as_none(table1_arm):
+    # Issue 14: None used to say "got NaN" or "got shape ()".
+    for call in (
+        lambda: table1_arm.forward(None, 50.0),
+        lambda: table1_arm.forward(TABLE1["I"], None),
+        lambda: table1_arm.forward(TABLE1["I"], [50.0, None]),
+        lambda: stiffarm.StiffnessController(table1_arm, None, 2.0),
+    ):
+        with pytest.raises(stiffarm.StiffarmError, match="None"):
+            call()
+
+
+def test_masked_arrays_are_refused(table1_arm):
+    masked = np.ma.masked_array(np.full(3, 50.0), mask=[False, True, False])
+    with pytest.raises(stiffarm.StiffarmError, match="masked array"):
+        table1_arm.forward(TABLE1["I"], masked)
+
+
+def test_extreme_targets_keep_their_size():
+    segment = paper.control_segment()
+    ctrl = stiffarm.StiffnessController(segment, 0.05, 2.0)
+    # 1e300 mm is finite: not "got inf", but a target out of reach.
+    with pytest.raises(stiffarm.UnreachableError):
+        ctrl.rate(np.full(6, 0.5), [1e300, 0.0, 1e300])
+    # 1e-300 mm above the base is a positive tendon length (it said "got 0"), far below what
+    # Eq. 18 resolves next to a 10 mm rest length: too short, and the message says both.
+    with pytest.raises(
+        stiffarm.TendonTooShortError,
+        match=r"got 1.00498756\d*e-300 mm.*tendon_length > 8.88\d*e-15",
+    ) as info:
+        ctrl.rate(np.full(6, 0.5), [1e-301, 0.0, 1e-300])
+    assert info.value.minimum > 0
+
+
+def test_a_no_pose_message_is_readable():
+    arm = stiffarm.Arm(1, 3, rest_length=10.0, spring_radius=1.0, plate_radius=1.0)
+    with pytest.raises(stiffarm.NoPoseError) as info:
+        arm.forward([1.0, 1.0, 1e-3], 5.0, workspace="none")
+    assert len(str(info.value)) < 400
+
+
+def test_threads_are_bounded_and_named():
+    with pytest.raises(stiffarm.StiffarmError, match="got -1"):
+        stiffarm.set_threads(-1)
+    started = __import__("time").perf_counter()
+    with pytest.raises(stiffarm.StiffarmError, match="from 1 to 256"):
+        stiffarm.set_threads(10000)
+    assert __import__("time").perf_counter() - started < 1.0
+
+
+def test_an_unusable_threads_variable_warns():
+    import os
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-W", "always", "-c", "import stiffarm"],
+        env={**os.environ, "STIFFARM_THREADS": "many"},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0 and "STIFFARM_THREADS" in done.stderr
+
+
+def test_solver_boxes_are_bounded_and_work_at_the_extremes():
+    segment = paper.control_segment()
+    # Anywhere in the accepted stiffness range, within eight orders of magnitude: an answer.
+    for low, high in ((1e-100, 1e-92), (1e92, 1e100)):
+        solution = stiffarm.solve_stiffness(segment, paper.FIG5_GOAL, low, high)
+        assert solution.residual < 1e-9
+        pose = segment.forward(solution.stiffness, solution.tendon_length)
+        np.testing.assert_allclose(pose.position, paper.FIG5_GOAL, atol=1e-9)
+    with pytest.raises(stiffarm.StiffarmError, match="at most 1e8 times"):
+        stiffarm.solve_stiffness(segment, paper.FIG5_GOAL, 1e-100, 1e100)
+
+
+def test_a_far_target_of_several_segments_ends_with_a_status():
+    arm = paper.hardware_arm()
+    ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0)
+    run = stiffarm.simulate(ctrl, np.ones((3, 6)), [60.0, 0.0, 10.0], t_max=2.0, tendon_length=60.0)
+    assert not run.converged and run.status in ("time_limit", "stalled", "solver_failed")
+
+
+def test_simulate_caps_its_steps():
+    ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
+    with pytest.raises(stiffarm.StiffarmError, match="t_max"):
+        stiffarm.simulate(ctrl, np.full(6, 0.5), paper.FIG5_GOAL, dt=1e-6, t_max=1e6)

@@ -49,3 +49,29 @@ def test_a_long_simulation_is_interruptible():
     assert elapsed < 0.5 + 1.0
     fast = stiffarm.StiffnessController(segment, 0.05, 2.0)
     assert stiffarm.simulate(fast, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL).converged
+
+
+def test_a_simulation_with_slow_steps_is_interruptible_by_time():
+    # Issue 14: the check ran every 1,000 steps (57 s on a 1,000-spring ring); it runs every
+    # 50 ms now, whatever a step costs.
+    ring = stiffarm.Arm(1, 1000, 10.0, 8.0, 8.0)
+    slow = stiffarm.StiffnessController(ring, 0.05, 2.0, method="qp", gain=1e-4)
+    timer = _interrupt_after(0.5)
+    started = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        stiffarm.simulate(slow, np.full(1000, 0.5), [0.5, 0.3, 5.0], t_max=1e5)
+    elapsed = time.perf_counter() - started
+    timer.join()
+    assert elapsed < 0.5 + 1.0
+
+
+def test_a_several_segment_solve_is_interruptible():
+    # Issue 14: a 50-segment unreachable target ran 28 s with the GIL released and no check.
+    arm = stiffarm.Arm(50, 6, 10.0, 8.0, 20.0)
+    timer = _interrupt_after(0.5)
+    started = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        stiffarm.solve_stiffness(arm, [300.0, 0.0, 100.0], 0.5, 2.0)
+    elapsed = time.perf_counter() - started
+    timer.join()
+    assert elapsed < 0.5 + 1.0

@@ -8,7 +8,6 @@ import textwrap
 
 import numpy as np
 import pytest
-
 import stiffarm
 from stiffarm import paper
 
@@ -36,8 +35,9 @@ def test_a_process_cluster_of_workers():
     distributed = pytest.importorskip("distributed")
     import dask.array as da
 
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         with distributed.Client(cluster) as client:
             tendon = da.linspace(40.0, 90.0, 4000, chunks=1000)
             arm = paper.hardware_arm()
@@ -49,9 +49,13 @@ def test_a_process_cluster_of_workers():
 def _child(script: str, limit_bytes: int = 0) -> subprocess.CompletedProcess:
     prelude = "import resource\n"
     if limit_bytes:
-        prelude += (f"resource.setrlimit(resource.RLIMIT_AS, ({limit_bytes}, {limit_bytes}))\n")
-    return subprocess.run([sys.executable, "-c", prelude + textwrap.dedent(script)],
-                          capture_output=True, text=True, timeout=300)
+        prelude += f"resource.setrlimit(resource.RLIMIT_AS, ({limit_bytes}, {limit_bytes}))\n"
+    return subprocess.run(
+        [sys.executable, "-c", prelude + textwrap.dedent(script)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_a_broadcast_call_of_ten_million_costs_its_outputs_only():
@@ -74,14 +78,17 @@ def test_a_broadcast_call_of_ten_million_costs_its_outputs_only():
 
 
 def test_an_allocation_failure_is_a_memory_error_not_a_signal():
-    done = _child("""
+    done = _child(
+        """
         import numpy as np, stiffarm
         from stiffarm import paper
         try:
             paper.hardware_arm().forward(paper.TABLE1["I"], np.full(50_000_000, 50.0))
         except MemoryError as error:
             print("MemoryError", error)
-    """, limit_bytes=2 * 2**30)
+    """,
+        limit_bytes=2 * 2**30,
+    )
     assert done.returncode == 0, (done.returncode, done.stderr[-500:])
     assert done.stdout.startswith("MemoryError"), done.stdout
 
@@ -95,8 +102,10 @@ def test_numpy_broadcast_views_are_indexed_correctly():
     arm = paper.hardware_arm()
     stiffness = np.broadcast_to(K, (7, 3, 6))
     tendon = np.linspace(40.0, 90.0, 7)
-    np.testing.assert_array_equal(arm.forward(stiffness, tendon).position,
-                                  arm.forward(np.ascontiguousarray(stiffness), tendon).position)
+    np.testing.assert_array_equal(
+        arm.forward(stiffness, tendon).position,
+        arm.forward(np.ascontiguousarray(stiffness), tendon).position,
+    )
     columns = np.stack([K, 1.1 * K, 0.9 * K])  # (3, 3, 6) against (4, 1) tendons
     grid = arm.forward(columns, tendon[:4, None]).position
     for i in range(4):

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import reference
+import stiffarm
 from stiffarm.paper import FIG3_STIFFNESS, TABLE1
 
 

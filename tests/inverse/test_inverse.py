@@ -309,3 +309,88 @@ def test_fit_validates_its_data():
         stiffarm.fit_stiffness(arm, sweep, positions, 0.1, 5.0, tendon_forces=np.full(5, np.nan))
     with pytest.raises(ValueError, match="at least one pose"):
         stiffarm.fit_stiffness(arm, [], np.zeros((0, 3)), 0.1, 5.0)
+
+
+# Issue 14: hostile probes of the inverse problems.
+
+
+def test_equal_bounds_give_a_distance_not_nan():
+    segment = paper.control_segment()
+    with pytest.raises(stiffarm.UnreachableError) as info:
+        stiffarm.solve_stiffness(segment, [2.0, 0.0, 5.0], 0.5, 0.5)
+    assert np.isfinite(info.value.distance) and info.value.distance > 0
+
+
+def test_fit_survives_starts_without_a_pose():
+    # Table I II over 90 -> 21 mm with bounds 0.3-3: some random starts have no pose at the
+    # short end (Eq. 18); seed 2 failed in the Jacobian callback and blamed tendon_length.
+    arm = paper.hardware_arm()
+    sweep = np.linspace(90.0, 21.0, 12)
+    data = arm.forward(paper.TABLE1["II"], sweep).position
+    fit = stiffarm.fit_stiffness(arm, sweep, data, 0.3, 3.0, n_starts=8, seed=2)
+    # A local fit of 18 stiffnesses to 12 poses: what matters is that it returns at all.
+    assert fit.success and fit.rms_mm < 0.5
+
+
+def test_fit_holds_springs_whose_bounds_are_equal():
+    arm = paper.hardware_segment()
+    sweep = np.linspace(30.0, 15.0, 8)
+    data = arm.forward(paper.FIG3_STIFFNESS, sweep).position
+    low = np.full(6, 0.3)
+    high = np.full(6, 3.0)
+    low[0] = high[0] = paper.FIG3_STIFFNESS[0]
+    fit = stiffarm.fit_stiffness(arm, sweep, data, low, high, n_starts=2)
+    assert fit.x[0, 0] == paper.FIG3_STIFFNESS[0] and fit.rms_mm < 1e-3
+    with pytest.raises(stiffarm.StiffarmError, match="nothing to fit"):
+        stiffarm.fit_stiffness(arm, sweep, data, 1.0, 1.0)
+
+
+@pytest.mark.parametrize(
+    "keywords, argument",
+    [
+        (dict(regularization=np.nan), "regularization"),
+        (dict(regularization=-1.0), "regularization"),
+        (dict(force_weight=np.nan), "force_weight"),
+        (dict(tendon_forces=-np.ones(4)), "tendon_forces"),
+        (dict(n_starts=-1), "n_starts"),
+        (dict(n_starts=1.5), "n_starts"),
+    ],
+)
+def test_fit_validates_its_weights(keywords, argument):
+    arm = paper.hardware_segment()
+    sweep = np.linspace(30.0, 15.0, 4)
+    data = arm.forward(paper.FIG3_STIFFNESS, sweep).position
+    with pytest.raises(stiffarm.StiffarmError, match=argument):
+        stiffarm.fit_stiffness(arm, sweep, data, 0.3, 3.0, **keywords)
+
+
+def test_reachable_leaves_out_samples_without_a_pose():
+    # Several segments at a short tendon: some random stiffnesses have no Eq. 18 lengths
+    # there; they used to fail the whole call with "batch index (0,)".
+    arm = paper.hardware_arm()
+    region = stiffarm.reachable(arm, 0.3, 3.0, 22.0, n_samples=300, seed=1)
+    assert 0 < region.samples.shape[0] < 300
+
+
+@pytest.mark.parametrize("bad", [0, 2, 1.5, True])
+def test_reachable_validates_its_counts(bad):
+    with pytest.raises(stiffarm.StiffarmError, match="n_directions"):
+        stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, n_directions=bad)
+
+
+def test_contains_refuses_complex_points():
+    region = stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, n_directions=12)
+    with pytest.raises(stiffarm.StiffarmError, match="complex"):
+        region.contains(np.array([0.1, 0.0, 5.0]) + 1j)
+
+
+def test_prefer_is_checked_even_with_a_reference():
+    with pytest.raises(stiffarm.StiffarmError, match="prefer"):
+        stiffarm.solve_stiffness(
+            paper.control_segment(),
+            paper.FIG5_GOAL,
+            0.05,
+            2.0,
+            reference=np.ones(6),
+            prefer="unifrom",
+        )
