@@ -214,6 +214,68 @@ BATTERY = [
         stiffarm.StiffarmError,
         r"plate_thickness: expected a scalar or one value per segment \(shape \(3,\)\)",
     ),
+    (
+        "None as an argument",
+        lambda: ARM.forward(None, 50.0),
+        stiffarm.StiffarmError,
+        r"stiffness: got None",
+    ),
+    (
+        "a masked array",
+        lambda: ARM.forward(K, np.ma.masked_array([50.0, 60.0], mask=[0, 1])),
+        stiffarm.StiffarmError,
+        r"tendon_length: got a masked array",
+    ),
+    (
+        "outputs beyond NumPy's 32 dimensions",
+        lambda: ARM.forward(K, np.full((1,) * 32, 50.0)),
+        stiffarm.StiffarmError,
+        r"tendon_length: 32 batch axes make outputs of 34 dimensions",
+    ),
+    (
+        "a call too large for memory",
+        lambda: ARM.forward(K, np.broadcast_to(50.0, (2**40,))),
+        MemoryError,
+        r"out of memory: could not allocate",
+    ),
+    (
+        "a spring through its plate (workspace='none')",
+        lambda: ARM.forward(paper.TABLE1["II"], 40.0, lengths="exact", workspace="none"),
+        stiffarm.NoPoseError,
+        r"segment 1 needs spring 4 at length -3.1",
+    ),
+    (
+        "stiffness bounds wider than 1e8",
+        lambda: stiffarm.StiffnessController(SEGMENT, 1e-5, 1e5),
+        stiffarm.StiffarmError,
+        r"k_max at segment 1, spring 1: got 100000, allowed: at most 1e8 times",
+    ),
+    (
+        "more than 1e8 simulation steps",
+        lambda: stiffarm.simulate(CTRL, np.full(6, 0.5), paper.FIG5_GOAL, dt=1e-9),
+        stiffarm.StiffarmError,
+        r"t_max: got 600, allowed: at most 1e8 steps",
+    ),
+    (
+        "threads outside 1 to 256",
+        lambda: stiffarm.set_threads(10000),
+        stiffarm.StiffarmError,
+        r"threads: got 10000, allowed: an integer from 1 to 256",
+    ),
+    (
+        "a count that is not an integer",
+        lambda: stiffarm.reachable(SEGMENT, 0.05, 2.0, 5.0, n_directions=1.5),
+        stiffarm.StiffarmError,
+        r"n_directions: expected an integer >= 3, got 1.5",
+    ),
+    (
+        "negative measured tendon forces",
+        lambda: stiffarm.fit_stiffness(
+            SEGMENT, [5.0], [[0.0, 0.0, 5.0]], 0.05, 2.0, tendon_forces=[-1.0]
+        ),
+        stiffarm.StiffarmError,
+        r"tendon_forces: expected finite values >= 0",
+    ),
 ]
 
 
@@ -221,8 +283,10 @@ BATTERY = [
 def test_bad_input_raises_a_clear_error(label, call, error, pattern):
     with pytest.raises(error) as info:
         call()
-    # One hierarchy (issue 13): every bad input is a StiffarmError, hence a ValueError.
-    assert isinstance(info.value, stiffarm.StiffarmError) and isinstance(info.value, ValueError)
+    # One hierarchy (issue 13): every bad input is a StiffarmError, hence a ValueError (a
+    # call too large for memory is Python's MemoryError).
+    if error is not MemoryError:
+        assert isinstance(info.value, stiffarm.StiffarmError) and isinstance(info.value, ValueError)
     assert re.search(pattern, str(info.value)), str(info.value)
 
 
