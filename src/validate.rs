@@ -171,7 +171,12 @@ pub fn check_bounds(n_springs: usize, lower: &[f64], upper: &[f64]) -> Result<()
         }
     }
     let smallest = lower.iter().copied().fold(f64::INFINITY, f64::min);
-    if let Some((i, &largest)) = upper.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) {
+    // The first of the largest upper bounds, to name it.
+    let first_largest = upper
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(&a.0)));
+    if let Some((i, &largest)) = first_largest {
         if largest > MAX_BOUND_RATIO * smallest {
             return Err(Error::invalid(
                 "k_max",
