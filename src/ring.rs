@@ -6,6 +6,11 @@ use nalgebra::{Matrix2, Vector2};
 use crate::error::{Error, Result};
 use crate::geometry::SegmentGeometry;
 
+/// Rings whose stiffest spring is more than this many times the softest are solved in the
+/// stiffest spring's frame (see [`RingSums::new`]); below it the direct forms lose at most
+/// about `1e4 * eps` relative, and cost one pass less.
+const PIVOT_RATIO: f64 = 1e4;
+
 /// Stiffness sums of one ring that every quantity of the segment is built from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RingSums {
@@ -44,8 +49,14 @@ impl RingSums {
                 (pivot, stiffest) = (v, k);
             }
         }
+        let softest = stiffness.iter().copied().fold(f64::INFINITY, f64::min);
         let (bending, relaxed) = if stiffness.is_empty() {
             (Vector2::zeros(), 0.0)
+        } else if stiffest <= PIVOT_RATIO * softest {
+            // Without a dominant spring the direct forms lose at most ~1e-12 relative.
+            let det = axx * ayy - axy * axy;
+            let g = Vector2::new((ayy * bx - axy * by) / det, (axx * by - axy * bx) / det);
+            (g, total - (bx * g.x + by * g.y))
         } else {
             pivot_frame_solve(stiffness, directions, pivot)
         };
