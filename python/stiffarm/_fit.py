@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Callable, List, Optional
 
 import numpy as np
@@ -12,10 +12,11 @@ from ._arm import Arm, Lengths, Workspace
 from ._arrays import as_float_array, require
 from ._bounds import reference_ring, spring_bounds
 from ._errors import NoPoseError, TendonTooShortError, invalid
+from ._results import Indexable
 
 
 @dataclass
-class FitResult:
+class FitResult(Indexable):
     """A stiffness fit (from :func:`fit_stiffness`); fields as in ``scipy.optimize.OptimizeResult``.
 
     Attributes:
@@ -51,13 +52,6 @@ class FitResult:
     @property
     def stiffness(self) -> np.ndarray:
         return self.x
-
-    def __getitem__(self, name: str) -> Any:
-        """``result["x"]``, as ``scipy.optimize.OptimizeResult`` allows."""
-        return getattr(self, name)
-
-    def keys(self) -> list:
-        return [f.name for f in fields(self)]
 
     def __repr__(self) -> str:
         return (

@@ -3,8 +3,8 @@ target."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-from typing import Any, Optional
+from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -14,10 +14,11 @@ from ._arrays import as_float_array
 from ._bounds import reference_ring, spring_bounds
 from ._errors import invalid, unreachable
 from ._reach import distance_to_polygon, reachable
+from ._results import Indexable
 
 
 @dataclass(frozen=True)
-class StiffnessSolution:
+class StiffnessSolution(Indexable):
     """The result of :func:`solve_stiffness`, in the style of ``scipy.optimize.OptimizeResult``
     (``result.stiffness`` or ``result["stiffness"]``).
 
@@ -38,12 +39,6 @@ class StiffnessSolution:
     iterations: int
     success: bool
     message: str
-
-    def __getitem__(self, name: str) -> Any:
-        return getattr(self, name)
-
-    def keys(self) -> list:
-        return [f.name for f in fields(self)]
 
     def __repr__(self) -> str:
         return (
