@@ -280,13 +280,7 @@ impl ArmGeometry {
 
     /// Segment `i`'s pose as the whole-arm force search left it (`lengths='exact'` where a
     /// limit binds or a segment closes).
-    fn searched_pose(
-        &self,
-        i: usize,
-        tendon_length: f64,
-        workspace: Workspace,
-        pose: &ArmPose,
-    ) -> Result<SegmentPose> {
+    fn searched_pose(&self, i: usize, workspace: Workspace, pose: &ArmPose) -> Result<SegmentPose> {
         let geometry = &self.segments()[i];
         // The force search lands limited tips exactly on their disc's boundary.
         let limit = geometry.max_inclination_sine(pose.lengths[i]);
@@ -299,14 +293,9 @@ impl ArmGeometry {
         }
         if workspace == Workspace::None && pose.lengths[i] <= 0.0 {
             // Without plates nothing stops the bending of a closed segment: no pose.
-            return Err(Error::InvalidArgument {
-                argument: "tendon_length",
-                message: format!(
-                    "got {tendon_length} mm: the energy minimum closes segment {} to zero \
-                     length, which has no pose without the plates (workspace='none'); use \
-                     workspace='exact'",
-                    i + 1
-                ),
+            return Err(Error::NoPose {
+                segment: i + 1,
+                inclination_sine: f64::INFINITY,
             });
         }
         Ok(SegmentPose {
@@ -337,7 +326,7 @@ impl ArmGeometry {
             .enumerate()
         {
             let segment = if pose.by_program {
-                self.searched_pose(i, tendon_length, options.workspace(), pose)?
+                self.searched_pose(i, options.workspace(), pose)?
             } else {
                 solve(
                     &pose.sums[i],
@@ -363,7 +352,7 @@ impl ArmGeometry {
             }
             pose.energy += segment.energy(geometry, ring, directions);
             if options.lengths() == LengthModel::Paper && pose.series_force > 0.0 {
-                tension += axial_force(geometry, ring, directions, &segment)
+                tension += axial_force(&pose.sums[i], geometry, ring, directions, &segment)
                     / (pose.axial_stiffness[i] * compliance);
             }
             pose.frames[i + 1] = pose.frames[i].then(&segment, geometry.plate_thickness, i == 0);
@@ -373,10 +362,16 @@ impl ArmGeometry {
             pose.tendon_force = tension;
         }
         let total: f64 = pose.lengths.iter().sum();
-        if pose.tendon_force > 0.0 && (total - tendon_length).abs() > 1e-9 * tendon_length {
+        // d = l0 - F/K rounds to a few units of l0's last digit: allow for that, no more.
+        let rounding = 16.0 * f64::EPSILON * self.rest_length_total();
+        if pose.tendon_force > 0.0
+            && (total - tendon_length).abs() > 1e-9 * tendon_length + rounding
+        {
             return Err(Error::Solver(format!(
-                "the segment lengths sum to {total} mm, not the taut tendon's {tendon_length} \
-                 mm: double precision is exhausted for this input"
+                "the segment lengths sum to {} mm, not the taut tendon's {} mm: double \
+                 precision is exhausted for this input",
+                crate::error::show(total),
+                crate::error::show(tendon_length)
             )));
         }
         // A safety net: whatever the input, never hand back NaN or infinity as a pose.

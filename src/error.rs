@@ -83,7 +83,7 @@ pub enum Error {
 
 /// A value as people read it: plain for ordinary magnitudes, scientific for tiny or huge ones
 /// (Rust's `{}` would print 1e-300 with 300 zeros).
-fn show(value: f64) -> String {
+pub(crate) fn show(value: f64) -> String {
     if value != 0.0 && value.is_finite() && !(1e-4..1e15).contains(&value.abs()) {
         format!("{value:e}")
     } else {
@@ -146,6 +146,14 @@ impl Error {
                 at(""),
                 show(*tendon_length),
                 show(*minimum)
+            ),
+            Error::NoPose {
+                segment,
+                inclination_sine,
+            } if inclination_sine.is_infinite() => format!(
+                "workspace='none'{}: the energy minimum closes segment {segment} to zero \
+                 length, which has no pose without the plates; use workspace='exact'",
+                at("")
             ),
             Error::NoPose {
                 segment,

@@ -221,8 +221,12 @@ impl ArmGeometry {
             } else {
                 &angles[i * m..(i + 1) * m]
             };
-            check_ring(ring, i, shared)?;
-            all.extend(ring.iter().map(|a| a + ring_offset[i]));
+            // Turned first (by the offset modulo 2 pi, so a huge offset keeps the angles'
+            // precision), then checked: distinct and not on one line after the turn.
+            let offset = ring_offset[i].rem_euclid(std::f64::consts::TAU);
+            let turned: Vec<f64> = ring.iter().map(|a| a + offset).collect();
+            check_ring(&turned, i, shared && offset == 0.0)?;
+            all.extend(turned);
         }
         self.directions = all.iter().map(|t| [t.cos(), t.sin()]).collect();
         self.angles = all;

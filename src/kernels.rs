@@ -30,7 +30,6 @@ macro_rules! declare_outputs {
         }
     };
     (@slots $index:expr; $first:ident $(, $rest:ident)*) => {
-        #[allow(dead_code)]
         pub(crate) const $first: usize = $index;
         declare_outputs!(@slots $index + 1usize; $($rest),*);
     };
@@ -302,6 +301,11 @@ impl Quantity for TipSensitivity {
             .enumerate()
         {
             let segment = &pose.segments[i];
+            if segment.length <= 0.0 {
+                // Closed by the tendon: xi = d s is pinned at 0.
+                slot.fill(0.0);
+                continue;
+            }
             bending_derivatives(
                 &pose.sums[i],
                 &arm.segments()[i],

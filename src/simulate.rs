@@ -32,6 +32,9 @@ pub enum Outcome {
     TimeLimit,
     /// A step's solver failed (the reason); the trajectory up to it is kept.
     SolverFailed(String),
+    /// The controller reached stiffness for which the model has no pose at the tendon (the
+    /// reason); the trajectory up to it is kept.
+    LeftModel(String),
 }
 
 /// The most steps one simulation records (`t_max / dt`); beyond, the trajectory alone would
@@ -153,6 +156,19 @@ pub fn simulate_checked(
     let arm = controller.arm();
     let mut tendon = controller.tendon_for(target, tendon);
     check("tendon_length", tendon, "finite and > 0 mm")?;
+    if let (true, Some((low, high))) = (
+        controller.moves_tendon(),
+        controller.settings().tendon_limits,
+    ) {
+        if !(low..=high).contains(&tendon) {
+            return Err(Error::invalid(
+                "tendon_length",
+                "",
+                tendon,
+                format!("within tendon_limits [{low}, {high}] mm"),
+            ));
+        }
+    }
 
     let n = arm.n_stiffness();
     let steps = (settings.t_max / settings.dt).ceil();
@@ -223,6 +239,12 @@ pub fn simulate_checked(
             }
             Err(Error::Solver(reason)) if step > 0 => {
                 trajectory.outcome = Outcome::SolverFailed(reason);
+                return Ok(trajectory);
+            }
+            Err(error @ (Error::TendonTooShort { .. } | Error::NoPose { .. })) if step > 0 => {
+                // The stiffness the controller reached has no pose at this tendon (Eq. 18
+                // needs a longer one): a status, the trajectory kept.
+                trajectory.outcome = Outcome::LeftModel(error.describe(None));
                 return Ok(trajectory);
             }
             Err(other) => return Err(other),

@@ -53,17 +53,20 @@ fn compression_sums(
 
 /// `f = -dE/dd` (N) of one segment along its mode's path, at the pose `forward` solved.
 pub fn axial_force(
+    sums: &RingSums,
     geometry: &SegmentGeometry,
     ring: &[f64],
     directions: &[[f64; 2]],
     pose: &SegmentPose,
 ) -> f64 {
-    let (pull, gradient) = compression_sums(geometry, ring, directions, pose);
     let sigma = pose.s.norm();
     if pose.at_limit && sigma > 0.0 {
+        let (pull, gradient) = compression_sums(geometry, ring, directions, pose);
         pull - radius_slope(geometry, pose.length) * gradient.dot(&pose.s) / sigma
     } else {
-        pull
+        // The free minimum pulls with K_eff (l0 - d): written so, without the cancellation of
+        // sum k r for a ring with a dominant spring.
+        sums.effective_axial_stiffness() * (geometry.rest_length - pose.length)
     }
 }
 
@@ -115,7 +118,11 @@ pub fn axial_response(
     } else {
         0.0
     };
-    let force = pull - gradient.dot(&s_d);
+    let force = if limited {
+        pull - gradient.dot(&s_d)
+    } else {
+        sums.effective_axial_stiffness() * u // as in `axial_force`
+    };
     let curvature_term = if mu > 0.0 {
         -mu * (slope * slope - s_d.norm_squared())
     } else {

@@ -6,8 +6,9 @@ two rigid plates joined by ``n_springs`` springs of tunable stiffness on a circl
 tendon that sets the arm's total length.
 
 Units: millimetres, N/mm for spring stiffness, N for the tendon force, N*mm for energy.
-Spring ``v`` (1-based, as in the paper) of a ring sits at ``theta_v = 2*pi*v/n_springs`` and is
-stored at array index ``v - 1``; segments run from the base (index 0) to the tip.
+Spring ``v`` (1-based, as in the paper) of a ring is stored at array index ``j = v - 1`` and by
+default sits at ``2*pi*j/n_springs``: spring 1 on +x (the paper prints ``2*pi*v/N_v``, the same
+ring turned by one spring); segments run from the base (index 0) to the tip.
 """
 
 from __future__ import annotations

@@ -20,9 +20,11 @@ class Pose(NamedTuple):
     """Equilibrium pose of an arm; every field broadcasts over the call's batch shape ``...``.
 
     Attributes:
-        position: ``(..., 3)`` end-effector (top plate centre) position in the base frame, mm.
+        position: ``(..., 3)`` end-effector position in the base frame, mm: the centre of the
+            tip plate's outer face (its spring face when the plate is thin).
         quaternion: ``(..., 4)`` end-effector orientation ``[w, x, y, z]`` in the base frame.
-        segment_tips: ``(..., n_segments, 3)`` each segment's top plate centre, base frame, mm.
+        segment_tips: ``(..., n_segments, 3)`` each segment's top plate, base frame, mm: the
+            centre of its outer face (where the next segment's springs begin).
         segment_lengths: ``(..., n_segments)`` each segment's length ``d = |p|`` (Eq. 4), mm.
         tendon_force: ``(...)`` tendon tension ``F = -dE/dl_t``, N: the force that holds this
             pose, the derivative of ``energy`` along the mode's own equilibrium path (in the

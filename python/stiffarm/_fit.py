@@ -14,6 +14,9 @@ from ._bounds import reference_ring, spring_bounds
 from ._errors import NoPoseError, TendonTooShortError, invalid
 from ._results import Indexable
 
+#: The robust losses of ``scipy.optimize.least_squares``.
+_LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
+
 
 @dataclass
 class FitResult(Indexable):
@@ -115,11 +118,15 @@ def _validate(
     )
     if start.size != low.size:
         raise invalid("initial", f"expected {low.size} values, got {start.size}")
+    if not np.all(np.isfinite(start) & (start > 0)):
+        raise invalid("initial", "expected finite stiffnesses > 0 N/mm")
     w = np.ones(tendons.size) if weights is None else as_float_array("weights", weights)
     if w.shape != tendons.shape or np.any(w < 0) or not np.all(np.isfinite(w)):
         raise invalid("weights", f"expected {tendons.size} finite values >= 0")
     if tendons.size == 0:
         raise invalid("tendon_lengths", "expected at least one pose")
+    if not np.any(w > 0):
+        raise invalid("weights", "every weight is 0: there is no data to fit")
     if not np.all(np.isfinite(measured)):
         raise invalid("positions", "expected finite values (mm)")
     forces = None if tendon_forces is None else as_float_array("tendon_forces", tendon_forces)
@@ -298,6 +305,8 @@ def fit_stiffness(
         loss, f_scale: a robust loss for outliers, as in ``least_squares`` (e.g. ``"soft_l1"``).
     """
     least_squares = require("scipy.optimize", "fit", "fit_stiffness").least_squares  # type: ignore[attr-defined]
+    if loss not in _LOSSES:
+        raise invalid("loss", f"got {loss!r}, allowed: {', '.join(map(repr, _LOSSES))}")
     if isinstance(n_starts, (bool, np.bool_)) or not isinstance(n_starts, (int, np.integer)):
         raise invalid("n_starts", f"expected an integer >= 1, got {n_starts!r}")
     if n_starts < 1:

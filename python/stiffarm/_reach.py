@@ -138,9 +138,10 @@ def reachable(
     within the bounds) through the batched ``forward``.
     """
     low, high = spring_bounds(arm, k_min, k_max)
-    length = float(as_float_array("tendon_length", tendon_length))
-    if not (np.isfinite(length) and length > 0):
-        raise invalid("tendon_length", f"got {length}, allowed: finite and > 0 mm")
+    given = as_float_array("tendon_length", tendon_length)
+    if given.ndim != 0 or not (np.isfinite(given) and given > 0):
+        raise invalid("tendon_length", f"got {tendon_length!r}, allowed: one finite length > 0 mm")
+    length = float(given)
     if arm.n_segments > 1:
         count = _count("n_samples", n_samples, 1)
         rng = np.random.default_rng(seed)

@@ -4,7 +4,7 @@ target."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -101,9 +101,19 @@ def solve_stiffness(
     ref = reference_ring(arm, low, high, reference, prefer)
     if not np.all(np.isfinite(ref) & (ref > 0)):
         raise invalid("reference", "expected finite stiffnesses > 0 N/mm")
+    if tendon_length is not None:
+        tendon_length = _positive_scalar("tendon_length", tendon_length)
     if arm.n_segments == 1:
         return _solve_one_segment(arm, point, low, high, ref, tendon_length)
     return _solve_arm(arm, point, low, high, ref, tendon_length, tol)
+
+
+def _positive_scalar(name: str, value: Any) -> float:
+    """A finite positive scalar in mm, or ``StiffarmError`` naming ``name``."""
+    array = as_float_array(name, value)
+    if array.ndim != 0 or not (np.isfinite(array) and array > 0):
+        raise invalid(name, f"got {value!r}, allowed: one finite length > 0 mm")
+    return float(array)
 
 
 def chord(arm: Arm, point: np.ndarray) -> np.ndarray:
@@ -128,6 +138,8 @@ def _solve_one_segment(
 ) -> StiffnessSolution:
     point = chord(arm, face)
     d = float(np.linalg.norm(point))
+    if tendon_length is not None:
+        tendon_length = _positive_scalar("tendon_length", tendon_length)
     if tendon_length is not None and not np.isclose(tendon_length, d, rtol=1e-12):
         raise unreachable(
             f"target at distance {d} mm from the base, but a one-segment tip always lies at "

@@ -2,7 +2,8 @@
 
 Everything here is transcribed from "Forward Kinematics and Control of a Segmented
 Tunable-Stiffness 3-D Continuum Manipulator" (Sec. V, Fig. 3-5, Table I). Units: mm, N/mm, s.
-Spring ``v`` (1-based) of a ring sits at ``theta_v = 2*pi*v/6``, stored at index ``v - 1``.
+Spring ``v`` (1-based) of a ring is stored at index ``j = v - 1`` and sits at ``2*pi*j/6``:
+spring 1 on +x, which is what the paper's descriptions of Fig. 3 and Table I fit.
 
 Example:
     >>> from stiffarm import paper

@@ -3,7 +3,7 @@
 //! every vectorised function.
 
 use numpy::ndarray::{ArrayD, ArrayViewD, Axis, CowArray, IxDyn};
-use numpy::{IntoPyArray, PyReadonlyArrayDyn};
+use numpy::{IntoPyArray, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -134,6 +134,18 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
     args: &[ArrayArg<'py>],
 ) -> PyResult<Bound<'py, PyDict>> {
     let outputs = kernel.outputs();
+    // rust-numpy's views hold at most 32 dimensions (and panic beyond): check first.
+    for arg in args {
+        if arg.array.ndim() > MAX_DIMENSIONS {
+            return Err(shape_error(
+                arg.name,
+                &format!(
+                    "got an array of {} dimensions, allowed: at most {MAX_DIMENSIONS}",
+                    arg.array.ndim()
+                ),
+            ));
+        }
+    }
     let views: Vec<ArrayViewD<'_, f64>> = args.iter().map(|a| a.array.as_array()).collect();
     let mut batches: Vec<&[usize]> = Vec::with_capacity(args.len());
     for (arg, view) in args.iter().zip(&views) {

@@ -112,6 +112,7 @@ impl ControllerCore {
                     .to_string(),
             ),
             Outcome::SolverFailed(why) => ("solver_failed", why.clone()),
+            Outcome::LeftModel(why) => ("no_pose", why.clone()),
             Outcome::TimeLimit => (
                 "time_limit",
                 "t_max reached before the error fell below tol".to_string(),

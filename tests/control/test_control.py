@@ -266,3 +266,36 @@ def test_a_target_at_the_rest_pose_is_already_reached():
     ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
     run = stiffarm.simulate(ctrl, np.full(6, 0.5), [0.0, 0.0, 10.0])
     assert run.converged and run.time == 0.0
+
+
+def test_a_step_into_stiffness_without_a_pose_ends_with_a_status():
+    # Found by review: a several-segment run whose stiffness left Eq. 18's domain raised
+    # TendonTooShortError mid-run and lost the whole trajectory.
+    arm = paper.hardware_arm()
+    k0 = np.array(
+        [
+            [1.81, 1.89, 0.91, 1.27, 0.85, 1.31],
+            [0.87, 0.97, 1.81, 0.69, 1.36, 0.44],
+            [1.72, 1.64, 0.71, 1.79, 0.40, 0.87],
+        ]
+    )
+    kg = np.array(
+        [
+            [0.93, 1.60, 0.50, 0.15, 0.84, 0.44],
+            [0.23, 1.18, 0.63, 1.36, 0.44, 1.89],
+            [0.76, 0.26, 1.28, 1.86, 0.91, 1.91],
+        ]
+    )
+    goal = arm.forward(kg, 18.8).position
+    ctrl = stiffarm.StiffnessController(arm, 0.05, 2.0, method="pinv")
+    run = stiffarm.simulate(ctrl, k0, goal, tendon_length=18.8, t_max=30)
+    assert run.status in ("converged", "no_pose", "stalled", "time_limit")
+    if run.status == "no_pose":
+        assert "tendon_length" in run.reason and len(run.t) >= 1
+
+
+def test_a_start_outside_the_tendon_limits_is_refused():
+    arm = paper.hardware_arm()
+    ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0, tendon_limits=(40.0, 80.0))
+    with pytest.raises(stiffarm.StiffarmError, match="tendon_limits"):
+        stiffarm.simulate(ctrl, np.ones((3, 6)), [5.0, 0.0, 50.0], tendon_length=30.0)

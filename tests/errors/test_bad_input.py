@@ -247,3 +247,48 @@ def test_simulate_caps_its_steps():
     ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
     with pytest.raises(stiffarm.StiffarmError, match="t_max"):
         stiffarm.simulate(ctrl, np.full(6, 0.5), paper.FIG5_GOAL, dt=1e-6, t_max=1e6)
+
+
+# Found by an independent review of issues 12-14 (each failed before its fix).
+
+
+@pytest.mark.parametrize("method", ["forward", "frames", "jacobian"])
+def test_33_dimensions_is_a_stiffarm_error_not_a_panic(method):
+    arm = paper.hardware_arm()
+    with pytest.raises(stiffarm.StiffarmError, match="33 dimensions"):
+        getattr(arm, method)(TABLE1["II"], np.ones((1,) * 33) * 40)
+
+
+def test_validation_gaps_of_the_inverse_problems():
+    segment = paper.control_segment()
+    for bad in ("4.6", np.array([4.6, 3.0]), np.nan):
+        with pytest.raises(stiffarm.StiffarmError, match="tendon_length"):
+            stiffarm.solve_stiffness(segment, paper.FIG5_GOAL, 0.05, 2.0, tendon_length=bad)
+    with pytest.raises(stiffarm.StiffarmError, match="tendon_length"):
+        stiffarm.reachable(segment, 0.05, 2.0, np.array([4.6, 3.0]))
+    sweep = np.linspace(9.0, 5.0, 4)
+    data = segment.forward(np.full(6, 0.5), sweep).position
+    for keywords, argument in (
+        (dict(initial=np.full(6, np.nan)), "initial"),
+        (dict(loss="foo"), "loss"),
+        (dict(weights=np.zeros(4)), "weights"),
+    ):
+        with pytest.raises(stiffarm.StiffarmError, match=argument):
+            stiffarm.fit_stiffness(segment, sweep, data, 0.05, 2.0, **keywords)
+
+
+def test_a_huge_ring_offset_keeps_the_ring_distinct():
+    # The offset used to be added after the angles were checked: 1e16 rad collapsed springs.
+    arm = stiffarm.Arm(1, 6, ring_offset=1e16)
+    pose = arm.forward(np.ones(6), 20.0)
+    np.testing.assert_allclose(pose.position[:2], 0.0, atol=1e-9)  # a uniform ring: straight
+
+
+def test_a_closed_segment_without_plates_is_a_no_pose_error():
+    with pytest.raises(stiffarm.NoPoseError, match="closes segment 1 to zero length"):
+        paper.hardware_arm().forward(TABLE1["II"], 15.0, lengths="exact", workspace="none")
+
+
+def test_a_tiny_tendon_on_one_segment_is_its_length():
+    pose = paper.hardware_segment().forward(paper.FIG3_STIFFNESS, 1e-6)
+    assert pose.segment_lengths[0] == pytest.approx(1e-6, rel=1e-6)

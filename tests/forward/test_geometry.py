@@ -206,9 +206,9 @@ def test_random_layout_is_used(table1_arm, random_layout):
     layout = random_layout(np.random.default_rng(0), 3, 6)
     arm = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, **layout)
     assert arm != table1_arm
-    np.testing.assert_allclose(
-        arm.spring_angles, layout["spring_angles"] + layout["ring_offset"][:, None]
-    )
+    # Offsets are applied modulo 2 pi: the same directions.
+    turned = layout["spring_angles"] + layout["ring_offset"][:, None]
+    np.testing.assert_allclose(np.exp(1j * arm.spring_angles), np.exp(1j * turned), atol=1e-12)
     again = __import__("pickle").loads(__import__("pickle").dumps(arm))
     assert again == arm and hash(again) == hash(arm)
     assert "plate_thickness" in repr(arm) and "spring_angles" in repr(arm)

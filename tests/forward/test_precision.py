@@ -56,3 +56,16 @@ def test_a_tiny_spring_radius_does_not_overflow_into_a_straight_pose():
     pose = arm.forward(ring, 0.5)
     lean = np.hypot(*pose.position[:2]) / 0.5
     assert pose.at_limit[0] and lean == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("ratio", [1e6, 1e9, 1e12])
+@pytest.mark.parametrize("index", [0, 2])
+def test_the_paper_mode_tension_keeps_its_precision(ratio, index):
+    # Found by review: the paper-mode tension recomputed sum k r, which cancels for a dominant
+    # spring; a free segment pulls with K_eff (l0 - d) exactly.
+    arm = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0)
+    stiffness = np.ones(6)
+    stiffness[index] = ratio
+    pose = arm.forward(stiffness, 20.0, workspace="none")
+    exact = float(_exact_k_eff(stiffness, arm.spring_angles[0]))
+    assert pose.tendon_force == pytest.approx(exact * 11.0, rel=1e-9)
