@@ -228,7 +228,8 @@ class ControlResult:
         time: seconds until ``error < tol`` first held, ``nan`` if never.
         status: ``"converged"``, ``"unreachable"`` (no stiffness within the bounds holds the tip
             at the target; nothing is simulated), ``"stalled"`` (the controller stopped moving
-            above ``tol``) or ``"time_limit"``.
+            above ``tol``), ``"time_limit"``, ``"solver_failed"`` (a step's solver failed) or
+            ``"no_pose"`` (a step reached stiffness without a pose at the tendon).
         reason: why it did not converge, in words ("" when it did).
         t: ``(steps,)`` s.  stiffness: ``(steps, n_segments, n_springs)`` N/mm.
         position: ``(steps, 3)`` mm.  error: ``(steps,)`` ``|P - P_des|`` mm.
