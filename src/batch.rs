@@ -298,16 +298,31 @@ impl<'a> Input<'a> {
     }
 }
 
-/// A buffer of `len` default values, or [`Error::OutOfMemory`] (never an abort).
-pub fn try_filled<T: Clone + Default>(len: usize) -> Result<Vec<T>> {
-    let mut buffer = Vec::new();
-    buffer
-        .try_reserve_exact(len)
-        .map_err(|_| Error::OutOfMemory {
-            bytes: len.saturating_mul(std::mem::size_of::<T>()),
-        })?;
-    buffer.resize(len, T::default());
-    Ok(buffer)
+/// Values whose all-zero bit pattern is a valid value (0.0, `false`).
+pub trait Zeroable: Copy {}
+impl Zeroable for f64 {}
+impl Zeroable for bool {}
+
+/// A buffer of `len` zeros, or [`Error::OutOfMemory`] (never an abort). Allocated zeroed by the
+/// system (`calloc`), so the pages are zero-filled lazily, on first touch by the worker that
+/// writes them, not in one serial pass here.
+pub fn try_zeros<T: Zeroable>(len: usize) -> Result<Vec<T>> {
+    let bytes = len.saturating_mul(std::mem::size_of::<T>());
+    if len == 0 {
+        return Ok(Vec::new());
+    }
+    let layout = std::alloc::Layout::array::<T>(len).map_err(|_| Error::OutOfMemory { bytes })?;
+    // SAFETY: `layout` has a non-zero size (len > 0 and T is not zero-sized); the pointer is
+    // checked for null; all-zero bytes are a valid `T` (`Zeroable`: f64 0.0, bool false); the
+    // Vec takes ownership with the same layout (length = capacity = len) and frees it with the
+    // global allocator that allocated it.
+    unsafe {
+        let pointer = std::alloc::alloc_zeroed(layout) as *mut T;
+        if pointer.is_null() {
+            return Err(Error::OutOfMemory { bytes });
+        }
+        Ok(Vec::from_raw_parts(pointer, len, len))
+    }
 }
 
 /// Run `kernel` over `n` configurations. Returns one buffer per output (`n * size` values,
@@ -364,11 +379,11 @@ pub fn run_batch_checked<K: Kernel>(
         match output.values {
             Values::Real => {
                 places.push((output.size(), reals.len()));
-                reals.push(try_filled(len)?);
+                reals.push(try_zeros(len)?);
             }
             Values::Flag => {
                 places.push((output.size(), flags.len()));
-                flags.push(try_filled(len)?);
+                flags.push(try_zeros(len)?);
             }
         }
     }

@@ -23,7 +23,7 @@ pub fn disc_minimum(
     let r = geometry.spring_radius;
     let u = geometry.rest_length - length;
     let free = sums.free_bending(geometry, length);
-    if free.x.hypot(free.y) <= radius {
+    if crate::geometry::length_2d(free.x, free.y) <= radius {
         return (free, 0.0);
     }
     if radius <= 0.0 {

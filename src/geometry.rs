@@ -77,6 +77,18 @@ impl SegmentGeometry {
     }
 }
 
+/// `|(x, y)|` without overflow or underflow in the squares, at the cost of `sqrt` where the
+/// squares are representable (libm's `hypot` is several times slower).
+#[inline]
+pub fn length_2d(x: f64, y: f64) -> f64 {
+    let squared = x * x + y * y;
+    if squared.is_finite() && squared >= 1e-290 {
+        squared.sqrt()
+    } else {
+        x.hypot(y)
+    }
+}
+
 /// `|v|` without overflow or underflow in the squares (a target of 1e300 mm, or 1e-300 mm,
 /// has a length as well).
 pub fn length_of(v: &nalgebra::Vector3<f64>) -> f64 {

@@ -170,7 +170,7 @@ pub fn solve(
 ) -> Result<SegmentPose> {
     let s = sums.free_bending(geometry, length);
     // hypot, not norm(): |s| squared overflows for tiny spring radii long before |s| does.
-    let sine = s.x.hypot(s.y);
+    let sine = crate::geometry::length_2d(s.x, s.y);
     match workspace {
         Workspace::Project => {
             let limit = geometry.max_inclination_sine(length);

@@ -86,7 +86,7 @@ pub fn single_segment_unreachable(
     let chord = controller.chord_target(target);
     let length = crate::geometry::length_of(&chord);
     let tip = Vector2::new(chord.x, chord.y);
-    let sine = tip.x.hypot(tip.y) / length;
+    let sine = crate::geometry::length_2d(tip.x, tip.y) / length;
     if sine > geometry.max_inclination_sine(length) {
         return Ok(Some(format!(
             "the target's inclination (sin = {sine:.6}) exceeds the plate-collision limit \
