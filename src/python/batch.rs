@@ -171,13 +171,13 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
     // batch axes make them (a panic in the conversion otherwise).
     let most_trailing = outputs.iter().map(|o| o.shape.len()).max().unwrap_or(0);
     if batch.len() + most_trailing > MAX_DIMENSIONS {
-        let (arg, _) = args
+        let name = args
             .iter()
             .zip(&batches)
             .max_by_key(|(_, b)| b.len())
-            .expect("a vectorised function has arguments");
+            .map_or("batch", |(arg, _)| arg.name);
         return Err(shape_error(
-            arg.name,
+            name,
             &format!(
                 "{} batch axes make outputs of {} dimensions, but NumPy arrays hold at most \
                  {MAX_DIMENSIONS}; allowed: at most {} batch axes",

@@ -8,7 +8,7 @@ use pyo3::types::PyTuple;
 
 use super::arm::ArmCore;
 use super::batch::with_interrupts;
-use super::errors::to_py_err;
+use super::errors::{to_py_err, SolverError};
 use crate::control::{ControlMethod, ControllerSettings, StiffnessController};
 use crate::simulate::{simulate_checked, Outcome, SimulationSettings};
 
@@ -120,8 +120,11 @@ impl ControllerCore {
         };
         let steps = run.time.len();
         let n = self.inner.arm().n_stiffness();
-        let stiffness = Array2::from_shape_vec((steps, n), run.stiffness).expect("steps x n");
-        let position = Array2::from_shape_vec((steps, 3), run.position).expect("steps x 3");
+        // The trajectory records n stiffnesses and 3 coordinates per step.
+        let shaped =
+            |e: numpy::ndarray::ShapeError| SolverError::new_err(format!("trajectory: {e}"));
+        let stiffness = Array2::from_shape_vec((steps, n), run.stiffness).map_err(shaped)?;
+        let position = Array2::from_shape_vec((steps, 3), run.position).map_err(shaped)?;
         PyTuple::new(
             py,
             [
