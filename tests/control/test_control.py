@@ -299,3 +299,19 @@ def test_a_start_outside_the_tendon_limits_is_refused():
     ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0, tendon_limits=(40.0, 80.0))
     with pytest.raises(stiffarm.StiffarmError, match="tendon_limits"):
         stiffarm.simulate(ctrl, np.ones((3, 6)), [5.0, 0.0, 50.0], tendon_length=30.0)
+
+
+# Issue 15: a target `forward` itself put on the plate limit from in-bound stiffness is held
+# there by that very stiffness, so it is reachable. Before a rounding slack in the limit test
+# (Eq. 3), 81 of 261 such targets were called "unreachable" over a 1-ulp difference.
+def test_targets_forward_put_on_the_plate_limit_are_reached(segment):
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    rng = np.random.default_rng(15)
+    on_limit = []
+    while len(on_limit) < 40:
+        pose = segment.forward(rng.uniform(K_MIN, K_MAX, 6), rng.uniform(1.0, 4.0))
+        if pose.at_limit.all():
+            on_limit.append(pose.position)
+    for target in on_limit:
+        run = stiffarm.simulate(ctrl, np.full(6, 0.5), target)
+        assert run.converged, (target, run.status, run.reason)
