@@ -26,8 +26,9 @@ pub enum Outcome {
     Converged,
     /// The target cannot be reached with these bounds (checked before the first step).
     Unreachable(String),
-    /// The controller stopped moving while the error was above `tol`.
-    Stalled,
+    /// The error stopped decreasing while above `tol` (the reason: no movement, or no
+    /// progress over the window).
+    Stalled(String),
     /// `t_max` passed first.
     TimeLimit,
     /// A step's solver failed (the reason); the trajectory up to it is kept.
@@ -132,6 +133,13 @@ const LIMIT_ROUNDING: f64 = 1e-12;
 /// Steps without movement before a simulation counts as stalled.
 const STALL_STEPS: usize = 50;
 
+/// The progress window as a fraction of `t_max`: a run whose best error has not improved in
+/// that long is stalled, so no run spends more than this fraction of `t_max` going nowhere.
+const PROGRESS_WINDOW: f64 = 0.1;
+
+/// The relative improvement of the best error that counts as progress.
+const PROGRESS: f64 = 1e-3;
+
 /// Run the controller from `initial` (N/mm) towards `target` (mm). `tendon` (mm) is the
 /// starting tendon of an arm of several segments; one segment runs at `|target|`.
 pub fn simulate(
@@ -208,6 +216,9 @@ pub fn simulate_checked(
         None
     };
     let mut still = 0;
+    let window =
+        ((PROGRESS_WINDOW * settings.t_max / settings.dt).ceil() as usize).max(STALL_STEPS);
+    let (mut best_error, mut best_step) = (f64::INFINITY, 0);
     let mut asked = std::time::Instant::now();
     for step in 0..=steps {
         if asked.elapsed() >= CHECK_EVERY {
@@ -275,7 +286,22 @@ pub fn simulate_checked(
         let moved = rate.iter().any(|&r| r != 0.0) || info.tendon_rate != 0.0;
         still = if moved { 0 } else { still + 1 };
         if still >= STALL_STEPS {
-            trajectory.outcome = Outcome::Stalled;
+            trajectory.outcome = Outcome::Stalled(format!(
+                "the controller stopped moving at error {:.4} mm > tol = {} mm (stiffness or \
+                 rate bounds active)",
+                info.error, settings.tol
+            ));
+            return Ok(trajectory);
+        }
+        if info.error < best_error * (1.0 - PROGRESS) {
+            (best_error, best_step) = (info.error, step);
+        } else if step - best_step >= window {
+            trajectory.outcome = Outcome::Stalled(format!(
+                "the error has not fallen below {best_error:.4} mm (tol = {} mm) in the last \
+                 {:.4} s ({PROGRESS_WINDOW} t_max)",
+                settings.tol,
+                (step - best_step) as f64 * settings.dt
+            ));
             return Ok(trajectory);
         }
         for (i, k) in stiffness.iter_mut().enumerate() {

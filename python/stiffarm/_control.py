@@ -227,9 +227,11 @@ class ControlResult:
         converged: whether ``error < tol`` was reached.
         time: seconds until ``error < tol`` first held, ``nan`` if never.
         status: ``"converged"``, ``"unreachable"`` (no stiffness within the bounds holds the tip
-            at the target; nothing is simulated), ``"stalled"`` (the controller stopped moving
-            above ``tol``), ``"time_limit"``, ``"solver_failed"`` (a step's solver failed) or
-            ``"no_pose"`` (a step reached stiffness without a pose at the tendon).
+            at the target; nothing is simulated), ``"stalled"`` (above ``tol``, the controller
+            stopped moving, or its best error did not improve by 0.1% within the last
+            ``0.1 t_max``, at least 50 steps), ``"time_limit"`` (still improving at ``t_max``),
+            ``"solver_failed"`` (a step's solver failed) or ``"no_pose"`` (a step reached
+            stiffness without a pose at the tendon).
         reason: why it did not converge, in words ("" when it did).
         t: ``(steps,)`` s.  stiffness: ``(steps, n_segments, n_springs)`` N/mm.
         position: ``(steps, 3)`` mm.  error: ``(steps,)`` ``|P - P_des|`` mm.

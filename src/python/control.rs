@@ -105,12 +105,7 @@ impl ControllerCore {
         let (status, reason) = match &run.outcome {
             Outcome::Converged => ("converged", String::new()),
             Outcome::Unreachable(why) => ("unreachable", why.clone()),
-            Outcome::Stalled => (
-                "stalled",
-                "the controller stopped moving with the error above tol (stiffness or rate \
-                 bounds active)"
-                    .to_string(),
-            ),
+            Outcome::Stalled(why) => ("stalled", why.clone()),
             Outcome::SolverFailed(why) => ("solver_failed", why.clone()),
             Outcome::LeftModel(why) => ("no_pose", why.clone()),
             Outcome::TimeLimit => (

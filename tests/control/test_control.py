@@ -315,3 +315,20 @@ def test_targets_forward_put_on_the_plate_limit_are_reached(segment):
     for target in on_limit:
         run = stiffarm.simulate(ctrl, np.full(6, 0.5), target)
         assert run.converged, (target, run.status, run.reason)
+
+
+# Issue 15: an unreachable target of several segments (not checked in advance) used to run the
+# whole t_max: [20, 0, 55] mm ran 600 s at 17 mm error and said "time_limit".
+def test_an_unreachable_several_segment_target_stalls_within_a_tenth_of_t_max():
+    arm = paper.hardware_arm()
+    ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0)
+    t_max, dt = 600.0, 0.01
+    run = stiffarm.simulate(
+        ctrl, np.full((3, 6), 1.5), [20.0, 0.0, 55.0], tendon_length=55.0, t_max=t_max, dt=dt
+    )
+    assert run.status == "stalled" and "0.1 t_max" in run.reason
+    assert not run.converged and run.error.min() > 1.0  # 20 mm sideways at 55 mm: out of reach
+    # It stopped a tenth of t_max after its last progress, which is far from the end.
+    best = int(np.argmin(run.error))
+    assert run.t[-1] - run.t[best] <= 0.1 * t_max + 2 * dt
+    assert run.t[-1] < 0.5 * t_max
