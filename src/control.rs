@@ -154,6 +154,18 @@ impl StiffnessController {
                 ));
             }
         }
+        if settings.method == ControlMethod::Lyapunov && arm.n_segments() > 1 {
+            // Its guarantee (Eq. 31) rests on one segment's V = |xi - xi_des|^2 (Eq. 22); on
+            // several it would silently be the plain QP.
+            return Err(Error::InvalidOption {
+                argument: "method",
+                message: format!(
+                    "'lyapunov' needs one segment (its descent function is Eq. 22's, of one \
+                     segment's xi); this arm has {}: use 'qp' or 'pinv'",
+                    arm.n_segments()
+                ),
+            });
+        }
         Ok(StiffnessController { arm, settings })
     }
 
@@ -486,6 +498,7 @@ impl StiffnessController {
                     x[i] = solution[i].clamp(lower[i], upper[i]);
                 }
             }
+            // `new` refuses Lyapunov on several segments.
             ControlMethod::Qp | ControlMethod::Lyapunov => {
                 // min |J x - w|_W^2 + rho |x - z|^2, rho tiny against J^T W J: it only picks
                 // the point of the exact-match set closest to the drift.

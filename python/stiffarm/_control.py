@@ -57,7 +57,8 @@ class StiffnessController:
             clipped componentwise to the bounds. ``"lyapunov"``: the QP with the residual
             weighted by ``A^-1``, which matches the predicted tip velocity in the ``A`` norm;
             since ``Kdot = 0`` is always feasible, ``dV/dt <= 0`` then holds under any active
-            bounds (Eq. 31), which the plain ``"qp"`` does not guarantee.
+            bounds (Eq. 31), which the plain ``"qp"`` does not guarantee; one segment only
+            (several raise :class:`InvalidOptionError`).
         gain: one segment: N/(mm s), the factor in ``M Kdot = gain (xi - xi_des)``; several
             segments: 1/s, the rate of the target tip velocity ``-gain (P - P_des)``.
         rate_limit: largest ``|dk_v/dt|``, N/mm/s, or ``None``.

@@ -332,3 +332,13 @@ def test_an_unreachable_several_segment_target_stalls_within_a_tenth_of_t_max():
     best = int(np.argmin(run.error))
     assert run.t[-1] - run.t[best] <= 0.1 * t_max + 2 * dt
     assert run.t[-1] < 0.5 * t_max
+
+
+# Issue 15: on several segments "lyapunov" was silently the plain QP; its guarantee (Eq. 31)
+# rests on one segment's V (Eq. 22), so it is refused there rather than promised.
+def test_lyapunov_is_refused_on_several_segments():
+    with pytest.raises(stiffarm.InvalidOptionError, match="'lyapunov' needs one segment") as info:
+        stiffarm.StiffnessController(paper.hardware_arm(), 0.3, 3.0, method="lyapunov")
+    assert info.value.argument == "method"
+    for method in ("qp", "pinv"):
+        stiffarm.StiffnessController(paper.hardware_arm(), 0.3, 3.0, method=method)
