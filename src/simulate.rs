@@ -36,6 +36,23 @@ pub enum Outcome {
     /// The controller reached stiffness for which the model has no pose at the tendon (the
     /// reason); the trajectory up to it is kept.
     LeftModel(String),
+    /// The observer asked to stop (the reason); the trajectory up to it is kept.
+    Stopped(String),
+}
+
+/// The state of a running simulation, as shown to an observer.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress<'a> {
+    /// Simulated time, s.
+    pub time: f64,
+    /// `n_segments * n_springs`, N/mm.
+    pub stiffness: &'a [f64],
+    /// Tip position, mm.
+    pub position: Vector3<f64>,
+    /// `|P - P_des|`, mm.
+    pub error: f64,
+    /// Tendon length, mm.
+    pub tendon: f64,
 }
 
 /// The most steps one simulation records (`t_max / dt`); beyond, the trajectory alone would
@@ -149,11 +166,23 @@ pub fn simulate(
     tendon: f64,
     settings: SimulationSettings,
 ) -> Result<Trajectory> {
-    simulate_checked(controller, initial, target, tendon, settings, &mut || true)
+    simulate_checked(
+        controller,
+        initial,
+        target,
+        tendon,
+        settings,
+        &mut || true,
+        None,
+    )
 }
 
+/// Shown the state at most every 50 ms of computation; `true` stops the run
+/// ([`Outcome::Stopped`]).
+pub type Observer<'a> = &'a mut dyn FnMut(&Progress) -> bool;
+
 /// [`simulate`], asking `keep_going` every 50 ms whether to continue (a `false` stops it with
-/// [`Error::Interrupted`]).
+/// [`Error::Interrupted`]) and showing `observer`, if any, the state as often.
 pub fn simulate_checked(
     controller: &StiffnessController,
     initial: &[f64],
@@ -161,6 +190,7 @@ pub fn simulate_checked(
     tendon: f64,
     settings: SimulationSettings,
     keep_going: &mut dyn FnMut() -> bool,
+    mut observer: Option<Observer>,
 ) -> Result<Trajectory> {
     check("dt", settings.dt, "finite and > 0 s")?;
     check("t_max", settings.t_max, "finite and > 0 s")?;
@@ -220,6 +250,7 @@ pub fn simulate_checked(
         ((PROGRESS_WINDOW * settings.t_max / settings.dt).ceil() as usize).max(STALL_STEPS);
     let (mut best_error, mut best_step) = (f64::INFINITY, 0);
     let mut asked = std::time::Instant::now();
+    let mut observed = asked;
     for step in 0..=steps {
         if asked.elapsed() >= CHECK_EVERY {
             if !keep_going() {
@@ -272,6 +303,25 @@ pub fn simulate_checked(
         record(&mut trajectory.error, &[info.error])?;
         record(&mut trajectory.tendon, &[tendon])?;
         record(&mut trajectory.bound_active, &[info.bound_active])?;
+        if let Some(observe) = observer.as_mut() {
+            if observed.elapsed() >= CHECK_EVERY {
+                let progress = Progress {
+                    time,
+                    stiffness: &stiffness,
+                    position: info.position,
+                    error: info.error,
+                    tendon,
+                };
+                if observe(&progress) {
+                    trajectory.outcome = Outcome::Stopped(format!(
+                        "the callback stopped the run at t = {time} s (error {:.4} mm)",
+                        info.error
+                    ));
+                    return Ok(trajectory);
+                }
+                observed = std::time::Instant::now();
+            }
+        }
         if info.error < settings.tol {
             trajectory.outcome = Outcome::Converged;
             return Ok(trajectory);

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, Optional, Tuple
+from typing import Any, Callable, Dict, Literal, Optional, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -232,7 +232,7 @@ class ControlResult:
             stopped moving, or its best error did not improve by 0.1% within the last
             ``0.1 t_max``, at least 50 steps), ``"time_limit"`` (still improving at ``t_max``),
             ``"solver_failed"`` (a step's solver failed) or ``"no_pose"`` (a step reached
-            stiffness without a pose at the tendon).
+            stiffness without a pose at the tendon) or ``"stopped"`` (the callback stopped it).
         reason: why it did not converge, in words ("" when it did).
         t: ``(steps,)`` s.  stiffness: ``(steps, n_segments, n_springs)`` N/mm.
         position: ``(steps, 3)`` mm.  error: ``(steps,)`` ``|P - P_des|`` mm.
@@ -270,6 +270,7 @@ def simulate(
     t_max: float = 600.0,
     tol: float = 0.05,
     tendon_length: Optional[float] = None,
+    callback: Optional[Callable[[Dict[str, Any]], object]] = None,
 ) -> ControlResult:
     """Quasi-static closed loop (paper Sec. IV-A, V-B), run entirely in Rust, GIL released.
 
@@ -286,13 +287,33 @@ def simulate(
         initial_stiffness: ``(n_segments, n_springs)`` N/mm within the bounds.
         target: ``(3,)`` mm.
         dt: time step, s, ``> 0``.  t_max: s, ``> 0``.  tol: mm, ``> 0``.
+        callback: for long runs, ``callback(state)`` is called at most every 50 ms of
+            computation (not simulated time) with ``state`` a dict of ``"t"`` (s),
+            ``"stiffness"`` (``(n_segments, n_springs)`` N/mm), ``"position"`` (``(3,)`` mm),
+            ``"error"`` (mm) and ``"tendon_length"`` (mm) of the current step. A true return
+            (as in SciPy's ``minimize``) stops the run with ``status="stopped"``, the
+            trajectory kept up to that step; an exception it raises propagates.
     """
     arm = controller.arm
     target_list = _target(target)
     tendon = math.hypot(*target_list) if tendon_length is None else float(tendon_length)
+    observe: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None
+    if callback is not None:
+        if not callable(callback):
+            raise invalid("callback", f"got {type(callback).__name__}, expected a callable or None")
+        user_callback = callback
+
+        def show(t: float, k: np.ndarray, p: np.ndarray, e: float, tendon: float) -> object:
+            shaped = k.reshape(arm.n_segments, arm.n_springs)
+            state = {"t": t, "stiffness": shaped, "position": p, "error": e}
+            return user_callback({**state, "tendon_length": tendon})
+
+        observe = show
+
     status, reason, t, stiffness, position, error, tendon_path, bound = controller._core.simulate(
         (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon),
         (float(dt), float(t_max), float(tol)),
+        observe,
     )
     converged = status == "converged"
     return ControlResult(

@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension (private; use the `stiffarm` package)."""
 
-from typing import Literal, Optional, Tuple, final
+from typing import Callable, Literal, Optional, Tuple, final
 
 import numpy as np
 
@@ -121,6 +121,7 @@ class ControllerCore:
         self,
         state: Tuple[list[float], list[float], float],
         run: Tuple[float, float, float],
+        callback: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None,
     ) -> Tuple[
         str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
     ]: ...

@@ -10,7 +10,7 @@ use super::arm::ArmCore;
 use super::batch::with_interrupts;
 use super::errors::{to_py_err, SolverError};
 use crate::control::{ControlMethod, ControllerSettings, StiffnessController};
-use crate::simulate::{simulate_checked, Outcome, SimulationSettings};
+use crate::simulate::{simulate_checked, Outcome, Progress, SimulationSettings};
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ControllerCore {
@@ -80,18 +80,46 @@ impl ControllerCore {
 
     /// (status, reason, t, stiffness (steps, n_stiffness), position (steps, 3), error,
     /// tendon, bound_active) of a run from `state` = (initial stiffness flat N/mm, target mm,
-    /// tendon length mm) with `run` = (dt s, t_max s, tol mm).
+    /// tendon length mm) with `run` = (dt s, t_max s, tol mm). `callback`, if given, is called
+    /// as `callback(t, stiffness, position, error, tendon_length)` at most every 50 ms of
+    /// computation; a true result stops the run, an exception is raised here.
+    #[pyo3(signature = (state, run, callback=None))]
     fn simulate<'py>(
         &self,
         py: Python<'py>,
         state: (Vec<f64>, [f64; 3], f64),
         run: (f64, f64, f64),
+        callback: Option<Py<PyAny>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let (initial_stiffness, target, tendon_length) = state;
         let (dt, t_max, tol) = run;
         let settings = SimulationSettings { dt, t_max, tol };
         let target = vector(target);
+        let mut raised: Option<PyErr> = None;
         let run = with_interrupts(py, |keep_going| {
+            let mut observe = |progress: &Progress| {
+                let Some(callback) = &callback else {
+                    return false;
+                };
+                Python::attach(|py| {
+                    let answer = callback
+                        .call1(
+                            py,
+                            (
+                                progress.time,
+                                progress.stiffness.to_vec().into_pyarray(py),
+                                progress.position.as_slice().to_vec().into_pyarray(py),
+                                progress.error,
+                                progress.tendon,
+                            ),
+                        )
+                        .and_then(|answer| answer.is_truthy(py));
+                    answer.unwrap_or_else(|error| {
+                        raised = Some(error);
+                        true
+                    })
+                })
+            };
             simulate_checked(
                 &self.inner,
                 &initial_stiffness,
@@ -99,15 +127,20 @@ impl ControllerCore {
                 tendon_length,
                 settings,
                 keep_going,
+                callback.is_some().then_some(&mut observe),
             )
         })?
         .map_err(|e| to_py_err(e, &[]))?;
+        if let Some(error) = raised {
+            return Err(error);
+        }
         let (status, reason) = match &run.outcome {
             Outcome::Converged => ("converged", String::new()),
             Outcome::Unreachable(why) => ("unreachable", why.clone()),
             Outcome::Stalled(why) => ("stalled", why.clone()),
             Outcome::SolverFailed(why) => ("solver_failed", why.clone()),
             Outcome::LeftModel(why) => ("no_pose", why.clone()),
+            Outcome::Stopped(why) => ("stopped", why.clone()),
             Outcome::TimeLimit => (
                 "time_limit",
                 "t_max reached before the error fell below tol".to_string(),

@@ -4,6 +4,8 @@ The paper's simulated segment: R = 8 mm, l0 = 10 mm, N_v = 6 (plates of the spri
 Our bounds: 0.05 <= k <= 2.0 N/mm (they hold Fig. 5's initial values 0.1 and 0.9).
 """
 
+import time
+
 import numpy as np
 import pytest
 import stiffarm
@@ -342,3 +344,52 @@ def test_lyapunov_is_refused_on_several_segments():
     assert info.value.argument == "method"
     for method in ("qp", "pinv"):
         stiffarm.StiffnessController(paper.hardware_arm(), 0.3, 3.0, method=method)
+
+
+def _long_run_args():
+    """A run of several thousand three-segment steps: longer than 50 ms of computation."""
+    arm = paper.hardware_arm()
+    ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0)
+    return ctrl, np.full((3, 6), 1.5), [20.0, 0.0, 55.0]
+
+
+# Issue 15: long runs can be watched and stopped.
+def test_a_callback_sees_the_state_at_a_bounded_rate_and_can_stop_the_run():
+    ctrl, start, target = _long_run_args()
+    seen = []
+    started = time.perf_counter()
+    run = stiffarm.simulate(
+        ctrl, start, target, tendon_length=55.0, t_max=600.0, callback=seen.append
+    )
+    elapsed = time.perf_counter() - started
+    assert seen, "a run of this length is watched at least once"
+    assert len(seen) <= elapsed / 0.05 + 1  # at most every 50 ms of computation
+    assert run.status == "stalled"  # None (a false return) never stops it
+    for state in seen:  # each shown state is a recorded step
+        row = int(np.searchsorted(run.t, state["t"]))
+        assert run.t[row] == state["t"]
+        np.testing.assert_array_equal(run.stiffness[row], state["stiffness"])
+        np.testing.assert_array_equal(run.position[row], state["position"])
+        assert run.error[row] == state["error"] and run.tendon_length[row] == state["tendon_length"]
+    stopped_at = []
+
+    def stop(state):
+        stopped_at.append(state["t"])
+        return True
+
+    run = stiffarm.simulate(ctrl, start, target, tendon_length=55.0, t_max=600.0, callback=stop)
+    assert run.status == "stopped" and "callback" in run.reason and not run.converged
+    assert len(stopped_at) == 1 and run.t[-1] == stopped_at[0]
+
+
+def test_a_callback_that_raises_or_is_not_callable():
+    ctrl, start, target = _long_run_args()
+
+    def broken(state):
+        raise ZeroDivisionError("from the callback")
+
+    with pytest.raises(ZeroDivisionError, match="from the callback"):
+        stiffarm.simulate(ctrl, start, target, tendon_length=55.0, t_max=600.0, callback=broken)
+    with pytest.raises(stiffarm.StiffarmError, match="callback") as info:
+        stiffarm.simulate(ctrl, start, target, tendon_length=55.0, callback=3)
+    assert info.value.argument == "callback"
