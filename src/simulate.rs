@@ -17,7 +17,14 @@ pub struct SimulationSettings {
     pub t_max: f64,
     /// Converged once `|P - P_des| < tol`, mm.
     pub tol: f64,
+    /// The most rows the trajectory keeps (>= 2): beyond, every other row is dropped and the
+    /// recording stride doubles, so memory stays bounded however long the run; the last step
+    /// is always kept.
+    pub max_records: usize,
 }
+
+/// The default [`SimulationSettings::max_records`]: 600 s at the default 10 ms in full.
+pub const DEFAULT_MAX_RECORDS: usize = 100_000;
 
 /// Why a simulation stopped.
 #[derive(Debug, Clone, PartialEq)]
@@ -73,7 +80,9 @@ fn record<T: Copy>(series: &mut Vec<T>, values: &[T]) -> Result<()> {
 /// How often a long run asks whether to go on (Ctrl-C): by elapsed time, whatever a step costs.
 const CHECK_EVERY: std::time::Duration = std::time::Duration::from_millis(50);
 
-/// The recorded trajectory: one entry per step, the initial state included.
+/// The recorded trajectory: one entry per recorded step (every step until
+/// [`SimulationSettings::max_records`] would be exceeded, then every `2^j`-th), the initial
+/// state and the last step included.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     /// Time of every step, s.
@@ -90,6 +99,42 @@ pub struct Trajectory {
     pub bound_active: Vec<bool>,
     /// How the run ended.
     pub outcome: Outcome,
+}
+
+impl Trajectory {
+    fn rows(&self) -> usize {
+        self.time.len()
+    }
+
+    /// Keep the rows `keep` says to, in order.
+    fn retain_rows(&mut self, keep: impl Fn(usize) -> bool) {
+        let n = self.stiffness.len() / self.rows().max(1);
+        let kept: Vec<usize> = (0..self.rows()).filter(|&r| keep(r)).collect();
+        fn pick<T: Copy>(series: &mut Vec<T>, width: usize, kept: &[usize]) {
+            let picked: Vec<T> = kept
+                .iter()
+                .flat_map(|&r| series[r * width..(r + 1) * width].iter().copied())
+                .collect();
+            *series = picked;
+        }
+        pick(&mut self.time, 1, &kept);
+        pick(&mut self.stiffness, n, &kept);
+        pick(&mut self.position, 3, &kept);
+        pick(&mut self.error, 1, &kept);
+        pick(&mut self.tendon, 1, &kept);
+        pick(&mut self.bound_active, 1, &kept);
+    }
+
+    fn drop_last_row(&mut self) {
+        let rows = self.rows() - 1;
+        let n = self.stiffness.len() / self.rows();
+        self.time.truncate(rows);
+        self.stiffness.truncate(rows * n);
+        self.position.truncate(rows * 3);
+        self.error.truncate(rows);
+        self.tendon.truncate(rows);
+        self.bound_active.truncate(rows);
+    }
 }
 
 /// Before simulating one segment: can any ring within the bounds hold the tip at the target
@@ -195,6 +240,14 @@ pub fn simulate_checked(
     check("dt", settings.dt, "finite and > 0 s")?;
     check("t_max", settings.t_max, "finite and > 0 s")?;
     check("tol", settings.tol, "finite and > 0 mm")?;
+    if settings.max_records < 2 {
+        return Err(Error::invalid(
+            "max_records",
+            "",
+            settings.max_records as f64,
+            ">= 2 (the start and the last step)",
+        ));
+    }
     controller.validate_target(target)?;
     controller.validate_stiffness("initial_stiffness", initial)?;
     let arm = controller.arm();
@@ -246,6 +299,9 @@ pub fn simulate_checked(
         None
     };
     let mut still = 0;
+    // Rows are recorded every `stride` steps; `last_is_extra`: the last row is off the stride,
+    // kept only so that the latest step is always there.
+    let (mut stride, mut last_is_extra) = (1usize, false);
     let window =
         ((PROGRESS_WINDOW * settings.t_max / settings.dt).ceil() as usize).max(STALL_STEPS);
     let (mut best_error, mut best_step) = (f64::INFINITY, 0);
@@ -297,12 +353,24 @@ pub fn simulate_checked(
             }
             Err(other) => return Err(other),
         };
+        if last_is_extra {
+            trajectory.drop_last_row();
+        }
         record(&mut trajectory.time, &[time])?;
         record(&mut trajectory.stiffness, &stiffness)?;
         record(&mut trajectory.position, info.position.as_slice())?;
         record(&mut trajectory.error, &[info.error])?;
         record(&mut trajectory.tendon, &[tendon])?;
         record(&mut trajectory.bound_active, &[info.bound_active])?;
+        last_is_extra = step % stride != 0;
+        if trajectory.rows() > settings.max_records {
+            // Rows are steps 0, stride, 2 stride, ... (the last perhaps extra): keep the
+            // multiples of 2 stride and the latest.
+            let rows = trajectory.rows();
+            trajectory.retain_rows(|r| r % 2 == 0 || r + 1 == rows);
+            stride *= 2;
+            last_is_extra = step % stride != 0;
+        }
         if let Some(observe) = observer.as_mut() {
             if observed.elapsed() >= CHECK_EVERY {
                 let progress = Progress {
@@ -430,6 +498,7 @@ mod tests {
                 dt: 0.01,
                 t_max: 600.0,
                 tol: 0.05,
+                max_records: DEFAULT_MAX_RECORDS,
             };
             let run = simulate(
                 &ctrl,
@@ -453,6 +522,7 @@ mod tests {
             dt: 0.01,
             t_max: 600.0,
             tol: 0.05,
+            max_records: DEFAULT_MAX_RECORDS,
         };
         // Past the plate limit: sin(inclination) = 0.8 > d / (2 R_o).
         let run = simulate(
@@ -465,5 +535,59 @@ mod tests {
         .unwrap();
         assert!(matches!(run.outcome, Outcome::Unreachable(_)));
         assert_eq!(run.time.len(), 1);
+    }
+
+    #[test]
+    fn a_long_run_keeps_a_bounded_evenly_strided_subset_of_its_steps() {
+        let ctrl = controller(ControlMethod::Qp);
+        let target = Vector3::new(0.9, 0.3, 4.5);
+        let run_with = |max_records| {
+            let settings = SimulationSettings {
+                dt: 0.001,
+                t_max: 600.0,
+                tol: 0.05,
+                max_records,
+            };
+            simulate(
+                &ctrl,
+                &[0.9, 0.1, 0.9, 0.1, 0.9, 0.1],
+                &target,
+                0.0,
+                settings,
+            )
+            .unwrap()
+        };
+        let full = run_with(DEFAULT_MAX_RECORDS);
+        assert_eq!(full.outcome, Outcome::Converged);
+        assert!(full.time.len() > 100, "{} steps", full.time.len());
+        for max_records in [2, 3, 10, 37] {
+            let kept = run_with(max_records);
+            assert_eq!(kept.outcome, full.outcome);
+            let rows = kept.time.len();
+            assert!(
+                rows <= max_records && rows >= 2,
+                "{rows} rows of {max_records}"
+            );
+            // Every kept row is the full run's row of that step, unchanged.
+            for (r, &time) in kept.time.iter().enumerate() {
+                let step = full.time.iter().position(|&t| t == time).unwrap();
+                assert_eq!(
+                    kept.stiffness[r * 6..(r + 1) * 6],
+                    full.stiffness[step * 6..(step + 1) * 6]
+                );
+                assert_eq!(kept.error[r], full.error[step]);
+                assert_eq!(
+                    kept.position[r * 3..(r + 1) * 3],
+                    full.position[step * 3..(step + 1) * 3]
+                );
+            }
+            // The start, the last step and an even stride between them.
+            assert_eq!(kept.time[0], 0.0);
+            assert_eq!(kept.time.last(), full.time.last());
+            let stride = kept.time[1] - kept.time[0];
+            for pair in kept.time[..rows - 1].windows(2) {
+                assert!((pair[1] - pair[0] - stride).abs() < 1e-9);
+            }
+        }
     }
 }

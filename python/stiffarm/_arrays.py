@@ -56,3 +56,14 @@ def require(module: str, extra: str, purpose: str) -> object:
         raise ImportError(
             f"{purpose} needs {module.split('.')[0]}: pip install 'stiffarm[{extra}]'"
         ) from error
+
+
+def as_count(name: str, value: object, smallest: int) -> int:
+    """A count argument: an integer (not a bool, not 1.5) of at least ``smallest``."""
+    from ._errors import invalid
+
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise invalid(name, f"expected an integer >= {smallest}, got {value!r}")
+    if value < smallest:
+        raise invalid(name, f"got {value}, allowed: an integer >= {smallest}")
+    return int(value)

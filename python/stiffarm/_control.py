@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Literal, Optional, Tuple
 
@@ -11,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from . import _core
 from ._arm import Arm
-from ._arrays import as_float_array
+from ._arrays import as_count, as_float_array
 from ._bounds import per_spring
 from ._errors import invalid
 
@@ -234,7 +235,8 @@ class ControlResult:
             ``"solver_failed"`` (a step's solver failed) or ``"no_pose"`` (a step reached
             stiffness without a pose at the tendon) or ``"stopped"`` (the callback stopped it).
         reason: why it did not converge, in words ("" when it did).
-        t: ``(steps,)`` s.  stiffness: ``(steps, n_segments, n_springs)`` N/mm.
+        t: ``(steps,)`` s (every step, or every ``2**j``-th past ``max_records``).
+        stiffness: ``(steps, n_segments, n_springs)`` N/mm.
         position: ``(steps, 3)`` mm.  error: ``(steps,)`` ``|P - P_des|`` mm.
         tendon_length: ``(steps,)`` mm.  bound_active: ``(steps,)`` whether a stiffness or rate
             bound limited the step taken from that state.
@@ -271,6 +273,7 @@ def simulate(
     tol: float = 0.05,
     tendon_length: Optional[float] = None,
     callback: Optional[Callable[[Dict[str, Any]], object]] = None,
+    max_records: int = 100_000,
 ) -> ControlResult:
     """Quasi-static closed loop (paper Sec. IV-A, V-B), run entirely in Rust, GIL released.
 
@@ -293,10 +296,16 @@ def simulate(
             ``"error"`` (mm) and ``"tendon_length"`` (mm) of the current step. A true return
             (as in SciPy's ``minimize``) stops the run with ``status="stopped"``, the
             trajectory kept up to that step; an exception it raises propagates.
+        max_records: the most rows the result keeps (``>= 2``). A run of more steps keeps
+            every ``2**j``-th step (each time the rows would exceed it, every other row is
+            dropped and the stride doubles), the start and the last step always, so memory
+            stays bounded however long the run; ``t`` gives each row's time.
     """
     arm = controller.arm
     target_list = _target(target)
     tendon = math.hypot(*target_list) if tendon_length is None else float(tendon_length)
+    # More rows than an index can count is no cap at all.
+    records = min(as_count("max_records", max_records, 2), sys.maxsize)
     observe: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None
     if callback is not None:
         if not callable(callback):
@@ -312,7 +321,7 @@ def simulate(
 
     status, reason, t, stiffness, position, error, tendon_path, bound = controller._core.simulate(
         (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon),
-        (float(dt), float(t_max), float(tol)),
+        (float(dt), float(t_max), float(tol), records),
         observe,
     )
     converged = status == "converged"

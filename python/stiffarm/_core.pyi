@@ -120,7 +120,7 @@ class ControllerCore:
     def simulate(
         self,
         state: Tuple[list[float], list[float], float],
-        run: Tuple[float, float, float],
+        run: Tuple[float, float, float, int],
         callback: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None,
     ) -> Tuple[
         str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._arm import Arm
-from ._arrays import as_float_array
+from ._arrays import as_count, as_float_array
 from ._bounds import spring_bounds
 from ._errors import TendonTooShortError, invalid
 
@@ -94,15 +94,6 @@ class ReachableSample(Reachable):
     samples: np.ndarray
 
 
-def _count(name: str, value: object, smallest: int) -> int:
-    """A count argument: an integer (not a bool, not 1.5) of at least ``smallest``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise invalid(name, f"expected an integer >= {smallest}, got {value!r}")
-    if value < smallest:
-        raise invalid(name, f"got {value}, allowed: an integer >= {smallest}")
-    return int(value)
-
-
 def _positions(arm: Arm, stiffness: np.ndarray, length: float) -> np.ndarray:
     """End-effector positions of the sampled stiffnesses that have a pose at this tendon
     (Eq. 18 admits the tendon); the others are left out of the sample."""
@@ -143,12 +134,12 @@ def reachable(
         raise invalid("tendon_length", f"got {tendon_length!r}, allowed: one finite length > 0 mm")
     length = float(given)
     if arm.n_segments > 1:
-        count = _count("n_samples", n_samples, 1)
+        count = as_count("n_samples", n_samples, 1)
         rng = np.random.default_rng(seed)
         shape = (count, arm.n_segments, arm.n_springs)
         stiffness = rng.uniform(low.reshape(shape[1:]), high.reshape(shape[1:]), size=shape)
         return ReachableSample(length, _positions(arm, stiffness, length))
-    angles = np.linspace(0.0, 2 * np.pi, _count("n_directions", n_directions, 3), endpoint=False)
+    angles = np.linspace(0.0, 2 * np.pi, as_count("n_directions", n_directions, 3), endpoint=False)
     if length >= arm.rest_length[0]:  # a slack tendon: the segment rests straight
         rest = float(arm.rest_length[0])
         boundary = np.tile([0.0, 0.0, rest + float(arm.plate_thickness[0])], (angles.size, 1))

@@ -80,7 +80,7 @@ impl ControllerCore {
 
     /// (status, reason, t, stiffness (steps, n_stiffness), position (steps, 3), error,
     /// tendon, bound_active) of a run from `state` = (initial stiffness flat N/mm, target mm,
-    /// tendon length mm) with `run` = (dt s, t_max s, tol mm). `callback`, if given, is called
+    /// tendon length mm) with `run` = (dt s, t_max s, tol mm, max_records). `callback`, if given, is called
     /// as `callback(t, stiffness, position, error, tendon_length)` at most every 50 ms of
     /// computation; a true result stops the run, an exception is raised here.
     #[pyo3(signature = (state, run, callback=None))]
@@ -88,12 +88,17 @@ impl ControllerCore {
         &self,
         py: Python<'py>,
         state: (Vec<f64>, [f64; 3], f64),
-        run: (f64, f64, f64),
+        run: (f64, f64, f64, usize),
         callback: Option<Py<PyAny>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let (initial_stiffness, target, tendon_length) = state;
-        let (dt, t_max, tol) = run;
-        let settings = SimulationSettings { dt, t_max, tol };
+        let (dt, t_max, tol, max_records) = run;
+        let settings = SimulationSettings {
+            dt,
+            t_max,
+            tol,
+            max_records,
+        };
         let target = vector(target);
         let mut raised: Option<PyErr> = None;
         let run = with_interrupts(py, |keep_going| {

@@ -393,3 +393,22 @@ def test_a_callback_that_raises_or_is_not_callable():
     with pytest.raises(stiffarm.StiffarmError, match="callback") as info:
         stiffarm.simulate(ctrl, start, target, tendon_length=55.0, callback=3)
     assert info.value.argument == "callback"
+
+
+# Issue 15: a long run's memory is bounded; what it keeps is the run's own steps.
+def test_max_records_bounds_the_trajectory_to_a_strided_subset(segment):
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    start = FIG5_INITIAL["case 1"]
+    full = stiffarm.simulate(ctrl, start, FIG5_GOAL, dt=0.001)
+    kept = stiffarm.simulate(ctrl, start, FIG5_GOAL, dt=0.001, max_records=50)
+    assert full.converged and kept.converged and kept.time == full.time
+    assert len(full.t) > 50 >= len(kept.t)
+    rows = np.searchsorted(full.t, kept.t)
+    np.testing.assert_array_equal(full.t[rows], kept.t)
+    np.testing.assert_array_equal(full.stiffness[rows], kept.stiffness)
+    np.testing.assert_array_equal(full.error[rows], kept.error)
+    assert kept.t[0] == 0.0 and kept.t[-1] == full.t[-1]
+    for bad in (1, 0, -5, 2.5, True, None):
+        with pytest.raises(stiffarm.StiffarmError, match="max_records") as info:
+            stiffarm.simulate(ctrl, start, FIG5_GOAL, max_records=bad)
+        assert info.value.argument == "max_records"
