@@ -109,6 +109,8 @@ struct StepState<'a> {
     tendon: f64,
     target: &'a Vector3<f64>,
     dt: f64,
+    /// A measured tip position (mm) to feed back in place of the model's.
+    measured: Option<&'a Vector3<f64>>,
 }
 
 /// The stiffness controller of one arm.
@@ -308,14 +310,43 @@ impl StiffnessController {
         dt: f64,
         rate: &mut [f64],
     ) -> Result<StepInfo> {
+        self.step_measured(scratch, stiffness, tendon, target, dt, None, rate)
+    }
+
+    /// [`StiffnessController::step`] fed back from `measured`, a measured tip position (mm,
+    /// e.g. motion capture), where given: the error it closes is `measured - target`, while
+    /// the model at `stiffness` still supplies the control matrix (Eq. 19) or Jacobian.
+    /// [`StepInfo`]'s position and error are then the measured ones.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_measured(
+        &self,
+        scratch: &mut ControlScratch,
+        stiffness: &[f64],
+        tendon: f64,
+        target: &Vector3<f64>,
+        dt: f64,
+        measured: Option<&Vector3<f64>>,
+        rate: &mut [f64],
+    ) -> Result<StepInfo> {
         check_finite_positive("dt", dt, "finite and > 0 s")?;
         self.validate_target(target)?;
         self.validate_stiffness("stiffness", stiffness)?;
+        if let Some(position) = measured {
+            if let Some(bad) = position.iter().find(|v| !v.is_finite()) {
+                return Err(Error::invalid(
+                    "measured_position",
+                    "",
+                    *bad,
+                    "finite coordinates, mm",
+                ));
+            }
+        }
         let state = StepState {
             stiffness,
             tendon: self.tendon_for(target, tendon),
             target,
             dt,
+            measured,
         };
         let n = self.arm.n_stiffness();
         let mut bounds = RateBox {
@@ -364,8 +395,15 @@ impl StiffnessController {
         let m = self.arm.n_springs();
         let segment = pose.segments[0];
         let chord = self.chord_target(target);
-        let residual = segment.xi() - Vector2::new(chord.x, chord.y);
-        let position = pose.tip().origin;
+        let (position, xi) = match state.measured {
+            // The measured face's chord, as the target's (a thick plate, issue 12).
+            Some(&measured) => {
+                let measured_chord = self.chord_target(&measured);
+                (measured, Vector2::new(measured_chord.x, measured_chord.y))
+            }
+            None => (pose.tip().origin, segment.xi()),
+        };
+        let residual = xi - Vector2::new(chord.x, chord.y);
         let info = StepInfo {
             tendon_rate: 0.0,
             position,
@@ -411,6 +449,7 @@ impl StiffnessController {
             tendon,
             target,
             dt,
+            ..
         } = *state;
         let n = self.arm.n_stiffness();
         let moves = self.moves_tendon();
@@ -423,7 +462,10 @@ impl StiffnessController {
             moves,
         )?;
         let columns = jac.ncols();
-        let position = scratch.pose.tip().origin;
+        let position = state
+            .measured
+            .copied()
+            .unwrap_or_else(|| scratch.pose.tip().origin);
         let info = StepInfo {
             tendon_rate: 0.0,
             position,

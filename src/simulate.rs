@@ -3,9 +3,10 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::control::StiffnessController;
+use crate::control::{StepInfo, StiffnessController};
 use crate::convex::QpOutcome;
 use crate::error::{Error, Result};
+use crate::geometry::ArmGeometry;
 use crate::inverse::{ring_for_tip, SpringBounds};
 
 /// Settings of one simulation.
@@ -21,6 +22,32 @@ pub struct SimulationSettings {
     /// recording stride doubles, so memory stays bounded however long the run; the last step
     /// is always kept.
     pub max_records: usize,
+    /// Standard deviation of the noise added to each coordinate of the measured tip, mm.
+    /// With noise, or a plant, the controller is fed the measurement.
+    pub measurement_noise: f64,
+    /// Seed of the measurement noise.
+    pub seed: u64,
+}
+
+/// Reproducible Gaussian noise: splitmix64 and Box-Muller, enough for measurement noise.
+struct Noise {
+    state: u64,
+}
+
+impl Noise {
+    fn uniform(&mut self) -> f64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        // 53 random bits in (0, 1]: never 0, so the logarithm is finite.
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 + f64::EPSILON / 2.0
+    }
+
+    fn normal(&mut self) -> f64 {
+        let (u, v) = (self.uniform(), self.uniform());
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
 }
 
 /// The default [`SimulationSettings::max_records`]: 600 s at the default 10 ms in full.
@@ -217,6 +244,7 @@ pub fn simulate(
         target,
         tendon,
         settings,
+        None,
         &mut || true,
         None,
     )
@@ -226,20 +254,48 @@ pub fn simulate(
 /// ([`Outcome::Stopped`]).
 pub type Observer<'a> = &'a mut dyn FnMut(&Progress) -> bool;
 
-/// [`simulate`], asking `keep_going` every 50 ms whether to continue (a `false` stops it with
-/// [`Error::Interrupted`]) and showing `observer`, if any, the state as often.
+/// [`simulate`] around `plant`, if given (an arm of the same shape whose tip is measured in
+/// place of the controller's model, so model error can be studied; the trajectory then records
+/// the plant's true tip and error), asking `keep_going` every 50 ms whether to continue (a
+/// `false` stops it with [`Error::Interrupted`]) and showing `observer`, if any, the state as
+/// often.
+#[allow(clippy::too_many_arguments)]
 pub fn simulate_checked(
     controller: &StiffnessController,
     initial: &[f64],
     target: &Vector3<f64>,
     tendon: f64,
     settings: SimulationSettings,
+    plant: Option<&ArmGeometry>,
     keep_going: &mut dyn FnMut() -> bool,
     mut observer: Option<Observer>,
 ) -> Result<Trajectory> {
     check("dt", settings.dt, "finite and > 0 s")?;
     check("t_max", settings.t_max, "finite and > 0 s")?;
     check("tol", settings.tol, "finite and > 0 mm")?;
+    if !(settings.measurement_noise.is_finite() && settings.measurement_noise >= 0.0) {
+        return Err(Error::invalid(
+            "measurement_noise",
+            "",
+            settings.measurement_noise,
+            "finite and >= 0 mm",
+        ));
+    }
+    if let Some(plant) = plant {
+        let model = controller.arm();
+        if (plant.n_segments(), plant.n_springs()) != (model.n_segments(), model.n_springs()) {
+            return Err(Error::InvalidArgument {
+                argument: "plant",
+                message: format!(
+                    "has {} segments of {} springs, the controller's arm {} of {}",
+                    plant.n_segments(),
+                    plant.n_springs(),
+                    model.n_segments(),
+                    model.n_springs()
+                ),
+            });
+        }
+    }
     if settings.max_records < 2 {
         return Err(Error::invalid(
             "max_records",
@@ -291,6 +347,10 @@ pub fn simulate_checked(
         outcome: Outcome::TimeLimit,
     };
     let mut stiffness = initial.to_vec();
+    let mut plant_pose = plant.unwrap_or(arm).new_pose();
+    let mut noise = Noise {
+        state: settings.seed,
+    };
     let mut rate = vec![0.0; n];
     let mut scratch = controller.new_scratch();
     let unreachable = if arm.n_segments() == 1 {
@@ -315,15 +375,53 @@ pub fn simulate_checked(
             asked = std::time::Instant::now();
         }
         let time = step as f64 * settings.dt;
-        let info = match controller.step(
+        let truth = match plant {
+            Some(plant) => {
+                match plant.forward(&stiffness, tendon, Default::default(), &mut plant_pose) {
+                    Ok(()) => Some(plant_pose.tip().origin),
+                    Err(error @ (Error::TendonTooShort { .. } | Error::NoPose { .. }))
+                        if step > 0 =>
+                    {
+                        trajectory.outcome =
+                            Outcome::LeftModel(format!("the plant: {}", error.describe(None)));
+                        return Ok(trajectory);
+                    }
+                    Err(other) => return Err(other),
+                }
+            }
+            None => None,
+        };
+        let measured = if plant.is_some() || settings.measurement_noise > 0.0 {
+            let exact = match truth {
+                Some(position) => position,
+                None => {
+                    arm.forward(&stiffness, tendon, Default::default(), &mut plant_pose)?;
+                    plant_pose.tip().origin
+                }
+            };
+            let sigma = settings.measurement_noise;
+            Some(exact + Vector3::from_fn(|_, _| sigma * noise.normal()))
+        } else {
+            None
+        };
+        let info = match controller.step_measured(
             &mut scratch,
             &stiffness,
             tendon,
             target,
             settings.dt,
+            measured.as_ref(),
             &mut rate,
         ) {
-            Ok(info) => info,
+            // What the trajectory records: the plant's true tip, where there is a plant.
+            Ok(info) => match truth {
+                Some(position) => StepInfo {
+                    position,
+                    error: (position - target).norm(),
+                    ..info
+                },
+                None => info,
+            },
             Err(Error::Unreachable(reason)) if step == 0 => {
                 record_pose_only(
                     controller,
@@ -499,6 +597,8 @@ mod tests {
                 t_max: 600.0,
                 tol: 0.05,
                 max_records: DEFAULT_MAX_RECORDS,
+                measurement_noise: 0.0,
+                seed: 0,
             };
             let run = simulate(
                 &ctrl,
@@ -523,6 +623,8 @@ mod tests {
             t_max: 600.0,
             tol: 0.05,
             max_records: DEFAULT_MAX_RECORDS,
+            measurement_noise: 0.0,
+            seed: 0,
         };
         // Past the plate limit: sin(inclination) = 0.8 > d / (2 R_o).
         let run = simulate(
@@ -547,6 +649,8 @@ mod tests {
                 t_max: 600.0,
                 tol: 0.05,
                 max_records,
+                measurement_noise: 0.0,
+                seed: 0,
             };
             simulate(
                 &ctrl,

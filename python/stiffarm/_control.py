@@ -19,12 +19,10 @@ from ._errors import invalid
 Method = Literal["qp", "pinv", "lyapunov"]
 
 
-def _target(value: ArrayLike) -> list:
-    target = as_float_array("target", value)
+def _target(value: ArrayLike, name: str = "target") -> list:
+    target = as_float_array(name, value)
     if target.shape != (3,):
-        raise invalid(
-            "target", f"expected a position of shape (3,) in mm, got shape {target.shape}"
-        )
+        raise invalid(name, f"expected a position of shape (3,) in mm, got shape {target.shape}")
     return target.tolist()
 
 
@@ -194,6 +192,7 @@ class StiffnessController:
         target: ArrayLike,
         dt: float = 0.01,
         tendon_length: Optional[float] = None,
+        measured_position: Optional[ArrayLike] = None,
     ) -> np.ndarray:
         """One control action: ``Kdot`` (N/mm/s), shape ``(n_segments, n_springs)``.
 
@@ -204,19 +203,26 @@ class StiffnessController:
             dt: the time (s) the rate will be applied for; it sets how near the bounds are.
             tendon_length: several segments: the current tendon length, mm (default
                 ``|target|``); one segment always runs at ``|target|``.
+            measured_position: a measured end-effector position ``(3,)`` mm (a
+                motion-capture reading) to close the loop on in place of the model's; the
+                model at ``stiffness`` still gives the direction (Eq. 19's ``M``, or the
+                whole-arm Jacobian).
 
         Raises:
             ValueError: bad input, or a pose where stiffness has no authority (a segment at
                 its rest length).
         """
-        kdot, _, _, _ = self._step(stiffness, target, dt, tendon_length)
+        kdot, _, _, _ = self._step(stiffness, target, dt, tendon_length, measured_position)
         return kdot
 
-    def _step(self, stiffness, target, dt, tendon_length):
+    def _step(self, stiffness, target, dt, tendon_length, measured_position=None):
         target = _target(target)
         tendon = math.hypot(*target) if tendon_length is None else float(tendon_length)
+        measured = None
+        if measured_position is not None:
+            measured = _target(measured_position, "measured_position")
         kdot, tendon_rate, error, bound = self._core.rate(
-            (_stiffness(self._arm, "stiffness", stiffness), target, tendon), float(dt)
+            (_stiffness(self._arm, "stiffness", stiffness), target, tendon), float(dt), measured
         )
         return kdot.reshape(self._arm.n_segments, self._arm.n_springs), tendon_rate, error, bound
 
@@ -274,6 +280,9 @@ def simulate(
     tendon_length: Optional[float] = None,
     callback: Optional[Callable[[Dict[str, Any]], object]] = None,
     max_records: int = 100_000,
+    plant: Optional[Arm] = None,
+    measurement_noise: float = 0.0,
+    seed: Optional[int] = None,
 ) -> ControlResult:
     """Quasi-static closed loop (paper Sec. IV-A, V-B), run entirely in Rust, GIL released.
 
@@ -300,10 +309,23 @@ def simulate(
             every ``2**j``-th step (each time the rows would exceed it, every other row is
             dropped and the stride doubles), the start and the last step always, so memory
             stays bounded however long the run; ``t`` gives each row's time.
+        plant: the arm the loop runs on, if not the controller's own (same numbers of segments
+            and springs; other geometry, to measure robustness to model error). Its tip is
+            what is measured and fed back; ``position`` and ``error`` are the plant's true
+            ones, and ``converged`` means the plant's tip is within ``tol``.
+        measurement_noise: standard deviation (mm) of Gaussian noise on each coordinate of
+            the measured tip; with noise (or a plant) the controller is fed the measurement.
+        seed: of the noise (an integer); ``None`` draws a fresh one.
     """
     arm = controller.arm
     target_list = _target(target)
     tendon = math.hypot(*target_list) if tendon_length is None else float(tendon_length)
+    if plant is not None and not isinstance(plant, Arm):
+        raise invalid("plant", f"expected an Arm or None, got {type(plant).__name__}")
+    noise = float(measurement_noise)
+    if seed is None:
+        seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
+    feedback = (None if plant is None else plant._core, noise, as_count("seed", seed, 0) % 2**64)
     # More rows than an index can count is no cap at all.
     records = min(as_count("max_records", max_records, 2), sys.maxsize)
     observe: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None
@@ -323,6 +345,7 @@ def simulate(
         (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon),
         (float(dt), float(t_max), float(tol), records),
         observe,
+        feedback,
     )
     converged = status == "converged"
     return ControlResult(

@@ -115,13 +115,17 @@ class ControllerCore:
         tendon_limits: Optional[Tuple[float, float]],
     ) -> ControllerCore: ...
     def rate(
-        self, state: Tuple[list[float], list[float], float], dt: float
+        self,
+        state: Tuple[list[float], list[float], float],
+        dt: float,
+        measured: Optional[list[float]] = None,
     ) -> Tuple[np.ndarray, float, float, bool]: ...
     def simulate(
         self,
         state: Tuple[list[float], list[float], float],
         run: Tuple[float, float, float, int],
         callback: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None,
+        feedback: Tuple[Optional[ArmCore], float, int] = ...,
     ) -> Tuple[
         str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
     ]: ...

@@ -49,24 +49,28 @@ impl ControllerCore {
     }
 
     /// (Kdot flat, tendon rate, error, bound_active) of one step of `dt` seconds from
-    /// `state` = (stiffness flat N/mm, target mm, tendon length mm).
+    /// `state` = (stiffness flat N/mm, target mm, tendon length mm), fed back from `measured`
+    /// (a measured tip, mm) where given.
+    #[pyo3(signature = (state, dt, measured=None))]
     fn rate<'py>(
         &self,
         py: Python<'py>,
         state: (Vec<f64>, [f64; 3], f64),
         dt: f64,
+        measured: Option<[f64; 3]>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, f64, bool)> {
         let (stiffness, target, tendon_length) = state;
         let mut rate = vec![0.0; self.inner.arm().n_stiffness()];
         let mut scratch = self.inner.new_scratch();
         let info = self
             .inner
-            .step(
+            .step_measured(
                 &mut scratch,
                 &stiffness,
                 tendon_length,
                 &vector(target),
                 dt,
+                measured.map(vector).as_ref(),
                 &mut rate,
             )
             .map_err(|e| to_py_err(e, &[]))?;
@@ -80,24 +84,30 @@ impl ControllerCore {
 
     /// (status, reason, t, stiffness (steps, n_stiffness), position (steps, 3), error,
     /// tendon, bound_active) of a run from `state` = (initial stiffness flat N/mm, target mm,
-    /// tendon length mm) with `run` = (dt s, t_max s, tol mm, max_records). `callback`, if given, is called
-    /// as `callback(t, stiffness, position, error, tendon_length)` at most every 50 ms of
-    /// computation; a true result stops the run, an exception is raised here.
-    #[pyo3(signature = (state, run, callback=None))]
+    /// tendon length mm) with `run` = (dt s, t_max s, tol mm, max_records). `callback`, if
+    /// given, is called as `callback(t, stiffness, position, error, tendon_length)` at most
+    /// every 50 ms of computation; a true result stops the run, an exception is raised here.
+    /// `feedback` = (plant arm or None, measurement noise mm, seed).
+    #[pyo3(signature = (state, run, callback=None, feedback=(None, 0.0, 0)))]
     fn simulate<'py>(
         &self,
         py: Python<'py>,
         state: (Vec<f64>, [f64; 3], f64),
         run: (f64, f64, f64, usize),
         callback: Option<Py<PyAny>>,
+        feedback: (Option<PyRef<'py, ArmCore>>, f64, u64),
     ) -> PyResult<Bound<'py, PyTuple>> {
         let (initial_stiffness, target, tendon_length) = state;
         let (dt, t_max, tol, max_records) = run;
+        let (plant, measurement_noise, seed) = feedback;
+        let plant = plant.map(|core| core.geometry.clone());
         let settings = SimulationSettings {
             dt,
             t_max,
             tol,
             max_records,
+            measurement_noise,
+            seed,
         };
         let target = vector(target);
         let mut raised: Option<PyErr> = None;
@@ -131,6 +141,7 @@ impl ControllerCore {
                 &target,
                 tendon_length,
                 settings,
+                plant.as_ref(),
                 keep_going,
                 callback.is_some().then_some(&mut observe),
             )

@@ -412,3 +412,56 @@ def test_max_records_bounds_the_trajectory_to_a_strided_subset(segment):
         with pytest.raises(stiffarm.StiffarmError, match="max_records") as info:
             stiffarm.simulate(ctrl, start, FIG5_GOAL, max_records=bad)
         assert info.value.argument == "max_records"
+
+
+# Issue 15: measured feedback. The paper's segment as the model; the plant's spring radius and
+# rest length are off by 5%, and the tip is measured with 0.1 mm noise per coordinate.
+def test_measured_feedback_absorbs_a_five_percent_model_error(segment):
+    plant = stiffarm.Arm(n_segments=1, n_springs=6, rest_length=9.5, spring_radius=8.4)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    rng = np.random.default_rng(7)
+    open_loop_errors = []
+    for trial in range(20):
+        goal = segment.forward(rng.uniform(K_MIN, K_MAX, 6), rng.uniform(4.0, 9.0)).position
+        start = rng.uniform(K_MIN, K_MAX, 6)
+        closed = stiffarm.simulate(
+            ctrl, start, goal, plant=plant, measurement_noise=0.1, seed=trial, tol=0.1, t_max=60
+        )
+        # Converged means the plant's true tip (not the noisy reading) came within 0.1 mm.
+        assert closed.converged, (trial, closed.status, closed.reason)
+        true_tip = plant.forward(closed.stiffness[-1], np.linalg.norm(goal)).position
+        assert np.linalg.norm(true_tip - goal) == pytest.approx(closed.error[-1], abs=1e-9)
+        # The open model loop: converge on the model, then look at where the plant is.
+        model_only = stiffarm.simulate(ctrl, start, goal)
+        assert model_only.converged
+        on_plant = plant.forward(model_only.stiffness[-1], np.linalg.norm(goal)).position
+        open_loop_errors.append(np.linalg.norm(on_plant - goal))
+    # Measured on this machine: 15 of 20 open-loop runs leave the plant beyond 0.1 mm (up to
+    # 0.31 mm), the closed loop none.
+    assert np.sum(np.array(open_loop_errors) > 0.1) >= 10
+
+
+def test_measured_feedback_inputs(segment):
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    stiffness = FIG5_INITIAL["case 1"]
+    model_tip = segment.forward(stiffness, np.linalg.norm(FIG5_GOAL)).position
+    plain = ctrl.rate(stiffness, FIG5_GOAL)
+    # The model's own tip as the measurement is the model loop.
+    np.testing.assert_allclose(ctrl.rate(stiffness, FIG5_GOAL, measured_position=model_tip), plain)
+    # A reading already at the target asks for no change (the residual of Eq. 21 is zero).
+    at_goal = ctrl.rate(stiffness, FIG5_GOAL, measured_position=FIG5_GOAL)
+    assert np.abs(at_goal).max() < 1e-9 * np.abs(plain).max()
+    for bad in ([np.nan, 0.0, 4.0], [1.0, 2.0], "x"):
+        with pytest.raises(stiffarm.StiffarmError, match="measured_position"):
+            ctrl.rate(stiffness, FIG5_GOAL, measured_position=bad)
+    # Noise is reproducible by seed; a plant must have the model's shape.
+    runs = [
+        stiffarm.simulate(ctrl, stiffness, FIG5_GOAL, measurement_noise=0.1, seed=3, tol=0.1)
+        for _ in range(2)
+    ]
+    np.testing.assert_array_equal(runs[0].stiffness, runs[1].stiffness)
+    with pytest.raises(stiffarm.StiffarmError, match="measurement_noise"):
+        stiffarm.simulate(ctrl, stiffness, FIG5_GOAL, measurement_noise=-0.1)
+    with pytest.raises(stiffarm.StiffarmError, match="plant") as info:
+        stiffarm.simulate(ctrl, stiffness, FIG5_GOAL, plant=stiffarm.Arm(1, 5, 10.0, 8.0))
+    assert info.value.argument == "plant"
