@@ -375,35 +375,24 @@ pub fn simulate_checked(
             asked = std::time::Instant::now();
         }
         let time = step as f64 * settings.dt;
-        let truth = match plant {
-            Some(plant) => {
-                match plant.forward(&stiffness, tendon, Default::default(), &mut plant_pose) {
-                    Ok(()) => Some(plant_pose.tip().origin),
-                    Err(error @ (Error::TendonTooShort { .. } | Error::NoPose { .. }))
-                        if step > 0 =>
-                    {
-                        trajectory.outcome =
-                            Outcome::LeftModel(format!("the plant: {}", error.describe(None)));
-                        return Ok(trajectory);
-                    }
-                    Err(other) => return Err(other),
+        // Fed back from a measurement (a plant, or noise): the true tip of the arm measured.
+        let truth = if plant.is_some() || settings.measurement_noise > 0.0 {
+            let measured_arm = plant.unwrap_or(arm);
+            match measured_arm.forward(&stiffness, tendon, Default::default(), &mut plant_pose) {
+                Ok(()) => Some(plant_pose.tip().origin),
+                Err(error @ (Error::TendonTooShort { .. } | Error::NoPose { .. })) if step > 0 => {
+                    let whose = if plant.is_some() { "the plant: " } else { "" };
+                    trajectory.outcome =
+                        Outcome::LeftModel(format!("{whose}{}", error.describe(None)));
+                    return Ok(trajectory);
                 }
+                Err(other) => return Err(other),
             }
-            None => None,
-        };
-        let measured = if plant.is_some() || settings.measurement_noise > 0.0 {
-            let exact = match truth {
-                Some(position) => position,
-                None => {
-                    arm.forward(&stiffness, tendon, Default::default(), &mut plant_pose)?;
-                    plant_pose.tip().origin
-                }
-            };
-            let sigma = settings.measurement_noise;
-            Some(exact + Vector3::from_fn(|_, _| sigma * noise.normal()))
         } else {
             None
         };
+        let sigma = settings.measurement_noise;
+        let measured = truth.map(|exact| exact + Vector3::from_fn(|_, _| sigma * noise.normal()));
         let info = match controller.step_measured(
             &mut scratch,
             &stiffness,
@@ -413,7 +402,7 @@ pub fn simulate_checked(
             measured.as_ref(),
             &mut rate,
         ) {
-            // What the trajectory records: the plant's true tip, where there is a plant.
+            // What the trajectory records: the true tip, not the noisy reading.
             Ok(info) => match truth {
                 Some(position) => StepInfo {
                     position,

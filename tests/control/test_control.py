@@ -460,6 +460,13 @@ def test_measured_feedback_inputs(segment):
         for _ in range(2)
     ]
     np.testing.assert_array_equal(runs[0].stiffness, runs[1].stiffness)
+    # What is recorded is the true tip, not the noisy reading the controller was fed.
+    true_tips = segment.forward(runs[0].stiffness, np.linalg.norm(FIG5_GOAL)).position
+    np.testing.assert_allclose(runs[0].position, true_tips, atol=1e-9)
+    np.testing.assert_allclose(
+        runs[0].error, np.linalg.norm(true_tips - FIG5_GOAL, axis=-1), atol=1e-9
+    )
+    assert runs[0].converged and runs[0].error[-1] < 0.1
     with pytest.raises(stiffarm.StiffarmError, match="measurement_noise"):
         stiffarm.simulate(ctrl, stiffness, FIG5_GOAL, measurement_noise=-0.1)
     with pytest.raises(stiffarm.StiffarmError, match="plant") as info:
