@@ -273,12 +273,13 @@ pub fn simulate_checked(
     check("dt", settings.dt, "finite and > 0 s")?;
     check("t_max", settings.t_max, "finite and > 0 s")?;
     check("tol", settings.tol, "finite and > 0 mm")?;
-    if !(settings.measurement_noise.is_finite() && settings.measurement_noise >= 0.0) {
+    // Beyond a kilometre it is no measurement, and a reading could overflow.
+    if !(0.0..=1e6).contains(&settings.measurement_noise) {
         return Err(Error::invalid(
             "measurement_noise",
             "",
             settings.measurement_noise,
-            "finite and >= 0 mm",
+            "0 <= sigma <= 1e6 mm",
         ));
     }
     if let Some(plant) = plant {

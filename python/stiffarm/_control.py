@@ -313,8 +313,8 @@ def simulate(
             and springs; other geometry, to measure robustness to model error). Its tip is
             what is measured and fed back; ``position`` and ``error`` are the plant's true
             ones, and ``converged`` means the plant's tip is within ``tol``.
-        measurement_noise: standard deviation (mm) of Gaussian noise on each coordinate of
-            the measured tip; with noise (or a plant) the controller is fed the measurement,
+        measurement_noise: standard deviation (mm, 0 to 1e6) of Gaussian noise on each
+            coordinate of the measured tip; with noise (or a plant) the controller is fed the measurement,
             while ``position``, ``error`` and ``converged`` stay the true tip's, never the
             noisy reading's.
         seed: of the noise (an integer); ``None`` draws a fresh one.
@@ -324,7 +324,10 @@ def simulate(
     tendon = math.hypot(*target_list) if tendon_length is None else float(tendon_length)
     if plant is not None and not isinstance(plant, Arm):
         raise invalid("plant", f"expected an Arm or None, got {type(plant).__name__}")
-    noise = float(measurement_noise)
+    noise_array = as_float_array("measurement_noise", measurement_noise)
+    if noise_array.ndim != 0:
+        raise invalid("measurement_noise", "expected one standard deviation in mm")
+    noise = float(noise_array)
     if seed is None:
         seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
     feedback = (None if plant is None else plant._core, noise, as_count("seed", seed, 0) % 2**64)

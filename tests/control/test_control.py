@@ -467,8 +467,9 @@ def test_measured_feedback_inputs(segment):
         runs[0].error, np.linalg.norm(true_tips - FIG5_GOAL, axis=-1), atol=1e-9
     )
     assert runs[0].converged and runs[0].error[-1] < 0.1
-    with pytest.raises(stiffarm.StiffarmError, match="measurement_noise"):
-        stiffarm.simulate(ctrl, stiffness, FIG5_GOAL, measurement_noise=-0.1)
+    for bad in (-0.1, np.nan, 1e308, None, [0.1, 0.2]):
+        with pytest.raises(stiffarm.StiffarmError, match="measurement_noise"):
+            stiffarm.simulate(ctrl, stiffness, FIG5_GOAL, measurement_noise=bad)
     with pytest.raises(stiffarm.StiffarmError, match="plant") as info:
         stiffarm.simulate(ctrl, stiffness, FIG5_GOAL, plant=stiffarm.Arm(1, 5, 10.0, 8.0))
     assert info.value.argument == "plant"
