@@ -314,9 +314,9 @@ def simulate(
             what is measured and fed back; ``position`` and ``error`` are the plant's true
             ones, and ``converged`` means the plant's tip is within ``tol``.
         measurement_noise: standard deviation (mm, 0 to 1e6) of Gaussian noise on each
-            coordinate of the measured tip; with noise (or a plant) the controller is fed the measurement,
-            while ``position``, ``error`` and ``converged`` stay the true tip's, never the
-            noisy reading's.
+            coordinate of the measured tip; with noise (or a plant) the controller is fed the
+            measurement, while ``position``, ``error`` and ``converged`` stay the true tip's,
+            never the noisy reading's.
         seed: of the noise (an integer); ``None`` draws a fresh one.
     """
     arm = controller.arm
