@@ -282,8 +282,7 @@ impl ArmGeometry {
     /// limit binds or a segment closes).
     fn searched_pose(&self, i: usize, workspace: Workspace, pose: &ArmPose) -> Result<SegmentPose> {
         let geometry = &self.segments()[i];
-        // The force search lands limited tips exactly on their disc's boundary.
-        let limit = geometry.max_inclination_sine(pose.lengths[i]);
+        // The force search lands limited tips on their disc's boundary (to rounding).
         let s = pose.bending[i];
         if workspace == Workspace::None && s.norm() >= 1.0 {
             return Err(Error::NoPose {
@@ -301,7 +300,8 @@ impl ArmGeometry {
         Ok(SegmentPose {
             length: pose.lengths[i],
             s,
-            at_limit: workspace == Workspace::Exact && s.norm() >= limit * (1.0 - 1e-12),
+            at_limit: workspace == Workspace::Exact
+                && geometry.on_plate_limit(s.norm(), pose.lengths[i]),
         })
     }
 

@@ -6,6 +6,10 @@ use crate::validate::{
     STIFFNESS_RANGE,
 };
 
+/// Relative slack of the plate-collision limit (Eq. 3) for rounding, about 10 ulps: a pose
+/// computed on the limit, or a tip measured from it, lands within it.
+const PLATE_LIMIT_ROUNDING: f64 = 1e-12;
+
 /// The geometry of one segment (paper Sec. II-A), all in mm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SegmentGeometry {
@@ -39,6 +43,20 @@ impl SegmentGeometry {
     #[inline]
     pub fn max_inclination_sine(&self, length: f64) -> f64 {
         (length / (2.0 * self.plate_radius)).min(1.0)
+    }
+
+    /// Whether `|s| = sine` at length `d` is on the plate-collision limit (Eq. 3) to within
+    /// rounding: a pose computed there lands a few ulps either side of it.
+    #[inline]
+    pub fn on_plate_limit(&self, sine: f64, length: f64) -> bool {
+        sine >= self.max_inclination_sine(length) * (1.0 - PLATE_LIMIT_ROUNDING)
+    }
+
+    /// Whether `|s| = sine` at length `d` is beyond the plate-collision limit (Eq. 3) by more
+    /// than rounding.
+    #[inline]
+    pub fn beyond_plate_limit(&self, sine: f64, length: f64) -> bool {
+        sine > self.max_inclination_sine(length) * (1.0 + PLATE_LIMIT_ROUNDING)
     }
 
     /// The centre of the top plate's outer face (segment frame, mm) of the segment whose chord

@@ -177,9 +177,8 @@ pub fn single_segment_unreachable(
     let length = crate::geometry::length_of(&chord);
     let tip = Vector2::new(chord.x, chord.y);
     let sine = crate::geometry::length_2d(tip.x, tip.y) / length;
-    // A target `forward` put on the limit sits there to within rounding: only a sine beyond
-    // it by more than a few ulps is out of reach.
-    if sine > geometry.max_inclination_sine(length) * (1.0 + LIMIT_ROUNDING) {
+    // A target `forward` put on the limit sits there to within rounding.
+    if geometry.beyond_plate_limit(sine, length) {
         return Ok(Some(format!(
             "the target's inclination (sin = {sine:.6}) exceeds the plate-collision limit \
              d/(2 R_o) = {:.6} (Eq. 3) at d = |p_des| = {length} mm",
@@ -214,10 +213,6 @@ pub fn single_segment_unreachable(
         )),
     }
 }
-
-/// Relative slack of the plate-limit test (Eq. 3): the rounding of a chord computed from a
-/// tip on the limit, about 10 ulps.
-const LIMIT_ROUNDING: f64 = 1e-12;
 
 /// Steps without movement before a simulation counts as stalled.
 const STALL_STEPS: usize = 50;
