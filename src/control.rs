@@ -12,7 +12,7 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
-use crate::convex::{QpOutcome, RepeatedBoxQp};
+use crate::convex::{BoxQp, QpOutcome, RepeatedBoxQp};
 use crate::error::{Error, Result};
 use crate::geometry::{length_of, ArmGeometry};
 use crate::gradients::{control_matrix, PositionJacobian};
@@ -45,6 +45,50 @@ impl std::str::FromStr for ControlMethod {
     }
 }
 
+/// How fast a step may change a spring's stiffness.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RateLimit {
+    /// [`auto_rate_limit`]: the widest spring range `max(k_max - k_min)` per second (and, with
+    /// `tendon_limits`, the tendon its range per second).
+    Auto,
+    /// No limit beyond reaching the bounds within one step (Eq. 20-21 as the paper states
+    /// them; the tendon, when it moves, is unlimited too).
+    Unlimited,
+    /// `|dk_v/dt| <= value`, N/mm/s (the tendon, when it moves, its range per second).
+    PerSecond(f64),
+}
+
+impl std::str::FromStr for RateLimit {
+    type Err = Error;
+    fn from_str(text: &str) -> Result<Self> {
+        match text {
+            "auto" => Ok(RateLimit::Auto),
+            other => Err(Error::InvalidOption {
+                argument: "rate_limit",
+                message: format!("got '{other}', allowed: 'auto', a rate in N/mm/s, or None"),
+            }),
+        }
+    }
+}
+
+/// The default rate limit (N/mm/s) of springs with bounds `k_min..k_max`: any spring can
+/// cross the widest range in one second. Finite and continuous in time, so a step's change is
+/// at most `rate * dt` and runs at different `dt` follow the same law; a spring whose
+/// stiffness jumps across its range in one 10 ms step is no physical spring.
+pub fn auto_rate_limit(k_min: &[f64], k_max: &[f64]) -> f64 {
+    k_min
+        .iter()
+        .zip(k_max)
+        .map(|(lo, hi)| hi - lo)
+        .fold(0.0, f64::max)
+}
+
+/// The damping of several segments' steps by default: `lambda = 0.02 sigma_max` of the
+/// (rate-scaled) Jacobian. A direction of the tip at most 5x weaker than the strongest is
+/// tracked at 99% of the gain or more (`sigma^2 / (sigma^2 + lambda^2)`); weaker ones smoothly
+/// less, instead of with the huge rates that drive the springs from bound to bound.
+pub const DEFAULT_DAMPING: f64 = 0.02;
+
 /// Controller parameters, validated by [`StiffnessController::new`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControllerSettings {
@@ -53,8 +97,12 @@ pub struct ControllerSettings {
     /// One segment: N/(mm s), `M Kdot = gain (xi - xi_des)`. Several: 1/s, the target tip
     /// velocity is `-gain (P - P_des)`.
     pub gain: f64,
-    /// Largest `|dk_v/dt|`, N/mm/s.
-    pub rate_limit: Option<f64>,
+    /// Largest `|dk_v/dt|`.
+    pub rate_limit: RateLimit,
+    /// Damped least squares: `lambda = damping * sigma_max` of the rate-scaled Jacobian (or
+    /// `M`) is added as `lambda^2 |x|^2` to each step's fit (dimensionless, >= 0). `None`:
+    /// 0 for one segment (Eq. 27 exactly), [`DEFAULT_DAMPING`] for several.
+    pub damping: Option<f64>,
     /// Rate (1/s) at which each ring's spread around its mean is pulled out, within what the
     /// tracking leaves free (the null space of `M`); 0 for the plain controller.
     pub uniformity: f64,
@@ -88,12 +136,66 @@ pub struct ControlScratch {
 }
 
 /// The box on one step's rates (`lower <= rate <= upper`, per N/mm/s, then the tendon rate
-/// when it moves) and the null-space drift the remaining freedom is pulled towards.
+/// when it moves): the bounds reached within the step, within the rate limit. The fit is made
+/// in `fit_lower..fit_upper` first: with a rate limit, the bounds reached within a fixed
+/// horizon ([`BOUND_HORIZON`]), so the law does not depend on `dt`; without one, the same box
+/// as the step's (Eq. 21 as the paper states it).
 #[derive(Clone)]
 struct RateBox {
     lower: Vec<f64>,
     upper: Vec<f64>,
+    fit_lower: Vec<f64>,
+    fit_upper: Vec<f64>,
+    limit: Vec<f64>,
+    /// The null-space drift the remaining freedom is pulled towards.
     drift: DVector<f64>,
+    /// Each rate's unit in the fit (1 for the springs; the tendon's rate limit over the
+    /// springs' for the tendon), so damping weighs each rate against its own range.
+    scale: Vec<f64>,
+}
+
+/// With a rate limit, a step's fit may drive a variable at most at its distance to a bound
+/// divided by this fraction of the time its whole range takes at the limit (0.25 s for the
+/// default limit): a spring slows down within the last quarter of its range and meets its
+/// bound exponentially, by a law that is continuous in the state and so the same at any `dt`
+/// (0.1 gave 5-7% differences in convergence time between `dt = 0.01` and `0.001` on the
+/// hardware arm, 0.25 at most 4.5%). The plate-limit barrier uses the same horizon.
+pub const BOUND_HORIZON: f64 = 0.25;
+
+impl RateBox {
+    fn with_capacity(n: usize, drift: DVector<f64>) -> Self {
+        RateBox {
+            lower: Vec::with_capacity(n),
+            upper: Vec::with_capacity(n),
+            fit_lower: Vec::with_capacity(n),
+            fit_upper: Vec::with_capacity(n),
+            limit: Vec::with_capacity(n),
+            drift,
+            scale: Vec::with_capacity(n),
+        }
+    }
+
+    /// A variable at `value` within `low..=high`, moving for `dt` at most at `limit`.
+    fn push(&mut self, (value, low, high): (f64, f64, f64), dt: f64, limit: Option<f64>) {
+        let (to_low, to_high) = (low - value, high - value);
+        self.lower
+            .push((to_low / dt).max(-limit.unwrap_or(f64::INFINITY)).min(0.0));
+        self.upper
+            .push((to_high / dt).min(limit.unwrap_or(f64::INFINITY)).max(0.0));
+        let horizon = match limit {
+            Some(rate) => BOUND_HORIZON * (high - low) / rate,
+            None => dt,
+        };
+        if horizon > 0.0 {
+            self.fit_lower.push((to_low / horizon).min(0.0));
+            self.fit_upper.push((to_high / horizon).max(0.0));
+        } else {
+            self.fit_lower.push(0.0);
+            self.fit_upper.push(0.0);
+        }
+        self.limit.push(limit.unwrap_or(f64::INFINITY));
+        self.scale.push(1.0);
+    }
 }
 
 /// What one step's rates must achieve: `J x` close to `wanted` in the `weight` norm.
@@ -101,6 +203,9 @@ struct RateGoal<'a> {
     jac: &'a DMatrix<f64>,
     weight: &'a DMatrix<f64>,
     wanted: &'a DVector<f64>,
+    /// Several segments: keep off the plate limits, `rows x >= -margins / horizon` (see
+    /// [`StiffnessController::plate_limit_barrier`]).
+    barrier: Option<(&'a DMatrix<f64>, &'a [f64])>,
 }
 
 /// The state a step starts from.
@@ -118,6 +223,12 @@ struct StepState<'a> {
 pub struct StiffnessController {
     arm: ArmGeometry,
     settings: ControllerSettings,
+    /// The resolved rate limit, N/mm/s (`None`: unlimited).
+    rate_limit: Option<f64>,
+    /// The resolved tendon rate limit, mm/s (`None`: unlimited or a fixed tendon).
+    tendon_rate_limit: Option<f64>,
+    /// The resolved damping.
+    damping: f64,
 }
 
 impl StiffnessController {
@@ -134,9 +245,31 @@ impl StiffnessController {
         }
         check_bounds(arm.n_springs(), &settings.k_min, &settings.k_max)?;
         check_finite_positive("gain", settings.gain, "finite and > 0")?;
-        if let Some(rate) = settings.rate_limit {
-            check_finite_positive("rate_limit", rate, "finite and > 0 N/mm/s, or None")?;
+        let rate_limit = match settings.rate_limit {
+            RateLimit::Auto => Some(auto_rate_limit(&settings.k_min, &settings.k_max)),
+            RateLimit::Unlimited => None,
+            RateLimit::PerSecond(rate) => {
+                check_finite_positive("rate_limit", rate, "finite and > 0 N/mm/s, 'auto' or None")?;
+                Some(rate)
+            }
         }
+        // k_min == k_max everywhere: nothing moves, and a zero limit would only divide by 0.
+        .filter(|&rate| rate > 0.0);
+        let damping = match settings.damping {
+            Some(value) => {
+                if !(value.is_finite() && value >= 0.0) {
+                    return Err(Error::invalid(
+                        "damping",
+                        "",
+                        value,
+                        "finite and >= 0, or None",
+                    ));
+                }
+                value
+            }
+            None if arm.n_segments() == 1 => 0.0,
+            None => DEFAULT_DAMPING,
+        };
         if !(settings.uniformity.is_finite() && settings.uniformity >= 0.0) {
             return Err(Error::invalid(
                 "uniformity",
@@ -168,7 +301,32 @@ impl StiffnessController {
                 ),
             });
         }
-        Ok(StiffnessController { arm, settings })
+        let tendon_rate_limit = match (settings.tendon_limits, rate_limit) {
+            (Some((lo, hi)), Some(_)) if arm.n_segments() > 1 && hi > lo => Some(hi - lo),
+            _ => None,
+        };
+        Ok(StiffnessController {
+            arm,
+            settings,
+            rate_limit,
+            tendon_rate_limit,
+            damping,
+        })
+    }
+
+    /// The rate limit in force, N/mm/s (`None`: unlimited).
+    pub fn rate_limit(&self) -> Option<f64> {
+        self.rate_limit
+    }
+
+    /// The tendon's rate limit in force, mm/s (`None`: unlimited, or the tendon is fixed).
+    pub fn tendon_rate_limit(&self) -> Option<f64> {
+        self.tendon_rate_limit
+    }
+
+    /// The damping in force (see [`ControllerSettings::damping`]).
+    pub fn damping(&self) -> f64 {
+        self.damping
     }
 
     /// The arm it controls.
@@ -265,17 +423,15 @@ impl StiffnessController {
     }
 
     /// The per-spring box on `Kdot` for a step of `dt` seconds: the stiffness bounds reached in
-    /// `dt` and the rate limit. Contains 0 whenever the stiffness is within its bounds.
-    fn rate_box(&self, stiffness: &[f64], dt: f64, lower: &mut [f64], upper: &mut [f64]) {
-        let limit = self.settings.rate_limit.unwrap_or(f64::INFINITY);
-        for i in 0..stiffness.len() {
-            lower[i] = ((self.settings.k_min[i] - stiffness[i]) / dt)
-                .max(-limit)
-                .min(0.0);
-            upper[i] = ((self.settings.k_max[i] - stiffness[i]) / dt)
-                .min(limit)
-                .max(0.0);
+    /// `dt` within the rate limit. Contains 0 whenever the stiffness is within its bounds.
+    fn rate_box(&self, stiffness: &[f64], dt: f64) -> RateBox {
+        let mut bounds =
+            RateBox::with_capacity(stiffness.len() + 1, self.uniformity_drift(stiffness));
+        for (i, &k) in stiffness.iter().enumerate() {
+            let range = (k, self.settings.k_min[i], self.settings.k_max[i]);
+            bounds.push(range, dt, self.rate_limit);
         }
+        bounds
     }
 
     /// The null-space drift `z = -uniformity (K - mean(K))`, ring by ring.
@@ -348,13 +504,7 @@ impl StiffnessController {
             dt,
             measured,
         };
-        let n = self.arm.n_stiffness();
-        let mut bounds = RateBox {
-            lower: vec![0.0; n],
-            upper: vec![0.0; n],
-            drift: self.uniformity_drift(stiffness),
-        };
-        self.rate_box(stiffness, dt, &mut bounds.lower, &mut bounds.upper);
+        let bounds = self.rate_box(stiffness, dt);
 
         let (info, tendon_rate) = if self.arm.n_segments() == 1 {
             (self.single_segment(scratch, &state, &bounds, rate)?, 0.0)
@@ -362,13 +512,11 @@ impl StiffnessController {
             self.whole_arm(scratch, &state, bounds.clone(), rate)?
         };
         // Interior-point solutions stop within ~1e-8 of an active bound: count those as on it.
-        let bound_active =
-            rate.iter()
-                .zip(bounds.lower.iter().zip(&bounds.upper))
-                .any(|(&r, (&lo, &hi))| {
-                    let slack = 1e-6 * (hi - lo).max(f64::MIN_POSITIVE);
-                    lo == hi || r <= lo + slack || r >= hi - slack
-                });
+        let bound_active = rate.iter().enumerate().any(|(i, &r)| {
+            let (lo, hi) = (bounds.lower[i], bounds.upper[i]);
+            let slack = 1e-6 * (hi - lo).max(f64::MIN_POSITIVE);
+            lo == hi || r <= lo + slack || r >= hi - slack
+        });
         Ok(StepInfo {
             tendon_rate,
             bound_active,
@@ -432,6 +580,7 @@ impl StiffnessController {
             jac: &control,
             weight: &weight,
             wanted: &wanted,
+            barrier: None,
         };
         self.solve_rates(&mut scratch.qp, &goal, bounds, rate)?;
         Ok(info)
@@ -482,25 +631,63 @@ impl StiffnessController {
                 self.arm.segments().iter().map(|s| s.rest_length),
                 scratch.pose.axial_stiffness(),
             ) * 1.02;
-            bounds
-                .lower
-                .push(((t_lo.max(admissible) - tendon) / dt).min(0.0));
-            bounds.upper.push(((t_hi - tendon) / dt).max(0.0));
-            bounds.drift = bounds.drift.push(0.0);
+            bounds.push(
+                (tendon, t_lo.max(admissible), t_hi),
+                dt,
+                self.tendon_rate_limit,
+            );
+            bounds.drift = std::mem::replace(&mut bounds.drift, DVector::zeros(0)).push(0.0);
+            if let (Some(tendon), Some(spring)) = (self.tendon_rate_limit, self.rate_limit) {
+                bounds.scale[n] = tendon / spring;
+            }
         }
         let mut x = vec![0.0; columns];
+        let (rows, floors) = self.plate_limit_barrier(&scratch.pose, &scratch.jacobian, moves, dt);
         let goal = RateGoal {
             jac: &jac,
             weight: &DMatrix::identity(3, 3),
             wanted: &wanted,
+            barrier: Some((&rows, &floors)),
         };
         self.solve_rates(&mut scratch.qp, &goal, &bounds, &mut x)?;
         rate.copy_from_slice(&x[..n]);
         Ok((info, if moves { x[n] } else { 0.0 }))
     }
 
-    /// Rates `x` within `[lower, upper]` making `J x` match `wanted` in the `W` norm, with the
-    /// remaining freedom pulled towards `drift`.
+    /// The plate-limit barrier of several segments: rows `G` and floors `h` of `G x >= h`,
+    /// `G` the gradient of each free segment's margin to its plate-collision limit (Eq. 3) and
+    /// `h = -margin / horizon`. A segment may approach its limit at most at the rate that
+    /// closes the margin within the horizon (the stiffness bounds' [`BOUND_HORIZON`] rule), so
+    /// it nears the limit exponentially and the law stays continuous: on the limit the arm's
+    /// Jacobian changes abruptly, and a law that steps onto it and off again chatters. A
+    /// segment already held by its limit is left out (it slides along it).
+    fn plate_limit_barrier(
+        &self,
+        pose: &ArmPose,
+        jacobian: &PositionJacobian,
+        with_tendon: bool,
+        dt: f64,
+    ) -> (DMatrix<f64>, Vec<f64>) {
+        let (margins, gradient) = self.arm.plate_limit_margins(pose, jacobian, with_tendon);
+        let horizon = match self.rate_limit {
+            Some(rate) => {
+                BOUND_HORIZON * auto_rate_limit(&self.settings.k_min, &self.settings.k_max) / rate
+            }
+            None => dt,
+        };
+        let free: Vec<usize> = (0..margins.len())
+            .filter(|&i| !pose.segments[i].at_limit && gradient.row(i).iter().any(|&g| g != 0.0))
+            .collect();
+        let rows = gradient.select_rows(&free);
+        let floors = free.iter().map(|&i| -margins[i] / horizon).collect();
+        (rows, floors)
+    }
+
+    /// Rates `x` within `[lower, upper]` making `J x` match `wanted` in the `W` norm
+    /// (damped least squares) within the plate-limit barrier, slowed as a whole to the rate
+    /// limit; then, with a drift, the rates closest to it among those that keep the same
+    /// predicted tip velocity `J x` (the drift stays in the tracking's null space, so it cannot
+    /// push the tip away however the state moves).
     fn solve_rates(
         &self,
         qp: &mut RepeatedBoxQp,
@@ -512,53 +699,214 @@ impl StiffnessController {
             jac,
             weight,
             wanted,
+            barrier,
         } = *goal;
-        let (lower, upper, drift) = (&bounds.lower, &bounds.upper, &bounds.drift);
-        let normal = jac.transpose() * weight * jac;
-        let size = normal.trace() / x.len() as f64;
+        let n = x.len();
+        let scale = &bounds.scale;
+        // Scaled rates u = x / scale: every column in the springs' units.
+        let jac = DMatrix::from_fn(jac.nrows(), n, |r, c| jac[(r, c)] * scale[c]);
+        let scaled =
+            |values: &[f64]| -> Vec<f64> { (0..n).map(|i| values[i] / scale[i]).collect() };
+        let (fit_lower, fit_upper) = (scaled(&bounds.fit_lower), scaled(&bounds.fit_upper));
+        let (lower, upper, limit) = (
+            scaled(&bounds.lower),
+            scaled(&bounds.upper),
+            scaled(&bounds.limit),
+        );
+        let drift = DVector::from_fn(n, |i, _| bounds.drift[i] / scale[i]);
+        // The barrier as `G u <= h` in the scaled rates: -rows D u <= -floors.
+        let barrier = barrier.map(|(rows, floors)| {
+            let g = DMatrix::from_fn(rows.nrows(), n, |r, c| -rows[(r, c)] * scale[c]);
+            let h: Vec<f64> = floors.iter().map(|f| -f).collect();
+            (g, h)
+        });
+        let keeps_off = |u: &DVector<f64>| match &barrier {
+            Some((g, h)) => (g * u).iter().zip(h).all(|(value, bound)| value <= bound),
+            None => true,
+        };
+        // The largest t in [0, 1] with `from + t (to - from)` inside the barrier (it holds at
+        // `from`).
+        let barrier_reach = |from: &DVector<f64>, change: &DVector<f64>| -> f64 {
+            let Some((g, h)) = &barrier else { return 1.0 };
+            let (start, slope) = (g * from, g * change);
+            (0..h.len()).fold(1.0_f64, |t, r| {
+                if slope[r] > 0.0 {
+                    t.min(((h[r] - start[r]) / slope[r]).max(0.0))
+                } else {
+                    t
+                }
+            })
+        };
+        // W = L L^T; G = L^T J has J^T W J = G^T G, so its SVD gives the fit's directions.
+        let root = weight
+            .clone()
+            .cholesky()
+            .ok_or_else(|| Error::Solver("the step's weight is not positive definite".into()))?
+            .l();
+        let fit = root.transpose() * &jac;
+        let svd = fit
+            .clone()
+            .svd(self.settings.method == ControlMethod::Pinv, true);
+        let largest = svd.singular_values.max();
         // No authority only where the Jacobian vanishes (every segment at its rest length). A
         // rank-deficient one (a straight arm cannot move its tip along z by stiffness alone)
-        // still gives the best step within reach: least squares, or the SVD pseudo-inverse.
-        if size <= 0.0 {
+        // still gives the best step within reach.
+        if largest.is_nan() || largest <= 0.0 {
             return Err(Error::Unreachable(
                 "the stiffness has no authority over the tip here (a segment at its rest \
                  length, d = l0, cannot be bent by stiffness changes): shorten the tendon"
                     .into(),
             ));
         }
-        match self.settings.method {
+        let v_t = svd.v_t.as_ref().expect("svd with v_t");
+        let row_space: Vec<usize> = (0..svd.singular_values.len())
+            .filter(|&i| svd.singular_values[i] > 1e-10 * largest)
+            .collect();
+        let damping = (self.damping * largest).powi(2);
+        let target = root.transpose() * wanted;
+        let zero = DVector::zeros(n);
+        let mut u = match self.settings.method {
             ControlMethod::Pinv => {
-                // Eq. 20 with the null-space drift: x = J+ w + (I - J+ J) z.
-                let largest = jac.singular_values().max();
-                let pinv = jac
-                    .clone()
-                    .pseudo_inverse(1e-10 * largest)
-                    .map_err(|e| Error::Solver(format!("pseudo-inverse: {e}")))?;
-                let solution =
-                    &pinv * wanted + (DMatrix::identity(x.len(), x.len()) - &pinv * jac) * drift;
-                for i in 0..x.len() {
-                    x[i] = solution[i].clamp(lower[i], upper[i]);
+                // Eq. 20 (damped): u = sum sigma/(sigma^2 + lambda^2) v (u_i . w), clipped to
+                // the box, then shortened to the barrier.
+                let u_left = svd.u.as_ref().expect("svd with u");
+                let mut solution = DVector::zeros(n);
+                for &i in &row_space {
+                    let sigma = svd.singular_values[i];
+                    let coefficient =
+                        sigma / (sigma * sigma + damping) * u_left.column(i).dot(&target);
+                    solution += v_t.row(i).transpose() * coefficient;
                 }
+                for i in 0..n {
+                    solution[i] = solution[i].clamp(fit_lower[i], fit_upper[i]);
+                }
+                let reach = barrier_reach(&zero, &solution);
+                solution * reach
             }
-            // `new` refuses Lyapunov on several segments.
             ControlMethod::Qp | ControlMethod::Lyapunov => {
-                // min |J x - w|_W^2 + rho |x - z|^2, rho tiny against J^T W J: it only picks
-                // the point of the exact-match set closest to the drift.
-                let rho = 1e-5 * size;
-                let hessian = (&normal + DMatrix::identity(x.len(), x.len()) * rho) * 2.0;
-                let linear = -(jac.transpose() * weight * wanted + drift * rho) * 2.0;
-                match qp.solve(&hessian, &linear, lower, upper)? {
-                    QpOutcome::Solved(solution) => x.copy_from_slice(&solution),
-                    QpOutcome::Infeasible => {
-                        return Err(Error::Solver(
-                            "the bounded least-squares step (Eq. 21) was reported infeasible, \
-                             although Kdot = 0 is always feasible"
-                                .into(),
-                        ))
+                // min |G u - w|^2 + (lambda^2 + rho) |u|^2; rho, tiny against G^T G, only
+                // makes the minimiser unique (the minimum-norm one) when lambda = 0.
+                let normal = fit.transpose() * &fit;
+                let rho = 1e-5 * normal.trace() / n as f64;
+                let hessian = (normal + DMatrix::identity(n, n) * (damping + rho)) * 2.0;
+                let linear = -(fit.transpose() * &target) * 2.0;
+                let solution = match qp.solve(&hessian, &linear, &fit_lower, &fit_upper)? {
+                    QpOutcome::Solved(solution) => DVector::from_vec(solution),
+                    QpOutcome::Infeasible => return Err(infeasible_step()),
+                };
+                if keeps_off(&solution) {
+                    solution
+                } else {
+                    let problem = BoxQp {
+                        hessian: &hessian,
+                        linear: &linear,
+                        equality: None,
+                        inequality: barrier.as_ref().map(|(g, h)| (g, h.as_slice())),
+                        lower: &fit_lower,
+                        upper: &fit_upper,
+                    };
+                    match problem.solve()? {
+                        QpOutcome::Solved(solution) => DVector::from_vec(solution),
+                        QpOutcome::Infeasible => return Err(infeasible_step()),
                     }
                 }
             }
+        };
+        // The rate limit slows the whole step, keeping its direction: clipping rates one by
+        // one would turn it with every step and chatter from bound to bound. Slowing keeps
+        // the barrier (its floors are <= 0).
+        let over = (0..n).map(|i| u[i].abs() / limit[i]).fold(0.0, f64::max);
+        if over > 1.0 {
+            u /= over;
+        }
+        let inside = |v: &DVector<f64>| {
+            v.iter()
+                .zip(lower.iter().zip(&upper))
+                .all(|(v, (&lo, &hi))| lo <= *v && *v <= hi)
+        };
+        let tracking_fits = inside(&u);
+        for i in 0..n {
+            u[i] = u[i].clamp(lower[i], upper[i]);
+        }
+        // Pinv: when the tracking takes all the room, none is left for drift.
+        if drift.iter().any(|&z| z != 0.0)
+            && (tracking_fits || self.settings.method != ControlMethod::Pinv)
+        {
+            // The change y towards the drift that keeps G (u + y) = G u: y in the null space.
+            let wish = &drift - &u;
+            let mut free = wish.clone();
+            for &i in &row_space {
+                let row = v_t.row(i).transpose();
+                free -= &row * row.dot(&wish);
+            }
+            let change = if inside(&(&u + &free)) && keeps_off(&(&u + &free)) {
+                free
+            } else if self.settings.method == ControlMethod::Pinv {
+                // Eq. 20's null-space term, shortened until the step fits the box.
+                let mut reach = barrier_reach(&u, &free);
+                for i in 0..n {
+                    let end = u[i] + free[i];
+                    if end > upper[i] {
+                        reach = reach.min((upper[i] - u[i]) / free[i]);
+                    } else if end < lower[i] {
+                        reach = reach.min((lower[i] - u[i]) / free[i]);
+                    }
+                }
+                free * reach.clamp(0.0, 1.0)
+            } else {
+                let rows = v_t.select_rows(&row_space);
+                null_space_step(&u, &wish, &rows, barrier.as_ref(), (&lower, &upper))?
+            };
+            u += change;
+        }
+        for i in 0..n {
+            x[i] = (u[i] * scale[i]).clamp(bounds.lower[i], bounds.upper[i]);
         }
         Ok(())
     }
+}
+
+/// `min |y - wish|^2` over `rows y = 0` with `lower <= u + y <= upper` and the barrier
+/// `G (u + y) <= h` (clarabel; `y = 0` is feasible).
+fn null_space_step(
+    u: &DVector<f64>,
+    wish: &DVector<f64>,
+    rows: &DMatrix<f64>,
+    barrier: Option<&(DMatrix<f64>, Vec<f64>)>,
+    (lower, upper): (&[f64], &[f64]),
+) -> Result<DVector<f64>> {
+    let n = u.len();
+    let lower: Vec<f64> = (0..n).map(|i| (lower[i] - u[i]).min(0.0)).collect();
+    let upper: Vec<f64> = (0..n).map(|i| (upper[i] - u[i]).max(0.0)).collect();
+    let hessian = DMatrix::identity(n, n) * 2.0;
+    let linear = -wish * 2.0;
+    // G (u + y) <= h as G y <= h - G u, which holds at y = 0 (up to rounding).
+    let shifted = barrier.map(|(g, h)| {
+        let slack: Vec<f64> = (g * u)
+            .iter()
+            .zip(h)
+            .map(|(value, bound)| (bound - value).max(0.0))
+            .collect();
+        (g, slack)
+    });
+    let problem = BoxQp {
+        hessian: &hessian,
+        linear: &linear,
+        equality: (rows.nrows() > 0).then_some(rows),
+        inequality: shifted.as_ref().map(|(g, h)| (*g, h.as_slice())),
+        lower: &lower,
+        upper: &upper,
+    };
+    match problem.solve()? {
+        QpOutcome::Solved(change) => Ok(DVector::from_vec(change)),
+        QpOutcome::Infeasible => Err(infeasible_step()),
+    }
+}
+
+fn infeasible_step() -> Error {
+    Error::Solver(
+        "the bounded least-squares step (Eq. 21) was reported infeasible, although Kdot = 0 is \
+         always feasible"
+            .into(),
+    )
 }

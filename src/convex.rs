@@ -78,8 +78,9 @@ fn settings(tolerance: Tolerance, presolve: bool) -> Result<DefaultSettings<f64>
         .map_err(|e| Error::Solver(format!("clarabel settings: {e}")))
 }
 
-/// `min 1/2 x^T H x + f^T x` subject to `E x = 0` (if `equality` has rows) and
-/// `lower <= x <= upper`. `H` must be symmetric positive semidefinite.
+/// `min 1/2 x^T H x + f^T x` subject to `E x = 0` (if `equality` has rows), `G x <= h` (if
+/// `inequality` is given) and `lower <= x <= upper`. `H` must be symmetric positive
+/// semidefinite.
 pub struct BoxQp<'a> {
     /// `H`, symmetric positive semidefinite.
     pub hessian: &'a DMatrix<f64>,
@@ -87,6 +88,8 @@ pub struct BoxQp<'a> {
     pub linear: &'a DVector<f64>,
     /// `E` of the equality `E x = 0`, if any.
     pub equality: Option<&'a DMatrix<f64>>,
+    /// `(G, h)` of the inequality `G x <= h`, if any.
+    pub inequality: Option<(&'a DMatrix<f64>, &'a [f64])>,
     /// Lower bounds of `x`.
     pub lower: &'a [f64],
     /// Upper bounds of `x`.
@@ -180,6 +183,23 @@ impl Scaling {
         scaled
     }
 
+    /// An inequality `G x <= h` in the scaled variables, each row (and its bound) divided by
+    /// its length.
+    fn inequality(&self, matrix: &DMatrix<f64>, bound: &[f64]) -> (DMatrix<f64>, Vec<f64>) {
+        let mut scaled = DMatrix::from_fn(matrix.nrows(), matrix.ncols(), |r, c| {
+            matrix[(r, c)] * self.column[c]
+        });
+        let mut bound = bound.to_vec();
+        for (mut row, bound) in scaled.row_iter_mut().zip(bound.iter_mut()) {
+            let norm = row.norm();
+            if norm > 0.0 && norm.is_finite() {
+                row /= norm;
+                *bound /= norm;
+            }
+        }
+        (scaled, bound)
+    }
+
     fn bound(&self, bound: &[f64]) -> Vec<f64> {
         bound.iter().zip(&self.column).map(|(b, c)| b / c).collect()
     }
@@ -209,11 +229,13 @@ impl BoxQp<'_> {
         let scaling = Scaling::new(self.hessian, self.linear, self.lower, self.upper);
         let (hessian, linear) = (scaling.hessian(self.hessian), scaling.linear(self.linear));
         let equality = self.equality.map(|e| scaling.equality(e));
+        let inequality = self.inequality.map(|(g, h)| scaling.inequality(g, h));
         let (lower, upper) = (scaling.bound(self.lower), scaling.bound(self.upper));
         let scaled = BoxQp {
             hessian: &hessian,
             linear: &linear,
             equality: equality.as_ref(),
+            inequality: inequality.as_ref().map(|(g, h)| (g, h.as_slice())),
             lower: &lower,
             upper: &upper,
         };
@@ -224,23 +246,30 @@ impl BoxQp<'_> {
     fn solve_with(&self, settings: clarabel::solver::DefaultSettings<f64>) -> Result<QpOutcome> {
         let n = self.linear.len();
         let n_eq = self.equality.map_or(0, |e| e.nrows());
-        // Constraint rows: [E; I; -I] x + s = [0; upper; -lower], s in {0} x R+^(2n).
-        let mut a = DMatrix::<f64>::zeros(n_eq + 2 * n, n);
-        let mut b = vec![0.0; n_eq + 2 * n];
+        let n_in = self.inequality.map_or(0, |(g, _)| g.nrows());
+        // Constraint rows: [E; G; I; -I] x + s = [0; h; upper; -lower],
+        // s in {0} x R+^(n_in + 2n).
+        let mut a = DMatrix::<f64>::zeros(n_eq + n_in + 2 * n, n);
+        let mut b = vec![0.0; n_eq + n_in + 2 * n];
         if let Some(e) = self.equality {
             a.view_mut((0, 0), (n_eq, n)).copy_from(e);
         }
+        if let Some((g, h)) = self.inequality {
+            a.view_mut((n_eq, 0), (n_in, n)).copy_from(g);
+            b[n_eq..n_eq + n_in].copy_from_slice(h);
+        }
+        let boxed = n_eq + n_in;
         for i in 0..n {
-            a[(n_eq + i, i)] = 1.0;
-            b[n_eq + i] = self.upper[i];
-            a[(n_eq + n + i, i)] = -1.0;
-            b[n_eq + n + i] = -self.lower[i];
+            a[(boxed + i, i)] = 1.0;
+            b[boxed + i] = self.upper[i];
+            a[(boxed + n + i, i)] = -1.0;
+            b[boxed + n + i] = -self.lower[i];
         }
         let mut cones = Vec::with_capacity(2);
         if n_eq > 0 {
             cones.push(SupportedConeT::ZeroConeT(n_eq));
         }
-        cones.push(SupportedConeT::NonnegativeConeT(2 * n));
+        cones.push(SupportedConeT::NonnegativeConeT(n_in + 2 * n));
         let mut solver = DefaultSolver::new(
             &to_csc(self.hessian, true),
             self.linear.as_slice(),
@@ -380,6 +409,7 @@ impl RepeatedBoxQp {
                     hessian,
                     linear,
                     equality: None,
+                    inequality: None,
                     lower,
                     upper,
                 }
@@ -541,6 +571,7 @@ mod tests {
             hessian: &h,
             linear: &f,
             equality: None,
+            inequality: None,
             lower: &[-1.0, -1.0],
             upper: &[1.0, 1.0],
         };
@@ -568,6 +599,7 @@ mod tests {
                 hessian: &h,
                 linear: &f,
                 equality: None,
+                inequality: None,
                 lower: &lo,
                 upper: &hi,
             };
@@ -592,6 +624,7 @@ mod tests {
             hessian: &h,
             linear: &f,
             equality: Some(&e),
+            inequality: None,
             lower: &[1.0, 1.0],
             upper: &[2.0, 2.0],
         };
@@ -600,6 +633,7 @@ mod tests {
             hessian: &h,
             linear: &f,
             equality: Some(&e),
+            inequality: None,
             lower: &[-2.0, -2.0],
             upper: &[2.0, 2.0],
         };

@@ -8,7 +8,9 @@
 //! the tendon, through Eq. 18 (paper lengths) or the axial balance of the exact energy minimum
 //! (implicit differentiation, valid where plate limits bind too).
 
-use nalgebra::{DMatrix, Matrix2, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3};
+use nalgebra::{
+    DMatrix, DVector, Matrix2, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3,
+};
 
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::disc::DiscKkt;
@@ -214,6 +216,56 @@ impl ArmGeometry {
             }
         }
         Ok(jac)
+    }
+
+    /// Each segment's margin to its plate-collision limit (Eq. 3), `g_i = s_max(d_i) - |s_i|`
+    /// with `s_max(d) = min(d / (2 R_o), 1)`, and its gradient: row `i` of a
+    /// `n_segments x (n_stiffness [+ 1])` matrix, `dg_i/dk` then `dg_i/dl_t` when
+    /// `with_tendon`. Call after [`ArmGeometry::position_jacobian`] at the same pose (it reads
+    /// the per-segment responses left in `work`). A segment held by its limit has margin 0 and
+    /// its constrained derivative; a closed or straight one a zero row.
+    pub fn plate_limit_margins(
+        &self,
+        pose: &ArmPose,
+        work: &PositionJacobian,
+        with_tendon: bool,
+    ) -> (DVector<f64>, DMatrix<f64>) {
+        let (n, m) = (self.n_segments(), self.n_springs());
+        let scratch = &work.scratch;
+        let mut margins = DVector::zeros(n);
+        let mut rows = DMatrix::zeros(n, n * m + usize::from(with_tendon));
+        for i in 0..n {
+            let segment = &pose.segments[i];
+            let (length, sine) = (segment.length, segment.s.norm());
+            let geometry = &self.segments()[i];
+            margins[i] = (geometry.max_inclination_sine(length) - sine).max(0.0);
+            if length <= 0.0 || sine == 0.0 {
+                continue;
+            }
+            // dg = ds_max/dd dd - (s/|s|) . ds, with ds = s_k dk + s_d dd.
+            let limit_slope = if length < 2.0 * geometry.plate_radius {
+                1.0 / (2.0 * geometry.plate_radius)
+            } else {
+                0.0
+            };
+            let direction = segment.s / sine;
+            let by_length = limit_slope - direction.dot(&scratch.bending_by_length[i]);
+            for j in 0..n {
+                let length_by_ring = scratch.lengths_by_stiffness[i * n + j];
+                for v in 0..m {
+                    let column = j * m + v;
+                    let mut value = by_length * length_by_ring * scratch.axial_by_stiffness[column];
+                    if i == j {
+                        value -= direction.dot(&scratch.bending_by_stiffness[column]);
+                    }
+                    rows[(i, column)] = value;
+                }
+            }
+            if with_tendon {
+                rows[(i, n * m)] = by_length * scratch.lengths_by_tendon[i];
+            }
+        }
+        (margins, rows)
     }
 
     /// Working memory for [`ArmGeometry::jacobian`].
@@ -695,6 +747,84 @@ mod tests {
         let k: Vec<f64> = (0..n * m).map(|_| rng.uniform(0.3, 2.0)).collect();
         let tendon = rest.iter().sum::<f64>() * rng.uniform(0.3, 0.95);
         (arm, k, tendon)
+    }
+
+    /// The plate-limit margins' gradient (what the several-segment controller keeps its
+    /// distance with) against central differences of the margins `forward` gives, in every
+    /// mode, on random arms, for segments off their limit.
+    #[test]
+    fn plate_limit_margins_match_central_differences() {
+        let margins_of = |arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions| {
+            let mut pose = arm.new_pose();
+            arm.forward(k, l, options, &mut pose).unwrap();
+            let margins: Vec<f64> = pose
+                .segments
+                .iter()
+                .zip(arm.segments())
+                .map(|(s, g)| g.max_inclination_sine(s.length) - s.s.norm())
+                .collect();
+            margins
+        };
+        for (lengths, workspace) in [
+            (LengthModel::Paper, Workspace::Exact),
+            (LengthModel::Paper, Workspace::None),
+            (LengthModel::Exact, Workspace::Exact),
+        ] {
+            let options = ForwardOptions::new(lengths, workspace).unwrap();
+            let mut rng = Lcg(11);
+            let mut checked = 0;
+            for trial in 0..60 {
+                let (arm, k, tendon) = random_arm(&mut rng, trial, (1.0, 3.0));
+                let mut pose = arm.new_pose();
+                let mut work = arm.new_position_jacobian();
+                if arm
+                    .position_jacobian(&k, tendon, options, &mut pose, &mut work, true)
+                    .is_err()
+                    || pose.segments.iter().any(|s| {
+                        s.at_limit || s.s.norm() > 0.95 || s.s.norm() < 1e-6 || s.length <= 1e-6
+                    })
+                {
+                    continue;
+                }
+                let (margins, rows) = arm.plate_limit_margins(&pose, &work, true);
+                let n = k.len();
+                for column in 0..=n {
+                    let (up, down, h) = if column < n {
+                        let h = 1e-6 * k[column];
+                        let (mut up, mut down) = (k.clone(), k.clone());
+                        up[column] += h;
+                        down[column] -= h;
+                        (
+                            margins_of(&arm, &up, tendon, options),
+                            margins_of(&arm, &down, tendon, options),
+                            h,
+                        )
+                    } else {
+                        let h = 1e-6 * tendon;
+                        (
+                            margins_of(&arm, &k, tendon + h, options),
+                            margins_of(&arm, &k, tendon - h, options),
+                            h,
+                        )
+                    };
+                    for i in 0..margins.len() {
+                        let fd = (up[i] - down[i]) / (2.0 * h);
+                        let scale = rows.row(i).abs().max().max(1e-6);
+                        assert!(
+                            (rows[(i, column)] - fd).abs() < 1e-5 * scale,
+                            "{lengths:?} {workspace:?} trial {trial} segment {i} column \
+                             {column}: {} vs {fd}",
+                            rows[(i, column)]
+                        );
+                    }
+                }
+                checked += 1;
+            }
+            assert!(
+                checked >= 10,
+                "{lengths:?} {workspace:?}: {checked} checked"
+            );
+        }
     }
 
     #[test]

@@ -59,6 +59,7 @@ pub fn ring_for_tip(
         hessian: &hessian,
         linear: &linear,
         equality: Some(&m),
+        inequality: None,
         lower: bounds.lower,
         upper: bounds.upper,
     }

@@ -548,7 +548,7 @@ fn check(argument: &'static str, value: f64, allowed: &str) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::{ControlMethod, ControllerSettings};
+    use crate::control::{ControlMethod, ControllerSettings, RateLimit};
     use crate::geometry::ArmGeometry;
 
     fn controller(method: ControlMethod) -> StiffnessController {
@@ -558,7 +558,8 @@ mod tests {
             ControllerSettings {
                 method,
                 gain: 1.0,
-                rate_limit: None,
+                rate_limit: RateLimit::Unlimited,
+                damping: None,
                 uniformity: 0.0,
                 k_min: vec![0.05; 6],
                 k_max: vec![2.0; 6],

@@ -7,7 +7,7 @@ use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 
 use stiffarm::arm::ForwardOptions;
-use stiffarm::control::{ControlMethod, ControllerSettings, StiffnessController};
+use stiffarm::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
 use stiffarm::geometry::ArmGeometry;
 use stiffarm::gradients::JacobianOut;
 use stiffarm::lengths::LengthModel;
@@ -217,7 +217,7 @@ proptest! {
     ) {
         let arm = ArmGeometry::new(6, &[10.0], &[8.0], &[8.0]).unwrap();
         let controller = StiffnessController::new(arm, ControllerSettings {
-            method, gain: 1.0, rate_limit: Some(rate_limit), uniformity: 0.5,
+            method, gain: 1.0, rate_limit: RateLimit::PerSecond(rate_limit), damping: None, uniformity: 0.5,
             k_min: vec![0.3; 6], k_max: vec![1.2; 6], tendon_limits: None,
         }).unwrap();
         let mut scratch = controller.new_scratch();

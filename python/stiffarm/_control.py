@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Literal, Optional, Tuple
+from typing import Any, Callable, Dict, Literal, Optional, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -17,6 +17,10 @@ from ._bounds import per_spring
 from ._errors import invalid
 
 Method = Literal["qp", "pinv", "lyapunov"]
+
+
+def _optional_float(value: Optional[float]) -> Optional[float]:
+    return None if value is None else float(value)
 
 
 def _target(value: ArrayLike, name: str = "target") -> list:
@@ -77,7 +81,6 @@ class StiffnessController:
         "_core",
         "_method",
         "_gain",
-        "_rate_limit",
         "_uniformity",
         "_k_min",
         "_k_max",
@@ -91,9 +94,10 @@ class StiffnessController:
         k_max: ArrayLike,
         method: Method = "qp",
         gain: float = 1.0,
-        rate_limit: Optional[float] = None,
+        rate_limit: Union[float, None, Literal["auto"]] = "auto",
         uniformity: float = 0.0,
         tendon_limits: Optional[Tuple[float, float]] = None,
+        damping: Optional[float] = None,
     ) -> None:
         if not isinstance(arm, Arm):
             raise TypeError(f"arm: expected a stiffarm.Arm, got {type(arm).__name__}")
@@ -107,17 +111,15 @@ class StiffnessController:
             if len(tendon_limits) != 2:
                 raise invalid("tendon_limits", "expected (low, high) in mm")
         low, high = per_spring("k_min", k_min, arm), per_spring("k_max", k_max, arm)
+        if not (rate_limit is None or isinstance(rate_limit, str)):
+            rate_limit = float(rate_limit)
+        rates = (float(gain), rate_limit, float(uniformity), _optional_float(damping))
         self._core = _core.ControllerCore(
-            arm._core,
-            method,
-            (float(gain), None if rate_limit is None else float(rate_limit), float(uniformity)),
-            (low.tolist(), high.tolist()),
-            tendon_limits,
+            arm._core, method, rates, (low.tolist(), high.tolist()), tendon_limits
         )
         self._arm = arm
         self._method = method
         self._gain = float(gain)
-        self._rate_limit = None if rate_limit is None else float(rate_limit)
         self._uniformity = float(uniformity)
         self._k_min = low.reshape(arm.n_segments, arm.n_springs)
         self._k_max = high.reshape(arm.n_segments, arm.n_springs)
@@ -142,8 +144,18 @@ class StiffnessController:
 
     @property
     def rate_limit(self) -> Optional[float]:
-        """Largest ``|dk_v/dt|``, N/mm/s, or None."""
-        return self._rate_limit
+        """The largest ``|dk_v/dt|`` in force, N/mm/s (``"auto"`` resolved), or None."""
+        return self._core.rate_limit
+
+    @property
+    def tendon_rate_limit(self) -> Optional[float]:
+        """The largest tendon rate in force, mm/s, or None (unlimited, or a fixed tendon)."""
+        return self._core.tendon_rate_limit
+
+    @property
+    def damping(self) -> float:
+        """The damping in force (``None`` resolved): ``lambda / sigma_max``."""
+        return self._core.damping
 
     @property
     def uniformity(self) -> float:
@@ -168,7 +180,8 @@ class StiffnessController:
     def __repr__(self) -> str:
         return (
             f"StiffnessController({self._arm!r}, method={self.method!r}, gain={self.gain}, "
-            f"rate_limit={self.rate_limit}, uniformity={self.uniformity})"
+            f"rate_limit={self.rate_limit}, uniformity={self.uniformity}, "
+            f"damping={self.damping})"
         )
 
     def __reduce__(self):
@@ -183,6 +196,7 @@ class StiffnessController:
                 self.rate_limit,
                 self.uniformity,
                 self.tendon_limits,
+                self.damping,
             ),
         )
 

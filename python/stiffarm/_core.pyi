@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension (private; use the `stiffarm` package)."""
 
-from typing import Callable, Literal, Optional, Tuple, final
+from typing import Callable, Literal, Optional, Tuple, Union, final
 
 import numpy as np
 
@@ -110,10 +110,16 @@ class ControllerCore:
         cls,
         arm: ArmCore,
         method: _Method,
-        rates: Tuple[float, Optional[float], float],
+        rates: Tuple[float, Union[float, str, None], float, Optional[float]],
         bounds: Tuple[list[float], list[float]],
         tendon_limits: Optional[Tuple[float, float]],
     ) -> ControllerCore: ...
+    @property
+    def rate_limit(self) -> Optional[float]: ...
+    @property
+    def tendon_rate_limit(self) -> Optional[float]: ...
+    @property
+    def damping(self) -> float: ...
     def rate(
         self,
         state: Tuple[list[float], list[float], float],

@@ -9,7 +9,7 @@ use pyo3::types::PyTuple;
 use super::arm::ArmCore;
 use super::batch::with_interrupts;
 use super::errors::{to_py_err, SolverError};
-use crate::control::{ControlMethod, ControllerSettings, StiffnessController};
+use crate::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
 use crate::simulate::{simulate_checked, Outcome, Progress, SimulationSettings};
 
 #[pyclass(frozen, module = "stiffarm._core")]
@@ -23,21 +23,30 @@ fn vector(values: [f64; 3]) -> Vector3<f64> {
 
 #[pymethods]
 impl ControllerCore {
-    /// `rates` = (gain, rate_limit, uniformity); `bounds` = (k_min, k_max) per spring, N/mm.
+    /// `rates` = (gain, rate_limit: "auto" | N/mm/s | None, uniformity, damping or None);
+    /// `bounds` = (k_min, k_max) per spring, N/mm.
     #[new]
     fn new(
         arm: PyRef<'_, ArmCore>,
         method: &str,
-        rates: (f64, Option<f64>, f64),
+        rates: (f64, Bound<'_, PyAny>, f64, Option<f64>),
         bounds: (Vec<f64>, Vec<f64>),
         tendon_limits: Option<(f64, f64)>,
     ) -> PyResult<Self> {
-        let ((gain, rate_limit, uniformity), (k_min, k_max)) = (rates, bounds);
+        let ((gain, rate_limit, uniformity, damping), (k_min, k_max)) = (rates, bounds);
         let method: ControlMethod = method.parse().map_err(|e| to_py_err(e, &[]))?;
+        let rate_limit = if rate_limit.is_none() {
+            RateLimit::Unlimited
+        } else if let Ok(text) = rate_limit.extract::<String>() {
+            text.parse().map_err(|e| to_py_err(e, &[]))?
+        } else {
+            RateLimit::PerSecond(rate_limit.extract()?)
+        };
         let settings = ControllerSettings {
             method,
             gain,
             rate_limit,
+            damping,
             uniformity,
             k_min,
             k_max,
@@ -46,6 +55,24 @@ impl ControllerCore {
         StiffnessController::new(arm.geometry.clone(), settings)
             .map(|inner| ControllerCore { inner })
             .map_err(|e| to_py_err(e, &[]))
+    }
+
+    /// The rate limit in force, N/mm/s (None: unlimited).
+    #[getter]
+    fn rate_limit(&self) -> Option<f64> {
+        self.inner.rate_limit()
+    }
+
+    /// The tendon's rate limit in force, mm/s (None: unlimited or a fixed tendon).
+    #[getter]
+    fn tendon_rate_limit(&self) -> Option<f64> {
+        self.inner.tendon_rate_limit()
+    }
+
+    /// The damping in force.
+    #[getter]
+    fn damping(&self) -> f64 {
+        self.inner.damping()
     }
 
     /// (Kdot flat, tendon rate, error, bound_active) of one step of `dt` seconds from
