@@ -12,7 +12,7 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
-use crate::convex::{BoxQp, QpOutcome, RepeatedBoxQp};
+use crate::convex::{BoxQp, QpOutcome};
 use crate::error::{Error, Result};
 use crate::geometry::{length_of, ArmGeometry};
 use crate::gradients::{control_matrix, PositionJacobian};
@@ -132,7 +132,6 @@ pub struct ControlScratch {
     /// The pose of the last step.
     pub pose: ArmPose,
     jacobian: PositionJacobian,
-    qp: RepeatedBoxQp,
 }
 
 /// The box on one step's rates (`lower <= rate <= upper`, per N/mm/s, then the tendon rate
@@ -344,7 +343,6 @@ impl StiffnessController {
         ControlScratch {
             pose: self.arm.new_pose(),
             jacobian: self.arm.new_position_jacobian(),
-            qp: RepeatedBoxQp::default(),
         }
     }
 
@@ -582,7 +580,7 @@ impl StiffnessController {
             wanted: &wanted,
             barrier: None,
         };
-        self.solve_rates(&mut scratch.qp, &goal, bounds, rate)?;
+        self.solve_rates(&goal, bounds, rate)?;
         Ok(info)
     }
 
@@ -649,7 +647,7 @@ impl StiffnessController {
             wanted: &wanted,
             barrier: Some((&rows, &floors)),
         };
-        self.solve_rates(&mut scratch.qp, &goal, &bounds, &mut x)?;
+        self.solve_rates(&goal, &bounds, &mut x)?;
         rate.copy_from_slice(&x[..n]);
         Ok((info, if moves { x[n] } else { 0.0 }))
     }
@@ -688,13 +686,7 @@ impl StiffnessController {
     /// limit; then, with a drift, the rates closest to it among those that keep the same
     /// predicted tip velocity `J x` (the drift stays in the tracking's null space, so it cannot
     /// push the tip away however the state moves).
-    fn solve_rates(
-        &self,
-        qp: &mut RepeatedBoxQp,
-        goal: &RateGoal<'_>,
-        bounds: &RateBox,
-        x: &mut [f64],
-    ) -> Result<()> {
+    fn solve_rates(&self, goal: &RateGoal<'_>, bounds: &RateBox, x: &mut [f64]) -> Result<()> {
         let RateGoal {
             jac,
             weight,
@@ -764,11 +756,10 @@ impl StiffnessController {
             .collect();
         let damping = (self.damping * largest).powi(2);
         let target = root.transpose() * wanted;
-        let zero = DVector::zeros(n);
         let mut u = match self.settings.method {
             ControlMethod::Pinv => {
                 // Eq. 20 (damped): u = sum sigma/(sigma^2 + lambda^2) v (u_i . w), clipped to
-                // the box, then shortened to the barrier.
+                // the box.
                 let u_left = svd.u.as_ref().expect("svd with u");
                 let mut solution = DVector::zeros(n);
                 for &i in &row_space {
@@ -780,23 +771,12 @@ impl StiffnessController {
                 for i in 0..n {
                     solution[i] = solution[i].clamp(fit_lower[i], fit_upper[i]);
                 }
-                let reach = barrier_reach(&zero, &solution);
-                solution * reach
-            }
-            ControlMethod::Qp | ControlMethod::Lyapunov => {
-                // min |G u - w|^2 + (lambda^2 + rho) |u|^2; rho, tiny against G^T G, only
-                // makes the minimiser unique (the minimum-norm one) when lambda = 0.
-                let normal = fit.transpose() * &fit;
-                let rho = 1e-5 * normal.trace() / n as f64;
-                let hessian = (normal + DMatrix::identity(n, n) * (damping + rho)) * 2.0;
-                let linear = -(fit.transpose() * &target) * 2.0;
-                let solution = match qp.solve(&hessian, &linear, &fit_lower, &fit_upper)? {
-                    QpOutcome::Solved(solution) => DVector::from_vec(solution),
-                    QpOutcome::Infeasible => return Err(infeasible_step()),
-                };
                 if keeps_off(&solution) {
                     solution
                 } else {
+                    // Projected onto the barrier as the clipping projects onto the box.
+                    let hessian = DMatrix::identity(n, n) * 2.0;
+                    let linear = -&solution * 2.0;
                     let problem = BoxQp {
                         hessian: &hessian,
                         linear: &linear,
@@ -805,10 +785,30 @@ impl StiffnessController {
                         lower: &fit_lower,
                         upper: &fit_upper,
                     };
-                    match problem.solve()? {
+                    match problem.solve_small()? {
                         QpOutcome::Solved(solution) => DVector::from_vec(solution),
                         QpOutcome::Infeasible => return Err(infeasible_step()),
                     }
+                }
+            }
+            ControlMethod::Qp | ControlMethod::Lyapunov => {
+                // min |G u - w|^2 + (lambda^2 + rho) |u|^2; rho, tiny against G^T G, only
+                // makes the minimiser unique (the minimum-norm one) when lambda = 0.
+                let normal = fit.transpose() * &fit;
+                let rho = 1e-5 * normal.trace() / n as f64;
+                let hessian = (normal + DMatrix::identity(n, n) * (damping + rho)) * 2.0;
+                let linear = -(fit.transpose() * &target) * 2.0;
+                let problem = BoxQp {
+                    hessian: &hessian,
+                    linear: &linear,
+                    equality: None,
+                    inequality: barrier.as_ref().map(|(g, h)| (g, h.as_slice())),
+                    lower: &fit_lower,
+                    upper: &fit_upper,
+                };
+                match problem.solve_small()? {
+                    QpOutcome::Solved(solution) => DVector::from_vec(solution),
+                    QpOutcome::Infeasible => return Err(infeasible_step()),
                 }
             }
         };
@@ -897,7 +897,7 @@ fn null_space_step(
         lower: &lower,
         upper: &upper,
     };
-    match problem.solve()? {
+    match problem.solve_small()? {
         QpOutcome::Solved(change) => Ok(DVector::from_vec(change)),
         QpOutcome::Infeasible => Err(infeasible_step()),
     }

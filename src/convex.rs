@@ -9,6 +9,7 @@ use clarabel::solver::{
 };
 use nalgebra::{DMatrix, DVector, Vector2};
 
+use crate::active_set::DenseQp;
 use crate::error::{Error, Result};
 use crate::geometry::SegmentGeometry;
 
@@ -223,6 +224,24 @@ impl BoxQp<'_> {
     /// Solve with tight tolerances, in scaled variables.
     pub fn solve(&self) -> Result<QpOutcome> {
         self.solve_scaled(Tolerance::Tight)
+    }
+
+    /// A small problem (the controller's) with `H` positive definite and `x = 0` feasible:
+    /// exactly, by the dense active-set method, falling back to [`BoxQp::solve`] when that
+    /// does not finish.
+    pub fn solve_small(&self) -> Result<QpOutcome> {
+        let dense = DenseQp {
+            hessian: self.hessian,
+            linear: self.linear,
+            equality: self.equality,
+            inequality: self.inequality,
+            lower: self.lower,
+            upper: self.upper,
+        };
+        match dense.solve() {
+            Some(x) => Ok(QpOutcome::Solved(x.as_slice().to_vec())),
+            None => self.solve(),
+        }
     }
 
     fn solve_scaled(&self, tolerance: Tolerance) -> Result<QpOutcome> {

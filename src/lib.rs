@@ -10,6 +10,7 @@
 
 #![warn(missing_docs)]
 
+pub mod active_set;
 pub mod arm;
 // The batch driver and the kernels serve the Python binding (and their own tests).
 #[cfg_attr(not(feature = "python"), allow(dead_code))]

@@ -214,6 +214,38 @@ pub fn single_segment_unreachable(
     }
 }
 
+/// Before simulating several segments: is the target farther from the base than any pose
+/// reaches? The tip is the end of a chain of chords (of lengths `d_i`, summing to the tendon,
+/// DESIGN.md) and plate thicknesses, so `|P| <= l_t + sum t_i` (`l_t` the tendon, or the top
+/// of `tendon_limits` when it moves). `None` when the target is within that span: nearer
+/// targets may still be out of reach (the bounds, the plate limits), which no local solve can
+/// prove; the run then ends `stalled` when it stops making progress.
+pub fn several_segments_unreachable(
+    controller: &StiffnessController,
+    target: &Vector3<f64>,
+    tendon: f64,
+) -> Option<String> {
+    let arm = controller.arm();
+    let longest = match (
+        controller.moves_tendon(),
+        controller.settings().tendon_limits,
+    ) {
+        (true, Some((_, high))) => high,
+        _ => tendon,
+    };
+    let thickness: f64 = arm.segments().iter().map(|s| s.plate_thickness).sum();
+    let span = longest + thickness;
+    let distance = crate::geometry::length_of(target);
+    // Rounding: a target `forward` put on a straight, fully stretched arm lies on the span.
+    (distance > span * (1.0 + 1e-12)).then(|| {
+        format!(
+            "the target is {distance:.4} mm from the base, {:.4} mm beyond the {span:.4} mm \
+             that any pose spans (a tendon of {longest} mm plus {thickness} mm of plates)",
+            distance - span
+        )
+    })
+}
+
 /// Steps without movement before a simulation counts as stalled.
 const STALL_STEPS: usize = 50;
 
@@ -352,7 +384,7 @@ pub fn simulate_checked(
     let unreachable = if arm.n_segments() == 1 {
         single_segment_unreachable(controller, target)?
     } else {
-        None
+        several_segments_unreachable(controller, target, tendon)
     };
     let mut still = 0;
     // Rows are recorded every `stride` steps; `last_is_extra`: the last row is off the stride,
@@ -424,7 +456,17 @@ pub fn simulate_checked(
                 };
                 return Ok(trajectory);
             }
-            Err(Error::Solver(reason)) if step > 0 => {
+            Err(Error::Solver(reason)) => {
+                if step == 0 {
+                    record_pose_only(
+                        controller,
+                        &mut trajectory,
+                        &stiffness,
+                        tendon,
+                        target,
+                        time,
+                    )?;
+                }
                 trajectory.outcome = Outcome::SolverFailed(reason);
                 return Ok(trajectory);
             }

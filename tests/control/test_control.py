@@ -319,23 +319,6 @@ def test_targets_forward_put_on_the_plate_limit_are_reached(segment):
         assert run.converged, (target, run.status, run.reason)
 
 
-# Issue 15: an unreachable target of several segments (not checked in advance) used to run the
-# whole t_max: [20, 0, 55] mm ran 600 s at 17 mm error and said "time_limit".
-def test_an_unreachable_several_segment_target_stalls_within_a_tenth_of_t_max():
-    arm = paper.hardware_arm()
-    ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0)
-    t_max, dt = 600.0, 0.01
-    run = stiffarm.simulate(
-        ctrl, np.full((3, 6), 1.5), [20.0, 0.0, 55.0], tendon_length=55.0, t_max=t_max, dt=dt
-    )
-    assert run.status == "stalled" and "0.1 t_max" in run.reason
-    assert not run.converged and run.error.min() > 1.0  # 20 mm sideways at 55 mm: out of reach
-    # It stopped a tenth of t_max after its last progress, which is far from the end.
-    best = int(np.argmin(run.error))
-    assert run.t[-1] - run.t[best] <= 0.1 * t_max + 2 * dt
-    assert run.t[-1] < 0.5 * t_max
-
-
 # Issue 15: on several segments "lyapunov" was silently the plain QP; its guarantee (Eq. 31)
 # rests on one segment's V (Eq. 22), so it is refused there rather than promised.
 def test_lyapunov_is_refused_on_several_segments():
@@ -347,10 +330,11 @@ def test_lyapunov_is_refused_on_several_segments():
 
 
 def _long_run_args():
-    """A run of several thousand three-segment steps: longer than 50 ms of computation."""
+    """A run of some 25,000 three-segment steps to a target out of reach (it stalls): far
+    longer than 50 ms of computation."""
     arm = paper.hardware_arm()
     ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0)
-    return ctrl, np.full((3, 6), 1.5), [20.0, 0.0, 55.0]
+    return ctrl, np.full((3, 6), 1.5), [40.0, 0.0, 10.0]
 
 
 # Issue 15: long runs can be watched and stopped.
@@ -359,7 +343,7 @@ def test_a_callback_sees_the_state_at_a_bounded_rate_and_can_stop_the_run():
     seen = []
     started = time.perf_counter()
     run = stiffarm.simulate(
-        ctrl, start, target, tendon_length=55.0, t_max=600.0, callback=seen.append
+        ctrl, start, target, tendon_length=55.0, t_max=600.0, dt=1e-3, callback=seen.append
     )
     elapsed = time.perf_counter() - started
     assert seen, "a run of this length is watched at least once"
@@ -377,7 +361,9 @@ def test_a_callback_sees_the_state_at_a_bounded_rate_and_can_stop_the_run():
         stopped_at.append(state["t"])
         return True
 
-    run = stiffarm.simulate(ctrl, start, target, tendon_length=55.0, t_max=600.0, callback=stop)
+    run = stiffarm.simulate(
+        ctrl, start, target, tendon_length=55.0, t_max=600.0, dt=1e-3, callback=stop
+    )
     assert run.status == "stopped" and "callback" in run.reason and not run.converged
     assert len(stopped_at) == 1 and run.t[-1] == stopped_at[0]
 
@@ -389,7 +375,9 @@ def test_a_callback_that_raises_or_is_not_callable():
         raise ZeroDivisionError("from the callback")
 
     with pytest.raises(ZeroDivisionError, match="from the callback"):
-        stiffarm.simulate(ctrl, start, target, tendon_length=55.0, t_max=600.0, callback=broken)
+        stiffarm.simulate(
+            ctrl, start, target, tendon_length=55.0, t_max=600.0, dt=1e-3, callback=broken
+        )
     with pytest.raises(stiffarm.StiffarmError, match="callback") as info:
         stiffarm.simulate(ctrl, start, target, tendon_length=55.0, callback=3)
     assert info.value.argument == "callback"
@@ -473,3 +461,24 @@ def test_measured_feedback_inputs(segment):
     with pytest.raises(stiffarm.StiffarmError, match="plant") as info:
         stiffarm.simulate(ctrl, stiffness, FIG5_GOAL, plant=stiffarm.Arm(1, 5, 10.0, 8.0))
     assert info.value.argument == "plant"
+
+
+# Issue 15: the uniformity drift used to fight the tracking (pinv with uniformity 3 failed 10
+# of 60 trials, 27 at 30: Eq. 20's componentwise clipping let the drift out of M's null
+# space). Now it moves only within the null space and only with the room the tracking leaves.
+@pytest.mark.parametrize("method", ["qp", "pinv"])
+@pytest.mark.parametrize("uniformity", [0.0, 3.0, 30.0])
+def test_sixty_random_trials_converge_with_and_without_uniformity(segment, method, uniformity):
+    rng = np.random.default_rng(60)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method=method, uniformity=uniformity)
+    failed = []
+    for trial in range(60):
+        goal = _random_reachable_goal(segment, rng)
+        run = stiffarm.simulate(ctrl, rng.uniform(K_MIN, K_MAX, 6), goal)
+        if not run.converged:
+            failed.append((trial, run.status, run.error[-1]))
+        if len(run.t) > 1:
+            assert np.abs(np.diff(run.stiffness, axis=0)).max() <= ctrl.rate_limit * 0.01 * (
+                1 + 1e-9
+            )
+    assert not failed

@@ -240,7 +240,8 @@ def test_a_far_target_of_several_segments_ends_with_a_status():
     arm = paper.hardware_arm()
     ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0)
     run = stiffarm.simulate(ctrl, np.ones((3, 6)), [60.0, 0.0, 10.0], t_max=2.0, tendon_length=60.0)
-    assert not run.converged and run.status in ("time_limit", "stalled", "solver_failed")
+    # 60.8 mm from the base, beyond the 60 mm tendon: known out of reach before any step.
+    assert not run.converged and run.status == "unreachable" and "beyond" in run.reason
 
 
 def test_simulate_caps_its_steps():
