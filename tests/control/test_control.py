@@ -482,3 +482,39 @@ def test_sixty_random_trials_converge_with_and_without_uniformity(segment, metho
                 1 + 1e-9
             )
     assert not failed
+
+
+# Issue 15: how far can model error go on the paper's segment? Measured on this machine with
+# 0.1 mm noise: the loop reached every target the plant can hold and the model does not refuse,
+# with rest length and spring radius both off by 5% to 90% (plant shorter and wider) or by 5%
+# to 50% (plant longer and narrower). What fails first is the model's reachability check (a
+# target beyond the model's rest length is "unreachable" to it), never the loop.
+@pytest.mark.parametrize("error", [0.3, 0.9, -0.5])
+def test_measured_feedback_survives_large_model_error_on_the_paper_segment(segment, error):
+    plant = stiffarm.Arm(1, 6, rest_length=10.0 * (1 - error), spring_radius=8.0 * (1 + error))
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    rng = np.random.default_rng(7)
+    statuses = []
+    for trial in range(20):
+        # Targets the plant itself holds with in-bound stiffness, shorter than both rest lengths.
+        length = rng.uniform(0.4, 0.9) * 10.0 * min(1.0, 1.0 - error)
+        goal = plant.forward(rng.uniform(K_MIN, K_MAX, 6), length).position
+        run = stiffarm.simulate(
+            ctrl,
+            rng.uniform(K_MIN, K_MAX, 6),
+            goal,
+            plant=plant,
+            measurement_noise=0.1,
+            seed=trial,
+            tol=0.1,
+            t_max=60,
+        )
+        statuses.append(run.status)
+        if run.status == "unreachable":
+            # Refused by the model before any step (no ring of the model holds it).
+            assert len(run.t) == 1, run.reason
+    # Never stalled or timed out: every target the model accepts is reached. (Measured: 20,
+    # 20 and 3 of 20 accepted and reached at errors 0.3, 0.9 and -0.5; a half-radius plant
+    # bends beyond what the model's bounds and plates allow.)
+    assert set(statuses) <= {"converged", "unreachable"}, statuses
+    assert statuses.count("converged") >= 3, statuses

@@ -180,3 +180,35 @@ def test_the_drift_does_not_change_the_predicted_tip_velocity(arm):
     np.testing.assert_allclose(
         velocity[1.0], velocity[0.0], atol=1e-6 * np.abs(velocity[0.0]).max()
     )
+
+
+def test_measured_feedback_absorbs_a_five_percent_model_error_on_three_segments(arm):
+    """The plant's spring radius and rest length 5% off the model's, 0.1 mm noise. Measured on
+    this machine: the closed loop reaches 20 of 20 targets within 0.1 mm; the model's own
+    solution leaves the plant 1.2 mm off (median, up to 2.4 mm)."""
+    plant = stiffarm.Arm(
+        3, 6, rest_length=31.0 * 0.95, spring_radius=25.0 * 1.05, plate_radius=63.0
+    )
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH)
+    rng = np.random.default_rng(3)
+    open_loop = []
+    for trial in range(20):
+        length = rng.uniform(45.0, 70.0)
+        goal = plant.forward(rng.uniform(K_LOW, K_HIGH, (3, 6)), length).position
+        start = rng.uniform(K_LOW, K_HIGH, (3, 6))
+        closed = stiffarm.simulate(
+            ctrl,
+            start,
+            goal,
+            tendon_length=length,
+            plant=plant,
+            measurement_noise=0.1,
+            seed=trial,
+            tol=0.1,
+            t_max=100.0,
+        )
+        assert closed.converged, (trial, closed.status, closed.reason)
+        model = stiffarm.simulate(ctrl, start, goal, tendon_length=length, t_max=100.0)
+        assert model.converged
+        open_loop.append(np.linalg.norm(plant.forward(model.stiffness[-1], length).position - goal))
+    assert np.median(open_loop) > 0.5 and min(open_loop) > 0.1
