@@ -47,8 +47,11 @@ class StiffnessController:
     as ``dxi/dt = -gain A^-1 (xi - xi_des)`` and ``V = |xi - xi_des|^2`` (Eq. 22) decreases.
 
     Several segments (beyond the paper): ``Kdot`` (and, with ``tendon_limits``, the tendon rate)
-    makes the whole-arm Jacobian's predicted tip velocity match ``-gain (P - P_des)``. Its
-    convergence is local, not guaranteed like Lemma 4.1.
+    makes the whole-arm Jacobian's predicted tip velocity match ``-gain (P - P_des)`` by damped
+    least squares, approaching the stiffness bounds and each segment's plate-collision limit
+    (Eq. 3) within a fixed horizon rather than hitting them, so the law is continuous in time
+    and a run is the same at any ``dt`` to discretisation error. Its convergence is local, not
+    guaranteed like Lemma 4.1.
 
     Args:
         arm: the :class:`Arm`.
@@ -64,16 +67,27 @@ class StiffnessController:
             (several raise :class:`InvalidOptionError`).
         gain: one segment: N/(mm s), the factor in ``M Kdot = gain (xi - xi_des)``; several
             segments: 1/s, the rate of the target tip velocity ``-gain (P - P_des)``.
-        rate_limit: largest ``|dk_v/dt|``, N/mm/s, or ``None``.
+        rate_limit: largest ``|dk_v/dt|``, N/mm/s. ``"auto"`` (default): the widest range
+            ``max(k_max - k_min)`` per second, i.e. any spring may cross its whole range in
+            one second; set your springs' real rate where known. ``None``: no limit (Eq. 20-21
+            as the paper states them; one step may then jump a spring from bound to bound). A
+            step asking for more is slowed as a whole, keeping its direction. With a limit, a
+            moving tendon may cross its ``tendon_limits`` range in one second, and bounds are
+            approached within ``0.25 (k_max - k_min) / rate_limit`` seconds.
         uniformity: 1/s; pulls each ring's spread around its mean out at this rate within the
-            freedom the tracking leaves (the null space of ``M``), the paper's closing wish that
-            "the variation in stiffness around the segment is minimized". 0 (default) gives the
-            minimum-norm rate.
+            freedom the tracking leaves (changes that keep the predicted tip velocity, the null
+            space of ``M`` or the Jacobian), the paper's closing wish that "the variation in
+            stiffness around the segment is minimized". 0 (default) gives the minimum-norm rate.
         tendon_limits: several segments only: ``(low, high)`` tendon lengths in mm between
             which the controller may also move the tendon; ``None`` keeps it fixed.
+        damping: damped least squares, ``lambda = damping * sigma_max`` of the (rate-scaled)
+            Jacobian added as ``lambda^2 |Kdot|^2`` (dimensionless, >= 0). ``None``: 0 for one
+            segment (Eq. 27 exactly), 0.02 for several (a tip direction at most 5x weaker than
+            the strongest is tracked at >= 99% of the gain, weaker ones smoothly less).
 
-    Every step keeps ``k_min <= K + dt Kdot <= k_max`` and ``|Kdot| <= rate_limit``. The
-    settings are read-only (the core holds them): make a new controller to change one.
+    Every step keeps ``k_min <= K + dt Kdot <= k_max`` and ``|Kdot| <= rate_limit``. Each
+    step's small QP is solved exactly by a dense active-set method (clarabel as the fallback).
+    The settings are read-only (the core holds them): make a new controller to change one.
     """
 
     __slots__ = (
@@ -248,8 +262,10 @@ class ControlResult:
     Attributes:
         converged: whether ``error < tol`` was reached.
         time: seconds until ``error < tol`` first held, ``nan`` if never.
-        status: ``"converged"``, ``"unreachable"`` (no stiffness within the bounds holds the tip
-            at the target; nothing is simulated), ``"stalled"`` (above ``tol``, the controller
+        status: ``"converged"``, ``"unreachable"`` (known before any step: for one segment no
+            stiffness within the bounds holds the tip at the target; for several the target is
+            farther from the base than any pose spans; nothing is simulated), ``"stalled"``
+            (above ``tol``, the controller
             stopped moving, or its best error did not improve by 0.1% within the last
             ``0.1 t_max``, at least 50 steps), ``"time_limit"`` (still improving at ``t_max``),
             ``"solver_failed"`` (a step's solver failed) or ``"no_pose"`` (a step reached
@@ -306,7 +322,9 @@ def simulate(
     plate, the length of the chord that puts its face at the target); for several segments
     ``tendon_length`` (mm, default ``|target|``) is the starting tendon. A one-segment target
     that no stiffness within the bounds can hold (beyond the plate-collision limit, or outside
-    the bounds' reach) is reported as ``status="unreachable"`` without simulating.
+    the bounds' reach), or a several-segment target farther from the base than the tendon (the
+    top of ``tendon_limits`` when it moves) plus the plates spans, is reported as
+    ``status="unreachable"`` without simulating.
 
     Args:
         controller: a :class:`StiffnessController`.
