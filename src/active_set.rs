@@ -49,25 +49,21 @@ impl DenseQp<'_> {
         if !feasible_start {
             return None;
         }
-        let scale = self
-            .lower
-            .iter()
-            .chain(self.upper)
-            .filter(|v| v.is_finite())
-            .fold(1e-300_f64, |m, v| m.max(v.abs()));
-        let tolerance = 1e-13 * scale;
         let mut x = DVector::zeros(n);
         let mut held = vec![Held::Free; n];
         let mut working: Vec<usize> = Vec::new(); // active rows of G
                                                   // After a full Newton step x is the working set's minimiser: the next step is zero but
                                                   // for rounding (of the KKT system's condition number times eps, far above eps).
         let mut at_minimiser = false;
+        // The first step (to the unconstrained minimiser) sets the problem's scale.
+        let mut tolerance = None;
         for _ in 0..(10 * (n + rows.nrows()) + 20) {
             let gradient = self.hessian * &x + self.linear;
             let free: Vec<usize> = (0..n).filter(|&i| held[i] == Held::Free).collect();
             let (step, multipliers) =
                 self.newton_step(&free, &gradient, equality, rows, &working)?;
             let step_size = step.amax();
+            let tolerance = *tolerance.get_or_insert(1e-13 * step_size);
             if at_minimiser || step_size <= tolerance.max(1e-15 * x.amax()) {
                 at_minimiser = false;
                 // A KKT point of the working set: drop the most negative multiplier, if any.

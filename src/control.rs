@@ -256,12 +256,13 @@ impl StiffnessController {
         .filter(|&rate| rate > 0.0);
         let damping = match settings.damping {
             Some(value) => {
-                if !(value.is_finite() && value >= 0.0) {
+                // Beyond 1e6 the step is ~0 in every direction (lambda^2 overflows near 1e154).
+                if !(0.0..=1e6).contains(&value) {
                     return Err(Error::invalid(
                         "damping",
                         "",
                         value,
-                        "finite and >= 0, or None",
+                        "0 <= damping <= 1e6, or None",
                     ));
                 }
                 value

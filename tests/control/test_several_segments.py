@@ -75,9 +75,19 @@ def test_rate_limit_and_damping_are_validated(arm):
     for bad in (0.0, -1.0, np.nan, np.inf):
         with pytest.raises(ValueError, match="rate_limit"):
             stiffarm.StiffnessController(arm, K_LOW, K_HIGH, rate_limit=bad)
-    for bad in (-0.1, np.nan, np.inf):
+    for bad in (-0.1, np.nan, np.inf, 1e300):
         with pytest.raises(ValueError, match="damping"):
             stiffarm.StiffnessController(arm, K_LOW, K_HIGH, damping=bad)
+
+
+# Found by probing: the active-set solver took its tolerance from the box, so a rate limit of
+# 1e300 N/mm/s (a box of 1e300) made every step "zero" and the run stalled at its start.
+@pytest.mark.parametrize("rate_limit", [1e300, None])
+def test_an_enormous_rate_limit_acts_as_none(arm, rate_limit):
+    target = arm.forward(EXAMPLE_RING, 55.0).position
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, rate_limit=rate_limit)
+    run = stiffarm.simulate(ctrl, np.full((3, 6), 1.5), target, tendon_length=55.0, t_max=20.0)
+    assert run.converged, (run.status, run.reason)
 
 
 def test_the_issue_example_is_smooth_and_the_same_at_dt_0_01_and_0_001(arm):
