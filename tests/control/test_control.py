@@ -169,7 +169,8 @@ def test_unreachable_targets_are_reported_without_hanging(segment):
 
 def test_multi_segment_control_reaches_random_targets():
     """Beyond the paper: a 3-segment arm (Table I geometry) driven by the whole-arm Jacobian,
-    tendon moving within (40, 93) mm. Local convergence, so "most", not all, is the claim."""
+    tendon moving within (40, 93) mm. Convergence is local, but since issue 15's smooth law
+    (damped, rate-limited, bounds and plate limits approached) every one of these converges."""
     arm = stiffarm.Arm(3, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
     rng = np.random.default_rng(3)
     results = {}
@@ -190,7 +191,7 @@ def test_multi_segment_control_reaches_random_targets():
             assert run.tendon_length.min() >= 40.0 - 1e-9 and run.tendon_length.max() <= 93.0
             converged += run.converged
         results[method] = converged
-    assert results["qp"] >= 12 and results["pinv"] >= 12, results
+    assert results == {"qp": 15, "pinv": 15}, results
 
 
 def test_controller_bad_input(segment):
