@@ -55,16 +55,15 @@ impl DenseQp<'_> {
                                                   // After a full Newton step x is the working set's minimiser: the next step is zero but
                                                   // for rounding (of the KKT system's condition number times eps, far above eps).
         let mut at_minimiser = false;
-        // The first step (to the unconstrained minimiser) sets the problem's scale.
-        let mut tolerance = None;
         for _ in 0..(10 * (n + rows.nrows()) + 20) {
             let gradient = self.hessian * &x + self.linear;
             let free: Vec<usize> = (0..n).filter(|&i| held[i] == Held::Free).collect();
             let (step, multipliers) =
                 self.newton_step(&free, &gradient, equality, rows, &working)?;
-            let step_size = step.amax();
-            let tolerance = *tolerance.get_or_insert(1e-13 * step_size);
-            if at_minimiser || step_size <= tolerance.max(1e-15 * x.amax()) {
+            // Zero to rounding in every component of its own size; a step of pure rounding
+            // noise is taken and flags the minimiser, so this only saves an iteration.
+            let negligible = (0..n).all(|i| step[i].abs() <= 1e-15 * x[i].abs());
+            if at_minimiser || negligible {
                 at_minimiser = false;
                 // A KKT point of the working set: drop the most negative multiplier, if any.
                 // Bounds' multipliers come from the Lagrangian's gradient on the held variables.
@@ -217,6 +216,26 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
         }
+    }
+
+    /// Found by review: a tolerance taken from the first step's size stopped this at
+    /// (1, 1e-16); the answer is (1, 0.01).
+    #[test]
+    fn badly_scaled_components_are_solved_each_to_its_own_size() {
+        let hessian = DMatrix::identity(2, 2);
+        let linear = DVector::from_vec(vec![-1e14, -1e-2]);
+        let x = DenseQp {
+            hessian: &hessian,
+            linear: &linear,
+            equality: None,
+            inequality: None,
+            lower: &[-1.0, -1.0],
+            upper: &[1.0, 1.0],
+        }
+        .solve()
+        .unwrap();
+        assert_eq!(x[0], 1.0);
+        assert!((x[1] - 0.01).abs() < 1e-17, "{}", x[1]);
     }
 
     /// Random problems of the controller's shape (a rank-3 fit of 18-19 rates plus damping,

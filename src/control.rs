@@ -153,6 +153,13 @@ struct RateBox {
     scale: Vec<f64>,
 }
 
+/// A moving tendon stays below this fraction of the rest lengths' sum: at the sum every
+/// segment is slack at its rest length and stiffness has no authority over the tip.
+const SLACK_FRACTION: f64 = 0.999;
+
+/// The tendon is kept this fraction above Eq. 18's shortest tendon for the stiffness.
+const ADMISSIBLE_MARGIN: f64 = 0.01;
+
 /// With a rate limit, a step's fit may drive a variable at most at its distance to a bound
 /// divided by this fraction of the time its whole range takes at the limit (0.25 s for the
 /// default limit): a spring slows down within the last quarter of its range and meets its
@@ -425,7 +432,7 @@ impl StiffnessController {
     /// `dt` within the rate limit. Contains 0 whenever the stiffness is within its bounds.
     fn rate_box(&self, stiffness: &[f64], dt: f64) -> RateBox {
         let mut bounds =
-            RateBox::with_capacity(stiffness.len() + 1, self.uniformity_drift(stiffness));
+            RateBox::with_capacity(stiffness.len() + 1, self.uniformity_drift(stiffness, dt));
         for (i, &k) in stiffness.iter().enumerate() {
             let range = (k, self.settings.k_min[i], self.settings.k_max[i]);
             bounds.push(range, dt, self.rate_limit);
@@ -434,17 +441,23 @@ impl StiffnessController {
     }
 
     /// The null-space drift `z = -uniformity (K - mean(K))`, ring by ring.
-    fn uniformity_drift(&self, stiffness: &[f64]) -> DVector<f64> {
+    /// The rate is at most `0.1 / dt`, a guard on the discretisation only: in continuous time
+    /// the null-space drift moves the tip not at all, but each step of it does by
+    /// `O(dt^2 |drift|^2)`, and faster drifts stalled 13 of 15 three-segment runs at
+    /// `uniformity = 300`, `dt = 0.01` (explicit Euler on `dK/dt = -u (K - mean)` also steps
+    /// past the mean for `u dt > 1`).
+    fn uniformity_drift(&self, stiffness: &[f64], dt: f64) -> DVector<f64> {
         let m = self.arm.n_springs();
         let mut z = DVector::zeros(stiffness.len());
-        if self.settings.uniformity > 0.0 {
+        let uniformity = self.settings.uniformity.min(0.1 / dt);
+        if uniformity > 0.0 {
             for (ring, drift) in stiffness
                 .chunks_exact(m)
                 .zip(z.as_mut_slice().chunks_exact_mut(m))
             {
                 let mean = ring.iter().sum::<f64>() / m as f64;
                 for (slot, &k) in drift.iter_mut().zip(ring) {
-                    *slot = -self.settings.uniformity * (k - mean);
+                    *slot = -uniformity * (k - mean);
                 }
             }
         }
@@ -625,13 +638,16 @@ impl StiffnessController {
             DVector::from_column_slice((-(position - target) * self.settings.gain).as_slice());
         if moves {
             let (t_lo, t_hi) = self.settings.tendon_limits.expect("moves_tendon");
-            // The tendon must also stay above what Eq. 18 admits for this stiffness.
-            let admissible = crate::lengths::shortest_tendon(
-                self.arm.segments().iter().map(|s| s.rest_length),
-                scratch.pose.axial_stiffness(),
-            ) * 1.02;
+            // Above the rest lengths' sum every segment is slack and stiffness has no
+            // authority; what Eq. 18 admits below is kept by the barrier's tendon row.
+            let slack = self
+                .arm
+                .segments()
+                .iter()
+                .map(|s| s.rest_length)
+                .sum::<f64>();
             bounds.push(
-                (tendon, t_lo.max(admissible), t_hi),
+                (tendon, t_lo, t_hi.min(SLACK_FRACTION * slack).max(tendon)),
                 dt,
                 self.tendon_rate_limit,
             );
@@ -641,7 +657,7 @@ impl StiffnessController {
             }
         }
         let mut x = vec![0.0; columns];
-        let (rows, floors) = self.plate_limit_barrier(&scratch.pose, &scratch.jacobian, moves, dt);
+        let (rows, floors) = self.barrier(&scratch.pose, &scratch.jacobian, (tendon, moves), dt);
         let goal = RateGoal {
             jac: &jac,
             weight: &DMatrix::identity(3, 3),
@@ -653,18 +669,19 @@ impl StiffnessController {
         Ok((info, if moves { x[n] } else { 0.0 }))
     }
 
-    /// The plate-limit barrier of several segments: rows `G` and floors `h` of `G x >= h`,
-    /// `G` the gradient of each free segment's margin to its plate-collision limit (Eq. 3) and
-    /// `h = -margin / horizon`. A segment may approach its limit at most at the rate that
-    /// closes the margin within the horizon (the stiffness bounds' [`BOUND_HORIZON`] rule), so
-    /// it nears the limit exponentially and the law stays continuous: on the limit the arm's
-    /// Jacobian changes abruptly, and a law that steps onto it and off again chatters. A
+    /// The barrier of several segments: rows `G` and floors `h` of `G x >= h`, one per free
+    /// segment's margin `g` to its plate-collision limit (Eq. 3) and one for the tendon's
+    /// margin to Eq. 18's shortest tendon, each `dg/dt >= -g / horizon`: a margin may close at
+    /// most at the rate that closes it within the horizon (the stiffness bounds'
+    /// [`BOUND_HORIZON`] rule), so the limit is neared exponentially and the law stays
+    /// continuous. On a plate limit the arm's Jacobian changes abruptly, and a law that steps
+    /// onto it and off again chatters; below the shortest tendon there is no pose at all. A
     /// segment already held by its limit is left out (it slides along it).
-    fn plate_limit_barrier(
+    fn barrier(
         &self,
         pose: &ArmPose,
         jacobian: &PositionJacobian,
-        with_tendon: bool,
+        (tendon, with_tendon): (f64, bool),
         dt: f64,
     ) -> (DMatrix<f64>, Vec<f64>) {
         let (margins, gradient) = self.arm.plate_limit_margins(pose, jacobian, with_tendon);
@@ -677,8 +694,37 @@ impl StiffnessController {
         let free: Vec<usize> = (0..margins.len())
             .filter(|&i| !pose.segments[i].at_limit && gradient.row(i).iter().any(|&g| g != 0.0))
             .collect();
-        let rows = gradient.select_rows(&free);
-        let floors = free.iter().map(|&i| -margins[i] / horizon).collect();
+        let mut rows = gradient.select_rows(&free).insert_row(free.len(), 0.0);
+        let mut floors: Vec<f64> = free.iter().map(|&i| -margins[i] / horizon).collect();
+        // Eq. 18: l_t > shortest(K) = sum l0 - m C, m = min_i l0_i K_i, C = sum_j 1/K_j, with
+        // K_i the ring's sum (paper lengths, the controller's model). Keep
+        // g = l_t - (1 + ADMISSIBLE_MARGIN) shortest(K) from closing faster than g / horizon.
+        let rest: Vec<f64> = self.arm.segments().iter().map(|s| s.rest_length).collect();
+        let axial = pose.axial_stiffness();
+        let shortest = crate::lengths::shortest_tendon(rest.iter().copied(), axial);
+        let (weakest, least) = (0..axial.len())
+            .map(|i| (i, rest[i] * axial[i]))
+            .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+        let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
+        let factor = 1.0 + ADMISSIBLE_MARGIN;
+        let row = rows.nrows() - 1;
+        let m = self.arm.n_springs();
+        for j in 0..axial.len() {
+            let through_min = if j == weakest {
+                rest[j] * compliance
+            } else {
+                0.0
+            };
+            // d shortest / dK_j, and dK_j/dk_jv = 1.
+            let slope = -through_min + least / (axial[j] * axial[j]);
+            for v in 0..m {
+                rows[(row, j * m + v)] = -factor * slope;
+            }
+        }
+        if with_tendon {
+            rows[(row, axial.len() * m)] = 1.0;
+        }
+        floors.push(-(tendon - factor * shortest).max(0.0) / horizon);
         (rows, floors)
     }
 
@@ -755,12 +801,39 @@ impl StiffnessController {
         let row_space: Vec<usize> = (0..svd.singular_values.len())
             .filter(|&i| svd.singular_values[i] > 1e-10 * largest)
             .collect();
-        let damping = (self.damping * largest).powi(2);
+        // Damping is relative to the springs' own authority: a moving tendon's column (scaled
+        // by its rate limit, which grows with its range) must not damp the springs away.
+        let springs = self.arm.n_stiffness();
+        let spring_largest = if n > springs {
+            fit.columns(0, springs).singular_values().max()
+        } else {
+            largest
+        };
+        let damping = (self.damping * spring_largest).powi(2);
         let target = root.transpose() * wanted;
+        let qp_step = || -> Result<DVector<f64>> {
+            // min |G u - w|^2 + (lambda^2 + rho) |u|^2; rho, tiny against G^T G, only makes
+            // the minimiser unique (the minimum-norm one) when lambda = 0.
+            let normal = fit.transpose() * &fit;
+            let rho = 1e-5 * normal.trace() / n as f64;
+            let hessian = (normal + DMatrix::identity(n, n) * (damping + rho)) * 2.0;
+            let linear = -(fit.transpose() * &target) * 2.0;
+            let problem = BoxQp {
+                hessian: &hessian,
+                linear: &linear,
+                equality: None,
+                inequality: barrier.as_ref().map(|(g, h)| (g, h.as_slice())),
+                lower: &fit_lower,
+                upper: &fit_upper,
+            };
+            match problem.solve_small()? {
+                QpOutcome::Solved(solution) => Ok(DVector::from_vec(solution)),
+                QpOutcome::Infeasible => Err(infeasible_step()),
+            }
+        };
         let mut u = match self.settings.method {
             ControlMethod::Pinv => {
-                // Eq. 20 (damped): u = sum sigma/(sigma^2 + lambda^2) v (u_i . w), clipped to
-                // the box.
+                // Eq. 20 (damped): u = sum sigma/(sigma^2 + lambda^2) v (u_i . w).
                 let u_left = svd.u.as_ref().expect("svd with u");
                 let mut solution = DVector::zeros(n);
                 for &i in &row_space {
@@ -769,49 +842,22 @@ impl StiffnessController {
                         sigma / (sigma * sigma + damping) * u_left.column(i).dot(&target);
                     solution += v_t.row(i).transpose() * coefficient;
                 }
-                for i in 0..n {
-                    solution[i] = solution[i].clamp(fit_lower[i], fit_upper[i]);
-                }
-                if keeps_off(&solution) {
-                    solution
+                let fits =
+                    (0..n).all(|i| fit_lower[i] <= solution[i] && solution[i] <= fit_upper[i]);
+                if barrier.is_some() && !(fits && keeps_off(&solution)) {
+                    // Several segments: where the bounds or the barrier bind, clipping removes
+                    // what the tip needs (and a projection onto the barrier can leave nothing):
+                    // the bounded least squares of Eq. 21 redistributes it.
+                    qp_step()?
                 } else {
-                    // Projected onto the barrier as the clipping projects onto the box.
-                    let hessian = DMatrix::identity(n, n) * 2.0;
-                    let linear = -&solution * 2.0;
-                    let problem = BoxQp {
-                        hessian: &hessian,
-                        linear: &linear,
-                        equality: None,
-                        inequality: barrier.as_ref().map(|(g, h)| (g, h.as_slice())),
-                        lower: &fit_lower,
-                        upper: &fit_upper,
-                    };
-                    match problem.solve_small()? {
-                        QpOutcome::Solved(solution) => DVector::from_vec(solution),
-                        QpOutcome::Infeasible => return Err(infeasible_step()),
+                    // Eq. 20's clipping (one segment).
+                    for i in 0..n {
+                        solution[i] = solution[i].clamp(fit_lower[i], fit_upper[i]);
                     }
+                    solution
                 }
             }
-            ControlMethod::Qp | ControlMethod::Lyapunov => {
-                // min |G u - w|^2 + (lambda^2 + rho) |u|^2; rho, tiny against G^T G, only
-                // makes the minimiser unique (the minimum-norm one) when lambda = 0.
-                let normal = fit.transpose() * &fit;
-                let rho = 1e-5 * normal.trace() / n as f64;
-                let hessian = (normal + DMatrix::identity(n, n) * (damping + rho)) * 2.0;
-                let linear = -(fit.transpose() * &target) * 2.0;
-                let problem = BoxQp {
-                    hessian: &hessian,
-                    linear: &linear,
-                    equality: None,
-                    inequality: barrier.as_ref().map(|(g, h)| (g, h.as_slice())),
-                    lower: &fit_lower,
-                    upper: &fit_upper,
-                };
-                match problem.solve_small()? {
-                    QpOutcome::Solved(solution) => DVector::from_vec(solution),
-                    QpOutcome::Infeasible => return Err(infeasible_step()),
-                }
-            }
+            ControlMethod::Qp | ControlMethod::Lyapunov => qp_step()?,
         };
         // The rate limit slows the whole step, keeping its direction: clipping rates one by
         // one would turn it with every step and chatter from bound to bound. Slowing keeps

@@ -216,8 +216,9 @@ pub fn single_segment_unreachable(
 
 /// Before simulating several segments: is the target farther from the base than any pose
 /// reaches? The tip is the end of a chain of chords (of lengths `d_i`, summing to the tendon,
-/// DESIGN.md) and plate thicknesses, so `|P| <= l_t + sum t_i` (`l_t` the tendon, or the top
-/// of `tendon_limits` when it moves). `None` when the target is within that span: nearer
+/// DESIGN.md, and each at most its rest length) and plate thicknesses, so
+/// `|P| <= min(l_t, sum l0) + sum t_i` (`l_t` the tendon, or the top of `tendon_limits` when it
+/// moves). `None` when the target is within that span: nearer
 /// targets may still be out of reach (the bounds, the plate limits), which no local solve can
 /// prove; the run then ends `stalled` when it stops making progress.
 pub fn several_segments_unreachable(
@@ -234,6 +235,9 @@ pub fn several_segments_unreachable(
         _ => tendon,
     };
     let thickness: f64 = arm.segments().iter().map(|s| s.plate_thickness).sum();
+    // A tendon beyond the rest lengths' sum is slack: the arm is straight at its rest lengths.
+    let rest: f64 = arm.segments().iter().map(|s| s.rest_length).sum();
+    let longest = longest.min(rest);
     let span = longest + thickness;
     let distance = crate::geometry::length_of(target);
     // Rounding: a target `forward` put on a straight, fully stretched arm lies on the span.
@@ -454,6 +458,14 @@ pub fn simulate_checked(
                 } else {
                     Outcome::Unreachable(reason)
                 };
+                return Ok(trajectory);
+            }
+            Err(Error::Unreachable(reason)) => {
+                // Mid-run: the stiffness lost its authority (segments slack at their rest
+                // lengths): the run can go no further.
+                trajectory.outcome = Outcome::Stalled(format!(
+                    "the controller lost its authority over the tip at t = {time} s: {reason}"
+                ));
                 return Ok(trajectory);
             }
             Err(Error::Solver(reason)) => {

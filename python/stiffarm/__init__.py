@@ -17,7 +17,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from . import paper
 from ._arm import Arm, Jacobian, Pose
-from ._control import ControlResult, StiffnessController, simulate
+from ._control import ControlAction, ControlResult, StiffnessController, simulate
 from ._core import get_threads, set_threads
 from ._core import thread_setting_problem as _thread_setting_problem
 from ._errors import (
@@ -45,6 +45,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
 
 __all__ = [
     "Arm",
+    "ControlAction",
     "ControlResult",
     "FitResult",
     "InvalidOptionError",

@@ -19,8 +19,18 @@ from ._errors import invalid
 Method = Literal["qp", "pinv", "lyapunov"]
 
 
-def _optional_float(value: Optional[float]) -> Optional[float]:
-    return None if value is None else float(value)
+def _real(name: str, value: object) -> float:
+    """One real number, or ``StiffarmError`` naming ``name`` (``True`` is no rate)."""
+    if isinstance(value, (bool, np.bool_)):
+        raise invalid(name, f"got {value!r}, expected a real number")
+    array = as_float_array(name, value)
+    if array.ndim != 0:
+        raise invalid(name, f"expected one number, got shape {array.shape}")
+    return float(array)
+
+
+def _optional_real(name: str, value: object) -> Optional[float]:
+    return None if value is None else _real(name, value)
 
 
 def _target(value: ArrayLike, name: str = "target") -> list:
@@ -121,20 +131,28 @@ class StiffnessController:
                     "tendon_limits",
                     "a one-segment controller sets the tendon to |target| (Sec. IV); pass None",
                 )
-            tendon_limits = tuple(float(v) for v in tendon_limits)
-            if len(tendon_limits) != 2:
+            if np.ndim(tendon_limits) != 1 or len(tendon_limits) != 2:
                 raise invalid("tendon_limits", "expected (low, high) in mm")
+            tendon_limits = (
+                _real("tendon_limits", tendon_limits[0]),
+                _real("tendon_limits", tendon_limits[1]),
+            )
         low, high = per_spring("k_min", k_min, arm), per_spring("k_max", k_max, arm)
         if not (rate_limit is None or isinstance(rate_limit, str)):
-            rate_limit = float(rate_limit)
-        rates = (float(gain), rate_limit, float(uniformity), _optional_float(damping))
+            rate_limit = _real("rate_limit", rate_limit)
+        rates = (
+            _real("gain", gain),
+            rate_limit,
+            _real("uniformity", uniformity),
+            _optional_real("damping", damping),
+        )
         self._core = _core.ControllerCore(
             arm._core, method, rates, (low.tolist(), high.tolist()), tendon_limits
         )
         self._arm = arm
         self._method = method
-        self._gain = float(gain)
-        self._uniformity = float(uniformity)
+        self._gain = rates[0]
+        self._uniformity = rates[2]
         self._k_min = low.reshape(arm.n_segments, arm.n_springs)
         self._k_max = high.reshape(arm.n_segments, arm.n_springs)
         for bounds in (self._k_min, self._k_max):
@@ -243,16 +261,54 @@ class StiffnessController:
         kdot, _, _, _ = self._step(stiffness, target, dt, tendon_length, measured_position)
         return kdot
 
+    def action(
+        self,
+        stiffness: ArrayLike,
+        target: ArrayLike,
+        dt: float = 0.01,
+        tendon_length: Optional[float] = None,
+        measured_position: Optional[ArrayLike] = None,
+    ) -> ControlAction:
+        """One control action in full, for running the law on hardware: the stiffness rate,
+        the tendon rate (mm/s; 0 unless ``tendon_limits`` let the tendon move), the error fed
+        back (mm) and whether a bound or rate limit shaped the step. Arguments as
+        :meth:`rate`."""
+        kdot, tendon_rate, error, bound = self._step(
+            stiffness, target, dt, tendon_length, measured_position
+        )
+        return ControlAction(kdot, float(tendon_rate), float(error), bool(bound))
+
     def _step(self, stiffness, target, dt, tendon_length, measured_position=None):
         target = _target(target)
-        tendon = math.hypot(*target) if tendon_length is None else float(tendon_length)
+        tendon = (
+            math.hypot(*target) if tendon_length is None else _real("tendon_length", tendon_length)
+        )
         measured = None
         if measured_position is not None:
             measured = _target(measured_position, "measured_position")
         kdot, tendon_rate, error, bound = self._core.rate(
-            (_stiffness(self._arm, "stiffness", stiffness), target, tendon), float(dt), measured
+            (_stiffness(self._arm, "stiffness", stiffness), target, tendon),
+            _real("dt", dt),
+            measured,
         )
         return kdot.reshape(self._arm.n_segments, self._arm.n_springs), tendon_rate, error, bound
+
+
+@dataclass(frozen=True)
+class ControlAction:
+    """One step of the controller (from :meth:`StiffnessController.action`).
+
+    Attributes:
+        stiffness_rate: ``Kdot``, ``(n_segments, n_springs)`` N/mm/s.
+        tendon_rate: mm/s (0 unless the tendon moves).
+        error: ``|P - P_des|`` mm of the position fed back (measured, where given).
+        bound_active: whether a stiffness bound or rate limit shaped the step.
+    """
+
+    stiffness_rate: np.ndarray
+    tendon_rate: float
+    error: float
+    bound_active: bool
 
 
 @dataclass(frozen=True)
@@ -353,7 +409,9 @@ def simulate(
     """
     arm = controller.arm
     target_list = _target(target)
-    tendon = math.hypot(*target_list) if tendon_length is None else float(tendon_length)
+    tendon = (
+        math.hypot(*target_list) if tendon_length is None else _real("tendon_length", tendon_length)
+    )
     if plant is not None and not isinstance(plant, Arm):
         raise invalid("plant", f"expected an Arm or None, got {type(plant).__name__}")
     noise_array = as_float_array("measurement_noise", measurement_noise)
@@ -380,7 +438,7 @@ def simulate(
 
     status, reason, t, stiffness, position, error, tendon_path, bound = controller._core.simulate(
         (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon),
-        (float(dt), float(t_max), float(tol), records),
+        (_real("dt", dt), _real("t_max", t_max), _real("tol", tol), records),
         observe,
         feedback,
     )

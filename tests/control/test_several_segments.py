@@ -222,3 +222,103 @@ def test_measured_feedback_absorbs_a_five_percent_model_error_on_three_segments(
         assert model.converged
         open_loop.append(np.linalg.norm(plant.forward(model.stiffness[-1], length).position - goal))
     assert np.median(open_loop) > 0.5 and min(open_loop) > 0.1
+
+
+# Found by an independent review of this change (each failed before its fix).
+
+
+def test_a_tendon_driven_slack_ends_with_a_status_and_the_span_stops_at_the_rest_lengths(arm):
+    # The span is the rest lengths' sum (93 mm) when the tendon limit is longer: 96 mm is out.
+    free = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=(40.0, 100.0))
+    run = stiffarm.simulate(free, np.full((3, 6), 1.5), [0.0, 0.0, 96.0], tendon_length=60.0)
+    assert run.status == "unreachable" and "beyond the 93.0000 mm" in run.reason
+    # A target just short of it is reached without the tendon going slack (it used to raise
+    # "no authority" mid-run and lose the trajectory).
+    run = stiffarm.simulate(free, np.full((3, 6), 1.5), [0.0, 0.0, 92.0], tendon_length=60.0)
+    assert run.converged, (run.status, run.reason)
+    assert run.tendon_length.max() < 93.0
+
+
+@pytest.mark.parametrize("limits", [None, (30.0, 80.0)])
+def test_short_tendon_targets_are_reached_without_leaving_eq18(arm, limits):
+    """Short tendons: the stiffness must keep Eq. 18's shortest tendon below the tendon, which
+    the controller now keeps as a margin (it used to end `no_pose`, 1 in 50 runs)."""
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=limits)
+    rng = np.random.default_rng(5)
+    runs = 0
+    while runs < 30:
+        length = rng.uniform(30.0 if limits else 35.0, 50.0)
+        ring, start = rng.uniform(K_LOW, K_HIGH, (3, 6)), rng.uniform(K_LOW, K_HIGH, (3, 6))
+        try:  # both must have a pose at this tendon
+            target = arm.forward(ring, length).position
+            arm.forward(start, length)
+        except stiffarm.TendonTooShortError:
+            continue
+        run = stiffarm.simulate(ctrl, start, target, tendon_length=length, t_max=200.0)
+        assert run.converged, (length, run.status, run.reason)
+        runs += 1
+
+
+def test_pinv_on_three_segments_reaches_the_issue_target(arm):
+    # Clipping and the plate-limit barrier left pinv's step ~1e-5 N/mm/s: it stalled at 26 mm.
+    target = arm.forward(EXAMPLE_RING, 55.0).position
+    initial = np.clip(np.random.default_rng(0).uniform(0.3, 2.9, (3, 6)), 0.3, 2.9)
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, method="pinv")
+    for start in (initial, np.full((3, 6), 1.5)):
+        run = stiffarm.simulate(ctrl, start, target, tendon_length=55.0, t_max=200.0)
+        assert run.converged, (run.status, run.reason)
+
+
+def test_a_wide_tendon_range_does_not_damp_the_springs(arm):
+    # The tendon column, scaled by its range, used to set the damping: (35, 5000) mm never
+    # converged, (35, 500) took ~100 s. The damping is now the springs' own.
+    target = arm.forward(EXAMPLE_RING, 55.0).position
+    rng = np.random.default_rng(1)
+    starts = [rng.uniform(K_LOW, K_HIGH, (3, 6)) for _ in range(3)]
+    times = {}
+    for limits in ((40.0, 80.0), (35.0, 500.0)):
+        ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=limits)
+        runs = [stiffarm.simulate(ctrl, s, target, tendon_length=55.0, t_max=200.0) for s in starts]
+        assert all(run.converged for run in runs)
+        times[limits] = max(run.time for run in runs)
+    assert times[(35.0, 500.0)] < 1.5 * times[(40.0, 80.0)]
+
+
+def test_a_fast_uniformity_does_not_stall_the_tracking(arm):
+    # uniformity = 300 at dt = 0.01 stalled 13 of 15 runs: each step of null-space drift moves
+    # the tip by O(dt^2 |drift|^2). The drift rate is now capped at 0.1 / dt.
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, uniformity=300.0)
+    rng = np.random.default_rng(9)
+    for _ in range(8):
+        length = rng.uniform(45.0, 70.0)
+        target = arm.forward(rng.uniform(K_LOW, K_HIGH, (3, 6)), length).position
+        run = stiffarm.simulate(
+            ctrl, rng.uniform(K_LOW, K_HIGH, (3, 6)), target, tendon_length=length, t_max=200.0
+        )
+        assert run.converged, (run.status, run.reason)
+
+
+def test_action_gives_the_tendon_rate_and_inputs_are_named(arm):
+    free = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=TENDON_LIMITS)
+    action = free.action(np.full((3, 6), 1.5), [5.0, 0.0, 50.0], tendon_length=55.0)
+    assert isinstance(action, stiffarm.ControlAction)
+    assert action.stiffness_rate.shape == (3, 6) and action.tendon_rate < 0.0  # shorten to 50
+    np.testing.assert_array_equal(
+        action.stiffness_rate, free.rate(np.full((3, 6), 1.5), [5.0, 0.0, 50.0], tendon_length=55.0)
+    )
+    for bad in (
+        dict(gain=None),
+        dict(uniformity=None),
+        dict(rate_limit=True),
+        dict(damping=[1.0, 2.0]),
+        dict(tendon_limits=(None, 80.0)),
+        dict(tendon_limits=5.0),
+    ):
+        (name,) = bad
+        with pytest.raises(stiffarm.StiffarmError, match=name) as info:
+            stiffarm.StiffnessController(arm, K_LOW, K_HIGH, **bad)
+        assert info.value.argument == name
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH)
+    for name in ("dt", "t_max", "tol"):
+        with pytest.raises(stiffarm.StiffarmError, match=name):
+            stiffarm.simulate(ctrl, np.full((3, 6), 1.5), [5.0, 0.0, 50.0], **{name: None})
