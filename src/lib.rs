@@ -25,6 +25,7 @@ pub mod gradients;
 pub mod inverse;
 #[cfg_attr(not(feature = "python"), allow(dead_code))]
 pub(crate) mod kernels;
+pub mod law;
 pub mod lengths;
 pub mod ring;
 pub mod segment;

@@ -30,6 +30,7 @@ from ._errors import (
     UnreachableError,
 )
 from ._fit import FitResult, fit_stiffness
+from ._law import SpringLaw
 from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
 from ._solve import StiffnessSolution, solve_stiffness
 
@@ -57,6 +58,7 @@ __all__ = [
     "ReachableBoundary",
     "ReachableSample",
     "SolverError",
+    "SpringLaw",
     "StiffarmError",
     "StiffnessController",
     "StiffnessSolution",

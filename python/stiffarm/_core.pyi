@@ -12,6 +12,7 @@ __all__ = [
     "NoPoseError",
     "NotDifferentiableError",
     "SolverError",
+    "SpringLawCore",
     "StiffarmError",
     "TendonTooShortError",
     "UnreachableError",
@@ -103,6 +104,18 @@ class ArmCore:
         modes: Tuple[_Lengths, _Workspace],
         stop: Tuple[float, int],
     ) -> Tuple[list[float], float, float, int]: ...
+
+@final
+class SpringLawCore:
+    @staticmethod
+    def linear() -> SpringLawCore: ...
+    @staticmethod
+    def polynomial(coefficients: list[float]) -> SpringLawCore: ...
+    @staticmethod
+    def table(compression: list[float], force: list[float]) -> SpringLawCore: ...
+    def evaluate(self, delta: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def least_slope(self, low: float, high: float) -> Tuple[float, float]: ...
+    def check_stiffening(self, low: float, high: float) -> None: ...
 
 @final
 class ControllerCore:

@@ -4,6 +4,7 @@ mod arm;
 mod batch;
 mod control;
 mod errors;
+mod law;
 
 use pyo3::prelude::*;
 
@@ -18,6 +19,9 @@ mod _core {
 
     #[pymodule_export]
     use super::control::ControllerCore;
+
+    #[pymodule_export]
+    use super::law::SpringLawCore;
 
     #[pymodule_export]
     const CORE_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,0 +1,448 @@
+//! Spring laws (issue 16, the paper's first future work: its TPU springs are not linear): the
+//! force of a spring of tunable stiffness 1 N/mm as a function of its compression.
+//!
+//! A spring of stiffness `k_v` under compression `delta = l0 - l` (mm, compression positive)
+//! pushes with `F = k_v f(delta)` (N) and stores `k_v W(delta)`, `W(delta) = integral_0^delta f`
+//! (N mm). `f(0) = 0`: the rest length is where the spring is unloaded. The linear law
+//! `f(delta) = delta` is the paper's (Eq. 7). Each law must stiffen, `f' > 0`, over the
+//! compressions a pose uses: then every spring's energy is convex in its length and, the
+//! lengths being affine in a segment's `(d, s)` under the paper's constraints, the segment's
+//! energy stays convex with one minimum.
+
+use crate::error::{Error, Result};
+
+/// A force law per unit tunable stiffness.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SpringLaw {
+    /// `f(delta) = delta` (the paper's).
+    Linear,
+    /// `f(delta) = delta + c[0] delta^2 + c[1] delta^3 + ...`, `c[j]` in mm^-(j+1).
+    Polynomial(Vec<f64>),
+    /// A measured curve, interpolated by monotone piecewise-cubic Hermite interpolation
+    /// (PCHIP, Fritsch and Butland's slopes as in SciPy's `PchipInterpolator`), extended
+    /// linearly with the end slopes beyond the measured range (C1 throughout).
+    Table(Table),
+}
+
+/// The nodes and slopes of a tabulated law.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    compression: Vec<f64>,
+    force: Vec<f64>,
+    slope: Vec<f64>,
+    /// `W` at each node.
+    energy: Vec<f64>,
+}
+
+impl SpringLaw {
+    /// A polynomial law, validated: finite coefficients (trailing zeros trimmed).
+    pub fn polynomial(coefficients: &[f64]) -> Result<Self> {
+        for (j, &c) in coefficients.iter().enumerate() {
+            if !c.is_finite() {
+                return Err(Error::invalid(
+                    "coefficients",
+                    format!("c[{j}]"),
+                    c,
+                    "finite (mm^-(j+1))",
+                ));
+            }
+        }
+        let mut kept = coefficients.to_vec();
+        while kept.last() == Some(&0.0) {
+            kept.pop();
+        }
+        Ok(if kept.is_empty() {
+            SpringLaw::Linear
+        } else {
+            SpringLaw::Polynomial(kept)
+        })
+    }
+
+    /// A tabulated law from a measured curve of a 1 N/mm spring: compressions (mm) strictly
+    /// increasing, forces (N) strictly increasing (the spring stiffens everywhere), at least
+    /// two points, and the rest state `(0, 0)` among them.
+    pub fn table(compression: &[f64], force: &[f64]) -> Result<Self> {
+        if compression.len() != force.len() {
+            return Err(Error::InvalidArgument {
+                argument: "force",
+                message: format!(
+                    "has {} values, compression {}: one force per compression",
+                    force.len(),
+                    compression.len()
+                ),
+            });
+        }
+        if compression.len() < 2 {
+            return Err(Error::InvalidArgument {
+                argument: "compression",
+                message: format!("has {} points, at least 2 are needed", compression.len()),
+            });
+        }
+        for (argument, values) in [("compression", compression), ("force", force)] {
+            for (i, &v) in values.iter().enumerate() {
+                if !v.is_finite() {
+                    return Err(Error::invalid(argument, format!("point {i}"), v, "finite"));
+                }
+                if i > 0 && v <= values[i - 1] {
+                    return Err(Error::invalid(
+                        argument,
+                        format!("point {i}"),
+                        v,
+                        format!(
+                            "> {} (point {}): strictly increasing, a spring that stiffens \
+                             (f' > 0) everywhere",
+                            values[i - 1],
+                            i - 1
+                        ),
+                    ));
+                }
+            }
+        }
+        let Some(rest) = compression.iter().position(|&c| c == 0.0) else {
+            return Err(Error::InvalidArgument {
+                argument: "compression",
+                message: "must contain 0 (the rest length, where the force is 0)".into(),
+            });
+        };
+        if force[rest] != 0.0 {
+            return Err(Error::invalid(
+                "force",
+                format!("point {rest} (compression 0)"),
+                force[rest],
+                "0 N: the rest length is where the spring is unloaded",
+            ));
+        }
+        let slope = pchip_slopes(compression, force);
+        let mut table = Table {
+            compression: compression.to_vec(),
+            force: force.to_vec(),
+            slope,
+            energy: vec![0.0; compression.len()],
+        };
+        // W at every node, integrated outwards from the rest node.
+        for i in rest + 1..compression.len() {
+            table.energy[i] = table.energy[i - 1] + table.interval_energy(i - 1, 1.0);
+        }
+        for i in (0..rest).rev() {
+            table.energy[i] = table.energy[i + 1] - table.interval_energy(i, 1.0);
+        }
+        Ok(SpringLaw::Table(table))
+    }
+
+    /// `(f, f', W)` at compression `delta` (mm): force per unit stiffness (mm, i.e. N per
+    /// N/mm), its slope (dimensionless) and the energy per unit stiffness (mm^2).
+    pub fn evaluate(&self, delta: f64) -> (f64, f64, f64) {
+        match self {
+            SpringLaw::Linear => (delta, 1.0, 0.5 * delta * delta),
+            SpringLaw::Polynomial(c) => {
+                // f = delta + sum_j c_j delta^(j+2), Horner in each sum.
+                let (mut force, mut slope, mut energy) = (0.0, 0.0, 0.0);
+                for (j, &cj) in c.iter().enumerate().rev() {
+                    let power = (j + 2) as f64;
+                    force = force * delta + cj;
+                    slope = slope * delta + power * cj;
+                    energy = energy * delta + cj / (power + 1.0);
+                }
+                let square = delta * delta;
+                (
+                    delta + force * square,
+                    1.0 + slope * delta,
+                    0.5 * square + energy * square * delta,
+                )
+            }
+            SpringLaw::Table(table) => table.evaluate(delta),
+        }
+    }
+
+    /// The least `f'` over `low..=high` (mm) and where it is: exact for the linear and
+    /// polynomial laws (end points and the roots of `f''`), node-and-critical-point exact for
+    /// tables (each cubic's `f'` is a quadratic).
+    pub fn least_slope(&self, low: f64, high: f64) -> (f64, f64) {
+        let mut candidates = vec![low, high];
+        match self {
+            SpringLaw::Linear => {}
+            SpringLaw::Polynomial(c) => {
+                // f'' = sum_j (j+2)(j+1) c_j delta^j: its real roots (the companion matrix's
+                // real eigenvalues) are where f' can have an interior minimum.
+                let second: Vec<f64> = c
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &cj)| ((j + 2) * (j + 1)) as f64 * cj)
+                    .collect();
+                candidates.extend(
+                    real_roots(&second)
+                        .into_iter()
+                        .filter(|r| (low..=high).contains(r)),
+                );
+            }
+            SpringLaw::Table(table) => {
+                for (i, &node) in table.compression.iter().enumerate() {
+                    if (low..=high).contains(&node) {
+                        candidates.push(node);
+                    }
+                    if i + 1 < table.compression.len() {
+                        if let Some(critical) = table.slope_extremum(i) {
+                            if (low..=high).contains(&critical) {
+                                candidates.push(critical);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        candidates
+            .into_iter()
+            .map(|delta| (self.evaluate(delta).1, delta))
+            .fold((f64::INFINITY, low), |best, next| {
+                if next.0 < best.0 {
+                    next
+                } else {
+                    best
+                }
+            })
+    }
+
+    /// Check that the law stiffens (`f' > 0`) over compressions `low..=high` (mm), naming the
+    /// place where it does not.
+    pub fn check_stiffening(&self, low: f64, high: f64) -> Result<()> {
+        let (slope, at) = self.least_slope(low, high);
+        if slope > 0.0 {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                "spring_law",
+                format!("compression {at} mm"),
+                slope,
+                format!(
+                    "f' > 0 over the compressions {low}..{high} mm the pose uses (a softening \
+                     spring has no unique equilibrium)"
+                ),
+            ))
+        }
+    }
+}
+
+impl Table {
+    fn evaluate(&self, delta: f64) -> (f64, f64, f64) {
+        let (x, n) = (&self.compression, self.compression.len());
+        if delta <= x[0] || delta >= x[n - 1] {
+            // Linear beyond the measured range, with the end slope.
+            let end = if delta <= x[0] { 0 } else { n - 1 };
+            let step = delta - x[end];
+            let (f, m) = (self.force[end], self.slope[end]);
+            return (
+                f + m * step,
+                m,
+                self.energy[end] + f * step + 0.5 * m * step * step,
+            );
+        }
+        let i = x.partition_point(|&node| node <= delta) - 1;
+        let h = x[i + 1] - x[i];
+        let t = (delta - x[i]) / h;
+        let (h00, h10, h01, h11) = hermite(t);
+        let (f0, f1, m0, m1) = (
+            self.force[i],
+            self.force[i + 1],
+            self.slope[i],
+            self.slope[i + 1],
+        );
+        let force = h00 * f0 + h10 * h * m0 + h01 * f1 + h11 * h * m1;
+        let (d00, d10, d01, d11) = hermite_slope(t);
+        let slope = (d00 * f0 + d01 * f1) / h + d10 * m0 + d11 * m1;
+        (force, slope, self.energy[i] + self.interval_energy(i, t))
+    }
+
+    /// `integral` of interval `i`'s cubic from its start to the fraction `t` of it.
+    fn interval_energy(&self, i: usize, t: f64) -> f64 {
+        let h = self.compression[i + 1] - self.compression[i];
+        let (f0, f1, m0, m1) = (
+            self.force[i],
+            self.force[i + 1],
+            self.slope[i],
+            self.slope[i + 1],
+        );
+        // Antiderivatives of the Hermite basis in t, times h.
+        let (t2, t3, t4) = (t * t, t * t * t, t * t * t * t);
+        let a00 = t4 / 2.0 - t3 + t;
+        let a10 = t4 / 4.0 - 2.0 * t3 / 3.0 + t2 / 2.0;
+        let a01 = -t4 / 2.0 + t3;
+        let a11 = t4 / 4.0 - t3 / 3.0;
+        h * (a00 * f0 + a10 * h * m0 + a01 * f1 + a11 * h * m1)
+    }
+
+    /// Where interval `i`'s `f'` (a quadratic in t) has its extremum, if inside.
+    fn slope_extremum(&self, i: usize) -> Option<f64> {
+        let h = self.compression[i + 1] - self.compression[i];
+        let (f0, f1, m0, m1) = (
+            self.force[i],
+            self.force[i + 1],
+            self.slope[i],
+            self.slope[i + 1],
+        );
+        // f'(t) h = (6t^2 - 6t)(f0 - f1) + (3t^2 - 4t + 1) h m0 + (3t^2 - 2t) h m1:
+        // its derivative in t is (12t - 6)(f0 - f1) + (6t - 4) h m0 + (6t - 2) h m1.
+        let a = 12.0 * (f0 - f1) + 6.0 * h * (m0 + m1);
+        let b = -6.0 * (f0 - f1) - 4.0 * h * m0 - 2.0 * h * m1;
+        if a == 0.0 {
+            return None;
+        }
+        let t = -b / a;
+        (0.0 < t && t < 1.0).then(|| self.compression[i] + t * h)
+    }
+}
+
+/// The cubic Hermite basis at `t` in [0, 1].
+fn hermite(t: f64) -> (f64, f64, f64, f64) {
+    let (t2, t3) = (t * t, t * t * t);
+    (
+        2.0 * t3 - 3.0 * t2 + 1.0,
+        t3 - 2.0 * t2 + t,
+        -2.0 * t3 + 3.0 * t2,
+        t3 - t2,
+    )
+}
+
+/// The basis' derivatives in `t`.
+fn hermite_slope(t: f64) -> (f64, f64, f64, f64) {
+    let t2 = t * t;
+    (
+        6.0 * t2 - 6.0 * t,
+        3.0 * t2 - 4.0 * t + 1.0,
+        -6.0 * t2 + 6.0 * t,
+        3.0 * t2 - 2.0 * t,
+    )
+}
+
+/// PCHIP node slopes as SciPy's `PchipInterpolator` computes them: interior, the weighted
+/// harmonic mean of the neighbouring secants (0 where they differ in sign or one is 0); ends,
+/// the one-sided three-point estimate, limited to keep the shape.
+fn pchip_slopes(x: &[f64], y: &[f64]) -> Vec<f64> {
+    let n = x.len();
+    let h: Vec<f64> = (0..n - 1).map(|i| x[i + 1] - x[i]).collect();
+    let m: Vec<f64> = (0..n - 1).map(|i| (y[i + 1] - y[i]) / h[i]).collect();
+    if n == 2 {
+        return vec![m[0], m[0]];
+    }
+    let mut slope = vec![0.0; n];
+    for k in 1..n - 1 {
+        if m[k - 1] * m[k] > 0.0 {
+            let w1 = 2.0 * h[k] + h[k - 1];
+            let w2 = h[k] + 2.0 * h[k - 1];
+            slope[k] = (w1 + w2) / (w1 / m[k - 1] + w2 / m[k]);
+        }
+    }
+    let end = |h0: f64, h1: f64, m0: f64, m1: f64| {
+        let d = ((2.0 * h0 + h1) * m0 - h0 * m1) / (h0 + h1);
+        if d.signum() != m0.signum() {
+            0.0
+        } else if m0.signum() != m1.signum() && d.abs() > 3.0 * m0.abs() {
+            3.0 * m0
+        } else {
+            d
+        }
+    };
+    slope[0] = end(h[0], h[1], m[0], m[1]);
+    slope[n - 1] = end(h[n - 2], h[n - 3], m[n - 2], m[n - 3]);
+    slope
+}
+
+/// Real roots of `sum_j p[j] x^j` (trailing zeros allowed), from the companion matrix.
+fn real_roots(p: &[f64]) -> Vec<f64> {
+    let mut p = p.to_vec();
+    while p.last() == Some(&0.0) {
+        p.pop();
+    }
+    let degree = p.len().saturating_sub(1);
+    if degree == 0 {
+        return Vec::new();
+    }
+    let lead = p[degree];
+    let companion = nalgebra::DMatrix::from_fn(degree, degree, |r, c| {
+        if c == degree - 1 {
+            -p[r] / lead
+        } else if r == c + 1 {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    companion
+        .complex_eigenvalues()
+        .iter()
+        .filter(|z| z.im.abs() <= 1e-9 * z.re.abs().max(1.0))
+        .map(|z| z.re)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `W' = f` and `f'` is the slope of `f`, by central differences, for every law.
+    #[test]
+    fn energy_and_slope_are_the_integral_and_derivative_of_the_force() {
+        let laws = [
+            SpringLaw::Linear,
+            SpringLaw::polynomial(&[0.05, 0.01]).unwrap(),
+            SpringLaw::table(&[-2.0, 0.0, 1.0, 2.5, 4.0], &[-1.5, 0.0, 1.2, 3.5, 7.0]).unwrap(),
+        ];
+        for law in &laws {
+            for &delta in &[-3.0, -1.0, -0.2, 0.3, 1.7, 3.9, 5.0] {
+                let h = 1e-5;
+                let (f, slope, _) = law.evaluate(delta);
+                let (fp, _, wp) = law.evaluate(delta + h);
+                let (fm, _, wm) = law.evaluate(delta - h);
+                assert!(
+                    ((wp - wm) / (2.0 * h) - f).abs() < 1e-8,
+                    "{law:?} at {delta}"
+                );
+                assert!(
+                    ((fp - fm) / (2.0 * h) - slope).abs() < 1e-6,
+                    "{law:?} at {delta}"
+                );
+            }
+            let (f0, _, w0) = law.evaluate(0.0);
+            assert_eq!((f0, w0), (0.0, 0.0));
+        }
+    }
+
+    #[test]
+    fn a_softening_polynomial_is_caught_where_it_softens() {
+        // c = [-0.3]: f = delta - 0.3 delta^2, f' = 1 - 0.6 delta, 0 at 5/3 mm.
+        let law = SpringLaw::polynomial(&[-0.3]).unwrap();
+        assert!(law.check_stiffening(-1.0, 1.5).is_ok());
+        let error = law.check_stiffening(-1.0, 2.0).unwrap_err().to_string();
+        assert!(error.contains("compression 2 mm"), "{error}");
+        // An interior minimum of f' (at a root of f''), against a fine scan.
+        let law = SpringLaw::polynomial(&[0.0, -0.2, 0.03]).unwrap();
+        let (least, at) = law.least_slope(-5.0, 5.0);
+        let brute = (0..=10000)
+            .map(|i| law.evaluate(-5.0 + i as f64 * 1e-3).1)
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            (least - brute).abs() < 1e-6 && least <= brute + 1e-12,
+            "{least} at {at}"
+        );
+    }
+
+    #[test]
+    fn tables_are_validated() {
+        assert!(SpringLaw::table(&[0.0, 1.0], &[0.0, 1.0]).is_ok());
+        for (x, y, needle) in [
+            (vec![0.0], vec![0.0], "at least 2"),
+            (vec![0.0, 1.0], vec![0.0], "one force per compression"),
+            (
+                vec![0.0, 1.0, 1.0],
+                vec![0.0, 1.0, 2.0],
+                "strictly increasing",
+            ),
+            (vec![0.0, 1.0, 2.0], vec![0.0, 1.0, 0.5], "stiffens"),
+            (vec![0.5, 1.0], vec![0.0, 1.0], "must contain 0"),
+            (vec![0.0, 1.0], vec![0.2, 1.0], "unloaded"),
+            (vec![0.0, f64::NAN], vec![0.0, 1.0], "finite"),
+        ] {
+            let error = SpringLaw::table(&x, &y).unwrap_err().to_string();
+            assert!(error.contains(needle), "{error}");
+        }
+    }
+}
