@@ -27,6 +27,8 @@ pub mod inverse;
 pub(crate) mod kernels;
 pub mod law;
 pub mod lengths;
+// One step's rate QP, used by `control`.
+pub(crate) mod rates;
 pub mod ring;
 pub mod segment;
 pub mod simulate;
