@@ -12,6 +12,7 @@ use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
 use crate::inverse::{reach_along, SpringBounds};
 use crate::segment::{equilibrium_matrices, SegmentPose};
+use crate::stability::segment_stability;
 use crate::validate::check_stiffness;
 
 /// Declares a quantity's outputs once, in slot order: a slot constant for each, and
@@ -270,6 +271,59 @@ impl Quantity for ControlMatrix {
                 &pose.segments[i],
                 slot,
             );
+        }
+        Ok(())
+    }
+}
+
+/// `stability`: each segment's energy gradient and Hessian in the twist and shear its
+/// constraints forbid (`crate::stability`), with the torsion and shear stiffness the structure
+/// must add.
+pub(crate) struct Stability;
+
+declare_outputs!(Stability, |arm| {
+    TORQUE: real "torque" [arm.n_segments()],
+    SHEAR_FORCE: real "shear_force" [arm.n_segments(), 2],
+    TORSIONAL: real "torsional_stiffness" [arm.n_segments()],
+    SHEAR: real "shear_stiffness" [arm.n_segments(), 2, 2],
+    TWIST_SHEAR: real "twist_shear" [arm.n_segments(), 2],
+    TORSION_REQUIRED: real "torsion_required" [arm.n_segments()],
+    SHEAR_REQUIRED: real "shear_required" [arm.n_segments()],
+});
+
+impl Quantity for Stability {
+    type Scratch = ArmPose;
+
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let arm = at.arm;
+        at.forward(pose)?;
+        let m = arm.n_springs();
+        let [torque, shear_force, torsional, shear, twist_shear, torsion_required, shear_required] =
+            out.get_disjoint([
+                Self::TORQUE,
+                Self::SHEAR_FORCE,
+                Self::TORSIONAL,
+                Self::SHEAR,
+                Self::TWIST_SHEAR,
+                Self::TORSION_REQUIRED,
+                Self::SHEAR_REQUIRED,
+            ]);
+        for i in 0..arm.n_segments() {
+            let terms = segment_stability(
+                &arm.segments()[i],
+                arm.directions(i),
+                &at.stiffness[i * m..(i + 1) * m],
+                &pose.segments[i],
+                i,
+            )?;
+            let (g, h) = (terms.gradient, terms.hessian);
+            torque[i] = g[0];
+            shear_force[2 * i..2 * i + 2].copy_from_slice(&[g[1], g[2]]);
+            torsional[i] = h[(0, 0)];
+            shear[4 * i..4 * i + 4].copy_from_slice(&[h[(1, 1)], h[(1, 2)], h[(2, 1)], h[(2, 2)]]);
+            twist_shear[2 * i..2 * i + 2].copy_from_slice(&[h[(0, 1)], h[(0, 2)]]);
+            torsion_required[i] = terms.torsion_required();
+            shear_required[i] = terms.shear_required();
         }
         Ok(())
     }

@@ -32,6 +32,7 @@ pub(crate) mod rates;
 pub mod ring;
 pub mod segment;
 pub mod simulate;
+pub mod stability;
 pub mod tension;
 #[cfg(test)]
 mod test_support;

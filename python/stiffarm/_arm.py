@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import operator
-from typing import Literal, NamedTuple, Optional, Tuple, Union
+from typing import Dict, Literal, NamedTuple, Optional, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -430,6 +430,36 @@ class Arm:
         return self._evaluate("tip_sensitivity", stiffness, tendon_length, lengths, workspace)[
             "tip_sensitivity"
         ]
+
+    def stability(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
+    ) -> Dict[str, np.ndarray]:
+        """What the paper's no-torsion and no-shear constraints hide: each segment's energy
+        (Eq. 7, true spring-vector norms) differentiated in the twist and shear that springs
+        alone do not prevent, at the pose :meth:`forward` gives.
+
+        The twist ``phi`` turns the top plate about its own normal; the shear ``u`` (mm, two
+        components) moves it perpendicular to the chord, along the base ``x`` and ``y`` axes
+        turned by the inclination about the tilt axis. A compressed ring is unstable in both:
+        straight, ``d2E/dphi2 = -K (l0 - d) R^2 / d`` and the shear stiffness is
+        ``-K (l0 - d) / d`` (``K`` the ring's total stiffness), so a real arm needs a skin, a
+        backbone or springs that resist them. Arguments as in :meth:`forward`.
+
+        Returns:
+            a dict of ``(..., n_segments, ...)`` arrays: ``"torque"`` (N mm) and
+            ``"shear_force"`` (``(..., n, 2)`` N), the load the structure must carry to hold
+            the pose (0 for symmetric rings); ``"torsional_stiffness"`` (N mm/rad),
+            ``"shear_stiffness"`` (``(..., n, 2, 2)`` N/mm) and ``"twist_shear"``
+            (``(..., n, 2)`` N), the Hessian; ``"torsion_required"`` (N mm/rad) and
+            ``"shear_required"`` (N/mm), the least stiffness the structure must add for each
+            to be stable: ``max(0, -d2E/dphi2)`` and ``max(0, -lambda_min)`` of the shear
+            block.
+        """
+        return self._evaluate("stability", stiffness, tendon_length, lengths, workspace)
 
     def jacobian(
         self,

@@ -14,7 +14,7 @@ use crate::geometry::ArmGeometry;
 use crate::inverse::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, TendonChoice};
 use crate::kernels::{
     landscape, reach, ArmKernel, ControlMatrix, Equilibrium, Forward, Frames, Jacobian, Quantity,
-    TipSensitivity,
+    Stability, TipSensitivity,
 };
 use crate::validate::{check_bounds, check_segment_count, per_segment};
 
@@ -167,7 +167,7 @@ impl ArmCore {
 
     /// One quantity of the pose of every configuration, by name: `"forward"` (the fields of a
     /// `Pose`), `"frames"`, `"equilibrium_matrices"` (`A`, `B`), `"control_matrix"` (`M`),
-    /// `"tip_sensitivity"` or `"jacobian"`. Returns the quantity's outputs as a dict of arrays
+    /// `"tip_sensitivity"`, `"jacobian"` or `"stability"`. Returns the quantity's outputs as a dict of arrays
     /// shaped `batch + trailing`, under the names its kernel declares.
     fn evaluate<'py>(
         &self,
@@ -187,12 +187,13 @@ impl ArmCore {
             "control_matrix" => self.run(py, ControlMatrix, options, &args),
             "tip_sensitivity" => self.run(py, TipSensitivity, options, &args),
             "jacobian" => self.run(py, Jacobian, options, &args),
+            "stability" => self.run(py, Stability, options, &args),
             other => Err(to_py_err(
                 Error::InvalidOption {
                     argument: "quantity",
                     message: format!(
                         "got '{other}', allowed: 'forward', 'frames', 'equilibrium_matrices', \
-                         'control_matrix', 'tip_sensitivity', 'jacobian'"
+                         'control_matrix', 'tip_sensitivity', 'jacobian', 'stability'"
                     ),
                 },
                 &[],
