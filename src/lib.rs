@@ -26,6 +26,7 @@ pub mod inverse;
 #[cfg_attr(not(feature = "python"), allow(dead_code))]
 pub(crate) mod kernels;
 pub mod law;
+pub mod law_segment;
 pub mod lengths;
 // One step's rate QP, used by `control`.
 pub(crate) mod rates;
