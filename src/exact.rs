@@ -11,9 +11,76 @@ use nalgebra::Vector2;
 
 use crate::disc::{disc_minimum, DiscKkt};
 use crate::geometry::SegmentGeometry;
+use crate::law_segment::LawSegment;
 use crate::ring::RingSums;
 use crate::segment::SegmentPose;
 use crate::tension::radius_slope;
+
+/// A segment whose energy, minimised over its bending at each length `d`, is `e(d)`: what the
+/// whole-arm length balance needs of it. The linear law's closed form (`RingSums`) and any
+/// stiffening law (`LawSegment`) implement it.
+pub trait ReducedSegment {
+    /// `(e'(d), e''(d), pose)`; `e` convex, so `e'` increases with `d`.
+    fn reduced_slope(&self, length: f64, cone: bool) -> (f64, f64, SegmentPose);
+    /// The rest length, mm.
+    fn rest_length(&self) -> f64;
+    /// A stiffness scale (N/mm) for the first guess of the lengths.
+    fn stiffness_scale(&self) -> f64;
+}
+
+/// The linear law: the closed form of `disc` and Eq. 13.
+pub struct LinearSegment<'a> {
+    /// The ring's sums.
+    pub sums: &'a RingSums,
+    /// The geometry.
+    pub geometry: &'a SegmentGeometry,
+}
+
+impl ReducedSegment for LinearSegment<'_> {
+    fn reduced_slope(&self, length: f64, cone: bool) -> (f64, f64, SegmentPose) {
+        reduced_energy_slope(self.sums, self.geometry, length, cone)
+    }
+
+    fn rest_length(&self) -> f64 {
+        self.geometry.rest_length
+    }
+
+    fn stiffness_scale(&self) -> f64 {
+        self.sums.total
+    }
+}
+
+impl ReducedSegment for LawSegment<'_> {
+    fn reduced_slope(&self, length: f64, cone: bool) -> (f64, f64, SegmentPose) {
+        let radius = if cone {
+            self.geometry.max_inclination_sine(length)
+        } else {
+            1.0
+        };
+        match self.minimum(length, radius) {
+            Some(minimum) => (
+                minimum.slope,
+                minimum.curvature,
+                SegmentPose {
+                    length,
+                    s: minimum.s,
+                    at_limit: minimum.mu > 0.0,
+                },
+            ),
+            // A ring whose Hessian is singular (it cannot be for f' > 0 on >= 3 spread
+            // springs): report no curvature, which the searches treat by bisection.
+            None => (f64::NAN, f64::NAN, SegmentPose::straight(length)),
+        }
+    }
+
+    fn rest_length(&self) -> f64 {
+        self.geometry.rest_length
+    }
+
+    fn stiffness_scale(&self) -> f64 {
+        self.stiffness.iter().sum()
+    }
+}
 
 /// One segment's energy minimised over its bending at length `d`, `e(d)`, differentiated:
 /// `(e'(d), e''(d), pose)`. With the disc (`cone`): `e' = -(K u + 2R b.s) - mu sigma sigma'`,
@@ -53,16 +120,15 @@ fn reduced_energy_slope(
 
 /// The length `d in [0, l0]` where `e'(d) = -F` (a segment pulled by force `F`), by Newton's
 /// method kept inside a shrinking bracket; `0` when even a closed segment pushes back less.
-fn length_under_force(
-    sums: &RingSums,
-    geometry: &SegmentGeometry,
+fn length_under_force<S: ReducedSegment>(
+    segment: &S,
     force: f64,
     cone: bool,
     guess: f64,
 ) -> (f64, f64, SegmentPose) {
-    let l0 = geometry.rest_length;
+    let l0 = segment.rest_length();
     let floor = 1e-12 * l0;
-    let (slope_at_floor, curvature_floor, _) = reduced_energy_slope(sums, geometry, floor, cone);
+    let (slope_at_floor, curvature_floor, _) = segment.reduced_slope(floor, cone);
     if slope_at_floor + force >= 0.0 {
         return (
             0.0,
@@ -77,7 +143,7 @@ fn length_under_force(
     }
     let (mut lo, mut hi) = (floor, l0);
     let mut d = guess.clamp(floor, l0);
-    let mut last = reduced_energy_slope(sums, geometry, d, cone);
+    let mut last = segment.reduced_slope(d, cone);
     for _ in 0..200 {
         let (slope, curvature, _) = last;
         let residual = slope + force;
@@ -94,11 +160,11 @@ fn length_under_force(
         };
         if (next - d).abs() <= 1e-15 * l0 || hi - lo <= 1e-15 * l0 {
             d = next;
-            last = reduced_energy_slope(sums, geometry, d, cone);
+            last = segment.reduced_slope(d, cone);
             break;
         }
         d = next;
-        last = reduced_energy_slope(sums, geometry, d, cone);
+        last = segment.reduced_slope(d, cone);
     }
     (d, last.1, last.2)
 }
@@ -117,18 +183,28 @@ pub fn solve_by_force_search(
     lengths: &mut [f64],
     bending: &mut [Vector2<f64>],
 ) -> f64 {
-    let n = sums.len();
+    let segments: Vec<LinearSegment<'_>> = sums
+        .iter()
+        .zip(geometries)
+        .map(|(sums, geometry)| LinearSegment { sums, geometry })
+        .collect();
+    solve_segments_by_force_search(&segments, cone, tendon_length, start, lengths, bending)
+}
+
+/// [`solve_by_force_search`] for any [`ReducedSegment`]s (a nonlinear spring law's included).
+pub fn solve_segments_by_force_search<S: ReducedSegment>(
+    segments: &[S],
+    cone: bool,
+    tendon_length: f64,
+    start: f64,
+    lengths: &mut [f64],
+    bending: &mut [Vector2<f64>],
+) -> f64 {
+    let n = segments.len();
     // Beyond the largest closed-segment push-back every length is 0.
-    let mut hi = (0..n)
-        .map(|i| {
-            -reduced_energy_slope(
-                &sums[i],
-                &geometries[i],
-                1e-12 * geometries[i].rest_length,
-                cone,
-            )
-            .0
-        })
+    let mut hi = segments
+        .iter()
+        .map(|segment| -segment.reduced_slope(1e-12 * segment.rest_length(), cone).0)
         .fold(0.0, f64::max);
     let mut lo = 0.0;
     let mut force = if start > lo && start < hi {
@@ -136,16 +212,15 @@ pub fn solve_by_force_search(
     } else {
         0.5 * hi
     };
-    for (i, d) in lengths.iter_mut().enumerate() {
-        *d = (geometries[i].rest_length - force / sums[i].total.max(f64::MIN_POSITIVE))
-            .clamp(0.0, geometries[i].rest_length);
+    for (d, segment) in lengths.iter_mut().zip(segments) {
+        let rest = segment.rest_length();
+        *d = (rest - force / segment.stiffness_scale().max(f64::MIN_POSITIVE)).clamp(0.0, rest);
     }
     for _ in 0..200 {
         let mut total = 0.0;
         let mut rate = 0.0; // d(sum d_i)/dF = -sum 1/e_i''
         for i in 0..n {
-            let (d, curvature, pose) =
-                length_under_force(&sums[i], &geometries[i], force, cone, lengths[i]);
+            let (d, curvature, pose) = length_under_force(&segments[i], force, cone, lengths[i]);
             lengths[i] = d;
             bending[i] = pose.s;
             total += d;
@@ -170,4 +245,125 @@ pub fn solve_by_force_search(
         };
     }
     force
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::law::SpringLaw;
+    use crate::test_support::Rng;
+
+    fn ring(n: usize) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|j| {
+                let t = std::f64::consts::TAU * j as f64 / n as f64;
+                [t.cos(), t.sin()]
+            })
+            .collect()
+    }
+
+    /// Random three-segment arms: geometries, rings and a tendon shorter than the rest.
+    fn random_arm(rng: &mut Rng) -> (Vec<SegmentGeometry>, Vec<Vec<f64>>, f64) {
+        let geometries: Vec<SegmentGeometry> = (0..3)
+            .map(|_| {
+                let radius = rng.uniform(5.0, 15.0);
+                SegmentGeometry::new(
+                    rng.uniform(15.0, 30.0),
+                    radius,
+                    radius * rng.uniform(1.2, 3.0),
+                )
+            })
+            .collect();
+        let rings = (0..3)
+            .map(|_| (0..6).map(|_| rng.uniform(0.1, 2.0)).collect())
+            .collect();
+        let rest: f64 = geometries.iter().map(|g| g.rest_length).sum();
+        (geometries, rings, rest * rng.uniform(0.5, 0.95))
+    }
+
+    /// With the linear law, the law-generic search is the closed form's: the same lengths,
+    /// bending and tendon force.
+    #[test]
+    fn the_law_search_with_the_linear_law_is_the_closed_forms() {
+        let mut rng = Rng(31);
+        let directions = ring(6);
+        for _ in 0..40 {
+            let (geometries, rings, tendon) = random_arm(&mut rng);
+            let sums: Vec<RingSums> = rings
+                .iter()
+                .map(|k| RingSums::new(k, &directions))
+                .collect();
+            let (mut lengths, mut bending) = (vec![0.0; 3], vec![Vector2::zeros(); 3]);
+            let force = solve_by_force_search(
+                &sums,
+                &geometries,
+                true,
+                tendon,
+                0.0,
+                &mut lengths,
+                &mut bending,
+            );
+            let law = SpringLaw::Linear;
+            let segments: Vec<LawSegment<'_>> = (0..3)
+                .map(|i| LawSegment {
+                    geometry: &geometries[i],
+                    directions: &directions,
+                    stiffness: &rings[i],
+                    law: &law,
+                })
+                .collect();
+            let (mut law_lengths, mut law_bending) = (vec![0.0; 3], vec![Vector2::zeros(); 3]);
+            let law_force = solve_segments_by_force_search(
+                &segments,
+                true,
+                tendon,
+                0.0,
+                &mut law_lengths,
+                &mut law_bending,
+            );
+            assert!((law_force - force).abs() <= 1e-9 * force.abs().max(1.0));
+            for i in 0..3 {
+                assert!((law_lengths[i] - lengths[i]).abs() < 1e-9);
+                assert!((law_bending[i] - bending[i]).norm() < 1e-9);
+            }
+        }
+    }
+
+    /// A stiffening law: every open segment balances the same tendon force,
+    /// `e_i'(d_i) = -F`, and the lengths fill the tendon.
+    #[test]
+    fn a_nonlinear_law_balances_every_segment_against_the_tendon() {
+        let mut rng = Rng(32);
+        let directions = ring(6);
+        let law = SpringLaw::polynomial(&[0.03, 0.002]).unwrap();
+        for _ in 0..40 {
+            let (geometries, rings, tendon) = random_arm(&mut rng);
+            let segments: Vec<LawSegment<'_>> = (0..3)
+                .map(|i| LawSegment {
+                    geometry: &geometries[i],
+                    directions: &directions,
+                    stiffness: &rings[i],
+                    law: &law,
+                })
+                .collect();
+            let (mut lengths, mut bending) = (vec![0.0; 3], vec![Vector2::zeros(); 3]);
+            let force = solve_segments_by_force_search(
+                &segments,
+                true,
+                tendon,
+                0.0,
+                &mut lengths,
+                &mut bending,
+            );
+            assert!(force > 0.0);
+            assert!((lengths.iter().sum::<f64>() - tendon).abs() < 1e-12 * tendon);
+            for i in 0..3 {
+                if lengths[i] > 0.0 {
+                    let (slope, _, pose) = segments[i].reduced_slope(lengths[i], true);
+                    assert!((slope + force).abs() < 1e-9 * force, "{slope} vs {force}");
+                    assert!((pose.s - bending[i]).norm() < 1e-12);
+                }
+            }
+        }
+    }
 }
