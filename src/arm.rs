@@ -6,8 +6,9 @@ use nalgebra::{Matrix3, Quaternion, Vector2, Vector3};
 #[cfg(test)]
 use crate::convex::{solve_arm_program, SegmentProblem};
 use crate::error::{Error, Result};
-use crate::exact::solve_by_force_search;
+use crate::exact::{solve_by_force_search, solve_segments_by_force_search};
 use crate::geometry::ArmGeometry;
+use crate::law_segment::LawSegment;
 use crate::lengths::{springs_in_series, LengthModel};
 use crate::ring::{check_conditioning, RingSums};
 use crate::segment::{solve, SegmentPose, Workspace};
@@ -197,6 +198,26 @@ impl ArmGeometry {
             });
         }
         self.validate_stiffness(stiffness)?;
+        if !self.is_linear() {
+            // A nonlinear law has no closed form: the exact energy minimum, with the plates as
+            // the bound (not Eq. 18, not the paper's radial projection).
+            if options.lengths() != LengthModel::Exact {
+                return Err(Error::InvalidOption {
+                    argument: "lengths",
+                    message: "a nonlinear spring law needs lengths='exact' (Eq. 18 is for \
+                              linear springs in series)"
+                        .into(),
+                });
+            }
+            if options.workspace() == Workspace::Project {
+                return Err(Error::InvalidOption {
+                    argument: "workspace",
+                    message: "a nonlinear spring law needs workspace='exact' or 'none' (the \
+                              radial projection is the paper's linear approximation)"
+                        .into(),
+                });
+            }
+        }
         pose.by_program = false;
         for (i, ring) in stiffness.chunks_exact(self.n_springs()).enumerate() {
             pose.sums[i] = RingSums::new(ring, self.directions(i));
@@ -226,6 +247,9 @@ impl ArmGeometry {
                     &mut pose.lengths,
                 )?;
                 pose.tendon_force = pose.series_force;
+            }
+            LengthModel::Exact if !self.is_linear() => {
+                self.law_lengths(stiffness, tendon_length, options.workspace(), pose)
             }
             LengthModel::Exact => self.exact_lengths(tendon_length, options.workspace(), pose)?,
         }
@@ -276,6 +300,36 @@ impl ArmGeometry {
         };
         pose.series_force = pose.tendon_force;
         Ok(())
+    }
+
+    /// A nonlinear law: the whole-arm energy minimum by the force search over law segments
+    /// (`law_segment`), whose bending is kept in `pose`.
+    fn law_lengths(
+        &self,
+        stiffness: &[f64],
+        tendon_length: f64,
+        workspace: Workspace,
+        pose: &mut ArmPose,
+    ) {
+        let m = self.n_springs();
+        let segments: Vec<LawSegment<'_>> = (0..self.n_segments())
+            .map(|i| LawSegment {
+                geometry: &self.segments()[i],
+                directions: self.directions(i),
+                stiffness: &stiffness[i * m..(i + 1) * m],
+                law: self.law(i),
+            })
+            .collect();
+        pose.by_program = true;
+        pose.tendon_force = solve_segments_by_force_search(
+            &segments,
+            workspace == Workspace::Exact,
+            tendon_length,
+            0.0,
+            &mut pose.lengths,
+            &mut pose.bending,
+        );
+        pose.series_force = pose.tendon_force;
     }
 
     /// Segment `i`'s pose as the whole-arm force search left it (`lengths='exact'` where a
@@ -350,7 +404,18 @@ impl ArmGeometry {
                     }
                 }
             }
-            pose.energy += segment.energy(geometry, ring, directions);
+            pose.energy += if self.is_linear() {
+                segment.energy(geometry, ring, directions)
+            } else {
+                // sum_v k_v W(l0 - |l_v|) under the segment's law.
+                ring.iter()
+                    .zip(directions)
+                    .map(|(&k, &e)| {
+                        let compression = geometry.rest_length - segment.spring_length(geometry, e);
+                        k * self.law(i).evaluate(compression).2
+                    })
+                    .sum::<f64>()
+            };
             if options.lengths() == LengthModel::Paper && pose.series_force > 0.0 {
                 tension += axial_force(&pose.sums[i], geometry, ring, directions, &segment)
                     / (pose.axial_stiffness[i] * compliance);

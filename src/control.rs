@@ -169,6 +169,7 @@ pub struct StiffnessController {
 impl StiffnessController {
     /// A controller of `arm` with validated `settings`.
     pub fn new(arm: ArmGeometry, settings: ControllerSettings) -> Result<Self> {
+        arm.require_linear_law("the stiffness controller")?;
         let n = arm.n_stiffness();
         for (argument, bounds) in [("k_min", &settings.k_min), ("k_max", &settings.k_max)] {
             if bounds.len() != n {

@@ -1,6 +1,7 @@
 //! Arm geometry: segment count, springs per ring, and per-segment rest length and radii.
 
 use crate::error::{Error, Result};
+use crate::law::SpringLaw;
 use crate::validate::{
     check_positive, check_ring, check_stiffness, count_error, MAX_SEGMENTS, MAX_SPRINGS,
     STIFFNESS_RANGE,
@@ -135,6 +136,8 @@ pub struct ArmGeometry {
     angles: Vec<f64>,
     /// Unit spring directions `e_v = (cos theta_v, sin theta_v)`, segment-major.
     directions: Vec<[f64; 2]>,
+    /// Each segment's spring law (issue 16); linear by default.
+    laws: Vec<SpringLaw>,
 }
 
 impl ArmGeometry {
@@ -209,6 +212,7 @@ impl ArmGeometry {
             segments,
             angles,
             directions,
+            laws: vec![SpringLaw::Linear; n_segments],
         })
     }
 
@@ -286,6 +290,48 @@ impl ArmGeometry {
             segment.plate_thickness = t;
         }
         Ok(self)
+    }
+
+    /// The same arm with spring laws: one for every segment, or one per segment.
+    pub fn with_spring_laws(mut self, laws: &[SpringLaw]) -> Result<Self> {
+        let n = self.n_segments();
+        self.laws = match laws.len() {
+            1 => vec![laws[0].clone(); n],
+            count if count == n => laws.to_vec(),
+            count => {
+                return Err(count_error(
+                    "spring_law",
+                    count,
+                    &format!("one law, or one per segment ({n})"),
+                ))
+            }
+        };
+        Ok(self)
+    }
+
+    /// Segment `i`'s spring law.
+    pub fn law(&self, segment: usize) -> &SpringLaw {
+        &self.laws[segment]
+    }
+
+    /// Whether every segment's springs are linear (the paper's Eq. 7).
+    pub fn is_linear(&self) -> bool {
+        self.laws.iter().all(|law| *law == SpringLaw::Linear)
+    }
+
+    /// Refuse `what` (a quantity built on the linear closed forms) for a nonlinear law.
+    pub fn require_linear_law(&self, what: &str) -> Result<()> {
+        if self.is_linear() {
+            Ok(())
+        } else {
+            Err(Error::InvalidOption {
+                argument: "spring_law",
+                message: format!(
+                    "{what} needs linear springs (the paper's closed forms); under a nonlinear \
+                     law only forward and frames are built so far (issue 16)"
+                ),
+            })
+        }
     }
 
     /// Number of segments.

@@ -397,6 +397,7 @@ impl ArmGeometry {
         scratch: &mut JacobianScratch,
         out: JacobianOut<'_>,
     ) -> Result<()> {
+        self.require_linear_law("the Jacobian")?;
         self.forward(stiffness, tendon_length, options, pose)?;
         self.segment_responses(stiffness, options.workspace(), pose, scratch);
         out.force_by_tendon[0] = self.length_and_force_derivatives(

@@ -192,8 +192,8 @@ impl Quantity for Forward {
                 .zip(arm.directions(i))
             {
                 *length = segment.spring_length(geometry, direction);
-                // Compression positive: k (l0 - |l_v|), N.
-                *force = k * (geometry.rest_length - *length);
+                // Compression positive: k f(l0 - |l_v|), N (k (l0 - |l_v|) for linear springs).
+                *force = k * arm.law(i).evaluate(geometry.rest_length - *length).0;
             }
         }
         Ok(())
@@ -239,6 +239,7 @@ impl Quantity for Equilibrium {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
+        arm.require_linear_law("equilibrium_matrices")?;
         arm.segment_lengths(at.stiffness, at.tendon_length, at.options, pose)?;
         let [a_out, b_out] = out.get_disjoint([Self::A, Self::B]);
         for i in 0..arm.n_segments() {
@@ -262,6 +263,7 @@ impl Quantity for ControlMatrix {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
+        arm.require_linear_law("control_matrix")?;
         at.forward(pose)?;
         let block = 2 * arm.n_springs();
         for (i, slot) in out.get(Self::M).chunks_exact_mut(block).enumerate() {
@@ -296,6 +298,7 @@ impl Quantity for Stability {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
+        arm.require_linear_law("stability")?;
         at.forward(pose)?;
         let m = arm.n_springs();
         let [torque, shear_force, torsional, shear, twist_shear, torsion_required, shear_required] =
@@ -347,6 +350,7 @@ impl Quantity for TipSensitivity {
         out: &mut Row<'_, '_>,
     ) -> Result<()> {
         let arm = at.arm;
+        arm.require_linear_law("tip_sensitivity")?;
         at.forward(pose)?;
         let m = arm.n_springs();
         for (i, slot) in out

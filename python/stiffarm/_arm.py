@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import operator
-from typing import Dict, Literal, NamedTuple, Optional, Tuple, Union
+from typing import TYPE_CHECKING, Dict, Literal, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -11,6 +11,9 @@ from numpy.typing import ArrayLike
 from . import _core
 from ._arrays import as_float_array
 from ._errors import invalid
+
+if TYPE_CHECKING:
+    from ._law import SpringLaw
 
 Lengths = Literal["paper", "exact"]
 Workspace = Literal["project", "exact", "none"]
@@ -145,6 +148,11 @@ class Arm:
             ``tendon_length`` measures the spring gaps only, ``sum_i d_i`` (Eq. 6), in every
             function: a tendon measured anchor to anchor through the plates is longer by the
             thickness of the plates it passes.
+        spring_law: the springs' force law (:class:`SpringLaw`), one for every segment or a
+            sequence of one per segment; ``None`` (default) is the paper's linear springs. A
+            nonlinear law needs ``lengths="exact"`` and ``workspace="exact"`` or ``"none"``
+            in :meth:`forward` and :meth:`frames`; the other quantities (Jacobian, control,
+            inverse problems) are built for linear springs only so far and refuse it.
 
     The defaults are the paper's hardware segment (``l0 = 31``, ``R = 25`` mm); its plates have
     ``R_o = 63`` mm (pass ``plate_radius=63.0``).
@@ -165,6 +173,7 @@ class Arm:
         "_plate_radius",
         "_spring_angles",
         "_plate_thickness",
+        "_spring_law",
     )
 
     def __init__(
@@ -177,12 +186,24 @@ class Arm:
         spring_angles: Optional[ArrayLike] = None,
         ring_offset: ArrayLike = 0.0,
         plate_thickness: ArrayLike = 0.0,
+        spring_law: Union[None, SpringLaw, Sequence[SpringLaw]] = None,
     ) -> None:
+        from ._law import SpringLaw
+
         for name, value in (("n_segments", n_segments), ("n_springs", n_springs)):
             if isinstance(value, (bool, np.bool_)):
                 raise TypeError(f"{name}: expected an integer, got {value!r}")
         n_segments = operator.index(n_segments)
         n_springs = operator.index(n_springs)
+        laws: Optional[Tuple[SpringLaw, ...]] = None
+        if spring_law is not None:
+            laws = (spring_law,) if isinstance(spring_law, SpringLaw) else tuple(spring_law)
+            for law in laws:
+                if not isinstance(law, SpringLaw):
+                    raise invalid(
+                        "spring_law",
+                        f"expected a SpringLaw or a sequence of them, got {type(law).__name__}",
+                    )
         self._core = _core.ArmCore(
             (n_segments, n_springs),
             (
@@ -195,7 +216,13 @@ class Arm:
                 _spring_angles(spring_angles, n_segments, n_springs),
                 _per_segment("ring_offset", ring_offset),
             ),
+            None if laws is None else [law._core for law in laws],
         )
+        if laws is not None and len(laws) == 1:
+            laws = laws * n_segments
+        if laws is not None and all(law.kind == "linear" for law in laws):
+            laws = None
+        self._spring_law = laws
         self._n_segments = n_segments
         self._n_springs = n_springs
         rest, radius, plate, thickness = self._core.segment_geometry
@@ -267,6 +294,13 @@ class Arm:
             extra += f", spring_angles={show(rows[0]) if np.all(rows == rows[0]) else show(rows)}"
         if np.any(self._plate_thickness != 0):
             extra += f", plate_thickness={show(self._plate_thickness)}"
+        if self._spring_law is not None:
+            laws = self._spring_law
+            extra += (
+                f", spring_law={laws[0]!r}"
+                if len(set(laws)) == 1
+                else f", spring_law={list(laws)!r}"
+            )
         return (
             f"Arm(n_segments={self._n_segments}, n_springs={self._n_springs}, "
             f"rest_length={show(self._rest_length)}, "
@@ -283,6 +317,7 @@ class Arm:
             self._plate_radius.tobytes(),
             self._spring_angles.tobytes(),
             self._plate_thickness.tobytes(),
+            self._spring_law,
         )
 
     def __eq__(self, other: object) -> bool:
@@ -305,8 +340,14 @@ class Arm:
                 self._spring_angles.tolist(),
                 0.0,
                 self._plate_thickness.tolist(),
+                None if self._spring_law is None else list(self._spring_law),
             ),
         )
+
+    @property
+    def spring_law(self) -> Optional[Tuple[SpringLaw, ...]]:
+        """Each segment's :class:`SpringLaw`, or ``None`` for the paper's linear springs."""
+        return self._spring_law
 
     # -- kinematics -----------------------------------------------------------------------
     def forward(

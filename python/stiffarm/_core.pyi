@@ -57,6 +57,7 @@ class ArmCore:
         counts: Tuple[int, int],
         segment: Tuple[list[float], list[float], Optional[list[float]], list[float]],
         ring: Tuple[Optional[list[float]], list[float]],
+        spring_laws: Optional[list[SpringLawCore]] = None,
     ) -> ArmCore: ...
     @property
     def n_segments(self) -> int: ...

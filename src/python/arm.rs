@@ -7,6 +7,7 @@ use pyo3::types::PyDict;
 
 use super::batch::{run_vectorised, with_interrupts, ArrayArg};
 use super::errors::to_py_err;
+use super::law::SpringLawCore;
 use crate::arm::ForwardOptions;
 use crate::convex::QpOutcome;
 use crate::error::Error;
@@ -81,12 +82,17 @@ impl ArmCore {
     /// `n_segments * n_springs` values (rad), or `None` for the default ring. Arguments:
     /// `(n_segments, n_springs)`, `(rest_length, spring_radius, plate_radius,
     /// plate_thickness)`, `(spring_angles, ring_offset)`.
+    /// `spring_laws`: one law for every segment or one per segment, or `None` (linear).
     #[new]
+    #[pyo3(signature = (counts, segment, ring, spring_laws=None))]
     fn new(
         counts: (i64, i64),
         segment: (Vec<f64>, Vec<f64>, Option<Vec<f64>>, Vec<f64>),
         ring: (Option<Vec<f64>>, Vec<f64>),
+        spring_laws: Option<Vec<PyRef<'_, SpringLawCore>>>,
     ) -> PyResult<Self> {
+        let laws: Option<Vec<crate::law::SpringLaw>> =
+            spring_laws.map(|laws| laws.iter().map(|law| law.inner.clone()).collect());
         let (n_segments, n_springs) = counts;
         let (rest_length, spring_radius, plate_radius, plate_thickness) = segment;
         let (spring_angles, ring_offset) = ring;
@@ -110,9 +116,13 @@ impl ArmCore {
             let angles = spring_angles
                 .clone()
                 .unwrap_or_else(|| geometry.spring_angles()[..n_springs].to_vec());
-            geometry
+            let geometry = geometry
                 .with_spring_angles(&angles, &per_segment("ring_offset", &ring_offset, n)?)?
-                .with_plate_thickness(&per_segment("plate_thickness", &plate_thickness, n)?)
+                .with_plate_thickness(&per_segment("plate_thickness", &plate_thickness, n)?)?;
+            match &laws {
+                Some(laws) => geometry.with_spring_laws(laws),
+                None => Ok(geometry),
+            }
         };
         build()
             .map(|geometry| ArmCore { geometry })
@@ -212,6 +222,9 @@ impl ArmCore {
         x: PyReadonlyArrayDyn<'py, f64>,
         y: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        self.geometry
+            .require_linear_law("energy_landscape")
+            .map_err(|e| to_py_err(e, &[]))?;
         let (index, geometry) = self.segment(segment)?;
         let kernel = landscape(geometry, self.geometry.directions(index));
         let args = [
@@ -277,6 +290,9 @@ impl ArmCore {
         bounds: (Vec<f64>, Vec<f64>),
         reference: Vec<f64>,
     ) -> PyResult<Option<Vec<f64>>> {
+        self.geometry
+            .require_linear_law("the direct stiffness solve")
+            .map_err(|e| to_py_err(e, &[]))?;
         let ((tip, length), (lower, upper)) = (at, bounds);
         let (index, geometry) = self.segment(segment)?;
         let directions = self.geometry.directions(index);
@@ -304,6 +320,9 @@ impl ArmCore {
         lower: Vec<f64>,
         upper: Vec<f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        self.geometry
+            .require_linear_law("reach_boundary")
+            .map_err(|e| to_py_err(e, &[]))?;
         let (index, geometry) = self.segment(segment)?;
         let bounds = SpringBounds {
             lower: &lower,
