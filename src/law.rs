@@ -214,8 +214,8 @@ impl SpringLaw {
                 format!("compression {at} mm"),
                 slope,
                 format!(
-                    "f' > 0 over the compressions {low}..{high} mm the pose uses (a softening \
-                     spring has no unique equilibrium)"
+                    "f' > 0 over the compressions {low}..{high} mm (a softening spring has no \
+                     unique equilibrium)"
                 ),
             ))
         }

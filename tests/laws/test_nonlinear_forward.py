@@ -147,3 +147,16 @@ def test_an_arm_with_laws_pickles_and_prints_them():
         arm.forward(k, 30.0, lengths="exact", workspace="exact").position,
     )
     assert arm != stiffarm.Arm(2, 6, 20.0, 8.0, 12.0)
+
+
+def test_a_law_that_softens_where_a_pose_could_reach_is_refused_with_the_range():
+    # f' = 1 - 0.1 delta softens beyond 10 mm of compression; a closed 20 mm segment reaches
+    # 20 mm. (Solved anyway, the search found no length balance and failed.)
+    soft = SpringLaw.polynomial([-0.05])
+    arm = stiffarm.Arm(1, 6, 20.0, 8.0, 20.0, spring_law=soft)
+    with pytest.raises(stiffarm.StiffarmError, match=r"segment 1, compression 20 mm.*-8\.\.20 mm"):
+        arm.forward(np.ones(6), 15.0, lengths="exact", workspace="exact")
+    # Without the plates the reachable range is -2R..l0 + 2R.
+    with pytest.raises(stiffarm.StiffarmError, match=r"-16\.\.36 mm") as info:
+        arm.forward(np.ones(6), 15.0, lengths="exact", workspace="none")
+    assert info.value.argument == "spring_law"
