@@ -346,11 +346,13 @@ impl ArmGeometry {
     ) {
         let m = self.n_springs();
         let segments: Vec<LawSegment<'_>> = (0..self.n_segments())
-            .map(|i| LawSegment {
-                geometry: &self.segments()[i],
-                directions: self.directions(i),
-                stiffness: &stiffness[i * m..(i + 1) * m],
-                law: self.law(i),
+            .map(|i| {
+                LawSegment::new(
+                    &self.segments()[i],
+                    self.directions(i),
+                    &stiffness[i * m..(i + 1) * m],
+                    self.law(i),
+                )
             })
             .collect();
         pose.by_program = true;

@@ -305,12 +305,7 @@ mod tests {
             );
             let law = SpringLaw::Linear;
             let segments: Vec<LawSegment<'_>> = (0..3)
-                .map(|i| LawSegment {
-                    geometry: &geometries[i],
-                    directions: &directions,
-                    stiffness: &rings[i],
-                    law: &law,
-                })
+                .map(|i| LawSegment::new(&geometries[i], &directions, &rings[i], &law))
                 .collect();
             let (mut law_lengths, mut law_bending) = (vec![0.0; 3], vec![Vector2::zeros(); 3]);
             let law_force = solve_segments_by_force_search(
@@ -339,12 +334,7 @@ mod tests {
         for _ in 0..40 {
             let (geometries, rings, tendon) = random_arm(&mut rng);
             let segments: Vec<LawSegment<'_>> = (0..3)
-                .map(|i| LawSegment {
-                    geometry: &geometries[i],
-                    directions: &directions,
-                    stiffness: &rings[i],
-                    law: &law,
-                })
+                .map(|i| LawSegment::new(&geometries[i], &directions, &rings[i], &law))
                 .collect();
             let (mut lengths, mut bending) = (vec![0.0; 3], vec![Vector2::zeros(); 3]);
             let force = solve_segments_by_force_search(

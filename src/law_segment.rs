@@ -9,6 +9,8 @@
 //! with `f' > 0` on a ring that spans the plane), `dE/dd = -sum k f`: no second derivative of
 //! the law is needed anywhere below.
 
+use std::cell::Cell;
+
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
 use crate::geometry::SegmentGeometry;
@@ -25,6 +27,9 @@ pub struct LawSegment<'a> {
     pub stiffness: &'a [f64],
     /// The law.
     pub law: &'a SpringLaw,
+    /// The last minimiser found: where the next solve starts (the searches call `minimum`
+    /// at nearby lengths again and again).
+    last: Cell<Vector2<f64>>,
 }
 
 /// The minimum at one length.
@@ -52,7 +57,23 @@ struct Local {
     cross: Vector2<f64>,
 }
 
-impl LawSegment<'_> {
+impl<'a> LawSegment<'a> {
+    /// A segment's ring under `law`.
+    pub fn new(
+        geometry: &'a SegmentGeometry,
+        directions: &'a [[f64; 2]],
+        stiffness: &'a [f64],
+        law: &'a SpringLaw,
+    ) -> Self {
+        LawSegment {
+            geometry,
+            directions,
+            stiffness,
+            law,
+            last: Cell::new(Vector2::zeros()),
+        }
+    }
+
     fn local(&self, length: f64, s: Vector2<f64>) -> Local {
         let r = self.geometry.spring_radius;
         let mut local = Local {
@@ -149,9 +170,17 @@ impl LawSegment<'_> {
     /// length, by implicit differentiation of the optimality conditions (interior:
     /// `grad E = 0`; on the disc: `grad E + mu s = 0`, `|s| = sigma(d)`).
     pub fn minimum(&self, length: f64, radius: f64) -> Option<LawMinimum> {
-        let free = self.free_minimum(length, Vector2::zeros())?;
+        // Warm: from the last minimiser, pulled inside the unit disc Newton keeps to.
+        let start = self.last.get();
+        let start = if start.norm() < 0.99 {
+            start
+        } else {
+            start * (0.99 / start.norm())
+        };
+        let free = self.free_minimum(length, start)?;
         let here = self.local(length, free);
         if free.norm() <= radius {
+            self.last.set(free);
             // e'' = sum k f' - c^T H^-1 c (H ds/dd = c).
             let curvature =
                 here.axial - here.cross.dot(&(here.hessian.try_inverse()? * here.cross));
@@ -164,6 +193,7 @@ impl LawSegment<'_> {
             });
         }
         let s = self.boundary_minimum(length, radius, free.y.atan2(free.x));
+        self.last.set(free);
         let here = self.local(length, s);
         let mu = (-here.gradient.dot(&s) / (radius * radius)).max(0.0);
         let sigma_slope = radius_slope(self.geometry, length);
@@ -230,12 +260,7 @@ mod tests {
             let sums = RingSums::new(&stiffness, &directions);
             let (s, mu) = disc_minimum(&sums, &geometry, length, radius);
             let law = SpringLaw::Linear;
-            let segment = LawSegment {
-                geometry: &geometry,
-                directions: &directions,
-                stiffness: &stiffness,
-                law: &law,
-            };
+            let segment = LawSegment::new(&geometry, &directions, &stiffness, &law);
             let minimum = segment.minimum(length, radius).unwrap();
             assert!((minimum.s - s).norm() < 1e-10, "{:?} vs {s:?}", minimum.s);
             assert!((minimum.mu - mu).abs() < 1e-8 * (1.0 + mu));
@@ -270,12 +295,7 @@ mod tests {
             // Uneven rings and small plates: enough of these meet the disc (asserted below).
             let stiffness: Vec<f64> = (0..6).map(|_| rng.uniform(0.05, 3.0)).collect();
             let length = rng.uniform(5.0, 14.0);
-            let segment = LawSegment {
-                geometry: &geometry,
-                directions: &directions,
-                stiffness: &stiffness,
-                law,
-            };
+            let segment = LawSegment::new(&geometry, &directions, &stiffness, law);
             let at = |d: f64| {
                 segment
                     .minimum(d, geometry.max_inclination_sine(d))
