@@ -1,6 +1,7 @@
 //! An exact primal active-set solver for the controller's small dense QPs (Nocedal & Wright,
-//! Algorithm 16.3): `min 1/2 x^T H x + f^T x` subject to `E x = 0`, `G x <= h` and
-//! `lower <= x <= upper`, with `H` positive definite and `x = 0` feasible (the controller's
+//! Algorithm 16.3), a second way to solve a [`BoxQp`]: `min 1/2 x^T H x + f^T x` subject to
+//! `E x = 0`, `G x <= h` and `lower <= x <= upper`, with `H` positive definite and `x = 0`
+//! feasible (the controller's
 //! problems always are: standing still is always allowed).
 //!
 //! It starts at `x = 0` and moves along equality-constrained Newton steps, adding the first
@@ -12,21 +13,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-/// The problem; see the module documentation.
-pub struct DenseQp<'a> {
-    /// `H`, symmetric positive definite.
-    pub hessian: &'a DMatrix<f64>,
-    /// `f`.
-    pub linear: &'a DVector<f64>,
-    /// `E` of `E x = 0`, if any.
-    pub equality: Option<&'a DMatrix<f64>>,
-    /// `(G, h)` of `G x <= h`, if any (`h >= 0`).
-    pub inequality: Option<(&'a DMatrix<f64>, &'a [f64])>,
-    /// Lower bounds, `<= 0`.
-    pub lower: &'a [f64],
-    /// Upper bounds, `>= 0`.
-    pub upper: &'a [f64],
-}
+use crate::convex::BoxQp;
 
 /// Whether a bound holds a variable in the working set.
 #[derive(Clone, Copy, PartialEq)]
@@ -36,10 +23,10 @@ enum Held {
     Upper,
 }
 
-impl DenseQp<'_> {
-    /// The minimiser, or `None` when the active-set iteration cannot finish (see the module
-    /// documentation).
-    pub fn solve(&self) -> Option<DVector<f64>> {
+impl BoxQp<'_> {
+    /// The minimiser by the active-set method, or `None` when it cannot finish (see the
+    /// module documentation). Needs `H` positive definite and `x = 0` feasible.
+    pub fn solve_active_set(&self) -> Option<DVector<f64>> {
         let n = self.linear.len();
         let empty = DMatrix::zeros(0, n);
         let equality = self.equality.unwrap_or(&empty);
@@ -205,7 +192,7 @@ impl DenseQp<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::convex::{BoxQp, QpOutcome};
+    use crate::convex::QpOutcome;
 
     struct Lcg(u64);
     impl Lcg {
@@ -224,7 +211,7 @@ mod tests {
     fn badly_scaled_components_are_solved_each_to_its_own_size() {
         let hessian = DMatrix::identity(2, 2);
         let linear = DVector::from_vec(vec![-1e14, -1e-2]);
-        let x = DenseQp {
+        let x = BoxQp {
             hessian: &hessian,
             linear: &linear,
             equality: None,
@@ -232,7 +219,7 @@ mod tests {
             lower: &[-1.0, -1.0],
             upper: &[1.0, 1.0],
         }
-        .solve()
+        .solve_active_set()
         .unwrap();
         assert_eq!(x[0], 1.0);
         assert!((x[1] - 0.01).abs() < 1e-17, "{}", x[1]);
@@ -277,26 +264,18 @@ mod tests {
                 rng.uniform(-1.0, 1.0)
             });
             let has_equality = equality.nrows() > 0;
-            let dense = DenseQp {
+            let problem = BoxQp {
                 hessian: &hessian,
                 linear: &linear,
                 equality: has_equality.then_some(&equality),
                 inequality: (rows.nrows() > 0).then_some((&rows, floors.as_slice())),
                 lower: &lower,
                 upper: &upper,
-            }
-            .solve()
-            .unwrap_or_else(|| panic!("trial {trial}: the active set did not finish"));
-            let reference = BoxQp {
-                hessian: &hessian,
-                linear: &linear,
-                equality: has_equality.then_some(&equality),
-                inequality: (rows.nrows() > 0).then_some((&rows, floors.as_slice())),
-                lower: &lower,
-                upper: &upper,
-            }
-            .solve()
-            .unwrap();
+            };
+            let dense = problem
+                .solve_active_set()
+                .unwrap_or_else(|| panic!("trial {trial}: the active set did not finish"));
+            let reference = problem.solve().unwrap();
             let QpOutcome::Solved(reference) = reference else {
                 panic!("clarabel: infeasible")
             };

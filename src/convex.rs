@@ -9,7 +9,6 @@ use clarabel::solver::{
 };
 use nalgebra::{DMatrix, DVector, Vector2};
 
-use crate::active_set::DenseQp;
 use crate::error::{Error, Result};
 use crate::geometry::SegmentGeometry;
 
@@ -230,15 +229,7 @@ impl BoxQp<'_> {
     /// exactly, by the dense active-set method, falling back to [`BoxQp::solve`] when that
     /// does not finish.
     pub fn solve_small(&self) -> Result<QpOutcome> {
-        let dense = DenseQp {
-            hessian: self.hessian,
-            linear: self.linear,
-            equality: self.equality,
-            inequality: self.inequality,
-            lower: self.lower,
-            upper: self.upper,
-        };
-        match dense.solve() {
+        match self.solve_active_set() {
             Some(x) => Ok(QpOutcome::Solved(x.as_slice().to_vec())),
             None => self.solve(),
         }
