@@ -357,7 +357,8 @@ impl ArmGeometry {
             .collect();
         pose.by_program = true;
         pose.tendon_force = solve_segments_by_force_search(
-            &segments,
+            segments.len(),
+            |i| &segments[i],
             workspace == Workspace::Exact,
             tendon_length,
             0.0,

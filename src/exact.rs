@@ -50,6 +50,20 @@ impl ReducedSegment for LinearSegment<'_> {
     }
 }
 
+impl<T: ReducedSegment + ?Sized> ReducedSegment for &T {
+    fn reduced_slope(&self, length: f64, cone: bool) -> (f64, f64, SegmentPose) {
+        (**self).reduced_slope(length, cone)
+    }
+
+    fn rest_length(&self) -> f64 {
+        (**self).rest_length()
+    }
+
+    fn stiffness_scale(&self) -> f64 {
+        (**self).stiffness_scale()
+    }
+}
+
 impl ReducedSegment for LawSegment<'_> {
     fn reduced_slope(&self, length: f64, cone: bool) -> (f64, f64, SegmentPose) {
         let radius = if cone {
@@ -183,28 +197,40 @@ pub fn solve_by_force_search(
     lengths: &mut [f64],
     bending: &mut [Vector2<f64>],
 ) -> f64 {
-    let segments: Vec<LinearSegment<'_>> = sums
-        .iter()
-        .zip(geometries)
-        .map(|(sums, geometry)| LinearSegment { sums, geometry })
-        .collect();
-    solve_segments_by_force_search(&segments, cone, tendon_length, start, lengths, bending)
+    // Built on the fly: the closed form keeps no state, and this runs per configuration.
+    let segment = |i: usize| LinearSegment {
+        sums: &sums[i],
+        geometry: &geometries[i],
+    };
+    solve_segments_by_force_search(
+        sums.len(),
+        segment,
+        cone,
+        tendon_length,
+        start,
+        lengths,
+        bending,
+    )
 }
 
-/// [`solve_by_force_search`] for any [`ReducedSegment`]s (a nonlinear spring law's included).
+/// [`solve_by_force_search`] for any [`ReducedSegment`]s (a nonlinear spring law's included):
+/// `segment(i)` for `i < count` (a reference, for segments that keep a warm start).
 pub fn solve_segments_by_force_search<S: ReducedSegment>(
-    segments: &[S],
+    count: usize,
+    segment: impl Fn(usize) -> S,
     cone: bool,
     tendon_length: f64,
     start: f64,
     lengths: &mut [f64],
     bending: &mut [Vector2<f64>],
 ) -> f64 {
-    let n = segments.len();
+    let n = count;
     // Beyond the largest closed-segment push-back every length is 0.
-    let mut hi = segments
-        .iter()
-        .map(|segment| -segment.reduced_slope(1e-12 * segment.rest_length(), cone).0)
+    let mut hi = (0..n)
+        .map(|i| {
+            let segment = segment(i);
+            -segment.reduced_slope(1e-12 * segment.rest_length(), cone).0
+        })
         .fold(0.0, f64::max);
     let mut lo = 0.0;
     let mut force = if start > lo && start < hi {
@@ -212,7 +238,8 @@ pub fn solve_segments_by_force_search<S: ReducedSegment>(
     } else {
         0.5 * hi
     };
-    for (d, segment) in lengths.iter_mut().zip(segments) {
+    for (i, d) in lengths.iter_mut().enumerate() {
+        let segment = segment(i);
         let rest = segment.rest_length();
         *d = (rest - force / segment.stiffness_scale().max(f64::MIN_POSITIVE)).clamp(0.0, rest);
     }
@@ -220,7 +247,7 @@ pub fn solve_segments_by_force_search<S: ReducedSegment>(
         let mut total = 0.0;
         let mut rate = 0.0; // d(sum d_i)/dF = -sum 1/e_i''
         for i in 0..n {
-            let (d, curvature, pose) = length_under_force(&segments[i], force, cone, lengths[i]);
+            let (d, curvature, pose) = length_under_force(&segment(i), force, cone, lengths[i]);
             lengths[i] = d;
             bending[i] = pose.s;
             total += d;
@@ -309,7 +336,8 @@ mod tests {
                 .collect();
             let (mut law_lengths, mut law_bending) = (vec![0.0; 3], vec![Vector2::zeros(); 3]);
             let law_force = solve_segments_by_force_search(
-                &segments,
+                3,
+                |i| &segments[i],
                 true,
                 tendon,
                 0.0,
@@ -338,7 +366,8 @@ mod tests {
                 .collect();
             let (mut lengths, mut bending) = (vec![0.0; 3], vec![Vector2::zeros(); 3]);
             let force = solve_segments_by_force_search(
-                &segments,
+                3,
+                |i| &segments[i],
                 true,
                 tendon,
                 0.0,
