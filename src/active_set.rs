@@ -193,17 +193,7 @@ impl BoxQp<'_> {
 mod tests {
     use super::*;
     use crate::convex::QpOutcome;
-
-    struct Lcg(u64);
-    impl Lcg {
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-        }
-    }
+    use crate::test_support::Rng;
 
     /// Found by review: a tolerance taken from the first step's size stopped this at
     /// (1, 1e-16); the answer is (1, 0.01).
@@ -231,7 +221,7 @@ mod tests {
     /// so it is the inexact one), and no feasible point downhill from it.
     #[test]
     fn matches_clarabel_on_random_problems() {
-        let mut rng = Lcg(3);
+        let mut rng = Rng(3);
         let mut constrained = 0;
         for trial in 0..300 {
             let n = 18 + trial % 2;

@@ -278,16 +278,8 @@ pub fn solve_segments_by_force_search<S: ReducedSegment>(
 mod tests {
     use super::*;
     use crate::law::SpringLaw;
+    use crate::test_support::even_ring;
     use crate::test_support::Rng;
-
-    fn ring(n: usize) -> Vec<[f64; 2]> {
-        (0..n)
-            .map(|j| {
-                let t = std::f64::consts::TAU * j as f64 / n as f64;
-                [t.cos(), t.sin()]
-            })
-            .collect()
-    }
 
     /// Random three-segment arms: geometries, rings and a tendon shorter than the rest.
     fn random_arm(rng: &mut Rng) -> (Vec<SegmentGeometry>, Vec<Vec<f64>>, f64) {
@@ -313,7 +305,7 @@ mod tests {
     #[test]
     fn the_law_search_with_the_linear_law_is_the_closed_forms() {
         let mut rng = Rng(31);
-        let directions = ring(6);
+        let directions = even_ring(6, 0.0);
         for _ in 0..40 {
             let (geometries, rings, tendon) = random_arm(&mut rng);
             let sums: Vec<RingSums> = rings
@@ -357,7 +349,7 @@ mod tests {
     #[test]
     fn a_nonlinear_law_balances_every_segment_against_the_tendon() {
         let mut rng = Rng(32);
-        let directions = ring(6);
+        let directions = even_ring(6, 0.0);
         let law = SpringLaw::polynomial(&[0.03, 0.002]).unwrap();
         for _ in 0..40 {
             let (geometries, rings, tendon) = random_arm(&mut rng);

@@ -230,16 +230,8 @@ mod tests {
     use super::*;
     use crate::disc::disc_minimum;
     use crate::ring::RingSums;
+    use crate::test_support::even_ring;
     use crate::test_support::Rng;
-
-    fn ring(n: usize, offset: f64) -> Vec<[f64; 2]> {
-        (0..n)
-            .map(|j| {
-                let t = std::f64::consts::TAU * j as f64 / n as f64 + offset;
-                [t.cos(), t.sin()]
-            })
-            .collect()
-    }
 
     /// The linear law is the closed form's minimum (`disc_minimum`), free and on the disc.
     #[test]
@@ -253,7 +245,7 @@ mod tests {
                 plate_radius: geometry.spring_radius * rng.uniform(1.0, 3.0),
                 ..geometry
             };
-            let directions = ring(6, rng.uniform(0.0, 1.0));
+            let directions = even_ring(6, rng.uniform(0.0, 1.0));
             let stiffness: Vec<f64> = (0..6).map(|_| rng.uniform(0.05, 2.0)).collect();
             let length = geometry.rest_length * rng.uniform(0.3, 0.98);
             let radius = geometry.max_inclination_sine(length);
@@ -291,7 +283,7 @@ mod tests {
         for trial in 0..120 {
             let law = &laws[trial % 2];
             let geometry = SegmentGeometry::new(20.0, 8.0, 8.0 * rng.uniform(1.0, 1.6));
-            let directions = ring(6, 0.3);
+            let directions = even_ring(6, 0.3);
             // Uneven rings and small plates: enough of these meet the disc (asserted below).
             let stiffness: Vec<f64> = (0..6).map(|_| rng.uniform(0.05, 3.0)).collect();
             let length = rng.uniform(5.0, 14.0);

@@ -106,16 +106,8 @@ pub fn segment_stability(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_support::even_ring;
     use nalgebra::Vector2;
-
-    fn ring(n: usize) -> Vec<[f64; 2]> {
-        (0..n)
-            .map(|j| {
-                let t = std::f64::consts::TAU * j as f64 / n as f64;
-                [t.cos(), t.sin()]
-            })
-            .collect()
-    }
 
     /// The closed form for a straight ring: `d2E/dphi2 = -K (l0 - d) R^2 / d`, and the
     /// shear stiffness `-K (l0 - d) / d` (each spring's tension over its length, sideways).
@@ -124,7 +116,7 @@ mod tests {
         let geometry = SegmentGeometry::new(10.0, 8.0, 16.0);
         let stiffness = [0.5, 0.7, 0.4, 0.9, 0.6, 0.8];
         let pose = SegmentPose::straight(7.0);
-        let terms = segment_stability(&geometry, &ring(6), &stiffness, &pose, 0).unwrap();
+        let terms = segment_stability(&geometry, &even_ring(6, 0.0), &stiffness, &pose, 0).unwrap();
         let total: f64 = stiffness.iter().sum();
         let expected = -total * 3.0 * 64.0 / 7.0;
         assert!((terms.hessian[(0, 0)] - expected).abs() < 1e-12 * expected.abs());
@@ -132,14 +124,15 @@ mod tests {
         assert!((terms.shear_required() - total * 3.0 / 7.0).abs() < 1e-12);
         // An uneven ring at rest length is stable (no tension, positive stiffness).
         let rest = SegmentPose::straight(10.0);
-        let at_rest = segment_stability(&geometry, &ring(6), &stiffness, &rest, 0).unwrap();
+        let at_rest =
+            segment_stability(&geometry, &even_ring(6, 0.0), &stiffness, &rest, 0).unwrap();
         assert_eq!(at_rest.torsion_required(), 0.0);
         let bent = SegmentPose {
             length: 7.0,
             s: Vector2::new(0.1, -0.05),
             at_limit: false,
         };
-        let terms = segment_stability(&geometry, &ring(6), &stiffness, &bent, 0).unwrap();
+        let terms = segment_stability(&geometry, &even_ring(6, 0.0), &stiffness, &bent, 0).unwrap();
         assert!((terms.hessian - terms.hessian.transpose()).abs().max() < 1e-12);
     }
 }

@@ -27,6 +27,16 @@ pub(crate) fn hardware_arm(n_segments: usize) -> ArmGeometry {
     .expect("the paper's geometry is valid")
 }
 
+/// The unit directions of an evenly spaced ring of `n` springs turned by `offset` (rad).
+pub(crate) fn even_ring(n: usize, offset: f64) -> Vec<[f64; 2]> {
+    (0..n)
+        .map(|j| {
+            let t = std::f64::consts::TAU * j as f64 / n as f64 + offset;
+            [t.cos(), t.sin()]
+        })
+        .collect()
+}
+
 /// A linear congruential generator of uniform numbers.
 pub(crate) struct Rng(pub u64);
 
