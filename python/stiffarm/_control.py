@@ -414,10 +414,7 @@ def simulate(
     )
     if plant is not None and not isinstance(plant, Arm):
         raise invalid("plant", f"expected an Arm or None, got {type(plant).__name__}")
-    noise_array = as_float_array("measurement_noise", measurement_noise)
-    if noise_array.ndim != 0:
-        raise invalid("measurement_noise", "expected one standard deviation in mm")
-    noise = float(noise_array)
+    noise = _real("measurement_noise", measurement_noise)  # one standard deviation, mm
     if seed is None:
         seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
     feedback = (None if plant is None else plant._core, noise, as_count("seed", seed, 0) % 2**64)
