@@ -10,6 +10,7 @@ use crate::exact::{solve_by_force_search, solve_segments_by_force_search};
 use crate::geometry::ArmGeometry;
 use crate::law_segment::LawSegment;
 use crate::lengths::{springs_in_series, LengthModel};
+use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads};
 use crate::ring::{check_conditioning, RingSums};
 use crate::segment::{solve, SegmentPose, Workspace};
 use crate::tension::axial_force;
@@ -125,6 +126,8 @@ pub struct ArmPose {
     pub series_force: f64,
     /// Total energy, the sum of Eq. 13 over segments (N mm).
     pub energy: f64,
+    /// The total potential, N mm: `energy` less the work of the loads (`energy` without).
+    pub potential: f64,
     axial_stiffness: Vec<f64>,
     lengths: Vec<f64>,
     /// Whether the lengths (and `bending`) came from the whole-arm program of `lengths='exact'`.
@@ -166,6 +169,7 @@ impl ArmGeometry {
             tendon_force: 0.0,
             series_force: 0.0,
             energy: 0.0,
+            potential: 0.0,
             axial_stiffness: vec![0.0; n],
             lengths: vec![0.0; n],
             by_program: false,
@@ -462,6 +466,77 @@ impl ArmGeometry {
         if options.lengths() == LengthModel::Paper {
             pose.tendon_force = tension;
         }
+        pose.potential = pose.energy;
+        self.check_pose(tendon_length, pose)
+    }
+
+    /// The equilibrium of one configuration under `loads` (a tip force and gravity on the
+    /// plate masses), written into `pose`: the minimum of the total potential
+    /// (`crate::loaded`), started from the unloaded equilibrium. Needs `lengths='exact'`.
+    pub fn forward_loaded(
+        &self,
+        stiffness: &[f64],
+        tendon_length: f64,
+        options: ForwardOptions,
+        loads: Loads,
+        pose: &mut ArmPose,
+    ) -> Result<LoadedEquilibrium> {
+        if options.lengths() != LengthModel::Exact {
+            return Err(Error::InvalidOption {
+                argument: "lengths",
+                message: "loads (tip_force, gravity) need lengths='exact': the equilibrium \
+                          under a load is the minimum of the total potential, which Eq. 18's \
+                          springs in series are not"
+                    .into(),
+            });
+        }
+        for (argument, vector) in [("tip_force", loads.tip_force), ("gravity", loads.gravity)] {
+            for (axis, &value) in ["x", "y", "z"].iter().zip(vector.iter()) {
+                if !value.is_finite() {
+                    return Err(Error::invalid(
+                        argument,
+                        format!("component {axis}"),
+                        value,
+                        "finite (N for tip_force, m/s^2 for gravity)",
+                    ));
+                }
+            }
+        }
+        self.forward(stiffness, tendon_length, options, pose)?;
+        let problem =
+            LoadedProblem::new(self, stiffness, tendon_length, loads, options.workspace());
+        let equilibrium = problem.solve(&pose.segments, pose.tendon_force > 0.0)?;
+        for (i, segment) in equilibrium.segments.iter().enumerate() {
+            let geometry = &self.segments()[i];
+            if options.workspace() == Workspace::None {
+                for (v, &direction) in self.directions(i).iter().enumerate() {
+                    let length = segment.spring_length(geometry, direction);
+                    if length < 0.0 {
+                        return Err(Error::SpringThroughPlate {
+                            segment: i + 1,
+                            spring: v + 1,
+                            length,
+                        });
+                    }
+                }
+            }
+            pose.lengths[i] = segment.length;
+            pose.bending[i] = segment.s;
+            pose.frames[i + 1] = pose.frames[i].then(segment, geometry.plate_thickness, i == 0);
+            pose.segments[i] = *segment;
+        }
+        pose.by_program = true;
+        pose.tendon_force = equilibrium.tendon_force;
+        pose.series_force = equilibrium.tendon_force;
+        pose.energy = equilibrium.energy;
+        pose.potential = equilibrium.potential;
+        self.check_pose(tendon_length, pose)?;
+        Ok(equilibrium)
+    }
+
+    /// The checks every pose passes before it is returned: a taut tendon's lengths sum to it,
+    /// and nothing is NaN or infinite.
+    fn check_pose(&self, tendon_length: f64, pose: &ArmPose) -> Result<()> {
         let total: f64 = pose.lengths.iter().sum();
         // d = l0 - F/K rounds to a few units of l0's last digit: allow for that, no more.
         let rounding = 16.0 * f64::EPSILON * self.rest_length_total();
@@ -480,6 +555,7 @@ impl ArmGeometry {
         if !(tip.origin.iter().all(|v| v.is_finite())
             && tip.orientation.coords.iter().all(|v| v.is_finite())
             && pose.energy.is_finite()
+            && pose.potential.is_finite()
             && pose.tendon_force.is_finite())
         {
             return Err(Error::Solver(

@@ -225,6 +225,14 @@ pub fn solve_segments_by_force_search<S: ReducedSegment>(
     bending: &mut [Vector2<f64>],
 ) -> f64 {
     let n = count;
+    if (0..n).map(|i| segment(i).rest_length()).sum::<f64>() <= tendon_length {
+        // A slack tendon: every spring at rest (f(0) = 0), the arm straight.
+        for i in 0..n {
+            lengths[i] = segment(i).rest_length();
+            bending[i] = Vector2::zeros();
+        }
+        return 0.0;
+    }
     // Beyond the largest closed-segment push-back every length is 0.
     let mut hi = (0..n)
         .map(|i| {

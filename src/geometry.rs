@@ -138,6 +138,8 @@ pub struct ArmGeometry {
     directions: Vec<[f64; 2]>,
     /// Each segment's spring law (issue 16); linear by default.
     laws: Vec<SpringLaw>,
+    /// Each segment's top-plate mass, kg (issue 16); loads it under gravity.
+    plate_masses: Vec<f64>,
 }
 
 impl ArmGeometry {
@@ -213,6 +215,7 @@ impl ArmGeometry {
             angles,
             directions,
             laws: vec![SpringLaw::Linear; n_segments],
+            plate_masses: vec![0.0; n_segments],
         })
     }
 
@@ -290,6 +293,40 @@ impl ArmGeometry {
             segment.plate_thickness = t;
         }
         Ok(self)
+    }
+
+    /// The same arm with each segment's top-plate mass (kg, finite and `>= 0`): one value
+    /// for every segment or one per segment. Gravity acts on it at the plate's centre.
+    pub fn with_plate_masses(mut self, masses: &[f64]) -> Result<Self> {
+        let n = self.n_segments();
+        let masses = match masses.len() {
+            1 => vec![masses[0]; n],
+            count if count == n => masses.to_vec(),
+            count => {
+                return Err(count_error(
+                    "plate_mass",
+                    count,
+                    &format!("one value, or one per segment ({n})"),
+                ))
+            }
+        };
+        for (i, &m) in masses.iter().enumerate() {
+            if !(m.is_finite() && m >= 0.0) {
+                return Err(Error::invalid(
+                    "plate_mass",
+                    format!("segment {}", i + 1),
+                    m,
+                    "finite and >= 0 kg",
+                ));
+            }
+        }
+        self.plate_masses = masses;
+        Ok(self)
+    }
+
+    /// Segment `i`'s top-plate mass, kg.
+    pub fn plate_mass(&self, segment: usize) -> f64 {
+        self.plate_masses[segment]
     }
 
     /// The same arm with spring laws: one for every segment, or one per segment.

@@ -3,7 +3,7 @@
 //! [`ArmKernel`] runs any of them over `(stiffness [n_segments * n_springs], tendon_length)`
 //! inputs, and the binding layer returns the outputs by those names.
 
-use nalgebra::Vector2;
+use nalgebra::{Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::batch::{InputRow, Kernel, Output, OutputRow};
@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
 use crate::inverse::{reach_along, SpringBounds};
+use crate::loaded::{LoadedEquilibrium, Loads, TendonHold};
 use crate::segment::{equilibrium_matrices, SegmentPose};
 use crate::stability::segment_stability;
 use crate::validate::check_stiffness;
@@ -73,13 +74,30 @@ pub(crate) struct At<'a> {
     pub stiffness: &'a [f64],
     /// mm.
     pub tendon_length: f64,
+    /// The tip force and gravity of a loaded call.
+    pub loads: Option<Loads>,
 }
 
 impl At<'_> {
     /// The equilibrium of this configuration, into `pose`.
     fn forward(&self, pose: &mut ArmPose) -> Result<()> {
-        self.arm
-            .forward(self.stiffness, self.tendon_length, self.options, pose)
+        match self.loads {
+            Some(loads) => self.loaded(loads, pose).map(|_| ()),
+            None => self
+                .arm
+                .forward(self.stiffness, self.tendon_length, self.options, pose),
+        }
+    }
+
+    /// The equilibrium under `loads`, into `pose`, with what its derivatives need.
+    fn loaded(&self, loads: Loads, pose: &mut ArmPose) -> Result<LoadedEquilibrium> {
+        self.arm.forward_loaded(
+            self.stiffness,
+            self.tendon_length,
+            self.options,
+            loads,
+            pose,
+        )
     }
 }
 
@@ -97,11 +115,13 @@ pub(crate) trait Quantity: Declared + Sync {
     ) -> Result<()>;
 }
 
-/// Any [`Quantity`] over `(stiffness, tendon_length)` inputs.
+/// Any [`Quantity`] over `(stiffness, tendon_length)` inputs, and in a loaded call also
+/// `(tip_force, gravity)` (N and m/s^2, `(3,)` each, base frame).
 pub(crate) struct ArmKernel<'a, Q> {
     pub arm: &'a ArmGeometry,
     pub options: ForwardOptions,
     pub quantity: Q,
+    pub loaded: bool,
 }
 
 impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
@@ -126,6 +146,10 @@ impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
             options: self.options,
             stiffness: inputs.get(0),
             tendon_length: inputs.scalar(1),
+            loads: self.loaded.then(|| Loads {
+                tip_force: Vector3::from_column_slice(inputs.get(2)),
+                gravity: Vector3::from_column_slice(inputs.get(3)),
+            }),
         };
         self.quantity.compute(&at, scratch, out)
     }
@@ -152,6 +176,7 @@ declare_outputs!(Forward, |arm| {
     AT_LIMIT: flag "at_limit" [arm.n_segments()],
     SPRING_LENGTHS: real "spring_lengths" [arm.n_segments(), arm.n_springs()],
     SPRING_FORCES: real "spring_forces" [arm.n_segments(), arm.n_springs()],
+    POTENTIAL: real "potential" [],
 });
 
 impl Quantity for Forward {
@@ -178,6 +203,7 @@ impl Quantity for Forward {
         }
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
         out.get(Self::ENERGY)[0] = pose.energy;
+        out.get(Self::POTENTIAL)[0] = pose.potential;
         for (slot, segment) in out.flags(Self::AT_LIMIT).iter_mut().zip(&pose.segments) {
             *slot = segment.at_limit;
         }
@@ -196,6 +222,49 @@ impl Quantity for Forward {
                 *force = k * arm.law(i).evaluate(geometry.rest_length - *length).0;
             }
         }
+        Ok(())
+    }
+}
+
+/// `tip_compliance`: `C = dP/dF` (mm/N), the end effector's displacement per small extra tip
+/// force at the (loaded) equilibrium (`LoadedEquilibrium::tip_compliance`).
+pub(crate) struct TipCompliance {
+    pub hold: TendonHold,
+}
+
+declare_outputs!(TipCompliance, |_arm| {
+    COMPLIANCE: real "tip_compliance" [3, 3],
+});
+
+impl Quantity for TipCompliance {
+    type Scratch = ArmPose;
+
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let equilibrium = at.loaded(at.loads.unwrap_or_else(Loads::none), pose)?;
+        // Symmetric: row- and column-major agree.
+        out.get(Self::COMPLIANCE)
+            .copy_from_slice(equilibrium.tip_compliance(self.hold).as_slice());
+        Ok(())
+    }
+}
+
+/// `tip_stiffness`: `K_tip = C^-1` (N/mm), the stiffness the end effector presents there; an
+/// error where the tip is rigid along some direction (`C` singular).
+pub(crate) struct TipStiffness {
+    pub hold: TendonHold,
+}
+
+declare_outputs!(TipStiffness, |_arm| {
+    STIFFNESS: real "tip_stiffness" [3, 3],
+});
+
+impl Quantity for TipStiffness {
+    type Scratch = ArmPose;
+
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let equilibrium = at.loaded(at.loads.unwrap_or_else(Loads::none), pose)?;
+        out.get(Self::STIFFNESS)
+            .copy_from_slice(equilibrium.tip_stiffness(self.hold)?.as_slice());
         Ok(())
     }
 }
@@ -528,6 +597,7 @@ mod tests {
             arm,
             options,
             quantity,
+            loaded: false,
         }
     }
 

@@ -23,11 +23,13 @@ pub mod exact;
 pub mod geometry;
 pub mod gradients;
 pub mod inverse;
+pub mod jet;
 #[cfg_attr(not(feature = "python"), allow(dead_code))]
 pub(crate) mod kernels;
 pub mod law;
 pub mod law_segment;
 pub mod lengths;
+pub mod loaded;
 // One step's rate QP, used by `control`.
 pub(crate) mod rates;
 pub mod ring;

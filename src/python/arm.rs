@@ -15,8 +15,9 @@ use crate::geometry::ArmGeometry;
 use crate::inverse::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, TendonChoice};
 use crate::kernels::{
     landscape, reach, ArmKernel, ControlMatrix, Equilibrium, Forward, Frames, Jacobian, Quantity,
-    Stability, TipSensitivity,
+    Stability, TipCompliance, TipSensitivity, TipStiffness,
 };
+use crate::loaded::TendonHold;
 use crate::validate::{check_bounds, check_segment_count, per_segment};
 
 #[pyclass(frozen, module = "stiffarm._core")]
@@ -30,6 +31,7 @@ fn parse_options(lengths: &str, workspace: &str) -> PyResult<ForwardOptions> {
 
 impl ArmCore {
     /// Run `quantity` over the `(stiffness, tendon_length)` arguments.
+    /// With `(tip_force, gravity)` after them in `args`, a loaded call.
     fn run<'py, Q: Quantity + Send>(
         &self,
         py: Python<'py>,
@@ -41,6 +43,7 @@ impl ArmCore {
             arm: &self.geometry,
             options,
             quantity,
+            loaded: args.len() == 4,
         };
         run_vectorised(py, kernel, args)
     }
@@ -83,13 +86,15 @@ impl ArmCore {
     /// `(n_segments, n_springs)`, `(rest_length, spring_radius, plate_radius,
     /// plate_thickness)`, `(spring_angles, ring_offset)`.
     /// `spring_laws`: one law for every segment or one per segment, or `None` (linear).
+    /// `plate_mass`: each segment's top-plate mass, kg, one value or one per segment.
     #[new]
-    #[pyo3(signature = (counts, segment, ring, spring_laws=None))]
+    #[pyo3(signature = (counts, segment, ring, spring_laws=None, plate_mass=None))]
     fn new(
         counts: (i64, i64),
         segment: (Vec<f64>, Vec<f64>, Option<Vec<f64>>, Vec<f64>),
         ring: (Option<Vec<f64>>, Vec<f64>),
         spring_laws: Option<Vec<PyRef<'_, SpringLawCore>>>,
+        plate_mass: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         let laws: Option<Vec<crate::law::SpringLaw>> =
             spring_laws.map(|laws| laws.iter().map(|law| law.inner.clone()).collect());
@@ -119,8 +124,12 @@ impl ArmCore {
             let geometry = geometry
                 .with_spring_angles(&angles, &per_segment("ring_offset", &ring_offset, n)?)?
                 .with_plate_thickness(&per_segment("plate_thickness", &plate_thickness, n)?)?;
-            match &laws {
-                Some(laws) => geometry.with_spring_laws(laws),
+            let geometry = match &laws {
+                Some(laws) => geometry.with_spring_laws(laws)?,
+                None => geometry,
+            };
+            match &plate_mass {
+                Some(masses) => geometry.with_plate_masses(masses),
                 None => Ok(geometry),
             }
         };
@@ -139,6 +148,14 @@ impl ArmCore {
             segments.iter().map(|s| s.plate_radius).collect(),
             segments.iter().map(|s| s.plate_thickness).collect(),
         )
+    }
+
+    /// Each segment's top-plate mass, kg.
+    #[getter]
+    fn plate_mass(&self) -> Vec<f64> {
+        (0..self.geometry.n_segments())
+            .map(|i| self.geometry.plate_mass(i))
+            .collect()
     }
 
     #[getter]
@@ -177,8 +194,14 @@ impl ArmCore {
 
     /// One quantity of the pose of every configuration, by name: `"forward"` (the fields of a
     /// `Pose`), `"frames"`, `"equilibrium_matrices"` (`A`, `B`), `"control_matrix"` (`M`),
-    /// `"tip_sensitivity"`, `"jacobian"` or `"stability"`. Returns the quantity's outputs as a dict of arrays
-    /// shaped `batch + trailing`, under the names its kernel declares.
+    /// `"tip_sensitivity"`, `"jacobian"`, `"stability"`, `"tip_stiffness"` or
+    /// `"tip_compliance"`. Returns the quantity's outputs as a dict of arrays shaped
+    /// `batch + trailing`, under the names its kernel declares. `loads`: `(tip_force N,
+    /// gravity m/s^2)`, each `(..., 3)` in the base frame, broadcast with the others (forward,
+    /// frames and the tip quantities only). `hold`: `"length"` or `"force"` (the tip
+    /// quantities).
+    #[pyo3(signature = (quantity, stiffness, tendon_length, lengths, workspace, loads=None, hold="length"))]
+    #[allow(clippy::too_many_arguments)]
     fn evaluate<'py>(
         &self,
         py: Python<'py>,
@@ -187,10 +210,37 @@ impl ArmCore {
         tendon_length: PyReadonlyArrayDyn<'py, f64>,
         lengths: &str,
         workspace: &str,
+        loads: Option<(PyReadonlyArrayDyn<'py, f64>, PyReadonlyArrayDyn<'py, f64>)>,
+        hold: &str,
     ) -> PyResult<Bound<'py, PyDict>> {
         let options = parse_options(lengths, workspace)?;
-        let args = self.stiffness_tendon(stiffness, tendon_length);
+        let hold: TendonHold = hold.parse().map_err(|e| to_py_err(e, &[]))?;
+        let mut args = Vec::from(self.stiffness_tendon(stiffness, tendon_length));
+        let tip = matches!(quantity, "tip_stiffness" | "tip_compliance");
+        if let Some((tip_force, gravity)) = loads {
+            if !(tip || matches!(quantity, "forward" | "frames")) {
+                return Err(to_py_err(
+                    Error::InvalidOption {
+                        argument: "tip_force",
+                        message: format!(
+                            "{quantity} is built on the unloaded equilibrium; under loads only \
+                             forward, frames, tip_stiffness and tip_compliance are built so far"
+                        ),
+                    },
+                    &[],
+                ));
+            }
+            for (name, array) in [("tip_force", tip_force), ("gravity", gravity)] {
+                args.push(ArrayArg {
+                    name,
+                    array,
+                    core_shape: vec![3],
+                });
+            }
+        }
         match quantity {
+            "tip_stiffness" => self.run(py, TipStiffness { hold }, options, &args),
+            "tip_compliance" => self.run(py, TipCompliance { hold }, options, &args),
             "forward" => self.run(py, Forward, options, &args),
             "frames" => self.run(py, Frames, options, &args),
             "equilibrium_matrices" => self.run(py, Equilibrium, options, &args),
@@ -203,7 +253,8 @@ impl ArmCore {
                     argument: "quantity",
                     message: format!(
                         "got '{other}', allowed: 'forward', 'frames', 'equilibrium_matrices', \
-                         'control_matrix', 'tip_sensitivity', 'jacobian', 'stability'"
+                         'control_matrix', 'tip_sensitivity', 'jacobian', 'stability', \
+                         'tip_stiffness', 'tip_compliance'"
                     ),
                 },
                 &[],

@@ -1,0 +1,167 @@
+//! A second-order jet in up to three variables: a value with its exact gradient and Hessian,
+//! carried through `+`, `*`, `sqrt`, `sin`, `cos` (forward-mode differentiation). The loaded
+//! equilibrium (`crate::loaded`) writes each segment's frame (Eq. 32-33) and spring energy once
+//! in these and gets the analytic first and second derivatives it needs without a hand-expanded
+//! formula per entry.
+
+use std::ops::{Add, Mul, Neg, Sub};
+
+use nalgebra::{Matrix3, Vector3};
+
+/// `f` with `df/dz` and `d2f/dz2` in the segment's (up to three) variables.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Jet {
+    /// The value.
+    pub value: f64,
+    /// The gradient.
+    pub gradient: Vector3<f64>,
+    /// The Hessian (symmetric).
+    pub hessian: Matrix3<f64>,
+}
+
+impl Jet {
+    /// A constant.
+    pub fn constant(value: f64) -> Self {
+        Jet {
+            value,
+            gradient: Vector3::zeros(),
+            hessian: Matrix3::zeros(),
+        }
+    }
+
+    /// Variable number `index` (0, 1 or 2) at `value`.
+    pub fn variable(value: f64, index: usize) -> Self {
+        let mut jet = Jet::constant(value);
+        jet.gradient[index] = 1.0;
+        jet
+    }
+
+    /// `g(self)` given `g`, `g'` and `g''` at `self.value` (the chain rule).
+    pub fn compose(self, value: f64, first: f64, second: f64) -> Self {
+        Jet {
+            value,
+            gradient: self.gradient * first,
+            hessian: self.hessian * first + self.gradient * self.gradient.transpose() * second,
+        }
+    }
+
+    /// The square root (of a positive value).
+    pub fn sqrt(self) -> Self {
+        let root = self.value.sqrt();
+        self.compose(root, 0.5 / root, -0.25 / (root * self.value))
+    }
+
+    /// The cosine.
+    pub fn cos(self) -> Self {
+        let (sin, cos) = self.value.sin_cos();
+        self.compose(cos, -sin, -cos)
+    }
+
+    /// The sine.
+    pub fn sin(self) -> Self {
+        let (sin, cos) = self.value.sin_cos();
+        self.compose(sin, cos, -sin)
+    }
+
+    /// `self * factor` for a constant factor.
+    pub fn scale(self, factor: f64) -> Self {
+        Jet {
+            value: self.value * factor,
+            gradient: self.gradient * factor,
+            hessian: self.hessian * factor,
+        }
+    }
+}
+
+impl Add for Jet {
+    type Output = Jet;
+    fn add(self, other: Jet) -> Jet {
+        Jet {
+            value: self.value + other.value,
+            gradient: self.gradient + other.gradient,
+            hessian: self.hessian + other.hessian,
+        }
+    }
+}
+
+impl Sub for Jet {
+    type Output = Jet;
+    fn sub(self, other: Jet) -> Jet {
+        self + (-other)
+    }
+}
+
+impl Neg for Jet {
+    type Output = Jet;
+    fn neg(self) -> Jet {
+        self.scale(-1.0)
+    }
+}
+
+impl Add<f64> for Jet {
+    type Output = Jet;
+    fn add(mut self, other: f64) -> Jet {
+        self.value += other;
+        self
+    }
+}
+
+impl Mul for Jet {
+    type Output = Jet;
+    fn mul(self, other: Jet) -> Jet {
+        let cross = self.gradient * other.gradient.transpose();
+        Jet {
+            value: self.value * other.value,
+            gradient: self.gradient * other.value + other.gradient * self.value,
+            hessian: self.hessian * other.value
+                + other.hessian * self.value
+                + cross
+                + cross.transpose(),
+        }
+    }
+}
+
+impl Mul<f64> for Jet {
+    type Output = Jet;
+    fn mul(self, factor: f64) -> Jet {
+        self.scale(factor)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `f(x, y, z) = sqrt(1 - x^2 - y^2) * cos(z) + x y`: the jet against central differences.
+    #[test]
+    fn derivatives_match_central_differences() {
+        let f = |p: [f64; 3]| {
+            let [x, y, z] = p.map(|v| v);
+            (1.0 - x * x - y * y).sqrt() * z.cos() + x * y
+        };
+        let at = [0.3, -0.2, 0.7];
+        let [x, y, z] = [0, 1, 2].map(|i| Jet::variable(at[i], i));
+        let jet = ((Jet::constant(1.0) - x * x - y * y).sqrt() * z.cos()) + x * y;
+        assert!((jet.value - f(at)).abs() < 1e-15);
+        let h = 1e-4;
+        for i in 0..3 {
+            let shifted = |p: [f64; 3], j: usize, step: f64| {
+                let mut q = p;
+                q[j] += step;
+                q
+            };
+            let first = (f(shifted(at, i, h)) - f(shifted(at, i, -h))) / (2.0 * h);
+            assert!((jet.gradient[i] - first).abs() < 1e-8);
+            for j in 0..3 {
+                let second = (f(shifted(shifted(at, i, h), j, h))
+                    - f(shifted(shifted(at, i, h), j, -h))
+                    - f(shifted(shifted(at, i, -h), j, h))
+                    + f(shifted(shifted(at, i, -h), j, -h)))
+                    / (4.0 * h * h);
+                assert!((jet.hessian[(i, j)] - second).abs() < 1e-6, "{i}{j}");
+            }
+        }
+        let s = Jet::variable(0.4, 0).sin();
+        assert!((s.hessian[(0, 0)] + 0.4f64.sin()).abs() < 1e-15);
+    }
+}
