@@ -119,6 +119,20 @@ def brute_force_loaded(
         bounds=[(1e-9, None)] * n + [(-1, 1)] * (2 * n),
         options={"ftol": 1e-16, "maxiter": 3000},
     )
+    # A second pass from the first's answer on the potential less its value there: SLSQP's
+    # stopping test is relative to |f| and its forward-difference gradient is good to ~1e-8:
+    # together they stop it ~1e-6 mm short on flat minima (central differences here).
+    first = fit.x.copy()
+    offset = total(first)
+    fit = minimize(
+        lambda z: total(z) - offset,
+        first,
+        method="SLSQP",
+        jac="3-point",
+        constraints=constraints,
+        bounds=[(1e-9, None)] * n + [(-1, 1)] * (2 * n),
+        options={"ftol": 1e-16, "maxiter": 3000},
+    )
     z = fit.x
     # Land on the feasible set (SLSQP meets constraints to a tolerance): lengths within the
     # tendon, bending within the cones.

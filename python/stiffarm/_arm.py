@@ -40,8 +40,11 @@ class Pose(NamedTuple):
             that segment.
         spring_lengths: ``(..., n_segments, n_springs)`` spring lengths ``d - 2R e_v . s``
             (Eq. 35), mm.
-        spring_forces: ``(..., n_segments, n_springs)`` spring forces ``k_v (l0 - |l_v|)``, N,
-            compression positive.
+        spring_forces: ``(..., n_segments, n_springs)`` spring forces ``k_v f(l0 - |l_v|)``,
+            N, compression positive (``k_v (l0 - |l_v|)`` for the paper's linear springs).
+        potential: ``(...)`` the total potential, N*mm: ``energy`` less the work of the loads
+            (``tip_force . position + sum_i m_i gravity . c_i``, ``c_i`` the centre of segment
+            ``i``'s top plate); equal to ``energy`` without loads.
     """
 
     position: np.ndarray
@@ -53,6 +56,7 @@ class Pose(NamedTuple):
     at_limit: np.ndarray
     spring_lengths: np.ndarray
     spring_forces: np.ndarray
+    potential: Union[np.ndarray, np.float64]
 
 
 class Jacobian(NamedTuple):
@@ -90,6 +94,19 @@ def _scalars(fields: dict, *names: str) -> dict:
         if fields[name].ndim == 0:
             fields[name] = fields[name][()]
     return fields
+
+
+def _loads(
+    tip_force: Optional[ArrayLike], gravity: Optional[ArrayLike]
+) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """``(tip_force, gravity)`` for the core, ``None`` when neither is given."""
+    if tip_force is None and gravity is None:
+        return None
+    zero = np.zeros(3)
+    return (
+        zero if tip_force is None else as_float_array("tip_force", tip_force),
+        zero if gravity is None else as_float_array("gravity", gravity),
+    )
 
 
 def _per_segment(name: str, value: ArrayLike) -> list:
@@ -153,6 +170,9 @@ class Arm:
             nonlinear law needs ``lengths="exact"`` and ``workspace="exact"`` or ``"none"``
             in :meth:`forward` and :meth:`frames`; the other quantities (Jacobian, control,
             inverse problems) are built for linear springs only so far and refuse it.
+        plate_mass: the mass of each segment's top plate, kg, ``>= 0``; scalar or per segment
+            (default 0). It loads the arm only where :meth:`forward` is given ``gravity``,
+            acting at the plate's centre (half its thickness below its outer face).
 
     The defaults are the paper's hardware segment (``l0 = 31``, ``R = 25`` mm); its plates have
     ``R_o = 63`` mm (pass ``plate_radius=63.0``).
@@ -174,6 +194,7 @@ class Arm:
         "_spring_angles",
         "_plate_thickness",
         "_spring_law",
+        "_plate_mass",
     )
 
     def __init__(
@@ -187,6 +208,7 @@ class Arm:
         ring_offset: ArrayLike = 0.0,
         plate_thickness: ArrayLike = 0.0,
         spring_law: Union[None, SpringLaw, Sequence[SpringLaw]] = None,
+        plate_mass: ArrayLike = 0.0,
     ) -> None:
         from ._law import SpringLaw
 
@@ -217,6 +239,7 @@ class Arm:
                 _per_segment("ring_offset", ring_offset),
             ),
             None if laws is None else [law._core for law in laws],
+            _per_segment("plate_mass", plate_mass),
         )
         if laws is not None and len(laws) == 1:
             laws = laws * n_segments
@@ -231,12 +254,14 @@ class Arm:
         self._plate_radius = np.array(plate)
         self._spring_angles = np.array(self._core.spring_angles).reshape(n_segments, n_springs)
         self._plate_thickness = np.array(thickness)
+        self._plate_mass = np.array(self._core.plate_mass)
         for array in (
             self._rest_length,
             self._spring_radius,
             self._plate_radius,
             self._spring_angles,
             self._plate_thickness,
+            self._plate_mass,
         ):
             array.flags.writeable = False
 
@@ -278,6 +303,11 @@ class Arm:
         """``(n_segments,)`` thickness of each segment's top plate, mm (read-only)."""
         return self._plate_thickness
 
+    @property
+    def plate_mass(self) -> np.ndarray:
+        """``(n_segments,)`` mass of each segment's top plate, kg (read-only)."""
+        return self._plate_mass
+
     def _default_ring(self) -> bool:
         default = 2.0 * np.pi * np.arange(self._n_springs) / self._n_springs
         return bool(
@@ -294,6 +324,8 @@ class Arm:
             extra += f", spring_angles={show(rows[0]) if np.all(rows == rows[0]) else show(rows)}"
         if np.any(self._plate_thickness != 0):
             extra += f", plate_thickness={show(self._plate_thickness)}"
+        if np.any(self._plate_mass != 0):
+            extra += f", plate_mass={show(self._plate_mass)}"
         if self._spring_law is not None:
             laws = self._spring_law
             extra += (
@@ -318,6 +350,7 @@ class Arm:
             self._spring_angles.tobytes(),
             self._plate_thickness.tobytes(),
             self._spring_law,
+            self._plate_mass.tobytes(),
         )
 
     def __eq__(self, other: object) -> bool:
@@ -341,6 +374,7 @@ class Arm:
                 0.0,
                 self._plate_thickness.tolist(),
                 None if self._spring_law is None else list(self._spring_law),
+                self._plate_mass.tolist(),
             ),
         )
 
@@ -356,6 +390,8 @@ class Arm:
         tendon_length: ArrayLike,
         lengths: Lengths = "paper",
         workspace: Workspace = "project",
+        tip_force: Optional[ArrayLike] = None,
+        gravity: Optional[ArrayLike] = None,
     ) -> Pose:
         """Forward kinematics (Problem 2.1): the equilibrium pose for given spring stiffnesses.
 
@@ -378,9 +414,20 @@ class Arm:
                 Eq. 3 bounds ``sin(inclination) <= d/(2 R_o)`` and is undefined for
                 ``d > 2 R_o``; there the library's bound is ``sin(inclination) <= 1`` (a long
                 segment with small plates may fold flat, and has no Jacobian there).
+            tip_force: ``(..., 3)`` a force on the end effector, N, in the base frame; ``None``
+                (default) is none.
+            gravity: ``(..., 3)`` the gravitational acceleration, m/s^2, in the base frame
+                (an upright arm: ``[0, 0, -9.81]``; mounted horizontally along +x:
+                ``[-9.81, 0, 0]``), acting on every ``plate_mass``; ``None`` is none.
 
-        The leading axes of ``stiffness`` and ``tendon_length`` broadcast together (NumPy
-        rules) into the batch shape ``...`` of every field of the returned :class:`Pose`.
+        With a load (``tip_force`` or ``gravity`` given) the pose is the minimum of the total
+        potential (spring energy less the loads' work) under the paper's no-torsion and
+        no-shear constraints, the plate limit and the tendon, over every segment at once (a
+        Newton solve from the unloaded pose). The tendon stays one-sided: a load may slacken
+        it (``tendon_force`` 0, ``sum d < l_t``). Loads need ``lengths="exact"``.
+
+        The leading axes of ``stiffness``, ``tendon_length`` and the loads broadcast together
+        (NumPy rules) into the batch shape ``...`` of every field of the returned :class:`Pose`.
 
         Raises:
             ValueError: bad values (NaN/inf, non-positive stiffness or tendon length, a tendon
@@ -390,8 +437,10 @@ class Arm:
                 ``workspace="project"``. The message names the argument, the first offending
                 batch index and the allowed range.
         """
-        fields = self._evaluate("forward", stiffness, tendon_length, lengths, workspace)
-        return Pose(**_scalars(fields, "tendon_force", "energy"))
+        fields = self._evaluate(
+            "forward", stiffness, tendon_length, lengths, workspace, _loads(tip_force, gravity)
+        )
+        return Pose(**_scalars(fields, "tendon_force", "energy", "potential"))
 
     def frames(
         self,
@@ -399,6 +448,8 @@ class Arm:
         tendon_length: ArrayLike,
         lengths: Lengths = "paper",
         workspace: Workspace = "project",
+        tip_force: Optional[ArrayLike] = None,
+        gravity: Optional[ArrayLike] = None,
     ) -> np.ndarray:
         """Homogeneous transforms of every plate in the base frame.
 
@@ -407,7 +458,9 @@ class Arm:
         product ``T_1 @ ... @ T_i`` of the segment transforms of Eq. 5 taken base first.
         Translations in mm.
         """
-        return self._evaluate("frames", stiffness, tendon_length, lengths, workspace)["frames"]
+        return self._evaluate(
+            "frames", stiffness, tendon_length, lengths, workspace, _loads(tip_force, gravity)
+        )["frames"]
 
     def _evaluate(
         self,
@@ -416,6 +469,8 @@ class Arm:
         tendon_length: ArrayLike,
         lengths: str,
         workspace: str,
+        loads: Optional[Tuple[np.ndarray, np.ndarray]] = None,
+        hold: str = "length",
     ) -> dict:
         """The core's outputs of ``quantity`` by name (the core validates everything)."""
         return self._core.evaluate(
@@ -424,7 +479,72 @@ class Arm:
             as_float_array("tendon_length", tendon_length),
             lengths,
             workspace,
+            loads,
+            hold,
         )
+
+    def tip_stiffness(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: Lengths = "exact",
+        workspace: Workspace = "exact",
+        tip_force: Optional[ArrayLike] = None,
+        gravity: Optional[ArrayLike] = None,
+        hold: Literal["length", "force"] = "length",
+    ) -> np.ndarray:
+        """The stiffness the end effector presents to a small extra force at the equilibrium.
+
+        ``K_tip = C^-1`` with ``C = dP/dF`` the tip's compliance (:meth:`tip_compliance`): the
+        implicit function theorem on the stationarity of the total potential, with the
+        active constraints kept (a segment on its plate limit stays on it, a taut tendon
+        with ``hold="length"`` keeps its length). Symmetric and positive definite at a
+        stable equilibrium; its eigenvalues and eigenvectors are the stiffest and softest
+        directions. Arguments as in :meth:`forward` (loads included: the stiffness at the
+        loaded equilibrium); ``hold``: ``"length"`` for a position-controlled tendon,
+        ``"force"`` for a force-controlled one (its tension held, the lengths free).
+
+        Returns:
+            ``(..., 3, 3)`` N/mm, base frame.
+
+        Raises:
+            NotDifferentiableError: where the tip is rigid along some direction (``C``
+                singular): a taut one-segment arm with its tendon length held cannot move
+                along its axis, and a segment on its plate limit loses a motion. The
+                compliance is defined there.
+        """
+        return self._evaluate(
+            "tip_stiffness",
+            stiffness,
+            tendon_length,
+            lengths,
+            workspace,
+            _loads(tip_force, gravity),
+            hold,
+        )["tip_stiffness"]
+
+    def tip_compliance(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: Lengths = "exact",
+        workspace: Workspace = "exact",
+        tip_force: Optional[ArrayLike] = None,
+        gravity: Optional[ArrayLike] = None,
+        hold: Literal["length", "force"] = "length",
+    ) -> np.ndarray:
+        """``C = dP/dF``: how far the end effector moves per newton of extra tip force at the
+        equilibrium, ``(..., 3, 3)`` mm/N, symmetric positive semi-definite (singular where
+        the tip is rigid along a direction). Arguments as in :meth:`tip_stiffness`."""
+        return self._evaluate(
+            "tip_compliance",
+            stiffness,
+            tendon_length,
+            lengths,
+            workspace,
+            _loads(tip_force, gravity),
+            hold,
+        )["tip_compliance"]
 
     def control_matrix(
         self,

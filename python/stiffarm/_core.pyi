@@ -26,7 +26,15 @@ CORE_VERSION: str
 _Lengths = Literal["paper", "exact"]
 _Workspace = Literal["project", "exact", "none"]
 _Quantity = Literal[
-    "forward", "frames", "equilibrium_matrices", "control_matrix", "tip_sensitivity", "jacobian"
+    "forward",
+    "frames",
+    "equilibrium_matrices",
+    "control_matrix",
+    "tip_sensitivity",
+    "jacobian",
+    "stability",
+    "tip_stiffness",
+    "tip_compliance",
 ]
 _Method = Literal["qp", "pinv", "lyapunov"]
 
@@ -58,6 +66,7 @@ class ArmCore:
         segment: Tuple[list[float], list[float], Optional[list[float]], list[float]],
         ring: Tuple[Optional[list[float]], list[float]],
         spring_laws: Optional[list[SpringLawCore]] = None,
+        plate_mass: Optional[list[float]] = None,
     ) -> ArmCore: ...
     @property
     def n_segments(self) -> int: ...
@@ -67,6 +76,8 @@ class ArmCore:
     def spring_angles(self) -> list[float]: ...
     @property
     def segment_geometry(self) -> Tuple[list[float], list[float], list[float], list[float]]: ...
+    @property
+    def plate_mass(self) -> list[float]: ...
     def chord_for_face(self, segment: int, face: list[float]) -> Optional[list[float]]: ...
     def face_for_chord(self, segment: int, chord: list[float]) -> list[float]: ...
     def evaluate(
@@ -76,6 +87,8 @@ class ArmCore:
         tendon_length: np.ndarray,
         lengths: _Lengths,
         workspace: _Workspace,
+        loads: Optional[Tuple[np.ndarray, np.ndarray]] = None,
+        hold: str = "length",
     ) -> dict[str, np.ndarray]: ...
     def energy_landscape(
         self, ring: np.ndarray, segment: int, length: np.ndarray, x: np.ndarray, y: np.ndarray

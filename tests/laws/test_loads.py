@@ -1,0 +1,297 @@
+"""Payloads and gravity (issue 16): the loaded equilibrium against the independent SciPy
+minimum of the total potential (``reference_loaded``), its special cases, hand physics, the
+tip stiffness against central differences of ``forward``, and what is refused."""
+
+import pickle
+
+import numpy as np
+import pytest
+import reference_loaded as loaded
+import stiffarm
+from stiffarm import SpringLaw
+
+POLYNOMIAL = (0.03, 0.002)
+EXACT = dict(lengths="exact", workspace="exact")
+TABLE1_II = np.array(
+    [
+        [1.62, 1.60, 1.60, 0.58, 0.52, 0.52],
+        [2.08, 1.83, 2.35, 1.94, 2.19, 1.86],
+        [1.02, 1.37, 1.41, 1.42, 1.41, 1.27],
+    ]
+)
+
+
+def _random_case(seed, small_plates=False):
+    """A random arm of 1-4 segments (linear or polynomial springs, thick heavy plates), its
+    stiffness, a taut tendon and random loads; the reference's description of the same."""
+    rng = np.random.default_rng(1616 + seed)
+    n = 1 + seed % 4
+    plate = 8.0 * (rng.uniform(1.0, 1.15) if small_plates else rng.uniform(1.0, 2.5))
+    thickness = rng.uniform(0.0, 3.0)
+    mass = rng.uniform(0.01, 0.1)
+    polynomial = seed % 2 == 1
+    law = SpringLaw.polynomial(POLYNOMIAL) if polynomial else None
+    arm = stiffarm.Arm(
+        n, 6, 20.0, 8.0, plate, plate_thickness=thickness, plate_mass=mass, spring_law=law
+    )
+    stiffness = rng.uniform(0.2, 2.5, (n, 6))
+    tendon = 20.0 * n * rng.uniform(0.5, 0.9)
+    if small_plates:
+        # One soft side and a short tendon bend the segments onto their small plates' limits.
+        stiffness[:, 2:5] = rng.uniform(0.05, 0.2, (n, 3))
+        tendon = 20.0 * n * rng.uniform(0.4, 0.6)
+    loads = dict(
+        tip_force=rng.uniform(-1.0, 1.0, 3),
+        gravity=np.array([rng.uniform(-5.0, 5.0), 0.0, -9.81]),
+    )
+    described = dict(
+        law=("polynomial", list(POLYNOMIAL)) if polynomial else None,
+        plate_mass=mass,
+        thickness=thickness,
+    )
+    return arm, stiffness, tendon, loads, (plate, described)
+
+
+def _bending(arm, pose):
+    """Each segment's ``s = xi / d`` recovered from its spring lengths (Eq. 35: ``l_v = d -
+    2R e_v . s``) by least squares: nothing of the solver's internals."""
+    theta = arm.spring_angles
+    s = []
+    for i in range(arm.n_segments):
+        e = np.stack([np.cos(theta[i]), np.sin(theta[i])], axis=1)
+        rhs = (pose.segment_lengths[i] - pose.spring_lengths[i]) / (2 * arm.spring_radius[i])
+        s.append(np.linalg.lstsq(e, rhs, rcond=None)[0])
+    return np.array(s)
+
+
+@pytest.mark.parametrize("small_plates", [False, True])
+@pytest.mark.parametrize("seed", range(8))
+def test_the_loaded_minimum_is_the_references(seed, small_plates):
+    arm, stiffness, tendon, loads, (plate, described) = _random_case(seed, small_plates)
+    pose = arm.forward(stiffness, tendon, **EXACT, **loads)
+    position, lengths, energy, potential = loaded.brute_force_loaded(
+        stiffness, 20.0, 8.0, plate, tendon, **loads, **described
+    )
+    # Never above the general solver's minimum, and the same one. SLSQP stops ~1e-6 mm short
+    # on these flat minima (its test is on the potential, ~1e3 N mm, to rounding); the
+    # stationarity test below pins the library's point closer.
+    assert pose.potential <= potential + 1e-10 * abs(potential)
+    assert pose.potential == pytest.approx(potential, rel=1e-10)
+    assert pose.energy == pytest.approx(energy, rel=1e-6)
+    np.testing.assert_allclose(pose.position, position, atol=1e-5)
+    np.testing.assert_allclose(pose.segment_lengths, lengths, atol=1e-5)
+
+
+def test_some_random_cases_meet_their_plate_limits():
+    limited = sum(
+        arm.forward(stiffness, tendon, **EXACT, **loads).at_limit.sum()
+        for arm, stiffness, tendon, loads, _ in (_random_case(s, True) for s in range(8))
+    )
+    assert limited >= 4
+
+
+@pytest.mark.parametrize("seed", [0, 1, 3, 4, 5, 6, 7])  # seed 2 meets a plate limit
+def test_the_loaded_pose_is_stationary_for_the_independent_potential(seed):
+    """The reference's total potential (Eq. 2 spring vectors, its own frames), differentiated
+    centrally at the library's pose along every move that keeps the tendon: zero to 1e-7 N,
+    which with springs of ~1 N/mm places the minimum within ~1e-7 mm of the library's."""
+    arm, stiffness, tendon, loads, (plate, described) = _random_case(seed)
+    pose = arm.forward(stiffness, tendon, **EXACT, **loads)
+    assert not pose.at_limit.any()
+    n = arm.n_segments
+    z0 = np.concatenate([pose.segment_lengths, _bending(arm, pose).ravel()])
+    arm_data = (stiffness, np.full(n, 20.0), np.full(n, 8.0), np.full(n, described["thickness"]))
+    arm_data = arm_data + (described["law"],)
+    weights = (
+        np.asarray(loads["tip_force"]),
+        np.asarray(loads["gravity"]),
+        np.full(n, described["plate_mass"]),
+    )
+
+    def total(z):
+        energy, work, _, _ = loaded.potential_parts(z, arm_data, weights)
+        return energy - work
+
+    h = 1e-5
+    gradient = np.array(
+        [(total(z0 + h * e) - total(z0 - h * e)) / (2 * h) for e in np.eye(z0.size)]
+    )
+    taut = pose.tendon_force > 0
+    lengths_gradient = gradient[:n] - (gradient[:n].mean() if taut else 0.0)
+    bending_gradient = gradient[n:] / (2 * 8.0)  # per mm of spring displacement
+    assert np.abs(lengths_gradient).max() < 1e-7
+    assert np.abs(bending_gradient).max() < 1e-7
+    if taut:
+        assert pose.tendon_force == pytest.approx(-gradient[:n].mean(), rel=1e-7)
+
+
+@pytest.mark.parametrize("law", [None, SpringLaw.polynomial(POLYNOMIAL)])
+@pytest.mark.parametrize("tendon", [40.0, 18.0, 70.0])  # free, on the limits, slack
+def test_no_load_is_the_exact_mode(law, tendon):
+    arm = stiffarm.Arm(3, 6, 20.0, 8.0, 9.0, plate_mass=0.05, spring_law=law)
+    stiffness = np.random.default_rng(3).uniform(0.1, 2.5, (3, 6))
+    plain = arm.forward(stiffness, tendon, **EXACT)
+    cases = [
+        dict(tip_force=[0.0, 0.0, 0.0]),
+        dict(gravity=[0.0, 0.0, 0.0]),
+        dict(tip_force=np.zeros(3), gravity=np.zeros(3)),
+    ]
+    massless = stiffarm.Arm(3, 6, 20.0, 8.0, 9.0, spring_law=law)
+    for arm_used, loads in [(arm, c) for c in cases] + [(massless, dict(gravity=[0, 0, -9.81]))]:
+        pose = arm_used.forward(stiffness, tendon, **EXACT, **loads)
+        np.testing.assert_allclose(pose.position, plain.position, atol=1e-9)
+        np.testing.assert_allclose(pose.segment_lengths, plain.segment_lengths, atol=1e-9)
+        np.testing.assert_array_equal(pose.at_limit, plain.at_limit)
+        assert pose.tendon_force == pytest.approx(plain.tendon_force, abs=1e-8)
+        assert pose.potential == pytest.approx(pose.energy, rel=1e-12)
+    if tendon == 18.0:
+        assert plain.at_limit.any()
+    if tendon == 70.0:
+        assert plain.tendon_force == 0.0
+
+
+def test_a_horizontally_mounted_arm_sags_towards_gravity():
+    arm = stiffarm.Arm(3, plate_radius=63.0, plate_mass=0.058)
+    uniform = np.ones((3, 6))
+    for tendon in (80.0, 100.0):  # taut and slack
+        upright = arm.forward(uniform, tendon, **EXACT)
+        sagged = arm.forward(uniform, tendon, **EXACT, gravity=[-9.81, 0.0, 0.0])
+        assert abs(upright.position[0]) < 1e-9
+        assert sagged.position[0] < -1.0
+        assert abs(sagged.position[1]) < 1e-9
+        # The plates went down: the loads did positive work, the potential is below the energy.
+        assert sagged.potential < sagged.energy
+        assert sagged.potential < upright.potential
+
+
+def _effective_axial_stiffness(ring, angles):
+    """``K_eff = sum k - b^T A^-1 b`` with ``A = sum k e e^T``, ``b = sum k e``: minimising
+    ``1/2 sum k (r + e . u)^2`` over the bending ``u`` leaves ``1/2 K_eff r^2``."""
+    e = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    a = (e * ring[:, None]).T @ e
+    b = ring @ e
+    return ring.sum() - b @ np.linalg.solve(a, b)
+
+
+def test_a_small_downward_tip_force_on_a_slack_tendon_shortens_it_by_the_series_compliance():
+    arm = stiffarm.Arm(3, plate_radius=63.0)
+    stiffness = TABLE1_II
+    k_eff = np.array([_effective_axial_stiffness(r, arm.spring_angles[0]) for r in stiffness])
+    series = np.sum(1.0 / k_eff)  # springs in series: one force, the compliances add
+    free = arm.forward(stiffness, 100.0, **EXACT)
+    assert free.tendon_force == 0.0
+    force = 1e-4
+    pushed = arm.forward(stiffness, 100.0, **EXACT, tip_force=[0.0, 0.0, -force])
+    assert (free.position[2] - pushed.position[2]) / force == pytest.approx(series, rel=1e-4)
+    # And exactly in the linearisation: the compliance along the axis.
+    compliance = arm.tip_compliance(stiffness, 100.0)
+    assert compliance[2, 2] == pytest.approx(series, rel=1e-9)
+
+
+def _central_compliance(arm, stiffness, tendon, loads, h=1e-4):
+    base = np.asarray(loads.get("tip_force", np.zeros(3)), float)
+    columns = []
+    for axis in range(3):
+        step = np.zeros(3)
+        step[axis] = h
+        plus = arm.forward(stiffness, tendon, **EXACT, **{**loads, "tip_force": base + step})
+        minus = arm.forward(stiffness, tendon, **EXACT, **{**loads, "tip_force": base - step})
+        columns.append((plus.position - minus.position) / (2 * h))
+    return np.stack(columns, axis=1)
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        dict(law=None, loads={}),
+        dict(law=None, loads=dict(tip_force=[0.3, -0.2, -1.0], gravity=[0, 0, -9.81])),
+        dict(law=SpringLaw.polynomial(POLYNOMIAL), loads=dict(gravity=[-9.81, 0, 0])),
+    ],
+)
+def test_the_tip_stiffness_is_symmetric_positive_definite_and_the_central_differences(case):
+    arm = stiffarm.Arm(3, plate_radius=63.0, plate_mass=0.058, spring_law=case["law"])
+    stiffness, tendon = TABLE1_II, 70.0
+    stiffness_tip = arm.tip_stiffness(stiffness, tendon, **case["loads"])
+    np.testing.assert_allclose(stiffness_tip, stiffness_tip.T, rtol=1e-12, atol=0)
+    assert np.linalg.eigvalsh(stiffness_tip).min() > 0
+    measured = _central_compliance(arm, stiffness, tendon, case["loads"])
+    compliance = arm.tip_compliance(stiffness, tendon, **case["loads"])
+    np.testing.assert_allclose(compliance, measured, rtol=0, atol=1e-6 * np.abs(compliance).max())
+    np.testing.assert_allclose(stiffness_tip @ compliance, np.eye(3), atol=1e-9)
+
+
+def test_a_force_controlled_tendon_is_softer_than_a_held_one():
+    arm = stiffarm.Arm(3, plate_radius=63.0)
+    held = arm.tip_stiffness(TABLE1_II, 70.0, hold="length")
+    free = arm.tip_stiffness(TABLE1_II, 70.0, hold="force")
+    # Releasing a constraint only softens: K_held - K_free is positive semi-definite.
+    assert np.linalg.eigvalsh(held - free).min() > -1e-9 * np.abs(held).max()
+    # Slack, the hold does not matter.
+    np.testing.assert_allclose(
+        arm.tip_stiffness(TABLE1_II, 100.0, hold="length"),
+        arm.tip_stiffness(TABLE1_II, 100.0, hold="force"),
+        rtol=1e-12,
+    )
+
+
+def test_softening_the_springs_on_one_side_lowers_the_tip_stiffness_that_way():
+    arm = stiffarm.Arm(3, plate_radius=63.0)
+    uniform = np.ones((3, 6))
+    # Springs 1, 2 and 6 (index 0, 1, 5) sit at 0, 60 and 300 degrees: the +x side. They resist
+    # bending about y, which moves the tip along x.
+    softened = uniform.copy()
+    softened[:, [0, 1, 5]] = 0.4
+    before = arm.tip_stiffness(uniform, 100.0)
+    after = arm.tip_stiffness(softened, 100.0)
+    x, y = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+    assert x @ after @ x < x @ before @ x
+    # Along x relatively more than along y.
+    assert (x @ after @ x) / (x @ before @ x) < (y @ after @ y) / (y @ before @ y)
+
+
+def test_loads_broadcast_like_the_tendon_length():
+    arm = stiffarm.Arm(2, plate_radius=63.0, plate_mass=0.05)
+    stiffness = TABLE1_II[:2]
+    forces = np.random.default_rng(4).uniform(-1, 1, (4, 1, 3))
+    tendons = np.array([45.0, 55.0, 70.0])
+    pose = arm.forward(stiffness, tendons, **EXACT, tip_force=forces, gravity=[0, 0, -9.81])
+    assert pose.position.shape == (4, 3, 3)
+    assert pose.potential.shape == (4, 3)
+    one = arm.forward(stiffness, 55.0, **EXACT, tip_force=forces[2, 0], gravity=[0, 0, -9.81])
+    np.testing.assert_array_equal(pose.position[2, 1], one.position)
+    assert arm.tip_stiffness(stiffness, tendons, tip_force=forces).shape == (4, 3, 3, 3)
+
+
+def test_what_loads_refuse():
+    arm = stiffarm.Arm(2, plate_radius=63.0, plate_mass=0.05)
+    stiffness = TABLE1_II[:2]
+    with pytest.raises(stiffarm.InvalidOptionError, match="lengths='exact'") as error:
+        arm.forward(stiffness, 50.0, gravity=[0, 0, -9.81])
+    assert error.value.argument == "lengths"
+    with pytest.raises(stiffarm.StiffarmError, match="tip_force") as error:
+        arm.forward(stiffness, [50.0, 51.0], **EXACT, tip_force=[[0, 0, 1], [0, np.nan, 1]])
+    assert error.value.batch_index == (1,)
+    with pytest.raises(ValueError, match="gravity"):
+        arm.forward(stiffness, 50.0, **EXACT, gravity=[0, 0, -9.81, 0])
+    with pytest.raises(stiffarm.InvalidOptionError, match="hold"):
+        arm.tip_stiffness(stiffness, 50.0, hold="winch")
+    with pytest.raises(stiffarm.StiffarmError, match="plate_mass"):
+        stiffarm.Arm(2, plate_mass=-1.0)
+    with pytest.raises(ValueError, match="plate_mass"):
+        stiffarm.Arm(2, plate_mass=[0.1, 0.2, 0.3])
+    # A taut single segment with its tendon length held cannot move along its axis.
+    single = stiffarm.Arm(1, plate_radius=63.0)
+    with pytest.raises(stiffarm.NotDifferentiableError, match="rigid"):
+        single.tip_stiffness(TABLE1_II[0], 20.0)
+    compliance = single.tip_compliance(TABLE1_II[0], 20.0)
+    assert np.linalg.eigvalsh(compliance).min() < 1e-9 * np.linalg.eigvalsh(compliance).max()
+    assert np.linalg.eigvalsh(single.tip_stiffness(TABLE1_II[0], 20.0, hold="force")).min() > 0
+
+
+def test_a_loaded_arm_pickles_and_compares_with_its_masses():
+    arm = stiffarm.Arm(2, plate_radius=63.0, plate_mass=[0.05, 0.02])
+    assert pickle.loads(pickle.dumps(arm)) == arm
+    assert arm != stiffarm.Arm(2, plate_radius=63.0)
+    assert "plate_mass=[0.05, 0.02]" in repr(arm)
+    np.testing.assert_array_equal(arm.plate_mass, [0.05, 0.02])
+    assert not arm.plate_mass.flags.writeable
