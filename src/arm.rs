@@ -481,15 +481,6 @@ impl ArmGeometry {
         loads: Loads,
         pose: &mut ArmPose,
     ) -> Result<LoadedEquilibrium> {
-        if options.lengths() != LengthModel::Exact {
-            return Err(Error::InvalidOption {
-                argument: "lengths",
-                message: "loads (tip_force, gravity) need lengths='exact': the equilibrium \
-                          under a load is the minimum of the total potential, which Eq. 18's \
-                          springs in series are not"
-                    .into(),
-            });
-        }
         for (argument, vector) in [("tip_force", loads.tip_force), ("gravity", loads.gravity)] {
             for (axis, &value) in ["x", "y", "z"].iter().zip(vector.iter()) {
                 if !value.is_finite() {
@@ -502,7 +493,17 @@ impl ArmGeometry {
                 }
             }
         }
+        // The unloaded pose first: its errors (a nonlinear law's options, say) come first.
         self.forward(stiffness, tendon_length, options, pose)?;
+        if options.lengths() != LengthModel::Exact {
+            return Err(Error::InvalidOption {
+                argument: "lengths",
+                message: "loads (tip_force, gravity) need lengths='exact': the equilibrium \
+                          under a load is the minimum of the total potential, which Eq. 18's \
+                          springs in series are not"
+                    .into(),
+            });
+        }
         let problem =
             LoadedProblem::new(self, stiffness, tendon_length, loads, options.workspace());
         let equilibrium = problem.solve(&pose.segments, pose.tendon_force > 0.0)?;

@@ -365,7 +365,8 @@ impl ArmGeometry {
                 argument: "spring_law",
                 message: format!(
                     "{what} needs linear springs (the paper's closed forms); under a nonlinear \
-                     law only forward and frames are built so far (issue 16)"
+                     law forward, frames, jacobian, tip_stiffness and tip_compliance are built \
+                     so far (issue 16)"
                 ),
             })
         }

@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
 use crate::inverse::{reach_along, SpringBounds};
-use crate::loaded::{LoadedEquilibrium, Loads, TendonHold};
+use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads, TendonHold};
 use crate::segment::{equilibrium_matrices, SegmentPose};
 use crate::stability::segment_stability;
 use crate::validate::check_stiffness;
@@ -501,6 +501,58 @@ impl Quantity for Jacobian {
                 force_by_tendon,
             },
         )?;
+        let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
+        write_tip(pose, position, quaternion);
+        out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
+        Ok(())
+    }
+}
+
+/// `jacobian` under loads or a nonlinear law: the same derivatives by implicit
+/// differentiation of the loaded equilibrium (`LoadedProblem::derivatives`), and the tip's
+/// compliance to an extra tip force (the tendon's length held).
+pub(crate) struct LoadedJacobian;
+
+declare_outputs!(LoadedJacobian, |arm| {
+    POSITION: real "position" [3],
+    QUATERNION: real "quaternion" [4],
+    TENDON_FORCE: real "tendon_force" [],
+    POSITION_BY_STIFFNESS: real "position_by_stiffness" [3, arm.n_segments(), arm.n_springs()],
+    POSITION_BY_TENDON: real "position_by_tendon_length" [3],
+    QUATERNION_BY_STIFFNESS: real "quaternion_by_stiffness" [4, arm.n_segments(), arm.n_springs()],
+    QUATERNION_BY_TENDON: real "quaternion_by_tendon_length" [4],
+    FORCE_BY_STIFFNESS: real "tendon_force_by_stiffness" [arm.n_segments(), arm.n_springs()],
+    FORCE_BY_TENDON: real "tendon_force_by_tendon_length" [],
+    POSITION_BY_TIP_FORCE: real "position_by_tip_force" [3, 3],
+});
+
+impl Quantity for LoadedJacobian {
+    type Scratch = ArmPose;
+
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let loads = at.loads.unwrap_or_else(Loads::none);
+        let equilibrium = at.loaded(loads, pose)?;
+        let problem = LoadedProblem::new(
+            at.arm,
+            at.stiffness,
+            at.tendon_length,
+            loads,
+            at.options.workspace(),
+        );
+        let derivatives = problem.derivatives(&equilibrium);
+        out.get(Self::POSITION_BY_STIFFNESS)
+            .copy_from_slice(&derivatives.position_by_stiffness);
+        out.get(Self::POSITION_BY_TENDON)
+            .copy_from_slice(derivatives.position_by_tendon.as_slice());
+        out.get(Self::QUATERNION_BY_STIFFNESS)
+            .copy_from_slice(&derivatives.quaternion_by_stiffness);
+        out.get(Self::QUATERNION_BY_TENDON)
+            .copy_from_slice(&derivatives.quaternion_by_tendon);
+        out.get(Self::FORCE_BY_STIFFNESS)
+            .copy_from_slice(&derivatives.force_by_stiffness);
+        out.get(Self::FORCE_BY_TENDON)[0] = derivatives.force_by_tendon;
+        out.get(Self::POSITION_BY_TIP_FORCE)
+            .copy_from_slice(equilibrium.tip_compliance(TendonHold::Length).as_slice());
         let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
         write_tip(pose, position, quaternion);
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;

@@ -75,6 +75,9 @@ class Jacobian(NamedTuple):
         quaternion_by_tendon_length: ``(..., 4)`` ``dq/dl_t``, per mm.
         tendon_force_by_stiffness: ``(..., n_segments, n_springs)`` ``dF/dk``, N per N/mm.
         tendon_force_by_tendon_length: ``(...)`` ``dF/dl_t``, N/mm.
+        position_by_tip_force: ``(..., 3, 3)`` ``dP/dF``, the tip's compliance to an extra
+            tip force, mm/N (the tendon's length held; :meth:`Arm.tip_compliance`), where the
+            Jacobian is taken under loads or a nonlinear spring law; ``None`` otherwise.
     """
 
     position: np.ndarray
@@ -86,6 +89,7 @@ class Jacobian(NamedTuple):
     quaternion_by_tendon_length: np.ndarray
     tendon_force_by_stiffness: np.ndarray
     tendon_force_by_tendon_length: Union[np.ndarray, np.float64]
+    position_by_tip_force: Optional[np.ndarray] = None
 
 
 def _scalars(fields: dict, *names: str) -> dict:
@@ -168,8 +172,10 @@ class Arm:
         spring_law: the springs' force law (:class:`SpringLaw`), one for every segment or a
             sequence of one per segment; ``None`` (default) is the paper's linear springs. A
             nonlinear law needs ``lengths="exact"`` and ``workspace="exact"`` or ``"none"``
-            in :meth:`forward` and :meth:`frames`; the other quantities (Jacobian, control,
-            inverse problems) are built for linear springs only so far and refuse it.
+            in :meth:`forward`, :meth:`frames`, :meth:`jacobian`, :meth:`tip_stiffness` and
+            :meth:`tip_compliance`; the other quantities (control matrices, stability,
+            controller, inverse problems) are built for linear springs only so far and refuse
+            it.
         plate_mass: the mass of each segment's top plate, kg, ``>= 0``; scalar or per segment
             (default 0). It loads the arm only where :meth:`forward` is given ``gravity``,
             acting at the plate's centre (half its thickness below its outer face).
@@ -628,6 +634,8 @@ class Arm:
         tendon_length: ArrayLike,
         lengths: Lengths = "paper",
         workspace: Workspace = "project",
+        tip_force: Optional[ArrayLike] = None,
+        gravity: Optional[ArrayLike] = None,
     ) -> Jacobian:
         """Analytical derivatives of the end-effector pose, computed with the pose in one pass.
 
@@ -639,6 +647,11 @@ class Arm:
         minimum's). Every mode, limits binding or not; also the tendon force's derivatives.
         A slack tendon gives zero derivatives (the arm rests straight whatever the
         stiffness). Arguments as in :meth:`forward`.
+
+        Under loads (``tip_force``, ``gravity``) or a nonlinear :class:`SpringLaw` the same
+        derivatives come from the implicit function theorem on the loaded equilibrium's
+        stationarity (the active plate limits and a taut tendon kept), and
+        ``position_by_tip_force`` is the tip's compliance; both need ``lengths="exact"``.
 
         Scaling every stiffness by one factor does not move the tip, so
         ``np.einsum("...rnv,...nv->...r", jac.position_by_stiffness, stiffness)`` is zero.
@@ -657,7 +670,9 @@ class Arm:
             >>> bool(np.abs(contracted).max() < 1e-9)  # a common factor moves nothing
             True
         """
-        fields = self._evaluate("jacobian", stiffness, tendon_length, lengths, workspace)
+        loads = _loads(tip_force, gravity)
+        quantity = "jacobian" if loads is None and self._spring_law is None else "loaded_jacobian"
+        fields = self._evaluate(quantity, stiffness, tendon_length, lengths, workspace, loads)
         return Jacobian(**_scalars(fields, "tendon_force", "tendon_force_by_tendon_length"))
 
     def equilibrium_matrices(

@@ -35,6 +35,7 @@ _Quantity = Literal[
     "stability",
     "tip_stiffness",
     "tip_compliance",
+    "loaded_jacobian",
 ]
 _Method = Literal["qp", "pinv", "lyapunov"]
 

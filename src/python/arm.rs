@@ -14,8 +14,8 @@ use crate::error::Error;
 use crate::geometry::ArmGeometry;
 use crate::inverse::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, TendonChoice};
 use crate::kernels::{
-    landscape, reach, ArmKernel, ControlMatrix, Equilibrium, Forward, Frames, Jacobian, Quantity,
-    Stability, TipCompliance, TipSensitivity, TipStiffness,
+    landscape, reach, ArmKernel, ControlMatrix, Equilibrium, Forward, Frames, Jacobian,
+    LoadedJacobian, Quantity, Stability, TipCompliance, TipSensitivity, TipStiffness,
 };
 use crate::loaded::TendonHold;
 use crate::validate::{check_bounds, check_segment_count, per_segment};
@@ -195,7 +195,8 @@ impl ArmCore {
     /// One quantity of the pose of every configuration, by name: `"forward"` (the fields of a
     /// `Pose`), `"frames"`, `"equilibrium_matrices"` (`A`, `B`), `"control_matrix"` (`M`),
     /// `"tip_sensitivity"`, `"jacobian"`, `"stability"`, `"tip_stiffness"` or
-    /// `"tip_compliance"`. Returns the quantity's outputs as a dict of arrays shaped
+    /// `"tip_compliance"`, `"loaded_jacobian"` (`jacobian`'s outputs by implicit
+    /// differentiation of the loaded equilibrium, and `position_by_tip_force`). Returns the quantity's outputs as a dict of arrays shaped
     /// `batch + trailing`, under the names its kernel declares. `loads`: `(tip_force N,
     /// gravity m/s^2)`, each `(..., 3)` in the base frame, broadcast with the others (forward,
     /// frames and the tip quantities only). `hold`: `"length"` or `"force"` (the tip
@@ -216,15 +217,19 @@ impl ArmCore {
         let options = parse_options(lengths, workspace)?;
         let hold: TendonHold = hold.parse().map_err(|e| to_py_err(e, &[]))?;
         let mut args = Vec::from(self.stiffness_tendon(stiffness, tendon_length));
-        let tip = matches!(quantity, "tip_stiffness" | "tip_compliance");
+        let loaded_path = matches!(
+            quantity,
+            "tip_stiffness" | "tip_compliance" | "loaded_jacobian" | "forward" | "frames"
+        );
         if let Some((tip_force, gravity)) = loads {
-            if !(tip || matches!(quantity, "forward" | "frames")) {
+            if !loaded_path {
                 return Err(to_py_err(
                     Error::InvalidOption {
                         argument: "tip_force",
                         message: format!(
                             "{quantity} is built on the unloaded equilibrium; under loads only \
-                             forward, frames, tip_stiffness and tip_compliance are built so far"
+                             forward, frames, jacobian, tip_stiffness and tip_compliance are \
+                             built so far"
                         ),
                     },
                     &[],
@@ -241,6 +246,7 @@ impl ArmCore {
         match quantity {
             "tip_stiffness" => self.run(py, TipStiffness { hold }, options, &args),
             "tip_compliance" => self.run(py, TipCompliance { hold }, options, &args),
+            "loaded_jacobian" => self.run(py, LoadedJacobian, options, &args),
             "forward" => self.run(py, Forward, options, &args),
             "frames" => self.run(py, Frames, options, &args),
             "equilibrium_matrices" => self.run(py, Equilibrium, options, &args),
@@ -254,7 +260,7 @@ impl ArmCore {
                     message: format!(
                         "got '{other}', allowed: 'forward', 'frames', 'equilibrium_matrices', \
                          'control_matrix', 'tip_sensitivity', 'jacobian', 'stability', \
-                         'tip_stiffness', 'tip_compliance'"
+                         'tip_stiffness', 'tip_compliance', 'loaded_jacobian'"
                     ),
                 },
                 &[],

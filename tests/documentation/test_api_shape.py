@@ -17,7 +17,12 @@ def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
     jacobian = table1_arm._core.evaluate(
         "jacobian", np.ones((3, 6)), np.array(60.0), "paper", "project"
     )
-    assert set(jacobian) == set(stiffarm.Jacobian._fields)
+    # The unloaded kernel has every field but the compliance, which the loaded one adds.
+    assert set(jacobian) == set(stiffarm.Jacobian._fields) - {"position_by_tip_force"}
+    loaded = table1_arm._core.evaluate(
+        "loaded_jacobian", np.ones((3, 6)), np.array(60.0), "exact", "exact"
+    )
+    assert set(loaded) == set(stiffarm.Jacobian._fields)
     with pytest.raises(stiffarm.InvalidOptionError, match="quantity"):
         table1_arm._core.evaluate("everything", np.ones((3, 6)), np.array(60.0), "paper", "project")
 

@@ -295,3 +295,61 @@ def test_a_loaded_arm_pickles_and_compares_with_its_masses():
     assert "plate_mass=[0.05, 0.02]" in repr(arm)
     np.testing.assert_array_equal(arm.plate_mass, [0.05, 0.02])
     assert not arm.plate_mass.flags.writeable
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        dict(law=None, plate=63.0, tendon=70.0, loads=dict(tip_force=[0.3, -0.2, -1.0])),
+        dict(law=SpringLaw.polynomial(POLYNOMIAL), plate=63.0, tendon=70.0, loads={}),
+        dict(
+            law=SpringLaw.polynomial(POLYNOMIAL),
+            plate=26.0,
+            tendon=30.0,
+            loads=dict(gravity=[-9.81, 0, 0], tip_force=[0, 0.5, 0]),
+        ),
+    ],
+)
+def test_the_jacobian_under_loads_and_laws_is_the_central_differences(case):
+    arm = stiffarm.Arm(3, plate_radius=case["plate"], plate_mass=0.058, spring_law=case["law"])
+    stiffness, tendon = TABLE1_II, case["tendon"]
+    jac = arm.jacobian(stiffness, tendon, **EXACT, **case["loads"])
+    pose = arm.forward(stiffness, tendon, **EXACT, **case["loads"])
+    if case["plate"] == 26.0:
+        assert pose.at_limit.any()
+    np.testing.assert_allclose(jac.position, pose.position, rtol=0, atol=1e-12)
+
+    def at(k, t):
+        p = arm.forward(k, t, **EXACT, **case["loads"])
+        return np.concatenate([p.position, p.quaternion, [p.tendon_force]])
+
+    h = 1e-6
+    columns = []
+    for index in np.ndindex(3, 6):
+        step = np.zeros((3, 6))
+        step[index] = h
+        columns.append((at(stiffness + step, tendon) - at(stiffness - step, tendon)) / (2 * h))
+    by_stiffness = np.stack(columns, axis=1)
+    by_tendon = (at(stiffness, tendon + h) - at(stiffness, tendon - h)) / (2 * h)
+    analytic = np.concatenate(
+        [
+            jac.position_by_stiffness.reshape(3, 18),
+            jac.quaternion_by_stiffness.reshape(4, 18),
+            jac.tendon_force_by_stiffness.reshape(1, 18),
+        ]
+    )
+    scale = np.abs(analytic).max(axis=1, keepdims=True)
+    np.testing.assert_allclose(analytic, by_stiffness, rtol=0, atol=1e-6 * scale.max())
+    analytic_tendon = np.concatenate(
+        [
+            jac.position_by_tendon_length,
+            jac.quaternion_by_tendon_length,
+            [jac.tendon_force_by_tendon_length],
+        ]
+    )
+    np.testing.assert_allclose(analytic_tendon, by_tendon, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(
+        jac.position_by_tip_force, arm.tip_compliance(stiffness, tendon, **case["loads"])
+    )
+    # Without loads or laws the field is absent, as the docstring says.
+    assert stiffarm.Arm(3).jacobian(stiffness, tendon).position_by_tip_force is None
