@@ -208,6 +208,29 @@ def run(quick: bool) -> List[Dict[str, object]]:
             paper_time,
             f"{share:.0%} of configurations with a limit active",
         )
+
+    # Issue 16: the loaded equilibrium (Newton over every segment) against the unloaded exact
+    # mode on the same batch; then a nonlinear law without loads.
+    heavy = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, plate_mass=0.058)
+    unloaded = median(lambda: heavy.forward(k3, t3, lengths="exact", workspace="exact"))
+    payload = dict(gravity=[0.0, 0.0, -9.81], tip_force=[0.5, 0.2, -1.0])
+    loaded = median(lambda: heavy.forward(k3, t3, lengths="exact", workspace="exact", **payload))
+    row(
+        f"7. loaded forward, 3 segments, {n2:,} configs",
+        loaded,
+        "unloaded exact modes",
+        unloaded,
+        "58 g plates under gravity and a 1.1 N tip force",
+    )
+    cubic = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_law=stiffarm.SpringLaw.polynomial([0.02]))
+    law = median(lambda: cubic.forward(k3, t3, lengths="exact", workspace="exact"))
+    row(
+        f"7. nonlinear law forward, 3 segments, {n2:,} configs",
+        law,
+        "unloaded exact modes",
+        unloaded,
+        "f = delta + 0.02 delta^2, no load",
+    )
     return rows
 
 

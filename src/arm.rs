@@ -339,9 +339,64 @@ impl ArmGeometry {
         Ok(())
     }
 
-    /// A nonlinear law: the whole-arm energy minimum by the force search over law segments
-    /// (`law_segment`), whose bending is kept in `pose`.
+    /// A nonlinear law: the whole-arm energy minimum, whose bending is kept in `pose`. The
+    /// problem is convex (each spring's energy convex in its length, the lengths affine in
+    /// `(d, s)`, the plate cones and the tendon convex sets), so Newton's method on every
+    /// segment at once (`crate::loaded`, no load), started from the linear springs' exact
+    /// pose with the same stiffness, finds its one minimum; where that start does not exist
+    /// (no linear pose) or Newton fails, the force search over law segments does.
     fn law_lengths(
+        &self,
+        stiffness: &[f64],
+        tendon_length: f64,
+        workspace: Workspace,
+        pose: &mut ArmPose,
+    ) {
+        if self
+            .law_lengths_by_newton(stiffness, tendon_length, workspace, pose)
+            .is_ok()
+        {
+            return;
+        }
+        self.law_lengths_by_force_search(stiffness, tendon_length, workspace, pose);
+    }
+
+    fn law_lengths_by_newton(
+        &self,
+        stiffness: &[f64],
+        tendon_length: f64,
+        workspace: Workspace,
+        pose: &mut ArmPose,
+    ) -> Result<()> {
+        self.exact_lengths(tendon_length, workspace, pose)?;
+        let start = (0..self.n_segments())
+            .map(|i| {
+                if pose.by_program {
+                    self.searched_pose(i, workspace, pose)
+                } else {
+                    solve(
+                        &pose.sums[i],
+                        &self.segments()[i],
+                        pose.lengths[i],
+                        workspace,
+                        i,
+                    )
+                }
+            })
+            .collect::<Result<Vec<SegmentPose>>>()?;
+        let problem = LoadedProblem::new(self, stiffness, tendon_length, Loads::none(), workspace);
+        let equilibrium = problem.solve(&start, pose.tendon_force > 0.0)?;
+        for (i, segment) in equilibrium.segments.iter().enumerate() {
+            pose.lengths[i] = segment.length;
+            pose.bending[i] = segment.s;
+        }
+        pose.by_program = true;
+        pose.tendon_force = equilibrium.tendon_force;
+        pose.series_force = pose.tendon_force;
+        Ok(())
+    }
+
+    fn law_lengths_by_force_search(
         &self,
         stiffness: &[f64],
         tendon_length: f64,
@@ -759,5 +814,61 @@ mod exact_tests {
             );
         }
         assert!(searched >= 10, "{searched}");
+    }
+
+    /// The two solvers of a nonlinear law's minimum, Newton on the whole arm and the force
+    /// search over law segments, agree (random arms, polynomial and tabulated laws, free,
+    /// on the plate limits and slack), and Newton is the one used.
+    #[test]
+    fn newton_and_the_force_search_agree_under_a_law() {
+        use crate::law::SpringLaw;
+        use crate::test_support::Rng;
+        let laws = [
+            SpringLaw::polynomial(&[0.03, 0.002]).unwrap(),
+            SpringLaw::table(&[-30.0, 0.0, 2.0, 5.0, 30.0], &[-25.0, 0.0, 2.4, 7.5, 60.0]).unwrap(),
+        ];
+        let mut rng = Rng(51);
+        let (mut limited, mut newton) = (0, 0);
+        let trials = 80;
+        for trial in 0..trials {
+            let n = 1 + trial % 3;
+            let plate = rng.uniform(8.0, 16.0);
+            let arm = ArmGeometry::new(6, &vec![20.0; n], &vec![8.0; n], &vec![plate; n])
+                .unwrap()
+                .with_spring_laws(&[laws[trial % 2].clone()])
+                .unwrap();
+            let k: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.05, 3.0)).collect();
+            let tendon = 20.0 * n as f64 * rng.uniform(0.35, 1.05);
+            let mut by_newton = arm.new_pose();
+            let options = ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap();
+            arm.segment_lengths(&k, tendon, options, &mut by_newton)
+                .unwrap();
+            let mut direct = by_newton.clone();
+            if arm
+                .law_lengths_by_newton(&k, tendon, Workspace::Exact, &mut direct)
+                .is_ok()
+            {
+                newton += 1;
+            }
+            let mut searched = by_newton.clone();
+            arm.law_lengths_by_force_search(&k, tendon, Workspace::Exact, &mut searched);
+            for i in 0..n {
+                assert!(
+                    (by_newton.lengths[i] - searched.lengths[i]).abs() < 1e-8,
+                    "{trial}: {:?} vs {:?}",
+                    by_newton.lengths,
+                    searched.lengths
+                );
+                assert!((by_newton.bending[i] - searched.bending[i]).norm() < 1e-8);
+                let s = by_newton.bending[i].norm();
+                limited += usize::from(arm.segments()[i].on_plate_limit(s, by_newton.lengths[i]));
+            }
+            assert!(
+                (by_newton.tendon_force - searched.tendon_force).abs()
+                    < 1e-7 * searched.tendon_force.max(1.0)
+            );
+        }
+        assert!(limited > 10, "{limited}");
+        assert!(newton == trials, "Newton solved {newton} of {trials}");
     }
 }

@@ -451,6 +451,7 @@ impl<'a> LoadedProblem<'a> {
             + self.loads.tip_force.norm();
         let mut releases = 0;
         for _ in 0..MAX_ITERATIONS {
+            self.check_open(&coordinates)?;
             let here = self.evaluate(&coordinates);
             if !(here.potential.is_finite() && here.hessian.iter().all(|v| v.is_finite())) {
                 return Err(Error::Solver(
@@ -514,9 +515,26 @@ impl<'a> LoadedProblem<'a> {
                 return self.finish(coordinates, taut);
             }
         }
+        self.check_open(&coordinates)?;
         Err(Error::Solver(format!(
             "the loaded equilibrium did not converge in {MAX_ITERATIONS} Newton steps"
         )))
+    }
+
+    /// A segment the loads press shut (its length on the way to 0, where the plates would
+    /// meet and the model has no pose) is an error, not a pose.
+    fn check_open(&self, coordinates: &[Coordinates]) -> Result<()> {
+        for (i, c) in coordinates.iter().enumerate() {
+            if c.values[0] <= 1e-9 * self.arm.segments()[i].rest_length {
+                return Err(Error::Solver(format!(
+                    "the loads press segment {} shut (its length reaches 0, where its plates \
+                     meet): no equilibrium of the model carries them; reduce the load or \
+                     stiffen the springs",
+                    i + 1
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// `s` of segment `i`.
@@ -735,15 +753,10 @@ impl<'a> LoadedProblem<'a> {
                 ),
             });
         }
+        self.check_open(&coordinates)?;
         let mut segments = Vec::with_capacity(coordinates.len());
         for (i, c) in coordinates.iter().enumerate() {
             let d = c.values[0];
-            if d <= 1e-9 * self.arm.segments()[i].rest_length {
-                return Err(Error::Solver(format!(
-                    "the loads close segment {} (its length reaches 0)",
-                    i + 1
-                )));
-            }
             segments.push(SegmentPose {
                 length: d,
                 s: self.bending(i, c),

@@ -26,6 +26,8 @@ FIGURES: Dict[str, str] = {
     "fig5b_stiffness_case2.png": "Fig. 5b: stiffness control from uniform 0.5 N/mm",
     "fig5c_uniformity.png": "Fig. 5 with the uniformity penalty: both starts end alike",
     "control_trials.png": "Sec. V-B: the error of the 40 random trials and the 20 goal trials",
+    "payload_sweep.png": "Beyond the paper (issue 16): the hardware arm mounted horizontally "
+    "with 58 g plates, tip sag against a payload, linear and stiffening springs",
 }
 
 
@@ -60,7 +62,7 @@ class _Run:
 
     def done(self, message: str) -> None:
         self.step += 1
-        self.progress(f"[{self.step:2d}/10] {message} ({time.perf_counter() - self.started:.1f} s)")
+        self.progress(f"[{self.step:2d}/11] {message} ({time.perf_counter() - self.started:.1f} s)")
 
 
 def reproduce(
@@ -75,6 +77,7 @@ def reproduce(
     _fig4(run)
     plain = _fig5(run)
     _control_trials(run, plain)
+    _payload_sweep(run)
     write_summary(run.out / "summary.md", run.rows)
     run.done("summary table")
     return run.rows
@@ -329,6 +332,29 @@ def _control_trials(run: _Run, plain: StiffnessController) -> None:
         )
     )
     done("control trials")
+
+
+def _payload_sweep(run: _Run) -> None:
+    """Issue 16: the paper's arm on a wall (gravity along -x of its base), its 58 g plates
+    and a payload at the tip, with linear springs and a stiffening law."""
+    from . import plotting
+    from ._arm import Arm
+    from ._law import SpringLaw
+
+    figure, ax = _figure(size=(6.4, 4.6))
+    payloads = np.linspace(0.0, 1.0, 26)
+    stiffness = paper.TABLE1["II"]
+    for label, law in (
+        ("linear springs", None),
+        ("stiffening, f = delta + 0.03 delta^2", SpringLaw.polynomial([0.03])),
+    ):
+        arm = Arm(3, plate_radius=63.0, plate_mass=paper.PLATE_MASS_KG, spring_law=law)
+        plotting.plot_payload_sweep(
+            arm, stiffness, 80.0, payloads, ax, gravity=(-9.81, 0.0, 0.0), label=label
+        )
+    ax.set_title("Mounted horizontally, Table I config. II, tendon 80 mm")
+    _save(figure, run.out, "payload_sweep.png")
+    run.done("payload sweep")
 
 
 def format_table(rows: List[Tuple[str, str, str, str]]) -> str:

@@ -35,6 +35,7 @@ __all__ = [
     "FIG5_GOAL",
     "FIG5_INITIAL",
     "CONTROL_BOUNDS",
+    "PLATE_MASS_KG",
     "hardware_segment",
     "hardware_arm",
     "control_segment",
@@ -106,6 +107,9 @@ FIG5_INITIAL: Dict[str, np.ndarray] = {
 #: Stiffness bounds for the control experiments, N/mm. The paper does not state its bounds;
 #: these hold Fig. 5's initial values (0.1 and 0.9) with room on both sides.
 CONTROL_BOUNDS = (0.05, 2.0)
+
+#: Sec. V: "rigid acrylic plates of weight 58g approximately" (kg); for ``Arm(plate_mass=)``.
+PLATE_MASS_KG = 0.058
 
 
 @dataclass(frozen=True)

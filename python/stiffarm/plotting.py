@@ -3,7 +3,8 @@
 Every helper takes ``ax=None`` (a new figure when omitted) and returns the Axes it drew on.
 Artists carry a ``gid`` naming what they show (``"plate"``, ``"spring"``, ``"tendon"``,
 ``"tip"``, ``"trajectory"``, ``"measured"``, ``"landscape"``, ``"minimum"``, ``"path"``,
-``"limit"``, ``"stiffness"``, ``"error"``, ``"tolerance"``), so figures can be inspected.
+``"limit"``, ``"stiffness"``, ``"error"``, ``"tolerance"``, ``"payload"``, ``"tangent"``), so
+figures can be inspected.
 Lengths in mm, stiffness in N/mm, time in s.
 """
 
@@ -26,6 +27,7 @@ __all__ = [
     "plot_stiffness_history",
     "plot_control_error",
     "plot_reachable",
+    "plot_payload_sweep",
 ]
 
 
@@ -388,6 +390,55 @@ def plot_reachable(
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def plot_payload_sweep(
+    arm: Arm,
+    stiffness: ArrayLike,
+    tendon_length: float,
+    payloads: ArrayLike,
+    ax: Any = None,
+    *,
+    gravity: ArrayLike = (0.0, 0.0, -9.81),
+    workspace: str = "exact",
+    label: Optional[str] = None,
+) -> Any:
+    """The end effector's displacement along gravity against a payload hung at the tip.
+
+    For each payload mass ``m`` (kg) the loaded equilibrium is solved with ``tip_force = m
+    gravity`` (and gravity on the arm's own ``plate_mass``), and the tip's displacement from
+    the arm without a payload, projected on the gravity direction, is drawn in mm (solid,
+    ``gid="payload"``). The dashed line (``gid="tangent"``) is the linear prediction of the
+    tip compliance at zero payload, ``u . C (m g)``: where the curves part, the arm's response
+    is no longer linear in the load (large bending, the tendon slackening, a plate limit).
+    """
+    ax = _axes(ax, False)
+    masses = np.asarray(payloads, float).reshape(-1)
+    g = np.asarray(gravity, float)
+    direction = g / np.linalg.norm(g)
+    forces = masses[:, None] * g
+    options = dict(lengths="exact", workspace=workspace, gravity=g)
+    base = arm.forward(stiffness, tendon_length, **options, tip_force=np.zeros(3)).position
+    loaded = arm.forward(stiffness, tendon_length, **options, tip_force=forces).position
+    compliance = arm.tip_compliance(stiffness, tendon_length, **options)
+    sag = (loaded - base) @ direction
+    tangent = forces @ compliance.T @ direction
+    (line,) = ax.plot(masses * 1e3, sag, label=label or "loaded equilibrium")
+    line.set_gid("payload")
+    (dashed,) = ax.plot(
+        masses * 1e3,
+        tangent,
+        linestyle="--",
+        color=line.get_color(),
+        alpha=0.7,
+        label=f"{label + ': ' if label else ''}tip compliance (linear)",
+    )
+    dashed.set_gid("tangent")
+    ax.set_xlabel("payload at the tip [g]")
+    ax.set_ylabel("tip displacement along gravity [mm]")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     return ax

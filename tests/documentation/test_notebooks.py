@@ -17,6 +17,7 @@ def test_the_notebooks_are_there():
         "03_stiffness_control.ipynb",
         "04_paper_vs_exact.ipynb",
         "05_fitting.ipynb",
+        "06_springs_and_loads.ipynb",
     ]
 
 

@@ -103,6 +103,27 @@ def test_plot_reachable_draws_the_boundary_and_samples():
     assert len(points.get_xdata()) == 500
 
 
+def test_the_payload_sweep_starts_on_its_tangent_and_sags_towards_gravity():
+    arm = stiffarm.Arm(3, plate_radius=63.0, plate_mass=paper.PLATE_MASS_KG)
+    payloads = np.linspace(0.0, 0.4, 9)
+    ax = plotting.plot_payload_sweep(
+        arm, paper.TABLE1["II"], 80.0, payloads, gravity=(-9.81, 0.0, 0.0)
+    )
+    (sag,) = _by_gid(ax, "payload")
+    (tangent,) = _by_gid(ax, "tangent")
+    np.testing.assert_allclose(sag.get_xdata(), payloads * 1e3)
+    sag_mm, tangent_mm = sag.get_ydata(), tangent.get_ydata()
+    assert sag_mm[0] == 0.0 and np.all(np.diff(sag_mm) > 0)  # a heavier payload sags further
+    # The linearisation is the tangent: 50 g off it by under 1 %.
+    assert sag_mm[1] == pytest.approx(tangent_mm[1], rel=1e-2)
+    # An independent point: the sag of the heaviest payload, solved directly.
+    gravity = np.array([-9.81, 0.0, 0.0])
+    options = dict(lengths="exact", workspace="exact", gravity=gravity)
+    heavy = arm.forward(paper.TABLE1["II"], 80.0, **options, tip_force=0.4 * gravity)
+    empty = arm.forward(paper.TABLE1["II"], 80.0, **options)
+    assert sag_mm[-1] == pytest.approx(empty.position[0] - heavy.position[0], rel=1e-12)
+
+
 def test_plotting_without_matplotlib_says_how_to_install_it(monkeypatch):
     import sys
 

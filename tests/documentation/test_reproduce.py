@@ -44,7 +44,7 @@ def test_summary_holds_the_computed_values(reproduced):
     for name in FIGURES:
         assert name in summary
     # Progress lines and the table on stdout.
-    assert "[10/10] summary table" in stdout and "| quantity |" in stdout
+    assert "[11/11] summary table" in stdout and "| quantity |" in stdout
 
 
 def test_summary_reports_the_fig3_bend_towards_minus_x(reproduced):

@@ -237,16 +237,19 @@ def test_a_force_controlled_tendon_is_softer_than_a_held_one():
 def test_softening_the_springs_on_one_side_lowers_the_tip_stiffness_that_way():
     arm = stiffarm.Arm(3, plate_radius=63.0)
     uniform = np.ones((3, 6))
-    # Springs 1, 2 and 6 (index 0, 1, 5) sit at 0, 60 and 300 degrees: the +x side. They resist
-    # bending about y, which moves the tip along x.
+    # Spring 1 (index 0) sits on +x: it resists the bending about y that moves the tip along x
+    # (its lever arm is R cos 0), and none about x (R sin 0 = 0). Straight on a slack tendon,
+    # softening it lowers the stiffness along x and leaves the one along y.
     softened = uniform.copy()
-    softened[:, [0, 1, 5]] = 0.4
+    softened[:, 0] = 0.4
     before = arm.tip_stiffness(uniform, 100.0)
     after = arm.tip_stiffness(softened, 100.0)
-    x, y = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
-    assert x @ after @ x < x @ before @ x
-    # Along x relatively more than along y.
-    assert (x @ after @ x) / (x @ before @ x) < (y @ after @ y) / (y @ before @ y)
+    assert after[0, 0] < 0.9 * before[0, 0]
+    assert after[1, 1] == pytest.approx(before[1, 1], rel=1e-9)
+    # The +x side (springs 1, 2 and 6): lower along x too.
+    side = uniform.copy()
+    side[:, [0, 1, 5]] = 0.4
+    assert arm.tip_stiffness(side, 100.0)[0, 0] < before[0, 0]
 
 
 def test_loads_broadcast_like_the_tendon_length():
