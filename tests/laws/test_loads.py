@@ -356,3 +356,39 @@ def test_the_jacobian_under_loads_and_laws_is_the_central_differences(case):
     )
     # Without loads or laws the field is absent, as the docstring says.
     assert stiffarm.Arm(3).jacobian(stiffness, tendon).position_by_tip_force is None
+
+
+def test_fitting_uses_the_nonlinear_jacobian_unchanged():
+    """``fit_stiffness`` on an arm with a stiffening law (its Jacobian now by implicit
+    differentiation): noise-free positions and forces of a tendon sweep are explained to a
+    micrometre. A nonlinear law also identifies more of the rings than the linear one (whose
+    bending sees each ring only through A^-1 b)."""
+    arm = stiffarm.Arm(3, plate_radius=63.0, spring_law=SpringLaw.polynomial([0.03]))
+    sweep = np.linspace(93.0, 33.0, 30)
+    clean = arm.forward(TABLE1_II, sweep, **EXACT)
+    fit = stiffarm.fit_stiffness(
+        arm,
+        sweep,
+        clean.position,
+        k_min=0.3,
+        k_max=3.0,
+        tendon_forces=clean.tendon_force,
+        lengths="exact",
+    )
+    assert fit.success
+    predicted = arm.forward(fit.stiffness, sweep, **EXACT)
+    assert np.abs(predicted.position - clean.position).max() < 1e-3
+    assert np.abs(predicted.tendon_force - clean.tendon_force).max() < 1e-3
+    linear = stiffarm.Arm(3, plate_radius=63.0)
+    linear_clean = linear.forward(TABLE1_II, sweep, **EXACT)
+    linear_fit = stiffarm.fit_stiffness(
+        linear,
+        sweep,
+        linear_clean.position,
+        k_min=0.3,
+        k_max=3.0,
+        tendon_forces=linear_clean.tendon_force,
+        lengths="exact",
+        n_starts=2,
+    )
+    assert fit.rank > linear_fit.rank
