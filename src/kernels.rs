@@ -243,7 +243,7 @@ impl Quantity for TipCompliance {
         let equilibrium = at.loaded(at.loads.unwrap_or_else(Loads::none), pose)?;
         // Symmetric: row- and column-major agree.
         out.get(Self::COMPLIANCE)
-            .copy_from_slice(equilibrium.tip_compliance(self.hold).as_slice());
+            .copy_from_slice(equilibrium.tip_compliance(self.hold)?.as_slice());
         Ok(())
     }
 }
@@ -539,7 +539,7 @@ impl Quantity for LoadedJacobian {
             loads,
             at.options.workspace(),
         );
-        let derivatives = problem.derivatives(&equilibrium);
+        let derivatives = problem.derivatives(&equilibrium)?;
         out.get(Self::POSITION_BY_STIFFNESS)
             .copy_from_slice(&derivatives.position_by_stiffness);
         out.get(Self::POSITION_BY_TENDON)
@@ -552,7 +552,7 @@ impl Quantity for LoadedJacobian {
             .copy_from_slice(&derivatives.force_by_stiffness);
         out.get(Self::FORCE_BY_TENDON)[0] = derivatives.force_by_tendon;
         out.get(Self::POSITION_BY_TIP_FORCE)
-            .copy_from_slice(equilibrium.tip_compliance(TendonHold::Length).as_slice());
+            .copy_from_slice(equilibrium.tip_compliance(TendonHold::Length)?.as_slice());
         let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
         write_tip(pose, position, quaternion);
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;

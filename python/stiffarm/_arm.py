@@ -426,11 +426,15 @@ class Arm:
                 (an upright arm: ``[0, 0, -9.81]``; mounted horizontally along +x:
                 ``[-9.81, 0, 0]``), acting on every ``plate_mass``; ``None`` is none.
 
-        With a load (``tip_force`` or ``gravity`` given) the pose is the minimum of the total
+        With a load (``tip_force`` or ``gravity`` given) the pose is a minimum of the total
         potential (spring energy less the loads' work) under the paper's no-torsion and
-        no-shear constraints, the plate limit and the tendon, over every segment at once (a
-        Newton solve from the unloaded pose). The tendon stays one-sided: a load may slacken
-        it (``tendon_force`` 0, ``sum d < l_t``). Loads need ``lengths="exact"``.
+        no-shear constraints, the plate limit and the tendon, over every segment at once: the
+        one the arm reaches when the loads grow quasi-statically from the unloaded pose
+        (Newton's method by continuation in the load, following the branch until it folds,
+        where the arm buckles or snaps through to another). A heavily loaded arm can have
+        several stable poses; this is the loaded path's, not necessarily the lowest. The
+        tendon stays one-sided: a load may slacken it (``tendon_force`` 0, ``sum d < l_t``);
+        a segment it presses shut has ``d = 0``. Loads need ``lengths="exact"``.
 
         The leading axes of ``stiffness``, ``tendon_length`` and the loads broadcast together
         (NumPy rules) into the batch shape ``...`` of every field of the returned :class:`Pose`.
@@ -517,7 +521,10 @@ class Arm:
             NotDifferentiableError: where the tip is rigid along some direction (``C``
                 singular): a taut one-segment arm with its tendon length held cannot move
                 along its axis, and a segment on its plate limit loses a motion. The
-                compliance is defined there.
+                compliance is defined there. Also where the equilibrium is neutral in a
+                direction (a ring symmetric about its axis turning freely on its limit).
+            InvalidOptionError: ``hold="force"`` where the pose is stable only with the
+                tendon's length held (its tension grows as it lengthens, ``dF/dl_t > 0``).
         """
         return self._evaluate(
             "tip_stiffness",
@@ -645,16 +652,18 @@ class Arm:
         frames (Eq. 5, plate thickness included), and, where a collision limit holds a segment,
         the slide of its tip along the boundary (the projection's, or the exact disc
         minimum's). Every mode, limits binding or not; also the tendon force's derivatives.
-        A slack tendon gives zero derivatives (the arm rests straight whatever the
-        stiffness). Arguments as in :meth:`forward`.
+        Without loads a slack tendon gives zero derivatives (the arm rests straight whatever
+        the stiffness). Arguments as in :meth:`forward`.
 
         Under loads (``tip_force``, ``gravity``) or a nonlinear :class:`SpringLaw` the same
         derivatives come from the implicit function theorem on the loaded equilibrium's
         stationarity (the active plate limits and a taut tendon kept), and
         ``position_by_tip_force`` is the tip's compliance; both need ``lengths="exact"``.
 
-        Scaling every stiffness by one factor does not move the tip, so
-        ``np.einsum("...rnv,...nv->...r", jac.position_by_stiffness, stiffness)`` is zero.
+        Without loads, scaling every stiffness by one factor does not move the tip, so
+        ``np.einsum("...rnv,...nv->...r", jac.position_by_stiffness, stiffness)`` is zero (a
+        load breaks that: stiffer springs give way less), and a slack tendon gives zero
+        derivatives.
 
         Returns:
             a :class:`Jacobian`.

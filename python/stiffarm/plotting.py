@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike
 from ._arm import Arm
 from ._arrays import require
 from ._control import ControlResult
+from ._errors import invalid
 from ._reach import ReachableBoundary, ReachableSample
 
 __all__ = [
@@ -418,6 +419,8 @@ def plot_payload_sweep(
     ax = _axes(ax, False)
     masses = np.asarray(payloads, float).reshape(-1)
     g = np.asarray(gravity, float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)) or not np.any(g):
+        raise invalid("gravity", f"expected a finite, nonzero (3,) vector in m/s^2, got {g!r}")
     direction = g / np.linalg.norm(g)
     forces = masses[:, None] * g
     options = dict(lengths="exact", workspace=workspace, gravity=g)

@@ -130,3 +130,9 @@ def test_plotting_without_matplotlib_says_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
     with pytest.raises(ImportError, match=r"needs matplotlib: pip install 'stiffarm\[plot\]'"):
         plotting.plot_arm(paper.hardware_segment(), paper.FIG3_STIFFNESS, 20.0)
+
+
+def test_a_payload_sweep_needs_gravity():
+    arm = stiffarm.Arm(1, plate_radius=63.0)
+    with pytest.raises(stiffarm.StiffarmError, match="gravity"):
+        plotting.plot_payload_sweep(arm, np.ones(6), 20.0, [0.0, 0.1], gravity=(0.0, 0.0, 0.0))

@@ -392,3 +392,112 @@ def test_fitting_uses_the_nonlinear_jacobian_unchanged():
         n_starts=2,
     )
     assert fit.rank > linear_fit.rank
+
+
+@pytest.mark.parametrize("plate", [63.0, 26.0])  # free, and segment 1 on its plate limit
+def test_a_force_controlled_tendon_adds_the_tendons_own_compliance(plate):
+    """Maxwell-Betti: with the tendon force held instead of its length, the tip also moves by
+    the extra length the tendon pays out, ``C_force = C_length - p p^T / (dF/dl_t)`` with ``p =
+    dP/dl_t`` (= dF/dF_tip by reciprocity). Two independent paths: the full Hessian's inverse,
+    and the Jacobian's implicit derivatives."""
+    arm = stiffarm.Arm(3, plate_radius=plate, plate_mass=0.058)
+    loads = dict(tip_force=[0.4, -0.3, -1.5], gravity=[-9.81, 0.0, 0.0])
+    tendon = 30.0 if plate == 26.0 else 70.0
+    pose = arm.forward(TABLE1_II, tendon, **EXACT, **loads)
+    assert pose.tendon_force > 0 and (plate == 63.0 or pose.at_limit.any())
+    jac = arm.jacobian(TABLE1_II, tendon, **EXACT, **loads)
+    held = arm.tip_compliance(TABLE1_II, tendon, **loads, hold="length")
+    free = arm.tip_compliance(TABLE1_II, tendon, **loads, hold="force")
+    p = jac.position_by_tendon_length
+    expected = held - np.outer(p, p) / jac.tendon_force_by_tendon_length
+    np.testing.assert_allclose(free, expected, rtol=0, atol=1e-9 * np.abs(free).max())
+    assert np.abs(free - held).max() > 1e-3 * np.abs(held).max()  # the hold matters here
+
+
+def test_a_pose_unstable_under_a_force_controlled_tendon_says_so():
+    # A tension that grows as the tendon lengthens (dF/dl_t > 0, found by a hostile review):
+    # stable with the length held, a runaway with the force held.
+    arm = stiffarm.Arm(1, 6, 20.0, 8.0, 15.8)
+    force = [-1.4, -83.3, -90.3]
+    jac = arm.jacobian(np.ones(6), 12.8, **EXACT, tip_force=force)
+    assert jac.tendon_force_by_tendon_length > 0
+    arm.tip_compliance(np.ones(6), 12.8, tip_force=force)  # held: fine
+    with pytest.raises(stiffarm.InvalidOptionError, match="force held") as error:
+        arm.tip_compliance(np.ones(6), 12.8, tip_force=force, hold="force")
+    assert error.value.argument == "hold"
+
+
+def test_an_axial_load_past_buckling_bends_the_arm_to_a_stable_pose():
+    """A straight, symmetric arm under a push along its axis: below the buckling load it stays
+    straight; beyond it the straight pose is a saddle, and the solve leaves it for a bent pose
+    of lower potential (the direction a symmetric arm picks is arbitrary)."""
+    arm = stiffarm.Arm(3, 6, 20.0, 8.0, 30.0, plate_thickness=4.0)
+    uniform = np.ones((3, 6))
+    below = arm.forward(uniform, 300.0, **EXACT, tip_force=[0, 0, -1.0])
+    np.testing.assert_allclose(below.position[:2], 0.0, atol=1e-9)
+    for push in (3.0, 4.5):
+        bent = arm.forward(uniform, 300.0, **EXACT, tip_force=[0, 0, -push])
+        assert np.hypot(*bent.position[:2]) > 10.0
+        # The straight pose under the same push: every segment 6 k f = push shorter.
+        straight_lengths = np.full(3, 20.0 - push / 6.0)
+        straight_potential = 3 * 0.5 * 6 * (push / 6.0) ** 2 + push * (straight_lengths.sum() + 12)
+        assert bent.potential < straight_potential
+        # And a stable one: a positive definite tip compliance (slack tendon).
+        assert (
+            np.linalg.eigvalsh(arm.tip_compliance(uniform, 300.0, tip_force=[0, 0, -push])).min()
+            > 0
+        )
+
+
+def test_the_loaded_pose_follows_its_branch_as_the_load_grows():
+    """Loads are applied quasi-statically from the unloaded pose (continuation): scaling a load
+    moves the tip continuously, not between far-apart equilibria (a hostile review saw the tip
+    jump ~50 mm back and forth over 0.5% load steps before)."""
+    arm = stiffarm.Arm(2, 6, 20.0, 8.0, 12.9477, plate_thickness=1.694, plate_mass=0.0527)
+    stiffness = np.array(
+        [
+            [1.1523, 2.2163, 0.1714, 0.0147, 0.1031, 2.2468],
+            [0.278, 1.266, 0.1719, 0.0978, 0.209, 0.2886],
+        ]
+    )
+    force = np.array([19.5904, 2.3343, -12.0186])
+    scales = np.arange(0.56, 0.68, 0.005)
+    tips = np.array(
+        [
+            arm.forward(
+                stiffness, 27.2198, **EXACT, tip_force=force * s, gravity=[0, 0, -9.81]
+            ).position
+            for s in scales
+        ]
+    )
+    assert np.linalg.norm(np.diff(tips, axis=0), axis=1).max() < 2.0
+
+
+def test_a_closed_segment_is_a_pose_with_and_without_loads():
+    """A tendon short enough closes a soft segment (d = 0) in the exact modes; the loaded solve
+    starts from it, keeps it closed without a load, and opens it when a pull asks."""
+    arm = stiffarm.Arm(3, 6, 20.0, 8.0, 15.964)
+    stiffness = np.array(
+        [
+            [0.6818, 0.5680, 0.2593, 0.2696, 0.2538, 0.3153],
+            [2.5104, 1.5775, 0.4293, 1.5987, 1.6508, 1.5149],
+            [0.6591, 1.3315, 2.6190, 1.1820, 1.5368, 2.7942],
+        ]
+    )
+    tendon = 27.0793
+    plain = arm.forward(stiffness, tendon, **EXACT)
+    assert plain.segment_lengths[0] == 0.0
+    zero = arm.forward(stiffness, tendon, **EXACT, tip_force=[0, 0, 0])
+    np.testing.assert_allclose(zero.position, plain.position, atol=1e-9)
+    assert zero.segment_lengths[0] == 0.0 and zero.at_limit[0]
+    assert np.linalg.eigvalsh(arm.tip_compliance(stiffness, tendon)).min() >= -1e-12
+    # A sideways push that bends the arm opens the closed segment (its plates tilt apart along
+    # their limit); the reference minimum of the total potential agrees.
+    pull = dict(tip_force=[-10.0, 0.0, 0.0])
+    opened = arm.forward(stiffness, tendon, **EXACT, **pull)
+    assert opened.segment_lengths[0] > 0.2
+    position, lengths, _, potential = loaded.brute_force_loaded(
+        stiffness, 20.0, 8.0, 15.964, tendon, **pull
+    )
+    assert opened.potential <= potential + 1e-9 * abs(potential)
+    np.testing.assert_allclose(opened.segment_lengths, lengths, atol=1e-4)

@@ -1,0 +1,692 @@
+//! The equilibrium under loads (issue 16): a tip force and gravity on the plates, under any
+//! stiffening spring law. The pose minimises the total potential
+//! `Phi = sum_i sum_v k_v W(delta_v) - F . P_tip - sum_i m_i g . c_i` (N mm; `c_i` the centre
+//! of segment `i`'s top plate) over every segment's length and bending at once, under the
+//! paper's constraints (no torsion, no shear: Sec. II-A), the plate limit (Eq. 3) and the
+//! one-sided tendon `sum d <= l_t`. Loads couple the segments through the frames (Eq. 5), so
+//! there is no per-segment reduction as without them.
+//!
+//! Method (`solve`): a feasible active-set Newton method with exact first and second
+//! derivatives. Each segment is free, coordinates `(d, s_x, s_y)`; held by its plate limit,
+//! `(d, angle)` with `s = sigma(d) (cos, sin)`, which satisfies Eq. 3 identically; or closed
+//! (`d = 0`, its plates together, no coordinates). A taut tendon is the linear equality
+//! `sum d = l_t`, handled by eliminating one length. Steps stop at the first constraint they
+//! meet (which becomes active); at a stationary point a constraint whose multiplier has the
+//! wrong sign (a plate pulling, a tendon pushing) is released. Loads are applied by
+//! continuation from the unloaded pose: the equilibrium is the one the arm reaches when they
+//! grow quasi-statically, and a branch ends only where it folds (buckling, snap-through).
+//! The answer has a positive definite reduced Hessian (a stable equilibrium) or is an error.
+//! The segment frames and energies are written once in second-order jets (`crate::jet`), and
+//! the chain of frames gives the loads' Hessian exactly (`derivatives` differentiates the
+//! result implicitly).
+
+mod derivatives;
+mod solve;
+
+pub use derivatives::LoadedDerivatives;
+
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Vector2, Vector3};
+
+use crate::error::{Error, Result};
+use crate::geometry::{ArmGeometry, SegmentGeometry};
+use crate::jet::Jet;
+use crate::segment::{SegmentPose, Workspace};
+
+/// The loads on one configuration, in the base frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Loads {
+    /// Force on the end effector, N.
+    pub tip_force: Vector3<f64>,
+    /// Gravitational acceleration on every plate's mass, m/s^2 (kg m/s^2 = N).
+    pub gravity: Vector3<f64>,
+}
+
+impl Loads {
+    /// No load.
+    pub fn none() -> Self {
+        Loads {
+            tip_force: Vector3::zeros(),
+            gravity: Vector3::zeros(),
+        }
+    }
+}
+
+/// How the tendon responds to a small extra load (`tip_compliance`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TendonHold {
+    /// Its length is held (a position-controlled winch): a taut tendon keeps `sum d = l_t`.
+    Length,
+    /// Its force is held (a force-controlled winch): the lengths are free.
+    Force,
+}
+
+impl std::str::FromStr for TendonHold {
+    type Err = Error;
+    fn from_str(text: &str) -> Result<Self> {
+        match text {
+            "length" => Ok(TendonHold::Length),
+            "force" => Ok(TendonHold::Force),
+            other => Err(Error::InvalidOption {
+                argument: "hold",
+                message: format!("got '{other}', allowed: 'length', 'force'"),
+            }),
+        }
+    }
+}
+
+/// How a segment is held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// By its springs only.
+    Free,
+    /// On its plate limit (Eq. 3).
+    Limit,
+    /// Closed, `d = 0`: its plates together.
+    Closed,
+}
+
+/// One segment's coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Coordinates {
+    /// Free: `(d, s_x, s_y)`; limited: `(d, angle, unused)`; closed: unused.
+    values: [f64; 3],
+    mode: Mode,
+}
+
+impl Coordinates {
+    fn free(length: f64, s: Vector2<f64>) -> Self {
+        Coordinates {
+            values: [length, s.x, s.y],
+            mode: Mode::Free,
+        }
+    }
+
+    fn limited(length: f64, angle: f64) -> Self {
+        Coordinates {
+            values: [length, angle, 0.0],
+            mode: Mode::Limit,
+        }
+    }
+
+    fn closed() -> Self {
+        Coordinates {
+            values: [0.0; 3],
+            mode: Mode::Closed,
+        }
+    }
+
+    fn dim(&self) -> usize {
+        match self.mode {
+            Mode::Free => 3,
+            Mode::Limit => 2,
+            Mode::Closed => 0,
+        }
+    }
+
+    /// The segment's length, mm.
+    fn length(&self) -> f64 {
+        self.values[0]
+    }
+}
+
+/// Where each segment's coordinates start in the concatenated vector.
+fn offsets(coordinates: &[Coordinates]) -> Vec<usize> {
+    coordinates
+        .iter()
+        .scan(0, |start, c| {
+            let here = *start;
+            *start += c.dim();
+            Some(here)
+        })
+        .collect()
+}
+
+/// The rows of the lengths of the segments that are not closed.
+fn length_rows(coordinates: &[Coordinates]) -> Vec<usize> {
+    offsets(coordinates)
+        .into_iter()
+        .zip(coordinates)
+        .filter(|(_, c)| c.mode != Mode::Closed)
+        .map(|(row, _)| row)
+        .collect()
+}
+
+/// The largest `|s|` at length `d`: the plate limit (Eq. 3) with the plates, else the folded-flat
+/// `|s| = 1`, which is no pose.
+fn cone_radius(geometry: &SegmentGeometry, workspace: Workspace, length: f64) -> f64 {
+    match workspace {
+        Workspace::Exact => geometry.max_inclination_sine(length),
+        _ => 1.0,
+    }
+}
+
+/// A segment's frame (Eq. 32-33 and its plate offset) and energy as jets in its coordinates.
+struct SegmentJets {
+    rotation: [[Jet; 3]; 3],
+    translation: [Jet; 3],
+    /// The top plate's orientation `[w, x, y, z] = [c, -s_y, s_x, 0]` (Eq. 11-12).
+    quaternion: [Jet; 4],
+    energy: Jet,
+    /// The least law slope `f'` among its springs.
+    least_slope: f64,
+}
+
+/// A configuration's potential with its derivatives in all coordinates.
+struct Evaluation {
+    potential: f64,
+    energy: f64,
+    gradient: DVector<f64>,
+    hessian: DMatrix<f64>,
+    /// `dP_tip / dz`.
+    tip_jacobian: Matrix3xX<f64>,
+    least_slope: f64,
+}
+
+/// One configuration's problem.
+#[derive(Clone, Copy)]
+pub struct LoadedProblem<'a> {
+    arm: &'a ArmGeometry,
+    stiffness: &'a [f64],
+    tendon_length: f64,
+    loads: Loads,
+    workspace: Workspace,
+}
+
+/// The loaded equilibrium.
+pub struct LoadedEquilibrium {
+    /// Per segment, base to tip.
+    pub segments: Vec<SegmentPose>,
+    /// The tendon's tension, N (0 when slack).
+    pub tendon_force: f64,
+    /// The springs' energy, N mm.
+    pub energy: f64,
+    /// The total potential (springs less the loads' work), N mm.
+    pub potential: f64,
+    coordinates: Vec<Coordinates>,
+    tendon_taut: bool,
+    /// Whether the reduced Hessian is singular (a neutral direction) though not indefinite.
+    neutral: bool,
+    evaluation: Evaluation,
+}
+
+/// What stops a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Blocking {
+    /// The tendon becomes taut.
+    Tendon,
+    /// Segment `i` meets its plate limit.
+    Cone(usize),
+    /// Segment `i` closes.
+    Close(usize),
+    /// Segment `i`, on its limit, reaches `d = 2 R_o` where Eq. 3 lets it fold flat.
+    FoldFlat(usize),
+}
+
+/// The first `t` in `[0, 1]` where `a t^2 + b t + c` (`c <= 0`: the start is inside) crosses
+/// zero upwards (leaves the feasible side), if any.
+fn first_crossing(a: f64, b: f64, c: f64) -> Option<f64> {
+    let c = c.min(0.0);
+    let roots: Vec<f64> = if a.abs() < 1e-300 {
+        if b > 0.0 {
+            vec![-c / b]
+        } else {
+            vec![]
+        }
+    } else {
+        let discriminant = b * b - 4.0 * a * c;
+        if discriminant < 0.0 {
+            vec![]
+        } else {
+            // The numerically stable pair.
+            let q = -0.5 * (b + b.signum() * discriminant.sqrt());
+            let mut roots = vec![q / a];
+            if q != 0.0 {
+                roots.push(c / q);
+            }
+            roots
+        }
+    };
+    roots
+        .into_iter()
+        // Leaving: rising through zero, or from a double root at 0 (a step out of the apex of
+        // a cone, `s = 0` at `d = 0`).
+        .filter(|&t| {
+            (0.0..=1.0).contains(&t) && (2.0 * a * t + b > 0.0 || (t == 0.0 && b == 0.0 && a > 0.0))
+        })
+        .fold(None, |best: Option<f64>, t| {
+            Some(best.map_or(t, |b| b.min(t)))
+        })
+}
+
+impl<'a> LoadedProblem<'a> {
+    /// The problem of one configuration.
+    pub fn new(
+        arm: &'a ArmGeometry,
+        stiffness: &'a [f64],
+        tendon_length: f64,
+        loads: Loads,
+        workspace: Workspace,
+    ) -> Self {
+        LoadedProblem {
+            arm,
+            stiffness,
+            tendon_length,
+            loads,
+            workspace,
+        }
+    }
+
+    fn ring(&self, i: usize) -> &[f64] {
+        let m = self.arm.n_springs();
+        &self.stiffness[i * m..(i + 1) * m]
+    }
+
+    /// `(s_x, s_y, d)` of segment `i` as jets in its coordinates.
+    fn bending_jets(&self, i: usize, coordinates: &Coordinates) -> (Jet, Jet, Jet) {
+        let geometry = &self.arm.segments()[i];
+        let [d0, v1, v2] = coordinates.values;
+        match coordinates.mode {
+            Mode::Free => (
+                Jet::variable(v1, 1),
+                Jet::variable(v2, 2),
+                Jet::variable(d0, 0),
+            ),
+            Mode::Limit => {
+                let d = Jet::variable(d0, 0);
+                let angle = Jet::variable(v1, 1);
+                let sigma =
+                    if self.workspace == Workspace::Exact && d0 < 2.0 * geometry.plate_radius {
+                        d.scale(0.5 / geometry.plate_radius)
+                    } else {
+                        Jet::constant(1.0)
+                    };
+                (sigma * angle.cos(), sigma * angle.sin(), d)
+            }
+            Mode::Closed => (Jet::constant(0.0), Jet::constant(0.0), Jet::constant(0.0)),
+        }
+    }
+
+    /// `s` of segment `i`.
+    fn bending(&self, i: usize, c: &Coordinates) -> Vector2<f64> {
+        match c.mode {
+            Mode::Free => Vector2::new(c.values[1], c.values[2]),
+            Mode::Limit => {
+                let radius = cone_radius(&self.arm.segments()[i], self.workspace, c.length());
+                Vector2::new(c.values[1].cos(), c.values[1].sin()) * radius
+            }
+            Mode::Closed => Vector2::zeros(),
+        }
+    }
+
+    /// The tendon's tension at a stationary point with it taut: `grad Phi + T a = 0` along the
+    /// open segments' lengths, `T = -mean dPhi/dd`.
+    fn tension(coordinates: &[Coordinates], gradient: &DVector<f64>) -> f64 {
+        let rows = length_rows(coordinates);
+        -rows.iter().map(|&r| gradient[r]).sum::<f64>() / rows.len().max(1) as f64
+    }
+
+    fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
+        let geometry = &self.arm.segments()[i];
+        let (sx, sy, d) = self.bending_jets(i, coordinates);
+        let one = Jet::constant(1.0);
+        let c = (one - sx * sx - sy * sy).sqrt();
+        let (xx, yy, xy) = (sx * sx, sy * sy, sx * sy);
+        let rotation = [
+            [one - xx.scale(2.0), -xy.scale(2.0), (sx * c).scale(2.0)],
+            [-xy.scale(2.0), one - yy.scale(2.0), (sy * c).scale(2.0)],
+            [
+                -(sx * c).scale(2.0),
+                -(sy * c).scale(2.0),
+                one - (xx + yy).scale(2.0),
+            ],
+        ];
+        // The chord d (s, c) (Eq. 11) then the plate's thickness along its normal.
+        let h = geometry.plate_thickness;
+        let translation = [
+            d * sx + rotation[0][2].scale(h),
+            d * sy + rotation[1][2].scale(h),
+            d * c + rotation[2][2].scale(h),
+        ];
+        let law = self.arm.law(i);
+        let mut energy = Jet::constant(0.0);
+        let mut least_slope = f64::INFINITY;
+        for (&k, &[ex, ey]) in self.ring(i).iter().zip(self.arm.directions(i)) {
+            // delta_v = l0 - |l_v| = l0 - d + 2R e_v . s (Eq. 35).
+            let delta = (sx.scale(ex) + sy.scale(ey)).scale(2.0 * geometry.spring_radius) - d
+                + geometry.rest_length;
+            let (force, slope, work) = law.evaluate(delta.value);
+            least_slope = least_slope.min(slope);
+            energy = energy + delta.compose(work, force, slope).scale(k);
+        }
+        SegmentJets {
+            rotation,
+            translation,
+            quaternion: [c, -sy, sx, Jet::constant(0.0)],
+            energy,
+            least_slope,
+        }
+    }
+
+    /// The potential, its gradient and Hessian in the coordinates, and the tip's Jacobian.
+    fn evaluate(&self, coordinates: &[Coordinates]) -> Evaluation {
+        let n = coordinates.len();
+        let offsets = offsets(coordinates);
+        let total = offsets[n - 1] + coordinates[n - 1].dim();
+        let jets: Vec<SegmentJets> = (0..n)
+            .map(|i| self.segment_jets(i, &coordinates[i]))
+            .collect();
+        let value = |m: &[[Jet; 3]; 3]| Matrix3::from_fn(|r, c| m[r][c].value);
+        // Frames: rotation[f], origin[f], f = 0 the base, f = i + 1 after segment i (Eq. 5).
+        let mut rotations = vec![Matrix3::identity(); n + 1];
+        let mut origins = vec![Vector3::zeros(); n + 1];
+        for i in 0..n {
+            let t = Vector3::from_fn(|r, _| jets[i].translation[r].value);
+            origins[i + 1] = origins[i] + rotations[i] * t;
+            rotations[i + 1] = rotations[i] * value(&jets[i].rotation);
+        }
+        let mut gradient = DVector::zeros(total);
+        let mut hessian = DMatrix::zeros(total, total);
+        let mut tip_jacobian = Matrix3xX::zeros(total);
+        let mut energy = 0.0;
+        for (i, jet) in jets.iter().enumerate() {
+            let (o, k) = (offsets[i], coordinates[i].dim());
+            energy += jet.energy.value;
+            for a in 0..k {
+                gradient[o + a] += jet.energy.gradient[a];
+                for b in 0..k {
+                    hessian[(o + a, o + b)] += jet.energy.hessian[(a, b)];
+                }
+            }
+        }
+        // The loaded points: each plate's centre (its mass) and the end effector.
+        let gravity = self.loads.gravity;
+        let mut points: Vec<(usize, Vector3<f64>, Vector3<f64>, bool)> = (0..n)
+            .filter(|&i| self.arm.plate_mass(i) > 0.0 && gravity != Vector3::zeros())
+            .map(|i| {
+                let offset = Vector3::z() * (-0.5 * self.arm.segments()[i].plate_thickness);
+                (i + 1, offset, gravity * self.arm.plate_mass(i), false)
+            })
+            .collect();
+        points.push((n, Vector3::zeros(), self.loads.tip_force, true));
+        let mut work = 0.0;
+        // D[k][b] = sum over the points beyond segment k of dP/dz_kb x F (the cross terms).
+        let mut moments = vec![[Vector3::zeros(); 3]; n];
+        for &(frame, offset, force, is_tip) in &points {
+            let point = origins[frame] + rotations[frame] * offset;
+            work += force.dot(&point);
+            for seg in 0..frame {
+                let jet = &jets[seg];
+                let local = rotations[seg + 1].transpose() * (point - origins[seg + 1]);
+                let parent = &rotations[seg];
+                let (o, k) = (offsets[seg], coordinates[seg].dim());
+                for a in 0..k {
+                    let first = Vector3::from_fn(|r, _| {
+                        jet.translation[r].gradient[a]
+                            + (0..3)
+                                .map(|c| jet.rotation[r][c].gradient[a] * local[c])
+                                .sum::<f64>()
+                    });
+                    let velocity = parent * first;
+                    gradient[o + a] -= force.dot(&velocity);
+                    moments[seg][a] += velocity.cross(&force);
+                    if is_tip {
+                        tip_jacobian.set_column(o + a, &velocity);
+                    }
+                    for b in 0..k {
+                        let second = Vector3::from_fn(|r, _| {
+                            jet.translation[r].hessian[(a, b)]
+                                + (0..3)
+                                    .map(|c| jet.rotation[r][c].hessian[(a, b)] * local[c])
+                                    .sum::<f64>()
+                        });
+                        hessian[(o + a, o + b)] -= force.dot(&(parent * second));
+                    }
+                }
+            }
+        }
+        // d2P / dz_ja dz_kb = omega_ja x dP/dz_kb for j < k, omega_ja the axial vector of
+        // G_j-1 (dR_j/dz_ja R_j^T) G_j-1^T: the frame's angular velocity in that coordinate.
+        for j in 0..n {
+            let jet = &jets[j];
+            let r = value(&jet.rotation);
+            for a in 0..coordinates[j].dim() {
+                let d_r = Matrix3::from_fn(|row, col| jet.rotation[row][col].gradient[a]);
+                let spin = d_r * r.transpose();
+                let omega = rotations[j] * Vector3::new(spin[(2, 1)], spin[(0, 2)], spin[(1, 0)]);
+                for k in j + 1..n {
+                    for b in 0..coordinates[k].dim() {
+                        let entry = -omega.dot(&moments[k][b]);
+                        hessian[(offsets[j] + a, offsets[k] + b)] += entry;
+                        hessian[(offsets[k] + b, offsets[j] + a)] += entry;
+                    }
+                }
+            }
+        }
+        Evaluation {
+            potential: energy - work,
+            energy,
+            gradient,
+            hessian,
+            tip_jacobian,
+            least_slope: jets
+                .iter()
+                .map(|j| j.least_slope)
+                .fold(f64::INFINITY, f64::min),
+        }
+    }
+
+    /// The basis of the moves that keep a taut tendon's `sum d` (the last open segment's
+    /// length eliminated), or the identity.
+    fn null_space(coordinates: &[Coordinates], taut: bool) -> DMatrix<f64> {
+        let total: usize = coordinates.iter().map(|c| c.dim()).sum();
+        let lengths = length_rows(coordinates);
+        let Some(&last) = lengths.last().filter(|_| taut) else {
+            return DMatrix::identity(total, total);
+        };
+        let mut basis = DMatrix::zeros(total, total - 1);
+        let mut column = 0;
+        for row in 0..total {
+            if row == last {
+                continue;
+            }
+            basis[(row, column)] = 1.0;
+            if lengths.contains(&row) {
+                basis[(last, column)] = -1.0;
+            }
+            column += 1;
+        }
+        basis
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::ForwardOptions;
+    use crate::law::SpringLaw;
+    use crate::lengths::LengthModel;
+    use crate::test_support::Rng;
+
+    fn random_arm(rng: &mut Rng, n: usize, law: SpringLaw) -> (ArmGeometry, Vec<f64>, f64) {
+        let rest: Vec<f64> = (0..n).map(|_| rng.uniform(20.0, 35.0)).collect();
+        let radius: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 25.0)).collect();
+        let plates: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 2.5)).collect();
+        let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 4.0)).collect();
+        let masses: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 0.1)).collect();
+        let arm = ArmGeometry::new(6, &rest, &radius, &plates)
+            .unwrap()
+            .with_plate_thickness(&thickness)
+            .unwrap()
+            .with_plate_masses(&masses)
+            .unwrap()
+            .with_spring_laws(&[law])
+            .unwrap();
+        let stiffness: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.3, 3.0)).collect();
+        let tendon = arm.rest_length_total() * rng.uniform(0.5, 0.95);
+        (arm, stiffness, tendon)
+    }
+
+    fn exact() -> ForwardOptions {
+        ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap()
+    }
+
+    /// The potential's gradient and Hessian against central differences, free and limited
+    /// coordinates, with a tip force and gravity on thick, heavy plates.
+    #[test]
+    fn derivatives_match_central_differences() {
+        let mut rng = Rng(31);
+        for trial in 0..40 {
+            let n = 1 + trial % 3;
+            let law = if trial % 2 == 0 {
+                SpringLaw::Linear
+            } else {
+                SpringLaw::polynomial(&[0.03, 0.002]).unwrap()
+            };
+            let (arm, stiffness, tendon) = random_arm(&mut rng, n, law);
+            let loads = Loads {
+                tip_force: Vector3::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0), -2.0),
+                gravity: Vector3::new(rng.uniform(-9.0, 9.0), 0.0, -9.81),
+            };
+            let problem = LoadedProblem::new(&arm, &stiffness, tendon, loads, Workspace::Exact);
+            let coordinates: Vec<Coordinates> = (0..n)
+                .map(|i| {
+                    let d = arm.segments()[i].rest_length * rng.uniform(0.5, 0.9);
+                    if rng.uniform(0.0, 1.0) < 0.5 {
+                        Coordinates::limited(d, rng.uniform(0.0, 6.0))
+                    } else {
+                        let r = arm.segments()[i].max_inclination_sine(d) * 0.8;
+                        let s = Vector2::new(rng.uniform(-r, r), rng.uniform(-r, r)) * 0.7;
+                        Coordinates::free(d, s)
+                    }
+                })
+                .collect();
+            let here = problem.evaluate(&coordinates);
+            let total = here.gradient.len();
+            let h = 1e-5;
+            let shifted = |index: usize, step: f64| {
+                let mut unit = DVector::zeros(total);
+                unit[index] = 1.0;
+                problem.moved(&coordinates, &unit, step)
+            };
+            let scale = here.hessian.abs().max().max(1.0);
+            for index in 0..total {
+                let plus = problem.evaluate(&shifted(index, h));
+                let minus = problem.evaluate(&shifted(index, -h));
+                let first = (plus.potential - minus.potential) / (2.0 * h);
+                assert!(
+                    (here.gradient[index] - first).abs() < 1e-6 * scale,
+                    "{trial} {index}: {} vs {first}",
+                    here.gradient[index]
+                );
+                let second = (&plus.gradient - &minus.gradient) / (2.0 * h);
+                for j in 0..total {
+                    assert!(
+                        (here.hessian[(j, index)] - second[j]).abs() < 1e-6 * scale,
+                        "{trial} H[{j},{index}]: {} vs {}",
+                        here.hessian[(j, index)],
+                        second[j]
+                    );
+                }
+                let tip =
+                    (plus.tip_jacobian.column(index) - minus.tip_jacobian.column(index)).norm();
+                assert!(tip.is_finite());
+            }
+            assert!(
+                (here.hessian.clone() - here.hessian.transpose())
+                    .abs()
+                    .max()
+                    < 1e-9 * scale
+            );
+        }
+    }
+
+    /// With no load the solve stays at the unloaded exact equilibrium (linear and nonlinear,
+    /// free and on the plate limit, taut and slack).
+    #[test]
+    fn no_load_is_the_unloaded_equilibrium() {
+        let mut rng = Rng(32);
+        let (mut limited, mut slack) = (0, 0);
+        for trial in 0..60 {
+            let n = 1 + trial % 4;
+            let law = if trial % 3 == 0 {
+                SpringLaw::polynomial(&[0.02, 0.001]).unwrap()
+            } else {
+                SpringLaw::Linear
+            };
+            let (arm, stiffness, mut tendon) = random_arm(&mut rng, n, law);
+            if trial % 7 == 0 {
+                tendon = arm.rest_length_total() * 1.1;
+            } else if trial % 2 == 1 {
+                // Short tendons bend the segments onto their plate limits.
+                tendon = arm.rest_length_total() * rng.uniform(0.3, 0.5);
+            }
+            let mut pose = arm.new_pose();
+            if let Err(e) = arm.forward(&stiffness, tendon, exact(), &mut pose) {
+                panic!("{trial} {:?} {stiffness:?} {tendon}: {e:?}", arm.segments());
+            }
+            let unloaded = pose.clone();
+            if let Err(e) =
+                arm.forward_loaded(&stiffness, tendon, exact(), Loads::none(), &mut pose)
+            {
+                panic!(
+                    "{trial} {n} {:?} {} {:?}: {e:?}",
+                    unloaded.segments,
+                    unloaded.tendon_force,
+                    unloaded.lengths()
+                );
+            }
+            limited += unloaded.segments.iter().filter(|s| s.at_limit).count();
+            slack += usize::from(unloaded.tendon_force == 0.0);
+            assert!(
+                (pose.tip().origin - unloaded.tip().origin).norm() < 1e-9,
+                "{trial}: {} vs {}",
+                pose.tip().origin,
+                unloaded.tip().origin
+            );
+            assert!((pose.tendon_force - unloaded.tendon_force).abs() < 1e-8);
+            assert!((pose.energy - unloaded.energy).abs() < 1e-9 * (1.0 + unloaded.energy));
+        }
+        assert!(
+            limited > 10 && slack > 3,
+            "{limited} limited, {slack} slack"
+        );
+    }
+
+    /// The compliance against central differences of the loaded solve in the tip force, with
+    /// the tendon's length held; symmetric positive definite.
+    #[test]
+    fn compliance_matches_central_differences() {
+        let mut rng = Rng(33);
+        for trial in 0..20 {
+            let n = 2 + trial % 2;
+            let (arm, stiffness, tendon) = random_arm(&mut rng, n, SpringLaw::Linear);
+            let base = Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), -1.0);
+            let loads = |force: Vector3<f64>| Loads {
+                tip_force: force,
+                gravity: Vector3::new(0.0, 0.0, -9.81),
+            };
+            let mut pose = arm.new_pose();
+            let here = arm
+                .forward_loaded(&stiffness, tendon, exact(), loads(base), &mut pose)
+                .unwrap();
+            let compliance = here.tip_compliance(TendonHold::Length).unwrap();
+            let h = 1e-4;
+            for axis in 0..3 {
+                let mut at = |sign: f64| {
+                    let mut force = base;
+                    force[axis] += sign * h;
+                    arm.forward_loaded(&stiffness, tendon, exact(), loads(force), &mut pose)
+                        .unwrap();
+                    pose.tip().origin
+                };
+                let column = (at(1.0) - at(-1.0)) / (2.0 * h);
+                assert!(
+                    (compliance.column(axis) - column).norm() < 1e-6 * compliance.norm(),
+                    "{trial} {axis}: {} vs {column}",
+                    compliance.column(axis)
+                );
+            }
+            assert!(compliance.cholesky().is_some());
+        }
+    }
+}

@@ -1,0 +1,594 @@
+//! The loaded equilibrium's solve: an active-set Newton method, the loads applied by
+//! continuation from the unloaded pose (see the module documentation).
+
+use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector2};
+
+use super::{
+    cone_radius, length_rows, offsets, Blocking, Coordinates, Evaluation, LoadedEquilibrium,
+    LoadedProblem, Loads, Mode,
+};
+use crate::error::{Error, Result};
+use crate::segment::{SegmentPose, Workspace};
+
+/// Newton iterations of one whole solve, every continuation stage together.
+const MAX_ITERATIONS: usize = 3000;
+
+/// A step moving no point by more than this fraction of the arm's rest length is the last.
+const STEP_TOLERANCE: f64 = 1e-12;
+
+/// A reduced gradient this small, relative to the arm's forces and moments, is stationary
+/// (where a neutral direction keeps Newton's steps from shrinking).
+const GRADIENT_TOLERANCE: f64 = 1e-13;
+
+/// Where no step descends any more, a reduced gradient this small is stationary to rounding.
+const STALLED_GRADIENT_TOLERANCE: f64 = 1e-10;
+
+/// Relative size of a multiplier of the wrong sign that releases its constraint.
+const MULTIPLIER_TOLERANCE: f64 = 1e-10;
+
+/// Eigenvalues within this fraction of the largest of zero are neutral, not negative.
+const NEUTRAL: f64 = 1e-10;
+
+/// The smallest load increment of the continuation. A stage shorter than this may leave its
+/// branch (the branch folds there: the arm buckles or snaps through); longer ones may not.
+const SMALLEST_INCREMENT: f64 = 1.0 / 64.0;
+
+/// The active set and the coordinates.
+#[derive(Debug, Clone)]
+struct State {
+    coordinates: Vec<Coordinates>,
+    taut: bool,
+}
+
+impl Loads {
+    /// The loads times `factor`.
+    fn scaled(&self, factor: f64) -> Loads {
+        Loads {
+            tip_force: self.tip_force * factor,
+            gravity: self.gravity * factor,
+        }
+    }
+}
+
+/// A direction that descends: Newton's where the Hessian is positive definite; elsewhere
+/// Newton's on the Hessian with its eigenvalues made positive (`|lambda|`, neutral ones left
+/// out), plus the eigenvector of the most negative one (a saddle's way down, where the gradient
+/// vanishes). Also whether the Hessian has a negative eigenvalue.
+fn descent_direction(hessian: &DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<f64>, bool) {
+    if let Some(factor) = hessian.clone().cholesky() {
+        return (-factor.solve(gradient), false);
+    }
+    let eigen = SymmetricEigen::new(hessian.clone());
+    let largest = eigen.eigenvalues.amax().max(f64::MIN_POSITIVE);
+    let floor = NEUTRAL * largest;
+    let mut direction = DVector::zeros(gradient.len());
+    let (mut least, mut least_index) = (f64::INFINITY, 0);
+    for (i, &value) in eigen.eigenvalues.iter().enumerate() {
+        if value < least {
+            (least, least_index) = (value, i);
+        }
+        // A neutral direction (an axisymmetric ring's free turn) cannot lower the potential to
+        // second order: no step along it.
+        if value.abs() > floor {
+            let vector = eigen.eigenvectors.column(i);
+            direction -= vector * (vector.dot(gradient) / value.abs());
+        }
+    }
+    let indefinite = least < -floor;
+    if indefinite {
+        let vector = eigen.eigenvectors.column(least_index);
+        // Downhill along it if the gradient says which way; a fixed sign at a saddle.
+        let sign = if vector.dot(gradient) > 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
+        direction += vector * (0.1 * sign);
+    }
+    (direction, indefinite)
+}
+
+/// Newton's step restricted to the Hessian's directions that are not nearly neutral
+/// (eigenvalues beyond 1e-6 of the largest), and the gradient's size along those: along a
+/// nearly neutral one the potential changes below its rounding for any step a gradient asks.
+fn resolved_newton(hessian: &DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<f64>, f64) {
+    let eigen = SymmetricEigen::new(hessian.clone());
+    let largest = eigen.eigenvalues.amax();
+    let mut step = DVector::zeros(gradient.len());
+    let mut left = 0.0;
+    for (i, &value) in eigen.eigenvalues.iter().enumerate() {
+        if value.abs() > 1e-6 * largest {
+            let vector = eigen.eigenvectors.column(i);
+            let along = vector.dot(gradient);
+            step -= vector * (along / value.abs());
+            left += along * along;
+        }
+    }
+    (step, left.sqrt())
+}
+
+impl LoadedProblem<'_> {
+    /// Solve from the unloaded equilibrium `start` (its segments and whether its tendon is
+    /// taut): the loads grow from 0 in stages that each keep to the branch they start on
+    /// (positive definite Hessians all the way), halved down to [`SMALLEST_INCREMENT`] where
+    /// they would not; a stage that short may leave its branch, which is then a fold.
+    pub fn solve(&self, start: &[SegmentPose], taut: bool) -> Result<LoadedEquilibrium> {
+        let coordinates = start
+            .iter()
+            .map(|segment| {
+                if segment.length <= 0.0 {
+                    Coordinates::closed()
+                } else if segment.at_limit {
+                    Coordinates::limited(segment.length, segment.s.y.atan2(segment.s.x))
+                } else {
+                    Coordinates::free(segment.length, segment.s)
+                }
+            })
+            .collect();
+        let mut state = State { coordinates, taut };
+        if state.taut {
+            self.meet_tendon(&mut state.coordinates);
+        }
+        let mut budget = MAX_ITERATIONS;
+        let (mut done, mut increment) = (0.0, 1.0);
+        while done < 1.0 {
+            let next = if done + increment > 1.0 - 1e-12 {
+                1.0
+            } else {
+                done + increment
+            };
+            let stage = LoadedProblem {
+                loads: self.loads.scaled(next),
+                ..*self
+            };
+            match stage.newton(state.clone(), increment > SMALLEST_INCREMENT, &mut budget)? {
+                Some(reached) => {
+                    state = reached;
+                    done = next;
+                    increment = (2.0 * increment).min(1.0);
+                }
+                None => increment *= 0.5,
+            }
+        }
+        self.finish(state)
+    }
+
+    /// A taut tendon's equality, exactly: the last open segment takes the rounding.
+    fn meet_tendon(&self, coordinates: &mut [Coordinates]) {
+        let open: Vec<usize> = (0..coordinates.len())
+            .filter(|&i| coordinates[i].mode != Mode::Closed)
+            .collect();
+        if let Some((&last, others)) = open.split_last() {
+            let sum: f64 = others.iter().map(|&i| coordinates[i].length()).sum();
+            coordinates[last].values[0] = self.tendon_length - sum;
+        }
+    }
+
+    /// Newton's method at these loads from `state`, the active set updated on the way. With
+    /// `strict`, `None` as soon as a Hessian is not positive semi-definite (the stage would
+    /// leave the branch it starts on).
+    fn newton(&self, mut state: State, strict: bool, budget: &mut usize) -> Result<Option<State>> {
+        let n = state.coordinates.len();
+        let scale_length = self.arm.rest_length_total();
+        let scale_force = (0..n)
+            .map(|i| {
+                self.ring(i).iter().sum::<f64>() * self.arm.segments()[i].rest_length
+                    + self.arm.plate_mass(i) * self.loads.gravity.norm()
+            })
+            .sum::<f64>()
+            + self.loads.tip_force.norm();
+        let moment_arm = self
+            .arm
+            .segments()
+            .iter()
+            .map(|g| 2.0 * g.spring_radius)
+            .fold(1.0, f64::max);
+        let mut releases = 0;
+        while *budget > 0 {
+            *budget -= 1;
+            let here = self.evaluate(&state.coordinates);
+            if !(here.potential.is_finite() && here.hessian.iter().all(|v| v.is_finite())) {
+                return Err(Error::Solver(
+                    "the loaded equilibrium left the poses of the model (a non-finite value \
+                     appeared): the loads may fold a segment flat"
+                        .into(),
+                ));
+            }
+            let basis = Self::null_space(&state.coordinates, state.taut);
+            let reduced_gradient = basis.transpose() * &here.gradient;
+            let reduced_hessian = basis.transpose() * &here.hessian * &basis;
+            let (direction, indefinite) = descent_direction(&reduced_hessian, &reduced_gradient);
+            if indefinite && strict {
+                return Ok(None);
+            }
+            let step = &basis * direction;
+            let movement = self.movement(&state.coordinates, &step);
+            let stationary =
+                reduced_gradient.norm() <= GRADIENT_TOLERANCE * scale_force * moment_arm;
+            let last = !indefinite && (movement <= STEP_TOLERANCE * scale_length || stationary);
+            let (limit, blocking) = self.max_step(&state.coordinates, &step, state.taut);
+            let t = self.line_search(&mut state.coordinates, &here, &step, limit.min(1.0), {
+                // Near the minimum the potential changes below its rounding: there Newton's
+                // full step is taken on trust (quadratic convergence), elsewhere it descends.
+                !indefinite && movement <= 1e-5 * scale_length
+            });
+            if let (Some(blocking), true) = (blocking, t >= limit && limit <= 1.0) {
+                self.activate(&mut state, blocking, &step)?;
+                continue;
+            }
+            // No descent left along a direction that should descend: a nearly neutral direction
+            // (a ring symmetric about its axis turning on its plate limit) takes Newton's step,
+            // along which the potential changes below its rounding. Step along the others only;
+            // stationary if that finds nothing and the gradient off them is at its rounding
+            // floor, otherwise a failure, not a pose.
+            let mut stalled = t == 0.0 && !last && !indefinite;
+            if stalled {
+                let (resolved, gradient_left) =
+                    resolved_newton(&reduced_hessian, &reduced_gradient);
+                let step = &basis * resolved;
+                let (limit, blocking) = self.max_step(&state.coordinates, &step, state.taut);
+                let small = self.movement(&state.coordinates, &step) <= 1e-5 * scale_length;
+                let t =
+                    self.line_search(&mut state.coordinates, &here, &step, limit.min(1.0), small);
+                if let (Some(blocking), true) = (blocking, t >= limit && limit <= 1.0) {
+                    self.activate(&mut state, blocking, &step)?;
+                    continue;
+                }
+                if t > 0.0 {
+                    continue;
+                }
+                if gradient_left > STALLED_GRADIENT_TOLERANCE * scale_force * moment_arm {
+                    return Err(Error::Solver(format!(
+                        "the loaded equilibrium's line search stalled {} mm from a stationary \
+                         point (no descent to rounding)",
+                        crate::error::show(movement)
+                    )));
+                }
+                stalled = true;
+            }
+            let last = last || stalled;
+            if last {
+                match self.release(&state, scale_force, &here) {
+                    None => return Ok(Some(state)),
+                    Some(_) if releases >= 4 * n + 4 => {
+                        return Err(Error::Solver(
+                            "the loaded equilibrium's active set does not settle (a plate limit \
+                             or the tendon is released and met again): a degenerate pose"
+                                .into(),
+                        ))
+                    }
+                    Some(release) => {
+                        releases += 1;
+                        self.release_one(&mut state, release);
+                    }
+                }
+            }
+        }
+        Err(Error::Solver(format!(
+            "the loaded equilibrium did not converge in {MAX_ITERATIONS} Newton steps"
+        )))
+    }
+
+    /// Backtracking from `t` along `step` (Armijo on the potential, or taken as is when
+    /// `trusted`); moves `coordinates` and returns the fraction taken (0: none descends).
+    fn line_search(
+        &self,
+        coordinates: &mut Vec<Coordinates>,
+        here: &Evaluation,
+        step: &DVector<f64>,
+        mut t: f64,
+        trusted: bool,
+    ) -> f64 {
+        let slope = here.gradient.dot(step);
+        loop {
+            let next = self.moved(coordinates, step, t);
+            if trusted || t == 0.0 || {
+                let there = self.evaluate(&next).potential;
+                there <= here.potential + 1e-4 * t * slope && there < here.potential
+            } {
+                *coordinates = next;
+                return t;
+            }
+            t *= 0.5;
+            if t < 1e-12 {
+                // No descent along a descent direction: rounding; stop moving.
+                t = 0.0;
+            }
+        }
+    }
+
+    /// The largest distance (mm) a step moves a segment's length or bending.
+    fn movement(&self, coordinates: &[Coordinates], step: &DVector<f64>) -> f64 {
+        let mut largest: f64 = 0.0;
+        for (c, start) in coordinates.iter().zip(offsets(coordinates)) {
+            let reach = c.length().abs().max(1e-3 * self.arm.rest_length_total());
+            for a in 0..c.dim() {
+                let size = step[start + a].abs();
+                largest = largest.max(if a == 0 { size } else { size * reach });
+            }
+        }
+        largest
+    }
+
+    /// `coordinates + t step`.
+    pub(super) fn moved(
+        &self,
+        coordinates: &[Coordinates],
+        step: &DVector<f64>,
+        t: f64,
+    ) -> Vec<Coordinates> {
+        coordinates
+            .iter()
+            .zip(offsets(coordinates))
+            .map(|(c, start)| {
+                let mut next = *c;
+                for a in 0..c.dim() {
+                    next.values[a] += t * step[start + a];
+                }
+                next
+            })
+            .collect()
+    }
+
+    /// The largest fraction of `step` that stays feasible, and the constraint met there.
+    fn max_step(
+        &self,
+        coordinates: &[Coordinates],
+        step: &DVector<f64>,
+        taut: bool,
+    ) -> (f64, Option<Blocking>) {
+        let mut limit = f64::INFINITY;
+        let mut blocking = None;
+        let mut meet = |t: f64, what: Blocking| {
+            if t < limit {
+                limit = t;
+                blocking = Some(what);
+            }
+        };
+        let (mut lengths, mut growth) = (0.0, 0.0);
+        for (i, (c, start)) in coordinates.iter().zip(offsets(coordinates)).enumerate() {
+            if c.mode == Mode::Closed {
+                continue;
+            }
+            let geometry = &self.arm.segments()[i];
+            let (d, dd) = (c.length(), step[start]);
+            lengths += d;
+            growth += dd;
+            if dd < 0.0 {
+                meet((d / -dd).max(0.0), Blocking::Close(i));
+            }
+            match c.mode {
+                Mode::Free => {
+                    let (s, ds) = (
+                        Vector2::new(c.values[1], c.values[2]),
+                        Vector2::new(step[start + 1], step[start + 2]),
+                    );
+                    // |s + t ds|^2 <= 1 and, with the plates, <= ((d + t dd) / (2 R_o))^2.
+                    let unit = super::first_crossing(
+                        ds.norm_squared(),
+                        2.0 * s.dot(&ds),
+                        s.norm_squared() - 1.0,
+                    );
+                    if let Some(t) = unit {
+                        meet(t, Blocking::Cone(i));
+                    }
+                    if self.workspace == Workspace::Exact {
+                        let w = 0.5 / geometry.plate_radius;
+                        let plate = super::first_crossing(
+                            ds.norm_squared() - (dd * w).powi(2),
+                            2.0 * (s.dot(&ds) - d * dd * w * w),
+                            s.norm_squared() - (d * w).powi(2),
+                        );
+                        if let Some(t) = plate {
+                            meet(t, Blocking::Cone(i));
+                        }
+                    }
+                }
+                Mode::Limit => {
+                    let flat = 2.0 * geometry.plate_radius;
+                    if self.workspace == Workspace::Exact && d < flat && dd > 0.0 {
+                        meet((flat - d) / dd, Blocking::FoldFlat(i));
+                    }
+                }
+                Mode::Closed => {}
+            }
+        }
+        if !taut && growth > 0.0 {
+            let t = ((self.tendon_length - lengths) / growth).max(0.0);
+            if t <= 1.0 {
+                meet(t, Blocking::Tendon);
+            }
+        }
+        (limit, blocking)
+    }
+
+    /// Make `blocking` active (its constraint met by the step just taken).
+    fn activate(&self, state: &mut State, blocking: Blocking, step: &DVector<f64>) -> Result<()> {
+        match blocking {
+            Blocking::Tendon => {
+                state.taut = true;
+                self.meet_tendon(&mut state.coordinates);
+            }
+            Blocking::Cone(i) => {
+                let c = state.coordinates[i];
+                let geometry = &self.arm.segments()[i];
+                let (d, s) = (c.length(), Vector2::new(c.values[1], c.values[2]));
+                if cone_radius(geometry, self.workspace, d) >= 1.0 {
+                    // |s| = 1: the segment folds flat, no pose (Eq. 3 is undefined there).
+                    return Err(match self.workspace {
+                        Workspace::Exact => self.folded_flat(i),
+                        _ => Error::NoPose {
+                            segment: i + 1,
+                            inclination_sine: s.norm(),
+                        },
+                    });
+                }
+                // At the apex (d = s = 0) the step says which way the plate tilts.
+                let start = offsets(&state.coordinates)[i];
+                let towards = if s.norm() > 0.0 {
+                    s
+                } else {
+                    Vector2::new(step[start + 1], step[start + 2])
+                };
+                state.coordinates[i] = Coordinates::limited(d, towards.y.atan2(towards.x));
+            }
+            Blocking::Close(i) => {
+                if self.workspace != Workspace::Exact {
+                    // Without plates nothing stops the bending of a closed segment: no pose.
+                    return Err(Error::NoPose {
+                        segment: i + 1,
+                        inclination_sine: f64::INFINITY,
+                    });
+                }
+                state.coordinates[i] = Coordinates::closed();
+                if state.taut {
+                    self.meet_tendon(&mut state.coordinates);
+                }
+            }
+            Blocking::FoldFlat(i) => return Err(self.folded_flat(i)),
+        }
+        Ok(())
+    }
+
+    fn folded_flat(&self, i: usize) -> Error {
+        Error::NotDifferentiable {
+            segment: i + 1,
+            reason: "is folded flat by the loads (sin(inclination) = 1, where its length \
+                     reaches 2 R_o and Eq. 3 stops bounding it)"
+                .into(),
+        }
+    }
+
+    /// At a stationary point of the current active set: the constraint to release, if a
+    /// multiplier has the wrong sign (the most wrong, relative to its scale).
+    fn release(&self, state: &State, scale_force: f64, here: &Evaluation) -> Option<Blocking> {
+        let coordinates = &state.coordinates;
+        let mut worst: Option<(f64, Blocking)> = None;
+        let mut consider = |violation: f64, blocking: Blocking| {
+            if violation > MULTIPLIER_TOLERANCE && worst.is_none_or(|(w, _)| violation > w) {
+                worst = Some((violation, blocking));
+            }
+        };
+        let tension = if state.taut {
+            Self::tension(coordinates, &here.gradient)
+        } else {
+            0.0
+        };
+        if state.taut {
+            // A tendon cannot push.
+            consider(-tension / scale_force, Blocking::Tendon);
+        }
+        for (i, c) in coordinates.iter().enumerate() {
+            if c.mode == Mode::Free {
+                continue;
+            }
+            // The multiplier, from the gradient with the segment freed where it is.
+            let s = self.bending(i, c);
+            let mut freed = coordinates.clone();
+            freed[i] = Coordinates::free(c.length(), s);
+            let at = self.evaluate(&freed);
+            let start = offsets(&freed)[i];
+            let scale = 2.0 * self.arm.segments()[i].spring_radius * scale_force;
+            match c.mode {
+                Mode::Limit => {
+                    // Positive: the plates would have to pull the segment outwards.
+                    let radial = Vector2::new(at.gradient[start + 1], at.gradient[start + 2])
+                        .dot(&s.normalize());
+                    consider(radial / scale, Blocking::Cone(i));
+                }
+                Mode::Closed => {
+                    // Opening runs up the edge of the plate cone, `s = d / (2 R_o) u` towards
+                    // the steepest `u`: the slope there is `dPhi/dd + T - |grad_s Phi| / (2
+                    // R_o)`; negative, opening lowers the potential.
+                    let bending = Vector2::new(at.gradient[start + 1], at.gradient[start + 2]);
+                    let slope = at.gradient[start] + tension
+                        - bending.norm() * 0.5 / self.arm.segments()[i].plate_radius;
+                    consider(-slope / scale_force, Blocking::Close(i));
+                }
+                Mode::Free => {}
+            }
+        }
+        worst.map(|(_, blocking)| blocking)
+    }
+
+    /// Release `blocking`: a slack tendon, a segment off its limit, a closed segment opening
+    /// on its plate limit (towards where its springs push it).
+    fn release_one(&self, state: &mut State, blocking: Blocking) {
+        match blocking {
+            Blocking::Tendon => state.taut = false,
+            Blocking::Cone(i) => {
+                let c = state.coordinates[i];
+                state.coordinates[i] = Coordinates::free(c.length(), self.bending(i, &c));
+            }
+            Blocking::Close(i) => {
+                let mut freed = state.coordinates.clone();
+                freed[i] = Coordinates::free(0.0, Vector2::zeros());
+                let at = self.evaluate(&freed);
+                let start = offsets(&freed)[i];
+                let downhill = -Vector2::new(at.gradient[start + 1], at.gradient[start + 2]);
+                state.coordinates[i] = Coordinates::limited(0.0, downhill.y.atan2(downhill.x));
+            }
+            Blocking::FoldFlat(_) => {}
+        }
+    }
+
+    /// The equilibrium at `state`, checked: stable (the reduced Hessian positive
+    /// semi-definite, definite unless a direction is neutral), every spring on a stiffening
+    /// part of its law.
+    fn finish(&self, state: State) -> Result<LoadedEquilibrium> {
+        let State { coordinates, taut } = state;
+        let here = self.evaluate(&coordinates);
+        let basis = Self::null_space(&coordinates, taut);
+        let reduced = basis.transpose() * &here.hessian * &basis;
+        let neutral = match reduced.clone().cholesky() {
+            Some(_) => false,
+            None => {
+                let eigen = reduced.symmetric_eigenvalues();
+                if eigen.min() < -NEUTRAL * eigen.amax() {
+                    return Err(Error::Solver(
+                        "the loads leave no stable equilibrium on the path from the unloaded \
+                         pose (the potential's Hessian is not positive definite there)"
+                            .into(),
+                    ));
+                }
+                true
+            }
+        };
+        if here.least_slope <= 0.0 {
+            return Err(Error::InvalidOption {
+                argument: "spring_law",
+                message: format!(
+                    "under these loads a spring reaches a compression where its law softens \
+                     (f' = {} <= 0); the equilibrium is not unique there",
+                    crate::error::show(here.least_slope)
+                ),
+            });
+        }
+        let segments = coordinates
+            .iter()
+            .enumerate()
+            .map(|(i, c)| SegmentPose {
+                length: c.length(),
+                s: self.bending(i, c),
+                // A closed segment's plates are together: on their limit (as the exact
+                // modes say).
+                at_limit: c.mode != Mode::Free && self.workspace == Workspace::Exact,
+            })
+            .collect();
+        let tendon_force = if taut && !length_rows(&coordinates).is_empty() {
+            Self::tension(&coordinates, &here.gradient).max(0.0)
+        } else {
+            0.0
+        };
+        Ok(LoadedEquilibrium {
+            segments,
+            tendon_force,
+            energy: here.energy,
+            potential: here.potential,
+            coordinates,
+            tendon_taut: taut,
+            neutral,
+            evaluation: here,
+        })
+    }
+}
