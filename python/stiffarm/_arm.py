@@ -431,8 +431,9 @@ class Arm:
         no-shear constraints, the plate limit and the tendon, over every segment at once: the
         one the arm reaches when the loads grow quasi-statically from the unloaded pose
         (Newton's method by continuation in the load, following the branch until it folds,
-        where the arm buckles or snaps through to another). A heavily loaded arm can have
-        several stable poses; this is the loaded path's, not necessarily the lowest. The
+        where the arm buckles or snaps through to another; close to a fold it can reach the
+        neighbouring branch a little early). A heavily loaded arm can have several stable
+        poses; this is the loaded path's, not necessarily the lowest. The
         tendon stays one-sided: a load may slacken it (``tendon_force`` 0, ``sum d < l_t``);
         a segment it presses shut has ``d = 0``. Loads need ``lengths="exact"``.
 

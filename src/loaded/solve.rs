@@ -88,6 +88,15 @@ fn descent_direction(hessian: &DMatrix<f64>, gradient: &DVector<f64>) -> (DVecto
     (direction, indefinite)
 }
 
+/// The unit eigenvector of the Hessian's most negative eigenvalue.
+fn most_negative_direction(hessian: &DMatrix<f64>) -> DVector<f64> {
+    let eigen = SymmetricEigen::new(hessian.clone());
+    eigen
+        .eigenvectors
+        .column(eigen.eigenvalues.imin())
+        .into_owned()
+}
+
 /// Newton's step restricted to the Hessian's directions that are not nearly neutral
 /// (eigenvalues beyond 1e-6 of the largest), and the gradient's size along those: along a
 /// nearly neutral one the potential changes below its rounding for any step a gradient asks.
@@ -125,6 +134,12 @@ impl LoadedProblem<'_> {
                 }
             })
             .collect();
+        for (i, segment) in start.iter().enumerate() {
+            if segment.length > 0.0 && segment.s.norm() >= 1.0 - 1e-12 {
+                // Folded flat already (|s| = 1, beyond Eq. 3's range): no derivative, no load.
+                return Err(self.folded_flat(i));
+            }
+        }
         let mut state = State { coordinates, taut };
         if state.taut {
             self.meet_tendon(&mut state.coordinates);
@@ -214,6 +229,39 @@ impl LoadedProblem<'_> {
             });
             if let (Some(blocking), true) = (blocking, t >= limit && limit <= 1.0) {
                 self.activate(&mut state, blocking, &step)?;
+                continue;
+            }
+            if indefinite && t == 0.0 {
+                // At a saddle the combined step may not descend where its parts would (an
+                // exactly symmetric arm past buckling): down the most negative curvature alone,
+                // either way.
+                let curvature = &basis * most_negative_direction(&reduced_hessian);
+                let mut moved = false;
+                for sign in [1.0, -1.0] {
+                    let step = &curvature * (0.1 * sign);
+                    let (limit, blocking) = self.max_step(&state.coordinates, &step, state.taut);
+                    let t = self.line_search(
+                        &mut state.coordinates,
+                        &here,
+                        &step,
+                        limit.min(1.0),
+                        false,
+                    );
+                    if let (Some(blocking), true) = (blocking, t >= limit && limit <= 1.0) {
+                        self.activate(&mut state, blocking, &step)?;
+                    }
+                    if t > 0.0 {
+                        moved = true;
+                        break;
+                    }
+                }
+                if !moved {
+                    return Err(Error::Solver(
+                        "the loaded equilibrium is stuck at a saddle of the potential: no step \
+                         descends to rounding"
+                            .into(),
+                    ));
+                }
                 continue;
             }
             // No descent left along a direction that should descend: a nearly neutral direction
@@ -453,8 +501,8 @@ impl LoadedProblem<'_> {
     fn folded_flat(&self, i: usize) -> Error {
         Error::NotDifferentiable {
             segment: i + 1,
-            reason: "is folded flat by the loads (sin(inclination) = 1, where its length \
-                     reaches 2 R_o and Eq. 3 stops bounding it)"
+            reason: "is folded flat (sin(inclination) = 1, where its length reaches 2 R_o and \
+                     Eq. 3 stops bounding it)"
                 .into(),
         }
     }

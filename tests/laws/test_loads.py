@@ -501,3 +501,19 @@ def test_a_closed_segment_is_a_pose_with_and_without_loads():
     )
     assert opened.potential <= potential + 1e-9 * abs(potential)
     np.testing.assert_allclose(opened.segment_lengths, lengths, atol=1e-4)
+
+
+def test_a_segment_folded_flat_without_load_is_named_under_load():
+    # Plates smaller than half the segment (2 R_o = 10 < d = 30): Eq. 3 no longer bounds the
+    # bending and the unloaded pose folds flat (|s| = 1), where nothing has a derivative.
+    arm = stiffarm.Arm(1, 6, 40.0, 5.0, 5.0)
+    ring = np.array([3.0, 3.0, 0.05, 0.05, 0.05, 3.0])
+    flat = arm.forward(ring, 30.0, **EXACT)
+    assert flat.position[2] == pytest.approx(0.0, abs=1e-9)
+    for call in (
+        lambda: arm.forward(ring, 30.0, **EXACT, tip_force=[1e-9, 0.0, 0.0]),
+        lambda: arm.tip_compliance(ring, 30.0),
+        lambda: arm.jacobian(ring, 30.0, **EXACT),
+    ):
+        with pytest.raises(stiffarm.NotDifferentiableError, match="folded flat"):
+            call()
