@@ -179,6 +179,8 @@ struct Evaluation {
     hessian: DMatrix<f64>,
     /// `dP_tip / dz`.
     tip_jacobian: Matrix3xX<f64>,
+    /// The end effector, mm.
+    tip: Vector3<f64>,
     least_slope: f64,
 }
 
@@ -468,6 +470,7 @@ impl<'a> LoadedProblem<'a> {
             gradient,
             hessian,
             tip_jacobian,
+            tip: origins[n],
             least_slope: jets
                 .iter()
                 .map(|j| j.least_slope)

@@ -1,7 +1,7 @@
 //! The loaded equilibrium's solve: an active-set Newton method, the loads applied by
 //! continuation from the unloaded pose (see the module documentation).
 
-use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector2};
+use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector2, Vector3};
 
 use super::{
     cone_radius, length_rows, offsets, Blocking, Coordinates, Evaluation, LoadedEquilibrium,
@@ -156,16 +156,51 @@ impl LoadedProblem<'_> {
                 loads: self.loads.scaled(next),
                 ..*self
             };
-            match stage.newton(state.clone(), increment > SMALLEST_INCREMENT, &mut budget)? {
-                Some(reached) => {
+            let strict = increment > SMALLEST_INCREMENT;
+            match stage.newton(state.clone(), strict, &mut budget)? {
+                Some(reached) if !strict || self.on_branch(&state, done, &reached, next) => {
                     state = reached;
                     done = next;
                     increment = (2.0 * increment).min(1.0);
                 }
-                None => increment *= 0.5,
+                _ => increment *= 0.5,
             }
         }
         self.finish(state)
+    }
+
+    /// Whether a stage from `from` (at load fraction `at`) to `reached` (at `to`) stayed on its
+    /// branch: the tip moved as the branch's tangent predicts, to within half the predicted
+    /// move and 1% of the arm's length. A stage can descend into a neighbouring basin without
+    /// meeting negative curvature; its tip then jumps away from the prediction.
+    fn on_branch(&self, from: &State, at: f64, reached: &State, to: f64) -> bool {
+        let Some((tip, tangent)) = self.tip_tangent(from, at) else {
+            return true;
+        };
+        let predicted = tangent * (to - at);
+        let moved = self.evaluate(&reached.coordinates).tip - tip;
+        (moved - predicted).norm() <= 0.5 * predicted.norm() + 0.01 * self.arm.rest_length_total()
+    }
+
+    /// The tip and its derivative in the load fraction along the branch at `state` (loads
+    /// times `at`): `dz/dlambda = -Z (Z^T H Z)^-1 Z^T dg/dlambda`, the loads' potential being
+    /// linear in the fraction. `None` where the reduced Hessian is not positive definite.
+    fn tip_tangent(&self, state: &State, at: f64) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let stage = LoadedProblem {
+            loads: self.loads.scaled(at),
+            ..*self
+        };
+        let unloaded = LoadedProblem {
+            loads: Loads::none(),
+            ..*self
+        };
+        let here = stage.evaluate(&state.coordinates);
+        let slope = self.evaluate(&state.coordinates).gradient
+            - unloaded.evaluate(&state.coordinates).gradient;
+        let basis = Self::null_space(&state.coordinates, state.taut);
+        let factor = (basis.transpose() * &here.hessian * &basis).cholesky()?;
+        let change = -(&basis * factor.solve(&(basis.transpose() * slope)));
+        Some((here.tip, &here.tip_jacobian * change))
     }
 
     /// A taut tendon's equality, exactly: the last open segment takes the rounding.

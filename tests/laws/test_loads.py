@@ -517,3 +517,28 @@ def test_a_segment_folded_flat_without_load_is_named_under_load():
     ):
         with pytest.raises(stiffarm.NotDifferentiableError, match="folded flat"):
             call()
+
+
+def test_near_a_fold_the_pose_changes_branch_once():
+    """A second review's case: one segment under an axial push and sideways gravity, scaled
+    through the fold of its near-straight branch. Each stage must move the tip as the branch's
+    tangent predicts, so the pose leaves that branch once, at the fold, instead of alternating
+    between two stable equilibria 8 mm apart (14 switches before)."""
+    arm = stiffarm.Arm(
+        1, 6, 15.6178, 7.75047, 7.98857, plate_thickness=2.16757, plate_mass=0.0171583
+    )
+    ring = np.array([2.18620, 0.762284, 1.22885, 0.851890, 1.25005, 0.297594])
+    force = np.array([0.0, 0.0, -69.972])
+    gravity = np.array([-4.8403, 6.82034, -5.12743])
+    scales = np.arange(0.3915, 0.3970, 2e-5)
+    pose = arm.forward(
+        np.broadcast_to(ring, (scales.size, 6)),
+        11.70455,
+        **EXACT,
+        tip_force=scales[:, None] * force,
+        gravity=scales[:, None] * gravity,
+    )
+    switches = np.count_nonzero(np.diff(pose.at_limit[:, 0].astype(int)))
+    assert switches <= 1
+    jumps = np.linalg.norm(np.diff(pose.position, axis=0), axis=1)
+    assert np.count_nonzero(jumps > 1.0) <= 1
