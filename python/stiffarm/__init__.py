@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import paper
+from . import io, paper
 from ._arm import Arm, Jacobian, Pose
 from ._control import ControlAction, ControlResult, StiffnessController, simulate
 from ._core import get_threads, set_threads
@@ -31,6 +31,7 @@ from ._errors import (
 )
 from ._fit import FitResult, fit_stiffness
 from ._law import SpringLaw
+from ._measurements import Measurements
 from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
 from ._solve import StiffnessSolution, solve_stiffness
 
@@ -51,6 +52,7 @@ __all__ = [
     "FitResult",
     "InvalidOptionError",
     "Jacobian",
+    "Measurements",
     "NoPoseError",
     "NotDifferentiableError",
     "Pose",
@@ -67,6 +69,7 @@ __all__ = [
     "__version__",
     "fit_stiffness",
     "get_threads",
+    "io",
     "paper",
     "plotting",
     "reachable",

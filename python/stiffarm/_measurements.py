@@ -1,0 +1,179 @@
+"""Measured samples of an arm, as a calibration takes them (issue 17)."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any, Dict, Optional, Sequence, Union
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._arrays import as_float_array
+from ._errors import invalid
+
+#: ``Measurements.from_frame``'s default column names, by field.
+DEFAULT_COLUMNS: Dict[str, Union[str, Sequence[str]]] = {
+    "tendon_length": "tendon_length",
+    "position": ("x", "y", "z"),
+    "quaternion": ("qw", "qx", "qy", "qz"),
+    "tendon_force": "tendon_force",
+    "tip_force": ("fx", "fy", "fz"),
+}
+
+_WIDTHS = {"position": 3, "quaternion": 4, "tip_force": 3}
+
+
+def _samples(name: str, value: ArrayLike, count: int, width: Optional[int]) -> np.ndarray:
+    array = as_float_array(name, value)
+    shape = (count,) if width is None else (count, width)
+    if array.shape != shape:
+        expected = f"({count},)" if width is None else f"({count}, {width})"
+        raise invalid(name, f"expected shape {expected} (one row per sample), got {array.shape}")
+    bad = ~np.isfinite(array)
+    if bad.any():
+        row = int(np.argwhere(bad)[0][0])
+        raise invalid(name, f"sample {row} is not finite ({array[row]!r})")
+    array = array.copy()
+    array.flags.writeable = False
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class Measurements:
+    """Samples of one arm at one stiffness setting, in the tracker's frame.
+
+    Every field holds one row per sample; only ``tendon_length`` is required.
+
+    Attributes:
+        tendon_length: ``(n,)`` mm, as the tendon's encoder reads it (its zero may be off:
+            a calibration can fit the offset).
+        position: ``(n, 3)`` the tracked point (mm) in the tracker's frame, or None.
+        quaternion: ``(n, 4)`` the tracked body's orientation ``[w, x, y, z]`` in the
+            tracker's frame, or None. Stored as given; rows far from unit norm, or that look
+            like ``[x, y, z, w]``, are warned about.
+        tendon_force: ``(n,)`` N, or None.
+        tip_force: ``(n, 3)`` a known force on the end effector (N, tracker's frame), or None.
+
+    Positions whose spread looks like metres (under 1 mm over all samples, every coordinate
+    under 5 in size) are warned about: the library works in mm.
+    """
+
+    tendon_length: np.ndarray
+    position: Optional[np.ndarray] = None
+    quaternion: Optional[np.ndarray] = None
+    tendon_force: Optional[np.ndarray] = None
+    tip_force: Optional[np.ndarray] = None
+
+    def __post_init__(self) -> None:
+        tendon = as_float_array("tendon_length", self.tendon_length)
+        if tendon.ndim != 1 or tendon.size == 0:
+            raise invalid(
+                "tendon_length", f"expected shape (n_samples,) with n >= 1, got {tendon.shape}"
+            )
+        count = tendon.size
+        object.__setattr__(self, "tendon_length", _samples("tendon_length", tendon, count, None))
+        for name in ("position", "quaternion", "tendon_force", "tip_force"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _samples(name, value, count, _WIDTHS.get(name)))
+        self._warn_implausible()
+
+    def _warn_implausible(self) -> None:
+        if self.position is not None and len(self.position) > 1:
+            spread = float(np.ptp(self.position, axis=0).max())
+            if spread < 1.0 and float(np.abs(self.position).max()) < 5.0:
+                warnings.warn(
+                    f"position: the samples span only {spread:.3g} and stay within 5 of the "
+                    "origin; they look like metres, and the library works in mm (multiply by "
+                    "1000)",
+                    UserWarning,
+                    stacklevel=3,
+                )
+        if self.quaternion is not None:
+            norms = np.linalg.norm(self.quaternion, axis=1)
+            if np.abs(norms - 1.0).max() > 1e-3:
+                warnings.warn(
+                    f"quaternion: norms from {norms.min():.4g} to {norms.max():.4g}, not unit",
+                    UserWarning,
+                    stacklevel=3,
+                )
+            # [x, y, z, w] read as [w, x, y, z]: a small rotation's w (near 1) lands last.
+            first, last = np.abs(self.quaternion[:, 0]), np.abs(self.quaternion[:, 3])
+            if np.median(last) > 0.9 and np.median(first) < 0.5:
+                warnings.warn(
+                    "quaternion: the last component is near 1 and the first small in most "
+                    "samples; these look like [x, y, z, w] (the order Motive and ROS use), not "
+                    "the library's [w, x, y, z]: reorder with q[:, [3, 0, 1, 2]]",
+                    UserWarning,
+                    stacklevel=3,
+                )
+
+    def __len__(self) -> int:
+        return int(self.tendon_length.size)
+
+    def __repr__(self) -> str:
+        kinds = [
+            name
+            for name in ("position", "quaternion", "tendon_force", "tip_force")
+            if getattr(self, name) is not None
+        ]
+        low, high = float(self.tendon_length.min()), float(self.tendon_length.max())
+        return (
+            f"Measurements({len(self)} samples, tendon {low:g}-{high:g} mm, "
+            f"measured: {', '.join(kinds) or 'nothing but the tendon'})"
+        )
+
+    @classmethod
+    def from_frame(
+        cls, frame: Any, columns: Optional[Dict[str, Union[str, Sequence[str]]]] = None
+    ) -> Measurements:
+        """Measurements from a pandas DataFrame (or any mapping of column name to array).
+
+        ``columns`` maps a field to its column name (``tendon_length``, ``tendon_force``) or
+        names (``position``: x, y, z; ``quaternion``: w, x, y, z; ``tip_force``: x, y, z),
+        overriding :data:`DEFAULT_COLUMNS` (``"tendon_length"``, ``("x", "y", "z")``,
+        ``("qw", "qx", "qy", "qz")``, ``"tendon_force"``, ``("fx", "fy", "fz")``). A field
+        whose columns are all absent is None; partly present is an error.
+        """
+        names = {**DEFAULT_COLUMNS, **(columns or {})}
+        unknown = set(columns or {}) - set(DEFAULT_COLUMNS)
+        if unknown:
+            raise invalid(
+                "columns", f"unknown fields {sorted(unknown)}; allowed {list(DEFAULT_COLUMNS)}"
+            )
+        available = set(frame.keys())
+        values: Dict[str, Any] = {}
+        for field_name, column in names.items():
+            wanted = [column] if isinstance(column, str) else list(column)
+            present = [c for c in wanted if c in available]
+            if not present:
+                if field_name == "tendon_length":
+                    raise invalid("columns", f"no column {column!r} for tendon_length")
+                continue
+            if len(present) != len(wanted):
+                missing = [c for c in wanted if c not in available]
+                raise invalid("columns", f"{field_name}: columns {missing} are missing")
+            stacked = np.column_stack([np.asarray(frame[c], float) for c in wanted])
+            values[field_name] = stacked[:, 0] if isinstance(column, str) else stacked
+        return cls(**values)
+
+    def to_frame(self, columns: Optional[Dict[str, Union[str, Sequence[str]]]] = None) -> Any:
+        """A pandas DataFrame with the measured fields under ``columns`` (as in
+        :meth:`from_frame`); needs pandas."""
+        try:
+            import pandas
+        except ImportError as error:  # pragma: no cover - pandas is optional
+            raise ImportError("Measurements.to_frame needs pandas: pip install pandas") from error
+        names = {**DEFAULT_COLUMNS, **(columns or {})}
+        data: Dict[str, np.ndarray] = {}
+        for field_name, column in names.items():
+            value = getattr(self, field_name)
+            if value is None:
+                continue
+            if isinstance(column, str):
+                data[column] = value
+            else:
+                for index, name in enumerate(column):
+                    data[name] = value[:, index]
+        return pandas.DataFrame(data)
