@@ -487,17 +487,7 @@ impl ArmGeometry {
             };
             let directions = self.directions(i);
             if options.workspace() == Workspace::None {
-                // Without plates nothing keeps a spring from passing through zero length.
-                for (v, &direction) in directions.iter().enumerate() {
-                    let length = segment.spring_length(geometry, direction);
-                    if length < 0.0 {
-                        return Err(Error::SpringThroughPlate {
-                            segment: i + 1,
-                            spring: v + 1,
-                            length,
-                        });
-                    }
-                }
+                self.check_springs_above_zero(i, &segment)?;
             }
             pose.energy += if self.is_linear() {
                 segment.energy(geometry, ring, directions)
@@ -565,16 +555,7 @@ impl ArmGeometry {
         for (i, segment) in equilibrium.segments.iter().enumerate() {
             let geometry = &self.segments()[i];
             if options.workspace() == Workspace::None {
-                for (v, &direction) in self.directions(i).iter().enumerate() {
-                    let length = segment.spring_length(geometry, direction);
-                    if length < 0.0 {
-                        return Err(Error::SpringThroughPlate {
-                            segment: i + 1,
-                            spring: v + 1,
-                            length,
-                        });
-                    }
-                }
+                self.check_springs_above_zero(i, segment)?;
             }
             pose.lengths[i] = segment.length;
             pose.bending[i] = segment.s;
@@ -588,6 +569,23 @@ impl ArmGeometry {
         pose.potential = equilibrium.potential;
         self.check_pose(tendon_length, pose)?;
         Ok(equilibrium)
+    }
+
+    /// Without plates (`workspace='none'`) nothing keeps a spring of segment `i` from passing
+    /// through zero length: such a pose is an error.
+    fn check_springs_above_zero(&self, i: usize, segment: &SegmentPose) -> Result<()> {
+        let geometry = &self.segments()[i];
+        for (v, &direction) in self.directions(i).iter().enumerate() {
+            let length = segment.spring_length(geometry, direction);
+            if length < 0.0 {
+                return Err(Error::SpringThroughPlate {
+                    segment: i + 1,
+                    spring: v + 1,
+                    length,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// The checks every pose passes before it is returned: a taut tendon's lengths sum to it,

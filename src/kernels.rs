@@ -99,6 +99,11 @@ impl At<'_> {
             pose,
         )
     }
+
+    /// The loaded-model equilibrium of this configuration (no load if the call has none).
+    fn equilibrium(&self, pose: &mut ArmPose) -> Result<LoadedEquilibrium> {
+        self.loaded(self.loads.unwrap_or_else(Loads::none), pose)
+    }
 }
 
 /// The outputs of one configuration.
@@ -240,7 +245,7 @@ impl Quantity for TipCompliance {
     type Scratch = ArmPose;
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
-        let equilibrium = at.loaded(at.loads.unwrap_or_else(Loads::none), pose)?;
+        let equilibrium = at.equilibrium(pose)?;
         // Symmetric: row- and column-major agree.
         out.get(Self::COMPLIANCE)
             .copy_from_slice(equilibrium.tip_compliance(self.hold)?.as_slice());
@@ -262,7 +267,7 @@ impl Quantity for TipStiffness {
     type Scratch = ArmPose;
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
-        let equilibrium = at.loaded(at.loads.unwrap_or_else(Loads::none), pose)?;
+        let equilibrium = at.equilibrium(pose)?;
         out.get(Self::STIFFNESS)
             .copy_from_slice(equilibrium.tip_stiffness(self.hold)?.as_slice());
         Ok(())

@@ -223,6 +223,17 @@ impl SpringLaw {
 }
 
 impl Table {
+    /// Interval `i`'s width and its end forces and slopes, `(h, f0, f1, m0, m1)`.
+    fn interval(&self, i: usize) -> (f64, f64, f64, f64, f64) {
+        (
+            self.compression[i + 1] - self.compression[i],
+            self.force[i],
+            self.force[i + 1],
+            self.slope[i],
+            self.slope[i + 1],
+        )
+    }
+
     fn evaluate(&self, delta: f64) -> (f64, f64, f64) {
         let (x, n) = (&self.compression, self.compression.len());
         if delta <= x[0] || delta >= x[n - 1] {
@@ -237,15 +248,9 @@ impl Table {
             );
         }
         let i = x.partition_point(|&node| node <= delta) - 1;
-        let h = x[i + 1] - x[i];
+        let (h, f0, f1, m0, m1) = self.interval(i);
         let t = (delta - x[i]) / h;
         let (h00, h10, h01, h11) = hermite(t);
-        let (f0, f1, m0, m1) = (
-            self.force[i],
-            self.force[i + 1],
-            self.slope[i],
-            self.slope[i + 1],
-        );
         let force = h00 * f0 + h10 * h * m0 + h01 * f1 + h11 * h * m1;
         let (d00, d10, d01, d11) = hermite_slope(t);
         let slope = (d00 * f0 + d01 * f1) / h + d10 * m0 + d11 * m1;
@@ -254,13 +259,7 @@ impl Table {
 
     /// `integral` of interval `i`'s cubic from its start to the fraction `t` of it.
     fn interval_energy(&self, i: usize, t: f64) -> f64 {
-        let h = self.compression[i + 1] - self.compression[i];
-        let (f0, f1, m0, m1) = (
-            self.force[i],
-            self.force[i + 1],
-            self.slope[i],
-            self.slope[i + 1],
-        );
+        let (h, f0, f1, m0, m1) = self.interval(i);
         // Antiderivatives of the Hermite basis in t, times h.
         let (t2, t3, t4) = (t * t, t * t * t, t * t * t * t);
         let a00 = t4 / 2.0 - t3 + t;
@@ -272,13 +271,7 @@ impl Table {
 
     /// Where interval `i`'s `f'` (a quadratic in t) has its extremum, if inside.
     fn slope_extremum(&self, i: usize) -> Option<f64> {
-        let h = self.compression[i + 1] - self.compression[i];
-        let (f0, f1, m0, m1) = (
-            self.force[i],
-            self.force[i + 1],
-            self.slope[i],
-            self.slope[i + 1],
-        );
+        let (h, f0, f1, m0, m1) = self.interval(i);
         // f'(t) h = (6t^2 - 6t)(f0 - f1) + (3t^2 - 4t + 1) h m0 + (3t^2 - 2t) h m1:
         // its derivative in t is (12t - 6)(f0 - f1) + (6t - 4) h m0 + (6t - 2) h m1.
         let a = 12.0 * (f0 - f1) + 6.0 * h * (m0 + m1);

@@ -5,7 +5,8 @@
 use nalgebra::{Cholesky, DMatrix, DVector, Matrix3, Vector3};
 
 use super::{
-    length_rows, Coordinates, Jet, LoadedEquilibrium, LoadedProblem, SegmentJets, TendonHold,
+    compression, length_rows, Coordinates, Jet, LoadedEquilibrium, LoadedProblem, SegmentJets,
+    TendonHold,
 };
 use crate::error::{Error, Result};
 
@@ -85,8 +86,7 @@ impl LoadedProblem<'_> {
             let geometry = &self.arm.segments()[i];
             let (sx, sy, d) = self.bending_jets(i, c);
             for (v, &[ex, ey]) in self.arm.directions(i).iter().enumerate() {
-                let delta = (sx.scale(ex) + sy.scale(ey)).scale(2.0 * geometry.spring_radius) - d
-                    + geometry.rest_length;
+                let delta = compression(geometry, [ex, ey], sx, sy, d);
                 let force = self.arm.law(i).evaluate(delta.value).0;
                 for a in 0..c.dim() {
                     partial[(start + a, i * m + v)] = force * delta.gradient[a];

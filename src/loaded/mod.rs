@@ -151,6 +151,12 @@ fn length_rows(coordinates: &[Coordinates]) -> Vec<usize> {
         .collect()
 }
 
+/// Spring compression `delta_v = l0 - |l_v| = l0 - d + 2R e_v . s` (Eq. 35) as a jet.
+fn compression(geometry: &SegmentGeometry, direction: [f64; 2], sx: Jet, sy: Jet, d: Jet) -> Jet {
+    (sx.scale(direction[0]) + sy.scale(direction[1])).scale(2.0 * geometry.spring_radius) - d
+        + geometry.rest_length
+}
+
 /// The largest `|s|` at length `d`: the plate limit (Eq. 3) with the plates, else the folded-flat
 /// `|s| = 1`, which is no pose.
 fn cone_radius(geometry: &SegmentGeometry, workspace: Workspace, length: f64) -> f64 {
@@ -353,9 +359,7 @@ impl<'a> LoadedProblem<'a> {
         let mut energy = Jet::constant(0.0);
         let mut least_slope = f64::INFINITY;
         for (&k, &[ex, ey]) in self.ring(i).iter().zip(self.arm.directions(i)) {
-            // delta_v = l0 - |l_v| = l0 - d + 2R e_v . s (Eq. 35).
-            let delta = (sx.scale(ex) + sy.scale(ey)).scale(2.0 * geometry.spring_radius) - d
-                + geometry.rest_length;
+            let delta = compression(geometry, [ex, ey], sx, sy, d);
             let (force, slope, work) = law.evaluate(delta.value);
             least_slope = least_slope.min(slope);
             energy = energy + delta.compose(work, force, slope).scale(k);
