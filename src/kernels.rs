@@ -529,6 +529,7 @@ declare_outputs!(LoadedJacobian, |arm| {
     FORCE_BY_STIFFNESS: real "tendon_force_by_stiffness" [arm.n_segments(), arm.n_springs()],
     FORCE_BY_TENDON: real "tendon_force_by_tendon_length" [],
     POSITION_BY_TIP_FORCE: real "position_by_tip_force" [3, 3],
+    QUATERNION_BY_TIP_FORCE: real "quaternion_by_tip_force" [4, 3],
 });
 
 impl Quantity for LoadedJacobian {
@@ -558,6 +559,8 @@ impl Quantity for LoadedJacobian {
         out.get(Self::FORCE_BY_TENDON)[0] = derivatives.force_by_tendon;
         out.get(Self::POSITION_BY_TIP_FORCE)
             .copy_from_slice(equilibrium.tip_compliance(TendonHold::Length)?.as_slice());
+        out.get(Self::QUATERNION_BY_TIP_FORCE)
+            .copy_from_slice(&derivatives.quaternion_by_tip_force);
         let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
         write_tip(pose, position, quaternion);
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;

@@ -78,6 +78,9 @@ class Jacobian(NamedTuple):
         position_by_tip_force: ``(..., 3, 3)`` ``dP/dF``, the tip's compliance to an extra
             tip force, mm/N (the tendon's length held; :meth:`Arm.tip_compliance`), where the
             Jacobian is taken under loads or a nonlinear spring law; ``None`` otherwise.
+        quaternion_by_tip_force: ``(..., 4, 3)`` ``dq/dF``, the tip's turn under an extra tip
+            force, per N (the tendon's length held), where ``position_by_tip_force`` is given;
+            ``None`` otherwise.
     """
 
     position: np.ndarray
@@ -90,6 +93,7 @@ class Jacobian(NamedTuple):
     tendon_force_by_stiffness: np.ndarray
     tendon_force_by_tendon_length: Union[np.ndarray, np.float64]
     position_by_tip_force: Optional[np.ndarray] = None
+    quaternion_by_tip_force: Optional[np.ndarray] = None
 
 
 def _scalars(fields: dict, *names: str) -> dict:

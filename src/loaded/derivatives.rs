@@ -25,6 +25,9 @@ pub struct LoadedDerivatives {
     pub force_by_stiffness: Vec<f64>,
     /// `dF/dl_t`, N/mm.
     pub force_by_tendon: f64,
+    /// `dq/dF_tip` (4 x 3, row-major), per N: the tip's turn under an extra tip force, the
+    /// tendon's length held (what turning a tip load's direction does to the orientation).
+    pub quaternion_by_tip_force: [f64; 12],
 }
 
 impl LoadedProblem<'_> {
@@ -79,8 +82,14 @@ impl LoadedProblem<'_> {
         let total = here.gradient.len();
         let m = self.arm.n_springs();
         let n_stiffness = self.arm.n_stiffness();
-        // Columns: every stiffness, then the tendon length.
-        let mut partial = DMatrix::zeros(total, n_stiffness + 1);
+        // Columns: every stiffness, the tendon length, then the tip force's three components
+        // (the load's work -F.P makes its partial -J_tip^T).
+        let mut partial = DMatrix::zeros(total, n_stiffness + 4);
+        for c in 0..3 {
+            for row in 0..total {
+                partial[(row, n_stiffness + 1 + c)] = -here.tip_jacobian[(c, row)];
+            }
+        }
         let mut start = 0;
         for (i, c) in coordinates.iter().enumerate() {
             let geometry = &self.arm.segments()[i];
@@ -126,6 +135,10 @@ impl LoadedProblem<'_> {
                 .map(|(r, k)| matrix[(r, k)])
                 .collect()
         };
+        let mut quaternion_by_tip_force = [0.0; 12];
+        for (index, slot) in quaternion_by_tip_force.iter_mut().enumerate() {
+            *slot = orientation[(index / 3, n_stiffness + 1 + index % 3)];
+        }
         let position = DMatrix::from_fn(3, n_stiffness + 1, |r, k| position[(r, k)]);
         let orientation = DMatrix::from_fn(4, n_stiffness + 1, |r, k| orientation[(r, k)]);
         Ok(LoadedDerivatives {
@@ -135,6 +148,7 @@ impl LoadedProblem<'_> {
             quaternion_by_tendon: [0, 1, 2, 3].map(|r| orientation[(r, n_stiffness)]),
             force_by_stiffness: force[..n_stiffness].to_vec(),
             force_by_tendon: force[n_stiffness],
+            quaternion_by_tip_force,
         })
     }
 }

@@ -354,8 +354,22 @@ def test_the_jacobian_under_loads_and_laws_is_the_central_differences(case):
     np.testing.assert_allclose(
         jac.position_by_tip_force, arm.tip_compliance(stiffness, tendon, **case["loads"])
     )
-    # Without loads or laws the field is absent, as the docstring says.
-    assert stiffarm.Arm(3).jacobian(stiffness, tendon).position_by_tip_force is None
+    # The turn under an extra tip force: central differences of the loaded pose in the force.
+    base_force = np.asarray(case["loads"].get("tip_force", np.zeros(3)), dtype=float)
+    gravity = case["loads"].get("gravity")
+    turn = []
+    for axis in range(3):
+        step = np.zeros(3)
+        step[axis] = h
+        plus, minus = (
+            arm.forward(stiffness, tendon, **EXACT, tip_force=base_force + sign * step, gravity=gravity)
+            for sign in (1.0, -1.0)
+        )
+        turn.append((plus.quaternion - minus.quaternion) / (2 * h))
+    np.testing.assert_allclose(jac.quaternion_by_tip_force, np.stack(turn, axis=1), atol=1e-7)
+    # Without loads or laws the fields are absent, as the docstring says.
+    plain = stiffarm.Arm(3).jacobian(stiffness, tendon)
+    assert plain.position_by_tip_force is None and plain.quaternion_by_tip_force is None
 
 
 def test_fitting_uses_the_nonlinear_jacobian_unchanged():
