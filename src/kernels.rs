@@ -530,6 +530,7 @@ declare_outputs!(LoadedJacobian, |arm| {
     FORCE_BY_TENDON: real "tendon_force_by_tendon_length" [],
     POSITION_BY_TIP_FORCE: real "position_by_tip_force" [3, 3],
     QUATERNION_BY_TIP_FORCE: real "quaternion_by_tip_force" [4, 3],
+    FORCE_BY_TIP_FORCE: real "tendon_force_by_tip_force" [3],
 });
 
 impl Quantity for LoadedJacobian {
@@ -561,6 +562,8 @@ impl Quantity for LoadedJacobian {
             .copy_from_slice(equilibrium.tip_compliance(TendonHold::Length)?.as_slice());
         out.get(Self::QUATERNION_BY_TIP_FORCE)
             .copy_from_slice(&derivatives.quaternion_by_tip_force);
+        out.get(Self::FORCE_BY_TIP_FORCE)
+            .copy_from_slice(&derivatives.force_by_tip_force);
         let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
         write_tip(pose, position, quaternion);
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;

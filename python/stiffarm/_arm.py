@@ -81,6 +81,7 @@ class Jacobian(NamedTuple):
         quaternion_by_tip_force: ``(..., 4, 3)`` ``dq/dF``, the tip's turn under an extra tip
             force, per N (the tendon's length held), where ``position_by_tip_force`` is given;
             ``None`` otherwise.
+        tendon_force_by_tip_force: ``(..., 3)`` ``dT/dF``, N per N, likewise.
     """
 
     position: np.ndarray
@@ -94,6 +95,7 @@ class Jacobian(NamedTuple):
     tendon_force_by_tendon_length: Union[np.ndarray, np.float64]
     position_by_tip_force: Optional[np.ndarray] = None
     quaternion_by_tip_force: Optional[np.ndarray] = None
+    tendon_force_by_tip_force: Optional[np.ndarray] = None
 
 
 def _scalars(fields: dict, *names: str) -> dict:

@@ -28,6 +28,8 @@ pub struct LoadedDerivatives {
     /// `dq/dF_tip` (4 x 3, row-major), per N: the tip's turn under an extra tip force, the
     /// tendon's length held (what turning a tip load's direction does to the orientation).
     pub quaternion_by_tip_force: [f64; 12],
+    /// `dF/dF_tip`, dimensionless (N per N): how an extra tip force changes the tendon force.
+    pub force_by_tip_force: [f64; 3],
 }
 
 impl LoadedProblem<'_> {
@@ -118,7 +120,7 @@ impl LoadedProblem<'_> {
         let position = &here.tip_jacobian * &step;
         let orientation = self.quaternion_jacobian(coordinates) * &step;
         // T = -mean over lengths of dPhi/dd: differentiate the stationarity's length rows.
-        let mut force = vec![0.0; n_stiffness + 1];
+        let mut force = vec![0.0; n_stiffness + 4];
         if taut {
             let change = &here.hessian * &step + &partial;
             for (column, slot) in force.iter_mut().enumerate() {
@@ -149,6 +151,7 @@ impl LoadedProblem<'_> {
             force_by_stiffness: force[..n_stiffness].to_vec(),
             force_by_tendon: force[n_stiffness],
             quaternion_by_tip_force,
+            force_by_tip_force: [0, 1, 2].map(|c| force[n_stiffness + 1 + c]),
         })
     }
 }

@@ -21,6 +21,7 @@ def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
     assert set(jacobian) == set(stiffarm.Jacobian._fields) - {
         "position_by_tip_force",
         "quaternion_by_tip_force",
+        "tendon_force_by_tip_force",
     }
     loaded = table1_arm._core.evaluate(
         "loaded_jacobian", np.ones((3, 6)), np.array(60.0), "exact", "exact"

@@ -362,14 +362,21 @@ def test_the_jacobian_under_loads_and_laws_is_the_central_differences(case):
         step = np.zeros(3)
         step[axis] = h
         plus, minus = (
-            arm.forward(stiffness, tendon, **EXACT, tip_force=base_force + sign * step, gravity=gravity)
+            arm.forward(
+                stiffness, tendon, **EXACT, tip_force=base_force + sign * step, gravity=gravity
+            )
             for sign in (1.0, -1.0)
         )
-        turn.append((plus.quaternion - minus.quaternion) / (2 * h))
-    np.testing.assert_allclose(jac.quaternion_by_tip_force, np.stack(turn, axis=1), atol=1e-7)
+        turn.append(
+            np.append(plus.quaternion - minus.quaternion, plus.tendon_force - minus.tendon_force)
+            / (2 * h)
+        )
+    turn = np.stack(turn, axis=1)
+    np.testing.assert_allclose(jac.quaternion_by_tip_force, turn[:4], atol=1e-7)
+    np.testing.assert_allclose(jac.tendon_force_by_tip_force, turn[4], atol=1e-6)
     # Without loads or laws the fields are absent, as the docstring says.
     plain = stiffarm.Arm(3).jacobian(stiffness, tendon)
-    assert plain.position_by_tip_force is None and plain.quaternion_by_tip_force is None
+    assert plain.position_by_tip_force is None and plain.tendon_force_by_tip_force is None
 
 
 def test_fitting_uses_the_nonlinear_jacobian_unchanged():
