@@ -17,6 +17,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from . import io, paper
 from ._arm import Arm, Jacobian, Pose
+from ._calibrate import Calibration, Prediction, calibrate, expected_uncertainty
 from ._control import ControlAction, ControlResult, StiffnessController, simulate
 from ._core import get_threads, set_threads
 from ._core import thread_setting_problem as _thread_setting_problem
@@ -32,6 +33,7 @@ from ._errors import (
 from ._fit import FitResult, fit_stiffness
 from ._law import SpringLaw
 from ._measurements import Measurements
+from ._uncertainty import Combination, Uncertainty
 from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
 from ._solve import StiffnessSolution, solve_stiffness
 
@@ -47,6 +49,8 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
 
 __all__ = [
     "Arm",
+    "Calibration",
+    "Combination",
     "ControlAction",
     "ControlResult",
     "FitResult",
@@ -56,6 +60,7 @@ __all__ = [
     "NoPoseError",
     "NotDifferentiableError",
     "Pose",
+    "Prediction",
     "Reachable",
     "ReachableBoundary",
     "ReachableSample",
@@ -65,8 +70,11 @@ __all__ = [
     "StiffnessController",
     "StiffnessSolution",
     "TendonTooShortError",
+    "Uncertainty",
     "UnreachableError",
     "__version__",
+    "calibrate",
+    "expected_uncertainty",
     "fit_stiffness",
     "get_threads",
     "io",

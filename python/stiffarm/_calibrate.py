@@ -1,0 +1,847 @@
+"""Calibrating an arm from lab data (issue 17): :func:`calibrate`, its :class:`Calibration`
+and :func:`expected_uncertainty` for planning an experiment."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import _rotations as rot
+from ._arm import Arm
+from ._arrays import as_float_array, require
+from ._bounds import reference_ring, spring_bounds
+from ._errors import StiffarmError, invalid
+from ._measurements import Measurements
+from ._model import KINDS, PARAMETERS, PENALTY, Block, Model
+from ._uncertainty import PULL, Combination, Uncertainty, analyse
+
+#: The robust losses of ``scipy.optimize.least_squares``.
+_LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
+#: The sigmas a fit starts from when none are given: position mm, orientation rad, force N.
+DEFAULT_SIGMA = {"position": 1.0, "orientation": float(np.deg2rad(1.0)), "force": 0.1}
+_SIGMA_UNITS = {"position": "mm", "orientation": "rad", "force": "N"}
+#: Residuals whose RMS is this many sigmas are warned about.
+_TOO_LARGE = 2.0
+
+
+class Prediction(NamedTuple):
+    """What the tracker would see (from :meth:`Calibration.predict`), tracker's frame.
+
+    Attributes:
+        position: ``(n, 3)`` the tracked point, mm.
+        quaternion: ``(n, 4)`` the tracked body's orientation ``[w, x, y, z]``.
+        tendon_force: ``(n,)`` N.
+        position_stderr: ``(n, 3)`` the standard error of ``position`` from the calibration's
+            covariance (mm; ``inf`` where it depends on something the data did not fix).
+    """
+
+    position: np.ndarray
+    quaternion: np.ndarray
+    tendon_force: np.ndarray
+    position_stderr: np.ndarray
+
+
+@dataclass(frozen=True, repr=False)
+class Calibration:
+    """A calibrated arm (from :func:`calibrate`).
+
+    Attributes:
+        arm: the calibrated :class:`Arm` (its geometry and spring law as fitted).
+        stiffness: ``(n_segments, n_springs)`` N/mm, or ``(n_settings, n_segments,
+            n_springs)`` when ``data`` was a list of settings.
+        parameters: every parameter by name (free or held): ``registration`` the 4x4
+            transform from the base frame to the tracker's (mm), ``marker_offset`` mm,
+            ``marker_rotation`` the tracked body's axes in the top plate's frame as a
+            quaternion, ``tendon_offset`` mm, the geometry per segment, ``spring_law``'s
+            coefficients. Also as attributes: ``calibration.registration``.
+        uncertainty: the :class:`Uncertainty` (also ``cov``, ``stderr``, ``rank``,
+            ``identifiable``, ``unidentifiable`` here).
+        sigma: the sigma of each measured kind (mm, rad, N); ``sigma_estimated`` when they
+            were estimated from the residuals (``sigma=None``).
+        residuals: by kind with its unit, model minus measured over every sample of every
+            setting in order: ``position_mm`` ``(n, 3)``, ``orientation_deg`` ``(n,)`` the
+            rotation angle between them, ``force_N`` ``(n,)``.
+        rms: the RMS of each kind's residual (``position_mm`` of ``|residual|``).
+        success, message, nfev, cost: the solver's report (``cost`` whitened, with the pull).
+        at_bound: the labels of the stiffnesses that ended on a bound (their standard errors
+            assume an interior optimum).
+    """
+
+    arm: Arm
+    stiffness: np.ndarray
+    parameters: Dict[str, Any]
+    uncertainty: Uncertainty
+    sigma: Dict[str, float]
+    sigma_estimated: bool
+    residuals: Dict[str, np.ndarray]
+    rms: Dict[str, float]
+    success: bool
+    message: str
+    nfev: int
+    cost: float
+    at_bound: List[str]
+    free: Tuple[str, ...]
+    _model: Model
+    _theta: np.ndarray
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.uncertainty.cov
+
+    @property
+    def stderr(self) -> Dict[str, np.ndarray]:
+        return self.uncertainty.stderr
+
+    @property
+    def rank(self) -> int:
+        return self.uncertainty.rank
+
+    @property
+    def identifiable(self) -> List[Combination]:
+        return self.uncertainty.identifiable
+
+    @property
+    def unidentifiable(self) -> List[str]:
+        return self.uncertainty.unidentifiable
+
+    @property
+    def parameter_names(self) -> List[str]:
+        return self.uncertainty.parameter_names
+
+    def __getattr__(self, name: str) -> Any:
+        if name in PARAMETERS and name != "stiffness":
+            return self.parameters[name]
+        raise AttributeError(f"'Calibration' object has no attribute {name!r}")
+
+    def predict(
+        self,
+        tendon_length: ArrayLike,
+        tip_force: Optional[ArrayLike] = None,
+        setting: int = 0,
+    ) -> Prediction:
+        """What the tracker would see at encoder readings ``tendon_length`` (``(n,)`` mm)
+        with known tip forces ``(n, 3)`` N (tracker's frame), at stiffness setting
+        ``setting``, with the standard error of each position coordinate."""
+        model = self._model
+        tendon = as_float_array("tendon_length", tendon_length).reshape(-1)
+        if not 0 <= setting < len(model.settings):
+            raise invalid("setting", f"got {setting}, allowed 0..{len(model.settings) - 1}")
+        force = None if tip_force is None else np.broadcast_to(
+            as_float_array("tip_force", tip_force), (tendon.size, 3)
+        )
+        values = model.unpack(self._theta)
+        seen = model.predict(values, values["stiffness"][setting], tendon, force, True)
+        # The fit's own derivatives of a position residual, times sigma: dy/dtheta.
+        parts = model.derivatives("position", np.zeros((tendon.size, 3)), seen)[1]
+        d = model.place(parts, setting, self._theta.size).reshape(tendon.size, 3, -1)
+        d = d * model.sigma["position"]
+        variance = np.einsum("nri,ij,nrj->nr", d, self.cov, d)
+        hidden = self.uncertainty.null_share(d)
+        stderr = np.where(hidden > 1e-4, np.inf, np.sqrt(np.maximum(variance, 0.0)))
+        return Prediction(seen["position"], seen["quaternion"], seen["tendon_force"], stderr)
+
+    def summary(self) -> str:
+        """A readable report: data, fit, residuals against sigma, what is and is not known."""
+        model = self._model
+        samples = sum(len(data) for data in model.settings)
+        lines = [
+            f"Calibration of a {self.arm.n_segments}-segment arm from {samples} samples in "
+            f"{len(model.settings)} setting(s); lengths={model.lengths!r}, "
+            f"workspace={model.workspace!r}",
+            f"free: {', '.join(self.free)}; solver: {self.message} ({self.nfev} evaluations)",
+        ]
+        for kind, value in self.rms.items():
+            name = kind.rsplit("_", 1)[0]
+            sigma = self.sigma[name]
+            shown = np.rad2deg(sigma) if name == "orientation" else sigma
+            unit = kind.rsplit("_", 1)[1]
+            lines.append(
+                f"rms {name}: {value:.4g} {unit} (sigma {shown:.3g} {unit}"
+                f"{', estimated' if self.sigma_estimated else ''})"
+            )
+        if self.at_bound:
+            lines.append(f"at a bound: {', '.join(self.at_bound)}")
+        lines.append(self.uncertainty.summary())
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        rms = ", ".join(f"{kind} {value:.3g}" for kind, value in self.rms.items())
+        return (
+            f"Calibration({self.arm.n_segments} segments, {len(self._model.settings)} "
+            f"setting(s), rank {self.rank} of {self.uncertainty.n_parameters}, rms {rms}, "
+            f"free: {', '.join(self.free)})"
+        )
+
+
+# -- validation --------------------------------------------------------------------------
+def _settings(data: Union[Measurements, Sequence[Measurements]]) -> Tuple[List[Measurements], bool]:
+    if isinstance(data, Measurements):
+        return [data], True
+    if isinstance(data, (list, tuple)) and data and all(isinstance(d, Measurements) for d in data):
+        for s, item in enumerate(data):
+            if item.position is None and item.quaternion is None and item.tendon_force is None:
+                raise invalid("data", f"setting {s} measures nothing but the tendon")
+        return list(data), False
+    raise invalid(
+        "data", f"expected a Measurements or a non-empty list of them, got {type(data).__name__}"
+    )
+
+
+def _sigma(sigma: Optional[Mapping[str, float]]) -> Tuple[Dict[str, float], bool]:
+    if sigma is None:
+        return dict(DEFAULT_SIGMA), True
+    if not isinstance(sigma, Mapping):
+        raise invalid("sigma", f"expected a dict such as {{'position': 0.5}}, got {sigma!r}")
+    unknown = set(sigma) - set(KINDS)
+    if unknown:
+        raise invalid("sigma", f"unknown kinds {sorted(unknown)}; allowed {list(KINDS)}")
+    out = dict(DEFAULT_SIGMA)
+    for kind, value in sigma.items():
+        number = float(value)
+        if not (np.isfinite(number) and number > 0):
+            raise invalid("sigma", f"{kind}: got {value!r}, allowed finite and > 0 ({_SIGMA_UNITS[kind]})")
+        out[kind] = number
+    return out, False
+
+
+def _free(free: Union[str, Sequence[str]]) -> Tuple[str, ...]:
+    names = (free,) if isinstance(free, str) else tuple(free)
+    unknown = [name for name in names if name not in PARAMETERS]
+    if unknown:
+        raise invalid("free", f"unknown parameters {unknown}; allowed {list(PARAMETERS)}")
+    if not names:
+        raise invalid("free", "expected at least one parameter to fit")
+    return tuple(name for name in PARAMETERS if name in names)
+
+
+def _initial(initial: Any) -> Dict[str, Any]:
+    if initial is None:
+        return {}
+    if isinstance(initial, Mapping):
+        unknown = set(initial) - set(PARAMETERS)
+        if unknown:
+            raise invalid("initial", f"unknown parameters {sorted(unknown)}; allowed {list(PARAMETERS)}")
+        return dict(initial)
+    return {"stiffness": initial}
+
+
+def _registration(value: Any) -> Tuple[np.ndarray, np.ndarray]:
+    matrix = as_float_array("initial", value)
+    if matrix.shape != (4, 4):
+        raise invalid("initial", f"registration: expected a 4x4 transform, got shape {matrix.shape}")
+    rotation = matrix[:3, :3]
+    if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
+        raise invalid("initial", "registration: its upper-left 3x3 is not a rotation")
+    return rot.from_matrix(rotation), matrix[:3, 3].copy()
+
+
+def _unit_quaternion(name: str, value: Any) -> np.ndarray:
+    q = as_float_array("initial", value).reshape(-1)
+    if q.shape != (4,) or not np.isclose(np.linalg.norm(q), 1.0, atol=1e-6):
+        raise invalid("initial", f"{name}: expected a unit quaternion [w, x, y, z], got {value!r}")
+    return q
+
+
+def _law_coefficients(arm: Arm, initial: Dict[str, Any], free: Tuple[str, ...]) -> np.ndarray:
+    if "spring_law" in initial:
+        c = as_float_array("initial", initial["spring_law"]).reshape(-1)
+        if c.size == 0:
+            raise invalid("initial", "spring_law: expected at least one coefficient")
+        return c
+    laws = arm.spring_law
+    if laws is not None and len(set(laws)) == 1 and laws[0].kind == "polynomial":
+        return np.array(laws[0]._parameters[0])
+    if "spring_law" in free:
+        raise invalid(
+            "free",
+            "'spring_law' fits a polynomial law's coefficients: give an arm with one "
+            "SpringLaw.polynomial(...) for every segment, or initial={'spring_law': [c0, ...]}",
+        )
+    return np.zeros(0)
+
+
+def _per_segment_value(arm: Arm, name: str, value: Any) -> np.ndarray:
+    array = np.broadcast_to(as_float_array("initial", value), (arm.n_segments,)).astype(float)
+    return array.copy()
+
+
+def _blocks(
+    arm: Arm,
+    n_settings: int,
+    free: Tuple[str, ...],
+    initial: Dict[str, Any],
+    low: np.ndarray,
+    high: np.ndarray,
+    start: np.ndarray,
+) -> Dict[str, Block]:
+    segments, springs = arm.n_segments, arm.n_springs
+    shape = (n_settings, segments, springs)
+
+    def block(name, value, lower, upper, scale, labels, held=None):
+        value = np.asarray(value, dtype=float).copy()
+        is_free = np.full(value.shape, name in free)
+        if held is not None:
+            is_free &= ~held
+        return Block(
+            name,
+            value,
+            is_free,
+            np.broadcast_to(lower, value.shape).astype(float),
+            np.broadcast_to(upper, value.shape).astype(float),
+            np.broadcast_to(scale, value.shape).astype(float),
+            labels,
+        )
+
+    def stiffness_label(s: int, i: int, v: int) -> str:
+        return f"stiffness[{i}, {v}]" if n_settings == 1 else f"stiffness[{s}, {i}, {v}]"
+
+    lows = np.broadcast_to(low.reshape(segments, springs), shape)
+    highs = np.broadcast_to(high.reshape(segments, springs), shape)
+    segment_labels = lambda name: [f"{name}[{i}]" for i in range(segments)]  # noqa: E731
+    laws = _law_coefficients(arm, initial, free)
+    registration_t = (
+        _registration(initial["registration"])[1] if "registration" in initial else np.zeros(3)
+    )
+    return {
+        "stiffness": block(
+            "stiffness",
+            start,
+            lows,
+            highs,
+            0.5 * (lows + highs),
+            [stiffness_label(*index) for index in np.ndindex(shape)],
+            held=(lows == highs),
+        ),
+        "registration": block(
+            "registration",
+            np.concatenate([np.zeros(3), registration_t]),
+            -np.inf,
+            np.inf,
+            np.array([1.0, 1.0, 1.0, 100.0, 100.0, 100.0]),
+            [f"registration.rotation_{a}" for a in "xyz"]
+            + [f"registration.translation_{a}" for a in "xyz"],
+        ),
+        "marker_offset": block(
+            "marker_offset",
+            as_float_array("initial", initial.get("marker_offset", np.zeros(3))).reshape(3),
+            -np.inf,
+            np.inf,
+            10.0,
+            [f"marker_offset.{a}" for a in "xyz"],
+        ),
+        "marker_rotation": block(
+            "marker_rotation", np.zeros(3), -np.inf, np.inf, 1.0, [f"marker_rotation.{a}" for a in "xyz"]
+        ),
+        "tendon_offset": block(
+            "tendon_offset", float(initial.get("tendon_offset", 0.0)), -np.inf, np.inf, 10.0, ["tendon_offset"]
+        ),
+        "rest_length": block(
+            "rest_length",
+            _per_segment_value(arm, "rest_length", initial.get("rest_length", arm.rest_length)),
+            1e-6,
+            np.inf,
+            np.maximum(arm.rest_length, 1.0),
+            segment_labels("rest_length"),
+        ),
+        "spring_radius": block(
+            "spring_radius",
+            _per_segment_value(arm, "spring_radius", initial.get("spring_radius", arm.spring_radius)),
+            1e-6,
+            np.inf,
+            np.maximum(arm.spring_radius, 1.0),
+            segment_labels("spring_radius"),
+        ),
+        "plate_thickness": block(
+            "plate_thickness",
+            _per_segment_value(
+                arm, "plate_thickness", initial.get("plate_thickness", arm.plate_thickness)
+            ),
+            0.0,
+            np.inf,
+            np.maximum(arm.plate_thickness, 1.0),
+            segment_labels("plate_thickness"),
+        ),
+        "ring_offset": block(
+            "ring_offset",
+            _per_segment_value(arm, "ring_offset", initial.get("ring_offset", 0.0)),
+            -np.pi,
+            np.pi,
+            0.1,
+            segment_labels("ring_offset"),
+        ),
+        "spring_law": block(
+            "spring_law",
+            laws,
+            -np.inf,
+            np.inf,
+            (1.0 / float(np.mean(arm.rest_length))) ** (np.arange(laws.size) + 1.0),
+            [f"spring_law[{j}]" for j in range(laws.size)],
+        ),
+    }
+
+
+def _stiffness_start(
+    arm: Arm, value: Any, n_settings: int, low: np.ndarray, high: np.ndarray
+) -> np.ndarray:
+    shape = (n_settings, arm.n_segments, arm.n_springs)
+    if value is None:
+        ring = reference_ring(arm, low, high, None, "uniform").reshape(shape[1:])
+        return np.broadcast_to(ring, shape).copy()
+    array = as_float_array("initial", value)
+    try:
+        full = np.broadcast_to(array.reshape(array.shape if array.ndim > 1 else shape[1:]), shape)
+    except ValueError:
+        raise invalid(
+            "initial", f"stiffness: expected shape {shape[1:]} or {shape}, got {array.shape}"
+        ) from None
+    if not np.all(np.isfinite(full) & (full > 0)):
+        raise invalid("initial", "stiffness: expected finite values > 0 N/mm")
+    return np.clip(full, low.reshape(shape[1:]), high.reshape(shape[1:])).copy()
+
+
+def _model(
+    arm: Arm,
+    settings: List[Measurements],
+    free: Tuple[str, ...],
+    sigma: Dict[str, float],
+    lengths: str,
+    workspace: Optional[str],
+    gravity: Optional[ArrayLike],
+    initial: Dict[str, Any],
+    low: np.ndarray,
+    high: np.ndarray,
+    stiffness: np.ndarray,
+) -> Model:
+    if not isinstance(arm, Arm):
+        raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
+    if workspace is None:
+        workspace = "exact" if lengths == "exact" else "project"
+    arm._core.check_options(lengths, workspace)
+    loaded = gravity is not None or any(d.tip_force is not None for d in settings)
+    if loaded and lengths != "exact":
+        raise invalid("lengths", "tip loads and gravity need lengths='exact' (the loaded equilibrium)")
+    g = None if gravity is None else as_float_array("gravity", gravity).reshape(3)
+    if g is not None and not np.all(np.isfinite(g)):
+        raise invalid("gravity", "expected three finite values, m/s^2")
+    registration0 = (
+        _registration(initial["registration"])[0] if "registration" in initial else np.array([1.0, 0, 0, 0])
+    )
+    marker0 = (
+        _unit_quaternion("marker_rotation", initial["marker_rotation"])
+        if "marker_rotation" in initial
+        else np.array([1.0, 0, 0, 0])
+    )
+    blocks = _blocks(arm, len(settings), free, initial, low, high, stiffness)
+    if "stiffness" not in free and "stiffness" not in initial:
+        raise invalid("initial", "stiffness is held (not in free): give initial={'stiffness': ...}")
+    return Model(
+        arm, settings, blocks, free, sigma, lengths, workspace, g, (registration0, marker0)
+    )
+
+
+# -- fitting -----------------------------------------------------------------------------
+def _guess_registration(model: Model) -> None:
+    """A first registration from the data at the start's parameters: the chordal mean of
+    ``q_meas q_model^*`` where orientations are measured, else the best rotation of the
+    model's points onto the measured ones; the translation from the means."""
+    values = model.unpack(model.theta())
+    values["registration"][:] = 0.0
+    saved = model.registration0
+    model.registration0 = np.array([1.0, 0.0, 0.0, 0.0])
+    points, measured, turns = [], [], []
+    try:
+        for s, data in enumerate(model.settings):
+            seen = model.predict(values, values["stiffness"][s], data.tendon_length, data.tip_force, False)
+            if data.quaternion is not None:
+                turns.append(rot.multiply(data.quaternion, rot.conjugate(seen["quaternion"])))
+            if data.position is not None:
+                points.append(seen["position"])
+                measured.append(data.position)
+    except StiffarmError:
+        model.registration0 = saved
+        return
+    if turns:
+        q = rot.mean(np.concatenate(turns))
+    elif points and len(np.concatenate(points)) >= 3:
+        q = rot.from_matrix(rot.kabsch(np.concatenate(points), np.concatenate(measured)))
+    else:
+        q = saved
+    model.registration0 = q
+    if points:
+        p, y = np.concatenate(points), np.concatenate(measured)
+        model.blocks["registration"].value[3:] = (y - p @ rot.to_matrix(q).T).mean(axis=0)
+
+
+def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict) -> Any:
+    least_squares = require("scipy.optimize", "fit", "calibrate").least_squares  # type: ignore[attr-defined]
+    scale = model.vector("scale")
+    pull = PULL / scale
+
+    def fun(theta: np.ndarray) -> np.ndarray:
+        return np.concatenate([model.residuals(theta, False)[0], pull * (theta - reference)])
+
+    def jac(theta: np.ndarray) -> np.ndarray:
+        return np.vstack([model.residuals(theta, True)[1], np.diag(pull)])
+
+    lower, upper = model.vector("lower"), model.vector("upper")
+    return least_squares(
+        fun,
+        np.clip(start, lower, upper),
+        jac=jac,
+        bounds=(lower, upper),
+        x_scale=scale,
+        method="trf",
+        **options,
+    )
+
+
+def calibrate(
+    arm: Arm,
+    data: Union[Measurements, Sequence[Measurements]],
+    k_min: ArrayLike,
+    k_max: ArrayLike,
+    free: Union[str, Sequence[str]] = ("stiffness",),
+    sigma: Optional[Mapping[str, float]] = None,
+    lengths: str = "exact",
+    workspace: Optional[str] = None,
+    initial: Any = None,
+    loss: str = "linear",
+    seed: Optional[int] = None,
+    n_starts: int = 4,
+    gravity: Optional[ArrayLike] = None,
+    max_nfev: Optional[int] = None,
+) -> Calibration:
+    """Calibrate an arm from measurements: weighted nonlinear least squares over positions,
+    orientations and tendon forces (each over its ``sigma``), under known tip loads where
+    they were applied, with the analytical Jacobian (``scipy.optimize.least_squares``,
+    ``trf``).
+
+    Args:
+        arm: the nominal arm (its geometry is the start and, for what is not free, the truth).
+        data: a :class:`Measurements` in the tracker's frame, or a list of them taken at
+            different stiffness settings: one stiffness per setting, everything else shared.
+        k_min, k_max: stiffness bounds, N/mm (scalars or per spring).
+        free: what to fit, any of ``"stiffness"``, ``"registration"`` (the rigid transform
+            from the base frame to the tracker's; without it the tracker's frame is the
+            base frame), ``"marker_offset"`` (the tracked point in the top plate's frame, mm;
+            without it the plate's centre), ``"marker_rotation"`` (the tracked body's axes in
+            the top plate's frame; without it the plate's own), ``"tendon_offset"`` (mm added
+            to every encoder reading), ``"rest_length"``, ``"spring_radius"``,
+            ``"plate_thickness"``, ``"ring_offset"`` (per segment) and ``"spring_law"`` (the
+            coefficients of a polynomial :class:`SpringLaw`, one law for every segment).
+        sigma: the measurement noise of each kind: ``{"position": mm, "orientation": rad,
+            "force": N}`` (missing kinds take 1 mm, 1 deg, 0.1 N). ``None`` estimates them
+            from the residuals (a first fit at those defaults, then refits).
+        lengths, workspace: the model, as in :meth:`Arm.forward` (``workspace`` defaults to
+            ``"exact"`` with the exact lengths and ``"project"`` with the paper's).
+        initial: start values by parameter name (``"stiffness"`` ``(n_segments, n_springs)``
+            or per setting; ``"registration"`` a 4x4 transform; ``"marker_offset"``;
+            ``"marker_rotation"`` a quaternion; ``"tendon_offset"``; geometry per segment;
+            ``"spring_law"`` coefficients), or an array for the stiffness alone. Defaults:
+            mid-bound uniform rings, the arm's geometry, and a registration guessed from the
+            data. What the data cannot fix stays here (a weak pull, ``1e-3`` sigma per
+            typical size, holds it).
+        loss: a robust loss of ``least_squares`` for outliers (``"soft_l1"``, ...), on the
+            whitened residuals (scale 3 sigma); the covariance assumes Gaussian noise.
+        seed, n_starts: the fit is local; it starts from ``initial`` and from ``n_starts - 1``
+            random stiffnesses within the bounds (seeded) and keeps the lowest cost.
+        gravity: ``(3,)`` m/s^2 in the base frame, acting on the arm's ``plate_mass``.
+
+    Returns:
+        a :class:`Calibration`: the fitted values, their covariance on the identifiable
+        subspace, what the data fix and what they cannot, residuals by kind.
+
+    Warns:
+        UserWarning: residuals of a kind far above its ``sigma`` (over 2x RMS), stiffnesses
+            that end on a bound.
+    """
+    settings, single = _settings(data)
+    free_names = _free(free)
+    sigma_values, estimate = _sigma(sigma)
+    start_values = _initial(initial)
+    if loss not in _LOSSES:
+        raise invalid("loss", f"got {loss!r}, allowed: {', '.join(map(repr, _LOSSES))}")
+    if isinstance(n_starts, (bool, np.bool_)) or not isinstance(n_starts, (int, np.integer)) or n_starts < 1:
+        raise invalid("n_starts", f"expected an integer >= 1, got {n_starts!r}")
+    if not isinstance(arm, Arm):
+        raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
+    low, high = spring_bounds(arm, k_min, k_max)
+    stiffness = _stiffness_start(arm, start_values.get("stiffness"), len(settings), low, high)
+    model = _model(
+        arm, settings, free_names, sigma_values, lengths, workspace, gravity, start_values, low, high, stiffness
+    )
+    options = dict(loss=loss, f_scale=3.0, max_nfev=max_nfev)
+    rng = np.random.default_rng(seed)
+    guess = "registration" in free_names and "registration" not in start_values
+    first_values = {name: block.value.copy() for name, block in model.blocks.items()}
+    best, best_state = None, None
+    for attempt in range(int(n_starts)):
+        for name, value in first_values.items():
+            model.blocks[name].value = value.copy()
+        if attempt:
+            model.blocks["stiffness"].value = np.broadcast_to(
+                rng.uniform(low, high).reshape(arm.n_segments, arm.n_springs),
+                model.blocks["stiffness"].value.shape,
+            ).copy()
+        if guess:
+            _guess_registration(model)
+        start = model.theta()
+        trial = _solve(model, start, start, options)
+        if best is None or trial.cost < best.cost:
+            best = trial
+            best_state = (model.registration0.copy(), model.marker0.copy())
+    assert best is not None and best_state is not None
+    model.registration0, model.marker0 = best_state
+    model.set(best.x)
+    if estimate:
+        for _ in range(2):
+            theta = model.theta()
+            residual, jac = model.residuals(theta)
+            rank = analyse(model, theta, jac).rank
+            dof = max(residual.size - rank, 1) / residual.size
+            for kind in {kind for _, kind, _ in model.rows()}:
+                rows = np.concatenate([residual[r] for _, k, r in model.rows() if k == kind])
+                model.sigma[kind] *= float(np.sqrt(np.mean(rows**2) / dof))
+            best = _solve(model, theta, theta, options)
+            model.set(best.x)
+    theta = model.theta()
+    residual, jac = model.residuals(theta)
+    if np.max(np.abs(residual)) >= PENALTY:
+        raise invalid(
+            "data",
+            "no start found parameters with a pose at every sample (the model needs a longer "
+            "tendon for them): narrow the bounds or pass `initial`",
+        )
+    uncertainty = analyse(model, theta, jac)
+    return _result(model, theta, residual, uncertainty, best, estimate, single, free_names)
+
+
+def _result(
+    model: Model,
+    theta: np.ndarray,
+    residual: np.ndarray,
+    uncertainty: Uncertainty,
+    fit: Any,
+    estimated: bool,
+    single: bool,
+    free: Tuple[str, ...],
+) -> Calibration:
+    values = model.unpack(theta)
+    q_reg, t = model.registration(values)
+    transform = np.eye(4)
+    transform[:3, :3], transform[:3, 3] = rot.to_matrix(q_reg), t
+    parameters: Dict[str, Any] = {
+        "registration": transform,
+        "marker_offset": values["marker_offset"],
+        "marker_rotation": model.marker_axes(values),
+        "tendon_offset": float(values["tendon_offset"]),
+        "rest_length": values["rest_length"],
+        "spring_radius": values["spring_radius"],
+        "plate_thickness": values["plate_thickness"],
+        "ring_offset": values["ring_offset"],
+        "spring_law": values["spring_law"],
+    }
+    by_kind: Dict[str, List[np.ndarray]] = {}
+    for s, kind, rows in model.rows():
+        by_kind.setdefault(kind, []).append(residual[rows] * model.sigma[kind])
+    residuals: Dict[str, np.ndarray] = {}
+    rms: Dict[str, float] = {}
+    for kind, parts in by_kind.items():
+        joined = np.concatenate(parts)
+        if kind == "position":
+            residuals["position_mm"] = joined.reshape(-1, 3)
+            rms["position_mm"] = float(np.sqrt(np.mean(np.sum(residuals["position_mm"] ** 2, 1))))
+        elif kind == "orientation":
+            chord = np.linalg.norm(joined.reshape(-1, 3), axis=1)  # 2 sin(angle / 2)
+            residuals["orientation_deg"] = np.rad2deg(2 * np.arcsin(np.clip(chord / 2, 0, 1)))
+            rms["orientation_deg"] = float(np.sqrt(np.mean(residuals["orientation_deg"] ** 2)))
+        else:
+            residuals["force_N"] = joined
+            rms["force_N"] = float(np.sqrt(np.mean(joined**2)))
+        if not estimated:
+            whitened = float(np.sqrt(np.mean((joined / model.sigma[kind]) ** 2)))
+            if whitened > _TOO_LARGE:
+                warnings.warn(
+                    f"{kind} residuals are {whitened:.1f} sigma (RMS per component): sigma "
+                    "is too small or the model misses something (free more parameters, "
+                    "check units and frames)",
+                    UserWarning,
+                    stacklevel=3,
+                )
+    block = model.blocks["stiffness"]
+    at_bound = [
+        label
+        for label, value, lower, upper, keep in zip(
+            block.labels,
+            values["stiffness"].reshape(-1),
+            block.lower.reshape(-1),
+            block.upper.reshape(-1),
+            block.free.reshape(-1),
+        )
+        if keep and (value <= lower * (1 + 1e-9) or value >= upper * (1 - 1e-9))
+    ]
+    if at_bound:
+        warnings.warn(
+            f"{len(at_bound)} stiffnesses ended on a bound ({', '.join(at_bound[:4])}"
+            f"{', ...' if len(at_bound) > 4 else ''}): their standard errors assume an "
+            "interior optimum; widen k_min/k_max if the bound is not physical",
+            UserWarning,
+            stacklevel=3,
+        )
+    return Calibration(
+        arm=model.arm_for(values),
+        stiffness=values["stiffness"][0] if single else values["stiffness"],
+        parameters=parameters,
+        uncertainty=uncertainty,
+        sigma={kind: model.sigma[kind] for kind in by_kind},
+        sigma_estimated=estimated,
+        residuals=residuals,
+        rms=rms,
+        success=bool(fit.success),
+        message=str(fit.message),
+        nfev=int(fit.nfev),
+        cost=float(fit.cost),
+        at_bound=at_bound,
+        free=free,
+        _model=model,
+        _theta=theta,
+    )
+
+
+# -- planning ----------------------------------------------------------------------------
+def _planned(plan: Any) -> Tuple[np.ndarray, Optional[np.ndarray], Tuple[str, ...]]:
+    if isinstance(plan, Measurements):
+        kinds = tuple(
+            kind
+            for kind, field in zip(KINDS, ("position", "quaternion", "tendon_force"))
+            if getattr(plan, field) is not None
+        )
+        return plan.tendon_length, plan.tip_force, kinds
+    if isinstance(plan, Mapping):
+        unknown = set(plan) - {"tendon_length", "tip_force", "measure"}
+        if unknown:
+            raise invalid("plan", f"unknown keys {sorted(unknown)}; allowed tendon_length, tip_force, measure")
+        if "tendon_length" not in plan:
+            raise invalid("plan", "needs 'tendon_length' (mm, one per planned sample)")
+        tendon = as_float_array("plan", plan["tendon_length"]).reshape(-1)
+        tip = plan.get("tip_force")
+        tip_force = None if tip is None else np.broadcast_to(
+            as_float_array("plan", tip), (tendon.size, 3)
+        ).copy()
+        measure = plan.get("measure", ("position", "orientation"))
+        measure = (measure,) if isinstance(measure, str) else tuple(measure)
+        bad = [kind for kind in measure if kind not in KINDS]
+        if bad or not measure:
+            raise invalid("plan", f"measure: got {list(measure)}, allowed some of {list(KINDS)}")
+        return tendon, tip_force, measure
+    raise invalid("plan", f"expected a Measurements or a dict, got {type(plan).__name__}")
+
+
+def expected_uncertainty(
+    arm: Arm,
+    stiffness: ArrayLike,
+    plan: Any,
+    sigma: Mapping[str, float],
+    free: Union[str, Sequence[str]] = ("stiffness",),
+    lengths: str = "exact",
+    workspace: Optional[str] = None,
+    registration: Optional[ArrayLike] = None,
+    marker_offset: Optional[ArrayLike] = None,
+    gravity: Optional[ArrayLike] = None,
+) -> Uncertainty:
+    """Before an experiment: the standard errors, rank and identifiable combinations that a
+    planned experiment would give, from the Fisher information at a guess of the arm
+    (``stiffness``, ``registration``, ``marker_offset``) with noise ``sigma``.
+
+    Args:
+        plan: a :class:`Measurements` (its tendon lengths, tip forces and which kinds it
+            measures; the measured values are not used) or a dict ``{"tendon_length": (n,),
+            "tip_force": (n, 3) or None, "measure": ("position", "orientation", "force")}``;
+            or a list of them, one per stiffness setting (``stiffness`` then per setting).
+        sigma: as in :func:`calibrate`, required.
+        free, lengths, workspace, gravity: as in :func:`calibrate`.
+
+    Returns:
+        the :class:`Uncertainty` :func:`calibrate` would report on such data (to first order:
+        the data's noise, not a fit's local minima, limits what it says).
+    """
+    plans = list(plan) if isinstance(plan, (list, tuple)) else [plan]
+    if not plans:
+        raise invalid("plan", "expected at least one planned setting")
+    sigma_values, estimated = _sigma(sigma)
+    if estimated:
+        raise invalid("sigma", "expected the planned noise, e.g. {'position': 0.5}")
+    free_names = _free(free)
+    if not isinstance(arm, Arm):
+        raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
+    k = as_float_array("stiffness", stiffness)
+    shape = (len(plans), arm.n_segments, arm.n_springs)
+    try:
+        k = np.broadcast_to(k, shape).copy()
+    except ValueError:
+        raise invalid("stiffness", f"expected shape {shape[1:]} or {shape}, got {k.shape}") from None
+    if not np.all(np.isfinite(k) & (k > 0)):
+        raise invalid("stiffness", "expected finite values > 0 N/mm")
+    initial: Dict[str, Any] = {"stiffness": k}
+    if registration is not None:
+        initial["registration"] = registration
+    if marker_offset is not None:
+        initial["marker_offset"] = marker_offset
+    placeholders = []
+    for item in plans:
+        tendon, tip_force, kinds = _planned(item)
+        placeholders.append((tendon, tip_force, kinds))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # placeholders, replaced by the model's own values
+        settings = [
+            Measurements(
+                tendon,
+                position=np.zeros((tendon.size, 3)) if "position" in kinds else None,
+                quaternion=np.tile([1.0, 0, 0, 0], (tendon.size, 1))
+                if "orientation" in kinds
+                else None,
+                tendon_force=np.zeros(tendon.size) if "force" in kinds else None,
+                tip_force=tip_force,
+            )
+            for tendon, tip_force, kinds in placeholders
+        ]
+    flat = k[0].reshape(-1)
+    model = _model(
+        arm,
+        settings,
+        free_names,
+        sigma_values,
+        lengths,
+        workspace,
+        gravity,
+        initial,
+        np.zeros_like(flat),
+        np.full_like(flat, np.inf),
+        k,
+    )
+    model.blocks["stiffness"].scale = k.copy()
+    theta = model.theta()
+    values = model.unpack(theta)
+    try:
+        # Noise-free data at the guess: the residuals vanish and the Jacobian is the
+        # Fisher information's square root (the orientation residual's chain needs the
+        # measured orientation to equal the model's).
+        for s, data in enumerate(settings):
+            seen = model.predict(values, k[s], data.tendon_length, data.tip_force, False)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                settings[s] = Measurements(
+                    data.tendon_length,
+                    position=None if data.position is None else seen["position"],
+                    quaternion=None if data.quaternion is None else seen["quaternion"],
+                    tendon_force=None if data.tendon_force is None else seen["tendon_force"],
+                    tip_force=data.tip_force,
+                )
+    except StiffarmError as error:
+        raise invalid("plan", f"the guess has no pose at a planned sample: {error}") from error
+    model.settings = settings
+    return analyse(model, theta, model.residuals(theta)[1])

@@ -1,0 +1,355 @@
+"""What a calibration's data determine (issue 17): Gauss-Newton covariance on the
+identifiable subspace, the physical combinations it fixes, and the directions it cannot see,
+in words.
+
+The whitened Jacobian ``J`` (rows: data over sigma; columns: parameters, each scaled by its
+typical size) is split by its singular values: directions with ``s > max(1e-7 s_max, 10 *
+PULL)`` are identifiable (``PULL`` is the fit's weak pull towards its start, which is all that
+holds the others), the rest form the null space. ``cov = V_r S_r^-2 V_r^T`` (scaled back), the
+covariance of the identifiable part. A quantity ``c(theta)`` is identifiable when its gradient
+has no component in the null space; its standard error is ``sqrt(g^T cov g)``, and ``inf``
+otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict, List, Tuple
+
+import numpy as np
+
+from ._model import Model
+
+#: The fit's pull towards its start, per typical parameter size, in units of one sigma.
+PULL = 1e-3
+#: A gradient whose null-space share exceeds this is not identifiable.
+_IDENTIFIABLE = 1e-4
+
+
+@dataclass(frozen=True)
+class Combination:
+    """A quantity the data determine: its value, standard error and unit."""
+
+    name: str
+    value: float
+    stderr: float
+    unit: str
+
+    def __repr__(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{self.name} = {self.value:.6g} +- {self.stderr:.2g}{unit}"
+
+
+@dataclass(frozen=True, repr=False)
+class Uncertainty:
+    """What a set of measurements determines about the free parameters.
+
+    Attributes:
+        parameter_names: the name of each row and column of ``cov``.
+        cov: the Gauss-Newton covariance of the free parameters on the identifiable subspace
+            (units of the parameters; pseudo-inverse of the whitened normal matrix).
+        stderr: by parameter name, arrays shaped like the parameter: the standard error of
+            each entry, ``inf`` where the data do not fix it alone, 0 for a held entry.
+        rank: how many independent combinations of the parameters the data fix.
+        n_parameters: how many free parameters there are.
+        identifiable: the physical combinations the data fix (:class:`Combination`: each
+            ring's bending vector ``A^-1 b`` (Eq. 14), its axial stiffness and their ratios,
+            ``A`` and ``b`` themselves (Eq. 15-16) where tip loads reveal them, and every
+            parameter that is fixed alone).
+        unidentifiable: the directions the data cannot see, in words.
+    """
+
+    parameter_names: List[str]
+    cov: np.ndarray
+    stderr: Dict[str, np.ndarray]
+    rank: int
+    n_parameters: int
+    identifiable: List[Combination]
+    unidentifiable: List[str] = field(default_factory=list)
+    _null: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    _scale: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def null_share(self, gradients: np.ndarray) -> np.ndarray:
+        """The share (0-1) of each gradient (last axis over the parameters) that lies in the
+        unidentified directions: 0 for a quantity the data fix."""
+        scaled = gradients * self._scale
+        size = np.linalg.norm(scaled, axis=-1)
+        inside = np.linalg.norm(scaled @ self._null, axis=-1)
+        return np.where(size > 0, inside / np.where(size > 0, size, 1.0), 0.0)
+
+    def __repr__(self) -> str:
+        return (
+            f"Uncertainty(rank {self.rank} of {self.n_parameters}, "
+            f"{len(self.identifiable)} identifiable combinations, "
+            f"{len(self.unidentifiable)} unidentifiable groups)"
+        )
+
+    def combination(self, name: str) -> Combination:
+        """The identifiable combination called ``name`` (``KeyError`` if the data do not fix
+        it)."""
+        for item in self.identifiable:
+            if item.name == name:
+                return item
+        raise KeyError(f"{name!r} is not among the identifiable combinations")
+
+    def summary(self) -> str:
+        lines = [f"rank {self.rank} of {self.n_parameters} free parameters", "identifiable:"]
+        lines += [f"  {item!r}" for item in self.identifiable]
+        lines.append("not identifiable:" if self.unidentifiable else "nothing unidentifiable")
+        lines += [f"  - {text}" for text in self.unidentifiable]
+        return "\n".join(lines)
+
+
+def _orthonormal(vectors: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+    if vectors.size == 0:
+        return vectors.reshape(vectors.shape[0], 0)
+    u, s, _ = np.linalg.svd(vectors, full_matrices=False)
+    return u[:, s > tolerance * max(1.0, s.max(initial=0.0))]
+
+
+def _ring_quantities(
+    model: Model, values: Dict[str, np.ndarray]
+) -> List[Tuple[int, int, dict]]:
+    """Per setting and segment: the ring's ``A``, ``b``, ``u = A^-1 b``, axial stiffness and
+    the gradients of each in the ring's stiffnesses, and its harmonic matrix."""
+    angles = model.arm_for(values).spring_angles
+    out = []
+    for s in range(values["stiffness"].shape[0]):
+        for i in range(model.arm.n_segments):
+            k = values["stiffness"][s, i]
+            e = np.column_stack([np.cos(angles[i]), np.sin(angles[i])])
+            a = (k[:, None, None] * e[:, :, None] * e[:, None, :]).sum(axis=0)
+            b = k @ e
+            u = np.linalg.solve(a, b)
+            along = e @ u  # e_v . u
+            # du/dk_v = A^-1 e_v (1 - e_v.u);  d(sum k - b.u)/dk_v = (1 - e_v.u)^2
+            bending_grad = np.linalg.solve(a, (e * (1 - along)[:, None]).T)
+            exact = model.lengths == "exact"
+            axial = float(k.sum() - b @ u) if exact else float(k.sum())
+            axial_grad = (1 - along) ** 2 if exact else np.ones_like(k)
+            harmonics = np.array(
+                [
+                    np.ones_like(k),
+                    e[:, 0],
+                    e[:, 1],
+                    np.cos(2 * angles[i]),
+                    np.sin(2 * angles[i]),
+                ]
+            )
+            out.append(
+                (
+                    s,
+                    i,
+                    dict(
+                        a=a,
+                        b=b,
+                        u=u,
+                        bending_grad=bending_grad,
+                        axial=axial,
+                        axial_grad=axial_grad,
+                        e=e,
+                        harmonics=harmonics,
+                    ),
+                )
+            )
+    return out
+
+
+def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertainty:
+    """The :class:`Uncertainty` of ``model`` at ``theta`` from the data rows of its whitened
+    Jacobian."""
+    scale = model.vector("scale")
+    names = model.labels()
+    scaled = jacobian * scale
+    if scaled.size:
+        _, singular, vt = np.linalg.svd(scaled, full_matrices=True)
+    else:
+        singular, vt = np.zeros(0), np.eye(theta.size)
+    top = float(singular.max(initial=0.0))
+    threshold = max(1e-7 * top, 10 * PULL)
+    rank = int(np.sum(singular > threshold))
+    kept, null = vt[:rank].T, vt[rank:].T
+    cov_scaled = (kept / singular[:rank] ** 2) @ kept.T
+    cov = scale[:, None] * cov_scaled * scale[None, :]
+
+    def fixes(gradient: np.ndarray) -> bool:
+        g = gradient * scale
+        size = np.linalg.norm(g)
+        return size > 0 and np.linalg.norm(null.T @ g) <= _IDENTIFIABLE * size
+
+    def error(gradient: np.ndarray) -> float:
+        return float(np.sqrt(max(gradient @ cov @ gradient, 0.0)))
+
+    values = model.unpack(theta)
+    single = len(model.settings) == 1
+    identifiable: List[Combination] = []
+
+    def offer(name: str, value: float, gradient: np.ndarray, unit: str) -> None:
+        if fixes(gradient):
+            identifiable.append(Combination(name, float(value), error(gradient), unit))
+
+    rings = _ring_quantities(model, values) if "stiffness" in model.free else []
+    index = model.index("stiffness")
+
+    def lift(s: int, i: int, ring_gradient: np.ndarray) -> np.ndarray:
+        g = np.zeros(theta.size)
+        at = index[s, i]
+        keep = at >= 0
+        g[at[keep]] = ring_gradient[keep]
+        return g
+
+    def where(s: int, i: int) -> str:
+        return f"[{i}]" if single else f"[{s}, {i}]"
+
+    axial_by_setting: Dict[int, List[Tuple[float, np.ndarray]]] = {}
+    for s, i, ring in rings:
+        for axis, label in enumerate("xy"):
+            offer(
+                f"bending_vector{where(s, i)}.{label}",
+                ring["u"][axis],
+                lift(s, i, ring["bending_grad"][axis]),
+                "",
+            )
+        axial_by_setting.setdefault(s, []).append((ring["axial"], lift(s, i, ring["axial_grad"])))
+    for s, entries in axial_by_setting.items():
+        first, first_grad = entries[0]
+        for i, (value, gradient) in enumerate(entries[1:], start=1):
+            offer(
+                f"axial_ratio{where(s, i)}",
+                value / first,
+                (gradient * first - value * first_grad) / first**2,
+                "",
+            )
+    for s, i, ring in rings:
+        e = ring["e"]
+        offer(f"axial_stiffness{where(s, i)}", ring["axial"], lift(s, i, ring["axial_grad"]), "N/mm")
+        for label, column in (("xx", e[:, 0] ** 2), ("xy", e[:, 0] * e[:, 1]), ("yy", e[:, 1] ** 2)):
+            entry = {"xx": (0, 0), "xy": (0, 1), "yy": (1, 1)}[label]
+            offer(f"A{where(s, i)}.{label}", ring["a"][entry], lift(s, i, column), "N/mm")
+        for axis, label in enumerate("xy"):
+            offer(f"b{where(s, i)}.{label}", ring["b"][axis], lift(s, i, e[:, axis]), "N/mm")
+    units = _units(model)
+    for column, name in enumerate(names):
+        unit = units[column]
+        offer(name, theta[column], np.eye(theta.size)[column], unit)
+
+    stderr: Dict[str, np.ndarray] = {}
+    for name in model.free:
+        at = model.index(name)
+        out = np.zeros(at.shape)
+        flat_out, flat_at = out.reshape(-1), at.reshape(-1)
+        for entry, column in enumerate(flat_at):
+            if column < 0:
+                continue
+            unit = np.eye(theta.size)[column]
+            flat_out[entry] = error(unit) if fixes(unit) else np.inf
+        stderr[name] = out[0] if name == "stiffness" and single else out
+
+    return Uncertainty(
+        parameter_names=names,
+        cov=cov,
+        stderr=stderr,
+        rank=rank,
+        n_parameters=int(theta.size),
+        identifiable=identifiable,
+        unidentifiable=_describe(model, values, rings, index, null, scale, names, single),
+        _null=null,
+        _scale=scale,
+    )
+
+
+def _units(model: Model) -> List[str]:
+    out = []
+    for name in model.free:
+        block = model.blocks[name]
+        for label, keep in zip(block.labels, block.free.reshape(-1)):
+            if not keep:
+                continue
+            if name == "registration":
+                out.append("rad" if "rotation" in label else "mm")
+            else:
+                from ._model import UNITS
+
+                out.append(UNITS[name])
+    return out
+
+
+def _describe(
+    model: Model,
+    values: Dict[str, np.ndarray],
+    rings: list,
+    index: np.ndarray,
+    null: np.ndarray,
+    scale: np.ndarray,
+    names: List[str],
+    single: bool,
+) -> List[str]:
+    """The null space in words: named structural directions first (each checked to lie in
+    the null space), then whatever is left, by the parameters it moves most."""
+    size = null.shape[0]
+    removed = np.zeros((size, 0))
+    words: List[str] = []
+
+    def setting(s: int) -> str:
+        return "" if single else f" (setting {s})"
+
+    def try_name(directions: np.ndarray, text: str) -> None:
+        nonlocal removed
+        if directions.shape[1] == 0:
+            return
+        q = _orthonormal(directions / scale[:, None])
+        inside = null @ (null.T @ q)
+        if np.linalg.norm(inside - q) > 1e-3 * np.sqrt(q.shape[1]):
+            return
+        fresh = _orthonormal(q - removed @ (removed.T @ q))
+        if fresh.shape[1] == 0:
+            return
+        removed = _orthonormal(np.hstack([removed, fresh]))
+        words.append(text.format(count=fresh.shape[1], s="" if fresh.shape[1] == 1 else "s"))
+
+    def ring_vectors(s: int, i: int, ring_directions: np.ndarray) -> np.ndarray:
+        out = np.zeros((size, ring_directions.shape[1]))
+        at = index[s, i]
+        keep = at >= 0
+        out[at[keep]] = ring_directions[keep]
+        return out
+
+    for s, i, ring in rings:
+        h = ring["harmonics"]
+        _, sv, vt = np.linalg.svd(h)
+        high = vt[int(np.sum(sv > 1e-9 * sv[0])) :].T
+        try_name(
+            ring_vectors(s, i, high),
+            f"segment {i}'s ring{setting(s)}: its angular harmonics above the 2nd "
+            "({count} direction{s}); only the 0th-2nd (sum k, b, A of Eq. 15-16) enter the "
+            "model",
+        )
+    for s in range(values["stiffness"].shape[0]) if rings else []:
+        direction = np.zeros((size, 1))
+        at = index[s].reshape(-1)
+        keep = at >= 0
+        direction[at[keep], 0] = values["stiffness"][s].reshape(-1)[keep]
+        try_name(
+            direction,
+            f"the overall stiffness scale{setting(s)}: the poses depend only on stiffness "
+            "ratios; tendon forces or known tip loads fix it",
+        )
+    for s, i, ring in rings:
+        h = ring["harmonics"]
+        seen = np.vstack([ring["bending_grad"], ring["axial_grad"]]) @ h.T
+        _, sv, vt = np.linalg.svd(seen)
+        hidden = vt[int(np.sum(sv > 1e-9 * sv[0])) :].T
+        try_name(
+            ring_vectors(s, i, h.T @ hidden),
+            f"segment {i}'s ring{setting(s)}: A and b beyond its bending vector A^-1 b and "
+            "its axial stiffness ({count} direction{s}); known tip loads reveal them",
+        )
+    left = _orthonormal(null - removed @ (removed.T @ null))
+    if left.shape[1]:
+        weight = np.sum(left**2, axis=1)
+        top = [names[j] for j in np.argsort(weight)[::-1][:4] if weight[j] > 1e-3]
+        words.append(
+            f"{left.shape[1]} further direction{'s' if left.shape[1] > 1 else ''}, mostly in "
+            + ", ".join(top)
+        )
+    return words
