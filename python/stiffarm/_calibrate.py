@@ -24,6 +24,11 @@ _LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
 #: The sigmas a fit starts from when none are given: position mm, orientation rad, force N.
 DEFAULT_SIGMA = {"position": 1.0, "orientation": float(np.deg2rad(1.0)), "force": 0.1}
 _SIGMA_UNITS = {"position": "mm", "orientation": "rad", "force": "N"}
+#: Several starts: each runs to this relative cost tolerance (or this many evaluations), and
+#: the best ``_FINISHED`` go on to convergence.
+_SCREEN = 1e-4
+_SCREEN_EVALUATIONS = 60
+_FINISHED = 2
 #: Residuals whose RMS is this many sigmas are warned about.
 _TOO_LARGE = 2.0
 
@@ -394,7 +399,7 @@ def _stiffness_start(
     array = as_float_array("initial", value)
     try:
         full = np.broadcast_to(array.reshape(array.shape if array.ndim > 1 else shape[1:]), shape)
-    except ValueError:
+    except ValueError:  # a wrong count or shape
         raise invalid(
             "initial", f"stiffness: expected shape {shape[1:]} or {shape}, got {array.shape}"
         ) from None
@@ -476,6 +481,26 @@ def _guess_registration(model: Model) -> None:
         model.blocks["registration"].value[3:] = (y - p @ rot.to_matrix(q).T).mean(axis=0)
 
 
+def _random_rings(
+    rng: np.random.Generator, arm: Arm, first: np.ndarray, low: np.ndarray, high: np.ndarray
+) -> np.ndarray:
+    """A random start: each ring ``k_v = c (1 + u . e_v)`` with its bending vector ``u``
+    (Eq. 14: ``A^-1 b = u`` for a ring of 4+ equally spaced springs) uniform in the disc
+    ``|u| < 0.9`` and ``c`` the first start's mean (the scale the data may not fix)."""
+    out = first.copy()
+    angles = arm.spring_angles
+    e = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (segments, springs, 2)
+    shape = (arm.n_segments, arm.n_springs)
+    for s in range(first.shape[0]):
+        radius = 0.9 * np.sqrt(rng.uniform(size=arm.n_segments))
+        turn = rng.uniform(0, 2 * np.pi, arm.n_segments)
+        u = np.stack([radius * np.cos(turn), radius * np.sin(turn)], axis=-1)
+        level = first[s].mean(axis=1, keepdims=True)
+        ring = level * (1 + np.einsum("svi,si->sv", e, u))
+        out[s] = np.clip(ring, low.reshape(shape), high.reshape(shape))
+    return out
+
+
 def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict) -> Any:
     least_squares = require("scipy.optimize", "fit", "calibrate").least_squares  # type: ignore[attr-defined]
     scale = model.vector("scale")
@@ -499,6 +524,60 @@ def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict
     )
 
 
+def _search(
+    model: Model,
+    n_starts: int,
+    rng: np.random.Generator,
+    guess: bool,
+    options: dict,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> Tuple[Any, Tuple[np.ndarray, np.ndarray]]:
+    """The best of several local fits. A several-segment sweep has local minima (a ring
+    bent the wrong way, found from about a third of random starts on a three-segment arm),
+    so every start is first fitted loosely, in the paper's closed form where the model has
+    no loads and linear springs (about 30x cheaper than the exact modes at the plate
+    limit, and about as close to the data), the best ``_FINISHED`` converge there and the
+    best of those is finished in the model asked for."""
+    first = {name: block.value.copy() for name, block in model.blocks.items()}
+    final = (model.lengths, model.workspace)
+    loaded = model.gravity is not None or any(d.tip_force is not None for d in model.settings)
+    screen = final if loaded or model.arm.spring_law is not None else ("paper", "project")
+    candidates = []
+    for attempt in range(n_starts):
+        for name, value in first.items():
+            model.blocks[name].value = value.copy()
+        if attempt:
+            model.blocks["stiffness"].value = _random_rings(
+                rng, model.arm, first["stiffness"], low, high
+            )
+        model.lengths, model.workspace = screen
+        if guess:
+            _guess_registration(model)
+        start = model.theta()
+        x, cost = start, 0.0
+        if n_starts > 1:
+            loose = dict(options, ftol=_SCREEN, max_nfev=_SCREEN_EVALUATIONS)
+            trial = _solve(model, start, start, loose)
+            x, cost = trial.x, float(trial.cost)
+        candidates.append((cost, attempt, x, start, model.registration0.copy(), model.marker0.copy()))
+    candidates.sort(key=lambda item: (item[0], item[1]))
+    best, best_state = None, None
+    for _, _, x, start, registration0, marker0 in candidates[:_FINISHED]:
+        model.registration0, model.marker0 = registration0, marker0
+        trial = _solve(model, x, start, options)
+        if best is None or trial.cost < best.cost:
+            best, best_state, best_start = trial, (registration0, marker0), start
+    model.lengths, model.workspace = final
+    if screen != final:
+        # From the closed form's optimum the exact model is a few steps away (crawling
+        # along a sloppy valley there would cost 30x as much per step).
+        model.registration0, model.marker0 = best_state
+        best = _solve(model, best.x, best_start, options)
+    assert best is not None and best_state is not None
+    return best, best_state
+
+
 def calibrate(
     arm: Arm,
     data: Union[Measurements, Sequence[Measurements]],
@@ -511,7 +590,7 @@ def calibrate(
     initial: Any = None,
     loss: str = "linear",
     seed: Optional[int] = None,
-    n_starts: int = 4,
+    n_starts: int = 16,
     gravity: Optional[ArrayLike] = None,
     max_nfev: Optional[int] = None,
 ) -> Calibration:
@@ -547,8 +626,12 @@ def calibrate(
             typical size, holds it).
         loss: a robust loss of ``least_squares`` for outliers (``"soft_l1"``, ...), on the
             whitened residuals (scale 3 sigma); the covariance assumes Gaussian noise.
-        seed, n_starts: the fit is local; it starts from ``initial`` and from ``n_starts - 1``
-            random stiffnesses within the bounds (seeded) and keeps the lowest cost.
+        seed, n_starts: the fit is local (a several-segment sweep has local minima, a ring
+            bent the wrong way among them); it starts from ``initial`` and from
+            ``n_starts - 1`` random rings (bending vectors uniform in ``|A^-1 b| < 0.9``,
+            seeded), fits each loosely (in the paper's closed form where there are no loads
+            and the springs are linear) and finishes the two best in the model asked for.
+            On a three-segment sweep about a third of random starts reach the best fit.
         gravity: ``(3,)`` m/s^2 in the base frame, acting on the arm's ``plate_mass``.
 
     Returns:
@@ -574,27 +657,14 @@ def calibrate(
     model = _model(
         arm, settings, free_names, sigma_values, lengths, workspace, gravity, start_values, low, high, stiffness
     )
+    if model.theta().size == 0:
+        raise invalid(
+            "k_max", "equals k_min for every spring and nothing else is free: there is nothing to fit"
+        )
     options = dict(loss=loss, f_scale=3.0, max_nfev=max_nfev)
     rng = np.random.default_rng(seed)
     guess = "registration" in free_names and "registration" not in start_values
-    first_values = {name: block.value.copy() for name, block in model.blocks.items()}
-    best, best_state = None, None
-    for attempt in range(int(n_starts)):
-        for name, value in first_values.items():
-            model.blocks[name].value = value.copy()
-        if attempt:
-            model.blocks["stiffness"].value = np.broadcast_to(
-                rng.uniform(low, high).reshape(arm.n_segments, arm.n_springs),
-                model.blocks["stiffness"].value.shape,
-            ).copy()
-        if guess:
-            _guess_registration(model)
-        start = model.theta()
-        trial = _solve(model, start, start, options)
-        if best is None or trial.cost < best.cost:
-            best = trial
-            best_state = (model.registration0.copy(), model.marker0.copy())
-    assert best is not None and best_state is not None
+    best, best_state = _search(model, int(n_starts), rng, guess, options, low, high)
     model.registration0, model.marker0 = best_state
     model.set(best.x)
     if estimate:

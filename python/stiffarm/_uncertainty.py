@@ -3,9 +3,9 @@ identifiable subspace, the physical combinations it fixes, and the directions it
 in words.
 
 The whitened Jacobian ``J`` (rows: data over sigma; columns: parameters, each scaled by its
-typical size) is split by its singular values: directions with ``s > max(1e-7 s_max, 10 *
-PULL)`` are identifiable (``PULL`` is the fit's weak pull towards its start, which is all that
-holds the others), the rest form the null space. ``cov = V_r S_r^-2 V_r^T`` (scaled back), the
+typical size) is split by its singular values: directions with ``s`` above the Jacobian's noise
+floor (``1e-10 s_max``, ``1e-7 s_max`` with differenced geometry columns) are identifiable,
+the rest form the null space (held only by the fit's weak pull towards its start). ``cov = V_r S_r^-2 V_r^T`` (scaled back), the
 covariance of the identifiable part. A quantity ``c(theta)`` is identifiable when its gradient
 has no component in the null space; its standard error is ``sqrt(g^T cov g)``, and ``inf``
 otherwise.
@@ -18,10 +18,11 @@ from typing import Dict, List, Tuple
 
 import numpy as np
 
-from ._model import Model
+from ._model import GEOMETRY, UNITS, Model
 
-#: The fit's pull towards its start, per typical parameter size, in units of one sigma.
-PULL = 1e-3
+#: The fit's pull towards its start, per typical parameter size, in units of one sigma: it
+#: holds what the data cannot see and shifts what they can by less than ``PULL^2 / s^2``.
+PULL = 1e-6
 #: A gradient whose null-space share exceeds this is not identifiable.
 _IDENTIFIABLE = 1e-4
 
@@ -166,7 +167,11 @@ def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertaint
     else:
         singular, vt = np.zeros(0), np.eye(theta.size)
     top = float(singular.max(initial=0.0))
-    threshold = max(1e-7 * top, 10 * PULL)
+    # The Jacobian's own noise floor: round-off, or the central differences' error where
+    # geometry columns are differenced. Weakly determined directions above it stay
+    # identifiable, with the large standard errors they deserve.
+    differenced = any(name in model.free for name in GEOMETRY)
+    threshold = (1e-7 if differenced else 1e-10) * top
     rank = int(np.sum(singular > threshold))
     kept, null = vt[:rank].T, vt[rank:].T
     cov_scaled = (kept / singular[:rank] ** 2) @ kept.T
@@ -268,8 +273,6 @@ def _units(model: Model) -> List[str]:
             if name == "registration":
                 out.append("rad" if "rotation" in label else "mm")
             else:
-                from ._model import UNITS
-
                 out.append(UNITS[name])
     return out
 

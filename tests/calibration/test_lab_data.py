@@ -1,64 +1,11 @@
 """Lab data in (issue 17, first part): OptiTrack Motive CSV exports and pandas DataFrames into
 ``stiffarm.Measurements``. The tests write their own files in Motive's format."""
 
-import csv
-
 import numpy as np
 import pytest
 import stiffarm
+from experiment import write_motive as _write_motive
 from stiffarm.io import read_motive_csv
-
-
-def _write_motive(path, bodies, rotation="Quaternion", units="Meters", label_column=1):
-    """A Motive 2.x-style rigid-body export: the format row, a blank line, the Type / Name / ID
-    / Rotation-Position / axis header rows (label in column ``label_column``) and one row per
-    frame. ``bodies``: {name: (time, position in ``units``, quaternion [x, y, z, w] or None
-    rows for untracked frames)}."""
-    names = list(bodies)
-    n = len(next(iter(bodies.values()))[0])
-    format_row = [
-        "Format Version", "1.23", "Take Name", "pull_release", "Capture Frame Rate", "120.000000",
-        "Rotation Type", rotation, "Length Units", units, "Coordinate Space", "Global",
-    ]  # fmt: skip
-    headers = [[""] * 2 for _ in range(4)]
-    for row, label in zip(headers, ["Type", "Name", "ID", ""]):
-        row[label_column] = label
-        row[1 - label_column] = ""
-    axes = ["Frame", "Time (Seconds)"]
-    for body_id, name in enumerate(names):
-        columns = [("Rotation", a) for a in "XYZW"] + [("Position", a) for a in "XYZ"]
-        columns.append(("Mean Marker Error", ""))
-        for quantity, axis in columns:
-            headers[0].append("Rigid Body")
-            headers[1].append(name)
-            headers[2].append(str(body_id + 1))
-            headers[3].append(quantity)
-            axes.append(axis)
-        # A marker column the reader must skip.
-        headers[0].append("Rigid Body Marker")
-        headers[1].append(f"{name}:Marker1")
-        headers[2].append("0")
-        headers[3].append("Position")
-        axes.append("X")
-    with open(path, "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(format_row)
-        writer.writerow([])
-        for row in headers:
-            writer.writerow(row)
-        writer.writerow(axes)
-        for frame in range(n):
-            row = [str(frame), f"{bodies[names[0]][0][frame]:.6f}"]
-            for name in names:
-                _, position, quaternion = bodies[name]
-                if quaternion[frame] is None:
-                    row += [""] * 8
-                else:
-                    row += [repr(float(v)) for v in quaternion[frame]]
-                    row += [repr(float(v)) for v in position[frame]]
-                    row.append("0.0001")
-                row.append("0.5")
-            writer.writerow(row)
 
 
 def _random_track(rng, n):
