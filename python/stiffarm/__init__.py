@@ -30,12 +30,11 @@ from ._errors import (
     TendonTooShortError,
     UnreachableError,
 )
-from ._fit import FitResult, fit_stiffness
 from ._law import SpringLaw
 from ._measurements import Measurements
-from ._uncertainty import Combination, Uncertainty
 from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
 from ._solve import StiffnessSolution, solve_stiffness
+from ._uncertainty import Combination, Uncertainty
 
 if _thread_setting_problem() is not None:  # an unusable STIFFARM_THREADS is not silent
     import warnings
@@ -53,7 +52,6 @@ __all__ = [
     "Combination",
     "ControlAction",
     "ControlResult",
-    "FitResult",
     "InvalidOptionError",
     "Jacobian",
     "Measurements",
@@ -75,7 +73,6 @@ __all__ = [
     "__version__",
     "calibrate",
     "expected_uncertainty",
-    "fit_stiffness",
     "get_threads",
     "io",
     "paper",

@@ -135,8 +135,10 @@ class Calibration:
         tendon = as_float_array("tendon_length", tendon_length).reshape(-1)
         if not 0 <= setting < len(model.settings):
             raise invalid("setting", f"got {setting}, allowed 0..{len(model.settings) - 1}")
-        force = None if tip_force is None else np.broadcast_to(
-            as_float_array("tip_force", tip_force), (tendon.size, 3)
+        force = (
+            None
+            if tip_force is None
+            else np.broadcast_to(as_float_array("tip_force", tip_force), (tendon.size, 3))
         )
         values = model.unpack(self._theta)
         seen = model.predict(values, values["stiffness"][setting], tendon, force, True)
@@ -155,7 +157,7 @@ class Calibration:
         samples = sum(len(data) for data in model.settings)
         lines = [
             f"Calibration of a {self.arm.n_segments}-segment arm from {samples} samples in "
-            f"{len(model.settings)} setting(s); lengths={model.lengths!r}, "
+            f"{_count(len(model.settings), 'stiffness setting')}; lengths={model.lengths!r}, "
             f"workspace={model.workspace!r}",
             f"free: {', '.join(self.free)}; solver: {self.message} ({self.nfev} evaluations)",
         ]
@@ -176,10 +178,14 @@ class Calibration:
     def __repr__(self) -> str:
         rms = ", ".join(f"{kind} {value:.3g}" for kind, value in self.rms.items())
         return (
-            f"Calibration({self.arm.n_segments} segments, {len(self._model.settings)} "
-            f"setting(s), rank {self.rank} of {self.uncertainty.n_parameters}, rms {rms}, "
-            f"free: {', '.join(self.free)})"
+            f"Calibration({_count(self.arm.n_segments, 'segment')}, "
+            f"{_count(len(self._model.settings), 'setting')}, rank {self.rank} of "
+            f"{self.uncertainty.n_parameters}, rms {rms}, free: {', '.join(self.free)})"
         )
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 # -- validation --------------------------------------------------------------------------
@@ -208,7 +214,9 @@ def _sigma(sigma: Optional[Mapping[str, float]]) -> Tuple[Dict[str, float], bool
     for kind, value in sigma.items():
         number = float(value)
         if not (np.isfinite(number) and number > 0):
-            raise invalid("sigma", f"{kind}: got {value!r}, allowed finite and > 0 ({_SIGMA_UNITS[kind]})")
+            raise invalid(
+                "sigma", f"{kind}: got {value!r}, allowed finite and > 0 ({_SIGMA_UNITS[kind]})"
+            )
         out[kind] = number
     return out, False
 
@@ -229,7 +237,9 @@ def _initial(initial: Any) -> Dict[str, Any]:
     if isinstance(initial, Mapping):
         unknown = set(initial) - set(PARAMETERS)
         if unknown:
-            raise invalid("initial", f"unknown parameters {sorted(unknown)}; allowed {list(PARAMETERS)}")
+            raise invalid(
+                "initial", f"unknown parameters {sorted(unknown)}; allowed {list(PARAMETERS)}"
+            )
         return dict(initial)
     return {"stiffness": initial}
 
@@ -237,7 +247,9 @@ def _initial(initial: Any) -> Dict[str, Any]:
 def _registration(value: Any) -> Tuple[np.ndarray, np.ndarray]:
     matrix = as_float_array("initial", value)
     if matrix.shape != (4, 4):
-        raise invalid("initial", f"registration: expected a 4x4 transform, got shape {matrix.shape}")
+        raise invalid(
+            "initial", f"registration: expected a 4x4 transform, got shape {matrix.shape}"
+        )
     rotation = matrix[:3, :3]
     if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
         raise invalid("initial", "registration: its upper-left 3x3 is not a rotation")
@@ -339,10 +351,20 @@ def _blocks(
             [f"marker_offset.{a}" for a in "xyz"],
         ),
         "marker_rotation": block(
-            "marker_rotation", np.zeros(3), -np.inf, np.inf, 1.0, [f"marker_rotation.{a}" for a in "xyz"]
+            "marker_rotation",
+            np.zeros(3),
+            -np.inf,
+            np.inf,
+            1.0,
+            [f"marker_rotation.{a}" for a in "xyz"],
         ),
         "tendon_offset": block(
-            "tendon_offset", float(initial.get("tendon_offset", 0.0)), -np.inf, np.inf, 10.0, ["tendon_offset"]
+            "tendon_offset",
+            float(initial.get("tendon_offset", 0.0)),
+            -np.inf,
+            np.inf,
+            10.0,
+            ["tendon_offset"],
         ),
         "rest_length": block(
             "rest_length",
@@ -354,7 +376,9 @@ def _blocks(
         ),
         "spring_radius": block(
             "spring_radius",
-            _per_segment_value(arm, "spring_radius", initial.get("spring_radius", arm.spring_radius)),
+            _per_segment_value(
+                arm, "spring_radius", initial.get("spring_radius", arm.spring_radius)
+            ),
             1e-6,
             np.inf,
             np.maximum(arm.spring_radius, 1.0),
@@ -428,12 +452,16 @@ def _model(
     arm._core.check_options(lengths, workspace)
     loaded = gravity is not None or any(d.tip_force is not None for d in settings)
     if loaded and lengths != "exact":
-        raise invalid("lengths", "tip loads and gravity need lengths='exact' (the loaded equilibrium)")
+        raise invalid(
+            "lengths", "tip loads and gravity need lengths='exact' (the loaded equilibrium)"
+        )
     g = None if gravity is None else as_float_array("gravity", gravity).reshape(3)
     if g is not None and not np.all(np.isfinite(g)):
         raise invalid("gravity", "expected three finite values, m/s^2")
     registration0 = (
-        _registration(initial["registration"])[0] if "registration" in initial else np.array([1.0, 0, 0, 0])
+        _registration(initial["registration"])[0]
+        if "registration" in initial
+        else np.array([1.0, 0, 0, 0])
     )
     marker0 = (
         _unit_quaternion("marker_rotation", initial["marker_rotation"])
@@ -460,7 +488,9 @@ def _guess_registration(model: Model) -> None:
     points, measured, turns = [], [], []
     try:
         for s, data in enumerate(model.settings):
-            seen = model.predict(values, values["stiffness"][s], data.tendon_length, data.tip_force, False)
+            seen = model.predict(
+                values, values["stiffness"][s], data.tendon_length, data.tip_force, False
+            )
             if data.quaternion is not None:
                 turns.append(rot.multiply(data.quaternion, rot.conjugate(seen["quaternion"])))
             if data.position is not None:
@@ -560,7 +590,9 @@ def _search(
             loose = dict(options, ftol=_SCREEN, max_nfev=_SCREEN_EVALUATIONS)
             trial = _solve(model, start, start, loose)
             x, cost = trial.x, float(trial.cost)
-        candidates.append((cost, attempt, x, start, model.registration0.copy(), model.marker0.copy()))
+        candidates.append(
+            (cost, attempt, x, start, model.registration0.copy(), model.marker0.copy())
+        )
     candidates.sort(key=lambda item: (item[0], item[1]))
     best, best_state = None, None
     for _, _, x, start, registration0, marker0 in candidates[:_FINISHED]:
@@ -648,18 +680,33 @@ def calibrate(
     start_values = _initial(initial)
     if loss not in _LOSSES:
         raise invalid("loss", f"got {loss!r}, allowed: {', '.join(map(repr, _LOSSES))}")
-    if isinstance(n_starts, (bool, np.bool_)) or not isinstance(n_starts, (int, np.integer)) or n_starts < 1:
+    if (
+        isinstance(n_starts, (bool, np.bool_))
+        or not isinstance(n_starts, (int, np.integer))
+        or n_starts < 1
+    ):
         raise invalid("n_starts", f"expected an integer >= 1, got {n_starts!r}")
     if not isinstance(arm, Arm):
         raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
     low, high = spring_bounds(arm, k_min, k_max)
     stiffness = _stiffness_start(arm, start_values.get("stiffness"), len(settings), low, high)
     model = _model(
-        arm, settings, free_names, sigma_values, lengths, workspace, gravity, start_values, low, high, stiffness
+        arm,
+        settings,
+        free_names,
+        sigma_values,
+        lengths,
+        workspace,
+        gravity,
+        start_values,
+        low,
+        high,
+        stiffness,
     )
     if model.theta().size == 0:
         raise invalid(
-            "k_max", "equals k_min for every spring and nothing else is free: there is nothing to fit"
+            "k_max",
+            "equals k_min for every spring and nothing else is free: there is nothing to fit",
         )
     options = dict(loss=loss, f_scale=3.0, max_nfev=max_nfev)
     rng = np.random.default_rng(seed)
@@ -687,7 +734,9 @@ def calibrate(
             "tendon for them): narrow the bounds or pass `initial`",
         )
     uncertainty = analyse(model, theta, jac)
-    return _result(model, theta, residual, uncertainty, best, estimate, single, free_names)
+    return _result(
+        model, theta, residual, uncertainty, best, estimate, single, free_names, loss != "linear"
+    )
 
 
 def _result(
@@ -699,6 +748,7 @@ def _result(
     estimated: bool,
     single: bool,
     free: Tuple[str, ...],
+    robust: bool,
 ) -> Calibration:
     values = model.unpack(theta)
     q_reg, t = model.registration(values)
@@ -716,7 +766,7 @@ def _result(
         "spring_law": values["spring_law"],
     }
     by_kind: Dict[str, List[np.ndarray]] = {}
-    for s, kind, rows in model.rows():
+    for _, kind, rows in model.rows():
         by_kind.setdefault(kind, []).append(residual[rows] * model.sigma[kind])
     residuals: Dict[str, np.ndarray] = {}
     rms: Dict[str, float] = {}
@@ -733,10 +783,16 @@ def _result(
             residuals["force_N"] = joined
             rms["force_N"] = float(np.sqrt(np.mean(joined**2)))
         if not estimated:
-            whitened = float(np.sqrt(np.mean((joined / model.sigma[kind]) ** 2)))
-            if whitened > _TOO_LARGE:
+            whitened = joined / model.sigma[kind]
+            # A robust loss expects outliers: judge its residuals by their median spread.
+            size, measure = (
+                (float(np.sqrt(np.mean(whitened**2))), "RMS per component")
+                if robust is False
+                else (1.4826 * float(np.median(np.abs(whitened))), "median absolute, scaled")
+            )
+            if size > _TOO_LARGE:
                 warnings.warn(
-                    f"{kind} residuals are {whitened:.1f} sigma (RMS per component): sigma "
+                    f"{kind} residuals are {size:.1f} sigma ({measure}): sigma "
                     "is too small or the model misses something (free more parameters, "
                     "check units and frames)",
                     UserWarning,
@@ -794,14 +850,18 @@ def _planned(plan: Any) -> Tuple[np.ndarray, Optional[np.ndarray], Tuple[str, ..
     if isinstance(plan, Mapping):
         unknown = set(plan) - {"tendon_length", "tip_force", "measure"}
         if unknown:
-            raise invalid("plan", f"unknown keys {sorted(unknown)}; allowed tendon_length, tip_force, measure")
+            raise invalid(
+                "plan", f"unknown keys {sorted(unknown)}; allowed tendon_length, tip_force, measure"
+            )
         if "tendon_length" not in plan:
             raise invalid("plan", "needs 'tendon_length' (mm, one per planned sample)")
         tendon = as_float_array("plan", plan["tendon_length"]).reshape(-1)
         tip = plan.get("tip_force")
-        tip_force = None if tip is None else np.broadcast_to(
-            as_float_array("plan", tip), (tendon.size, 3)
-        ).copy()
+        tip_force = (
+            None
+            if tip is None
+            else np.broadcast_to(as_float_array("plan", tip), (tendon.size, 3)).copy()
+        )
         measure = plan.get("measure", ("position", "orientation"))
         measure = (measure,) if isinstance(measure, str) else tuple(measure)
         bad = [kind for kind in measure if kind not in KINDS]
@@ -853,7 +913,9 @@ def expected_uncertainty(
     try:
         k = np.broadcast_to(k, shape).copy()
     except ValueError:
-        raise invalid("stiffness", f"expected shape {shape[1:]} or {shape}, got {k.shape}") from None
+        raise invalid(
+            "stiffness", f"expected shape {shape[1:]} or {shape}, got {k.shape}"
+        ) from None
     if not np.all(np.isfinite(k) & (k > 0)):
         raise invalid("stiffness", "expected finite values > 0 N/mm")
     initial: Dict[str, Any] = {"stiffness": k}

@@ -1,9 +1,7 @@
 """Spring laws (issue 16): the force of a spring of tunable stiffness 1 N/mm against its
 compression, for springs that are not linear (the paper's TPU springs; its first future work).
-
-Status: the laws are defined, validated and evaluated here; ``Arm(spring_law=...)`` and the
-loaded, nonlinear equilibrium that uses them are not built yet.
-"""
+``Arm(spring_law=...)`` uses them in every mode that takes ``lengths="exact"``; ``calibrate``
+can fit a polynomial law's coefficients."""
 
 from __future__ import annotations
 

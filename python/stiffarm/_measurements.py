@@ -52,7 +52,8 @@ class Measurements:
         quaternion: ``(n, 4)`` the tracked body's orientation ``[w, x, y, z]`` in the
             tracker's frame, or None. Stored as given; rows far from unit norm, or that look
             like ``[x, y, z, w]``, are warned about.
-        tendon_force: ``(n,)`` N, or None.
+        tendon_force: ``(n,)`` the tendon's tension, N (positive; a slack tendon's noisy
+            readings may dip below 0), or None.
         tip_force: ``(n, 3)`` a known force on the end effector (N, tracker's frame), or None.
 
     Positions whose spread looks like metres (under 1 mm over all samples, every coordinate
@@ -80,6 +81,16 @@ class Measurements:
         self._warn_implausible()
 
     def _warn_implausible(self) -> None:
+        if self.tendon_force is not None and np.median(self.tendon_force) < 0:
+            # A noisy load cell reads a little below 0 at a slack tendon; mostly negative
+            # readings are a sign convention (the library's tension is positive).
+            warnings.warn(
+                "tendon_force: most samples are negative; the library's tendon tension is "
+                "positive (a tendon only pulls): flip the sign if your load cell reads "
+                "tension as negative",
+                UserWarning,
+                stacklevel=3,
+            )
         if self.position is not None and len(self.position) > 1:
             spread = float(np.ptp(self.position, axis=0).max())
             if spread < 1.0 and float(np.abs(self.position).max()) < 5.0:

@@ -117,11 +117,7 @@ class Model:
         self.registration0, self.marker0 = rotations
         self._arms: Dict[tuple, Arm] = {}
         self.kinds = [
-            [
-                kind
-                for kind in KINDS
-                if getattr(data, _FIELDS[kind]) is not None
-            ]
+            [kind for kind in KINDS if getattr(data, _FIELDS[kind]) is not None]
             for data in self.settings
         ]
 

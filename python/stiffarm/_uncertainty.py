@@ -5,10 +5,10 @@ in words.
 The whitened Jacobian ``J`` (rows: data over sigma; columns: parameters, each scaled by its
 typical size) is split by its singular values: directions with ``s`` above the Jacobian's noise
 floor (``1e-10 s_max``, ``1e-7 s_max`` with differenced geometry columns) are identifiable,
-the rest form the null space (held only by the fit's weak pull towards its start). ``cov = V_r S_r^-2 V_r^T`` (scaled back), the
-covariance of the identifiable part. A quantity ``c(theta)`` is identifiable when its gradient
-has no component in the null space; its standard error is ``sqrt(g^T cov g)``, and ``inf``
-otherwise.
+the rest form the null space (held only by the fit's weak pull towards its start).
+``cov = V_r S_r^-2 V_r^T`` (scaled back) is the covariance of the identifiable part. A
+quantity ``c(theta)`` is identifiable when its gradient has no component in the null space;
+its standard error is ``sqrt(g^T cov g)``, and ``inf`` otherwise.
 """
 
 from __future__ import annotations
@@ -108,9 +108,7 @@ def _orthonormal(vectors: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
     return u[:, s > tolerance * max(1.0, s.max(initial=0.0))]
 
 
-def _ring_quantities(
-    model: Model, values: Dict[str, np.ndarray]
-) -> List[Tuple[int, int, dict]]:
+def _ring_quantities(model: Model, values: Dict[str, np.ndarray]) -> List[Tuple[int, int, dict]]:
     """Per setting and segment: the ring's ``A``, ``b``, ``u = A^-1 b``, axial stiffness and
     the gradients of each in the ring's stiffnesses, and its harmonic matrix."""
     angles = model.arm_for(values).spring_angles
@@ -227,8 +225,14 @@ def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertaint
             )
     for s, i, ring in rings:
         e = ring["e"]
-        offer(f"axial_stiffness{where(s, i)}", ring["axial"], lift(s, i, ring["axial_grad"]), "N/mm")
-        for label, column in (("xx", e[:, 0] ** 2), ("xy", e[:, 0] * e[:, 1]), ("yy", e[:, 1] ** 2)):
+        offer(
+            f"axial_stiffness{where(s, i)}", ring["axial"], lift(s, i, ring["axial_grad"]), "N/mm"
+        )
+        for label, column in (
+            ("xx", e[:, 0] ** 2),
+            ("xy", e[:, 0] * e[:, 1]),
+            ("yy", e[:, 1] ** 2),
+        ):
             entry = {"xx": (0, 0), "xy": (0, 1), "yy": (1, 1)}[label]
             offer(f"A{where(s, i)}.{label}", ring["a"][entry], lift(s, i, column), "N/mm")
         for axis, label in enumerate("xy"):

@@ -167,12 +167,12 @@ def test_rank_follows_the_angular_harmonics():
 
 def test_a_calibration_under_tip_loads_sees_what_the_harmonics_allow():
     truth = _truth()
-    readings = sweep(cycles=1, shortest=60.0, points=30)
+    readings = sweep(cycles=2, shortest=60.0, points=45)
     rng = np.random.default_rng(3)
-    loads = rng.normal(0.0, 1.0, (readings.size, 3))
+    loads = rng.normal(0.0, 2.0, (readings.size, 3))
     data = observe(truth, readings, rng, tip_force=loads)
     fit = stiffarm.calibrate(
-        truth.arm, data, 0.2, 4.0, free=FREE, sigma=SIGMA, initial=truth.stiffness * 1.1
+        truth.arm, data, 0.2, 4.0, free=FREE, sigma=SIGMA, initial=truth.stiffness * 1.1, n_starts=1
     )
     assert fit.rank == 15 + 6 + 3  # harmonics 0-2 of three rings, the registration, the marker
     words = " ".join(fit.unidentifiable)
@@ -219,13 +219,11 @@ def test_several_stiffness_settings_share_the_geometry():
 
 def test_a_motive_csv_round_trip_calibrates_the_same(tmp_path):
     truth = _truth()
-    readings = sweep(cycles=1, shortest=40.0)
+    readings = sweep(shortest=35.0)
     data = observe(truth, readings, np.random.default_rng(8))
     path = tmp_path / "take.csv"
     time = np.arange(readings.size) / 120.0
-    write_motive(
-        path, {"arm": (time, data.position / 1000.0, data.quaternion[:, [1, 2, 3, 0]])}
-    )
+    write_motive(path, {"arm": (time, data.position / 1000.0, data.quaternion[:, [1, 2, 3, 0]])})
     take = stiffarm.io.read_motive_csv(path)
     read = stiffarm.Measurements(readings, position=take.position, quaternion=take.quaternion)
     np.testing.assert_allclose(read.position, data.position, rtol=1e-12)
@@ -295,22 +293,29 @@ def test_the_encoder_zero_is_fitted():
 
 def test_a_polynomial_spring_law_is_fitted_with_tip_loads():
     law = stiffarm.SpringLaw.polynomial([0.02])
-    arm = stiffarm.Arm(3, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0, spring_law=law)
+    arm = stiffarm.Arm(
+        3, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0, spring_law=law
+    )
     truth = Truth(arm=arm, stiffness=_truth().stiffness)
     readings = sweep(cycles=2, shortest=45.0, points=30)
     rng = np.random.default_rng(15)
     data = observe(truth, readings, rng, tip_force=rng.normal(0, 1.5, (readings.size, 3)))
     nominal = stiffarm.Arm(3, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
-    fit = stiffarm.calibrate(
-        nominal,
-        data,
-        0.2,
-        4.0,
-        free=FREE + ("spring_law",),
-        sigma=SIGMA,
-        initial={"stiffness": truth.stiffness * 1.1, "spring_law": [0.0]},
-        n_starts=1,
-    )
+    # A nonlinear law makes every spring visible in principle (its energy is no longer
+    # quadratic in the ring's harmonics), but the harmonics above the 2nd only weakly: their
+    # best fit to one noise draw lands on the bounds, and the fit says so.
+    with pytest.warns(UserWarning, match="ended on a bound"):
+        fit = stiffarm.calibrate(
+            nominal,
+            data,
+            0.2,
+            4.0,
+            free=FREE + ("spring_law",),
+            sigma=SIGMA,
+            initial={"stiffness": truth.stiffness * 1.1, "spring_law": [0.0]},
+            n_starts=1,
+        )
+    assert fit.rank == fit.uncertainty.n_parameters
     c = fit.uncertainty.combination("spring_law[0]")
     assert abs(c.value - 0.02) < 3 * c.stderr and c.stderr < 0.01
     assert fit.arm.spring_law[0] == stiffarm.SpringLaw.polynomial([c.value])

@@ -1,6 +1,8 @@
 """Lab data in (issue 17, first part): OptiTrack Motive CSV exports and pandas DataFrames into
 ``stiffarm.Measurements``. The tests write their own files in Motive's format."""
 
+import warnings
+
 import numpy as np
 import pytest
 import stiffarm
@@ -97,6 +99,12 @@ def test_measurements_validate_and_warn():
         stiffarm.Measurements(sweep, quaternion=identity_xyzw)
     with pytest.warns(UserWarning, match="not unit"):
         stiffarm.Measurements(sweep, quaternion=np.tile([2.0, 0, 0, 0], (6, 1)))
+    with pytest.warns(UserWarning, match="most samples are negative"):
+        stiffarm.Measurements(sweep, tendon_force=-np.ones(6))
+    # A slack tendon's noisy load cell dips below 0: that is data, not an error.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        stiffarm.Measurements(sweep, tendon_force=[0.5, 0.3, 0.1, 0.02, -0.01, 0.0])
     data = stiffarm.Measurements(sweep, tendon_force=np.ones(6))
     assert not data.tendon_length.flags.writeable
 

@@ -52,13 +52,17 @@ def test_reachable_is_split_by_what_it_holds():
     assert isinstance(several, stiffarm.ReachableSample) and several.samples.shape == (50, 3)
 
 
-def test_fit_result_indexes_like_optimize_result():
+def test_a_calibration_names_its_parts():
     arm = paper.hardware_segment()
     tendon = np.linspace(30.0, 15.0, 6)
-    data = arm.forward(paper.FIG3_STIFFNESS, tendon).position
-    fit = stiffarm.fit_stiffness(arm, tendon, data, 0.3, 3.0, n_starts=1)
-    assert fit["x"] is fit.x and "rms_mm" in fit.keys()
-    assert repr(fit).startswith("FitResult(success=")
+    positions = arm.forward(paper.FIG3_STIFFNESS, tendon, "exact", "exact").position
+    data = stiffarm.Measurements(tendon, position=positions)
+    fit = stiffarm.calibrate(arm, data, 0.3, 3.0, sigma={"position": 0.01}, n_starts=1)
+    assert repr(fit).startswith(f"Calibration(1 segment, 1 setting, rank {fit.rank} of 6, rms ")
+    assert fit.stiffness.shape == (1, 6) and set(fit.rms) == {"position_mm"}
+    np.testing.assert_array_equal(fit.registration, np.eye(4))  # not free: the base frame
+    with pytest.raises(AttributeError, match="no attribute 'colour'"):
+        getattr(fit, "colour")  # noqa: B009
 
 
 def test_controller_settings_are_read_only():

@@ -268,14 +268,14 @@ def test_validation_gaps_of_the_inverse_problems():
     with pytest.raises(stiffarm.StiffarmError, match="tendon_length"):
         stiffarm.reachable(segment, 0.05, 2.0, np.array([4.6, 3.0]))
     sweep = np.linspace(9.0, 5.0, 4)
-    data = segment.forward(np.full(6, 0.5), sweep).position
+    data = stiffarm.Measurements(sweep, position=segment.forward(np.full(6, 0.5), sweep).position)
     for keywords, argument in (
         (dict(initial=np.full(6, np.nan)), "initial"),
         (dict(loss="foo"), "loss"),
-        (dict(weights=np.zeros(4)), "weights"),
+        (dict(sigma={"position": 0.0}), "sigma"),
     ):
         with pytest.raises(stiffarm.StiffarmError, match=argument):
-            stiffarm.fit_stiffness(segment, sweep, data, 0.05, 2.0, **keywords)
+            stiffarm.calibrate(segment, data, 0.05, 2.0, **keywords)
 
 
 def test_a_huge_ring_offset_keeps_the_ring_distinct():

@@ -269,12 +269,16 @@ BATTERY = [
         r"n_directions: expected an integer >= 3, got 1.5",
     ),
     (
-        "negative measured tendon forces",
-        lambda: stiffarm.fit_stiffness(
-            SEGMENT, [5.0], [[0.0, 0.0, 5.0]], 0.05, 2.0, tendon_forces=[-1.0]
+        "a calibration freeing an unknown parameter",
+        lambda: stiffarm.calibrate(
+            SEGMENT,
+            stiffarm.Measurements([5.0], position=[[0.0, 0.0, 5.0]]),
+            0.05,
+            2.0,
+            free=("stiffness", "colour"),
         ),
         stiffarm.StiffarmError,
-        r"tendon_forces: expected finite values >= 0",
+        r"free: unknown parameters \['colour'\]",
     ),
 ]
 

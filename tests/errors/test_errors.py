@@ -89,7 +89,8 @@ def test_python_side_errors_join_the_hierarchy(table1_arm):
     assert info.value.argument == "target"
 
 
-def test_fit_stiffness_checks_its_options_before_fitting():
+def test_calibrate_checks_its_options_before_fitting():
     arm = paper.hardware_segment()
+    data = stiffarm.Measurements([20.0], position=[[0.0, 0.0, 20.0]])
     with pytest.raises(stiffarm.InvalidOptionError):
-        stiffarm.fit_stiffness(arm, [20.0], [[0.0, 0.0, 20.0]], 0.5, 2.0, lengths="approx")
+        stiffarm.calibrate(arm, data, 0.5, 2.0, lengths="approx")

@@ -1,4 +1,5 @@
-"""Inverse problems: the direct stiffness solve, the reachable workspace, identification."""
+"""Inverse problems: the direct stiffness solve and the reachable workspace (identification from
+measurements is in ``tests/calibration``)."""
 
 import numpy as np
 import pytest
@@ -11,24 +12,6 @@ LOW, HIGH = 0.3, 1.2
 @pytest.fixture(scope="module")
 def segment():
     return paper.control_segment()
-
-
-def _effective_axial(arm, stiffness):
-    """K_eff = K_eq - b^T A^-1 b per segment (DESIGN.md): the axial stiffness of a freely
-    bending segment."""
-    g, k_eq = _ring_invariants(arm, stiffness)
-    theta = arm.spring_angles
-    b = np.einsum("nv,nvi->ni", stiffness, np.stack([np.cos(theta), np.sin(theta)], axis=-1))
-    return k_eq - np.einsum("ni,ni->n", b, g)
-
-
-def _ring_invariants(arm, stiffness):
-    """What a tendon sweep identifies: each ring's bending vector A^-1 b, and K_eq = sum k."""
-    theta = arm.spring_angles  # (n_segments, n_springs)
-    e = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-    a = np.einsum("nv,nvi,nvj->nij", stiffness, e, e)
-    b = np.einsum("nv,nvi->ni", stiffness, e)
-    return np.linalg.solve(a, b[..., None])[..., 0], stiffness.sum(axis=1)
 
 
 @pytest.mark.parametrize("seed", range(20))
@@ -139,123 +122,6 @@ def test_three_segment_unreachable_reports_a_distance():
     assert info.value.distance > 1.0
 
 
-@pytest.mark.parametrize("n_segments", [1, 3])
-def test_noise_free_identification_recovers_what_is_identifiable(n_segments):
-    arm = paper.hardware_segment() if n_segments == 1 else paper.hardware_arm()
-    rng = np.random.default_rng(7)
-    truth = rng.uniform(0.4, 2.5, (n_segments, 6))
-    sweep = np.linspace(30, 12, 30) if n_segments == 1 else np.linspace(90, 35, 40)
-    clean = arm.forward(truth, sweep)
-    fit = stiffarm.fit_stiffness(arm, sweep, clean.position, 0.1, 5.0, regularization=1e-7)
-    assert fit.success and fit.scale_pinned
-    assert fit.rank == 3 * n_segments - 1
-    assert fit.rms_mm < 1e-5
-    g_true, keq_true = _ring_invariants(arm, truth)
-    g_fit, keq_fit = _ring_invariants(arm, fit.x)
-    np.testing.assert_allclose(g_fit, g_true, rtol=1e-3, atol=1e-5)
-    np.testing.assert_allclose(keq_fit / keq_fit.sum(), keq_true / keq_true.sum(), rtol=1e-3)
-    assert fit.x.mean() == pytest.approx(np.full_like(truth, 2.55).mean(), rel=1e-6)
-    # With the tendon force the absolute scale follows too.
-    forced = stiffarm.fit_stiffness(
-        arm, sweep, clean.position, 0.1, 5.0, regularization=1e-7, tendon_forces=clean.tendon_force
-    )
-    # The tendon force is the tension of the pose, -dE/dl_t (issue 12): beyond the scale it
-    # carries each bent segment's relaxed axial stiffness (K_eff = K_eq - b^T A^-1 b, and the
-    # plate limit's share where it binds), so it fixes more than the one scale factor that
-    # Eq. 18's springs-in-series value did.
-    assert not forced.scale_pinned and forced.rank > 3 * n_segments - 1
-    np.testing.assert_allclose(forced.tendon_force_residuals, 0.0, atol=1e-6)
-    np.testing.assert_allclose(_ring_invariants(arm, forced.x)[1], keq_true, rtol=1e-3)
-
-
-@pytest.mark.parametrize("n_segments", [1, 3])
-def test_identification_with_noise(n_segments):
-    arm = paper.hardware_segment() if n_segments == 1 else paper.hardware_arm()
-    rng = np.random.default_rng(11)
-    truth = rng.uniform(0.4, 2.5, (n_segments, 6))
-    sweep = np.linspace(30, 12, 30) if n_segments == 1 else np.linspace(90, 35, 40)
-    clean = arm.forward(truth, sweep)
-    noisy = clean.position + rng.normal(0.0, 0.5, clean.position.shape)
-    fit = stiffarm.fit_stiffness(arm, sweep, noisy, 0.1, 5.0)
-    truth_rms = np.sqrt(np.mean(np.sum((noisy - clean.position) ** 2, axis=1)))
-    # At least as good as the truth on the data, and the trajectory within the noise level.
-    assert fit.rms_mm <= truth_rms + 1e-3
-    model = arm.forward(fit.x, sweep).position
-    assert np.sqrt(np.mean(np.sum((model - clean.position) ** 2, axis=1))) < 0.5
-    forces = clean.tendon_force * (1 + rng.normal(0.0, 0.01, sweep.size))
-    forced = stiffarm.fit_stiffness(arm, sweep, noisy, 0.1, 5.0, tendon_forces=forces)
-    if n_segments == 1:
-        # One segment bending freely pulls with F = K_eff (l0 - d), K_eff = K_eq - b^T A^-1 b
-        # (the tension of the pose, -dE/dl_t): K_eff follows from the forces alone, to about
-        # their noise.
-        assert _effective_axial(arm, forced.x)[0] == pytest.approx(
-            _effective_axial(arm, truth)[0], rel=0.01
-        )
-
-
-def test_robust_loss_resists_outliers():
-    arm = paper.hardware_segment()
-    rng = np.random.default_rng(2)
-    truth = rng.uniform(0.4, 2.5, (1, 6))
-    sweep = np.linspace(30, 12, 30)
-    clean = arm.forward(truth, sweep).position
-    data = clean + rng.normal(0, 0.05, clean.shape)
-    data[::7] += 5.0  # gross outliers
-    plain = stiffarm.fit_stiffness(arm, sweep, data, 0.1, 5.0)
-    robust = stiffarm.fit_stiffness(arm, sweep, data, 0.1, 5.0, loss="soft_l1", f_scale=0.1)
-    error = lambda fit: np.sqrt(
-        np.mean(np.sum((arm.forward(fit.x, sweep).position - clean) ** 2, 1))
-    )  # noqa: E731
-    assert error(robust) < 0.5 * error(plain)
-
-
-def test_fit_bad_input():
-    arm = paper.hardware_segment()
-    with pytest.raises(ValueError, match="positions: expected shape"):
-        stiffarm.fit_stiffness(arm, [20.0, 15.0], np.zeros((3, 3)), 0.1, 5.0)
-    with pytest.raises(ValueError, match="weights"):
-        stiffarm.fit_stiffness(arm, [20.0, 15.0], np.zeros((2, 3)), 0.1, 5.0, weights=[1, -1])
-
-
-def test_a_missing_optional_dependency_says_how_to_install_it(monkeypatch):
-    import sys
-
-    monkeypatch.setitem(sys.modules, "scipy.optimize", None)  # as if SciPy were absent
-    with pytest.raises(
-        ImportError, match=r"fit_stiffness needs scipy: pip install 'stiffarm\[fit\]'"
-    ):
-        stiffarm.fit_stiffness(paper.hardware_segment(), [20.0], [[0.0, 0.0, 20.0]], 0.1, 5.0)
-
-
-def test_fit_in_exact_mode_across_the_plate_limit():
-    # Issue 12: a sweep that reaches the plate limit, fitted with lengths='exact' (default
-    # workspace 'exact'): the whole-arm Jacobian exists there now. Positions and forces of the
-    # true exact model are reproduced.
-    arm = paper.hardware_segment()
-    truth = np.array([[1.93, 0.83, 0.62, 0.50, 0.60, 0.60]])
-    sweep = np.linspace(30.0, 9.0, 25)
-    clean = arm.forward(truth, sweep, lengths="exact", workspace="exact")
-    assert clean.at_limit[:, 0].sum() >= 5
-    fit = stiffarm.fit_stiffness(
-        arm,
-        sweep,
-        clean.position,
-        0.1,
-        5.0,
-        lengths="exact",
-        tendon_forces=clean.tendon_force,
-        regularization=1e-7,
-        n_starts=3,
-    )
-    assert fit.success
-    assert fit.rms_mm < 1e-4
-    np.testing.assert_allclose(fit.tendon_force_residuals, 0.0, atol=1e-4)
-    with pytest.raises(ValueError, match="workspace"):
-        stiffarm.fit_stiffness(
-            arm, sweep, clean.position, 0.1, 5.0, lengths="exact", workspace="project"
-        )
-
-
 def test_one_segment_inverse_with_a_thick_top_plate():
     # The target is the top plate's outer face: solve_stiffness and reachable map it to the
     # chord (closed form, DESIGN: face + t z is parallel to the chord) and back.
@@ -300,17 +166,6 @@ def test_solver_arguments_are_validated():
         paper.hardware_segment().energy_landscape(paper.FIG3_STIFFNESS, -1, 20.0, 0.0, 0.0)
 
 
-# An independent review found this defect (the test failed before its fix).
-def test_fit_validates_its_data():
-    arm = paper.hardware_segment()
-    sweep = np.linspace(30, 12, 5)
-    positions = arm.forward(paper.FIG3_STIFFNESS, sweep).position
-    with pytest.raises(ValueError, match="tendon_forces"):
-        stiffarm.fit_stiffness(arm, sweep, positions, 0.1, 5.0, tendon_forces=np.full(5, np.nan))
-    with pytest.raises(ValueError, match="at least one pose"):
-        stiffarm.fit_stiffness(arm, [], np.zeros((0, 3)), 0.1, 5.0)
-
-
 # Issue 14: hostile probes of the inverse problems.
 
 
@@ -319,49 +174,6 @@ def test_equal_bounds_give_a_distance_not_nan():
     with pytest.raises(stiffarm.UnreachableError) as info:
         stiffarm.solve_stiffness(segment, [2.0, 0.0, 5.0], 0.5, 0.5)
     assert np.isfinite(info.value.distance) and info.value.distance > 0
-
-
-def test_fit_survives_starts_without_a_pose():
-    # Table I II over 90 -> 21 mm with bounds 0.3-3: some random starts have no pose at the
-    # short end (Eq. 18); seed 2 failed in the Jacobian callback and blamed tendon_length.
-    arm = paper.hardware_arm()
-    sweep = np.linspace(90.0, 21.0, 12)
-    data = arm.forward(paper.TABLE1["II"], sweep).position
-    fit = stiffarm.fit_stiffness(arm, sweep, data, 0.3, 3.0, n_starts=8, seed=2)
-    # A local fit of 18 stiffnesses to 12 poses: what matters is that it returns at all.
-    assert fit.success and fit.rms_mm < 0.5
-
-
-def test_fit_holds_springs_whose_bounds_are_equal():
-    arm = paper.hardware_segment()
-    sweep = np.linspace(30.0, 15.0, 8)
-    data = arm.forward(paper.FIG3_STIFFNESS, sweep).position
-    low = np.full(6, 0.3)
-    high = np.full(6, 3.0)
-    low[0] = high[0] = paper.FIG3_STIFFNESS[0]
-    fit = stiffarm.fit_stiffness(arm, sweep, data, low, high, n_starts=2)
-    assert fit.x[0, 0] == paper.FIG3_STIFFNESS[0] and fit.rms_mm < 1e-3
-    with pytest.raises(stiffarm.StiffarmError, match="nothing to fit"):
-        stiffarm.fit_stiffness(arm, sweep, data, 1.0, 1.0)
-
-
-@pytest.mark.parametrize(
-    "keywords, argument",
-    [
-        (dict(regularization=np.nan), "regularization"),
-        (dict(regularization=-1.0), "regularization"),
-        (dict(force_weight=np.nan), "force_weight"),
-        (dict(tendon_forces=-np.ones(4)), "tendon_forces"),
-        (dict(n_starts=-1), "n_starts"),
-        (dict(n_starts=1.5), "n_starts"),
-    ],
-)
-def test_fit_validates_its_weights(keywords, argument):
-    arm = paper.hardware_segment()
-    sweep = np.linspace(30.0, 15.0, 4)
-    data = arm.forward(paper.FIG3_STIFFNESS, sweep).position
-    with pytest.raises(stiffarm.StiffarmError, match=argument):
-        stiffarm.fit_stiffness(arm, sweep, data, 0.3, 3.0, **keywords)
 
 
 def test_reachable_leaves_out_samples_without_a_pose():

@@ -3,6 +3,7 @@ minimum of the total potential (``reference_loaded``), its special cases, hand p
 tip stiffness against central differences of ``forward``, and what is refused."""
 
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -379,40 +380,34 @@ def test_the_jacobian_under_loads_and_laws_is_the_central_differences(case):
     assert plain.position_by_tip_force is None and plain.tendon_force_by_tip_force is None
 
 
-def test_fitting_uses_the_nonlinear_jacobian_unchanged():
-    """``fit_stiffness`` on an arm with a stiffening law (its Jacobian now by implicit
+def test_calibration_uses_the_nonlinear_jacobian_unchanged():
+    """``calibrate`` on an arm with a stiffening law (its Jacobian by implicit
     differentiation): noise-free positions and forces of a tendon sweep are explained to a
     micrometre. A nonlinear law also identifies more of the rings than the linear one (whose
     bending sees each ring only through A^-1 b)."""
-    arm = stiffarm.Arm(3, plate_radius=63.0, spring_law=SpringLaw.polynomial([0.03]))
+    sigma = {"position": 0.001, "force": 0.001}
     sweep = np.linspace(93.0, 33.0, 30)
-    clean = arm.forward(TABLE1_II, sweep, **EXACT)
-    fit = stiffarm.fit_stiffness(
-        arm,
-        sweep,
-        clean.position,
-        k_min=0.3,
-        k_max=3.0,
-        tendon_forces=clean.tendon_force,
-        lengths="exact",
+
+    def fit(arm):
+        clean = arm.forward(TABLE1_II, sweep, **EXACT)
+        data = stiffarm.Measurements(
+            sweep, position=clean.position, tendon_force=clean.tendon_force
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # weak higher harmonics may end on a bound
+            result = stiffarm.calibrate(
+                arm, data, 0.3, 3.0, sigma=sigma, initial=TABLE1_II * 1.05, n_starts=1
+            )
+        return result, clean
+
+    nonlinear, clean = fit(
+        stiffarm.Arm(3, plate_radius=63.0, spring_law=SpringLaw.polynomial([0.03]))
     )
-    assert fit.success
-    predicted = arm.forward(fit.stiffness, sweep, **EXACT)
+    predicted = nonlinear.arm.forward(nonlinear.stiffness, sweep, **EXACT)
     assert np.abs(predicted.position - clean.position).max() < 1e-3
     assert np.abs(predicted.tendon_force - clean.tendon_force).max() < 1e-3
-    linear = stiffarm.Arm(3, plate_radius=63.0)
-    linear_clean = linear.forward(TABLE1_II, sweep, **EXACT)
-    linear_fit = stiffarm.fit_stiffness(
-        linear,
-        sweep,
-        linear_clean.position,
-        k_min=0.3,
-        k_max=3.0,
-        tendon_forces=linear_clean.tendon_force,
-        lengths="exact",
-        n_starts=2,
-    )
-    assert fit.rank > linear_fit.rank
+    linear, _ = fit(stiffarm.Arm(3, plate_radius=63.0))
+    assert nonlinear.rank > linear.rank
 
 
 @pytest.mark.parametrize("plate", [63.0, 26.0])  # free, and segment 1 on its plate limit
@@ -517,8 +512,16 @@ def test_a_closed_segment_is_a_pose_with_and_without_loads():
     pull = dict(tip_force=[-10.0, 0.0, 0.0])
     opened = arm.forward(stiffness, tendon, **EXACT, **pull)
     assert opened.segment_lengths[0] > 0.2
-    position, lengths, _, potential = loaded.brute_force_loaded(
-        stiffness, 20.0, 8.0, 15.964, tendon, **pull
+    # SLSQP from an equal split stalls on the closed segment's bound with SciPy 1.17 (a
+    # potential 0.6 N mm higher): the reference keeps the lowest of a few fixed starts.
+    position, lengths, _, potential = min(
+        (
+            loaded.brute_force_loaded(
+                stiffness, 20.0, 8.0, 15.964, tendon, **pull, start_lengths=start
+            )
+            for start in (None, [1.0, 12.5, 13.5], [3.0, 12.0, 12.0])
+        ),
+        key=lambda result: result[3],
     )
     assert opened.potential <= potential + 1e-9 * abs(potential)
     np.testing.assert_allclose(opened.segment_lengths, lengths, atol=1e-4)
