@@ -271,7 +271,7 @@ def _law_coefficients(arm: Arm, initial: Dict[str, Any], free: Tuple[str, ...]) 
         return c
     laws = arm.spring_law
     if laws is not None and len(set(laws)) == 1 and laws[0].kind == "polynomial":
-        return np.array(laws[0]._parameters[0])
+        return np.array(laws[0].coefficients)
     if "spring_law" in free:
         raise invalid(
             "free",
@@ -537,10 +537,10 @@ def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict
     pull = PULL / scale
 
     def fun(theta: np.ndarray) -> np.ndarray:
-        return np.concatenate([model.residuals(theta, False)[0], pull * (theta - reference)])
+        return np.concatenate([model.residuals(theta), pull * (theta - reference)])
 
     def jac(theta: np.ndarray) -> np.ndarray:
-        return np.vstack([model.residuals(theta, True)[1], np.diag(pull)])
+        return np.vstack([model.linearise(theta)[1], np.diag(pull)])
 
     lower, upper = model.vector("lower"), model.vector("upper")
     return least_squares(
@@ -594,19 +594,18 @@ def _search(
             (cost, attempt, x, start, model.registration0.copy(), model.marker0.copy())
         )
     candidates.sort(key=lambda item: (item[0], item[1]))
-    best, best_state = None, None
-    for _, _, x, start, registration0, marker0 in candidates[:_FINISHED]:
+    finished = []
+    for _, attempt, x, start, registration0, marker0 in candidates[:_FINISHED]:
         model.registration0, model.marker0 = registration0, marker0
         trial = _solve(model, x, start, options)
-        if best is None or trial.cost < best.cost:
-            best, best_state, best_start = trial, (registration0, marker0), start
+        finished.append((float(trial.cost), attempt, trial, start, (registration0, marker0)))
+    _, _, best, best_start, best_state = min(finished, key=lambda item: (item[0], item[1]))
     model.lengths, model.workspace = final
     if screen != final:
         # From the closed form's optimum the exact model is a few steps away (crawling
         # along a sloppy valley there would cost 30x as much per step).
         model.registration0, model.marker0 = best_state
         best = _solve(model, best.x, best_start, options)
-    assert best is not None and best_state is not None
     return best, best_state
 
 
@@ -717,7 +716,7 @@ def calibrate(
     if estimate:
         for _ in range(2):
             theta = model.theta()
-            residual, jac = model.residuals(theta)
+            residual, jac = model.linearise(theta)
             rank = analyse(model, theta, jac).rank
             dof = max(residual.size - rank, 1) / residual.size
             for kind in {kind for _, kind, _ in model.rows()}:
@@ -726,7 +725,7 @@ def calibrate(
             best = _solve(model, theta, theta, options)
             model.set(best.x)
     theta = model.theta()
-    residual, jac = model.residuals(theta)
+    residual, jac = model.linearise(theta)
     if np.max(np.abs(residual)) >= PENALTY:
         raise invalid(
             "data",
@@ -976,4 +975,4 @@ def expected_uncertainty(
     except StiffarmError as error:
         raise invalid("plan", f"the guess has no pose at a planned sample: {error}") from error
     model.settings = settings
-    return analyse(model, theta, model.residuals(theta)[1])
+    return analyse(model, theta, model.linearise(theta)[1])

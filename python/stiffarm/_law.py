@@ -79,6 +79,11 @@ class SpringLaw:
         return cls._make(core, "table", points)
 
     @property
+    def coefficients(self) -> Tuple[float, ...]:
+        """A polynomial law's ``c`` (mm^-(j+1)); empty for the linear law and a table."""
+        return self._parameters[0] if self._kind == "polynomial" else ()
+
+    @property
     def kind(self) -> str:
         """``"linear"``, ``"polynomial"`` or ``"table"``."""
         return self._kind

@@ -22,7 +22,7 @@ geometry exists yet; step sizes in ``_STEP``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -91,7 +91,7 @@ class Block:
 class Model:
     """A calibration's model over ``settings`` (one :class:`Measurements` per stiffness
     setting): ``unpack(theta)`` gives every parameter by name, ``residuals(theta)`` the
-    whitened residual vector and its Jacobian."""
+    whitened residual vector and ``linearise(theta)`` its Jacobian too."""
 
     def __init__(
         self,
@@ -245,10 +245,10 @@ class Model:
         tendon = tendon_reading + values["tendon_offset"]
         base_force = None if tip_force is None else tip_force @ rotation
         loaded = base_force is not None or self.gravity is not None
-        options = dict(lengths=self.lengths, workspace=self.workspace)
+        options: Dict[str, Any] = dict(lengths=self.lengths, workspace=self.workspace)
         if loaded:
             options.update(tip_force=base_force, gravity=self.gravity)
-        tip = (arm.jacobian if derivatives else arm.forward)(stiffness, tendon, **options)
+        tip: Any = (arm.jacobian if derivatives else arm.forward)(stiffness, tendon, **options)
         p, q = np.atleast_2d(tip.position), np.atleast_2d(tip.quaternion)
         plate = rot.to_matrix(q)
         point = p + plate @ marker
@@ -274,7 +274,7 @@ class Model:
         position_omega = -rot.skew(seen) @ jl
         quaternion_omega = rot.right(body) @ rot.right(q_reg) @ _HALF @ jl
         force_omega = np.zeros((n, 3))
-        if base_force is not None:
+        if base_force is not None and tip_force is not None:
             # F_base = R^T F moves with the registration: dF_base/domega = R^T [F]x J_l.
             turn = rotation.T @ rot.skew(tip_force) @ jl
             point_f = tip.position_by_tip_force.reshape(n, 3, 3) + by_q @ (
@@ -317,34 +317,35 @@ class Model:
     def size(self) -> int:
         return self.rows()[-1][2].stop
 
-    def residuals(
-        self, theta: np.ndarray, jacobian: bool = True
-    ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
-        """The whitened residuals (model minus measured, over ``sigma``) and their Jacobian
-        in ``theta``; ``PENALTY`` residuals (and a zero Jacobian) where the model has no
-        pose for these parameters."""
+    def residuals(self, theta: np.ndarray) -> np.ndarray:
+        """The whitened residuals (model minus measured, over ``sigma``); ``PENALTY`` where the
+        model has no pose for these parameters."""
         try:
-            r, analytic = self._analytic(theta, jacobian)
+            return self._analytic(theta, False)[0]
         except StiffarmError:
-            return np.full(self.size(), PENALTY), (
-                np.zeros((self.size(), theta.size)) if jacobian else None
-            )
-        if not jacobian:
-            return r, None
+            return np.full(self.size(), PENALTY)
+
+    def linearise(self, theta: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """The whitened residuals and their Jacobian in ``theta`` (zero where the residuals are
+        the no-pose penalty)."""
+        try:
+            r, analytic = self._analytic(theta, True)
+        except StiffarmError:
+            return np.full(self.size(), PENALTY), np.zeros((self.size(), theta.size))
         assert analytic is not None
         slices = self._column_slices()
+        lower = self.vector("lower")
         for name in GEOMETRY:
             if name not in slices:
                 continue
             begin, end = slices[name]
-            lower = self.vector("lower")
             for column in range(begin, end):
                 step = _STEP[name] * max(1.0, abs(theta[column]))
                 plus, minus = theta.copy(), theta.copy()
                 plus[column] += step
                 minus[column] -= step
                 central = minus[column] >= lower[column]
-                if not central:
+                if not central:  # one-sided at a bound (a plate thickness of 0)
                     minus[column] = theta[column]
                 try:
                     r_plus = self._analytic(plus, False)[0]

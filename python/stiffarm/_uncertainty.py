@@ -178,7 +178,7 @@ def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertaint
     def fixes(gradient: np.ndarray) -> bool:
         g = gradient * scale
         size = np.linalg.norm(g)
-        return size > 0 and np.linalg.norm(null.T @ g) <= _IDENTIFIABLE * size
+        return bool(size > 0 and np.linalg.norm(null.T @ g) <= _IDENTIFIABLE * size)
 
     def error(gradient: np.ndarray) -> float:
         return float(np.sqrt(max(gradient @ cov @ gradient, 0.0)))
@@ -228,26 +228,22 @@ def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertaint
         offer(
             f"axial_stiffness{where(s, i)}", ring["axial"], lift(s, i, ring["axial_grad"]), "N/mm"
         )
-        for label, column in (
-            ("xx", e[:, 0] ** 2),
-            ("xy", e[:, 0] * e[:, 1]),
-            ("yy", e[:, 1] ** 2),
-        ):
-            entry = {"xx": (0, 0), "xy": (0, 1), "yy": (1, 1)}[label]
-            offer(f"A{where(s, i)}.{label}", ring["a"][entry], lift(s, i, column), "N/mm")
+        for label, (r, c) in (("xx", (0, 0)), ("xy", (0, 1)), ("yy", (1, 1))):
+            # dA_rc/dk_v = e_v,r e_v,c (Eq. 15)
+            offer(f"A{where(s, i)}.{label}", ring["a"][r, c], lift(s, i, e[:, r] * e[:, c]), "N/mm")
         for axis, label in enumerate("xy"):
             offer(f"b{where(s, i)}.{label}", ring["b"][axis], lift(s, i, e[:, axis]), "N/mm")
     units = _units(model)
     for column, name in enumerate(names):
-        unit = units[column]
-        offer(name, theta[column], np.eye(theta.size)[column], unit)
+        offer(name, theta[column], np.eye(theta.size)[column], units[column])
 
     stderr: Dict[str, np.ndarray] = {}
     for name in model.free:
-        at = model.index(name)
-        out = np.zeros(at.shape)
-        flat_out, flat_at = out.reshape(-1), at.reshape(-1)
-        for entry, column in enumerate(flat_at):
+        columns = model.index(name)
+        out = np.zeros(columns.shape)
+        flat_out, flat_at = out.reshape(-1), columns.reshape(-1)
+        for entry, position in enumerate(flat_at):
+            column = int(position)
             if column < 0:
                 continue
             unit = np.eye(theta.size)[column]
