@@ -135,11 +135,16 @@ class Calibration:
         tendon = as_float_array("tendon_length", tendon_length).reshape(-1)
         if not 0 <= setting < len(model.settings):
             raise invalid("setting", f"got {setting}, allowed 0..{len(model.settings) - 1}")
-        force = (
-            None
-            if tip_force is None
-            else np.broadcast_to(as_float_array("tip_force", tip_force), (tendon.size, 3))
-        )
+        force = None
+        if tip_force is not None:
+            given = as_float_array("tip_force", tip_force)
+            try:
+                force = np.broadcast_to(given, (tendon.size, 3))
+            except ValueError:
+                raise invalid(
+                    "tip_force",
+                    f"expected N of shape (3,) or ({tendon.size}, 3), got {given.shape}",
+                ) from None
         values = model.unpack(self._theta)
         seen = model.predict(values, values["stiffness"][setting], tendon, force, True)
         # The fit's own derivatives of a position residual, times sigma: dy/dtheta.
@@ -191,6 +196,10 @@ def _count(n: int, noun: str) -> str:
 # -- validation --------------------------------------------------------------------------
 def _settings(data: Union[Measurements, Sequence[Measurements]]) -> Tuple[List[Measurements], bool]:
     if isinstance(data, Measurements):
+        if data.position is None and data.quaternion is None and data.tendon_force is None:
+            raise invalid(
+                "data", "measures nothing but the tendon (no position, quaternion or force)"
+            )
         return [data], True
     if isinstance(data, (list, tuple)) and data and all(isinstance(d, Measurements) for d in data):
         for s, item in enumerate(data):
@@ -212,7 +221,8 @@ def _sigma(sigma: Optional[Mapping[str, float]]) -> Tuple[Dict[str, float], bool
         raise invalid("sigma", f"unknown kinds {sorted(unknown)}; allowed {list(KINDS)}")
     out = dict(DEFAULT_SIGMA)
     for kind, value in sigma.items():
-        number = float(value)
+        given = as_float_array("sigma", value)
+        number = float(given) if given.ndim == 0 else np.nan
         if not (np.isfinite(number) and number > 0):
             raise invalid(
                 "sigma", f"{kind}: got {value!r}, allowed finite and > 0 ({_SIGMA_UNITS[kind]})"
@@ -222,6 +232,8 @@ def _sigma(sigma: Optional[Mapping[str, float]]) -> Tuple[Dict[str, float], bool
 
 
 def _free(free: Union[str, Sequence[str]]) -> Tuple[str, ...]:
+    if not isinstance(free, (str, list, tuple)):
+        raise invalid("free", f"expected parameter names such as ('stiffness',), got {free!r}")
     names = (free,) if isinstance(free, str) else tuple(free)
     unknown = [name for name in names if name not in PARAMETERS]
     if unknown:
@@ -281,9 +293,16 @@ def _law_coefficients(arm: Arm, initial: Dict[str, Any], free: Tuple[str, ...]) 
     return np.zeros(0)
 
 
-def _per_segment_value(arm: Arm, name: str, value: Any) -> np.ndarray:
-    array = np.broadcast_to(as_float_array("initial", value), (arm.n_segments,)).astype(float)
-    return array.copy()
+def _start(name: str, value: Any, shape: Tuple[int, ...]) -> np.ndarray:
+    """An ``initial`` value of parameter ``name``: finite, broadcast to ``shape``."""
+    array = as_float_array("initial", value)
+    try:
+        full = np.broadcast_to(array, shape).astype(float)
+    except ValueError:
+        raise invalid("initial", f"{name}: expected shape {shape}, got {array.shape}") from None
+    if not np.all(np.isfinite(full)):
+        raise invalid("initial", f"{name}: expected finite values, got {value!r}")
+    return full.copy()
 
 
 def _blocks(
@@ -344,7 +363,7 @@ def _blocks(
         ),
         "marker_offset": block(
             "marker_offset",
-            as_float_array("initial", initial.get("marker_offset", np.zeros(3))).reshape(3),
+            _start("marker_offset", initial.get("marker_offset", np.zeros(3)), (3,)),
             -np.inf,
             np.inf,
             10.0,
@@ -360,7 +379,7 @@ def _blocks(
         ),
         "tendon_offset": block(
             "tendon_offset",
-            float(initial.get("tendon_offset", 0.0)),
+            _start("tendon_offset", initial.get("tendon_offset", 0.0), ()),
             -np.inf,
             np.inf,
             10.0,
@@ -368,7 +387,7 @@ def _blocks(
         ),
         "rest_length": block(
             "rest_length",
-            _per_segment_value(arm, "rest_length", initial.get("rest_length", arm.rest_length)),
+            _start("rest_length", initial.get("rest_length", arm.rest_length), (segments,)),
             1e-6,
             np.inf,
             np.maximum(arm.rest_length, 1.0),
@@ -376,9 +395,7 @@ def _blocks(
         ),
         "spring_radius": block(
             "spring_radius",
-            _per_segment_value(
-                arm, "spring_radius", initial.get("spring_radius", arm.spring_radius)
-            ),
+            _start("spring_radius", initial.get("spring_radius", arm.spring_radius), (segments,)),
             1e-6,
             np.inf,
             np.maximum(arm.spring_radius, 1.0),
@@ -386,8 +403,8 @@ def _blocks(
         ),
         "plate_thickness": block(
             "plate_thickness",
-            _per_segment_value(
-                arm, "plate_thickness", initial.get("plate_thickness", arm.plate_thickness)
+            _start(
+                "plate_thickness", initial.get("plate_thickness", arm.plate_thickness), (segments,)
             ),
             0.0,
             np.inf,
@@ -396,7 +413,7 @@ def _blocks(
         ),
         "ring_offset": block(
             "ring_offset",
-            _per_segment_value(arm, "ring_offset", initial.get("ring_offset", 0.0)),
+            _start("ring_offset", initial.get("ring_offset", 0.0), (segments,)),
             -np.pi,
             np.pi,
             0.1,
@@ -455,9 +472,9 @@ def _model(
         raise invalid(
             "lengths", "tip loads and gravity need lengths='exact' (the loaded equilibrium)"
         )
-    g = None if gravity is None else as_float_array("gravity", gravity).reshape(3)
-    if g is not None and not np.all(np.isfinite(g)):
-        raise invalid("gravity", "expected three finite values, m/s^2")
+    g = None if gravity is None else as_float_array("gravity", gravity)
+    if g is not None and (g.shape != (3,) or not np.all(np.isfinite(g))):
+        raise invalid("gravity", f"expected three finite values (m/s^2), got {gravity!r}")
     registration0 = (
         _registration(initial["registration"])[0]
         if "registration" in initial
@@ -471,9 +488,14 @@ def _model(
     blocks = _blocks(arm, len(settings), free, initial, low, high, stiffness)
     if "stiffness" not in free and "stiffness" not in initial:
         raise invalid("initial", "stiffness is held (not in free): give initial={'stiffness': ...}")
-    return Model(
+    model = Model(
         arm, settings, blocks, free, sigma, lengths, workspace, g, (registration0, marker0)
     )
+    try:
+        model.arm_for({name: block.value for name, block in blocks.items()})
+    except StiffarmError as error:
+        raise invalid("initial", f"its geometry is not an arm's: {error}") from None
+    return model
 
 
 # -- fitting -----------------------------------------------------------------------------
@@ -702,12 +724,18 @@ def calibrate(
         high,
         stiffness,
     )
+    if max_nfev is not None and (
+        isinstance(max_nfev, bool) or not isinstance(max_nfev, (int, np.integer)) or max_nfev < 1
+    ):
+        raise invalid("max_nfev", f"expected an integer >= 1 or None, got {max_nfev!r}")
     if model.theta().size == 0:
         raise invalid(
             "k_max",
             "equals k_min for every spring and nothing else is free: there is nothing to fit",
         )
     options = dict(loss=loss, f_scale=3.0, max_nfev=max_nfev)
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+        raise invalid("seed", f"expected an integer or None, got {seed!r}")
     rng = np.random.default_rng(seed)
     guess = "registration" in free_names and "registration" not in start_values
     best, best_state = _search(model, int(n_starts), rng, guess, options, low, high)

@@ -452,6 +452,16 @@ def test_a_missing_optional_dependency_says_how_to_install_it(monkeypatch):
         (dict(lengths="exact", workspace="project"), "workspace"),
         (dict(k_min=2.0, k_max=1.0), "k_max"),
         (dict(free=("registration",)), "initial"),
+        (dict(free=None), "free"),
+        (dict(sigma={"position": "a"}), "sigma"),
+        (dict(gravity=[1.0, 2.0]), "gravity"),
+        (dict(initial={"marker_offset": [1.0, 2.0]}), "initial"),
+        (dict(initial={"tendon_offset": "x"}), "initial"),
+        (dict(initial={"rest_length": -1.0}), "initial"),
+        (dict(initial={"spring_radius": [1.0, 2.0]}), "initial"),
+        (dict(seed="x", n_starts=2), "seed"),
+        (dict(max_nfev=0), "max_nfev"),
+        (dict(data=stiffarm.Measurements([20.0, 18.0])), "data"),
     ],
 )
 def test_bad_arguments_name_themselves(keywords, argument):
