@@ -194,6 +194,11 @@ def _count(n: int, noun: str) -> str:
 
 
 # -- validation --------------------------------------------------------------------------
+def _check_arm(arm: Any) -> None:
+    if not isinstance(arm, Arm):
+        raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
+
+
 def _settings(data: Union[Measurements, Sequence[Measurements]]) -> Tuple[List[Measurements], bool]:
     if isinstance(data, Measurements):
         if data.position is None and data.quaternion is None and data.tendon_force is None:
@@ -337,7 +342,13 @@ def _blocks(
 
     lows = np.broadcast_to(low.reshape(segments, springs), shape)
     highs = np.broadcast_to(high.reshape(segments, springs), shape)
-    segment_labels = lambda name: [f"{name}[{i}]" for i in range(segments)]  # noqa: E731
+    # Per segment: (start, lower and upper bound, typical size).
+    geometry = {
+        "rest_length": (arm.rest_length, 1e-6, np.inf, np.maximum(arm.rest_length, 1.0)),
+        "spring_radius": (arm.spring_radius, 1e-6, np.inf, np.maximum(arm.spring_radius, 1.0)),
+        "plate_thickness": (arm.plate_thickness, 0.0, np.inf, np.maximum(arm.plate_thickness, 1.0)),
+        "ring_offset": (0.0, -np.pi, np.pi, 0.1),
+    }
     laws = _law_coefficients(arm, initial, free)
     registration_t = (
         _registration(initial["registration"])[1] if "registration" in initial else np.zeros(3)
@@ -385,40 +396,17 @@ def _blocks(
             10.0,
             ["tendon_offset"],
         ),
-        "rest_length": block(
-            "rest_length",
-            _start("rest_length", initial.get("rest_length", arm.rest_length), (segments,)),
-            1e-6,
-            np.inf,
-            np.maximum(arm.rest_length, 1.0),
-            segment_labels("rest_length"),
-        ),
-        "spring_radius": block(
-            "spring_radius",
-            _start("spring_radius", initial.get("spring_radius", arm.spring_radius), (segments,)),
-            1e-6,
-            np.inf,
-            np.maximum(arm.spring_radius, 1.0),
-            segment_labels("spring_radius"),
-        ),
-        "plate_thickness": block(
-            "plate_thickness",
-            _start(
-                "plate_thickness", initial.get("plate_thickness", arm.plate_thickness), (segments,)
-            ),
-            0.0,
-            np.inf,
-            np.maximum(arm.plate_thickness, 1.0),
-            segment_labels("plate_thickness"),
-        ),
-        "ring_offset": block(
-            "ring_offset",
-            _start("ring_offset", initial.get("ring_offset", 0.0), (segments,)),
-            -np.pi,
-            np.pi,
-            0.1,
-            segment_labels("ring_offset"),
-        ),
+        **{
+            name: block(
+                name,
+                _start(name, initial.get(name, default), (segments,)),
+                lower,
+                upper,
+                scale,
+                [f"{name}[{i}]" for i in range(segments)],
+            )
+            for name, (default, lower, upper, scale) in geometry.items()
+        },
         "spring_law": block(
             "spring_law",
             laws,
@@ -462,8 +450,6 @@ def _model(
     high: np.ndarray,
     stiffness: np.ndarray,
 ) -> Model:
-    if not isinstance(arm, Arm):
-        raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
     if workspace is None:
         workspace = "exact" if lengths == "exact" else "project"
     arm._core.check_options(lengths, workspace)
@@ -707,8 +693,7 @@ def calibrate(
         or n_starts < 1
     ):
         raise invalid("n_starts", f"expected an integer >= 1, got {n_starts!r}")
-    if not isinstance(arm, Arm):
-        raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
+    _check_arm(arm)
     low, high = spring_bounds(arm, k_min, k_max)
     stiffness = _stiffness_start(arm, start_values.get("stiffness"), len(settings), low, high)
     model = _model(
@@ -933,8 +918,7 @@ def expected_uncertainty(
     if estimated:
         raise invalid("sigma", "expected the planned noise, e.g. {'position': 0.5}")
     free_names = _free(free)
-    if not isinstance(arm, Arm):
-        raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
+    _check_arm(arm)
     k = as_float_array("stiffness", stiffness)
     shape = (len(plans), arm.n_segments, arm.n_springs)
     try:
