@@ -133,7 +133,13 @@ class Calibration:
         ``setting``, with the standard error of each position coordinate."""
         model = self._model
         tendon = as_float_array("tendon_length", tendon_length).reshape(-1)
-        if not 0 <= setting < len(model.settings):
+        if tendon.size == 0:
+            raise invalid("tendon_length", "expected at least one encoder reading (mm)")
+        if (
+            isinstance(setting, bool)
+            or not isinstance(setting, (int, np.integer))
+            or not 0 <= setting < len(model.settings)
+        ):
             raise invalid("setting", f"got {setting}, allowed 0..{len(model.settings) - 1}")
         force = None
         if tip_force is not None:
@@ -145,12 +151,7 @@ class Calibration:
                     "tip_force",
                     f"expected N of shape (3,) or ({tendon.size}, 3), got {given.shape}",
                 ) from None
-        values = model.unpack(self._theta)
-        seen = model.predict(values, values["stiffness"][setting], tendon, force, True)
-        # The fit's own derivatives of a position residual, times sigma: dy/dtheta.
-        parts = model.derivatives("position", np.zeros((tendon.size, 3)), seen)[1]
-        d = model.place(parts, setting, self._theta.size).reshape(tendon.size, 3, -1)
-        d = d * model.sigma["position"]
+        seen, d = model.position_gradient(self._theta, setting, tendon, force)
         variance = np.einsum("nri,ij,nrj->nr", d, self.cov, d)
         hidden = self.uncertainty.null_share(d)
         stderr = np.where(hidden > 1e-4, np.inf, np.sqrt(np.maximum(variance, 0.0)))
@@ -216,7 +217,29 @@ def _settings(data: Union[Measurements, Sequence[Measurements]]) -> Tuple[List[M
     )
 
 
-def _sigma(sigma: Optional[Mapping[str, float]]) -> Tuple[Dict[str, float], bool]:
+def _check_samples(settings: List[Measurements]) -> None:
+    """What the model cannot take: quaternion rows that are no orientation (a lost frame
+    written as zeros), and encoder readings at or below 0 (checked again with the offset)."""
+    for s, data in enumerate(settings):
+        if data.quaternion is not None:
+            norms = np.linalg.norm(data.quaternion, axis=1)
+            bad = np.flatnonzero((norms < 0.1) | (norms > 10.0))
+            if bad.size:
+                raise invalid(
+                    "data",
+                    f"setting {s}, sample {bad[0]}: a quaternion of norm {norms[bad[0]]:.3g} is no "
+                    "orientation (a lost frame?): drop the sample",
+                )
+
+
+def _measured_kinds(settings: List[Measurements]) -> List[str]:
+    fields = {"position": "position", "orientation": "quaternion", "force": "tendon_force"}
+    return [k for k in KINDS if any(getattr(d, fields[k]) is not None for d in settings)]
+
+
+def _sigma(
+    sigma: Optional[Mapping[str, float]], measured: Sequence[str]
+) -> Tuple[Dict[str, float], bool]:
     if sigma is None:
         return dict(DEFAULT_SIGMA), True
     if not isinstance(sigma, Mapping):
@@ -233,6 +256,14 @@ def _sigma(sigma: Optional[Mapping[str, float]]) -> Tuple[Dict[str, float], bool
                 "sigma", f"{kind}: got {value!r}, allowed finite and > 0 ({_SIGMA_UNITS[kind]})"
             )
         out[kind] = number
+    missing = [kind for kind in measured if kind not in sigma]
+    if missing:
+        raise invalid(
+            "sigma",
+            f"no sigma for {', '.join(missing)} (measured): give one for every measured kind "
+            f"({', '.join(f'{k!r}: {_SIGMA_UNITS[k]}' for k in measured)}), or sigma=None to "
+            "estimate them from the residuals",
+        )
     return out, False
 
 
@@ -268,6 +299,8 @@ def _registration(value: Any) -> Tuple[np.ndarray, np.ndarray]:
             "initial", f"registration: expected a 4x4 transform, got shape {matrix.shape}"
         )
     rotation = matrix[:3, :3]
+    if not np.all(np.isfinite(matrix)):
+        raise invalid("initial", "registration: expected finite values")
     if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
         raise invalid("initial", "registration: its upper-left 3x3 is not a rotation")
     return rot.from_matrix(rotation), matrix[:3, 3].copy()
@@ -434,7 +467,15 @@ def _stiffness_start(
         ) from None
     if not np.all(np.isfinite(full) & (full > 0)):
         raise invalid("initial", "stiffness: expected finite values > 0 N/mm")
-    return np.clip(full, low.reshape(shape[1:]), high.reshape(shape[1:])).copy()
+    clipped = np.clip(full, low.reshape(shape[1:]), high.reshape(shape[1:]))
+    if np.any(clipped != full):
+        warnings.warn(
+            f"initial: {int(np.sum(clipped != full))} stiffnesses lie outside k_min..k_max and "
+            "start on the bound",
+            UserWarning,
+            stacklevel=3,
+        )
+    return clipped.copy()
 
 
 def _model(
@@ -474,9 +515,25 @@ def _model(
     blocks = _blocks(arm, len(settings), free, initial, low, high, stiffness)
     if "stiffness" not in free and "stiffness" not in initial:
         raise invalid("initial", "stiffness is held (not in free): give initial={'stiffness': ...}")
+    if g is not None and np.linalg.norm(g) > 100.0:
+        warnings.warn(
+            f"gravity: |g| = {np.linalg.norm(g):.4g} m/s^2; mm/s^2 by mistake? (Earth's is 9.81)",
+            UserWarning,
+            stacklevel=3,
+        )
+    offset = float(blocks["tendon_offset"].value)
+    for s, data in enumerate(settings):
+        short = np.flatnonzero(data.tendon_length + offset <= 0)
+        if short.size:
+            raise invalid(
+                "data",
+                f"setting {s}, sample {short[0]}: the tendon reading {data.tendon_length[short[0]]}"
+                f" mm plus the offset {offset} mm is not a length > 0",
+            )
     model = Model(
         arm, settings, blocks, free, sigma, lengths, workspace, g, (registration0, marker0)
     )
+    model.law_given = "spring_law" in initial
     try:
         model.arm_for({name: block.value for name, block in blocks.items()})
     except StiffarmError as error:
@@ -485,6 +542,53 @@ def _model(
 
 
 # -- fitting -----------------------------------------------------------------------------
+def _consistency(turns: np.ndarray) -> float:
+    """How well one rotation explains every ``q_meas q_model^*`` (1: all equal; the share of
+    ``sum q q^T`` in its top eigenvector)."""
+    values = np.linalg.eigvalsh(turns.T @ turns)
+    return float(values[-1] / values.sum())
+
+
+def _check_orientation_order(model: Model) -> None:
+    """Warn where the measured orientations disagree with any single registration, and say
+    so when reordering them from ``[x, y, z, w]`` would make them agree."""
+    values = model.unpack(model.theta())
+    given, swapped = [], []
+    for s, data in enumerate(model.settings):
+        if data.quaternion is None:
+            continue
+        try:
+            seen = model.predict(
+                values, values["stiffness"][s], data.tendon_length, data.tip_force, False
+            )
+        except StiffarmError:
+            return
+        body = rot.conjugate(seen["quaternion"])
+        q = model.measured(s, "orientation")
+        given.append(rot.multiply(q, body))
+        swapped.append(rot.multiply(q[:, [3, 0, 1, 2]], body))
+    if not given:
+        return
+    # 1 - agreement: the orientations' scatter about one registration (rad^2 / 4 per sample).
+    scatter = 1.0 - _consistency(np.concatenate(given))
+    reordered = 1.0 - _consistency(np.concatenate(swapped))
+    if reordered < 0.25 * scatter:
+        warnings.warn(
+            "quaternion: reordered from [x, y, z, w] the measured orientations agree far better "
+            f"with one registration (scatter {reordered:.2g} against {scatter:.2g} as given): "
+            "they look like [x, y, z, w] (Motive's and ROS's order); pass q[:, [3, 0, 1, 2]]",
+            UserWarning,
+            stacklevel=3,
+        )
+    elif scatter > 0.1:
+        warnings.warn(
+            "quaternion: the measured orientations are not one registration away from the "
+            f"model's at the start (scatter {scatter:.2g}; a tracker's is about 1e-4)",
+            UserWarning,
+            stacklevel=3,
+        )
+
+
 def _guess_registration(model: Model) -> None:
     """A first registration from the data at the start's parameters: the chordal mean of
     ``q_meas q_model^*`` where orientations are measured, else the best rotation of the
@@ -500,7 +604,8 @@ def _guess_registration(model: Model) -> None:
                 values, values["stiffness"][s], data.tendon_length, data.tip_force, False
             )
             if data.quaternion is not None:
-                turns.append(rot.multiply(data.quaternion, rot.conjugate(seen["quaternion"])))
+                measured_q = model.measured(s, "orientation")
+                turns.append(rot.multiply(measured_q, rot.conjugate(seen["quaternion"])))
             if data.position is not None:
                 points.append(seen["position"])
                 measured.append(data.position)
@@ -652,8 +757,10 @@ def calibrate(
             ``"plate_thickness"``, ``"ring_offset"`` (per segment) and ``"spring_law"`` (the
             coefficients of a polynomial :class:`SpringLaw`, one law for every segment).
         sigma: the measurement noise of each kind: ``{"position": mm, "orientation": rad,
-            "force": N}`` (missing kinds take 1 mm, 1 deg, 0.1 N). ``None`` estimates them
-            from the residuals (a first fit at those defaults, then refits).
+            "force": N}``, one for every measured kind, per coordinate (an orientation's per
+            axis). ``None`` estimates them from the residuals (a first fit at 1 mm, 1 deg,
+            0.1 N, then refits) and warns where they come out beyond a tracker's (5 mm,
+            5 deg): a sign of a wrong model, frame or quaternion order.
         lengths, workspace: the model, as in :meth:`Arm.forward` (``workspace`` defaults to
             ``"exact"`` with the exact lengths and ``"project"`` with the paper's).
         initial: start values by parameter name (``"stiffness"`` ``(n_segments, n_springs)``
@@ -661,8 +768,10 @@ def calibrate(
             ``"marker_rotation"`` a quaternion; ``"tendon_offset"``; geometry per segment;
             ``"spring_law"`` coefficients), or an array for the stiffness alone. Defaults:
             mid-bound uniform rings, the arm's geometry, and a registration guessed from the
-            data. What the data cannot fix stays here (a weak pull, ``1e-3`` sigma per
-            typical size, holds it).
+            data. What the data cannot fix starts here and may drift along the directions
+            the data do not see (a pull of ``1e-6`` sigma per typical size only keeps it
+            bounded): read those from ``unidentifiable``, not from the values. A value given
+            for a parameter that is not free is held there (a registration, a law).
         loss: a robust loss of ``least_squares`` for outliers (``"soft_l1"``, ...), on the
             whitened residuals (scale 3 sigma); the covariance assumes Gaussian noise.
         seed, n_starts: the fit is local (a several-segment sweep has local minima, a ring
@@ -671,7 +780,9 @@ def calibrate(
             seeded), fits each loosely (in the paper's closed form where there are no loads
             and the springs are linear) and finishes the two best in the model asked for.
             On a three-segment sweep about a third of random starts reach the best fit.
-        gravity: ``(3,)`` m/s^2 in the base frame, acting on the arm's ``plate_mass``.
+        gravity: ``(3,)`` m/s^2 in the base frame (not the tracker's: how the arm is mounted
+            is known), acting on the arm's ``plate_mass``; with known masses it fixes the
+            stiffness scale too.
 
     Returns:
         a :class:`Calibration`: the fitted values, their covariance on the identifiable
@@ -682,17 +793,18 @@ def calibrate(
             that end on a bound.
     """
     settings, single = _settings(data)
+    _check_samples(settings)
     free_names = _free(free)
-    sigma_values, estimate = _sigma(sigma)
+    sigma_values, estimate = _sigma(sigma, _measured_kinds(settings))
     start_values = _initial(initial)
     if loss not in _LOSSES:
         raise invalid("loss", f"got {loss!r}, allowed: {', '.join(map(repr, _LOSSES))}")
     if (
         isinstance(n_starts, (bool, np.bool_))
         or not isinstance(n_starts, (int, np.integer))
-        or n_starts < 1
+        or not 1 <= n_starts <= 10_000
     ):
-        raise invalid("n_starts", f"expected an integer >= 1, got {n_starts!r}")
+        raise invalid("n_starts", f"expected an integer from 1 to 10000, got {n_starts!r}")
     _check_arm(arm)
     low, high = spring_bounds(arm, k_min, k_max)
     stiffness = _stiffness_start(arm, start_values.get("stiffness"), len(settings), low, high)
@@ -723,6 +835,8 @@ def calibrate(
         raise invalid("seed", f"expected an integer or None, got {seed!r}")
     rng = np.random.default_rng(seed)
     guess = "registration" in free_names and "registration" not in start_values
+    if guess:
+        _check_orientation_order(model)
     best, best_state = _search(model, int(n_starts), rng, guess, options, low, high)
     model.registration0, model.marker0 = best_state
     model.set(best.x)
@@ -743,12 +857,38 @@ def calibrate(
         raise invalid(
             "data",
             "no start found parameters with a pose at every sample (the model needs a longer "
-            "tendon for them): narrow the bounds or pass `initial`",
+            "tendon for them): narrow the bounds or pass `initial`; the last failure: "
+            f"{model.last_error}",
         )
     uncertainty = analyse(model, theta, jac)
+    if estimate:
+        _warn_implausible_sigma(model)
     return _result(
         model, theta, residual, uncertainty, best, estimate, single, free_names, loss != "linear"
     )
+
+
+#: Estimated noise beyond which a motion-capture fit has gone wrong (mm, rad).
+_IMPLAUSIBLE = {"position": 5.0, "orientation": float(np.deg2rad(5.0))}
+
+
+def _warn_implausible_sigma(model: Model) -> None:
+    """``sigma=None`` cannot compare residuals with a given noise; it can say when the noise
+    it estimated is far beyond any tracker's, a sign of a wrong model, frame or order."""
+    for kind, limit in _IMPLAUSIBLE.items():
+        if kind in {k for _, k, _ in model.rows()} and model.sigma[kind] > limit:
+            shown = (
+                f"{np.rad2deg(model.sigma[kind]):.3g} deg"
+                if kind == "orientation"
+                else f"{model.sigma[kind]:.3g} mm"
+            )
+            warnings.warn(
+                f"{kind}: the estimated noise is {shown}, more than a motion-capture system's; "
+                "the model misses something (free more parameters, check units, frames and "
+                "the quaternion order)",
+                UserWarning,
+                stacklevel=3,
+            )
 
 
 def _result(
@@ -869,11 +1009,16 @@ def _planned(plan: Any) -> Tuple[np.ndarray, Optional[np.ndarray], Tuple[str, ..
             raise invalid("plan", "needs 'tendon_length' (mm, one per planned sample)")
         tendon = as_float_array("plan", plan["tendon_length"]).reshape(-1)
         tip = plan.get("tip_force")
-        tip_force = (
-            None
-            if tip is None
-            else np.broadcast_to(as_float_array("plan", tip), (tendon.size, 3)).copy()
-        )
+        tip_force = None
+        if tip is not None:
+            given = as_float_array("plan", tip)
+            try:
+                tip_force = np.broadcast_to(given, (tendon.size, 3)).copy()
+            except ValueError:
+                raise invalid(
+                    "plan",
+                    f"tip_force: expected N of shape (3,) or ({tendon.size}, 3), got {given.shape}",
+                ) from None
         measure = plan.get("measure", ("position", "orientation"))
         measure = (measure,) if isinstance(measure, str) else tuple(measure)
         bad = [kind for kind in measure if kind not in KINDS]
@@ -914,9 +1059,11 @@ def expected_uncertainty(
     plans = list(plan) if isinstance(plan, (list, tuple)) else [plan]
     if not plans:
         raise invalid("plan", "expected at least one planned setting")
-    sigma_values, estimated = _sigma(sigma)
-    if estimated:
+    if sigma is None:
         raise invalid("sigma", "expected the planned noise, e.g. {'position': 0.5}")
+    planned = [_planned(item) for item in plans]
+    measured = [k for k in KINDS if any(k in kinds for _, _, kinds in planned)]
+    sigma_values, _ = _sigma(sigma, measured)
     free_names = _free(free)
     _check_arm(arm)
     k = as_float_array("stiffness", stiffness)
@@ -934,10 +1081,7 @@ def expected_uncertainty(
         initial["registration"] = registration
     if marker_offset is not None:
         initial["marker_offset"] = marker_offset
-    placeholders = []
-    for item in plans:
-        tendon, tip_force, kinds = _planned(item)
-        placeholders.append((tendon, tip_force, kinds))
+    placeholders = planned
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # placeholders, replaced by the model's own values
         settings = [

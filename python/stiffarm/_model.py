@@ -116,10 +116,22 @@ class Model:
         # The reference rotations the registration and the marker axes turn from.
         self.registration0, self.marker0 = rotations
         self._arms: Dict[tuple, Arm] = {}
+        #: ``initial`` named a polynomial law: it replaces the arm's even where it is held.
+        self.law_given = False
+        #: The last error that made a trial's residuals the no-pose penalty (for messages).
+        self.last_error: Optional[StiffarmError] = None
         self.kinds = [
             [kind for kind in KINDS if getattr(data, _FIELDS[kind]) is not None]
             for data in self.settings
         ]
+
+    def measured(self, setting: int, kind: str) -> np.ndarray:
+        """A setting's measured values of a kind; orientations as unit quaternions (a tracker's
+        rows are unit to rounding; the validation refused rows that are not orientations)."""
+        value = getattr(self.settings[setting], _FIELDS[kind])
+        if kind == "orientation":
+            return value / np.linalg.norm(value, axis=1, keepdims=True)
+        return value
 
     # -- the parameter vector --------------------------------------------------------------
     def theta(self) -> np.ndarray:
@@ -207,7 +219,7 @@ class Model:
     def _build(self, values: Dict[str, np.ndarray]) -> Arm:
         arm = self.arm
         laws = arm.spring_law
-        if "spring_law" in self.free:
+        if "spring_law" in self.free or self.law_given:
             laws = (SpringLaw.polynomial(values["spring_law"]),)
         offsets = values["ring_offset"]
         turned = np.any(offsets) or not arm._default_ring()
@@ -322,7 +334,8 @@ class Model:
         model has no pose for these parameters."""
         try:
             return self._analytic(theta, False)[0]
-        except StiffarmError:
+        except StiffarmError as error:
+            self.last_error = error
             return np.full(self.size(), PENALTY)
 
     def linearise(self, theta: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -330,7 +343,8 @@ class Model:
         the no-pose penalty)."""
         try:
             r, analytic = self._analytic(theta, True)
-        except StiffarmError:
+        except StiffarmError as error:
+            self.last_error = error
             return np.full(self.size(), PENALTY), np.zeros((self.size(), theta.size))
         assert analytic is not None
         slices = self._column_slices()
@@ -356,6 +370,38 @@ class Model:
                 analytic[:, column] = (r_plus - r_minus) / (plus[column] - minus[column])
         return r, analytic
 
+    def position_gradient(
+        self,
+        theta: np.ndarray,
+        setting: int,
+        tendon: np.ndarray,
+        tip_force: Optional[np.ndarray],
+    ) -> Tuple[dict, np.ndarray]:
+        """The tracker's view of samples and ``dy/dtheta`` ``(n, 3, len(theta))`` of their
+        positions: analytical columns as in the fit, central differences for the geometry."""
+        values = self.unpack(theta)
+        seen = self.predict(values, values["stiffness"][setting], tendon, tip_force, True)
+        sigma = self.sigma["position"]
+        parts = self.derivatives("position", np.zeros((tendon.size, 3)), seen)[1]
+        gradient = self.place(parts, setting, theta.size).reshape(tendon.size, 3, -1) * sigma
+        slices = self._column_slices()
+        lower = self.vector("lower")
+        for name in GEOMETRY:
+            if name not in slices:
+                continue
+            for column in range(*slices[name]):
+                step = _STEP[name] * max(1.0, abs(theta[column]))
+                plus, minus = theta.copy(), theta.copy()
+                plus[column] += step
+                minus[column] = max(theta[column] - step, lower[column])
+                ends = [self.unpack(t) for t in (plus, minus)]
+                at = [
+                    self.predict(v, v["stiffness"][setting], tendon, tip_force, False)["position"]
+                    for v in ends
+                ]
+                gradient[:, :, column] = (at[0] - at[1]) / (plus[column] - minus[column])
+        return seen, gradient
+
     def _analytic(
         self, theta: np.ndarray, jacobian: bool
     ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
@@ -367,7 +413,7 @@ class Model:
                 values, values["stiffness"][s], data.tendon_length, data.tip_force, jacobian
             )
             for kind in self.kinds[s]:
-                measured = getattr(data, _FIELDS[kind])
+                measured = self.measured(s, kind)
                 residual, derivatives = self.derivatives(kind, measured, seen, jacobian)
                 parts.append(residual.reshape(-1))
                 if jacobian:

@@ -335,7 +335,7 @@ def _describe(
         try_name(
             direction,
             f"the overall stiffness scale{setting(s)}: the poses depend only on stiffness "
-            "ratios; tendon forces or known tip loads fix it",
+            "ratios; tendon forces, known tip loads or gravity on known plate masses fix it",
         )
     for s, i, ring in rings:
         h = ring["harmonics"]
@@ -347,12 +347,29 @@ def _describe(
             f"segment {i}'s ring{setting(s)}: A and b beyond its bending vector A^-1 b and "
             "its axial stiffness ({count} direction{s}); known tip loads reveal them",
         )
+    frame = [j for j, name in enumerate(names) if name.startswith(("registration", "marker"))]
+    tracked = any(kind != "force" for kinds in model.kinds for kind in kinds)
+    if frame and not tracked:
+        try_name(
+            np.eye(size)[:, frame] * scale[:, None],
+            "the registration and the marker ({count} direction{s}): nothing the tracker sees "
+            "was measured",
+        )
     left = _orthonormal(null - removed @ (removed.T @ null))
     if left.shape[1]:
         weight = np.sum(left**2, axis=1)
         top = [names[j] for j in np.argsort(weight)[::-1][:4] if weight[j] > 1e-3]
-        words.append(
-            f"{left.shape[1]} further direction{'s' if left.shape[1] > 1 else ''}, mostly in "
-            + ", ".join(top)
-        )
+        count = left.shape[1]
+        plural = "s" if count > 1 else ""
+        in_frame = float(weight[frame].sum()) if frame else 0.0
+        if 0.05 < in_frame < count - 0.05:
+            # Part tracker frame or marker, part arm: the data cannot tell them apart.
+            words.append(
+                f"{count} direction{plural} that {'trade' if plural else 'trades'} the "
+                "registration and marker against the arm (a turned tracker frame with a moved "
+                "marker looks like a bend here), mostly in " + ", ".join(top) + ": measure the "
+                "marker offset or the registration, reach the plate limits or add known tip loads"
+            )
+        else:
+            words.append(f"{count} further direction{plural}, mostly in " + ", ".join(top))
     return words

@@ -75,9 +75,10 @@ def study():
 
 
 def test_positions_and_orientations_give_the_bending_vectors_from_a_blind_start():
-    # No nominal stiffness, no registration guess: uniform mid-bound rings and the default
-    # multi-start search (a ring bent the wrong way is a local minimum a third of the starts
-    # fall into).
+    # No nominal stiffness, no registration given (it is guessed from the data): uniform
+    # mid-bound rings and the default
+    # multi-start search (a ring bent the wrong way is a local minimum about two thirds of
+    # the starts fall into).
     truth = _truth()
     readings = sweep(shortest=35.0)
     data = observe(truth, readings, np.random.default_rng(100))
@@ -413,7 +414,9 @@ def test_springs_with_equal_bounds_are_held():
     data = stiffarm.Measurements(readings, position=clean.position)
     low, high = np.full(6, 0.3), np.full(6, 3.0)
     low[0] = high[0] = paper.FIG3_STIFFNESS[0]
-    fit = stiffarm.calibrate(arm, data, low, high, sigma={"position": 0.01}, n_starts=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # 8 poses: an unidentified spring may drift to a bound
+        fit = stiffarm.calibrate(arm, data, low, high, sigma={"position": 0.01}, n_starts=2)
     assert fit.stiffness[0, 0] == paper.FIG3_STIFFNESS[0] and fit.rms["position_mm"] < 1e-3
     assert fit.stderr["stiffness"][0, 0] == 0.0
     with pytest.raises(stiffarm.StiffarmError, match="nothing to fit"):
@@ -507,3 +510,86 @@ def test_the_report_reads_like_one(study):
     assert set(fit.stderr) == set(FREE)
     assert fit.residuals["position_mm"].shape == (135, 3)
     assert fit.residuals["orientation_deg"].shape == (135,)
+
+
+def test_a_free_tracker_frame_and_marker_off_the_limits_are_named_as_a_confound():
+    # Found by an independent review: off the plate limits, a registration and a marker offset
+    # both free can mimic a bend; the words say so, and fixing either (or reaching the limits,
+    # or loading the tip) removes it.
+    truth = _truth()
+    readings = sweep(cycles=1, shortest=70.0, points=40)
+    options = dict(registration=truth.transform(), marker_offset=truth.marker)
+
+    def planned(free, plan):
+        return stiffarm.expected_uncertainty(
+            truth.arm, truth.stiffness, plan, SIGMA, free=free, **options
+        )
+
+    both = planned(FREE, {"tendon_length": readings})
+    assert both.rank == 16  # not 8 + 6 + 3
+    assert "trades the registration and marker against the arm" in both.unidentifiable[-1]
+    assert not any(c.name.startswith("bending_vector") for c in both.identifiable)
+    for free in (("stiffness", "registration"), ("stiffness", "marker_offset")):
+        assert planned(free, {"tendon_length": readings}).rank == 8 + 3 * len(free[1:]) * (
+            2 if free[1] == "registration" else 1
+        )
+    loads = np.random.default_rng(0).normal(0, 1.0, (readings.size, 3))
+    assert planned(FREE, {"tendon_length": readings, "tip_force": loads}).rank == 24
+
+
+def test_what_the_model_cannot_take_is_refused_or_warned_about():
+    truth = _truth()
+    readings = sweep(cycles=1, shortest=40.0)
+    data = observe(truth, readings, np.random.default_rng(20))
+    options = dict(free=FREE, initial=truth.stiffness, n_starts=1)
+    # A lost frame written as a zero quaternion is refused, by sample.
+    q = data.quaternion.copy()
+    q[3] = 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lost = stiffarm.Measurements(readings, position=data.position, quaternion=q)
+    with pytest.raises(stiffarm.StiffarmError, match="sample 3: a quaternion of norm 0"):
+        stiffarm.calibrate(truth.arm, lost, 0.2, 4.0, sigma=SIGMA, **options)
+    # Rows off unit norm by a common factor are normalised, not down-weighted.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        halved = stiffarm.Measurements(
+            readings, position=data.position, quaternion=data.quaternion * 0.5
+        )
+    a = stiffarm.calibrate(truth.arm, data, 0.2, 4.0, sigma=SIGMA, **options)
+    b = stiffarm.calibrate(truth.arm, halved, 0.2, 4.0, sigma=SIGMA, **options)
+    assert b.rms["orientation_deg"] == pytest.approx(a.rms["orientation_deg"], rel=1e-6)
+    # [x, y, z, w] rows in a turned tracker frame: the registration guess says so.
+    swapped = stiffarm.Measurements(
+        readings, position=data.position, quaternion=data.quaternion[:, [1, 2, 3, 0]]
+    )
+    with pytest.warns(UserWarning, match=r"they look like \[x, y, z, w\]"):
+        stiffarm.calibrate(truth.arm, swapped, 0.2, 4.0, sigma=None, **options)
+    # Every measured kind needs its sigma; a reading that is no length is named.
+    with pytest.raises(stiffarm.StiffarmError, match="no sigma for orientation"):
+        stiffarm.calibrate(truth.arm, data, 0.2, 4.0, sigma={"position": 0.5}, **options)
+    bad = stiffarm.Measurements(
+        np.r_[readings[:-1], -10.0], position=data.position, quaternion=data.quaternion
+    )
+    with pytest.raises(stiffarm.StiffarmError, match="sample 44: the tendon reading -10"):
+        stiffarm.calibrate(truth.arm, bad, 0.2, 4.0, sigma=SIGMA, **options)
+
+
+def test_predictions_carry_the_geometry_uncertainty_too():
+    # Found by an independent review: with geometry free the prediction's standard error
+    # left out the differenced columns (and came out inf).
+    truth = _truth()
+    readings = sweep(shortest=35.0)
+    data = observe(truth, readings, np.random.default_rng(21))
+    fit = stiffarm.calibrate(
+        truth.arm,
+        data,
+        0.2,
+        4.0,
+        free=FREE + ("rest_length",),
+        sigma=SIGMA,
+        initial=truth.stiffness,
+        n_starts=1,
+    )
+    stderr = fit.predict([90.0, 60.0, 40.0]).position_stderr
+    assert np.all(np.isfinite(stderr)) and np.all(stderr > 0) and np.all(stderr < 0.5)
