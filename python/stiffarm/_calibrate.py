@@ -644,6 +644,20 @@ def _random_rings(
     return out
 
 
+def _one_blas_thread() -> Any:
+    """Dense linear algebra of a calibration's size (a few hundred rows, tens of columns)
+    gains nothing from BLAS threads, and they contend with the core's workers: on two cores
+    ``least_squares``' SVDs ran 10-100x slower. Limited through threadpoolctl when it is
+    installed (the ``fit`` extra brings it)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
+
+
 def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict) -> Any:
     least_squares = require("scipy.optimize", "fit", "calibrate").least_squares  # type: ignore[attr-defined]
     scale = model.vector("scale")
@@ -656,15 +670,16 @@ def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict
         return np.vstack([model.linearise(theta)[1], np.diag(pull)])
 
     lower, upper = model.vector("lower"), model.vector("upper")
-    return least_squares(
-        fun,
-        np.clip(start, lower, upper),
-        jac=jac,
-        bounds=(lower, upper),
-        x_scale=scale,
-        method="trf",
-        **options,
-    )
+    with _one_blas_thread():
+        return least_squares(
+            fun,
+            np.clip(start, lower, upper),
+            jac=jac,
+            bounds=(lower, upper),
+            x_scale=scale,
+            method="trf",
+            **options,
+        )
 
 
 def _search(
