@@ -497,6 +497,15 @@ def test_a_plan_is_validated():
         assert info.value.argument == argument
     with pytest.raises(stiffarm.StiffarmError, match="sigma"):
         stiffarm.expected_uncertainty(arm, paper.FIG3_STIFFNESS, {"tendon_length": [20.0]}, None)
+    # Orientations are planned by default: their noise must be said, not assumed.
+    with pytest.raises(stiffarm.StiffarmError, match="no sigma for orientation"):
+        stiffarm.expected_uncertainty(
+            arm, paper.FIG3_STIFFNESS, {"tendon_length": [20.0]}, {"position": 0.5}
+        )
+    with pytest.raises(stiffarm.StiffarmError, match="tip_force: expected N of shape"):
+        stiffarm.expected_uncertainty(
+            arm, paper.FIG3_STIFFNESS, {"tendon_length": [20.0, 18.0], "tip_force": [1, 2]}, SIGMA
+        )
 
 
 def test_the_report_reads_like_one(study):
