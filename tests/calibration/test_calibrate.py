@@ -602,3 +602,56 @@ def test_predictions_carry_the_geometry_uncertainty_too():
     )
     stderr = fit.predict([90.0, 60.0, 40.0]).position_stderr
     assert np.all(np.isfinite(stderr)) and np.all(stderr > 0) and np.all(stderr < 0.5)
+
+
+def test_the_fits_jacobian_is_the_central_differences_of_its_residuals():
+    # Every column: stiffness, registration and marker axes turned away from their reference
+    # (the left Jacobian of SO(3)), marker offset, encoder zero (analytical, through the loaded
+    # equilibrium's tip-force derivatives where the registration turns the tip loads), and the
+    # differenced geometry columns; positions, orientations and tendon forces under tip loads
+    # and gravity, some samples on a plate limit.
+    arm = stiffarm.Arm(
+        3, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0, plate_mass=0.05
+    )
+    truth = _truth(tendon_offset=1.0)
+    truth.arm = arm
+    rng = np.random.default_rng(1)
+    readings = sweep(cycles=1, shortest=30.0, points=12)
+    data = observe(
+        truth,
+        readings,
+        rng,
+        tip_force=rng.normal(0, 0.5, (readings.size, 3)),
+        measure=("position", "orientation", "force"),
+    )
+    free = FREE + (
+        "marker_rotation",
+        "tendon_offset",
+        "rest_length",
+        "spring_radius",
+        "ring_offset",
+    )
+    axes = Rotation.from_rotvec([0.2, -0.1, 0.3]).as_quat()[[3, 0, 1, 2]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # one evaluation: far from a fit
+        fit = stiffarm.calibrate(
+            arm, data, 0.2, 4.0, free=free, sigma=dict(SIGMA, force=0.05), n_starts=1, max_nfev=1,
+            gravity=[0.0, 0.0, -9.81],
+            initial={"stiffness": truth.stiffness, "registration": truth.transform(),
+                     "marker_offset": truth.marker, "marker_rotation": axes},
+        )  # fmt: skip
+    model, theta = fit._model, fit._theta.copy()
+    for column, label in enumerate(model.labels()):
+        if "rotation" in label:
+            theta[column] += rng.normal(0.0, 0.3)
+    assert arm.forward(truth.stiffness, readings + 1.0, **EXACT).at_limit.any()
+    _, analytic = model.linearise(theta)
+    central = np.zeros_like(analytic)
+    for column in range(theta.size):
+        h = 1e-6 * max(1.0, abs(theta[column]))
+        plus, minus = theta.copy(), theta.copy()
+        plus[column] += h
+        minus[column] -= h
+        central[:, column] = (model.residuals(plus) - model.residuals(minus)) / (2 * h)
+    scale = np.abs(central).max(axis=0)
+    np.testing.assert_array_less(np.abs(analytic - central).max(axis=0), 1e-5 * scale + 1e-9)
