@@ -189,6 +189,29 @@ fn split_chunks<T>(buffer: &mut [T], size: usize, n: usize) -> Vec<&mut [T]> {
     slices
 }
 
+/// The slices of one chunk in slot order: a kept output's from the batch's buffer, the others'
+/// from the chunk's own `sinks`.
+fn interleave<'s, T>(
+    kinds: &[(usize, bool)],
+    kept: Vec<&'s mut [T]>,
+    sinks: &'s mut [Vec<T>],
+) -> Vec<&'s mut [T]> {
+    let (mut kept, mut sinks) = (kept.into_iter(), sinks.iter_mut());
+    kinds
+        .iter()
+        .map(|&(_, wanted)| {
+            if wanted {
+                kept.next().expect("one slice per kept output")
+            } else {
+                sinks
+                    .next()
+                    .expect("one sink per output not kept")
+                    .as_mut_slice()
+            }
+        })
+        .collect()
+}
+
 /// What an output holds: numbers, or flags (0 or 1, handed to Python as `bool`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Values {
@@ -329,7 +352,7 @@ pub fn try_zeros<T: Zeroable>(len: usize) -> Result<Vec<T>> {
 /// row-major). The error of the lowest failing configuration wins, tagged with its flat index.
 #[cfg(test)]
 pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Result<Vec<Vec<f64>>> {
-    let buffers = run_batch_checked(kernel, &[n], inputs, &mut || true)?;
+    let buffers = run_batch_checked(kernel, &[n], inputs, None, &mut || true)?;
     // Tests compare numbers: flags as 0.0 / 1.0.
     Ok(buffers
         .into_iter()
@@ -343,10 +366,15 @@ pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Resul
 /// [`run_batch`], asking `keep_going` between groups of chunks (about every 50 ms of work)
 /// whether to continue; a `false` stops the batch with [`Error::Interrupted`]. The binding
 /// layer checks for Ctrl-C there.
+///
+/// `wanted` (one flag per declared output, `None` for all) leaves the outputs not wanted out of
+/// the result (an empty buffer): the kernel still writes them, into small buffers of one chunk
+/// of rows, so a batch allocates and touches only the outputs asked for.
 pub fn run_batch_checked<K: Kernel>(
     kernel: &K,
     batch: &[usize],
     inputs: &[Input<'_>],
+    wanted: Option<&[bool]>,
     keep_going: &mut dyn FnMut() -> bool,
 ) -> Result<Vec<Buffer>> {
     let n = batch
@@ -370,10 +398,22 @@ pub fn run_batch_checked<K: Kernel>(
         }
     }
     let declared = kernel.outputs();
+    let keep: Vec<bool> = match wanted {
+        Some(flags) if flags.len() == declared.len() => flags.to_vec(),
+        Some(_) => {
+            return Err(Error::InvalidArgument {
+                argument: "outputs",
+                message: "one flag per declared output is expected".into(),
+            })
+        }
+        None => vec![true; declared.len()],
+    };
     let (mut reals, mut flags): (Vec<Vec<f64>>, Vec<Vec<bool>>) = (Vec::new(), Vec::new());
     let mut places = Vec::with_capacity(declared.len());
-    for output in &declared {
-        let len = n
+    for (output, &kept) in declared.iter().zip(&keep) {
+        // An output not wanted is written into a per-chunk buffer of `CHUNK` rows instead.
+        let rows = if kept { n } else { 0 };
+        let len = rows
             .checked_mul(output.size())
             .ok_or(Error::OutOfMemory { bytes: usize::MAX })?;
         match output.values {
@@ -393,21 +433,45 @@ pub fn run_batch_checked<K: Kernel>(
     let mut jobs: Vec<ChunkSlices<'_>> = (0..n_chunks)
         .map(|c| (c * CHUNK, Vec::new(), Vec::new()))
         .collect();
-    let real_sizes = declared.iter().filter(|o| o.values == Values::Real);
-    for (buffer, output) in reals.iter_mut().zip(real_sizes) {
-        for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer, output.size(), n)) {
-            job.1.push(slice);
+    let kinds = |values: Values| {
+        declared
+            .iter()
+            .zip(&keep)
+            .filter(move |(o, _)| o.values == values)
+            .map(|(o, &kept)| (o.size(), kept))
+            .collect::<Vec<_>>()
+    };
+    let (real_kinds, flag_kinds) = (kinds(Values::Real), kinds(Values::Flag));
+    for (buffer, &(size, kept)) in reals.iter_mut().zip(&real_kinds) {
+        if kept {
+            for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer, size, n)) {
+                job.1.push(slice);
+            }
         }
     }
-    let flag_sizes = declared.iter().filter(|o| o.values == Values::Flag);
-    for (buffer, output) in flags.iter_mut().zip(flag_sizes) {
-        for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer, output.size(), n)) {
-            job.2.push(slice);
+    for (buffer, &(size, kept)) in flags.iter_mut().zip(&flag_kinds) {
+        if kept {
+            for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer, size, n)) {
+                job.2.push(slice);
+            }
         }
     }
 
-    let process = |(start, mut real_slices, mut flag_slices): ChunkSlices<'_>| -> Result<()> {
+    let process = |(start, wanted_reals, wanted_flags): ChunkSlices<'_>| -> Result<()> {
         let rows = CHUNK.min(n - start);
+        // The outputs not wanted: this chunk's own buffers, in slot order among the kept.
+        let mut sink_reals: Vec<Vec<f64>> = real_kinds
+            .iter()
+            .filter(|(_, kept)| !kept)
+            .map(|&(size, _)| vec![0.0; rows * size])
+            .collect();
+        let mut sink_flags: Vec<Vec<bool>> = flag_kinds
+            .iter()
+            .filter(|(_, kept)| !kept)
+            .map(|&(size, _)| vec![false; rows * size])
+            .collect();
+        let mut real_slices = interleave(&real_kinds, wanted_reals, &mut sink_reals);
+        let mut flag_slices = interleave(&flag_kinds, wanted_flags, &mut sink_flags);
         let mut scratch = kernel.scratch();
         for row in 0..rows {
             let input_row = InputRow {
@@ -456,6 +520,7 @@ pub fn run_batch_checked<K: Kernel>(
         }
     }
     let (mut reals, mut flags) = (reals.into_iter(), flags.into_iter());
+    // Outputs not wanted come back empty.
     Ok(declared
         .iter()
         .filter_map(|output| match output.values {
@@ -491,6 +556,27 @@ mod tests {
             outputs.get(1)[0] = x[0] + inputs.scalar(1);
             Ok(())
         }
+    }
+
+    #[test]
+    fn outputs_not_wanted_come_back_empty_and_the_rest_unchanged() {
+        let n = 3 * CHUNK + 7;
+        let x: Vec<f64> = (0..2 * n).map(|i| i as f64).collect();
+        let y: Vec<f64> = (0..n).map(|i| 0.5 * i as f64).collect();
+        let inputs = [Input::full(&x, 2), Input::full(&y, 1)];
+        let all = run_batch_checked(&Affine, &[n], &inputs, None, &mut || true).unwrap();
+        for wanted in [[true, false], [false, true], [false, false]] {
+            let some =
+                run_batch_checked(&Affine, &[n], &inputs, Some(&wanted), &mut || true).unwrap();
+            for (k, keep) in wanted.iter().enumerate() {
+                if *keep {
+                    assert_eq!(some[k], all[k]);
+                } else {
+                    assert_eq!(some[k], Buffer::Real(Vec::new()));
+                }
+            }
+        }
+        assert!(run_batch_checked(&Affine, &[n], &inputs, Some(&[true]), &mut || true).is_err());
     }
 
     #[test]
@@ -543,7 +629,7 @@ mod tests {
         let y = vec![0.0; n];
         let mut asked = 0;
         let inputs = [Input::full(&x, 2), Input::full(&y, 1)];
-        let err = run_batch_checked(&Affine, &[n], &inputs, &mut || {
+        let err = run_batch_checked(&Affine, &[n], &inputs, None, &mut || {
             asked += 1;
             false
         })
@@ -565,7 +651,7 @@ mod tests {
                 strides: Some(vec![0, 0]),
             },
         ];
-        let out = run_batch_checked(&Affine, &[2, 3], &inputs, &mut || true).unwrap();
+        let out = run_batch_checked(&Affine, &[2, 3], &inputs, None, &mut || true).unwrap();
         let Buffer::Real(sums) = &out[1] else {
             panic!("a real output")
         };
@@ -581,7 +667,7 @@ mod tests {
                 strides: Some(vec![0, 1]),
             },
         ];
-        let out = run_batch_checked(&Affine, &[2, 3], &per_column, &mut || true).unwrap();
+        let out = run_batch_checked(&Affine, &[2, 3], &per_column, None, &mut || true).unwrap();
         let Buffer::Real(sums) = &out[1] else {
             panic!("a real output")
         };
@@ -597,7 +683,7 @@ mod tests {
                 strides: Some(vec![0, 1]),
             },
         ];
-        assert!(run_batch_checked(&Affine, &[2, 3], &short, &mut || true).is_err());
+        assert!(run_batch_checked(&Affine, &[2, 3], &short, None, &mut || true).is_err());
     }
 
     #[test]
@@ -617,11 +703,11 @@ mod tests {
         ];
         let huge = 1usize << 60;
         assert!(matches!(
-            run_batch_checked(&Affine, &[huge], &inputs, &mut || true),
+            run_batch_checked(&Affine, &[huge], &inputs, None, &mut || true),
             Err(Error::OutOfMemory { .. })
         ));
         assert!(matches!(
-            run_batch_checked(&Affine, &[huge, huge], &inputs, &mut || true),
+            run_batch_checked(&Affine, &[huge, huge], &inputs, None, &mut || true),
             Err(Error::OutOfMemory { .. })
         ));
     }

@@ -101,9 +101,21 @@ class Jacobian(NamedTuple):
 def _scalars(fields: dict, *names: str) -> dict:
     """Zero-dimensional outputs (a call without batch axes) as NumPy scalars."""
     for name in names:
-        if fields[name].ndim == 0:
+        if fields[name] is not None and fields[name].ndim == 0:
             fields[name] = fields[name][()]
     return fields
+
+
+def _outputs(outputs: Optional[Sequence[str]], allowed: Sequence[str]) -> Optional[list]:
+    """``outputs=``: a name or a sequence of names among ``allowed`` (the core checks them)."""
+    if outputs is None:
+        return None
+    names = [outputs] if isinstance(outputs, str) else list(outputs)
+    if not names or not all(isinstance(name, str) for name in names):
+        raise invalid(
+            "outputs", f"expected field names among {', '.join(allowed)}, got {outputs!r}"
+        )
+    return names
 
 
 def _loads(
@@ -404,6 +416,7 @@ class Arm:
         workspace: Workspace = "project",
         tip_force: Optional[ArrayLike] = None,
         gravity: Optional[ArrayLike] = None,
+        outputs: Optional[Sequence[str]] = None,
     ) -> Pose:
         """Forward kinematics (Problem 2.1): the equilibrium pose for given spring stiffnesses.
 
@@ -431,6 +444,10 @@ class Arm:
             gravity: ``(..., 3)`` the gravitational acceleration, m/s^2, in the base frame
                 (an upright arm: ``[0, 0, -9.81]``; mounted horizontally along +x:
                 ``[-9.81, 0, 0]``), acting on every ``plate_mass``; ``None`` is none.
+            outputs: the :class:`Pose` fields to compute (a name or a sequence of names);
+                the others are ``None`` and are never allocated or written to memory, which
+                is most of a large batch's cost (issue 18). ``None`` (default): all of them.
+                The fields computed are bit for bit those of a call without ``outputs``.
 
         With a load (``tip_force`` or ``gravity`` given) the pose is a minimum of the total
         potential (spring energy less the loads' work) under the paper's no-torsion and
@@ -455,7 +472,13 @@ class Arm:
                 batch index and the allowed range.
         """
         fields = self._evaluate(
-            "forward", stiffness, tendon_length, lengths, workspace, _loads(tip_force, gravity)
+            "forward",
+            stiffness,
+            tendon_length,
+            lengths,
+            workspace,
+            _loads(tip_force, gravity),
+            outputs=_outputs(outputs, Pose._fields),
         )
         return Pose(**_scalars(fields, "tendon_force", "energy", "potential"))
 
@@ -488,6 +511,7 @@ class Arm:
         workspace: str,
         loads: Optional[Tuple[np.ndarray, np.ndarray]] = None,
         hold: str = "length",
+        outputs: Optional[list] = None,
     ) -> dict:
         """The core's outputs of ``quantity`` by name (the core validates everything)."""
         return self._core.evaluate(
@@ -498,6 +522,7 @@ class Arm:
             workspace,
             loads,
             hold,
+            outputs,
         )
 
     def tip_stiffness(
@@ -650,6 +675,7 @@ class Arm:
         workspace: Workspace = "project",
         tip_force: Optional[ArrayLike] = None,
         gravity: Optional[ArrayLike] = None,
+        outputs: Optional[Sequence[str]] = None,
     ) -> Jacobian:
         """Analytical derivatives of the end-effector pose, computed with the pose in one pass.
 
@@ -666,6 +692,8 @@ class Arm:
         derivatives come from the implicit function theorem on the loaded equilibrium's
         stationarity (the active plate limits and a taut tendon kept), and
         ``position_by_tip_force`` is the tip's compliance; both need ``lengths="exact"``.
+        ``outputs`` selects fields as in :meth:`forward` (the tip-force fields exist only under
+        loads or a law).
 
         Without loads, scaling every stiffness by one factor does not move the tip, so
         ``np.einsum("...rnv,...nv->...r", jac.position_by_stiffness, stiffness)`` is zero (a
@@ -688,7 +716,15 @@ class Arm:
         """
         loads = _loads(tip_force, gravity)
         quantity = "jacobian" if loads is None and self._spring_law is None else "loaded_jacobian"
-        fields = self._evaluate(quantity, stiffness, tendon_length, lengths, workspace, loads)
+        fields = self._evaluate(
+            quantity,
+            stiffness,
+            tendon_length,
+            lengths,
+            workspace,
+            loads,
+            outputs=_outputs(outputs, Jacobian._fields),
+        )
         return Jacobian(**_scalars(fields, "tendon_force", "tendon_force_by_tendon_length"))
 
     def equilibrium_matrices(

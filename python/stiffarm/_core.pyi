@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension (private; use the `stiffarm` package)."""
 
-from typing import Callable, Literal, Optional, Tuple, Union, final
+from typing import Callable, Literal, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 
@@ -90,7 +90,8 @@ class ArmCore:
         workspace: _Workspace,
         loads: Optional[Tuple[np.ndarray, np.ndarray]] = None,
         hold: str = "length",
-    ) -> dict[str, np.ndarray]: ...
+        outputs: Optional[Sequence[str]] = None,
+    ) -> dict[str, Optional[np.ndarray]]: ...
     def energy_landscape(
         self, ring: np.ndarray, segment: int, length: np.ndarray, x: np.ndarray, y: np.ndarray
     ) -> np.ndarray: ...

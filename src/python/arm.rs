@@ -38,6 +38,7 @@ impl ArmCore {
         quantity: Q,
         options: ForwardOptions,
         args: &[ArrayArg<'py>],
+        wanted: Option<&[String]>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let kernel = ArmKernel {
             arm: &self.geometry,
@@ -45,7 +46,7 @@ impl ArmCore {
             quantity,
             loaded: args.len() == 4,
         };
-        run_vectorised(py, kernel, args)
+        run_vectorised(py, kernel, args, wanted)
     }
 
     /// The `(stiffness, tendon_length)` arguments. A one-segment arm also takes stiffness as
@@ -200,8 +201,9 @@ impl ArmCore {
     /// `batch + trailing`, under the names its kernel declares. `loads`: `(tip_force N,
     /// gravity m/s^2)`, each `(..., 3)` in the base frame, broadcast with the others (forward,
     /// frames and the tip quantities only). `hold`: `"length"` or `"force"` (the tip
-    /// quantities).
-    #[pyo3(signature = (quantity, stiffness, tendon_length, lengths, workspace, loads=None, hold="length"))]
+    /// quantities). `outputs`: the names to return (the others come back as `None`, never
+    /// allocated), or `None` for all.
+    #[pyo3(signature = (quantity, stiffness, tendon_length, lengths, workspace, loads=None, hold="length", outputs=None))]
     #[allow(clippy::too_many_arguments)]
     fn evaluate<'py>(
         &self,
@@ -213,8 +215,10 @@ impl ArmCore {
         workspace: &str,
         loads: Option<(PyReadonlyArrayDyn<'py, f64>, PyReadonlyArrayDyn<'py, f64>)>,
         hold: &str,
+        outputs: Option<Vec<String>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let options = parse_options(lengths, workspace)?;
+        let wanted = outputs.as_deref();
         let hold: TendonHold = hold.parse().map_err(|e| to_py_err(e, &[]))?;
         let mut args = Vec::from(self.stiffness_tendon(stiffness, tendon_length));
         let loaded_path = matches!(
@@ -244,16 +248,16 @@ impl ArmCore {
             }
         }
         match quantity {
-            "tip_stiffness" => self.run(py, TipStiffness { hold }, options, &args),
-            "tip_compliance" => self.run(py, TipCompliance { hold }, options, &args),
-            "loaded_jacobian" => self.run(py, LoadedJacobian, options, &args),
-            "forward" => self.run(py, Forward, options, &args),
-            "frames" => self.run(py, Frames, options, &args),
-            "equilibrium_matrices" => self.run(py, Equilibrium, options, &args),
-            "control_matrix" => self.run(py, ControlMatrix, options, &args),
-            "tip_sensitivity" => self.run(py, TipSensitivity, options, &args),
-            "jacobian" => self.run(py, Jacobian, options, &args),
-            "stability" => self.run(py, Stability, options, &args),
+            "tip_stiffness" => self.run(py, TipStiffness { hold }, options, &args, wanted),
+            "tip_compliance" => self.run(py, TipCompliance { hold }, options, &args, wanted),
+            "loaded_jacobian" => self.run(py, LoadedJacobian, options, &args, wanted),
+            "forward" => self.run(py, Forward, options, &args, wanted),
+            "frames" => self.run(py, Frames, options, &args, wanted),
+            "equilibrium_matrices" => self.run(py, Equilibrium, options, &args, wanted),
+            "control_matrix" => self.run(py, ControlMatrix, options, &args, wanted),
+            "tip_sensitivity" => self.run(py, TipSensitivity, options, &args, wanted),
+            "jacobian" => self.run(py, Jacobian, options, &args, wanted),
+            "stability" => self.run(py, Stability, options, &args, wanted),
             other => Err(to_py_err(
                 Error::InvalidOption {
                     argument: "quantity",
@@ -306,7 +310,7 @@ impl ArmCore {
                 core_shape: vec![],
             },
         ];
-        run_vectorised(py, kernel, &args)?
+        run_vectorised(py, kernel, &args, None)?
             .as_any()
             .get_item("energy")
     }
@@ -391,7 +395,7 @@ impl ArmCore {
             array: angles,
             core_shape: vec![],
         }];
-        run_vectorised(py, kernel, &args)?
+        run_vectorised(py, kernel, &args, None)?
             .as_any()
             .get_item("reach")
     }

@@ -132,8 +132,36 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
     py: Python<'py>,
     kernel: K,
     args: &[ArrayArg<'py>],
+    wanted: Option<&[String]>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let outputs = kernel.outputs();
+    // `outputs=`: the names asked for, each one of the kernel's; the rest come back as None.
+    let keep: Option<Vec<bool>> = match wanted {
+        None => None,
+        Some(names) => {
+            for name in names {
+                if !outputs.iter().any(|o| o.name == name.as_str()) {
+                    let allowed: Vec<&str> = outputs.iter().map(|o| o.name).collect();
+                    return Err(to_py_err(
+                        crate::error::Error::InvalidOption {
+                            argument: "outputs",
+                            message: format!(
+                                "got '{name}', allowed: any of {}",
+                                allowed.join(", ")
+                            ),
+                        },
+                        &[],
+                    ));
+                }
+            }
+            Some(
+                outputs
+                    .iter()
+                    .map(|o| names.iter().any(|n| n.as_str() == o.name))
+                    .collect(),
+            )
+        }
+    };
     // rust-numpy's views hold at most 32 dimensions (and panic beyond): check first.
     for arg in args {
         if arg.array.ndim() > MAX_DIMENSIONS {
@@ -208,12 +236,16 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
     }
 
     let buffers_out = with_interrupts(py, |keep_going| {
-        run_batch_checked(&kernel, &batch, &inputs, keep_going)
+        run_batch_checked(&kernel, &batch, &inputs, keep.as_deref(), keep_going)
     })?
     .map_err(|e| to_py_err(e, &batch))?;
 
     let fields = PyDict::new(py);
-    for (values, output) in buffers_out.into_iter().zip(&outputs) {
+    for (index, (values, output)) in buffers_out.into_iter().zip(&outputs).enumerate() {
+        if keep.as_ref().is_some_and(|keep| !keep[index]) {
+            fields.set_item(output.name, py.None())?;
+            continue;
+        }
         let mut shape = batch.clone();
         shape.extend_from_slice(&output.shape);
         // The driver allocated exactly `n * output.size()` values for this shape.
