@@ -58,6 +58,24 @@ def numpy_forward_one_segment(stiffness, tendon, rest, radius, plate):
     return position, quaternion, springs, energy, norm > limit
 
 
+def numpy_position_one_segment(stiffness, tendon, rest, radius, plate):
+    """Only the tip position of one segment (Eq. 13-16, 3, 11-12), vectorised: what a user
+    who needs positions would write."""
+    n = stiffness.shape[-1]
+    theta = 2 * np.pi * np.arange(n) / n
+    c, s = np.cos(theta), np.sin(theta)
+    axx, axy, ayy = stiffness @ (c * c), stiffness @ (c * s), stiffness @ (s * s)
+    bx, by = stiffness @ c, stiffness @ s
+    beta = (rest - tendon) / (2 * radius) / (axx * ayy - axy * axy)
+    sx, sy = -beta * (ayy * bx - axy * by), -beta * (axx * by - axy * bx)
+    norm = np.hypot(sx, sy)
+    limit = np.minimum(tendon / (2 * plate), 1.0)
+    scale = np.where(norm > limit, limit / np.where(norm > 0, norm, 1), 1.0)
+    sx, sy = sx * scale, sy * scale
+    cz = np.sqrt(np.maximum(1 - sx * sx - sy * sy, 0))
+    return np.stack([tendon * sx, tendon * sy, tendon * cz], axis=-1)
+
+
 def numpy_forward_arm(stiffness, tendon, rest, radius, plate):
     """The 3-segment forward with frames: Eq. 18 lengths, each segment's pose, composition."""
     batch, n_seg, n = stiffness.shape
@@ -131,6 +149,20 @@ def run(quick: bool) -> List[Dict[str, object]]:
         "np.copyto of in+out bytes",
         copy,
         f"{moved / n1:.0f} bytes per configuration",
+    )
+    # Issue 18: only the position asked for.
+    positions = median(lambda: segment.forward(k1, t1, outputs=("position",)))
+    row(
+        f"1. forward, 1 segment, {n1:,} configs, outputs=position",
+        positions,
+        "NumPy, position only",
+        median(lambda: numpy_position_one_segment(k1, t1, 31.0, 25.0, 63.0)),
+    )
+    row(
+        f"1. forward, 1 segment, {n1:,} configs, outputs=position",
+        positions,
+        "all ten fields",
+        ours,
     )
     if stiffarm.get_threads() > 1:
         stiffarm.set_threads(1)
