@@ -16,7 +16,7 @@ from ._arrays import as_float_array, require
 from ._bounds import reference_ring, spring_bounds
 from ._errors import StiffarmError, invalid
 from ._measurements import Measurements
-from ._model import KINDS, PARAMETERS, PENALTY, Block, Model
+from ._model import KINDS, PARAMETERS, PENALTY, Block, Model, measured_kinds
 from ._uncertainty import PULL, Combination, Uncertainty, analyse
 
 #: The robust losses of ``scipy.optimize.least_squares``.
@@ -141,16 +141,7 @@ class Calibration:
             or not 0 <= setting < len(model.settings)
         ):
             raise invalid("setting", f"got {setting}, allowed 0..{len(model.settings) - 1}")
-        force = None
-        if tip_force is not None:
-            given = as_float_array("tip_force", tip_force)
-            try:
-                force = np.broadcast_to(given, (tendon.size, 3))
-            except ValueError:
-                raise invalid(
-                    "tip_force",
-                    f"expected N of shape (3,) or ({tendon.size}, 3), got {given.shape}",
-                ) from None
+        force = _tip_forces("tip_force", "", tip_force, tendon.size)
         seen, d = model.position_gradient(self._theta, setting, tendon, force)
         variance = np.einsum("nri,ij,nrj->nr", d, self.cov, d)
         hidden = self.uncertainty.null_share(d)
@@ -195,31 +186,48 @@ def _count(n: int, noun: str) -> str:
 
 
 # -- validation --------------------------------------------------------------------------
+def _tip_forces(argument: str, prefix: str, value: Any, count: int) -> Optional[np.ndarray]:
+    """Known tip forces for ``count`` samples, N: ``(3,)`` for all or ``(count, 3)``."""
+    if value is None:
+        return None
+    given = as_float_array(argument, value)
+    try:
+        return np.broadcast_to(given, (count, 3)).copy()
+    except ValueError:
+        raise invalid(
+            argument, f"{prefix}expected N of shape (3,) or ({count}, 3), got {given.shape}"
+        ) from None
+
+
 def _check_arm(arm: Any) -> None:
     if not isinstance(arm, Arm):
         raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
 
 
 def _settings(data: Union[Measurements, Sequence[Measurements]]) -> Tuple[List[Measurements], bool]:
-    if isinstance(data, Measurements):
-        if data.position is None and data.quaternion is None and data.tendon_force is None:
+    single = isinstance(data, Measurements)
+    settings = [data] if single else data
+    if not (
+        isinstance(settings, (list, tuple))
+        and settings
+        and all(isinstance(d, Measurements) for d in settings)
+    ):
+        raise invalid(
+            "data",
+            f"expected a Measurements or a non-empty list of them, got {type(data).__name__}",
+        )
+    for s, item in enumerate(settings):
+        if not measured_kinds(item):
+            where = "" if single else f"setting {s} "
             raise invalid(
-                "data", "measures nothing but the tendon (no position, quaternion or force)"
+                "data", f"{where}measures nothing but the tendon (no position, quaternion or force)"
             )
-        return [data], True
-    if isinstance(data, (list, tuple)) and data and all(isinstance(d, Measurements) for d in data):
-        for s, item in enumerate(data):
-            if item.position is None and item.quaternion is None and item.tendon_force is None:
-                raise invalid("data", f"setting {s} measures nothing but the tendon")
-        return list(data), False
-    raise invalid(
-        "data", f"expected a Measurements or a non-empty list of them, got {type(data).__name__}"
-    )
+    return list(settings), single
 
 
 def _check_samples(settings: List[Measurements]) -> None:
     """What the model cannot take: quaternion rows that are no orientation (a lost frame
-    written as zeros), and encoder readings at or below 0 (checked again with the offset)."""
+    written as zeros). Encoder readings are checked with the tendon offset, in ``_model``."""
     for s, data in enumerate(settings):
         if data.quaternion is not None:
             norms = np.linalg.norm(data.quaternion, axis=1)
@@ -233,8 +241,8 @@ def _check_samples(settings: List[Measurements]) -> None:
 
 
 def _measured_kinds(settings: List[Measurements]) -> List[str]:
-    fields = {"position": "position", "orientation": "quaternion", "force": "tendon_force"}
-    return [k for k in KINDS if any(getattr(d, fields[k]) is not None for d in settings)]
+    held = {kind for data in settings for kind in measured_kinds(data)}
+    return [kind for kind in KINDS if kind in held]
 
 
 def _sigma(
@@ -542,13 +550,6 @@ def _model(
 
 
 # -- fitting -----------------------------------------------------------------------------
-def _consistency(turns: np.ndarray) -> float:
-    """How well one rotation explains every ``q_meas q_model^*`` (1: all equal; the share of
-    ``sum q q^T`` in its top eigenvector)."""
-    values = np.linalg.eigvalsh(turns.T @ turns)
-    return float(values[-1] / values.sum())
-
-
 def _check_orientation_order(model: Model) -> None:
     """Warn where the measured orientations disagree with any single registration, and say
     so when reordering them from ``[x, y, z, w]`` would make them agree."""
@@ -570,8 +571,8 @@ def _check_orientation_order(model: Model) -> None:
     if not given:
         return
     # 1 - agreement: the orientations' scatter about one registration (rad^2 / 4 per sample).
-    scatter = 1.0 - _consistency(np.concatenate(given))
-    reordered = 1.0 - _consistency(np.concatenate(swapped))
+    scatter = 1.0 - rot.agreement(np.concatenate(given))
+    reordered = 1.0 - rot.agreement(np.concatenate(swapped))
     if reordered < 0.25 * scatter:
         warnings.warn(
             "quaternion: reordered from [x, y, z, w] the measured orientations agree far better "
@@ -1008,12 +1009,7 @@ def _result(
 # -- planning ----------------------------------------------------------------------------
 def _planned(plan: Any) -> Tuple[np.ndarray, Optional[np.ndarray], Tuple[str, ...]]:
     if isinstance(plan, Measurements):
-        kinds = tuple(
-            kind
-            for kind, field in zip(KINDS, ("position", "quaternion", "tendon_force"))
-            if getattr(plan, field) is not None
-        )
-        return plan.tendon_length, plan.tip_force, kinds
+        return plan.tendon_length, plan.tip_force, tuple(measured_kinds(plan))
     if isinstance(plan, Mapping):
         unknown = set(plan) - {"tendon_length", "tip_force", "measure"}
         if unknown:
@@ -1024,16 +1020,7 @@ def _planned(plan: Any) -> Tuple[np.ndarray, Optional[np.ndarray], Tuple[str, ..
             raise invalid("plan", "needs 'tendon_length' (mm, one per planned sample)")
         tendon = as_float_array("plan", plan["tendon_length"]).reshape(-1)
         tip = plan.get("tip_force")
-        tip_force = None
-        if tip is not None:
-            given = as_float_array("plan", tip)
-            try:
-                tip_force = np.broadcast_to(given, (tendon.size, 3)).copy()
-            except ValueError:
-                raise invalid(
-                    "plan",
-                    f"tip_force: expected N of shape (3,) or ({tendon.size}, 3), got {given.shape}",
-                ) from None
+        tip_force = _tip_forces("plan", "tip_force: ", tip, tendon.size)
         measure = plan.get("measure", ("position", "orientation"))
         measure = (measure,) if isinstance(measure, str) else tuple(measure)
         bad = [kind for kind in measure if kind not in KINDS]

@@ -61,6 +61,13 @@ UNITS = {
 }
 KINDS = ("position", "orientation", "force")
 _FIELDS = {"position": "position", "orientation": "quaternion", "force": "tendon_force"}
+
+
+def measured_kinds(data: Measurements) -> List[str]:
+    """The kinds a :class:`Measurements` holds, in ``KINDS`` order."""
+    return [kind for kind in KINDS if getattr(data, _FIELDS[kind]) is not None]
+
+
 #: Central-difference steps of the geometry columns (their units).
 _STEP = {
     "rest_length": 1e-5,
@@ -120,10 +127,7 @@ class Model:
         self.law_given = False
         #: The last error that made a trial's residuals the no-pose penalty (for messages).
         self.last_error: Optional[StiffarmError] = None
-        self.kinds = [
-            [kind for kind in KINDS if getattr(data, _FIELDS[kind]) is not None]
-            for data in self.settings
-        ]
+        self.kinds = [measured_kinds(data) for data in self.settings]
 
     def measured(self, setting: int, kind: str) -> np.ndarray:
         """A setting's measured values of a kind; orientations as unit quaternions (a tracker's
@@ -347,28 +351,39 @@ class Model:
             self.last_error = error
             return np.full(self.size(), PENALTY), np.zeros((self.size(), theta.size))
         assert analytic is not None
+        self._difference_geometry(theta, lambda t: self._analytic(t, False)[0], r, analytic)
+        return r, analytic
+
+    def _difference_geometry(
+        self,
+        theta: np.ndarray,
+        evaluate: Any,
+        at_theta: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
+        """Central differences of ``evaluate(theta)`` in every geometry column, into
+        ``out[..., column]``: one-sided at a lower bound (a plate thickness of 0), and 0 where
+        a step leaves the model without a pose."""
         slices = self._column_slices()
         lower = self.vector("lower")
         for name in GEOMETRY:
             if name not in slices:
                 continue
-            begin, end = slices[name]
-            for column in range(begin, end):
+            for column in range(*slices[name]):
                 step = _STEP[name] * max(1.0, abs(theta[column]))
                 plus, minus = theta.copy(), theta.copy()
                 plus[column] += step
                 minus[column] -= step
                 central = minus[column] >= lower[column]
-                if not central:  # one-sided at a bound (a plate thickness of 0)
+                if not central:
                     minus[column] = theta[column]
                 try:
-                    r_plus = self._analytic(plus, False)[0]
-                    r_minus = self._analytic(minus, False)[0] if central else r
+                    high = evaluate(plus)
+                    low = evaluate(minus) if central else at_theta
                 except StiffarmError:
-                    analytic[:, column] = 0.0
+                    out[..., column] = 0.0
                     continue
-                analytic[:, column] = (r_plus - r_minus) / (plus[column] - minus[column])
-        return r, analytic
+                out[..., column] = (high - low) / (plus[column] - minus[column])
 
     def position_gradient(
         self,
@@ -384,22 +399,12 @@ class Model:
         sigma = self.sigma["position"]
         parts = self.derivatives("position", np.zeros((tendon.size, 3)), seen)[1]
         gradient = self.place(parts, setting, theta.size).reshape(tendon.size, 3, -1) * sigma
-        slices = self._column_slices()
-        lower = self.vector("lower")
-        for name in GEOMETRY:
-            if name not in slices:
-                continue
-            for column in range(*slices[name]):
-                step = _STEP[name] * max(1.0, abs(theta[column]))
-                plus, minus = theta.copy(), theta.copy()
-                plus[column] += step
-                minus[column] = max(theta[column] - step, lower[column])
-                ends = [self.unpack(t) for t in (plus, minus)]
-                at = [
-                    self.predict(v, v["stiffness"][setting], tendon, tip_force, False)["position"]
-                    for v in ends
-                ]
-                gradient[:, :, column] = (at[0] - at[1]) / (plus[column] - minus[column])
+
+        def positions(t: np.ndarray) -> np.ndarray:
+            v = self.unpack(t)
+            return self.predict(v, v["stiffness"][setting], tendon, tip_force, False)["position"]
+
+        self._difference_geometry(theta, positions, seen["position"], gradient)
         return seen, gradient
 
     def _analytic(

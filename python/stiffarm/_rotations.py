@@ -122,6 +122,14 @@ def mean(quaternions: np.ndarray) -> np.ndarray:
     return top if top[0] >= 0 else -top
 
 
+def agreement(quaternions: np.ndarray) -> float:
+    """How well one orientation represents them all (1: all equal, sign-blind): the share of
+    ``sum q q^T`` in its top eigenvector, the one :func:`mean` returns."""
+    q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
+    values = np.linalg.eigvalsh(q.T @ q)
+    return float(values[-1] / values.sum())
+
+
 def kabsch(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     """The rotation matrix that best maps centred ``source`` points onto centred ``target``."""
     a = source - source.mean(axis=0)
