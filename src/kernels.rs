@@ -559,7 +559,7 @@ impl Quantity for LoadedJacobian {
             .copy_from_slice(&derivatives.force_by_stiffness);
         out.get(Self::FORCE_BY_TENDON)[0] = derivatives.force_by_tendon;
         out.get(Self::POSITION_BY_TIP_FORCE)
-            .copy_from_slice(equilibrium.tip_compliance(TendonHold::Length)?.as_slice());
+            .copy_from_slice(derivatives.position_by_tip_force.as_slice());
         out.get(Self::QUATERNION_BY_TIP_FORCE)
             .copy_from_slice(&derivatives.quaternion_by_tip_force);
         out.get(Self::FORCE_BY_TIP_FORCE)

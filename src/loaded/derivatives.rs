@@ -25,6 +25,9 @@ pub struct LoadedDerivatives {
     pub force_by_stiffness: Vec<f64>,
     /// `dF/dl_t`, N/mm.
     pub force_by_tendon: f64,
+    /// `dP/dF_tip`, mm/N: the tip compliance with the tendon's length held (the same as
+    /// [`LoadedEquilibrium::tip_compliance`], from this one factorisation).
+    pub position_by_tip_force: Matrix3<f64>,
     /// `dq/dF_tip` (4 x 3, row-major), per N: the tip's turn under an extra tip force, the
     /// tendon's length held (what turning a tip load's direction does to the orientation).
     pub quaternion_by_tip_force: [f64; 12],
@@ -118,6 +121,7 @@ impl LoadedProblem<'_> {
             step.set_column(n_stiffness, &(particular - correction));
         }
         let position = &here.tip_jacobian * &step;
+        let compliance = Matrix3::from_fn(|r, c| position[(r, n_stiffness + 1 + c)]);
         let orientation = self.quaternion_jacobian(coordinates) * &step;
         // T = -mean over lengths of dPhi/dd: differentiate the stationarity's length rows.
         let mut force = vec![0.0; n_stiffness + 4];
@@ -146,6 +150,7 @@ impl LoadedProblem<'_> {
         Ok(LoadedDerivatives {
             position_by_stiffness: row_major(&position, 3),
             position_by_tendon: Vector3::from_fn(|r, _| position[(r, n_stiffness)]),
+            position_by_tip_force: (compliance + compliance.transpose()) * 0.5,
             quaternion_by_stiffness: row_major(&orientation, 4),
             quaternion_by_tendon: [0, 1, 2, 3].map(|r| orientation[(r, n_stiffness)]),
             force_by_stiffness: force[..n_stiffness].to_vec(),
