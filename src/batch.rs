@@ -129,38 +129,53 @@ pub struct OutputRow<'a, 'b> {
     flags: &'a mut [&'b mut [bool]],
     /// Per slot: values per configuration and the position among its kind.
     places: &'a [(usize, usize)],
+    /// Per slot: whether the caller asked for it.
+    wanted: &'a [bool],
     row: usize,
 }
 
 impl OutputRow<'_, '_> {
+    /// Whether output `k` was asked for: a kernel may skip computing one that was not (its
+    /// slot is then a scratch buffer whose values are dropped).
+    #[inline]
+    pub fn wants(&self, k: usize) -> bool {
+        self.wanted[k]
+    }
+
+    /// Where output `k`'s values for this configuration are within its chunk slice: its row,
+    /// or the one-row scratch of an output not wanted.
+    #[inline]
+    fn span(&self, k: usize) -> (usize, std::ops::Range<usize>) {
+        let (size, index) = self.places[k];
+        let start = if self.wanted[k] { self.row * size } else { 0 };
+        (index, start..start + size)
+    }
+
     /// Real output `k` of this configuration (a slot declared `real`).
     #[inline]
     pub fn get(&mut self, k: usize) -> &mut [f64] {
-        let (size, index) = self.places[k];
-        &mut self.reals[index][self.row * size..(self.row + 1) * size]
+        let (index, span) = self.span(k);
+        &mut self.reals[index][span]
     }
 
     /// Flag output `k` of this configuration (a slot declared `flag`).
     #[inline]
     pub fn flags(&mut self, k: usize) -> &mut [bool] {
-        let (size, index) = self.places[k];
-        &mut self.flags[index][self.row * size..(self.row + 1) * size]
+        let (index, span) = self.span(k);
+        &mut self.flags[index][span]
     }
 
     /// Several distinct real outputs of this configuration at once (panics on a repeated
     /// slot, which is a programming error of the kernel).
+    #[inline]
     pub fn get_disjoint<const N: usize>(&mut self, slots: [usize; N]) -> [&mut [f64]; N] {
-        let (row, places) = (self.row, self.places);
+        let spans = slots.map(|slot| self.span(slot));
         let chunks = self
             .reals
-            .get_disjoint_mut(slots.map(|slot| places[slot].1))
+            .get_disjoint_mut(spans.each_ref().map(|(index, _)| *index))
             .expect("kernel output slots are distinct and in range");
-        let mut index = 0;
-        chunks.map(|chunk| {
-            let size = places[slots[index]].0;
-            index += 1;
-            &mut chunk[row * size..(row + 1) * size]
-        })
+        let mut spans = spans.into_iter();
+        chunks.map(|chunk| &mut chunk[spans.next().expect("one span per slot").1])
     }
 }
 
@@ -344,9 +359,31 @@ pub fn try_zeros<T: Zeroable>(len: usize) -> Result<Vec<T>> {
         if pointer.is_null() {
             return Err(Error::OutOfMemory { bytes });
         }
+        prefer_huge_pages(pointer as *mut u8, bytes);
         Ok(Vec::from_raw_parts(pointer, len, len))
     }
 }
+
+/// Ask the kernel to back the 2 MiB-aligned interior of a large, not yet touched allocation with
+/// transparent huge pages: the first writes then fault 512 times less often, which is most of
+/// the cost of filling fresh output memory and what serialises the workers' first touches.
+/// Only advice: ignored where huge pages are off or unavailable.
+#[cfg(target_os = "linux")]
+fn prefer_huge_pages(pointer: *mut u8, bytes: usize) {
+    const HUGE: usize = 2 << 20;
+    let start = (pointer as usize).next_multiple_of(HUGE);
+    let end = (pointer as usize + bytes) / HUGE * HUGE;
+    if end > start {
+        // SAFETY: [start, end) lies inside the allocation just made; MADV_HUGEPAGE changes
+        // neither its contents nor its mapping, only how later faults are served.
+        unsafe {
+            libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+        }
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn prefer_huge_pages(_: *mut u8, _: usize) {}
 
 /// Run `kernel` over `n` configurations. Returns one buffer per output (`n * size` values,
 /// row-major). The error of the lowest failing configuration wins, tagged with its flat index.
@@ -459,16 +496,16 @@ pub fn run_batch_checked<K: Kernel>(
 
     let process = |(start, wanted_reals, wanted_flags): ChunkSlices<'_>| -> Result<()> {
         let rows = CHUNK.min(n - start);
-        // The outputs not wanted: this chunk's own buffers, in slot order among the kept.
+        // The outputs not wanted: one row of scratch each, rewritten by every configuration.
         let mut sink_reals: Vec<Vec<f64>> = real_kinds
             .iter()
             .filter(|(_, kept)| !kept)
-            .map(|&(size, _)| vec![0.0; rows * size])
+            .map(|&(size, _)| vec![0.0; size])
             .collect();
         let mut sink_flags: Vec<Vec<bool>> = flag_kinds
             .iter()
             .filter(|(_, kept)| !kept)
-            .map(|&(size, _)| vec![false; rows * size])
+            .map(|&(size, _)| vec![false; size])
             .collect();
         let mut real_slices = interleave(&real_kinds, wanted_reals, &mut sink_reals);
         let mut flag_slices = interleave(&flag_kinds, wanted_flags, &mut sink_flags);
@@ -483,6 +520,7 @@ pub fn run_batch_checked<K: Kernel>(
                 reals: &mut real_slices,
                 flags: &mut flag_slices,
                 places: &places,
+                wanted: &keep,
                 row,
             };
             kernel

@@ -190,27 +190,39 @@ impl Quantity for Forward {
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
         at.forward(pose)?;
-        let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
-        write_tip(pose, position, quaternion);
-        for (slot, frame) in out
-            .get(Self::SEGMENT_TIPS)
-            .chunks_exact_mut(3)
-            .zip(&pose.frames[1..])
-        {
-            slot.copy_from_slice(frame.origin.as_slice());
+        // Only the fields asked for are copied out (the pose is computed whole either way).
+        if out.wants(Self::POSITION) || out.wants(Self::QUATERNION) {
+            let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
+            write_tip(pose, position, quaternion);
         }
-        for (slot, segment) in out
-            .get(Self::SEGMENT_LENGTHS)
-            .iter_mut()
-            .zip(&pose.segments)
-        {
-            *slot = segment.length;
+        if out.wants(Self::SEGMENT_TIPS) {
+            for (slot, frame) in out
+                .get(Self::SEGMENT_TIPS)
+                .chunks_exact_mut(3)
+                .zip(&pose.frames[1..])
+            {
+                slot.copy_from_slice(frame.origin.as_slice());
+            }
+        }
+        if out.wants(Self::SEGMENT_LENGTHS) {
+            for (slot, segment) in out
+                .get(Self::SEGMENT_LENGTHS)
+                .iter_mut()
+                .zip(&pose.segments)
+            {
+                *slot = segment.length;
+            }
         }
         out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
         out.get(Self::ENERGY)[0] = pose.energy;
         out.get(Self::POTENTIAL)[0] = pose.potential;
-        for (slot, segment) in out.flags(Self::AT_LIMIT).iter_mut().zip(&pose.segments) {
-            *slot = segment.at_limit;
+        if out.wants(Self::AT_LIMIT) {
+            for (slot, segment) in out.flags(Self::AT_LIMIT).iter_mut().zip(&pose.segments) {
+                *slot = segment.at_limit;
+            }
+        }
+        if !(out.wants(Self::SPRING_LENGTHS) || out.wants(Self::SPRING_FORCES)) {
+            return Ok(());
         }
         let n_springs = arm.n_springs();
         let [lengths, forces] = out.get_disjoint([Self::SPRING_LENGTHS, Self::SPRING_FORCES]);
