@@ -4,7 +4,7 @@
 //! At a fixed length `d` with `u = l0 - d`, Eq. 13 is the quadratic
 //! `E(s) = 1/2 s^T H s + g^T s + 1/2 K u^2` with `H = 4 R^2 A`, `g = 2 R u b`.
 
-use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Vector2};
 
 use crate::geometry::SegmentGeometry;
 use crate::ring::RingSums;
@@ -29,9 +29,9 @@ pub fn disc_minimum(
     if radius <= 0.0 {
         return (Vector2::zeros(), f64::INFINITY);
     }
-    let eigen = sums.a.symmetric_eigen();
-    let h = eigen.eigenvalues * (4.0 * r * r);
-    let g = eigen.eigenvectors.transpose() * (sums.b * (2.0 * r * u));
+    let (eigenvalues, eigenvectors) = symmetric_eigen_2x2(&sums.a);
+    let h = eigenvalues * (4.0 * r * r);
+    let g = eigenvectors.transpose() * (sums.b * (2.0 * r * u));
     let norm_at = |mu: f64| -> (f64, f64) {
         let (a, b) = (g[0] / (h[0] + mu), g[1] / (h[1] + mu));
         let q = (a * a + b * b).sqrt();
@@ -55,15 +55,49 @@ pub fn disc_minimum(
     // Componentwise: h_i + mu > 0 since A is positive definite (its conditioning is checked
     // before any solve); a non-finite result is caught by the forward solve's final check.
     let solved = Vector2::new(-g[0] / (h[0] + mu), -g[1] / (h[1] + mu));
-    let s = eigen.eigenvectors * solved;
+    let s = eigenvectors * solved;
     // Land exactly on the boundary.
     (s * (radius / s.norm()), mu)
+}
+
+/// Eigenvalues (largest first) and eigenvectors (columns) of a symmetric positive definite
+/// 2x2 matrix in closed form: the force search calls the disc minimum a hundred times per
+/// configuration, and nalgebra's general iteration cost a third of it. Written without
+/// cancellation: `lambda_1 = m + r` with `r >= |a - c| / 2`, `lambda_2 = det / lambda_1`, and
+/// the eigenvector of `lambda_1` from the row whose diagonal is the larger.
+fn symmetric_eigen_2x2(a: &Matrix2<f64>) -> (Vector2<f64>, Matrix2<f64>) {
+    let (p, q, c) = (a[(0, 0)], a[(0, 1)], a[(1, 1)]);
+    let half_gap = 0.5 * (p - c);
+    let radius = crate::geometry::length_2d(half_gap, q);
+    let largest = 0.5 * (p + c) + radius;
+    let smallest = if largest > 0.0 {
+        (p * c - q * q) / largest
+    } else {
+        0.5 * (p + c) - radius
+    };
+    let (x, y) = if p >= c {
+        (half_gap + radius, q)
+    } else {
+        (q, -half_gap + radius)
+    };
+    let norm = crate::geometry::length_2d(x, y);
+    let (x, y) = if norm > 0.0 {
+        (x / norm, y / norm)
+    } else {
+        // A multiple of the identity: any basis.
+        (1.0, 0.0)
+    };
+    (Vector2::new(largest, smallest), Matrix2::new(x, -y, y, x))
 }
 
 /// The optimality system of the disc minimum on its boundary, `(H + mu I) s = -g`,
 /// `s . s = sigma^2`, linearised: `[H + mu I, s; s^T, 0] [ds; dmu] = [top; bottom]`.
 pub struct DiscKkt {
-    lu: nalgebra::LU<f64, nalgebra::U3, nalgebra::U3>,
+    /// `(H + mu I)^-1`, symmetric positive definite for `mu >= 0`.
+    inverse: Matrix2<f64>,
+    /// `(H + mu I)^-1 s` and `s^T (H + mu I)^-1 s`: the Schur complement of the bordered system.
+    inverse_s: Vector2<f64>,
+    schur: f64,
     /// The disc multiplier `mu >= 0`.
     pub mu: f64,
 }
@@ -76,31 +110,26 @@ impl DiscKkt {
         let g = sums.b * (2.0 * r * (geometry.rest_length - length));
         let mu = (-s.dot(&(h * s + g)) / s.norm_squared()).max(0.0);
         let shifted = h + Matrix2::identity() * mu;
-        let system = Matrix3::new(
-            shifted[(0, 0)],
-            shifted[(0, 1)],
-            s.x,
-            shifted[(1, 0)],
-            shifted[(1, 1)],
-            s.y,
-            s.x,
-            s.y,
-            0.0,
-        );
+        // Regular whenever s != 0 and H + mu I is positive definite; otherwise NaN, which the
+        // final finiteness checks turn into an error.
+        let inverse = shifted
+            .try_inverse()
+            .unwrap_or_else(|| Matrix2::repeat(f64::NAN));
+        let inverse_s = inverse * s;
         DiscKkt {
-            lu: system.lu(),
+            inverse,
+            inverse_s,
+            schur: s.dot(&inverse_s),
             mu,
         }
     }
 
-    /// `(ds, dmu)` for a perturbation with right-hand side `[top; bottom]`.
+    /// `(ds, dmu)` for a perturbation with right-hand side `[top; bottom]`: by the Schur
+    /// complement of the bordered system, `dmu = (s^T M^-1 top - bottom) / (s^T M^-1 s)` and
+    /// `ds = M^-1 (top - s dmu)` with `M = H + mu I`.
     pub fn solve(&self, top: Vector2<f64>, bottom: f64) -> (Vector2<f64>, f64) {
-        // Regular whenever s != 0 and H + mu I is positive definite; otherwise NaN, which the
-        // Jacobian's final finiteness check turns into an error.
-        match self.lu.solve(&Vector3::new(top.x, top.y, bottom)) {
-            Some(x) => (Vector2::new(x.x, x.y), x.z),
-            None => (Vector2::repeat(f64::NAN), f64::NAN),
-        }
+        let dmu = (self.inverse_s.dot(&top) - bottom) / self.schur;
+        (self.inverse * top - self.inverse_s * dmu, dmu)
     }
 
     /// `(ds/dd, dmu/dd)`: `dg/dd = -2R b`, `dsigma/dd = 1/(2 R_o)` below the cap.
@@ -146,5 +175,70 @@ mod tests {
             let g = sums.b * (2.0 * 25.0 * (31.0 - d));
             assert!((h * s + g + s * mu).norm() < 1e-9 * g.norm());
         }
+    }
+
+    #[test]
+    fn closed_form_eigenbasis_reconstructs_the_matrix() {
+        let mut rng = crate::test_support::Rng(7);
+        let mut cases: Vec<Matrix2<f64>> = (0..2000)
+            .map(|_| {
+                let (p, c) = (rng.uniform(1e-3, 10.0), rng.uniform(1e-3, 10.0));
+                let q = rng.uniform(-1.0, 1.0) * (p * c).sqrt();
+                Matrix2::new(p, q, q, c)
+            })
+            .collect();
+        // Diagonal, a multiple of the identity, nearly one, and a condition number of 1e12.
+        cases.extend([
+            Matrix2::new(3.0, 0.0, 0.0, 1.0),
+            Matrix2::new(1.0, 0.0, 0.0, 3.0),
+            Matrix2::new(2.0, 0.0, 0.0, 2.0),
+            Matrix2::new(2.0, 1e-17, 1e-17, 2.0),
+            Matrix2::new(1.0, 0.0, 0.0, 1e-12),
+        ]);
+        for a in cases {
+            let (values, vectors) = symmetric_eigen_2x2(&a);
+            let rebuilt = vectors * Matrix2::from_diagonal(&values) * vectors.transpose();
+            assert!((rebuilt - a).norm() <= 1e-14 * a.norm(), "{a}");
+            assert!((vectors.transpose() * vectors - Matrix2::identity()).norm() < 1e-15);
+            // The small eigenvalue to relative precision (from det / lambda_1).
+            let reference = a.symmetric_eigen().eigenvalues.min();
+            assert!(
+                (values.min() - reference).abs()
+                    <= 1e-12 * reference.max(1e-300) + 1e-15 * a.norm()
+            );
+        }
+    }
+
+    #[test]
+    fn kkt_by_schur_complement_solves_the_bordered_system() {
+        let (arm, k) = (
+            crate::test_support::hardware_arm(1),
+            crate::test_support::FIG3,
+        );
+        let geometry = &arm.segments()[0];
+        let sums = RingSums::new(&k, arm.directions(0));
+        let d = 13.0;
+        let (s, _) = disc_minimum(&sums, geometry, d, geometry.max_inclination_sine(d));
+        let kkt = DiscKkt::new(&sums, geometry, d, s);
+        let shifted = sums.a * (4.0 * 625.0) + Matrix2::identity() * kkt.mu;
+        let bordered = nalgebra::Matrix3::new(
+            shifted[(0, 0)],
+            shifted[(0, 1)],
+            s.x,
+            shifted[(1, 0)],
+            shifted[(1, 1)],
+            s.y,
+            s.x,
+            s.y,
+            0.0,
+        );
+        let (top, bottom) = (Vector2::new(0.3, -1.7), 0.05);
+        let (ds, dmu) = kkt.solve(top, bottom);
+        let residual = bordered * nalgebra::Vector3::new(ds.x, ds.y, dmu)
+            - nalgebra::Vector3::new(top.x, top.y, bottom);
+        assert!(
+            residual.norm() < 1e-12 * (top.norm() + bottom),
+            "{residual}"
+        );
     }
 }

@@ -132,17 +132,23 @@ fn reduced_energy_slope(
     (first, second, pose)
 }
 
+/// The shortest length the searches evaluate a segment at (mm): nearly closed.
+fn floor(rest_length: f64) -> f64 {
+    1e-12 * rest_length
+}
+
 /// The length `d in [0, l0]` where `e'(d) = -F` (a segment pulled by force `F`), by Newton's
 /// method kept inside a shrinking bracket; `0` when even a closed segment pushes back less.
+/// `(slope_at_floor, curvature_floor)`: the segment's `e'` and `e''` at [`floor`].
 fn length_under_force<S: ReducedSegment>(
     segment: &S,
     force: f64,
     cone: bool,
     guess: f64,
+    (slope_at_floor, curvature_floor): (f64, f64),
 ) -> (f64, f64, SegmentPose) {
     let l0 = segment.rest_length();
-    let floor = 1e-12 * l0;
-    let (slope_at_floor, curvature_floor, _) = segment.reduced_slope(floor, cone);
+    let floor = floor(l0);
     if slope_at_floor + force >= 0.0 {
         return (
             0.0,
@@ -161,6 +167,11 @@ fn length_under_force<S: ReducedSegment>(
     for _ in 0..200 {
         let (slope, curvature, _) = last;
         let residual = slope + force;
+        if residual == 0.0 {
+            // On the root (it happens: the last force's length can be it). Newton's zero step sits
+            // on the bracket's end, which the test below would take for a bad step.
+            break;
+        }
         if residual > 0.0 {
             hi = d;
         } else {
@@ -233,13 +244,16 @@ pub fn solve_segments_by_force_search<S: ReducedSegment>(
         }
         return 0.0;
     }
-    // Beyond the largest closed-segment push-back every length is 0.
-    let mut hi = (0..n)
+    // Each segment's slope and curvature nearly closed, once: beyond the largest push-back
+    // every length is 0, and it tells each inner search when its segment closes.
+    let floors: Vec<(f64, f64)> = (0..n)
         .map(|i| {
             let segment = segment(i);
-            -segment.reduced_slope(1e-12 * segment.rest_length(), cone).0
+            let (slope, curvature, _) = segment.reduced_slope(floor(segment.rest_length()), cone);
+            (slope, curvature)
         })
-        .fold(0.0, f64::max);
+        .collect();
+    let mut hi = floors.iter().map(|&(slope, _)| -slope).fold(0.0, f64::max);
     let mut lo = 0.0;
     let mut force = if start > lo && start < hi {
         start
@@ -255,7 +269,8 @@ pub fn solve_segments_by_force_search<S: ReducedSegment>(
         let mut total = 0.0;
         let mut rate = 0.0; // d(sum d_i)/dF = -sum 1/e_i''
         for i in 0..n {
-            let (d, curvature, pose) = length_under_force(&segment(i), force, cone, lengths[i]);
+            let (d, curvature, pose) =
+                length_under_force(&segment(i), force, cone, lengths[i], floors[i]);
             lengths[i] = d;
             bending[i] = pose.s;
             total += d;
@@ -288,6 +303,53 @@ mod tests {
     use crate::law::SpringLaw;
     use crate::test_support::even_ring;
     use crate::test_support::Rng;
+
+    /// A segment that counts its evaluations.
+    struct Counting<'a> {
+        inner: LinearSegment<'a>,
+        calls: std::cell::Cell<usize>,
+    }
+
+    impl ReducedSegment for Counting<'_> {
+        fn reduced_slope(&self, length: f64, cone: bool) -> (f64, f64, SegmentPose) {
+            self.calls.set(self.calls.get() + 1);
+            self.inner.reduced_slope(length, cone)
+        }
+        fn rest_length(&self) -> f64 {
+            self.inner.rest_length()
+        }
+        fn stiffness_scale(&self) -> f64 {
+            self.inner.stiffness_scale()
+        }
+    }
+
+    #[test]
+    fn a_guess_on_the_root_is_taken_not_bisected_away() {
+        // Found by profiling: Newton's zero step from a guess exactly on the root sat on the
+        // bracket's end and was refused, and 45 bisections followed (most of the exact modes'
+        // cost at the plate limit). Free segment: e'(d) = -K_eff (l0 - d), so F = K_eff 11 has
+        // its root exactly at d = 20 mm.
+        let arm = crate::test_support::hardware_arm(1);
+        let sums = RingSums::new(&crate::test_support::FIG3, arm.directions(0));
+        let geometry = arm.segments()[0];
+        let segment = Counting {
+            inner: LinearSegment {
+                sums: &sums,
+                geometry: &geometry,
+            },
+            calls: std::cell::Cell::new(0),
+        };
+        let force = sums.effective_axial_stiffness() * 11.0;
+        let floor = segment.reduced_slope(super::floor(31.0), false);
+        segment.calls.set(0);
+        let (d, _, _) = length_under_force(&segment, force, false, 20.0, (floor.0, floor.1));
+        assert_eq!(d, 20.0);
+        assert!(
+            segment.calls.get() <= 2,
+            "{} evaluations",
+            segment.calls.get()
+        );
+    }
 
     /// Random three-segment arms: geometries, rings and a tendon shorter than the rest.
     fn random_arm(rng: &mut Rng) -> (Vec<SegmentGeometry>, Vec<Vec<f64>>, f64) {
