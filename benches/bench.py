@@ -119,15 +119,23 @@ def run(quick: bool) -> List[Dict[str, object]]:
     rows: List[Dict[str, object]] = []
     rng = np.random.default_rng(0)
 
-    def row(case, ours, baseline_name, baseline, note=""):
+    def row(case, ours, baseline_name, baseline, note="", target=None):
+        """One measured case. ``target``: issue 18's bound on ``ratio`` as ``(">=" | "<=",
+        value)``, reported as met or not (never asserted)."""
+        ratio = baseline / ours
+        met = None
+        if target is not None:
+            met = bool(ratio >= target[1]) if target[0] == ">=" else bool(ratio <= target[1])
         rows.append(
             {
                 "case": case,
                 "ours_s": ours,
                 "baseline": baseline_name,
                 "baseline_s": baseline,
-                "ratio": baseline / ours,
+                "ratio": ratio,
                 "note": note,
+                "target": None if target is None else f"ratio {target[0]} {target[1]}",
+                "met": met,
             }
         )
 
@@ -139,15 +147,37 @@ def run(quick: bool) -> List[Dict[str, object]]:
     base = median(lambda: numpy_forward_one_segment(k1, t1, 31.0, 25.0, 63.0))
     row(f"1. forward, 1 segment, {n1:,} configs", ours, "NumPy", base)
     pose = segment.forward(k1, t1)
-    moved = k1.nbytes + t1.nbytes + sum(np.asarray(f).nbytes for f in pose)
-    source = np.empty(moved // 8)
-    target = np.empty_like(source)
-    copy = median(lambda: np.copyto(target, source))
+    fields = [np.asarray(f) for f in pose]
+
+    def copy_time(moved: int) -> float:
+        source = np.empty(moved // 8)
+        target = np.empty_like(source)
+        return median(lambda: np.copyto(target, source))
+
+    def allocate_and_write() -> list:
+        # Fresh arrays of every field's shape and type, each written once and kept (as a
+        # Pose keeps them): the memory traffic a forward cannot avoid.
+        kept = []
+        for field in fields:
+            array = np.empty(field.shape, field.dtype)
+            array.fill(1)
+            kept.append(array)
+        return kept
+
+    moved = k1.nbytes + t1.nbytes + sum(f.nbytes for f in fields)
+    row(
+        f"1. forward, 1 segment, {n1:,} configs",
+        ours,
+        "allocate + write its outputs",
+        median(allocate_and_write),
+        f"{sum(f.nbytes for f in fields) / n1:.0f} output bytes per configuration",
+        target=(">=", 0.5),
+    )
     row(
         f"1. forward, 1 segment, {n1:,} configs",
         ours,
         "np.copyto of in+out bytes",
-        copy,
+        copy_time(moved),
         f"{moved / n1:.0f} bytes per configuration",
     )
     # Issue 18: only the position asked for.
@@ -157,6 +187,15 @@ def run(quick: bool) -> List[Dict[str, object]]:
         positions,
         "NumPy, position only",
         median(lambda: numpy_position_one_segment(k1, t1, 31.0, 25.0, 63.0)),
+        target=(">=", 5.0),
+    )
+    row(
+        f"1. forward, 1 segment, {n1:,} configs, outputs=position",
+        positions,
+        "np.copyto of in+out bytes",
+        copy_time(k1.nbytes + t1.nbytes + fields[0].nbytes),
+        f"{(k1.nbytes + t1.nbytes + fields[0].nbytes) / n1:.0f} bytes per configuration",
+        target=(">=", 0.5),
     )
     row(
         f"1. forward, 1 segment, {n1:,} configs, outputs=position",
@@ -164,16 +203,25 @@ def run(quick: bool) -> List[Dict[str, object]]:
         "all ten fields",
         ours,
     )
-    if stiffarm.get_threads() > 1:
-        stiffarm.set_threads(1)
-        single = median(lambda: segment.forward(k1, t1))
-        stiffarm.set_threads(os.cpu_count() or 1)
+    threads = stiffarm.get_threads()
+    if threads > 1:
+        # Alternated run by run, so that a change in the machine's speed during the suite (it
+        # is shared) moves both sides alike.
+        times: Dict[int, List[float]] = {1: [], threads: []}
+        for _ in range(5):
+            for count in times:
+                stiffarm.set_threads(count)
+                start = time.perf_counter()
+                segment.forward(k1, t1)
+                times[count].append(time.perf_counter() - start)
+        stiffarm.set_threads(threads)
         row(
             f"1. forward, 1 segment, {n1:,} configs",
-            ours,
+            statistics.median(times[threads]),
             "the same, 1 thread",
-            single,
-            f"{stiffarm.get_threads()} threads against 1",
+            statistics.median(times[1]),
+            f"{threads} threads against 1, alternated",
+            target=(">=", 1.7),
         )
 
     n2 = 50_000 if quick else 200_000
@@ -186,7 +234,14 @@ def run(quick: bool) -> List[Dict[str, object]]:
 
     forward = median(lambda: arm.forward(k3, t3))
     jacobian = median(lambda: arm.jacobian(k3, t3))
-    row(f"3. jacobian, 3 segments, {n2:,} configs", jacobian, "one forward", forward)
+    # Issue 18's bound "jacobian <= 3 forwards" is ratio = forward / jacobian >= 1/3.
+    row(
+        f"3. jacobian, 3 segments, {n2:,} configs",
+        jacobian,
+        "one forward",
+        forward,
+        target=(">=", round(1 / 3, 3)),
+    )
     row(
         f"3. jacobian, 3 segments, {n2:,} configs",
         jacobian,
@@ -202,7 +257,17 @@ def run(quick: bool) -> List[Dict[str, object]]:
         call,
         "an empty Python call",
         max(empty, 1e-9),
-        f"{call * 1e6:.2f} us per call",
+        f"{call * 1e6:.2f} us per call (issue 18: <= 3 us)",
+    )
+    position_call = median(
+        lambda: segment.forward(single_k, single_t, outputs="position"), number=20000
+    )
+    row(
+        "4. forward, one configuration, outputs=position",
+        position_call,
+        "an empty Python call",
+        max(empty, 1e-9),
+        f"{position_call * 1e6:.2f} us per call",
     )
 
     control = paper.control_segment()
@@ -214,17 +279,31 @@ def run(quick: bool) -> List[Dict[str, object]]:
     from scipy.optimize import lsq_linear
 
     d = float(np.linalg.norm(paper.FIG5_GOAL))
-    m = control.control_matrix(bound_state, d)[0]
+    m_matrix = control.control_matrix(bound_state, d)[0]
     xi = control.forward(bound_state, d).position[:2]
     lower, upper = (0.05 - bound_state) / 0.01, (2.0 - bound_state) / 0.01
-    scipy_time = median(
-        lambda: lsq_linear(m, xi - paper.FIG5_GOAL[:2], bounds=(lower, upper)), number=200
+    # The faster of SciPy's two methods on this small problem is the baseline.
+    scipy_time = min(
+        median(
+            lambda m=method: lsq_linear(
+                m_matrix, xi - paper.FIG5_GOAL[:2], bounds=(lower, upper), method=m
+            ),
+            number=200,
+        )
+        for method in ("trf", "bvls")
     )
     for name, ctrl in (("qp", qp), ("pinv", pinv)):
         free = median(lambda c=ctrl: c.rate(start, paper.FIG5_GOAL, 0.01), number=2000)
         bound = median(lambda c=ctrl: c.rate(bound_state, paper.FIG5_GOAL, 0.01), number=500)
-        row(f"5. {name} step, no bound active", free, "scipy lsq_linear", scipy_time)
-        row(f"5. {name} step, a bound active", bound, "scipy lsq_linear", scipy_time)
+        row(f"5. {name} step, no bound active", free, "scipy lsq_linear (trf|bvls)", scipy_time)
+        row(
+            f"5. {name} step, a bound active",
+            bound,
+            "scipy lsq_linear (trf|bvls)",
+            scipy_time,
+            f"{bound * 1e6:.1f} us per step" + (" (issue 18: <= 20 us)" if name == "qp" else ""),
+            target=(">=", 1.0) if name == "qp" else None,
+        )
 
     for label, plate in (("no limit binds", 25.0), ("limits bind", 63.0)):
         bent = stiffarm.Arm(3, 6, 31.0, 25.0, plate)
@@ -239,6 +318,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
             "paper modes",
             paper_time,
             f"{share:.0%} of configurations with a limit active",
+            target=(">=", 0.2) if plate == 63.0 else None,
         )
 
     # Issue 16: the loaded equilibrium (Newton over every segment) against the unloaded exact
@@ -277,11 +357,15 @@ def main() -> None:
         f"{platform.python_version()}, NumPy {np.__version__}, stiffarm "
         f"{stiffarm.__version__}, {stiffarm.get_threads()} threads"
     )
-    print(f"{'case':<46}{'ours':>12}  {'baseline':<30}{'baseline':>12}{'ratio':>9}  note")
+    print(
+        f"{'case':<56}{'ours':>12}  {'baseline':<30}{'baseline':>12}{'ratio':>9}  "
+        f"{'target':<26}note"
+    )
     for r in rows:
+        target = "" if r["target"] is None else f"{r['target']} {'met' if r['met'] else 'NOT met'}"
         print(
-            f"{r['case']:<46}{r['ours_s'] * 1e3:>10.3f}ms  {r['baseline']:<30}"
-            f"{r['baseline_s'] * 1e3:>10.3f}ms{r['ratio']:>9.2f}  {r['note']}"
+            f"{r['case']:<56}{r['ours_s'] * 1e3:>10.3f}ms  {r['baseline']:<30}"
+            f"{r['baseline_s'] * 1e3:>10.3f}ms{r['ratio']:>9.2f}  {target:<26}{r['note']}"
         )
     if args.json:
         with open(args.json, "w") as handle:

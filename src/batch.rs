@@ -467,8 +467,22 @@ pub fn run_batch_checked<K: Kernel>(
 
     // Split every output into per-chunk slices, then regroup them by chunk.
     let n_chunks = n.div_ceil(CHUNK);
+    let kept_of = |values: Values| {
+        declared
+            .iter()
+            .zip(&keep)
+            .filter(|(o, &kept)| kept && o.values == values)
+            .count()
+    };
+    let (kept_reals, kept_flags) = (kept_of(Values::Real), kept_of(Values::Flag));
     let mut jobs: Vec<ChunkSlices<'_>> = (0..n_chunks)
-        .map(|c| (c * CHUNK, Vec::new(), Vec::new()))
+        .map(|c| {
+            (
+                c * CHUNK,
+                Vec::with_capacity(kept_reals),
+                Vec::with_capacity(kept_flags),
+            )
+        })
         .collect();
     let kinds = |values: Values| {
         declared

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
 use crate::inverse::{reach_along, SpringBounds};
+use crate::law::SpringLaw;
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads, TendonHold};
 use crate::segment::{equilibrium_matrices, SegmentPose};
 use crate::stability::segment_stability;
@@ -228,6 +229,8 @@ impl Quantity for Forward {
         let [lengths, forces] = out.get_disjoint([Self::SPRING_LENGTHS, Self::SPRING_FORCES]);
         for (i, (segment, geometry)) in pose.segments.iter().zip(arm.segments()).enumerate() {
             let ring = i * n_springs..(i + 1) * n_springs;
+            let law = arm.law(i);
+            let linear = matches!(law, SpringLaw::Linear);
             for (((length, force), &k), &direction) in lengths[ring.clone()]
                 .iter_mut()
                 .zip(&mut forces[ring.clone()])
@@ -235,8 +238,14 @@ impl Quantity for Forward {
                 .zip(arm.directions(i))
             {
                 *length = segment.spring_length(geometry, direction);
-                // Compression positive: k f(l0 - |l_v|), N (k (l0 - |l_v|) for linear springs).
-                *force = k * arm.law(i).evaluate(geometry.rest_length - *length).0;
+                // Compression positive: k f(l0 - |l_v|), N (k (l0 - |l_v|) for linear springs,
+                // written inline: the law's general evaluation was a tenth of a forward).
+                let compression = geometry.rest_length - *length;
+                *force = k * if linear {
+                    compression
+                } else {
+                    law.evaluate(compression).0
+                };
             }
         }
         Ok(())

@@ -16,6 +16,8 @@ def as_float_array(name: str, value: object) -> np.ndarray:
     """
     if type(value) is np.ndarray and value.dtype == np.float64:
         return value  # the common fast path: no copy, no checks
+    if type(value) is float:
+        return np.array(value)  # one configuration's scalar: no dtype inspection
     from ._errors import invalid
 
     if value is None:
