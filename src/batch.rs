@@ -227,6 +227,21 @@ fn interleave<'s, T>(
         .collect()
 }
 
+/// A real output's memory: the driver's own, or the caller's (`out=`).
+enum Storage<'d> {
+    Owned(Vec<f64>),
+    Into(&'d mut [f64]),
+}
+
+impl Storage<'_> {
+    fn values(&mut self) -> &mut [f64] {
+        match self {
+            Storage::Owned(values) => values,
+            Storage::Into(memory) => memory,
+        }
+    }
+}
+
 /// What an output holds: numbers, or flags (0 or 1, handed to Python as `bool`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Values {
@@ -400,18 +415,36 @@ pub fn run_batch<K: Kernel>(kernel: &K, n: usize, inputs: &[Input<'_>]) -> Resul
         .collect())
 }
 
-/// [`run_batch`], asking `keep_going` between groups of chunks (about every 50 ms of work)
-/// whether to continue; a `false` stops the batch with [`Error::Interrupted`]. The binding
-/// layer checks for Ctrl-C there.
-///
-/// `wanted` (one flag per declared output, `None` for all) leaves the outputs not wanted out of
-/// the result (an empty buffer): the kernel still writes them, into small buffers of one chunk
-/// of rows, so a batch allocates and touches only the outputs asked for.
+/// [`run_batch_into`] into new memory only (the tests' entry).
+#[cfg(test)]
 pub fn run_batch_checked<K: Kernel>(
     kernel: &K,
     batch: &[usize],
     inputs: &[Input<'_>],
     wanted: Option<&[bool]>,
+    keep_going: &mut dyn FnMut() -> bool,
+) -> Result<Vec<Buffer>> {
+    run_batch_into(kernel, batch, inputs, wanted, Vec::new(), keep_going)
+}
+
+/// Run `kernel` over the configurations of `batch` (row-major), asking `keep_going` between
+/// groups of chunks (about every 50 ms of work) whether to continue; a `false` stops the batch
+/// with [`Error::Interrupted`]. The binding layer checks for Ctrl-C there. Returns one buffer
+/// per output; the error of the lowest failing configuration wins, tagged with its flat index.
+///
+/// `wanted` (one flag per declared output, `None` for all) leaves the outputs not wanted out of
+/// the result (an empty buffer): the kernel still writes them, into one row of scratch, so a
+/// batch allocates and touches only the outputs asked for.
+///
+/// `into` writes the real outputs given (by slot; `None`, or a shorter list, for the rest) into
+/// the caller's memory, `n * size` values each, instead of new buffers: those come back empty.
+/// An output written `into` must be wanted.
+pub fn run_batch_into<K: Kernel>(
+    kernel: &K,
+    batch: &[usize],
+    inputs: &[Input<'_>],
+    wanted: Option<&[bool]>,
+    mut into: Vec<Option<&mut [f64]>>,
     keep_going: &mut dyn FnMut() -> bool,
 ) -> Result<Vec<Buffer>> {
     let n = batch
@@ -445,20 +478,41 @@ pub fn run_batch_checked<K: Kernel>(
         }
         None => vec![true; declared.len()],
     };
-    let (mut reals, mut flags): (Vec<Vec<f64>>, Vec<Vec<bool>>) = (Vec::new(), Vec::new());
+    into.resize_with(declared.len(), || None);
+    let (mut reals, mut flags): (Vec<Storage<'_>>, Vec<Vec<bool>>) = (Vec::new(), Vec::new());
     let mut places = Vec::with_capacity(declared.len());
-    for (output, &kept) in declared.iter().zip(&keep) {
-        // An output not wanted is written into a per-chunk buffer of `CHUNK` rows instead.
+    for ((output, &kept), destination) in declared.iter().zip(&keep).zip(into) {
+        // An output not wanted is written into one row of scratch per chunk instead.
         let rows = if kept { n } else { 0 };
         let len = rows
             .checked_mul(output.size())
             .ok_or(Error::OutOfMemory { bytes: usize::MAX })?;
-        match output.values {
-            Values::Real => {
+        match (output.values, destination) {
+            (Values::Real, Some(memory)) => {
+                if !kept || memory.len() != len {
+                    return Err(Error::InvalidArgument {
+                        argument: "out",
+                        message: format!(
+                            "{} holds {} values, expected {len} (and the field asked for)",
+                            output.name,
+                            memory.len()
+                        ),
+                    });
+                }
                 places.push((output.size(), reals.len()));
-                reals.push(try_zeros(len)?);
+                reals.push(Storage::Into(memory));
             }
-            Values::Flag => {
+            (Values::Real, None) => {
+                places.push((output.size(), reals.len()));
+                reals.push(Storage::Owned(try_zeros(len)?));
+            }
+            (Values::Flag, Some(_)) => {
+                return Err(Error::InvalidArgument {
+                    argument: "out",
+                    message: format!("{} holds flags; only real outputs take out=", output.name),
+                })
+            }
+            (Values::Flag, None) => {
                 places.push((output.size(), flags.len()));
                 flags.push(try_zeros(len)?);
             }
@@ -495,7 +549,7 @@ pub fn run_batch_checked<K: Kernel>(
     let (real_kinds, flag_kinds) = (kinds(Values::Real), kinds(Values::Flag));
     for (buffer, &(size, kept)) in reals.iter_mut().zip(&real_kinds) {
         if kept {
-            for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer, size, n)) {
+            for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer.values(), size, n)) {
                 job.1.push(slice);
             }
         }
@@ -576,7 +630,11 @@ pub fn run_batch_checked<K: Kernel>(
     Ok(declared
         .iter()
         .filter_map(|output| match output.values {
-            Values::Real => reals.next().map(Buffer::Real),
+            Values::Real => reals.next().map(|storage| match storage {
+                Storage::Owned(values) => Buffer::Real(values),
+                // Written into the caller's memory.
+                Storage::Into(_) => Buffer::Real(Vec::new()),
+            }),
             Values::Flag => flags.next().map(Buffer::Flag),
         })
         .collect())
@@ -629,6 +687,56 @@ mod tests {
             }
         }
         assert!(run_batch_checked(&Affine, &[n], &inputs, Some(&[true]), &mut || true).is_err());
+    }
+
+    #[test]
+    fn outputs_written_into_the_callers_memory_equal_the_owned_ones() {
+        let n = 2 * CHUNK + 5;
+        let x: Vec<f64> = (0..2 * n).map(|i| i as f64).collect();
+        let y: Vec<f64> = (0..n).map(|i| 0.5 * i as f64).collect();
+        let inputs = [Input::full(&x, 2), Input::full(&y, 1)];
+        let all = run_batch_checked(&Affine, &[n], &inputs, None, &mut || true).unwrap();
+        // Stale values in the memory are overwritten, every one of them.
+        let mut memory = vec![f64::NAN; n];
+        let out = run_batch_into(
+            &Affine,
+            &[n],
+            &inputs,
+            None,
+            vec![None, Some(&mut memory)],
+            &mut || true,
+        )
+        .unwrap();
+        assert_eq!(out[0], all[0]);
+        assert_eq!(out[1], Buffer::Real(Vec::new()));
+        assert_eq!(Buffer::Real(memory), all[1]);
+        // The wrong size, or memory for an output not wanted, is refused.
+        let mut short = vec![0.0; n - 1];
+        let refused = run_batch_into(
+            &Affine,
+            &[n],
+            &inputs,
+            None,
+            vec![None, Some(&mut short)],
+            &mut || true,
+        );
+        assert!(matches!(
+            refused,
+            Err(Error::InvalidArgument {
+                argument: "out",
+                ..
+            })
+        ));
+        let mut right = vec![0.0; n];
+        let unwanted = run_batch_into(
+            &Affine,
+            &[n],
+            &inputs,
+            Some(&[true, false]),
+            vec![None, Some(&mut right)],
+            &mut || true,
+        );
+        assert!(unwanted.is_err());
     }
 
     #[test]

@@ -98,12 +98,24 @@ class Jacobian(NamedTuple):
     tendon_force_by_tip_force: Optional[np.ndarray] = None
 
 
-def _scalars(fields: dict, *names: str) -> dict:
-    """Zero-dimensional outputs (a call without batch axes) as NumPy scalars."""
+def _scalars(fields: dict, *names: str, given: Optional[dict] = None) -> dict:
+    """Zero-dimensional outputs (a call without batch axes) as NumPy scalars, except those
+    written into a caller's ``out=`` array (returned as that array)."""
     for name in names:
+        if given and name in given:
+            continue
         if fields[name] is not None and fields[name].ndim == 0:
             fields[name] = fields[name][()]
     return fields
+
+
+def _out(out: Optional[dict]) -> Optional[dict]:
+    """``out=``: a dict of field name -> float64 array (the core checks names and shapes)."""
+    if out is None:
+        return None
+    if not isinstance(out, dict):
+        raise invalid("out", f"expected a dict of field name -> NumPy array, got {out!r}")
+    return out
 
 
 def _outputs(outputs: Optional[Sequence[str]], allowed: Sequence[str]) -> Optional[list]:
@@ -417,6 +429,7 @@ class Arm:
         tip_force: Optional[ArrayLike] = None,
         gravity: Optional[ArrayLike] = None,
         outputs: Optional[Sequence[str]] = None,
+        out: Optional[Dict[str, np.ndarray]] = None,
     ) -> Pose:
         """Forward kinematics (Problem 2.1): the equilibrium pose for given spring stiffnesses.
 
@@ -448,6 +461,12 @@ class Arm:
                 the others are ``None`` and are never allocated or written to memory, which
                 is most of a large batch's cost (issue 18). ``None`` (default): all of them.
                 The fields computed are bit for bit those of a call without ``outputs``.
+            out: arrays to write real fields into instead of new memory, by field name (e.g.
+                ``{"position": buffer}``), so that a loop reuses its memory: each float64,
+                C-contiguous, writeable, not an input, shaped exactly as the field
+                (``(..., 3)`` for ``position``). The returned field is that array; a field in
+                ``out`` is computed whatever ``outputs`` says. ``at_limit`` (flags) cannot be
+                given. On an error the arrays may hold part of the batch.
 
         With a load (``tip_force`` or ``gravity`` given) the pose is a minimum of the total
         potential (spring energy less the loads' work) under the paper's no-torsion and
@@ -479,8 +498,9 @@ class Arm:
             workspace,
             _loads(tip_force, gravity),
             outputs=_outputs(outputs, Pose._fields),
+            out=_out(out),
         )
-        return Pose(**_scalars(fields, "tendon_force", "energy", "potential"))
+        return Pose(**_scalars(fields, "tendon_force", "energy", "potential", given=out))
 
     def frames(
         self,
@@ -512,6 +532,7 @@ class Arm:
         loads: Optional[Tuple[np.ndarray, np.ndarray]] = None,
         hold: str = "length",
         outputs: Optional[list] = None,
+        out: Optional[dict] = None,
     ) -> dict:
         """The core's outputs of ``quantity`` by name (the core validates everything)."""
         return self._core.evaluate(
@@ -523,6 +544,7 @@ class Arm:
             loads,
             hold,
             outputs,
+            out,
         )
 
     def tip_stiffness(
@@ -676,6 +698,7 @@ class Arm:
         tip_force: Optional[ArrayLike] = None,
         gravity: Optional[ArrayLike] = None,
         outputs: Optional[Sequence[str]] = None,
+        out: Optional[Dict[str, np.ndarray]] = None,
     ) -> Jacobian:
         """Analytical derivatives of the end-effector pose, computed with the pose in one pass.
 
@@ -724,8 +747,11 @@ class Arm:
             workspace,
             loads,
             outputs=_outputs(outputs, Jacobian._fields),
+            out=_out(out),
         )
-        return Jacobian(**_scalars(fields, "tendon_force", "tendon_force_by_tendon_length"))
+        return Jacobian(
+            **_scalars(fields, "tendon_force", "tendon_force_by_tendon_length", given=out)
+        )
 
     def equilibrium_matrices(
         self,

@@ -91,6 +91,7 @@ class ArmCore:
         loads: Optional[Tuple[np.ndarray, np.ndarray]] = None,
         hold: str = "length",
         outputs: Optional[Sequence[str]] = None,
+        out: Optional[dict[str, np.ndarray]] = None,
     ) -> dict[str, Optional[np.ndarray]]: ...
     def energy_landscape(
         self, ring: np.ndarray, segment: int, length: np.ndarray, x: np.ndarray, y: np.ndarray

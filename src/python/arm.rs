@@ -39,6 +39,7 @@ impl ArmCore {
         options: ForwardOptions,
         args: &[ArrayArg<'py>],
         wanted: Option<&[String]>,
+        into: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let kernel = ArmKernel {
             arm: &self.geometry,
@@ -46,7 +47,7 @@ impl ArmCore {
             quantity,
             loaded: args.len() == 4,
         };
-        run_vectorised(py, kernel, args, wanted)
+        run_vectorised(py, kernel, args, wanted, into)
     }
 
     /// The `(stiffness, tendon_length)` arguments. A one-segment arm also takes stiffness as
@@ -203,7 +204,7 @@ impl ArmCore {
     /// frames and the tip quantities only). `hold`: `"length"` or `"force"` (the tip
     /// quantities). `outputs`: the names to return (the others come back as `None`, never
     /// allocated), or `None` for all.
-    #[pyo3(signature = (quantity, stiffness, tendon_length, lengths, workspace, loads=None, hold="length", outputs=None))]
+    #[pyo3(signature = (quantity, stiffness, tendon_length, lengths, workspace, loads=None, hold="length", outputs=None, out=None))]
     #[allow(clippy::too_many_arguments)]
     fn evaluate<'py>(
         &self,
@@ -216,8 +217,10 @@ impl ArmCore {
         loads: Option<(PyReadonlyArrayDyn<'py, f64>, PyReadonlyArrayDyn<'py, f64>)>,
         hold: &str,
         outputs: Option<Vec<String>>,
+        out: Option<Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let options = parse_options(lengths, workspace)?;
+        let into = out.as_ref();
         let wanted = outputs.as_deref();
         let hold: TendonHold = hold.parse().map_err(|e| to_py_err(e, &[]))?;
         let mut args = Vec::from(self.stiffness_tendon(stiffness, tendon_length));
@@ -248,16 +251,16 @@ impl ArmCore {
             }
         }
         match quantity {
-            "tip_stiffness" => self.run(py, TipStiffness { hold }, options, &args, wanted),
-            "tip_compliance" => self.run(py, TipCompliance { hold }, options, &args, wanted),
-            "loaded_jacobian" => self.run(py, LoadedJacobian, options, &args, wanted),
-            "forward" => self.run(py, Forward, options, &args, wanted),
-            "frames" => self.run(py, Frames, options, &args, wanted),
-            "equilibrium_matrices" => self.run(py, Equilibrium, options, &args, wanted),
-            "control_matrix" => self.run(py, ControlMatrix, options, &args, wanted),
-            "tip_sensitivity" => self.run(py, TipSensitivity, options, &args, wanted),
-            "jacobian" => self.run(py, Jacobian, options, &args, wanted),
-            "stability" => self.run(py, Stability, options, &args, wanted),
+            "tip_stiffness" => self.run(py, TipStiffness { hold }, options, &args, wanted, into),
+            "tip_compliance" => self.run(py, TipCompliance { hold }, options, &args, wanted, into),
+            "loaded_jacobian" => self.run(py, LoadedJacobian, options, &args, wanted, into),
+            "forward" => self.run(py, Forward, options, &args, wanted, into),
+            "frames" => self.run(py, Frames, options, &args, wanted, into),
+            "equilibrium_matrices" => self.run(py, Equilibrium, options, &args, wanted, into),
+            "control_matrix" => self.run(py, ControlMatrix, options, &args, wanted, into),
+            "tip_sensitivity" => self.run(py, TipSensitivity, options, &args, wanted, into),
+            "jacobian" => self.run(py, Jacobian, options, &args, wanted, into),
+            "stability" => self.run(py, Stability, options, &args, wanted, into),
             other => Err(to_py_err(
                 Error::InvalidOption {
                     argument: "quantity",
@@ -310,7 +313,7 @@ impl ArmCore {
                 core_shape: vec![],
             },
         ];
-        run_vectorised(py, kernel, &args, None)?
+        run_vectorised(py, kernel, &args, None, None)?
             .as_any()
             .get_item("energy")
     }
@@ -395,7 +398,7 @@ impl ArmCore {
             array: angles,
             core_shape: vec![],
         }];
-        run_vectorised(py, kernel, &args, None)?
+        run_vectorised(py, kernel, &args, None, None)?
             .as_any()
             .get_item("reach")
     }

@@ -3,12 +3,12 @@
 //! every vectorised function.
 
 use numpy::ndarray::{ArrayD, ArrayViewD, Axis, CowArray, IxDyn};
-use numpy::{IntoPyArray, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::errors::{format_tuple, shape_error, to_py_err, SolverError};
-use crate::batch::{run_batch_checked, Buffer, Input, Kernel};
+use crate::batch::{run_batch_into, Buffer, Input, Kernel, Output, Values};
 use crate::error::Result as CoreResult;
 
 /// One array argument and the number of trailing (per-configuration) axes it must have.
@@ -100,6 +100,58 @@ fn broadcast_batch(args: &[ArrayArg<'_>], batches: &[&[usize]]) -> PyResult<Vec<
     Ok(shape)
 }
 
+/// The `out=` dict as one `(argument name, array)` per output slot (`None` where not given):
+/// each key one of the kernel's real outputs, each value a float64 NumPy array.
+#[allow(clippy::type_complexity)]
+fn destinations<'py>(
+    outputs: &[Output],
+    into: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Vec<Option<(&'static str, Bound<'py, PyArrayDyn<f64>>)>>> {
+    let mut slots: Vec<Option<(&'static str, Bound<'py, PyArrayDyn<f64>>)>> =
+        (0..outputs.len()).map(|_| None).collect();
+    let Some(into) = into else {
+        return Ok(slots);
+    };
+    let reals: Vec<&str> = outputs
+        .iter()
+        .filter(|o| o.values == Values::Real)
+        .map(|o| o.name)
+        .collect();
+    for (key, value) in into.iter() {
+        let name: String = key.extract().unwrap_or_else(|_| format!("{key}"));
+        let Some(slot) = outputs
+            .iter()
+            .position(|o| o.name == name && o.values == Values::Real)
+        else {
+            return Err(to_py_err(
+                crate::error::Error::InvalidOption {
+                    argument: "out",
+                    message: format!(
+                        "got a key '{name}', allowed: any of {} (flag fields are not written                          into given arrays)",
+                        reals.join(", ")
+                    ),
+                },
+                &[],
+            ));
+        };
+        let field = outputs[slot].name;
+        let array = value.cast::<PyArrayDyn<f64>>().map_err(|_| {
+            shape_error(
+                "out",
+                &format!(
+                    "out['{field}']: expected a float64 NumPy array, got {}",
+                    value
+                        .get_type()
+                        .name()
+                        .map_or_else(|_| "an object".to_string(), |n| n.to_string())
+                ),
+            )
+        })?;
+        slots[slot] = Some((field, array.clone()));
+    }
+    Ok(slots)
+}
+
 /// Run `work` with the GIL released, giving it a `keep_going` callback that re-attaches briefly
 /// to run Python's signal handlers: a Ctrl-C (`KeyboardInterrupt`) stops the work and is
 /// re-raised here, leaving the interpreter usable.
@@ -128,13 +180,19 @@ pub fn with_interrupts<T: Send>(
 
 /// Broadcast every argument to the common batch shape, run `kernel` with the GIL released, and
 /// return its outputs by the names it declares, as NumPy arrays shaped `batch + trailing`.
+///
+/// `into` (`out=`): NumPy arrays, by output name, that the kernel writes that output into
+/// instead of new memory (float64, C-contiguous, writeable, shaped `batch + trailing`); each is
+/// returned as that output, and asked for whatever `wanted` says.
 pub fn run_vectorised<'py, K: Kernel + Send>(
     py: Python<'py>,
     kernel: K,
     args: &[ArrayArg<'py>],
     wanted: Option<&[String]>,
+    into: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let outputs = kernel.outputs();
+    let into = destinations(&outputs, into)?;
     // `outputs=`: the names asked for, each one of the kernel's; the rest come back as None.
     let keep: Option<Vec<bool>> = match wanted {
         None => None,
@@ -157,7 +215,8 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
             Some(
                 outputs
                     .iter()
-                    .map(|o| names.iter().any(|n| n.as_str() == o.name))
+                    .zip(&into)
+                    .map(|(o, given)| given.is_some() || names.iter().any(|n| n.as_str() == o.name))
                     .collect(),
             )
         }
@@ -235,13 +294,72 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
         });
     }
 
+    // The `out=` arrays, each checked against its output's full shape, then borrowed for
+    // writing (NumPy's borrow checker refuses one that is also an input).
+    let mut guards = Vec::with_capacity(into.len());
+    for (output, given) in outputs.iter().zip(&into) {
+        let Some((field, array)) = given else {
+            guards.push(None);
+            continue;
+        };
+        let mut shape = batch.clone();
+        shape.extend_from_slice(&output.shape);
+        if array.shape() != shape.as_slice() {
+            return Err(shape_error(
+                "out",
+                &format!(
+                    "out['{field}']: got shape {}, expected {} (the batch shape, then the \
+                     field's own axes)",
+                    format_tuple(array.shape()),
+                    format_tuple(&shape)
+                ),
+            ));
+        }
+        let guard = array.try_readwrite().map_err(|error| {
+            shape_error(
+                "out",
+                &format!(
+                    "out['{field}'] cannot be written to ({error}); pass a writeable array \
+                     that is not an input"
+                ),
+            )
+        })?;
+        if !guard.is_c_contiguous() {
+            return Err(shape_error(
+                "out",
+                &format!("out['{field}'] must be C-contiguous"),
+            ));
+        }
+        guards.push(Some(guard));
+    }
+    let memory: Vec<Option<&mut [f64]>> = guards
+        .iter_mut()
+        .map(|guard| {
+            guard
+                .as_mut()
+                .map(|g| g.as_slice_mut().expect("checked C-contiguous above"))
+        })
+        .collect();
+
     let buffers_out = with_interrupts(py, |keep_going| {
-        run_batch_checked(&kernel, &batch, &inputs, keep.as_deref(), keep_going)
+        run_batch_into(
+            &kernel,
+            &batch,
+            &inputs,
+            keep.as_deref(),
+            memory,
+            keep_going,
+        )
     })?
     .map_err(|e| to_py_err(e, &batch))?;
+    drop(guards);
 
     let fields = PyDict::new(py);
     for (index, (values, output)) in buffers_out.into_iter().zip(&outputs).enumerate() {
+        if let Some((_, array)) = &into[index] {
+            fields.set_item(output.name, array)?;
+            continue;
+        }
         if keep.as_ref().is_some_and(|keep| !keep[index]) {
             fields.set_item(output.name, py.None())?;
             continue;

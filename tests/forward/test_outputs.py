@@ -75,3 +75,80 @@ def test_bad_outputs_name_the_argument(outputs, error):
     assert info.value.argument == "outputs"
     with pytest.raises(error):
         paper.hardware_arm().jacobian(paper.TABLE1["II"], 40.0, outputs=outputs)
+
+
+# -- out= (issue 18): fields written into the caller's arrays ------------------------------
+
+
+@pytest.mark.parametrize("case", range(4))
+@pytest.mark.parametrize("threads", [1, 2])
+def test_out_arrays_receive_the_full_calls_values_and_are_returned(case, threads):
+    arm, stiffness, tendon, options = _cases()[case]
+    previous = stiffarm.get_threads()
+    stiffarm.set_threads(threads)
+    try:
+        full = arm.forward(stiffness, tendon, **options)
+        # Stale values everywhere: each must be overwritten.
+        out = {
+            name: np.full_like(getattr(full, name), np.nan)
+            for name in ("position", "spring_forces", "energy")
+        }
+        pose = arm.forward(stiffness, tendon, **options, out=out)
+        for name, array in out.items():
+            assert getattr(pose, name) is array
+            np.testing.assert_array_equal(array, getattr(full, name))
+        np.testing.assert_array_equal(pose.quaternion, full.quaternion)
+        # A loop reusing the memory, with outputs= naming only some: a field in out is
+        # computed whatever outputs says.
+        again = arm.forward(stiffness[::-1], tendon[::-1], **options, out=out, outputs="energy")
+        assert again.quaternion is None and again.position is out["position"]
+        np.testing.assert_array_equal(out["position"], full.position[::-1])
+    finally:
+        stiffarm.set_threads(previous)
+
+
+def test_out_for_the_jacobian_and_for_one_configuration():
+    arm = paper.hardware_arm()
+    ring = paper.TABLE1["II"]
+    full = arm.jacobian(ring, 40.0)
+    buffer = np.zeros((3, 3, 6))
+    jac = arm.jacobian(ring, 40.0, out={"position_by_stiffness": buffer})
+    assert jac.position_by_stiffness is buffer
+    np.testing.assert_array_equal(buffer, full.position_by_stiffness)
+    # A scalar field of one configuration stays the caller's 0-d array.
+    energy = np.zeros(())
+    pose = arm.forward(ring, 40.0, out={"energy": energy})
+    assert pose.energy is energy and float(energy) == arm.forward(ring, 40.0).energy
+
+
+@pytest.mark.parametrize(
+    "out, words",
+    [
+        ({"position": np.zeros((9, 3))}, "got shape (9, 3), expected (10, 3)"),
+        ({"position": np.zeros((10, 3), np.float32)}, "float64"),
+        ({"position": [[0.0] * 3] * 10}, "float64 NumPy array, got list"),
+        ({"position": np.zeros((3, 10)).T}, "C-contiguous"),
+        ({"spring_forces": np.zeros((10, 1, 12))[:, :, ::2]}, "C-contiguous"),
+        ({"tip": np.zeros((10, 3))}, "allowed: any of position"),
+        ({"at_limit": np.zeros((10, 1), bool)}, "flag fields"),
+    ],
+)
+def test_bad_out_arrays_are_refused_naming_the_field(out, words):
+    segment = paper.hardware_segment()
+    with pytest.raises(stiffarm.StiffarmError, match=None) as raised:
+        segment.forward(np.ones((10, 6)), np.full(10, 20.0), out=out)
+    assert raised.value.argument == "out" and words in str(raised.value), str(raised.value)
+
+
+def test_read_only_aliased_and_non_dict_out_are_refused():
+    segment = paper.hardware_segment()
+    stiffness, tendon = np.ones((10, 6)), np.full(10, 20.0)
+    frozen = np.zeros((10, 3))
+    frozen.flags.writeable = False
+    with pytest.raises(stiffarm.StiffarmError, match="cannot be written"):
+        segment.forward(stiffness, tendon, out={"position": frozen})
+    # Writing the tendon lengths while reading them: NumPy's borrow checker refuses it.
+    with pytest.raises(stiffarm.StiffarmError, match="cannot be written"):
+        segment.forward(stiffness, tendon, out={"energy": tendon})
+    with pytest.raises(stiffarm.StiffarmError, match="dict"):
+        segment.forward(stiffness, tendon, out=[np.zeros((10, 3))])
