@@ -4,7 +4,7 @@
 //! At a fixed length `d` with `u = l0 - d`, Eq. 13 is the quadratic
 //! `E(s) = 1/2 s^T H s + g^T s + 1/2 K u^2` with `H = 4 R^2 A`, `g = 2 R u b`.
 
-use nalgebra::{Matrix2, Vector2};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
 use crate::geometry::SegmentGeometry;
 use crate::ring::RingSums;
@@ -93,11 +93,7 @@ fn symmetric_eigen_2x2(a: &Matrix2<f64>) -> (Vector2<f64>, Matrix2<f64>) {
 /// The optimality system of the disc minimum on its boundary, `(H + mu I) s = -g`,
 /// `s . s = sigma^2`, linearised: `[H + mu I, s; s^T, 0] [ds; dmu] = [top; bottom]`.
 pub struct DiscKkt {
-    /// `(H + mu I)^-1`, symmetric positive definite for `mu >= 0`.
-    inverse: Matrix2<f64>,
-    /// `(H + mu I)^-1 s` and `s^T (H + mu I)^-1 s`: the Schur complement of the bordered system.
-    inverse_s: Vector2<f64>,
-    schur: f64,
+    lu: nalgebra::LU<f64, nalgebra::U3, nalgebra::U3>,
     /// The disc multiplier `mu >= 0`.
     pub mu: f64,
 }
@@ -110,26 +106,31 @@ impl DiscKkt {
         let g = sums.b * (2.0 * r * (geometry.rest_length - length));
         let mu = (-s.dot(&(h * s + g)) / s.norm_squared()).max(0.0);
         let shifted = h + Matrix2::identity() * mu;
-        // Regular whenever s != 0 and H + mu I is positive definite; otherwise NaN, which the
-        // final finiteness checks turn into an error.
-        let inverse = shifted
-            .try_inverse()
-            .unwrap_or_else(|| Matrix2::repeat(f64::NAN));
-        let inverse_s = inverse * s;
+        let system = Matrix3::new(
+            shifted[(0, 0)],
+            shifted[(0, 1)],
+            s.x,
+            shifted[(1, 0)],
+            shifted[(1, 1)],
+            s.y,
+            s.x,
+            s.y,
+            0.0,
+        );
         DiscKkt {
-            inverse,
-            inverse_s,
-            schur: s.dot(&inverse_s),
+            lu: system.lu(),
             mu,
         }
     }
 
-    /// `(ds, dmu)` for a perturbation with right-hand side `[top; bottom]`: by the Schur
-    /// complement of the bordered system, `dmu = (s^T M^-1 top - bottom) / (s^T M^-1 s)` and
-    /// `ds = M^-1 (top - s dmu)` with `M = H + mu I`.
+    /// `(ds, dmu)` for a perturbation with right-hand side `[top; bottom]`.
     pub fn solve(&self, top: Vector2<f64>, bottom: f64) -> (Vector2<f64>, f64) {
-        let dmu = (self.inverse_s.dot(&top) - bottom) / self.schur;
-        (self.inverse * top - self.inverse_s * dmu, dmu)
+        // Regular whenever s != 0 and H + mu I is positive definite; otherwise NaN, which the
+        // Jacobian's final finiteness check turns into an error.
+        match self.lu.solve(&Vector3::new(top.x, top.y, bottom)) {
+            Some(x) => (Vector2::new(x.x, x.y), x.z),
+            None => (Vector2::repeat(f64::NAN), f64::NAN),
+        }
     }
 
     /// `(ds/dd, dmu/dd)`: `dg/dd = -2R b`, `dsigma/dd = 1/(2 R_o)` below the cap.
@@ -210,35 +211,32 @@ mod tests {
     }
 
     #[test]
-    fn kkt_by_schur_complement_solves_the_bordered_system() {
-        let (arm, k) = (
-            crate::test_support::hardware_arm(1),
-            crate::test_support::FIG3,
-        );
+    fn kkt_solve_keeps_its_digits_for_a_dominant_spring() {
+        // Found in review: a Schur complement through an explicit (H + mu I)^-1 lost
+        // eps * cond(H) (cond 2.6e9 here), 40-70% of the reduced curvature; the pivoted 3x3
+        // solve keeps a backward error of rounding. Reference: the same system in the basis
+        // (n, t) of the boundary, n = s/|s|, where it is triangular.
+        let arm = crate::test_support::hardware_arm(1);
+        let mut k = crate::test_support::FIG3;
+        k[0] = 1.6e10;
         let geometry = &arm.segments()[0];
         let sums = RingSums::new(&k, arm.directions(0));
         let d = 13.0;
         let (s, _) = disc_minimum(&sums, geometry, d, geometry.max_inclination_sine(d));
         let kkt = DiscKkt::new(&sums, geometry, d, s);
-        let shifted = sums.a * (4.0 * 625.0) + Matrix2::identity() * kkt.mu;
-        let bordered = nalgebra::Matrix3::new(
-            shifted[(0, 0)],
-            shifted[(0, 1)],
-            s.x,
-            shifted[(1, 0)],
-            shifted[(1, 1)],
-            s.y,
-            s.x,
-            s.y,
-            0.0,
-        );
+        let m = sums.a * (4.0 * 625.0) + Matrix2::identity() * kkt.mu;
         let (top, bottom) = (Vector2::new(0.3, -1.7), 0.05);
         let (ds, dmu) = kkt.solve(top, bottom);
-        let residual = bordered * nalgebra::Vector3::new(ds.x, ds.y, dmu)
-            - nalgebra::Vector3::new(top.x, top.y, bottom);
+        let n = s / s.norm();
+        let t = Vector2::new(-n.y, n.x);
+        let alpha = bottom / s.norm();
+        let beta = (t.dot(&top) - alpha * t.dot(&(m * n))) / t.dot(&(m * t));
+        let reference = n * alpha + t * beta;
+        let reference_mu = (n.dot(&top) - n.dot(&(m * reference))) / s.norm();
         assert!(
-            residual.norm() < 1e-12 * (top.norm() + bottom),
-            "{residual}"
+            (ds - reference).norm() <= 1e-12 * reference.norm(),
+            "{ds} {reference}"
         );
+        assert!((dmu - reference_mu).abs() <= 1e-6 * reference_mu.abs().max(1.0));
     }
 }

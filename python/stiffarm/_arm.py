@@ -466,7 +466,9 @@ class Arm:
                 C-contiguous, writeable, not an input, shaped exactly as the field
                 (``(..., 3)`` for ``position``). The returned field is that array; a field in
                 ``out`` is computed whatever ``outputs`` says. ``at_limit`` (flags) cannot be
-                given. On an error the arrays may hold part of the batch.
+                given. Arrays that share memory with each other or with an input are refused.
+                On an error the arrays may hold part of the batch. Do not read or write them
+                from other threads during the call (the workers write them without the GIL).
 
         With a load (``tip_force`` or ``gravity`` given) the pose is a minimum of the total
         potential (spring energy less the loads' work) under the paper's no-torsion and

@@ -100,15 +100,16 @@ fn broadcast_batch(args: &[ArrayArg<'_>], batches: &[&[usize]]) -> PyResult<Vec<
     Ok(shape)
 }
 
-/// The `out=` dict as one `(argument name, array)` per output slot (`None` where not given):
+/// One output slot's `out=` array and its field name, if given.
+type OutArray<'py> = Option<(&'static str, Bound<'py, PyArrayDyn<f64>>)>;
+
+/// The `out=` dict as one `(field name, array)` per output slot (`None` where not given):
 /// each key one of the kernel's real outputs, each value a float64 NumPy array.
-#[allow(clippy::type_complexity)]
 fn destinations<'py>(
     outputs: &[Output],
     into: Option<&Bound<'py, PyDict>>,
-) -> PyResult<Vec<Option<(&'static str, Bound<'py, PyArrayDyn<f64>>)>>> {
-    let mut slots: Vec<Option<(&'static str, Bound<'py, PyArrayDyn<f64>>)>> =
-        (0..outputs.len()).map(|_| None).collect();
+) -> PyResult<Vec<OutArray<'py>>> {
+    let mut slots: Vec<OutArray<'py>> = (0..outputs.len()).map(|_| None).collect();
     let Some(into) = into else {
         return Ok(slots);
     };
@@ -127,7 +128,8 @@ fn destinations<'py>(
                 crate::error::Error::InvalidOption {
                     argument: "out",
                     message: format!(
-                        "got a key '{name}', allowed: any of {} (flag fields are not written                          into given arrays)",
+                        "got a key '{name}', allowed: any of {} (flag fields are not written \
+                         into given arrays)",
                         reals.join(", ")
                     ),
                 },
@@ -139,17 +141,85 @@ fn destinations<'py>(
             shape_error(
                 "out",
                 &format!(
-                    "out['{field}']: expected a float64 NumPy array, got {}",
+                    "out['{field}']: expected a float64 NumPy array in native byte order, got {}",
+                    // An array's dtype (float32, >f8, ...), or the type of anything else.
                     value
-                        .get_type()
-                        .name()
-                        .map_or_else(|_| "an object".to_string(), |n| n.to_string())
+                        .getattr("dtype")
+                        .map(|dtype| format!("an array of dtype {dtype}"))
+                        .or_else(|_| value.get_type().name().map(|n| n.to_string()))
+                        .unwrap_or_else(|_| "an object".to_string())
                 ),
             )
         })?;
         slots[slot] = Some((field, array.clone()));
     }
     Ok(slots)
+}
+
+/// The bytes an array's elements span, `[first, last]` (its strides may be negative).
+fn byte_span(pointer: usize, shape: &[usize], strides: &[isize], item: usize) -> (usize, usize) {
+    let (mut low, mut high) = (pointer as isize, pointer as isize);
+    for (&extent, &stride) in shape.iter().zip(strides) {
+        if extent == 0 {
+            return (pointer, pointer);
+        }
+        let reach = (extent as isize - 1) * stride;
+        if reach < 0 {
+            low += reach;
+        } else {
+            high += reach;
+        }
+    }
+    (low as usize, high as usize + item - 1)
+}
+
+/// Refuse `out=` arrays that share memory with each other or with an input: NumPy's borrow
+/// flags follow an array's base object, and two arrays made from one buffer
+/// (`np.frombuffer` twice) have different bases. Written by several workers at once, or over
+/// inputs still to be read, they would give wrong results or a data race. The test is
+/// `np.may_share_memory`'s: overlapping byte spans.
+fn refuse_overlaps(
+    outputs: &[Output],
+    into: &[OutArray<'_>],
+    args: &[ArrayArg<'_>],
+) -> PyResult<()> {
+    let span = |array: &Bound<'_, PyArrayDyn<f64>>| {
+        let shape = array.shape();
+        if shape.iter().product::<usize>() == 0 {
+            return None;
+        }
+        // Only the address is read, nothing through it.
+        let pointer = array.data() as usize;
+        Some(byte_span(pointer, shape, array.strides(), 8))
+    };
+    let mut spans: Vec<(String, (usize, usize))> = Vec::new();
+    for arg in args {
+        if let Some(extent) = span(&arg.array) {
+            spans.push((arg.name.to_string(), extent));
+        }
+    }
+    for (output, given) in outputs.iter().zip(into) {
+        let Some((field, array)) = given else {
+            continue;
+        };
+        let Some(extent) = span(array) else {
+            continue;
+        };
+        if let Some((other, _)) = spans
+            .iter()
+            .find(|(_, (low, high))| extent.0 <= *high && *low <= extent.1)
+        {
+            return Err(shape_error(
+                "out",
+                &format!(
+                    "out['{field}'] shares memory with {other}; each out array must be memory                      of its own ({} values)",
+                    output.size()
+                ),
+            ));
+        }
+        spans.push((format!("out['{field}']"), extent));
+    }
+    Ok(())
 }
 
 /// Run `work` with the GIL released, giving it a `keep_going` callback that re-attaches briefly
@@ -324,22 +394,26 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
                 ),
             )
         })?;
-        if !guard.is_c_contiguous() {
+        if !guard.is_c_contiguous() || guard.as_slice().is_err() {
             return Err(shape_error(
                 "out",
-                &format!("out['{field}'] must be C-contiguous"),
+                &format!("out['{field}'] must be C-contiguous and aligned"),
             ));
         }
         guards.push(Some(guard));
     }
-    let memory: Vec<Option<&mut [f64]>> = guards
-        .iter_mut()
-        .map(|guard| {
-            guard
-                .as_mut()
-                .map(|g| g.as_slice_mut().expect("checked C-contiguous above"))
-        })
-        .collect();
+    refuse_overlaps(&outputs, &into, args)?;
+    let mut memory: Vec<Option<&mut [f64]>> = Vec::with_capacity(guards.len());
+    for guard in guards.iter_mut() {
+        memory.push(match guard {
+            Some(guard) => Some(
+                guard
+                    .as_slice_mut()
+                    .map_err(|_| shape_error("out", "an out array must be C-contiguous"))?,
+            ),
+            None => None,
+        });
+    }
 
     let buffers_out = with_interrupts(py, |keep_going| {
         run_batch_into(

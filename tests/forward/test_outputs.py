@@ -126,7 +126,7 @@ def test_out_for_the_jacobian_and_for_one_configuration():
     [
         ({"position": np.zeros((9, 3))}, "got shape (9, 3), expected (10, 3)"),
         ({"position": np.zeros((10, 3), np.float32)}, "float64"),
-        ({"position": [[0.0] * 3] * 10}, "float64 NumPy array, got list"),
+        ({"position": [[0.0] * 3] * 10}, "native byte order, got list"),
         ({"position": np.zeros((3, 10)).T}, "C-contiguous"),
         ({"spring_forces": np.zeros((10, 1, 12))[:, :, ::2]}, "C-contiguous"),
         ({"tip": np.zeros((10, 3))}, "allowed: any of position"),
@@ -152,3 +152,42 @@ def test_read_only_aliased_and_non_dict_out_are_refused():
         segment.forward(stiffness, tendon, out={"energy": tendon})
     with pytest.raises(stiffarm.StiffarmError, match="dict"):
         segment.forward(stiffness, tendon, out=[np.zeros((10, 3))])
+
+
+def test_out_arrays_sharing_memory_by_another_route_are_refused():
+    # Found in review: NumPy's borrow flags follow an array's base object, so two arrays made
+    # from one buffer slipped through; an energy written over the next row's tendon length
+    # then failed as "tendon_length ... got 0".
+    segment = paper.hardware_segment()
+    stiffness = np.ones((10, 6))
+    buffer = bytearray(8 * 11)
+    tendon = np.frombuffer(memoryview(buffer), count=10)
+    tendon[:] = 20.0
+    energy = np.frombuffer(memoryview(buffer), count=10, offset=8)
+    with pytest.raises(stiffarm.StiffarmError, match="shares memory with tendon_length"):
+        segment.forward(stiffness, tendon, out={"energy": energy})
+    shared = bytearray(8 * 10 * 4)
+    first = np.frombuffer(memoryview(shared), count=10)
+    second = np.frombuffer(memoryview(shared), count=10, offset=8)
+    with pytest.raises(stiffarm.StiffarmError, match="shares memory with out"):
+        segment.forward(stiffness, 20.0, out={"energy": first, "potential": second})
+    # Apart in one buffer is fine.
+    apart = np.frombuffer(memoryview(shared), count=10, offset=80)
+    pose = segment.forward(stiffness, 20.0, out={"energy": first, "potential": apart})
+    np.testing.assert_array_equal(first, segment.forward(stiffness, 20.0).energy)
+    assert pose.potential is apart
+
+
+def test_an_unaligned_out_array_is_an_error_not_a_panic():
+    # Found in review: C-contiguous but unaligned passed the check and panicked.
+    segment = paper.hardware_segment()
+    position = np.ndarray((10, 3), np.float64, buffer=bytearray(24 * 10 + 1), offset=1)
+    with pytest.raises(stiffarm.StiffarmError, match="aligned"):
+        segment.forward(np.ones((10, 6)), 20.0, out={"position": position})
+
+
+def test_out_errors_name_the_dtype():
+    segment = paper.hardware_segment()
+    for dtype in (np.float32, ">f8"):
+        with pytest.raises(stiffarm.StiffarmError, match="dtype"):
+            segment.forward(np.ones((10, 6)), 20.0, out={"energy": np.zeros(10, dtype)})
