@@ -2,6 +2,7 @@
 //! contiguous outputs out, one per-configuration kernel, rayon over large batches, and the first
 //! failing batch index (the lowest, deterministically) reported with the error.
 
+use std::mem::MaybeUninit;
 use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
@@ -186,8 +187,35 @@ pub enum Buffer {
     Flag(Vec<bool>),
 }
 
-/// A chunk's slices of every real and every flag output.
-type ChunkSlices<'b> = (usize, Vec<&'b mut [f64]>, Vec<&'b mut [bool]>);
+/// One chunk's rows of a kept output, in memory that may not be initialised yet: the worker
+/// that takes the chunk zero-fills it first (`fresh`), so a new buffer has no serial
+/// zero-filling pass and each page is first touched by the thread that writes it. The caller's
+/// `out=` memory is initialised already.
+struct Rows<'b, T> {
+    memory: &'b mut [MaybeUninit<T>],
+    fresh: bool,
+}
+
+impl<'b, T: Zeroable> Rows<'b, T> {
+    /// The rows, zero-filled if fresh.
+    fn initialise(self) -> &'b mut [T] {
+        let length = self.memory.len();
+        let pointer = self.memory.as_mut_ptr() as *mut T;
+        // SAFETY: `pointer..pointer + length` is this chunk's part of the buffer, borrowed
+        // mutably for 'b; all-zero bytes are a valid `T` (`Zeroable`), so after the fill (or
+        // for memory that holds `T`s already, `fresh == false`) every element is initialised
+        // and the slice may be viewed as `[T]`.
+        unsafe {
+            if self.fresh {
+                std::ptr::write_bytes(pointer, 0, length);
+            }
+            std::slice::from_raw_parts_mut(pointer, length)
+        }
+    }
+}
+
+/// A chunk's rows of every kept real and flag output.
+type ChunkSlices<'b> = (usize, Vec<Rows<'b, f64>>, Vec<Rows<'b, bool>>);
 
 /// Split `buffer` into one slice per chunk of `CHUNK` configurations (`size` values each).
 fn split_chunks<T>(buffer: &mut [T], size: usize, n: usize) -> Vec<&mut [T]> {
@@ -227,19 +255,40 @@ fn interleave<'s, T>(
         .collect()
 }
 
-/// A real output's memory: the driver's own, or the caller's (`out=`).
+/// A real output's memory: the driver's own (initialised by the workers), or the caller's
+/// (`out=`).
 enum Storage<'d> {
-    Owned(Vec<f64>),
+    Owned(Vec<MaybeUninit<f64>>),
     Into(&'d mut [f64]),
 }
 
 impl Storage<'_> {
-    fn values(&mut self) -> &mut [f64] {
+    /// The memory, and whether it is fresh (not yet initialised).
+    fn memory(&mut self) -> (&mut [MaybeUninit<f64>], bool) {
         match self {
-            Storage::Owned(values) => values,
-            Storage::Into(memory) => memory,
+            Storage::Owned(values) => (values, true),
+            // SAFETY: the same layout; only initialised values are ever written through it
+            // (`Rows::initialise` with `fresh == false` writes nothing).
+            Storage::Into(memory) => (
+                unsafe {
+                    std::slice::from_raw_parts_mut(
+                        memory.as_mut_ptr() as *mut MaybeUninit<f64>,
+                        memory.len(),
+                    )
+                },
+                false,
+            ),
         }
     }
+}
+
+/// A buffer every element of which has been initialised, as the values it holds.
+fn assume_initialised<T: Zeroable>(buffer: Vec<MaybeUninit<T>>) -> Vec<T> {
+    let mut buffer = std::mem::ManuallyDrop::new(buffer);
+    let (pointer, length, capacity) = (buffer.as_mut_ptr(), buffer.len(), buffer.capacity());
+    // SAFETY: called once every chunk has been processed, each of which initialised its rows;
+    // `MaybeUninit<T>` has `T`'s layout, so the allocation is freed with the layout it has.
+    unsafe { Vec::from_raw_parts(pointer as *mut T, length, capacity) }
 }
 
 /// What an output holds: numbers, or flags (0 or 1, handed to Python as `bool`).
@@ -351,32 +400,26 @@ impl<'a> Input<'a> {
     }
 }
 
-/// Values whose all-zero bit pattern is a valid value (0.0, `false`).
+/// Values whose all-zero bit pattern is a valid value (0.0, `false`), with no drop glue.
 pub trait Zeroable: Copy {}
 impl Zeroable for f64 {}
 impl Zeroable for bool {}
 
-/// A buffer of `len` zeros, or [`Error::OutOfMemory`] (never an abort). Allocated zeroed by the
-/// system (`calloc`), so the pages are zero-filled lazily, on first touch by the worker that
-/// writes them, not in one serial pass here.
-pub fn try_zeros<T: Zeroable>(len: usize) -> Result<Vec<T>> {
+/// A buffer of `len` values not yet initialised, or [`Error::OutOfMemory`] (never an abort):
+/// no serial zero-filling pass here (a `calloc` zero-fills memory it reuses), the workers
+/// initialise their own chunks ([`Rows::initialise`]).
+fn try_uninit<T: Zeroable>(len: usize) -> Result<Vec<MaybeUninit<T>>> {
     let bytes = len.saturating_mul(std::mem::size_of::<T>());
-    if len == 0 {
-        return Ok(Vec::new());
+    let mut buffer = Vec::new();
+    buffer
+        .try_reserve_exact(len)
+        .map_err(|_| Error::OutOfMemory { bytes })?;
+    // SAFETY: `MaybeUninit` needs no initialisation; the capacity is at least `len`.
+    unsafe { buffer.set_len(len) };
+    if len > 0 {
+        prefer_huge_pages(buffer.as_mut_ptr() as *mut u8, bytes);
     }
-    let layout = std::alloc::Layout::array::<T>(len).map_err(|_| Error::OutOfMemory { bytes })?;
-    // SAFETY: `layout` has a non-zero size (len > 0 and T is not zero-sized); the pointer is
-    // checked for null; all-zero bytes are a valid `T` (`Zeroable`: f64 0.0, bool false); the
-    // Vec takes ownership with the same layout (length = capacity = len) and frees it with the
-    // global allocator that allocated it.
-    unsafe {
-        let pointer = std::alloc::alloc_zeroed(layout) as *mut T;
-        if pointer.is_null() {
-            return Err(Error::OutOfMemory { bytes });
-        }
-        prefer_huge_pages(pointer as *mut u8, bytes);
-        Ok(Vec::from_raw_parts(pointer, len, len))
-    }
+    Ok(buffer)
 }
 
 /// Ask the kernel to back the 2 MiB-aligned interior of a large, not yet touched allocation with
@@ -479,7 +522,8 @@ pub fn run_batch_into<K: Kernel>(
         None => vec![true; declared.len()],
     };
     into.resize_with(declared.len(), || None);
-    let (mut reals, mut flags): (Vec<Storage<'_>>, Vec<Vec<bool>>) = (Vec::new(), Vec::new());
+    let (mut reals, mut flags): (Vec<Storage<'_>>, Vec<Vec<MaybeUninit<bool>>>) =
+        (Vec::new(), Vec::new());
     let mut places = Vec::with_capacity(declared.len());
     for ((output, &kept), destination) in declared.iter().zip(&keep).zip(into) {
         // An output not wanted is written into one row of scratch per chunk instead.
@@ -504,7 +548,7 @@ pub fn run_batch_into<K: Kernel>(
             }
             (Values::Real, None) => {
                 places.push((output.size(), reals.len()));
-                reals.push(Storage::Owned(try_zeros(len)?));
+                reals.push(Storage::Owned(try_uninit(len)?));
             }
             (Values::Flag, Some(_)) => {
                 return Err(Error::InvalidArgument {
@@ -514,7 +558,7 @@ pub fn run_batch_into<K: Kernel>(
             }
             (Values::Flag, None) => {
                 places.push((output.size(), flags.len()));
-                flags.push(try_zeros(len)?);
+                flags.push(try_uninit(len)?);
             }
         }
     }
@@ -549,15 +593,19 @@ pub fn run_batch_into<K: Kernel>(
     let (real_kinds, flag_kinds) = (kinds(Values::Real), kinds(Values::Flag));
     for (buffer, &(size, kept)) in reals.iter_mut().zip(&real_kinds) {
         if kept {
-            for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer.values(), size, n)) {
-                job.1.push(slice);
+            let (memory, fresh) = buffer.memory();
+            for (job, memory) in jobs.iter_mut().zip(split_chunks(memory, size, n)) {
+                job.1.push(Rows { memory, fresh });
             }
         }
     }
     for (buffer, &(size, kept)) in flags.iter_mut().zip(&flag_kinds) {
         if kept {
-            for (job, slice) in jobs.iter_mut().zip(split_chunks(buffer, size, n)) {
-                job.2.push(slice);
+            for (job, memory) in jobs.iter_mut().zip(split_chunks(buffer, size, n)) {
+                job.2.push(Rows {
+                    memory,
+                    fresh: true,
+                });
             }
         }
     }
@@ -575,6 +623,8 @@ pub fn run_batch_into<K: Kernel>(
             .filter(|(_, kept)| !kept)
             .map(|&(size, _)| vec![false; size])
             .collect();
+        let wanted_reals = wanted_reals.into_iter().map(Rows::initialise).collect();
+        let wanted_flags = wanted_flags.into_iter().map(Rows::initialise).collect();
         let mut real_slices = interleave(&real_kinds, wanted_reals, &mut sink_reals);
         let mut flag_slices = interleave(&flag_kinds, wanted_flags, &mut sink_flags);
         let mut scratch = kernel.scratch();
@@ -631,11 +681,14 @@ pub fn run_batch_into<K: Kernel>(
         .iter()
         .filter_map(|output| match output.values {
             Values::Real => reals.next().map(|storage| match storage {
-                Storage::Owned(values) => Buffer::Real(values),
+                // Every chunk ran (an error returned above): every row is initialised.
+                Storage::Owned(values) => Buffer::Real(assume_initialised(values)),
                 // Written into the caller's memory.
                 Storage::Into(_) => Buffer::Real(Vec::new()),
             }),
-            Values::Flag => flags.next().map(Buffer::Flag),
+            Values::Flag => flags
+                .next()
+                .map(|values| Buffer::Flag(assume_initialised(values))),
         })
         .collect())
 }
