@@ -298,34 +298,50 @@ pub enum Values {
     Flag,
 }
 
+/// The most trailing axes an output has (kept inline: declaring outputs allocates nothing).
+const MAX_OUTPUT_AXES: usize = 6;
+
 /// One named output of a kernel and its trailing (per-configuration) shape.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Output {
     pub name: &'static str,
-    pub shape: Vec<usize>,
+    dims: [usize; MAX_OUTPUT_AXES],
+    axes: usize,
     pub values: Values,
 }
 
 impl Output {
-    pub fn real(name: &'static str, shape: &[usize]) -> Self {
+    fn new(name: &'static str, shape: &[usize], values: Values) -> Self {
+        assert!(
+            shape.len() <= MAX_OUTPUT_AXES,
+            "output {name} declares more than {MAX_OUTPUT_AXES} axes"
+        );
+        let mut dims = [0; MAX_OUTPUT_AXES];
+        dims[..shape.len()].copy_from_slice(shape);
         Output {
             name,
-            shape: shape.to_vec(),
-            values: Values::Real,
+            dims,
+            axes: shape.len(),
+            values,
         }
     }
 
+    pub fn real(name: &'static str, shape: &[usize]) -> Self {
+        Output::new(name, shape, Values::Real)
+    }
+
     pub fn flag(name: &'static str, shape: &[usize]) -> Self {
-        Output {
-            name,
-            shape: shape.to_vec(),
-            values: Values::Flag,
-        }
+        Output::new(name, shape, Values::Flag)
+    }
+
+    /// The trailing (per-configuration) shape.
+    pub fn shape(&self) -> &[usize] {
+        &self.dims[..self.axes]
     }
 
     /// Values per configuration.
     pub fn size(&self) -> usize {
-        self.shape.iter().product()
+        self.shape().iter().product()
     }
 }
 
@@ -522,8 +538,10 @@ pub fn run_batch_into<K: Kernel>(
         None => vec![true; declared.len()],
     };
     into.resize_with(declared.len(), || None);
-    let (mut reals, mut flags): (Vec<Storage<'_>>, Vec<Vec<MaybeUninit<bool>>>) =
-        (Vec::new(), Vec::new());
+    let (mut reals, mut flags): (Vec<Storage<'_>>, Vec<Vec<MaybeUninit<bool>>>) = (
+        Vec::with_capacity(declared.len()),
+        Vec::with_capacity(declared.len()),
+    );
     let mut places = Vec::with_capacity(declared.len());
     for ((output, &kept), destination) in declared.iter().zip(&keep).zip(into) {
         // An output not wanted is written into one row of scratch per chunk instead.

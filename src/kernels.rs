@@ -690,12 +690,12 @@ mod tests {
         let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
         let outputs = Forward::declared(&arm);
         assert_eq!(outputs[Forward::SPRING_FORCES].name, "spring_forces");
-        assert_eq!(outputs[Forward::SPRING_FORCES].shape, vec![3, 6]);
+        assert_eq!(outputs[Forward::SPRING_FORCES].shape(), &[3, 6]);
         assert_eq!(outputs[Forward::TENDON_FORCE].size(), 1);
         let jacobian = Jacobian::declared(&arm);
         assert_eq!(
-            jacobian[Jacobian::POSITION_BY_STIFFNESS].shape,
-            vec![3, 3, 6]
+            jacobian[Jacobian::POSITION_BY_STIFFNESS].shape(),
+            &[3, 3, 6]
         );
         let mut names: Vec<_> = jacobian.iter().map(|o| o.name).collect();
         names.sort_unstable();

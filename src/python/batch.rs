@@ -326,7 +326,7 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
     let batch = broadcast_batch(args, &batches)?;
     // NumPy holds at most 32 dimensions: refuse outputs with more, naming the argument whose
     // batch axes make them (a panic in the conversion otherwise).
-    let most_trailing = outputs.iter().map(|o| o.shape.len()).max().unwrap_or(0);
+    let most_trailing = outputs.iter().map(|o| o.shape().len()).max().unwrap_or(0);
     if batch.len() + most_trailing > MAX_DIMENSIONS {
         let name = args
             .iter()
@@ -373,7 +373,7 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
             continue;
         };
         let mut shape = batch.clone();
-        shape.extend_from_slice(&output.shape);
+        shape.extend_from_slice(output.shape());
         if array.shape() != shape.as_slice() {
             return Err(shape_error(
                 "out",
@@ -439,7 +439,7 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
             continue;
         }
         let mut shape = batch.clone();
-        shape.extend_from_slice(&output.shape);
+        shape.extend_from_slice(output.shape());
         // The driver allocated exactly `n * output.size()` values for this shape.
         let shaped = |error: numpy::ndarray::ShapeError| {
             SolverError::new_err(format!("output {}: {error}", output.name))
