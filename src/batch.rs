@@ -583,23 +583,6 @@ pub fn run_batch_into<K: Kernel>(
 
     // Split every output into per-chunk slices, then regroup them by chunk.
     let n_chunks = n.div_ceil(CHUNK);
-    let kept_of = |values: Values| {
-        declared
-            .iter()
-            .zip(&keep)
-            .filter(|(o, &kept)| kept && o.values == values)
-            .count()
-    };
-    let (kept_reals, kept_flags) = (kept_of(Values::Real), kept_of(Values::Flag));
-    let mut jobs: Vec<ChunkSlices<'_>> = (0..n_chunks)
-        .map(|c| {
-            (
-                c * CHUNK,
-                Vec::with_capacity(kept_reals),
-                Vec::with_capacity(kept_flags),
-            )
-        })
-        .collect();
     let kinds = |values: Values| {
         declared
             .iter()
@@ -609,6 +592,17 @@ pub fn run_batch_into<K: Kernel>(
             .collect::<Vec<_>>()
     };
     let (real_kinds, flag_kinds) = (kinds(Values::Real), kinds(Values::Flag));
+    let kept_count = |kinds: &[(usize, bool)]| kinds.iter().filter(|(_, kept)| *kept).count();
+    let (kept_reals, kept_flags) = (kept_count(&real_kinds), kept_count(&flag_kinds));
+    let mut jobs: Vec<ChunkSlices<'_>> = (0..n_chunks)
+        .map(|c| {
+            (
+                c * CHUNK,
+                Vec::with_capacity(kept_reals),
+                Vec::with_capacity(kept_flags),
+            )
+        })
+        .collect();
     for (buffer, &(size, kept)) in reals.iter_mut().zip(&real_kinds) {
         if kept {
             let (memory, fresh) = buffer.memory();

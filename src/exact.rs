@@ -244,15 +244,23 @@ pub fn solve_segments_by_force_search<S: ReducedSegment>(
         }
         return 0.0;
     }
-    // Each segment's slope and curvature nearly closed, once: beyond the largest push-back
-    // every length is 0, and it tells each inner search when its segment closes.
-    let floors: Vec<(f64, f64)> = (0..n)
-        .map(|i| {
-            let segment = segment(i);
-            let (slope, curvature, _) = segment.reduced_slope(floor(segment.rest_length()), cone);
-            (slope, curvature)
-        })
-        .collect();
+    // Each segment's slope and curvature nearly closed, once (a fifth of the search's work
+    // when recomputed per force): beyond the largest push-back every length is 0, and it tells
+    // each inner search when its segment closes. On the stack for arms of up to 16 segments,
+    // so the per-configuration loop does not allocate for them.
+    let mut on_stack = [(0.0, 0.0); 16];
+    let mut on_heap = Vec::new();
+    let floors: &mut [(f64, f64)] = if n <= on_stack.len() {
+        &mut on_stack[..n]
+    } else {
+        on_heap.resize(n, (0.0, 0.0));
+        &mut on_heap
+    };
+    for (i, slot) in floors.iter_mut().enumerate() {
+        let segment = segment(i);
+        let (slope, curvature, _) = segment.reduced_slope(floor(segment.rest_length()), cone);
+        *slot = (slope, curvature);
+    }
     let mut hi = floors.iter().map(|&(slope, _)| -slope).fold(0.0, f64::max);
     let mut lo = 0.0;
     let mut force = if start > lo && start < hi {
@@ -349,6 +357,31 @@ mod tests {
             "{} evaluations",
             segment.calls.get()
         );
+    }
+
+    #[test]
+    fn an_arm_of_more_segments_than_the_stack_holds_is_searched_alike() {
+        // 20 equal segments (beyond the 16 kept on the stack): by symmetry each takes a
+        // twentieth of the tendon, bent to the plate limit like the others.
+        let geometry = SegmentGeometry::new(31.0, 25.0, 63.0);
+        let sums = RingSums::new(&crate::test_support::FIG3, &even_ring(6, 0.0));
+        let (sums, geometries) = (vec![sums; 20], vec![geometry; 20]);
+        let (mut lengths, mut bending) = (vec![0.0; 20], vec![Vector2::zeros(); 20]);
+        let tendon = 20.0 * 12.0;
+        let force = solve_by_force_search(
+            &sums,
+            &geometries,
+            true,
+            tendon,
+            0.0,
+            &mut lengths,
+            &mut bending,
+        );
+        assert!(force > 0.0);
+        for (d, s) in lengths.iter().zip(&bending) {
+            assert!((d - 12.0).abs() < 1e-9, "{d}");
+            assert!((s - bending[0]).norm() < 1e-12);
+        }
     }
 
     /// Random three-segment arms: geometries, rings and a tendon shorter than the rest.

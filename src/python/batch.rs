@@ -394,7 +394,7 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
                 ),
             )
         })?;
-        if !guard.is_c_contiguous() || guard.as_slice().is_err() {
+        if !guard.is_c_contiguous() {
             return Err(shape_error(
                 "out",
                 &format!("out['{field}'] must be C-contiguous and aligned"),
@@ -404,14 +404,16 @@ pub fn run_vectorised<'py, K: Kernel + Send>(
     }
     refuse_overlaps(&outputs, &into, args)?;
     let mut memory: Vec<Option<&mut [f64]>> = Vec::with_capacity(guards.len());
-    for guard in guards.iter_mut() {
-        memory.push(match guard {
-            Some(guard) => Some(
-                guard
-                    .as_slice_mut()
-                    .map_err(|_| shape_error("out", "an out array must be C-contiguous"))?,
-            ),
-            None => None,
+    for (guard, given) in guards.iter_mut().zip(&into) {
+        memory.push(match (guard, given) {
+            // C-contiguous (checked above): only an unaligned array is refused here.
+            (Some(guard), Some((field, _))) => Some(guard.as_slice_mut().map_err(|_| {
+                shape_error(
+                    "out",
+                    &format!("out['{field}'] must be C-contiguous and aligned"),
+                )
+            })?),
+            _ => None,
         });
     }
 
