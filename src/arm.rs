@@ -8,6 +8,7 @@ use crate::convex::{solve_arm_program, SegmentProblem};
 use crate::error::{Error, Result};
 use crate::exact::{solve_by_force_search, solve_segments_by_force_search};
 use crate::geometry::ArmGeometry;
+use crate::lanes::{matrix_product, matrix_vector, quaternion_product, Rows3};
 use crate::law_segment::LawSegment;
 use crate::lengths::{springs_in_series, LengthModel};
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads};
@@ -90,10 +91,18 @@ impl Frame {
                 orientation,
             };
         }
+        // Written once over `Real` for this and the four-lane forward (`paper_lanes`), which
+        // must agree bit for bit.
+        let previous = rows_of(&self.rotation);
+        let turned = matrix_vector(&previous, &[tip.x, tip.y, tip.z]);
+        let [w, x, y, z] = quaternion_product(
+            &quaternion_parts(&self.orientation),
+            &quaternion_parts(&orientation),
+        );
         Frame {
-            rotation: self.rotation * rotation,
-            origin: self.origin + self.rotation * tip,
-            orientation: self.orientation * orientation,
+            rotation: from_rows(&matrix_product(&previous, &rows_of(&rotation))),
+            origin: self.origin + Vector3::from(turned),
+            orientation: Quaternion::new(w, x, y, z),
         }
     }
 
@@ -105,6 +114,21 @@ impl Frame {
             orientation: Quaternion::identity(),
         }
     }
+}
+
+/// A rotation's rows.
+fn rows_of(m: &Matrix3<f64>) -> Rows3<f64> {
+    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]))
+}
+
+/// The rotation with rows `rows`.
+fn from_rows(rows: &Rows3<f64>) -> Matrix3<f64> {
+    Matrix3::from_fn(|r, c| rows[r][c])
+}
+
+/// `[w, x, y, z]`.
+fn quaternion_parts(q: &Quaternion<f64>) -> [f64; 4] {
+    [q.w, q.i, q.j, q.k]
 }
 
 /// The full equilibrium of one configuration. Allocated once by [`ArmGeometry::new_pose`] and

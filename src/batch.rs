@@ -180,6 +180,28 @@ impl OutputRow<'_, '_> {
     }
 }
 
+/// Some outputs' rows of a chunk, `None` for those not asked for.
+pub type Picked<'s, T, const N: usize> = [Option<&'s mut [T]>; N];
+
+/// The chunks of `slots` among one kind's chunks, `None` for the outputs not wanted.
+fn pick<'s, T, const N: usize>(
+    chunks: &'s mut [&mut [T]],
+    slots: &[usize; N],
+    places: &[(usize, usize)],
+    wanted: &[bool],
+) -> Picked<'s, T, N> {
+    let mut picked: Picked<'s, T, N> = std::array::from_fn(|_| None);
+    for (index, chunk) in chunks.iter_mut().enumerate() {
+        if let Some(j) = slots
+            .iter()
+            .position(|&slot| wanted[slot] && places[slot].1 == index)
+        {
+            picked[j] = Some(&mut **chunk);
+        }
+    }
+    picked
+}
+
 /// One output's values for the whole batch, in its own type.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Buffer {
@@ -358,6 +380,92 @@ pub trait Kernel: Sync {
         inputs: &InputRow<'_>,
         outputs: &mut OutputRow<'_, '_>,
     ) -> Result<()>;
+
+    /// The rows of one chunk: one [`Kernel::run`] each, unless the kernel computes several at
+    /// once, which it must do bit for bit as `run` would. The error of the lowest failing row
+    /// comes back, tagged with its flat batch index.
+    fn run_chunk(
+        &self,
+        scratch: &mut Self::Scratch,
+        inputs: &ChunkInputs<'_>,
+        outputs: &mut ChunkOutputs<'_, '_>,
+    ) -> Result<()> {
+        run_rows(self, scratch, inputs, outputs, 0..inputs.rows)
+    }
+}
+
+/// Rows `rows` of a chunk, one [`Kernel::run`] each, in order; the first error comes back
+/// tagged with its flat batch index.
+pub fn run_rows<K: Kernel + ?Sized>(
+    kernel: &K,
+    scratch: &mut K::Scratch,
+    inputs: &ChunkInputs<'_>,
+    outputs: &mut ChunkOutputs<'_, '_>,
+    rows: std::ops::Range<usize>,
+) -> Result<()> {
+    for row in rows {
+        kernel
+            .run(scratch, &inputs.row(row), &mut outputs.row(row))
+            .map_err(|e| e.at_batch_index(inputs.start + row))?;
+    }
+    Ok(())
+}
+
+/// The inputs of one chunk's rows.
+pub struct ChunkInputs<'a> {
+    inputs: &'a [Input<'a>],
+    batch: &'a [usize],
+    /// The flat batch index of the chunk's first row.
+    pub start: usize,
+    /// The chunk's rows.
+    pub rows: usize,
+}
+
+impl<'a> ChunkInputs<'a> {
+    /// The inputs of the chunk's row `row`.
+    #[inline]
+    pub fn row(&self, row: usize) -> InputRow<'a> {
+        InputRow {
+            inputs: self.inputs,
+            batch: self.batch,
+            row: self.start + row,
+        }
+    }
+}
+
+/// The outputs of one chunk's rows.
+pub struct ChunkOutputs<'a, 'b> {
+    reals: &'a mut [&'b mut [f64]],
+    flags: &'a mut [&'b mut [bool]],
+    places: &'a [(usize, usize)],
+    wanted: &'a [bool],
+}
+
+impl<'b> ChunkOutputs<'_, 'b> {
+    /// The chunk's rows of the real outputs `reals` and the flag outputs `flags` (each slot
+    /// distinct, of its kind), `None` for those not asked for.
+    pub fn wanted<const R: usize, const F: usize>(
+        &mut self,
+        reals: [usize; R],
+        flags: [usize; F],
+    ) -> (Picked<'_, f64, R>, Picked<'_, bool, F>) {
+        (
+            pick(self.reals, &reals, self.places, self.wanted),
+            pick(self.flags, &flags, self.places, self.wanted),
+        )
+    }
+
+    /// The outputs of the chunk's row `row`.
+    #[inline]
+    pub fn row(&mut self, row: usize) -> OutputRow<'_, 'b> {
+        OutputRow {
+            reals: self.reals,
+            flags: self.flags,
+            places: self.places,
+            wanted: self.wanted,
+            row,
+        }
+    }
 }
 
 /// An input array of `size` values per configuration, row-major. `strides`: its row stride
@@ -639,25 +747,19 @@ pub fn run_batch_into<K: Kernel>(
         let wanted_flags = wanted_flags.into_iter().map(Rows::initialise).collect();
         let mut real_slices = interleave(&real_kinds, wanted_reals, &mut sink_reals);
         let mut flag_slices = interleave(&flag_kinds, wanted_flags, &mut sink_flags);
-        let mut scratch = kernel.scratch();
-        for row in 0..rows {
-            let input_row = InputRow {
-                inputs,
-                batch,
-                row: start + row,
-            };
-            let mut output_row = OutputRow {
-                reals: &mut real_slices,
-                flags: &mut flag_slices,
-                places: &places,
-                wanted: &keep,
-                row,
-            };
-            kernel
-                .run(&mut scratch, &input_row, &mut output_row)
-                .map_err(|e| e.at_batch_index(start + row))?;
-        }
-        Ok(())
+        let chunk_inputs = ChunkInputs {
+            inputs,
+            batch,
+            start,
+            rows,
+        };
+        let mut chunk_outputs = ChunkOutputs {
+            reals: &mut real_slices,
+            flags: &mut flag_slices,
+            places: &places,
+            wanted: &keep,
+        };
+        kernel.run_chunk(&mut kernel.scratch(), &chunk_inputs, &mut chunk_outputs)
     };
 
     let (threads, pool) = if n_chunks > 1 {

@@ -6,13 +6,15 @@
 use nalgebra::{Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
-use crate::batch::{InputRow, Kernel, Output, OutputRow};
+use crate::batch::{run_rows, ChunkInputs, ChunkOutputs, InputRow, Kernel, Output, OutputRow};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
 use crate::inverse::{reach_along, SpringBounds};
+use crate::lanes::{with_vector_units, F64x4, Mask4, LANES};
 use crate::law::SpringLaw;
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads, TendonHold};
+use crate::paper_lanes::{self, paper_forward, LanePoses};
 use crate::segment::{equilibrium_matrices, SegmentPose};
 use crate::stability::segment_stability;
 use crate::validate::check_stiffness;
@@ -119,6 +121,20 @@ pub(crate) trait Quantity: Declared + Sync {
         scratch: &mut Self::Scratch,
         out: &mut Row<'_, '_>,
     ) -> Result<()>;
+
+    /// The rows of one chunk ([`Kernel::run_chunk`]): one [`Quantity::compute`] each unless
+    /// the quantity computes several at once.
+    fn compute_chunk(
+        kernel: &ArmKernel<'_, Self>,
+        scratch: &mut Self::Scratch,
+        inputs: &ChunkInputs<'_>,
+        outputs: &mut ChunkOutputs<'_, '_>,
+    ) -> Result<()>
+    where
+        Self: Sized,
+    {
+        run_rows(kernel, scratch, inputs, outputs, 0..inputs.rows)
+    }
 }
 
 /// Any [`Quantity`] over `(stiffness, tendon_length)` inputs, and in a loaded call also
@@ -159,6 +175,15 @@ impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
         };
         self.quantity.compute(&at, scratch, out)
     }
+
+    fn run_chunk(
+        &self,
+        scratch: &mut Q::Scratch,
+        inputs: &ChunkInputs<'_>,
+        outputs: &mut ChunkOutputs<'_, '_>,
+    ) -> Result<()> {
+        Q::compute_chunk(self, scratch, inputs, outputs)
+    }
 }
 
 /// Copy the end-effector position and quaternion `[w, x, y, z]` of `pose`.
@@ -189,9 +214,75 @@ impl Quantity for Forward {
     type Scratch = ArmPose;
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
-        let arm = at.arm;
         at.forward(pose)?;
-        // Only the fields asked for are copied out (the pose is computed whole either way).
+        Forward::write(at, pose, out);
+        Ok(())
+    }
+
+    /// The paper model (the default options, linear springs, no load) four configurations at a
+    /// time on the vector units ([`paper_lanes`]), bit for bit as `compute`; the lanes they do
+    /// not cover, the rest of the chunk and every other model one by one through `compute`.
+    fn compute_chunk(
+        kernel: &ArmKernel<'_, Self>,
+        pose: &mut ArmPose,
+        inputs: &ChunkInputs<'_>,
+        outputs: &mut ChunkOutputs<'_, '_>,
+    ) -> Result<()> {
+        let arm = kernel.arm;
+        if kernel.loaded || kernel.options != ForwardOptions::default() || !paper_lanes::covers(arm)
+        {
+            return run_rows(kernel, pose, inputs, outputs, 0..inputs.rows);
+        }
+        let blocks = inputs.rows / LANES;
+        // The lanes never fail: the rows they leave are computed afterwards, in order, so the
+        // lowest failing row still reports first.
+        let mut left = Vec::new();
+        with_vector_units(
+            #[inline(always)]
+            || {
+                let mut fields = Forward::fields(outputs);
+                let mut lanes = LanePoses::new();
+                for first in (0..blocks).map(|block| block * LANES) {
+                    let rows: [InputRow<'_>; LANES] =
+                        std::array::from_fn(|lane| inputs.row(first + lane));
+                    let stiffness = rows.each_ref().map(|row| row.get(0));
+                    let tendon_length = F64x4::from_fn(|lane| rows[lane].scalar(1));
+                    let general = paper_forward(arm, stiffness, tendon_length, &mut lanes);
+                    Forward::write_lanes(arm, &lanes, general, first, &mut fields);
+                    left.extend(
+                        (0..LANES)
+                            .filter(|&lane| general.lane(lane))
+                            .map(|l| first + l),
+                    );
+                }
+            },
+        );
+        for row in left.into_iter().chain(blocks * LANES..inputs.rows) {
+            run_rows(kernel, pose, inputs, outputs, row..row + 1)?;
+        }
+        Ok(())
+    }
+}
+
+/// A chunk's rows of each `forward` field asked for (`None` for the others).
+struct ForwardFields<'c> {
+    position: Option<&'c mut [f64]>,
+    quaternion: Option<&'c mut [f64]>,
+    segment_tips: Option<&'c mut [f64]>,
+    segment_lengths: Option<&'c mut [f64]>,
+    tendon_force: Option<&'c mut [f64]>,
+    energy: Option<&'c mut [f64]>,
+    potential: Option<&'c mut [f64]>,
+    spring_lengths: Option<&'c mut [f64]>,
+    spring_forces: Option<&'c mut [f64]>,
+    at_limit: Option<&'c mut [bool]>,
+}
+
+impl Forward {
+    /// Copy out the fields of `pose` asked for (its segments, frames, tendon force, energy and
+    /// potential; the pose is computed whole either way).
+    fn write(at: &At<'_>, pose: &ArmPose, out: &mut Row<'_, '_>) {
+        let arm = at.arm;
         if out.wants(Self::POSITION) || out.wants(Self::QUATERNION) {
             let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
             write_tip(pose, position, quaternion);
@@ -223,32 +314,168 @@ impl Quantity for Forward {
             }
         }
         if !(out.wants(Self::SPRING_LENGTHS) || out.wants(Self::SPRING_FORCES)) {
-            return Ok(());
+            return;
         }
-        let n_springs = arm.n_springs();
         let [lengths, forces] = out.get_disjoint([Self::SPRING_LENGTHS, Self::SPRING_FORCES]);
-        for (i, (segment, geometry)) in pose.segments.iter().zip(arm.segments()).enumerate() {
-            let ring = i * n_springs..(i + 1) * n_springs;
-            let law = arm.law(i);
-            let linear = matches!(law, SpringLaw::Linear);
-            for (((length, force), &k), &direction) in lengths[ring.clone()]
-                .iter_mut()
-                .zip(&mut forces[ring.clone()])
-                .zip(&at.stiffness[ring])
-                .zip(arm.directions(i))
-            {
-                *length = segment.spring_length(geometry, direction);
+        write_springs(
+            arm,
+            at.stiffness,
+            &pose.segments,
+            Some(lengths),
+            Some(forces),
+        );
+    }
+
+    /// The chunk's rows of the fields asked for.
+    fn fields<'c>(outputs: &'c mut ChunkOutputs<'_, '_>) -> ForwardFields<'c> {
+        let (reals, [at_limit]) = outputs.wanted(
+            [
+                Self::POSITION,
+                Self::QUATERNION,
+                Self::SEGMENT_TIPS,
+                Self::SEGMENT_LENGTHS,
+                Self::TENDON_FORCE,
+                Self::ENERGY,
+                Self::POTENTIAL,
+                Self::SPRING_LENGTHS,
+                Self::SPRING_FORCES,
+            ],
+            [Self::AT_LIMIT],
+        );
+        let [position, quaternion, segment_tips, segment_lengths, tendon_force, energy, potential, spring_lengths, spring_forces] =
+            reals;
+        ForwardFields {
+            position,
+            quaternion,
+            segment_tips,
+            segment_lengths,
+            tendon_force,
+            energy,
+            potential,
+            spring_lengths,
+            spring_forces,
+            at_limit,
+        }
+    }
+
+    /// Rows `first..first + LANES` of a chunk from the lanes' poses, but the lanes in
+    /// `general` (the same values [`Forward::write`] copies from a pose).
+    fn write_lanes(
+        arm: &ArmGeometry,
+        lanes: &LanePoses,
+        general: Mask4,
+        first: usize,
+        fields: &mut ForwardFields<'_>,
+    ) {
+        let (n_segments, n_springs) = (arm.n_segments(), arm.n_springs());
+        let last = n_segments - 1;
+        let ForwardFields {
+            position,
+            quaternion,
+            segment_tips: tips,
+            segment_lengths: lengths,
+            tendon_force,
+            energy,
+            potential,
+            spring_lengths,
+            spring_forces,
+            at_limit,
+        } = fields;
+        let n = n_segments;
+        put(position, &lanes.origin[last], first, general);
+        put(quaternion, &lanes.orientation[last], first, general);
+        put(tips, lanes.origin[..n].as_flattened(), first, general);
+        put(lengths, &lanes.length[..n], first, general);
+        put(
+            tendon_force,
+            std::slice::from_ref(&lanes.tendon_force),
+            first,
+            general,
+        );
+        put(energy, std::slice::from_ref(&lanes.energy), first, general);
+        put(
+            potential,
+            std::slice::from_ref(&lanes.energy),
+            first,
+            general,
+        );
+        if let Some(out) = at_limit.as_deref_mut() {
+            for lane in (0..LANES).filter(|&lane| !general.lane(lane)) {
+                let row = &mut out[n * (first + lane)..n * (first + lane + 1)];
+                for (slot, flag) in row.iter_mut().zip(&lanes.at_limit) {
+                    *slot = flag.lane(lane);
+                }
+            }
+        }
+        let size = n_segments * n_springs;
+        for i in 0..n_segments {
+            let (offset, springs) = (i * n_springs, ..n_springs);
+            let values = &lanes.spring_lengths[i][springs];
+            put_at((&mut *spring_lengths, size, offset), values, first, general);
+            let values = &lanes.spring_forces[i][springs];
+            put_at((&mut *spring_forces, size, offset), values, first, general);
+        }
+    }
+}
+
+/// Rows `first..first + LANES` of one field (`values.len()` values per configuration) from the
+/// lanes, but those in `general`.
+#[inline(always)]
+fn put(field: &mut Option<&mut [f64]>, values: &[F64x4], first: usize, general: Mask4) {
+    put_at((field, values.len(), 0), values, first, general);
+}
+
+/// [`put`] into part of a field: `(field, its values per configuration, where in each
+/// configuration's values these start)`.
+#[inline(always)]
+fn put_at(
+    (field, size, offset): (&mut Option<&mut [f64]>, usize, usize),
+    values: &[F64x4],
+    first: usize,
+    general: Mask4,
+) {
+    if let Some(out) = field.as_deref_mut() {
+        let block = &mut out[size * first..size * (first + LANES)];
+        for (lane, row) in block.chunks_exact_mut(size).enumerate() {
+            if !general.lane(lane) {
+                for (slot, value) in row[offset..offset + values.len()].iter_mut().zip(values) {
+                    *slot = value.0[lane];
+                }
+            }
+        }
+    }
+}
+
+/// Spring lengths (Eq. 35, mm) and forces (N, compression positive) of one configuration, into
+/// those given.
+fn write_springs(
+    arm: &ArmGeometry,
+    stiffness: &[f64],
+    segments: &[SegmentPose],
+    mut lengths: Option<&mut [f64]>,
+    mut forces: Option<&mut [f64]>,
+) {
+    let n_springs = arm.n_springs();
+    for (i, (segment, geometry)) in segments.iter().zip(arm.segments()).enumerate() {
+        let law = arm.law(i);
+        let linear = matches!(law, SpringLaw::Linear);
+        let ring = &stiffness[i * n_springs..(i + 1) * n_springs];
+        for (v, (&k, &direction)) in ring.iter().zip(arm.directions(i)).enumerate() {
+            let length = segment.spring_length(geometry, direction);
+            if let Some(lengths) = lengths.as_deref_mut() {
+                lengths[i * n_springs + v] = length;
+            }
+            if let Some(forces) = forces.as_deref_mut() {
                 // Compression positive: k f(l0 - |l_v|), N (k (l0 - |l_v|) for linear springs,
                 // written inline: the law's general evaluation was a tenth of a forward).
-                let compression = geometry.rest_length - *length;
-                *force = k * if linear {
+                let compression = geometry.rest_length - length;
+                forces[i * n_springs + v] = k * if linear {
                     compression
                 } else {
                     law.evaluate(compression).0
                 };
             }
         }
-        Ok(())
     }
 }
 
@@ -671,6 +898,7 @@ mod tests {
     use crate::batch::{run_batch, Input};
     use crate::lengths::LengthModel;
     use crate::segment::Workspace;
+    use crate::test_support::hardware_arm;
 
     fn kernel<Q: Quantity>(
         arm: &ArmGeometry,
@@ -701,6 +929,153 @@ mod tests {
         names.sort_unstable();
         names.dedup();
         assert_eq!(names.len(), jacobian.len());
+    }
+
+    /// A kernel run one configuration at a time (the batch driver's default), whatever the
+    /// kernel's own chunk path.
+    struct OneByOne<'k, K>(&'k K);
+
+    impl<K: Kernel> Kernel for OneByOne<'_, K> {
+        type Scratch = K::Scratch;
+        fn scratch(&self) -> K::Scratch {
+            self.0.scratch()
+        }
+        fn outputs(&self) -> Vec<Output> {
+            self.0.outputs()
+        }
+        fn run(
+            &self,
+            scratch: &mut K::Scratch,
+            inputs: &InputRow<'_>,
+            out: &mut OutputRow<'_, '_>,
+        ) -> Result<()> {
+            self.0.run(scratch, inputs, out)
+        }
+    }
+
+    /// Random rings with some at the collision limit, slack tendons, rings near and past the
+    /// dominant-spring ratio of the pivoted solve, and a uniform ring at its rest length (zero
+    /// bending).
+    fn mixed_inputs(arm: &ArmGeometry, n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
+        let mut rng = crate::test_support::Rng(seed);
+        let rest = arm.rest_length_total();
+        let mut stiffness = Vec::new();
+        let mut tendon = Vec::new();
+        for row in 0..n {
+            for _ in 0..arm.n_segments() {
+                let ring: Vec<f64> = (0..arm.n_springs())
+                    .map(|v| match row % 7 {
+                        5 => 1.0,
+                        6 if v == 1 => [0.9e4, 2e4][row % 2],
+                        _ => rng.uniform(0.2, 3.0),
+                    })
+                    .collect();
+                stiffness.extend(ring);
+            }
+            tendon.push(match row % 7 {
+                5 => rest,
+                4 => rest * rng.uniform(1.0, 1.3),
+                _ => rest * rng.uniform(0.6, 1.0),
+            });
+        }
+        (stiffness, tendon)
+    }
+
+    #[test]
+    fn paper_lanes_are_the_general_path_bit_for_bit() {
+        let thick = hardware_arm(3)
+            .with_plate_thickness(&[2.0, 3.0, 1.5])
+            .unwrap();
+        let eight_springs = ArmGeometry::new(8, &[40.0, 31.0], &[20.0, 25.0], &[50.0, 63.0])
+            .unwrap()
+            .with_spring_angles(&[0.0, 0.7, 1.5, 2.2, 3.2, 3.9, 4.6, 5.5], &[0.0, 0.3])
+            .unwrap();
+        let arms = [
+            hardware_arm(1),
+            hardware_arm(2),
+            thick,
+            hardware_arm(5),
+            eight_springs,
+        ];
+        for (a, arm) in arms.iter().enumerate() {
+            // 4 * 50 + 3 rows: whole blocks of lanes and a tail.
+            let n = 203;
+            let (k, t) = mixed_inputs(arm, n, 7 + a as u64);
+            let inputs = [Input::full(&k, arm.n_stiffness()), Input::full(&t, 1)];
+            let forward = kernel(arm, ForwardOptions::default(), Forward);
+            let lanes = run_batch(&forward, n, &inputs).unwrap();
+            let general = run_batch(&OneByOne(&forward), n, &inputs).unwrap();
+            for (slot, (ours, theirs)) in lanes.iter().zip(&general).enumerate() {
+                for (row, (x, y)) in ours.iter().zip(theirs).enumerate() {
+                    assert!(
+                        x.to_bits() == y.to_bits(),
+                        "arm {a}, output {slot}, value {row}: {x} != {y}"
+                    );
+                }
+            }
+            // The mix reached the limit and slack tendons.
+            let limited = lanes[Forward::AT_LIMIT]
+                .iter()
+                .filter(|&&f| f == 1.0)
+                .count();
+            assert!(
+                limited > 0 && limited < lanes[Forward::AT_LIMIT].len(),
+                "arm {a}"
+            );
+            assert!(lanes[Forward::TENDON_FORCE].contains(&0.0));
+        }
+    }
+
+    #[test]
+    fn paper_lanes_cover_ordinary_rings_and_leave_the_rest() {
+        let arm = hardware_arm(3);
+        let (k, t) = mixed_inputs(&arm, 8, 3);
+        let rows: Vec<&[f64]> = k.chunks_exact(arm.n_stiffness()).collect();
+        let mut poses = LanePoses::new();
+        // Rows 0-3: random rings; rows 4-7: slack, uniform at rest, dominant spring, random.
+        let first = paper_forward(
+            &arm,
+            [rows[0], rows[1], rows[2], rows[3]],
+            F64x4::from_fn(|lane| t[lane]),
+            &mut poses,
+        );
+        assert_eq!(first, crate::lanes::Mask4::splat(false));
+        let second = paper_forward(
+            &arm,
+            [rows[4], rows[5], rows[6], rows[7]],
+            F64x4::from_fn(|lane| t[4 + lane]),
+            &mut poses,
+        );
+        // Only the ring with a spring 2e4 times the softest goes to the general path.
+        assert_eq!(second.to_array(), [false, false, true, false]);
+        let mut bad = rows[0].to_vec();
+        bad[4] = f64::NAN;
+        let invalid = paper_forward(
+            &arm,
+            [rows[0], &bad, rows[1], rows[2]],
+            F64x4::from_fn(|lane| [t[0], t[1], -1.0, t[2]][lane]),
+            &mut poses,
+        );
+        assert_eq!(invalid.to_array(), [false, true, true, false]);
+        // Arms beyond the lanes' room take the general path whole.
+        assert!(paper_lanes::covers(&arm));
+        assert!(!paper_lanes::covers(&hardware_arm(9)));
+        let many_springs = ArmGeometry::new(20, &[31.0], &[25.0], &[63.0]).unwrap();
+        assert!(!paper_lanes::covers(&many_springs));
+    }
+
+    #[test]
+    fn a_failing_row_in_the_lanes_reports_its_own_index() {
+        let arm = hardware_arm(2);
+        let (mut k, t) = mixed_inputs(&arm, 12, 5);
+        k[9 * arm.n_stiffness() + 2] = -1.0;
+        k[10 * arm.n_stiffness()] = f64::NAN;
+        let inputs = [Input::full(&k, arm.n_stiffness()), Input::full(&t, 1)];
+        let forward = kernel(&arm, ForwardOptions::default(), Forward);
+        let lanes = run_batch(&forward, 12, &inputs).unwrap_err();
+        let general = run_batch(&OneByOne(&forward), 12, &inputs).unwrap_err();
+        assert_eq!(lanes.to_string(), general.to_string());
+        assert!(lanes.to_string().contains("9"), "{lanes}");
     }
 
     #[test]

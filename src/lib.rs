@@ -26,10 +26,13 @@ pub mod inverse;
 pub mod jet;
 #[cfg_attr(not(feature = "python"), allow(dead_code))]
 pub(crate) mod kernels;
+pub(crate) mod lanes;
 pub mod law;
 pub mod law_segment;
 pub mod lengths;
 pub mod loaded;
+#[cfg_attr(not(feature = "python"), allow(dead_code))]
+pub(crate) mod paper_lanes;
 // One step's rate QP, used by `control`.
 pub(crate) mod rates;
 pub mod ring;

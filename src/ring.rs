@@ -9,7 +9,7 @@ use crate::geometry::SegmentGeometry;
 /// Rings whose stiffest spring is more than this many times the softest are solved in the
 /// stiffest spring's frame (see [`RingSums::new`]); below it the direct forms lose at most
 /// about `1e4 * eps` relative, and cost one pass less.
-const PIVOT_RATIO: f64 = 1e4;
+pub(crate) const PIVOT_RATIO: f64 = 1e4;
 
 /// Stiffness sums of one ring that every quantity of the segment is built from.
 #[derive(Debug, Clone, Copy, PartialEq)]
