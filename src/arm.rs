@@ -91,7 +91,7 @@ impl Frame {
                 orientation,
             };
         }
-        // Written once over `Real` for this and the four-lane forward (`paper_lanes`), which
+        // Written once over `Real` for this and the four-lane forward (`closed_form_lanes`), which
         // must agree bit for bit.
         let previous = rows_of(&self.rotation);
         let turned = matrix_vector(&previous, &[tip.x, tip.y, tip.z]);
@@ -115,6 +115,11 @@ impl Frame {
         }
     }
 }
+
+/// `check_pose`: a taut tendon's segment lengths sum to it within this relative tolerance plus
+/// this many units of the rest length's last digit (shared with `closed_form_lanes`).
+pub(crate) const LENGTH_SUM_TOLERANCE: f64 = 1e-9;
+pub(crate) const LENGTH_SUM_ROUNDING: f64 = 16.0;
 
 /// A rotation's rows.
 fn rows_of(m: &Matrix3<f64>) -> Rows3<f64> {
@@ -487,6 +492,9 @@ impl ArmGeometry {
         options: ForwardOptions,
         pose: &mut ArmPose,
     ) -> Result<()> {
+        // Mirrored lane by lane, for batches of the closed forms, in `closed_form_lanes`: a
+        // change to this path, its solves or its checks changes that too (the tests compare
+        // the two bit for bit).
         self.segment_lengths(stiffness, tendon_length, options, pose)?;
         pose.energy = 0.0;
         // lengths='paper': F = -dE/dl_t = sum_i f_i dd_i/dl_t with dd_i/dl_t = 1/(K_i C) (Eq. 18).
@@ -617,9 +625,9 @@ impl ArmGeometry {
     fn check_pose(&self, tendon_length: f64, pose: &ArmPose) -> Result<()> {
         let total: f64 = pose.lengths.iter().sum();
         // d = l0 - F/K rounds to a few units of l0's last digit: allow for that, no more.
-        let rounding = 16.0 * f64::EPSILON * self.rest_length_total();
+        let rounding = LENGTH_SUM_ROUNDING * f64::EPSILON * self.rest_length_total();
         if pose.tendon_force > 0.0
-            && (total - tendon_length).abs() > 1e-9 * tendon_length + rounding
+            && (total - tendon_length).abs() > LENGTH_SUM_TOLERANCE * tendon_length + rounding
         {
             return Err(Error::Solver(format!(
                 "the segment lengths sum to {} mm, not the taut tendon's {} mm: double \

@@ -190,6 +190,13 @@ fn pick<'s, T, const N: usize>(
     places: &[(usize, usize)],
     wanted: &[bool],
 ) -> Picked<'s, T, N> {
+    debug_assert!(
+        slots
+            .iter()
+            .enumerate()
+            .all(|(j, slot)| !slots[..j].contains(slot)),
+        "distinct slots"
+    );
     let mut picked: Picked<'s, T, N> = std::array::from_fn(|_| None);
     for (index, chunk) in chunks.iter_mut().enumerate() {
         if let Some(j) = slots

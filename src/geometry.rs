@@ -96,12 +96,17 @@ impl SegmentGeometry {
     }
 }
 
+/// The smallest sum of squares [`length_2d`] takes the square root of directly (below it the
+/// squares may have lost digits to underflow).
+pub(crate) const SMALLEST_SQUARE: f64 = 1e-290;
+
 /// `|(x, y)|` without overflow or underflow in the squares, at the cost of `sqrt` where the
-/// squares are representable (libm's `hypot` is several times slower).
+/// squares are representable (libm's `hypot` is several times slower). Mirrored lane by lane
+/// in `closed_form_lanes`, which must stay bit for bit the same.
 #[inline]
 pub fn length_2d(x: f64, y: f64) -> f64 {
     let squared = x * x + y * y;
-    if squared.is_finite() && squared >= 1e-290 {
+    if squared.is_finite() && squared >= SMALLEST_SQUARE {
         squared.sqrt()
     } else {
         x.hypot(y)

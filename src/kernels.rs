@@ -7,6 +7,7 @@ use nalgebra::{Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::batch::{run_rows, ChunkInputs, ChunkOutputs, InputRow, Kernel, Output, OutputRow};
+use crate::closed_form_lanes::{forward_lanes, ClosedForm, LanePoses};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
@@ -14,7 +15,6 @@ use crate::inverse::{reach_along, SpringBounds};
 use crate::lanes::{with_vector_units, F64x4, Mask4, LANES};
 use crate::law::SpringLaw;
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads, TendonHold};
-use crate::paper_lanes::{self, paper_forward, LanePoses};
 use crate::segment::{equilibrium_matrices, SegmentPose};
 use crate::stability::segment_stability;
 use crate::validate::check_stiffness;
@@ -137,6 +137,12 @@ pub(crate) trait Quantity: Declared + Sync {
     }
 }
 
+/// The inputs of an [`ArmKernel`], in order.
+const STIFFNESS: usize = 0;
+const TENDON_LENGTH: usize = 1;
+const TIP_FORCE: usize = 2;
+const GRAVITY: usize = 3;
+
 /// Any [`Quantity`] over `(stiffness, tendon_length)` inputs, and in a loaded call also
 /// `(tip_force, gravity)` (N and m/s^2, `(3,)` each, base frame).
 pub(crate) struct ArmKernel<'a, Q> {
@@ -166,11 +172,11 @@ impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
         let at = At {
             arm: self.arm,
             options: self.options,
-            stiffness: inputs.get(0),
-            tendon_length: inputs.scalar(1),
+            stiffness: inputs.get(STIFFNESS),
+            tendon_length: inputs.scalar(TENDON_LENGTH),
             loads: self.loaded.then(|| Loads {
-                tip_force: Vector3::from_column_slice(inputs.get(2)),
-                gravity: Vector3::from_column_slice(inputs.get(3)),
+                tip_force: Vector3::from_column_slice(inputs.get(TIP_FORCE)),
+                gravity: Vector3::from_column_slice(inputs.get(GRAVITY)),
             }),
         };
         self.quantity.compute(&at, scratch, out)
@@ -220,7 +226,7 @@ impl Quantity for Forward {
     }
 
     /// The paper model (the default options, linear springs, no load) four configurations at a
-    /// time on the vector units ([`paper_lanes`]), bit for bit as `compute`; the lanes they do
+    /// time on the vector units ([`closed_form_lanes`]), bit for bit as `compute`; the lanes they do
     /// not cover, the rest of the chunk and every other model one by one through `compute`.
     fn compute_chunk(
         kernel: &ArmKernel<'_, Self>,
@@ -229,11 +235,14 @@ impl Quantity for Forward {
         outputs: &mut ChunkOutputs<'_, '_>,
     ) -> Result<()> {
         let arm = kernel.arm;
-        if kernel.loaded || kernel.options != ForwardOptions::default() || !paper_lanes::covers(arm)
-        {
+        let model = match ClosedForm::of(arm, kernel.options) {
+            Some(model) if !kernel.loaded => model,
+            _ => return run_rows(kernel, pose, inputs, outputs, 0..inputs.rows),
+        };
+        let blocks = inputs.rows / LANES;
+        if blocks == 0 {
             return run_rows(kernel, pose, inputs, outputs, 0..inputs.rows);
         }
-        let blocks = inputs.rows / LANES;
         // The lanes never fail: the rows they leave are computed afterwards, in order, so the
         // lowest failing row still reports first.
         let mut left = Vec::new();
@@ -245,9 +254,9 @@ impl Quantity for Forward {
                 for first in (0..blocks).map(|block| block * LANES) {
                     let rows: [InputRow<'_>; LANES] =
                         std::array::from_fn(|lane| inputs.row(first + lane));
-                    let stiffness = rows.each_ref().map(|row| row.get(0));
-                    let tendon_length = F64x4::from_fn(|lane| rows[lane].scalar(1));
-                    let general = paper_forward(arm, stiffness, tendon_length, &mut lanes);
+                    let stiffness = rows.each_ref().map(|row| row.get(STIFFNESS));
+                    let tendon_length = F64x4::from_fn(|lane| rows[lane].scalar(TENDON_LENGTH));
+                    let general = forward_lanes(arm, model, stiffness, tendon_length, &mut lanes);
                     Forward::write_lanes(arm, &lanes, general, first, &mut fields);
                     left.extend(
                         (0..LANES)
@@ -360,6 +369,7 @@ impl Forward {
 
     /// Rows `first..first + LANES` of a chunk from the lanes' poses, but the lanes in
     /// `general` (the same values [`Forward::write`] copies from a pose).
+    #[inline(always)]
     fn write_lanes(
         arm: &ArmGeometry,
         lanes: &LanePoses,
@@ -381,11 +391,15 @@ impl Forward {
             spring_forces,
             at_limit,
         } = fields;
-        let n = n_segments;
         put(position, &lanes.origin[last], first, general);
         put(quaternion, &lanes.orientation[last], first, general);
-        put(tips, lanes.origin[..n].as_flattened(), first, general);
-        put(lengths, &lanes.length[..n], first, general);
+        put(
+            tips,
+            lanes.origin[..n_segments].as_flattened(),
+            first,
+            general,
+        );
+        put(lengths, &lanes.length[..n_segments], first, general);
         put(
             tendon_force,
             std::slice::from_ref(&lanes.tendon_force),
@@ -401,7 +415,7 @@ impl Forward {
         );
         if let Some(out) = at_limit.as_deref_mut() {
             for lane in (0..LANES).filter(|&lane| !general.lane(lane)) {
-                let row = &mut out[n * (first + lane)..n * (first + lane + 1)];
+                let row = &mut out[n_segments * (first + lane)..n_segments * (first + lane + 1)];
                 for (slot, flag) in row.iter_mut().zip(&lanes.at_limit) {
                     *slot = flag.lane(lane);
                 }
@@ -900,6 +914,10 @@ mod tests {
     use crate::segment::Workspace;
     use crate::test_support::hardware_arm;
 
+    fn exact_modes() -> ForwardOptions {
+        ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap()
+    }
+
     fn kernel<Q: Quantity>(
         arm: &ArmGeometry,
         options: ForwardOptions,
@@ -982,7 +1000,7 @@ mod tests {
     }
 
     #[test]
-    fn paper_lanes_are_the_general_path_bit_for_bit() {
+    fn closed_form_lanes_are_the_general_path_bit_for_bit() {
         let thick = hardware_arm(3)
             .with_plate_thickness(&[2.0, 3.0, 1.5])
             .unwrap();
@@ -1002,46 +1020,51 @@ mod tests {
             let n = 203;
             let (k, t) = mixed_inputs(arm, n, 7 + a as u64);
             let inputs = [Input::full(&k, arm.n_stiffness()), Input::full(&t, 1)];
-            let forward = kernel(arm, ForwardOptions::default(), Forward);
-            let lanes = run_batch(&forward, n, &inputs).unwrap();
-            let general = run_batch(&OneByOne(&forward), n, &inputs).unwrap();
-            for (slot, (ours, theirs)) in lanes.iter().zip(&general).enumerate() {
-                for (row, (x, y)) in ours.iter().zip(theirs).enumerate() {
-                    assert!(
-                        x.to_bits() == y.to_bits(),
-                        "arm {a}, output {slot}, value {row}: {x} != {y}"
-                    );
+            for options in [ForwardOptions::default(), exact_modes()] {
+                let forward = kernel(arm, options, Forward);
+                let lanes = run_batch(&forward, n, &inputs).unwrap();
+                let general = run_batch(&OneByOne(&forward), n, &inputs).unwrap();
+                for (slot, (ours, theirs)) in lanes.iter().zip(&general).enumerate() {
+                    for (row, (x, y)) in ours.iter().zip(theirs).enumerate() {
+                        assert!(
+                            x.to_bits() == y.to_bits(),
+                            "arm {a}, {options:?}, output {slot}, value {row}: {x} != {y}"
+                        );
+                    }
                 }
+                // The mix reached the limit (in the exact modes: the force search's rows) and
+                // slack tendons.
+                let limited = lanes[Forward::AT_LIMIT]
+                    .iter()
+                    .filter(|&&f| f == 1.0)
+                    .count();
+                assert!(
+                    limited > 0 && limited < lanes[Forward::AT_LIMIT].len(),
+                    "arm {a}"
+                );
+                assert!(lanes[Forward::TENDON_FORCE].contains(&0.0));
             }
-            // The mix reached the limit and slack tendons.
-            let limited = lanes[Forward::AT_LIMIT]
-                .iter()
-                .filter(|&&f| f == 1.0)
-                .count();
-            assert!(
-                limited > 0 && limited < lanes[Forward::AT_LIMIT].len(),
-                "arm {a}"
-            );
-            assert!(lanes[Forward::TENDON_FORCE].contains(&0.0));
         }
     }
 
     #[test]
-    fn paper_lanes_cover_ordinary_rings_and_leave_the_rest() {
+    fn closed_form_lanes_cover_ordinary_rings_and_leave_the_rest() {
         let arm = hardware_arm(3);
         let (k, t) = mixed_inputs(&arm, 8, 3);
         let rows: Vec<&[f64]> = k.chunks_exact(arm.n_stiffness()).collect();
         let mut poses = LanePoses::new();
         // Rows 0-3: random rings; rows 4-7: slack, uniform at rest, dominant spring, random.
-        let first = paper_forward(
+        let first = forward_lanes(
             &arm,
+            ClosedForm::Paper,
             [rows[0], rows[1], rows[2], rows[3]],
             F64x4::from_fn(|lane| t[lane]),
             &mut poses,
         );
         assert_eq!(first, crate::lanes::Mask4::splat(false));
-        let second = paper_forward(
+        let second = forward_lanes(
             &arm,
+            ClosedForm::Paper,
             [rows[4], rows[5], rows[6], rows[7]],
             F64x4::from_fn(|lane| t[4 + lane]),
             &mut poses,
@@ -1050,18 +1073,62 @@ mod tests {
         assert_eq!(second.to_array(), [false, false, true, false]);
         let mut bad = rows[0].to_vec();
         bad[4] = f64::NAN;
-        let invalid = paper_forward(
+        let invalid = forward_lanes(
             &arm,
+            ClosedForm::Paper,
             [rows[0], &bad, rows[1], rows[2]],
             F64x4::from_fn(|lane| [t[0], t[1], -1.0, t[2]][lane]),
             &mut poses,
         );
         assert_eq!(invalid.to_array(), [false, true, true, false]);
         // Arms beyond the lanes' room take the general path whole.
-        assert!(paper_lanes::covers(&arm));
-        assert!(!paper_lanes::covers(&hardware_arm(9)));
+        let (paper, exact) = (ForwardOptions::default(), exact_modes());
+        assert_eq!(ClosedForm::of(&arm, paper), Some(ClosedForm::Paper));
+        assert_eq!(ClosedForm::of(&arm, exact), Some(ClosedForm::ExactFree));
+        let none = ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap();
+        assert_eq!(ClosedForm::of(&arm, none), None);
+        assert_eq!(ClosedForm::of(&hardware_arm(9), paper), None);
         let many_springs = ArmGeometry::new(20, &[31.0], &[25.0], &[63.0]).unwrap();
-        assert!(!paper_lanes::covers(&many_springs));
+        assert_eq!(ClosedForm::of(&many_springs, paper), None);
+    }
+
+    #[test]
+    fn the_lanes_are_the_same_bits_on_the_baseline_instruction_set() {
+        // `with_vector_units` picks AVX2 where the processor has it; the baseline build of the
+        // same lanes must agree bit for bit.
+        let arm = hardware_arm(3)
+            .with_plate_thickness(&[1.0, 2.0, 0.5])
+            .unwrap();
+        let (k, t) = mixed_inputs(&arm, 64, 9);
+        let rows: Vec<&[f64]> = k.chunks_exact(arm.n_stiffness()).collect();
+        for model in [ClosedForm::Paper, ClosedForm::ExactFree] {
+            for first in (0..64).step_by(LANES) {
+                let stiffness = std::array::from_fn(|lane| rows[first + lane]);
+                let tendon = F64x4::from_fn(|lane| t[first + lane]);
+                let (mut baseline, mut wide) = (LanePoses::new(), LanePoses::new());
+                let plain = forward_lanes(&arm, model, stiffness, tendon, &mut baseline);
+                let vector = with_vector_units(
+                    #[inline(always)]
+                    || forward_lanes(&arm, model, stiffness, tendon, &mut wide),
+                );
+                assert_eq!(plain, vector);
+                let bits = |poses: &LanePoses| {
+                    let mut all: Vec<u64> = Vec::new();
+                    for i in 0..arm.n_segments() {
+                        let values = [poses.length[i], poses.bending[i][0], poses.bending[i][1]]
+                            .into_iter()
+                            .chain(poses.origin[i])
+                            .chain(poses.orientation[i])
+                            .chain(poses.spring_forces[i]);
+                        all.extend(values.flat_map(|v| v.0.map(f64::to_bits)));
+                    }
+                    all.extend(poses.energy.0.map(f64::to_bits));
+                    all.extend(poses.tendon_force.0.map(f64::to_bits));
+                    all
+                };
+                assert_eq!(bits(&baseline), bits(&wide), "{model:?}, rows from {first}");
+            }
+        }
     }
 
     #[test]
@@ -1075,7 +1142,7 @@ mod tests {
         let lanes = run_batch(&forward, 12, &inputs).unwrap_err();
         let general = run_batch(&OneByOne(&forward), 12, &inputs).unwrap_err();
         assert_eq!(lanes.to_string(), general.to_string());
-        assert!(lanes.to_string().contains("9"), "{lanes}");
+        assert_eq!(lanes.batch_index(), Some(9), "{lanes}");
     }
 
     #[test]

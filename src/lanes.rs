@@ -8,8 +8,8 @@ use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 /// The number of lanes.
 pub const LANES: usize = 4;
 
-/// Four values, one per configuration.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Four values, one per configuration (compared lane-wise by `simd_*`, into a [`Mask4`]).
+#[derive(Debug, Clone, Copy)]
 #[repr(C, align(32))]
 pub struct F64x4(pub [f64; LANES]);
 
@@ -71,27 +71,27 @@ impl F64x4 {
     }
 
     #[inline(always)]
-    pub fn gt(self, other: Self) -> Mask4 {
+    pub fn simd_gt(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a > b)
     }
 
     #[inline(always)]
-    pub fn lt(self, other: Self) -> Mask4 {
+    pub fn simd_lt(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a < b)
     }
 
     #[inline(always)]
-    pub fn le(self, other: Self) -> Mask4 {
+    pub fn simd_le(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a <= b)
     }
 
     #[inline(always)]
-    pub fn ge(self, other: Self) -> Mask4 {
+    pub fn simd_ge(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a >= b)
     }
 
     #[inline(always)]
-    pub fn eq(self, other: Self) -> Mask4 {
+    pub fn simd_eq(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a == b)
     }
 
@@ -99,7 +99,7 @@ impl F64x4 {
     #[inline(always)]
     pub fn is_finite(self) -> Mask4 {
         // |x| < inf is false for infinities and NaN alike.
-        self.abs().lt(F64x4::splat(f64::INFINITY))
+        self.abs().simd_lt(F64x4::splat(f64::INFINITY))
     }
 }
 
@@ -272,10 +272,10 @@ mod tests {
             assert_eq!((a - 2.0).0[i].to_bits(), (x - 2.0).to_bits());
             assert_eq!(a.min(b).0[i].to_bits(), x.min(y).to_bits());
             assert_eq!(b.sqrt().0[i].to_bits(), y.sqrt().to_bits());
-            assert_eq!(a.gt(b).lane(i), x > y);
+            assert_eq!(a.simd_gt(b).lane(i), x > y);
             assert_eq!(a.is_finite().lane(i), x.is_finite());
         }
-        let chosen = a.gt(F64x4::splat(0.0)).select(a, b);
+        let chosen = a.simd_gt(F64x4::splat(0.0)).select(a, b);
         assert_eq!(chosen.0[..3], [1.5, 2.0, 1e-300]);
         assert_eq!(with_vector_units(|| (a * b).0[0]), 4.5);
     }

@@ -33,6 +33,7 @@ impl std::str::FromStr for LengthModel {
 /// `axial_stiffness[i]` is `K_i` (N/mm, positive). A tendon too short for every `d_i > 0` is
 /// [`Error::TendonTooShort`], naming the shortest admissible length.
 #[inline]
+// Mirrored lane by lane in `closed_form_lanes` (bit for bit; tested).
 pub fn springs_in_series(
     rest_lengths: impl Iterator<Item = f64> + Clone,
     axial_stiffness: &[f64],

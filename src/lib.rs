@@ -15,6 +15,8 @@ pub mod arm;
 // The batch driver and the kernels serve the Python binding (and their own tests).
 #[cfg_attr(not(feature = "python"), allow(dead_code))]
 pub(crate) mod batch;
+#[cfg_attr(not(feature = "python"), allow(dead_code))]
+pub(crate) mod closed_form_lanes;
 pub mod control;
 pub mod convex;
 pub mod disc;
@@ -31,8 +33,6 @@ pub mod law;
 pub mod law_segment;
 pub mod lengths;
 pub mod loaded;
-#[cfg_attr(not(feature = "python"), allow(dead_code))]
-pub(crate) mod paper_lanes;
 // One step's rate QP, used by `control`.
 pub(crate) mod rates;
 pub mod ring;

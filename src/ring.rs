@@ -34,6 +34,7 @@ impl RingSums {
     /// 1e9 times stiffer than the rest loses every digit of `K_eff` (the two terms of size
     /// `k_max` cancel). `K_eff = sum_v k_v (1 - e_v . A^-1 b)^2` is a sum of non-negative terms,
     /// and the stiffest spring's `1 - e_p . A^-1 b` is computed without the cancellation.
+    // Mirrored lane by lane in `closed_form_lanes` (bit for bit; tested).
     #[inline]
     pub fn new(stiffness: &[f64], directions: &[[f64; 2]]) -> Self {
         let (mut axx, mut axy, mut ayy, mut bx, mut by, mut total) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);

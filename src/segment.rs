@@ -140,6 +140,7 @@ impl SegmentPose {
 
     /// Segment energy (Eq. 13): `1/2 sum_v k_v (l0 - |l_v|)^2` (N mm).
     #[inline]
+    // Mirrored lane by lane in `closed_form_lanes` (bit for bit; tested).
     pub fn energy(
         &self,
         geometry: &SegmentGeometry,

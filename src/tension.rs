@@ -52,6 +52,7 @@ fn compression_sums(
 }
 
 /// `f = -dE/dd` (N) of one segment along its mode's path, at the pose `forward` solved.
+// Mirrored lane by lane in `closed_form_lanes` (bit for bit; tested).
 pub fn axial_force(
     sums: &RingSums,
     geometry: &SegmentGeometry,

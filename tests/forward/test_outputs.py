@@ -193,11 +193,14 @@ def test_out_errors_name_the_dtype():
             segment.forward(np.ones((10, 6)), 20.0, out={"energy": np.zeros(10, dtype)})
 
 
+@pytest.mark.parametrize("options", [{}, EXACT], ids=["paper", "exact"])
 @pytest.mark.parametrize("n_segments", [1, 3])
-def test_the_vector_lanes_are_the_one_by_one_path_bit_for_bit(n_segments):
-    """The paper model runs four configurations at a time on the vector units; fewer than four
-    rows (and any row the lanes leave) take the one-configuration path. Every field of every
-    row must be the same bits either way, at the collision limit and with a slack tendon too."""
+def test_the_vector_lanes_are_the_one_by_one_path_bit_for_bit(n_segments, options):
+    """The closed forms (the paper model; the exact modes where no limit binds) run four
+    configurations at a time on the vector units; fewer than four rows (and any row the lanes
+    leave, such as the exact modes' force search at a limit) take the one-configuration path.
+    Every field of every row must be the same bits either way, at the collision limit and with
+    a slack tendon too."""
     arm = paper.hardware_arm() if n_segments == 3 else paper.hardware_segment()
     rng = np.random.default_rng(11)
     rows = 41
@@ -207,10 +210,10 @@ def test_the_vector_lanes_are_the_one_by_one_path_bit_for_bit(n_segments):
     stiffness[5] = 1.0  # uniform ring at rest: no bending at all
     tendon[5] = rest
     stiffness[7, 0, 2] = 5e4  # a dominant spring: the lanes leave it to the pivoted solve
-    batch = arm.forward(stiffness, tendon)
+    batch = arm.forward(stiffness, tendon, **options)
     assert batch.at_limit.any() and (batch.tendon_force == 0).any()
     for row in range(rows):
-        alone = arm.forward(stiffness[row], tendon[row])
+        alone = arm.forward(stiffness[row], tendon[row], **options)
         for name in stiffarm.Pose._fields:
             ours, theirs = np.asarray(getattr(batch, name)[row]), np.asarray(getattr(alone, name))
             assert ours.tobytes() == theirs.tobytes(), (row, name)

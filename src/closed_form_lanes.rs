@@ -1,83 +1,110 @@
-//! The paper model's forward (`lengths='paper'`, `workspace='project'`, linear springs, no
-//! load) four configurations at a time, on the processor's vector units: Eq. 15-17 ring sums,
-//! Eq. 18 springs in series, Eq. 14 bending with the radial projection onto the collision limit
-//! (Eq. 3), Eq. 13 energy, the tendon force, and the frames composed base first (Eq. 5).
+//! The closed-form forward (linear springs, no load) four configurations at a time, on the
+//! processor's vector units: Eq. 15-17 ring sums, Eq. 18 springs in series, Eq. 14 bending --
+//! with the radial projection onto the collision limit (Eq. 3) in the paper model, free where
+//! no limit binds in the exact modes -- Eq. 13 energy, the tendon force, and the frames composed
+//! base first (Eq. 5).
 //!
 //! It is the general path ([`ArmGeometry::forward`]) written lane-wise, operation for
 //! operation, so every lane is bit for bit that path's pose (the tests compare bits). A lane the
 //! lanes do not cover -- invalid input, a ring with a dominant spring (the general path's
-//! pivoted solve), a bending too small to square, any failed check -- is flagged and left to
-//! the general path, which computes it from scratch and reports its error.
+//! pivoted solve), a bending too small to square, in the exact modes a collision cone that
+//! binds or a tendon too short for the closed form, any failed check -- is flagged and left to
+//! the general path, which computes it from scratch (the force search, where it is needed) and
+//! reports its error.
 
-use crate::geometry::ArmGeometry;
+use crate::arm::{ForwardOptions, LENGTH_SUM_ROUNDING, LENGTH_SUM_TOLERANCE};
+use crate::geometry::{ArmGeometry, SMALLEST_SQUARE};
 use crate::lanes::{matrix_product, matrix_vector, quaternion_product, F64x4, Mask4, Rows3, LANES};
+use crate::lengths::LengthModel;
 use crate::ring::{MAX_CONDITION, PIVOT_RATIO};
+use crate::segment::Workspace;
 use crate::validate::STIFFNESS_RANGE;
 
 /// The most segments the lanes take (their state sits on the stack); longer arms take the
 /// general path.
-pub(crate) const MAX_SEGMENTS: usize = 8;
+pub(crate) const LANE_SEGMENTS: usize = 8;
 
 /// The most springs per ring the lanes take.
-pub(crate) const MAX_SPRINGS: usize = 16;
+pub(crate) const LANE_SPRINGS: usize = 16;
 
 /// Four configurations' poses: what a `Pose` reports, per lane (the spring lengths and forces
 /// follow from `length` and `bending`).
 pub(crate) struct LanePoses {
-    pub n_segments: usize,
-    pub length: [F64x4; MAX_SEGMENTS],
-    pub bending: [[F64x4; 2]; MAX_SEGMENTS],
-    pub at_limit: [Mask4; MAX_SEGMENTS],
+    pub length: [F64x4; LANE_SEGMENTS],
+    pub bending: [[F64x4; 2]; LANE_SEGMENTS],
+    pub at_limit: [Mask4; LANE_SEGMENTS],
     /// Each top plate's frame in the base frame.
-    pub rotation: [Rows3<F64x4>; MAX_SEGMENTS],
-    pub origin: [[F64x4; 3]; MAX_SEGMENTS],
-    pub orientation: [[F64x4; 4]; MAX_SEGMENTS],
+    pub rotation: [Rows3<F64x4>; LANE_SEGMENTS],
+    pub origin: [[F64x4; 3]; LANE_SEGMENTS],
+    pub orientation: [[F64x4; 4]; LANE_SEGMENTS],
     pub tendon_force: F64x4,
     pub energy: F64x4,
     /// Spring lengths (Eq. 35, mm) and forces (compression positive, N) per segment.
-    pub spring_lengths: [[F64x4; MAX_SPRINGS]; MAX_SEGMENTS],
-    pub spring_forces: [[F64x4; MAX_SPRINGS]; MAX_SEGMENTS],
+    pub spring_lengths: [[F64x4; LANE_SPRINGS]; LANE_SEGMENTS],
+    pub spring_forces: [[F64x4; LANE_SPRINGS]; LANE_SEGMENTS],
     /// The lanes' stiffness, gathered once per call.
-    stiffness: [[F64x4; MAX_SPRINGS]; MAX_SEGMENTS],
+    stiffness: [[F64x4; LANE_SPRINGS]; LANE_SEGMENTS],
 }
 
-/// Whether the lanes compute this arm's paper-model forward.
-pub(crate) fn covers(arm: &ArmGeometry) -> bool {
-    arm.is_linear() && arm.n_segments() <= MAX_SEGMENTS && arm.n_springs() <= MAX_SPRINGS
+/// The closed form the lanes compute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum ClosedForm {
+    /// `lengths='paper'`, `workspace='project'`: Eq. 18 with `K_eq`, the radial projection.
+    Paper,
+    /// `lengths='exact'`, `workspace='exact'` where no collision cone binds: Eq. 18 with
+    /// `K_eff`, the free bending, the series force as the tendon force.
+    ExactFree,
 }
 
-/// The paper-model forward of four configurations (`stiffness`: each lane's
+impl ClosedForm {
+    /// The lanes' closed form for these options and this arm, if they cover them.
+    pub(crate) fn of(arm: &ArmGeometry, options: ForwardOptions) -> Option<Self> {
+        let fits = arm.is_linear() && arm.n_segments() <= LANE_SEGMENTS;
+        if !(fits && arm.n_springs() <= LANE_SPRINGS) {
+            return None;
+        }
+        match (options.lengths(), options.workspace()) {
+            (LengthModel::Paper, Workspace::Project) => Some(ClosedForm::Paper),
+            (LengthModel::Exact, Workspace::Exact) => Some(ClosedForm::ExactFree),
+            _ => None,
+        }
+    }
+}
+
+/// The closed-form forward of four configurations (`stiffness`: each lane's
 /// `n_segments * n_springs` values, N/mm; `tendon_length`, mm) into `poses`. Returns the lanes
 /// left to the general path (their values in `poses` are meaningless).
 #[inline(always)]
-pub(crate) fn paper_forward(
+pub(crate) fn forward_lanes(
     arm: &ArmGeometry,
+    model: ClosedForm,
     stiffness: [&[f64]; LANES],
     tendon_length: F64x4,
     poses: &mut LanePoses,
 ) -> Mask4 {
+    let exact = model == ClosedForm::ExactFree;
     let (n_segments, n_springs) = (arm.n_segments(), arm.n_springs());
     let splat = F64x4::splat;
-    let mut general = !(tendon_length.is_finite() & tendon_length.gt(splat(0.0)));
-    poses.n_segments = n_segments;
+    let mut general = !(tendon_length.is_finite() & tendon_length.simd_gt(splat(0.0)));
 
     // Eq. 15-17 per ring, as `RingSums::new` forms them without a dominant spring.
-    let mut total = [splat(0.0); MAX_SEGMENTS];
-    let mut relaxed = [splat(0.0); MAX_SEGMENTS];
-    let mut a_inverse_b = [[splat(0.0); 2]; MAX_SEGMENTS];
+    let mut total = [splat(0.0); LANE_SEGMENTS];
+    let mut relaxed = [splat(0.0); LANE_SEGMENTS];
+    let mut axial = [splat(0.0); LANE_SEGMENTS];
+    let mut a_inverse_b = [[splat(0.0); 2]; LANE_SEGMENTS];
     for i in 0..n_segments {
         let (mut axx, mut axy, mut ayy) = (splat(0.0), splat(0.0), splat(0.0));
         let (mut bx, mut by, mut sum) = (splat(0.0), splat(0.0), splat(0.0));
         let (mut stiffest, mut softest) = (splat(f64::NEG_INFINITY), splat(f64::INFINITY));
-        // Each lane's ring, of known length (no bounds checks below).
+        // Each lane's ring.
         let rings = stiffness.map(|row| &row[i * n_springs..][..n_springs]);
         for (v, &[c, s]) in arm.directions(i).iter().enumerate() {
             let k = F64x4::from_fn(|lane| rings[lane][v]);
             poses.stiffness[i][v] = k;
             general = general
                 | !(k.is_finite()
-                    & k.ge(splat(STIFFNESS_RANGE.0))
-                    & k.le(splat(STIFFNESS_RANGE.1)));
+                    & k.simd_ge(splat(STIFFNESS_RANGE.0))
+                    & k.simd_le(splat(STIFFNESS_RANGE.1)));
             axx = axx + k * c * c;
             axy = axy + k * c * s;
             ayy = ayy + k * s * s;
@@ -88,7 +115,7 @@ pub(crate) fn paper_forward(
             softest = softest.min(k);
         }
         // A dominant spring takes the pivoted solve.
-        general = general | !stiffest.le(PIVOT_RATIO * softest);
+        general = general | !stiffest.simd_le(PIVOT_RATIO * softest);
         let det = axx * ayy - axy * axy;
         let g = [(ayy * bx - axy * by) / det, (axx * by - axy * bx) / det];
         relaxed[i] = sum - (bx * g[0] + by * g[1]);
@@ -98,24 +125,29 @@ pub(crate) fn paper_forward(
         let trace = axx + ayy;
         let gap = (trace * trace - 4.0 * det).max(splat(0.0)).sqrt();
         let (high, low) = (0.5 * (trace + gap), 0.5 * (trace - gap));
-        let condition = low.gt(splat(0.0)).select(high / low, splat(f64::INFINITY));
-        general = general | !condition.le(splat(MAX_CONDITION));
-        // The paper's axial stiffness is K_eq.
-        general = general | !(sum.gt(splat(0.0)) & sum.is_finite());
+        let condition = low
+            .simd_gt(splat(0.0))
+            .select(high / low, splat(f64::INFINITY));
+        general = general | !condition.simd_le(splat(MAX_CONDITION));
+        // The paper's axial stiffness is K_eq, the exact modes' K_eff.
+        axial[i] = if exact { relaxed[i] } else { sum };
+        general = general | !(axial[i].simd_gt(splat(0.0)) & axial[i].is_finite());
     }
 
     // Eq. 18, as `springs_in_series`.
     let segments = arm.segments();
     let rest_total: f64 = segments.iter().map(|s| s.rest_length).sum();
+    // Sums start where Rust's `Sum` for f64 does, at -0.0, as the general path's do.
     let mut compliance = splat(-0.0);
-    for stiffness in &total[..n_segments] {
+    for stiffness in &axial[..n_segments] {
         compliance = compliance + 1.0 / *stiffness;
     }
     let force = ((rest_total - tendon_length) / compliance).max(splat(0.0));
-    let taut = force.gt(splat(0.0));
+    let taut = force.simd_gt(splat(0.0));
     for (i, geometry) in segments.iter().enumerate() {
-        poses.length[i] = geometry.rest_length - force / total[i];
-        general = general | !poses.length[i].gt(splat(0.0));
+        poses.length[i] = geometry.rest_length - force / axial[i];
+        // A length at zero: the paper model's error, the exact modes' force search.
+        general = general | !poses.length[i].simd_gt(splat(0.0));
     }
 
     // Each segment's pose (`segment::solve`), energy, pull and frame, as `forward`.
@@ -130,12 +162,18 @@ pub(crate) fn paper_forward(
         // `length_2d`: the square root of the squares where they are representable, zero for
         // a zero bending; anything else is the general path's `hypot`.
         let squared = sx * sx + sy * sy;
-        let representable = squared.is_finite() & squared.ge(splat(1e-290));
-        let straight = sx.eq(splat(0.0)) & sy.eq(splat(0.0));
+        let representable = squared.is_finite() & squared.simd_ge(splat(SMALLEST_SQUARE));
+        let straight = sx.simd_eq(splat(0.0)) & sy.simd_eq(splat(0.0));
         general = general | !(representable | straight);
         let sine = representable.select(squared.sqrt(), splat(0.0));
         let limit = (length / (2.0 * geometry.plate_radius)).min(splat(1.0));
-        let at_limit = sine.gt(limit);
+        let at_limit = if exact {
+            // `exact_lengths`: a cone that binds is the force search's.
+            general = general | !sine.simd_le(limit);
+            Mask4::splat(false)
+        } else {
+            sine.simd_gt(limit)
+        };
         let shrink = limit / sine;
         sx = at_limit.select(sx * shrink, sx);
         sy = at_limit.select(sy * shrink, sy);
@@ -169,7 +207,7 @@ pub(crate) fn paper_forward(
         );
         let on_limit_pull = pull - slope * (gradient_x * sx + gradient_y * sy) / sigma;
         let free_pull = relaxed[i] * rest_shortening;
-        let segment_pull = (at_limit & sigma.gt(splat(0.0))).select(on_limit_pull, free_pull);
+        let segment_pull = (at_limit & sigma.simd_gt(splat(0.0))).select(on_limit_pull, free_pull);
         let share = segment_pull / (total[i] * compliance);
         tension = taut.select(tension + share, tension);
 
@@ -203,17 +241,17 @@ pub(crate) fn paper_forward(
             poses.orientation[i] = quaternion_product(&poses.orientation[i - 1], &turn);
         }
     }
-    poses.tendon_force = tension;
+    // The exact modes' tendon force is the series force itself.
+    poses.tendon_force = if exact { force } else { tension };
     poses.energy = energy;
 
     // `check_pose`: the lengths sum to a taut tendon, and nothing is infinite or NaN.
-    let rounding = 16.0 * f64::EPSILON * arm.rest_length_total();
-    let mismatch = (length_sum - tendon_length)
-        .abs()
-        .gt(1e-9 * tendon_length + rounding);
-    general = general | (tension.gt(splat(0.0)) & mismatch);
+    let rounding = LENGTH_SUM_ROUNDING * f64::EPSILON * arm.rest_length_total();
+    let tolerance = LENGTH_SUM_TOLERANCE * tendon_length + rounding;
+    let mismatch = (length_sum - tendon_length).abs().simd_gt(tolerance);
+    general = general | (poses.tendon_force.simd_gt(splat(0.0)) & mismatch);
     let last = n_segments - 1;
-    let mut finite = energy.is_finite() & tension.is_finite();
+    let mut finite = energy.is_finite() & poses.tendon_force.is_finite();
     for value in poses.origin[last].iter().chain(&poses.orientation[last]) {
         finite = finite & value.is_finite();
     }
@@ -224,27 +262,26 @@ pub(crate) fn paper_forward(
 #[inline(always)]
 fn if_less(value: F64x4, bound: f64, yes: f64) -> F64x4 {
     value
-        .lt(F64x4::splat(bound))
+        .simd_lt(F64x4::splat(bound))
         .select(F64x4::splat(yes), F64x4::splat(0.0))
 }
 
 impl LanePoses {
-    /// Room for four poses of up to [`MAX_SEGMENTS`] segments.
+    /// Room for four poses of up to [`LANE_SEGMENTS`] segments.
     pub(crate) fn new() -> Self {
         let zero = F64x4::splat(0.0);
         LanePoses {
-            n_segments: 0,
-            length: [zero; MAX_SEGMENTS],
-            bending: [[zero; 2]; MAX_SEGMENTS],
-            at_limit: [Mask4::splat(false); MAX_SEGMENTS],
-            rotation: [[[zero; 3]; 3]; MAX_SEGMENTS],
-            origin: [[zero; 3]; MAX_SEGMENTS],
-            orientation: [[zero; 4]; MAX_SEGMENTS],
+            length: [zero; LANE_SEGMENTS],
+            bending: [[zero; 2]; LANE_SEGMENTS],
+            at_limit: [Mask4::splat(false); LANE_SEGMENTS],
+            rotation: [[[zero; 3]; 3]; LANE_SEGMENTS],
+            origin: [[zero; 3]; LANE_SEGMENTS],
+            orientation: [[zero; 4]; LANE_SEGMENTS],
             tendon_force: zero,
             energy: zero,
-            spring_lengths: [[zero; MAX_SPRINGS]; MAX_SEGMENTS],
-            spring_forces: [[zero; MAX_SPRINGS]; MAX_SEGMENTS],
-            stiffness: [[zero; MAX_SPRINGS]; MAX_SEGMENTS],
+            spring_lengths: [[zero; LANE_SPRINGS]; LANE_SEGMENTS],
+            spring_forces: [[zero; LANE_SPRINGS]; LANE_SEGMENTS],
+            stiffness: [[zero; LANE_SPRINGS]; LANE_SEGMENTS],
         }
     }
 }
