@@ -4,7 +4,7 @@
 //! At a fixed length `d` with `u = l0 - d`, Eq. 13 is the quadratic
 //! `E(s) = 1/2 s^T H s + g^T s + 1/2 K u^2` with `H = 4 R^2 A`, `g = 2 R u b`.
 
-use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Vector2};
 
 use crate::geometry::SegmentGeometry;
 use crate::ring::RingSums;
@@ -39,14 +39,29 @@ pub fn disc_minimum(
         let dq = -(a * a / (h[0] + mu) + b * b / (h[1] + mu)) / q;
         (q, dq)
     };
-    // Newton on phi(mu) = 1/radius - 1/|s(mu)|, nearly linear in mu: from mu = 0 (where
-    // |s| > radius) the iterates increase monotonically to the root.
-    let mut mu = 0.0;
+    // Newton on phi(mu) = 1/radius - 1/|s(mu)|, nearly linear in mu: from below the root (mu = 0
+    // has |s| > radius) the iterates increase monotonically to it. Started at a lower bound:
+    // |s(mu)|^2 = sum g_i^2 / (h_i + mu)^2 is at least each of its terms and at least
+    // |g|^2 / (h_max + mu)^2, so at the root mu >= |g_i| / radius - h_i and
+    // mu >= |g| / radius - h_max.
+    let h_max = h[0].max(h[1]);
+    let mut mu = (g.norm() / radius - h_max)
+        .max(g[0].abs() / radius - h[0])
+        .max(g[1].abs() / radius - h[1])
+        .max(0.0);
+    // Near the root the steps shrink quadratically; a step within 1e-12 of mu and no smaller
+    // than the one before is rounding noise around the root, where the strict tolerance may
+    // never be met (that ran all 100 iterations for about 1 in 15 calls of the force search).
+    let mut previous_step = f64::INFINITY;
     for _ in 0..100 {
         let (q, dq) = norm_at(mu);
         let phi = 1.0 / radius - 1.0 / q;
         let step = phi / (dq / (q * q));
+        if step.abs() >= previous_step.abs() && step.abs() <= 1e-12 * mu.abs() {
+            break;
+        }
         mu -= step;
+        previous_step = step;
         if step.abs() <= 1e-15 * mu.abs().max(f64::MIN_POSITIVE) {
             break;
         }
@@ -93,7 +108,7 @@ fn symmetric_eigen_2x2(a: &Matrix2<f64>) -> (Vector2<f64>, Matrix2<f64>) {
 /// The optimality system of the disc minimum on its boundary, `(H + mu I) s = -g`,
 /// `s . s = sigma^2`, linearised: `[H + mu I, s; s^T, 0] [ds; dmu] = [top; bottom]`.
 pub struct DiscKkt {
-    lu: nalgebra::LU<f64, nalgebra::U3, nalgebra::U3>,
+    lu: Lu3,
     /// The disc multiplier `mu >= 0`.
     pub mu: f64,
 }
@@ -106,19 +121,13 @@ impl DiscKkt {
         let g = sums.b * (2.0 * r * (geometry.rest_length - length));
         let mu = (-s.dot(&(h * s + g)) / s.norm_squared()).max(0.0);
         let shifted = h + Matrix2::identity() * mu;
-        let system = Matrix3::new(
-            shifted[(0, 0)],
-            shifted[(0, 1)],
-            s.x,
-            shifted[(1, 0)],
-            shifted[(1, 1)],
-            s.y,
-            s.x,
-            s.y,
-            0.0,
-        );
+        let system = [
+            [shifted[(0, 0)], shifted[(0, 1)], s.x],
+            [shifted[(1, 0)], shifted[(1, 1)], s.y],
+            [s.x, s.y, 0.0],
+        ];
         DiscKkt {
-            lu: system.lu(),
+            lu: Lu3::new(system),
             mu,
         }
     }
@@ -127,8 +136,8 @@ impl DiscKkt {
     pub fn solve(&self, top: Vector2<f64>, bottom: f64) -> (Vector2<f64>, f64) {
         // Regular whenever s != 0 and H + mu I is positive definite; otherwise NaN, which the
         // Jacobian's final finiteness check turns into an error.
-        match self.lu.solve(&Vector3::new(top.x, top.y, bottom)) {
-            Some(x) => (Vector2::new(x.x, x.y), x.z),
+        match self.lu.solve([top.x, top.y, bottom]) {
+            Some([x, y, z]) => (Vector2::new(x, y), z),
             None => (Vector2::repeat(f64::NAN), f64::NAN),
         }
     }
@@ -148,10 +157,68 @@ impl DiscKkt {
     }
 }
 
+/// `P A = L U` of a 3x3 matrix with partial (row) pivoting, as nalgebra's `LU` factors it, in
+/// a quarter of its instructions: the force search factors one per segment and force.
+struct Lu3 {
+    /// `L` below the diagonal (unit diagonal implied), `U` on and above it.
+    factors: [[f64; 3]; 3],
+    /// Row `i` of `P A` is row `rows[i]` of `A`.
+    rows: [usize; 3],
+}
+
+impl Lu3 {
+    fn new(mut a: [[f64; 3]; 3]) -> Self {
+        let mut rows = [0, 1, 2];
+        for k in 0..3 {
+            let pivot = (k..3).fold(k, |best, i| {
+                if a[i][k].abs() > a[best][k].abs() {
+                    i
+                } else {
+                    best
+                }
+            });
+            a.swap(k, pivot);
+            rows.swap(k, pivot);
+            if a[k][k] == 0.0 {
+                continue;
+            }
+            for i in k + 1..3 {
+                a[i][k] /= a[k][k];
+                for j in k + 1..3 {
+                    a[i][j] -= a[i][k] * a[k][j];
+                }
+            }
+        }
+        Lu3 { factors: a, rows }
+    }
+
+    /// `x` with `A x = b`, or `None` where `U` has a zero on its diagonal.
+    fn solve(&self, b: [f64; 3]) -> Option<[f64; 3]> {
+        let f = &self.factors;
+        if (0..3).any(|k| f[k][k] == 0.0) {
+            return None;
+        }
+        let mut x = self.rows.map(|row| b[row]);
+        for i in 1..3 {
+            for j in 0..i {
+                x[i] -= f[i][j] * x[j];
+            }
+        }
+        for i in (0..3).rev() {
+            for j in i + 1..3 {
+                x[i] -= f[i][j] * x[j];
+            }
+            x[i] /= f[i][i];
+        }
+        Some(x)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::test_support::segment_energy as energy;
+    use nalgebra::{Matrix3, Vector3};
 
     #[test]
     fn disc_minimum_beats_every_boundary_point_and_the_projection() {
@@ -208,6 +275,43 @@ mod tests {
                     <= 1e-12 * reference.max(1e-300) + 1e-15 * a.norm()
             );
         }
+    }
+
+    #[test]
+    fn the_3x3_lu_solves_as_nalgebra_does() {
+        let mut rng = crate::test_support::Rng(5);
+        for case in 0..200 {
+            let mut a: [[f64; 3]; 3] = std::array::from_fn(|_| {
+                std::array::from_fn(|_| rng.uniform(-1.0, 1.0) * 10f64.powi(case % 7 - 3))
+            });
+            if case % 5 == 0 {
+                a[2][2] = 0.0; // the KKT system's shape
+            }
+            let b = [
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            ];
+            let ours = Lu3::new(a).solve(b).unwrap();
+            let m = Matrix3::from_fn(|r, c| a[r][c]);
+            let theirs = m.lu().solve(&Vector3::from(b)).unwrap();
+            let residual = m * Vector3::from(ours) - Vector3::from(b);
+            assert!(
+                residual.norm() <= 1e-12 * (m.norm() * theirs.norm() + 1.0),
+                "{case}"
+            );
+            for (x, y) in ours.iter().zip(theirs.iter()) {
+                assert!(
+                    (x - y).abs() <= 1e-9 * theirs.norm(),
+                    "{case}: {ours:?} {theirs}"
+                );
+            }
+        }
+        assert!(
+            Lu3::new([[1.0, 2.0, 0.0], [2.0, 4.0, 0.0], [0.0, 0.0, 0.0]])
+                .solve([1.0, 1.0, 1.0])
+                .is_none()
+        );
     }
 
     #[test]
