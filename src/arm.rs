@@ -314,8 +314,10 @@ impl ArmGeometry {
             && (workspace != Workspace::Exact
                 || self.segments().iter().enumerate().all(|(i, geometry)| {
                     let d = pose.lengths[i];
-                    pose.sums[i].free_bending(geometry, d).norm()
-                        <= geometry.max_inclination_sine(d)
+                    // The test `disc_minimum` makes, so both agree where the squares
+                    // underflow.
+                    let free = pose.sums[i].free_bending(geometry, d);
+                    crate::geometry::length_2d(free.x, free.y) <= geometry.max_inclination_sine(d)
                 }));
         pose.tendon_force = match (closed_form, cones_free) {
             (Some(force), true) => force,

@@ -198,18 +198,22 @@ pub(crate) fn forward_lanes(
             gradient_y = gradient_y + ey * weight;
         }
         energy = energy + 0.5 * segment_energy;
-        // `tension::axial_force`: on the limit the projection's pull, else K_eff (l0 - d).
-        let sigma = (sx * sx + sy * sy).sqrt();
-        let slope = if_less(
-            length,
-            2.0 * geometry.plate_radius,
-            1.0 / (2.0 * geometry.plate_radius),
-        );
-        let on_limit_pull = pull - slope * (gradient_x * sx + gradient_y * sy) / sigma;
-        let free_pull = relaxed[i] * rest_shortening;
-        let segment_pull = (at_limit & sigma.simd_gt(splat(0.0))).select(on_limit_pull, free_pull);
-        let share = segment_pull / (total[i] * compliance);
-        tension = taut.select(tension + share, tension);
+        // The paper model's tension (the exact modes' is the series force).
+        if !exact {
+            // `tension::axial_force`: on the limit the projection's pull, else K_eff (l0 - d).
+            let sigma = (sx * sx + sy * sy).sqrt();
+            let slope = if_less(
+                length,
+                2.0 * geometry.plate_radius,
+                1.0 / (2.0 * geometry.plate_radius),
+            );
+            let on_limit_pull = pull - slope * (gradient_x * sx + gradient_y * sy) / sigma;
+            let free_pull = relaxed[i] * rest_shortening;
+            let segment_pull =
+                (at_limit & sigma.simd_gt(splat(0.0))).select(on_limit_pull, free_pull);
+            let share = segment_pull / (total[i] * compliance);
+            tension = taut.select(tension + share, tension);
+        }
 
         // The plate frame (`SegmentPose::frame_parts`, `Frame::then`).
         let cz = (1.0 - (sx * sx + sy * sy)).max(splat(0.0)).sqrt();

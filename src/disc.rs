@@ -45,13 +45,15 @@ pub fn disc_minimum(
     // |g|^2 / (h_max + mu)^2, so at the root mu >= |g_i| / radius - h_i and
     // mu >= |g| / radius - h_max.
     let h_max = h[0].max(h[1]);
-    let mut mu = (g.norm() / radius - h_max)
+    // |g| without overflow in its squares (a plain norm turned mu into inf for |g| > 1e154).
+    let mut mu = (crate::geometry::length_2d(g[0], g[1]) / radius - h_max)
         .max(g[0].abs() / radius - h[0])
         .max(g[1].abs() / radius - h[1])
         .max(0.0);
-    // Near the root the steps shrink quadratically; a step within 1e-12 of mu and no smaller
-    // than the one before is rounding noise around the root, where the strict tolerance may
-    // never be met (that ran all 100 iterations for about 1 in 15 calls of the force search).
+    // Near the root the steps shrink quadratically down to rounding noise of about
+    // eps (h_max + mu), which a tolerance relative to mu alone may never meet (that ran all 100
+    // iterations for about 1 in 15 calls of the force search): stop at either, or where a
+    // small step no longer shrinks (the noise cycling).
     let mut previous_step = f64::INFINITY;
     for _ in 0..100 {
         let (q, dq) = norm_at(mu);
@@ -62,11 +64,13 @@ pub fn disc_minimum(
         }
         mu -= step;
         previous_step = step;
-        if step.abs() <= 1e-15 * mu.abs().max(f64::MIN_POSITIVE) {
+        let noise = 4.0 * f64::EPSILON * (h_max + mu.abs());
+        if step.abs() <= (1e-15 * mu.abs()).max(noise).max(f64::MIN_POSITIVE) {
             break;
         }
     }
-    let mu = mu.max(0.0);
+    // A NaN stays NaN (and the pose's finiteness check reports it) rather than reading as 0.
+    let mu = if mu.is_nan() { mu } else { mu.max(0.0) };
     // Componentwise: h_i + mu > 0 since A is positive definite (its conditioning is checked
     // before any solve); a non-finite result is caught by the forward solve's final check.
     let solved = Vector2::new(-g[0] / (h[0] + mu), -g[1] / (h[1] + mu));
@@ -157,8 +161,9 @@ impl DiscKkt {
     }
 }
 
-/// `P A = L U` of a 3x3 matrix with partial (row) pivoting, as nalgebra's `LU` factors it, in
-/// a quarter of its instructions: the force search factors one per segment and force.
+/// `P A = L U` of a 3x3 matrix with partial (row) pivoting (the pivoting of nalgebra's `LU`,
+/// which it replaces in a quarter of the instructions): the force search factors one per
+/// segment and force.
 struct Lu3 {
     /// `L` below the diagonal (unit diagonal implied), `U` on and above it.
     factors: [[f64; 3]; 3],
@@ -273,6 +278,78 @@ mod tests {
             assert!(
                 (values.min() - reference).abs()
                     <= 1e-12 * reference.max(1e-300) + 1e-15 * a.norm()
+            );
+        }
+    }
+
+    #[test]
+    fn the_disc_minimum_is_the_same_at_any_scale() {
+        // Eq. 13 scales as K L^2: the multiplier as K L^2, the bending not at all. Found in
+        // review: a plain |g| overflowed past 1e154 and returned the projection instead.
+        let k = [0.013, 0.37, 1.0, 0.002];
+        let reference = scaled_disc_minimum(&k, 1.0, 1.0);
+        for (length, stiffness) in [(1e25, 1e100), (1e26, 1e100), (1e130, 1e-60), (1e-30, 1e-90)] {
+            let (s, mu) = scaled_disc_minimum(&k, length, stiffness);
+            let scale = stiffness * length * length;
+            assert!(
+                (s - reference.0).norm() <= 1e-12,
+                "{length:e}: {s} {}",
+                reference.0
+            );
+            assert!(
+                (mu / scale - reference.1).abs() <= 1e-10 * reference.1,
+                "{length:e}"
+            );
+        }
+    }
+
+    /// The disc minimum of a four-spring segment at length `10 L` (rest `30 L`, spring and
+    /// plate radii `10 L`), the ring `stiffness * k`.
+    fn scaled_disc_minimum(k: &[f64], length: f64, stiffness: f64) -> (Vector2<f64>, f64) {
+        let arm = crate::geometry::ArmGeometry::new(
+            4,
+            &[30.0 * length],
+            &[10.0 * length],
+            &[10.0 * length],
+        )
+        .unwrap();
+        let ring: Vec<f64> = k.iter().map(|&v| v * stiffness).collect();
+        let sums = RingSums::new(&ring, arm.directions(0));
+        let geometry = &arm.segments()[0];
+        let d = 10.0 * length;
+        let (s, mu) = disc_minimum(&sums, geometry, d, geometry.max_inclination_sine(d));
+        assert!(mu > 0.0, "the free minimum lies outside this disc");
+        (s, mu)
+    }
+
+    #[test]
+    fn newton_starts_below_the_root_and_stops_at_its_rounding() {
+        // The start is a lower bound of the multiplier (tight when g lies along an
+        // eigenvector), and the iteration ends on the boundary to rounding however small mu is
+        // against H (where a tolerance relative to mu alone is never met).
+        let arm = crate::test_support::hardware_arm(1);
+        let geometry = &arm.segments()[0];
+        let mut rng = crate::test_support::Rng(17);
+        for case in 0..300usize {
+            let ratio = 10f64.powi((case % 10) as i32);
+            let k: Vec<f64> = (0..6)
+                .map(|v| rng.uniform(0.5, 2.0) * if v == case % 6 { ratio } else { 1.0 })
+                .collect();
+            let sums = RingSums::new(&k, arm.directions(0));
+            let d = rng.uniform(8.0, 30.0);
+            let free = sums.free_bending(geometry, d).norm();
+            // Radii from just inside the free minimum (mu tiny) to far inside it.
+            let radius = free * [0.999999, 0.99, 0.5, 0.01][case % 4];
+            let (s, mu) = disc_minimum(&sums, geometry, d, radius);
+            assert!((s.norm() / radius - 1.0).abs() <= 1e-14, "{case}");
+            // The stationarity (H + mu I) s = -g holds to rounding.
+            let (r, u) = (geometry.spring_radius, geometry.rest_length - d);
+            let h = sums.a * (4.0 * r * r);
+            let g = sums.b * (2.0 * r * u);
+            let residual = (h * s + s * mu + g).norm();
+            assert!(
+                residual <= 1e-11 * (h.norm() * s.norm() + g.norm()),
+                "{case}: {residual}"
             );
         }
     }

@@ -225,9 +225,10 @@ impl Quantity for Forward {
         Ok(())
     }
 
-    /// The paper model (the default options, linear springs, no load) four configurations at a
-    /// time on the vector units ([`closed_form_lanes`]), bit for bit as `compute`; the lanes they do
-    /// not cover, the rest of the chunk and every other model one by one through `compute`.
+    /// The closed forms (the paper model, and the exact modes where no limit binds; linear
+    /// springs, no load) four configurations at a time on the vector units
+    /// (`closed_form_lanes`), bit for bit as `compute`; the rows they do not cover, the rest of
+    /// the chunk and every other model one by one through `compute`.
     fn compute_chunk(
         kernel: &ArmKernel<'_, Self>,
         pose: &mut ArmPose,
