@@ -131,8 +131,8 @@ fn from_rows(rows: &Rows3<f64>) -> Matrix3<f64> {
     Matrix3::from_fn(|r, c| rows[r][c])
 }
 
-/// `[w, x, y, z]`.
-fn quaternion_parts(q: &Quaternion<f64>) -> [f64; 4] {
+/// `[w, x, y, z]` (the library's quaternion order).
+pub(crate) fn quaternion_parts(q: &Quaternion<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]
 }
 

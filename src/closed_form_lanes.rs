@@ -33,8 +33,7 @@ pub(crate) struct LanePoses {
     pub length: [F64x4; LANE_SEGMENTS],
     pub bending: [[F64x4; 2]; LANE_SEGMENTS],
     pub at_limit: [Mask4; LANE_SEGMENTS],
-    /// Each top plate's frame in the base frame.
-    pub rotation: [Rows3<F64x4>; LANE_SEGMENTS],
+    /// Each top plate's origin and orientation in the base frame.
     pub origin: [[F64x4; 3]; LANE_SEGMENTS],
     pub orientation: [[F64x4; 4]; LANE_SEGMENTS],
     pub tendon_force: F64x4,
@@ -154,6 +153,8 @@ pub(crate) fn forward_lanes(
     let mut energy = splat(0.0);
     let mut tension = splat(0.0);
     let mut length_sum = splat(-0.0);
+    // The last top plate's rotation in the base frame, composed base first.
+    let mut rotation: Rows3<F64x4> = [[splat(0.0); 3]; 3];
     for (i, geometry) in segments.iter().enumerate() {
         let (length, radius) = (poses.length[i], geometry.spring_radius);
         length_sum = length_sum + length;
@@ -234,13 +235,13 @@ pub(crate) fn forward_lanes(
         ];
         let turn = [cz, -sy, sx, splat(0.0)];
         if i == 0 {
-            poses.rotation[0] = local;
+            rotation = local;
             poses.origin[0] = tip;
             poses.orientation[0] = turn;
         } else {
-            let (previous, origin) = (poses.rotation[i - 1], poses.origin[i - 1]);
-            let turned = matrix_vector(&previous, &tip);
-            poses.rotation[i] = matrix_product(&previous, &local);
+            let origin = poses.origin[i - 1];
+            let turned = matrix_vector(&rotation, &tip);
+            rotation = matrix_product(&rotation, &local);
             poses.origin[i] = std::array::from_fn(|r| origin[r] + turned[r]);
             poses.orientation[i] = quaternion_product(&poses.orientation[i - 1], &turn);
         }
@@ -278,7 +279,6 @@ impl LanePoses {
             length: [zero; LANE_SEGMENTS],
             bending: [[zero; 2]; LANE_SEGMENTS],
             at_limit: [Mask4::splat(false); LANE_SEGMENTS],
-            rotation: [[[zero; 3]; 3]; LANE_SEGMENTS],
             origin: [[zero; 3]; LANE_SEGMENTS],
             orientation: [[zero; 4]; LANE_SEGMENTS],
             tendon_force: zero,

@@ -5,7 +5,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::arm::{ArmPose, ForwardOptions};
+use crate::arm::{quaternion_parts, ArmPose, ForwardOptions};
 use crate::batch::{run_rows, ChunkInputs, ChunkOutputs, InputRow, Kernel, Output, OutputRow};
 use crate::closed_form_lanes::{forward_lanes, ClosedForm, LanePoses};
 use crate::error::{Error, Result};
@@ -196,8 +196,7 @@ impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
 fn write_tip(pose: &ArmPose, position: &mut [f64], quaternion: &mut [f64]) {
     let tip = pose.tip();
     position.copy_from_slice(tip.origin.as_slice());
-    let q = tip.orientation;
-    quaternion.copy_from_slice(&[q.w, q.i, q.j, q.k]);
+    quaternion.copy_from_slice(&quaternion_parts(&tip.orientation));
 }
 
 /// `forward`: everything a `Pose` reports.
@@ -327,13 +326,7 @@ impl Forward {
             return;
         }
         let [lengths, forces] = out.get_disjoint([Self::SPRING_LENGTHS, Self::SPRING_FORCES]);
-        write_springs(
-            arm,
-            at.stiffness,
-            &pose.segments,
-            Some(lengths),
-            Some(forces),
-        );
+        write_springs(arm, at.stiffness, &pose.segments, lengths, forces);
     }
 
     /// The chunk's rows of the fields asked for.
@@ -380,41 +373,22 @@ impl Forward {
     ) {
         let (n_segments, n_springs) = (arm.n_segments(), arm.n_springs());
         let last = n_segments - 1;
-        let ForwardFields {
-            position,
-            quaternion,
-            segment_tips: tips,
-            segment_lengths: lengths,
-            tendon_force,
-            energy,
-            potential,
-            spring_lengths,
-            spring_forces,
-            at_limit,
-        } = fields;
-        put(position, &lanes.origin[last], first, general);
-        put(quaternion, &lanes.orientation[last], first, general);
-        put(
-            tips,
+        let row =
+            |field: &mut Option<&mut [f64]>, values: &[F64x4]| put(field, values, first, general);
+        row(&mut fields.position, &lanes.origin[last]);
+        row(&mut fields.quaternion, &lanes.orientation[last]);
+        row(
+            &mut fields.segment_tips,
             lanes.origin[..n_segments].as_flattened(),
-            first,
-            general,
         );
-        put(lengths, &lanes.length[..n_segments], first, general);
-        put(
-            tendon_force,
+        row(&mut fields.segment_lengths, &lanes.length[..n_segments]);
+        row(
+            &mut fields.tendon_force,
             std::slice::from_ref(&lanes.tendon_force),
-            first,
-            general,
         );
-        put(energy, std::slice::from_ref(&lanes.energy), first, general);
-        put(
-            potential,
-            std::slice::from_ref(&lanes.energy),
-            first,
-            general,
-        );
-        if let Some(out) = at_limit.as_deref_mut() {
+        row(&mut fields.energy, std::slice::from_ref(&lanes.energy));
+        row(&mut fields.potential, std::slice::from_ref(&lanes.energy));
+        if let Some(out) = fields.at_limit.as_deref_mut() {
             for lane in (0..LANES).filter(|&lane| !general.lane(lane)) {
                 let row = &mut out[n_segments * (first + lane)..n_segments * (first + lane + 1)];
                 for (slot, flag) in row.iter_mut().zip(&lanes.at_limit) {
@@ -426,9 +400,19 @@ impl Forward {
         for i in 0..n_segments {
             let (offset, springs) = (i * n_springs, ..n_springs);
             let values = &lanes.spring_lengths[i][springs];
-            put_at((&mut *spring_lengths, size, offset), values, first, general);
+            put_at(
+                (&mut fields.spring_lengths, size, offset),
+                values,
+                first,
+                general,
+            );
             let values = &lanes.spring_forces[i][springs];
-            put_at((&mut *spring_forces, size, offset), values, first, general);
+            put_at(
+                (&mut fields.spring_forces, size, offset),
+                values,
+                first,
+                general,
+            );
         }
     }
 }
@@ -461,35 +445,34 @@ fn put_at(
     }
 }
 
-/// Spring lengths (Eq. 35, mm) and forces (N, compression positive) of one configuration, into
-/// those given.
+/// Spring lengths (Eq. 35, mm) and forces (N, compression positive) of one configuration.
 fn write_springs(
     arm: &ArmGeometry,
     stiffness: &[f64],
     segments: &[SegmentPose],
-    mut lengths: Option<&mut [f64]>,
-    mut forces: Option<&mut [f64]>,
+    lengths: &mut [f64],
+    forces: &mut [f64],
 ) {
     let n_springs = arm.n_springs();
     for (i, (segment, geometry)) in segments.iter().zip(arm.segments()).enumerate() {
+        let ring = i * n_springs..(i + 1) * n_springs;
         let law = arm.law(i);
         let linear = matches!(law, SpringLaw::Linear);
-        let ring = &stiffness[i * n_springs..(i + 1) * n_springs];
-        for (v, (&k, &direction)) in ring.iter().zip(arm.directions(i)).enumerate() {
-            let length = segment.spring_length(geometry, direction);
-            if let Some(lengths) = lengths.as_deref_mut() {
-                lengths[i * n_springs + v] = length;
-            }
-            if let Some(forces) = forces.as_deref_mut() {
-                // Compression positive: k f(l0 - |l_v|), N (k (l0 - |l_v|) for linear springs,
-                // written inline: the law's general evaluation was a tenth of a forward).
-                let compression = geometry.rest_length - length;
-                forces[i * n_springs + v] = k * if linear {
-                    compression
-                } else {
-                    law.evaluate(compression).0
-                };
-            }
+        for (((length, force), &k), &direction) in lengths[ring.clone()]
+            .iter_mut()
+            .zip(&mut forces[ring.clone()])
+            .zip(&stiffness[ring])
+            .zip(arm.directions(i))
+        {
+            *length = segment.spring_length(geometry, direction);
+            // Compression positive: k f(l0 - |l_v|), N (k (l0 - |l_v|) for linear springs,
+            // written inline: the law's general evaluation was a tenth of a forward).
+            let compression = geometry.rest_length - *length;
+            *force = k * if linear {
+                compression
+            } else {
+                law.evaluate(compression).0
+            };
         }
     }
 }

@@ -212,7 +212,8 @@ fn refuse_overlaps(
             return Err(shape_error(
                 "out",
                 &format!(
-                    "out['{field}'] shares memory with {other}; each out array must be memory                      of its own ({} values)",
+                    "out['{field}'] shares memory with {other}; each out array must be memory \
+                     of its own ({} values)",
                     output.size()
                 ),
             ));
