@@ -33,6 +33,7 @@ from ._errors import (
 from ._law import SpringLaw
 from ._measurements import Measurements
 from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
+from ._reproduce import reproduce
 from ._solve import StiffnessSolution, solve_stiffness
 from ._uncertainty import Combination, Uncertainty
 
@@ -78,6 +79,7 @@ __all__ = [
     "paper",
     "plotting",
     "reachable",
+    "reproduce",
     "set_threads",
     "simulate",
     "solve_stiffness",

@@ -86,7 +86,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f"stiffarm reproduce: --out {out} exists and is not a folder", file=sys.stderr)
             return 2
         try:
-            rows = reproduce(out)
+            rows = reproduce(out, progress=print)
         except OSError as error:  # read-only, full disk, permissions
             print(f"stiffarm reproduce: cannot write to {out}: {error}", file=sys.stderr)
             return 1

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Dict, Literal, NamedTuple, Optional, Sequence,
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _display
 from ._arrays import as_float_array
 from ._errors import invalid
 
@@ -58,6 +58,24 @@ class Pose(NamedTuple):
     spring_forces: np.ndarray
     potential: Union[np.ndarray, np.float64]
 
+    __repr__ = _display.Summarised.__repr__
+    _repr_html_ = _display.Summarised._repr_html_
+
+    def _headline(self) -> str:
+        text = _display.shape_text(_display.batch_shape(self, _POSE_AXES))
+        if self.at_limit is not None and np.any(self.at_limit):
+            text += f", {int(np.sum(self.at_limit))} segment poses at the plate limit"
+        return text
+
+    def to_dataframe(self):
+        """A pandas DataFrame with one row per configuration (a MultiIndex over several batch
+        axes): ``x, y, z`` (mm), ``qw, qx, qy, qz``, ``segment_lengths[i]``,
+        ``spring_forces[i,j]`` and so on (units as the fields'); fields not computed
+        (``outputs=``) are left out. Needs pandas."""
+        return _display.dataframe(
+            _display.field_items(self), _display.batch_shape(self, _POSE_AXES), "Pose"
+        )
+
 
 class Jacobian(NamedTuple):
     """Derivatives of the end-effector pose and the tendon force (from :meth:`Arm.jacobian`),
@@ -96,6 +114,29 @@ class Jacobian(NamedTuple):
     position_by_tip_force: Optional[np.ndarray] = None
     quaternion_by_tip_force: Optional[np.ndarray] = None
     tendon_force_by_tip_force: Optional[np.ndarray] = None
+
+    __repr__ = _display.Summarised.__repr__
+    _repr_html_ = _display.Summarised._repr_html_
+
+    def _headline(self) -> str:
+        return _display.shape_text(
+            _display.batch_shape(self, {"tendon_force": 0, "position": 1, "quaternion": 1})
+        )
+
+
+#: Axes of each Pose field past the batch axes.
+_POSE_AXES = {
+    "tendon_force": 0,
+    "energy": 0,
+    "potential": 0,
+    "position": 1,
+    "quaternion": 1,
+    "segment_lengths": 1,
+    "at_limit": 1,
+    "segment_tips": 2,
+    "spring_lengths": 2,
+    "spring_forces": 2,
+}
 
 
 def _scalars(fields: dict, *names: str, given: Optional[dict] = None) -> dict:
@@ -226,7 +267,7 @@ class Arm:
     The defaults are the paper's hardware segment (``l0 = 31``, ``R = 25`` mm); its plates have
     ``R_o = 63`` mm (pass ``plate_radius=63.0``).
 
-    Example:
+    Examples:
         >>> arm = Arm(n_segments=1, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
         >>> pose = arm.forward([1.93, 0.83, 0.62, 0.50, 0.60, 0.60], tendon_length=20.0)
         >>> bool(pose.position[0] < 0)  # bends towards the soft springs at -x
@@ -741,7 +782,7 @@ class Arm:
         Returns:
             a :class:`Jacobian`.
 
-        Example:
+        Examples:
             >>> import numpy as np, stiffarm
             >>> arm = stiffarm.paper.hardware_arm()
             >>> jac = arm.jacobian(stiffarm.paper.TABLE1["II"], 40.0)

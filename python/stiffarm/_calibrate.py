@@ -3,6 +3,7 @@ and :func:`expected_uncertainty` for planning an experiment."""
 
 from __future__ import annotations
 
+import html
 import warnings
 from dataclasses import dataclass
 from typing import Any, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
@@ -10,6 +11,7 @@ from typing import Any, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tup
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _display, _progress
 from . import _rotations as rot
 from ._arm import Arm
 from ._arrays import as_float_array, require
@@ -49,6 +51,19 @@ class Prediction(NamedTuple):
     tendon_force: np.ndarray
     position_stderr: np.ndarray
 
+    __repr__ = _display.Summarised.__repr__
+    _repr_html_ = _display.Summarised._repr_html_
+
+    def _headline(self) -> str:
+        return f"{len(self.tendon_force)} samples"
+
+    def to_dataframe(self):
+        """A pandas DataFrame with one row per sample: ``x, y, z`` (mm), ``qw, qx, qy, qz``,
+        ``tendon_force`` (N) and ``x_stderr, y_stderr, z_stderr`` (mm). Needs pandas."""
+        return _display.dataframe(
+            _display.field_items(self), (len(self.tendon_force),), "Prediction"
+        )
+
 
 @dataclass(frozen=True, repr=False)
 class Calibration:
@@ -71,7 +86,10 @@ class Calibration:
             setting in order: ``position_mm`` ``(n, 3)``, ``orientation_deg`` ``(n,)`` the
             rotation angle between them, ``force_N`` ``(n,)``.
         rms: the RMS of each kind's residual (``position_mm`` of ``|residual|``).
-        success, message, nfev, cost: the solver's report (``cost`` whitened, with the pull).
+        success: whether the solver reports convergence.
+        message: the solver's report, in words.
+        nfev: how many times the model was evaluated.
+        cost: the final cost (whitened, with the pull).
         at_bound: the labels of the stiffnesses that ended on a bound (their standard errors
             assume an interior optimum).
     """
@@ -179,6 +197,10 @@ class Calibration:
             f"{_count(len(self._model.settings), 'setting')}, rank {self.rank} of "
             f"{self.uncertainty.n_parameters}, rms {rms}, free: {', '.join(self.free)})"
         )
+
+    def _repr_html_(self) -> str:
+        summary = html.escape(self.summary())
+        return _display.html_of(self) + f"<pre>{summary}</pre>"
 
 
 def _count(n: int, noun: str) -> str:
@@ -691,6 +713,7 @@ def _search(
     options: dict,
     low: np.ndarray,
     high: np.ndarray,
+    bar: _progress.Bar,
 ) -> Tuple[Any, Tuple[np.ndarray, np.ndarray]]:
     """The best of several local fits. A several-segment sweep has local minima (a ring
     bent the wrong way, found from about a third of random starts on a three-segment arm),
@@ -722,12 +745,14 @@ def _search(
         candidates.append(
             (cost, attempt, x, start, model.registration0.copy(), model.marker0.copy())
         )
+        bar.update()
     candidates.sort(key=lambda item: (item[0], item[1]))
     finished = []
     for _, attempt, x, start, registration0, marker0 in candidates[:_FINISHED]:
         model.registration0, model.marker0 = registration0, marker0
         trial = _solve(model, x, start, options)
         finished.append((float(trial.cost), attempt, trial, start, (registration0, marker0)))
+        bar.update()
     _, _, best, best_start, best_state = min(finished, key=lambda item: (item[0], item[1]))
     model.lengths, model.workspace = final
     if screen != final:
@@ -753,6 +778,7 @@ def calibrate(
     n_starts: int = 16,
     gravity: Optional[ArrayLike] = None,
     max_nfev: Optional[int] = None,
+    progress: Optional[bool] = None,
 ) -> Calibration:
     """Calibrate an arm from measurements: weighted nonlinear least squares over positions,
     orientations and tendon forces (each over its ``sigma``), under known tip loads where
@@ -763,7 +789,8 @@ def calibrate(
         arm: the nominal arm (its geometry is the start and, for what is not free, the truth).
         data: a :class:`Measurements` in the tracker's frame, or a list of them taken at
             different stiffness settings: one stiffness per setting, everything else shared.
-        k_min, k_max: stiffness bounds, N/mm (scalars or per spring).
+        k_min: the lower stiffness bound, N/mm (a scalar or per spring).
+        k_max: the upper stiffness bound, N/mm (a scalar or per spring).
         free: what to fit, any of ``"stiffness"``, ``"registration"`` (the rigid transform
             from the base frame to the tracker's; without it the tracker's frame is the
             base frame), ``"marker_offset"`` (the tracked point in the top plate's frame, mm;
@@ -777,8 +804,9 @@ def calibrate(
             axis). ``None`` estimates them from the residuals (a first fit at 1 mm, 1 deg,
             0.1 N, then refits) and warns where they come out beyond a tracker's (5 mm,
             5 deg): a sign of a wrong model, frame or quaternion order.
-        lengths, workspace: the model, as in :meth:`Arm.forward` (``workspace`` defaults to
-            ``"exact"`` with the exact lengths and ``"project"`` with the paper's).
+        lengths: the model's segment lengths, as in :meth:`Arm.forward`.
+        workspace: the model's plate limit, as in :meth:`Arm.forward`; defaults to
+            ``"exact"`` with the exact lengths and ``"project"`` with the paper's.
         initial: start values by parameter name (``"stiffness"`` ``(n_segments, n_springs)``
             or per setting; ``"registration"`` a 4x4 transform; ``"marker_offset"``;
             ``"marker_rotation"`` a quaternion; ``"tendon_offset"``; geometry per segment;
@@ -790,8 +818,9 @@ def calibrate(
             for a parameter that is not free is held there (a registration, a law).
         loss: a robust loss of ``least_squares`` for outliers (``"soft_l1"``, ...), on the
             whitened residuals (scale 3 sigma); the covariance assumes Gaussian noise.
-        seed, n_starts: the fit is local (a several-segment sweep has local minima, a ring
-            bent the wrong way among them); it starts from ``initial`` and from
+        seed: of the random starts (an integer; ``None`` draws fresh ones).
+        n_starts: how many starts: the fit is local (a several-segment sweep has local
+            minima, a ring bent the wrong way among them); it starts from ``initial`` and from
             ``n_starts - 1`` random rings (bending vectors uniform in ``|A^-1 b| < 0.9``,
             seeded), fits each loosely (in the paper's closed form where there are no loads
             and the springs are linear) and finishes the two best in the model asked for.
@@ -799,6 +828,9 @@ def calibrate(
         gravity: ``(3,)`` m/s^2 in the base frame (not the tracker's: how the arm is mounted
             is known), acting on the arm's ``plate_mass``; with known masses it fixes the
             stiffness scale too.
+        progress: a progress bar over the starts (tqdm): ``None`` shows one in Jupyter or a
+            terminal when tqdm is installed and the fit runs over half a second, ``False``
+            never, ``True`` always.
 
     Returns:
         a :class:`Calibration`: the fitted values, their covariance on the identifiable
@@ -808,6 +840,7 @@ def calibrate(
         UserWarning: residuals of a kind far above its ``sigma`` (over 2x RMS), stiffnesses
             that end on a bound.
     """
+    show = _progress.check(progress)
     settings, single = _settings(data)
     _check_samples(settings)
     free_names = _free(free)
@@ -853,7 +886,9 @@ def calibrate(
     guess = "registration" in free_names and "registration" not in start_values
     if guess:
         _check_orientation_order(model)
-    best, best_state = _search(model, int(n_starts), rng, guess, options, low, high)
+    finishes = min(_FINISHED, int(n_starts))
+    with _progress.Bar(show, int(n_starts) + finishes, "calibrate", "fit") as bar:
+        best, best_state = _search(model, int(n_starts), rng, guess, options, low, high, bar)
     model.registration0, model.marker0 = best_state
     model.set(best.x)
     if estimate:
@@ -1052,7 +1087,10 @@ def expected_uncertainty(
             "tip_force": (n, 3) or None, "measure": ("position", "orientation", "force")}``;
             or a list of them, one per stiffness setting (``stiffness`` then per setting).
         sigma: as in :func:`calibrate`, required.
-        free, lengths, workspace, gravity: as in :func:`calibrate`.
+        free: as in :func:`calibrate`.
+        lengths: as in :func:`calibrate`.
+        workspace: as in :func:`calibrate`.
+        gravity: as in :func:`calibrate`.
 
     Returns:
         the :class:`Uncertainty` :func:`calibrate` would report on such data (to first order:

@@ -10,7 +10,7 @@ from typing import Any, Callable, Dict, Literal, Optional, Tuple, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _display, _progress
 from ._arm import Arm
 from ._arrays import as_count, as_float_array
 from ._bounds import per_spring
@@ -65,8 +65,9 @@ class StiffnessController:
 
     Args:
         arm: the :class:`Arm`.
-        k_min, k_max: stiffness bounds, N/mm; scalars or broadcastable to
-            ``(n_segments, n_springs)``; ``0 < k_min <= k_max``.
+        k_min: the lower stiffness bound, N/mm; a scalar or broadcastable to
+            ``(n_segments, n_springs)``; ``> 0``.
+        k_max: the upper stiffness bound, N/mm, likewise; ``>= k_min``.
         method: ``"qp"`` (default): Eq. 21 as bounded least squares,
             ``min |M Kdot - gain (xi - xi_des)|^2`` subject to the bounds, solved by clarabel
             (the paper used MATLAB's lsqlin). ``"pinv"``: Eq. 20, the pseudo-inverse solution,
@@ -294,8 +295,8 @@ class StiffnessController:
         return kdot.reshape(self._arm.n_segments, self._arm.n_springs), tendon_rate, error, bound
 
 
-@dataclass(frozen=True)
-class ControlAction:
+@dataclass(frozen=True, repr=False)
+class ControlAction(_display.Summarised):
     """One step of the controller (from :meth:`StiffnessController.action`).
 
     Attributes:
@@ -310,9 +311,12 @@ class ControlAction:
     error: float
     bound_active: bool
 
+    def _headline(self) -> str:
+        return f"error {self.error:.4g} mm" + (", a bound active" if self.bound_active else "")
 
-@dataclass(frozen=True)
-class ControlResult:
+
+@dataclass(frozen=True, repr=False)
+class ControlResult(_display.Summarised):
     """A closed-loop run (from :func:`simulate`); arrays have one row per step, start included.
 
     Attributes:
@@ -329,9 +333,11 @@ class ControlResult:
         reason: why it did not converge, in words ("" when it did).
         t: ``(steps,)`` s (every step, or every ``2**j``-th past ``max_records``).
         stiffness: ``(steps, n_segments, n_springs)`` N/mm.
-        position: ``(steps, 3)`` mm.  error: ``(steps,)`` ``|P - P_des|`` mm.
-        tendon_length: ``(steps,)`` mm.  bound_active: ``(steps,)`` whether a stiffness or rate
-            bound limited the step taken from that state.
+        position: ``(steps, 3)`` mm.
+        error: ``(steps,)`` ``|P - P_des|`` mm.
+        tendon_length: ``(steps,)`` mm.
+        bound_active: ``(steps,)`` whether a stiffness or rate bound limited the step taken
+            from that state.
         target: ``(3,)`` the target position, mm.
     """
 
@@ -346,6 +352,24 @@ class ControlResult:
     tendon_length: np.ndarray
     bound_active: np.ndarray
     target: np.ndarray
+
+    def _headline(self) -> str:
+        steps = len(self.t)
+        text = f"{self.status}, {steps} step{'' if steps == 1 else 's'} recorded"
+        if steps:
+            text += f", final error {float(self.error[-1]):.4g} mm"
+        if self.converged:
+            text += f" at t = {self.time:.4g} s"
+        return text
+
+    def to_dataframe(self):
+        """A pandas DataFrame with one row per recorded step: ``t`` (s), ``x, y, z`` (mm),
+        ``error`` (mm), ``tendon_length`` (mm), ``bound_active`` and ``stiffness[i,j]``
+        (N/mm). Needs pandas."""
+        names = ("t", "position", "error", "tendon_length", "bound_active", "stiffness")
+        return _display.dataframe(
+            [(name, getattr(self, name)) for name in names], (len(self.t),), "ControlResult"
+        )
 
     @property
     def lyapunov(self) -> np.ndarray:
@@ -369,6 +393,7 @@ def simulate(
     plant: Optional[Arm] = None,
     measurement_noise: float = 0.0,
     seed: Optional[int] = None,
+    progress: Optional[bool] = None,
 ) -> ControlResult:
     """Quasi-static closed loop (paper Sec. IV-A, V-B), run entirely in Rust, GIL released.
 
@@ -386,7 +411,9 @@ def simulate(
         controller: a :class:`StiffnessController`.
         initial_stiffness: ``(n_segments, n_springs)`` N/mm within the bounds.
         target: ``(3,)`` mm.
-        dt: time step, s, ``> 0``.  t_max: s, ``> 0``.  tol: mm, ``> 0``.
+        dt: the time step, s, ``> 0``.
+        t_max: the longest simulated time, s, ``> 0``.
+        tol: the error that counts as converged, mm, ``> 0``.
         callback: for long runs, ``callback(state)`` is called at most every 50 ms of
             computation (not simulated time) with ``state`` a dict of ``"t"`` (s),
             ``"stiffness"`` (``(n_segments, n_springs)`` N/mm), ``"position"`` (``(3,)`` mm),
@@ -406,6 +433,9 @@ def simulate(
             measurement, while ``position``, ``error`` and ``converged`` stay the true tip's,
             never the noisy reading's.
         seed: of the noise (an integer); ``None`` draws a fresh one.
+        progress: a progress bar over the simulated time (tqdm), updated with ``callback``'s
+            cadence: ``None`` shows one in Jupyter or a terminal when tqdm is installed and
+            the run lasts over half a second, ``False`` never, ``True`` always.
     """
     arm = controller.arm
     target_list = _target(target)
@@ -420,25 +450,29 @@ def simulate(
     feedback = (None if plant is None else plant._core, noise, as_count("seed", seed, 0) % 2**64)
     # More rows than an index can count is no cap at all.
     records = min(as_count("max_records", max_records, 2), sys.maxsize)
-    observe: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None
-    if callback is not None:
-        if not callable(callback):
-            raise invalid("callback", f"got {type(callback).__name__}, expected a callable or None")
-        user_callback = callback
+    if callback is not None and not callable(callback):
+        raise invalid("callback", f"got {type(callback).__name__}, expected a callable or None")
+    show_progress = _progress.check(progress)
+    steps = (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon)
+    timing = (_real("dt", dt), _real("t_max", t_max), _real("tol", tol), records)
+    with _progress.Bar(show_progress, timing[1], "simulate", "s") as bar:
+        observe: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None
+        if callback is not None or bar.shown:
+            user_callback = callback
 
-        def show(t: float, k: np.ndarray, p: np.ndarray, e: float, tendon: float) -> object:
-            shaped = k.reshape(arm.n_segments, arm.n_springs)
-            state = {"t": t, "stiffness": shaped, "position": p, "error": e}
-            return user_callback({**state, "tendon_length": tendon})
+            def show(t: float, k: np.ndarray, p: np.ndarray, e: float, tendon: float) -> object:
+                bar.reach(t)
+                bar.describe(f"error {e:.3g} mm")
+                if user_callback is None:
+                    return None
+                shaped = k.reshape(arm.n_segments, arm.n_springs)
+                state = {"t": t, "stiffness": shaped, "position": p, "error": e}
+                return user_callback({**state, "tendon_length": tendon})
 
-        observe = show
-
-    status, reason, t, stiffness, position, error, tendon_path, bound = controller._core.simulate(
-        (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon),
-        (_real("dt", dt), _real("t_max", t_max), _real("tol", tol), records),
-        observe,
-        feedback,
-    )
+            observe = show
+        status, reason, t, stiffness, position, error, tendon_path, bound = (
+            controller._core.simulate(steps, timing, observe, feedback)
+        )
     converged = status == "converged"
     return ControlResult(
         converged=converged,

@@ -9,6 +9,7 @@ from typing import Any, Dict, Optional, Sequence, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _display
 from ._arrays import as_float_array
 from ._errors import invalid
 
@@ -135,6 +136,9 @@ class Measurements:
             f"measured: {', '.join(kinds) or 'nothing but the tendon'})"
         )
 
+    def _repr_html_(self) -> str:
+        return _display.html_of(self)
+
     @classmethod
     def from_frame(
         cls, frame: Any, columns: Optional[Dict[str, Union[str, Sequence[str]]]] = None
@@ -168,6 +172,10 @@ class Measurements:
             stacked = np.column_stack([np.asarray(frame[c], float) for c in wanted])
             values[field_name] = stacked[:, 0] if isinstance(column, str) else stacked
         return cls(**values)
+
+    def to_dataframe(self, columns: Optional[Dict[str, Union[str, Sequence[str]]]] = None) -> Any:
+        """The same as :meth:`to_frame` (the name every result's table form has)."""
+        return self.to_frame(columns)
 
     def to_frame(self, columns: Optional[Dict[str, Union[str, Sequence[str]]]] = None) -> Any:
         """A pandas DataFrame with the measured fields under ``columns`` (as in

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _display, _progress
 from ._arm import Arm
 from ._arrays import as_count, as_float_array
 from ._bounds import spring_bounds
@@ -25,8 +27,8 @@ def distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(a + t[:, None] * edge - point, axis=1)))
 
 
-@dataclass(frozen=True)
-class Reachable:
+@dataclass(frozen=True, repr=False)
+class Reachable(_display.Summarised):
     """Reachable end-effector positions at one tendon length (from :func:`reachable`): a
     :class:`ReachableBoundary` (one segment) or a :class:`ReachableSample` (several).
 
@@ -36,8 +38,11 @@ class Reachable:
 
     tendon_length: float
 
+    def _headline(self) -> str:
+        return f"tendon {self.tendon_length:.6g} mm"
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, repr=False)
 class ReachableBoundary(Reachable):
     """One segment's reachable end-effector positions, exactly: the boundary azimuth by
     azimuth.
@@ -56,6 +61,19 @@ class ReachableBoundary(Reachable):
     angles: np.ndarray
     radius: np.ndarray
     arm: Arm
+
+    def _headline(self) -> str:
+        return f"tendon {self.tendon_length:.6g} mm, {len(self.angles)} directions"
+
+    def to_dataframe(self):
+        """A pandas DataFrame with one row per direction: ``x, y, z`` of the boundary (mm),
+        ``angles`` (rad) and ``radius`` (mm). Needs pandas."""
+        names = ("boundary", "angles", "radius")
+        return _display.dataframe(
+            [(name, getattr(self, name)) for name in names],
+            (len(self.angles),),
+            "ReachableBoundary",
+        )
 
     def contains(self, points: ArrayLike) -> np.ndarray:
         """Whether each ``(..., 3)`` point is reachable: its chord (the point itself for a thin
@@ -82,7 +100,7 @@ class ReachableBoundary(Reachable):
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class ReachableSample(Reachable):
     """Several segments' reachable end-effector positions, sampled.
 
@@ -92,6 +110,15 @@ class ReachableSample(Reachable):
     """
 
     samples: np.ndarray
+
+    def _headline(self) -> str:
+        return f"tendon {self.tendon_length:.6g} mm, {len(self.samples)} samples"
+
+    def to_dataframe(self):
+        """A pandas DataFrame of the sampled positions ``x, y, z`` (mm). Needs pandas."""
+        return _display.dataframe(
+            [("samples", self.samples)], (len(self.samples),), "ReachableSample"
+        )
 
 
 def _positions(arm: Arm, stiffness: np.ndarray, length: float) -> np.ndarray:
@@ -109,6 +136,11 @@ def _positions(arm: Arm, stiffness: np.ndarray, length: float) -> np.ndarray:
         return np.array(kept).reshape(-1, 3)
 
 
+#: Work between progress updates (about 50 ms each on one core).
+_SAMPLES_AT_ONCE = 100_000
+_DIRECTIONS_AT_ONCE = 128
+
+
 def reachable(
     arm: Arm,
     k_min: ArrayLike,
@@ -117,6 +149,7 @@ def reachable(
     n_directions: int = 180,
     n_samples: int = 20000,
     seed: int = 0,
+    progress: Optional[bool] = None,
 ) -> Reachable:
     """The end-effector positions reachable with stiffness in ``[k_min, k_max]`` at a tendon
     length (mm), in the paper's model.
@@ -127,7 +160,12 @@ def reachable(
     plate-collision limit (beyond it the paper projects onto the limit). Several segments (a
     :class:`ReachableSample`): a Monte-Carlo sample of ``n_samples`` random stiffnesses (uniform
     within the bounds) through the batched ``forward``.
+
+    ``progress``: a progress bar over the directions or samples (tqdm): ``None`` shows one in
+    Jupyter or a terminal when tqdm is installed and the work runs over half a second,
+    ``False`` never, ``True`` always.
     """
+    show = _progress.check(progress)
     low, high = spring_bounds(arm, k_min, k_max)
     given = as_float_array("tendon_length", tendon_length)
     if given.ndim != 0 or not (np.isfinite(given) and given > 0):
@@ -138,13 +176,26 @@ def reachable(
         rng = np.random.default_rng(seed)
         shape = (count, arm.n_segments, arm.n_springs)
         stiffness = rng.uniform(low.reshape(shape[1:]), high.reshape(shape[1:]), size=shape)
-        return ReachableSample(length, _positions(arm, stiffness, length))
+        positions = []
+        with _progress.Bar(show, count, "reachable", "pose") as bar:
+            for part in range(0, count, _SAMPLES_AT_ONCE):
+                rings = stiffness[part : part + _SAMPLES_AT_ONCE]
+                positions.append(_positions(arm, rings, length))
+                bar.update(len(rings))
+        return ReachableSample(length, np.concatenate(positions))
     angles = np.linspace(0.0, 2 * np.pi, as_count("n_directions", n_directions, 3), endpoint=False)
     if length >= arm.rest_length[0]:  # a slack tendon: the segment rests straight
         rest = float(arm.rest_length[0])
         boundary = np.tile([0.0, 0.0, rest + float(arm.plate_thickness[0])], (angles.size, 1))
         return ReachableBoundary(rest, boundary, angles, np.zeros(angles.size), arm)
-    radius = np.asarray(arm._core.reach_boundary(0, angles, length, low.tolist(), high.tolist()))
+    radius = np.empty(angles.size)
+    with _progress.Bar(show, angles.size, "reachable", "direction") as bar:
+        for part in range(0, angles.size, _DIRECTIONS_AT_ONCE):
+            some = angles[part : part + _DIRECTIONS_AT_ONCE]
+            radius[part : part + some.size] = arm._core.reach_boundary(
+                0, some, length, low.tolist(), high.tolist()
+            )
+            bar.update(some.size)
     z = np.sqrt(np.maximum(length**2 - radius**2, 0.0))
     boundary = np.stack([radius * np.cos(angles), radius * np.sin(angles), z], axis=1)
     if arm.plate_thickness[0] > 0:  # the top plate's outer face, not the chord

@@ -5,11 +5,11 @@ from __future__ import annotations
 import pathlib
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Tuple
+from typing import Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
-from . import paper
+from . import _progress, paper
 from ._control import StiffnessController, simulate
 
 #: The files ``reproduce`` writes, with what each shows.
@@ -50,36 +50,57 @@ def _save(figure, out: pathlib.Path, name: str) -> None:
         partial.unlink(missing_ok=True)
 
 
+#: The steps of a run, for its progress.
+STEPS = 11
+
+
 @dataclass
 class _Run:
-    """One `reproduce` run: where figures go, the comparison rows, and its progress."""
+    """One `reproduce` run: where figures go, the comparison rows, and its progress (a line
+    per step to ``report``, or a bar)."""
 
     out: pathlib.Path
-    progress: Callable[[str], None]
+    report: Optional[Callable[[str], None]]
+    bar: _progress.Bar
     rows: List[Tuple[str, str, str, str]] = field(default_factory=list)
     started: float = field(default_factory=time.perf_counter)
     step: int = 0
 
     def done(self, message: str) -> None:
         self.step += 1
-        self.progress(f"[{self.step:2d}/11] {message} ({time.perf_counter() - self.started:.1f} s)")
+        self.bar.update()
+        self.bar.describe(message)
+        if self.report is not None:
+            elapsed = time.perf_counter() - self.started
+            self.report(f"[{self.step:2d}/{STEPS}] {message} ({elapsed:.1f} s)")
 
 
 def reproduce(
-    out_dir: str | pathlib.Path,
-    progress: Callable[[str], None] = print,
+    out_dir: Union[str, pathlib.Path],
+    progress: Union[None, bool, Callable[[str], None]] = None,
 ) -> List[Tuple[str, str, str, str]]:
     """Regenerate the paper's figures as PNGs in ``out_dir`` and return the comparison table
-    ``(quantity, paper reports, stiffarm computes, note)``, also written to ``summary.md``."""
-    run = _Run(pathlib.Path(out_dir), progress)
-    run.out.mkdir(parents=True, exist_ok=True)
-    _fig3(run)
-    _fig4(run)
-    plain = _fig5(run)
-    _control_trials(run, plain)
-    _payload_sweep(run)
-    write_summary(run.out / "summary.md", run.rows)
-    run.done("summary table")
+    ``(quantity, paper reports, stiffarm computes, note)``, also written to ``summary.md``.
+
+    ``progress``: ``None`` draws a tqdm bar over the 11 steps in Jupyter or a terminal when
+    tqdm is installed and prints a line per step otherwise; ``True`` a bar, ``False``
+    nothing; a callable is called with each step's line (``print`` for the command line's
+    log)."""
+    if callable(progress):
+        report, bar = progress, _progress.Bar(False, STEPS, "reproduce", "step")
+    else:
+        bar = _progress.Bar(_progress.check(progress), STEPS, "reproduce", "step")
+        report = print if progress is None and not bar.shown else None
+    with bar:
+        run = _Run(pathlib.Path(out_dir), report, bar)
+        run.out.mkdir(parents=True, exist_ok=True)
+        _fig3(run)
+        _fig4(run)
+        plain = _fig5(run)
+        _control_trials(run, plain)
+        _payload_sweep(run)
+        write_summary(run.out / "summary.md", run.rows)
+        run.done("summary table")
     return run.rows
 
 
@@ -215,7 +236,7 @@ def _fig5(run: _Run) -> StiffnessController:
     plain = StiffnessController(control, low, high, method="qp")
     runs = {}
     for index, case in enumerate(sorted(paper.FIG5_INITIAL)):
-        run = simulate(plain, paper.FIG5_INITIAL[case], paper.FIG5_GOAL)
+        run = simulate(plain, paper.FIG5_INITIAL[case], paper.FIG5_GOAL, progress=False)
         runs[case] = run
         figure, ax = _figure(size=(6.4, 4.2))
         plotting.plot_stiffness_history(run, ax)
@@ -227,7 +248,7 @@ def _fig5(run: _Run) -> StiffnessController:
         done(f"Fig. 5 {case}")
     uniform = StiffnessController(control, low, high, method="qp", uniformity=3.0)
     penalised = {
-        case: simulate(uniform, paper.FIG5_INITIAL[case], paper.FIG5_GOAL)
+        case: simulate(uniform, paper.FIG5_INITIAL[case], paper.FIG5_GOAL, progress=False)
         for case in sorted(paper.FIG5_INITIAL)
     }
     figure = Figure(figsize=(10.0, 4.0), dpi=110)
@@ -282,9 +303,9 @@ def _control_trials(run: _Run, plain: StiffnessController) -> None:
     clock = time.perf_counter()
     for _ in range(paper.REPORTED.random_trials):
         goal = control.forward(rng.uniform(low, high, 6), rng.uniform(4.0, 9.5)).position
-        random_runs.append(simulate(plain, rng.uniform(low, high, 6), goal))
+        random_runs.append(simulate(plain, rng.uniform(low, high, 6), goal, progress=False))
     goal_runs = [
-        simulate(plain, rng.uniform(low, high, 6), paper.FIG5_GOAL)
+        simulate(plain, rng.uniform(low, high, 6), paper.FIG5_GOAL, progress=False)
         for _ in range(paper.REPORTED.goal_trials)
     ]
     elapsed = time.perf_counter() - clock

@@ -9,6 +9,7 @@ from typing import Any, Optional
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _display
 from ._arm import Arm
 from ._arrays import as_float_array
 from ._bounds import reference_ring, spring_bounds
@@ -47,6 +48,9 @@ class StiffnessSolution(Indexable):
             f"stiffness shape {self.stiffness.shape})"
         )
 
+    def _repr_html_(self) -> str:
+        return _display.html_of(self)
+
 
 def solve_stiffness(
     arm: Arm,
@@ -78,7 +82,7 @@ def solve_stiffness(
     Returns:
         a :class:`StiffnessSolution`.
 
-    Example:
+    Examples:
         >>> import stiffarm
         >>> segment = stiffarm.paper.control_segment()
         >>> solution = stiffarm.solve_stiffness(segment, [0.9, 0.3, 4.5], 0.05, 2.0)

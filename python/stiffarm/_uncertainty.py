@@ -13,11 +13,13 @@ its standard error is ``sqrt(g^T cov g)``, and ``inf`` otherwise.
 
 from __future__ import annotations
 
+import html
 from dataclasses import dataclass, field
 from typing import Dict, List, Tuple
 
 import numpy as np
 
+from . import _display
 from ._model import GEOMETRY, UNITS, Model
 
 #: The fit's pull towards its start, per typical parameter size, in units of one sigma: it
@@ -84,6 +86,9 @@ class Uncertainty:
             f"{len(self.identifiable)} identifiable combinations, "
             f"{len(self.unidentifiable)} unidentifiable groups)"
         )
+
+    def _repr_html_(self) -> str:
+        return _display.html_of(self) + f"<pre>{html.escape(self.summary())}</pre>"
 
     def combination(self, name: str) -> Combination:
         """The identifiable combination called ``name`` (``KeyError`` if the data do not fix

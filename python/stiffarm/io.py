@@ -16,6 +16,7 @@ from typing import List, NamedTuple, Optional, Union
 
 import numpy as np
 
+from . import _display
 from ._errors import invalid
 
 __all__ = ["MotiveTake", "read_motive_csv"]
@@ -42,6 +43,20 @@ class MotiveTake(NamedTuple):
     quaternion: np.ndarray
     rigid_body: str
     length_unit: str
+
+    __repr__ = _display.Summarised.__repr__
+    _repr_html_ = _display.Summarised._repr_html_
+
+    def _headline(self) -> str:
+        return f"{self.rigid_body!r}, {len(self.frame)} frames, file in {self.length_unit}"
+
+    def to_dataframe(self):
+        """A pandas DataFrame with one row per frame: ``frame``, ``time`` (s), ``x, y, z``
+        (mm) and ``qw, qx, qy, qz``. Needs pandas."""
+        names = ("frame", "time", "position", "quaternion")
+        return _display.dataframe(
+            [(name, getattr(self, name)) for name in names], (len(self.frame),), "MotiveTake"
+        )
 
 
 def _label(row: List[str], label: str) -> bool:

@@ -5,7 +5,7 @@ Tunable-Stiffness 3-D Continuum Manipulator" (Sec. V, Fig. 3-5, Table I). Units:
 Spring ``v`` (1-based) of a ring is stored at index ``j = v - 1`` and sits at ``2*pi*j/6``:
 spring 1 on +x, which is what the paper's descriptions of Fig. 3 and Table I fit.
 
-Example:
+Examples:
     >>> from stiffarm import paper
     >>> arm = paper.hardware_segment()
     >>> pose = arm.forward(paper.FIG3_STIFFNESS, paper.FIG3_TENDON[1])

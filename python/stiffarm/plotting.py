@@ -76,10 +76,15 @@ def plot_arm(
     end effector. A batch of configurations is drawn as overlays.
 
     Args:
-        arm, stiffness, tendon_length, lengths, workspace: as in :meth:`Arm.frames`.
+        arm: the :class:`Arm` to draw.
+        stiffness: as in :meth:`Arm.frames`, N/mm.
+        tendon_length: as in :meth:`Arm.frames`, mm.
+        lengths: as in :meth:`Arm.frames`.
+        workspace: as in :meth:`Arm.frames`.
         frames: also draw each plate's axes.
         color: one colour for everything of this call (default: springs grey, tendon red).
-        alpha: opacity; label: legend label of the tendon line.
+        alpha: opacity.
+        label: legend label of the tendon line.
     """
     ax = _axes(ax, True)
     transforms = np.asarray(

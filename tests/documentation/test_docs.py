@@ -1,0 +1,101 @@
+"""The README and the documentation pages: their Python examples run, the quoted error message
+is the library's, the README's quick-start commands are the ones CI runs, and every page is in
+the site's navigation."""
+
+import pathlib
+import re
+
+import numpy as np
+import pytest
+import stiffarm
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+README = (ROOT / "README.md").read_text()
+PAGES = ROOT / "docs" / "pages"
+
+
+def _run_python_blocks(text: str, name: str) -> dict:
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    namespace: dict = {}  # shared: later blocks of a page continue its tour
+    for block in blocks:
+        exec(compile(block, name, "exec"), namespace)
+    return namespace
+
+
+def test_readme_example_runs():
+    namespace = _run_python_blocks(README, "README.md")
+    assert namespace["pose"].position.shape == (66, 3)
+    assert namespace["jac"].position_by_stiffness.shape == (3, 3, 6)
+    assert namespace["run"].status == "converged"
+
+
+def test_readme_example_is_the_home_page_s():
+    blocks = re.findall(r"```python\n(.*?)```", README, flags=re.S)
+    assert blocks and blocks[0] in (PAGES / "index.md").read_text()
+    assert len(blocks[0].strip().splitlines()) <= 12
+
+
+PAGE_NAMES = sorted(p.name for p in PAGES.glob("*.md"))
+
+
+@pytest.mark.parametrize("page", PAGE_NAMES)
+def test_page_examples_run(page):
+    text = (PAGES / page).read_text()
+    namespace = _run_python_blocks(text, page)
+    if page == "getting-started.md":
+        assert namespace["pose"].position.shape == (66, 3)
+        assert namespace["table"].shape[0] == 66
+    if page == "gradients.md":
+        assert namespace["jac"].position_by_stiffness.shape == (3, 3, 6)
+        assert namespace["M"].shape == namespace["S"].shape == (3, 2, 6)
+
+
+def test_every_page_is_in_the_navigation_and_links_resolve():
+    config = (ROOT / "docs" / "mkdocs.yml").read_text()
+    listed = re.findall(r"^  - [^:]+: ([\w.-]+\.md)$", config, flags=re.M)
+    assert sorted(listed) == PAGE_NAMES
+    for page in PAGE_NAMES:
+        for target in re.findall(r"\]\(([\w-]+\.md)(?:#[\w-]+)?\)", (PAGES / page).read_text()):
+            assert (PAGES / target).is_file(), f"{page} links to a missing {target}"
+    for target in re.findall(r"\]\((docs/pages/[\w-]+\.md)\)", README):
+        assert (ROOT / target).is_file(), target
+
+
+def test_quoted_error_message_is_real():
+    arm = stiffarm.Arm(
+        n_segments=3, n_springs=6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0
+    )
+    k = np.array(
+        [
+            [1.62, 1.60, 1.60, 0.58, 0.52, 0.52],
+            [2.08, 1.83, 2.35, 1.94, 2.19, 1.86],
+            [1.02, 1.37, 1.41, 1.42, 1.41, 1.27],
+        ]
+    )
+    try:
+        arm.forward(k, [40.0, 20.0])
+    except ValueError as error:
+        assert str(error) in (PAGES / "getting-started.md").read_text()
+    else:  # pragma: no cover
+        raise AssertionError("expected ValueError")
+
+
+def test_ci_runs_the_readme_test_command():
+    commands = re.findall(r"```bash\n(.*?)\n```", README, flags=re.S)
+    main_job = commands[0].strip()
+    assert main_job == (
+        'python3 -m pip install ".[plot]" && python3 -m stiffarm reproduce --out stiffarm-figures'
+    )
+    assert "stiffarm reproduce" in (ROOT / ".ci" / "run").read_text()
+    install_and_test = commands[1].strip()
+    assert install_and_test == 'python3 -m pip install ".[test]" && python3 -m pytest'
+    assert install_and_test in (ROOT / ".ci" / "run").read_text()
+
+
+def test_demo_prints_the_fig3_sweep():
+    from stiffarm.__main__ import demo
+
+    text = demo()
+    rows = [line.split() for line in text.splitlines() if re.match(r"\s+\d+\.\d\d\s", line)]
+    assert len(rows) == 11 and rows[0][0] == "31.00" and rows[-1][0] == "11.00"
+    assert rows[-1][-1] == "yes" and rows[0][-1] == "no"
