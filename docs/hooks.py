@@ -36,5 +36,9 @@ def on_files(files, config):
         source = folder / name
         if not source.is_file():
             raise FileNotFoundError(f"{source}: run `stiffarm reproduce` into {folder} first")
-        files.append(File.generated(config, f"figures/reproduce/{name}", abs_src_path=str(source)))
+        uri = f"figures/reproduce/{name}"
+        stale = files.get_file_from_path(uri)  # a copy someone drew into docs/pages
+        if stale is not None:
+            files.remove(stale)
+        files.append(File.generated(config, uri, abs_src_path=str(source)))
     return files

@@ -83,13 +83,15 @@ __all__ = [
     "set_threads",
     "simulate",
     "solve_stiffness",
+    "widgets",
 ]
 
 
 def __getattr__(name: str) -> object:
-    # stiffarm.plotting without an explicit import; matplotlib loads only when a helper runs.
-    if name == "plotting":
+    # stiffarm.plotting and stiffarm.widgets without an explicit import; matplotlib and
+    # ipywidgets load only when they are used.
+    if name in ("plotting", "widgets"):
         import importlib
 
-        return importlib.import_module(".plotting", __name__)
+        return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'stiffarm' has no attribute {name!r}")

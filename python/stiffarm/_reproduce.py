@@ -39,6 +39,40 @@ def _figure(three_d: bool = False, size: Tuple[float, float] = (6.4, 5.2)):
     return figure, ax
 
 
+#: How many times larger than true the pose figures draw the bends (labelled on them).
+_FIG3_EXAGGERATION = 3.0
+_FIG4_EXAGGERATION = 2.0
+
+
+def _panels(count: int, size: Tuple[float, float]):
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=size, dpi=110)
+    for panel in range(count):
+        figure.add_subplot(1, count, panel + 1)
+    return figure
+
+
+def _vector(values) -> str:
+    """``[0.9, 0.3, 4.5]``: numbers for people (not ``np.float64(0.9)``)."""
+    return "[" + ", ".join(f"{float(v):g}" for v in values) + "]"
+
+
+def _model_paths(axes, arm, stiffness, sweep) -> None:
+    """The end-effector path in the paper's model and the exact one, from above and in the
+    plane of the bend (where a path that goes out and comes back along one azimuth, as at the
+    plate limit, shows its heights)."""
+    from . import plotting
+
+    for ax, view, title in zip(axes, ("xy", "bend"), ("from above", "in the plane of the bend")):
+        plotting.plot_trajectory(arm, stiffness, sweep, ax, view=view, label="paper model")
+        plotting.plot_trajectory(
+            arm, stiffness, sweep, ax, view=view, lengths="exact", workspace="exact",
+            label="exact physics", color="tab:green", linestyle=(0, (4, 3)),
+        )  # fmt: skip
+        ax.set_title(title)
+
+
 def _save(figure, out: pathlib.Path, name: str) -> None:
     # A temporary name, then a rename: a full or read-only disk never leaves a truncated PNG.
     figure.tight_layout()
@@ -114,32 +148,36 @@ def _fig3(run: _Run) -> None:
     sweep3 = np.linspace(*paper.FIG3_TENDON, 81)
 
     figure, ax = _figure(three_d=True)
-    plotting.plot_arm(segment, k3, paper.FIG3_TENDON[0], ax, alpha=0.35, label="31 mm")
-    plotting.plot_arm(segment, k3, paper.FIG3_TENDON[1], ax, label="11 mm")
-    ax.set_title("Fig. 3a: segment relaxed (faint) and contracted")
+    relaxed, contracted = paper.FIG3_TENDON
+    plotting.plot_arm(
+        segment, k3, relaxed, ax, alpha=0.35, label=f"{relaxed:g} mm", plates="outline",
+        exaggerate=_FIG3_EXAGGERATION,
+    )  # fmt: skip
+    plotting.plot_arm(
+        segment, k3, contracted, ax, label=f"{contracted:g} mm", exaggerate=_FIG3_EXAGGERATION
+    )
+    ax.set_title(f"Fig. 3a: segment relaxed ({relaxed:g} mm, faint) and contracted")
     ax.legend(loc="upper left", fontsize="small")
     _save(figure, out, "fig3a_segment_poses.png")
     done("Fig. 3a segment poses")
 
-    figure, ax = _figure(size=(6.4, 5.4))
-    plotting.plot_energy_landscape(segment, k3, 20.0, ax, path_lengths=sweep3)
+    figure = _panels(2, size=(12.0, 5.0))
+    left, right = figure.axes
+    plotting.plot_energy_landscape(segment, k3, 14.0, left)
+    left.set_title("at one length, d = 14 mm (the tip on its plate limit)")
+    plotting.plot_energy_landscape(
+        segment, k3, contracted, right, path_lengths=sweep3, plane="trajectory"
+    )
+    right.set_title("the paper's slice: the plane of the path, 31 -> 11 mm")
+    figure.suptitle("Fig. 3b: the segment's energy landscape (Eq. 13)")
     _save(figure, out, "fig3b_energy_landscape.png")
     done("Fig. 3b energy landscape")
 
-    figure, ax = _figure(size=(6.4, 4.8))
-    plotting.plot_trajectory(segment, k3, sweep3, ax, view="xy", label="paper model")
-    plotting.plot_trajectory(
-        segment,
-        k3,
-        sweep3,
-        ax,
-        view="xy",
-        lengths="exact",
-        workspace="exact",
-        label="exact physics",
-        color="tab:green",
+    figure = _panels(2, size=(11.0, 4.6))
+    _model_paths(figure.axes, segment, k3, sweep3)
+    figure.suptitle(
+        f"Fig. 3c: end-effector path over the contraction {relaxed:g} -> {contracted:g} mm"
     )
-    ax.set_title("Fig. 3c: end-effector path over the contraction 31 -> 11 mm")
     _save(figure, out, "fig3c_trajectory.png")
     pose = segment.forward(k3, sweep3)
     first_limit = float(sweep3[np.argmax(pose.at_limit[:, 0])])
@@ -167,8 +205,6 @@ def _fig3(run: _Run) -> None:
 
 def _fig4(run: _Run) -> None:
     """Fig. 4a-d: the three-segment arm in both Table I configurations."""
-    from matplotlib.figure import Figure
-
     from . import plotting
 
     out, rows, done = run.out, run.rows, run.done
@@ -181,28 +217,20 @@ def _fig4(run: _Run) -> None:
         k = paper.TABLE1[config]
         relaxed, final = paper.TABLE1_TENDON[config]
         figure, ax = _figure(three_d=True)
-        plotting.plot_arm(arm, k, relaxed, ax, alpha=0.3, label=f"{relaxed:g} mm")
-        plotting.plot_arm(arm, k, final, ax, label=f"{final:g} mm")
-        ax.set_title(f"Fig. 4{'ab'[index]}: configuration {config}")
+        plotting.plot_arm(
+            arm, k, relaxed, ax, alpha=0.3, label=f"{relaxed:g} mm", plates="none",
+            exaggerate=_FIG4_EXAGGERATION,
+        )  # fmt: skip
+        plotting.plot_arm(
+            arm, k, final, ax, label=f"{final:g} mm", plates="outline",
+            exaggerate=_FIG4_EXAGGERATION,
+        )  # fmt: skip
+        ax.set_title(f"Fig. 4{'ab'[index]}: configuration {config}, {relaxed:g} and {final:g} mm")
         ax.legend(loc="upper left", fontsize="small")
         _save(figure, out, pose_file)
         sweep = np.linspace(relaxed, final, 121)
-        figure = Figure(figsize=(10.0, 4.4), dpi=110)
-        for panel, view in enumerate(("xy", "xz")):
-            ax = figure.add_subplot(1, 2, panel + 1)
-            plotting.plot_trajectory(arm, k, sweep, ax, view=view, label="paper model")
-            plotting.plot_trajectory(
-                arm,
-                k,
-                sweep,
-                ax,
-                view=view,
-                lengths="exact",
-                workspace="exact",
-                label="exact physics",
-                color="tab:green",
-            )
-            ax.set_title(f"{'top' if view == 'xy' else 'side'} view")
+        figure = _panels(2, size=(11.0, 4.6))
+        _model_paths(figure.axes, arm, k, sweep)
         figure.suptitle(
             f"Fig. 4{'cd'[index]}: configuration {config}, end-effector path "
             f"{relaxed:g} -> {final:g} mm"
@@ -241,7 +269,7 @@ def _fig5(run: _Run) -> StiffnessController:
         figure, ax = _figure(size=(6.4, 4.2))
         plotting.plot_stiffness_history(run, ax)
         ax.set_title(
-            f"Fig. 5{'ab'[index]}: {case}, goal {list(paper.FIG5_GOAL)} mm, "
+            f"Fig. 5{'ab'[index]}: {case}, goal {_vector(paper.FIG5_GOAL)} mm,\n"
             f"converged in {run.time:.2f} s"
         )
         _save(figure, out, f"fig5{'ab'[index]}_stiffness_{case.replace(' ', '')}.png")

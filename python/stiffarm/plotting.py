@@ -10,7 +10,7 @@ Lengths in mm, stiffness in N/mm, time in s.
 
 from __future__ import annotations
 
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -58,6 +58,62 @@ def _apply(transform: np.ndarray, local: np.ndarray) -> np.ndarray:
     return local @ transform[:3, :3].T + transform[:3, 3]
 
 
+#: What ``plot_arm`` draws of the plates.
+_PLATES = ("full", "outline", "none")
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation by ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
+    x, y, z = axis
+    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * (skew @ skew)
+
+
+def _exaggerated(arm: Arm, transforms: np.ndarray, factor: float) -> np.ndarray:
+    """Plate frames ``(configs, n_segments + 1, 4, 4)`` with every segment's bend drawn
+    ``factor`` times larger: in the frame of the plate below, the sideways part of the
+    segment's chord is scaled by ``factor`` (its axial part kept) and the top plate's tilt
+    grows with the chord's inclination as it does in the pose (twice it, Eq. 32-33), about the
+    same axis. Only a picture: lengths and contacts are no longer the model's."""
+    if factor == 1.0:
+        return transforms
+    out = transforms.copy()
+    for frames, drawn in zip(transforms, out):
+        for segment in range(arm.n_segments):
+            relative = np.linalg.solve(frames[segment], frames[segment + 1])
+            turn = relative[:3, :3]
+            thickness = float(arm.plate_thickness[segment])
+            chord = relative[:3, 3] - thickness * turn[:, 2]
+            sideways = float(np.hypot(chord[0], chord[1]))
+            new_chord = np.array([factor * chord[0], factor * chord[1], chord[2]])
+            angle = float(np.arccos(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0)))
+            new_turn = turn
+            if sideways > 0.0 and angle > 0.0:
+                axis = np.array(
+                    [turn[2, 1] - turn[1, 2], turn[0, 2] - turn[2, 0], turn[1, 0] - turn[0, 1]]
+                )
+                axis /= np.linalg.norm(axis)
+                inclination = np.arctan2(sideways, chord[2])
+                grown = np.arctan2(factor * sideways, chord[2])
+                new_turn = _rotation(axis, min(angle * grown / inclination, np.pi))
+            step = np.eye(4)
+            step[:3, :3] = new_turn
+            step[:3, 3] = new_chord + thickness * new_turn[:, 2]
+            drawn[segment + 1] = drawn[segment] @ step
+    return out
+
+
+def _view_towards_bend(ax: Any, transforms: np.ndarray) -> None:
+    """Turn the 3-D view so the arm's bend is seen side on: the camera looks perpendicular to
+    the vertical plane through the base axis and the tip that leans furthest."""
+    tips = transforms[:, -1, :3, 3]
+    lean = np.hypot(tips[:, 0], tips[:, 1])
+    if lean.size == 0 or float(lean.max()) <= 1e-9 * max(1.0, float(np.abs(tips).max())):
+        return
+    x, y = tips[int(np.argmax(lean)), :2]
+    ax.view_init(elev=15.0, azim=float(np.degrees(np.arctan2(y, x))) - 90.0)
+
+
 def plot_arm(
     arm: Arm,
     stiffness: ArrayLike,
@@ -70,27 +126,51 @@ def plot_arm(
     color: Optional[str] = None,
     alpha: float = 1.0,
     label: Optional[str] = None,
+    plates: str = "full",
+    exaggerate: float = 1.0,
+    view: Union[str, Tuple[float, float], None] = "auto",
 ) -> Any:
     """Draw the arm in 3-D: plates as discs of radius ``R_o``, springs as straight lines
     between their attachment points (Eq. 2), the tendon through the plate centres, and the
     end effector. A batch of configurations is drawn as overlays.
 
+    The paper's arms bend by a few mm under plates of 63 mm radius, which a true-scale picture
+    hides: ``exaggerate`` draws every bend that many times larger (each segment's sideways
+    offset and plate tilt; the axial lengths kept) and says so on the figure, and
+    ``plates="outline"`` or ``"none"`` keeps overlays readable.
+
     Args:
         arm: the :class:`Arm` to draw.
         stiffness: as in :meth:`Arm.frames`, N/mm.
         tendon_length: as in :meth:`Arm.frames`, mm.
+        ax: a 3-D Axes to draw on (a new figure when omitted).
         lengths: as in :meth:`Arm.frames`.
         workspace: as in :meth:`Arm.frames`.
         frames: also draw each plate's axes.
         color: one colour for everything of this call (default: springs grey, tendon red).
         alpha: opacity.
         label: legend label of the tendon line.
+        plates: ``"full"`` (filled discs with their rims), ``"outline"`` (rims only) or
+            ``"none"``.
+        exaggerate: how many times larger than true every bend is drawn (``>= 1``; 1 is the
+            true pose). A figure drawn exaggerated carries the text ``"bend drawn x<factor>"``
+            (``gid="exaggeration"``).
+        view: ``"auto"`` turns the view so the bend is seen side on (the camera perpendicular
+            to the plane of the most leaning tip), ``(elevation, azimuth)`` in degrees sets
+            it, ``None`` leaves the Axes' view as it is.
     """
+    if plates not in _PLATES:
+        raise invalid("plates", f"got {plates!r}, allowed: {', '.join(map(repr, _PLATES))}")
+    factor = float(exaggerate) if np.ndim(exaggerate) == 0 else float("nan")
+    if not (np.isfinite(factor) and factor >= 1.0):
+        raise invalid("exaggerate", f"got {exaggerate!r}, allowed: a finite factor >= 1")
+    if not (view is None or view == "auto" or (np.shape(view) == (2,))):
+        raise invalid("view", f"got {view!r}, allowed: 'auto', (elevation, azimuth) or None")
     ax = _axes(ax, True)
     transforms = np.asarray(
         arm.frames(stiffness, tendon_length, lengths=lengths, workspace=workspace)
     )
-    transforms = transforms.reshape(-1, arm.n_segments + 1, 4, 4)
+    transforms = _exaggerated(arm, transforms.reshape(-1, arm.n_segments + 1, 4, 4), factor)
     angles = arm.spring_angles  # (n_segments, n_springs)
     rings = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
     circle_angles = np.linspace(0.0, 2.0 * np.pi, 73)
@@ -101,7 +181,7 @@ def plot_arm(
 
     drawn = []
     for index, frame in enumerate(transforms):
-        for plate in range(arm.n_segments + 1):
+        for plate in range(arm.n_segments + 1 if plates != "none" else 0):
             radius = float(
                 max(
                     arm.plate_radius[min(plate, arm.n_segments - 1)],
@@ -109,15 +189,21 @@ def plot_arm(
                 )
             )
             outline = _apply(frame[plate], radius * circle)
-            disc = Poly3DCollection(
-                [outline],
-                facecolor=color or "#9ecae1",
-                edgecolor=color or "#3182bd",
-                alpha=0.12 * alpha,
-                linewidth=0.6,
-            )
-            disc.set_gid("plate")
-            ax.add_collection3d(disc)
+            if plates == "full":
+                disc = Poly3DCollection(
+                    [outline],
+                    facecolor=color or "#9ecae1",
+                    edgecolor=color or "#3182bd",
+                    alpha=0.12 * alpha,
+                    linewidth=0.6,
+                )
+                disc.set_gid("plate")
+                ax.add_collection3d(disc)
+            else:
+                (rim,) = ax.plot(
+                    *outline.T, color=color or "#3182bd", alpha=0.5 * alpha, linewidth=0.7
+                )
+                rim.set_gid("plate")
             drawn.append(outline)
         for segment in range(arm.n_segments):
             attach = arm.spring_radius[segment] * rings[segment]
@@ -134,6 +220,7 @@ def plot_arm(
                     linewidth=1.2,
                 )
                 line.set_gid("spring")
+            drawn.extend([bottom, top])
         centres = frame[:, :3, 3]
         (tendon,) = ax.plot(
             *centres.T,
@@ -157,17 +244,74 @@ def plot_arm(
                     )
                     arrow.set_gid("frame")
         drawn.append(centres)
-    _equal_3d(ax, np.concatenate(drawn))
+    # Overlays share the Axes: its limits cover everything drawn on it so far.
+    previous = getattr(ax, "_stiffarm_drawn", None)
+    points = np.concatenate(drawn + ([previous] if previous is not None else []))
+    ax._stiffarm_drawn = points
+    _equal_3d(ax, points)
+    if factor != 1.0 and not any(t.get_gid() == "exaggeration" for t in ax.texts):
+        note = ax.text2D(
+            0.98,
+            0.98,
+            f"bend drawn x{factor:g}\n(sideways offsets and tilts;\nlengths true)",
+            transform=ax.transAxes,
+            fontsize="small",
+            color="0.3",
+            horizontalalignment="right",
+            verticalalignment="top",
+        )
+        note.set_gid("exaggeration")
+    if view == "auto":
+        _view_towards_bend(ax, transforms)
+    elif view is not None:
+        ax.view_init(elev=float(view[0]), azim=float(view[1]))  # type: ignore[index]
     return ax
 
 
-def _draw_path(ax: Any, points: np.ndarray, view: str, **style: Any) -> Any:
+#: The views of ``plot_trajectory``.
+_VIEWS = ("3d", "xy", "xz", "yz", "bend")
+
+#: Curves closer than this share of the plotted extent cannot be told apart on a figure.
+_COINCIDE = 0.01
+
+
+def _bend_direction(points: np.ndarray) -> np.ndarray:
+    """The unit horizontal direction of the point that leans furthest from the base axis
+    (``+x`` for a straight path)."""
+    lean = np.hypot(points[:, 0], points[:, 1])
+    if lean.size == 0 or float(lean.max()) == 0.0:
+        return np.array([1.0, 0.0])
+    x, y = points[int(np.argmax(lean)), :2]
+    return np.array([x, y]) / float(np.hypot(x, y))
+
+
+def _projected(points: np.ndarray, view: str, direction: Optional[np.ndarray]) -> np.ndarray:
+    """``points`` (k, 3) in the coordinates a view draws: all three, two of them, or for
+    ``"bend"`` (the offset along ``direction``, z)."""
     if view == "3d":
-        (line,) = ax.plot(*points.T, **style)
-    else:
-        axes = ["xyz".index(c) for c in view]
-        (line,) = ax.plot(points[:, axes[0]], points[:, axes[1]], **style)
-    return line
+        return points
+    if view == "bend":
+        assert direction is not None
+        return np.stack([points[:, :2] @ direction, points[:, 2]], axis=1)
+    return points[:, ["xyz".index(c) for c in view]]
+
+
+def _coinciding(ax: Any, drawn: np.ndarray, positions: np.ndarray) -> Optional[Tuple[str, float]]:
+    """The label of a trajectory already on ``ax`` that ``drawn`` (its view coordinates) would
+    hide or be hidden by, and the largest distance of their positions in space, mm (which a
+    projection can understate)."""
+    for line in ax.get_lines():
+        if line.get_gid() != "trajectory":
+            continue
+        other = getattr(line, "_stiffarm_points", None)
+        if other is None or other.shape != drawn.shape:
+            continue
+        both = np.concatenate([other, drawn])
+        extent = float(np.max(both.max(axis=0) - both.min(axis=0)))
+        if np.max(np.linalg.norm(other - drawn, axis=1)) <= _COINCIDE * max(extent, 1e-300):
+            apart = np.linalg.norm(line._stiffarm_positions - positions, axis=1)
+            return str(line.get_label()), float(np.max(apart))
+    return None
 
 
 def plot_trajectory(
@@ -182,24 +326,55 @@ def plot_trajectory(
     view: str = "3d",
     label: str = "model",
     color: Optional[str] = None,
+    linestyle: Any = None,
 ) -> Any:
     """The end-effector path over a tendon sweep (Fig. 3c, 4c-d), optionally against measured
     points.
 
+    A path that would lie on one already drawn on the Axes (within 1% of the plotted extent,
+    where the eye cannot separate them) is drawn dashed over it, and its legend entry says so
+    with their largest distance in space: ``"exact (= paper here, at most 0.02 mm apart)"``.
+    Pass ``linestyle`` to draw a path dashed (or otherwise) in any case.
+
     Args:
-        tendon_length: the sweep, ``(steps,)`` mm; ``stiffness`` one configuration.
+        arm: the :class:`Arm`.
+        stiffness: one configuration, N/mm.
+        tendon_length: the sweep, ``(steps,)`` mm.
+        ax: the Axes (3-D for ``view="3d"``); a new figure when omitted.
         measured: ``(k, 3)`` measured positions, mm; when ``k == steps`` the RMSE against the
             model is shown in the legend.
-        view: ``"3d"`` or a projection ``"xy"``, ``"xz"``, ``"yz"``.
+        lengths: as in :meth:`Arm.forward`.
+        workspace: as in :meth:`Arm.forward`.
+        view: ``"3d"``; a projection ``"xy"`` (top), ``"xz"``, ``"yz"``; or ``"bend"``, the
+            vertical plane of the bend: the offset along the direction the tip leans furthest
+            in (the direction of the first path on the Axes, so overlays share it) against z.
+        label: the legend label of the path.
+        color: its colour (default blue).
+        linestyle: its matplotlib line style (default solid; dashed over a path it hides).
     """
-    if view not in ("3d", "xy", "xz", "yz"):
-        raise ValueError(f"view: got {view!r}, allowed: '3d', 'xy', 'xz', 'yz'")
+    if view not in _VIEWS:
+        raise invalid("view", f"got {view!r}, allowed: {', '.join(map(repr, _VIEWS))}")
     ax = _axes(ax, view == "3d")
     positions = np.asarray(
         arm.forward(stiffness, tendon_length, lengths=lengths, workspace=workspace).position
     ).reshape(-1, 3)
-    line = _draw_path(ax, positions, view, color=color or "tab:blue", label=label)
+    direction = None
+    if view == "bend":
+        direction = getattr(ax, "_stiffarm_bend", None)
+        if direction is None:
+            direction = ax._stiffarm_bend = _bend_direction(positions)
+    drawn = _projected(positions, view, direction)
+    style: dict = dict(color=color or "tab:blue", label=label)
+    if linestyle is not None:
+        style["linestyle"] = linestyle
+    same = _coinciding(ax, drawn, positions)
+    if same is not None:
+        style.setdefault("linestyle", (0, (4, 3)))
+        style["linewidth"] = 2.0
+        style["label"] = f"{label} (= {same[0]} here, at most {same[1]:.2g} mm apart)"
+    (line,) = ax.plot(*drawn.T, **style)
     line.set_gid("trajectory")
+    line._stiffarm_points, line._stiffarm_positions = drawn, positions
     points = [positions]
     if measured is not None:
         data = np.asarray(measured, dtype=float).reshape(-1, 3)
@@ -207,10 +382,8 @@ def plot_trajectory(
         if data.shape == positions.shape:
             rmse = float(np.sqrt(np.mean(np.sum((data - positions) ** 2, axis=1))))
             text += f" (RMSE {rmse:.3f} mm)"
-        marker = _draw_path(
-            ax,
-            data,
-            view,
+        (marker,) = ax.plot(
+            *_projected(data, view, direction).T,
             linestyle="none",
             marker="o",
             markersize=3,
@@ -222,13 +395,23 @@ def plot_trajectory(
     if view == "3d":
         _equal_3d(ax, np.concatenate(points))
     else:
-        ax.set_xlabel(f"{view[0]} [mm]")
-        ax.set_ylabel(f"{view[1]} [mm]")
+        if view == "bend":
+            assert direction is not None
+            azimuth = float(np.degrees(np.arctan2(direction[1], direction[0])))
+            ax.set_xlabel(f"offset towards azimuth {azimuth:.0f} deg [mm]")
+            ax.set_ylabel("z [mm]")
+        else:
+            ax.set_xlabel(f"{view[0]} [mm]")
+            ax.set_ylabel(f"{view[1]} [mm]")
         if view == "xy":  # a top view: keep true proportions of the horizontal motion
             ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     return ax
+
+
+#: The planes ``plot_energy_landscape`` slices the landscape along.
+_PLANES = ("horizontal", "trajectory")
 
 
 def plot_energy_landscape(
@@ -242,19 +425,39 @@ def plot_energy_landscape(
     resolution: int = 201,
     path_lengths: Optional[ArrayLike] = None,
     levels: int = 30,
+    plane: str = "horizontal",
 ) -> Any:
-    """One segment's energy (Eq. 13) over tip positions ``(x, y)`` at a fixed length (Fig. 3b),
-    with its minimum, the plate-collision limit and, optionally, the minimum-energy path.
+    """One segment's energy (Eq. 13) over its tip positions, with the plate-collision limit,
+    the free minimum and the equilibrium (Fig. 3b).
+
+    ``plane="horizontal"`` slices the landscape at one segment length ``length``: the energy
+    over ``(x, y)``, the free minimum of that slice (hollow where it lies beyond the limit,
+    which no pose reaches) and the equilibria the paper's projection and the exact minimum on
+    the limit give there. ``plane="trajectory"`` is the paper's own slice, the vertical plane
+    through the base axis that contains the contraction's path (``path_lengths``): the energy
+    over the offset along the bend and the height, the limit on both sides, each length's
+    lowest energy and the equilibrium path in both models. Positions outside a slice's poses
+    (``|p| > d``) are left blank.
 
     Args:
+        arm: the :class:`Arm`.
         stiffness: that segment's ring ``(n_springs,)`` or the arm's ``(n_segments,
             n_springs)``, N/mm.
-        length: the segment length ``d`` of the slice, mm.
-        extent: half-width of the square grid, mm (default: 1.5 times the collision-limit
+        length: the segment length ``d`` of the horizontal slice, mm (for the trajectory
+            slice, the contraction's last length unless ``path_lengths`` is given).
+        ax: the Axes; a new figure when omitted.
+        segment: which segment (0-based).
+        extent: half-width of the plotted offsets, mm (default: 1.5 times the collision-limit
             radius ``d^2 / (2 R_o)``, at least the free minimum's distance).
-        path_lengths: segment lengths (mm) of a contraction whose equilibrium tips (the paper's
-            rule, projected onto the limit) are drawn as the path.
+        resolution: grid points per axis.
+        path_lengths: segment lengths (mm) of a contraction. The horizontal slice draws its
+            equilibrium tips as a path (they lie at other lengths than the slice); the
+            trajectory slice spans them (default: from the rest length to ``length``).
+        levels: contour levels.
+        plane: ``"horizontal"`` or ``"trajectory"``.
     """
+    if plane not in _PLANES:
+        raise invalid("plane", f"got {plane!r}, allowed: {', '.join(map(repr, _PLANES))}")
     ax = _axes(ax, False)
     ring = np.asarray(stiffness, dtype=float)
     if ring.ndim == 2:
@@ -266,11 +469,17 @@ def plot_energy_landscape(
         float(arm.spring_radius[segment]),
         float(arm.plate_radius[segment]),
     )
-    try:
-        free = np.asarray(single.forward(ring, length, workspace="none").position[:2])
-    except ValueError:  # the closed form has no pose without plates: no free minimum to show
-        free = np.array([np.nan, np.nan])
-    limit = length * length / (2.0 * single.plate_radius[0])
+    plate_radius = float(single.plate_radius[0])
+    if plane == "trajectory":
+        sweep = (
+            np.linspace(float(single.rest_length[0]), length, 81)
+            if path_lengths is None
+            else np.asarray(path_lengths, dtype=float).reshape(-1)
+        )
+        _trajectory_slice(ax, arm, single, ring, segment, sweep, extent, resolution, levels)
+        return ax
+    free = _free_minimum(single, ring, length)
+    limit = length * length / (2.0 * plate_radius)
     if extent is None:
         extent = 1.5 * max(limit, float(np.nan_to_num(np.hypot(*free))))
         extent = min(extent, 0.95 * length)
@@ -280,18 +489,6 @@ def plot_energy_landscape(
     contour = ax.contourf(x, y, energy, levels=levels, cmap="viridis")
     contour.set_gid("landscape")
     ax.figure.colorbar(contour, ax=ax, label="energy [N mm]")
-    best = np.unravel_index(np.nanargmin(energy), energy.shape)
-    (minimum,) = ax.plot(
-        x[best],
-        y[best],
-        marker="*",
-        markersize=12,
-        color="white",
-        markeredgecolor="black",
-        linestyle="none",
-        label="grid minimum",
-    )
-    minimum.set_gid("minimum")
     angles = np.linspace(0.0, 2.0 * np.pi, 181)
     (circle,) = ax.plot(
         limit * np.cos(angles),
@@ -301,10 +498,43 @@ def plot_energy_landscape(
         label="collision limit (Eq. 3)",
     )
     circle.set_gid("limit")
+    if np.all(np.isfinite(free)):
+        beyond = float(np.hypot(*free)) > limit
+        (minimum,) = ax.plot(
+            *free,
+            marker="*",
+            markersize=13,
+            markerfacecolor="none" if beyond else "white",
+            markeredgecolor="white" if beyond else "black",
+            linestyle="none",
+            label="free minimum, beyond the limit (no pose)" if beyond else "free minimum",
+        )
+        minimum.set_gid("minimum")
+    paper_tip = np.asarray(single.forward(ring, length).position[:2])
+    exact_tip = np.asarray(single.forward(ring, length, workspace="exact").position[:2])
+    for tip, marker, name in (
+        (paper_tip, "o", "equilibrium, paper (projected)"),
+        (exact_tip, "D", "equilibrium, exact (lowest on the limit)"),
+    ):
+        (point,) = ax.plot(
+            *tip,
+            marker=marker,
+            markersize=7 if marker == "o" else 5,
+            markerfacecolor="tab:red" if marker == "o" else "none",
+            markeredgecolor="tab:red" if marker == "o" else "yellow",
+            linestyle="none",
+            label=name,
+        )
+        point.set_gid("equilibrium")
     if path_lengths is not None:
         tips = np.asarray(single.forward(ring, np.asarray(path_lengths, dtype=float)).position)
         (path,) = ax.plot(
-            tips[:, 0], tips[:, 1], color="tab:red", linewidth=1.5, label="equilibrium path"
+            tips[:, 0],
+            tips[:, 1],
+            color="tab:red",
+            linewidth=1.0,
+            alpha=0.6,
+            label="tip path of the contraction (other lengths)",
         )
         path.set_gid("path")
     ax.set_xlim(-extent, extent)
@@ -312,9 +542,100 @@ def plot_energy_landscape(
     ax.set_aspect("equal")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
-    ax.set_title(f"segment {segment + 1} energy at d = {length:g} mm")
-    ax.legend(loc="upper right", fontsize="small")
+    ax.set_title(f"segment {segment + 1}: energy at d = {length:g} mm")
+    ax.legend(loc="upper right", fontsize="x-small")
     return ax
+
+
+def _free_minimum(single: Arm, ring: np.ndarray, length: ArrayLike) -> np.ndarray:
+    """The tip ``(..., 2)`` of the energy's free minimum at each length (no plate limit), NaN
+    where the closed form has no pose."""
+    lengths = np.atleast_1d(np.asarray(length, dtype=float))
+    out = np.full((lengths.size, 2), np.nan)
+    for index, d in enumerate(lengths):
+        try:
+            out[index] = single.forward(ring, d, workspace="none").position[:2]
+        except ValueError:  # no pose without plates: no free minimum to show
+            pass
+    return out.reshape(np.shape(length) + (2,))
+
+
+def _trajectory_slice(
+    ax: Any,
+    arm: Arm,
+    single: Arm,
+    ring: np.ndarray,
+    segment: int,
+    sweep: np.ndarray,
+    extent: Optional[float],
+    resolution: int,
+    levels: int,
+) -> None:
+    """The paper's Fig. 3b: the landscape on the vertical plane of the bend."""
+    paper = np.asarray(single.forward(ring, sweep).position)
+    exact = np.asarray(single.forward(ring, sweep, workspace="exact").position)
+    direction = _bend_direction(paper)
+    free = _free_minimum(single, ring, sweep) @ direction
+    limits = sweep**2 / (2.0 * float(single.plate_radius[0]))
+    if extent is None:
+        offsets_seen = np.concatenate(
+            [np.abs(free[np.isfinite(free)]), np.abs(paper[:, :2] @ direction)]
+        )
+        extent = 2.0 * float(offsets_seen.max(initial=0.0)) or float(limits.max())
+        extent = min(extent, 0.95 * float(sweep.min()))
+    lengths = np.linspace(float(sweep.min()), float(sweep.max()), resolution)
+    offsets = np.linspace(-extent, extent, resolution)
+    d, r = np.meshgrid(lengths, offsets, indexing="ij")
+    energy = np.asarray(arm.energy_landscape(ring, segment, d, r * direction[0], r * direction[1]))
+    height = np.sqrt(np.maximum(d**2 - r**2, 0.0))
+    # The axial compression dominates the energy (it grows as (l0 - d)^2): levels at equal
+    # shares of the plotted values keep the sideways valley the path follows visible.
+    shares = np.unique(np.nanpercentile(energy, np.linspace(0.0, 100.0, levels + 1)))
+    contour = ax.contourf(r, height, energy, levels=shares, cmap="viridis")
+    contour.set_gid("landscape")
+    ax.figure.colorbar(contour, ax=ax, label="energy [N mm] (levels at equal shares)")
+    for side in (1.0, -1.0):
+        edge = side * np.minimum(limits, sweep)
+        (line,) = ax.plot(
+            edge,
+            np.sqrt(np.maximum(sweep**2 - edge**2, 0.0)),
+            "w--",
+            linewidth=1.0,
+            label="collision limit (Eq. 3)" if side > 0 else None,
+        )
+        line.set_gid("limit")
+    (lowest,) = ax.plot(
+        free,
+        np.sqrt(np.maximum(sweep**2 - free**2, 0.0)),
+        color="white",
+        linestyle=":",
+        linewidth=1.5,
+        label="lowest energy at each length (no limit)",
+    )
+    lowest.set_gid("minimum")
+    for tips, style, name in (
+        (paper, dict(color="tab:red", linewidth=2.0), "equilibrium path, paper"),
+        (
+            exact,
+            dict(color="yellow", linewidth=1.2, linestyle=(0, (4, 3))),
+            "equilibrium path, exact",
+        ),
+    ):
+        same = np.max(np.linalg.norm(tips - paper, axis=1)) if tips is exact else None
+        if same is not None and same <= _COINCIDE * extent:
+            name += f" (= paper here, at most {same:.2g} mm apart)"
+        (path,) = ax.plot(tips[:, :2] @ direction, tips[:, 2], label=name, **style)
+        path.set_gid("path")
+    azimuth = float(np.degrees(np.arctan2(direction[1], direction[0])))
+    ax.set_xlabel(f"offset towards azimuth {azimuth:.0f} deg [mm]")
+    ax.set_ylabel("z [mm]")
+    ax.set_xlim(-extent, extent)
+    low = float(np.min(np.concatenate([paper[:, 2], exact[:, 2]])))
+    ax.set_ylim(
+        low - 0.05 * (float(sweep.max()) - low), float(np.sqrt(sweep.max() ** 2 - extent**2))
+    )
+    ax.set_title(f"segment {segment + 1}: energy on the plane of its path")
+    ax.legend(loc="lower left", fontsize="x-small")
 
 
 def plot_stiffness_history(result: ControlResult, ax: Any = None, *, segment: int = 0) -> Any:

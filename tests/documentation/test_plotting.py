@@ -54,26 +54,154 @@ def test_plot_trajectory_follows_the_pose_and_reports_rmse():
     np.testing.assert_allclose(line.get_ydata(), model[:, 2])
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert any(f"RMSE {np.sqrt(3 * 0.01):.3f} mm" in label for label in labels)
-    with pytest.raises(ValueError, match="view"):
+    with pytest.raises(stiffarm.StiffarmError, match="view"):
         plotting.plot_trajectory(arm, paper.FIG3_STIFFNESS, sweep, view="side")
 
 
-def test_energy_landscape_minimum_sits_at_the_closed_form_tip():
+def test_energy_landscape_marks_its_own_minimum_and_the_equilibria():
     arm = paper.hardware_segment()
+    k = paper.FIG3_STIFFNESS
     ax = plotting.plot_energy_landscape(
-        arm, paper.FIG3_STIFFNESS, 20.0, resolution=301, path_lengths=np.linspace(31, 11, 21)
+        arm, k, 20.0, resolution=301, path_lengths=np.linspace(31, 11, 21)
     )
     (minimum,) = _by_gid(ax, "minimum")
-    grid_min = np.array([minimum.get_xdata()[0], minimum.get_ydata()[0]])
-    free = arm.forward(paper.FIG3_STIFFNESS, 20.0, workspace="none").position[:2]
-    extent = ax.get_xlim()[1]
-    cell = 2 * extent / 300
-    assert np.all(np.abs(grid_min - free) <= cell)
+    marked = np.array([minimum.get_xdata()[0], minimum.get_ydata()[0]])
+    # The star is the lowest point of the plotted landscape itself (Eq. 13 on a fine grid
+    # around it never goes lower), and at 20 mm it lies inside the limit: a filled star.
+    around = marked[:, None] + np.linspace(-0.05, 0.05, 41)[None, :]
+    x, y = np.meshgrid(*around)
+    lowest = arm.energy_landscape(k, 0, 20.0, *marked)
+    assert lowest <= np.min(arm.energy_landscape(k, 0, 20.0, x, y)) + 1e-9
+    assert minimum.get_markerfacecolor() != "none" and "beyond" not in minimum.get_label()
     (path,) = _by_gid(ax, "path")
-    tips = arm.forward(paper.FIG3_STIFFNESS, np.linspace(31, 11, 21)).position
+    tips = arm.forward(k, np.linspace(31, 11, 21)).position
     np.testing.assert_allclose(path.get_xdata(), tips[:, 0])
     (limit,) = _by_gid(ax, "limit")
     np.testing.assert_allclose(np.hypot(limit.get_xdata(), limit.get_ydata()), 400 / 126)
+
+
+def test_a_free_minimum_beyond_the_limit_is_hollow_and_the_equilibrium_is_on_it():
+    # Issue 19: the star read as the equilibrium where it lies beyond the plate limit.
+    arm = paper.hardware_segment()
+    ax = plotting.plot_energy_landscape(arm, paper.FIG3_STIFFNESS, 14.0)
+    (minimum,) = _by_gid(ax, "minimum")
+    limit = 14.0**2 / (2 * 63.0)
+    assert np.hypot(minimum.get_xdata()[0], minimum.get_ydata()[0]) > limit
+    assert minimum.get_markerfacecolor() == "none" and "no pose" in minimum.get_label()
+    paper_tip, exact_tip = _by_gid(ax, "equilibrium")
+    for marker in (paper_tip, exact_tip):
+        radius = np.hypot(marker.get_xdata()[0], marker.get_ydata()[0])
+        assert radius == pytest.approx(limit, rel=1e-9)  # both on the collision circle
+    exact = arm.forward(paper.FIG3_STIFFNESS, 14.0, workspace="exact").position
+    assert exact_tip.get_xdata()[0] == pytest.approx(exact[0], abs=1e-12)
+
+
+def test_the_trajectory_slice_contains_the_path():
+    arm = paper.hardware_segment()
+    sweep = np.linspace(31, 11, 41)
+    ax = plotting.plot_energy_landscape(
+        arm, paper.FIG3_STIFFNESS, 11.0, path_lengths=sweep, plane="trajectory"
+    )
+    paper_path, exact_path = _by_gid(ax, "path")
+    tips = arm.forward(paper.FIG3_STIFFNESS, sweep).position
+    lean = tips[np.argmax(np.hypot(tips[:, 0], tips[:, 1])), :2]
+    direction = lean / np.linalg.norm(lean)
+    np.testing.assert_allclose(paper_path.get_xdata(), tips[:, :2] @ direction, atol=1e-12)
+    np.testing.assert_allclose(paper_path.get_ydata(), tips[:, 2])
+    # The paper's path is a plane curve: the slice holds all of it (no sideways residue).
+    sideways = tips[:, :2] @ np.array([-direction[1], direction[0]])
+    assert np.max(np.abs(sideways)) < 1e-9
+    assert "= paper here" in exact_path.get_label()
+    with pytest.raises(stiffarm.StiffarmError, match="plane"):
+        plotting.plot_energy_landscape(arm, paper.FIG3_STIFFNESS, 11.0, plane="diagonal")
+
+
+def test_plates_can_be_outlined_or_left_out():
+    arm = paper.hardware_arm()
+    k = paper.TABLE1["II"]
+    full = plotting.plot_arm(arm, k, 60.0)
+    outline = plotting.plot_arm(arm, k, 60.0, plates="outline")
+    none = plotting.plot_arm(arm, k, 60.0, plates="none")
+    assert len([c for c in full.collections if c.get_gid() == "plate"]) == 4
+    assert len([c for c in outline.collections if c.get_gid() == "plate"]) == 0
+    assert len([line for line in outline.lines if line.get_gid() == "plate"]) == 4
+    assert _by_gid(none, "plate") == [] and len(_by_gid(none, "spring")) == 18
+    with pytest.raises(stiffarm.StiffarmError, match="plates"):
+        plotting.plot_arm(arm, k, 60.0, plates="glass")
+
+
+def test_an_exaggerated_bend_is_scaled_and_labelled():
+    arm = paper.hardware_segment()
+    k = paper.FIG3_STIFFNESS
+    true = plotting.plot_arm(arm, k, 20.0)
+    tip = arm.forward(k, 20.0).position
+    drawn = np.asarray(_by_gid(true, "tip")[0]._offsets3d).ravel()
+    np.testing.assert_allclose(drawn, tip, atol=1e-12)
+    assert not [t for t in true.texts if t.get_gid() == "exaggeration"]
+    big = plotting.plot_arm(arm, k, 20.0, exaggerate=4)
+    drawn = np.asarray(_by_gid(big, "tip")[0]._offsets3d).ravel()
+    # One thin-plate segment: the tip is its chord, sideways four times as far, same height.
+    np.testing.assert_allclose(drawn[:2], 4 * tip[:2], atol=1e-12)
+    assert drawn[2] == pytest.approx(tip[2], abs=1e-12)
+    (note,) = [t for t in big.texts if t.get_gid() == "exaggeration"]
+    assert "x4" in note.get_text()
+    # In the pose the top plate tilts by twice the chord's inclination (Eq. 32-33); drawn
+    # exaggerated it tilts by twice the drawn chord's, its springs' ends still on a circle of
+    # R = 25 mm around the drawn tip.
+    tilt = np.arccos(arm.frames(k, 20.0)[1][2, 2])
+    assert tilt == pytest.approx(2 * np.arctan2(np.hypot(*tip[:2]), tip[2]), rel=1e-9)
+    ends = np.array([np.array(line.get_data_3d())[:, 1] for line in _by_gid(big, "spring")])
+    np.testing.assert_allclose(np.linalg.norm(ends - drawn, axis=1), 25.0, rtol=1e-9)
+    normal = np.linalg.svd(ends - drawn)[2][-1]
+    drawn_tilt = np.arccos(abs(normal[2]))
+    assert drawn_tilt == pytest.approx(2 * np.arctan2(np.hypot(*drawn[:2]), drawn[2]), rel=1e-9)
+    for bad in (0.5, np.nan, [2, 3]):
+        with pytest.raises(stiffarm.StiffarmError, match="exaggerate"):
+            plotting.plot_arm(arm, k, 20.0, exaggerate=bad)
+
+
+def test_the_view_turns_to_see_the_bend_side_on():
+    arm = paper.hardware_arm()
+    k = paper.TABLE1["II"]
+    ax = plotting.plot_arm(arm, k, 40.0)
+    tip = arm.forward(k, 40.0).position
+    assert ax.azim == pytest.approx(np.degrees(np.arctan2(tip[1], tip[0])) - 90.0)
+    fixed = plotting.plot_arm(arm, k, 40.0, view=(30.0, 10.0))
+    assert (fixed.elev, fixed.azim) == (30.0, 10.0)
+
+
+def test_coinciding_paths_are_drawn_apart_and_say_so():
+    arm = paper.hardware_segment()
+    sweep = np.linspace(31, 11, 41)
+    k = paper.FIG3_STIFFNESS
+    ax = plotting.plot_trajectory(arm, k, sweep, view="bend", label="paper")
+    plotting.plot_trajectory(arm, k, sweep, ax, view="bend", workspace="exact", label="exact")
+    first, second = _by_gid(ax, "trajectory")
+    apart = np.max(
+        np.linalg.norm(
+            arm.forward(k, sweep).position - arm.forward(k, sweep, workspace="exact").position,
+            axis=1,
+        )
+    )
+    assert first.get_linestyle() == "-" and second.get_linestyle() == "--"
+    assert second.get_label() == f"exact (= paper here, at most {apart:.2g} mm apart)"
+    # A path far from the first keeps its own style and label.
+    other = plotting.plot_trajectory(arm, np.ones(6), sweep, ax, view="bend", label="uniform")
+    third = _by_gid(other, "trajectory")[2]
+    assert third.get_linestyle() == "-" and third.get_label() == "uniform"
+
+
+def test_the_bend_view_is_the_plane_of_the_lean():
+    arm = paper.hardware_arm()
+    k = paper.TABLE1["II"]
+    sweep = np.linspace(93, 28, 31)
+    ax = plotting.plot_trajectory(arm, k, sweep, view="bend")
+    (line,) = _by_gid(ax, "trajectory")
+    tips = arm.forward(k, sweep).position
+    lean = tips[np.argmax(np.hypot(tips[:, 0], tips[:, 1])), :2]
+    np.testing.assert_allclose(line.get_xdata(), tips[:, :2] @ (lean / np.linalg.norm(lean)))
+    np.testing.assert_allclose(line.get_ydata(), tips[:, 2])
+    assert "azimuth" in ax.get_xlabel()
 
 
 def test_stiffness_history_and_error_plots_show_the_run():
@@ -136,3 +264,11 @@ def test_a_payload_sweep_needs_gravity():
     arm = stiffarm.Arm(1, plate_radius=63.0)
     with pytest.raises(stiffarm.StiffarmError, match="gravity"):
         plotting.plot_payload_sweep(arm, np.ones(6), 20.0, [0.0, 0.1], gravity=(0.0, 0.0, 0.0))
+
+
+def test_titles_print_numbers_for_people():
+    # Issue 19: Fig. 5's titles printed "[np.float64(0.9), ...]".
+    from stiffarm._reproduce import _vector
+
+    assert _vector(paper.FIG5_GOAL) == "[0.9, 0.3, 4.5]"
+    assert _vector(np.array([1e-7, 2.5])) == "[1e-07, 2.5]"
