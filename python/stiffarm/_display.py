@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import html
 import math
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterable, List, Sequence, Tuple
 
 import numpy as np
 
@@ -132,22 +132,17 @@ def _describe_array(array: np.ndarray, units: str) -> str:
     return text
 
 
-def _unit(name: str, units: Optional[Dict[str, str]]) -> str:
-    return (units or {}).get(name, UNITS.get(name, ""))
-
-
 def text(
     kind: str,
     headline: str,
     fields: Iterable[Tuple[str, Any]],
-    units: Optional[Dict[str, str]] = None,
 ) -> str:
     """``kind(headline)`` and one indented line per field: its summary and unit."""
     rows = list(fields)
     width = max((len(name) for name, _ in rows), default=0)
     lines = [f"{kind}({headline})" if headline else f"{kind}()"]
     for name, value in rows:
-        lines.append(f"  {name.ljust(width)}  {describe(value, _unit(name, units))}")
+        lines.append(f"  {name.ljust(width)}  {describe(value, UNITS.get(name, ''))}")
     return "\n".join(lines)
 
 
@@ -155,7 +150,6 @@ def html_table(
     kind: str,
     headline: str,
     fields: Iterable[Tuple[str, Any]],
-    units: Optional[Dict[str, str]] = None,
 ) -> str:
     """The same as :func:`text`, as an HTML table for Jupyter."""
     cells = "".join(
@@ -165,7 +159,7 @@ def html_table(
             for cell in (
                 f"<code>{html.escape(name)}</code>",
                 html.escape(describe(value)),
-                html.escape(_unit(name, units)),
+                html.escape(UNITS.get(name, "")),
             )
         )
         + "</tr>"

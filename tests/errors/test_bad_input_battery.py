@@ -1,5 +1,6 @@
-"""The bad-input battery: one case per row of the README's table ("Bad input"). Each raises a
-ValueError (or the documented subclass) naming the argument and the allowed range."""
+"""The bad-input battery: one case per row of the documentation's table ("Bad input", in
+docs/pages/errors.md). Each raises a ValueError (or the documented subclass) naming the
+argument and the allowed range."""
 
 import pathlib
 import re
@@ -294,9 +295,9 @@ def test_bad_input_raises_a_clear_error(label, call, error, pattern):
     assert re.search(pattern, str(info.value)), str(info.value)
 
 
-def test_the_readme_table_lists_exactly_these_cases():
-    readme = (pathlib.Path(__file__).resolve().parents[2] / "README.md").read_text()
-    section = readme.split("### Bad input")[1].split("\n## ")[0]
+def test_the_documented_table_lists_exactly_these_cases():
+    page = pathlib.Path(__file__).resolve().parents[2] / "docs" / "pages" / "errors.md"
+    section = page.read_text().split("## Bad input")[1].split("\n## ")[0]
     rows = [
         line.split("|")[1].strip()
         for line in section.splitlines()
