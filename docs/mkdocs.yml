@@ -1,6 +1,7 @@
 # The documentation site: `mkdocs build --strict -f docs/mkdocs.yml` (CI builds it with
-# warnings as errors). Pages are Markdown in docs/pages, readable on GitHub as they are; the API
-# reference comes from the docstrings (mkdocstrings reads python/ and the extension's stubs).
+# warnings as errors). Pages are Markdown in docs/pages, readable on GitHub as they are but for
+# the figures `stiffarm reproduce` draws during the build (docs/hooks.py); the API reference
+# comes from the docstrings (mkdocstrings reads python/ and the extension's stubs).
 site_name: stiffarm
 site_description: Kinematics and stiffness control of segmented tunable-stiffness continuum manipulators
 docs_dir: pages
@@ -27,9 +28,6 @@ plugins:
           paths: [../python]
           options:
             docstring_style: google
-            docstring_options:
-              # "k_min, k_max: ..." documents two parameters in one entry.
-              warn_unknown_params: false
             show_source: false
             show_root_heading: true
             show_root_full_path: false

@@ -64,7 +64,8 @@ class Pose(NamedTuple):
     def _headline(self) -> str:
         text = _display.shape_text(_display.batch_shape(self, _POSE_AXES))
         if self.at_limit is not None and np.any(self.at_limit):
-            text += f", {int(np.sum(self.at_limit))} segment poses at the plate limit"
+            count = int(np.sum(self.at_limit))
+            text += f", {count} segment pose{'' if count == 1 else 's'} at the plate limit"
         return text
 
     def to_dataframe(self):

@@ -31,6 +31,8 @@ _SIGMA_UNITS = {"position": "mm", "orientation": "rad", "force": "N"}
 _SCREEN = 1e-4
 _SCREEN_EVALUATIONS = 60
 _FINISHED = 2
+#: With the sigmas estimated, the fit is repeated this many times with the sigmas rescaled.
+_REFITS = 2
 #: Residuals whose RMS is this many sigmas are warned about.
 _TOO_LARGE = 2.0
 
@@ -723,8 +725,7 @@ def _search(
     best of those is finished in the model asked for."""
     first = {name: block.value.copy() for name, block in model.blocks.items()}
     final = (model.lengths, model.workspace)
-    loaded = model.gravity is not None or any(d.tip_force is not None for d in model.settings)
-    screen = final if loaded or model.arm.spring_law is not None else ("paper", "project")
+    screen = _screening(model)
     candidates = []
     for attempt in range(n_starts):
         for name, value in first.items():
@@ -760,7 +761,18 @@ def _search(
         # along a sloppy valley there would cost 30x as much per step).
         model.registration0, model.marker0 = best_state
         best = _solve(model, best.x, best_start, options)
+        bar.update()
     return best, best_state
+
+
+def _screening(model: Model) -> Tuple[str, str]:
+    """The model the starts are screened in: the paper's closed form where the model has no
+    loads and linear springs (about 30x cheaper than the exact modes at the plate limit, and
+    about as close to the data), the model itself otherwise."""
+    loaded = model.gravity is not None or any(d.tip_force is not None for d in model.settings)
+    if loaded or model.arm.spring_law is not None:
+        return (model.lengths, model.workspace)
+    return ("paper", "project")
 
 
 def calibrate(
@@ -886,13 +898,16 @@ def calibrate(
     guess = "registration" in free_names and "registration" not in start_values
     if guess:
         _check_orientation_order(model)
-    finishes = min(_FINISHED, int(n_starts))
-    with _progress.Bar(show, int(n_starts) + finishes, "calibrate", "fit") as bar:
+    # The starts screened, the best finished (and once more in the model asked for where the
+    # screening model is another), and with estimated sigmas the refits.
+    steps = int(n_starts) + min(_FINISHED, int(n_starts)) + (_REFITS if estimate else 0)
+    steps += int(_screening(model) != (model.lengths, model.workspace))
+    bar = _progress.Bar(show, steps, "calibrate", "fit")
+    with bar:
         best, best_state = _search(model, int(n_starts), rng, guess, options, low, high, bar)
-    model.registration0, model.marker0 = best_state
-    model.set(best.x)
-    if estimate:
-        for _ in range(2):
+        model.registration0, model.marker0 = best_state
+        model.set(best.x)
+        for _ in range(_REFITS if estimate else 0):
             theta = model.theta()
             residual, jac = model.linearise(theta)
             rank = analyse(model, theta, jac).rank
@@ -902,6 +917,7 @@ def calibrate(
                 model.sigma[kind] *= float(np.sqrt(np.mean(rows**2) / dof))
             best = _solve(model, theta, theta, options)
             model.set(best.x)
+            bar.update()
     theta = model.theta()
     residual, jac = model.linearise(theta)
     if np.max(np.abs(residual)) >= PENALTY:

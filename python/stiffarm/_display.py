@@ -207,8 +207,9 @@ def dataframe(
     for name, value in columns:
         if value is None:
             continue
-        array = np.asarray(value).reshape(rows, -1)
         trailing = np.shape(value)[len(batch) :]
+        # The trailing size spelled out: an empty batch has no rows to infer it from.
+        array = np.asarray(value).reshape(rows, math.prod(trailing))
         if not trailing:
             data[name] = array[:, 0]
             continue

@@ -159,20 +159,17 @@ def plot_arm(
             to the plane of the most leaning tip), ``(elevation, azimuth)`` in degrees sets
             it, ``None`` leaves the Axes' view as it is.
     """
-    if plates not in _PLATES:
-        raise invalid("plates", f"got {plates!r}, allowed: {', '.join(map(repr, _PLATES))}")
-    factor = float(exaggerate) if np.ndim(exaggerate) == 0 else float("nan")
-    if not (np.isfinite(factor) and factor >= 1.0):
-        raise invalid("exaggerate", f"got {exaggerate!r}, allowed: a finite factor >= 1")
-    if not (view is None or view == "auto" or (np.shape(view) == (2,))):
-        raise invalid("view", f"got {view!r}, allowed: 'auto', (elevation, azimuth) or None")
+    factor, angles_given = check_drawing(plates, exaggerate, view)
     ax = _axes(ax, True)
+    drawn_before = [a for a in list(ax.lines) + list(ax.collections) if a.get_gid() == "tendon"]
     transforms = np.asarray(
         arm.frames(stiffness, tendon_length, lengths=lengths, workspace=workspace)
     )
     transforms = _exaggerated(arm, transforms.reshape(-1, arm.n_segments + 1, 4, 4), factor)
-    angles = arm.spring_angles  # (n_segments, n_springs)
-    rings = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
+    spring_angles = arm.spring_angles  # (n_segments, n_springs)
+    rings = np.stack(
+        [np.cos(spring_angles), np.sin(spring_angles), np.zeros_like(spring_angles)], axis=-1
+    )
     circle_angles = np.linspace(0.0, 2.0 * np.pi, 73)
     circle = np.stack(
         [np.cos(circle_angles), np.sin(circle_angles), np.zeros_like(circle_angles)], axis=1
@@ -244,8 +241,9 @@ def plot_arm(
                     )
                     arrow.set_gid("frame")
         drawn.append(centres)
-    # Overlays share the Axes: its limits cover everything drawn on it so far.
-    previous = getattr(ax, "_stiffarm_drawn", None)
+    # Overlays share the Axes: its limits cover everything drawn on it so far (since it was
+    # last cleared: then it holds only what this call drew).
+    previous = getattr(ax, "_stiffarm_drawn", None) if len(drawn_before) else None
     points = np.concatenate(drawn + ([previous] if previous is not None else []))
     ax._stiffarm_drawn = points
     _equal_3d(ax, points)
@@ -253,7 +251,7 @@ def plot_arm(
         note = ax.text2D(
             0.98,
             0.98,
-            f"bend drawn x{factor:g}\n(sideways offsets and tilts;\nlengths true)",
+            f"bend drawn x{factor:g}\n(sideways offsets and tilts;\naxial lengths true)",
             transform=ax.transAxes,
             fontsize="small",
             color="0.3",
@@ -261,11 +259,38 @@ def plot_arm(
             verticalalignment="top",
         )
         note.set_gid("exaggeration")
-    if view == "auto":
-        _view_towards_bend(ax, transforms)
+    if angles_given is not None:
+        ax.view_init(elev=angles_given[0], azim=angles_given[1])
     elif view is not None:
-        ax.view_init(elev=float(view[0]), azim=float(view[1]))  # type: ignore[index]
+        _view_towards_bend(ax, transforms)
     return ax
+
+
+def check_drawing(
+    plates: Any, exaggerate: Any, view: Any
+) -> Tuple[float, Optional[Tuple[float, float]]]:
+    """``plot_arm``'s drawing options, validated: the exaggeration factor and the view angles
+    given (``None`` for ``"auto"`` or ``None``)."""
+    if not isinstance(plates, str) or plates not in _PLATES:
+        raise invalid("plates", f"got {plates!r}, allowed: {', '.join(map(repr, _PLATES))}")
+    real = isinstance(exaggerate, (int, float, np.integer, np.floating))
+    if (
+        isinstance(exaggerate, (bool, np.bool_))
+        or not real
+        or not (np.isfinite(exaggerate) and exaggerate >= 1.0)
+    ):
+        raise invalid("exaggerate", f"got {exaggerate!r}, allowed: a finite factor >= 1")
+    if view is None or (isinstance(view, str) and view == "auto"):
+        return float(exaggerate), None
+    try:
+        angles = np.asarray(view, dtype=float)
+    except (TypeError, ValueError):
+        angles = np.array([np.nan])
+    if isinstance(view, str) or angles.shape != (2,) or not np.all(np.isfinite(angles)):
+        raise invalid(
+            "view", f"got {view!r}, allowed: 'auto', (elevation, azimuth) in degrees or None"
+        )
+    return float(exaggerate), (float(angles[0]), float(angles[1]))
 
 
 #: The views of ``plot_trajectory``.
@@ -360,7 +385,9 @@ def plot_trajectory(
     ).reshape(-1, 3)
     direction = None
     if view == "bend":
-        direction = getattr(ax, "_stiffarm_bend", None)
+        # The first path on the Axes (since it was last cleared) sets the plane.
+        drawn_paths = [line for line in ax.get_lines() if line.get_gid() == "trajectory"]
+        direction = getattr(ax, "_stiffarm_bend", None) if drawn_paths else None
         if direction is None:
             direction = ax._stiffarm_bend = _bend_direction(positions)
     drawn = _projected(positions, view, direction)
@@ -476,6 +503,13 @@ def plot_energy_landscape(
             if path_lengths is None
             else np.asarray(path_lengths, dtype=float).reshape(-1)
         )
+        if not (sweep.size > 1 and np.all(np.isfinite(sweep)) and np.ptp(sweep) > 0.0):
+            argument = "length" if path_lengths is None else "path_lengths"
+            raise invalid(
+                argument,
+                "the trajectory slice spans a contraction: at least two distinct finite "
+                "segment lengths (mm), e.g. path_lengths=np.linspace(31, 11, 81)",
+            )
         _trajectory_slice(ax, arm, single, ring, segment, sweep, extent, resolution, levels)
         return ax
     free = _free_minimum(single, ring, length)
@@ -631,9 +665,7 @@ def _trajectory_slice(
     ax.set_ylabel("z [mm]")
     ax.set_xlim(-extent, extent)
     low = float(np.min(np.concatenate([paper[:, 2], exact[:, 2]])))
-    ax.set_ylim(
-        low - 0.05 * (float(sweep.max()) - low), float(np.sqrt(sweep.max() ** 2 - extent**2))
-    )
+    ax.set_ylim(low - 0.05 * (float(sweep.max()) - low), float(sweep.max()))
     ax.set_title(f"segment {segment + 1}: energy on the plane of its path")
     ax.legend(loc="lower left", fontsize="x-small")
 

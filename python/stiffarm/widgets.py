@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 from ._arm import Arm
 from ._arrays import as_float_array, require
 from ._errors import invalid
+from .plotting import check_drawing
 
 __all__ = ["Explorer", "explore"]
 
@@ -80,9 +81,11 @@ class Explorer:
                     value=1.0, min=-1.0, max=1.0, base=10.0, description=name, **style
                 )
         rest = float(np.sum(arm.rest_length))
+        # The range holds the start, so the slider never moves it (ipywidgets clamps).
         self.sliders["tendon_length"] = ipywidgets.FloatSlider(
-            value=self.tendon_length, min=0.2 * rest, max=rest, step=rest / 400,
-            description="tendon [mm]", **style,
+            value=self.tendon_length, min=min(0.2 * rest, self.tendon_length),
+            max=max(rest, self.tendon_length), step=rest / 400, description="tendon [mm]",
+            **style,
         )  # fmt: skip
         self.image = ipywidgets.Image(format="png")
         self.readout = ipywidgets.HTML()
@@ -116,15 +119,12 @@ class Explorer:
             self.readout.value = f"<b>no pose</b>: {html.escape(str(error))}"
             return
         ax = self.figure.axes[0]
-        view = (ax.elev, ax.azim) if getattr(self, "_drawn", False) else "auto"
         ax.cla()
-        if hasattr(ax, "_stiffarm_drawn"):
-            del ax._stiffarm_drawn  # a fresh pose, not an overlay
+        # The image cannot be turned by hand: the view follows the bend as it swings.
         plotting.plot_arm(
-            self.arm, self.stiffness, self.tendon_length, ax, view=view, **self._options,
+            self.arm, self.stiffness, self.tendon_length, ax, view="auto", **self._options,
             **self._draw,
         )  # fmt: skip
-        self._drawn = True
         buffer = io.BytesIO()
         self.figure.savefig(buffer, format="png")
         self.image.value = buffer.getvalue()
@@ -171,7 +171,7 @@ def explore(
         stiffness: the starting ``(n_segments, n_springs)`` N/mm (``(n_springs,)`` for one
             segment).
         tendon_length: the starting tendon length, mm (the slider spans 20-100% of the rest
-            lengths' sum).
+            lengths' sum, widened to hold the start).
         k_min: the spring sliders' lowest stiffness, N/mm (default: a quarter of the
             smallest starting one).
         k_max: their highest (default: twice the largest starting one).
@@ -189,8 +189,12 @@ def explore(
     """
     if not isinstance(arm, Arm):
         raise invalid("arm", f"expected an Arm, got {type(arm).__name__}")
-    if per not in _PER:
+    if not isinstance(per, str) or per not in _PER:
         raise invalid("per", f"got {per!r}, allowed: {', '.join(map(repr, _PER))}")
+    check_drawing(plates, exaggerate, "auto")
+    tendon = as_float_array("tendon_length", tendon_length)
+    if tendon.ndim != 0:
+        raise invalid("tendon_length", f"expected one length in mm, got shape {tendon.shape}")
     ring = as_float_array("stiffness", stiffness)
     shape = (arm.n_segments, arm.n_springs)
     if ring.shape == shape[1:] and arm.n_segments == 1:
@@ -198,15 +202,17 @@ def explore(
     if ring.shape != shape:
         raise invalid("stiffness", f"expected N/mm of shape {shape}, got {ring.shape}")
     # One pose at the start: every input checked by the core before any widget exists.
-    arm.forward(ring, tendon_length, lengths=lengths, workspace=workspace)
+    arm.forward(ring, tendon, lengths=lengths, workspace=workspace)
     low = float(ring.min()) / 4.0 if k_min is None else float(k_min)
     high = float(ring.max()) * 2.0 if k_max is None else float(k_max)
-    if not (np.isfinite(low) and np.isfinite(high) and 0.0 < low < high):
-        raise invalid("k_max", f"got k_min={low!r}, k_max={high!r}, allowed: 0 < k_min < k_max")
+    if not (np.isfinite(low) and low > 0.0):
+        raise invalid("k_min", f"got {low!r}, allowed: a finite stiffness > 0 N/mm")
+    if not (np.isfinite(high) and high > low):
+        raise invalid("k_max", f"got {high!r}, allowed: finite and > k_min = {low:g} N/mm")
     if np.any(ring < low) or np.any(ring > high):
         raise invalid("stiffness", f"the starting ring must lie within [{low:g}, {high:g}] N/mm")
     options = dict(lengths=lengths, workspace=workspace)
     return Explorer(
-        arm, ring, float(tendon_length), low, high, per, options,
+        arm, ring, float(tendon), low, high, per, options,
         dict(plates=plates, exaggerate=exaggerate),
     )  # fmt: skip

@@ -120,6 +120,15 @@ def test_pose_table_has_a_row_per_configuration_and_the_values(results):
     assert table.loc[(1, 2), "z"] == grid.position[1, 2, 2]
 
 
+def test_empty_results_make_empty_tables_with_every_column():
+    arm = paper.hardware_arm()
+    empty = arm.forward(np.ones((0, 3, 6)), 40.0)
+    assert "batch 0" in repr(empty)
+    frame = empty.to_dataframe()
+    full = arm.forward(np.ones((1, 3, 6)), 40.0).to_dataframe()
+    assert len(frame) == 0 and list(frame.columns) == list(full.columns)
+
+
 def test_other_tables(results):
     run = results["ControlResult"]
     frame = run.to_dataframe()

@@ -10,6 +10,15 @@ import stiffarm  # noqa: E402
 from stiffarm import paper, plotting  # noqa: E402
 
 
+@pytest.fixture(autouse=True)
+def _close_figures():
+    # Figures made through pyplot live until closed.
+    yield
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
 def _by_gid(ax, gid):
     artists = list(ax.lines) + list(ax.collections)
     return [a for a in artists if a.get_gid() == gid]
@@ -112,6 +121,13 @@ def test_the_trajectory_slice_contains_the_path():
     sideways = tips[:, :2] @ np.array([-direction[1], direction[0]])
     assert np.max(np.abs(sideways)) < 1e-9
     assert "= paper here" in exact_path.get_label()
+    for lengths in ([20.0], [20.0, 20.0], [np.nan, 20.0]):
+        with pytest.raises(stiffarm.StiffarmError, match="path_lengths"):
+            plotting.plot_energy_landscape(
+                arm, paper.FIG3_STIFFNESS, 11.0, path_lengths=lengths, plane="trajectory"
+            )
+    with pytest.raises(stiffarm.StiffarmError, match="length"):
+        plotting.plot_energy_landscape(arm, paper.FIG3_STIFFNESS, 31.0, plane="trajectory")
     with pytest.raises(stiffarm.StiffarmError, match="plane"):
         plotting.plot_energy_landscape(arm, paper.FIG3_STIFFNESS, 11.0, plane="diagonal")
 
@@ -155,7 +171,8 @@ def test_an_exaggerated_bend_is_scaled_and_labelled():
     normal = np.linalg.svd(ends - drawn)[2][-1]
     drawn_tilt = np.arccos(abs(normal[2]))
     assert drawn_tilt == pytest.approx(2 * np.arctan2(np.hypot(*drawn[:2]), drawn[2]), rel=1e-9)
-    for bad in (0.5, np.nan, [2, 3]):
+    assert "axial lengths true" in note.get_text()  # the spring lengths are not
+    for bad in (0.5, np.nan, [2, 3], True, "2"):
         with pytest.raises(stiffarm.StiffarmError, match="exaggerate"):
             plotting.plot_arm(arm, k, 20.0, exaggerate=bad)
 
@@ -168,6 +185,26 @@ def test_the_view_turns_to_see_the_bend_side_on():
     assert ax.azim == pytest.approx(np.degrees(np.arctan2(tip[1], tip[0])) - 90.0)
     fixed = plotting.plot_arm(arm, k, 40.0, view=(30.0, 10.0))
     assert (fixed.elev, fixed.azim) == (30.0, 10.0)
+    as_array = plotting.plot_arm(arm, k, 40.0, view=np.array([20.0, 30.0]))
+    assert (as_array.elev, as_array.azim) == (20.0, 30.0)
+    for bad in (("a", "b"), (1.0, np.inf), "side", (1.0, 2.0, 3.0)):
+        with pytest.raises(stiffarm.StiffarmError, match="view"):
+            plotting.plot_arm(arm, k, 40.0, view=bad)
+
+
+def test_a_cleared_axes_forgets_earlier_overlays():
+    arm = paper.hardware_arm()
+    k = paper.TABLE1["II"]
+    ax = plotting.plot_arm(arm, k, 93.0)
+    tall = ax.get_zlim()
+    ax.cla()
+    plotting.plot_arm(arm, k, 30.0, ax, plates="none")
+    assert ax.get_zlim()[1] < tall[1]  # the limits fit the new drawing alone
+    paths = plotting.plot_trajectory(arm, k, np.linspace(93, 30, 21), view="bend")
+    paths.cla()
+    plotting.plot_trajectory(arm, np.ones((3, 6)) + np.eye(3, 6), np.linspace(93, 30, 21), paths,
+                             view="bend")  # fmt: skip
+    assert "azimuth" in paths.get_xlabel()
 
 
 def test_coinciding_paths_are_drawn_apart_and_say_so():

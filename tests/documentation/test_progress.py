@@ -61,13 +61,27 @@ def test_a_bar_follows_each_kind_of_long_work(bars):
     boundary = stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, 300, progress=True)
     run = _simulate(progress=True)
     calibrate, sample, directions, simulate = bars
-    # Three starts screened and the two best finished, each a step of the bar.
-    assert (calibrate.desc, calibrate.total, calibrate.n) == ("calibrate", 5, 5) and fit.success
+    # Three starts screened in the paper's closed form, the two best finished there and the
+    # better one once more in the exact model asked for: a step of the bar each.
+    assert (calibrate.desc, calibrate.total, calibrate.n) == ("calibrate", 6, 6) and fit.success
     assert (sample.total, sample.n) == (250_000, 250_000) and len(reach.samples) == 250_000
     assert (directions.total, directions.n) == (300, 300) and len(boundary.angles) == 300
     assert simulate.total == 3.0 and 0 < simulate.n <= run.t[-1]
     assert simulate.postfix.startswith("error ")
     assert all(bar.closed and bar.delay == _progress.DELAY for bar in bars)
+
+
+def test_estimated_sigmas_add_their_refits_to_the_bar(bars):
+    arm = paper.hardware_segment()
+    tendon = np.linspace(30.0, 15.0, 8)
+    position = arm.forward(paper.FIG3_STIFFNESS, tendon, "exact", "exact").position
+    noisy = position + np.random.default_rng(1).normal(0.0, 0.05, position.shape)
+    data = stiffarm.Measurements(tendon, position=noisy)
+    stiffarm.calibrate(arm, data, 0.3, 3.0, sigma=None, n_starts=1, seed=0, progress=True)
+    (bar,) = bars
+    # The one start (a step, though one start needs no screening fit), its fit in the closed
+    # form, its finish in the exact model, then the two refits with rescaled sigmas.
+    assert (bar.total, bar.n) == (5, 5) and bar.closed
 
 
 def test_progress_false_makes_no_bar_and_the_results_are_the_same(bars):

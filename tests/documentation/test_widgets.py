@@ -65,14 +65,34 @@ def test_a_setting_without_a_pose_is_reported_and_the_view_kept():
     assert explorer.image.value == image
 
 
+def test_the_start_is_kept_whatever_the_slider_range():
+    # A slack tendon beyond the rest lengths' sum: the slider widens instead of clamping it.
+    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 100.0)
+    assert explorer.tendon_length == 100.0 == explorer.sliders["tendon_length"].value
+
+
+def test_the_view_follows_the_bend():
+    arm = paper.hardware_arm()
+    explorer = explore(arm, paper.TABLE1["II"], 60.0)
+    explorer.sliders["k[0,0]"].value = 0.2  # the base ring's soft side moves to +x's spring
+    tip = arm.forward(explorer.stiffness, 60.0).position
+    azimuth = np.degrees(np.arctan2(tip[1], tip[0])) - 90.0
+    assert explorer.figure.axes[0].azim == pytest.approx(azimuth)
+
+
 def test_bad_arguments_are_named():
     arm = paper.hardware_arm()
     for kwargs, name in (
         (dict(per="plate"), "per"),
         (dict(k_min=2.0, k_max=1.0), "k_max"),
         (dict(k_min=1.0, k_max=1.2), "stiffness"),
+        (dict(k_min=0.0), "k_min"),
+        (dict(exaggerate=True), "exaggerate"),
+        (dict(plates="glass"), "plates"),
     ):
         with pytest.raises(stiffarm.StiffarmError, match=name):
             explore(arm, paper.TABLE1["II"], 60.0, **kwargs)
     with pytest.raises(stiffarm.StiffarmError, match="stiffness"):
         explore(arm, np.ones(6), 60.0)
+    with pytest.raises(stiffarm.StiffarmError, match="one length"):
+        explore(arm, paper.TABLE1["II"], np.array([60.0, 50.0]))
