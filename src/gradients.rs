@@ -268,6 +268,65 @@ impl ArmGeometry {
         (margins, rows)
     }
 
+    /// The total derivative of every segment's `M` (Eq. 19) at equilibrium with respect to its
+    /// own ring, `dM_i/dk_{i,w}`, written row-major `n_segments x 2 x n_springs x n_springs`
+    /// (segment, row of `M`, its column `v`, the spring `w` moved), mm per N/mm. The pose is
+    /// left in `pose`.
+    ///
+    /// Column `v` of `M` is `e_v (e_v . xi + c(d))` with `xi = d s` and
+    /// `c(d) = d (l0 - d) / (2R)`; moving `k_w` moves the bending at a fixed length
+    /// (`ds/dk_w`, the slide along the limit where it is active) and the segment's length
+    /// (`dd/dk_w`, through Eq. 18 or the exact axial balance; the other rings and the tendon
+    /// held), so `dM_v/dk_w = e_v (e_v . (d ds/dk_w + (s + d ds/dd) dd/dk_w) + c'(d) dd/dk_w)`
+    /// with `c'(d) = (l0 - 2d) / (2R)`. A closed segment is pinned: zero.
+    pub fn control_matrix_derivative(
+        &self,
+        stiffness: &[f64],
+        tendon_length: f64,
+        options: ForwardOptions,
+        pose: &mut ArmPose,
+        work: &mut PositionJacobian,
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.require_linear_law("control_matrix_derivative")?;
+        self.forward(stiffness, tendon_length, options, pose)?;
+        let scratch = &mut work.scratch;
+        self.segment_responses(stiffness, options.workspace(), pose, scratch);
+        self.length_and_force_derivatives(
+            pose,
+            options.lengths(),
+            scratch,
+            &mut work.force_by_stiffness,
+        );
+        let (n, m) = (self.n_segments(), self.n_springs());
+        for (i, block) in out.chunks_exact_mut(2 * m * m).enumerate() {
+            let segment = &pose.segments[i];
+            if segment.length <= 0.0 {
+                block.fill(0.0);
+                continue;
+            }
+            let geometry = &self.segments()[i];
+            let d = segment.length;
+            let scale_slope = (geometry.rest_length - 2.0 * d) / (2.0 * geometry.spring_radius);
+            let xi_by_length = segment.s + d * scratch.bending_by_length[i];
+            let own_length = scratch.lengths_by_stiffness[i * n + i];
+            let directions = self.directions(i);
+            for w in 0..m {
+                let column = i * m + w;
+                let length_by_spring = own_length * scratch.axial_by_stiffness[column];
+                let xi_by_spring =
+                    d * scratch.bending_by_stiffness[column] + xi_by_length * length_by_spring;
+                for (v, &[ex, ey]) in directions.iter().enumerate() {
+                    let weight =
+                        ex * xi_by_spring.x + ey * xi_by_spring.y + scale_slope * length_by_spring;
+                    block[v * m + w] = ex * weight;
+                    block[m * m + v * m + w] = ey * weight;
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Working memory for [`ArmGeometry::jacobian`].
     pub fn new_jacobian_scratch(&self) -> JacobianScratch {
         let n = self.n_segments();
@@ -943,6 +1002,113 @@ mod tests {
         arm.forward(&k, 31.0, options, &mut pose).unwrap();
         control_matrix(geometry, arm.directions(0), &pose.segments[0], &mut m);
         assert!(m.iter().all(|&v| v == 0.0));
+    }
+
+    /// Every segment's `M` (Eq. 19) at the pose of `(k, l)`, row-major `n x 2 x m`.
+    fn control_matrices(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> Vec<f64> {
+        let (n, m) = (arm.n_segments(), arm.n_springs());
+        let mut pose = arm.new_pose();
+        arm.forward(k, l, options, &mut pose).unwrap();
+        let mut out = vec![0.0; n * 2 * m];
+        for (i, block) in out.chunks_exact_mut(2 * m).enumerate() {
+            control_matrix(
+                &arm.segments()[i],
+                arm.directions(i),
+                &pose.segments[i],
+                block,
+            );
+        }
+        out
+    }
+
+    #[test]
+    fn control_matrix_derivative_matches_central_differences_free_and_at_the_limit() {
+        let modes = [
+            (LengthModel::Paper, Workspace::Project),
+            (LengthModel::Paper, Workspace::None),
+            (LengthModel::Paper, Workspace::Exact),
+            (LengthModel::Exact, Workspace::None),
+            (LengthModel::Exact, Workspace::Exact),
+        ];
+        for (lengths, workspace) in modes {
+            let mut rng = Lcg(23);
+            let options = ForwardOptions::new(lengths, workspace).unwrap();
+            let (mut free, mut limited) = (0, 0);
+            for trial in 0..120 {
+                let (arm, k, tendon) = random_arm(&mut rng, trial, (1.0, 6.0));
+                let (n, m) = (arm.n_segments(), arm.n_springs());
+                let mut pose = arm.new_pose();
+                let mut work = arm.new_position_jacobian();
+                let mut derivative = vec![0.0; n * 2 * m * m];
+                if arm
+                    .control_matrix_derivative(
+                        &k,
+                        tendon,
+                        options,
+                        &mut pose,
+                        &mut work,
+                        &mut derivative,
+                    )
+                    .is_err()
+                    || pose
+                        .segments
+                        .iter()
+                        .any(|s| s.s.norm() > 0.95 || s.length <= 1e-6)
+                {
+                    continue;
+                }
+                let near_kink = pose.segments.iter().zip(arm.segments()).any(|(s, g)| {
+                    let limit = g.max_inclination_sine(s.length);
+                    s.at_limit != (s.s.norm() >= limit * (1.0 - 1e-9))
+                        || (!s.at_limit && s.s.norm() > limit * 0.999)
+                });
+                if near_kink {
+                    continue;
+                }
+                for i in 0..n {
+                    for w in 0..m {
+                        let column = i * m + w;
+                        let h = 1e-6 * k[column];
+                        let (mut up, mut down) = (k.clone(), k.clone());
+                        up[column] += h;
+                        down[column] -= h;
+                        let (hi, lo) = (
+                            control_matrices(&arm, &up, tendon, options),
+                            control_matrices(&arm, &down, tendon, options),
+                        );
+                        let block = i * 2 * m;
+                        let scale = hi[block..block + 2 * m]
+                            .iter()
+                            .fold(1e-3, |a: f64, x| a.max(x.abs()))
+                            / k[column];
+                        for row in 0..2 {
+                            for v in 0..m {
+                                let at = block + row * m + v;
+                                let numeric = (hi[at] - lo[at]) / (2.0 * h);
+                                let analytic = derivative[i * 2 * m * m + row * m * m + v * m + w];
+                                assert!(
+                                    (analytic - numeric).abs() <= 1e-6 * scale,
+                                    "{lengths:?} {workspace:?} trial {trial}: segment {i} \
+                                     row {row} column {v} spring {w}: {analytic} vs {numeric}"
+                                );
+                            }
+                        }
+                    }
+                }
+                if pose.segments.iter().any(|s| s.at_limit) {
+                    limited += 1;
+                } else {
+                    free += 1;
+                }
+            }
+            assert!(free >= 5, "{lengths:?} {workspace:?}: free {free}");
+            if workspace != Workspace::None {
+                assert!(
+                    limited >= 5,
+                    "{lengths:?} {workspace:?}: at the limit {limited}"
+                );
+            }
+        }
     }
 
     #[test]

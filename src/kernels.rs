@@ -10,7 +10,9 @@ use crate::batch::{run_rows, ChunkInputs, ChunkOutputs, InputRow, Kernel, Output
 use crate::closed_form_lanes::{forward_lanes, ClosedForm, LanePoses};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
-use crate::gradients::{bending_derivatives, control_matrix, JacobianOut, JacobianScratch};
+use crate::gradients::{
+    bending_derivatives, control_matrix, JacobianOut, JacobianScratch, PositionJacobian,
+};
 use crate::inverse::{reach_along, SpringBounds};
 use crate::lanes::{with_vector_units, F64x4, Mask4, LANES};
 use crate::law::SpringLaw;
@@ -60,6 +62,12 @@ impl ForArm for ArmPose {
 impl ForArm for (ArmPose, Vec<Vector2<f64>>) {
     fn for_arm(arm: &ArmGeometry) -> Self {
         (arm.new_pose(), vec![Vector2::zeros(); arm.n_springs()])
+    }
+}
+
+impl ForArm for (ArmPose, PositionJacobian) {
+    fn for_arm(arm: &ArmGeometry) -> Self {
+        (arm.new_pose(), arm.new_position_jacobian())
     }
 }
 
@@ -595,6 +603,35 @@ impl Quantity for ControlMatrix {
             );
         }
         Ok(())
+    }
+}
+
+/// `control_matrix_derivative`: `dM_i/dk_{i,w}`, the total derivative of every segment's `M`
+/// (Eq. 19) at equilibrium in its own ring, through its bending and its length,
+/// `(n, 2, m, m)` ([`ArmGeometry::control_matrix_derivative`]).
+pub(crate) struct ControlMatrixDerivative;
+
+declare_outputs!(ControlMatrixDerivative, |arm| {
+    DERIVATIVE: real "dM_dK" [arm.n_segments(), 2, arm.n_springs(), arm.n_springs()],
+});
+
+impl Quantity for ControlMatrixDerivative {
+    type Scratch = (ArmPose, PositionJacobian);
+
+    fn compute(
+        &self,
+        at: &At<'_>,
+        (pose, work): &mut Self::Scratch,
+        out: &mut Row<'_, '_>,
+    ) -> Result<()> {
+        at.arm.control_matrix_derivative(
+            at.stiffness,
+            at.tendon_length,
+            at.options,
+            pose,
+            work,
+            out.get(Self::DERIVATIVE),
+        )
     }
 }
 

@@ -694,6 +694,31 @@ class Arm:
         """
         return self._evaluate("control_matrix", stiffness, tendon_length, lengths, workspace)["M"]
 
+    def control_matrix_derivative(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
+    ) -> np.ndarray:
+        """``dM/dK``: the total derivative of every segment's control matrix ``M`` (Eq. 19) at
+        equilibrium with respect to its own ring's stiffnesses.
+
+        ``[..., i, r, v, w]`` is ``d M_i[r, v] / d k_{i,w}``: moving spring ``w`` of segment
+        ``i`` (the other rings and the tendon length held) moves that segment's bending ``xi``
+        (at its length, and along the plate limit where it holds it) and its length ``d``
+        (through Eq. 18, or the exact axial balance), and both move ``M``: column ``v`` is
+        ``e_v (e_v . xi + c(d))``, ``c = d (l0 - d) / (2R)``. Analytic (the Rust core), in
+        every mode; checked against central differences of :meth:`control_matrix`. Units:
+        mm per N/mm. Arguments as in :meth:`forward`; zero for a segment closed by the tendon.
+
+        Returns:
+            ``(..., n_segments, 2, n_springs, n_springs)``.
+        """
+        return self._evaluate(
+            "control_matrix_derivative", stiffness, tendon_length, lengths, workspace
+        )["dM_dK"]
+
     def tip_sensitivity(
         self,
         stiffness: ArrayLike,

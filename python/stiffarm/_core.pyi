@@ -30,6 +30,7 @@ _Quantity = Literal[
     "frames",
     "equilibrium_matrices",
     "control_matrix",
+    "control_matrix_derivative",
     "tip_sensitivity",
     "jacobian",
     "stability",

@@ -293,7 +293,12 @@ def _local_bending(arm, stiffness, tendon, mode):
 def test_gradient_functions_validate_like_forward(table1_arm):
     bad = TABLE1["I"].copy()
     bad[1, 1] = -1.0
-    for function in (table1_arm.jacobian, table1_arm.control_matrix, table1_arm.tip_sensitivity):
+    for function in (
+        table1_arm.jacobian,
+        table1_arm.control_matrix,
+        table1_arm.control_matrix_derivative,
+        table1_arm.tip_sensitivity,
+    ):
         with pytest.raises(ValueError, match="stiffness at segment 2, spring 2"):
             function(bad, 50.0)
         with pytest.raises(ValueError, match="workspace"):

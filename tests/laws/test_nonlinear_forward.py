@@ -121,6 +121,7 @@ def test_what_a_nonlinear_law_cannot_do_yet_is_refused_by_name():
         arm.forward(k, 30.0, lengths="exact", workspace="project")
     for call in (
         lambda: arm.control_matrix(k, 30.0, lengths="exact", workspace="exact"),
+        lambda: arm.control_matrix_derivative(k, 30.0, lengths="exact", workspace="exact"),
         lambda: arm.equilibrium_matrices(k, 30.0, lengths="exact", workspace="exact"),
         lambda: arm.stability(k, 30.0, lengths="exact", workspace="exact"),
         lambda: stiffarm.StiffnessController(arm, 0.3, 3.0),
