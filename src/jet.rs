@@ -128,6 +128,46 @@ impl Mul<f64> for Jet {
     }
 }
 
+/// One segment's frame in jets of its coordinates: the rotation of Eq. 32 in the bending
+/// `s = (sx, sy)` (`c = sqrt(1 - |s|^2)` the inclination's cosine) and the translation to the
+/// next frame, the chord `d (s, c)` (Eq. 11) then the top plate's `thickness` along its normal.
+pub struct FrameJets {
+    /// The rotation, row-major.
+    pub rotation: [[Jet; 3]; 3],
+    /// The translation to the next frame, in this frame's parent.
+    pub translation: [Jet; 3],
+    /// `sqrt(1 - |s|^2)`.
+    pub cosine: Jet,
+}
+
+impl FrameJets {
+    /// The frame of bending `(sx, sy)` and length `d`.
+    pub fn new(sx: Jet, sy: Jet, d: Jet, thickness: f64) -> Self {
+        let one = Jet::constant(1.0);
+        let c = (one - sx * sx - sy * sy).sqrt();
+        let (xx, yy, xy) = (sx * sx, sy * sy, sx * sy);
+        let rotation = [
+            [one - xx.scale(2.0), -xy.scale(2.0), (sx * c).scale(2.0)],
+            [-xy.scale(2.0), one - yy.scale(2.0), (sy * c).scale(2.0)],
+            [
+                -(sx * c).scale(2.0),
+                -(sy * c).scale(2.0),
+                one - (xx + yy).scale(2.0),
+            ],
+        ];
+        let translation = [
+            d * sx + rotation[0][2].scale(thickness),
+            d * sy + rotation[1][2].scale(thickness),
+            d * c + rotation[2][2].scale(thickness),
+        ];
+        FrameJets {
+            rotation,
+            translation,
+            cosine: c,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,6 +13,7 @@ use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::gradients::{
     bending_derivatives, control_matrix, JacobianOut, JacobianScratch, PositionJacobian,
 };
+use crate::hessian::{HessianOut, HessianScratch};
 use crate::inverse::{reach_along, SpringBounds};
 use crate::lanes::{with_vector_units, F64x4, Mask4, LANES};
 use crate::law::SpringLaw;
@@ -68,6 +69,12 @@ impl ForArm for (ArmPose, Vec<Vector2<f64>>) {
 impl ForArm for (ArmPose, PositionJacobian) {
     fn for_arm(arm: &ArmGeometry) -> Self {
         (arm.new_pose(), arm.new_position_jacobian())
+    }
+}
+
+impl ForArm for (ArmPose, HessianScratch) {
+    fn for_arm(arm: &ArmGeometry) -> Self {
+        (arm.new_pose(), arm.new_hessian_scratch())
     }
 }
 
@@ -632,6 +639,58 @@ impl Quantity for ControlMatrixDerivative {
             work,
             out.get(Self::DERIVATIVE),
         )
+    }
+}
+
+/// `hessian`: the end-effector position with its gradient and its Hessian in every stiffness
+/// (segment-major, `N = n * m`) and the tendon length ([`ArmGeometry::position_hessian`]).
+pub(crate) struct Hessian;
+
+declare_outputs!(Hessian, |arm| {
+    POSITION: real "position" [3],
+    BY_STIFFNESS: real "position_by_stiffness" [3, arm.n_stiffness()],
+    BY_TENDON: real "position_by_tendon_length" [3],
+    BY_STIFFNESS_STIFFNESS: real "position_by_stiffness_stiffness"
+        [3, arm.n_stiffness(), arm.n_stiffness()],
+    BY_STIFFNESS_TENDON: real "position_by_stiffness_tendon_length" [3, arm.n_stiffness()],
+    BY_TENDON_TENDON: real "position_by_tendon_length_tendon_length" [3],
+});
+
+impl Quantity for Hessian {
+    type Scratch = (ArmPose, HessianScratch);
+
+    fn compute(
+        &self,
+        at: &At<'_>,
+        (pose, scratch): &mut Self::Scratch,
+        out: &mut Row<'_, '_>,
+    ) -> Result<()> {
+        let [position, by_stiffness, by_tendon, by_stiffness_stiffness, by_stiffness_tendon, by_tendon_tendon] =
+            out.get_disjoint([
+                Self::POSITION,
+                Self::BY_STIFFNESS,
+                Self::BY_TENDON,
+                Self::BY_STIFFNESS_STIFFNESS,
+                Self::BY_STIFFNESS_TENDON,
+                Self::BY_TENDON_TENDON,
+            ]);
+        at.arm.position_hessian(
+            at.stiffness,
+            at.tendon_length,
+            at.options,
+            pose,
+            scratch,
+            HessianOut {
+                by_stiffness,
+                by_tendon,
+                by_stiffness_stiffness,
+                by_stiffness_tendon,
+                by_tendon_tendon,
+            },
+        )?;
+        let tip = pose.tip().origin;
+        position.copy_from_slice(&[tip.x, tip.y, tip.z]);
+        Ok(())
     }
 }
 

@@ -24,6 +24,7 @@ pub mod error;
 pub mod exact;
 pub mod geometry;
 pub mod gradients;
+pub mod hessian;
 pub mod inverse;
 pub mod jet;
 #[cfg_attr(not(feature = "python"), allow(dead_code))]

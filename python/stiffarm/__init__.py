@@ -16,7 +16,7 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from . import io, paper
-from ._arm import Arm, Jacobian, Pose
+from ._arm import Arm, Hessian, Jacobian, Pose
 from ._calibrate import Calibration, Prediction, calibrate, expected_uncertainty
 from ._control import ControlAction, ControlResult, StiffnessController, simulate
 from ._core import get_threads, set_threads
@@ -53,6 +53,7 @@ __all__ = [
     "Combination",
     "ControlAction",
     "ControlResult",
+    "Hessian",
     "InvalidOptionError",
     "Jacobian",
     "Measurements",

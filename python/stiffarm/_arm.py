@@ -125,6 +125,36 @@ class Jacobian(NamedTuple):
         )
 
 
+class Hessian(NamedTuple):
+    """Second derivatives of the end-effector position (from :meth:`Arm.hessian`), batch shape
+    ``...``. ``N = n_segments * n_springs``: spring ``v`` of segment ``j`` is index
+    ``j * n_springs + v`` (``.reshape(..., 3, n, m, n, m)`` gives per-segment axes).
+
+    Attributes:
+        position: ``(..., 3)`` the end-effector position, mm.
+        position_by_stiffness: ``(..., 3, n_segments, n_springs)`` ``dP/dk``, mm per N/mm (as
+            :attr:`Jacobian.position_by_stiffness`).
+        position_by_tendon_length: ``(..., 3)`` ``dP/dl_t``, mm per mm.
+        position_by_stiffness_stiffness: ``(..., 3, N, N)`` ``d2P/dk dk'``, symmetric in the
+            last two axes, mm per (N/mm)^2.
+        position_by_stiffness_tendon_length: ``(..., 3, N)`` ``d2P/dk dl_t``, per N/mm.
+        position_by_tendon_length_tendon_length: ``(..., 3)`` ``d2P/dl_t2``, per mm.
+    """
+
+    position: np.ndarray
+    position_by_stiffness: np.ndarray
+    position_by_tendon_length: np.ndarray
+    position_by_stiffness_stiffness: np.ndarray
+    position_by_stiffness_tendon_length: np.ndarray
+    position_by_tendon_length_tendon_length: np.ndarray
+
+    __repr__ = _display.Summarised.__repr__
+    _repr_html_ = _display.Summarised._repr_html_
+
+    def _headline(self) -> str:
+        return _display.shape_text(np.shape(self.position)[:-1])
+
+
 #: Axes of each Pose field past the batch axes.
 _POSE_AXES = {
     "tendon_force": 0,
@@ -834,6 +864,36 @@ class Arm:
         return Jacobian(
             **_scalars(fields, "tendon_force", "tendon_force_by_tendon_length", given=out)
         )
+
+    def hessian(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: Lengths = "paper",
+        workspace: Workspace = "project",
+    ) -> Hessian:
+        """The end-effector position's second derivatives in every spring stiffness and the
+        tendon length, analytically (the Rust core), with its first derivatives.
+
+        Through every path: each segment's bending (Eq. 14) and its second derivatives in its
+        ring and length, every length through the shared tendon (Eq. 18, differentiated
+        twice), the projection onto the plate limit where it holds a segment, and the
+        composition of the frames (Eq. 5, plates included). Built for the paper's model so
+        far: ``lengths="paper"`` with ``workspace="project"`` or ``"none"`` (the exact modes
+        raise :class:`InvalidOptionError`). A slack tendon gives zeros. Arguments as in
+        :meth:`forward`.
+
+        Scaling every stiffness by one factor moves nothing, so the Hessian maps the
+        stiffness to minus the gradient: ``H k = -dP/dk`` along the stiffness (the
+        derivative of ``J k = 0``).
+
+        Returns:
+            a :class:`Hessian`.
+        """
+        fields = self._evaluate("hessian", stiffness, tendon_length, lengths, workspace)
+        shape = np.shape(fields["position"])[:-1] + (3, self._n_segments, self._n_springs)
+        fields["position_by_stiffness"] = fields["position_by_stiffness"].reshape(shape)
+        return _result(Hessian, fields)
 
     def equilibrium_matrices(
         self,

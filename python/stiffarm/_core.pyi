@@ -33,6 +33,7 @@ _Quantity = Literal[
     "control_matrix_derivative",
     "tip_sensitivity",
     "jacobian",
+    "hessian",
     "stability",
     "tip_stiffness",
     "tip_compliance",

@@ -29,7 +29,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Vector2, Vector3};
 
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
-use crate::jet::Jet;
+use crate::jet::{FrameJets, Jet};
 use crate::segment::{SegmentPose, Workspace};
 
 /// The loads on one configuration, in the base frame.
@@ -336,25 +336,11 @@ impl<'a> LoadedProblem<'a> {
     fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
         let geometry = &self.arm.segments()[i];
         let (sx, sy, d) = self.bending_jets(i, coordinates);
-        let one = Jet::constant(1.0);
-        let c = (one - sx * sx - sy * sy).sqrt();
-        let (xx, yy, xy) = (sx * sx, sy * sy, sx * sy);
-        let rotation = [
-            [one - xx.scale(2.0), -xy.scale(2.0), (sx * c).scale(2.0)],
-            [-xy.scale(2.0), one - yy.scale(2.0), (sy * c).scale(2.0)],
-            [
-                -(sx * c).scale(2.0),
-                -(sy * c).scale(2.0),
-                one - (xx + yy).scale(2.0),
-            ],
-        ];
-        // The chord d (s, c) (Eq. 11) then the plate's thickness along its normal.
-        let h = geometry.plate_thickness;
-        let translation = [
-            d * sx + rotation[0][2].scale(h),
-            d * sy + rotation[1][2].scale(h),
-            d * c + rotation[2][2].scale(h),
-        ];
+        let FrameJets {
+            rotation,
+            translation,
+            cosine: c,
+        } = FrameJets::new(sx, sy, d, geometry.plate_thickness);
         let law = self.arm.law(i);
         let mut energy = Jet::constant(0.0);
         let mut least_slope = f64::INFINITY;

@@ -15,7 +15,7 @@ use crate::geometry::ArmGeometry;
 use crate::inverse::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, TendonChoice};
 use crate::kernels::{
     landscape, reach, ArmKernel, ControlMatrix, ControlMatrixDerivative, Equilibrium, Forward,
-    Frames, Jacobian, LoadedJacobian, Quantity, Stability, TipCompliance, TipSensitivity,
+    Frames, Hessian, Jacobian, LoadedJacobian, Quantity, Stability, TipCompliance, TipSensitivity,
     TipStiffness,
 };
 use crate::loaded::TendonHold;
@@ -197,7 +197,7 @@ impl ArmCore {
 
     /// One quantity of the pose of every configuration, by name: `"forward"` (the fields of a
     /// `Pose`), `"frames"`, `"equilibrium_matrices"` (`A`, `B`), `"control_matrix"` (`M`),
-    /// `"control_matrix_derivative"` (`dM_dK`), `"tip_sensitivity"`, `"jacobian"`, `"stability"`, `"tip_stiffness"` or
+    /// `"control_matrix_derivative"` (`dM_dK`), `"hessian"`, `"tip_sensitivity"`, `"jacobian"`, `"stability"`, `"tip_stiffness"` or
     /// `"tip_compliance"`, `"loaded_jacobian"` (`jacobian`'s outputs by implicit
     /// differentiation of the loaded equilibrium, and `position_by_tip_force`). Returns the quantity's outputs as a dict of arrays shaped
     /// `batch + trailing`, under the names its kernel declares. `loads`: `(tip_force N,
@@ -259,6 +259,7 @@ impl ArmCore {
             "frames" => self.run(py, Frames, options, &args, wanted, into),
             "equilibrium_matrices" => self.run(py, Equilibrium, options, &args, wanted, into),
             "control_matrix" => self.run(py, ControlMatrix, options, &args, wanted, into),
+            "hessian" => self.run(py, Hessian, options, &args, wanted, into),
             "control_matrix_derivative" => {
                 self.run(py, ControlMatrixDerivative, options, &args, wanted, into)
             }
@@ -271,7 +272,7 @@ impl ArmCore {
                     message: format!(
                         "got '{other}', allowed: 'forward', 'frames', 'equilibrium_matrices', \
                          'control_matrix', 'control_matrix_derivative', 'tip_sensitivity', \
-                         'jacobian', 'stability', \
+                         'jacobian', 'hessian', 'stability', \
                          'tip_stiffness', 'tip_compliance', 'loaded_jacobian'"
                     ),
                 },

@@ -73,3 +73,97 @@ def test_control_matrix_derivative_broadcasts_and_is_zero_when_slack(table1_arm)
     # A slack tendon: the segments rest straight at l0 whatever the stiffness, M = 0 stays 0.
     slack = table1_arm.control_matrix_derivative(k[1], 100.0)
     np.testing.assert_array_equal(slack, np.zeros_like(slack))
+
+
+def _central_hessian(arm, stiffness, tendon, workspace):
+    """``d2P/dtheta2`` by central differences of the analytic ``jacobian``, theta = (every k
+    segment-major, l_t): ``(3, N + 1, N + 1)``."""
+
+    def gradient(k, t):
+        jac = arm.jacobian(k, t, "paper", workspace)
+        return np.concatenate(
+            [jac.position_by_stiffness.reshape(3, -1), jac.position_by_tendon_length[:, None]],
+            axis=1,
+        )
+
+    columns = []
+    for index in np.ndindex(stiffness.shape):
+        h = 1e-6 * stiffness[index]
+        up, down = stiffness.copy(), stiffness.copy()
+        up[index] += h
+        down[index] -= h
+        columns.append((gradient(up, tendon) - gradient(down, tendon)) / (2 * h))
+    h = 1e-6 * tendon
+    columns.append((gradient(stiffness, tendon + h) - gradient(stiffness, tendon - h)) / (2 * h))
+    return np.stack(columns, axis=-1)
+
+
+@pytest.mark.parametrize("workspace", ["project", "none"])
+@pytest.mark.parametrize("seed", range(8))
+def test_hessian_matches_central_differences_of_the_jacobian(seed, workspace, random_arm):
+    rng = np.random.default_rng(9100 + seed)
+    at_limit = seed % 2 == 1 and workspace == "project"
+    for _ in range(200):
+        arm, stiffness, tendon = random_arm(
+            rng, 1 + seed % 3, None, plate_factor=(3.0, 8.0) if at_limit else (1.0, 1.0),
+            layout=seed % 4 >= 2,
+        )  # fmt: skip
+        try:
+            limited, on_kink = _state(arm, stiffness, tendon, "paper", workspace, rng)
+        except ValueError:
+            continue
+        if limited == at_limit and not on_kink:
+            break
+    else:  # pragma: no cover
+        pytest.fail("no suitable random arm")
+    result = arm.hessian(stiffness, tendon, workspace=workspace)
+    n = stiffness.size
+    analytic = np.zeros((3, n + 1, n + 1))
+    analytic[:, :n, :n] = result.position_by_stiffness_stiffness
+    analytic[:, :n, n] = analytic[:, n, :n] = result.position_by_stiffness_tendon_length
+    analytic[:, n, n] = result.position_by_tendon_length_tendon_length
+    numeric = _central_hessian(arm, stiffness, tendon, workspace)
+    scale = max(np.abs(numeric).max(), 1e-12)
+    assert np.abs(analytic - numeric).max() <= 1e-6 * scale
+    jac = arm.jacobian(stiffness, tendon, workspace=workspace)
+    np.testing.assert_allclose(result.position_by_stiffness, jac.position_by_stiffness, atol=1e-12)
+    np.testing.assert_allclose(result.position, jac.position, atol=1e-12)
+
+
+def test_the_hessian_undoes_the_gradient_along_the_stiffness(table1_arm):
+    # A common factor moves nothing: J(k) k = 0 for every k, so (d/dk)(J k) = H k + J = 0.
+    k = np.array(
+        [[1.62, 1.60, 1.60, 0.58, 0.52, 0.52], [2.08, 1.83, 2.35, 1.94, 2.19, 1.86],
+         [1.02, 1.37, 1.41, 1.42, 1.41, 1.27]]
+    )  # fmt: skip
+    for tendon in (80.0, 50.0, 30.0):  # free, and with segments on the plate limit
+        result = table1_arm.hessian(k, tendon)
+        undone = result.position_by_stiffness_stiffness @ k.reshape(-1)
+        gradient = result.position_by_stiffness.reshape(3, -1)
+        np.testing.assert_allclose(undone, -gradient, atol=1e-9 * np.abs(gradient).max())
+        # ... and d/dl_t (J k) = 0: the cross terms are orthogonal to the stiffness.
+        cross = result.position_by_stiffness_tendon_length @ k.reshape(-1)
+        np.testing.assert_allclose(cross, 0.0, atol=1e-9 * np.abs(gradient).max())
+    symmetric = result.position_by_stiffness_stiffness
+    np.testing.assert_array_equal(symmetric, np.swapaxes(symmetric, -1, -2))
+
+
+def test_the_hessian_broadcasts_and_refuses_the_exact_modes(table1_arm):
+    import stiffarm
+
+    k = 1.0 + 0.3 * np.random.default_rng(0).random((4, 3, 6))
+    batch = table1_arm.hessian(k, 55.0)
+    assert batch.position_by_stiffness_stiffness.shape == (4, 3, 18, 18)
+    assert batch.position_by_stiffness.shape == (4, 3, 3, 6)
+    one = table1_arm.hessian(k[2], 55.0)
+    np.testing.assert_array_equal(
+        batch.position_by_stiffness_stiffness[2], one.position_by_stiffness_stiffness
+    )
+    assert "Hessian(batch 4)" in repr(batch) and len(repr(batch)) < 2000
+    for options, name in ((dict(lengths="exact", workspace="exact"), "lengths"),
+                          (dict(workspace="exact"), "workspace")):  # fmt: skip
+        with pytest.raises(stiffarm.InvalidOptionError, match=name) as error:
+            table1_arm.hessian(k, 55.0, **options)
+        assert error.value.argument == name
+    slack = table1_arm.hessian(k[0], 100.0)
+    assert not np.any(slack.position_by_stiffness_stiffness)

@@ -1,0 +1,576 @@
+//! Second derivatives of the end-effector position (issue 20): its Hessian in every spring
+//! stiffness and the tendon length, in the paper's model (Eq. 14 and 18, the radial projection
+//! onto the plate limit of Sec. III-A, or no limit).
+//!
+//! The position is `P(z)` over every segment's coordinates `z_i = (d_i, s_i)` (length and
+//! bending), composed through the frames (Eq. 5, 11, 32), and `z(theta)` over
+//! `theta = (k_11, ..., k_nm, l_t)`. Then
+//! `d2P = dz^T (d2P/dz2) dz + (dP/dz) d2z`: `dP/dz` and `d2P/dz2` from second-order jets of each
+//! segment's frame, `d2z` from closed forms: Eq. 18's lengths `d_i = l0_i - F / K_i`
+//! (`F = (sum l0 - l_t) / C`, `C = sum 1/K_j`), the free bending `s* = -beta(d) A^-1 b`
+//! (Eq. 14, `beta = (l0 - d) / (2R)`), and on the limit `s = sigma(d) s*/|s*|`.
+
+use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2, Vector3};
+
+use crate::arm::{ArmPose, ForwardOptions};
+use crate::error::{Error, Result};
+use crate::geometry::ArmGeometry;
+use crate::jet::{FrameJets, Jet};
+use crate::lengths::LengthModel;
+use crate::ring::RingSums;
+use crate::segment::Workspace;
+use crate::tension::radius_slope;
+
+/// Working memory of [`ArmGeometry::position_hessian`], allocated once per batch chunk.
+#[derive(Debug, Clone)]
+pub struct HessianScratch {
+    /// `dz/dtheta`: `3 n x (N + 1)`, rows `(d_i, sx_i, sy_i)` segment by segment.
+    by_theta: DMatrix<f64>,
+    /// `d2z_a/dtheta2` for every coordinate `a`, each `(N + 1) x (N + 1)`.
+    second_by_theta: Vec<DMatrix<f64>>,
+    /// `dP/dz`: `3 x 3n`.
+    position_by_z: DMatrix<f64>,
+    /// `d2P_r/dz2` for `r = x, y, z`, each `3n x 3n`.
+    position_second_by_z: [DMatrix<f64>; 3],
+}
+
+/// Where [`ArmGeometry::position_hessian`] writes, row-major; `N = n_segments * n_springs`,
+/// the stiffnesses segment-major.
+pub struct HessianOut<'a> {
+    /// `dP/dk`: `3 x N`, mm per N/mm.
+    pub by_stiffness: &'a mut [f64],
+    /// `dP/dl_t`: 3.
+    pub by_tendon: &'a mut [f64],
+    /// `d2P/dk dk'`: `3 x N x N`, mm per (N/mm)^2.
+    pub by_stiffness_stiffness: &'a mut [f64],
+    /// `d2P/dk dl_t`: `3 x N`, per N/mm.
+    pub by_stiffness_tendon: &'a mut [f64],
+    /// `d2P/dl_t2`: 3, per mm.
+    pub by_tendon_tendon: &'a mut [f64],
+}
+
+/// One segment's bending `s(k_1..k_m, d)` at fixed other rings: its gradient (`2 x (m + 1)`,
+/// the length last) and the Hessian of each component.
+struct LocalBending {
+    gradient: [Vec<f64>; 2],
+    hessian: [DMatrix<f64>; 2],
+}
+
+impl ArmGeometry {
+    /// Working memory for [`ArmGeometry::position_hessian`].
+    pub fn new_hessian_scratch(&self) -> HessianScratch {
+        let (z, theta) = (3 * self.n_segments(), self.n_stiffness() + 1);
+        HessianScratch {
+            by_theta: DMatrix::zeros(z, theta),
+            second_by_theta: vec![DMatrix::zeros(theta, theta); z],
+            position_by_z: DMatrix::zeros(3, z),
+            position_second_by_z: std::array::from_fn(|_| DMatrix::zeros(z, z)),
+        }
+    }
+
+    /// The end-effector position, its gradient and its Hessian in every stiffness and the
+    /// tendon length, analytically, in the paper's model (`lengths="paper"`, `workspace`
+    /// `"project"` or `"none"`). The pose is left in `pose`.
+    pub fn position_hessian(
+        &self,
+        stiffness: &[f64],
+        tendon_length: f64,
+        options: ForwardOptions,
+        pose: &mut ArmPose,
+        scratch: &mut HessianScratch,
+        out: HessianOut<'_>,
+    ) -> Result<()> {
+        self.require_linear_law("the Hessian")?;
+        if options.lengths() != LengthModel::Paper {
+            return Err(Error::InvalidOption {
+                argument: "lengths",
+                message: "the Hessian is built for the paper's lengths (Eq. 18) so far: \
+                          lengths='paper'"
+                    .into(),
+            });
+        }
+        if options.workspace() == Workspace::Exact {
+            return Err(Error::InvalidOption {
+                argument: "workspace",
+                message: "the Hessian is built for the paper's projection onto the plate \
+                          limit or no limit so far: workspace='project' or 'none'"
+                    .into(),
+            });
+        }
+        self.forward(stiffness, tendon_length, options, pose)?;
+        self.coordinate_derivatives(pose, options.workspace(), scratch);
+        self.position_by_coordinates(pose, scratch)?;
+        self.write_hessian(scratch, out);
+        Ok(())
+    }
+
+    /// `dz/dtheta` and `d2z/dtheta2` of every segment's `(d, s)`.
+    fn coordinate_derivatives(
+        &self,
+        pose: &ArmPose,
+        workspace: Workspace,
+        scratch: &mut HessianScratch,
+    ) {
+        let (n, m) = (self.n_segments(), self.n_springs());
+        let tendon = n * m;
+        let (lengths_first, lengths_second) = series_length_derivatives(pose, n, m);
+        for i in 0..n {
+            let bending = self.local_bending(pose, i, workspace);
+            let ring = i * m..(i + 1) * m;
+            let length_row = &lengths_first[i];
+            // d: Eq. 18.
+            scratch.by_theta.row_mut(3 * i).copy_from_slice(length_row);
+            scratch.second_by_theta[3 * i].copy_from(&lengths_second[i]);
+            for c in 0..2 {
+                let (gradient, hessian) = (&bending.gradient[c], &bending.hessian[c]);
+                let by_length = gradient[m];
+                let mut row = length_row.iter().map(|v| by_length * v).collect::<Vec<_>>();
+                for (v, column) in ring.clone().enumerate() {
+                    row[column] += gradient[v];
+                }
+                scratch
+                    .by_theta
+                    .row_mut(3 * i + 1 + c)
+                    .copy_from_slice(&row);
+                // s(k_i, d(theta)): the own ring's block, its cross terms with the length,
+                // the length's own curvature and the length's second derivative.
+                let second = &mut scratch.second_by_theta[3 * i + 1 + c];
+                second.copy_from(&(&lengths_second[i] * by_length));
+                let length = nalgebra::DVector::from_column_slice(length_row);
+                *second += &length * length.transpose() * hessian[(m, m)];
+                for (v, a) in ring.clone().enumerate() {
+                    for (w, b) in ring.clone().enumerate() {
+                        second[(a, b)] += hessian[(v, w)];
+                    }
+                    for b in 0..=tendon {
+                        let cross = hessian[(v, m)] * length_row[b];
+                        second[(a, b)] += cross;
+                        second[(b, a)] += cross;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Segment `i`'s bending as a function of its own ring and length, with its first and
+    /// second derivatives (free, or projected onto the limit where the pose is held there).
+    fn local_bending(&self, pose: &ArmPose, i: usize, workspace: Workspace) -> LocalBending {
+        let m = self.n_springs();
+        let geometry = &self.segments()[i];
+        let segment = &pose.segments[i];
+        let sums: &RingSums = &pose.sums[i];
+        let a_inv = inverse(&sums.a);
+        let g = a_inv * sums.b;
+        let two_r = 2.0 * geometry.spring_radius;
+        let beta = (geometry.rest_length - segment.length) / two_r;
+        let directions: Vec<Vector2<f64>> = self
+            .directions(i)
+            .iter()
+            .map(|&[x, y]| Vector2::new(x, y))
+            .collect();
+        // dg/dk_v = A^-1 e_v (1 - e_v . g); the free tip's derivatives in (k_1..k_m, d).
+        let dg: Vec<Vector2<f64>> = directions
+            .iter()
+            .map(|e| a_inv * e * (1.0 - e.dot(&g)))
+            .collect();
+        let mut du = vec![Vector2::zeros(); m + 1];
+        let mut d2u = vec![vec![Vector2::zeros(); m + 1]; m + 1];
+        for v in 0..m {
+            du[v] = -beta * dg[v];
+            for w in 0..m {
+                // d2g/dk_v dk_w = -A^-1 e_w (e_w . dg_v) - A^-1 e_v (e_v . dg_w).
+                let d2g = -(a_inv * directions[w]) * directions[w].dot(&dg[v])
+                    - (a_inv * directions[v]) * directions[v].dot(&dg[w]);
+                d2u[v][w] = -beta * d2g;
+            }
+            d2u[v][m] = dg[v] / two_r;
+            d2u[m][v] = d2u[v][m];
+        }
+        du[m] = g / two_r;
+        let (first, second) = if segment.at_limit && workspace == Workspace::Project {
+            project(
+                -beta * g,
+                segment.s.norm(),
+                radius_slope(geometry, segment.length),
+                &du,
+                &d2u,
+            )
+        } else {
+            (du, d2u)
+        };
+        LocalBending {
+            gradient: std::array::from_fn(|c| first.iter().map(|x| x[c]).collect()),
+            hessian: std::array::from_fn(|c| {
+                DMatrix::from_fn(m + 1, m + 1, |a, b| second[a][b][c])
+            }),
+        }
+    }
+
+    /// `dP/dz` and `d2P/dz2` through the frames (Eq. 5): within a segment from its frame's jets,
+    /// across segments `j < k` as `omega_ja x dP/dz_kb` (the frame's angular velocity in that
+    /// coordinate moves everything beyond it rigidly).
+    fn position_by_coordinates(&self, pose: &ArmPose, scratch: &mut HessianScratch) -> Result<()> {
+        let n = self.n_segments();
+        let jets: Vec<FrameJets> = (0..n)
+            .map(|i| {
+                let segment = &pose.segments[i];
+                FrameJets::new(
+                    Jet::variable(segment.s.x, 1),
+                    Jet::variable(segment.s.y, 2),
+                    Jet::variable(segment.length, 0),
+                    self.segments()[i].plate_thickness,
+                )
+            })
+            .collect();
+        for (i, jet) in jets.iter().enumerate() {
+            // 1 - |s|^2 carries rounding of ~1e-16: below ~1e-7 the fold is flat to rounding.
+            if jet.cosine.value <= 1e-7 {
+                return Err(Error::NotDifferentiable {
+                    segment: i + 1,
+                    reason: "is folded flat (inclination 90 degrees): the pose has no \
+                             derivative there"
+                        .into(),
+                });
+            }
+        }
+        let value = |m: &[[Jet; 3]; 3]| Matrix3::from_fn(|r, c| m[r][c].value);
+        let mut rotations = vec![Matrix3::identity(); n + 1];
+        let mut origins = vec![Vector3::zeros(); n + 1];
+        for i in 0..n {
+            let t = Vector3::from_fn(|r, _| jets[i].translation[r].value);
+            origins[i + 1] = origins[i] + rotations[i] * t;
+            rotations[i + 1] = rotations[i] * value(&jets[i].rotation);
+        }
+        let tip = origins[n];
+        for second in scratch.position_second_by_z.iter_mut() {
+            second.fill(0.0);
+        }
+        for (j, jet) in jets.iter().enumerate() {
+            let local = rotations[j + 1].transpose() * (tip - origins[j + 1]);
+            let parent = &rotations[j];
+            let moved = |a: usize, b: Option<usize>| {
+                let pick = |x: &Jet| b.map_or(x.gradient[a], |b| x.hessian[(a, b)]);
+                parent
+                    * Vector3::from_fn(|r, _| {
+                        pick(&jet.translation[r])
+                            + (0..3)
+                                .map(|c| pick(&jet.rotation[r][c]) * local[c])
+                                .sum::<f64>()
+                    })
+            };
+            for a in 0..3 {
+                scratch.position_by_z.set_column(3 * j + a, &moved(a, None));
+                for b in 0..3 {
+                    let second = moved(a, Some(b));
+                    for r in 0..3 {
+                        scratch.position_second_by_z[r][(3 * j + a, 3 * j + b)] = second[r];
+                    }
+                }
+            }
+        }
+        for j in 0..n {
+            let r = value(&jets[j].rotation);
+            for a in 0..3 {
+                let d_r = Matrix3::from_fn(|row, col| jets[j].rotation[row][col].gradient[a]);
+                let spin = d_r * r.transpose();
+                let omega = rotations[j] * Vector3::new(spin[(2, 1)], spin[(0, 2)], spin[(1, 0)]);
+                for k in j + 1..n {
+                    for b in 0..3 {
+                        let column = scratch.position_by_z.column(3 * k + b);
+                        let velocity = Vector3::new(column[0], column[1], column[2]);
+                        let second = omega.cross(&velocity);
+                        for row in 0..3 {
+                            scratch.position_second_by_z[row][(3 * j + a, 3 * k + b)] = second[row];
+                            scratch.position_second_by_z[row][(3 * k + b, 3 * j + a)] = second[row];
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `dP/dtheta = dP/dz dz` and `d2P = dz^T d2P/dz2 dz + sum_a dP/dz_a d2z_a`, into `out`.
+    fn write_hessian(&self, scratch: &HessianScratch, out: HessianOut<'_>) {
+        let n = self.n_stiffness();
+        let gradient = &scratch.position_by_z * &scratch.by_theta;
+        for r in 0..3 {
+            let mut hessian =
+                scratch.by_theta.transpose() * &scratch.position_second_by_z[r] * &scratch.by_theta;
+            for (a, second) in scratch.second_by_theta.iter().enumerate() {
+                hessian += second * scratch.position_by_z[(r, a)];
+            }
+            for c in 0..n {
+                out.by_stiffness[r * n + c] = gradient[(r, c)];
+                out.by_stiffness_tendon[r * n + c] = hessian[(c, n)];
+                for c2 in 0..n {
+                    // Symmetric to the bit: the products above are only to rounding.
+                    out.by_stiffness_stiffness[(r * n + c) * n + c2] =
+                        0.5 * (hessian[(c, c2)] + hessian[(c2, c)]);
+                }
+            }
+            out.by_tendon[r] = gradient[(r, n)];
+            out.by_tendon_tendon[r] = hessian[(n, n)];
+        }
+    }
+}
+
+fn inverse(a: &Matrix2<f64>) -> Matrix2<f64> {
+    let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
+    Matrix2::new(a[(1, 1)], -a[(0, 1)], -a[(1, 0)], a[(0, 0)]) / det
+}
+
+/// The bending `s = sigma(d) u/|u|` on the plate limit from the free tip `u` with its first and
+/// second derivatives (the last variable is the length, the only one `sigma` depends on,
+/// `sigma' = slope`, `sigma'' = 0`). With `P = I - N N^T`, `N = u/|u|`:
+/// `dN = P du / |u|` and
+/// `d2N[a, b] = P d2u[a, b] / |u| - ((N.du_a) P du_b + (N.du_b) P du_a + (du_a . P du_b) N) / |u|^2`.
+#[allow(clippy::type_complexity)]
+fn project(
+    free: Vector2<f64>,
+    sigma: f64,
+    slope: f64,
+    du: &[Vector2<f64>],
+    d2u: &[Vec<Vector2<f64>>],
+) -> (Vec<Vector2<f64>>, Vec<Vec<Vector2<f64>>>) {
+    let count = du.len();
+    let length = count - 1;
+    let norm = free.norm();
+    let unit = free / norm;
+    let across = Matrix2::identity() - unit * unit.transpose();
+    let dn: Vec<Vector2<f64>> = du.iter().map(|d| across * d / norm).collect();
+    let sigma_by = |a: usize| if a == length { slope } else { 0.0 };
+    let first = (0..count)
+        .map(|a| unit * sigma_by(a) + dn[a] * sigma)
+        .collect();
+    let second = (0..count)
+        .map(|a| {
+            (0..count)
+                .map(|b| {
+                    let d2n = across * d2u[a][b] / norm
+                        - (across * du[b] * unit.dot(&du[a])
+                            + across * du[a] * unit.dot(&du[b])
+                            + unit * du[a].dot(&(across * du[b])))
+                            / (norm * norm);
+                    dn[b] * sigma_by(a) + dn[a] * sigma_by(b) + d2n * sigma
+                })
+                .collect()
+        })
+        .collect();
+    (first, second)
+}
+
+/// Eq. 18's lengths `d_i = l0_i - F / K_i` differentiated once and twice in every stiffness
+/// and the tendon (`theta`, the tendon last): rows of `N + 1` and `(N + 1) x (N + 1)` per
+/// segment. `F = (sum l0 - l_t) / C`, `C = sum 1/K_j`, `K_j = sum_v k_jv` (Eq. 17), so with
+/// `F_j = dF/dK_j = F / (C K_j^2)` and `F_jl = 2F / (C^2 K_j^2 K_l^2) - 2 delta_jl F / (C K_j^3)`:
+/// `dd_i/dK_j = delta_ij F / K_i^2 - F_j / K_i`,
+/// `d2d_i/dK_j dK_l = delta_ij (F_l / K_i^2 - 2 delta_il F / K_i^3) - F_jl / K_i + delta_il F_j / K_i^2`,
+/// `dd_i/dl_t = 1/(C K_i)`, `d2d_i/dl_t dK_j = 1/(K_i C^2 K_j^2) - delta_ij/(C K_i^2)`,
+/// `d2d_i/dl_t2 = 0`. A slack tendon (`F <= 0`) leaves every length at rest: all zero.
+fn series_length_derivatives(
+    pose: &ArmPose,
+    n: usize,
+    m: usize,
+) -> (Vec<Vec<f64>>, Vec<DMatrix<f64>>) {
+    let theta = n * m + 1;
+    let mut first = vec![vec![0.0; theta]; n];
+    let mut second = vec![DMatrix::zeros(theta, theta); n];
+    let force = pose.series_force;
+    if force <= 0.0 {
+        return (first, second);
+    }
+    let axial = pose.axial_stiffness();
+    let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
+    let delta = |a: usize, b: usize| f64::from(u8::from(a == b));
+    let force_by = |j: usize| force / (compliance * axial[j] * axial[j]);
+    let force_by_by = |j: usize, l: usize| {
+        2.0 * force / (compliance * compliance * axial[j] * axial[j] * axial[l] * axial[l])
+            - 2.0 * delta(j, l) * force / (compliance * axial[j].powi(3))
+    };
+    let tendon = n * m;
+    for i in 0..n {
+        let ki = axial[i];
+        let by_axial: Vec<f64> = (0..n)
+            .map(|j| delta(i, j) * force / (ki * ki) - force_by(j) / ki)
+            .collect();
+        let tendon_by_axial: Vec<f64> = (0..n)
+            .map(|j| {
+                1.0 / (ki * compliance * compliance * axial[j] * axial[j])
+                    - delta(i, j) / (compliance * ki * ki)
+            })
+            .collect();
+        for j in 0..n {
+            for v in 0..m {
+                first[i][j * m + v] = by_axial[j];
+                second[i][(j * m + v, tendon)] = tendon_by_axial[j];
+                second[i][(tendon, j * m + v)] = tendon_by_axial[j];
+                for l in 0..n {
+                    let value = delta(i, j)
+                        * (force_by(l) / (ki * ki) - 2.0 * delta(i, l) * force / ki.powi(3))
+                        - force_by_by(j, l) / ki
+                        + delta(i, l) * force_by(j) / (ki * ki);
+                    for w in 0..m {
+                        second[i][(j * m + v, l * m + w)] = value;
+                    }
+                }
+            }
+        }
+        first[i][tendon] = 1.0 / (compliance * ki);
+    }
+    (first, second)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_support::Rng;
+
+    /// `dP/dtheta` (`3 x (N + 1)`, the tendon last) from the analytic Jacobian.
+    fn jacobian(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> DMatrix<f64> {
+        arm.position_jacobian(
+            k,
+            l,
+            options,
+            &mut arm.new_pose(),
+            &mut arm.new_position_jacobian(),
+            true,
+        )
+        .unwrap()
+    }
+
+    fn random_arm(rng: &mut Rng, trial: usize) -> (ArmGeometry, Vec<f64>, f64) {
+        let n = 1 + trial % 3;
+        let m = [3, 4, 6, 8][trial % 4];
+        let rest: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 40.0)).collect();
+        let radius: Vec<f64> = (0..n).map(|_| rng.uniform(3.0, 20.0)).collect();
+        let plate: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 6.0)).collect();
+        let mut arm = ArmGeometry::new(m, &rest, &radius, &plate).unwrap();
+        if trial % 2 == 1 {
+            let angles: Vec<f64> = (0..n * m)
+                .map(|j| {
+                    std::f64::consts::TAU * ((j % m) as f64 + rng.uniform(-0.3, 0.3)) / m as f64
+                })
+                .collect();
+            let offsets: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 6.0)).collect();
+            arm = arm
+                .with_spring_angles(&angles, &offsets)
+                .unwrap()
+                .with_plate_thickness(&thickness)
+                .unwrap();
+        }
+        let k: Vec<f64> = (0..n * m).map(|_| rng.uniform(0.3, 2.0)).collect();
+        let tendon = rest.iter().sum::<f64>() * rng.uniform(0.3, 0.95);
+        (arm, k, tendon)
+    }
+
+    /// The Hessian against central differences of the analytic Jacobian, in every stiffness and
+    /// the tendon, free and on the plate limit; its gradient is the Jacobian.
+    #[test]
+    fn position_hessian_matches_central_differences_of_the_jacobian() {
+        for workspace in [Workspace::Project, Workspace::None] {
+            let options = ForwardOptions::new(LengthModel::Paper, workspace).unwrap();
+            let mut rng = Rng(31);
+            let (mut free, mut limited) = (0, 0);
+            for trial in 0..120 {
+                let (arm, k, tendon) = random_arm(&mut rng, trial);
+                let total = k.len() + 1;
+                let mut pose = arm.new_pose();
+                let mut scratch = arm.new_hessian_scratch();
+                let (mut pk, mut pl) = (vec![0.0; 3 * (total - 1)], [0.0; 3]);
+                let (mut hkk, mut hkl, mut hll) = (
+                    vec![0.0; 3 * (total - 1) * (total - 1)],
+                    vec![0.0; 3 * (total - 1)],
+                    [0.0; 3],
+                );
+                let out = HessianOut {
+                    by_stiffness: &mut pk,
+                    by_tendon: &mut pl,
+                    by_stiffness_stiffness: &mut hkk,
+                    by_stiffness_tendon: &mut hkl,
+                    by_tendon_tendon: &mut hll,
+                };
+                if arm
+                    .position_hessian(&k, tendon, options, &mut pose, &mut scratch, out)
+                    .is_err()
+                    || pose.segments.iter().any(|s| s.s.norm() > 0.95)
+                {
+                    continue;
+                }
+                // Off the kinks where a limit switches on or off: FD would straddle them.
+                let near_kink = pose.segments.iter().zip(arm.segments()).any(|(s, g)| {
+                    let limit = g.max_inclination_sine(s.length);
+                    !s.at_limit && s.s.norm() > limit * 0.999
+                });
+                let free_ratio_near_one = pose.segments.iter().enumerate().any(|(i, s)| {
+                    let g = arm.segments()[i];
+                    let free = (g.rest_length - s.length) / (2.0 * g.spring_radius)
+                        * (inverse(&pose.sums[i].a) * pose.sums[i].b).norm();
+                    s.at_limit && free < g.max_inclination_sine(s.length) * 1.001
+                });
+                if near_kink || free_ratio_near_one {
+                    continue;
+                }
+                let n = total - 1;
+                let base = jacobian(&arm, &k, tendon, options);
+                for r in 0..3 {
+                    for c in 0..n {
+                        assert!(
+                            (pk[r * n + c] - base[(r, c)]).abs()
+                                <= 1e-12 * (1.0 + base[(r, c)].abs())
+                        );
+                    }
+                    assert!((pl[r] - base[(r, n)]).abs() <= 1e-12 * (1.0 + base[(r, n)].abs()));
+                }
+                for column in 0..total {
+                    let (up, down, h) = if column < n {
+                        let h = 1e-6 * k[column];
+                        let (mut up, mut down) = (k.clone(), k.clone());
+                        up[column] += h;
+                        down[column] -= h;
+                        (
+                            jacobian(&arm, &up, tendon, options),
+                            jacobian(&arm, &down, tendon, options),
+                            h,
+                        )
+                    } else {
+                        let h = 1e-6 * tendon;
+                        (
+                            jacobian(&arm, &k, tendon + h, options),
+                            jacobian(&arm, &k, tendon - h, options),
+                            h,
+                        )
+                    };
+                    let numeric = (up - down) / (2.0 * h);
+                    let scale = numeric.amax().max(1e-9);
+                    for r in 0..3 {
+                        for row in 0..total {
+                            let analytic = match (row < n, column < n) {
+                                (true, true) => hkk[(r * n + row) * n + column],
+                                (true, false) => hkl[r * n + row],
+                                (false, true) => hkl[r * n + column],
+                                (false, false) => hll[r],
+                            };
+                            assert!(
+                                (analytic - numeric[(r, row)]).abs() <= 2e-6 * scale,
+                                "{workspace:?} trial {trial}: P_{r} by {row} and {column}: \
+                                 {analytic} vs {}",
+                                numeric[(r, row)]
+                            );
+                        }
+                    }
+                }
+                if pose.segments.iter().any(|s| s.at_limit) {
+                    limited += 1;
+                } else {
+                    free += 1;
+                }
+            }
+            assert!(free >= 5, "{workspace:?}: free {free}");
+            if workspace == Workspace::Project {
+                assert!(limited >= 5, "{workspace:?}: at the limit {limited}");
+            }
+        }
+    }
+}
