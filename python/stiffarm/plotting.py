@@ -3,7 +3,8 @@
 Every helper takes ``ax=None`` (a new figure when omitted) and returns the Axes it drew on.
 Artists carry a ``gid`` naming what they show (``"plate"``, ``"spring"``, ``"tendon"``,
 ``"tip"``, ``"trajectory"``, ``"measured"``, ``"landscape"``, ``"minimum"``, ``"path"``,
-``"limit"``, ``"stiffness"``, ``"error"``, ``"tolerance"``, ``"payload"``, ``"tangent"``), so
+``"limit"``, ``"stiffness"``, ``"error"``, ``"tolerance"``, ``"payload"``, ``"tangent"``,
+``"ellipsoid"``, ``"principal"``), so
 figures can be inspected.
 Lengths in mm, stiffness in N/mm, time in s.
 """
@@ -29,6 +30,7 @@ __all__ = [
     "plot_control_error",
     "plot_reachable",
     "plot_payload_sweep",
+    "plot_stiffness_ellipsoid",
 ]
 
 
@@ -802,4 +804,78 @@ def plot_payload_sweep(
     ax.set_ylabel("tip displacement along gravity [mm]")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def plot_stiffness_ellipsoid(
+    arm: Arm,
+    stiffness: ArrayLike,
+    tendon_length: float,
+    ax: Any = None,
+    *,
+    lengths: str = "exact",
+    workspace: str = "exact",
+    hold: str = "force",
+    scale: Optional[float] = None,
+    color: str = "tab:purple",
+) -> Any:
+    """The tip stiffness (:meth:`Arm.tip_stiffness`) as an ellipsoid at the end effector, on
+    the arm drawn at true scale: its principal axes are the eigenvectors of ``K_tip`` and each
+    semi-axis is ``scale`` mm per N/mm of that direction's stiffness ``u^T K_tip u``; the
+    legend gives the three principal stiffnesses in N/mm. A direction's radius is the
+    stiffness the tip presents to a push along it, so the long axis is where it is stiffest.
+
+    ``hold="force"`` (default here) is a force-controlled tendon: with its length held
+    (``"length"``) the axial stiffness is the tendon's own, thousands of times the bending
+    ones, and the ellipsoid becomes a needle (the legend says so either way).
+
+    Args:
+        arm: the :class:`Arm`.
+        stiffness: one configuration, N/mm.
+        tendon_length: mm.
+        ax: a 3-D Axes (a new figure when omitted).
+        lengths: as in :meth:`Arm.tip_stiffness`.
+        workspace: as in :meth:`Arm.tip_stiffness`.
+        hold: ``"force"`` or ``"length"``, as in :meth:`Arm.tip_stiffness`.
+        scale: mm per N/mm of the semi-axes (default: the largest semi-axis a third of the
+            arm's rest length).
+        color: the ellipsoid's colour.
+    """
+    tip_k = np.asarray(
+        arm.tip_stiffness(stiffness, tendon_length, lengths, workspace, hold=hold), float
+    )
+    if tip_k.shape != (3, 3):
+        raise invalid("stiffness", "expected one configuration (a batch draws no ellipsoid)")
+    values, vectors = np.linalg.eigh(tip_k)
+    if scale is None:
+        scale = float(np.sum(arm.rest_length)) / 3.0 / float(values.max())
+    elif not (np.isfinite(scale) and scale > 0):
+        raise invalid("scale", f"got {scale!r}, allowed: a finite mm per N/mm > 0")
+    ax = plot_arm(
+        arm, stiffness, tendon_length, ax, lengths=lengths, workspace=workspace,
+        plates="outline", alpha=0.5,
+    )  # fmt: skip
+    tip = np.asarray(arm.forward(stiffness, tendon_length, lengths, workspace).position)
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
+    sphere = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1)
+    surface = tip + (sphere * (scale * values)) @ vectors.T
+    mesh = ax.plot_wireframe(
+        surface[..., 0], surface[..., 1], surface[..., 2], color=color, linewidth=0.4, alpha=0.6
+    )
+    mesh.set_gid("ellipsoid")
+    names = ", ".join(f"{value:.3g}" for value in values)
+    for index in range(3):
+        end = tip + scale * values[index] * vectors[:, index]
+        (axis,) = ax.plot(
+            *np.stack([2 * tip - end, end]).T,
+            color=color,
+            linewidth=1.5,
+            label=f"principal stiffnesses {names} N/mm (hold={hold})" if index == 2 else None,
+        )
+        axis.set_gid("principal")
+    previous = getattr(ax, "_stiffarm_drawn", None)
+    points = surface.reshape(-1, 3)
+    ax._stiffarm_drawn = points if previous is None else np.concatenate([previous, points])
+    _equal_3d(ax, ax._stiffarm_drawn)
+    ax.legend(loc="upper left", fontsize="x-small")
     return ax

@@ -309,3 +309,26 @@ def test_titles_print_numbers_for_people():
 
     assert _vector(paper.FIG5_GOAL) == "[0.9, 0.3, 4.5]"
     assert _vector(np.array([1e-7, 2.5])) == "[1e-07, 2.5]"
+
+
+def test_the_stiffness_ellipsoid_has_the_tip_stiffness_principal_axes():
+    arm = stiffarm.Arm(3, plate_radius=63.0)
+    k = paper.TABLE1["II"]
+    ax = plotting.plot_stiffness_ellipsoid(arm, k, 80.0, scale=4.0)
+    values, vectors = np.linalg.eigh(arm.tip_stiffness(k, 80.0, hold="force"))
+    tip = arm.forward(k, 80.0, "exact", "exact").position
+    axes = _by_gid(ax, "principal")
+    for index, line in enumerate(axes):
+        ends = np.array(line.get_data_3d()).T
+        np.testing.assert_allclose(ends.mean(axis=0), tip, atol=1e-9)  # centred on the tip
+        half = (ends[1] - ends[0]) / 2
+        np.testing.assert_allclose(half, 4.0 * values[index] * vectors[:, index], atol=1e-9)
+    # Every point of the wireframe lies on the ellipsoid of those semi-axes.
+    (mesh,) = [c for c in ax.collections if c.get_gid() == "ellipsoid"]
+    points = np.concatenate([np.asarray(segment) for segment in mesh._segments3d])
+    local = (points - tip) @ vectors / (4.0 * values)
+    np.testing.assert_allclose(np.sum(local**2, axis=1), 1.0, atol=1e-9)
+    label = axes[2].get_label()
+    assert all(f"{v:.3g}" in label for v in values) and "hold=force" in label
+    with pytest.raises(stiffarm.StiffarmError, match="one configuration"):
+        plotting.plot_stiffness_ellipsoid(arm, np.stack([k, k]), 80.0)
