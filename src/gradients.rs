@@ -45,7 +45,8 @@ pub fn control_matrix(
     }
 }
 
-fn inverse(a: &Matrix2<f64>) -> Matrix2<f64> {
+/// The inverse of a 2x2 matrix by its adjugate.
+pub(crate) fn inverse(a: &Matrix2<f64>) -> Matrix2<f64> {
     let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
     Matrix2::new(a[(1, 1)], -a[(0, 1)], -a[(1, 0)], a[(0, 0)]) / det
 }

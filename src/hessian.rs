@@ -15,8 +15,9 @@ use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2, Vector3};
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
+use crate::gradients::inverse;
 use crate::jet::{FrameJets, Jet};
-use crate::lengths::LengthModel;
+use crate::lengths::{springs_in_series_derivatives, LengthModel};
 use crate::ring::RingSums;
 use crate::segment::Workspace;
 use crate::tension::radius_slope;
@@ -80,7 +81,7 @@ impl ArmGeometry {
         scratch: &mut HessianScratch,
         out: HessianOut<'_>,
     ) -> Result<()> {
-        self.require_linear_law("the Hessian")?;
+        self.require_linear_law("hessian")?;
         if options.lengths() != LengthModel::Paper {
             return Err(Error::InvalidOption {
                 argument: "lengths",
@@ -211,6 +212,18 @@ impl ArmGeometry {
     /// coordinate moves everything beyond it rigidly).
     fn position_by_coordinates(&self, pose: &ArmPose, scratch: &mut HessianScratch) -> Result<()> {
         let n = self.n_segments();
+        for (i, segment) in pose.segments.iter().enumerate() {
+            // 1 - |s|^2 carries rounding of ~1e-16 (and may round below 0 on a fold, where the
+            // jets' square root would be NaN): below ~1e-7 the fold is flat to rounding.
+            if segment.cos_inclination() <= 1e-7 {
+                return Err(Error::NotDifferentiable {
+                    segment: i + 1,
+                    reason: "is folded flat (inclination 90 degrees): the pose has no \
+                             derivative there"
+                        .into(),
+                });
+            }
+        }
         let jets: Vec<FrameJets> = (0..n)
             .map(|i| {
                 let segment = &pose.segments[i];
@@ -222,17 +235,6 @@ impl ArmGeometry {
                 )
             })
             .collect();
-        for (i, jet) in jets.iter().enumerate() {
-            // 1 - |s|^2 carries rounding of ~1e-16: below ~1e-7 the fold is flat to rounding.
-            if jet.cosine.value <= 1e-7 {
-                return Err(Error::NotDifferentiable {
-                    segment: i + 1,
-                    reason: "is folded flat (inclination 90 degrees): the pose has no \
-                             derivative there"
-                        .into(),
-                });
-            }
-        }
         let value = |m: &[[Jet; 3]; 3]| Matrix3::from_fn(|r, c| m[r][c].value);
         let mut rotations = vec![Matrix3::identity(); n + 1];
         let mut origins = vec![Vector3::zeros(); n + 1];
@@ -315,11 +317,6 @@ impl ArmGeometry {
     }
 }
 
-fn inverse(a: &Matrix2<f64>) -> Matrix2<f64> {
-    let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
-    Matrix2::new(a[(1, 1)], -a[(0, 1)], -a[(1, 0)], a[(0, 0)]) / det
-}
-
 /// The bending `s = sigma(d) u/|u|` on the plate limit from the free tip `u` with its first and
 /// second derivatives (the last variable is the length, the only one `sigma` depends on,
 /// `sigma' = slope`, `sigma'' = 0`). With `P = I - N N^T`, `N = u/|u|`:
@@ -381,6 +378,9 @@ fn series_length_derivatives(
         return (first, second);
     }
     let axial = pose.axial_stiffness();
+    // The first derivatives as the Jacobian takes them.
+    let (mut by_axial, mut by_tendon) = (vec![0.0; n * n], vec![0.0; n]);
+    springs_in_series_derivatives(axial, force, &mut by_axial, &mut by_tendon);
     let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
     let delta = |a: usize, b: usize| f64::from(u8::from(a == b));
     let force_by = |j: usize| force / (compliance * axial[j] * axial[j]);
@@ -391,9 +391,6 @@ fn series_length_derivatives(
     let tendon = n * m;
     for i in 0..n {
         let ki = axial[i];
-        let by_axial: Vec<f64> = (0..n)
-            .map(|j| delta(i, j) * force / (ki * ki) - force_by(j) / ki)
-            .collect();
         let tendon_by_axial: Vec<f64> = (0..n)
             .map(|j| {
                 1.0 / (ki * compliance * compliance * axial[j] * axial[j])
@@ -402,7 +399,7 @@ fn series_length_derivatives(
             .collect();
         for j in 0..n {
             for v in 0..m {
-                first[i][j * m + v] = by_axial[j];
+                first[i][j * m + v] = by_axial[i * n + j];
                 second[i][(j * m + v, tendon)] = tendon_by_axial[j];
                 second[i][(tendon, j * m + v)] = tendon_by_axial[j];
                 for l in 0..n {
@@ -416,7 +413,7 @@ fn series_length_derivatives(
                 }
             }
         }
-        first[i][tendon] = 1.0 / (compliance * ki);
+        first[i][tendon] = by_tendon[i];
     }
     (first, second)
 }
@@ -572,5 +569,38 @@ mod tests {
                 assert!(limited >= 5, "{workspace:?}: at the limit {limited}");
             }
         }
+    }
+
+    /// A segment folded flat (plates smaller than half its length let it reach `|s| = 1`) has
+    /// no second derivative: an error, never NaN (rounding made `1 - |s|^2` negative there).
+    #[test]
+    fn a_segment_folded_flat_is_an_error() {
+        let arm = ArmGeometry::new(6, &[40.0], &[2.0], &[2.0]).unwrap();
+        let k = [5.0, 0.1, 0.1, 0.1, 0.1, 0.1];
+        let (mut pk, mut pl, mut hkk, mut hkl, mut hll) = (
+            vec![0.0; 18],
+            [0.0; 3],
+            vec![0.0; 108],
+            vec![0.0; 18],
+            [0.0; 3],
+        );
+        let result = arm.position_hessian(
+            &k,
+            35.0,
+            ForwardOptions::default(),
+            &mut arm.new_pose(),
+            &mut arm.new_hessian_scratch(),
+            HessianOut {
+                by_stiffness: &mut pk,
+                by_tendon: &mut pl,
+                by_stiffness_stiffness: &mut hkk,
+                by_stiffness_tendon: &mut hkl,
+                by_tendon_tendon: &mut hll,
+            },
+        );
+        assert!(matches!(
+            result,
+            Err(Error::NotDifferentiable { segment: 1, .. })
+        ));
     }
 }

@@ -137,7 +137,8 @@ class Hessian(NamedTuple):
         position_by_tendon_length: ``(..., 3)`` ``dP/dl_t``, mm per mm.
         position_by_stiffness_stiffness: ``(..., 3, N, N)`` ``d2P/dk dk'``, symmetric in the
             last two axes, mm per (N/mm)^2.
-        position_by_stiffness_tendon_length: ``(..., 3, N)`` ``d2P/dk dl_t``, per N/mm.
+        position_by_stiffness_tendon_length: ``(..., 3, n_segments, n_springs)``
+            ``d2P/dk dl_t`` (the derivative of ``position_by_stiffness`` in the tendon), per N/mm.
         position_by_tendon_length_tendon_length: ``(..., 3)`` ``d2P/dl_t2``, per mm.
     """
 
@@ -742,6 +743,13 @@ class Arm:
         every mode; checked against central differences of :meth:`control_matrix`. Units:
         mm per N/mm. Arguments as in :meth:`forward`; zero for a segment closed by the tendon.
 
+        It is the derivative in the segment's own ring, as Eq. 19 and the paper's controller
+        take ``M`` segment by segment. On an arm of several segments the other rings move
+        ``M_i`` too, through the shared tendon (every length depends on every ring, Eq. 18):
+        those blocks are not zero (on the Table I arm at 50 mm up to about a sixth of the own
+        ring's) and are left out here. On one segment the length is the tendon's in every
+        mode, and only the bending term remains.
+
         Returns:
             ``(..., n_segments, 2, n_springs, n_springs)``.
         """
@@ -892,7 +900,8 @@ class Arm:
         """
         fields = self._evaluate("hessian", stiffness, tendon_length, lengths, workspace)
         shape = np.shape(fields["position"])[:-1] + (3, self._n_segments, self._n_springs)
-        fields["position_by_stiffness"] = fields["position_by_stiffness"].reshape(shape)
+        for name in ("position_by_stiffness", "position_by_stiffness_tendon_length"):
+            fields[name] = fields[name].reshape(shape)
         return _result(Hessian, fields)
 
     def equilibrium_matrices(

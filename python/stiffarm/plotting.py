@@ -820,10 +820,10 @@ def plot_stiffness_ellipsoid(
     color: str = "tab:purple",
 ) -> Any:
     """The tip stiffness (:meth:`Arm.tip_stiffness`) as an ellipsoid at the end effector, on
-    the arm drawn at true scale: its principal axes are the eigenvectors of ``K_tip`` and each
-    semi-axis is ``scale`` mm per N/mm of that direction's stiffness ``u^T K_tip u``; the
-    legend gives the three principal stiffnesses in N/mm. A direction's radius is the
-    stiffness the tip presents to a push along it, so the long axis is where it is stiffest.
+    the arm drawn at true scale: the unit sphere mapped through ``scale K_tip``, so its
+    principal axes are the eigenvectors of ``K_tip`` and its semi-axes ``scale`` mm per N/mm
+    of the principal stiffnesses (listed in the legend, N/mm); the long axis is where the tip
+    is stiffest. Between the principal axes the radius is not ``u^T K_tip u``.
 
     ``hold="force"`` (default here) is a force-controlled tendon: with its length held
     (``"length"``) the axial stiffness is the tendon's own, thousands of times the bending
@@ -841,16 +841,19 @@ def plot_stiffness_ellipsoid(
             arm's rest length).
         color: the ellipsoid's colour.
     """
-    tip_k = np.asarray(
-        arm.tip_stiffness(stiffness, tendon_length, lengths, workspace, hold=hold), float
-    )
-    if tip_k.shape != (3, 3):
+    ring = np.asarray(stiffness, dtype=float)
+    single = [(arm.n_segments, arm.n_springs)] + ([(arm.n_springs,)] if arm.n_segments == 1 else [])
+    if np.ndim(tendon_length) != 0 or ring.shape not in single:
         raise invalid("stiffness", "expected one configuration (a batch draws no ellipsoid)")
+    real = isinstance(scale, (int, float, np.integer, np.floating))
+    if scale is not None and (
+        isinstance(scale, (bool, np.bool_)) or not real or not (np.isfinite(scale) and scale > 0)
+    ):
+        raise invalid("scale", f"got {scale!r}, allowed: a finite mm per N/mm > 0")
+    tip_k = np.asarray(arm.tip_stiffness(ring, tendon_length, lengths, workspace, hold=hold), float)
     values, vectors = np.linalg.eigh(tip_k)
     if scale is None:
         scale = float(np.sum(arm.rest_length)) / 3.0 / float(values.max())
-    elif not (np.isfinite(scale) and scale > 0):
-        raise invalid("scale", f"got {scale!r}, allowed: a finite mm per N/mm > 0")
     ax = plot_arm(
         arm, stiffness, tendon_length, ax, lengths=lengths, workspace=workspace,
         plates="outline", alpha=0.5,

@@ -199,7 +199,8 @@ impl ArmCore {
     /// `Pose`), `"frames"`, `"equilibrium_matrices"` (`A`, `B`), `"control_matrix"` (`M`),
     /// `"control_matrix_derivative"` (`dM_dK`), `"hessian"`, `"tip_sensitivity"`, `"jacobian"`, `"stability"`, `"tip_stiffness"` or
     /// `"tip_compliance"`, `"loaded_jacobian"` (`jacobian`'s outputs by implicit
-    /// differentiation of the loaded equilibrium, and `position_by_tip_force`). Returns the quantity's outputs as a dict of arrays shaped
+    /// differentiation of the loaded equilibrium, and `position_by_tip_force`). Returns the
+    /// quantity's outputs as a dict of arrays shaped
     /// `batch + trailing`, under the names its kernel declares. `loads`: `(tip_force N,
     /// gravity m/s^2)`, each `(..., 3)` in the base frame, broadcast with the others (forward,
     /// frames and the tip quantities only). `hold`: `"length"` or `"force"` (the tip

@@ -120,7 +120,8 @@ def test_hessian_matches_central_differences_of_the_jacobian(seed, workspace, ra
     n = stiffness.size
     analytic = np.zeros((3, n + 1, n + 1))
     analytic[:, :n, :n] = result.position_by_stiffness_stiffness
-    analytic[:, :n, n] = analytic[:, n, :n] = result.position_by_stiffness_tendon_length
+    cross = result.position_by_stiffness_tendon_length.reshape(3, n)
+    analytic[:, :n, n] = analytic[:, n, :n] = cross
     analytic[:, n, n] = result.position_by_tendon_length_tendon_length
     numeric = _central_hessian(arm, stiffness, tendon, workspace)
     scale = max(np.abs(numeric).max(), 1e-12)
@@ -142,7 +143,7 @@ def test_the_hessian_undoes_the_gradient_along_the_stiffness(table1_arm):
         gradient = result.position_by_stiffness.reshape(3, -1)
         np.testing.assert_allclose(undone, -gradient, atol=1e-9 * np.abs(gradient).max())
         # ... and d/dl_t (J k) = 0: the cross terms are orthogonal to the stiffness.
-        cross = result.position_by_stiffness_tendon_length @ k.reshape(-1)
+        cross = result.position_by_stiffness_tendon_length.reshape(3, -1) @ k.reshape(-1)
         np.testing.assert_allclose(cross, 0.0, atol=1e-9 * np.abs(gradient).max())
     symmetric = result.position_by_stiffness_stiffness
     np.testing.assert_array_equal(symmetric, np.swapaxes(symmetric, -1, -2))
@@ -167,3 +168,22 @@ def test_the_hessian_broadcasts_and_refuses_the_exact_modes(table1_arm):
         assert error.value.argument == name
     slack = table1_arm.hessian(k[0], 100.0)
     assert not np.any(slack.position_by_stiffness_stiffness)
+
+
+def test_a_segment_folded_flat_has_no_hessian():
+    import stiffarm
+
+    # Found by review: plates smaller than half the segment let it fold flat (|s| = 1), where
+    # rounding made 1 - |s|^2 negative and every entry came back NaN instead of an error.
+    folded = stiffarm.Arm(1, 6, 40.0, 2.0, 2.0)
+    ring = [5.0, 0.1, 0.1, 0.1, 0.1, 0.1]
+    with pytest.raises(stiffarm.NotDifferentiableError, match="folded flat"):
+        folded.jacobian(ring, 35.0)
+    with pytest.raises(stiffarm.NotDifferentiableError, match="folded flat"):
+        folded.hessian(ring, 35.0)
+    middle = stiffarm.Arm(3, 6, [20.0, 40.0, 20.0], 2.0, 2.0)
+    rings = np.ones((3, 6))
+    rings[1] = ring
+    assert middle.forward(rings, 60.0).at_limit.tolist() == [False, True, False]
+    with pytest.raises(stiffarm.NotDifferentiableError, match="segment 2"):
+        middle.hessian(rings, 60.0)
