@@ -905,20 +905,8 @@ mod tests {
                 let (arm, k, tendon) = random_arm(&mut rng, trial, (1.0, 6.0));
                 let mut pose = arm.new_pose();
                 if arm.forward(&k, tendon, options, &mut pose).is_err()
-                    || pose
-                        .segments
-                        .iter()
-                        .any(|s| s.s.norm() > 0.95 || s.length <= 1e-6)
+                    || !differentiable_away_from_kinks(&arm, &pose)
                 {
-                    continue;
-                }
-                // Skip the kinks where a limit is about to (de)activate: FD straddles them.
-                let near_kink = pose.segments.iter().zip(arm.segments()).any(|(s, g)| {
-                    let limit = g.max_inclination_sine(s.length);
-                    s.at_limit != (s.s.norm() >= limit * (1.0 - 1e-9))
-                        || (!s.at_limit && s.s.norm() > limit * 0.999)
-                });
-                if near_kink {
                     continue;
                 }
                 by_program += usize::from(pose.solved_by_program());
@@ -1005,6 +993,21 @@ mod tests {
         assert!(m.iter().all(|&v| v == 0.0));
     }
 
+    /// Whether central differences can check a pose: no segment close to folding or closed,
+    /// and none at the kinks where a limit is about to (de)activate (FD would straddle them).
+    fn differentiable_away_from_kinks(arm: &ArmGeometry, pose: &ArmPose) -> bool {
+        let unfolded = pose
+            .segments
+            .iter()
+            .all(|s| s.s.norm() <= 0.95 && s.length > 1e-6);
+        let near_kink = pose.segments.iter().zip(arm.segments()).any(|(s, g)| {
+            let limit = g.max_inclination_sine(s.length);
+            s.at_limit != (s.s.norm() >= limit * (1.0 - 1e-9))
+                || (!s.at_limit && s.s.norm() > limit * 0.999)
+        });
+        unfolded && !near_kink
+    }
+
     /// Every segment's `M` (Eq. 19) at the pose of `(k, l)`, row-major `n x 2 x m`.
     fn control_matrices(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> Vec<f64> {
         let (n, m) = (arm.n_segments(), arm.n_springs());
@@ -1051,19 +1054,8 @@ mod tests {
                         &mut derivative,
                     )
                     .is_err()
-                    || pose
-                        .segments
-                        .iter()
-                        .any(|s| s.s.norm() > 0.95 || s.length <= 1e-6)
+                    || !differentiable_away_from_kinks(&arm, &pose)
                 {
-                    continue;
-                }
-                let near_kink = pose.segments.iter().zip(arm.segments()).any(|(s, g)| {
-                    let limit = g.max_inclination_sine(s.length);
-                    s.at_limit != (s.s.norm() >= limit * (1.0 - 1e-9))
-                        || (!s.at_limit && s.s.norm() > limit * 0.999)
-                });
-                if near_kink {
                     continue;
                 }
                 for i in 0..n {

@@ -10,7 +10,7 @@
 //! (`F = (sum l0 - l_t) / C`, `C = sum 1/K_j`), the free bending `s* = -beta(d) A^-1 b`
 //! (Eq. 14, `beta = (l0 - d) / (2R)`), and on the limit `s = sigma(d) s*/|s*|`.
 
-use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{DMatrix, Matrix2, Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::error::{Error, Result};
@@ -235,14 +235,7 @@ impl ArmGeometry {
                 )
             })
             .collect();
-        let value = |m: &[[Jet; 3]; 3]| Matrix3::from_fn(|r, c| m[r][c].value);
-        let mut rotations = vec![Matrix3::identity(); n + 1];
-        let mut origins = vec![Vector3::zeros(); n + 1];
-        for i in 0..n {
-            let t = Vector3::from_fn(|r, _| jets[i].translation[r].value);
-            origins[i + 1] = origins[i] + rotations[i] * t;
-            rotations[i + 1] = rotations[i] * value(&jets[i].rotation);
-        }
+        let (rotations, origins) = FrameJets::compose(&jets);
         let tip = origins[n];
         for second in scratch.position_second_by_z.iter_mut() {
             second.fill(0.0);
@@ -271,11 +264,8 @@ impl ArmGeometry {
             }
         }
         for j in 0..n {
-            let r = value(&jets[j].rotation);
             for a in 0..3 {
-                let d_r = Matrix3::from_fn(|row, col| jets[j].rotation[row][col].gradient[a]);
-                let spin = d_r * r.transpose();
-                let omega = rotations[j] * Vector3::new(spin[(2, 1)], spin[(0, 2)], spin[(1, 0)]);
+                let omega = jets[j].angular_velocity(&rotations[j], a);
                 for k in j + 1..n {
                     for b in 0..3 {
                         let column = scratch.position_by_z.column(3 * k + b);

@@ -166,6 +166,35 @@ impl FrameJets {
             cosine: c,
         }
     }
+
+    /// The rotation's value.
+    pub fn rotation_value(&self) -> Matrix3<f64> {
+        Matrix3::from_fn(|r, c| self.rotation[r][c].value)
+    }
+
+    /// The frames of a chain of segments (Eq. 5): `rotations[f]` and `origins[f]`, `f = 0`
+    /// the base and `f = i + 1` after segment `i`.
+    pub fn compose<'a>(
+        chain: impl IntoIterator<Item = &'a FrameJets>,
+    ) -> (Vec<Matrix3<f64>>, Vec<Vector3<f64>>) {
+        let (mut rotations, mut origins) = (vec![Matrix3::identity()], vec![Vector3::zeros()]);
+        for (i, jets) in chain.into_iter().enumerate() {
+            let t = Vector3::from_fn(|r, _| jets.translation[r].value);
+            origins.push(origins[i] + rotations[i] * t);
+            rotations.push(rotations[i] * jets.rotation_value());
+        }
+        (rotations, origins)
+    }
+
+    /// The frame's angular velocity in coordinate `a`, in the base frame, given the rotation
+    /// `parent` of the frame below: the axial vector of `parent (dR/dz_a R^T) parent^T`.
+    /// Everything beyond this frame turns with it, so for a later segment's coordinate `b`
+    /// `d2P/dz_a dz_b = omega_a x dP/dz_b`.
+    pub fn angular_velocity(&self, parent: &Matrix3<f64>, a: usize) -> Vector3<f64> {
+        let d_r = Matrix3::from_fn(|row, col| self.rotation[row][col].gradient[a]);
+        let spin = d_r * self.rotation_value().transpose();
+        parent * Vector3::new(spin[(2, 1)], spin[(0, 2)], spin[(1, 0)])
+    }
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@ mod solve;
 
 pub use derivatives::LoadedDerivatives;
 
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3xX, Vector2, Vector3};
 
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
@@ -168,8 +168,7 @@ fn cone_radius(geometry: &SegmentGeometry, workspace: Workspace, length: f64) ->
 
 /// A segment's frame (Eq. 32-33 and its plate offset) and energy as jets in its coordinates.
 struct SegmentJets {
-    rotation: [[Jet; 3]; 3],
-    translation: [Jet; 3],
+    frame: FrameJets,
     /// The top plate's orientation `[w, x, y, z] = [c, -s_y, s_x, 0]` (Eq. 11-12).
     quaternion: [Jet; 4],
     energy: Jet,
@@ -336,11 +335,8 @@ impl<'a> LoadedProblem<'a> {
     fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
         let geometry = &self.arm.segments()[i];
         let (sx, sy, d) = self.bending_jets(i, coordinates);
-        let FrameJets {
-            rotation,
-            translation,
-            cosine: c,
-        } = FrameJets::new(sx, sy, d, geometry.plate_thickness);
+        let frame = FrameJets::new(sx, sy, d, geometry.plate_thickness);
+        let c = frame.cosine;
         let law = self.arm.law(i);
         let mut energy = Jet::constant(0.0);
         let mut least_slope = f64::INFINITY;
@@ -351,8 +347,7 @@ impl<'a> LoadedProblem<'a> {
             energy = energy + delta.compose(work, force, slope).scale(k);
         }
         SegmentJets {
-            rotation,
-            translation,
+            frame,
             quaternion: [c, -sy, sx, Jet::constant(0.0)],
             energy,
             least_slope,
@@ -367,15 +362,7 @@ impl<'a> LoadedProblem<'a> {
         let jets: Vec<SegmentJets> = (0..n)
             .map(|i| self.segment_jets(i, &coordinates[i]))
             .collect();
-        let value = |m: &[[Jet; 3]; 3]| Matrix3::from_fn(|r, c| m[r][c].value);
-        // Frames: rotation[f], origin[f], f = 0 the base, f = i + 1 after segment i (Eq. 5).
-        let mut rotations = vec![Matrix3::identity(); n + 1];
-        let mut origins = vec![Vector3::zeros(); n + 1];
-        for i in 0..n {
-            let t = Vector3::from_fn(|r, _| jets[i].translation[r].value);
-            origins[i + 1] = origins[i] + rotations[i] * t;
-            rotations[i + 1] = rotations[i] * value(&jets[i].rotation);
-        }
+        let (rotations, origins) = FrameJets::compose(jets.iter().map(|jet| &jet.frame));
         let mut gradient = DVector::zeros(total);
         let mut hessian = DMatrix::zeros(total, total);
         let mut tip_jacobian = Matrix3xX::zeros(total);
@@ -407,7 +394,7 @@ impl<'a> LoadedProblem<'a> {
             let point = origins[frame] + rotations[frame] * offset;
             work += force.dot(&point);
             for seg in 0..frame {
-                let jet = &jets[seg];
+                let jet = &jets[seg].frame;
                 let local = rotations[seg + 1].transpose() * (point - origins[seg + 1]);
                 let parent = &rotations[seg];
                 let (o, k) = (offsets[seg], coordinates[seg].dim());
@@ -436,15 +423,10 @@ impl<'a> LoadedProblem<'a> {
                 }
             }
         }
-        // d2P / dz_ja dz_kb = omega_ja x dP/dz_kb for j < k, omega_ja the axial vector of
-        // G_j-1 (dR_j/dz_ja R_j^T) G_j-1^T: the frame's angular velocity in that coordinate.
+        // d2P / dz_ja dz_kb = omega_ja x dP/dz_kb for j < k (FrameJets::angular_velocity).
         for j in 0..n {
-            let jet = &jets[j];
-            let r = value(&jet.rotation);
             for a in 0..coordinates[j].dim() {
-                let d_r = Matrix3::from_fn(|row, col| jet.rotation[row][col].gradient[a]);
-                let spin = d_r * r.transpose();
-                let omega = rotations[j] * Vector3::new(spin[(2, 1)], spin[(0, 2)], spin[(1, 0)]);
+                let omega = jets[j].frame.angular_velocity(&rotations[j], a);
                 for k in j + 1..n {
                     for b in 0..coordinates[k].dim() {
                         let entry = -omega.dot(&moments[k][b]);
