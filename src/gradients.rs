@@ -890,14 +890,7 @@ mod tests {
 
     #[test]
     fn jacobian_matches_central_differences_in_every_mode_free_and_at_the_limit() {
-        let modes = [
-            (LengthModel::Paper, Workspace::Project),
-            (LengthModel::Paper, Workspace::None),
-            (LengthModel::Paper, Workspace::Exact),
-            (LengthModel::Exact, Workspace::None),
-            (LengthModel::Exact, Workspace::Exact),
-        ];
-        for (lengths, workspace) in modes {
+        for (lengths, workspace) in EVERY_MODE {
             let mut rng = Lcg(7);
             let options = ForwardOptions::new(lengths, workspace).unwrap();
             let (mut free, mut limited, mut by_program) = (0, 0, 0);
@@ -993,6 +986,15 @@ mod tests {
         assert!(m.iter().all(|&v| v == 0.0));
     }
 
+    /// The five mode pairs (`lengths="exact"` with `workspace="project"` is refused).
+    const EVERY_MODE: [(LengthModel, Workspace); 5] = [
+        (LengthModel::Paper, Workspace::Project),
+        (LengthModel::Paper, Workspace::None),
+        (LengthModel::Paper, Workspace::Exact),
+        (LengthModel::Exact, Workspace::None),
+        (LengthModel::Exact, Workspace::Exact),
+    ];
+
     /// Whether central differences can check a pose: no segment close to folding or closed,
     /// and none at the kinks where a limit is about to (de)activate (FD would straddle them).
     fn differentiable_away_from_kinks(arm: &ArmGeometry, pose: &ArmPose) -> bool {
@@ -1027,14 +1029,7 @@ mod tests {
 
     #[test]
     fn control_matrix_derivative_matches_central_differences_free_and_at_the_limit() {
-        let modes = [
-            (LengthModel::Paper, Workspace::Project),
-            (LengthModel::Paper, Workspace::None),
-            (LengthModel::Paper, Workspace::Exact),
-            (LengthModel::Exact, Workspace::None),
-            (LengthModel::Exact, Workspace::Exact),
-        ];
-        for (lengths, workspace) in modes {
+        for (lengths, workspace) in EVERY_MODE {
             let mut rng = Lcg(23);
             let options = ForwardOptions::new(lengths, workspace).unwrap();
             let (mut free, mut limited) = (0, 0);
