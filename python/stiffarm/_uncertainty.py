@@ -42,6 +42,9 @@ class Combination:
         unit = f" {self.unit}" if self.unit else ""
         return f"{self.name} = {self.value:.6g} +- {self.stderr:.2g}{unit}"
 
+    def _repr_html_(self) -> str:
+        return _display.html_table("Combination", repr(self), _display.field_items(self))
+
 
 @dataclass(frozen=True, repr=False)
 class Uncertainty:

@@ -41,9 +41,11 @@ def _results():
         "ReachableSample": stiffarm.reachable(arm, 0.5, 2.0, 60.0, n_samples=2000),
         "Calibration": fit,
         "Uncertainty": fit.uncertainty,
+        "Combination": fit.uncertainty.identifiable[0],
         "Measurements": data,
         "Prediction": fit.predict(np.linspace(30.0, 15.0, 500)),
         "MotiveTake": take,
+        "Hessian": arm.hessian(rng.uniform(0.5, 2.0, (50, 3, 6)), 60.0),
     }
 
 
@@ -55,7 +57,7 @@ def results():
 NAMES = [
     "Pose", "Pose (outputs=)", "Jacobian", "ControlAction", "ControlResult",
     "StiffnessSolution", "ReachableBoundary", "ReachableSample", "Calibration", "Uncertainty",
-    "Measurements", "Prediction", "MotiveTake",
+    "Combination", "Measurements", "Prediction", "MotiveTake", "Hessian",
 ]  # fmt: skip
 
 
@@ -73,7 +75,8 @@ def test_every_result_prints_short_with_an_html_table(results, name):
     result = results[name]
     text = repr(result)
     assert len(text) < SHORT, text
-    assert text.startswith(type(result).__name__ + "(")
+    # A Combination reads as the equation it is: "name = value +- stderr unit".
+    assert text.startswith(type(result).__name__ + "(") or " +- " in text
     table = result._repr_html_()
     assert table.startswith("<table") and len(table) < 4 * SHORT
     for field in _field_names(result):
