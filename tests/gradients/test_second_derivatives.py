@@ -29,6 +29,17 @@ def _central_control_matrix_derivative(arm, stiffness, tendon, lengths, workspac
     return out
 
 
+def _assert_entrywise_close(analytic, numeric):
+    """Within 1e-6 of the largest entry everywhere, and entries above a thousandth of it each to
+    1e-4 of their own size (a small cross-segment entry cannot hide under the largest one; the
+    central differences' own error bounds how tight that can be)."""
+    scale = max(np.abs(numeric).max(), 1e-12)
+    assert np.abs(analytic - numeric).max() <= 1e-6 * scale
+    large = np.abs(numeric) > 1e-3 * scale
+    relative = np.abs(analytic - numeric)[large] / np.abs(numeric)[large]
+    assert relative.max(initial=0.0) <= 1e-4, relative.max()
+
+
 def _state(arm, stiffness, tendon, lengths, workspace, rng):
     """Whether a plate limit holds a segment, and whether the pose is near the kink between
     free and limited (where the derivative jumps and central differences may straddle it):
@@ -61,8 +72,7 @@ def test_control_matrix_derivative_matches_central_differences(
     analytic = arm.control_matrix_derivative(stiffness, tendon, lengths, workspace)
     assert analytic.shape == stiffness.shape[:1] + (2,) + stiffness.shape[1:] * 2
     numeric = _central_control_matrix_derivative(arm, stiffness, tendon, lengths, workspace)
-    scale = max(np.abs(numeric).max(), 1e-12)
-    assert np.abs(analytic - numeric).max() <= 1e-6 * scale
+    _assert_entrywise_close(analytic, numeric)
 
 
 def test_control_matrix_derivative_broadcasts_and_is_zero_when_slack(table1_arm):
@@ -124,8 +134,7 @@ def test_hessian_matches_central_differences_of_the_jacobian(seed, workspace, ra
     analytic[:, :n, n] = analytic[:, n, :n] = cross
     analytic[:, n, n] = result.position_by_tendon_length_tendon_length
     numeric = _central_hessian(arm, stiffness, tendon, workspace)
-    scale = max(np.abs(numeric).max(), 1e-12)
-    assert np.abs(analytic - numeric).max() <= 1e-6 * scale
+    _assert_entrywise_close(analytic, numeric)
     jac = arm.jacobian(stiffness, tendon, workspace=workspace)
     np.testing.assert_allclose(result.position_by_stiffness, jac.position_by_stiffness, atol=1e-12)
     np.testing.assert_allclose(result.position, jac.position, atol=1e-12)
