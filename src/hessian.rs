@@ -25,6 +25,9 @@ use crate::tension::radius_slope;
 /// Working memory of [`ArmGeometry::position_hessian`], allocated once per batch chunk.
 #[derive(Debug, Clone)]
 pub struct HessianScratch {
+    /// Eq. 18's `dd_i/dtheta` (`n x (N + 1)`) and each `d2d_i/dtheta2`.
+    lengths_first: DMatrix<f64>,
+    lengths_second: Vec<DMatrix<f64>>,
     /// `dz/dtheta`: `3 n x (N + 1)`, rows `(d_i, sx_i, sy_i)` segment by segment.
     by_theta: DMatrix<f64>,
     /// `d2z_a/dtheta2` for every coordinate `a`, each `(N + 1) x (N + 1)`.
@@ -62,6 +65,8 @@ impl ArmGeometry {
     pub fn new_hessian_scratch(&self) -> HessianScratch {
         let (z, theta) = (3 * self.n_segments(), self.n_stiffness() + 1);
         HessianScratch {
+            lengths_first: DMatrix::zeros(self.n_segments(), theta),
+            lengths_second: vec![DMatrix::zeros(theta, theta); self.n_segments()],
             by_theta: DMatrix::zeros(z, theta),
             second_by_theta: vec![DMatrix::zeros(theta, theta); z],
             position_by_z: DMatrix::zeros(3, z),
@@ -114,14 +119,20 @@ impl ArmGeometry {
     ) {
         let (n, m) = (self.n_segments(), self.n_springs());
         let tendon = n * m;
-        let (lengths_first, lengths_second) = series_length_derivatives(pose, n, m);
+        series_length_derivatives(
+            pose,
+            m,
+            &mut scratch.lengths_first,
+            &mut scratch.lengths_second,
+        );
         for i in 0..n {
             let bending = self.local_bending(pose, i, workspace);
             let ring = i * m..(i + 1) * m;
-            let length_row = &lengths_first[i];
+            let length = scratch.lengths_first.row(i).transpose();
+            let length_row = length.as_slice();
             // d: Eq. 18.
             scratch.by_theta.row_mut(3 * i).copy_from_slice(length_row);
-            scratch.second_by_theta[3 * i].copy_from(&lengths_second[i]);
+            scratch.second_by_theta[3 * i].copy_from(&scratch.lengths_second[i]);
             for c in 0..2 {
                 let (gradient, hessian) = (&bending.gradient[c], &bending.hessian[c]);
                 let by_length = gradient[m];
@@ -136,9 +147,9 @@ impl ArmGeometry {
                 // s(k_i, d(theta)): the own ring's block, its cross terms with the length,
                 // the length's own curvature and the length's second derivative.
                 let second = &mut scratch.second_by_theta[3 * i + 1 + c];
-                second.copy_from(&(&lengths_second[i] * by_length));
-                let length = nalgebra::DVector::from_column_slice(length_row);
-                *second += &length * length.transpose() * hessian[(m, m)];
+                second.copy_from(&scratch.lengths_second[i]);
+                *second *= by_length;
+                second.ger(hessian[(m, m)], &length, &length, 1.0);
                 for (v, a) in ring.clone().enumerate() {
                     for (w, b) in ring.clone().enumerate() {
                         second[(a, b)] += hessian[(v, w)];
@@ -348,8 +359,8 @@ fn project(
 }
 
 /// Eq. 18's lengths `d_i = l0_i - F / K_i` differentiated once and twice in every stiffness
-/// and the tendon (`theta`, the tendon last): rows of `N + 1` and `(N + 1) x (N + 1)` per
-/// segment. `F = (sum l0 - l_t) / C`, `C = sum 1/K_j`, `K_j = sum_v k_jv` (Eq. 17), so with
+/// and the tendon (`theta`, the tendon last), into `first` (`n x (N + 1)`) and `second` (one
+/// `(N + 1) x (N + 1)` per segment). `F = (sum l0 - l_t) / C`, `C = sum 1/K_j`, `K_j = sum_v k_jv` (Eq. 17), so with
 /// `F_j = dF/dK_j = F / (C K_j^2)` and `F_jl = 2F / (C^2 K_j^2 K_l^2) - 2 delta_jl F / (C K_j^3)`:
 /// `dd_i/dK_j = delta_ij F / K_i^2 - F_j / K_i`,
 /// `d2d_i/dK_j dK_l = delta_ij (F_l / K_i^2 - 2 delta_il F / K_i^3) - F_jl / K_i + delta_il F_j / K_i^2`,
@@ -357,15 +368,18 @@ fn project(
 /// `d2d_i/dl_t2 = 0`. A slack tendon (`F <= 0`) leaves every length at rest: all zero.
 fn series_length_derivatives(
     pose: &ArmPose,
-    n: usize,
     m: usize,
-) -> (Vec<Vec<f64>>, Vec<DMatrix<f64>>) {
-    let theta = n * m + 1;
-    let mut first = vec![vec![0.0; theta]; n];
-    let mut second = vec![DMatrix::zeros(theta, theta); n];
+    first: &mut DMatrix<f64>,
+    second: &mut [DMatrix<f64>],
+) {
+    let n = second.len();
+    first.fill(0.0);
+    for matrix in second.iter_mut() {
+        matrix.fill(0.0);
+    }
     let force = pose.series_force;
     if force <= 0.0 {
-        return (first, second);
+        return;
     }
     let axial = pose.axial_stiffness();
     // The first derivatives as the Jacobian takes them.
@@ -389,7 +403,7 @@ fn series_length_derivatives(
             .collect();
         for j in 0..n {
             for v in 0..m {
-                first[i][j * m + v] = by_axial[i * n + j];
+                first[(i, j * m + v)] = by_axial[i * n + j];
                 second[i][(j * m + v, tendon)] = tendon_by_axial[j];
                 second[i][(tendon, j * m + v)] = tendon_by_axial[j];
                 for l in 0..n {
@@ -403,9 +417,8 @@ fn series_length_derivatives(
                 }
             }
         }
-        first[i][tendon] = by_tendon[i];
+        first[(i, tendon)] = by_tendon[i];
     }
-    (first, second)
 }
 
 #[cfg(test)]

@@ -70,6 +70,11 @@ COMPONENTS: Dict[str, Tuple[str, ...]] = {
 _WIDTH = 72
 
 
+def _short(text: str, tail: str = "...") -> str:
+    """``text`` cut to :data:`_WIDTH` characters, ending in ``tail`` where it was cut."""
+    return text if len(text) <= _WIDTH else text[: _WIDTH - len(tail)] + tail
+
+
 def _number(value: float) -> str:
     return f"{value:.4g}"
 
@@ -84,8 +89,7 @@ def describe(value: Any, unit: str = "") -> str:
     if isinstance(value, (bool, np.bool_)):
         return str(bool(value))
     if isinstance(value, str):
-        text = repr(value)
-        return text if len(text) <= _WIDTH else text[: _WIDTH - 4] + "...'"
+        return _short(repr(value), "...'")
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     if isinstance(value, (float, np.floating)):
@@ -95,17 +99,16 @@ def describe(value: Any, unit: str = "") -> str:
     if isinstance(value, dict):
         if all(isinstance(v, (int, float)) for v in value.values()) and len(value) <= 4:
             return ", ".join(f"{k} {_number(v)}" for k, v in value.items())
-        text = f"{len(value)} entr{'y' if len(value) == 1 else 'ies'}: " + ", ".join(
-            str(k) for k in value
+        return _short(
+            f"{len(value)} entr{'y' if len(value) == 1 else 'ies'}: "
+            + ", ".join(str(k) for k in value)
         )
-        return text if len(text) <= _WIDTH else text[: _WIDTH - 3] + "..."
     if isinstance(value, (list, tuple)):
         text = ", ".join(str(v) for v in value)
         if value and all(isinstance(v, str) for v in value) and len(text) <= _WIDTH:
             return text
         return f"{len(value)} item{'' if len(value) == 1 else 's'}"
-    text = repr(value)
-    return text if len(text) <= _WIDTH else text[: _WIDTH - 3] + "..."
+    return _short(repr(value))
 
 
 def _describe_array(array: np.ndarray, units: str) -> str:

@@ -38,9 +38,6 @@ class Reachable(_display.Summarised):
 
     tendon_length: float
 
-    def _headline(self) -> str:
-        return f"tendon {self.tendon_length:.6g} mm"
-
 
 @dataclass(frozen=True, repr=False)
 class ReachableBoundary(Reachable):

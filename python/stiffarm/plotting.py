@@ -163,7 +163,7 @@ def plot_arm(
     """
     factor, angles_given = check_drawing(plates, exaggerate, view)
     ax = _axes(ax, True)
-    drawn_before = [a for a in list(ax.lines) + list(ax.collections) if a.get_gid() == "tendon"]
+    overlay = any(line.get_gid() == "tendon" for line in ax.lines)
     transforms = np.asarray(
         arm.frames(stiffness, tendon_length, lengths=lengths, workspace=workspace)
     )
@@ -245,7 +245,7 @@ def plot_arm(
         drawn.append(centres)
     # Overlays share the Axes: its limits cover everything drawn on it so far (since it was
     # last cleared: then it holds only what this call drew).
-    previous = getattr(ax, "_stiffarm_drawn", None) if len(drawn_before) else None
+    previous = getattr(ax, "_stiffarm_drawn", None) if overlay else None
     points = np.concatenate(drawn + ([previous] if previous is not None else []))
     ax._stiffarm_drawn = points
     _equal_3d(ax, points)

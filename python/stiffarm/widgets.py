@@ -90,12 +90,9 @@ class Explorer:
         self.image = ipywidgets.Image(format="png")
         self.readout = ipywidgets.HTML()
         for slider in self.sliders.values():
-            slider.observe(self._changed, names="value")
+            slider.observe(lambda _change: self.update(), names="value")
         controls = ipywidgets.VBox(list(self.sliders.values()))
         self.widget = ipywidgets.HBox([controls, ipywidgets.VBox([self.image, self.readout])])
-        self.update()
-
-    def _changed(self, change: Any) -> None:
         self.update()
 
     def _from_sliders(self) -> None:
