@@ -186,6 +186,27 @@ impl FrameJets {
         (rotations, origins)
     }
 
+    /// `d/dz_a` of the point at `local` in the next frame (`t + R local`), in this frame's
+    /// parent.
+    pub fn point_velocity(&self, local: &Vector3<f64>, a: usize) -> Vector3<f64> {
+        Vector3::from_fn(|r, _| {
+            self.translation[r].gradient[a]
+                + (0..3)
+                    .map(|c| self.rotation[r][c].gradient[a] * local[c])
+                    .sum::<f64>()
+        })
+    }
+
+    /// `d2/dz_a dz_b` of the point at `local` in the next frame, in this frame's parent.
+    pub fn point_acceleration(&self, local: &Vector3<f64>, a: usize, b: usize) -> Vector3<f64> {
+        Vector3::from_fn(|r, _| {
+            self.translation[r].hessian[(a, b)]
+                + (0..3)
+                    .map(|c| self.rotation[r][c].hessian[(a, b)] * local[c])
+                    .sum::<f64>()
+        })
+    }
+
     /// The frame's angular velocity in coordinate `a`, in the base frame, given the rotation
     /// `parent` of the frame below: the axial vector of `parent (dR/dz_a R^T) parent^T`.
     /// Everything beyond this frame turns with it, so for a later segment's coordinate `b`

@@ -535,6 +535,34 @@ impl Quantity for TipStiffness {
     }
 }
 
+/// `tip_stiffness_jacobian`: `dK_tip/dk` (N/mm per N/mm), `[r, c, i, v]` the derivative of
+/// `K_tip[r, c]` in spring `v` of segment `i`, the tendon's length held
+/// (`LoadedProblem::tip_stiffness_jacobian`; no loads).
+pub(crate) struct TipStiffnessJacobian {
+    pub hold: TendonHold,
+}
+
+declare_outputs!(TipStiffnessJacobian, |arm| {
+    DERIVATIVE: real "tip_stiffness_jacobian" [3, 3, arm.n_segments(), arm.n_springs()],
+});
+
+impl Quantity for TipStiffnessJacobian {
+    type Scratch = ArmPose;
+
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let equilibrium = at.equilibrium(pose)?;
+        let workspace = at.options.workspace();
+        LoadedProblem::new(
+            at.arm,
+            at.stiffness,
+            at.tendon_length,
+            Loads::none(),
+            workspace,
+        )
+        .tip_stiffness_jacobian(&equilibrium, self.hold, out.get(Self::DERIVATIVE))
+    }
+}
+
 /// `frames`: the `n_segments + 1` plate transforms as row-major 4x4 matrices, base first.
 pub(crate) struct Frames;
 

@@ -154,6 +154,19 @@ impl SpringLaw {
         }
     }
 
+    /// `f''` at compression `delta` (1/mm): the law's curvature, which the tip stiffness's
+    /// derivative in the springs needs (the springs' energy differentiated three times). A
+    /// table's cubic has a piecewise linear `f''`, taken from the interval `delta` lies in.
+    pub fn curvature(&self, delta: f64) -> f64 {
+        match self {
+            SpringLaw::Linear => 0.0,
+            SpringLaw::Polynomial(c) => c.iter().enumerate().rev().fold(0.0, |sum, (j, &cj)| {
+                sum * delta + ((j + 2) * (j + 1)) as f64 * cj
+            }),
+            SpringLaw::Table(table) => table.curvature(delta),
+        }
+    }
+
     /// The least `f'` over `low..=high` (mm) and where it is: exact for the linear and
     /// polynomial laws (end points and the roots of `f''`), node-and-critical-point exact for
     /// tables (each cubic's `f'` is a quadratic).
@@ -255,6 +268,20 @@ impl Table {
         let (d00, d10, d01, d11) = hermite_slope(t);
         let slope = (d00 * f0 + d01 * f1) / h + d10 * m0 + d11 * m1;
         (force, slope, self.energy[i] + self.interval_energy(i, t))
+    }
+
+    /// `f''`: zero beyond the measured range (linear there); inside, the derivative of the
+    /// interval's `f'` (`slope_extremum`'s quadratic) over `h^2`.
+    fn curvature(&self, delta: f64) -> f64 {
+        let (x, n) = (&self.compression, self.compression.len());
+        if delta <= x[0] || delta >= x[n - 1] {
+            return 0.0;
+        }
+        let i = x.partition_point(|&node| node <= delta) - 1;
+        let (h, f0, f1, m0, m1) = self.interval(i);
+        let t = (delta - x[i]) / h;
+        ((12.0 * t - 6.0) * (f0 - f1) + (6.0 * t - 4.0) * h * m0 + (6.0 * t - 2.0) * h * m1)
+            / (h * h)
     }
 
     /// `integral` of interval `i`'s cubic from its start to the fraction `t` of it.
@@ -371,7 +398,8 @@ fn real_roots(p: &[f64]) -> Vec<f64> {
 mod tests {
     use super::*;
 
-    /// `W' = f` and `f'` is the slope of `f`, by central differences, for every law.
+    /// `W' = f`, `f'` is the slope of `f` and `f''` that of `f'`, by central differences, for
+    /// every law.
     #[test]
     fn energy_and_slope_are_the_integral_and_derivative_of_the_force() {
         let laws = [
@@ -392,6 +420,11 @@ mod tests {
                 assert!(
                     ((fp - fm) / (2.0 * h) - slope).abs() < 1e-6,
                     "{law:?} at {delta}"
+                );
+                let (sp, sm) = (law.evaluate(delta + h).1, law.evaluate(delta - h).1);
+                assert!(
+                    ((sp - sm) / (2.0 * h) - law.curvature(delta)).abs() < 1e-6,
+                    "{law:?} f'' at {delta}"
                 );
             }
             let (f0, _, w0) = law.evaluate(0.0);

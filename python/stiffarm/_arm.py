@@ -701,6 +701,42 @@ class Arm:
             hold,
         )["tip_compliance"]
 
+    def tip_stiffness_jacobian(
+        self,
+        stiffness: ArrayLike,
+        tendon_length: ArrayLike,
+        lengths: Lengths = "exact",
+        workspace: Workspace = "exact",
+        hold: Literal["length", "force"] = "length",
+    ) -> np.ndarray:
+        """``dK_tip/dk``: how the tip stiffness (:meth:`tip_stiffness`) changes with every
+        spring stiffness, the tendon's length held, analytically (the Rust core).
+
+        ``[..., r, c, i, v]`` is ``d K_tip[r, c] / d k_{i,v}`` (N/mm per N/mm,
+        dimensionless). A spring moves the equilibrium (the implicit function theorem on its
+        stationarity, the active constraints kept), which changes the tip's Jacobian and the
+        potential's Hessian; ``dC = dJ G J^T + J G dJ^T - J G dH G J^T`` with
+        ``C = J G J^T`` the compliance, and ``dK = -K dC K``. The potential's third
+        derivatives are in closed form (a spring's compression is linear in a free segment's
+        coordinates; on its plate limit, Eq. 3, the inclination follows the length), with the
+        law's curvature ``f''`` for nonlinear springs. Checked against central differences
+        of :meth:`tip_stiffness`. Scaling every spring by one factor scales ``K_tip`` by it
+        and moves nothing, so ``sum_{i,v} k_{i,v} dK/dk_{i,v} = K_tip``.
+
+        Without loads so far (a load's work adds the frames' third derivatives across
+        segments). Arguments as in :meth:`tip_stiffness`.
+
+        Returns:
+            ``(..., 3, 3, n_segments, n_springs)``, symmetric in ``r, c``.
+
+        Raises:
+            NotDifferentiableError: where :meth:`tip_stiffness` does (the tip rigid along a
+                direction, a neutral equilibrium).
+        """
+        return self._evaluate(
+            "tip_stiffness_jacobian", stiffness, tendon_length, lengths, workspace, None, hold
+        )["tip_stiffness_jacobian"]
+
     def control_matrix(
         self,
         stiffness: ArrayLike,

@@ -37,6 +37,7 @@ _Quantity = Literal[
     "stability",
     "tip_stiffness",
     "tip_compliance",
+    "tip_stiffness_jacobian",
     "loaded_jacobian",
 ]
 _Method = Literal["qp", "pinv", "lyapunov"]

@@ -73,28 +73,14 @@ impl LoadedProblem<'_> {
         jacobian
     }
 
-    /// The derivatives of the tip pose and the tendon force at `equilibrium` (this problem's
-    /// solution) in every stiffness and the tendon length: `dz = -Z (Z^T H Z)^-1 Z^T dg`
-    /// with `dg` the stationarity's partial derivative (`f(delta_v) ddelta_v/dz` for `k_v`;
-    /// a taut tendon's length moves the eliminated length).
-    pub fn derivatives(&self, equilibrium: &LoadedEquilibrium) -> Result<LoadedDerivatives> {
-        let coordinates = &equilibrium.coordinates;
-        let here = &equilibrium.evaluation;
-        let taut = equilibrium.tendon_taut;
-        let basis = Self::null_space(coordinates, taut);
-        let reduced = basis.transpose() * &here.hessian * &basis;
-        let factor = equilibrium.definite(reduced)?;
-        let total = here.gradient.len();
+    /// The stationarity's partial derivative in each stiffness into the first
+    /// `n_stiffness` columns of `partial`: `d(grad Phi)/dk_v = f(delta_v) grad delta_v`.
+    pub(super) fn stiffness_partials(
+        &self,
+        coordinates: &[Coordinates],
+        partial: &mut DMatrix<f64>,
+    ) {
         let m = self.arm.n_springs();
-        let n_stiffness = self.arm.n_stiffness();
-        // Columns: every stiffness, the tendon length, then the tip force's three components
-        // (the load's work -F.P makes its partial -J_tip^T).
-        let mut partial = DMatrix::zeros(total, n_stiffness + 4);
-        for c in 0..3 {
-            for row in 0..total {
-                partial[(row, n_stiffness + 1 + c)] = -here.tip_jacobian[(c, row)];
-            }
-        }
         let mut start = 0;
         for (i, c) in coordinates.iter().enumerate() {
             let geometry = &self.arm.segments()[i];
@@ -108,6 +94,30 @@ impl LoadedProblem<'_> {
             }
             start += c.dim();
         }
+    }
+
+    /// The derivatives of the tip pose and the tendon force at `equilibrium` (this problem's
+    /// solution) in every stiffness and the tendon length: `dz = -Z (Z^T H Z)^-1 Z^T dg`
+    /// with `dg` the stationarity's partial derivative (`f(delta_v) ddelta_v/dz` for `k_v`;
+    /// a taut tendon's length moves the eliminated length).
+    pub fn derivatives(&self, equilibrium: &LoadedEquilibrium) -> Result<LoadedDerivatives> {
+        let coordinates = &equilibrium.coordinates;
+        let here = &equilibrium.evaluation;
+        let taut = equilibrium.tendon_taut;
+        let basis = Self::null_space(coordinates, taut);
+        let reduced = basis.transpose() * &here.hessian * &basis;
+        let factor = equilibrium.definite(reduced)?;
+        let total = here.gradient.len();
+        let n_stiffness = self.arm.n_stiffness();
+        // Columns: every stiffness, the tendon length, then the tip force's three components
+        // (the load's work -F.P makes its partial -J_tip^T).
+        let mut partial = DMatrix::zeros(total, n_stiffness + 4);
+        for c in 0..3 {
+            for row in 0..total {
+                partial[(row, n_stiffness + 1 + c)] = -here.tip_jacobian[(c, row)];
+            }
+        }
+        self.stiffness_partials(coordinates, &mut partial);
         let mut step = -&basis * factor.solve(&(basis.transpose() * &partial));
         let lengths = length_rows(coordinates);
         if taut {
@@ -196,7 +206,7 @@ impl LoadedEquilibrium {
 
     /// The Cholesky factor of a reduced Hessian at this equilibrium; an error where the
     /// equilibrium is neutral in a direction or the matrix is not positive definite.
-    fn definite(&self, reduced: DMatrix<f64>) -> Result<Cholesky<f64, nalgebra::Dyn>> {
+    pub(super) fn definite(&self, reduced: DMatrix<f64>) -> Result<Cholesky<f64, nalgebra::Dyn>> {
         if self.neutral {
             return Err(Error::NotDifferentiable {
                 segment: self.segments.len(),

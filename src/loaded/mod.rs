@@ -22,6 +22,7 @@
 
 mod derivatives;
 mod solve;
+mod stiffness;
 
 pub use derivatives::LoadedDerivatives;
 
@@ -399,26 +400,15 @@ impl<'a> LoadedProblem<'a> {
                 let parent = &rotations[seg];
                 let (o, k) = (offsets[seg], coordinates[seg].dim());
                 for a in 0..k {
-                    let first = Vector3::from_fn(|r, _| {
-                        jet.translation[r].gradient[a]
-                            + (0..3)
-                                .map(|c| jet.rotation[r][c].gradient[a] * local[c])
-                                .sum::<f64>()
-                    });
-                    let velocity = parent * first;
+                    let velocity = parent * jet.point_velocity(&local, a);
                     gradient[o + a] -= force.dot(&velocity);
                     moments[seg][a] += velocity.cross(&force);
                     if is_tip {
                         tip_jacobian.set_column(o + a, &velocity);
                     }
                     for b in 0..k {
-                        let second = Vector3::from_fn(|r, _| {
-                            jet.translation[r].hessian[(a, b)]
-                                + (0..3)
-                                    .map(|c| jet.rotation[r][c].hessian[(a, b)] * local[c])
-                                    .sum::<f64>()
-                        });
-                        hessian[(o + a, o + b)] -= force.dot(&(parent * second));
+                        let second = parent * jet.point_acceleration(&local, a, b);
+                        hessian[(o + a, o + b)] -= force.dot(&second);
                     }
                 }
             }

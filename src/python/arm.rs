@@ -16,7 +16,7 @@ use crate::inverse::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, 
 use crate::kernels::{
     landscape, reach, ArmKernel, ControlMatrix, ControlMatrixDerivative, Equilibrium, Forward,
     Frames, Hessian, Jacobian, LoadedJacobian, Quantity, Stability, TipCompliance, TipSensitivity,
-    TipStiffness,
+    TipStiffness, TipStiffnessJacobian,
 };
 use crate::loaded::TendonHold;
 use crate::validate::{check_bounds, check_segment_count, per_segment};
@@ -198,7 +198,7 @@ impl ArmCore {
     /// One quantity of the pose of every configuration, by name: `"forward"` (the fields of a
     /// `Pose`), `"frames"`, `"equilibrium_matrices"` (`A`, `B`), `"control_matrix"` (`M`),
     /// `"control_matrix_derivative"` (`dM_dK`), `"hessian"`, `"tip_sensitivity"`, `"jacobian"`, `"stability"`, `"tip_stiffness"` or
-    /// `"tip_compliance"`, `"loaded_jacobian"` (`jacobian`'s outputs by implicit
+    /// `"tip_compliance"`, `"tip_stiffness_jacobian"` (no loads), `"loaded_jacobian"` (`jacobian`'s outputs by implicit
     /// differentiation of the loaded equilibrium, and `position_by_tip_force`). Returns the
     /// quantity's outputs as a dict of arrays shaped
     /// `batch + trailing`, under the names its kernel declares. `loads`: `(tip_force N,
@@ -255,6 +255,14 @@ impl ArmCore {
         match quantity {
             "tip_stiffness" => self.run(py, TipStiffness { hold }, options, &args, wanted, into),
             "tip_compliance" => self.run(py, TipCompliance { hold }, options, &args, wanted, into),
+            "tip_stiffness_jacobian" => self.run(
+                py,
+                TipStiffnessJacobian { hold },
+                options,
+                &args,
+                wanted,
+                into,
+            ),
             "loaded_jacobian" => self.run(py, LoadedJacobian, options, &args, wanted, into),
             "forward" => self.run(py, Forward, options, &args, wanted, into),
             "frames" => self.run(py, Frames, options, &args, wanted, into),
@@ -274,7 +282,8 @@ impl ArmCore {
                         "got '{other}', allowed: 'forward', 'frames', 'equilibrium_matrices', \
                          'control_matrix', 'control_matrix_derivative', 'tip_sensitivity', \
                          'jacobian', 'hessian', 'stability', \
-                         'tip_stiffness', 'tip_compliance', 'loaded_jacobian'"
+                         'tip_stiffness', 'tip_compliance', 'tip_stiffness_jacobian', \
+                         'loaded_jacobian'"
                     ),
                 },
                 &[],

@@ -98,7 +98,7 @@ def _central_hessian(arm, stiffness, tendon, workspace):
 
     columns = []
     for index in np.ndindex(stiffness.shape):
-        h = 1e-6 * stiffness[index]
+        h = 1e-4 * stiffness[index]
         up, down = stiffness.copy(), stiffness.copy()
         up[index] += h
         down[index] -= h
@@ -196,3 +196,103 @@ def test_a_segment_folded_flat_has_no_hessian():
     assert middle.forward(rings, 60.0).at_limit.tolist() == [False, True, False]
     with pytest.raises(stiffarm.NotDifferentiableError, match="segment 2"):
         middle.hessian(rings, 60.0)
+
+
+def _central_tip_stiffness_jacobian(arm, stiffness, tendon, hold):
+    """``dK_tip / dk`` by central differences of ``tip_stiffness``, ``(3, 3, n, m)``. The step is
+    1e-4 of each stiffness: ``K_tip`` inverts a compliance whose axial eigenvalue is about 1e-4
+    of the others with the tendon's length held, so smaller steps amplify the solver's last
+    digits (1e-6 steps: 2e-6 apart, 1e-4: 1.5e-8, 1e-3: the truncation, 6e-7)."""
+    out = np.empty((3, 3) + stiffness.shape)
+    for index in np.ndindex(stiffness.shape):
+        h = 1e-4 * stiffness[index]
+        up, down = stiffness.copy(), stiffness.copy()
+        up[index] += h
+        down[index] -= h
+        difference = arm.tip_stiffness(up, tendon, hold=hold) - arm.tip_stiffness(
+            down, tendon, hold=hold
+        )
+        out[(slice(None), slice(None)) + index] = difference / (2 * h)
+    return out
+
+
+# (segments, on the plate limit, hold, stiffening springs): one segment on its limit has two
+# free motions only, and one taut segment with its tendon's length held none axially (no K_tip).
+TIP_CASES = [
+    (1, False, "force", False),
+    (1, False, "force", True),
+    (2, False, "length", False),
+    (2, True, "length", True),
+    (3, False, "length", True),
+    (3, True, "length", False),
+    (2, True, "force", False),
+    (3, True, "force", True),
+]
+
+
+@pytest.mark.parametrize("case", range(len(TIP_CASES)))
+def test_tip_stiffness_jacobian_matches_central_differences(case, random_arm):
+    import stiffarm
+
+    rng = np.random.default_rng(7200 + case)
+    n_segments, at_limit, hold, stiffening = TIP_CASES[case]
+    law = stiffarm.SpringLaw.polynomial([0.04, 0.003]) if stiffening else None
+    for _ in range(200):
+        arm, stiffness, tendon = random_arm(
+            rng, n_segments, 6, plate_factor=(3.0, 8.0) if at_limit else (1.0, 1.0)
+        )
+        if law is not None:
+            arm = stiffarm.Arm(
+                arm.n_segments, 6, arm.rest_length, arm.spring_radius, arm.plate_radius,
+                spring_law=law,
+            )  # fmt: skip
+        try:
+            limited, on_kink = _state(arm, stiffness, tendon, "exact", "exact", rng)
+            arm.tip_stiffness(stiffness, tendon, hold=hold)
+        except ValueError:
+            continue  # no stable pose, or a tip rigid along a direction
+        if limited == at_limit and not on_kink:
+            break
+    else:  # pragma: no cover
+        pytest.fail("no suitable random arm")
+    analytic = arm.tip_stiffness_jacobian(stiffness, tendon, hold=hold)
+    assert analytic.shape == (3, 3) + stiffness.shape
+    np.testing.assert_array_equal(analytic, np.swapaxes(analytic, 0, 1))
+    numeric = _central_tip_stiffness_jacobian(arm, stiffness, tendon, hold)
+    _assert_entrywise_close(analytic, numeric)
+
+
+def test_a_common_factor_scales_the_tip_stiffness(table1_arm):
+    # k -> c k moves nothing and scales every force, so K_tip(c k) = c K_tip(k): Euler's
+    # theorem for this degree-one function gives sum_w k_w dK/dk_w = K_tip.
+    k = np.array(
+        [[1.62, 1.60, 1.60, 0.58, 0.52, 0.52], [2.08, 1.83, 2.35, 1.94, 2.19, 1.86],
+         [1.02, 1.37, 1.41, 1.42, 1.41, 1.27]]
+    )  # fmt: skip
+    for tendon in (80.0, 50.0, 30.0):
+        stiffness = table1_arm.tip_stiffness(k, tendon)
+        derivative = table1_arm.tip_stiffness_jacobian(k, tendon)
+        np.testing.assert_allclose(
+            np.einsum("rciv,iv->rc", derivative, k),
+            stiffness,
+            rtol=0,
+            atol=1e-9 * abs(stiffness).max(),
+        )
+
+
+def test_tip_stiffness_jacobian_broadcasts_and_refuses_what_it_cannot_do(table1_arm):
+    import stiffarm
+
+    k = 1.0 + 0.3 * np.random.default_rng(1).random((4, 3, 6))
+    batch = table1_arm.tip_stiffness_jacobian(k, [[60.0], [50.0]])
+    assert batch.shape == (2, 4, 3, 3, 3, 6)
+    np.testing.assert_array_equal(batch[1, 2], table1_arm.tip_stiffness_jacobian(k[2], 50.0))
+    with pytest.raises(stiffarm.InvalidOptionError, match="lengths='exact'"):
+        table1_arm.tip_stiffness_jacobian(k[0], 50.0, lengths="paper")
+    with pytest.raises(stiffarm.InvalidOptionError, match="hold") as error:
+        table1_arm.tip_stiffness_jacobian(k[0], 50.0, hold="winch")
+    assert error.value.argument == "hold"
+    one = stiffarm.Arm(1, 6, 30.0, 10.0, 10.0)
+    with pytest.raises(stiffarm.NotDifferentiableError, match="rigid along a direction"):
+        one.tip_stiffness_jacobian(np.ones(6), 25.0)
+    assert one.tip_stiffness_jacobian(np.ones(6), 25.0, hold="force").shape == (3, 3, 1, 6)

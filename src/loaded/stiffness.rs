@@ -1,0 +1,299 @@
+//! The tip stiffness's derivative in every spring (issue 20), analytically, without loads.
+//!
+//! `C = J Z S^-1 Z^T J^T` with `S = Z^T H Z` (`LoadedEquilibrium::tip_compliance`). A spring
+//! `k_w` moves the equilibrium by `dz = -Z_e S_e^-1 Z_e^T dg/dk_w` (the tendon's length held),
+//! and with it the tip Jacobian, `dJ = d2P/dz2 [dz]`, and the potential's Hessian,
+//! `dH = d2E_w/dz2 + d3E/dz3 [dz]` (`E_w` spring `w`'s energy per unit stiffness). Then
+//! `dC = dJ G J^T + J G dJ^T - J G dH G J^T` (`G = Z S^-1 Z^T`) and `dK = -K dC K`. Without
+//! loads the potential is a sum over segments, so its third derivatives are each segment's,
+//! in closed form: a spring's compression (Eq. 35) is linear in a free segment's
+//! coordinates and, on the plate limit, `l0 - d + 2R sigma(d) e_v . (cos, sin)(angle)`.
+
+use nalgebra::{DMatrix, Matrix3, Vector3};
+
+use super::{
+    compression, offsets, Coordinates, FrameJets, LoadedEquilibrium, LoadedProblem, Loads, Mode,
+    TendonHold,
+};
+use crate::error::{Error, Result};
+use crate::segment::Workspace;
+
+impl LoadedProblem<'_> {
+    /// `d2P_tip/dz2`, one `total x total` matrix per tip coordinate: within a segment from its
+    /// frame's second-order jets, across segments `d2P/dz_ja dz_kb = omega_ja x dP/dz_kb`
+    /// (`j < k`, `FrameJets::angular_velocity`).
+    fn tip_second_derivatives(
+        &self,
+        coordinates: &[Coordinates],
+        equilibrium: &LoadedEquilibrium,
+    ) -> [DMatrix<f64>; 3] {
+        let n = coordinates.len();
+        let starts = offsets(coordinates);
+        let total: usize = coordinates.iter().map(|c| c.dim()).sum();
+        let jacobian = &equilibrium.evaluation.tip_jacobian;
+        let frames: Vec<FrameJets> = (0..n)
+            .map(|i| self.segment_jets(i, &coordinates[i]).frame)
+            .collect();
+        let (rotations, origins) = FrameJets::compose(&frames);
+        let tip = origins[n];
+        let mut second = [0, 1, 2].map(|_| DMatrix::zeros(total, total));
+        for (j, frame) in frames.iter().enumerate() {
+            let local = rotations[j + 1].transpose() * (tip - origins[j + 1]);
+            for a in 0..coordinates[j].dim() {
+                let row = starts[j] + a;
+                for b in 0..coordinates[j].dim() {
+                    let value = rotations[j] * frame.point_acceleration(&local, a, b);
+                    for (c, matrix) in second.iter_mut().enumerate() {
+                        matrix[(row, starts[j] + b)] = value[c];
+                    }
+                }
+                let omega = frame.angular_velocity(&rotations[j], a);
+                for column in starts[j] + coordinates[j].dim()..total {
+                    let value = omega.cross(&jacobian.column(column).into_owned());
+                    for (c, matrix) in second.iter_mut().enumerate() {
+                        matrix[(row, column)] = value[c];
+                        matrix[(column, row)] = value[c];
+                    }
+                }
+            }
+        }
+        second
+    }
+
+    /// Spring `v` of segment `i`: its compression's gradient and Hessian in the segment's
+    /// coordinates and the Hessian's derivative along `u` (the third derivative contracted
+    /// once), with `(f, f', f'')` of the law there.
+    fn compression_derivatives(
+        &self,
+        i: usize,
+        coordinates: &Coordinates,
+        v: usize,
+        u: &[f64],
+    ) -> (super::Jet, Matrix3<f64>, [f64; 3]) {
+        let geometry = &self.arm.segments()[i];
+        let [ex, ey] = self.arm.directions(i)[v];
+        let (sx, sy, d) = self.bending_jets(i, coordinates);
+        let delta = compression(geometry, [ex, ey], sx, sy, d);
+        let mut third = Matrix3::zeros();
+        if coordinates.mode == Mode::Limit {
+            // s = sigma(d) (cos, sin)(angle), sigma linear in d below 2 R_o (Eq. 3), else 1:
+            // the Hessian's entries are 2R sigma' A' (d, angle) and -2R sigma A (angle, angle)
+            // with A = e_v . (cos, sin), A' = dA/dangle, A'' = -A.
+            let [length, angle, _] = coordinates.values;
+            let slope =
+                if self.workspace == Workspace::Exact && length < 2.0 * geometry.plate_radius {
+                    0.5 / geometry.plate_radius
+                } else {
+                    0.0
+                };
+            let sigma = if slope > 0.0 { length * slope } else { 1.0 };
+            let (sin, cos) = angle.sin_cos();
+            let (along, across) = (ex * cos + ey * sin, -ex * sin + ey * cos);
+            let twice = 2.0 * geometry.spring_radius;
+            third[(0, 1)] = -twice * slope * along * u[1];
+            third[(1, 0)] = third[(0, 1)];
+            third[(1, 1)] = -twice * (slope * along * u[0] + sigma * across * u[1]);
+        }
+        let law = self.arm.law(i);
+        let (force, slope, _) = law.evaluate(delta.value);
+        (delta, third, [force, slope, law.curvature(delta.value)])
+    }
+
+    /// Segment `i`'s block of `sum k_v d2W(delta_v)/dz2` over `springs` (`(v, k_v)`), or with
+    /// `third_order` of `sum k_v d3W(delta_v)/dz3 [u]`, the Hessian's change along `u`.
+    fn energy_derivative_block(
+        &self,
+        i: usize,
+        coordinates: &Coordinates,
+        springs: &[(usize, f64)],
+        u: &[f64],
+        third_order: bool,
+    ) -> Matrix3<f64> {
+        let mut block = Matrix3::zeros();
+        for &(v, k) in springs {
+            let (delta, third, [force, slope, curvature]) =
+                self.compression_derivatives(i, coordinates, v, u);
+            let (g, h) = (delta.gradient, delta.hessian);
+            if third_order {
+                let gu: f64 = u.iter().enumerate().map(|(a, x)| g[a] * x).sum();
+                let mut hu = Vector3::zeros();
+                for (a, &x) in u.iter().enumerate() {
+                    hu += h.column(a) * x;
+                }
+                block += (g * g.transpose() * (curvature * gu)
+                    + (h * gu + hu * g.transpose() + g * hu.transpose()) * slope
+                    + third * force)
+                    * k;
+            } else {
+                block += (g * g.transpose() * slope + h * force) * k;
+            }
+        }
+        block
+    }
+
+    /// `dK_tip/dk` at `equilibrium` (this unloaded problem's solution) into `out`,
+    /// `3 x 3 x n_stiffness` row-major (N/mm per N/mm, dimensionless), with `K_tip` as
+    /// [`LoadedEquilibrium::tip_stiffness`] gives it for `hold`.
+    pub fn tip_stiffness_jacobian(
+        &self,
+        equilibrium: &LoadedEquilibrium,
+        hold: TendonHold,
+        out: &mut [f64],
+    ) -> Result<()> {
+        if self.loads != Loads::none() {
+            return Err(Error::InvalidOption {
+                argument: "tip_force",
+                message: "the tip stiffness's derivative in the springs is built without loads \
+                          so far (a load's work adds third derivatives of the frames across \
+                          segments)"
+                    .into(),
+            });
+        }
+        let stiffness = equilibrium.tip_stiffness(hold)?;
+        let coordinates = &equilibrium.coordinates;
+        let here = &equilibrium.evaluation;
+        let total = here.gradient.len();
+        let n_stiffness = self.arm.n_stiffness();
+        let m = self.arm.n_springs();
+        let starts = offsets(coordinates);
+        // How each spring moves the equilibrium, the tendon's length held.
+        let basis = Self::null_space(coordinates, equilibrium.tendon_taut);
+        let factor = equilibrium.definite(basis.transpose() * &here.hessian * &basis)?;
+        let mut partial = DMatrix::zeros(total, n_stiffness);
+        self.stiffness_partials(coordinates, &mut partial);
+        let steps = -&basis * factor.solve(&(basis.transpose() * &partial));
+        // G = Z S^-1 Z^T of the compliance, for `hold`.
+        let held = equilibrium.tendon_taut && hold == TendonHold::Length;
+        let basis = Self::null_space(coordinates, held);
+        let factor = equilibrium.definite(basis.transpose() * &here.hessian * &basis)?;
+        let weighted = &here.tip_jacobian * &basis * factor.solve(&basis.transpose());
+        let second = self.tip_second_derivatives(coordinates, equilibrium);
+        let all_springs: Vec<Vec<(usize, f64)>> = (0..coordinates.len())
+            .map(|i| (0..m).map(|v| (v, self.stiffness[i * m + v])).collect())
+            .collect();
+        for w in 0..n_stiffness {
+            let step = steps.column(w);
+            let mut d_jacobian = DMatrix::zeros(3, total);
+            for (c, matrix) in second.iter().enumerate() {
+                d_jacobian.set_row(c, &(matrix * step).transpose());
+            }
+            let mut d_hessian = DMatrix::zeros(total, total);
+            for (i, c) in coordinates.iter().enumerate() {
+                let (o, dim) = (starts[i], c.dim());
+                if dim == 0 {
+                    continue;
+                }
+                let u: Vec<f64> = (0..dim).map(|a| step[o + a]).collect();
+                let mut block = self.energy_derivative_block(i, c, &all_springs[i], &u, true);
+                if w / m == i {
+                    block += self.energy_derivative_block(i, c, &[(w % m, 1.0)], &u, false);
+                }
+                for a in 0..dim {
+                    for b in 0..dim {
+                        d_hessian[(o + a, o + b)] = block[(a, b)];
+                    }
+                }
+            }
+            let cross = &d_jacobian * weighted.transpose();
+            let d_compliance =
+                &cross + cross.transpose() - &weighted * d_hessian * weighted.transpose();
+            let d_compliance = Matrix3::from_fn(|r, c| d_compliance[(r, c)]);
+            let d_stiffness = -stiffness * d_compliance * stiffness;
+            for r in 0..3 {
+                for c in 0..3 {
+                    out[(r * 3 + c) * n_stiffness + w] =
+                        0.5 * (d_stiffness[(r, c)] + d_stiffness[(c, r)]);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{LoadedProblem, Loads, TendonHold};
+    use crate::arm::ForwardOptions;
+    use crate::geometry::ArmGeometry;
+    use crate::law::SpringLaw;
+    use crate::lengths::LengthModel;
+    use crate::segment::Workspace;
+    use crate::test_support::Rng;
+
+    /// `dK_tip/dk` against central differences of `tip_stiffness` re-solved at `k +- h e_w`,
+    /// on random arms of 1-3 segments (thick plates, linear and stiffening springs), free and
+    /// on the plate limits, both holds; a mutation that drops the law's curvature or the
+    /// limit's third derivatives fails it.
+    #[test]
+    fn tip_stiffness_jacobian_matches_central_differences() {
+        let mut rng = Rng(51);
+        let options = ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap();
+        let (mut limited, mut checked) = (0, 0);
+        for trial in 0..48 {
+            let n = 1 + trial % 3;
+            let law = if trial % 2 == 0 {
+                SpringLaw::Linear
+            } else {
+                SpringLaw::polynomial(&[0.05, 0.004]).unwrap()
+            };
+            let rest: Vec<f64> = (0..n).map(|_| rng.uniform(20.0, 35.0)).collect();
+            let radius: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 25.0)).collect();
+            let plates: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 2.0)).collect();
+            let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 4.0)).collect();
+            let arm = ArmGeometry::new(6, &rest, &radius, &plates)
+                .unwrap()
+                .with_plate_thickness(&thickness)
+                .unwrap()
+                .with_spring_laws(&[law])
+                .unwrap();
+            let stiffness: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.3, 3.0)).collect();
+            let fraction = if trial % 4 < 2 { 0.85 } else { 0.45 };
+            let tendon = arm.rest_length_total() * fraction * rng.uniform(0.9, 1.05);
+            let hold = if n == 1 || trial % 5 == 0 {
+                TendonHold::Force
+            } else {
+                TendonHold::Length
+            };
+            let mut pose = arm.new_pose();
+            let solve = |k: &[f64], pose: &mut crate::arm::ArmPose| {
+                arm.forward_loaded(k, tendon, options, Loads::none(), pose)
+                    .unwrap()
+            };
+            let here = solve(&stiffness, &mut pose);
+            let Ok(value) = here.tip_stiffness(hold) else {
+                continue;
+            };
+            limited += pose.segments.iter().filter(|s| s.at_limit).count();
+            let total = arm.n_stiffness();
+            let mut ours = vec![0.0; 9 * total];
+            LoadedProblem::new(&arm, &stiffness, tendon, Loads::none(), Workspace::Exact)
+                .tip_stiffness_jacobian(&here, hold, &mut ours)
+                .unwrap();
+            let scale = value.norm() / stiffness.iter().fold(0.0_f64, |a, &b| a.max(b));
+            for w in 0..total {
+                let h = 1e-5 * stiffness[w];
+                let mut at = |sign: f64| {
+                    let mut k = stiffness.clone();
+                    k[w] += sign * h;
+                    solve(&k, &mut pose).tip_stiffness(hold).unwrap()
+                };
+                let central = (at(1.0) - at(-1.0)) / (2.0 * h);
+                for entry in 0..9 {
+                    let (r, c) = (entry / 3, entry % 3);
+                    let analytic = ours[entry * total + w];
+                    assert!(
+                        (analytic - central[(r, c)]).abs() < 1e-6 * scale.max(central.norm()),
+                        "trial {trial} ({n} segments, {hold:?}) spring {w} [{r},{c}]: \
+                         {analytic} vs {}",
+                        central[(r, c)]
+                    );
+                }
+            }
+            checked += 1;
+        }
+        assert!(
+            checked > 30 && limited > 8,
+            "{checked} checked, {limited} limited"
+        );
+    }
+}
