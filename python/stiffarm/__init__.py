@@ -34,6 +34,7 @@ from ._law import SpringLaw
 from ._measurements import Measurements
 from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
 from ._reproduce import reproduce
+from ._shaping import StiffnessRange, stiffness_range
 from ._solve import StiffnessSolution, solve_stiffness
 from ._uncertainty import Combination, Uncertainty
 
@@ -68,6 +69,7 @@ __all__ = [
     "SpringLaw",
     "StiffarmError",
     "StiffnessController",
+    "StiffnessRange",
     "StiffnessSolution",
     "TendonTooShortError",
     "Uncertainty",
@@ -84,6 +86,7 @@ __all__ = [
     "set_threads",
     "simulate",
     "solve_stiffness",
+    "stiffness_range",
     "widgets",
 ]
 

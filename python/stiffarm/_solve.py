@@ -16,6 +16,7 @@ from ._bounds import reference_ring, spring_bounds
 from ._errors import invalid, unreachable
 from ._reach import distance_to_polygon, reachable
 from ._results import Indexable
+from ._shaping import TipStiffnessGoal, shape_stiffness
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,10 @@ class StiffnessSolution(Indexable):
         success: whether the residual is within ``tol`` (an unreachable target raises
             :class:`UnreachableError` instead, so a returned solution always succeeded).
         message: what happened, in words.
+        tip_stiffness: with a ``tip_stiffness`` goal, the achieved ``K_tip``, ``(3, 3)``
+            N/mm (exact model); else None.
+        stiffness_residuals: with a goal, ``ln(u_j^T K_tip u_j / s_j)`` along each goal
+            direction (0: met; 0.1: 10.5% too stiff); else None.
     """
 
     stiffness: np.ndarray
@@ -40,6 +45,8 @@ class StiffnessSolution(Indexable):
     iterations: int
     success: bool
     message: str
+    tip_stiffness: Optional[np.ndarray] = None
+    stiffness_residuals: Optional[np.ndarray] = None
 
     def __repr__(self) -> str:
         return (
@@ -61,9 +68,13 @@ def solve_stiffness(
     reference: Optional[ArrayLike] = None,
     prefer: str = "uniform",
     tol: float = 1e-9,
+    tip_stiffness: Optional[TipStiffnessGoal] = None,
+    weights: Optional[ArrayLike] = None,
+    hold: str = "length",
 ) -> StiffnessSolution:
     """The stiffness ``(n_segments, n_springs)`` N/mm that puts the end effector exactly at
-    ``target`` (mm), in the paper's model.
+    ``target`` (mm), in the paper's model; or, with ``tip_stiffness``, the one among those
+    whose tip stiffness is closest to a goal.
 
     One segment: at a fixed length the equilibrium ``A xi + B = M(xi) K = 0`` (Eq. 14, 19) is
     linear in ``K``, so this is one QP (clarabel): the ring closest to ``reference`` with
@@ -78,6 +89,21 @@ def solve_stiffness(
             per segment at the middle of its bounds (``"uniform"``), at ``k_min`` (``"soft"``)
             or at ``k_max`` (``"stiff"``).
         tol: several segments: the accepted end-effector error, mm.
+        tip_stiffness: a goal for the tip stiffness (:meth:`Arm.tip_stiffness`): a
+            symmetric positive definite ``(3, 3)`` matrix in N/mm, or a pair
+            ``(directions (k, 3), stiffness (k,) N/mm)`` for the stiffness ``u^T K_tip u``
+            along chosen directions only. The solve then picks, among the rings within the
+            bounds that hold the target, the one minimising
+            ``sum_j w_j ln(u_j^T K_tip u_j / s_j)^2`` (relative errors; a matrix is matched
+            along x, y, z and the three diagonals xy, xz, yz, which determine it): SLSQP
+            from several rings holding the target, in the exact model (where the tip
+            stiffness exists) with the tendon's length held (``tendon_length``, or the one
+            the first solve chooses). A local method; needs SciPy. ``reference`` and
+            ``prefer`` are then not used. ``tol`` defaults to 1e-9 mm here too.
+        weights: ``(k,)`` weights ``w_j >= 0`` of the goal's directions (default all 1; six,
+            in the order above, for a matrix).
+        hold: ``"length"`` or ``"force"``: the tendon's response in the tip stiffness, as in
+            :meth:`Arm.tip_stiffness`.
 
     Returns:
         a :class:`StiffnessSolution`.
@@ -107,6 +133,14 @@ def solve_stiffness(
         raise invalid("reference", "expected finite stiffnesses > 0 N/mm")
     if tendon_length is not None:
         tendon_length = _positive_scalar("tendon_length", tendon_length)
+    if tip_stiffness is not None:
+        return StiffnessSolution(
+            **shape_stiffness(
+                arm, point, low, high, tip_stiffness, weights, tendon_length, hold, tol
+            )
+        )
+    if weights is not None:
+        raise invalid("weights", "weights are the tip_stiffness goal's: pass tip_stiffness too")
     if arm.n_segments == 1:
         return _solve_one_segment(arm, point, low, high, ref, tendon_length)
     return _solve_arm(arm, point, low, high, ref, tendon_length, tol)

@@ -1,0 +1,507 @@
+"""Position and tip stiffness together (issue 20): the stiffness an arm can present at one tip
+position, and the rings that shape it.
+
+An arm of ``N = n_segments * n_springs`` tunable springs holding its tip at a point keeps
+``N - 3`` degrees of freedom; along them the tip stiffness ``K_tip`` (:meth:`Arm.tip_stiffness`)
+changes. Both problems here are smooth constrained optimisations over the springs' logarithms
+(every ratio weighs the same, and the bounds stay boxes), the tip held at the target by three
+equality constraints, with the analytic derivatives of the core (:meth:`Arm.jacobian`,
+:meth:`Arm.tip_stiffness_jacobian`), solved by SciPy's SLSQP from several feasible starts.
+They are local methods: the best of the starts is reported, not a proven optimum.
+
+The tip stiffness is the exact model's (``lengths="exact"``, ``workspace="exact"``: Eq. 18's
+springs in series are not the minimum of an energy, so they have none), and the position is
+held in that model too, so the two are of one equilibrium.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import _display
+from ._arm import Arm
+from ._arrays import as_count, as_float_array, require
+from ._errors import StiffarmError, invalid, unreachable
+from ._results import Indexable
+
+#: The model in which the tip stiffness exists (module docstring).
+MODEL = ("exact", "exact")
+
+#: The directions a 3x3 goal is matched along: the axes, then the diagonals of each pair. The
+#: quadratic form along these six determines a symmetric matrix.
+GOAL_DIRECTIONS = (
+    np.array(
+        [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [1.0, 1.0, 0.0],
+            [1.0, 0.0, 1.0],
+            [0.0, 1.0, 1.0],
+        ]
+    )
+    / np.sqrt([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])[:, None]
+)
+
+#: SLSQP's iterations per start: on the Table I arm the best start converges within 60 and
+#: the others, often crawling along the bounds, end where they are at 100 as at 300.
+_MAX_ITERATIONS = 100
+
+TipStiffnessGoal = Union[ArrayLike, Tuple[ArrayLike, ArrayLike]]
+
+
+def stiffness_goal(
+    goal: Any, weights: Optional[ArrayLike], name: str = "tip_stiffness"
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(directions (k, 3) unit, stiffness (k,) N/mm, weights (k,))`` of a goal: a symmetric
+    positive definite ``(3, 3)`` matrix (matched along :data:`GOAL_DIRECTIONS`) or a pair
+    ``(directions (k, 3), stiffness (k,))``."""
+    if isinstance(goal, tuple) and len(goal) == 2:
+        directions = as_float_array(name, goal[0])
+        values = as_float_array(name, goal[1])
+        if directions.ndim == 1:
+            directions = directions[None, :]
+        values = values.reshape(-1) if values.ndim <= 1 else values
+        if directions.ndim != 2 or directions.shape[1] != 3 or values.shape != directions.shape[:1]:
+            raise invalid(
+                name,
+                "expected (directions (k, 3), stiffness (k,)) or a (3, 3) matrix, got shapes "
+                f"{directions.shape} and {values.shape}",
+            )
+        lengths = np.linalg.norm(directions, axis=1)
+        if not (np.all(np.isfinite(directions)) and np.all(lengths > 0)):
+            raise invalid(name, "expected finite, nonzero directions")
+        directions = directions / lengths[:, None]
+    else:
+        matrix = as_float_array(name, goal)
+        if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
+            raise invalid(
+                name,
+                f"expected a finite (3, 3) matrix in N/mm or (directions, stiffness), got "
+                f"shape {matrix.shape}",
+            )
+        if not np.allclose(matrix, matrix.T, rtol=1e-9, atol=1e-12 * np.abs(matrix).max()):
+            raise invalid(name, "expected a symmetric matrix (a stiffness is)")
+        directions = GOAL_DIRECTIONS
+        values = np.einsum("jr,rc,jc->j", directions, matrix, directions)
+        if np.linalg.eigvalsh(0.5 * (matrix + matrix.T)).min() <= 0:
+            raise invalid(name, "expected a positive definite matrix (a stable tip's stiffness)")
+    if not (np.all(np.isfinite(values)) and np.all(values > 0)):
+        raise invalid(name, f"expected stiffnesses finite and > 0 N/mm, got {values.tolist()}")
+    if weights is None:
+        weight = np.ones(len(values))
+    else:
+        weight = as_float_array("weights", weights).reshape(-1)
+        if weight.shape != values.shape or not np.all(np.isfinite(weight) & (weight >= 0)):
+            raise invalid(
+                "weights",
+                f"expected {len(values)} finite values >= 0 (one per goal direction"
+                + (
+                    "; a (3, 3) goal is matched along x, y, z, xy, xz, yz"
+                    if len(values) == 6
+                    else ""
+                )
+                + f"), got {np.shape(weights)}",
+            )
+        if not weight.sum() > 0:
+            raise invalid("weights", "expected at least one weight > 0")
+    return directions, values, weight
+
+
+class _Infeasible(Exception):
+    """The model has no stable pose, or no tip stiffness, at a ring the optimiser tried."""
+
+
+class _Equilibrium:
+    """The tip position and stiffness of one ring with their derivatives in every spring
+    (flattened, ``N``), in the exact model with the tendon's length held."""
+
+    def __init__(self, arm: Arm, ring: np.ndarray, tendon: float, hold: str) -> None:
+        shaped = ring.reshape(arm.n_segments, arm.n_springs)
+        try:
+            jacobian = arm.jacobian(shaped, tendon, *MODEL)
+            self.tip = arm.tip_stiffness(shaped, tendon, *MODEL, hold=hold)
+            self.tip_by_stiffness = arm.tip_stiffness_jacobian(
+                shaped, tendon, *MODEL, hold=hold
+            ).reshape(3, 3, -1)
+        except StiffarmError as error:
+            raise _Infeasible(str(error)) from error
+        self.position = jacobian.position
+        self.position_by_stiffness = jacobian.position_by_stiffness.reshape(3, -1)
+
+    def along(self, directions: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """``u^T K u`` (N/mm) per direction and its derivative in every spring."""
+        values = np.einsum("jr,rc,jc->j", directions, self.tip, directions)
+        slopes = np.einsum("jr,rcw,jc->jw", directions, self.tip_by_stiffness, directions)
+        return values, slopes
+
+
+class _Problem:
+    """The tip held at ``target`` by a ring within the bounds; evaluations cached by ring."""
+
+    def __init__(self, arm: Arm, target: np.ndarray, tendon: float, hold: str) -> None:
+        self.arm, self.target, self.tendon, self.hold = arm, target, tendon, hold
+        self._cache: Dict[bytes, _Equilibrium] = {}
+
+    def at(self, log_ring: np.ndarray) -> _Equilibrium:
+        key = np.asarray(log_ring, float).tobytes()
+        if key not in self._cache:
+            if len(self._cache) > 64:
+                self._cache.clear()
+            self._cache[key] = _Equilibrium(self.arm, np.exp(log_ring), self.tendon, self.hold)
+        return self._cache[key]
+
+    def constraint(self, log_ring: np.ndarray) -> np.ndarray:
+        return self.at(log_ring).position - self.target
+
+    def constraint_jacobian(self, log_ring: np.ndarray) -> np.ndarray:
+        return self.at(log_ring).position_by_stiffness * np.exp(log_ring)
+
+
+#: ``objective(equilibrium) -> (value, gradient in every spring)``.
+Objective = Callable[[_Equilibrium], Tuple[float, np.ndarray]]
+
+
+def _optimise(
+    problem: _Problem,
+    objective: Objective,
+    starts: Sequence[np.ndarray],
+    low: np.ndarray,
+    high: np.ndarray,
+    tol: float,
+) -> Tuple[Optional[np.ndarray], int, int]:
+    """The best ring holding the target that SLSQP meets from ``starts`` (rings holding it):
+    ``(ring or None, iterations of the start that found it, starts that finished)``."""
+    minimize = require("scipy.optimize", "fit", "stiffness shaping").minimize  # type: ignore[attr-defined]
+
+    # The best ring seen that holds the target within tol, over every start: SLSQP's iterates
+    # are not feasible, and one stopped by its iteration limit may end far from the
+    # constraint; each start is itself feasible, so a start always leaves a candidate.
+    best: List[Any] = [np.inf, None, 0]
+    iterations: List[int] = []  # per start, SLSQP's
+
+    def consider(f: float, log_ring: np.ndarray) -> None:
+        at = problem.at(log_ring)
+        if f < best[0] and np.linalg.norm(at.position - problem.target) <= tol:
+            best[:] = [f, np.exp(log_ring), len(iterations)]
+
+    def value(log_ring: np.ndarray) -> Tuple[float, np.ndarray]:
+        log_ring = np.clip(log_ring, lower, upper)
+        f, gradient = objective(problem.at(log_ring))
+        consider(f, log_ring)
+        return f, gradient * np.exp(log_ring)
+
+    lower, upper = np.log(low), np.log(high)
+    constraints = [{"type": "eq", "fun": problem.constraint, "jac": problem.constraint_jacobian}]
+    finished = 0
+    for start in starts:
+        try:
+            result = minimize(
+                value,
+                np.log(start),
+                jac=True,
+                method="SLSQP",
+                bounds=list(zip(lower, upper)),
+                constraints=constraints,
+                options={"maxiter": _MAX_ITERATIONS, "ftol": 1e-10},
+            )
+            ring = _hold_target(problem, np.exp(np.clip(result.x, lower, upper)), low, high, tol)
+            if ring is not None:
+                consider(objective(problem.at(np.log(ring)))[0], np.log(ring))
+            iterations.append(int(result.nit))
+        except _Infeasible:
+            iterations.append(0)
+            continue
+        finished += 1
+    return best[1], iterations[best[2]] if best[1] is not None else 0, finished
+
+
+def _hold_target(
+    problem: _Problem, ring: np.ndarray, low: np.ndarray, high: np.ndarray, tol: float
+) -> Optional[np.ndarray]:
+    """``ring`` if it holds the target within ``tol`` mm, else the ring the core's bounded
+    Gauss-Newton solve reaches from it (SLSQP meets its equalities only to its own
+    tolerance), or None if that fails."""
+    if np.linalg.norm(problem.at(np.log(ring)).position - problem.target) <= tol:
+        return ring
+    polished = _exact_solve(problem.arm, problem.target, low, high, ring, problem.tendon, tol)
+    return None if polished is None else polished[0]
+
+
+def _exact_solve(
+    arm: Arm,
+    target: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    reference: np.ndarray,
+    tendon: Optional[float],
+    tol: float,
+) -> Optional[Tuple[np.ndarray, float]]:
+    """``(ring, tendon)`` holding the tip at ``target`` in the exact model, from ``reference``
+    (the tendon chosen too where ``tendon`` is None), or None."""
+    rest = float(arm.rest_length.sum())
+    start = float(np.clip(np.linalg.norm(target), 0.3 * rest, rest))
+    ring, length, residual, _ = arm._core.solve_arm_stiffness(
+        target.tolist(),
+        (low.tolist(), high.tolist(), np.clip(reference, low, high).tolist()),
+        (tendon, (0.05 * rest, rest, start)),
+        MODEL,
+        (float(tol), 200),
+    )
+    if not residual <= tol:
+        return None
+    return np.array(ring), float(length)
+
+
+def _starts(
+    arm: Arm,
+    target: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    tendon: Optional[float],
+    count: int,
+    seed: int,
+    tol: float,
+) -> Tuple[List[np.ndarray], float]:
+    """Up to ``count`` different rings holding the target, and the tendon length (``tendon``,
+    or the one the first solve chose): from a uniform ring at the middle of the bounds, then
+    from log-uniform random rings."""
+    rng = np.random.default_rng(seed)
+    references = [np.sqrt(low * high)]
+    references += [np.exp(rng.uniform(np.log(low), np.log(high))) for _ in range(3 * count)]
+    rings: List[np.ndarray] = []
+    for reference in references:
+        solved = _exact_solve(arm, target, low, high, reference, tendon, tol)
+        if solved is None:
+            continue
+        if tendon is None:
+            tendon = solved[1]
+        rings.append(solved[0])
+        if len(rings) == count:
+            break
+    if not rings or tendon is None:
+        raise unreachable(
+            f"target {target.tolist()} mm: no stiffness within the bounds holds the tip there "
+            f"in the exact model (tried {len(references)} starting rings)"
+        )
+    return rings, tendon
+
+
+@dataclass(frozen=True, repr=False)
+class StiffnessRange(Indexable):
+    """The least and greatest tip stiffness along a direction at one tip position (from
+    :func:`stiffness_range`).
+
+    Attributes:
+        direction: the unit direction ``u``, ``(3,)``.
+        least: the least ``u^T K_tip u`` found, N/mm.
+        greatest: the greatest found, N/mm.
+        factor: ``greatest / least``.
+        least_stiffness: the ring that gives ``least``, ``(n_segments, n_springs)`` N/mm.
+        greatest_stiffness: the ring that gives ``greatest``.
+        least_tip_stiffness: ``K_tip`` there, ``(3, 3)`` N/mm.
+        greatest_tip_stiffness: ``K_tip`` at ``greatest_stiffness``.
+        tendon_length: the tendon length held, mm.
+        residual: the tip's distance from the target at each ring, ``(2,)`` mm (least,
+            greatest).
+        starts: how many starting rings the optimiser finished from.
+        message: what the numbers are, in words.
+    """
+
+    direction: np.ndarray
+    least: float
+    greatest: float
+    factor: float
+    least_stiffness: np.ndarray
+    greatest_stiffness: np.ndarray
+    least_tip_stiffness: np.ndarray
+    greatest_tip_stiffness: np.ndarray
+    tendon_length: float
+    residual: np.ndarray
+    starts: int
+    message: str
+
+    def __repr__(self) -> str:
+        u = ", ".join(f"{v:.3g}" for v in self.direction)
+        return (
+            f"StiffnessRange(along [{u}]: {self.least:.4g} to {self.greatest:.4g} N/mm, "
+            f"factor {self.factor:.4g}, tendon {self.tendon_length:.6g} mm, "
+            f"{self.starts} starts)"
+        )
+
+    def _repr_html_(self) -> str:
+        return _display.html_of(self)
+
+
+def _has_tip_stiffness(arm: Arm, ring: np.ndarray, tendon: float, hold: str) -> None:
+    """Raise the core's own error where the first ring holding the target has no tip
+    stiffness (a taut segment with ``hold="length"`` rigid along its axis, say)."""
+    arm.tip_stiffness(ring.reshape(arm.n_segments, arm.n_springs), tendon, *MODEL, hold=hold)
+
+
+def _checked(arm: Any, target: ArrayLike, tol: float, hold: str) -> np.ndarray:
+    if not isinstance(arm, Arm):
+        raise TypeError(f"arm: expected a stiffarm.Arm, got {type(arm).__name__}")
+    point = as_float_array("target", target)
+    if point.shape != (3,) or not np.all(np.isfinite(point)):
+        raise invalid("target", f"expected a finite position of shape (3,) in mm, got {point!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise invalid("tol", f"got {tol}, allowed: finite and > 0 mm")
+    if hold not in ("length", "force"):
+        raise invalid("hold", f"got {hold!r}, allowed: 'length', 'force'")
+    return point
+
+
+def stiffness_range(
+    arm: Arm,
+    target: ArrayLike,
+    k_min: ArrayLike,
+    k_max: ArrayLike,
+    direction: ArrayLike,
+    tendon_length: Optional[float] = None,
+    hold: str = "length",
+    starts: int = 6,
+    seed: int = 0,
+    tol: float = 1e-6,
+) -> StiffnessRange:
+    """The least and greatest tip stiffness ``u^T K_tip u`` along ``direction`` over every ring
+    within the bounds that holds the end effector at ``target``.
+
+    The springs' ``N - 3`` spare degrees of freedom at a fixed tip (``N`` springs) move
+    ``K_tip``; this searches them. Each end is a local optimisation (SLSQP over the springs'
+    logarithms, the tip held by three equality constraints, with the analytic derivatives of
+    :meth:`Arm.jacobian` and :meth:`Arm.tip_stiffness_jacobian`) from ``starts`` different
+    rings that hold the target; the best is kept, and each ring returned is re-solved to hold
+    the tip within ``tol``. It is a local method: another start could find a wider range,
+    and ``factor`` is a lower bound on the true one. In the exact model, the tendon's length
+    held at ``tendon_length`` (the position and the stiffness are then of one equilibrium).
+    Needs SciPy (``pip install 'stiffarm[fit]'``).
+
+    Args:
+        arm: the :class:`Arm`.
+        target: the tip position, ``(3,)`` mm.
+        k_min, k_max: the stiffness bounds, N/mm, scalars or broadcastable to
+            ``(n_segments, n_springs)``.
+        direction: ``(3,)``, any length (normalised).
+        tendon_length: mm; default: the tendon the first solve for the target chooses.
+        hold: ``"length"`` or ``"force"``, as in :meth:`Arm.tip_stiffness` (one taut segment
+            with its length held is rigid along its axis: use ``"force"`` there).
+        starts: how many feasible starting rings (a uniform ring at the middle of the bounds,
+            then random ones), ``>= 1``.
+        seed: of the random starting rings.
+        tol: the tip's largest distance from the target, mm.
+
+    Returns:
+        a :class:`StiffnessRange`.
+
+    Raises:
+        UnreachableError: no ring within the bounds holds the tip at ``target``.
+    """
+    from ._bounds import spring_bounds
+    from ._solve import _positive_scalar
+
+    point = _checked(arm, target, tol, hold)
+    u = as_float_array("direction", direction)
+    if u.shape != (3,) or not (np.all(np.isfinite(u)) and np.linalg.norm(u) > 0):
+        raise invalid("direction", f"expected a finite nonzero (3,) vector, got {u!r}")
+    u = u / np.linalg.norm(u)
+    count = as_count("starts", starts, 1)
+    low, high = spring_bounds(arm, k_min, k_max)
+    if tendon_length is not None:
+        tendon_length = _positive_scalar("tendon_length", tendon_length)
+    rings, tendon = _starts(
+        arm, point, low, high, tendon_length, count, as_count("seed", seed, 0), tol
+    )
+    problem = _Problem(arm, point, tendon, hold)
+    _has_tip_stiffness(arm, rings[0], tendon, hold)
+    ends = []
+    finished = []
+    for sign in (1.0, -1.0):
+
+        def objective(at: _Equilibrium, sign: float = sign) -> Tuple[float, np.ndarray]:
+            values, slopes = at.along(u[None, :])
+            return sign * float(np.log(values[0])), sign * slopes[0] / values[0]
+
+        ring, _, done = _optimise(problem, objective, rings, low, high, tol)
+        if ring is None:
+            raise unreachable(
+                f"target {point.tolist()} mm: the optimiser found no stable ring holding it "
+                "with a tip stiffness"
+            )
+        ends.append(ring)
+        finished.append(done)
+    at = [problem.at(np.log(ring)) for ring in ends]
+    values = [float(u @ e.tip @ u) for e in at]
+    shape = (arm.n_segments, arm.n_springs)
+    return StiffnessRange(
+        direction=u,
+        least=values[0],
+        greatest=values[1],
+        factor=values[1] / values[0],
+        least_stiffness=ends[0].reshape(shape),
+        greatest_stiffness=ends[1].reshape(shape),
+        least_tip_stiffness=at[0].tip,
+        greatest_tip_stiffness=at[1].tip,
+        tendon_length=tendon,
+        residual=np.array([np.linalg.norm(e.position - point) for e in at]),
+        starts=min(finished),
+        message=(
+            f"local optima of u^T K_tip u from {min(finished)} starting rings (SLSQP, exact "
+            f"model, tendon {tendon:.6g} mm held, hold={hold!r}): a lower bound on the range"
+        ),
+    )
+
+
+def shape_stiffness(
+    arm: Arm,
+    target: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    goal: Any,
+    weights: Optional[ArrayLike],
+    tendon_length: Optional[float],
+    hold: str,
+    tol: float,
+    starts: int = 4,
+) -> Dict[str, Any]:
+    """:func:`solve_stiffness` with a tip-stiffness goal: the ring holding ``target`` whose
+    stiffness along the goal's directions is closest to it,
+    ``min sum_j w_j ln(u_j^T K_tip u_j / s_j)^2``. The fields of a ``StiffnessSolution``."""
+    directions, values, weight = stiffness_goal(goal, weights)
+    if hold not in ("length", "force"):
+        raise invalid("hold", f"got {hold!r}, allowed: 'length', 'force'")
+    rings, tendon = _starts(arm, target, low, high, tendon_length, starts, 0, tol)
+    problem = _Problem(arm, target, tendon, hold)
+    _has_tip_stiffness(arm, rings[0], tendon, hold)
+
+    def objective(at: _Equilibrium) -> Tuple[float, np.ndarray]:
+        achieved, slopes = at.along(directions)
+        residual = np.log(achieved / values)
+        gradient = (weight * residual / achieved) @ slopes
+        return 0.5 * float(weight @ residual**2), gradient
+
+    ring, iterations, done = _optimise(problem, objective, rings, low, high, tol)
+    if ring is None:
+        raise unreachable(
+            f"target {target.tolist()} mm: the optimiser found no stable ring holding it with "
+            "a tip stiffness"
+        )
+    at = problem.at(np.log(ring))
+    achieved = at.along(directions)[0]
+    return dict(
+        stiffness=ring.reshape(arm.n_segments, arm.n_springs),
+        tendon_length=tendon,
+        residual=float(np.linalg.norm(at.position - target)),
+        iterations=iterations,
+        success=True,
+        message=(
+            f"the ring holding the target whose tip stiffness is closest to the goal (a local "
+            f"optimum from {done} starting rings, SLSQP, exact model, tendon held)"
+        ),
+        tip_stiffness=at.tip,
+        stiffness_residuals=np.log(achieved / values),
+    )

@@ -1,0 +1,153 @@
+"""Position and tip stiffness together (issue 20): the achievable stiffness along a direction
+at a fixed tip (`stiffness_range`) and the rings that shape it (`solve_stiffness` with a
+`tip_stiffness` goal), checked independently of the optimiser that found them: every ring is
+re-solved here with `forward`, and the range is compared with rings found by SciPy's own
+bounded least squares on the position alone."""
+
+import numpy as np
+import pytest
+import stiffarm
+
+EXACT = dict(lengths="exact", workspace="exact")
+BOUNDS = (0.05, 2.0)  # the paper's (Sec. V-B)
+TENDON = 60.0
+
+
+@pytest.fixture(scope="module")
+def hardware():
+    """The paper's three-segment hardware arm and a reachable tip: Table I's configuration I
+    (within the bounds once its two stiffest springs are capped) at a 60 mm tendon."""
+    arm = stiffarm.paper.hardware_arm()
+    ring = np.minimum(stiffarm.paper.TABLE1["I"], BOUNDS[1])
+    return arm, arm.forward(ring, TENDON, **EXACT).position, ring
+
+
+def _rings_holding(arm, target, count, seed):
+    """Rings within the bounds that hold the tip at ``target`` (exact model, 60 mm tendon),
+    found by SciPy's bounded least squares on the position from random log-uniform starts,
+    independently of stiffarm's solvers."""
+    from scipy.optimize import least_squares
+
+    rng = np.random.default_rng(seed)
+    low, high = np.log(BOUNDS)
+    rings = []
+    while len(rings) < count:
+        start = rng.uniform(low, high, 18)
+
+        def residual(x):
+            return arm.forward(np.exp(x).reshape(3, 6), TENDON, **EXACT).position - target
+
+        fit = least_squares(residual, start, bounds=(low, high), xtol=1e-14, ftol=1e-14)
+        if np.linalg.norm(residual(fit.x)) < 1e-6:
+            rings.append(np.exp(fit.x).reshape(3, 6))
+    return rings
+
+
+def _along(arm, ring, u, hold):
+    return float(u @ arm.tip_stiffness(ring, TENDON, **EXACT, hold=hold) @ u)
+
+
+@pytest.mark.parametrize("hold", ["force", "length"])
+def test_the_stiffness_along_x_at_a_fixed_tip_varies_by_a_large_factor(hardware, hold, capsys):
+    arm, target, _ = hardware
+    x = np.array([1.0, 0.0, 0.0])
+    result = stiffarm.stiffness_range(arm, target, *BOUNDS, x, tendon_length=TENDON, hold=hold)
+    with capsys.disabled():
+        print(f"\nhardware arm, tip {np.round(target, 3).tolist()} mm, hold={hold}: {result}")
+    # Both rings hold the tip (re-solved here), lie within the bounds, and give the reported
+    # stiffness along x.
+    for ring, value in ((result.least_stiffness, result.least), (result.greatest_stiffness,
+                                                                 result.greatest)):  # fmt: skip
+        assert np.linalg.norm(arm.forward(ring, TENDON, **EXACT).position - target) < 0.05
+        assert np.all((ring >= BOUNDS[0] * (1 - 1e-12)) & (ring <= BOUNDS[1] * (1 + 1e-12)))
+        assert _along(arm, ring, x, hold) == pytest.approx(value, rel=1e-12)
+    # Every ring SciPy finds holding the tip lies within the range, and the range is wider
+    # than the spread of those rings and than the bounds' own ratio (which a common factor of
+    # every spring gives without moving the tip).
+    sampled = [_along(arm, ring, x, hold) for ring in _rings_holding(arm, target, 8, 3)]
+    assert result.least <= min(sampled) * (1 + 1e-9)
+    assert result.greatest >= max(sampled) * (1 - 1e-9)
+    assert result.factor > BOUNDS[1] / BOUNDS[0]
+    assert result.factor > 2 * max(sampled) / min(sampled)
+    assert np.all(result.residual < 1e-6) and result.starts >= 1
+
+
+def test_solve_stiffness_reaches_a_stiffness_along_one_direction(hardware):
+    arm, target, _ = hardware
+    u = np.array([0.0, 1.0, 0.0])
+    span = stiffarm.stiffness_range(arm, target, *BOUNDS, u, TENDON, hold="force", starts=2)
+    wanted = float(np.sqrt(span.least * span.greatest))  # between the ends: reachable
+    solution = stiffarm.solve_stiffness(
+        arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=(u, [wanted]), hold="force"
+    )
+    assert _along(arm, solution.stiffness, u, "force") == pytest.approx(wanted, rel=1e-6)
+    assert np.linalg.norm(arm.forward(solution.stiffness, TENDON, **EXACT).position - target) < 1e-6
+    assert abs(solution.stiffness_residuals[0]) < 1e-6
+    np.testing.assert_allclose(
+        solution.tip_stiffness, arm.tip_stiffness(solution.stiffness, TENDON, **EXACT, hold="force")
+    )
+
+
+def test_a_reachable_matrix_goal_is_met(hardware):
+    # The tip stiffness of a known ring holding the target is a goal some ring meets exactly;
+    # the solve starts elsewhere and must find one (not necessarily the same ring).
+    arm, target, ring = hardware
+    goal = arm.tip_stiffness(ring, TENDON, **EXACT, hold="force")
+    solution = stiffarm.solve_stiffness(
+        arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal, hold="force"
+    )
+    achieved = arm.tip_stiffness(solution.stiffness, TENDON, **EXACT, hold="force")
+    np.testing.assert_allclose(achieved, goal, rtol=0, atol=1e-3 * np.abs(goal).max())
+    assert np.abs(solution.stiffness_residuals).max() < 1e-3
+    # Weights choose what matters: an unreachable goal along z weighted out leaves x met.
+    directions = np.eye(3)[[0, 2]]
+    values = [float(goal[0, 0]), 1e6]
+    weighted = stiffarm.solve_stiffness(
+        arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=(directions, values),
+        weights=[1.0, 0.0], hold="force",
+    )  # fmt: skip
+    assert abs(weighted.stiffness_residuals[0]) < 1e-6
+    assert weighted.stiffness_residuals[1] < -5  # z is nowhere near 1e6 N/mm
+
+
+def test_shaping_inputs_are_checked(hardware):
+    arm, target, _ = hardware
+    solve = lambda **kw: stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON, **kw)
+    bad = [
+        (dict(tip_stiffness=np.ones((2, 2))), "tip_stiffness", "(3, 3)"),
+        (dict(tip_stiffness=np.array([[1.0, 2, 0], [0, 1, 0], [0, 0, 1]])), "tip_stiffness",
+         "symmetric"),
+        (dict(tip_stiffness=-np.eye(3)), "tip_stiffness", "positive definite"),
+        (dict(tip_stiffness=([1, 0, 0], [-1.0])), "tip_stiffness", "> 0"),
+        (dict(tip_stiffness=([[0, 0, 0]], [1.0])), "tip_stiffness", "nonzero"),
+        (dict(tip_stiffness=([[1, 0, 0]], [1.0, 2.0])), "tip_stiffness", "shapes"),
+        (dict(tip_stiffness=np.eye(3), weights=[1.0, 2.0]), "weights", "x, y, z, xy"),
+        (dict(tip_stiffness=np.eye(3), weights=np.zeros(6)), "weights", "at least one"),
+        (dict(weights=[1.0]), "weights", "pass tip_stiffness"),
+        (dict(tip_stiffness=np.eye(3), hold="winch"), "hold", "'length', 'force'"),
+    ]  # fmt: skip
+    for kwargs, argument, words in bad:
+        with pytest.raises(stiffarm.StiffarmError, match=words) as error:
+            solve(**kwargs)
+        assert error.value.argument == argument, kwargs
+    for direction in ([0, 0, 0], [1, 0], [np.nan, 0, 1]):
+        with pytest.raises(stiffarm.StiffarmError, match="direction"):
+            stiffarm.stiffness_range(arm, target, *BOUNDS, direction, TENDON)
+    with pytest.raises(stiffarm.StiffarmError, match="starts"):
+        stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], TENDON, starts=0)
+    with pytest.raises(stiffarm.UnreachableError):
+        stiffarm.stiffness_range(arm, [0.0, 0.0, 200.0], *BOUNDS, [1, 0, 0], TENDON)
+    one = stiffarm.paper.control_segment()
+    tip = one.forward(np.ones(6) + np.eye(6)[0], 4.7, **EXACT).position
+    with pytest.raises(stiffarm.NotDifferentiableError, match="rigid along a direction"):
+        stiffarm.stiffness_range(one, tip, *BOUNDS, [1, 0, 0])
+    single = stiffarm.stiffness_range(one, tip, *BOUNDS, [1, 0, 0], hold="force", starts=2)
+    assert single.factor > 1 and single.tendon_length == pytest.approx(np.linalg.norm(tip))
+
+
+def test_the_range_prints_and_tabulates(hardware):
+    arm, target, _ = hardware
+    result = stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 1, 0], TENDON, hold="force",
+                                      starts=1)  # fmt: skip
+    assert repr(result).startswith("StiffnessRange(along [0.707, 0.707, 0]:")
+    assert "greatest_stiffness" in result._repr_html_() and result["factor"] == result.factor
