@@ -16,6 +16,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{length_of, ArmGeometry};
 use crate::gradients::{control_matrix, PositionJacobian};
 use crate::rates::{solve_rates, RateBox, RateFit, RateGoal};
+use crate::shaping::{DriftStep, StiffnessTask};
 use crate::validate::{check_bounds, check_finite_positive, spring_label};
 
 pub use crate::rates::BOUND_HORIZON;
@@ -114,6 +115,12 @@ pub struct ControllerSettings {
     pub k_max: Vec<f64>,
     /// Several segments: the tendon moves within these bounds (mm) when given.
     pub tendon_limits: Option<(f64, f64)>,
+    /// The model the position task (and a simulation's plant) uses: the paper's
+    /// (`ForwardOptions::default()`) or the exact one.
+    pub model: ForwardOptions,
+    /// A tip-stiffness goal pursued in the position task's freedom (issue 20), if any; it
+    /// needs the exact lengths.
+    pub stiffness_task: Option<StiffnessTask>,
 }
 
 /// The chosen rates of one step.
@@ -127,6 +134,9 @@ pub struct StepInfo {
     pub error: f64,
     /// Whether any spring sits on a stiffness or rate bound of this step.
     pub bound_active: bool,
+    /// With a stiffness task, the largest `|ln(u^T K_tip u / s)|` over its weighted directions
+    /// at this step's stiffness.
+    pub stiffness_error: Option<f64>,
 }
 
 /// Working memory of the controller, reused across steps.
@@ -134,6 +144,8 @@ pub struct ControlScratch {
     /// The pose of the last step.
     pub pose: ArmPose,
     jacobian: PositionJacobian,
+    /// The exact equilibrium a stiffness task evaluates the tip stiffness at.
+    shaping: ArmPose,
 }
 
 /// A moving tendon stays below this fraction of the rest lengths' sum: at the sum every
@@ -238,6 +250,9 @@ impl StiffnessController {
                 ),
             });
         }
+        if let Some(task) = &settings.stiffness_task {
+            task.validate(settings.model, arm.n_segments())?;
+        }
         let tendon_rate_limit = match (settings.tendon_limits, rate_limit) {
             (Some((lo, hi)), Some(_)) if arm.n_segments() > 1 && hi > lo => Some(hi - lo),
             _ => None,
@@ -289,6 +304,7 @@ impl StiffnessController {
         ControlScratch {
             pose: self.arm.new_pose(),
             jacobian: self.arm.new_position_jacobian(),
+            shaping: self.arm.new_pose(),
         }
     }
 
@@ -457,7 +473,10 @@ impl StiffnessController {
         let bounds = self.rate_box(stiffness, dt);
 
         let (info, tendon_rate) = if self.arm.n_segments() == 1 {
-            (self.single_segment(scratch, &state, &bounds, rate)?, 0.0)
+            (
+                self.single_segment(scratch, &state, bounds.clone(), rate)?,
+                0.0,
+            )
         } else {
             self.whole_arm(scratch, &state, bounds.clone(), rate)?
         };
@@ -478,7 +497,7 @@ impl StiffnessController {
         &self,
         scratch: &mut ControlScratch,
         state: &StepState<'_>,
-        bounds: &RateBox,
+        bounds: RateBox,
         rate: &mut [f64],
     ) -> Result<StepInfo> {
         let StepState {
@@ -489,7 +508,7 @@ impl StiffnessController {
         } = *state;
         let pose = &mut scratch.pose;
         self.arm
-            .forward(stiffness, tendon, ForwardOptions::default(), pose)?;
+            .forward(stiffness, tendon, self.settings.model, pose)?;
         let m = self.arm.n_springs();
         let segment = pose.segments[0];
         let chord = self.chord_target(target);
@@ -507,6 +526,7 @@ impl StiffnessController {
             position,
             error: (position - target).norm(),
             bound_active: false,
+            stiffness_error: None,
         };
         let mut control = vec![0.0; 2 * m];
         control_matrix(
@@ -532,7 +552,7 @@ impl StiffnessController {
             wanted: &wanted,
             barrier: None,
         };
-        solve_rates(self.rate_fit(), &goal, bounds, rate)?;
+        solve_rates(self.rate_fit(), &goal, &bounds, rate)?;
         Ok(info)
     }
 
@@ -555,7 +575,7 @@ impl StiffnessController {
         let jac = self.arm.position_jacobian(
             stiffness,
             tendon,
-            ForwardOptions::default(),
+            self.settings.model,
             &mut scratch.pose,
             &mut scratch.jacobian,
             moves,
@@ -565,11 +585,14 @@ impl StiffnessController {
             .measured
             .copied()
             .unwrap_or_else(|| scratch.pose.tip().origin);
+        let springs = jac.columns(0, n).into_owned();
+        let shaping = self.shape(&mut scratch.shaping, state, &springs)?;
         let info = StepInfo {
             tendon_rate: 0.0,
             position,
             error: (position - target).norm(),
             bound_active: false,
+            stiffness_error: shaping.as_ref().map(|(_, error)| *error),
         };
         // Target velocity -gain (P - P_des): the residual to match is J x - (-gain e).
         let wanted =
@@ -602,9 +625,94 @@ impl StiffnessController {
             wanted: &wanted,
             barrier: Some((&rows, &floors)),
         };
-        solve_rates(self.rate_fit(), &goal, &bounds, &mut x)?;
+        match shaping {
+            Some((drift, _)) => {
+                self.shaped_rates(scratch, state, &goal, bounds, &drift, &mut x)?;
+            }
+            None => solve_rates(self.rate_fit(), &goal, &bounds, &mut x)?,
+        }
         rate.copy_from_slice(&x[..n]);
         Ok((info, if moves { x[n] } else { 0.0 }))
+    }
+
+    /// With a stiffness task, its drift within the null space of `tracking` (the position
+    /// task's Jacobian in the springs) and its error.
+    fn shape(
+        &self,
+        pose: &mut ArmPose,
+        state: &StepState<'_>,
+        tracking: &DMatrix<f64>,
+    ) -> Result<Option<(DVector<f64>, f64)>> {
+        let Some(task) = &self.settings.stiffness_task else {
+            return Ok(None);
+        };
+        let step = DriftStep {
+            stiffness: state.stiffness,
+            tendon: state.tendon,
+            tracking,
+            dt: state.dt,
+        };
+        let (drift, error) = task.drift(&self.arm, self.settings.model, pose, &step)?;
+        Ok(Some((drift, error)))
+    }
+
+    /// The rates with a stiffness task's `drift` added to the step's (its first `n` entries,
+    /// the springs'), slowed until the step moves the tip at most
+    /// [`StiffnessTask::step_budget`] beyond the Jacobian's prediction (the motion grows as
+    /// the drift's square); without the drift if four tries do not get there.
+    fn shaped_rates(
+        &self,
+        scratch: &mut ControlScratch,
+        state: &StepState<'_>,
+        goal: &RateGoal<'_>,
+        mut bounds: RateBox,
+        drift: &DVector<f64>,
+        x: &mut [f64],
+    ) -> Result<()> {
+        let task = self
+            .settings
+            .stiffness_task
+            .as_ref()
+            .expect("a stiffness task");
+        let budget = task.step_budget(self.settings.gain, state.dt);
+        let n = self.arm.n_stiffness();
+        let base = bounds.drift.clone();
+        let origin = scratch.pose.tip().origin;
+        let mut trial = state.stiffness.to_vec();
+        let mut scale = 1.0;
+        for attempt in 0..5 {
+            bounds.drift = base.clone();
+            for (slot, value) in bounds.drift.iter_mut().zip(drift.iter()) {
+                *slot += scale * value;
+            }
+            solve_rates(self.rate_fit(), goal, &bounds, x)?;
+            if scale == 0.0 {
+                return Ok(());
+            }
+            let predicted = goal.jac * DVector::from_column_slice(x) * state.dt;
+            for (i, slot) in trial.iter_mut().enumerate() {
+                *slot = (state.stiffness[i] + state.dt * x[i])
+                    .clamp(self.settings.k_min[i], self.settings.k_max[i]);
+            }
+            let tendon = state.tendon + x.get(n).map_or(0.0, |rate| state.dt * rate);
+            let beyond =
+                match self
+                    .arm
+                    .forward(&trial, tendon, self.settings.model, &mut scratch.shaping)
+                {
+                    Ok(()) => (scratch.shaping.tip().origin - origin - predicted).norm(),
+                    Err(_) => f64::INFINITY,
+                };
+            if beyond <= budget {
+                return Ok(());
+            }
+            scale = if attempt == 3 || !beyond.is_finite() {
+                0.0
+            } else {
+                scale * 0.9 * (budget / beyond).sqrt().min(1.0)
+            };
+        }
+        Ok(())
     }
 
     /// The barrier of several segments: rows `G` and floors `h` of `G x >= h`, one per free

@@ -38,6 +38,7 @@ pub mod loaded;
 pub(crate) mod rates;
 pub mod ring;
 pub mod segment;
+pub mod shaping;
 pub mod simulate;
 pub mod stability;
 pub mod tension;

@@ -27,6 +27,9 @@ pub struct SimulationSettings {
     pub measurement_noise: f64,
     /// Seed of the measurement noise.
     pub seed: u64,
+    /// With the controller's stiffness task: converged only once also its largest
+    /// `|ln(u^T K_tip u / s)|` is below this (dimensionless, 0.01 about 1%).
+    pub stiffness_tol: f64,
 }
 
 /// Reproducible Gaussian noise: splitmix64 and Box-Muller, enough for measurement noise.
@@ -124,6 +127,8 @@ pub struct Trajectory {
     pub tendon: Vec<f64>,
     /// Whether a stiffness or rate bound was active in the step taken from this state.
     pub bound_active: Vec<bool>,
+    /// With a stiffness task, its error per step (`StepInfo::stiffness_error`); else empty.
+    pub stiffness_error: Vec<f64>,
     /// How the run ended.
     pub outcome: Outcome,
 }
@@ -150,6 +155,9 @@ impl Trajectory {
         pick(&mut self.error, 1, &kept);
         pick(&mut self.tendon, 1, &kept);
         pick(&mut self.bound_active, 1, &kept);
+        if !self.stiffness_error.is_empty() {
+            pick(&mut self.stiffness_error, 1, &kept);
+        }
     }
 
     fn drop_last_row(&mut self) {
@@ -161,6 +169,9 @@ impl Trajectory {
         self.error.truncate(rows);
         self.tendon.truncate(rows);
         self.bound_active.truncate(rows);
+        if !self.stiffness_error.is_empty() {
+            self.stiffness_error.truncate(rows);
+        }
     }
 }
 
@@ -304,6 +315,9 @@ pub fn simulate_checked(
     check("dt", settings.dt, "finite and > 0 s")?;
     check("t_max", settings.t_max, "finite and > 0 s")?;
     check("tol", settings.tol, "finite and > 0 mm")?;
+    check("stiffness_tol", settings.stiffness_tol, "finite and > 0")?;
+    let model = controller.settings().model;
+    let shaping = controller.settings().stiffness_task.is_some();
     // Beyond a kilometre it is no measurement, and a reading could overflow.
     if !(0.0..=1e6).contains(&settings.measurement_noise) {
         return Err(Error::invalid(
@@ -376,6 +390,7 @@ pub fn simulate_checked(
         error: Vec::new(),
         tendon: Vec::new(),
         bound_active: Vec::new(),
+        stiffness_error: Vec::new(),
         outcome: Outcome::TimeLimit,
     };
     let mut stiffness = initial.to_vec();
@@ -397,6 +412,7 @@ pub fn simulate_checked(
     let window =
         ((PROGRESS_WINDOW * settings.t_max / settings.dt).ceil() as usize).max(STALL_STEPS);
     let (mut best_error, mut best_step) = (f64::INFINITY, 0);
+    let mut best_stiffness = f64::INFINITY;
     let mut asked = std::time::Instant::now();
     let mut observed = asked;
     for step in 0..=steps {
@@ -410,7 +426,7 @@ pub fn simulate_checked(
         // Fed back from a measurement (a plant, or noise): the true tip of the arm measured.
         let truth = if plant.is_some() || settings.measurement_noise > 0.0 {
             let measured_arm = plant.unwrap_or(arm);
-            match measured_arm.forward(&stiffness, tendon, Default::default(), &mut plant_pose) {
+            match measured_arm.forward(&stiffness, tendon, model, &mut plant_pose) {
                 Ok(()) => Some(plant_pose.tip().origin),
                 Err(error @ (Error::TendonTooShort { .. } | Error::NoPose { .. })) if step > 0 => {
                     let whose = if plant.is_some() { "the plant: " } else { "" };
@@ -499,6 +515,9 @@ pub fn simulate_checked(
         record(&mut trajectory.error, &[info.error])?;
         record(&mut trajectory.tendon, &[tendon])?;
         record(&mut trajectory.bound_active, &[info.bound_active])?;
+        if let Some(error) = info.stiffness_error {
+            record(&mut trajectory.stiffness_error, &[error])?;
+        }
         last_is_extra = step % stride != 0;
         if trajectory.rows() > settings.max_records {
             // Rows are steps 0, stride, 2 stride, ... (the last perhaps extra): keep the
@@ -527,7 +546,10 @@ pub fn simulate_checked(
                 observed = std::time::Instant::now();
             }
         }
-        if info.error < settings.tol {
+        let shaped = info
+            .stiffness_error
+            .is_none_or(|error| error < settings.stiffness_tol);
+        if info.error < settings.tol && shaped {
             trajectory.outcome = Outcome::Converged;
             return Ok(trajectory);
         }
@@ -548,15 +570,34 @@ pub fn simulate_checked(
             ));
             return Ok(trajectory);
         }
-        if info.error < best_error * (1.0 - PROGRESS) {
-            (best_error, best_step) = (info.error, step);
+        // Progress: either error falling (the position's only once it is above tol).
+        let stiffness_error = info.stiffness_error.unwrap_or(0.0);
+        let position_progress = info.error >= settings.tol || !shaping;
+        if (position_progress && info.error < best_error * (1.0 - PROGRESS))
+            || stiffness_error < best_stiffness * (1.0 - PROGRESS)
+        {
+            if position_progress {
+                best_error = best_error.min(info.error);
+            }
+            best_stiffness = best_stiffness.min(stiffness_error);
+            best_step = step;
         } else if step - best_step >= window {
-            trajectory.outcome = Outcome::Stalled(format!(
-                "the error has not fallen below {best_error:.4} mm (tol = {} mm) in the last \
-                 {:.4} s ({PROGRESS_WINDOW} t_max)",
-                settings.tol,
-                (step - best_step) as f64 * settings.dt
-            ));
+            trajectory.outcome = Outcome::Stalled(if info.error < settings.tol {
+                format!(
+                    "the tip is within tol but the stiffness error has not fallen below \
+                     {best_stiffness:.4} (stiffness_tol = {}) in the last {:.4} s \
+                     ({PROGRESS_WINDOW} t_max): the bounds allow no closer stiffness here",
+                    settings.stiffness_tol,
+                    (step - best_step) as f64 * settings.dt
+                )
+            } else {
+                format!(
+                    "the error has not fallen below {best_error:.4} mm (tol = {} mm) in the last \
+                     {:.4} s ({PROGRESS_WINDOW} t_max)",
+                    settings.tol,
+                    (step - best_step) as f64 * settings.dt
+                )
+            });
             return Ok(trajectory);
         }
         for (i, k) in stiffness.iter_mut().enumerate() {
@@ -580,7 +621,7 @@ fn record_pose_only(
 ) -> Result<()> {
     let arm = controller.arm();
     let mut pose = arm.new_pose();
-    arm.forward(stiffness, tendon, Default::default(), &mut pose)?;
+    arm.forward(stiffness, tendon, controller.settings().model, &mut pose)?;
     let position = pose.tip().origin;
     trajectory.time.push(time);
     trajectory.stiffness.extend_from_slice(stiffness);
@@ -588,6 +629,10 @@ fn record_pose_only(
     trajectory.error.push((position - target).norm());
     trajectory.tendon.push(tendon);
     trajectory.bound_active.push(false);
+    if controller.settings().stiffness_task.is_some() {
+        // The run stopped before a step evaluated the tip stiffness.
+        trajectory.stiffness_error.push(f64::NAN);
+    }
     Ok(())
 }
 
@@ -618,6 +663,8 @@ mod tests {
                 k_min: vec![0.05; 6],
                 k_max: vec![2.0; 6],
                 tendon_limits: None,
+                model: Default::default(),
+                stiffness_task: None,
             },
         )
         .unwrap()
@@ -639,6 +686,7 @@ mod tests {
                 max_records: DEFAULT_MAX_RECORDS,
                 measurement_noise: 0.0,
                 seed: 0,
+                stiffness_tol: 0.01,
             };
             let run = simulate(
                 &ctrl,
@@ -665,6 +713,7 @@ mod tests {
             max_records: DEFAULT_MAX_RECORDS,
             measurement_noise: 0.0,
             seed: 0,
+            stiffness_tol: 0.01,
         };
         // Past the plate limit: sin(inclination) = 0.8 > d / (2 R_o).
         let run = simulate(
@@ -691,6 +740,7 @@ mod tests {
                 max_records,
                 measurement_noise: 0.0,
                 seed: 0,
+                stiffness_tol: 0.01,
             };
             simulate(
                 &ctrl,

@@ -219,6 +219,7 @@ proptest! {
         let controller = StiffnessController::new(arm, ControllerSettings {
             method, gain: 1.0, rate_limit: RateLimit::PerSecond(rate_limit), damping: None, uniformity: 0.5,
             k_min: vec![0.3; 6], k_max: vec![1.2; 6], tendon_limits: None,
+            model: Default::default(), stiffness_task: None,
         }).unwrap();
         let mut scratch = controller.new_scratch();
         let mut rate = vec![0.0; 6];

@@ -15,6 +15,7 @@ from ._arm import Arm
 from ._arrays import as_count, as_float_array
 from ._bounds import per_spring
 from ._errors import invalid
+from ._shaping import MODEL, TipStiffnessGoal, stiffness_goal
 
 Method = Literal["qp", "pinv", "lyapunov"]
 
@@ -95,6 +96,32 @@ class StiffnessController:
             Jacobian added as ``lambda^2 |Kdot|^2`` (dimensionless, >= 0). ``None``: 0 for one
             segment (Eq. 27 exactly), 0.02 for several (a tip direction at most 5x weaker than
             the strongest is tracked at >= 99% of the gain, weaker ones smoothly less).
+        lengths, workspace: the model the position task uses and :func:`simulate` runs, as
+            in :meth:`Arm.forward`. Default: the paper's (``"paper"``, ``"project"``), or
+            the exact model (``"exact"``, ``"exact"``) with a ``stiffness_target``, which
+            needs ``lengths="exact"``.
+        stiffness_target: several segments: a tip-stiffness goal pursued in the freedom the
+            position task leaves (issue 20): a symmetric positive definite ``(3, 3)`` matrix in N/mm, or
+            ``(directions (k, 3), stiffness (k,) N/mm)``, as in :func:`solve_stiffness`. Each
+            step adds the change of the springs that closes
+            ``r_j = ln(u_j^T K_tip u_j / s_j)`` at the rate ``stiffness_gain`` (a damped
+            Gauss-Newton step in the springs' logarithms, within the null space of the
+            position task's Jacobian), and the rate fit takes the rates closest to it that
+            keep the predicted tip velocity, within the bounds: the position task comes
+            first. ``K_tip`` is the exact model's (:meth:`Arm.tip_stiffness`, analytic
+            derivatives from :meth:`Arm.tip_stiffness_jacobian`).
+        stiffness_weights: ``(k,)`` weights ``>= 0`` of the goal's directions (six, x, y, z,
+            xy, xz, yz, for a matrix); default all 1.
+        stiffness_gain: 1/s, the rate at which the stiffness residuals close where the
+            freedom allows (at most ``0.1 / dt`` per step, the uniformity's guard).
+        hold: ``"length"`` or ``"force"``: the tendon's response in ``K_tip``, as in
+            :meth:`Arm.tip_stiffness`.
+        shaping_tolerance: mm, how far the stiffness task may push the tip off the position
+            task's path: the null-space drift leaves the tip still only to first order, so
+            each step of it is slowed until the tip's own motion in that step is at most
+            ``shaping_tolerance * gain * dt`` (the position task, closing errors at ``gain``,
+            then holds the tip within about this). Near a soft pose the tip is very
+            sensitive to the springs, and an unguarded drift moved it 6.6 mm in one step.
 
     Every step keeps ``k_min <= K + dt Kdot <= k_max`` and ``|Kdot| <= rate_limit``. Each
     step's small QP is solved exactly by a dense active-set method (clarabel as the fallback).
@@ -110,6 +137,12 @@ class StiffnessController:
         "_k_min",
         "_k_max",
         "_tendon_limits",
+        "_model",
+        "_stiffness_target",
+        "_stiffness_gain",
+        "_stiffness_weights",
+        "_hold",
+        "_shaping_tolerance",
     )
 
     def __init__(
@@ -123,6 +156,13 @@ class StiffnessController:
         uniformity: float = 0.0,
         tendon_limits: Optional[Tuple[float, float]] = None,
         damping: Optional[float] = None,
+        lengths: Optional[str] = None,
+        workspace: Optional[str] = None,
+        stiffness_target: Optional[TipStiffnessGoal] = None,
+        stiffness_weights: Optional[ArrayLike] = None,
+        stiffness_gain: float = 1.0,
+        hold: str = "length",
+        shaping_tolerance: float = 0.01,
     ) -> None:
         if not isinstance(arm, Arm):
             raise TypeError(f"arm: expected a stiffarm.Arm, got {type(arm).__name__}")
@@ -147,9 +187,41 @@ class StiffnessController:
             _real("uniformity", uniformity),
             _optional_real("damping", damping),
         )
+        task = None
+        goal: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+        if stiffness_target is not None:
+            goal = stiffness_goal(stiffness_target, stiffness_weights, "stiffness_target")
+            if hold not in ("length", "force"):
+                raise invalid("hold", f"got {hold!r}, allowed: 'length', 'force'")
+            task = (
+                goal[0].tolist(),
+                goal[1].tolist(),
+                goal[2].tolist(),
+                (
+                    _real("stiffness_gain", stiffness_gain),
+                    _real("shaping_tolerance", shaping_tolerance),
+                ),
+                hold,
+            )
+        elif stiffness_weights is not None:
+            raise invalid("stiffness_weights", "weights of a goal: pass stiffness_target too")
+        default = MODEL if stiffness_target is not None else ("paper", "project")
+        model = (lengths or default[0], workspace or default[1])
         self._core = _core.ControllerCore(
-            arm._core, method, rates, (low.tolist(), high.tolist()), tendon_limits
+            arm._core,
+            method,
+            rates,
+            (low.tolist(), high.tolist()),
+            tendon_limits,
+            model,
+            task,
         )
+        self._model = model
+        self._stiffness_target = None if goal is None else (goal[0], goal[1])
+        self._stiffness_weights = None if goal is None else goal[2]
+        self._stiffness_gain = float(stiffness_gain) if task is not None else 0.0
+        self._hold = hold
+        self._shaping_tolerance = float(shaping_tolerance)
         self._arm = arm
         self._method = method
         self._gain = rates[0]
@@ -210,11 +282,37 @@ class StiffnessController:
         """``(low, high)`` mm within which the tendon moves (several segments), or None."""
         return self._tendon_limits
 
+    @property
+    def lengths(self) -> str:
+        """The position task's length model: ``"paper"`` or ``"exact"``."""
+        return self._model[0]
+
+    @property
+    def workspace(self) -> str:
+        """The position task's workspace handling, as in :meth:`Arm.forward`."""
+        return self._model[1]
+
+    @property
+    def stiffness_target(self) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+        """``(directions (k, 3), stiffness (k,) N/mm)`` of the tip-stiffness goal, or None."""
+        return self._stiffness_target
+
+    @property
+    def stiffness_gain(self) -> float:
+        """1/s, the rate of the stiffness task (0 without one)."""
+        return self._stiffness_gain
+
     def __repr__(self) -> str:
+        shaping = (
+            ""
+            if self._stiffness_target is None
+            else f", stiffness_target along {len(self._stiffness_target[1])} direction(s), "
+            f"stiffness_gain={self._stiffness_gain}"
+        )
         return (
             f"StiffnessController({self._arm!r}, method={self.method!r}, gain={self.gain}, "
             f"rate_limit={self.rate_limit}, uniformity={self.uniformity}, "
-            f"damping={self.damping})"
+            f"damping={self.damping}, lengths={self.lengths!r}{shaping})"
         )
 
     def __reduce__(self):
@@ -230,6 +328,13 @@ class StiffnessController:
                 self.uniformity,
                 self.tendon_limits,
                 self.damping,
+                self.lengths,
+                self.workspace,
+                self._stiffness_target,
+                self._stiffness_weights,
+                self._stiffness_gain if self._stiffness_target is not None else 1.0,
+                self._hold,
+                self._shaping_tolerance,
             ),
         )
 
@@ -259,8 +364,7 @@ class StiffnessController:
             ValueError: bad input, or a pose where stiffness has no authority (a segment at
                 its rest length).
         """
-        kdot, _, _, _ = self._step(stiffness, target, dt, tendon_length, measured_position)
-        return kdot
+        return self._step(stiffness, target, dt, tendon_length, measured_position)[0]
 
     def action(
         self,
@@ -274,10 +378,10 @@ class StiffnessController:
         the tendon rate (mm/s; 0 unless ``tendon_limits`` let the tendon move), the error fed
         back (mm) and whether a bound or rate limit shaped the step. Arguments as
         :meth:`rate`."""
-        kdot, tendon_rate, error, bound = self._step(
+        kdot, tendon_rate, error, bound, stiffness_error = self._step(
             stiffness, target, dt, tendon_length, measured_position
         )
-        return ControlAction(kdot, float(tendon_rate), float(error), bool(bound))
+        return ControlAction(kdot, float(tendon_rate), float(error), bool(bound), stiffness_error)
 
     def _step(self, stiffness, target, dt, tendon_length, measured_position=None):
         target = _target(target)
@@ -287,12 +391,13 @@ class StiffnessController:
         measured = None
         if measured_position is not None:
             measured = _target(measured_position, "measured_position")
-        kdot, tendon_rate, error, bound = self._core.rate(
+        kdot, tendon_rate, error, bound, stiffness_error = self._core.rate(
             (_stiffness(self._arm, "stiffness", stiffness), target, tendon),
             _real("dt", dt),
             measured,
         )
-        return kdot.reshape(self._arm.n_segments, self._arm.n_springs), tendon_rate, error, bound
+        shaped = kdot.reshape(self._arm.n_segments, self._arm.n_springs)
+        return shaped, tendon_rate, error, bound, stiffness_error
 
 
 @dataclass(frozen=True, repr=False)
@@ -304,15 +409,22 @@ class ControlAction(_display.Summarised):
         tendon_rate: mm/s (0 unless the tendon moves).
         error: ``|P - P_des|`` mm of the position fed back (measured, where given).
         bound_active: whether a stiffness bound or rate limit shaped the step.
+        stiffness_error: with a ``stiffness_target``, the largest
+            ``|ln(u_j^T K_tip u_j / s_j)|`` over its weighted directions at this stiffness
+            (0.01: about 1% off); else None.
     """
 
     stiffness_rate: np.ndarray
     tendon_rate: float
     error: float
     bound_active: bool
+    stiffness_error: Optional[float] = None
 
     def _headline(self) -> str:
-        return f"error {self.error:.4g} mm" + (", a bound active" if self.bound_active else "")
+        text = f"error {self.error:.4g} mm"
+        if self.stiffness_error is not None:
+            text += f", stiffness error {self.stiffness_error:.3g}"
+        return text + (", a bound active" if self.bound_active else "")
 
 
 @dataclass(frozen=True, repr=False)
@@ -339,6 +451,9 @@ class ControlResult(_display.Summarised):
         bound_active: ``(steps,)`` whether a stiffness or rate bound limited the step taken
             from that state.
         target: ``(3,)`` the target position, mm.
+        stiffness_error: with the controller's ``stiffness_target``, ``(steps,)`` the largest
+            ``|ln(u_j^T K_tip u_j / s_j)|`` over its weighted directions (``converged`` then
+            also needs it below ``stiffness_tol``); else None.
     """
 
     converged: bool
@@ -352,12 +467,15 @@ class ControlResult(_display.Summarised):
     tendon_length: np.ndarray
     bound_active: np.ndarray
     target: np.ndarray
+    stiffness_error: Optional[np.ndarray] = None
 
     def _headline(self) -> str:
         steps = len(self.t)
         text = f"{self.status}, {steps} step{'' if steps == 1 else 's'} recorded"
         if steps:
             text += f", final error {float(self.error[-1]):.4g} mm"
+        if steps and self.stiffness_error is not None:
+            text += f", stiffness error {float(self.stiffness_error[-1]):.3g}"
         if self.converged:
             text += f" at t = {self.time:.4g} s"
         return text
@@ -366,7 +484,10 @@ class ControlResult(_display.Summarised):
         """A pandas DataFrame with one row per recorded step: ``t`` (s), ``x, y, z`` (mm),
         ``error`` (mm), ``tendon_length`` (mm), ``bound_active`` and ``stiffness[i,j]``
         (N/mm). Needs pandas."""
-        names = ("t", "position", "error", "tendon_length", "bound_active", "stiffness")
+        names: Tuple[str, ...] = ("t", "position", "error", "tendon_length", "bound_active")
+        if self.stiffness_error is not None:
+            names += ("stiffness_error",)
+        names += ("stiffness",)
         return _display.dataframe(
             [(name, getattr(self, name)) for name in names], (len(self.t),), "ControlResult"
         )
@@ -394,6 +515,7 @@ def simulate(
     measurement_noise: float = 0.0,
     seed: Optional[int] = None,
     progress: Optional[bool] = None,
+    stiffness_tol: float = 0.01,
 ) -> ControlResult:
     """Quasi-static closed loop (paper Sec. IV-A, V-B), run entirely in Rust, GIL released.
 
@@ -436,6 +558,10 @@ def simulate(
         progress: a progress bar over the simulated time (tqdm), updated with ``callback``'s
             cadence: ``None`` shows one in Jupyter or a terminal when tqdm is installed and
             the run lasts over half a second, ``False`` never, ``True`` always.
+        stiffness_tol: with the controller's ``stiffness_target``: the run converges once
+            the tip is within ``tol`` and the largest ``|ln(u_j^T K_tip u_j / s_j)|`` is
+            below this (0.01: about 1%); it stalls (``status="stalled"``, the reason saying
+            so) where the bounds allow no closer stiffness.
     """
     arm = controller.arm
     target_list = _target(target)
@@ -454,7 +580,13 @@ def simulate(
         raise invalid("callback", f"got {type(callback).__name__}, expected a callable or None")
     show_progress = _progress.check(progress)
     steps = (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon)
-    timing = (_real("dt", dt), _real("t_max", t_max), _real("tol", tol), records)
+    timing = (
+        _real("dt", dt),
+        _real("t_max", t_max),
+        _real("tol", tol),
+        records,
+        _real("stiffness_tol", stiffness_tol),
+    )
     with _progress.Bar(show_progress, timing[1], "simulate", "s") as bar:
         observe: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None
         if callback is not None or bar.shown:
@@ -470,7 +602,7 @@ def simulate(
                 return user_callback({**state, "tendon_length": tendon})
 
             observe = show
-        status, reason, t, stiffness, position, error, tendon_path, bound = (
+        status, reason, t, stiffness, position, error, tendon_path, bound, shaped = (
             controller._core.simulate(steps, timing, observe, feedback)
         )
     converged = status == "converged"
@@ -486,4 +618,5 @@ def simulate(
         tendon_length=tendon_path,
         bound_active=bound,
         target=np.array(target_list),
+        stiffness_error=shaped if controller.stiffness_target is not None else None,
     )

@@ -146,6 +146,10 @@ class ControllerCore:
         rates: Tuple[float, Union[float, str, None], float, Optional[float]],
         bounds: Tuple[list[float], list[float]],
         tendon_limits: Optional[Tuple[float, float]],
+        model: Tuple[str, str] = ...,
+        stiffness_task: Optional[
+            Tuple[list[list[float]], list[float], list[float], Tuple[float, float], str]
+        ] = None,
     ) -> ControllerCore: ...
     @property
     def rate_limit(self) -> Optional[float]: ...
@@ -158,13 +162,21 @@ class ControllerCore:
         state: Tuple[list[float], list[float], float],
         dt: float,
         measured: Optional[list[float]] = None,
-    ) -> Tuple[np.ndarray, float, float, bool]: ...
+    ) -> Tuple[np.ndarray, float, float, bool, Optional[float]]: ...
     def simulate(
         self,
         state: Tuple[list[float], list[float], float],
-        run: Tuple[float, float, float, int],
+        run: Tuple[float, float, float, int, float],
         callback: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None,
         feedback: Tuple[Optional[ArmCore], float, int] = ...,
     ) -> Tuple[
-        str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+        str,
+        str,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
     ]: ...

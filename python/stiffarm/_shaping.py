@@ -75,7 +75,9 @@ def stiffness_goal(
         lengths = np.linalg.norm(directions, axis=1)
         if not (np.all(np.isfinite(directions)) and np.all(lengths > 0)):
             raise invalid(name, "expected finite, nonzero directions")
-        directions = directions / lengths[:, None]
+        # Unit vectors are kept as given, so a goal read back from a controller is the same.
+        unit = np.abs(lengths - 1.0) <= 1e-14
+        directions = np.where(unit[:, None], directions, directions / lengths[:, None])
     else:
         matrix = as_float_array(name, goal)
         if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):

@@ -26,7 +26,7 @@ pub struct ArmCore {
     pub(super) geometry: ArmGeometry,
 }
 
-fn parse_options(lengths: &str, workspace: &str) -> PyResult<ForwardOptions> {
+pub(super) fn parse_options(lengths: &str, workspace: &str) -> PyResult<ForwardOptions> {
     ForwardOptions::parse(lengths, workspace).map_err(|e| to_py_err(e, &[]))
 }
 

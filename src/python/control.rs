@@ -6,16 +6,24 @@ use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
-use super::arm::ArmCore;
+use super::arm::{parse_options, ArmCore};
 use super::batch::with_interrupts;
 use super::errors::{to_py_err, SolverError};
 use crate::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
+use crate::shaping::StiffnessTask;
 use crate::simulate::{simulate_checked, Outcome, Progress, SimulationSettings};
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ControllerCore {
     inner: StiffnessController,
 }
+
+/// A stiffness task as Python passes it: (unit directions, N/mm, weights, (gain 1/s,
+/// position_tolerance mm), hold).
+type StiffnessTaskArgs = (Vec<[f64; 3]>, Vec<f64>, Vec<f64>, (f64, f64), String);
+
+/// One step as Python receives it: (Kdot, tendon rate, error, bound_active, stiffness error).
+type StepAnswer<'py> = (Bound<'py, PyArray1<f64>>, f64, f64, bool, Option<f64>);
 
 fn vector(values: [f64; 3]) -> Vector3<f64> {
     Vector3::new(values[0], values[1], values[2])
@@ -24,14 +32,19 @@ fn vector(values: [f64; 3]) -> Vector3<f64> {
 #[pymethods]
 impl ControllerCore {
     /// `rates` = (gain, rate_limit: "auto" | N/mm/s | None, uniformity, damping or None);
-    /// `bounds` = (k_min, k_max) per spring, N/mm.
+    /// `bounds` = (k_min, k_max) per spring, N/mm; `model` = (lengths, workspace);
+    /// `stiffness_task` = (unit directions, N/mm, weights, (gain 1/s, position_tolerance mm),
+    /// hold) or None.
     #[new]
+    #[pyo3(signature = (arm, method, rates, bounds, tendon_limits, model=("paper".to_string(), "project".to_string()), stiffness_task=None))]
     fn new(
         arm: PyRef<'_, ArmCore>,
         method: &str,
         rates: (f64, Bound<'_, PyAny>, f64, Option<f64>),
         bounds: (Vec<f64>, Vec<f64>),
         tendon_limits: Option<(f64, f64)>,
+        model: (String, String),
+        stiffness_task: Option<StiffnessTaskArgs>,
     ) -> PyResult<Self> {
         let ((gain, rate_limit, uniformity, damping), (k_min, k_max)) = (rates, bounds);
         let method: ControlMethod = method.parse().map_err(|e| to_py_err(e, &[]))?;
@@ -42,6 +55,19 @@ impl ControllerCore {
         } else {
             RateLimit::PerSecond(rate_limit.extract()?)
         };
+        let stiffness_task = match stiffness_task {
+            Some((directions, values, weights, (gain, position_tolerance), hold)) => {
+                Some(StiffnessTask {
+                    directions: directions.into_iter().map(vector).collect(),
+                    values,
+                    weights,
+                    gain,
+                    hold: hold.parse().map_err(|e| to_py_err(e, &[]))?,
+                    position_tolerance,
+                })
+            }
+            None => None,
+        };
         let settings = ControllerSettings {
             method,
             gain,
@@ -51,6 +77,8 @@ impl ControllerCore {
             k_min,
             k_max,
             tendon_limits,
+            model: parse_options(&model.0, &model.1)?,
+            stiffness_task,
         };
         StiffnessController::new(arm.geometry.clone(), settings)
             .map(|inner| ControllerCore { inner })
@@ -75,7 +103,8 @@ impl ControllerCore {
         self.inner.damping()
     }
 
-    /// (Kdot flat, tendon rate, error, bound_active) of one step of `dt` seconds from
+    /// (Kdot flat, tendon rate, error, bound_active, stiffness error or None) of one step of
+    /// `dt` seconds from
     /// `state` = (stiffness flat N/mm, target mm, tendon length mm), fed back from `measured`
     /// (a measured tip, mm) where given.
     #[pyo3(signature = (state, dt, measured=None))]
@@ -85,7 +114,7 @@ impl ControllerCore {
         state: (Vec<f64>, [f64; 3], f64),
         dt: f64,
         measured: Option<[f64; 3]>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, f64, bool)> {
+    ) -> PyResult<StepAnswer<'py>> {
         let (stiffness, target, tendon_length) = state;
         let mut rate = vec![0.0; self.inner.arm().n_stiffness()];
         let mut scratch = self.inner.new_scratch();
@@ -106,12 +135,14 @@ impl ControllerCore {
             info.tendon_rate,
             info.error,
             info.bound_active,
+            info.stiffness_error,
         ))
     }
 
     /// (status, reason, t, stiffness (steps, n_stiffness), position (steps, 3), error,
-    /// tendon, bound_active) of a run from `state` = (initial stiffness flat N/mm, target mm,
-    /// tendon length mm) with `run` = (dt s, t_max s, tol mm, max_records). `callback`, if
+    /// tendon, bound_active, stiffness_error (empty without a stiffness task)) of a run from
+    /// `state` = (initial stiffness flat N/mm, target mm, tendon length mm) with `run` =
+    /// (dt s, t_max s, tol mm, max_records, stiffness_tol). `callback`, if
     /// given, is called as `callback(t, stiffness, position, error, tendon_length)` at most
     /// every 50 ms of computation; a true result stops the run, an exception is raised here.
     /// `feedback` = (plant arm or None, measurement noise mm, seed).
@@ -120,12 +151,12 @@ impl ControllerCore {
         &self,
         py: Python<'py>,
         state: (Vec<f64>, [f64; 3], f64),
-        run: (f64, f64, f64, usize),
+        run: (f64, f64, f64, usize, f64),
         callback: Option<Py<PyAny>>,
         feedback: (Option<PyRef<'py, ArmCore>>, f64, u64),
     ) -> PyResult<Bound<'py, PyTuple>> {
         let (initial_stiffness, target, tendon_length) = state;
-        let (dt, t_max, tol, max_records) = run;
+        let (dt, t_max, tol, max_records, stiffness_tol) = run;
         let (plant, measurement_noise, seed) = feedback;
         let plant = plant.map(|core| core.geometry.clone());
         let settings = SimulationSettings {
@@ -135,6 +166,7 @@ impl ControllerCore {
             max_records,
             measurement_noise,
             seed,
+            stiffness_tol,
         };
         let target = vector(target);
         let mut raised: Option<PyErr> = None;
@@ -207,6 +239,7 @@ impl ControllerCore {
                 run.error.into_pyarray(py).into_any(),
                 run.tendon.into_pyarray(py).into_any(),
                 run.bound_active.into_pyarray(py).into_any(),
+                run.stiffness_error.into_pyarray(py).into_any(),
             ],
         )
     }

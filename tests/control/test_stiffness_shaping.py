@@ -1,0 +1,111 @@
+"""The controller's stiffness task (issue 20): on the paper's three-segment hardware arm it
+drives the tip stiffness along a direction to a target while the tip stays put, checked
+independently with `Arm.tip_stiffness` and `Arm.forward` on the trajectory it returns."""
+
+import pickle
+
+import numpy as np
+import pytest
+import stiffarm
+
+EXACT = dict(lengths="exact", workspace="exact")
+BOUNDS = (0.05, 2.0)
+TENDON = 60.0
+X = np.array([1.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def hardware():
+    arm = stiffarm.paper.hardware_arm()
+    ring = np.minimum(stiffarm.paper.TABLE1["I"], BOUNDS[1])
+    return arm, ring, arm.forward(ring, TENDON, **EXACT).position
+
+
+def _along(arm, ring, hold="length"):
+    return float(X @ arm.tip_stiffness(ring, TENDON, **EXACT, hold=hold) @ X)
+
+
+@pytest.mark.parametrize("factor", [0.5, 1.25])
+def test_the_controller_reaches_a_stiffness_along_x_without_leaving_the_tip(
+    hardware, factor, capsys
+):
+    arm, ring, target = hardware
+    wanted = factor * _along(arm, ring)
+    controller = stiffarm.StiffnessController(
+        arm, *BOUNDS, stiffness_target=(X, [wanted]), stiffness_gain=1.0
+    )
+    assert (controller.lengths, controller.workspace) == ("exact", "exact")
+    result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=120)
+    with capsys.disabled():
+        print(f"\nstiffness along x x{factor}: {result.status} at t = {result.t[-1]:.2f} s, "
+              f"largest tip error {result.error.max():.2g} mm")  # fmt: skip
+    assert result.converged, result.reason
+    final = result.stiffness[-1]
+    # The stiffness reached, and every recorded tip within the position tolerance, both
+    # recomputed from the recorded springs.
+    assert _along(arm, final) == pytest.approx(wanted, rel=0.0101)
+    tips = arm.forward(result.stiffness, TENDON, **EXACT).position
+    assert np.linalg.norm(tips - target, axis=-1).max() < 0.05
+    np.testing.assert_allclose(result.position, tips, atol=1e-9)
+    errors = [abs(np.log(_along(arm, k) / wanted)) for k in result.stiffness[::50]]
+    np.testing.assert_allclose(result.stiffness_error[::50], errors, rtol=1e-9)
+    assert result.stiffness_error[0] == pytest.approx(abs(np.log(1 / factor)), rel=1e-9)
+    assert "stiffness error" in repr(result)
+
+
+def test_an_unreachable_stiffness_stalls_with_the_tip_held(hardware):
+    arm, ring, target = hardware
+    # Far below any stable pose's: the softest configurations are near a fold, where the tip
+    # is most sensitive to the springs; the guard keeps it near the target regardless.
+    controller = stiffarm.StiffnessController(
+        arm, *BOUNDS, stiffness_target=(X, [0.01 * _along(arm, ring)])
+    )
+    result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=60)
+    assert result.status == "stalled" and "stiffness error" in result.reason
+    assert result.error.max() < 0.05
+    assert result.stiffness_error[-1] < result.stiffness_error[0]
+
+
+def test_without_a_target_nothing_changes(hardware):
+    arm, ring, target = hardware
+    plain = stiffarm.StiffnessController(arm, *BOUNDS)
+    action = plain.action(ring, target, tendon_length=TENDON)
+    assert action.stiffness_error is None and plain.stiffness_target is None
+    shaped = stiffarm.StiffnessController(arm, *BOUNDS, lengths="exact", workspace="exact",
+                                          stiffness_target=(X, [_along(arm, ring)]))  # fmt: skip
+    # At the target stiffness and position already: no rate at all.
+    met = shaped.action(ring, target, tendon_length=TENDON)
+    assert met.stiffness_error == pytest.approx(0.0, abs=1e-12)
+    assert np.abs(met.stiffness_rate).max() < 1e-9
+
+
+def test_the_stiffness_task_is_checked_and_pickles(hardware):
+    arm, ring, target = hardware
+    make = lambda **kw: stiffarm.StiffnessController(arm, *BOUNDS, **kw)
+    bad = [
+        (dict(stiffness_target=(X, [1.0]), lengths="paper"), "lengths"),
+        (dict(stiffness_target=(X, [-1.0])), "tip_stiffness|stiffness_target"),
+        (dict(stiffness_target=np.eye(2)), "stiffness_target"),
+        (dict(stiffness_target=(X, [1.0]), stiffness_gain=-1.0), "stiffness_gain"),
+        (dict(stiffness_target=(X, [1.0]), shaping_tolerance=0.0), "position_tolerance"),
+        (dict(stiffness_target=(X, [1.0]), hold="winch"), "hold"),
+        (dict(stiffness_weights=[1.0]), "stiffness_weights"),
+    ]
+    for kwargs, argument in bad:
+        with pytest.raises(stiffarm.StiffarmError) as error:
+            make(**kwargs)
+        assert error.value.argument is not None
+        assert __import__("re").fullmatch(argument, error.value.argument), (kwargs, error.value)
+    one = stiffarm.paper.control_segment()
+    with pytest.raises(stiffarm.InvalidOptionError, match="several segments"):
+        stiffarm.StiffnessController(one, *BOUNDS, stiffness_target=(X, [1.0]), hold="force")
+    controller = make(stiffness_target=np.diag([1.0, 2.0, 50.0]), stiffness_gain=0.5,
+                      hold="force", shaping_tolerance=0.02)  # fmt: skip
+    copy = pickle.loads(pickle.dumps(controller))
+    assert repr(copy) == repr(controller)
+    for name in ("lengths", "stiffness_gain"):
+        assert getattr(copy, name) == getattr(controller, name)
+    np.testing.assert_array_equal(copy.stiffness_target[1], controller.stiffness_target[1])
+    first = controller.action(ring, target, tendon_length=TENDON)
+    again = copy.action(ring, target, tendon_length=TENDON)
+    np.testing.assert_array_equal(first.stiffness_rate, again.stiffness_rate)
