@@ -101,15 +101,16 @@ class StiffnessController:
             the exact model (``"exact"``, ``"exact"``) with a ``stiffness_target``, which
             needs ``lengths="exact"``.
         stiffness_target: several segments: a tip-stiffness goal pursued in the freedom the
-            position task leaves (issue 20): a symmetric positive definite ``(3, 3)`` matrix in N/mm, or
-            ``(directions (k, 3), stiffness (k,) N/mm)``, as in :func:`solve_stiffness`. Each
-            step adds the change of the springs that closes
+            position task leaves (issue 20): a symmetric positive definite ``(3, 3)`` matrix
+            in N/mm, or ``(directions (k, 3), stiffness (k,) N/mm)``, as in
+            :func:`solve_stiffness`. Each step adds the stiffness rate that closes
             ``r_j = ln(u_j^T K_tip u_j / s_j)`` at the rate ``stiffness_gain`` (a damped
-            Gauss-Newton step in the springs' logarithms, within the null space of the
-            position task's Jacobian), and the rate fit takes the rates closest to it that
-            keep the predicted tip velocity, within the bounds: the position task comes
-            first. ``K_tip`` is the exact model's (:meth:`Arm.tip_stiffness`, analytic
-            derivatives from :meth:`Arm.tip_stiffness_jacobian`).
+            Gauss-Newton step within the null space of the position task's Jacobian), and
+            the rate fit takes the rates closest to it that keep the predicted tip velocity,
+            within the bounds: the position task comes first. ``K_tip`` is the exact model's
+            (:meth:`Arm.tip_stiffness`, analytic derivatives from
+            :meth:`Arm.tip_stiffness_jacobian`). A local method: from some rings it stops at
+            a local optimum short of what :func:`stiffness_range` finds from several starts.
         stiffness_weights: ``(k,)`` weights ``>= 0`` of the goal's directions (six, x, y, z,
             xy, xz, yz, for a matrix); default all 1.
         stiffness_gain: 1/s, the rate at which the stiffness residuals close where the
