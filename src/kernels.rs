@@ -537,13 +537,14 @@ impl Quantity for TipStiffness {
 
 /// `tip_stiffness_jacobian`: `dK_tip/dk` (N/mm per N/mm), `[r, c, i, v]` the derivative of
 /// `K_tip[r, c]` in spring `v` of segment `i`, the tendon's length held
-/// (`LoadedProblem::tip_stiffness_jacobian`; no loads).
+/// (`LoadedProblem::tip_stiffness_jacobian`; no loads), with `K_tip` itself.
 pub(crate) struct TipStiffnessJacobian {
     pub hold: TendonHold,
 }
 
 declare_outputs!(TipStiffnessJacobian, |arm| {
     DERIVATIVE: real "tip_stiffness_jacobian" [3, 3, arm.n_segments(), arm.n_springs()],
+    STIFFNESS: real "tip_stiffness" [3, 3],
 });
 
 impl Quantity for TipStiffnessJacobian {
@@ -552,14 +553,17 @@ impl Quantity for TipStiffnessJacobian {
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let equilibrium = at.equilibrium(pose)?;
         let workspace = at.options.workspace();
-        LoadedProblem::new(
+        let problem = LoadedProblem::new(
             at.arm,
             at.stiffness,
             at.tendon_length,
             Loads::none(),
             workspace,
-        )
-        .tip_stiffness_jacobian(&equilibrium, self.hold, out.get(Self::DERIVATIVE))
+        );
+        problem.tip_stiffness_jacobian(&equilibrium, self.hold, out.get(Self::DERIVATIVE))?;
+        out.get(Self::STIFFNESS)
+            .copy_from_slice(equilibrium.tip_stiffness(self.hold)?.as_slice());
+        Ok(())
     }
 }
 

@@ -28,6 +28,8 @@ FIGURES: Dict[str, str] = {
     "control_trials.png": "Sec. V-B: the error of the 40 random trials and the 20 goal trials",
     "payload_sweep.png": "Beyond the paper (issue 16): the hardware arm mounted horizontally "
     "with 58 g plates, tip sag against a payload, linear and stiffening springs",
+    "stiffness_range.png": "Beyond the paper (issue 20): the tip stiffness the hardware arm can "
+    "present along each horizontal direction while its tip stays at one point",
 }
 
 
@@ -85,7 +87,7 @@ def _save(figure, out: pathlib.Path, name: str) -> None:
 
 
 #: The steps of a run, for its progress.
-STEPS = 11
+STEPS = 12
 
 
 @dataclass
@@ -116,7 +118,7 @@ def reproduce(
     """Regenerate the paper's figures as PNGs in ``out_dir`` and return the comparison table
     ``(quantity, paper reports, stiffarm computes, note)``, also written to ``summary.md``.
 
-    ``progress``: ``None`` draws a tqdm bar over the 11 steps in Jupyter or a terminal when
+    ``progress``: ``None`` draws a tqdm bar over the 12 steps in Jupyter or a terminal when
     tqdm is installed and prints a line per step otherwise; ``True`` a bar, ``False``
     nothing; a callable is called with each step's line (``print`` for the command line's
     log)."""
@@ -133,6 +135,7 @@ def reproduce(
         plain = _fig5(run)
         _control_trials(run, plain)
         _payload_sweep(run)
+        _stiffness_range(run)
         write_summary(run.out / "summary.md", run.rows)
         run.done("summary table")
     return run.rows
@@ -404,6 +407,95 @@ def _payload_sweep(run: _Run) -> None:
     ax.set_title("Mounted horizontally, Table I config. II, tendon 80 mm")
     _save(figure, run.out, "payload_sweep.png")
     run.done("payload sweep")
+
+
+#: The figure's position: Table I's configuration I (its two springs above the paper's
+#: 2 N/mm bound capped) at a 60 mm tendon, and the directions, every 30 degrees.
+_RANGE_TENDON = 60.0
+_RANGE_ANGLES = np.radians(np.arange(0.0, 180.0, 30.0))
+
+
+def _range_sweep(arm, target, bounds, hold: str) -> list:
+    """The range along each of ``_RANGE_ANGLES``, swept forwards and back: each direction
+    also starts from its neighbours' optimal rings, so the sweep follows a family of optima
+    instead of whichever local one its own starts find, and keeps each end's best."""
+    from ._shaping import stiffness_range
+
+    directions = [[np.cos(a), np.sin(a), 0.0] for a in _RANGE_ANGLES]
+    found: list = [None] * len(directions)
+    order = list(range(len(directions)))
+    for sweep in (order, order[::-1]):
+        previous = None
+        for i in sweep:
+            initial = [
+                ring
+                for result in (previous, found[i])
+                if result is not None
+                for ring in (result.least_stiffness, result.greatest_stiffness)
+            ]
+            here = stiffness_range(
+                arm, target, *bounds, directions[i], _RANGE_TENDON, hold=hold,
+                starts=1 if found[i] is None else 0, initial=initial or None,
+            )  # fmt: skip
+            if found[i] is not None:
+                here = _wider(found[i], here)
+            found[i] = previous = here
+    return found
+
+
+def _wider(first, second):
+    """The range with each end from whichever result reached further."""
+    from dataclasses import replace
+
+    least = first if first.least <= second.least else second
+    greatest = first if first.greatest >= second.greatest else second
+    return replace(
+        greatest,
+        least=least.least,
+        least_stiffness=least.least_stiffness,
+        least_tip_stiffness=least.least_tip_stiffness,
+        factor=greatest.greatest / least.least,
+        residual=np.array([least.residual[0], greatest.residual[1]]),
+    )
+
+
+def _stiffness_range(run: _Run) -> None:
+    """Issue 20: the least and greatest tip stiffness along each horizontal direction over the
+    rings within the paper's bounds that hold the tip at one point, with the tendon's force
+    held and with its length held."""
+    from . import plotting
+    from ._shaping import MODEL
+
+    arm = paper.hardware_arm()
+    low, high = paper.CONTROL_BOUNDS
+    ring = np.minimum(paper.TABLE1["I"], high)
+    target = arm.forward(ring, _RANGE_TENDON, *MODEL).position
+    figure = _panels(2, (11.0, 4.4))
+    factors = {}
+    for ax, hold in zip(figure.axes, ("force", "length")):
+        ranges = _range_sweep(arm, target, (low, high), hold)
+        reference = arm.tip_stiffness(ring, _RANGE_TENDON, *MODEL, hold=hold)
+        plotting.plot_stiffness_range(ranges, ax, reference=reference, label=f"hold={hold}")
+        ax.set_title(f"tendon {'force' if hold == 'force' else 'length'} held", fontsize=10)
+        factors[hold] = ranges[0]
+    figure.suptitle(
+        f"Tip held at {_vector(np.round(target, 2))} mm (Table I config. I, tendon 60 mm), "
+        f"springs within [{low}, {high}] N/mm",
+        fontsize=10,
+    )
+    _save(figure, run.out, "stiffness_range.png")
+    along_x = factors["length"]
+    run.rows.append(
+        (
+            "tip stiffness along x at one tip position (issue 20)",
+            "not reported (the paper's motivation: rigidity independent of position)",
+            f"{along_x.least:.3g} to {along_x.greatest:.3g} N/mm, factor {along_x.factor:.3g} "
+            f"(tendon length held; force held: factor {factors['force'].factor:.3g})",
+            "local optima (a sweep over directions, each from its neighbours' optima and 1 "
+            "start); the tip within 1e-6 mm",
+        )
+    )
+    run.done("achievable tip stiffness")
 
 
 def format_table(rows: List[Tuple[str, str, str, str]]) -> str:

@@ -47,9 +47,18 @@ GOAL_DIRECTIONS = (
     / np.sqrt([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])[:, None]
 )
 
-#: SLSQP's iterations per start: on the Table I arm the best start converges within 60 and
-#: the others, often crawling along the bounds, end where they are at 100 as at 300.
-_MAX_ITERATIONS = 100
+#: SLSQP's iterations per start and its tolerance on a range's objective (a logarithm: 1e-8
+#: is a relative change of 1e-8 in the stiffness). On the Table I arm most starts crawl along the
+#: bounds with changes near 1e-6 and would not stop at 1e-10 within 100 iterations; the best
+#: ring any of them meets is kept (a sweep of 24 ranges: 9 s at 60 and 1e-8, 15 s at 100 and
+#: 1e-7, neither narrower).
+_MAX_ITERATIONS = 60
+_FTOL = 1e-8
+#: ... and a goal's (the squared residuals' half sum: 1e-14 is residuals near 1e-7), which
+#: converges where a range's crawls, and is worth the iterations: on the Table I arm a 3x3
+#: goal's best start meets it to 1e-10 in 82 iterations, and is 1.6e-3 off stopped at 60.
+_GOAL_FTOL = 1e-14
+_GOAL_ITERATIONS = 200
 
 TipStiffnessGoal = Union[ArrayLike, Tuple[ArrayLike, ArrayLike]]
 
@@ -125,15 +134,18 @@ class _Equilibrium:
     def __init__(self, arm: Arm, ring: np.ndarray, tendon: float, hold: str) -> None:
         shaped = ring.reshape(arm.n_segments, arm.n_springs)
         try:
-            jacobian = arm.jacobian(shaped, tendon, *MODEL)
-            self.tip = arm.tip_stiffness(shaped, tendon, *MODEL, hold=hold)
-            self.tip_by_stiffness = arm.tip_stiffness_jacobian(
-                shaped, tendon, *MODEL, hold=hold
-            ).reshape(3, 3, -1)
+            # Only the fields needed, two calls: SLSQP evaluates this a thousand times a range.
+            position = arm._evaluate(
+                "jacobian", shaped, tendon, *MODEL,
+                outputs=["position", "position_by_stiffness"],
+            )  # fmt: skip
+            tip = arm._evaluate("tip_stiffness_jacobian", shaped, tendon, *MODEL, hold=hold)
         except StiffarmError as error:
             raise _Infeasible(str(error)) from error
-        self.position = jacobian.position
-        self.position_by_stiffness = jacobian.position_by_stiffness.reshape(3, -1)
+        self.tip = tip["tip_stiffness"]
+        self.tip_by_stiffness = tip["tip_stiffness_jacobian"].reshape(3, 3, -1)
+        self.position = position["position"]
+        self.position_by_stiffness = position["position_by_stiffness"].reshape(3, -1)
 
     def along(self, directions: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """``u^T K u`` (N/mm) per direction and its derivative in every spring."""
@@ -175,6 +187,7 @@ def _optimise(
     low: np.ndarray,
     high: np.ndarray,
     tol: float,
+    stop: Tuple[float, int] = (_FTOL, _MAX_ITERATIONS),
 ) -> Tuple[Optional[np.ndarray], int, int]:
     """The best ring holding the target that SLSQP meets from ``starts`` (rings holding it):
     ``(ring or None, iterations of the start that found it, starts that finished)``."""
@@ -209,7 +222,7 @@ def _optimise(
                 method="SLSQP",
                 bounds=list(zip(lower, upper)),
                 constraints=constraints,
-                options={"maxiter": _MAX_ITERATIONS, "ftol": 1e-10},
+                options={"maxiter": stop[1], "ftol": stop[0]},
             )
             ring = _hold_target(problem, np.exp(np.clip(result.x, lower, upper)), low, high, tol)
             if ring is not None:
@@ -268,12 +281,13 @@ def _starts(
     count: int,
     seed: int,
     tol: float,
+    initial: Sequence[np.ndarray] = (),
 ) -> Tuple[List[np.ndarray], float]:
     """Up to ``count`` different rings holding the target, and the tendon length (``tendon``,
-    or the one the first solve chose): from a uniform ring at the middle of the bounds, then
-    from log-uniform random rings."""
+    or the one the first solve chose): from the ``initial`` rings, a uniform ring at the
+    middle of the bounds, then log-uniform random rings."""
     rng = np.random.default_rng(seed)
-    references = [np.sqrt(low * high)]
+    references = list(initial) + [np.sqrt(low * high)]
     references += [np.exp(rng.uniform(np.log(low), np.log(high))) for _ in range(3 * count)]
     rings: List[np.ndarray] = []
     for reference in references:
@@ -369,6 +383,7 @@ def stiffness_range(
     starts: int = 6,
     seed: int = 0,
     tol: float = 1e-6,
+    initial: Optional[Sequence[ArrayLike]] = None,
 ) -> StiffnessRange:
     """The least and greatest tip stiffness ``u^T K_tip u`` along ``direction`` over every ring
     within the bounds that holds the end effector at ``target``.
@@ -396,6 +411,10 @@ def stiffness_range(
             then random ones), ``>= 1``.
         seed: of the random starting rings.
         tol: the tip's largest distance from the target, mm.
+        initial: rings ``(n_segments, n_springs)`` N/mm to start from besides (first), each
+            moved to hold the target: the ends of a neighbouring direction's range, say, for
+            a sweep over directions that follows one family of optima (``starts`` may then
+            be 0).
 
     Returns:
         a :class:`StiffnessRange`.
@@ -411,12 +430,22 @@ def stiffness_range(
     if u.shape != (3,) or not (np.all(np.isfinite(u)) and np.linalg.norm(u) > 0):
         raise invalid("direction", f"expected a finite nonzero (3,) vector, got {u!r}")
     u = u / np.linalg.norm(u)
-    count = as_count("starts", starts, 1)
     low, high = spring_bounds(arm, k_min, k_max)
+    given = []
+    for index, ring in enumerate(initial or ()):
+        array = as_float_array(f"initial[{index}]", ring).reshape(-1)
+        if array.shape != low.shape or not np.all(np.isfinite(array) & (array > 0)):
+            raise invalid(
+                "initial",
+                f"ring {index}: expected {low.size} finite stiffnesses > 0 N/mm "
+                f"(n_segments, n_springs), got shape {np.shape(ring)}",
+            )
+        given.append(array)
+    count = as_count("starts", starts, 0 if given else 1) + len(given)
     if tendon_length is not None:
         tendon_length = _positive_scalar("tendon_length", tendon_length)
     rings, tendon = _starts(
-        arm, point, low, high, tendon_length, count, as_count("seed", seed, 0), tol
+        arm, point, low, high, tendon_length, count, as_count("seed", seed, 0), tol, given
     )
     problem = _Problem(arm, point, tendon, hold)
     _has_tip_stiffness(arm, rings[0], tendon, hold)
@@ -486,7 +515,8 @@ def shape_stiffness(
         gradient = (weight * residual / achieved) @ slopes
         return 0.5 * float(weight @ residual**2), gradient
 
-    ring, iterations, done = _optimise(problem, objective, rings, low, high, tol)
+    stop = (_GOAL_FTOL, _GOAL_ITERATIONS)
+    ring, iterations, done = _optimise(problem, objective, rings, low, high, tol, stop)
     if ring is None:
         raise unreachable(
             f"target {target.tolist()} mm: the optimiser found no stable ring holding it with "

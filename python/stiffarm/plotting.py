@@ -31,6 +31,7 @@ __all__ = [
     "plot_reachable",
     "plot_payload_sweep",
     "plot_stiffness_ellipsoid",
+    "plot_stiffness_range",
 ]
 
 
@@ -881,4 +882,57 @@ def plot_stiffness_ellipsoid(
     ax._stiffarm_drawn = points if previous is None else np.concatenate([previous, points])
     _equal_3d(ax, ax._stiffarm_drawn)
     ax.legend(loc="upper left", fontsize="x-small")
+    return ax
+
+
+def plot_stiffness_range(
+    ranges: Sequence[Any],
+    ax: Any = None,
+    *,
+    reference: Optional[ArrayLike] = None,
+    label: Optional[str] = None,
+    color: str = "tab:green",
+) -> Any:
+    """The achievable tip stiffness at one position against the direction: for each
+    :class:`StiffnessRange` (from :func:`stiffness_range`, directions in the x-y plane) the
+    band from its least to its greatest ``u^T K_tip u`` (N/mm, log scale) at the direction's
+    angle from +x, and, given ``reference`` (a ``(3, 3)`` ``K_tip``, N/mm), that matrix's
+    ``u^T K u`` over every angle (the stiffness of one ring holding the tip there).
+
+    The ends are local optima from several starts (:func:`stiffness_range`): the true range
+    is at least this wide.
+    """
+    from ._shaping import StiffnessRange
+
+    results = list(ranges)
+    if not results or not all(isinstance(r, StiffnessRange) for r in results):
+        raise invalid("ranges", "expected a non-empty sequence of StiffnessRange results")
+    directions = np.array([r.direction for r in results])
+    if np.abs(directions[:, 2]).max() > 1e-9:
+        raise invalid("ranges", "expected directions in the x-y plane (u_z = 0)")
+    # u and -u give the same stiffness: fold the angles into [0, 180) degrees.
+    angles = np.degrees(np.arctan2(directions[:, 1], directions[:, 0])) % 180.0
+    order = np.argsort(angles)
+    angles = angles[order]
+    least = np.array([r.least for r in results])[order]
+    greatest = np.array([r.greatest for r in results])[order]
+    ax = _axes(ax, False)
+    ax.fill_between(angles, least, greatest, color=color, alpha=0.25, linewidth=0)
+    ax.plot(angles, greatest, "^-", color=color, markersize=4,
+            label=(label + ": " if label else "") + "greatest found")  # fmt: skip
+    ax.plot(angles, least, "v-", color=color, markersize=4,
+            label=(label + ": " if label else "") + "least found")  # fmt: skip
+    if reference is not None:
+        matrix = np.asarray(reference, dtype=float)
+        if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
+            raise invalid("reference", "expected a finite (3, 3) tip stiffness in N/mm")
+        theta = np.radians(np.linspace(0.0, 180.0, 181))
+        u = np.stack([np.cos(theta), np.sin(theta), np.zeros_like(theta)], axis=1)
+        ax.plot(np.degrees(theta), np.einsum("ar,rc,ac->a", u, matrix, u), "k--", linewidth=1,
+                label="one ring holding the tip")  # fmt: skip
+    ax.set_yscale("log")
+    ax.set_xlim(0.0, 180.0)
+    ax.set_xlabel("direction in the x-y plane, degrees from +x")
+    ax.set_ylabel("tip stiffness along it, N/mm")
+    ax.legend(fontsize="small")
     return ax

@@ -136,11 +136,14 @@ def test_reproduce_steps_through_the_bar_or_lines(bars, monkeypatch, tmp_path):
         monkeypatch.setattr(_reproduce, name, step)
     monkeypatch.setattr(_reproduce, "_fig5", lambda run: step(run) or None)
     monkeypatch.setattr(_reproduce, "_control_trials", lambda run, plain: step(run))
+    monkeypatch.setattr(_reproduce, "_stiffness_range", lambda run: run.done("a step"))
     _reproduce.reproduce(tmp_path, progress=True)
     assert (bars[0].total, bars[0].n) == (_reproduce.STEPS, _reproduce.STEPS)
     lines = []
     _reproduce.reproduce(tmp_path, progress=lines.append)
-    assert len(lines) == _reproduce.STEPS and lines[-1].startswith("[11/11] summary table")
+    assert len(lines) == _reproduce.STEPS and lines[-1].startswith(
+        f"[{_reproduce.STEPS}/{_reproduce.STEPS}] summary table"
+    )
     assert len(bars) == 1  # a callable gets lines, no bar
     _reproduce.reproduce(tmp_path, progress=False)
     assert len(bars) == 1

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from stiffarm._reproduce import FIGURES
+from stiffarm._reproduce import FIGURES, STEPS
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +44,8 @@ def test_summary_holds_the_computed_values(reproduced):
     for name in FIGURES:
         assert name in summary
     # Progress lines and the table on stdout.
-    assert "[11/11] summary table" in stdout and "| quantity |" in stdout
+    # The last of its STEPS progress lines is the summary's.
+    assert f"[{STEPS}/{STEPS}] summary table" in stdout and "| quantity |" in stdout
 
 
 def test_summary_reports_the_fig3_bend_towards_minus_x(reproduced):
