@@ -43,6 +43,7 @@ nav:
   - Gradients: gradients.md
   - Spring laws and loads: loads.md
   - Stiffness control: control.md
+  - Position and stiffness: shaping.md
   - Inverse problems and calibration: inverse-and-calibration.md
   - Reproducing the paper: reproducing.md
   - Errors: errors.md

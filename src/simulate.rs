@@ -563,11 +563,19 @@ pub fn simulate_checked(
         let moved = rate.iter().any(|&r| r != 0.0) || info.tendon_rate != 0.0;
         still = if moved { 0 } else { still + 1 };
         if still >= STALL_STEPS {
-            trajectory.outcome = Outcome::Stalled(format!(
-                "the controller stopped moving at error {:.4} mm > tol = {} mm (stiffness or \
-                 rate bounds active)",
-                info.error, settings.tol
-            ));
+            trajectory.outcome = Outcome::Stalled(match info.stiffness_error {
+                Some(stiffness_error) if info.error < settings.tol => format!(
+                    "the tip is within tol but the stiffness error {stiffness_error:.4} > \
+                     stiffness_tol = {} and the controller stopped moving (stiffness or rate \
+                     bounds active): the bounds allow no closer stiffness here",
+                    settings.stiffness_tol
+                ),
+                _ => format!(
+                    "the controller stopped moving at error {:.4} mm > tol = {} mm (stiffness \
+                     or rate bounds active)",
+                    info.error, settings.tol
+                ),
+            });
             return Ok(trajectory);
         }
         // Progress: either error falling (the position's only once it is above tol).

@@ -27,6 +27,10 @@ def test_readme_example_runs():
     assert namespace["pose"].position.shape == (66, 3)
     assert namespace["jac"].position_by_stiffness.shape == (3, 3, 6)
     assert namespace["run"].status == "converged"
+    # Position and stiffness: the range exceeds the bounds' own ratio (a common factor's), and
+    # the controller met its stiffness target with the tip held.
+    assert namespace["span"].factor > 2.0 / 0.05
+    assert namespace["shaping"].stiffness_target is not None
 
 
 def test_readme_example_is_the_home_page_s():
@@ -45,6 +49,10 @@ def test_page_examples_run(page):
     if page == "getting-started.md":
         assert namespace["pose"].position.shape == (66, 3)
         assert namespace["table"].shape[0] == 66
+    if page == "shaping.md":
+        run, span = namespace["run"], namespace["span"]
+        assert run.status == "converged" and run.error.max() < 0.05
+        assert run.stiffness_error[-1] < 0.01 and span.factor > 40
     if page == "gradients.md":
         assert namespace["jac"].position_by_stiffness.shape == (3, 3, 6)
         assert namespace["M"].shape == namespace["S"].shape == (3, 2, 6)

@@ -18,6 +18,7 @@ def test_the_notebooks_are_there():
         "04_paper_vs_exact.ipynb",
         "05_fitting.ipynb",
         "06_springs_and_loads.ipynb",
+        "07_stiffness_shaping.ipynb",
     ]
 
 
