@@ -916,6 +916,9 @@ def plot_stiffness_range(
     angles = angles[order]
     least = np.array([r.least for r in results])[order]
     greatest = np.array([r.greatest for r in results])[order]
+    if angles[0] == 0.0:  # -u at 180 degrees: the same stiffness, drawn to close the curve
+        angles = np.append(angles, 180.0)
+        least, greatest = np.append(least, least[0]), np.append(greatest, greatest[0])
     ax = _axes(ax, False)
     ax.fill_between(angles, least, greatest, color=color, alpha=0.25, linewidth=0)
     ax.plot(angles, greatest, "^-", color=color, markersize=4,
@@ -932,7 +935,10 @@ def plot_stiffness_range(
                 label="one ring holding the tip")  # fmt: skip
     ax.set_yscale("log")
     ax.set_xlim(0.0, 180.0)
+    # Room below the band for the legend, so it hides none of it.
+    low, high = ax.get_ylim()
+    ax.set_ylim(low / 12.0, high)
     ax.set_xlabel("direction in the x-y plane, degrees from +x")
     ax.set_ylabel("tip stiffness along it, N/mm")
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="x-small", loc="lower center", ncol=3)
     return ax
