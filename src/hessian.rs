@@ -18,6 +18,7 @@ use crate::geometry::ArmGeometry;
 use crate::gradients::inverse;
 use crate::jet::{FrameJets, Jet};
 use crate::lengths::{springs_in_series_derivatives, LengthModel};
+use crate::loaded::{LoadedProblem, Loads};
 use crate::ring::RingSums;
 use crate::segment::Workspace;
 use crate::tension::radius_slope;
@@ -75,8 +76,11 @@ impl ArmGeometry {
     }
 
     /// The end-effector position, its gradient and its Hessian in every stiffness and the
-    /// tendon length, analytically, in the paper's model (`lengths="paper"`, `workspace`
-    /// `"project"` or `"none"`). The pose is left in `pose`.
+    /// tendon length, analytically: in the paper's model (`lengths="paper"`, `workspace`
+    /// `"project"` or `"none"`) through Eq. 14 and 18 differentiated twice, and in the exact
+    /// one (`lengths="exact"`) by implicit differentiation of the energy minimum
+    /// (`LoadedProblem::position_hessian`). `lengths="paper"` with `workspace="exact"` (the
+    /// disc's minimum at Eq. 18's lengths) is not built. The pose is left in `pose`.
     pub fn position_hessian(
         &self,
         stiffness: &[f64],
@@ -86,20 +90,25 @@ impl ArmGeometry {
         scratch: &mut HessianScratch,
         out: HessianOut<'_>,
     ) -> Result<()> {
-        self.require_linear_law("hessian")?;
-        if options.lengths() != LengthModel::Paper {
-            return Err(Error::InvalidOption {
-                argument: "lengths",
-                message: "the Hessian is built for the paper's lengths (Eq. 18) so far: \
-                          lengths='paper'"
-                    .into(),
-            });
+        if options.lengths() == LengthModel::Exact {
+            let equilibrium =
+                self.forward_loaded(stiffness, tendon_length, options, Loads::none(), pose)?;
+            return LoadedProblem::new(
+                self,
+                stiffness,
+                tendon_length,
+                Loads::none(),
+                options.workspace(),
+            )
+            .position_hessian(&equilibrium, out);
         }
+        self.require_linear_law("hessian")?;
         if options.workspace() == Workspace::Exact {
             return Err(Error::InvalidOption {
                 argument: "workspace",
-                message: "the Hessian is built for the paper's projection onto the plate \
-                          limit or no limit so far: workspace='project' or 'none'"
+                message: "the Hessian with the paper's lengths is built for its projection \
+                          onto the plate limit or no limit: workspace='project' or 'none' \
+                          (or lengths='exact', workspace='exact', the exact model)"
                     .into(),
             });
         }
@@ -466,11 +475,17 @@ mod tests {
     }
 
     /// The Hessian against central differences of the analytic Jacobian, in every stiffness and
-    /// the tendon, free and on the plate limit; its gradient is the Jacobian.
+    /// the tendon, free and on the plate limit, in the paper's model and the exact one; its
+    /// gradient is the Jacobian.
     #[test]
     fn position_hessian_matches_central_differences_of_the_jacobian() {
-        for workspace in [Workspace::Project, Workspace::None] {
-            let options = ForwardOptions::new(LengthModel::Paper, workspace).unwrap();
+        for (lengths, workspace) in [
+            (LengthModel::Paper, Workspace::Project),
+            (LengthModel::Paper, Workspace::None),
+            (LengthModel::Exact, Workspace::Exact),
+            (LengthModel::Exact, Workspace::None),
+        ] {
+            let options = ForwardOptions::new(lengths, workspace).unwrap();
             let mut rng = Rng(31);
             let (mut free, mut limited) = (0, 0);
             for trial in 0..120 {
@@ -554,7 +569,7 @@ mod tests {
                             };
                             assert!(
                                 (analytic - numeric[(r, row)]).abs() <= 2e-6 * scale,
-                                "{workspace:?} trial {trial}: P_{r} by {row} and {column}: \
+                                "{lengths:?} {workspace:?} trial {trial}: P_{r} by {row} and {column}: \
                                  {analytic} vs {}",
                                 numeric[(r, row)]
                             );
@@ -568,7 +583,7 @@ mod tests {
                 }
             }
             assert!(free >= 5, "{workspace:?}: free {free}");
-            if workspace == Workspace::Project {
+            if workspace != Workspace::None {
                 assert!(limited >= 5, "{workspace:?}: at the limit {limited}");
             }
         }

@@ -919,13 +919,16 @@ class Arm:
         """The end-effector position's second derivatives in every spring stiffness and the
         tendon length, analytically (the Rust core), with its first derivatives.
 
-        Through every path: each segment's bending (Eq. 14) and its second derivatives in its
+        In the paper's model (``lengths="paper"``, ``workspace="project"`` or ``"none"``),
+        through every path: each segment's bending (Eq. 14) and its second derivatives in its
         ring and length, every length through the shared tendon (Eq. 18, differentiated
         twice), the projection onto the plate limit where it holds a segment, and the
-        composition of the frames (Eq. 5, plates included). Built for the paper's model so
-        far: ``lengths="paper"`` with ``workspace="project"`` or ``"none"`` (the exact modes
-        raise :class:`InvalidOptionError`). A slack tendon gives zeros. Arguments as in
-        :meth:`forward`.
+        composition of the frames (Eq. 5, plates included). In the exact model
+        (``lengths="exact"``, any spring law), by implicit differentiation of the energy
+        minimum twice: the stationarity with the active constraints kept, the energy's third
+        derivatives in closed form (as :meth:`tip_stiffness_jacobian`). ``lengths="paper"``
+        with ``workspace="exact"`` raises :class:`InvalidOptionError`. A slack tendon gives
+        zeros. Arguments as in :meth:`forward`.
 
         Scaling every stiffness by one factor moves nothing, so the Hessian maps the
         stiffness to minus the gradient: ``H k = -dP/dk`` along the stiffness (the

@@ -9,7 +9,7 @@
 //! in closed form: a spring's compression (Eq. 35) is linear in a free segment's
 //! coordinates and, on the plate limit, `l0 - d + 2R sigma(d) e_v . (cos, sin)(angle)`.
 
-use nalgebra::{DMatrix, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use super::{
     compression, offsets, Coordinates, FrameJets, LoadedEquilibrium, LoadedProblem, Loads, Mode,
@@ -203,6 +203,141 @@ impl LoadedProblem<'_> {
                 for c in 0..3 {
                     out[(r * 3 + c) * n_stiffness + w] =
                         0.5 * (d_stiffness[(r, c)] + d_stiffness[(c, r)]);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl LoadedProblem<'_> {
+    /// The tip position's first and second derivatives in every stiffness and the tendon
+    /// length at `equilibrium` (this unloaded problem's solution), the exact model's
+    /// [`ArmGeometry::position_hessian`]. With `theta = (k, l_t)`, the stationarity
+    /// `Z^T grad Phi = 0` differentiated twice gives
+    /// `d2z/dtheta dtheta' = -Z S^-1 Z^T (D3Phi[z_theta, z_theta'] + H_theta z_theta' +
+    /// H_theta' z_theta)` (`H_k` spring `k`'s energy Hessian per unit stiffness, `H_l = 0`;
+    /// the taut tendon's particular solution is linear in `l_t`), and
+    /// `d2P = d2P/dz2 [z_theta, z_theta'] + J d2z`.
+    ///
+    /// [`ArmGeometry::position_hessian`]: crate::geometry::ArmGeometry::position_hessian
+    pub fn position_hessian(
+        &self,
+        equilibrium: &LoadedEquilibrium,
+        out: crate::hessian::HessianOut<'_>,
+    ) -> Result<()> {
+        if self.loads != Loads::none() {
+            return Err(Error::InvalidOption {
+                argument: "tip_force",
+                message: "the Hessian is built without loads so far".into(),
+            });
+        }
+        let coordinates = &equilibrium.coordinates;
+        let here = &equilibrium.evaluation;
+        let total = here.gradient.len();
+        let n_stiffness = self.arm.n_stiffness();
+        let m = self.arm.n_springs();
+        let parameters = n_stiffness + 1;
+        let starts = offsets(coordinates);
+        let basis = Self::null_space(coordinates, equilibrium.tendon_taut);
+        let factor = equilibrium.definite(basis.transpose() * &here.hessian * &basis)?;
+        let project = |rhs: &DMatrix<f64>| -&basis * factor.solve(&(basis.transpose() * rhs));
+        // z_theta: every stiffness, then the tendon length.
+        let mut partial = DMatrix::zeros(total, parameters);
+        self.stiffness_partials(coordinates, &mut partial);
+        let mut first = project(&partial);
+        if equilibrium.tendon_taut {
+            let last = *super::length_rows(coordinates)
+                .last()
+                .expect("a taut tendon has an open segment");
+            let mut particular = DVector::zeros(total);
+            particular[last] = 1.0;
+            let moved = &here.hessian * &particular;
+            let column =
+                particular + project(&DMatrix::from_column_slice(total, 1, moved.as_slice()));
+            first.set_column(n_stiffness, &column);
+        } else {
+            first.column_mut(n_stiffness).fill(0.0);
+        }
+        // D3Phi[z_theta] (block diagonal) for every parameter, and each spring's H_k z_theta'.
+        let all_springs: Vec<Vec<(usize, f64)>> = (0..coordinates.len())
+            .map(|i| (0..m).map(|v| (v, self.stiffness[i * m + v])).collect())
+            .collect();
+        let block_diagonal = |along: &dyn Fn(usize, &Coordinates, &[f64]) -> Matrix3<f64>,
+                              column: usize| {
+            let mut matrix = DMatrix::zeros(total, total);
+            for (i, c) in coordinates.iter().enumerate() {
+                let (o, dim) = (starts[i], c.dim());
+                let u: Vec<f64> = (0..dim).map(|a| first[(o + a, column)]).collect();
+                let block = along(i, c, &u);
+                for a in 0..dim {
+                    for b in 0..dim {
+                        matrix[(o + a, o + b)] = block[(a, b)];
+                    }
+                }
+            }
+            matrix
+        };
+        let third: Vec<DMatrix<f64>> = (0..parameters)
+            .map(|column| {
+                block_diagonal(
+                    &|i, c, u| self.energy_derivative_block(i, c, &all_springs[i], u, true),
+                    column,
+                )
+            })
+            .collect();
+        // H_k z_theta' for spring k and every theta': `springs[k]` is total x parameters.
+        let springs: Vec<DMatrix<f64>> = (0..n_stiffness)
+            .map(|w| {
+                let (i, c) = (w / m, &coordinates[w / m]);
+                let mut product = DMatrix::zeros(total, parameters);
+                if c.dim() > 0 {
+                    let block =
+                        self.energy_derivative_block(i, c, &[(w % m, 1.0)], &[0.0; 3], false);
+                    for column in 0..parameters {
+                        for a in 0..c.dim() {
+                            product[(starts[i] + a, column)] = (0..c.dim())
+                                .map(|b| block[(a, b)] * first[(starts[i] + b, column)])
+                                .sum();
+                        }
+                    }
+                }
+                product
+            })
+            .collect();
+        let second_tip = self.tip_second_derivatives(coordinates, equilibrium);
+        let position_first = &here.tip_jacobian * &first;
+        for r in 0..3 {
+            for w in 0..n_stiffness {
+                out.by_stiffness[r * n_stiffness + w] = position_first[(r, w)];
+            }
+            out.by_tendon[r] = position_first[(r, n_stiffness)];
+        }
+        for a in 0..parameters {
+            for b in a..parameters {
+                let mut rhs = &third[a] * first.column(b);
+                for (p, q) in [(a, b), (b, a)] {
+                    if p < n_stiffness {
+                        rhs += springs[p].column(q);
+                    }
+                }
+                let curvature = project(&DMatrix::from_column_slice(total, 1, rhs.as_slice()));
+                let (za, zb) = (first.column(a), first.column(b));
+                for (r, matrix) in second_tip.iter().enumerate() {
+                    let value = za.dot(&(matrix * zb))
+                        + here
+                            .tip_jacobian
+                            .row(r)
+                            .dot(&curvature.column(0).transpose());
+                    match (a < n_stiffness, b < n_stiffness) {
+                        (true, true) => {
+                            let base = r * n_stiffness * n_stiffness;
+                            out.by_stiffness_stiffness[base + a * n_stiffness + b] = value;
+                            out.by_stiffness_stiffness[base + b * n_stiffness + a] = value;
+                        }
+                        (true, false) => out.by_stiffness_tendon[r * n_stiffness + a] = value,
+                        _ => out.by_tendon_tendon[r] = value,
+                    }
                 }
             }
         }

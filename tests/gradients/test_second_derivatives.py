@@ -85,12 +85,12 @@ def test_control_matrix_derivative_broadcasts_and_is_zero_when_slack(table1_arm)
     np.testing.assert_array_equal(slack, np.zeros_like(slack))
 
 
-def _central_hessian(arm, stiffness, tendon, workspace):
+def _central_hessian(arm, stiffness, tendon, workspace, lengths="paper"):
     """``d2P/dtheta2`` by central differences of the analytic ``jacobian``, theta = (every k
     segment-major, l_t): ``(3, N + 1, N + 1)``."""
 
     def gradient(k, t):
-        jac = arm.jacobian(k, t, "paper", workspace)
+        jac = arm.jacobian(k, t, lengths, workspace)
         return np.concatenate(
             [jac.position_by_stiffness.reshape(3, -1), jac.position_by_tendon_length[:, None]],
             axis=1,
@@ -108,34 +108,44 @@ def _central_hessian(arm, stiffness, tendon, workspace):
     return np.stack(columns, axis=-1)
 
 
-@pytest.mark.parametrize("workspace", ["project", "none"])
+@pytest.mark.parametrize(
+    "lengths, workspace",
+    [("paper", "project"), ("paper", "none"), ("exact", "exact"), ("exact", "none")],
+)
 @pytest.mark.parametrize("seed", range(8))
-def test_hessian_matches_central_differences_of_the_jacobian(seed, workspace, random_arm):
+def test_hessian_matches_central_differences_of_the_jacobian(seed, lengths, workspace, random_arm):
+    import stiffarm
+
     rng = np.random.default_rng(9100 + seed)
-    at_limit = seed % 2 == 1 and workspace == "project"
+    at_limit = seed % 2 == 1 and workspace != "none"
     for _ in range(200):
         arm, stiffness, tendon = random_arm(
             rng, 1 + seed % 3, None, plate_factor=(3.0, 8.0) if at_limit else (1.0, 1.0),
             layout=seed % 4 >= 2,
         )  # fmt: skip
+        if lengths == "exact" and seed % 4 == 1:  # the exact model takes stiffening springs too
+            arm = stiffarm.Arm(
+                arm.n_segments, arm.n_springs, arm.rest_length, arm.spring_radius,
+                arm.plate_radius, spring_law=stiffarm.SpringLaw.polynomial([0.04, 0.003]),
+            )  # fmt: skip
         try:
-            limited, on_kink = _state(arm, stiffness, tendon, "paper", workspace, rng)
+            limited, on_kink = _state(arm, stiffness, tendon, lengths, workspace, rng)
         except ValueError:
             continue
         if limited == at_limit and not on_kink:
             break
     else:  # pragma: no cover
         pytest.fail("no suitable random arm")
-    result = arm.hessian(stiffness, tendon, workspace=workspace)
+    result = arm.hessian(stiffness, tendon, lengths, workspace)
     n = stiffness.size
     analytic = np.zeros((3, n + 1, n + 1))
     analytic[:, :n, :n] = result.position_by_stiffness_stiffness
     cross = result.position_by_stiffness_tendon_length.reshape(3, n)
     analytic[:, :n, n] = analytic[:, n, :n] = cross
     analytic[:, n, n] = result.position_by_tendon_length_tendon_length
-    numeric = _central_hessian(arm, stiffness, tendon, workspace)
+    numeric = _central_hessian(arm, stiffness, tendon, workspace, lengths)
     _assert_entrywise_close(analytic, numeric)
-    jac = arm.jacobian(stiffness, tendon, workspace=workspace)
+    jac = arm.jacobian(stiffness, tendon, lengths, workspace)
     np.testing.assert_allclose(result.position_by_stiffness, jac.position_by_stiffness, atol=1e-12)
     np.testing.assert_allclose(result.position, jac.position, atol=1e-12)
 
@@ -158,7 +168,7 @@ def test_the_hessian_undoes_the_gradient_along_the_stiffness(table1_arm):
     np.testing.assert_array_equal(symmetric, np.swapaxes(symmetric, -1, -2))
 
 
-def test_the_hessian_broadcasts_and_refuses_the_exact_modes(table1_arm):
+def test_the_hessian_broadcasts_and_refuses_the_paper_lengths_on_the_exact_disc(table1_arm):
     import stiffarm
 
     k = 1.0 + 0.3 * np.random.default_rng(0).random((4, 3, 6))
@@ -170,11 +180,15 @@ def test_the_hessian_broadcasts_and_refuses_the_exact_modes(table1_arm):
         batch.position_by_stiffness_stiffness[2], one.position_by_stiffness_stiffness
     )
     assert "Hessian(batch 4)" in repr(batch) and len(repr(batch)) < 2000
-    for options, name in ((dict(lengths="exact", workspace="exact"), "lengths"),
-                          (dict(workspace="exact"), "workspace")):  # fmt: skip
-        with pytest.raises(stiffarm.InvalidOptionError, match=name) as error:
-            table1_arm.hessian(k, 55.0, **options)
-        assert error.value.argument == name
+    with pytest.raises(stiffarm.InvalidOptionError, match="workspace") as error:
+        table1_arm.hessian(k, 55.0, workspace="exact")
+    assert error.value.argument == "workspace"
+    # The exact model's, batched the same way.
+    exact = table1_arm.hessian(k, 55.0, "exact", "exact")
+    np.testing.assert_array_equal(
+        exact.position_by_stiffness_stiffness[2],
+        table1_arm.hessian(k[2], 55.0, "exact", "exact").position_by_stiffness_stiffness,
+    )
     slack = table1_arm.hessian(k[0], 100.0)
     assert not np.any(slack.position_by_stiffness_stiffness)
 
