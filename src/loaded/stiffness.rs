@@ -263,27 +263,20 @@ impl LoadedProblem<'_> {
         let all_springs: Vec<Vec<(usize, f64)>> = (0..coordinates.len())
             .map(|i| (0..m).map(|v| (v, self.stiffness[i * m + v])).collect())
             .collect();
-        let block_diagonal = |along: &dyn Fn(usize, &Coordinates, &[f64]) -> Matrix3<f64>,
-                              column: usize| {
-            let mut matrix = DMatrix::zeros(total, total);
-            for (i, c) in coordinates.iter().enumerate() {
-                let (o, dim) = (starts[i], c.dim());
-                let u: Vec<f64> = (0..dim).map(|a| first[(o + a, column)]).collect();
-                let block = along(i, c, &u);
-                for a in 0..dim {
-                    for b in 0..dim {
-                        matrix[(o + a, o + b)] = block[(a, b)];
-                    }
-                }
-            }
-            matrix
-        };
         let third: Vec<DMatrix<f64>> = (0..parameters)
             .map(|column| {
-                block_diagonal(
-                    &|i, c, u| self.energy_derivative_block(i, c, &all_springs[i], u, true),
-                    column,
-                )
+                let mut matrix = DMatrix::zeros(total, total);
+                for (i, c) in coordinates.iter().enumerate() {
+                    let (o, dim) = (starts[i], c.dim());
+                    let u: Vec<f64> = (0..dim).map(|a| first[(o + a, column)]).collect();
+                    let block = self.energy_derivative_block(i, c, &all_springs[i], &u, true);
+                    for a in 0..dim {
+                        for b in 0..dim {
+                            matrix[(o + a, o + b)] = block[(a, b)];
+                        }
+                    }
+                }
+                matrix
             })
             .collect();
         // H_k z_theta' for spring k and every theta': `springs[k]` is total x parameters.
@@ -313,9 +306,9 @@ impl LoadedProblem<'_> {
             }
             out.by_tendon[r] = position_first[(r, n_stiffness)];
         }
-        for a in 0..parameters {
+        for (a, along_a) in third.iter().enumerate() {
             for b in a..parameters {
-                let mut rhs = &third[a] * first.column(b);
+                let mut rhs = along_a * first.column(b);
                 for (p, q) in [(a, b), (b, a)] {
                     if p < n_stiffness {
                         rhs += springs[p].column(q);
