@@ -281,6 +281,28 @@ BATTERY = [
         stiffarm.StiffarmError,
         r"free: unknown parameters \['colour'\]",
     ),
+    (
+        "a tip-stiffness goal that is no stiffness",
+        lambda: stiffarm.solve_stiffness(
+            ARM, [4.0, 0.0, 59.0], 0.05, 2.0, tendon_length=60.0, tip_stiffness=-np.eye(3)
+        ),
+        stiffarm.StiffarmError,
+        r"tip_stiffness: expected a positive definite matrix",
+    ),
+    (
+        "a zero direction for the stiffness range",
+        lambda: stiffarm.stiffness_range(ARM, [4.0, 0.0, 59.0], 0.05, 2.0, [0, 0, 0], 60.0),
+        stiffarm.StiffarmError,
+        r"direction: expected a finite nonzero \(3,\) vector",
+    ),
+    (
+        "a stiffness target with the paper's lengths",
+        lambda: stiffarm.StiffnessController(
+            ARM, 0.05, 2.0, lengths="paper", stiffness_target=([1, 0, 0], [1.0])
+        ),
+        stiffarm.InvalidOptionError,
+        r"lengths: a stiffness target needs lengths='exact'",
+    ),
 ]
 
 
