@@ -657,9 +657,14 @@ impl StiffnessController {
     }
 
     /// The rates with a stiffness task's `drift` added to the step's (its first `n` entries,
-    /// the springs'), slowed until the step moves the tip at most
-    /// [`StiffnessTask::step_budget`] beyond the Jacobian's prediction (the motion grows as
-    /// the drift's square); without the drift if four tries do not get there.
+    /// the springs'), its part of the step slowed until it moves the tip at most
+    /// [`StiffnessTask::step_budget`] further from the Jacobian's prediction than the step
+    /// without it does. The part is `y = x1 - x0`, the difference of the rate fits with and
+    /// without the drift; both fits hold the bounds, the barrier and the predicted tip
+    /// velocity, so every `x0 + s y` with `0 <= s <= 1` does too, and its extra motion grows as
+    /// `s^2` (`y` is in the tracking's null space). Slowing the drift itself instead did
+    /// nothing where the rate box clipped it, and dropped the task. Without the drift if four
+    /// tries do not get there.
     fn shaped_rates(
         &self,
         scratch: &mut ControlScratch,
@@ -675,44 +680,66 @@ impl StiffnessController {
             .as_ref()
             .expect("a stiffness task");
         let budget = task.step_budget(self.settings.gain, state.dt);
-        let n = self.arm.n_stiffness();
-        let base = bounds.drift.clone();
-        let origin = scratch.pose.tip().origin;
-        let mut trial = state.stiffness.to_vec();
+        let mut plain = vec![0.0; x.len()];
+        solve_rates(self.rate_fit(), goal, &bounds, &mut plain)?;
+        for (slot, value) in bounds.drift.iter_mut().zip(drift.iter()) {
+            *slot += value;
+        }
+        solve_rates(self.rate_fit(), goal, &bounds, x)?;
+        let part: Vec<f64> = x.iter().zip(&plain).map(|(a, b)| a - b).collect();
+        let Some(without) = self.off_prediction(scratch, state, goal, &plain) else {
+            x.copy_from_slice(&plain);
+            return Ok(());
+        };
         let mut scale = 1.0;
-        for attempt in 0..5 {
-            bounds.drift = base.clone();
-            for (slot, value) in bounds.drift.iter_mut().zip(drift.iter()) {
-                *slot += scale * value;
+        for attempt in 0..4 {
+            for ((slot, &base), &extra) in x.iter_mut().zip(&plain).zip(&part) {
+                *slot = base + scale * extra;
             }
-            solve_rates(self.rate_fit(), goal, &bounds, x)?;
-            if scale == 0.0 {
-                return Ok(());
-            }
-            let predicted = goal.jac * DVector::from_column_slice(x) * state.dt;
-            for (i, slot) in trial.iter_mut().enumerate() {
-                *slot = (state.stiffness[i] + state.dt * x[i])
-                    .clamp(self.settings.k_min[i], self.settings.k_max[i]);
-            }
-            let tendon = state.tendon + x.get(n).map_or(0.0, |rate| state.dt * rate);
-            let beyond =
-                match self
-                    .arm
-                    .forward(&trial, tendon, self.settings.model, &mut scratch.shaping)
-                {
-                    Ok(()) => (scratch.shaping.tip().origin - origin - predicted).norm(),
-                    Err(_) => f64::INFINITY,
-                };
+            let beyond = self
+                .off_prediction(scratch, state, goal, x)
+                .map_or(f64::INFINITY, |off| (off - without).norm());
             if beyond <= budget {
                 return Ok(());
             }
-            scale = if attempt == 3 || !beyond.is_finite() {
-                0.0
-            } else {
-                scale * 0.9 * (budget / beyond).sqrt().min(1.0)
-            };
+            if attempt == 3 || !beyond.is_finite() {
+                break;
+            }
+            scale *= 0.9 * (budget / beyond).sqrt().min(1.0);
         }
+        x.copy_from_slice(&plain);
         Ok(())
+    }
+
+    /// How far a step of rates `x` moves the tip from the Jacobian's prediction, `P(k + dt x)
+    /// - P(k) - dt J x` (mm), or None where the model has no pose there.
+    fn off_prediction(
+        &self,
+        scratch: &mut ControlScratch,
+        state: &StepState<'_>,
+        goal: &RateGoal<'_>,
+        x: &[f64],
+    ) -> Option<Vector3<f64>> {
+        let n = self.arm.n_stiffness();
+        let stiffness: Vec<f64> = (0..n)
+            .map(|i| {
+                (state.stiffness[i] + state.dt * x[i])
+                    .clamp(self.settings.k_min[i], self.settings.k_max[i])
+            })
+            .collect();
+        let tendon = state.tendon + x.get(n).map_or(0.0, |rate| state.dt * rate);
+        let predicted = goal.jac * DVector::from_column_slice(x) * state.dt;
+        let origin = scratch.pose.tip().origin;
+        self.arm
+            .forward(
+                &stiffness,
+                tendon,
+                self.settings.model,
+                &mut scratch.shaping,
+            )
+            .ok()?;
+        let off = scratch.shaping.tip().origin - origin - predicted;
+        Some(Vector3::new(off[0], off[1], off[2]))
     }
 
     /// The barrier of several segments: rows `G` and floors `h` of `G x >= h`, one per free

@@ -38,7 +38,7 @@ pub struct StiffnessTask {
     /// The tendon's response in `K_tip`.
     pub hold: TendonHold,
     /// mm: how far the task may push the tip from the position task's path (`drift`).
-    pub position_tolerance: f64,
+    pub shaping_tolerance: f64,
 }
 
 /// One controller step as the stiffness task sees it.
@@ -76,8 +76,8 @@ impl StiffnessTask {
             });
         }
         check_finite_positive(
-            "position_tolerance",
-            self.position_tolerance,
+            "shaping_tolerance",
+            self.shaping_tolerance,
             "finite and > 0 mm",
         )?;
         let count = self.directions.len();
@@ -179,13 +179,13 @@ impl StiffnessTask {
     }
 
     /// The most a step of `dt` seconds may move the tip beyond its linear prediction (mm),
-    /// with the position task closing errors at `rate` (1/s): `position_tolerance * rate *
-    /// dt`, so that the position task keeps the tip within about `position_tolerance` of its
+    /// with the position task closing errors at `rate` (1/s): `shaping_tolerance * rate *
+    /// dt`, so that the position task keeps the tip within about `shaping_tolerance` of its
     /// path. The drift leaves the tip still only to first order, and near a soft pose the
     /// position is very sensitive to the springs (hundreds of mm per N/mm on the Table I arm
     /// at 0.05 N/mm): an unguarded drift moved the tip 6.6 mm in one step.
     pub fn step_budget(&self, rate: f64, dt: f64) -> f64 {
-        self.position_tolerance * rate * dt
+        self.shaping_tolerance * rate * dt
     }
 
     /// The largest `|r_j|` over the directions with a weight.
@@ -198,9 +198,10 @@ impl StiffnessTask {
     }
 
     /// The stiffness drift (N/mm/s, `n_stiffness`) of one step, within the null space of
-    /// `step.tracking`, and the step's stiffness error ([`StiffnessTask::error`]). Its rate
-    /// is at most `0.1 / dt` (the uniformity drift's guard); the controller slows it further
-    /// where a step of it would move the tip too far ([`StiffnessTask::step_budget`]).
+    /// `step.tracking`, and the step's stiffness error ([`StiffnessTask::error`]). Its gain
+    /// is capped at `0.1 / dt` (the uniformity drift's guard); the controller slows its part
+    /// of the step further where that would move the tip too far
+    /// ([`StiffnessTask::step_budget`]).
     pub fn drift(
         &self,
         arm: &ArmGeometry,
@@ -287,7 +288,7 @@ mod tests {
                 weights: vec![1.0],
                 gain: 2.0,
                 hold,
-                position_tolerance: 0.01,
+                shaping_tolerance: 0.01,
             };
             task.validate(model, 3).unwrap();
             let mut pose = arm.new_pose();
@@ -330,7 +331,7 @@ mod tests {
             weights: vec![1.0],
             gain: 1.0,
             hold: TendonHold::Length,
-            position_tolerance: 0.01,
+            shaping_tolerance: 0.01,
         };
         assert!(good.validate(model, 2).is_ok());
         let argument = |task: StiffnessTask, model: ForwardOptions, n: usize| match task
@@ -360,7 +361,7 @@ mod tests {
         bad.gain = f64::NAN;
         assert_eq!(argument(bad, model, 2), "stiffness_gain");
         let mut bad = good;
-        bad.position_tolerance = 0.0;
-        assert_eq!(argument(bad, model, 2), "position_tolerance");
+        bad.shaping_tolerance = 0.0;
+        assert_eq!(argument(bad, model, 2), "shaping_tolerance");
     }
 }

@@ -622,7 +622,11 @@ class Arm:
         outputs: Optional[list] = None,
         out: Optional[dict] = None,
     ) -> dict:
-        """The core's outputs of ``quantity`` by name (the core validates everything)."""
+        """The core's outputs of ``quantity`` by name (the core validates everything; the
+        options' types are checked here, so a non-string is named, not a bare TypeError)."""
+        for name, value in (("lengths", lengths), ("workspace", workspace), ("hold", hold)):
+            if not isinstance(value, str):
+                raise invalid(name, f"got {value!r}, expected a string")
         return self._core.evaluate(
             quantity,
             as_float_array("stiffness", stiffness),
@@ -724,7 +728,8 @@ class Arm:
         and moves nothing, so ``sum_{i,v} k_{i,v} dK/dk_{i,v} = K_tip``.
 
         Without loads so far (a load's work adds the frames' third derivatives across
-        segments). Arguments as in :meth:`tip_stiffness`.
+        segments): no ``tip_force`` or ``gravity``; the other arguments as in
+        :meth:`tip_stiffness`.
 
         Returns:
             ``(..., 3, 3, n_segments, n_springs)``, symmetric in ``r, c``.

@@ -15,7 +15,7 @@ from ._arm import Arm
 from ._arrays import as_count, as_float_array
 from ._bounds import per_spring
 from ._errors import invalid
-from ._shaping import MODEL, TipStiffnessGoal, stiffness_goal
+from ._shaping import MODEL, TipStiffnessGoal, check_hold, stiffness_goal
 
 Method = Literal["qp", "pinv", "lyapunov"]
 
@@ -96,10 +96,11 @@ class StiffnessController:
             Jacobian added as ``lambda^2 |Kdot|^2`` (dimensionless, >= 0). ``None``: 0 for one
             segment (Eq. 27 exactly), 0.02 for several (a tip direction at most 5x weaker than
             the strongest is tracked at >= 99% of the gain, weaker ones smoothly less).
-        lengths, workspace: the model the position task uses and :func:`simulate` runs, as
-            in :meth:`Arm.forward`. Default: the paper's (``"paper"``, ``"project"``), or
-            the exact model (``"exact"``, ``"exact"``) with a ``stiffness_target``, which
-            needs ``lengths="exact"``.
+        lengths: the length model the position task uses and :func:`simulate` runs, as in
+            :meth:`Arm.forward`. Default: ``"paper"``, or ``"exact"`` with a
+            ``stiffness_target``, which needs it.
+        workspace: the plate limit's handling, likewise. Default: ``"project"``, or
+            ``"exact"`` with a ``stiffness_target``.
         stiffness_target: several segments: a tip-stiffness goal pursued in the freedom the
             position task leaves (issue 20): a symmetric positive definite ``(3, 3)`` matrix
             in N/mm, or ``(directions (k, 3), stiffness (k,) N/mm)``, as in
@@ -190,24 +191,27 @@ class StiffnessController:
         )
         task = None
         goal: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+        # Checked whether or not a target uses them: a typo is never silently ignored.
+        check_hold(hold)
+        shaping_rates = (
+            _real("stiffness_gain", stiffness_gain),
+            _real("shaping_tolerance", shaping_tolerance),
+        )
+        for name, value in (("lengths", lengths), ("workspace", workspace)):
+            if value is not None and not isinstance(value, str):
+                raise invalid(name, f"got {value!r}, expected a string or None")
         if stiffness_target is not None:
-            goal = stiffness_goal(stiffness_target, stiffness_weights, "stiffness_target")
-            if hold not in ("length", "force"):
-                raise invalid("hold", f"got {hold!r}, allowed: 'length', 'force'")
-            task = (
-                goal[0].tolist(),
-                goal[1].tolist(),
-                goal[2].tolist(),
-                (
-                    _real("stiffness_gain", stiffness_gain),
-                    _real("shaping_tolerance", shaping_tolerance),
-                ),
-                hold,
+            goal = stiffness_goal(
+                stiffness_target, stiffness_weights, "stiffness_target", "stiffness_weights"
             )
+            task = (goal[0].tolist(), goal[1].tolist(), goal[2].tolist(), shaping_rates, hold)
         elif stiffness_weights is not None:
             raise invalid("stiffness_weights", "weights of a goal: pass stiffness_target too")
         default = MODEL if stiffness_target is not None else ("paper", "project")
-        model = (lengths or default[0], workspace or default[1])
+        model = (
+            default[0] if lengths is None else lengths,
+            default[1] if workspace is None else workspace,
+        )
         self._core = _core.ControllerCore(
             arm._core,
             method,
@@ -454,7 +458,8 @@ class ControlResult(_display.Summarised):
         target: ``(3,)`` the target position, mm.
         stiffness_error: with the controller's ``stiffness_target``, ``(steps,)`` the largest
             ``|ln(u_j^T K_tip u_j / s_j)|`` over its weighted directions (``converged`` then
-            also needs it below ``stiffness_tol``); else None.
+            also needs it below ``stiffness_tol``); NaN for a run that ended before its first
+            step (``"unreachable"``, or already there); else None.
     """
 
     converged: bool

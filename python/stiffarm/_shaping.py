@@ -60,33 +60,46 @@ _FTOL = 1e-8
 _GOAL_FTOL = 1e-14
 _GOAL_ITERATIONS = 200
 
+#: The largest stiffness a goal may ask for, N/mm: the stiffness bounds' own range.
+_LARGEST = 1e100
+
 TipStiffnessGoal = Union[ArrayLike, Tuple[ArrayLike, ArrayLike]]
 
 
+def unit_vectors(name: str, vectors: ArrayLike) -> np.ndarray:
+    """Rows of ``vectors`` ``(k, 3)`` (or one ``(3,)``) as unit vectors; ``StiffarmError``
+    naming ``name`` for a zero, non-finite or misshapen one. Unit rows are kept as given (a
+    goal read back from a controller is then the same), and huge ones do not overflow."""
+    array = as_float_array(name, vectors)
+    rows = array[None, :] if array.ndim == 1 else array
+    if rows.ndim != 2 or rows.shape[1] != 3 or rows.shape[0] == 0:
+        raise invalid(name, f"expected unit directions of shape (3,) or (k, 3), got {array.shape}")
+    scale = np.abs(rows).max(axis=1, keepdims=True) if np.all(np.isfinite(rows)) else None
+    if scale is None or not np.all(scale > 0):
+        raise invalid(name, "expected finite, nonzero directions")
+    lengths = np.linalg.norm(rows / scale, axis=1, keepdims=True) * scale
+    unit = np.abs(lengths - 1.0) <= 1e-14
+    return np.where(unit, rows, (rows / scale) / (lengths / scale))
+
+
 def stiffness_goal(
-    goal: Any, weights: Optional[ArrayLike], name: str = "tip_stiffness"
+    goal: Any,
+    weights: Optional[ArrayLike],
+    name: str = "tip_stiffness",
+    weights_name: str = "weights",
 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(directions (k, 3) unit, stiffness (k,) N/mm, weights (k,))`` of a goal: a symmetric
-    positive definite ``(3, 3)`` matrix (matched along :data:`GOAL_DIRECTIONS`) or a pair
-    ``(directions (k, 3), stiffness (k,))``."""
-    if isinstance(goal, tuple) and len(goal) == 2:
-        directions = as_float_array(name, goal[0])
-        values = as_float_array(name, goal[1])
-        if directions.ndim == 1:
-            directions = directions[None, :]
-        values = values.reshape(-1) if values.ndim <= 1 else values
-        if directions.ndim != 2 or directions.shape[1] != 3 or values.shape != directions.shape[:1]:
+    """``(directions (k, 3) unit, stiffness (k,) N/mm, weights (k,), largest 1)`` of a goal:
+    a symmetric positive definite ``(3, 3)`` matrix (matched along :data:`GOAL_DIRECTIONS`)
+    or a pair ``(directions (k, 3), stiffness (k,))`` (a tuple or a list)."""
+    if isinstance(goal, (tuple, list)) and len(goal) == 2:
+        directions = unit_vectors(name, goal[0])
+        values = as_float_array(name, goal[1]).reshape(-1)
+        if values.shape != directions.shape[:1]:
             raise invalid(
                 name,
-                "expected (directions (k, 3), stiffness (k,)) or a (3, 3) matrix, got shapes "
-                f"{directions.shape} and {values.shape}",
+                "expected (directions (k, 3), stiffness (k,)) or a (3, 3) matrix, got "
+                f"{directions.shape[0]} directions and shape {np.shape(goal[1])}",
             )
-        lengths = np.linalg.norm(directions, axis=1)
-        if not (np.all(np.isfinite(directions)) and np.all(lengths > 0)):
-            raise invalid(name, "expected finite, nonzero directions")
-        # Unit vectors are kept as given, so a goal read back from a controller is the same.
-        unit = np.abs(lengths - 1.0) <= 1e-14
-        directions = np.where(unit[:, None], directions, directions / lengths[:, None])
     else:
         matrix = as_float_array(name, goal)
         if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
@@ -95,21 +108,25 @@ def stiffness_goal(
                 f"expected a finite (3, 3) matrix in N/mm or (directions, stiffness), got "
                 f"shape {matrix.shape}",
             )
+        if np.abs(matrix).max() > _LARGEST:
+            raise invalid(name, f"expected entries within {_LARGEST:g} N/mm")
         if not np.allclose(matrix, matrix.T, rtol=1e-9, atol=1e-12 * np.abs(matrix).max()):
             raise invalid(name, "expected a symmetric matrix (a stiffness is)")
         directions = GOAL_DIRECTIONS
         values = np.einsum("jr,rc,jc->j", directions, matrix, directions)
         if np.linalg.eigvalsh(0.5 * (matrix + matrix.T)).min() <= 0:
             raise invalid(name, "expected a positive definite matrix (a stable tip's stiffness)")
-    if not (np.all(np.isfinite(values)) and np.all(values > 0)):
-        raise invalid(name, f"expected stiffnesses finite and > 0 N/mm, got {values.tolist()}")
+    if not (np.all(np.isfinite(values)) and np.all(values > 0) and np.all(values <= _LARGEST)):
+        raise invalid(
+            name, f"expected stiffnesses > 0 and within {_LARGEST:g} N/mm, got {values.tolist()}"
+        )
     if weights is None:
         weight = np.ones(len(values))
     else:
-        weight = as_float_array("weights", weights).reshape(-1)
+        weight = as_float_array(weights_name, weights).reshape(-1)
         if weight.shape != values.shape or not np.all(np.isfinite(weight) & (weight >= 0)):
             raise invalid(
-                "weights",
+                weights_name,
                 f"expected {len(values)} finite values >= 0 (one per goal direction"
                 + (
                     "; a (3, 3) goal is matched along x, y, z, xy, xz, yz"
@@ -118,8 +135,10 @@ def stiffness_goal(
                 )
                 + f"), got {np.shape(weights)}",
             )
-        if not weight.sum() > 0:
-            raise invalid("weights", "expected at least one weight > 0")
+        if not weight.max() > 0:
+            raise invalid(weights_name, "expected at least one weight > 0")
+        # Only their ratios matter; the largest 1 keeps the objective from overflowing.
+        weight = weight / weight.max()
     return directions, values, weight
 
 
@@ -287,10 +306,16 @@ def _starts(
     or the one the first solve chose): from the ``initial`` rings, a uniform ring at the
     middle of the bounds, then log-uniform random rings."""
     rng = np.random.default_rng(seed)
-    references = list(initial) + [np.sqrt(low * high)]
-    references += [np.exp(rng.uniform(np.log(low), np.log(high))) for _ in range(3 * count)]
+    tries = len(initial) + 1 + 3 * count
+
+    def references():
+        yield from initial
+        yield np.sqrt(low * high)
+        for _ in range(3 * count):
+            yield np.exp(rng.uniform(np.log(low), np.log(high)))
+
     rings: List[np.ndarray] = []
-    for reference in references:
+    for reference in references():
         solved = _exact_solve(arm, target, low, high, reference, tendon, tol)
         if solved is None:
             continue
@@ -302,7 +327,7 @@ def _starts(
     if not rings or tendon is None:
         raise unreachable(
             f"target {target.tolist()} mm: no stiffness within the bounds holds the tip there "
-            f"in the exact model (tried {len(references)} starting rings)"
+            f"in the exact model (tried {tries} starting rings)"
         )
     return rings, tendon
 
@@ -359,17 +384,62 @@ def _has_tip_stiffness(arm: Arm, ring: np.ndarray, tendon: float, hold: str) -> 
     arm.tip_stiffness(ring.reshape(arm.n_segments, arm.n_springs), tendon, *MODEL, hold=hold)
 
 
-def _checked(arm: Any, target: ArrayLike, tol: float, hold: str) -> np.ndarray:
+def _checked(arm: Any, target: ArrayLike, tol: Any, hold: Any) -> np.ndarray:
     if not isinstance(arm, Arm):
         raise TypeError(f"arm: expected a stiffarm.Arm, got {type(arm).__name__}")
     point = as_float_array("target", target)
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise invalid("target", f"expected a finite position of shape (3,) in mm, got {point!r}")
-    if not (np.isfinite(tol) and tol > 0):
-        raise invalid("tol", f"got {tol}, allowed: finite and > 0 mm")
-    if hold not in ("length", "force"):
-        raise invalid("hold", f"got {hold!r}, allowed: 'length', 'force'")
+    positive_real("tol", tol, "mm")
+    check_hold(hold)
     return point
+
+
+def positive_real(name: str, value: Any, unit: str) -> float:
+    """One finite real number > 0 (not a bool), or ``StiffarmError`` naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or value is None or isinstance(value, str):
+        raise invalid(name, f"got {value!r}, allowed: one finite number > 0 {unit}")
+    array = as_float_array(name, value)
+    if array.ndim != 0 or not (np.isfinite(array) and array > 0):
+        raise invalid(name, f"got {value!r}, allowed: one finite number > 0 {unit}")
+    return float(array)
+
+
+def check_hold(hold: Any) -> str:
+    """``"length"`` or ``"force"``, or ``StiffarmError`` naming ``hold``."""
+    if not (isinstance(hold, str) and hold in ("length", "force")):
+        raise invalid("hold", f"got {hold!r}, allowed: 'length', 'force'")
+    return hold
+
+
+#: ``starts`` above this is no search but a hang.
+_MOST_STARTS = 1000
+
+
+def _initial_rings(initial: Optional[ArrayLike], size: int) -> List[np.ndarray]:
+    """The ``initial`` rings as flat arrays: one ring ``(n_segments, n_springs)`` or several
+    ``(k, n_segments, n_springs)`` (a list of rings too)."""
+    if initial is None:
+        return []
+    array = as_float_array("initial", initial)
+    if array.size == 0 or array.size % size or not np.all(np.isfinite(array) & (array > 0)):
+        raise invalid(
+            "initial",
+            f"expected rings of {size} finite stiffnesses > 0 N/mm each ((n_segments, "
+            f"n_springs) or (k, n_segments, n_springs)), got shape {array.shape}",
+        )
+    return list(array.reshape(-1, size))
+
+
+def _linear_springs(arm: Arm, what: str) -> None:
+    """Linear springs only so far: the core's solve that puts rings on the target is built for
+    them."""
+    if arm.spring_law is not None:  # None: every spring linear
+        raise invalid(
+            "spring_law",
+            f"{what} is built for linear springs so far (the solve that puts starting rings on "
+            "the target needs them); tip_stiffness and tip_stiffness_jacobian take any law",
+        )
 
 
 def stiffness_range(
@@ -401,8 +471,9 @@ def stiffness_range(
     Args:
         arm: the :class:`Arm`.
         target: the tip position, ``(3,)`` mm.
-        k_min, k_max: the stiffness bounds, N/mm, scalars or broadcastable to
+        k_min: the lower stiffness bounds, N/mm, a scalar or broadcastable to
             ``(n_segments, n_springs)``.
+        k_max: the upper stiffness bounds, N/mm, likewise.
         direction: ``(3,)``, any length (normalised).
         tendon_length: mm; default: the tendon the first solve for the target chooses.
         hold: ``"length"`` or ``"force"``, as in :meth:`Arm.tip_stiffness` (one taut segment
@@ -423,27 +494,24 @@ def stiffness_range(
         UnreachableError: no ring within the bounds holds the tip at ``target``.
     """
     from ._bounds import spring_bounds
-    from ._solve import _positive_scalar
 
+    _linear_springs(arm, "stiffness_range")
     point = _checked(arm, target, tol, hold)
     u = as_float_array("direction", direction)
-    if u.shape != (3,) or not (np.all(np.isfinite(u)) and np.linalg.norm(u) > 0):
-        raise invalid("direction", f"expected a finite nonzero (3,) vector, got {u!r}")
-    u = u / np.linalg.norm(u)
+    if u.shape != (3,):
+        raise invalid("direction", f"expected a finite nonzero (3,) vector, got shape {u.shape}")
+    try:
+        u = unit_vectors("direction", u)[0]
+    except StiffarmError:
+        raise invalid("direction", f"expected a finite nonzero (3,) vector, got {u!r}") from None
     low, high = spring_bounds(arm, k_min, k_max)
-    given = []
-    for index, ring in enumerate(initial or ()):
-        array = as_float_array(f"initial[{index}]", ring).reshape(-1)
-        if array.shape != low.shape or not np.all(np.isfinite(array) & (array > 0)):
-            raise invalid(
-                "initial",
-                f"ring {index}: expected {low.size} finite stiffnesses > 0 N/mm "
-                f"(n_segments, n_springs), got shape {np.shape(ring)}",
-            )
-        given.append(array)
-    count = as_count("starts", starts, 0 if given else 1) + len(given)
+    given = _initial_rings(initial, low.size)
+    count = as_count("starts", starts, 0 if given else 1)
+    if count > _MOST_STARTS:
+        raise invalid("starts", f"got {count}, allowed: at most {_MOST_STARTS}")
+    count += len(given)
     if tendon_length is not None:
-        tendon_length = _positive_scalar("tendon_length", tendon_length)
+        tendon_length = positive_real("tendon_length", tendon_length, "mm")
     rings, tendon = _starts(
         arm, point, low, high, tendon_length, count, as_count("seed", seed, 0), tol, given
     )
@@ -502,9 +570,9 @@ def shape_stiffness(
     """:func:`solve_stiffness` with a tip-stiffness goal: the ring holding ``target`` whose
     stiffness along the goal's directions is closest to it,
     ``min sum_j w_j ln(u_j^T K_tip u_j / s_j)^2``. The fields of a ``StiffnessSolution``."""
+    _linear_springs(arm, "solve_stiffness with a tip_stiffness goal")
     directions, values, weight = stiffness_goal(goal, weights)
-    if hold not in ("length", "force"):
-        raise invalid("hold", f"got {hold!r}, allowed: 'length', 'force'")
+    check_hold(hold)
     rings, tendon = _starts(arm, target, low, high, tendon_length, starts, 0, tol)
     problem = _Problem(arm, target, tendon, hold)
     _has_tip_stiffness(arm, rings[0], tendon, hold)

@@ -16,7 +16,7 @@ from ._bounds import reference_ring, spring_bounds
 from ._errors import invalid, unreachable
 from ._reach import distance_to_polygon, reachable
 from ._results import Indexable
-from ._shaping import TipStiffnessGoal, shape_stiffness
+from ._shaping import TipStiffnessGoal, check_hold, positive_real, shape_stiffness
 
 
 @dataclass(frozen=True)
@@ -125,8 +125,8 @@ def solve_stiffness(
     point = as_float_array("target", target)
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise invalid("target", f"expected a finite position of shape (3,) in mm, got {point!r}")
-    if not (np.isfinite(tol) and tol > 0):
-        raise invalid("tol", f"got {tol}, allowed: finite and > 0 mm")
+    tol = positive_real("tol", tol, "mm")
+    check_hold(hold)
     low, high = spring_bounds(arm, k_min, k_max)
     ref = reference_ring(arm, low, high, reference, prefer)
     if not np.all(np.isfinite(ref) & (ref > 0)):
@@ -147,11 +147,8 @@ def solve_stiffness(
 
 
 def _positive_scalar(name: str, value: Any) -> float:
-    """A finite positive scalar in mm, or ``StiffarmError`` naming ``name``."""
-    array = as_float_array(name, value)
-    if array.ndim != 0 or not (np.isfinite(array) and array > 0):
-        raise invalid(name, f"got {value!r}, allowed: one finite length > 0 mm")
-    return float(array)
+    """A finite positive scalar in mm (not a bool), or ``StiffarmError`` naming ``name``."""
+    return positive_real(name, value, "mm")
 
 
 def chord(arm: Arm, point: np.ndarray) -> np.ndarray:

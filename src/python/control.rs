@@ -19,7 +19,7 @@ pub struct ControllerCore {
 }
 
 /// A stiffness task as Python passes it: (unit directions, N/mm, weights, (gain 1/s,
-/// position_tolerance mm), hold).
+/// shaping_tolerance mm), hold).
 type StiffnessTaskArgs = (Vec<[f64; 3]>, Vec<f64>, Vec<f64>, (f64, f64), String);
 
 /// One step as Python receives it: (Kdot, tendon rate, error, bound_active, stiffness error).
@@ -33,7 +33,7 @@ fn vector(values: [f64; 3]) -> Vector3<f64> {
 impl ControllerCore {
     /// `rates` = (gain, rate_limit: "auto" | N/mm/s | None, uniformity, damping or None);
     /// `bounds` = (k_min, k_max) per spring, N/mm; `model` = (lengths, workspace);
-    /// `stiffness_task` = (unit directions, N/mm, weights, (gain 1/s, position_tolerance mm),
+    /// `stiffness_task` = (unit directions, N/mm, weights, (gain 1/s, shaping_tolerance mm),
     /// hold) or None.
     #[new]
     #[pyo3(signature = (arm, method, rates, bounds, tendon_limits, model=("paper".to_string(), "project".to_string()), stiffness_task=None))]
@@ -56,14 +56,14 @@ impl ControllerCore {
             RateLimit::PerSecond(rate_limit.extract()?)
         };
         let stiffness_task = match stiffness_task {
-            Some((directions, values, weights, (gain, position_tolerance), hold)) => {
+            Some((directions, values, weights, (gain, shaping_tolerance), hold)) => {
                 Some(StiffnessTask {
                     directions: directions.into_iter().map(vector).collect(),
                     values,
                     weights,
                     gain,
                     hold: hold.parse().map_err(|e| to_py_err(e, &[]))?,
-                    position_tolerance,
+                    shaping_tolerance,
                 })
             }
             None => None,
@@ -216,10 +216,16 @@ impl ControllerCore {
             Outcome::SolverFailed(why) => ("solver_failed", why.clone()),
             Outcome::LeftModel(why) => ("no_pose", why.clone()),
             Outcome::Stopped(why) => ("stopped", why.clone()),
-            Outcome::TimeLimit => (
-                "time_limit",
-                "t_max reached before the error fell below tol".to_string(),
-            ),
+            Outcome::TimeLimit => {
+                let within = run.error.last().is_some_and(|&e| e < tol);
+                let reason = if within && !run.stiffness_error.is_empty() {
+                    "t_max reached with the tip within tol before the stiffness error fell \
+                     below stiffness_tol"
+                } else {
+                    "t_max reached before the error fell below tol"
+                };
+                ("time_limit", reason.to_string())
+            }
         };
         let steps = run.time.len();
         let n = self.inner.arm().n_stiffness();

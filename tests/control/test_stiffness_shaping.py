@@ -61,9 +61,12 @@ def test_an_unreachable_stiffness_stalls_with_the_tip_held(hardware):
         arm, *BOUNDS, stiffness_target=(X, [0.01 * _along(arm, ring)])
     )
     result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=60)
-    assert result.status == "stalled" and "stiffness error" in result.reason
+    # Not converged, and the reason says the tip is within tol but the stiffness is not.
+    assert result.status in ("stalled", "time_limit") and not result.converged
+    assert "within tol" in result.reason and "stiffness" in result.reason
     assert result.error.max() < 0.05
-    assert result.stiffness_error[-1] < result.stiffness_error[0]
+    # It went most of the way (from ln 100 = 4.6): the task was not dropped.
+    assert result.stiffness_error[-1] < 0.5 * result.stiffness_error[0]
 
 
 def test_without_a_target_nothing_changes(hardware):
@@ -87,9 +90,17 @@ def test_the_stiffness_task_is_checked_and_pickles(hardware):
         (dict(stiffness_target=(X, [-1.0])), "tip_stiffness|stiffness_target"),
         (dict(stiffness_target=np.eye(2)), "stiffness_target"),
         (dict(stiffness_target=(X, [1.0]), stiffness_gain=-1.0), "stiffness_gain"),
-        (dict(stiffness_target=(X, [1.0]), shaping_tolerance=0.0), "position_tolerance"),
+        (dict(stiffness_target=(X, [1.0]), shaping_tolerance=0.0), "shaping_tolerance"),
         (dict(stiffness_target=(X, [1.0]), hold="winch"), "hold"),
         (dict(stiffness_weights=[1.0]), "stiffness_weights"),
+        (dict(stiffness_target=(X, [1.0]), stiffness_weights=[1.0, 2.0]), "stiffness_weights"),
+        # Checked without a target too (a typo is never silently ignored): found by review.
+        (dict(hold="winch"), "hold"),
+        (dict(stiffness_gain="abc"), "stiffness_gain"),
+        (dict(shaping_tolerance=None), "shaping_tolerance"),
+        (dict(lengths=5), "lengths"),
+        (dict(workspace=3), "workspace"),
+        (dict(lengths=""), "lengths"),
     ]
     for kwargs, argument in bad:
         with pytest.raises(stiffarm.StiffarmError) as error:
@@ -109,3 +120,19 @@ def test_the_stiffness_task_is_checked_and_pickles(hardware):
     first = controller.action(ring, target, tendon_length=TENDON)
     again = copy.action(ring, target, tendon_length=TENDON)
     np.testing.assert_array_equal(first.stiffness_rate, again.stiffness_rate)
+
+
+def test_a_large_gain_under_the_rate_limit_still_shapes(hardware):
+    # Found by review: with the default rate limit clipping a large drift, slowing the drift
+    # itself changed nothing and the task was dropped (the run stalled at once, the ring
+    # unchanged). The guard now slows the drift's part of the realised step.
+    arm, ring, target = hardware
+    wanted = 0.3 * _along(arm, ring, "force")
+    controller = stiffarm.StiffnessController(
+        arm, *BOUNDS, hold="force", stiffness_target=(X, [wanted]), stiffness_gain=5.0
+    )
+    result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=60)
+    assert result.converged, result.reason
+    assert _along(arm, result.stiffness[-1], "force") == pytest.approx(wanted, rel=0.0101)
+    tips = arm.forward(result.stiffness, TENDON, **EXACT).position
+    assert np.linalg.norm(tips - target, axis=-1).max() < 0.05

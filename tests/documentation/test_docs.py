@@ -30,7 +30,8 @@ def test_readme_example_runs():
     # Position and stiffness: the range exceeds the bounds' own ratio (a common factor's), and
     # the controller met its stiffness target with the tip held.
     assert namespace["span"].factor > 2.0 / 0.05
-    assert namespace["shaping"].stiffness_target is not None
+    shaped = namespace["shaped"]
+    assert shaped.converged and shaped.error.max() < 0.01 and shaped.stiffness_error[-1] < 0.01
 
 
 def test_readme_example_is_the_home_page_s():

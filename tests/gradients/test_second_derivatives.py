@@ -98,7 +98,7 @@ def _central_hessian(arm, stiffness, tendon, workspace, lengths="paper"):
 
     columns = []
     for index in np.ndindex(stiffness.shape):
-        h = 1e-4 * stiffness[index]
+        h = 1e-6 * stiffness[index]
         up, down = stiffness.copy(), stiffness.copy()
         up[index] += h
         down[index] -= h
@@ -230,17 +230,18 @@ def _central_tip_stiffness_jacobian(arm, stiffness, tendon, hold):
     return out
 
 
-# (segments, on the plate limit, hold, stiffening springs): one segment on its limit has two
-# free motions only, and one taut segment with its tendon's length held none axially (no K_tip).
+# (segments, on the plate limit, hold, spring law, uneven rings and thick plates): one segment on
+# its limit has two free motions only, and one taut segment with its tendon's length held none
+# axially (no K_tip).
 TIP_CASES = [
-    (1, False, "force", False),
-    (1, False, "force", True),
-    (2, False, "length", False),
-    (2, True, "length", True),
-    (3, False, "length", True),
-    (3, True, "length", False),
-    (2, True, "force", False),
-    (3, True, "force", True),
+    (1, False, "force", None, False),
+    (1, False, "force", "stiffening", True),
+    (2, False, "length", None, True),
+    (2, True, "length", "stiffening", False),
+    (3, False, "length", "table", False),
+    (3, True, "length", None, True),
+    (2, True, "force", "table", True),
+    (3, True, "force", "stiffening", False),
 ]
 
 
@@ -249,15 +250,21 @@ def test_tip_stiffness_jacobian_matches_central_differences(case, random_arm):
     import stiffarm
 
     rng = np.random.default_rng(7200 + case)
-    n_segments, at_limit, hold, stiffening = TIP_CASES[case]
-    law = stiffarm.SpringLaw.polynomial([0.04, 0.003]) if stiffening else None
+    n_segments, at_limit, hold, law_kind, layout = TIP_CASES[case]
+    law = {
+        None: None,
+        "stiffening": stiffarm.SpringLaw.polynomial([0.04, 0.003]),
+        "table": stiffarm.SpringLaw.table([-3.0, 0.0, 2.0, 5.0, 9.0], [-2.5, 0.0, 2.3, 6.5, 14.0]),
+    }[law_kind]
     for _ in range(200):
         arm, stiffness, tendon = random_arm(
-            rng, n_segments, 6, plate_factor=(3.0, 8.0) if at_limit else (1.0, 1.0)
-        )
+            rng, n_segments, 6, plate_factor=(3.0, 8.0) if at_limit else (1.0, 1.0),
+            layout=layout,
+        )  # fmt: skip
         if law is not None:
             arm = stiffarm.Arm(
                 arm.n_segments, 6, arm.rest_length, arm.spring_radius, arm.plate_radius,
+                spring_angles=arm.spring_angles, plate_thickness=arm.plate_thickness,
                 spring_law=law,
             )  # fmt: skip
         try:

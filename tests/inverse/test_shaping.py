@@ -120,7 +120,15 @@ def test_shaping_inputs_are_checked(hardware):
         (dict(tip_stiffness=-np.eye(3)), "tip_stiffness", "positive definite"),
         (dict(tip_stiffness=([1, 0, 0], [-1.0])), "tip_stiffness", "> 0"),
         (dict(tip_stiffness=([[0, 0, 0]], [1.0])), "tip_stiffness", "nonzero"),
-        (dict(tip_stiffness=([[1, 0, 0]], [1.0, 2.0])), "tip_stiffness", "shapes"),
+        (dict(tip_stiffness=([[1, 0, 0]], [1.0, 2.0])), "tip_stiffness", "1 directions and"),
+        (dict(tip_stiffness=(np.zeros((0, 3)), [])), "tip_stiffness", r"\(3,\) or \(k, 3\)"),
+        (dict(tip_stiffness=np.eye(3) * 1e308), "tip_stiffness", "within 1e\\+100"),
+        (dict(tip_stiffness=np.eye(3), tol=None), "tol", "one finite number"),
+        (dict(tip_stiffness=np.eye(3), tol="x"), "tol", "one finite number"),
+        (dict(tip_stiffness=np.eye(3), tol=True), "tol", "one finite number"),
+        (dict(tip_stiffness=np.eye(3), tol=[1e-6, 1e-6]), "tol", "one finite number"),
+        (dict(hold=np.array("force")), "hold", "'length', 'force'"),
+        (dict(hold="winch"), "hold", "'length', 'force'"),
         (dict(tip_stiffness=np.eye(3), weights=[1.0, 2.0]), "weights", "x, y, z, xy"),
         (dict(tip_stiffness=np.eye(3), weights=np.zeros(6)), "weights", "at least one"),
         (dict(weights=[1.0]), "weights", "pass tip_stiffness"),
@@ -135,6 +143,21 @@ def test_shaping_inputs_are_checked(hardware):
             stiffarm.stiffness_range(arm, target, *BOUNDS, direction, TENDON)
     with pytest.raises(stiffarm.StiffarmError, match="starts"):
         stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], TENDON, starts=0)
+    with pytest.raises(stiffarm.StiffarmError, match="at most 1000"):  # was a hang (review)
+        stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], TENDON, starts=10**9)
+    for bad in (True, "60", -1.0):
+        with pytest.raises(stiffarm.StiffarmError) as error:
+            stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], tendon_length=bad)
+        assert error.value.argument == "tendon_length"
+    with pytest.raises(stiffarm.StiffarmError) as error:
+        stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], TENDON, initial=np.ones(5))
+    assert error.value.argument == "initial"
+    stiffening = stiffarm.Arm(
+        3, plate_radius=63.0, spring_law=stiffarm.SpringLaw.polynomial([0.03])
+    )
+    with pytest.raises(stiffarm.StiffarmError, match="linear springs so far") as error:
+        stiffarm.stiffness_range(stiffening, target, *BOUNDS, [1, 0, 0], TENDON)
+    assert error.value.argument == "spring_law"
     with pytest.raises(stiffarm.UnreachableError):
         stiffarm.stiffness_range(arm, [0.0, 0.0, 200.0], *BOUNDS, [1, 0, 0], TENDON)
     one = stiffarm.paper.control_segment()
@@ -151,3 +174,25 @@ def test_the_range_prints_and_tabulates(hardware):
                                       starts=1)  # fmt: skip
     assert repr(result).startswith("StiffnessRange(along [0.707, 0.707, 0]:")
     assert "greatest_stiffness" in result._repr_html_() and result["factor"] == result.factor
+
+
+def test_goals_and_starts_in_every_accepted_form(hardware):
+    # Found by review: a goal as a list pair, one initial ring as a bare array, a huge
+    # direction and huge weights each failed or overflowed.
+    arm, target, ring = hardware
+    u = [0.0, 1.0, 0.0]
+    as_tuple = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON,
+                                        tip_stiffness=(u, [0.5]), hold="force")  # fmt: skip
+    as_list = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON,
+                                       tip_stiffness=[u, [0.5]], hold="force")  # fmt: skip
+    np.testing.assert_array_equal(as_tuple.stiffness, as_list.stiffness)
+    heavy = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON, hold="force",
+                                     tip_stiffness=(u, [0.5]), weights=[1e308])  # fmt: skip
+    np.testing.assert_array_equal(heavy.stiffness, as_tuple.stiffness)  # only ratios matter
+    one = stiffarm.stiffness_range(arm, target, *BOUNDS, [1e200, 1e200, 0.0], TENDON,
+                                   hold="force", starts=0, initial=ring)  # fmt: skip
+    np.testing.assert_allclose(one.direction, [2**-0.5, 2**-0.5, 0.0], rtol=1e-15)
+    assert one.starts == 1
+    both = stiffarm.stiffness_range(arm, target, *BOUNDS, [1.0, 1.0, 0.0], TENDON, hold="force",
+                                    starts=0, initial=[ring, one.greatest_stiffness])  # fmt: skip
+    assert both.greatest >= one.greatest * (1 - 1e-9)
