@@ -165,6 +165,11 @@ struct StepState<'a> {
     measured: Option<&'a Vector3<f64>>,
 }
 
+/// Which segments of `pose` a plate limit holds.
+fn limited(pose: &ArmPose) -> Vec<bool> {
+    pose.segments.iter().map(|s| s.at_limit).collect()
+}
+
 /// The stiffness controller of one arm.
 #[derive(Debug, Clone)]
 pub struct StiffnessController {
@@ -626,8 +631,8 @@ impl StiffnessController {
             barrier: Some((&rows, &floors)),
         };
         match shaping {
-            Some((drift, _)) => {
-                self.shaped_rates(scratch, state, &goal, bounds, &drift, &mut x)?;
+            Some((drift, error)) => {
+                self.shaped_rates(scratch, state, &goal, bounds, (&drift, error), &mut x)?;
             }
             None => solve_rates(self.rate_fit(), &goal, &bounds, &mut x)?,
         }
@@ -671,7 +676,7 @@ impl StiffnessController {
         state: &StepState<'_>,
         goal: &RateGoal<'_>,
         mut bounds: RateBox,
-        drift: &DVector<f64>,
+        (drift, error): (&DVector<f64>, f64),
         x: &mut [f64],
     ) -> Result<()> {
         let task = self
@@ -691,6 +696,7 @@ impl StiffnessController {
             x.copy_from_slice(&plain);
             return Ok(());
         };
+        let limited_without = limited(&scratch.shaping);
         let mut scale = 1.0;
         for attempt in 0..4 {
             for ((slot, &base), &extra) in x.iter_mut().zip(&plain).zip(&part) {
@@ -699,16 +705,56 @@ impl StiffnessController {
             let beyond = self
                 .off_prediction(scratch, state, goal, x)
                 .map_or(f64::INFINITY, |off| (off - without).norm());
-            if beyond <= budget {
+            // The drift may put a segment on its plate limit only where that helps: `K_tip`
+            // jumps there (the limit takes a motion away), and the task, following the
+            // derivative of the active set it is in, does not come back from a worse one (a
+            // run stalled 10x further from its goal than it had been).
+            let lands = limited(&scratch.shaping)
+                .iter()
+                .zip(&limited_without)
+                .any(|(&with, &without)| with && !without)
+                && !self.landing_helps(task, state, x, error);
+            if beyond <= budget && !lands {
                 return Ok(());
             }
             if attempt == 3 || !beyond.is_finite() {
                 break;
             }
-            scale *= 0.9 * (budget / beyond).sqrt().min(1.0);
+            scale *= if lands {
+                0.5
+            } else {
+                0.9 * (budget / beyond).sqrt().min(1.0)
+            };
         }
         x.copy_from_slice(&plain);
         Ok(())
+    }
+
+    /// Whether the stiffness error after a step of rates `x` is below `error`, the step's.
+    fn landing_helps(
+        &self,
+        task: &StiffnessTask,
+        state: &StepState<'_>,
+        x: &[f64],
+        error: f64,
+    ) -> bool {
+        let n = self.arm.n_stiffness();
+        let stiffness: Vec<f64> = (0..n)
+            .map(|i| {
+                (state.stiffness[i] + state.dt * x[i])
+                    .clamp(self.settings.k_min[i], self.settings.k_max[i])
+            })
+            .collect();
+        let tendon = state.tendon + x.get(n).map_or(0.0, |rate| state.dt * rate);
+        let mut pose = self.arm.new_pose();
+        task.residuals(
+            &self.arm,
+            &stiffness,
+            tendon,
+            self.settings.model,
+            &mut pose,
+        )
+        .is_ok_and(|after| task.error(&after.residuals) < error)
     }
 
     /// How far a step of rates `x` moves the tip from the Jacobian's prediction, `P(k + dt x)

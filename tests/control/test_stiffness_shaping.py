@@ -25,19 +25,23 @@ def _along(arm, ring, hold="length"):
     return float(X @ arm.tip_stiffness(ring, TENDON, **EXACT, hold=hold) @ X)
 
 
-@pytest.mark.parametrize("factor", [0.5, 1.25])
+# (factor of the start's stiffness along x, gain): 0.3 at gain 1 once put a segment on its
+# plate limit, where K_tip jumped away from the goal and the run stalled (found by review);
+# 10 at gain 5 needs the limit, where the jump helps.
+@pytest.mark.parametrize("factor, gain", [(0.5, 1.0), (1.25, 1.0), (0.3, 1.0), (10.0, 5.0)])
 def test_the_controller_reaches_a_stiffness_along_x_without_leaving_the_tip(
-    hardware, factor, capsys
+    hardware, factor, gain, capsys
 ):
     arm, ring, target = hardware
     wanted = factor * _along(arm, ring)
     controller = stiffarm.StiffnessController(
-        arm, *BOUNDS, stiffness_target=(X, [wanted]), stiffness_gain=1.0
+        arm, *BOUNDS, stiffness_target=(X, [wanted]), stiffness_gain=gain
     )
     assert (controller.lengths, controller.workspace) == ("exact", "exact")
     result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=120)
     with capsys.disabled():
-        print(f"\nstiffness along x x{factor}: {result.status} at t = {result.t[-1]:.2f} s, "
+        print(f"\nstiffness along x x{factor} (gain {gain}): {result.status} at "
+              f"t = {result.t[-1]:.2f} s, "
               f"largest tip error {result.error.max():.2g} mm")  # fmt: skip
     assert result.converged, result.reason
     final = result.stiffness[-1]
@@ -51,6 +55,8 @@ def test_the_controller_reaches_a_stiffness_along_x_without_leaving_the_tip(
     np.testing.assert_allclose(result.stiffness_error[::50], errors, rtol=1e-9)
     assert result.stiffness_error[0] == pytest.approx(abs(np.log(1 / factor)), rel=1e-9)
     assert "stiffness error" in repr(result)
+    limited = arm.forward(result.stiffness, TENDON, **EXACT).at_limit.any(axis=-1)
+    assert limited.any() == (factor == 10.0)
 
 
 def test_an_unreachable_stiffness_stalls_with_the_tip_held(hardware):
