@@ -730,6 +730,21 @@ impl StiffnessController {
         Ok(())
     }
 
+    /// The stiffness (within the bounds) and tendon length after a step of rates `x`.
+    fn stepped(&self, state: &StepState<'_>, x: &[f64]) -> (Vec<f64>, f64) {
+        let n = self.arm.n_stiffness();
+        let stiffness = (0..n)
+            .map(|i| {
+                (state.stiffness[i] + state.dt * x[i])
+                    .clamp(self.settings.k_min[i], self.settings.k_max[i])
+            })
+            .collect();
+        (
+            stiffness,
+            state.tendon + x.get(n).map_or(0.0, |rate| state.dt * rate),
+        )
+    }
+
     /// Whether the stiffness error after a step of rates `x` is below `error`, the step's.
     fn landing_helps(
         &self,
@@ -738,14 +753,7 @@ impl StiffnessController {
         x: &[f64],
         error: f64,
     ) -> bool {
-        let n = self.arm.n_stiffness();
-        let stiffness: Vec<f64> = (0..n)
-            .map(|i| {
-                (state.stiffness[i] + state.dt * x[i])
-                    .clamp(self.settings.k_min[i], self.settings.k_max[i])
-            })
-            .collect();
-        let tendon = state.tendon + x.get(n).map_or(0.0, |rate| state.dt * rate);
+        let (stiffness, tendon) = self.stepped(state, x);
         let mut pose = self.arm.new_pose();
         task.residuals(
             &self.arm,
@@ -766,14 +774,7 @@ impl StiffnessController {
         goal: &RateGoal<'_>,
         x: &[f64],
     ) -> Option<Vector3<f64>> {
-        let n = self.arm.n_stiffness();
-        let stiffness: Vec<f64> = (0..n)
-            .map(|i| {
-                (state.stiffness[i] + state.dt * x[i])
-                    .clamp(self.settings.k_min[i], self.settings.k_max[i])
-            })
-            .collect();
-        let tendon = state.tendon + x.get(n).map_or(0.0, |rate| state.dt * rate);
+        let (stiffness, tendon) = self.stepped(state, x);
         let predicted = goal.jac * DVector::from_column_slice(x) * state.dt;
         let origin = scratch.pose.tip().origin;
         self.arm
