@@ -214,7 +214,6 @@ impl StiffnessTask {
             tendon,
             tracking,
             dt,
-            ..
         } = *step;
         let n = arm.n_stiffness();
         let StiffnessResiduals {
@@ -223,9 +222,9 @@ impl StiffnessTask {
         } = self.residuals(arm, stiffness, tendon, model, pose)?;
         let error = self.error(&residuals);
         let gain = self.gain.min(0.1 / dt);
-        let drift = DVector::zeros(n);
+        let still = DVector::zeros(n);
         if gain == 0.0 {
-            return Ok((drift, error));
+            return Ok((still, error));
         }
         // The tracking's null-space projector.
         let svd = tracking.clone().svd(false, true);
@@ -247,14 +246,15 @@ impl StiffnessTask {
         let gram = &reduced * reduced.transpose();
         let scale = gram.diagonal().max();
         if scale.is_nan() || scale <= 0.0 {
-            return Ok((drift, error));
+            return Ok((still, error)); // no freedom moves the stiffness
         }
+        // lambda = 0.02 of the largest row's norm, as the position task's damping.
         let damping = DEFAULT_DAMPING * DEFAULT_DAMPING * scale;
         let wanted = residuals.component_mul(&weights) * -gain;
         let Some(factor) =
             (gram + DMatrix::identity(residuals.len(), residuals.len()) * damping).cholesky()
         else {
-            return Ok((drift, error));
+            return Ok((still, error));
         };
         Ok((reduced.transpose() * factor.solve(&wanted), error))
     }
