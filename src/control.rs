@@ -713,7 +713,7 @@ impl StiffnessController {
                 .iter()
                 .zip(&limited_without)
                 .any(|(&with, &without)| with && !without)
-                && !self.landing_helps(task, state, x, error);
+                && !self.landing_helps(task, &mut scratch.shaping, state, x, error);
             if beyond <= budget && !lands {
                 return Ok(());
             }
@@ -745,24 +745,19 @@ impl StiffnessController {
         )
     }
 
-    /// Whether the stiffness error after a step of rates `x` is below `error`, the step's.
+    /// Whether the stiffness error after a step of rates `x` is below `error`, the step's (the
+    /// equilibrium there into `pose`, a scratch the next trial overwrites).
     fn landing_helps(
         &self,
         task: &StiffnessTask,
+        pose: &mut ArmPose,
         state: &StepState<'_>,
         x: &[f64],
         error: f64,
     ) -> bool {
         let (stiffness, tendon) = self.stepped(state, x);
-        let mut pose = self.arm.new_pose();
-        task.residuals(
-            &self.arm,
-            &stiffness,
-            tendon,
-            self.settings.model,
-            &mut pose,
-        )
-        .is_ok_and(|after| task.error(&after.residuals) < error)
+        task.residuals(&self.arm, &stiffness, tendon, self.settings.model, pose)
+            .is_ok_and(|after| task.error(&after.residuals) < error)
     }
 
     /// How far a step of rates `x` moves the tip from the Jacobian's prediction, `P(k + dt x)

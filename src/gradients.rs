@@ -662,7 +662,7 @@ impl ArmGeometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_support::{hardware_arm, Rng as Lcg, FIG3, TABLE1_II};
+    use crate::test_support::{assert_free_and_limited, hardware_arm, Rng as Lcg, FIG3, TABLE1_II};
 
     /// Position, quaternion, tendon force and energy of one configuration.
     fn outputs(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> SVector<f64, 9> {
@@ -909,13 +909,8 @@ mod tests {
                     free += 1;
                 }
             }
-            assert!(free >= 5, "{lengths:?} {workspace:?}: free {free}");
-            if workspace != Workspace::None {
-                assert!(
-                    limited >= 5,
-                    "{lengths:?} {workspace:?}: at the limit {limited}"
-                );
-            }
+            let mode = format!("{lengths:?} {workspace:?}");
+            assert_free_and_limited(&mode, workspace, free, limited);
             if lengths == LengthModel::Exact && workspace == Workspace::Exact {
                 assert!(by_program >= 5, "whole-arm program cases {by_program}");
             }
@@ -1089,13 +1084,8 @@ mod tests {
                     free += 1;
                 }
             }
-            assert!(free >= 5, "{lengths:?} {workspace:?}: free {free}");
-            if workspace != Workspace::None {
-                assert!(
-                    limited >= 5,
-                    "{lengths:?} {workspace:?}: at the limit {limited}"
-                );
-            }
+            let mode = format!("{lengths:?} {workspace:?}");
+            assert_free_and_limited(&mode, workspace, free, limited);
         }
     }
 

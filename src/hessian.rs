@@ -433,7 +433,7 @@ fn series_length_derivatives(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_support::Rng;
+    use crate::test_support::{assert_free_and_limited, Rng};
 
     /// `dP/dtheta` (`3 x (N + 1)`, the tendon last) from the analytic Jacobian.
     fn jacobian(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> DMatrix<f64> {
@@ -582,10 +582,8 @@ mod tests {
                     free += 1;
                 }
             }
-            assert!(free >= 5, "{workspace:?}: free {free}");
-            if workspace != Workspace::None {
-                assert!(limited >= 5, "{workspace:?}: at the limit {limited}");
-            }
+            let mode = format!("{lengths:?} {workspace:?}");
+            assert_free_and_limited(&mode, workspace, free, limited);
         }
     }
 

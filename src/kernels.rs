@@ -537,7 +537,9 @@ impl Quantity for TipStiffness {
 
 /// `tip_stiffness_jacobian`: `dK_tip/dk` (N/mm per N/mm), `[r, c, i, v]` the derivative of
 /// `K_tip[r, c]` in spring `v` of segment `i`, the tendon's length held
-/// (`LoadedProblem::tip_stiffness_jacobian`; no loads), with `K_tip` itself.
+/// (`LoadedProblem::tip_stiffness_jacobian`; no loads), with `K_tip` itself and the tip's
+/// position and `dP/dk` (what a search over the springs at a fixed tip needs, from the same
+/// equilibrium).
 pub(crate) struct TipStiffnessJacobian {
     pub hold: TendonHold,
 }
@@ -545,6 +547,8 @@ pub(crate) struct TipStiffnessJacobian {
 declare_outputs!(TipStiffnessJacobian, |arm| {
     DERIVATIVE: real "tip_stiffness_jacobian" [3, 3, arm.n_segments(), arm.n_springs()],
     STIFFNESS: real "tip_stiffness" [3, 3],
+    POSITION: real "position" [3],
+    BY_STIFFNESS: real "position_by_stiffness" [3, arm.n_stiffness()],
 });
 
 impl Quantity for TipStiffnessJacobian {
@@ -560,9 +564,22 @@ impl Quantity for TipStiffnessJacobian {
             Loads::none(),
             workspace,
         );
-        problem.tip_stiffness_jacobian(&equilibrium, self.hold, out.get(Self::DERIVATIVE))?;
-        out.get(Self::STIFFNESS)
-            .copy_from_slice(equilibrium.tip_stiffness(self.hold)?.as_slice());
+        let wants_motion = out.wants(Self::BY_STIFFNESS);
+        let [derivative, stiffness, position, by_stiffness] = out.get_disjoint([
+            Self::DERIVATIVE,
+            Self::STIFFNESS,
+            Self::POSITION,
+            Self::BY_STIFFNESS,
+        ]);
+        let tip = problem.tip_stiffness_jacobian(
+            &equilibrium,
+            self.hold,
+            derivative,
+            wants_motion.then_some(by_stiffness),
+        )?;
+        stiffness.copy_from_slice(tip.as_slice());
+        let origin = pose.tip().origin;
+        position.copy_from_slice(&[origin.x, origin.y, origin.z]);
         Ok(())
     }
 }

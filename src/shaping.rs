@@ -154,11 +154,10 @@ impl StiffnessTask {
         pose: &mut ArmPose,
     ) -> Result<StiffnessResiduals> {
         let equilibrium = arm.forward_loaded(stiffness, tendon, model, Loads::none(), pose)?;
-        let tip = equilibrium.tip_stiffness(self.hold)?;
         let n = arm.n_stiffness();
         let mut derivative = vec![0.0; 9 * n];
-        LoadedProblem::new(arm, stiffness, tendon, Loads::none(), model.workspace())
-            .tip_stiffness_jacobian(&equilibrium, self.hold, &mut derivative)?;
+        let tip = LoadedProblem::new(arm, stiffness, tendon, Loads::none(), model.workspace())
+            .tip_stiffness_jacobian(&equilibrium, self.hold, &mut derivative, None)?;
         let count = self.directions.len();
         let mut residuals = DVector::zeros(count);
         let mut by_stiffness = DMatrix::zeros(count, n);

@@ -4,7 +4,21 @@
 use nalgebra::Vector2;
 
 use crate::geometry::{ArmGeometry, SegmentGeometry};
-use crate::segment::SegmentPose;
+use crate::segment::{SegmentPose, Workspace};
+
+/// A random-arm derivative test covered both cases: at least 5 free poses and, where the mode
+/// has a plate limit, at least 5 on it. `mode` names the mode in the message.
+pub(crate) fn assert_free_and_limited(
+    mode: &str,
+    workspace: Workspace,
+    free: usize,
+    limited: usize,
+) {
+    assert!(free >= 5, "{mode}: free {free}");
+    if workspace != Workspace::None {
+        assert!(limited >= 5, "{mode}: at the limit {limited}");
+    }
+}
 
 /// Fig. 3's ring, N/mm.
 pub(crate) const FIG3: [f64; 6] = [1.93, 0.83, 0.62, 0.50, 0.60, 0.60];

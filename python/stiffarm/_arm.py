@@ -739,8 +739,9 @@ class Arm:
                 direction, a neutral equilibrium).
         """
         return self._evaluate(
-            "tip_stiffness_jacobian", stiffness, tendon_length, lengths, workspace, None, hold
-        )["tip_stiffness_jacobian"]
+            "tip_stiffness_jacobian", stiffness, tendon_length, lengths, workspace, None, hold,
+            outputs=["tip_stiffness_jacobian"],
+        )["tip_stiffness_jacobian"]  # fmt: skip
 
     def control_matrix(
         self,

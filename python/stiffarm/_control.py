@@ -224,9 +224,9 @@ class StiffnessController:
         self._model = model
         self._stiffness_target = None if goal is None else (goal[0], goal[1])
         self._stiffness_weights = None if goal is None else goal[2]
-        self._stiffness_gain = float(stiffness_gain) if task is not None else 0.0
+        self._stiffness_gain = shaping_rates[0] if task is not None else 0.0
         self._hold = hold
-        self._shaping_tolerance = float(shaping_tolerance)
+        self._shaping_tolerance = shaping_rates[1]
         self._arm = arm
         self._method = method
         self._gain = rates[0]

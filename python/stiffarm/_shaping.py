@@ -153,18 +153,14 @@ class _Equilibrium:
     def __init__(self, arm: Arm, ring: np.ndarray, tendon: float, hold: str) -> None:
         shaped = ring.reshape(arm.n_segments, arm.n_springs)
         try:
-            # Only the fields needed, two calls: SLSQP evaluates this a thousand times a range.
-            position = arm._evaluate(
-                "jacobian", shaped, tendon, *MODEL,
-                outputs=["position", "position_by_stiffness"],
-            )  # fmt: skip
+            # One core call, one equilibrium: SLSQP evaluates this a thousand times a range.
             tip = arm._evaluate("tip_stiffness_jacobian", shaped, tendon, *MODEL, hold=hold)
         except StiffarmError as error:
             raise _Infeasible(str(error)) from error
         self.tip = tip["tip_stiffness"]
         self.tip_by_stiffness = tip["tip_stiffness_jacobian"].reshape(3, 3, -1)
-        self.position = position["position"]
-        self.position_by_stiffness = position["position_by_stiffness"].reshape(3, -1)
+        self.position = tip["position"]
+        self.position_by_stiffness = tip["position_by_stiffness"].reshape(3, -1)
 
     def along(self, directions: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """``u^T K u`` (N/mm) per direction and its derivative in every spring."""

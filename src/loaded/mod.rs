@@ -21,8 +21,8 @@
 //! result implicitly).
 
 mod derivatives;
+mod second_order;
 mod solve;
-mod stiffness;
 
 pub use derivatives::LoadedDerivatives;
 

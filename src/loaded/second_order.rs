@@ -1,4 +1,6 @@
-//! The tip stiffness's derivative in every spring (issue 20), analytically, without loads.
+//! What needs the potential's third derivatives (issue 20), analytically, without loads: the
+//! tip stiffness's derivative in every spring and, in the exact model, the tip position's
+//! Hessian (`position_hessian`).
 //!
 //! `C = J Z S^-1 Z^T J^T` with `S = Z^T H Z` (`LoadedEquilibrium::tip_compliance`). A spring
 //! `k_w` moves the equilibrium by `dz = -Z_e S_e^-1 Z_e^T dg/dk_w` (the tendon's length held),
@@ -131,15 +133,49 @@ impl LoadedProblem<'_> {
         block
     }
 
+    /// How the equilibrium moves, `dz/dtheta` for `theta` = every stiffness then the tendon
+    /// length (total x (N + 1)), and `-Z S^-1 Z^T`, by the implicit function theorem on the
+    /// stationarity with the active constraints kept: `dz/dk = -Z S^-1 Z^T dg/dk`, and a taut
+    /// tendon's length moves the last open length, `dz/dl_t = e - Z S^-1 Z^T H e` (zero when
+    /// slack).
+    fn equilibrium_motion(
+        &self,
+        equilibrium: &LoadedEquilibrium,
+    ) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+        let coordinates = &equilibrium.coordinates;
+        let here = &equilibrium.evaluation;
+        let total = here.gradient.len();
+        let n_stiffness = self.arm.n_stiffness();
+        let basis = Self::null_space(coordinates, equilibrium.tendon_taut);
+        let factor = equilibrium.definite(basis.transpose() * &here.hessian * &basis)?;
+        let projector = -&basis * factor.solve(&basis.transpose());
+        let mut partial = DMatrix::zeros(total, n_stiffness + 1);
+        self.stiffness_partials(coordinates, &mut partial);
+        let mut motion = &projector * partial;
+        if equilibrium.tendon_taut {
+            let last = *super::length_rows(coordinates)
+                .last()
+                .expect("a taut tendon has an open segment");
+            let mut particular = DVector::zeros(total);
+            particular[last] = 1.0;
+            let column = &particular + &projector * (&here.hessian * &particular);
+            motion.set_column(n_stiffness, &column);
+        }
+        Ok((motion, projector))
+    }
+
     /// `dK_tip/dk` at `equilibrium` (this unloaded problem's solution) into `out`,
     /// `3 x 3 x n_stiffness` row-major (N/mm per N/mm, dimensionless), with `K_tip` as
-    /// [`LoadedEquilibrium::tip_stiffness`] gives it for `hold`.
+    /// [`LoadedEquilibrium::tip_stiffness`] gives it for `hold` (returned), and `dP/dk`
+    /// (`3 x n_stiffness` row-major) into `position_by_stiffness` where given: the
+    /// equilibrium's motion is computed for the derivative anyway.
     pub fn tip_stiffness_jacobian(
         &self,
         equilibrium: &LoadedEquilibrium,
         hold: TendonHold,
         out: &mut [f64],
-    ) -> Result<()> {
+        position_by_stiffness: Option<&mut [f64]>,
+    ) -> Result<Matrix3<f64>> {
         if self.loads != Loads::none() {
             return Err(Error::InvalidOption {
                 argument: "tip_force",
@@ -157,11 +193,15 @@ impl LoadedProblem<'_> {
         let m = self.arm.n_springs();
         let starts = offsets(coordinates);
         // How each spring moves the equilibrium, the tendon's length held.
-        let basis = Self::null_space(coordinates, equilibrium.tendon_taut);
-        let factor = equilibrium.definite(basis.transpose() * &here.hessian * &basis)?;
-        let mut partial = DMatrix::zeros(total, n_stiffness);
-        self.stiffness_partials(coordinates, &mut partial);
-        let steps = -&basis * factor.solve(&(basis.transpose() * &partial));
+        let steps = self.equilibrium_motion(equilibrium)?.0;
+        if let Some(slot) = position_by_stiffness {
+            let moved = &here.tip_jacobian * &steps;
+            for r in 0..3 {
+                for w in 0..n_stiffness {
+                    slot[r * n_stiffness + w] = moved[(r, w)];
+                }
+            }
+        }
         // G = Z S^-1 Z^T of the compliance, for `hold`.
         let held = equilibrium.tendon_taut && hold == TendonHold::Length;
         let basis = Self::null_space(coordinates, held);
@@ -171,13 +211,14 @@ impl LoadedProblem<'_> {
         let all_springs: Vec<Vec<(usize, f64)>> = (0..coordinates.len())
             .map(|i| (0..m).map(|v| (v, self.stiffness[i * m + v])).collect())
             .collect();
+        // Reused for every spring: each entry the loops touch is written afresh.
+        let (mut d_jacobian, mut d_hessian) =
+            (DMatrix::zeros(3, total), DMatrix::zeros(total, total));
         for w in 0..n_stiffness {
             let step = steps.column(w);
-            let mut d_jacobian = DMatrix::zeros(3, total);
             for (c, matrix) in second.iter().enumerate() {
                 d_jacobian.set_row(c, &(matrix * step).transpose());
             }
-            let mut d_hessian = DMatrix::zeros(total, total);
             for (i, c) in coordinates.iter().enumerate() {
                 let (o, dim) = (starts[i], c.dim());
                 if dim == 0 {
@@ -196,7 +237,7 @@ impl LoadedProblem<'_> {
             }
             let cross = &d_jacobian * weighted.transpose();
             let d_compliance =
-                &cross + cross.transpose() - &weighted * d_hessian * weighted.transpose();
+                &cross + cross.transpose() - &weighted * &d_hessian * weighted.transpose();
             let d_compliance = Matrix3::from_fn(|r, c| d_compliance[(r, c)]);
             let d_stiffness = -stiffness * d_compliance * stiffness;
             for r in 0..3 {
@@ -206,7 +247,7 @@ impl LoadedProblem<'_> {
                 }
             }
         }
-        Ok(())
+        Ok(stiffness)
     }
 }
 
@@ -239,26 +280,8 @@ impl LoadedProblem<'_> {
         let m = self.arm.n_springs();
         let parameters = n_stiffness + 1;
         let starts = offsets(coordinates);
-        let basis = Self::null_space(coordinates, equilibrium.tendon_taut);
-        let factor = equilibrium.definite(basis.transpose() * &here.hessian * &basis)?;
-        let project = |rhs: &DMatrix<f64>| -&basis * factor.solve(&(basis.transpose() * rhs));
         // z_theta: every stiffness, then the tendon length.
-        let mut partial = DMatrix::zeros(total, parameters);
-        self.stiffness_partials(coordinates, &mut partial);
-        let mut first = project(&partial);
-        if equilibrium.tendon_taut {
-            let last = *super::length_rows(coordinates)
-                .last()
-                .expect("a taut tendon has an open segment");
-            let mut particular = DVector::zeros(total);
-            particular[last] = 1.0;
-            let moved = &here.hessian * &particular;
-            let column =
-                particular + project(&DMatrix::from_column_slice(total, 1, moved.as_slice()));
-            first.set_column(n_stiffness, &column);
-        } else {
-            first.column_mut(n_stiffness).fill(0.0);
-        }
+        let (first, projector) = self.equilibrium_motion(equilibrium)?;
         // D3Phi[z_theta] (block diagonal) for every parameter, and each spring's H_k z_theta'.
         let all_springs: Vec<Vec<(usize, f64)>> = (0..coordinates.len())
             .map(|i| (0..m).map(|v| (v, self.stiffness[i * m + v])).collect())
@@ -314,14 +337,11 @@ impl LoadedProblem<'_> {
                         rhs += springs[p].column(q);
                     }
                 }
-                let curvature = project(&DMatrix::from_column_slice(total, 1, rhs.as_slice()));
+                let curvature = &projector * rhs;
                 let (za, zb) = (first.column(a), first.column(b));
                 for (r, matrix) in second_tip.iter().enumerate() {
                     let value = za.dot(&(matrix * zb))
-                        + here
-                            .tip_jacobian
-                            .row(r)
-                            .dot(&curvature.column(0).transpose());
+                        + here.tip_jacobian.row(r).dot(&curvature.transpose());
                     match (a < n_stiffness, b < n_stiffness) {
                         (true, true) => {
                             let base = r * n_stiffness * n_stiffness;
@@ -395,7 +415,7 @@ mod tests {
             let total = arm.n_stiffness();
             let mut ours = vec![0.0; 9 * total];
             LoadedProblem::new(&arm, &stiffness, tendon, Loads::none(), Workspace::Exact)
-                .tip_stiffness_jacobian(&here, hold, &mut ours)
+                .tip_stiffness_jacobian(&here, hold, &mut ours, None)
                 .unwrap();
             let scale = value.norm() / stiffness.iter().fold(0.0_f64, |a, &b| a.max(b));
             for w in 0..total {
