@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Optional, Sequence
+
 import numpy as np
 
 _REAL_KINDS = frozenset("biuf")
@@ -28,7 +30,10 @@ def as_float_array(name: str, value: object) -> np.ndarray:
             "got a masked array; its mask cannot be honoured: pass "
             "`array.filled(...)` or the unmasked values",
         )
-    array = np.asarray(value)
+    try:
+        array = np.asarray(value)
+    except ValueError as error:  # ragged nesting: NumPy refuses an inhomogeneous shape
+        raise invalid(name, f"expected a rectangular array of real numbers ({error})") from None
     if array.dtype.kind in _REAL_KINDS:
         return array.astype(np.float64, copy=False)
     if array.dtype.kind == "O":
@@ -36,6 +41,8 @@ def as_float_array(name: str, value: object) -> np.ndarray:
             raise invalid(name, "got None among the values, expected real numbers")
         try:
             converted = array.astype(np.float64)
+        except OverflowError:
+            raise invalid(name, "got an integer beyond float64's range (about 1.8e308)") from None
         except (TypeError, ValueError):
             pass
         else:
@@ -69,3 +76,60 @@ def as_count(name: str, value: object, smallest: int) -> int:
     if value < smallest:
         raise invalid(name, f"got {value}, allowed: an integer >= {smallest}")
     return int(value)
+
+
+def as_real(
+    name: str,
+    value: object,
+    *,
+    low: Optional[float] = None,
+    high: Optional[float] = None,
+    low_open: bool = False,
+    unit: str = "",
+) -> float:
+    """One finite real number within ``[low, high]`` (``(low, high]`` with ``low_open``), or
+    ``StiffarmError`` naming ``name`` and the allowed range. Bools, strings, ``None`` and
+    arrays of more than one value are refused rather than read as numbers."""
+    from ._errors import invalid
+
+    allowed = "one finite number"
+    if low is not None:
+        allowed += f" {'>' if low_open else '>='} {low:g}"
+    if high is not None:
+        allowed += f"{' and' if low is not None else ''} <= {high:g}"
+    allowed += f" {unit}" if unit else ""
+    if isinstance(value, (bool, np.bool_, str, bytes)) or value is None:
+        raise invalid(name, f"got {value!r}, allowed: {allowed}")
+    array = as_float_array(name, value)
+    if array.ndim != 0 and array.size != 1:
+        raise invalid(name, f"expected one number, got shape {array.shape}; allowed: {allowed}")
+    number = float(array.reshape(()))
+    inside = np.isfinite(number)
+    if low is not None:
+        inside = inside and (number > low if low_open else number >= low)
+    if high is not None:
+        inside = inside and number <= high
+    if not inside:
+        raise invalid(name, f"got {number!r}, allowed: {allowed}")
+    return number
+
+
+def as_seed(name: str, value: object) -> Optional[int]:
+    """A random seed: ``None`` (fresh entropy) or an integer >= 0 (not a bool, not 1.5)."""
+    if value is None:
+        return None
+    return as_count(name, value, 0)
+
+
+def as_choice(name: str, value: object, allowed: Sequence[str]) -> str:
+    """One of the ``allowed`` strings, or ``InvalidOptionError`` naming ``name`` and them."""
+    if isinstance(value, str) and value in allowed:
+        return value
+    from ._core import InvalidOptionError
+
+    error = InvalidOptionError(
+        f"{name}: got {value!r}, allowed: {', '.join(repr(a) for a in allowed)}"
+    )
+    error.argument = name
+    error.batch_index = None
+    raise error
