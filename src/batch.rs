@@ -378,7 +378,8 @@ impl Output {
 pub trait Kernel: Sync {
     /// Working memory reused across the configurations of one chunk.
     type Scratch;
-    fn scratch(&self) -> Self::Scratch;
+    /// Working memory for one chunk, or [`Error::OutOfMemory`] (never an abort).
+    fn scratch(&self) -> Result<Self::Scratch>;
     /// The outputs, in the order of the slots `run` writes; declared once per kernel.
     fn outputs(&self) -> Vec<Output>;
     fn run(
@@ -535,6 +536,18 @@ impl<'a> Input<'a> {
 pub trait Zeroable: Copy {}
 impl Zeroable for f64 {}
 impl Zeroable for bool {}
+
+/// `len` copies of `value`, or [`Error::OutOfMemory`] (never an abort).
+pub(crate) fn try_filled<T: Clone>(len: usize, value: T) -> Result<Vec<T>> {
+    let mut buffer = Vec::new();
+    buffer
+        .try_reserve_exact(len)
+        .map_err(|_| Error::OutOfMemory {
+            bytes: len.saturating_mul(std::mem::size_of::<T>()),
+        })?;
+    buffer.resize(len, value);
+    Ok(buffer)
+}
 
 /// A buffer of `len` values not yet initialised, or [`Error::OutOfMemory`] (never an abort):
 /// no serial zero-filling pass here (a `calloc` zero-fills memory it reuses), the workers
@@ -743,13 +756,13 @@ pub fn run_batch_into<K: Kernel>(
         let mut sink_reals: Vec<Vec<f64>> = real_kinds
             .iter()
             .filter(|(_, kept)| !kept)
-            .map(|&(size, _)| vec![0.0; size])
-            .collect();
+            .map(|&(size, _)| try_filled(size, 0.0))
+            .collect::<Result<_>>()?;
         let mut sink_flags: Vec<Vec<bool>> = flag_kinds
             .iter()
             .filter(|(_, kept)| !kept)
-            .map(|&(size, _)| vec![false; size])
-            .collect();
+            .map(|&(size, _)| try_filled(size, false))
+            .collect::<Result<_>>()?;
         let wanted_reals = wanted_reals.into_iter().map(Rows::initialise).collect();
         let wanted_flags = wanted_flags.into_iter().map(Rows::initialise).collect();
         let mut real_slices = interleave(&real_kinds, wanted_reals, &mut sink_reals);
@@ -766,7 +779,7 @@ pub fn run_batch_into<K: Kernel>(
             places: &places,
             wanted: &keep,
         };
-        kernel.run_chunk(&mut kernel.scratch(), &chunk_inputs, &mut chunk_outputs)
+        kernel.run_chunk(&mut kernel.scratch()?, &chunk_inputs, &mut chunk_outputs)
     };
 
     let (threads, pool) = if n_chunks > 1 {
@@ -822,7 +835,9 @@ mod tests {
     struct Affine;
     impl Kernel for Affine {
         type Scratch = ();
-        fn scratch(&self) {}
+        fn scratch(&self) -> Result<()> {
+            Ok(())
+        }
         fn outputs(&self) -> Vec<Output> {
             vec![Output::real("double", &[2]), Output::real("sum", &[])]
         }

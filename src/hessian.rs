@@ -10,33 +10,40 @@
 //! (`F = (sum l0 - l_t) / C`, `C = sum 1/K_j`), the free bending `s* = -beta(d) A^-1 b`
 //! (Eq. 14, `beta = (l0 - d) / (2R)`), and on the limit `s = sigma(d) s*/|s*|`.
 
-use nalgebra::{DMatrix, Matrix2, Vector2, Vector3};
+use nalgebra::{DMatrix, DMatrixViewMut, Matrix2, Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
 use crate::gradients::inverse;
 use crate::jet::{FrameJets, Jet};
-use crate::lengths::{springs_in_series_derivatives, LengthModel};
+use crate::lengths::LengthModel;
 use crate::loaded::{LoadedProblem, Loads};
 use crate::ring::RingSums;
 use crate::segment::Workspace;
 use crate::tension::radius_slope;
 
-/// Working memory of [`ArmGeometry::position_hessian`], allocated once per batch chunk.
+/// Working memory of [`ArmGeometry::position_hessian`], allocated once per batch chunk and
+/// never larger than about a third of the call's output: the second derivatives of the
+/// coordinates are never stored (`d2P = dz^T d2P/dz2 dz + sum_a dP/dz_a d2z_a` is accumulated
+/// one component of `P` at a time, and Eq. 18's lengths depend on the stiffnesses only through
+/// the segments' `K_j`, so their second derivatives live in `(K_1..K_n, l_t)`).
 #[derive(Debug, Clone)]
 pub struct HessianScratch {
-    /// Eq. 18's `dd_i/dtheta` (`n x (N + 1)`) and each `d2d_i/dtheta2`.
-    lengths_first: DMatrix<f64>,
-    lengths_second: Vec<DMatrix<f64>>,
     /// `dz/dtheta`: `3 n x (N + 1)`, rows `(d_i, sx_i, sy_i)` segment by segment.
     by_theta: DMatrix<f64>,
-    /// `d2z_a/dtheta2` for every coordinate `a`, each `(N + 1) x (N + 1)`.
-    second_by_theta: Vec<DMatrix<f64>>,
+    /// Eq. 18's `dd_i/d(K_1..K_n, l_t)`: `n x (n + 1)`.
+    lengths_first: DMatrix<f64>,
+    /// One segment's `d2d_i/d(K, l_t)2`: `(n + 1) x (n + 1)`.
+    length_second: DMatrix<f64>,
+    /// For each component `r` of `P`, the part of its Hessian that lives in `(K, l_t)`.
+    reduced: [DMatrix<f64>; 3],
     /// `dP/dz`: `3 x 3n`.
     position_by_z: DMatrix<f64>,
     /// `d2P_r/dz2` for `r = x, y, z`, each `3n x 3n`.
     position_second_by_z: [DMatrix<f64>; 3],
+    /// `dz^T d2P_r/dz2`: `(N + 1) x 3n`.
+    product: DMatrix<f64>,
 }
 
 /// Where [`ArmGeometry::position_hessian`] writes, row-major; `N = n_segments * n_springs`,
@@ -62,17 +69,24 @@ struct LocalBending {
 }
 
 impl ArmGeometry {
-    /// Working memory for [`ArmGeometry::position_hessian`].
-    pub fn new_hessian_scratch(&self) -> HessianScratch {
-        let (z, theta) = (3 * self.n_segments(), self.n_stiffness() + 1);
-        HessianScratch {
-            lengths_first: DMatrix::zeros(self.n_segments(), theta),
-            lengths_second: vec![DMatrix::zeros(theta, theta); self.n_segments()],
-            by_theta: DMatrix::zeros(z, theta),
-            second_by_theta: vec![DMatrix::zeros(theta, theta); z],
-            position_by_z: DMatrix::zeros(3, z),
-            position_second_by_z: std::array::from_fn(|_| DMatrix::zeros(z, z)),
-        }
+    /// Working memory for [`ArmGeometry::position_hessian`], or [`Error::OutOfMemory`]
+    /// (never an abort) when the arm is too long for this machine.
+    pub fn new_hessian_scratch(&self) -> Result<HessianScratch> {
+        let (n, theta) = (self.n_segments(), self.n_stiffness() + 1);
+        let z = 3 * n;
+        Ok(HessianScratch {
+            by_theta: try_matrix(z, theta)?,
+            lengths_first: try_matrix(n, n + 1)?,
+            length_second: try_matrix(n + 1, n + 1)?,
+            reduced: [
+                try_matrix(n + 1, n + 1)?,
+                try_matrix(n + 1, n + 1)?,
+                try_matrix(n + 1, n + 1)?,
+            ],
+            position_by_z: try_matrix(3, z)?,
+            position_second_by_z: [try_matrix(z, z)?, try_matrix(z, z)?, try_matrix(z, z)?],
+            product: try_matrix(theta, z)?,
+        })
     }
 
     /// The end-effector position, its gradient and its Hessian in every stiffness and the
@@ -113,61 +127,55 @@ impl ArmGeometry {
             });
         }
         self.forward(stiffness, tendon_length, options, pose)?;
-        self.coordinate_derivatives(pose, options.workspace(), scratch);
         self.position_by_coordinates(pose, scratch)?;
-        self.write_hessian(scratch, out);
+        let bending: Vec<LocalBending> = (0..self.n_segments())
+            .map(|i| self.local_bending(pose, i, options.workspace()))
+            .collect();
+        self.coordinate_derivatives(pose, &bending, scratch);
+        self.write_hessian(&bending, scratch, out);
         Ok(())
     }
 
-    /// `dz/dtheta` and `d2z/dtheta2` of every segment's `(d, s)`.
+    /// `dz/dtheta` of every segment's `(d, s)`, and the parts of `sum_a dP_r/dz_a d2z_a` that
+    /// live in `(K, l_t)`: Eq. 18's `d2d_i` (in the length and, through `ds/dd`, the bending)
+    /// and the bending's own curvature in the length, `d2s/dd2 dd dd^T`.
     fn coordinate_derivatives(
         &self,
         pose: &ArmPose,
-        workspace: Workspace,
+        bending: &[LocalBending],
         scratch: &mut HessianScratch,
     ) {
         let (n, m) = (self.n_segments(), self.n_springs());
-        let tendon = n * m;
-        series_length_derivatives(
-            pose,
-            m,
-            &mut scratch.lengths_first,
-            &mut scratch.lengths_second,
-        );
-        for i in 0..n {
-            let bending = self.local_bending(pose, i, workspace);
+        series_length_first(pose, &mut scratch.lengths_first);
+        for reduced in scratch.reduced.iter_mut() {
+            reduced.fill(0.0);
+        }
+        for (i, bending) in bending.iter().enumerate() {
             let ring = i * m..(i + 1) * m;
             let length = scratch.lengths_first.row(i).transpose();
-            let length_row = length.as_slice();
-            // d: Eq. 18.
-            scratch.by_theta.row_mut(3 * i).copy_from_slice(length_row);
-            scratch.second_by_theta[3 * i].copy_from(&scratch.lengths_second[i]);
+            // d_i depends on the stiffnesses through K_j (Eq. 17): one value per ring.
+            let expanded = |column: usize| length[(column / m).min(n)];
+            for column in 0..=n * m {
+                scratch.by_theta[(3 * i, column)] = expanded(column);
+            }
+            series_length_second(pose, i, &mut scratch.length_second);
+            for r in 0..3 {
+                let along = |c: usize| scratch.position_by_z[(r, 3 * i + 1 + c)];
+                let by_lengths_second = scratch.position_by_z[(r, 3 * i)]
+                    + (0..2).map(|c| along(c) * bending.gradient[c][m]).sum::<f64>();
+                let by_length_curvature: f64 =
+                    (0..2).map(|c| along(c) * bending.hessian[c][(m, m)]).sum();
+                let reduced = &mut scratch.reduced[r];
+                *reduced += &scratch.length_second * by_lengths_second;
+                reduced.ger(by_length_curvature, &length, &length, 1.0);
+            }
             for c in 0..2 {
-                let (gradient, hessian) = (&bending.gradient[c], &bending.hessian[c]);
-                let by_length = gradient[m];
-                let mut row = length_row.iter().map(|v| by_length * v).collect::<Vec<_>>();
-                for (v, column) in ring.clone().enumerate() {
-                    row[column] += gradient[v];
+                let by_length = bending.gradient[c][m];
+                for column in 0..=n * m {
+                    scratch.by_theta[(3 * i + 1 + c, column)] = by_length * expanded(column);
                 }
-                scratch
-                    .by_theta
-                    .row_mut(3 * i + 1 + c)
-                    .copy_from_slice(&row);
-                // s(k_i, d(theta)): the own ring's block, its cross terms with the length,
-                // the length's own curvature and the length's second derivative.
-                let second = &mut scratch.second_by_theta[3 * i + 1 + c];
-                second.copy_from(&scratch.lengths_second[i]);
-                *second *= by_length;
-                second.ger(hessian[(m, m)], &length, &length, 1.0);
-                for (v, a) in ring.clone().enumerate() {
-                    for (w, b) in ring.clone().enumerate() {
-                        second[(a, b)] += hessian[(v, w)];
-                    }
-                    for b in 0..=tendon {
-                        let cross = hessian[(v, m)] * length_row[b];
-                        second[(a, b)] += cross;
-                        second[(b, a)] += cross;
-                    }
+                for (v, column) in ring.clone().enumerate() {
+                    scratch.by_theta[(3 * i + 1 + c, column)] += bending.gradient[c][v];
                 }
             }
         }
@@ -302,27 +310,131 @@ impl ArmGeometry {
         Ok(())
     }
 
-    /// `dP/dtheta = dP/dz dz` and `d2P = dz^T d2P/dz2 dz + sum_a dP/dz_a d2z_a`, into `out`.
-    fn write_hessian(&self, scratch: &HessianScratch, out: HessianOut<'_>) {
-        let n = self.n_stiffness();
-        let gradient = &scratch.position_by_z * &scratch.by_theta;
+    /// `dP/dtheta = dP/dz dz` and `d2P = dz^T d2P/dz2 dz + sum_a dP/dz_a d2z_a`, into `out`,
+    /// one component of `P` at a time, accumulated in place.
+    fn write_hessian(
+        &self,
+        bending: &[LocalBending],
+        scratch: &mut HessianScratch,
+        mut out: HessianOut<'_>,
+    ) {
+        let (n, m) = (self.n_segments(), self.n_springs());
+        let total = self.n_stiffness();
+        let HessianScratch {
+            by_theta,
+            lengths_first,
+            reduced,
+            position_by_z,
+            position_second_by_z,
+            product,
+            ..
+        } = scratch;
+        let gradient = &*position_by_z * &*by_theta;
         for r in 0..3 {
-            let mut hessian =
-                scratch.by_theta.transpose() * &scratch.position_second_by_z[r] * &scratch.by_theta;
-            for (a, second) in scratch.second_by_theta.iter().enumerate() {
-                hessian += second * scratch.position_by_z[(r, a)];
+            for column in 0..total {
+                out.by_stiffness[r * total + column] = gradient[(r, column)];
             }
-            for c in 0..n {
-                out.by_stiffness[r * n + c] = gradient[(r, c)];
-                out.by_stiffness_tendon[r * n + c] = hessian[(c, n)];
-                for c2 in 0..n {
-                    // Symmetric to the bit: the products above are only to rounding.
-                    out.by_stiffness_stiffness[(r * n + c) * n + c2] =
-                        0.5 * (hessian[(c, c2)] + hessian[(c2, c)]);
+            out.by_tendon[r] = gradient[(r, total)];
+            product.gemm_tr(1.0, by_theta, &position_second_by_z[r], 0.0);
+            let mut hessian = out.component(r);
+            hessian.set_product(product, by_theta);
+            // Eq. 18's part, expanded from (K, l_t) to every spring.
+            let expanded = |column: usize| (column / m).min(n);
+            for b in 0..=total {
+                for a in 0..=total {
+                    hessian.add(a, b, reduced[r][(expanded(a), expanded(b))]);
                 }
             }
-            out.by_tendon[r] = gradient[(r, n)];
-            out.by_tendon_tendon[r] = hessian[(n, n)];
+            // Each bending's own ring, and its cross terms with the length.
+            for (i, bending) in bending.iter().enumerate() {
+                for c in 0..2 {
+                    let along = position_by_z[(r, 3 * i + 1 + c)];
+                    let local = &bending.hessian[c];
+                    for v in 0..m {
+                        let a = i * m + v;
+                        for w in 0..m {
+                            hessian.add(a, i * m + w, along * local[(v, w)]);
+                        }
+                        let by_length = along * local[(v, m)];
+                        for b in 0..=total {
+                            let cross = by_length * lengths_first[(i, expanded(b))];
+                            hessian.add(a, b, cross);
+                            hessian.add(b, a, cross);
+                        }
+                    }
+                }
+            }
+            hessian.symmetrise();
+        }
+    }
+}
+
+impl HessianOut<'_> {
+    /// Component `r`'s Hessian in `theta = (k, l_t)`, written straight into its slots.
+    pub(crate) fn component(&mut self, r: usize) -> HessianComponent<'_> {
+        let n = self.by_stiffness_tendon.len() / 3;
+        HessianComponent {
+            stiffness: DMatrixViewMut::from_slice(
+                &mut self.by_stiffness_stiffness[r * n * n..(r + 1) * n * n],
+                n,
+                n,
+            ),
+            tendon: &mut self.by_stiffness_tendon[r * n..(r + 1) * n],
+            tendon_tendon: &mut self.by_tendon_tendon[r],
+        }
+    }
+}
+
+/// One component's `(N + 1) x (N + 1)` Hessian (the tendon last) accumulated in its output
+/// slots: `(k, k')` in place (the row-major slots read as a column-major view, the transpose,
+/// which [`HessianComponent::symmetrise`] makes irrelevant), `(k, l_t)` in its own slots,
+/// `(l_t, k)` dropped (its symmetric twin is the one kept).
+pub(crate) struct HessianComponent<'a> {
+    stiffness: DMatrixViewMut<'a, f64>,
+    tendon: &'a mut [f64],
+    tendon_tendon: &'a mut f64,
+}
+
+impl HessianComponent<'_> {
+    pub(crate) fn add(&mut self, a: usize, b: usize, value: f64) {
+        let n = self.tendon.len();
+        match (a < n, b < n) {
+            (true, true) => self.stiffness[(a, b)] += value,
+            (true, false) => self.tendon[a] += value,
+            (false, true) => {}
+            (false, false) => *self.tendon_tendon += value,
+        }
+    }
+
+    /// Set to `left right`, `left` `(N + 1) x p`, `right` `p x (N + 1)`.
+    pub(crate) fn set_product(&mut self, left: &DMatrix<f64>, right: &DMatrix<f64>) {
+        let n = self.tendon.len();
+        let (left_k, right_k) = (left.rows(0, n), right.columns(0, n));
+        self.stiffness.gemm(1.0, &left_k, &right_k, 0.0);
+        let by_tendon = left_k * right.column(n);
+        self.tendon.copy_from_slice(by_tendon.as_slice());
+        *self.tendon_tendon = left.row(n).dot(&right.column(n).transpose());
+    }
+
+    /// Set to `left^T right`, `left` `p x (N + 1)`, `right` `p x (N + 1)`.
+    pub(crate) fn set_transposed_product(&mut self, left: &DMatrix<f64>, right: &DMatrix<f64>) {
+        let n = self.tendon.len();
+        let (left_k, right_k) = (left.columns(0, n), right.columns(0, n));
+        self.stiffness.gemm_tr(1.0, &left_k, &right_k, 0.0);
+        let by_tendon = left_k.tr_mul(&right.column(n));
+        self.tendon.copy_from_slice(by_tendon.as_slice());
+        *self.tendon_tendon = left.column(n).dot(&right.column(n));
+    }
+
+    /// `(k, k')` made exactly symmetric: the accumulations are only to rounding.
+    pub(crate) fn symmetrise(&mut self) {
+        let n = self.tendon.len();
+        for a in 0..n {
+            for b in a + 1..n {
+                let mean = 0.5 * (self.stiffness[(a, b)] + self.stiffness[(b, a)]);
+                self.stiffness[(a, b)] = mean;
+                self.stiffness[(b, a)] = mean;
+            }
         }
     }
 }
@@ -367,33 +479,39 @@ fn project(
     (first, second)
 }
 
-/// Eq. 18's lengths `d_i = l0_i - F / K_i` differentiated once and twice in every stiffness
-/// and the tendon (`theta`, the tendon last), into `first` (`n x (N + 1)`) and `second` (one
-/// `(N + 1) x (N + 1)` per segment). `F = (sum l0 - l_t) / C`, `C = sum 1/K_j`, `K_j = sum_v k_jv` (Eq. 17), so with
-/// `F_j = dF/dK_j = F / (C K_j^2)` and `F_jl = 2F / (C^2 K_j^2 K_l^2) - 2 delta_jl F / (C K_j^3)`:
-/// `dd_i/dK_j = delta_ij F / K_i^2 - F_j / K_i`,
-/// `d2d_i/dK_j dK_l = delta_ij (F_l / K_i^2 - 2 delta_il F / K_i^3) - F_jl / K_i + delta_il F_j / K_i^2`,
-/// `dd_i/dl_t = 1/(C K_i)`, `d2d_i/dl_t dK_j = 1/(K_i C^2 K_j^2) - delta_ij/(C K_i^2)`,
-/// `d2d_i/dl_t2 = 0`. A slack tendon (`F <= 0`) leaves every length at rest: all zero.
-fn series_length_derivatives(
-    pose: &ArmPose,
-    m: usize,
-    first: &mut DMatrix<f64>,
-    second: &mut [DMatrix<f64>],
-) {
-    let n = second.len();
+/// Eq. 18's lengths `d_i = l0_i - F / K_i` differentiated in the segments' axial stiffnesses
+/// `K_j = sum_v k_jv` (Eq. 17; every spring of ring `j` has the same derivative) and the tendon,
+/// into `first` (`n x (n + 1)`, the tendon last): `dd_i/dK_j = delta_ij F / K_i^2 - F_j / K_i`
+/// with `F_j = dF/dK_j = F / (C K_j^2)`, `F = (sum l0 - l_t) / C`, `C = sum 1/K_j`, and
+/// `dd_i/dl_t = 1/(C K_i)`. A slack tendon (`F <= 0`) leaves every length at rest: all zero.
+fn series_length_first(pose: &ArmPose, first: &mut DMatrix<f64>) {
+    let n = first.nrows();
+    let (force, axial) = (pose.series_force, pose.axial_stiffness());
     first.fill(0.0);
-    for matrix in second.iter_mut() {
-        matrix.fill(0.0);
-    }
-    let force = pose.series_force;
     if force <= 0.0 {
         return;
     }
-    let axial = pose.axial_stiffness();
-    // The first derivatives as the Jacobian takes them.
-    let (mut by_axial, mut by_tendon) = (vec![0.0; n * n], vec![0.0; n]);
-    springs_in_series_derivatives(axial, force, &mut by_axial, &mut by_tendon);
+    let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
+    for (i, &ki) in axial.iter().enumerate() {
+        for (j, &kj) in axial.iter().enumerate() {
+            let direct = if i == j { force / (ki * ki) } else { 0.0 };
+            first[(i, j)] = direct - force / (compliance * ki * kj * kj);
+        }
+        first[(i, n)] = 1.0 / (compliance * ki);
+    }
+}
+
+/// Segment `i`'s Eq. 18 length differentiated twice in `(K_1..K_n, l_t)`, into `second`: with
+/// `F_jl = 2F / (C^2 K_j^2 K_l^2) - 2 delta_jl F / (C K_j^3)`,
+/// `d2d_i/dK_j dK_l = delta_ij (F_l / K_i^2 - 2 delta_il F / K_i^3) - F_jl / K_i + delta_il F_j / K_i^2`,
+/// `d2d_i/dl_t dK_j = 1/(K_i C^2 K_j^2) - delta_ij/(C K_i^2)`, `d2d_i/dl_t2 = 0`.
+fn series_length_second(pose: &ArmPose, i: usize, second: &mut DMatrix<f64>) {
+    let n = second.nrows() - 1;
+    let (force, axial) = (pose.series_force, pose.axial_stiffness());
+    second.fill(0.0);
+    if force <= 0.0 {
+        return;
+    }
     let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
     let delta = |a: usize, b: usize| f64::from(u8::from(a == b));
     let force_by = |j: usize| force / (compliance * axial[j] * axial[j]);
@@ -401,33 +519,32 @@ fn series_length_derivatives(
         2.0 * force / (compliance * compliance * axial[j] * axial[j] * axial[l] * axial[l])
             - 2.0 * delta(j, l) * force / (compliance * axial[j].powi(3))
     };
-    let tendon = n * m;
-    for i in 0..n {
-        let ki = axial[i];
-        let tendon_by_axial: Vec<f64> = (0..n)
-            .map(|j| {
-                1.0 / (ki * compliance * compliance * axial[j] * axial[j])
-                    - delta(i, j) / (compliance * ki * ki)
-            })
-            .collect();
-        for j in 0..n {
-            for v in 0..m {
-                first[(i, j * m + v)] = by_axial[i * n + j];
-                second[i][(j * m + v, tendon)] = tendon_by_axial[j];
-                second[i][(tendon, j * m + v)] = tendon_by_axial[j];
-                for l in 0..n {
-                    let value = delta(i, j)
-                        * (force_by(l) / (ki * ki) - 2.0 * delta(i, l) * force / ki.powi(3))
-                        - force_by_by(j, l) / ki
-                        + delta(i, l) * force_by(j) / (ki * ki);
-                    for w in 0..m {
-                        second[i][(j * m + v, l * m + w)] = value;
-                    }
-                }
-            }
+    let ki = axial[i];
+    for j in 0..n {
+        let tendon_by_axial = 1.0 / (ki * compliance * compliance * axial[j] * axial[j])
+            - delta(i, j) / (compliance * ki * ki);
+        second[(j, n)] = tendon_by_axial;
+        second[(n, j)] = tendon_by_axial;
+        for l in 0..n {
+            second[(j, l)] = delta(i, j)
+                * (force_by(l) / (ki * ki) - 2.0 * delta(i, l) * force / ki.powi(3))
+                - force_by_by(j, l) / ki
+                + delta(i, l) * force_by(j) / (ki * ki);
         }
-        first[(i, tendon)] = by_tendon[i];
     }
+}
+
+/// A zeroed `rows x cols` matrix, or [`Error::OutOfMemory`] instead of an abort.
+pub(crate) fn try_matrix(rows: usize, cols: usize) -> Result<DMatrix<f64>> {
+    let len = rows.saturating_mul(cols);
+    let mut values = Vec::new();
+    values
+        .try_reserve_exact(len)
+        .map_err(|_| Error::OutOfMemory {
+            bytes: len.saturating_mul(std::mem::size_of::<f64>()),
+        })?;
+    values.resize(len, 0.0);
+    Ok(DMatrix::from_vec(rows, cols, values))
 }
 
 #[cfg(test)]
@@ -492,7 +609,7 @@ mod tests {
                 let (arm, k, tendon) = random_arm(&mut rng, trial);
                 let total = k.len() + 1;
                 let mut pose = arm.new_pose();
-                let mut scratch = arm.new_hessian_scratch();
+                let mut scratch = arm.new_hessian_scratch().unwrap();
                 let (mut pk, mut pl) = (vec![0.0; 3 * (total - 1)], [0.0; 3]);
                 let (mut hkk, mut hkl, mut hll) = (
                     vec![0.0; 3 * (total - 1) * (total - 1)],
@@ -605,7 +722,7 @@ mod tests {
             35.0,
             ForwardOptions::default(),
             &mut arm.new_pose(),
-            &mut arm.new_hessian_scratch(),
+            &mut arm.new_hessian_scratch().unwrap(),
             HessianOut {
                 by_stiffness: &mut pk,
                 by_tendon: &mut pl,

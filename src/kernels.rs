@@ -51,36 +51,38 @@ pub(crate) trait Declared {
 
 /// Working memory sized for an arm.
 pub(crate) trait ForArm {
-    fn for_arm(arm: &ArmGeometry) -> Self;
+    fn for_arm(arm: &ArmGeometry) -> Result<Self>
+    where
+        Self: Sized;
 }
 
 impl ForArm for ArmPose {
-    fn for_arm(arm: &ArmGeometry) -> Self {
-        arm.new_pose()
+    fn for_arm(arm: &ArmGeometry) -> Result<Self> {
+        Ok(arm.new_pose())
     }
 }
 
 impl ForArm for (ArmPose, Vec<Vector2<f64>>) {
-    fn for_arm(arm: &ArmGeometry) -> Self {
-        (arm.new_pose(), vec![Vector2::zeros(); arm.n_springs()])
+    fn for_arm(arm: &ArmGeometry) -> Result<Self> {
+        Ok((arm.new_pose(), vec![Vector2::zeros(); arm.n_springs()]))
     }
 }
 
 impl ForArm for (ArmPose, PositionJacobian) {
-    fn for_arm(arm: &ArmGeometry) -> Self {
-        (arm.new_pose(), arm.new_position_jacobian())
+    fn for_arm(arm: &ArmGeometry) -> Result<Self> {
+        Ok((arm.new_pose(), arm.new_position_jacobian()))
     }
 }
 
 impl ForArm for (ArmPose, HessianScratch) {
-    fn for_arm(arm: &ArmGeometry) -> Self {
-        (arm.new_pose(), arm.new_hessian_scratch())
+    fn for_arm(arm: &ArmGeometry) -> Result<Self> {
+        Ok((arm.new_pose(), arm.new_hessian_scratch()?))
     }
 }
 
 impl ForArm for (ArmPose, JacobianScratch) {
-    fn for_arm(arm: &ArmGeometry) -> Self {
-        (arm.new_pose(), arm.new_jacobian_scratch())
+    fn for_arm(arm: &ArmGeometry) -> Result<Self> {
+        Ok((arm.new_pose(), arm.new_jacobian_scratch()))
     }
 }
 
@@ -170,7 +172,7 @@ pub(crate) struct ArmKernel<'a, Q> {
 impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
     type Scratch = Q::Scratch;
 
-    fn scratch(&self) -> Q::Scratch {
+    fn scratch(&self) -> Result<Q::Scratch> {
         Q::Scratch::for_arm(self.arm)
     }
 
@@ -971,7 +973,9 @@ pub(crate) struct Pointwise<F> {
 impl<F: Fn(&InputRow<'_>) -> Result<f64> + Sync> Kernel for Pointwise<F> {
     type Scratch = ();
 
-    fn scratch(&self) {}
+    fn scratch(&self) -> Result<()> {
+        Ok(())
+    }
 
     fn outputs(&self) -> Vec<Output> {
         vec![Output::real(self.name, &[])]
@@ -1084,7 +1088,7 @@ mod tests {
 
     impl<K: Kernel> Kernel for OneByOne<'_, K> {
         type Scratch = K::Scratch;
-        fn scratch(&self) -> K::Scratch {
+        fn scratch(&self) -> Result<K::Scratch> {
             self.0.scratch()
         }
         fn outputs(&self) -> Vec<Output> {

@@ -5,8 +5,19 @@ from __future__ import annotations
 
 import html
 import warnings
-from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
+from dataclasses import dataclass, replace
+from typing import (
+    Any,
+    Callable,
+    Dict,
+    List,
+    Mapping,
+    NamedTuple,
+    Optional,
+    Sequence,
+    Tuple,
+    Union,
+)
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -14,18 +25,28 @@ from numpy.typing import ArrayLike
 from . import _display, _progress
 from . import _rotations as rot
 from ._arm import Arm
-from ._arrays import as_float_array, require
+from ._arrays import as_count, as_float_array, as_real, as_seed, require
 from ._bounds import reference_ring, spring_bounds
 from ._errors import StiffarmError, invalid
-from ._measurements import Measurements
+from ._measurements import Measurements, _unchecked
 from ._model import KINDS, PARAMETERS, PENALTY, Block, Model, measured_kinds
-from ._uncertainty import PULL, Combination, Uncertainty, analyse
+from ._uncertainty import PULL, Combination, Uncertainty, analyse, fold
 
 #: The robust losses of ``scipy.optimize.least_squares``.
 _LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
 #: The sigmas a fit starts from when none are given: position mm, orientation rad, force N.
 DEFAULT_SIGMA = {"position": 1.0, "orientation": float(np.deg2rad(1.0)), "force": 0.1}
 _SIGMA_UNITS = {"position": "mm", "orientation": "rad", "force": "N"}
+#: The sigmas a fit takes, in each kind's unit (mm, rad, N). Below 1e-9 (a picometre, a
+#: nanoradian, a nanonewton) no instrument measures, and 1e9 (1000 km, turns beyond any
+#: angle, a megatonne's weight) is no measurement. Within the range every number the fit
+#: forms stays far inside float64: whitened residuals (up to the no-pose penalty of 1e6
+#: units) below 1e15 and their squares below 1e30, the whitened Jacobian's singular values
+#: and their squared inverses (the covariance) finite. Outside it they overflow or underflow
+#: (``sigma=1e300`` gave NaN standard errors beside ``success=True``, ``1e-300`` a raw SVD
+#: error). An estimated sigma is held at the range's floor (noise-free data; a warning says
+#: so).
+SIGMA_RANGE = (1e-9, 1e9)
 #: Several starts: each runs to this relative cost tolerance (or this many evaluations), and
 #: the best ``_FINISHED`` go on to convergence.
 _SCREEN = 1e-4
@@ -278,16 +299,20 @@ def _sigma(
         raise invalid("sigma", f"expected a dict such as {{'position': 0.5}}, got {sigma!r}")
     unknown = set(sigma) - set(KINDS)
     if unknown:
-        raise invalid("sigma", f"unknown kinds {sorted(unknown)}; allowed {list(KINDS)}")
+        raise invalid("sigma", f"unknown kinds {sorted(unknown, key=str)}; allowed {list(KINDS)}")
     out = dict(DEFAULT_SIGMA)
+    low, high = SIGMA_RANGE
     for kind, value in sigma.items():
-        given = as_float_array("sigma", value)
-        number = float(given) if given.ndim == 0 else np.nan
-        if not (np.isfinite(number) and number > 0):
+        unit = _SIGMA_UNITS[kind]
+        try:
+            out[kind] = as_real("sigma", value, low=low, high=high, unit=unit)
+        except StiffarmError as error:
+            reason = str(error).split(": ", 1)[-1]
             raise invalid(
-                "sigma", f"{kind}: got {value!r}, allowed finite and > 0 ({_SIGMA_UNITS[kind]})"
-            )
-        out[kind] = number
+                "sigma",
+                f"{kind}: {reason} (the noise per coordinate; beyond this range the fit's "
+                "whitened residuals or its covariance leave float64's range)",
+            ) from None
     missing = [kind for kind in measured if kind not in sigma]
     if missing:
         raise invalid(
@@ -324,17 +349,18 @@ def _initial(initial: Any) -> Dict[str, Any]:
     return {"stiffness": initial}
 
 
-def _registration(value: Any) -> Tuple[np.ndarray, np.ndarray]:
-    matrix = as_float_array("initial", value)
+def _registration(value: Any, argument: str = "initial") -> Tuple[np.ndarray, np.ndarray]:
+    """A 4x4 rigid transform (mm) as ``(quaternion, translation)``; errors blame
+    ``argument`` (``initial``, or ``registration`` in :func:`expected_uncertainty`)."""
+    label = "" if argument == "registration" else "registration: "
+    matrix = as_float_array(argument, value)
     if matrix.shape != (4, 4):
-        raise invalid(
-            "initial", f"registration: expected a 4x4 transform, got shape {matrix.shape}"
-        )
+        raise invalid(argument, f"{label}expected a 4x4 transform, got shape {matrix.shape}")
     rotation = matrix[:3, :3]
     if not np.all(np.isfinite(matrix)):
-        raise invalid("initial", "registration: expected finite values")
+        raise invalid(argument, f"{label}expected finite values")
     if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
-        raise invalid("initial", "registration: its upper-left 3x3 is not a rotation")
+        raise invalid(argument, f"{label}its upper-left 3x3 is not a rotation")
     return rot.from_matrix(rotation), matrix[:3, 3].copy()
 
 
@@ -363,15 +389,18 @@ def _law_coefficients(arm: Arm, initial: Dict[str, Any], free: Tuple[str, ...]) 
     return np.zeros(0)
 
 
-def _start(name: str, value: Any, shape: Tuple[int, ...]) -> np.ndarray:
-    """An ``initial`` value of parameter ``name``: finite, broadcast to ``shape``."""
-    array = as_float_array("initial", value)
+def _start(name: str, value: Any, shape: Tuple[int, ...], argument: str = "initial") -> np.ndarray:
+    """A start value of parameter ``name``: finite, broadcast to ``shape``; errors blame
+    ``argument`` (``initial``, or the parameter's own argument in
+    :func:`expected_uncertainty`)."""
+    label = "" if argument == name else f"{name}: "
+    array = as_float_array(argument, value)
     try:
         full = np.broadcast_to(array, shape).astype(float)
     except ValueError:
-        raise invalid("initial", f"{name}: expected shape {shape}, got {array.shape}") from None
+        raise invalid(argument, f"{label}expected shape {shape}, got {array.shape}") from None
     if not np.all(np.isfinite(full)):
-        raise invalid("initial", f"{name}: expected finite values, got {value!r}")
+        raise invalid(argument, f"{label}expected finite values, got {value!r}")
     return full.copy()
 
 
@@ -683,16 +712,150 @@ def _one_blas_thread() -> Any:
     return threadpool_limits(1, user_api="blas")
 
 
+# -- evaluation --------------------------------------------------------------------------
+#: Samples per setting evaluated at a time where a Jacobian is assembled or factored: the
+#: model's per-sample derivatives (several times the Jacobian's size) exist for one piece
+#: at a time, never for all samples.
+_PIECE = 2048
+
+
+def _no_pose(model: Model) -> np.ndarray:
+    """The whitened residuals of trial parameters without a pose at some sample: ``PENALTY``
+    in each kind's own unit (1e6 mm, rad or N, beyond any real residual) over its sigma.
+    It exceeds every real whitened residual whatever the sigmas; a penalty of 1e6 after
+    whitening fell below real residuals for sigmas under 1e-4 (the trust region then took
+    a step without a pose for an improvement)."""
+    return np.concatenate(
+        [
+            np.full(rows.stop - rows.start, PENALTY / model.sigma[kind])
+            for _, kind, rows in model.rows()
+        ]
+    )
+
+
+def _evaluate(model: Model, theta: np.ndarray) -> Tuple[np.ndarray, Optional[StiffarmError]]:
+    """The whitened residuals at ``theta`` and ``None``; where the model has no pose at some
+    sample, :func:`_no_pose`'s and the error that says why (the test is whether the model
+    raised, not how large the residuals are: a small sigma makes real residuals large)."""
+    before, model.last_error = model.last_error, None
+    residual = model.residuals(theta)
+    failure = model.last_error
+    if failure is None:
+        model.last_error = before
+        return residual, None
+    return _no_pose(model), failure
+
+
+def _pieces(model: Model) -> List[Tuple[List[Measurements], Optional[np.ndarray]]]:
+    """The model's samples in pieces of at most ``_PIECE`` per setting: each piece's
+    settings (views) and the rows of the whole residual vector its rows go to (-1: a setting
+    with no samples left stands in with its first one, whose rows are dropped). One piece,
+    with ``None`` for its rows (all of them, in order), where every setting fits in one."""
+    longest = max(len(data) for data in model.settings)
+    if longest <= _PIECE:
+        return [(model.settings, None)]
+    starts = {(s, kind): rows.start for s, kind, rows in model.rows()}
+    pieces: List[Tuple[List[Measurements], Optional[np.ndarray]]] = []
+    for begin in range(0, longest, _PIECE):
+        settings, where = [], []
+        for s, data in enumerate(model.settings):
+            end = min(begin + _PIECE, len(data))
+            present = end > begin
+            first, last = (begin, end) if present else (0, 1)
+            settings.append(data._take(first, last))
+            for kind in model.kinds[s]:
+                width = 1 if kind == "force" else 3
+                rows = starts[s, kind] + np.arange(first * width, last * width)
+                where.append(rows if present else np.full(rows.size, -1))
+        pieces.append((settings, np.concatenate(where)))
+    return pieces
+
+
+def _each_piece(
+    model: Model,
+    theta: np.ndarray,
+    take: Callable[[Optional[np.ndarray], np.ndarray, np.ndarray], None],
+    prepare: Optional[Callable[[List[Measurements]], List[Measurements]]] = None,
+) -> Optional[StiffarmError]:
+    """``take(rows, residual, jacobian)`` for each of :func:`_pieces` linearised at
+    ``theta`` (its settings first passed through ``prepare``); the error where the model has
+    no pose at a sample of a piece (the pieces after it are not evaluated), else None."""
+    saved = model.settings
+    try:
+        for settings, where in _pieces(model):
+            model.settings = settings if prepare is None else prepare(settings)
+            before, model.last_error = model.last_error, None
+            residual, jacobian = model.linearise(theta)
+            if model.last_error is not None:
+                return model.last_error
+            model.last_error = before
+            take(where, residual, jacobian)
+    finally:
+        model.settings = saved
+    return None
+
+
+def _linearise(
+    model: Model, theta: np.ndarray, extra: int = 0
+) -> Tuple[np.ndarray, np.ndarray, Optional[StiffarmError]]:
+    """The whitened residuals and Jacobian at ``theta`` (with ``extra`` zero rows below for
+    the caller's), assembled piece by piece, and None; where the model has no pose at a
+    sample, :func:`_no_pose`'s residuals, a zero Jacobian and the error."""
+    size = model.size()
+    residual = np.empty(size)
+    jacobian = np.zeros((size + extra, theta.size))
+
+    def take(where: Optional[np.ndarray], r: np.ndarray, j: np.ndarray) -> None:
+        if where is None:
+            residual[:], jacobian[:size] = r, j
+        else:
+            keep = where >= 0
+            residual[where[keep]], jacobian[where[keep]] = r[keep], j[keep]
+
+    failure = _each_piece(model, theta, take)
+    if failure is not None:
+        jacobian[:] = 0.0
+        return _no_pose(model), jacobian, failure
+    return residual, jacobian, None
+
+
+def _factor(
+    model: Model,
+    theta: np.ndarray,
+    prepare: Optional[Callable[[List[Measurements]], List[Measurements]]] = None,
+    residuals: bool = True,
+) -> Tuple[Optional[np.ndarray], np.ndarray, Optional[StiffarmError]]:
+    """The whitened residuals at ``theta`` (None without ``residuals``) and the triangular
+    factor of the whitened Jacobian (``m x m``: what :func:`analyse` needs), folded piece by
+    piece, so that neither the model's derivatives nor the Jacobian exist for all samples at
+    once; the error where the model has no pose at a sample, else None."""
+    residual = np.empty(model.size()) if residuals else None
+    factor = np.zeros((0, theta.size))
+
+    def take(where: Optional[np.ndarray], r: np.ndarray, j: np.ndarray) -> None:
+        nonlocal factor
+        keep = slice(None) if where is None else where >= 0
+        if residual is not None:
+            residual[slice(None) if where is None else where[keep]] = r[keep]
+        factor = fold(factor, j[keep])
+
+    failure = _each_piece(model, theta, take, prepare)
+    return residual, factor, failure
+
+
 def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict) -> Any:
     least_squares = require("scipy.optimize", "fit", "calibrate").least_squares  # type: ignore[attr-defined]
     scale = model.vector("scale")
     pull = PULL / scale
 
     def fun(theta: np.ndarray) -> np.ndarray:
-        return np.concatenate([model.residuals(theta), pull * (theta - reference)])
+        return np.concatenate([_evaluate(model, theta)[0], pull * (theta - reference)])
 
     def jac(theta: np.ndarray) -> np.ndarray:
-        return np.vstack([model.linearise(theta)[1], np.diag(pull)])
+        # Filled in place, the pull's rows last: no second copy of the Jacobian.
+        out = _linearise(model, theta, extra=theta.size)[1]
+        out[-theta.size :] = np.diag(pull)
+        return out
 
     lower, upper = model.vector("lower"), model.vector("upper")
     with _one_blas_thread():
@@ -866,6 +1029,8 @@ def calibrate(
         or not 1 <= n_starts <= 10_000
     ):
         raise invalid("n_starts", f"expected an integer from 1 to 10000, got {n_starts!r}")
+    seed = as_seed("seed", seed)
+    max_nfev = None if max_nfev is None else as_count("max_nfev", max_nfev, 1)
     _check_arm(arm)
     low, high = spring_bounds(arm, k_min, k_max)
     stiffness = _stiffness_start(arm, start_values.get("stiffness"), len(settings), low, high)
@@ -882,18 +1047,12 @@ def calibrate(
         high,
         stiffness,
     )
-    if max_nfev is not None and (
-        isinstance(max_nfev, bool) or not isinstance(max_nfev, (int, np.integer)) or max_nfev < 1
-    ):
-        raise invalid("max_nfev", f"expected an integer >= 1 or None, got {max_nfev!r}")
     if model.theta().size == 0:
         raise invalid(
             "k_max",
             "equals k_min for every spring and nothing else is free: there is nothing to fit",
         )
     options = dict(loss=loss, f_scale=3.0, max_nfev=max_nfev)
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
-        raise invalid("seed", f"expected an integer or None, got {seed!r}")
     rng = np.random.default_rng(seed)
     guess = "registration" in free_names and "registration" not in start_values
     if guess:
@@ -903,36 +1062,77 @@ def calibrate(
     steps = int(n_starts) + min(_FINISHED, int(n_starts)) + (_REFITS if estimate else 0)
     steps += int(_screening(model) != (model.lengths, model.workspace))
     bar = _progress.Bar(show, steps, "calibrate", "fit")
+    noise_free: Dict[str, float] = {}
     with bar:
         best, best_state = _search(model, int(n_starts), rng, guess, options, low, high, bar)
         model.registration0, model.marker0 = best_state
         model.set(best.x)
         for _ in range(_REFITS if estimate else 0):
             theta = model.theta()
-            residual, jac = model.linearise(theta)
-            rank = analyse(model, theta, jac).rank
-            dof = max(residual.size - rank, 1) / residual.size
-            for kind in {kind for _, kind, _ in model.rows()}:
-                rows = np.concatenate([residual[r] for _, k, r in model.rows() if k == kind])
-                model.sigma[kind] *= float(np.sqrt(np.mean(rows**2) / dof))
+            residual, factor, failure = _factor(model, theta)
+            if failure is not None or residual is None:
+                raise _no_pose_found(model, theta)
+            noise_free = _estimate_sigma(model, residual, analyse(model, theta, factor).rank)
             best = _solve(model, theta, theta, options)
             model.set(best.x)
             bar.update()
     theta = model.theta()
-    residual, jac = model.linearise(theta)
-    if np.max(np.abs(residual)) >= PENALTY:
-        raise invalid(
-            "data",
-            "no start found parameters with a pose at every sample (the model needs a longer "
-            "tendon for them): narrow the bounds or pass `initial`; the last failure: "
-            f"{model.last_error}",
-        )
-    uncertainty = analyse(model, theta, jac)
+    residual, factor, failure = _factor(model, theta)
+    if failure is not None or residual is None:
+        raise _no_pose_found(model, theta)
+    uncertainty = analyse(model, theta, factor)
     if estimate:
         _warn_implausible_sigma(model)
-    return _result(
+        _warn_noise_free(noise_free)
+    result = _result(
         model, theta, residual, uncertainty, best, estimate, single, free_names, loss != "linear"
     )
+    if noise_free:
+        held = ", ".join(f"{kind} {SIGMA_RANGE[0]:g} {_SIGMA_UNITS[kind]}" for kind in noise_free)
+        note = f"; the data look noise-free: sigma held at its floor ({held})"
+        result = replace(result, message=result.message.rstrip(".") + note)
+    return result
+
+
+def _no_pose_found(model: Model, theta: np.ndarray) -> StiffarmError:
+    """The error for a fit that ended where the model has no pose at some sample (the
+    model's own error says which, from the whole data)."""
+    failure = _evaluate(model, theta)[1] or model.last_error
+    return invalid(
+        "data",
+        "no start found parameters with a pose at every sample (the model needs a longer "
+        f"tendon for them): narrow the bounds or pass `initial`; at the fit's end: {failure}",
+    )
+
+
+def _estimate_sigma(model: Model, residual: np.ndarray, rank: int) -> Dict[str, float]:
+    """Rescale each kind's sigma to its residuals' RMS (per coordinate, for the degrees of
+    freedom the fit used), within :data:`SIGMA_RANGE`. Returns the kinds whose estimate fell
+    below the range's floor (noise-free data: round-off of 1e-16 mm, or exactly 0, which
+    made every whitened residual a division by zero), with the estimate."""
+    low, high = SIGMA_RANGE
+    dof = max(residual.size - rank, 1) / residual.size
+    below: Dict[str, float] = {}
+    for kind in [kind for kind in KINDS if kind in {k for _, k, _ in model.rows()}]:
+        rows = np.concatenate([residual[r] for _, k, r in model.rows() if k == kind])
+        estimate = model.sigma[kind] * float(np.sqrt(np.mean(rows**2) / dof))
+        if estimate < low:
+            below[kind] = estimate
+        model.sigma[kind] = float(np.clip(estimate, low, high))
+    return below
+
+
+def _warn_noise_free(noise_free: Dict[str, float]) -> None:
+    for kind, estimate in noise_free.items():
+        unit = _SIGMA_UNITS[kind]
+        warnings.warn(
+            f"{kind}: the residuals are {estimate:.2g} {unit} RMS, below any instrument's "
+            f"noise: the data look noise-free (synthetic?); sigma is held at "
+            f"{SIGMA_RANGE[0]:g} {unit}, the floor of the range a fit takes, and the standard "
+            "errors are those of that noise",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 #: Estimated noise beyond which a motion-capture fit has gone wrong (mm, rad).
@@ -1058,27 +1258,57 @@ def _result(
 
 
 # -- planning ----------------------------------------------------------------------------
-def _planned(plan: Any) -> Tuple[np.ndarray, Optional[np.ndarray], Tuple[str, ...]]:
+def _planned(plan: Any, where: str) -> Tuple[np.ndarray, Optional[np.ndarray], Tuple[str, ...]]:
+    """One planned setting's tendon lengths (mm, finite and > 0: the plan has no encoder
+    offset), tip forces (N) and measured kinds; errors blame ``plan`` (``where`` says which
+    setting of a list)."""
     if isinstance(plan, Measurements):
-        return plan.tendon_length, plan.tip_force, tuple(measured_kinds(plan))
-    if isinstance(plan, Mapping):
+        tendon, tip_force, measure = plan.tendon_length, plan.tip_force, tuple(measured_kinds(plan))
+        if not measure:
+            raise invalid(
+                "plan", f"{where}measures nothing but the tendon (no position, quaternion or force)"
+            )
+    elif isinstance(plan, Mapping):
         unknown = set(plan) - {"tendon_length", "tip_force", "measure"}
         if unknown:
             raise invalid(
-                "plan", f"unknown keys {sorted(unknown)}; allowed tendon_length, tip_force, measure"
+                "plan",
+                f"{where}unknown keys {sorted(unknown, key=str)}; allowed tendon_length, "
+                "tip_force, measure",
             )
         if "tendon_length" not in plan:
-            raise invalid("plan", "needs 'tendon_length' (mm, one per planned sample)")
-        tendon = as_float_array("plan", plan["tendon_length"]).reshape(-1)
-        tip = plan.get("tip_force")
-        tip_force = _tip_forces("plan", "tip_force: ", tip, tendon.size)
+            raise invalid("plan", f"{where}needs 'tendon_length' (mm, one per planned sample)")
+        try:
+            tendon = as_float_array("plan", plan["tendon_length"]).reshape(-1)
+        except StiffarmError as error:
+            reason = str(error).split(": ", 1)[-1]
+            raise invalid("plan", f"{where}tendon_length: {reason}") from None
+        if tendon.size == 0:
+            raise invalid("plan", f"{where}tendon_length: expected at least one sample (mm)")
+        tip_force = _tip_forces("plan", f"{where}tip_force: ", plan.get("tip_force"), tendon.size)
+        if tip_force is not None and not np.all(np.isfinite(tip_force)):
+            raise invalid("plan", f"{where}tip_force: expected finite values (N)")
         measure = plan.get("measure", ("position", "orientation"))
-        measure = (measure,) if isinstance(measure, str) else tuple(measure)
-        bad = [kind for kind in measure if kind not in KINDS]
-        if bad or not measure:
-            raise invalid("plan", f"measure: got {list(measure)}, allowed some of {list(KINDS)}")
-        return tendon, tip_force, measure
-    raise invalid("plan", f"expected a Measurements or a dict, got {type(plan).__name__}")
+        measure = (measure,) if isinstance(measure, str) else measure
+        if (
+            not isinstance(measure, (list, tuple))
+            or not measure
+            or any(kind not in KINDS for kind in measure)
+        ):
+            raise invalid("plan", f"{where}measure: got {measure!r}, allowed some of {list(KINDS)}")
+        measure = tuple(measure)
+    else:
+        raise invalid(
+            "plan", f"{where}expected a Measurements or a dict, got {type(plan).__name__}"
+        )
+    bad = np.flatnonzero(~(np.isfinite(tendon) & (tendon > 0)))
+    if bad.size:
+        raise invalid(
+            "plan",
+            f"{where}tendon_length: sample {bad[0]} is {tendon[bad[0]]:g} mm, allowed finite "
+            "and > 0 mm",
+        )
+    return tendon, tip_force, measure
 
 
 def expected_uncertainty(
@@ -1098,26 +1328,38 @@ def expected_uncertainty(
     (``stiffness``, ``registration``, ``marker_offset``) with noise ``sigma``.
 
     Args:
+        arm: the arm as guessed.
+        stiffness: the guess, N/mm: ``(n_segments, n_springs)``, or per setting
+            ``(n_settings, n_segments, n_springs)``; finite and > 0.
         plan: a :class:`Measurements` (its tendon lengths, tip forces and which kinds it
             measures; the measured values are not used) or a dict ``{"tendon_length": (n,),
             "tip_force": (n, 3) or None, "measure": ("position", "orientation", "force")}``;
             or a list of them, one per stiffness setting (``stiffness`` then per setting).
-        sigma: as in :func:`calibrate`, required.
+            Tendon lengths are mm, finite and > 0 (the plan has no encoder offset).
+        sigma: as in :func:`calibrate`, required (each within ``[1e-9, 1e9]`` of its unit).
         free: as in :func:`calibrate`.
         lengths: as in :func:`calibrate`.
         workspace: as in :func:`calibrate`.
+        registration: the guessed 4x4 transform from the base frame to the tracker's (mm),
+            or None (the identity).
+        marker_offset: the guessed tracked point in the top plate's frame, ``(3,)`` mm, or
+            None (the plate's centre).
         gravity: as in :func:`calibrate`.
 
     Returns:
         the :class:`Uncertainty` :func:`calibrate` would report on such data (to first order:
-        the data's noise, not a fit's local minima, limits what it says).
+        the data's noise, not a fit's local minima, limits what it says). Its memory is that
+        of the plan and a constant: the Jacobian is folded into its triangular factor a few
+        thousand samples at a time.
     """
     plans = list(plan) if isinstance(plan, (list, tuple)) else [plan]
     if not plans:
         raise invalid("plan", "expected at least one planned setting")
     if sigma is None:
         raise invalid("sigma", "expected the planned noise, e.g. {'position': 0.5}")
-    planned = [_planned(item) for item in plans]
+    planned = [
+        _planned(item, f"setting {s}: " if len(plans) > 1 else "") for s, item in enumerate(plans)
+    ]
     measured = [k for k in KINDS if any(k in kinds for _, _, kinds in planned)]
     sigma_values, _ = _sigma(sigma, measured)
     free_names = _free(free)
@@ -1134,24 +1376,26 @@ def expected_uncertainty(
         raise invalid("stiffness", "expected finite values > 0 N/mm")
     initial: Dict[str, Any] = {"stiffness": k}
     if registration is not None:
+        _registration(registration, "registration")
         initial["registration"] = registration
     if marker_offset is not None:
-        initial["marker_offset"] = marker_offset
-    placeholders = planned
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # placeholders, replaced by the model's own values
-        settings = [
-            Measurements(
-                tendon,
-                position=np.zeros((tendon.size, 3)) if "position" in kinds else None,
-                quaternion=np.tile([1.0, 0, 0, 0], (tendon.size, 1))
-                if "orientation" in kinds
-                else None,
-                tendon_force=np.zeros(tendon.size) if "force" in kinds else None,
-                tip_force=tip_force,
-            )
-            for tendon, tip_force, kinds in placeholders
-        ]
+        initial["marker_offset"] = _start("marker_offset", marker_offset, (3,), "marker_offset")
+    # Placeholders (views, no memory per sample), replaced piece by piece by the model's own
+    # values at the guess.
+    settings = [
+        _unchecked(
+            tendon_length=tendon,
+            position=np.broadcast_to(np.zeros(3), (tendon.size, 3))
+            if "position" in kinds
+            else None,
+            quaternion=np.broadcast_to(np.array([1.0, 0.0, 0.0, 0.0]), (tendon.size, 4))
+            if "orientation" in kinds
+            else None,
+            tendon_force=np.broadcast_to(0.0, (tendon.size,)) if "force" in kinds else None,
+            tip_force=tip_force,
+        )
+        for tendon, tip_force, kinds in planned
+    ]
     flat = k[0].reshape(-1)
     model = _model(
         arm,
@@ -1169,22 +1413,31 @@ def expected_uncertainty(
     model.blocks["stiffness"].scale = k.copy()
     theta = model.theta()
     values = model.unpack(theta)
-    try:
+
+    def at_the_guess(pieces: List[Measurements]) -> List[Measurements]:
         # Noise-free data at the guess: the residuals vanish and the Jacobian is the
         # Fisher information's square root (the orientation residual's chain needs the
         # measured orientation to equal the model's).
-        for s, data in enumerate(settings):
-            seen = model.predict(values, k[s], data.tendon_length, data.tip_force, False)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                settings[s] = Measurements(
-                    data.tendon_length,
+        out = []
+        for s, data in enumerate(pieces):
+            try:
+                seen = model.predict(values, k[s], data.tendon_length, data.tip_force, False)
+            except StiffarmError as error:
+                raise invalid(
+                    "plan", f"the guess has no pose at a planned sample: {error}"
+                ) from error
+            out.append(
+                _unchecked(
+                    tendon_length=data.tendon_length,
                     position=None if data.position is None else seen["position"],
                     quaternion=None if data.quaternion is None else seen["quaternion"],
                     tendon_force=None if data.tendon_force is None else seen["tendon_force"],
                     tip_force=data.tip_force,
                 )
-    except StiffarmError as error:
-        raise invalid("plan", f"the guess has no pose at a planned sample: {error}") from error
-    model.settings = settings
-    return analyse(model, theta, model.linearise(theta)[1])
+            )
+        return out
+
+    _, factor, failure = _factor(model, theta, at_the_guess, residuals=False)
+    if failure is not None:
+        raise invalid("plan", f"the guess has no derivatives at a planned sample: {failure}")
+    return analyse(model, theta, factor)

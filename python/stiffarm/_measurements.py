@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Dict, Optional, Sequence, Union
 
@@ -11,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from . import _display
 from ._arrays import as_float_array
-from ._errors import invalid
+from ._errors import StiffarmError, invalid
 
 #: ``Measurements.from_frame``'s default column names, by field.
 DEFAULT_COLUMNS: Dict[str, Union[str, Sequence[str]]] = {
@@ -23,6 +24,7 @@ DEFAULT_COLUMNS: Dict[str, Union[str, Sequence[str]]] = {
 }
 
 _WIDTHS = {"position": 3, "quaternion": 4, "tip_force": 3}
+_FIELDS = ("tendon_length", "position", "quaternion", "tendon_force", "tip_force")
 
 
 def _samples(name: str, value: ArrayLike, count: int, width: Optional[int]) -> np.ndarray:
@@ -150,15 +152,23 @@ class Measurements:
         overriding :data:`DEFAULT_COLUMNS` (``"tendon_length"``, ``("x", "y", "z")``,
         ``("qw", "qx", "qy", "qz")``, ``"tendon_force"``, ``("fx", "fy", "fz")``). A field
         whose columns are all absent is None; partly present is an error.
+
+        Raises:
+            StiffarmError: naming ``frame`` where it is no table (None, a list) or a column
+                holds no numbers (text, even text that reads as a number; None; several
+                values per row; another length than the others), naming ``columns`` where
+                an override is no field's or has the wrong number of names.
         """
-        names = {**DEFAULT_COLUMNS, **(columns or {})}
-        unknown = set(columns or {}) - set(DEFAULT_COLUMNS)
-        if unknown:
+        names = _column_names(columns)
+        if not (hasattr(frame, "keys") and hasattr(frame, "__getitem__")):
             raise invalid(
-                "columns", f"unknown fields {sorted(unknown)}; allowed {list(DEFAULT_COLUMNS)}"
+                "frame",
+                "expected a pandas DataFrame or a mapping of column name to values, got "
+                f"{type(frame).__name__}",
             )
         available = set(frame.keys())
         values: Dict[str, Any] = {}
+        count: Optional[int] = None
         for field_name, column in names.items():
             wanted = [column] if isinstance(column, str) else list(column)
             present = [c for c in wanted if c in available]
@@ -169,9 +179,30 @@ class Measurements:
             if len(present) != len(wanted):
                 missing = [c for c in wanted if c not in available]
                 raise invalid("columns", f"{field_name}: columns {missing} are missing")
-            stacked = np.column_stack([np.asarray(frame[c], float) for c in wanted])
+            arrays = []
+            for c in wanted:
+                array = _column(frame, c)
+                if count is not None and array.size != count:
+                    raise invalid(
+                        "frame",
+                        f"column {c!r} has {array.size} rows, the columns before it {count}",
+                    )
+                count = array.size
+                arrays.append(array)
+            stacked = np.column_stack(arrays)
             values[field_name] = stacked[:, 0] if isinstance(column, str) else stacked
         return cls(**values)
+
+    def _take(self, start: int, stop: int) -> Measurements:
+        """Samples ``start:stop`` as views, unchecked (they were checked whole): pieces of a
+        calibration's samples, so that per-sample derivatives need not exist for all of them
+        at once."""
+        return _unchecked(
+            **{
+                name: None if getattr(self, name) is None else getattr(self, name)[start:stop]
+                for name in _FIELDS
+            }
+        )
 
     def to_dataframe(self, columns: Optional[Dict[str, Union[str, Sequence[str]]]] = None) -> Any:
         """The same as :meth:`to_frame` (the name every result's table form has)."""
@@ -196,3 +227,69 @@ class Measurements:
                 for index, name in enumerate(column):
                     data[name] = value[:, index]
         return pandas.DataFrame(data)
+
+
+def _unchecked(**fields: Optional[np.ndarray]) -> Measurements:
+    """A :class:`Measurements` of ``fields`` as given: no checks, no copies, no warnings (for
+    the library's own placeholders and pieces of checked samples)."""
+    out = object.__new__(Measurements)
+    for name in _FIELDS:
+        object.__setattr__(out, name, fields.get(name))
+    return out
+
+
+def _column_names(
+    columns: Optional[Dict[str, Union[str, Sequence[str]]]],
+) -> Dict[str, Union[str, Sequence[str]]]:
+    """:data:`DEFAULT_COLUMNS` with ``columns``' overrides, each checked: one name for
+    ``tendon_length`` and ``tendon_force``, as many names as components for the others."""
+    if columns is None:
+        return dict(DEFAULT_COLUMNS)
+    if not isinstance(columns, Mapping):
+        raise invalid(
+            "columns",
+            "expected a dict of field to column name(s) such as {'tendon_length': 'enc'}, got "
+            f"{type(columns).__name__}",
+        )
+    unknown = set(columns) - set(DEFAULT_COLUMNS)
+    if unknown:
+        raise invalid(
+            "columns", f"unknown fields {sorted(unknown, key=str)}; allowed {list(DEFAULT_COLUMNS)}"
+        )
+    for field_name, column in columns.items():
+        width = _WIDTHS.get(field_name)
+        if width is None:
+            if not isinstance(column, str):
+                raise invalid("columns", f"{field_name}: expected one column name, got {column!r}")
+        elif (
+            isinstance(column, str)
+            or not isinstance(column, (list, tuple))
+            or len(column) != width
+            or not all(isinstance(c, str) for c in column)
+        ):
+            raise invalid("columns", f"{field_name}: expected {width} column names, got {column!r}")
+    return {**DEFAULT_COLUMNS, **columns}
+
+
+def _column(frame: Any, name: str) -> np.ndarray:
+    """One column of ``frame`` as float64 ``(n,)``, or ``StiffarmError`` naming ``frame``
+    and the column: text (even text that reads as a number: a column of it is a header row
+    or a unit read as data), missing values as None, several values per row."""
+    raw = np.asarray(frame[name])
+    if raw.dtype.kind in "OSU" and any(isinstance(item, (str, bytes)) for item in raw.flat):
+        text = next(item for item in raw.flat if isinstance(item, (str, bytes)))
+        raise invalid(
+            "frame",
+            f"column {name!r}: holds text (such as {text!r}), expected real numbers: convert "
+            "it first (pandas.to_numeric) or drop the rows that are not samples",
+        )
+    try:
+        array = as_float_array("frame", raw)
+    except StiffarmError as error:
+        reason = str(error).split(": ", 1)[-1]
+        raise invalid("frame", f"column {name!r}: {reason}") from None
+    if array.ndim != 1:
+        raise invalid(
+            "frame", f"column {name!r}: expected one number per row, got shape {array.shape}"
+        )
+    return array

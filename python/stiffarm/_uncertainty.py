@@ -3,7 +3,9 @@ identifiable subspace, the physical combinations it fixes, and the directions it
 in words.
 
 The whitened Jacobian ``J`` (rows: data over sigma; columns: parameters, each scaled by its
-typical size) is split by its singular values: directions with ``s`` above the Jacobian's noise
+typical size) is split by its singular values (those of the triangular factor of its QR
+decomposition, folded in a few thousand rows at a time: the memory does not grow with the
+square of the rows): directions with ``s`` above the Jacobian's noise
 floor (``1e-10 s_max``, ``1e-7 s_max`` with differenced geometry columns) are identifiable,
 the rest form the null space (held only by the fit's weak pull towards its start).
 ``cov = V_r S_r^-2 V_r^T`` (scaled back) is the covariance of the identifiable part. A
@@ -20,6 +22,7 @@ from typing import Dict, List, Tuple
 import numpy as np
 
 from . import _display
+from ._errors import SolverError
 from ._model import GEOMETRY, UNITS, Model
 
 #: The fit's pull towards its start, per typical parameter size, in units of one sigma: it
@@ -116,6 +119,42 @@ def _orthonormal(vectors: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
     return u[:, s > tolerance * max(1.0, s.max(initial=0.0))]
 
 
+#: Rows of the Jacobian folded into its triangular factor at a time (a few MB for tens of
+#: columns).
+_CHUNK = 4096
+
+
+def fold(r: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The triangular factor ``R`` of a QR decomposition of ``[r; rows]`` (at most ``m x m``
+    for ``m`` columns), ``_CHUNK`` rows at a time: for ``r`` the factor of earlier rows, the
+    factor of all of them (``R^T R = J^T J``; orthogonal steps, as stable as one QR of the
+    whole). A matrix of rows x rows is never built. Raises ``SolverError`` for rows that are
+    not finite (no covariance can be computed from them)."""
+    for start in range(0, rows.shape[0], _CHUNK):
+        chunk = rows[start : start + _CHUNK]
+        if not np.all(np.isfinite(chunk)):
+            raise SolverError(
+                "the whitened Jacobian is not finite: no covariance can be computed from it"
+            )
+        r = np.linalg.qr(np.vstack([r, chunk]), mode="r")
+    return r
+
+
+def _right_singular(jacobian: np.ndarray, scale: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """The singular values (descending) and the full square ``V^T`` (``m x m``) of ``jacobian
+    * scale``, in memory independent of the rows: those of its triangular factor ``R`` (from
+    :func:`fold`; ``R(J D) = R(J) D`` for the diagonal column scaling ``D``). A full SVD of
+    the Jacobian built a matrix of rows x rows (5 GB at 3,000 samples)."""
+    size = scale.size
+    if jacobian.size == 0:
+        return np.zeros(0), np.eye(size)
+    r = fold(np.zeros((0, size)), jacobian) * scale
+    # ``full_matrices`` adds the null directions when there are fewer rows than columns (U is
+    # then rows x rows, with rows < m).
+    _, singular, vt = np.linalg.svd(r, full_matrices=True)
+    return singular, vt
+
+
 def _ring_quantities(model: Model, values: Dict[str, np.ndarray]) -> List[Tuple[int, int, dict]]:
     """Per setting and segment: the ring's ``A``, ``b``, ``u = A^-1 b``, axial stiffness and
     the gradients of each in the ring's stiffnesses, and its harmonic matrix."""
@@ -164,14 +203,12 @@ def _ring_quantities(model: Model, values: Dict[str, np.ndarray]) -> List[Tuple[
 
 def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertainty:
     """The :class:`Uncertainty` of ``model`` at ``theta`` from the data rows of its whitened
-    Jacobian."""
+    Jacobian, or from any matrix with the same ``J^T J`` (its triangular factor from
+    :func:`fold`, which a Jacobian assembled piece by piece gives). Raises ``SolverError``
+    where the Jacobian or the covariance is not finite."""
     scale = model.vector("scale")
     names = model.labels()
-    scaled = jacobian * scale
-    if scaled.size:
-        _, singular, vt = np.linalg.svd(scaled, full_matrices=True)
-    else:
-        singular, vt = np.zeros(0), np.eye(theta.size)
+    singular, vt = _right_singular(jacobian, scale)
     top = float(singular.max(initial=0.0))
     # The Jacobian's own noise floor: round-off, or the central differences' error where
     # geometry columns are differenced. Weakly determined directions above it stay
@@ -180,8 +217,16 @@ def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertaint
     threshold = (1e-7 if differenced else 1e-10) * top
     rank = int(np.sum(singular > threshold))
     kept, null = vt[:rank].T, vt[rank:].T
-    cov_scaled = (kept / singular[:rank] ** 2) @ kept.T
-    cov = scale[:, None] * cov_scaled * scale[None, :]
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        cov_scaled = (kept / singular[:rank] ** 2) @ kept.T
+        cov = scale[:, None] * cov_scaled * scale[None, :]
+    if not np.all(np.isfinite(cov)):
+        # Singular values whose squares leave float64 (a sigma far outside any instrument's):
+        # no covariance, rather than NaN standard errors beside a converged fit.
+        raise SolverError(
+            f"the covariance is not finite (singular values {singular.min(initial=0.0):.3g} to "
+            f"{top:.3g} of the whitened Jacobian, whose squares leave float64's range)"
+        )
 
     def fixes(gradient: np.ndarray) -> bool:
         g = gradient * scale

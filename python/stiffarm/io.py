@@ -10,13 +10,17 @@ rigid body was not tracked has empty cells.
 
 from __future__ import annotations
 
+import codecs
 import csv
+import io
+import math
 import os
 from typing import List, NamedTuple, Optional, Union
 
 import numpy as np
 
 from . import _display
+from ._arrays import as_choice
 from ._errors import invalid
 
 __all__ = ["MotiveTake", "read_motive_csv"]
@@ -65,6 +69,118 @@ def _label(row: List[str], label: str) -> bool:
     return any(cell.strip() == label for cell in row[:2])
 
 
+def _as_path(path: object) -> str:
+    """``path`` as a file name (str), or ``StiffarmError`` naming ``path``: a ``str`` or an
+    ``os.PathLike`` of one. Integers (which ``open`` reads as file descriptors: ``0`` is stdin),
+    ``None``, bytes and other objects are refused, and so is text with line breaks that names no
+    file (a file's content passed for its path)."""
+    name = path
+    if isinstance(path, os.PathLike):
+        try:
+            name = os.fspath(path)
+        except TypeError:
+            name = None
+    if not isinstance(name, str):
+        got = type(path).__name__
+        if isinstance(path, (bool, np.bool_)):
+            hint = ""
+        elif isinstance(path, (int, np.integer)):
+            hint = " (an integer would be read as an open file descriptor; 0 is stdin)"
+        elif isinstance(path, (bytes, bytearray)) or isinstance(name, bytes):
+            hint = " (decode a bytes file name with os.fsdecode; write a file's content to a file)"
+        else:
+            hint = ""
+        raise invalid("path", f"expected a file path (str or os.PathLike[str]), got {got}{hint}")
+    if "\x00" in name:
+        raise invalid("path", "a file path cannot contain a NUL character")
+    if ("\n" in name or "\r" in name) and not os.path.exists(name):
+        raise invalid(
+            "path",
+            "got text that looks like the CSV's content, not a file path: write it to a file "
+            "and pass the file's path",
+        )
+    return name
+
+
+_BOMS = (  # UTF-32 first: its little-endian mark starts with UTF-16's
+    (codecs.BOM_UTF32_LE, "utf-32-le", "UTF-32"),
+    (codecs.BOM_UTF32_BE, "utf-32-be", "UTF-32"),
+    (codecs.BOM_UTF8, "utf-8", "UTF-8"),
+    (codecs.BOM_UTF16_LE, "utf-16-le", "UTF-16"),
+    (codecs.BOM_UTF16_BE, "utf-16-be", "UTF-16"),
+)
+
+
+def _decode(data: bytes, name: str) -> str:
+    """The text of a Motive export. A byte-order mark decides (UTF-8, UTF-16 or UTF-32; Motive
+    on Windows may write UTF-16); without one, a file starting ``Format Version`` in UTF-16 is
+    read as such; otherwise UTF-8 if the bytes are valid UTF-8, else Windows-1252 (Motive's
+    ANSI code page for non-ASCII body names), else Latin-1 (which decodes any bytes)."""
+    for bom, codec, label in _BOMS:
+        if data.startswith(bom):
+            try:
+                return data[len(bom) :].decode(codec)
+            except UnicodeDecodeError as error:
+                raise invalid(
+                    "path",
+                    f"{name}: starts with a {label} byte-order mark but byte "
+                    f"{len(bom) + error.start} is not {label} ({error.reason}); export the "
+                    "file again",
+                ) from None
+    for codec in ("utf-16-le", "utf-16-be"):
+        if data.startswith("Format Version".encode(codec)):
+            try:
+                return data.decode(codec)
+            except UnicodeDecodeError as error:
+                raise invalid(
+                    "path",
+                    f"{name}: looks like UTF-16 without a byte-order mark but byte {error.start} "
+                    f"is not UTF-16 ({error.reason}); export the file again",
+                ) from None
+    for codec in ("utf-8", "cp1252"):
+        try:
+            return data.decode(codec)
+        except UnicodeDecodeError:
+            pass
+    return data.decode("latin-1")
+
+
+def _cell(row: List[str], column: int) -> str:
+    return row[column].strip() if column < len(row) else ""
+
+
+def _number(text: str, where: str) -> float:
+    """A finite number from a cell's text, or ``StiffarmError`` naming ``where`` (the file, line
+    and column): ``nan`` and ``inf`` are refused (Motive leaves an untracked cell empty)."""
+    if not text:
+        raise invalid("path", f"{where}: the cell is empty, allowed: a finite number")
+    try:
+        value = float(text)
+    except ValueError:
+        raise invalid("path", f"{where}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise invalid("path", f"{where}: got {text!r}, allowed: a finite number")
+    return value
+
+
+def _frame_number(text: str, where: str) -> int:
+    """Motive's frame number from a cell's text: an integer (``12`` or ``12.0``) within int64."""
+    if not text:
+        raise invalid("path", f"{where}: the frame number is empty, allowed: an integer")
+    try:
+        value: Optional[int] = int(text)
+    except ValueError:  # not integer text: "12.0" is still a frame number, "12.5" is not
+        value = None
+    if value is None:
+        number = _number(text, where)
+        if not number.is_integer():
+            raise invalid("path", f"{where}: got {text!r}, allowed: an integer frame number")
+        value = int(number)
+    if not -(2**63) <= value < 2**63:
+        raise invalid("path", f"{where}: frame number {text!r} is beyond int64's range")
+    return value
+
+
 def read_motive_csv(
     path: Union[str, os.PathLike[str]],
     rigid_body: Optional[str] = None,
@@ -72,38 +188,66 @@ def read_motive_csv(
 ) -> MotiveTake:
     """Read one rigid body's track from an OptiTrack Motive CSV export.
 
+    The file may be UTF-8 or UTF-16 (with or without a byte-order mark), UTF-32 (with one),
+    Windows-1252 or Latin-1: Motive on Windows writes non-ASCII body names in
+    either. Every cell read is checked: frame numbers are integers, times (s) and the
+    quaternion's components finite numbers, positions finite once converted to mm; an
+    untracked frame is one with empty cells.
+
     Args:
-        path: the CSV file.
+        path: the CSV file: a ``str`` or ``os.PathLike`` (not an open file, not a file
+            descriptor, not bytes).
         rigid_body: the rigid body's name; ``None`` when the file holds exactly one.
         missing: frames where the body was not tracked (empty cells): ``"raise"`` (default,
             a ``StiffarmError`` naming the first such frames) or ``"drop"`` (left out).
 
     Returns:
-        a :class:`MotiveTake`: positions in mm, quaternions ``[w, x, y, z]``.
+        a :class:`MotiveTake`: positions in mm, quaternions ``[w, x, y, z]``, at least one
+        frame.
 
     Raises:
-        StiffarmError: not a Motive CSV, an Euler export (``Rotation Type`` other than
-            ``Quaternion``), unknown length units, no or several rigid bodies without a name,
-            a missing name, or untracked frames with ``missing="raise"``.
+        StiffarmError: ``path`` not a path; not a Motive CSV, an Euler export (``Rotation
+            Type`` other than ``Quaternion``), unknown length units, a header row (Name,
+            Rotation/Position, axis) shorter than the Type row or a rigid body without a
+            name, no or several rigid bodies without ``rigid_body``, an unknown name, two
+            rigid bodies of that name, no frame rows; a cell that is not a finite number (a
+            frame number that is not an integer, a position beyond float64 in mm), naming its
+            line and column; untracked frames with ``missing="raise"``, or every frame
+            untracked.
+        OSError: the file cannot be read (``FileNotFoundError``, ...).
     """
-    if missing not in ("raise", "drop"):
-        raise invalid("missing", f"got {missing!r}, allowed: 'raise', 'drop'")
-    with open(path, newline="", encoding="utf-8-sig") as handle:
-        rows = list(csv.reader(handle))
+    name = _as_path(path)
+    if rigid_body is not None and not isinstance(rigid_body, str):
+        raise invalid(
+            "rigid_body",
+            f"expected a rigid body's name (str) or None, got {type(rigid_body).__name__}",
+        )
+    missing = as_choice("missing", missing, ("raise", "drop"))
+    with open(name, "rb") as handle:
+        text = _decode(handle.read(), name)
+    reader = csv.reader(io.StringIO(text, newline=""))
+    rows: List[List[str]] = []
+    lines: List[int] = []  # the file's line number (1-based) where each row ends
+    try:
+        for row in reader:
+            rows.append(row)
+            lines.append(reader.line_num)
+    except csv.Error as error:
+        raise invalid("path", f"{name} near line {reader.line_num}: not CSV ({error})") from None
     if not rows or not rows[0] or rows[0][0].strip() != "Format Version":
-        raise invalid("path", f"{path}: not a Motive CSV (its first cell is not 'Format Version')")
+        raise invalid("path", f"{name}: not a Motive CSV (its first cell is not 'Format Version')")
     first = [cell.strip() for cell in rows[0]]
     settings = dict(zip(first[0::2], first[1::2]))
     rotation = settings.get("Rotation Type", "")
     if rotation != "Quaternion":
         raise invalid(
             "path",
-            f"{path}: Rotation Type is {rotation!r}; only quaternion exports are read (export "
+            f"{name}: Rotation Type is {rotation!r}; only quaternion exports are read (export "
             "again with Rotation Type = Quaternion: Euler angles lose the sign conventions)",
         )
     unit = settings.get("Length Units", "")
     if unit.lower() not in _UNITS:
-        raise invalid("path", f"{path}: Length Units {unit!r}, allowed: {sorted(_UNITS)}")
+        raise invalid("path", f"{name}: Length Units {unit!r}, allowed: {sorted(_UNITS)}")
     scale = _UNITS[unit.lower()]
     axis_index = next(
         (
@@ -114,14 +258,37 @@ def read_motive_csv(
         None,
     )
     if axis_index is None or axis_index < 4:
-        raise invalid("path", f"{path}: no 'Frame, Time' header row after the Type/Name/ID rows")
+        raise invalid("path", f"{name}: no 'Frame, Time' header row after the Type/Name/ID rows")
     header = rows[axis_index - 4 : axis_index + 1]
-    kinds, names, _, quantities, axes = [[cell.strip() for cell in row] for row in header]
+    kinds, names, ids, quantities, axes = [[cell.strip() for cell in row] for row in header]
     if not (_label(header[0], "Type") or "Rigid Body" in kinds):
-        raise invalid("path", f"{path}: no 'Type' header row above the axis row")
-    bodies = sorted({names[c] for c, kind in enumerate(kinds) if kind == "Rigid Body"})
-    if not bodies:
-        raise invalid("path", f"{path}: no rigid body in the file")
+        raise invalid("path", f"{name}: no 'Type' header row above the axis row")
+    body_columns = [c for c, kind in enumerate(kinds) if kind == "Rigid Body"]
+    if not body_columns:
+        raise invalid("path", f"{name}: no rigid body in the file")
+    last = body_columns[-1]
+    type_line = lines[axis_index - 4]
+    needed = (
+        (1, "Name", names),
+        (3, "Rotation/Position", quantities),
+        (4, "axis (Frame, Time, X, Y, Z, ...)", axes),
+    )
+    for offset, label, cells in needed:
+        if len(cells) <= last:
+            raise invalid(
+                "path",
+                f"{name} line {lines[axis_index - 4 + offset]}: the {label} row has "
+                f"{len(cells)} cells but the Type row (line {type_line}) has a Rigid Body "
+                f"column at column {last + 1}; every header row needs a cell per column",
+            )
+    unnamed = next((c for c in body_columns if not names[c]), None)
+    if unnamed is not None:
+        raise invalid(
+            "path",
+            f"{name} line {lines[axis_index - 3]}, column {unnamed + 1}: a Rigid Body column "
+            "with no name in the Name row",
+        )
+    bodies = sorted({names[c] for c in body_columns})
     if rigid_body is None:
         if len(bodies) > 1:
             raise invalid("rigid_body", f"the file holds {bodies}; name one")
@@ -130,41 +297,77 @@ def read_motive_csv(
         raise invalid("rigid_body", f"no rigid body {rigid_body!r}; the file holds {bodies}")
 
     def column(quantity: str, axis: str) -> int:
-        for c, (kind, name, what, which) in enumerate(zip(kinds, names, quantities, axes)):
-            if (kind, name, what, which) == ("Rigid Body", rigid_body, quantity, axis):
-                return c
-        raise invalid("path", f"{path}: rigid body {rigid_body!r} has no {quantity} {axis} column")
+        found = [
+            c
+            for c in body_columns
+            if (names[c], quantities[c], axes[c]) == (rigid_body, quantity, axis)
+        ]
+        if not found:
+            raise invalid(
+                "path", f"{name}: rigid body {rigid_body!r} has no {quantity} {axis} column"
+            )
+        if len(found) > 1:
+            shown = ", ".join(
+                f"{c + 1} (ID {ids[c] if c < len(ids) and ids[c] else '?'})" for c in found
+            )
+            raise invalid(
+                "path",
+                f"{name}: {len(found)} rigid bodies are named {rigid_body!r} (their {quantity} "
+                f"{axis} columns: {shown}); rigid bodies are picked by name: rename one in "
+                "Motive and export again, or delete the other's columns",
+            )
+        return found[0]
 
     rotation_columns = [column("Rotation", a) for a in ("W", "X", "Y", "Z")]
     position_columns = [column("Position", a) for a in ("X", "Y", "Z")]
-    wanted = [0, 1] + rotation_columns + position_columns
-    data = [row for row in rows[axis_index + 1 :] if any(cell.strip() for cell in row)]
+    wanted = rotation_columns + position_columns
+    data = [
+        (line, row)
+        for line, row in zip(lines[axis_index + 1 :], rows[axis_index + 1 :])
+        if any(cell.strip() for cell in row)
+    ]
+    if not data:
+        raise invalid(
+            "path", f"{name}: no frame rows after the axis header row (line {lines[axis_index]})"
+        )
+    frame = np.empty(len(data), dtype=np.int64)
+    time = np.empty(len(data))
     values = np.full((len(data), len(wanted)), np.nan)
-    for r, row in enumerate(data):
+    for r, (line, row) in enumerate(data):
+        frame[r] = _frame_number(_cell(row, 0), f"{name} line {line}, column 1 (Frame)")
+        time[r] = _number(_cell(row, 1), f"{name} line {line}, column 2 (Time)")
         for k, c in enumerate(wanted):
-            cell = row[c].strip() if c < len(row) else ""
+            cell = _cell(row, c)
             if cell:
-                try:
-                    values[r, k] = float(cell)
-                except ValueError:
+                where = f"{name} line {line}, column {c + 1} ({quantities[c]} {axes[c]})"
+                value = _number(cell, where)
+                if k >= 4 and not math.isfinite(value * scale):
                     raise invalid(
-                        "path", f"{path}: frame row {r}: {cell!r} is not a number"
-                    ) from None
-    untracked = np.isnan(values[:, 2:]).any(axis=1)
-    if untracked.any() and missing == "raise":
-        frames = values[untracked, 0]
-        shown = ", ".join(str(int(f)) for f in frames[:5] if np.isfinite(f))
+                        "path",
+                        f"{where}: {cell} {unit} is beyond float64's range in mm, allowed: "
+                        "a finite position",
+                    )
+                values[r, k] = value
+    untracked = np.isnan(values).any(axis=1)
+    if untracked.all():
         raise invalid(
             "path",
-            f"{path}: rigid body {rigid_body!r} is not tracked in {int(untracked.sum())} frames "
+            f"{name}: rigid body {rigid_body!r} is not tracked in any of the file's {len(data)} "
+            f"frames (empty cells); no sample to read, with missing={missing!r} or otherwise",
+        )
+    if untracked.any() and missing == "raise":
+        shown = ", ".join(str(f) for f in frame[untracked][:5])
+        raise invalid(
+            "path",
+            f"{name}: rigid body {rigid_body!r} is not tracked in {int(untracked.sum())} frames "
             f"(empty cells; first: {shown}); pass missing='drop' to leave them out",
         )
-    values = values[~untracked]
+    kept = ~untracked
     return MotiveTake(
-        frame=values[:, 0].astype(int),
-        time=values[:, 1],
-        position=values[:, 6:9] * scale,
-        quaternion=values[:, 2:6],
+        frame=frame[kept],
+        time=time[kept],
+        position=values[kept, 4:7] * scale,
+        quaternion=values[kept, 0:4],
         rigid_body=rigid_body,
         length_unit=unit,
     )

@@ -265,7 +265,7 @@ impl LoadedProblem<'_> {
     pub fn position_hessian(
         &self,
         equilibrium: &LoadedEquilibrium,
-        out: crate::hessian::HessianOut<'_>,
+        mut out: crate::hessian::HessianOut<'_>,
     ) -> Result<()> {
         if self.loads != Loads::none() {
             return Err(Error::InvalidOption {
@@ -275,53 +275,12 @@ impl LoadedProblem<'_> {
         }
         let coordinates = &equilibrium.coordinates;
         let here = &equilibrium.evaluation;
-        let total = here.gradient.len();
         let n_stiffness = self.arm.n_stiffness();
         let m = self.arm.n_springs();
         let parameters = n_stiffness + 1;
         let starts = offsets(coordinates);
         // z_theta: every stiffness, then the tendon length.
         let (first, projector) = self.equilibrium_motion(equilibrium)?;
-        // D3Phi[z_theta] (block diagonal) for every parameter, and each spring's H_k z_theta'.
-        let all_springs: Vec<Vec<(usize, f64)>> = (0..coordinates.len())
-            .map(|i| (0..m).map(|v| (v, self.stiffness[i * m + v])).collect())
-            .collect();
-        let third: Vec<DMatrix<f64>> = (0..parameters)
-            .map(|column| {
-                let mut matrix = DMatrix::zeros(total, total);
-                for (i, c) in coordinates.iter().enumerate() {
-                    let (o, dim) = (starts[i], c.dim());
-                    let u: Vec<f64> = (0..dim).map(|a| first[(o + a, column)]).collect();
-                    let block = self.energy_derivative_block(i, c, &all_springs[i], &u, true);
-                    for a in 0..dim {
-                        for b in 0..dim {
-                            matrix[(o + a, o + b)] = block[(a, b)];
-                        }
-                    }
-                }
-                matrix
-            })
-            .collect();
-        // H_k z_theta' for spring k and every theta': `springs[k]` is total x parameters.
-        let springs: Vec<DMatrix<f64>> = (0..n_stiffness)
-            .map(|w| {
-                let (i, c) = (w / m, &coordinates[w / m]);
-                let mut product = DMatrix::zeros(total, parameters);
-                if c.dim() > 0 {
-                    let block =
-                        self.energy_derivative_block(i, c, &[(w % m, 1.0)], &[0.0; 3], false);
-                    for column in 0..parameters {
-                        for a in 0..c.dim() {
-                            product[(starts[i] + a, column)] = (0..c.dim())
-                                .map(|b| block[(a, b)] * first[(starts[i] + b, column)])
-                                .sum();
-                        }
-                    }
-                }
-                product
-            })
-            .collect();
-        let second_tip = self.tip_second_derivatives(coordinates, equilibrium);
         let position_first = &here.tip_jacobian * &first;
         for r in 0..3 {
             for w in 0..n_stiffness {
@@ -329,30 +288,51 @@ impl LoadedProblem<'_> {
             }
             out.by_tendon[r] = position_first[(r, n_stiffness)];
         }
-        for (a, along_a) in third.iter().enumerate() {
-            for b in a..parameters {
-                let mut rhs = along_a * first.column(b);
-                for (p, q) in [(a, b), (b, a)] {
-                    if p < n_stiffness {
-                        rhs += springs[p].column(q);
+        let all_springs: Vec<Vec<(usize, f64)>> = (0..coordinates.len())
+            .map(|i| (0..m).map(|v| (v, self.stiffness[i * m + v])).collect())
+            .collect();
+        let mut second_tip = self.tip_second_derivatives(coordinates, equilibrium);
+        // J_r d2z = w_r . (D3Phi[z_a, z_b] + H_a z_b + H_b z_a) with w_r = -Z S^-1 Z^T J_r^T
+        // (the projector is symmetric); D3Phi is symmetric and block diagonal, so
+        // w_r . D3Phi[z_a, z_b] = z_a^T D3Phi[w_r] z_b: d2P_r = z^T (d2P_r/dz2 + D3Phi[w_r]) z
+        // plus the springs' own terms. Nothing of size parameters x parameters x total.
+        let mut product = crate::hessian::try_matrix(first.nrows(), parameters)?;
+        for (r, curvature) in second_tip.iter_mut().enumerate() {
+            let weights = &projector * here.tip_jacobian.row(r).transpose();
+            // h_w = H_w^T w_r for spring w, in its segment's coordinates.
+            let mut by_spring = vec![Vector3::<f64>::zeros(); n_stiffness];
+            for (i, c) in coordinates.iter().enumerate() {
+                let (o, dim) = (starts[i], c.dim());
+                if dim == 0 {
+                    continue;
+                }
+                let local: Vec<f64> = (0..dim).map(|a| weights[o + a]).collect();
+                let block = self.energy_derivative_block(i, c, &all_springs[i], &local, true);
+                for a in 0..dim {
+                    for b in 0..dim {
+                        curvature[(o + a, o + b)] += block[(a, b)];
                     }
                 }
-                let curvature = &projector * rhs;
-                let (za, zb) = (first.column(a), first.column(b));
-                for (r, matrix) in second_tip.iter().enumerate() {
-                    let value = za.dot(&(matrix * zb))
-                        + here.tip_jacobian.row(r).dot(&curvature.transpose());
-                    match (a < n_stiffness, b < n_stiffness) {
-                        (true, true) => {
-                            let base = r * n_stiffness * n_stiffness;
-                            out.by_stiffness_stiffness[base + a * n_stiffness + b] = value;
-                            out.by_stiffness_stiffness[base + b * n_stiffness + a] = value;
-                        }
-                        (true, false) => out.by_stiffness_tendon[r * n_stiffness + a] = value,
-                        _ => out.by_tendon_tendon[r] = value,
+                for v in 0..m {
+                    let spring = self.energy_derivative_block(i, c, &[(v, 1.0)], &[0.0; 3], false);
+                    for a in 0..dim {
+                        by_spring[i * m + v][a] =
+                            (0..dim).map(|b| spring[(b, a)] * local[b]).sum::<f64>();
                     }
                 }
             }
+            product.gemm(1.0, curvature, &first, 0.0);
+            let mut hessian = out.component(r);
+            hessian.set_transposed_product(&first, &product);
+            for (w, spring) in by_spring.iter().enumerate() {
+                let (o, dim) = (starts[w / m], coordinates[w / m].dim());
+                for b in 0..parameters {
+                    let value: f64 = (0..dim).map(|a| spring[a] * first[(o + a, b)]).sum();
+                    hessian.add(w, b, value);
+                    hessian.add(b, w, value);
+                }
+            }
+            hessian.symmetrise();
         }
         Ok(())
     }
