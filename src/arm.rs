@@ -250,7 +250,7 @@ impl ArmGeometry {
                         .into(),
                 });
             }
-            self.check_laws_stiffen(options.workspace() == Workspace::Exact)?;
+            self.laws_stiffen(options.workspace() == Workspace::Exact)?;
         }
         pose.by_program = false;
         for (i, ring) in stiffness.chunks_exact(self.n_springs()).enumerate() {
@@ -335,38 +335,6 @@ impl ArmGeometry {
             }
         };
         pose.series_force = pose.tendon_force;
-        Ok(())
-    }
-
-    /// Every law must stiffen (`f' > 0`) over the compressions any pose of its segment can
-    /// reach, `l0 - d + 2R e.s` with `0 <= d <= l0`: from `-l0 R / R_o` (at rest length, on
-    /// the plate limit) to `l0` (closed) with the plates, `-2R` to `l0 + 2R` without. The
-    /// searches visit that whole range, and only a convex energy there has one minimum.
-    fn check_laws_stiffen(&self, plates: bool) -> Result<()> {
-        for (i, geometry) in self.segments().iter().enumerate() {
-            let (l0, r) = (geometry.rest_length, geometry.spring_radius);
-            let (low, high) = if plates {
-                (-l0 * r / geometry.plate_radius, l0)
-            } else {
-                (-2.0 * r, l0 + 2.0 * r)
-            };
-            self.law(i)
-                .check_stiffening(low, high)
-                .map_err(|error| match error {
-                    Error::InvalidValue {
-                        value,
-                        allowed,
-                        location,
-                        ..
-                    } => Error::InvalidValue {
-                        argument: "spring_law",
-                        location: format!("segment {}, {location}", i + 1),
-                        value,
-                        allowed,
-                    },
-                    other => other,
-                })?;
-        }
         Ok(())
     }
 

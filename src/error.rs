@@ -182,7 +182,8 @@ impl Error {
             Error::Unreachable(what) => format!("unreachable target{}: {what}", at("")),
             Error::Interrupted => "interrupted".to_string(),
             Error::OutOfMemory { bytes } => format!(
-                "out of memory{}: could not allocate {} bytes for the results",
+                "out of memory{}: could not allocate {} bytes for the results or the working memory \
+                 (a smaller batch, or fewer segments, may fit)",
                 at(""),
                 if *bytes == usize::MAX {
                     "more than usize::MAX".to_string()

@@ -145,6 +145,9 @@ pub struct ArmGeometry {
     laws: Vec<SpringLaw>,
     /// Each segment's top-plate mass, kg (issue 16); loads it under gravity.
     plate_masses: Vec<f64>,
+    /// Whether every law stiffens over every compression a pose can reach, with the plates
+    /// as the bound and without (checked once, when the laws are set).
+    laws_stiffen: [Result<()>; 2],
 }
 
 impl ArmGeometry {
@@ -221,6 +224,7 @@ impl ArmGeometry {
             directions,
             laws: vec![SpringLaw::Linear; n_segments],
             plate_masses: vec![0.0; n_segments],
+            laws_stiffen: [Ok(()), Ok(())],
         })
     }
 
@@ -348,7 +352,46 @@ impl ArmGeometry {
                 ))
             }
         };
+        self.laws_stiffen = [false, true].map(|plates| self.check_laws_stiffen(plates));
         Ok(self)
+    }
+
+    /// Every law stiffens (`f' > 0`) over the compressions any pose of its segment can reach,
+    /// `plates` bounding them or not ([`ArmGeometry::check_laws_stiffen`], computed once).
+    pub fn laws_stiffen(&self, plates: bool) -> Result<()> {
+        self.laws_stiffen[usize::from(plates)].clone()
+    }
+
+    /// Every law must stiffen (`f' > 0`) over the compressions any pose of its segment can
+    /// reach, `l0 - d + 2R e.s` with `0 <= d <= l0`: from `-l0 R / R_o` (at rest length, on
+    /// the plate limit) to `l0` (closed) with the plates, `-2R` to `l0 + 2R` without. The
+    /// searches visit that whole range, and only a convex energy there has one minimum.
+    fn check_laws_stiffen(&self, plates: bool) -> Result<()> {
+        for (i, geometry) in self.segments().iter().enumerate() {
+            let (l0, r) = (geometry.rest_length, geometry.spring_radius);
+            let (low, high) = if plates {
+                (-l0 * r / geometry.plate_radius, l0)
+            } else {
+                (-2.0 * r, l0 + 2.0 * r)
+            };
+            self.law(i)
+                .check_stiffening(low, high)
+                .map_err(|error| match error {
+                    Error::InvalidValue {
+                        value,
+                        allowed,
+                        location,
+                        ..
+                    } => Error::InvalidValue {
+                        argument: "spring_law",
+                        location: format!("segment {}, {location}", i + 1),
+                        value,
+                        allowed,
+                    },
+                    other => other,
+                })?;
+        }
+        Ok(())
     }
 
     /// Segment `i`'s spring law.

@@ -131,9 +131,8 @@ impl ArmGeometry {
         let bending: Vec<LocalBending> = (0..self.n_segments())
             .map(|i| self.local_bending(pose, i, options.workspace()))
             .collect();
-        self.coordinate_derivatives(pose, &bending, scratch);
-        self.write_hessian(&bending, scratch, out);
-        Ok(())
+        self.coordinate_derivatives(pose, &bending, scratch)?;
+        self.write_hessian(&bending, scratch, out)
     }
 
     /// `dz/dtheta` of every segment's `(d, s)`, and the parts of `sum_a dP_r/dz_a d2z_a` that
@@ -144,13 +143,14 @@ impl ArmGeometry {
         pose: &ArmPose,
         bending: &[LocalBending],
         scratch: &mut HessianScratch,
-    ) {
+    ) -> Result<()> {
         let (n, m) = (self.n_segments(), self.n_springs());
         series_length_first(pose, &mut scratch.lengths_first);
         for reduced in scratch.reduced.iter_mut() {
             reduced.fill(0.0);
         }
         for (i, bending) in bending.iter().enumerate() {
+            crate::interrupt::poll()?;
             let ring = i * m..(i + 1) * m;
             let length = scratch.lengths_first.row(i).transpose();
             // d_i depends on the stiffnesses through K_j (Eq. 17): one value per ring.
@@ -179,6 +179,7 @@ impl ArmGeometry {
                 }
             }
         }
+        Ok(())
     }
 
     /// Segment `i`'s bending as a function of its own ring and length, with its first and
@@ -317,7 +318,7 @@ impl ArmGeometry {
         bending: &[LocalBending],
         scratch: &mut HessianScratch,
         mut out: HessianOut<'_>,
-    ) {
+    ) -> Result<()> {
         let (n, m) = (self.n_segments(), self.n_springs());
         let total = self.n_stiffness();
         let HessianScratch {
@@ -331,6 +332,7 @@ impl ArmGeometry {
         } = scratch;
         let gradient = &*position_by_z * &*by_theta;
         for r in 0..3 {
+            crate::interrupt::poll()?;
             for column in 0..total {
                 out.by_stiffness[r * total + column] = gradient[(r, column)];
             }
@@ -366,6 +368,7 @@ impl ArmGeometry {
             }
             hessian.symmetrise();
         }
+        Ok(())
     }
 }
 

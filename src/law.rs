@@ -34,9 +34,31 @@ pub struct Table {
     energy: Vec<f64>,
 }
 
+/// The most coefficients a polynomial law takes (degree 33): beyond, a fit's powers of a
+/// compression of tens of mm leave float64's range and its stiffening test (the roots of `f''`)
+/// grows as the cube of the degree in every check.
+pub const MOST_COEFFICIENTS: usize = 32;
+
+/// The compressions over which a law's `f`, `f'` and `W` must be finite when it is made, mm:
+/// far beyond any spring of a millimetre-scale arm, so a law that overflows there (an
+/// energy of `inf` at 2 mm) is refused at once rather than in a pose.
+pub const FINITE_OVER: f64 = 1e3;
+
 impl SpringLaw {
-    /// A polynomial law, validated: finite coefficients (trailing zeros trimmed).
+    /// A polynomial law, validated: at most [`MOST_COEFFICIENTS`] finite coefficients
+    /// (trailing zeros trimmed), with `f`, `f'` and `W` finite over `|delta| <= FINITE_OVER`.
     pub fn polynomial(coefficients: &[f64]) -> Result<Self> {
+        if coefficients.len() > MOST_COEFFICIENTS {
+            return Err(Error::InvalidArgument {
+                argument: "coefficients",
+                message: format!(
+                    "has {} values, allowed: at most {MOST_COEFFICIENTS} (degree {}); a \
+                     measured curve of more detail is a table law (SpringLaw.table)",
+                    coefficients.len(),
+                    MOST_COEFFICIENTS + 1
+                ),
+            });
+        }
         for (j, &c) in coefficients.iter().enumerate() {
             if !c.is_finite() {
                 return Err(Error::invalid(
@@ -51,11 +73,27 @@ impl SpringLaw {
         while kept.last() == Some(&0.0) {
             kept.pop();
         }
-        Ok(if kept.is_empty() {
-            SpringLaw::Linear
-        } else {
-            SpringLaw::Polynomial(kept)
-        })
+        if kept.is_empty() {
+            return Ok(SpringLaw::Linear);
+        }
+        let law = SpringLaw::Polynomial(kept);
+        // A polynomial's largest |f|, |f'|, |W| over the interval is at an end or where its
+        // derivative vanishes; the ends suffice for overflow, which the highest power decides.
+        for delta in [-FINITE_OVER, FINITE_OVER] {
+            let (force, slope, energy) = law.evaluate(delta);
+            if !(force.is_finite() && slope.is_finite() && energy.is_finite()) {
+                return Err(Error::InvalidArgument {
+                    argument: "coefficients",
+                    message: format!(
+                        "the law's force, slope or energy overflows float64 at compression \
+                         {delta} mm (f = {force}, f' = {slope}, W = {energy}); allowed: \
+                         coefficients whose law is finite over |compression| <= \
+                         {FINITE_OVER} mm"
+                    ),
+                });
+            }
+        }
+        Ok(law)
     }
 
     /// A tabulated law from a measured curve of a 1 N/mm spring: compressions (mm) strictly
@@ -151,6 +189,29 @@ impl SpringLaw {
                 )
             }
             SpringLaw::Table(table) => table.evaluate(delta),
+        }
+    }
+
+    /// [`SpringLaw::evaluate`] for a caller's compression: `delta` finite, and `(f, f', W)`
+    /// finite there, or an error naming `delta` (never NaN or inf as an answer).
+    pub fn evaluate_checked(&self, delta: f64) -> Result<(f64, f64, f64)> {
+        if !delta.is_finite() {
+            return Err(Error::invalid("delta", "", delta, "finite (mm)"));
+        }
+        let values = self.evaluate(delta);
+        if [values.0, values.1, values.2].iter().all(|v| v.is_finite()) {
+            Ok(values)
+        } else {
+            Err(Error::invalid(
+                "delta",
+                "",
+                delta,
+                format!(
+                    "a compression where the law's force, slope and energy are finite \
+                     (f = {}, f' = {}, W = {} there)",
+                    values.0, values.1, values.2
+                ),
+            ))
         }
     }
 
@@ -397,6 +458,21 @@ fn real_roots(p: &[f64]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Long and overflowing polynomials are refused when made, not in a pose: a law of 100,000
+    /// coefficients once asked for an 80 GB companion matrix in every configuration.
+    #[test]
+    fn polynomials_are_bounded_and_finite_when_made() {
+        assert!(SpringLaw::polynomial(&[1e-12; MOST_COEFFICIENTS]).is_ok());
+        let long = SpringLaw::polynomial(&vec![1e-12; 100_000]).unwrap_err();
+        assert!(long.to_string().contains("at most 32"), "{long}");
+        let huge = SpringLaw::polynomial(&[1e300]).unwrap_err();
+        assert!(huge.to_string().contains("overflows"), "{huge}");
+        let law = SpringLaw::polynomial(&[0.01]).unwrap();
+        assert!(law.evaluate_checked(f64::NAN).is_err());
+        assert!(law.evaluate_checked(1e300).is_err());
+        assert_eq!(law.evaluate_checked(2.0).unwrap(), law.evaluate(2.0));
+    }
 
     /// `W' = f`, `f'` is the slope of `f` and `f''` that of `f'`, by central differences, for
     /// every law.

@@ -25,6 +25,7 @@ pub mod exact;
 pub mod geometry;
 pub mod gradients;
 pub mod hessian;
+pub mod interrupt;
 pub mod inverse;
 pub mod jet;
 #[cfg_attr(not(feature = "python"), allow(dead_code))]

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core
-from ._arrays import as_float_array
+from ._arrays import as_float_array, as_real
 from ._errors import invalid
 
 
@@ -46,7 +46,9 @@ class SpringLaw:
     def polynomial(cls, coefficients: ArrayLike) -> SpringLaw:
         """``f(delta) = delta + c[0] delta^2 + c[1] delta^3 + ...``, ``c[j]`` in mm^-(j+1).
 
-        ``polynomial([])`` and ``polynomial([0, 0])`` are the linear law.
+        ``polynomial([])`` and ``polynomial([0, 0])`` are the linear law. At most 32
+        coefficients (degree 33; a measured curve of more detail is a :meth:`table`), whose
+        force, slope and energy must be finite for compressions up to 1000 mm either way.
         """
         c = as_float_array("coefficients", coefficients)
         if c.ndim != 1:
@@ -112,7 +114,9 @@ class SpringLaw:
         """Raise :class:`StiffarmError` (argument ``spring_law``) unless ``f' > 0`` over the
         compressions ``low..high`` mm, naming where it fails (exact: end points and the
         critical points of ``f'``)."""
-        self._core.check_stiffening(float(low), float(high))
+        self._core.check_stiffening(
+            as_real("low", low, unit="mm"), as_real("high", high, unit="mm")
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SpringLaw):

@@ -298,6 +298,7 @@ impl LoadedProblem<'_> {
         // plus the springs' own terms. Nothing of size parameters x parameters x total.
         let mut product = crate::hessian::try_matrix(first.nrows(), parameters)?;
         for (r, curvature) in second_tip.iter_mut().enumerate() {
+            crate::interrupt::poll()?;
             let weights = &projector * here.tip_jacobian.row(r).transpose();
             // h_w = H_w^T w_r for spring w, in its segment's coordinates.
             let mut by_spring = vec![Vector3::<f64>::zeros(); n_stiffness];

@@ -236,6 +236,7 @@ impl LoadedProblem<'_> {
         let mut releases = 0;
         while *budget > 0 {
             *budget -= 1;
+            crate::interrupt::poll()?;
             let here = self.evaluate(&state.coordinates);
             if !(here.potential.is_finite() && here.hessian.iter().all(|v| v.is_finite())) {
                 return Err(Error::Solver(

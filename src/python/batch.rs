@@ -225,28 +225,53 @@ fn refuse_overlaps(
 
 /// Run `work` with the GIL released, giving it a `keep_going` callback that re-attaches briefly
 /// to run Python's signal handlers: a Ctrl-C (`KeyboardInterrupt`) stops the work and is
-/// re-raised here, leaving the interpreter usable.
+/// re-raised here, leaving the interpreter usable. The core's own loops inside one long
+/// configuration ask the same question through [`crate::interrupt::poll`], on this thread.
 pub fn with_interrupts<T: Send>(
     py: Python<'_>,
     work: impl FnOnce(&mut dyn FnMut() -> bool) -> CoreResult<T> + Send,
 ) -> PyResult<CoreResult<T>> {
-    let mut pending: Option<PyErr> = None;
+    crate::interrupt::set_hook(signals_hook);
+    let outer = ASKS_PYTHON.with(|asks| asks.replace(true));
     let result = py.detach(|| {
-        let mut keep_going = || {
-            Python::attach(|py| match py.check_signals() {
-                Ok(()) => true,
-                Err(error) => {
-                    pending = Some(error);
-                    false
-                }
-            })
-        };
+        let mut keep_going = || !crate::interrupt::stop_requested() && signals_hook();
         work(&mut keep_going)
     });
-    match pending {
-        Some(error) => Err(error),
-        None => Ok(result),
+    ASKS_PYTHON.with(|asks| asks.set(outer));
+    match PENDING.lock().map(|mut slot| slot.take()) {
+        Ok(Some(error)) => {
+            crate::interrupt::clear();
+            Err(error)
+        }
+        _ => Ok(result),
     }
+}
+
+thread_local! {
+    /// Whether this thread runs a call of [`with_interrupts`] (only that thread asks Python:
+    /// signal handlers run on the main thread, and a worker attaching could wait on a caller
+    /// that holds the GIL).
+    static ASKS_PYTHON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// The `KeyboardInterrupt` (or other exception) a signal handler raised, until its call
+/// re-raises it.
+static PENDING: std::sync::Mutex<Option<PyErr>> = std::sync::Mutex::new(None);
+
+/// Run Python's signal handlers; `false` (a stop) when one raised, its exception kept.
+fn signals_hook() -> bool {
+    if !ASKS_PYTHON.with(|asks| asks.get()) {
+        return true;
+    }
+    Python::attach(|py| match py.check_signals() {
+        Ok(()) => true,
+        Err(error) => {
+            if let Ok(mut slot) = PENDING.lock() {
+                slot.get_or_insert(error);
+            }
+            false
+        }
+    })
 }
 
 /// Broadcast every argument to the common batch shape, run `kernel` with the GIL released, and

@@ -53,9 +53,14 @@ impl SpringLawCore {
         let (mut force, mut slope, mut energy) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         py.detach(|| {
             for (i, &d) in delta.iter().enumerate() {
-                (force[i], slope[i], energy[i]) = self.inner.evaluate(d);
+                (force[i], slope[i], energy[i]) = self
+                    .inner
+                    .evaluate_checked(d)
+                    .map_err(|e| e.at_batch_index(i))?;
             }
-        });
+            Ok(())
+        })
+        .map_err(|e| to_py_err(e, &[n]))?;
         Ok((
             force.into_pyarray(py),
             slope.into_pyarray(py),
