@@ -110,7 +110,8 @@ class Calibration:
             rotation angle between them, ``force_N`` ``(n,)``.
         rms: the RMS of each kind's residual (``position_mm`` of ``|residual|``).
         success: whether the solver reports convergence.
-        message: the solver's report, in words.
+        message: the solver's report, in words (and where an estimated sigma was held at its
+            floor, that the data look noise-free).
         nfev: how many times the model was evaluated.
         cost: the final cost (whitened, with the pull).
         at_bound: the labels of the stiffnesses that ended on a bound (their standard errors
@@ -976,9 +977,15 @@ def calibrate(
             coefficients of a polynomial :class:`SpringLaw`, one law for every segment).
         sigma: the measurement noise of each kind: ``{"position": mm, "orientation": rad,
             "force": N}``, one for every measured kind, per coordinate (an orientation's per
-            axis). ``None`` estimates them from the residuals (a first fit at 1 mm, 1 deg,
-            0.1 N, then refits) and warns where they come out beyond a tracker's (5 mm,
-            5 deg): a sign of a wrong model, frame or quaternion order.
+            axis), each within :data:`SIGMA_RANGE` ``[1e-9, 1e9]`` of its unit: below a
+            picometre, nanoradian or nanonewton no instrument measures, beyond 1e9 is no
+            measurement, and within it the whitened residuals, their squares and the
+            covariance stay inside float64 (outside they overflow or underflow to NaN
+            standard errors). ``None`` estimates them from the residuals (a first fit at
+            1 mm, 1 deg, 0.1 N, then refits) and warns where they come out beyond a
+            tracker's (5 mm, 5 deg): a sign of a wrong model, frame or quaternion order.
+            An estimate below ``1e-9`` (noise-free data, synthetic ones: round-off or
+            exactly 0) is held at ``1e-9``, with a warning and a note in ``message``.
         lengths: the model's segment lengths, as in :meth:`Arm.forward`.
         workspace: the model's plate limit, as in :meth:`Arm.forward`; defaults to
             ``"exact"`` with the exact lengths and ``"project"`` with the paper's.
@@ -993,7 +1000,7 @@ def calibrate(
             for a parameter that is not free is held there (a registration, a law).
         loss: a robust loss of ``least_squares`` for outliers (``"soft_l1"``, ...), on the
             whitened residuals (scale 3 sigma); the covariance assumes Gaussian noise.
-        seed: of the random starts (an integer; ``None`` draws fresh ones).
+        seed: of the random starts (an integer >= 0; ``None`` draws fresh ones).
         n_starts: how many starts: the fit is local (a several-segment sweep has local
             minima, a ring bent the wrong way among them); it starts from ``initial`` and from
             ``n_starts - 1`` random rings (bending vectors uniform in ``|A^-1 b| < 0.9``,
@@ -1013,7 +1020,14 @@ def calibrate(
 
     Warns:
         UserWarning: residuals of a kind far above its ``sigma`` (over 2x RMS), stiffnesses
-            that end on a bound.
+            that end on a bound; with ``sigma=None``, estimates beyond a tracker's noise or
+            below ``1e-9`` (noise-free data).
+
+    Memory grows with the samples, not their square: the Jacobian (rows x free
+    parameters) is assembled and factored a few thousand samples at a time, and its
+    decompositions are economy ones (about 2.7 KB per sample at the peak for a one-segment
+    arm with positions and orientations: some five copies of the Jacobian, four of them
+    SciPy's).
     """
     show = _progress.check(progress)
     settings, single = _settings(data)
@@ -1101,7 +1115,8 @@ def _no_pose_found(model: Model, theta: np.ndarray) -> StiffarmError:
     return invalid(
         "data",
         "no start found parameters with a pose at every sample (the model needs a longer "
-        f"tendon for them): narrow the bounds or pass `initial`; at the fit's end: {failure}",
+        "tendon for them): narrow the bounds or pass an `initial` with a pose; at the fit's "
+        f"end: {failure}",
     )
 
 

@@ -278,9 +278,10 @@ def _column(frame: Any, name: str) -> np.ndarray:
     raw = np.asarray(frame[name])
     if raw.dtype.kind in "OSU" and any(isinstance(item, (str, bytes)) for item in raw.flat):
         text = next(item for item in raw.flat if isinstance(item, (str, bytes)))
+        shown = text.decode(errors="replace") if isinstance(text, bytes) else str(text)
         raise invalid(
             "frame",
-            f"column {name!r}: holds text (such as {text!r}), expected real numbers: convert "
+            f"column {name!r}: holds text (such as {shown!r}), expected real numbers: convert "
             "it first (pandas.to_numeric) or drop the rows that are not samples",
         )
     try:

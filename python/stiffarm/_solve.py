@@ -13,7 +13,7 @@ from . import _display
 from ._arm import Arm
 from ._arrays import as_float_array
 from ._bounds import reference_ring, spring_bounds
-from ._errors import invalid, unreachable
+from ._errors import SolverError, invalid, unreachable
 from ._reach import distance_to_polygon, reachable
 from ._results import Indexable
 from ._shaping import TipStiffnessGoal, check_hold, positive_real, shape_stiffness
@@ -88,7 +88,8 @@ def solve_stiffness(
         reference: the stiffness to stay close to; default set by ``prefer``: a uniform ring
             per segment at the middle of its bounds (``"uniform"``), at ``k_min`` (``"soft"``)
             or at ``k_max`` (``"stiff"``).
-        tol: several segments: the accepted end-effector error, mm.
+        tol: the accepted end-effector error, mm (one segment: the QP's ring re-solved with
+            :meth:`Arm.forward` must put the tip within it, or ``SolverError``).
         tip_stiffness: a goal for the tip stiffness (:meth:`Arm.tip_stiffness`): a
             symmetric positive definite ``(3, 3)`` matrix in N/mm, or a pair
             ``(directions (k, 3), stiffness (k,) N/mm)`` for the stiffness ``u^T K_tip u``
@@ -142,7 +143,7 @@ def solve_stiffness(
     if weights is not None:
         raise invalid("weights", "weights are the tip_stiffness goal's: pass tip_stiffness too")
     if arm.n_segments == 1:
-        return _solve_one_segment(arm, point, low, high, ref, tendon_length)
+        return _solve_one_segment(arm, point, low, high, ref, tendon_length, tol)
     return _solve_arm(arm, point, low, high, ref, tendon_length, tol)
 
 
@@ -170,6 +171,7 @@ def _solve_one_segment(
     high: np.ndarray,
     ref: np.ndarray,
     tendon_length: Optional[float],
+    tol: float,
 ) -> StiffnessSolution:
     point = chord(arm, face)
     d = float(np.linalg.norm(point))
@@ -185,11 +187,29 @@ def _solve_one_segment(
         raise unreachable(f"target z = {point[2]} mm: a segment's tip stays above its base")
     l0 = float(arm.rest_length[0])
     xi = point[:2]
+    if d > l0 and np.hypot(*xi) == 0:
+        raise unreachable(
+            f"|target| = {d} mm is beyond the rest length {l0} mm: the tendon only pulls, so "
+            f"the tip is never further than {l0} mm from the base",
+            distance=d - l0,
+        )
     if d >= l0 and np.hypot(*xi) > 0:
         raise unreachable(
             f"|target| = {d} mm is not shorter than the rest length {l0} mm: the segment is "
             "straight there and stiffness cannot bend it",
             distance=float(np.hypot(*xi)),
+        )
+    # Eq. 3: the plates collide beyond |s| = d / (2 R_o) (no bound left past d = 2 R_o).
+    plate_radius = float(arm.plate_radius[0])
+    most = min(1.0, d / (2.0 * plate_radius))
+    inclination = float(np.arcsin(min(1.0, np.hypot(*xi) / d)))
+    if np.hypot(*xi) / d > most * (1 + 1e-12):
+        excess = inclination - float(np.arcsin(most))
+        raise unreachable(
+            f"target {face.tolist()} mm is inclined {np.degrees(inclination):.6g} degrees, "
+            f"beyond the plate-collision limit (Eq. 3) of {np.degrees(np.arcsin(most)):.6g} "
+            f"degrees at length {d:.6g} mm (plate radius {plate_radius} mm)",
+            distance=2.0 * d * float(np.sin(excess / 2.0)) if arm.plate_thickness[0] == 0 else None,
         )
     ring = arm._core.ring_for_tip(0, (xi.tolist(), d), (low.tolist(), high.tolist()), ref.tolist())
     if ring is None:
@@ -204,6 +224,11 @@ def _solve_one_segment(
         )
     stiffness = np.array(ring).reshape(1, arm.n_springs)
     residual = float(np.linalg.norm(arm.forward(stiffness, d).position - face))
+    if residual > max(tol, 1e-9 * d):
+        raise SolverError(
+            f"target {face.tolist()} mm: the ring the QP found puts the tip {residual:.6g} mm "
+            f"away (more than tol = {tol} mm); please report this target and bounds"
+        )
     return StiffnessSolution(
         stiffness,
         d,

@@ -239,7 +239,7 @@ _CASES = [
     _case("stiffness", _SHAPE + r"\(2, 3, 6\)", stiffness=np.ones((2, 3, 6))),
     _case("stiffness", r"segment 1, spring 1: got NaN, allowed: finite, within \[1e-100",
           stiffness=np.where(np.eye(3, 6) > 0, np.nan, _K)),
-    _case("stiffness", r"segment 1, spring 1: got -0.52, allowed", stiffness=-_K),
+    _case("stiffness", r"segment 1, spring 1: got -1.62, allowed", stiffness=-_K),
     _case("arm", r"expected an Arm, got NoneType", arm=None),
     _case("arm", r"expected an Arm, got str", arm="hardware"),
     *(_case("per", r"allowed: 'spring', 'ring'", per=v) for v in (None, True, "plate", 1.0)),

@@ -169,9 +169,10 @@ BATTERY = [
     ),
     (
         "unreachable target",
+        # Inclined 53 degrees at |target| = 5 mm, where Eq. 3 allows asin(5 / 16) = 18.2.
         lambda: stiffarm.solve_stiffness(SEGMENT, [4.0, 0.0, 3.0], 0.05, 2.0),
         stiffarm.UnreachableError,
-        r"no stiffness within the bounds holds the tip there",
+        r"inclined 53.13\d* degrees, beyond the plate-collision limit \(Eq. 3\) of 18.21 degrees",
     ),
     (
         "spring_angles of the wrong shape",

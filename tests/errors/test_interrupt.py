@@ -19,15 +19,19 @@ def _interrupt_after(seconds):
 
 def test_a_large_batch_is_interruptible():
     arm = paper.hardware_segment()
-    tendon = np.linspace(11.0, 17.0, 1_500_000)  # every configuration on the plate limit
     started = time.perf_counter()
-    arm.forward(paper.FIG3_STIFFNESS, tendon[:20000], lengths="exact", workspace="exact")
+    arm.forward(paper.FIG3_STIFFNESS, np.linspace(11.0, 17.0, 20000), "exact", "exact")
     per_config = (time.perf_counter() - started) / 20000
+    # A batch sized to take about 4 s on this machine, whatever its speed (only the position
+    # kept, so memory stays small); every configuration on the plate limit.
+    tendon = np.linspace(11.0, 17.0, int(min(4.0 / per_config, 2e7)))
     assert per_config * tendon.size > 3.0, "the batch must run long enough to interrupt"
     timer = _interrupt_after(0.5)
     started = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
-        arm.forward(paper.FIG3_STIFFNESS, tendon, lengths="exact", workspace="exact")
+        arm.forward(
+            paper.FIG3_STIFFNESS, tendon, lengths="exact", workspace="exact", outputs=["position"]
+        )
     elapsed = time.perf_counter() - started
     timer.join()
     assert elapsed < 0.5 + 1.0
