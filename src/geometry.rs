@@ -414,7 +414,7 @@ impl ArmGeometry {
                 message: format!(
                     "{what} needs linear springs (the paper's closed forms); under a nonlinear \
                      law forward, frames, jacobian, tip_stiffness and tip_compliance are built \
-                     so far (issue 16)"
+                     so far"
                 ),
             })
         }

@@ -162,7 +162,9 @@ impl ArmGeometry {
             for r in 0..3 {
                 let along = |c: usize| scratch.position_by_z[(r, 3 * i + 1 + c)];
                 let by_lengths_second = scratch.position_by_z[(r, 3 * i)]
-                    + (0..2).map(|c| along(c) * bending.gradient[c][m]).sum::<f64>();
+                    + (0..2)
+                        .map(|c| along(c) * bending.gradient[c][m])
+                        .sum::<f64>();
                 let by_length_curvature: f64 =
                     (0..2).map(|c| along(c) * bending.hessian[c][(m, m)]).sum();
                 let reduced = &mut scratch.reduced[r];

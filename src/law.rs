@@ -9,7 +9,7 @@
 //! lengths being affine in a segment's `(d, s)` under the paper's constraints, the segment's
 //! energy stays convex with one minimum.
 
-use crate::error::{Error, Result};
+use crate::error::{show, Error, Result};
 
 /// A force law per unit tunable stiffness.
 #[derive(Debug, Clone, PartialEq)]
@@ -86,9 +86,11 @@ impl SpringLaw {
                     argument: "coefficients",
                     message: format!(
                         "the law's force, slope or energy overflows float64 at compression \
-                         {delta} mm (f = {force}, f' = {slope}, W = {energy}); allowed: \
-                         coefficients whose law is finite over |compression| <= \
-                         {FINITE_OVER} mm"
+                         {delta} mm (f = {}, f' = {}, W = {}); allowed: coefficients whose \
+                         law is finite over |compression| <= {FINITE_OVER} mm",
+                        show(force),
+                        show(slope),
+                        show(energy)
                     ),
                 });
             }
@@ -209,7 +211,9 @@ impl SpringLaw {
                 format!(
                     "a compression where the law's force, slope and energy are finite \
                      (f = {}, f' = {}, W = {} there)",
-                    values.0, values.1, values.2
+                    show(values.0),
+                    show(values.1),
+                    show(values.2)
                 ),
             ))
         }

@@ -377,8 +377,9 @@ pub fn simulate_checked(
             "",
             settings.t_max,
             format!(
-                "at most {MAX_STEPS:e} steps of dt = {} s (t_max / dt = {steps:e})",
-                settings.dt
+                "at most {MAX_STEPS:e} steps of dt = {} s (t_max / dt = {steps:e}; a \
+                 larger dt, or a shorter t_max)",
+                crate::error::show(settings.dt)
             ),
         ));
     }

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _display
-from ._arrays import as_float_array
+from ._arrays import as_count, as_float_array, as_option
 from ._errors import invalid
 
 if TYPE_CHECKING:
@@ -17,6 +17,9 @@ if TYPE_CHECKING:
 
 Lengths = Literal["paper", "exact"]
 Workspace = Literal["project", "exact", "none"]
+
+#: The most segments, and the most springs per ring, an arm may have.
+_MOST_ELEMENTS = 1_000_000
 
 
 class Pose(NamedTuple):
@@ -334,11 +337,9 @@ class Arm:
     ) -> None:
         from ._law import SpringLaw
 
-        for name, value in (("n_segments", n_segments), ("n_springs", n_springs)):
-            if isinstance(value, (bool, np.bool_)):
-                raise TypeError(f"{name}: expected an integer, got {value!r}")
-        n_segments = operator.index(n_segments)
-        n_springs = operator.index(n_springs)
+        # Beyond a million segments or springs a ring's arrays alone outgrow memory.
+        n_segments = as_count("n_segments", n_segments, 1, _MOST_ELEMENTS)
+        n_springs = as_count("n_springs", n_springs, 3, _MOST_ELEMENTS)
         laws: Optional[Tuple[SpringLaw, ...]] = None
         if spring_law is not None:
             laws = (spring_law,) if isinstance(spring_law, SpringLaw) else tuple(spring_law)
@@ -625,8 +626,7 @@ class Arm:
         """The core's outputs of ``quantity`` by name (the core validates everything; the
         options' types are checked here, so a non-string is named, not a bare TypeError)."""
         for name, value in (("lengths", lengths), ("workspace", workspace), ("hold", hold)):
-            if not isinstance(value, str):
-                raise invalid(name, f"got {value!r}, expected a string")
+            as_option(name, value)
         return self._core.evaluate(
             quantity,
             as_float_array("stiffness", stiffness),

@@ -67,15 +67,32 @@ def require(module: str, extra: str, purpose: str) -> object:
         ) from error
 
 
-def as_count(name: str, value: object, smallest: int) -> int:
-    """A count argument: an integer (not a bool, not 1.5) of at least ``smallest``."""
+def as_count(name: str, value: object, smallest: int, largest: Optional[int] = None) -> int:
+    """A count argument: an integer (not a bool, not 1.5) of at least ``smallest`` (and at
+    most ``largest``)."""
     from ._errors import invalid
 
+    allowed = f"an integer >= {smallest}" + ("" if largest is None else f" and <= {largest:,}")
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise invalid(name, f"expected an integer >= {smallest}, got {value!r}")
-    if value < smallest:
-        raise invalid(name, f"got {value}, allowed: an integer >= {smallest}")
+        raise invalid(name, f"expected {allowed}, got {value!r}")
+    if value < smallest or (largest is not None and value > largest):
+        raise invalid(name, f"got {value}, allowed: {allowed}")
     return int(value)
+
+
+#: The options every physics function takes, and their values (the core checks the values
+#: again and says which combine; these name the argument when it is no string at all).
+OPTIONS = {
+    "lengths": ("paper", "exact"),
+    "workspace": ("project", "exact", "none"),
+    "hold": ("length", "force"),
+    "method": ("qp", "pinv", "lyapunov"),
+}
+
+
+def as_option(name: str, value: object) -> str:
+    """One of :data:`OPTIONS`' values for ``name``, or ``InvalidOptionError`` listing them."""
+    return as_choice(name, value, OPTIONS[name])
 
 
 def as_real(
@@ -100,7 +117,10 @@ def as_real(
     allowed += f" {unit}" if unit else ""
     if isinstance(value, (bool, np.bool_, str, bytes)) or value is None:
         raise invalid(name, f"got {value!r}, allowed: {allowed}")
-    array = as_float_array(name, value)
+    try:
+        array = as_float_array(name, value)
+    except ValueError as error:  # complex, text inside an array: say the range too
+        raise invalid(name, f"{str(error).split(': ', 1)[-1]}; allowed: {allowed}") from None
     if array.ndim != 0 and array.size != 1:
         raise invalid(name, f"expected one number, got shape {array.shape}; allowed: {allowed}")
     number = float(array.reshape(()))

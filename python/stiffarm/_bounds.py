@@ -15,7 +15,8 @@ _PREFER = ("uniform", "soft", "stiff")
 
 
 def per_spring(name: str, value: ArrayLike, arm: Arm) -> np.ndarray:
-    """A scalar or an array broadcastable to ``(n_segments, n_springs)``, flattened."""
+    """A scalar or an array broadcastable to ``(n_segments, n_springs)``, flattened: a new
+    array, never a view of the caller's (objects keep what this returns)."""
     array = as_float_array(name, value)
     shape = (arm.n_segments, arm.n_springs)
     try:
@@ -26,7 +27,7 @@ def per_spring(name: str, value: ArrayLike, arm: Arm) -> np.ndarray:
             f"expected a scalar or an array broadcastable to {shape} "
             f"(n_segments, n_springs), got shape {array.shape}",
         ) from None
-    return full.reshape(-1)
+    return np.array(full.reshape(-1))
 
 
 def spring_bounds(arm: Arm, k_min: ArrayLike, k_max: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:

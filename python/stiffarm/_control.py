@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from . import _core, _display, _progress
 from ._arm import Arm
-from ._arrays import as_count, as_float_array
+from ._arrays import as_count, as_float_array, as_option, as_real
 from ._bounds import per_spring
 from ._errors import invalid
 from ._shaping import MODEL, TipStiffnessGoal, check_hold, stiffness_goal
@@ -39,6 +39,18 @@ def _target(value: ArrayLike, name: str = "target") -> list:
     if target.shape != (3,):
         raise invalid(name, f"expected a position of shape (3,) in mm, got shape {target.shape}")
     return target.tolist()
+
+
+def _chord_of(name: str, target: list) -> float:
+    """``|target|``, the tendon length a target sets by default (Sec. IV), mm: > 0."""
+    length = math.hypot(*target)
+    if not length > 0:
+        raise invalid(
+            name,
+            f"got {target} mm, the base itself: the tendon length it sets, |target|, must be "
+            "> 0 (give a target away from the base, or tendon_length)",
+        )
+    return length
 
 
 def _stiffness(arm: Arm, name: str, value: ArrayLike) -> list:
@@ -194,12 +206,13 @@ class StiffnessController:
         # Checked whether or not a target uses them: a typo is never silently ignored.
         check_hold(hold)
         shaping_rates = (
-            _real("stiffness_gain", stiffness_gain),
-            _real("shaping_tolerance", shaping_tolerance),
+            as_real("stiffness_gain", stiffness_gain, low=0.0, low_open=True, unit="1/s"),
+            as_real("shaping_tolerance", shaping_tolerance, low=0.0, low_open=True, unit="mm"),
         )
+        as_option("method", method)
         for name, value in (("lengths", lengths), ("workspace", workspace)):
-            if value is not None and not isinstance(value, str):
-                raise invalid(name, f"got {value!r}, expected a string or None")
+            if value is not None:
+                as_option(name, value)
         if stiffness_target is not None:
             goal = stiffness_goal(
                 stiffness_target, stiffness_weights, "stiffness_target", "stiffness_weights"
@@ -391,7 +404,9 @@ class StiffnessController:
     def _step(self, stiffness, target, dt, tendon_length, measured_position=None):
         target = _target(target)
         tendon = (
-            math.hypot(*target) if tendon_length is None else _real("tendon_length", tendon_length)
+            _chord_of("target", target)
+            if tendon_length is None
+            else _real("tendon_length", tendon_length)
         )
         measured = None
         if measured_position is not None:
@@ -572,10 +587,19 @@ def simulate(
     arm = controller.arm
     target_list = _target(target)
     tendon = (
-        math.hypot(*target_list) if tendon_length is None else _real("tendon_length", tendon_length)
+        _chord_of("target", target_list)
+        if tendon_length is None
+        else _real("tendon_length", tendon_length)
     )
     if plant is not None and not isinstance(plant, Arm):
         raise invalid("plant", f"expected an Arm or None, got {type(plant).__name__}")
+    if plant is not None and plant.spring_law is not None and controller.lengths != "exact":
+        raise invalid(
+            "plant",
+            f"its springs are not linear, and the controller's model (lengths="
+            f"{controller.lengths!r}) is the paper's closed form for linear springs: build the "
+            "controller with lengths='exact' and workspace='exact' or 'none'",
+        )
     noise = _real("measurement_noise", measurement_noise)  # one standard deviation, mm
     if seed is None:
         seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])

@@ -90,7 +90,8 @@ def stiffness_goal(
 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(directions (k, 3) unit, stiffness (k,) N/mm, weights (k,), largest 1)`` of a goal:
     a symmetric positive definite ``(3, 3)`` matrix (matched along :data:`GOAL_DIRECTIONS`)
-    or a pair ``(directions (k, 3), stiffness (k,))`` (a tuple or a list)."""
+    or a pair ``(directions (k, 3), stiffness (k,))`` (a tuple or a list). New read-only
+    arrays, never views of the caller's."""
     if isinstance(goal, (tuple, list)) and len(goal) == 2:
         directions = unit_vectors(name, goal[0])
         values = as_float_array(name, goal[1]).reshape(-1)
@@ -139,7 +140,11 @@ def stiffness_goal(
             raise invalid(weights_name, "expected at least one weight > 0")
         # Only their ratios matter; the largest 1 keeps the objective from overflowing.
         weight = weight / weight.max()
-    return directions, values, weight
+    # New arrays, read-only: a controller keeps them, and never a view of the caller's.
+    goal = tuple(np.array(part) for part in (directions, values, weight))
+    for part in goal:
+        part.flags.writeable = False
+    return goal
 
 
 class _Infeasible(Exception):
@@ -561,11 +566,14 @@ def shape_stiffness(
     tendon_length: Optional[float],
     hold: str,
     tol: float,
+    stiffness_tol: float,
     starts: int = 4,
 ) -> Dict[str, Any]:
     """:func:`solve_stiffness` with a tip-stiffness goal: the ring holding ``target`` whose
     stiffness along the goal's directions is closest to it,
-    ``min sum_j w_j ln(u_j^T K_tip u_j / s_j)^2``. The fields of a ``StiffnessSolution``."""
+    ``min sum_j w_j ln(u_j^T K_tip u_j / s_j)^2``. The fields of a ``StiffnessSolution``:
+    ``success`` only where the tip is within ``tol`` mm and every weighted direction's
+    ``|ln(achieved / goal)|`` within ``stiffness_tol``."""
     _linear_springs(arm, "solve_stiffness with a tip_stiffness goal")
     directions, values, weight = stiffness_goal(goal, weights)
     check_hold(hold)
@@ -588,16 +596,31 @@ def shape_stiffness(
         )
     at = problem.at(np.log(ring))
     achieved = at.along(directions)[0]
+    residuals = np.log(achieved / values)
+    distance = float(np.linalg.norm(at.position - target))
+    worst = float(np.max(np.abs(residuals[weight > 0]), initial=0.0))
+    found = (
+        f"the ring holding the target whose tip stiffness is closest to the goal (a local "
+        f"optimum from {done} starting rings, SLSQP, exact model, tendon held)"
+    )
+    if distance > tol:
+        message = f"{found}; but its tip is {distance:.3g} mm from the target (tol = {tol} mm)"
+    elif worst > stiffness_tol:
+        message = (
+            f"{found}; the goal is not met: the stiffness is off by up to {worst:.3g} in "
+            f"ln(achieved / goal) (a factor {np.exp(worst):.4g}; stiffness_tol = "
+            f"{stiffness_tol}): the goal may lie beyond what the bounds allow at this target "
+            "(see stiffness_range)"
+        )
+    else:
+        message = found
     return dict(
         stiffness=ring.reshape(arm.n_segments, arm.n_springs),
         tendon_length=tendon,
-        residual=float(np.linalg.norm(at.position - target)),
+        residual=distance,
         iterations=iterations,
-        success=True,
-        message=(
-            f"the ring holding the target whose tip stiffness is closest to the goal (a local "
-            f"optimum from {done} starting rings, SLSQP, exact model, tendon held)"
-        ),
+        success=distance <= tol and worst <= stiffness_tol,
+        message=message,
         tip_stiffness=at.tip,
-        stiffness_residuals=np.log(achieved / values),
+        stiffness_residuals=residuals,
     )

@@ -30,8 +30,10 @@ class StiffnessSolution(Indexable):
             the target, ``|target|`` for a thin plate).
         residual: the end-effector distance from the target at the solution, mm.
         iterations: the solver's iterations (0 for one segment's single QP).
-        success: whether the residual is within ``tol`` (an unreachable target raises
-            :class:`UnreachableError` instead, so a returned solution always succeeded).
+        success: whether the residual is within ``tol`` and, with a ``tip_stiffness`` goal,
+            every weighted stiffness residual within ``stiffness_tol`` (an unreachable target
+            raises :class:`UnreachableError` instead, so without a goal a returned solution
+            always succeeded; a goal the bounds cannot meet is ``success=False``).
         message: what happened, in words.
         tip_stiffness: with a ``tip_stiffness`` goal, the achieved ``K_tip``, ``(3, 3)``
             N/mm (exact model); else None.
@@ -71,6 +73,7 @@ def solve_stiffness(
     tip_stiffness: Optional[TipStiffnessGoal] = None,
     weights: Optional[ArrayLike] = None,
     hold: str = "length",
+    stiffness_tol: float = 0.01,
 ) -> StiffnessSolution:
     """The stiffness ``(n_segments, n_springs)`` N/mm that puts the end effector exactly at
     ``target`` (mm), in the paper's model; or, with ``tip_stiffness``, the one among those
@@ -105,6 +108,9 @@ def solve_stiffness(
             in the order above, for a matrix).
         hold: ``"length"`` or ``"force"``: the tendon's response in the tip stiffness, as in
             :meth:`Arm.tip_stiffness`.
+        stiffness_tol: with a goal, the largest ``|ln(achieved / goal)|`` along a weighted
+            direction that counts as met (0.01: within about 1%); the goal is an optimum, so
+            an unmet one is ``success=False`` with the residuals and a message, not an error.
 
     Returns:
         a :class:`StiffnessSolution`.
@@ -127,6 +133,7 @@ def solve_stiffness(
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise invalid("target", f"expected a finite position of shape (3,) in mm, got {point!r}")
     tol = positive_real("tol", tol, "mm")
+    stiffness_tol = positive_real("stiffness_tol", stiffness_tol, "(in ln(achieved / goal))")
     check_hold(hold)
     low, high = spring_bounds(arm, k_min, k_max)
     ref = reference_ring(arm, low, high, reference, prefer)
@@ -137,7 +144,8 @@ def solve_stiffness(
     if tip_stiffness is not None:
         return StiffnessSolution(
             **shape_stiffness(
-                arm, point, low, high, tip_stiffness, weights, tendon_length, hold, tol
+                arm, point, low, high, tip_stiffness, weights, tendon_length, hold, tol,
+                stiffness_tol,
             )
         )
     if weights is not None:
@@ -174,7 +182,7 @@ def _solve_one_segment(
     tol: float,
 ) -> StiffnessSolution:
     point = chord(arm, face)
-    d = float(np.linalg.norm(point))
+    d = float(np.hypot(np.hypot(point[0], point[1]), point[2]))  # no underflow near 1e-300
     if tendon_length is not None:
         tendon_length = _positive_scalar("tendon_length", tendon_length)
     if tendon_length is not None and not np.isclose(tendon_length, d, rtol=1e-12):

@@ -401,7 +401,7 @@ impl ArmCore {
         upper: Vec<f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
         self.geometry
-            .require_linear_law("reach_boundary")
+            .require_linear_law("reachable (the workspace boundary)")
             .map_err(|e| to_py_err(e, &[]))?;
         let (index, geometry) = self.segment(segment)?;
         let bounds = SpringBounds {

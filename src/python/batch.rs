@@ -151,6 +151,23 @@ fn destinations<'py>(
                 ),
             )
         })?;
+        // Exactly an ndarray: a subclass (a masked array, np.matrix) would hide or reshape
+        // what is written into it.
+        let exact = <numpy::PyUntypedArray as pyo3::PyTypeInfo>::type_object(value.py());
+        if !value.get_type().is(&exact) {
+            return Err(shape_error(
+                "out",
+                &format!(
+                    "out['{field}']: expected a plain numpy.ndarray, got a {} (a subclass would \
+                     hide or reshape what is written; pass a plain array)",
+                    value
+                        .get_type()
+                        .name()
+                        .map(|n| n.to_string())
+                        .unwrap_or_else(|_| "subclass".into())
+                ),
+            ));
+        }
         slots[slot] = Some((field, array.clone()));
     }
     Ok(slots)

@@ -43,17 +43,37 @@ mod _core {
 }
 
 /// Use `threads` worker threads for large batches (1: all on the calling thread; at most 256).
+/// An integer (not a bool, not 2.0, not a string), or `StiffarmError` naming `threads`.
 #[pyfunction]
-fn set_threads(threads: i64) -> PyResult<()> {
-    let checked = usize::try_from(threads).map_err(|_| crate::error::Error::InvalidValue {
-        argument: "threads",
-        location: String::new(),
-        value: threads as f64,
-        allowed: format!("an integer from 1 to {}", crate::batch::MAX_THREADS),
-    });
-    checked
-        .and_then(crate::batch::set_threads)
-        .map_err(|e| errors::to_py_err(e, &[]))
+fn set_threads(threads: &Bound<'_, PyAny>) -> PyResult<()> {
+    let refuse = |shown: String| {
+        errors::to_py_err(
+            crate::error::Error::InvalidArgument {
+                argument: "threads",
+                message: format!(
+                    "got {shown}, allowed: an integer from 1 to {}",
+                    crate::batch::MAX_THREADS
+                ),
+            },
+            &[],
+        )
+    };
+    let shown = || {
+        threads
+            .repr()
+            .map(|r| r.to_string())
+            .unwrap_or_else(|_| "an object".into())
+    };
+    if threads.is_instance_of::<pyo3::types::PyBool>() {
+        return Err(refuse(shown()));
+    }
+    let count = match threads.extract::<i64>() {
+        Ok(count) => count,
+        Err(_) => return Err(refuse(shown())),
+    };
+    usize::try_from(count)
+        .map_err(|_| refuse(shown()))
+        .and_then(|count| crate::batch::set_threads(count).map_err(|e| errors::to_py_err(e, &[])))
 }
 
 /// Why the `STIFFARM_THREADS` environment variable cannot be used, or `None`.
