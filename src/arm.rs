@@ -79,7 +79,7 @@ pub struct Frame {
 
 impl Frame {
     /// This plate's frame followed by a segment and its top plate of `thickness` (mm): base
-    /// first, `T_global,i = T_global,i-1 * T(S_i)` (DESIGN.md reading of Eq. 5), the plate a
+    /// first, `T_global,i = T_global,i-1 * T(S_i)` (the documented reading of Eq. 5), the plate a
     /// rigid offset along its normal. `first`: this frame is the base (identity), taken as is.
     fn then(&self, segment: &SegmentPose, thickness: f64, first: bool) -> Frame {
         let (rotation, chord, orientation) = segment.frame_parts();
@@ -674,7 +674,7 @@ mod tests {
 
     #[test]
     fn worked_example_paper_lengths() {
-        // DESIGN.md: Table I configuration II, l_t = 40: paper lengths [8.359, 19.097, 12.543].
+        // The physics page's worked example: Table I configuration II, l_t = 40: paper lengths [8.359, 19.097, 12.543].
         let (arm, k) = table1_config2();
         let mut pose = arm.new_pose();
         arm.forward(&k, 40.0, ForwardOptions::default(), &mut pose)
@@ -719,7 +719,7 @@ mod exact_tests {
 
     #[test]
     fn worked_example_exact_lengths() {
-        // DESIGN.md: Table I configuration II, l_t = 40, no plate limit: exact lengths
+        // The physics page's worked example: Table I configuration II, l_t = 40, no plate limit: exact lengths
         // [5.127, 20.410, 14.463] mm.
         let (arm, k) = (
             crate::test_support::hardware_arm(3),
@@ -733,7 +733,7 @@ mod exact_tests {
             assert!((length - want).abs() < 5e-4, "{length} vs {want}");
         }
         // Without plates this minimum needs segment 1's spring 4 at about -3.1 mm (through
-        // its plate): the length model is right, but no pose has it (issue 14).
+        // its plate): the length model is right, but no pose has it.
         assert!(matches!(
             arm.forward(&k, 40.0, options, &mut arm.new_pose()),
             Err(Error::SpringThroughPlate {

@@ -118,7 +118,7 @@ pub struct ControllerSettings {
     /// The model the position task (and a simulation's plant) uses: the paper's
     /// (`ForwardOptions::default()`) or the exact one.
     pub model: ForwardOptions,
-    /// A tip-stiffness goal pursued in the position task's freedom (issue 20), if any; it
+    /// A tip-stiffness goal pursued in the position task's freedom, if any; it
     /// needs the exact lengths.
     pub stiffness_task: Option<StiffnessTask>,
 }
@@ -518,7 +518,7 @@ impl StiffnessController {
         let segment = pose.segments[0];
         let chord = self.chord_target(target);
         let (position, xi) = match state.measured {
-            // The measured face's chord, as the target's (a thick plate, issue 12).
+            // The measured face's chord, as the target's (a thick plate).
             Some(&measured) => {
                 let measured_chord = self.chord_target(&measured);
                 (measured, Vector2::new(measured_chord.x, measured_chord.y))

@@ -465,7 +465,7 @@ pub struct SegmentProblem<'a> {
 }
 
 /// The whole arm's energy minimum under the tendon with the collision cones and `d_i >= 0`
-/// (DESIGN.md): `min sum_i E_i(d_i, s_i)` s.t. `sum d_i = l_t`, `|s_i| <= d_i / (2 R_o)`,
+/// `min sum_i E_i(d_i, s_i)` s.t. `sum d_i = l_t`, `|s_i| <= d_i / (2 R_o)`,
 /// `|s_i| <= 1`, `d_i >= 0`, a convex SOCP solved by clarabel. Writes `(d_i, s_i)` and returns
 /// the tendon force `F` (N), the multiplier of the tendon constraint.
 pub fn solve_arm_program(

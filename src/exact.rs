@@ -1,4 +1,4 @@
-//! Exact physics where the paper approximates (DESIGN.md "Physics"):
+//! Exact physics where the paper approximates (the docs' physics page):
 //!
 //! - the bending that minimises the segment energy (Eq. 13) on the collision disc
 //!   `|s| <= sigma(d) = min(d / (2 R_o), 1)` (Eq. 3), instead of the radial projection;

@@ -141,9 +141,9 @@ pub struct ArmGeometry {
     angles: Vec<f64>,
     /// Unit spring directions `e_v = (cos theta_v, sin theta_v)`, segment-major.
     directions: Vec<[f64; 2]>,
-    /// Each segment's spring law (issue 16); linear by default.
+    /// Each segment's spring law; linear by default.
     laws: Vec<SpringLaw>,
-    /// Each segment's top-plate mass, kg (issue 16); loads it under gravity.
+    /// Each segment's top-plate mass, kg; loads it under gravity.
     plate_masses: Vec<f64>,
     /// Whether every law stiffens over every compression a pose can reach, with the plates
     /// as the bound and without (checked once, when the laws are set).
@@ -480,7 +480,7 @@ mod tests {
 
     #[test]
     fn first_spring_lies_on_plus_x() {
-        // DESIGN.md / issue 12: the paper's descriptions fit only spring 1 on +x.
+        // The paper's descriptions fit only spring 1 on +x.
         let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
         let [c, s] = arm.directions(0)[0];
         assert!(c == 1.0 && s == 0.0);

@@ -346,7 +346,7 @@ impl ArmGeometry {
     }
 
     /// How the segment lengths and the tendon force move with the stiffness and the tendon,
-    /// from the per-segment axial responses in `scratch` (DESIGN.md "Tendon force").
+    /// from the per-segment axial responses in `scratch` (the docs' physics page, "Tendon force").
     ///
     /// Paper lengths: Eq. 18's derivatives through `K_eq`, and `F = sum_i w_i f_i` with
     /// `w_i = 1/(K_i C)`. Exact lengths: every segment that is not closed balances the tendon,
@@ -765,7 +765,7 @@ mod tests {
                 );
             }
             if column.is_none() {
-                // The tendon force is the tension of the pose: F = -dE/dl_t (issue 12).
+                // The tendon force is the tension of the pose: F = -dE/dl_t.
                 let tension = -fd[8];
                 assert!(
                     (pose.tendon_force - tension).abs() < 1e-6 * tension.abs().max(1e-6),

@@ -1,4 +1,4 @@
-//! Second derivatives of the end-effector position (issue 20): its Hessian in every spring
+//! Second derivatives of the end-effector position: its Hessian in every spring
 //! stiffness and the tendon length, in the paper's model (Eq. 14 and 18, the radial projection
 //! onto the plate limit of Sec. III-A, or no limit).
 //!

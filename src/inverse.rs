@@ -1,4 +1,4 @@
-//! The direct stiffness solve (DESIGN.md, not in the paper): at a fixed segment length the
+//! The direct stiffness solve (not in the paper): at a fixed segment length the
 //! equilibrium condition `A xi* + B = M(xi*) K = 0` (Eq. 14-16, 19) is linear in `K`, so the
 //! ring that puts a free tip exactly at `xi*` is one QP.
 

@@ -1,4 +1,4 @@
-//! Spring laws (issue 16, the paper's first future work: its TPU springs are not linear): the
+//! Spring laws (the paper's first future work: its TPU springs are not linear): the
 //! force of a spring of tunable stiffness 1 N/mm as a function of its compression.
 //!
 //! A spring of stiffness `k_v` under compression `delta = l0 - l` (mm, compression positive)

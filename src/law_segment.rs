@@ -1,4 +1,4 @@
-//! One segment's equilibrium at a fixed length under any stiffening spring law (issue 16): the
+//! One segment's equilibrium at a fixed length under any stiffening spring law: the
 //! bending that minimises its energy on the plate-collision disc, and the reduced energy's
 //! slope and curvature in the length, which a whole-arm length balance needs. The linear law's
 //! closed forms (`disc`, `exact`) are the special case; this is what a nonlinear law uses.

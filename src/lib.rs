@@ -1,5 +1,6 @@
 //! stiffarm: kinematics and stiffness control of segmented tunable-stiffness continuum
-//! manipulators (Sec. II-III of the paper in `../shared/paper`).
+//! manipulators (Sec. II-III of *Forward Kinematics and Control of a Segmented
+//! Tunable-Stiffness 3-D Continuum Manipulator*).
 //!
 //! Pure Rust; the Python bindings live in [`python`] behind the `python` cargo feature, so
 //! `cargo test` needs no Python.

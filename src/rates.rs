@@ -1,6 +1,6 @@
 //! One controller step's rates as a small QP: the box (bounds within a horizon, the rate
 //! limit), the damped least-squares fit, the barrier rows, the whole-step slowing and the
-//! null-space drift (issue 15). What `StiffnessController` solves each step.
+//! null-space drift. What `StiffnessController` solves each step.
 
 use nalgebra::{DMatrix, DVector};
 

@@ -274,7 +274,7 @@ mod tests {
         let (arm, k) = fig3();
         let sums = RingSums::new(&k, arm.directions(0));
         let pose = solve(&sums, &arm.segments()[0], 25.0, Workspace::None, 0).unwrap();
-        // Spring 1 on +x (DESIGN.md): the softest springs (v = 3..6) sit at 120-300 degrees and
+        // Spring 1 on +x (the conventions page): the softest springs (v = 3..6) sit at 120-300 degrees and
         // the paper says the ring bends towards -x; the azimuth is ~190 degrees.
         let azimuth = pose
             .xi()

@@ -1,4 +1,4 @@
-//! Shaping the tip stiffness in the freedom the position task leaves (issue 20): the
+//! Shaping the tip stiffness in the freedom the position task leaves: the
 //! controller's secondary task.
 //!
 //! The goal is a stiffness `s_j` (N/mm) along unit directions `u_j`, met when the residuals

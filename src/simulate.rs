@@ -227,7 +227,7 @@ pub fn single_segment_unreachable(
 
 /// Before simulating several segments: is the target farther from the base than any pose
 /// reaches? The tip is the end of a chain of chords (of lengths `d_i`, summing to the tendon,
-/// DESIGN.md, and each at most its rest length) and plate thicknesses, so
+/// the docs' physics page, and each at most its rest length) and plate thicknesses, so
 /// `|P| <= min(l_t, sum l0) + sum t_i` (`l_t` the tendon, or the top of `tendon_limits` when it
 /// moves). `None` when the target is within that span: nearer
 /// targets may still be out of reach (the bounds, the plate limits), which no local solve can

@@ -1,4 +1,4 @@
-//! What the paper's constraints hide (issue 16, "stability report"): the model forbids the top
+//! What the paper's constraints hide ("stability report"): the model forbids the top
 //! plate to twist about its own axis or to shear sideways, but springs alone do not. A
 //! compressed ring pushes against both: for a straight ring of total stiffness `K`, Eq. 7 gives
 //! `d2E/dphi2 = -K (l0 - d) R^2 / d`, negative whenever the tendon compresses it, so a real arm

@@ -1,4 +1,4 @@
-//! The tendon force as the tension of the reported pose (DESIGN.md "Tendon force"): in every
+//! The tendon force as the tension of the reported pose (the docs' physics page, "Tendon force"): in every
 //! mode `F = -dE/dl_t` along that mode's own equilibrium path.
 //!
 //! Per segment at length `d` with bending `s(d, k)` as the workspace mode gives it, the segment

@@ -546,7 +546,7 @@ class Arm:
                 ``[-9.81, 0, 0]``), acting on every ``plate_mass``; ``None`` is none.
             outputs: the :class:`Pose` fields to compute (a name or a sequence of names);
                 the others are ``None`` and are never allocated or written to memory, which
-                is most of a large batch's cost (issue 18). ``None`` (default): all of them.
+                is most of a large batch's cost. ``None`` (default): all of them.
                 The fields computed are bit for bit those of a call without ``outputs``.
             out: arrays to write real fields into instead of new memory, by field name (e.g.
                 ``{"position": buffer}``), so that a loop reuses its memory: each float64,

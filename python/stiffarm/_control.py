@@ -44,7 +44,7 @@ def _target(value: ArrayLike, name: str = "target") -> list:
 def _chord_of(name: str, target: list) -> float:
     """``|target|``, the tendon length a target sets by default (Sec. IV), mm: > 0."""
     length = math.hypot(*target)
-    if not length > 0:
+    if length == 0.0:  # (NaN and inf are the core's to name, coordinate by coordinate)
         raise invalid(
             name,
             f"got {target} mm, the base itself: the tendon length it sets, |target|, must be "
@@ -114,7 +114,7 @@ class StiffnessController:
         workspace: the plate limit's handling, likewise. Default: ``"project"``, or
             ``"exact"`` with a ``stiffness_target``.
         stiffness_target: several segments: a tip-stiffness goal pursued in the freedom the
-            position task leaves (issue 20): a symmetric positive definite ``(3, 3)`` matrix
+            position task leaves: a symmetric positive definite ``(3, 3)`` matrix
             in N/mm, or ``(directions (k, 3), stiffness (k,) N/mm)``, as in
             :func:`solve_stiffness`. Each step adds the stiffness rate that closes
             ``r_j = ln(u_j^T K_tip u_j / s_j)`` at the rate ``stiffness_gain`` (a damped

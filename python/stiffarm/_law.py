@@ -1,4 +1,4 @@
-"""Spring laws (issue 16): the force of a spring of tunable stiffness 1 N/mm against its
+"""Spring laws: the force of a spring of tunable stiffness 1 N/mm against its
 compression, for springs that are not linear (the paper's TPU springs; its first future work).
 ``Arm(spring_law=...)`` uses them in every mode that takes ``lengths="exact"``; ``calibrate``
 can fit a polynomial law's coefficients."""

@@ -1,4 +1,4 @@
-"""Measured samples of an arm, as a calibration takes them (issue 17)."""
+"""Measured samples of an arm, as a calibration takes them."""
 
 from __future__ import annotations
 

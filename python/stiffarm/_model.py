@@ -1,4 +1,4 @@
-"""The measurement model of a calibration (issue 17): what a tracker sees of an arm, as a
+"""The measurement model of a calibration: what a tracker sees of an arm, as a
 function of a flat parameter vector, with its Jacobian.
 
 A sample of setting ``s`` at encoder reading ``l`` with a known tip force ``F`` (tracker's

@@ -26,9 +26,9 @@ FIGURES: Dict[str, str] = {
     "fig5b_stiffness_case2.png": "Fig. 5b: stiffness control from uniform 0.5 N/mm",
     "fig5c_uniformity.png": "Fig. 5 with the uniformity penalty: both starts end alike",
     "control_trials.png": "Sec. V-B: the error of the 40 random trials and the 20 goal trials",
-    "payload_sweep.png": "Beyond the paper (issue 16): the hardware arm mounted horizontally "
+    "payload_sweep.png": "Beyond the paper: the hardware arm mounted horizontally "
     "with 58 g plates, tip sag against a payload, linear and stiffening springs",
-    "stiffness_range.png": "Beyond the paper (issue 20): the tip stiffness the hardware arm can "
+    "stiffness_range.png": "Beyond the paper: the tip stiffness the hardware arm can "
     "present along each horizontal direction while its tip stays at one point",
 }
 
@@ -487,7 +487,7 @@ def _stiffness_range(run: _Run) -> None:
     along_x = factors["length"]
     run.rows.append(
         (
-            "tip stiffness along x at one tip position (issue 20)",
+            "tip stiffness along x at one tip position",
             "not reported (the paper's motivation: rigidity independent of position)",
             f"{along_x.least:.3g} to {along_x.greatest:.3g} N/mm, factor {along_x.factor:.3g} "
             f"(tendon length held; force held: factor {factors['force'].factor:.3g})",

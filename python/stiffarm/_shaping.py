@@ -1,4 +1,4 @@
-"""Position and tip stiffness together (issue 20): the stiffness an arm can present at one tip
+"""Position and tip stiffness together: the stiffness an arm can present at one tip
 position, and the rings that shape it.
 
 An arm of ``N = n_segments * n_springs`` tunable springs holding its tip at a point keeps

@@ -1,4 +1,4 @@
-//! The equilibrium under loads (issue 16): a tip force and gravity on the plates, under any
+//! The equilibrium under loads: a tip force and gravity on the plates, under any
 //! stiffening spring law. The pose minimises the total potential
 //! `Phi = sum_i sum_v k_v W(delta_v) - F . P_tip - sum_i m_i g . c_i` (N mm; `c_i` the centre
 //! of segment `i`'s top plate) over every segment's length and bending at once, under the

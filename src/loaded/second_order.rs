@@ -1,4 +1,4 @@
-//! What needs the potential's third derivatives (issue 20), analytically, without loads: the
+//! What needs the potential's third derivatives, analytically, without loads: the
 //! tip stiffness's derivative in every spring and, in the exact model, the tip position's
 //! Hessian (`position_hessian`).
 //!

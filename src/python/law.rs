@@ -1,4 +1,4 @@
-//! `SpringLawCore`: a spring law (issue 16) evaluated over NumPy arrays.
+//! `SpringLawCore`: a spring law evaluated over NumPy arrays.
 
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;

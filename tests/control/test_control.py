@@ -519,3 +519,66 @@ def test_measured_feedback_survives_large_model_error_on_the_paper_segment(segme
     # bends beyond what the model's bounds and plates allow.)
     assert set(statuses) <= {"converged", "unreachable"}, statuses
     assert statuses.count("converged") >= 3, statuses
+
+
+def test_the_controller_keeps_copies_of_what_it_is_given():
+    # It kept views: changing the caller's bounds after construction changed c.k_min while the
+    # core kept the old ones, and copy/pickle rebuilt a different controller.
+    import copy
+    import pickle
+
+    arm = paper.hardware_arm()
+    low, directions, values = np.full((3, 6), 0.3), np.array([[1.0, 0.0, 0.0]]), np.array([0.5])
+    ctrl = stiffarm.StiffnessController(arm, low, 3.0, stiffness_target=(directions, values))
+    low[:] = 1.0
+    directions[:] = [0.0, 1.0, 0.0]
+    values[:] = 9.0
+    for kept in (ctrl, copy.deepcopy(ctrl), pickle.loads(pickle.dumps(ctrl))):
+        np.testing.assert_array_equal(kept.k_min, 0.3)
+        np.testing.assert_array_equal(kept.stiffness_target[0], [[1.0, 0.0, 0.0]])
+        np.testing.assert_array_equal(kept.stiffness_target[1], [0.5])
+        assert not kept.k_min.flags.writeable and not kept.stiffness_target[0].flags.writeable
+
+
+@pytest.mark.parametrize(
+    "options, argument",
+    [
+        (dict(stiffness_gain=np.nan), "stiffness_gain"),
+        (dict(stiffness_gain="1"), "stiffness_gain"),
+        (dict(shaping_tolerance=-1.0), "shaping_tolerance"),
+        (dict(shaping_tolerance=None), "shaping_tolerance"),
+        (dict(method=None), "method"),
+        (dict(method="lsqlin"), "method"),
+        (dict(lengths=3), "lengths"),
+    ],
+)
+def test_every_option_is_checked_without_a_stiffness_target(options, argument):
+    with pytest.raises(stiffarm.StiffarmError) as info:
+        stiffarm.StiffnessController(paper.hardware_arm(), 0.05, 2.0, **options)
+    assert info.value.argument == argument
+
+
+def test_a_target_at_the_base_is_named(segment):
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    for call in (
+        lambda: ctrl.rate(np.full(6, 0.5), [0.0, 0.0, 0.0]),
+        lambda: stiffarm.simulate(ctrl, np.full(6, 0.5), [0.0, 0.0, 0.0]),
+    ):
+        with pytest.raises(stiffarm.StiffarmError) as info:
+            call()
+        assert info.value.argument == "target", str(info.value)
+
+
+def test_a_nonlinear_plant_under_the_paper_model_names_the_plant(segment):
+    law_arm = stiffarm.Arm(1, 6, 10.0, 8.0, spring_law=stiffarm.SpringLaw.polynomial([0.01]))
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    with pytest.raises(stiffarm.StiffarmError) as info:
+        stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, plant=law_arm)
+    assert info.value.argument == "plant" and "lengths='exact'" in str(info.value)
+
+
+def test_a_vanishing_dt_is_said_in_e_notation(segment):
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    with pytest.raises(stiffarm.StiffarmError, match=r"steps of dt = 1e-300 s") as info:
+        stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, dt=1e-300)
+    assert "0000000000" not in str(info.value)

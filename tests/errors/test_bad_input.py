@@ -79,9 +79,12 @@ def test_bad_geometry(kwargs, argument):
         stiffarm.Arm(**kwargs)
 
 
-def test_non_integer_counts_are_type_errors():
-    with pytest.raises(TypeError):
+def test_non_integer_counts_are_named():
+    # A count is an integer: 6.5 springs is refused naming the argument (a bare TypeError
+    # once; every bad input is a StiffarmError, a ValueError).
+    with pytest.raises(stiffarm.StiffarmError) as info:
         stiffarm.Arm(n_springs=6.5)
+    assert info.value.argument == "n_springs"
 
 
 @pytest.mark.parametrize("shape", [(3, 5), (2, 6), (6,), (3, 6, 1), ()])
@@ -143,8 +146,8 @@ def test_absurd_counts_are_value_errors_not_aborts():
         stiffarm.Arm(n_segments=1, n_springs=10**12)
     with pytest.raises(ValueError, match="n_segments"):
         stiffarm.Arm(n_segments=10**12)
-    with pytest.raises(TypeError):
-        stiffarm.Arm(n_segments=True)
+    with pytest.raises(stiffarm.StiffarmError, match="n_segments: expected an integer"):
+        stiffarm.Arm(n_segments=True)  # a bool is no count
 
 
 # An independent review found this defect (the test failed before its fix).
@@ -293,3 +296,36 @@ def test_a_closed_segment_without_plates_is_a_no_pose_error():
 def test_a_tiny_tendon_on_one_segment_is_its_length():
     pose = paper.hardware_segment().forward(paper.FIG3_STIFFNESS, 1e-6)
     assert pose.segment_lengths[0] == pytest.approx(1e-6, rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    "call, argument",
+    [
+        (lambda: stiffarm.Arm(3.0, 6), "n_segments"),
+        (lambda: stiffarm.Arm("3", 6), "n_segments"),
+        (lambda: stiffarm.Arm(None, 6), "n_segments"),
+        (lambda: stiffarm.Arm(2**63, 6), "n_segments"),
+        (lambda: stiffarm.Arm(True, 6), "n_segments"),
+        (lambda: stiffarm.Arm(3, 6.0), "n_springs"),
+        (lambda: stiffarm.set_threads(2.0), "threads"),
+        (lambda: stiffarm.set_threads("2"), "threads"),
+        (lambda: stiffarm.set_threads(2**70), "threads"),
+        (lambda: stiffarm.set_threads(True), "threads"),
+        (lambda: stiffarm.set_threads(None), "threads"),
+        (lambda: paper.hardware_arm().forward([[1.0, 2.0], [3.0]], 60.0), "stiffness"),
+        (lambda: paper.hardware_arm().forward(TABLE1["I"], 10**400), "tendon_length"),
+        (lambda: paper.hardware_arm().forward(TABLE1["I"], 60.0, lengths=None), "lengths"),
+        (lambda: stiffarm.SpringLaw.linear().check_stiffening("a", 1), "low"),
+    ],
+)
+def test_python_arguments_are_named(call, argument):
+    # These escaped as bare TypeError, OverflowError or NumPy's ValueError, or (threads=True)
+    # silently meant 1.
+    threads = stiffarm.get_threads() if hasattr(stiffarm, "get_threads") else None
+    try:
+        with pytest.raises(stiffarm.StiffarmError) as info:
+            call()
+        assert info.value.argument == argument, str(info.value)
+    finally:
+        if threads is not None:
+            stiffarm.set_threads(threads)

@@ -4,6 +4,7 @@ argument and the allowed range."""
 
 import pathlib
 import re
+import tempfile
 
 import numpy as np
 import pytest
@@ -14,6 +15,33 @@ ARM = paper.hardware_arm()
 K = paper.TABLE1["I"]
 SEGMENT = paper.control_segment()
 CTRL = stiffarm.StiffnessController(SEGMENT, 0.05, 2.0)
+
+
+_MOTIVE_ROW = "0,0.0,0,0,0,1,0.1,0.2,0.3"  # frame 0, on line 8 of the file
+
+
+def _motive(*data, names=("tip",), name_row=None):
+    """A small Motive rigid-body export in a fresh temporary file; its path: the format row,
+    a blank line, the Type / Name / ID / Rotation-Position / axis rows for one rigid body per
+    ``names`` entry (``name_row`` replaces the Name row), then the ``data`` rows (the first on
+    line 8)."""
+    n = len(names)
+    head = [
+        "Format Version,1.23,Rotation Type,Quaternion,Length Units,Meters",
+        "",
+        ",Type" + ",Rigid Body" * 7 * n,
+        name_row or ",Name" + "".join(f",{name}" * 7 for name in names),
+        ",ID" + "".join(f",{i + 1}" * 7 for i in range(n)),
+        ",," + ",".join((["Rotation"] * 4 + ["Position"] * 3) * n),
+        "Frame,Time (Seconds)" + ",X,Y,Z,W,X,Y,Z" * n,
+    ]
+    path = pathlib.Path(tempfile.mkdtemp()) / "take.csv"
+    path.write_text("\n".join([*head, *data, ""]))
+    return path
+
+
+def _samples():
+    return stiffarm.Measurements([9.0, 8.0], position=[[0.0, 0.0, 9.0], [0.1, 0.0, 8.0]])
 
 
 def _with(index, value, base=K):
@@ -303,6 +331,162 @@ BATTERY = [
         ),
         stiffarm.InvalidOptionError,
         r"lengths: a stiffness target needs lengths='exact'",
+    ),
+    (
+        "a polynomial law of more than 32 coefficients",
+        lambda: stiffarm.SpringLaw.polynomial(np.full(100_000, 1e-12)),
+        stiffarm.StiffarmError,
+        r"coefficients: has 100000 values, allowed: at most 32",
+    ),
+    (
+        "a polynomial law that overflows within 1000 mm",
+        lambda: stiffarm.SpringLaw.polynomial([1e300]),
+        stiffarm.StiffarmError,
+        r"coefficients: the law's force, slope or energy overflows float64",
+    ),
+    (
+        "a law evaluated where it has no finite value",
+        lambda: stiffarm.SpringLaw.polynomial([0.01]).energy([1.0, 1e300]),
+        stiffarm.StiffarmError,
+        r"delta at batch index \(1,\): got 1e300, allowed: a compression where",
+    ),
+    (
+        "a one-segment target beyond the rest length",
+        lambda: stiffarm.solve_stiffness(SEGMENT, [0.0, 0.0, 200.0], 0.05, 2.0),
+        stiffarm.UnreachableError,
+        r"\|target\| = 200.0 mm is beyond the rest length 10.0 mm",
+    ),
+    (
+        "a count of segments or springs that is no integer",
+        lambda: stiffarm.Arm(3.0, 6),
+        stiffarm.StiffarmError,
+        r"n_segments: expected an integer >= 1 and <= 1,000,000, got 3.0",
+    ),
+    (
+        "threads that are no integer",
+        lambda: stiffarm.set_threads(True),
+        stiffarm.StiffarmError,
+        r"threads: got True, allowed: an integer from 1 to 256",
+    ),
+    (
+        "an option that is no string",
+        lambda: stiffarm.StiffnessController(SEGMENT, 0.05, 2.0, method=None),
+        stiffarm.InvalidOptionError,
+        r"method: got None, allowed: 'qp', 'pinv', 'lyapunov'",
+    ),
+    (
+        "a ragged list",
+        lambda: ARM.forward([[1.0, 2.0], [3.0]], 50.0),
+        stiffarm.StiffarmError,
+        r"stiffness: expected a rectangular array of real numbers",
+    ),
+    (
+        "an integer beyond float64's range",
+        lambda: ARM.forward(K, 10**400),
+        stiffarm.StiffarmError,
+        r"tendon_length: got an integer beyond float64's range",
+    ),
+    (
+        "a shaping rate out of range without a goal",
+        lambda: stiffarm.StiffnessController(ARM, 0.05, 2.0, stiffness_gain=np.nan),
+        stiffarm.StiffarmError,
+        r"stiffness_gain: got nan, allowed: one finite number > 0 1/s",
+    ),
+    (
+        "a controller target at the base",
+        lambda: CTRL.rate(np.full(6, 0.5), [0.0, 0.0, 0.0]),
+        stiffarm.StiffarmError,
+        r"target: got \[0.0, 0.0, 0.0\] mm, the base itself",
+    ),
+    (
+        "a nonlinear plant under the paper's model",
+        lambda: stiffarm.simulate(
+            CTRL,
+            np.full(6, 0.5),
+            paper.FIG5_GOAL,
+            plant=stiffarm.Arm(1, 6, 10.0, 8.0, spring_law=stiffarm.SpringLaw.polynomial([0.01])),
+        ),
+        stiffarm.StiffarmError,
+        r"plant: its springs are not linear",
+    ),
+    (
+        "out= a masked array or matrix",
+        lambda: ARM.forward(K, 50.0, out={"position": np.ma.masked_array(np.zeros(3))}),
+        stiffarm.StiffarmError,
+        r"out\['position'\]: expected a plain numpy.ndarray, got a MaskedArray",
+    ),
+    (
+        "a sigma outside 1e-9 to 1e9 of its unit",
+        lambda: stiffarm.calibrate(SEGMENT, _samples(), 0.05, 2.0, sigma={"position": 1e-300}),
+        stiffarm.StiffarmError,
+        r"sigma: position: got 1e-300, allowed: one finite number >= 1e-09 and <= 1e\+09 mm",
+    ),
+    (
+        "a planned tendon length that is no length",
+        lambda: stiffarm.expected_uncertainty(
+            SEGMENT,
+            np.full(6, 0.5),
+            {"tendon_length": [-5.0]},
+            {"position": 0.5, "orientation": 0.01},
+        ),
+        stiffarm.StiffarmError,
+        r"plan: tendon_length: sample 0 is -5 mm, allowed finite and > 0 mm",
+    ),
+    (
+        "a seed that is no integer >= 0",
+        lambda: stiffarm.calibrate(SEGMENT, _samples(), 0.05, 2.0, seed=-1),
+        stiffarm.StiffarmError,
+        r"seed: got -1, allowed: an integer >= 0",
+    ),
+    (
+        "measurements from no table, or text columns",
+        lambda: stiffarm.Measurements.from_frame({"tendon_length": ["9.0", "8.0"]}),
+        stiffarm.StiffarmError,
+        r"frame: column 'tendon_length': holds text",
+    ),
+    (
+        "a Motive cell that is no number (frame, time, rotation, position)",
+        lambda: stiffarm.io.read_motive_csv(_motive("inf,0.0,0,0,0,1,0.1,0.2,0.3")),
+        stiffarm.StiffarmError,
+        r"path: .*line 8, column 1 \(Frame\): got 'inf', allowed: a finite number",
+    ),
+    (
+        "a Motive position beyond float64 once in mm",
+        lambda: stiffarm.io.read_motive_csv(_motive("0,0.0,0,0,0,1,1e308,0.2,0.3")),
+        stiffarm.StiffarmError,
+        r"path: .*line 8, column 7 \(Position X\): 1e308 Meters is beyond float64's range",
+    ),
+    (
+        "two Motive rigid bodies of the chosen name",
+        lambda: stiffarm.io.read_motive_csv(
+            _motive(_MOTIVE_ROW + ",0,0,0,1,0.1,0.2,0.3", names=("tip", "tip"))
+        ),
+        stiffarm.StiffarmError,
+        r"path: .*2 rigid bodies are named 'tip'.*rename one in Motive",
+    ),
+    (
+        "a Motive take with no tracked frame",
+        lambda: stiffarm.io.read_motive_csv(_motive("0,0.0,,,,,,,"), missing="drop"),
+        stiffarm.StiffarmError,
+        r"path: .*rigid body 'tip' is not tracked in any of the file's 1 frames",
+    ),
+    (
+        "a Motive header row shorter than the Type row",
+        lambda: stiffarm.io.read_motive_csv(_motive(_MOTIVE_ROW, name_row=",Name,tip")),
+        stiffarm.StiffarmError,
+        r"path: .*line 4: the Name row has 3 cells but the Type row \(line 3\)",
+    ),
+    (
+        "a Motive path that is no path (an integer, None, bytes)",
+        lambda: stiffarm.io.read_motive_csv(0),
+        stiffarm.StiffarmError,
+        r"path: expected a file path \(str or os.PathLike\[str\]\), got int",
+    ),
+    (
+        "an explorer argument out of range",
+        lambda: __import__("stiffarm.widgets").widgets.explore(ARM, K, 60.0, k_min="a"),
+        stiffarm.StiffarmError,
+        r"k_min: got 'a', allowed: one finite number >= 1e-100 N/mm",
     ),
 ]
 

@@ -79,3 +79,25 @@ def test_a_several_segment_solve_is_interruptible():
     elapsed = time.perf_counter() - started
     timer.join()
     assert elapsed < 0.5 + 1.0
+
+
+def test_one_long_configuration_is_interruptible():
+    # A loaded 200-segment Newton solve is one configuration of several seconds: the batch's
+    # checks between chunks never ran during it (Ctrl-C answered after 2.6-3 s); its own loop
+    # asks every 50 ms now.
+    arm = stiffarm.Arm(200, 6, plate_mass=0.01)
+    k = np.ones((200, 6))
+    k[:, 0] = 1.5
+    call = dict(gravity=[-9.81, 0, 0], lengths="exact", workspace="exact")
+    started = time.perf_counter()
+    arm.forward(k, 4000.0, **call)
+    whole = time.perf_counter() - started
+    assert whole > 1.0, "the configuration must run long enough to interrupt"
+    timer = _interrupt_after(0.3)
+    started = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        arm.forward(k, 4000.0, **call)
+    elapsed = time.perf_counter() - started
+    timer.join()
+    assert elapsed < 0.3 + 0.5
+    assert np.all(np.isfinite(arm.forward(k, 4000.0).position))

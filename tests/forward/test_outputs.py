@@ -217,3 +217,17 @@ def test_the_vector_lanes_are_the_one_by_one_path_bit_for_bit(n_segments, option
         for name in stiffarm.Pose._fields:
             ours, theirs = np.asarray(getattr(batch, name)[row]), np.asarray(getattr(alone, name))
             assert ours.tobytes() == theirs.tobytes(), (row, name)
+
+
+@pytest.mark.parametrize(
+    "subclass",
+    [
+        lambda: np.ma.masked_array(np.zeros(3), mask=[True, False, False]),
+        lambda: np.matrix(np.zeros((1, 3))),
+    ],
+    ids=["masked array", "matrix"],
+)
+def test_out_takes_only_plain_arrays(subclass):
+    # A masked array took the value and hid it behind its mask.
+    with pytest.raises(stiffarm.StiffarmError, match=r"out\['position'\]: expected a plain"):
+        paper.hardware_arm().forward(paper.TABLE1["I"], 60.0, out={"position": subclass()})

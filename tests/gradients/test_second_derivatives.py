@@ -317,3 +317,49 @@ def test_tip_stiffness_jacobian_broadcasts_and_refuses_what_it_cannot_do(table1_
     with pytest.raises(stiffarm.NotDifferentiableError, match="rigid along a direction"):
         one.tip_stiffness_jacobian(np.ones(6), 25.0)
     assert one.tip_stiffness_jacobian(np.ones(6), 25.0, hold="force").shape == (3, 3, 1, 6)
+
+
+_LONG_ARM_HESSIAN = """
+import resource, sys
+import numpy as np
+import stiffarm
+n, mode, extra = int(sys.argv[1]), sys.argv[2], float(sys.argv[3])
+arm = stiffarm.Arm(n, 6, plate_radius=63.0)
+k = np.ones((n, 6)); k[:, 0] = 1.5
+output = 3 * (n * 6 + 1) ** 2 * 8  # bytes of the result, the second derivatives' part
+size = int([l for l in open("/proc/self/status") if l.startswith("VmSize")][0].split()[1]) * 1024
+limit = size + int(extra * output)
+resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+try:
+    h = arm.hessian(k, 20.0 * n, **({} if mode == "paper" else dict(lengths="exact", workspace="exact")))
+    print("ok", bool(np.all(np.isfinite(h.position_by_stiffness_stiffness))))
+except MemoryError as error:
+    print("MemoryError", error)
+"""
+
+
+def _long_arm_hessian(n, mode, extra):
+    import subprocess
+    import sys
+
+    run = subprocess.run(
+        [sys.executable, "-c", _LONG_ARM_HESSIAN, str(n), mode, str(extra)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]  # an abort is SIGABRT, -6
+    return run.stdout.strip()
+
+
+@pytest.mark.parametrize("mode", ["paper", "exact"])
+def test_a_long_arms_hessian_fits_in_a_few_times_its_output(mode):
+    # 200 segments once aborted allocating 11.5 MB of an 8.9 GB scratch (n^4) under a 4 GB
+    # limit; the scratch is now a fraction of the 35 MB output. The address space allowed
+    # beyond the interpreter's is 3x the output (output + scratch + allocator slack).
+    assert _long_arm_hessian(200, mode, 3.0) == "ok True"
+
+
+def test_a_hessian_too_large_for_memory_is_a_memory_error_not_an_abort():
+    # Room for less than the output: refused with MemoryError, the interpreter alive.
+    assert _long_arm_hessian(200, "paper", 0.5).startswith("MemoryError")

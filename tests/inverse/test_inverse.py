@@ -206,3 +206,44 @@ def test_prefer_is_checked_even_with_a_reference():
             reference=np.ones(6),
             prefer="unifrom",
         )
+
+
+@pytest.mark.parametrize("height", [15.0, 200.0])
+def test_a_target_on_the_axis_beyond_the_rest_length_is_unreachable(segment, height):
+    # The tendon only pulls: a one-segment tip is at most l0 = 10 mm from its base. This
+    # returned success=True with a residual of height - 10 mm.
+    with pytest.raises(stiffarm.UnreachableError, match="beyond the rest length") as info:
+        stiffarm.solve_stiffness(segment, [0.0, 0.0, height], 0.05, 2.0)
+    assert info.value.distance == pytest.approx(height - 10.0)
+
+
+def test_a_target_beyond_the_plate_limit_is_unreachable(segment):
+    # Eq. 3 with R_o = 8 mm: at |p| = 3.573 mm the inclination is at most asin(3.573 / 16) =
+    # 12.9 degrees; this target is inclined 27.9 degrees. The QP's ring held it in the free
+    # closed form, which the projection onto the limit then moved by 0.94 mm.
+    target = np.array([1.035, 1.316, 3.156])
+    d = np.linalg.norm(target)
+    excess = np.arcsin(np.hypot(*target[:2]) / d) - np.arcsin(d / 16.0)
+    with pytest.raises(stiffarm.UnreachableError, match="plate-collision limit") as info:
+        stiffarm.solve_stiffness(segment, target, 0.05, 2.0)
+    assert info.value.distance == pytest.approx(2 * d * np.sin(excess / 2))
+
+
+def test_every_returned_one_segment_solution_holds_its_target(segment):
+    # Over targets filling a box around the workspace, each solution re-solved with forward
+    # lies within tol of its target, or the solve raised UnreachableError: never a success
+    # with a residual (before, 1 in 5 of the reachable-looking targets was off by up to 1 mm).
+    rng = np.random.default_rng(7)
+    solved = 0
+    for target in np.column_stack(
+        [rng.uniform(-1.5, 1.5, 400), rng.uniform(-1.5, 1.5, 400), rng.uniform(3.0, 11.0, 400)]
+    ):
+        try:
+            solution = stiffarm.solve_stiffness(segment, target, 0.05, 2.0)
+        except stiffarm.UnreachableError:
+            continue
+        pose = segment.forward(solution.stiffness, solution.tendon_length)
+        assert np.linalg.norm(pose.position - target) <= 1e-9, target
+        assert solution.success
+        solved += 1
+    assert solved > 100

@@ -196,3 +196,31 @@ def test_goals_and_starts_in_every_accepted_form(hardware):
     both = stiffarm.stiffness_range(arm, target, *BOUNDS, [1.0, 1.0, 0.0], TENDON, hold="force",
                                     starts=0, initial=[ring, one.greatest_stiffness])  # fmt: skip
     assert both.greatest >= one.greatest * (1 - 1e-9)
+
+
+@pytest.mark.parametrize(
+    "goal",
+    [([1.0, 0.0, 0.0], [1e6]), np.eye(3) * 1e-300],
+    ids=["far too stiff", "far too soft"],
+)
+def test_a_goal_the_bounds_cannot_meet_is_no_success(hardware, goal):
+    # Goals the whole range along x cannot reach (its least and greatest are 0.3 and 624
+    # N/mm with the length held): the ring found is the closest, with success False and the
+    # residuals saying by how much; these once came back success=True.
+    arm, tip, _ = hardware
+    solution = stiffarm.solve_stiffness(
+        arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal
+    )
+    assert not solution.success
+    assert np.max(np.abs(solution.stiffness_residuals)) > 1.0
+    assert "the goal is not met" in solution.message
+    assert np.linalg.norm(arm.forward(solution.stiffness, TENDON, **EXACT).position - tip) < 1e-6
+
+
+def test_a_goal_within_the_range_is_met(hardware):
+    arm, tip, ring = hardware
+    along_x = float(arm.tip_stiffness(ring, TENDON, **EXACT)[0, 0])  # u^T K u, u = x
+    solution = stiffarm.solve_stiffness(
+        arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=([1, 0, 0], [0.8 * along_x])
+    )
+    assert solution.success and abs(solution.stiffness_residuals[0]) <= 0.01

@@ -121,3 +121,43 @@ def test_laws_evaluate_any_shape_and_pickle():
         SpringLaw()
     with pytest.raises(stiffarm.StiffarmError, match="delta"):
         law.force(None)
+
+
+def test_long_and_overflowing_polynomials_are_refused_when_made():
+    # 100,000 coefficients once asked for an 80 GB companion matrix in every configuration
+    # (SIGABRT); 32 are allowed, and a law that overflows within 1000 mm is no law.
+    with pytest.raises(stiffarm.StiffarmError, match=r"coefficients: has 100000 values"):
+        SpringLaw.polynomial(np.full(100_000, 1e-12))
+    assert len(SpringLaw.polynomial(np.full(32, 1e-12)).coefficients) == 32
+    with pytest.raises(stiffarm.StiffarmError, match=r"coefficients: .*overflows float64"):
+        SpringLaw.polynomial([1e300])
+
+
+def test_a_long_polynomial_arm_costs_what_a_short_one_does():
+    # The stiffening test runs once, when the arm is built, not in every configuration: a
+    # batch's answers equal the one-by-one answers and the law is checked before any pose.
+    law = SpringLaw.polynomial(np.full(32, 1e-40))
+    arm = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_law=law)
+    k = np.random.default_rng(0).uniform(0.5, 2.0, (50, 3, 6))
+    batch = arm.forward(k, 60.0, "exact", "exact").position
+    one = np.array([arm.forward(ring, 60.0, "exact", "exact").position for ring in k[:5]])
+    np.testing.assert_array_equal(batch[:5], one)
+    softening = SpringLaw.polynomial([-0.2])  # f' = 1 - 0.4 delta < 0 beyond 2.5 mm
+    with pytest.raises(stiffarm.StiffarmError, match="spring_law"):
+        stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_law=softening).forward(
+            k[0], 60.0, "exact", "exact"
+        )
+
+
+@pytest.mark.parametrize("delta", [np.nan, np.inf, -np.inf, 1e300])
+def test_a_law_evaluated_where_it_has_no_finite_value_is_an_error(delta):
+    law = SpringLaw.polynomial([0.01, 0.001])
+    for method in (law.force, law.stiffness, law.energy):
+        with pytest.raises(stiffarm.StiffarmError, match=r"delta at batch index \(1,\)"):
+            method([1.0, delta])
+
+
+@pytest.mark.parametrize("low", ["a", None, True, [1.0, 2.0], np.nan])
+def test_check_stiffening_names_its_bounds(low):
+    with pytest.raises(stiffarm.StiffarmError, match="low: "):
+        SpringLaw.linear().check_stiffening(low, 1.0)
