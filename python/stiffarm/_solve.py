@@ -144,7 +144,15 @@ def solve_stiffness(
     if tip_stiffness is not None:
         return StiffnessSolution(
             **shape_stiffness(
-                arm, point, low, high, tip_stiffness, weights, tendon_length, hold, tol,
+                arm,
+                point,
+                low,
+                high,
+                tip_stiffness,
+                weights,
+                tendon_length,
+                hold,
+                tol,
                 stiffness_tol,
             )
         )

@@ -330,8 +330,9 @@ output = 3 * (n * 6 + 1) ** 2 * 8  # bytes of the result, the second derivatives
 size = int([l for l in open("/proc/self/status") if l.startswith("VmSize")][0].split()[1]) * 1024
 limit = size + int(extra * output)
 resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+model = {} if mode == "paper" else dict(lengths="exact", workspace="exact")
 try:
-    h = arm.hessian(k, 20.0 * n, **({} if mode == "paper" else dict(lengths="exact", workspace="exact")))
+    h = arm.hessian(k, 20.0 * n, **model)
     print("ok", bool(np.all(np.isfinite(h.position_by_stiffness_stiffness))))
 except MemoryError as error:
     print("MemoryError", error)

@@ -208,9 +208,7 @@ def test_a_goal_the_bounds_cannot_meet_is_no_success(hardware, goal):
     # N/mm with the length held): the ring found is the closest, with success False and the
     # residuals saying by how much; these once came back success=True.
     arm, tip, _ = hardware
-    solution = stiffarm.solve_stiffness(
-        arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal
-    )
+    solution = stiffarm.solve_stiffness(arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal)
     assert not solution.success
     assert np.max(np.abs(solution.stiffness_residuals)) > 1.0
     assert "the goal is not met" in solution.message
