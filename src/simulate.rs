@@ -372,14 +372,16 @@ pub fn simulate_checked(
     let n = arm.n_stiffness();
     let steps = (settings.t_max / settings.dt).ceil();
     if steps > MAX_STEPS {
+        // The step is what makes a run too long to record: dt is named, its floor said.
         return Err(Error::invalid(
-            "t_max",
+            "dt",
             "",
-            settings.t_max,
+            settings.dt,
             format!(
-                "at most {MAX_STEPS:e} steps of dt = {} s (t_max / dt = {steps:e}; a \
-                 larger dt, or a shorter t_max)",
-                crate::error::show(settings.dt)
+                "at least t_max / {MAX_STEPS:e} = {} s (at most {MAX_STEPS:e} steps of t_max = \
+                 {} s; a larger dt, or a shorter t_max)",
+                crate::error::show(settings.t_max / MAX_STEPS),
+                crate::error::show(settings.t_max)
             ),
         ));
     }

@@ -3,6 +3,7 @@
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 
+use super::batch::with_interrupts;
 use super::errors::to_py_err;
 use crate::law::SpringLaw;
 
@@ -51,16 +52,19 @@ impl SpringLawCore {
         let delta = delta.as_slice()?;
         let n = delta.len();
         let (mut force, mut slope, mut energy) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        py.detach(|| {
+        let run = with_interrupts(py, |_| {
             for (i, &d) in delta.iter().enumerate() {
+                if i % 65_536 == 0 {
+                    crate::interrupt::poll()?;
+                }
                 (force[i], slope[i], energy[i]) = self
                     .inner
                     .evaluate_checked(d)
                     .map_err(|e| e.at_batch_index(i))?;
             }
             Ok(())
-        })
-        .map_err(|e| to_py_err(e, &[n]))?;
+        })?;
+        run.map_err(|e| to_py_err(e, &[n]))?;
         Ok((
             force.into_pyarray(py),
             slope.into_pyarray(py),

@@ -579,6 +579,7 @@ def test_a_nonlinear_plant_under_the_paper_model_names_the_plant(segment):
 
 def test_a_vanishing_dt_is_said_in_e_notation(segment):
     ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
-    with pytest.raises(stiffarm.StiffarmError, match=r"steps of dt = 1e-300 s") as info:
+    # The caller passed dt, so dt is named (it blamed t_max, printing 1e-300 with 300 zeros).
+    with pytest.raises(stiffarm.StiffarmError, match=r"dt: got 1e-300, allowed: at least") as info:
         stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, dt=1e-300)
-    assert "0000000000" not in str(info.value)
+    assert info.value.argument == "dt" and "0000000000" not in str(info.value)

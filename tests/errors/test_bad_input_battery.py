@@ -282,9 +282,10 @@ BATTERY = [
     ),
     (
         "more than 1e8 simulation steps",
+        # The caller passed dt, not t_max: the step is named, with its floor t_max / 1e8.
         lambda: stiffarm.simulate(CTRL, np.full(6, 0.5), paper.FIG5_GOAL, dt=1e-9),
         stiffarm.StiffarmError,
-        r"t_max: got 600, allowed: at most 1e8 steps",
+        r"dt: got 1e-9, allowed: at least t_max / 1e8 = 6e-6 s \(at most 1e8 steps of t_max",
     ),
     (
         "threads outside 1 to 256",
