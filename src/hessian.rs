@@ -17,14 +17,15 @@ use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
 use crate::gradients::inverse;
 use crate::jet::{FrameJets, Jet};
-use crate::lengths::LengthModel;
+use crate::lengths::{springs_in_series_derivatives, LengthModel};
 use crate::loaded::{LoadedProblem, Loads};
 use crate::ring::RingSums;
 use crate::segment::Workspace;
 use crate::tension::radius_slope;
 
 /// Working memory of [`ArmGeometry::position_hessian`], allocated once per batch chunk and
-/// never larger than about a third of the call's output: the second derivatives of the
+/// smaller than one configuration's output (0.63 of it for 200 segments of 6 springs,
+/// `O(n^2 m)` against the output's `(n m)^2`): the second derivatives of the
 /// coordinates are never stored (`d2P = dz^T d2P/dz2 dz + sum_a dP/dz_a d2z_a` is accumulated
 /// one component of `P` at a time, and Eq. 18's lengths depend on the stiffnesses only through
 /// the segments' `K_j`, so their second derivatives live in `(K_1..K_n, l_t)`).
@@ -491,18 +492,18 @@ fn project(
 /// `dd_i/dl_t = 1/(C K_i)`. A slack tendon (`F <= 0`) leaves every length at rest: all zero.
 fn series_length_first(pose: &ArmPose, first: &mut DMatrix<f64>) {
     let n = first.nrows();
-    let (force, axial) = (pose.series_force, pose.axial_stiffness());
-    first.fill(0.0);
-    if force <= 0.0 {
-        return;
-    }
-    let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
-    for (i, &ki) in axial.iter().enumerate() {
-        for (j, &kj) in axial.iter().enumerate() {
-            let direct = if i == j { force / (ki * ki) } else { 0.0 };
-            first[(i, j)] = direct - force / (compliance * ki * kj * kj);
+    let (mut by_axial, mut by_tendon) = (vec![0.0; n * n], vec![0.0; n]);
+    springs_in_series_derivatives(
+        pose.axial_stiffness(),
+        pose.series_force,
+        &mut by_axial,
+        &mut by_tendon,
+    );
+    for i in 0..n {
+        for j in 0..n {
+            first[(i, j)] = by_axial[i * n + j];
         }
-        first[(i, n)] = 1.0 / (compliance * ki);
+        first[(i, n)] = by_tendon[i];
     }
 }
 
@@ -541,14 +542,7 @@ fn series_length_second(pose: &ArmPose, i: usize, second: &mut DMatrix<f64>) {
 
 /// A zeroed `rows x cols` matrix, or [`Error::OutOfMemory`] instead of an abort.
 pub(crate) fn try_matrix(rows: usize, cols: usize) -> Result<DMatrix<f64>> {
-    let len = rows.saturating_mul(cols);
-    let mut values = Vec::new();
-    values
-        .try_reserve_exact(len)
-        .map_err(|_| Error::OutOfMemory {
-            bytes: len.saturating_mul(std::mem::size_of::<f64>()),
-        })?;
-    values.resize(len, 0.0);
+    let values = crate::batch::try_filled(rows.saturating_mul(cols), 0.0)?;
     Ok(DMatrix::from_vec(rows, cols, values))
 }
 

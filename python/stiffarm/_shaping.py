@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike
 
 from . import _display
 from ._arm import Arm
-from ._arrays import as_count, as_float_array, require
+from ._arrays import as_count, as_float_array, as_real, require
 from ._errors import StiffarmError, invalid, unreachable
 from ._results import Indexable
 
@@ -398,12 +398,7 @@ def _checked(arm: Any, target: ArrayLike, tol: Any, hold: Any) -> np.ndarray:
 
 def positive_real(name: str, value: Any, unit: str) -> float:
     """One finite real number > 0 (not a bool), or ``StiffarmError`` naming ``name``."""
-    if isinstance(value, (bool, np.bool_)) or value is None or isinstance(value, str):
-        raise invalid(name, f"got {value!r}, allowed: one finite number > 0 {unit}")
-    array = as_float_array(name, value)
-    if array.ndim != 0 or not (np.isfinite(array) and array > 0):
-        raise invalid(name, f"got {value!r}, allowed: one finite number > 0 {unit}")
-    return float(array)
+    return as_real(name, value, low=0.0, low_open=True, unit=unit)
 
 
 def check_hold(hold: Any) -> str:

@@ -4,7 +4,7 @@ target."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -140,7 +140,7 @@ def solve_stiffness(
     if not np.all(np.isfinite(ref) & (ref > 0)):
         raise invalid("reference", "expected finite stiffnesses > 0 N/mm")
     if tendon_length is not None:
-        tendon_length = _positive_scalar("tendon_length", tendon_length)
+        tendon_length = positive_real("tendon_length", tendon_length, "mm")
     if tip_stiffness is not None:
         return StiffnessSolution(
             **shape_stiffness(
@@ -161,11 +161,6 @@ def solve_stiffness(
     if arm.n_segments == 1:
         return _solve_one_segment(arm, point, low, high, ref, tendon_length, tol)
     return _solve_arm(arm, point, low, high, ref, tendon_length, tol)
-
-
-def _positive_scalar(name: str, value: Any) -> float:
-    """A finite positive scalar in mm (not a bool), or ``StiffarmError`` naming ``name``."""
-    return positive_real(name, value, "mm")
 
 
 def chord(arm: Arm, point: np.ndarray) -> np.ndarray:
@@ -192,7 +187,7 @@ def _solve_one_segment(
     point = chord(arm, face)
     d = float(np.hypot(np.hypot(point[0], point[1]), point[2]))  # no underflow near 1e-300
     if tendon_length is not None:
-        tendon_length = _positive_scalar("tendon_length", tendon_length)
+        tendon_length = positive_real("tendon_length", tendon_length, "mm")
     if tendon_length is not None and not np.isclose(tendon_length, d, rtol=1e-12):
         raise unreachable(
             f"target at distance {d} mm from the base, but a one-segment tip always lies at "
