@@ -1,4 +1,4 @@
-"""Calibrating an arm from lab data (issue 17): :func:`calibrate`, its :class:`Calibration`
+"""Calibrating an arm from lab data: :func:`calibrate`, its :class:`Calibration`
 and :func:`expected_uncertainty` for planning an experiment."""
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from typing import (
     Any,
     Callable,
     Dict,
+    Iterator,
     List,
     Mapping,
     NamedTuple,
@@ -27,9 +28,10 @@ from . import _rotations as rot
 from ._arm import Arm
 from ._arrays import as_count, as_float_array, as_real, as_seed, require
 from ._bounds import reference_ring, spring_bounds
-from ._errors import StiffarmError, invalid
+from ._errors import SolverError, StiffarmError, invalid
 from ._measurements import Measurements, _unchecked
 from ._model import KINDS, PARAMETERS, PENALTY, Block, Model, measured_kinds
+from ._trf import TOLERANCE, robust, trf
 from ._uncertainty import PULL, Combination, Uncertainty, analyse, fold
 
 #: The robust losses of ``scipy.optimize.least_squares``.
@@ -604,12 +606,31 @@ def _model(
 
 
 # -- fitting -----------------------------------------------------------------------------
+def _by_setting(model: Model) -> Iterator[Tuple[int, Measurements]]:
+    """Each setting's samples in pieces of at most ``_PIECE`` (views), with the setting."""
+    for s, data in enumerate(model.settings):
+        for begin in range(0, len(data), _PIECE):
+            yield s, data._take(begin, min(begin + _PIECE, len(data)))
+
+
+def _unit(q: np.ndarray) -> np.ndarray:
+    """Measured quaternions as unit ones (as ``Model.measured`` gives them)."""
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _agreement(moment: np.ndarray) -> float:
+    """:func:`rot.agreement` of quaternions from their ``sum q q^T``."""
+    values = np.linalg.eigvalsh(moment)
+    return float(values[-1] / values.sum())
+
+
 def _check_orientation_order(model: Model) -> None:
     """Warn where the measured orientations disagree with any single registration, and say
-    so when reordering them from ``[x, y, z, w]`` would make them agree."""
+    so when reordering them from ``[x, y, z, w]`` would make them agree. The samples are
+    taken a piece at a time (their ``sum q q^T`` is what the test needs)."""
     values = model.unpack(model.theta())
-    given, swapped = [], []
-    for s, data in enumerate(model.settings):
+    given, swapped, seen_any = np.zeros((4, 4)), np.zeros((4, 4)), False
+    for s, data in _by_setting(model):
         if data.quaternion is None:
             continue
         try:
@@ -619,14 +640,17 @@ def _check_orientation_order(model: Model) -> None:
         except StiffarmError:
             return
         body = rot.conjugate(seen["quaternion"])
-        q = model.measured(s, "orientation")
-        given.append(rot.multiply(q, body))
-        swapped.append(rot.multiply(q[:, [3, 0, 1, 2]], body))
-    if not given:
+        q = _unit(data.quaternion)
+        turns = rot.multiply(q, body)
+        given += turns.T @ turns
+        turns = rot.multiply(q[:, [3, 0, 1, 2]], body)
+        swapped += turns.T @ turns
+        seen_any = True
+    if not seen_any:
         return
     # 1 - agreement: the orientations' scatter about one registration (rad^2 / 4 per sample).
-    scatter = 1.0 - rot.agreement(np.concatenate(given))
-    reordered = 1.0 - rot.agreement(np.concatenate(swapped))
+    scatter = 1.0 - _agreement(given)
+    reordered = 1.0 - _agreement(swapped)
     if reordered < 0.25 * scatter:
         warnings.warn(
             "quaternion: reordered from [x, y, z, w] the measured orientations agree far better "
@@ -647,36 +671,50 @@ def _check_orientation_order(model: Model) -> None:
 def _guess_registration(model: Model) -> None:
     """A first registration from the data at the start's parameters: the chordal mean of
     ``q_meas q_model^*`` where orientations are measured, else the best rotation of the
-    model's points onto the measured ones; the translation from the means."""
+    model's points onto the measured ones; the translation from the means. The samples are
+    taken a piece at a time: the turns' ``sum q q^T``, the points' means and their centred
+    cross-covariance (pieces combined by the parallel-axis rule) are what the guess needs."""
     values = model.unpack(model.theta())
     values["registration"][:] = 0.0
     saved = model.registration0
     model.registration0 = np.array([1.0, 0.0, 0.0, 0.0])
-    points, measured, turns = [], [], []
+    moment, turned = np.zeros((4, 4)), False
+    count, point_mean, measured_mean, cross = 0, np.zeros(3), np.zeros(3), np.zeros((3, 3))
     try:
-        for s, data in enumerate(model.settings):
+        for s, data in _by_setting(model):
             seen = model.predict(
                 values, values["stiffness"][s], data.tendon_length, data.tip_force, False
             )
             if data.quaternion is not None:
-                measured_q = model.measured(s, "orientation")
-                turns.append(rot.multiply(measured_q, rot.conjugate(seen["quaternion"])))
+                turns = rot.multiply(_unit(data.quaternion), rot.conjugate(seen["quaternion"]))
+                moment += turns.T @ turns
+                turned = True
             if data.position is not None:
-                points.append(seen["position"])
-                measured.append(data.position)
+                p, y = seen["position"], data.position
+                n, p_mean, y_mean = len(p), p.mean(axis=0), y.mean(axis=0)
+                piece_cross = (p - p_mean).T @ (y - y_mean)
+                total = count + n
+                dp, dy = p_mean - point_mean, y_mean - measured_mean
+                cross = cross + piece_cross + (count * n / total) * np.outer(dp, dy)
+                point_mean = point_mean + dp * (n / total)
+                measured_mean = measured_mean + dy * (n / total)
+                count = total
     except StiffarmError:
         model.registration0 = saved
         return
-    if turns:
-        q = rot.mean(np.concatenate(turns))
-    elif points and len(np.concatenate(points)) >= 3:
-        q = rot.from_matrix(rot.kabsch(np.concatenate(points), np.concatenate(measured)))
+    if turned:
+        top = np.linalg.eigh(moment)[1][:, -1]
+        q = top if top[0] >= 0 else -top
+    elif count >= 3:
+        # Kabsch: the rotation that best maps the centred model points onto the measured.
+        u, _, vt = np.linalg.svd(cross)
+        flip = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T)) or 1.0])
+        q = rot.from_matrix(vt.T @ flip @ u.T)
     else:
         q = saved
     model.registration0 = q
-    if points:
-        p, y = np.concatenate(points), np.concatenate(measured)
-        model.blocks["registration"].value[3:] = (y - p @ rot.to_matrix(q).T).mean(axis=0)
+    if count:
+        model.blocks["registration"].value[3:] = measured_mean - rot.to_matrix(q) @ point_mean
 
 
 def _random_rings(
@@ -700,10 +738,11 @@ def _random_rings(
 
 
 def _one_blas_thread() -> Any:
-    """Dense linear algebra of a calibration's size (a few hundred rows, tens of columns)
-    gains nothing from BLAS threads, and they contend with the core's workers: on two cores
-    ``least_squares``' SVDs ran 10-100x slower. Limited through threadpoolctl when it is
-    installed (the ``fit`` extra brings it)."""
+    """Dense linear algebra of a calibration's size (QR folds of a piece's rows, SVDs of
+    tens of columns) gains nothing from BLAS threads, and they contend with the core's
+    workers: on two busy cores SVDs ran 10-100x slower, the folded factor of 50,000 samples
+    3-4x. Limited through threadpoolctl when it is installed (the ``fit`` extra brings
+    it)."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover - optional
@@ -747,20 +786,33 @@ def _evaluate(model: Model, theta: np.ndarray) -> Tuple[np.ndarray, Optional[Sti
     return _no_pose(model), failure
 
 
-def _pieces(model: Model) -> List[Tuple[List[Measurements], Optional[np.ndarray]]]:
-    """The model's samples in pieces of at most ``_PIECE`` per setting: each piece's
+def _pieces(
+    model: Model, size: Optional[int] = None
+) -> List[Tuple[List[Measurements], Optional[np.ndarray]]]:
+    """The model's samples in pieces of at most ``size`` (``_PIECE``) per setting: each piece's
     settings (views) and the rows of the whole residual vector its rows go to (-1: a setting
     with no samples left stands in with its first one, whose rows are dropped). One piece,
     with ``None`` for its rows (all of them, in order), where every setting fits in one."""
-    longest = max(len(data) for data in model.settings)
-    if longest <= _PIECE:
-        return [(model.settings, None)]
+    return list(_each_cut(model, size))
+
+
+def _each_cut(
+    model: Model, size: Optional[int] = None
+) -> Iterator[Tuple[List[Measurements], Optional[np.ndarray]]]:
+    """:func:`_pieces` one at a time (their row indices, one int per residual, exist for one
+    piece at a time). The model's settings are read once, at the start: :func:`_each_piece`
+    swaps in each piece's."""
+    size = _PIECE if size is None else size
+    whole = list(model.settings)
+    longest = max(len(data) for data in whole)
+    if longest <= size:
+        yield whole, None
+        return
     starts = {(s, kind): rows.start for s, kind, rows in model.rows()}
-    pieces: List[Tuple[List[Measurements], Optional[np.ndarray]]] = []
-    for begin in range(0, longest, _PIECE):
+    for begin in range(0, longest, size):
         settings, where = [], []
-        for s, data in enumerate(model.settings):
-            end = min(begin + _PIECE, len(data))
+        for s, data in enumerate(whole):
+            end = min(begin + size, len(data))
             present = end > begin
             first, last = (begin, end) if present else (0, 1)
             settings.append(data._take(first, last))
@@ -768,56 +820,37 @@ def _pieces(model: Model) -> List[Tuple[List[Measurements], Optional[np.ndarray]
                 width = 1 if kind == "force" else 3
                 rows = starts[s, kind] + np.arange(first * width, last * width)
                 where.append(rows if present else np.full(rows.size, -1))
-        pieces.append((settings, np.concatenate(where)))
-    return pieces
+        yield settings, np.concatenate(where)
 
 
 def _each_piece(
     model: Model,
     theta: np.ndarray,
-    take: Callable[[Optional[np.ndarray], np.ndarray, np.ndarray], None],
+    take: Callable[[Optional[np.ndarray], np.ndarray, Optional[np.ndarray]], None],
     prepare: Optional[Callable[[List[Measurements]], List[Measurements]]] = None,
+    jacobian: bool = True,
+    size: Optional[int] = None,
 ) -> Optional[StiffarmError]:
-    """``take(rows, residual, jacobian)`` for each of :func:`_pieces` linearised at
-    ``theta`` (its settings first passed through ``prepare``); the error where the model has
-    no pose at a sample of a piece (the pieces after it are not evaluated), else None."""
+    """``take(rows, residual, jacobian)`` for each of :func:`_pieces` (of ``size``) linearised
+    at ``theta`` (its settings first passed through ``prepare``; without ``jacobian`` the
+    residuals alone, and None for the Jacobian); the error where the model has no pose at a
+    sample of a piece (the pieces after it are not evaluated), else None."""
     saved = model.settings
     try:
-        for settings, where in _pieces(model):
+        for settings, where in _each_cut(model, size):
             model.settings = settings if prepare is None else prepare(settings)
             before, model.last_error = model.last_error, None
-            residual, jacobian = model.linearise(theta)
+            if jacobian:
+                residual, derivatives = model.linearise(theta)
+            else:
+                residual, derivatives = model.residuals(theta), None
             if model.last_error is not None:
                 return model.last_error
             model.last_error = before
-            take(where, residual, jacobian)
+            take(where, residual, derivatives)
     finally:
         model.settings = saved
     return None
-
-
-def _linearise(
-    model: Model, theta: np.ndarray, extra: int = 0
-) -> Tuple[np.ndarray, np.ndarray, Optional[StiffarmError]]:
-    """The whitened residuals and Jacobian at ``theta`` (with ``extra`` zero rows below for
-    the caller's), assembled piece by piece, and None; where the model has no pose at a
-    sample, :func:`_no_pose`'s residuals, a zero Jacobian and the error."""
-    size = model.size()
-    residual = np.empty(size)
-    jacobian = np.zeros((size + extra, theta.size))
-
-    def take(where: Optional[np.ndarray], r: np.ndarray, j: np.ndarray) -> None:
-        if where is None:
-            residual[:], jacobian[:size] = r, j
-        else:
-            keep = where >= 0
-            residual[where[keep]], jacobian[where[keep]] = r[keep], j[keep]
-
-    failure = _each_piece(model, theta, take)
-    if failure is not None:
-        jacobian[:] = 0.0
-        return _no_pose(model), jacobian, failure
-    return residual, jacobian, None
 
 
 def _factor(
@@ -833,8 +866,9 @@ def _factor(
     residual = np.empty(model.size()) if residuals else None
     factor = np.zeros((0, theta.size))
 
-    def take(where: Optional[np.ndarray], r: np.ndarray, j: np.ndarray) -> None:
+    def take(where: Optional[np.ndarray], r: np.ndarray, j: Optional[np.ndarray]) -> None:
         nonlocal factor
+        assert j is not None
         keep = slice(None) if where is None else where >= 0
         if residual is not None:
             residual[slice(None) if where is None else where[keep]] = r[keep]
@@ -844,31 +878,112 @@ def _factor(
     return residual, factor, failure
 
 
+# -- the solver --------------------------------------------------------------------------
+#: Samples per setting the solver evaluates at a time: its own cut, not ``_PIECE``'s, so that
+#: a fit's steps do not depend on how the final factor is assembled (the model's round-off
+#: differs by an ulp between batches of different sizes). Half a piece: the solver's
+#: workspace stays within the final factor's, and larger batches gained under 10%.
+_BLOCK = 1024
+
+
+class _Fold:
+    """One evaluation of the whitened residuals at a point, piece by piece (take it as
+    :func:`_each_piece`'s ``take``): twice their cost and, with ``jacobian``, the
+    triangular factor of ``[J | r]`` (loss-scaled), ``(m + 1) x (m + 1)`` for ``m``
+    parameters whatever the samples; ``finite`` False where a residual is not."""
+
+    def __init__(self, columns: int, loss: str, f_scale: float, jacobian: bool) -> None:
+        self.loss, self.f_scale, self.jacobian = loss, f_scale, jacobian
+        self.sum = 0.0
+        self.factor = np.zeros((0, columns + 1))
+        self.finite = True
+
+    def take(self, where: Optional[np.ndarray], r: np.ndarray, j: Optional[np.ndarray]) -> None:
+        if where is not None:
+            keep = where >= 0
+            r, j = r[keep], None if j is None else j[keep]
+        if not (self.finite and np.all(np.isfinite(r))):
+            self.finite = False
+            return
+        total, f, rows = robust(self.loss, r, j, self.f_scale)
+        self.sum += total
+        if self.jacobian:
+            assert rows is not None
+            if not np.all(np.isfinite(rows)):
+                raise SolverError(
+                    "the whitened Jacobian is not finite: no step can be computed from it"
+                )
+            self.factor = fold(self.factor, np.column_stack([rows, f]))
+
+
+def _no_pose_sum(model: Model, loss: str, f_scale: float) -> float:
+    """Twice the cost of :func:`_no_pose`'s residuals."""
+    total = 0.0
+    for _, kind, rows in model.rows():
+        value = np.array([PENALTY / model.sigma[kind]])
+        total += (rows.stop - rows.start) * robust(loss, value, None, f_scale)[0]
+    return total
+
+
 def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict) -> Any:
-    least_squares = require("scipy.optimize", "fit", "calibrate").least_squares  # type: ignore[attr-defined]
+    """The weighted least-squares fit from ``start``, with the pull towards ``reference``:
+    ``least_squares``' trust-region reflective method (``trf``, the exact trust-region
+    solver) with the same options, bounds, ``x_scale``, losses, tolerances and result, but
+    on the folded normal equations: each point's residuals and Jacobian are evaluated piece
+    by piece and kept only as the triangular factor ``R`` of ``[J | r]`` (``m + 1`` square:
+    ``J^T J = R^T R``, ``J^T r = R^T z``) and the cost, so that no matrix of rows x
+    parameters exists (SciPy kept four, 127 MiB at 50,000 samples)."""
+    optimize: Any = require("scipy.optimize", "fit", "calibrate")
     scale = model.vector("scale")
     pull = PULL / scale
-
-    def fun(theta: np.ndarray) -> np.ndarray:
-        return np.concatenate([_evaluate(model, theta)[0], pull * (theta - reference)])
-
-    def jac(theta: np.ndarray) -> np.ndarray:
-        # Filled in place, the pull's rows last: no second copy of the Jacobian.
-        out = _linearise(model, theta, extra=theta.size)[1]
-        out[-theta.size :] = np.diag(pull)
-        return out
-
     lower, upper = model.vector("lower"), model.vector("upper")
+    loss = options.get("loss", "linear")
+    f_scale = float(options.get("f_scale", 1.0))
+    n = start.size
+
+    def pulled(x: np.ndarray, jacobian: bool) -> Tuple[float, np.ndarray, Optional[np.ndarray]]:
+        return robust(loss, pull * (x - reference), np.diag(pull) if jacobian else None, f_scale)
+
+    def evaluate(x: np.ndarray) -> Optional[float]:
+        """The cost at a trial point (None where a residual is not finite)."""
+        folded = _Fold(n, loss, f_scale, False)
+        failure = _each_piece(model, x, folded.take, jacobian=False, size=_BLOCK)
+        if failure is None and not folded.finite:
+            return None
+        data = _no_pose_sum(model, loss, f_scale) if failure is not None else folded.sum
+        return 0.5 * (data + pulled(x, False)[0])
+
+    def linearise(x: np.ndarray) -> Tuple[float, np.ndarray, np.ndarray]:
+        """The cost, ``R`` and ``z`` at a point; where the model has no pose at a sample,
+        the no-pose cost and a zero Jacobian (the pull's rows alone), as the fit saw it."""
+        folded = _Fold(n, loss, f_scale, True)
+        failure = _each_piece(model, x, folded.take, size=_BLOCK)
+        if failure is None and not folded.finite:
+            raise SolverError(
+                "the whitened residuals are not finite at the fit's start: no fit can begin"
+            )
+        data = _no_pose_sum(model, loss, f_scale) if failure is not None else folded.sum
+        factor = folded.factor[:0] if failure is not None else folded.factor
+        total, f, rows = pulled(x, True)
+        assert rows is not None
+        factor = fold(factor, np.column_stack([rows, f]))
+        return 0.5 * (data + total), factor[:n, :n], factor[:n, n]
+
     with _one_blas_thread():
-        return least_squares(
-            fun,
+        result = trf(
+            linearise,
+            evaluate,
             np.clip(start, lower, upper),
-            jac=jac,
-            bounds=(lower, upper),
-            x_scale=scale,
-            method="trf",
-            **options,
+            lower,
+            upper,
+            scale,
+            model.size() + n,
+            float(options.get("ftol", TOLERANCE)),
+            float(options.get("xtol", TOLERANCE)),
+            float(options.get("gtol", TOLERANCE)),
+            options.get("max_nfev") or 100 * n,
         )
+    return optimize.OptimizeResult(**result)
 
 
 def _search(
@@ -958,8 +1073,8 @@ def calibrate(
 ) -> Calibration:
     """Calibrate an arm from measurements: weighted nonlinear least squares over positions,
     orientations and tendon forces (each over its ``sigma``), under known tip loads where
-    they were applied, with the analytical Jacobian (``scipy.optimize.least_squares``,
-    ``trf``).
+    they were applied, with the analytical Jacobian (SciPy's ``least_squares`` ``trf``
+    method, run on the folded normal equations).
 
     Args:
         arm: the nominal arm (its geometry is the start and, for what is not free, the truth).
@@ -1023,11 +1138,13 @@ def calibrate(
             that end on a bound; with ``sigma=None``, estimates beyond a tracker's noise or
             below ``1e-9`` (noise-free data).
 
-    Memory grows with the samples, not their square: the Jacobian (rows x free
-    parameters) is assembled and factored a few thousand samples at a time, and its
-    decompositions are economy ones (about 2.7 KB per sample at the peak for a one-segment
-    arm with positions and orientations: some five copies of the Jacobian, four of them
-    SciPy's).
+    Memory is the data's and a constant: no matrix of rows x free parameters exists. Each
+    point of the fit is evaluated 1,024 samples at a time and kept as the triangular factor
+    of ``[J | r]`` (``m + 1`` square) and its cost; the final factor is folded 2,048 samples
+    at a time. What grows with the samples is one whitened residual vector and the residuals
+    the result keeps, 80 bytes a sample of positions and orientations (the data are 64): 9
+    MiB above the data at the peak for 50,000 samples of a one-segment arm (124 MiB when
+    SciPy's ``least_squares`` ran the fit on four copies of the whitened Jacobian).
     """
     show = _progress.check(progress)
     settings, single = _settings(data)
@@ -1077,7 +1194,7 @@ def calibrate(
     steps += int(_screening(model) != (model.lengths, model.workspace))
     bar = _progress.Bar(show, steps, "calibrate", "fit")
     noise_free: Dict[str, float] = {}
-    with bar:
+    with bar, _one_blas_thread():
         best, best_state = _search(model, int(n_starts), rng, guess, options, low, high, bar)
         model.registration0, model.marker0 = best_state
         model.set(best.x)
@@ -1087,14 +1204,16 @@ def calibrate(
             if failure is not None or residual is None:
                 raise _no_pose_found(model, theta)
             noise_free = _estimate_sigma(model, residual, analyse(model, theta, factor).rank)
+            residual = None  # (not held beside the next one)
             best = _solve(model, theta, theta, options)
             model.set(best.x)
             bar.update()
     theta = model.theta()
-    residual, factor, failure = _factor(model, theta)
-    if failure is not None or residual is None:
-        raise _no_pose_found(model, theta)
-    uncertainty = analyse(model, theta, factor)
+    with _one_blas_thread():
+        residual, factor, failure = _factor(model, theta)
+        if failure is not None or residual is None:
+            raise _no_pose_found(model, theta)
+        uncertainty = analyse(model, theta, factor)
     if estimate:
         _warn_implausible_sigma(model)
         _warn_noise_free(noise_free)
@@ -1129,8 +1248,10 @@ def _estimate_sigma(model: Model, residual: np.ndarray, rank: int) -> Dict[str, 
     dof = max(residual.size - rank, 1) / residual.size
     below: Dict[str, float] = {}
     for kind in [kind for kind in KINDS if kind in {k for _, k, _ in model.rows()}]:
-        rows = np.concatenate([residual[r] for _, k, r in model.rows() if k == kind])
-        estimate = model.sigma[kind] * float(np.sqrt(np.mean(rows**2) / dof))
+        rows = [r for _, k, r in model.rows() if k == kind]
+        squares = sum(float(residual[r] @ residual[r]) for r in rows)
+        count = sum(r.stop - r.start for r in rows)
+        estimate = model.sigma[kind] * float(np.sqrt(squares / count / dof))
         if estimate < low:
             below[kind] = estimate
         model.sigma[kind] = float(np.clip(estimate, low, high))
@@ -1199,31 +1320,43 @@ def _result(
         "ring_offset": values["ring_offset"],
         "spring_law": values["spring_law"],
     }
-    by_kind: Dict[str, List[np.ndarray]] = {}
+    # Each kind's residuals by sample, in its unit, written straight into the arrays the
+    # result keeps (no copies of the whitened residual vector, whose memory is the samples').
+    by_kind: Dict[str, List[slice]] = {}
     for _, kind, rows in model.rows():
-        by_kind.setdefault(kind, []).append(residual[rows] * model.sigma[kind])
+        by_kind.setdefault(kind, []).append(rows)
     residuals: Dict[str, np.ndarray] = {}
     rms: Dict[str, float] = {}
     for kind, parts in by_kind.items():
-        joined = np.concatenate(parts)
-        if kind == "position":
-            residuals["position_mm"] = joined.reshape(-1, 3)
-            rms["position_mm"] = float(np.sqrt(np.mean(np.sum(residuals["position_mm"] ** 2, 1))))
-        elif kind == "orientation":
-            chord = np.linalg.norm(joined.reshape(-1, 3), axis=1)  # 2 sin(angle / 2)
-            residuals["orientation_deg"] = np.rad2deg(2 * np.arcsin(np.clip(chord / 2, 0, 1)))
-            rms["orientation_deg"] = float(np.sqrt(np.mean(residuals["orientation_deg"] ** 2)))
-        else:
-            residuals["force_N"] = joined
-            rms["force_N"] = float(np.sqrt(np.mean(joined**2)))
+        sigma = model.sigma[kind]
+        width = 1 if kind == "force" else 3
+        samples = sum(rows.stop - rows.start for rows in parts) // width
+        out = np.empty(samples * (3 if kind == "position" else 1))
+        at = 0
+        for rows in parts:
+            part = residual[rows]
+            if kind == "orientation":
+                chord = part.reshape(-1, 3)  # 2 sin(angle / 2) in its norm
+                norms = np.sqrt(np.einsum("ij,ij->i", chord, chord)) * sigma
+                angle = np.arcsin(np.clip(norms / 2, 0, 1), out=norms)
+                np.rad2deg(2 * angle, out=out[at : at + angle.size])
+                at += angle.size
+            else:
+                np.multiply(part, sigma, out=out[at : at + part.size])
+                at += part.size
+        name = {"position": "position_mm", "orientation": "orientation_deg"}.get(kind, "force_N")
+        residuals[name] = out.reshape(-1, 3) if kind == "position" else out
+        rms[name] = float(np.sqrt(float(out @ out) / samples))  # of |residual| per sample
+        squares = sum(float(residual[rows] @ residual[rows]) for rows in parts)
         if not estimated:
-            whitened = joined / model.sigma[kind]
             # A robust loss expects outliers: judge its residuals by their median spread.
-            size, measure = (
-                (float(np.sqrt(np.mean(whitened**2))), "RMS per component")
-                if robust is False
-                else (1.4826 * float(np.median(np.abs(whitened))), "median absolute, scaled")
-            )
+            if robust is False:
+                size = float(np.sqrt(squares / (samples * width)))
+                measure = "RMS per component"
+            else:
+                spread = np.concatenate([np.abs(residual[rows]) for rows in parts])
+                size = 1.4826 * float(np.median(spread, overwrite_input=True))
+                measure = "median absolute, scaled"
             if size > _TOO_LARGE:
                 warnings.warn(
                     f"{kind} residuals are {size:.1f} sigma ({measure}): sigma "

@@ -1,4 +1,4 @@
-"""What a calibration's data determine (issue 17): Gauss-Newton covariance on the
+"""What a calibration's data determine: Gauss-Newton covariance on the
 identifiable subspace, the physical combinations it fixes, and the directions it cannot see,
 in words.
 
