@@ -412,6 +412,9 @@ pub fn run_rows<K: Kernel + ?Sized>(
     rows: std::ops::Range<usize>,
 ) -> Result<()> {
     for row in rows {
+        if crate::interrupt::stop_requested() {
+            return Err(Error::Interrupted);
+        }
         kernel
             .run(scratch, &inputs.row(row), &mut outputs.row(row))
             .map_err(|e| e.at_batch_index(inputs.start + row))?;
@@ -798,7 +801,36 @@ pub fn run_batch_into<K: Kernel>(
         }
         let started = std::time::Instant::now();
         let results: Vec<Result<()>> = match &pool {
-            Some(pool) => pool.install(|| batch.into_par_iter().map(process).collect()),
+            // The workers run under the caller's stop flag while the caller, free, asks
+            // `keep_going` every 20 ms: a chunk of slow configurations stops mid-way.
+            Some(pool) => {
+                let token = crate::interrupt::current();
+                let caller = std::thread::current();
+                std::thread::scope(|scope| {
+                    let work = scope.spawn(|| {
+                        let _work = crate::interrupt::enter(token.clone());
+                        let results: Vec<Result<()>> = pool.install(|| {
+                            batch
+                                .into_par_iter()
+                                .map(|chunk| {
+                                    let _work = crate::interrupt::enter(token.clone());
+                                    process(chunk)
+                                })
+                                .collect()
+                        });
+                        caller.unpark();
+                        results
+                    });
+                    while !work.is_finished() {
+                        std::thread::park_timeout(std::time::Duration::from_millis(20));
+                        if !work.is_finished() && !keep_going() {
+                            crate::interrupt::request_stop();
+                        }
+                    }
+                    work.join()
+                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+                })
+            }
             None => batch.into_iter().map(process).collect(),
         };
         results.into_iter().collect::<Result<Vec<()>>>()?;

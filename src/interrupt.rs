@@ -1,22 +1,26 @@
 //! Stopping a long computation from outside it (Ctrl-C), inside one configuration too.
 //!
-//! The batch driver asks its caller between chunks; a single configuration can take seconds
-//! (a loaded 200-segment Newton solve, a long arm's Hessian), so the loops inside it call
-//! [`poll`], which at most every 50 ms of a thread's work asks a hook the binding layer
-//! installs (Python's signal handlers there). A stop once requested holds for every
-//! computation in flight until the call that saw it [`clear`]s it.
+//! Each call that can be interrupted runs in a [`Scope`] with a stop flag of its own; the
+//! batch driver carries the caller's flag to its worker threads ([`enter`]). Loops inside
+//! one configuration (a loaded 200-segment Newton solve, a long arm's Hessian) call [`poll`],
+//! which reads the flag and, at most every 50 ms of the thread's work, asks a hook the
+//! binding layer installs (Python's signal handlers, on the calling thread only). Another
+//! call, in another thread, has its own flag and runs on.
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
 
 use crate::error::{Error, Result};
 
+/// One call's stop flag.
+pub type Token = Arc<AtomicBool>;
+
 static HOOK: OnceLock<fn() -> bool> = OnceLock::new();
-static STOP: AtomicBool = AtomicBool::new(false);
 
 thread_local! {
+    static CURRENT: RefCell<Option<Token>> = const { RefCell::new(None) };
     static LAST_ASKED: Cell<Option<Instant>> = const { Cell::new(None) };
 }
 
@@ -28,19 +32,51 @@ pub fn set_hook(hook: fn() -> bool) {
     let _ = HOOK.set(hook);
 }
 
-/// Request a stop of every computation in flight.
+/// While alive, this thread's work answers to `token`; the previous one comes back on drop.
+pub struct Scope {
+    previous: Option<Token>,
+}
+
+impl Drop for Scope {
+    fn drop(&mut self) {
+        let previous = self.previous.take();
+        CURRENT.with(|current| *current.borrow_mut() = previous);
+    }
+}
+
+/// Run this thread's work under `token` (a worker taking a caller's chunk).
+pub fn enter(token: Option<Token>) -> Scope {
+    let previous = CURRENT.with(|current| std::mem::replace(&mut *current.borrow_mut(), token));
+    Scope { previous }
+}
+
+/// A fresh flag for a new call on this thread.
+pub fn begin() -> Scope {
+    enter(Some(Arc::new(AtomicBool::new(false))))
+}
+
+/// This thread's flag, to hand to workers.
+pub fn current() -> Option<Token> {
+    CURRENT.with(|current| current.borrow().clone())
+}
+
+/// Request a stop of this thread's call (and its workers').
 pub fn request_stop() {
-    STOP.store(true, Ordering::Relaxed);
+    CURRENT.with(|current| {
+        if let Some(token) = current.borrow().as_ref() {
+            token.store(true, Ordering::Relaxed);
+        }
+    });
 }
 
-/// Whether a stop has been requested and not yet cleared.
+/// Whether this thread's call was asked to stop.
 pub fn stop_requested() -> bool {
-    STOP.load(Ordering::Relaxed)
-}
-
-/// Forget a stop request (the call that reported the interruption does this).
-pub fn clear() {
-    STOP.store(false, Ordering::Relaxed);
+    CURRENT.with(|current| {
+        current
+            .borrow()
+            .as_ref()
+            .is_some_and(|token| token.load(Ordering::Relaxed))
+    })
 }
 
 /// [`Error::Interrupted`] once a stop is requested; asks the hook when this thread last asked
@@ -72,11 +108,22 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_requested_stop_is_reported_until_cleared() {
+    fn a_requested_stop_holds_for_its_call_and_its_workers_only() {
+        let _call = begin();
         assert!(poll().is_ok());
         request_stop();
         assert_eq!(poll(), Err(Error::Interrupted));
-        clear();
-        assert!(poll().is_ok());
+        let token = current();
+        let worker = std::thread::spawn(move || {
+            let _work = enter(token);
+            poll()
+        });
+        assert_eq!(worker.join().unwrap(), Err(Error::Interrupted));
+        // Another call, on another thread, has its own flag.
+        let other = std::thread::spawn(|| {
+            let _call = begin();
+            poll()
+        });
+        assert!(other.join().unwrap().is_ok());
     }
 }

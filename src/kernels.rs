@@ -49,6 +49,32 @@ pub(crate) trait Declared {
     fn declared(arm: &ArmGeometry) -> Vec<Output>;
 }
 
+/// The exact and loaded solvers work in dense matrices over every segment's coordinates,
+/// which nalgebra allocates as it goes (an abort when the memory is not there): before the
+/// first configuration, the most they take together is asked for once and given back, so
+/// that an arm too long for this machine is a [`Error::OutOfMemory`] instead. Measured peaks
+/// are about `14 z^2` values for a loaded Jacobian (200 segments: 41 MB) and `14 z^2 + 2 z
+/// theta` for the exact Hessian (300 segments: 117 MB beside its output), `z = 3 n`
+/// coordinates, `theta = n m + 1` parameters; 1.5 times that is asked. Arms under 8 MB of it
+/// ask nothing.
+fn reserve_dense_working_memory(arm: &ArmGeometry) -> Result<()> {
+    let coordinates = 3 * arm.n_segments();
+    let parameters = arm.n_stiffness() + 1;
+    let values = coordinates
+        .saturating_mul(coordinates)
+        .saturating_mul(21)
+        .saturating_add(coordinates.saturating_mul(parameters).saturating_mul(3));
+    if values < (1 << 20) {
+        return Ok(());
+    }
+    let mut probe: Vec<f64> = Vec::new();
+    probe
+        .try_reserve_exact(values)
+        .map_err(|_| Error::OutOfMemory {
+            bytes: values.saturating_mul(std::mem::size_of::<f64>()),
+        })
+}
+
 /// Working memory sized for an arm.
 pub(crate) trait ForArm {
     fn for_arm(arm: &ArmGeometry) -> Result<Self>
@@ -173,6 +199,9 @@ impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
     type Scratch = Q::Scratch;
 
     fn scratch(&self) -> Result<Q::Scratch> {
+        if self.loaded || self.options.lengths() == crate::lengths::LengthModel::Exact {
+            reserve_dense_working_memory(self.arm)?;
+        }
         Q::Scratch::for_arm(self.arm)
     }
 

@@ -251,15 +251,19 @@ pub fn with_interrupts<T: Send>(
     crate::interrupt::set_hook(signals_hook);
     let outer = ASKS_PYTHON.with(|asks| asks.replace(true));
     let result = py.detach(|| {
-        let mut keep_going = || !crate::interrupt::stop_requested() && signals_hook();
+        let _call = crate::interrupt::begin();
+        let mut keep_going = || {
+            let going = !crate::interrupt::stop_requested() && signals_hook();
+            if !going {
+                crate::interrupt::request_stop();
+            }
+            going
+        };
         work(&mut keep_going)
     });
     ASKS_PYTHON.with(|asks| asks.set(outer));
     match PENDING.lock().map(|mut slot| slot.take()) {
-        Ok(Some(error)) => {
-            crate::interrupt::clear();
-            Err(error)
-        }
+        Ok(Some(error)) => Err(error),
         _ => Ok(result),
     }
 }

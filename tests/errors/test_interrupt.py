@@ -101,3 +101,48 @@ def test_one_long_configuration_is_interruptible():
     timer.join()
     assert elapsed < 0.3 + 0.5
     assert np.all(np.isfinite(arm.forward(k, 4000.0).position))
+
+
+def test_a_batch_on_worker_threads_stops_mid_chunk():
+    # A loaded batch on two threads answered only between chunk groups (27 s); the workers now
+    # run under the caller's stop, which the caller, free, sets within 20 ms of a Ctrl-C.
+    threads = stiffarm.get_threads()
+    stiffarm.set_threads(2)
+    try:
+        arm = stiffarm.Arm(40, 6, plate_mass=0.01)
+        k = np.ones((4200, 40, 6))
+        k[:, :, 0] = 1.5
+        call = dict(gravity=[-9.81, 0, 0], lengths="exact", workspace="exact")
+        started = time.perf_counter()
+        arm.forward(k[:100], 800.0, **call)
+        assert (time.perf_counter() - started) * 42 > 2.0, "the batch must run long enough"
+        timer = _interrupt_after(0.5)
+        started = time.perf_counter()
+        with pytest.raises(KeyboardInterrupt):
+            arm.forward(k, 800.0, **call)
+        elapsed = time.perf_counter() - started
+        timer.join()
+        assert elapsed < 0.5 + 0.5
+    finally:
+        stiffarm.set_threads(threads)
+
+
+def test_a_call_in_another_thread_runs_on():
+    # Python delivers Ctrl-C to the main thread: its call stops, another thread's finishes.
+    arm = stiffarm.Arm(200, 6, plate_mass=0.01)
+    k = np.ones((200, 6))
+    k[:, 0] = 1.5
+    call = dict(gravity=[-9.81, 0, 0], lengths="exact", workspace="exact")
+    results = {}
+
+    def other():
+        results["position"] = arm.forward(k, 4000.0, **call).position
+
+    worker = threading.Thread(target=other)
+    worker.start()
+    timer = _interrupt_after(0.3)
+    with pytest.raises(KeyboardInterrupt):
+        arm.forward(k, 4000.0, **call)
+    timer.join()
+    worker.join()
+    assert np.all(np.isfinite(results["position"]))

@@ -353,12 +353,14 @@ def _long_arm_hessian(n, mode, extra):
     return run.stdout.strip()
 
 
-@pytest.mark.parametrize("mode", ["paper", "exact"])
-def test_a_long_arms_hessian_fits_in_a_few_times_its_output(mode):
+@pytest.mark.parametrize("mode, room", [("paper", 3.0), ("exact", 5.0)])
+def test_a_long_arms_hessian_fits_in_a_few_times_its_output(mode, room):
     # 200 segments once aborted allocating 11.5 MB of an 8.9 GB scratch (n^4) under a 4 GB
     # limit; the scratch is now a fraction of the 35 MB output. The address space allowed
-    # beyond the interpreter's is 3x the output (output + scratch + allocator slack).
-    assert _long_arm_hessian(200, mode, 3.0) == "ok True"
+    # beyond the interpreter's: the output, the paper model's scratch (0.63 of it) and the
+    # allocator's slack, 3x; the exact model also reserves its solvers' dense working set up
+    # front (1.5x their measured peak, 78 MB here), 5x.
+    assert _long_arm_hessian(200, mode, room) == "ok True"
 
 
 def test_a_hessian_too_large_for_memory_is_a_memory_error_not_an_abort():
