@@ -99,8 +99,9 @@ impl SpringLaw {
     }
 
     /// A tabulated law from a measured curve of a 1 N/mm spring: compressions (mm) strictly
-    /// increasing, forces (N) strictly increasing (the spring stiffens everywhere), at least
-    /// two points, and the rest state `(0, 0)` among them.
+    /// increasing and within `+-FINITE_OVER`, forces (N) strictly increasing (the spring
+    /// stiffens everywhere) with finite positive slopes and energies, at least two points,
+    /// and the rest state `(0, 0)` among them.
     pub fn table(compression: &[f64], force: &[f64]) -> Result<Self> {
         if compression.len() != force.len() {
             return Err(Error::InvalidArgument {
@@ -152,7 +153,29 @@ impl SpringLaw {
                 "0 N: the rest length is where the spring is unloaded",
             ));
         }
+        for (i, &c) in compression.iter().enumerate() {
+            if c.abs() > FINITE_OVER {
+                return Err(Error::invalid(
+                    "compression",
+                    format!("point {i}"),
+                    c,
+                    format!("within +-{FINITE_OVER} mm (a spring of a millimetre-scale arm)"),
+                ));
+            }
+        }
         let slope = pchip_slopes(compression, force);
+        if let Some(i) = slope.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(Error::invalid(
+                "force",
+                format!("point {i}"),
+                force[i],
+                format!(
+                    "forces whose interpolated slope is finite and > 0 (it is {} there: the \
+                     forces over- or underflow float64's range)",
+                    show(slope[i])
+                ),
+            ));
+        }
         let mut table = Table {
             compression: compression.to_vec(),
             force: force.to_vec(),
@@ -165,6 +188,14 @@ impl SpringLaw {
         }
         for i in (0..rest).rev() {
             table.energy[i] = table.energy[i + 1] - table.interval_energy(i, 1.0);
+        }
+        if let Some(i) = table.energy.iter().position(|w| !w.is_finite()) {
+            return Err(Error::invalid(
+                "force",
+                format!("point {i}"),
+                force[i],
+                "forces whose energy (their integral) stays within float64's range",
+            ));
         }
         Ok(SpringLaw::Table(table))
     }

@@ -18,9 +18,6 @@ if TYPE_CHECKING:
 Lengths = Literal["paper", "exact"]
 Workspace = Literal["project", "exact", "none"]
 
-#: The most segments, and the most springs per ring, an arm may have.
-_MOST_ELEMENTS = 1_000_000
-
 
 class Pose(NamedTuple):
     """Equilibrium pose of an arm; every field broadcasts over the call's batch shape ``...``.
@@ -338,11 +335,19 @@ class Arm:
         from ._law import SpringLaw
 
         # Beyond a million segments or springs a ring's arrays alone outgrow memory.
-        n_segments = as_count("n_segments", n_segments, 1, _MOST_ELEMENTS)
-        n_springs = as_count("n_springs", n_springs, 3, _MOST_ELEMENTS)
+        n_segments = as_count("n_segments", n_segments, 1, _core.MAX_SEGMENTS)
+        n_springs = as_count("n_springs", n_springs, 3, _core.MAX_SPRINGS)
         laws: Optional[Tuple[SpringLaw, ...]] = None
         if spring_law is not None:
-            laws = (spring_law,) if isinstance(spring_law, SpringLaw) else tuple(spring_law)
+            if isinstance(spring_law, SpringLaw):
+                laws = (spring_law,)
+            elif isinstance(spring_law, (list, tuple)):
+                laws = tuple(spring_law)
+            else:
+                raise invalid(
+                    "spring_law",
+                    f"expected a SpringLaw or a sequence of them, got {type(spring_law).__name__}",
+                )
             for law in laws:
                 if not isinstance(law, SpringLaw):
                     raise invalid(
@@ -1024,3 +1029,10 @@ class Arm:
             as_float_array("x", x),
             as_float_array("y", y),
         )
+
+
+def as_arm(value: object, name: str = "arm") -> Arm:
+    """``value`` if it is an :class:`Arm`, else ``StiffarmError`` naming ``name``."""
+    if not isinstance(value, Arm):
+        raise invalid(name, f"expected a stiffarm.Arm, got {type(value).__name__}")
+    return value

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 
 from . import _display, _progress
 from . import _rotations as rot
-from ._arm import Arm
+from ._arm import Arm, as_arm
 from ._arrays import as_count, as_float_array, as_real, as_seed, require
 from ._bounds import reference_ring, spring_bounds
 from ._errors import SolverError, StiffarmError, invalid
@@ -248,8 +248,7 @@ def _tip_forces(argument: str, prefix: str, value: Any, count: int) -> Optional[
 
 
 def _check_arm(arm: Any) -> None:
-    if not isinstance(arm, Arm):
-        raise invalid("arm", f"expected a stiffarm.Arm, got {type(arm).__name__}")
+    as_arm(arm)
 
 
 def _settings(data: Union[Measurements, Sequence[Measurements]]) -> Tuple[List[Measurements], bool]:

@@ -11,13 +11,17 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _display, _progress
-from ._arm import Arm
+from ._arm import Arm, as_arm
 from ._arrays import as_count, as_float_array, as_option, as_real
 from ._bounds import per_spring
 from ._errors import invalid
 from ._shaping import MODEL, TipStiffnessGoal, check_hold, stiffness_goal
 
 Method = Literal["qp", "pinv", "lyapunov"]
+
+#: ``simulate``'s default step (s) and the most steps a run may take (the core's limit).
+_DT = 0.01
+_MOST_STEPS = 1e8
 
 
 def _real(name: str, value: object) -> float:
@@ -178,8 +182,7 @@ class StiffnessController:
         hold: str = "length",
         shaping_tolerance: float = 0.01,
     ) -> None:
-        if not isinstance(arm, Arm):
-            raise TypeError(f"arm: expected a stiffarm.Arm, got {type(arm).__name__}")
+        as_arm(arm)
         if tendon_limits is not None:
             if arm.n_segments == 1:
                 raise invalid(
@@ -406,7 +409,7 @@ class StiffnessController:
         tendon = (
             _chord_of("target", target)
             if tendon_length is None
-            else _real("tendon_length", tendon_length)
+            else as_real("tendon_length", tendon_length, low=0.0, low_open=True, unit="mm")
         )
         measured = None
         if measured_position is not None:
@@ -584,12 +587,16 @@ def simulate(
             below this (0.01: about 1%); it stalls (``status="stalled"``, the reason saying
             so) where the bounds allow no closer stiffness.
     """
+    if not isinstance(controller, StiffnessController):
+        raise invalid(
+            "controller", f"expected a StiffnessController, got {type(controller).__name__}"
+        )
     arm = controller.arm
     target_list = _target(target)
     tendon = (
         _chord_of("target", target_list)
         if tendon_length is None
-        else _real("tendon_length", tendon_length)
+        else as_real("tendon_length", tendon_length, low=0.0, low_open=True, unit="mm")
     )
     if plant is not None and not isinstance(plant, Arm):
         raise invalid("plant", f"expected an Arm or None, got {type(plant).__name__}")
@@ -603,7 +610,7 @@ def simulate(
     noise = _real("measurement_noise", measurement_noise)  # one standard deviation, mm
     if seed is None:
         seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
-    feedback = (None if plant is None else plant._core, noise, as_count("seed", seed, 0) % 2**64)
+    feedback = (None if plant is None else plant._core, noise, as_count("seed", seed, 0, 2**64 - 1))
     # More rows than an index can count is no cap at all.
     records = min(as_count("max_records", max_records, 2), sys.maxsize)
     if callback is not None and not callable(callback):
@@ -617,6 +624,13 @@ def simulate(
         records,
         _real("stiffness_tol", stiffness_tol),
     )
+    if timing[0] > 0 and timing[1] / timing[0] > _MOST_STEPS and dt == _DT:
+        # The core names dt, its usual culprit; here the caller changed t_max only.
+        raise invalid(
+            "t_max",
+            f"got {timing[1]:g} s, allowed: at most {_MOST_STEPS:g} steps of dt = {_DT} s "
+            f"(t_max <= {_MOST_STEPS * _DT:g} s; a larger dt for a longer run)",
+        )
     with _progress.Bar(show_progress, timing[1], "simulate", "s") as bar:
         observe: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None
         if callback is not None or bar.shown:

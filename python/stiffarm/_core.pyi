@@ -9,6 +9,8 @@ __all__ = [
     "CORE_VERSION",
     "ControllerCore",
     "InvalidOptionError",
+    "MAX_SEGMENTS",
+    "MAX_SPRINGS",
     "NoPoseError",
     "NotDifferentiableError",
     "SolverError",
@@ -22,6 +24,8 @@ __all__ = [
 ]
 
 CORE_VERSION: str
+MAX_SEGMENTS: int
+MAX_SPRINGS: int
 
 _Lengths = Literal["paper", "exact"]
 _Workspace = Literal["project", "exact", "none"]

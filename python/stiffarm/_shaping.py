@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _display
-from ._arm import Arm
+from ._arm import Arm, as_arm
 from ._arrays import as_count, as_float_array, as_real, require
 from ._errors import StiffarmError, invalid, unreachable
 from ._results import Indexable
@@ -386,8 +386,7 @@ def _has_tip_stiffness(arm: Arm, ring: np.ndarray, tendon: float, hold: str) -> 
 
 
 def _checked(arm: Any, target: ArrayLike, tol: Any, hold: Any) -> np.ndarray:
-    if not isinstance(arm, Arm):
-        raise TypeError(f"arm: expected a stiffarm.Arm, got {type(arm).__name__}")
+    as_arm(arm)
     point = as_float_array("target", target)
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise invalid("target", f"expected a finite position of shape (3,) in mm, got {point!r}")

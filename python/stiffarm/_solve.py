@@ -10,8 +10,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _display
-from ._arm import Arm
-from ._arrays import as_float_array
+from ._arm import Arm, as_arm
+from ._arrays import as_float_array, as_real
 from ._bounds import reference_ring, spring_bounds
 from ._errors import SolverError, invalid, unreachable
 from ._reach import distance_to_polygon, reachable
@@ -91,8 +91,8 @@ def solve_stiffness(
         reference: the stiffness to stay close to; default set by ``prefer``: a uniform ring
             per segment at the middle of its bounds (``"uniform"``), at ``k_min`` (``"soft"``)
             or at ``k_max`` (``"stiff"``).
-        tol: the accepted end-effector error, mm (one segment: the QP's ring re-solved with
-            :meth:`Arm.forward` must put the tip within it, or ``SolverError``).
+        tol: the accepted end-effector error, mm, at least 1e-12 (one segment: the QP's ring
+            re-solved with :meth:`Arm.forward` must put the tip within it, or ``SolverError``).
         tip_stiffness: a goal for the tip stiffness (:meth:`Arm.tip_stiffness`): a
             symmetric positive definite ``(3, 3)`` matrix in N/mm, or a pair
             ``(directions (k, 3), stiffness (k,) N/mm)`` for the stiffness ``u^T K_tip u``
@@ -129,10 +129,13 @@ def solve_stiffness(
         UnreachableError: (a ``ValueError``) no stiffness within the bounds reaches the target;
             ``.distance`` is the distance to the nearest reachable point where computable.
     """
+    as_arm(arm)
     point = as_float_array("target", target)
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise invalid("target", f"expected a finite position of shape (3,) in mm, got {point!r}")
-    tol = positive_real("tol", tol, "mm")
+    # Below 1e-12 mm no position of a millimetre arm is resolved in float64 (it carried a
+    # hidden floor, and several segments reported a reachable target unreachable).
+    tol = as_real("tol", tol, low=1e-12, unit="mm")
     stiffness_tol = positive_real("stiffness_tol", stiffness_tol, "(in ln(achieved / goal))")
     check_hold(hold)
     low, high = spring_bounds(arm, k_min, k_max)
@@ -235,7 +238,7 @@ def _solve_one_segment(
         )
     stiffness = np.array(ring).reshape(1, arm.n_springs)
     residual = float(np.linalg.norm(arm.forward(stiffness, d).position - face))
-    if residual > max(tol, 1e-9 * d):
+    if residual > tol:
         raise SolverError(
             f"target {face.tolist()} mm: the ring the QP found puts the tip {residual:.6g} mm "
             f"away (more than tol = {tol} mm); please report this target and bounds"

@@ -333,7 +333,17 @@ def read_motive_csv(
     frame = np.empty(len(data), dtype=np.int64)
     time = np.empty(len(data))
     values = np.full((len(data), len(wanted)), np.nan)
+    width = len(rows[axis_index])
     for r, (line, row) in enumerate(data):
+        # A row longer than the header (an unquoted decimal comma, say) shifts every column
+        # after the extra cell: no value of it can be trusted.
+        if len(row) > width and any(cell.strip() for cell in row[width:]):
+            raise invalid(
+                "path",
+                f"{name} line {line}: {len(row)} cells, more than the {width} of the axis "
+                f"header row (line {lines[axis_index]}): a cell split in two (a decimal comma?) "
+                "shifts every column after it",
+            )
         frame[r] = _frame_number(_cell(row, 0), f"{name} line {line}, column 1 (Frame)")
         time[r] = _number(_cell(row, 1), f"{name} line {line}, column 2 (Time)")
         for k, c in enumerate(wanted):

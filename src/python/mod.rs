@@ -26,6 +26,14 @@ mod _core {
     #[pymodule_export]
     const CORE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
+    /// The most segments an arm may have.
+    #[pymodule_export]
+    const MAX_SEGMENTS: usize = crate::validate::MAX_SEGMENTS;
+
+    /// The most springs a ring may have.
+    #[pymodule_export]
+    const MAX_SPRINGS: usize = crate::validate::MAX_SPRINGS;
+
     #[pymodule_export]
     use super::set_threads;
 

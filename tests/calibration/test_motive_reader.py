@@ -234,3 +234,21 @@ def test_rigid_body_must_be_a_name(tmp_path):
     ) as error:
         read_motive_csv(path, rigid_body=1)
     assert error.value.argument == "rigid_body"
+
+
+def test_a_row_longer_than_its_header_is_refused(tmp_path):
+    # An unquoted decimal comma ("1,5") split a cell: every later column shifted, and the
+    # quaternion came back as [0, 0, 0, 0.6].
+    path = tmp_path / "take.csv"
+    head = [
+        "Format Version,1.23,Rotation Type,Quaternion,Length Units,Meters",
+        "",
+        ",Type" + ",Rigid Body" * 7,
+        ",Name" + ",tip" * 7,
+        ",ID" + ",1" * 7,
+        ",," + ",".join(["Rotation"] * 4 + ["Position"] * 3),
+        "Frame,Time (Seconds),X,Y,Z,W,X,Y,Z",
+    ]
+    path.write_text("\n".join([*head, "0,0.0,0,0,0,1,0,1,5,0.2,0.3", ""]))
+    with pytest.raises(stiffarm.StiffarmError, match=r"line 8: 11 cells, more than the 9"):
+        stiffarm.io.read_motive_csv(path)

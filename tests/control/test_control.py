@@ -583,3 +583,33 @@ def test_a_vanishing_dt_is_said_in_e_notation(segment):
     with pytest.raises(stiffarm.StiffarmError, match=r"dt: got 1e-300, allowed: at least") as info:
         stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, dt=1e-300)
     assert info.value.argument == "dt" and "0000000000" not in str(info.value)
+
+
+def test_a_long_run_names_t_max_when_dt_is_the_default(segment):
+    # The caller changed t_max only: t_max is named (dt, never passed, was blamed).
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    with pytest.raises(stiffarm.StiffarmError) as info:
+        stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, t_max=1e300)
+    assert info.value.argument == "t_max"
+
+
+@pytest.mark.parametrize("seed", [2**64, 10**400, -1])
+def test_seeds_beyond_64_bits_are_refused(segment, seed):
+    # They wrapped: seed=2**64 ran exactly as seed=0.
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    with pytest.raises(stiffarm.StiffarmError) as info:
+        stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, measurement_noise=0.01, seed=seed)
+    assert info.value.argument == "seed"
+
+
+@pytest.mark.parametrize("tendon", [np.nan, np.inf, 0.0, -1.0])
+def test_a_one_segment_tendon_length_is_checked(segment, tendon):
+    # It was accepted and ignored (one segment runs at |target|).
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    for call in (
+        lambda: ctrl.rate(np.full(6, 0.5), FIG5_GOAL, tendon_length=tendon),
+        lambda: stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, tendon_length=tendon),
+    ):
+        with pytest.raises(stiffarm.StiffarmError) as info:
+            call()
+        assert info.value.argument == "tendon_length"

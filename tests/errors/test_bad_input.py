@@ -329,3 +329,25 @@ def test_python_arguments_are_named(call, argument):
     finally:
         if threads is not None:
             stiffarm.set_threads(threads)
+
+
+@pytest.mark.parametrize(
+    "call, argument",
+    [
+        (lambda: stiffarm.Arm(3, 6, spring_law=3), "spring_law"),
+        (lambda: stiffarm.solve_stiffness(None, [0.0, 0.0, 5.0], 0.05, 2.0), "arm"),
+        (lambda: stiffarm.StiffnessController(None, 0.05, 2.0), "arm"),
+        (lambda: stiffarm.simulate(None, np.full(6, 0.5), [0.0, 0.0, 5.0]), "controller"),
+        (
+            lambda: stiffarm.solve_stiffness(paper.control_segment(), [0.5, 0, 5], 0.05, 2, tol=0),
+            "tol",
+        ),
+        (lambda: stiffarm.Arm(stiffarm._core.MAX_SEGMENTS + 1), "n_segments"),
+    ],
+)
+def test_objects_and_tolerances_are_named(call, argument):
+    # Raw AttributeError/TypeError once; a tol below float64's resolution of a position was
+    # met by a hidden floor (success with a residual above it).
+    with pytest.raises(stiffarm.StiffarmError) as info:
+        call()
+    assert info.value.argument == argument, str(info.value)

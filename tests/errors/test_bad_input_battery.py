@@ -361,7 +361,7 @@ BATTERY = [
         "a count of segments or springs that is no integer",
         lambda: stiffarm.Arm(3.0, 6),
         stiffarm.StiffarmError,
-        r"n_segments: expected an integer >= 1 and <= 1,000,000, got 3.0",
+        r"n_segments: expected an integer >= 1 and <= 4,096, got 3.0",
     ),
     (
         "threads that are no integer",
@@ -488,6 +488,24 @@ BATTERY = [
         lambda: __import__("stiffarm.widgets").widgets.explore(ARM, K, 60.0, k_min="a"),
         stiffarm.StiffarmError,
         r"k_min: got 'a', allowed: one finite number >= 1e-100 N/mm",
+    ),
+    (
+        "a tolerance below float64's resolution of a position",
+        lambda: stiffarm.solve_stiffness(SEGMENT, [0.5, 0.0, 5.0], 0.05, 2.0, tol=1e-300),
+        stiffarm.StiffarmError,
+        r"tol: got 1e-300, allowed: one finite number >= 1e-12 mm",
+    ),
+    (
+        "a spring-law table beyond float64",
+        lambda: stiffarm.SpringLaw.table([0.0, 1.0, 2.0], [0.0, 1e308, 1.7e308]),
+        stiffarm.StiffarmError,
+        r"force at point 0: .*interpolated slope is finite and > 0",
+    ),
+    (
+        "a Motive row longer than its header",
+        lambda: stiffarm.io.read_motive_csv(_motive("0,0.0,0,0,0,1,0,1,5,0.2,0.3")),
+        stiffarm.StiffarmError,
+        r"path: .*line 8: 11 cells, more than the 9 of the axis header row",
     ),
 ]
 

@@ -161,3 +161,18 @@ def test_a_law_evaluated_where_it_has_no_finite_value_is_an_error(delta):
 def test_check_stiffening_names_its_bounds(low):
     with pytest.raises(stiffarm.StiffarmError, match="low: "):
         SpringLaw.linear().check_stiffening(low, 1.0)
+
+
+@pytest.mark.parametrize(
+    "compression, force, argument",
+    [
+        ([0.0, 1.0, 2.0], [0.0, 1e308, 1.7e308], "force"),  # slopes overflow
+        ([-1.0, 0.0, 1.0], [-1e-200, 0.0, 1e-200], "force"),  # slopes underflow to 0
+        ([-1e170, 0.0, 1e170], [-1.0, 0.0, 1.0], "compression"),  # its energy cancelled to 0
+    ],
+)
+def test_tables_beyond_float64_are_refused_when_made(compression, force, argument):
+    # Each was accepted, then failed in every evaluation (or returned an energy of 0).
+    with pytest.raises(stiffarm.StiffarmError) as info:
+        SpringLaw.table(compression, force)
+    assert info.value.argument == argument
