@@ -77,7 +77,8 @@ def solve_stiffness(
 ) -> StiffnessSolution:
     """The stiffness ``(n_segments, n_springs)`` N/mm that puts the end effector exactly at
     ``target`` (mm), in the paper's model; or, with ``tip_stiffness``, the one among those
-    whose tip stiffness is closest to a goal.
+    whose tip stiffness is closest to a goal, in the exact model (``lengths="exact"``,
+    ``workspace="exact"``: re-solve it with those, as the default ``forward`` is the paper's).
 
     One segment: at a fixed length the equilibrium ``A xi + B = M(xi) K = 0`` (Eq. 14, 19) is
     linear in ``K``, so this is one QP (clarabel): the ring closest to ``reference`` with
