@@ -81,14 +81,23 @@ def test_a_several_segment_solve_is_interruptible():
     assert elapsed < 0.5 + 1.0
 
 
+#: A loaded solve in the exact model: seconds for a long arm.
+LOADED = dict(gravity=[-9.81, 0, 0], lengths="exact", workspace="exact")
+
+
+def _loaded_arm(n_segments, batch=()):
+    """An arm of ``n_segments`` with 10 g plates and rings stiffer on spring 1."""
+    k = np.ones((*batch, n_segments, 6))
+    k[..., 0] = 1.5
+    return stiffarm.Arm(n_segments, 6, plate_mass=0.01), k
+
+
 def test_one_long_configuration_is_interruptible():
     # A loaded 200-segment Newton solve is one configuration of several seconds: the batch's
     # checks between chunks never ran during it (Ctrl-C answered after 2.6-3 s); its own loop
     # asks every 50 ms now.
-    arm = stiffarm.Arm(200, 6, plate_mass=0.01)
-    k = np.ones((200, 6))
-    k[:, 0] = 1.5
-    call = dict(gravity=[-9.81, 0, 0], lengths="exact", workspace="exact")
+    arm, k = _loaded_arm(200)
+    call = LOADED
     started = time.perf_counter()
     arm.forward(k, 4000.0, **call)
     whole = time.perf_counter() - started
@@ -109,10 +118,8 @@ def test_a_batch_on_worker_threads_stops_mid_chunk():
     threads = stiffarm.get_threads()
     stiffarm.set_threads(2)
     try:
-        arm = stiffarm.Arm(40, 6, plate_mass=0.01)
-        k = np.ones((4200, 40, 6))
-        k[:, :, 0] = 1.5
-        call = dict(gravity=[-9.81, 0, 0], lengths="exact", workspace="exact")
+        arm, k = _loaded_arm(40, (4200,))
+        call = LOADED
         started = time.perf_counter()
         arm.forward(k[:100], 800.0, **call)
         assert (time.perf_counter() - started) * 42 > 2.0, "the batch must run long enough"
@@ -129,10 +136,8 @@ def test_a_batch_on_worker_threads_stops_mid_chunk():
 
 def test_a_call_in_another_thread_runs_on():
     # Python delivers Ctrl-C to the main thread: its call stops, another thread's finishes.
-    arm = stiffarm.Arm(200, 6, plate_mass=0.01)
-    k = np.ones((200, 6))
-    k[:, 0] = 1.5
-    call = dict(gravity=[-9.81, 0, 0], lengths="exact", workspace="exact")
+    arm, k = _loaded_arm(200)
+    call = LOADED
     results = {}
 
     def other():
