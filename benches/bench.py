@@ -1,4 +1,4 @@
-"""The performance suite (issue 8): every case against a baseline run in this same process.
+"""The performance suite: every case against a baseline run in this same process.
 
 Run: python benches/bench.py [--json PATH] [--quick]
 Prints one row per case: our median time, the baseline's, and the ratio (baseline / ours, so
@@ -120,7 +120,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
     rng = np.random.default_rng(0)
 
     def row(case, ours, baseline_name, baseline, note="", target=None):
-        """One measured case. ``target``: issue 18's bound on ``ratio`` as ``(">=" | "<=",
+        """One measured case. ``target``: the target bound on ``ratio`` as ``(">=" | "<=",
         value)``, reported as met or not (never asserted)."""
         ratio = baseline / ours
         met = None
@@ -180,7 +180,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
         copy_time(moved),
         f"{moved / n1:.0f} bytes per configuration",
     )
-    # Issue 18: only the position asked for.
+    # Only the position asked for.
     positions = median(lambda: segment.forward(k1, t1, outputs=("position",)))
     row(
         f"1. forward, 1 segment, {n1:,} configs, outputs=position",
@@ -234,7 +234,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
 
     forward = median(lambda: arm.forward(k3, t3))
     jacobian = median(lambda: arm.jacobian(k3, t3))
-    # Issue 18's bound "jacobian <= 3 forwards" is ratio = forward / jacobian >= 1/3.
+    # The bound "jacobian <= 3 forwards" is ratio = forward / jacobian >= 1/3.
     row(
         f"3. jacobian, 3 segments, {n2:,} configs",
         jacobian,
@@ -257,7 +257,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
         call,
         "an empty Python call",
         max(empty, 1e-9),
-        f"{call * 1e6:.2f} us per call (issue 18: <= 3 us)",
+        f"{call * 1e6:.2f} us per call (target: <= 3 us)",
     )
     position_call = median(
         lambda: segment.forward(single_k, single_t, outputs="position"), number=20000
@@ -301,7 +301,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
             bound,
             "scipy lsq_linear (trf|bvls)",
             scipy_time,
-            f"{bound * 1e6:.1f} us per step" + (" (issue 18: <= 20 us)" if name == "qp" else ""),
+            f"{bound * 1e6:.1f} us per step" + (" (target: <= 20 us)" if name == "qp" else ""),
             target=(">=", 1.0) if name == "qp" else None,
         )
 
@@ -321,7 +321,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
             target=(">=", 0.2) if plate == 63.0 else None,
         )
 
-    # Issue 16: the loaded equilibrium (Newton over every segment) against the unloaded exact
+    # The loaded equilibrium (Newton over every segment) against the unloaded exact
     # mode on the same batch; then a nonlinear law without loads.
     heavy = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, plate_mass=0.058)
     unloaded = median(lambda: heavy.forward(k3, t3, lengths="exact", workspace="exact"))

@@ -1,4 +1,4 @@
-"""Control-step cost (issue 4): qp and pinv steps against scipy.optimize.lsq_linear, and the
+"""Control-step cost: qp and pinv steps against scipy.optimize.lsq_linear, and the
 paper's 40-trial experiment (Sec. V-B), timed in one process on this machine.
 
 Run: python benches/control.py  (needs scipy). Medians after a warm-up; no pass/fail.

@@ -1,4 +1,4 @@
-"""Jacobian throughput against forward, for a 3-segment, 6-spring arm (issue 3).
+"""Jacobian throughput against forward, for a 3-segment, 6-spring arm.
 
 Run: python benches/jacobian.py [--batch N] [--repeat R]
 Reports medians of R timed runs after a warm-up, all in this one process, as ratios to the

@@ -919,7 +919,7 @@ mod tests {
 
     #[test]
     fn paper_tendon_force_is_the_tension_not_springs_in_series() {
-        // Issue 12: the Fig. 3 segment at 25 mm; Eq. 18's K_eq (l0 - d) is 30.48 N, the springs
+        // The Fig. 3 segment at 25 mm; Eq. 18's K_eq (l0 - d) is 30.48 N, the springs
         // carry K_eff (l0 - d) = -dE/dl_t (the free bending relaxes the axial stiffness).
         let (arm, k) = (hardware_arm(1), FIG3);
         let mut pose = arm.new_pose();

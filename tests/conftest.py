@@ -72,10 +72,12 @@ def _random_arm(rng, n_segments=None, n_springs=None, plate_factor=(1.0, 3.0), l
     plate = radius * rng.uniform(*plate_factor, n_segments)
     extra = _random_layout(rng, n_segments, n_springs) if layout else {}
     arm = stiffarm.Arm(n_segments, n_springs, rest, radius, plate, **extra)
-    while True:
+    for _draw in range(1000):  # bounded: fails, never hangs
         stiffness = rng.uniform(0.3, 2.0, (n_segments, n_springs))
         tendon = rest.sum() * rng.uniform(0.45, 0.98)
         k_eq = stiffness.sum(axis=1)
         force = (rest.sum() - tendon) / np.sum(1.0 / k_eq)
         if np.all(rest - force / k_eq > 0.05 * rest):
             return arm, stiffness, tendon
+    else:
+        raise AssertionError("no draw met the conditions in 1000 tries")

@@ -1,4 +1,4 @@
-"""An independent synthetic lab experiment for the calibration tests (issue 17).
+"""An independent synthetic lab experiment for the calibration tests.
 
 Written from the problem statement, not from the library's calibration code: the arm's pose
 comes from ``Arm.forward`` (the physics, tested against the paper and a brute-force

@@ -1,4 +1,4 @@
-"""An independent reference for springs that are not linear and for loads (issue 16): the
+"""An independent reference for springs that are not linear and for loads: the
 minimum of the arm's total potential, found by SciPy, with nothing from stiffarm.
 
 Total potential = spring energy - work of the loads. Each spring's length is the Eq. 2 spring

@@ -387,7 +387,7 @@ def _control_trials(run: _Run, plain: StiffnessController) -> None:
 
 
 def _payload_sweep(run: _Run) -> None:
-    """Issue 16: the paper's arm on a wall (gravity along -x of its base), its 58 g plates
+    """The paper's arm on a wall (gravity along -x of its base), its 58 g plates
     and a payload at the tip, with linear springs and a stiffening law."""
     from . import plotting
     from ._arm import Arm
@@ -460,7 +460,7 @@ def _wider(first, second):
 
 
 def _stiffness_range(run: _Run) -> None:
-    """Issue 20: the least and greatest tip stiffness along each horizontal direction over the
+    """The least and greatest tip stiffness along each horizontal direction over the
     rings within the paper's bounds that hold the tip at one point, with the tendon's force
     held and with its length held."""
     from . import plotting

@@ -1,4 +1,4 @@
-"""Calibration (issue 17): ``stiffarm.calibrate`` and ``expected_uncertainty`` on synthetic
+"""Calibration: ``stiffarm.calibrate`` and ``expected_uncertainty`` on synthetic
 experiments made by the independent generator in ``tests/experiment.py``: a three-segment arm
 seen by a tracker whose frame is rotated and shifted from the base, through a marker off the
 top plate's centre, with noise."""

@@ -1,4 +1,4 @@
-"""Calibration under hostile input (issue 17's test round): memory that grows with the samples,
+"""Calibration under hostile input: memory that grows with the samples,
 not their square; the range of ``sigma`` and noise-free data; the no-pose test; argument
 errors that name the argument (``plan``, ``seed``, ``frame``, ``registration``, ...)."""
 

@@ -1,4 +1,4 @@
-"""Lab data in (issue 17, first part): OptiTrack Motive CSV exports and pandas DataFrames into
+"""Lab data in: OptiTrack Motive CSV exports and pandas DataFrames into
 ``stiffarm.Measurements``. The tests write their own files in Motive's format."""
 
 import warnings

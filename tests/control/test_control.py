@@ -169,7 +169,7 @@ def test_unreachable_targets_are_reported_without_hanging(segment):
 
 def test_multi_segment_control_reaches_random_targets():
     """Beyond the paper: a 3-segment arm (Table I geometry) driven by the whole-arm Jacobian,
-    tendon moving within (40, 93) mm. Convergence is local, but since issue 15's smooth law
+    tendon moving within (40, 93) mm. Convergence is local, but since the smooth law
     (damped, rate-limited, bounds and plate limits approached) every one of these converges."""
     arm = stiffarm.Arm(3, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
     rng = np.random.default_rng(3)
@@ -243,7 +243,7 @@ def test_controller_pickles(segment):
 
 
 def test_one_segment_control_with_a_thick_top_plate():
-    # The target is the plate's outer face (issue 12): the controller runs at the chord's
+    # The target is the plate's outer face: the controller runs at the chord's
     # length and brings the face there.
     arm = stiffarm.Arm(1, 6, 10.0, 8.0, 8.0, plate_thickness=2.0)
     goal_ring = np.array([0.9, 0.5, 0.3, 0.4, 0.6, 0.8])
@@ -304,7 +304,7 @@ def test_a_start_outside_the_tendon_limits_is_refused():
         stiffarm.simulate(ctrl, np.ones((3, 6)), [5.0, 0.0, 50.0], tendon_length=30.0)
 
 
-# Issue 15: a target `forward` itself put on the plate limit from in-bound stiffness is held
+# A target `forward` itself put on the plate limit from in-bound stiffness is held
 # there by that very stiffness, so it is reachable. Before a rounding slack in the limit test
 # (Eq. 3), 81 of 261 such targets were called "unreachable" over a 1-ulp difference.
 def test_targets_forward_put_on_the_plate_limit_are_reached(segment):
@@ -320,7 +320,7 @@ def test_targets_forward_put_on_the_plate_limit_are_reached(segment):
         assert run.converged, (target, run.status, run.reason)
 
 
-# Issue 15: on several segments "lyapunov" was silently the plain QP; its guarantee (Eq. 31)
+# On several segments "lyapunov" was silently the plain QP; its guarantee (Eq. 31)
 # rests on one segment's V (Eq. 22), so it is refused there rather than promised.
 def test_lyapunov_is_refused_on_several_segments():
     with pytest.raises(stiffarm.InvalidOptionError, match="'lyapunov' needs one segment") as info:
@@ -338,7 +338,7 @@ def _long_run_args():
     return ctrl, np.full((3, 6), 1.5), [40.0, 0.0, 10.0]
 
 
-# Issue 15: long runs can be watched and stopped.
+# Long runs can be watched and stopped.
 def test_a_callback_sees_the_state_at_a_bounded_rate_and_can_stop_the_run():
     ctrl, start, target = _long_run_args()
     seen = []
@@ -384,7 +384,7 @@ def test_a_callback_that_raises_or_is_not_callable():
     assert info.value.argument == "callback"
 
 
-# Issue 15: a long run's memory is bounded; what it keeps is the run's own steps.
+# A long run's memory is bounded; what it keeps is the run's own steps.
 def test_max_records_bounds_the_trajectory_to_a_strided_subset(segment):
     ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
     start = FIG5_INITIAL["case 1"]
@@ -403,7 +403,7 @@ def test_max_records_bounds_the_trajectory_to_a_strided_subset(segment):
         assert info.value.argument == "max_records"
 
 
-# Issue 15: measured feedback. The paper's segment as the model; the plant's spring radius and
+# Measured feedback. The paper's segment as the model; the plant's spring radius and
 # rest length are off by 5%, and the tip is measured with 0.1 mm noise per coordinate.
 def test_measured_feedback_absorbs_a_five_percent_model_error(segment):
     plant = stiffarm.Arm(n_segments=1, n_springs=6, rest_length=9.5, spring_radius=8.4)
@@ -464,7 +464,7 @@ def test_measured_feedback_inputs(segment):
     assert info.value.argument == "plant"
 
 
-# Issue 15: the uniformity drift used to fight the tracking (pinv with uniformity 3 failed 10
+# The uniformity drift used to fight the tracking (pinv with uniformity 3 failed 10
 # of 60 trials, 27 at 30: Eq. 20's componentwise clipping let the drift out of M's null
 # space). Now it moves only within the null space and only with the room the tracking leaves.
 @pytest.mark.parametrize("method", ["qp", "pinv"])
@@ -485,7 +485,7 @@ def test_sixty_random_trials_converge_with_and_without_uniformity(segment, metho
     assert not failed
 
 
-# Issue 15: how far can model error go on the paper's segment? Measured on this machine with
+# How far can model error go on the paper's segment? Measured on this machine with
 # 0.1 mm noise: the loop reached every target the plant can hold and the model does not refuse,
 # with rest length and spring radius both off by 5% to 90% (plant shorter and wider) or by 5%
 # to 50% (plant longer and narrower). What fails first is the model's reachability check (a

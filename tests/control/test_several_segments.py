@@ -1,4 +1,4 @@
-"""The several-segment controller (issue 15): a continuous-time law on the paper's three-segment
+"""The several-segment controller: a continuous-time law on the paper's three-segment
 hardware arm (Table I geometry, bounds 0.3-3 N/mm).
 
 Before: the step matched the tip velocity exactly with a tiny regulariser, so in weak
@@ -162,7 +162,7 @@ def test_an_unreachable_target_within_the_span_stalls_within_a_tenth_of_t_max(ar
 
 
 def test_uniformity_stays_in_the_tracking_null_space_on_three_segments(arm):
-    """Issue 15: qp with uniformity=2 settled 0.8 mm from the target, the drift fighting the
+    """`qp` with uniformity=2 settled 0.8 mm from the target, the drift fighting the
     tracking. Kept in the null space of the Jacobian, it converges and evens the rings."""
     target = arm.forward(EXAMPLE_RING, 55.0).position
     initial = np.random.default_rng(2).uniform(K_LOW, K_HIGH, (3, 6))

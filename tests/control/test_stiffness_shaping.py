@@ -1,4 +1,4 @@
-"""The controller's stiffness task (issue 20): on the paper's three-segment hardware arm it
+"""The controller's stiffness task: on the paper's three-segment hardware arm it
 drives the tip stiffness along a direction to a target while the tip stays put, checked
 independently with `Arm.tip_stiffness` and `Arm.forward` on the trajectory it returns."""
 

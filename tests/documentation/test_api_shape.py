@@ -1,4 +1,4 @@
-"""The shape of the public API (issue 13): outputs declared once, result objects in scipy's
+"""The shape of the public API: outputs declared once, result objects in scipy's
 style, read-only settings."""
 
 import copy

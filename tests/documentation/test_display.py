@@ -1,4 +1,4 @@
-"""Results print short and read as tables in Jupyter (issue 19): every result type's ``repr``
+"""Results print short and read as tables in Jupyter: every result type's ``repr``
 is under 2,000 characters however large its arrays, names every field with its unit, and has a
 ``_repr_html_``; the table forms hold exactly the fields' values."""
 

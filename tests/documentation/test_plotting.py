@@ -90,7 +90,7 @@ def test_energy_landscape_marks_its_own_minimum_and_the_equilibria():
 
 
 def test_a_free_minimum_beyond_the_limit_is_hollow_and_the_equilibrium_is_on_it():
-    # Issue 19: the star read as the equilibrium where it lies beyond the plate limit.
+    # The star read as the equilibrium where it lies beyond the plate limit.
     arm = paper.hardware_segment()
     ax = plotting.plot_energy_landscape(arm, paper.FIG3_STIFFNESS, 14.0)
     (minimum,) = _by_gid(ax, "minimum")
@@ -304,7 +304,7 @@ def test_a_payload_sweep_needs_gravity():
 
 
 def test_titles_print_numbers_for_people():
-    # Issue 19: Fig. 5's titles printed "[np.float64(0.9), ...]".
+    # Fig. 5's titles printed "[np.float64(0.9), ...]".
     from stiffarm._reproduce import _vector
 
     assert _vector(paper.FIG5_GOAL) == "[0.9, 0.3, 4.5]"

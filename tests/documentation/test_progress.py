@@ -1,4 +1,4 @@
-"""Long work reports progress through tqdm, and ``progress=False`` silences it (issue 19).
+"""Long work reports progress through tqdm, and ``progress=False`` silences it.
 
 A recording stand-in for ``tqdm.auto.tqdm`` shows which bars were made and how far each went.
 """

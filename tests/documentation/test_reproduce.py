@@ -49,7 +49,7 @@ def test_summary_holds_the_computed_values(reproduced):
 
 
 def test_summary_reports_the_fig3_bend_towards_minus_x(reproduced):
-    # Issue 12: spring 1 on +x, so the Fig. 3 ring ("lower stiffnesses in the -x direction")
+    # Spring 1 on +x, so the Fig. 3 ring ("lower stiffnesses in the -x direction")
     # bends to azimuth ~190 deg; the summary states the azimuth it computed.
     import re
 
@@ -72,7 +72,7 @@ def test_demo_bends_towards_minus_x():
 
 
 def test_the_command_line_explains_bad_arguments(tmp_path):
-    # Issue 14 item 14: raw tracebacks for a file as --out, a read-only folder, --steps -1.
+    # Raw tracebacks for a file as --out, a read-only folder, --steps -1.
     run = lambda *args: subprocess.run(
         [sys.executable, "-m", "stiffarm", *args],  # noqa: E731
         capture_output=True,

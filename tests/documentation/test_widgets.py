@@ -1,5 +1,5 @@
 """``stiffarm.widgets.explore`` headless: driving its sliders changes the pose drawn, the image
-shown and the readout (issue 19); a closed explorer leaves nothing behind; every bad argument
+shown and the readout; a closed explorer leaves nothing behind; every bad argument
 is named."""
 
 import gc

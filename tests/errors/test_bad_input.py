@@ -109,7 +109,7 @@ def test_non_real_dtypes(table1_arm, value):
 
 
 def test_none_is_reported_as_none(table1_arm):
-    # Issue 14 item 11: None inside an array used to become NaN ("got NaN").
+    # None inside an array used to become NaN ("got NaN").
     with pytest.raises(ValueError, match="stiffness: got None among the values"):
         table1_arm.forward(np.array([[None] * 6] * 3), 50.0)
 
@@ -163,7 +163,7 @@ def test_messages_blame_the_right_argument_and_stay_readable():
 
 
 def test_none_is_named_as_none(table1_arm):
-    # Issue 14: None used to say "got NaN" or "got shape ()".
+    # None used to say "got NaN" or "got shape ()".
     for call in (
         lambda: table1_arm.forward(None, 50.0),
         lambda: table1_arm.forward(TABLE1["I"], None),
@@ -253,7 +253,7 @@ def test_simulate_caps_its_steps():
         stiffarm.simulate(ctrl, np.full(6, 0.5), paper.FIG5_GOAL, dt=1e-6, t_max=1e6)
 
 
-# Found by an independent review of issues 12-14 (each failed before its fix).
+# Found by an independent review (each failed before its fix).
 
 
 @pytest.mark.parametrize("method", ["forward", "frames", "jacobian"])

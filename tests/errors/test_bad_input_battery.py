@@ -514,7 +514,7 @@ BATTERY = [
 def test_bad_input_raises_a_clear_error(label, call, error, pattern):
     with pytest.raises(error) as info:
         call()
-    # One hierarchy (issue 13): every bad input is a StiffarmError, hence a ValueError (a
+    # One hierarchy: every bad input is a StiffarmError, hence a ValueError (a
     # call too large for memory is Python's MemoryError).
     if error is not MemoryError:
         assert isinstance(info.value, stiffarm.StiffarmError) and isinstance(info.value, ValueError)

@@ -1,4 +1,4 @@
-"""The one exception hierarchy (issue 13): created in the Rust core, re-exported by stiffarm,
+"""The one exception hierarchy: created in the Rust core, re-exported by stiffarm,
 with the argument and batch index attached."""
 
 import numpy as np

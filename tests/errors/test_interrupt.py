@@ -56,7 +56,7 @@ def test_a_long_simulation_is_interruptible():
 
 
 def test_a_simulation_with_slow_steps_is_interruptible_by_time():
-    # Issue 14: the check ran every 1,000 steps (57 s on a 1,000-spring ring); it runs every
+    # The check ran every 1,000 steps (57 s on a 1,000-spring ring); it runs every
     # 50 ms now, whatever a step costs.
     ring = stiffarm.Arm(1, 1000, 10.0, 8.0, 8.0)
     slow = stiffarm.StiffnessController(ring, 0.05, 2.0, method="qp", gain=1e-4)
@@ -70,7 +70,7 @@ def test_a_simulation_with_slow_steps_is_interruptible_by_time():
 
 
 def test_a_several_segment_solve_is_interruptible():
-    # Issue 14: a 50-segment unreachable target ran 28 s with the GIL released and no check.
+    # A 50-segment unreachable target ran 28 s with the GIL released and no check.
     arm = stiffarm.Arm(50, 6, 10.0, 8.0, 20.0)
     timer = _interrupt_after(0.5)
     started = time.perf_counter()

@@ -1,4 +1,4 @@
-"""The exact modes (issue 5) against independent brute-force minimisations of Eq. 7."""
+"""The exact modes against independent brute-force minimisations of Eq. 7."""
 
 import numpy as np
 import pytest
@@ -70,7 +70,7 @@ def test_exact_disc_optimality_conditions(fig3_arm):
 @pytest.mark.parametrize("seed", range(16))
 def test_exact_lengths_without_plates_are_the_brute_force_minimum(seed, random_arm):
     rng = np.random.default_rng(8000 + seed)
-    while True:
+    for _draw in range(1000):  # bounded: fails, never hangs
         arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 1.0))
         if arm.n_segments == 1:
             continue
@@ -80,6 +80,8 @@ def test_exact_lengths_without_plates_are_the_brute_force_minimum(seed, random_a
             continue  # no pose without plates for this draw
         if np.all(pose.segment_lengths > 0.05 * arm.rest_length):
             break
+    else:
+        raise AssertionError("no draw met the conditions in 1000 tries")
     position, lengths, energy = reference.brute_force_exact_lengths_free(
         stiffness,
         arm.rest_length,
@@ -130,7 +132,7 @@ def test_exact_lengths_with_plates_against_slsqp(seed, random_arm):
 def test_exact_modes_on_the_design_worked_example(table1_arm):
     # DESIGN.md's worked example (exact lengths [5.127, 20.410, 14.463] mm without plates) is
     # the right energy minimum of the length model, but it needs segment 1's spring 4 at about
-    # -3.1 mm, through its plate: no pose has it, and workspace="none" now says so (issue 14).
+    # -3.1 mm, through its plate: no pose has it, and workspace="none" now says so.
     with pytest.raises(stiffarm.NoPoseError, match="segment 1 needs spring 4 at length -3.1"):
         table1_arm.forward(TABLE1["II"], 40.0, lengths="exact", workspace="none")
     # With the plates the true minimum exists; it lies at other lengths, since segment 1's

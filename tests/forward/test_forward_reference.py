@@ -31,14 +31,18 @@ def _reference_energy(arm, stiffness, tendon):
 
 @pytest.mark.parametrize("seed", range(40))
 def test_closed_form_equals_brute_force_minimum_of_eq7(seed, random_arm):
-    # Odd seeds: uneven rings turned by random offsets and thick plates (issue 12), which the
+    # Odd seeds: uneven rings turned by random offsets and thick plates, which the
     # reference builds from Eq. 2 with the arm's angles and rigid plate transforms.
     rng = np.random.default_rng(seed)
-    while True:  # draw until no plate limit binds: Eq. 7's free minimum is then the answer
+    for _draw in range(
+        1000
+    ):  # draw until no plate limit binds: Eq. 7's free minimum is then the answer
         arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 1.0), layout=seed % 2 == 1)
         pose = arm.forward(stiffness, tendon)
         if not pose.at_limit.any():
             break
+    else:
+        raise AssertionError("no draw met the conditions in 1000 tries")
     position, frames, lengths, series_force = reference.brute_force_arm(
         stiffness,
         arm.rest_length,

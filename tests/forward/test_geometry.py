@@ -1,4 +1,4 @@
-"""Issue 12's hardware geometry: spring angles, ring offsets and plate thickness."""
+"""The hardware geometry: spring angles, ring offsets and plate thickness."""
 
 import numpy as np
 import pytest

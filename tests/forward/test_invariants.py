@@ -1,4 +1,4 @@
-"""Physical invariants of the paper's model (issue 2's list)."""
+"""Physical invariants of the paper's model."""
 
 import numpy as np
 import pytest

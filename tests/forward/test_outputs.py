@@ -1,4 +1,4 @@
-"""``outputs=`` (issue 18, first part): the fields asked for, bit for bit those of a full call,
+"""``outputs=``: the fields asked for, bit for bit those of a full call,
 the others None (never allocated); any thread count."""
 
 import numpy as np
@@ -77,7 +77,7 @@ def test_bad_outputs_name_the_argument(outputs, error):
         paper.hardware_arm().jacobian(paper.TABLE1["II"], 40.0, outputs=outputs)
 
 
-# -- out= (issue 18): fields written into the caller's arrays ------------------------------
+# -- out=: fields written into the caller's arrays ------------------------------
 
 
 @pytest.mark.parametrize("case", range(4))

@@ -1,4 +1,4 @@
-"""Issue 14 items 4-5 and 7: extreme rings and geometry keep their precision or say so."""
+"""Extreme rings and geometry keep their precision or say so."""
 
 from fractions import Fraction
 

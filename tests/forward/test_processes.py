@@ -1,4 +1,4 @@
-"""Issue 14 items 1-3: forked processes, process clusters, memory and dimensions."""
+"""Forked processes, process clusters, memory and dimensions."""
 
 import multiprocessing
 import os

@@ -46,7 +46,7 @@ def test_jacobian_matches_central_differences(seed, random_arm):
     n_segments = 1 + seed % 4
     n_springs = [3, 4, 6, 8][(seed // 4) % 4]
     at_limit = seed % 2 == 1  # alternate: free everywhere, or some segment held by the limit
-    while True:
+    for _draw in range(1000):  # bounded: fails, never hangs
         arm, stiffness, tendon = random_arm(
             rng, n_segments, n_springs, plate_factor=(3.0, 8.0) if at_limit else (1.0, 1.0)
         )
@@ -55,6 +55,8 @@ def test_jacobian_matches_central_differences(seed, random_arm):
             continue  # on the kink between free and limited: no derivative to compare
         if (ratio > 1).any() == at_limit and (ratio < 1).all() != at_limit:
             break
+    else:
+        raise AssertionError("no draw met the conditions in 1000 tries")
     jac = arm.jacobian(stiffness, tendon)
     assert arm.forward(stiffness, tendon).at_limit.any() == at_limit
     p_k, q_k, p_l, q_l = _central_jacobian(arm, stiffness, tendon, "project")
@@ -70,7 +72,7 @@ def test_jacobian_matches_central_differences(seed, random_arm):
 @pytest.mark.parametrize("seed", range(6))
 def test_jacobian_without_plate_limit(seed, random_arm):
     rng = np.random.default_rng(2000 + seed)
-    while True:  # draw until every closed-form tip is a pose well inside |xi| < d
+    for _draw in range(1000):  # draw until every closed-form tip is a pose well inside |xi| < d
         arm, stiffness, tendon = random_arm(rng, plate_factor=(3.0, 8.0))
         a, b = arm.equilibrium_matrices(stiffness, tendon)
         xi = -np.linalg.solve(a, b[..., None])[..., 0]
@@ -83,6 +85,8 @@ def test_jacobian_without_plate_limit(seed, random_arm):
             except stiffarm.NoPoseError:
                 continue
             break
+    else:
+        raise AssertionError("no draw met the conditions in 1000 tries")
     jac = arm.jacobian(stiffness, tendon, workspace="none")
     p_k, _, p_l, _ = _central_jacobian(arm, stiffness, tendon, "none")
     _assert_close_relative(jac.position_by_stiffness, p_k)
@@ -95,7 +99,7 @@ def test_jacobian_without_plate_limit(seed, random_arm):
 @pytest.mark.parametrize("seed", range(8))
 def test_jacobian_of_the_exact_modes(seed, lengths, workspace, random_arm):
     rng = np.random.default_rng(2500 + seed)
-    while True:
+    for _draw in range(1000):  # bounded: fails, never hangs
         arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 5.0))
         try:
             arm.jacobian(stiffness, tendon, lengths=lengths, workspace=workspace)
@@ -104,6 +108,8 @@ def test_jacobian_of_the_exact_modes(seed, lengths, workspace, random_arm):
         ratio = _free_inclination_ratio(arm, stiffness, tendon)
         if np.all(np.abs(ratio - 1) > 1e-2):
             break
+    else:
+        raise AssertionError("no draw met the conditions in 1000 tries")
     jac = arm.jacobian(stiffness, tendon, lengths=lengths, workspace=workspace)
     p_k, q_k, p_l, q_l = _central_jacobian(arm, stiffness, tendon, workspace, lengths)
     _assert_close_relative(jac.position_by_stiffness, p_k)
@@ -136,12 +142,14 @@ def test_energy_is_stationary_in_the_tip_at_equilibrium(seed, random_arm):
 @pytest.mark.parametrize("seed", range(10))
 def test_tip_sensitivity_is_eq26_and_matches_finite_differences(seed, random_arm):
     rng = np.random.default_rng(4000 + seed)
-    while True:  # draw away from the kink between free and limited
+    for _draw in range(1000):  # draw away from the kink between free and limited
         arm, stiffness, tendon = random_arm(
             rng, n_segments=1, plate_factor=(1.0, 1.0) if seed < 5 else (3.0, 8.0)
         )
         if np.all(np.abs(_free_inclination_ratio(arm, stiffness, tendon) - 1) > 1e-3):
             break
+    else:
+        raise AssertionError("no draw met the conditions in 1000 tries")
     sensitivity = arm.tip_sensitivity(stiffness, tendon)
     pose = arm.forward(stiffness, tendon)
     if not pose.at_limit[0]:
@@ -235,7 +243,7 @@ def _central_differences(arm, stiffness, tendon, **mode):
 
 @pytest.mark.parametrize("n_segments", [1, 2, 3, 4])
 def test_exact_mode_jacobian_with_limits_binding(n_segments, random_arm):
-    # Issue 12: lengths='exact', workspace='exact' where plate limits bind (the whole-arm
+    # With lengths='exact', workspace='exact' where plate limits bind (the whole-arm
     # problem): implicit differentiation of every segment's axial balance, against central
     # differences of forward. Small plates so that the limits bind early.
     rng = np.random.default_rng(40 + n_segments)

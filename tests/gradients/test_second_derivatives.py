@@ -1,4 +1,4 @@
-"""Second derivatives (issue 20) against central differences of the quantities they
+"""Second derivatives against central differences of the quantities they
 differentiate: ``dM/dK`` of :meth:`Arm.control_matrix`."""
 
 import numpy as np

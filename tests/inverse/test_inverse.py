@@ -56,7 +56,7 @@ def test_unreachable_targets_raise_with_the_distance(segment):
         stiffarm.solve_stiffness(segment, [0.5, 0.0, 10.0], LOW, HIGH)
     with pytest.raises(stiffarm.UnreachableError, match="tendon length"):
         stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], LOW, HIGH, tendon_length=7.0)
-    # The bounds are checked in the core (issue 13), which names the bound at fault.
+    # The bounds are checked in the core, which names the bound at fault.
     with pytest.raises(stiffarm.StiffarmError, match=r"k_max at segment 1, spring 1: got 0.5"):
         stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], 1.0, 0.5)
     with pytest.raises(ValueError, match="prefer"):
@@ -95,7 +95,7 @@ def test_reachable_boundary_agrees_with_brute_force(segment):
 def test_reachable_samples_several_segments():
     arm = paper.hardware_arm()
     region = stiffarm.reachable(arm, 0.3, 3.0, 60.0, n_samples=2000, seed=3)
-    # Reachable is split by what it holds (issue 13): several segments give a sample only.
+    # Reachable is split by what it holds: several segments give a sample only.
     assert isinstance(region, stiffarm.ReachableSample) and isinstance(region, stiffarm.Reachable)
     assert region.samples.shape == (2000, 3)
     assert not hasattr(region, "boundary") and not hasattr(region, "contains")
@@ -166,7 +166,7 @@ def test_solver_arguments_are_validated():
         paper.hardware_segment().energy_landscape(paper.FIG3_STIFFNESS, -1, 20.0, 0.0, 0.0)
 
 
-# Issue 14: hostile probes of the inverse problems.
+# Hostile probes of the inverse problems.
 
 
 def test_equal_bounds_give_a_distance_not_nan():

@@ -1,4 +1,4 @@
-"""Position and tip stiffness together (issue 20): the achievable stiffness along a direction
+"""Position and tip stiffness together: the achievable stiffness along a direction
 at a fixed tip (`stiffness_range`) and the rings that shape it (`solve_stiffness` with a
 `tip_stiffness` goal), checked independently of the optimiser that found them: every ring is
 re-solved here with `forward`, and the range is compared with rings found by SciPy's own

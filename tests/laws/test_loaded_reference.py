@@ -1,4 +1,4 @@
-"""The loaded, nonlinear reference (issue 16) checked before anything is compared with it: it
+"""The loaded, nonlinear reference checked before anything is compared with it: it
 reproduces the library's exact modes where those apply (linear springs, no load), and its
 loads and laws obey hand physics."""
 

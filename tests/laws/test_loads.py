@@ -1,4 +1,4 @@
-"""Payloads and gravity (issue 16): the loaded equilibrium against the independent SciPy
+"""Payloads and gravity: the loaded equilibrium against the independent SciPy
 minimum of the total potential (``reference_loaded``), its special cases, hand physics, the
 tip stiffness against central differences of ``forward``, and what is refused."""
 

@@ -1,4 +1,4 @@
-"""Forward kinematics under a nonlinear spring law (issue 16, no loads yet): the library's
+"""Forward kinematics under a nonlinear spring law (no loads yet): the library's
 exact-mode minimum against the independent SciPy reference of the total potential
 (``reference_loaded``), the tension as ``-dE/dl_t``, the special cases, and what is refused."""
 

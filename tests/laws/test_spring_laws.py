@@ -1,4 +1,4 @@
-"""Spring laws (issue 16): each law against an independent NumPy/SciPy evaluation.
+"""Spring laws: each law against an independent NumPy/SciPy evaluation.
 
 The force per unit tunable stiffness ``f(delta)``, its slope and its energy
 ``W = integral_0^delta f`` (delta = compression, mm). Polynomials against

@@ -1,4 +1,4 @@
-"""The stability report (issue 16): each segment's energy in the twist and shear the paper's
+"""The stability report: each segment's energy in the twist and shear the paper's
 constraints forbid, against central differences of an independent Eq. 7 (true spring-vector
 norms, the top plate twisted and sheared explicitly with Rodrigues' formula)."""
 
