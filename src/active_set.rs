@@ -195,7 +195,7 @@ mod tests {
     use crate::convex::QpOutcome;
     use crate::test_support::Rng;
 
-    /// Found by review: a tolerance taken from the first step's size stopped this at
+    /// A tolerance taken from the first step's size stopped this at
     /// (1, 1e-16); the answer is (1, 0.01).
     #[test]
     fn badly_scaled_components_are_solved_each_to_its_own_size() {

@@ -284,8 +284,8 @@ mod tests {
 
     #[test]
     fn the_disc_minimum_is_the_same_at_any_scale() {
-        // Eq. 13 scales as K L^2: the multiplier as K L^2, the bending not at all. Found in
-        // review: a plain |g| overflowed past 1e154 and returned the projection instead.
+        // Eq. 13 scales as K L^2: the multiplier as K L^2, the bending not at all (a plain |g|
+        // overflowed past 1e154 and returned the projection instead).
         let k = [0.013, 0.37, 1.0, 0.002];
         let reference = scaled_disc_minimum(&k, 1.0, 1.0);
         for (length, stiffness) in [(1e25, 1e100), (1e26, 1e100), (1e130, 1e-60), (1e-30, 1e-90)] {
@@ -393,7 +393,7 @@ mod tests {
 
     #[test]
     fn kkt_solve_keeps_its_digits_for_a_dominant_spring() {
-        // Found in review: a Schur complement through an explicit (H + mu I)^-1 lost
+        // A Schur complement through an explicit (H + mu I)^-1 lost
         // eps * cond(H) (cond 2.6e9 here), 40-70% of the reduced curvature; the pivoted 3x3
         // solve keeps a backward error of rounding. Reference: the same system in the basis
         // (n, t) of the boundary, n = s/|s|, where it is triangular.

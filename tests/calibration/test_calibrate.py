@@ -522,7 +522,7 @@ def test_the_report_reads_like_one(study):
 
 
 def test_a_free_tracker_frame_and_marker_off_the_limits_are_named_as_a_confound():
-    # Found by an independent review: off the plate limits, a registration and a marker offset
+    # Off the plate limits, a registration and a marker offset
     # both free can mimic a bend; the words say so, and fixing either (or reaching the limits,
     # or loading the tip) removes it.
     truth = _truth()
@@ -585,7 +585,7 @@ def test_what_the_model_cannot_take_is_refused_or_warned_about():
 
 
 def test_predictions_carry_the_geometry_uncertainty_too():
-    # Found by an independent review: with geometry free the prediction's standard error
+    # With geometry free the prediction's standard error
     # left out the differenced columns (and came out inf).
     truth = _truth()
     readings = sweep(shortest=35.0)

@@ -253,7 +253,6 @@ def test_one_segment_control_with_a_thick_top_plate():
     assert np.linalg.norm(arm.forward(run.stiffness[-1], 5.0).position - target) < 0.05
 
 
-# An independent review found this defect (the test failed before its fix).
 def test_a_straight_start_of_several_segments_is_controllable():
     arm = paper.hardware_arm()
     for method in ("qp", "pinv"):
@@ -264,7 +263,6 @@ def test_a_straight_start_of_several_segments_is_controllable():
         assert run.converged
 
 
-# An independent review found this defect (the test failed before its fix).
 def test_a_target_at_the_rest_pose_is_already_reached():
     ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
     run = stiffarm.simulate(ctrl, np.full(6, 0.5), [0.0, 0.0, 10.0])
@@ -272,7 +270,7 @@ def test_a_target_at_the_rest_pose_is_already_reached():
 
 
 def test_a_step_into_stiffness_without_a_pose_ends_with_a_status():
-    # Found by review: a several-segment run whose stiffness left Eq. 18's domain raised
+    # A several-segment run whose stiffness left Eq. 18's domain raised
     # TendonTooShortError mid-run and lost the whole trajectory.
     arm = paper.hardware_arm()
     k0 = np.array(

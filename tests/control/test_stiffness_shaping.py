@@ -26,7 +26,7 @@ def _along(arm, ring, hold="length"):
 
 
 # (factor of the start's stiffness along x, gain): 0.3 at gain 1 once put a segment on its
-# plate limit, where K_tip jumped away from the goal and the run stalled (found by review);
+# plate limit, where K_tip jumped away from the goal and the run stalled;
 # 10 at gain 5 needs the limit, where the jump helps.
 @pytest.mark.parametrize("factor, gain", [(0.5, 1.0), (1.25, 1.0), (0.3, 1.0), (10.0, 5.0)])
 def test_the_controller_reaches_a_stiffness_along_x_without_leaving_the_tip(
@@ -100,7 +100,7 @@ def test_the_stiffness_task_is_checked_and_pickles(hardware):
         (dict(stiffness_target=(X, [1.0]), hold="winch"), "hold"),
         (dict(stiffness_weights=[1.0]), "stiffness_weights"),
         (dict(stiffness_target=(X, [1.0]), stiffness_weights=[1.0, 2.0]), "stiffness_weights"),
-        # Checked without a target too (a typo is never silently ignored): found by review.
+        # Checked without a target too (a typo is never silently ignored).
         (dict(hold="winch"), "hold"),
         (dict(stiffness_gain="abc"), "stiffness_gain"),
         (dict(shaping_tolerance=None), "shaping_tolerance"),
@@ -129,7 +129,7 @@ def test_the_stiffness_task_is_checked_and_pickles(hardware):
 
 
 def test_a_large_gain_under_the_rate_limit_still_shapes(hardware):
-    # Found by review: with the default rate limit clipping a large drift, slowing the drift
+    # With the default rate limit clipping a large drift, slowing the drift
     # itself changed nothing and the task was dropped (the run stalled at once, the ring
     # unchanged). The guard now slows the drift's part of the realised step.
     arm, ring, target = hardware

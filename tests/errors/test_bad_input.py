@@ -140,7 +140,6 @@ def test_workspace_none_without_a_pose_is_an_error():
     assert pose.at_limit[0] and np.all(np.isfinite(pose.position))
 
 
-# An independent review found this defect (the test failed before its fix).
 def test_absurd_counts_are_value_errors_not_aborts():
     with pytest.raises(ValueError, match="n_springs: got 1000000000000, allowed"):
         stiffarm.Arm(n_segments=1, n_springs=10**12)
@@ -150,7 +149,6 @@ def test_absurd_counts_are_value_errors_not_aborts():
         stiffarm.Arm(n_segments=True)  # a bool is no count
 
 
-# An independent review found this defect (the test failed before its fix).
 def test_messages_blame_the_right_argument_and_stay_readable():
     ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
     # A target 1e300 mm away is finite (it said "got inf"): out of reach, blaming the target.
@@ -253,7 +251,6 @@ def test_simulate_caps_its_steps():
         stiffarm.simulate(ctrl, np.full(6, 0.5), paper.FIG5_GOAL, dt=1e-6, t_max=1e6)
 
 
-# Found by an independent review (each failed before its fix).
 
 
 @pytest.mark.parametrize("method", ["forward", "frames", "jacobian"])

@@ -205,7 +205,6 @@ def test_whole_arm_program_shares_one_tendon_force(table1_arm):
         assert -slope == pytest.approx(pose.tendon_force, rel=1e-5)
 
 
-# An independent review found this defect (the test failed before its fix).
 def test_exact_lengths_without_plates_never_return_an_impossible_pose():
     arm = stiffarm.Arm(2, 6, rest_length=31.0, spring_radius=10.0, plate_radius=10.0)
     k = np.array([[2, 0.3, 0.3, 0.3, 0.3, 2], [1, 1, 1, 1, 1, 1.0]])

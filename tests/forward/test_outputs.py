@@ -155,7 +155,7 @@ def test_read_only_aliased_and_non_dict_out_are_refused():
 
 
 def test_out_arrays_sharing_memory_by_another_route_are_refused():
-    # Found in review: NumPy's borrow flags follow an array's base object, so two arrays made
+    # NumPy's borrow flags follow an array's base object, so two arrays made
     # from one buffer slipped through; an energy written over the next row's tendon length
     # then failed as "tendon_length ... got 0".
     segment = paper.hardware_segment()
@@ -179,7 +179,7 @@ def test_out_arrays_sharing_memory_by_another_route_are_refused():
 
 
 def test_an_unaligned_out_array_is_an_error_not_a_panic():
-    # Found in review: C-contiguous but unaligned passed the check and panicked.
+    # C-contiguous but unaligned passed the check and panicked.
     segment = paper.hardware_segment()
     position = np.ndarray((10, 3), np.float64, buffer=bytearray(24 * 10 + 1), offset=1)
     with pytest.raises(stiffarm.StiffarmError, match="aligned"):

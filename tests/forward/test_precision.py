@@ -61,7 +61,7 @@ def test_a_tiny_spring_radius_does_not_overflow_into_a_straight_pose():
 @pytest.mark.parametrize("ratio", [1e6, 1e9, 1e12])
 @pytest.mark.parametrize("index", [0, 2])
 def test_the_paper_mode_tension_keeps_its_precision(ratio, index):
-    # Found by review: the paper-mode tension recomputed sum k r, which cancels for a dominant
+    # The paper-mode tension recomputed sum k r, which cancels for a dominant
     # spring; a free segment pulls with K_eff (l0 - d) exactly.
     arm = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0)
     stiffness = np.ones(6)

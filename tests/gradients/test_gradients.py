@@ -314,7 +314,7 @@ def test_gradient_functions_validate_like_forward(table1_arm):
 
 
 def test_tip_sensitivity_of_closed_segments_is_zero_not_nan(table1_arm):
-    # Found by review: a segment closed by the tendon (lengths and workspace 'exact') gave NaN.
+    # A segment closed by the tendon (lengths and workspace 'exact') gave NaN.
     sensitivity = table1_arm.tip_sensitivity(TABLE1["II"], 10.0, "exact", "exact")
     pose = table1_arm.forward(TABLE1["II"], 10.0, lengths="exact", workspace="exact")
     assert np.all(np.isfinite(sensitivity))

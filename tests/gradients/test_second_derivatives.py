@@ -196,7 +196,7 @@ def test_the_hessian_broadcasts_and_refuses_the_paper_lengths_on_the_exact_disc(
 def test_a_segment_folded_flat_has_no_hessian():
     import stiffarm
 
-    # Found by review: plates smaller than half the segment let it fold flat (|s| = 1), where
+    # Plates smaller than half the segment let it fold flat (|s| = 1), where
     # rounding made 1 - |s|^2 negative and every entry came back NaN instead of an error.
     folded = stiffarm.Arm(1, 6, 40.0, 2.0, 2.0)
     ring = [5.0, 0.1, 0.1, 0.1, 0.1, 0.1]

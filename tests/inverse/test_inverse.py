@@ -138,7 +138,6 @@ def test_one_segment_inverse_with_a_thick_top_plate():
     assert not region.contains(lean * [1.05, 1.05, 1.0])
 
 
-# An independent review found this defect (the test failed before its fix).
 def test_reachable_validates_the_tendon_and_knows_a_slack_one():
     segment = paper.control_segment()
     for bad in (-3.0, 0.0, np.nan, np.inf):
@@ -151,7 +150,6 @@ def test_reachable_validates_the_tendon_and_knows_a_slack_one():
     assert not region.contains([0.1, 0.1, 100.0]) and not region.contains([0.1, 0.1, -6.0])
 
 
-# An independent review found this defect (the test failed before its fix).
 def test_solver_arguments_are_validated():
     arm = paper.hardware_arm()
     goal = arm.forward(paper.TABLE1["I"], 60.0).position

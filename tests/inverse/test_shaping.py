@@ -143,7 +143,7 @@ def test_shaping_inputs_are_checked(hardware):
             stiffarm.stiffness_range(arm, target, *BOUNDS, direction, TENDON)
     with pytest.raises(stiffarm.StiffarmError, match="starts"):
         stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], TENDON, starts=0)
-    with pytest.raises(stiffarm.StiffarmError, match="at most 1000"):  # was a hang (review)
+    with pytest.raises(stiffarm.StiffarmError, match="at most 1000"):  # was a hang
         stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], TENDON, starts=10**9)
     for bad in (True, "60", -1.0):
         with pytest.raises(stiffarm.StiffarmError) as error:
@@ -177,7 +177,7 @@ def test_the_range_prints_and_tabulates(hardware):
 
 
 def test_goals_and_starts_in_every_accepted_form(hardware):
-    # Found by review: a goal as a list pair, one initial ring as a bare array, a huge
+    # A goal as a list pair, one initial ring as a bare array, a huge
     # direction and huge weights each failed or overflowed.
     arm, target, ring = hardware
     u = [0.0, 1.0, 0.0]

@@ -431,7 +431,7 @@ def test_a_force_controlled_tendon_adds_the_tendons_own_compliance(plate):
 
 
 def test_a_pose_unstable_under_a_force_controlled_tendon_says_so():
-    # A tension that grows as the tendon lengthens (dF/dl_t > 0, found by a hostile review):
+    # A tension that grows as the tendon lengthens (dF/dl_t > 0):
     # stable with the length held, a runaway with the force held.
     arm = stiffarm.Arm(1, 6, 20.0, 8.0, 15.8)
     force = [-1.4, -83.3, -90.3]
