@@ -224,8 +224,6 @@ def test_measured_feedback_absorbs_a_five_percent_model_error_on_three_segments(
     assert np.median(open_loop) > 0.5 and min(open_loop) > 0.1
 
 
-
-
 def test_a_tendon_driven_slack_ends_with_a_status_and_the_span_stops_at_the_rest_lengths(arm):
     # The span is the rest lengths' sum (93 mm) when the tendon limit is longer: 96 mm is out.
     free = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=(40.0, 100.0))

@@ -251,8 +251,6 @@ def test_simulate_caps_its_steps():
         stiffarm.simulate(ctrl, np.full(6, 0.5), paper.FIG5_GOAL, dt=1e-6, t_max=1e6)
 
 
-
-
 @pytest.mark.parametrize("method", ["forward", "frames", "jacobian"])
 def test_33_dimensions_is_a_stiffarm_error_not_a_panic(method):
     arm = paper.hardware_arm()
