@@ -51,6 +51,6 @@ def test_table1_arms_evaluate_over_their_tendon_ranges(table1_arm, config):
 
 
 def test_design_worked_example_paper_lengths(table1_arm):
-    # DESIGN.md: Table I configuration II at l_t = 40 mm, paper lengths [8.359, 19.097, 12.543].
+    # Table I configuration II at l_t = 40 mm, paper lengths [8.359, 19.097, 12.543].
     pose = table1_arm.forward(TABLE1["II"], 40.0)
     np.testing.assert_allclose(pose.segment_lengths, [8.359, 19.097, 12.543], atol=6e-4)
