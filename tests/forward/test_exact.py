@@ -131,8 +131,9 @@ def test_exact_lengths_with_plates_against_slsqp(seed, random_arm):
 
 def test_exact_modes_on_the_design_worked_example(table1_arm):
     # Table I configuration II at l_t = 40 mm (exact lengths [5.127, 20.410, 14.463] mm
-    # without plates) is the right energy minimum of the length model, but it needs segment 1's spring 4 at about
-    # -3.1 mm, through its plate: no pose has it, and workspace="none" now says so.
+    # without plates) is the right energy minimum of the length model, but it needs segment
+    # 1's spring 4 at about -3.1 mm, through its plate: no pose has it, and workspace="none"
+    # says so.
     with pytest.raises(stiffarm.NoPoseError, match="segment 1 needs spring 4 at length -3.1"):
         table1_arm.forward(TABLE1["II"], 40.0, lengths="exact", workspace="none")
     # With the plates the true minimum exists; it lies at other lengths, since segment 1's
