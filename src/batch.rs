@@ -74,7 +74,7 @@ fn current_pool() -> Result<(usize, Option<Arc<ThreadPool>>)> {
 }
 
 /// Use `threads` worker threads for large batches (1: everything on the calling thread), at
-/// most [`MAX_THREADS`]. Results do not depend on it: every configuration is computed alone,
+/// most `MAX_THREADS`. Results do not depend on it: every configuration is computed alone,
 /// bit for bit the same.
 pub fn set_threads(threads: usize) -> Result<()> {
     if !(1..=MAX_THREADS).contains(&threads) {

@@ -357,7 +357,7 @@ impl ArmGeometry {
     }
 
     /// Every law stiffens (`f' > 0`) over the compressions any pose of its segment can reach,
-    /// `plates` bounding them or not ([`ArmGeometry::check_laws_stiffen`], computed once).
+    /// `plates` bounding them or not (checked once, when the laws are set).
     pub fn laws_stiffen(&self, plates: bool) -> Result<()> {
         self.laws_stiffen[usize::from(plates)].clone()
     }

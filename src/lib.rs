@@ -2,7 +2,7 @@
 //! manipulators (Sec. II-III of *Forward Kinematics and Control of a Segmented
 //! Tunable-Stiffness 3-D Continuum Manipulator*).
 //!
-//! Pure Rust; the Python bindings live in [`python`] behind the `python` cargo feature, so
+//! Pure Rust; the Python bindings live in the `python` module behind the `python` cargo feature, so
 //! `cargo test` needs no Python.
 //!
 //! Units: mm, N/mm, N, N mm. Spring `v` (1-based) is stored at index `j = v - 1` and by default

@@ -119,7 +119,7 @@ fn resolved_newton(hessian: &DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<
 impl LoadedProblem<'_> {
     /// Solve from the unloaded equilibrium `start` (its segments and whether its tendon is
     /// taut): the loads grow from 0 in stages that each keep to the branch they start on
-    /// (positive definite Hessians all the way), halved down to [`SMALLEST_INCREMENT`] where
+    /// (positive definite Hessians all the way), halved down to `SMALLEST_INCREMENT` where
     /// they would not; a stage that short may leave its branch, which is then a fold.
     pub fn solve(&self, start: &[SegmentPose], taut: bool) -> Result<LoadedEquilibrium> {
         let coordinates = start
