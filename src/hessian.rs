@@ -13,6 +13,7 @@
 use nalgebra::{DMatrix, DMatrixViewMut, Matrix2, Vector2, Vector3};
 
 use crate::arm::{ArmPose, ForwardOptions};
+use crate::batch::try_filled;
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
 use crate::gradients::inverse;
@@ -33,8 +34,10 @@ use crate::tension::radius_slope;
 pub struct HessianScratch {
     /// `dz/dtheta`: `3 n x (N + 1)`, rows `(d_i, sx_i, sy_i)` segment by segment.
     by_theta: DMatrix<f64>,
-    /// Eq. 18's `dd_i/d(K_1..K_n, l_t)`: `n x (n + 1)`.
+    /// Eq. 18's `dd_i/d(K_1..K_n, l_t)`: `n x (n + 1)`, and the same as
+    /// [`springs_in_series_derivatives`] writes it (`n x n` row-major, then `n`).
     lengths_first: DMatrix<f64>,
+    series: (Vec<f64>, Vec<f64>),
     /// One segment's `d2d_i/d(K, l_t)2`: `(n + 1) x (n + 1)`.
     length_second: DMatrix<f64>,
     /// For each component `r` of `P`, the part of its Hessian that lives in `(K, l_t)`.
@@ -78,6 +81,7 @@ impl ArmGeometry {
         Ok(HessianScratch {
             by_theta: try_matrix(z, theta)?,
             lengths_first: try_matrix(n, n + 1)?,
+            series: (try_filled(n * n, 0.0)?, try_filled(n, 0.0)?),
             length_second: try_matrix(n + 1, n + 1)?,
             reduced: [
                 try_matrix(n + 1, n + 1)?,
@@ -146,7 +150,7 @@ impl ArmGeometry {
         scratch: &mut HessianScratch,
     ) -> Result<()> {
         let (n, m) = (self.n_segments(), self.n_springs());
-        series_length_first(pose, &mut scratch.lengths_first);
+        series_length_first(pose, &mut scratch.series, &mut scratch.lengths_first);
         for reduced in scratch.reduced.iter_mut() {
             reduced.fill(0.0);
         }
@@ -490,14 +494,17 @@ fn project(
 /// into `first` (`n x (n + 1)`, the tendon last): `dd_i/dK_j = delta_ij F / K_i^2 - F_j / K_i`
 /// with `F_j = dF/dK_j = F / (C K_j^2)`, `F = (sum l0 - l_t) / C`, `C = sum 1/K_j`, and
 /// `dd_i/dl_t = 1/(C K_i)`. A slack tendon (`F <= 0`) leaves every length at rest: all zero.
-fn series_length_first(pose: &ArmPose, first: &mut DMatrix<f64>) {
+fn series_length_first(
+    pose: &ArmPose,
+    (by_axial, by_tendon): &mut (Vec<f64>, Vec<f64>),
+    first: &mut DMatrix<f64>,
+) {
     let n = first.nrows();
-    let (mut by_axial, mut by_tendon) = (vec![0.0; n * n], vec![0.0; n]);
     springs_in_series_derivatives(
         pose.axial_stiffness(),
         pose.series_force,
-        &mut by_axial,
-        &mut by_tendon,
+        by_axial,
+        by_tendon,
     );
     for i in 0..n {
         for j in 0..n {
@@ -542,7 +549,7 @@ fn series_length_second(pose: &ArmPose, i: usize, second: &mut DMatrix<f64>) {
 
 /// A zeroed `rows x cols` matrix, or [`Error::OutOfMemory`] instead of an abort.
 pub(crate) fn try_matrix(rows: usize, cols: usize) -> Result<DMatrix<f64>> {
-    let values = crate::batch::try_filled(rows.saturating_mul(cols), 0.0)?;
+    let values = try_filled(rows.saturating_mul(cols), 0.0)?;
     Ok(DMatrix::from_vec(rows, cols, values))
 }
 

@@ -216,7 +216,7 @@ def _solve_one_segment(
         )
     # Eq. 3: the plates collide beyond |s| = d / (2 R_o) (no bound left past d = 2 R_o).
     plate_radius = float(arm.plate_radius[0])
-    most = min(1.0, d / (2.0 * plate_radius))
+    most = arm._core.max_inclination_sine(0, d)
     inclination = float(np.arcsin(min(1.0, np.hypot(*xi) / d)))
     if np.hypot(*xi) / d > most * (1 + 1e-12):
         excess = inclination - float(np.arcsin(most))

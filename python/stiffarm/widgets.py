@@ -18,13 +18,13 @@ from __future__ import annotations
 import html
 import io
 import weakref
-from typing import Any, Dict, List, Optional, get_args
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._arm import Arm, Lengths, Workspace
-from ._arrays import as_choice, as_float_array, as_real, require
+from ._arm import Arm
+from ._arrays import as_choice, as_float_array, as_option, as_real, require
 from ._errors import invalid
 from .plotting import check_drawing
 
@@ -288,8 +288,8 @@ def explore(
     if not isinstance(arm, Arm):
         raise invalid("arm", f"expected an Arm, got {type(arm).__name__}")
     per = as_choice("per", per, _PER)
-    lengths = as_choice("lengths", lengths, get_args(Lengths))
-    workspace = as_choice("workspace", workspace, get_args(Workspace))
+    lengths = as_option("lengths", lengths)
+    workspace = as_option("workspace", workspace)
     check_drawing(plates, exaggerate, "auto")
     tendon = as_real("tendon_length", tendon_length, low=0.0, low_open=True, unit="mm")
     ring = as_float_array("stiffness", stiffness)

@@ -360,6 +360,12 @@ impl ArmCore {
         check_bounds(self.geometry.n_springs(), &k_min, &k_max).map_err(|e| to_py_err(e, &[]))
     }
 
+    /// The largest `|s|` (sine of the inclination) segment `segment` may take at length
+    /// `length` mm before its plates collide (Eq. 3; 1 beyond `d = 2 R_o`).
+    fn max_inclination_sine(&self, segment: i64, length: f64) -> PyResult<f64> {
+        Ok(self.segment(segment)?.1.max_inclination_sine(length))
+    }
+
     /// The ring (N/mm) closest to `reference` with its free equilibrium at tip `(x, y)` (mm) at
     /// segment length `length` (mm), within `[lower, upper]`; `None` if no such ring exists.
     fn ring_for_tip(

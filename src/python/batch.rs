@@ -252,13 +252,7 @@ pub fn with_interrupts<T: Send>(
     let outer = ASKS_PYTHON.with(|asks| asks.replace(true));
     let result = py.detach(|| {
         let _call = crate::interrupt::begin();
-        let mut keep_going = || {
-            let going = !crate::interrupt::stop_requested() && signals_hook();
-            if !going {
-                crate::interrupt::request_stop();
-            }
-            going
-        };
+        let mut keep_going = || !crate::interrupt::stop_requested() && signals_hook();
         work(&mut keep_going)
     });
     ASKS_PYTHON.with(|asks| asks.set(outer));

@@ -17,6 +17,17 @@ def _interrupt_after(seconds):
     return timer
 
 
+def _assert_interrupted(call, after, within):
+    """``call()`` raises KeyboardInterrupt when Ctrl-C comes ``after`` s, within ``within`` s."""
+    timer = _interrupt_after(after)
+    started = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        call()
+    elapsed = time.perf_counter() - started
+    timer.join()
+    assert elapsed < after + within
+
+
 def test_a_large_batch_is_interruptible():
     arm = paper.hardware_segment()
     started = time.perf_counter()
@@ -26,15 +37,13 @@ def test_a_large_batch_is_interruptible():
     # kept, so memory stays small); every configuration on the plate limit.
     tendon = np.linspace(11.0, 17.0, int(min(4.0 / per_config, 2e7)))
     assert per_config * tendon.size > 3.0, "the batch must run long enough to interrupt"
-    timer = _interrupt_after(0.5)
-    started = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        arm.forward(
+    _assert_interrupted(
+        lambda: arm.forward(
             paper.FIG3_STIFFNESS, tendon, lengths="exact", workspace="exact", outputs=["position"]
-        )
-    elapsed = time.perf_counter() - started
-    timer.join()
-    assert elapsed < 0.5 + 1.0
+        ),
+        after=0.5,
+        within=1.0,
+    )
     # Still usable, with the same answers as before.
     pose = arm.forward(paper.FIG3_STIFFNESS, tendon[:10])
     assert np.all(np.isfinite(pose.position))
@@ -44,13 +53,11 @@ def test_a_long_simulation_is_interruptible():
     segment = paper.control_segment()
     # A gain so low that reaching the goal takes ~1e5 simulated seconds (~1e7 steps).
     slow = stiffarm.StiffnessController(segment, 0.05, 2.0, method="qp", gain=1e-4)
-    timer = _interrupt_after(0.5)
-    started = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        stiffarm.simulate(slow, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL, t_max=1e6)
-    elapsed = time.perf_counter() - started
-    timer.join()
-    assert elapsed < 0.5 + 1.0
+    _assert_interrupted(
+        lambda: stiffarm.simulate(slow, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL, t_max=1e6),
+        after=0.5,
+        within=1.0,
+    )
     fast = stiffarm.StiffnessController(segment, 0.05, 2.0)
     assert stiffarm.simulate(fast, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL).converged
 
@@ -60,25 +67,19 @@ def test_a_simulation_with_slow_steps_is_interruptible_by_time():
     # 50 ms now, whatever a step costs.
     ring = stiffarm.Arm(1, 1000, 10.0, 8.0, 8.0)
     slow = stiffarm.StiffnessController(ring, 0.05, 2.0, method="qp", gain=1e-4)
-    timer = _interrupt_after(0.5)
-    started = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        stiffarm.simulate(slow, np.full(1000, 0.5), [0.5, 0.3, 5.0], t_max=1e5)
-    elapsed = time.perf_counter() - started
-    timer.join()
-    assert elapsed < 0.5 + 1.0
+    _assert_interrupted(
+        lambda: stiffarm.simulate(slow, np.full(1000, 0.5), [0.5, 0.3, 5.0], t_max=1e5),
+        after=0.5,
+        within=1.0,
+    )
 
 
 def test_a_several_segment_solve_is_interruptible():
     # A 50-segment unreachable target ran 28 s with the GIL released and no check.
     arm = stiffarm.Arm(50, 6, 10.0, 8.0, 20.0)
-    timer = _interrupt_after(0.5)
-    started = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        stiffarm.solve_stiffness(arm, [300.0, 0.0, 100.0], 0.5, 2.0)
-    elapsed = time.perf_counter() - started
-    timer.join()
-    assert elapsed < 0.5 + 1.0
+    _assert_interrupted(
+        lambda: stiffarm.solve_stiffness(arm, [300.0, 0.0, 100.0], 0.5, 2.0), after=0.5, within=1.0
+    )
 
 
 #: A loaded solve in the exact model: seconds for a long arm.
@@ -102,13 +103,7 @@ def test_one_long_configuration_is_interruptible():
     arm.forward(k, 4000.0, **call)
     whole = time.perf_counter() - started
     assert whole > 1.0, "the configuration must run long enough to interrupt"
-    timer = _interrupt_after(0.3)
-    started = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        arm.forward(k, 4000.0, **call)
-    elapsed = time.perf_counter() - started
-    timer.join()
-    assert elapsed < 0.3 + 0.5
+    _assert_interrupted(lambda: arm.forward(k, 4000.0, **call), after=0.3, within=0.5)
     assert np.all(np.isfinite(arm.forward(k, 4000.0).position))
 
 
@@ -123,13 +118,7 @@ def test_a_batch_on_worker_threads_stops_mid_chunk():
         started = time.perf_counter()
         arm.forward(k[:100], 800.0, **call)
         assert (time.perf_counter() - started) * 42 > 2.0, "the batch must run long enough"
-        timer = _interrupt_after(0.5)
-        started = time.perf_counter()
-        with pytest.raises(KeyboardInterrupt):
-            arm.forward(k, 800.0, **call)
-        elapsed = time.perf_counter() - started
-        timer.join()
-        assert elapsed < 0.5 + 0.5
+        _assert_interrupted(lambda: arm.forward(k, 800.0, **call), after=0.5, within=0.5)
     finally:
         stiffarm.set_threads(threads)
 
