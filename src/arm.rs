@@ -6,64 +6,18 @@ use nalgebra::{Matrix3, Quaternion, Vector2, Vector3};
 #[cfg(test)]
 use crate::convex::{solve_arm_program, SegmentProblem};
 use crate::error::{Error, Result};
+use crate::model::{Model, Quantity};
 use crate::exact::{solve_by_force_search, solve_segments_by_force_search};
 use crate::geometry::ArmGeometry;
 use crate::lanes::{matrix_product, matrix_vector, quaternion_product, Rows3};
 use crate::law_segment::LawSegment;
-use crate::lengths::{springs_in_series, LengthModel};
+use crate::lengths::springs_in_series;
+use crate::model::LengthModel;
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads};
 use crate::ring::{check_conditioning, RingSums};
-use crate::segment::{solve, SegmentPose, Workspace};
+use crate::segment::{solve, SegmentPose};
+use crate::model::Collisions;
 use crate::tension::axial_force;
-
-/// The model choices of a forward solve, validated together once per call.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ForwardOptions {
-    lengths: LengthModel,
-    workspace: Workspace,
-}
-
-impl ForwardOptions {
-    /// Check that the two choices combine: `lengths='exact'` is the true energy minimum, which
-    /// the paper's radial projection (`workspace='project'`) is not.
-    pub fn new(lengths: LengthModel, workspace: Workspace) -> Result<Self> {
-        if lengths == LengthModel::Exact && workspace == Workspace::Project {
-            return Err(Error::InvalidOption {
-                argument: "workspace",
-                message: "lengths='exact' is the true energy minimum, which with the plate \
-                          limit is workspace='exact' (without it, 'none'); the paper's radial \
-                          projection ('project') is not an energy minimum to combine it with"
-                    .into(),
-            });
-        }
-        Ok(ForwardOptions { lengths, workspace })
-    }
-
-    /// Parse and check the options as Python spells them (`'paper'`, `'project'`, ...).
-    pub fn parse(lengths: &str, workspace: &str) -> Result<Self> {
-        ForwardOptions::new(lengths.parse()?, workspace.parse()?)
-    }
-
-    /// How the tendon's shortening is shared among the segments.
-    pub fn lengths(&self) -> LengthModel {
-        self.lengths
-    }
-
-    /// How the plate-collision limit is treated.
-    pub fn workspace(&self) -> Workspace {
-        self.workspace
-    }
-}
-
-impl Default for ForwardOptions {
-    /// The paper's model: Eq. 18 lengths and the radial projection onto the collision limit.
-    fn default() -> Self {
-        ForwardOptions {
-            lengths: LengthModel::Paper,
-            workspace: Workspace::Project,
-        }
-    }
-}
 
 /// A plate frame in the global (base) frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -217,7 +171,7 @@ impl ArmGeometry {
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        options: ForwardOptions,
+        options: Model,
         pose: &mut ArmPose,
     ) -> Result<()> {
         if stiffness.len() != self.n_stiffness() {
@@ -231,26 +185,9 @@ impl ArmGeometry {
             });
         }
         self.validate_stiffness(stiffness)?;
+        options.supports(Quantity::Forward, self.is_linear(), false)?;
         if !self.is_linear() {
-            // A nonlinear law has no closed form: the exact energy minimum, with the plates as
-            // the bound (not Eq. 18, not the paper's radial projection).
-            if options.lengths() != LengthModel::Exact {
-                return Err(Error::InvalidOption {
-                    argument: "lengths",
-                    message: "a nonlinear spring law needs lengths='exact' (Eq. 18 is for \
-                              linear springs in series)"
-                        .into(),
-                });
-            }
-            if options.workspace() == Workspace::Project {
-                return Err(Error::InvalidOption {
-                    argument: "workspace",
-                    message: "a nonlinear spring law needs workspace='exact' or 'none' (the \
-                              radial projection is the paper's linear approximation)"
-                        .into(),
-                });
-            }
-            self.laws_stiffen(options.workspace() == Workspace::Exact)?;
+            self.laws_stiffen(options.collisions() == Collisions::Exact)?;
         }
         pose.by_program = false;
         for (i, ring) in stiffness.chunks_exact(self.n_springs()).enumerate() {
@@ -283,9 +220,9 @@ impl ArmGeometry {
                 pose.tendon_force = pose.series_force;
             }
             LengthModel::Exact if !self.is_linear() => {
-                self.law_lengths(stiffness, tendon_length, options.workspace(), pose)
+                self.law_lengths(stiffness, tendon_length, options.collisions(), pose)
             }
-            LengthModel::Exact => self.exact_lengths(tendon_length, options.workspace(), pose)?,
+            LengthModel::Exact => self.exact_lengths(tendon_length, options.collisions(), pose)?,
         }
         Ok(())
     }
@@ -296,7 +233,7 @@ impl ArmGeometry {
     fn exact_lengths(
         &self,
         tendon_length: f64,
-        workspace: Workspace,
+        workspace: Collisions,
         pose: &mut ArmPose,
     ) -> Result<()> {
         let rest = self.segments().iter().map(|s| s.rest_length);
@@ -311,7 +248,7 @@ impl ArmGeometry {
             Err(other) => return Err(other),
         };
         let cones_free = closed_form.is_some()
-            && (workspace != Workspace::Exact
+            && (workspace != Collisions::Exact
                 || self.segments().iter().enumerate().all(|(i, geometry)| {
                     let d = pose.lengths[i];
                     // The test `disc_minimum` makes, so both agree where the squares
@@ -326,7 +263,7 @@ impl ArmGeometry {
                 solve_by_force_search(
                     &pose.sums,
                     self.segments(),
-                    workspace == Workspace::Exact,
+                    workspace == Collisions::Exact,
                     tendon_length,
                     closed_form.unwrap_or(0.0),
                     &mut pose.lengths,
@@ -348,7 +285,7 @@ impl ArmGeometry {
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        workspace: Workspace,
+        workspace: Collisions,
         pose: &mut ArmPose,
     ) {
         if self
@@ -364,7 +301,7 @@ impl ArmGeometry {
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        workspace: Workspace,
+        workspace: Collisions,
         pose: &mut ArmPose,
     ) -> Result<()> {
         self.exact_lengths(tendon_length, workspace, pose)?;
@@ -399,7 +336,7 @@ impl ArmGeometry {
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        workspace: Workspace,
+        workspace: Collisions,
         pose: &mut ArmPose,
     ) {
         let m = self.n_springs();
@@ -417,7 +354,7 @@ impl ArmGeometry {
         pose.tendon_force = solve_segments_by_force_search(
             segments.len(),
             |i| &segments[i],
-            workspace == Workspace::Exact,
+            workspace == Collisions::Exact,
             tendon_length,
             0.0,
             &mut pose.lengths,
@@ -428,17 +365,17 @@ impl ArmGeometry {
 
     /// Segment `i`'s pose as the whole-arm force search left it (`lengths='exact'` where a
     /// limit binds or a segment closes).
-    fn searched_pose(&self, i: usize, workspace: Workspace, pose: &ArmPose) -> Result<SegmentPose> {
+    fn searched_pose(&self, i: usize, workspace: Collisions, pose: &ArmPose) -> Result<SegmentPose> {
         let geometry = &self.segments()[i];
         // The force search lands limited tips on their disc's boundary (to rounding).
         let s = pose.bending[i];
-        if workspace == Workspace::None && s.norm() >= 1.0 {
+        if workspace == Collisions::None && s.norm() >= 1.0 {
             return Err(Error::NoPose {
                 segment: i + 1,
                 inclination_sine: s.norm(),
             });
         }
-        if workspace == Workspace::None && pose.lengths[i] <= 0.0 {
+        if workspace == Collisions::None && pose.lengths[i] <= 0.0 {
             // Without plates nothing stops the bending of a closed segment: no pose.
             return Err(Error::NoPose {
                 segment: i + 1,
@@ -448,7 +385,7 @@ impl ArmGeometry {
         Ok(SegmentPose {
             length: pose.lengths[i],
             s,
-            at_limit: workspace == Workspace::Exact
+            at_limit: workspace == Collisions::Exact
                 && geometry.on_plate_limit(s.norm(), pose.lengths[i]),
         })
     }
@@ -459,7 +396,7 @@ impl ArmGeometry {
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        options: ForwardOptions,
+        options: Model,
         pose: &mut ArmPose,
     ) -> Result<()> {
         // Mirrored lane by lane, for batches of the closed forms, in `closed_form_lanes`: a
@@ -477,18 +414,18 @@ impl ArmGeometry {
             .enumerate()
         {
             let segment = if pose.by_program {
-                self.searched_pose(i, options.workspace(), pose)?
+                self.searched_pose(i, options.collisions(), pose)?
             } else {
                 solve(
                     &pose.sums[i],
                     geometry,
                     pose.lengths[i],
-                    options.workspace(),
+                    options.collisions(),
                     i,
                 )?
             };
             let directions = self.directions(i);
-            if options.workspace() == Workspace::None {
+            if options.collisions() == Collisions::None {
                 self.check_springs_above_zero(i, &segment)?;
             }
             pose.energy += if self.is_linear() {
@@ -524,7 +461,7 @@ impl ArmGeometry {
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        options: ForwardOptions,
+        options: Model,
         loads: Loads,
         pose: &mut ArmPose,
     ) -> Result<LoadedEquilibrium> {
@@ -540,23 +477,16 @@ impl ArmGeometry {
                 }
             }
         }
-        // The unloaded pose first: its errors (a nonlinear law's options, say) come first.
+        // The loaded engine is the exact model's minimum of the total potential, with or
+        // without a load.
+        options.supports(Quantity::Forward, self.is_linear(), true)?;
         self.forward(stiffness, tendon_length, options, pose)?;
-        if options.lengths() != LengthModel::Exact {
-            return Err(Error::InvalidOption {
-                argument: "lengths",
-                message: "loads (tip_force, gravity) need lengths='exact': the equilibrium \
-                          under a load is the minimum of the total potential, which Eq. 18's \
-                          springs in series are not"
-                    .into(),
-            });
-        }
         let problem =
-            LoadedProblem::new(self, stiffness, tendon_length, loads, options.workspace());
+            LoadedProblem::new(self, stiffness, tendon_length, loads, options.collisions());
         let equilibrium = problem.solve(&pose.segments, pose.tendon_force > 0.0)?;
         for (i, segment) in equilibrium.segments.iter().enumerate() {
             let geometry = &self.segments()[i];
-            if options.workspace() == Workspace::None {
+            if options.collisions() == Collisions::None {
                 self.check_springs_above_zero(i, segment)?;
             }
             pose.lengths[i] = segment.length;
@@ -639,7 +569,7 @@ mod tests {
     fn uniform_rings_stand_straight() {
         let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
         let mut pose = arm.new_pose();
-        arm.forward(&[1.0; 12], 40.0, ForwardOptions::default(), &mut pose)
+        arm.forward(&[1.0; 12], 40.0, Model::paper(), &mut pose)
             .unwrap();
         let tip = pose.tip();
         assert!(tip.origin.xy().norm() < 1e-12);
@@ -651,7 +581,7 @@ mod tests {
     fn frames_compose_base_first_eq5() {
         let (arm, k) = table1_config2();
         let mut pose = arm.new_pose();
-        arm.forward(&k, 60.0, ForwardOptions::default(), &mut pose)
+        arm.forward(&k, 60.0, Model::paper(), &mut pose)
             .unwrap();
         // Build T_1 T_2 T_3 as 4x4 matrices and compare with the stored frames.
         let mut total = nalgebra::Matrix4::<f64>::identity();
@@ -677,7 +607,7 @@ mod tests {
         // The physics page's worked example: Table I configuration II, l_t = 40: paper lengths [8.359, 19.097, 12.543].
         let (arm, k) = table1_config2();
         let mut pose = arm.new_pose();
-        arm.forward(&k, 40.0, ForwardOptions::default(), &mut pose)
+        arm.forward(&k, 40.0, Model::paper(), &mut pose)
             .unwrap();
         let expected = [8.359, 19.097, 12.543];
         for (seg, want) in pose.segments.iter().zip(expected) {
@@ -686,28 +616,12 @@ mod tests {
     }
 
     #[test]
-    fn exact_lengths_do_not_combine_with_the_projection() {
-        let (arm, k) = table1_config2();
-        let _ = (arm, k);
-        // Checked once, when the options are made, not per configuration.
-        assert!(matches!(
-            ForwardOptions::new(LengthModel::Exact, Workspace::Project),
-            Err(Error::InvalidOption {
-                argument: "workspace",
-                ..
-            })
-        ));
-        assert!(ForwardOptions::parse("exact", "none").is_ok());
-        assert!(ForwardOptions::parse("approx", "none").is_err());
-    }
-
-    #[test]
     fn bad_stiffness_names_segment_and_spring() {
         let (arm, mut k) = table1_config2();
         k[7] = -1.0;
         let mut pose = arm.new_pose();
         let err = arm
-            .forward(&k, 40.0, ForwardOptions::default(), &mut pose)
+            .forward(&k, 40.0, Model::paper(), &mut pose)
             .unwrap_err();
         assert!(err.to_string().contains("segment 2, spring 2"), "{err}");
     }
@@ -726,7 +640,7 @@ mod exact_tests {
             crate::test_support::TABLE1_II,
         );
         let mut pose = arm.new_pose();
-        let options = ForwardOptions::new(LengthModel::Exact, Workspace::None).unwrap();
+        let options = Model::new(LengthModel::Exact, Collisions::None).unwrap();
         arm.segment_lengths(&k, 40.0, options, &mut pose).unwrap();
         assert!(!pose.solved_by_program());
         for (&length, want) in pose.lengths().iter().zip([5.127, 20.410, 14.463]) {
@@ -778,7 +692,7 @@ mod exact_tests {
             let k: Vec<f64> = (0..6 * n).map(|_| uniform(0.3, 2.0)).collect();
             let tendon = rest.iter().sum::<f64>() * uniform(0.3, 0.9);
             let mut pose = arm.new_pose();
-            let options = ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap();
+            let options = Model::new(LengthModel::Exact, Collisions::Exact).unwrap();
             arm.forward(&k, tendon, options, &mut pose).unwrap();
             if !pose.solved_by_program() {
                 continue;
@@ -840,18 +754,18 @@ mod exact_tests {
             let k: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.05, 3.0)).collect();
             let tendon = 20.0 * n as f64 * rng.uniform(0.35, 1.05);
             let mut by_newton = arm.new_pose();
-            let options = ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap();
+            let options = Model::new(LengthModel::Exact, Collisions::Exact).unwrap();
             arm.segment_lengths(&k, tendon, options, &mut by_newton)
                 .unwrap();
             let mut direct = by_newton.clone();
             if arm
-                .law_lengths_by_newton(&k, tendon, Workspace::Exact, &mut direct)
+                .law_lengths_by_newton(&k, tendon, Collisions::Exact, &mut direct)
                 .is_ok()
             {
                 newton += 1;
             }
             let mut searched = by_newton.clone();
-            arm.law_lengths_by_force_search(&k, tendon, Workspace::Exact, &mut searched);
+            arm.law_lengths_by_force_search(&k, tendon, Collisions::Exact, &mut searched);
             for i in 0..n {
                 assert!(
                     (by_newton.lengths[i] - searched.lengths[i]).abs() < 1e-8,

@@ -12,12 +12,14 @@
 //! the general path, which computes it from scratch (the force search, where it is needed) and
 //! reports its error.
 
-use crate::arm::{ForwardOptions, LENGTH_SUM_ROUNDING, LENGTH_SUM_TOLERANCE};
+use crate::arm::{LENGTH_SUM_ROUNDING, LENGTH_SUM_TOLERANCE};
+
+use crate::model::Model;
 use crate::geometry::{ArmGeometry, SMALLEST_SQUARE};
 use crate::lanes::{matrix_product, matrix_vector, quaternion_product, F64x4, Mask4, Rows3, LANES};
-use crate::lengths::LengthModel;
+use crate::model::LengthModel;
 use crate::ring::{MAX_CONDITION, PIVOT_RATIO};
-use crate::segment::Workspace;
+use crate::model::Collisions;
 use crate::validate::STIFFNESS_RANGE;
 
 /// The most segments the lanes take (their state sits on the stack); longer arms take the
@@ -57,14 +59,14 @@ pub(crate) enum ClosedForm {
 
 impl ClosedForm {
     /// The lanes' closed form for these options and this arm, if they cover them.
-    pub(crate) fn of(arm: &ArmGeometry, options: ForwardOptions) -> Option<Self> {
+    pub(crate) fn of(arm: &ArmGeometry, options: Model) -> Option<Self> {
         let fits = arm.is_linear() && arm.n_segments() <= LANE_SEGMENTS;
         if !(fits && arm.n_springs() <= LANE_SPRINGS) {
             return None;
         }
-        match (options.lengths(), options.workspace()) {
-            (LengthModel::Paper, Workspace::Project) => Some(ClosedForm::Paper),
-            (LengthModel::Exact, Workspace::Exact) => Some(ClosedForm::ExactFree),
+        match (options.lengths(), options.collisions()) {
+            (LengthModel::Paper, Collisions::Project) => Some(ClosedForm::Paper),
+            (LengthModel::Exact, Collisions::Exact) => Some(ClosedForm::ExactFree),
             _ => None,
         }
     }

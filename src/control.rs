@@ -11,7 +11,9 @@
 
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 
-use crate::arm::{ArmPose, ForwardOptions};
+use crate::arm::ArmPose;
+
+use crate::model::{Model, Quantity};
 use crate::error::{Error, Result};
 use crate::geometry::{length_of, ArmGeometry};
 use crate::gradients::{control_matrix, PositionJacobian};
@@ -116,8 +118,8 @@ pub struct ControllerSettings {
     /// Several segments: the tendon moves within these bounds (mm) when given.
     pub tendon_limits: Option<(f64, f64)>,
     /// The model the position task (and a simulation's plant) uses: the paper's
-    /// (`ForwardOptions::default()`) or the exact one.
-    pub model: ForwardOptions,
+    /// (`Model::paper()`) or the exact one.
+    pub model: Model,
     /// A tip-stiffness goal pursued in the position task's freedom, if any; it
     /// needs the exact lengths.
     pub stiffness_task: Option<StiffnessTask>,
@@ -186,7 +188,7 @@ pub struct StiffnessController {
 impl StiffnessController {
     /// A controller of `arm` with validated `settings`.
     pub fn new(arm: ArmGeometry, settings: ControllerSettings) -> Result<Self> {
-        arm.require_linear_law("the stiffness controller")?;
+        settings.model.supports(Quantity::Controller, arm.is_linear(), false)?;
         let n = arm.n_stiffness();
         for (argument, bounds) in [("k_min", &settings.k_min), ("k_max", &settings.k_max)] {
             if bounds.len() != n {

@@ -213,7 +213,7 @@ impl Error {
             | Error::InvalidArgument { argument, .. }
             | Error::InvalidOption { argument, .. } => Some(argument),
             Error::TendonTooShort { .. } => Some("tendon_length"),
-            Error::NoPose { .. } | Error::SpringThroughPlate { .. } => Some("workspace"),
+            Error::NoPose { .. } | Error::SpringThroughPlate { .. } => Some("model"),
             Error::Unreachable(_) => Some("target"),
             _ => None,
         }

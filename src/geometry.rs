@@ -404,22 +404,6 @@ impl ArmGeometry {
         self.laws.iter().all(|law| *law == SpringLaw::Linear)
     }
 
-    /// Refuse `what` (a quantity built on the linear closed forms) for a nonlinear law.
-    pub fn require_linear_law(&self, what: &str) -> Result<()> {
-        if self.is_linear() {
-            Ok(())
-        } else {
-            Err(Error::InvalidOption {
-                argument: "spring_law",
-                message: format!(
-                    "{what} needs linear springs (the paper's closed forms); under a nonlinear \
-                     law forward, frames, jacobian, tip_stiffness and tip_compliance are built \
-                     so far"
-                ),
-            })
-        }
-    }
-
     /// Number of segments.
     pub fn n_segments(&self) -> usize {
         self.segments.len()

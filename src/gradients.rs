@@ -12,13 +12,15 @@ use nalgebra::{
     DMatrix, DVector, Matrix2, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3,
 };
 
-use crate::arm::{ArmPose, ForwardOptions};
+use crate::arm::ArmPose;
+
+use crate::model::{Collisions, LengthModel, Model, Quantity};
 use crate::disc::DiscKkt;
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
-use crate::lengths::{springs_in_series_derivatives, LengthModel};
+use crate::lengths::springs_in_series_derivatives;
 use crate::ring::RingSums;
-use crate::segment::{bending_scale, SegmentPose, Workspace};
+use crate::segment::{bending_scale, SegmentPose};
 use crate::tension::{axial_response, radius_slope, SegmentState};
 
 /// Position (3) and quaternion (4) stacked: the outputs the Jacobian differentiates.
@@ -64,7 +66,7 @@ pub fn bending_derivatives(
     geometry: &SegmentGeometry,
     directions: &[[f64; 2]],
     pose: &SegmentPose,
-    workspace: Workspace,
+    workspace: Collisions,
     by_stiffness: &mut [Vector2<f64>],
 ) -> Vector2<f64> {
     let a_inv = inverse(&sums.a);
@@ -75,10 +77,10 @@ pub fn bending_derivatives(
         let e = Vector2::new(ex, ey);
         *slot = -beta * (1.0 - e.dot(&g)) * (a_inv * e);
     }
-    if !pose.at_limit || workspace == Workspace::None {
+    if !pose.at_limit || workspace == Collisions::None {
         return by_length_free;
     }
-    if workspace == Workspace::Exact {
+    if workspace == Collisions::Exact {
         return disc_boundary_derivatives(sums, geometry, directions, pose, by_stiffness);
     }
     let free = -beta * g;
@@ -184,7 +186,7 @@ impl ArmGeometry {
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        options: ForwardOptions,
+        options: Model,
         pose: &mut ArmPose,
         work: &mut PositionJacobian,
         with_tendon: bool,
@@ -284,15 +286,15 @@ impl ArmGeometry {
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        options: ForwardOptions,
+        options: Model,
         pose: &mut ArmPose,
         work: &mut PositionJacobian,
         out: &mut [f64],
     ) -> Result<()> {
-        self.require_linear_law("control_matrix_derivative")?;
+        options.supports(Quantity::ControlMatrixDerivative, self.is_linear(), false)?;
         self.forward(stiffness, tendon_length, options, pose)?;
         let scratch = &mut work.scratch;
-        self.segment_responses(stiffness, options.workspace(), pose, scratch);
+        self.segment_responses(stiffness, options.collisions(), pose, scratch);
         self.length_and_force_derivatives(
             pose,
             options.lengths(),
@@ -452,14 +454,14 @@ impl ArmGeometry {
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        options: ForwardOptions,
+        options: Model,
         pose: &mut ArmPose,
         scratch: &mut JacobianScratch,
         out: JacobianOut<'_>,
     ) -> Result<()> {
-        self.require_linear_law("the Jacobian")?;
+        options.supports(Quantity::Jacobian, self.is_linear(), false)?;
         self.forward(stiffness, tendon_length, options, pose)?;
-        self.segment_responses(stiffness, options.workspace(), pose, scratch);
+        self.segment_responses(stiffness, options.collisions(), pose, scratch);
         out.force_by_tendon[0] = self.length_and_force_derivatives(
             pose,
             options.lengths(),
@@ -475,7 +477,7 @@ impl ArmGeometry {
     fn segment_responses(
         &self,
         stiffness: &[f64],
-        workspace: Workspace,
+        workspace: Collisions,
         pose: &ArmPose,
         scratch: &mut JacobianScratch,
     ) {
@@ -665,7 +667,7 @@ mod tests {
     use crate::test_support::{assert_free_and_limited, hardware_arm, Rng as Lcg, FIG3, TABLE1_II};
 
     /// Position, quaternion, tendon force and energy of one configuration.
-    fn outputs(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> SVector<f64, 9> {
+    fn outputs(arm: &ArmGeometry, k: &[f64], l: f64, options: Model) -> SVector<f64, 9> {
         let mut pose = arm.new_pose();
         arm.forward(k, l, options, &mut pose).unwrap();
         let tip = pose.tip();
@@ -690,7 +692,7 @@ mod tests {
         arm: &ArmGeometry,
         k: &[f64],
         l: f64,
-        options: ForwardOptions,
+        options: Model,
     ) -> bool {
         let (n, m) = (arm.n_segments(), arm.n_springs());
         let mut pose = arm.new_pose();
@@ -815,7 +817,7 @@ mod tests {
     /// mode, on random arms, for segments off their limit.
     #[test]
     fn plate_limit_margins_match_central_differences() {
-        let margins_of = |arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions| {
+        let margins_of = |arm: &ArmGeometry, k: &[f64], l: f64, options: Model| {
             let mut pose = arm.new_pose();
             arm.forward(k, l, options, &mut pose).unwrap();
             let margins: Vec<f64> = pose
@@ -827,11 +829,11 @@ mod tests {
             margins
         };
         for (lengths, workspace) in [
-            (LengthModel::Paper, Workspace::Exact),
-            (LengthModel::Paper, Workspace::None),
-            (LengthModel::Exact, Workspace::Exact),
+            (LengthModel::Paper, Collisions::Exact),
+            (LengthModel::Paper, Collisions::None),
+            (LengthModel::Exact, Collisions::Exact),
         ] {
-            let options = ForwardOptions::new(lengths, workspace).unwrap();
+            let options = Model::new(lengths, workspace).unwrap();
             let mut rng = Lcg(11);
             let mut checked = 0;
             for trial in 0..60 {
@@ -892,7 +894,7 @@ mod tests {
     fn jacobian_matches_central_differences_in_every_mode_free_and_at_the_limit() {
         for (lengths, workspace) in EVERY_MODE {
             let mut rng = Lcg(7);
-            let options = ForwardOptions::new(lengths, workspace).unwrap();
+            let options = Model::new(lengths, workspace).unwrap();
             let (mut free, mut limited, mut by_program) = (0, 0, 0);
             for trial in 0..120 {
                 let (arm, k, tendon) = random_arm(&mut rng, trial, (1.0, 6.0));
@@ -911,7 +913,7 @@ mod tests {
             }
             let mode = format!("{lengths:?} {workspace:?}");
             assert_free_and_limited(&mode, workspace, free, limited);
-            if lengths == LengthModel::Exact && workspace == Workspace::Exact {
+            if lengths == LengthModel::Exact && workspace == Collisions::Exact {
                 assert!(by_program >= 5, "whole-arm program cases {by_program}");
             }
         }
@@ -923,7 +925,7 @@ mod tests {
         // carry K_eff (l0 - d) = -dE/dl_t (the free bending relaxes the axial stiffness).
         let (arm, k) = (hardware_arm(1), FIG3);
         let mut pose = arm.new_pose();
-        arm.forward(&k, 25.0, ForwardOptions::default(), &mut pose)
+        arm.forward(&k, 25.0, Model::paper(), &mut pose)
             .unwrap();
         let k_eq: f64 = k.iter().sum();
         assert!((pose.series_force - k_eq * 6.0).abs() < 1e-12);
@@ -941,7 +943,7 @@ mod tests {
     fn control_matrix_is_the_residual_derivative_and_gives_eq26() {
         let (arm, k) = (hardware_arm(1), FIG3);
         let mut pose = arm.new_pose();
-        let options = ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap();
+        let options = Model::new(LengthModel::Paper, Collisions::None).unwrap();
         arm.forward(&k, 24.0, options, &mut pose).unwrap();
         let geometry = &arm.segments()[0];
         let segment = pose.segments[0];
@@ -967,7 +969,7 @@ mod tests {
             geometry,
             arm.directions(0),
             &segment,
-            Workspace::None,
+            Collisions::None,
             &mut by_k,
         );
         let a_inv = inverse(&pose.sums[0].a);
@@ -982,12 +984,12 @@ mod tests {
     }
 
     /// The five mode pairs (`lengths="exact"` with `workspace="project"` is refused).
-    const EVERY_MODE: [(LengthModel, Workspace); 5] = [
-        (LengthModel::Paper, Workspace::Project),
-        (LengthModel::Paper, Workspace::None),
-        (LengthModel::Paper, Workspace::Exact),
-        (LengthModel::Exact, Workspace::None),
-        (LengthModel::Exact, Workspace::Exact),
+    const EVERY_MODE: [(LengthModel, Collisions); 5] = [
+        (LengthModel::Paper, Collisions::Project),
+        (LengthModel::Paper, Collisions::None),
+        (LengthModel::Paper, Collisions::Exact),
+        (LengthModel::Exact, Collisions::None),
+        (LengthModel::Exact, Collisions::Exact),
     ];
 
     /// Whether central differences can check a pose: no segment close to folding or closed,
@@ -1006,7 +1008,7 @@ mod tests {
     }
 
     /// Every segment's `M` (Eq. 19) at the pose of `(k, l)`, row-major `n x 2 x m`.
-    fn control_matrices(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> Vec<f64> {
+    fn control_matrices(arm: &ArmGeometry, k: &[f64], l: f64, options: Model) -> Vec<f64> {
         let (n, m) = (arm.n_segments(), arm.n_springs());
         let mut pose = arm.new_pose();
         arm.forward(k, l, options, &mut pose).unwrap();
@@ -1026,7 +1028,7 @@ mod tests {
     fn control_matrix_derivative_matches_central_differences_free_and_at_the_limit() {
         for (lengths, workspace) in EVERY_MODE {
             let mut rng = Lcg(23);
-            let options = ForwardOptions::new(lengths, workspace).unwrap();
+            let options = Model::new(lengths, workspace).unwrap();
             let (mut free, mut limited) = (0, 0);
             for trial in 0..120 {
                 let (arm, k, tendon) = random_arm(&mut rng, trial, (1.0, 6.0));
@@ -1098,7 +1100,7 @@ mod tests {
             arm.jacobian(
                 &k,
                 tendon,
-                ForwardOptions::default(),
+                Model::paper(),
                 &mut arm.new_pose(),
                 &mut arm.new_jacobian_scratch(),
                 JacobianOut {

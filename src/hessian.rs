@@ -12,16 +12,17 @@
 
 use nalgebra::{DMatrix, DMatrixViewMut, Matrix2, Vector2, Vector3};
 
-use crate::arm::{ArmPose, ForwardOptions};
+use crate::arm::ArmPose;
+
+use crate::model::{Collisions, LengthModel, Model, Quantity};
 use crate::batch::try_filled;
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
 use crate::gradients::inverse;
 use crate::jet::{FrameJets, Jet};
-use crate::lengths::{springs_in_series_derivatives, LengthModel};
+use crate::lengths::springs_in_series_derivatives;
 use crate::loaded::{LoadedProblem, Loads};
 use crate::ring::RingSums;
-use crate::segment::Workspace;
 use crate::tension::radius_slope;
 
 /// Working memory of [`ArmGeometry::position_hessian`], allocated once per batch chunk and
@@ -95,20 +96,22 @@ impl ArmGeometry {
     }
 
     /// The end-effector position, its gradient and its Hessian in every stiffness and the
-    /// tendon length, analytically: in the paper's model (`lengths="paper"`, `workspace`
+    /// tendon length, analytically: in the paper's model (`lengths="paper"`, `collisions`
     /// `"project"` or `"none"`) through Eq. 14 and 18 differentiated twice, and in the exact
     /// one (`lengths="exact"`) by implicit differentiation of the energy minimum
-    /// (`LoadedProblem::position_hessian`). `lengths="paper"` with `workspace="exact"` (the
-    /// disc's minimum at Eq. 18's lengths) is not built. The pose is left in `pose`.
+    /// (`LoadedProblem::position_hessian`). `lengths="paper"` with `collisions="exact"` (the
+    /// disc's minimum at Eq. 18's lengths) is not built ([`Model::supports`]). The pose is
+    /// left in `pose`.
     pub fn position_hessian(
         &self,
         stiffness: &[f64],
         tendon_length: f64,
-        options: ForwardOptions,
+        options: Model,
         pose: &mut ArmPose,
         scratch: &mut HessianScratch,
         out: HessianOut<'_>,
     ) -> Result<()> {
+        options.supports(Quantity::Hessian, self.is_linear(), false)?;
         if options.lengths() == LengthModel::Exact {
             let equilibrium =
                 self.forward_loaded(stiffness, tendon_length, options, Loads::none(), pose)?;
@@ -117,24 +120,14 @@ impl ArmGeometry {
                 stiffness,
                 tendon_length,
                 Loads::none(),
-                options.workspace(),
+                options.collisions(),
             )
             .position_hessian(&equilibrium, out);
-        }
-        self.require_linear_law("hessian")?;
-        if options.workspace() == Workspace::Exact {
-            return Err(Error::InvalidOption {
-                argument: "workspace",
-                message: "the Hessian with the paper's lengths is built for its projection \
-                          onto the plate limit or no limit: workspace='project' or 'none' \
-                          (or lengths='exact', workspace='exact', the exact model)"
-                    .into(),
-            });
         }
         self.forward(stiffness, tendon_length, options, pose)?;
         self.position_by_coordinates(pose, scratch)?;
         let bending: Vec<LocalBending> = (0..self.n_segments())
-            .map(|i| self.local_bending(pose, i, options.workspace()))
+            .map(|i| self.local_bending(pose, i, options.collisions()))
             .collect();
         self.coordinate_derivatives(pose, &bending, scratch)?;
         self.write_hessian(&bending, scratch, out)
@@ -191,7 +184,7 @@ impl ArmGeometry {
 
     /// Segment `i`'s bending as a function of its own ring and length, with its first and
     /// second derivatives (free, or projected onto the limit where the pose is held there).
-    fn local_bending(&self, pose: &ArmPose, i: usize, workspace: Workspace) -> LocalBending {
+    fn local_bending(&self, pose: &ArmPose, i: usize, workspace: Collisions) -> LocalBending {
         let m = self.n_springs();
         let geometry = &self.segments()[i];
         let segment = &pose.segments[i];
@@ -224,7 +217,7 @@ impl ArmGeometry {
             d2u[m][v] = d2u[v][m];
         }
         du[m] = g / two_r;
-        let (first, second) = if segment.at_limit && workspace == Workspace::Project {
+        let (first, second) = if segment.at_limit && workspace == Collisions::Project {
             project(
                 -beta * g,
                 segment.s.norm(),
@@ -559,7 +552,7 @@ mod tests {
     use crate::test_support::{assert_free_and_limited, Rng};
 
     /// `dP/dtheta` (`3 x (N + 1)`, the tendon last) from the analytic Jacobian.
-    fn jacobian(arm: &ArmGeometry, k: &[f64], l: f64, options: ForwardOptions) -> DMatrix<f64> {
+    fn jacobian(arm: &ArmGeometry, k: &[f64], l: f64, options: Model) -> DMatrix<f64> {
         arm.position_jacobian(
             k,
             l,
@@ -603,12 +596,12 @@ mod tests {
     #[test]
     fn position_hessian_matches_central_differences_of_the_jacobian() {
         for (lengths, workspace) in [
-            (LengthModel::Paper, Workspace::Project),
-            (LengthModel::Paper, Workspace::None),
-            (LengthModel::Exact, Workspace::Exact),
-            (LengthModel::Exact, Workspace::None),
+            (LengthModel::Paper, Collisions::Project),
+            (LengthModel::Paper, Collisions::None),
+            (LengthModel::Exact, Collisions::Exact),
+            (LengthModel::Exact, Collisions::None),
         ] {
-            let options = ForwardOptions::new(lengths, workspace).unwrap();
+            let options = Model::new(lengths, workspace).unwrap();
             let mut rng = Rng(31);
             let (mut free, mut limited) = (0, 0);
             for trial in 0..120 {
@@ -726,7 +719,7 @@ mod tests {
         let result = arm.position_hessian(
             &k,
             35.0,
-            ForwardOptions::default(),
+            Model::paper(),
             &mut arm.new_pose(),
             &mut arm.new_hessian_scratch().unwrap(),
             HessianOut {

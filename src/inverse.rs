@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
-use crate::arm::ForwardOptions;
+use crate::model::Model;
 use crate::convex::{BoxQp, QpOutcome, RepeatedBoxQp};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
@@ -133,7 +133,7 @@ pub struct ArmSolve<'a> {
     /// Fixed or chosen tendon.
     pub tendon: TendonChoice,
     /// The model the target is reached in.
-    pub options: ForwardOptions,
+    pub options: Model,
     /// The accepted end-effector error, mm.
     pub tol: f64,
     /// Gauss-Newton iterations at most.
@@ -273,7 +273,7 @@ pub fn solve_arm_stiffness(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::arm::ForwardOptions;
+    use crate::model::Model;
     use crate::geometry::ArmGeometry;
 
     #[test]
@@ -296,7 +296,7 @@ mod tests {
             panic!("reachable")
         };
         let mut pose = arm.new_pose();
-        arm.forward(&k, length, ForwardOptions::default(), &mut pose)
+        arm.forward(&k, length, Model::paper(), &mut pose)
             .unwrap();
         assert!(
             (pose.segments[0].xi() - target).norm() < 1e-7,
@@ -365,7 +365,7 @@ mod tests {
         let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
         let truth: Vec<f64> = (0..18).map(|i| 0.5 + 0.1 * ((i * 7) % 11) as f64).collect();
         let mut pose = arm.new_pose();
-        arm.forward(&truth, 60.0, ForwardOptions::default(), &mut pose)
+        arm.forward(&truth, 60.0, Model::paper(), &mut pose)
             .unwrap();
         let target = pose.tip().origin;
         let solution = solve_arm_stiffness(
@@ -382,7 +382,7 @@ mod tests {
                     high: 93.0,
                     start: 70.0,
                 },
-                options: ForwardOptions::default(),
+                options: Model::paper(),
                 tol: 1e-9,
                 max_iterations: 100,
             },

@@ -5,7 +5,9 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::arm::{quaternion_parts, ArmPose, ForwardOptions};
+use crate::arm::{quaternion_parts, ArmPose};
+
+use crate::model::{Model, Quantity as ModelQuantity};
 use crate::batch::{run_rows, ChunkInputs, ChunkOutputs, InputRow, Kernel, Output, OutputRow};
 use crate::closed_form_lanes::{forward_lanes, ClosedForm, LanePoses};
 use crate::error::{Error, Result};
@@ -115,7 +117,7 @@ impl ForArm for (ArmPose, JacobianScratch) {
 /// One configuration of a call: the arm, the model options, and its inputs.
 pub(crate) struct At<'a> {
     pub arm: &'a ArmGeometry,
-    pub options: ForwardOptions,
+    pub options: Model,
     /// `n_segments * n_springs` values, N/mm.
     pub stiffness: &'a [f64],
     /// mm.
@@ -190,7 +192,7 @@ const GRAVITY: usize = 3;
 /// `(tip_force, gravity)` (N and m/s^2, `(3,)` each, base frame).
 pub(crate) struct ArmKernel<'a, Q> {
     pub arm: &'a ArmGeometry,
-    pub options: ForwardOptions,
+    pub options: Model,
     pub quantity: Q,
     pub loaded: bool,
 }
@@ -199,7 +201,7 @@ impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
     type Scratch = Q::Scratch;
 
     fn scratch(&self) -> Result<Q::Scratch> {
-        if self.loaded || self.options.lengths() == crate::lengths::LengthModel::Exact {
+        if self.loaded || self.options.lengths() == crate::model::LengthModel::Exact {
             reserve_dense_working_memory(self.arm)?;
         }
         Q::Scratch::for_arm(self.arm)
@@ -587,7 +589,7 @@ impl Quantity for TipStiffnessJacobian {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let equilibrium = at.equilibrium(pose)?;
-        let workspace = at.options.workspace();
+        let workspace = at.options.collisions();
         let problem = LoadedProblem::new(
             at.arm,
             at.stiffness,
@@ -654,7 +656,7 @@ impl Quantity for Equilibrium {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
-        arm.require_linear_law("equilibrium_matrices")?;
+        at.options.supports(ModelQuantity::EquilibriumMatrices, arm.is_linear(), false)?;
         arm.segment_lengths(at.stiffness, at.tendon_length, at.options, pose)?;
         let [a_out, b_out] = out.get_disjoint([Self::A, Self::B]);
         for i in 0..arm.n_segments() {
@@ -678,7 +680,7 @@ impl Quantity for ControlMatrix {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
-        arm.require_linear_law("control_matrix")?;
+        at.options.supports(ModelQuantity::ControlMatrix, arm.is_linear(), false)?;
         at.forward(pose)?;
         let block = 2 * arm.n_springs();
         for (i, slot) in out.get(Self::M).chunks_exact_mut(block).enumerate() {
@@ -794,7 +796,7 @@ impl Quantity for Stability {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
-        arm.require_linear_law("stability")?;
+        at.options.supports(ModelQuantity::Stability, arm.is_linear(), false)?;
         at.forward(pose)?;
         let m = arm.n_springs();
         let [torque, shear_force, torsional, shear, twist_shear, torsion_required, shear_required] =
@@ -846,7 +848,7 @@ impl Quantity for TipSensitivity {
         out: &mut Row<'_, '_>,
     ) -> Result<()> {
         let arm = at.arm;
-        arm.require_linear_law("tip_sensitivity")?;
+        at.options.supports(ModelQuantity::TipSensitivity, arm.is_linear(), false)?;
         at.forward(pose)?;
         let m = arm.n_springs();
         for (i, slot) in out
@@ -865,7 +867,7 @@ impl Quantity for TipSensitivity {
                 &arm.segments()[i],
                 arm.directions(i),
                 segment,
-                at.options.workspace(),
+                at.options.collisions(),
                 by_stiffness,
             );
             // xi = d s at fixed d.
@@ -966,7 +968,7 @@ impl Quantity for LoadedJacobian {
             at.stiffness,
             at.tendon_length,
             loads,
-            at.options.workspace(),
+            at.options.collisions(),
         );
         let derivatives = problem.derivatives(&equilibrium)?;
         out.get(Self::POSITION_BY_STIFFNESS)
@@ -1072,17 +1074,17 @@ pub(crate) fn reach<'a>(
 mod tests {
     use super::*;
     use crate::batch::{run_batch, Input};
-    use crate::lengths::LengthModel;
-    use crate::segment::Workspace;
+    use crate::model::LengthModel;
+    use crate::model::Collisions;
     use crate::test_support::hardware_arm;
 
-    fn exact_modes() -> ForwardOptions {
-        ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap()
+    fn exact_modes() -> Model {
+        Model::new(LengthModel::Exact, Collisions::Exact).unwrap()
     }
 
     fn kernel<Q: Quantity>(
         arm: &ArmGeometry,
-        options: ForwardOptions,
+        options: Model,
         quantity: Q,
     ) -> ArmKernel<'_, Q> {
         ArmKernel {
@@ -1182,7 +1184,7 @@ mod tests {
             let n = 203;
             let (k, t) = mixed_inputs(arm, n, 7 + a as u64);
             let inputs = [Input::full(&k, arm.n_stiffness()), Input::full(&t, 1)];
-            for options in [ForwardOptions::default(), exact_modes()] {
+            for options in [Model::paper(), exact_modes()] {
                 let forward = kernel(arm, options, Forward);
                 let lanes = run_batch(&forward, n, &inputs).unwrap();
                 let general = run_batch(&OneByOne(&forward), n, &inputs).unwrap();
@@ -1244,10 +1246,10 @@ mod tests {
         );
         assert_eq!(invalid.to_array(), [false, true, true, false]);
         // Arms beyond the lanes' room take the general path whole.
-        let (paper, exact) = (ForwardOptions::default(), exact_modes());
+        let (paper, exact) = (Model::paper(), exact_modes());
         assert_eq!(ClosedForm::of(&arm, paper), Some(ClosedForm::Paper));
         assert_eq!(ClosedForm::of(&arm, exact), Some(ClosedForm::ExactFree));
-        let none = ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap();
+        let none = Model::new(LengthModel::Paper, Collisions::None).unwrap();
         assert_eq!(ClosedForm::of(&arm, none), None);
         assert_eq!(ClosedForm::of(&hardware_arm(9), paper), None);
         let many_springs = ArmGeometry::new(20, &[31.0], &[25.0], &[63.0]).unwrap();
@@ -1300,7 +1302,7 @@ mod tests {
         k[9 * arm.n_stiffness() + 2] = -1.0;
         k[10 * arm.n_stiffness()] = f64::NAN;
         let inputs = [Input::full(&k, arm.n_stiffness()), Input::full(&t, 1)];
-        let forward = kernel(&arm, ForwardOptions::default(), Forward);
+        let forward = kernel(&arm, Model::paper(), Forward);
         let lanes = run_batch(&forward, 12, &inputs).unwrap_err();
         let general = run_batch(&OneByOne(&forward), 12, &inputs).unwrap_err();
         assert_eq!(lanes.to_string(), general.to_string());
@@ -1315,7 +1317,7 @@ mod tests {
         ];
         let tendon = [11.0, 31.0];
         let out = run_batch(
-            &kernel(&arm, ForwardOptions::default(), Forward),
+            &kernel(&arm, Model::paper(), Forward),
             2,
             &[Input::full(&k, 6), Input::full(&tendon, 1)],
         )
@@ -1333,7 +1335,7 @@ mod tests {
     fn frames_end_at_the_position_and_matrices_satisfy_eq14() {
         let arm = ArmGeometry::new(4, &[20.0, 25.0], &[5.0, 6.0], &[9.0, 9.0]).unwrap();
         let k = [1.0, 2.0, 3.0, 4.0, 4.0, 1.0, 1.0, 2.0];
-        let options = ForwardOptions::new(LengthModel::Paper, Workspace::None).unwrap();
+        let options = Model::new(LengthModel::Paper, Collisions::None).unwrap();
         let inputs = [Input::full(&k, 8), Input::full(&[40.0], 1)];
         let frames = run_batch(&kernel(&arm, options, Frames), 1, &inputs).unwrap();
         let forward = run_batch(&kernel(&arm, options, Forward), 1, &inputs).unwrap();

@@ -2,29 +2,6 @@
 
 use crate::error::{Error, Result};
 
-/// How the tendon's shortening is shared among the segments.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LengthModel {
-    /// Eq. 17-18: each segment is an axial spring of stiffness `K_eq = sum_v k_v`.
-    Paper,
-    /// The true minimum of the arm's energy under the tendon (see `exact`).
-    Exact,
-}
-
-impl std::str::FromStr for LengthModel {
-    type Err = Error;
-    fn from_str(text: &str) -> Result<Self> {
-        match text {
-            "paper" => Ok(LengthModel::Paper),
-            "exact" => Ok(LengthModel::Exact),
-            other => Err(Error::InvalidOption {
-                argument: "lengths",
-                message: format!("got '{other}', allowed: 'paper', 'exact'"),
-            }),
-        }
-    }
-}
-
 /// Springs in series (Eq. 18) under a tendon of length `l_t` (mm): writes each segment's length
 /// `d_i = l0_i - F / K_i` into `lengths` and returns the tendon force
 /// `F = (sum l0_i - l_t) / sum 1/K_i` (N). A tendon at least as long as the relaxed arm is slack:

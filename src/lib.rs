@@ -36,6 +36,7 @@ pub mod law;
 pub mod law_segment;
 pub mod lengths;
 pub mod loaded;
+pub mod model;
 // One step's rate QP, used by `control`.
 pub(crate) mod rates;
 pub mod ring;
@@ -51,10 +52,10 @@ pub mod validate;
 #[cfg(feature = "python")]
 mod python;
 
-pub use arm::{ArmPose, ForwardOptions, Frame};
+pub use arm::{ArmPose, Frame};
+pub use model::{Collisions, LengthModel, Model};
 pub use batch::{set_threads, threads};
 pub use error::{Error, Result};
 pub use geometry::{ArmGeometry, SegmentGeometry};
-pub use lengths::LengthModel;
 pub use ring::RingSums;
-pub use segment::{SegmentPose, Workspace};
+pub use segment::SegmentPose;

@@ -9,35 +9,9 @@ use nalgebra::{Matrix2, Matrix3, Quaternion, Vector2, Vector3};
 
 use crate::disc::disc_minimum;
 use crate::error::{Error, Result};
+use crate::model::Collisions;
 use crate::geometry::SegmentGeometry;
 use crate::ring::RingSums;
-
-/// How the plate-collision limit of Eq. 3 is treated.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Workspace {
-    /// The paper's rule (Sec. III-A): a closed-form tip beyond the limit is moved radially onto
-    /// it, keeping its azimuth and the segment length.
-    Project,
-    /// The true energy minimum on the collision disc (see `exact::disc_minimum`).
-    Exact,
-    /// Ignore the plates; the closed form must still describe a pose (`|xi| < d`).
-    None,
-}
-
-impl std::str::FromStr for Workspace {
-    type Err = Error;
-    fn from_str(text: &str) -> Result<Self> {
-        match text {
-            "project" => Ok(Workspace::Project),
-            "exact" => Ok(Workspace::Exact),
-            "none" => Ok(Workspace::None),
-            other => Err(Error::InvalidOption {
-                argument: "workspace",
-                message: format!("got '{other}', allowed: 'project', 'exact', 'none'"),
-            }),
-        }
-    }
-}
 
 /// The scalar `c = d (l0 - d) / (2R)` of Eq. 16 (mm^2 / mm = mm).
 #[inline]
@@ -166,14 +140,14 @@ pub fn solve(
     sums: &RingSums,
     geometry: &SegmentGeometry,
     length: f64,
-    workspace: Workspace,
+    workspace: Collisions,
     segment: usize,
 ) -> Result<SegmentPose> {
     let s = sums.free_bending(geometry, length);
     // hypot, not norm(): |s| squared overflows for tiny spring radii long before |s| does.
     let sine = crate::geometry::length_2d(s.x, s.y);
     match workspace {
-        Workspace::Project => {
+        Collisions::Project => {
             let limit = geometry.max_inclination_sine(length);
             if sine > limit {
                 Ok(SegmentPose {
@@ -189,7 +163,7 @@ pub fn solve(
                 })
             }
         }
-        Workspace::None => {
+        Collisions::None => {
             if sine < 1.0 {
                 Ok(SegmentPose {
                     length,
@@ -203,7 +177,7 @@ pub fn solve(
                 })
             }
         }
-        Workspace::Exact => {
+        Collisions::Exact => {
             let (s, multiplier) = disc_minimum(
                 sums,
                 geometry,
@@ -253,7 +227,7 @@ mod tests {
         let geometry = arm.segments()[0];
         let sums = RingSums::new(&k, arm.directions(0));
         let d = 20.0;
-        let pose = solve(&sums, &geometry, d, Workspace::None, 0).unwrap();
+        let pose = solve(&sums, &geometry, d, Collisions::None, 0).unwrap();
         let xi = pose.xi();
         let h = 1e-5;
         for axis in 0..2 {
@@ -273,7 +247,7 @@ mod tests {
     fn bends_towards_the_soft_springs() {
         let (arm, k) = fig3();
         let sums = RingSums::new(&k, arm.directions(0));
-        let pose = solve(&sums, &arm.segments()[0], 25.0, Workspace::None, 0).unwrap();
+        let pose = solve(&sums, &arm.segments()[0], 25.0, Collisions::None, 0).unwrap();
         // Spring 1 on +x (the conventions page): the softest springs (v = 3..6) sit at 120-300 degrees and
         // the paper says the ring bends towards -x; the azimuth is ~190 degrees.
         let azimuth = pose
@@ -349,8 +323,8 @@ mod tests {
         let (arm, k) = fig3();
         let geometry = arm.segments()[0];
         let sums = RingSums::new(&k, arm.directions(0));
-        let free = solve(&sums, &geometry, 11.0, Workspace::None, 0).unwrap();
-        let projected = solve(&sums, &geometry, 11.0, Workspace::Project, 0).unwrap();
+        let free = solve(&sums, &geometry, 11.0, Collisions::None, 0).unwrap();
+        let projected = solve(&sums, &geometry, 11.0, Collisions::Project, 0).unwrap();
         assert!(projected.at_limit);
         assert!((projected.s.norm() - 11.0 / 126.0).abs() < 1e-15);
         assert!((free.s.normalize() - projected.s.normalize()).norm() < 1e-14);
@@ -363,7 +337,7 @@ mod tests {
     fn no_pose_without_plates_is_an_error() {
         let arm = ArmGeometry::new(3, &[10.0], &[1.0], &[1.0]).unwrap();
         let sums = RingSums::new(&[1.0, 1.0, 1e-3], arm.directions(0));
-        let err = solve(&sums, &arm.segments()[0], 5.0, Workspace::None, 0).unwrap_err();
+        let err = solve(&sums, &arm.segments()[0], 5.0, Collisions::None, 0).unwrap_err();
         assert!(matches!(err, Error::NoPose { segment: 1, .. }));
     }
 }

@@ -16,11 +16,12 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use crate::arm::{ArmPose, ForwardOptions};
+use crate::arm::ArmPose;
+
+use crate::model::{Model, Quantity};
 use crate::control::DEFAULT_DAMPING;
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
-use crate::lengths::LengthModel;
 use crate::loaded::{LoadedProblem, Loads, TendonHold};
 use crate::validate::check_finite_positive;
 
@@ -64,7 +65,7 @@ pub struct StiffnessResiduals {
 impl StiffnessTask {
     /// Check the goal against the controller's model (`model`): the tip stiffness is the
     /// exact model's, so the position task must use it too.
-    pub fn validate(&self, model: ForwardOptions, n_segments: usize) -> Result<()> {
+    pub fn validate(&self, model: Model, n_segments: usize) -> Result<()> {
         if n_segments == 1 {
             return Err(Error::InvalidOption {
                 argument: "stiffness_target",
@@ -131,15 +132,9 @@ impl StiffnessTask {
                 "finite and >= 0 (1/s)",
             ));
         }
-        if model.lengths() != LengthModel::Exact {
-            return Err(Error::InvalidOption {
-                argument: "lengths",
-                message: "a stiffness target needs lengths='exact': the tip stiffness is the \
-                          exact model's (Eq. 18's springs in series are no minimum of an \
-                          energy), and the position task must be of the same equilibrium"
-                    .into(),
-            });
-        }
+        // The tip stiffness is the exact model's, and the position task must be of the same
+        // equilibrium.
+        model.supports(Quantity::TipStiffness, true, false)?;
         Ok(())
     }
 
@@ -150,13 +145,13 @@ impl StiffnessTask {
         arm: &ArmGeometry,
         stiffness: &[f64],
         tendon: f64,
-        model: ForwardOptions,
+        model: Model,
         pose: &mut ArmPose,
     ) -> Result<StiffnessResiduals> {
         let equilibrium = arm.forward_loaded(stiffness, tendon, model, Loads::none(), pose)?;
         let n = arm.n_stiffness();
         let mut derivative = vec![0.0; 9 * n];
-        let tip = LoadedProblem::new(arm, stiffness, tendon, Loads::none(), model.workspace())
+        let tip = LoadedProblem::new(arm, stiffness, tendon, Loads::none(), model.collisions())
             .tip_stiffness_jacobian(&equilibrium, self.hold, &mut derivative, None)?;
         let count = self.directions.len();
         let mut residuals = DVector::zeros(count);
@@ -204,7 +199,7 @@ impl StiffnessTask {
     pub fn drift(
         &self,
         arm: &ArmGeometry,
-        model: ForwardOptions,
+        model: Model,
         pose: &mut ArmPose,
         step: &DriftStep<'_>,
     ) -> Result<(DVector<f64>, f64)> {
@@ -262,7 +257,6 @@ impl StiffnessTask {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::segment::Workspace;
     use crate::test_support::{hardware_arm, Rng};
 
     /// The drift leaves the tip still to first order (`J kdot = 0`) and, to first order,
@@ -271,7 +265,7 @@ mod tests {
     #[test]
     fn the_drift_is_silent_to_the_tip_and_closes_the_residual() {
         let arm = hardware_arm(3);
-        let model = ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap();
+        let model = Model::exact();
         let mut rng = Rng(61);
         for trial in 0..10 {
             let stiffness: Vec<f64> = (0..18).map(|_| rng.uniform(0.5, 1.5)).collect();
@@ -323,7 +317,7 @@ mod tests {
 
     #[test]
     fn goals_are_checked() {
-        let model = ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap();
+        let model = Model::exact();
         let good = StiffnessTask {
             directions: vec![Vector3::x()],
             values: vec![1.0],
@@ -333,7 +327,7 @@ mod tests {
             shaping_tolerance: 0.01,
         };
         assert!(good.validate(model, 2).is_ok());
-        let argument = |task: StiffnessTask, model: ForwardOptions, n: usize| match task
+        let argument = |task: StiffnessTask, model: Model, n: usize| match task
             .validate(model, n)
             .unwrap_err()
         {
@@ -343,10 +337,8 @@ mod tests {
             other => panic!("{other:?}"),
         };
         assert_eq!(argument(good.clone(), model, 1), "stiffness_target");
-        assert_eq!(
-            argument(good.clone(), ForwardOptions::default(), 2),
-            "lengths"
-        );
+        // The paper's lengths have no tip stiffness: the model is what to change.
+        assert_eq!(argument(good.clone(), Model::paper(), 2), "model");
         let mut bad = good.clone();
         bad.values = vec![0.0];
         assert_eq!(argument(bad, model, 2), "stiffness_target");

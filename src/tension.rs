@@ -22,7 +22,8 @@ use nalgebra::Vector2;
 
 use crate::geometry::SegmentGeometry;
 use crate::ring::RingSums;
-use crate::segment::{SegmentPose, Workspace};
+use crate::segment::SegmentPose;
+use crate::model::Collisions;
 
 /// `dsigma/dd` of the collision disc's radius `sigma = min(d / (2 R_o), 1)`.
 pub fn radius_slope(geometry: &SegmentGeometry, length: f64) -> f64 {
@@ -84,7 +85,7 @@ pub struct SegmentState<'a> {
     /// Its equilibrium.
     pub pose: &'a SegmentPose,
     /// The collision model that produced the pose.
-    pub workspace: Workspace,
+    pub workspace: Collisions,
 }
 
 /// One segment's axial behaviour for the Jacobian: `f` (N), `kappa = -df/dd` (N/mm), and
@@ -111,10 +112,10 @@ pub fn axial_response(
     let h = sums.a * (two_r * two_r);
     let h_s_d = h * s_d;
     let sigma = pose.s.norm();
-    let limited = pose.at_limit && sigma > 0.0 && workspace != Workspace::None;
+    let limited = pose.at_limit && sigma > 0.0 && workspace != Collisions::None;
     let slope = radius_slope(geometry, pose.length);
     // The disc multiplier from E_s = -mu s (0 off the exact disc's boundary).
-    let mu = if limited && workspace == Workspace::Exact {
+    let mu = if limited && workspace == Collisions::Exact {
         (-gradient.dot(&pose.s) / (sigma * sigma)).max(0.0)
     } else {
         0.0
@@ -137,8 +138,8 @@ pub fn axial_response(
     {
         let r = u + two_r * (ex * pose.s.x + ey * pose.s.y);
         let mixed = match (limited, workspace) {
-            (true, Workspace::Project) => slope / sigma * gradient.dot(s_k),
-            (true, Workspace::Exact) => mu * s_k.dot(&s_d),
+            (true, Collisions::Project) => slope / sigma * gradient.dot(s_k),
+            (true, Collisions::Exact) => mu * s_k.dot(&s_d),
             _ => 0.0,
         };
         *slot = r + two_r * sums.b.dot(s_k)

@@ -4,18 +4,19 @@
 use nalgebra::Vector2;
 
 use crate::geometry::{ArmGeometry, SegmentGeometry};
-use crate::segment::{SegmentPose, Workspace};
+use crate::segment::SegmentPose;
+use crate::model::Collisions;
 
 /// A random-arm derivative test covered both cases: at least 5 free poses and, where the mode
 /// has a plate limit, at least 5 on it. `mode` names the mode in the message.
 pub(crate) fn assert_free_and_limited(
     mode: &str,
-    workspace: Workspace,
+    workspace: Collisions,
     free: usize,
     limited: usize,
 ) {
     assert!(free >= 5, "{mode}: free {free}");
-    if workspace != Workspace::None {
+    if workspace != Collisions::None {
         assert!(limited >= 5, "{mode}: at the limit {limited}");
     }
 }

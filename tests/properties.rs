@@ -6,12 +6,11 @@ use nalgebra::Vector2;
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 
-use stiffarm::arm::ForwardOptions;
+use stiffarm::model::{Collisions, LengthModel, Model};
 use stiffarm::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
 use stiffarm::geometry::ArmGeometry;
 use stiffarm::gradients::JacobianOut;
-use stiffarm::lengths::LengthModel;
-use stiffarm::segment::{SegmentPose, Workspace};
+use stiffarm::segment::SegmentPose;
 
 fn cases() -> u32 {
     std::env::var("PROPTEST_CASES")
@@ -52,9 +51,9 @@ fn arm_strategy() -> impl Strategy<Value = (ArmGeometry, Vec<f64>, f64)> {
                     // z = d sqrt(1 - |s|^2) amplifies rounding without bound, and invariants
                     // hold only to that amplified precision. (Found by these properties.)
                     for options in [
-                        ForwardOptions::default(),
-                        ForwardOptions::new(LengthModel::Paper, Workspace::Exact).unwrap(),
-                        ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap(),
+                        Model::paper(),
+                        Model::new(LengthModel::Paper, Collisions::Exact).unwrap(),
+                        Model::new(LengthModel::Exact, Collisions::Exact).unwrap(),
                     ] {
                         let mut pose = arm.new_pose();
                         arm.forward(&k, tendon, options, &mut pose).ok()?;
@@ -68,11 +67,11 @@ fn arm_strategy() -> impl Strategy<Value = (ArmGeometry, Vec<f64>, f64)> {
     })
 }
 
-fn modes() -> impl Strategy<Value = ForwardOptions> {
+fn modes() -> impl Strategy<Value = Model> {
     prop::sample::select(vec![
-        ForwardOptions::new(LengthModel::Paper, Workspace::Project).unwrap(),
-        ForwardOptions::new(LengthModel::Paper, Workspace::Exact).unwrap(),
-        ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap(),
+        Model::new(LengthModel::Paper, Collisions::Project).unwrap(),
+        Model::new(LengthModel::Paper, Collisions::Exact).unwrap(),
+        Model::new(LengthModel::Exact, Collisions::Exact).unwrap(),
     ])
 }
 
@@ -154,7 +153,7 @@ proptest! {
         (arm, k, tendon) in arm_strategy(), dx in -1.0f64..1.0, dy in -1.0f64..1.0,
     ) {
         // workspace='exact': no feasible perturbation of a segment's bending lowers Eq. 13.
-        let options = ForwardOptions::new(LengthModel::Paper, Workspace::Exact).unwrap();
+        let options = Model::new(LengthModel::Paper, Collisions::Exact).unwrap();
         let mut pose = arm.new_pose();
         arm.forward(&k, tendon, options, &mut pose).unwrap();
         let m = arm.n_springs();
@@ -174,7 +173,7 @@ proptest! {
 
     #[test]
     fn the_jacobian_matches_central_differences((arm, k, tendon) in arm_strategy()) {
-        let options = ForwardOptions::default();
+        let options = Model::paper();
         let n = arm.n_stiffness();
         let (mut pk, mut pl, mut qk, mut ql) = (vec![0.0; 3 * n], [0.0; 3], vec![0.0; 4 * n], [0.0; 4]);
         let mut pose = arm.new_pose();

@@ -19,7 +19,7 @@ from . import io, paper
 from ._arm import Arm, Hessian, Jacobian, Pose
 from ._calibrate import Calibration, Prediction, calibrate, expected_uncertainty
 from ._control import ControlAction, ControlResult, StiffnessController, simulate
-from ._core import get_threads, set_threads
+from ._core import Model, get_threads, set_threads
 from ._core import thread_setting_problem as _thread_setting_problem
 from ._errors import (
     InvalidOptionError,
@@ -58,6 +58,7 @@ __all__ = [
     "InvalidOptionError",
     "Jacobian",
     "Measurements",
+    "Model",
     "NoPoseError",
     "NotDifferentiableError",
     "Pose",

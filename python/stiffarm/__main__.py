@@ -11,6 +11,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ._arm import Arm
+from ._core import Model
 
 FIG3_STIFFNESS = (1.93, 0.83, 0.62, 0.50, 0.60, 0.60)  # N/mm, springs v = 1..6 (Fig. 3)
 
@@ -19,7 +20,8 @@ def demo(steps: int = 11) -> str:
     """The paper's Fig. 3 segment contracted from 31 to 11 mm: a table of its tip pose."""
     arm = Arm(n_segments=1, n_springs=6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
     tendon = np.linspace(31.0, 11.0, steps)
-    pose = arm.forward(np.array(FIG3_STIFFNESS), tendon)  # one call, the whole sweep
+    # One call, the whole sweep, in the paper's model (its Fig. 3).
+    pose = arm.forward(np.array(FIG3_STIFFNESS), tendon, model=Model.paper())
     inclination = np.degrees(np.arccos(pose.position[:, 2] / pose.segment_lengths[:, 0]))
     lines = [
         "stiffarm demo: the paper's Fig. 3 segment (R = 25 mm, R_o = 63 mm, l0 = 31 mm)",

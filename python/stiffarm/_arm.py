@@ -10,13 +10,16 @@ from numpy.typing import ArrayLike
 
 from . import _core, _display
 from ._arrays import as_count, as_float_array, as_option
+from ._core import Model
 from ._errors import invalid
 
 if TYPE_CHECKING:
     from ._law import SpringLaw
 
-Lengths = Literal["paper", "exact"]
-Workspace = Literal["project", "exact", "none"]
+#: The library's one default model, the exact one: every quantity, spring law and load is
+#: built in it, so a first call on an arm with nonlinear springs or under a load works; the
+#: paper's closed form (``Model.paper()``) is a choice, made where it is wanted.
+DEFAULT_MODEL = _core.Model.exact()
 
 
 class Pose(NamedTuple):
@@ -287,11 +290,11 @@ class Arm:
             thickness of the plates it passes.
         spring_law: the springs' force law (:class:`SpringLaw`), one for every segment or a
             sequence of one per segment; ``None`` (default) is the paper's linear springs. A
-            nonlinear law needs ``lengths="exact"`` and ``workspace="exact"`` or ``"none"``
-            in :meth:`forward`, :meth:`frames`, :meth:`jacobian`, :meth:`tip_stiffness` and
-            :meth:`tip_compliance`; the other quantities (control matrices, stability,
-            controller, inverse problems) are built for linear springs only so far and refuse
-            it.
+            nonlinear law needs exact lengths (the default model) in :meth:`forward`,
+            :meth:`frames`, :meth:`jacobian`, :meth:`hessian`, :meth:`tip_stiffness`,
+            :meth:`tip_compliance` and :meth:`tip_stiffness_jacobian`; the other quantities
+            (control matrices, stability, controller, inverse problems) are built for linear
+            springs only so far and refuse it.
         plate_mass: the mass of each segment's top plate, kg, ``>= 0``; scalar or per segment
             (default 0). It loads the arm only where :meth:`forward` is given ``gravity``,
             acting at the plate's centre (half its thickness below its outer face).
@@ -516,8 +519,8 @@ class Arm:
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
         tip_force: Optional[ArrayLike] = None,
         gravity: Optional[ArrayLike] = None,
         outputs: Optional[Sequence[str]] = None,
@@ -531,19 +534,12 @@ class Arm:
                 second-to-last axis has length 1 is read as ``(..., 1, n_springs)``.
             tendon_length: ``(...)`` tendon length ``l_t``, mm, ``> 0``. At or above the relaxed
                 length ``sum(rest_length)`` the tendon is slack and the arm rests straight.
-            lengths: how the tendon's shortening is shared among segments. ``"paper"``:
-                springs in series with ``K_eq = sum_v k_v`` (Eq. 17-18). ``"exact"``: the true
-                minimum of the arm's energy under the tendon (a bent segment is axially softer:
-                ``K_eff = K_eq - b^T A^-1 b``; where a plate limit binds or a length would reach
-                zero, the whole-arm convex program). Needs ``workspace="exact"`` or ``"none"``.
-                Either way ``tendon_length`` is the sum of the segment lengths (spring gaps).
-            workspace: the plate-collision limit of Eq. 3. ``"project"`` (the paper's rule,
-                Sec. III-A): a closed-form tip beyond the limit is moved radially onto it.
-                ``"exact"``: the energy minimum on the collision disc. ``"none"``: ignore the
-                plates (``ValueError`` where the closed form has no pose, ``|xi| >= d``).
-                Eq. 3 bounds ``sin(inclination) <= d/(2 R_o)`` and is undefined for
-                ``d > 2 R_o``; there the library's bound is ``sin(inclination) <= 1`` (a long
-                segment with small plates may fold flat, and has no Jacobian there).
+            model: the physical model (a :class:`Model`, keyword-only). The default,
+                ``Model.exact()``, is the true minimum of the arm's energy under the tendon
+                with the plates as its bound; ``Model.paper()`` is the paper's closed form
+                (Eq. 14-18, the radial projection onto the plate limit of Sec. III-A). See
+                :class:`Model` for the options and what each quantity needs. Either way
+                ``tendon_length`` is the sum of the segment lengths (spring gaps).
             tip_force: ``(..., 3)`` a force on the end effector, N, in the base frame; ``None``
                 (default) is none.
             gravity: ``(..., 3)`` the gravitational acceleration, m/s^2, in the base frame
@@ -571,25 +567,25 @@ class Arm:
         neighbouring branch a little early). A heavily loaded arm can have several stable
         poses; this is the loaded path's, not necessarily the lowest. The
         tendon stays one-sided: a load may slacken it (``tendon_force`` 0, ``sum d < l_t``);
-        a segment it presses shut has ``d = 0``. Loads need ``lengths="exact"``.
+        a segment it presses shut has ``d = 0``. Loads need exact lengths (the default model).
 
         The leading axes of ``stiffness``, ``tendon_length`` and the loads broadcast together
         (NumPy rules) into the batch shape ``...`` of every field of the returned :class:`Pose`.
 
         Raises:
             ValueError: bad values (NaN/inf, non-positive stiffness or tendon length, a tendon
-                so short that Eq. 18 needs a non-positive segment length in ``lengths="paper"``;
-                the message names the shortest admissible tendon), wrong trailing shapes,
-                non-broadcasting batch shapes, or ``lengths="exact"`` with
-                ``workspace="project"``. The message names the argument, the first offending
-                batch index and the allowed range.
+                so short that Eq. 18 needs a non-positive segment length in the paper's
+                lengths; the message names the shortest admissible tendon), wrong trailing
+                shapes, or non-broadcasting batch shapes. The message names the argument, the
+                first offending batch index and the allowed range.
+            InvalidOptionError: ``model`` is not a :class:`Model`, or the quantity is not
+                built in it for this arm's springs and loads (a load in the paper's model).
         """
         fields = self._evaluate(
             "forward",
             stiffness,
             tendon_length,
-            lengths,
-            workspace,
+            model,
             _loads(tip_force, gravity),
             outputs=_outputs(outputs, Pose._fields),
             out=_out(out),
@@ -600,8 +596,8 @@ class Arm:
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
         tip_force: Optional[ArrayLike] = None,
         gravity: Optional[ArrayLike] = None,
     ) -> np.ndarray:
@@ -613,7 +609,7 @@ class Arm:
         Translations in mm.
         """
         return self._evaluate(
-            "frames", stiffness, tendon_length, lengths, workspace, _loads(tip_force, gravity)
+            "frames", stiffness, tendon_length, model, _loads(tip_force, gravity)
         )["frames"]
 
     def _evaluate(
@@ -621,35 +617,41 @@ class Arm:
         quantity: str,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: str,
-        workspace: str,
+        model: Model,
         loads: Optional[Tuple[np.ndarray, np.ndarray]] = None,
         hold: str = "length",
         outputs: Optional[list] = None,
         out: Optional[dict] = None,
     ) -> dict:
-        """The core's outputs of ``quantity`` by name (the core validates everything; the
-        options' types are checked here, so a non-string is named, not a bare TypeError)."""
-        for name, value in (("lengths", lengths), ("workspace", workspace), ("hold", hold)):
-            as_option(name, value)
+        """The core's outputs of ``quantity`` by name (the core validates everything, the
+        model and what is built in it included; ``hold``'s type is checked here, so a
+        non-string is named, not a bare TypeError)."""
+        as_option("hold", hold)
         return self._core.evaluate(
             quantity,
             as_float_array("stiffness", stiffness),
             as_float_array("tendon_length", tendon_length),
-            lengths,
-            workspace,
+            model,
             loads,
             hold,
             outputs,
             out,
         )
 
+    def _check_model(self, model: Model, quantity: str = "forward", loaded: bool = False) -> None:
+        """The core's own error where ``model`` is no :class:`Model` or has no ``quantity``
+        for this arm's springs (under loads if ``loaded``): an empty batch asks the core's
+        table and computes nothing."""
+        empty = np.ones((0, self._n_segments, self._n_springs))
+        loads = (np.zeros((0, 3)), np.zeros((0, 3))) if loaded else None
+        self._evaluate(quantity, empty, np.ones(0), model, loads)
+
     def tip_stiffness(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "exact",
-        workspace: Workspace = "exact",
+        *,
+        model: Model = DEFAULT_MODEL,
         tip_force: Optional[ArrayLike] = None,
         gravity: Optional[ArrayLike] = None,
         hold: Literal["length", "force"] = "length",
@@ -681,8 +683,7 @@ class Arm:
             "tip_stiffness",
             stiffness,
             tendon_length,
-            lengths,
-            workspace,
+            model,
             _loads(tip_force, gravity),
             hold,
         )["tip_stiffness"]
@@ -691,8 +692,8 @@ class Arm:
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "exact",
-        workspace: Workspace = "exact",
+        *,
+        model: Model = DEFAULT_MODEL,
         tip_force: Optional[ArrayLike] = None,
         gravity: Optional[ArrayLike] = None,
         hold: Literal["length", "force"] = "length",
@@ -704,8 +705,7 @@ class Arm:
             "tip_compliance",
             stiffness,
             tendon_length,
-            lengths,
-            workspace,
+            model,
             _loads(tip_force, gravity),
             hold,
         )["tip_compliance"]
@@ -714,8 +714,8 @@ class Arm:
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "exact",
-        workspace: Workspace = "exact",
+        *,
+        model: Model = DEFAULT_MODEL,
         hold: Literal["length", "force"] = "length",
     ) -> np.ndarray:
         """``dK_tip/dk``: how the tip stiffness (:meth:`tip_stiffness`) changes with every
@@ -744,7 +744,7 @@ class Arm:
                 direction, a neutral equilibrium).
         """
         return self._evaluate(
-            "tip_stiffness_jacobian", stiffness, tendon_length, lengths, workspace, None, hold,
+            "tip_stiffness_jacobian", stiffness, tendon_length, model, None, hold,
             outputs=["tip_stiffness_jacobian"],
         )["tip_stiffness_jacobian"]  # fmt: skip
 
@@ -752,8 +752,8 @@ class Arm:
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
     ) -> np.ndarray:
         """The paper's control matrix ``M`` (Eq. 19) of every segment at its equilibrium.
 
@@ -770,14 +770,14 @@ class Arm:
         Returns:
             ``(..., n_segments, 2, n_springs)``.
         """
-        return self._evaluate("control_matrix", stiffness, tendon_length, lengths, workspace)["M"]
+        return self._evaluate("control_matrix", stiffness, tendon_length, model)["M"]
 
     def control_matrix_derivative(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
     ) -> np.ndarray:
         """``dM/dK``: the total derivative of every segment's control matrix ``M`` (Eq. 19) at
         equilibrium with respect to its own ring's stiffnesses.
@@ -800,38 +800,34 @@ class Arm:
         Returns:
             ``(..., n_segments, 2, n_springs, n_springs)``.
         """
-        return self._evaluate(
-            "control_matrix_derivative", stiffness, tendon_length, lengths, workspace
-        )["dM_dK"]
+        return self._evaluate("control_matrix_derivative", stiffness, tendon_length, model)["dM_dK"]
 
     def tip_sensitivity(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
     ) -> np.ndarray:
         """``dxi/dK``: how each segment's tip ``xi = (x, y)`` (in its own frame) moves with its
         own ring's stiffnesses, at that segment's fixed length.
 
         Where the collision limit is inactive this is the paper's Eq. 26, ``-A^-1 M``; where
-        ``workspace="project"`` holds a tip on the limit it is the derivative of the projected
+        the paper's projection holds a tip on the limit it is the derivative of the projected
         tip, which slides along the boundary circle. Units: mm per N/mm. Arguments as in
         :meth:`forward`.
 
         Returns:
             ``(..., n_segments, 2, n_springs)``.
         """
-        return self._evaluate("tip_sensitivity", stiffness, tendon_length, lengths, workspace)[
-            "tip_sensitivity"
-        ]
+        return self._evaluate("tip_sensitivity", stiffness, tendon_length, model)["tip_sensitivity"]
 
     def stability(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
     ) -> Dict[str, np.ndarray]:
         """What the paper's no-torsion and no-shear constraints hide: each segment's energy
         (Eq. 7, true spring-vector norms) differentiated in the twist and shear that springs
@@ -854,14 +850,14 @@ class Arm:
             to be stable: ``max(0, -d2E/dphi2)`` and ``max(0, -lambda_min)`` of the shear
             block.
         """
-        return self._evaluate("stability", stiffness, tendon_length, lengths, workspace)
+        return self._evaluate("stability", stiffness, tendon_length, model)
 
     def jacobian(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
         tip_force: Optional[ArrayLike] = None,
         gravity: Optional[ArrayLike] = None,
         outputs: Optional[Sequence[str]] = None,
@@ -881,7 +877,7 @@ class Arm:
         Under loads (``tip_force``, ``gravity``) or a nonlinear :class:`SpringLaw` the same
         derivatives come from the implicit function theorem on the loaded equilibrium's
         stationarity (the active plate limits and a taut tendon kept), and
-        ``position_by_tip_force`` is the tip's compliance; both need ``lengths="exact"``.
+        ``position_by_tip_force`` is the tip's compliance; both need exact lengths.
         ``outputs`` selects fields as in :meth:`forward` (the tip-force fields exist only under
         loads or a law).
 
@@ -904,15 +900,12 @@ class Arm:
             >>> bool(np.abs(contracted).max() < 1e-9)  # a common factor moves nothing
             True
         """
-        loads = _loads(tip_force, gravity)
-        quantity = "jacobian" if loads is None and self._spring_law is None else "loaded_jacobian"
         fields = self._evaluate(
-            quantity,
+            "jacobian",
             stiffness,
             tendon_length,
-            lengths,
-            workspace,
-            loads,
+            model,
+            _loads(tip_force, gravity),
             outputs=_outputs(outputs, Jacobian._fields),
             out=_out(out),
         )
@@ -924,21 +917,21 @@ class Arm:
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
     ) -> Hessian:
         """The end-effector position's second derivatives in every spring stiffness and the
         tendon length, analytically (the Rust core), with its first derivatives.
 
-        In the paper's model (``lengths="paper"``, ``workspace="project"`` or ``"none"``),
+        In the paper's model (``lengths="paper"``, ``collisions="project"`` or ``"none"``),
         through every path: each segment's bending (Eq. 14) and its second derivatives in its
         ring and length, every length through the shared tendon (Eq. 18, differentiated
         twice), the projection onto the plate limit where it holds a segment, and the
         composition of the frames (Eq. 5, plates included). In the exact model
-        (``lengths="exact"``, any spring law), by implicit differentiation of the energy
+        (``Model.exact()``, any spring law), by implicit differentiation of the energy
         minimum twice: the stationarity with the active constraints kept, the energy's third
         derivatives in closed form (as :meth:`tip_stiffness_jacobian`). ``lengths="paper"``
-        with ``workspace="exact"`` raises :class:`InvalidOptionError`. A slack tendon gives
+        with ``collisions="exact"`` raises :class:`InvalidOptionError`. A slack tendon gives
         zeros. Arguments as in :meth:`forward`.
 
         Scaling every stiffness by one factor moves nothing, so the Hessian maps the
@@ -948,7 +941,7 @@ class Arm:
         Returns:
             a :class:`Hessian`.
         """
-        fields = self._evaluate("hessian", stiffness, tendon_length, lengths, workspace)
+        fields = self._evaluate("hessian", stiffness, tendon_length, model)
         shape = np.shape(fields["position"])[:-1] + (3, self._n_segments, self._n_springs)
         for name in ("position_by_stiffness", "position_by_stiffness_tendon_length"):
             fields[name] = fields[name].reshape(shape)
@@ -958,35 +951,33 @@ class Arm:
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
     ) -> Tuple[np.ndarray, np.ndarray]:
         """The paper's ``A`` and ``B`` (Eq. 15-16) of every segment at its length.
 
         ``A = sum_v k_v e_v e_v^T`` (N/mm) and ``B = d (l0 - d)/(2R) sum_v k_v e_v`` (N) with
-        ``e_v = (cos theta_v, sin theta_v)`` and ``d`` the segment length from ``lengths``
-        (``workspace`` matters only for ``lengths="exact"``); the unconstrained equilibrium is
+        ``e_v = (cos theta_v, sin theta_v)`` and ``d`` the segment length of ``model``'s
+        lengths (its ``collisions`` matter only for exact lengths); the unconstrained equilibrium is
         ``xi = -A^-1 B`` (Eq. 14). Arguments as in :meth:`forward`.
 
         Returns:
             ``(A, B)`` of shapes ``(..., n_segments, 2, 2)`` and ``(..., n_segments, 2)``.
         """
-        fields = self._evaluate(
-            "equilibrium_matrices", stiffness, tendon_length, lengths, workspace
-        )
+        fields = self._evaluate("equilibrium_matrices", stiffness, tendon_length, model)
         return fields["A"], fields["B"]
 
     def energy(
         self,
         stiffness: ArrayLike,
         tendon_length: ArrayLike,
-        lengths: Lengths = "paper",
-        workspace: Workspace = "project",
+        *,
+        model: Model = DEFAULT_MODEL,
     ) -> Union[np.ndarray, np.float64]:
         """Stored spring energy at equilibrium, N*mm: Eq. 13 summed over segments (equal to
         Eq. 7 there, since every spring keeps a positive length). Same as
         ``forward(...).energy``; arguments as in :meth:`forward`."""
-        return self.forward(stiffness, tendon_length, lengths, workspace).energy
+        return self.forward(stiffness, tendon_length, model=model).energy
 
     def energy_landscape(
         self,

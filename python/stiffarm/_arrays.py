@@ -80,11 +80,9 @@ def as_count(name: str, value: object, smallest: int, largest: Optional[int] = N
     return int(value)
 
 
-#: The options every physics function takes, and their values (the core checks the values
-#: again and says which combine; these name the argument when it is no string at all).
+#: The string options physics functions take besides the model, and their values (the core
+#: checks the values again; these name the argument when it is no string at all).
 OPTIONS = {
-    "lengths": ("paper", "exact"),
-    "workspace": ("project", "exact", "none"),
     "hold": ("length", "force"),
     "method": ("qp", "pinv", "lyapunov"),
 }

@@ -25,12 +25,13 @@ from numpy.typing import ArrayLike
 
 from . import _display, _progress
 from . import _rotations as rot
-from ._arm import Arm, as_arm
+from ._arm import DEFAULT_MODEL, Arm, as_arm
 from ._arrays import as_count, as_float_array, as_real, as_seed, require
 from ._bounds import reference_ring, spring_bounds
+from ._core import Model
 from ._errors import SolverError, StiffarmError, invalid
 from ._measurements import Measurements, _unchecked
-from ._model import KINDS, PARAMETERS, PENALTY, Block, Model, measured_kinds
+from ._model import KINDS, PARAMETERS, PENALTY, Block, FitProblem, measured_kinds
 from ._trf import TOLERANCE, robust, trf
 from ._uncertainty import PULL, Combination, Uncertainty, analyse, fold
 
@@ -134,7 +135,7 @@ class Calibration:
     cost: float
     at_bound: List[str]
     free: Tuple[str, ...]
-    _model: Model
+    _problem: FitProblem
     _theta: np.ndarray
 
     @property
@@ -175,18 +176,18 @@ class Calibration:
         """What the tracker would see at encoder readings ``tendon_length`` (``(n,)`` mm)
         with known tip forces ``(n, 3)`` N (tracker's frame), at stiffness setting
         ``setting``, with the standard error of each position coordinate."""
-        model = self._model
+        problem = self._problem
         tendon = as_float_array("tendon_length", tendon_length).reshape(-1)
         if tendon.size == 0:
             raise invalid("tendon_length", "expected at least one encoder reading (mm)")
         if (
             isinstance(setting, bool)
             or not isinstance(setting, (int, np.integer))
-            or not 0 <= setting < len(model.settings)
+            or not 0 <= setting < len(problem.settings)
         ):
-            raise invalid("setting", f"got {setting}, allowed 0..{len(model.settings) - 1}")
+            raise invalid("setting", f"got {setting}, allowed 0..{len(problem.settings) - 1}")
         force = _tip_forces("tip_force", "", tip_force, tendon.size)
-        seen, d = model.position_gradient(self._theta, setting, tendon, force)
+        seen, d = problem.position_gradient(self._theta, setting, tendon, force)
         variance = np.einsum("nri,ij,nrj->nr", d, self.cov, d)
         hidden = self.uncertainty.null_share(d)
         stderr = np.where(hidden > 1e-4, np.inf, np.sqrt(np.maximum(variance, 0.0)))
@@ -194,12 +195,11 @@ class Calibration:
 
     def summary(self) -> str:
         """A readable report: data, fit, residuals against sigma, what is and is not known."""
-        model = self._model
-        samples = sum(len(data) for data in model.settings)
+        problem = self._problem
+        samples = sum(len(data) for data in problem.settings)
         lines = [
             f"Calibration of a {self.arm.n_segments}-segment arm from {samples} samples in "
-            f"{_count(len(model.settings), 'stiffness setting')}; lengths={model.lengths!r}, "
-            f"workspace={model.workspace!r}",
+            f"{_count(len(problem.settings), 'stiffness setting')}; {problem.model!r}",
             f"free: {', '.join(self.free)}; solver: {self.message} ({self.nfev} evaluations)",
         ]
         for kind, value in self.rms.items():
@@ -220,7 +220,7 @@ class Calibration:
         rms = ", ".join(f"{kind} {value:.3g}" for kind, value in self.rms.items())
         return (
             f"Calibration({_count(self.arm.n_segments, 'segment')}, "
-            f"{_count(len(self._model.settings), 'setting')}, rank {self.rank} of "
+            f"{_count(len(self._problem.settings), 'setting')}, rank {self.rank} of "
             f"{self.uncertainty.n_parameters}, rms {rms}, free: {', '.join(self.free)})"
         )
 
@@ -541,27 +541,21 @@ def _stiffness_start(
     return clipped.copy()
 
 
-def _model(
+def _fit_problem(
     arm: Arm,
     settings: List[Measurements],
     free: Tuple[str, ...],
     sigma: Dict[str, float],
-    lengths: str,
-    workspace: Optional[str],
+    model: Model,
     gravity: Optional[ArrayLike],
     initial: Dict[str, Any],
     low: np.ndarray,
     high: np.ndarray,
     stiffness: np.ndarray,
-) -> Model:
-    if workspace is None:
-        workspace = "exact" if lengths == "exact" else "project"
-    arm._core.check_options(lengths, workspace)
+) -> FitProblem:
     loaded = gravity is not None or any(d.tip_force is not None for d in settings)
-    if loaded and lengths != "exact":
-        raise invalid(
-            "lengths", "tip loads and gravity need lengths='exact' (the loaded equilibrium)"
-        )
+    # The core's table: loads and spring laws need exact lengths.
+    arm._check_model(model, loaded=loaded)
     g = None if gravity is None else as_float_array("gravity", gravity)
     if g is not None and (g.shape != (3,) or not np.all(np.isfinite(g))):
         raise invalid("gravity", f"expected three finite values (m/s^2), got {gravity!r}")
@@ -593,27 +587,25 @@ def _model(
                 f"setting {s}, sample {short[0]}: the tendon reading {data.tendon_length[short[0]]}"
                 f" mm plus the offset {offset} mm is not a length > 0",
             )
-    model = Model(
-        arm, settings, blocks, free, sigma, lengths, workspace, g, (registration0, marker0)
-    )
-    model.law_given = "spring_law" in initial
+    problem = FitProblem(arm, settings, blocks, free, sigma, model, g, (registration0, marker0))
+    problem.law_given = "spring_law" in initial
     try:
-        model.arm_for({name: block.value for name, block in blocks.items()})
+        problem.arm_for({name: block.value for name, block in blocks.items()})
     except StiffarmError as error:
         raise invalid("initial", f"its geometry is not an arm's: {error}") from None
-    return model
+    return problem
 
 
 # -- fitting -----------------------------------------------------------------------------
-def _by_setting(model: Model) -> Iterator[Tuple[int, Measurements]]:
+def _by_setting(problem: FitProblem) -> Iterator[Tuple[int, Measurements]]:
     """Each setting's samples in pieces of at most ``_PIECE`` (views), with the setting."""
-    for s, data in enumerate(model.settings):
+    for s, data in enumerate(problem.settings):
         for begin in range(0, len(data), _PIECE):
             yield s, data._take(begin, min(begin + _PIECE, len(data)))
 
 
 def _unit(q: np.ndarray) -> np.ndarray:
-    """Measured quaternions as unit ones (as ``Model.measured`` gives them)."""
+    """Measured quaternions as unit ones (as ``FitProblem.measured`` gives them)."""
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
@@ -623,17 +615,17 @@ def _agreement(moment: np.ndarray) -> float:
     return float(values[-1] / values.sum())
 
 
-def _check_orientation_order(model: Model) -> None:
+def _check_orientation_order(problem: FitProblem) -> None:
     """Warn where the measured orientations disagree with any single registration, and say
     so when reordering them from ``[x, y, z, w]`` would make them agree. The samples are
     taken a piece at a time (their ``sum q q^T`` is what the test needs)."""
-    values = model.unpack(model.theta())
+    values = problem.unpack(problem.theta())
     given, swapped, seen_any = np.zeros((4, 4)), np.zeros((4, 4)), False
-    for s, data in _by_setting(model):
+    for s, data in _by_setting(problem):
         if data.quaternion is None:
             continue
         try:
-            seen = model.predict(
+            seen = problem.predict(
                 values, values["stiffness"][s], data.tendon_length, data.tip_force, False
             )
         except StiffarmError:
@@ -667,21 +659,21 @@ def _check_orientation_order(model: Model) -> None:
         )
 
 
-def _guess_registration(model: Model) -> None:
+def _guess_registration(problem: FitProblem) -> None:
     """A first registration from the data at the start's parameters: the chordal mean of
     ``q_meas q_model^*`` where orientations are measured, else the best rotation of the
     model's points onto the measured ones; the translation from the means. The samples are
     taken a piece at a time: the turns' ``sum q q^T``, the points' means and their centred
     cross-covariance (pieces combined by the parallel-axis rule) are what the guess needs."""
-    values = model.unpack(model.theta())
+    values = problem.unpack(problem.theta())
     values["registration"][:] = 0.0
-    saved = model.registration0
-    model.registration0 = np.array([1.0, 0.0, 0.0, 0.0])
+    saved = problem.registration0
+    problem.registration0 = np.array([1.0, 0.0, 0.0, 0.0])
     moment, turned = np.zeros((4, 4)), False
     count, point_mean, measured_mean, cross = 0, np.zeros(3), np.zeros(3), np.zeros((3, 3))
     try:
-        for s, data in _by_setting(model):
-            seen = model.predict(
+        for s, data in _by_setting(problem):
+            seen = problem.predict(
                 values, values["stiffness"][s], data.tendon_length, data.tip_force, False
             )
             if data.quaternion is not None:
@@ -699,7 +691,7 @@ def _guess_registration(model: Model) -> None:
                 measured_mean = measured_mean + dy * (n / total)
                 count = total
     except StiffarmError:
-        model.registration0 = saved
+        problem.registration0 = saved
         return
     if turned:
         top = np.linalg.eigh(moment)[1][:, -1]
@@ -711,9 +703,9 @@ def _guess_registration(model: Model) -> None:
         q = rot.from_matrix(vt.T @ flip @ u.T)
     else:
         q = saved
-    model.registration0 = q
+    problem.registration0 = q
     if count:
-        model.blocks["registration"].value[3:] = measured_mean - rot.to_matrix(q) @ point_mean
+        problem.blocks["registration"].value[3:] = measured_mean - rot.to_matrix(q) @ point_mean
 
 
 def _random_rings(
@@ -758,7 +750,7 @@ def _one_blas_thread() -> Any:
 _PIECE = 2048
 
 
-def _no_pose(model: Model) -> np.ndarray:
+def _no_pose(problem: FitProblem) -> np.ndarray:
     """The whitened residuals of trial parameters without a pose at some sample: ``PENALTY``
     in each kind's own unit (1e6 mm, rad or N, beyond any real residual) over its sigma.
     It exceeds every real whitened residual whatever the sigmas; a penalty of 1e6 after
@@ -766,48 +758,48 @@ def _no_pose(model: Model) -> np.ndarray:
     a step without a pose for an improvement)."""
     return np.concatenate(
         [
-            np.full(rows.stop - rows.start, PENALTY / model.sigma[kind])
-            for _, kind, rows in model.rows()
+            np.full(rows.stop - rows.start, PENALTY / problem.sigma[kind])
+            for _, kind, rows in problem.rows()
         ]
     )
 
 
-def _evaluate(model: Model, theta: np.ndarray) -> Tuple[np.ndarray, Optional[StiffarmError]]:
+def _evaluate(problem: FitProblem, theta: np.ndarray) -> Tuple[np.ndarray, Optional[StiffarmError]]:
     """The whitened residuals at ``theta`` and ``None``; where the model has no pose at some
     sample, :func:`_no_pose`'s and the error that says why (the test is whether the model
     raised, not how large the residuals are: a small sigma makes real residuals large)."""
-    before, model.last_error = model.last_error, None
-    residual = model.residuals(theta)
-    failure = model.last_error
+    before, problem.last_error = problem.last_error, None
+    residual = problem.residuals(theta)
+    failure = problem.last_error
     if failure is None:
-        model.last_error = before
+        problem.last_error = before
         return residual, None
-    return _no_pose(model), failure
+    return _no_pose(problem), failure
 
 
 def _pieces(
-    model: Model, size: Optional[int] = None
+    problem: FitProblem, size: Optional[int] = None
 ) -> List[Tuple[List[Measurements], Optional[np.ndarray]]]:
     """The model's samples in pieces of at most ``size`` (``_PIECE``) per setting: each piece's
     settings (views) and the rows of the whole residual vector its rows go to (-1: a setting
     with no samples left stands in with its first one, whose rows are dropped). One piece,
     with ``None`` for its rows (all of them, in order), where every setting fits in one."""
-    return list(_each_cut(model, size))
+    return list(_each_cut(problem, size))
 
 
 def _each_cut(
-    model: Model, size: Optional[int] = None
+    problem: FitProblem, size: Optional[int] = None
 ) -> Iterator[Tuple[List[Measurements], Optional[np.ndarray]]]:
     """:func:`_pieces` one at a time (their row indices, one int per residual, exist for one
     piece at a time). The model's settings are read once, at the start: :func:`_each_piece`
     swaps in each piece's."""
     size = _PIECE if size is None else size
-    whole = list(model.settings)
+    whole = list(problem.settings)
     longest = max(len(data) for data in whole)
     if longest <= size:
         yield whole, None
         return
-    starts = {(s, kind): rows.start for s, kind, rows in model.rows()}
+    starts = {(s, kind): rows.start for s, kind, rows in problem.rows()}
     for begin in range(0, longest, size):
         settings, where = [], []
         for s, data in enumerate(whole):
@@ -815,7 +807,7 @@ def _each_cut(
             present = end > begin
             first, last = (begin, end) if present else (0, 1)
             settings.append(data._take(first, last))
-            for kind in model.kinds[s]:
+            for kind in problem.kinds[s]:
                 width = 1 if kind == "force" else 3
                 rows = starts[s, kind] + np.arange(first * width, last * width)
                 where.append(rows if present else np.full(rows.size, -1))
@@ -823,7 +815,7 @@ def _each_cut(
 
 
 def _each_piece(
-    model: Model,
+    problem: FitProblem,
     theta: np.ndarray,
     take: Callable[[Optional[np.ndarray], np.ndarray, Optional[np.ndarray]], None],
     prepare: Optional[Callable[[List[Measurements]], List[Measurements]]] = None,
@@ -834,26 +826,26 @@ def _each_piece(
     at ``theta`` (its settings first passed through ``prepare``; without ``jacobian`` the
     residuals alone, and None for the Jacobian); the error where the model has no pose at a
     sample of a piece (the pieces after it are not evaluated), else None."""
-    saved = model.settings
+    saved = problem.settings
     try:
-        for settings, where in _each_cut(model, size):
-            model.settings = settings if prepare is None else prepare(settings)
-            before, model.last_error = model.last_error, None
+        for settings, where in _each_cut(problem, size):
+            problem.settings = settings if prepare is None else prepare(settings)
+            before, problem.last_error = problem.last_error, None
             if jacobian:
-                residual, derivatives = model.linearise(theta)
+                residual, derivatives = problem.linearise(theta)
             else:
-                residual, derivatives = model.residuals(theta), None
-            if model.last_error is not None:
-                return model.last_error
-            model.last_error = before
+                residual, derivatives = problem.residuals(theta), None
+            if problem.last_error is not None:
+                return problem.last_error
+            problem.last_error = before
             take(where, residual, derivatives)
     finally:
-        model.settings = saved
+        problem.settings = saved
     return None
 
 
 def _factor(
-    model: Model,
+    problem: FitProblem,
     theta: np.ndarray,
     prepare: Optional[Callable[[List[Measurements]], List[Measurements]]] = None,
     residuals: bool = True,
@@ -862,7 +854,7 @@ def _factor(
     factor of the whitened Jacobian (``m x m``: what :func:`analyse` needs), folded piece by
     piece, so that neither the model's derivatives nor the Jacobian exist for all samples at
     once; the error where the model has no pose at a sample, else None."""
-    residual = np.empty(model.size()) if residuals else None
+    residual = np.empty(problem.size()) if residuals else None
     factor = np.zeros((0, theta.size))
 
     def take(where: Optional[np.ndarray], r: np.ndarray, j: Optional[np.ndarray]) -> None:
@@ -873,7 +865,7 @@ def _factor(
             residual[slice(None) if where is None else where[keep]] = r[keep]
         factor = fold(factor, j[keep])
 
-    failure = _each_piece(model, theta, take, prepare)
+    failure = _each_piece(problem, theta, take, prepare)
     return residual, factor, failure
 
 
@@ -915,16 +907,16 @@ class _Fold:
             self.factor = fold(self.factor, np.column_stack([rows, f]))
 
 
-def _no_pose_sum(model: Model, loss: str, f_scale: float) -> float:
+def _no_pose_sum(problem: FitProblem, loss: str, f_scale: float) -> float:
     """Twice the cost of :func:`_no_pose`'s residuals."""
     total = 0.0
-    for _, kind, rows in model.rows():
-        value = np.array([PENALTY / model.sigma[kind]])
+    for _, kind, rows in problem.rows():
+        value = np.array([PENALTY / problem.sigma[kind]])
         total += (rows.stop - rows.start) * robust(loss, value, None, f_scale)[0]
     return total
 
 
-def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict) -> Any:
+def _solve(problem: FitProblem, start: np.ndarray, reference: np.ndarray, options: dict) -> Any:
     """The weighted least-squares fit from ``start``, with the pull towards ``reference``:
     ``least_squares``' trust-region reflective method (``trf``, the exact trust-region
     solver) with the same options, bounds, ``x_scale``, losses, tolerances and result, but
@@ -933,9 +925,9 @@ def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict
     ``J^T J = R^T R``, ``J^T r = R^T z``) and the cost, so that no matrix of rows x
     parameters exists (SciPy kept four, 127 MiB at 50,000 samples)."""
     optimize: Any = require("scipy.optimize", "fit", "calibrate")
-    scale = model.vector("scale")
+    scale = problem.vector("scale")
     pull = PULL / scale
-    lower, upper = model.vector("lower"), model.vector("upper")
+    lower, upper = problem.vector("lower"), problem.vector("upper")
     loss = options.get("loss", "linear")
     f_scale = float(options.get("f_scale", 1.0))
     n = start.size
@@ -946,22 +938,22 @@ def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict
     def evaluate(x: np.ndarray) -> Optional[float]:
         """The cost at a trial point (None where a residual is not finite)."""
         folded = _Fold(n, loss, f_scale, False)
-        failure = _each_piece(model, x, folded.take, jacobian=False, size=_BLOCK)
+        failure = _each_piece(problem, x, folded.take, jacobian=False, size=_BLOCK)
         if failure is None and not folded.finite:
             return None
-        data = _no_pose_sum(model, loss, f_scale) if failure is not None else folded.sum
+        data = _no_pose_sum(problem, loss, f_scale) if failure is not None else folded.sum
         return 0.5 * (data + pulled(x, False)[0])
 
     def linearise(x: np.ndarray) -> Tuple[float, np.ndarray, np.ndarray]:
         """The cost, ``R`` and ``z`` at a point; where the model has no pose at a sample,
         the no-pose cost and a zero Jacobian (the pull's rows alone), as the fit saw it."""
         folded = _Fold(n, loss, f_scale, True)
-        failure = _each_piece(model, x, folded.take, size=_BLOCK)
+        failure = _each_piece(problem, x, folded.take, size=_BLOCK)
         if failure is None and not folded.finite:
             raise SolverError(
                 "the whitened residuals are not finite at the fit's start: no fit can begin"
             )
-        data = _no_pose_sum(model, loss, f_scale) if failure is not None else folded.sum
+        data = _no_pose_sum(problem, loss, f_scale) if failure is not None else folded.sum
         factor = folded.factor[:0] if failure is not None else folded.factor
         total, f, rows = pulled(x, True)
         assert rows is not None
@@ -976,7 +968,7 @@ def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict
             lower,
             upper,
             scale,
-            model.size() + n,
+            problem.size() + n,
             float(options.get("ftol", TOLERANCE)),
             float(options.get("xtol", TOLERANCE)),
             float(options.get("gtol", TOLERANCE)),
@@ -986,7 +978,7 @@ def _solve(model: Model, start: np.ndarray, reference: np.ndarray, options: dict
 
 
 def _search(
-    model: Model,
+    problem: FitProblem,
     n_starts: int,
     rng: np.random.Generator,
     guess: bool,
@@ -1001,56 +993,56 @@ def _search(
     no loads and linear springs (about 30x cheaper than the exact modes at the plate
     limit, and about as close to the data), the best ``_FINISHED`` converge there and the
     best of those is finished in the model asked for."""
-    first = {name: block.value.copy() for name, block in model.blocks.items()}
-    final = (model.lengths, model.workspace)
-    screen = _screening(model)
+    first = {name: block.value.copy() for name, block in problem.blocks.items()}
+    final = problem.model
+    screen = _screening(problem)
     candidates = []
     for attempt in range(n_starts):
         for name, value in first.items():
-            model.blocks[name].value = value.copy()
+            problem.blocks[name].value = value.copy()
         if attempt:
-            model.blocks["stiffness"].value = _random_rings(
-                rng, model.arm, first["stiffness"], low, high
+            problem.blocks["stiffness"].value = _random_rings(
+                rng, problem.arm, first["stiffness"], low, high
             )
-        model.lengths, model.workspace = screen
+        problem.model = screen
         if guess:
-            _guess_registration(model)
-        start = model.theta()
+            _guess_registration(problem)
+        start = problem.theta()
         x, cost = start, 0.0
         if n_starts > 1:
             loose = dict(options, ftol=_SCREEN, max_nfev=_SCREEN_EVALUATIONS)
-            trial = _solve(model, start, start, loose)
+            trial = _solve(problem, start, start, loose)
             x, cost = trial.x, float(trial.cost)
         candidates.append(
-            (cost, attempt, x, start, model.registration0.copy(), model.marker0.copy())
+            (cost, attempt, x, start, problem.registration0.copy(), problem.marker0.copy())
         )
         bar.update()
     candidates.sort(key=lambda item: (item[0], item[1]))
     finished = []
     for _, attempt, x, start, registration0, marker0 in candidates[:_FINISHED]:
-        model.registration0, model.marker0 = registration0, marker0
-        trial = _solve(model, x, start, options)
+        problem.registration0, problem.marker0 = registration0, marker0
+        trial = _solve(problem, x, start, options)
         finished.append((float(trial.cost), attempt, trial, start, (registration0, marker0)))
         bar.update()
     _, _, best, best_start, best_state = min(finished, key=lambda item: (item[0], item[1]))
-    model.lengths, model.workspace = final
+    problem.model = final
     if screen != final:
         # From the closed form's optimum the exact model is a few steps away (crawling
         # along a sloppy valley there would cost 30x as much per step).
-        model.registration0, model.marker0 = best_state
-        best = _solve(model, best.x, best_start, options)
+        problem.registration0, problem.marker0 = best_state
+        best = _solve(problem, best.x, best_start, options)
         bar.update()
     return best, best_state
 
 
-def _screening(model: Model) -> Tuple[str, str]:
+def _screening(problem: FitProblem) -> Model:
     """The model the starts are screened in: the paper's closed form where the model has no
     loads and linear springs (about 30x cheaper than the exact modes at the plate limit, and
     about as close to the data), the model itself otherwise."""
-    loaded = model.gravity is not None or any(d.tip_force is not None for d in model.settings)
-    if loaded or model.arm.spring_law is not None:
-        return (model.lengths, model.workspace)
-    return ("paper", "project")
+    loaded = problem.gravity is not None or any(d.tip_force is not None for d in problem.settings)
+    if loaded or problem.arm.spring_law is not None:
+        return problem.model
+    return Model.paper()
 
 
 def calibrate(
@@ -1060,8 +1052,7 @@ def calibrate(
     k_max: ArrayLike,
     free: Union[str, Sequence[str]] = ("stiffness",),
     sigma: Optional[Mapping[str, float]] = None,
-    lengths: str = "exact",
-    workspace: Optional[str] = None,
+    model: Model = DEFAULT_MODEL,
     initial: Any = None,
     loss: str = "linear",
     seed: Optional[int] = None,
@@ -1100,9 +1091,8 @@ def calibrate(
             tracker's (5 mm, 5 deg): a sign of a wrong model, frame or quaternion order.
             An estimate below ``1e-9`` (noise-free data, synthetic ones: round-off or
             exactly 0) is held at ``1e-9``, with a warning and a note in ``message``.
-        lengths: the model's segment lengths, as in :meth:`Arm.forward`.
-        workspace: the model's plate limit, as in :meth:`Arm.forward`; defaults to
-            ``"exact"`` with the exact lengths and ``"project"`` with the paper's.
+        model: the physical :class:`Model` fitted (default ``Model.exact()``), as in
+            :meth:`Arm.forward`; loads and spring laws need exact lengths.
         initial: start values by parameter name (``"stiffness"`` ``(n_segments, n_springs)``
             or per setting; ``"registration"`` a 4x4 transform; ``"marker_offset"``;
             ``"marker_rotation"`` a quaternion; ``"tendon_offset"``; geometry per segment;
@@ -1164,20 +1154,19 @@ def calibrate(
     _check_arm(arm)
     low, high = spring_bounds(arm, k_min, k_max)
     stiffness = _stiffness_start(arm, start_values.get("stiffness"), len(settings), low, high)
-    model = _model(
+    problem = _fit_problem(
         arm,
         settings,
         free_names,
         sigma_values,
-        lengths,
-        workspace,
+        model,
         gravity,
         start_values,
         low,
         high,
         stiffness,
     )
-    if model.theta().size == 0:
+    if problem.theta().size == 0:
         raise invalid(
             "k_max",
             "equals k_min for every spring and nothing else is free: there is nothing to fit",
@@ -1186,38 +1175,38 @@ def calibrate(
     rng = np.random.default_rng(seed)
     guess = "registration" in free_names and "registration" not in start_values
     if guess:
-        _check_orientation_order(model)
+        _check_orientation_order(problem)
     # The starts screened, the best finished (and once more in the model asked for where the
     # screening model is another), and with estimated sigmas the refits.
     steps = int(n_starts) + min(_FINISHED, int(n_starts)) + (_REFITS if estimate else 0)
-    steps += int(_screening(model) != (model.lengths, model.workspace))
+    steps += int(_screening(problem) != problem.model)
     bar = _progress.Bar(show, steps, "calibrate", "fit")
     noise_free: Dict[str, float] = {}
     with bar, _one_blas_thread():
-        best, best_state = _search(model, int(n_starts), rng, guess, options, low, high, bar)
-        model.registration0, model.marker0 = best_state
-        model.set(best.x)
+        best, best_state = _search(problem, int(n_starts), rng, guess, options, low, high, bar)
+        problem.registration0, problem.marker0 = best_state
+        problem.set(best.x)
         for _ in range(_REFITS if estimate else 0):
-            theta = model.theta()
-            residual, factor, failure = _factor(model, theta)
+            theta = problem.theta()
+            residual, factor, failure = _factor(problem, theta)
             if failure is not None or residual is None:
-                raise _no_pose_found(model, theta)
-            noise_free = _estimate_sigma(model, residual, analyse(model, theta, factor).rank)
+                raise _no_pose_found(problem, theta)
+            noise_free = _estimate_sigma(problem, residual, analyse(problem, theta, factor).rank)
             residual = None  # (not held beside the next one)
-            best = _solve(model, theta, theta, options)
-            model.set(best.x)
+            best = _solve(problem, theta, theta, options)
+            problem.set(best.x)
             bar.update()
-    theta = model.theta()
+    theta = problem.theta()
     with _one_blas_thread():
-        residual, factor, failure = _factor(model, theta)
+        residual, factor, failure = _factor(problem, theta)
         if failure is not None or residual is None:
-            raise _no_pose_found(model, theta)
-        uncertainty = analyse(model, theta, factor)
+            raise _no_pose_found(problem, theta)
+        uncertainty = analyse(problem, theta, factor)
     if estimate:
-        _warn_implausible_sigma(model)
+        _warn_implausible_sigma(problem)
         _warn_noise_free(noise_free)
     result = _result(
-        model, theta, residual, uncertainty, best, estimate, single, free_names, loss != "linear"
+        problem, theta, residual, uncertainty, best, estimate, single, free_names, loss != "linear"
     )
     if noise_free:
         held = ", ".join(f"{kind} {SIGMA_RANGE[0]:g} {_SIGMA_UNITS[kind]}" for kind in noise_free)
@@ -1226,10 +1215,10 @@ def calibrate(
     return result
 
 
-def _no_pose_found(model: Model, theta: np.ndarray) -> StiffarmError:
+def _no_pose_found(problem: FitProblem, theta: np.ndarray) -> StiffarmError:
     """The error for a fit that ended where the model has no pose at some sample (the
     model's own error says which, from the whole data)."""
-    failure = _evaluate(model, theta)[1] or model.last_error
+    failure = _evaluate(problem, theta)[1] or problem.last_error
     return invalid(
         "data",
         "no start found parameters with a pose at every sample (the model needs a longer "
@@ -1238,7 +1227,7 @@ def _no_pose_found(model: Model, theta: np.ndarray) -> StiffarmError:
     )
 
 
-def _estimate_sigma(model: Model, residual: np.ndarray, rank: int) -> Dict[str, float]:
+def _estimate_sigma(problem: FitProblem, residual: np.ndarray, rank: int) -> Dict[str, float]:
     """Rescale each kind's sigma to its residuals' RMS (per coordinate, for the degrees of
     freedom the fit used), within :data:`SIGMA_RANGE`. Returns the kinds whose estimate fell
     below the range's floor (noise-free data: round-off of 1e-16 mm, or exactly 0, which
@@ -1246,14 +1235,14 @@ def _estimate_sigma(model: Model, residual: np.ndarray, rank: int) -> Dict[str, 
     low, high = SIGMA_RANGE
     dof = max(residual.size - rank, 1) / residual.size
     below: Dict[str, float] = {}
-    for kind in [kind for kind in KINDS if kind in {k for _, k, _ in model.rows()}]:
-        rows = [r for _, k, r in model.rows() if k == kind]
+    for kind in [kind for kind in KINDS if kind in {k for _, k, _ in problem.rows()}]:
+        rows = [r for _, k, r in problem.rows() if k == kind]
         squares = sum(float(residual[r] @ residual[r]) for r in rows)
         count = sum(r.stop - r.start for r in rows)
-        estimate = model.sigma[kind] * float(np.sqrt(squares / count / dof))
+        estimate = problem.sigma[kind] * float(np.sqrt(squares / count / dof))
         if estimate < low:
             below[kind] = estimate
-        model.sigma[kind] = float(np.clip(estimate, low, high))
+        problem.sigma[kind] = float(np.clip(estimate, low, high))
     return below
 
 
@@ -1274,15 +1263,15 @@ def _warn_noise_free(noise_free: Dict[str, float]) -> None:
 _IMPLAUSIBLE = {"position": 5.0, "orientation": float(np.deg2rad(5.0))}
 
 
-def _warn_implausible_sigma(model: Model) -> None:
+def _warn_implausible_sigma(problem: FitProblem) -> None:
     """``sigma=None`` cannot compare residuals with a given noise; it can say when the noise
     it estimated is far beyond any tracker's, a sign of a wrong model, frame or order."""
     for kind, limit in _IMPLAUSIBLE.items():
-        if kind in {k for _, k, _ in model.rows()} and model.sigma[kind] > limit:
+        if kind in {k for _, k, _ in problem.rows()} and problem.sigma[kind] > limit:
             shown = (
-                f"{np.rad2deg(model.sigma[kind]):.3g} deg"
+                f"{np.rad2deg(problem.sigma[kind]):.3g} deg"
                 if kind == "orientation"
-                else f"{model.sigma[kind]:.3g} mm"
+                else f"{problem.sigma[kind]:.3g} mm"
             )
             warnings.warn(
                 f"{kind}: the estimated noise is {shown}, more than a motion-capture system's; "
@@ -1294,7 +1283,7 @@ def _warn_implausible_sigma(model: Model) -> None:
 
 
 def _result(
-    model: Model,
+    problem: FitProblem,
     theta: np.ndarray,
     residual: np.ndarray,
     uncertainty: Uncertainty,
@@ -1304,14 +1293,14 @@ def _result(
     free: Tuple[str, ...],
     robust: bool,
 ) -> Calibration:
-    values = model.unpack(theta)
-    q_reg, t = model.registration(values)
+    values = problem.unpack(theta)
+    q_reg, t = problem.registration(values)
     transform = np.eye(4)
     transform[:3, :3], transform[:3, 3] = rot.to_matrix(q_reg), t
     parameters: Dict[str, Any] = {
         "registration": transform,
         "marker_offset": values["marker_offset"],
-        "marker_rotation": model.marker_axes(values),
+        "marker_rotation": problem.marker_axes(values),
         "tendon_offset": float(values["tendon_offset"]),
         "rest_length": values["rest_length"],
         "spring_radius": values["spring_radius"],
@@ -1322,12 +1311,12 @@ def _result(
     # Each kind's residuals by sample, in its unit, written straight into the arrays the
     # result keeps (no copies of the whitened residual vector, whose memory is the samples').
     by_kind: Dict[str, List[slice]] = {}
-    for _, kind, rows in model.rows():
+    for _, kind, rows in problem.rows():
         by_kind.setdefault(kind, []).append(rows)
     residuals: Dict[str, np.ndarray] = {}
     rms: Dict[str, float] = {}
     for kind, parts in by_kind.items():
-        sigma = model.sigma[kind]
+        sigma = problem.sigma[kind]
         width = 1 if kind == "force" else 3
         samples = sum(rows.stop - rows.start for rows in parts) // width
         out = np.empty(samples * (3 if kind == "position" else 1))
@@ -1364,7 +1353,7 @@ def _result(
                     UserWarning,
                     stacklevel=3,
                 )
-    block = model.blocks["stiffness"]
+    block = problem.blocks["stiffness"]
     at_bound = [
         label
         for label, value, lower, upper, keep in zip(
@@ -1385,11 +1374,11 @@ def _result(
             stacklevel=3,
         )
     return Calibration(
-        arm=model.arm_for(values),
+        arm=problem.arm_for(values),
         stiffness=values["stiffness"][0] if single else values["stiffness"],
         parameters=parameters,
         uncertainty=uncertainty,
-        sigma={kind: model.sigma[kind] for kind in by_kind},
+        sigma={kind: problem.sigma[kind] for kind in by_kind},
         sigma_estimated=estimated,
         residuals=residuals,
         rms=rms,
@@ -1399,7 +1388,7 @@ def _result(
         cost=float(fit.cost),
         at_bound=at_bound,
         free=free,
-        _model=model,
+        _problem=problem,
         _theta=theta,
     )
 
@@ -1464,8 +1453,7 @@ def expected_uncertainty(
     plan: Any,
     sigma: Mapping[str, float],
     free: Union[str, Sequence[str]] = ("stiffness",),
-    lengths: str = "exact",
-    workspace: Optional[str] = None,
+    model: Model = DEFAULT_MODEL,
     registration: Optional[ArrayLike] = None,
     marker_offset: Optional[ArrayLike] = None,
     gravity: Optional[ArrayLike] = None,
@@ -1485,8 +1473,7 @@ def expected_uncertainty(
             Tendon lengths are mm, finite and > 0 (the plan has no encoder offset).
         sigma: as in :func:`calibrate`, required (each within ``[1e-9, 1e9]`` of its unit).
         free: as in :func:`calibrate`.
-        lengths: as in :func:`calibrate`.
-        workspace: as in :func:`calibrate`.
+        model: as in :func:`calibrate`.
         registration: the guessed 4x4 transform from the base frame to the tracker's (mm),
             or None (the identity).
         marker_offset: the guessed tracked point in the top plate's frame, ``(3,)`` mm, or
@@ -1544,22 +1531,21 @@ def expected_uncertainty(
         for tendon, tip_force, kinds in planned
     ]
     flat = k[0].reshape(-1)
-    model = _model(
+    problem = _fit_problem(
         arm,
         settings,
         free_names,
         sigma_values,
-        lengths,
-        workspace,
+        model,
         gravity,
         initial,
         np.zeros_like(flat),
         np.full_like(flat, np.inf),
         k,
     )
-    model.blocks["stiffness"].scale = k.copy()
-    theta = model.theta()
-    values = model.unpack(theta)
+    problem.blocks["stiffness"].scale = k.copy()
+    theta = problem.theta()
+    values = problem.unpack(theta)
 
     def at_the_guess(pieces: List[Measurements]) -> List[Measurements]:
         # Noise-free data at the guess: the residuals vanish and the Jacobian is the
@@ -1568,7 +1554,7 @@ def expected_uncertainty(
         out = []
         for s, data in enumerate(pieces):
             try:
-                seen = model.predict(values, k[s], data.tendon_length, data.tip_force, False)
+                seen = problem.predict(values, k[s], data.tendon_length, data.tip_force, False)
             except StiffarmError as error:
                 raise invalid(
                     "plan", f"the guess has no pose at a planned sample: {error}"
@@ -1584,7 +1570,7 @@ def expected_uncertainty(
             )
         return out
 
-    _, factor, failure = _factor(model, theta, at_the_guess, residuals=False)
+    _, factor, failure = _factor(problem, theta, at_the_guess, residuals=False)
     if failure is not None:
         raise invalid("plan", f"the guess has no derivatives at a planned sample: {failure}")
-    return analyse(model, theta, factor)
+    return analyse(problem, theta, factor)

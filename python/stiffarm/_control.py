@@ -11,11 +11,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _display, _progress
-from ._arm import Arm, as_arm
+from ._arm import DEFAULT_MODEL, Arm, as_arm
 from ._arrays import as_count, as_float_array, as_option, as_real
 from ._bounds import per_spring
+from ._core import Model
 from ._errors import invalid
-from ._shaping import MODEL, TipStiffnessGoal, check_hold, stiffness_goal
+from ._shaping import TipStiffnessGoal, check_hold, stiffness_goal
 
 Method = Literal["qp", "pinv", "lyapunov"]
 
@@ -112,11 +113,9 @@ class StiffnessController:
             Jacobian added as ``lambda^2 |Kdot|^2`` (dimensionless, >= 0). ``None``: 0 for one
             segment (Eq. 27 exactly), 0.02 for several (a tip direction at most 5x weaker than
             the strongest is tracked at >= 99% of the gain, weaker ones smoothly less).
-        lengths: the length model the position task uses and :func:`simulate` runs, as in
-            :meth:`Arm.forward`. Default: ``"paper"``, or ``"exact"`` with a
-            ``stiffness_target``, which needs it.
-        workspace: the plate limit's handling, likewise. Default: ``"project"``, or
-            ``"exact"`` with a ``stiffness_target``.
+        model: the :class:`Model` the position task uses and :func:`simulate` runs, as in
+            :meth:`Arm.forward` (default ``Model.exact()``; ``Model.paper()`` is the paper's
+            controller exactly, Eq. 14-19). A ``stiffness_target`` needs exact lengths.
         stiffness_target: several segments: a tip-stiffness goal pursued in the freedom the
             position task leaves: a symmetric positive definite ``(3, 3)`` matrix
             in N/mm, or ``(directions (k, 3), stiffness (k,) N/mm)``, as in
@@ -168,14 +167,14 @@ class StiffnessController:
         arm: Arm,
         k_min: ArrayLike,
         k_max: ArrayLike,
+        *,
         method: Method = "qp",
         gain: float = 1.0,
         rate_limit: Union[float, None, Literal["auto"]] = "auto",
         uniformity: float = 0.0,
         tendon_limits: Optional[Tuple[float, float]] = None,
         damping: Optional[float] = None,
-        lengths: Optional[str] = None,
-        workspace: Optional[str] = None,
+        model: Model = DEFAULT_MODEL,
         stiffness_target: Optional[TipStiffnessGoal] = None,
         stiffness_weights: Optional[ArrayLike] = None,
         stiffness_gain: float = 1.0,
@@ -213,9 +212,6 @@ class StiffnessController:
             as_real("shaping_tolerance", shaping_tolerance, low=0.0, low_open=True, unit="mm"),
         )
         as_option("method", method)
-        for name, value in (("lengths", lengths), ("workspace", workspace)):
-            if value is not None:
-                as_option(name, value)
         if stiffness_target is not None:
             goal = stiffness_goal(
                 stiffness_target, stiffness_weights, "stiffness_target", "stiffness_weights"
@@ -223,11 +219,6 @@ class StiffnessController:
             task = (goal[0].tolist(), goal[1].tolist(), goal[2].tolist(), shaping_rates, hold)
         elif stiffness_weights is not None:
             raise invalid("stiffness_weights", "weights of a goal: pass stiffness_target too")
-        default = MODEL if stiffness_target is not None else ("paper", "project")
-        model = (
-            default[0] if lengths is None else lengths,
-            default[1] if workspace is None else workspace,
-        )
         self._core = _core.ControllerCore(
             arm._core,
             method,
@@ -304,14 +295,9 @@ class StiffnessController:
         return self._tendon_limits
 
     @property
-    def lengths(self) -> str:
-        """The position task's length model: ``"paper"`` or ``"exact"``."""
-        return self._model[0]
-
-    @property
-    def workspace(self) -> str:
-        """The position task's workspace handling, as in :meth:`Arm.forward`."""
-        return self._model[1]
+    def model(self) -> Model:
+        """The :class:`Model` of the position task (and of :func:`simulate`'s plant)."""
+        return self._model
 
     @property
     def stiffness_target(self) -> Optional[Tuple[np.ndarray, np.ndarray]]:
@@ -333,36 +319,31 @@ class StiffnessController:
         return (
             f"StiffnessController({self._arm!r}, method={self.method!r}, gain={self.gain}, "
             f"rate_limit={self.rate_limit}, uniformity={self.uniformity}, "
-            f"damping={self.damping}, lengths={self.lengths!r}{shaping})"
+            f"damping={self.damping}, model={self.model!r}{shaping})"
         )
 
     def __reduce__(self):
-        return (
-            StiffnessController,
-            (
-                self._arm,
-                self.k_min,
-                self.k_max,
-                self.method,
-                self.gain,
-                self.rate_limit,
-                self.uniformity,
-                self.tendon_limits,
-                self.damping,
-                self.lengths,
-                self.workspace,
-                self._stiffness_target,
-                self._stiffness_weights,
-                self._stiffness_gain if self._stiffness_target is not None else 1.0,
-                self._hold,
-                self._shaping_tolerance,
-            ),
+        settings = dict(
+            method=self.method,
+            gain=self.gain,
+            rate_limit=self.rate_limit,
+            uniformity=self.uniformity,
+            tendon_limits=self.tendon_limits,
+            damping=self.damping,
+            model=self.model,
+            stiffness_target=self._stiffness_target,
+            stiffness_weights=self._stiffness_weights,
+            stiffness_gain=self._stiffness_gain if self._stiffness_target is not None else 1.0,
+            hold=self._hold,
+            shaping_tolerance=self._shaping_tolerance,
         )
+        return (_controller, (self._arm, self.k_min, self.k_max, settings))
 
     def rate(
         self,
         stiffness: ArrayLike,
         target: ArrayLike,
+        *,
         dt: float = 0.01,
         tendon_length: Optional[float] = None,
         measured_position: Optional[ArrayLike] = None,
@@ -391,6 +372,7 @@ class StiffnessController:
         self,
         stiffness: ArrayLike,
         target: ArrayLike,
+        *,
         dt: float = 0.01,
         tendon_length: Optional[float] = None,
         measured_position: Optional[ArrayLike] = None,
@@ -529,6 +511,7 @@ def simulate(
     controller: StiffnessController,
     initial_stiffness: ArrayLike,
     target: ArrayLike,
+    *,
     dt: float = 0.01,
     t_max: float = 600.0,
     tol: float = 0.05,
@@ -600,12 +583,12 @@ def simulate(
     )
     if plant is not None and not isinstance(plant, Arm):
         raise invalid("plant", f"expected an Arm or None, got {type(plant).__name__}")
-    if plant is not None and plant.spring_law is not None and controller.lengths != "exact":
+    if plant is not None and plant.spring_law is not None and controller.model.lengths != "exact":
         raise invalid(
             "plant",
-            f"its springs are not linear, and the controller's model (lengths="
-            f"{controller.lengths!r}) is the paper's closed form for linear springs: build the "
-            "controller with lengths='exact' and workspace='exact' or 'none'",
+            f"its springs are not linear, and the controller's model ({controller.model!r}) "
+            "is the paper's closed form for linear springs: build the controller with "
+            "model=Model.exact() (the default)",
         )
     noise = _real("measurement_noise", measurement_noise)  # one standard deviation, mm
     if seed is None:
@@ -664,3 +647,8 @@ def simulate(
         target=np.array(target_list),
         stiffness_error=shaped if controller.stiffness_target is not None else None,
     )
+
+
+def _controller(arm: Arm, k_min: np.ndarray, k_max: np.ndarray, settings: dict):
+    """A pickled controller, made again from its settings."""
+    return StiffnessController(arm, k_min, k_max, **settings)

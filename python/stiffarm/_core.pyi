@@ -11,6 +11,7 @@ __all__ = [
     "InvalidOptionError",
     "MAX_SEGMENTS",
     "MAX_SPRINGS",
+    "Model",
     "NoPoseError",
     "NotDifferentiableError",
     "SolverError",
@@ -28,7 +29,7 @@ MAX_SEGMENTS: int
 MAX_SPRINGS: int
 
 _Lengths = Literal["paper", "exact"]
-_Workspace = Literal["project", "exact", "none"]
+_Collisions = Literal["project", "exact", "none"]
 _Quantity = Literal[
     "forward",
     "frames",
@@ -42,9 +43,75 @@ _Quantity = Literal[
     "tip_stiffness",
     "tip_compliance",
     "tip_stiffness_jacobian",
-    "loaded_jacobian",
 ]
 _Method = Literal["qp", "pinv", "lyapunov"]
+
+@final
+class Model:
+    """The physical model of a computation: which segment lengths and which plate-collision
+    handling, one frozen, hashable, picklable value, passed as ``model=`` (keyword-only) to
+    every function that computes physics.
+
+    Args:
+        lengths: how the tendon's shortening is shared among the segments. ``"exact"``
+            (default): the true minimum of the arm's energy under the tendon (a bent segment
+            is axially softer, ``K_eff = K_eq - b^T A^-1 b``; where a plate limit binds or a
+            length would reach zero, the whole-arm convex program). ``"paper"``: springs in
+            series with ``K_eq = sum_v k_v`` (Eq. 17-18).
+        collisions: the plate-collision limit of Eq. 3. ``"exact"`` (default): the energy
+            minimum on the collision disc. ``"project"`` (the paper's rule, Sec. III-A): a
+            closed-form tip beyond the limit is moved radially onto it; it is no energy
+            minimum, so it combines only with ``lengths="paper"``. ``"none"``: ignore the
+            plates (``NoPoseError`` where the closed form has no pose, ``|xi| >= d``). Eq. 3
+            bounds ``sin(inclination) <= d/(2 R_o)`` and is undefined for ``d > 2 R_o``;
+            there the library's bound is ``sin(inclination) <= 1`` (a long segment with small
+            plates may fold flat, and has no Jacobian there).
+
+    The library's default everywhere is ``Model.exact()``: every quantity, spring law and
+    load is built in it, so a first call on one's own arm does not fail for want of a model.
+    ``Model.paper()`` is the paper's closed form (Eq. 14-18 with the projection). What is
+    built where: tip stiffness, compliance and their derivatives, loads and nonlinear spring
+    laws need exact lengths; ``lengths="paper"`` with ``collisions="exact"`` (the disc at
+    Eq. 18's lengths) has no Hessian. Elsewhere ``InvalidOptionError`` names ``model``.
+
+    Raises:
+        InvalidOptionError: an unknown option or a non-string (naming ``lengths`` or
+            ``collisions``), or ``lengths="exact"`` with ``collisions="project"``.
+
+    Examples:
+        >>> import stiffarm
+        >>> stiffarm.Model.paper()
+        Model(lengths='paper', collisions='project')
+        >>> stiffarm.Model() == stiffarm.Model.exact()
+        True
+        >>> stiffarm.Model.exact().replace(collisions="none")
+        Model(lengths='exact', collisions='none')
+    """
+
+    def __new__(
+        cls, *, lengths: Optional[_Lengths] = None, collisions: Optional[_Collisions] = None
+    ) -> Model: ...
+    @staticmethod
+    def paper() -> Model:
+        """The paper's model: springs in series (Eq. 17-18) and the radial projection onto
+        the plate limit (Sec. III-A)."""
+    @staticmethod
+    def exact() -> Model:
+        """The exact model: the minimum of the arm's energy under the tendon, the plates as
+        its bound. The library's default."""
+    @property
+    def lengths(self) -> _Lengths:
+        """``"paper"`` or ``"exact"``."""
+    @property
+    def collisions(self) -> _Collisions:
+        """``"project"``, ``"exact"`` or ``"none"``."""
+    def replace(
+        self, *, lengths: Optional[_Lengths] = None, collisions: Optional[_Collisions] = None
+    ) -> Model:
+        """This model with the options given changed (validated as a new one)."""
+    def __eq__(self, value: object, /) -> bool: ...
+    def __hash__(self) -> int: ...
+    def __getnewargs_ex__(self) -> Tuple[Tuple[()], dict[str, str]]: ...
 
 def set_threads(threads: int) -> None: ...
 def get_threads() -> int: ...
@@ -94,8 +161,7 @@ class ArmCore:
         quantity: _Quantity,
         stiffness: np.ndarray,
         tendon_length: np.ndarray,
-        lengths: _Lengths,
-        workspace: _Workspace,
+        model: Model,
         loads: Optional[Tuple[np.ndarray, np.ndarray]] = None,
         hold: str = "length",
         outputs: Optional[Sequence[str]] = None,
@@ -104,7 +170,6 @@ class ArmCore:
     def energy_landscape(
         self, ring: np.ndarray, segment: int, length: np.ndarray, x: np.ndarray, y: np.ndarray
     ) -> np.ndarray: ...
-    def check_options(self, lengths: str, workspace: str) -> None: ...
     def check_bounds(self, k_min: list[float], k_max: list[float]) -> None: ...
     def ring_for_tip(
         self,
@@ -126,7 +191,7 @@ class ArmCore:
         target: list[float],
         stiffness: Tuple[list[float], list[float], list[float]],
         tendon: Tuple[Optional[float], Tuple[float, float, float]],
-        modes: Tuple[_Lengths, _Workspace],
+        model: Model,
         stop: Tuple[float, int],
     ) -> Tuple[list[float], float, float, int]: ...
 
@@ -151,7 +216,7 @@ class ControllerCore:
         rates: Tuple[float, Union[float, str, None], float, Optional[float]],
         bounds: Tuple[list[float], list[float]],
         tendon_limits: Optional[Tuple[float, float]],
-        model: Tuple[str, str] = ...,
+        model: Model,
         stiffness_task: Optional[
             Tuple[list[list[float]], list[float], list[float], Tuple[float, float], str]
         ] = None,

@@ -28,6 +28,7 @@ import numpy as np
 
 from . import _rotations as rot
 from ._arm import Arm
+from ._core import Model
 from ._errors import StiffarmError
 from ._law import SpringLaw
 from ._measurements import Measurements
@@ -95,7 +96,7 @@ class Block:
     labels: List[str]
 
 
-class Model:
+class FitProblem:
     """A calibration's model over ``settings`` (one :class:`Measurements` per stiffness
     setting): ``unpack(theta)`` gives every parameter by name, ``residuals(theta)`` the
     whitened residual vector and ``linearise(theta)`` its Jacobian too."""
@@ -107,8 +108,7 @@ class Model:
         blocks: Dict[str, Block],
         free: Sequence[str],
         sigma: Dict[str, float],
-        lengths: str,
-        workspace: str,
+        model: Model,
         gravity: Optional[np.ndarray],
         rotations: Tuple[np.ndarray, np.ndarray],
     ) -> None:
@@ -117,8 +117,8 @@ class Model:
         self.blocks = blocks
         self.free = tuple(name for name in PARAMETERS if name in free)
         self.sigma = dict(sigma)
-        self.lengths = lengths
-        self.workspace = workspace
+        #: The physical model the fit evaluates (a stiffarm.Model).
+        self.model = model
         self.gravity = gravity
         # The reference rotations the registration and the marker axes turn from.
         self.registration0, self.marker0 = rotations
@@ -261,7 +261,7 @@ class Model:
         tendon = tendon_reading + values["tendon_offset"]
         base_force = None if tip_force is None else tip_force @ rotation
         loaded = base_force is not None or self.gravity is not None
-        options: Dict[str, Any] = dict(lengths=self.lengths, workspace=self.workspace)
+        options: Dict[str, Any] = dict(model=self.model)
         if loaded:
             options.update(tip_force=base_force, gravity=self.gravity)
         tip: Any = (arm.jacobian if derivatives else arm.forward)(stiffness, tendon, **options)

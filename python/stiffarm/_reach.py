@@ -9,9 +9,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _display, _progress
-from ._arm import Arm
+from ._arm import DEFAULT_MODEL, Arm
 from ._arrays import as_count, as_float_array
 from ._bounds import spring_bounds
+from ._core import Model
 from ._errors import TendonTooShortError, invalid
 
 
@@ -118,16 +119,16 @@ class ReachableSample(Reachable):
         )
 
 
-def _positions(arm: Arm, stiffness: np.ndarray, length: float) -> np.ndarray:
+def _positions(arm: Arm, stiffness: np.ndarray, length: float, model: Model) -> np.ndarray:
     """End-effector positions of the sampled stiffnesses that have a pose at this tendon
     (Eq. 18 admits the tendon); the others are left out of the sample."""
     try:
-        return np.asarray(arm.forward(stiffness, length).position)
+        return np.asarray(arm.forward(stiffness, length, model=model).position)
     except TendonTooShortError:
         kept = []
         for ring in stiffness:
             try:
-                kept.append(arm.forward(ring, length).position)
+                kept.append(arm.forward(ring, length, model=model).position)
             except TendonTooShortError:
                 continue
         return np.array(kept).reshape(-1, 3)
@@ -143,20 +144,24 @@ def reachable(
     k_min: ArrayLike,
     k_max: ArrayLike,
     tendon_length: float,
+    *,
+    model: Model = DEFAULT_MODEL,
     n_directions: int = 180,
     n_samples: int = 20000,
     seed: int = 0,
     progress: Optional[bool] = None,
 ) -> Reachable:
     """The end-effector positions reachable with stiffness in ``[k_min, k_max]`` at a tendon
-    length (mm), in the paper's model.
+    length (mm).
 
     One segment (a :class:`ReachableBoundary`): the exact boundary, azimuth by azimuth: the
     largest lean ``|xi|`` whose free equilibrium some ring within the bounds holds (the
     feasibility of ``M(xi) K = 0``, bisected to 1e-9 of the length), capped at the
-    plate-collision limit (beyond it the paper projects onto the limit). Several segments (a
+    plate-collision limit. One segment's length is the tendon's and its free equilibrium
+    Eq. 14's in every model, so ``model`` does not change it. Several segments (a
     :class:`ReachableSample`): a Monte-Carlo sample of ``n_samples`` random stiffnesses (uniform
-    within the bounds) through the batched ``forward``.
+    within the bounds) through the batched ``forward`` in ``model`` (a :class:`Model`,
+    keyword-only, default ``Model.exact()``).
 
     ``progress``: a progress bar over the directions or samples (tqdm): ``None`` shows one in
     Jupyter or a terminal when tqdm is installed and the work runs over half a second,
@@ -164,6 +169,7 @@ def reachable(
     """
     show = _progress.check(progress)
     low, high = spring_bounds(arm, k_min, k_max)
+    arm._check_model(model)
     given = as_float_array("tendon_length", tendon_length)
     if given.ndim != 0 or not (np.isfinite(given) and given > 0):
         raise invalid("tendon_length", f"got {tendon_length!r}, allowed: one finite length > 0 mm")
@@ -177,7 +183,7 @@ def reachable(
         with _progress.Bar(show, count, "reachable", "pose") as bar:
             for part in range(0, count, _SAMPLES_AT_ONCE):
                 rings = stiffness[part : part + _SAMPLES_AT_ONCE]
-                positions.append(_positions(arm, rings, length))
+                positions.append(_positions(arm, rings, length, model))
                 bar.update(len(rings))
         return ReachableSample(length, np.concatenate(positions))
     angles = np.linspace(0.0, 2 * np.pi, as_count("n_directions", n_directions, 3), endpoint=False)

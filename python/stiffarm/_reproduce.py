@@ -11,6 +11,7 @@ import numpy as np
 
 from . import _progress, paper
 from ._control import StiffnessController, simulate
+from ._core import Model
 
 #: The files ``reproduce`` writes, with what each shows.
 FIGURES: Dict[str, str] = {
@@ -67,9 +68,11 @@ def _model_paths(axes, arm, stiffness, sweep) -> None:
     from . import plotting
 
     for ax, view, title in zip(axes, ("xy", "bend"), ("from above", "in the plane of the bend")):
-        plotting.plot_trajectory(arm, stiffness, sweep, ax, view=view, label="paper model")
         plotting.plot_trajectory(
-            arm, stiffness, sweep, ax, view=view, lengths="exact", workspace="exact",
+            arm, stiffness, sweep, ax, view=view, model=PAPER, label="paper model"
+        )
+        plotting.plot_trajectory(
+            arm, stiffness, sweep, ax, view=view, model=Model.exact(),
             label="exact physics", color="tab:green", linestyle=(0, (4, 3)),
         )  # fmt: skip
         ax.set_title(title)
@@ -88,6 +91,9 @@ def _save(figure, out: pathlib.Path, name: str) -> None:
 
 #: The steps of a run, for its progress.
 STEPS = 12
+
+#: The paper's figures are of its model; the exact one is drawn beside it where named.
+PAPER = Model.paper()
 
 
 @dataclass
@@ -153,11 +159,17 @@ def _fig3(run: _Run) -> None:
     figure, ax = _figure(three_d=True)
     relaxed, contracted = paper.FIG3_TENDON
     plotting.plot_arm(
-        segment, k3, relaxed, ax, alpha=0.35, label=f"{relaxed:g} mm", plates="outline",
-        exaggerate=_FIG3_EXAGGERATION,
+        segment, k3, relaxed, ax, model=PAPER, alpha=0.35, label=f"{relaxed:g} mm",
+        plates="outline", exaggerate=_FIG3_EXAGGERATION,
     )  # fmt: skip
     plotting.plot_arm(
-        segment, k3, contracted, ax, label=f"{contracted:g} mm", exaggerate=_FIG3_EXAGGERATION
+        segment,
+        k3,
+        contracted,
+        ax,
+        model=PAPER,
+        label=f"{contracted:g} mm",
+        exaggerate=_FIG3_EXAGGERATION,
     )
     ax.set_title(f"Fig. 3a: segment relaxed ({relaxed:g} mm, faint) and contracted")
     ax.legend(loc="upper left", fontsize="small")
@@ -182,7 +194,7 @@ def _fig3(run: _Run) -> None:
         f"Fig. 3c: end-effector path over the contraction {relaxed:g} -> {contracted:g} mm"
     )
     _save(figure, out, "fig3c_trajectory.png")
-    pose = segment.forward(k3, sweep3)
+    pose = segment.forward(k3, sweep3, model=PAPER)
     first_limit = float(sweep3[np.argmax(pose.at_limit[:, 0])])
     azimuth = float(np.degrees(np.arctan2(pose.position[1, 1], pose.position[1, 0])) % 360.0)
     rows.append(
@@ -221,11 +233,11 @@ def _fig4(run: _Run) -> None:
         relaxed, final = paper.TABLE1_TENDON[config]
         figure, ax = _figure(three_d=True)
         plotting.plot_arm(
-            arm, k, relaxed, ax, alpha=0.3, label=f"{relaxed:g} mm", plates="none",
-            exaggerate=_FIG4_EXAGGERATION,
+            arm, k, relaxed, ax, model=PAPER, alpha=0.3, label=f"{relaxed:g} mm",
+            plates="none", exaggerate=_FIG4_EXAGGERATION,
         )  # fmt: skip
         plotting.plot_arm(
-            arm, k, final, ax, label=f"{final:g} mm", plates="outline",
+            arm, k, final, ax, model=PAPER, label=f"{final:g} mm", plates="outline",
             exaggerate=_FIG4_EXAGGERATION,
         )  # fmt: skip
         ax.set_title(f"Fig. 4{'ab'[index]}: configuration {config}, {relaxed:g} and {final:g} mm")
@@ -239,9 +251,9 @@ def _fig4(run: _Run) -> None:
             f"{relaxed:g} -> {final:g} mm"
         )
         _save(figure, out, path_file)
-        model = arm.forward(k, sweep).position
-        exact = arm.forward(k, sweep, lengths="exact", workspace="exact").position
-        gap = np.linalg.norm(model - exact, axis=1)
+        closed_form = arm.forward(k, sweep, model=PAPER).position
+        exact = arm.forward(k, sweep, model=Model.exact()).position
+        gap = np.linalg.norm(closed_form - exact, axis=1)
         rows.append(
             (
                 f"Table I config. {config}: model vs experiment RMSE",
@@ -264,7 +276,7 @@ def _fig5(run: _Run) -> StiffnessController:
     out, rows, done = run.out, run.rows, run.done
     low, high = paper.CONTROL_BOUNDS
     control = paper.control_segment()
-    plain = StiffnessController(control, low, high, method="qp")
+    plain = StiffnessController(control, low, high, method="qp", model=PAPER)
     runs = {}
     for index, case in enumerate(sorted(paper.FIG5_INITIAL)):
         run = simulate(plain, paper.FIG5_INITIAL[case], paper.FIG5_GOAL, progress=False)
@@ -277,7 +289,7 @@ def _fig5(run: _Run) -> StiffnessController:
         )
         _save(figure, out, f"fig5{'ab'[index]}_stiffness_{case.replace(' ', '')}.png")
         done(f"Fig. 5 {case}")
-    uniform = StiffnessController(control, low, high, method="qp", uniformity=3.0)
+    uniform = StiffnessController(control, low, high, method="qp", uniformity=3.0, model=PAPER)
     penalised = {
         case: simulate(uniform, paper.FIG5_INITIAL[case], paper.FIG5_GOAL, progress=False)
         for case in sorted(paper.FIG5_INITIAL)
@@ -333,7 +345,8 @@ def _control_trials(run: _Run, plain: StiffnessController) -> None:
     random_runs = []
     clock = time.perf_counter()
     for _ in range(paper.REPORTED.random_trials):
-        goal = control.forward(rng.uniform(low, high, 6), rng.uniform(4.0, 9.5)).position
+        goal = control.forward(rng.uniform(low, high, 6), rng.uniform(4.0, 9.5), model=PAPER)
+        goal = goal.position
         random_runs.append(simulate(plain, rng.uniform(low, high, 6), goal, progress=False))
     goal_runs = [
         simulate(plain, rng.uniform(low, high, 6), paper.FIG5_GOAL, progress=False)
@@ -434,7 +447,7 @@ def _range_sweep(arm, target, bounds, hold: str) -> list:
                 for ring in (result.least_stiffness, result.greatest_stiffness)
             ]
             here = stiffness_range(
-                arm, target, *bounds, directions[i], _RANGE_TENDON, hold=hold,
+                arm, target, *bounds, directions[i], tendon_length=_RANGE_TENDON, hold=hold,
                 starts=1 if found[i] is None else 0, initial=initial or None,
             )  # fmt: skip
             if found[i] is not None:
@@ -464,17 +477,16 @@ def _stiffness_range(run: _Run) -> None:
     rings within the paper's bounds that hold the tip at one point, with the tendon's force
     held and with its length held."""
     from . import plotting
-    from ._shaping import MODEL
 
     arm = paper.hardware_arm()
     low, high = paper.CONTROL_BOUNDS
     ring = np.minimum(paper.TABLE1["I"], high)
-    target = arm.forward(ring, _RANGE_TENDON, *MODEL).position
+    target = arm.forward(ring, _RANGE_TENDON, model=Model.exact()).position
     figure = _panels(2, (11.0, 4.4))
     factors = {}
     for ax, hold in zip(figure.axes, ("force", "length")):
         ranges = _range_sweep(arm, target, (low, high), hold)
-        reference = arm.tip_stiffness(ring, _RANGE_TENDON, *MODEL, hold=hold)
+        reference = arm.tip_stiffness(ring, _RANGE_TENDON, model=Model.exact(), hold=hold)
         plotting.plot_stiffness_range(ranges, ax, reference=reference, label=f"hold={hold}")
         ax.set_title(f"tendon {'force' if hold == 'force' else 'length'} held", fontsize=10)
         factors[hold] = ranges[0]

@@ -9,9 +9,9 @@ equality constraints, with the analytic derivatives of the core (:meth:`Arm.jaco
 :meth:`Arm.tip_stiffness_jacobian`), solved by SciPy's SLSQP from several feasible starts.
 They are local methods: the best of the starts is reported, not a proven optimum.
 
-The tip stiffness is the exact model's (``lengths="exact"``, ``workspace="exact"``: Eq. 18's
-springs in series are not the minimum of an energy, so they have none), and the position is
-held in that model too, so the two are of one equilibrium.
+The tip stiffness needs exact lengths (Eq. 18's springs in series are not the minimum of an
+energy, so they have none); the position is held in the same model, so the two are of one
+equilibrium.
 """
 
 from __future__ import annotations
@@ -23,13 +23,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _display
-from ._arm import Arm, as_arm
+from ._arm import DEFAULT_MODEL, Arm, as_arm
 from ._arrays import as_count, as_float_array, as_real, require
+from ._core import Model
 from ._errors import StiffarmError, invalid, unreachable
 from ._results import Indexable
-
-#: The model in which the tip stiffness exists (module docstring).
-MODEL = ("exact", "exact")
 
 #: The directions a 3x3 goal is matched along: the axes, then the diagonals of each pair. The
 #: quadratic form along these six determines a symmetric matrix.
@@ -153,13 +151,13 @@ class _Infeasible(Exception):
 
 class _Equilibrium:
     """The tip position and stiffness of one ring with their derivatives in every spring
-    (flattened, ``N``), in the exact model with the tendon's length held."""
+    (flattened, ``N``), in ``model`` with the tendon's length held."""
 
-    def __init__(self, arm: Arm, ring: np.ndarray, tendon: float, hold: str) -> None:
+    def __init__(self, arm: Arm, ring: np.ndarray, tendon: float, hold: str, model: Model) -> None:
         shaped = ring.reshape(arm.n_segments, arm.n_springs)
         try:
             # One core call, one equilibrium: SLSQP evaluates this a thousand times a range.
-            tip = arm._evaluate("tip_stiffness_jacobian", shaped, tendon, *MODEL, hold=hold)
+            tip = arm._evaluate("tip_stiffness_jacobian", shaped, tendon, model, hold=hold)
         except StiffarmError as error:
             raise _Infeasible(str(error)) from error
         self.tip = tip["tip_stiffness"]
@@ -177,8 +175,11 @@ class _Equilibrium:
 class _Problem:
     """The tip held at ``target`` by a ring within the bounds; evaluations cached by ring."""
 
-    def __init__(self, arm: Arm, target: np.ndarray, tendon: float, hold: str) -> None:
+    def __init__(
+        self, arm: Arm, target: np.ndarray, tendon: float, hold: str, model: Model
+    ) -> None:
         self.arm, self.target, self.tendon, self.hold = arm, target, tendon, hold
+        self.model = model
         self._cache: Dict[bytes, _Equilibrium] = {}
 
     def at(self, log_ring: np.ndarray) -> _Equilibrium:
@@ -186,7 +187,9 @@ class _Problem:
         if key not in self._cache:
             if len(self._cache) > 64:
                 self._cache.clear()
-            self._cache[key] = _Equilibrium(self.arm, np.exp(log_ring), self.tendon, self.hold)
+            self._cache[key] = _Equilibrium(
+                self.arm, np.exp(log_ring), self.tendon, self.hold, self.model
+            )
         return self._cache[key]
 
     def constraint(self, log_ring: np.ndarray) -> np.ndarray:
@@ -263,7 +266,9 @@ def _hold_target(
     tolerance), or None if that fails."""
     if np.linalg.norm(problem.at(np.log(ring)).position - problem.target) <= tol:
         return ring
-    polished = _exact_solve(problem.arm, problem.target, low, high, ring, problem.tendon, tol)
+    polished = _exact_solve(
+        problem.arm, problem.target, low, high, ring, problem.tendon, tol, problem.model
+    )
     return None if polished is None else polished[0]
 
 
@@ -275,8 +280,9 @@ def _exact_solve(
     reference: np.ndarray,
     tendon: Optional[float],
     tol: float,
+    model: Model,
 ) -> Optional[Tuple[np.ndarray, float]]:
-    """``(ring, tendon)`` holding the tip at ``target`` in the exact model, from ``reference``
+    """``(ring, tendon)`` holding the tip at ``target`` in ``model``, from ``reference``
     (the tendon chosen too where ``tendon`` is None), or None."""
     rest = float(arm.rest_length.sum())
     start = float(np.clip(np.linalg.norm(target), 0.3 * rest, rest))
@@ -284,7 +290,7 @@ def _exact_solve(
         target.tolist(),
         (low.tolist(), high.tolist(), np.clip(reference, low, high).tolist()),
         (tendon, (0.05 * rest, rest, start)),
-        MODEL,
+        model,
         (float(tol), 200),
     )
     if not residual <= tol:
@@ -301,6 +307,7 @@ def _starts(
     count: int,
     seed: int,
     tol: float,
+    model: Model,
     initial: Sequence[np.ndarray] = (),
 ) -> Tuple[List[np.ndarray], float]:
     """Up to ``count`` different rings holding the target, and the tendon length (``tendon``,
@@ -317,7 +324,7 @@ def _starts(
 
     rings: List[np.ndarray] = []
     for reference in references():
-        solved = _exact_solve(arm, target, low, high, reference, tendon, tol)
+        solved = _exact_solve(arm, target, low, high, reference, tendon, tol, model)
         if solved is None:
             continue
         if tendon is None:
@@ -328,7 +335,7 @@ def _starts(
     if not rings or tendon is None:
         raise unreachable(
             f"target {target.tolist()} mm: no stiffness within the bounds holds the tip there "
-            f"in the exact model (tried {tries} starting rings)"
+            f"in {model!r} (tried {tries} starting rings)"
         )
     return rings, tendon
 
@@ -379,10 +386,11 @@ class StiffnessRange(Indexable):
         return _display.html_of(self)
 
 
-def _has_tip_stiffness(arm: Arm, ring: np.ndarray, tendon: float, hold: str) -> None:
+def _has_tip_stiffness(arm: Arm, ring: np.ndarray, tendon: float, hold: str, model: Model) -> None:
     """Raise the core's own error where the first ring holding the target has no tip
     stiffness (a taut segment with ``hold="length"`` rigid along its axis, say)."""
-    arm.tip_stiffness(ring.reshape(arm.n_segments, arm.n_springs), tendon, *MODEL, hold=hold)
+    shaped = ring.reshape(arm.n_segments, arm.n_springs)
+    arm.tip_stiffness(shaped, tendon, model=model, hold=hold)
 
 
 def _checked(arm: Any, target: ArrayLike, tol: Any, hold: Any) -> np.ndarray:
@@ -443,7 +451,9 @@ def stiffness_range(
     k_min: ArrayLike,
     k_max: ArrayLike,
     direction: ArrayLike,
+    *,
     tendon_length: Optional[float] = None,
+    model: Model = DEFAULT_MODEL,
     hold: str = "length",
     starts: int = 6,
     seed: int = 0,
@@ -459,8 +469,9 @@ def stiffness_range(
     :meth:`Arm.jacobian` and :meth:`Arm.tip_stiffness_jacobian`) from ``starts`` different
     rings that hold the target; the best is kept, and each ring returned is re-solved to hold
     the tip within ``tol``. It is a local method: another start could find a wider range,
-    and ``factor`` is a lower bound on the true one. In the exact model, the tendon's length
-    held at ``tendon_length`` (the position and the stiffness are then of one equilibrium).
+    and ``factor`` is a lower bound on the true one. In ``model`` (exact lengths: the tip
+    stiffness needs them), the tendon's length held at ``tendon_length`` (the position and the
+    stiffness are then of one equilibrium).
     Needs SciPy (``pip install 'stiffarm[fit]'``).
 
     Args:
@@ -471,6 +482,8 @@ def stiffness_range(
         k_max: the upper stiffness bounds, N/mm, likewise.
         direction: ``(3,)``, any length (normalised).
         tendon_length: mm; default: the tendon the first solve for the target chooses.
+        model: the :class:`Model` (keyword-only; default ``Model.exact()``); it needs exact
+            lengths, its ``collisions`` ``"exact"`` or ``"none"``.
         hold: ``"length"`` or ``"force"``, as in :meth:`Arm.tip_stiffness` (one taut segment
             with its length held is rigid along its axis: use ``"force"`` there).
         starts: how many feasible starting rings (a uniform ring at the middle of the bounds,
@@ -507,11 +520,12 @@ def stiffness_range(
     count += len(given)
     if tendon_length is not None:
         tendon_length = positive_real("tendon_length", tendon_length, "mm")
+    arm._check_model(model, "tip_stiffness")
     rings, tendon = _starts(
-        arm, point, low, high, tendon_length, count, as_count("seed", seed, 0), tol, given
+        arm, point, low, high, tendon_length, count, as_count("seed", seed, 0), tol, model, given
     )
-    problem = _Problem(arm, point, tendon, hold)
-    _has_tip_stiffness(arm, rings[0], tendon, hold)
+    problem = _Problem(arm, point, tendon, hold, model)
+    _has_tip_stiffness(arm, rings[0], tendon, hold, model)
     ends = []
     finished = []
     for sign in (1.0, -1.0):
@@ -544,8 +558,9 @@ def stiffness_range(
         residual=np.array([np.linalg.norm(e.position - point) for e in at]),
         starts=min(finished),
         message=(
-            f"local optima of u^T K_tip u from {min(finished)} starting rings (SLSQP, exact "
-            f"model, tendon {tendon:.6g} mm held, hold={hold!r}): a lower bound on the range"
+            f"local optima of u^T K_tip u from {min(finished)} starting rings (SLSQP, "
+            f"{model!r}, tendon {tendon:.6g} mm held, hold={hold!r}): a lower bound on the "
+            "range"
         ),
     )
 
@@ -561,6 +576,7 @@ def shape_stiffness(
     hold: str,
     tol: float,
     stiffness_tol: float,
+    model: Model,
     starts: int = 4,
 ) -> Dict[str, Any]:
     """:func:`solve_stiffness` with a tip-stiffness goal: the ring holding ``target`` whose
@@ -571,9 +587,10 @@ def shape_stiffness(
     _linear_springs(arm, "solve_stiffness with a tip_stiffness goal")
     directions, values, weight = stiffness_goal(goal, weights)
     check_hold(hold)
-    rings, tendon = _starts(arm, target, low, high, tendon_length, starts, 0, tol)
-    problem = _Problem(arm, target, tendon, hold)
-    _has_tip_stiffness(arm, rings[0], tendon, hold)
+    arm._check_model(model, "tip_stiffness")
+    rings, tendon = _starts(arm, target, low, high, tendon_length, starts, 0, tol, model)
+    problem = _Problem(arm, target, tendon, hold, model)
+    _has_tip_stiffness(arm, rings[0], tendon, hold, model)
 
     def objective(at: _Equilibrium) -> Tuple[float, np.ndarray]:
         achieved, slopes = at.along(directions)
@@ -595,7 +612,7 @@ def shape_stiffness(
     worst = float(np.max(np.abs(residuals[weight > 0]), initial=0.0))
     found = (
         f"the ring holding the target whose tip stiffness is closest to the goal (a local "
-        f"optimum from {done} starting rings, SLSQP, exact model, tendon held)"
+        f"optimum from {done} starting rings, SLSQP, {model!r}, tendon held)"
     )
     if distance > tol:
         message = f"{found}; but its tip is {distance:.3g} mm from the target (tol = {tol} mm)"

@@ -10,9 +10,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _display
-from ._arm import Arm, as_arm
+from ._arm import DEFAULT_MODEL, Arm, as_arm
 from ._arrays import as_float_array, as_real
 from ._bounds import reference_ring, spring_bounds
+from ._core import Model
 from ._errors import SolverError, invalid, unreachable
 from ._reach import distance_to_polygon, reachable
 from ._results import Indexable
@@ -66,7 +67,9 @@ def solve_stiffness(
     target: ArrayLike,
     k_min: ArrayLike,
     k_max: ArrayLike,
+    *,
     tendon_length: Optional[float] = None,
+    model: Model = DEFAULT_MODEL,
     reference: Optional[ArrayLike] = None,
     prefer: str = "uniform",
     tol: float = 1e-9,
@@ -76,19 +79,23 @@ def solve_stiffness(
     stiffness_tol: float = 0.01,
 ) -> StiffnessSolution:
     """The stiffness ``(n_segments, n_springs)`` N/mm that puts the end effector exactly at
-    ``target`` (mm), in the paper's model; or, with ``tip_stiffness``, the one among those
-    whose tip stiffness is closest to a goal, in the exact model (``lengths="exact"``,
-    ``workspace="exact"``: re-solve it with those, as the default ``forward`` is the paper's).
+    ``target`` (mm) in ``model``; or, with ``tip_stiffness``, the one among those whose tip
+    stiffness is closest to a goal (which needs exact lengths).
 
     One segment: at a fixed length the equilibrium ``A xi + B = M(xi) K = 0`` (Eq. 14, 19) is
     linear in ``K``, so this is one QP (clarabel): the ring closest to ``reference`` with
     ``M(xi_target) K = 0`` and ``k_min <= K <= k_max``; the tendon is ``|target|`` (with a
-    thick top plate, the length of the chord that puts the plate's face at the target).
+    thick top plate, the length of the chord that puts the plate's face at the target). One
+    segment's length is the tendon's in every model, and a free equilibrium is Eq. 14's in
+    every model, so the ring is the same in each (checked with :meth:`Arm.forward` in
+    ``model``).
     Several segments: a bounded Gauss-Newton iteration on the whole-arm Jacobian from
     ``reference``, choosing the tendon too unless ``tendon_length`` is given; it is a local
     method.
 
     Args:
+        model: the :class:`Model` (keyword-only; default ``Model.exact()``) the tip is placed
+            in: re-solve the pose with the same one.
         reference: the stiffness to stay close to; default set by ``prefer``: a uniform ring
             per segment at the middle of its bounds (``"uniform"``), at ``k_min`` (``"soft"``)
             or at ``k_max`` (``"stiff"``).
@@ -101,8 +108,8 @@ def solve_stiffness(
             bounds that hold the target, the one minimising
             ``sum_j w_j ln(u_j^T K_tip u_j / s_j)^2`` (relative errors; a matrix is matched
             along x, y, z and the three diagonals xy, xz, yz, which determine it): SLSQP
-            from several rings holding the target, in the exact model (where the tip
-            stiffness exists) with the tendon's length held (``tendon_length``, or the one
+            from several rings holding the target, in ``model`` (exact lengths, where the
+            tip stiffness exists) with the tendon's length held (``tendon_length``, or the one
             the first solve chooses). A local method; needs SciPy. ``reference`` and
             ``prefer`` are then not used. ``tol`` defaults to 1e-9 mm here too.
         weights: ``(k,)`` weights ``w_j >= 0`` of the goal's directions (default all 1; six,
@@ -139,6 +146,7 @@ def solve_stiffness(
     tol = as_real("tol", tol, low=1e-12, unit="mm")
     stiffness_tol = positive_real("stiffness_tol", stiffness_tol, "(in ln(achieved / goal))")
     check_hold(hold)
+    arm._check_model(model, "forward" if tip_stiffness is None else "tip_stiffness")
     low, high = spring_bounds(arm, k_min, k_max)
     ref = reference_ring(arm, low, high, reference, prefer)
     if not np.all(np.isfinite(ref) & (ref > 0)):
@@ -158,13 +166,14 @@ def solve_stiffness(
                 hold,
                 tol,
                 stiffness_tol,
+                model,
             )
         )
     if weights is not None:
         raise invalid("weights", "weights are the tip_stiffness goal's: pass tip_stiffness too")
     if arm.n_segments == 1:
-        return _solve_one_segment(arm, point, low, high, ref, tendon_length, tol)
-    return _solve_arm(arm, point, low, high, ref, tendon_length, tol)
+        return _solve_one_segment(arm, point, low, high, ref, tendon_length, tol, model)
+    return _solve_arm(arm, point, low, high, ref, tendon_length, tol, model)
 
 
 def chord(arm: Arm, point: np.ndarray) -> np.ndarray:
@@ -187,6 +196,7 @@ def _solve_one_segment(
     ref: np.ndarray,
     tendon_length: Optional[float],
     tol: float,
+    model: Model,
 ) -> StiffnessSolution:
     point = chord(arm, face)
     d = float(np.hypot(np.hypot(point[0], point[1]), point[2]))  # no underflow near 1e-300
@@ -238,7 +248,7 @@ def _solve_one_segment(
             distance=distance_to_polygon(xi, chords) if arm.plate_thickness[0] == 0 else None,
         )
     stiffness = np.array(ring).reshape(1, arm.n_springs)
-    residual = float(np.linalg.norm(arm.forward(stiffness, d).position - face))
+    residual = float(np.linalg.norm(arm.forward(stiffness, d, model=model).position - face))
     if residual > tol:
         raise SolverError(
             f"target {face.tolist()} mm: the ring the QP found puts the tip {residual:.6g} mm "
@@ -262,6 +272,7 @@ def _solve_arm(
     ref: np.ndarray,
     tendon_length: Optional[float],
     tol: float,
+    model: Model,
 ) -> StiffnessSolution:
     rest = float(arm.rest_length.sum())
     start = float(np.clip(np.linalg.norm(point), 0.3 * rest, rest))
@@ -276,7 +287,7 @@ def _solve_arm(
             point.tolist(),
             (low.tolist(), high.tolist(), start_k.tolist()),
             (None if tendon_length is None else float(tendon_length), limits),
-            ("paper", "project"),
+            model,
             (float(tol), 200),
         )
         if best is None or solved[2] < best[2]:

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _display
 from ._errors import SolverError
-from ._model import GEOMETRY, UNITS, Model
+from ._model import GEOMETRY, UNITS, FitProblem
 
 #: The fit's pull towards its start, per typical parameter size, in units of one sigma: it
 #: holds what the data cannot see and shifts what they can by less than ``PULL^2 / s^2``.
@@ -155,13 +155,15 @@ def _right_singular(jacobian: np.ndarray, scale: np.ndarray) -> Tuple[np.ndarray
     return singular, vt
 
 
-def _ring_quantities(model: Model, values: Dict[str, np.ndarray]) -> List[Tuple[int, int, dict]]:
+def _ring_quantities(
+    problem: FitProblem, values: Dict[str, np.ndarray]
+) -> List[Tuple[int, int, dict]]:
     """Per setting and segment: the ring's ``A``, ``b``, ``u = A^-1 b``, axial stiffness and
     the gradients of each in the ring's stiffnesses, and its harmonic matrix."""
-    angles = model.arm_for(values).spring_angles
+    angles = problem.arm_for(values).spring_angles
     out = []
     for s in range(values["stiffness"].shape[0]):
-        for i in range(model.arm.n_segments):
+        for i in range(problem.arm.n_segments):
             k = values["stiffness"][s, i]
             e = np.column_stack([np.cos(angles[i]), np.sin(angles[i])])
             a = (k[:, None, None] * e[:, :, None] * e[:, None, :]).sum(axis=0)
@@ -170,7 +172,7 @@ def _ring_quantities(model: Model, values: Dict[str, np.ndarray]) -> List[Tuple[
             along = e @ u  # e_v . u
             # du/dk_v = A^-1 e_v (1 - e_v.u);  d(sum k - b.u)/dk_v = (1 - e_v.u)^2
             bending_grad = np.linalg.solve(a, (e * (1 - along)[:, None]).T)
-            exact = model.lengths == "exact"
+            exact = problem.lengths == "exact"
             axial = float(k.sum() - b @ u) if exact else float(k.sum())
             axial_grad = (1 - along) ** 2 if exact else np.ones_like(k)
             harmonics = np.array(
@@ -201,19 +203,19 @@ def _ring_quantities(model: Model, values: Dict[str, np.ndarray]) -> List[Tuple[
     return out
 
 
-def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertainty:
-    """The :class:`Uncertainty` of ``model`` at ``theta`` from the data rows of its whitened
+def analyse(problem: FitProblem, theta: np.ndarray, jacobian: np.ndarray) -> Uncertainty:
+    """The :class:`Uncertainty` of ``problem`` at ``theta`` from the data rows of its whitened
     Jacobian, or from any matrix with the same ``J^T J`` (its triangular factor from
     :func:`fold`, which a Jacobian assembled piece by piece gives). Raises ``SolverError``
     where the Jacobian or the covariance is not finite."""
-    scale = model.vector("scale")
-    names = model.labels()
+    scale = problem.vector("scale")
+    names = problem.labels()
     singular, vt = _right_singular(jacobian, scale)
     top = float(singular.max(initial=0.0))
     # The Jacobian's own noise floor: round-off, or the central differences' error where
     # geometry columns are differenced. Weakly determined directions above it stay
     # identifiable, with the large standard errors they deserve.
-    differenced = any(name in model.free for name in GEOMETRY)
+    differenced = any(name in problem.free for name in GEOMETRY)
     threshold = (1e-7 if differenced else 1e-10) * top
     rank = int(np.sum(singular > threshold))
     kept, null = vt[:rank].T, vt[rank:].T
@@ -236,16 +238,16 @@ def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertaint
     def error(gradient: np.ndarray) -> float:
         return float(np.sqrt(max(gradient @ cov @ gradient, 0.0)))
 
-    values = model.unpack(theta)
-    single = len(model.settings) == 1
+    values = problem.unpack(theta)
+    single = len(problem.settings) == 1
     identifiable: List[Combination] = []
 
     def offer(name: str, value: float, gradient: np.ndarray, unit: str) -> None:
         if fixes(gradient):
             identifiable.append(Combination(name, float(value), error(gradient), unit))
 
-    rings = _ring_quantities(model, values) if "stiffness" in model.free else []
-    index = model.index("stiffness")
+    rings = _ring_quantities(problem, values) if "stiffness" in problem.free else []
+    index = problem.index("stiffness")
 
     def lift(s: int, i: int, ring_gradient: np.ndarray) -> np.ndarray:
         g = np.zeros(theta.size)
@@ -286,13 +288,13 @@ def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertaint
             offer(f"A{where(s, i)}.{label}", ring["a"][r, c], lift(s, i, e[:, r] * e[:, c]), "N/mm")
         for axis, label in enumerate("xy"):
             offer(f"b{where(s, i)}.{label}", ring["b"][axis], lift(s, i, e[:, axis]), "N/mm")
-    units = _units(model)
+    units = _units(problem)
     for column, name in enumerate(names):
         offer(name, theta[column], np.eye(theta.size)[column], units[column])
 
     stderr: Dict[str, np.ndarray] = {}
-    for name in model.free:
-        columns = model.index(name)
+    for name in problem.free:
+        columns = problem.index(name)
         out = np.zeros(columns.shape)
         flat_out, flat_at = out.reshape(-1), columns.reshape(-1)
         for entry, position in enumerate(flat_at):
@@ -310,16 +312,16 @@ def analyse(model: Model, theta: np.ndarray, jacobian: np.ndarray) -> Uncertaint
         rank=rank,
         n_parameters=int(theta.size),
         identifiable=identifiable,
-        unidentifiable=_describe(model, values, rings, index, null, scale, names, single),
+        unidentifiable=_describe(problem, values, rings, index, null, scale, names, single),
         _null=null,
         _scale=scale,
     )
 
 
-def _units(model: Model) -> List[str]:
+def _units(problem: FitProblem) -> List[str]:
     out = []
-    for name in model.free:
-        block = model.blocks[name]
+    for name in problem.free:
+        block = problem.blocks[name]
         for label, keep in zip(block.labels, block.free.reshape(-1)):
             if not keep:
                 continue
@@ -331,7 +333,7 @@ def _units(model: Model) -> List[str]:
 
 
 def _describe(
-    model: Model,
+    problem: FitProblem,
     values: Dict[str, np.ndarray],
     rings: list,
     index: np.ndarray,
@@ -401,7 +403,7 @@ def _describe(
             "its axial stiffness ({count} direction{s}); known tip loads reveal them",
         )
     frame = [j for j, name in enumerate(names) if name.startswith(("registration", "marker"))]
-    tracked = any(kind != "force" for kinds in model.kinds for kind in kinds)
+    tracked = any(kind != "force" for kinds in problem.kinds for kind in kinds)
     if frame and not tracked:
         try_name(
             np.eye(size)[:, frame] * scale[:, None],

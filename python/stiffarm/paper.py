@@ -6,9 +6,10 @@ Spring ``v`` (1-based) of a ring is stored at index ``j = v - 1`` and sits at ``
 spring 1 on +x, which is what the paper's descriptions of Fig. 3 and Table I fit.
 
 Examples:
+    >>> import stiffarm
     >>> from stiffarm import paper
     >>> arm = paper.hardware_segment()
-    >>> pose = arm.forward(paper.FIG3_STIFFNESS, paper.FIG3_TENDON[1])
+    >>> pose = arm.forward(paper.FIG3_STIFFNESS, paper.FIG3_TENDON[1], model=stiffarm.Model.paper())
     >>> bool(pose.at_limit[0])
     True
 """

@@ -16,9 +16,10 @@ from typing import Any, Optional, Sequence, Tuple, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._arm import Arm
+from ._arm import DEFAULT_MODEL, Arm
 from ._arrays import require
 from ._control import ControlResult
+from ._core import Model
 from ._errors import invalid
 from ._reach import ReachableBoundary, ReachableSample
 
@@ -63,6 +64,12 @@ def _apply(transform: np.ndarray, local: np.ndarray) -> np.ndarray:
 
 #: What ``plot_arm`` draws of the plates.
 _PLATES = ("full", "outline", "none")
+
+#: One segment's energy pictures (Fig. 3b) compare the paper's projection with the exact disc
+#: minimum and the free closed form, all at the paper's lengths (one segment's is the tendon's).
+_PAPER = Model.paper()
+_PAPER_ON_THE_DISC = Model(lengths="paper", collisions="exact")
+_PAPER_WITHOUT_PLATES = Model(lengths="paper", collisions="none")
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -123,8 +130,7 @@ def plot_arm(
     tendon_length: ArrayLike,
     ax: Any = None,
     *,
-    lengths: str = "paper",
-    workspace: str = "project",
+    model: Model = DEFAULT_MODEL,
     frames: bool = False,
     color: Optional[str] = None,
     alpha: float = 1.0,
@@ -147,8 +153,7 @@ def plot_arm(
         stiffness: as in :meth:`Arm.frames`, N/mm.
         tendon_length: as in :meth:`Arm.frames`, mm.
         ax: a 3-D Axes to draw on (a new figure when omitted).
-        lengths: as in :meth:`Arm.frames`.
-        workspace: as in :meth:`Arm.frames`.
+        model: the :class:`Model`, as in :meth:`Arm.frames`.
         frames: also draw each plate's axes.
         color: one colour for everything of this call (default: springs grey, tendon red).
         alpha: opacity.
@@ -165,9 +170,7 @@ def plot_arm(
     factor, angles_given = check_drawing(plates, exaggerate, view)
     ax = _axes(ax, True)
     overlay = any(line.get_gid() == "tendon" for line in ax.lines)
-    transforms = np.asarray(
-        arm.frames(stiffness, tendon_length, lengths=lengths, workspace=workspace)
-    )
+    transforms = np.asarray(arm.frames(stiffness, tendon_length, model=model))
     transforms = _exaggerated(arm, transforms.reshape(-1, arm.n_segments + 1, 4, 4), factor)
     spring_angles = arm.spring_angles  # (n_segments, n_springs)
     rings = np.stack(
@@ -349,8 +352,7 @@ def plot_trajectory(
     ax: Any = None,
     *,
     measured: Optional[ArrayLike] = None,
-    lengths: str = "paper",
-    workspace: str = "project",
+    model: Model = DEFAULT_MODEL,
     view: str = "3d",
     label: str = "model",
     color: Optional[str] = None,
@@ -371,8 +373,7 @@ def plot_trajectory(
         ax: the Axes (3-D for ``view="3d"``); a new figure when omitted.
         measured: ``(k, 3)`` measured positions, mm; when ``k == steps`` the RMSE against the
             model is shown in the legend.
-        lengths: as in :meth:`Arm.forward`.
-        workspace: as in :meth:`Arm.forward`.
+        model: the :class:`Model`, as in :meth:`Arm.forward`.
         view: ``"3d"``; a projection ``"xy"`` (top), ``"xz"``, ``"yz"``; or ``"bend"``, the
             vertical plane of the bend: the offset along the direction the tip leans furthest
             in (the direction of the first path on the Axes, so overlays share it) against z.
@@ -383,9 +384,9 @@ def plot_trajectory(
     if view not in _VIEWS:
         raise invalid("view", f"got {view!r}, allowed: {', '.join(map(repr, _VIEWS))}")
     ax = _axes(ax, view == "3d")
-    positions = np.asarray(
-        arm.forward(stiffness, tendon_length, lengths=lengths, workspace=workspace).position
-    ).reshape(-1, 3)
+    positions = np.asarray(arm.forward(stiffness, tendon_length, model=model).position).reshape(
+        -1, 3
+    )
     direction = None
     if view == "bend":
         # The first path on the Axes (since it was last cleared) sets the plane.
@@ -547,8 +548,8 @@ def plot_energy_landscape(
             label="free minimum, beyond the limit (no pose)" if beyond else "free minimum",
         )
         minimum.set_gid("minimum")
-    paper_tip = np.asarray(single.forward(ring, length).position[:2])
-    exact_tip = np.asarray(single.forward(ring, length, workspace="exact").position[:2])
+    paper_tip = np.asarray(single.forward(ring, length, model=_PAPER).position[:2])
+    exact_tip = np.asarray(single.forward(ring, length, model=_PAPER_ON_THE_DISC).position[:2])
     for tip, marker, name in (
         (paper_tip, "o", "equilibrium, paper (projected)"),
         (exact_tip, "D", "equilibrium, exact (lowest on the limit)"),
@@ -564,7 +565,8 @@ def plot_energy_landscape(
         )
         point.set_gid("equilibrium")
     if path_lengths is not None:
-        tips = np.asarray(single.forward(ring, np.asarray(path_lengths, dtype=float)).position)
+        path = np.asarray(path_lengths, dtype=float)
+        tips = np.asarray(single.forward(ring, path, model=_PAPER).position)
         (path,) = ax.plot(
             tips[:, 0],
             tips[:, 1],
@@ -591,7 +593,7 @@ def _free_minimum(single: Arm, ring: np.ndarray, length: ArrayLike) -> np.ndarra
     out = np.full((lengths.size, 2), np.nan)
     for index, d in enumerate(lengths):
         try:
-            out[index] = single.forward(ring, d, workspace="none").position[:2]
+            out[index] = single.forward(ring, d, model=_PAPER_WITHOUT_PLATES).position[:2]
         except ValueError:  # no pose without plates: no free minimum to show
             pass
     return out.reshape(np.shape(length) + (2,))
@@ -609,8 +611,8 @@ def _trajectory_slice(
     levels: int,
 ) -> None:
     """The paper's Fig. 3b: the landscape on the vertical plane of the bend."""
-    paper = np.asarray(single.forward(ring, sweep).position)
-    exact = np.asarray(single.forward(ring, sweep, workspace="exact").position)
+    paper = np.asarray(single.forward(ring, sweep, model=_PAPER).position)
+    exact = np.asarray(single.forward(ring, sweep, model=_PAPER_ON_THE_DISC).position)
     direction = _bend_direction(paper)
     free = _free_minimum(single, ring, sweep) @ direction
     limits = sweep**2 / (2.0 * float(single.plate_radius[0]))
@@ -765,7 +767,7 @@ def plot_payload_sweep(
     ax: Any = None,
     *,
     gravity: ArrayLike = (0.0, 0.0, -9.81),
-    workspace: str = "exact",
+    model: Model = DEFAULT_MODEL,
     label: Optional[str] = None,
 ) -> Any:
     """The end effector's displacement along gravity against a payload hung at the tip.
@@ -776,6 +778,7 @@ def plot_payload_sweep(
     ``gid="payload"``). The dashed line (``gid="tangent"``) is the linear prediction of the
     tip compliance at zero payload, ``u . C (m g)``: where the curves part, the arm's response
     is no longer linear in the load (large bending, the tendon slackening, a plate limit).
+    ``model``: the :class:`Model` (exact lengths: loads need them).
     """
     ax = _axes(ax, False)
     masses = np.asarray(payloads, float).reshape(-1)
@@ -784,7 +787,7 @@ def plot_payload_sweep(
         raise invalid("gravity", f"expected a finite, nonzero (3,) vector in m/s^2, got {g!r}")
     direction = g / np.linalg.norm(g)
     forces = masses[:, None] * g
-    options = dict(lengths="exact", workspace=workspace, gravity=g)
+    options = dict(model=model, gravity=g)
     base = arm.forward(stiffness, tendon_length, **options, tip_force=np.zeros(3)).position
     loaded = arm.forward(stiffness, tendon_length, **options, tip_force=forces).position
     compliance = arm.tip_compliance(stiffness, tendon_length, **options)
@@ -814,8 +817,7 @@ def plot_stiffness_ellipsoid(
     tendon_length: float,
     ax: Any = None,
     *,
-    lengths: str = "exact",
-    workspace: str = "exact",
+    model: Model = DEFAULT_MODEL,
     hold: str = "force",
     scale: Optional[float] = None,
     color: str = "tab:purple",
@@ -835,8 +837,7 @@ def plot_stiffness_ellipsoid(
         stiffness: one configuration, N/mm.
         tendon_length: mm.
         ax: a 3-D Axes (a new figure when omitted).
-        lengths: as in :meth:`Arm.tip_stiffness`.
-        workspace: as in :meth:`Arm.tip_stiffness`.
+        model: the :class:`Model`, as in :meth:`Arm.tip_stiffness`.
         hold: ``"force"`` or ``"length"``, as in :meth:`Arm.tip_stiffness`.
         scale: mm per N/mm of the semi-axes (default: the largest semi-axis a third of the
             arm's rest length).
@@ -851,15 +852,14 @@ def plot_stiffness_ellipsoid(
         isinstance(scale, (bool, np.bool_)) or not real or not (np.isfinite(scale) and scale > 0)
     ):
         raise invalid("scale", f"got {scale!r}, allowed: a finite mm per N/mm > 0")
-    tip_k = np.asarray(arm.tip_stiffness(ring, tendon_length, lengths, workspace, hold=hold), float)
+    tip_k = np.asarray(arm.tip_stiffness(ring, tendon_length, model=model, hold=hold), float)
     values, vectors = np.linalg.eigh(tip_k)
     if scale is None:
         scale = float(np.sum(arm.rest_length)) / 3.0 / float(values.max())
     ax = plot_arm(
-        arm, stiffness, tendon_length, ax, lengths=lengths, workspace=workspace,
-        plates="outline", alpha=0.5,
+        arm, stiffness, tendon_length, ax, model=model, plates="outline", alpha=0.5,
     )  # fmt: skip
-    tip = np.asarray(arm.forward(stiffness, tendon_length, lengths, workspace).position)
+    tip = np.asarray(arm.forward(stiffness, tendon_length, model=model).position)
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
     sphere = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1)
     surface = tip + (sphere * (scale * values)) @ vectors.T

@@ -23,8 +23,9 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._arm import Arm
-from ._arrays import as_choice, as_float_array, as_option, as_real, require
+from ._arm import DEFAULT_MODEL, Arm
+from ._arrays import as_choice, as_float_array, as_real, require
+from ._core import Model
 from ._errors import invalid
 from .plotting import check_drawing
 
@@ -243,8 +244,7 @@ def explore(
     k_min: Optional[float] = None,
     k_max: Optional[float] = None,
     per: str = "spring",
-    lengths: str = "paper",
-    workspace: str = "project",
+    model: Model = DEFAULT_MODEL,
     plates: str = "outline",
     exaggerate: float = 1.0,
 ) -> Explorer:
@@ -265,8 +265,7 @@ def explore(
             starting ring by a factor from 0.1 to 10 (which leaves its bend unchanged in the
             paper's model, where only the ratios bend a segment, and changes how the tendon
             shortens the segments).
-        lengths: the model, as in :meth:`Arm.forward`.
-        workspace: the plate limit, as in :meth:`Arm.forward`.
+        model: the :class:`Model`, as in :meth:`Arm.forward`.
         plates: as in :func:`stiffarm.plotting.plot_arm`.
         exaggerate: as in :func:`stiffarm.plotting.plot_arm`.
 
@@ -280,7 +279,7 @@ def explore(
             finite and within [1e-100, 1e100] N/mm; ``tendon_length`` not one finite number
             > 0 mm, or shorter than Eq. 18 admits (``TendonTooShortError``); ``k_min`` or
             ``k_max`` not one finite number in their ranges above (and ``k_max > k_min``);
-            ``per``, ``lengths``, ``workspace`` not one of their options
+            ``per`` not one of its options or ``model`` not a :class:`Model`
             (``InvalidOptionError``); ``plates`` or ``exaggerate`` as in
             :func:`stiffarm.plotting.plot_arm`. Bools, strings and
             ``None`` are refused wherever a number is expected.
@@ -288,8 +287,6 @@ def explore(
     if not isinstance(arm, Arm):
         raise invalid("arm", f"expected an Arm, got {type(arm).__name__}")
     per = as_choice("per", per, _PER)
-    lengths = as_option("lengths", lengths)
-    workspace = as_option("workspace", workspace)
     check_drawing(plates, exaggerate, "auto")
     tendon = as_real("tendon_length", tendon_length, low=0.0, low_open=True, unit="mm")
     ring = as_float_array("stiffness", stiffness)
@@ -300,7 +297,7 @@ def explore(
         raise invalid("stiffness", f"expected N/mm of shape {shape}, got {ring.shape}")
     # One pose at the start: the values, the options' combination and Eq. 18 checked by the
     # core before any widget exists.
-    arm.forward(ring, tendon, lengths=lengths, workspace=workspace)
+    arm.forward(ring, tendon, model=model)
     smallest, largest = float(ring.min()), float(ring.max())
     if k_min is None:
         low = max(smallest / 4.0, _K_RANGE[0])
@@ -324,7 +321,7 @@ def explore(
             )
     if not high > low:  # both given, at a uniform starting ring
         raise invalid("k_max", f"got {high:g} N/mm, allowed: > k_min = {low:g} N/mm")
-    options = dict(lengths=lengths, workspace=workspace)
+    options = dict(model=model)
     return Explorer(
         arm, ring, float(tendon), low, high, per, options,
         dict(plates=plates, exaggerate=exaggerate),

@@ -257,11 +257,11 @@ impl LoadedEquilibrium {
 #[cfg(test)]
 mod derivative_tests {
     use super::super::{LoadedProblem, Loads};
-    use crate::arm::ForwardOptions;
+    use crate::model::Model;
     use crate::geometry::ArmGeometry;
     use crate::gradients::JacobianOut;
-    use crate::lengths::LengthModel;
-    use crate::segment::Workspace;
+    use crate::model::LengthModel;
+    use crate::model::Collisions;
     use crate::test_support::Rng;
 
     /// Linear springs, no load: the implicit derivatives are the closed-form Jacobian of the
@@ -269,7 +269,7 @@ mod derivative_tests {
     #[test]
     fn without_loads_they_are_the_exact_modes_jacobian() {
         let mut rng = Rng(41);
-        let options = ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap();
+        let options = Model::new(LengthModel::Exact, Collisions::Exact).unwrap();
         let mut limited = 0;
         for trial in 0..30 {
             let n = 1 + trial % 3;
@@ -312,7 +312,7 @@ mod derivative_tests {
                 .forward_loaded(&stiffness, tendon, options, Loads::none(), &mut pose)
                 .unwrap();
             let problem =
-                LoadedProblem::new(&arm, &stiffness, tendon, Loads::none(), Workspace::Exact);
+                LoadedProblem::new(&arm, &stiffness, tendon, Loads::none(), Collisions::Exact);
             let ours = problem.derivatives(&equilibrium).unwrap();
             let close = |a: &[f64], b: &[f64], what: &str| {
                 let scale = b.iter().fold(1e-12_f64, |m, v| m.max(v.abs()));

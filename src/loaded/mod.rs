@@ -31,7 +31,8 @@ use nalgebra::{DMatrix, DVector, Matrix3xX, Vector2, Vector3};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::jet::{FrameJets, Jet};
-use crate::segment::{SegmentPose, Workspace};
+use crate::segment::SegmentPose;
+use crate::model::Collisions;
 
 /// The loads on one configuration, in the base frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -160,9 +161,9 @@ fn compression(geometry: &SegmentGeometry, direction: [f64; 2], sx: Jet, sy: Jet
 
 /// The largest `|s|` at length `d`: the plate limit (Eq. 3) with the plates, else the folded-flat
 /// `|s| = 1`, which is no pose.
-fn cone_radius(geometry: &SegmentGeometry, workspace: Workspace, length: f64) -> f64 {
+fn cone_radius(geometry: &SegmentGeometry, workspace: Collisions, length: f64) -> f64 {
     match workspace {
-        Workspace::Exact => geometry.max_inclination_sine(length),
+        Collisions::Exact => geometry.max_inclination_sine(length),
         _ => 1.0,
     }
 }
@@ -197,7 +198,7 @@ pub struct LoadedProblem<'a> {
     stiffness: &'a [f64],
     tendon_length: f64,
     loads: Loads,
-    workspace: Workspace,
+    workspace: Collisions,
 }
 
 /// The loaded equilibrium.
@@ -273,7 +274,7 @@ impl<'a> LoadedProblem<'a> {
         stiffness: &'a [f64],
         tendon_length: f64,
         loads: Loads,
-        workspace: Workspace,
+        workspace: Collisions,
     ) -> Self {
         LoadedProblem {
             arm,
@@ -303,7 +304,7 @@ impl<'a> LoadedProblem<'a> {
                 let d = Jet::variable(d0, 0);
                 let angle = Jet::variable(v1, 1);
                 let sigma =
-                    if self.workspace == Workspace::Exact && d0 < 2.0 * geometry.plate_radius {
+                    if self.workspace == Collisions::Exact && d0 < 2.0 * geometry.plate_radius {
                         d.scale(0.5 / geometry.plate_radius)
                     } else {
                         Jet::constant(1.0)
@@ -467,9 +468,9 @@ impl<'a> LoadedProblem<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::arm::ForwardOptions;
+    use crate::model::Model;
     use crate::law::SpringLaw;
-    use crate::lengths::LengthModel;
+    use crate::model::LengthModel;
     use crate::test_support::Rng;
 
     fn random_arm(rng: &mut Rng, n: usize, law: SpringLaw) -> (ArmGeometry, Vec<f64>, f64) {
@@ -491,8 +492,8 @@ mod tests {
         (arm, stiffness, tendon)
     }
 
-    fn exact() -> ForwardOptions {
-        ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap()
+    fn exact() -> Model {
+        Model::new(LengthModel::Exact, Collisions::Exact).unwrap()
     }
 
     /// The potential's gradient and Hessian against central differences, free and limited
@@ -512,7 +513,7 @@ mod tests {
                 tip_force: Vector3::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0), -2.0),
                 gravity: Vector3::new(rng.uniform(-9.0, 9.0), 0.0, -9.81),
             };
-            let problem = LoadedProblem::new(&arm, &stiffness, tendon, loads, Workspace::Exact);
+            let problem = LoadedProblem::new(&arm, &stiffness, tendon, loads, Collisions::Exact);
             let coordinates: Vec<Coordinates> = (0..n)
                 .map(|i| {
                     let d = arm.segments()[i].rest_length * rng.uniform(0.5, 0.9);

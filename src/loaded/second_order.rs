@@ -17,8 +17,8 @@ use super::{
     compression, offsets, Coordinates, FrameJets, LoadedEquilibrium, LoadedProblem, Loads, Mode,
     TendonHold,
 };
-use crate::error::{Error, Result};
-use crate::segment::Workspace;
+use crate::error::Result;
+use crate::model::{Collisions, Model, Quantity};
 
 impl LoadedProblem<'_> {
     /// `d2P_tip/dz2`, one `total x total` matrix per tip coordinate: within a segment from its
@@ -83,7 +83,7 @@ impl LoadedProblem<'_> {
             // with A = e_v . (cos, sin), A' = dA/dangle, A'' = -A.
             let [length, angle, _] = coordinates.values;
             let slope =
-                if self.workspace == Workspace::Exact && length < 2.0 * geometry.plate_radius {
+                if self.workspace == Collisions::Exact && length < 2.0 * geometry.plate_radius {
                     0.5 / geometry.plate_radius
                 } else {
                     0.0
@@ -176,15 +176,12 @@ impl LoadedProblem<'_> {
         out: &mut [f64],
         position_by_stiffness: Option<&mut [f64]>,
     ) -> Result<Matrix3<f64>> {
-        if self.loads != Loads::none() {
-            return Err(Error::InvalidOption {
-                argument: "tip_force",
-                message: "the tip stiffness's derivative in the springs is built without loads \
-                          so far (a load's work adds third derivatives of the frames across \
-                          segments)"
-                    .into(),
-            });
-        }
+        // The loaded problem is the exact model's.
+        Model::exact().supports(
+            Quantity::TipStiffnessJacobian,
+            self.arm.is_linear(),
+            self.loads != Loads::none(),
+        )?;
         let stiffness = equilibrium.tip_stiffness(hold)?;
         let coordinates = &equilibrium.coordinates;
         let here = &equilibrium.evaluation;
@@ -267,12 +264,11 @@ impl LoadedProblem<'_> {
         equilibrium: &LoadedEquilibrium,
         mut out: crate::hessian::HessianOut<'_>,
     ) -> Result<()> {
-        if self.loads != Loads::none() {
-            return Err(Error::InvalidOption {
-                argument: "tip_force",
-                message: "the Hessian is built without loads so far".into(),
-            });
-        }
+        Model::exact().supports(
+            Quantity::Hessian,
+            self.arm.is_linear(),
+            self.loads != Loads::none(),
+        )?;
         let coordinates = &equilibrium.coordinates;
         let here = &equilibrium.evaluation;
         let n_stiffness = self.arm.n_stiffness();
@@ -342,11 +338,11 @@ impl LoadedProblem<'_> {
 #[cfg(test)]
 mod tests {
     use super::super::{LoadedProblem, Loads, TendonHold};
-    use crate::arm::ForwardOptions;
+    use crate::model::Model;
     use crate::geometry::ArmGeometry;
     use crate::law::SpringLaw;
-    use crate::lengths::LengthModel;
-    use crate::segment::Workspace;
+    use crate::model::LengthModel;
+    use crate::model::Collisions;
     use crate::test_support::Rng;
 
     /// `dK_tip/dk` against central differences of `tip_stiffness` re-solved at `k +- h e_w`,
@@ -356,7 +352,7 @@ mod tests {
     #[test]
     fn tip_stiffness_jacobian_matches_central_differences() {
         let mut rng = Rng(51);
-        let options = ForwardOptions::new(LengthModel::Exact, Workspace::Exact).unwrap();
+        let options = Model::new(LengthModel::Exact, Collisions::Exact).unwrap();
         let (mut limited, mut checked) = (0, 0);
         for trial in 0..48 {
             let n = 1 + trial % 3;
@@ -395,7 +391,7 @@ mod tests {
             limited += pose.segments.iter().filter(|s| s.at_limit).count();
             let total = arm.n_stiffness();
             let mut ours = vec![0.0; 9 * total];
-            LoadedProblem::new(&arm, &stiffness, tendon, Loads::none(), Workspace::Exact)
+            LoadedProblem::new(&arm, &stiffness, tendon, Loads::none(), Collisions::Exact)
                 .tip_stiffness_jacobian(&here, hold, &mut ours, None)
                 .unwrap();
             let scale = value.norm() / stiffness.iter().fold(0.0_f64, |a, &b| a.max(b));

@@ -8,7 +8,8 @@ use super::{
     LoadedProblem, Loads, Mode,
 };
 use crate::error::{Error, Result};
-use crate::segment::{SegmentPose, Workspace};
+use crate::segment::SegmentPose;
+use crate::model::Collisions;
 
 /// Newton iterations of one whole solve, every continuation stage together.
 const MAX_ITERATIONS: usize = 3000;
@@ -456,7 +457,7 @@ impl LoadedProblem<'_> {
                     if let Some(t) = unit {
                         meet(t, Blocking::Cone(i));
                     }
-                    if self.workspace == Workspace::Exact {
+                    if self.workspace == Collisions::Exact {
                         let w = 0.5 / geometry.plate_radius;
                         let plate = super::first_crossing(
                             ds.norm_squared() - (dd * w).powi(2),
@@ -470,7 +471,7 @@ impl LoadedProblem<'_> {
                 }
                 Mode::Limit => {
                     let flat = 2.0 * geometry.plate_radius;
-                    if self.workspace == Workspace::Exact && d < flat && dd > 0.0 {
+                    if self.workspace == Collisions::Exact && d < flat && dd > 0.0 {
                         meet((flat - d) / dd, Blocking::FoldFlat(i));
                     }
                 }
@@ -500,7 +501,7 @@ impl LoadedProblem<'_> {
                 if cone_radius(geometry, self.workspace, d) >= 1.0 {
                     // |s| = 1: the segment folds flat, no pose (Eq. 3 is undefined there).
                     return Err(match self.workspace {
-                        Workspace::Exact => self.folded_flat(i),
+                        Collisions::Exact => self.folded_flat(i),
                         _ => Error::NoPose {
                             segment: i + 1,
                             inclination_sine: s.norm(),
@@ -517,7 +518,7 @@ impl LoadedProblem<'_> {
                 state.coordinates[i] = Coordinates::limited(d, towards.y.atan2(towards.x));
             }
             Blocking::Close(i) => {
-                if self.workspace != Workspace::Exact {
+                if self.workspace != Collisions::Exact {
                     // Without plates nothing stops the bending of a closed segment: no pose.
                     return Err(Error::NoPose {
                         segment: i + 1,
@@ -656,7 +657,7 @@ impl LoadedProblem<'_> {
                 s: self.bending(i, c),
                 // A closed segment's plates are together: on their limit (as the exact
                 // modes say).
-                at_limit: c.mode != Mode::Free && self.workspace == Workspace::Exact,
+                at_limit: c.mode != Mode::Free && self.workspace == Collisions::Exact,
             })
             .collect();
         let tendon_force = if taut && !length_rows(&coordinates).is_empty() {

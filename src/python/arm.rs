@@ -8,7 +8,8 @@ use pyo3::types::PyDict;
 use super::batch::{run_vectorised, with_interrupts, ArrayArg};
 use super::errors::to_py_err;
 use super::law::SpringLawCore;
-use crate::arm::ForwardOptions;
+use super::model::PyModel;
+use crate::model::{Model, Quantity as ModelQuantity};
 use crate::convex::QpOutcome;
 use crate::error::Error;
 use crate::geometry::ArmGeometry;
@@ -21,34 +22,36 @@ use crate::kernels::{
 use crate::loaded::TendonHold;
 use crate::validate::{check_bounds, check_segment_count, per_segment};
 
+/// One vectorised call: its model, whether it is loaded (`(tip_force, gravity)` follow
+/// `(stiffness, tendon_length)` in `args`), the outputs wanted and the arrays to write into.
+struct Call<'a, 'py> {
+    model: Model,
+    loaded: bool,
+    args: &'a [ArrayArg<'py>],
+    wanted: Option<&'a [String]>,
+    into: Option<&'a Bound<'py, PyDict>>,
+}
+
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ArmCore {
     pub(super) geometry: ArmGeometry,
 }
 
-pub(super) fn parse_options(lengths: &str, workspace: &str) -> PyResult<ForwardOptions> {
-    ForwardOptions::parse(lengths, workspace).map_err(|e| to_py_err(e, &[]))
-}
-
 impl ArmCore {
-    /// Run `quantity` over the `(stiffness, tendon_length)` arguments.
-    /// With `(tip_force, gravity)` after them in `args`, a loaded call.
+    /// Run `quantity` over the call's arguments.
     fn run<'py, Q: Quantity + Send>(
         &self,
         py: Python<'py>,
         quantity: Q,
-        options: ForwardOptions,
-        args: &[ArrayArg<'py>],
-        wanted: Option<&[String]>,
-        into: Option<&Bound<'py, PyDict>>,
+        call: Call<'_, 'py>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let kernel = ArmKernel {
             arm: &self.geometry,
-            options,
+            options: call.model,
             quantity,
-            loaded: args.len() == 4,
+            loaded: call.loaded,
         };
-        run_vectorised(py, kernel, args, wanted, into)
+        run_vectorised(py, kernel, call.args, call.wanted, call.into)
     }
 
     /// The `(stiffness, tendon_length)` arguments. A one-segment arm also takes stiffness as
@@ -197,16 +200,15 @@ impl ArmCore {
 
     /// One quantity of the pose of every configuration, by name: `"forward"` (the fields of a
     /// `Pose`), `"frames"`, `"equilibrium_matrices"` (`A`, `B`), `"control_matrix"` (`M`),
-    /// `"control_matrix_derivative"` (`dM_dK`), `"hessian"`, `"tip_sensitivity"`, `"jacobian"`, `"stability"`, `"tip_stiffness"` or
-    /// `"tip_compliance"`, `"tip_stiffness_jacobian"` (no loads), `"loaded_jacobian"` (`jacobian`'s outputs by implicit
-    /// differentiation of the loaded equilibrium, and `position_by_tip_force`). Returns the
-    /// quantity's outputs as a dict of arrays shaped
+    /// `"control_matrix_derivative"` (`dM_dK`), `"hessian"`, `"tip_sensitivity"`,
+    /// `"jacobian"`, `"stability"`, `"tip_stiffness"`, `"tip_compliance"` or
+    /// `"tip_stiffness_jacobian"`, in `model` (a `Model`; what is built where is
+    /// `Model::supports`). Returns the quantity's outputs as a dict of arrays shaped
     /// `batch + trailing`, under the names its kernel declares. `loads`: `(tip_force N,
-    /// gravity m/s^2)`, each `(..., 3)` in the base frame, broadcast with the others (forward,
-    /// frames and the tip quantities only). `hold`: `"length"` or `"force"` (the tip
-    /// quantities). `outputs`: the names to return (the others come back as `None`, never
-    /// allocated), or `None` for all.
-    #[pyo3(signature = (quantity, stiffness, tendon_length, lengths, workspace, loads=None, hold="length", outputs=None, out=None))]
+    /// gravity m/s^2)`, each `(..., 3)` in the base frame, broadcast with the others. `hold`:
+    /// `"length"` or `"force"` (the tip quantities). `outputs`: the names to return (the others
+    /// come back as `None`, never allocated), or `None` for all.
+    #[pyo3(signature = (quantity, stiffness, tendon_length, model, loads=None, hold="length", outputs=None, out=None))]
     #[allow(clippy::too_many_arguments)]
     fn evaluate<'py>(
         &self,
@@ -214,36 +216,25 @@ impl ArmCore {
         quantity: &str,
         stiffness: PyReadonlyArrayDyn<'py, f64>,
         tendon_length: PyReadonlyArrayDyn<'py, f64>,
-        lengths: &str,
-        workspace: &str,
+        model: &Bound<'py, PyAny>,
         loads: Option<(PyReadonlyArrayDyn<'py, f64>, PyReadonlyArrayDyn<'py, f64>)>,
         hold: &str,
         outputs: Option<Vec<String>>,
         out: Option<Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let options = parse_options(lengths, workspace)?;
+        let options = PyModel::extract(model)?;
         let into = out.as_ref();
         let wanted = outputs.as_deref();
         let hold: TendonHold = hold.parse().map_err(|e| to_py_err(e, &[]))?;
+        let kind = quantity_kind(quantity)?;
+        let loaded = loads.is_some();
+        let linear = self.geometry.is_linear();
+        // The one check of what is built for this model, law and loads, before any work.
+        options
+            .supports(kind, linear, loaded)
+            .map_err(|e| to_py_err(e, &[]))?;
         let mut args = Vec::from(self.stiffness_tendon(stiffness, tendon_length));
-        let loaded_path = matches!(
-            quantity,
-            "tip_stiffness" | "tip_compliance" | "loaded_jacobian" | "forward" | "frames"
-        );
         if let Some((tip_force, gravity)) = loads {
-            if !loaded_path {
-                return Err(to_py_err(
-                    Error::InvalidOption {
-                        argument: "tip_force",
-                        message: format!(
-                            "{quantity} is built on the unloaded equilibrium; under loads only \
-                             forward, frames, jacobian, tip_stiffness and tip_compliance are \
-                             built so far"
-                        ),
-                    },
-                    &[],
-                ));
-            }
             for (name, array) in [("tip_force", tip_force), ("gravity", gravity)] {
                 args.push(ArrayArg {
                     name,
@@ -252,42 +243,32 @@ impl ArmCore {
                 });
             }
         }
-        match quantity {
-            "tip_stiffness" => self.run(py, TipStiffness { hold }, options, &args, wanted, into),
-            "tip_compliance" => self.run(py, TipCompliance { hold }, options, &args, wanted, into),
-            "tip_stiffness_jacobian" => self.run(
-                py,
-                TipStiffnessJacobian { hold },
-                options,
-                &args,
-                wanted,
-                into,
-            ),
-            "loaded_jacobian" => self.run(py, LoadedJacobian, options, &args, wanted, into),
-            "forward" => self.run(py, Forward, options, &args, wanted, into),
-            "frames" => self.run(py, Frames, options, &args, wanted, into),
-            "equilibrium_matrices" => self.run(py, Equilibrium, options, &args, wanted, into),
-            "control_matrix" => self.run(py, ControlMatrix, options, &args, wanted, into),
-            "hessian" => self.run(py, Hessian, options, &args, wanted, into),
-            "control_matrix_derivative" => {
-                self.run(py, ControlMatrixDerivative, options, &args, wanted, into)
+        let at = Call {
+            model: options,
+            loaded,
+            args: &args,
+            wanted,
+            into,
+        };
+        match kind {
+            ModelQuantity::TipStiffness => self.run(py, TipStiffness { hold }, at),
+            ModelQuantity::TipCompliance => self.run(py, TipCompliance { hold }, at),
+            ModelQuantity::TipStiffnessJacobian => {
+                self.run(py, TipStiffnessJacobian { hold }, at)
             }
-            "tip_sensitivity" => self.run(py, TipSensitivity, options, &args, wanted, into),
-            "jacobian" => self.run(py, Jacobian, options, &args, wanted, into),
-            "stability" => self.run(py, Stability, options, &args, wanted, into),
-            other => Err(to_py_err(
-                Error::InvalidOption {
-                    argument: "quantity",
-                    message: format!(
-                        "got '{other}', allowed: 'forward', 'frames', 'equilibrium_matrices', \
-                         'control_matrix', 'control_matrix_derivative', 'tip_sensitivity', \
-                         'jacobian', 'hessian', 'stability', \
-                         'tip_stiffness', 'tip_compliance', 'tip_stiffness_jacobian', \
-                         'loaded_jacobian'"
-                    ),
-                },
-                &[],
-            )),
+            // Loads and spring laws are differentiated through the loaded equilibrium's
+            // stationarity; the closed forms' chain rule serves the rest.
+            ModelQuantity::Jacobian if loaded || !linear => self.run(py, LoadedJacobian, at),
+            ModelQuantity::Jacobian => self.run(py, Jacobian, at),
+            ModelQuantity::Forward => self.run(py, Forward, at),
+            ModelQuantity::Frames => self.run(py, Frames, at),
+            ModelQuantity::EquilibriumMatrices => self.run(py, Equilibrium, at),
+            ModelQuantity::ControlMatrix => self.run(py, ControlMatrix, at),
+            ModelQuantity::Hessian => self.run(py, Hessian, at),
+            ModelQuantity::ControlMatrixDerivative => self.run(py, ControlMatrixDerivative, at),
+            ModelQuantity::TipSensitivity => self.run(py, TipSensitivity, at),
+            ModelQuantity::Stability => self.run(py, Stability, at),
+            _ => unreachable!("quantity_kind returns only the vectorised quantities"),
         }
     }
 
@@ -302,8 +283,8 @@ impl ArmCore {
         x: PyReadonlyArrayDyn<'py, f64>,
         y: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        self.geometry
-            .require_linear_law("energy_landscape")
+        Model::default()
+            .supports(ModelQuantity::EnergyLandscape, self.geometry.is_linear(), false)
             .map_err(|e| to_py_err(e, &[]))?;
         let (index, geometry) = self.segment(segment)?;
         let kernel = landscape(geometry, self.geometry.directions(index));
@@ -332,11 +313,6 @@ impl ArmCore {
         run_vectorised(py, kernel, &args, None, None)?
             .as_any()
             .get_item("energy")
-    }
-
-    /// Check that the model options are known and combine.
-    fn check_options(&self, lengths: &str, workspace: &str) -> PyResult<()> {
-        parse_options(lengths, workspace).map(|_| ())
     }
 
     /// Check per-spring stiffness bounds (N/mm, `n_segments * n_springs` each): every value in
@@ -376,8 +352,8 @@ impl ArmCore {
         bounds: (Vec<f64>, Vec<f64>),
         reference: Vec<f64>,
     ) -> PyResult<Option<Vec<f64>>> {
-        self.geometry
-            .require_linear_law("the direct stiffness solve")
+        Model::default()
+            .supports(ModelQuantity::StiffnessSolve, self.geometry.is_linear(), false)
             .map_err(|e| to_py_err(e, &[]))?;
         let ((tip, length), (lower, upper)) = (at, bounds);
         let (index, geometry) = self.segment(segment)?;
@@ -406,8 +382,8 @@ impl ArmCore {
         lower: Vec<f64>,
         upper: Vec<f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        self.geometry
-            .require_linear_law("reachable (the workspace boundary)")
+        Model::default()
+            .supports(ModelQuantity::Reach, self.geometry.is_linear(), false)
             .map_err(|e| to_py_err(e, &[]))?;
         let (index, geometry) = self.segment(segment)?;
         let bounds = SpringBounds {
@@ -426,22 +402,21 @@ impl ArmCore {
     }
 
     /// (stiffness flat, tendon, residual, iterations) of the whole-arm Gauss-Newton solve:
-    /// `tendon` fixed or `None` with `tendon_limits` (low, high, start) mm; `modes` (lengths,
-    /// workspace); `stop` (tol mm, max iterations).
+    /// `tendon` fixed or `None` with `tendon_limits` (low, high, start) mm; `model` a `Model`;
+    /// `stop` (tol mm, max iterations).
     fn solve_arm_stiffness(
         &self,
         py: Python<'_>,
         target: [f64; 3],
         stiffness: (Vec<f64>, Vec<f64>, Vec<f64>),
         tendon: (Option<f64>, (f64, f64, f64)),
-        modes: (String, String),
+        model: &Bound<'_, PyAny>,
         stop: (f64, usize),
     ) -> PyResult<(Vec<f64>, f64, f64, usize)> {
         let (lower, upper, reference) = stiffness;
         let (tendon, tendon_limits) = tendon;
-        let (lengths, workspace) = (modes.0.as_str(), modes.1.as_str());
         let (tol, max_iterations) = stop;
-        let options = parse_options(lengths, workspace)?;
+        let options = PyModel::extract(model)?;
         let choice = match tendon {
             Some(l) => TendonChoice::Fixed(l),
             None => TendonChoice::Free {
@@ -494,4 +469,38 @@ impl ArmCore {
                 )
             })
     }
+}
+
+/// The vectorised quantity `name` names, or the error listing them.
+fn quantity_kind(name: &str) -> PyResult<ModelQuantity> {
+    const VECTORISED: [ModelQuantity; 12] = [
+        ModelQuantity::Forward,
+        ModelQuantity::Frames,
+        ModelQuantity::EquilibriumMatrices,
+        ModelQuantity::ControlMatrix,
+        ModelQuantity::ControlMatrixDerivative,
+        ModelQuantity::TipSensitivity,
+        ModelQuantity::Jacobian,
+        ModelQuantity::Hessian,
+        ModelQuantity::Stability,
+        ModelQuantity::TipStiffness,
+        ModelQuantity::TipCompliance,
+        ModelQuantity::TipStiffnessJacobian,
+    ];
+    VECTORISED
+        .into_iter()
+        .find(|kind| kind.name() == name)
+        .ok_or_else(|| {
+            let allowed: Vec<String> = VECTORISED
+                .iter()
+                .map(|kind| format!("'{}'", kind.name()))
+                .collect();
+            to_py_err(
+                Error::InvalidOption {
+                    argument: "quantity",
+                    message: format!("got '{name}', allowed: {}", allowed.join(", ")),
+                },
+                &[],
+            )
+        })
 }

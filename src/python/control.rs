@@ -6,7 +6,8 @@ use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
-use super::arm::{parse_options, ArmCore};
+use super::arm::ArmCore;
+use super::model::PyModel;
 use super::batch::with_interrupts;
 use super::errors::{to_py_err, SolverError};
 use crate::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
@@ -32,18 +33,18 @@ fn vector(values: [f64; 3]) -> Vector3<f64> {
 #[pymethods]
 impl ControllerCore {
     /// `rates` = (gain, rate_limit: "auto" | N/mm/s | None, uniformity, damping or None);
-    /// `bounds` = (k_min, k_max) per spring, N/mm; `model` = (lengths, workspace);
+    /// `bounds` = (k_min, k_max) per spring, N/mm; `model` a `Model`;
     /// `stiffness_task` = (unit directions, N/mm, weights, (gain 1/s, shaping_tolerance mm),
     /// hold) or None.
     #[new]
-    #[pyo3(signature = (arm, method, rates, bounds, tendon_limits, model=("paper".to_string(), "project".to_string()), stiffness_task=None))]
+    #[pyo3(signature = (arm, method, rates, bounds, tendon_limits, model, stiffness_task=None))]
     fn new(
         arm: PyRef<'_, ArmCore>,
         method: &str,
         rates: (f64, Bound<'_, PyAny>, f64, Option<f64>),
         bounds: (Vec<f64>, Vec<f64>),
         tendon_limits: Option<(f64, f64)>,
-        model: (String, String),
+        model: &Bound<'_, PyAny>,
         stiffness_task: Option<StiffnessTaskArgs>,
     ) -> PyResult<Self> {
         let ((gain, rate_limit, uniformity, damping), (k_min, k_max)) = (rates, bounds);
@@ -77,7 +78,7 @@ impl ControllerCore {
             k_min,
             k_max,
             tendon_limits,
-            model: parse_options(&model.0, &model.1)?,
+            model: PyModel::extract(model)?,
             stiffness_task,
         };
         StiffnessController::new(arm.geometry.clone(), settings)

@@ -4,7 +4,7 @@
 //! - `StiffarmError(ValueError)`: bad input; `.argument` (the argument to blame or `None`) and
 //!   `.batch_index` (the first failing configuration's index tuple or `None`).
 //!   - `InvalidOptionError`: an unknown model option, or options that do not combine.
-//!   - `NoPoseError`: `workspace='none'` and the closed form has no pose.
+//!   - `NoPoseError`: `collisions='none'` and the closed form has no pose.
 //!   - `TendonTooShortError`: Eq. 18 needs a non-positive segment length (`.minimum`, mm).
 //!   - `UnreachableError`: no stiffness within the bounds reaches the target (`.distance`, mm,
 //!     where known).
@@ -36,7 +36,7 @@ create_exception!(
     stiffarm,
     NoPoseError,
     StiffarmError,
-    "workspace='none' and the closed-form equilibrium (Eq. 14) has no pose (|xi| >= d)."
+    "collisions='none' and the closed-form equilibrium (Eq. 14) has no pose (|xi| >= d)."
 );
 create_exception!(
     stiffarm,

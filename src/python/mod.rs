@@ -5,6 +5,7 @@ mod batch;
 mod control;
 mod errors;
 mod law;
+mod model;
 
 use pyo3::prelude::*;
 
@@ -22,6 +23,9 @@ mod _core {
 
     #[pymodule_export]
     use super::law::SpringLawCore;
+
+    #[pymodule_export]
+    use super::model::PyModel;
 
     #[pymodule_export]
     const CORE_VERSION: &str = env!("CARGO_PKG_VERSION");
