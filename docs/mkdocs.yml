@@ -1,7 +1,8 @@
 # The documentation site: `mkdocs build --strict -f docs/mkdocs.yml` (CI builds it with
 # warnings as errors). Pages are Markdown in docs/pages, readable on GitHub as they are but for
 # the figures `stiffarm reproduce` draws during the build (docs/hooks.py); the API reference
-# comes from the docstrings (mkdocstrings reads python/ and the extension's stubs).
+# comes from the docstrings (mkdocstrings reads python/ and the extension's stubs), whose
+# Sphinx-style roles (:class:`Pose`, :meth:`forward`) docs/hooks.py turns into links.
 site_name: stiffarm
 site_description: Kinematics and stiffness control of segmented tunable-stiffness continuum manipulators
 docs_dir: pages
@@ -40,6 +41,7 @@ nav:
   - Getting started: getting-started.md
   - Conventions: conventions.md
   - The physics: physics.md
+  - Paper to code: paper-to-code.md
   - Gradients: gradients.md
   - Spring laws and loads: loads.md
   - Stiffness control: control.md

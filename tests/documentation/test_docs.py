@@ -1,7 +1,8 @@
 """The README and the documentation pages: their Python examples run, the quoted error message
-is the library's, the README's quick-start commands are the ones CI runs, and every page is in
-the site's navigation."""
+is the library's, the README's quick-start commands are the ones CI runs, every page is in
+the site's navigation, and the site's hook turns the docstrings' roles into links."""
 
+import importlib.util
 import pathlib
 import re
 
@@ -108,3 +109,55 @@ def test_demo_prints_the_fig3_sweep():
     rows = [line.split() for line in text.splitlines() if re.match(r"\s+\d+\.\d\d\s", line)]
     assert len(rows) == 11 and rows[0][0] == "31.00" and rows[-1][0] == "11.00"
     assert rows[-1][-1] == "yes" and rows[0][-1] == "no"
+
+
+def _docs_hooks():
+    # By path, as MkDocs loads it (docs/ is no package); it needs no MkDocs to import.
+    spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _heading(identifier: str) -> str:
+    return f'<h3 id="{identifier}" class="doc doc-heading">{identifier}</h3>'
+
+
+def test_docstring_roles_link_to_the_documented_objects_or_stay_code():
+    page = (
+        _heading("stiffarm.Arm")
+        + "<p>See :meth:<code>forward</code>.</p>"
+        + _heading("stiffarm.Arm.forward")
+        + "<p>:class:<code>Pose</code>, :meth:<code>Arm.frames</code>, :meth:<code>frames()</code>,"
+        + " :class:<code>~stiffarm.Arm</code>, :func:<code>stiffarm.calibrate</code>,"
+        + " :py:func:<code>the fit &lt;calibrate&gt;</code>, :data:<code>SIGMA_RANGE</code>,"
+        + " :meth:<code>!frames</code></p>"
+        + _heading("stiffarm.Arm.frames")
+        + _heading("stiffarm.Pose")
+        + _heading("stiffarm.calibrate")
+        + "<p>:meth:<code>forward</code> and :class:<code>Pose</code></p>"
+    )
+    html, linked, unresolved = _docs_hooks().link_roles(page)
+
+    def ref(identifier: str, title: str) -> str:
+        return f'<autoref identifier="{identifier}"><code>{title}</code></autoref>'
+
+    assert f"<p>See {ref('stiffarm.Arm.forward', 'forward')}.</p>" in html  # the class's member
+    assert ref("stiffarm.Pose", "Pose") in html  # from the method outwards, to the package
+    assert ref("stiffarm.Arm.frames", "Arm.frames") in html
+    assert ref("stiffarm.Arm.frames", "frames") in html  # a sibling method, "()" dropped
+    assert ref("stiffarm.Arm", "Arm") in html  # "~": the last name shown
+    assert ref("stiffarm.calibrate", "stiffarm.calibrate") in html  # a full path
+    assert ref("stiffarm.calibrate", "the fit") in html  # an explicit title
+    # Documented nowhere on the page, or "!": code without the role. A function's docstring
+    # does not see another class's members.
+    assert "<code>SIGMA_RANGE</code>" in html and "<p><code>forward</code> and " in html
+    assert unresolved == ["SIGMA_RANGE", "!frames", "forward"]
+    assert len(linked) == 8 and not re.search(r":\w+:<code>", html)
+
+
+def test_every_docstring_role_is_one_the_hook_links():
+    roles = set()
+    for source in (ROOT / "python" / "stiffarm").glob("*.py"):
+        roles.update(re.findall(r":(?:py:)?(\w+):`", source.read_text()))
+    assert roles and roles <= set(_docs_hooks().ROLES), roles
