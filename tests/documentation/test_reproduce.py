@@ -1,4 +1,4 @@
-"""`python -m stiffarm reproduce` end to end into a temporary folder."""
+"""`python -m stiffarm reproduce` end to end: one run's folder and printed output."""
 
 import os
 import pathlib
@@ -12,6 +12,18 @@ from stiffarm._reproduce import FIGURES, STEPS
 
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
+    # One finished run of the command: the one `.ci/run`'s quick-start command 1 made when
+    # $STIFFARM_REPRODUCED names its --out folder (its printed output saved there as
+    # stdout.txt), otherwise a run of its own.
+    given = os.environ.get("STIFFARM_REPRODUCED")
+    if given:
+        out = pathlib.Path(given)
+        log = out / "stdout.txt"
+        assert log.is_file(), f"STIFFARM_REPRODUCED={given} holds no stdout.txt of the run"
+        stdout = log.read_text()
+        # Printed last, only by a run that exited 0.
+        assert stdout.rstrip().endswith(f"Figures and summary.md written to {given}"), stdout
+        return out, stdout
     out = tmp_path_factory.mktemp("figures")
     done = subprocess.run(
         [sys.executable, "-m", "stiffarm", "reproduce", "--out", str(out)],
@@ -24,6 +36,7 @@ def reproduced(tmp_path_factory):
     return out, done.stdout
 
 
+@pytest.mark.slow
 def test_every_figure_is_a_real_image(reproduced):
     import matplotlib.image as mpimg
 
@@ -35,6 +48,7 @@ def test_every_figure_is_a_real_image(reproduced):
         assert np.std(image[..., :3]) > 0.05, f"{name} looks blank"
 
 
+@pytest.mark.slow
 def test_summary_holds_the_computed_values(reproduced):
     out, stdout = reproduced
     summary = (out / "summary.md").read_text()
@@ -48,6 +62,7 @@ def test_summary_holds_the_computed_values(reproduced):
     assert f"[{STEPS}/{STEPS}] summary table" in stdout and "| quantity |" in stdout
 
 
+@pytest.mark.slow
 def test_summary_reports_the_fig3_bend_towards_minus_x(reproduced):
     # Spring 1 on +x, so the Fig. 3 ring ("lower stiffnesses in the -x direction")
     # bends to azimuth ~190 deg; the summary states the azimuth it computed.

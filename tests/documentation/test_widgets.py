@@ -119,6 +119,7 @@ def test_closed_explorers_are_collected_and_leave_no_widget_or_figure():
     assert plt.get_fignums() == figures
 
 
+@pytest.mark.slow
 def test_closed_explorers_hold_no_memory():
     _explorer_made_and_closed()  # the first one fills matplotlib's and NumPy's caches
     gc.collect()

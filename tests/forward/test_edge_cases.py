@@ -93,6 +93,7 @@ def test_a_batch_of_one():
     np.testing.assert_array_equal(pose.position[0], arm.forward(paper.TABLE1["I"], 50.0).position)
 
 
+@pytest.mark.slow
 def test_a_batch_of_ten_million():
     arm = paper.hardware_segment()
     tendon = np.linspace(11.0, 31.0, 10_000_000)

@@ -58,6 +58,7 @@ def _child(script: str, limit_bytes: int = 0) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 def test_a_broadcast_call_of_ten_million_costs_its_outputs_only():
     # 10M tendon lengths against one (3, 6) stiffness: the stiffness is indexed, not copied
     # 10M times (that was 1.44 GB more); peak memory is the outputs plus a small constant.

@@ -63,6 +63,7 @@ def test_unreachable_targets_raise_with_the_distance(segment):
         stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], LOW, HIGH, prefer="random")
 
 
+@pytest.mark.slow
 def test_reachable_boundary_agrees_with_brute_force(segment):
     d = 6.0
     region = stiffarm.reachable(segment, LOW, HIGH, d, n_directions=90)
@@ -227,6 +228,7 @@ def test_a_target_beyond_the_plate_limit_is_unreachable(segment):
     assert info.value.distance == pytest.approx(2 * d * np.sin(excess / 2))
 
 
+@pytest.mark.slow
 def test_every_returned_one_segment_solution_holds_its_target(segment):
     # Over targets filling a box around the workspace, each solution re-solved with forward
     # lies within tol of its target, or the solve raised UnreachableError: never a success
