@@ -143,10 +143,10 @@ def run(quick: bool) -> List[Dict[str, object]]:
     segment = paper.hardware_segment()
     k1 = rng.uniform(0.5, 2.0, (n1, 6))
     t1 = rng.uniform(11.0, 31.0, n1)
-    ours = median(lambda: segment.forward(k1, t1))
+    ours = median(lambda: segment.forward(k1, t1, model=stiffarm.Model.paper()))
     base = median(lambda: numpy_forward_one_segment(k1, t1, 31.0, 25.0, 63.0))
     row(f"1. forward, 1 segment, {n1:,} configs", ours, "NumPy", base)
-    pose = segment.forward(k1, t1)
+    pose = segment.forward(k1, t1, model=stiffarm.Model.paper())
     fields = [np.asarray(f) for f in pose]
 
     def copy_time(moved: int) -> float:
@@ -181,7 +181,9 @@ def run(quick: bool) -> List[Dict[str, object]]:
         f"{moved / n1:.0f} bytes per configuration",
     )
     # Only the position asked for.
-    positions = median(lambda: segment.forward(k1, t1, outputs=("position",)))
+    positions = median(
+        lambda: segment.forward(k1, t1, outputs=("position",), model=stiffarm.Model.paper())
+    )
     row(
         f"1. forward, 1 segment, {n1:,} configs, outputs=position",
         positions,
@@ -212,7 +214,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
             for count in times:
                 stiffarm.set_threads(count)
                 start = time.perf_counter()
-                segment.forward(k1, t1)
+                segment.forward(k1, t1, model=stiffarm.Model.paper())
                 times[count].append(time.perf_counter() - start)
         stiffarm.set_threads(threads)
         row(
@@ -228,12 +230,12 @@ def run(quick: bool) -> List[Dict[str, object]]:
     arm = paper.hardware_arm()
     k3 = rng.uniform(0.5, 2.0, (n2, 3, 6))
     t3 = rng.uniform(40.0, 90.0, n2)
-    ours = median(lambda: arm.frames(k3, t3))
+    ours = median(lambda: arm.frames(k3, t3, model=stiffarm.Model.paper()))
     base = median(lambda: numpy_forward_arm(k3, t3, 31.0, 25.0, 63.0))
     row(f"2. frames, 3 segments, {n2:,} configs", ours, "NumPy", base)
 
-    forward = median(lambda: arm.forward(k3, t3))
-    jacobian = median(lambda: arm.jacobian(k3, t3))
+    forward = median(lambda: arm.forward(k3, t3, model=stiffarm.Model.paper()))
+    jacobian = median(lambda: arm.jacobian(k3, t3, model=stiffarm.Model.paper()))
     # The bound "jacobian <= 3 forwards" is ratio = forward / jacobian >= 1/3.
     row(
         f"3. jacobian, 3 segments, {n2:,} configs",
@@ -250,7 +252,9 @@ def run(quick: bool) -> List[Dict[str, object]]:
     )
 
     single_k, single_t = np.array(paper.FIG3_STIFFNESS), 20.0
-    call = median(lambda: segment.forward(single_k, single_t), number=20000)
+    call = median(
+        lambda: segment.forward(single_k, single_t, model=stiffarm.Model.paper()), number=20000
+    )
     empty = median(lambda: None, number=20000)
     row(
         "4. forward, one configuration, per call",
@@ -260,7 +264,10 @@ def run(quick: bool) -> List[Dict[str, object]]:
         f"{call * 1e6:.2f} us per call (target: <= 3 us)",
     )
     position_call = median(
-        lambda: segment.forward(single_k, single_t, outputs="position"), number=20000
+        lambda: segment.forward(
+            single_k, single_t, outputs="position", model=stiffarm.Model.paper()
+        ),
+        number=20000,
     )
     row(
         "4. forward, one configuration, outputs=position",
@@ -271,16 +278,18 @@ def run(quick: bool) -> List[Dict[str, object]]:
     )
 
     control = paper.control_segment()
-    qp = stiffarm.StiffnessController(control, 0.05, 2.0, method="qp")
-    pinv = stiffarm.StiffnessController(control, 0.05, 2.0, method="pinv")
+    qp = stiffarm.StiffnessController(control, 0.05, 2.0, method="qp", model=stiffarm.Model.paper())
+    pinv = stiffarm.StiffnessController(
+        control, 0.05, 2.0, method="pinv", model=stiffarm.Model.paper()
+    )
     start = np.array(paper.FIG5_INITIAL["case 1"])
     trajectory = stiffarm.simulate(qp, start, paper.FIG5_GOAL)
     bound_state = trajectory.stiffness[np.argmax(trajectory.bound_active), 0]
     from scipy.optimize import lsq_linear
 
     d = float(np.linalg.norm(paper.FIG5_GOAL))
-    m_matrix = control.control_matrix(bound_state, d)[0]
-    xi = control.forward(bound_state, d).position[:2]
+    m_matrix = control.control_matrix(bound_state, d, model=stiffarm.Model.paper())[0]
+    xi = control.forward(bound_state, d, model=stiffarm.Model.paper()).position[:2]
     lower, upper = (0.05 - bound_state) / 0.01, (2.0 - bound_state) / 0.01
     # The faster of SciPy's two methods on this small problem is the baseline.
     scipy_time = min(
@@ -293,8 +302,8 @@ def run(quick: bool) -> List[Dict[str, object]]:
         for method in ("trf", "bvls")
     )
     for name, ctrl in (("qp", qp), ("pinv", pinv)):
-        free = median(lambda c=ctrl: c.rate(start, paper.FIG5_GOAL, 0.01), number=2000)
-        bound = median(lambda c=ctrl: c.rate(bound_state, paper.FIG5_GOAL, 0.01), number=500)
+        free = median(lambda c=ctrl: c.rate(start, paper.FIG5_GOAL, dt=0.01), number=2000)
+        bound = median(lambda c=ctrl: c.rate(bound_state, paper.FIG5_GOAL, dt=0.01), number=500)
         row(f"5. {name} step, no bound active", free, "scipy lsq_linear (trf|bvls)", scipy_time)
         row(
             f"5. {name} step, a bound active",
@@ -307,10 +316,10 @@ def run(quick: bool) -> List[Dict[str, object]]:
 
     for label, plate in (("no limit binds", 25.0), ("limits bind", 63.0)):
         bent = stiffarm.Arm(3, 6, 31.0, 25.0, plate)
-        paper_time = median(lambda a=bent: a.forward(k3, t3))
-        exact = median(lambda a=bent: a.forward(k3, t3, lengths="exact", workspace="exact"))
+        paper_time = median(lambda a=bent: a.forward(k3, t3, model=stiffarm.Model.paper()))
+        exact = median(lambda a=bent: a.forward(k3, t3, model=stiffarm.Model.exact()))
         share = float(
-            bent.forward(k3, t3, lengths="exact", workspace="exact").at_limit.any(axis=-1).mean()
+            bent.forward(k3, t3, model=stiffarm.Model.exact()).at_limit.any(axis=-1).mean()
         )
         row(
             f"6. exact modes, 3 segments, {label}",
@@ -324,9 +333,9 @@ def run(quick: bool) -> List[Dict[str, object]]:
     # The loaded equilibrium (Newton over every segment) against the unloaded exact
     # mode on the same batch; then a nonlinear law without loads.
     heavy = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, plate_mass=0.058)
-    unloaded = median(lambda: heavy.forward(k3, t3, lengths="exact", workspace="exact"))
+    unloaded = median(lambda: heavy.forward(k3, t3, model=stiffarm.Model.exact()))
     payload = dict(gravity=[0.0, 0.0, -9.81], tip_force=[0.5, 0.2, -1.0])
-    loaded = median(lambda: heavy.forward(k3, t3, lengths="exact", workspace="exact", **payload))
+    loaded = median(lambda: heavy.forward(k3, t3, model=stiffarm.Model.exact(), **payload))
     row(
         f"7. loaded forward, 3 segments, {n2:,} configs",
         loaded,
@@ -335,7 +344,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
         "58 g plates under gravity and a 1.1 N tip force",
     )
     cubic = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_law=stiffarm.SpringLaw.polynomial([0.02]))
-    law = median(lambda: cubic.forward(k3, t3, lengths="exact", workspace="exact"))
+    law = median(lambda: cubic.forward(k3, t3, model=stiffarm.Model.exact()))
     row(
         f"7. nonlinear law forward, 3 segments, {n2:,} configs",
         law,

@@ -34,15 +34,15 @@ def main() -> None:
     stiffness = np.array([0.9, 0.1, 0.9, 0.1, 0.9, 0.1])
     goal = np.array([0.9, 0.3, 4.5])
     controllers = {
-        m: stiffarm.StiffnessController(arm, K_MIN, K_MAX, method=m)
+        m: stiffarm.StiffnessController(arm, K_MIN, K_MAX, method=m, model=stiffarm.Model.paper())
         for m in ("qp", "pinv", "lyapunov")
     }
 
     # The same bounded least-squares problem in SciPy (M from the library, bounds for dt).
     dt = 0.01
     d = np.linalg.norm(goal)
-    m = arm.control_matrix(stiffness, d)[0]
-    xi = arm.forward(stiffness, d).position[:2]
+    m = arm.control_matrix(stiffness, d, model=stiffarm.Model.paper())[0]
+    xi = arm.forward(stiffness, d, model=stiffarm.Model.paper()).position[:2]
     wanted = 1.0 * (xi - goal[:2])
     lower, upper = (K_MIN - stiffness) / dt, (K_MAX - stiffness) / dt
 
@@ -54,12 +54,15 @@ def main() -> None:
     rows = []
     for name, ctrl in controllers.items():
         rows.append(
-            (f"{name} step, no bound active", per_call(lambda c=ctrl: c.rate(stiffness, goal, dt)))
+            (
+                f"{name} step, no bound active",
+                per_call(lambda c=ctrl: c.rate(stiffness, goal, dt=dt)),
+            )
         )
         rows.append(
             (
                 f"{name} step, a bound active",
-                per_call(lambda c=ctrl: c.rate(bound_state, goal, dt), calls=500),
+                per_call(lambda c=ctrl: c.rate(bound_state, goal, dt=dt), calls=500),
             )
         )
     scipy_time = per_call(lambda: lsq_linear(m, wanted, bounds=(lower, upper)), calls=300)
@@ -80,7 +83,10 @@ def main() -> None:
     for _ in range(40):
         ring = rng.uniform(K_MIN, K_MAX, 6)
         trials.append(
-            (rng.uniform(K_MIN, K_MAX, 6), arm.forward(ring, rng.uniform(4.0, 9.5)).position)
+            (
+                rng.uniform(K_MIN, K_MAX, 6),
+                arm.forward(ring, rng.uniform(4.0, 9.5), model=stiffarm.Model.paper()).position,
+            )
         )
     start = time.perf_counter()
     runs = [stiffarm.simulate(controllers["qp"], k0, target) for k0, target in trials]

@@ -39,10 +39,16 @@ def main() -> None:
     )
     stiffness = rng.uniform(0.5, 2.0, (args.batch, 3, 6))
     tendon = rng.uniform(40.0, 90.0, args.batch)
-    at_limit = arm.forward(stiffness, tendon).at_limit.any(axis=-1).mean()
+    at_limit = (
+        arm.forward(stiffness, tendon, model=stiffarm.Model.paper()).at_limit.any(axis=-1).mean()
+    )
 
-    forward = median_seconds(lambda: arm.forward(stiffness, tendon), args.repeat)
-    jacobian = median_seconds(lambda: arm.jacobian(stiffness, tendon), args.repeat)
+    forward = median_seconds(
+        lambda: arm.forward(stiffness, tendon, model=stiffarm.Model.paper()), args.repeat
+    )
+    jacobian = median_seconds(
+        lambda: arm.jacobian(stiffness, tendon, model=stiffarm.Model.paper()), args.repeat
+    )
     # Central differences over the 18 stiffnesses and the tendon need 2 * 19 forward passes;
     # 37 (one shared centre dropped) is the count for the 18 stiffnesses the issue names.
     fd_passes = 37

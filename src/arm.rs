@@ -6,17 +6,17 @@ use nalgebra::{Matrix3, Quaternion, Vector2, Vector3};
 #[cfg(test)]
 use crate::convex::{solve_arm_program, SegmentProblem};
 use crate::error::{Error, Result};
-use crate::model::{Model, Quantity};
 use crate::exact::{solve_by_force_search, solve_segments_by_force_search};
 use crate::geometry::ArmGeometry;
 use crate::lanes::{matrix_product, matrix_vector, quaternion_product, Rows3};
 use crate::law_segment::LawSegment;
 use crate::lengths::springs_in_series;
-use crate::model::LengthModel;
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads};
+use crate::model::Collisions;
+use crate::model::LengthModel;
+use crate::model::{Model, Quantity};
 use crate::ring::{check_conditioning, RingSums};
 use crate::segment::{solve, SegmentPose};
-use crate::model::Collisions;
 use crate::tension::axial_force;
 
 /// A plate frame in the global (base) frame.
@@ -365,7 +365,12 @@ impl ArmGeometry {
 
     /// Segment `i`'s pose as the whole-arm force search left it (`lengths='exact'` where a
     /// limit binds or a segment closes).
-    fn searched_pose(&self, i: usize, workspace: Collisions, pose: &ArmPose) -> Result<SegmentPose> {
+    fn searched_pose(
+        &self,
+        i: usize,
+        workspace: Collisions,
+        pose: &ArmPose,
+    ) -> Result<SegmentPose> {
         let geometry = &self.segments()[i];
         // The force search lands limited tips on their disc's boundary (to rounding).
         let s = pose.bending[i];
@@ -581,8 +586,7 @@ mod tests {
     fn frames_compose_base_first_eq5() {
         let (arm, k) = table1_config2();
         let mut pose = arm.new_pose();
-        arm.forward(&k, 60.0, Model::paper(), &mut pose)
-            .unwrap();
+        arm.forward(&k, 60.0, Model::paper(), &mut pose).unwrap();
         // Build T_1 T_2 T_3 as 4x4 matrices and compare with the stored frames.
         let mut total = nalgebra::Matrix4::<f64>::identity();
         for (i, seg) in pose.segments.iter().enumerate() {
@@ -607,8 +611,7 @@ mod tests {
         // The physics page's worked example: Table I configuration II, l_t = 40: paper lengths [8.359, 19.097, 12.543].
         let (arm, k) = table1_config2();
         let mut pose = arm.new_pose();
-        arm.forward(&k, 40.0, Model::paper(), &mut pose)
-            .unwrap();
+        arm.forward(&k, 40.0, Model::paper(), &mut pose).unwrap();
         let expected = [8.359, 19.097, 12.543];
         for (seg, want) in pose.segments.iter().zip(expected) {
             assert!((seg.length - want).abs() < 5e-4, "{} vs {want}", seg.length);

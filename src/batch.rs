@@ -800,6 +800,8 @@ pub fn run_batch_into<K: Kernel>(
             break;
         }
         let started = std::time::Instant::now();
+        // Whether `keep_going` already said stop while the workers ran: it is asked once.
+        let mut stopped = false;
         let results: Vec<Result<()>> = match &pool {
             // The workers run under the caller's stop flag while the caller, free, asks
             // `keep_going` every 20 ms: a chunk of slow configurations stops mid-way.
@@ -823,7 +825,8 @@ pub fn run_batch_into<K: Kernel>(
                     });
                     while !work.is_finished() {
                         std::thread::park_timeout(std::time::Duration::from_millis(20));
-                        if !work.is_finished() && !keep_going() {
+                        if !stopped && !work.is_finished() && !keep_going() {
+                            stopped = true;
                             crate::interrupt::request_stop();
                         }
                     }
@@ -837,7 +840,7 @@ pub fn run_batch_into<K: Kernel>(
         if started.elapsed() < std::time::Duration::from_millis(50) {
             group = (group * 2).min(1 << 16);
         }
-        if !keep_going() {
+        if stopped || !keep_going() {
             return Err(Error::Interrupted);
         }
     }

@@ -14,12 +14,12 @@
 
 use crate::arm::{LENGTH_SUM_ROUNDING, LENGTH_SUM_TOLERANCE};
 
-use crate::model::Model;
 use crate::geometry::{ArmGeometry, SMALLEST_SQUARE};
 use crate::lanes::{matrix_product, matrix_vector, quaternion_product, F64x4, Mask4, Rows3, LANES};
-use crate::model::LengthModel;
-use crate::ring::{MAX_CONDITION, PIVOT_RATIO};
 use crate::model::Collisions;
+use crate::model::LengthModel;
+use crate::model::Model;
+use crate::ring::{MAX_CONDITION, PIVOT_RATIO};
 use crate::validate::STIFFNESS_RANGE;
 
 /// The most segments the lanes take (their state sits on the stack); longer arms take the

@@ -13,10 +13,10 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 
 use crate::arm::ArmPose;
 
-use crate::model::{Model, Quantity};
 use crate::error::{Error, Result};
 use crate::geometry::{length_of, ArmGeometry};
 use crate::gradients::{control_matrix, PositionJacobian};
+use crate::model::{Model, Quantity};
 use crate::rates::{solve_rates, RateBox, RateFit, RateGoal};
 use crate::shaping::{DriftStep, StiffnessTask};
 use crate::validate::{check_bounds, check_finite_positive, spring_label};
@@ -188,7 +188,9 @@ pub struct StiffnessController {
 impl StiffnessController {
     /// A controller of `arm` with validated `settings`.
     pub fn new(arm: ArmGeometry, settings: ControllerSettings) -> Result<Self> {
-        settings.model.supports(Quantity::Controller, arm.is_linear(), false)?;
+        settings
+            .model
+            .supports(Quantity::Controller, arm.is_linear(), false)?;
         let n = arm.n_stiffness();
         for (argument, bounds) in [("k_min", &settings.k_min), ("k_max", &settings.k_max)] {
             if bounds.len() != n {

@@ -14,11 +14,11 @@ use nalgebra::{
 
 use crate::arm::ArmPose;
 
-use crate::model::{Collisions, LengthModel, Model, Quantity};
 use crate::disc::DiscKkt;
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::lengths::springs_in_series_derivatives;
+use crate::model::{Collisions, LengthModel, Model, Quantity};
 use crate::ring::RingSums;
 use crate::segment::{bending_scale, SegmentPose};
 use crate::tension::{axial_response, radius_slope, SegmentState};
@@ -925,8 +925,7 @@ mod tests {
         // carry K_eff (l0 - d) = -dE/dl_t (the free bending relaxes the axial stiffness).
         let (arm, k) = (hardware_arm(1), FIG3);
         let mut pose = arm.new_pose();
-        arm.forward(&k, 25.0, Model::paper(), &mut pose)
-            .unwrap();
+        arm.forward(&k, 25.0, Model::paper(), &mut pose).unwrap();
         let k_eq: f64 = k.iter().sum();
         assert!((pose.series_force - k_eq * 6.0).abs() < 1e-12);
         assert!((pose.series_force - 30.48).abs() < 0.01);

@@ -14,7 +14,6 @@ use nalgebra::{DMatrix, DMatrixViewMut, Matrix2, Vector2, Vector3};
 
 use crate::arm::ArmPose;
 
-use crate::model::{Collisions, LengthModel, Model, Quantity};
 use crate::batch::try_filled;
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
@@ -22,6 +21,7 @@ use crate::gradients::inverse;
 use crate::jet::{FrameJets, Jet};
 use crate::lengths::springs_in_series_derivatives;
 use crate::loaded::{LoadedProblem, Loads};
+use crate::model::{Collisions, LengthModel, Model, Quantity};
 use crate::ring::RingSums;
 use crate::tension::radius_slope;
 

@@ -4,11 +4,11 @@
 
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
-use crate::model::Model;
 use crate::convex::{BoxQp, QpOutcome, RepeatedBoxQp};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::lengths::shortest_tendon;
+use crate::model::Model;
 use crate::segment::bending_scale;
 
 /// Per-spring stiffness bounds, N/mm, for one ring or a whole arm (segment-major), checked by
@@ -273,8 +273,8 @@ pub fn solve_arm_stiffness(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Model;
     use crate::geometry::ArmGeometry;
+    use crate::model::Model;
 
     #[test]
     fn the_solved_ring_puts_the_tip_there() {
@@ -296,8 +296,7 @@ mod tests {
             panic!("reachable")
         };
         let mut pose = arm.new_pose();
-        arm.forward(&k, length, Model::paper(), &mut pose)
-            .unwrap();
+        arm.forward(&k, length, Model::paper(), &mut pose).unwrap();
         assert!(
             (pose.segments[0].xi() - target).norm() < 1e-7,
             "{:?}",

@@ -7,7 +7,6 @@ use nalgebra::{Vector2, Vector3};
 
 use crate::arm::{quaternion_parts, ArmPose};
 
-use crate::model::{Model, Quantity as ModelQuantity};
 use crate::batch::{run_rows, ChunkInputs, ChunkOutputs, InputRow, Kernel, Output, OutputRow};
 use crate::closed_form_lanes::{forward_lanes, ClosedForm, LanePoses};
 use crate::error::{Error, Result};
@@ -20,6 +19,7 @@ use crate::inverse::{reach_along, SpringBounds};
 use crate::lanes::{with_vector_units, F64x4, Mask4, LANES};
 use crate::law::SpringLaw;
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads, TendonHold};
+use crate::model::{Model, Quantity as ModelQuantity};
 use crate::segment::{equilibrium_matrices, SegmentPose};
 use crate::stability::segment_stability;
 use crate::validate::check_stiffness;
@@ -656,7 +656,8 @@ impl Quantity for Equilibrium {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
-        at.options.supports(ModelQuantity::EquilibriumMatrices, arm.is_linear(), false)?;
+        at.options
+            .supports(ModelQuantity::EquilibriumMatrices, arm.is_linear(), false)?;
         arm.segment_lengths(at.stiffness, at.tendon_length, at.options, pose)?;
         let [a_out, b_out] = out.get_disjoint([Self::A, Self::B]);
         for i in 0..arm.n_segments() {
@@ -680,7 +681,8 @@ impl Quantity for ControlMatrix {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
-        at.options.supports(ModelQuantity::ControlMatrix, arm.is_linear(), false)?;
+        at.options
+            .supports(ModelQuantity::ControlMatrix, arm.is_linear(), false)?;
         at.forward(pose)?;
         let block = 2 * arm.n_springs();
         for (i, slot) in out.get(Self::M).chunks_exact_mut(block).enumerate() {
@@ -796,7 +798,8 @@ impl Quantity for Stability {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
-        at.options.supports(ModelQuantity::Stability, arm.is_linear(), false)?;
+        at.options
+            .supports(ModelQuantity::Stability, arm.is_linear(), false)?;
         at.forward(pose)?;
         let m = arm.n_springs();
         let [torque, shear_force, torsional, shear, twist_shear, torsion_required, shear_required] =
@@ -848,7 +851,8 @@ impl Quantity for TipSensitivity {
         out: &mut Row<'_, '_>,
     ) -> Result<()> {
         let arm = at.arm;
-        at.options.supports(ModelQuantity::TipSensitivity, arm.is_linear(), false)?;
+        at.options
+            .supports(ModelQuantity::TipSensitivity, arm.is_linear(), false)?;
         at.forward(pose)?;
         let m = arm.n_springs();
         for (i, slot) in out
@@ -1074,19 +1078,15 @@ pub(crate) fn reach<'a>(
 mod tests {
     use super::*;
     use crate::batch::{run_batch, Input};
-    use crate::model::LengthModel;
     use crate::model::Collisions;
+    use crate::model::LengthModel;
     use crate::test_support::hardware_arm;
 
     fn exact_modes() -> Model {
         Model::new(LengthModel::Exact, Collisions::Exact).unwrap()
     }
 
-    fn kernel<Q: Quantity>(
-        arm: &ArmGeometry,
-        options: Model,
-        quantity: Q,
-    ) -> ArmKernel<'_, Q> {
+    fn kernel<Q: Quantity>(arm: &ArmGeometry, options: Model, quantity: Q) -> ArmKernel<'_, Q> {
         ArmKernel {
             arm,
             options,

@@ -53,9 +53,9 @@ pub mod validate;
 mod python;
 
 pub use arm::{ArmPose, Frame};
-pub use model::{Collisions, LengthModel, Model};
 pub use batch::{set_threads, threads};
 pub use error::{Error, Result};
 pub use geometry::{ArmGeometry, SegmentGeometry};
+pub use model::{Collisions, LengthModel, Model};
 pub use ring::RingSums;
 pub use segment::SegmentPose;

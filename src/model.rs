@@ -305,7 +305,10 @@ mod tests {
     #[test]
     fn the_exact_model_builds_every_quantity_for_linear_springs_without_loads() {
         for quantity in ALL {
-            assert!(Model::exact().supports(quantity, true, false).is_ok(), "{quantity:?}");
+            assert!(
+                Model::exact().supports(quantity, true, false).is_ok(),
+                "{quantity:?}"
+            );
         }
     }
 

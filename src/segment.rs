@@ -9,8 +9,8 @@ use nalgebra::{Matrix2, Matrix3, Quaternion, Vector2, Vector3};
 
 use crate::disc::disc_minimum;
 use crate::error::{Error, Result};
-use crate::model::Collisions;
 use crate::geometry::SegmentGeometry;
+use crate::model::Collisions;
 use crate::ring::RingSums;
 
 /// The scalar `c = d (l0 - d) / (2R)` of Eq. 16 (mm^2 / mm = mm).

@@ -18,11 +18,11 @@ use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::arm::ArmPose;
 
-use crate::model::{Model, Quantity};
 use crate::control::DEFAULT_DAMPING;
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
 use crate::loaded::{LoadedProblem, Loads, TendonHold};
+use crate::model::{Model, Quantity};
 use crate::validate::check_finite_positive;
 
 /// A tip-stiffness goal for the controller.

@@ -21,9 +21,9 @@
 use nalgebra::Vector2;
 
 use crate::geometry::SegmentGeometry;
+use crate::model::Collisions;
 use crate::ring::RingSums;
 use crate::segment::SegmentPose;
-use crate::model::Collisions;
 
 /// `dsigma/dd` of the collision disc's radius `sigma = min(d / (2 R_o), 1)`.
 pub fn radius_slope(geometry: &SegmentGeometry, length: f64) -> f64 {

@@ -4,8 +4,8 @@
 use nalgebra::Vector2;
 
 use crate::geometry::{ArmGeometry, SegmentGeometry};
-use crate::segment::SegmentPose;
 use crate::model::Collisions;
+use crate::segment::SegmentPose;
 
 /// A random-arm derivative test covered both cases: at least 5 free poses and, where the mode
 /// has a plate limit, at least 5 on it. `mode` names the mode in the message.

@@ -15,7 +15,7 @@ import stiffarm
 from scipy.spatial.transform import Rotation
 from stiffarm import paper
 
-EXACT = dict(lengths="exact", workspace="exact")
+EXACT = dict(model=stiffarm.Model.exact())
 
 
 @dataclass

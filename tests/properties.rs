@@ -6,10 +6,10 @@ use nalgebra::Vector2;
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 
-use stiffarm::model::{Collisions, LengthModel, Model};
 use stiffarm::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
 use stiffarm::geometry::ArmGeometry;
 use stiffarm::gradients::JacobianOut;
+use stiffarm::model::{Collisions, LengthModel, Model};
 use stiffarm::segment::SegmentPose;
 
 fn cases() -> u32 {
@@ -152,7 +152,7 @@ proptest! {
     fn the_bending_is_an_energy_minimum_on_the_disc(
         (arm, k, tendon) in arm_strategy(), dx in -1.0f64..1.0, dy in -1.0f64..1.0,
     ) {
-        // workspace='exact': no feasible perturbation of a segment's bending lowers Eq. 13.
+        // collisions="exact": no feasible perturbation of a segment's bending lowers Eq. 13.
         let options = Model::new(LengthModel::Paper, Collisions::Exact).unwrap();
         let mut pose = arm.new_pose();
         arm.forward(&k, tendon, options, &mut pose).unwrap();

@@ -172,7 +172,7 @@ def _ring_quantities(
             along = e @ u  # e_v . u
             # du/dk_v = A^-1 e_v (1 - e_v.u);  d(sum k - b.u)/dk_v = (1 - e_v.u)^2
             bending_grad = np.linalg.solve(a, (e * (1 - along)[:, None]).T)
-            exact = problem.lengths == "exact"
+            exact = problem.model.lengths == "exact"
             axial = float(k.sum() - b @ u) if exact else float(k.sum())
             axial_grad = (1 - along) ** 2 if exact else np.ones_like(k)
             harmonics = np.array(

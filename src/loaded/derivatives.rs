@@ -257,11 +257,11 @@ impl LoadedEquilibrium {
 #[cfg(test)]
 mod derivative_tests {
     use super::super::{LoadedProblem, Loads};
-    use crate::model::Model;
     use crate::geometry::ArmGeometry;
     use crate::gradients::JacobianOut;
-    use crate::model::LengthModel;
     use crate::model::Collisions;
+    use crate::model::LengthModel;
+    use crate::model::Model;
     use crate::test_support::Rng;
 
     /// Linear springs, no load: the implicit derivatives are the closed-form Jacobian of the

@@ -31,8 +31,8 @@ use nalgebra::{DMatrix, DVector, Matrix3xX, Vector2, Vector3};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::jet::{FrameJets, Jet};
-use crate::segment::SegmentPose;
 use crate::model::Collisions;
+use crate::segment::SegmentPose;
 
 /// The loads on one configuration, in the base frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -468,9 +468,9 @@ impl<'a> LoadedProblem<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Model;
     use crate::law::SpringLaw;
     use crate::model::LengthModel;
+    use crate::model::Model;
     use crate::test_support::Rng;
 
     fn random_arm(rng: &mut Rng, n: usize, law: SpringLaw) -> (ArmGeometry, Vec<f64>, f64) {

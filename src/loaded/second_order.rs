@@ -338,11 +338,11 @@ impl LoadedProblem<'_> {
 #[cfg(test)]
 mod tests {
     use super::super::{LoadedProblem, Loads, TendonHold};
-    use crate::model::Model;
     use crate::geometry::ArmGeometry;
     use crate::law::SpringLaw;
-    use crate::model::LengthModel;
     use crate::model::Collisions;
+    use crate::model::LengthModel;
+    use crate::model::Model;
     use crate::test_support::Rng;
 
     /// `dK_tip/dk` against central differences of `tip_stiffness` re-solved at `k +- h e_w`,

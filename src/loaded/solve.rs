@@ -8,8 +8,8 @@ use super::{
     LoadedProblem, Loads, Mode,
 };
 use crate::error::{Error, Result};
-use crate::segment::SegmentPose;
 use crate::model::Collisions;
+use crate::segment::SegmentPose;
 
 /// Newton iterations of one whole solve, every continuation stage together.
 const MAX_ITERATIONS: usize = 3000;

@@ -9,7 +9,6 @@ use super::batch::{run_vectorised, with_interrupts, ArrayArg};
 use super::errors::to_py_err;
 use super::law::SpringLawCore;
 use super::model::PyModel;
-use crate::model::{Model, Quantity as ModelQuantity};
 use crate::convex::QpOutcome;
 use crate::error::Error;
 use crate::geometry::ArmGeometry;
@@ -20,6 +19,7 @@ use crate::kernels::{
     TipStiffness, TipStiffnessJacobian,
 };
 use crate::loaded::TendonHold;
+use crate::model::{Model, Quantity as ModelQuantity};
 use crate::validate::{check_bounds, check_segment_count, per_segment};
 
 /// One vectorised call: its model, whether it is loaded (`(tip_force, gravity)` follow
@@ -253,9 +253,7 @@ impl ArmCore {
         match kind {
             ModelQuantity::TipStiffness => self.run(py, TipStiffness { hold }, at),
             ModelQuantity::TipCompliance => self.run(py, TipCompliance { hold }, at),
-            ModelQuantity::TipStiffnessJacobian => {
-                self.run(py, TipStiffnessJacobian { hold }, at)
-            }
+            ModelQuantity::TipStiffnessJacobian => self.run(py, TipStiffnessJacobian { hold }, at),
             // Loads and spring laws are differentiated through the loaded equilibrium's
             // stationarity; the closed forms' chain rule serves the rest.
             ModelQuantity::Jacobian if loaded || !linear => self.run(py, LoadedJacobian, at),
@@ -284,7 +282,11 @@ impl ArmCore {
         y: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
         Model::default()
-            .supports(ModelQuantity::EnergyLandscape, self.geometry.is_linear(), false)
+            .supports(
+                ModelQuantity::EnergyLandscape,
+                self.geometry.is_linear(),
+                false,
+            )
             .map_err(|e| to_py_err(e, &[]))?;
         let (index, geometry) = self.segment(segment)?;
         let kernel = landscape(geometry, self.geometry.directions(index));
@@ -353,7 +355,11 @@ impl ArmCore {
         reference: Vec<f64>,
     ) -> PyResult<Option<Vec<f64>>> {
         Model::default()
-            .supports(ModelQuantity::StiffnessSolve, self.geometry.is_linear(), false)
+            .supports(
+                ModelQuantity::StiffnessSolve,
+                self.geometry.is_linear(),
+                false,
+            )
             .map_err(|e| to_py_err(e, &[]))?;
         let ((tip, length), (lower, upper)) = (at, bounds);
         let (index, geometry) = self.segment(segment)?;

@@ -7,9 +7,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
 use super::arm::ArmCore;
-use super::model::PyModel;
 use super::batch::with_interrupts;
 use super::errors::{to_py_err, SolverError};
+use super::model::PyModel;
 use crate::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
 use crate::shaping::StiffnessTask;
 use crate::simulate::{simulate_checked, Outcome, Progress, SimulationSettings};

@@ -8,9 +8,44 @@ use super::errors::to_py_err;
 use crate::error::Error;
 use crate::model::Model;
 
-/// The physical model a computation uses: how the tendon's shortening is shared among the
-/// segments (``lengths``) and how the plate-collision limit of Eq. 3 is treated
-/// (``collisions``). Frozen, hashable, picklable.
+/// The physical model of a computation: which segment lengths and which plate-collision
+/// handling, one frozen, hashable, picklable value, passed as ``model=`` (keyword-only) to
+/// every function that computes physics.
+///
+/// Args:
+///     lengths: how the tendon's shortening is shared among the segments. ``"exact"``
+///         (default): the true minimum of the arm's energy under the tendon (a bent segment
+///         is axially softer, ``K_eff = K_eq - b^T A^-1 b``; where a plate limit binds or a
+///         length would reach zero, the whole-arm convex program). ``"paper"``: springs in
+///         series with ``K_eq = sum_v k_v`` (Eq. 17-18).
+///     collisions: the plate-collision limit of Eq. 3. ``"exact"`` (default): the energy
+///         minimum on the collision disc. ``"project"`` (the paper's rule, Sec. III-A): a
+///         closed-form tip beyond the limit is moved radially onto it; it is no energy
+///         minimum, so it combines only with ``lengths="paper"``. ``"none"``: ignore the
+///         plates (``NoPoseError`` where the closed form has no pose, ``|xi| >= d``). Eq. 3
+///         bounds ``sin(inclination) <= d/(2 R_o)`` and is undefined for ``d > 2 R_o``;
+///         there the library's bound is ``sin(inclination) <= 1`` (a long segment with small
+///         plates may fold flat, and has no Jacobian there).
+///
+/// The library's default everywhere is ``Model.exact()``: every quantity, spring law and
+/// load is built in it, so a first call on one's own arm does not fail for want of a model.
+/// ``Model.paper()`` is the paper's closed form (Eq. 14-18 with the projection). What is
+/// built where: tip stiffness, compliance and their derivatives, loads and nonlinear spring
+/// laws need exact lengths; ``lengths="paper"`` with ``collisions="exact"`` (the disc at
+/// Eq. 18's lengths) has no Hessian. Elsewhere ``InvalidOptionError`` names ``model``.
+///
+/// Raises:
+///     InvalidOptionError: an unknown option or a non-string (naming ``lengths`` or
+///         ``collisions``), or ``lengths="exact"`` with ``collisions="project"``.
+///
+/// Examples:
+///     >>> import stiffarm
+///     >>> stiffarm.Model.paper()
+///     Model(lengths='paper', collisions='project')
+///     >>> stiffarm.Model() == stiffarm.Model.exact()
+///     True
+///     >>> stiffarm.Model.exact().replace(collisions="none")
+///     Model(lengths='exact', collisions='none')
 #[pyclass(frozen, eq, hash, name = "Model", module = "stiffarm")]
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
 pub struct PyModel {
@@ -18,7 +53,7 @@ pub struct PyModel {
 }
 
 /// A string option, or the error naming `argument`.
-fn option_text<'a>(argument: &'static str, value: &'a Bound<'_, PyAny>) -> PyResult<String> {
+fn option_text(argument: &'static str, value: &Bound<'_, PyAny>) -> PyResult<String> {
     match value.cast::<PyString>() {
         Ok(text) => text.extract(),
         Err(_) => Err(to_py_err(

@@ -381,15 +381,14 @@ def test_a_sweep_across_the_plate_limit_in_the_papers_model_and_the_exact_one():
     arm = paper.hardware_segment()
     truth = np.array([[1.93, 0.83, 0.62, 0.50, 0.60, 0.60]])
     readings = np.linspace(30.0, 9.0, 25)
-    for lengths in ("exact", "paper"):
-        workspace = "exact" if lengths == "exact" else "project"
-        clean = arm.forward(truth, readings, lengths=lengths, workspace=workspace)
+    for model in (stiffarm.Model.exact(), stiffarm.Model.paper()):
+        clean = arm.forward(truth, readings, model=model)
         assert clean.at_limit.sum() >= 5
         data = stiffarm.Measurements(
             readings, position=clean.position, tendon_force=clean.tendon_force
         )
         fit = stiffarm.calibrate(
-            arm, data, 0.1, 5.0, sigma={"position": 0.01, "force": 0.001}, lengths=lengths, seed=0
+            arm, data, 0.1, 5.0, sigma={"position": 0.01, "force": 0.001}, model=model, seed=0
         )
         assert fit.rms["position_mm"] < 1e-4 and fit.rms["force_N"] < 1e-5
 
@@ -399,10 +398,17 @@ def test_a_start_without_a_pose_does_not_stop_the_search():
     # short end (Eq. 18 needs a negative segment length).
     arm = paper.hardware_arm()
     readings = np.linspace(90.0, 21.0, 12)
-    clean = arm.forward(paper.TABLE1["II"], readings)
+    clean = arm.forward(paper.TABLE1["II"], readings, model=stiffarm.Model.paper())
     data = stiffarm.Measurements(readings, position=clean.position)
     fit = stiffarm.calibrate(
-        arm, data, 0.3, 3.0, sigma={"position": 0.1}, lengths="paper", seed=2, n_starts=8
+        arm,
+        data,
+        0.3,
+        3.0,
+        sigma={"position": 0.1},
+        model=stiffarm.Model.paper(),
+        seed=2,
+        n_starts=8,
     )
     assert fit.rms["position_mm"] < 0.5
 
@@ -451,8 +457,9 @@ def test_a_missing_optional_dependency_says_how_to_install_it(monkeypatch):
         (dict(initial=np.ones(5)), "initial"),
         (dict(initial=-np.ones((1, 6))), "initial"),
         (dict(free=("stiffness", "spring_law")), "free"),
-        (dict(lengths="paper", gravity=[0, 0, -9.81]), "lengths"),
-        (dict(lengths="exact", workspace="project"), "workspace"),
+        # Loads need exact lengths: the model is what to change.
+        (dict(model=stiffarm.Model.paper(), gravity=[0, 0, -9.81]), "model"),
+        (dict(model="exact"), "model"),
         (dict(k_min=2.0, k_max=1.0), "k_max"),
         (dict(free=("registration",)), "initial"),
         (dict(free=None), "free"),
@@ -640,7 +647,7 @@ def test_the_fits_jacobian_is_the_central_differences_of_its_residuals():
             initial={"stiffness": truth.stiffness, "registration": truth.transform(),
                      "marker_offset": truth.marker, "marker_rotation": axes},
         )  # fmt: skip
-    model, theta = fit._model, fit._theta.copy()
+    model, theta = fit._problem, fit._theta.copy()
     for column, label in enumerate(model.labels()):
         if "rotation" in label:
             theta[column] += rng.normal(0.0, 0.3)

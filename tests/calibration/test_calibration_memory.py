@@ -30,7 +30,7 @@ _UNDER_A_LIMIT = textwrap.dedent(
 
     def data(count):
         readings = np.resize(np.linspace(9.9, 7.0, 50), count)
-        pose = segment.forward(ring, readings, lengths="exact", workspace="exact")
+        pose = segment.forward(ring, readings, model=stiffarm.Model.exact())
         noise = np.random.default_rng(0).normal(0, 0.01, pose.position.shape)
         return stiffarm.Measurements(
             readings, position=pose.position + noise, quaternion=pose.quaternion
@@ -154,7 +154,7 @@ def _two_settings():
     readings = np.resize(np.linspace(9.9, 7.0, 50), 23)
     out = []
     for seed, count in ((1, 23), (2, 9)):
-        pose = SEGMENT.forward(RING, readings[:count], lengths="exact", workspace="exact")
+        pose = SEGMENT.forward(RING, readings[:count], model=stiffarm.Model.exact())
         rng = np.random.default_rng(seed)
         out.append(
             stiffarm.Measurements(
@@ -179,7 +179,7 @@ def test_the_fold_gives_the_normal_equations_of_the_whole(monkeypatch, loss):
             SEGMENT, data, 0.05, 2.0, sigma=sigma, free=("stiffness", "registration"),
             initial=RING * 1.1, n_starts=1, max_nfev=1,
         )  # fmt: skip
-    model, theta = fit._model, fit._theta * 1.001
+    model, theta = fit._problem, fit._theta * 1.001
     residual, jacobian = model.linearise(theta)
     total, f, rows = _trf.robust(loss, residual, jacobian, 3.0)
     folded = _calibrate._Fold(theta.size, loss, 3.0, True)

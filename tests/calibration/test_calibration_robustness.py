@@ -52,7 +52,7 @@ _UNDER_A_LIMIT = textwrap.dedent(
 
     def data(count):
         readings = np.resize(np.linspace(9.9, 7.0, 50), count)
-        pose = segment.forward(ring, readings, lengths="exact", workspace="exact")
+        pose = segment.forward(ring, readings, model=stiffarm.Model.exact())
         noise = np.random.default_rng(0).normal(0, 0.01, pose.position.shape)
         return stiffarm.Measurements(
             readings, position=pose.position + noise, quaternion=pose.quaternion
@@ -143,7 +143,7 @@ def test_a_jacobian_assembled_in_pieces_gives_the_same_calibration(monkeypatch):
 
     whole, whole_plan = run()
     monkeypatch.setattr(_calibrate, "_PIECE", 4)
-    assert len(_calibrate._pieces(whole._model)) == 6
+    assert len(_calibrate._pieces(whole._problem)) == 6
     pieces, pieces_plan = run()
     np.testing.assert_allclose(pieces.stiffness, whole.stiffness, rtol=1e-9)
     np.testing.assert_allclose(pieces.cov, whole.cov, rtol=1e-7, atol=1e-14)
@@ -195,12 +195,19 @@ def test_a_small_sigma_does_not_make_a_pose_look_lost():
     # penalty is 1e6 mm, whitened) and fit.
     arm = paper.hardware_arm()
     readings = np.linspace(90.0, 21.0, 12)
-    clean = arm.forward(paper.TABLE1["II"], readings)
+    clean = arm.forward(paper.TABLE1["II"], readings, model=stiffarm.Model.paper())
     data = stiffarm.Measurements(readings, position=clean.position)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # round-off is many 1e-8 mm sigmas
         fit = stiffarm.calibrate(
-            arm, data, 0.3, 3.0, sigma={"position": 1e-8}, lengths="paper", seed=2, n_starts=8
+            arm,
+            data,
+            0.3,
+            3.0,
+            sigma={"position": 1e-8},
+            model=stiffarm.Model.paper(),
+            seed=2,
+            n_starts=8,
         )
     assert fit.rms["position_mm"] < 0.5
 
@@ -214,7 +221,7 @@ def test_a_fit_without_a_pose_at_its_end_says_so_with_the_models_error():
     readings = np.linspace(90.0, 12.0, 8)
     start = np.random.default_rng(0).uniform(0.3, 3.0, (2, 3, 6))[1]
     with pytest.raises(stiffarm.TendonTooShortError):
-        arm.forward(start, readings, lengths="paper")
+        arm.forward(start, readings, model=stiffarm.Model.paper())
     data = stiffarm.Measurements(readings, position=np.zeros((8, 3)) + [1.0, 2.0, 50.0])
     for sigma in (1.0, 1e-8):
         with pytest.raises(stiffarm.StiffarmError, match="no start found .* a pose") as info:
@@ -224,7 +231,7 @@ def test_a_fit_without_a_pose_at_its_end_says_so_with_the_models_error():
                 0.3,
                 3.0,
                 sigma={"position": sigma},
-                lengths="paper",
+                model=stiffarm.Model.paper(),
                 initial=start,
                 n_starts=1,
             )
@@ -304,7 +311,7 @@ def test_expected_uncertainty_names_each_argument():
         (dict(marker_offset=[1.0, 2.0]), "marker_offset", "shape (3,)"),
         (dict(marker_offset=[1.0, 2.0, np.nan]), "marker_offset", "finite"),
         (dict(gravity=[1.0]), "gravity", "three finite"),
-        (dict(lengths="approx"), "lengths", "approx"),
+        (dict(model="approx"), "model", "approx"),
         (dict(free="colour"), "free", "colour"),
         (dict(stiffness=-RING), "stiffness", "> 0"),
         (dict(arm="arm"), "arm", "stiffarm.Arm"),

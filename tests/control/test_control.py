@@ -24,7 +24,7 @@ def segment():
 def _random_reachable_goal(arm, rng):
     """The tip of a random ring within the bounds at a random compression: reachable."""
     ring = rng.uniform(K_MIN, K_MAX, 6)
-    return arm.forward(ring, rng.uniform(4.0, 9.5)).position
+    return arm.forward(ring, rng.uniform(4.0, 9.5), model=stiffarm.Model.paper()).position
 
 
 def _ring_spread(stiffness):
@@ -35,7 +35,9 @@ def _ring_spread(stiffness):
 def forty_trials(segment):
     """Sec. V-B: 40 trials from random stiffness to random reachable goals (qp, gain 1)."""
     rng = np.random.default_rng(40)
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method="qp")
+    ctrl = stiffarm.StiffnessController(
+        segment, K_MIN, K_MAX, method="qp", model=stiffarm.Model.paper()
+    )
     return [
         stiffarm.simulate(ctrl, rng.uniform(K_MIN, K_MAX, 6), _random_reachable_goal(segment, rng))
         for _ in range(40)
@@ -52,7 +54,9 @@ def test_forty_random_trials_all_converge(forty_trials):
 
 def test_twenty_trials_to_the_fig5_goal(segment):
     rng = np.random.default_rng(20)
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method="qp")
+    ctrl = stiffarm.StiffnessController(
+        segment, K_MIN, K_MAX, method="qp", model=stiffarm.Model.paper()
+    )
     runs = [stiffarm.simulate(ctrl, rng.uniform(K_MIN, K_MAX, 6), FIG5_GOAL) for _ in range(20)]
     assert all(run.converged for run in runs)
     # One segment runs at the tendon |p_des| (Sec. IV).
@@ -62,7 +66,9 @@ def test_twenty_trials_to_the_fig5_goal(segment):
 @pytest.mark.parametrize("method", ["qp", "pinv", "lyapunov"])
 @pytest.mark.parametrize("case", sorted(FIG5_INITIAL))
 def test_fig5_initialisations_converge(segment, method, case):
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method=method)
+    ctrl = stiffarm.StiffnessController(
+        segment, K_MIN, K_MAX, method=method, model=stiffarm.Model.paper()
+    )
     run = stiffarm.simulate(ctrl, FIG5_INITIAL[case], FIG5_GOAL)
     assert run.converged and run.error[-1] < 0.05
 
@@ -75,7 +81,9 @@ def test_uniformity_makes_fig5_end_alike_and_pass_near_uniform(segment):
     """
 
     def runs(uniformity):
-        ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, uniformity=uniformity)
+        ctrl = stiffarm.StiffnessController(
+            segment, K_MIN, K_MAX, uniformity=uniformity, model=stiffarm.Model.paper()
+        )
         return [stiffarm.simulate(ctrl, FIG5_INITIAL[c], FIG5_GOAL) for c in sorted(FIG5_INITIAL)]
 
     def final_difference(pair):
@@ -109,11 +117,15 @@ def test_lyapunov_method_never_increases_v_under_active_bounds(segment):
     """Tight bounds and a rate limit keep bounds active; V (Eq. 22) still never increases
     (Eq. 31), up to the O(dt^2) of the step."""
     rng = np.random.default_rng(31)
-    ctrl = stiffarm.StiffnessController(segment, 0.3, 1.2, method="lyapunov", rate_limit=0.05)
+    ctrl = stiffarm.StiffnessController(
+        segment, 0.3, 1.2, method="lyapunov", rate_limit=0.05, model=stiffarm.Model.paper()
+    )
     active = 0
     for _ in range(10):
         # Reachable within these tighter bounds: the tip of a ring drawn within them.
-        goal = segment.forward(rng.uniform(0.3, 1.2, 6), rng.uniform(5.0, 9.0)).position
+        goal = segment.forward(
+            rng.uniform(0.3, 1.2, 6), rng.uniform(5.0, 9.0), model=stiffarm.Model.paper()
+        ).position
         run = stiffarm.simulate(ctrl, rng.uniform(0.3, 1.2, 6), goal, dt=0.01, t_max=300.0)
         v = run.lyapunov
         dt = 0.01
@@ -126,9 +138,13 @@ def test_lyapunov_method_never_increases_v_under_active_bounds(segment):
 def test_bounds_and_rate_limits_hold_at_every_step(segment, method):
     rng = np.random.default_rng(7)
     rate_limit, dt = 0.3, 0.02
-    ctrl = stiffarm.StiffnessController(segment, 0.2, 1.5, method=method, rate_limit=rate_limit)
+    ctrl = stiffarm.StiffnessController(
+        segment, 0.2, 1.5, method=method, rate_limit=rate_limit, model=stiffarm.Model.paper()
+    )
     for _ in range(5):
-        goal = segment.forward(rng.uniform(0.2, 1.5, 6), rng.uniform(5.0, 9.0)).position
+        goal = segment.forward(
+            rng.uniform(0.2, 1.5, 6), rng.uniform(5.0, 9.0), model=stiffarm.Model.paper()
+        ).position
         run = stiffarm.simulate(ctrl, rng.uniform(0.2, 1.5, 6), goal, dt=dt, t_max=200.0)
         assert run.stiffness.min() >= 0.2 and run.stiffness.max() <= 1.5
         rates = np.diff(run.stiffness, axis=0) / dt
@@ -138,27 +154,31 @@ def test_bounds_and_rate_limits_hold_at_every_step(segment, method):
 def test_rate_matches_eq27_away_from_bounds(segment):
     stiffness = np.array([0.8, 0.6, 0.7, 0.9, 1.0, 0.75])
     target = np.array([0.3, -0.2, 7.0])
-    pose = segment.forward(stiffness, np.linalg.norm(target))
-    m = segment.control_matrix(stiffness, np.linalg.norm(target))[0]
+    pose = segment.forward(stiffness, np.linalg.norm(target), model=stiffarm.Model.paper())
+    m = segment.control_matrix(stiffness, np.linalg.norm(target), model=stiffarm.Model.paper())[0]
     wanted = 0.7 * (pose.position[:2] - target[:2])
     for method, rel in [("pinv", 1e-12), ("qp", 1e-4), ("lyapunov", 1e-4)]:
-        ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method=method, gain=0.7)
+        ctrl = stiffarm.StiffnessController(
+            segment, K_MIN, K_MAX, method=method, gain=0.7, model=stiffarm.Model.paper()
+        )
         kdot = ctrl.rate(stiffness, target, dt=1e-3)
         assert kdot.shape == (1, 6)
         np.testing.assert_allclose(m @ kdot[0], wanted, rtol=rel, atol=rel * np.abs(wanted).max())
     # The pseudo-inverse is the minimum-norm solution: orthogonal to M's null space.
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method="pinv", gain=0.7)
+    ctrl = stiffarm.StiffnessController(
+        segment, K_MIN, K_MAX, method="pinv", gain=0.7, model=stiffarm.Model.paper()
+    )
     kdot = ctrl.rate(stiffness, target, dt=1e-3)[0]
     null = np.linalg.svd(m)[2][2:]
     assert np.abs(null @ kdot).max() < 1e-12 * np.abs(kdot).max()
 
 
 def test_unreachable_targets_are_reported_without_hanging(segment):
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     beyond_plates = stiffarm.simulate(ctrl, np.full(6, 0.5), [4.0, 0.0, 3.0])
     assert beyond_plates.status == "unreachable" and "collision" in beyond_plates.reason
     assert not beyond_plates.converged and np.isnan(beyond_plates.time)
-    tight = stiffarm.StiffnessController(segment, 0.9, 1.1)
+    tight = stiffarm.StiffnessController(segment, 0.9, 1.1, model=stiffarm.Model.paper())
     out_of_reach = stiffarm.simulate(tight, np.full(6, 1.0), [1.0, 0.0, 6.0])
     assert out_of_reach.status == "unreachable" and "k_min, k_max" in out_of_reach.reason
     at_rest = stiffarm.simulate(ctrl, np.full(6, 0.5), [0.5, 0.0, 10.0])
@@ -175,11 +195,15 @@ def test_multi_segment_control_reaches_random_targets():
     rng = np.random.default_rng(3)
     results = {}
     for method in ("qp", "pinv"):
-        ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0, method=method, tendon_limits=(40, 93))
+        ctrl = stiffarm.StiffnessController(
+            arm, 0.3, 3.0, method=method, tendon_limits=(40, 93), model=stiffarm.Model.paper()
+        )
         converged = 0
         for _ in range(15):
             tendon = rng.uniform(45.0, 85.0)
-            goal = arm.forward(rng.uniform(0.3, 3.0, (3, 6)), tendon).position
+            goal = arm.forward(
+                rng.uniform(0.3, 3.0, (3, 6)), tendon, model=stiffarm.Model.paper()
+            ).position
             run = stiffarm.simulate(
                 ctrl,
                 rng.uniform(0.3, 3.0, (3, 6)),
@@ -196,22 +220,30 @@ def test_multi_segment_control_reaches_random_targets():
 
 def test_controller_bad_input(segment):
     with pytest.raises(ValueError, match="k_max at segment 1, spring 1.*>= k_min"):
-        stiffarm.StiffnessController(segment, 1.0, 0.5)
+        stiffarm.StiffnessController(segment, 1.0, 0.5, model=stiffarm.Model.paper())
     with pytest.raises(ValueError, match=r"k_min.*within \[1e-100, 1e100\] N/mm"):
-        stiffarm.StiffnessController(segment, 0.0, 0.5)
+        stiffarm.StiffnessController(segment, 0.0, 0.5, model=stiffarm.Model.paper())
     with pytest.raises(ValueError, match="k_min: expected a scalar or an array broadcastable"):
-        stiffarm.StiffnessController(segment, [0.1, 0.2], 0.5)
+        stiffarm.StiffnessController(segment, [0.1, 0.2], 0.5, model=stiffarm.Model.paper())
     with pytest.raises(ValueError, match="method: got 'lsqlin'"):
-        stiffarm.StiffnessController(segment, 0.1, 1.0, method="lsqlin")
+        stiffarm.StiffnessController(
+            segment, 0.1, 1.0, method="lsqlin", model=stiffarm.Model.paper()
+        )
     with pytest.raises(ValueError, match="gain"):
-        stiffarm.StiffnessController(segment, 0.1, 1.0, gain=-1.0)
+        stiffarm.StiffnessController(segment, 0.1, 1.0, gain=-1.0, model=stiffarm.Model.paper())
     with pytest.raises(ValueError, match="rate_limit"):
-        stiffarm.StiffnessController(segment, 0.1, 1.0, rate_limit=0.0)
+        stiffarm.StiffnessController(
+            segment, 0.1, 1.0, rate_limit=0.0, model=stiffarm.Model.paper()
+        )
     with pytest.raises(ValueError, match="uniformity"):
-        stiffarm.StiffnessController(segment, 0.1, 1.0, uniformity=np.nan)
+        stiffarm.StiffnessController(
+            segment, 0.1, 1.0, uniformity=np.nan, model=stiffarm.Model.paper()
+        )
     with pytest.raises(ValueError, match="tendon_limits"):
-        stiffarm.StiffnessController(segment, 0.1, 1.0, tendon_limits=(5, 10))
-    ctrl = stiffarm.StiffnessController(segment, 0.1, 1.0)
+        stiffarm.StiffnessController(
+            segment, 0.1, 1.0, tendon_limits=(5, 10), model=stiffarm.Model.paper()
+        )
+    ctrl = stiffarm.StiffnessController(segment, 0.1, 1.0, model=stiffarm.Model.paper())
     with pytest.raises(
         ValueError, match=r"initial_stiffness at segment 1, spring 3.*\[k_min, k_max\]"
     ):
@@ -235,7 +267,9 @@ def test_controller_bad_input(segment):
 def test_controller_pickles(segment):
     import pickle
 
-    ctrl = stiffarm.StiffnessController(segment, 0.1, 1.0, method="pinv", uniformity=2.0)
+    ctrl = stiffarm.StiffnessController(
+        segment, 0.1, 1.0, method="pinv", uniformity=2.0, model=stiffarm.Model.paper()
+    )
     again = pickle.loads(pickle.dumps(ctrl))
     np.testing.assert_array_equal(
         again.rate(np.full(6, 0.5), FIG5_GOAL), ctrl.rate(np.full(6, 0.5), FIG5_GOAL)
@@ -247,24 +281,39 @@ def test_one_segment_control_with_a_thick_top_plate():
     # length and brings the face there.
     arm = stiffarm.Arm(1, 6, 10.0, 8.0, 8.0, plate_thickness=2.0)
     goal_ring = np.array([0.9, 0.5, 0.3, 0.4, 0.6, 0.8])
-    target = arm.forward(goal_ring, 5.0).position
-    run = stiffarm.simulate(stiffarm.StiffnessController(arm, 0.05, 2.0), np.full(6, 0.5), target)
+    target = arm.forward(goal_ring, 5.0, model=stiffarm.Model.paper()).position
+    run = stiffarm.simulate(
+        stiffarm.StiffnessController(arm, 0.05, 2.0, model=stiffarm.Model.paper()),
+        np.full(6, 0.5),
+        target,
+    )
     assert run.converged
-    assert np.linalg.norm(arm.forward(run.stiffness[-1], 5.0).position - target) < 0.05
+    assert (
+        np.linalg.norm(
+            arm.forward(run.stiffness[-1], 5.0, model=stiffarm.Model.paper()).position - target
+        )
+        < 0.05
+    )
 
 
 def test_a_straight_start_of_several_segments_is_controllable():
     arm = paper.hardware_arm()
     for method in ("qp", "pinv"):
-        ctrl = stiffarm.StiffnessController(arm, 0.5, 2.5, method=method)
-        goal = arm.forward(np.array([[1.6] + [1.5] * 5, [1.5] * 6, [1.5] * 6]), 60.0).position
+        ctrl = stiffarm.StiffnessController(
+            arm, 0.5, 2.5, method=method, model=stiffarm.Model.paper()
+        )
+        goal = arm.forward(
+            np.array([[1.6] + [1.5] * 5, [1.5] * 6, [1.5] * 6]), 60.0, model=stiffarm.Model.paper()
+        ).position
         run = stiffarm.simulate(ctrl, np.full((3, 6), 1.5), goal, tendon_length=60.0)
         assert run.status != "unreachable", run.reason
         assert run.converged
 
 
 def test_a_target_at_the_rest_pose_is_already_reached():
-    ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
+    ctrl = stiffarm.StiffnessController(
+        paper.control_segment(), 0.05, 2.0, model=stiffarm.Model.paper()
+    )
     run = stiffarm.simulate(ctrl, np.full(6, 0.5), [0.0, 0.0, 10.0])
     assert run.converged and run.time == 0.0
 
@@ -287,8 +336,8 @@ def test_a_step_into_stiffness_without_a_pose_ends_with_a_status():
             [0.76, 0.26, 1.28, 1.86, 0.91, 1.91],
         ]
     )
-    goal = arm.forward(kg, 18.8).position
-    ctrl = stiffarm.StiffnessController(arm, 0.05, 2.0, method="pinv")
+    goal = arm.forward(kg, 18.8, model=stiffarm.Model.paper()).position
+    ctrl = stiffarm.StiffnessController(arm, 0.05, 2.0, method="pinv", model=stiffarm.Model.paper())
     run = stiffarm.simulate(ctrl, k0, goal, tendon_length=18.8, t_max=30)
     assert run.status in ("converged", "no_pose", "stalled", "time_limit")
     if run.status == "no_pose":
@@ -297,7 +346,9 @@ def test_a_step_into_stiffness_without_a_pose_ends_with_a_status():
 
 def test_a_start_outside_the_tendon_limits_is_refused():
     arm = paper.hardware_arm()
-    ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0, tendon_limits=(40.0, 80.0))
+    ctrl = stiffarm.StiffnessController(
+        arm, 0.3, 3.0, tendon_limits=(40.0, 80.0), model=stiffarm.Model.paper()
+    )
     with pytest.raises(stiffarm.StiffarmError, match="tendon_limits"):
         stiffarm.simulate(ctrl, np.ones((3, 6)), [5.0, 0.0, 50.0], tendon_length=30.0)
 
@@ -306,11 +357,13 @@ def test_a_start_outside_the_tendon_limits_is_refused():
 # there by that very stiffness, so it is reachable. Before a rounding slack in the limit test
 # (Eq. 3), 81 of 261 such targets were called "unreachable" over a 1-ulp difference.
 def test_targets_forward_put_on_the_plate_limit_are_reached(segment):
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     rng = np.random.default_rng(15)
     on_limit = []
     while len(on_limit) < 40:
-        pose = segment.forward(rng.uniform(K_MIN, K_MAX, 6), rng.uniform(1.0, 4.0))
+        pose = segment.forward(
+            rng.uniform(K_MIN, K_MAX, 6), rng.uniform(1.0, 4.0), model=stiffarm.Model.paper()
+        )
         if pose.at_limit.all():
             on_limit.append(pose.position)
     for target in on_limit:
@@ -322,17 +375,21 @@ def test_targets_forward_put_on_the_plate_limit_are_reached(segment):
 # rests on one segment's V (Eq. 22), so it is refused there rather than promised.
 def test_lyapunov_is_refused_on_several_segments():
     with pytest.raises(stiffarm.InvalidOptionError, match="'lyapunov' needs one segment") as info:
-        stiffarm.StiffnessController(paper.hardware_arm(), 0.3, 3.0, method="lyapunov")
+        stiffarm.StiffnessController(
+            paper.hardware_arm(), 0.3, 3.0, method="lyapunov", model=stiffarm.Model.paper()
+        )
     assert info.value.argument == "method"
     for method in ("qp", "pinv"):
-        stiffarm.StiffnessController(paper.hardware_arm(), 0.3, 3.0, method=method)
+        stiffarm.StiffnessController(
+            paper.hardware_arm(), 0.3, 3.0, method=method, model=stiffarm.Model.paper()
+        )
 
 
 def _long_run_args():
     """A run of some 25,000 three-segment steps to a target out of reach (it stalls): far
     longer than 50 ms of computation."""
     arm = paper.hardware_arm()
-    ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0)
+    ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0, model=stiffarm.Model.paper())
     return ctrl, np.full((3, 6), 1.5), [40.0, 0.0, 10.0]
 
 
@@ -384,7 +441,7 @@ def test_a_callback_that_raises_or_is_not_callable():
 
 # A long run's memory is bounded; what it keeps is the run's own steps.
 def test_max_records_bounds_the_trajectory_to_a_strided_subset(segment):
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     start = FIG5_INITIAL["case 1"]
     full = stiffarm.simulate(ctrl, start, FIG5_GOAL, dt=0.001)
     kept = stiffarm.simulate(ctrl, start, FIG5_GOAL, dt=0.001, max_records=50)
@@ -405,23 +462,29 @@ def test_max_records_bounds_the_trajectory_to_a_strided_subset(segment):
 # rest length are off by 5%, and the tip is measured with 0.1 mm noise per coordinate.
 def test_measured_feedback_absorbs_a_five_percent_model_error(segment):
     plant = stiffarm.Arm(n_segments=1, n_springs=6, rest_length=9.5, spring_radius=8.4)
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     rng = np.random.default_rng(7)
     open_loop_errors = []
     for trial in range(20):
-        goal = segment.forward(rng.uniform(K_MIN, K_MAX, 6), rng.uniform(4.0, 9.0)).position
+        goal = segment.forward(
+            rng.uniform(K_MIN, K_MAX, 6), rng.uniform(4.0, 9.0), model=stiffarm.Model.paper()
+        ).position
         start = rng.uniform(K_MIN, K_MAX, 6)
         closed = stiffarm.simulate(
             ctrl, start, goal, plant=plant, measurement_noise=0.1, seed=trial, tol=0.1, t_max=60
         )
         # Converged means the plant's true tip (not the noisy reading) came within 0.1 mm.
         assert closed.converged, (trial, closed.status, closed.reason)
-        true_tip = plant.forward(closed.stiffness[-1], np.linalg.norm(goal)).position
+        true_tip = plant.forward(
+            closed.stiffness[-1], np.linalg.norm(goal), model=stiffarm.Model.paper()
+        ).position
         assert np.linalg.norm(true_tip - goal) == pytest.approx(closed.error[-1], abs=1e-9)
         # The open model loop: converge on the model, then look at where the plant is.
         model_only = stiffarm.simulate(ctrl, start, goal)
         assert model_only.converged
-        on_plant = plant.forward(model_only.stiffness[-1], np.linalg.norm(goal)).position
+        on_plant = plant.forward(
+            model_only.stiffness[-1], np.linalg.norm(goal), model=stiffarm.Model.paper()
+        ).position
         open_loop_errors.append(np.linalg.norm(on_plant - goal))
     # Measured on this machine: 15 of 20 open-loop runs leave the plant beyond 0.1 mm (up to
     # 0.31 mm), the closed loop none.
@@ -429,9 +492,11 @@ def test_measured_feedback_absorbs_a_five_percent_model_error(segment):
 
 
 def test_measured_feedback_inputs(segment):
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     stiffness = FIG5_INITIAL["case 1"]
-    model_tip = segment.forward(stiffness, np.linalg.norm(FIG5_GOAL)).position
+    model_tip = segment.forward(
+        stiffness, np.linalg.norm(FIG5_GOAL), model=stiffarm.Model.paper()
+    ).position
     plain = ctrl.rate(stiffness, FIG5_GOAL)
     # The model's own tip as the measurement is the model loop.
     np.testing.assert_allclose(ctrl.rate(stiffness, FIG5_GOAL, measured_position=model_tip), plain)
@@ -448,7 +513,9 @@ def test_measured_feedback_inputs(segment):
     ]
     np.testing.assert_array_equal(runs[0].stiffness, runs[1].stiffness)
     # What is recorded is the true tip, not the noisy reading the controller was fed.
-    true_tips = segment.forward(runs[0].stiffness, np.linalg.norm(FIG5_GOAL)).position
+    true_tips = segment.forward(
+        runs[0].stiffness, np.linalg.norm(FIG5_GOAL), model=stiffarm.Model.paper()
+    ).position
     np.testing.assert_allclose(runs[0].position, true_tips, atol=1e-9)
     np.testing.assert_allclose(
         runs[0].error, np.linalg.norm(true_tips - FIG5_GOAL, axis=-1), atol=1e-9
@@ -469,7 +536,9 @@ def test_measured_feedback_inputs(segment):
 @pytest.mark.parametrize("uniformity", [0.0, 3.0, 30.0])
 def test_sixty_random_trials_converge_with_and_without_uniformity(segment, method, uniformity):
     rng = np.random.default_rng(60)
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, method=method, uniformity=uniformity)
+    ctrl = stiffarm.StiffnessController(
+        segment, K_MIN, K_MAX, method=method, uniformity=uniformity, model=stiffarm.Model.paper()
+    )
     failed = []
     for trial in range(60):
         goal = _random_reachable_goal(segment, rng)
@@ -491,13 +560,15 @@ def test_sixty_random_trials_converge_with_and_without_uniformity(segment, metho
 @pytest.mark.parametrize("error", [0.3, 0.9, -0.5])
 def test_measured_feedback_survives_large_model_error_on_the_paper_segment(segment, error):
     plant = stiffarm.Arm(1, 6, rest_length=10.0 * (1 - error), spring_radius=8.0 * (1 + error))
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     rng = np.random.default_rng(7)
     statuses = []
     for trial in range(20):
         # Targets the plant itself holds with in-bound stiffness, shorter than both rest lengths.
         length = rng.uniform(0.4, 0.9) * 10.0 * min(1.0, 1.0 - error)
-        goal = plant.forward(rng.uniform(K_MIN, K_MAX, 6), length).position
+        goal = plant.forward(
+            rng.uniform(K_MIN, K_MAX, 6), length, model=stiffarm.Model.paper()
+        ).position
         run = stiffarm.simulate(
             ctrl,
             rng.uniform(K_MIN, K_MAX, 6),
@@ -547,7 +618,8 @@ def test_the_controller_keeps_copies_of_what_it_is_given():
         (dict(shaping_tolerance=None), "shaping_tolerance"),
         (dict(method=None), "method"),
         (dict(method="lsqlin"), "method"),
-        (dict(lengths=3), "lengths"),
+        (dict(model=3), "model"),
+        (dict(model="paper"), "model"),
     ],
 )
 def test_every_option_is_checked_without_a_stiffness_target(options, argument):
@@ -557,7 +629,7 @@ def test_every_option_is_checked_without_a_stiffness_target(options, argument):
 
 
 def test_a_target_at_the_base_is_named(segment):
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     for call in (
         lambda: ctrl.rate(np.full(6, 0.5), [0.0, 0.0, 0.0]),
         lambda: stiffarm.simulate(ctrl, np.full(6, 0.5), [0.0, 0.0, 0.0]),
@@ -569,14 +641,14 @@ def test_a_target_at_the_base_is_named(segment):
 
 def test_a_nonlinear_plant_under_the_paper_model_names_the_plant(segment):
     law_arm = stiffarm.Arm(1, 6, 10.0, 8.0, spring_law=stiffarm.SpringLaw.polynomial([0.01]))
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     with pytest.raises(stiffarm.StiffarmError) as info:
         stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, plant=law_arm)
-    assert info.value.argument == "plant" and "lengths='exact'" in str(info.value)
+    assert info.value.argument == "plant" and "model=Model.exact()" in str(info.value)
 
 
 def test_a_vanishing_dt_is_said_in_e_notation(segment):
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     # The caller passed dt, so dt is named (it blamed t_max, printing 1e-300 with 300 zeros).
     with pytest.raises(stiffarm.StiffarmError, match=r"dt: got 1e-300, allowed: at least") as info:
         stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, dt=1e-300)
@@ -585,7 +657,7 @@ def test_a_vanishing_dt_is_said_in_e_notation(segment):
 
 def test_a_long_run_names_t_max_when_dt_is_the_default(segment):
     # The caller changed t_max only: t_max is named (dt, never passed, was blamed).
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     with pytest.raises(stiffarm.StiffarmError) as info:
         stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, t_max=1e300)
     assert info.value.argument == "t_max"
@@ -594,7 +666,7 @@ def test_a_long_run_names_t_max_when_dt_is_the_default(segment):
 @pytest.mark.parametrize("seed", [2**64, 10**400, -1])
 def test_seeds_beyond_64_bits_are_refused(segment, seed):
     # They wrapped: seed=2**64 ran exactly as seed=0.
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     with pytest.raises(stiffarm.StiffarmError) as info:
         stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, measurement_noise=0.01, seed=seed)
     assert info.value.argument == "seed"
@@ -603,7 +675,7 @@ def test_seeds_beyond_64_bits_are_refused(segment, seed):
 @pytest.mark.parametrize("tendon", [np.nan, np.inf, 0.0, -1.0])
 def test_a_one_segment_tendon_length_is_checked(segment, tendon):
     # It was accepted and ignored (one segment runs at |target|).
-    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX)
+    ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     for call in (
         lambda: ctrl.rate(np.full(6, 0.5), FIG5_GOAL, tendon_length=tendon),
         lambda: stiffarm.simulate(ctrl, np.full(6, 0.5), FIG5_GOAL, tendon_length=tendon),

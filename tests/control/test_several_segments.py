@@ -52,49 +52,65 @@ def _check_smooth_and_dt_independent(ctrl, runs):
 
 
 def test_the_default_rate_limit_is_the_widest_range_per_second(arm):
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH)
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, model=stiffarm.Model.paper())
     assert ctrl.rate_limit == pytest.approx(K_HIGH - K_LOW)  # 2.7 N/mm crossed in 1 s
     assert ctrl.damping == 0.02
     assert ctrl.tendon_rate_limit is None  # a fixed tendon
-    free = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=TENDON_LIMITS)
+    free = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, tendon_limits=TENDON_LIMITS, model=stiffarm.Model.paper()
+    )
     assert free.tendon_rate_limit == pytest.approx(40.0)  # its range per second
     per_spring = np.full((3, 6), K_HIGH)
     per_spring[1, 2] = 5.0
-    assert stiffarm.StiffnessController(arm, K_LOW, per_spring).rate_limit == pytest.approx(4.7)
-    unlimited = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, rate_limit=None)
+    assert stiffarm.StiffnessController(
+        arm, K_LOW, per_spring, model=stiffarm.Model.paper()
+    ).rate_limit == pytest.approx(4.7)
+    unlimited = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, rate_limit=None, model=stiffarm.Model.paper()
+    )
     assert unlimited.rate_limit is None
     # One segment: the paper's law, undamped (Eq. 27 exactly), but rate-limited as well.
-    one = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
+    one = stiffarm.StiffnessController(
+        paper.control_segment(), 0.05, 2.0, model=stiffarm.Model.paper()
+    )
     assert one.damping == 0.0 and one.rate_limit == pytest.approx(1.95)
 
 
 def test_rate_limit_and_damping_are_validated(arm):
     with pytest.raises(stiffarm.InvalidOptionError, match="rate_limit.*'auto'") as info:
-        stiffarm.StiffnessController(arm, K_LOW, K_HIGH, rate_limit="fast")
+        stiffarm.StiffnessController(
+            arm, K_LOW, K_HIGH, rate_limit="fast", model=stiffarm.Model.paper()
+        )
     assert info.value.argument == "rate_limit"
     for bad in (0.0, -1.0, np.nan, np.inf):
         with pytest.raises(ValueError, match="rate_limit"):
-            stiffarm.StiffnessController(arm, K_LOW, K_HIGH, rate_limit=bad)
+            stiffarm.StiffnessController(
+                arm, K_LOW, K_HIGH, rate_limit=bad, model=stiffarm.Model.paper()
+            )
     for bad in (-0.1, np.nan, np.inf, 1e300):
         with pytest.raises(ValueError, match="damping"):
-            stiffarm.StiffnessController(arm, K_LOW, K_HIGH, damping=bad)
+            stiffarm.StiffnessController(
+                arm, K_LOW, K_HIGH, damping=bad, model=stiffarm.Model.paper()
+            )
 
 
 # Found by probing: the active-set solver took its tolerance from the box, so a rate limit of
 # 1e300 N/mm/s (a box of 1e300) made every step "zero" and the run stalled at its start.
 @pytest.mark.parametrize("rate_limit", [1e300, None])
 def test_an_enormous_rate_limit_acts_as_none(arm, rate_limit):
-    target = arm.forward(EXAMPLE_RING, 55.0).position
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, rate_limit=rate_limit)
+    target = arm.forward(EXAMPLE_RING, 55.0, model=stiffarm.Model.paper()).position
+    ctrl = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, rate_limit=rate_limit, model=stiffarm.Model.paper()
+    )
     run = stiffarm.simulate(ctrl, np.full((3, 6), 1.5), target, tendon_length=55.0, t_max=20.0)
     assert run.converged, (run.status, run.reason)
 
 
 def test_the_issue_example_is_smooth_and_the_same_at_dt_0_01_and_0_001(arm):
-    target = arm.forward(EXAMPLE_RING, 55.0).position
+    target = arm.forward(EXAMPLE_RING, 55.0, model=stiffarm.Model.paper()).position
     # A non-uniform start, as a fit would give, clipped to 0.3-2.9 as in the issue.
     initial = np.clip(np.random.default_rng(0).uniform(0.3, 2.9, (3, 6)), 0.3, 2.9)
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH)
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, model=stiffarm.Model.paper())
     runs = _runs_at_two_steps(ctrl, initial, target, 55.0)
     time = _check_smooth_and_dt_independent(ctrl, runs)
     assert time < 30.0  # it was 94.8 s of bang-bang, or never at dt = 0.001
@@ -104,9 +120,11 @@ def test_the_issue_example_is_smooth_and_the_same_at_dt_0_01_and_0_001(arm):
 def test_twenty_random_starts_converge_to_the_issue_target(arm, tendon):
     """The issue's target needs every segment near its plate limit (its ring bends each
     segment onto it), the hardest of these cases."""
-    target = arm.forward(EXAMPLE_RING, 55.0).position
+    target = arm.forward(EXAMPLE_RING, 55.0, model=stiffarm.Model.paper()).position
     limits = TENDON_LIMITS if tendon == "free" else None
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=limits)
+    ctrl = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, tendon_limits=limits, model=stiffarm.Model.paper()
+    )
     rng = np.random.default_rng(15)
     times = []
     for _ in range(20):
@@ -121,27 +139,33 @@ def test_twenty_random_starts_converge_to_the_issue_target(arm, tendon):
 def test_twenty_random_starts_reach_random_targets_forward_produced(arm, tendon):
     """Every target `forward` produced from in-bound stiffness is reached."""
     limits = TENDON_LIMITS if tendon == "free" else None
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=limits)
+    ctrl = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, tendon_limits=limits, model=stiffarm.Model.paper()
+    )
     rng = np.random.default_rng(20)
     for _ in range(20):
         length = rng.uniform(45.0, 70.0)
-        target = arm.forward(rng.uniform(K_LOW, K_HIGH, (3, 6)), length).position
+        target = arm.forward(
+            rng.uniform(K_LOW, K_HIGH, (3, 6)), length, model=stiffarm.Model.paper()
+        ).position
         initial = rng.uniform(K_LOW, K_HIGH, (3, 6))
         start = 60.0 if tendon == "free" else length
         _check_smooth_and_dt_independent(ctrl, _runs_at_two_steps(ctrl, initial, target, start))
 
 
 def test_a_target_beyond_the_arm_span_is_unreachable_at_once(arm):
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH)
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, model=stiffarm.Model.paper())
     # 58.5 mm from the base: no chain of chords summing to the 55 mm tendon gets there.
     run = stiffarm.simulate(ctrl, np.full((3, 6), 1.5), [20.0, 0.0, 55.0], tendon_length=55.0)
     assert run.status == "unreachable" and len(run.t) == 1
     assert "58.5235 mm from the base, 3.5235 mm beyond" in run.reason
-    free = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=TENDON_LIMITS)
+    free = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, tendon_limits=TENDON_LIMITS, model=stiffarm.Model.paper()
+    )
     run = stiffarm.simulate(free, np.full((3, 6), 1.5), [0.0, 0.0, 85.0], tendon_length=60.0)
     assert run.status == "unreachable" and "80 mm" in run.reason
     # A straight arm at the full span is on it, not beyond (rounding).
-    straight = arm.forward(np.full((3, 6), 1.5), 55.0).position
+    straight = arm.forward(np.full((3, 6), 1.5), 55.0, model=stiffarm.Model.paper()).position
     assert stiffarm.simulate(ctrl, np.full((3, 6), 1.5), straight, tendon_length=55.0).converged
 
 
@@ -149,7 +173,7 @@ def test_an_unreachable_target_within_the_span_stalls_within_a_tenth_of_t_max(ar
     # 41 mm from the base (within the 55 mm span) but 76 degrees off the axis: each segment
     # may tilt its plate by at most 2 asin(d / (2 R_o)) <= 2 asin(31 / 126) = 28 degrees
     # (Eq. 3), and the chords' heights then add up to far more than 10 mm.
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH)
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, model=stiffarm.Model.paper())
     t_max, dt = 600.0, 0.01
     run = stiffarm.simulate(
         ctrl, np.full((3, 6), 1.5), [40.0, 0.0, 10.0], tendon_length=55.0, t_max=t_max, dt=dt
@@ -164,11 +188,13 @@ def test_an_unreachable_target_within_the_span_stalls_within_a_tenth_of_t_max(ar
 def test_uniformity_stays_in_the_tracking_null_space_on_three_segments(arm):
     """`qp` with uniformity=2 settled 0.8 mm from the target, the drift fighting the
     tracking. Kept in the null space of the Jacobian, it converges and evens the rings."""
-    target = arm.forward(EXAMPLE_RING, 55.0).position
+    target = arm.forward(EXAMPLE_RING, 55.0, model=stiffarm.Model.paper()).position
     initial = np.random.default_rng(2).uniform(K_LOW, K_HIGH, (3, 6))
     spreads = {}
     for uniformity in (0.0, 2.0):
-        ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, uniformity=uniformity)
+        ctrl = stiffarm.StiffnessController(
+            arm, K_LOW, K_HIGH, uniformity=uniformity, model=stiffarm.Model.paper()
+        )
         run = stiffarm.simulate(ctrl, initial, target, tendon_length=55.0, t_max=200.0)
         assert run.converged, (uniformity, run.status, run.reason)
         final = run.stiffness[-1]
@@ -179,11 +205,17 @@ def test_uniformity_stays_in_the_tracking_null_space_on_three_segments(arm):
 def test_the_drift_does_not_change_the_predicted_tip_velocity(arm):
     # Away from every bound, the uniformity drift only moves within J's null space.
     stiffness = np.random.default_rng(4).uniform(1.0, 2.0, (3, 6))
-    target = arm.forward(stiffness, 55.0).position + np.array([0.5, -0.3, 0.1])
-    jac = arm.jacobian(stiffness, 55.0).position_by_stiffness.reshape(3, -1)
+    target = arm.forward(stiffness, 55.0, model=stiffarm.Model.paper()).position + np.array(
+        [0.5, -0.3, 0.1]
+    )
+    jac = arm.jacobian(stiffness, 55.0, model=stiffarm.Model.paper()).position_by_stiffness.reshape(
+        3, -1
+    )
     rates = {}
     for uniformity in (0.0, 1.0):
-        ctrl = stiffarm.StiffnessController(arm, 0.05, 5.0, uniformity=uniformity)
+        ctrl = stiffarm.StiffnessController(
+            arm, 0.05, 5.0, uniformity=uniformity, model=stiffarm.Model.paper()
+        )
         rates[uniformity] = ctrl.rate(stiffness, target, dt=1e-3, tendon_length=55.0).ravel()
     assert np.abs(rates[1.0] - rates[0.0]).max() > 0.1  # the drift is there
     velocity = {u: jac @ r for u, r in rates.items()}
@@ -199,12 +231,14 @@ def test_measured_feedback_absorbs_a_five_percent_model_error_on_three_segments(
     plant = stiffarm.Arm(
         3, 6, rest_length=31.0 * 0.95, spring_radius=25.0 * 1.05, plate_radius=63.0
     )
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH)
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, model=stiffarm.Model.paper())
     rng = np.random.default_rng(3)
     open_loop = []
     for trial in range(20):
         length = rng.uniform(45.0, 70.0)
-        goal = plant.forward(rng.uniform(K_LOW, K_HIGH, (3, 6)), length).position
+        goal = plant.forward(
+            rng.uniform(K_LOW, K_HIGH, (3, 6)), length, model=stiffarm.Model.paper()
+        ).position
         start = rng.uniform(K_LOW, K_HIGH, (3, 6))
         closed = stiffarm.simulate(
             ctrl,
@@ -220,13 +254,20 @@ def test_measured_feedback_absorbs_a_five_percent_model_error_on_three_segments(
         assert closed.converged, (trial, closed.status, closed.reason)
         model = stiffarm.simulate(ctrl, start, goal, tendon_length=length, t_max=100.0)
         assert model.converged
-        open_loop.append(np.linalg.norm(plant.forward(model.stiffness[-1], length).position - goal))
+        open_loop.append(
+            np.linalg.norm(
+                plant.forward(model.stiffness[-1], length, model=stiffarm.Model.paper()).position
+                - goal
+            )
+        )
     assert np.median(open_loop) > 0.5 and min(open_loop) > 0.1
 
 
 def test_a_tendon_driven_slack_ends_with_a_status_and_the_span_stops_at_the_rest_lengths(arm):
     # The span is the rest lengths' sum (93 mm) when the tendon limit is longer: 96 mm is out.
-    free = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=(40.0, 100.0))
+    free = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, tendon_limits=(40.0, 100.0), model=stiffarm.Model.paper()
+    )
     run = stiffarm.simulate(free, np.full((3, 6), 1.5), [0.0, 0.0, 96.0], tendon_length=60.0)
     assert run.status == "unreachable" and "beyond the 93.0000 mm" in run.reason
     # A target just short of it is reached without the tendon going slack (it used to raise
@@ -240,15 +281,17 @@ def test_a_tendon_driven_slack_ends_with_a_status_and_the_span_stops_at_the_rest
 def test_short_tendon_targets_are_reached_without_leaving_eq18(arm, limits):
     """Short tendons: the stiffness must keep Eq. 18's shortest tendon below the tendon, which
     the controller now keeps as a margin (it used to end `no_pose`, 1 in 50 runs)."""
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=limits)
+    ctrl = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, tendon_limits=limits, model=stiffarm.Model.paper()
+    )
     rng = np.random.default_rng(5)
     runs = 0
     while runs < 30:
         length = rng.uniform(30.0 if limits else 35.0, 50.0)
         ring, start = rng.uniform(K_LOW, K_HIGH, (3, 6)), rng.uniform(K_LOW, K_HIGH, (3, 6))
         try:  # both must have a pose at this tendon
-            target = arm.forward(ring, length).position
-            arm.forward(start, length)
+            target = arm.forward(ring, length, model=stiffarm.Model.paper()).position
+            arm.forward(start, length, model=stiffarm.Model.paper())
         except stiffarm.TendonTooShortError:
             continue
         run = stiffarm.simulate(ctrl, start, target, tendon_length=length, t_max=200.0)
@@ -258,9 +301,11 @@ def test_short_tendon_targets_are_reached_without_leaving_eq18(arm, limits):
 
 def test_pinv_on_three_segments_reaches_the_issue_target(arm):
     # Clipping and the plate-limit barrier left pinv's step ~1e-5 N/mm/s: it stalled at 26 mm.
-    target = arm.forward(EXAMPLE_RING, 55.0).position
+    target = arm.forward(EXAMPLE_RING, 55.0, model=stiffarm.Model.paper()).position
     initial = np.clip(np.random.default_rng(0).uniform(0.3, 2.9, (3, 6)), 0.3, 2.9)
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, method="pinv")
+    ctrl = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, method="pinv", model=stiffarm.Model.paper()
+    )
     for start in (initial, np.full((3, 6), 1.5)):
         run = stiffarm.simulate(ctrl, start, target, tendon_length=55.0, t_max=200.0)
         assert run.converged, (run.status, run.reason)
@@ -269,12 +314,14 @@ def test_pinv_on_three_segments_reaches_the_issue_target(arm):
 def test_a_wide_tendon_range_does_not_damp_the_springs(arm):
     # The tendon column, scaled by its range, used to set the damping: (35, 5000) mm never
     # converged, (35, 500) took ~100 s. The damping is now the springs' own.
-    target = arm.forward(EXAMPLE_RING, 55.0).position
+    target = arm.forward(EXAMPLE_RING, 55.0, model=stiffarm.Model.paper()).position
     rng = np.random.default_rng(1)
     starts = [rng.uniform(K_LOW, K_HIGH, (3, 6)) for _ in range(3)]
     times = {}
     for limits in ((40.0, 80.0), (35.0, 500.0)):
-        ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=limits)
+        ctrl = stiffarm.StiffnessController(
+            arm, K_LOW, K_HIGH, tendon_limits=limits, model=stiffarm.Model.paper()
+        )
         runs = [stiffarm.simulate(ctrl, s, target, tendon_length=55.0, t_max=200.0) for s in starts]
         assert all(run.converged for run in runs)
         times[limits] = max(run.time for run in runs)
@@ -284,11 +331,15 @@ def test_a_wide_tendon_range_does_not_damp_the_springs(arm):
 def test_a_fast_uniformity_does_not_stall_the_tracking(arm):
     # uniformity = 300 at dt = 0.01 stalled 13 of 15 runs: each step of null-space drift moves
     # the tip by O(dt^2 |drift|^2). The drift rate is now capped at 0.1 / dt.
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, uniformity=300.0)
+    ctrl = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, uniformity=300.0, model=stiffarm.Model.paper()
+    )
     rng = np.random.default_rng(9)
     for _ in range(8):
         length = rng.uniform(45.0, 70.0)
-        target = arm.forward(rng.uniform(K_LOW, K_HIGH, (3, 6)), length).position
+        target = arm.forward(
+            rng.uniform(K_LOW, K_HIGH, (3, 6)), length, model=stiffarm.Model.paper()
+        ).position
         run = stiffarm.simulate(
             ctrl, rng.uniform(K_LOW, K_HIGH, (3, 6)), target, tendon_length=length, t_max=200.0
         )
@@ -296,7 +347,9 @@ def test_a_fast_uniformity_does_not_stall_the_tracking(arm):
 
 
 def test_action_gives_the_tendon_rate_and_inputs_are_named(arm):
-    free = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, tendon_limits=TENDON_LIMITS)
+    free = stiffarm.StiffnessController(
+        arm, K_LOW, K_HIGH, tendon_limits=TENDON_LIMITS, model=stiffarm.Model.paper()
+    )
     action = free.action(np.full((3, 6), 1.5), [5.0, 0.0, 50.0], tendon_length=55.0)
     assert isinstance(action, stiffarm.ControlAction)
     assert action.stiffness_rate.shape == (3, 6) and action.tendon_rate < 0.0  # shorten to 50
@@ -315,7 +368,7 @@ def test_action_gives_the_tendon_rate_and_inputs_are_named(arm):
         with pytest.raises(stiffarm.StiffarmError, match=name) as info:
             stiffarm.StiffnessController(arm, K_LOW, K_HIGH, **bad)
         assert info.value.argument == name
-    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH)
+    ctrl = stiffarm.StiffnessController(arm, K_LOW, K_HIGH, model=stiffarm.Model.paper())
     for name in ("dt", "t_max", "tol"):
         with pytest.raises(stiffarm.StiffarmError, match=name):
             stiffarm.simulate(ctrl, np.full((3, 6), 1.5), [5.0, 0.0, 50.0], **{name: None})

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import stiffarm
 
-EXACT = dict(lengths="exact", workspace="exact")
+EXACT = dict(model=stiffarm.Model.exact())
 BOUNDS = (0.05, 2.0)
 TENDON = 60.0
 X = np.array([1.0, 0.0, 0.0])
@@ -37,7 +37,7 @@ def test_the_controller_reaches_a_stiffness_along_x_without_leaving_the_tip(
     controller = stiffarm.StiffnessController(
         arm, *BOUNDS, stiffness_target=(X, [wanted]), stiffness_gain=gain
     )
-    assert (controller.lengths, controller.workspace) == ("exact", "exact")
+    assert controller.model == stiffarm.Model.exact()  # the default, which a target needs
     result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=120)
     with capsys.disabled():
         print(f"\nstiffness along x x{factor} (gain {gain}): {result.status} at "
@@ -80,7 +80,7 @@ def test_without_a_target_nothing_changes(hardware):
     plain = stiffarm.StiffnessController(arm, *BOUNDS)
     action = plain.action(ring, target, tendon_length=TENDON)
     assert action.stiffness_error is None and plain.stiffness_target is None
-    shaped = stiffarm.StiffnessController(arm, *BOUNDS, lengths="exact", workspace="exact",
+    shaped = stiffarm.StiffnessController(arm, *BOUNDS, model=stiffarm.Model.exact(),
                                           stiffness_target=(X, [_along(arm, ring)]))  # fmt: skip
     # At the target stiffness and position already: no rate at all.
     met = shaped.action(ring, target, tendon_length=TENDON)
@@ -92,7 +92,8 @@ def test_the_stiffness_task_is_checked_and_pickles(hardware):
     arm, ring, target = hardware
     make = lambda **kw: stiffarm.StiffnessController(arm, *BOUNDS, **kw)
     bad = [
-        (dict(stiffness_target=(X, [1.0]), lengths="paper"), "lengths"),
+        # The paper's lengths have no tip stiffness: the model is what to change.
+        (dict(stiffness_target=(X, [1.0]), model=stiffarm.Model.paper()), "model"),
         (dict(stiffness_target=(X, [-1.0])), "tip_stiffness|stiffness_target"),
         (dict(stiffness_target=np.eye(2)), "stiffness_target"),
         (dict(stiffness_target=(X, [1.0]), stiffness_gain=-1.0), "stiffness_gain"),
@@ -104,9 +105,9 @@ def test_the_stiffness_task_is_checked_and_pickles(hardware):
         (dict(hold="winch"), "hold"),
         (dict(stiffness_gain="abc"), "stiffness_gain"),
         (dict(shaping_tolerance=None), "shaping_tolerance"),
-        (dict(lengths=5), "lengths"),
-        (dict(workspace=3), "workspace"),
-        (dict(lengths=""), "lengths"),
+        (dict(model=5), "model"),
+        (dict(model="exact"), "model"),
+        (dict(model=None), "model"),
     ]
     for kwargs, argument in bad:
         with pytest.raises(stiffarm.StiffarmError) as error:
@@ -120,7 +121,7 @@ def test_the_stiffness_task_is_checked_and_pickles(hardware):
                       hold="force", shaping_tolerance=0.02)  # fmt: skip
     copy = pickle.loads(pickle.dumps(controller))
     assert repr(copy) == repr(controller)
-    for name in ("lengths", "stiffness_gain"):
+    for name in ("model", "stiffness_gain"):
         assert getattr(copy, name) == getattr(controller, name)
     np.testing.assert_array_equal(copy.stiffness_target[1], controller.stiffness_target[1])
     first = controller.action(ring, target, tendon_length=TENDON)

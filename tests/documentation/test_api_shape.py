@@ -10,35 +10,38 @@ from stiffarm import paper
 
 
 def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
-    fields = table1_arm._core.evaluate(
-        "forward", np.ones((3, 6)), np.array(60.0), "paper", "project"
-    )
+    paper_model = stiffarm.Model.paper()
+    fields = table1_arm._core.evaluate("forward", np.ones((3, 6)), np.array(60.0), paper_model)
     assert list(fields) == list(stiffarm.Pose._fields)
-    jacobian = table1_arm._core.evaluate(
-        "jacobian", np.ones((3, 6)), np.array(60.0), "paper", "project"
-    )
+    jacobian = table1_arm._core.evaluate("jacobian", np.ones((3, 6)), np.array(60.0), paper_model)
     # The unloaded kernel has every field but the compliance, which the loaded one adds.
     assert set(jacobian) == set(stiffarm.Jacobian._fields) - {
         "position_by_tip_force",
         "quaternion_by_tip_force",
         "tendon_force_by_tip_force",
     }
+    # Under loads the core differentiates the loaded equilibrium (its engine chosen there).
+    no_load = (np.zeros(3), np.zeros(3))
     loaded = table1_arm._core.evaluate(
-        "loaded_jacobian", np.ones((3, 6)), np.array(60.0), "exact", "exact"
+        "jacobian", np.ones((3, 6)), np.array(60.0), stiffarm.Model.exact(), no_load
     )
     assert set(loaded) == set(stiffarm.Jacobian._fields)
     with pytest.raises(stiffarm.InvalidOptionError, match="quantity"):
-        table1_arm._core.evaluate("everything", np.ones((3, 6)), np.array(60.0), "paper", "project")
+        table1_arm._core.evaluate("everything", np.ones((3, 6)), np.array(60.0), paper_model)
 
 
 def test_solve_stiffness_returns_a_result_object():
     segment = paper.control_segment()
-    solution = stiffarm.solve_stiffness(segment, paper.FIG5_GOAL, 0.05, 2.0)
+    solution = stiffarm.solve_stiffness(
+        segment, paper.FIG5_GOAL, 0.05, 2.0, model=stiffarm.Model.paper()
+    )
     assert isinstance(solution, stiffarm.StiffnessSolution)
     assert solution.success and solution["stiffness"] is solution.stiffness
     assert solution.tendon_length == pytest.approx(np.linalg.norm(paper.FIG5_GOAL))
     np.testing.assert_allclose(
-        segment.forward(solution.stiffness, solution.tendon_length).position,
+        segment.forward(
+            solution.stiffness, solution.tendon_length, model=stiffarm.Model.paper()
+        ).position,
         paper.FIG5_GOAL,
         atol=1e-9,
     )
@@ -46,8 +49,12 @@ def test_solve_stiffness_returns_a_result_object():
 
 
 def test_reachable_is_split_by_what_it_holds():
-    one = stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, n_directions=12)
-    several = stiffarm.reachable(paper.hardware_arm(), 0.5, 2.0, 60.0, n_samples=50)
+    one = stiffarm.reachable(
+        paper.control_segment(), 0.05, 2.0, 5.0, n_directions=12, model=stiffarm.Model.paper()
+    )
+    several = stiffarm.reachable(
+        paper.hardware_arm(), 0.5, 2.0, 60.0, n_samples=50, model=stiffarm.Model.paper()
+    )
     assert isinstance(one, stiffarm.ReachableBoundary) and one.boundary.shape == (12, 3)
     assert isinstance(several, stiffarm.ReachableSample) and several.samples.shape == (50, 3)
 
@@ -55,7 +62,7 @@ def test_reachable_is_split_by_what_it_holds():
 def test_a_calibration_names_its_parts():
     arm = paper.hardware_segment()
     tendon = np.linspace(30.0, 15.0, 6)
-    positions = arm.forward(paper.FIG3_STIFFNESS, tendon, "exact", "exact").position
+    positions = arm.forward(paper.FIG3_STIFFNESS, tendon, model=stiffarm.Model.exact()).position
     data = stiffarm.Measurements(tendon, position=positions)
     fit = stiffarm.calibrate(arm, data, 0.3, 3.0, sigma={"position": 0.01}, n_starts=1)
     assert repr(fit).startswith(f"Calibration(1 segment, 1 setting, rank {fit.rank} of 6, rms ")
@@ -66,7 +73,9 @@ def test_a_calibration_names_its_parts():
 
 
 def test_controller_settings_are_read_only():
-    ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0, gain=2.0)
+    ctrl = stiffarm.StiffnessController(
+        paper.control_segment(), 0.05, 2.0, gain=2.0, model=stiffarm.Model.paper()
+    )
     with pytest.raises(AttributeError):
         ctrl.gain = 100.0
     with pytest.raises(ValueError):

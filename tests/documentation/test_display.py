@@ -16,14 +16,17 @@ def _results():
     """One of every result type, from real calls, several with large arrays."""
     segment, arm = paper.control_segment(), paper.hardware_arm()
     rng = np.random.default_rng(0)
-    big = arm.forward(rng.uniform(0.5, 2.0, (5000, 3, 6)), 60.0)
-    controller = stiffarm.StiffnessController(segment, 0.05, 2.0)
+    big = arm.forward(rng.uniform(0.5, 2.0, (5000, 3, 6)), 60.0, model=stiffarm.Model.paper())
+    controller = stiffarm.StiffnessController(segment, 0.05, 2.0, model=stiffarm.Model.paper())
     # A run that records many steps: the issue's 21k-character repr.
     run = stiffarm.simulate(controller, np.full(6, 0.5), [0.9, 0.3, 4.5], dt=0.001, t_max=20.0)
     tendon = np.linspace(30.0, 15.0, 6)
     hardware = paper.hardware_segment()
     data = stiffarm.Measurements(
-        tendon, position=hardware.forward(paper.FIG3_STIFFNESS, tendon, "exact", "exact").position
+        tendon,
+        position=hardware.forward(
+            paper.FIG3_STIFFNESS, tendon, model=stiffarm.Model.exact()
+        ).position,
     )
     fit = stiffarm.calibrate(hardware, data, 0.3, 3.0, sigma={"position": 0.01}, n_starts=1)
     take = MotiveTake(
@@ -32,20 +35,32 @@ def _results():
     )  # fmt: skip
     return {
         "Pose": big,
-        "Pose (outputs=)": arm.forward(np.ones((40, 3, 6)), 60.0, outputs="position"),
-        "Jacobian": arm.jacobian(rng.uniform(0.5, 2.0, (300, 3, 6)), 60.0),
+        "Pose (outputs=)": arm.forward(
+            np.ones((40, 3, 6)), 60.0, outputs="position", model=stiffarm.Model.paper()
+        ),
+        "Jacobian": arm.jacobian(
+            rng.uniform(0.5, 2.0, (300, 3, 6)), 60.0, model=stiffarm.Model.paper()
+        ),
         "ControlAction": controller.action(np.full(6, 0.5), [0.9, 0.3, 4.5]),
         "ControlResult": run,
-        "StiffnessSolution": stiffarm.solve_stiffness(segment, [0.9, 0.3, 4.5], 0.05, 2.0),
-        "ReachableBoundary": stiffarm.reachable(segment, 0.05, 2.0, 5.0, n_directions=720),
-        "ReachableSample": stiffarm.reachable(arm, 0.5, 2.0, 60.0, n_samples=2000),
+        "StiffnessSolution": stiffarm.solve_stiffness(
+            segment, [0.9, 0.3, 4.5], 0.05, 2.0, model=stiffarm.Model.paper()
+        ),
+        "ReachableBoundary": stiffarm.reachable(
+            segment, 0.05, 2.0, 5.0, n_directions=720, model=stiffarm.Model.paper()
+        ),
+        "ReachableSample": stiffarm.reachable(
+            arm, 0.5, 2.0, 60.0, n_samples=2000, model=stiffarm.Model.paper()
+        ),
         "Calibration": fit,
         "Uncertainty": fit.uncertainty,
         "Combination": fit.uncertainty.identifiable[0],
         "Measurements": data,
         "Prediction": fit.predict(np.linspace(30.0, 15.0, 500)),
         "MotiveTake": take,
-        "Hessian": arm.hessian(rng.uniform(0.5, 2.0, (50, 3, 6)), 60.0),
+        "Hessian": arm.hessian(
+            rng.uniform(0.5, 2.0, (50, 3, 6)), 60.0, model=stiffarm.Model.paper()
+        ),
     }
 
 
@@ -117,7 +132,9 @@ def test_pose_table_has_a_row_per_configuration_and_the_values(results):
     np.testing.assert_array_equal(frame["at_limit[1]"], pose.at_limit[:, 1])
     # Every value of every field, once.
     assert frame.shape[1] == sum(np.asarray(v)[0].size for v in pose)
-    grid = paper.hardware_arm().forward(np.ones((2, 3, 3, 6)), [[55.0], [60.0]])
+    grid = paper.hardware_arm().forward(
+        np.ones((2, 3, 3, 6)), [[55.0], [60.0]], model=stiffarm.Model.paper()
+    )
     table = grid.to_dataframe()
     assert isinstance(table.index, pandas.MultiIndex) and len(table) == 6
     assert table.loc[(1, 2), "z"] == grid.position[1, 2, 2]
@@ -125,10 +142,10 @@ def test_pose_table_has_a_row_per_configuration_and_the_values(results):
 
 def test_empty_results_make_empty_tables_with_every_column():
     arm = paper.hardware_arm()
-    empty = arm.forward(np.ones((0, 3, 6)), 40.0)
+    empty = arm.forward(np.ones((0, 3, 6)), 40.0, model=stiffarm.Model.paper())
     assert "batch 0" in repr(empty)
     frame = empty.to_dataframe()
-    full = arm.forward(np.ones((1, 3, 6)), 40.0).to_dataframe()
+    full = arm.forward(np.ones((1, 3, 6)), 40.0, model=stiffarm.Model.paper()).to_dataframe()
     assert len(frame) == 0 and list(frame.columns) == list(full.columns)
 
 

@@ -83,7 +83,7 @@ def test_quoted_error_message_is_real():
         ]
     )
     try:
-        arm.forward(k, [40.0, 20.0])
+        arm.forward(k, [40.0, 20.0], model=stiffarm.Model.paper())
     except ValueError as error:
         assert str(error) in (PAGES / "getting-started.md").read_text()
     else:  # pragma: no cover

@@ -38,7 +38,8 @@ def _fit(**progress):
     arm = paper.hardware_segment()
     tendon = np.linspace(30.0, 15.0, 6)
     data = stiffarm.Measurements(
-        tendon, position=arm.forward(paper.FIG3_STIFFNESS, tendon, "exact", "exact").position
+        tendon,
+        position=arm.forward(paper.FIG3_STIFFNESS, tendon, model=stiffarm.Model.exact()).position,
     )
     return stiffarm.calibrate(
         arm, data, 0.3, 3.0, sigma={"position": 0.01}, n_starts=3, seed=0, **progress
@@ -46,7 +47,9 @@ def _fit(**progress):
 
 
 def _simulate(**progress):
-    controller = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
+    controller = stiffarm.StiffnessController(
+        paper.control_segment(), 0.05, 2.0, model=stiffarm.Model.paper()
+    )
     # About a second of computation: the bar is updated with the callback's 50 ms cadence.
     return stiffarm.simulate(
         controller, np.full(6, 0.5), [0.9, 0.3, 4.5], dt=1e-5, t_max=3.0, tol=1e-9, **progress
@@ -56,9 +59,23 @@ def _simulate(**progress):
 def test_a_bar_follows_each_kind_of_long_work(bars):
     fit = _fit(progress=True)
     reach = stiffarm.reachable(
-        paper.hardware_arm(), 0.5, 2.0, 60.0, n_samples=250_000, progress=True
+        paper.hardware_arm(),
+        0.5,
+        2.0,
+        60.0,
+        n_samples=250_000,
+        progress=True,
+        model=stiffarm.Model.paper(),
     )
-    boundary = stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, 300, progress=True)
+    boundary = stiffarm.reachable(
+        paper.control_segment(),
+        0.05,
+        2.0,
+        5.0,
+        n_directions=300,
+        progress=True,
+        model=stiffarm.Model.paper(),
+    )
     run = _simulate(progress=True)
     calibrate, sample, directions, simulate = bars
     # Three starts screened in the paper's closed form, the two best finished there and the
@@ -74,7 +91,7 @@ def test_a_bar_follows_each_kind_of_long_work(bars):
 def test_estimated_sigmas_add_their_refits_to_the_bar(bars):
     arm = paper.hardware_segment()
     tendon = np.linspace(30.0, 15.0, 8)
-    position = arm.forward(paper.FIG3_STIFFNESS, tendon, "exact", "exact").position
+    position = arm.forward(paper.FIG3_STIFFNESS, tendon, model=stiffarm.Model.exact()).position
     noisy = position + np.random.default_rng(1).normal(0.0, 0.05, position.shape)
     data = stiffarm.Measurements(tendon, position=noisy)
     stiffarm.calibrate(arm, data, 0.3, 3.0, sigma=None, n_starts=1, seed=0, progress=True)
@@ -86,7 +103,15 @@ def test_estimated_sigmas_add_their_refits_to_the_bar(bars):
 
 def test_progress_false_makes_no_bar_and_the_results_are_the_same(bars):
     quiet = _fit(progress=False)
-    stiffarm.reachable(paper.hardware_arm(), 0.5, 2.0, 60.0, n_samples=1000, progress=False)
+    stiffarm.reachable(
+        paper.hardware_arm(),
+        0.5,
+        2.0,
+        60.0,
+        n_samples=1000,
+        progress=False,
+        model=stiffarm.Model.paper(),
+    )
     _simulate(progress=False)
     assert bars == []
     np.testing.assert_array_equal(quiet.stiffness, _fit(progress=True).stiffness)
@@ -94,16 +119,22 @@ def test_progress_false_makes_no_bar_and_the_results_are_the_same(bars):
 
 def test_automatic_progress_needs_someone_watching(bars, monkeypatch):
     # Under pytest stderr is captured, not a terminal: no bar.
-    stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, 30)
+    stiffarm.reachable(
+        paper.control_segment(), 0.05, 2.0, 5.0, n_directions=30, model=stiffarm.Model.paper()
+    )
     assert bars == []
     monkeypatch.setattr(_progress, "_interactive", lambda: True)
-    stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, 30)
+    stiffarm.reachable(
+        paper.control_segment(), 0.05, 2.0, 5.0, n_directions=30, model=stiffarm.Model.paper()
+    )
     assert len(bars) == 1
 
 
 def test_a_user_callback_still_runs_beside_the_bar(bars):
     seen = []
-    controller = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
+    controller = stiffarm.StiffnessController(
+        paper.control_segment(), 0.05, 2.0, model=stiffarm.Model.paper()
+    )
     stiffarm.simulate(
         controller, np.full(6, 0.5), [0.9, 0.3, 4.5], dt=1e-5, t_max=3.0, tol=1e-9,
         callback=lambda state: seen.append(state["t"]), progress=True,
@@ -113,7 +144,9 @@ def test_a_user_callback_still_runs_beside_the_bar(bars):
 
 def test_bad_progress_values_are_named():
     with pytest.raises(stiffarm.StiffarmError, match="progress") as error:
-        stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, progress="yes")
+        stiffarm.reachable(
+            paper.control_segment(), 0.05, 2.0, 5.0, progress="yes", model=stiffarm.Model.paper()
+        )
     assert error.value.argument == "progress"
     with pytest.raises(stiffarm.StiffarmError, match="progress"):
         _fit(progress=1)
@@ -122,7 +155,9 @@ def test_bad_progress_values_are_named():
 def test_progress_true_without_tqdm_says_what_to_install(monkeypatch):
     monkeypatch.setattr(_progress, "_tqdm", lambda: None)
     with pytest.raises(ImportError, match="pip install tqdm"):
-        stiffarm.reachable(paper.control_segment(), 0.05, 2.0, 5.0, progress=True)
+        stiffarm.reachable(
+            paper.control_segment(), 0.05, 2.0, 5.0, progress=True, model=stiffarm.Model.paper()
+        )
 
 
 def test_reproduce_steps_through_the_bar_or_lines(bars, monkeypatch, tmp_path):

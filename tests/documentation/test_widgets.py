@@ -26,23 +26,26 @@ def _drawn_tip(explorer):
 
 def test_every_spring_and_the_tendon_have_a_slider_and_the_view_starts_at_the_pose():
     arm = paper.hardware_arm()
-    explorer = explore(arm, paper.TABLE1["II"], 60.0)
+    explorer = explore(arm, paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper())
     assert len(explorer.sliders) == 3 * 6 + 1 and "k[2,5]" in explorer.sliders
     assert explorer.image.value[:8] == b"\x89PNG\r\n\x1a\n"
-    np.testing.assert_allclose(_drawn_tip(explorer), arm.forward(paper.TABLE1["II"], 60.0).position)
+    np.testing.assert_allclose(
+        _drawn_tip(explorer),
+        arm.forward(paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper()).position,
+    )
     assert "tendon force" in explorer.readout.value
     assert type(explorer.widget).__name__ == "HBox" and "19 sliders" in repr(explorer)
 
 
 def test_moving_a_spring_slider_moves_the_drawn_tip_and_the_image():
     arm = paper.hardware_arm()
-    explorer = explore(arm, paper.TABLE1["II"], 60.0)
+    explorer = explore(arm, paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper())
     before_image, before_tip = explorer.image.value, _drawn_tip(explorer)
     explorer.sliders["k[0,3]"].value = 2.5
     expected = paper.TABLE1["II"].copy()
     expected[0, 3] = 2.5
     np.testing.assert_array_equal(explorer.stiffness, expected)
-    tip = arm.forward(expected, 60.0).position
+    tip = arm.forward(expected, 60.0, model=stiffarm.Model.paper()).position
     np.testing.assert_allclose(_drawn_tip(explorer), tip)
     assert np.linalg.norm(tip - before_tip) > 0.1  # the pose really moved
     assert explorer.image.value != before_image
@@ -51,18 +54,26 @@ def test_moving_a_spring_slider_moves_the_drawn_tip_and_the_image():
 
 def test_the_tendon_slider_and_ring_factors():
     arm = paper.hardware_arm()
-    explorer = explore(arm, paper.TABLE1["I"], 80.0, per="ring", workspace="exact")
+    explorer = explore(
+        arm,
+        paper.TABLE1["I"],
+        80.0,
+        per="ring",
+        model=stiffarm.Model(lengths="paper", collisions="exact"),
+    )
     assert sorted(explorer.sliders) == ["ring[0]", "ring[1]", "ring[2]", "tendon_length"]
     explorer.sliders["ring[1]"].value = 2.0
     np.testing.assert_allclose(explorer.stiffness[1], 2.0 * paper.TABLE1["I"][1])
     explorer.sliders["tendon_length"].value = 50.0
-    expected = arm.forward(explorer.stiffness, 50.0, workspace="exact").position
+    expected = arm.forward(
+        explorer.stiffness, 50.0, model=stiffarm.Model(lengths="paper", collisions="exact")
+    ).position
     np.testing.assert_allclose(_drawn_tip(explorer), expected)
 
 
 def test_a_setting_without_a_pose_is_reported_and_the_view_kept():
     arm = paper.hardware_arm()
-    explorer = explore(arm, paper.TABLE1["II"], 60.0)
+    explorer = explore(arm, paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper())
     image = explorer.image.value
     explorer.sliders["tendon_length"].value = 19.0  # shorter than Eq. 18 admits
     assert explorer.readout.value.startswith("<b>no pose</b>") and "tendon_length" in (
@@ -73,15 +84,17 @@ def test_a_setting_without_a_pose_is_reported_and_the_view_kept():
 
 def test_the_start_is_kept_whatever_the_slider_range():
     # A slack tendon beyond the rest lengths' sum: the slider widens instead of clamping it.
-    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 100.0)
+    explorer = explore(
+        paper.hardware_arm(), paper.TABLE1["II"], 100.0, model=stiffarm.Model.paper()
+    )
     assert explorer.tendon_length == 100.0 == explorer.sliders["tendon_length"].value
 
 
 def test_the_view_follows_the_bend():
     arm = paper.hardware_arm()
-    explorer = explore(arm, paper.TABLE1["II"], 60.0)
+    explorer = explore(arm, paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper())
     explorer.sliders["k[0,0]"].value = 0.2  # the base ring's soft side moves to +x's spring
-    tip = arm.forward(explorer.stiffness, 60.0).position
+    tip = arm.forward(explorer.stiffness, 60.0, model=stiffarm.Model.paper()).position
     azimuth = np.degrees(np.arctan2(tip[1], tip[0])) - 90.0
     assert explorer.figure.axes[0].azim == pytest.approx(azimuth)
 
@@ -98,7 +111,7 @@ def _tree(widget):
 
 
 def _explorer_made_and_closed():
-    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 60.0)
+    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper())
     explorer.sliders["k[0,3]"].value = 2.5
     widgets = list(_tree(explorer.widget))
     explorer.close()
@@ -136,7 +149,7 @@ def test_closed_explorers_hold_no_memory():
 
 
 def test_close_is_idempotent_and_stops_the_redraw():
-    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 60.0)
+    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper())
     assert not explorer.closed
     explorer.close()
     explorer.close()
@@ -149,7 +162,9 @@ def test_close_is_idempotent_and_stops_the_redraw():
 
 def test_the_context_manager_closes_even_on_an_error():
     with pytest.raises(KeyError):
-        with explore(paper.hardware_arm(), paper.TABLE1["II"], 60.0) as explorer:
+        with explore(
+            paper.hardware_arm(), paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper()
+        ) as explorer:
             assert explorer.image.comm is not None
             explorer.sliders["no such slider"]
     assert explorer.closed and explorer.image.comm is None and explorer.widget.comm is None
@@ -158,7 +173,7 @@ def test_the_context_manager_closes_even_on_an_error():
 def test_a_held_slider_does_not_keep_an_explorer_closed_widget_by_widget():
     # Closing every widget by hand (as a front end may) and keeping one slider: the slider's
     # observer holds the explorer weakly, so the explorer and its Figure go.
-    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 60.0)
+    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper())
     slider, ref = explorer.sliders["k[0,3]"], weakref.ref(explorer)
     for widget in _tree(explorer.widget):
         widget.close()
@@ -170,7 +185,7 @@ def test_a_held_slider_does_not_keep_an_explorer_closed_widget_by_widget():
 
 def test_an_open_view_stays_live_without_the_explorer():
     # display(explorer.widget), the explorer itself dropped: the open box keeps it.
-    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 60.0)
+    explorer = explore(paper.hardware_arm(), paper.TABLE1["II"], 60.0, model=stiffarm.Model.paper())
     box, ref = explorer.widget, weakref.ref(explorer)
     image = explorer.image.value
     del explorer
@@ -196,9 +211,9 @@ def test_bad_arguments_are_named():
         with pytest.raises(stiffarm.StiffarmError, match=name):
             explore(arm, paper.TABLE1["II"], 60.0, **kwargs)
     with pytest.raises(stiffarm.StiffarmError, match="stiffness"):
-        explore(arm, np.ones(6), 60.0)
+        explore(arm, np.ones(6), 60.0, model=stiffarm.Model.paper())
     with pytest.raises(stiffarm.StiffarmError, match="tendon_length: expected one number"):
-        explore(arm, paper.TABLE1["II"], np.array([60.0, 50.0]))
+        explore(arm, paper.TABLE1["II"], np.array([60.0, 50.0]), model=stiffarm.Model.paper())
 
 
 _K = paper.TABLE1["II"]  # from 0.52 to 2.35 N/mm
@@ -232,7 +247,9 @@ _CASES = [
     _case("k_max", r"got 1 N/mm, allowed: > k_min = 1 N/mm",
           stiffness=np.ones((3, 6)), k_min=1.0, k_max=1.0),
     _case("tendon_length", r"got -3.0, " + _TENDON, tendon_length=-3.0),
-    _case("tendon_length", r"\(Eq\. 18\) .* > 20\.43", tendon_length=19.0),
+    # Eq. 18 (the paper's lengths) refuses a tendon this short; the exact lengths close segments.
+    _case("tendon_length", r"\(Eq\. 18\) .* > 20\.43", tendon_length=19.0,
+          model=stiffarm.Model.paper()),
     _case("stiffness", r"got None", stiffness=None),
     _case("stiffness", r"expected real numbers", stiffness="a"),
     _case("stiffness", _SHAPE + r"\(\)", stiffness=True),
@@ -244,10 +261,7 @@ _CASES = [
     _case("arm", r"expected an Arm, got NoneType", arm=None),
     _case("arm", r"expected an Arm, got str", arm="hardware"),
     *(_case("per", r"allowed: 'spring', 'ring'", per=v) for v in (None, True, "plate", 1.0)),
-    *(_case("lengths", r"allowed: 'paper', 'exact'", lengths=v) for v in (None, True, "a", 1.0)),
-    *(_case("workspace", r"allowed: 'project', 'exact', 'none'", workspace=v)
-      for v in (None, False, "a")),
-    _case("workspace", r"lengths='exact'", lengths="exact"),  # with workspace="project"
+    *(_case("model", r"expected a stiffarm.Model", model=v) for v in (None, True, "a", 1.0)),
     *(_case("plates", r"allowed: 'full', 'outline', 'none'", plates=v) for v in (None, True, 1.0)),
     *(_case("exaggerate", r"allowed: a finite factor >= 1", exaggerate=v)
       for v in _NOT_NUMBERS + (None, 1 + 2j, -1.0, 0.5)),

@@ -14,7 +14,7 @@ from stiffarm import paper
 ARM = paper.hardware_arm()
 K = paper.TABLE1["I"]
 SEGMENT = paper.control_segment()
-CTRL = stiffarm.StiffnessController(SEGMENT, 0.05, 2.0)
+CTRL = stiffarm.StiffnessController(SEGMENT, 0.05, 2.0, model=stiffarm.Model.paper())
 
 
 _MOTIVE_ROW = "0,0.0,0,0,0,1,0.1,0.2,0.3"  # frame 0, on line 8 of the file
@@ -53,19 +53,19 @@ def _with(index, value, base=K):
 BATTERY = [
     (
         "NaN in stiffness",
-        lambda: ARM.forward(_with((1, 2), np.nan), 50.0),
+        lambda: ARM.forward(_with((1, 2), np.nan), 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"stiffness at segment 2, spring 3: got NaN, allowed: finite, within",
     ),
     (
         "inf in stiffness",
-        lambda: ARM.jacobian(_with((0, 0), np.inf), 50.0),
+        lambda: ARM.jacobian(_with((0, 0), np.inf), 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"stiffness at segment 1, spring 1: got inf",
     ),
     (
         "NaN or inf tendon length",
-        lambda: ARM.forward(K, [50.0, np.nan]),
+        lambda: ARM.forward(K, [50.0, np.nan], model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"tendon_length at batch index \(1,\): got NaN, allowed: finite and > 0 mm",
     ),
@@ -77,37 +77,41 @@ BATTERY = [
     ),
     (
         "NaN or inf in a target",
-        lambda: stiffarm.solve_stiffness(SEGMENT, [np.nan, 0, 5], 0.1, 1),
+        lambda: stiffarm.solve_stiffness(
+            SEGMENT, [np.nan, 0, 5], 0.1, 1, model=stiffarm.Model.paper()
+        ),
         stiffarm.StiffarmError,
         r"target: expected a finite position",
     ),
     (
         "negative stiffness",
-        lambda: ARM.forward(_with((2, 5), -1.0), 50.0),
+        lambda: ARM.forward(_with((2, 5), -1.0), 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"stiffness at segment 3, spring 6: got -1",
     ),
     (
         "zero stiffness",
-        lambda: ARM.forward(_with((0, 3), 0.0), 50.0),
+        lambda: ARM.forward(_with((0, 3), 0.0), 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"stiffness at segment 1, spring 4: got 0",
     ),
     (
         "all-zero ring",
-        lambda: ARM.forward(_with(1, 0.0), 50.0),
+        lambda: ARM.forward(_with(1, 0.0), 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"stiffness at segment 2, spring 1: got 0",
     ),
     (
         "stiffness outside [1e-100, 1e100] N/mm",
-        lambda: ARM.forward(_with((0, 0), 1e-200), 50.0),
+        lambda: ARM.forward(_with((0, 0), 1e-200), 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"within \[1e-100, 1e100\] N/mm",
     ),
     (
         "a ring with A numerically singular",
-        lambda: stiffarm.Arm(1, 4).forward([1.0, 1e-15, 1.0, 1e-15], 20.0),
+        lambda: stiffarm.Arm(1, 4).forward(
+            [1.0, 1e-15, 1.0, 1e-15], 20.0, model=stiffarm.Model.paper()
+        ),
         stiffarm.StiffarmError,
         r"condition number <= 1e13",
     ),
@@ -131,55 +135,57 @@ BATTERY = [
     ),
     (
         "wrong trailing shape",
-        lambda: ARM.forward(np.ones((3, 5)), 50.0),
+        lambda: ARM.forward(np.ones((3, 5)), 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"stiffness: got shape \(3, 5\), expected \(\.\.\., 3, 6\)",
     ),
     (
         "mismatched batch shapes",
-        lambda: ARM.forward(np.stack([K] * 4), np.full(3, 50.0)),
+        lambda: ARM.forward(np.stack([K] * 4), np.full(3, 50.0), model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"batch shapes do not broadcast",
     ),
     (
         "object dtype",
-        lambda: ARM.forward(np.array([["x"] * 6] * 3, dtype=object), 50.0),
+        lambda: ARM.forward(
+            np.array([["x"] * 6] * 3, dtype=object), 50.0, model=stiffarm.Model.paper()
+        ),
         stiffarm.StiffarmError,
         r"stiffness: expected real numbers, got an array of dtype object",
     ),
     (
         "complex dtype",
-        lambda: ARM.forward(K + 1j, 50.0),
+        lambda: ARM.forward(K + 1j, 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"stiffness: expected real numbers.*complex",
     ),
     (
         "negative tendon length",
-        lambda: ARM.forward(K, -1.0),
+        lambda: ARM.forward(K, -1.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"tendon_length: got -1, allowed: finite and > 0 mm",
     ),
     (
         "zero tendon length",
-        lambda: ARM.forward(K, 0.0),
+        lambda: ARM.forward(K, 0.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"tendon_length: got 0, allowed: finite and > 0 mm",
     ),
     (
         "tendon too short for Eq. 18",
-        lambda: ARM.forward(paper.TABLE1["II"], 15.0),
+        lambda: ARM.forward(paper.TABLE1["II"], 15.0, model=stiffarm.Model.paper()),
         stiffarm.TendonTooShortError,
         r"tendon_length: got 15 mm, .*only for tendon_length > [0-9.]+ mm",
     ),
     (
         "unknown option",
-        lambda: ARM.forward(K, 50.0, lengths="approx"),
+        lambda: ARM.forward(K, 50.0, model=stiffarm.Model(lengths="approx", collisions="project")),
         stiffarm.InvalidOptionError,
         r"lengths: got 'approx', allowed: 'paper', 'exact'",
     ),
     (
         "k_min > k_max",
-        lambda: stiffarm.StiffnessController(SEGMENT, 1.0, 0.5),
+        lambda: stiffarm.StiffnessController(SEGMENT, 1.0, 0.5, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"k_max at segment 1, spring 1: got 0.5, allowed: finite and >= k_min \(1 N/mm\)",
     ),
@@ -198,7 +204,9 @@ BATTERY = [
     (
         "unreachable target",
         # Inclined 53 degrees at |target| = 5 mm, where Eq. 3 allows asin(5 / 16) = 18.2.
-        lambda: stiffarm.solve_stiffness(SEGMENT, [4.0, 0.0, 3.0], 0.05, 2.0),
+        lambda: stiffarm.solve_stiffness(
+            SEGMENT, [4.0, 0.0, 3.0], 0.05, 2.0, model=stiffarm.Model.paper()
+        ),
         stiffarm.UnreachableError,
         r"inclined 53.13\d* degrees, beyond the plate-collision limit \(Eq. 3\) of 18.21 degrees",
     ),
@@ -246,37 +254,41 @@ BATTERY = [
     ),
     (
         "None as an argument",
-        lambda: ARM.forward(None, 50.0),
+        lambda: ARM.forward(None, 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"stiffness: got None",
     ),
     (
         "a masked array",
-        lambda: ARM.forward(K, np.ma.masked_array([50.0, 60.0], mask=[0, 1])),
+        lambda: ARM.forward(
+            K, np.ma.masked_array([50.0, 60.0], mask=[0, 1]), model=stiffarm.Model.paper()
+        ),
         stiffarm.StiffarmError,
         r"tendon_length: got a masked array",
     ),
     (
         "outputs beyond NumPy's 32 dimensions",
-        lambda: ARM.forward(K, np.full((1,) * 32, 50.0)),
+        lambda: ARM.forward(K, np.full((1,) * 32, 50.0), model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"tendon_length: 32 batch axes make outputs of 34 dimensions",
     ),
     (
         "a call too large for memory",
-        lambda: ARM.forward(K, np.broadcast_to(50.0, (2**40,))),
+        lambda: ARM.forward(K, np.broadcast_to(50.0, (2**40,)), model=stiffarm.Model.paper()),
         MemoryError,
         r"out of memory: could not allocate",
     ),
     (
-        "a spring through its plate (workspace='none')",
-        lambda: ARM.forward(paper.TABLE1["II"], 40.0, lengths="exact", workspace="none"),
+        "a spring through its plate (collisions='none')",
+        lambda: ARM.forward(
+            paper.TABLE1["II"], 40.0, model=stiffarm.Model(lengths="exact", collisions="none")
+        ),
         stiffarm.NoPoseError,
         r"segment 1 needs spring 4 at length -3.1",
     ),
     (
         "stiffness bounds wider than 1e8",
-        lambda: stiffarm.StiffnessController(SEGMENT, 1e-5, 1e5),
+        lambda: stiffarm.StiffnessController(SEGMENT, 1e-5, 1e5, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"k_max at segment 1, spring 1: got 100000, allowed: at most 1e8 times",
     ),
@@ -295,7 +307,9 @@ BATTERY = [
     ),
     (
         "a count that is not an integer",
-        lambda: stiffarm.reachable(SEGMENT, 0.05, 2.0, 5.0, n_directions=1.5),
+        lambda: stiffarm.reachable(
+            SEGMENT, 0.05, 2.0, 5.0, n_directions=1.5, model=stiffarm.Model.paper()
+        ),
         stiffarm.StiffarmError,
         r"n_directions: expected an integer >= 3, got 1.5",
     ),
@@ -321,17 +335,19 @@ BATTERY = [
     ),
     (
         "a zero direction for the stiffness range",
-        lambda: stiffarm.stiffness_range(ARM, [4.0, 0.0, 59.0], 0.05, 2.0, [0, 0, 0], 60.0),
+        lambda: stiffarm.stiffness_range(
+            ARM, [4.0, 0.0, 59.0], 0.05, 2.0, [0, 0, 0], tendon_length=60.0
+        ),
         stiffarm.StiffarmError,
         r"direction: expected a finite nonzero \(3,\) vector",
     ),
     (
         "a stiffness target with the paper's lengths",
         lambda: stiffarm.StiffnessController(
-            ARM, 0.05, 2.0, lengths="paper", stiffness_target=([1, 0, 0], [1.0])
+            ARM, 0.05, 2.0, model=stiffarm.Model.paper(), stiffness_target=([1, 0, 0], [1.0])
         ),
         stiffarm.InvalidOptionError,
-        r"lengths: a stiffness target needs lengths='exact'",
+        r"model: tip_stiffness is the stiffness of the energy minimum.* needs lengths='exact'",
     ),
     (
         "a polynomial law of more than 32 coefficients",
@@ -353,7 +369,9 @@ BATTERY = [
     ),
     (
         "a one-segment target beyond the rest length",
-        lambda: stiffarm.solve_stiffness(SEGMENT, [0.0, 0.0, 200.0], 0.05, 2.0),
+        lambda: stiffarm.solve_stiffness(
+            SEGMENT, [0.0, 0.0, 200.0], 0.05, 2.0, model=stiffarm.Model.paper()
+        ),
         stiffarm.UnreachableError,
         r"\|target\| = 200.0 mm is beyond the rest length 10.0 mm",
     ),
@@ -371,25 +389,35 @@ BATTERY = [
     ),
     (
         "an option that is no string",
-        lambda: stiffarm.StiffnessController(SEGMENT, 0.05, 2.0, method=None),
+        lambda: stiffarm.StiffnessController(
+            SEGMENT, 0.05, 2.0, method=None, model=stiffarm.Model.paper()
+        ),
         stiffarm.InvalidOptionError,
         r"method: got None, allowed: 'qp', 'pinv', 'lyapunov'",
     ),
     (
+        "a model that is no `Model`",
+        lambda: ARM.forward(K, 50.0, model="paper"),
+        stiffarm.InvalidOptionError,
+        r"model: expected a stiffarm.Model, got 'paper' \(the options are a Model's now",
+    ),
+    (
         "a ragged list",
-        lambda: ARM.forward([[1.0, 2.0], [3.0]], 50.0),
+        lambda: ARM.forward([[1.0, 2.0], [3.0]], 50.0, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"stiffness: expected a rectangular array of real numbers",
     ),
     (
         "an integer beyond float64's range",
-        lambda: ARM.forward(K, 10**400),
+        lambda: ARM.forward(K, 10**400, model=stiffarm.Model.paper()),
         stiffarm.StiffarmError,
         r"tendon_length: got an integer beyond float64's range",
     ),
     (
         "a shaping rate out of range without a goal",
-        lambda: stiffarm.StiffnessController(ARM, 0.05, 2.0, stiffness_gain=np.nan),
+        lambda: stiffarm.StiffnessController(
+            ARM, 0.05, 2.0, stiffness_gain=np.nan, model=stiffarm.Model.paper()
+        ),
         stiffarm.StiffarmError,
         r"stiffness_gain: got nan, allowed: one finite number > 0 1/s",
     ),
@@ -412,7 +440,9 @@ BATTERY = [
     ),
     (
         "out= a masked array or matrix",
-        lambda: ARM.forward(K, 50.0, out={"position": np.ma.masked_array(np.zeros(3))}),
+        lambda: ARM.forward(
+            K, 50.0, out={"position": np.ma.masked_array(np.zeros(3))}, model=stiffarm.Model.paper()
+        ),
         stiffarm.StiffarmError,
         r"out\['position'\]: expected a plain numpy.ndarray, got a MaskedArray",
     ),
@@ -485,13 +515,17 @@ BATTERY = [
     ),
     (
         "an explorer argument out of range",
-        lambda: __import__("stiffarm.widgets").widgets.explore(ARM, K, 60.0, k_min="a"),
+        lambda: __import__("stiffarm.widgets").widgets.explore(
+            ARM, K, 60.0, k_min="a", model=stiffarm.Model.paper()
+        ),
         stiffarm.StiffarmError,
         r"k_min: got 'a', allowed: one finite number >= 1e-100 N/mm",
     ),
     (
         "a tolerance below float64's resolution of a position",
-        lambda: stiffarm.solve_stiffness(SEGMENT, [0.5, 0.0, 5.0], 0.05, 2.0, tol=1e-300),
+        lambda: stiffarm.solve_stiffness(
+            SEGMENT, [0.5, 0.0, 5.0], 0.05, 2.0, tol=1e-300, model=stiffarm.Model.paper()
+        ),
         stiffarm.StiffarmError,
         r"tol: got 1e-300, allowed: one finite number >= 1e-12 mm",
     ),

@@ -31,7 +31,7 @@ def _assert_interrupted(call, after, within):
 def test_a_large_batch_is_interruptible():
     arm = paper.hardware_segment()
     started = time.perf_counter()
-    arm.forward(paper.FIG3_STIFFNESS, np.linspace(11.0, 17.0, 20000), "exact", "exact")
+    arm.forward(paper.FIG3_STIFFNESS, np.linspace(11.0, 17.0, 20000), model=stiffarm.Model.exact())
     per_config = (time.perf_counter() - started) / 20000
     # A batch sized to take about 4 s on this machine, whatever its speed (only the position
     # kept, so memory stays small); every configuration on the plate limit.
@@ -39,26 +39,28 @@ def test_a_large_batch_is_interruptible():
     assert per_config * tendon.size > 3.0, "the batch must run long enough to interrupt"
     _assert_interrupted(
         lambda: arm.forward(
-            paper.FIG3_STIFFNESS, tendon, lengths="exact", workspace="exact", outputs=["position"]
+            paper.FIG3_STIFFNESS, tendon, model=stiffarm.Model.exact(), outputs=["position"]
         ),
         after=0.5,
         within=1.0,
     )
     # Still usable, with the same answers as before.
-    pose = arm.forward(paper.FIG3_STIFFNESS, tendon[:10])
+    pose = arm.forward(paper.FIG3_STIFFNESS, tendon[:10], model=stiffarm.Model.paper())
     assert np.all(np.isfinite(pose.position))
 
 
 def test_a_long_simulation_is_interruptible():
     segment = paper.control_segment()
     # A gain so low that reaching the goal takes ~1e5 simulated seconds (~1e7 steps).
-    slow = stiffarm.StiffnessController(segment, 0.05, 2.0, method="qp", gain=1e-4)
+    slow = stiffarm.StiffnessController(
+        segment, 0.05, 2.0, method="qp", gain=1e-4, model=stiffarm.Model.paper()
+    )
     _assert_interrupted(
         lambda: stiffarm.simulate(slow, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL, t_max=1e6),
         after=0.5,
         within=1.0,
     )
-    fast = stiffarm.StiffnessController(segment, 0.05, 2.0)
+    fast = stiffarm.StiffnessController(segment, 0.05, 2.0, model=stiffarm.Model.paper())
     assert stiffarm.simulate(fast, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL).converged
 
 
@@ -66,7 +68,9 @@ def test_a_simulation_with_slow_steps_is_interruptible_by_time():
     # The check ran every 1,000 steps (57 s on a 1,000-spring ring); it runs every
     # 50 ms now, whatever a step costs.
     ring = stiffarm.Arm(1, 1000, 10.0, 8.0, 8.0)
-    slow = stiffarm.StiffnessController(ring, 0.05, 2.0, method="qp", gain=1e-4)
+    slow = stiffarm.StiffnessController(
+        ring, 0.05, 2.0, method="qp", gain=1e-4, model=stiffarm.Model.paper()
+    )
     _assert_interrupted(
         lambda: stiffarm.simulate(slow, np.full(1000, 0.5), [0.5, 0.3, 5.0], t_max=1e5),
         after=0.5,
@@ -78,12 +82,16 @@ def test_a_several_segment_solve_is_interruptible():
     # A 50-segment unreachable target ran 28 s with the GIL released and no check.
     arm = stiffarm.Arm(50, 6, 10.0, 8.0, 20.0)
     _assert_interrupted(
-        lambda: stiffarm.solve_stiffness(arm, [300.0, 0.0, 100.0], 0.5, 2.0), after=0.5, within=1.0
+        lambda: stiffarm.solve_stiffness(
+            arm, [300.0, 0.0, 100.0], 0.5, 2.0, model=stiffarm.Model.paper()
+        ),
+        after=0.5,
+        within=1.0,
     )
 
 
 #: A loaded solve in the exact model: seconds for a long arm.
-LOADED = dict(gravity=[-9.81, 0, 0], lengths="exact", workspace="exact")
+LOADED = dict(gravity=[-9.81, 0, 0], model=stiffarm.Model.exact())
 
 
 def _loaded_arm(n_segments, batch=()):
@@ -104,7 +112,7 @@ def test_one_long_configuration_is_interruptible():
     whole = time.perf_counter() - started
     assert whole > 1.0, "the configuration must run long enough to interrupt"
     _assert_interrupted(lambda: arm.forward(k, 4000.0, **call), after=0.3, within=0.5)
-    assert np.all(np.isfinite(arm.forward(k, 4000.0).position))
+    assert np.all(np.isfinite(arm.forward(k, 4000.0, model=stiffarm.Model.paper()).position))
 
 
 def test_a_batch_on_worker_threads_stops_mid_chunk():

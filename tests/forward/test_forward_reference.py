@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import reference
+from stiffarm import Model
 
 
 def _local_tips(frames, thickness=None):
@@ -38,7 +39,7 @@ def test_closed_form_equals_brute_force_minimum_of_eq7(seed, random_arm):
         1000
     ):  # draw until no plate limit binds: Eq. 7's free minimum is then the answer
         arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 1.0), layout=seed % 2 == 1)
-        pose = arm.forward(stiffness, tendon)
+        pose = arm.forward(stiffness, tendon, model=Model.paper())
         if not pose.at_limit.any():
             break
     else:
@@ -62,7 +63,7 @@ def test_closed_form_equals_brute_force_minimum_of_eq7(seed, random_arm):
     assert pose.tendon_force == pytest.approx(tension, rel=1e-6)
     assert pose.tendon_force <= series_force * (1 + 1e-12)
     np.testing.assert_allclose(pose.position, position, rtol=0, atol=1e-6)
-    ours = arm.frames(stiffness, tendon)
+    ours = arm.frames(stiffness, tendon, model=Model.paper())
     for i, frame in enumerate(frames):
         np.testing.assert_allclose(ours[i][:3, 3], frame[:3, 3], rtol=0, atol=1e-6)
         np.testing.assert_allclose(ours[i][:3, :3], frame[:3, :3], rtol=0, atol=1e-7)
@@ -95,7 +96,7 @@ def test_closed_form_equals_brute_force_minimum_of_eq7(seed, random_arm):
 def test_equilibrium_matrices_are_eq15_16(seed, random_arm):
     rng = np.random.default_rng(100 + seed)
     arm, stiffness, tendon = random_arm(rng)
-    a, b = arm.equilibrium_matrices(stiffness, tendon)
+    a, b = arm.equilibrium_matrices(stiffness, tendon, model=Model.paper())
     lengths, _ = reference.paper_lengths(stiffness, arm.rest_length, tendon)
     theta = reference.spring_angles(arm.n_springs)
     c, s = np.cos(theta), np.sin(theta)
@@ -116,7 +117,7 @@ def test_projection_is_the_papers_rule_against_brute_force(random_arm):
     checked = 0
     for _ in range(60):
         arm, stiffness, tendon = random_arm(rng, n_segments=1, plate_factor=(3.0, 8.0))
-        pose = arm.forward(stiffness, tendon)
+        pose = arm.forward(stiffness, tendon, model=Model.paper())
         if not pose.at_limit[0]:
             continue
         d = pose.segment_lengths[0]

@@ -15,7 +15,10 @@ def _rz(angle):
 def test_explicit_default_angles_reproduce_the_default_bit_for_bit(table1_arm):
     explicit = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_angles=2 * np.pi * np.arange(6) / 6)
     tendon = np.linspace(93.0, 33.0, 7)
-    for a, b in zip(table1_arm.forward(TABLE1["I"], tendon), explicit.forward(TABLE1["I"], tendon)):
+    for a, b in zip(
+        table1_arm.forward(TABLE1["I"], tendon, model=stiffarm.Model.paper()),
+        explicit.forward(TABLE1["I"], tendon, model=stiffarm.Model.paper()),
+    ):
         np.testing.assert_array_equal(a, b)
     assert explicit == table1_arm
 
@@ -24,8 +27,8 @@ def test_the_papers_printed_formula_is_the_default_ring_turned_by_one_spring(fig
     # theta_v = 2 pi v / N_v (v = 1..N_v, as printed) is the default ring turned by 2 pi / N_v.
     printed = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0, spring_angles=2 * np.pi * np.arange(1, 7) / 6)
     turned = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0, ring_offset=2 * np.pi / 6)
-    a = printed.forward(FIG3_STIFFNESS, 20.0)
-    b = turned.forward(FIG3_STIFFNESS, 20.0)
+    a = printed.forward(FIG3_STIFFNESS, 20.0, model=stiffarm.Model.paper())
+    b = turned.forward(FIG3_STIFFNESS, 20.0, model=stiffarm.Model.paper())
     np.testing.assert_allclose(a.position, b.position, atol=1e-12)
     # ... and puts the Fig. 3 tip at ~250 deg (mostly -y), which the paper's text contradicts.
     azimuth = np.degrees(np.arctan2(a.position[1], a.position[0])) % 360
@@ -48,7 +51,7 @@ def test_turning_every_ring_turns_the_arm_about_base_z(seed, random_arm):
         spring_angles=arm.spring_angles + phi,
         plate_thickness=arm.plate_thickness,
     )
-    for mode in ({}, dict(lengths="exact", workspace="exact")):
+    for mode in ({}, dict(model=stiffarm.Model(lengths="exact", collisions="exact"))):
         pose, other = (
             arm.forward(stiffness, tendon, **mode),
             turned.forward(stiffness, tendon, **mode),
@@ -75,7 +78,9 @@ def test_a_five_spring_ring_with_one_spring_removed_against_the_reference():
     )
     stiffness = np.array([[1.2, 0.8, 1.5, 0.7, 1.0], [0.9, 1.4, 1.1, 0.6, 1.3]])
     for tendon in (55.0, 48.0, 42.0):
-        pose = arm.forward(stiffness, tendon, workspace="none")
+        pose = arm.forward(
+            stiffness, tendon, model=stiffarm.Model(lengths="paper", collisions="none")
+        )
         position, frames, lengths, _ = reference.brute_force_arm(
             stiffness,
             arm.rest_length,
@@ -86,7 +91,9 @@ def test_a_five_spring_ring_with_one_spring_removed_against_the_reference():
         )
         np.testing.assert_allclose(pose.segment_lengths, lengths, atol=1e-10)
         np.testing.assert_allclose(pose.position, position, atol=1e-6)
-        ours = arm.frames(stiffness, tendon, workspace="none")
+        ours = arm.frames(
+            stiffness, tendon, model=stiffarm.Model(lengths="paper", collisions="none")
+        )
         for mine, theirs in zip(ours, frames):
             np.testing.assert_allclose(mine, theirs, atol=1e-6)
     # Missing spring 4 (at 180 deg): the soft side is -x, where the ring has no spring.
@@ -105,8 +112,8 @@ def test_plate_thickness_is_a_rigid_offset_along_each_plate_normal(seed, random_
         arm.plate_radius,
         spring_angles=arm.spring_angles,
     )
-    thick_frames = arm.frames(stiffness, tendon)
-    thin_frames = thin.frames(stiffness, tendon)
+    thick_frames = arm.frames(stiffness, tendon, model=stiffarm.Model.paper())
+    thin_frames = thin.frames(stiffness, tendon, model=stiffarm.Model.paper())
     # The same chords (the energy does not see rigid plates), composed with the plates.
     local = [np.linalg.solve(thin_frames[i], thin_frames[i + 1]) for i in range(arm.n_segments)]
     expected = [np.eye(4)]
@@ -115,7 +122,10 @@ def test_plate_thickness_is_a_rigid_offset_along_each_plate_normal(seed, random_
         plate[2, 3] = arm.plate_thickness[i]
         expected.append(expected[-1] @ transform @ plate)
     np.testing.assert_allclose(thick_frames, np.array(expected), atol=1e-9)
-    pose, thin_pose = arm.forward(stiffness, tendon), thin.forward(stiffness, tendon)
+    pose, thin_pose = (
+        arm.forward(stiffness, tendon, model=stiffarm.Model.paper()),
+        thin.forward(stiffness, tendon, model=stiffarm.Model.paper()),
+    )
     np.testing.assert_allclose(pose.position, expected[-1][:3, 3], atol=1e-9)
     np.testing.assert_allclose(pose.segment_lengths, thin_pose.segment_lengths)
     assert pose.energy == thin_pose.energy and pose.tendon_force == thin_pose.tendon_force
@@ -128,8 +138,11 @@ def test_paper_plates_move_the_tip_by_millimetres(fig3_arm, table1_arm):
     # top plate's normal, which turns by twice the inclination (no shear, Sec. II-A), so the
     # tip moves sideways by 4 sin(2 alpha) at the same chord.
     thick = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0, plate_thickness=4.0)
-    thin_pose = fig3_arm.forward(FIG3_STIFFNESS, 11.0)
-    shift = thick.forward(FIG3_STIFFNESS, 11.0).position - thin_pose.position
+    thin_pose = fig3_arm.forward(FIG3_STIFFNESS, 11.0, model=stiffarm.Model.paper())
+    shift = (
+        thick.forward(FIG3_STIFFNESS, 11.0, model=stiffarm.Model.paper()).position
+        - thin_pose.position
+    )
     alpha = np.arccos(thin_pose.position[2] / 11.0)
     assert np.hypot(*shift[:2]) == pytest.approx(4.0 * np.sin(2 * alpha), rel=1e-12)
     assert shift[2] == pytest.approx(4.0 * np.cos(2 * alpha), rel=1e-12)
@@ -137,21 +150,22 @@ def test_paper_plates_move_the_tip_by_millimetres(fig3_arm, table1_arm):
     # segments above them as well, a sideways error of the size of the paper's RMSEs.
     arm = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, plate_thickness=4.0)
     moved = (
-        arm.forward(TABLE1["II"], 28.0).position - table1_arm.forward(TABLE1["II"], 28.0).position
+        arm.forward(TABLE1["II"], 28.0, model=stiffarm.Model.paper()).position
+        - table1_arm.forward(TABLE1["II"], 28.0, model=stiffarm.Model.paper()).position
     )
     assert 0.5 < np.hypot(*moved[:2]) < 3.0
 
 
 MODES = [
-    dict(lengths="paper", workspace="project"),
-    dict(lengths="paper", workspace="exact"),
-    dict(lengths="paper", workspace="none"),
-    dict(lengths="exact", workspace="exact"),
-    dict(lengths="exact", workspace="none"),
+    dict(model=stiffarm.Model(lengths="paper", collisions="project")),
+    dict(model=stiffarm.Model(lengths="paper", collisions="exact")),
+    dict(model=stiffarm.Model(lengths="paper", collisions="none")),
+    dict(model=stiffarm.Model(lengths="exact", collisions="exact")),
+    dict(model=stiffarm.Model(lengths="exact", collisions="none")),
 ]
 
 
-@pytest.mark.parametrize("mode", MODES, ids=lambda m: f"{m['lengths']}-{m['workspace']}")
+@pytest.mark.parametrize("mode", MODES, ids=lambda m: repr(m["model"]))
 @pytest.mark.parametrize("seed", range(6))
 def test_tendon_force_is_minus_the_energy_derivative_in_every_mode(mode, seed, random_arm):
     rng = np.random.default_rng(700 + seed)
@@ -176,7 +190,7 @@ def test_tendon_force_is_minus_the_energy_derivative_in_every_mode(mode, seed, r
 
 
 def test_spring_forces_are_compression_times_stiffness(table1_arm):
-    pose = table1_arm.forward(TABLE1["II"], 40.0)
+    pose = table1_arm.forward(TABLE1["II"], 40.0, model=stiffarm.Model.paper())
     np.testing.assert_allclose(
         pose.spring_forces, TABLE1["II"] * (31.0 - pose.spring_lengths), rtol=1e-14
     )
@@ -187,16 +201,16 @@ def test_beyond_two_plate_radii_a_segment_may_fold_flat():
     # Eq. 3 is undefined for d > 2 R_o; the library then bounds sin(inclination) by 1 only.
     arm = stiffarm.Arm(1, 3, rest_length=100.0, spring_radius=1.0, plate_radius=1.0)
     ring = [1.0, 1.0, 1e-3]
-    pose = arm.forward(ring, 60.0)  # d = 60 > 2 R_o = 2
+    pose = arm.forward(ring, 60.0, model=stiffarm.Model.paper())  # d = 60 > 2 R_o = 2
     inclination = np.arcsin(np.hypot(*pose.position[:2]) / 60.0)
     # asin(1 - e) = pi/2 - sqrt(2 e): rounding of 1e-16 in |s| shows as 1.5e-8 rad here.
     assert pose.at_limit[0] and inclination == pytest.approx(np.pi / 2, abs=1e-7)
     assert abs(pose.position[2]) < 1e-6  # the plate turned over, z = 0
     with pytest.raises(ValueError, match="folded flat"):
-        arm.jacobian(ring, 60.0)
+        arm.jacobian(ring, 60.0, model=stiffarm.Model.paper())
     # Below 2 R_o, Eq. 3 holds as printed.
     short = stiffarm.Arm(1, 3, rest_length=100.0, spring_radius=1.0, plate_radius=40.0)
-    pose = short.forward(ring, 60.0)
+    pose = short.forward(ring, 60.0, model=stiffarm.Model.paper())
     assert np.arcsin(np.hypot(*pose.position[:2]) / 60.0) == pytest.approx(
         np.arcsin(60.0 / 80.0), abs=1e-12
     )

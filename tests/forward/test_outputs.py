@@ -6,7 +6,7 @@ import pytest
 import stiffarm
 from stiffarm import paper
 
-EXACT = dict(lengths="exact", workspace="exact")
+EXACT = dict(model=stiffarm.Model(lengths="exact", collisions="exact"))
 
 
 def _cases():
@@ -45,17 +45,24 @@ def test_jacobian_fields_alone_and_thread_counts():
     arm = paper.hardware_arm()
     rng = np.random.default_rng(5)
     stiffness, tendon = rng.uniform(0.3, 3.0, (5000, 3, 6)), rng.uniform(40.0, 93.0, 5000)
-    full = arm.jacobian(stiffness, tendon)
+    full = arm.jacobian(stiffness, tendon, model=stiffarm.Model.paper())
     threads = stiffarm.get_threads()
     try:
         for count in (1, 2):
             stiffarm.set_threads(count)
-            some = arm.jacobian(stiffness, tendon, outputs=("position_by_stiffness", "position"))
+            some = arm.jacobian(
+                stiffness,
+                tendon,
+                outputs=("position_by_stiffness", "position"),
+                model=stiffarm.Model.paper(),
+            )
             np.testing.assert_array_equal(some.position_by_stiffness, full.position_by_stiffness)
             np.testing.assert_array_equal(some.position, full.position)
             assert some.quaternion_by_stiffness is None and some.tendon_force is None
-            one = arm.forward(stiffness, tendon, outputs="position")
-            np.testing.assert_array_equal(one.position, arm.forward(stiffness, tendon).position)
+            one = arm.forward(stiffness, tendon, outputs="position", model=stiffarm.Model.paper())
+            np.testing.assert_array_equal(
+                one.position, arm.forward(stiffness, tendon, model=stiffarm.Model.paper()).position
+            )
     finally:
         stiffarm.set_threads(threads)
 
@@ -71,10 +78,14 @@ def test_jacobian_fields_alone_and_thread_counts():
 )
 def test_bad_outputs_name_the_argument(outputs, error):
     with pytest.raises(error) as info:
-        paper.hardware_segment().forward(paper.FIG3_STIFFNESS, 20.0, outputs=outputs)
+        paper.hardware_segment().forward(
+            paper.FIG3_STIFFNESS, 20.0, outputs=outputs, model=stiffarm.Model.paper()
+        )
     assert info.value.argument == "outputs"
     with pytest.raises(error):
-        paper.hardware_arm().jacobian(paper.TABLE1["II"], 40.0, outputs=outputs)
+        paper.hardware_arm().jacobian(
+            paper.TABLE1["II"], 40.0, outputs=outputs, model=stiffarm.Model.paper()
+        )
 
 
 # -- out=: fields written into the caller's arrays ------------------------------
@@ -110,15 +121,20 @@ def test_out_arrays_receive_the_full_calls_values_and_are_returned(case, threads
 def test_out_for_the_jacobian_and_for_one_configuration():
     arm = paper.hardware_arm()
     ring = paper.TABLE1["II"]
-    full = arm.jacobian(ring, 40.0)
+    full = arm.jacobian(ring, 40.0, model=stiffarm.Model.paper())
     buffer = np.zeros((3, 3, 6))
-    jac = arm.jacobian(ring, 40.0, out={"position_by_stiffness": buffer})
+    jac = arm.jacobian(
+        ring, 40.0, out={"position_by_stiffness": buffer}, model=stiffarm.Model.paper()
+    )
     assert jac.position_by_stiffness is buffer
     np.testing.assert_array_equal(buffer, full.position_by_stiffness)
     # A scalar field of one configuration stays the caller's 0-d array.
     energy = np.zeros(())
-    pose = arm.forward(ring, 40.0, out={"energy": energy})
-    assert pose.energy is energy and float(energy) == arm.forward(ring, 40.0).energy
+    pose = arm.forward(ring, 40.0, out={"energy": energy}, model=stiffarm.Model.paper())
+    assert (
+        pose.energy is energy
+        and float(energy) == arm.forward(ring, 40.0, model=stiffarm.Model.paper()).energy
+    )
 
 
 @pytest.mark.parametrize(
@@ -136,7 +152,7 @@ def test_out_for_the_jacobian_and_for_one_configuration():
 def test_bad_out_arrays_are_refused_naming_the_field(out, words):
     segment = paper.hardware_segment()
     with pytest.raises(stiffarm.StiffarmError, match=None) as raised:
-        segment.forward(np.ones((10, 6)), np.full(10, 20.0), out=out)
+        segment.forward(np.ones((10, 6)), np.full(10, 20.0), out=out, model=stiffarm.Model.paper())
     assert raised.value.argument == "out" and words in str(raised.value), str(raised.value)
 
 
@@ -146,12 +162,12 @@ def test_read_only_aliased_and_non_dict_out_are_refused():
     frozen = np.zeros((10, 3))
     frozen.flags.writeable = False
     with pytest.raises(stiffarm.StiffarmError, match="cannot be written"):
-        segment.forward(stiffness, tendon, out={"position": frozen})
+        segment.forward(stiffness, tendon, out={"position": frozen}, model=stiffarm.Model.paper())
     # Writing the tendon lengths while reading them: NumPy's borrow checker refuses it.
     with pytest.raises(stiffarm.StiffarmError, match="cannot be written"):
-        segment.forward(stiffness, tendon, out={"energy": tendon})
+        segment.forward(stiffness, tendon, out={"energy": tendon}, model=stiffarm.Model.paper())
     with pytest.raises(stiffarm.StiffarmError, match="dict"):
-        segment.forward(stiffness, tendon, out=[np.zeros((10, 3))])
+        segment.forward(stiffness, tendon, out=[np.zeros((10, 3))], model=stiffarm.Model.paper())
 
 
 def test_out_arrays_sharing_memory_by_another_route_are_refused():
@@ -165,16 +181,25 @@ def test_out_arrays_sharing_memory_by_another_route_are_refused():
     tendon[:] = 20.0
     energy = np.frombuffer(memoryview(buffer), count=10, offset=8)
     with pytest.raises(stiffarm.StiffarmError, match="shares memory with tendon_length"):
-        segment.forward(stiffness, tendon, out={"energy": energy})
+        segment.forward(stiffness, tendon, out={"energy": energy}, model=stiffarm.Model.paper())
     shared = bytearray(8 * 10 * 4)
     first = np.frombuffer(memoryview(shared), count=10)
     second = np.frombuffer(memoryview(shared), count=10, offset=8)
     with pytest.raises(stiffarm.StiffarmError, match="shares memory with out"):
-        segment.forward(stiffness, 20.0, out={"energy": first, "potential": second})
+        segment.forward(
+            stiffness,
+            20.0,
+            out={"energy": first, "potential": second},
+            model=stiffarm.Model.paper(),
+        )
     # Apart in one buffer is fine.
     apart = np.frombuffer(memoryview(shared), count=10, offset=80)
-    pose = segment.forward(stiffness, 20.0, out={"energy": first, "potential": apart})
-    np.testing.assert_array_equal(first, segment.forward(stiffness, 20.0).energy)
+    pose = segment.forward(
+        stiffness, 20.0, out={"energy": first, "potential": apart}, model=stiffarm.Model.paper()
+    )
+    np.testing.assert_array_equal(
+        first, segment.forward(stiffness, 20.0, model=stiffarm.Model.paper()).energy
+    )
     assert pose.potential is apart
 
 
@@ -183,14 +208,21 @@ def test_an_unaligned_out_array_is_an_error_not_a_panic():
     segment = paper.hardware_segment()
     position = np.ndarray((10, 3), np.float64, buffer=bytearray(24 * 10 + 1), offset=1)
     with pytest.raises(stiffarm.StiffarmError, match="aligned"):
-        segment.forward(np.ones((10, 6)), 20.0, out={"position": position})
+        segment.forward(
+            np.ones((10, 6)), 20.0, out={"position": position}, model=stiffarm.Model.paper()
+        )
 
 
 def test_out_errors_name_the_dtype():
     segment = paper.hardware_segment()
     for dtype in (np.float32, ">f8"):
         with pytest.raises(stiffarm.StiffarmError, match="dtype"):
-            segment.forward(np.ones((10, 6)), 20.0, out={"energy": np.zeros(10, dtype)})
+            segment.forward(
+                np.ones((10, 6)),
+                20.0,
+                out={"energy": np.zeros(10, dtype)},
+                model=stiffarm.Model.paper(),
+            )
 
 
 @pytest.mark.parametrize("options", [{}, EXACT], ids=["paper", "exact"])
@@ -230,4 +262,6 @@ def test_the_vector_lanes_are_the_one_by_one_path_bit_for_bit(n_segments, option
 def test_out_takes_only_plain_arrays(subclass):
     # A masked array took the value and hid it behind its mask.
     with pytest.raises(stiffarm.StiffarmError, match=r"out\['position'\]: expected a plain"):
-        paper.hardware_arm().forward(paper.TABLE1["I"], 60.0, out={"position": subclass()})
+        paper.hardware_arm().forward(
+            paper.TABLE1["I"], 60.0, out={"position": subclass()}, model=stiffarm.Model.paper()
+        )

@@ -2,12 +2,13 @@
 
 import numpy as np
 import pytest
+from stiffarm import Model
 from stiffarm.paper import FIG3_STIFFNESS, TABLE1, TABLE1_TENDON
 
 
 def test_fig3_segment_bends_towards_soft_springs_and_reaches_the_limit(fig3_arm):
     tendon = np.linspace(31.0, 11.0, 81)
-    pose = fig3_arm.forward(FIG3_STIFFNESS, tendon)
+    pose = fig3_arm.forward(FIG3_STIFFNESS, tendon, model=Model.paper())
     theta = fig3_arm.spring_angles[0]
     stiff_direction = np.array(
         [np.sum(FIG3_STIFFNESS * np.cos(theta)), np.sum(FIG3_STIFFNESS * np.sin(theta))]
@@ -39,7 +40,7 @@ def test_fig3_segment_bends_towards_soft_springs_and_reaches_the_limit(fig3_arm)
 @pytest.mark.parametrize("config", ["I", "II"])
 def test_table1_arms_evaluate_over_their_tendon_ranges(table1_arm, config):
     tendon = np.linspace(93.0, TABLE1_TENDON[config][1], 121)
-    pose = table1_arm.forward(TABLE1[config], tendon)
+    pose = table1_arm.forward(TABLE1[config], tendon, model=Model.paper())
     for field in pose:
         assert np.all(np.isfinite(field))
     np.testing.assert_allclose(pose.segment_lengths.sum(axis=1), tendon, rtol=1e-13)
@@ -52,5 +53,5 @@ def test_table1_arms_evaluate_over_their_tendon_ranges(table1_arm, config):
 
 def test_design_worked_example_paper_lengths(table1_arm):
     # Table I configuration II at l_t = 40 mm, paper lengths [8.359, 19.097, 12.543].
-    pose = table1_arm.forward(TABLE1["II"], 40.0)
+    pose = table1_arm.forward(TABLE1["II"], 40.0, model=Model.paper())
     np.testing.assert_allclose(pose.segment_lengths, [8.359, 19.097, 12.543], atol=6e-4)

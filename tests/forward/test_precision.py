@@ -31,7 +31,7 @@ def test_a_dominant_spring_keeps_k_eff_to_full_precision(ratio, pivot_angle):
     arm = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0, spring_angles=angles)
     stiffness = np.ones(6)
     stiffness[0] = ratio
-    pose = arm.forward(stiffness, 20.0, lengths="exact", workspace="none")
+    pose = arm.forward(stiffness, 20.0, model=stiffarm.Model(lengths="exact", collisions="none"))
     exact = float(_exact_k_eff(stiffness, arm.spring_angles[0]))
     assert pose.segment_lengths[0] == pytest.approx(20.0, rel=1e-12)
     assert pose.tendon_force == pytest.approx(exact * 11.0, rel=1e-9)
@@ -43,7 +43,7 @@ def test_several_segments_with_dominant_springs_sum_to_the_tendon():
     stiffness = rng.uniform(0.5, 2.0, (3, 6))
     stiffness[0, 2] = 1e11
     stiffness[2, 5] = 1e9
-    pose = arm.forward(stiffness, 60.0, lengths="exact", workspace="exact")
+    pose = arm.forward(stiffness, 60.0, model=stiffarm.Model.exact())
     assert pose.segment_lengths.sum() == pytest.approx(60.0, rel=1e-9)
     assert pose.tendon_force > 0
 
@@ -53,7 +53,7 @@ def test_a_tiny_spring_radius_does_not_overflow_into_a_straight_pose():
     # folded one at the plate limit, not a straight one flagged at_limit.
     arm = stiffarm.Arm(1, 3, 1.0, 1e-160, 1e-160)
     ring = [1.0, 2.0, 3.0]
-    pose = arm.forward(ring, 0.5)
+    pose = arm.forward(ring, 0.5, model=stiffarm.Model.paper())
     lean = np.hypot(*pose.position[:2]) / 0.5
     assert pose.at_limit[0] and lean == pytest.approx(1.0)
 
@@ -66,6 +66,6 @@ def test_the_paper_mode_tension_keeps_its_precision(ratio, index):
     arm = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0)
     stiffness = np.ones(6)
     stiffness[index] = ratio
-    pose = arm.forward(stiffness, 20.0, workspace="none")
+    pose = arm.forward(stiffness, 20.0, model=stiffarm.Model(lengths="paper", collisions="none"))
     exact = float(_exact_k_eff(stiffness, arm.spring_angles[0]))
     assert pose.tendon_force == pytest.approx(exact * 11.0, rel=1e-9)

@@ -15,7 +15,12 @@ K = paper.TABLE1["I"]
 
 
 def _forward_in_child(_):
-    return float(paper.hardware_arm().forward(np.ones((5000, 3, 6)), 50.0).position[:, 2].sum())
+    return float(
+        paper.hardware_arm()
+        .forward(np.ones((5000, 3, 6)), 50.0, model=stiffarm.Model.paper())
+        .position[:, 2]
+        .sum()
+    )
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="fork is POSIX-only")
@@ -41,9 +46,14 @@ def test_a_process_cluster_of_workers():
         with distributed.Client(cluster) as client:
             tendon = da.linspace(40.0, 90.0, 4000, chunks=1000)
             arm = paper.hardware_arm()
-            z = tendon.map_blocks(lambda t: arm.forward(K, t).position[:, 2], dtype=float)
+            z = tendon.map_blocks(
+                lambda t: arm.forward(K, t, model=stiffarm.Model.paper()).position[:, 2],
+                dtype=float,
+            )
             got, lengths = z.compute(scheduler=client), tendon.compute(scheduler=client)
-    np.testing.assert_array_equal(got, arm.forward(K, lengths).position[:, 2])
+    np.testing.assert_array_equal(
+        got, arm.forward(K, lengths, model=stiffarm.Model.paper()).position[:, 2]
+    )
 
 
 def _child(script: str, limit_bytes: int = 0) -> subprocess.CompletedProcess:
@@ -96,7 +106,9 @@ def test_an_allocation_failure_is_a_memory_error_not_a_signal():
 
 def test_a_broadcast_scalar_of_two_to_the_forty_is_a_memory_error():
     with pytest.raises(MemoryError):
-        paper.hardware_arm().forward(K, np.broadcast_to(50.0, (2**40,)))
+        paper.hardware_arm().forward(
+            K, np.broadcast_to(50.0, (2**40,)), model=stiffarm.Model.paper()
+        )
 
 
 def test_numpy_broadcast_views_are_indexed_correctly():
@@ -104,14 +116,17 @@ def test_numpy_broadcast_views_are_indexed_correctly():
     stiffness = np.broadcast_to(K, (7, 3, 6))
     tendon = np.linspace(40.0, 90.0, 7)
     np.testing.assert_array_equal(
-        arm.forward(stiffness, tendon).position,
-        arm.forward(np.ascontiguousarray(stiffness), tendon).position,
+        arm.forward(stiffness, tendon, model=stiffarm.Model.paper()).position,
+        arm.forward(np.ascontiguousarray(stiffness), tendon, model=stiffarm.Model.paper()).position,
     )
     columns = np.stack([K, 1.1 * K, 0.9 * K])  # (3, 3, 6) against (4, 1) tendons
-    grid = arm.forward(columns, tendon[:4, None]).position
+    grid = arm.forward(columns, tendon[:4, None], model=stiffarm.Model.paper()).position
     for i in range(4):
         for j in range(3):
-            np.testing.assert_array_equal(grid[i, j], arm.forward(columns[j], tendon[i]).position)
+            np.testing.assert_array_equal(
+                grid[i, j],
+                arm.forward(columns[j], tendon[i], model=stiffarm.Model.paper()).position,
+            )
 
 
 @pytest.mark.parametrize("ndim, method", [(32, "forward"), (30, "frames")])

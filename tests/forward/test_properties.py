@@ -8,10 +8,10 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 MODES = [
-    dict(),
-    dict(workspace="exact"),
-    dict(lengths="exact", workspace="exact"),
-    dict(workspace="none"),
+    dict(model=stiffarm.Model.paper()),
+    dict(model=stiffarm.Model(lengths="paper", collisions="exact")),
+    dict(model=stiffarm.Model(lengths="exact", collisions="exact")),
+    dict(model=stiffarm.Model(lengths="paper", collisions="none")),
 ]
 
 
@@ -107,10 +107,14 @@ def test_exact_bending_is_minimal_against_perturbations(config, dx, dy):
     )
     assume(stiffness.shape[0] == 1)
     try:
-        pose = arm.forward(stiffness, tendon, workspace="exact")
+        pose = arm.forward(
+            stiffness, tendon, model=stiffarm.Model(lengths="paper", collisions="exact")
+        )
     except ValueError:
         assume(False)
-    frames = arm.frames(stiffness, tendon, workspace="exact")[0]
+    frames = arm.frames(
+        stiffness, tendon, model=stiffarm.Model(lengths="paper", collisions="exact")
+    )[0]
     for i in range(arm.n_segments):
         d = pose.segment_lengths[0, i]
         xi = np.linalg.solve(frames[i], frames[i + 1])[:2, 3]
@@ -138,10 +142,16 @@ def test_exact_bending_is_minimal_against_perturbations(config, dx, dy):
 def test_every_controller_step_respects_the_bounds(k, x, y, z, dt, method, rate_limit):
     segment = stiffarm.paper.control_segment()
     ctrl = stiffarm.StiffnessController(
-        segment, 0.3, 1.2, method=method, rate_limit=rate_limit, uniformity=0.5
+        segment,
+        0.3,
+        1.2,
+        method=method,
+        rate_limit=rate_limit,
+        uniformity=0.5,
+        model=stiffarm.Model.paper(),
     )
     try:
-        kdot = ctrl.rate(k, [x, y, z], dt)[0]
+        kdot = ctrl.rate(k, [x, y, z], dt=dt)[0]
     except ValueError:
         return
     assert np.all(np.isfinite(kdot))
@@ -159,11 +169,11 @@ def test_jacobian_matches_central_differences_on_random_draws(config):
     assume(stiffness.shape[0] >= 1)
     k, t = stiffness[0], float(tendon[0])
     try:
-        jac = arm.jacobian(k, t)
-        base = arm.forward(k, t)
+        jac = arm.jacobian(k, t, model=stiffarm.Model.paper())
+        base = arm.forward(k, t, model=stiffarm.Model.paper())
     except ValueError:
         assume(False)
-    frames = arm.frames(k, t)
+    frames = arm.frames(k, t, model=stiffarm.Model.paper())
     for i in range(arm.n_segments):  # away from a full fold, where z is ill-conditioned
         local = np.linalg.solve(frames[i], frames[i + 1])[:3, 3]
         assume(np.hypot(*local[:2]) < 0.95 * np.linalg.norm(local))
@@ -172,7 +182,10 @@ def test_jacobian_matches_central_differences_on_random_draws(config):
     up, down = k.copy(), k.copy()
     up[index] += h
     down[index] -= h
-    a, b = arm.forward(up, t), arm.forward(down, t)
+    a, b = (
+        arm.forward(up, t, model=stiffarm.Model.paper()),
+        arm.forward(down, t, model=stiffarm.Model.paper()),
+    )
     assume(np.array_equal(a.at_limit, base.at_limit) and np.array_equal(b.at_limit, base.at_limit))
     fd = (a.position - b.position) / (2 * h)
     scale = max(np.abs(jac.position_by_stiffness).max(), 1e-9)

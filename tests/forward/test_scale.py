@@ -23,14 +23,15 @@ def test_thread_count_gives_bit_identical_results(restore_threads):
     t = rng.uniform(40.0, 90.0, 30000)
     stiffarm.set_threads(1)
     assert stiffarm.get_threads() == 1
-    serial = arm.forward(k, t, lengths="exact", workspace="exact")
-    serial_jac = arm.jacobian(k, t)
+    serial = arm.forward(k, t, model=stiffarm.Model.exact())
+    serial_jac = arm.jacobian(k, t, model=stiffarm.Model.paper())
     stiffarm.set_threads(2)
-    parallel = arm.forward(k, t, lengths="exact", workspace="exact")
+    parallel = arm.forward(k, t, model=stiffarm.Model.exact())
     for a, b in zip(serial, parallel):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(
-        serial_jac.position_by_stiffness, arm.jacobian(k, t).position_by_stiffness
+        serial_jac.position_by_stiffness,
+        arm.jacobian(k, t, model=stiffarm.Model.paper()).position_by_stiffness,
     )
     with pytest.raises(ValueError, match="threads"):
         stiffarm.set_threads(0)
@@ -58,12 +59,12 @@ def test_many_python_threads_at_once_match_serial_calls():
     inputs = [
         (rng.uniform(0.5, 2.0, (2000, 3, 6)), rng.uniform(40.0, 90.0, 2000)) for _ in range(8)
     ]
-    expected = [arm.forward(k, t).position for k, t in inputs]
+    expected = [arm.forward(k, t, model=stiffarm.Model.paper()).position for k, t in inputs]
     results = [None] * len(inputs)
 
     def work(i):
         k, t = inputs[i]
-        results[i] = arm.forward(k, t).position
+        results[i] = arm.forward(k, t, model=stiffarm.Model.paper()).position
 
     threads = [threading.Thread(target=work, args=(i,)) for i in range(len(inputs))]
     for thread in threads:
@@ -77,7 +78,7 @@ def test_many_python_threads_at_once_match_serial_calls():
 def test_jacobian_and_simulate_from_many_threads_match_serial_calls():
     arm = paper.hardware_arm()
     segment = paper.control_segment()
-    ctrl = stiffarm.StiffnessController(segment, 0.05, 2.0)
+    ctrl = stiffarm.StiffnessController(segment, 0.05, 2.0, model=stiffarm.Model.paper())
     rng = np.random.default_rng(3)
     jobs = [
         (
@@ -89,7 +90,7 @@ def test_jacobian_and_simulate_from_many_threads_match_serial_calls():
     ]
     expected = [
         (
-            arm.jacobian(k, t).position_by_stiffness,
+            arm.jacobian(k, t, model=stiffarm.Model.paper()).position_by_stiffness,
             stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness,
         )
         for k, t, k0 in jobs
@@ -99,7 +100,7 @@ def test_jacobian_and_simulate_from_many_threads_match_serial_calls():
     def work(i):
         k, t, k0 = jobs[i]
         results[i] = (
-            arm.jacobian(k, t).position_by_stiffness,
+            arm.jacobian(k, t, model=stiffarm.Model.paper()).position_by_stiffness,
             stiffarm.simulate(ctrl, k0, paper.FIG5_GOAL).stiffness,
         )
 
@@ -122,29 +123,36 @@ def test_dask_apply_gufunc_on_chunked_arrays():
     chunked_k = da.from_array(k, chunks=(2500, 3, 6))
     chunked_t = da.from_array(t, chunks=2500)
     position = da.apply_gufunc(
-        lambda kk, tt: arm.forward(kk, tt).position,
+        lambda kk, tt: arm.forward(kk, tt, model=stiffarm.Model.paper()).position,
         "(s,v),()->(c)",
         chunked_k,
         chunked_t,
         output_dtypes=float,
         output_sizes={"c": 3},
     )
-    np.testing.assert_array_equal(position.compute(scheduler="threads"), arm.forward(k, t).position)
+    np.testing.assert_array_equal(
+        position.compute(scheduler="threads"),
+        arm.forward(k, t, model=stiffarm.Model.paper()).position,
+    )
     energy = da.apply_gufunc(
-        lambda kk, tt: arm.forward(kk, tt).energy,
+        lambda kk, tt: arm.forward(kk, tt, model=stiffarm.Model.paper()).energy,
         "(s,v),()->()",
         chunked_k,
         chunked_t,
         output_dtypes=float,
     )
-    np.testing.assert_array_equal(energy.compute(scheduler="threads"), arm.forward(k, t).energy)
+    np.testing.assert_array_equal(
+        energy.compute(scheduler="threads"), arm.forward(k, t, model=stiffarm.Model.paper()).energy
+    )
 
 
 def test_everything_a_worker_receives_pickles():
     arm = paper.hardware_arm()
-    pose = arm.forward(paper.TABLE1["I"], 50.0)
-    jac = arm.jacobian(paper.TABLE1["I"], 50.0)
-    ctrl = stiffarm.StiffnessController(paper.control_segment(), 0.05, 2.0)
+    pose = arm.forward(paper.TABLE1["I"], 50.0, model=stiffarm.Model.paper())
+    jac = arm.jacobian(paper.TABLE1["I"], 50.0, model=stiffarm.Model.paper())
+    ctrl = stiffarm.StiffnessController(
+        paper.control_segment(), 0.05, 2.0, model=stiffarm.Model.paper()
+    )
     run = stiffarm.simulate(ctrl, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL)
     for value in (arm, pose, jac, ctrl, run):
         again = pickle.loads(pickle.dumps(value))

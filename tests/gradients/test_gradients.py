@@ -9,9 +9,9 @@ from stiffarm.paper import FIG3_STIFFNESS, TABLE1
 
 def _free_inclination_ratio(arm, stiffness, tendon):
     """|s*| / limit of every segment's closed-form tip, from the paper's A and B."""
-    a, b = arm.equilibrium_matrices(stiffness, tendon)
+    a, b = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
     xi = -np.linalg.solve(a, b[..., None])[..., 0]
-    d = arm.forward(stiffness, tendon).segment_lengths
+    d = arm.forward(stiffness, tendon, model=stiffarm.Model.paper()).segment_lengths
     return np.linalg.norm(xi, axis=-1) / (d * d / (2 * arm.plate_radius))
 
 
@@ -19,7 +19,7 @@ def _central_jacobian(arm, stiffness, tendon, workspace, lengths="paper"):
     """dP/dk, dq/dk, dP/dl, dq/dl by central differences of forward, step scaled per value."""
 
     def pose_vector(k, t):
-        pose = arm.forward(k, t, lengths=lengths, workspace=workspace)
+        pose = arm.forward(k, t, model=stiffarm.Model(lengths=lengths, collisions=workspace))
         return np.concatenate([pose.position, pose.quaternion])
 
     columns = []
@@ -57,14 +57,14 @@ def test_jacobian_matches_central_differences(seed, random_arm):
             break
     else:
         raise AssertionError("no draw met the conditions in 1000 tries")
-    jac = arm.jacobian(stiffness, tendon)
-    assert arm.forward(stiffness, tendon).at_limit.any() == at_limit
+    jac = arm.jacobian(stiffness, tendon, model=stiffarm.Model.paper())
+    assert arm.forward(stiffness, tendon, model=stiffarm.Model.paper()).at_limit.any() == at_limit
     p_k, q_k, p_l, q_l = _central_jacobian(arm, stiffness, tendon, "project")
     _assert_close_relative(jac.position_by_stiffness, p_k)
     _assert_close_relative(jac.quaternion_by_stiffness, q_k)
     _assert_close_relative(jac.position_by_tendon_length, p_l)
     _assert_close_relative(jac.quaternion_by_tendon_length, q_l)
-    pose = arm.forward(stiffness, tendon)
+    pose = arm.forward(stiffness, tendon, model=stiffarm.Model.paper())
     np.testing.assert_array_equal(jac.position, pose.position)
     np.testing.assert_array_equal(jac.quaternion, pose.quaternion)
 
@@ -74,20 +74,22 @@ def test_jacobian_without_plate_limit(seed, random_arm):
     rng = np.random.default_rng(2000 + seed)
     for _draw in range(1000):  # draw until every closed-form tip is a pose well inside |xi| < d
         arm, stiffness, tendon = random_arm(rng, plate_factor=(3.0, 8.0))
-        a, b = arm.equilibrium_matrices(stiffness, tendon)
+        a, b = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
         xi = -np.linalg.solve(a, b[..., None])[..., 0]
-        pose = arm.forward(stiffness, tendon)
+        pose = arm.forward(stiffness, tendon, model=stiffarm.Model.paper())
         d = pose.segment_lengths
         # ... and every spring keeps a positive length without the plates.
         if np.all(np.linalg.norm(xi, axis=-1) < 0.9 * d) and not pose.at_limit.any():
             try:
-                arm.forward(stiffness, tendon, workspace="none")
+                arm.forward(
+                    stiffness, tendon, model=stiffarm.Model(lengths="paper", collisions="none")
+                )
             except stiffarm.NoPoseError:
                 continue
             break
     else:
         raise AssertionError("no draw met the conditions in 1000 tries")
-    jac = arm.jacobian(stiffness, tendon, workspace="none")
+    jac = arm.jacobian(stiffness, tendon, model=stiffarm.Model(lengths="paper", collisions="none"))
     p_k, _, p_l, _ = _central_jacobian(arm, stiffness, tendon, "none")
     _assert_close_relative(jac.position_by_stiffness, p_k)
     _assert_close_relative(jac.position_by_tendon_length, p_l)
@@ -102,7 +104,9 @@ def test_jacobian_of_the_exact_modes(seed, lengths, workspace, random_arm):
     for _draw in range(1000):  # bounded: fails, never hangs
         arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 5.0))
         try:
-            arm.jacobian(stiffness, tendon, lengths=lengths, workspace=workspace)
+            arm.jacobian(
+                stiffness, tendon, model=stiffarm.Model(lengths=lengths, collisions=workspace)
+            )
         except (ValueError, NotImplementedError):
             continue  # no pose without plates, or the whole-arm program (no Jacobian yet)
         ratio = _free_inclination_ratio(arm, stiffness, tendon)
@@ -110,7 +114,9 @@ def test_jacobian_of_the_exact_modes(seed, lengths, workspace, random_arm):
             break
     else:
         raise AssertionError("no draw met the conditions in 1000 tries")
-    jac = arm.jacobian(stiffness, tendon, lengths=lengths, workspace=workspace)
+    jac = arm.jacobian(
+        stiffness, tendon, model=stiffarm.Model(lengths=lengths, collisions=workspace)
+    )
     p_k, q_k, p_l, q_l = _central_jacobian(arm, stiffness, tendon, workspace, lengths)
     _assert_close_relative(jac.position_by_stiffness, p_k)
     _assert_close_relative(jac.quaternion_by_stiffness, q_k)
@@ -122,8 +128,8 @@ def test_energy_is_stationary_in_the_tip_at_equilibrium(seed, random_arm):
     """Eq. 7 (the reference's full energy) has zero gradient in each free segment's tip."""
     rng = np.random.default_rng(3000 + seed)
     arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 1.0))
-    pose = arm.forward(stiffness, tendon)
-    frames = arm.frames(stiffness, tendon)
+    pose = arm.forward(stiffness, tendon, model=stiffarm.Model.paper())
+    frames = arm.frames(stiffness, tendon, model=stiffarm.Model.paper())
     for i in range(arm.n_segments):
         if pose.at_limit[i]:
             continue
@@ -150,11 +156,11 @@ def test_tip_sensitivity_is_eq26_and_matches_finite_differences(seed, random_arm
             break
     else:
         raise AssertionError("no draw met the conditions in 1000 tries")
-    sensitivity = arm.tip_sensitivity(stiffness, tendon)
-    pose = arm.forward(stiffness, tendon)
+    sensitivity = arm.tip_sensitivity(stiffness, tendon, model=stiffarm.Model.paper())
+    pose = arm.forward(stiffness, tendon, model=stiffarm.Model.paper())
     if not pose.at_limit[0]:
-        a, _ = arm.equilibrium_matrices(stiffness, tendon)
-        m = arm.control_matrix(stiffness, tendon)
+        a, _ = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+        m = arm.control_matrix(stiffness, tendon, model=stiffarm.Model.paper())
         np.testing.assert_allclose(sensitivity, -np.linalg.solve(a, m), rtol=1e-10, atol=1e-14)
     # One segment: its length is the tendon, so the tip's xi is the position's x, y.
     p_k, _, _, _ = _central_jacobian(arm, stiffness, tendon, "project")
@@ -164,9 +170,9 @@ def test_tip_sensitivity_is_eq26_and_matches_finite_differences(seed, random_arm
 def test_control_matrix_definition_and_rank(table1_arm):
     tendon = np.linspace(90.0, 30.0, 13)
     stiffness = TABLE1["I"]
-    m = table1_arm.control_matrix(stiffness, tendon)
-    pose = table1_arm.forward(stiffness, tendon)
-    frames = table1_arm.frames(stiffness, tendon)
+    m = table1_arm.control_matrix(stiffness, tendon, model=stiffarm.Model.paper())
+    pose = table1_arm.forward(stiffness, tendon, model=stiffarm.Model.paper())
+    frames = table1_arm.frames(stiffness, tendon, model=stiffarm.Model.paper())
     theta = table1_arm.spring_angles[0]  # every ring has the default angles
     e = np.stack([np.cos(theta), np.sin(theta)])  # (2, n_springs)
     for j in range(len(tendon)):
@@ -177,15 +183,18 @@ def test_control_matrix_definition_and_rank(table1_arm):
             np.testing.assert_allclose(m[j, i], e * (xi @ e + c), rtol=1e-12, atol=1e-12)
             assert np.linalg.matrix_rank(m[j, i]) == 2  # compressed: full row rank
     # A slack tendon leaves every segment at its rest length: no bending authority.
-    assert np.all(table1_arm.control_matrix(stiffness, 93.0) == 0.0)
-    assert np.all(table1_arm.jacobian(stiffness, 100.0).position_by_stiffness == 0.0)
+    assert np.all(table1_arm.control_matrix(stiffness, 93.0, model=stiffarm.Model.paper()) == 0.0)
+    assert np.all(
+        table1_arm.jacobian(stiffness, 100.0, model=stiffarm.Model.paper()).position_by_stiffness
+        == 0.0
+    )
 
 
 @pytest.mark.parametrize("seed", range(8))
 def test_full_row_rank_of_m_for_random_compressed_segments(seed, random_arm):
     rng = np.random.default_rng(5000 + seed)
     arm, stiffness, tendon = random_arm(rng)
-    m = arm.control_matrix(stiffness, tendon)
+    m = arm.control_matrix(stiffness, tendon, model=stiffarm.Model.paper())
     singular = np.linalg.svd(m, compute_uv=False)
     assert np.all(singular[..., -1] > 1e-8 * singular[..., 0])
 
@@ -194,7 +203,7 @@ def test_full_row_rank_of_m_for_random_compressed_segments(seed, random_arm):
 def test_scaling_every_stiffness_is_a_null_direction_of_the_jacobian(seed, random_arm):
     rng = np.random.default_rng(6000 + seed)
     arm, stiffness, tendon = random_arm(rng, plate_factor=(1.0, 8.0))
-    jac = arm.jacobian(stiffness, tendon)
+    jac = arm.jacobian(stiffness, tendon, model=stiffarm.Model.paper())
     contracted = np.einsum("rnv,nv->r", jac.position_by_stiffness, stiffness)
     assert np.abs(contracted).max() < 1e-10 * max(np.abs(jac.position_by_stiffness).max(), 1.0)
     q_contracted = np.einsum("rnv,nv->r", jac.quaternion_by_stiffness, stiffness)
@@ -204,7 +213,7 @@ def test_scaling_every_stiffness_is_a_null_direction_of_the_jacobian(seed, rando
 def test_jacobian_broadcasts(table1_arm, fig3_arm):
     stiffness = np.stack([TABLE1["I"], TABLE1["II"]])[:, None]
     tendon = np.linspace(80.0, 40.0, 3)
-    jac = table1_arm.jacobian(stiffness, tendon)
+    jac = table1_arm.jacobian(stiffness, tendon, model=stiffarm.Model.paper())
     assert jac.position_by_stiffness.shape == (
         2,
         3,
@@ -213,11 +222,23 @@ def test_jacobian_broadcasts(table1_arm, fig3_arm):
         6,
     ) and jac.position_by_tendon_length.shape == (2, 3, 3)
     assert jac.quaternion_by_stiffness.shape == (2, 3, 4, 3, 6)
-    single = table1_arm.jacobian(TABLE1["II"], tendon[2])
+    single = table1_arm.jacobian(TABLE1["II"], tendon[2], model=stiffarm.Model.paper())
     np.testing.assert_array_equal(jac.position_by_stiffness[1, 2], single.position_by_stiffness)
-    assert table1_arm.control_matrix(stiffness, tendon).shape == (2, 3, 3, 2, 6)
-    assert table1_arm.tip_sensitivity(stiffness, tendon).shape == (2, 3, 3, 2, 6)
-    one = fig3_arm.jacobian(FIG3_STIFFNESS, [20.0, 15.0])
+    assert table1_arm.control_matrix(stiffness, tendon, model=stiffarm.Model.paper()).shape == (
+        2,
+        3,
+        3,
+        2,
+        6,
+    )
+    assert table1_arm.tip_sensitivity(stiffness, tendon, model=stiffarm.Model.paper()).shape == (
+        2,
+        3,
+        3,
+        2,
+        6,
+    )
+    one = fig3_arm.jacobian(FIG3_STIFFNESS, [20.0, 15.0], model=stiffarm.Model.paper())
     assert one.position_by_stiffness.shape == (2, 3, 1, 6)
 
 
@@ -243,7 +264,7 @@ def _central_differences(arm, stiffness, tendon, **mode):
 
 @pytest.mark.parametrize("n_segments", [1, 2, 3, 4])
 def test_exact_mode_jacobian_with_limits_binding(n_segments, random_arm):
-    # With lengths='exact', workspace='exact' where plate limits bind (the whole-arm
+    # With Model.exact() where plate limits bind (the whole-arm
     # problem): implicit differentiation of every segment's axial balance, against central
     # differences of forward. Small plates so that the limits bind early.
     rng = np.random.default_rng(40 + n_segments)
@@ -252,7 +273,7 @@ def test_exact_mode_jacobian_with_limits_binding(n_segments, random_arm):
         arm, stiffness, tendon = random_arm(
             rng, n_segments=n_segments, plate_factor=(1.0, 1.5), layout=bool(rng.integers(2))
         )
-        mode = dict(lengths="exact", workspace="exact")
+        mode = dict(model=stiffarm.Model.exact())
         pose = arm.forward(stiffness, tendon, **mode)
         sine = np.linalg.norm(_local_bending(arm, stiffness, tendon, mode), axis=-1)
         bound = np.minimum(pose.segment_lengths / (2 * arm.plate_radius), 1.0)
@@ -309,14 +330,15 @@ def test_gradient_functions_validate_like_forward(table1_arm):
     ):
         with pytest.raises(ValueError, match="stiffness at segment 2, spring 2"):
             function(bad, 50.0)
-        with pytest.raises(ValueError, match="workspace"):
-            function(TABLE1["I"], 50.0, lengths="exact")
+        # The options are one Model now: what is not one is refused by name, like forward's.
+        with pytest.raises(stiffarm.InvalidOptionError, match="model: expected a stiffarm.Model"):
+            function(TABLE1["I"], 50.0, model="exact")
 
 
 def test_tip_sensitivity_of_closed_segments_is_zero_not_nan(table1_arm):
     # A segment closed by the tendon (lengths and workspace 'exact') gave NaN.
-    sensitivity = table1_arm.tip_sensitivity(TABLE1["II"], 10.0, "exact", "exact")
-    pose = table1_arm.forward(TABLE1["II"], 10.0, lengths="exact", workspace="exact")
+    sensitivity = table1_arm.tip_sensitivity(TABLE1["II"], 10.0, model=stiffarm.Model.exact())
+    pose = table1_arm.forward(TABLE1["II"], 10.0, model=stiffarm.Model.exact())
     assert np.all(np.isfinite(sensitivity))
     closed = pose.segment_lengths == 0
     assert closed.any() and np.all(sensitivity[closed] == 0)

@@ -3,6 +3,7 @@ differentiate: ``dM/dK`` of :meth:`Arm.control_matrix`."""
 
 import numpy as np
 import pytest
+import stiffarm
 
 MODES = [
     ("paper", "project"),
@@ -23,8 +24,12 @@ def _central_control_matrix_derivative(arm, stiffness, tendon, lengths, workspac
             up, down = stiffness.copy(), stiffness.copy()
             up[i, w] += h
             down[i, w] -= h
-            hi = arm.control_matrix(up, tendon, lengths, workspace)[i]
-            lo = arm.control_matrix(down, tendon, lengths, workspace)[i]
+            hi = arm.control_matrix(
+                up, tendon, model=stiffarm.Model(lengths=lengths, collisions=workspace)
+            )[i]
+            lo = arm.control_matrix(
+                down, tendon, model=stiffarm.Model(lengths=lengths, collisions=workspace)
+            )[i]
             out[i, :, :, w] = (hi - lo) / (2 * h)
     return out
 
@@ -44,9 +49,16 @@ def _state(arm, stiffness, tendon, lengths, workspace, rng):
     """Whether a plate limit holds a segment, and whether the pose is near the kink between
     free and limited (where the derivative jumps and central differences may straddle it):
     some nearby ring, 1e-4 away, switches a segment's limit on or off."""
-    at_limit = arm.forward(stiffness, tendon, lengths, workspace).at_limit
+    at_limit = arm.forward(
+        stiffness, tendon, model=stiffarm.Model(lengths=lengths, collisions=workspace)
+    ).at_limit
     nearby = stiffness * (1.0 + 1e-4 * rng.choice([-1.0, 1.0], (8,) + stiffness.shape))
-    switched = arm.forward(nearby, tendon, lengths, workspace).at_limit != at_limit
+    switched = (
+        arm.forward(
+            nearby, tendon, model=stiffarm.Model(lengths=lengths, collisions=workspace)
+        ).at_limit
+        != at_limit
+    )
     return bool(at_limit.any()), bool(switched.any())
 
 
@@ -64,12 +76,14 @@ def test_control_matrix_derivative_matches_central_differences(
         try:
             limited, on_kink = _state(arm, stiffness, tendon, lengths, workspace, rng)
         except ValueError:
-            continue  # no pose in this mode (workspace="none" beyond the closed form)
+            continue  # no pose in this mode (collisions="none" beyond the closed form)
         if limited == at_limit and not on_kink:
             break
     else:  # pragma: no cover
         pytest.fail("no suitable random arm")
-    analytic = arm.control_matrix_derivative(stiffness, tendon, lengths, workspace)
+    analytic = arm.control_matrix_derivative(
+        stiffness, tendon, model=stiffarm.Model(lengths=lengths, collisions=workspace)
+    )
     assert analytic.shape == stiffness.shape[:1] + (2,) + stiffness.shape[1:] * 2
     numeric = _central_control_matrix_derivative(arm, stiffness, tendon, lengths, workspace)
     _assert_entrywise_close(analytic, numeric)
@@ -77,11 +91,13 @@ def test_control_matrix_derivative_matches_central_differences(
 
 def test_control_matrix_derivative_broadcasts_and_is_zero_when_slack(table1_arm):
     k = np.stack([np.ones((3, 6)), 1.0 + 0.5 * np.eye(3, 6)])
-    both = table1_arm.control_matrix_derivative(k, [60.0, 50.0])
+    both = table1_arm.control_matrix_derivative(k, [60.0, 50.0], model=stiffarm.Model.paper())
     assert both.shape == (2, 3, 2, 6, 6)
-    np.testing.assert_array_equal(both[1], table1_arm.control_matrix_derivative(k[1], 50.0))
+    np.testing.assert_array_equal(
+        both[1], table1_arm.control_matrix_derivative(k[1], 50.0, model=stiffarm.Model.paper())
+    )
     # A slack tendon: the segments rest straight at l0 whatever the stiffness, M = 0 stays 0.
-    slack = table1_arm.control_matrix_derivative(k[1], 100.0)
+    slack = table1_arm.control_matrix_derivative(k[1], 100.0, model=stiffarm.Model.paper())
     np.testing.assert_array_equal(slack, np.zeros_like(slack))
 
 
@@ -90,7 +106,7 @@ def _central_hessian(arm, stiffness, tendon, workspace, lengths="paper"):
     segment-major, l_t): ``(3, N + 1, N + 1)``."""
 
     def gradient(k, t):
-        jac = arm.jacobian(k, t, lengths, workspace)
+        jac = arm.jacobian(k, t, model=stiffarm.Model(lengths=lengths, collisions=workspace))
         return np.concatenate(
             [jac.position_by_stiffness.reshape(3, -1), jac.position_by_tendon_length[:, None]],
             axis=1,
@@ -136,7 +152,9 @@ def test_hessian_matches_central_differences_of_the_jacobian(seed, lengths, work
             break
     else:  # pragma: no cover
         pytest.fail("no suitable random arm")
-    result = arm.hessian(stiffness, tendon, lengths, workspace)
+    result = arm.hessian(
+        stiffness, tendon, model=stiffarm.Model(lengths=lengths, collisions=workspace)
+    )
     n = stiffness.size
     analytic = np.zeros((3, n + 1, n + 1))
     analytic[:, :n, :n] = result.position_by_stiffness_stiffness
@@ -145,7 +163,9 @@ def test_hessian_matches_central_differences_of_the_jacobian(seed, lengths, work
     analytic[:, n, n] = result.position_by_tendon_length_tendon_length
     numeric = _central_hessian(arm, stiffness, tendon, workspace, lengths)
     _assert_entrywise_close(analytic, numeric)
-    jac = arm.jacobian(stiffness, tendon, lengths, workspace)
+    jac = arm.jacobian(
+        stiffness, tendon, model=stiffarm.Model(lengths=lengths, collisions=workspace)
+    )
     np.testing.assert_allclose(result.position_by_stiffness, jac.position_by_stiffness, atol=1e-12)
     np.testing.assert_allclose(result.position, jac.position, atol=1e-12)
 
@@ -157,7 +177,7 @@ def test_the_hessian_undoes_the_gradient_along_the_stiffness(table1_arm):
          [1.02, 1.37, 1.41, 1.42, 1.41, 1.27]]
     )  # fmt: skip
     for tendon in (80.0, 50.0, 30.0):  # free, and with segments on the plate limit
-        result = table1_arm.hessian(k, tendon)
+        result = table1_arm.hessian(k, tendon, model=stiffarm.Model.paper())
         undone = result.position_by_stiffness_stiffness @ k.reshape(-1)
         gradient = result.position_by_stiffness.reshape(3, -1)
         np.testing.assert_allclose(undone, -gradient, atol=1e-9 * np.abs(gradient).max())
@@ -172,24 +192,26 @@ def test_the_hessian_broadcasts_and_refuses_the_paper_lengths_on_the_exact_disc(
     import stiffarm
 
     k = 1.0 + 0.3 * np.random.default_rng(0).random((4, 3, 6))
-    batch = table1_arm.hessian(k, 55.0)
+    batch = table1_arm.hessian(k, 55.0, model=stiffarm.Model.paper())
     assert batch.position_by_stiffness_stiffness.shape == (4, 3, 18, 18)
     assert batch.position_by_stiffness.shape == (4, 3, 3, 6)
-    one = table1_arm.hessian(k[2], 55.0)
+    one = table1_arm.hessian(k[2], 55.0, model=stiffarm.Model.paper())
     np.testing.assert_array_equal(
         batch.position_by_stiffness_stiffness[2], one.position_by_stiffness_stiffness
     )
     assert "Hessian(batch 4)" in repr(batch) and len(repr(batch)) < 2000
-    with pytest.raises(stiffarm.InvalidOptionError, match="workspace") as error:
-        table1_arm.hessian(k, 55.0, workspace="exact")
-    assert error.value.argument == "workspace"
+    with pytest.raises(stiffarm.InvalidOptionError, match="'project' or 'none'") as error:
+        table1_arm.hessian(k, 55.0, model=stiffarm.Model(lengths="paper", collisions="exact"))
+    assert error.value.argument == "model"  # a combination the Hessian is not built for
     # The exact model's, batched the same way.
-    exact = table1_arm.hessian(k, 55.0, "exact", "exact")
+    exact = table1_arm.hessian(k, 55.0, model=stiffarm.Model.exact())
     np.testing.assert_array_equal(
         exact.position_by_stiffness_stiffness[2],
-        table1_arm.hessian(k[2], 55.0, "exact", "exact").position_by_stiffness_stiffness,
+        table1_arm.hessian(
+            k[2], 55.0, model=stiffarm.Model.exact()
+        ).position_by_stiffness_stiffness,
     )
-    slack = table1_arm.hessian(k[0], 100.0)
+    slack = table1_arm.hessian(k[0], 100.0, model=stiffarm.Model.paper())
     assert not np.any(slack.position_by_stiffness_stiffness)
 
 
@@ -201,15 +223,19 @@ def test_a_segment_folded_flat_has_no_hessian():
     folded = stiffarm.Arm(1, 6, 40.0, 2.0, 2.0)
     ring = [5.0, 0.1, 0.1, 0.1, 0.1, 0.1]
     with pytest.raises(stiffarm.NotDifferentiableError, match="folded flat"):
-        folded.jacobian(ring, 35.0)
+        folded.jacobian(ring, 35.0, model=stiffarm.Model.paper())
     with pytest.raises(stiffarm.NotDifferentiableError, match="folded flat"):
-        folded.hessian(ring, 35.0)
+        folded.hessian(ring, 35.0, model=stiffarm.Model.paper())
     middle = stiffarm.Arm(3, 6, [20.0, 40.0, 20.0], 2.0, 2.0)
     rings = np.ones((3, 6))
     rings[1] = ring
-    assert middle.forward(rings, 60.0).at_limit.tolist() == [False, True, False]
+    assert middle.forward(rings, 60.0, model=stiffarm.Model.paper()).at_limit.tolist() == [
+        False,
+        True,
+        False,
+    ]
     with pytest.raises(stiffarm.NotDifferentiableError, match="segment 2"):
-        middle.hessian(rings, 60.0)
+        middle.hessian(rings, 60.0, model=stiffarm.Model.paper())
 
 
 def _central_tip_stiffness_jacobian(arm, stiffness, tendon, hold):
@@ -309,7 +335,9 @@ def test_tip_stiffness_jacobian_broadcasts_and_refuses_what_it_cannot_do(table1_
     assert batch.shape == (2, 4, 3, 3, 3, 6)
     np.testing.assert_array_equal(batch[1, 2], table1_arm.tip_stiffness_jacobian(k[2], 50.0))
     with pytest.raises(stiffarm.InvalidOptionError, match="lengths='exact'"):
-        table1_arm.tip_stiffness_jacobian(k[0], 50.0, lengths="paper")
+        table1_arm.tip_stiffness_jacobian(
+            k[0], 50.0, model=stiffarm.Model(lengths="paper", collisions="exact")
+        )
     with pytest.raises(stiffarm.InvalidOptionError, match="hold") as error:
         table1_arm.tip_stiffness_jacobian(k[0], 50.0, hold="winch")
     assert error.value.argument == "hold"
@@ -330,7 +358,7 @@ output = 3 * (n * 6 + 1) ** 2 * 8  # bytes of the result, the second derivatives
 size = int([l for l in open("/proc/self/status") if l.startswith("VmSize")][0].split()[1]) * 1024
 limit = size + int(extra * output)
 resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-model = {} if mode == "paper" else dict(lengths="exact", workspace="exact")
+model = dict(model=stiffarm.Model.paper() if mode == "paper" else stiffarm.Model.exact())
 try:
     h = arm.hessian(k, 20.0 * n, **model)
     print("ok", bool(np.all(np.isfinite(h.position_by_stiffness_stiffness))))

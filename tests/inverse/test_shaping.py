@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import stiffarm
 
-EXACT = dict(lengths="exact", workspace="exact")
+EXACT = dict(model=stiffarm.Model.exact())
 BOUNDS = (0.05, 2.0)  # the paper's (Sec. V-B)
 TENDON = 60.0
 
@@ -75,7 +75,9 @@ def test_the_stiffness_along_x_at_a_fixed_tip_varies_by_a_large_factor(hardware,
 def test_solve_stiffness_reaches_a_stiffness_along_one_direction(hardware):
     arm, target, _ = hardware
     u = np.array([0.0, 1.0, 0.0])
-    span = stiffarm.stiffness_range(arm, target, *BOUNDS, u, TENDON, hold="force", starts=2)
+    span = stiffarm.stiffness_range(
+        arm, target, *BOUNDS, u, tendon_length=TENDON, hold="force", starts=2
+    )
     wanted = float(np.sqrt(span.least * span.greatest))  # between the ends: reachable
     solution = stiffarm.solve_stiffness(
         arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=(u, [wanted]), hold="force"
@@ -140,26 +142,30 @@ def test_shaping_inputs_are_checked(hardware):
         assert error.value.argument == argument, kwargs
     for direction in ([0, 0, 0], [1, 0], [np.nan, 0, 1]):
         with pytest.raises(stiffarm.StiffarmError, match="direction"):
-            stiffarm.stiffness_range(arm, target, *BOUNDS, direction, TENDON)
+            stiffarm.stiffness_range(arm, target, *BOUNDS, direction, tendon_length=TENDON)
     with pytest.raises(stiffarm.StiffarmError, match="starts"):
-        stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], TENDON, starts=0)
+        stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, starts=0)
     with pytest.raises(stiffarm.StiffarmError, match="at most 1000"):  # was a hang
-        stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], TENDON, starts=10**9)
+        stiffarm.stiffness_range(
+            arm, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, starts=10**9
+        )
     for bad in (True, "60", -1.0):
         with pytest.raises(stiffarm.StiffarmError) as error:
             stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], tendon_length=bad)
         assert error.value.argument == "tendon_length"
     with pytest.raises(stiffarm.StiffarmError) as error:
-        stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], TENDON, initial=np.ones(5))
+        stiffarm.stiffness_range(
+            arm, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, initial=np.ones(5)
+        )
     assert error.value.argument == "initial"
     stiffening = stiffarm.Arm(
         3, plate_radius=63.0, spring_law=stiffarm.SpringLaw.polynomial([0.03])
     )
     with pytest.raises(stiffarm.StiffarmError, match="linear springs so far") as error:
-        stiffarm.stiffness_range(stiffening, target, *BOUNDS, [1, 0, 0], TENDON)
+        stiffarm.stiffness_range(stiffening, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON)
     assert error.value.argument == "spring_law"
     with pytest.raises(stiffarm.UnreachableError):
-        stiffarm.stiffness_range(arm, [0.0, 0.0, 200.0], *BOUNDS, [1, 0, 0], TENDON)
+        stiffarm.stiffness_range(arm, [0.0, 0.0, 200.0], *BOUNDS, [1, 0, 0], tendon_length=TENDON)
     one = stiffarm.paper.control_segment()
     tip = one.forward(np.ones(6) + np.eye(6)[0], 4.7, **EXACT).position
     with pytest.raises(stiffarm.NotDifferentiableError, match="rigid along a direction"):
@@ -170,8 +176,8 @@ def test_shaping_inputs_are_checked(hardware):
 
 def test_the_range_prints_and_tabulates(hardware):
     arm, target, _ = hardware
-    result = stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 1, 0], TENDON, hold="force",
-                                      starts=1)  # fmt: skip
+    result = stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 1, 0], tendon_length=TENDON,
+                                      hold="force", starts=1)  # fmt: skip
     assert repr(result).startswith("StiffnessRange(along [0.707, 0.707, 0]:")
     assert "greatest_stiffness" in result._repr_html_() and result["factor"] == result.factor
 
@@ -189,12 +195,14 @@ def test_goals_and_starts_in_every_accepted_form(hardware):
     heavy = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON, hold="force",
                                      tip_stiffness=(u, [0.5]), weights=[1e308])  # fmt: skip
     np.testing.assert_array_equal(heavy.stiffness, as_tuple.stiffness)  # only ratios matter
-    one = stiffarm.stiffness_range(arm, target, *BOUNDS, [1e200, 1e200, 0.0], TENDON,
-                                   hold="force", starts=0, initial=ring)  # fmt: skip
+    one = stiffarm.stiffness_range(arm, target, *BOUNDS, [1e200, 1e200, 0.0],
+                                   tendon_length=TENDON, hold="force", starts=0,
+                                   initial=ring)  # fmt: skip
     np.testing.assert_allclose(one.direction, [2**-0.5, 2**-0.5, 0.0], rtol=1e-15)
     assert one.starts == 1
-    both = stiffarm.stiffness_range(arm, target, *BOUNDS, [1.0, 1.0, 0.0], TENDON, hold="force",
-                                    starts=0, initial=[ring, one.greatest_stiffness])  # fmt: skip
+    both = stiffarm.stiffness_range(arm, target, *BOUNDS, [1.0, 1.0, 0.0],
+                                    tendon_length=TENDON, hold="force", starts=0,
+                                    initial=[ring, one.greatest_stiffness])  # fmt: skip
     assert both.greatest >= one.greatest * (1 - 1e-9)
 
 

@@ -5,13 +5,14 @@ loads and laws obey hand physics."""
 import numpy as np
 import pytest
 import reference_loaded as loaded
+from stiffarm import Model
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_without_loads_it_is_the_exact_modes_minimum(seed, random_arm):
     rng = np.random.default_rng(16000 + seed)
     arm, stiffness, tendon = random_arm(rng, plate_factor=(2.0, 6.0))
-    pose = arm.forward(stiffness, tendon, lengths="exact", workspace="exact")
+    pose = arm.forward(stiffness, tendon, model=Model.exact())
     _, lengths, energy, potential = loaded.brute_force_loaded(
         stiffness,
         arm.rest_length,

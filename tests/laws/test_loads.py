@@ -12,7 +12,7 @@ import stiffarm
 from stiffarm import SpringLaw
 
 POLYNOMIAL = (0.03, 0.002)
-EXACT = dict(lengths="exact", workspace="exact")
+EXACT = dict(model=stiffarm.Model.exact())
 TABLE1_II = np.array(
     [
         [1.62, 1.60, 1.60, 0.58, 0.52, 0.52],
@@ -270,8 +270,8 @@ def test_what_loads_refuse():
     arm = stiffarm.Arm(2, plate_radius=63.0, plate_mass=0.05)
     stiffness = TABLE1_II[:2]
     with pytest.raises(stiffarm.InvalidOptionError, match="lengths='exact'") as error:
-        arm.forward(stiffness, 50.0, gravity=[0, 0, -9.81])
-    assert error.value.argument == "lengths"
+        arm.forward(stiffness, 50.0, gravity=[0, 0, -9.81], model=stiffarm.Model.paper())
+    assert error.value.argument == "model"  # loads need exact lengths: change the model
     with pytest.raises(stiffarm.StiffarmError, match="tip_force") as error:
         arm.forward(stiffness, [50.0, 51.0], **EXACT, tip_force=[[0, 0, 1], [0, np.nan, 1]])
     assert error.value.batch_index == (1,)
@@ -376,7 +376,7 @@ def test_the_jacobian_under_loads_and_laws_is_the_central_differences(case):
     np.testing.assert_allclose(jac.quaternion_by_tip_force, turn[:4], atol=1e-7)
     np.testing.assert_allclose(jac.tendon_force_by_tip_force, turn[4], atol=1e-6)
     # Without loads or laws the fields are absent, as the docstring says.
-    plain = stiffarm.Arm(3).jacobian(stiffness, tendon)
+    plain = stiffarm.Arm(3).jacobian(stiffness, tendon, model=stiffarm.Model.paper())
     assert plain.position_by_tip_force is None and plain.tendon_force_by_tip_force is None
 
 

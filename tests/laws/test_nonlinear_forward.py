@@ -30,7 +30,7 @@ def test_the_minimum_is_the_references_with_and_without_plate_limits(seed):
     arm = stiffarm.Arm(n, 6, 20.0, 8.0, plate, spring_law=law)
     stiffness = rng.uniform(0.1, 2.5, (n, 6))
     tendon = 20.0 * n * rng.uniform(0.5, 0.9)
-    pose = arm.forward(stiffness, tendon, lengths="exact", workspace="exact")
+    pose = arm.forward(stiffness, tendon, model=stiffarm.Model.exact())
     position, lengths, energy, _ = loaded.brute_force_loaded(
         stiffness, 20.0, 8.0, plate, tendon, law=described, start_lengths=pose.segment_lengths
     )
@@ -46,7 +46,7 @@ def test_on_the_plate_limit_too_the_minimum_is_the_references():
     law = SpringLaw.polynomial(POLYNOMIAL)
     arm = stiffarm.Arm(2, 6, 20.0, 8.0, 8.5, spring_law=law)
     ring = np.array([[0.1, 0.2, 2.0, 2.5, 2.2, 0.3]] * 2)
-    pose = arm.forward(ring, 18.0, lengths="exact", workspace="exact")
+    pose = arm.forward(ring, 18.0, model=stiffarm.Model.exact())
     assert pose.at_limit.all()
     _, _, energy, _ = loaded.brute_force_loaded(
         ring,
@@ -68,9 +68,9 @@ def test_the_tension_is_minus_the_energys_slope_in_the_tendon(which):
     h = 1e-5
 
     def energy(t):
-        return arm.forward(stiffness, t, lengths="exact", workspace="exact").energy
+        return arm.forward(stiffness, t, model=stiffarm.Model.exact()).energy
 
-    pose = arm.forward(stiffness, 40.0, lengths="exact", workspace="exact")
+    pose = arm.forward(stiffness, 40.0, model=stiffarm.Model.exact())
     slope = (energy(40.0 + h) - energy(40.0 - h)) / (2 * h)
     assert pose.tendon_force == pytest.approx(-slope, rel=1e-6)
     # Each spring's force is its law's: k f(l0 - l).
@@ -83,14 +83,14 @@ def test_the_tension_is_minus_the_energys_slope_in_the_tendon(which):
 def test_laws_equal_to_the_linear_one_give_the_exact_modes():
     stiffness = np.random.default_rng(5).uniform(0.3, 2.0, (3, 6))
     plain = stiffarm.Arm(3, 6, 20.0, 8.0, 12.0)
-    expected = plain.forward(stiffness, 38.0, lengths="exact", workspace="exact")
+    expected = plain.forward(stiffness, 38.0, model=stiffarm.Model.exact())
     for law in (
         SpringLaw.linear(),
         SpringLaw.polynomial([0.0, 0.0]),
         SpringLaw.table([-30.0, 0.0, 30.0], [-30.0, 0.0, 30.0]),
     ):
         arm = stiffarm.Arm(3, 6, 20.0, 8.0, 12.0, spring_law=law)
-        pose = arm.forward(stiffness, 38.0, lengths="exact", workspace="exact")
+        pose = arm.forward(stiffness, 38.0, model=stiffarm.Model.exact())
         np.testing.assert_allclose(pose.position, expected.position, atol=1e-9)
         np.testing.assert_allclose(pose.segment_lengths, expected.segment_lengths, atol=1e-9)
         assert pose.energy == pytest.approx(expected.energy, rel=1e-9)
@@ -103,10 +103,10 @@ def test_a_stiffening_law_makes_the_arm_shorten_less_under_the_same_tendon_force
     # The same tendon: the stiffer-in-compression springs carry more force at each length.
     stiffness = np.full((1, 6), 1.0)
     linear = stiffarm.Arm(1, 6, 20.0, 8.0, 20.0).forward(
-        stiffness, 12.0, lengths="exact", workspace="exact"
+        stiffness, 12.0, model=stiffarm.Model.exact()
     )
     cubic = stiffarm.Arm(1, 6, 20.0, 8.0, 20.0, spring_law=SpringLaw.polynomial([0.0, 0.01]))
-    pose = cubic.forward(stiffness, 12.0, lengths="exact", workspace="exact")
+    pose = cubic.forward(stiffness, 12.0, model=stiffarm.Model.exact())
     # Straight and 8 mm compressed: F = 6 k f(8) = 6 (8 + 0.01 * 8^3) N.
     assert pose.tendon_force == pytest.approx(6 * (8 + 0.01 * 512), rel=1e-9)
     assert linear.tendon_force == pytest.approx(48.0, rel=1e-9)
@@ -116,15 +116,15 @@ def test_what_a_nonlinear_law_cannot_do_yet_is_refused_by_name():
     arm = stiffarm.Arm(2, 6, 20.0, 8.0, 12.0, spring_law=SpringLaw.polynomial(POLYNOMIAL))
     k = np.ones((2, 6))
     with pytest.raises(stiffarm.InvalidOptionError, match="lengths='exact'"):
-        arm.forward(k, 30.0)
-    with pytest.raises(stiffarm.InvalidOptionError, match="workspace"):
-        arm.forward(k, 30.0, lengths="exact", workspace="project")
+        arm.forward(k, 30.0, model=stiffarm.Model.paper())
+    with pytest.raises(stiffarm.InvalidOptionError, match="collisions"):
+        arm.forward(k, 30.0, model=stiffarm.Model(lengths="exact", collisions="project"))
     for call in (
-        lambda: arm.control_matrix(k, 30.0, lengths="exact", workspace="exact"),
-        lambda: arm.control_matrix_derivative(k, 30.0, lengths="exact", workspace="exact"),
-        lambda: arm.equilibrium_matrices(k, 30.0, lengths="exact", workspace="exact"),
-        lambda: arm.stability(k, 30.0, lengths="exact", workspace="exact"),
-        lambda: stiffarm.StiffnessController(arm, 0.3, 3.0),
+        lambda: arm.control_matrix(k, 30.0, model=stiffarm.Model.exact()),
+        lambda: arm.control_matrix_derivative(k, 30.0, model=stiffarm.Model.exact()),
+        lambda: arm.equilibrium_matrices(k, 30.0, model=stiffarm.Model.exact()),
+        lambda: arm.stability(k, 30.0, model=stiffarm.Model.exact()),
+        lambda: stiffarm.StiffnessController(arm, 0.3, 3.0, model=stiffarm.Model.paper()),
     ):
         with pytest.raises(stiffarm.InvalidOptionError, match="spring_law") as info:
             call()
@@ -143,8 +143,8 @@ def test_an_arm_with_laws_pickles_and_prints_them():
     assert "spring_law=[" in repr(arm)
     k = np.random.default_rng(1).uniform(0.5, 1.5, (2, 6))
     np.testing.assert_array_equal(
-        again.forward(k, 30.0, lengths="exact", workspace="exact").position,
-        arm.forward(k, 30.0, lengths="exact", workspace="exact").position,
+        again.forward(k, 30.0, model=stiffarm.Model.exact()).position,
+        arm.forward(k, 30.0, model=stiffarm.Model.exact()).position,
     )
     assert arm != stiffarm.Arm(2, 6, 20.0, 8.0, 12.0)
 
@@ -155,8 +155,8 @@ def test_a_law_that_softens_where_a_pose_could_reach_is_refused_with_the_range()
     soft = SpringLaw.polynomial([-0.05])
     arm = stiffarm.Arm(1, 6, 20.0, 8.0, 20.0, spring_law=soft)
     with pytest.raises(stiffarm.StiffarmError, match=r"segment 1, compression 20 mm.*-8\.\.20 mm"):
-        arm.forward(np.ones(6), 15.0, lengths="exact", workspace="exact")
+        arm.forward(np.ones(6), 15.0, model=stiffarm.Model.exact())
     # Without the plates the reachable range is -2R..l0 + 2R.
     with pytest.raises(stiffarm.StiffarmError, match=r"-16\.\.36 mm") as info:
-        arm.forward(np.ones(6), 15.0, lengths="exact", workspace="none")
+        arm.forward(np.ones(6), 15.0, model=stiffarm.Model(lengths="exact", collisions="none"))
     assert info.value.argument == "spring_law"

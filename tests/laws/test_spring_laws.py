@@ -139,13 +139,15 @@ def test_a_long_polynomial_arm_costs_what_a_short_one_does():
     law = SpringLaw.polynomial(np.full(32, 1e-40))
     arm = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_law=law)
     k = np.random.default_rng(0).uniform(0.5, 2.0, (50, 3, 6))
-    batch = arm.forward(k, 60.0, "exact", "exact").position
-    one = np.array([arm.forward(ring, 60.0, "exact", "exact").position for ring in k[:5]])
+    batch = arm.forward(k, 60.0, model=stiffarm.Model.exact()).position
+    one = np.array(
+        [arm.forward(ring, 60.0, model=stiffarm.Model.exact()).position for ring in k[:5]]
+    )
     np.testing.assert_array_equal(batch[:5], one)
     softening = SpringLaw.polynomial([-0.2])  # f' = 1 - 0.4 delta < 0 beyond 2.5 mm
     with pytest.raises(stiffarm.StiffarmError, match="spring_law"):
         stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_law=softening).forward(
-            k[0], 60.0, "exact", "exact"
+            k[0], 60.0, model=stiffarm.Model.exact()
         )
 
 

@@ -33,10 +33,10 @@ def test_stability_terms_match_central_differences_of_eq7(seed):
     arm = stiffarm.Arm(n_segments, 6, rest_length=20.0, spring_radius=8.0, plate_radius=20.0)
     stiffness = rng.uniform(0.3, 2.0, (n_segments, 6))
     tendon = 20.0 * n_segments * rng.uniform(0.5, 0.9)
-    pose = arm.forward(stiffness, tendon, lengths="exact", workspace="exact")
-    terms = arm.stability(stiffness, tendon, lengths="exact", workspace="exact")
+    pose = arm.forward(stiffness, tendon, model=stiffarm.Model.exact())
+    terms = arm.stability(stiffness, tendon, model=stiffarm.Model.exact())
     # Each segment's tip in its own frame, from the global frames.
-    frames = arm.frames(stiffness, tendon, lengths="exact", workspace="exact")
+    frames = arm.frames(stiffness, tendon, model=stiffarm.Model.exact())
     for i in range(n_segments):
         local = np.linalg.solve(frames[i], frames[i + 1])
         tip = local[:3, 3]
@@ -83,7 +83,7 @@ def test_the_fig3_ring_needs_torsional_support_when_compressed():
     # The closed form for a straight ring, and what compression costs in stability.
     arm = stiffarm.Arm(1, 6, rest_length=10.0, spring_radius=8.0, plate_radius=16.0)
     ring = np.full(6, 0.5)
-    terms = arm.stability(ring, np.array([10.0, 8.0, 6.0]))
+    terms = arm.stability(ring, np.array([10.0, 8.0, 6.0]), model=stiffarm.Model.paper())
     d = np.array([10.0, 8.0, 6.0])
     expected = 3.0 * (10.0 - d) * 64.0 / d  # K (l0 - d) R^2 / d, K = 3 N/mm
     np.testing.assert_allclose(terms["torsion_required"][:, 0], expected, rtol=1e-12, atol=1e-12)
