@@ -16,7 +16,7 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from . import io, paper
-from ._arm import Arm, Hessian, Jacobian, Pose
+from ._arm import Arm, EquilibriumMatrices, Hessian, Jacobian, Pose, Stability
 from ._calibrate import Calibration, Prediction, calibrate, expected_uncertainty
 from ._control import ControlAction, ControlResult, StiffnessController, simulate
 from ._core import Model, get_threads, set_threads
@@ -52,6 +52,7 @@ __all__ = [
     "Arm",
     "Calibration",
     "Combination",
+    "EquilibriumMatrices",
     "ControlAction",
     "ControlResult",
     "Hessian",
@@ -68,6 +69,7 @@ __all__ = [
     "ReachableSample",
     "SolverError",
     "SpringLaw",
+    "Stability",
     "StiffarmError",
     "StiffnessController",
     "StiffnessRange",

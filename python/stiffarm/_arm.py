@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import operator
-from typing import TYPE_CHECKING, Dict, Literal, NamedTuple, Optional, Sequence, Tuple, Union
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Dict, Literal, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -12,6 +13,7 @@ from . import _core, _display
 from ._arrays import as_count, as_float_array, as_option
 from ._core import Model
 from ._errors import invalid
+from ._results import Result
 
 if TYPE_CHECKING:
     from ._law import SpringLaw
@@ -22,7 +24,8 @@ if TYPE_CHECKING:
 DEFAULT_MODEL = _core.Model.exact()
 
 
-class Pose(NamedTuple):
+@dataclass(frozen=True, repr=False, eq=False)
+class Pose(Result):
     """Equilibrium pose of an arm; every field broadcasts over the call's batch shape ``...``.
 
     Attributes:
@@ -61,9 +64,6 @@ class Pose(NamedTuple):
     spring_forces: np.ndarray
     potential: Union[np.ndarray, np.float64]
 
-    __repr__ = _display.Summarised.__repr__
-    _repr_html_ = _display.Summarised._repr_html_
-
     def _headline(self) -> str:
         text = _display.shape_text(_display.batch_shape(self, _POSE_AXES))
         if self.at_limit is not None and np.any(self.at_limit):
@@ -81,7 +81,8 @@ class Pose(NamedTuple):
         )
 
 
-class Jacobian(NamedTuple):
+@dataclass(frozen=True, repr=False, eq=False)
+class Jacobian(Result):
     """Derivatives of the end-effector pose and the tendon force (from :meth:`Arm.jacobian`),
     batch shape ``...``; the names are the core's.
 
@@ -119,16 +120,14 @@ class Jacobian(NamedTuple):
     quaternion_by_tip_force: Optional[np.ndarray] = None
     tendon_force_by_tip_force: Optional[np.ndarray] = None
 
-    __repr__ = _display.Summarised.__repr__
-    _repr_html_ = _display.Summarised._repr_html_
-
     def _headline(self) -> str:
         return _display.shape_text(
             _display.batch_shape(self, {"tendon_force": 0, "position": 1, "quaternion": 1})
         )
 
 
-class Hessian(NamedTuple):
+@dataclass(frozen=True, repr=False, eq=False)
+class Hessian(Result):
     """Second derivatives of the end-effector position (from :meth:`Arm.hessian`), batch shape
     ``...``. ``N = n_segments * n_springs``: spring ``v`` of segment ``j`` is index
     ``j * n_springs + v`` (``.reshape(..., 3, n, m, n, m)`` gives per-segment axes).
@@ -152,11 +151,57 @@ class Hessian(NamedTuple):
     position_by_stiffness_tendon_length: np.ndarray
     position_by_tendon_length_tendon_length: np.ndarray
 
-    __repr__ = _display.Summarised.__repr__
-    _repr_html_ = _display.Summarised._repr_html_
-
     def _headline(self) -> str:
         return _display.shape_text(np.shape(self.position)[:-1])
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Stability(Result):
+    """Each segment's energy (Eq. 7) differentiated in the twist and shear the paper's
+    constraints hide (from :meth:`Arm.stability`), batch shape ``...``.
+
+    Attributes:
+        torque: ``(..., n_segments)`` N mm, the twisting load the structure must carry to
+            hold the pose (0 for symmetric rings).
+        shear_force: ``(..., n_segments, 2)`` N, the shearing load likewise.
+        torsional_stiffness: ``(..., n_segments)`` ``d2E/dphi2``, N mm/rad.
+        shear_stiffness: ``(..., n_segments, 2, 2)`` the shear block of the Hessian, N/mm.
+        twist_shear: ``(..., n_segments, 2)`` the mixed twist-shear terms, N.
+        torsion_required: ``(..., n_segments)`` N mm/rad, the least torsional stiffness the
+            structure must add for the twist to be stable, ``max(0, -d2E/dphi2)``.
+        shear_required: ``(..., n_segments)`` N/mm, likewise for shear,
+            ``max(0, -lambda_min)`` of the shear block.
+    """
+
+    torque: np.ndarray
+    shear_force: np.ndarray
+    torsional_stiffness: np.ndarray
+    shear_stiffness: np.ndarray
+    twist_shear: np.ndarray
+    torsion_required: np.ndarray
+    shear_required: np.ndarray
+
+    def _headline(self) -> str:
+        text = _display.shape_text(np.shape(self.torque)[:-1])
+        unstable = int(np.sum((self.torsion_required > 0) | (self.shear_required > 0)))
+        return text + f", {unstable} segment pose{'' if unstable == 1 else 's'} needing support"
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class EquilibriumMatrices(Result):
+    """The paper's ``A`` and ``B`` (Eq. 15-16) of every segment (from
+    :meth:`Arm.equilibrium_matrices`), batch shape ``...``.
+
+    Attributes:
+        A: ``(..., n_segments, 2, 2)`` ``sum_v k_v e_v e_v^T``, N/mm.
+        B: ``(..., n_segments, 2)`` ``d (l0 - d)/(2R) sum_v k_v e_v``, N.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+
+    def _headline(self) -> str:
+        return _display.shape_text(np.shape(self.B)[:-2])
 
 
 #: Axes of each Pose field past the batch axes.
@@ -183,19 +228,6 @@ def _scalars(fields: dict, *names: str, given: Optional[dict] = None) -> dict:
         if fields[name] is not None and fields[name].ndim == 0:
             fields[name] = fields[name][()]
     return fields
-
-
-_GETTERS: dict = {}
-
-
-def _result(cls, fields: dict):
-    """``cls`` (a result NamedTuple) from the core's fields by name: positionally through one
-    cached ``itemgetter``, 1 us faster per call than ``cls(**fields)`` (a third of the Python
-    wrapper's cost for one configuration). Every field must be present (no defaults)."""
-    getter = _GETTERS.get(cls)
-    if getter is None:
-        getter = _GETTERS[cls] = operator.itemgetter(*cls._fields)
-    return cls._make(getter(fields))
 
 
 def _out(out: Optional[dict]) -> Optional[dict]:
@@ -587,10 +619,10 @@ class Arm:
             tendon_length,
             model,
             _loads(tip_force, gravity),
-            outputs=_outputs(outputs, Pose._fields),
+            outputs=_outputs(outputs, Pose.field_names()),
             out=_out(out),
         )
-        return _result(Pose, _scalars(fields, "tendon_force", "energy", "potential", given=out))
+        return Pose._from_fields(_scalars(fields, "tendon_force", "energy", "potential", given=out))
 
     def frames(
         self,
@@ -828,7 +860,7 @@ class Arm:
         tendon_length: ArrayLike,
         *,
         model: Model = DEFAULT_MODEL,
-    ) -> Dict[str, np.ndarray]:
+    ) -> Stability:
         """What the paper's no-torsion and no-shear constraints hide: each segment's energy
         (Eq. 7, true spring-vector norms) differentiated in the twist and shear that springs
         alone do not prevent, at the pose :meth:`forward` gives.
@@ -841,16 +873,9 @@ class Arm:
         backbone or springs that resist them. Arguments as in :meth:`forward`.
 
         Returns:
-            a dict of ``(..., n_segments, ...)`` arrays: ``"torque"`` (N mm) and
-            ``"shear_force"`` (``(..., n, 2)`` N), the load the structure must carry to hold
-            the pose (0 for symmetric rings); ``"torsional_stiffness"`` (N mm/rad),
-            ``"shear_stiffness"`` (``(..., n, 2, 2)`` N/mm) and ``"twist_shear"``
-            (``(..., n, 2)`` N), the Hessian; ``"torsion_required"`` (N mm/rad) and
-            ``"shear_required"`` (N/mm), the least stiffness the structure must add for each
-            to be stable: ``max(0, -d2E/dphi2)`` and ``max(0, -lambda_min)`` of the shear
-            block.
+            a :class:`Stability`.
         """
-        return self._evaluate("stability", stiffness, tendon_length, model)
+        return Stability._from_fields(self._evaluate("stability", stiffness, tendon_length, model))
 
     def jacobian(
         self,
@@ -906,7 +931,7 @@ class Arm:
             tendon_length,
             model,
             _loads(tip_force, gravity),
-            outputs=_outputs(outputs, Jacobian._fields),
+            outputs=_outputs(outputs, Jacobian.field_names()),
             out=_out(out),
         )
         return Jacobian(
@@ -945,7 +970,7 @@ class Arm:
         shape = np.shape(fields["position"])[:-1] + (3, self._n_segments, self._n_springs)
         for name in ("position_by_stiffness", "position_by_stiffness_tendon_length"):
             fields[name] = fields[name].reshape(shape)
-        return _result(Hessian, fields)
+        return Hessian._from_fields(fields)
 
     def equilibrium_matrices(
         self,
@@ -953,7 +978,7 @@ class Arm:
         tendon_length: ArrayLike,
         *,
         model: Model = DEFAULT_MODEL,
-    ) -> Tuple[np.ndarray, np.ndarray]:
+    ) -> EquilibriumMatrices:
         """The paper's ``A`` and ``B`` (Eq. 15-16) of every segment at its length.
 
         ``A = sum_v k_v e_v e_v^T`` (N/mm) and ``B = d (l0 - d)/(2R) sum_v k_v e_v`` (N) with
@@ -962,10 +987,10 @@ class Arm:
         ``xi = -A^-1 B`` (Eq. 14). Arguments as in :meth:`forward`.
 
         Returns:
-            ``(A, B)`` of shapes ``(..., n_segments, 2, 2)`` and ``(..., n_segments, 2)``.
+            an :class:`EquilibriumMatrices` (``.A``, ``.B``).
         """
         fields = self._evaluate("equilibrium_matrices", stiffness, tendon_length, model)
-        return fields["A"], fields["B"]
+        return EquilibriumMatrices._from_fields(fields)
 
     def energy(
         self,

@@ -13,7 +13,6 @@ from typing import (
     Iterator,
     List,
     Mapping,
-    NamedTuple,
     Optional,
     Sequence,
     Tuple,
@@ -32,6 +31,7 @@ from ._core import Model
 from ._errors import SolverError, StiffarmError, invalid
 from ._measurements import Measurements, _unchecked
 from ._model import KINDS, PARAMETERS, PENALTY, Block, FitProblem, measured_kinds
+from ._results import Result
 from ._trf import TOLERANCE, robust, trf
 from ._uncertainty import PULL, Combination, Uncertainty, analyse, fold
 
@@ -61,7 +61,8 @@ _REFITS = 2
 _TOO_LARGE = 2.0
 
 
-class Prediction(NamedTuple):
+@dataclass(frozen=True, repr=False, eq=False)
+class Prediction(Result):
     """What the tracker would see (from :meth:`Calibration.predict`), tracker's frame.
 
     Attributes:
@@ -77,9 +78,6 @@ class Prediction(NamedTuple):
     tendon_force: np.ndarray
     position_stderr: np.ndarray
 
-    __repr__ = _display.Summarised.__repr__
-    _repr_html_ = _display.Summarised._repr_html_
-
     def _headline(self) -> str:
         return f"{len(self.tendon_force)} samples"
 
@@ -91,8 +89,8 @@ class Prediction(NamedTuple):
         )
 
 
-@dataclass(frozen=True, repr=False)
-class Calibration:
+@dataclass(frozen=True, repr=False, eq=False)
+class Calibration(Result):
     """A calibrated arm (from :func:`calibrate`).
 
     Attributes:
@@ -113,6 +111,8 @@ class Calibration:
             rotation angle between them, ``force_N`` ``(n,)``.
         rms: the RMS of each kind's residual (``position_mm`` of ``|residual|``).
         success: whether the solver reports convergence.
+        status: ``"converged"`` (a tolerance met) or ``"max_evaluations"`` (``max_nfev``
+            reached first).
         message: the solver's report, in words (and where an estimated sigma was held at its
             floor, that the data look noise-free).
         nfev: how many times the model was evaluated.
@@ -130,6 +130,7 @@ class Calibration:
     residuals: Dict[str, np.ndarray]
     rms: Dict[str, float]
     success: bool
+    status: str
     message: str
     nfev: int
     cost: float
@@ -162,10 +163,51 @@ class Calibration:
     def parameter_names(self) -> List[str]:
         return self.uncertainty.parameter_names
 
-    def __getattr__(self, name: str) -> Any:
-        if name in PARAMETERS and name != "stiffness":
-            return self.parameters[name]
-        raise AttributeError(f"'Calibration' object has no attribute {name!r}")
+    # The parameters besides the stiffness, as ``parameters[...]`` holds them (fitted or held).
+    @property
+    def registration(self) -> np.ndarray:
+        """``(4, 4)`` the rigid transform from the base frame to the tracker's, mm."""
+        return self.parameters["registration"]
+
+    @property
+    def marker_offset(self) -> np.ndarray:
+        """``(3,)`` the tracked point in the top plate's frame, mm."""
+        return self.parameters["marker_offset"]
+
+    @property
+    def marker_rotation(self) -> np.ndarray:
+        """``(4,)`` the tracked body's axes in the top plate's frame, a quaternion."""
+        return self.parameters["marker_rotation"]
+
+    @property
+    def tendon_offset(self) -> np.ndarray:
+        """The offset added to every encoder reading, mm."""
+        return self.parameters["tendon_offset"]
+
+    @property
+    def rest_length(self) -> np.ndarray:
+        """``(n_segments,)`` mm."""
+        return self.parameters["rest_length"]
+
+    @property
+    def spring_radius(self) -> np.ndarray:
+        """``(n_segments,)`` mm."""
+        return self.parameters["spring_radius"]
+
+    @property
+    def plate_thickness(self) -> np.ndarray:
+        """``(n_segments,)`` mm."""
+        return self.parameters["plate_thickness"]
+
+    @property
+    def ring_offset(self) -> np.ndarray:
+        """``(n_segments,)`` rad."""
+        return self.parameters["ring_offset"]
+
+    @property
+    def spring_law(self) -> np.ndarray:
+        """The polynomial law's coefficients (see :class:`SpringLaw`)."""
+        return self.parameters["spring_law"]
 
     def predict(
         self,
@@ -1384,6 +1426,7 @@ def _result(
         residuals=residuals,
         rms=rms,
         success=bool(fit.success),
+        status="converged" if fit.success else "max_evaluations",
         message=str(fit.message),
         nfev=int(fit.nfev),
         cost=float(fit.cost),

@@ -16,6 +16,7 @@ from ._arrays import as_count, as_float_array, as_option, as_real
 from ._bounds import per_spring
 from ._core import Model
 from ._errors import invalid
+from ._results import Result
 from ._shaping import TipStiffnessGoal, check_hold, stiffness_goal
 
 Method = Literal["qp", "pinv", "lyapunov"]
@@ -405,8 +406,8 @@ class StiffnessController:
         return shaped, tendon_rate, error, bound, stiffness_error
 
 
-@dataclass(frozen=True, repr=False)
-class ControlAction(_display.Summarised):
+@dataclass(frozen=True, repr=False, eq=False)
+class ControlAction(Result):
     """One step of the controller (from :meth:`StiffnessController.action`).
 
     Attributes:
@@ -432,12 +433,12 @@ class ControlAction(_display.Summarised):
         return text + (", a bound active" if self.bound_active else "")
 
 
-@dataclass(frozen=True, repr=False)
-class ControlResult(_display.Summarised):
+@dataclass(frozen=True, repr=False, eq=False)
+class ControlResult(Result):
     """A closed-loop run (from :func:`simulate`); arrays have one row per step, start included.
 
     Attributes:
-        converged: whether ``error < tol`` was reached.
+        success: whether ``error < tol`` was reached (``status == "converged"``).
         time: seconds until ``error < tol`` first held, ``nan`` if never.
         status: ``"converged"``, ``"unreachable"`` (known before any step: for one segment no
             stiffness within the bounds holds the tip at the target; for several the target is
@@ -447,7 +448,7 @@ class ControlResult(_display.Summarised):
             ``0.1 t_max``, at least 50 steps), ``"time_limit"`` (still improving at ``t_max``),
             ``"solver_failed"`` (a step's solver failed) or ``"no_pose"`` (a step reached
             stiffness without a pose at the tendon) or ``"stopped"`` (the callback stopped it).
-        reason: why it did not converge, in words ("" when it did).
+        message: why it did not converge, in words ("" when it did).
         t: ``(steps,)`` s (every step, or every ``2**j``-th past ``max_records``).
         stiffness: ``(steps, n_segments, n_springs)`` N/mm.
         position: ``(steps, 3)`` mm.
@@ -457,15 +458,15 @@ class ControlResult(_display.Summarised):
             from that state.
         target: ``(3,)`` the target position, mm.
         stiffness_error: with the controller's ``stiffness_target``, ``(steps,)`` the largest
-            ``|ln(u_j^T K_tip u_j / s_j)|`` over its weighted directions (``converged`` then
+            ``|ln(u_j^T K_tip u_j / s_j)|`` over its weighted directions (``success`` then
             also needs it below ``stiffness_tol``); NaN for a run that ended before its first
             step (``"unreachable"``, or already there); else None.
     """
 
-    converged: bool
+    success: bool
     time: float
     status: str
-    reason: str
+    message: str
     t: np.ndarray
     stiffness: np.ndarray
     position: np.ndarray
@@ -482,7 +483,7 @@ class ControlResult(_display.Summarised):
             text += f", final error {float(self.error[-1]):.4g} mm"
         if steps and self.stiffness_error is not None:
             text += f", stiffness error {float(self.stiffness_error[-1]):.3g}"
-        if self.converged:
+        if self.success:
             text += f" at t = {self.time:.4g} s"
         return text
 
@@ -556,10 +557,10 @@ def simulate(
         plant: the arm the loop runs on, if not the controller's own (same numbers of segments
             and springs; other geometry, to measure robustness to model error). Its tip is
             what is measured and fed back; ``position`` and ``error`` are the plant's true
-            ones, and ``converged`` means the plant's tip is within ``tol``.
+            ones, and ``success`` means the plant's tip is within ``tol``.
         measurement_noise: standard deviation (mm, 0 to 1e6) of Gaussian noise on each
             coordinate of the measured tip; with noise (or a plant) the controller is fed the
-            measurement, while ``position``, ``error`` and ``converged`` stay the true tip's,
+            measurement, while ``position``, ``error`` and ``success`` stay the true tip's,
             never the noisy reading's.
         seed: of the noise (an integer); ``None`` draws a fresh one.
         progress: a progress bar over the simulated time (tqdm), updated with ``callback``'s
@@ -567,7 +568,7 @@ def simulate(
             the run lasts over half a second, ``False`` never, ``True`` always.
         stiffness_tol: with the controller's ``stiffness_target``: the run converges once
             the tip is within ``tol`` and the largest ``|ln(u_j^T K_tip u_j / s_j)|`` is
-            below this (0.01: about 1%); it stalls (``status="stalled"``, the reason saying
+            below this (0.01: about 1%); it stalls (``status="stalled"``, the message saying
             so) where the bounds allow no closer stiffness.
     """
     if not isinstance(controller, StiffnessController):
@@ -629,15 +630,15 @@ def simulate(
                 return user_callback({**state, "tendon_length": tendon})
 
             observe = show
-        status, reason, t, stiffness, position, error, tendon_path, bound, shaped = (
+        status, message, t, stiffness, position, error, tendon_path, bound, shaped = (
             controller._core.simulate(steps, timing, observe, feedback)
         )
     converged = status == "converged"
     return ControlResult(
-        converged=converged,
+        success=converged,
         time=float(t[-1]) if converged else float("nan"),
         status=status,
-        reason=reason,
+        message=message,
         t=t,
         stiffness=stiffness.reshape(-1, arm.n_segments, arm.n_springs),
         position=position,

@@ -250,18 +250,3 @@ def batch_shape(result: Any, trailing: Dict[str, int]) -> Tuple[int, ...]:
             shape = np.shape(value)
             return tuple(shape[: len(shape) - axes])
     return ()
-
-
-class Summarised:
-    """Mixin of result types: a short ``repr`` and a ``_repr_html_`` table of the fields, with
-    the key figures of ``_headline()`` first. (NamedTuple results, which take no mixin, assign
-    these two methods in their bodies.)"""
-
-    def _headline(self) -> str:
-        return ""
-
-    def __repr__(self) -> str:
-        return text(type(self).__name__, self._headline(), field_items(self))
-
-    def _repr_html_(self) -> str:
-        return html_table(type(self).__name__, self._headline(), field_items(self))

@@ -14,6 +14,7 @@ from ._arrays import as_count, as_float_array
 from ._bounds import spring_bounds
 from ._core import Model
 from ._errors import TendonTooShortError, invalid
+from ._results import Result
 
 
 def distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
@@ -28,8 +29,8 @@ def distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(a + t[:, None] * edge - point, axis=1)))
 
 
-@dataclass(frozen=True, repr=False)
-class Reachable(_display.Summarised):
+@dataclass(frozen=True, repr=False, eq=False)
+class Reachable(Result):
     """Reachable end-effector positions at one tendon length (from :func:`reachable`): a
     :class:`ReachableBoundary` (one segment) or a :class:`ReachableSample` (several).
 
@@ -40,7 +41,7 @@ class Reachable(_display.Summarised):
     tendon_length: float
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, eq=False)
 class ReachableBoundary(Reachable):
     """One segment's reachable end-effector positions, exactly: the boundary azimuth by
     azimuth.
@@ -98,7 +99,7 @@ class ReachableBoundary(Reachable):
         )
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, eq=False)
 class ReachableSample(Reachable):
     """Several segments' reachable end-effector positions, sampled.
 

@@ -354,7 +354,7 @@ def _control_trials(run: _Run, plain: StiffnessController) -> None:
     ]
     elapsed = time.perf_counter() - clock
     steps = sum(len(r.t) for r in random_runs + goal_runs)
-    times = np.array([r.time for r in random_runs if r.converged])
+    times = np.array([r.time for r in random_runs if r.success])
     figure = Figure(figsize=(10.0, 4.0), dpi=110)
     for index, (title, batch) in enumerate(
         (("40 random goals", random_runs), ("20 trials to the Fig. 5 goal", goal_runs))
@@ -367,7 +367,7 @@ def _control_trials(run: _Run, plain: StiffnessController) -> None:
         (
             "40 random trials converge to < 0.05 mm",
             f"{paper.REPORTED.random_trials_converged}/40",
-            f"{sum(r.converged for r in random_runs)}/40",
+            f"{sum(r.success for r in random_runs)}/40",
             "qp controller, gain 1",
         )
     )
@@ -384,7 +384,7 @@ def _control_trials(run: _Run, plain: StiffnessController) -> None:
         (
             "20 trials to the goal [0.9, 0.3, 4.5] converge",
             f"{paper.REPORTED.goal_trials_converged}/20",
-            f"{sum(r.converged for r in goal_runs)}/20",
+            f"{sum(r.success for r in goal_runs)}/20",
             "random initial stiffness",
         )
     )

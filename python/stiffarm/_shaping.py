@@ -27,7 +27,7 @@ from ._arm import DEFAULT_MODEL, Arm, as_arm
 from ._arrays import as_count, as_float_array, as_real, require
 from ._core import Model
 from ._errors import StiffarmError, invalid, unreachable
-from ._results import Indexable
+from ._results import Result
 
 #: The directions a 3x3 goal is matched along: the axes, then the diagonals of each pair. The
 #: quadratic form along these six determines a symmetric matrix.
@@ -340,8 +340,8 @@ def _starts(
     return rings, tendon
 
 
-@dataclass(frozen=True, repr=False)
-class StiffnessRange(Indexable):
+@dataclass(frozen=True, repr=False, eq=False)
+class StiffnessRange(Result):
     """The least and greatest tip stiffness along a direction at one tip position (from
     :func:`stiffness_range`).
 
@@ -631,6 +631,13 @@ def shape_stiffness(
         residual=distance,
         iterations=iterations,
         success=distance <= tol and worst <= stiffness_tol,
+        status=(
+            "position_not_met"
+            if distance > tol
+            else "goal_not_met"
+            if worst > stiffness_tol
+            else "converged"
+        ),
         message=message,
         tip_stiffness=at.tip,
         stiffness_residuals=residuals,

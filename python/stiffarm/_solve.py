@@ -16,12 +16,12 @@ from ._bounds import reference_ring, spring_bounds
 from ._core import Model
 from ._errors import SolverError, invalid, unreachable
 from ._reach import distance_to_polygon, reachable
-from ._results import Indexable
+from ._results import Result
 from ._shaping import TipStiffnessGoal, check_hold, positive_real, shape_stiffness
 
 
-@dataclass(frozen=True)
-class StiffnessSolution(Indexable):
+@dataclass(frozen=True, repr=False, eq=False)
+class StiffnessSolution(Result):
     """The result of :func:`solve_stiffness`, in the style of ``scipy.optimize.OptimizeResult``
     (``result.stiffness`` or ``result["stiffness"]``).
 
@@ -35,6 +35,9 @@ class StiffnessSolution(Indexable):
             every weighted stiffness residual within ``stiffness_tol`` (an unreachable target
             raises :class:`UnreachableError` instead, so without a goal a returned solution
             always succeeded; a goal the bounds cannot meet is ``success=False``).
+        status: ``"converged"``; with a goal also ``"position_not_met"`` (the tip beyond
+            ``tol``) or ``"goal_not_met"`` (a weighted stiffness residual beyond
+            ``stiffness_tol``: the bounds may allow no closer stiffness).
         message: what happened, in words.
         tip_stiffness: with a ``tip_stiffness`` goal, the achieved ``K_tip``, ``(3, 3)``
             N/mm (exact model); else None.
@@ -47,6 +50,7 @@ class StiffnessSolution(Indexable):
     residual: float
     iterations: int
     success: bool
+    status: str
     message: str
     tip_stiffness: Optional[np.ndarray] = None
     stiffness_residuals: Optional[np.ndarray] = None
@@ -255,12 +259,13 @@ def _solve_one_segment(
             f"away (more than tol = {tol} mm); please report this target and bounds"
         )
     return StiffnessSolution(
-        stiffness,
-        d,
-        residual,
-        0,
-        True,
-        "the ring closest to the reference with its equilibrium there",
+        stiffness=stiffness,
+        tendon_length=d,
+        residual=residual,
+        iterations=0,
+        success=True,
+        status="converged",
+        message="the ring closest to the reference with its equilibrium there",
     )
 
 
@@ -304,10 +309,11 @@ def _solve_arm(
             distance=float(residual),
         )
     return StiffnessSolution(
-        np.array(k).reshape(arm.n_segments, arm.n_springs),
-        float(tendon),
-        float(residual),
-        int(iterations),
-        True,
-        f"converged to within tol = {tol} mm",
+        stiffness=np.array(k).reshape(arm.n_segments, arm.n_springs),
+        tendon_length=float(tendon),
+        residual=float(residual),
+        iterations=int(iterations),
+        success=True,
+        status="converged",
+        message=f"converged to within tol = {tol} mm",
     )

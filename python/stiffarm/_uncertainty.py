@@ -24,6 +24,7 @@ import numpy as np
 from . import _display
 from ._errors import SolverError
 from ._model import GEOMETRY, UNITS, FitProblem
+from ._results import Result
 
 #: The fit's pull towards its start, per typical parameter size, in units of one sigma: it
 #: holds what the data cannot see and shifts what they can by less than ``PULL^2 / s^2``.
@@ -32,8 +33,8 @@ PULL = 1e-6
 _IDENTIFIABLE = 1e-4
 
 
-@dataclass(frozen=True)
-class Combination:
+@dataclass(frozen=True, eq=False)
+class Combination(Result):
     """A quantity the data determine: its value, standard error and unit."""
 
     name: str
@@ -49,8 +50,8 @@ class Combination:
         return _display.html_table("Combination", repr(self), _display.field_items(self))
 
 
-@dataclass(frozen=True, repr=False)
-class Uncertainty:
+@dataclass(frozen=True, repr=False, eq=False)
+class Uncertainty(Result):
     """What a set of measurements determines about the free parameters.
 
     Attributes:

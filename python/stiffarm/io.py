@@ -15,20 +15,23 @@ import csv
 import io
 import math
 import os
-from typing import List, NamedTuple, Optional, Union
+from dataclasses import dataclass
+from typing import List, Optional, Union
 
 import numpy as np
 
 from . import _display
 from ._arrays import as_choice
 from ._errors import invalid
+from ._results import Result
 
 __all__ = ["MotiveTake", "read_motive_csv"]
 
 _UNITS = {"meters": 1000.0, "centimeters": 10.0, "millimeters": 1.0}
 
 
-class MotiveTake(NamedTuple):
+@dataclass(frozen=True, repr=False, eq=False)
+class MotiveTake(Result):
     """One rigid body's track from a Motive CSV.
 
     Attributes:
@@ -47,9 +50,6 @@ class MotiveTake(NamedTuple):
     quaternion: np.ndarray
     rigid_body: str
     length_unit: str
-
-    __repr__ = _display.Summarised.__repr__
-    _repr_html_ = _display.Summarised._repr_html_
 
     def _headline(self) -> str:
         return f"{self.rigid_body!r}, {len(self.frame)} frames, file in {self.length_unit}"

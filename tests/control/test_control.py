@@ -45,7 +45,7 @@ def forty_trials(segment):
 
 
 def test_forty_random_trials_all_converge(forty_trials):
-    assert all(run.converged for run in forty_trials), [run.status for run in forty_trials]
+    assert all(run.success for run in forty_trials), [run.status for run in forty_trials]
     for run in forty_trials:
         assert run.error[-1] < 0.05
         assert np.linalg.norm(run.position[-1] - run.target) < 0.05
@@ -58,7 +58,7 @@ def test_twenty_trials_to_the_fig5_goal(segment):
         segment, K_MIN, K_MAX, method="qp", model=stiffarm.Model.paper()
     )
     runs = [stiffarm.simulate(ctrl, rng.uniform(K_MIN, K_MAX, 6), FIG5_GOAL) for _ in range(20)]
-    assert all(run.converged for run in runs)
+    assert all(run.success for run in runs)
     # One segment runs at the tendon |p_des| (Sec. IV).
     assert all(np.allclose(run.tendon_length, np.linalg.norm(FIG5_GOAL)) for run in runs)
 
@@ -70,7 +70,7 @@ def test_fig5_initialisations_converge(segment, method, case):
         segment, K_MIN, K_MAX, method=method, model=stiffarm.Model.paper()
     )
     run = stiffarm.simulate(ctrl, FIG5_INITIAL[case], FIG5_GOAL)
-    assert run.converged and run.error[-1] < 0.05
+    assert run.success and run.error[-1] < 0.05
 
 
 def test_uniformity_makes_fig5_end_alike_and_pass_near_uniform(segment):
@@ -91,7 +91,7 @@ def test_uniformity_makes_fig5_end_alike_and_pass_near_uniform(segment):
         return np.abs(a - b).max()
 
     plain, penalised = runs(0.0), runs(3.0)
-    assert all(run.converged for run in plain + penalised)
+    assert all(run.success for run in plain + penalised)
     # The plain controller ends at clearly different rings; with the penalty they agree.
     assert final_difference(plain) > 0.5
     assert final_difference(penalised) < 0.05
@@ -176,11 +176,11 @@ def test_rate_matches_eq27_away_from_bounds(segment):
 def test_unreachable_targets_are_reported_without_hanging(segment):
     ctrl = stiffarm.StiffnessController(segment, K_MIN, K_MAX, model=stiffarm.Model.paper())
     beyond_plates = stiffarm.simulate(ctrl, np.full(6, 0.5), [4.0, 0.0, 3.0])
-    assert beyond_plates.status == "unreachable" and "collision" in beyond_plates.reason
-    assert not beyond_plates.converged and np.isnan(beyond_plates.time)
+    assert beyond_plates.status == "unreachable" and "collision" in beyond_plates.message
+    assert not beyond_plates.success and np.isnan(beyond_plates.time)
     tight = stiffarm.StiffnessController(segment, 0.9, 1.1, model=stiffarm.Model.paper())
     out_of_reach = stiffarm.simulate(tight, np.full(6, 1.0), [1.0, 0.0, 6.0])
-    assert out_of_reach.status == "unreachable" and "k_min, k_max" in out_of_reach.reason
+    assert out_of_reach.status == "unreachable" and "k_min, k_max" in out_of_reach.message
     at_rest = stiffarm.simulate(ctrl, np.full(6, 0.5), [0.5, 0.0, 10.0])
     assert at_rest.status == "unreachable"
     with pytest.raises(ValueError, match="no authority"):
@@ -213,7 +213,7 @@ def test_multi_segment_control_reaches_random_targets():
             )
             assert run.stiffness.min() >= 0.3 and run.stiffness.max() <= 3.0
             assert run.tendon_length.min() >= 40.0 - 1e-9 and run.tendon_length.max() <= 93.0
-            converged += run.converged
+            converged += run.success
         results[method] = converged
     assert results == {"qp": 15, "pinv": 15}, results
 
@@ -287,7 +287,7 @@ def test_one_segment_control_with_a_thick_top_plate():
         np.full(6, 0.5),
         target,
     )
-    assert run.converged
+    assert run.success
     assert (
         np.linalg.norm(
             arm.forward(run.stiffness[-1], 5.0, model=stiffarm.Model.paper()).position - target
@@ -306,8 +306,8 @@ def test_a_straight_start_of_several_segments_is_controllable():
             np.array([[1.6] + [1.5] * 5, [1.5] * 6, [1.5] * 6]), 60.0, model=stiffarm.Model.paper()
         ).position
         run = stiffarm.simulate(ctrl, np.full((3, 6), 1.5), goal, tendon_length=60.0)
-        assert run.status != "unreachable", run.reason
-        assert run.converged
+        assert run.status != "unreachable", run.message
+        assert run.success
 
 
 def test_a_target_at_the_rest_pose_is_already_reached():
@@ -315,7 +315,7 @@ def test_a_target_at_the_rest_pose_is_already_reached():
         paper.control_segment(), 0.05, 2.0, model=stiffarm.Model.paper()
     )
     run = stiffarm.simulate(ctrl, np.full(6, 0.5), [0.0, 0.0, 10.0])
-    assert run.converged and run.time == 0.0
+    assert run.success and run.time == 0.0
 
 
 def test_a_step_into_stiffness_without_a_pose_ends_with_a_status():
@@ -341,7 +341,7 @@ def test_a_step_into_stiffness_without_a_pose_ends_with_a_status():
     run = stiffarm.simulate(ctrl, k0, goal, tendon_length=18.8, t_max=30)
     assert run.status in ("converged", "no_pose", "stalled", "time_limit")
     if run.status == "no_pose":
-        assert "tendon_length" in run.reason and len(run.t) >= 1
+        assert "tendon_length" in run.message and len(run.t) >= 1
 
 
 def test_a_start_outside_the_tendon_limits_is_refused():
@@ -368,7 +368,7 @@ def test_targets_forward_put_on_the_plate_limit_are_reached(segment):
             on_limit.append(pose.position)
     for target in on_limit:
         run = stiffarm.simulate(ctrl, np.full(6, 0.5), target)
-        assert run.converged, (target, run.status, run.reason)
+        assert run.success, (target, run.status, run.message)
 
 
 # On several segments "lyapunov" was silently the plain QP; its guarantee (Eq. 31)
@@ -420,7 +420,7 @@ def test_a_callback_sees_the_state_at_a_bounded_rate_and_can_stop_the_run():
     run = stiffarm.simulate(
         ctrl, start, target, tendon_length=55.0, t_max=600.0, dt=1e-3, callback=stop
     )
-    assert run.status == "stopped" and "callback" in run.reason and not run.converged
+    assert run.status == "stopped" and "callback" in run.message and not run.success
     assert len(stopped_at) == 1 and run.t[-1] == stopped_at[0]
 
 
@@ -445,7 +445,7 @@ def test_max_records_bounds_the_trajectory_to_a_strided_subset(segment):
     start = FIG5_INITIAL["case 1"]
     full = stiffarm.simulate(ctrl, start, FIG5_GOAL, dt=0.001)
     kept = stiffarm.simulate(ctrl, start, FIG5_GOAL, dt=0.001, max_records=50)
-    assert full.converged and kept.converged and kept.time == full.time
+    assert full.success and kept.success and kept.time == full.time
     assert len(full.t) > 50 >= len(kept.t)
     rows = np.searchsorted(full.t, kept.t)
     np.testing.assert_array_equal(full.t[rows], kept.t)
@@ -474,14 +474,14 @@ def test_measured_feedback_absorbs_a_five_percent_model_error(segment):
             ctrl, start, goal, plant=plant, measurement_noise=0.1, seed=trial, tol=0.1, t_max=60
         )
         # Converged means the plant's true tip (not the noisy reading) came within 0.1 mm.
-        assert closed.converged, (trial, closed.status, closed.reason)
+        assert closed.success, (trial, closed.status, closed.message)
         true_tip = plant.forward(
             closed.stiffness[-1], np.linalg.norm(goal), model=stiffarm.Model.paper()
         ).position
         assert np.linalg.norm(true_tip - goal) == pytest.approx(closed.error[-1], abs=1e-9)
         # The open model loop: converge on the model, then look at where the plant is.
         model_only = stiffarm.simulate(ctrl, start, goal)
-        assert model_only.converged
+        assert model_only.success
         on_plant = plant.forward(
             model_only.stiffness[-1], np.linalg.norm(goal), model=stiffarm.Model.paper()
         ).position
@@ -520,7 +520,7 @@ def test_measured_feedback_inputs(segment):
     np.testing.assert_allclose(
         runs[0].error, np.linalg.norm(true_tips - FIG5_GOAL, axis=-1), atol=1e-9
     )
-    assert runs[0].converged and runs[0].error[-1] < 0.1
+    assert runs[0].success and runs[0].error[-1] < 0.1
     for bad in (-0.1, np.nan, 1e308, None, [0.1, 0.2]):
         with pytest.raises(stiffarm.StiffarmError, match="measurement_noise"):
             stiffarm.simulate(ctrl, stiffness, FIG5_GOAL, measurement_noise=bad)
@@ -543,7 +543,7 @@ def test_sixty_random_trials_converge_with_and_without_uniformity(segment, metho
     for trial in range(60):
         goal = _random_reachable_goal(segment, rng)
         run = stiffarm.simulate(ctrl, rng.uniform(K_MIN, K_MAX, 6), goal)
-        if not run.converged:
+        if not run.success:
             failed.append((trial, run.status, run.error[-1]))
         if len(run.t) > 1:
             assert np.abs(np.diff(run.stiffness, axis=0)).max() <= ctrl.rate_limit * 0.01 * (
@@ -582,7 +582,7 @@ def test_measured_feedback_survives_large_model_error_on_the_paper_segment(segme
         statuses.append(run.status)
         if run.status == "unreachable":
             # Refused by the model before any step (no ring of the model holds it).
-            assert len(run.t) == 1, run.reason
+            assert len(run.t) == 1, run.message
     # Never stalled or timed out: every target the model accepts is reached. (Measured: 20,
     # 20 and 3 of 20 accepted and reached at errors 0.3, 0.9 and -0.5; a half-radius plant
     # bends beyond what the model's bounds and plates allow.)

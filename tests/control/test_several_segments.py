@@ -37,7 +37,7 @@ def _runs_at_two_steps(ctrl, initial, target, tendon):
 
 def _check_smooth_and_dt_independent(ctrl, runs):
     coarse, fine = runs
-    assert coarse.converged and fine.converged, (coarse.reason, fine.reason)
+    assert coarse.success and fine.success, (coarse.message, fine.message)
     for run, dt in zip(runs, (0.01, 0.001)):
         # Every step keeps within what the rate limit allows in dt.
         assert _max_step(run) <= ctrl.rate_limit * dt * (1 + 1e-9)
@@ -103,7 +103,7 @@ def test_an_enormous_rate_limit_acts_as_none(arm, rate_limit):
         arm, K_LOW, K_HIGH, rate_limit=rate_limit, model=stiffarm.Model.paper()
     )
     run = stiffarm.simulate(ctrl, np.full((3, 6), 1.5), target, tendon_length=55.0, t_max=20.0)
-    assert run.converged, (run.status, run.reason)
+    assert run.success, (run.status, run.message)
 
 
 def test_the_issue_example_is_smooth_and_the_same_at_dt_0_01_and_0_001(arm):
@@ -158,15 +158,15 @@ def test_a_target_beyond_the_arm_span_is_unreachable_at_once(arm):
     # 58.5 mm from the base: no chain of chords summing to the 55 mm tendon gets there.
     run = stiffarm.simulate(ctrl, np.full((3, 6), 1.5), [20.0, 0.0, 55.0], tendon_length=55.0)
     assert run.status == "unreachable" and len(run.t) == 1
-    assert "58.5235 mm from the base, 3.5235 mm beyond" in run.reason
+    assert "58.5235 mm from the base, 3.5235 mm beyond" in run.message
     free = stiffarm.StiffnessController(
         arm, K_LOW, K_HIGH, tendon_limits=TENDON_LIMITS, model=stiffarm.Model.paper()
     )
     run = stiffarm.simulate(free, np.full((3, 6), 1.5), [0.0, 0.0, 85.0], tendon_length=60.0)
-    assert run.status == "unreachable" and "80 mm" in run.reason
+    assert run.status == "unreachable" and "80 mm" in run.message
     # A straight arm at the full span is on it, not beyond (rounding).
     straight = arm.forward(np.full((3, 6), 1.5), 55.0, model=stiffarm.Model.paper()).position
-    assert stiffarm.simulate(ctrl, np.full((3, 6), 1.5), straight, tendon_length=55.0).converged
+    assert stiffarm.simulate(ctrl, np.full((3, 6), 1.5), straight, tendon_length=55.0).success
 
 
 def test_an_unreachable_target_within_the_span_stalls_within_a_tenth_of_t_max(arm):
@@ -178,7 +178,7 @@ def test_an_unreachable_target_within_the_span_stalls_within_a_tenth_of_t_max(ar
     run = stiffarm.simulate(
         ctrl, np.full((3, 6), 1.5), [40.0, 0.0, 10.0], tendon_length=55.0, t_max=t_max, dt=dt
     )
-    assert run.status == "stalled" and "0.1 t_max" in run.reason
+    assert run.status == "stalled" and "0.1 t_max" in run.message
     assert run.error.min() > 10.0
     best = int(np.argmin(run.error))
     assert run.t[-1] - run.t[best] <= 0.1 * t_max + 2 * dt
@@ -196,7 +196,7 @@ def test_uniformity_stays_in_the_tracking_null_space_on_three_segments(arm):
             arm, K_LOW, K_HIGH, uniformity=uniformity, model=stiffarm.Model.paper()
         )
         run = stiffarm.simulate(ctrl, initial, target, tendon_length=55.0, t_max=200.0)
-        assert run.converged, (uniformity, run.status, run.reason)
+        assert run.success, (uniformity, run.status, run.message)
         final = run.stiffness[-1]
         spreads[uniformity] = (final.std(axis=1) / final.mean(axis=1)).mean()
     assert spreads[2.0] < spreads[0.0]
@@ -251,9 +251,9 @@ def test_measured_feedback_absorbs_a_five_percent_model_error_on_three_segments(
             tol=0.1,
             t_max=100.0,
         )
-        assert closed.converged, (trial, closed.status, closed.reason)
+        assert closed.success, (trial, closed.status, closed.message)
         model = stiffarm.simulate(ctrl, start, goal, tendon_length=length, t_max=100.0)
-        assert model.converged
+        assert model.success
         open_loop.append(
             np.linalg.norm(
                 plant.forward(model.stiffness[-1], length, model=stiffarm.Model.paper()).position
@@ -269,11 +269,11 @@ def test_a_tendon_driven_slack_ends_with_a_status_and_the_span_stops_at_the_rest
         arm, K_LOW, K_HIGH, tendon_limits=(40.0, 100.0), model=stiffarm.Model.paper()
     )
     run = stiffarm.simulate(free, np.full((3, 6), 1.5), [0.0, 0.0, 96.0], tendon_length=60.0)
-    assert run.status == "unreachable" and "beyond the 93.0000 mm" in run.reason
+    assert run.status == "unreachable" and "beyond the 93.0000 mm" in run.message
     # A target just short of it is reached without the tendon going slack (it used to raise
     # "no authority" mid-run and lose the trajectory).
     run = stiffarm.simulate(free, np.full((3, 6), 1.5), [0.0, 0.0, 92.0], tendon_length=60.0)
-    assert run.converged, (run.status, run.reason)
+    assert run.success, (run.status, run.message)
     assert run.tendon_length.max() < 93.0
 
 
@@ -295,7 +295,7 @@ def test_short_tendon_targets_are_reached_without_leaving_eq18(arm, limits):
         except stiffarm.TendonTooShortError:
             continue
         run = stiffarm.simulate(ctrl, start, target, tendon_length=length, t_max=200.0)
-        assert run.converged, (length, run.status, run.reason)
+        assert run.success, (length, run.status, run.message)
         runs += 1
 
 
@@ -308,7 +308,7 @@ def test_pinv_on_three_segments_reaches_the_issue_target(arm):
     )
     for start in (initial, np.full((3, 6), 1.5)):
         run = stiffarm.simulate(ctrl, start, target, tendon_length=55.0, t_max=200.0)
-        assert run.converged, (run.status, run.reason)
+        assert run.success, (run.status, run.message)
 
 
 def test_a_wide_tendon_range_does_not_damp_the_springs(arm):
@@ -323,7 +323,7 @@ def test_a_wide_tendon_range_does_not_damp_the_springs(arm):
             arm, K_LOW, K_HIGH, tendon_limits=limits, model=stiffarm.Model.paper()
         )
         runs = [stiffarm.simulate(ctrl, s, target, tendon_length=55.0, t_max=200.0) for s in starts]
-        assert all(run.converged for run in runs)
+        assert all(run.success for run in runs)
         times[limits] = max(run.time for run in runs)
     assert times[(35.0, 500.0)] < 1.5 * times[(40.0, 80.0)]
 
@@ -343,7 +343,7 @@ def test_a_fast_uniformity_does_not_stall_the_tracking(arm):
         run = stiffarm.simulate(
             ctrl, rng.uniform(K_LOW, K_HIGH, (3, 6)), target, tendon_length=length, t_max=200.0
         )
-        assert run.converged, (run.status, run.reason)
+        assert run.success, (run.status, run.message)
 
 
 def test_action_gives_the_tendon_rate_and_inputs_are_named(arm):

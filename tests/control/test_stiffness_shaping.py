@@ -43,7 +43,7 @@ def test_the_controller_reaches_a_stiffness_along_x_without_leaving_the_tip(
         print(f"\nstiffness along x x{factor} (gain {gain}): {result.status} at "
               f"t = {result.t[-1]:.2f} s, "
               f"largest tip error {result.error.max():.2g} mm")  # fmt: skip
-    assert result.converged, result.reason
+    assert result.success, result.message
     final = result.stiffness[-1]
     # The stiffness reached, and every recorded tip within the position tolerance, both
     # recomputed from the recorded springs.
@@ -68,8 +68,8 @@ def test_an_unreachable_stiffness_stalls_with_the_tip_held(hardware):
     )
     result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=60)
     # Not converged, and the reason says the tip is within tol but the stiffness is not.
-    assert result.status in ("stalled", "time_limit") and not result.converged
-    assert "within tol" in result.reason and "stiffness" in result.reason
+    assert result.status in ("stalled", "time_limit") and not result.success
+    assert "within tol" in result.message and "stiffness" in result.message
     assert result.error.max() < 0.05
     # It went most of the way (from ln 100 = 4.6): the task was not dropped.
     assert result.stiffness_error[-1] < 0.5 * result.stiffness_error[0]
@@ -139,7 +139,7 @@ def test_a_large_gain_under_the_rate_limit_still_shapes(hardware):
         arm, *BOUNDS, hold="force", stiffness_target=(X, [wanted]), stiffness_gain=5.0
     )
     result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=60)
-    assert result.converged, result.reason
+    assert result.success, result.message
     assert _along(arm, result.stiffness[-1], "force") == pytest.approx(wanted, rel=0.0101)
     tips = arm.forward(result.stiffness, TENDON, **EXACT).position
     assert np.linalg.norm(tips - target, axis=-1).max() < 0.05

@@ -12,10 +12,10 @@ from stiffarm import paper
 def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
     paper_model = stiffarm.Model.paper()
     fields = table1_arm._core.evaluate("forward", np.ones((3, 6)), np.array(60.0), paper_model)
-    assert list(fields) == list(stiffarm.Pose._fields)
+    assert list(fields) == list(stiffarm.Pose.field_names())
     jacobian = table1_arm._core.evaluate("jacobian", np.ones((3, 6)), np.array(60.0), paper_model)
     # The unloaded kernel has every field but the compliance, which the loaded one adds.
-    assert set(jacobian) == set(stiffarm.Jacobian._fields) - {
+    assert set(jacobian) == set(stiffarm.Jacobian.field_names()) - {
         "position_by_tip_force",
         "quaternion_by_tip_force",
         "tendon_force_by_tip_force",
@@ -25,7 +25,7 @@ def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
     loaded = table1_arm._core.evaluate(
         "jacobian", np.ones((3, 6)), np.array(60.0), stiffarm.Model.exact(), no_load
     )
-    assert set(loaded) == set(stiffarm.Jacobian._fields)
+    assert set(loaded) == set(stiffarm.Jacobian.field_names())
     with pytest.raises(stiffarm.InvalidOptionError, match="quantity"):
         table1_arm._core.evaluate("everything", np.ones((3, 6)), np.array(60.0), paper_model)
 
@@ -81,3 +81,42 @@ def test_controller_settings_are_read_only():
     with pytest.raises(ValueError):
         ctrl.k_min[0, 0] = 1.0  # a read-only array
     assert ctrl.gain == 2.0 and copy.deepcopy(ctrl).gain == 2.0
+
+
+RESULT_TYPES = (
+    "Pose", "Jacobian", "Hessian", "Stability", "EquilibriumMatrices", "ControlAction",
+    "ControlResult", "StiffnessSolution", "StiffnessRange", "ReachableBoundary",
+    "ReachableSample", "Calibration", "Prediction", "Uncertainty", "Combination",
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("name", RESULT_TYPES)
+def test_every_result_is_one_idiom(name):
+    import dataclasses
+
+    cls = getattr(stiffarm, name)
+    # A frozen dataclass with the shared display and item access, read by name only.
+    assert dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen
+    assert issubclass(cls, stiffarm._results.Result)
+    assert cls.field_names() and all(not n.startswith("_") for n in cls.field_names())
+
+
+def test_results_are_read_by_name_not_by_position(table1_arm):
+    pose = table1_arm.forward(paper.TABLE1["II"], 60.0)
+    assert pose["position"] is pose.position and pose.keys()[0] == "position"
+    with pytest.raises(TypeError, match="not iterable: read its fields by name"):
+        position, *rest = pose
+    with pytest.raises(KeyError):
+        pose[0]
+    matrices = table1_arm.equilibrium_matrices(paper.TABLE1["II"], 60.0)
+    assert matrices.A.shape == (3, 2, 2) and matrices["B"].shape == (3, 2)
+    stability = table1_arm.stability(paper.TABLE1["II"], 60.0)
+    assert stability["torque"].shape == (3,) and "Stability(" in repr(stability)
+
+
+@pytest.mark.parametrize(
+    "name", ["ControlResult", "StiffnessSolution", "Calibration"]
+)  # fmt: skip
+def test_what_can_fail_to_converge_says_so_as_scipy_does(name):
+    names = getattr(stiffarm, name).field_names()
+    assert {"success", "status", "message"} <= set(names)

@@ -131,7 +131,9 @@ def test_pose_table_has_a_row_per_configuration_and_the_values(results):
     np.testing.assert_array_equal(frame["spring_forces[2,5]"], pose.spring_forces[:, 2, 5])
     np.testing.assert_array_equal(frame["at_limit[1]"], pose.at_limit[:, 1])
     # Every value of every field, once.
-    assert frame.shape[1] == sum(np.asarray(v)[0].size for v in pose)
+    assert frame.shape[1] == sum(
+        np.asarray(v)[0].size for v in (pose[name] for name in pose.keys())
+    )
     grid = paper.hardware_arm().forward(
         np.ones((2, 3, 3, 6)), [[55.0], [60.0]], model=stiffarm.Model.paper()
     )

@@ -32,7 +32,7 @@ def test_readme_example_runs():
     # the controller met its stiffness target with the tip held.
     assert namespace["span"].factor > 2.0 / 0.05
     shaped = namespace["shaped"]
-    assert shaped.converged and shaped.error.max() < 0.01 and shaped.stiffness_error[-1] < 0.01
+    assert shaped.success and shaped.error.max() < 0.01 and shaped.stiffness_error[-1] < 0.01
 
 
 def test_readme_example_is_the_home_page_s():

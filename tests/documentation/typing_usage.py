@@ -19,7 +19,7 @@ def control() -> bool:
     result: stiffarm.ControlResult = stiffarm.simulate(
         ctrl, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL
     )
-    return result.converged
+    return result.success
 
 
 print(tip_height(paper.hardware_segment(), np.array(paper.FIG3_STIFFNESS), 20.0), control())

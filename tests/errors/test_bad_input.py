@@ -263,7 +263,7 @@ def test_a_far_target_of_several_segments_ends_with_a_status():
     ctrl = stiffarm.StiffnessController(arm, 0.3, 3.0, model=stiffarm.Model.paper())
     run = stiffarm.simulate(ctrl, np.ones((3, 6)), [60.0, 0.0, 10.0], t_max=2.0, tendon_length=60.0)
     # 60.8 mm from the base, beyond the 60 mm tendon: known out of reach before any step.
-    assert not run.converged and run.status == "unreachable" and "beyond" in run.reason
+    assert not run.success and run.status == "unreachable" and "beyond" in run.message
 
 
 def test_simulate_caps_its_steps():

@@ -568,4 +568,4 @@ def test_the_documented_table_lists_exactly_these_cases():
 
 def test_an_unreachable_simulation_is_reported_not_raised():
     run = stiffarm.simulate(CTRL, np.full(6, 0.5), [4.0, 0.0, 3.0])
-    assert run.status == "unreachable" and not run.converged
+    assert run.status == "unreachable" and not run.success

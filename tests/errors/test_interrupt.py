@@ -61,7 +61,7 @@ def test_a_long_simulation_is_interruptible():
         within=1.0,
     )
     fast = stiffarm.StiffnessController(segment, 0.05, 2.0, model=stiffarm.Model.paper())
-    assert stiffarm.simulate(fast, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL).converged
+    assert stiffarm.simulate(fast, paper.FIG5_INITIAL["case 2"], paper.FIG5_GOAL).success
 
 
 def test_a_simulation_with_slow_steps_is_interruptible_by_time():

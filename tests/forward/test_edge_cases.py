@@ -29,7 +29,8 @@ def test_one_spring_much_softer_keeps_the_closed_form_exact(softness):
     """Two opposite springs stiff, the others soft: cond(A) ~ 1/softness, up to 1e12."""
     arm = stiffarm.Arm(1, 4, rest_length=20.0, spring_radius=5.0, plate_radius=5.0)
     k = np.array([1.0, softness, 1.0, 2 * softness])
-    a, b = arm.equilibrium_matrices(k, 15.0, model=stiffarm.Model.paper())
+    matrices = arm.equilibrium_matrices(k, 15.0, model=stiffarm.Model.paper())
+    a, b = matrices.A, matrices.B
     condition = np.linalg.cond(a[0])
     assert condition == pytest.approx(1 / (1.5 * softness), rel=1e-3)
     pose = arm.forward(k, 15.0, model=stiffarm.Model.paper())

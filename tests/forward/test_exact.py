@@ -101,9 +101,9 @@ def test_exact_lengths_without_plates_are_the_brute_force_minimum(seed, random_a
     np.testing.assert_allclose(pose.position, position, atol=1e-6)
     assert pose.energy == pytest.approx(energy, rel=1e-9)
     # Optimality: one tendon force in every segment, K_eff (l0 - d) = F.
-    a, _ = arm.equilibrium_matrices(
+    a = arm.equilibrium_matrices(
         stiffness, tendon, model=stiffarm.Model(lengths="exact", collisions="none")
-    )
+    ).A
     theta = arm.spring_angles  # (n_segments, n_springs)
     e = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
     b = np.einsum("nv,nvi->ni", stiffness, e)

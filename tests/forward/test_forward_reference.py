@@ -96,7 +96,8 @@ def test_closed_form_equals_brute_force_minimum_of_eq7(seed, random_arm):
 def test_equilibrium_matrices_are_eq15_16(seed, random_arm):
     rng = np.random.default_rng(100 + seed)
     arm, stiffness, tendon = random_arm(rng)
-    a, b = arm.equilibrium_matrices(stiffness, tendon, model=Model.paper())
+    matrices = arm.equilibrium_matrices(stiffness, tendon, model=Model.paper())
+    a, b = matrices.A, matrices.B
     lengths, _ = reference.paper_lengths(stiffness, arm.rest_length, tendon)
     theta = reference.spring_angles(arm.n_springs)
     c, s = np.cos(theta), np.sin(theta)

@@ -15,11 +15,10 @@ def _rz(angle):
 def test_explicit_default_angles_reproduce_the_default_bit_for_bit(table1_arm):
     explicit = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_angles=2 * np.pi * np.arange(6) / 6)
     tendon = np.linspace(93.0, 33.0, 7)
-    for a, b in zip(
-        table1_arm.forward(TABLE1["I"], tendon, model=stiffarm.Model.paper()),
-        explicit.forward(TABLE1["I"], tendon, model=stiffarm.Model.paper()),
-    ):
-        np.testing.assert_array_equal(a, b)
+    default = table1_arm.forward(TABLE1["I"], tendon, model=stiffarm.Model.paper())
+    given = explicit.forward(TABLE1["I"], tendon, model=stiffarm.Model.paper())
+    for name in default.keys():
+        np.testing.assert_array_equal(default[name], given[name])
     assert explicit == table1_arm
 
 

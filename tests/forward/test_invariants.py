@@ -94,7 +94,8 @@ def test_scaling_every_stiffness_keeps_the_pose_and_scales_the_force(seed, rando
 def test_projected_tip_is_on_the_boundary_at_the_same_azimuth(seed, random_arm):
     rng = np.random.default_rng(80 + seed)
     arm, stiffness, tendon = random_arm(rng, n_segments=1, plate_factor=(3.0, 8.0))
-    a, b = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+    matrices = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+    a, b = matrices.A, matrices.B
     free_xi = -np.linalg.solve(a[0], b[0])  # Eq. 14, computed here from A and B
     pose = arm.forward(stiffness, tendon, model=stiffarm.Model.paper())
     d = pose.segment_lengths[0]

@@ -30,11 +30,11 @@ def _cases():
 def test_each_forward_field_alone_is_the_full_calls(case):
     arm, stiffness, tendon, options = _cases()[case]
     full = arm.forward(stiffness, tendon, **options)
-    for name in stiffarm.Pose._fields:
+    for name in stiffarm.Pose.field_names():
         alone = arm.forward(stiffness, tendon, **options, outputs=(name,))
         np.testing.assert_array_equal(getattr(alone, name), getattr(full, name))
         assert all(
-            getattr(alone, other) is None for other in stiffarm.Pose._fields if other != name
+            getattr(alone, other) is None for other in stiffarm.Pose.field_names() if other != name
         )
     pair = arm.forward(stiffness, tendon, **options, outputs=["position", "at_limit"])
     np.testing.assert_array_equal(pair.at_limit, full.at_limit)
@@ -246,7 +246,7 @@ def test_the_vector_lanes_are_the_one_by_one_path_bit_for_bit(n_segments, option
     assert batch.at_limit.any() and (batch.tendon_force == 0).any()
     for row in range(rows):
         alone = arm.forward(stiffness[row], tendon[row], **options)
-        for name in stiffarm.Pose._fields:
+        for name in stiffarm.Pose.field_names():
             ours, theirs = np.asarray(getattr(batch, name)[row]), np.asarray(getattr(alone, name))
             assert ours.tobytes() == theirs.tobytes(), (row, name)
 

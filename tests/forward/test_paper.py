@@ -41,7 +41,7 @@ def test_fig3_segment_bends_towards_soft_springs_and_reaches_the_limit(fig3_arm)
 def test_table1_arms_evaluate_over_their_tendon_ranges(table1_arm, config):
     tendon = np.linspace(93.0, TABLE1_TENDON[config][1], 121)
     pose = table1_arm.forward(TABLE1[config], tendon, model=Model.paper())
-    for field in pose:
+    for field in (pose[name] for name in pose.keys()):
         assert np.all(np.isfinite(field))
     np.testing.assert_allclose(pose.segment_lengths.sum(axis=1), tendon, rtol=1e-13)
     assert np.all(np.diff(pose.tendon_force) > 0)  # pulling harder all the way

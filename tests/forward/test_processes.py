@@ -80,7 +80,7 @@ def test_a_broadcast_call_of_ten_million_costs_its_outputs_only():
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
         pose = arm.forward(paper.TABLE1["I"], tendon)
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-        outputs = sum(np.asarray(field).nbytes for field in pose)
+        outputs = sum(np.asarray(field).nbytes for field in (pose[name] for name in pose.keys()))
         print(peak - before, outputs)
     """)
     assert done.returncode == 0, done.stderr

@@ -46,7 +46,7 @@ def test_forward_returns_finite_results_or_a_value_error(config, modes):
         return
     batch = np.shape(tendon)
     assert pose.position.shape == batch + (3,)
-    for field in pose:
+    for field in (pose[name] for name in pose.keys()):
         assert np.all(np.isfinite(field))
     taut = tendon < arm.rest_length.sum()
     np.testing.assert_allclose(
@@ -73,7 +73,7 @@ def test_awkward_values_never_crash(n_segments, n_springs, values, tendon):
             pose = arm.forward(stiffness, tendon, **modes)
         except ValueError:
             continue
-        assert all(np.all(np.isfinite(field)) for field in pose)
+        assert all(np.all(np.isfinite(field)) for field in (pose[name] for name in pose.keys()))
 
 
 @given(configurations(), st.floats(0.1, 10.0), st.sampled_from(MODES[:3]))

@@ -27,8 +27,8 @@ def test_thread_count_gives_bit_identical_results(restore_threads):
     serial_jac = arm.jacobian(k, t, model=stiffarm.Model.paper())
     stiffarm.set_threads(2)
     parallel = arm.forward(k, t, model=stiffarm.Model.exact())
-    for a, b in zip(serial, parallel):
-        np.testing.assert_array_equal(a, b)
+    for name in serial.keys():
+        np.testing.assert_array_equal(serial[name], parallel[name])
     np.testing.assert_array_equal(
         serial_jac.position_by_stiffness,
         arm.jacobian(k, t, model=stiffarm.Model.paper()).position_by_stiffness,

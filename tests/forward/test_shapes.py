@@ -66,7 +66,8 @@ def test_two_batch_axes_broadcast(table1_arm):
             np.testing.assert_array_equal(pose.segment_tips[i, j], single.segment_tips)
     frames = table1_arm.frames(stiffness, tendon, model=stiffarm.Model.paper())
     assert frames.shape == (2, 4, 4, 4, 4)
-    a, b = table1_arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+    matrices = table1_arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+    a, b = matrices.A, matrices.B
     assert a.shape == (2, 4, 3, 2, 2) and b.shape == (2, 4, 3, 2)
 
 

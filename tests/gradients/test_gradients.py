@@ -9,7 +9,8 @@ from stiffarm.paper import FIG3_STIFFNESS, TABLE1
 
 def _free_inclination_ratio(arm, stiffness, tendon):
     """|s*| / limit of every segment's closed-form tip, from the paper's A and B."""
-    a, b = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+    matrices = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+    a, b = matrices.A, matrices.B
     xi = -np.linalg.solve(a, b[..., None])[..., 0]
     d = arm.forward(stiffness, tendon, model=stiffarm.Model.paper()).segment_lengths
     return np.linalg.norm(xi, axis=-1) / (d * d / (2 * arm.plate_radius))
@@ -74,7 +75,8 @@ def test_jacobian_without_plate_limit(seed, random_arm):
     rng = np.random.default_rng(2000 + seed)
     for _draw in range(1000):  # draw until every closed-form tip is a pose well inside |xi| < d
         arm, stiffness, tendon = random_arm(rng, plate_factor=(3.0, 8.0))
-        a, b = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+        matrices = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+        a, b = matrices.A, matrices.B
         xi = -np.linalg.solve(a, b[..., None])[..., 0]
         pose = arm.forward(stiffness, tendon, model=stiffarm.Model.paper())
         d = pose.segment_lengths
@@ -159,7 +161,7 @@ def test_tip_sensitivity_is_eq26_and_matches_finite_differences(seed, random_arm
     sensitivity = arm.tip_sensitivity(stiffness, tendon, model=stiffarm.Model.paper())
     pose = arm.forward(stiffness, tendon, model=stiffarm.Model.paper())
     if not pose.at_limit[0]:
-        a, _ = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper())
+        a = arm.equilibrium_matrices(stiffness, tendon, model=stiffarm.Model.paper()).A
         m = arm.control_matrix(stiffness, tendon, model=stiffarm.Model.paper())
         np.testing.assert_allclose(sensitivity, -np.linalg.solve(a, m), rtol=1e-10, atol=1e-14)
     # One segment: its length is the tendon, so the tip's xi is the position's x, y.
