@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Optional, Sequence, Union
 
 import numpy as np
 
@@ -132,11 +132,29 @@ def as_real(
     return number
 
 
-def as_seed(name: str, value: object) -> Optional[int]:
-    """A random seed: ``None`` (fresh entropy) or an integer >= 0 (not a bool, not 1.5)."""
-    if value is None:
-        return None
+#: What every ``seed=`` takes, as NumPy's and SciPy's do.
+Seed = Union[None, int, np.random.Generator]
+
+
+def as_seed(name: str, value: object) -> Seed:
+    """A random seed as NumPy and SciPy take one: ``None`` (fresh entropy), an integer >= 0
+    (not a bool, not 1.5) or a ``numpy.random.Generator`` (its stream used, and advanced)."""
+    if value is None or isinstance(value, np.random.Generator):
+        return value
+    if isinstance(value, np.random.RandomState):
+        from ._errors import invalid
+
+        raise invalid(
+            name,
+            "got a legacy RandomState; allowed: None, an integer >= 0 or a "
+            "numpy.random.Generator (np.random.default_rng(...))",
+        )
     return as_count(name, value, 0)
+
+
+def random_generator(name: str, value: object) -> np.random.Generator:
+    """The ``numpy.random.Generator`` a ``seed=`` argument stands for (see :func:`as_seed`)."""
+    return np.random.default_rng(as_seed(name, value))
 
 
 def as_choice(name: str, value: object, allowed: Sequence[str]) -> str:

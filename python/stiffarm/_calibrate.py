@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from . import _display, _progress
 from . import _rotations as rot
 from ._arm import DEFAULT_MODEL, Arm, as_arm
-from ._arrays import as_count, as_float_array, as_real, as_seed, require
+from ._arrays import Seed, as_count, as_float_array, as_real, as_seed, require
 from ._bounds import reference_ring, spring_bounds
 from ._core import Model
 from ._errors import SolverError, StiffarmError, invalid
@@ -1098,7 +1098,7 @@ def calibrate(
     model: Model = DEFAULT_MODEL,
     initial: Any = None,
     loss: str = "linear",
-    seed: Optional[int] = None,
+    seed: Seed = None,
     n_starts: int = 16,
     gravity: Optional[ArrayLike] = None,
     max_nfev: Optional[int] = None,
@@ -1147,7 +1147,8 @@ def calibrate(
             for a parameter that is not free is held there (a registration, a law).
         loss: a robust loss of ``least_squares`` for outliers (``"soft_l1"``, ...), on the
             whitened residuals (scale 3 sigma); the covariance assumes Gaussian noise.
-        seed: of the random starts (an integer >= 0; ``None`` draws fresh ones).
+        seed: of the random starts: ``None`` (default) draws fresh ones, an integer >= 0 or a
+            ``numpy.random.Generator`` makes them reproducible.
         n_starts: how many starts: the fit is local (a several-segment sweep has local
             minima, a ring bent the wrong way among them); it starts from ``initial`` and from
             ``n_starts - 1`` random rings (bending vectors uniform in ``|A^-1 b| < 0.9``,

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from . import _core, _display, _progress
 from ._arm import DEFAULT_MODEL, Arm, as_arm
-from ._arrays import as_count, as_float_array, as_option, as_real
+from ._arrays import Seed, as_count, as_float_array, as_option, as_real, as_seed, random_generator
 from ._bounds import per_spring
 from ._core import Model
 from ._errors import invalid
@@ -521,7 +521,7 @@ def simulate(
     max_records: int = 100_000,
     plant: Optional[Arm] = None,
     measurement_noise: float = 0.0,
-    seed: Optional[int] = None,
+    seed: Seed = None,
     progress: Optional[bool] = None,
     stiffness_tol: float = 0.01,
 ) -> ControlResult:
@@ -562,7 +562,8 @@ def simulate(
             coordinate of the measured tip; with noise (or a plant) the controller is fed the
             measurement, while ``position``, ``error`` and ``success`` stay the true tip's,
             never the noisy reading's.
-        seed: of the noise (an integer); ``None`` draws a fresh one.
+        seed: of the noise: ``None`` (default) draws fresh entropy, an integer >= 0 or a
+            ``numpy.random.Generator`` makes it reproducible.
         progress: a progress bar over the simulated time (tqdm), updated with ``callback``'s
             cadence: ``None`` shows one in Jupyter or a terminal when tqdm is installed and
             the run lasts over half a second, ``False`` never, ``True`` always.
@@ -592,8 +593,9 @@ def simulate(
             "model=Model.exact() (the default)",
         )
     noise = _real("measurement_noise", measurement_noise)  # one standard deviation, mm
-    if seed is None:
-        seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
+    seed = as_seed("seed", seed)
+    if not isinstance(seed, int):  # the core's noise stream takes 64 bits
+        seed = int(random_generator("seed", seed).integers(0, 2**64, dtype=np.uint64))
     feedback = (None if plant is None else plant._core, noise, as_count("seed", seed, 0, 2**64 - 1))
     # More rows than an index can count is no cap at all.
     records = min(as_count("max_records", max_records, 2), sys.maxsize)

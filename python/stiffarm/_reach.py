@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike
 
 from . import _display, _progress
 from ._arm import DEFAULT_MODEL, Arm
-from ._arrays import as_count, as_float_array
+from ._arrays import Seed, as_count, as_float_array, random_generator
 from ._bounds import spring_bounds
 from ._core import Model
 from ._errors import TendonTooShortError, invalid
@@ -149,7 +149,7 @@ def reachable(
     model: Model = DEFAULT_MODEL,
     n_directions: int = 180,
     n_samples: int = 20000,
-    seed: int = 0,
+    seed: Seed = None,
     progress: Optional[bool] = None,
 ) -> Reachable:
     """The end-effector positions reachable with stiffness in ``[k_min, k_max]`` at a tendon
@@ -177,7 +177,7 @@ def reachable(
     length = float(given)
     if arm.n_segments > 1:
         count = as_count("n_samples", n_samples, 1)
-        rng = np.random.default_rng(seed)
+        rng = random_generator("seed", seed)
         shape = (count, arm.n_segments, arm.n_springs)
         stiffness = rng.uniform(low.reshape(shape[1:]), high.reshape(shape[1:]), size=shape)
         positions = []

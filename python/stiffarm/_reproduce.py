@@ -448,7 +448,7 @@ def _range_sweep(arm, target, bounds, hold: str) -> list:
             ]
             here = stiffness_range(
                 arm, target, *bounds, directions[i], tendon_length=_RANGE_TENDON, hold=hold,
-                starts=1 if found[i] is None else 0, initial=initial or None,
+                n_starts=1 if found[i] is None else 0, initial=initial or None, seed=0,
             )  # fmt: skip
             if found[i] is not None:
                 here = _wider(found[i], here)

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike
 
 from . import _display
 from ._arm import DEFAULT_MODEL, Arm, as_arm
-from ._arrays import as_count, as_float_array, as_real, require
+from ._arrays import Seed, as_count, as_float_array, as_real, random_generator, require
 from ._core import Model
 from ._errors import StiffarmError, invalid, unreachable
 from ._results import Result
@@ -305,7 +305,7 @@ def _starts(
     high: np.ndarray,
     tendon: Optional[float],
     count: int,
-    seed: int,
+    rng: np.random.Generator,
     tol: float,
     model: Model,
     initial: Sequence[np.ndarray] = (),
@@ -313,7 +313,6 @@ def _starts(
     """Up to ``count`` different rings holding the target, and the tendon length (``tendon``,
     or the one the first solve chose): from the ``initial`` rings, a uniform ring at the
     middle of the bounds, then log-uniform random rings."""
-    rng = np.random.default_rng(seed)
     tries = len(initial) + 1 + 3 * count
 
     def references():
@@ -357,7 +356,7 @@ class StiffnessRange(Result):
         tendon_length: the tendon length held, mm.
         residual: the tip's distance from the target at each ring, ``(2,)`` mm (least,
             greatest).
-        starts: how many starting rings the optimiser finished from.
+        n_starts: how many starting rings the optimiser finished from.
         message: what the numbers are, in words.
     """
 
@@ -371,7 +370,7 @@ class StiffnessRange(Result):
     greatest_tip_stiffness: np.ndarray
     tendon_length: float
     residual: np.ndarray
-    starts: int
+    n_starts: int
     message: str
 
     def __repr__(self) -> str:
@@ -379,7 +378,7 @@ class StiffnessRange(Result):
         return (
             f"StiffnessRange(along [{u}]: {self.least:.4g} to {self.greatest:.4g} N/mm, "
             f"factor {self.factor:.4g}, tendon {self.tendon_length:.6g} mm, "
-            f"{self.starts} starts)"
+            f"{self.n_starts} starts)"
         )
 
     def _repr_html_(self) -> str:
@@ -415,7 +414,7 @@ def check_hold(hold: Any) -> str:
     return hold
 
 
-#: ``starts`` above this is no search but a hang.
+#: ``n_starts`` above this is no search but a hang.
 _MOST_STARTS = 1000
 
 
@@ -455,8 +454,8 @@ def stiffness_range(
     tendon_length: Optional[float] = None,
     model: Model = DEFAULT_MODEL,
     hold: str = "length",
-    starts: int = 6,
-    seed: int = 0,
+    n_starts: int = 6,
+    seed: Seed = None,
     tol: float = 1e-6,
     initial: Optional[Sequence[ArrayLike]] = None,
 ) -> StiffnessRange:
@@ -466,7 +465,7 @@ def stiffness_range(
     The springs' ``N - 3`` spare degrees of freedom at a fixed tip (``N`` springs) move
     ``K_tip``; this searches them. Each end is a local optimisation (SLSQP over the springs'
     logarithms, the tip held by three equality constraints, with the analytic derivatives of
-    :meth:`Arm.jacobian` and :meth:`Arm.tip_stiffness_jacobian`) from ``starts`` different
+    :meth:`Arm.jacobian` and :meth:`Arm.tip_stiffness_jacobian`) from ``n_starts`` different
     rings that hold the target; the best is kept, and each ring returned is re-solved to hold
     the tip within ``tol``. It is a local method: another start could find a wider range,
     and ``factor`` is a lower bound on the true one. In ``model`` (exact lengths: the tip
@@ -486,13 +485,14 @@ def stiffness_range(
             lengths, its ``collisions`` ``"exact"`` or ``"none"``.
         hold: ``"length"`` or ``"force"``, as in :meth:`Arm.tip_stiffness` (one taut segment
             with its length held is rigid along its axis: use ``"force"`` there).
-        starts: how many feasible starting rings (a uniform ring at the middle of the bounds,
+        n_starts: how many feasible starting rings (a uniform ring at the middle of the bounds,
             then random ones), ``>= 1``.
-        seed: of the random starting rings.
+        seed: of the random starting rings: ``None`` (default) draws fresh ones, an integer
+            or a ``numpy.random.Generator`` makes them reproducible.
         tol: the tip's largest distance from the target, mm.
         initial: rings ``(n_segments, n_springs)`` N/mm to start from besides (first), each
             moved to hold the target: the ends of a neighbouring direction's range, say, for
-            a sweep over directions that follows one family of optima (``starts`` may then
+            a sweep over directions that follows one family of optima (``n_starts`` may then
             be 0).
 
     Returns:
@@ -514,15 +514,24 @@ def stiffness_range(
         raise invalid("direction", f"expected a finite nonzero (3,) vector, got {u!r}") from None
     low, high = spring_bounds(arm, k_min, k_max)
     given = _initial_rings(initial, low.size)
-    count = as_count("starts", starts, 0 if given else 1)
+    count = as_count("n_starts", n_starts, 0 if given else 1)
     if count > _MOST_STARTS:
-        raise invalid("starts", f"got {count}, allowed: at most {_MOST_STARTS}")
+        raise invalid("n_starts", f"got {count}, allowed: at most {_MOST_STARTS}")
     count += len(given)
     if tendon_length is not None:
         tendon_length = positive_real("tendon_length", tendon_length, "mm")
     arm._check_model(model, "tip_stiffness")
     rings, tendon = _starts(
-        arm, point, low, high, tendon_length, count, as_count("seed", seed, 0), tol, model, given
+        arm,
+        point,
+        low,
+        high,
+        tendon_length,
+        count,
+        random_generator("seed", seed),
+        tol,
+        model,
+        given,
     )
     problem = _Problem(arm, point, tendon, hold, model)
     _has_tip_stiffness(arm, rings[0], tendon, hold, model)
@@ -556,7 +565,7 @@ def stiffness_range(
         greatest_tip_stiffness=at[1].tip,
         tendon_length=tendon,
         residual=np.array([np.linalg.norm(e.position - point) for e in at]),
-        starts=min(finished),
+        n_starts=min(finished),
         message=(
             f"local optima of u^T K_tip u from {min(finished)} starting rings (SLSQP, "
             f"{model!r}, tendon {tendon:.6g} mm held, hold={hold!r}): a lower bound on the "
@@ -577,6 +586,7 @@ def shape_stiffness(
     tol: float,
     stiffness_tol: float,
     model: Model,
+    rng: np.random.Generator,
     starts: int = 4,
 ) -> Dict[str, Any]:
     """:func:`solve_stiffness` with a tip-stiffness goal: the ring holding ``target`` whose
@@ -588,7 +598,7 @@ def shape_stiffness(
     directions, values, weight = stiffness_goal(goal, weights)
     check_hold(hold)
     arm._check_model(model, "tip_stiffness")
-    rings, tendon = _starts(arm, target, low, high, tendon_length, starts, 0, tol, model)
+    rings, tendon = _starts(arm, target, low, high, tendon_length, starts, rng, tol, model)
     problem = _Problem(arm, target, tendon, hold, model)
     _has_tip_stiffness(arm, rings[0], tendon, hold, model)
 

@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike
 
 from . import _display
 from ._arm import DEFAULT_MODEL, Arm, as_arm
-from ._arrays import as_float_array, as_real
+from ._arrays import Seed, as_float_array, as_real, random_generator
 from ._bounds import reference_ring, spring_bounds
 from ._core import Model
 from ._errors import SolverError, invalid, unreachable
@@ -81,6 +81,7 @@ def solve_stiffness(
     weights: Optional[ArrayLike] = None,
     hold: str = "length",
     stiffness_tol: float = 0.01,
+    seed: Seed = None,
 ) -> StiffnessSolution:
     """The stiffness ``(n_segments, n_springs)`` N/mm that puts the end effector exactly at
     ``target`` (mm) in ``model``; or, with ``tip_stiffness``, the one among those whose tip
@@ -123,6 +124,9 @@ def solve_stiffness(
         stiffness_tol: with a goal, the largest ``|ln(achieved / goal)|`` along a weighted
             direction that counts as met (0.01: within about 1%); the goal is an optimum, so
             an unmet one is ``success=False`` with the residuals and a message, not an error.
+        seed: of the random starts (several segments: the perturbed references tried after
+            the first; with a goal: the random starting rings): ``None`` (default) draws fresh
+            ones, an integer >= 0 or a ``numpy.random.Generator`` makes them reproducible.
 
     Returns:
         a :class:`StiffnessSolution`.
@@ -150,6 +154,7 @@ def solve_stiffness(
     tol = as_real("tol", tol, low=1e-12, unit="mm")
     stiffness_tol = positive_real("stiffness_tol", stiffness_tol, "(in ln(achieved / goal))")
     check_hold(hold)
+    rng = random_generator("seed", seed)
     arm._check_model(model, "forward" if tip_stiffness is None else "tip_stiffness")
     low, high = spring_bounds(arm, k_min, k_max)
     ref = reference_ring(arm, low, high, reference, prefer)
@@ -171,13 +176,14 @@ def solve_stiffness(
                 tol,
                 stiffness_tol,
                 model,
+                rng,
             )
         )
     if weights is not None:
         raise invalid("weights", "weights are the tip_stiffness goal's: pass tip_stiffness too")
     if arm.n_segments == 1:
         return _solve_one_segment(arm, point, low, high, ref, tendon_length, tol, model)
-    return _solve_arm(arm, point, low, high, ref, tendon_length, tol, model)
+    return _solve_arm(arm, point, low, high, ref, tendon_length, tol, model, rng)
 
 
 def chord(arm: Arm, point: np.ndarray) -> np.ndarray:
@@ -278,13 +284,13 @@ def _solve_arm(
     tendon_length: Optional[float],
     tol: float,
     model: Model,
+    rng: np.random.Generator,
 ) -> StiffnessSolution:
     rest = float(arm.rest_length.sum())
     start = float(np.clip(np.linalg.norm(point), 0.3 * rest, rest))
     limits = (0.05 * rest, rest, start)
     # A local method that can stall (at a kink where a plate limit starts to bind, say): from
     # the reference first, then from a few seeded perturbations of it; the best is kept.
-    rng = np.random.default_rng(0)
     best = None
     for attempt in range(6):
         start_k = ref if attempt == 0 else np.clip(ref * rng.uniform(0.5, 1.5, ref.size), low, high)

@@ -33,7 +33,7 @@ def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
 def test_solve_stiffness_returns_a_result_object():
     segment = paper.control_segment()
     solution = stiffarm.solve_stiffness(
-        segment, paper.FIG5_GOAL, 0.05, 2.0, model=stiffarm.Model.paper()
+        segment, paper.FIG5_GOAL, 0.05, 2.0, model=stiffarm.Model.paper(), seed=0
     )
     assert isinstance(solution, stiffarm.StiffnessSolution)
     assert solution.success and solution["stiffness"] is solution.stiffness
@@ -50,10 +50,16 @@ def test_solve_stiffness_returns_a_result_object():
 
 def test_reachable_is_split_by_what_it_holds():
     one = stiffarm.reachable(
-        paper.control_segment(), 0.05, 2.0, 5.0, n_directions=12, model=stiffarm.Model.paper()
+        paper.control_segment(),
+        0.05,
+        2.0,
+        5.0,
+        n_directions=12,
+        model=stiffarm.Model.paper(),
+        seed=0,
     )
     several = stiffarm.reachable(
-        paper.hardware_arm(), 0.5, 2.0, 60.0, n_samples=50, model=stiffarm.Model.paper()
+        paper.hardware_arm(), 0.5, 2.0, 60.0, n_samples=50, model=stiffarm.Model.paper(), seed=0
     )
     assert isinstance(one, stiffarm.ReachableBoundary) and one.boundary.shape == (12, 3)
     assert isinstance(several, stiffarm.ReachableSample) and several.samples.shape == (50, 3)

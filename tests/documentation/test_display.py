@@ -44,13 +44,13 @@ def _results():
         "ControlAction": controller.action(np.full(6, 0.5), [0.9, 0.3, 4.5]),
         "ControlResult": run,
         "StiffnessSolution": stiffarm.solve_stiffness(
-            segment, [0.9, 0.3, 4.5], 0.05, 2.0, model=stiffarm.Model.paper()
+            segment, [0.9, 0.3, 4.5], 0.05, 2.0, model=stiffarm.Model.paper(), seed=0
         ),
         "ReachableBoundary": stiffarm.reachable(
-            segment, 0.05, 2.0, 5.0, n_directions=720, model=stiffarm.Model.paper()
+            segment, 0.05, 2.0, 5.0, n_directions=720, model=stiffarm.Model.paper(), seed=0
         ),
         "ReachableSample": stiffarm.reachable(
-            arm, 0.5, 2.0, 60.0, n_samples=2000, model=stiffarm.Model.paper()
+            arm, 0.5, 2.0, 60.0, n_samples=2000, model=stiffarm.Model.paper(), seed=0
         ),
         "Calibration": fit,
         "Uncertainty": fit.uncertainty,

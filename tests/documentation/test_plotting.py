@@ -291,14 +291,14 @@ def test_stiffness_history_and_error_plots_show_the_run():
 def test_plot_reachable_draws_the_boundary_and_samples():
     segment = paper.control_segment()
     region = stiffarm.reachable(
-        segment, 0.3, 1.2, 6.0, n_directions=36, model=stiffarm.Model.paper()
+        segment, 0.3, 1.2, 6.0, n_directions=36, model=stiffarm.Model.paper(), seed=0
     )
     ax = plotting.plot_reachable(region)
     (line,) = _by_gid(ax, "reachable")
     np.testing.assert_allclose(line.get_xdata()[:-1], region.boundary[:, 0])
     assert line.get_xdata()[-1] == line.get_xdata()[0]  # closed
     samples = stiffarm.reachable(
-        paper.hardware_arm(), 0.3, 3.0, 60.0, n_samples=500, model=stiffarm.Model.paper()
+        paper.hardware_arm(), 0.3, 3.0, 60.0, n_samples=500, model=stiffarm.Model.paper(), seed=0
     )
     ax = plotting.plot_reachable(samples)
     (points,) = _by_gid(ax, "reachable")

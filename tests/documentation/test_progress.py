@@ -66,6 +66,7 @@ def test_a_bar_follows_each_kind_of_long_work(bars):
         n_samples=250_000,
         progress=True,
         model=stiffarm.Model.paper(),
+        seed=0,
     )
     boundary = stiffarm.reachable(
         paper.control_segment(),
@@ -75,6 +76,7 @@ def test_a_bar_follows_each_kind_of_long_work(bars):
         n_directions=300,
         progress=True,
         model=stiffarm.Model.paper(),
+        seed=0,
     )
     run = _simulate(progress=True)
     calibrate, sample, directions, simulate = bars
@@ -111,6 +113,7 @@ def test_progress_false_makes_no_bar_and_the_results_are_the_same(bars):
         n_samples=1000,
         progress=False,
         model=stiffarm.Model.paper(),
+        seed=0,
     )
     _simulate(progress=False)
     assert bars == []
@@ -120,12 +123,24 @@ def test_progress_false_makes_no_bar_and_the_results_are_the_same(bars):
 def test_automatic_progress_needs_someone_watching(bars, monkeypatch):
     # Under pytest stderr is captured, not a terminal: no bar.
     stiffarm.reachable(
-        paper.control_segment(), 0.05, 2.0, 5.0, n_directions=30, model=stiffarm.Model.paper()
+        paper.control_segment(),
+        0.05,
+        2.0,
+        5.0,
+        n_directions=30,
+        model=stiffarm.Model.paper(),
+        seed=0,
     )
     assert bars == []
     monkeypatch.setattr(_progress, "_interactive", lambda: True)
     stiffarm.reachable(
-        paper.control_segment(), 0.05, 2.0, 5.0, n_directions=30, model=stiffarm.Model.paper()
+        paper.control_segment(),
+        0.05,
+        2.0,
+        5.0,
+        n_directions=30,
+        model=stiffarm.Model.paper(),
+        seed=0,
     )
     assert len(bars) == 1
 
@@ -145,7 +160,13 @@ def test_a_user_callback_still_runs_beside_the_bar(bars):
 def test_bad_progress_values_are_named():
     with pytest.raises(stiffarm.StiffarmError, match="progress") as error:
         stiffarm.reachable(
-            paper.control_segment(), 0.05, 2.0, 5.0, progress="yes", model=stiffarm.Model.paper()
+            paper.control_segment(),
+            0.05,
+            2.0,
+            5.0,
+            progress="yes",
+            model=stiffarm.Model.paper(),
+            seed=0,
         )
     assert error.value.argument == "progress"
     with pytest.raises(stiffarm.StiffarmError, match="progress"):
@@ -156,7 +177,13 @@ def test_progress_true_without_tqdm_says_what_to_install(monkeypatch):
     monkeypatch.setattr(_progress, "_tqdm", lambda: None)
     with pytest.raises(ImportError, match="pip install tqdm"):
         stiffarm.reachable(
-            paper.control_segment(), 0.05, 2.0, 5.0, progress=True, model=stiffarm.Model.paper()
+            paper.control_segment(),
+            0.05,
+            2.0,
+            5.0,
+            progress=True,
+            model=stiffarm.Model.paper(),
+            seed=0,
         )
 
 

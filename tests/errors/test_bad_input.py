@@ -245,7 +245,7 @@ def test_solver_boxes_are_bounded_and_work_at_the_extremes():
     # Anywhere in the accepted stiffness range, within eight orders of magnitude: an answer.
     for low, high in ((1e-100, 1e-92), (1e92, 1e100)):
         solution = stiffarm.solve_stiffness(
-            segment, paper.FIG5_GOAL, low, high, model=stiffarm.Model.paper()
+            segment, paper.FIG5_GOAL, low, high, model=stiffarm.Model.paper(), seed=0
         )
         assert solution.residual < 1e-9
         pose = segment.forward(
@@ -254,7 +254,7 @@ def test_solver_boxes_are_bounded_and_work_at_the_extremes():
         np.testing.assert_allclose(pose.position, paper.FIG5_GOAL, atol=1e-9)
     with pytest.raises(stiffarm.StiffarmError, match="at most 1e8 times"):
         stiffarm.solve_stiffness(
-            segment, paper.FIG5_GOAL, 1e-100, 1e100, model=stiffarm.Model.paper()
+            segment, paper.FIG5_GOAL, 1e-100, 1e100, model=stiffarm.Model.paper(), seed=0
         )
 
 
@@ -286,10 +286,18 @@ def test_validation_gaps_of_the_inverse_problems():
     for bad in ("4.6", np.array([4.6, 3.0]), np.nan):
         with pytest.raises(stiffarm.StiffarmError, match="tendon_length"):
             stiffarm.solve_stiffness(
-                segment, paper.FIG5_GOAL, 0.05, 2.0, tendon_length=bad, model=stiffarm.Model.paper()
+                segment,
+                paper.FIG5_GOAL,
+                0.05,
+                2.0,
+                tendon_length=bad,
+                model=stiffarm.Model.paper(),
+                seed=0,
             )
     with pytest.raises(stiffarm.StiffarmError, match="tendon_length"):
-        stiffarm.reachable(segment, 0.05, 2.0, np.array([4.6, 3.0]), model=stiffarm.Model.paper())
+        stiffarm.reachable(
+            segment, 0.05, 2.0, np.array([4.6, 3.0]), model=stiffarm.Model.paper(), seed=0
+        )
     sweep = np.linspace(9.0, 5.0, 4)
     data = stiffarm.Measurements(
         sweep,
@@ -379,7 +387,7 @@ def test_python_arguments_are_named(call, argument):
         (lambda: stiffarm.Arm(3, 6, spring_law=3), "spring_law"),
         (
             lambda: stiffarm.solve_stiffness(
-                None, [0.0, 0.0, 5.0], 0.05, 2.0, model=stiffarm.Model.paper()
+                None, [0.0, 0.0, 5.0], 0.05, 2.0, model=stiffarm.Model.paper(), seed=0
             ),
             "arm",
         ),
@@ -390,7 +398,13 @@ def test_python_arguments_are_named(call, argument):
         (lambda: stiffarm.simulate(None, np.full(6, 0.5), [0.0, 0.0, 5.0]), "controller"),
         (
             lambda: stiffarm.solve_stiffness(
-                paper.control_segment(), [0.5, 0, 5], 0.05, 2, tol=0, model=stiffarm.Model.paper()
+                paper.control_segment(),
+                [0.5, 0, 5],
+                0.05,
+                2,
+                tol=0,
+                model=stiffarm.Model.paper(),
+                seed=0,
             ),
             "tol",
         ),

@@ -78,7 +78,7 @@ BATTERY = [
     (
         "NaN or inf in a target",
         lambda: stiffarm.solve_stiffness(
-            SEGMENT, [np.nan, 0, 5], 0.1, 1, model=stiffarm.Model.paper()
+            SEGMENT, [np.nan, 0, 5], 0.1, 1, model=stiffarm.Model.paper(), seed=0
         ),
         stiffarm.StiffarmError,
         r"target: expected a finite position",
@@ -205,7 +205,7 @@ BATTERY = [
         "unreachable target",
         # Inclined 53 degrees at |target| = 5 mm, where Eq. 3 allows asin(5 / 16) = 18.2.
         lambda: stiffarm.solve_stiffness(
-            SEGMENT, [4.0, 0.0, 3.0], 0.05, 2.0, model=stiffarm.Model.paper()
+            SEGMENT, [4.0, 0.0, 3.0], 0.05, 2.0, model=stiffarm.Model.paper(), seed=0
         ),
         stiffarm.UnreachableError,
         r"inclined 53.13\d* degrees, beyond the plate-collision limit \(Eq. 3\) of 18.21 degrees",
@@ -308,7 +308,7 @@ BATTERY = [
     (
         "a count that is not an integer",
         lambda: stiffarm.reachable(
-            SEGMENT, 0.05, 2.0, 5.0, n_directions=1.5, model=stiffarm.Model.paper()
+            SEGMENT, 0.05, 2.0, 5.0, n_directions=1.5, model=stiffarm.Model.paper(), seed=0
         ),
         stiffarm.StiffarmError,
         r"n_directions: expected an integer >= 3, got 1.5",
@@ -328,7 +328,7 @@ BATTERY = [
     (
         "a tip-stiffness goal that is no stiffness",
         lambda: stiffarm.solve_stiffness(
-            ARM, [4.0, 0.0, 59.0], 0.05, 2.0, tendon_length=60.0, tip_stiffness=-np.eye(3)
+            ARM, [4.0, 0.0, 59.0], 0.05, 2.0, tendon_length=60.0, tip_stiffness=-np.eye(3), seed=0
         ),
         stiffarm.StiffarmError,
         r"tip_stiffness: expected a positive definite matrix",
@@ -336,7 +336,7 @@ BATTERY = [
     (
         "a zero direction for the stiffness range",
         lambda: stiffarm.stiffness_range(
-            ARM, [4.0, 0.0, 59.0], 0.05, 2.0, [0, 0, 0], tendon_length=60.0
+            ARM, [4.0, 0.0, 59.0], 0.05, 2.0, [0, 0, 0], tendon_length=60.0, seed=0
         ),
         stiffarm.StiffarmError,
         r"direction: expected a finite nonzero \(3,\) vector",
@@ -370,7 +370,7 @@ BATTERY = [
     (
         "a one-segment target beyond the rest length",
         lambda: stiffarm.solve_stiffness(
-            SEGMENT, [0.0, 0.0, 200.0], 0.05, 2.0, model=stiffarm.Model.paper()
+            SEGMENT, [0.0, 0.0, 200.0], 0.05, 2.0, model=stiffarm.Model.paper(), seed=0
         ),
         stiffarm.UnreachableError,
         r"\|target\| = 200.0 mm is beyond the rest length 10.0 mm",
@@ -524,7 +524,7 @@ BATTERY = [
     (
         "a tolerance below float64's resolution of a position",
         lambda: stiffarm.solve_stiffness(
-            SEGMENT, [0.5, 0.0, 5.0], 0.05, 2.0, tol=1e-300, model=stiffarm.Model.paper()
+            SEGMENT, [0.5, 0.0, 5.0], 0.05, 2.0, tol=1e-300, model=stiffarm.Model.paper(), seed=0
         ),
         stiffarm.StiffarmError,
         r"tol: got 1e-300, allowed: one finite number >= 1e-12 mm",

@@ -79,7 +79,9 @@ def test_the_core_s_unreachable_error_is_the_public_one():
     with pytest.raises(stiffarm.UnreachableError):
         ctrl.rate(np.full(6, 0.5), [0.5, 0.0, 10.0])
     with pytest.raises(stiffarm.UnreachableError) as info:
-        stiffarm.solve_stiffness(segment, [4.0, 0.0, 3.0], 0.05, 2.0, model=stiffarm.Model.paper())
+        stiffarm.solve_stiffness(
+            segment, [4.0, 0.0, 3.0], 0.05, 2.0, model=stiffarm.Model.paper(), seed=0
+        )
     assert info.value.distance > 0 and info.value.argument == "target"
 
 
@@ -95,7 +97,9 @@ def test_python_side_errors_join_the_hierarchy(table1_arm):
         table1_arm.forward(np.ones((3, 6)) + 1j, 60.0, model=stiffarm.Model.paper())
     assert info.value.argument == "stiffness"
     with pytest.raises(stiffarm.StiffarmError) as info:
-        stiffarm.solve_stiffness(table1_arm, [0.0, 0.0], 0.5, 2.0, model=stiffarm.Model.paper())
+        stiffarm.solve_stiffness(
+            table1_arm, [0.0, 0.0], 0.5, 2.0, model=stiffarm.Model.paper(), seed=0
+        )
     assert info.value.argument == "target"
 
 

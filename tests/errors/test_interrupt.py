@@ -83,7 +83,7 @@ def test_a_several_segment_solve_is_interruptible():
     arm = stiffarm.Arm(50, 6, 10.0, 8.0, 20.0)
     _assert_interrupted(
         lambda: stiffarm.solve_stiffness(
-            arm, [300.0, 0.0, 100.0], 0.5, 2.0, model=stiffarm.Model.paper()
+            arm, [300.0, 0.0, 100.0], 0.5, 2.0, model=stiffarm.Model.paper(), seed=0
         ),
         after=0.5,
         within=1.0,

@@ -21,7 +21,7 @@ def test_one_segment_round_trip(segment, seed):
     goal = segment.forward(rng.uniform(LOW, HIGH, 6), tendon, model=stiffarm.Model.paper()).position
     for prefer in ("uniform", "soft", "stiff"):
         solution = stiffarm.solve_stiffness(
-            segment, goal, LOW, HIGH, prefer=prefer, model=stiffarm.Model.paper()
+            segment, goal, LOW, HIGH, prefer=prefer, model=stiffarm.Model.paper(), seed=0
         )
         ring, length = solution.stiffness, solution.tendon_length
         assert solution.success and solution.residual < 1e-6 and solution["iterations"] == 0
@@ -38,7 +38,7 @@ def test_reference_is_the_closest_solution(segment):
     ).position
     reference = np.array([0.6, 0.6, 1.0, 1.0, 0.7, 0.7])
     ring = stiffarm.solve_stiffness(
-        segment, goal, LOW, HIGH, reference=reference, model=stiffarm.Model.paper()
+        segment, goal, LOW, HIGH, reference=reference, model=stiffarm.Model.paper(), seed=0
     ).stiffness[0]
     # Any other ring holding the tip (here: a perturbation within M(xi) K = 0 and the box) is
     # no closer to the reference.
@@ -53,25 +53,41 @@ def test_reference_is_the_closest_solution(segment):
 
 def test_unreachable_targets_raise_with_the_distance(segment):
     d = 6.0
-    region = stiffarm.reachable(segment, LOW, HIGH, d, model=stiffarm.Model.paper())
+    region = stiffarm.reachable(segment, LOW, HIGH, d, model=stiffarm.Model.paper(), seed=0)
     reach = np.interp(0.0, region.angles, region.radius)
     far = np.array([reach + 0.5, 0.0, np.sqrt(d * d - (reach + 0.5) ** 2)])
     with pytest.raises(stiffarm.UnreachableError) as info:
-        stiffarm.solve_stiffness(segment, far, LOW, HIGH, model=stiffarm.Model.paper())
+        stiffarm.solve_stiffness(segment, far, LOW, HIGH, model=stiffarm.Model.paper(), seed=0)
     assert isinstance(info.value, ValueError)
     assert info.value.distance == pytest.approx(0.5, abs=0.02)
     with pytest.raises(stiffarm.UnreachableError, match="rest length"):
-        stiffarm.solve_stiffness(segment, [0.5, 0.0, 10.0], LOW, HIGH, model=stiffarm.Model.paper())
+        stiffarm.solve_stiffness(
+            segment, [0.5, 0.0, 10.0], LOW, HIGH, model=stiffarm.Model.paper(), seed=0
+        )
     with pytest.raises(stiffarm.UnreachableError, match="tendon length"):
         stiffarm.solve_stiffness(
-            segment, [0.5, 0.0, 5.0], LOW, HIGH, tendon_length=7.0, model=stiffarm.Model.paper()
+            segment,
+            [0.5, 0.0, 5.0],
+            LOW,
+            HIGH,
+            tendon_length=7.0,
+            model=stiffarm.Model.paper(),
+            seed=0,
         )
     # The bounds are checked in the core, which names the bound at fault.
     with pytest.raises(stiffarm.StiffarmError, match=r"k_max at segment 1, spring 1: got 0.5"):
-        stiffarm.solve_stiffness(segment, [0.5, 0.0, 5.0], 1.0, 0.5, model=stiffarm.Model.paper())
+        stiffarm.solve_stiffness(
+            segment, [0.5, 0.0, 5.0], 1.0, 0.5, model=stiffarm.Model.paper(), seed=0
+        )
     with pytest.raises(ValueError, match="prefer"):
         stiffarm.solve_stiffness(
-            segment, [0.5, 0.0, 5.0], LOW, HIGH, prefer="random", model=stiffarm.Model.paper()
+            segment,
+            [0.5, 0.0, 5.0],
+            LOW,
+            HIGH,
+            prefer="random",
+            model=stiffarm.Model.paper(),
+            seed=0,
         )
 
 
@@ -79,7 +95,7 @@ def test_unreachable_targets_raise_with_the_distance(segment):
 def test_reachable_boundary_agrees_with_brute_force(segment):
     d = 6.0
     region = stiffarm.reachable(
-        segment, LOW, HIGH, d, n_directions=90, model=stiffarm.Model.paper()
+        segment, LOW, HIGH, d, n_directions=90, model=stiffarm.Model.paper(), seed=0
     )
     np.testing.assert_allclose(np.linalg.norm(region.boundary, axis=1), d, rtol=1e-12)
     rng = np.random.default_rng(1)
@@ -103,7 +119,7 @@ def test_reachable_boundary_agrees_with_brute_force(segment):
             assert bool(region.contains(point)) == reachable
             if reachable:
                 ring = stiffarm.solve_stiffness(
-                    segment, point, LOW, HIGH, model=stiffarm.Model.paper()
+                    segment, point, LOW, HIGH, model=stiffarm.Model.paper(), seed=0
                 ).stiffness
                 np.testing.assert_allclose(
                     segment.forward(ring, d, model=stiffarm.Model.paper()).position,
@@ -113,7 +129,7 @@ def test_reachable_boundary_agrees_with_brute_force(segment):
             else:
                 with pytest.raises(stiffarm.UnreachableError):
                     stiffarm.solve_stiffness(
-                        segment, point, LOW, HIGH, model=stiffarm.Model.paper()
+                        segment, point, LOW, HIGH, model=stiffarm.Model.paper(), seed=0
                     )
 
 
@@ -135,7 +151,7 @@ def test_three_segment_round_trip(seed):
     goal = arm.forward(
         rng.uniform(0.3, 3.0, (3, 6)), rng.uniform(45, 85), model=stiffarm.Model.paper()
     ).position
-    solution = stiffarm.solve_stiffness(arm, goal, 0.3, 3.0, model=stiffarm.Model.paper())
+    solution = stiffarm.solve_stiffness(arm, goal, 0.3, 3.0, model=stiffarm.Model.paper(), seed=0)
     stiffness, tendon = solution.stiffness, solution.tendon_length
     assert solution.success and solution.residual <= 1e-9 and solution.iterations >= 1
     assert stiffness.min() >= 0.3 and stiffness.max() <= 3.0
@@ -143,7 +159,7 @@ def test_three_segment_round_trip(seed):
         arm.forward(stiffness, tendon, model=stiffarm.Model.paper()).position, goal, atol=1e-6
     )
     fixed = stiffarm.solve_stiffness(
-        arm, goal, 0.3, 3.0, tendon_length=tendon, model=stiffarm.Model.paper()
+        arm, goal, 0.3, 3.0, tendon_length=tendon, model=stiffarm.Model.paper(), seed=0
     ).stiffness
     np.testing.assert_allclose(
         arm.forward(fixed, tendon, model=stiffarm.Model.paper()).position, goal, atol=1e-6
@@ -153,7 +169,9 @@ def test_three_segment_round_trip(seed):
 def test_three_segment_unreachable_reports_a_distance():
     arm = paper.hardware_arm()
     with pytest.raises(stiffarm.UnreachableError) as info:
-        stiffarm.solve_stiffness(arm, [40.0, 0.0, 40.0], 0.9, 1.1, model=stiffarm.Model.paper())
+        stiffarm.solve_stiffness(
+            arm, [40.0, 0.0, 40.0], 0.9, 1.1, model=stiffarm.Model.paper(), seed=0
+        )
     assert info.value.distance > 1.0
 
 
@@ -163,13 +181,17 @@ def test_one_segment_inverse_with_a_thick_top_plate():
     arm = stiffarm.Arm(1, 6, 31.0, 25.0, 63.0, plate_thickness=4.0)
     ring = np.array([1.2, 0.9, 0.7, 0.6, 0.8, 1.1])
     pose = arm.forward(ring, 20.0, model=stiffarm.Model.paper())
-    solution = stiffarm.solve_stiffness(arm, pose.position, 0.3, 3.0, model=stiffarm.Model.paper())
+    solution = stiffarm.solve_stiffness(
+        arm, pose.position, 0.3, 3.0, model=stiffarm.Model.paper(), seed=0
+    )
     k, tendon = solution.stiffness, solution.tendon_length
     assert tendon == pytest.approx(20.0, rel=1e-12)
     np.testing.assert_allclose(
         arm.forward(k, tendon, model=stiffarm.Model.paper()).position, pose.position, atol=1e-9
     )
-    region = stiffarm.reachable(arm, 0.3, 3.0, 20.0, n_directions=36, model=stiffarm.Model.paper())
+    region = stiffarm.reachable(
+        arm, 0.3, 3.0, 20.0, n_directions=36, model=stiffarm.Model.paper(), seed=0
+    )
     assert region.contains(pose.position)
     lean = region.boundary[0]
     assert not region.contains(lean * [1.05, 1.05, 1.0])
@@ -179,12 +201,12 @@ def test_reachable_validates_the_tendon_and_knows_a_slack_one():
     segment = paper.control_segment()
     for bad in (-3.0, 0.0, np.nan, np.inf):
         with pytest.raises(ValueError, match="tendon_length"):
-            stiffarm.reachable(segment, 0.05, 2.0, bad, model=stiffarm.Model.paper())
-    slack = stiffarm.reachable(segment, 0.05, 2.0, 20.0, model=stiffarm.Model.paper())
+            stiffarm.reachable(segment, 0.05, 2.0, bad, model=stiffarm.Model.paper(), seed=0)
+    slack = stiffarm.reachable(segment, 0.05, 2.0, 20.0, model=stiffarm.Model.paper(), seed=0)
     np.testing.assert_array_equal(slack.radius, 0.0)
     assert slack.contains([0.0, 0.0, 10.0]) and not slack.contains([1.0, 0.0, 0.5])
     region = stiffarm.reachable(
-        segment, 0.05, 2.0, 6.0, n_directions=36, model=stiffarm.Model.paper()
+        segment, 0.05, 2.0, 6.0, n_directions=36, model=stiffarm.Model.paper(), seed=0
     )
     assert not region.contains([0.1, 0.1, 100.0]) and not region.contains([0.1, 0.1, -6.0])
 
@@ -194,7 +216,9 @@ def test_solver_arguments_are_validated():
     goal = arm.forward(paper.TABLE1["I"], 60.0, model=stiffarm.Model.paper()).position
     for tol in (np.nan, -1.0, 0.0):
         with pytest.raises(ValueError, match="tol"):
-            stiffarm.solve_stiffness(arm, goal, 0.5, 2.5, tol=tol, model=stiffarm.Model.paper())
+            stiffarm.solve_stiffness(
+                arm, goal, 0.5, 2.5, tol=tol, model=stiffarm.Model.paper(), seed=0
+            )
     with pytest.raises(ValueError, match="reference"):
         stiffarm.solve_stiffness(
             paper.control_segment(),
@@ -203,6 +227,7 @@ def test_solver_arguments_are_validated():
             2.0,
             reference=[np.nan] * 6,
             model=stiffarm.Model.paper(),
+            seed=0,
         )
     with pytest.raises(ValueError, match="segment: got -1"):
         paper.hardware_segment().energy_landscape(paper.FIG3_STIFFNESS, -1, 20.0, 0.0, 0.0)
@@ -214,7 +239,9 @@ def test_solver_arguments_are_validated():
 def test_equal_bounds_give_a_distance_not_nan():
     segment = paper.control_segment()
     with pytest.raises(stiffarm.UnreachableError) as info:
-        stiffarm.solve_stiffness(segment, [2.0, 0.0, 5.0], 0.5, 0.5, model=stiffarm.Model.paper())
+        stiffarm.solve_stiffness(
+            segment, [2.0, 0.0, 5.0], 0.5, 0.5, model=stiffarm.Model.paper(), seed=0
+        )
     assert np.isfinite(info.value.distance) and info.value.distance > 0
 
 
@@ -232,13 +259,25 @@ def test_reachable_leaves_out_samples_without_a_pose():
 def test_reachable_validates_its_counts(bad):
     with pytest.raises(stiffarm.StiffarmError, match="n_directions"):
         stiffarm.reachable(
-            paper.control_segment(), 0.05, 2.0, 5.0, n_directions=bad, model=stiffarm.Model.paper()
+            paper.control_segment(),
+            0.05,
+            2.0,
+            5.0,
+            n_directions=bad,
+            model=stiffarm.Model.paper(),
+            seed=0,
         )
 
 
 def test_contains_refuses_complex_points():
     region = stiffarm.reachable(
-        paper.control_segment(), 0.05, 2.0, 5.0, n_directions=12, model=stiffarm.Model.paper()
+        paper.control_segment(),
+        0.05,
+        2.0,
+        5.0,
+        n_directions=12,
+        model=stiffarm.Model.paper(),
+        seed=0,
     )
     with pytest.raises(stiffarm.StiffarmError, match="complex"):
         region.contains(np.array([0.1, 0.0, 5.0]) + 1j)
@@ -254,6 +293,7 @@ def test_prefer_is_checked_even_with_a_reference():
             reference=np.ones(6),
             prefer="unifrom",
             model=stiffarm.Model.paper(),
+            seed=0,
         )
 
 
@@ -263,7 +303,7 @@ def test_a_target_on_the_axis_beyond_the_rest_length_is_unreachable(segment, hei
     # returned success=True with a residual of height - 10 mm.
     with pytest.raises(stiffarm.UnreachableError, match="beyond the rest length") as info:
         stiffarm.solve_stiffness(
-            segment, [0.0, 0.0, height], 0.05, 2.0, model=stiffarm.Model.paper()
+            segment, [0.0, 0.0, height], 0.05, 2.0, model=stiffarm.Model.paper(), seed=0
         )
     assert info.value.distance == pytest.approx(height - 10.0)
 
@@ -276,7 +316,7 @@ def test_a_target_beyond_the_plate_limit_is_unreachable(segment):
     d = np.linalg.norm(target)
     excess = np.arcsin(np.hypot(*target[:2]) / d) - np.arcsin(d / 16.0)
     with pytest.raises(stiffarm.UnreachableError, match="plate-collision limit") as info:
-        stiffarm.solve_stiffness(segment, target, 0.05, 2.0, model=stiffarm.Model.paper())
+        stiffarm.solve_stiffness(segment, target, 0.05, 2.0, model=stiffarm.Model.paper(), seed=0)
     assert info.value.distance == pytest.approx(2 * d * np.sin(excess / 2))
 
 
@@ -292,7 +332,7 @@ def test_every_returned_one_segment_solution_holds_its_target(segment):
     ):
         try:
             solution = stiffarm.solve_stiffness(
-                segment, target, 0.05, 2.0, model=stiffarm.Model.paper()
+                segment, target, 0.05, 2.0, model=stiffarm.Model.paper(), seed=0
             )
         except stiffarm.UnreachableError:
             continue

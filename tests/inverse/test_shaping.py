@@ -51,7 +51,9 @@ def _along(arm, ring, u, hold):
 def test_the_stiffness_along_x_at_a_fixed_tip_varies_by_a_large_factor(hardware, hold, capsys):
     arm, target, _ = hardware
     x = np.array([1.0, 0.0, 0.0])
-    result = stiffarm.stiffness_range(arm, target, *BOUNDS, x, tendon_length=TENDON, hold=hold)
+    result = stiffarm.stiffness_range(
+        arm, target, *BOUNDS, x, tendon_length=TENDON, hold=hold, seed=0
+    )
     with capsys.disabled():
         print(f"\nhardware arm, tip {np.round(target, 3).tolist()} mm, hold={hold}: {result}")
     # Both rings hold the tip (re-solved here), lie within the bounds, and give the reported
@@ -69,18 +71,24 @@ def test_the_stiffness_along_x_at_a_fixed_tip_varies_by_a_large_factor(hardware,
     assert result.greatest >= max(sampled) * (1 - 1e-9)
     assert result.factor > BOUNDS[1] / BOUNDS[0]
     assert result.factor > 2 * max(sampled) / min(sampled)
-    assert np.all(result.residual < 1e-6) and result.starts >= 1
+    assert np.all(result.residual < 1e-6) and result.n_starts >= 1
 
 
 def test_solve_stiffness_reaches_a_stiffness_along_one_direction(hardware):
     arm, target, _ = hardware
     u = np.array([0.0, 1.0, 0.0])
     span = stiffarm.stiffness_range(
-        arm, target, *BOUNDS, u, tendon_length=TENDON, hold="force", starts=2
+        arm, target, *BOUNDS, u, tendon_length=TENDON, hold="force", n_starts=2, seed=0
     )
     wanted = float(np.sqrt(span.least * span.greatest))  # between the ends: reachable
     solution = stiffarm.solve_stiffness(
-        arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=(u, [wanted]), hold="force"
+        arm,
+        target,
+        *BOUNDS,
+        tendon_length=TENDON,
+        tip_stiffness=(u, [wanted]),
+        hold="force",
+        seed=0,
     )
     assert _along(arm, solution.stiffness, u, "force") == pytest.approx(wanted, rel=1e-6)
     assert np.linalg.norm(arm.forward(solution.stiffness, TENDON, **EXACT).position - target) < 1e-6
@@ -96,7 +104,7 @@ def test_a_reachable_matrix_goal_is_met(hardware):
     arm, target, ring = hardware
     goal = arm.tip_stiffness(ring, TENDON, **EXACT, hold="force")
     solution = stiffarm.solve_stiffness(
-        arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal, hold="force"
+        arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal, hold="force", seed=0
     )
     achieved = arm.tip_stiffness(solution.stiffness, TENDON, **EXACT, hold="force")
     np.testing.assert_allclose(achieved, goal, rtol=0, atol=1e-3 * np.abs(goal).max())
@@ -106,7 +114,7 @@ def test_a_reachable_matrix_goal_is_met(hardware):
     values = [float(goal[0, 0]), 1e6]
     weighted = stiffarm.solve_stiffness(
         arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=(directions, values),
-        weights=[1.0, 0.0], hold="force",
+        weights=[1.0, 0.0], hold="force", seed=0,
     )  # fmt: skip
     assert abs(weighted.stiffness_residuals[0]) < 1e-6
     assert weighted.stiffness_residuals[1] < -5  # z is nowhere near 1e6 N/mm
@@ -142,42 +150,50 @@ def test_shaping_inputs_are_checked(hardware):
         assert error.value.argument == argument, kwargs
     for direction in ([0, 0, 0], [1, 0], [np.nan, 0, 1]):
         with pytest.raises(stiffarm.StiffarmError, match="direction"):
-            stiffarm.stiffness_range(arm, target, *BOUNDS, direction, tendon_length=TENDON)
-    with pytest.raises(stiffarm.StiffarmError, match="starts"):
-        stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, starts=0)
+            stiffarm.stiffness_range(arm, target, *BOUNDS, direction, tendon_length=TENDON, seed=0)
+    with pytest.raises(stiffarm.StiffarmError, match="n_starts"):
+        stiffarm.stiffness_range(
+            arm, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, n_starts=0, seed=0
+        )
     with pytest.raises(stiffarm.StiffarmError, match="at most 1000"):  # was a hang
         stiffarm.stiffness_range(
-            arm, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, starts=10**9
+            arm, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, n_starts=10**9, seed=0
         )
     for bad in (True, "60", -1.0):
         with pytest.raises(stiffarm.StiffarmError) as error:
-            stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], tendon_length=bad)
+            stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 0, 0], tendon_length=bad, seed=0)
         assert error.value.argument == "tendon_length"
     with pytest.raises(stiffarm.StiffarmError) as error:
         stiffarm.stiffness_range(
-            arm, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, initial=np.ones(5)
+            arm, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, initial=np.ones(5), seed=0
         )
     assert error.value.argument == "initial"
     stiffening = stiffarm.Arm(
         3, plate_radius=63.0, spring_law=stiffarm.SpringLaw.polynomial([0.03])
     )
     with pytest.raises(stiffarm.StiffarmError, match="linear springs so far") as error:
-        stiffarm.stiffness_range(stiffening, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON)
+        stiffarm.stiffness_range(
+            stiffening, target, *BOUNDS, [1, 0, 0], tendon_length=TENDON, seed=0
+        )
     assert error.value.argument == "spring_law"
     with pytest.raises(stiffarm.UnreachableError):
-        stiffarm.stiffness_range(arm, [0.0, 0.0, 200.0], *BOUNDS, [1, 0, 0], tendon_length=TENDON)
+        stiffarm.stiffness_range(
+            arm, [0.0, 0.0, 200.0], *BOUNDS, [1, 0, 0], tendon_length=TENDON, seed=0
+        )
     one = stiffarm.paper.control_segment()
     tip = one.forward(np.ones(6) + np.eye(6)[0], 4.7, **EXACT).position
     with pytest.raises(stiffarm.NotDifferentiableError, match="rigid along a direction"):
-        stiffarm.stiffness_range(one, tip, *BOUNDS, [1, 0, 0])
-    single = stiffarm.stiffness_range(one, tip, *BOUNDS, [1, 0, 0], hold="force", starts=2)
+        stiffarm.stiffness_range(one, tip, *BOUNDS, [1, 0, 0], seed=0)
+    single = stiffarm.stiffness_range(
+        one, tip, *BOUNDS, [1, 0, 0], hold="force", n_starts=2, seed=0
+    )
     assert single.factor > 1 and single.tendon_length == pytest.approx(np.linalg.norm(tip))
 
 
 def test_the_range_prints_and_tabulates(hardware):
     arm, target, _ = hardware
     result = stiffarm.stiffness_range(arm, target, *BOUNDS, [1, 1, 0], tendon_length=TENDON,
-                                      hold="force", starts=1)  # fmt: skip
+                                      hold="force", n_starts=1, seed=0)  # fmt: skip
     assert repr(result).startswith("StiffnessRange(along [0.707, 0.707, 0]:")
     assert "greatest_stiffness" in result._repr_html_() and result["factor"] == result.factor
 
@@ -188,21 +204,21 @@ def test_goals_and_starts_in_every_accepted_form(hardware):
     arm, target, ring = hardware
     u = [0.0, 1.0, 0.0]
     as_tuple = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON,
-                                        tip_stiffness=(u, [0.5]), hold="force")  # fmt: skip
+                                        tip_stiffness=(u, [0.5]), hold="force", seed=0)  # fmt: skip
     as_list = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON,
-                                       tip_stiffness=[u, [0.5]], hold="force")  # fmt: skip
+                                       tip_stiffness=[u, [0.5]], hold="force", seed=0)  # fmt: skip
     np.testing.assert_array_equal(as_tuple.stiffness, as_list.stiffness)
     heavy = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON, hold="force",
-                                     tip_stiffness=(u, [0.5]), weights=[1e308])  # fmt: skip
+                                     tip_stiffness=(u, [0.5]), weights=[1e308], seed=0)  # fmt: skip
     np.testing.assert_array_equal(heavy.stiffness, as_tuple.stiffness)  # only ratios matter
     one = stiffarm.stiffness_range(arm, target, *BOUNDS, [1e200, 1e200, 0.0],
-                                   tendon_length=TENDON, hold="force", starts=0,
-                                   initial=ring)  # fmt: skip
+                                   tendon_length=TENDON, hold="force", n_starts=0,
+                                   initial=ring, seed=0)  # fmt: skip
     np.testing.assert_allclose(one.direction, [2**-0.5, 2**-0.5, 0.0], rtol=1e-15)
-    assert one.starts == 1
+    assert one.n_starts == 1
     both = stiffarm.stiffness_range(arm, target, *BOUNDS, [1.0, 1.0, 0.0],
-                                    tendon_length=TENDON, hold="force", starts=0,
-                                    initial=[ring, one.greatest_stiffness])  # fmt: skip
+                                    tendon_length=TENDON, hold="force", n_starts=0,
+                                    initial=[ring, one.greatest_stiffness], seed=0)  # fmt: skip
     assert both.greatest >= one.greatest * (1 - 1e-9)
 
 
@@ -216,7 +232,9 @@ def test_a_goal_the_bounds_cannot_meet_is_no_success(hardware, goal):
     # N/mm with the length held): the ring found is the closest, with success False and the
     # residuals saying by how much; these once came back success=True.
     arm, tip, _ = hardware
-    solution = stiffarm.solve_stiffness(arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal)
+    solution = stiffarm.solve_stiffness(
+        arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal, seed=0
+    )
     assert not solution.success
     assert np.max(np.abs(solution.stiffness_residuals)) > 1.0
     assert "the goal is not met" in solution.message
@@ -227,6 +245,6 @@ def test_a_goal_within_the_range_is_met(hardware):
     arm, tip, ring = hardware
     along_x = float(arm.tip_stiffness(ring, TENDON, **EXACT)[0, 0])  # u^T K u, u = x
     solution = stiffarm.solve_stiffness(
-        arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=([1, 0, 0], [0.8 * along_x])
+        arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=([1, 0, 0], [0.8 * along_x]), seed=0
     )
     assert solution.success and abs(solution.stiffness_residuals[0]) <= 0.01
