@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use rayon::ThreadPool;
 
 use crate::error::{Error, Result};
+use crate::memory::try_filled;
 
 /// The most worker threads (far beyond this library's use of them; thousands of threads only
 /// take seconds to start and then fail).
@@ -539,18 +540,6 @@ impl<'a> Input<'a> {
 pub trait Zeroable: Copy {}
 impl Zeroable for f64 {}
 impl Zeroable for bool {}
-
-/// `len` copies of `value`, or [`Error::OutOfMemory`] (never an abort).
-pub(crate) fn try_filled<T: Clone>(len: usize, value: T) -> Result<Vec<T>> {
-    let mut buffer = Vec::new();
-    buffer
-        .try_reserve_exact(len)
-        .map_err(|_| Error::OutOfMemory {
-            bytes: len.saturating_mul(std::mem::size_of::<T>()),
-        })?;
-    buffer.resize(len, value);
-    Ok(buffer)
-}
 
 /// A buffer of `len` values not yet initialised, or [`Error::OutOfMemory`] (never an abort):
 /// no serial zero-filling pass here (a `calloc` zero-fills memory it reuses), the workers

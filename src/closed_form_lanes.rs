@@ -4,7 +4,7 @@
 //! no limit binds in the exact modes -- Eq. 13 energy, the tendon force, and the frames composed
 //! base first (Eq. 5).
 //!
-//! It is the general path ([`ArmGeometry::forward`]) written lane-wise, operation for
+//! It is the general path ([`crate::arm::forward`]) written lane-wise, operation for
 //! operation, so every lane is bit for bit that path's pose (the tests compare bits). A lane the
 //! lanes do not cover -- invalid input, a ring with a dominant spring (the general path's
 //! pivoted solve), a bending too small to square, in the exact modes a collision cone that
@@ -265,7 +265,7 @@ pub(crate) fn forward_lanes(
     general | !finite
 }
 
-/// Per lane: `yes` where `value < bound`, else 0 (`tension::radius_slope`).
+/// Per lane: `yes` where `value < bound`, else 0 (`SegmentGeometry::max_inclination_slope`).
 #[inline(always)]
 fn if_less(value: F64x4, bound: f64, yes: f64) -> F64x4 {
     value

@@ -11,44 +11,17 @@
 
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 
-use crate::arm::ArmPose;
+use crate::arm::{forward, ArmPose};
 
 use crate::error::{Error, Result};
 use crate::geometry::{length_of, ArmGeometry};
-use crate::gradients::{control_matrix, PositionJacobian};
+use crate::gradients::{control_matrix, plate_limit_margins, position_jacobian, PositionJacobian};
 use crate::model::{Model, Quantity};
 use crate::rates::{solve_rates, RateBox, RateFit, RateGoal};
 use crate::shaping::{DriftStep, StiffnessTask};
 use crate::validate::{check_bounds, check_finite_positive, spring_label};
 
-pub use crate::rates::BOUND_HORIZON;
-
-/// How `Kdot` is chosen each step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ControlMethod {
-    /// Eq. 20: the pseudo-inverse solution, then clipped componentwise to the bounds.
-    Pinv,
-    /// Eq. 21 as bounded least squares: `min |M Kdot - gain (xi - xi_des)|^2`.
-    Qp,
-    /// The same residual weighted by `A^-1`, i.e. matching the predicted tip velocity in the
-    /// `A` norm. `Kdot = 0` is always feasible, so `dV/dt <= 0` holds under any bounds.
-    Lyapunov,
-}
-
-impl std::str::FromStr for ControlMethod {
-    type Err = Error;
-    fn from_str(text: &str) -> Result<Self> {
-        match text {
-            "pinv" => Ok(ControlMethod::Pinv),
-            "qp" => Ok(ControlMethod::Qp),
-            "lyapunov" => Ok(ControlMethod::Lyapunov),
-            other => Err(Error::InvalidOption {
-                argument: "method",
-                message: format!("got '{other}', allowed: 'qp', 'pinv', 'lyapunov'"),
-            }),
-        }
-    }
-}
+pub use crate::rates::{ControlMethod, BOUND_HORIZON, DEFAULT_DAMPING};
 
 /// How fast a step may change a spring's stiffness.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,12 +60,6 @@ pub fn auto_rate_limit(k_min: &[f64], k_max: &[f64]) -> f64 {
         .map(|(lo, hi)| hi - lo)
         .fold(0.0, f64::max)
 }
-
-/// The damping of several segments' steps by default: `lambda = 0.02 sigma_max` of the
-/// (rate-scaled) Jacobian. A direction of the tip at most 5x weaker than the strongest is
-/// tracked at 99% of the gain or more (`sigma^2 / (sigma^2 + lambda^2)`); weaker ones smoothly
-/// less, instead of with the huge rates that drive the springs from bound to bound.
-pub const DEFAULT_DAMPING: f64 = 0.02;
 
 /// Controller parameters, validated by [`StiffnessController::new`].
 #[derive(Debug, Clone, PartialEq)]
@@ -311,9 +278,9 @@ impl StiffnessController {
     /// Working memory for [`StiffnessController::step`].
     pub fn new_scratch(&self) -> ControlScratch {
         ControlScratch {
-            pose: self.arm.new_pose(),
-            jacobian: self.arm.new_position_jacobian(),
-            shaping: self.arm.new_pose(),
+            pose: ArmPose::new(&self.arm),
+            jacobian: PositionJacobian::new(&self.arm),
+            shaping: ArmPose::new(&self.arm),
         }
     }
 
@@ -516,8 +483,7 @@ impl StiffnessController {
             ..
         } = *state;
         let pose = &mut scratch.pose;
-        self.arm
-            .forward(stiffness, tendon, self.settings.model, pose)?;
+        forward(&self.arm, stiffness, tendon, self.settings.model, pose)?;
         let m = self.arm.n_springs();
         let segment = pose.segments[0];
         let chord = self.chord_target(target);
@@ -581,7 +547,8 @@ impl StiffnessController {
         } = *state;
         let n = self.arm.n_stiffness();
         let moves = self.moves_tendon();
-        let jac = self.arm.position_jacobian(
+        let jac = position_jacobian(
+            &self.arm,
             stiffness,
             tendon,
             self.settings.model,
@@ -776,14 +743,14 @@ impl StiffnessController {
         let (stiffness, tendon) = self.stepped(state, x);
         let predicted = goal.jac * DVector::from_column_slice(x) * state.dt;
         let origin = scratch.pose.tip().origin;
-        self.arm
-            .forward(
-                &stiffness,
-                tendon,
-                self.settings.model,
-                &mut scratch.shaping,
-            )
-            .ok()?;
+        forward(
+            &self.arm,
+            &stiffness,
+            tendon,
+            self.settings.model,
+            &mut scratch.shaping,
+        )
+        .ok()?;
         let off = scratch.shaping.tip().origin - origin - predicted;
         Some(Vector3::new(off[0], off[1], off[2]))
     }
@@ -803,7 +770,7 @@ impl StiffnessController {
         (tendon, with_tendon): (f64, bool),
         dt: f64,
     ) -> (DMatrix<f64>, Vec<f64>) {
-        let (margins, gradient) = self.arm.plate_limit_margins(pose, jacobian, with_tendon);
+        let (margins, gradient) = plate_limit_margins(&self.arm, pose, jacobian, with_tendon);
         let horizon = match self.rate_limit {
             Some(rate) => {
                 BOUND_HORIZON * auto_rate_limit(&self.settings.k_min, &self.settings.k_max) / rate

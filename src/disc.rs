@@ -8,7 +8,6 @@ use nalgebra::{Matrix2, Vector2};
 
 use crate::geometry::SegmentGeometry;
 use crate::ring::RingSums;
-use crate::tension::radius_slope;
 
 /// The minimiser of Eq. 13 over the disc `|s| <= radius` at length `d`, and the disc's
 /// multiplier `mu >= 0` (`(H + mu I) s = -g`; 0 when the free minimum lies inside).
@@ -156,7 +155,7 @@ impl DiscKkt {
     ) -> (Vector2<f64>, f64) {
         self.solve(
             sums.b * (2.0 * geometry.spring_radius),
-            s.norm() * radius_slope(geometry, length),
+            s.norm() * geometry.max_inclination_slope(length),
         )
     }
 }

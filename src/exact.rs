@@ -14,7 +14,6 @@ use crate::geometry::SegmentGeometry;
 use crate::law_segment::LawSegment;
 use crate::ring::RingSums;
 use crate::segment::SegmentPose;
-use crate::tension::radius_slope;
 
 /// A segment whose energy, minimised over its bending at each length `d`, is `e(d)`: what the
 /// whole-arm length balance needs of it. The linear law's closed form (`RingSums`) and any
@@ -124,7 +123,7 @@ fn reduced_energy_slope(
     }
     let r = geometry.spring_radius;
     let sigma = s.norm();
-    let slope = radius_slope(geometry, length);
+    let slope = geometry.max_inclination_slope(length);
     let first = -(sums.total * u + 2.0 * r * sums.b.dot(&s)) - mu * sigma * slope;
     let kkt = DiscKkt::new(sums, geometry, length, s);
     let (ds, dmu) = kkt.by_length(sums, geometry, length, s);

@@ -46,6 +46,16 @@ impl SegmentGeometry {
         (length / (2.0 * self.plate_radius)).min(1.0)
     }
 
+    /// `dsigma/dd` of the collision disc's radius `sigma(d) = min(d / (2 R_o), 1)`
+    /// ([`SegmentGeometry::max_inclination_sine`]): it grows with `d` until the cap.
+    pub fn max_inclination_slope(&self, length: f64) -> f64 {
+        if length < 2.0 * self.plate_radius {
+            1.0 / (2.0 * self.plate_radius)
+        } else {
+            0.0
+        }
+    }
+
     /// Whether `|s| = sine` at length `d` is on the plate-collision limit (Eq. 3) to within
     /// rounding: a pose computed there lands a few ulps either side of it.
     #[inline]

@@ -10,22 +10,22 @@
 //! (`F = (sum l0 - l_t) / C`, `C = sum 1/K_j`), the free bending `s* = -beta(d) A^-1 b`
 //! (Eq. 14, `beta = (l0 - d) / (2R)`), and on the limit `s = sigma(d) s*/|s*|`.
 
-use nalgebra::{DMatrix, DMatrixViewMut, Matrix2, Vector2, Vector3};
+use nalgebra::{DMatrix, Matrix2, Vector2, Vector3};
 
-use crate::arm::ArmPose;
-
-use crate::batch::try_filled;
+use crate::arm::{forward, forward_loaded, ArmPose};
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
 use crate::gradients::inverse;
 use crate::jet::{FrameJets, Jet};
 use crate::lengths::springs_in_series_derivatives;
 use crate::loaded::{LoadedProblem, Loads};
+use crate::memory::{try_filled, try_matrix};
 use crate::model::{Collisions, LengthModel, Model, Quantity};
 use crate::ring::RingSums;
-use crate::tension::radius_slope;
 
-/// Working memory of [`ArmGeometry::position_hessian`], allocated once per batch chunk and
+pub use crate::loaded::HessianOut;
+
+/// Working memory of [`position_hessian`], allocated once per batch chunk and
 /// smaller than one configuration's output (0.63 of it for 200 segments of 6 springs,
 /// `O(n^2 m)` against the output's `(n m)^2`): the second derivatives of the
 /// coordinates are never stored (`d2P = dz^T d2P/dz2 dz + sum_a dP/dz_a d2z_a` is accumulated
@@ -51,33 +51,11 @@ pub struct HessianScratch {
     product: DMatrix<f64>,
 }
 
-/// Where [`ArmGeometry::position_hessian`] writes, row-major; `N = n_segments * n_springs`,
-/// the stiffnesses segment-major.
-pub struct HessianOut<'a> {
-    /// `dP/dk`: `3 x N`, mm per N/mm.
-    pub by_stiffness: &'a mut [f64],
-    /// `dP/dl_t`: 3.
-    pub by_tendon: &'a mut [f64],
-    /// `d2P/dk dk'`: `3 x N x N`, mm per (N/mm)^2.
-    pub by_stiffness_stiffness: &'a mut [f64],
-    /// `d2P/dk dl_t`: `3 x N`, per N/mm.
-    pub by_stiffness_tendon: &'a mut [f64],
-    /// `d2P/dl_t2`: 3, per mm.
-    pub by_tendon_tendon: &'a mut [f64],
-}
-
-/// One segment's bending `s(k_1..k_m, d)` at fixed other rings: its gradient (`2 x (m + 1)`,
-/// the length last) and the Hessian of each component.
-struct LocalBending {
-    gradient: [Vec<f64>; 2],
-    hessian: [DMatrix<f64>; 2],
-}
-
-impl ArmGeometry {
-    /// Working memory for [`ArmGeometry::position_hessian`], or [`Error::OutOfMemory`]
+impl HessianScratch {
+    /// Working memory for [`position_hessian`], or [`Error::OutOfMemory`]
     /// (never an abort) when the arm is too long for this machine.
-    pub fn new_hessian_scratch(&self) -> Result<HessianScratch> {
-        let (n, theta) = (self.n_segments(), self.n_stiffness() + 1);
+    pub fn new(arm: &ArmGeometry) -> Result<HessianScratch> {
+        let (n, theta) = (arm.n_segments(), arm.n_stiffness() + 1);
         let z = 3 * n;
         Ok(HessianScratch {
             by_theta: try_matrix(z, theta)?,
@@ -94,352 +72,296 @@ impl ArmGeometry {
             product: try_matrix(theta, z)?,
         })
     }
+}
 
-    /// The end-effector position, its gradient and its Hessian in every stiffness and the
-    /// tendon length, analytically: in the paper's model (`lengths="paper"`, `collisions`
-    /// `"project"` or `"none"`) through Eq. 14 and 18 differentiated twice, and in the exact
-    /// one (`lengths="exact"`) by implicit differentiation of the energy minimum
-    /// (`LoadedProblem::position_hessian`). `lengths="paper"` with `collisions="exact"` (the
-    /// disc's minimum at Eq. 18's lengths) is not built ([`Model::supports`]). The pose is
-    /// left in `pose`.
-    pub fn position_hessian(
-        &self,
-        stiffness: &[f64],
-        tendon_length: f64,
-        options: Model,
-        pose: &mut ArmPose,
-        scratch: &mut HessianScratch,
-        out: HessianOut<'_>,
-    ) -> Result<()> {
-        options.supports(Quantity::Hessian, self.is_linear(), false)?;
-        if options.lengths() == LengthModel::Exact {
-            let equilibrium =
-                self.forward_loaded(stiffness, tendon_length, options, Loads::none(), pose)?;
-            return LoadedProblem::new(
-                self,
-                stiffness,
-                tendon_length,
-                Loads::none(),
-                options.collisions(),
-            )
-            .position_hessian(&equilibrium, out);
-        }
-        self.forward(stiffness, tendon_length, options, pose)?;
-        self.position_by_coordinates(pose, scratch)?;
-        let bending: Vec<LocalBending> = (0..self.n_segments())
-            .map(|i| self.local_bending(pose, i, options.collisions()))
-            .collect();
-        self.coordinate_derivatives(pose, &bending, scratch)?;
-        self.write_hessian(&bending, scratch, out)
+/// One segment's bending `s(k_1..k_m, d)` at fixed other rings: its gradient (`2 x (m + 1)`,
+/// the length last) and the Hessian of each component.
+struct LocalBending {
+    gradient: [Vec<f64>; 2],
+    hessian: [DMatrix<f64>; 2],
+}
+
+/// The end-effector position, its gradient and its Hessian in every stiffness and the
+/// tendon length, analytically: in the paper's model (`lengths="paper"`, `collisions`
+/// `"project"` or `"none"`) through Eq. 14 and 18 differentiated twice, and in the exact
+/// one (`lengths="exact"`) by implicit differentiation of the energy minimum
+/// (`LoadedProblem::position_hessian`). `lengths="paper"` with `collisions="exact"` (the
+/// disc's minimum at Eq. 18's lengths) is not built ([`Model::supports`]). The pose is
+/// left in `pose`.
+pub fn position_hessian(
+    arm: &ArmGeometry,
+    stiffness: &[f64],
+    tendon_length: f64,
+    options: Model,
+    pose: &mut ArmPose,
+    scratch: &mut HessianScratch,
+    out: HessianOut<'_>,
+) -> Result<()> {
+    options.supports(Quantity::Hessian, arm.is_linear(), false)?;
+    if options.lengths() == LengthModel::Exact {
+        let equilibrium =
+            forward_loaded(arm, stiffness, tendon_length, options, Loads::none(), pose)?;
+        return LoadedProblem::new(
+            arm,
+            stiffness,
+            tendon_length,
+            Loads::none(),
+            options.collisions(),
+        )
+        .position_hessian(&equilibrium, out);
     }
+    forward(arm, stiffness, tendon_length, options, pose)?;
+    position_by_coordinates(arm, pose, scratch)?;
+    let bending: Vec<LocalBending> = (0..arm.n_segments())
+        .map(|i| local_bending(arm, pose, i, options.collisions()))
+        .collect();
+    coordinate_derivatives(arm, pose, &bending, scratch)?;
+    write_hessian(arm, &bending, scratch, out)
+}
 
-    /// `dz/dtheta` of every segment's `(d, s)`, and the parts of `sum_a dP_r/dz_a d2z_a` that
-    /// live in `(K, l_t)`: Eq. 18's `d2d_i` (in the length and, through `ds/dd`, the bending)
-    /// and the bending's own curvature in the length, `d2s/dd2 dd dd^T`.
-    fn coordinate_derivatives(
-        &self,
-        pose: &ArmPose,
-        bending: &[LocalBending],
-        scratch: &mut HessianScratch,
-    ) -> Result<()> {
-        let (n, m) = (self.n_segments(), self.n_springs());
-        series_length_first(pose, &mut scratch.series, &mut scratch.lengths_first);
-        for reduced in scratch.reduced.iter_mut() {
-            reduced.fill(0.0);
-        }
-        for (i, bending) in bending.iter().enumerate() {
-            crate::interrupt::poll()?;
-            let ring = i * m..(i + 1) * m;
-            let length = scratch.lengths_first.row(i).transpose();
-            // d_i depends on the stiffnesses through K_j (Eq. 17): one value per ring.
-            let expanded = |column: usize| length[(column / m).min(n)];
-            for column in 0..=n * m {
-                scratch.by_theta[(3 * i, column)] = expanded(column);
-            }
-            series_length_second(pose, i, &mut scratch.length_second);
-            for r in 0..3 {
-                let along = |c: usize| scratch.position_by_z[(r, 3 * i + 1 + c)];
-                let by_lengths_second = scratch.position_by_z[(r, 3 * i)]
-                    + (0..2)
-                        .map(|c| along(c) * bending.gradient[c][m])
-                        .sum::<f64>();
-                let by_length_curvature: f64 =
-                    (0..2).map(|c| along(c) * bending.hessian[c][(m, m)]).sum();
-                let reduced = &mut scratch.reduced[r];
-                *reduced += &scratch.length_second * by_lengths_second;
-                reduced.ger(by_length_curvature, &length, &length, 1.0);
-            }
-            for c in 0..2 {
-                let by_length = bending.gradient[c][m];
-                for column in 0..=n * m {
-                    scratch.by_theta[(3 * i + 1 + c, column)] = by_length * expanded(column);
-                }
-                for (v, column) in ring.clone().enumerate() {
-                    scratch.by_theta[(3 * i + 1 + c, column)] += bending.gradient[c][v];
-                }
-            }
-        }
-        Ok(())
+/// `dz/dtheta` of every segment's `(d, s)`, and the parts of `sum_a dP_r/dz_a d2z_a` that
+/// live in `(K, l_t)`: Eq. 18's `d2d_i` (in the length and, through `ds/dd`, the bending)
+/// and the bending's own curvature in the length, `d2s/dd2 dd dd^T`.
+fn coordinate_derivatives(
+    arm: &ArmGeometry,
+    pose: &ArmPose,
+    bending: &[LocalBending],
+    scratch: &mut HessianScratch,
+) -> Result<()> {
+    let (n, m) = (arm.n_segments(), arm.n_springs());
+    series_length_first(pose, &mut scratch.series, &mut scratch.lengths_first);
+    for reduced in scratch.reduced.iter_mut() {
+        reduced.fill(0.0);
     }
-
-    /// Segment `i`'s bending as a function of its own ring and length, with its first and
-    /// second derivatives (free, or projected onto the limit where the pose is held there).
-    fn local_bending(&self, pose: &ArmPose, i: usize, workspace: Collisions) -> LocalBending {
-        let m = self.n_springs();
-        let geometry = &self.segments()[i];
-        let segment = &pose.segments[i];
-        let sums: &RingSums = &pose.sums[i];
-        let a_inv = inverse(&sums.a);
-        let g = a_inv * sums.b;
-        let two_r = 2.0 * geometry.spring_radius;
-        let beta = (geometry.rest_length - segment.length) / two_r;
-        let directions: Vec<Vector2<f64>> = self
-            .directions(i)
-            .iter()
-            .map(|&[x, y]| Vector2::new(x, y))
-            .collect();
-        // dg/dk_v = A^-1 e_v (1 - e_v . g); the free tip's derivatives in (k_1..k_m, d).
-        let dg: Vec<Vector2<f64>> = directions
-            .iter()
-            .map(|e| a_inv * e * (1.0 - e.dot(&g)))
-            .collect();
-        let mut du = vec![Vector2::zeros(); m + 1];
-        let mut d2u = vec![vec![Vector2::zeros(); m + 1]; m + 1];
-        for v in 0..m {
-            du[v] = -beta * dg[v];
-            for w in 0..m {
-                // d2g/dk_v dk_w = -A^-1 e_w (e_w . dg_v) - A^-1 e_v (e_v . dg_w).
-                let d2g = -(a_inv * directions[w]) * directions[w].dot(&dg[v])
-                    - (a_inv * directions[v]) * directions[v].dot(&dg[w]);
-                d2u[v][w] = -beta * d2g;
-            }
-            d2u[v][m] = dg[v] / two_r;
-            d2u[m][v] = d2u[v][m];
+    for (i, bending) in bending.iter().enumerate() {
+        crate::interrupt::poll()?;
+        let ring = i * m..(i + 1) * m;
+        let length = scratch.lengths_first.row(i).transpose();
+        // d_i depends on the stiffnesses through K_j (Eq. 17): one value per ring.
+        let expanded = |column: usize| length[(column / m).min(n)];
+        for column in 0..=n * m {
+            scratch.by_theta[(3 * i, column)] = expanded(column);
         }
-        du[m] = g / two_r;
-        let (first, second) = if segment.at_limit && workspace == Collisions::Project {
-            project(
-                -beta * g,
-                segment.s.norm(),
-                radius_slope(geometry, segment.length),
-                &du,
-                &d2u,
-            )
-        } else {
-            (du, d2u)
-        };
-        LocalBending {
-            gradient: std::array::from_fn(|c| first.iter().map(|x| x[c]).collect()),
-            hessian: std::array::from_fn(|c| {
-                DMatrix::from_fn(m + 1, m + 1, |a, b| second[a][b][c])
-            }),
-        }
-    }
-
-    /// `dP/dz` and `d2P/dz2` through the frames (Eq. 5): within a segment from its frame's jets,
-    /// across segments `j < k` as `omega_ja x dP/dz_kb` (the frame's angular velocity in that
-    /// coordinate moves everything beyond it rigidly).
-    fn position_by_coordinates(&self, pose: &ArmPose, scratch: &mut HessianScratch) -> Result<()> {
-        let n = self.n_segments();
-        for (i, segment) in pose.segments.iter().enumerate() {
-            // 1 - |s|^2 carries rounding of ~1e-16 (and may round below 0 on a fold, where the
-            // jets' square root would be NaN): below ~1e-7 the fold is flat to rounding.
-            if segment.cos_inclination() <= 1e-7 {
-                return Err(Error::NotDifferentiable {
-                    segment: i + 1,
-                    reason: "is folded flat (inclination 90 degrees): the pose has no \
-                             derivative there"
-                        .into(),
-                });
-            }
-        }
-        let jets: Vec<FrameJets> = (0..n)
-            .map(|i| {
-                let segment = &pose.segments[i];
-                FrameJets::new(
-                    Jet::variable(segment.s.x, 1),
-                    Jet::variable(segment.s.y, 2),
-                    Jet::variable(segment.length, 0),
-                    self.segments()[i].plate_thickness,
-                )
-            })
-            .collect();
-        let (rotations, origins) = FrameJets::compose(&jets);
-        let tip = origins[n];
-        for second in scratch.position_second_by_z.iter_mut() {
-            second.fill(0.0);
-        }
-        for (j, jet) in jets.iter().enumerate() {
-            let local = rotations[j + 1].transpose() * (tip - origins[j + 1]);
-            let parent = &rotations[j];
-            let moved = |a: usize, b: Option<usize>| {
-                let pick = |x: &Jet| b.map_or(x.gradient[a], |b| x.hessian[(a, b)]);
-                parent
-                    * Vector3::from_fn(|r, _| {
-                        pick(&jet.translation[r])
-                            + (0..3)
-                                .map(|c| pick(&jet.rotation[r][c]) * local[c])
-                                .sum::<f64>()
-                    })
-            };
-            for a in 0..3 {
-                scratch.position_by_z.set_column(3 * j + a, &moved(a, None));
-                for b in 0..3 {
-                    let second = moved(a, Some(b));
-                    for r in 0..3 {
-                        scratch.position_second_by_z[r][(3 * j + a, 3 * j + b)] = second[r];
-                    }
-                }
-            }
-        }
-        for j in 0..n {
-            for a in 0..3 {
-                let omega = jets[j].angular_velocity(&rotations[j], a);
-                for k in j + 1..n {
-                    for b in 0..3 {
-                        let column = scratch.position_by_z.column(3 * k + b);
-                        let velocity = Vector3::new(column[0], column[1], column[2]);
-                        let second = omega.cross(&velocity);
-                        for row in 0..3 {
-                            scratch.position_second_by_z[row][(3 * j + a, 3 * k + b)] = second[row];
-                            scratch.position_second_by_z[row][(3 * k + b, 3 * j + a)] = second[row];
-                        }
-                    }
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// `dP/dtheta = dP/dz dz` and `d2P = dz^T d2P/dz2 dz + sum_a dP/dz_a d2z_a`, into `out`,
-    /// one component of `P` at a time, accumulated in place.
-    fn write_hessian(
-        &self,
-        bending: &[LocalBending],
-        scratch: &mut HessianScratch,
-        mut out: HessianOut<'_>,
-    ) -> Result<()> {
-        let (n, m) = (self.n_segments(), self.n_springs());
-        let total = self.n_stiffness();
-        let HessianScratch {
-            by_theta,
-            lengths_first,
-            reduced,
-            position_by_z,
-            position_second_by_z,
-            product,
-            ..
-        } = scratch;
-        let gradient = &*position_by_z * &*by_theta;
+        series_length_second(pose, i, &mut scratch.length_second);
         for r in 0..3 {
-            crate::interrupt::poll()?;
-            for column in 0..total {
-                out.by_stiffness[r * total + column] = gradient[(r, column)];
+            let along = |c: usize| scratch.position_by_z[(r, 3 * i + 1 + c)];
+            let by_lengths_second = scratch.position_by_z[(r, 3 * i)]
+                + (0..2)
+                    .map(|c| along(c) * bending.gradient[c][m])
+                    .sum::<f64>();
+            let by_length_curvature: f64 =
+                (0..2).map(|c| along(c) * bending.hessian[c][(m, m)]).sum();
+            let reduced = &mut scratch.reduced[r];
+            *reduced += &scratch.length_second * by_lengths_second;
+            reduced.ger(by_length_curvature, &length, &length, 1.0);
+        }
+        for c in 0..2 {
+            let by_length = bending.gradient[c][m];
+            for column in 0..=n * m {
+                scratch.by_theta[(3 * i + 1 + c, column)] = by_length * expanded(column);
             }
-            out.by_tendon[r] = gradient[(r, total)];
-            product.gemm_tr(1.0, by_theta, &position_second_by_z[r], 0.0);
-            let mut hessian = out.component(r);
-            hessian.set_product(product, by_theta);
-            // Eq. 18's part, expanded from (K, l_t) to every spring.
-            let expanded = |column: usize| (column / m).min(n);
-            for b in 0..=total {
-                for a in 0..=total {
-                    hessian.add(a, b, reduced[r][(expanded(a), expanded(b))]);
+            for (v, column) in ring.clone().enumerate() {
+                scratch.by_theta[(3 * i + 1 + c, column)] += bending.gradient[c][v];
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Segment `i`'s bending as a function of its own ring and length, with its first and
+/// second derivatives (free, or projected onto the limit where the pose is held there).
+fn local_bending(
+    arm: &ArmGeometry,
+    pose: &ArmPose,
+    i: usize,
+    workspace: Collisions,
+) -> LocalBending {
+    let m = arm.n_springs();
+    let geometry = &arm.segments()[i];
+    let segment = &pose.segments[i];
+    let sums: &RingSums = &pose.sums[i];
+    let a_inv = inverse(&sums.a);
+    let g = a_inv * sums.b;
+    let two_r = 2.0 * geometry.spring_radius;
+    let beta = (geometry.rest_length - segment.length) / two_r;
+    let directions: Vec<Vector2<f64>> = arm
+        .directions(i)
+        .iter()
+        .map(|&[x, y]| Vector2::new(x, y))
+        .collect();
+    // dg/dk_v = A^-1 e_v (1 - e_v . g); the free tip's derivatives in (k_1..k_m, d).
+    let dg: Vec<Vector2<f64>> = directions
+        .iter()
+        .map(|e| a_inv * e * (1.0 - e.dot(&g)))
+        .collect();
+    let mut du = vec![Vector2::zeros(); m + 1];
+    let mut d2u = vec![vec![Vector2::zeros(); m + 1]; m + 1];
+    for v in 0..m {
+        du[v] = -beta * dg[v];
+        for w in 0..m {
+            // d2g/dk_v dk_w = -A^-1 e_w (e_w . dg_v) - A^-1 e_v (e_v . dg_w).
+            let d2g = -(a_inv * directions[w]) * directions[w].dot(&dg[v])
+                - (a_inv * directions[v]) * directions[v].dot(&dg[w]);
+            d2u[v][w] = -beta * d2g;
+        }
+        d2u[v][m] = dg[v] / two_r;
+        d2u[m][v] = d2u[v][m];
+    }
+    du[m] = g / two_r;
+    let (first, second) = if segment.at_limit && workspace == Collisions::Project {
+        project(
+            -beta * g,
+            segment.s.norm(),
+            geometry.max_inclination_slope(segment.length),
+            &du,
+            &d2u,
+        )
+    } else {
+        (du, d2u)
+    };
+    LocalBending {
+        gradient: std::array::from_fn(|c| first.iter().map(|x| x[c]).collect()),
+        hessian: std::array::from_fn(|c| DMatrix::from_fn(m + 1, m + 1, |a, b| second[a][b][c])),
+    }
+}
+
+/// `dP/dz` and `d2P/dz2` through the frames (Eq. 5): within a segment from its frame's jets,
+/// across segments `j < k` as `omega_ja x dP/dz_kb` (the frame's angular velocity in that
+/// coordinate moves everything beyond it rigidly).
+fn position_by_coordinates(
+    arm: &ArmGeometry,
+    pose: &ArmPose,
+    scratch: &mut HessianScratch,
+) -> Result<()> {
+    let n = arm.n_segments();
+    for (i, segment) in pose.segments.iter().enumerate() {
+        // 1 - |s|^2 carries rounding of ~1e-16 (and may round below 0 on a fold, where the
+        // jets' square root would be NaN): below ~1e-7 the fold is flat to rounding.
+        if segment.cos_inclination() <= 1e-7 {
+            return Err(Error::NotDifferentiable {
+                segment: i + 1,
+                reason: "is folded flat (inclination 90 degrees): the pose has no \
+                         derivative there"
+                    .into(),
+            });
+        }
+    }
+    let jets: Vec<FrameJets> = (0..n)
+        .map(|i| {
+            let segment = &pose.segments[i];
+            FrameJets::new(
+                Jet::variable(segment.s.x, 1),
+                Jet::variable(segment.s.y, 2),
+                Jet::variable(segment.length, 0),
+                arm.segments()[i].plate_thickness,
+            )
+        })
+        .collect();
+    let (rotations, origins) = FrameJets::compose(&jets);
+    let tip = origins[n];
+    for second in scratch.position_second_by_z.iter_mut() {
+        second.fill(0.0);
+    }
+    for (j, jet) in jets.iter().enumerate() {
+        let local = rotations[j + 1].transpose() * (tip - origins[j + 1]);
+        let parent = &rotations[j];
+        let moved = |a: usize, b: Option<usize>| {
+            let pick = |x: &Jet| b.map_or(x.gradient[a], |b| x.hessian[(a, b)]);
+            parent
+                * Vector3::from_fn(|r, _| {
+                    pick(&jet.translation[r])
+                        + (0..3)
+                            .map(|c| pick(&jet.rotation[r][c]) * local[c])
+                            .sum::<f64>()
+                })
+        };
+        for a in 0..3 {
+            scratch.position_by_z.set_column(3 * j + a, &moved(a, None));
+            for b in 0..3 {
+                let second = moved(a, Some(b));
+                for r in 0..3 {
+                    scratch.position_second_by_z[r][(3 * j + a, 3 * j + b)] = second[r];
                 }
             }
-            // Each bending's own ring, and its cross terms with the length.
-            for (i, bending) in bending.iter().enumerate() {
-                for c in 0..2 {
-                    let along = position_by_z[(r, 3 * i + 1 + c)];
-                    let local = &bending.hessian[c];
-                    for v in 0..m {
-                        let a = i * m + v;
-                        for w in 0..m {
-                            hessian.add(a, i * m + w, along * local[(v, w)]);
-                        }
-                        let by_length = along * local[(v, m)];
-                        for b in 0..=total {
-                            let cross = by_length * lengths_first[(i, expanded(b))];
-                            hessian.add(a, b, cross);
-                            hessian.add(b, a, cross);
-                        }
+        }
+    }
+    for j in 0..n {
+        for a in 0..3 {
+            let omega = jets[j].angular_velocity(&rotations[j], a);
+            for k in j + 1..n {
+                for b in 0..3 {
+                    let column = scratch.position_by_z.column(3 * k + b);
+                    let velocity = Vector3::new(column[0], column[1], column[2]);
+                    let second = omega.cross(&velocity);
+                    for row in 0..3 {
+                        scratch.position_second_by_z[row][(3 * j + a, 3 * k + b)] = second[row];
+                        scratch.position_second_by_z[row][(3 * k + b, 3 * j + a)] = second[row];
                     }
                 }
             }
-            hessian.symmetrise();
-        }
-        Ok(())
-    }
-}
-
-impl HessianOut<'_> {
-    /// Component `r`'s Hessian in `theta = (k, l_t)`, written straight into its slots.
-    pub(crate) fn component(&mut self, r: usize) -> HessianComponent<'_> {
-        let n = self.by_stiffness_tendon.len() / 3;
-        HessianComponent {
-            stiffness: DMatrixViewMut::from_slice(
-                &mut self.by_stiffness_stiffness[r * n * n..(r + 1) * n * n],
-                n,
-                n,
-            ),
-            tendon: &mut self.by_stiffness_tendon[r * n..(r + 1) * n],
-            tendon_tendon: &mut self.by_tendon_tendon[r],
         }
     }
+    Ok(())
 }
 
-/// One component's `(N + 1) x (N + 1)` Hessian (the tendon last) accumulated in its output
-/// slots: `(k, k')` in place (the row-major slots read as a column-major view, the transpose,
-/// which [`HessianComponent::symmetrise`] makes irrelevant), `(k, l_t)` in its own slots,
-/// `(l_t, k)` dropped (its symmetric twin is the one kept).
-pub(crate) struct HessianComponent<'a> {
-    stiffness: DMatrixViewMut<'a, f64>,
-    tendon: &'a mut [f64],
-    tendon_tendon: &'a mut f64,
-}
-
-impl HessianComponent<'_> {
-    pub(crate) fn add(&mut self, a: usize, b: usize, value: f64) {
-        let n = self.tendon.len();
-        match (a < n, b < n) {
-            (true, true) => self.stiffness[(a, b)] += value,
-            (true, false) => self.tendon[a] += value,
-            (false, true) => {}
-            (false, false) => *self.tendon_tendon += value,
+/// `dP/dtheta = dP/dz dz` and `d2P = dz^T d2P/dz2 dz + sum_a dP/dz_a d2z_a`, into `out`,
+/// one component of `P` at a time, accumulated in place.
+fn write_hessian(
+    arm: &ArmGeometry,
+    bending: &[LocalBending],
+    scratch: &mut HessianScratch,
+    mut out: HessianOut<'_>,
+) -> Result<()> {
+    let (n, m) = (arm.n_segments(), arm.n_springs());
+    let total = arm.n_stiffness();
+    let HessianScratch {
+        by_theta,
+        lengths_first,
+        reduced,
+        position_by_z,
+        position_second_by_z,
+        product,
+        ..
+    } = scratch;
+    let gradient = &*position_by_z * &*by_theta;
+    for r in 0..3 {
+        crate::interrupt::poll()?;
+        for column in 0..total {
+            out.by_stiffness[r * total + column] = gradient[(r, column)];
         }
-    }
-
-    /// Set to `left right`, `left` `(N + 1) x p`, `right` `p x (N + 1)`.
-    pub(crate) fn set_product(&mut self, left: &DMatrix<f64>, right: &DMatrix<f64>) {
-        let n = self.tendon.len();
-        let (left_k, right_k) = (left.rows(0, n), right.columns(0, n));
-        self.stiffness.gemm(1.0, &left_k, &right_k, 0.0);
-        let by_tendon = left_k * right.column(n);
-        self.tendon.copy_from_slice(by_tendon.as_slice());
-        *self.tendon_tendon = left.row(n).dot(&right.column(n).transpose());
-    }
-
-    /// Set to `left^T right`, `left` `p x (N + 1)`, `right` `p x (N + 1)`.
-    pub(crate) fn set_transposed_product(&mut self, left: &DMatrix<f64>, right: &DMatrix<f64>) {
-        let n = self.tendon.len();
-        let (left_k, right_k) = (left.columns(0, n), right.columns(0, n));
-        self.stiffness.gemm_tr(1.0, &left_k, &right_k, 0.0);
-        let by_tendon = left_k.tr_mul(&right.column(n));
-        self.tendon.copy_from_slice(by_tendon.as_slice());
-        *self.tendon_tendon = left.column(n).dot(&right.column(n));
-    }
-
-    /// `(k, k')` made exactly symmetric: the accumulations are only to rounding.
-    pub(crate) fn symmetrise(&mut self) {
-        let n = self.tendon.len();
-        for a in 0..n {
-            for b in a + 1..n {
-                let mean = 0.5 * (self.stiffness[(a, b)] + self.stiffness[(b, a)]);
-                self.stiffness[(a, b)] = mean;
-                self.stiffness[(b, a)] = mean;
+        out.by_tendon[r] = gradient[(r, total)];
+        product.gemm_tr(1.0, by_theta, &position_second_by_z[r], 0.0);
+        let mut hessian = out.component(r);
+        hessian.set_product(product, by_theta);
+        // Eq. 18's part, expanded from (K, l_t) to every spring.
+        let expanded = |column: usize| (column / m).min(n);
+        for b in 0..=total {
+            for a in 0..=total {
+                hessian.add(a, b, reduced[r][(expanded(a), expanded(b))]);
             }
         }
+        // Each bending's own ring, and its cross terms with the length.
+        for (i, bending) in bending.iter().enumerate() {
+            for c in 0..2 {
+                let along = position_by_z[(r, 3 * i + 1 + c)];
+                let local = &bending.hessian[c];
+                for v in 0..m {
+                    let a = i * m + v;
+                    for w in 0..m {
+                        hessian.add(a, i * m + w, along * local[(v, w)]);
+                    }
+                    let by_length = along * local[(v, m)];
+                    for b in 0..=total {
+                        let cross = by_length * lengths_first[(i, expanded(b))];
+                        hessian.add(a, b, cross);
+                        hessian.add(b, a, cross);
+                    }
+                }
+            }
+        }
+        hessian.symmetrise();
     }
+    Ok(())
 }
 
 /// The bending `s = sigma(d) u/|u|` on the plate limit from the free tip `u` with its first and
@@ -540,25 +462,21 @@ fn series_length_second(pose: &ArmPose, i: usize, second: &mut DMatrix<f64>) {
     }
 }
 
-/// A zeroed `rows x cols` matrix, or [`Error::OutOfMemory`] instead of an abort.
-pub(crate) fn try_matrix(rows: usize, cols: usize) -> Result<DMatrix<f64>> {
-    let values = try_filled(rows.saturating_mul(cols), 0.0)?;
-    Ok(DMatrix::from_vec(rows, cols, values))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::gradients::{position_jacobian, PositionJacobian};
     use crate::test_support::{assert_free_and_limited, Rng};
 
     /// `dP/dtheta` (`3 x (N + 1)`, the tendon last) from the analytic Jacobian.
     fn jacobian(arm: &ArmGeometry, k: &[f64], l: f64, options: Model) -> DMatrix<f64> {
-        arm.position_jacobian(
+        position_jacobian(
+            arm,
             k,
             l,
             options,
-            &mut arm.new_pose(),
-            &mut arm.new_position_jacobian(),
+            &mut ArmPose::new(arm),
+            &mut PositionJacobian::new(arm),
             true,
         )
         .unwrap()
@@ -607,8 +525,8 @@ mod tests {
             for trial in 0..120 {
                 let (arm, k, tendon) = random_arm(&mut rng, trial);
                 let total = k.len() + 1;
-                let mut pose = arm.new_pose();
-                let mut scratch = arm.new_hessian_scratch().unwrap();
+                let mut pose = ArmPose::new(&arm);
+                let mut scratch = HessianScratch::new(&arm).unwrap();
                 let (mut pk, mut pl) = (vec![0.0; 3 * (total - 1)], [0.0; 3]);
                 let (mut hkk, mut hkl, mut hll) = (
                     vec![0.0; 3 * (total - 1) * (total - 1)],
@@ -622,8 +540,7 @@ mod tests {
                     by_stiffness_tendon: &mut hkl,
                     by_tendon_tendon: &mut hll,
                 };
-                if arm
-                    .position_hessian(&k, tendon, options, &mut pose, &mut scratch, out)
+                if position_hessian(&arm, &k, tendon, options, &mut pose, &mut scratch, out)
                     .is_err()
                     || pose.segments.iter().any(|s| s.s.norm() > 0.95)
                 {
@@ -716,12 +633,13 @@ mod tests {
             vec![0.0; 18],
             [0.0; 3],
         );
-        let result = arm.position_hessian(
+        let result = position_hessian(
+            &arm,
             &k,
             35.0,
             Model::paper(),
-            &mut arm.new_pose(),
-            &mut arm.new_hessian_scratch().unwrap(),
+            &mut ArmPose::new(&arm),
+            &mut HessianScratch::new(&arm).unwrap(),
             HessianOut {
                 by_stiffness: &mut pk,
                 by_tendon: &mut pl,

@@ -4,9 +4,11 @@
 
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
+use crate::arm::{forward, ArmPose};
 use crate::convex::{BoxQp, QpOutcome, RepeatedBoxQp};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
+use crate::gradients::{position_jacobian, PositionJacobian};
 use crate::lengths::shortest_tendon;
 use crate::model::Model;
 use crate::segment::bending_scale;
@@ -194,18 +196,19 @@ pub fn solve_arm_stiffness(
         TendonChoice::Fixed(l) => l,
         TendonChoice::Free { low, high, start } => start.clamp(low, high),
     };
-    let mut pose = arm.new_pose();
-    let mut work = arm.new_position_jacobian();
+    let mut pose = ArmPose::new(arm);
+    let mut work = PositionJacobian::new(arm);
     let mut qp = RepeatedBoxQp::default();
-    let residual_at = |k: &[f64], l: f64, pose: &mut crate::arm::ArmPose| -> Result<f64> {
-        arm.forward(k, l, options, pose)?;
+    let residual_at = |k: &[f64], l: f64, pose: &mut ArmPose| -> Result<f64> {
+        forward(arm, k, l, options, pose)?;
         Ok((pose.tip().origin - target).norm())
     };
     let mut residual = f64::INFINITY;
     let mut damping = 1e-9;
     for iteration in 0..max_iterations {
-        let jac =
-            arm.position_jacobian(&stiffness, length, options, &mut pose, &mut work, moves)?;
+        let jac = position_jacobian(
+            arm, &stiffness, length, options, &mut pose, &mut work, moves,
+        )?;
         let r = pose.tip().origin - target;
         residual = r.norm();
         if residual <= tol {
@@ -295,8 +298,8 @@ mod tests {
         .unwrap() else {
             panic!("reachable")
         };
-        let mut pose = arm.new_pose();
-        arm.forward(&k, length, Model::paper(), &mut pose).unwrap();
+        let mut pose = ArmPose::new(&arm);
+        forward(&arm, &k, length, Model::paper(), &mut pose).unwrap();
         assert!(
             (pose.segments[0].xi() - target).norm() < 1e-7,
             "{:?}",
@@ -363,9 +366,8 @@ mod tests {
     fn arm_solve_hits_a_reachable_target() {
         let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
         let truth: Vec<f64> = (0..18).map(|i| 0.5 + 0.1 * ((i * 7) % 11) as f64).collect();
-        let mut pose = arm.new_pose();
-        arm.forward(&truth, 60.0, Model::paper(), &mut pose)
-            .unwrap();
+        let mut pose = ArmPose::new(&arm);
+        forward(&arm, &truth, 60.0, Model::paper(), &mut pose).unwrap();
         let target = pose.tip().origin;
         let solution = solve_arm_stiffness(
             &arm,

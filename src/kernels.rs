@@ -5,16 +5,17 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::arm::{quaternion_parts, ArmPose};
+use crate::arm::{forward, forward_loaded, quaternion_parts, segment_lengths, ArmPose};
 
 use crate::batch::{run_rows, ChunkInputs, ChunkOutputs, InputRow, Kernel, Output, OutputRow};
 use crate::closed_form_lanes::{forward_lanes, ClosedForm, LanePoses};
 use crate::error::{Error, Result};
 use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::gradients::{
-    bending_derivatives, control_matrix, JacobianOut, JacobianScratch, PositionJacobian,
+    bending_derivatives, control_matrix, control_matrix_derivative, JacobianOut, JacobianScratch,
+    PositionJacobian,
 };
-use crate::hessian::{HessianOut, HessianScratch};
+use crate::hessian::{position_hessian, HessianOut, HessianScratch};
 use crate::inverse::{reach_along, SpringBounds};
 use crate::lanes::{with_vector_units, F64x4, Mask4, LANES};
 use crate::law::SpringLaw;
@@ -86,31 +87,31 @@ pub(crate) trait ForArm {
 
 impl ForArm for ArmPose {
     fn for_arm(arm: &ArmGeometry) -> Result<Self> {
-        Ok(arm.new_pose())
+        Ok(ArmPose::new(arm))
     }
 }
 
 impl ForArm for (ArmPose, Vec<Vector2<f64>>) {
     fn for_arm(arm: &ArmGeometry) -> Result<Self> {
-        Ok((arm.new_pose(), vec![Vector2::zeros(); arm.n_springs()]))
+        Ok((ArmPose::new(arm), vec![Vector2::zeros(); arm.n_springs()]))
     }
 }
 
 impl ForArm for (ArmPose, PositionJacobian) {
     fn for_arm(arm: &ArmGeometry) -> Result<Self> {
-        Ok((arm.new_pose(), arm.new_position_jacobian()))
+        Ok((ArmPose::new(arm), PositionJacobian::new(arm)))
     }
 }
 
 impl ForArm for (ArmPose, HessianScratch) {
     fn for_arm(arm: &ArmGeometry) -> Result<Self> {
-        Ok((arm.new_pose(), arm.new_hessian_scratch()?))
+        Ok((ArmPose::new(arm), HessianScratch::new(arm)?))
     }
 }
 
 impl ForArm for (ArmPose, JacobianScratch) {
     fn for_arm(arm: &ArmGeometry) -> Result<Self> {
-        Ok((arm.new_pose(), arm.new_jacobian_scratch()))
+        Ok((ArmPose::new(arm), JacobianScratch::new(arm)))
     }
 }
 
@@ -131,15 +132,20 @@ impl At<'_> {
     fn forward(&self, pose: &mut ArmPose) -> Result<()> {
         match self.loads {
             Some(loads) => self.loaded(loads, pose).map(|_| ()),
-            None => self
-                .arm
-                .forward(self.stiffness, self.tendon_length, self.options, pose),
+            None => forward(
+                self.arm,
+                self.stiffness,
+                self.tendon_length,
+                self.options,
+                pose,
+            ),
         }
     }
 
     /// The equilibrium under `loads`, into `pose`, with what its derivatives need.
     fn loaded(&self, loads: Loads, pose: &mut ArmPose) -> Result<LoadedEquilibrium> {
-        self.arm.forward_loaded(
+        forward_loaded(
+            self.arm,
             self.stiffness,
             self.tendon_length,
             self.options,
@@ -658,7 +664,7 @@ impl Quantity for Equilibrium {
         let arm = at.arm;
         at.options
             .supports(ModelQuantity::EquilibriumMatrices, arm.is_linear(), false)?;
-        arm.segment_lengths(at.stiffness, at.tendon_length, at.options, pose)?;
+        segment_lengths(arm, at.stiffness, at.tendon_length, at.options, pose)?;
         let [a_out, b_out] = out.get_disjoint([Self::A, Self::B]);
         for i in 0..arm.n_segments() {
             let (a, b) = equilibrium_matrices(&pose.sums[i], &arm.segments()[i], pose.lengths()[i]);
@@ -699,7 +705,7 @@ impl Quantity for ControlMatrix {
 
 /// `control_matrix_derivative`: `dM_i/dk_{i,w}`, the total derivative of every segment's `M`
 /// (Eq. 19) at equilibrium in its own ring, through its bending and its length,
-/// `(n, 2, m, m)` ([`ArmGeometry::control_matrix_derivative`]).
+/// `(n, 2, m, m)` ([`crate::gradients::control_matrix_derivative`]).
 pub(crate) struct ControlMatrixDerivative;
 
 declare_outputs!(ControlMatrixDerivative, |arm| {
@@ -715,7 +721,8 @@ impl Quantity for ControlMatrixDerivative {
         (pose, work): &mut Self::Scratch,
         out: &mut Row<'_, '_>,
     ) -> Result<()> {
-        at.arm.control_matrix_derivative(
+        control_matrix_derivative(
+            at.arm,
             at.stiffness,
             at.tendon_length,
             at.options,
@@ -727,7 +734,7 @@ impl Quantity for ControlMatrixDerivative {
 }
 
 /// `hessian`: the end-effector position with its gradient and its Hessian in every stiffness
-/// (segment-major, `N = n * m`) and the tendon length ([`ArmGeometry::position_hessian`]).
+/// (segment-major, `N = n * m`) and the tendon length ([`crate::hessian::position_hessian`]).
 pub(crate) struct Hessian;
 
 declare_outputs!(Hessian, |arm| {
@@ -758,7 +765,8 @@ impl Quantity for Hessian {
                 Self::BY_STIFFNESS_TENDON,
                 Self::BY_TENDON_TENDON,
             ]);
-        at.arm.position_hessian(
+        position_hessian(
+            at.arm,
             at.stiffness,
             at.tendon_length,
             at.options,
@@ -919,7 +927,8 @@ impl Quantity for Jacobian {
                 Self::FORCE_BY_STIFFNESS,
                 Self::FORCE_BY_TENDON,
             ]);
-        arm.jacobian(
+        crate::gradients::jacobian(
+            arm,
             at.stiffness,
             at.tendon_length,
             at.options,
@@ -1342,8 +1351,8 @@ mod tests {
         let last = &frames[Frames::FRAMES][32..48];
         assert_eq!([last[3], last[7], last[11]], forward[Forward::POSITION][..]);
         let matrices = run_batch(&kernel(&arm, options, Equilibrium), 1, &inputs).unwrap();
-        let mut pose = arm.new_pose();
-        arm.forward(&k, 40.0, options, &mut pose).unwrap();
+        let mut pose = ArmPose::new(&arm);
+        crate::arm::forward(&arm, &k, 40.0, options, &mut pose).unwrap();
         for i in 0..2 {
             let a = &matrices[Equilibrium::A][4 * i..4 * i + 4];
             let b = &matrices[Equilibrium::B][2 * i..2 * i + 2];

@@ -15,7 +15,6 @@ use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
 use crate::geometry::SegmentGeometry;
 use crate::law::SpringLaw;
-use crate::tension::radius_slope;
 
 /// A segment's ring under a law.
 pub struct LawSegment<'a> {
@@ -196,7 +195,7 @@ impl<'a> LawSegment<'a> {
         self.last.set(free);
         let here = self.local(length, s);
         let mu = (-here.gradient.dot(&s) / (radius * radius)).max(0.0);
-        let sigma_slope = radius_slope(self.geometry, length);
+        let sigma_slope = self.geometry.max_inclination_slope(length);
         // [H + mu I, s; s^T, 0] [ds/dd; dmu/dd] = [c; sigma sigma'].
         let h = here.hessian;
         let system = Matrix3::new(

@@ -36,6 +36,7 @@ pub mod law;
 pub mod law_segment;
 pub mod lengths;
 pub mod loaded;
+mod memory;
 pub mod model;
 // One step's rate QP, used by `control`.
 pub(crate) mod rates;

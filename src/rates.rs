@@ -4,9 +4,41 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::control::ControlMethod;
 use crate::convex::{BoxQp, QpOutcome};
 use crate::error::{Error, Result};
+
+/// How `Kdot` is chosen each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ControlMethod {
+    /// Eq. 20: the pseudo-inverse solution, then clipped componentwise to the bounds.
+    Pinv,
+    /// Eq. 21 as bounded least squares: `min |M Kdot - gain (xi - xi_des)|^2`.
+    Qp,
+    /// The same residual weighted by `A^-1`, i.e. matching the predicted tip velocity in the
+    /// `A` norm. `Kdot = 0` is always feasible, so `dV/dt <= 0` holds under any bounds.
+    Lyapunov,
+}
+
+impl std::str::FromStr for ControlMethod {
+    type Err = Error;
+    fn from_str(text: &str) -> Result<Self> {
+        match text {
+            "pinv" => Ok(ControlMethod::Pinv),
+            "qp" => Ok(ControlMethod::Qp),
+            "lyapunov" => Ok(ControlMethod::Lyapunov),
+            other => Err(Error::InvalidOption {
+                argument: "method",
+                message: format!("got '{other}', allowed: 'qp', 'pinv', 'lyapunov'"),
+            }),
+        }
+    }
+}
+
+/// The damping of several segments' steps by default: `lambda = 0.02 sigma_max` of the
+/// (rate-scaled) Jacobian. A direction of the tip at most 5x weaker than the strongest is
+/// tracked at 99% of the gain or more (`sigma^2 / (sigma^2 + lambda^2)`); weaker ones smoothly
+/// less, instead of with the huge rates that drive the springs from bound to bound.
+pub const DEFAULT_DAMPING: f64 = 0.02;
 
 /// How a step's rates are fitted: the method, the damping in force and how many of the rates
 /// are springs (the rest, the tendon).

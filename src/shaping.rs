@@ -16,13 +16,13 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use crate::arm::ArmPose;
+use crate::arm::{forward_loaded, ArmPose};
 
-use crate::control::DEFAULT_DAMPING;
 use crate::error::{Error, Result};
 use crate::geometry::ArmGeometry;
 use crate::loaded::{LoadedProblem, Loads, TendonHold};
 use crate::model::{Model, Quantity};
+use crate::rates::DEFAULT_DAMPING;
 use crate::validate::check_finite_positive;
 
 /// A tip-stiffness goal for the controller.
@@ -148,7 +148,7 @@ impl StiffnessTask {
         model: Model,
         pose: &mut ArmPose,
     ) -> Result<StiffnessResiduals> {
-        let equilibrium = arm.forward_loaded(stiffness, tendon, model, Loads::none(), pose)?;
+        let equilibrium = forward_loaded(arm, stiffness, tendon, model, Loads::none(), pose)?;
         let n = arm.n_stiffness();
         let mut derivative = vec![0.0; 9 * n];
         let tip = LoadedProblem::new(arm, stiffness, tendon, Loads::none(), model.collisions())
@@ -257,6 +257,7 @@ impl StiffnessTask {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::gradients::{position_jacobian, PositionJacobian};
     use crate::test_support::{hardware_arm, Rng};
 
     /// The drift leaves the tip still to first order (`J kdot = 0`) and, to first order,
@@ -284,11 +285,11 @@ mod tests {
                 shaping_tolerance: 0.01,
             };
             task.validate(model, 3).unwrap();
-            let mut pose = arm.new_pose();
-            let mut work = arm.new_position_jacobian();
-            let tracking = arm
-                .position_jacobian(&stiffness, tendon, model, &mut pose, &mut work, false)
-                .unwrap();
+            let mut pose = ArmPose::new(&arm);
+            let mut work = PositionJacobian::new(&arm);
+            let tracking =
+                position_jacobian(&arm, &stiffness, tendon, model, &mut pose, &mut work, false)
+                    .unwrap();
             let step = DriftStep {
                 stiffness: &stiffness,
                 tendon,

@@ -3,6 +3,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
+use crate::arm::{forward, ArmPose};
 use crate::control::{StepInfo, StiffnessController};
 use crate::convex::QpOutcome;
 use crate::error::{Error, Result};
@@ -397,7 +398,7 @@ pub fn simulate_checked(
         outcome: Outcome::TimeLimit,
     };
     let mut stiffness = initial.to_vec();
-    let mut plant_pose = plant.unwrap_or(arm).new_pose();
+    let mut plant_pose = ArmPose::new(plant.unwrap_or(arm));
     let mut noise = Noise {
         state: settings.seed,
     };
@@ -429,7 +430,7 @@ pub fn simulate_checked(
         // Fed back from a measurement (a plant, or noise): the true tip of the arm measured.
         let truth = if plant.is_some() || settings.measurement_noise > 0.0 {
             let measured_arm = plant.unwrap_or(arm);
-            match measured_arm.forward(&stiffness, tendon, model, &mut plant_pose) {
+            match forward(measured_arm, &stiffness, tendon, model, &mut plant_pose) {
                 Ok(()) => Some(plant_pose.tip().origin),
                 Err(error @ (Error::TendonTooShort { .. } | Error::NoPose { .. })) if step > 0 => {
                     let whose = if plant.is_some() { "the plant: " } else { "" };
@@ -631,8 +632,14 @@ fn record_pose_only(
     time: f64,
 ) -> Result<()> {
     let arm = controller.arm();
-    let mut pose = arm.new_pose();
-    arm.forward(stiffness, tendon, controller.settings().model, &mut pose)?;
+    let mut pose = ArmPose::new(arm);
+    forward(
+        arm,
+        stiffness,
+        tendon,
+        controller.settings().model,
+        &mut pose,
+    )?;
     let position = pose.tip().origin;
     trajectory.time.push(time);
     trajectory.stiffness.extend_from_slice(stiffness);

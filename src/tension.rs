@@ -25,15 +25,6 @@ use crate::model::Collisions;
 use crate::ring::RingSums;
 use crate::segment::SegmentPose;
 
-/// `dsigma/dd` of the collision disc's radius `sigma = min(d / (2 R_o), 1)`.
-pub fn radius_slope(geometry: &SegmentGeometry, length: f64) -> f64 {
-    if length < 2.0 * geometry.plate_radius {
-        1.0 / (2.0 * geometry.plate_radius)
-    } else {
-        0.0
-    }
-}
-
 /// Spring compressions `r_v = l0 - |l_v|` (mm) are summed as `(sum k r, E_s)`.
 fn compression_sums(
     geometry: &SegmentGeometry,
@@ -64,7 +55,7 @@ pub fn axial_force(
     let sigma = pose.s.norm();
     if pose.at_limit && sigma > 0.0 {
         let (pull, gradient) = compression_sums(geometry, ring, directions, pose);
-        pull - radius_slope(geometry, pose.length) * gradient.dot(&pose.s) / sigma
+        pull - geometry.max_inclination_slope(pose.length) * gradient.dot(&pose.s) / sigma
     } else {
         // The free minimum pulls with K_eff (l0 - d): written so, without the cancellation of
         // sum k r for a ring with a dominant spring.
@@ -113,7 +104,7 @@ pub fn axial_response(
     let h_s_d = h * s_d;
     let sigma = pose.s.norm();
     let limited = pose.at_limit && sigma > 0.0 && workspace != Collisions::None;
-    let slope = radius_slope(geometry, pose.length);
+    let slope = geometry.max_inclination_slope(pose.length);
     // The disc multiplier from E_s = -mu s (0 off the exact disc's boundary).
     let mu = if limited && workspace == Collisions::Exact {
         (-gradient.dot(&pose.s) / (sigma * sigma)).max(0.0)

@@ -6,9 +6,10 @@ use nalgebra::Vector2;
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 
+use stiffarm::arm::{forward, ArmPose};
 use stiffarm::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
 use stiffarm::geometry::ArmGeometry;
-use stiffarm::gradients::JacobianOut;
+use stiffarm::gradients::{jacobian, JacobianOut, JacobianScratch};
 use stiffarm::model::{Collisions, LengthModel, Model};
 use stiffarm::segment::SegmentPose;
 
@@ -55,8 +56,8 @@ fn arm_strategy() -> impl Strategy<Value = (ArmGeometry, Vec<f64>, f64)> {
                         Model::new(LengthModel::Paper, Collisions::Exact).unwrap(),
                         Model::new(LengthModel::Exact, Collisions::Exact).unwrap(),
                     ] {
-                        let mut pose = arm.new_pose();
-                        arm.forward(&k, tendon, options, &mut pose).ok()?;
+                        let mut pose = ArmPose::new(&arm);
+                        forward(&arm, &k, tendon, options, &mut pose).ok()?;
                         if pose.segments.iter().any(|s| s.s.norm() > 0.95) {
                             return None;
                         }
@@ -101,8 +102,8 @@ proptest! {
         options in modes(),
     ) {
         if let Ok(arm) = ArmGeometry::new(m, &[rest], &[radius], &[plate]) {
-            let mut pose = arm.new_pose();
-            if arm.forward(&k, tendon, options, &mut pose).is_ok() {
+            let mut pose = ArmPose::new(&arm);
+            if forward(&arm, &k, tendon, options, &mut pose).is_ok() {
                 let tip = pose.tip();
                 prop_assert!(tip.origin.iter().all(|v| v.is_finite()));
                 prop_assert!(pose.energy.is_finite() && pose.tendon_force.is_finite());
@@ -119,9 +120,9 @@ proptest! {
             r.rotate_right(1);
             r
         }).collect();
-        let (mut a, mut b) = (arm.new_pose(), arm.new_pose());
-        arm.forward(&k, tendon, options, &mut a).unwrap();
-        arm.forward(&rolled, tendon, options, &mut b).unwrap();
+        let (mut a, mut b) = (ArmPose::new(&arm), ArmPose::new(&arm));
+        forward(&arm, &k, tendon, options, &mut a).unwrap();
+        forward(&arm, &rolled, tendon, options, &mut b).unwrap();
         let angle = std::f64::consts::TAU / m as f64;
         let turn = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), angle);
         let scale = 1.0 + a.tip().origin.norm();
@@ -133,17 +134,17 @@ proptest! {
         (arm, k, tendon) in arm_strategy(), factor in 0.1f64..10.0, options in modes(),
     ) {
         let scaled: Vec<f64> = k.iter().map(|v| v * factor).collect();
-        let (mut a, mut b) = (arm.new_pose(), arm.new_pose());
-        arm.forward(&k, tendon, options, &mut a).unwrap();
-        arm.forward(&scaled, tendon, options, &mut b).unwrap();
+        let (mut a, mut b) = (ArmPose::new(&arm), ArmPose::new(&arm));
+        forward(&arm, &k, tendon, options, &mut a).unwrap();
+        forward(&arm, &scaled, tendon, options, &mut b).unwrap();
         prop_assert!((a.tip().origin - b.tip().origin).norm() < 1e-7 * (1.0 + tendon));
         prop_assert!((b.tendon_force - factor * a.tendon_force).abs() <= 1e-7 * (1.0 + b.tendon_force));
     }
 
     #[test]
     fn lengths_sum_to_the_taut_tendon((arm, k, tendon) in arm_strategy(), options in modes()) {
-        let mut pose = arm.new_pose();
-        arm.forward(&k, tendon, options, &mut pose).unwrap();
+        let mut pose = ArmPose::new(&arm);
+        forward(&arm, &k, tendon, options, &mut pose).unwrap();
         let total: f64 = pose.segments.iter().map(|s| s.length).sum();
         prop_assert!((total - tendon).abs() < 1e-9 * tendon);
     }
@@ -154,8 +155,8 @@ proptest! {
     ) {
         // collisions="exact": no feasible perturbation of a segment's bending lowers Eq. 13.
         let options = Model::new(LengthModel::Paper, Collisions::Exact).unwrap();
-        let mut pose = arm.new_pose();
-        arm.forward(&k, tendon, options, &mut pose).unwrap();
+        let mut pose = ArmPose::new(&arm);
+        forward(&arm, &k, tendon, options, &mut pose).unwrap();
         let m = arm.n_springs();
         for (i, segment) in pose.segments.iter().enumerate() {
             let geometry = &arm.segments()[i];
@@ -176,8 +177,8 @@ proptest! {
         let options = Model::paper();
         let n = arm.n_stiffness();
         let (mut pk, mut pl, mut qk, mut ql) = (vec![0.0; 3 * n], [0.0; 3], vec![0.0; 4 * n], [0.0; 4]);
-        let mut pose = arm.new_pose();
-        let solved = arm.jacobian(&k, tendon, options, &mut pose, &mut arm.new_jacobian_scratch(), JacobianOut {
+        let mut pose = ArmPose::new(&arm);
+        let solved = jacobian(&arm, &k, tendon, options, &mut pose, &mut JacobianScratch::new(&arm), JacobianOut {
             position_by_stiffness: &mut pk, position_by_tendon: &mut pl,
             quaternion_by_stiffness: &mut qk, quaternion_by_tendon: &mut ql,
             force_by_stiffness: &mut vec![0.0; n], force_by_tendon: &mut [0.0],
@@ -187,8 +188,8 @@ proptest! {
         prop_assume!(!matches!(solved.as_ref().map_err(|e| e.root()), Err(stiffarm::error::Error::NotDifferentiable { .. })));
         solved.unwrap();
         let tip = |k: &[f64]| {
-            let mut p = arm.new_pose();
-            arm.forward(k, tendon, options, &mut p).map(|_| (p.tip().origin, p.segments.iter().map(|s| s.at_limit).collect::<Vec<_>>()))
+            let mut p = ArmPose::new(&arm);
+            forward(&arm, k, tendon, options, &mut p).map(|_| (p.tip().origin, p.segments.iter().map(|s| s.at_limit).collect::<Vec<_>>()))
         };
         let base = tip(&k).unwrap();
         let scale = pk.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1e-6);

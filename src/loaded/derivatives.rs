@@ -4,11 +4,12 @@
 
 use nalgebra::{Cholesky, DMatrix, DVector, Matrix3, Vector3};
 
-use super::{
-    compression, length_rows, Coordinates, Jet, LoadedEquilibrium, LoadedProblem, SegmentJets,
+use super::problem::{
+    compression, length_rows, Coordinates, LoadedEquilibrium, LoadedProblem, SegmentJets,
     TendonHold,
 };
 use crate::error::{Error, Result};
+use crate::jet::Jet;
 
 /// The equilibrium's derivatives (implicit differentiation of its stationarity with the
 /// active set kept): row-major blocks as `crate::gradients::JacobianOut` lays them out.
@@ -257,8 +258,9 @@ impl LoadedEquilibrium {
 #[cfg(test)]
 mod derivative_tests {
     use super::super::{LoadedProblem, Loads};
+    use crate::arm::{forward_loaded, ArmPose};
     use crate::geometry::ArmGeometry;
-    use crate::gradients::JacobianOut;
+    use crate::gradients::{jacobian, JacobianOut, JacobianScratch};
     use crate::model::Collisions;
     use crate::model::LengthModel;
     use crate::model::Model;
@@ -280,8 +282,8 @@ mod derivative_tests {
                 .unwrap();
             let stiffness: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.1, 3.0)).collect();
             let tendon = 25.0 * n as f64 * rng.uniform(0.4, 0.9);
-            let mut pose = arm.new_pose();
-            let mut scratch = arm.new_jacobian_scratch();
+            let mut pose = ArmPose::new(&arm);
+            let mut scratch = JacobianScratch::new(&arm);
             let k = arm.n_stiffness();
             let (mut pk, mut pt, mut qk, mut qt, mut fk, mut ft) = (
                 vec![0.0; 3 * k],
@@ -291,7 +293,8 @@ mod derivative_tests {
                 vec![0.0; k],
                 vec![0.0; 1],
             );
-            arm.jacobian(
+            jacobian(
+                &arm,
                 &stiffness,
                 tendon,
                 options,
@@ -308,9 +311,9 @@ mod derivative_tests {
             )
             .unwrap();
             limited += pose.segments.iter().filter(|s| s.at_limit).count();
-            let equilibrium = arm
-                .forward_loaded(&stiffness, tendon, options, Loads::none(), &mut pose)
-                .unwrap();
+            let equilibrium =
+                forward_loaded(&arm, &stiffness, tendon, options, Loads::none(), &mut pose)
+                    .unwrap();
             let problem =
                 LoadedProblem::new(&arm, &stiffness, tendon, Loads::none(), Collisions::Exact);
             let ours = problem.derivatives(&equilibrium).unwrap();

@@ -1,30 +1,7 @@
-//! The equilibrium under loads: a tip force and gravity on the plates, under any
-//! stiffening spring law. The pose minimises the total potential
-//! `Phi = sum_i sum_v k_v W(delta_v) - F . P_tip - sum_i m_i g . c_i` (N mm; `c_i` the centre
-//! of segment `i`'s top plate) over every segment's length and bending at once, under the
-//! paper's constraints (no torsion, no shear: Sec. II-A), the plate limit (Eq. 3) and the
-//! one-sided tendon `sum d <= l_t`. Loads couple the segments through the frames (Eq. 5), so
-//! there is no per-segment reduction as without them.
-//!
-//! Method (`solve`): a feasible active-set Newton method with exact first and second
-//! derivatives. Each segment is free, coordinates `(d, s_x, s_y)`; held by its plate limit,
-//! `(d, angle)` with `s = sigma(d) (cos, sin)`, which satisfies Eq. 3 identically; or closed
-//! (`d = 0`, its plates together, no coordinates). A taut tendon is the linear equality
-//! `sum d = l_t`, handled by eliminating one length. Steps stop at the first constraint they
-//! meet (which becomes active); at a stationary point a constraint whose multiplier has the
-//! wrong sign (a plate pulling, a tendon pushing) is released. Loads are applied by
-//! continuation from the unloaded pose: the equilibrium is the one the arm reaches when they
-//! grow quasi-statically, and a branch ends only where it folds (buckling, snap-through).
-//! The answer has a positive definite reduced Hessian (a stable equilibrium) or is an error.
-//! The segment frames and energies are written once in second-order jets (`crate::jet`), and
-//! the chain of frames gives the loads' Hessian exactly (`derivatives` differentiates the
-//! result implicitly).
-
-mod derivatives;
-mod second_order;
-mod solve;
-
-pub use derivatives::LoadedDerivatives;
+//! The loaded problem of one configuration and what its solve and derivatives share: each
+//! segment's coordinates as it is held (free, on its plate limit, closed), its frame
+//! (Eq. 32-33) and spring energy as second-order jets, and the total potential with its exact
+//! gradient and Hessian.
 
 use nalgebra::{DMatrix, DVector, Matrix3xX, Vector2, Vector3};
 
@@ -78,7 +55,7 @@ impl std::str::FromStr for TendonHold {
 
 /// How a segment is held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Mode {
+pub(super) enum Mode {
     /// By its springs only.
     Free,
     /// On its plate limit (Eq. 3).
@@ -89,35 +66,35 @@ enum Mode {
 
 /// One segment's coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Coordinates {
+pub(super) struct Coordinates {
     /// Free: `(d, s_x, s_y)`; limited: `(d, angle, unused)`; closed: unused.
-    values: [f64; 3],
-    mode: Mode,
+    pub(super) values: [f64; 3],
+    pub(super) mode: Mode,
 }
 
 impl Coordinates {
-    fn free(length: f64, s: Vector2<f64>) -> Self {
+    pub(super) fn free(length: f64, s: Vector2<f64>) -> Self {
         Coordinates {
             values: [length, s.x, s.y],
             mode: Mode::Free,
         }
     }
 
-    fn limited(length: f64, angle: f64) -> Self {
+    pub(super) fn limited(length: f64, angle: f64) -> Self {
         Coordinates {
             values: [length, angle, 0.0],
             mode: Mode::Limit,
         }
     }
 
-    fn closed() -> Self {
+    pub(super) fn closed() -> Self {
         Coordinates {
             values: [0.0; 3],
             mode: Mode::Closed,
         }
     }
 
-    fn dim(&self) -> usize {
+    pub(super) fn dim(&self) -> usize {
         match self.mode {
             Mode::Free => 3,
             Mode::Limit => 2,
@@ -126,13 +103,13 @@ impl Coordinates {
     }
 
     /// The segment's length, mm.
-    fn length(&self) -> f64 {
+    pub(super) fn length(&self) -> f64 {
         self.values[0]
     }
 }
 
 /// Where each segment's coordinates start in the concatenated vector.
-fn offsets(coordinates: &[Coordinates]) -> Vec<usize> {
+pub(super) fn offsets(coordinates: &[Coordinates]) -> Vec<usize> {
     coordinates
         .iter()
         .scan(0, |start, c| {
@@ -144,7 +121,7 @@ fn offsets(coordinates: &[Coordinates]) -> Vec<usize> {
 }
 
 /// The rows of the lengths of the segments that are not closed.
-fn length_rows(coordinates: &[Coordinates]) -> Vec<usize> {
+pub(super) fn length_rows(coordinates: &[Coordinates]) -> Vec<usize> {
     offsets(coordinates)
         .into_iter()
         .zip(coordinates)
@@ -154,14 +131,20 @@ fn length_rows(coordinates: &[Coordinates]) -> Vec<usize> {
 }
 
 /// Spring compression `delta_v = l0 - |l_v| = l0 - d + 2R e_v . s` (Eq. 35) as a jet.
-fn compression(geometry: &SegmentGeometry, direction: [f64; 2], sx: Jet, sy: Jet, d: Jet) -> Jet {
+pub(super) fn compression(
+    geometry: &SegmentGeometry,
+    direction: [f64; 2],
+    sx: Jet,
+    sy: Jet,
+    d: Jet,
+) -> Jet {
     (sx.scale(direction[0]) + sy.scale(direction[1])).scale(2.0 * geometry.spring_radius) - d
         + geometry.rest_length
 }
 
 /// The largest `|s|` at length `d`: the plate limit (Eq. 3) with the plates, else the folded-flat
 /// `|s| = 1`, which is no pose.
-fn cone_radius(geometry: &SegmentGeometry, workspace: Collisions, length: f64) -> f64 {
+pub(super) fn cone_radius(geometry: &SegmentGeometry, workspace: Collisions, length: f64) -> f64 {
     match workspace {
         Collisions::Exact => geometry.max_inclination_sine(length),
         _ => 1.0,
@@ -169,36 +152,36 @@ fn cone_radius(geometry: &SegmentGeometry, workspace: Collisions, length: f64) -
 }
 
 /// A segment's frame (Eq. 32-33 and its plate offset) and energy as jets in its coordinates.
-struct SegmentJets {
-    frame: FrameJets,
+pub(super) struct SegmentJets {
+    pub(super) frame: FrameJets,
     /// The top plate's orientation `[w, x, y, z] = [c, -s_y, s_x, 0]` (Eq. 11-12).
-    quaternion: [Jet; 4],
-    energy: Jet,
+    pub(super) quaternion: [Jet; 4],
+    pub(super) energy: Jet,
     /// The least law slope `f'` among its springs.
-    least_slope: f64,
+    pub(super) least_slope: f64,
 }
 
 /// A configuration's potential with its derivatives in all coordinates.
-struct Evaluation {
-    potential: f64,
-    energy: f64,
-    gradient: DVector<f64>,
-    hessian: DMatrix<f64>,
+pub(super) struct Evaluation {
+    pub(super) potential: f64,
+    pub(super) energy: f64,
+    pub(super) gradient: DVector<f64>,
+    pub(super) hessian: DMatrix<f64>,
     /// `dP_tip / dz`.
-    tip_jacobian: Matrix3xX<f64>,
+    pub(super) tip_jacobian: Matrix3xX<f64>,
     /// The end effector, mm.
-    tip: Vector3<f64>,
-    least_slope: f64,
+    pub(super) tip: Vector3<f64>,
+    pub(super) least_slope: f64,
 }
 
 /// One configuration's problem.
 #[derive(Clone, Copy)]
 pub struct LoadedProblem<'a> {
-    arm: &'a ArmGeometry,
-    stiffness: &'a [f64],
-    tendon_length: f64,
-    loads: Loads,
-    workspace: Collisions,
+    pub(super) arm: &'a ArmGeometry,
+    pub(super) stiffness: &'a [f64],
+    pub(super) tendon_length: f64,
+    pub(super) loads: Loads,
+    pub(super) workspace: Collisions,
 }
 
 /// The loaded equilibrium.
@@ -211,16 +194,16 @@ pub struct LoadedEquilibrium {
     pub energy: f64,
     /// The total potential (springs less the loads' work), N mm.
     pub potential: f64,
-    coordinates: Vec<Coordinates>,
-    tendon_taut: bool,
+    pub(super) coordinates: Vec<Coordinates>,
+    pub(super) tendon_taut: bool,
     /// Whether the reduced Hessian is singular (a neutral direction) though not indefinite.
-    neutral: bool,
-    evaluation: Evaluation,
+    pub(super) neutral: bool,
+    pub(super) evaluation: Evaluation,
 }
 
 /// What stops a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Blocking {
+pub(super) enum Blocking {
     /// The tendon becomes taut.
     Tendon,
     /// Segment `i` meets its plate limit.
@@ -233,7 +216,7 @@ enum Blocking {
 
 /// The first `t` in `[0, 1]` where `a t^2 + b t + c` (`c <= 0`: the start is inside) crosses
 /// zero upwards (leaves the feasible side), if any.
-fn first_crossing(a: f64, b: f64, c: f64) -> Option<f64> {
+pub(super) fn first_crossing(a: f64, b: f64, c: f64) -> Option<f64> {
     let c = c.min(0.0);
     let roots: Vec<f64> = if a.abs() < 1e-300 {
         if b > 0.0 {
@@ -285,13 +268,13 @@ impl<'a> LoadedProblem<'a> {
         }
     }
 
-    fn ring(&self, i: usize) -> &[f64] {
+    pub(super) fn ring(&self, i: usize) -> &[f64] {
         let m = self.arm.n_springs();
         &self.stiffness[i * m..(i + 1) * m]
     }
 
     /// `(s_x, s_y, d)` of segment `i` as jets in its coordinates.
-    fn bending_jets(&self, i: usize, coordinates: &Coordinates) -> (Jet, Jet, Jet) {
+    pub(super) fn bending_jets(&self, i: usize, coordinates: &Coordinates) -> (Jet, Jet, Jet) {
         let geometry = &self.arm.segments()[i];
         let [d0, v1, v2] = coordinates.values;
         match coordinates.mode {
@@ -316,7 +299,7 @@ impl<'a> LoadedProblem<'a> {
     }
 
     /// `s` of segment `i`.
-    fn bending(&self, i: usize, c: &Coordinates) -> Vector2<f64> {
+    pub(super) fn bending(&self, i: usize, c: &Coordinates) -> Vector2<f64> {
         match c.mode {
             Mode::Free => Vector2::new(c.values[1], c.values[2]),
             Mode::Limit => {
@@ -329,12 +312,12 @@ impl<'a> LoadedProblem<'a> {
 
     /// The tendon's tension at a stationary point with it taut: `grad Phi + T a = 0` along the
     /// open segments' lengths, `T = -mean dPhi/dd`.
-    fn tension(coordinates: &[Coordinates], gradient: &DVector<f64>) -> f64 {
+    pub(super) fn tension(coordinates: &[Coordinates], gradient: &DVector<f64>) -> f64 {
         let rows = length_rows(coordinates);
         -rows.iter().map(|&r| gradient[r]).sum::<f64>() / rows.len().max(1) as f64
     }
 
-    fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
+    pub(super) fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
         let geometry = &self.arm.segments()[i];
         let (sx, sy, d) = self.bending_jets(i, coordinates);
         let frame = FrameJets::new(sx, sy, d, geometry.plate_thickness);
@@ -357,7 +340,7 @@ impl<'a> LoadedProblem<'a> {
     }
 
     /// The potential, its gradient and Hessian in the coordinates, and the tip's Jacobian.
-    fn evaluate(&self, coordinates: &[Coordinates]) -> Evaluation {
+    pub(super) fn evaluate(&self, coordinates: &[Coordinates]) -> Evaluation {
         let n = coordinates.len();
         let offsets = offsets(coordinates);
         let total = offsets[n - 1] + coordinates[n - 1].dim();
@@ -443,7 +426,7 @@ impl<'a> LoadedProblem<'a> {
 
     /// The basis of the moves that keep a taut tendon's `sum d` (the last open segment's
     /// length eliminated), or the identity.
-    fn null_space(coordinates: &[Coordinates], taut: bool) -> DMatrix<f64> {
+    pub(super) fn null_space(coordinates: &[Coordinates], taut: bool) -> DMatrix<f64> {
         let total: usize = coordinates.iter().map(|c| c.dim()).sum();
         let lengths = length_rows(coordinates);
         let Some(&last) = lengths.last().filter(|_| taut) else {
@@ -468,6 +451,7 @@ impl<'a> LoadedProblem<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::arm::{forward, forward_loaded, ArmPose};
     use crate::law::SpringLaw;
     use crate::model::LengthModel;
     use crate::model::Model;
@@ -586,13 +570,13 @@ mod tests {
                 // Short tendons bend the segments onto their plate limits.
                 tendon = arm.rest_length_total() * rng.uniform(0.3, 0.5);
             }
-            let mut pose = arm.new_pose();
-            if let Err(e) = arm.forward(&stiffness, tendon, exact(), &mut pose) {
+            let mut pose = ArmPose::new(&arm);
+            if let Err(e) = forward(&arm, &stiffness, tendon, exact(), &mut pose) {
                 panic!("{trial} {:?} {stiffness:?} {tendon}: {e:?}", arm.segments());
             }
             let unloaded = pose.clone();
             if let Err(e) =
-                arm.forward_loaded(&stiffness, tendon, exact(), Loads::none(), &mut pose)
+                forward_loaded(&arm, &stiffness, tendon, exact(), Loads::none(), &mut pose)
             {
                 panic!(
                     "{trial} {n} {:?} {} {:?}: {e:?}",
@@ -631,17 +615,16 @@ mod tests {
                 tip_force: force,
                 gravity: Vector3::new(0.0, 0.0, -9.81),
             };
-            let mut pose = arm.new_pose();
-            let here = arm
-                .forward_loaded(&stiffness, tendon, exact(), loads(base), &mut pose)
-                .unwrap();
+            let mut pose = ArmPose::new(&arm);
+            let here =
+                forward_loaded(&arm, &stiffness, tendon, exact(), loads(base), &mut pose).unwrap();
             let compliance = here.tip_compliance(TendonHold::Length).unwrap();
             let h = 1e-4;
             for axis in 0..3 {
                 let mut at = |sign: f64| {
                     let mut force = base;
                     force[axis] += sign * h;
-                    arm.forward_loaded(&stiffness, tendon, exact(), loads(force), &mut pose)
+                    forward_loaded(&arm, &stiffness, tendon, exact(), loads(force), &mut pose)
                         .unwrap();
                     pose.tip().origin
                 };

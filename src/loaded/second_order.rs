@@ -11,13 +11,15 @@
 //! in closed form: a spring's compression (Eq. 35) is linear in a free segment's
 //! coordinates and, on the plate limit, `l0 - d + 2R sigma(d) e_v . (cos, sin)(angle)`.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DMatrixViewMut, DVector, Matrix3, Vector3};
 
-use super::{
-    compression, offsets, Coordinates, FrameJets, LoadedEquilibrium, LoadedProblem, Loads, Mode,
+use super::problem::{
+    compression, length_rows, offsets, Coordinates, LoadedEquilibrium, LoadedProblem, Loads, Mode,
     TendonHold,
 };
 use crate::error::Result;
+use crate::jet::{FrameJets, Jet};
+use crate::memory::try_matrix;
 use crate::model::{Collisions, Model, Quantity};
 
 impl LoadedProblem<'_> {
@@ -71,7 +73,7 @@ impl LoadedProblem<'_> {
         coordinates: &Coordinates,
         v: usize,
         u: &[f64],
-    ) -> (super::Jet, Matrix3<f64>, [f64; 3]) {
+    ) -> (Jet, Matrix3<f64>, [f64; 3]) {
         let geometry = &self.arm.segments()[i];
         let [ex, ey] = self.arm.directions(i)[v];
         let (sx, sy, d) = self.bending_jets(i, coordinates);
@@ -153,7 +155,7 @@ impl LoadedProblem<'_> {
         self.stiffness_partials(coordinates, &mut partial);
         let mut motion = &projector * partial;
         if equilibrium.tendon_taut {
-            let last = *super::length_rows(coordinates)
+            let last = *length_rows(coordinates)
                 .last()
                 .expect("a taut tendon has an open segment");
             let mut particular = DVector::zeros(total);
@@ -248,21 +250,105 @@ impl LoadedProblem<'_> {
     }
 }
 
+/// Where a position Hessian is written, row-major (the exact model's
+/// [`LoadedProblem::position_hessian`] and the paper model's closed form alike);
+/// `N = n_segments * n_springs`, the stiffnesses segment-major.
+pub struct HessianOut<'a> {
+    /// `dP/dk`: `3 x N`, mm per N/mm.
+    pub by_stiffness: &'a mut [f64],
+    /// `dP/dl_t`: 3.
+    pub by_tendon: &'a mut [f64],
+    /// `d2P/dk dk'`: `3 x N x N`, mm per (N/mm)^2.
+    pub by_stiffness_stiffness: &'a mut [f64],
+    /// `d2P/dk dl_t`: `3 x N`, per N/mm.
+    pub by_stiffness_tendon: &'a mut [f64],
+    /// `d2P/dl_t2`: 3, per mm.
+    pub by_tendon_tendon: &'a mut [f64],
+}
+
+impl HessianOut<'_> {
+    /// Component `r`'s Hessian in `theta = (k, l_t)`, written straight into its slots.
+    pub(crate) fn component(&mut self, r: usize) -> HessianComponent<'_> {
+        let n = self.by_stiffness_tendon.len() / 3;
+        HessianComponent {
+            stiffness: DMatrixViewMut::from_slice(
+                &mut self.by_stiffness_stiffness[r * n * n..(r + 1) * n * n],
+                n,
+                n,
+            ),
+            tendon: &mut self.by_stiffness_tendon[r * n..(r + 1) * n],
+            tendon_tendon: &mut self.by_tendon_tendon[r],
+        }
+    }
+}
+
+/// One component's `(N + 1) x (N + 1)` Hessian (the tendon last) accumulated in its output
+/// slots: `(k, k')` in place (the row-major slots read as a column-major view, the transpose,
+/// which [`HessianComponent::symmetrise`] makes irrelevant), `(k, l_t)` in its own slots,
+/// `(l_t, k)` dropped (its symmetric twin is the one kept).
+pub(crate) struct HessianComponent<'a> {
+    stiffness: DMatrixViewMut<'a, f64>,
+    tendon: &'a mut [f64],
+    tendon_tendon: &'a mut f64,
+}
+
+impl HessianComponent<'_> {
+    pub(crate) fn add(&mut self, a: usize, b: usize, value: f64) {
+        let n = self.tendon.len();
+        match (a < n, b < n) {
+            (true, true) => self.stiffness[(a, b)] += value,
+            (true, false) => self.tendon[a] += value,
+            (false, true) => {}
+            (false, false) => *self.tendon_tendon += value,
+        }
+    }
+
+    /// Set to `left right`, `left` `(N + 1) x p`, `right` `p x (N + 1)`.
+    pub(crate) fn set_product(&mut self, left: &DMatrix<f64>, right: &DMatrix<f64>) {
+        let n = self.tendon.len();
+        let (left_k, right_k) = (left.rows(0, n), right.columns(0, n));
+        self.stiffness.gemm(1.0, &left_k, &right_k, 0.0);
+        let by_tendon = left_k * right.column(n);
+        self.tendon.copy_from_slice(by_tendon.as_slice());
+        *self.tendon_tendon = left.row(n).dot(&right.column(n).transpose());
+    }
+
+    /// Set to `left^T right`, `left` `p x (N + 1)`, `right` `p x (N + 1)`.
+    pub(crate) fn set_transposed_product(&mut self, left: &DMatrix<f64>, right: &DMatrix<f64>) {
+        let n = self.tendon.len();
+        let (left_k, right_k) = (left.columns(0, n), right.columns(0, n));
+        self.stiffness.gemm_tr(1.0, &left_k, &right_k, 0.0);
+        let by_tendon = left_k.tr_mul(&right.column(n));
+        self.tendon.copy_from_slice(by_tendon.as_slice());
+        *self.tendon_tendon = left.column(n).dot(&right.column(n));
+    }
+
+    /// `(k, k')` made exactly symmetric: the accumulations are only to rounding.
+    pub(crate) fn symmetrise(&mut self) {
+        let n = self.tendon.len();
+        for a in 0..n {
+            for b in a + 1..n {
+                let mean = 0.5 * (self.stiffness[(a, b)] + self.stiffness[(b, a)]);
+                self.stiffness[(a, b)] = mean;
+                self.stiffness[(b, a)] = mean;
+            }
+        }
+    }
+}
+
 impl LoadedProblem<'_> {
     /// The tip position's first and second derivatives in every stiffness and the tendon
     /// length at `equilibrium` (this unloaded problem's solution), the exact model's
-    /// [`ArmGeometry::position_hessian`]. With `theta = (k, l_t)`, the stationarity
+    /// [`crate::hessian::position_hessian`]. With `theta = (k, l_t)`, the stationarity
     /// `Z^T grad Phi = 0` differentiated twice gives
     /// `d2z/dtheta dtheta' = -Z S^-1 Z^T (D3Phi[z_theta, z_theta'] + H_theta z_theta' +
     /// H_theta' z_theta)` (`H_k` spring `k`'s energy Hessian per unit stiffness, `H_l = 0`;
     /// the taut tendon's particular solution is linear in `l_t`), and
     /// `d2P = d2P/dz2 [z_theta, z_theta'] + J d2z`.
-    ///
-    /// [`ArmGeometry::position_hessian`]: crate::geometry::ArmGeometry::position_hessian
     pub fn position_hessian(
         &self,
         equilibrium: &LoadedEquilibrium,
-        mut out: crate::hessian::HessianOut<'_>,
+        mut out: HessianOut<'_>,
     ) -> Result<()> {
         Model::exact().supports(
             Quantity::Hessian,
@@ -292,7 +378,7 @@ impl LoadedProblem<'_> {
         // (the projector is symmetric); D3Phi is symmetric and block diagonal, so
         // w_r . D3Phi[z_a, z_b] = z_a^T D3Phi[w_r] z_b: d2P_r = z^T (d2P_r/dz2 + D3Phi[w_r]) z
         // plus the springs' own terms. Nothing of size parameters x parameters x total.
-        let mut product = crate::hessian::try_matrix(first.nrows(), parameters)?;
+        let mut product = try_matrix(first.nrows(), parameters)?;
         for (r, curvature) in second_tip.iter_mut().enumerate() {
             crate::interrupt::poll()?;
             let weights = &projector * here.tip_jacobian.row(r).transpose();
@@ -338,6 +424,7 @@ impl LoadedProblem<'_> {
 #[cfg(test)]
 mod tests {
     use super::super::{LoadedProblem, Loads, TendonHold};
+    use crate::arm::{forward_loaded, ArmPose};
     use crate::geometry::ArmGeometry;
     use crate::law::SpringLaw;
     use crate::model::Collisions;
@@ -379,10 +466,9 @@ mod tests {
             } else {
                 TendonHold::Length
             };
-            let mut pose = arm.new_pose();
+            let mut pose = ArmPose::new(&arm);
             let solve = |k: &[f64], pose: &mut crate::arm::ArmPose| {
-                arm.forward_loaded(k, tendon, options, Loads::none(), pose)
-                    .unwrap()
+                forward_loaded(&arm, k, tendon, options, Loads::none(), pose).unwrap()
             };
             let here = solve(&stiffness, &mut pose);
             let Ok(value) = here.tip_stiffness(hold) else {

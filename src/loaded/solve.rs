@@ -3,9 +3,9 @@
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector2, Vector3};
 
-use super::{
-    cone_radius, length_rows, offsets, Blocking, Coordinates, Evaluation, LoadedEquilibrium,
-    LoadedProblem, Loads, Mode,
+use super::problem::{
+    cone_radius, first_crossing, length_rows, offsets, Blocking, Coordinates, Evaluation,
+    LoadedEquilibrium, LoadedProblem, Loads, Mode,
 };
 use crate::error::{Error, Result};
 use crate::model::Collisions;
@@ -449,17 +449,14 @@ impl LoadedProblem<'_> {
                         Vector2::new(step[start + 1], step[start + 2]),
                     );
                     // |s + t ds|^2 <= 1 and, with the plates, <= ((d + t dd) / (2 R_o))^2.
-                    let unit = super::first_crossing(
-                        ds.norm_squared(),
-                        2.0 * s.dot(&ds),
-                        s.norm_squared() - 1.0,
-                    );
+                    let unit =
+                        first_crossing(ds.norm_squared(), 2.0 * s.dot(&ds), s.norm_squared() - 1.0);
                     if let Some(t) = unit {
                         meet(t, Blocking::Cone(i));
                     }
                     if self.workspace == Collisions::Exact {
                         let w = 0.5 / geometry.plate_radius;
-                        let plate = super::first_crossing(
+                        let plate = first_crossing(
                             ds.norm_squared() - (dd * w).powi(2),
                             2.0 * (s.dot(&ds) - d * dd * w * w),
                             s.norm_squared() - (d * w).powi(2),
