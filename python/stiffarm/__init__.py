@@ -16,9 +16,8 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from . import io, paper
-from ._arm import Arm, EquilibriumMatrices, Hessian, Jacobian, Pose, Stability
-from ._calibrate import Calibration, Prediction, calibrate, expected_uncertainty
-from ._control import ControlAction, ControlResult, StiffnessController, simulate
+from ._arm import Arm
+from ._control import StiffnessController, simulate
 from ._core import Model, get_threads, set_threads
 from ._core import thread_setting_problem as _thread_setting_problem
 from ._errors import (
@@ -31,12 +30,31 @@ from ._errors import (
     UnreachableError,
 )
 from ._law import SpringLaw
-from ._measurements import Measurements
-from ._reach import Reachable, ReachableBoundary, ReachableSample, reachable
 from ._reproduce import reproduce
-from ._shaping import StiffnessRange, stiffness_range
-from ._solve import StiffnessSolution, solve_stiffness
-from ._uncertainty import Combination, Uncertainty
+from ._results import (
+    ControlAction,
+    ControlResult,
+    EquilibriumMatrices,
+    Hessian,
+    Jacobian,
+    Pose,
+    Prediction,
+    Reachable,
+    ReachableBoundary,
+    ReachableSample,
+    Stability,
+    StiffnessRange,
+    StiffnessSolution,
+)
+from .calibration import (
+    Calibration,
+    Combination,
+    Measurements,
+    Uncertainty,
+    calibrate,
+    expected_uncertainty,
+)
+from .inverse import reachable, solve_stiffness, stiffness_range
 
 if _thread_setting_problem() is not None:  # an unusable STIFFARM_THREADS is not silent
     import warnings

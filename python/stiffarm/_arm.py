@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import operator
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Dict, Literal, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core, _display
+from . import _core
 from ._arrays import as_count, as_float_array, as_option
 from ._core import Model
 from ._errors import invalid
-from ._results import Result
+from ._results import EquilibriumMatrices, Hessian, Jacobian, Pose, Stability
 
 if TYPE_CHECKING:
     from ._law import SpringLaw
@@ -22,201 +21,6 @@ if TYPE_CHECKING:
 #: built in it, so a first call on an arm with nonlinear springs or under a load works; the
 #: paper's closed form (``Model.paper()``) is a choice, made where it is wanted.
 DEFAULT_MODEL = _core.Model.exact()
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class Pose(Result):
-    """Equilibrium pose of an arm; every field broadcasts over the call's batch shape ``...``.
-
-    Attributes:
-        position: ``(..., 3)`` end-effector position in the base frame, mm: the centre of the
-            tip plate's outer face (its spring face when the plate is thin).
-        quaternion: ``(..., 4)`` end-effector orientation ``[w, x, y, z]`` in the base frame.
-        segment_tips: ``(..., n_segments, 3)`` each segment's top plate, base frame, mm: the
-            centre of its outer face (where the next segment's springs begin).
-        segment_lengths: ``(..., n_segments)`` each segment's length ``d = |p|`` (Eq. 4), mm.
-        tendon_force: ``(...)`` tendon tension ``F = -dE/dl_t``, N: the force that holds this
-            pose, the derivative of ``energy`` along the mode's own equilibrium path (in the
-            exact modes also every segment's axial balance). 0 when the tendon is slack. In
-            ``lengths="paper"`` it is not Eq. 18's springs-in-series value
-            ``(sum l0 - l_t) / sum(1/K_eq)``, which sets the paper's lengths but overstates the
-            tension of a bent segment (``K_eq`` ignores that bending relaxes it axially).
-        energy: ``(...)`` stored spring energy, the sum of Eq. 13 over segments, N*mm.
-        at_limit: ``(..., n_segments)`` bool, whether the plate-collision limit (Eq. 3) holds
-            that segment.
-        spring_lengths: ``(..., n_segments, n_springs)`` spring lengths ``d - 2R e_v . s``
-            (Eq. 35), mm.
-        spring_forces: ``(..., n_segments, n_springs)`` spring forces ``k_v f(l0 - |l_v|)``,
-            N, compression positive (``k_v (l0 - |l_v|)`` for the paper's linear springs).
-        potential: ``(...)`` the total potential, N*mm: ``energy`` less the work of the loads
-            (``tip_force . position + sum_i m_i gravity . c_i``, ``c_i`` the centre of segment
-            ``i``'s top plate); equal to ``energy`` without loads.
-    """
-
-    position: np.ndarray
-    quaternion: np.ndarray
-    segment_tips: np.ndarray
-    segment_lengths: np.ndarray
-    tendon_force: Union[np.ndarray, np.float64]
-    energy: Union[np.ndarray, np.float64]
-    at_limit: np.ndarray
-    spring_lengths: np.ndarray
-    spring_forces: np.ndarray
-    potential: Union[np.ndarray, np.float64]
-
-    def _headline(self) -> str:
-        text = _display.shape_text(_display.batch_shape(self, _POSE_AXES))
-        if self.at_limit is not None and np.any(self.at_limit):
-            count = int(np.sum(self.at_limit))
-            text += f", {count} segment pose{'' if count == 1 else 's'} at the plate limit"
-        return text
-
-    def to_dataframe(self):
-        """A pandas DataFrame with one row per configuration (a MultiIndex over several batch
-        axes): ``x, y, z`` (mm), ``qw, qx, qy, qz``, ``segment_lengths[i]``,
-        ``spring_forces[i,j]`` and so on (units as the fields'); fields not computed
-        (``outputs=``) are left out. Needs pandas."""
-        return _display.dataframe(
-            _display.field_items(self), _display.batch_shape(self, _POSE_AXES), "Pose"
-        )
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class Jacobian(Result):
-    """Derivatives of the end-effector pose and the tendon force (from :meth:`Arm.jacobian`),
-    batch shape ``...``; the names are the core's.
-
-    Attributes:
-        position: ``(..., 3)`` the end-effector position the derivatives are taken at, mm.
-        quaternion: ``(..., 4)`` the end-effector quaternion there.
-        tendon_force: ``(...)`` the tendon force there, N (``Pose.tendon_force``).
-        position_by_stiffness: ``(..., 3, n_segments, n_springs)`` ``dP/dk``, the end-effector
-            position's derivative with respect to every spring stiffness, mm per N/mm.
-        position_by_tendon_length: ``(..., 3)`` ``dP/dl_t``, dimensionless (mm per mm).
-        quaternion_by_stiffness: ``(..., 4, n_segments, n_springs)`` ``dq/dk`` of the
-            quaternion ``[w, x, y, z]``, per N/mm.
-        quaternion_by_tendon_length: ``(..., 4)`` ``dq/dl_t``, per mm.
-        tendon_force_by_stiffness: ``(..., n_segments, n_springs)`` ``dF/dk``, N per N/mm.
-        tendon_force_by_tendon_length: ``(...)`` ``dF/dl_t``, N/mm.
-        position_by_tip_force: ``(..., 3, 3)`` ``dP/dF``, the tip's compliance to an extra
-            tip force, mm/N (the tendon's length held; :meth:`Arm.tip_compliance`), where the
-            Jacobian is taken under loads or a nonlinear spring law; ``None`` otherwise.
-        quaternion_by_tip_force: ``(..., 4, 3)`` ``dq/dF``, the tip's turn under an extra tip
-            force, per N (the tendon's length held), where ``position_by_tip_force`` is given;
-            ``None`` otherwise.
-        tendon_force_by_tip_force: ``(..., 3)`` ``dT/dF``, N per N, likewise.
-    """
-
-    position: np.ndarray
-    quaternion: np.ndarray
-    tendon_force: Union[np.ndarray, np.float64]
-    position_by_stiffness: np.ndarray
-    position_by_tendon_length: np.ndarray
-    quaternion_by_stiffness: np.ndarray
-    quaternion_by_tendon_length: np.ndarray
-    tendon_force_by_stiffness: np.ndarray
-    tendon_force_by_tendon_length: Union[np.ndarray, np.float64]
-    position_by_tip_force: Optional[np.ndarray] = None
-    quaternion_by_tip_force: Optional[np.ndarray] = None
-    tendon_force_by_tip_force: Optional[np.ndarray] = None
-
-    def _headline(self) -> str:
-        return _display.shape_text(
-            _display.batch_shape(self, {"tendon_force": 0, "position": 1, "quaternion": 1})
-        )
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class Hessian(Result):
-    """Second derivatives of the end-effector position (from :meth:`Arm.hessian`), batch shape
-    ``...``. ``N = n_segments * n_springs``: spring ``v`` of segment ``j`` is index
-    ``j * n_springs + v`` (``.reshape(..., 3, n, m, n, m)`` gives per-segment axes).
-
-    Attributes:
-        position: ``(..., 3)`` the end-effector position, mm.
-        position_by_stiffness: ``(..., 3, n_segments, n_springs)`` ``dP/dk``, mm per N/mm (as
-            :attr:`Jacobian.position_by_stiffness`).
-        position_by_tendon_length: ``(..., 3)`` ``dP/dl_t``, mm per mm.
-        position_by_stiffness_stiffness: ``(..., 3, N, N)`` ``d2P/dk dk'``, symmetric in the
-            last two axes, mm per (N/mm)^2.
-        position_by_stiffness_tendon_length: ``(..., 3, n_segments, n_springs)``
-            ``d2P/dk dl_t`` (the derivative of ``position_by_stiffness`` in the tendon), per N/mm.
-        position_by_tendon_length_tendon_length: ``(..., 3)`` ``d2P/dl_t2``, per mm.
-    """
-
-    position: np.ndarray
-    position_by_stiffness: np.ndarray
-    position_by_tendon_length: np.ndarray
-    position_by_stiffness_stiffness: np.ndarray
-    position_by_stiffness_tendon_length: np.ndarray
-    position_by_tendon_length_tendon_length: np.ndarray
-
-    def _headline(self) -> str:
-        return _display.shape_text(np.shape(self.position)[:-1])
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class Stability(Result):
-    """Each segment's energy (Eq. 7) differentiated in the twist and shear the paper's
-    constraints hide (from :meth:`Arm.stability`), batch shape ``...``.
-
-    Attributes:
-        torque: ``(..., n_segments)`` N mm, the twisting load the structure must carry to
-            hold the pose (0 for symmetric rings).
-        shear_force: ``(..., n_segments, 2)`` N, the shearing load likewise.
-        torsional_stiffness: ``(..., n_segments)`` ``d2E/dphi2``, N mm/rad.
-        shear_stiffness: ``(..., n_segments, 2, 2)`` the shear block of the Hessian, N/mm.
-        twist_shear: ``(..., n_segments, 2)`` the mixed twist-shear terms, N.
-        torsion_required: ``(..., n_segments)`` N mm/rad, the least torsional stiffness the
-            structure must add for the twist to be stable, ``max(0, -d2E/dphi2)``.
-        shear_required: ``(..., n_segments)`` N/mm, likewise for shear,
-            ``max(0, -lambda_min)`` of the shear block.
-    """
-
-    torque: np.ndarray
-    shear_force: np.ndarray
-    torsional_stiffness: np.ndarray
-    shear_stiffness: np.ndarray
-    twist_shear: np.ndarray
-    torsion_required: np.ndarray
-    shear_required: np.ndarray
-
-    def _headline(self) -> str:
-        text = _display.shape_text(np.shape(self.torque)[:-1])
-        unstable = int(np.sum((self.torsion_required > 0) | (self.shear_required > 0)))
-        return text + f", {unstable} segment pose{'' if unstable == 1 else 's'} needing support"
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class EquilibriumMatrices(Result):
-    """The paper's ``A`` and ``B`` (Eq. 15-16) of every segment (from
-    :meth:`Arm.equilibrium_matrices`), batch shape ``...``.
-
-    Attributes:
-        A: ``(..., n_segments, 2, 2)`` ``sum_v k_v e_v e_v^T``, N/mm.
-        B: ``(..., n_segments, 2)`` ``d (l0 - d)/(2R) sum_v k_v e_v``, N.
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-
-    def _headline(self) -> str:
-        return _display.shape_text(np.shape(self.B)[:-2])
-
-
-#: Axes of each Pose field past the batch axes.
-_POSE_AXES = {
-    "tendon_force": 0,
-    "energy": 0,
-    "potential": 0,
-    "position": 1,
-    "quaternion": 1,
-    "segment_lengths": 1,
-    "at_limit": 1,
-    "segment_tips": 2,
-    "spring_lengths": 2,
-    "spring_forces": 2,
-}
 
 
 def _scalars(fields: dict, *names: str, given: Optional[dict] = None) -> dict:

@@ -4,20 +4,19 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
 from typing import Any, Callable, Dict, Literal, Optional, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core, _display, _progress
+from . import _core, _progress
 from ._arm import DEFAULT_MODEL, Arm, as_arm
 from ._arrays import Seed, as_count, as_float_array, as_option, as_real, as_seed, random_generator
 from ._bounds import per_spring
 from ._core import Model
 from ._errors import invalid
-from ._results import Result
-from ._shaping import TipStiffnessGoal, check_hold, stiffness_goal
+from ._results import ControlAction, ControlResult
+from .inverse._shaping import TipStiffnessGoal, check_hold, stiffness_goal
 
 Method = Literal["qp", "pinv", "lyapunov"]
 
@@ -404,108 +403,6 @@ class StiffnessController:
         )
         shaped = kdot.reshape(self._arm.n_segments, self._arm.n_springs)
         return shaped, tendon_rate, error, bound, stiffness_error
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class ControlAction(Result):
-    """One step of the controller (from :meth:`StiffnessController.action`).
-
-    Attributes:
-        stiffness_rate: ``Kdot``, ``(n_segments, n_springs)`` N/mm/s.
-        tendon_rate: mm/s (0 unless the tendon moves).
-        error: ``|P - P_des|`` mm of the position fed back (measured, where given).
-        bound_active: whether a stiffness bound or rate limit shaped the step.
-        stiffness_error: with a ``stiffness_target``, the largest
-            ``|ln(u_j^T K_tip u_j / s_j)|`` over its weighted directions at this stiffness
-            (0.01: about 1% off); else None.
-    """
-
-    stiffness_rate: np.ndarray
-    tendon_rate: float
-    error: float
-    bound_active: bool
-    stiffness_error: Optional[float] = None
-
-    def _headline(self) -> str:
-        text = f"error {self.error:.4g} mm"
-        if self.stiffness_error is not None:
-            text += f", stiffness error {self.stiffness_error:.3g}"
-        return text + (", a bound active" if self.bound_active else "")
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class ControlResult(Result):
-    """A closed-loop run (from :func:`simulate`); arrays have one row per step, start included.
-
-    Attributes:
-        success: whether ``error < tol`` was reached (``status == "converged"``).
-        time: seconds until ``error < tol`` first held, ``nan`` if never.
-        status: ``"converged"``, ``"unreachable"`` (known before any step: for one segment no
-            stiffness within the bounds holds the tip at the target; for several the target is
-            farther from the base than any pose spans; nothing is simulated), ``"stalled"``
-            (above ``tol``, the controller
-            stopped moving, or its best error did not improve by 0.1% within the last
-            ``0.1 t_max``, at least 50 steps), ``"time_limit"`` (still improving at ``t_max``),
-            ``"solver_failed"`` (a step's solver failed) or ``"no_pose"`` (a step reached
-            stiffness without a pose at the tendon) or ``"stopped"`` (the callback stopped it).
-        message: why it did not converge, in words ("" when it did).
-        t: ``(steps,)`` s (every step, or every ``2**j``-th past ``max_records``).
-        stiffness: ``(steps, n_segments, n_springs)`` N/mm.
-        position: ``(steps, 3)`` mm.
-        error: ``(steps,)`` ``|P - P_des|`` mm.
-        tendon_length: ``(steps,)`` mm.
-        bound_active: ``(steps,)`` whether a stiffness or rate bound limited the step taken
-            from that state.
-        target: ``(3,)`` the target position, mm.
-        stiffness_error: with the controller's ``stiffness_target``, ``(steps,)`` the largest
-            ``|ln(u_j^T K_tip u_j / s_j)|`` over its weighted directions (``success`` then
-            also needs it below ``stiffness_tol``); NaN for a run that ended before its first
-            step (``"unreachable"``, or already there); else None.
-    """
-
-    success: bool
-    time: float
-    status: str
-    message: str
-    t: np.ndarray
-    stiffness: np.ndarray
-    position: np.ndarray
-    error: np.ndarray
-    tendon_length: np.ndarray
-    bound_active: np.ndarray
-    target: np.ndarray
-    stiffness_error: Optional[np.ndarray] = None
-
-    def _headline(self) -> str:
-        steps = len(self.t)
-        text = f"{self.status}, {steps} step{'' if steps == 1 else 's'} recorded"
-        if steps:
-            text += f", final error {float(self.error[-1]):.4g} mm"
-        if steps and self.stiffness_error is not None:
-            text += f", stiffness error {float(self.stiffness_error[-1]):.3g}"
-        if self.success:
-            text += f" at t = {self.time:.4g} s"
-        return text
-
-    def to_dataframe(self):
-        """A pandas DataFrame with one row per recorded step: ``t`` (s), ``x, y, z`` (mm),
-        ``error`` (mm), ``tendon_length`` (mm), ``bound_active`` and ``stiffness[i,j]``
-        (N/mm). Needs pandas."""
-        names: Tuple[str, ...] = ("t", "position", "error", "tendon_length", "bound_active")
-        if self.stiffness_error is not None:
-            names += ("stiffness_error",)
-        names += ("stiffness",)
-        return _display.dataframe(
-            [(name, getattr(self, name)) for name in names], (len(self.t),), "ControlResult"
-        )
-
-    @property
-    def lyapunov(self) -> np.ndarray:
-        """``(steps,)`` the Lyapunov function: ``|xi - xi_des|^2`` (Eq. 22) for one segment,
-        ``|P - P_des|^2`` for several, mm^2."""
-        if self.stiffness.shape[1] == 1:
-            return np.sum((self.position[:, :2] - self.target[:2]) ** 2, axis=1)
-        return self.error**2
 
 
 def simulate(

@@ -432,7 +432,7 @@ def _range_sweep(arm, target, bounds, hold: str) -> list:
     """The range along each of ``_RANGE_ANGLES``, swept forwards and back: each direction
     also starts from its neighbours' optimal rings, so the sweep follows a family of optima
     instead of whichever local one its own starts find, and keeps each end's best."""
-    from ._shaping import stiffness_range
+    from .inverse._shaping import stiffness_range
 
     directions = [[np.cos(a), np.sin(a), 0.0] for a in _RANGE_ANGLES]
     found: list = [None] * len(directions)

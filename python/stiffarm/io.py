@@ -15,52 +15,17 @@ import csv
 import io
 import math
 import os
-from dataclasses import dataclass
 from typing import List, Optional, Union
 
 import numpy as np
 
-from . import _display
 from ._arrays import as_choice
 from ._errors import invalid
-from ._results import Result
+from ._results import MotiveTake
 
 __all__ = ["MotiveTake", "read_motive_csv"]
 
 _UNITS = {"meters": 1000.0, "centimeters": 10.0, "millimeters": 1.0}
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class MotiveTake(Result):
-    """One rigid body's track from a Motive CSV.
-
-    Attributes:
-        frame: ``(n,)`` Motive's frame numbers (int).
-        time: ``(n,)`` s.
-        position: ``(n, 3)`` mm, the rigid body's pivot in Motive's frame (Y up by default).
-        quaternion: ``(n, 4)`` its orientation ``[w, x, y, z]`` (reordered from Motive's
-            X, Y, Z, W).
-        rigid_body: the rigid body's name.
-        length_unit: the file's ``Length Units`` (positions are converted to mm).
-    """
-
-    frame: np.ndarray
-    time: np.ndarray
-    position: np.ndarray
-    quaternion: np.ndarray
-    rigid_body: str
-    length_unit: str
-
-    def _headline(self) -> str:
-        return f"{self.rigid_body!r}, {len(self.frame)} frames, file in {self.length_unit}"
-
-    def to_dataframe(self):
-        """A pandas DataFrame with one row per frame: ``frame``, ``time`` (s), ``x, y, z``
-        (mm) and ``qw, qx, qy, qz``. Needs pandas."""
-        names = ("frame", "time", "position", "quaternion")
-        return _display.dataframe(
-            [(name, getattr(self, name)) for name in names], (len(self.frame),), "MotiveTake"
-        )
 
 
 def _label(row: List[str], label: str) -> bool:

@@ -18,10 +18,9 @@ from numpy.typing import ArrayLike
 
 from ._arm import DEFAULT_MODEL, Arm
 from ._arrays import require
-from ._control import ControlResult
 from ._core import Model
 from ._errors import invalid
-from ._reach import ReachableBoundary, ReachableSample
+from ._results import ControlResult, ReachableBoundary, ReachableSample
 
 __all__ = [
     "plot_arm",
@@ -902,7 +901,7 @@ def plot_stiffness_range(
     The ends are local optima from several starts (:func:`stiffness_range`): the true range
     is at least this wide.
     """
-    from ._shaping import StiffnessRange
+    from ._results import StiffnessRange
 
     results = list(ranges)
     if not results or not all(isinstance(r, StiffnessRange) for r in results):

@@ -13,7 +13,9 @@ import pytest
 import stiffarm
 from experiment import bending_vectors
 from scipy.optimize import least_squares
-from stiffarm import _calibrate, _trf, paper
+from stiffarm import paper
+from stiffarm.calibration import _fit as _calibrate
+from stiffarm.calibration import _trf
 
 SEGMENT = paper.control_segment()
 #: A bent ring of the one-segment control arm (N/mm).

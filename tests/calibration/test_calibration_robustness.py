@@ -13,7 +13,9 @@ import pytest
 import stiffarm
 from experiment import EXACT, bending_vectors
 from scipy.spatial.transform import Rotation
-from stiffarm import _calibrate, _uncertainty, paper
+from stiffarm import paper
+from stiffarm.calibration import _fit as _calibrate
+from stiffarm.calibration import _uncertainty
 
 SEGMENT = paper.control_segment()
 #: A bent ring of the one-segment control arm (N/mm).

@@ -10,9 +10,9 @@ from typing import Any, Dict, Optional, Sequence, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _display
-from ._arrays import as_float_array
-from ._errors import StiffarmError, invalid
+from .. import _display
+from .._arrays import as_float_array
+from .._errors import StiffarmError, invalid
 
 #: ``Measurements.from_frame``'s default column names, by field.
 DEFAULT_COLUMNS: Dict[str, Union[str, Sequence[str]]] = {

@@ -3,67 +3,19 @@ target."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _display
-from ._arm import DEFAULT_MODEL, Arm, as_arm
-from ._arrays import Seed, as_float_array, as_real, random_generator
-from ._bounds import reference_ring, spring_bounds
-from ._core import Model
-from ._errors import SolverError, invalid, unreachable
-from ._reach import distance_to_polygon, reachable
-from ._results import Result
+from .._arm import DEFAULT_MODEL, Arm, as_arm
+from .._arrays import Seed, as_float_array, as_real, random_generator
+from .._bounds import reference_ring, spring_bounds
+from .._core import Model
+from .._errors import SolverError, invalid, unreachable
+from .._results import StiffnessSolution, distance_to_polygon
+from ._reach import reachable
 from ._shaping import TipStiffnessGoal, check_hold, positive_real, shape_stiffness
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class StiffnessSolution(Result):
-    """The result of :func:`solve_stiffness`, in the style of ``scipy.optimize.OptimizeResult``
-    (``result.stiffness`` or ``result["stiffness"]``).
-
-    Attributes:
-        stiffness: ``(n_segments, n_springs)`` N/mm.
-        tendon_length: the tendon length the solution needs, mm (one segment: the chord to
-            the target, ``|target|`` for a thin plate).
-        residual: the end-effector distance from the target at the solution, mm.
-        iterations: the solver's iterations (0 for one segment's single QP).
-        success: whether the residual is within ``tol`` and, with a ``tip_stiffness`` goal,
-            every weighted stiffness residual within ``stiffness_tol`` (an unreachable target
-            raises :class:`UnreachableError` instead, so without a goal a returned solution
-            always succeeded; a goal the bounds cannot meet is ``success=False``).
-        status: ``"converged"``; with a goal also ``"position_not_met"`` (the tip beyond
-            ``tol``) or ``"goal_not_met"`` (a weighted stiffness residual beyond
-            ``stiffness_tol``: the bounds may allow no closer stiffness).
-        message: what happened, in words.
-        tip_stiffness: with a ``tip_stiffness`` goal, the achieved ``K_tip``, ``(3, 3)``
-            N/mm (exact model); else None.
-        stiffness_residuals: with a goal, ``ln(u_j^T K_tip u_j / s_j)`` along each goal
-            direction (0: met; 0.1: 10.5% too stiff); else None.
-    """
-
-    stiffness: np.ndarray
-    tendon_length: float
-    residual: float
-    iterations: int
-    success: bool
-    status: str
-    message: str
-    tip_stiffness: Optional[np.ndarray] = None
-    stiffness_residuals: Optional[np.ndarray] = None
-
-    def __repr__(self) -> str:
-        return (
-            f"StiffnessSolution(success={self.success}, residual={self.residual:.3g} mm, "
-            f"tendon_length={self.tendon_length:.6g} mm, iterations={self.iterations}, "
-            f"stiffness shape {self.stiffness.shape})"
-        )
-
-    def _repr_html_(self) -> str:
-        return _display.html_of(self)
 
 
 def solve_stiffness(

@@ -16,18 +16,16 @@ equilibrium.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _display
-from ._arm import DEFAULT_MODEL, Arm, as_arm
-from ._arrays import Seed, as_count, as_float_array, as_real, random_generator, require
-from ._core import Model
-from ._errors import StiffarmError, invalid, unreachable
-from ._results import Result
+from .._arm import DEFAULT_MODEL, Arm, as_arm
+from .._arrays import Seed, as_count, as_float_array, as_real, random_generator, require
+from .._core import Model
+from .._errors import StiffarmError, invalid, unreachable
+from .._results import StiffnessRange
 
 #: The directions a 3x3 goal is matched along: the axes, then the diagonals of each pair. The
 #: quadratic form along these six determines a symmetric matrix.
@@ -339,52 +337,6 @@ def _starts(
     return rings, tendon
 
 
-@dataclass(frozen=True, repr=False, eq=False)
-class StiffnessRange(Result):
-    """The least and greatest tip stiffness along a direction at one tip position (from
-    :func:`stiffness_range`).
-
-    Attributes:
-        direction: the unit direction ``u``, ``(3,)``.
-        least: the least ``u^T K_tip u`` found, N/mm.
-        greatest: the greatest found, N/mm.
-        factor: ``greatest / least``.
-        least_stiffness: the ring that gives ``least``, ``(n_segments, n_springs)`` N/mm.
-        greatest_stiffness: the ring that gives ``greatest``.
-        least_tip_stiffness: ``K_tip`` there, ``(3, 3)`` N/mm.
-        greatest_tip_stiffness: ``K_tip`` at ``greatest_stiffness``.
-        tendon_length: the tendon length held, mm.
-        residual: the tip's distance from the target at each ring, ``(2,)`` mm (least,
-            greatest).
-        n_starts: how many starting rings the optimiser finished from.
-        message: what the numbers are, in words.
-    """
-
-    direction: np.ndarray
-    least: float
-    greatest: float
-    factor: float
-    least_stiffness: np.ndarray
-    greatest_stiffness: np.ndarray
-    least_tip_stiffness: np.ndarray
-    greatest_tip_stiffness: np.ndarray
-    tendon_length: float
-    residual: np.ndarray
-    n_starts: int
-    message: str
-
-    def __repr__(self) -> str:
-        u = ", ".join(f"{v:.3g}" for v in self.direction)
-        return (
-            f"StiffnessRange(along [{u}]: {self.least:.4g} to {self.greatest:.4g} N/mm, "
-            f"factor {self.factor:.4g}, tendon {self.tendon_length:.6g} mm, "
-            f"{self.n_starts} starts)"
-        )
-
-    def _repr_html_(self) -> str:
-        return _display.html_of(self)
-
-
 def _has_tip_stiffness(arm: Arm, ring: np.ndarray, tendon: float, hold: str, model: Model) -> None:
     """Raise the core's own error where the first ring holding the target has no tip
     stiffness (a taut segment with ``hold="length"`` rigid along its axis, say)."""
@@ -501,7 +453,7 @@ def stiffness_range(
     Raises:
         UnreachableError: no ring within the bounds holds the tip at ``target``.
     """
-    from ._bounds import spring_bounds
+    from .._bounds import spring_bounds
 
     _linear_springs(arm, "stiffness_range")
     point = _checked(arm, target, tol, hold)

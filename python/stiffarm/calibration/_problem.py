@@ -26,11 +26,11 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from . import _rotations as rot
-from ._arm import Arm
-from ._core import Model
-from ._errors import StiffarmError
-from ._law import SpringLaw
+from .. import _rotations as rot
+from .._arm import Arm
+from .._core import Model
+from .._errors import StiffarmError
+from .._law import SpringLaw
 from ._measurements import Measurements
 
 #: The parameters a calibration may free, in the parameter vector's order.

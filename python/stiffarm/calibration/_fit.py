@@ -22,16 +22,16 @@ from typing import (
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _display, _progress
-from . import _rotations as rot
-from ._arm import DEFAULT_MODEL, Arm, as_arm
-from ._arrays import Seed, as_count, as_float_array, as_real, as_seed, require
-from ._bounds import reference_ring, spring_bounds
-from ._core import Model
-from ._errors import SolverError, StiffarmError, invalid
+from .. import _display, _progress
+from .. import _rotations as rot
+from .._arm import DEFAULT_MODEL, Arm, as_arm
+from .._arrays import Seed, as_count, as_float_array, as_real, as_seed, require
+from .._bounds import reference_ring, spring_bounds
+from .._core import Model
+from .._errors import SolverError, StiffarmError, invalid
+from .._results import Prediction, Result
 from ._measurements import Measurements, _unchecked
-from ._model import KINDS, PARAMETERS, PENALTY, Block, FitProblem, measured_kinds
-from ._results import Result
+from ._problem import KINDS, PARAMETERS, PENALTY, Block, FitProblem, measured_kinds
 from ._trf import TOLERANCE, robust, trf
 from ._uncertainty import PULL, Combination, Uncertainty, analyse, fold
 
@@ -59,34 +59,6 @@ _FINISHED = 2
 _REFITS = 2
 #: Residuals whose RMS is this many sigmas are warned about.
 _TOO_LARGE = 2.0
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class Prediction(Result):
-    """What the tracker would see (from :meth:`Calibration.predict`), tracker's frame.
-
-    Attributes:
-        position: ``(n, 3)`` the tracked point, mm.
-        quaternion: ``(n, 4)`` the tracked body's orientation ``[w, x, y, z]``.
-        tendon_force: ``(n,)`` N.
-        position_stderr: ``(n, 3)`` the standard error of ``position`` from the calibration's
-            covariance (mm; ``inf`` where it depends on something the data did not fix).
-    """
-
-    position: np.ndarray
-    quaternion: np.ndarray
-    tendon_force: np.ndarray
-    position_stderr: np.ndarray
-
-    def _headline(self) -> str:
-        return f"{len(self.tendon_force)} samples"
-
-    def to_dataframe(self):
-        """A pandas DataFrame with one row per sample: ``x, y, z`` (mm), ``qw, qx, qy, qz``,
-        ``tendon_force`` (N) and ``x_stderr, y_stderr, z_stderr`` (mm). Needs pandas."""
-        return _display.dataframe(
-            _display.field_items(self), (len(self.tendon_force),), "Prediction"
-        )
 
 
 @dataclass(frozen=True, repr=False, eq=False)

@@ -21,10 +21,10 @@ from typing import Dict, List, Tuple
 
 import numpy as np
 
-from . import _display
-from ._errors import SolverError
-from ._model import GEOMETRY, UNITS, FitProblem
-from ._results import Result
+from .. import _display
+from .._errors import SolverError
+from .._results import Result
+from ._problem import GEOMETRY, UNITS, FitProblem
 
 #: The fit's pull towards its start, per typical parameter size, in units of one sigma: it
 #: holds what the data cannot see and shifts what they can by less than ``PULL^2 / s^2``.

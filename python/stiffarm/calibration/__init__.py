@@ -1,0 +1,15 @@
+"""Calibration from motion-capture data (beyond the paper): the measurements, the weighted
+least-squares fit with its analytic Jacobian, and what the data can and cannot identify."""
+
+from ._fit import Calibration, calibrate, expected_uncertainty
+from ._measurements import Measurements
+from ._uncertainty import Combination, Uncertainty
+
+__all__ = [
+    "Calibration",
+    "Combination",
+    "Measurements",
+    "Uncertainty",
+    "calibrate",
+    "expected_uncertainty",
+]
