@@ -14,8 +14,7 @@ import stiffarm
 from experiment import bending_vectors
 from scipy.optimize import least_squares
 from stiffarm import paper
-from stiffarm.calibration import _fit as _calibrate
-from stiffarm.calibration import _trf
+from stiffarm.calibration import _search, _trf
 
 SEGMENT = paper.control_segment()
 #: A bent ring of the one-segment control arm (N/mm).
@@ -184,14 +183,14 @@ def test_the_fold_gives_the_normal_equations_of_the_whole(monkeypatch, loss):
     model, theta = fit._problem, fit._theta * 1.001
     residual, jacobian = model.linearise(theta)
     total, f, rows = _trf.robust(loss, residual, jacobian, 3.0)
-    folded = _calibrate._Fold(theta.size, loss, 3.0, True)
-    assert _calibrate._each_piece(model, theta, folded.take, size=4) is None
+    folded = _search._Fold(theta.size, loss, 3.0, True)
+    assert _search._each_piece(model, theta, folded.take, size=4) is None
     r, z = folded.factor[:-1, :-1], folded.factor[:-1, -1]
     np.testing.assert_allclose(r.T @ r, rows.T @ rows, rtol=1e-10, atol=1e-9 * np.abs(rows).max())
     np.testing.assert_allclose(r.T @ z, rows.T @ f, rtol=1e-9, atol=1e-9 * np.abs(rows.T @ f).max())
     np.testing.assert_allclose(folded.sum, total, rtol=1e-12)
-    trial = _calibrate._Fold(theta.size, loss, 3.0, False)
-    assert _calibrate._each_piece(model, theta, trial.take, jacobian=False, size=4) is None
+    trial = _search._Fold(theta.size, loss, 3.0, False)
+    assert _search._each_piece(model, theta, trial.take, jacobian=False, size=4) is None
     np.testing.assert_allclose(trial.sum, total, rtol=1e-12)
 
 
@@ -203,7 +202,7 @@ def test_how_the_solver_cuts_the_samples_does_not_change_the_fit(monkeypatch):
         n_starts=1,
     )
     whole = stiffarm.calibrate(SEGMENT, data, 0.05, 2.0, **options)
-    monkeypatch.setattr(_calibrate, "_BLOCK", 4)
+    monkeypatch.setattr(_search, "_BLOCK", 4)
     cut = stiffarm.calibrate(SEGMENT, data, 0.05, 2.0, **options)
     assert cut.success and cut.rank == whole.rank
     np.testing.assert_allclose(cut.cost, whole.cost, rtol=1e-12)

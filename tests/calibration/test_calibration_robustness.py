@@ -14,8 +14,7 @@ import stiffarm
 from experiment import EXACT, bending_vectors
 from scipy.spatial.transform import Rotation
 from stiffarm import paper
-from stiffarm.calibration import _fit as _calibrate
-from stiffarm.calibration import _uncertainty
+from stiffarm.calibration import _inputs, _search, _uncertainty
 
 SEGMENT = paper.control_segment()
 #: A bent ring of the one-segment control arm (N/mm).
@@ -144,8 +143,8 @@ def test_a_jacobian_assembled_in_pieces_gives_the_same_calibration(monkeypatch):
         return fit, planned
 
     whole, whole_plan = run()
-    monkeypatch.setattr(_calibrate, "_PIECE", 4)
-    assert len(_calibrate._pieces(whole._problem)) == 6
+    monkeypatch.setattr(_search, "_PIECE", 4)
+    assert len(_search._pieces(whole._problem)) == 6
     pieces, pieces_plan = run()
     np.testing.assert_allclose(pieces.stiffness, whole.stiffness, rtol=1e-9)
     np.testing.assert_allclose(pieces.cov, whole.cov, rtol=1e-7, atol=1e-14)
@@ -258,7 +257,7 @@ def test_noise_free_data_fit_and_say_so():
         said = [str(w.message) for w in caught if "noise-free" in str(w.message)]
         assert {text.split(":")[0] for text in said} == {"position", "orientation", "force"}
         assert fit.success and fit.sigma_estimated and "noise-free" in fit.message
-        assert set(fit.sigma.values()) == {_calibrate.SIGMA_RANGE[0]}
+        assert set(fit.sigma.values()) == {_inputs.SIGMA_RANGE[0]}
         np.testing.assert_allclose(
             bending_vectors(SEGMENT, fit.stiffness), bending_vectors(SEGMENT, RING), atol=1e-7
         )

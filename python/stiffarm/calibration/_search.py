@@ -1,0 +1,366 @@
+"""The calibration's search: the whitened residuals and Jacobian folded in pieces, SciPy's
+trust-region reflective method on the folded normal equations, and the multistart that
+screens starts in the paper's closed form."""
+
+from __future__ import annotations
+
+from typing import (
+    Any,
+    Callable,
+    Iterator,
+    List,
+    Optional,
+    Tuple,
+)
+
+import numpy as np
+
+from .. import _progress
+from .._arm import Arm
+from .._arrays import require
+from .._core import Model
+from .._errors import SolverError, StiffarmError
+from ._inputs import _PIECE, _guess_registration
+from ._measurements import Measurements
+from ._problem import PENALTY, FitProblem
+from ._trf import TOLERANCE, robust, trf
+from ._uncertainty import PULL, fold
+
+#: Several starts: each runs to this relative cost tolerance (or this many evaluations), and
+#: the best ``_FINISHED`` go on to convergence.
+_SCREEN = 1e-4
+_SCREEN_EVALUATIONS = 60
+_FINISHED = 2
+
+
+def _random_rings(
+    rng: np.random.Generator, arm: Arm, first: np.ndarray, low: np.ndarray, high: np.ndarray
+) -> np.ndarray:
+    """A random start: each ring ``k_v = c (1 + u . e_v)`` with its bending vector ``u``
+    (Eq. 14: ``A^-1 b = u`` for a ring of 4+ equally spaced springs) uniform in the disc
+    ``|u| < 0.9`` and ``c`` the first start's mean (the scale the data may not fix)."""
+    out = first.copy()
+    angles = arm.spring_angles
+    e = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (segments, springs, 2)
+    shape = (arm.n_segments, arm.n_springs)
+    for s in range(first.shape[0]):
+        radius = 0.9 * np.sqrt(rng.uniform(size=arm.n_segments))
+        turn = rng.uniform(0, 2 * np.pi, arm.n_segments)
+        u = np.stack([radius * np.cos(turn), radius * np.sin(turn)], axis=-1)
+        level = first[s].mean(axis=1, keepdims=True)
+        ring = level * (1 + np.einsum("svi,si->sv", e, u))
+        out[s] = np.clip(ring, low.reshape(shape), high.reshape(shape))
+    return out
+
+
+def _one_blas_thread() -> Any:
+    """Dense linear algebra of a calibration's size (QR folds of a piece's rows, SVDs of
+    tens of columns) gains nothing from BLAS threads, and they contend with the core's
+    workers: on two busy cores SVDs ran 10-100x slower, the folded factor of 50,000 samples
+    3-4x. Limited through threadpoolctl when it is installed (the ``fit`` extra brings
+    it)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
+
+
+# -- evaluation --------------------------------------------------------------------------
+
+
+def _no_pose(problem: FitProblem) -> np.ndarray:
+    """The whitened residuals of trial parameters without a pose at some sample: ``PENALTY``
+    in each kind's own unit (1e6 mm, rad or N, beyond any real residual) over its sigma.
+    It exceeds every real whitened residual whatever the sigmas; a penalty of 1e6 after
+    whitening fell below real residuals for sigmas under 1e-4 (the trust region then took
+    a step without a pose for an improvement)."""
+    return np.concatenate(
+        [
+            np.full(rows.stop - rows.start, PENALTY / problem.sigma[kind])
+            for _, kind, rows in problem.rows()
+        ]
+    )
+
+
+def _evaluate(problem: FitProblem, theta: np.ndarray) -> Tuple[np.ndarray, Optional[StiffarmError]]:
+    """The whitened residuals at ``theta`` and ``None``; where the model has no pose at some
+    sample, :func:`_no_pose`'s and the error that says why (the test is whether the model
+    raised, not how large the residuals are: a small sigma makes real residuals large)."""
+    before, problem.last_error = problem.last_error, None
+    residual = problem.residuals(theta)
+    failure = problem.last_error
+    if failure is None:
+        problem.last_error = before
+        return residual, None
+    return _no_pose(problem), failure
+
+
+def _pieces(
+    problem: FitProblem, size: Optional[int] = None
+) -> List[Tuple[List[Measurements], Optional[np.ndarray]]]:
+    """The model's samples in pieces of at most ``size`` (``_PIECE``) per setting: each piece's
+    settings (views) and the rows of the whole residual vector its rows go to (-1: a setting
+    with no samples left stands in with its first one, whose rows are dropped). One piece,
+    with ``None`` for its rows (all of them, in order), where every setting fits in one."""
+    return list(_each_cut(problem, size))
+
+
+def _each_cut(
+    problem: FitProblem, size: Optional[int] = None
+) -> Iterator[Tuple[List[Measurements], Optional[np.ndarray]]]:
+    """:func:`_pieces` one at a time (their row indices, one int per residual, exist for one
+    piece at a time). The model's settings are read once, at the start: :func:`_each_piece`
+    swaps in each piece's."""
+    size = _PIECE if size is None else size
+    whole = list(problem.settings)
+    longest = max(len(data) for data in whole)
+    if longest <= size:
+        yield whole, None
+        return
+    starts = {(s, kind): rows.start for s, kind, rows in problem.rows()}
+    for begin in range(0, longest, size):
+        settings, where = [], []
+        for s, data in enumerate(whole):
+            end = min(begin + size, len(data))
+            present = end > begin
+            first, last = (begin, end) if present else (0, 1)
+            settings.append(data._take(first, last))
+            for kind in problem.kinds[s]:
+                width = 1 if kind == "force" else 3
+                rows = starts[s, kind] + np.arange(first * width, last * width)
+                where.append(rows if present else np.full(rows.size, -1))
+        yield settings, np.concatenate(where)
+
+
+def _each_piece(
+    problem: FitProblem,
+    theta: np.ndarray,
+    take: Callable[[Optional[np.ndarray], np.ndarray, Optional[np.ndarray]], None],
+    prepare: Optional[Callable[[List[Measurements]], List[Measurements]]] = None,
+    jacobian: bool = True,
+    size: Optional[int] = None,
+) -> Optional[StiffarmError]:
+    """``take(rows, residual, jacobian)`` for each of :func:`_pieces` (of ``size``) linearised
+    at ``theta`` (its settings first passed through ``prepare``; without ``jacobian`` the
+    residuals alone, and None for the Jacobian); the error where the model has no pose at a
+    sample of a piece (the pieces after it are not evaluated), else None."""
+    saved = problem.settings
+    try:
+        for settings, where in _each_cut(problem, size):
+            problem.settings = settings if prepare is None else prepare(settings)
+            before, problem.last_error = problem.last_error, None
+            if jacobian:
+                residual, derivatives = problem.linearise(theta)
+            else:
+                residual, derivatives = problem.residuals(theta), None
+            if problem.last_error is not None:
+                return problem.last_error
+            problem.last_error = before
+            take(where, residual, derivatives)
+    finally:
+        problem.settings = saved
+    return None
+
+
+def _factor(
+    problem: FitProblem,
+    theta: np.ndarray,
+    prepare: Optional[Callable[[List[Measurements]], List[Measurements]]] = None,
+    residuals: bool = True,
+) -> Tuple[Optional[np.ndarray], np.ndarray, Optional[StiffarmError]]:
+    """The whitened residuals at ``theta`` (None without ``residuals``) and the triangular
+    factor of the whitened Jacobian (``m x m``: what :func:`analyse` needs), folded piece by
+    piece, so that neither the model's derivatives nor the Jacobian exist for all samples at
+    once; the error where the model has no pose at a sample, else None."""
+    residual = np.empty(problem.size()) if residuals else None
+    factor = np.zeros((0, theta.size))
+
+    def take(where: Optional[np.ndarray], r: np.ndarray, j: Optional[np.ndarray]) -> None:
+        nonlocal factor
+        assert j is not None
+        keep = slice(None) if where is None else where >= 0
+        if residual is not None:
+            residual[slice(None) if where is None else where[keep]] = r[keep]
+        factor = fold(factor, j[keep])
+
+    failure = _each_piece(problem, theta, take, prepare)
+    return residual, factor, failure
+
+
+# -- the solver --------------------------------------------------------------------------
+#: Samples per setting the solver evaluates at a time: its own cut, not ``_PIECE``'s, so that
+#: a fit's steps do not depend on how the final factor is assembled (the model's round-off
+#: differs by an ulp between batches of different sizes). Half a piece: the solver's
+#: workspace stays within the final factor's, and larger batches gained under 10%.
+_BLOCK = 1024
+
+
+class _Fold:
+    """One evaluation of the whitened residuals at a point, piece by piece (take it as
+    :func:`_each_piece`'s ``take``): twice their cost and, with ``jacobian``, the
+    triangular factor of ``[J | r]`` (loss-scaled), ``(m + 1) x (m + 1)`` for ``m``
+    parameters whatever the samples; ``finite`` False where a residual is not."""
+
+    def __init__(self, columns: int, loss: str, f_scale: float, jacobian: bool) -> None:
+        self.loss, self.f_scale, self.jacobian = loss, f_scale, jacobian
+        self.sum = 0.0
+        self.factor = np.zeros((0, columns + 1))
+        self.finite = True
+
+    def take(self, where: Optional[np.ndarray], r: np.ndarray, j: Optional[np.ndarray]) -> None:
+        if where is not None:
+            keep = where >= 0
+            r, j = r[keep], None if j is None else j[keep]
+        if not (self.finite and np.all(np.isfinite(r))):
+            self.finite = False
+            return
+        total, f, rows = robust(self.loss, r, j, self.f_scale)
+        self.sum += total
+        if self.jacobian:
+            assert rows is not None
+            if not np.all(np.isfinite(rows)):
+                raise SolverError(
+                    "the whitened Jacobian is not finite: no step can be computed from it"
+                )
+            self.factor = fold(self.factor, np.column_stack([rows, f]))
+
+
+def _no_pose_sum(problem: FitProblem, loss: str, f_scale: float) -> float:
+    """Twice the cost of :func:`_no_pose`'s residuals."""
+    total = 0.0
+    for _, kind, rows in problem.rows():
+        value = np.array([PENALTY / problem.sigma[kind]])
+        total += (rows.stop - rows.start) * robust(loss, value, None, f_scale)[0]
+    return total
+
+
+def _solve(problem: FitProblem, start: np.ndarray, reference: np.ndarray, options: dict) -> Any:
+    """The weighted least-squares fit from ``start``, with the pull towards ``reference``:
+    ``least_squares``' trust-region reflective method (``trf``, the exact trust-region
+    solver) with the same options, bounds, ``x_scale``, losses, tolerances and result, but
+    on the folded normal equations: each point's residuals and Jacobian are evaluated piece
+    by piece and kept only as the triangular factor ``R`` of ``[J | r]`` (``m + 1`` square:
+    ``J^T J = R^T R``, ``J^T r = R^T z``) and the cost, so that no matrix of rows x
+    parameters exists (SciPy kept four, 127 MiB at 50,000 samples)."""
+    optimize: Any = require("scipy.optimize", "fit", "calibrate")
+    scale = problem.vector("scale")
+    pull = PULL / scale
+    lower, upper = problem.vector("lower"), problem.vector("upper")
+    loss = options.get("loss", "linear")
+    f_scale = float(options.get("f_scale", 1.0))
+    n = start.size
+
+    def pulled(x: np.ndarray, jacobian: bool) -> Tuple[float, np.ndarray, Optional[np.ndarray]]:
+        return robust(loss, pull * (x - reference), np.diag(pull) if jacobian else None, f_scale)
+
+    def evaluate(x: np.ndarray) -> Optional[float]:
+        """The cost at a trial point (None where a residual is not finite)."""
+        folded = _Fold(n, loss, f_scale, False)
+        failure = _each_piece(problem, x, folded.take, jacobian=False, size=_BLOCK)
+        if failure is None and not folded.finite:
+            return None
+        data = _no_pose_sum(problem, loss, f_scale) if failure is not None else folded.sum
+        return 0.5 * (data + pulled(x, False)[0])
+
+    def linearise(x: np.ndarray) -> Tuple[float, np.ndarray, np.ndarray]:
+        """The cost, ``R`` and ``z`` at a point; where the model has no pose at a sample,
+        the no-pose cost and a zero Jacobian (the pull's rows alone), as the fit saw it."""
+        folded = _Fold(n, loss, f_scale, True)
+        failure = _each_piece(problem, x, folded.take, size=_BLOCK)
+        if failure is None and not folded.finite:
+            raise SolverError(
+                "the whitened residuals are not finite at the fit's start: no fit can begin"
+            )
+        data = _no_pose_sum(problem, loss, f_scale) if failure is not None else folded.sum
+        factor = folded.factor[:0] if failure is not None else folded.factor
+        total, f, rows = pulled(x, True)
+        assert rows is not None
+        factor = fold(factor, np.column_stack([rows, f]))
+        return 0.5 * (data + total), factor[:n, :n], factor[:n, n]
+
+    with _one_blas_thread():
+        result = trf(
+            linearise,
+            evaluate,
+            np.clip(start, lower, upper),
+            lower,
+            upper,
+            scale,
+            problem.size() + n,
+            float(options.get("ftol", TOLERANCE)),
+            float(options.get("xtol", TOLERANCE)),
+            float(options.get("gtol", TOLERANCE)),
+            options.get("max_nfev") or 100 * n,
+        )
+    return optimize.OptimizeResult(**result)
+
+
+def _search(
+    problem: FitProblem,
+    n_starts: int,
+    rng: np.random.Generator,
+    guess: bool,
+    options: dict,
+    low: np.ndarray,
+    high: np.ndarray,
+    bar: _progress.Bar,
+) -> Tuple[Any, Tuple[np.ndarray, np.ndarray]]:
+    """The best of several local fits. A several-segment sweep has local minima (a ring
+    bent the wrong way, found from about a third of random starts on a three-segment arm),
+    so every start is first fitted loosely, in the paper's closed form where the model has
+    no loads and linear springs (about 30x cheaper than the exact modes at the plate
+    limit, and about as close to the data), the best ``_FINISHED`` converge there and the
+    best of those is finished in the model asked for."""
+    first = {name: block.value.copy() for name, block in problem.blocks.items()}
+    final = problem.model
+    screen = _screening(problem)
+    candidates = []
+    for attempt in range(n_starts):
+        for name, value in first.items():
+            problem.blocks[name].value = value.copy()
+        if attempt:
+            problem.blocks["stiffness"].value = _random_rings(
+                rng, problem.arm, first["stiffness"], low, high
+            )
+        problem.model = screen
+        if guess:
+            _guess_registration(problem)
+        start = problem.theta()
+        x, cost = start, 0.0
+        if n_starts > 1:
+            loose = dict(options, ftol=_SCREEN, max_nfev=_SCREEN_EVALUATIONS)
+            trial = _solve(problem, start, start, loose)
+            x, cost = trial.x, float(trial.cost)
+        candidates.append(
+            (cost, attempt, x, start, problem.registration0.copy(), problem.marker0.copy())
+        )
+        bar.update()
+    candidates.sort(key=lambda item: (item[0], item[1]))
+    finished = []
+    for _, attempt, x, start, registration0, marker0 in candidates[:_FINISHED]:
+        problem.registration0, problem.marker0 = registration0, marker0
+        trial = _solve(problem, x, start, options)
+        finished.append((float(trial.cost), attempt, trial, start, (registration0, marker0)))
+        bar.update()
+    _, _, best, best_start, best_state = min(finished, key=lambda item: (item[0], item[1]))
+    problem.model = final
+    if screen != final:
+        # From the closed form's optimum the exact model is a few steps away (crawling
+        # along a sloppy valley there would cost 30x as much per step).
+        problem.registration0, problem.marker0 = best_state
+        best = _solve(problem, best.x, best_start, options)
+        bar.update()
+    return best, best_state
+
+
+def _screening(problem: FitProblem) -> Model:
+    """The model the starts are screened in: the paper's closed form where the model has no
+    loads and linear springs (about 30x cheaper than the exact modes at the plate limit, and
+    about as close to the data), the model itself otherwise."""
+    loaded = problem.gravity is not None or any(d.tip_force is not None for d in problem.settings)
+    if loaded or problem.arm.spring_law is not None:
+        return problem.model
+    return Model.paper()
