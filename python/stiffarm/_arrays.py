@@ -132,6 +132,32 @@ def as_real(
     return number
 
 
+def as_number(name: str, value: object) -> float:
+    """One real number of any value (the core checks its range and names it), or
+    ``StiffarmError`` naming ``name``: a bool is no number (``True`` is no rate)."""
+    from ._errors import invalid
+
+    if isinstance(value, (bool, np.bool_)):
+        raise invalid(name, f"got {value!r}, expected a real number")
+    array = as_float_array(name, value)
+    if array.ndim != 0:
+        raise invalid(name, f"expected one number, got shape {array.shape}")
+    return float(array)
+
+
+def as_position(name: str, value: object, *, finite: bool = False) -> np.ndarray:
+    """A position ``(3,)`` in mm (finite where ``finite``; else the core names a NaN), or
+    ``StiffarmError`` naming ``name``."""
+    from ._errors import invalid
+
+    point = as_float_array(name, value)
+    if point.shape != (3,) or (finite and not np.all(np.isfinite(point))):
+        kind = "a finite position" if finite else "a position"
+        shown = repr(point) if point.shape == (3,) else f"shape {point.shape}"
+        raise invalid(name, f"expected {kind} of shape (3,) in mm, got {shown}")
+    return point
+
+
 #: What every ``seed=`` takes, as NumPy's and SciPy's do.
 Seed = Union[None, int, np.random.Generator]
 

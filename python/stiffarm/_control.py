@@ -11,12 +11,22 @@ from numpy.typing import ArrayLike
 
 from . import _core, _progress
 from ._arm import DEFAULT_MODEL, Arm, as_arm
-from ._arrays import Seed, as_count, as_float_array, as_option, as_real, as_seed, random_generator
+from ._arrays import (
+    Seed,
+    as_count,
+    as_float_array,
+    as_number,
+    as_option,
+    as_position,
+    as_real,
+    as_seed,
+    random_generator,
+)
 from ._bounds import per_spring
 from ._core import Model
 from ._errors import invalid
 from ._results import ControlAction, ControlResult
-from .inverse._shaping import TipStiffnessGoal, check_hold, stiffness_goal
+from .inverse._shaping import TipStiffnessGoal, stiffness_goal
 
 Method = Literal["qp", "pinv", "lyapunov"]
 
@@ -25,25 +35,8 @@ _DT = 0.01
 _MOST_STEPS = 1e8
 
 
-def _real(name: str, value: object) -> float:
-    """One real number, or ``StiffarmError`` naming ``name`` (``True`` is no rate)."""
-    if isinstance(value, (bool, np.bool_)):
-        raise invalid(name, f"got {value!r}, expected a real number")
-    array = as_float_array(name, value)
-    if array.ndim != 0:
-        raise invalid(name, f"expected one number, got shape {array.shape}")
-    return float(array)
-
-
-def _optional_real(name: str, value: object) -> Optional[float]:
-    return None if value is None else _real(name, value)
-
-
 def _target(value: ArrayLike, name: str = "target") -> list:
-    target = as_float_array(name, value)
-    if target.shape != (3,):
-        raise invalid(name, f"expected a position of shape (3,) in mm, got shape {target.shape}")
-    return target.tolist()
+    return as_position(name, value).tolist()
 
 
 def _chord_of(name: str, target: list) -> float:
@@ -191,22 +184,22 @@ class StiffnessController:
             if np.ndim(tendon_limits) != 1 or len(tendon_limits) != 2:
                 raise invalid("tendon_limits", "expected (low, high) in mm")
             tendon_limits = (
-                _real("tendon_limits", tendon_limits[0]),
-                _real("tendon_limits", tendon_limits[1]),
+                as_number("tendon_limits", tendon_limits[0]),
+                as_number("tendon_limits", tendon_limits[1]),
             )
         low, high = per_spring("k_min", k_min, arm), per_spring("k_max", k_max, arm)
         if not (rate_limit is None or isinstance(rate_limit, str)):
-            rate_limit = _real("rate_limit", rate_limit)
+            rate_limit = as_number("rate_limit", rate_limit)
         rates = (
-            _real("gain", gain),
+            as_number("gain", gain),
             rate_limit,
-            _real("uniformity", uniformity),
-            _optional_real("damping", damping),
+            as_number("uniformity", uniformity),
+            (None if damping is None else as_number("damping", damping)),
         )
         task = None
         goal: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
         # Checked whether or not a target uses them: a typo is never silently ignored.
-        check_hold(hold)
+        as_option("hold", hold)
         shaping_rates = (
             as_real("stiffness_gain", stiffness_gain, low=0.0, low_open=True, unit="1/s"),
             as_real("shaping_tolerance", shaping_tolerance, low=0.0, low_open=True, unit="mm"),
@@ -398,7 +391,7 @@ class StiffnessController:
             measured = _target(measured_position, "measured_position")
         kdot, tendon_rate, error, bound, stiffness_error = self._core.rate(
             (_stiffness(self._arm, "stiffness", stiffness), target, tendon),
-            _real("dt", dt),
+            as_number("dt", dt),
             measured,
         )
         shaped = kdot.reshape(self._arm.n_segments, self._arm.n_springs)
@@ -489,7 +482,7 @@ def simulate(
             "is the paper's closed form for linear springs: build the controller with "
             "model=Model.exact() (the default)",
         )
-    noise = _real("measurement_noise", measurement_noise)  # one standard deviation, mm
+    noise = as_number("measurement_noise", measurement_noise)  # one standard deviation, mm
     seed = as_seed("seed", seed)
     if not isinstance(seed, int):  # the core's noise stream takes 64 bits
         seed = int(random_generator("seed", seed).integers(0, 2**64, dtype=np.uint64))
@@ -501,11 +494,11 @@ def simulate(
     show_progress = _progress.check(progress)
     steps = (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon)
     timing = (
-        _real("dt", dt),
-        _real("t_max", t_max),
-        _real("tol", tol),
+        as_number("dt", dt),
+        as_number("t_max", t_max),
+        as_number("tol", tol),
         records,
-        _real("stiffness_tol", stiffness_tol),
+        as_number("stiffness_tol", stiffness_tol),
     )
     if timing[0] > 0 and timing[1] / timing[0] > _MOST_STEPS and dt == _DT:
         # The core names dt, its usual culprit; here the caller changed t_max only.

@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 
 from .. import _display, _progress
 from .. import _rotations as rot
-from .._arm import DEFAULT_MODEL, Arm
+from .._arm import DEFAULT_MODEL, Arm, as_arm
 from .._arrays import Seed, as_count, as_float_array, as_seed
 from .._bounds import spring_bounds
 from .._core import Model
@@ -32,7 +32,6 @@ from ._inputs import (
     _LOSSES,
     _SIGMA_UNITS,
     SIGMA_RANGE,
-    _check_arm,
     _check_orientation_order,
     _check_samples,
     _count,
@@ -346,7 +345,7 @@ def calibrate(
         raise invalid("n_starts", f"expected an integer from 1 to 10000, got {n_starts!r}")
     seed = as_seed("seed", seed)
     max_nfev = None if max_nfev is None else as_count("max_nfev", max_nfev, 1)
-    _check_arm(arm)
+    as_arm(arm)
     low, high = spring_bounds(arm, k_min, k_max)
     stiffness = _stiffness_start(arm, start_values.get("stiffness"), len(settings), low, high)
     problem = _fit_problem(

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _rotations as rot
-from .._arm import Arm, as_arm
+from .._arm import Arm
 from .._arrays import as_float_array, as_real
 from .._bounds import reference_ring
 from .._core import Model
@@ -61,10 +61,6 @@ def _tip_forces(argument: str, prefix: str, value: Any, count: int) -> Optional[
         raise invalid(
             argument, f"{prefix}expected N of shape (3,) or ({count}, 3), got {given.shape}"
         ) from None
-
-
-def _check_arm(arm: Any) -> None:
-    as_arm(arm)
 
 
 def _settings(data: Union[Measurements, Sequence[Measurements]]) -> Tuple[List[Measurements], bool]:

@@ -17,11 +17,11 @@ from typing import (
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._arm import DEFAULT_MODEL, Arm
+from .._arm import DEFAULT_MODEL, Arm, as_arm
 from .._arrays import as_float_array
 from .._core import Model
 from .._errors import StiffarmError, invalid
-from ._inputs import _check_arm, _fit_problem, _free, _registration, _sigma, _start, _tip_forces
+from ._inputs import _fit_problem, _free, _registration, _sigma, _start, _tip_forces
 from ._measurements import Measurements, _unchecked
 from ._problem import KINDS, measured_kinds
 from ._search import _factor
@@ -133,7 +133,7 @@ def expected_uncertainty(
     measured = [k for k in KINDS if any(k in kinds for _, _, kinds in planned)]
     sigma_values, _ = _sigma(sigma, measured)
     free_names = _free(free)
-    _check_arm(arm)
+    as_arm(arm)
     k = as_float_array("stiffness", stiffness)
     shape = (len(plans), arm.n_segments, arm.n_springs)
     try:

@@ -22,7 +22,16 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._arm import DEFAULT_MODEL, Arm, as_arm
-from .._arrays import Seed, as_count, as_float_array, as_real, random_generator, require
+from .._arrays import (
+    Seed,
+    as_count,
+    as_float_array,
+    as_option,
+    as_position,
+    as_real,
+    random_generator,
+    require,
+)
 from .._core import Model
 from .._errors import StiffarmError, invalid, unreachable
 from .._results import StiffnessRange
@@ -346,24 +355,10 @@ def _has_tip_stiffness(arm: Arm, ring: np.ndarray, tendon: float, hold: str, mod
 
 def _checked(arm: Any, target: ArrayLike, tol: Any, hold: Any) -> np.ndarray:
     as_arm(arm)
-    point = as_float_array("target", target)
-    if point.shape != (3,) or not np.all(np.isfinite(point)):
-        raise invalid("target", f"expected a finite position of shape (3,) in mm, got {point!r}")
-    positive_real("tol", tol, "mm")
-    check_hold(hold)
+    point = as_position("target", target, finite=True)
+    as_real("tol", tol, low=0.0, low_open=True, unit="mm")
+    as_option("hold", hold)
     return point
-
-
-def positive_real(name: str, value: Any, unit: str) -> float:
-    """One finite real number > 0 (not a bool), or ``StiffarmError`` naming ``name``."""
-    return as_real(name, value, low=0.0, low_open=True, unit=unit)
-
-
-def check_hold(hold: Any) -> str:
-    """``"length"`` or ``"force"``, or ``StiffarmError`` naming ``hold``."""
-    if not (isinstance(hold, str) and hold in ("length", "force")):
-        raise invalid("hold", f"got {hold!r}, allowed: 'length', 'force'")
-    return hold
 
 
 #: ``n_starts`` above this is no search but a hang.
@@ -471,7 +466,7 @@ def stiffness_range(
         raise invalid("n_starts", f"got {count}, allowed: at most {_MOST_STARTS}")
     count += len(given)
     if tendon_length is not None:
-        tendon_length = positive_real("tendon_length", tendon_length, "mm")
+        tendon_length = as_real("tendon_length", tendon_length, low=0.0, low_open=True, unit="mm")
     arm._check_model(model, "tip_stiffness")
     rings, tendon = _starts(
         arm,
@@ -548,7 +543,7 @@ def shape_stiffness(
     ``|ln(achieved / goal)|`` within ``stiffness_tol``."""
     _linear_springs(arm, "solve_stiffness with a tip_stiffness goal")
     directions, values, weight = stiffness_goal(goal, weights)
-    check_hold(hold)
+    as_option("hold", hold)
     arm._check_model(model, "tip_stiffness")
     rings, tendon = _starts(arm, target, low, high, tendon_length, starts, rng, tol, model)
     problem = _Problem(arm, target, tendon, hold, model)

@@ -9,13 +9,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._arm import DEFAULT_MODEL, Arm, as_arm
-from .._arrays import Seed, as_float_array, as_real, random_generator
+from .._arrays import Seed, as_option, as_position, as_real, random_generator
 from .._bounds import reference_ring, spring_bounds
 from .._core import Model
 from .._errors import SolverError, invalid, unreachable
 from .._results import StiffnessSolution, distance_to_polygon
 from ._reach import reachable
-from ._shaping import TipStiffnessGoal, check_hold, positive_real, shape_stiffness
+from ._shaping import TipStiffnessGoal, shape_stiffness
 
 
 def solve_stiffness(
@@ -98,14 +98,14 @@ def solve_stiffness(
             ``.distance`` is the distance to the nearest reachable point where computable.
     """
     as_arm(arm)
-    point = as_float_array("target", target)
-    if point.shape != (3,) or not np.all(np.isfinite(point)):
-        raise invalid("target", f"expected a finite position of shape (3,) in mm, got {point!r}")
+    point = as_position("target", target, finite=True)
     # Below 1e-12 mm no position of a millimetre arm is resolved in float64 (it carried a
     # hidden floor, and several segments reported a reachable target unreachable).
     tol = as_real("tol", tol, low=1e-12, unit="mm")
-    stiffness_tol = positive_real("stiffness_tol", stiffness_tol, "(in ln(achieved / goal))")
-    check_hold(hold)
+    stiffness_tol = as_real(
+        "stiffness_tol", stiffness_tol, low=0.0, low_open=True, unit="(in ln(achieved / goal))"
+    )
+    as_option("hold", hold)
     rng = random_generator("seed", seed)
     arm._check_model(model, "forward" if tip_stiffness is None else "tip_stiffness")
     low, high = spring_bounds(arm, k_min, k_max)
@@ -113,7 +113,7 @@ def solve_stiffness(
     if not np.all(np.isfinite(ref) & (ref > 0)):
         raise invalid("reference", "expected finite stiffnesses > 0 N/mm")
     if tendon_length is not None:
-        tendon_length = positive_real("tendon_length", tendon_length, "mm")
+        tendon_length = as_real("tendon_length", tendon_length, low=0.0, low_open=True, unit="mm")
     if tip_stiffness is not None:
         return StiffnessSolution(
             **shape_stiffness(
@@ -163,7 +163,7 @@ def _solve_one_segment(
     point = chord(arm, face)
     d = float(np.hypot(np.hypot(point[0], point[1]), point[2]))  # no underflow near 1e-300
     if tendon_length is not None:
-        tendon_length = positive_real("tendon_length", tendon_length, "mm")
+        tendon_length = as_real("tendon_length", tendon_length, low=0.0, low_open=True, unit="mm")
     if tendon_length is not None and not np.isclose(tendon_length, d, rtol=1e-12):
         raise unreachable(
             f"target at distance {d} mm from the base, but a one-segment tip always lies at "
