@@ -2,7 +2,9 @@
 //! carried through `+`, `*`, `sqrt`, `sin`, `cos` (forward-mode differentiation). The loaded
 //! equilibrium (`crate::loaded`) writes each segment's frame (Eq. 32-33) and spring energy once
 //! in these and gets the analytic first and second derivatives it needs without a hand-expanded
-//! formula per entry.
+//! formula per entry; the paper model's Hessian (`crate::derivatives`) composes the same frames'
+//! jets. It stands apart from both because the derivatives ask the loaded equilibrium for the
+//! exact model's Hessian.
 
 use std::ops::{Add, Mul, Neg, Sub};
 

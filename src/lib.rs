@@ -8,55 +8,56 @@
 //! Units: mm, N/mm, N, N mm. Spring `v` (1-based) is stored at index `j = v - 1` and by default
 //! sits at `theta = 2 pi j / N_v` (spring 1 on +x; the paper prints `2 pi v / N_v`, the same
 //! ring turned by one spring); segments run from the base (index 0) to the tip.
+//!
+//! # Where the paper is
+//!
+//! Each module uses only those above it in this list (`.ci/module_cycles.py` checks that no
+//! import runs the other way round):
+//!
+//! - [`error`], [`interrupt`], [`jet`]: the one error type, stopping a long computation, and
+//!   second-order jets (values with their exact gradient and Hessian).
+//! - [`model`]: the arm (Sec. II: segments, rings, plates, the collision limit of Eq. 3), its
+//!   spring law, the [`Model`] of a call, every input's allowed range.
+//! - [`solvers`]: the convex programs (clarabel, and an active-set solver for small QPs).
+//! - [`paper`]: the paper's closed form (Sec. III): ring sums (Eq. 15-17), one segment's pose
+//!   and energy (Eq. 11-16, 32-35), springs in series (Eq. 17-18), the tendon force, the frames
+//!   (Eq. 5).
+//! - [`exact`]: exact physics where the paper approximates: the minimum on the collision disc,
+//!   the exact lengths, nonlinear spring laws, the stability the constraints hide.
+//! - [`loaded`]: the equilibrium under a tip force and gravity, and its derivatives.
+//! - [`kinematics`]: forward kinematics (Problem 2.1) of the whole arm in every model.
+//! - [`derivatives`]: the control matrix (Eq. 19), the tip sensitivity (Eq. 26), the Jacobian,
+//!   `dM/dK`, the Hessian.
+//! - [`control`]: the stiffness controller (Sec. IV, Eq. 20-31), its simulation, and the direct
+//!   stiffness solves (Problem 2.2).
+//! - `vectorised` (crate-internal): the batch driver and the kernels of the vectorised API,
+//!   and the four-lane closed form; `python`: the binding layer over them.
 
 #![warn(missing_docs)]
 
-pub mod active_set;
-pub mod arm;
-// The batch driver and the kernels serve the Python binding (and their own tests).
-#[cfg_attr(not(feature = "python"), allow(dead_code))]
-pub(crate) mod batch;
-#[cfg_attr(not(feature = "python"), allow(dead_code))]
-pub(crate) mod closed_form_lanes;
 pub mod control;
-pub mod convex;
-pub mod disc;
+pub mod derivatives;
 pub mod error;
 pub mod exact;
-pub mod geometry;
-pub mod gradients;
-pub mod hessian;
 pub mod interrupt;
-pub mod inverse;
 pub mod jet;
-#[cfg_attr(not(feature = "python"), allow(dead_code))]
-pub(crate) mod kernels;
-pub(crate) mod lanes;
-pub mod law;
-pub mod law_segment;
-pub mod lengths;
+pub mod kinematics;
 pub mod loaded;
 mod memory;
 pub mod model;
-// One step's rate QP, used by `control`.
-pub(crate) mod rates;
-pub mod ring;
-pub mod segment;
-pub mod shaping;
-pub mod simulate;
-pub mod stability;
-pub mod tension;
+pub mod paper;
+pub mod solvers;
 #[cfg(test)]
 mod test_support;
-pub mod validate;
+// The batch driver and the kernels serve the Python binding (and their own tests).
+#[cfg_attr(not(feature = "python"), allow(dead_code, unused_imports))]
+pub(crate) mod vectorised;
 
 #[cfg(feature = "python")]
 mod python;
 
-pub use arm::{ArmPose, Frame};
-pub use batch::{set_threads, threads};
 pub use error::{Error, Result};
-pub use geometry::{ArmGeometry, SegmentGeometry};
-pub use model::{Collisions, LengthModel, Model};
-pub use ring::RingSums;
-pub use segment::SegmentPose;
+pub use kinematics::ArmPose;
+pub use model::{ArmGeometry, Collisions, LengthModel, Model, SegmentGeometry};
+pub use paper::{Frame, RingSums, SegmentPose};
+pub use vectorised::{set_threads, threads};

@@ -1,11 +1,11 @@
-//! What the core's unit tests share: the paper's arms and rings, and one small deterministic
-//! random generator (so the tests need no extra crates).
+//! What the core's unit tests share: the paper's arms and rings, random arms for the derivative
+//! tests, and one small deterministic random generator (so the tests need no extra crates).
 
 use nalgebra::Vector2;
 
-use crate::geometry::{ArmGeometry, SegmentGeometry};
-use crate::model::Collisions;
-use crate::segment::SegmentPose;
+use crate::kinematics::ArmPose;
+use crate::model::{ArmGeometry, Collisions, LengthModel, SegmentGeometry};
+use crate::paper::SegmentPose;
 
 /// A random-arm derivative test covered both cases: at least 5 free poses and, where the mode
 /// has a plate limit, at least 5 on it. `mode` names the mode in the message.
@@ -79,4 +79,59 @@ pub(crate) fn segment_energy(
         at_limit: false,
     }
     .energy(geometry, stiffness, directions)
+}
+
+/// A random arm: 1-4 segments, uneven rings now and then, thick plates now and then.
+pub(crate) fn random_arm(
+    rng: &mut Rng,
+    trial: usize,
+    plate_factor: (f64, f64),
+) -> (ArmGeometry, Vec<f64>, f64) {
+    let n = 1 + trial % 4;
+    let m = [3, 4, 5, 6, 8][trial % 5];
+    let rest: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 40.0)).collect();
+    let radius: Vec<f64> = (0..n).map(|_| rng.uniform(3.0, 20.0)).collect();
+    let plate: Vec<f64> = radius
+        .iter()
+        .map(|r| r * rng.uniform(plate_factor.0, plate_factor.1))
+        .collect();
+    let mut arm = ArmGeometry::new(m, &rest, &radius, &plate).unwrap();
+    if trial % 3 == 1 {
+        let angles: Vec<f64> = (0..n * m)
+            .map(|j| std::f64::consts::TAU * ((j % m) as f64 + rng.uniform(-0.3, 0.3)) / m as f64)
+            .collect();
+        let offsets: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        arm = arm.with_spring_angles(&angles, &offsets).unwrap();
+    }
+    if trial % 2 == 1 {
+        let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 6.0)).collect();
+        arm = arm.with_plate_thickness(&thickness).unwrap();
+    }
+    let k: Vec<f64> = (0..n * m).map(|_| rng.uniform(0.3, 2.0)).collect();
+    let tendon = rest.iter().sum::<f64>() * rng.uniform(0.3, 0.95);
+    (arm, k, tendon)
+}
+
+/// The five mode pairs (`lengths="exact"` with `workspace="project"` is refused).
+pub(crate) const EVERY_MODE: [(LengthModel, Collisions); 5] = [
+    (LengthModel::Paper, Collisions::Project),
+    (LengthModel::Paper, Collisions::None),
+    (LengthModel::Paper, Collisions::Exact),
+    (LengthModel::Exact, Collisions::None),
+    (LengthModel::Exact, Collisions::Exact),
+];
+
+/// Whether central differences can check a pose: no segment close to folding or closed,
+/// and none at the kinks where a limit is about to (de)activate (FD would straddle them).
+pub(crate) fn differentiable_away_from_kinks(arm: &ArmGeometry, pose: &ArmPose) -> bool {
+    let unfolded = pose
+        .segments
+        .iter()
+        .all(|s| s.s.norm() <= 0.95 && s.length > 1e-6);
+    let near_kink = pose.segments.iter().zip(arm.segments()).any(|(s, g)| {
+        let limit = g.max_inclination_sine(s.length);
+        s.at_limit != (s.s.norm() >= limit * (1.0 - 1e-9))
+            || (!s.at_limit && s.s.norm() > limit * 0.999)
+    });
+    unfolded && !near_kink
 }

@@ -6,12 +6,11 @@ use nalgebra::Vector2;
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 
-use stiffarm::arm::{forward, ArmPose};
 use stiffarm::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
-use stiffarm::geometry::ArmGeometry;
-use stiffarm::gradients::{jacobian, JacobianOut, JacobianScratch};
-use stiffarm::model::{Collisions, LengthModel, Model};
-use stiffarm::segment::SegmentPose;
+use stiffarm::derivatives::{jacobian, JacobianOut, JacobianScratch};
+use stiffarm::kinematics::{forward, ArmPose};
+use stiffarm::model::{ArmGeometry, Collisions, LengthModel, Model};
+use stiffarm::paper::SegmentPose;
 
 fn cases() -> u32 {
     std::env::var("PROPTEST_CASES")

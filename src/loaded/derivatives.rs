@@ -12,7 +12,7 @@ use crate::error::{Error, Result};
 use crate::jet::Jet;
 
 /// The equilibrium's derivatives (implicit differentiation of its stationarity with the
-/// active set kept): row-major blocks as `crate::gradients::JacobianOut` lays them out.
+/// active set kept): row-major blocks as `crate::derivatives::JacobianOut` lays them out.
 pub struct LoadedDerivatives {
     /// `dP/dk`, `3 x n_stiffness`, mm per N/mm.
     pub position_by_stiffness: Vec<f64>,
@@ -258,12 +258,9 @@ impl LoadedEquilibrium {
 #[cfg(test)]
 mod derivative_tests {
     use super::super::{LoadedProblem, Loads};
-    use crate::arm::{forward_loaded, ArmPose};
-    use crate::geometry::ArmGeometry;
-    use crate::gradients::{jacobian, JacobianOut, JacobianScratch};
-    use crate::model::Collisions;
-    use crate::model::LengthModel;
-    use crate::model::Model;
+    use crate::derivatives::{jacobian, JacobianOut, JacobianScratch};
+    use crate::kinematics::{forward_loaded, ArmPose};
+    use crate::model::{ArmGeometry, Collisions, LengthModel, Model};
     use crate::test_support::Rng;
 
     /// Linear springs, no load: the implicit derivatives are the closed-form Jacobian of the

@@ -6,10 +6,9 @@
 use nalgebra::{DMatrix, DVector, Matrix3xX, Vector2, Vector3};
 
 use crate::error::{Error, Result};
-use crate::geometry::{ArmGeometry, SegmentGeometry};
 use crate::jet::{FrameJets, Jet};
-use crate::model::Collisions;
-use crate::segment::SegmentPose;
+use crate::model::{ArmGeometry, Collisions, SegmentGeometry};
+use crate::paper::SegmentPose;
 
 /// The loads on one configuration, in the base frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -451,10 +450,8 @@ impl<'a> LoadedProblem<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::arm::{forward, forward_loaded, ArmPose};
-    use crate::law::SpringLaw;
-    use crate::model::LengthModel;
-    use crate::model::Model;
+    use crate::kinematics::{forward, forward_loaded, ArmPose};
+    use crate::model::{LengthModel, Model, SpringLaw};
     use crate::test_support::Rng;
 
     fn random_arm(rng: &mut Rng, n: usize, law: SpringLaw) -> (ArmGeometry, Vec<f64>, f64) {

@@ -339,7 +339,7 @@ impl HessianComponent<'_> {
 impl LoadedProblem<'_> {
     /// The tip position's first and second derivatives in every stiffness and the tendon
     /// length at `equilibrium` (this unloaded problem's solution), the exact model's
-    /// [`crate::hessian::position_hessian`]. With `theta = (k, l_t)`, the stationarity
+    /// [`crate::derivatives::position_hessian`]. With `theta = (k, l_t)`, the stationarity
     /// `Z^T grad Phi = 0` differentiated twice gives
     /// `d2z/dtheta dtheta' = -Z S^-1 Z^T (D3Phi[z_theta, z_theta'] + H_theta z_theta' +
     /// H_theta' z_theta)` (`H_k` spring `k`'s energy Hessian per unit stiffness, `H_l = 0`;
@@ -424,12 +424,8 @@ impl LoadedProblem<'_> {
 #[cfg(test)]
 mod tests {
     use super::super::{LoadedProblem, Loads, TendonHold};
-    use crate::arm::{forward_loaded, ArmPose};
-    use crate::geometry::ArmGeometry;
-    use crate::law::SpringLaw;
-    use crate::model::Collisions;
-    use crate::model::LengthModel;
-    use crate::model::Model;
+    use crate::kinematics::{forward_loaded, ArmPose};
+    use crate::model::{ArmGeometry, Collisions, LengthModel, Model, SpringLaw};
     use crate::test_support::Rng;
 
     /// `dK_tip/dk` against central differences of `tip_stiffness` re-solved at `k +- h e_w`,
@@ -467,7 +463,7 @@ mod tests {
                 TendonHold::Length
             };
             let mut pose = ArmPose::new(&arm);
-            let solve = |k: &[f64], pose: &mut crate::arm::ArmPose| {
+            let solve = |k: &[f64], pose: &mut crate::kinematics::ArmPose| {
                 forward_loaded(&arm, k, tendon, options, Loads::none(), pose).unwrap()
             };
             let here = solve(&stiffness, &mut pose);

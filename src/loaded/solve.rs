@@ -9,7 +9,7 @@ use super::problem::{
 };
 use crate::error::{Error, Result};
 use crate::model::Collisions;
-use crate::segment::SegmentPose;
+use crate::paper::SegmentPose;
 
 /// Newton iterations of one whole solve, every continuation stage together.
 const MAX_ITERATIONS: usize = 3000;

@@ -9,18 +9,17 @@ use super::batch::{run_vectorised, with_interrupts, ArrayArg};
 use super::errors::to_py_err;
 use super::law::SpringLawCore;
 use super::model::PyModel;
-use crate::convex::QpOutcome;
+use crate::control::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, TendonChoice};
 use crate::error::Error;
-use crate::geometry::ArmGeometry;
-use crate::inverse::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, TendonChoice};
-use crate::kernels::{
+use crate::loaded::TendonHold;
+use crate::model::validate::{check_bounds, check_segment_count, per_segment};
+use crate::model::{ArmGeometry, Model, Quantity as ModelQuantity};
+use crate::solvers::QpOutcome;
+use crate::vectorised::{
     landscape, reach, ArmKernel, ControlMatrix, ControlMatrixDerivative, Equilibrium, Forward,
     Frames, Hessian, Jacobian, LoadedJacobian, Quantity, Stability, TipCompliance, TipSensitivity,
     TipStiffness, TipStiffnessJacobian,
 };
-use crate::loaded::TendonHold;
-use crate::model::{Model, Quantity as ModelQuantity};
-use crate::validate::{check_bounds, check_segment_count, per_segment};
 
 /// One vectorised call: its model, whether it is loaded (`(tip_force, gravity)` follow
 /// `(stiffness, tendon_length)` in `args`), the outputs wanted and the arrays to write into.
@@ -102,7 +101,7 @@ impl ArmCore {
         spring_laws: Option<Vec<PyRef<'_, SpringLawCore>>>,
         plate_mass: Option<Vec<f64>>,
     ) -> PyResult<Self> {
-        let laws: Option<Vec<crate::law::SpringLaw>> =
+        let laws: Option<Vec<crate::model::SpringLaw>> =
             spring_laws.map(|laws| laws.iter().map(|law| law.inner.clone()).collect());
         let (n_segments, n_springs) = counts;
         let (rest_length, spring_radius, plate_radius, plate_thickness) = segment;
@@ -458,7 +457,7 @@ impl ArmCore {
 
 impl ArmCore {
     /// Segment `segment` (0-based), validated: its index and geometry.
-    fn segment(&self, segment: i64) -> PyResult<(usize, crate::geometry::SegmentGeometry)> {
+    fn segment(&self, segment: i64) -> PyResult<(usize, crate::model::SegmentGeometry)> {
         usize::try_from(segment)
             .ok()
             .and_then(|i| self.geometry.segments().get(i).map(|g| (i, *g)))

@@ -8,8 +8,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::errors::{format_tuple, shape_error, to_py_err, SolverError};
-use crate::batch::{run_batch_into, Buffer, Input, Kernel, Output, Values};
 use crate::error::Result as CoreResult;
+use crate::vectorised::{run_batch_into, Buffer, Input, Kernel, Output, Values};
 
 /// One array argument and the number of trailing (per-configuration) axes it must have.
 pub struct ArrayArg<'py> {

@@ -10,9 +10,10 @@ use super::arm::ArmCore;
 use super::batch::with_interrupts;
 use super::errors::{to_py_err, SolverError};
 use super::model::PyModel;
-use crate::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
-use crate::shaping::StiffnessTask;
-use crate::simulate::{simulate_checked, Outcome, Progress, SimulationSettings};
+use crate::control::{
+    simulate_checked, ControlMethod, ControllerSettings, Outcome, Progress, RateLimit,
+    SimulationSettings, StiffnessController, StiffnessTask,
+};
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct ControllerCore {

@@ -5,7 +5,7 @@ use pyo3::prelude::*;
 
 use super::batch::with_interrupts;
 use super::errors::to_py_err;
-use crate::law::SpringLaw;
+use crate::model::SpringLaw;
 
 #[pyclass(frozen, module = "stiffarm._core")]
 pub struct SpringLawCore {

@@ -32,11 +32,11 @@ mod _core {
 
     /// The most segments an arm may have.
     #[pymodule_export]
-    const MAX_SEGMENTS: usize = crate::validate::MAX_SEGMENTS;
+    const MAX_SEGMENTS: usize = crate::model::validate::MAX_SEGMENTS;
 
     /// The most springs a ring may have.
     #[pymodule_export]
-    const MAX_SPRINGS: usize = crate::validate::MAX_SPRINGS;
+    const MAX_SPRINGS: usize = crate::model::validate::MAX_SPRINGS;
 
     #[pymodule_export]
     use super::set_threads;
@@ -64,7 +64,7 @@ fn set_threads(threads: &Bound<'_, PyAny>) -> PyResult<()> {
                 argument: "threads",
                 message: format!(
                     "got {shown}, allowed: an integer from 1 to {}",
-                    crate::batch::MAX_THREADS
+                    crate::vectorised::MAX_THREADS
                 ),
             },
             &[],
@@ -85,17 +85,17 @@ fn set_threads(threads: &Bound<'_, PyAny>) -> PyResult<()> {
     };
     usize::try_from(count)
         .map_err(|_| refuse(shown()))
-        .and_then(|count| crate::batch::set_threads(count).map_err(|e| errors::to_py_err(e, &[])))
+        .and_then(|count| crate::set_threads(count).map_err(|e| errors::to_py_err(e, &[])))
 }
 
 /// Why the `STIFFARM_THREADS` environment variable cannot be used, or `None`.
 #[pyfunction]
 fn thread_setting_problem() -> Option<String> {
-    crate::batch::threads_from_environment().err()
+    crate::vectorised::threads_from_environment().err()
 }
 
 /// The number of worker threads large batches use.
 #[pyfunction]
 fn get_threads() -> usize {
-    crate::batch::threads()
+    crate::threads()
 }

@@ -1,0 +1,358 @@
+//! One controller step's rates as a small QP: the box (bounds within a horizon, the rate
+//! limit), the damped least-squares fit, the barrier rows, the whole-step slowing and the
+//! null-space drift. What `StiffnessController` solves each step.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::{Error, Result};
+use crate::solvers::{BoxQp, QpOutcome};
+
+/// How `Kdot` is chosen each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ControlMethod {
+    /// Eq. 20: the pseudo-inverse solution, then clipped componentwise to the bounds.
+    Pinv,
+    /// Eq. 21 as bounded least squares: `min |M Kdot - gain (xi - xi_des)|^2`.
+    Qp,
+    /// The same residual weighted by `A^-1`, i.e. matching the predicted tip velocity in the
+    /// `A` norm. `Kdot = 0` is always feasible, so `dV/dt <= 0` holds under any bounds.
+    Lyapunov,
+}
+
+impl std::str::FromStr for ControlMethod {
+    type Err = Error;
+    fn from_str(text: &str) -> Result<Self> {
+        match text {
+            "pinv" => Ok(ControlMethod::Pinv),
+            "qp" => Ok(ControlMethod::Qp),
+            "lyapunov" => Ok(ControlMethod::Lyapunov),
+            other => Err(Error::InvalidOption {
+                argument: "method",
+                message: format!("got '{other}', allowed: 'qp', 'pinv', 'lyapunov'"),
+            }),
+        }
+    }
+}
+
+/// The damping of several segments' steps by default: `lambda = 0.02 sigma_max` of the
+/// (rate-scaled) Jacobian. A direction of the tip at most 5x weaker than the strongest is
+/// tracked at 99% of the gain or more (`sigma^2 / (sigma^2 + lambda^2)`); weaker ones smoothly
+/// less, instead of with the huge rates that drive the springs from bound to bound.
+pub const DEFAULT_DAMPING: f64 = 0.02;
+
+/// How a step's rates are fitted: the method, the damping in force and how many of the rates
+/// are springs (the rest, the tendon).
+#[derive(Clone, Copy)]
+pub(crate) struct RateFit {
+    pub(crate) method: ControlMethod,
+    pub(crate) damping: f64,
+    pub(crate) springs: usize,
+}
+
+/// The box on one step's rates (`lower <= rate <= upper`, per N/mm/s, then the tendon rate
+/// when it moves): the bounds reached within the step, within the rate limit. The fit is made
+/// in `fit_lower..fit_upper` first: with a rate limit, the bounds reached within a fixed
+/// horizon ([`BOUND_HORIZON`]), so the law does not depend on `dt`; without one, the same box
+/// as the step's (Eq. 21 as the paper states it).
+#[derive(Clone)]
+pub(crate) struct RateBox {
+    pub(crate) lower: Vec<f64>,
+    pub(crate) upper: Vec<f64>,
+    pub(crate) fit_lower: Vec<f64>,
+    pub(crate) fit_upper: Vec<f64>,
+    pub(crate) limit: Vec<f64>,
+    /// The null-space drift the remaining freedom is pulled towards.
+    pub(crate) drift: DVector<f64>,
+    /// Each rate's unit in the fit (1 for the springs; the tendon's rate limit over the
+    /// springs' for the tendon), so damping weighs each rate against its own range.
+    pub(crate) scale: Vec<f64>,
+}
+
+/// With a rate limit, a step's fit may drive a variable at most at its distance to a bound
+/// divided by this fraction of the time its whole range takes at the limit (0.25 s for the
+/// default limit): a spring slows down within the last quarter of its range and meets its
+/// bound exponentially, by a law that is continuous in the state and so the same at any `dt`
+/// (0.1 gave 5-7% differences in convergence time between `dt = 0.01` and `0.001` on the
+/// hardware arm, 0.25 at most 4.5%). The plate-limit barrier uses the same horizon.
+pub const BOUND_HORIZON: f64 = 0.25;
+
+impl RateBox {
+    pub(crate) fn with_capacity(n: usize, drift: DVector<f64>) -> Self {
+        RateBox {
+            lower: Vec::with_capacity(n),
+            upper: Vec::with_capacity(n),
+            fit_lower: Vec::with_capacity(n),
+            fit_upper: Vec::with_capacity(n),
+            limit: Vec::with_capacity(n),
+            drift,
+            scale: Vec::with_capacity(n),
+        }
+    }
+
+    /// A variable at `value` within `low..=high`, moving for `dt` at most at `limit`.
+    pub(crate) fn push(
+        &mut self,
+        (value, low, high): (f64, f64, f64),
+        dt: f64,
+        limit: Option<f64>,
+    ) {
+        let (to_low, to_high) = (low - value, high - value);
+        self.lower
+            .push((to_low / dt).max(-limit.unwrap_or(f64::INFINITY)).min(0.0));
+        self.upper
+            .push((to_high / dt).min(limit.unwrap_or(f64::INFINITY)).max(0.0));
+        let horizon = match limit {
+            Some(rate) => BOUND_HORIZON * (high - low) / rate,
+            None => dt,
+        };
+        if horizon > 0.0 {
+            self.fit_lower.push((to_low / horizon).min(0.0));
+            self.fit_upper.push((to_high / horizon).max(0.0));
+        } else {
+            self.fit_lower.push(0.0);
+            self.fit_upper.push(0.0);
+        }
+        self.limit.push(limit.unwrap_or(f64::INFINITY));
+        self.scale.push(1.0);
+    }
+}
+
+/// What one step's rates must achieve: `J x` close to `wanted` in the `weight` norm.
+pub(crate) struct RateGoal<'a> {
+    pub(crate) jac: &'a DMatrix<f64>,
+    pub(crate) weight: &'a DMatrix<f64>,
+    pub(crate) wanted: &'a DVector<f64>,
+    /// Several segments: keep off the plate limits, `rows x >= -margins / horizon` (see
+    /// [`StiffnessController::plate_limit_barrier`]).
+    pub(crate) barrier: Option<(&'a DMatrix<f64>, &'a [f64])>,
+}
+
+/// Rates `x` within `[lower, upper]` making `J x` match `wanted` in the `W` norm
+/// (damped least squares) within the plate-limit barrier, slowed as a whole to the rate
+/// limit; then, with a drift, the rates closest to it among those that keep the same
+/// predicted tip velocity `J x` (the drift stays in the tracking's null space, so it cannot
+/// push the tip away however the state moves).
+pub(crate) fn solve_rates(
+    fit_kind: RateFit,
+    goal: &RateGoal<'_>,
+    bounds: &RateBox,
+    x: &mut [f64],
+) -> Result<()> {
+    let RateGoal {
+        jac,
+        weight,
+        wanted,
+        barrier,
+    } = *goal;
+    let n = x.len();
+    let scale = &bounds.scale;
+    // Scaled rates u = x / scale: every column in the springs' units.
+    let jac = DMatrix::from_fn(jac.nrows(), n, |r, c| jac[(r, c)] * scale[c]);
+    let scaled = |values: &[f64]| -> Vec<f64> { (0..n).map(|i| values[i] / scale[i]).collect() };
+    let (fit_lower, fit_upper) = (scaled(&bounds.fit_lower), scaled(&bounds.fit_upper));
+    let (lower, upper, limit) = (
+        scaled(&bounds.lower),
+        scaled(&bounds.upper),
+        scaled(&bounds.limit),
+    );
+    let drift = DVector::from_fn(n, |i, _| bounds.drift[i] / scale[i]);
+    // The barrier as `G u <= h` in the scaled rates: -rows D u <= -floors.
+    let barrier = barrier.map(|(rows, floors)| {
+        let g = DMatrix::from_fn(rows.nrows(), n, |r, c| -rows[(r, c)] * scale[c]);
+        let h: Vec<f64> = floors.iter().map(|f| -f).collect();
+        (g, h)
+    });
+    let keeps_off = |u: &DVector<f64>| match &barrier {
+        Some((g, h)) => (g * u).iter().zip(h).all(|(value, bound)| value <= bound),
+        None => true,
+    };
+    // The largest t in [0, 1] with `from + t (to - from)` inside the barrier (it holds at
+    // `from`).
+    let barrier_reach = |from: &DVector<f64>, change: &DVector<f64>| -> f64 {
+        let Some((g, h)) = &barrier else { return 1.0 };
+        let (start, slope) = (g * from, g * change);
+        (0..h.len()).fold(1.0_f64, |t, r| {
+            if slope[r] > 0.0 {
+                t.min(((h[r] - start[r]) / slope[r]).max(0.0))
+            } else {
+                t
+            }
+        })
+    };
+    // W = L L^T; G = L^T J has J^T W J = G^T G, so its SVD gives the fit's directions.
+    let root = weight
+        .clone()
+        .cholesky()
+        .ok_or_else(|| Error::Solver("the step's weight is not positive definite".into()))?
+        .l();
+    let fit = root.transpose() * &jac;
+    let svd = fit
+        .clone()
+        .svd(fit_kind.method == ControlMethod::Pinv, true);
+    let largest = svd.singular_values.max();
+    // No authority only where the Jacobian vanishes (every segment at its rest length). A
+    // rank-deficient one (a straight arm cannot move its tip along z by stiffness alone)
+    // still gives the best step within reach.
+    if largest.is_nan() || largest <= 0.0 {
+        return Err(Error::Unreachable(
+            "the stiffness has no authority over the tip here (a segment at its rest \
+             length, d = l0, cannot be bent by stiffness changes): shorten the tendon"
+                .into(),
+        ));
+    }
+    let v_t = svd.v_t.as_ref().expect("svd with v_t");
+    let row_space: Vec<usize> = (0..svd.singular_values.len())
+        .filter(|&i| svd.singular_values[i] > 1e-10 * largest)
+        .collect();
+    // Damping is relative to the springs' own authority: a moving tendon's column (scaled
+    // by its rate limit, which grows with its range) must not damp the springs away.
+    let springs = fit_kind.springs;
+    let spring_largest = if n > springs {
+        fit.columns(0, springs).singular_values().max()
+    } else {
+        largest
+    };
+    let damping = (fit_kind.damping * spring_largest).powi(2);
+    let target = root.transpose() * wanted;
+    let qp_step = || -> Result<DVector<f64>> {
+        // min |G u - w|^2 + (lambda^2 + rho) |u|^2; rho, tiny against G^T G, only makes
+        // the minimiser unique (the minimum-norm one) when lambda = 0.
+        let normal = fit.transpose() * &fit;
+        let rho = 1e-5 * normal.trace() / n as f64;
+        let hessian = (normal + DMatrix::identity(n, n) * (damping + rho)) * 2.0;
+        let linear = -(fit.transpose() * &target) * 2.0;
+        let problem = BoxQp {
+            hessian: &hessian,
+            linear: &linear,
+            equality: None,
+            inequality: barrier.as_ref().map(|(g, h)| (g, h.as_slice())),
+            lower: &fit_lower,
+            upper: &fit_upper,
+        };
+        match problem.solve_small()? {
+            QpOutcome::Solved(solution) => Ok(DVector::from_vec(solution)),
+            QpOutcome::Infeasible => Err(infeasible_step()),
+        }
+    };
+    let mut u = match fit_kind.method {
+        ControlMethod::Pinv => {
+            // Eq. 20 (damped): u = sum sigma/(sigma^2 + lambda^2) v (u_i . w).
+            let u_left = svd.u.as_ref().expect("svd with u");
+            let mut solution = DVector::zeros(n);
+            for &i in &row_space {
+                let sigma = svd.singular_values[i];
+                let coefficient = sigma / (sigma * sigma + damping) * u_left.column(i).dot(&target);
+                solution += v_t.row(i).transpose() * coefficient;
+            }
+            let fits = (0..n).all(|i| fit_lower[i] <= solution[i] && solution[i] <= fit_upper[i]);
+            if barrier.is_some() && !(fits && keeps_off(&solution)) {
+                // Several segments: where the bounds or the barrier bind, clipping removes
+                // what the tip needs (and a projection onto the barrier can leave nothing):
+                // the bounded least squares of Eq. 21 redistributes it.
+                qp_step()?
+            } else {
+                // Eq. 20's clipping (one segment).
+                for i in 0..n {
+                    solution[i] = solution[i].clamp(fit_lower[i], fit_upper[i]);
+                }
+                solution
+            }
+        }
+        ControlMethod::Qp | ControlMethod::Lyapunov => qp_step()?,
+    };
+    // The rate limit slows the whole step, keeping its direction: clipping rates one by
+    // one would turn it with every step and chatter from bound to bound. Slowing keeps
+    // the barrier (its floors are <= 0).
+    let over = (0..n).map(|i| u[i].abs() / limit[i]).fold(0.0, f64::max);
+    if over > 1.0 {
+        u /= over;
+    }
+    let inside = |v: &DVector<f64>| {
+        v.iter()
+            .zip(lower.iter().zip(&upper))
+            .all(|(v, (&lo, &hi))| lo <= *v && *v <= hi)
+    };
+    let tracking_fits = inside(&u);
+    for i in 0..n {
+        u[i] = u[i].clamp(lower[i], upper[i]);
+    }
+    // Pinv: when the tracking takes all the room, none is left for drift.
+    if drift.iter().any(|&z| z != 0.0) && (tracking_fits || fit_kind.method != ControlMethod::Pinv)
+    {
+        // The change y towards the drift that keeps G (u + y) = G u: y in the null space.
+        let wish = &drift - &u;
+        let mut free = wish.clone();
+        for &i in &row_space {
+            let row = v_t.row(i).transpose();
+            free -= &row * row.dot(&wish);
+        }
+        let change = if inside(&(&u + &free)) && keeps_off(&(&u + &free)) {
+            free
+        } else if fit_kind.method == ControlMethod::Pinv {
+            // Eq. 20's null-space term, shortened until the step fits the box.
+            let mut reach = barrier_reach(&u, &free);
+            for i in 0..n {
+                let end = u[i] + free[i];
+                if end > upper[i] {
+                    reach = reach.min((upper[i] - u[i]) / free[i]);
+                } else if end < lower[i] {
+                    reach = reach.min((lower[i] - u[i]) / free[i]);
+                }
+            }
+            free * reach.clamp(0.0, 1.0)
+        } else {
+            let rows = v_t.select_rows(&row_space);
+            null_space_step(&u, &wish, &rows, barrier.as_ref(), (&lower, &upper))?
+        };
+        u += change;
+    }
+    for i in 0..n {
+        x[i] = (u[i] * scale[i]).clamp(bounds.lower[i], bounds.upper[i]);
+    }
+    Ok(())
+}
+
+/// `min |y - wish|^2` over `rows y = 0` with `lower <= u + y <= upper` and the barrier
+/// `G (u + y) <= h` (clarabel; `y = 0` is feasible).
+fn null_space_step(
+    u: &DVector<f64>,
+    wish: &DVector<f64>,
+    rows: &DMatrix<f64>,
+    barrier: Option<&(DMatrix<f64>, Vec<f64>)>,
+    (lower, upper): (&[f64], &[f64]),
+) -> Result<DVector<f64>> {
+    let n = u.len();
+    let lower: Vec<f64> = (0..n).map(|i| (lower[i] - u[i]).min(0.0)).collect();
+    let upper: Vec<f64> = (0..n).map(|i| (upper[i] - u[i]).max(0.0)).collect();
+    let hessian = DMatrix::identity(n, n) * 2.0;
+    let linear = -wish * 2.0;
+    // G (u + y) <= h as G y <= h - G u, which holds at y = 0 (up to rounding).
+    let shifted = barrier.map(|(g, h)| {
+        let slack: Vec<f64> = (g * u)
+            .iter()
+            .zip(h)
+            .map(|(value, bound)| (bound - value).max(0.0))
+            .collect();
+        (g, slack)
+    });
+    let problem = BoxQp {
+        hessian: &hessian,
+        linear: &linear,
+        equality: (rows.nrows() > 0).then_some(rows),
+        inequality: shifted.as_ref().map(|(g, h)| (*g, h.as_slice())),
+        lower: &lower,
+        upper: &upper,
+    };
+    match problem.solve_small()? {
+        QpOutcome::Solved(change) => Ok(DVector::from_vec(change)),
+        QpOutcome::Infeasible => Err(infeasible_step()),
+    }
+}
+
+fn infeasible_step() -> Error {
+    Error::Solver(
+        "the bounded least-squares step (Eq. 21) was reported infeasible, although Kdot = 0 is \
+         always feasible"
+            .into(),
+    )
+}

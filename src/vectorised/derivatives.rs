@@ -1,0 +1,294 @@
+//! The kernels of the pose's derivatives (Sec. IV): the control matrix `M` (Eq. 19) and its
+//! derivative, the tip sensitivity (Eq. 26), the Jacobian (under loads or a law by implicit
+//! differentiation of the loaded equilibrium), and the tip position's Hessian.
+
+use nalgebra::Vector2;
+
+use super::arm_kernel::{declare_outputs, write_tip, At, Declared, Quantity, Row};
+use super::kernel::Output;
+use crate::derivatives::{
+    bending_derivatives, control_matrix, control_matrix_derivative, position_hessian, HessianOut,
+    HessianScratch, JacobianOut, JacobianScratch, PositionJacobian,
+};
+use crate::error::Result;
+use crate::kinematics::ArmPose;
+use crate::loaded::{LoadedProblem, Loads};
+use crate::model::{ArmGeometry, Quantity as ModelQuantity};
+
+/// `control_matrix`: the paper's `M` (Eq. 19) of every segment at its pose, `(n, 2, m)`.
+pub(crate) struct ControlMatrix;
+
+declare_outputs!(ControlMatrix, |arm| {
+    M: real "M" [arm.n_segments(), 2, arm.n_springs()],
+});
+
+impl Quantity for ControlMatrix {
+    type Scratch = ArmPose;
+
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let arm = at.arm;
+        at.options
+            .supports(ModelQuantity::ControlMatrix, arm.is_linear(), false)?;
+        at.forward(pose)?;
+        let block = 2 * arm.n_springs();
+        for (i, slot) in out.get(Self::M).chunks_exact_mut(block).enumerate() {
+            control_matrix(
+                &arm.segments()[i],
+                arm.directions(i),
+                &pose.segments[i],
+                slot,
+            );
+        }
+        Ok(())
+    }
+}
+
+/// `control_matrix_derivative`: `dM_i/dk_{i,w}`, the total derivative of every segment's `M`
+/// (Eq. 19) at equilibrium in its own ring, through its bending and its length,
+/// `(n, 2, m, m)` ([`crate::derivatives::control_matrix_derivative`]).
+pub(crate) struct ControlMatrixDerivative;
+
+declare_outputs!(ControlMatrixDerivative, |arm| {
+    DERIVATIVE: real "dM_dK" [arm.n_segments(), 2, arm.n_springs(), arm.n_springs()],
+});
+
+impl Quantity for ControlMatrixDerivative {
+    type Scratch = (ArmPose, PositionJacobian);
+
+    fn compute(
+        &self,
+        at: &At<'_>,
+        (pose, work): &mut Self::Scratch,
+        out: &mut Row<'_, '_>,
+    ) -> Result<()> {
+        control_matrix_derivative(
+            at.arm,
+            at.stiffness,
+            at.tendon_length,
+            at.options,
+            pose,
+            work,
+            out.get(Self::DERIVATIVE),
+        )
+    }
+}
+
+/// `hessian`: the end-effector position with its gradient and its Hessian in every stiffness
+/// (segment-major, `N = n * m`) and the tendon length ([`crate::derivatives::position_hessian`]).
+pub(crate) struct Hessian;
+
+declare_outputs!(Hessian, |arm| {
+    POSITION: real "position" [3],
+    BY_STIFFNESS: real "position_by_stiffness" [3, arm.n_stiffness()],
+    BY_TENDON: real "position_by_tendon_length" [3],
+    BY_STIFFNESS_STIFFNESS: real "position_by_stiffness_stiffness"
+        [3, arm.n_stiffness(), arm.n_stiffness()],
+    BY_STIFFNESS_TENDON: real "position_by_stiffness_tendon_length" [3, arm.n_stiffness()],
+    BY_TENDON_TENDON: real "position_by_tendon_length_tendon_length" [3],
+});
+
+impl Quantity for Hessian {
+    type Scratch = (ArmPose, HessianScratch);
+
+    fn compute(
+        &self,
+        at: &At<'_>,
+        (pose, scratch): &mut Self::Scratch,
+        out: &mut Row<'_, '_>,
+    ) -> Result<()> {
+        let [position, by_stiffness, by_tendon, by_stiffness_stiffness, by_stiffness_tendon, by_tendon_tendon] =
+            out.get_disjoint([
+                Self::POSITION,
+                Self::BY_STIFFNESS,
+                Self::BY_TENDON,
+                Self::BY_STIFFNESS_STIFFNESS,
+                Self::BY_STIFFNESS_TENDON,
+                Self::BY_TENDON_TENDON,
+            ]);
+        position_hessian(
+            at.arm,
+            at.stiffness,
+            at.tendon_length,
+            at.options,
+            pose,
+            scratch,
+            HessianOut {
+                by_stiffness,
+                by_tendon,
+                by_stiffness_stiffness,
+                by_stiffness_tendon,
+                by_tendon_tendon,
+            },
+        )?;
+        let tip = pose.tip().origin;
+        position.copy_from_slice(&[tip.x, tip.y, tip.z]);
+        Ok(())
+    }
+}
+
+/// `tip_sensitivity`: `dxi_i/dk_{i,v}` of every segment at its fixed length (Eq. 26 where the
+/// collision limit is inactive, the slide along the boundary where it is), `(n, 2, m)`.
+pub(crate) struct TipSensitivity;
+
+declare_outputs!(TipSensitivity, |arm| {
+    SENSITIVITY: real "tip_sensitivity" [arm.n_segments(), 2, arm.n_springs()],
+});
+
+impl Quantity for TipSensitivity {
+    type Scratch = (ArmPose, Vec<Vector2<f64>>);
+
+    fn compute(
+        &self,
+        at: &At<'_>,
+        (pose, by_stiffness): &mut Self::Scratch,
+        out: &mut Row<'_, '_>,
+    ) -> Result<()> {
+        let arm = at.arm;
+        at.options
+            .supports(ModelQuantity::TipSensitivity, arm.is_linear(), false)?;
+        at.forward(pose)?;
+        let m = arm.n_springs();
+        for (i, slot) in out
+            .get(Self::SENSITIVITY)
+            .chunks_exact_mut(2 * m)
+            .enumerate()
+        {
+            let segment = &pose.segments[i];
+            if segment.length <= 0.0 {
+                // Closed by the tendon: xi = d s is pinned at 0.
+                slot.fill(0.0);
+                continue;
+            }
+            bending_derivatives(
+                &pose.sums[i],
+                &arm.segments()[i],
+                arm.directions(i),
+                segment,
+                at.options.collisions(),
+                by_stiffness,
+            );
+            // xi = d s at fixed d.
+            for (v, ds) in by_stiffness.iter().enumerate() {
+                slot[v] = segment.length * ds.x;
+                slot[m + v] = segment.length * ds.y;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `jacobian`: the pose and the derivatives of its tip and tendon force with respect to every
+/// stiffness and the tendon.
+pub(crate) struct Jacobian;
+
+declare_outputs!(Jacobian, |arm| {
+    POSITION: real "position" [3],
+    QUATERNION: real "quaternion" [4],
+    TENDON_FORCE: real "tendon_force" [],
+    POSITION_BY_STIFFNESS: real "position_by_stiffness" [3, arm.n_segments(), arm.n_springs()],
+    POSITION_BY_TENDON: real "position_by_tendon_length" [3],
+    QUATERNION_BY_STIFFNESS: real "quaternion_by_stiffness" [4, arm.n_segments(), arm.n_springs()],
+    QUATERNION_BY_TENDON: real "quaternion_by_tendon_length" [4],
+    FORCE_BY_STIFFNESS: real "tendon_force_by_stiffness" [arm.n_segments(), arm.n_springs()],
+    FORCE_BY_TENDON: real "tendon_force_by_tendon_length" [],
+});
+
+impl Quantity for Jacobian {
+    type Scratch = (ArmPose, JacobianScratch);
+
+    fn compute(
+        &self,
+        at: &At<'_>,
+        (pose, jacobian): &mut Self::Scratch,
+        out: &mut Row<'_, '_>,
+    ) -> Result<()> {
+        let arm = at.arm;
+        let [position_by_stiffness, position_by_tendon, quaternion_by_stiffness, quaternion_by_tendon, force_by_stiffness, force_by_tendon] =
+            out.get_disjoint([
+                Self::POSITION_BY_STIFFNESS,
+                Self::POSITION_BY_TENDON,
+                Self::QUATERNION_BY_STIFFNESS,
+                Self::QUATERNION_BY_TENDON,
+                Self::FORCE_BY_STIFFNESS,
+                Self::FORCE_BY_TENDON,
+            ]);
+        crate::derivatives::jacobian(
+            arm,
+            at.stiffness,
+            at.tendon_length,
+            at.options,
+            pose,
+            jacobian,
+            JacobianOut {
+                position_by_stiffness,
+                position_by_tendon,
+                quaternion_by_stiffness,
+                quaternion_by_tendon,
+                force_by_stiffness,
+                force_by_tendon,
+            },
+        )?;
+        let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
+        write_tip(pose, position, quaternion);
+        out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
+        Ok(())
+    }
+}
+
+/// `jacobian` under loads or a nonlinear law: the same derivatives by implicit
+/// differentiation of the loaded equilibrium (`LoadedProblem::derivatives`), and the tip's
+/// compliance to an extra tip force (the tendon's length held).
+pub(crate) struct LoadedJacobian;
+
+declare_outputs!(LoadedJacobian, |arm| {
+    POSITION: real "position" [3],
+    QUATERNION: real "quaternion" [4],
+    TENDON_FORCE: real "tendon_force" [],
+    POSITION_BY_STIFFNESS: real "position_by_stiffness" [3, arm.n_segments(), arm.n_springs()],
+    POSITION_BY_TENDON: real "position_by_tendon_length" [3],
+    QUATERNION_BY_STIFFNESS: real "quaternion_by_stiffness" [4, arm.n_segments(), arm.n_springs()],
+    QUATERNION_BY_TENDON: real "quaternion_by_tendon_length" [4],
+    FORCE_BY_STIFFNESS: real "tendon_force_by_stiffness" [arm.n_segments(), arm.n_springs()],
+    FORCE_BY_TENDON: real "tendon_force_by_tendon_length" [],
+    POSITION_BY_TIP_FORCE: real "position_by_tip_force" [3, 3],
+    QUATERNION_BY_TIP_FORCE: real "quaternion_by_tip_force" [4, 3],
+    FORCE_BY_TIP_FORCE: real "tendon_force_by_tip_force" [3],
+});
+
+impl Quantity for LoadedJacobian {
+    type Scratch = ArmPose;
+
+    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        let loads = at.loads.unwrap_or_else(Loads::none);
+        let equilibrium = at.loaded(loads, pose)?;
+        let problem = LoadedProblem::new(
+            at.arm,
+            at.stiffness,
+            at.tendon_length,
+            loads,
+            at.options.collisions(),
+        );
+        let derivatives = problem.derivatives(&equilibrium)?;
+        out.get(Self::POSITION_BY_STIFFNESS)
+            .copy_from_slice(&derivatives.position_by_stiffness);
+        out.get(Self::POSITION_BY_TENDON)
+            .copy_from_slice(derivatives.position_by_tendon.as_slice());
+        out.get(Self::QUATERNION_BY_STIFFNESS)
+            .copy_from_slice(&derivatives.quaternion_by_stiffness);
+        out.get(Self::QUATERNION_BY_TENDON)
+            .copy_from_slice(&derivatives.quaternion_by_tendon);
+        out.get(Self::FORCE_BY_STIFFNESS)
+            .copy_from_slice(&derivatives.force_by_stiffness);
+        out.get(Self::FORCE_BY_TENDON)[0] = derivatives.force_by_tendon;
+        out.get(Self::POSITION_BY_TIP_FORCE)
+            .copy_from_slice(derivatives.position_by_tip_force.as_slice());
+        out.get(Self::QUATERNION_BY_TIP_FORCE)
+            .copy_from_slice(&derivatives.quaternion_by_tip_force);
+        out.get(Self::FORCE_BY_TIP_FORCE)
+            .copy_from_slice(&derivatives.force_by_tip_force);
+        let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
+        write_tip(pose, position, quaternion);
+        out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
+        Ok(())
+    }
+}
