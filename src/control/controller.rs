@@ -20,7 +20,9 @@ use crate::derivatives::{
 };
 use crate::error::{Error, Result};
 use crate::kinematics::{forward, ArmPose};
-use crate::model::validate::{check_bounds, check_finite_positive, spring_label};
+use crate::model::validate::{
+    check_bounds, check_finite_non_negative, check_finite_positive, spring_label,
+};
 use crate::model::{length_of, ArmGeometry, Model, Quantity};
 
 /// How fast a step may change a spring's stiffness.
@@ -195,14 +197,12 @@ impl StiffnessController {
             None if arm.n_segments() == 1 => 0.0,
             None => DEFAULT_DAMPING,
         };
-        if !(settings.uniformity.is_finite() && settings.uniformity >= 0.0) {
-            return Err(Error::invalid(
-                "uniformity",
-                "",
-                settings.uniformity,
-                "finite and >= 0 (1/s)",
-            ));
-        }
+        check_finite_non_negative(
+            "uniformity",
+            "",
+            settings.uniformity,
+            "finite and >= 0 (1/s)",
+        )?;
         if let Some((lo, hi)) = settings.tendon_limits {
             check_finite_positive("tendon_limits", lo, "0 < low <= high mm")?;
             if !(hi.is_finite() && hi >= lo) {

@@ -5,6 +5,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{Error, Result};
+use crate::model::validate::named_options;
 use crate::solvers::{BoxQp, QpOutcome};
 
 /// How `Kdot` is chosen each step.
@@ -19,20 +20,11 @@ pub enum ControlMethod {
     Lyapunov,
 }
 
-impl std::str::FromStr for ControlMethod {
-    type Err = Error;
-    fn from_str(text: &str) -> Result<Self> {
-        match text {
-            "pinv" => Ok(ControlMethod::Pinv),
-            "qp" => Ok(ControlMethod::Qp),
-            "lyapunov" => Ok(ControlMethod::Lyapunov),
-            other => Err(Error::InvalidOption {
-                argument: "method",
-                message: format!("got '{other}', allowed: 'qp', 'pinv', 'lyapunov'"),
-            }),
-        }
-    }
-}
+named_options!(ControlMethod, "method", {
+    Qp => "qp",
+    Pinv => "pinv",
+    Lyapunov => "lyapunov",
+});
 
 /// The damping of several segments' steps by default: `lambda = 0.02 sigma_max` of the
 /// (rate-scaled) Jacobian. A direction of the tip at most 5x weaker than the strongest is

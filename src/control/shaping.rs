@@ -20,7 +20,7 @@ use super::rates::DEFAULT_DAMPING;
 use crate::error::{Error, Result};
 use crate::kinematics::{forward_loaded, ArmPose};
 use crate::loaded::{LoadedProblem, Loads, TendonHold};
-use crate::model::validate::check_finite_positive;
+use crate::model::validate::{check_finite_non_negative, check_finite_positive};
 use crate::model::{ArmGeometry, Model, Quantity};
 
 /// A tip-stiffness goal for the controller.
@@ -122,14 +122,7 @@ impl StiffnessTask {
                 ),
             });
         }
-        if !(self.gain.is_finite() && self.gain >= 0.0) {
-            return Err(Error::invalid(
-                "stiffness_gain",
-                "",
-                self.gain,
-                "finite and >= 0 (1/s)",
-            ));
-        }
+        check_finite_non_negative("stiffness_gain", "", self.gain, "finite and >= 0 (1/s)")?;
         // The tip stiffness is the exact model's, and the position task must be of the same
         // equilibrium.
         model.supports(Quantity::TipStiffness, true, false)?;

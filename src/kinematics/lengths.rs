@@ -7,6 +7,7 @@ use super::segment::solve_segment;
 use crate::error::{Error, Result};
 use crate::exact::{solve_by_force_search, solve_segments_by_force_search, LawSegment};
 use crate::loaded::{LoadedProblem, Loads};
+use crate::model::validate::count_error;
 use crate::model::{ArmGeometry, Collisions, LengthModel, Model, Quantity};
 use crate::paper::{check_conditioning, springs_in_series, RingSums, SegmentPose};
 
@@ -25,14 +26,11 @@ pub fn segment_lengths(
     pose: &mut ArmPose,
 ) -> Result<()> {
     if stiffness.len() != arm.n_stiffness() {
-        return Err(Error::InvalidArgument {
-            argument: "stiffness",
-            message: format!(
-                "got {} values, expected n_segments * n_springs = {}",
-                stiffness.len(),
-                arm.n_stiffness()
-            ),
-        });
+        return Err(count_error(
+            "stiffness",
+            stiffness.len(),
+            &format!("n_segments * n_springs = {}", arm.n_stiffness()),
+        ));
     }
     arm.validate_stiffness(stiffness)?;
     options.supports(Quantity::Forward, arm.is_linear(), false)?;

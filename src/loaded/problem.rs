@@ -5,8 +5,8 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3xX, Vector2, Vector3};
 
-use crate::error::{Error, Result};
 use crate::jet::{FrameJets, Jet};
+use crate::model::validate::named_options;
 use crate::model::{ArmGeometry, Collisions, SegmentGeometry};
 use crate::paper::SegmentPose;
 
@@ -38,19 +38,7 @@ pub enum TendonHold {
     Force,
 }
 
-impl std::str::FromStr for TendonHold {
-    type Err = Error;
-    fn from_str(text: &str) -> Result<Self> {
-        match text {
-            "length" => Ok(TendonHold::Length),
-            "force" => Ok(TendonHold::Force),
-            other => Err(Error::InvalidOption {
-                argument: "hold",
-                message: format!("got '{other}', allowed: 'length', 'force'"),
-            }),
-        }
-    }
-}
+named_options!(TendonHold, "hold", { Length => "length", Force => "force" });
 
 /// How a segment is held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -2,8 +2,8 @@
 
 use super::law::SpringLaw;
 use super::validate::{
-    check_positive, check_ring, check_stiffness, count_error, MAX_SEGMENTS, MAX_SPRINGS,
-    STIFFNESS_RANGE,
+    check_each_non_negative, check_positive, check_ring, check_stiffness, count_error, one_or_each,
+    MAX_SEGMENTS, MAX_SPRINGS, STIFFNESS_RANGE,
 };
 use crate::error::{Error, Result};
 
@@ -300,15 +300,8 @@ impl ArmGeometry {
                 &format!("one per segment's top plate ({n})"),
             ));
         }
-        for (i, (segment, &t)) in self.segments.iter_mut().zip(thickness).enumerate() {
-            if !(t.is_finite() && t >= 0.0) {
-                return Err(Error::invalid(
-                    "plate_thickness",
-                    format!("segment {}", i + 1),
-                    t,
-                    "finite and >= 0 mm",
-                ));
-            }
+        check_each_non_negative("plate_thickness", thickness, "mm")?;
+        for (segment, &t) in self.segments.iter_mut().zip(thickness) {
             segment.plate_thickness = t;
         }
         Ok(self)
@@ -317,28 +310,8 @@ impl ArmGeometry {
     /// The same arm with each segment's top-plate mass (kg, finite and `>= 0`): one value
     /// for every segment or one per segment. Gravity acts on it at the plate's centre.
     pub fn with_plate_masses(mut self, masses: &[f64]) -> Result<Self> {
-        let n = self.n_segments();
-        let masses = match masses.len() {
-            1 => vec![masses[0]; n],
-            count if count == n => masses.to_vec(),
-            count => {
-                return Err(count_error(
-                    "plate_mass",
-                    count,
-                    &format!("one value, or one per segment ({n})"),
-                ))
-            }
-        };
-        for (i, &m) in masses.iter().enumerate() {
-            if !(m.is_finite() && m >= 0.0) {
-                return Err(Error::invalid(
-                    "plate_mass",
-                    format!("segment {}", i + 1),
-                    m,
-                    "finite and >= 0 kg",
-                ));
-            }
-        }
+        let masses = one_or_each("plate_mass", masses, self.n_segments(), "one value")?;
+        check_each_non_negative("plate_mass", &masses, "kg")?;
         self.plate_masses = masses;
         Ok(self)
     }
@@ -350,18 +323,7 @@ impl ArmGeometry {
 
     /// The same arm with spring laws: one for every segment, or one per segment.
     pub fn with_spring_laws(mut self, laws: &[SpringLaw]) -> Result<Self> {
-        let n = self.n_segments();
-        self.laws = match laws.len() {
-            1 => vec![laws[0].clone(); n],
-            count if count == n => laws.to_vec(),
-            count => {
-                return Err(count_error(
-                    "spring_law",
-                    count,
-                    &format!("one law, or one per segment ({n})"),
-                ))
-            }
-        };
+        self.laws = one_or_each("spring_law", laws, self.n_segments(), "one law")?;
         self.laws_stiffen = [false, true].map(|plates| self.check_laws_stiffen(plates));
         Ok(self)
     }

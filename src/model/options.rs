@@ -2,6 +2,7 @@
 //! segments and how the plate-collision limit (Eq. 3) is treated, with the one table of which
 //! quantity is built for which model, spring law and loads.
 
+use super::validate::named_options;
 use crate::error::{Error, Result};
 
 /// How the tendon's shortening is shared among the segments.
@@ -13,29 +14,7 @@ pub enum LengthModel {
     Exact,
 }
 
-impl LengthModel {
-    /// The name Python uses.
-    pub fn name(self) -> &'static str {
-        match self {
-            LengthModel::Paper => "paper",
-            LengthModel::Exact => "exact",
-        }
-    }
-}
-
-impl std::str::FromStr for LengthModel {
-    type Err = Error;
-    fn from_str(text: &str) -> Result<Self> {
-        match text {
-            "paper" => Ok(LengthModel::Paper),
-            "exact" => Ok(LengthModel::Exact),
-            other => Err(Error::InvalidOption {
-                argument: "lengths",
-                message: format!("got '{other}', allowed: 'paper', 'exact'"),
-            }),
-        }
-    }
-}
+named_options!(LengthModel, "lengths", { Paper => "paper", Exact => "exact" });
 
 /// How the plate-collision limit of Eq. 3 is treated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -49,31 +28,11 @@ pub enum Collisions {
     None,
 }
 
-impl Collisions {
-    /// The name Python uses.
-    pub fn name(self) -> &'static str {
-        match self {
-            Collisions::Project => "project",
-            Collisions::Exact => "exact",
-            Collisions::None => "none",
-        }
-    }
-}
-
-impl std::str::FromStr for Collisions {
-    type Err = Error;
-    fn from_str(text: &str) -> Result<Self> {
-        match text {
-            "project" => Ok(Collisions::Project),
-            "exact" => Ok(Collisions::Exact),
-            "none" => Ok(Collisions::None),
-            other => Err(Error::InvalidOption {
-                argument: "collisions",
-                message: format!("got '{other}', allowed: 'project', 'exact', 'none'"),
-            }),
-        }
-    }
-}
+named_options!(Collisions, "collisions", {
+    Project => "project",
+    Exact => "exact",
+    None => "none",
+});
 
 /// The physical model of a call, validated once when it is made.
 ///

@@ -54,6 +54,110 @@ pub(crate) fn count_error(argument: &'static str, got: usize, expected: &str) ->
     }
 }
 
+/// A value that must be finite and `>= 0` (a plate's thickness or mass, a rate), or the error
+/// naming `argument` at `location` with what is `allowed`.
+pub(crate) fn check_finite_non_negative(
+    argument: &'static str,
+    location: impl Into<String>,
+    value: f64,
+    allowed: &str,
+) -> Result<()> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(argument, location, value, allowed))
+    }
+}
+
+/// `values` given as `one` for every segment or one per segment, as `n_segments` values (the
+/// error names `argument` and both counts).
+pub(crate) fn one_or_each<T: Clone>(
+    argument: &'static str,
+    values: &[T],
+    n_segments: usize,
+    one: &str,
+) -> Result<Vec<T>> {
+    match values.len() {
+        1 => Ok(vec![values[0].clone(); n_segments]),
+        count if count == n_segments => Ok(values.to_vec()),
+        count => Err(count_error(
+            argument,
+            count,
+            &format!("{one}, or one per segment ({n_segments})"),
+        )),
+    }
+}
+
+/// Every segment's value of `argument` finite and `>= 0` (in `unit`).
+pub(crate) fn check_each_non_negative(
+    argument: &'static str,
+    values: &[f64],
+    unit: &str,
+) -> Result<()> {
+    for (i, &value) in values.iter().enumerate() {
+        check_finite_non_negative(
+            argument,
+            format!("segment {}", i + 1),
+            value,
+            &format!("finite and >= 0 {unit}"),
+        )?;
+    }
+    Ok(())
+}
+
+/// The choice named `text` (as Python spells it) among `choices`, or the error naming
+/// `argument` and every name allowed, in the order given.
+pub(crate) fn parse_choice<T: Copy>(
+    argument: &'static str,
+    text: &str,
+    choices: &[T],
+    name: impl Fn(T) -> &'static str,
+) -> Result<T> {
+    choices
+        .iter()
+        .copied()
+        .find(|&choice| name(choice) == text)
+        .ok_or_else(|| {
+            let allowed: Vec<String> = choices
+                .iter()
+                .map(|&choice| format!("'{}'", name(choice)))
+                .collect();
+            Error::InvalidOption {
+                argument,
+                message: format!("got '{text}', allowed: {}", allowed.join(", ")),
+            }
+        })
+}
+
+/// An option's names as Python spells them, written once: `name()` and `FromStr` for the enum
+/// `$option`, refusing any other text with an error that names `$argument` and lists the
+/// names in the order given.
+macro_rules! named_options {
+    ($option:ident, $argument:literal, { $($variant:ident => $name:literal),+ $(,)? }) => {
+        impl $option {
+            /// The name Python uses.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($option::$variant => $name),+
+                }
+            }
+        }
+
+        impl std::str::FromStr for $option {
+            type Err = $crate::error::Error;
+            fn from_str(text: &str) -> $crate::error::Result<Self> {
+                $crate::model::validate::parse_choice(
+                    $argument,
+                    text,
+                    &[$($option::$variant),+],
+                    $option::name,
+                )
+            }
+        }
+    };
+}
+pub(crate) use named_options;
+
 pub(crate) fn check_finite_positive(
     argument: &'static str,
     value: f64,

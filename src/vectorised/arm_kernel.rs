@@ -10,7 +10,7 @@ use crate::derivatives::{HessianScratch, JacobianScratch, PositionJacobian};
 use crate::error::{Error, Result};
 use crate::kinematics::{forward, forward_loaded, ArmPose};
 use crate::loaded::{LoadedEquilibrium, Loads};
-use crate::model::{ArmGeometry, Model};
+use crate::model::{ArmGeometry, Model, Quantity as ModelQuantity};
 use crate::paper::quaternion_parts;
 
 /// Declares a quantity's outputs once, in slot order: a slot constant for each, and
@@ -117,6 +117,12 @@ pub(crate) struct At<'a> {
 }
 
 impl At<'_> {
+    /// Whether this call's model builds `quantity` for the arm's springs (an unloaded
+    /// quantity: [`crate::model::Model::supports`]).
+    pub(super) fn supports(&self, quantity: ModelQuantity) -> Result<()> {
+        self.options.supports(quantity, self.arm.is_linear(), false)
+    }
+
     /// The equilibrium of this configuration, into `pose`.
     pub(super) fn forward(&self, pose: &mut ArmPose) -> Result<()> {
         match self.loads {

@@ -27,8 +27,7 @@ impl Quantity for ControlMatrix {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
-        at.options
-            .supports(ModelQuantity::ControlMatrix, arm.is_linear(), false)?;
+        at.supports(ModelQuantity::ControlMatrix)?;
         at.forward(pose)?;
         let block = 2 * arm.n_springs();
         for (i, slot) in out.get(Self::M).chunks_exact_mut(block).enumerate() {
@@ -144,8 +143,7 @@ impl Quantity for TipSensitivity {
         out: &mut Row<'_, '_>,
     ) -> Result<()> {
         let arm = at.arm;
-        at.options
-            .supports(ModelQuantity::TipSensitivity, arm.is_linear(), false)?;
+        at.supports(ModelQuantity::TipSensitivity)?;
         at.forward(pose)?;
         let m = arm.n_springs();
         for (i, slot) in out
@@ -181,17 +179,38 @@ impl Quantity for TipSensitivity {
 /// stiffness and the tendon.
 pub(crate) struct Jacobian;
 
-declare_outputs!(Jacobian, |arm| {
-    POSITION: real "position" [3],
-    QUATERNION: real "quaternion" [4],
-    TENDON_FORCE: real "tendon_force" [],
-    POSITION_BY_STIFFNESS: real "position_by_stiffness" [3, arm.n_segments(), arm.n_springs()],
-    POSITION_BY_TENDON: real "position_by_tendon_length" [3],
-    QUATERNION_BY_STIFFNESS: real "quaternion_by_stiffness" [4, arm.n_segments(), arm.n_springs()],
-    QUATERNION_BY_TENDON: real "quaternion_by_tendon_length" [4],
-    FORCE_BY_STIFFNESS: real "tendon_force_by_stiffness" [arm.n_segments(), arm.n_springs()],
-    FORCE_BY_TENDON: real "tendon_force_by_tendon_length" [],
-});
+/// Declares `$quantity`'s outputs as the Jacobian's, in the same slots, then `$extra`: one list
+/// for `jacobian` with and without loads, which return the same fields by the same names.
+macro_rules! declare_jacobian_outputs {
+    ($quantity:ty, |$arm:ident| { $($extra:tt)* }) => {
+        declare_outputs!($quantity, |$arm| {
+            POSITION: real "position" [3],
+            QUATERNION: real "quaternion" [4],
+            TENDON_FORCE: real "tendon_force" [],
+            POSITION_BY_STIFFNESS: real "position_by_stiffness"
+                [3, $arm.n_segments(), $arm.n_springs()],
+            POSITION_BY_TENDON: real "position_by_tendon_length" [3],
+            QUATERNION_BY_STIFFNESS: real "quaternion_by_stiffness"
+                [4, $arm.n_segments(), $arm.n_springs()],
+            QUATERNION_BY_TENDON: real "quaternion_by_tendon_length" [4],
+            FORCE_BY_STIFFNESS: real "tendon_force_by_stiffness"
+                [$arm.n_segments(), $arm.n_springs()],
+            FORCE_BY_TENDON: real "tendon_force_by_tendon_length" [],
+            $($extra)*
+        });
+    };
+}
+
+declare_jacobian_outputs!(Jacobian, |arm| {});
+
+/// The pose's own fields of a Jacobian's outputs, in slots `[position, quaternion,
+/// tendon_force]`: the end effector's position and quaternion and the tendon force.
+fn write_pose_fields(pose: &ArmPose, out: &mut Row<'_, '_>, slots: [usize; 3]) {
+    let [position_slot, quaternion_slot, force_slot] = slots;
+    let [position, quaternion] = out.get_disjoint([position_slot, quaternion_slot]);
+    write_tip(pose, position, quaternion);
+    out.get(force_slot)[0] = pose.tendon_force;
+}
 
 impl Quantity for Jacobian {
     type Scratch = (ArmPose, JacobianScratch);
@@ -228,9 +247,11 @@ impl Quantity for Jacobian {
                 force_by_tendon,
             },
         )?;
-        let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
-        write_tip(pose, position, quaternion);
-        out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
+        write_pose_fields(
+            pose,
+            out,
+            [Self::POSITION, Self::QUATERNION, Self::TENDON_FORCE],
+        );
         Ok(())
     }
 }
@@ -240,16 +261,7 @@ impl Quantity for Jacobian {
 /// compliance to an extra tip force (the tendon's length held).
 pub(crate) struct LoadedJacobian;
 
-declare_outputs!(LoadedJacobian, |arm| {
-    POSITION: real "position" [3],
-    QUATERNION: real "quaternion" [4],
-    TENDON_FORCE: real "tendon_force" [],
-    POSITION_BY_STIFFNESS: real "position_by_stiffness" [3, arm.n_segments(), arm.n_springs()],
-    POSITION_BY_TENDON: real "position_by_tendon_length" [3],
-    QUATERNION_BY_STIFFNESS: real "quaternion_by_stiffness" [4, arm.n_segments(), arm.n_springs()],
-    QUATERNION_BY_TENDON: real "quaternion_by_tendon_length" [4],
-    FORCE_BY_STIFFNESS: real "tendon_force_by_stiffness" [arm.n_segments(), arm.n_springs()],
-    FORCE_BY_TENDON: real "tendon_force_by_tendon_length" [],
+declare_jacobian_outputs!(LoadedJacobian, |arm| {
     POSITION_BY_TIP_FORCE: real "position_by_tip_force" [3, 3],
     QUATERNION_BY_TIP_FORCE: real "quaternion_by_tip_force" [4, 3],
     FORCE_BY_TIP_FORCE: real "tendon_force_by_tip_force" [3],
@@ -286,9 +298,11 @@ impl Quantity for LoadedJacobian {
             .copy_from_slice(&derivatives.quaternion_by_tip_force);
         out.get(Self::FORCE_BY_TIP_FORCE)
             .copy_from_slice(&derivatives.force_by_tip_force);
-        let [position, quaternion] = out.get_disjoint([Self::POSITION, Self::QUATERNION]);
-        write_tip(pose, position, quaternion);
-        out.get(Self::TENDON_FORCE)[0] = pose.tendon_force;
+        write_pose_fields(
+            pose,
+            out,
+            [Self::POSITION, Self::QUATERNION, Self::TENDON_FORCE],
+        );
         Ok(())
     }
 }

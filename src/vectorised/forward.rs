@@ -213,20 +213,15 @@ impl Forward {
         let size = n_segments * n_springs;
         for i in 0..n_segments {
             let (offset, springs) = (i * n_springs, ..n_springs);
-            let values = &lanes.spring_lengths[i][springs];
-            put_at(
-                (&mut fields.spring_lengths, size, offset),
-                values,
-                first,
-                general,
-            );
-            let values = &lanes.spring_forces[i][springs];
-            put_at(
-                (&mut fields.spring_forces, size, offset),
-                values,
-                first,
-                general,
-            );
+            for (field, values) in [
+                (
+                    &mut fields.spring_lengths,
+                    &lanes.spring_lengths[i][springs],
+                ),
+                (&mut fields.spring_forces, &lanes.spring_forces[i][springs]),
+            ] {
+                put_at((field, size, offset), values, first, general);
+            }
         }
     }
 }

@@ -29,8 +29,7 @@ impl Quantity for Equilibrium {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
-        at.options
-            .supports(ModelQuantity::EquilibriumMatrices, arm.is_linear(), false)?;
+        at.supports(ModelQuantity::EquilibriumMatrices)?;
         segment_lengths(arm, at.stiffness, at.tendon_length, at.options, pose)?;
         let [a_out, b_out] = out.get_disjoint([Self::A, Self::B]);
         for i in 0..arm.n_segments() {
@@ -62,8 +61,7 @@ impl Quantity for Stability {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
-        at.options
-            .supports(ModelQuantity::Stability, arm.is_linear(), false)?;
+        at.supports(ModelQuantity::Stability)?;
         at.forward(pose)?;
         let m = arm.n_springs();
         let [torque, shear_force, torsional, shear, twist_shear, torsion_required, shear_required] =

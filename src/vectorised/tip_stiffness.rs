@@ -1,12 +1,27 @@
 //! The kernels of the tip's stiffness at the (loaded) equilibrium: its compliance, its
 //! stiffness, and the stiffness's derivative in every spring.
 
+use nalgebra::Matrix3;
+
 use super::arm_kernel::{declare_outputs, At, Declared, Quantity, Row};
 use super::kernel::Output;
 use crate::error::Result;
 use crate::kinematics::ArmPose;
-use crate::loaded::{LoadedProblem, Loads, TendonHold};
+use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads, TendonHold};
 use crate::model::ArmGeometry;
+
+/// The 3x3 matrix `matrix` takes from the (loaded) equilibrium of `at`, into `slot` (symmetric:
+/// row- and column-major agree).
+fn write_tip_matrix(
+    at: &At<'_>,
+    pose: &mut ArmPose,
+    slot: &mut [f64],
+    matrix: impl FnOnce(&LoadedEquilibrium) -> Result<Matrix3<f64>>,
+) -> Result<()> {
+    let equilibrium = at.equilibrium(pose)?;
+    slot.copy_from_slice(matrix(&equilibrium)?.as_slice());
+    Ok(())
+}
 
 /// `tip_compliance`: `C = dP/dF` (mm/N), the end effector's displacement per small extra tip
 /// force at the (loaded) equilibrium (`LoadedEquilibrium::tip_compliance`).
@@ -22,11 +37,9 @@ impl Quantity for TipCompliance {
     type Scratch = ArmPose;
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
-        let equilibrium = at.equilibrium(pose)?;
-        // Symmetric: row- and column-major agree.
-        out.get(Self::COMPLIANCE)
-            .copy_from_slice(equilibrium.tip_compliance(self.hold)?.as_slice());
-        Ok(())
+        write_tip_matrix(at, pose, out.get(Self::COMPLIANCE), |equilibrium| {
+            equilibrium.tip_compliance(self.hold)
+        })
     }
 }
 
@@ -44,10 +57,9 @@ impl Quantity for TipStiffness {
     type Scratch = ArmPose;
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
-        let equilibrium = at.equilibrium(pose)?;
-        out.get(Self::STIFFNESS)
-            .copy_from_slice(equilibrium.tip_stiffness(self.hold)?.as_slice());
-        Ok(())
+        write_tip_matrix(at, pose, out.get(Self::STIFFNESS), |equilibrium| {
+            equilibrium.tip_stiffness(self.hold)
+        })
     }
 }
 
