@@ -14,8 +14,9 @@
 //! Each module uses only those above it in this list (`.ci/module_cycles.py` checks that no
 //! import runs the other way round):
 //!
-//! - [`error`], [`interrupt`], [`jet`]: the one error type, stopping a long computation, and
-//!   second-order jets (values with their exact gradient and Hessian).
+//! - [`error`], [`interrupt`], [`jet`] and the crate's `memory`: the one error type, stopping a
+//!   long computation, second-order jets (values with their exact gradient and Hessian), and
+//!   memory asked for before it is used.
 //! - [`model`]: the arm (Sec. II: segments, rings, plates, the collision limit of Eq. 3), its
 //!   spring law, the [`Model`] of a call, every input's allowed range.
 //! - [`solvers`]: the convex programs (clarabel, and an active-set solver for small QPs).
