@@ -194,19 +194,18 @@ class Arm:
                         f"expected a SpringLaw or a sequence of them, got {type(law).__name__}",
                     )
         self._core = _core.ArmCore(
-            (n_segments, n_springs),
-            (
-                _per_segment("rest_length", rest_length),
-                _per_segment("spring_radius", spring_radius),
-                None if plate_radius is None else _per_segment("plate_radius", plate_radius),
-                _per_segment("plate_thickness", plate_thickness),
+            n_segments=n_segments,
+            n_springs=n_springs,
+            rest_length=_per_segment("rest_length", rest_length),
+            spring_radius=_per_segment("spring_radius", spring_radius),
+            plate_radius=(
+                None if plate_radius is None else _per_segment("plate_radius", plate_radius)
             ),
-            (
-                _spring_angles(spring_angles, n_segments, n_springs),
-                _per_segment("ring_offset", ring_offset),
-            ),
-            None if laws is None else [law._core for law in laws],
-            _per_segment("plate_mass", plate_mass),
+            plate_thickness=_per_segment("plate_thickness", plate_thickness),
+            spring_angles=_spring_angles(spring_angles, n_segments, n_springs),
+            ring_offset=_per_segment("ring_offset", ring_offset),
+            spring_laws=None if laws is None else [law._core for law in laws],
+            plate_mass=_per_segment("plate_mass", plate_mass),
         )
         if laws is not None and len(laws) == 1:
             laws = laws * n_segments
@@ -215,12 +214,11 @@ class Arm:
         self._spring_law = laws
         self._n_segments = n_segments
         self._n_springs = n_springs
-        rest, radius, plate, thickness = self._core.segment_geometry
-        self._rest_length = np.array(rest)
-        self._spring_radius = np.array(radius)
-        self._plate_radius = np.array(plate)
+        self._rest_length = np.array(self._core.rest_length)
+        self._spring_radius = np.array(self._core.spring_radius)
+        self._plate_radius = np.array(self._core.plate_radius)
         self._spring_angles = np.array(self._core.spring_angles).reshape(n_segments, n_springs)
-        self._plate_thickness = np.array(thickness)
+        self._plate_thickness = np.array(self._core.plate_thickness)
         self._plate_mass = np.array(self._core.plate_mass)
         for array in (
             self._rest_length,
@@ -463,15 +461,17 @@ class Arm:
         model and what is built in it included; ``hold``'s type is checked here, so a
         non-string is named, not a bare TypeError)."""
         as_option("hold", hold)
+        tip_force, gravity = (None, None) if loads is None else loads
         return self._core.evaluate(
             quantity,
             as_float_array("stiffness", stiffness),
             as_float_array("tendon_length", tendon_length),
-            model,
-            loads,
-            hold,
-            outputs,
-            out,
+            model=model,
+            tip_force=tip_force,
+            gravity=gravity,
+            hold=hold,
+            outputs=outputs,
+            out=out,
         )
 
     def _check_model(self, model: Model, quantity: str = "forward", loaded: bool = False) -> None:
@@ -480,7 +480,7 @@ class Arm:
         table and computes nothing."""
         empty = np.ones((0, self._n_segments, self._n_springs))
         loads = (np.zeros((0, 3)), np.zeros((0, 3))) if loaded else None
-        self._evaluate(quantity, empty, np.ones(0), model, loads)
+        self._evaluate(quantity, empty, np.ones(0), model, loads=loads)
 
     def tip_stiffness(
         self,

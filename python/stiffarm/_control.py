@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
 from typing import Any, Callable, Dict, Literal, Optional, Tuple, Union
 
 import numpy as np
@@ -13,7 +12,6 @@ from . import _core, _progress
 from ._arm import DEFAULT_MODEL, Arm, as_arm
 from ._arrays import (
     Seed,
-    as_count,
     as_float_array,
     as_number,
     as_option,
@@ -26,7 +24,7 @@ from ._bounds import per_spring
 from ._core import Model
 from ._errors import invalid
 from ._results import ControlAction, ControlResult
-from .inverse._shaping import TipStiffnessGoal, stiffness_goal
+from .inverse._shaping import TipStiffnessGoal, parse_goal
 
 Method = Literal["qp", "pinv", "lyapunov"]
 
@@ -108,8 +106,8 @@ class StiffnessController:
             the strongest is tracked at >= 99% of the gain, weaker ones smoothly less).
         model: the :class:`Model` the position task uses and :func:`simulate` runs, as in
             :meth:`Arm.forward` (default ``Model.exact()``; ``Model.paper()`` is the paper's
-            controller exactly, Eq. 14-19). A ``stiffness_target`` needs exact lengths.
-        stiffness_target: several segments: a tip-stiffness goal pursued in the freedom the
+            controller exactly, Eq. 14-19). A ``stiffness_goal`` needs exact lengths.
+        stiffness_goal: several segments: a tip-stiffness goal pursued in the freedom the
             position task leaves: a symmetric positive definite ``(3, 3)`` matrix
             in N/mm, or ``(directions (k, 3), stiffness (k,) N/mm)``, as in
             :func:`solve_stiffness`. Each step adds the stiffness rate that closes
@@ -126,10 +124,10 @@ class StiffnessController:
             freedom allows (at most ``0.1 / dt`` per step, the uniformity's guard).
         hold: ``"length"`` or ``"force"``: the tendon's response in ``K_tip``, as in
             :meth:`Arm.tip_stiffness`.
-        shaping_tolerance: mm, how far the stiffness task may push the tip off the position
+        shaping_tol: mm, how far the stiffness task may push the tip off the position
             task's path: the null-space drift leaves the tip still only to first order, so
             each step of it is slowed until the tip's own motion in that step is at most
-            ``shaping_tolerance * gain * dt`` (the position task, closing errors at ``gain``,
+            ``shaping_tol * gain * dt`` (the position task, closing errors at ``gain``,
             then holds the tip within about this). Near a soft pose the tip is very
             sensitive to the springs, and an unguarded drift moved it 6.6 mm in one step.
 
@@ -148,11 +146,11 @@ class StiffnessController:
         "_k_max",
         "_tendon_limits",
         "_model",
-        "_stiffness_target",
+        "_stiffness_goal",
         "_stiffness_gain",
         "_stiffness_weights",
         "_hold",
-        "_shaping_tolerance",
+        "_shaping_tol",
     )
 
     def __init__(
@@ -168,11 +166,11 @@ class StiffnessController:
         tendon_limits: Optional[Tuple[float, float]] = None,
         damping: Optional[float] = None,
         model: Model = DEFAULT_MODEL,
-        stiffness_target: Optional[TipStiffnessGoal] = None,
+        stiffness_goal: Optional[TipStiffnessGoal] = None,
         stiffness_weights: Optional[ArrayLike] = None,
         stiffness_gain: float = 1.0,
         hold: str = "length",
-        shaping_tolerance: float = 0.01,
+        shaping_tol: float = 0.01,
     ) -> None:
         as_arm(arm)
         if tendon_limits is not None:
@@ -188,49 +186,49 @@ class StiffnessController:
                 as_number("tendon_limits", tendon_limits[1]),
             )
         low, high = per_spring("k_min", k_min, arm), per_spring("k_max", k_max, arm)
-        if not (rate_limit is None or isinstance(rate_limit, str)):
-            rate_limit = as_number("rate_limit", rate_limit)
-        rates = (
-            as_number("gain", gain),
-            rate_limit,
-            as_number("uniformity", uniformity),
-            (None if damping is None else as_number("damping", damping)),
-        )
-        task = None
         goal: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
-        # Checked whether or not a target uses them: a typo is never silently ignored.
+        # Checked whether or not a goal uses them: a typo is never silently ignored.
         as_option("hold", hold)
-        shaping_rates = (
+        shaping = (
             as_real("stiffness_gain", stiffness_gain, low=0.0, low_open=True, unit="1/s"),
-            as_real("shaping_tolerance", shaping_tolerance, low=0.0, low_open=True, unit="mm"),
+            as_real("shaping_tol", shaping_tol, low=0.0, low_open=True, unit="mm"),
         )
         as_option("method", method)
-        if stiffness_target is not None:
-            goal = stiffness_goal(
-                stiffness_target, stiffness_weights, "stiffness_target", "stiffness_weights"
+        if stiffness_goal is not None:
+            goal = parse_goal(
+                stiffness_goal, stiffness_weights, "stiffness_goal", "stiffness_weights"
             )
-            task = (goal[0].tolist(), goal[1].tolist(), goal[2].tolist(), shaping_rates, hold)
         elif stiffness_weights is not None:
-            raise invalid("stiffness_weights", "weights of a goal: pass stiffness_target too")
+            raise invalid("stiffness_weights", "weights of a goal: pass stiffness_goal too")
+        # The core checks every value, by name, once.
         self._core = _core.ControllerCore(
             arm._core,
-            method,
-            rates,
-            (low.tolist(), high.tolist()),
-            tendon_limits,
-            model,
-            task,
+            method=method,
+            gain=gain,
+            rate_limit=rate_limit,
+            uniformity=uniformity,
+            damping=damping,
+            k_min=low.tolist(),
+            k_max=high.tolist(),
+            tendon_limits=None if tendon_limits is None else list(tendon_limits),
+            model=model,
+            goal_directions=None if goal is None else goal[0].tolist(),
+            goal_values=None if goal is None else goal[1].tolist(),
+            goal_weights=None if goal is None else goal[2].tolist(),
+            stiffness_gain=shaping[0],
+            shaping_tol=shaping[1],
+            hold=hold,
         )
         self._model = model
-        self._stiffness_target = None if goal is None else (goal[0], goal[1])
+        self._stiffness_goal = None if goal is None else (goal[0], goal[1])
         self._stiffness_weights = None if goal is None else goal[2]
-        self._stiffness_gain = shaping_rates[0] if task is not None else 0.0
+        self._stiffness_gain = shaping[0] if goal is not None else 0.0
         self._hold = hold
-        self._shaping_tolerance = shaping_rates[1]
+        self._shaping_tol = shaping[1]
         self._arm = arm
         self._method = method
-        self._gain = rates[0]
-        self._uniformity = rates[2]
+        self._gain = float(gain)
+        self._uniformity = float(uniformity)
         self._k_min = low.reshape(arm.n_segments, arm.n_springs)
         self._k_max = high.reshape(arm.n_segments, arm.n_springs)
         for bounds in (self._k_min, self._k_max):
@@ -293,9 +291,9 @@ class StiffnessController:
         return self._model
 
     @property
-    def stiffness_target(self) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    def stiffness_goal(self) -> Optional[Tuple[np.ndarray, np.ndarray]]:
         """``(directions (k, 3), stiffness (k,) N/mm)`` of the tip-stiffness goal, or None."""
-        return self._stiffness_target
+        return self._stiffness_goal
 
     @property
     def stiffness_gain(self) -> float:
@@ -305,8 +303,8 @@ class StiffnessController:
     def __repr__(self) -> str:
         shaping = (
             ""
-            if self._stiffness_target is None
-            else f", stiffness_target along {len(self._stiffness_target[1])} direction(s), "
+            if self._stiffness_goal is None
+            else f", stiffness_goal along {len(self._stiffness_goal[1])} direction(s), "
             f"stiffness_gain={self._stiffness_gain}"
         )
         return (
@@ -324,11 +322,11 @@ class StiffnessController:
             tendon_limits=self.tendon_limits,
             damping=self.damping,
             model=self.model,
-            stiffness_target=self._stiffness_target,
+            stiffness_goal=self._stiffness_goal,
             stiffness_weights=self._stiffness_weights,
-            stiffness_gain=self._stiffness_gain if self._stiffness_target is not None else 1.0,
+            stiffness_gain=self._stiffness_gain if self._stiffness_goal is not None else 1.0,
             hold=self._hold,
-            shaping_tolerance=self._shaping_tolerance,
+            shaping_tol=self._shaping_tol,
         )
         return (_controller, (self._arm, self.k_min, self.k_max, settings))
 
@@ -359,7 +357,7 @@ class StiffnessController:
             ValueError: bad input, or a pose where stiffness has no authority (a segment at
                 its rest length).
         """
-        return self._step(stiffness, target, dt, tendon_length, measured_position)[0]
+        return self._step(stiffness, target, dt, tendon_length, measured_position)["stiffness_rate"]
 
     def action(
         self,
@@ -374,10 +372,9 @@ class StiffnessController:
         the tendon rate (mm/s; 0 unless ``tendon_limits`` let the tendon move), the error fed
         back (mm) and whether a bound or rate limit shaped the step. Arguments as
         :meth:`rate`."""
-        kdot, tendon_rate, error, bound, stiffness_error = self._step(
-            stiffness, target, dt, tendon_length, measured_position
+        return ControlAction._from_fields(
+            self._step(stiffness, target, dt, tendon_length, measured_position)
         )
-        return ControlAction(kdot, float(tendon_rate), float(error), bool(bound), stiffness_error)
 
     def _step(self, stiffness, target, dt, tendon_length, measured_position=None):
         target = _target(target)
@@ -389,13 +386,13 @@ class StiffnessController:
         measured = None
         if measured_position is not None:
             measured = _target(measured_position, "measured_position")
-        kdot, tendon_rate, error, bound, stiffness_error = self._core.rate(
-            (_stiffness(self._arm, "stiffness", stiffness), target, tendon),
-            as_number("dt", dt),
-            measured,
+        step = self._core.rate(
+            _stiffness(self._arm, "stiffness", stiffness), target, tendon, dt=dt, measured=measured
         )
-        shaped = kdot.reshape(self._arm.n_segments, self._arm.n_springs)
-        return shaped, tendon_rate, error, bound, stiffness_error
+        step["stiffness_rate"] = step["stiffness_rate"].reshape(
+            self._arm.n_segments, self._arm.n_springs
+        )
+        return step
 
 
 def simulate(
@@ -457,7 +454,7 @@ def simulate(
         progress: a progress bar over the simulated time (tqdm), updated with ``callback``'s
             cadence: ``None`` shows one in Jupyter or a terminal when tqdm is installed and
             the run lasts over half a second, ``False`` never, ``True`` always.
-        stiffness_tol: with the controller's ``stiffness_target``: the run converges once
+        stiffness_tol: with the controller's ``stiffness_goal``: the run converges once
             the tip is within ``tol`` and the largest ``|ln(u_j^T K_tip u_j / s_j)|`` is
             below this (0.01: about 1%); it stalls (``status="stalled"``, the message saying
             so) where the bounds allow no closer stiffness.
@@ -482,32 +479,31 @@ def simulate(
             "is the paper's closed form for linear springs: build the controller with "
             "model=Model.exact() (the default)",
         )
-    noise = as_number("measurement_noise", measurement_noise)  # one standard deviation, mm
     seed = as_seed("seed", seed)
-    if not isinstance(seed, int):  # the core's noise stream takes 64 bits
+    if not isinstance(seed, int):
+        # The core's noise stream takes 64 bits: a Generator's stream (or fresh entropy).
         seed = int(random_generator("seed", seed).integers(0, 2**64, dtype=np.uint64))
-    feedback = (None if plant is None else plant._core, noise, as_count("seed", seed, 0, 2**64 - 1))
-    # More rows than an index can count is no cap at all.
-    records = min(as_count("max_records", max_records, 2), sys.maxsize)
     if callback is not None and not callable(callback):
         raise invalid("callback", f"got {type(callback).__name__}, expected a callable or None")
     show_progress = _progress.check(progress)
-    steps = (_stiffness(arm, "initial_stiffness", initial_stiffness), target_list, tendon)
-    timing = (
-        as_number("dt", dt),
-        as_number("t_max", t_max),
-        as_number("tol", tol),
-        records,
-        as_number("stiffness_tol", stiffness_tol),
+    # The core checks every value, by name, once.
+    settings = _core.SimulationSettingsCore(
+        dt=dt,
+        t_max=t_max,
+        tol=tol,
+        max_records=max_records,
+        stiffness_tol=stiffness_tol,
+        measurement_noise=measurement_noise,
+        seed=seed,
     )
-    if timing[0] > 0 and timing[1] / timing[0] > _MOST_STEPS and dt == _DT:
+    if settings.dt > 0 and settings.t_max / settings.dt > _MOST_STEPS and dt == _DT:
         # The core names dt, its usual culprit; here the caller changed t_max only.
         raise invalid(
             "t_max",
-            f"got {timing[1]:g} s, allowed: at most {_MOST_STEPS:g} steps of dt = {_DT} s "
+            f"got {settings.t_max:g} s, allowed: at most {_MOST_STEPS:g} steps of dt = {_DT} s "
             f"(t_max <= {_MOST_STEPS * _DT:g} s; a larger dt for a longer run)",
         )
-    with _progress.Bar(show_progress, timing[1], "simulate", "s") as bar:
+    with _progress.Bar(show_progress, settings.t_max, "simulate", "s") as bar:
         observe: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None
         if callback is not None or bar.shown:
             user_callback = callback
@@ -522,23 +518,28 @@ def simulate(
                 return user_callback({**state, "tendon_length": tendon})
 
             observe = show
-        status, message, t, stiffness, position, error, tendon_path, bound, shaped = (
-            controller._core.simulate(steps, timing, observe, feedback)
+        run = controller._core.simulate(
+            _stiffness(arm, "initial_stiffness", initial_stiffness),
+            target_list,
+            tendon,
+            settings=settings,
+            callback=observe,
+            plant=None if plant is None else plant._core,
         )
-    converged = status == "converged"
+    converged = run["status"] == "converged"
     return ControlResult(
         success=converged,
-        time=float(t[-1]) if converged else float("nan"),
-        status=status,
-        message=message,
-        t=t,
-        stiffness=stiffness.reshape(-1, arm.n_segments, arm.n_springs),
-        position=position,
-        error=error,
-        tendon_length=tendon_path,
-        bound_active=bound,
+        time=float(run["t"][-1]) if converged else float("nan"),
+        status=run["status"],
+        message=run["message"],
+        t=run["t"],
+        stiffness=run["stiffness"].reshape(-1, arm.n_segments, arm.n_springs),
+        position=run["position"],
+        error=run["error"],
+        tendon_length=run["tendon_length"],
+        bound_active=run["bound_active"],
         target=np.array(target_list),
-        stiffness_error=shaped if controller.stiffness_target is not None else None,
+        stiffness_error=run["stiffness_error"] if controller.stiffness_goal is not None else None,
     )
 
 

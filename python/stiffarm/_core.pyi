@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension (private; use the `stiffarm` package)."""
 
-from typing import Callable, Literal, Optional, Sequence, Tuple, Union, final
+from typing import Any, Callable, Literal, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 
@@ -15,6 +15,7 @@ __all__ = [
     "NoPoseError",
     "NotDifferentiableError",
     "SolverError",
+    "SimulationSettingsCore",
     "SpringLawCore",
     "StiffarmError",
     "TendonTooShortError",
@@ -30,20 +31,6 @@ MAX_SPRINGS: int
 
 _Lengths = Literal["paper", "exact"]
 _Collisions = Literal["project", "exact", "none"]
-_Quantity = Literal[
-    "forward",
-    "frames",
-    "equilibrium_matrices",
-    "control_matrix",
-    "control_matrix_derivative",
-    "tip_sensitivity",
-    "jacobian",
-    "hessian",
-    "stability",
-    "tip_stiffness",
-    "tip_compliance",
-    "tip_stiffness_jacobian",
-]
 _Method = Literal["qp", "pinv", "lyapunov"]
 
 @final
@@ -137,9 +124,15 @@ class SolverError(RuntimeError): ...
 class ArmCore:
     def __new__(
         cls,
-        counts: Tuple[int, int],
-        segment: Tuple[list[float], list[float], Optional[list[float]], list[float]],
-        ring: Tuple[Optional[list[float]], list[float]],
+        *,
+        n_segments: int,
+        n_springs: int,
+        rest_length: list[float],
+        spring_radius: list[float],
+        plate_radius: Optional[list[float]],
+        plate_thickness: list[float],
+        spring_angles: Optional[list[float]],
+        ring_offset: list[float],
         spring_laws: Optional[list[SpringLawCore]] = None,
         plate_mass: Optional[list[float]] = None,
     ) -> ArmCore: ...
@@ -150,7 +143,13 @@ class ArmCore:
     @property
     def spring_angles(self) -> list[float]: ...
     @property
-    def segment_geometry(self) -> Tuple[list[float], list[float], list[float], list[float]]: ...
+    def rest_length(self) -> list[float]: ...
+    @property
+    def spring_radius(self) -> list[float]: ...
+    @property
+    def plate_radius(self) -> list[float]: ...
+    @property
+    def plate_thickness(self) -> list[float]: ...
     @property
     def plate_mass(self) -> list[float]: ...
     def chord_for_face(self, segment: int, face: list[float]) -> Optional[list[float]]: ...
@@ -158,11 +157,13 @@ class ArmCore:
     def face_for_chord(self, segment: int, chord: list[float]) -> list[float]: ...
     def evaluate(
         self,
-        quantity: _Quantity,
+        quantity: str,
         stiffness: np.ndarray,
         tendon_length: np.ndarray,
+        *,
         model: Model,
-        loads: Optional[Tuple[np.ndarray, np.ndarray]] = None,
+        tip_force: Optional[np.ndarray] = None,
+        gravity: Optional[np.ndarray] = None,
         hold: str = "length",
         outputs: Optional[Sequence[str]] = None,
         out: Optional[dict[str, np.ndarray]] = None,
@@ -174,8 +175,11 @@ class ArmCore:
     def ring_for_tip(
         self,
         segment: int,
-        at: Tuple[list[float], float],
-        bounds: Tuple[list[float], list[float]],
+        *,
+        tip: list[float],
+        length: float,
+        lower: list[float],
+        upper: list[float],
         reference: list[float],
     ) -> Optional[list[float]]: ...
     def reach_boundary(
@@ -188,12 +192,19 @@ class ArmCore:
     ) -> np.ndarray: ...
     def solve_arm_stiffness(
         self,
+        *,
         target: list[float],
-        stiffness: Tuple[list[float], list[float], list[float]],
-        tendon: Tuple[Optional[float], Tuple[float, float, float]],
+        lower: list[float],
+        upper: list[float],
+        reference: list[float],
+        tendon_length: Optional[float],
+        tendon_low: float,
+        tendon_high: float,
+        tendon_start: float,
         model: Model,
-        stop: Tuple[float, int],
-    ) -> Tuple[list[float], float, float, int]: ...
+        tol: float,
+        max_iterations: int,
+    ) -> dict[str, Any]: ...
 
 @final
 class SpringLawCore:
@@ -203,23 +214,49 @@ class SpringLawCore:
     def polynomial(coefficients: list[float]) -> SpringLawCore: ...
     @staticmethod
     def table(compression: list[float], force: list[float]) -> SpringLawCore: ...
-    def evaluate(self, delta: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]: ...
-    def least_slope(self, low: float, high: float) -> Tuple[float, float]: ...
+    def evaluate(self, delta: np.ndarray) -> dict[str, np.ndarray]: ...
+    def least_slope(self, low: float, high: float) -> dict[str, float]: ...
     def check_stiffening(self, low: float, high: float) -> None: ...
+
+@final
+class SimulationSettingsCore:
+    def __new__(
+        cls,
+        *,
+        dt: float,
+        t_max: float,
+        tol: float,
+        max_records: int,
+        stiffness_tol: float,
+        measurement_noise: float,
+        seed: int,
+    ) -> SimulationSettingsCore: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def t_max(self) -> float: ...
 
 @final
 class ControllerCore:
     def __new__(
         cls,
         arm: ArmCore,
+        *,
         method: _Method,
-        rates: Tuple[float, Union[float, str, None], float, Optional[float]],
-        bounds: Tuple[list[float], list[float]],
-        tendon_limits: Optional[Tuple[float, float]],
+        gain: float,
+        rate_limit: Union[float, str, None],
+        uniformity: float,
+        damping: Optional[float],
+        k_min: list[float],
+        k_max: list[float],
+        tendon_limits: Optional[list[float]],
         model: Model,
-        stiffness_task: Optional[
-            Tuple[list[list[float]], list[float], list[float], Tuple[float, float], str]
-        ] = None,
+        goal_directions: Optional[list[list[float]]] = None,
+        goal_values: Optional[list[float]] = None,
+        goal_weights: Optional[list[float]] = None,
+        stiffness_gain: Optional[float] = None,
+        shaping_tol: Optional[float] = None,
+        hold: str = "length",
     ) -> ControllerCore: ...
     @property
     def rate_limit(self) -> Optional[float]: ...
@@ -229,24 +266,20 @@ class ControllerCore:
     def damping(self) -> float: ...
     def rate(
         self,
-        state: Tuple[list[float], list[float], float],
+        stiffness: list[float],
+        target: list[float],
+        tendon_length: float,
+        *,
         dt: float,
         measured: Optional[list[float]] = None,
-    ) -> Tuple[np.ndarray, float, float, bool, Optional[float]]: ...
+    ) -> dict[str, Any]: ...
     def simulate(
         self,
-        state: Tuple[list[float], list[float], float],
-        run: Tuple[float, float, float, int, float],
+        stiffness: list[float],
+        target: list[float],
+        tendon_length: float,
+        *,
+        settings: SimulationSettingsCore,
         callback: Optional[Callable[[float, np.ndarray, np.ndarray, float, float], object]] = None,
-        feedback: Tuple[Optional[ArmCore], float, int] = ...,
-    ) -> Tuple[
-        str,
-        str,
-        np.ndarray,
-        np.ndarray,
-        np.ndarray,
-        np.ndarray,
-        np.ndarray,
-        np.ndarray,
-        np.ndarray,
-    ]: ...
+        plant: Optional[ArmCore] = None,
+    ) -> dict[str, Any]: ...

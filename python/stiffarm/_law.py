@@ -90,25 +90,25 @@ class SpringLaw:
         """``"linear"``, ``"polynomial"`` or ``"table"``."""
         return self._kind
 
-    def _evaluate(self, delta: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _evaluate(self, delta: ArrayLike, name: str) -> np.ndarray:
+        """The core's ``name`` (``force``, ``slope`` or ``energy``) at ``delta``, its shape."""
         d = as_float_array("delta", delta)
         flat = np.ascontiguousarray(d).reshape(-1)
-        force, slope, energy = self._core.evaluate(flat)
-        return force.reshape(d.shape), slope.reshape(d.shape), energy.reshape(d.shape)
+        return self._core.evaluate(flat)[name].reshape(d.shape)
 
     def force(self, delta: ArrayLike) -> np.ndarray:
         """``f(delta)``: the force (N) of a 1 N/mm spring at compression ``delta`` (mm), any
         shape."""
-        return self._evaluate(delta)[0]
+        return self._evaluate(delta, "force")
 
     def stiffness(self, delta: ArrayLike) -> np.ndarray:
         """``f'(delta)``: the tangent stiffness of a 1 N/mm spring (dimensionless; times
         ``k_v`` it is N/mm)."""
-        return self._evaluate(delta)[1]
+        return self._evaluate(delta, "slope")
 
     def energy(self, delta: ArrayLike) -> np.ndarray:
         """``W(delta)``: the energy (N mm) stored by a 1 N/mm spring at compression ``delta``."""
-        return self._evaluate(delta)[2]
+        return self._evaluate(delta, "energy")
 
     def check_stiffening(self, low: float, high: float) -> None:
         """Raise :class:`StiffarmError` (argument ``spring_law``) unless ``f' > 0`` over the

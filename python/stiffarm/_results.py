@@ -270,7 +270,7 @@ class ControlAction(Result):
         tendon_rate: mm/s (0 unless the tendon moves).
         error: ``|P - P_des|`` mm of the position fed back (measured, where given).
         bound_active: whether a stiffness bound or rate limit shaped the step.
-        stiffness_error: with a ``stiffness_target``, the largest
+        stiffness_error: with a ``stiffness_goal``, the largest
             ``|ln(u_j^T K_tip u_j / s_j)|`` over its weighted directions at this stiffness
             (0.01: about 1% off); else None.
     """
@@ -312,7 +312,7 @@ class ControlResult(Result):
         bound_active: ``(steps,)`` whether a stiffness or rate bound limited the step taken
             from that state.
         target: ``(3,)`` the target position, mm.
-        stiffness_error: with the controller's ``stiffness_target``, ``(steps,)`` the largest
+        stiffness_error: with the controller's ``stiffness_goal``, ``(steps,)`` the largest
             ``|ln(u_j^T K_tip u_j / s_j)|`` over its weighted directions (``success`` then
             also needs it below ``stiffness_tol``); NaN for a run that ended before its first
             step (``"unreachable"``, or already there); else None.

@@ -66,23 +66,19 @@ impl StiffnessTask {
     pub fn validate(&self, model: Model, n_segments: usize) -> Result<()> {
         if n_segments == 1 {
             return Err(Error::InvalidOption {
-                argument: "stiffness_target",
+                argument: "stiffness_goal",
                 message: "the controller shapes the tip stiffness on arms of several segments: \
                           one segment runs at the tendon |target| (Sec. IV), rigid along its \
-                          axis with the length held; solve_stiffness(tip_stiffness=...) shapes \
+                          axis with the length held; solve_stiffness(stiffness_goal=...) shapes \
                           one segment's"
                     .into(),
             });
         }
-        check_finite_positive(
-            "shaping_tolerance",
-            self.shaping_tolerance,
-            "finite and > 0 mm",
-        )?;
+        check_finite_positive("shaping_tol", self.shaping_tolerance, "finite and > 0 mm")?;
         let count = self.directions.len();
         if count == 0 || self.values.len() != count || self.weights.len() != count {
             return Err(Error::InvalidArgument {
-                argument: "stiffness_target",
+                argument: "stiffness_goal",
                 message: format!(
                     "expected as many directions, values and weights (>= 1), got {count}, {} \
                      and {}",
@@ -94,7 +90,7 @@ impl StiffnessTask {
         for (j, u) in self.directions.iter().enumerate() {
             if !(u.iter().all(|v| v.is_finite()) && (u.norm() - 1.0).abs() < 1e-9) {
                 return Err(Error::invalid(
-                    "stiffness_target",
+                    "stiffness_goal",
                     format!("direction {j}"),
                     u.norm(),
                     "a finite unit vector (length 1)",
@@ -104,7 +100,7 @@ impl StiffnessTask {
         for (j, &value) in self.values.iter().enumerate() {
             if !(value.is_finite() && value > 0.0) {
                 return Err(Error::invalid(
-                    "stiffness_target",
+                    "stiffness_goal",
                     format!("stiffness {j}"),
                     value,
                     "finite and > 0 N/mm",
@@ -328,15 +324,15 @@ mod tests {
             | Error::InvalidValue { argument, .. } => argument,
             other => panic!("{other:?}"),
         };
-        assert_eq!(argument(good.clone(), model, 1), "stiffness_target");
+        assert_eq!(argument(good.clone(), model, 1), "stiffness_goal");
         // The paper's lengths have no tip stiffness: the model is what to change.
         assert_eq!(argument(good.clone(), Model::paper(), 2), "model");
         let mut bad = good.clone();
         bad.values = vec![0.0];
-        assert_eq!(argument(bad, model, 2), "stiffness_target");
+        assert_eq!(argument(bad, model, 2), "stiffness_goal");
         let mut bad = good.clone();
         bad.directions = vec![Vector3::new(1.0, 1.0, 0.0)];
-        assert_eq!(argument(bad, model, 2), "stiffness_target");
+        assert_eq!(argument(bad, model, 2), "stiffness_goal");
         let mut bad = good.clone();
         bad.weights = vec![0.0];
         assert_eq!(argument(bad, model, 2), "stiffness_weights");
@@ -345,6 +341,6 @@ mod tests {
         assert_eq!(argument(bad, model, 2), "stiffness_gain");
         let mut bad = good;
         bad.shaping_tolerance = 0.0;
-        assert_eq!(argument(bad, model, 2), "shaping_tolerance");
+        assert_eq!(argument(bad, model, 2), "shaping_tol");
     }
 }

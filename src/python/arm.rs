@@ -16,9 +16,7 @@ use crate::model::validate::{check_bounds, check_segment_count, per_segment};
 use crate::model::{ArmGeometry, Model, Quantity as ModelQuantity};
 use crate::solvers::QpOutcome;
 use crate::vectorised::{
-    landscape, reach, ArmKernel, ControlMatrix, ControlMatrixDerivative, Equilibrium, Forward,
-    Frames, Hessian, Jacobian, LoadedJacobian, Quantity, Stability, TipCompliance, TipSensitivity,
-    TipStiffness, TipStiffnessJacobian,
+    landscape, reach, visit_quantity, ArmKernel, Quantity, QuantityVisitor, VECTORISED,
 };
 
 /// One vectorised call: its model, whether it is loaded (`(tip_force, gravity)` follow
@@ -36,23 +34,34 @@ pub struct ArmCore {
     pub(super) geometry: ArmGeometry,
 }
 
-impl ArmCore {
-    /// Run `quantity` over the call's arguments.
-    fn run<'py, Q: Quantity + Send>(
-        &self,
-        py: Python<'py>,
-        quantity: Q,
-        call: Call<'_, 'py>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        let kernel = ArmKernel {
-            arm: &self.geometry,
-            options: call.model,
-            quantity,
-            loaded: call.loaded,
-        };
-        run_vectorised(py, kernel, call.args, call.wanted, call.into)
-    }
+/// Runs whichever kernel the registry hands it over one call's arguments.
+struct Runner<'a, 'py> {
+    arm: &'a ArmGeometry,
+    py: Python<'py>,
+    call: Call<'a, 'py>,
+}
 
+impl<'py> QuantityVisitor for Runner<'_, 'py> {
+    type Output = PyResult<Bound<'py, PyDict>>;
+
+    fn visit<Q: Quantity + Send>(self, quantity: Q) -> Self::Output {
+        let kernel = ArmKernel {
+            arm: self.arm,
+            options: self.call.model,
+            quantity,
+            loaded: self.call.loaded,
+        };
+        run_vectorised(
+            self.py,
+            kernel,
+            self.call.args,
+            self.call.wanted,
+            self.call.into,
+        )
+    }
+}
+
+impl ArmCore {
     /// The `(stiffness, tendon_length)` arguments. A one-segment arm also takes stiffness as
     /// `(..., n_springs)`: unless its second-to-last axis has length 1, that is how it is read.
     fn stiffness_tendon<'py>(
@@ -85,27 +94,28 @@ impl ArmCore {
 
 #[pymethods]
 impl ArmCore {
-    /// Every per-segment value is one value for all segments or `n_segments` values;
-    /// `plate_radius` `None` means `spring_radius`; `spring_angles` `n_springs` or
-    /// `n_segments * n_springs` values (rad), or `None` for the default ring. Arguments:
-    /// `(n_segments, n_springs)`, `(rest_length, spring_radius, plate_radius,
-    /// plate_thickness)`, `(spring_angles, ring_offset)`.
+    /// Every per-segment value (mm, rad) is one value for all segments or `n_segments`
+    /// values; `plate_radius` `None` means `spring_radius`; `spring_angles` `n_springs` or
+    /// `n_segments * n_springs` values (rad), or `None` for the default ring.
     /// `spring_laws`: one law for every segment or one per segment, or `None` (linear).
     /// `plate_mass`: each segment's top-plate mass, kg, one value or one per segment.
     #[new]
-    #[pyo3(signature = (counts, segment, ring, spring_laws=None, plate_mass=None))]
+    #[pyo3(signature = (*, n_segments, n_springs, rest_length, spring_radius, plate_radius, plate_thickness, spring_angles, ring_offset, spring_laws=None, plate_mass=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
-        counts: (i64, i64),
-        segment: (Vec<f64>, Vec<f64>, Option<Vec<f64>>, Vec<f64>),
-        ring: (Option<Vec<f64>>, Vec<f64>),
+        n_segments: i64,
+        n_springs: i64,
+        rest_length: Vec<f64>,
+        spring_radius: Vec<f64>,
+        plate_radius: Option<Vec<f64>>,
+        plate_thickness: Vec<f64>,
+        spring_angles: Option<Vec<f64>>,
+        ring_offset: Vec<f64>,
         spring_laws: Option<Vec<PyRef<'_, SpringLawCore>>>,
         plate_mass: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         let laws: Option<Vec<crate::model::SpringLaw>> =
             spring_laws.map(|laws| laws.iter().map(|law| law.inner.clone()).collect());
-        let (n_segments, n_springs) = counts;
-        let (rest_length, spring_radius, plate_radius, plate_thickness) = segment;
-        let (spring_angles, ring_offset) = ring;
         let build = || -> crate::error::Result<ArmGeometry> {
             let n = check_segment_count(n_segments)?;
             let n_springs = usize::try_from(n_springs).map_err(|_| Error::InvalidArgument {
@@ -138,21 +148,47 @@ impl ArmCore {
                 None => Ok(geometry),
             }
         };
-        build()
-            .map(|geometry| ArmCore { geometry })
-            .map_err(|e| to_py_err(e, &[]))
+        Ok(ArmCore { geometry: build()? })
     }
 
-    /// `(rest_length, spring_radius, plate_radius, plate_thickness)`, one value per segment, mm.
+    /// Each segment's rest length, mm.
     #[getter]
-    fn segment_geometry(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
-        let segments = self.geometry.segments();
-        (
-            segments.iter().map(|s| s.rest_length).collect(),
-            segments.iter().map(|s| s.spring_radius).collect(),
-            segments.iter().map(|s| s.plate_radius).collect(),
-            segments.iter().map(|s| s.plate_thickness).collect(),
-        )
+    fn rest_length(&self) -> Vec<f64> {
+        self.geometry
+            .segments()
+            .iter()
+            .map(|s| s.rest_length)
+            .collect()
+    }
+
+    /// Each segment's spring radius, mm.
+    #[getter]
+    fn spring_radius(&self) -> Vec<f64> {
+        self.geometry
+            .segments()
+            .iter()
+            .map(|s| s.spring_radius)
+            .collect()
+    }
+
+    /// Each segment's plate radius, mm.
+    #[getter]
+    fn plate_radius(&self) -> Vec<f64> {
+        self.geometry
+            .segments()
+            .iter()
+            .map(|s| s.plate_radius)
+            .collect()
+    }
+
+    /// Each segment's plate thickness, mm.
+    #[getter]
+    fn plate_thickness(&self) -> Vec<f64> {
+        self.geometry
+            .segments()
+            .iter()
+            .map(|s| s.plate_thickness)
+            .collect()
     }
 
     /// Each segment's top-plate mass, kg.
@@ -197,17 +233,14 @@ impl ArmCore {
         Ok([face.x, face.y, face.z])
     }
 
-    /// One quantity of the pose of every configuration, by name: `"forward"` (the fields of a
-    /// `Pose`), `"frames"`, `"equilibrium_matrices"` (`A`, `B`), `"control_matrix"` (`M`),
-    /// `"control_matrix_derivative"` (`dM_dK`), `"hessian"`, `"tip_sensitivity"`,
-    /// `"jacobian"`, `"stability"`, `"tip_stiffness"`, `"tip_compliance"` or
-    /// `"tip_stiffness_jacobian"`, in `model` (a `Model`; what is built where is
-    /// `Model::supports`). Returns the quantity's outputs as a dict of arrays shaped
-    /// `batch + trailing`, under the names its kernel declares. `loads`: `(tip_force N,
-    /// gravity m/s^2)`, each `(..., 3)` in the base frame, broadcast with the others. `hold`:
-    /// `"length"` or `"force"` (the tip quantities). `outputs`: the names to return (the others
-    /// come back as `None`, never allocated), or `None` for all.
-    #[pyo3(signature = (quantity, stiffness, tendon_length, model, loads=None, hold="length", outputs=None, out=None))]
+    /// One quantity of the pose of every configuration, by name (`Model::supports` says
+    /// what is built where; `vectorised::VECTORISED` lists them), in `model` (a `Model`).
+    /// Returns the quantity's outputs as a dict of arrays shaped `batch + trailing`, under the
+    /// names its kernel declares. `tip_force` (N) and `gravity` (m/s^2), each `(..., 3)` in
+    /// the base frame, make a loaded call (both or neither), broadcast with the others.
+    /// `hold`: `"length"` or `"force"` (the tip quantities). `outputs`: the names to return
+    /// (the others come back as `None`, never allocated), or `None` for all.
+    #[pyo3(signature = (quantity, stiffness, tendon_length, *, model, tip_force=None, gravity=None, hold="length", outputs=None, out=None))]
     #[allow(clippy::too_many_arguments)]
     fn evaluate<'py>(
         &self,
@@ -216,22 +249,34 @@ impl ArmCore {
         stiffness: PyReadonlyArrayDyn<'py, f64>,
         tendon_length: PyReadonlyArrayDyn<'py, f64>,
         model: &Bound<'py, PyAny>,
-        loads: Option<(PyReadonlyArrayDyn<'py, f64>, PyReadonlyArrayDyn<'py, f64>)>,
+        tip_force: Option<PyReadonlyArrayDyn<'py, f64>>,
+        gravity: Option<PyReadonlyArrayDyn<'py, f64>>,
         hold: &str,
         outputs: Option<Vec<String>>,
         out: Option<Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let options = PyModel::extract(model)?;
-        let into = out.as_ref();
-        let wanted = outputs.as_deref();
-        let hold: TendonHold = hold.parse().map_err(|e| to_py_err(e, &[]))?;
+        let hold: TendonHold = hold.parse()?;
         let kind = quantity_kind(quantity)?;
-        let loaded = loads.is_some();
         let linear = self.geometry.is_linear();
+        let loads = match (tip_force, gravity) {
+            (Some(tip_force), Some(gravity)) => Some((tip_force, gravity)),
+            (None, None) => None,
+            (given, _) => {
+                return Err(Error::InvalidArgument {
+                    argument: if given.is_some() {
+                        "gravity"
+                    } else {
+                        "tip_force"
+                    },
+                    message: "a loaded call takes both tip_force and gravity".into(),
+                }
+                .into())
+            }
+        };
+        let loaded = loads.is_some();
         // The one check of what is built for this model, law and loads, before any work.
-        options
-            .supports(kind, linear, loaded)
-            .map_err(|e| to_py_err(e, &[]))?;
+        options.supports(kind, linear, loaded)?;
         let mut args = Vec::from(self.stiffness_tendon(stiffness, tendon_length));
         if let Some((tip_force, gravity)) = loads {
             for (name, array) in [("tip_force", tip_force), ("gravity", gravity)] {
@@ -242,31 +287,21 @@ impl ArmCore {
                 });
             }
         }
-        let at = Call {
-            model: options,
-            loaded,
-            args: &args,
-            wanted,
-            into,
+        let runner = Runner {
+            arm: &self.geometry,
+            py,
+            call: Call {
+                model: options,
+                loaded,
+                args: &args,
+                wanted: outputs.as_deref(),
+                into: out.as_ref(),
+            },
         };
-        match kind {
-            ModelQuantity::TipStiffness => self.run(py, TipStiffness { hold }, at),
-            ModelQuantity::TipCompliance => self.run(py, TipCompliance { hold }, at),
-            ModelQuantity::TipStiffnessJacobian => self.run(py, TipStiffnessJacobian { hold }, at),
-            // Loads and spring laws are differentiated through the loaded equilibrium's
-            // stationarity; the closed forms' chain rule serves the rest.
-            ModelQuantity::Jacobian if loaded || !linear => self.run(py, LoadedJacobian, at),
-            ModelQuantity::Jacobian => self.run(py, Jacobian, at),
-            ModelQuantity::Forward => self.run(py, Forward, at),
-            ModelQuantity::Frames => self.run(py, Frames, at),
-            ModelQuantity::EquilibriumMatrices => self.run(py, Equilibrium, at),
-            ModelQuantity::ControlMatrix => self.run(py, ControlMatrix, at),
-            ModelQuantity::Hessian => self.run(py, Hessian, at),
-            ModelQuantity::ControlMatrixDerivative => self.run(py, ControlMatrixDerivative, at),
-            ModelQuantity::TipSensitivity => self.run(py, TipSensitivity, at),
-            ModelQuantity::Stability => self.run(py, Stability, at),
-            _ => unreachable!("quantity_kind returns only the vectorised quantities"),
-        }
+        // Loads and spring laws are differentiated through the loaded equilibrium's
+        // stationarity; the closed forms' chain rule serves the rest.
+        visit_quantity(kind, hold, loaded || !linear, runner)
+            .expect("quantity_kind returns only the vectorised quantities")
     }
 
     /// Eq. 13 of segment `segment` (0-based) over tips `(x, y)` at length `length`; the inputs
@@ -280,13 +315,11 @@ impl ArmCore {
         x: PyReadonlyArrayDyn<'py, f64>,
         y: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        Model::default()
-            .supports(
-                ModelQuantity::EnergyLandscape,
-                self.geometry.is_linear(),
-                false,
-            )
-            .map_err(|e| to_py_err(e, &[]))?;
+        Model::default().supports(
+            ModelQuantity::EnergyLandscape,
+            self.geometry.is_linear(),
+            false,
+        )?;
         let (index, geometry) = self.segment(segment)?;
         let kernel = landscape(geometry, self.geometry.directions(index));
         let args = [
@@ -343,24 +376,26 @@ impl ArmCore {
         Ok(self.segment(segment)?.1.max_inclination_sine(length))
     }
 
-    /// The ring (N/mm) closest to `reference` with its free equilibrium at tip `(x, y)` (mm) at
-    /// segment length `length` (mm), within `[lower, upper]`; `None` if no such ring exists.
+    /// The ring (N/mm) closest to `reference` with its free equilibrium at tip `tip = [x, y]`
+    /// (mm) at segment length `length` (mm), within `[lower, upper]`; `None` if no such ring
+    /// exists.
+    #[pyo3(signature = (segment, *, tip, length, lower, upper, reference))]
+    #[allow(clippy::too_many_arguments)]
     fn ring_for_tip(
         &self,
         py: Python<'_>,
         segment: i64,
-        at: ([f64; 2], f64),
-        bounds: (Vec<f64>, Vec<f64>),
+        tip: [f64; 2],
+        length: f64,
+        lower: Vec<f64>,
+        upper: Vec<f64>,
         reference: Vec<f64>,
     ) -> PyResult<Option<Vec<f64>>> {
-        Model::default()
-            .supports(
-                ModelQuantity::StiffnessSolve,
-                self.geometry.is_linear(),
-                false,
-            )
-            .map_err(|e| to_py_err(e, &[]))?;
-        let ((tip, length), (lower, upper)) = (at, bounds);
+        Model::default().supports(
+            ModelQuantity::StiffnessSolve,
+            self.geometry.is_linear(),
+            false,
+        )?;
         let (index, geometry) = self.segment(segment)?;
         let directions = self.geometry.directions(index);
         let tip = nalgebra::Vector2::new(tip[0], tip[1]);
@@ -368,9 +403,8 @@ impl ArmCore {
             lower: &lower,
             upper: &upper,
         };
-        let outcome = py
-            .detach(|| ring_for_tip(&geometry, directions, tip, length, bounds, &reference))
-            .map_err(|e| to_py_err(e, &[]))?;
+        let outcome =
+            py.detach(|| ring_for_tip(&geometry, directions, tip, length, bounds, &reference))?;
         Ok(match outcome {
             QpOutcome::Solved(k) => Some(k),
             QpOutcome::Infeasible => None,
@@ -387,9 +421,7 @@ impl ArmCore {
         lower: Vec<f64>,
         upper: Vec<f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        Model::default()
-            .supports(ModelQuantity::Reach, self.geometry.is_linear(), false)
-            .map_err(|e| to_py_err(e, &[]))?;
+        Model::default().supports(ModelQuantity::Reach, self.geometry.is_linear(), false)?;
         let (index, geometry) = self.segment(segment)?;
         let bounds = SpringBounds {
             lower: &lower,
@@ -406,28 +438,36 @@ impl ArmCore {
             .get_item("reach")
     }
 
-    /// (stiffness flat, tendon, residual, iterations) of the whole-arm Gauss-Newton solve:
-    /// `tendon` fixed or `None` with `tendon_limits` (low, high, start) mm; `model` a `Model`;
-    /// `stop` (tol mm, max iterations).
-    fn solve_arm_stiffness(
+    /// The whole-arm bounded Gauss-Newton solve for the stiffness that puts the tip at
+    /// `target` (mm) in `model`, from `reference` within `[lower, upper]` (N/mm, flat): the
+    /// tendon fixed at `tendon_length` (mm), or, where it is `None`, chosen within
+    /// `[tendon_low, tendon_high]` from `tendon_start`; stops within `tol` mm or after
+    /// `max_iterations`. A dict of `stiffness` (flat), `tendon_length`, `residual` (mm) and
+    /// `iterations`.
+    #[pyo3(signature = (*, target, lower, upper, reference, tendon_length, tendon_low, tendon_high, tendon_start, model, tol, max_iterations))]
+    #[allow(clippy::too_many_arguments)]
+    fn solve_arm_stiffness<'py>(
         &self,
-        py: Python<'_>,
+        py: Python<'py>,
         target: [f64; 3],
-        stiffness: (Vec<f64>, Vec<f64>, Vec<f64>),
-        tendon: (Option<f64>, (f64, f64, f64)),
-        model: &Bound<'_, PyAny>,
-        stop: (f64, usize),
-    ) -> PyResult<(Vec<f64>, f64, f64, usize)> {
-        let (lower, upper, reference) = stiffness;
-        let (tendon, tendon_limits) = tendon;
-        let (tol, max_iterations) = stop;
+        lower: Vec<f64>,
+        upper: Vec<f64>,
+        reference: Vec<f64>,
+        tendon_length: Option<f64>,
+        tendon_low: f64,
+        tendon_high: f64,
+        tendon_start: f64,
+        model: &Bound<'py, PyAny>,
+        tol: f64,
+        max_iterations: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let options = PyModel::extract(model)?;
-        let choice = match tendon {
+        let choice = match tendon_length {
             Some(l) => TendonChoice::Fixed(l),
             None => TendonChoice::Free {
-                low: tendon_limits.0,
-                high: tendon_limits.1,
-                start: tendon_limits.2,
+                low: tendon_low,
+                high: tendon_high,
+                start: tendon_start,
             },
         };
         let problem = ArmSolve {
@@ -444,14 +484,13 @@ impl ArmCore {
         };
         let solution = with_interrupts(py, |keep_going| {
             solve_arm_stiffness(&self.geometry, &problem, keep_going)
-        })?
-        .map_err(|e| to_py_err(e, &[]))?;
-        Ok((
-            solution.stiffness,
-            solution.tendon,
-            solution.residual,
-            solution.iterations,
-        ))
+        })??;
+        let answer = PyDict::new(py);
+        answer.set_item("stiffness", solution.stiffness)?;
+        answer.set_item("tendon_length", solution.tendon)?;
+        answer.set_item("residual", solution.residual)?;
+        answer.set_item("iterations", solution.iterations)?;
+        Ok(answer)
     }
 }
 
@@ -478,20 +517,6 @@ impl ArmCore {
 
 /// The vectorised quantity `name` names, or the error listing them.
 fn quantity_kind(name: &str) -> PyResult<ModelQuantity> {
-    const VECTORISED: [ModelQuantity; 12] = [
-        ModelQuantity::Forward,
-        ModelQuantity::Frames,
-        ModelQuantity::EquilibriumMatrices,
-        ModelQuantity::ControlMatrix,
-        ModelQuantity::ControlMatrixDerivative,
-        ModelQuantity::TipSensitivity,
-        ModelQuantity::Jacobian,
-        ModelQuantity::Hessian,
-        ModelQuantity::Stability,
-        ModelQuantity::TipStiffness,
-        ModelQuantity::TipCompliance,
-        ModelQuantity::TipStiffnessJacobian,
-    ];
     VECTORISED
         .into_iter()
         .find(|kind| kind.name() == name)
@@ -500,12 +525,10 @@ fn quantity_kind(name: &str) -> PyResult<ModelQuantity> {
                 .iter()
                 .map(|kind| format!("'{}'", kind.name()))
                 .collect();
-            to_py_err(
-                Error::InvalidOption {
-                    argument: "quantity",
-                    message: format!("got '{name}', allowed: {}", allowed.join(", ")),
-                },
-                &[],
-            )
+            Error::InvalidOption {
+                argument: "quantity",
+                message: format!("got '{name}', allowed: {}", allowed.join(", ")),
+            }
+            .into()
         })
 }

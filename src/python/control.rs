@@ -2,14 +2,15 @@
 
 use nalgebra::Vector3;
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1};
+use numpy::IntoPyArray;
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::PyDict;
 
 use super::arm::ArmCore;
 use super::batch::with_interrupts;
-use super::errors::{to_py_err, SolverError};
+use super::errors::SolverError;
 use super::model::PyModel;
+use super::values::{count, optional_real, real};
 use crate::control::{
     simulate_checked, ControlMethod, ControllerSettings, Outcome, Progress, RateLimit,
     SimulationSettings, StiffnessController, StiffnessTask,
@@ -20,12 +21,54 @@ pub struct ControllerCore {
     inner: StiffnessController,
 }
 
-/// A stiffness task as Python passes it: (unit directions, N/mm, weights, (gain 1/s,
-/// shaping_tolerance mm), hold).
-type StiffnessTaskArgs = (Vec<[f64; 3]>, Vec<f64>, Vec<f64>, (f64, f64), String);
+/// A closed-loop simulation's settings, validated once when made (`simulate` takes them).
+#[pyclass(frozen, module = "stiffarm._core")]
+pub struct SimulationSettingsCore {
+    inner: SimulationSettings,
+}
 
-/// One step as Python receives it: (Kdot, tendon rate, error, bound_active, stiffness error).
-type StepAnswer<'py> = (Bound<'py, PyArray1<f64>>, f64, f64, bool, Option<f64>);
+#[pymethods]
+impl SimulationSettingsCore {
+    /// `dt` and `t_max` s, `tol` mm, `max_records` rows (>= 2), `stiffness_tol`
+    /// (dimensionless), `measurement_noise` mm, `seed` (64 bits) of the noise.
+    #[new]
+    #[pyo3(signature = (*, dt, t_max, tol, max_records, stiffness_tol, measurement_noise, seed))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        dt: &Bound<'_, PyAny>,
+        t_max: &Bound<'_, PyAny>,
+        tol: &Bound<'_, PyAny>,
+        max_records: &Bound<'_, PyAny>,
+        stiffness_tol: &Bound<'_, PyAny>,
+        measurement_noise: &Bound<'_, PyAny>,
+        seed: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
+        let inner = SimulationSettings {
+            dt: real("dt", dt)?,
+            t_max: real("t_max", t_max)?,
+            tol: real("tol", tol)?,
+            // More rows than an index can count is no cap at all.
+            max_records: count("max_records", max_records, 2, u64::MAX)?.min(usize::MAX as u64)
+                as usize,
+            measurement_noise: real("measurement_noise", measurement_noise)?,
+            seed: count("seed", seed, 0, u64::MAX)?,
+            stiffness_tol: real("stiffness_tol", stiffness_tol)?,
+        };
+        Ok(SimulationSettingsCore { inner })
+    }
+
+    /// The time step, s.
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.dt
+    }
+
+    /// The longest simulated time, s.
+    #[getter]
+    fn t_max(&self) -> f64 {
+        self.inner.t_max
+    }
+}
 
 fn vector(values: [f64; 3]) -> Vector3<f64> {
     Vector3::new(values[0], values[1], values[2])
@@ -33,58 +76,67 @@ fn vector(values: [f64; 3]) -> Vector3<f64> {
 
 #[pymethods]
 impl ControllerCore {
-    /// `rates` = (gain, rate_limit: "auto" | N/mm/s | None, uniformity, damping or None);
-    /// `bounds` = (k_min, k_max) per spring, N/mm; `model` a `Model`;
-    /// `stiffness_task` = (unit directions, N/mm, weights, (gain 1/s, shaping_tolerance mm),
-    /// hold) or None.
+    /// The controller of `arm` with its settings, validated once, by name: `method`, `gain`,
+    /// `rate_limit` (`"auto"`, N/mm/s or `None`), `uniformity` 1/s, `damping` (or `None`),
+    /// `k_min`/`k_max` per spring N/mm, `tendon_limits` `[low, high]` mm or `None`, `model`
+    /// a `Model`; a stiffness goal as `goal_directions` (unit, base frame), `goal_values`
+    /// N/mm and `goal_weights`, with `stiffness_gain` 1/s, `shaping_tol` mm and `hold`.
     #[new]
-    #[pyo3(signature = (arm, method, rates, bounds, tendon_limits, model, stiffness_task=None))]
+    #[pyo3(signature = (arm, *, method, gain, rate_limit, uniformity, damping, k_min, k_max, tendon_limits, model, goal_directions=None, goal_values=None, goal_weights=None, stiffness_gain=None, shaping_tol=None, hold="length"))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         arm: PyRef<'_, ArmCore>,
         method: &str,
-        rates: (f64, Bound<'_, PyAny>, f64, Option<f64>),
-        bounds: (Vec<f64>, Vec<f64>),
-        tendon_limits: Option<(f64, f64)>,
+        gain: &Bound<'_, PyAny>,
+        rate_limit: &Bound<'_, PyAny>,
+        uniformity: &Bound<'_, PyAny>,
+        damping: Option<&Bound<'_, PyAny>>,
+        k_min: Vec<f64>,
+        k_max: Vec<f64>,
+        tendon_limits: Option<[f64; 2]>,
         model: &Bound<'_, PyAny>,
-        stiffness_task: Option<StiffnessTaskArgs>,
+        goal_directions: Option<Vec<[f64; 3]>>,
+        goal_values: Option<Vec<f64>>,
+        goal_weights: Option<Vec<f64>>,
+        stiffness_gain: Option<&Bound<'_, PyAny>>,
+        shaping_tol: Option<&Bound<'_, PyAny>>,
+        hold: &str,
     ) -> PyResult<Self> {
-        let ((gain, rate_limit, uniformity, damping), (k_min, k_max)) = (rates, bounds);
-        let method: ControlMethod = method.parse().map_err(|e| to_py_err(e, &[]))?;
+        let method: ControlMethod = method.parse()?;
         let rate_limit = if rate_limit.is_none() {
             RateLimit::Unlimited
         } else if let Ok(text) = rate_limit.extract::<String>() {
-            text.parse().map_err(|e| to_py_err(e, &[]))?
+            text.parse()?
         } else {
-            RateLimit::PerSecond(rate_limit.extract()?)
+            RateLimit::PerSecond(real("rate_limit", rate_limit)?)
         };
-        let stiffness_task = match stiffness_task {
-            Some((directions, values, weights, (gain, shaping_tolerance), hold)) => {
-                Some(StiffnessTask {
-                    directions: directions.into_iter().map(vector).collect(),
-                    values,
-                    weights,
-                    gain,
-                    hold: hold.parse().map_err(|e| to_py_err(e, &[]))?,
-                    shaping_tolerance,
-                })
-            }
-            None => None,
+        let hold = hold.parse()?;
+        let stiffness_task = match (goal_directions, goal_values, goal_weights) {
+            (Some(directions), Some(values), Some(weights)) => Some(StiffnessTask {
+                directions: directions.into_iter().map(vector).collect(),
+                values,
+                weights,
+                gain: optional_real("stiffness_gain", stiffness_gain)?.unwrap_or(1.0),
+                hold,
+                shaping_tolerance: optional_real("shaping_tol", shaping_tol)?.unwrap_or(0.01),
+            }),
+            _ => None,
         };
         let settings = ControllerSettings {
             method,
-            gain,
+            gain: real("gain", gain)?,
             rate_limit,
-            damping,
-            uniformity,
+            damping: optional_real("damping", damping)?,
+            uniformity: real("uniformity", uniformity)?,
             k_min,
             k_max,
-            tendon_limits,
+            tendon_limits: tendon_limits.map(|[low, high]| (low, high)),
             model: PyModel::extract(model)?,
             stiffness_task,
         };
-        StiffnessController::new(arm.geometry.clone(), settings)
-            .map(|inner| ControllerCore { inner })
-            .map_err(|e| to_py_err(e, &[]))
+        Ok(ControllerCore {
+            inner: StiffnessController::new(arm.geometry.clone(), settings)?,
+        })
     }
 
     /// The rate limit in force, N/mm/s (None: unlimited).
@@ -105,71 +157,62 @@ impl ControllerCore {
         self.inner.damping()
     }
 
-    /// (Kdot flat, tendon rate, error, bound_active, stiffness error or None) of one step of
-    /// `dt` seconds from
-    /// `state` = (stiffness flat N/mm, target mm, tendon length mm), fed back from `measured`
-    /// (a measured tip, mm) where given.
-    #[pyo3(signature = (state, dt, measured=None))]
+    /// One step of `dt` seconds from `stiffness` (flat, N/mm), towards `target` (mm) at
+    /// `tendon_length` (mm), fed back from `measured` (a measured tip, mm) where given: a dict
+    /// of `stiffness_rate` (flat, N/mm/s), `tendon_rate` (mm/s), `error` (mm),
+    /// `bound_active` and `stiffness_error` (or None).
+    #[pyo3(signature = (stiffness, target, tendon_length, *, dt, measured=None))]
     fn rate<'py>(
         &self,
         py: Python<'py>,
-        state: (Vec<f64>, [f64; 3], f64),
-        dt: f64,
+        stiffness: Vec<f64>,
+        target: [f64; 3],
+        tendon_length: f64,
+        dt: &Bound<'py, PyAny>,
         measured: Option<[f64; 3]>,
-    ) -> PyResult<StepAnswer<'py>> {
-        let (stiffness, target, tendon_length) = state;
+    ) -> PyResult<Bound<'py, PyDict>> {
         let mut rate = vec![0.0; self.inner.arm().n_stiffness()];
         let mut scratch = self.inner.new_scratch();
-        let info = self
-            .inner
-            .step_measured(
-                &mut scratch,
-                &stiffness,
-                tendon_length,
-                &vector(target),
-                dt,
-                measured.map(vector).as_ref(),
-                &mut rate,
-            )
-            .map_err(|e| to_py_err(e, &[]))?;
-        Ok((
-            rate.into_pyarray(py),
-            info.tendon_rate,
-            info.error,
-            info.bound_active,
-            info.stiffness_error,
-        ))
+        let info = self.inner.step_measured(
+            &mut scratch,
+            &stiffness,
+            tendon_length,
+            &vector(target),
+            real("dt", dt)?,
+            measured.map(vector).as_ref(),
+            &mut rate,
+        )?;
+        let answer = PyDict::new(py);
+        answer.set_item("stiffness_rate", rate.into_pyarray(py))?;
+        answer.set_item("tendon_rate", info.tendon_rate)?;
+        answer.set_item("error", info.error)?;
+        answer.set_item("bound_active", info.bound_active)?;
+        answer.set_item("stiffness_error", info.stiffness_error)?;
+        Ok(answer)
     }
 
-    /// (status, reason, t, stiffness (steps, n_stiffness), position (steps, 3), error,
-    /// tendon, bound_active, stiffness_error (empty without a stiffness task)) of a run from
-    /// `state` = (initial stiffness flat N/mm, target mm, tendon length mm) with `run` =
-    /// (dt s, t_max s, tol mm, max_records, stiffness_tol). `callback`, if
-    /// given, is called as `callback(t, stiffness, position, error, tendon_length)` at most
-    /// every 50 ms of computation; a true result stops the run, an exception is raised here.
-    /// `feedback` = (plant arm or None, measurement noise mm, seed).
-    #[pyo3(signature = (state, run, callback=None, feedback=(None, 0.0, 0)))]
+    /// A run from `stiffness` (flat, N/mm) towards `target` (mm) from `tendon_length` (mm)
+    /// with `settings`, on `plant` (another arm) where given. `callback`, if given, is called
+    /// as `callback(t, stiffness, position, error, tendon_length)` at most every 50 ms of
+    /// computation; a true result stops the run, an exception is raised here. A dict of
+    /// `status`, `message`, `t`, `stiffness` (steps, n_stiffness), `position` (steps, 3),
+    /// `error`, `tendon_length`, `bound_active` and `stiffness_error` (empty without a
+    /// stiffness task).
+    #[pyo3(signature = (stiffness, target, tendon_length, *, settings, callback=None, plant=None))]
+    #[allow(clippy::too_many_arguments)]
     fn simulate<'py>(
         &self,
         py: Python<'py>,
-        state: (Vec<f64>, [f64; 3], f64),
-        run: (f64, f64, f64, usize, f64),
+        stiffness: Vec<f64>,
+        target: [f64; 3],
+        tendon_length: f64,
+        settings: PyRef<'py, SimulationSettingsCore>,
         callback: Option<Py<PyAny>>,
-        feedback: (Option<PyRef<'py, ArmCore>>, f64, u64),
-    ) -> PyResult<Bound<'py, PyTuple>> {
-        let (initial_stiffness, target, tendon_length) = state;
-        let (dt, t_max, tol, max_records, stiffness_tol) = run;
-        let (plant, measurement_noise, seed) = feedback;
+        plant: Option<PyRef<'py, ArmCore>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let plant = plant.map(|core| core.geometry.clone());
-        let settings = SimulationSettings {
-            dt,
-            t_max,
-            tol,
-            max_records,
-            measurement_noise,
-            seed,
-            stiffness_tol,
-        };
+        let settings = settings.inner;
+        let tol = settings.tol;
         let target = vector(target);
         let mut raised: Option<PyErr> = None;
         let run = with_interrupts(py, |keep_going| {
@@ -198,7 +241,7 @@ impl ControllerCore {
             };
             simulate_checked(
                 &self.inner,
-                &initial_stiffness,
+                &stiffness,
                 &target,
                 tendon_length,
                 settings,
@@ -206,12 +249,11 @@ impl ControllerCore {
                 keep_going,
                 callback.is_some().then_some(&mut observe),
             )
-        })?
-        .map_err(|e| to_py_err(e, &[]))?;
+        })??;
         if let Some(error) = raised {
             return Err(error);
         }
-        let (status, reason) = match &run.outcome {
+        let (status, message) = match &run.outcome {
             Outcome::Converged => ("converged", String::new()),
             Outcome::Unreachable(why) => ("unreachable", why.clone()),
             Outcome::Stalled(why) => ("stalled", why.clone()),
@@ -220,13 +262,13 @@ impl ControllerCore {
             Outcome::Stopped(why) => ("stopped", why.clone()),
             Outcome::TimeLimit => {
                 let within = run.error.last().is_some_and(|&e| e < tol);
-                let reason = if within && !run.stiffness_error.is_empty() {
+                let message = if within && !run.stiffness_error.is_empty() {
                     "t_max reached with the tip within tol before the stiffness error fell \
                      below stiffness_tol"
                 } else {
                     "t_max reached before the error fell below tol"
                 };
-                ("time_limit", reason.to_string())
+                ("time_limit", message.to_string())
             }
         };
         let steps = run.time.len();
@@ -236,19 +278,16 @@ impl ControllerCore {
             |e: numpy::ndarray::ShapeError| SolverError::new_err(format!("trajectory: {e}"));
         let stiffness = Array2::from_shape_vec((steps, n), run.stiffness).map_err(shaped)?;
         let position = Array2::from_shape_vec((steps, 3), run.position).map_err(shaped)?;
-        PyTuple::new(
-            py,
-            [
-                status.into_pyobject(py)?.into_any(),
-                reason.into_pyobject(py)?.into_any(),
-                run.time.into_pyarray(py).into_any(),
-                stiffness.into_pyarray(py).into_any(),
-                position.into_pyarray(py).into_any(),
-                run.error.into_pyarray(py).into_any(),
-                run.tendon.into_pyarray(py).into_any(),
-                run.bound_active.into_pyarray(py).into_any(),
-                run.stiffness_error.into_pyarray(py).into_any(),
-            ],
-        )
+        let answer = PyDict::new(py);
+        answer.set_item("status", status)?;
+        answer.set_item("message", message)?;
+        answer.set_item("t", run.time.into_pyarray(py))?;
+        answer.set_item("stiffness", stiffness.into_pyarray(py))?;
+        answer.set_item("position", position.into_pyarray(py))?;
+        answer.set_item("error", run.error.into_pyarray(py))?;
+        answer.set_item("tendon_length", run.tendon.into_pyarray(py))?;
+        answer.set_item("bound_active", run.bound_active.into_pyarray(py))?;
+        answer.set_item("stiffness_error", run.stiffness_error.into_pyarray(py))?;
+        Ok(answer)
     }
 }

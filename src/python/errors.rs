@@ -136,6 +136,13 @@ pub fn to_py_err(error: Error, batch: &[usize]) -> PyErr {
     err
 }
 
+/// A core error of a call without batch axes: `?` raises it as the hierarchy's exception.
+impl From<Error> for PyErr {
+    fn from(error: Error) -> PyErr {
+        to_py_err(error, &[])
+    }
+}
+
 /// A malformed array argument (shape, broadcasting).
 pub fn shape_error(argument: &'static str, message: &str) -> PyErr {
     to_py_err(

@@ -1,7 +1,8 @@
 //! `SpringLawCore`: a spring law evaluated over NumPy arrays.
 
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyReadonlyArray1};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use super::batch::with_interrupts;
 use super::errors::to_py_err;
@@ -38,17 +39,13 @@ impl SpringLawCore {
             .map_err(|e| to_py_err(e, &[]))
     }
 
-    /// (f, f', W) at each compression (mm), as flat arrays.
-    #[allow(clippy::type_complexity)]
+    /// At each compression (mm), a dict of flat arrays: `force` `f`, `slope` `f'` and
+    /// `energy` `W`.
     fn evaluate<'py>(
         &self,
         py: Python<'py>,
         delta: PyReadonlyArray1<'py, f64>,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray1<f64>>,
-    )> {
+    ) -> PyResult<Bound<'py, PyDict>> {
         let delta = delta.as_slice()?;
         let n = delta.len();
         let (mut force, mut slope, mut energy) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
@@ -65,16 +62,26 @@ impl SpringLawCore {
             Ok(())
         })?;
         run.map_err(|e| to_py_err(e, &[n]))?;
-        Ok((
-            force.into_pyarray(py),
-            slope.into_pyarray(py),
-            energy.into_pyarray(py),
-        ))
+        let answer = PyDict::new(py);
+        answer.set_item("force", force.into_pyarray(py))?;
+        answer.set_item("slope", slope.into_pyarray(py))?;
+        answer.set_item("energy", energy.into_pyarray(py))?;
+        Ok(answer)
     }
 
-    /// (least f', where) over compressions low..=high mm.
-    fn least_slope(&self, low: f64, high: f64) -> (f64, f64) {
-        self.inner.least_slope(low, high)
+    /// The least `f'` over compressions low..=high mm and where: a dict of `slope` and `at`
+    /// (mm).
+    fn least_slope<'py>(
+        &self,
+        py: Python<'py>,
+        low: f64,
+        high: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (slope, at) = self.inner.least_slope(low, high);
+        let answer = PyDict::new(py);
+        answer.set_item("slope", slope)?;
+        answer.set_item("at", at)?;
+        Ok(answer)
     }
 
     /// Raise unless f' > 0 over low..=high mm.

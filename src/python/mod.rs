@@ -6,6 +6,7 @@ mod control;
 mod errors;
 mod law;
 mod model;
+mod values;
 
 use pyo3::prelude::*;
 
@@ -19,7 +20,7 @@ mod _core {
     use super::arm::ArmCore;
 
     #[pymodule_export]
-    use super::control::ControllerCore;
+    use super::control::{ControllerCore, SimulationSettingsCore};
 
     #[pymodule_export]
     use super::law::SpringLawCore;
@@ -58,34 +59,9 @@ mod _core {
 /// An integer (not a bool, not 2.0, not a string), or `StiffarmError` naming `threads`.
 #[pyfunction]
 fn set_threads(threads: &Bound<'_, PyAny>) -> PyResult<()> {
-    let refuse = |shown: String| {
-        errors::to_py_err(
-            crate::error::Error::InvalidArgument {
-                argument: "threads",
-                message: format!(
-                    "got {shown}, allowed: an integer from 1 to {}",
-                    crate::vectorised::MAX_THREADS
-                ),
-            },
-            &[],
-        )
-    };
-    let shown = || {
-        threads
-            .repr()
-            .map(|r| r.to_string())
-            .unwrap_or_else(|_| "an object".into())
-    };
-    if threads.is_instance_of::<pyo3::types::PyBool>() {
-        return Err(refuse(shown()));
-    }
-    let count = match threads.extract::<i64>() {
-        Ok(count) => count,
-        Err(_) => return Err(refuse(shown())),
-    };
-    usize::try_from(count)
-        .map_err(|_| refuse(shown()))
-        .and_then(|count| crate::set_threads(count).map_err(|e| errors::to_py_err(e, &[])))
+    let largest = crate::vectorised::MAX_THREADS as u64;
+    let count = values::count("threads", threads, 1, largest)?;
+    Ok(crate::set_threads(count as usize)?)
 }
 
 /// Why the `STIFFARM_THREADS` environment variable cannot be used, or `None`.

@@ -10,6 +10,7 @@
 //! - `forward.rs`, `derivatives.rs`, `tip_stiffness.rs`, `segments.rs`: the quantities: the
 //!   pose and the frames; `M`, `dM/dK`, the tip sensitivity, the Jacobian and the Hessian; the
 //!   tip's stiffness and compliance; `A` and `B`, stability, the energy landscape, the reach.
+//! - `registry.rs`: the one list of the vectorised quantities and their kernels.
 //! - `lanes.rs`, `closed_form_lanes.rs`: the closed-form forward four configurations at a
 //!   time on the vector units, bit for bit the one-configuration path.
 
@@ -21,17 +22,14 @@ mod forward;
 mod kernel;
 mod lanes;
 mod pool;
+mod registry;
 mod segments;
 mod tip_stiffness;
 
 pub(crate) use arm_kernel::{ArmKernel, Quantity};
 pub(crate) use batch::{run_batch_into, Buffer};
-pub(crate) use derivatives::{
-    ControlMatrix, ControlMatrixDerivative, Hessian, Jacobian, LoadedJacobian, TipSensitivity,
-};
-pub(crate) use forward::{Forward, Frames};
 pub(crate) use kernel::{Input, Kernel, Output, Values};
 pub use pool::{set_threads, threads};
 pub(crate) use pool::{threads_from_environment, MAX_THREADS};
-pub(crate) use segments::{landscape, reach, Equilibrium, Stability};
-pub(crate) use tip_stiffness::{TipCompliance, TipStiffness, TipStiffnessJacobian};
+pub(crate) use registry::{visit_quantity, QuantityVisitor, VECTORISED};
+pub(crate) use segments::{landscape, reach};

@@ -598,15 +598,15 @@ def test_the_controller_keeps_copies_of_what_it_is_given():
 
     arm = paper.hardware_arm()
     low, directions, values = np.full((3, 6), 0.3), np.array([[1.0, 0.0, 0.0]]), np.array([0.5])
-    ctrl = stiffarm.StiffnessController(arm, low, 3.0, stiffness_target=(directions, values))
+    ctrl = stiffarm.StiffnessController(arm, low, 3.0, stiffness_goal=(directions, values))
     low[:] = 1.0
     directions[:] = [0.0, 1.0, 0.0]
     values[:] = 9.0
     for kept in (ctrl, copy.deepcopy(ctrl), pickle.loads(pickle.dumps(ctrl))):
         np.testing.assert_array_equal(kept.k_min, 0.3)
-        np.testing.assert_array_equal(kept.stiffness_target[0], [[1.0, 0.0, 0.0]])
-        np.testing.assert_array_equal(kept.stiffness_target[1], [0.5])
-        assert not kept.k_min.flags.writeable and not kept.stiffness_target[0].flags.writeable
+        np.testing.assert_array_equal(kept.stiffness_goal[0], [[1.0, 0.0, 0.0]])
+        np.testing.assert_array_equal(kept.stiffness_goal[1], [0.5])
+        assert not kept.k_min.flags.writeable and not kept.stiffness_goal[0].flags.writeable
 
 
 @pytest.mark.parametrize(
@@ -614,15 +614,15 @@ def test_the_controller_keeps_copies_of_what_it_is_given():
     [
         (dict(stiffness_gain=np.nan), "stiffness_gain"),
         (dict(stiffness_gain="1"), "stiffness_gain"),
-        (dict(shaping_tolerance=-1.0), "shaping_tolerance"),
-        (dict(shaping_tolerance=None), "shaping_tolerance"),
+        (dict(shaping_tol=-1.0), "shaping_tol"),
+        (dict(shaping_tol=None), "shaping_tol"),
         (dict(method=None), "method"),
         (dict(method="lsqlin"), "method"),
         (dict(model=3), "model"),
         (dict(model="paper"), "model"),
     ],
 )
-def test_every_option_is_checked_without_a_stiffness_target(options, argument):
+def test_every_option_is_checked_without_a_stiffness_goal(options, argument):
     with pytest.raises(stiffarm.StiffarmError) as info:
         stiffarm.StiffnessController(paper.hardware_arm(), 0.05, 2.0, **options)
     assert info.value.argument == argument

@@ -35,7 +35,7 @@ def test_the_controller_reaches_a_stiffness_along_x_without_leaving_the_tip(
     arm, ring, target = hardware
     wanted = factor * _along(arm, ring)
     controller = stiffarm.StiffnessController(
-        arm, *BOUNDS, stiffness_target=(X, [wanted]), stiffness_gain=gain
+        arm, *BOUNDS, stiffness_goal=(X, [wanted]), stiffness_gain=gain
     )
     assert controller.model == stiffarm.Model.exact()  # the default, which a target needs
     result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=120)
@@ -64,7 +64,7 @@ def test_an_unreachable_stiffness_stalls_with_the_tip_held(hardware):
     # Far below any stable pose's: the softest configurations are near a fold, where the tip
     # is most sensitive to the springs; the guard keeps it near the target regardless.
     controller = stiffarm.StiffnessController(
-        arm, *BOUNDS, stiffness_target=(X, [0.01 * _along(arm, ring)])
+        arm, *BOUNDS, stiffness_goal=(X, [0.01 * _along(arm, ring)])
     )
     result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=60)
     # Not converged, and the reason says the tip is within tol but the stiffness is not.
@@ -79,9 +79,9 @@ def test_without_a_target_nothing_changes(hardware):
     arm, ring, target = hardware
     plain = stiffarm.StiffnessController(arm, *BOUNDS)
     action = plain.action(ring, target, tendon_length=TENDON)
-    assert action.stiffness_error is None and plain.stiffness_target is None
+    assert action.stiffness_error is None and plain.stiffness_goal is None
     shaped = stiffarm.StiffnessController(arm, *BOUNDS, model=stiffarm.Model.exact(),
-                                          stiffness_target=(X, [_along(arm, ring)]))  # fmt: skip
+                                          stiffness_goal=(X, [_along(arm, ring)]))  # fmt: skip
     # At the target stiffness and position already: no rate at all.
     met = shaped.action(ring, target, tendon_length=TENDON)
     assert met.stiffness_error == pytest.approx(0.0, abs=1e-12)
@@ -93,18 +93,18 @@ def test_the_stiffness_task_is_checked_and_pickles(hardware):
     make = lambda **kw: stiffarm.StiffnessController(arm, *BOUNDS, **kw)
     bad = [
         # The paper's lengths have no tip stiffness: the model is what to change.
-        (dict(stiffness_target=(X, [1.0]), model=stiffarm.Model.paper()), "model"),
-        (dict(stiffness_target=(X, [-1.0])), "tip_stiffness|stiffness_target"),
-        (dict(stiffness_target=np.eye(2)), "stiffness_target"),
-        (dict(stiffness_target=(X, [1.0]), stiffness_gain=-1.0), "stiffness_gain"),
-        (dict(stiffness_target=(X, [1.0]), shaping_tolerance=0.0), "shaping_tolerance"),
-        (dict(stiffness_target=(X, [1.0]), hold="winch"), "hold"),
+        (dict(stiffness_goal=(X, [1.0]), model=stiffarm.Model.paper()), "model"),
+        (dict(stiffness_goal=(X, [-1.0])), "tip_stiffness|stiffness_goal"),
+        (dict(stiffness_goal=np.eye(2)), "stiffness_goal"),
+        (dict(stiffness_goal=(X, [1.0]), stiffness_gain=-1.0), "stiffness_gain"),
+        (dict(stiffness_goal=(X, [1.0]), shaping_tol=0.0), "shaping_tol"),
+        (dict(stiffness_goal=(X, [1.0]), hold="winch"), "hold"),
         (dict(stiffness_weights=[1.0]), "stiffness_weights"),
-        (dict(stiffness_target=(X, [1.0]), stiffness_weights=[1.0, 2.0]), "stiffness_weights"),
+        (dict(stiffness_goal=(X, [1.0]), stiffness_weights=[1.0, 2.0]), "stiffness_weights"),
         # Checked without a target too (a typo is never silently ignored).
         (dict(hold="winch"), "hold"),
         (dict(stiffness_gain="abc"), "stiffness_gain"),
-        (dict(shaping_tolerance=None), "shaping_tolerance"),
+        (dict(shaping_tol=None), "shaping_tol"),
         (dict(model=5), "model"),
         (dict(model="exact"), "model"),
         (dict(model=None), "model"),
@@ -116,14 +116,14 @@ def test_the_stiffness_task_is_checked_and_pickles(hardware):
         assert __import__("re").fullmatch(argument, error.value.argument), (kwargs, error.value)
     one = stiffarm.paper.control_segment()
     with pytest.raises(stiffarm.InvalidOptionError, match="several segments"):
-        stiffarm.StiffnessController(one, *BOUNDS, stiffness_target=(X, [1.0]), hold="force")
-    controller = make(stiffness_target=np.diag([1.0, 2.0, 50.0]), stiffness_gain=0.5,
-                      hold="force", shaping_tolerance=0.02)  # fmt: skip
+        stiffarm.StiffnessController(one, *BOUNDS, stiffness_goal=(X, [1.0]), hold="force")
+    controller = make(stiffness_goal=np.diag([1.0, 2.0, 50.0]), stiffness_gain=0.5,
+                      hold="force", shaping_tol=0.02)  # fmt: skip
     copy = pickle.loads(pickle.dumps(controller))
     assert repr(copy) == repr(controller)
     for name in ("model", "stiffness_gain"):
         assert getattr(copy, name) == getattr(controller, name)
-    np.testing.assert_array_equal(copy.stiffness_target[1], controller.stiffness_target[1])
+    np.testing.assert_array_equal(copy.stiffness_goal[1], controller.stiffness_goal[1])
     first = controller.action(ring, target, tendon_length=TENDON)
     again = copy.action(ring, target, tendon_length=TENDON)
     np.testing.assert_array_equal(first.stiffness_rate, again.stiffness_rate)
@@ -136,7 +136,7 @@ def test_a_large_gain_under_the_rate_limit_still_shapes(hardware):
     arm, ring, target = hardware
     wanted = 0.3 * _along(arm, ring, "force")
     controller = stiffarm.StiffnessController(
-        arm, *BOUNDS, hold="force", stiffness_target=(X, [wanted]), stiffness_gain=5.0
+        arm, *BOUNDS, hold="force", stiffness_goal=(X, [wanted]), stiffness_gain=5.0
     )
     result = stiffarm.simulate(controller, ring, target, tendon_length=TENDON, t_max=60)
     assert result.success, result.message

@@ -11,9 +11,13 @@ from stiffarm import paper
 
 def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
     paper_model = stiffarm.Model.paper()
-    fields = table1_arm._core.evaluate("forward", np.ones((3, 6)), np.array(60.0), paper_model)
+    fields = table1_arm._core.evaluate(
+        "forward", np.ones((3, 6)), np.array(60.0), model=paper_model
+    )
     assert list(fields) == list(stiffarm.Pose.field_names())
-    jacobian = table1_arm._core.evaluate("jacobian", np.ones((3, 6)), np.array(60.0), paper_model)
+    jacobian = table1_arm._core.evaluate(
+        "jacobian", np.ones((3, 6)), np.array(60.0), model=paper_model
+    )
     # The unloaded kernel has every field but the compliance, which the loaded one adds.
     assert set(jacobian) == set(stiffarm.Jacobian.field_names()) - {
         "position_by_tip_force",
@@ -21,13 +25,13 @@ def test_pose_fields_are_the_core_s_declared_outputs(table1_arm):
         "tendon_force_by_tip_force",
     }
     # Under loads the core differentiates the loaded equilibrium (its engine chosen there).
-    no_load = (np.zeros(3), np.zeros(3))
     loaded = table1_arm._core.evaluate(
-        "jacobian", np.ones((3, 6)), np.array(60.0), stiffarm.Model.exact(), no_load
-    )
+        "jacobian", np.ones((3, 6)), np.array(60.0), model=stiffarm.Model.exact(),
+        tip_force=np.zeros(3), gravity=np.zeros(3),
+    )  # fmt: skip
     assert set(loaded) == set(stiffarm.Jacobian.field_names())
     with pytest.raises(stiffarm.InvalidOptionError, match="quantity"):
-        table1_arm._core.evaluate("everything", np.ones((3, 6)), np.array(60.0), paper_model)
+        table1_arm._core.evaluate("everything", np.ones((3, 6)), np.array(60.0), model=paper_model)
 
 
 def test_solve_stiffness_returns_a_result_object():
@@ -126,3 +130,26 @@ def test_results_are_read_by_name_not_by_position(table1_arm):
 def test_what_can_fail_to_converge_says_so_as_scipy_does(name):
     names = getattr(stiffarm, name).field_names()
     assert {"success", "status", "message"} <= set(names)
+
+
+def test_no_positional_tuple_crosses_the_boundary():
+    # Settings cross as named arguments or settings objects, results as named dicts: the
+    # extension's declared signatures (stubtest holds them to the runtime) hold no tuple but
+    # the pickle protocol's and NumPy's own index tuple.
+    import ast
+    import pathlib
+
+    stub = pathlib.Path(stiffarm.__file__).with_name("_core.pyi")
+    tree = ast.parse(stub.read_text())
+    allowed = {"__getnewargs_ex__", "batch_index"}
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef) and node.name not in allowed:
+            annotations = [a.annotation for a in node.args.args + node.args.kwonlyargs]
+            for annotation in annotations + [node.returns]:
+                if annotation is not None and "Tuple" in ast.unparse(annotation):
+                    found.append(f"{node.name}: {ast.unparse(annotation)}")
+        if isinstance(node, ast.AnnAssign) and node.target.id not in allowed:
+            if "Tuple" in ast.unparse(node.annotation):
+                found.append(f"{node.target.id}: {ast.unparse(node.annotation)}")
+    assert not found, found

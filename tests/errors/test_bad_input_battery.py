@@ -328,10 +328,10 @@ BATTERY = [
     (
         "a tip-stiffness goal that is no stiffness",
         lambda: stiffarm.solve_stiffness(
-            ARM, [4.0, 0.0, 59.0], 0.05, 2.0, tendon_length=60.0, tip_stiffness=-np.eye(3), seed=0
+            ARM, [4.0, 0.0, 59.0], 0.05, 2.0, tendon_length=60.0, stiffness_goal=-np.eye(3), seed=0
         ),
         stiffarm.StiffarmError,
-        r"tip_stiffness: expected a positive definite matrix",
+        r"stiffness_goal: expected a positive definite matrix",
     ),
     (
         "a zero direction for the stiffness range",
@@ -344,7 +344,7 @@ BATTERY = [
     (
         "a stiffness target with the paper's lengths",
         lambda: stiffarm.StiffnessController(
-            ARM, 0.05, 2.0, model=stiffarm.Model.paper(), stiffness_target=([1, 0, 0], [1.0])
+            ARM, 0.05, 2.0, model=stiffarm.Model.paper(), stiffness_goal=([1, 0, 0], [1.0])
         ),
         stiffarm.InvalidOptionError,
         r"model: tip_stiffness is the stiffness of the energy minimum.* needs lengths='exact'",

@@ -1,6 +1,6 @@
 """Position and tip stiffness together: the achievable stiffness along a direction
 at a fixed tip (`stiffness_range`) and the rings that shape it (`solve_stiffness` with a
-`tip_stiffness` goal), checked independently of the optimiser that found them: every ring is
+`stiffness_goal`), checked independently of the optimiser that found them: every ring is
 re-solved here with `forward`, and the range is compared with rings found by SciPy's own
 bounded least squares on the position alone."""
 
@@ -86,7 +86,7 @@ def test_solve_stiffness_reaches_a_stiffness_along_one_direction(hardware):
         target,
         *BOUNDS,
         tendon_length=TENDON,
-        tip_stiffness=(u, [wanted]),
+        stiffness_goal=(u, [wanted]),
         hold="force",
         seed=0,
     )
@@ -104,7 +104,7 @@ def test_a_reachable_matrix_goal_is_met(hardware):
     arm, target, ring = hardware
     goal = arm.tip_stiffness(ring, TENDON, **EXACT, hold="force")
     solution = stiffarm.solve_stiffness(
-        arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal, hold="force", seed=0
+        arm, target, *BOUNDS, tendon_length=TENDON, stiffness_goal=goal, hold="force", seed=0
     )
     achieved = arm.tip_stiffness(solution.stiffness, TENDON, **EXACT, hold="force")
     np.testing.assert_allclose(achieved, goal, rtol=0, atol=1e-3 * np.abs(goal).max())
@@ -113,8 +113,8 @@ def test_a_reachable_matrix_goal_is_met(hardware):
     directions = np.eye(3)[[0, 2]]
     values = [float(goal[0, 0]), 1e6]
     weighted = stiffarm.solve_stiffness(
-        arm, target, *BOUNDS, tendon_length=TENDON, tip_stiffness=(directions, values),
-        weights=[1.0, 0.0], hold="force", seed=0,
+        arm, target, *BOUNDS, tendon_length=TENDON, stiffness_goal=(directions, values),
+        stiffness_weights=[1.0, 0.0], hold="force", seed=0,
     )  # fmt: skip
     assert abs(weighted.stiffness_residuals[0]) < 1e-6
     assert weighted.stiffness_residuals[1] < -5  # z is nowhere near 1e6 N/mm
@@ -124,26 +124,37 @@ def test_shaping_inputs_are_checked(hardware):
     arm, target, _ = hardware
     solve = lambda **kw: stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON, **kw)
     bad = [
-        (dict(tip_stiffness=np.ones((2, 2))), "tip_stiffness", "(3, 3)"),
-        (dict(tip_stiffness=np.array([[1.0, 2, 0], [0, 1, 0], [0, 0, 1]])), "tip_stiffness",
-         "symmetric"),
-        (dict(tip_stiffness=-np.eye(3)), "tip_stiffness", "positive definite"),
-        (dict(tip_stiffness=([1, 0, 0], [-1.0])), "tip_stiffness", "> 0"),
-        (dict(tip_stiffness=([[0, 0, 0]], [1.0])), "tip_stiffness", "nonzero"),
-        (dict(tip_stiffness=([[1, 0, 0]], [1.0, 2.0])), "tip_stiffness", "1 directions and"),
-        (dict(tip_stiffness=(np.zeros((0, 3)), [])), "tip_stiffness", r"\(3,\) or \(k, 3\)"),
-        (dict(tip_stiffness=np.eye(3) * 1e308), "tip_stiffness", "within 1e\\+100"),
-        (dict(tip_stiffness=np.eye(3), tol=None), "tol", "one finite number"),
-        (dict(tip_stiffness=np.eye(3), tol="x"), "tol", "one finite number"),
-        (dict(tip_stiffness=np.eye(3), tol=True), "tol", "one finite number"),
-        (dict(tip_stiffness=np.eye(3), tol=[1e-6, 1e-6]), "tol", "one finite number"),
+        (dict(stiffness_goal=np.ones((2, 2))), "stiffness_goal", "(3, 3)"),
+        (
+            dict(stiffness_goal=np.array([[1.0, 2, 0], [0, 1, 0], [0, 0, 1]])),
+            "stiffness_goal",
+            "symmetric",
+        ),
+        (dict(stiffness_goal=-np.eye(3)), "stiffness_goal", "positive definite"),
+        (dict(stiffness_goal=([1, 0, 0], [-1.0])), "stiffness_goal", "> 0"),
+        (dict(stiffness_goal=([[0, 0, 0]], [1.0])), "stiffness_goal", "nonzero"),
+        (dict(stiffness_goal=([[1, 0, 0]], [1.0, 2.0])), "stiffness_goal", "1 directions and"),
+        (dict(stiffness_goal=(np.zeros((0, 3)), [])), "stiffness_goal", r"\(3,\) or \(k, 3\)"),
+        (dict(stiffness_goal=np.eye(3) * 1e308), "stiffness_goal", "within 1e\\+100"),
+        (dict(stiffness_goal=np.eye(3), tol=None), "tol", "one finite number"),
+        (dict(stiffness_goal=np.eye(3), tol="x"), "tol", "one finite number"),
+        (dict(stiffness_goal=np.eye(3), tol=True), "tol", "one finite number"),
+        (dict(stiffness_goal=np.eye(3), tol=[1e-6, 1e-6]), "tol", "one finite number"),
         (dict(hold=np.array("force")), "hold", "'length', 'force'"),
         (dict(hold="winch"), "hold", "'length', 'force'"),
-        (dict(tip_stiffness=np.eye(3), weights=[1.0, 2.0]), "weights", "x, y, z, xy"),
-        (dict(tip_stiffness=np.eye(3), weights=np.zeros(6)), "weights", "at least one"),
-        (dict(weights=[1.0]), "weights", "pass tip_stiffness"),
-        (dict(tip_stiffness=np.eye(3), hold="winch"), "hold", "'length', 'force'"),
-    ]  # fmt: skip
+        (
+            dict(stiffness_goal=np.eye(3), stiffness_weights=[1.0, 2.0]),
+            "stiffness_weights",
+            "x, y, z, xy",
+        ),
+        (
+            dict(stiffness_goal=np.eye(3), stiffness_weights=np.zeros(6)),
+            "stiffness_weights",
+            "at least one",
+        ),
+        (dict(stiffness_weights=[1.0]), "stiffness_weights", "pass stiffness_goal"),
+        (dict(stiffness_goal=np.eye(3), hold="winch"), "hold", "'length', 'force'"),
+    ]
     for kwargs, argument, words in bad:
         with pytest.raises(stiffarm.StiffarmError, match=words) as error:
             solve(**kwargs)
@@ -203,13 +214,23 @@ def test_goals_and_starts_in_every_accepted_form(hardware):
     # direction and huge weights each failed or overflowed.
     arm, target, ring = hardware
     u = [0.0, 1.0, 0.0]
-    as_tuple = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON,
-                                        tip_stiffness=(u, [0.5]), hold="force", seed=0)  # fmt: skip
-    as_list = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON,
-                                       tip_stiffness=[u, [0.5]], hold="force", seed=0)  # fmt: skip
+    as_tuple = stiffarm.solve_stiffness(
+        arm, target, *BOUNDS, tendon_length=TENDON, stiffness_goal=(u, [0.5]), hold="force", seed=0
+    )
+    as_list = stiffarm.solve_stiffness(
+        arm, target, *BOUNDS, tendon_length=TENDON, stiffness_goal=[u, [0.5]], hold="force", seed=0
+    )
     np.testing.assert_array_equal(as_tuple.stiffness, as_list.stiffness)
-    heavy = stiffarm.solve_stiffness(arm, target, *BOUNDS, tendon_length=TENDON, hold="force",
-                                     tip_stiffness=(u, [0.5]), weights=[1e308], seed=0)  # fmt: skip
+    heavy = stiffarm.solve_stiffness(
+        arm,
+        target,
+        *BOUNDS,
+        tendon_length=TENDON,
+        hold="force",
+        stiffness_goal=(u, [0.5]),
+        stiffness_weights=[1e308],
+        seed=0,
+    )
     np.testing.assert_array_equal(heavy.stiffness, as_tuple.stiffness)  # only ratios matter
     one = stiffarm.stiffness_range(arm, target, *BOUNDS, [1e200, 1e200, 0.0],
                                    tendon_length=TENDON, hold="force", n_starts=0,
@@ -233,7 +254,7 @@ def test_a_goal_the_bounds_cannot_meet_is_no_success(hardware, goal):
     # residuals saying by how much; these once came back success=True.
     arm, tip, _ = hardware
     solution = stiffarm.solve_stiffness(
-        arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=goal, seed=0
+        arm, tip, *BOUNDS, tendon_length=TENDON, stiffness_goal=goal, seed=0
     )
     assert not solution.success
     assert np.max(np.abs(solution.stiffness_residuals)) > 1.0
@@ -245,6 +266,6 @@ def test_a_goal_within_the_range_is_met(hardware):
     arm, tip, ring = hardware
     along_x = float(arm.tip_stiffness(ring, TENDON, **EXACT)[0, 0])  # u^T K u, u = x
     solution = stiffarm.solve_stiffness(
-        arm, tip, *BOUNDS, tendon_length=TENDON, tip_stiffness=([1, 0, 0], [0.8 * along_x]), seed=0
+        arm, tip, *BOUNDS, tendon_length=TENDON, stiffness_goal=([1, 0, 0], [0.8 * along_x]), seed=0
     )
     assert solution.success and abs(solution.stiffness_residuals[0]) <= 0.01

@@ -87,11 +87,11 @@ def unit_vectors(name: str, vectors: ArrayLike) -> np.ndarray:
     return np.where(unit, rows, (rows / scale) / (lengths / scale))
 
 
-def stiffness_goal(
+def parse_goal(
     goal: Any,
     weights: Optional[ArrayLike],
-    name: str = "tip_stiffness",
-    weights_name: str = "weights",
+    name: str = "stiffness_goal",
+    weights_name: str = "stiffness_weights",
 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(directions (k, 3) unit, stiffness (k,) N/mm, weights (k,), largest 1)`` of a goal:
     a symmetric positive definite ``(3, 3)`` matrix (matched along :data:`GOAL_DIRECTIONS`)
@@ -293,16 +293,22 @@ def _exact_solve(
     (the tendon chosen too where ``tendon`` is None), or None."""
     rest = float(arm.rest_length.sum())
     start = float(np.clip(np.linalg.norm(target), 0.3 * rest, rest))
-    ring, length, residual, _ = arm._core.solve_arm_stiffness(
-        target.tolist(),
-        (low.tolist(), high.tolist(), np.clip(reference, low, high).tolist()),
-        (tendon, (0.05 * rest, rest, start)),
-        model,
-        (float(tol), 200),
+    solved = arm._core.solve_arm_stiffness(
+        target=target.tolist(),
+        lower=low.tolist(),
+        upper=high.tolist(),
+        reference=np.clip(reference, low, high).tolist(),
+        tendon_length=tendon,
+        tendon_low=0.05 * rest,
+        tendon_high=rest,
+        tendon_start=start,
+        model=model,
+        tol=float(tol),
+        max_iterations=200,
     )
-    if not residual <= tol:
+    if not solved["residual"] <= tol:
         return None
-    return np.array(ring), float(length)
+    return np.array(solved["stiffness"]), float(solved["tendon_length"])
 
 
 def _starts(
@@ -542,7 +548,7 @@ def shape_stiffness(
     ``success`` only where the tip is within ``tol`` mm and every weighted direction's
     ``|ln(achieved / goal)|`` within ``stiffness_tol``."""
     _linear_springs(arm, "solve_stiffness with a tip_stiffness goal")
-    directions, values, weight = stiffness_goal(goal, weights)
+    directions, values, weight = parse_goal(goal, weights)
     as_option("hold", hold)
     arm._check_model(model, "tip_stiffness")
     rings, tendon = _starts(arm, target, low, high, tendon_length, starts, rng, tol, model)

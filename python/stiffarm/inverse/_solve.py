@@ -29,14 +29,14 @@ def solve_stiffness(
     reference: Optional[ArrayLike] = None,
     prefer: str = "uniform",
     tol: float = 1e-9,
-    tip_stiffness: Optional[TipStiffnessGoal] = None,
-    weights: Optional[ArrayLike] = None,
+    stiffness_goal: Optional[TipStiffnessGoal] = None,
+    stiffness_weights: Optional[ArrayLike] = None,
     hold: str = "length",
     stiffness_tol: float = 0.01,
     seed: Seed = None,
 ) -> StiffnessSolution:
     """The stiffness ``(n_segments, n_springs)`` N/mm that puts the end effector exactly at
-    ``target`` (mm) in ``model``; or, with ``tip_stiffness``, the one among those whose tip
+    ``target`` (mm) in ``model``; or, with ``stiffness_goal``, the one among those whose tip
     stiffness is closest to a goal (which needs exact lengths).
 
     One segment: at a fixed length the equilibrium ``A xi + B = M(xi) K = 0`` (Eq. 14, 19) is
@@ -58,7 +58,7 @@ def solve_stiffness(
             or at ``k_max`` (``"stiff"``).
         tol: the accepted end-effector error, mm, at least 1e-12 (one segment: the QP's ring
             re-solved with :meth:`Arm.forward` must put the tip within it, or ``SolverError``).
-        tip_stiffness: a goal for the tip stiffness (:meth:`Arm.tip_stiffness`): a
+        stiffness_goal: a goal for the tip stiffness (:meth:`Arm.tip_stiffness`): a
             symmetric positive definite ``(3, 3)`` matrix in N/mm, or a pair
             ``(directions (k, 3), stiffness (k,) N/mm)`` for the stiffness ``u^T K_tip u``
             along chosen directions only. The solve then picks, among the rings within the
@@ -69,8 +69,8 @@ def solve_stiffness(
             tip stiffness exists) with the tendon's length held (``tendon_length``, or the one
             the first solve chooses). A local method; needs SciPy. ``reference`` and
             ``prefer`` are then not used. ``tol`` defaults to 1e-9 mm here too.
-        weights: ``(k,)`` weights ``w_j >= 0`` of the goal's directions (default all 1; six,
-            in the order above, for a matrix).
+        stiffness_weights: ``(k,)`` weights ``w_j >= 0`` of the goal's directions (default
+            all 1; six, in the order above, for a matrix).
         hold: ``"length"`` or ``"force"``: the tendon's response in the tip stiffness, as in
             :meth:`Arm.tip_stiffness`.
         stiffness_tol: with a goal, the largest ``|ln(achieved / goal)|`` along a weighted
@@ -107,22 +107,22 @@ def solve_stiffness(
     )
     as_option("hold", hold)
     rng = random_generator("seed", seed)
-    arm._check_model(model, "forward" if tip_stiffness is None else "tip_stiffness")
+    arm._check_model(model, "forward" if stiffness_goal is None else "tip_stiffness")
     low, high = spring_bounds(arm, k_min, k_max)
     ref = reference_ring(arm, low, high, reference, prefer)
     if not np.all(np.isfinite(ref) & (ref > 0)):
         raise invalid("reference", "expected finite stiffnesses > 0 N/mm")
     if tendon_length is not None:
         tendon_length = as_real("tendon_length", tendon_length, low=0.0, low_open=True, unit="mm")
-    if tip_stiffness is not None:
+    if stiffness_goal is not None:
         return StiffnessSolution(
             **shape_stiffness(
                 arm,
                 point,
                 low,
                 high,
-                tip_stiffness,
-                weights,
+                stiffness_goal,
+                stiffness_weights,
                 tendon_length,
                 hold,
                 tol,
@@ -131,8 +131,10 @@ def solve_stiffness(
                 rng,
             )
         )
-    if weights is not None:
-        raise invalid("weights", "weights are the tip_stiffness goal's: pass tip_stiffness too")
+    if stiffness_weights is not None:
+        raise invalid(
+            "stiffness_weights", "weights are the stiffness_goal's: pass stiffness_goal too"
+        )
     if arm.n_segments == 1:
         return _solve_one_segment(arm, point, low, high, ref, tendon_length, tol, model)
     return _solve_arm(arm, point, low, high, ref, tendon_length, tol, model, rng)
@@ -198,7 +200,14 @@ def _solve_one_segment(
             f"degrees at length {d:.6g} mm (plate radius {plate_radius} mm)",
             distance=2.0 * d * float(np.sin(excess / 2.0)) if arm.plate_thickness[0] == 0 else None,
         )
-    ring = arm._core.ring_for_tip(0, (xi.tolist(), d), (low.tolist(), high.tolist()), ref.tolist())
+    ring = arm._core.ring_for_tip(
+        0,
+        tip=xi.tolist(),
+        length=d,
+        lower=low.tolist(),
+        upper=high.tolist(),
+        reference=ref.tolist(),
+    )
     if ring is None:
         region = reachable(arm, low, high, d)
         chords = np.stack(
@@ -247,18 +256,25 @@ def _solve_arm(
     for attempt in range(6):
         start_k = ref if attempt == 0 else np.clip(ref * rng.uniform(0.5, 1.5, ref.size), low, high)
         solved = arm._core.solve_arm_stiffness(
-            point.tolist(),
-            (low.tolist(), high.tolist(), start_k.tolist()),
-            (None if tendon_length is None else float(tendon_length), limits),
-            model,
-            (float(tol), 200),
+            target=point.tolist(),
+            lower=low.tolist(),
+            upper=high.tolist(),
+            reference=start_k.tolist(),
+            tendon_length=None if tendon_length is None else float(tendon_length),
+            tendon_low=limits[0],
+            tendon_high=limits[1],
+            tendon_start=limits[2],
+            model=model,
+            tol=float(tol),
+            max_iterations=200,
         )
-        if best is None or solved[2] < best[2]:
+        if best is None or solved["residual"] < best["residual"]:
             best = solved
-        if solved[2] <= tol:
+        if solved["residual"] <= tol:
             break
     assert best is not None
-    k, tendon, residual, iterations = best
+    k, tendon = best["stiffness"], best["tendon_length"]
+    residual, iterations = best["residual"], best["iterations"]
     if residual > tol:
         raise unreachable(
             f"target {point.tolist()} mm: the bounded Gauss-Newton solve stopped "
