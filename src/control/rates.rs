@@ -348,3 +348,409 @@ fn infeasible_step() -> Error {
             .into(),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_support::Rng;
+
+    const METHODS: [ControlMethod; 3] = [
+        ControlMethod::Pinv,
+        ControlMethod::Qp,
+        ControlMethod::Lyapunov,
+    ];
+
+    /// A box of `n` rates with the step's and the fit's bounds the same, no rate limit, no
+    /// drift: Eq. 21 as the paper states it.
+    fn plain_box(lower: Vec<f64>, upper: Vec<f64>) -> RateBox {
+        let n = lower.len();
+        RateBox {
+            fit_lower: lower.clone(),
+            fit_upper: upper.clone(),
+            lower,
+            upper,
+            limit: vec![f64::INFINITY; n],
+            drift: DVector::zeros(n),
+            scale: vec![1.0; n],
+        }
+    }
+
+    fn rates(
+        method: ControlMethod,
+        damping: f64,
+        goal: &RateGoal<'_>,
+        bounds: &RateBox,
+    ) -> DVector<f64> {
+        let n = bounds.lower.len();
+        let mut x = vec![f64::NAN; n];
+        let fit = RateFit {
+            method,
+            damping,
+            springs: n,
+        };
+        solve_rates(fit, goal, bounds, &mut x).unwrap();
+        DVector::from_vec(x)
+    }
+
+    /// A random box around 0, some sides closed (a spring already on its bound).
+    fn random_box(rng: &mut Rng, n: usize) -> (Vec<f64>, Vec<f64>) {
+        let mut side = |sign: f64| -> Vec<f64> {
+            (0..n)
+                .map(|_| {
+                    if rng.uniform(0.0, 1.0) < 0.15 {
+                        0.0
+                    } else {
+                        sign * rng.uniform(0.1, 3.0)
+                    }
+                })
+                .collect()
+        };
+        (side(-1.0), side(1.0))
+    }
+
+    /// A random symmetric positive definite `rows x rows` weight (the lyapunov method's
+    /// `A^-1`), or the identity.
+    fn random_weight(rng: &mut Rng, rows: usize, identity: bool) -> DMatrix<f64> {
+        if identity {
+            return DMatrix::identity(rows, rows);
+        }
+        let b = DMatrix::from_fn(rows, rows, |_, _| rng.uniform(-1.0, 1.0));
+        &b * b.transpose() + DMatrix::identity(rows, rows) * 0.1
+    }
+
+    /// The minimiser of the strictly convex `1/2 x^T H x + f^T x` over a box by brute force:
+    /// every variable free, on its lower or on its upper bound (`3^n` faces), the face's
+    /// stationary point kept where it is feasible. The true minimiser is the stationary point
+    /// of its own face, so the best feasible one is it.
+    fn brute_force_box_qp(
+        hessian: &DMatrix<f64>,
+        linear: &DVector<f64>,
+        lower: &[f64],
+        upper: &[f64],
+    ) -> DVector<f64> {
+        let n = linear.len();
+        let objective = |x: &DVector<f64>| 0.5 * x.dot(&(hessian * x)) + linear.dot(x);
+        let mut best: Option<(f64, DVector<f64>)> = None;
+        for code in 0..3usize.pow(n as u32) {
+            let mut x = DVector::zeros(n);
+            let mut free = Vec::new();
+            let mut digits = code;
+            for i in 0..n {
+                match digits % 3 {
+                    0 => free.push(i),
+                    1 => x[i] = lower[i],
+                    _ => x[i] = upper[i],
+                }
+                digits /= 3;
+            }
+            if !free.is_empty() {
+                let reduced = hessian.select_rows(&free).select_columns(&free);
+                let right = -(linear + hessian * &x).select_rows(&free);
+                let Some(solution) = reduced.cholesky().map(|c| c.solve(&right)) else {
+                    continue;
+                };
+                for (slot, &i) in free.iter().enumerate() {
+                    x[i] = solution[slot];
+                }
+            }
+            let feasible = (0..n).all(|i| lower[i] - 1e-12 <= x[i] && x[i] <= upper[i] + 1e-12);
+            if feasible
+                && best
+                    .as_ref()
+                    .is_none_or(|(value, _)| objective(&x) < *value)
+            {
+                best = Some((objective(&x), x));
+            }
+        }
+        best.expect("x = 0 is feasible").1
+    }
+
+    /// Eq. 21 as bounded least squares (qp), and the same residual in a weight's norm
+    /// (lyapunov), against a brute force over every active set of the box, for the objective
+    /// `solve_rates` documents: `|L^T (J x - w)|^2 + (lambda^2 + rho) |x|^2` with `W = L L^T`,
+    /// `lambda = damping sigma_max(L^T J)` and the tiny `rho = 1e-5 trace(J^T W J) / n` that
+    /// makes the minimiser unique.
+    #[test]
+    fn bounded_fits_match_a_brute_force_over_every_active_set() {
+        let mut rng = Rng(71);
+        let mut active = 0;
+        for trial in 0..200 {
+            let rows = 2 + trial % 2;
+            let n = 3 + trial % 3;
+            let jac = DMatrix::from_fn(rows, n, |_, _| rng.uniform(-2.0, 2.0));
+            let weight = random_weight(&mut rng, rows, trial % 4 == 0);
+            let wanted = &jac * DVector::from_fn(n, |_, _| rng.uniform(-6.0, 6.0));
+            let damping = [0.0, 0.02, 0.3][trial % 3];
+            let (lower, upper) = random_box(&mut rng, n);
+            let bounds = plain_box(lower.clone(), upper.clone());
+            let goal = RateGoal {
+                jac: &jac,
+                weight: &weight,
+                wanted: &wanted,
+                barrier: None,
+            };
+            let method = if trial % 2 == 0 {
+                ControlMethod::Qp
+            } else {
+                ControlMethod::Lyapunov
+            };
+            let x = rates(method, damping, &goal, &bounds);
+
+            let root = weight.clone().cholesky().unwrap().l();
+            let fit = root.transpose() * &jac;
+            let target = root.transpose() * &wanted;
+            let lambda = damping * fit.singular_values().max();
+            let normal = fit.transpose() * &fit;
+            let rho = 1e-5 * normal.trace() / n as f64;
+            let hessian = &normal + DMatrix::identity(n, n) * (lambda * lambda + rho);
+            let linear = -(fit.transpose() * &target);
+            let brute = brute_force_box_qp(&hessian, &linear, &lower, &upper);
+            assert!(
+                (&x - &brute).amax() < 1e-8 * (1.0 + brute.amax()),
+                "trial {trial} {method:?}: {x} vs {brute}"
+            );
+            active += usize::from((0..n).any(|i| x[i] == lower[i] || x[i] == upper[i]));
+        }
+        assert!(active > 100, "a bound active in only {active} of 200");
+    }
+
+    /// Eq. 20 undamped: where the pseudo-inverse step fits the fit's box it is
+    /// `J^T (J J^T)^-1 w` (the least-norm exact solution, written without an SVD); where it
+    /// does not, each rate is clipped to its bound.
+    #[test]
+    fn pinv_is_the_least_norm_solution_clipped_to_the_box() {
+        let mut rng = Rng(72);
+        let (mut inside, mut clipped) = (0, 0);
+        for trial in 0..100 {
+            let (rows, n) = (2, 3 + trial % 4);
+            let jac = DMatrix::from_fn(rows, n, |_, _| rng.uniform(-2.0, 2.0));
+            let wanted = DVector::from_fn(rows, |_, _| rng.uniform(-4.0, 4.0));
+            let (lower, upper) = random_box(&mut rng, n);
+            let goal = RateGoal {
+                jac: &jac,
+                weight: &DMatrix::identity(rows, rows),
+                wanted: &wanted,
+                barrier: None,
+            };
+            // The step's box wider than the fit's: the clip is the fit's (Eq. 20's bounds).
+            let mut bounds = plain_box(vec![-1e3; n], vec![1e3; n]);
+            bounds.fit_lower = lower.clone();
+            bounds.fit_upper = upper.clone();
+            let x = rates(ControlMethod::Pinv, 0.0, &goal, &bounds);
+            let gram = &jac * jac.transpose();
+            let least_norm = jac.transpose() * gram.cholesky().unwrap().solve(&wanted);
+            let expected = DVector::from_fn(n, |i, _| least_norm[i].clamp(lower[i], upper[i]));
+            assert!(
+                (&x - &expected).amax() < 1e-10 * (1.0 + least_norm.amax()),
+                "trial {trial}: {x} vs {expected}"
+            );
+            if expected == least_norm {
+                inside += 1;
+                assert!((&jac * &x - &wanted).amax() < 1e-10 * (1.0 + wanted.amax()));
+            } else {
+                clipped += 1;
+            }
+        }
+        assert!(
+            inside > 10 && clipped > 10,
+            "{inside} inside, {clipped} clipped"
+        );
+    }
+
+    /// A step box built for a variable at `value` within `low..=high` over `dt` at most at
+    /// `limit`: it reaches no further than the bounds within the step and the limit, contains
+    /// 0, and (with a limit) its fit box does not depend on `dt`.
+    #[test]
+    fn the_step_box_keeps_the_bounds_within_the_step_and_the_limit() {
+        let mut rng = Rng(73);
+        for trial in 0..500 {
+            let low = rng.uniform(0.1, 2.0);
+            let high = low + [0.0, rng.uniform(0.0, 3.0)][usize::from(trial % 10 != 0)];
+            let value = [low, high, rng.uniform(low, high)][trial % 3];
+            let dt = 10f64.powf(rng.uniform(-4.0, 0.0));
+            let limit = (trial % 2 == 0).then(|| rng.uniform(0.01, 5.0));
+            let mut bounds = RateBox::with_capacity(1, DVector::zeros(1));
+            bounds.push((value, low, high), dt, limit);
+            let (lo, hi) = (bounds.lower[0], bounds.upper[0]);
+            assert!(lo <= 0.0 && 0.0 <= hi, "trial {trial}");
+            assert!(value + dt * lo >= low * (1.0 - 1e-14), "trial {trial}");
+            assert!(value + dt * hi <= high * (1.0 + 1e-14), "trial {trial}");
+            assert!(bounds.fit_lower[0] <= 0.0 && 0.0 <= bounds.fit_upper[0]);
+            if let Some(limit) = limit {
+                assert!(-lo <= limit && hi <= limit, "trial {trial}");
+                let mut other = RateBox::with_capacity(1, DVector::zeros(1));
+                other.push((value, low, high), dt * 7.0, Some(limit));
+                assert_eq!(other.fit_lower, bounds.fit_lower);
+                assert_eq!(other.fit_upper, bounds.fit_upper);
+            } else {
+                assert_eq!((bounds.fit_lower[0], bounds.fit_upper[0]), (lo, hi));
+            }
+        }
+    }
+
+    /// Every method, with and without a drift and a barrier, on boxes from
+    /// [`RateBox::push`] with and without a rate limit: the rates stay in the step's box
+    /// (the bounds and the limit), and the barrier `rows x >= floors` holds.
+    #[test]
+    fn rates_honour_the_box_the_limit_and_the_barrier() {
+        let mut rng = Rng(74);
+        for trial in 0..300 {
+            let n = 3 + trial % 4;
+            let rows = 2 + trial % 2;
+            let dt = 10f64.powf(rng.uniform(-3.0, -1.0));
+            let limit = (trial % 3 != 0).then(|| rng.uniform(0.05, 3.0));
+            let drift = if trial % 2 == 0 {
+                DVector::from_fn(n, |_, _| rng.uniform(-2.0, 2.0))
+            } else {
+                DVector::zeros(n)
+            };
+            let mut bounds = RateBox::with_capacity(n, drift);
+            for _ in 0..n {
+                let low = rng.uniform(0.1, 1.0);
+                let high = low + rng.uniform(0.0, 2.0);
+                let value = [low, high, rng.uniform(low, high)][(trial / 3) % 3];
+                bounds.push((value, low, high), dt, limit);
+            }
+            let jac = DMatrix::from_fn(rows, n, |_, _| rng.uniform(-2.0, 2.0));
+            let wanted = DVector::from_fn(rows, |_, _| rng.uniform(-20.0, 20.0));
+            let weight = random_weight(&mut rng, rows, trial % 2 == 1);
+            let barrier_rows = DMatrix::from_fn(trial % 3, n, |_, _| rng.uniform(-1.0, 1.0));
+            let floors: Vec<f64> = (0..barrier_rows.nrows())
+                .map(|_| -rng.uniform(0.0, 0.5))
+                .collect();
+            let goal = RateGoal {
+                jac: &jac,
+                weight: &weight,
+                wanted: &wanted,
+                barrier: (barrier_rows.nrows() > 0).then_some((&barrier_rows, floors.as_slice())),
+            };
+            for method in METHODS {
+                let x = rates(method, 0.02, &goal, &bounds);
+                for i in 0..n {
+                    assert!(
+                        bounds.lower[i] <= x[i] && x[i] <= bounds.upper[i],
+                        "trial {trial} {method:?}: rate {i} = {} outside [{}, {}]",
+                        x[i],
+                        bounds.lower[i],
+                        bounds.upper[i]
+                    );
+                    if let Some(limit) = limit {
+                        assert!(x[i].abs() <= limit, "trial {trial} {method:?}");
+                    }
+                }
+                let fit_inside_step = (0..n).all(|i| {
+                    bounds.lower[i] <= bounds.fit_lower[i] && bounds.fit_upper[i] <= bounds.upper[i]
+                });
+                // Where the fit's box reaches beyond the step's (a bound met within the step),
+                // the last clip onto the step's box may cut into the barrier by that much.
+                if fit_inside_step {
+                    for (r, floor) in floors.iter().enumerate() {
+                        let value = barrier_rows.row(r).dot(&x.transpose());
+                        assert!(
+                            value >= floor - 1e-9 * (1.0 + floor.abs()),
+                            "trial {trial} {method:?}: barrier row {r}: {value} < {floor}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// The rate limit slows the whole step, keeping its direction (clipping rate by rate
+    /// would turn it): with the limit at half the largest unlimited rate every rate halves.
+    #[test]
+    fn a_rate_limit_scales_the_whole_step() {
+        let mut rng = Rng(75);
+        for trial in 0..60 {
+            let n = 3 + trial % 4;
+            let jac = DMatrix::from_fn(2, n, |_, _| rng.uniform(-2.0, 2.0));
+            let wanted = DVector::from_fn(2, |_, _| rng.uniform(-5.0, 5.0));
+            let (fit_lower, fit_upper) = random_box(&mut rng, n);
+            let mut bounds = plain_box(vec![-1e3; n], vec![1e3; n]);
+            bounds.fit_lower = fit_lower;
+            bounds.fit_upper = fit_upper;
+            let goal = RateGoal {
+                jac: &jac,
+                weight: &DMatrix::identity(2, 2),
+                wanted: &wanted,
+                barrier: None,
+            };
+            for method in METHODS {
+                let free = rates(method, 0.0, &goal, &bounds);
+                if free.amax() == 0.0 {
+                    continue;
+                }
+                let mut limited = bounds.clone();
+                let limit = 0.5 * free.amax();
+                limited.limit = vec![limit; n];
+                let slowed = rates(method, 0.0, &goal, &limited);
+                assert!(
+                    (&slowed - &free * 0.5).amax() < 1e-12 * free.amax(),
+                    "trial {trial} {method:?}: {slowed} vs {free} / 2"
+                );
+                assert!(slowed.amax() <= limit * (1.0 + 1e-15));
+            }
+        }
+    }
+
+    /// At the target (`wanted = 0`) and without a drift, every method asks for no change.
+    #[test]
+    fn no_rate_at_the_target() {
+        let mut rng = Rng(76);
+        for trial in 0..30 {
+            let n = 3 + trial % 4;
+            let jac = DMatrix::from_fn(2, n, |_, _| rng.uniform(-2.0, 2.0));
+            let (lower, upper) = random_box(&mut rng, n);
+            let weight = random_weight(&mut rng, 2, trial % 2 == 0);
+            let goal = RateGoal {
+                jac: &jac,
+                weight: &weight,
+                wanted: &DVector::zeros(2),
+                barrier: None,
+            };
+            for method in METHODS {
+                let x = rates(
+                    method,
+                    0.02,
+                    &goal,
+                    &plain_box(lower.clone(), upper.clone()),
+                );
+                assert!(x.amax() == 0.0, "trial {trial} {method:?}: {x}");
+            }
+        }
+    }
+
+    /// A drift moves the rates only where the fit does not see it: inside the box, `J x` is
+    /// that of the step without the drift, and the rates are no further from the drift.
+    #[test]
+    fn a_drift_stays_in_the_null_space() {
+        let mut rng = Rng(77);
+        for trial in 0..60 {
+            let n = 4 + trial % 3;
+            let jac = DMatrix::from_fn(2, n, |_, _| rng.uniform(-2.0, 2.0));
+            let wanted = DVector::from_fn(2, |_, _| rng.uniform(-1.0, 1.0));
+            let goal = RateGoal {
+                jac: &jac,
+                weight: &DMatrix::identity(2, 2),
+                wanted: &wanted,
+                barrier: None,
+            };
+            let plain = plain_box(vec![-50.0; n], vec![50.0; n]);
+            let mut drifting = plain.clone();
+            drifting.drift = DVector::from_fn(n, |_, _| rng.uniform(-1.0, 1.0));
+            for method in METHODS {
+                let without = rates(method, 0.02, &goal, &plain);
+                let with = rates(method, 0.02, &goal, &drifting);
+                assert!(
+                    (&jac * &with - &jac * &without).amax() < 1e-9 * (1.0 + wanted.amax()),
+                    "trial {trial} {method:?}"
+                );
+                assert!(
+                    (&with - &drifting.drift).norm()
+                        <= (&without - &drifting.drift).norm() * (1.0 + 1e-12),
+                    "trial {trial} {method:?}"
+                );
+            }
+        }
+    }
+}
