@@ -814,3 +814,521 @@ impl StiffnessController {
         (rows, floors)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Collisions, LengthModel};
+    use crate::test_support::{hardware_arm, Rng};
+
+    fn settings(n_stiffness: usize, method: ControlMethod) -> ControllerSettings {
+        ControllerSettings {
+            method,
+            gain: 1.0,
+            rate_limit: RateLimit::Unlimited,
+            damping: None,
+            uniformity: 0.0,
+            k_min: vec![0.05; n_stiffness],
+            k_max: vec![5.0; n_stiffness],
+            tendon_limits: None,
+            model: Model::paper(),
+            stiffness_task: None,
+        }
+    }
+
+    /// The two models a one-segment controller runs in (they agree off the plate limit).
+    fn models() -> [Model; 2] {
+        [
+            Model::paper(),
+            Model::new(LengthModel::Exact, Collisions::Exact).unwrap(),
+        ]
+    }
+
+    /// One segment's `xi` (mm) at ring `k` and length `d` in `model`.
+    fn xi(arm: &ArmGeometry, k: &[f64], d: f64, model: Model) -> Vector2<f64> {
+        let mut pose = ArmPose::new(arm);
+        forward(arm, k, d, model, &mut pose).unwrap();
+        pose.segments[0].xi()
+    }
+
+    /// `dxi/dK` (2 x m) of one segment at a fixed length by central differences of the
+    /// forward solve: the tip's true response, which Eq. 26 predicts as `-A^-1 M`.
+    fn sensitivity(arm: &ArmGeometry, k: &[f64], d: f64, model: Model) -> DMatrix<f64> {
+        let m = k.len();
+        let mut s = DMatrix::zeros(2, m);
+        for v in 0..m {
+            let h = 1e-6 * k[v];
+            let (mut up, mut down) = (k.to_vec(), k.to_vec());
+            up[v] += h;
+            down[v] -= h;
+            let column = (xi(arm, &up, d, model) - xi(arm, &down, d, model)) / (2.0 * h);
+            s.set_column(v, &column);
+        }
+        s
+    }
+
+    /// Eq. 15 from the ring's directions: `A = sum_v k_v e_v e_v^T`.
+    fn eq15(arm: &ArmGeometry, k: &[f64]) -> DMatrix<f64> {
+        let mut a = DMatrix::zeros(2, 2);
+        for (&kv, &[x, y]) in k.iter().zip(arm.directions(0)) {
+            let e = nalgebra::Vector2::new(x, y);
+            a += DMatrix::from_column_slice(2, 2, (e * e.transpose() * kv).as_slice());
+        }
+        a
+    }
+
+    /// A random one-segment state of the hardware arm (l0 = 31, R = 25, R_o = 63 mm), its ring
+    /// drawn from `lo..hi` N/mm, whose
+    /// pose is free and clear of its plate limit (where Eq. 14 holds unprojected and central
+    /// differences do not straddle the limit's kink), with a target on the sphere of the
+    /// segment's length well inside the limit. `None` if the pose is near the limit.
+    fn free_state(
+        rng: &mut Rng,
+        arm: &ArmGeometry,
+        model: Model,
+        (lo, hi): (f64, f64),
+    ) -> Option<(Vec<f64>, f64, Vector3<f64>)> {
+        let k: Vec<f64> = (0..6).map(|_| rng.uniform(lo, hi)).collect();
+        let d = 31.0 * rng.uniform(0.6, 0.95);
+        let limit = arm.segments()[0].max_inclination_sine(d);
+        let mut pose = ArmPose::new(arm);
+        forward(arm, &k, d, model, &mut pose).ok()?;
+        if pose.segments[0].at_limit || pose.segments[0].s.norm() > 0.8 * limit {
+            return None;
+        }
+        let (radius, angle) = (
+            0.5 * limit * d * rng.uniform(0.0, 1.0),
+            rng.uniform(0.0, 6.3),
+        );
+        let (x, y) = (radius * angle.cos(), radius * angle.sin());
+        Some((k, d, Vector3::new(x, y, (d * d - x * x - y * y).sqrt())))
+    }
+
+    /// Every setting out of range is refused with its own argument named, the boundaries as
+    /// documented (damping 0 and 1e6 allowed, a rate limit or gain of 0 not).
+    #[test]
+    fn settings_errors_name_their_argument() {
+        let arm = hardware_arm(1);
+        let check = |argument: &str, change: &dyn Fn(&mut ControllerSettings)| {
+            let mut bad = settings(6, ControlMethod::Qp);
+            change(&mut bad);
+            let error = StiffnessController::new(arm.clone(), bad).unwrap_err();
+            assert_eq!(error.argument(), Some(argument), "{error}");
+            assert!(error.to_string().starts_with(argument), "{error}");
+        };
+        check("k_min", &|s| s.k_min.pop().map(drop).unwrap());
+        check("k_max", &|s| s.k_max.push(1.0));
+        check("k_max", &|s| s.k_max[3] = 0.01);
+        for bad in [f64::NAN, 0.0, -1.0, f64::INFINITY] {
+            check("k_min", &|s| s.k_min[2] = bad);
+            check("gain", &|s| s.gain = bad);
+            check("rate_limit", &|s| s.rate_limit = RateLimit::PerSecond(bad));
+        }
+        for bad in [-1e-300, 1e6 * (1.0 + 1e-15), f64::NAN, f64::INFINITY] {
+            check("damping", &|s| s.damping = Some(bad));
+        }
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            check("uniformity", &|s| s.uniformity = bad);
+        }
+        for bad in [
+            (0.0, 10.0),
+            (-1.0, 10.0),
+            (10.0, 5.0),
+            (5.0, f64::INFINITY),
+            (f64::NAN, 1.0),
+        ] {
+            check("tendon_limits", &|s| s.tendon_limits = Some(bad));
+        }
+        for fine in [Some(0.0), Some(1e6)] {
+            let mut good = settings(6, ControlMethod::Qp);
+            good.damping = fine;
+            assert!(
+                StiffnessController::new(arm.clone(), good).is_ok(),
+                "{fine:?}"
+            );
+        }
+        let mut good = settings(6, ControlMethod::Lyapunov);
+        good.tendon_limits = Some((5.0, 5.0));
+        assert!(StiffnessController::new(arm.clone(), good).is_ok());
+        // Lyapunov's descent function is one segment's (Eq. 22).
+        let error =
+            StiffnessController::new(hardware_arm(2), settings(12, ControlMethod::Lyapunov))
+                .unwrap_err();
+        assert_eq!(error.argument(), Some("method"), "{error}");
+        assert!(StiffnessController::new(hardware_arm(2), settings(12, ControlMethod::Qp)).is_ok());
+        let error = "fast".parse::<RateLimit>().unwrap_err();
+        assert_eq!(error.argument(), Some("rate_limit"));
+        assert_eq!("auto".parse::<RateLimit>().unwrap(), RateLimit::Auto);
+        assert_eq!(
+            "newton".parse::<ControlMethod>().unwrap_err().argument(),
+            Some("method")
+        );
+        // A step's own arguments.
+        let controller = StiffnessController::new(arm, settings(6, ControlMethod::Qp)).unwrap();
+        let mut scratch = controller.new_scratch();
+        let mut rate = [0.0; 6];
+        let target = Vector3::new(1.0, 0.0, 25.0);
+        let step = |scratch: &mut ControlScratch, k: &[f64], target: &Vector3<f64>, dt: f64| {
+            controller
+                .step(scratch, k, 0.0, target, dt, &mut [0.0; 6])
+                .unwrap_err()
+                .argument()
+        };
+        assert_eq!(step(&mut scratch, &[1.0; 6], &target, 0.0), Some("dt"));
+        assert_eq!(
+            step(&mut scratch, &[6.0; 6], &target, 0.01),
+            Some("stiffness")
+        );
+        let below = Vector3::new(1.0, 0.0, -1.0);
+        assert_eq!(step(&mut scratch, &[1.0; 6], &below, 0.01), Some("target"));
+        let nan = Vector3::new(f64::NAN, 0.0, 25.0);
+        assert_eq!(step(&mut scratch, &[1.0; 6], &nan, 0.01), Some("target"));
+        assert!(controller
+            .step(&mut scratch, &[1.0; 6], 0.0, &target, 0.01, &mut rate)
+            .is_ok());
+    }
+
+    /// One free segment, no bound active (Lemma 4.1's case): the step solves Eq. 27,
+    /// `M Kdot = gain (xi - xi_des)`, for `M = -A dxi/dK` (Eq. 26) with `dxi/dK` taken by
+    /// central differences of the forward solve and `A` from Eq. 15; that `M` is Eq. 19's
+    /// `e_v (e_v . xi + d (l0 - d) / (2R))`, and pinv's step is the least-norm one (Eq. 20).
+    #[test]
+    fn a_free_segment_step_solves_eq27_for_an_independent_m() {
+        let arm = hardware_arm(1);
+        let mut rng = Rng(81);
+        let mut tested = 0;
+        for trial in 0..80 {
+            let model = models()[trial % 2];
+            let Some((k, d, target)) = free_state(&mut rng, &arm, model, (0.5, 2.0)) else {
+                continue;
+            };
+            let here = xi(&arm, &k, d, model);
+            let m = -eq15(&arm, &k) * sensitivity(&arm, &k, d, model);
+            let c = d * (31.0 - d) / (2.0 * 25.0);
+            for (v, &[ex, ey]) in arm.directions(0).iter().enumerate() {
+                let weight = ex * here.x + ey * here.y + c;
+                let column = Vector2::new(ex * weight, ey * weight);
+                let fd = Vector2::new(m[(0, v)], m[(1, v)]);
+                assert!(
+                    (fd - column).norm() < 1e-6 * (1.0 + column.norm()),
+                    "{trial} {v}"
+                );
+            }
+            let gain = rng.uniform(0.5, 5.0);
+            let wanted = (here - Vector2::new(target.x, target.y)) * gain;
+            let wanted = DVector::from_column_slice(wanted.as_slice());
+            for method in [ControlMethod::Pinv, ControlMethod::Qp] {
+                let controller = StiffnessController::new(
+                    arm.clone(),
+                    ControllerSettings {
+                        gain,
+                        model,
+                        ..settings(6, method)
+                    },
+                )
+                .unwrap();
+                let mut rate = vec![0.0; 6];
+                let info = controller
+                    .step(
+                        &mut controller.new_scratch(),
+                        &k,
+                        0.0,
+                        &target,
+                        1e-3,
+                        &mut rate,
+                    )
+                    .unwrap();
+                assert!(!info.bound_active, "{trial} {method:?}");
+                let rate = DVector::from_vec(rate);
+                let residual = (&m * &rate - &wanted).norm();
+                // qp's tiny regularisation (1e-5 of the fit's scale) leaves ~1e-5 of it.
+                let tolerance = if method == ControlMethod::Pinv {
+                    1e-6
+                } else {
+                    1e-4
+                };
+                assert!(
+                    residual <= tolerance * wanted.norm(),
+                    "{trial} {method:?}: |M Kdot - gain (xi - xi_des)| = {residual} of {}",
+                    wanted.norm()
+                );
+                // Least norm: Kdot lies in the row space of M.
+                let gram = &m * m.transpose();
+                let projected = m.transpose() * gram.cholesky().unwrap().solve(&(&m * &rate));
+                assert!(
+                    (&projected - &rate).norm() <= 1e-4 * rate.norm(),
+                    "{trial} {method:?}: not the least-norm step"
+                );
+            }
+            tested += 1;
+        }
+        assert!(tested > 40, "only {tested} free states");
+    }
+
+    /// The lyapunov method's guarantee (Eq. 31): `dV/dt = 2 (xi - xi_des) . dxi/dK Kdot <= 0`
+    /// for `V = |xi - xi_des|^2` (Eq. 22), with `dxi/dK` by central differences, at any step
+    /// length: on random states under tight and active stiffness bounds and rate limits, and
+    /// on states built to defeat an unweighted fit. There one spring alone may move, and the
+    /// error `e` lies between the half-planes `m . e > 0` and `(A^-1 m) . e < 0` (`m` its
+    /// column of `M = -A dxi/dK`, `A` from Eq. 15): qp's step `t m` with `t > 0` then gives
+    /// `dV/dt = -2 t e^T A^-1 m > 0`, which these states check qp does, so the test sees the
+    /// `A^-1` weighting that makes the difference.
+    #[test]
+    fn lyapunov_steps_never_increase_v() {
+        let arm = hardware_arm(1);
+        let mut rng = Rng(82);
+        let (mut tested, mut adversarial, mut qp_ascends) = (0, 0, 0);
+        for trial in 0..160 {
+            let model = models()[trial % 2];
+            let Some((k, d, mut target)) = free_state(&mut rng, &arm, model, (0.1, 5.0)) else {
+                continue;
+            };
+            let here = xi(&arm, &k, d, model);
+            let sensitivity = sensitivity(&arm, &k, d, model);
+            let rate_limit = [
+                RateLimit::Unlimited,
+                RateLimit::Auto,
+                RateLimit::PerSecond(rng.uniform(0.01, 1.0)),
+            ][trial % 3];
+            let (k_min, k_max): (Vec<f64>, Vec<f64>) = if trial % 2 == 0 {
+                // Bounds close around the state, some springs on one.
+                let factor = |rng: &mut Rng, choices: [f64; 3]| {
+                    choices[(rng.uniform(0.0, 3.0) as usize).min(2)]
+                };
+                k.iter()
+                    .map(|&kv| {
+                        let lo = kv * factor(&mut rng, [1.0, 0.99, 0.5]);
+                        (lo, kv * factor(&mut rng, [1.0, 1.01, 2.0]))
+                    })
+                    .unzip()
+            } else {
+                let free = (rng.uniform(0.0, 6.0) as usize).min(5);
+                let a_inverse = eq15(&arm, &k).try_inverse().unwrap();
+                let m = -eq15(&arm, &k) * sensitivity.column(free);
+                let (p, q) = (m.normalize(), (&a_inverse * &m).normalize());
+                let wedge = &p - &q;
+                if wedge.norm() < 0.05 {
+                    continue; // A nearly isotropic along m: no such error.
+                }
+                let limit = arm.segments()[0].max_inclination_sine(d) * d;
+                let want = here - Vector2::new(wedge[0], wedge[1]).normalize() * 0.2 * limit;
+                if want.norm() > 0.9 * limit {
+                    continue;
+                }
+                target = Vector3::new(want.x, want.y, (d * d - want.norm_squared()).sqrt());
+                adversarial += 1;
+                k.iter()
+                    .enumerate()
+                    .map(|(v, &kv)| {
+                        if v == free {
+                            (0.5 * kv, 2.0 * kv)
+                        } else {
+                            (kv, kv)
+                        }
+                    })
+                    .unzip()
+            };
+            let error = here - Vector2::new(target.x, target.y);
+            let error = DVector::from_column_slice(error.as_slice());
+            let dt = 10f64.powf(rng.uniform(-3.0, -1.0));
+            let v_dot = |method: ControlMethod| {
+                let controller = StiffnessController::new(
+                    arm.clone(),
+                    ControllerSettings {
+                        gain: 2.0,
+                        rate_limit,
+                        k_min: k_min.clone(),
+                        k_max: k_max.clone(),
+                        model,
+                        ..settings(6, method)
+                    },
+                )
+                .unwrap();
+                let mut rate = vec![0.0; 6];
+                controller
+                    .step(
+                        &mut controller.new_scratch(),
+                        &k,
+                        0.0,
+                        &target,
+                        dt,
+                        &mut rate,
+                    )
+                    .unwrap();
+                let velocity = &sensitivity * DVector::from_vec(rate);
+                (2.0 * error.dot(&velocity), error.norm() * velocity.norm())
+            };
+            let (descent, scale) = v_dot(ControlMethod::Lyapunov);
+            assert!(descent <= 1e-7 * scale, "{trial}: dV/dt = {descent}");
+            if trial % 2 == 1 {
+                let (qp, scale) = v_dot(ControlMethod::Qp);
+                qp_ascends += usize::from(qp > 1e-3 * scale);
+            }
+            tested += 1;
+        }
+        assert!(
+            tested > 80 && adversarial > 30,
+            "{tested} states, {adversarial} built"
+        );
+        assert!(
+            qp_ascends * 10 > adversarial * 9,
+            "qp increased V on only {qp_ascends} of {adversarial} built states"
+        );
+    }
+
+    /// Every method and rate limit on arms of one to three segments (a moving tendon
+    /// included): `k_min <= K + dt Kdot <= k_max`, `|Kdot| <= rate limit`, and the tendon
+    /// within its limits and its own rate limit.
+    #[test]
+    fn steps_respect_the_bounds_and_the_rate_limits() {
+        let mut rng = Rng(83);
+        let mut stepped = 0;
+        for trial in 0..60 {
+            let n = 1 + trial % 3;
+            let arm = hardware_arm(n);
+            let count = 6 * n;
+            let k_min: Vec<f64> = (0..count).map(|_| rng.uniform(0.2, 0.8)).collect();
+            let k_max: Vec<f64> = k_min.iter().map(|lo| lo + rng.uniform(0.0, 2.0)).collect();
+            let k: Vec<f64> = (0..count)
+                .map(|i| match rng.uniform(0.0, 4.0) as usize {
+                    0 => k_min[i],
+                    1 => k_max[i],
+                    _ => rng.uniform(k_min[i], k_max[i]),
+                })
+                .collect();
+            let method = if n == 1 {
+                METHODS_OF_ONE[trial % 3]
+            } else {
+                [ControlMethod::Pinv, ControlMethod::Qp][trial % 2]
+            };
+            let rate_limit = [
+                RateLimit::Unlimited,
+                RateLimit::Auto,
+                RateLimit::PerSecond(rng.uniform(0.01, 2.0)),
+            ][(trial / 3) % 3];
+            let tendon_limits =
+                (n > 1 && trial % 2 == 0).then_some((10.0 * n as f64, 28.0 * n as f64));
+            let model = models()[(trial / 2) % 2];
+            let controller = StiffnessController::new(
+                arm.clone(),
+                ControllerSettings {
+                    gain: rng.uniform(0.5, 20.0),
+                    rate_limit,
+                    uniformity: [0.0, 0.5][trial % 2],
+                    k_min: k_min.clone(),
+                    k_max: k_max.clone(),
+                    tendon_limits,
+                    model,
+                    ..settings(count, method)
+                },
+            )
+            .unwrap();
+            // A target the arm reaches at another stiffness within the bounds.
+            let tendon = 31.0 * n as f64 * rng.uniform(0.5, 0.85);
+            let other: Vec<f64> = (0..count)
+                .map(|i| rng.uniform(k_min[i], k_max[i]))
+                .collect();
+            let mut pose = ArmPose::new(&arm);
+            forward(
+                &arm,
+                &other,
+                tendon * rng.uniform(0.95, 1.05),
+                model,
+                &mut pose,
+            )
+            .unwrap();
+            let target = pose.tip().origin;
+            let dt = 10f64.powf(rng.uniform(-3.0, -0.5));
+            let mut rate = vec![f64::NAN; count];
+            let mut scratch = controller.new_scratch();
+            let Ok(info) = controller.step(&mut scratch, &k, tendon, &target, dt, &mut rate) else {
+                continue;
+            };
+            stepped += 1;
+            let limit = controller.rate_limit().unwrap_or(f64::INFINITY);
+            for i in 0..count {
+                let next = k[i] + dt * rate[i];
+                assert!(
+                    next >= k_min[i] * (1.0 - 1e-12) && next <= k_max[i] * (1.0 + 1e-12),
+                    "{trial}: spring {i} steps to {next}, outside [{}, {}]",
+                    k_min[i],
+                    k_max[i]
+                );
+                assert!(
+                    rate[i].abs() <= limit * (1.0 + 1e-12),
+                    "{trial}: rate {}",
+                    rate[i]
+                );
+            }
+            if let Some((lo, hi)) = tendon_limits {
+                let next = tendon + dt * info.tendon_rate;
+                assert!(
+                    next >= lo * (1.0 - 1e-12) && next <= hi * (1.0 + 1e-12),
+                    "{trial}"
+                );
+                // With a rate limit, the tendon may cross its range in a second (RateLimit).
+                if rate_limit != RateLimit::Unlimited {
+                    assert_eq!(controller.tendon_rate_limit(), Some(hi - lo));
+                    assert!(
+                        info.tendon_rate.abs() <= (hi - lo) * (1.0 + 1e-12),
+                        "{trial}"
+                    );
+                }
+            } else {
+                assert_eq!(info.tendon_rate, 0.0);
+            }
+        }
+        assert!(stepped > 45, "only {stepped} of 60 steps ran");
+    }
+
+    const METHODS_OF_ONE: [ControlMethod; 3] = [
+        ControlMethod::Pinv,
+        ControlMethod::Qp,
+        ControlMethod::Lyapunov,
+    ];
+
+    /// At the target there is nothing to do: every method asks for no change, one segment
+    /// or several.
+    #[test]
+    fn a_target_at_the_tip_asks_for_no_change() {
+        let mut rng = Rng(84);
+        for trial in 0..12 {
+            let n = 1 + trial % 3;
+            let arm = hardware_arm(n);
+            let k: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.5, 2.0)).collect();
+            let tendon = 31.0 * n as f64 * rng.uniform(0.6, 0.9);
+            let mut pose = ArmPose::new(&arm);
+            forward(&arm, &k, tendon, Model::paper(), &mut pose).unwrap();
+            let target = pose.tip().origin;
+            let methods: &[ControlMethod] = if n == 1 {
+                &METHODS_OF_ONE
+            } else {
+                &METHODS_OF_ONE[..2]
+            };
+            for &method in methods {
+                let controller =
+                    StiffnessController::new(arm.clone(), settings(6 * n, method)).unwrap();
+                let mut rate = vec![f64::NAN; 6 * n];
+                let info = controller
+                    .step(
+                        &mut controller.new_scratch(),
+                        &k,
+                        tendon,
+                        &target,
+                        0.01,
+                        &mut rate,
+                    )
+                    .unwrap();
+                assert!(
+                    info.error < 1e-9,
+                    "{trial} {method:?}: error {}",
+                    info.error
+                );
+                assert!(
+                    rate.iter().all(|r| r.abs() < 1e-9),
+                    "{trial} {method:?}: {rate:?}"
+                );
+            }
+        }
+    }
+}
