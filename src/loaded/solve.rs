@@ -674,3 +674,368 @@ impl LoadedProblem<'_> {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{DVector, Vector2, Vector3};
+
+    use super::super::problem::{
+        offsets, Coordinates, LoadedEquilibrium, LoadedProblem, Loads, Mode, TendonHold,
+    };
+    use crate::kinematics::{forward, forward_loaded, ArmPose};
+    use crate::model::{ArmGeometry, Collisions, Model, SpringLaw};
+    use crate::paper::SegmentPose;
+    use crate::test_support::Rng;
+
+    /// A random arm of `n` segments with thick plates, under `law`, its stiffness and a
+    /// tendon shorter than the rest lengths' sum (taut).
+    fn random_arm(
+        rng: &mut Rng,
+        n: usize,
+        law: SpringLaw,
+        masses: bool,
+    ) -> (ArmGeometry, Vec<f64>, f64) {
+        let rest: Vec<f64> = (0..n).map(|_| rng.uniform(20.0, 35.0)).collect();
+        let radius: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 25.0)).collect();
+        let plates: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 2.5)).collect();
+        let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 4.0)).collect();
+        let mass: Vec<f64> = (0..n)
+            .map(|_| if masses { rng.uniform(0.0, 0.1) } else { 0.0 })
+            .collect();
+        let arm = ArmGeometry::new(6, &rest, &radius, &plates)
+            .unwrap()
+            .with_plate_thickness(&thickness)
+            .unwrap()
+            .with_plate_masses(&mass)
+            .unwrap()
+            .with_spring_laws(&[law])
+            .unwrap();
+        let stiffness: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.3, 3.0)).collect();
+        let tendon = arm.rest_length_total() * rng.uniform(0.5, 0.95);
+        (arm, stiffness, tendon)
+    }
+
+    fn law(trial: usize) -> SpringLaw {
+        if trial % 3 == 2 {
+            SpringLaw::polynomial(&[0.02, 0.001]).unwrap()
+        } else {
+            SpringLaw::Linear
+        }
+    }
+
+    /// The loaded equilibrium of one configuration, through `forward_loaded`.
+    fn loaded(
+        arm: &ArmGeometry,
+        stiffness: &[f64],
+        tendon: f64,
+        loads: Loads,
+    ) -> crate::Result<(LoadedEquilibrium, ArmPose)> {
+        let mut pose = ArmPose::new(arm);
+        let equilibrium = forward_loaded(arm, stiffness, tendon, Model::exact(), loads, &mut pose)?;
+        Ok((equilibrium, pose))
+    }
+
+    /// Without loads the potential is the springs' energy, whose minimum under the tendon the
+    /// exact forward finds by another method (a monotone search on the tendon force, segment
+    /// by segment). Newton started away from it (every segment shorter, bent differently, the
+    /// tendon slack) ends there: lengths, bending, the plate limits and the tendon force.
+    #[test]
+    fn without_loads_newton_from_elsewhere_reaches_the_force_search_minimum() {
+        let mut rng = Rng(91);
+        let mut limited = 0;
+        for trial in 0..18 {
+            let n = 1 + trial % 3;
+            let (arm, stiffness, mut tendon) = random_arm(&mut rng, n, law(trial), false);
+            if trial % 2 == 1 {
+                tendon = arm.rest_length_total() * rng.uniform(0.3, 0.5);
+            }
+            let mut pose = ArmPose::new(&arm);
+            forward(&arm, &stiffness, tendon, Model::exact(), &mut pose).unwrap();
+            let start: Vec<SegmentPose> = pose
+                .segments
+                .iter()
+                .zip(arm.segments())
+                .map(|(segment, geometry)| {
+                    let length = 0.85 * segment.length;
+                    let reach = 0.3 * geometry.max_inclination_sine(length);
+                    let nudge =
+                        Vector2::new(rng.uniform(-reach, reach), rng.uniform(-reach, reach));
+                    SegmentPose {
+                        length,
+                        s: segment.s * 0.4 + nudge * 0.5,
+                        at_limit: false,
+                    }
+                })
+                .collect();
+            let problem =
+                LoadedProblem::new(&arm, &stiffness, tendon, Loads::none(), Collisions::Exact);
+            let found = problem.solve(&start, false).unwrap();
+            for (i, (ours, theirs)) in found.segments.iter().zip(&pose.segments).enumerate() {
+                assert!(
+                    (ours.length - theirs.length).abs() < 1e-8 * arm.rest_length_total(),
+                    "{trial} segment {i}: d = {} vs {}",
+                    ours.length,
+                    theirs.length
+                );
+                assert!((ours.s - theirs.s).norm() < 1e-8, "{trial} segment {i}: s");
+                assert_eq!(ours.at_limit, theirs.at_limit, "{trial} segment {i}");
+            }
+            let force = pose.tendon_force;
+            assert!(
+                (found.tendon_force - force).abs() < 1e-7 * (1.0 + force),
+                "{trial}"
+            );
+            assert!((found.energy - pose.energy).abs() < 1e-9 * (1.0 + pose.energy));
+            limited += pose.segments.iter().filter(|s| s.at_limit).count();
+        }
+        assert!(
+            limited >= 4,
+            "only {limited} segments on their plate limits"
+        );
+    }
+
+    /// The first-order conditions at the answer, read off the potential's values alone
+    /// (central differences, not the solver's gradient): stationary along every move the
+    /// active constraints allow, curving up along each; a taut tendon's reported force is the
+    /// multiplier `-dPhi/dd_i` of every open segment's length, and it pulls (`>= 0`); a slack
+    /// one leaves `sum d < l_t`; and a plate limit only pushes (bending a held segment back
+    /// inwards does not lower the potential).
+    #[test]
+    fn the_answer_satisfies_the_optimality_conditions() {
+        let mut rng = Rng(92);
+        let (mut held, mut taut, mut slack, mut checked) = (0, 0, 0, 0);
+        for trial in 0..30 {
+            let n = 1 + trial % 3;
+            let (arm, stiffness, mut tendon) = random_arm(&mut rng, n, law(trial), true);
+            if trial % 2 == 1 {
+                // Short tendons bend the segments onto their plate limits.
+                tendon = arm.rest_length_total() * rng.uniform(0.3, 0.5);
+            } else if trial % 4 == 0 {
+                // Longer than the arm and pushed down: slack.
+                tendon = arm.rest_length_total() * 1.05;
+            }
+            let loads = Loads {
+                tip_force: Vector3::new(
+                    rng.uniform(-2.0, 2.0),
+                    rng.uniform(-2.0, 2.0),
+                    if trial % 4 == 0 {
+                        -3.0
+                    } else {
+                        rng.uniform(-3.0, 3.0)
+                    },
+                ),
+                gravity: Vector3::new(rng.uniform(-5.0, 5.0), 0.0, -9.81),
+            };
+            let Ok((found, _)) = loaded(&arm, &stiffness, tendon, loads) else {
+                continue;
+            };
+            checked += 1;
+            let problem = LoadedProblem::new(&arm, &stiffness, tendon, loads, Collisions::Exact);
+            let z = found.coordinates.clone();
+            let phi = |coordinates: &[Coordinates]| problem.evaluate(coordinates).potential;
+            let total: usize = z.iter().map(|c| c.dim()).sum();
+            let starts = offsets(&z);
+            let open: Vec<usize> = (0..n).filter(|&i| z[i].mode != Mode::Closed).collect();
+            let unit = |index: usize| {
+                let mut u = DVector::zeros(total);
+                u[index] = 1.0;
+                u
+            };
+            let force_scale = stiffness.iter().sum::<f64>() * arm.rest_length_total()
+                + loads.tip_force.norm()
+                + 10.0;
+            // Far above the differences' rounding (~1e-16 |Phi| / h), far below a force.
+            let tolerance = 1e-9 * force_scale * arm.rest_length_total();
+            let slope = |u: &DVector<f64>, h: f64| {
+                (phi(&problem.moved(&z, u, h)) - phi(&problem.moved(&z, u, -h))) / (2.0 * h)
+            };
+            // The moves the active set allows: every bending coordinate, and the lengths
+            // (paired with the last open one's when the tendon is taut).
+            let mut moves = Vec::new();
+            for &i in &open {
+                for a in 1..z[i].dim() {
+                    moves.push(unit(starts[i] + a));
+                }
+                if !found.tendon_taut {
+                    moves.push(unit(starts[i]));
+                } else if i != *open.last().unwrap() {
+                    moves.push(unit(starts[i]) - unit(starts[*open.last().unwrap()]));
+                }
+            }
+            for u in &moves {
+                let g = slope(u, 1e-5);
+                assert!(g.abs() <= tolerance, "{trial}: dPhi = {g} along {u}");
+                let h = 1e-4;
+                let curvature = (phi(&problem.moved(&z, u, h)) - 2.0 * phi(&z)
+                    + phi(&problem.moved(&z, u, -h)))
+                    / (h * h);
+                assert!(
+                    curvature >= -1e-3 * force_scale,
+                    "{trial}: curvature {curvature}"
+                );
+            }
+            assert!(found.tendon_force >= 0.0);
+            let lengths: f64 = z.iter().map(|c| c.length()).sum();
+            if found.tendon_taut {
+                taut += 1;
+                for &i in &open {
+                    let g = slope(&unit(starts[i]), 1e-5);
+                    assert!(
+                        (g + found.tendon_force).abs() <= tolerance,
+                        "{trial} segment {i}: dPhi/dd = {g}, tendon force {}",
+                        found.tendon_force
+                    );
+                }
+            } else {
+                slack += 1;
+                assert_eq!(found.tendon_force, 0.0);
+                assert!(
+                    lengths < tendon,
+                    "{trial}: slack with sum d = {lengths} >= {tendon}"
+                );
+            }
+            for &i in &open {
+                if z[i].mode != Mode::Limit {
+                    continue;
+                }
+                held += 1;
+                let s = problem.bending(i, &z[i]);
+                let at = |shrink: f64| {
+                    let mut freed = z.clone();
+                    freed[i] = Coordinates::free(z[i].length(), s * (1.0 - shrink));
+                    phi(&freed)
+                };
+                let inwards = (at(1e-6) - at(0.0)) / 1e-6;
+                assert!(inwards >= -tolerance, "{trial} segment {i}: {inwards}");
+            }
+        }
+        assert!(
+            checked >= 25 && taut >= 10 && slack >= 4 && held >= 5,
+            "{checked} states: {taut} taut, {slack} slack, {held} segments held"
+        );
+    }
+
+    /// Linear response: from the unloaded pose a small tip force `F` moves the tip by `C F`,
+    /// `C` the compliance at the unloaded pose (`tip_compliance`, by implicit differentiation)
+    /// and the move by the continuation solve, to second order: ten times the force, about a
+    /// hundred times the error.
+    #[test]
+    fn a_small_tip_force_moves_the_tip_by_the_compliance() {
+        let mut rng = Rng(93);
+        let mut tested = 0;
+        for trial in 0..24 {
+            let n = 1 + trial % 3;
+            let (arm, stiffness, tendon) = random_arm(&mut rng, n, law(trial), false);
+            let (rest, pose) = loaded(&arm, &stiffness, tendon, Loads::none()).unwrap();
+            let compliance = rest.tip_compliance(TendonHold::Length).unwrap();
+            let direction = Vector3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            )
+            .normalize();
+            let mut errors = Vec::new();
+            let mut same_set = true;
+            for size in [1e-2, 1e-3] {
+                let force = direction * size;
+                let loads = Loads {
+                    tip_force: force,
+                    gravity: Vector3::zeros(),
+                };
+                let (there, moved) = loaded(&arm, &stiffness, tendon, loads).unwrap();
+                same_set &= there.tendon_taut == rest.tendon_taut
+                    && there
+                        .segments
+                        .iter()
+                        .zip(&rest.segments)
+                        .all(|(a, b)| a.at_limit == b.at_limit);
+                let predicted = compliance * force;
+                let error = (moved.tip().origin - pose.tip().origin - predicted).norm();
+                assert!(
+                    error <= 0.05 * predicted.norm() + 1e-9,
+                    "{trial}: {error} off a move of {}",
+                    predicted.norm()
+                );
+                errors.push(error);
+            }
+            if !same_set {
+                continue; // A limit met on the way: the response has a kink there.
+            }
+            tested += 1;
+            assert!(
+                errors[1] * 30.0 <= errors[0] || errors[1] < 1e-10,
+                "{trial}: errors {errors:?} do not shrink quadratically"
+            );
+        }
+        assert!(tested >= 18, "{tested}");
+    }
+
+    /// The tendon is one-sided. A straight arm of even rings under an axial tip force keeps
+    /// straight, each segment an axial spring of `K_i = sum k` (Eq. 17): with a tendon
+    /// compressing it by `T0 = (sum l0 - l_t) / sum 1/K_i` (Eq. 18), a pull `P` away from the
+    /// base leaves the lengths and raises the tension to `T0 + P`; a push below `T0` lowers
+    /// it to `T0 - P`; a push beyond `T0` slackens the tendon, `d_i = l0_i - P / K_i` and
+    /// `sum d < l_t`.
+    #[test]
+    fn a_push_beyond_the_tendon_force_slackens_it() {
+        let mut rng = Rng(94);
+        for trial in 0..12 {
+            let n = 1 + trial % 3;
+            let rest: Vec<f64> = (0..n).map(|_| rng.uniform(20.0, 30.0)).collect();
+            // Springs far enough out (R = 20 mm) that the pushes stay well below buckling.
+            let arm = ArmGeometry::new(6, &rest, &vec![20.0; n], &vec![30.0; n])
+                .unwrap()
+                .with_plate_thickness(&vec![1.0; n])
+                .unwrap();
+            let rings: Vec<f64> = (0..n).map(|_| rng.uniform(1.0, 2.0)).collect();
+            let stiffness: Vec<f64> = rings.iter().flat_map(|&k| [k; 6]).collect();
+            let axial: Vec<f64> = rings.iter().map(|k| 6.0 * k).collect();
+            let compliance: f64 = axial.iter().map(|k| 1.0 / k).sum();
+            let tendon = arm.rest_length_total() * rng.uniform(0.97, 0.99);
+            let t0 = (arm.rest_length_total() - tendon) / compliance;
+            let axial_tip = |force: f64| {
+                let loads = Loads {
+                    tip_force: Vector3::new(0.0, 0.0, force),
+                    gravity: Vector3::zeros(),
+                };
+                loaded(&arm, &stiffness, tendon, loads).unwrap()
+            };
+            let (unloaded, _) = axial_tip(0.0);
+            assert!((unloaded.tendon_force - t0).abs() < 1e-9 * t0, "{trial}");
+            let unloaded_lengths: Vec<f64> = unloaded.segments.iter().map(|s| s.length).collect();
+            for (force, tension) in [(0.7 * t0, 1.7 * t0), (-0.6 * t0, 0.4 * t0)] {
+                let (found, pose) = axial_tip(force);
+                assert!(found.tendon_taut, "{trial} {force}");
+                assert!(
+                    (found.tendon_force - tension).abs() < 1e-8 * t0,
+                    "{trial}: tension {} under {force} N, expected {tension}",
+                    found.tendon_force
+                );
+                for (segment, &d) in found.segments.iter().zip(&unloaded_lengths) {
+                    assert!((segment.length - d).abs() < 1e-9 * d);
+                    assert!(segment.s.norm() < 1e-9);
+                }
+                assert!((pose.tip().origin.z - (tendon + n as f64)).abs() < 1e-9 * tendon);
+            }
+            let push = 1.5 * t0;
+            let (found, pose) = axial_tip(-push);
+            assert!(!found.tendon_taut, "{trial}: still taut under {push} N");
+            assert_eq!(found.tendon_force, 0.0);
+            let mut total = 0.0;
+            for (i, segment) in found.segments.iter().enumerate() {
+                let expected = rest[i] - push / axial[i];
+                assert!(
+                    (segment.length - expected).abs() < 1e-9 * rest[i],
+                    "{trial} segment {i}: {} vs {expected}",
+                    segment.length
+                );
+                assert!(segment.s.norm() < 1e-9, "{trial} segment {i} bends");
+                total += segment.length;
+            }
+            assert!(
+                total < tendon && (tendon - total - 0.5 * t0 * compliance).abs() < 1e-9 * tendon
+            );
+            assert!((pose.tip().origin.z - (total + n as f64)).abs() < 1e-9 * tendon);
+        }
+    }
+}
