@@ -156,6 +156,50 @@ pub struct StiffnessController {
 
 impl StiffnessController {
     /// A controller of `arm` with validated `settings`.
+    ///
+    /// One segment of the paper's hardware arm driven to a target by Eq. 21 (`qp`), its
+    /// steps integrated explicitly; each step keeps the stiffness within its bounds.
+    ///
+    /// ```
+    /// use nalgebra::Vector3;
+    /// use stiffarm::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
+    /// use stiffarm::{ArmGeometry, Model};
+    ///
+    /// let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
+    /// let settings = ControllerSettings {
+    ///     method: ControlMethod::Qp,
+    ///     gain: 5.0,
+    ///     rate_limit: RateLimit::Auto,
+    ///     damping: None,
+    ///     uniformity: 0.0,
+    ///     k_min: vec![0.1; 6],
+    ///     k_max: vec![2.0; 6],
+    ///     tendon_limits: None,
+    ///     model: Model::paper(),
+    ///     stiffness_task: None,
+    /// };
+    /// let controller = StiffnessController::new(arm, settings).unwrap();
+    /// assert_eq!(controller.rate_limit(), Some(1.9)); // the widest range per second
+    ///
+    /// let target = Vector3::new(2.0, 1.0, 24.0); // mm; one segment runs at |target|
+    /// let (mut stiffness, mut rate, dt) = (vec![1.0; 6], vec![0.0; 6], 0.01);
+    /// let mut scratch = controller.new_scratch();
+    /// let start = controller
+    ///     .step(&mut scratch, &stiffness, 0.0, &target, dt, &mut rate)
+    ///     .unwrap();
+    /// let mut error = start.error;
+    /// for _ in 0..300 {
+    ///     let info = controller
+    ///         .step(&mut scratch, &stiffness, 0.0, &target, dt, &mut rate)
+    ///         .unwrap();
+    ///     error = info.error;
+    ///     for (k, r) in stiffness.iter_mut().zip(&rate) {
+    ///         *k += dt * r;
+    ///     }
+    ///     assert!(stiffness.iter().all(|&k| (0.1..=2.0).contains(&k)));
+    /// }
+    /// assert!(error < 0.1 * start.error, "{} -> {error} mm", start.error);
+    /// ```
     pub fn new(arm: ArmGeometry, settings: ControllerSettings) -> Result<Self> {
         settings
             .model

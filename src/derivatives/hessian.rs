@@ -84,6 +84,54 @@ struct LocalBending {
 /// (`LoadedProblem::position_hessian`). `lengths="paper"` with `collisions="exact"` (the
 /// disc's minimum at Eq. 18's lengths) is not built ([`Model::supports`]). The pose is
 /// left in `pose`.
+///
+/// ```
+/// use stiffarm::derivatives::{position_hessian, HessianOut, HessianScratch};
+/// use stiffarm::kinematics::ArmPose;
+/// use stiffarm::{ArmGeometry, Model};
+///
+/// let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
+/// let n = arm.n_stiffness();
+/// // dP/dk and d2P/dk2 (3 x n x n, row-major) at a stiffness.
+/// let derivatives = |stiffness: &[f64]| {
+///     let (mut by_k, mut by_k_k) = (vec![0.0; 3 * n], vec![0.0; 3 * n * n]);
+///     let (mut by_tendon, mut by_k_tendon, mut by_tendon_tendon) =
+///         ([0.0; 3], vec![0.0; 3 * n], [0.0; 3]);
+///     position_hessian(
+///         &arm,
+///         stiffness,
+///         50.0,
+///         Model::paper(),
+///         &mut ArmPose::new(&arm),
+///         &mut HessianScratch::new(&arm).unwrap(),
+///         HessianOut {
+///             by_stiffness: &mut by_k,
+///             by_tendon: &mut by_tendon,
+///             by_stiffness_stiffness: &mut by_k_k,
+///             by_stiffness_tendon: &mut by_k_tendon,
+///             by_tendon_tendon: &mut by_tendon_tendon,
+///         },
+///     )
+///     .unwrap();
+///     (by_k, by_k_k)
+/// };
+/// let stiffness = [1.0, 0.8, 0.6, 0.5, 0.6, 0.8, 1.2, 1.1, 1.0, 1.0, 1.1, 1.2];
+/// let (_, hessian) = derivatives(&stiffness);
+/// // Its column for spring 1 is the change of the gradient with k_1 (central differences).
+/// let h = 1e-6;
+/// let (mut up, mut down) = (stiffness, stiffness);
+/// up[0] += h;
+/// down[0] -= h;
+/// let (plus, minus) = (derivatives(&up).0, derivatives(&down).0);
+/// for r in 0..3 {
+///     for a in 0..n {
+///         let difference = (plus[r * n + a] - minus[r * n + a]) / (2.0 * h);
+///         assert!((hessian[(r * n + a) * n] - difference).abs() < 1e-5, "{r} {a}");
+///         // And it is symmetric.
+///         assert!((hessian[(r * n + a) * n] - hessian[r * n * n + a]).abs() < 1e-9);
+///     }
+/// }
+/// ```
 pub fn position_hessian(
     arm: &ArmGeometry,
     stiffness: &[f64],

@@ -293,6 +293,52 @@ pub(super) fn length_and_force_derivatives(
 /// Forward kinematics and the analytical Jacobian of the end-effector position and
 /// quaternion and of the tendon force with respect to every stiffness and the tendon
 /// length, in one pass. Every mode, with or without active plate limits.
+///
+/// ```
+/// use stiffarm::derivatives::{jacobian, JacobianOut, JacobianScratch};
+/// use stiffarm::kinematics::{forward, ArmPose};
+/// use stiffarm::{ArmGeometry, Model};
+///
+/// let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
+/// let n = arm.n_stiffness();
+/// let stiffness = [1.0, 0.8, 0.6, 0.5, 0.6, 0.8, 1.2, 1.2, 1.2, 1.2, 1.2, 1.2];
+/// let (tendon, model) = (50.0, Model::paper());
+/// let (mut by_k, mut by_tendon) = (vec![0.0; 3 * n], [0.0; 3]);
+/// let (mut q_by_k, mut q_by_tendon) = (vec![0.0; 4 * n], [0.0; 4]);
+/// let (mut force_by_k, mut force_by_tendon) = (vec![0.0; n], [0.0]);
+/// let mut pose = ArmPose::new(&arm);
+/// jacobian(
+///     &arm,
+///     &stiffness,
+///     tendon,
+///     model,
+///     &mut pose,
+///     &mut JacobianScratch::new(&arm),
+///     JacobianOut {
+///         position_by_stiffness: &mut by_k,
+///         position_by_tendon: &mut by_tendon,
+///         quaternion_by_stiffness: &mut q_by_k,
+///         quaternion_by_tendon: &mut q_by_tendon,
+///         force_by_stiffness: &mut force_by_k,
+///         force_by_tendon: &mut force_by_tendon,
+///     },
+/// )
+/// .unwrap();
+/// // dP/dk_1 (the base ring's spring 1) against central differences of the forward solve.
+/// let mut tip = |k1: f64| {
+///     let mut k = stiffness;
+///     k[0] = k1;
+///     forward(&arm, &k, tendon, model, &mut pose).unwrap();
+///     pose.tip().origin
+/// };
+/// let h = 1e-6;
+/// let column = (tip(1.0 + h) - tip(1.0 - h)) / (2.0 * h);
+/// for row in 0..3 {
+///     assert!((by_k[row * n] - column[row]).abs() < 1e-6, "{row}");
+/// }
+/// // A longer tendon lets a compressed arm rise (Eq. 18).
+/// assert!(by_tendon[2] > 0.0);
+/// ```
 pub fn jacobian(
     arm: &ArmGeometry,
     stiffness: &[f64],

@@ -13,6 +13,21 @@ use crate::paper::{bending_scale, RingSums, SegmentPose};
 /// `e_v (e_v . xi + c)` with `c = d (l0 - d) / (2R)`. Units: mm. Written row-major into
 /// `out` (`2 * n_springs` values: the x row, then the y row). At the rest length with a
 /// straight segment, `M = 0`: stiffness has no bending authority there.
+///
+/// ```
+/// use stiffarm::derivatives::control_matrix;
+/// use stiffarm::paper::SegmentPose;
+/// use stiffarm::ArmGeometry;
+/// let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
+/// let (geometry, directions) = (&arm.segments()[0], arm.directions(0));
+/// let mut m = [0.0; 12];
+/// // Straight at d = 21 mm: column v is e_v c, c = d (l0 - d) / (2R) = 4.2 mm.
+/// control_matrix(geometry, directions, &SegmentPose::straight(21.0), &mut m);
+/// assert!((m[0] - 4.2).abs() < 1e-12 && m[6] == 0.0); // spring 1, on +x
+/// // At the rest length there is nothing to bend with.
+/// control_matrix(geometry, directions, &SegmentPose::straight(31.0), &mut m);
+/// assert!(m.iter().all(|&entry| entry.abs() < 1e-12));
+/// ```
 pub fn control_matrix(
     geometry: &SegmentGeometry,
     directions: &[[f64; 2]],

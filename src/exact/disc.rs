@@ -13,6 +13,28 @@ use crate::paper::RingSums;
 /// multiplier `mu >= 0` (`(H + mu I) s = -g`; 0 when the free minimum lies inside).
 /// A 2x2 trust-region problem: the closed form, or a Newton solve of the secular equation
 /// `|(H + mu I)^-1 g| = radius` on the eigenbasis of `A`.
+///
+/// ```
+/// use stiffarm::exact::disc_minimum;
+/// use stiffarm::paper::{RingSums, SegmentPose};
+/// use stiffarm::ArmGeometry;
+///
+/// let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
+/// let (geometry, directions) = (&arm.segments()[0], arm.directions(0));
+/// let stiffness = [2.0, 0.5, 0.5, 0.5, 0.5, 0.5];
+/// let sums = RingSums::new(&stiffness, directions);
+/// let length = 20.0;
+/// // Inside the disc the closed form (Eq. 14) is the minimum.
+/// let free = sums.free_bending(geometry, length);
+/// assert_eq!(disc_minimum(&sums, geometry, length, 1.0), (free, 0.0));
+/// // A smaller disc holds it on its boundary, below the energy (Eq. 13) of the radial
+/// // projection the paper uses (Sec. III-A).
+/// let radius = 0.5 * free.norm();
+/// let (s, mu) = disc_minimum(&sums, geometry, length, radius);
+/// assert!((s.norm() - radius).abs() < 1e-15 && mu > 0.0);
+/// let energy = |s| SegmentPose { length, s, at_limit: true }.energy(geometry, &stiffness, directions);
+/// assert!(energy(s) <= energy(free * 0.5));
+/// ```
 pub fn disc_minimum(
     sums: &RingSums,
     geometry: &SegmentGeometry,

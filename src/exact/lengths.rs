@@ -194,6 +194,29 @@ fn length_under_force<S: ReducedSegment>(
 /// `sum_i d_i(F)` decreases with `F`, so safeguarded Newton on `F` finds `sum d_i = l_t`.
 /// Exact to rounding, with the collision discs (`cone`) and `d_i >= 0`. Writes the lengths and
 /// bending; returns `F` (N). `start` is a first guess of `F` (the closed form's).
+///
+/// ```
+/// use nalgebra::Vector2;
+/// use stiffarm::exact::solve_by_force_search;
+/// use stiffarm::paper::RingSums;
+/// use stiffarm::ArmGeometry;
+///
+/// let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
+/// // Even rings stand straight: each segment is then an axial spring of K = sum k (Eq. 17)
+/// // and the exact lengths are Eq. 18's, under F = (sum l0 - l_t) / sum 1/K.
+/// let sums = [
+///     RingSums::new(&[1.0; 6], arm.directions(0)),
+///     RingSums::new(&[2.0; 6], arm.directions(1)),
+/// ];
+/// let (mut lengths, mut bending) = ([0.0; 2], [Vector2::zeros(); 2]);
+/// let force =
+///     solve_by_force_search(&sums, arm.segments(), true, 50.0, 1.0, &mut lengths, &mut bending);
+/// let expected = (62.0 - 50.0) / (1.0 / 6.0 + 1.0 / 12.0);
+/// assert!((force - expected).abs() < 1e-9 * expected);
+/// assert!((lengths[0] - (31.0 - expected / 6.0)).abs() < 1e-9);
+/// assert!((lengths[0] + lengths[1] - 50.0).abs() < 1e-12);
+/// assert!(bending.iter().all(|s| s.norm() < 1e-12));
+/// ```
 pub fn solve_by_force_search(
     sums: &[RingSums],
     geometries: &[SegmentGeometry],

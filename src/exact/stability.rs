@@ -45,6 +45,23 @@ impl SegmentStability {
 }
 
 /// The stability terms of one segment at `pose` with ring `stiffness` (N/mm).
+///
+/// ```
+/// use stiffarm::exact::segment_stability;
+/// use stiffarm::paper::SegmentPose;
+/// use stiffarm::ArmGeometry;
+///
+/// let arm = ArmGeometry::new(6, &[31.0], &[25.0], &[63.0]).unwrap();
+/// let stiffness = [1.0; 6];
+/// // Straight and compressed from 31 to 21 mm: the twist's curvature is
+/// // -K (l0 - d) R^2 / d with K = 6 N/mm, so a skin must supply that much torsion.
+/// let pose = SegmentPose::straight(21.0);
+/// let terms =
+///     segment_stability(&arm.segments()[0], arm.directions(0), &stiffness, &pose, 0).unwrap();
+/// let expected = 6.0 * 10.0 * 25.0 * 25.0 / 21.0;
+/// assert!((terms.torsion_required() - expected).abs() < 1e-9 * expected);
+/// assert!(terms.gradient.norm() < 1e-12); // an even ring needs no torque to stay
+/// ```
 pub fn segment_stability(
     geometry: &SegmentGeometry,
     directions: &[[f64; 2]],

@@ -41,6 +41,15 @@ impl SegmentGeometry {
     /// Eq. 3 is undefined for `d > 2 R_o` (`asin` of more than 1); there the only bound left is
     /// `|s| <= 1`, where the plate has turned by 180 degrees and `z = 0` (a long segment with
     /// small plates can fold flat).
+    ///
+    /// ```
+    /// use stiffarm::SegmentGeometry;
+    /// // The paper's hardware segment: l0 = 31, R = 25, R_o = 63 mm.
+    /// let segment = SegmentGeometry::new(31.0, 25.0, 63.0);
+    /// assert_eq!(segment.max_inclination_sine(31.0), 31.0 / 126.0);
+    /// // The plates cannot meet before the segment has folded flat: |s| <= 1.
+    /// assert_eq!(segment.max_inclination_sine(200.0), 1.0);
+    /// ```
     #[inline]
     pub fn max_inclination_sine(&self, length: f64) -> f64 {
         (length / (2.0 * self.plate_radius)).min(1.0)
@@ -163,6 +172,23 @@ pub struct ArmGeometry {
 impl ArmGeometry {
     /// Build and validate an arm with the default ring (spring 1 on +x, even spacing) and thin
     /// plates. Each per-segment slice has one value per segment.
+    ///
+    /// ```
+    /// use stiffarm::ArmGeometry;
+    /// // The paper's hardware arm: three segments of six springs, l0 = 31, R = 25, R_o = 63 mm.
+    /// let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
+    /// assert_eq!((arm.n_segments(), arm.n_springs(), arm.n_stiffness()), (3, 6, 18));
+    /// assert_eq!(arm.rest_length_total(), 93.0);
+    /// assert_eq!(arm.directions(0)[0], [1.0, 0.0]); // spring 1 on +x
+    /// assert!(arm.is_linear()); // the paper's springs (Eq. 7)
+    ///
+    /// // Two springs cannot hold a plate against bending in every direction.
+    /// let error = ArmGeometry::new(2, &[31.0], &[25.0], &[63.0]).unwrap_err();
+    /// assert_eq!(error.argument(), Some("n_springs"));
+    /// // Plates smaller than the spring circle are refused, naming the segment.
+    /// let error = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0, 20.0]).unwrap_err();
+    /// assert!(error.to_string().starts_with("plate_radius at segment 2"), "{error}");
+    /// ```
     pub fn new(
         n_springs: usize,
         rest_length: &[f64],
@@ -243,6 +269,21 @@ impl ArmGeometry {
     /// `ring_offset` (rad, one per segment). Every ring's angles must be finite, distinct
     /// modulo `2 pi`, and not all on one line through the centre (which makes `A` of Eq. 15
     /// singular for every stiffness).
+    ///
+    /// ```
+    /// use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    /// use stiffarm::ArmGeometry;
+    /// let arm = ArmGeometry::new(4, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
+    /// // One ring of four for both segments, the second turned by an eighth of a turn.
+    /// let ring = [0.0, FRAC_PI_2, 2.0 * FRAC_PI_2, 3.0 * FRAC_PI_2];
+    /// let turned = arm.clone().with_spring_angles(&ring, &[0.0, FRAC_PI_4]).unwrap();
+    /// assert_eq!(turned.spring_angles()[4], FRAC_PI_4);
+    /// let [x, y] = turned.directions(1)[0];
+    /// assert!((x - FRAC_PI_4.cos()).abs() < 1e-15 && (y - FRAC_PI_4.sin()).abs() < 1e-15);
+    /// // Two springs at the same angle are one spring counted twice.
+    /// let twice = arm.with_spring_angles(&[0.0, 1.0, 1.0, 2.0], &[0.0; 2]).unwrap_err();
+    /// assert_eq!(twice.argument(), Some("spring_angles"));
+    /// ```
     pub fn with_spring_angles(mut self, angles: &[f64], ring_offset: &[f64]) -> Result<Self> {
         let (n, m) = (self.n_segments(), self.n_springs);
         let shared = angles.len() == m;
@@ -291,6 +332,15 @@ impl ArmGeometry {
 
     /// The same arm with thick plates: one thickness (mm, finite and `>= 0`) per segment's top
     /// plate (see [`SegmentGeometry::plate_thickness`]).
+    ///
+    /// ```
+    /// use stiffarm::ArmGeometry;
+    /// let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
+    /// let thick = arm.clone().with_plate_thickness(&[3.0, 0.0]).unwrap();
+    /// assert_eq!(thick.segments()[0].plate_thickness, 3.0);
+    /// let error = arm.with_plate_thickness(&[3.0, -1.0]).unwrap_err();
+    /// assert!(error.to_string().starts_with("plate_thickness at segment 2"), "{error}");
+    /// ```
     pub fn with_plate_thickness(mut self, thickness: &[f64]) -> Result<Self> {
         let n = self.n_segments();
         if thickness.len() != n {
@@ -309,6 +359,15 @@ impl ArmGeometry {
 
     /// The same arm with each segment's top-plate mass (kg, finite and `>= 0`): one value
     /// for every segment or one per segment. Gravity acts on it at the plate's centre.
+    ///
+    /// ```
+    /// use stiffarm::ArmGeometry;
+    /// let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
+    /// let heavy = arm.clone().with_plate_masses(&[0.05]).unwrap();
+    /// assert_eq!(heavy.plate_mass(2), 0.05);
+    /// let error = arm.with_plate_masses(&[0.05, 0.02]).unwrap_err();
+    /// assert_eq!(error.argument(), Some("plate_mass"));
+    /// ```
     pub fn with_plate_masses(mut self, masses: &[f64]) -> Result<Self> {
         let masses = one_or_each("plate_mass", masses, self.n_segments(), "one value")?;
         check_each_non_negative("plate_mass", &masses, "kg")?;
@@ -322,6 +381,18 @@ impl ArmGeometry {
     }
 
     /// The same arm with spring laws: one for every segment, or one per segment.
+    ///
+    /// ```
+    /// use stiffarm::model::SpringLaw;
+    /// use stiffarm::ArmGeometry;
+    /// let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
+    /// // The base segment's springs stiffen with compression, the tip's stay linear.
+    /// let law = SpringLaw::polynomial(&[0.02]).unwrap();
+    /// let mixed = arm.with_spring_laws(&[law.clone(), SpringLaw::Linear]).unwrap();
+    /// assert!(!mixed.is_linear());
+    /// assert_eq!((mixed.law(0), mixed.law(1)), (&law, &SpringLaw::Linear));
+    /// assert!(mixed.laws_stiffen(true).is_ok());
+    /// ```
     pub fn with_spring_laws(mut self, laws: &[SpringLaw]) -> Result<Self> {
         self.laws = one_or_each("spring_law", laws, self.n_segments(), "one law")?;
         self.laws_stiffen = [false, true].map(|plates| self.check_laws_stiffen(plates));

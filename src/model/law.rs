@@ -47,6 +47,19 @@ pub const FINITE_OVER: f64 = 1e3;
 impl SpringLaw {
     /// A polynomial law, validated: at most [`MOST_COEFFICIENTS`] finite coefficients
     /// (trailing zeros trimmed), with `f`, `f'` and `W` finite over `|delta| <= FINITE_OVER`.
+    ///
+    /// ```
+    /// use stiffarm::model::SpringLaw;
+    /// // f = delta + 0.1 delta^2: at 2 mm, f = 2.4 mm, f' = 1.4, W = 2 + 0.8 / 3 mm^2.
+    /// let law = SpringLaw::polynomial(&[0.1]).unwrap();
+    /// let (force, slope, energy) = law.evaluate(2.0);
+    /// assert!((force - 2.4).abs() < 1e-15 && (slope - 1.4).abs() < 1e-15);
+    /// assert!((energy - (2.0 + 0.8 / 3.0)).abs() < 1e-15);
+    /// // Only zeros: the paper's linear law.
+    /// assert_eq!(SpringLaw::polynomial(&[0.0, 0.0]).unwrap(), SpringLaw::Linear);
+    /// let error = SpringLaw::polynomial(&[f64::NAN]).unwrap_err();
+    /// assert_eq!(error.argument(), Some("coefficients"));
+    /// ```
     pub fn polynomial(coefficients: &[f64]) -> Result<Self> {
         if coefficients.len() > MOST_COEFFICIENTS {
             return Err(Error::InvalidArgument {
@@ -102,6 +115,21 @@ impl SpringLaw {
     /// increasing and within `+-FINITE_OVER`, forces (N) strictly increasing (the spring
     /// stiffens everywhere) with finite positive slopes and energies, at least two points,
     /// and the rest state `(0, 0)` among them.
+    ///
+    /// ```
+    /// use stiffarm::model::SpringLaw;
+    /// // A measured curve that stiffens under compression.
+    /// let law = SpringLaw::table(&[-1.0, 0.0, 1.0, 2.0], &[-0.8, 0.0, 1.2, 3.0]).unwrap();
+    /// let (force, slope, energy) = law.evaluate(1.0);
+    /// assert_eq!(force, 1.2); // through the nodes
+    /// assert!(slope > 0.0 && energy > 0.0);
+    /// // Beyond the last node it goes on with its end slope.
+    /// let (at_two, end_slope, _) = law.evaluate(2.0);
+    /// assert!((law.evaluate(3.0).0 - (at_two + end_slope)).abs() < 1e-12);
+    /// // The rest length must be among the nodes.
+    /// let error = SpringLaw::table(&[1.0, 2.0], &[1.0, 2.0]).unwrap_err();
+    /// assert_eq!(error.argument(), Some("compression"));
+    /// ```
     pub fn table(compression: &[f64], force: &[f64]) -> Result<Self> {
         if compression.len() != force.len() {
             return Err(Error::InvalidArgument {
@@ -202,6 +230,12 @@ impl SpringLaw {
 
     /// `(f, f', W)` at compression `delta` (mm): force per unit stiffness (mm, i.e. N per
     /// N/mm), its slope (dimensionless) and the energy per unit stiffness (mm^2).
+    ///
+    /// ```
+    /// use stiffarm::model::SpringLaw;
+    /// // The paper's law (Eq. 7): f = delta, W = delta^2 / 2.
+    /// assert_eq!(SpringLaw::Linear.evaluate(2.0), (2.0, 1.0, 2.0));
+    /// ```
     pub fn evaluate(&self, delta: f64) -> (f64, f64, f64) {
         match self {
             SpringLaw::Linear => (delta, 1.0, 0.5 * delta * delta),

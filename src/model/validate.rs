@@ -261,6 +261,17 @@ pub const MAX_BOUND_RATIO: f64 = 1e8;
 /// Per-spring stiffness bounds (N/mm), one value each per spring of the arm, segment-major:
 /// every bound within the accepted stiffness range, `k_min <= k_max`, and all of them within
 /// [`MAX_BOUND_RATIO`] of each other.
+///
+/// ```
+/// use stiffarm::model::validate::check_bounds;
+/// // Two rings of three springs; a spring's bounds may coincide (it is held fixed).
+/// assert!(check_bounds(3, &[0.1; 6], &[2.0, 2.0, 0.1, 2.0, 2.0, 2.0]).is_ok());
+/// let error = check_bounds(3, &[0.1; 6], &[2.0, 2.0, 2.0, 0.05, 2.0, 2.0]).unwrap_err();
+/// assert_eq!(
+///     error.to_string(),
+///     "k_max at segment 2, spring 1: got 0.05, allowed: finite and >= k_min (0.1 N/mm)"
+/// );
+/// ```
 pub fn check_bounds(n_springs: usize, lower: &[f64], upper: &[f64]) -> Result<()> {
     for (i, (&lo, &hi)) in lower.iter().zip(upper).enumerate() {
         check_stiffness("k_min", spring_label(i, n_springs), lo)?;

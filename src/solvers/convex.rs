@@ -221,6 +221,28 @@ impl Scaling {
 
 impl BoxQp<'_> {
     /// Solve with tight tolerances, in scaled variables.
+    ///
+    /// ```
+    /// use nalgebra::{DMatrix, DVector};
+    /// use stiffarm::solvers::{BoxQp, QpOutcome};
+    /// // min 1/2 |x|^2 - (2, 0.5) . x on the box [-1, 1]^2: (2, 0.5) clipped, (1, 0.5).
+    /// let (hessian, linear) = (DMatrix::identity(2, 2), DVector::from_vec(vec![-2.0, -0.5]));
+    /// let problem = BoxQp {
+    ///     hessian: &hessian,
+    ///     linear: &linear,
+    ///     equality: None,
+    ///     inequality: None,
+    ///     lower: &[-1.0, -1.0],
+    ///     upper: &[1.0, 1.0],
+    /// };
+    /// let QpOutcome::Solved(x) = problem.solve().unwrap() else { panic!("feasible") };
+    /// assert!((x[0] - 1.0).abs() < 1e-8 && (x[1] - 0.5).abs() < 1e-8);
+    /// // With x1 + x2 <= 1 as well: the closest point of that edge, (1, 0).
+    /// let (rows, bound) = (DMatrix::from_row_slice(1, 2, &[1.0, 1.0]), [1.0]);
+    /// let cut = BoxQp { inequality: Some((&rows, &bound[..])), ..problem };
+    /// let QpOutcome::Solved(x) = cut.solve().unwrap() else { panic!("feasible") };
+    /// assert!((x[0] - 1.0).abs() < 1e-8 && x[1].abs() < 1e-8);
+    /// ```
     pub fn solve(&self) -> Result<QpOutcome> {
         self.solve_scaled(Tolerance::Tight)
     }
@@ -228,6 +250,23 @@ impl BoxQp<'_> {
     /// A small problem (the controller's) with `H` positive definite and `x = 0` feasible:
     /// exactly, by the dense active-set method, falling back to [`BoxQp::solve`] when that
     /// does not finish.
+    ///
+    /// ```
+    /// use nalgebra::{DMatrix, DVector};
+    /// use stiffarm::solvers::{BoxQp, QpOutcome};
+    /// let (hessian, linear) = (DMatrix::identity(2, 2), DVector::from_vec(vec![-2.0, -0.5]));
+    /// let problem = BoxQp {
+    ///     hessian: &hessian,
+    ///     linear: &linear,
+    ///     equality: None,
+    ///     inequality: None,
+    ///     lower: &[-1.0, -1.0],
+    ///     upper: &[1.0, 1.0],
+    /// };
+    /// // On the bound exactly, where an interior point stops just inside it.
+    /// let QpOutcome::Solved(x) = problem.solve_small().unwrap() else { panic!("feasible") };
+    /// assert_eq!(x, [1.0, 0.5]);
+    /// ```
     pub fn solve_small(&self) -> Result<QpOutcome> {
         match self.solve_active_set() {
             Some(x) => Ok(QpOutcome::Solved(x.as_slice().to_vec())),
