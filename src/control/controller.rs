@@ -185,12 +185,12 @@ impl StiffnessController {
     /// let (mut stiffness, mut rate, dt) = (vec![1.0; 6], vec![0.0; 6], 0.01);
     /// let mut scratch = controller.new_scratch();
     /// let start = controller
-    ///     .step(&mut scratch, &stiffness, 0.0, &target, dt, &mut rate)
+    ///     .step(&mut scratch, &stiffness, 0.0, &target, dt, None, &mut rate)
     ///     .unwrap();
     /// let mut error = start.error;
     /// for _ in 0..300 {
     ///     let info = controller
-    ///         .step(&mut scratch, &stiffness, 0.0, &target, dt, &mut rate)
+    ///         .step(&mut scratch, &stiffness, 0.0, &target, dt, None, &mut rate)
     ///         .unwrap();
     ///     error = info.error;
     ///     for (k, r) in stiffness.iter_mut().zip(&rate) {
@@ -442,25 +442,12 @@ impl StiffnessController {
     ///
     /// `tendon` (mm) is used by arms of several segments; one segment runs at `|target|`.
     /// `dt` (s) is the step the rate will be applied for, which sets how far the stiffness
-    /// bounds are.
-    pub fn step(
-        &self,
-        scratch: &mut ControlScratch,
-        stiffness: &[f64],
-        tendon: f64,
-        target: &Vector3<f64>,
-        dt: f64,
-        rate: &mut [f64],
-    ) -> Result<StepInfo> {
-        self.step_measured(scratch, stiffness, tendon, target, dt, None, rate)
-    }
-
-    /// [`StiffnessController::step`] fed back from `measured`, a measured tip position (mm,
-    /// e.g. motion capture), where given: the error it closes is `measured - target`, while
-    /// the model at `stiffness` still supplies the control matrix (Eq. 19) or Jacobian.
-    /// [`StepInfo`]'s position and error are then the measured ones.
+    /// bounds are. Fed back from `measured`, a measured tip position (mm, e.g. motion
+    /// capture), where given: the error it closes is `measured - target`, while the model at
+    /// `stiffness` still supplies the control matrix (Eq. 19) or Jacobian. [`StepInfo`]'s
+    /// position and error are then the measured ones.
     #[allow(clippy::too_many_arguments)]
-    pub fn step_measured(
+    pub fn step(
         &self,
         scratch: &mut ControlScratch,
         stiffness: &[f64],
@@ -1014,7 +1001,7 @@ mod tests {
         let target = Vector3::new(1.0, 0.0, 25.0);
         let step = |scratch: &mut ControlScratch, k: &[f64], target: &Vector3<f64>, dt: f64| {
             controller
-                .step(scratch, k, 0.0, target, dt, &mut [0.0; 6])
+                .step(scratch, k, 0.0, target, dt, None, &mut [0.0; 6])
                 .unwrap_err()
                 .argument()
         };
@@ -1028,7 +1015,7 @@ mod tests {
         let nan = Vector3::new(f64::NAN, 0.0, 25.0);
         assert_eq!(step(&mut scratch, &[1.0; 6], &nan, 0.01), Some("target"));
         assert!(controller
-            .step(&mut scratch, &[1.0; 6], 0.0, &target, 0.01, &mut rate)
+            .step(&mut scratch, &[1.0; 6], 0.0, &target, 0.01, None, &mut rate)
             .is_ok());
     }
 
@@ -1079,6 +1066,7 @@ mod tests {
                         0.0,
                         &target,
                         1e-3,
+                        None,
                         &mut rate,
                     )
                     .unwrap();
@@ -1196,6 +1184,7 @@ mod tests {
                         0.0,
                         &target,
                         dt,
+                        None,
                         &mut rate,
                     )
                     .unwrap();
@@ -1285,7 +1274,8 @@ mod tests {
             let dt = 10f64.powf(rng.uniform(-3.0, -0.5));
             let mut rate = vec![f64::NAN; count];
             let mut scratch = controller.new_scratch();
-            let Ok(info) = controller.step(&mut scratch, &k, tendon, &target, dt, &mut rate) else {
+            let Ok(info) = controller.step(&mut scratch, &k, tendon, &target, dt, None, &mut rate)
+            else {
                 continue;
             };
             stepped += 1;
@@ -1360,6 +1350,7 @@ mod tests {
                         tendon,
                         &target,
                         0.01,
+                        None,
                         &mut rate,
                     )
                     .unwrap();

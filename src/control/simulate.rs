@@ -445,7 +445,7 @@ pub fn simulate_checked(
         };
         let sigma = settings.measurement_noise;
         let measured = truth.map(|exact| exact + Vector3::from_fn(|_, _| sigma * noise.normal()));
-        let info = match controller.step_measured(
+        let info = match controller.step(
             &mut scratch,
             &stiffness,
             tendon,

@@ -173,7 +173,7 @@ impl ControllerCore {
     ) -> PyResult<Bound<'py, PyDict>> {
         let mut rate = vec![0.0; self.inner.arm().n_stiffness()];
         let mut scratch = self.inner.new_scratch();
-        let info = self.inner.step_measured(
+        let info = self.inner.step(
             &mut scratch,
             &stiffness,
             tendon_length,

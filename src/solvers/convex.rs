@@ -387,23 +387,28 @@ impl RepeatedBoxQp {
         }
         self.iterative_solves += 1;
         let scaling = Scaling::new(hessian, linear, lower, upper);
-        let outcome = self.solve_iteratively(
-            &scaling.hessian(hessian),
-            &scaling.linear(linear),
-            &scaling.bound(lower),
-            &scaling.bound(upper),
-        )?;
+        let (hessian_scaled, linear_scaled) = (scaling.hessian(hessian), scaling.linear(linear));
+        let (lower_scaled, upper_scaled) = (scaling.bound(lower), scaling.bound(upper));
+        let outcome = self.solve_iteratively(BoxQp {
+            hessian: &hessian_scaled,
+            linear: &linear_scaled,
+            equality: None,
+            inequality: None,
+            lower: &lower_scaled,
+            upper: &upper_scaled,
+        })?;
         Ok(scaling.undo(outcome, lower, upper))
     }
 
-    /// The clarabel part of [`RepeatedBoxQp::solve`], on scaled data.
-    fn solve_iteratively(
-        &mut self,
-        hessian: &DMatrix<f64>,
-        linear: &DVector<f64>,
-        lower: &[f64],
-        upper: &[f64],
-    ) -> Result<QpOutcome> {
+    /// The clarabel part of [`RepeatedBoxQp::solve`], on scaled data (a box QP only).
+    fn solve_iteratively(&mut self, problem: BoxQp<'_>) -> Result<QpOutcome> {
+        let BoxQp {
+            hessian,
+            linear,
+            lower,
+            upper,
+            ..
+        } = problem;
         let n = linear.len();
         Self::dense_upper(hessian, &mut self.hessian_values);
         self.linear_values.clear();
@@ -454,16 +459,9 @@ impl RepeatedBoxQp {
                 // the tight, unequilibrated repeated solve; retry once fresh, with presolve and
                 // clarabel's default tolerances, before giving up.
                 self.solver = None;
-                BoxQp {
-                    hessian,
-                    linear,
-                    equality: None,
-                    inequality: None,
-                    lower,
-                    upper,
-                }
-                .solve_scaled(Tolerance::Default)
-                .map_err(|e| Error::Solver(format!("{first}; retry: {e}")))
+                problem
+                    .solve_scaled(Tolerance::Default)
+                    .map_err(|e| Error::Solver(format!("{first}; retry: {e}")))
             }
             other => other,
         }
