@@ -7,12 +7,12 @@ use super::segment::solve_segment;
 use crate::error::{Error, Result};
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads};
 use crate::model::{ArmGeometry, Collisions, LengthModel, Model, Quantity};
-use crate::paper::{axial_force, SegmentPose};
+use crate::paper::{axial_force, series_compliance, tension_share, Real, SegmentPose};
 
 /// `check_pose`: a taut tendon's segment lengths sum to it within this relative tolerance plus
-/// this many units of the rest length's last digit (shared with `closed_form_lanes`).
-pub(crate) const LENGTH_SUM_TOLERANCE: f64 = 1e-9;
-pub(crate) const LENGTH_SUM_ROUNDING: f64 = 16.0;
+/// this many units of the rest length's last digit.
+const LENGTH_SUM_TOLERANCE: f64 = 1e-9;
+const LENGTH_SUM_ROUNDING: f64 = 16.0;
 
 /// Forward kinematics (Problem 2.1) of one configuration, written into `pose`.
 /// Arguments as in [`segment_lengths`].
@@ -23,13 +23,13 @@ pub fn forward(
     options: Model,
     pose: &mut ArmPose,
 ) -> Result<()> {
-    // Mirrored lane by lane, for batches of the closed forms, in `closed_form_lanes`: a
-    // change to this path, its solves or its checks changes that too (the tests compare
-    // the two bit for bit).
+    // The four-lane forward of the closed forms (`crate::vectorised`) follows this path's
+    // steps and checks with the same generic arithmetic (`crate::paper`'s `Real`); a step
+    // added here needs its lanes there too (the tests compare the two bit for bit).
     segment_lengths(arm, stiffness, tendon_length, options, pose)?;
     pose.energy = 0.0;
     // lengths='paper': F = -dE/dl_t = sum_i f_i dd_i/dl_t with dd_i/dl_t = 1/(K_i C) (Eq. 18).
-    let compliance: f64 = pose.axial_stiffness.iter().map(|k| 1.0 / k).sum();
+    let compliance = series_compliance(pose.axial_stiffness.iter().copied());
     let mut tension = 0.0;
     for (i, (geometry, ring)) in arm
         .segments()
@@ -65,8 +65,8 @@ pub fn forward(
                 .sum::<f64>()
         };
         if options.lengths() == LengthModel::Paper && pose.series_force > 0.0 {
-            tension += axial_force(&pose.sums[i], geometry, ring, directions, &segment)
-                / (pose.axial_stiffness[i] * compliance);
+            let pull = axial_force(&pose.sums[i], geometry, ring, directions, &segment);
+            tension += tension_share(pull, pose.axial_stiffness[i], compliance);
         }
         pose.frames[i + 1] = pose.frames[i].then(&segment, geometry.plate_thickness, i == 0);
         pose.segments[i] = segment;
@@ -147,11 +147,7 @@ fn check_springs_above_zero(arm: &ArmGeometry, i: usize, segment: &SegmentPose) 
 /// and nothing is NaN or infinite.
 fn check_pose(arm: &ArmGeometry, tendon_length: f64, pose: &ArmPose) -> Result<()> {
     let total: f64 = pose.lengths.iter().sum();
-    // d = l0 - F/K rounds to a few units of l0's last digit: allow for that, no more.
-    let rounding = LENGTH_SUM_ROUNDING * f64::EPSILON * arm.rest_length_total();
-    if pose.tendon_force > 0.0
-        && (total - tendon_length).abs() > LENGTH_SUM_TOLERANCE * tendon_length + rounding
-    {
+    if pose.tendon_force > 0.0 && misses_the_tendon(arm, total, tendon_length) {
         return Err(Error::Solver(format!(
             "the segment lengths sum to {} mm, not the taut tendon's {} mm: double \
              precision is exhausted for this input",
@@ -174,6 +170,17 @@ fn check_pose(arm: &ArmGeometry, tendon_length: f64, pose: &ArmPose) -> Result<(
         ));
     }
     Ok(())
+}
+
+/// Whether segment lengths summing to `total` (mm) miss a taut tendon of `tendon_length` (mm)
+/// by more than rounding: `d = l0 - F/K` rounds to a few units of `l0`'s last digit, so that
+/// much is allowed, no more.
+#[inline(always)]
+pub(crate) fn misses_the_tendon<T: Real>(arm: &ArmGeometry, total: T, tendon_length: T) -> T::Mask {
+    let rounding = LENGTH_SUM_ROUNDING * f64::EPSILON * arm.rest_length_total();
+    (total - tendon_length)
+        .abs()
+        .gt(tendon_length * LENGTH_SUM_TOLERANCE + rounding)
 }
 
 #[cfg(test)]

@@ -9,7 +9,9 @@ use crate::exact::{solve_by_force_search, solve_segments_by_force_search, LawSeg
 use crate::loaded::{LoadedProblem, Loads};
 use crate::model::validate::count_error;
 use crate::model::{ArmGeometry, Collisions, LengthModel, Model, Quantity};
-use crate::paper::{check_conditioning, springs_in_series, RingSums, SegmentPose};
+use crate::paper::{
+    axial_admissible, check_conditioning, springs_in_series, RingSums, SegmentPose,
+};
 
 /// Validate one configuration and fill the ring sums, the segment lengths under the tendon
 /// and the tendon force of `pose`. `stiffness` holds `n_segments * n_springs` values, N/mm,
@@ -45,7 +47,7 @@ pub fn segment_lengths(
             LengthModel::Paper => pose.sums[i].total,
             LengthModel::Exact => pose.sums[i].effective_axial_stiffness(),
         };
-        if !(pose.axial_stiffness[i] > 0.0 && pose.axial_stiffness[i].is_finite()) {
+        if !axial_admissible(pose.axial_stiffness[i]) {
             // Never a pose that contradicts its own tendon: say the precision is gone.
             return Err(Error::Solver(format!(
                 "segment {}'s axial stiffness is not representable for this ring (got {}); \

@@ -17,8 +17,9 @@ mod lengths;
 mod pose;
 mod segment;
 
+pub(crate) use forward::misses_the_tendon;
 pub use forward::{forward, forward_loaded};
-pub(crate) use forward::{LENGTH_SUM_ROUNDING, LENGTH_SUM_TOLERANCE};
 pub use lengths::segment_lengths;
 pub use pose::ArmPose;
 pub use segment::solve_segment;
+pub(crate) use segment::{beyond_limit, onto_limit};

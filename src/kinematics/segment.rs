@@ -2,10 +2,12 @@
 //! closed-form bending (Eq. 14) moved radially onto the plate-collision limit (Eq. 3,
 //! Sec. III-A), the exact energy minimum on the collision disc, or no limit.
 
+use nalgebra::Vector2;
+
 use crate::error::{Error, Result};
 use crate::exact::disc_minimum;
 use crate::model::{Collisions, SegmentGeometry};
-use crate::paper::{RingSums, SegmentPose};
+use crate::paper::{Real, RingSums, SegmentPose};
 
 /// The equilibrium of one segment at length `d` (mm): Eq. 14 in the variable `s = xi / d`,
 /// `s* = -(l0 - d)/(2R) A^-1 b`, then the collision limit as `workspace` says.
@@ -24,10 +26,13 @@ pub fn solve_segment(
     match workspace {
         Collisions::Project => {
             let limit = geometry.max_inclination_sine(length);
-            if sine > limit {
+            // A branch (the lanes select): the division is computed, and waited for, only on
+            // the limit.
+            if beyond_limit(sine, limit) {
+                let [sx, sy] = onto_limit([s.x, s.y], sine, limit);
                 Ok(SegmentPose {
                     length,
-                    s: s * (limit / sine),
+                    s: Vector2::new(sx, sy),
                     at_limit: true,
                 })
             } else {
@@ -68,12 +73,26 @@ pub fn solve_segment(
     }
 }
 
+/// Whether the free bending, of sine `|s| = sine`, lies beyond the plate limit (Eq. 3, the
+/// sine `limit`), where the paper's radial projection (Sec. III-A) moves it.
+#[inline(always)]
+pub(crate) fn beyond_limit<T: Real>(sine: T, limit: T) -> T::Mask {
+    sine.gt(limit)
+}
+
+/// The paper's radial projection (Sec. III-A): the bending `s` of sine `|s| = sine` scaled
+/// onto the plate limit (Eq. 3, the sine `limit`), keeping its azimuth.
+#[inline(always)]
+pub(crate) fn onto_limit<T: Real>(s: [T; 2], sine: T, limit: T) -> [T; 2] {
+    let shrink = limit / sine;
+    [s[0] * shrink, s[1] * shrink]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::model::ArmGeometry;
     use crate::paper::equilibrium_matrices;
-    use nalgebra::Vector2;
 
     fn fig3() -> (ArmGeometry, [f64; 6]) {
         (

@@ -3,11 +3,10 @@
 //! written once over [`Real`] so that the four-lane forward (`crate::vectorised`) is the same
 //! operations, in the same order, bit for bit.
 
-use std::ops::{Add, Mul, Sub};
-
 use nalgebra::{Matrix3, Quaternion, Vector3};
 
-use super::segment::SegmentPose;
+use super::real::{Real, Rows3};
+use super::segment::{frame_parts, SegmentPose};
 
 /// A plate frame in the global (base) frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,27 +25,21 @@ impl Frame {
     /// first, `T_global,i = T_global,i-1 * T(S_i)` (the documented reading of Eq. 5), the plate a
     /// rigid offset along its normal. `first`: this frame is the base (identity), taken as is.
     pub(crate) fn then(&self, segment: &SegmentPose, thickness: f64, first: bool) -> Frame {
-        let (rotation, chord, orientation) = segment.frame_parts();
-        let tip = chord + rotation.column(2) * thickness;
-        if first {
-            return Frame {
-                rotation,
-                origin: tip,
-                orientation,
-            };
-        }
-        // Written once over `Real` for this and the four-lane forward (`closed_form_lanes`), which
-        // must agree bit for bit.
-        let previous = rows_of(&self.rotation);
-        let turned = matrix_vector(&previous, &[tip.x, tip.y, tip.z]);
-        let [w, x, y, z] = quaternion_product(
-            &quaternion_parts(&self.orientation),
-            &quaternion_parts(&orientation),
-        );
+        let top = Placement::of_segment([segment.s.x, segment.s.y], segment.length, thickness);
+        let placement = if first {
+            top
+        } else {
+            self.placement().then(&top)
+        };
+        let Placement {
+            rotation,
+            origin: [x, y, z],
+            orientation: [w, i, j, k],
+        } = placement;
         Frame {
-            rotation: from_rows(&matrix_product(&previous, &rows_of(&rotation))),
-            origin: self.origin + Vector3::from(turned),
-            orientation: Quaternion::new(w, x, y, z),
+            rotation: Matrix3::from_fn(|r, c| rotation[r][c]),
+            origin: Vector3::new(x, y, z),
+            orientation: Quaternion::new(w, i, j, k),
         }
     }
 
@@ -58,16 +51,17 @@ impl Frame {
             orientation: Quaternion::identity(),
         }
     }
-}
 
-/// A rotation's rows.
-fn rows_of(m: &Matrix3<f64>) -> Rows3<f64> {
-    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]))
-}
-
-/// The rotation with rows `rows`.
-fn from_rows(rows: &Rows3<f64>) -> Matrix3<f64> {
-    Matrix3::from_fn(|r, c| rows[r][c])
+    /// This frame as the generic code holds it.
+    fn placement(&self) -> Placement<f64> {
+        let m = &self.rotation;
+        let row = |r: usize| [m[(r, 0)], m[(r, 1)], m[(r, 2)]];
+        Placement {
+            rotation: [row(0), row(1), row(2)],
+            origin: [self.origin.x, self.origin.y, self.origin.z],
+            orientation: quaternion_parts(&self.orientation),
+        }
+    }
 }
 
 /// `[w, x, y, z]` (the library's quaternion order).
@@ -75,32 +69,70 @@ pub(crate) fn quaternion_parts(q: &Quaternion<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]
 }
 
-/// The arithmetic shared by scalar and lane code: what is written once over `Real` is the same
-/// operations, in the same order, for `f64` and for each lane of [`F64x4`].
-pub trait Real: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> {}
+/// A plate's frame in another's: rotation, origin (mm) and the rotation as a quaternion
+/// `[w, x, y, z]`, for one configuration (`f64`) or several side by side.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Placement<T> {
+    pub rotation: Rows3<T>,
+    pub origin: [T; 3],
+    pub orientation: [T; 4],
+}
 
-impl Real for f64 {}
+impl<T: Real> Placement<T> {
+    /// The top plate of a segment of bending `s` and length `d` (mm) in its base plate's frame:
+    /// the segment's tip (Eq. 4) and rotation (Eq. 32-33, 11-12), the plate's centre offset by
+    /// `thickness` (mm) along its normal (the rotation's third column).
+    #[inline(always)]
+    pub(crate) fn of_segment(s: [T; 2], length: T, thickness: f64) -> Self {
+        let (rotation, [x, y, z], orientation) = frame_parts(s, length);
+        let normal = [rotation[0][2], rotation[1][2], rotation[2][2]];
+        Placement {
+            rotation,
+            origin: [
+                x + normal[0] * thickness,
+                y + normal[1] * thickness,
+                z + normal[2] * thickness,
+            ],
+            orientation,
+        }
+    }
 
-/// A 3x3 matrix, row-major.
-pub type Rows3<T> = [[T; 3]; 3];
+    /// `next`, given in this frame, in this frame's frame: `T T_next` (Eq. 5, base first).
+    #[inline(always)]
+    pub(crate) fn then(&self, next: &Placement<T>) -> Self {
+        let ([x, y, z], [dx, dy, dz]) = (self.origin, matrix_vector(&self.rotation, &next.origin));
+        Placement {
+            rotation: matrix_product(&self.rotation, &next.rotation),
+            origin: [x + dx, y + dy, z + dz],
+            orientation: quaternion_product(&self.orientation, &next.orientation),
+        }
+    }
+}
+
+// The products are written out entry by entry: `std::array::from_fn`'s closures are not
+// always inlined into the lanes' loop, and each call there costs more than its arithmetic.
 
 /// The product `a b` of two 3x3 matrices.
 #[inline(always)]
-pub fn matrix_product<T: Real>(a: &Rows3<T>, b: &Rows3<T>) -> Rows3<T> {
-    std::array::from_fn(|r| {
-        std::array::from_fn(|c| a[r][0] * b[0][c] + a[r][1] * b[1][c] + a[r][2] * b[2][c])
-    })
+pub(crate) fn matrix_product<T: Real>(a: &Rows3<T>, b: &Rows3<T>) -> Rows3<T> {
+    let entry = |r: usize, c: usize| a[r][0] * b[0][c] + a[r][1] * b[1][c] + a[r][2] * b[2][c];
+    [
+        [entry(0, 0), entry(0, 1), entry(0, 2)],
+        [entry(1, 0), entry(1, 1), entry(1, 2)],
+        [entry(2, 0), entry(2, 1), entry(2, 2)],
+    ]
 }
 
 /// The product `a v` of a 3x3 matrix and a vector.
 #[inline(always)]
-pub fn matrix_vector<T: Real>(a: &Rows3<T>, v: &[T; 3]) -> [T; 3] {
-    std::array::from_fn(|r| a[r][0] * v[0] + a[r][1] * v[1] + a[r][2] * v[2])
+pub(crate) fn matrix_vector<T: Real>(a: &Rows3<T>, v: &[T; 3]) -> [T; 3] {
+    let entry = |r: usize| a[r][0] * v[0] + a[r][1] * v[1] + a[r][2] * v[2];
+    [entry(0), entry(1), entry(2)]
 }
 
 /// The Hamilton product `p q` of quaternions `[w, x, y, z]`.
 #[inline(always)]
-pub fn quaternion_product<T: Real>(p: &[T; 4], q: &[T; 4]) -> [T; 4] {
+pub(crate) fn quaternion_product<T: Real>(p: &[T; 4], q: &[T; 4]) -> [T; 4] {
     let ([pw, px, py, pz], [qw, qx, qy, qz]) = (*p, *q);
     [
         pw * qw - px * qx - py * qy - pz * qz,

@@ -1,5 +1,6 @@
 //! Segment lengths under the tendon: the paper's springs in series (Eq. 17-18).
 
+use super::real::Real;
 use crate::error::{Error, Result};
 
 /// Springs in series (Eq. 18) under a tendon of length `l_t` (mm): writes each segment's length
@@ -10,14 +11,14 @@ use crate::error::{Error, Result};
 /// `axial_stiffness[i]` is `K_i` (N/mm, positive). A tendon too short for every `d_i > 0` is
 /// [`Error::TendonTooShort`], naming the shortest admissible length.
 #[inline]
-// Mirrored lane by lane in `closed_form_lanes` (bit for bit; tested).
+// The arithmetic is the generic `series_*` below, which the four-lane forward shares.
 pub fn springs_in_series(
     rest_lengths: impl Iterator<Item = f64> + Clone,
     axial_stiffness: &[f64],
     tendon_length: f64,
     lengths: &mut [f64],
 ) -> Result<f64> {
-    if !(tendon_length.is_finite() && tendon_length > 0.0) {
+    if !tendon_admissible(tendon_length) {
         return Err(Error::invalid(
             "tendon_length",
             "",
@@ -26,15 +27,15 @@ pub fn springs_in_series(
         ));
     }
     let rest_total: f64 = rest_lengths.clone().sum();
-    let compliance: f64 = axial_stiffness.iter().map(|k| 1.0 / k).sum();
-    let force = ((rest_total - tendon_length) / compliance).max(0.0);
+    let compliance = series_compliance(axial_stiffness.iter().copied());
+    let force = series_force(rest_total, compliance, tendon_length);
     let mut shortest_ok = true;
     for ((length, rest), &k) in lengths
         .iter_mut()
         .zip(rest_lengths.clone())
         .zip(axial_stiffness)
     {
-        *length = rest - force / k;
+        *length = series_length(rest, force, k);
         shortest_ok &= *length > 0.0;
     }
     if !shortest_ok {
@@ -44,6 +45,38 @@ pub fn springs_in_series(
         });
     }
     Ok(force)
+}
+
+/// Whether Eq. 18 takes this tendon length (mm): finite and positive.
+#[inline(always)]
+pub(crate) fn tendon_admissible<T: Real>(tendon_length: T) -> T::Mask {
+    tendon_length.is_finite() & tendon_length.gt(T::splat(0.0))
+}
+
+/// Whether an axial stiffness (N/mm) can be put in series: positive and finite (a ring's
+/// `K_eff` can round to zero or below, or overflow, for extreme stiffness ratios).
+#[inline(always)]
+pub(crate) fn axial_admissible<T: Real>(stiffness: T) -> T::Mask {
+    stiffness.gt(T::splat(0.0)) & stiffness.is_finite()
+}
+
+/// The series compliance `C = sum_i 1/K_i` (Eq. 18), mm/N.
+#[inline(always)]
+pub(crate) fn series_compliance<T: Real>(axial_stiffness: impl Iterator<Item = T>) -> T {
+    T::sum(axial_stiffness.map(|k| T::splat(1.0) / k))
+}
+
+/// The springs-in-series force `F = (sum l0 - l_t) / C` (Eq. 18), N, zero for a slack tendon
+/// (a tendon pulls, never pushes). `rest_total` is `sum l0` (mm).
+#[inline(always)]
+pub(crate) fn series_force<T: Real>(rest_total: f64, compliance: T, tendon_length: T) -> T {
+    ((T::splat(rest_total) - tendon_length) / compliance).max(T::splat(0.0))
+}
+
+/// A segment's length under the series force: `d_i = l0_i - F / K_i` (Eq. 18), mm.
+#[inline(always)]
+pub(crate) fn series_length<T: Real>(rest_length: f64, force: T, axial_stiffness: T) -> T {
+    T::splat(rest_length) - force / axial_stiffness
 }
 
 /// The tendon length (mm) at which Eq. 18 first drives a segment length to zero:

@@ -12,6 +12,9 @@
 //! - `tension.rs`: the tendon force as the tension of the reported pose, `F = -dE/dl_t`, and
 //!   its response for the Jacobian.
 //! - `frames.rs`: [`Frame`], the plates' frames composed base first (Eq. 5).
+//! - `real.rs`: `Real`, the number type all of the closed form's arithmetic is written in once:
+//!   `f64` for one configuration, four lanes side by side for the vectorised forward, the same
+//!   bits either way.
 //!
 //! The plate-collision limit itself (Eq. 3) is the segment geometry's
 //! ([`crate::model::SegmentGeometry::max_inclination_sine`]); what each model does at it,
@@ -19,16 +22,21 @@
 
 mod frames;
 mod lengths;
+mod real;
 mod ring;
 mod segment;
 mod tension;
 
 pub use frames::Frame;
-pub(crate) use frames::{
-    matrix_product, matrix_vector, quaternion_parts, quaternion_product, Real, Rows3,
+pub(crate) use frames::{quaternion_parts, Placement};
+pub(crate) use lengths::{
+    axial_admissible, series_compliance, series_force, series_length, tendon_admissible,
 };
 pub use lengths::{shortest_tendon, springs_in_series, springs_in_series_derivatives};
-pub(crate) use ring::PIVOT_RATIO;
+pub(crate) use real::{squared, Real};
 pub use ring::{check_conditioning, RingSums, MAX_CONDITION};
+pub(crate) use ring::{direct_forms_hold, free_bending, RingMoments};
 pub use segment::{bending_scale, equilibrium_matrices, SegmentPose};
+pub(crate) use segment::{spring_length, EnergySum};
 pub use tension::{axial_force, axial_response, SegmentState};
+pub(crate) use tension::{compression, free_pull, tension_share, CompressionSums};

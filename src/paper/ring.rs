@@ -3,6 +3,7 @@
 
 use nalgebra::{Matrix2, Vector2};
 
+use super::real::Real;
 use crate::error::{Error, Result};
 use crate::model::SegmentGeometry;
 
@@ -34,18 +35,14 @@ impl RingSums {
     /// 1e9 times stiffer than the rest loses every digit of `K_eff` (the two terms of size
     /// `k_max` cancel). `K_eff = sum_v k_v (1 - e_v . A^-1 b)^2` is a sum of non-negative terms,
     /// and the stiffest spring's `1 - e_p . A^-1 b` is computed without the cancellation.
-    // Mirrored lane by lane in `closed_form_lanes` (bit for bit; tested).
+    // The sums and the direct forms are the generic `RingMoments`, which the four-lane forward
+    // shares; the pivoted solve is this path's alone (the lanes leave such rings to it).
     #[inline]
     pub fn new(stiffness: &[f64], directions: &[[f64; 2]]) -> Self {
-        let (mut axx, mut axy, mut ayy, mut bx, mut by, mut total) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut moments = RingMoments::zero();
         let (mut pivot, mut stiffest) = (0, f64::NEG_INFINITY);
-        for (v, (&k, &[c, s])) in stiffness.iter().zip(directions).enumerate() {
-            axx += k * c * c;
-            axy += k * c * s;
-            ayy += k * s * s;
-            bx += k * c;
-            by += k * s;
-            total += k;
+        for (v, (&k, &direction)) in stiffness.iter().zip(directions).enumerate() {
+            moments.add(k, direction);
             if k > stiffest {
                 (pivot, stiffest) = (v, k);
             }
@@ -53,20 +50,38 @@ impl RingSums {
         let softest = stiffness.iter().copied().fold(f64::INFINITY, f64::min);
         let (bending, relaxed) = if stiffness.is_empty() {
             (Vector2::zeros(), 0.0)
-        } else if stiffest <= PIVOT_RATIO * softest {
-            // Without a dominant spring the direct forms lose at most ~1e-12 relative.
-            let det = axx * ayy - axy * axy;
-            let g = Vector2::new((ayy * bx - axy * by) / det, (axx * by - axy * bx) / det);
-            (g, total - (bx * g.x + by * g.y))
+        } else if direct_forms_hold(stiffest, softest) {
+            let ([gx, gy], relaxed) = moments.direct_solve();
+            (Vector2::new(gx, gy), relaxed)
         } else {
             pivot_frame_solve(stiffness, directions, pivot)
         };
+        let RingMoments {
+            axx,
+            axy,
+            ayy,
+            bx,
+            by,
+            total,
+        } = moments;
         RingSums {
             a: Matrix2::new(axx, axy, axy, ayy),
             b: Vector2::new(bx, by),
             total,
             bending,
             relaxed,
+        }
+    }
+
+    /// `A`, `b` and `K_eq` as the generic sums hold them.
+    fn moments(&self) -> RingMoments<f64> {
+        RingMoments {
+            axx: self.a[(0, 0)],
+            axy: self.a[(0, 1)],
+            ayy: self.a[(1, 1)],
+            bx: self.b.x,
+            by: self.b.y,
+            total: self.total,
         }
     }
 
@@ -81,7 +96,9 @@ impl RingSums {
     /// `s* = -(l0 - d)/(2R) A^-1 b` (Eq. 14 divided by `d`, since `B / d = (l0 - d)/(2R) b`).
     #[inline]
     pub fn free_bending(&self, geometry: &SegmentGeometry, length: f64) -> Vector2<f64> {
-        -(geometry.rest_length - length) / (2.0 * geometry.spring_radius) * self.a_inverse_b()
+        let g = self.a_inverse_b();
+        let [sx, sy] = free_bending([g.x, g.y], geometry, length);
+        Vector2::new(sx, sy)
     }
 
     /// The axial stiffness of a segment whose bending relaxes freely, `K_eff = K - b^T A^-1 b`
@@ -90,6 +107,99 @@ impl RingSums {
     pub fn effective_axial_stiffness(&self) -> f64 {
         self.relaxed
     }
+}
+
+/// A ring's sums (Eq. 15-17) as they accumulate spring by spring -- `A = sum_v k_v e_v e_v^T`,
+/// `b = sum_v k_v e_v`, `K_eq = sum_v k_v` -- and the direct forms that follow from them, for
+/// one configuration (`f64`) or several side by side (the four-lane forward).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RingMoments<T> {
+    pub axx: T,
+    pub axy: T,
+    pub ayy: T,
+    pub bx: T,
+    pub by: T,
+    pub total: T,
+}
+
+impl<T: Real> RingMoments<T> {
+    /// The sums of no spring.
+    #[inline(always)]
+    pub(crate) fn zero() -> Self {
+        let zero = T::splat(0.0);
+        RingMoments {
+            axx: zero,
+            axy: zero,
+            ayy: zero,
+            bx: zero,
+            by: zero,
+            total: zero,
+        }
+    }
+
+    /// One more spring, of stiffness `k` (N/mm) at direction `e = (c, s)`.
+    #[inline(always)]
+    pub(crate) fn add(&mut self, k: T, [c, s]: [f64; 2]) {
+        self.axx = self.axx + k * c * c;
+        self.axy = self.axy + k * c * s;
+        self.ayy = self.ayy + k * s * s;
+        self.bx = self.bx + k * c;
+        self.by = self.by + k * s;
+        self.total = self.total + k;
+    }
+
+    /// `det A`.
+    #[inline(always)]
+    fn determinant(&self) -> T {
+        self.axx * self.ayy - self.axy * self.axy
+    }
+
+    /// `(A^-1 b, K_eff = K_eq - b^T A^-1 b)` written directly (Cramer's rule): for a ring
+    /// without a dominant spring ([`direct_forms_hold`]) they lose at most ~1e-12 relative.
+    #[inline(always)]
+    pub(crate) fn direct_solve(&self) -> ([T; 2], T) {
+        let det = self.determinant();
+        let g = [
+            (self.ayy * self.bx - self.axy * self.by) / det,
+            (self.axx * self.by - self.axy * self.bx) / det,
+        ];
+        (g, self.total - (self.bx * g[0] + self.by * g[1]))
+    }
+
+    /// `A`'s condition number, from its eigenvalues (2x2, symmetric); infinite unless both
+    /// are positive.
+    #[inline(always)]
+    fn condition(&self) -> T {
+        let (trace, det) = (self.axx + self.ayy, self.determinant());
+        let gap = (trace * trace - det * 4.0).max(T::splat(0.0)).sqrt();
+        let (high, low) = ((trace + gap) * 0.5, (trace - gap) * 0.5);
+        T::select(low.gt(T::splat(0.0)), high / low, T::splat(f64::INFINITY))
+    }
+
+    /// Whether `A` is conditioned well enough to solve with ([`MAX_CONDITION`]).
+    #[inline(always)]
+    pub(crate) fn well_conditioned(&self) -> T::Mask {
+        self.condition().le(T::splat(MAX_CONDITION))
+    }
+}
+
+/// Whether a ring whose stiffest and softest springs are these (N/mm) takes the direct forms
+/// ([`RingMoments::direct_solve`]) rather than the pivoted solve ([`PIVOT_RATIO`]).
+#[inline(always)]
+pub(crate) fn direct_forms_hold<T: Real>(stiffest: T, softest: T) -> T::Mask {
+    stiffest.le(softest * PIVOT_RATIO)
+}
+
+/// The paper's free equilibrium (Eq. 14) in `s = xi / d` at length `d` (mm) from the ring's
+/// `A^-1 b`: `s* = -(l0 - d)/(2R) A^-1 b`.
+#[inline(always)]
+pub(crate) fn free_bending<T: Real>(
+    [gx, gy]: [T; 2],
+    geometry: &SegmentGeometry,
+    length: T,
+) -> [T; 2] {
+    let scale = -(T::splat(geometry.rest_length) - length) / (2.0 * geometry.spring_radius);
+    [gx * scale, gy * scale]
 }
 
 /// `(A^-1 b, K_eff)` in the frame whose x axis is spring `pivot`: there the pivot adds `k_p` to
@@ -139,20 +249,16 @@ fn pivot_frame_solve(
 pub const MAX_CONDITION: f64 = 1e13;
 
 /// `A`'s condition number (2x2, symmetric positive definite) must stay below [`MAX_CONDITION`].
+#[inline]
 pub fn check_conditioning(sums: &RingSums, segment: usize) -> Result<()> {
-    let a = &sums.a;
-    let trace = a[(0, 0)] + a[(1, 1)];
-    let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
-    let gap = (trace * trace - 4.0 * det).max(0.0).sqrt();
-    let (high, low) = (0.5 * (trace + gap), 0.5 * (trace - gap));
-    let condition = if low > 0.0 { high / low } else { f64::INFINITY };
-    if condition <= MAX_CONDITION {
+    let moments = sums.moments();
+    if moments.well_conditioned() {
         Ok(())
     } else {
         Err(Error::invalid(
             "stiffness",
             format!("segment {}", segment + 1),
-            condition,
+            moments.condition(),
             "a ring whose matrix A = sum k e e^T (Eq. 15) has condition number <= 1e13 (the \
              springs on one diameter carry nearly all of this ring's stiffness; the value \
              shown is the condition number)",

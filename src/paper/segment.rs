@@ -7,6 +7,7 @@
 
 use nalgebra::{Matrix2, Matrix3, Quaternion, Vector2, Vector3};
 
+use super::real::{along, squared, Real, Rows3};
 use super::ring::RingSums;
 use crate::model::SegmentGeometry;
 
@@ -49,7 +50,13 @@ impl SegmentPose {
     /// `cos(inclination) = z / d`.
     #[inline]
     pub fn cos_inclination(&self) -> f64 {
-        (1.0 - self.s.norm_squared()).max(0.0).sqrt()
+        cos_inclination(self.bending())
+    }
+
+    /// `s` as the generic code takes it.
+    #[inline(always)]
+    fn bending(&self) -> [f64; 2] {
+        [self.s.x, self.s.y]
     }
 
     /// Tip `p = (x, y, z)` in the segment's frame (mm).
@@ -80,27 +87,18 @@ impl SegmentPose {
     /// `(rotation, tip, quaternion)` together, sharing one square root.
     #[inline]
     pub fn frame_parts(&self) -> (Matrix3<f64>, Vector3<f64>, Quaternion<f64>) {
-        let (sx, sy, cz) = (self.s.x, self.s.y, self.cos_inclination());
-        let rotation = Matrix3::new(
-            1.0 - 2.0 * sx * sx,
-            -2.0 * sx * sy,
-            2.0 * sx * cz,
-            -2.0 * sx * sy,
-            1.0 - 2.0 * sy * sy,
-            2.0 * sy * cz,
-            -2.0 * sx * cz,
-            -2.0 * sy * cz,
-            1.0 - 2.0 * (sx * sx + sy * sy),
-        );
-        let tip = self.length * Vector3::new(sx, sy, cz);
-        (rotation, tip, Quaternion::new(cz, -sy, sx, 0.0))
+        let (rotation, [x, y, z], [w, i, j, k]) = frame_parts(self.bending(), self.length);
+        (
+            Matrix3::from_fn(|r, c| rotation[r][c]),
+            Vector3::new(x, y, z),
+            Quaternion::new(w, i, j, k),
+        )
     }
 
     /// Length of spring `v` with direction `e_v` (Eq. 35): `|l_v| = d - 2R e_v . s` (mm).
     #[inline]
     pub fn spring_length(&self, geometry: &SegmentGeometry, direction: [f64; 2]) -> f64 {
-        self.length
-            - 2.0 * geometry.spring_radius * (direction[0] * self.s.x + direction[1] * self.s.y)
+        spring_length(geometry, direction, self.length, self.bending())
     }
 
     /// Vector along spring `v` (Eq. 34): parallel to `p`, `l_v = p |l_v| / d` (mm).
@@ -111,21 +109,75 @@ impl SegmentPose {
 
     /// Segment energy (Eq. 13): `1/2 sum_v k_v (l0 - |l_v|)^2` (N mm).
     #[inline]
-    // Mirrored lane by lane in `closed_form_lanes` (bit for bit; tested).
     pub fn energy(
         &self,
         geometry: &SegmentGeometry,
         stiffness: &[f64],
         directions: &[[f64; 2]],
     ) -> f64 {
-        0.5 * stiffness
-            .iter()
-            .zip(directions)
-            .map(|(&k, &e)| {
-                let stretch = geometry.rest_length - self.spring_length(geometry, e);
-                k * stretch * stretch
-            })
-            .sum::<f64>()
+        let mut energy = EnergySum::new();
+        for (&k, &e) in stiffness.iter().zip(directions) {
+            energy.add(k, geometry.rest_length - self.spring_length(geometry, e));
+        }
+        energy.total()
+    }
+}
+
+/// `cos(inclination) = sqrt(1 - |s|^2)` of a bending `s` (rounding kept from going below 0).
+#[inline(always)]
+pub(crate) fn cos_inclination<T: Real>(s: [T; 2]) -> T {
+    (T::splat(1.0) - squared(s)).max(T::splat(0.0)).sqrt()
+}
+
+/// A segment of bending `s` and length `d` (mm) in its base plate's frame: its top plate's
+/// rotation (Eq. 32-33, written in `s` and `cos(inclination)`), its tip `p = d (s, cos)`
+/// (Eq. 4) and the rotation as the quaternion `[w, x, y, z] = [cos, -s_y, s_x, 0]` (Eq. 11-12),
+/// sharing one square root.
+#[inline(always)]
+pub(crate) fn frame_parts<T: Real>(s: [T; 2], length: T) -> (Rows3<T>, [T; 3], [T; 4]) {
+    let ([sx, sy], cz) = (s, cos_inclination(s));
+    let one = T::splat(1.0);
+    let rotation = [
+        [one - sx * 2.0 * sx, sx * -2.0 * sy, sx * 2.0 * cz],
+        [sx * -2.0 * sy, one - sy * 2.0 * sy, sy * 2.0 * cz],
+        [sx * -2.0 * cz, sy * -2.0 * cz, one - squared(s) * 2.0],
+    ];
+    let tip = [sx * length, sy * length, cz * length];
+    (rotation, tip, [cz, -sy, sx, T::splat(0.0)])
+}
+
+/// Length of the spring with direction `e_v` (Eq. 35): `|l_v| = d - 2R e_v . s` (mm).
+#[inline(always)]
+pub(crate) fn spring_length<T: Real>(
+    geometry: &SegmentGeometry,
+    direction: [f64; 2],
+    length: T,
+    s: [T; 2],
+) -> T {
+    length - along(direction, s) * (2.0 * geometry.spring_radius)
+}
+
+/// Eq. 13 summed spring by spring: `1/2 sum_v k_v (l0 - |l_v|)^2` (N mm), the sum started at
+/// `-0.0` as Rust's `Sum` starts it.
+pub(crate) struct EnergySum<T>(T);
+
+impl<T: Real> EnergySum<T> {
+    /// No spring yet.
+    #[inline(always)]
+    pub(crate) fn new() -> Self {
+        EnergySum(T::splat(-0.0))
+    }
+
+    /// A spring of stiffness `k` stretched by `l0 - |l_v|` (mm).
+    #[inline(always)]
+    pub(crate) fn add(&mut self, k: T, stretch: T) {
+        self.0 = self.0 + k * stretch * stretch;
+    }
+
+    /// The segment's energy.
+    #[inline(always)]
+    pub(crate) fn total(self) -> T {
+        self.0 * 0.5
     }
 }
 

@@ -20,6 +20,7 @@
 
 use nalgebra::Vector2;
 
+use super::real::{along, dot, squared, Real};
 use super::ring::RingSums;
 use super::segment::SegmentPose;
 use crate::model::{Collisions, SegmentGeometry};
@@ -31,19 +32,80 @@ fn compression_sums(
     directions: &[[f64; 2]],
     pose: &SegmentPose,
 ) -> (f64, Vector2<f64>) {
-    let two_r = 2.0 * geometry.spring_radius;
-    let u = geometry.rest_length - pose.length;
-    let (mut pull, mut gradient) = (0.0, Vector2::zeros());
-    for (&k, &[ex, ey]) in ring.iter().zip(directions) {
-        let r = u + two_r * (ex * pose.s.x + ey * pose.s.y);
-        pull += k * r;
-        gradient += Vector2::new(ex, ey) * (k * r * two_r);
+    let (s, shortening) = ([pose.s.x, pose.s.y], geometry.rest_length - pose.length);
+    let mut sums = CompressionSums::new();
+    for (&k, &e) in ring.iter().zip(directions) {
+        sums.add(geometry, k, e, compression(geometry, e, shortening, s));
     }
-    (pull, gradient)
+    let [gx, gy] = sums.gradient;
+    (sums.pull, Vector2::new(gx, gy))
+}
+
+/// Spring `v`'s compression `r_v = (l0 - d) + 2R e_v . s` (Eq. 35; mm) from the segment's
+/// shortening `l0 - d` and bending `s`.
+#[inline(always)]
+pub(crate) fn compression<T: Real>(
+    geometry: &SegmentGeometry,
+    direction: [f64; 2],
+    shortening: T,
+    s: [T; 2],
+) -> T {
+    shortening + along(direction, s) * (2.0 * geometry.spring_radius)
+}
+
+/// A segment's spring compressions summed as its pull `sum_v k_v r_v` (N) and Eq. 13's
+/// gradient in `s`, `E_s = 2R sum_v k_v r_v e_v` (N mm).
+pub(crate) struct CompressionSums<T> {
+    pub pull: T,
+    pub gradient: [T; 2],
+}
+
+impl<T: Real> CompressionSums<T> {
+    /// No spring yet.
+    #[inline(always)]
+    pub(crate) fn new() -> Self {
+        let zero = T::splat(0.0);
+        CompressionSums {
+            pull: zero,
+            gradient: [zero; 2],
+        }
+    }
+
+    /// A spring of stiffness `k` (N/mm) and direction `e`, compressed by `r` ([`compression`]).
+    #[inline(always)]
+    pub(crate) fn add(&mut self, geometry: &SegmentGeometry, k: T, [ex, ey]: [f64; 2], r: T) {
+        self.pull = self.pull + k * r;
+        let weight = k * r * (2.0 * geometry.spring_radius);
+        self.gradient = [
+            self.gradient[0] + weight * ex,
+            self.gradient[1] + weight * ey,
+        ];
+    }
+
+    /// The pull of a segment held on the plate limit (Eq. 3) at bending `s` with `|s| = sigma
+    /// > 0`: `f = sum k r - sigma' E_s . s / sigma`, `slope` the limit's `sigma'(d)`.
+    #[inline(always)]
+    pub(crate) fn on_limit(&self, slope: T, s: [T; 2], sigma: T) -> T {
+        self.pull - slope * dot(self.gradient, s) / sigma
+    }
+}
+
+/// The pull of a segment at its free minimum: `K_eff (l0 - d)` (N) from the ring's relaxed
+/// axial stiffness and the segment's shortening -- written so, without the cancellation of
+/// `sum k r` for a ring with a dominant spring.
+#[inline(always)]
+pub(crate) fn free_pull<T: Real>(relaxed: T, shortening: T) -> T {
+    relaxed * shortening
+}
+
+/// A segment's share of the tendon force under the paper's lengths, `f_i dd_i/dl_t =
+/// f_i / (K_i C)` (Eq. 18; `pull` is `f_i`, `compliance` is `C`).
+#[inline(always)]
+pub(crate) fn tension_share<T: Real>(pull: T, axial_stiffness: T, compliance: T) -> T {
+    pull / (axial_stiffness * compliance)
 }
 
 /// `f = -dE/dd` (N) of one segment along its mode's path, at the pose `forward` solved.
-// Mirrored lane by lane in `closed_form_lanes` (bit for bit; tested).
 pub fn axial_force(
     sums: &RingSums,
     geometry: &SegmentGeometry,
@@ -51,14 +113,17 @@ pub fn axial_force(
     directions: &[[f64; 2]],
     pose: &SegmentPose,
 ) -> f64 {
-    let sigma = pose.s.norm();
+    let s = [pose.s.x, pose.s.y];
+    let sigma = squared(s).sqrt();
+    let shortening = geometry.rest_length - pose.length;
     if pose.at_limit && sigma > 0.0 {
-        let (pull, gradient) = compression_sums(geometry, ring, directions, pose);
-        pull - geometry.max_inclination_slope(pose.length) * gradient.dot(&pose.s) / sigma
+        let mut compressions = CompressionSums::new();
+        for (&k, &e) in ring.iter().zip(directions) {
+            compressions.add(geometry, k, e, compression(geometry, e, shortening, s));
+        }
+        compressions.on_limit(geometry.max_inclination_slope(pose.length), s, sigma)
     } else {
-        // The free minimum pulls with K_eff (l0 - d): written so, without the cancellation of
-        // sum k r for a ring with a dominant spring.
-        sums.effective_axial_stiffness() * (geometry.rest_length - pose.length)
+        free_pull(sums.effective_axial_stiffness(), shortening)
     }
 }
 
@@ -113,7 +178,7 @@ pub fn axial_response(
     let force = if limited {
         pull - gradient.dot(&s_d)
     } else {
-        sums.effective_axial_stiffness() * u // as in `axial_force`
+        free_pull(sums.effective_axial_stiffness(), u) // as in `axial_force`
     };
     let curvature_term = if mu > 0.0 {
         -mu * (slope * slope - s_d.norm_squared())
@@ -126,7 +191,7 @@ pub fn axial_response(
         .zip(bending_by_stiffness)
         .zip(directions)
     {
-        let r = u + two_r * (ex * pose.s.x + ey * pose.s.y);
+        let r = compression(geometry, [ex, ey], u, [pose.s.x, pose.s.y]);
         let mixed = match (limited, workspace) {
             (true, Collisions::Project) => slope / sigma * gradient.dot(s_k),
             (true, Collisions::Exact) => mu * s_k.dot(&s_d),

@@ -1,6 +1,7 @@
 //! Four `f64` lanes computed side by side, for the kernels that run four configurations at a
 //! time. Every operation is the lane-wise IEEE operation of `f64` (no fused multiply-add, no
-//! reassociation), so each lane is bit for bit what the same scalar code computes; the compiler
+//! reassociation), so each lane is bit for bit what the same scalar code computes: the closed
+//! form, written once over [`Real`], is instantiated for [`F64x4`] as for `f64`. The compiler
 //! turns the lane loops into vector instructions ([`with_vector_units`]).
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
@@ -10,7 +11,7 @@ use crate::paper::Real;
 /// The number of lanes.
 pub const LANES: usize = 4;
 
-/// Four values, one per configuration (compared lane-wise by `simd_*`, into a [`Mask4`]).
+/// Four values, one per configuration (compared lane-wise by [`Real`], into a [`Mask4`]).
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(32))]
 pub struct F64x4(pub [f64; LANES]);
@@ -20,88 +21,106 @@ pub struct F64x4(pub [f64; LANES]);
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Mask4([u64; LANES]);
 
-impl F64x4 {
-    /// The same value in every lane.
-    #[inline(always)]
-    pub fn splat(value: f64) -> Self {
-        F64x4([value; LANES])
-    }
+/// `[f(0), f(1), f(2), f(3)]`, written out: `std::array::from_fn` and `map` reach `f` through
+/// closures the compiler does not always inline, and a call per lane costs more than the
+/// lane's arithmetic.
+#[inline(always)]
+pub fn each_lane<T>(mut f: impl FnMut(usize) -> T) -> [T; LANES] {
+    [f(0), f(1), f(2), f(3)]
+}
 
+impl F64x4 {
     /// Lane `i` from `f(i)`.
     #[inline(always)]
     pub fn from_fn(f: impl FnMut(usize) -> f64) -> Self {
-        F64x4(std::array::from_fn(f))
+        F64x4(each_lane(f))
     }
 
     #[inline(always)]
     fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        F64x4(self.0.map(f))
+        F64x4(each_lane(|i| f(self.0[i])))
     }
 
     #[inline(always)]
     fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        F64x4(std::array::from_fn(|i| f(self.0[i], other.0[i])))
+        F64x4(each_lane(|i| f(self.0[i], other.0[i])))
     }
 
     #[inline(always)]
     fn compare(self, other: Self, f: impl Fn(f64, f64) -> bool) -> Mask4 {
-        Mask4(std::array::from_fn(|i| bits(f(self.0[i], other.0[i]))))
+        Mask4(each_lane(|i| bits(f(self.0[i], other.0[i]))))
+    }
+}
+
+/// Each operation is the `f64` one per lane, which is what lets the closed form be written once
+/// over [`Real`] for both.
+impl Real for F64x4 {
+    type Mask = Mask4;
+
+    #[inline(always)]
+    fn splat(value: f64) -> Self {
+        F64x4([value; LANES])
     }
 
-    /// `f64::sqrt` per lane.
     #[inline(always)]
-    pub fn sqrt(self) -> Self {
+    fn sqrt(self) -> Self {
         self.map(f64::sqrt)
     }
 
-    /// `f64::min` per lane.
     #[inline(always)]
-    pub fn min(self, other: Self) -> Self {
+    fn min(self, other: Self) -> Self {
         self.zip(other, f64::min)
     }
 
-    /// `f64::max` per lane.
     #[inline(always)]
-    pub fn max(self, other: Self) -> Self {
+    fn max(self, other: Self) -> Self {
         self.zip(other, f64::max)
     }
 
-    /// `f64::abs` per lane.
     #[inline(always)]
-    pub fn abs(self) -> Self {
+    fn abs(self) -> Self {
         self.map(f64::abs)
     }
 
     #[inline(always)]
-    pub fn simd_gt(self, other: Self) -> Mask4 {
+    fn gt(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a > b)
     }
 
     #[inline(always)]
-    pub fn simd_lt(self, other: Self) -> Mask4 {
+    fn lt(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a < b)
     }
 
     #[inline(always)]
-    pub fn simd_le(self, other: Self) -> Mask4 {
+    fn le(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a <= b)
     }
 
     #[inline(always)]
-    pub fn simd_ge(self, other: Self) -> Mask4 {
+    fn ge(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a >= b)
     }
 
     #[inline(always)]
-    pub fn simd_eq(self, other: Self) -> Mask4 {
+    fn eq(self, other: Self) -> Mask4 {
         self.compare(other, |a, b| a == b)
     }
 
-    /// `f64::is_finite` per lane.
     #[inline(always)]
-    pub fn is_finite(self) -> Mask4 {
+    fn is_finite(self) -> Mask4 {
         // |x| < inf is false for infinities and NaN alike.
-        self.abs().simd_lt(F64x4::splat(f64::INFINITY))
+        self.abs().lt(F64x4::splat(f64::INFINITY))
+    }
+
+    #[inline(always)]
+    fn select(mask: Mask4, yes: Self, no: Self) -> Self {
+        mask.select(yes, no)
+    }
+
+    #[inline(always)]
+    fn each(self, f: impl Fn(f64) -> f64) -> Self {
+        self.map(f)
     }
 }
 
@@ -118,16 +137,17 @@ impl Mask4 {
         self.0[lane] != 0
     }
 
-    /// The lanes as `bool`s.
+    /// The lanes as `bool`s (what the tests compare masks by).
     #[inline(always)]
+    #[cfg_attr(not(test), allow(dead_code))]
     pub fn to_array(self) -> [bool; LANES] {
-        self.0.map(|lane| lane != 0)
+        each_lane(|i| self.lane(i))
     }
 
     /// Per lane: `if self { yes } else { no }`.
     #[inline(always)]
     pub fn select(self, yes: F64x4, no: F64x4) -> F64x4 {
-        F64x4(std::array::from_fn(|i| {
+        F64x4(each_lane(|i| {
             f64::from_bits((yes.0[i].to_bits() & self.0[i]) | (no.0[i].to_bits() & !self.0[i]))
         }))
     }
@@ -184,7 +204,7 @@ impl BitAnd for Mask4 {
     type Output = Mask4;
     #[inline(always)]
     fn bitand(self, other: Mask4) -> Mask4 {
-        Mask4(std::array::from_fn(|i| self.0[i] & other.0[i]))
+        Mask4(each_lane(|i| self.0[i] & other.0[i]))
     }
 }
 
@@ -192,7 +212,7 @@ impl BitOr for Mask4 {
     type Output = Mask4;
     #[inline(always)]
     fn bitor(self, other: Mask4) -> Mask4 {
-        Mask4(std::array::from_fn(|i| self.0[i] | other.0[i]))
+        Mask4(each_lane(|i| self.0[i] | other.0[i]))
     }
 }
 
@@ -200,11 +220,9 @@ impl Not for Mask4 {
     type Output = Mask4;
     #[inline(always)]
     fn not(self) -> Mask4 {
-        Mask4(self.0.map(|lane| !lane))
+        Mask4(each_lane(|i| !self.0[i]))
     }
 }
-
-impl Real for F64x4 {}
 
 /// Run `work` compiled for the widest vector units this processor has (AVX2 on x86-64 where
 /// present, checked at run time; the baseline instruction set otherwise). The results are the
@@ -239,12 +257,13 @@ mod tests {
             assert_eq!((a * b).0[i].to_bits(), (x * y).to_bits());
             assert_eq!((a / b).0[i].to_bits(), (x / y).to_bits());
             assert_eq!((a - 2.0).0[i].to_bits(), (x - 2.0).to_bits());
-            assert_eq!(a.min(b).0[i].to_bits(), x.min(y).to_bits());
-            assert_eq!(b.sqrt().0[i].to_bits(), y.sqrt().to_bits());
-            assert_eq!(a.simd_gt(b).lane(i), x > y);
-            assert_eq!(a.is_finite().lane(i), x.is_finite());
+            assert_eq!(Real::min(a, b).0[i].to_bits(), x.min(y).to_bits());
+            assert_eq!(Real::sqrt(b).0[i].to_bits(), y.sqrt().to_bits());
+            assert_eq!(a.gt(b).lane(i), x > y);
+            assert_eq!(Real::is_finite(a).lane(i), x.is_finite());
+            assert_eq!(a.each(f64::exp).0[i].to_bits(), x.exp().to_bits());
         }
-        let chosen = a.simd_gt(F64x4::splat(0.0)).select(a, b);
+        let chosen = F64x4::select(a.gt(F64x4::splat(0.0)), a, b);
         assert_eq!(chosen.0[..3], [1.5, 2.0, 1e-300]);
         assert_eq!(with_vector_units(|| (a * b).0[0]), 4.5);
     }
