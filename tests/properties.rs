@@ -223,7 +223,7 @@ proptest! {
         let mut scratch = controller.new_scratch();
         let mut rate = vec![0.0; 6];
         let target = nalgebra::Vector3::new(x, y, z);
-        if controller.step(&mut scratch, &k, 0.0, &target, dt, &mut rate).is_ok() {
+        if controller.step(&mut scratch, &k, 0.0, &target, dt, None, &mut rate).is_ok() {
             for (v, r) in k.iter().zip(&rate) {
                 prop_assert!(r.abs() <= rate_limit * (1.0 + 1e-12));
                 let next = v + dt * r;
