@@ -300,8 +300,14 @@ impl ArmCore {
         };
         // Loads and spring laws are differentiated through the loaded equilibrium's
         // stationarity; the closed forms' chain rule serves the rest.
-        visit_quantity(kind, hold, loaded || !linear, runner)
-            .expect("quantity_kind returns only the vectorised quantities")
+        // `quantity_kind` returns only vectorised quantities; any other is an error, not a panic.
+        visit_quantity(kind, hold, loaded || !linear, runner).unwrap_or_else(|| {
+            Err(Error::InvalidOption {
+                argument: "quantity",
+                message: format!("'{}' is not computed over batches", kind.name()),
+            }
+            .into())
+        })
     }
 
     /// Eq. 13 of segment `segment` (0-based) over tips `(x, y)` at length `length`; the inputs
