@@ -59,6 +59,6 @@ mod python;
 
 pub use error::{Error, Result};
 pub use kinematics::ArmPose;
-pub use model::{ArmGeometry, Collisions, LengthModel, Model, SegmentGeometry};
+pub use model::{ArmGeometry, Collisions, Configuration, LengthModel, Model, SegmentGeometry};
 pub use paper::{Frame, RingSums, SegmentPose};
 pub use vectorised::{set_threads, threads};

@@ -5,6 +5,8 @@
 use nalgebra::Vector2;
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
+use stiffarm::derivatives::Sensitivity;
+use stiffarm::Configuration;
 
 use stiffarm::control::{ControlMethod, ControllerSettings, RateLimit, StiffnessController};
 use stiffarm::derivatives::{jacobian, JacobianOut, JacobianScratch};
@@ -56,7 +58,7 @@ fn arm_strategy() -> impl Strategy<Value = (ArmGeometry, Vec<f64>, f64)> {
                         Model::new(LengthModel::Exact, Collisions::Exact).unwrap(),
                     ] {
                         let mut pose = ArmPose::new(&arm);
-                        forward(&arm, &k, tendon, options, &mut pose).ok()?;
+                        forward(&Configuration::new(&arm, &k, tendon, options), &mut pose).ok()?;
                         if pose.segments.iter().any(|s| s.s.norm() > 0.95) {
                             return None;
                         }
@@ -102,7 +104,7 @@ proptest! {
     ) {
         if let Ok(arm) = ArmGeometry::new(m, &[rest], &[radius], &[plate]) {
             let mut pose = ArmPose::new(&arm);
-            if forward(&arm, &k, tendon, options, &mut pose).is_ok() {
+            if forward(&Configuration::new(&arm, &k, tendon, options), &mut pose).is_ok() {
                 let tip = pose.tip();
                 prop_assert!(tip.origin.iter().all(|v| v.is_finite()));
                 prop_assert!(pose.energy.is_finite() && pose.tendon_force.is_finite());
@@ -120,8 +122,8 @@ proptest! {
             r
         }).collect();
         let (mut a, mut b) = (ArmPose::new(&arm), ArmPose::new(&arm));
-        forward(&arm, &k, tendon, options, &mut a).unwrap();
-        forward(&arm, &rolled, tendon, options, &mut b).unwrap();
+        forward(&Configuration::new(&arm, &k, tendon, options), &mut a).unwrap();
+        forward(&Configuration::new(&arm, &rolled, tendon, options), &mut b).unwrap();
         let angle = std::f64::consts::TAU / m as f64;
         let turn = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), angle);
         let scale = 1.0 + a.tip().origin.norm();
@@ -134,8 +136,8 @@ proptest! {
     ) {
         let scaled: Vec<f64> = k.iter().map(|v| v * factor).collect();
         let (mut a, mut b) = (ArmPose::new(&arm), ArmPose::new(&arm));
-        forward(&arm, &k, tendon, options, &mut a).unwrap();
-        forward(&arm, &scaled, tendon, options, &mut b).unwrap();
+        forward(&Configuration::new(&arm, &k, tendon, options), &mut a).unwrap();
+        forward(&Configuration::new(&arm, &scaled, tendon, options), &mut b).unwrap();
         prop_assert!((a.tip().origin - b.tip().origin).norm() < 1e-7 * (1.0 + tendon));
         prop_assert!((b.tendon_force - factor * a.tendon_force).abs() <= 1e-7 * (1.0 + b.tendon_force));
     }
@@ -143,7 +145,7 @@ proptest! {
     #[test]
     fn lengths_sum_to_the_taut_tendon((arm, k, tendon) in arm_strategy(), options in modes()) {
         let mut pose = ArmPose::new(&arm);
-        forward(&arm, &k, tendon, options, &mut pose).unwrap();
+        forward(&Configuration::new(&arm, &k, tendon, options), &mut pose).unwrap();
         let total: f64 = pose.segments.iter().map(|s| s.length).sum();
         prop_assert!((total - tendon).abs() < 1e-9 * tendon);
     }
@@ -155,7 +157,7 @@ proptest! {
         // collisions="exact": no feasible perturbation of a segment's bending lowers Eq. 13.
         let options = Model::new(LengthModel::Paper, Collisions::Exact).unwrap();
         let mut pose = ArmPose::new(&arm);
-        forward(&arm, &k, tendon, options, &mut pose).unwrap();
+        forward(&Configuration::new(&arm, &k, tendon, options), &mut pose).unwrap();
         let m = arm.n_springs();
         for (i, segment) in pose.segments.iter().enumerate() {
             let geometry = &arm.segments()[i];
@@ -177,18 +179,14 @@ proptest! {
         let n = arm.n_stiffness();
         let (mut pk, mut pl, mut qk, mut ql) = (vec![0.0; 3 * n], [0.0; 3], vec![0.0; 4 * n], [0.0; 4]);
         let mut pose = ArmPose::new(&arm);
-        let solved = jacobian(&arm, &k, tendon, options, &mut pose, &mut JacobianScratch::new(&arm), JacobianOut {
-            position_by_stiffness: &mut pk, position_by_tendon: &mut pl,
-            quaternion_by_stiffness: &mut qk, quaternion_by_tendon: &mut ql,
-            force_by_stiffness: &mut vec![0.0; n], force_by_tendon: &mut [0.0],
-        });
+        let solved = jacobian(&Configuration::new(&arm, &k, tendon, options), &mut pose, &mut JacobianScratch::new(&arm), JacobianOut { position: Sensitivity::new(&mut pk, &mut pl), quaternion: Sensitivity::new(&mut qk, &mut ql), force: Sensitivity::new(&mut vec![0.0; n], &mut [0.0]) });
         // A segment folded flat (|s| = 1, possible where d > 2 R_o) has no derivative; the
         // Jacobian says so rather than divide by zero. (Found by this property.)
         prop_assume!(!matches!(solved.as_ref().map_err(|e| e.root()), Err(stiffarm::error::Error::NotDifferentiable { .. })));
         solved.unwrap();
         let tip = |k: &[f64]| {
             let mut p = ArmPose::new(&arm);
-            forward(&arm, k, tendon, options, &mut p).map(|_| (p.tip().origin, p.segments.iter().map(|s| s.at_limit).collect::<Vec<_>>()))
+            forward(&Configuration::new(&arm, k, tendon, options), &mut p).map(|_| (p.tip().origin, p.segments.iter().map(|s| s.at_limit).collect::<Vec<_>>()))
         };
         let base = tip(&k).unwrap();
         let scale = pk.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1e-6);

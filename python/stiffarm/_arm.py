@@ -214,12 +214,13 @@ class Arm:
         self._spring_law = laws
         self._n_segments = n_segments
         self._n_springs = n_springs
-        self._rest_length = np.array(self._core.rest_length)
-        self._spring_radius = np.array(self._core.spring_radius)
-        self._plate_radius = np.array(self._core.plate_radius)
-        self._spring_angles = np.array(self._core.spring_angles).reshape(n_segments, n_springs)
-        self._plate_thickness = np.array(self._core.plate_thickness)
-        self._plate_mass = np.array(self._core.plate_mass)
+        built = self._core.geometry()
+        self._rest_length = np.array(built["rest_length"])
+        self._spring_radius = np.array(built["spring_radius"])
+        self._plate_radius = np.array(built["plate_radius"])
+        self._spring_angles = np.array(built["spring_angles"]).reshape(n_segments, n_springs)
+        self._plate_thickness = np.array(built["plate_thickness"])
+        self._plate_mass = np.array(built["plate_mass"])
         for array in (
             self._rest_length,
             self._spring_radius,

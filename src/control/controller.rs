@@ -9,6 +9,7 @@
 //! that the whole-arm Jacobian's predicted tip velocity matches `-gain (P - P_des)`. The
 //! convergence there is local, not guaranteed like Lemma 4.1.
 
+use crate::model::Configuration;
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector3};
 
 use super::rates::{
@@ -489,7 +490,7 @@ impl StiffnessController {
         };
         // Interior-point solutions stop within ~1e-8 of an active bound: count those as on it.
         let bound_active = rate.iter().enumerate().any(|(i, &r)| {
-            let (lo, hi) = (bounds.lower[i], bounds.upper[i]);
+            let (lo, hi) = (bounds.step.lower[i], bounds.step.upper[i]);
             let slack = 1e-6 * (hi - lo).max(f64::MIN_POSITIVE);
             lo == hi || r <= lo + slack || r >= hi - slack
         });
@@ -514,7 +515,10 @@ impl StiffnessController {
             ..
         } = *state;
         let pose = &mut scratch.pose;
-        forward(&self.arm, stiffness, tendon, self.settings.model, pose)?;
+        forward(
+            &Configuration::new(&self.arm, stiffness, tendon, self.settings.model),
+            pose,
+        )?;
         let m = self.arm.n_springs();
         let segment = pose.segments[0];
         let chord = self.chord_target(target);
@@ -579,10 +583,7 @@ impl StiffnessController {
         let n = self.arm.n_stiffness();
         let moves = self.moves_tendon();
         let jac = position_jacobian(
-            &self.arm,
-            stiffness,
-            tendon,
-            self.settings.model,
+            &Configuration::new(&self.arm, stiffness, tendon, self.settings.model),
             &mut scratch.pose,
             &mut scratch.jacobian,
             moves,
@@ -775,10 +776,7 @@ impl StiffnessController {
         let predicted = goal.jac * DVector::from_column_slice(x) * state.dt;
         let origin = scratch.pose.tip().origin;
         forward(
-            &self.arm,
-            &stiffness,
-            tendon,
-            self.settings.model,
+            &Configuration::new(&self.arm, &stiffness, tendon, self.settings.model),
             &mut scratch.shaping,
         )
         .ok()?;
@@ -878,7 +876,7 @@ mod tests {
     /// One segment's `xi` (mm) at ring `k` and length `d` in `model`.
     fn xi(arm: &ArmGeometry, k: &[f64], d: f64, model: Model) -> Vector2<f64> {
         let mut pose = ArmPose::new(arm);
-        forward(arm, k, d, model, &mut pose).unwrap();
+        forward(&Configuration::new(arm, k, d, model), &mut pose).unwrap();
         pose.segments[0].xi()
     }
 
@@ -923,7 +921,7 @@ mod tests {
         let d = 31.0 * rng.uniform(0.6, 0.95);
         let limit = arm.segments()[0].max_inclination_sine(d);
         let mut pose = ArmPose::new(arm);
-        forward(arm, &k, d, model, &mut pose).ok()?;
+        forward(&Configuration::new(arm, &k, d, model), &mut pose).ok()?;
         if pose.segments[0].at_limit || pose.segments[0].s.norm() > 0.8 * limit {
             return None;
         }
@@ -1263,10 +1261,7 @@ mod tests {
                 .collect();
             let mut pose = ArmPose::new(&arm);
             forward(
-                &arm,
-                &other,
-                tendon * rng.uniform(0.95, 1.05),
-                model,
+                &Configuration::new(&arm, &other, tendon * rng.uniform(0.95, 1.05), model),
                 &mut pose,
             )
             .unwrap();
@@ -1332,7 +1327,11 @@ mod tests {
             let k: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.5, 2.0)).collect();
             let tendon = 31.0 * n as f64 * rng.uniform(0.6, 0.9);
             let mut pose = ArmPose::new(&arm);
-            forward(&arm, &k, tendon, Model::paper(), &mut pose).unwrap();
+            forward(
+                &Configuration::new(&arm, &k, tendon, Model::paper()),
+                &mut pose,
+            )
+            .unwrap();
             let target = pose.tip().origin;
             let methods: &[ControlMethod] = if n == 1 {
                 &METHODS_OF_ONE

@@ -2,6 +2,7 @@
 //! equilibrium condition `A xi* + B = M(xi*) K = 0` (Eq. 14-16, 19) is linear in `K`, so the
 //! ring that puts a free tip exactly at `xi*` is one QP.
 
+use crate::model::Configuration;
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
 use crate::derivatives::{position_jacobian, PositionJacobian};
@@ -198,14 +199,17 @@ pub fn solve_arm_stiffness(
     let mut work = PositionJacobian::new(arm);
     let mut qp = RepeatedBoxQp::default();
     let residual_at = |k: &[f64], l: f64, pose: &mut ArmPose| -> Result<f64> {
-        forward(arm, k, l, options, pose)?;
+        forward(&Configuration::new(arm, k, l, options), pose)?;
         Ok((pose.tip().origin - target).norm())
     };
     let mut residual = f64::INFINITY;
     let mut damping = 1e-9;
     for iteration in 0..max_iterations {
         let jac = position_jacobian(
-            arm, &stiffness, length, options, &mut pose, &mut work, moves,
+            &Configuration::new(arm, &stiffness, length, options),
+            &mut pose,
+            &mut work,
+            moves,
         )?;
         let r = pose.tip().origin - target;
         residual = r.norm();
@@ -296,7 +300,11 @@ mod tests {
             panic!("reachable")
         };
         let mut pose = ArmPose::new(&arm);
-        forward(&arm, &k, length, Model::paper(), &mut pose).unwrap();
+        forward(
+            &Configuration::new(&arm, &k, length, Model::paper()),
+            &mut pose,
+        )
+        .unwrap();
         assert!(
             (pose.segments[0].xi() - target).norm() < 1e-7,
             "{:?}",
@@ -364,7 +372,11 @@ mod tests {
         let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
         let truth: Vec<f64> = (0..18).map(|i| 0.5 + 0.1 * ((i * 7) % 11) as f64).collect();
         let mut pose = ArmPose::new(&arm);
-        forward(&arm, &truth, 60.0, Model::paper(), &mut pose).unwrap();
+        forward(
+            &Configuration::new(&arm, &truth, 60.0, Model::paper()),
+            &mut pose,
+        )
+        .unwrap();
         let target = pose.tip().origin;
         let solution = solve_arm_stiffness(
             &arm,

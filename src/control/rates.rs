@@ -41,17 +41,36 @@ pub(crate) struct RateFit {
     pub(crate) springs: usize,
 }
 
-/// The box on one step's rates (`lower <= rate <= upper`, per N/mm/s, then the tendon rate
-/// when it moves): the bounds reached within the step, within the rate limit. The fit is made
-/// in `fit_lower..fit_upper` first: with a rate limit, the bounds reached within a fixed
-/// horizon ([`BOUND_HORIZON`]), so the law does not depend on `dt`; without one, the same box
-/// as the step's (Eq. 21 as the paper states it).
-#[derive(Clone)]
-pub(crate) struct RateBox {
+/// A box on rates, `lower <= rate <= upper` (per N/mm/s, then the tendon rate when it moves).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct RateBounds {
     pub(crate) lower: Vec<f64>,
     pub(crate) upper: Vec<f64>,
-    pub(crate) fit_lower: Vec<f64>,
-    pub(crate) fit_upper: Vec<f64>,
+}
+
+impl RateBounds {
+    fn with_capacity(n: usize) -> Self {
+        RateBounds {
+            lower: Vec::with_capacity(n),
+            upper: Vec::with_capacity(n),
+        }
+    }
+
+    fn push(&mut self, lower: f64, upper: f64) {
+        self.lower.push(lower);
+        self.upper.push(upper);
+    }
+}
+
+/// The boxes on one step's rates: `step`, the bounds reached within the step, within the
+/// rate limit; `fit`, where the fit is made first: with a rate limit, the bounds reached
+/// within a fixed horizon ([`BOUND_HORIZON`]), so the law does not depend on `dt`; without
+/// one, the same box as the step's (Eq. 21 as the paper states it).
+#[derive(Clone)]
+pub(crate) struct RateBox {
+    pub(crate) step: RateBounds,
+    pub(crate) fit: RateBounds,
+    /// Each rate's limit (infinite where there is none).
     pub(crate) limit: Vec<f64>,
     /// The null-space drift the remaining freedom is pulled towards.
     pub(crate) drift: DVector<f64>,
@@ -71,10 +90,8 @@ pub const BOUND_HORIZON: f64 = 0.25;
 impl RateBox {
     pub(crate) fn with_capacity(n: usize, drift: DVector<f64>) -> Self {
         RateBox {
-            lower: Vec::with_capacity(n),
-            upper: Vec::with_capacity(n),
-            fit_lower: Vec::with_capacity(n),
-            fit_upper: Vec::with_capacity(n),
+            step: RateBounds::with_capacity(n),
+            fit: RateBounds::with_capacity(n),
             limit: Vec::with_capacity(n),
             drift,
             scale: Vec::with_capacity(n),
@@ -89,22 +106,22 @@ impl RateBox {
         limit: Option<f64>,
     ) {
         let (to_low, to_high) = (low - value, high - value);
-        self.lower
-            .push((to_low / dt).max(-limit.unwrap_or(f64::INFINITY)).min(0.0));
-        self.upper
-            .push((to_high / dt).min(limit.unwrap_or(f64::INFINITY)).max(0.0));
+        let fastest = limit.unwrap_or(f64::INFINITY);
+        self.step.push(
+            (to_low / dt).max(-fastest).min(0.0),
+            (to_high / dt).min(fastest).max(0.0),
+        );
         let horizon = match limit {
             Some(rate) => BOUND_HORIZON * (high - low) / rate,
             None => dt,
         };
         if horizon > 0.0 {
-            self.fit_lower.push((to_low / horizon).min(0.0));
-            self.fit_upper.push((to_high / horizon).max(0.0));
+            self.fit
+                .push((to_low / horizon).min(0.0), (to_high / horizon).max(0.0));
         } else {
-            self.fit_lower.push(0.0);
-            self.fit_upper.push(0.0);
+            self.fit.push(0.0, 0.0);
         }
-        self.limit.push(limit.unwrap_or(f64::INFINITY));
+        self.limit.push(fastest);
         self.scale.push(1.0);
     }
 }
@@ -141,10 +158,10 @@ pub(crate) fn solve_rates(
     // Scaled rates u = x / scale: every column in the springs' units.
     let jac = DMatrix::from_fn(jac.nrows(), n, |r, c| jac[(r, c)] * scale[c]);
     let scaled = |values: &[f64]| -> Vec<f64> { (0..n).map(|i| values[i] / scale[i]).collect() };
-    let (fit_lower, fit_upper) = (scaled(&bounds.fit_lower), scaled(&bounds.fit_upper));
+    let (fit_lower, fit_upper) = (scaled(&bounds.fit.lower), scaled(&bounds.fit.upper));
     let (lower, upper, limit) = (
-        scaled(&bounds.lower),
-        scaled(&bounds.upper),
+        scaled(&bounds.step.lower),
+        scaled(&bounds.step.upper),
         scaled(&bounds.limit),
     );
     let drift = DVector::from_fn(n, |i, _| bounds.drift[i] / scale[i]);
@@ -299,7 +316,7 @@ pub(crate) fn solve_rates(
         u += change;
     }
     for i in 0..n {
-        x[i] = (u[i] * scale[i]).clamp(bounds.lower[i], bounds.upper[i]);
+        x[i] = (u[i] * scale[i]).clamp(bounds.step.lower[i], bounds.step.upper[i]);
     }
     Ok(())
 }
@@ -365,10 +382,11 @@ mod tests {
     fn plain_box(lower: Vec<f64>, upper: Vec<f64>) -> RateBox {
         let n = lower.len();
         RateBox {
-            fit_lower: lower.clone(),
-            fit_upper: upper.clone(),
-            lower,
-            upper,
+            fit: RateBounds {
+                lower: lower.clone(),
+                upper: upper.clone(),
+            },
+            step: RateBounds { lower, upper },
             limit: vec![f64::INFINITY; n],
             drift: DVector::zeros(n),
             scale: vec![1.0; n],
@@ -381,7 +399,7 @@ mod tests {
         goal: &RateGoal<'_>,
         bounds: &RateBox,
     ) -> DVector<f64> {
-        let n = bounds.lower.len();
+        let n = bounds.step.lower.len();
         let mut x = vec![f64::NAN; n];
         let fit = RateFit {
             method,
@@ -534,8 +552,8 @@ mod tests {
             };
             // The step's box wider than the fit's: the clip is the fit's (Eq. 20's bounds).
             let mut bounds = plain_box(vec![-1e3; n], vec![1e3; n]);
-            bounds.fit_lower = lower.clone();
-            bounds.fit_upper = upper.clone();
+            bounds.fit.lower = lower.clone();
+            bounds.fit.upper = upper.clone();
             let x = rates(ControlMethod::Pinv, 0.0, &goal, &bounds);
             let gram = &jac * jac.transpose();
             let least_norm = jac.transpose() * gram.cholesky().unwrap().solve(&wanted);
@@ -571,19 +589,19 @@ mod tests {
             let limit = (trial % 2 == 0).then(|| rng.uniform(0.01, 5.0));
             let mut bounds = RateBox::with_capacity(1, DVector::zeros(1));
             bounds.push((value, low, high), dt, limit);
-            let (lo, hi) = (bounds.lower[0], bounds.upper[0]);
+            let (lo, hi) = (bounds.step.lower[0], bounds.step.upper[0]);
             assert!(lo <= 0.0 && 0.0 <= hi, "trial {trial}");
             assert!(value + dt * lo >= low * (1.0 - 1e-14), "trial {trial}");
             assert!(value + dt * hi <= high * (1.0 + 1e-14), "trial {trial}");
-            assert!(bounds.fit_lower[0] <= 0.0 && 0.0 <= bounds.fit_upper[0]);
+            assert!(bounds.fit.lower[0] <= 0.0 && 0.0 <= bounds.fit.upper[0]);
             if let Some(limit) = limit {
                 assert!(-lo <= limit && hi <= limit, "trial {trial}");
                 let mut other = RateBox::with_capacity(1, DVector::zeros(1));
                 other.push((value, low, high), dt * 7.0, Some(limit));
-                assert_eq!(other.fit_lower, bounds.fit_lower);
-                assert_eq!(other.fit_upper, bounds.fit_upper);
+                assert_eq!(other.fit.lower, bounds.fit.lower);
+                assert_eq!(other.fit.upper, bounds.fit.upper);
             } else {
-                assert_eq!((bounds.fit_lower[0], bounds.fit_upper[0]), (lo, hi));
+                assert_eq!((bounds.fit.lower[0], bounds.fit.upper[0]), (lo, hi));
             }
         }
     }
@@ -628,18 +646,19 @@ mod tests {
                 let x = rates(method, 0.02, &goal, &bounds);
                 for i in 0..n {
                     assert!(
-                        bounds.lower[i] <= x[i] && x[i] <= bounds.upper[i],
+                        bounds.step.lower[i] <= x[i] && x[i] <= bounds.step.upper[i],
                         "trial {trial} {method:?}: rate {i} = {} outside [{}, {}]",
                         x[i],
-                        bounds.lower[i],
-                        bounds.upper[i]
+                        bounds.step.lower[i],
+                        bounds.step.upper[i]
                     );
                     if let Some(limit) = limit {
                         assert!(x[i].abs() <= limit, "trial {trial} {method:?}");
                     }
                 }
                 let fit_inside_step = (0..n).all(|i| {
-                    bounds.lower[i] <= bounds.fit_lower[i] && bounds.fit_upper[i] <= bounds.upper[i]
+                    bounds.step.lower[i] <= bounds.fit.lower[i]
+                        && bounds.fit.upper[i] <= bounds.step.upper[i]
                 });
                 // Where the fit's box reaches beyond the step's (a bound met within the step),
                 // the last clip onto the step's box may cut into the barrier by that much.
@@ -667,8 +686,8 @@ mod tests {
             let wanted = DVector::from_fn(2, |_, _| rng.uniform(-5.0, 5.0));
             let (fit_lower, fit_upper) = random_box(&mut rng, n);
             let mut bounds = plain_box(vec![-1e3; n], vec![1e3; n]);
-            bounds.fit_lower = fit_lower;
-            bounds.fit_upper = fit_upper;
+            bounds.fit.lower = fit_lower;
+            bounds.fit.upper = fit_upper;
             let goal = RateGoal {
                 jac: &jac,
                 weight: &DMatrix::identity(2, 2),

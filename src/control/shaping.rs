@@ -14,6 +14,7 @@
 //! stalled on the Table I arm where a feasible rate still raised the stiffness (a point that
 //! is no optimum), because the two metrics disagree about which rates are closest.
 
+use crate::model::Configuration;
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use super::rates::DEFAULT_DAMPING;
@@ -135,7 +136,11 @@ impl StiffnessTask {
         model: Model,
         pose: &mut ArmPose,
     ) -> Result<StiffnessResiduals> {
-        let equilibrium = forward_loaded(arm, stiffness, tendon, model, Loads::none(), pose)?;
+        let equilibrium = forward_loaded(
+            &Configuration::new(arm, stiffness, tendon, model),
+            Loads::none(),
+            pose,
+        )?;
         let n = arm.n_stiffness();
         let mut derivative = vec![0.0; 9 * n];
         let tip = LoadedProblem::new(arm, stiffness, tendon, Loads::none(), model.collisions())
@@ -274,9 +279,13 @@ mod tests {
             task.validate(model, 3).unwrap();
             let mut pose = ArmPose::new(&arm);
             let mut work = PositionJacobian::new(&arm);
-            let tracking =
-                position_jacobian(&arm, &stiffness, tendon, model, &mut pose, &mut work, false)
-                    .unwrap();
+            let tracking = position_jacobian(
+                &Configuration::new(&arm, &stiffness, tendon, model),
+                &mut pose,
+                &mut work,
+                false,
+            )
+            .unwrap();
             let step = DriftStep {
                 stiffness: &stiffness,
                 tendon,

@@ -1,6 +1,7 @@
 //! Quasi-static closed-loop simulation (paper Sec. IV-A, V-B): apply `Kdot` for `dt`, recompute
 //! the equilibrium, repeat until the tip is within `tol` of the target or time runs out.
 
+use crate::model::Configuration;
 use nalgebra::{Vector2, Vector3};
 
 use super::controller::{StepInfo, StiffnessController};
@@ -430,7 +431,10 @@ pub fn simulate_checked(
         // Fed back from a measurement (a plant, or noise): the true tip of the arm measured.
         let truth = if plant.is_some() || settings.measurement_noise > 0.0 {
             let measured_arm = plant.unwrap_or(arm);
-            match forward(measured_arm, &stiffness, tendon, model, &mut plant_pose) {
+            match forward(
+                &Configuration::new(measured_arm, &stiffness, tendon, model),
+                &mut plant_pose,
+            ) {
                 Ok(()) => Some(plant_pose.tip().origin),
                 Err(error @ (Error::TendonTooShort { .. } | Error::NoPose { .. })) if step > 0 => {
                     let whose = if plant.is_some() { "the plant: " } else { "" };
@@ -634,10 +638,7 @@ fn record_pose_only(
     let arm = controller.arm();
     let mut pose = ArmPose::new(arm);
     forward(
-        arm,
-        stiffness,
-        tendon,
-        controller.settings().model,
+        &Configuration::new(arm, stiffness, tendon, controller.settings().model),
         &mut pose,
     )?;
     let position = pose.tip().origin;

@@ -2,10 +2,10 @@
 //! own ring, `dM_i/dk_{i,w}`: through the bending at a fixed length and through the length
 //! (Eq. 18, or the exact axial balance), from the Jacobian's per-segment responses.
 
-use super::jacobian::{length_and_force_derivatives, segment_responses, PositionJacobian};
+use super::jacobian::{equilibrium_responses, PositionJacobian};
 use crate::error::Result;
-use crate::kinematics::{forward, ArmPose};
-use crate::model::{ArmGeometry, Model, Quantity};
+use crate::kinematics::ArmPose;
+use crate::model::{Configuration, Quantity};
 
 /// The total derivative of every segment's `M` (Eq. 19) at equilibrium with respect to its
 /// own ring, `dM_i/dk_{i,w}`, written row-major `n_segments x 2 x n_springs x n_springs`
@@ -19,25 +19,20 @@ use crate::model::{ArmGeometry, Model, Quantity};
 /// held), so `dM_v/dk_w = e_v (e_v . (d ds/dk_w + (s + d ds/dd) dd/dk_w) + c'(d) dd/dk_w)`
 /// with `c'(d) = (l0 - 2d) / (2R)`. A closed segment is pinned: zero.
 pub fn control_matrix_derivative(
-    arm: &ArmGeometry,
-    stiffness: &[f64],
-    tendon_length: f64,
-    options: Model,
+    configuration: &Configuration<'_>,
     pose: &mut ArmPose,
     work: &mut PositionJacobian,
     out: &mut [f64],
 ) -> Result<()> {
-    options.supports(Quantity::ControlMatrixDerivative, arm.is_linear(), false)?;
-    forward(arm, stiffness, tendon_length, options, pose)?;
     let scratch = &mut work.scratch;
-    segment_responses(arm, stiffness, options.collisions(), pose, scratch);
-    length_and_force_derivatives(
-        arm,
+    equilibrium_responses(
+        configuration,
+        Quantity::ControlMatrixDerivative,
         pose,
-        options.lengths(),
         scratch,
         &mut work.force_by_stiffness,
-    );
+    )?;
+    let arm = configuration.arm;
     let (n, m) = (arm.n_segments(), arm.n_springs());
     for (i, block) in out.chunks_exact_mut(2 * m * m).enumerate() {
         let segment = &pose.segments[i];
@@ -71,6 +66,8 @@ pub fn control_matrix_derivative(
 mod tests {
     use super::super::segment::control_matrix;
     use super::*;
+    use crate::kinematics::forward;
+    use crate::model::{ArmGeometry, Model};
     use crate::test_support::{
         assert_free_and_limited, differentiable_away_from_kinks, random_arm, Rng as Lcg, EVERY_MODE,
     };
@@ -79,7 +76,7 @@ mod tests {
     fn control_matrices(arm: &ArmGeometry, k: &[f64], l: f64, options: Model) -> Vec<f64> {
         let (n, m) = (arm.n_segments(), arm.n_springs());
         let mut pose = ArmPose::new(arm);
-        forward(arm, k, l, options, &mut pose).unwrap();
+        forward(&Configuration::new(arm, k, l, options), &mut pose).unwrap();
         let mut out = vec![0.0; n * 2 * m];
         for (i, block) in out.chunks_exact_mut(2 * m).enumerate() {
             control_matrix(
@@ -105,10 +102,7 @@ mod tests {
                 let mut work = PositionJacobian::new(&arm);
                 let mut derivative = vec![0.0; n * 2 * m * m];
                 if control_matrix_derivative(
-                    &arm,
-                    &k,
-                    tendon,
-                    options,
+                    &Configuration::new(&arm, &k, tendon, options),
                     &mut pose,
                     &mut work,
                     &mut derivative,

@@ -10,6 +10,7 @@
 //! (`F = (sum l0 - l_t) / C`, `C = sum 1/K_j`), the free bending `s* = -beta(d) A^-1 b`
 //! (Eq. 14, `beta = (l0 - d) / (2R)`), and on the limit `s = sigma(d) s*/|s*|`.
 
+use crate::model::Configuration;
 use nalgebra::{DMatrix, Matrix2, Vector2, Vector3};
 
 use super::segment::inverse;
@@ -18,7 +19,7 @@ use crate::jet::{FrameJets, Jet};
 use crate::kinematics::{forward, forward_loaded, ArmPose};
 use crate::loaded::{HessianOut, LoadedProblem, Loads};
 use crate::memory::{try_filled, try_matrix};
-use crate::model::{ArmGeometry, Collisions, LengthModel, Model, Quantity};
+use crate::model::{ArmGeometry, Collisions, LengthModel, Quantity};
 use crate::paper::{springs_in_series_derivatives, RingSums};
 
 /// Working memory of [`position_hessian`], allocated once per batch chunk and
@@ -82,13 +83,13 @@ struct LocalBending {
 /// `"project"` or `"none"`) through Eq. 14 and 18 differentiated twice, and in the exact
 /// one (`lengths="exact"`) by implicit differentiation of the energy minimum
 /// (`LoadedProblem::position_hessian`). `lengths="paper"` with `collisions="exact"` (the
-/// disc's minimum at Eq. 18's lengths) is not built ([`Model::supports`]). The pose is
+/// disc's minimum at Eq. 18's lengths) is not built ([`crate::model::Model::supports`]). The pose is
 /// left in `pose`.
 ///
 /// ```
-/// use stiffarm::derivatives::{position_hessian, HessianOut, HessianScratch};
+/// use stiffarm::derivatives::{position_hessian, HessianOut, HessianScratch, Sensitivity};
 /// use stiffarm::kinematics::ArmPose;
-/// use stiffarm::{ArmGeometry, Model};
+/// use stiffarm::{ArmGeometry, Configuration, Model};
 ///
 /// let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
 /// let n = arm.n_stiffness();
@@ -98,15 +99,11 @@ struct LocalBending {
 ///     let (mut by_tendon, mut by_k_tendon, mut by_tendon_tendon) =
 ///         ([0.0; 3], vec![0.0; 3 * n], [0.0; 3]);
 ///     position_hessian(
-///         &arm,
-///         stiffness,
-///         50.0,
-///         Model::paper(),
+///         &Configuration::new(&arm, stiffness, 50.0, Model::paper()),
 ///         &mut ArmPose::new(&arm),
 ///         &mut HessianScratch::new(&arm).unwrap(),
 ///         HessianOut {
-///             by_stiffness: &mut by_k,
-///             by_tendon: &mut by_tendon,
+///             gradient: Sensitivity::new(&mut by_k, &mut by_tendon),
 ///             by_stiffness_stiffness: &mut by_k_k,
 ///             by_stiffness_tendon: &mut by_k_tendon,
 ///             by_tendon_tendon: &mut by_tendon_tendon,
@@ -133,31 +130,28 @@ struct LocalBending {
 /// }
 /// ```
 pub fn position_hessian(
-    arm: &ArmGeometry,
-    stiffness: &[f64],
-    tendon_length: f64,
-    options: Model,
+    configuration: &Configuration<'_>,
     pose: &mut ArmPose,
     scratch: &mut HessianScratch,
     out: HessianOut<'_>,
 ) -> Result<()> {
-    options.supports(Quantity::Hessian, arm.is_linear(), false)?;
-    if options.lengths() == LengthModel::Exact {
-        let equilibrium =
-            forward_loaded(arm, stiffness, tendon_length, options, Loads::none(), pose)?;
+    let &Configuration { arm, model, .. } = configuration;
+    configuration.supports(Quantity::Hessian, false)?;
+    if model.lengths() == LengthModel::Exact {
+        let equilibrium = forward_loaded(configuration, Loads::none(), pose)?;
         return LoadedProblem::new(
             arm,
-            stiffness,
-            tendon_length,
+            configuration.stiffness,
+            configuration.tendon_length,
             Loads::none(),
-            options.collisions(),
+            model.collisions(),
         )
         .position_hessian(&equilibrium, out);
     }
-    forward(arm, stiffness, tendon_length, options, pose)?;
+    forward(configuration, pose)?;
     position_by_coordinates(arm, pose, scratch)?;
     let bending: Vec<LocalBending> = (0..arm.n_segments())
-        .map(|i| local_bending(arm, pose, i, options.collisions()))
+        .map(|i| local_bending(arm, pose, i, model.collisions()))
         .collect();
     coordinate_derivatives(arm, pose, &bending, scratch)?;
     write_hessian(arm, &bending, scratch, out)
@@ -371,9 +365,9 @@ fn write_hessian(
     for r in 0..3 {
         crate::interrupt::poll()?;
         for column in 0..total {
-            out.by_stiffness[r * total + column] = gradient[(r, column)];
+            out.gradient.by_stiffness[r * total + column] = gradient[(r, column)];
         }
-        out.by_tendon[r] = gradient[(r, total)];
+        out.gradient.by_tendon[r] = gradient[(r, total)];
         product.gemm_tr(1.0, by_theta, &position_second_by_z[r], 0.0);
         let mut hessian = out.component(r);
         hessian.set_product(product, by_theta);
@@ -510,15 +504,14 @@ fn series_length_second(pose: &ArmPose, i: usize, second: &mut DMatrix<f64>) {
 mod tests {
     use super::super::jacobian::{position_jacobian, PositionJacobian};
     use super::*;
+    use crate::loaded::Sensitivity;
+    use crate::model::Model;
     use crate::test_support::{assert_free_and_limited, Rng};
 
     /// `dP/dtheta` (`3 x (N + 1)`, the tendon last) from the analytic Jacobian.
     fn jacobian(arm: &ArmGeometry, k: &[f64], l: f64, options: Model) -> DMatrix<f64> {
         position_jacobian(
-            arm,
-            k,
-            l,
-            options,
+            &Configuration::new(arm, k, l, options),
             &mut ArmPose::new(arm),
             &mut PositionJacobian::new(arm),
             true,
@@ -578,14 +571,18 @@ mod tests {
                     [0.0; 3],
                 );
                 let out = HessianOut {
-                    by_stiffness: &mut pk,
-                    by_tendon: &mut pl,
+                    gradient: Sensitivity::new(&mut pk, &mut pl),
                     by_stiffness_stiffness: &mut hkk,
                     by_stiffness_tendon: &mut hkl,
                     by_tendon_tendon: &mut hll,
                 };
-                if position_hessian(&arm, &k, tendon, options, &mut pose, &mut scratch, out)
-                    .is_err()
+                if position_hessian(
+                    &Configuration::new(&arm, &k, tendon, options),
+                    &mut pose,
+                    &mut scratch,
+                    out,
+                )
+                .is_err()
                     || pose.segments.iter().any(|s| s.s.norm() > 0.95)
                 {
                     continue;
@@ -678,15 +675,11 @@ mod tests {
             [0.0; 3],
         );
         let result = position_hessian(
-            &arm,
-            &k,
-            35.0,
-            Model::paper(),
+            &Configuration::new(&arm, &k, 35.0, Model::paper()),
             &mut ArmPose::new(&arm),
             &mut HessianScratch::new(&arm).unwrap(),
             HessianOut {
-                by_stiffness: &mut pk,
-                by_tendon: &mut pl,
+                gradient: Sensitivity::new(&mut pk, &mut pl),
                 by_stiffness_stiffness: &mut hkk,
                 by_stiffness_tendon: &mut hkl,
                 by_tendon_tendon: &mut hll,

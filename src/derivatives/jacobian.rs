@@ -8,12 +8,13 @@
 //! the tendon, through Eq. 18 (paper lengths) or the axial balance of the exact energy minimum
 //! (implicit differentiation, valid where plate limits bind too).
 
+use crate::loaded::Sensitivity;
 use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, Vector2, Vector3};
 
 use super::segment::bending_derivatives;
 use crate::error::{Error, Result};
 use crate::kinematics::{forward, ArmPose};
-use crate::model::{ArmGeometry, Collisions, LengthModel, Model, Quantity};
+use crate::model::{ArmGeometry, Collisions, Configuration, LengthModel, Quantity};
 use crate::paper::{axial_response, springs_in_series_derivatives, SegmentState};
 
 /// Position (3) and quaternion (4) stacked: the outputs the Jacobian differentiates.
@@ -66,18 +67,13 @@ impl JacobianScratch {
 
 /// Where [`jacobian`] writes; each slice row-major as documented.
 pub struct JacobianOut<'a> {
-    /// `dP/dk`: `3 x (n_segments * n_springs)`, mm per N/mm.
-    pub position_by_stiffness: &'a mut [f64],
-    /// `dP/dl_t`: 3, dimensionless.
-    pub position_by_tendon: &'a mut [f64],
-    /// `dq/dk`: `4 x (n_segments * n_springs)`, per N/mm.
-    pub quaternion_by_stiffness: &'a mut [f64],
-    /// `dq/dl_t`: 4, per mm.
-    pub quaternion_by_tendon: &'a mut [f64],
-    /// `dF/dk` of the tendon force: `n_segments * n_springs`, N per N/mm.
-    pub force_by_stiffness: &'a mut [f64],
-    /// `dF/dl_t`: 1, N/mm.
-    pub force_by_tendon: &'a mut [f64],
+    /// `dP/dk` (`3 x (n_segments * n_springs)`, mm per N/mm) and `dP/dl_t` (3, dimensionless).
+    pub position: Sensitivity<'a>,
+    /// `dq/dk` (`4 x (n_segments * n_springs)`, per N/mm) and `dq/dl_t` (4, per mm).
+    pub quaternion: Sensitivity<'a>,
+    /// The tendon force's `dF/dk` (`n_segments * n_springs`, N per N/mm) and `dF/dl_t`
+    /// (1, N/mm).
+    pub force: Sensitivity<'a>,
 }
 
 /// Reusable memory of [`position_jacobian`].
@@ -105,10 +101,7 @@ impl PositionJacobian {
 /// then `dP/dl_t` as a last column when `with_tendon`. The pose is left in `pose`. What
 /// the controller and the whole-arm stiffness solve step with.
 pub fn position_jacobian(
-    arm: &ArmGeometry,
-    stiffness: &[f64],
-    tendon_length: f64,
-    options: Model,
+    configuration: &Configuration<'_>,
     pose: &mut ArmPose,
     work: &mut PositionJacobian,
     with_tendon: bool,
@@ -116,22 +109,19 @@ pub fn position_jacobian(
     let (mut by_tendon, mut quaternion_by_tendon, mut force_by_tendon) =
         ([0.0; 3], [0.0; 4], [0.0; 1]);
     jacobian(
-        arm,
-        stiffness,
-        tendon_length,
-        options,
+        configuration,
         pose,
         &mut work.scratch,
         JacobianOut {
-            position_by_stiffness: &mut work.by_stiffness,
-            position_by_tendon: &mut by_tendon,
-            quaternion_by_stiffness: &mut work.quaternion_by_stiffness,
-            quaternion_by_tendon: &mut quaternion_by_tendon,
-            force_by_stiffness: &mut work.force_by_stiffness,
-            force_by_tendon: &mut force_by_tendon,
+            position: Sensitivity::new(&mut work.by_stiffness, &mut by_tendon),
+            quaternion: Sensitivity::new(
+                &mut work.quaternion_by_stiffness,
+                &mut quaternion_by_tendon,
+            ),
+            force: Sensitivity::new(&mut work.force_by_stiffness, &mut force_by_tendon),
         },
     )?;
-    let n = arm.n_stiffness();
+    let n = configuration.arm.n_stiffness();
     let mut jac = DMatrix::<f64>::zeros(3, n + usize::from(with_tendon));
     for row in 0..3 {
         for c in 0..n {
@@ -295,9 +285,9 @@ pub(super) fn length_and_force_derivatives(
 /// length, in one pass. Every mode, with or without active plate limits.
 ///
 /// ```
-/// use stiffarm::derivatives::{jacobian, JacobianOut, JacobianScratch};
+/// use stiffarm::derivatives::{jacobian, JacobianOut, JacobianScratch, Sensitivity};
 /// use stiffarm::kinematics::{forward, ArmPose};
-/// use stiffarm::{ArmGeometry, Model};
+/// use stiffarm::{ArmGeometry, Configuration, Model};
 ///
 /// let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
 /// let n = arm.n_stiffness();
@@ -308,19 +298,13 @@ pub(super) fn length_and_force_derivatives(
 /// let (mut force_by_k, mut force_by_tendon) = (vec![0.0; n], [0.0]);
 /// let mut pose = ArmPose::new(&arm);
 /// jacobian(
-///     &arm,
-///     &stiffness,
-///     tendon,
-///     model,
+///     &Configuration::new(&arm, &stiffness, tendon, model),
 ///     &mut pose,
 ///     &mut JacobianScratch::new(&arm),
 ///     JacobianOut {
-///         position_by_stiffness: &mut by_k,
-///         position_by_tendon: &mut by_tendon,
-///         quaternion_by_stiffness: &mut q_by_k,
-///         quaternion_by_tendon: &mut q_by_tendon,
-///         force_by_stiffness: &mut force_by_k,
-///         force_by_tendon: &mut force_by_tendon,
+///         position: Sensitivity::new(&mut by_k, &mut by_tendon),
+///         quaternion: Sensitivity::new(&mut q_by_k, &mut q_by_tendon),
+///         force: Sensitivity::new(&mut force_by_k, &mut force_by_tendon),
 ///     },
 /// )
 /// .unwrap();
@@ -328,7 +312,7 @@ pub(super) fn length_and_force_derivatives(
 /// let mut tip = |k1: f64| {
 ///     let mut k = stiffness;
 ///     k[0] = k1;
-///     forward(&arm, &k, tendon, model, &mut pose).unwrap();
+///     forward(&Configuration::new(&arm, &k, tendon, model), &mut pose).unwrap();
 ///     pose.tip().origin
 /// };
 /// let h = 1e-6;
@@ -340,26 +324,51 @@ pub(super) fn length_and_force_derivatives(
 /// assert!(by_tendon[2] > 0.0);
 /// ```
 pub fn jacobian(
-    arm: &ArmGeometry,
-    stiffness: &[f64],
-    tendon_length: f64,
-    options: Model,
+    configuration: &Configuration<'_>,
     pose: &mut ArmPose,
     scratch: &mut JacobianScratch,
     out: JacobianOut<'_>,
 ) -> Result<()> {
-    options.supports(Quantity::Jacobian, arm.is_linear(), false)?;
-    forward(arm, stiffness, tendon_length, options, pose)?;
-    segment_responses(arm, stiffness, options.collisions(), pose, scratch);
-    out.force_by_tendon[0] = length_and_force_derivatives(
+    out.force.by_tendon[0] = equilibrium_responses(
+        configuration,
+        Quantity::Jacobian,
+        pose,
+        scratch,
+        out.force.by_stiffness,
+    )?;
+    chain_through_frames(configuration.arm, pose, scratch)?;
+    write_columns(configuration.arm, scratch, out)
+}
+
+/// The equilibrium of `configuration` into `pose` (once its model is checked to build
+/// `quantity`) and its first-order responses into `scratch`: each segment's bending and
+/// axial response, the lengths' derivatives, and the tendon force's into
+/// `force_by_stiffness`. Returns `dF/dl_t`. What [`jacobian`] and
+/// [`control_matrix_derivative`](super::control_matrix_derivative) start from.
+pub(super) fn equilibrium_responses(
+    configuration: &Configuration<'_>,
+    quantity: Quantity,
+    pose: &mut ArmPose,
+    scratch: &mut JacobianScratch,
+    force_by_stiffness: &mut [f64],
+) -> Result<f64> {
+    configuration.supports(quantity, false)?;
+    forward(configuration, pose)?;
+    let (arm, model) = (configuration.arm, configuration.model);
+    segment_responses(
+        arm,
+        configuration.stiffness,
+        model.collisions(),
+        pose,
+        scratch,
+    );
+    Ok(length_and_force_derivatives(
         arm,
         pose,
-        options.lengths(),
+        model.lengths(),
         scratch,
-        out.force_by_stiffness,
-    );
-    chain_through_frames(arm, pose, scratch)?;
-    write_columns(arm, scratch, out)
+        force_by_stiffness,
+    ))
 }
 
 /// Each segment's bending derivatives (`s_k`, `s_d`) and axial response (`f`, `kappa`,
@@ -507,10 +516,10 @@ fn write_columns(arm: &ArmGeometry, scratch: &JacobianScratch, out: JacobianOut<
     let columns = n * m;
     let mut write = |column: usize, value: &PoseVector| {
         for r in 0..3 {
-            out.position_by_stiffness[r * columns + column] = value[r];
+            out.position.by_stiffness[r * columns + column] = value[r];
         }
         for r in 0..4 {
-            out.quaternion_by_stiffness[r * columns + column] = value[3 + r];
+            out.quaternion.by_stiffness[r * columns + column] = value[3 + r];
         }
     };
     for j in 0..n {
@@ -532,17 +541,17 @@ fn write_columns(arm: &ArmGeometry, scratch: &JacobianScratch, out: JacobianOut<
     for i in 0..n {
         by_tendon += scratch.pose_by_length[i] * scratch.lengths_by_tendon[i];
     }
-    out.position_by_tendon
+    out.position
+        .by_tendon
         .copy_from_slice(&by_tendon.as_slice()[..3]);
-    out.quaternion_by_tendon
+    out.quaternion
+        .by_tendon
         .copy_from_slice(&by_tendon.as_slice()[3..]);
     let finite = |values: &[f64]| values.iter().all(|v| v.is_finite());
-    if !(finite(out.position_by_stiffness)
-        && finite(out.position_by_tendon)
-        && finite(out.quaternion_by_stiffness)
-        && finite(out.quaternion_by_tendon)
-        && finite(out.force_by_stiffness)
-        && finite(out.force_by_tendon))
+    let parts = [&out.position, &out.quaternion, &out.force];
+    if !parts
+        .iter()
+        .all(|part| finite(part.by_stiffness) && finite(part.by_tendon))
     {
         return Err(Error::Solver(
             "the Jacobian is not representable in floating point here (a non-finite \
@@ -556,6 +565,7 @@ fn write_columns(arm: &ArmGeometry, scratch: &JacobianScratch, out: JacobianOut<
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::Model;
     use crate::test_support::{
         assert_free_and_limited, differentiable_away_from_kinks, hardware_arm, random_arm,
         Rng as Lcg, EVERY_MODE, FIG3, TABLE1_II,
@@ -564,7 +574,7 @@ mod tests {
     /// Position, quaternion, tendon force and energy of one configuration.
     fn outputs(arm: &ArmGeometry, k: &[f64], l: f64, options: Model) -> SVector<f64, 9> {
         let mut pose = ArmPose::new(arm);
-        forward(arm, k, l, options, &mut pose).unwrap();
+        forward(&Configuration::new(arm, k, l, options), &mut pose).unwrap();
         let tip = pose.tip();
         let q = tip.orientation;
         SVector::<f64, 9>::from_column_slice(&[
@@ -601,19 +611,13 @@ mod tests {
             [0.0; 1],
         );
         jacobian(
-            arm,
-            k,
-            l,
-            options,
+            &Configuration::new(arm, k, l, options),
             &mut pose,
             &mut scratch,
             JacobianOut {
-                position_by_stiffness: &mut pk,
-                position_by_tendon: &mut pl,
-                quaternion_by_stiffness: &mut qk,
-                quaternion_by_tendon: &mut ql,
-                force_by_stiffness: &mut fk,
-                force_by_tendon: &mut fl,
+                position: Sensitivity::new(&mut pk, &mut pl),
+                quaternion: Sensitivity::new(&mut qk, &mut ql),
+                force: Sensitivity::new(&mut fk, &mut fl),
             },
         )
         .unwrap();
@@ -682,7 +686,7 @@ mod tests {
     fn plate_limit_margins_match_central_differences() {
         let margins_of = |arm: &ArmGeometry, k: &[f64], l: f64, options: Model| {
             let mut pose = ArmPose::new(arm);
-            forward(arm, k, l, options, &mut pose).unwrap();
+            forward(&Configuration::new(arm, k, l, options), &mut pose).unwrap();
             let margins: Vec<f64> = pose
                 .segments
                 .iter()
@@ -703,7 +707,13 @@ mod tests {
                 let (arm, k, tendon) = random_arm(&mut rng, trial, (1.0, 3.0));
                 let mut pose = ArmPose::new(&arm);
                 let mut work = PositionJacobian::new(&arm);
-                if position_jacobian(&arm, &k, tendon, options, &mut pose, &mut work, true).is_err()
+                if position_jacobian(
+                    &Configuration::new(&arm, &k, tendon, options),
+                    &mut pose,
+                    &mut work,
+                    true,
+                )
+                .is_err()
                     || pose.segments.iter().any(|s| {
                         s.at_limit || s.s.norm() > 0.95 || s.s.norm() < 1e-6 || s.length <= 1e-6
                     })
@@ -760,7 +770,7 @@ mod tests {
             for trial in 0..120 {
                 let (arm, k, tendon) = random_arm(&mut rng, trial, (1.0, 6.0));
                 let mut pose = ArmPose::new(&arm);
-                if forward(&arm, &k, tendon, options, &mut pose).is_err()
+                if forward(&Configuration::new(&arm, &k, tendon, options), &mut pose).is_err()
                     || !differentiable_away_from_kinks(&arm, &pose)
                 {
                     continue;
@@ -786,7 +796,11 @@ mod tests {
         // carry K_eff (l0 - d) = -dE/dl_t (the free bending relaxes the axial stiffness).
         let (arm, k) = (hardware_arm(1), FIG3);
         let mut pose = ArmPose::new(&arm);
-        forward(&arm, &k, 25.0, Model::paper(), &mut pose).unwrap();
+        forward(
+            &Configuration::new(&arm, &k, 25.0, Model::paper()),
+            &mut pose,
+        )
+        .unwrap();
         let k_eq: f64 = k.iter().sum();
         assert!((pose.series_force - k_eq * 6.0).abs() < 1e-12);
         assert!((pose.series_force - 30.48).abs() < 0.01);
@@ -806,19 +820,13 @@ mod tests {
         let (mut pl, mut qk, mut ql) = ([0.0; 3], vec![0.0; 72], [0.0; 4]);
         for tendon in [80.0, 60.0, 40.0, 30.0] {
             jacobian(
-                &arm,
-                &k,
-                tendon,
-                Model::paper(),
+                &Configuration::new(&arm, &k, tendon, Model::paper()),
                 &mut ArmPose::new(&arm),
                 &mut JacobianScratch::new(&arm),
                 JacobianOut {
-                    position_by_stiffness: &mut pk,
-                    position_by_tendon: &mut pl,
-                    quaternion_by_stiffness: &mut qk,
-                    quaternion_by_tendon: &mut ql,
-                    force_by_stiffness: &mut [0.0; 18],
-                    force_by_tendon: &mut [0.0],
+                    position: Sensitivity::new(&mut pk, &mut pl),
+                    quaternion: Sensitivity::new(&mut qk, &mut ql),
+                    force: Sensitivity::new(&mut [0.0; 18], &mut [0.0]),
                 },
             )
             .unwrap();

@@ -18,7 +18,7 @@ mod hessian;
 mod jacobian;
 mod segment;
 
-pub use crate::loaded::HessianOut;
+pub use crate::loaded::{HessianOut, Sensitivity};
 pub use control_matrix_derivative::control_matrix_derivative;
 pub use hessian::{position_hessian, HessianScratch};
 pub use jacobian::{

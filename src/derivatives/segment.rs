@@ -118,6 +118,7 @@ fn disc_boundary_derivatives(
 mod tests {
     use super::*;
     use crate::kinematics::{forward, ArmPose};
+    use crate::model::Configuration;
     use crate::model::{LengthModel, Model};
     use crate::paper::equilibrium_matrices;
     use crate::test_support::{hardware_arm, FIG3};
@@ -127,7 +128,7 @@ mod tests {
         let (arm, k) = (hardware_arm(1), FIG3);
         let mut pose = ArmPose::new(&arm);
         let options = Model::new(LengthModel::Paper, Collisions::None).unwrap();
-        forward(&arm, &k, 24.0, options, &mut pose).unwrap();
+        forward(&Configuration::new(&arm, &k, 24.0, options), &mut pose).unwrap();
         let geometry = &arm.segments()[0];
         let segment = pose.segments[0];
         let mut m = [0.0; 12];
@@ -161,7 +162,7 @@ mod tests {
             assert!((eq26 - by_k[v] * 24.0).norm() < 1e-12);
         }
         // Rest length: no bending authority.
-        forward(&arm, &k, 31.0, options, &mut pose).unwrap();
+        forward(&Configuration::new(&arm, &k, 31.0, options), &mut pose).unwrap();
         control_matrix(geometry, arm.directions(0), &pose.segments[0], &mut m);
         assert!(m.iter().all(|&v| v == 0.0));
     }

@@ -6,7 +6,7 @@ use super::pose::ArmPose;
 use super::segment::solve_segment;
 use crate::error::{Error, Result};
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads};
-use crate::model::{ArmGeometry, Collisions, LengthModel, Model, Quantity};
+use crate::model::{ArmGeometry, Collisions, Configuration, LengthModel, Quantity};
 use crate::paper::{axial_force, series_compliance, tension_share, Real, SegmentPose};
 
 /// `check_pose`: a taut tendon's segment lengths sum to it within this relative tolerance plus
@@ -14,19 +14,14 @@ use crate::paper::{axial_force, series_compliance, tension_share, Real, SegmentP
 const LENGTH_SUM_TOLERANCE: f64 = 1e-9;
 const LENGTH_SUM_ROUNDING: f64 = 16.0;
 
-/// Forward kinematics (Problem 2.1) of one configuration, written into `pose`.
-/// Arguments as in [`segment_lengths`].
-pub fn forward(
-    arm: &ArmGeometry,
-    stiffness: &[f64],
-    tendon_length: f64,
-    options: Model,
-    pose: &mut ArmPose,
-) -> Result<()> {
+/// Forward kinematics (Problem 2.1) of one configuration, written into `pose`; checked as
+/// [`segment_lengths`] says.
+pub fn forward(configuration: &Configuration<'_>, pose: &mut ArmPose) -> Result<()> {
+    let &Configuration { arm, model, .. } = configuration;
     // The four-lane forward of the closed forms (`crate::vectorised`) follows this path's
     // steps and checks with the same generic arithmetic (`crate::paper`'s `Real`); a step
     // added here needs its lanes there too (the tests compare the two bit for bit).
-    segment_lengths(arm, stiffness, tendon_length, options, pose)?;
+    segment_lengths(configuration, pose)?;
     pose.energy = 0.0;
     // lengths='paper': F = -dE/dl_t = sum_i f_i dd_i/dl_t with dd_i/dl_t = 1/(K_i C) (Eq. 18).
     let compliance = series_compliance(pose.axial_stiffness.iter().copied());
@@ -34,22 +29,22 @@ pub fn forward(
     for (i, (geometry, ring)) in arm
         .segments()
         .iter()
-        .zip(stiffness.chunks_exact(arm.n_springs()))
+        .zip(configuration.stiffness.chunks_exact(arm.n_springs()))
         .enumerate()
     {
         let segment = if pose.by_program {
-            searched_pose(arm, i, options.collisions(), pose)?
+            searched_pose(arm, i, model.collisions(), pose)?
         } else {
             solve_segment(
                 &pose.sums[i],
                 geometry,
                 pose.lengths[i],
-                options.collisions(),
+                model.collisions(),
                 i,
             )?
         };
         let directions = arm.directions(i);
-        if options.collisions() == Collisions::None {
+        if model.collisions() == Collisions::None {
             check_springs_above_zero(arm, i, &segment)?;
         }
         pose.energy += if arm.is_linear() {
@@ -64,31 +59,29 @@ pub fn forward(
                 })
                 .sum::<f64>()
         };
-        if options.lengths() == LengthModel::Paper && pose.series_force > 0.0 {
+        if model.lengths() == LengthModel::Paper && pose.series_force > 0.0 {
             let pull = axial_force(&pose.sums[i], geometry, ring, directions, &segment);
             tension += tension_share(pull, pose.axial_stiffness[i], compliance);
         }
         pose.frames[i + 1] = pose.frames[i].then(&segment, geometry.plate_thickness, i == 0);
         pose.segments[i] = segment;
     }
-    if options.lengths() == LengthModel::Paper {
+    if model.lengths() == LengthModel::Paper {
         pose.tendon_force = tension;
     }
     pose.potential = pose.energy;
-    check_pose(arm, tendon_length, pose)
+    check_pose(arm, configuration.tendon_length, pose)
 }
 
 /// The equilibrium of one configuration under `loads` (a tip force and gravity on the
 /// plate masses), written into `pose`: the minimum of the total potential
 /// (`crate::loaded`), started from the unloaded equilibrium. Needs `lengths='exact'`.
 pub fn forward_loaded(
-    arm: &ArmGeometry,
-    stiffness: &[f64],
-    tendon_length: f64,
-    options: Model,
+    configuration: &Configuration<'_>,
     loads: Loads,
     pose: &mut ArmPose,
 ) -> Result<LoadedEquilibrium> {
+    let &Configuration { arm, model, .. } = configuration;
     for (argument, vector) in [("tip_force", loads.tip_force), ("gravity", loads.gravity)] {
         for (axis, &value) in ["x", "y", "z"].iter().zip(vector.iter()) {
             if !value.is_finite() {
@@ -103,13 +96,19 @@ pub fn forward_loaded(
     }
     // The loaded engine is the exact model's minimum of the total potential, with or
     // without a load.
-    options.supports(Quantity::Forward, arm.is_linear(), true)?;
-    forward(arm, stiffness, tendon_length, options, pose)?;
-    let problem = LoadedProblem::new(arm, stiffness, tendon_length, loads, options.collisions());
+    configuration.supports(Quantity::Forward, true)?;
+    forward(configuration, pose)?;
+    let problem = LoadedProblem::new(
+        arm,
+        configuration.stiffness,
+        configuration.tendon_length,
+        loads,
+        model.collisions(),
+    );
     let equilibrium = problem.solve(&pose.segments, pose.tendon_force > 0.0)?;
     for (i, segment) in equilibrium.segments.iter().enumerate() {
         let geometry = &arm.segments()[i];
-        if options.collisions() == Collisions::None {
+        if model.collisions() == Collisions::None {
             check_springs_above_zero(arm, i, segment)?;
         }
         pose.lengths[i] = segment.length;
@@ -122,7 +121,7 @@ pub fn forward_loaded(
     pose.series_force = equilibrium.tendon_force;
     pose.energy = equilibrium.energy;
     pose.potential = equilibrium.potential;
-    check_pose(arm, tendon_length, pose)?;
+    check_pose(arm, configuration.tendon_length, pose)?;
     Ok(equilibrium)
 }
 
@@ -186,6 +185,7 @@ pub(crate) fn misses_the_tendon<T: Real>(arm: &ArmGeometry, total: T, tendon_len
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::Model;
 
     fn table1_config2() -> (ArmGeometry, Vec<f64>) {
         (
@@ -198,7 +198,11 @@ mod tests {
     fn uniform_rings_stand_straight() {
         let arm = ArmGeometry::new(6, &[31.0; 2], &[25.0; 2], &[63.0; 2]).unwrap();
         let mut pose = ArmPose::new(&arm);
-        forward(&arm, &[1.0; 12], 40.0, Model::paper(), &mut pose).unwrap();
+        forward(
+            &Configuration::new(&arm, &[1.0; 12], 40.0, Model::paper()),
+            &mut pose,
+        )
+        .unwrap();
         let tip = pose.tip();
         assert!(tip.origin.xy().norm() < 1e-12);
         assert!((tip.origin.z - 40.0).abs() < 1e-12);
@@ -209,7 +213,11 @@ mod tests {
     fn frames_compose_base_first_eq5() {
         let (arm, k) = table1_config2();
         let mut pose = ArmPose::new(&arm);
-        forward(&arm, &k, 60.0, Model::paper(), &mut pose).unwrap();
+        forward(
+            &Configuration::new(&arm, &k, 60.0, Model::paper()),
+            &mut pose,
+        )
+        .unwrap();
         // Build T_1 T_2 T_3 as 4x4 matrices and compare with the stored frames.
         let mut total = nalgebra::Matrix4::<f64>::identity();
         for (i, seg) in pose.segments.iter().enumerate() {
@@ -234,7 +242,11 @@ mod tests {
         // The physics page's worked example: Table I configuration II, l_t = 40: paper lengths [8.359, 19.097, 12.543].
         let (arm, k) = table1_config2();
         let mut pose = ArmPose::new(&arm);
-        forward(&arm, &k, 40.0, Model::paper(), &mut pose).unwrap();
+        forward(
+            &Configuration::new(&arm, &k, 40.0, Model::paper()),
+            &mut pose,
+        )
+        .unwrap();
         let expected = [8.359, 19.097, 12.543];
         for (seg, want) in pose.segments.iter().zip(expected) {
             assert!((seg.length - want).abs() < 5e-4, "{} vs {want}", seg.length);
@@ -246,7 +258,11 @@ mod tests {
         let (arm, mut k) = table1_config2();
         k[7] = -1.0;
         let mut pose = ArmPose::new(&arm);
-        let err = forward(&arm, &k, 40.0, Model::paper(), &mut pose).unwrap_err();
+        let err = forward(
+            &Configuration::new(&arm, &k, 40.0, Model::paper()),
+            &mut pose,
+        )
+        .unwrap_err();
         assert!(err.to_string().contains("segment 2, spring 2"), "{err}");
     }
 }

@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::exact::{solve_by_force_search, solve_segments_by_force_search, LawSegment};
 use crate::loaded::{LoadedProblem, Loads};
 use crate::model::validate::count_error;
-use crate::model::{ArmGeometry, Collisions, LengthModel, Model, Quantity};
+use crate::model::{ArmGeometry, Collisions, Configuration, LengthModel, Quantity};
 use crate::paper::{
     axial_admissible, check_conditioning, springs_in_series, RingSums, SegmentPose,
 };
@@ -20,59 +20,64 @@ use crate::paper::{
 /// With `lengths = Exact` the closed form (Eq. 18 with `K_eff`) holds while every length
 /// stays positive and, for `workspace = Exact`, no collision cone binds; otherwise the
 /// whole-arm program is solved and its bending kept in `pose` for [`forward`](super::forward).
-pub fn segment_lengths(
-    arm: &ArmGeometry,
-    stiffness: &[f64],
-    tendon_length: f64,
-    options: Model,
-    pose: &mut ArmPose,
-) -> Result<()> {
-    if stiffness.len() != arm.n_stiffness() {
+pub fn segment_lengths(configuration: &Configuration<'_>, pose: &mut ArmPose) -> Result<()> {
+    let &Configuration { arm, model, .. } = configuration;
+    if configuration.stiffness.len() != arm.n_stiffness() {
         return Err(count_error(
-            "stiffness",
-            stiffness.len(),
+            "configuration.stiffness",
+            configuration.stiffness.len(),
             &format!("n_segments * n_springs = {}", arm.n_stiffness()),
         ));
     }
-    arm.validate_stiffness(stiffness)?;
-    options.supports(Quantity::Forward, arm.is_linear(), false)?;
+    arm.validate_stiffness(configuration.stiffness)?;
+    configuration.supports(Quantity::Forward, false)?;
     if !arm.is_linear() {
-        arm.laws_stiffen(options.collisions() == Collisions::Exact)?;
+        arm.laws_stiffen(model.collisions() == Collisions::Exact)?;
     }
     pose.by_program = false;
-    for (i, ring) in stiffness.chunks_exact(arm.n_springs()).enumerate() {
+    for (i, ring) in configuration
+        .stiffness
+        .chunks_exact(arm.n_springs())
+        .enumerate()
+    {
         pose.sums[i] = RingSums::new(ring, arm.directions(i));
         check_conditioning(&pose.sums[i], i)?;
-        pose.axial_stiffness[i] = match options.lengths() {
+        pose.axial_stiffness[i] = match model.lengths() {
             LengthModel::Paper => pose.sums[i].total,
             LengthModel::Exact => pose.sums[i].effective_axial_stiffness(),
         };
         if !axial_admissible(pose.axial_stiffness[i]) {
             // Never a pose that contradicts its own tendon: say the precision is gone.
             return Err(Error::Solver(format!(
-                "segment {}'s axial stiffness is not representable for this ring (got {}); \
-                 its stiffness ratios are too extreme for double precision",
+                "segment {}'s axial configuration.stiffness is not representable for this ring (got {}); \
+                 its configuration.stiffness ratios are too extreme for double precision",
                 i + 1,
                 pose.axial_stiffness[i]
             )));
         }
     }
     let rest = arm.segments().iter().map(|s| s.rest_length);
-    match options.lengths() {
+    match model.lengths() {
         LengthModel::Paper => {
             // The tension of the pose follows from the bending (see `forward`).
             pose.series_force = springs_in_series(
                 rest,
                 &pose.axial_stiffness,
-                tendon_length,
+                configuration.tendon_length,
                 &mut pose.lengths,
             )?;
             pose.tendon_force = pose.series_force;
         }
-        LengthModel::Exact if !arm.is_linear() => {
-            law_lengths(arm, stiffness, tendon_length, options.collisions(), pose)
+        LengthModel::Exact if !arm.is_linear() => law_lengths(
+            arm,
+            configuration.stiffness,
+            configuration.tendon_length,
+            model.collisions(),
+            pose,
+        ),
+        LengthModel::Exact => {
+            exact_lengths(arm, configuration.tendon_length, model.collisions(), pose)?
         }
-        LengthModel::Exact => exact_lengths(arm, tendon_length, options.collisions(), pose)?,
     }
     Ok(())
 }
@@ -246,6 +251,7 @@ pub(super) fn searched_pose(
 mod tests {
     use super::super::forward::forward;
     use super::*;
+    use crate::model::Model;
     use crate::solvers::{solve_arm_program, SegmentProblem};
     use nalgebra::Vector2;
 
@@ -259,7 +265,7 @@ mod tests {
         );
         let mut pose = ArmPose::new(&arm);
         let options = Model::new(LengthModel::Exact, Collisions::None).unwrap();
-        segment_lengths(&arm, &k, 40.0, options, &mut pose).unwrap();
+        segment_lengths(&Configuration::new(&arm, &k, 40.0, options), &mut pose).unwrap();
         assert!(!pose.solved_by_program());
         for (&length, want) in pose.lengths().iter().zip([5.127, 20.410, 14.463]) {
             assert!((length - want).abs() < 5e-4, "{length} vs {want}");
@@ -267,7 +273,10 @@ mod tests {
         // Without plates this minimum needs segment 1's spring 4 at about -3.1 mm (through
         // its plate): the length model is right, but no pose has it.
         assert!(matches!(
-            forward(&arm, &k, 40.0, options, &mut ArmPose::new(&arm)),
+            forward(
+                &Configuration::new(&arm, &k, 40.0, options),
+                &mut ArmPose::new(&arm)
+            ),
             Err(Error::SpringThroughPlate {
                 segment: 1,
                 spring: 4,
@@ -311,7 +320,7 @@ mod tests {
             let tendon = rest.iter().sum::<f64>() * uniform(0.3, 0.9);
             let mut pose = ArmPose::new(&arm);
             let options = Model::new(LengthModel::Exact, Collisions::Exact).unwrap();
-            forward(&arm, &k, tendon, options, &mut pose).unwrap();
+            forward(&Configuration::new(&arm, &k, tendon, options), &mut pose).unwrap();
             if !pose.solved_by_program() {
                 continue;
             }
@@ -373,7 +382,11 @@ mod tests {
             let tendon = 20.0 * n as f64 * rng.uniform(0.35, 1.05);
             let mut by_newton = ArmPose::new(&arm);
             let options = Model::new(LengthModel::Exact, Collisions::Exact).unwrap();
-            segment_lengths(&arm, &k, tendon, options, &mut by_newton).unwrap();
+            segment_lengths(
+                &Configuration::new(&arm, &k, tendon, options),
+                &mut by_newton,
+            )
+            .unwrap();
             let mut direct = by_newton.clone();
             if law_lengths_by_newton(&arm, &k, tendon, Collisions::Exact, &mut direct).is_ok() {
                 newton += 1;

@@ -260,7 +260,8 @@ mod derivative_tests {
     use super::super::{LoadedProblem, Loads};
     use crate::derivatives::{jacobian, JacobianOut, JacobianScratch};
     use crate::kinematics::{forward_loaded, ArmPose};
-    use crate::model::{ArmGeometry, Collisions, LengthModel, Model};
+    use crate::loaded::Sensitivity;
+    use crate::model::{ArmGeometry, Collisions, Configuration, LengthModel, Model};
     use crate::test_support::Rng;
 
     /// Linear springs, no load: the implicit derivatives are the closed-form Jacobian of the
@@ -291,26 +292,23 @@ mod derivative_tests {
                 vec![0.0; 1],
             );
             jacobian(
-                &arm,
-                &stiffness,
-                tendon,
-                options,
+                &Configuration::new(&arm, &stiffness, tendon, options),
                 &mut pose,
                 &mut scratch,
                 JacobianOut {
-                    position_by_stiffness: &mut pk,
-                    position_by_tendon: &mut pt,
-                    quaternion_by_stiffness: &mut qk,
-                    quaternion_by_tendon: &mut qt,
-                    force_by_stiffness: &mut fk,
-                    force_by_tendon: &mut ft,
+                    position: Sensitivity::new(&mut pk, &mut pt),
+                    quaternion: Sensitivity::new(&mut qk, &mut qt),
+                    force: Sensitivity::new(&mut fk, &mut ft),
                 },
             )
             .unwrap();
             limited += pose.segments.iter().filter(|s| s.at_limit).count();
-            let equilibrium =
-                forward_loaded(&arm, &stiffness, tendon, options, Loads::none(), &mut pose)
-                    .unwrap();
+            let equilibrium = forward_loaded(
+                &Configuration::new(&arm, &stiffness, tendon, options),
+                Loads::none(),
+                &mut pose,
+            )
+            .unwrap();
             let problem =
                 LoadedProblem::new(&arm, &stiffness, tendon, Loads::none(), Collisions::Exact);
             let ours = problem.derivatives(&equilibrium).unwrap();

@@ -27,4 +27,4 @@ mod solve;
 
 pub use derivatives::LoadedDerivatives;
 pub use problem::{LoadedEquilibrium, LoadedProblem, Loads, TendonHold};
-pub use second_order::HessianOut;
+pub use second_order::{HessianOut, Sensitivity};

@@ -439,6 +439,7 @@ impl<'a> LoadedProblem<'a> {
 mod tests {
     use super::*;
     use crate::kinematics::{forward, forward_loaded, ArmPose};
+    use crate::model::Configuration;
     use crate::model::{LengthModel, Model, SpringLaw};
     use crate::test_support::Rng;
 
@@ -556,13 +557,18 @@ mod tests {
                 tendon = arm.rest_length_total() * rng.uniform(0.3, 0.5);
             }
             let mut pose = ArmPose::new(&arm);
-            if let Err(e) = forward(&arm, &stiffness, tendon, exact(), &mut pose) {
+            if let Err(e) = forward(
+                &Configuration::new(&arm, &stiffness, tendon, exact()),
+                &mut pose,
+            ) {
                 panic!("{trial} {:?} {stiffness:?} {tendon}: {e:?}", arm.segments());
             }
             let unloaded = pose.clone();
-            if let Err(e) =
-                forward_loaded(&arm, &stiffness, tendon, exact(), Loads::none(), &mut pose)
-            {
+            if let Err(e) = forward_loaded(
+                &Configuration::new(&arm, &stiffness, tendon, exact()),
+                Loads::none(),
+                &mut pose,
+            ) {
                 panic!(
                     "{trial} {n} {:?} {} {:?}: {e:?}",
                     unloaded.segments,
@@ -601,16 +607,24 @@ mod tests {
                 gravity: Vector3::new(0.0, 0.0, -9.81),
             };
             let mut pose = ArmPose::new(&arm);
-            let here =
-                forward_loaded(&arm, &stiffness, tendon, exact(), loads(base), &mut pose).unwrap();
+            let here = forward_loaded(
+                &Configuration::new(&arm, &stiffness, tendon, exact()),
+                loads(base),
+                &mut pose,
+            )
+            .unwrap();
             let compliance = here.tip_compliance(TendonHold::Length).unwrap();
             let h = 1e-4;
             for axis in 0..3 {
                 let mut at = |sign: f64| {
                     let mut force = base;
                     force[axis] += sign * h;
-                    forward_loaded(&arm, &stiffness, tendon, exact(), loads(force), &mut pose)
-                        .unwrap();
+                    forward_loaded(
+                        &Configuration::new(&arm, &stiffness, tendon, exact()),
+                        loads(force),
+                        &mut pose,
+                    )
+                    .unwrap();
                     pose.tip().origin
                 };
                 let column = (at(1.0) - at(-1.0)) / (2.0 * h);

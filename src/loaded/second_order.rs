@@ -250,14 +250,32 @@ impl LoadedProblem<'_> {
     }
 }
 
+/// Where one quantity's first derivatives are written, row-major: in every stiffness
+/// (`rows x N`, `N = n_segments * n_springs`, segment-major) and in the tendon length
+/// (`rows`); the units are the quantity's per N/mm and per mm.
+pub struct Sensitivity<'a> {
+    /// `d/dk`: `rows x N`.
+    pub by_stiffness: &'a mut [f64],
+    /// `d/dl_t`: `rows`.
+    pub by_tendon: &'a mut [f64],
+}
+
+impl<'a> Sensitivity<'a> {
+    /// The derivatives in every stiffness, then in the tendon length.
+    pub fn new(by_stiffness: &'a mut [f64], by_tendon: &'a mut [f64]) -> Self {
+        Self {
+            by_stiffness,
+            by_tendon,
+        }
+    }
+}
+
 /// Where a position Hessian is written, row-major (the exact model's
 /// [`LoadedProblem::position_hessian`] and the paper model's closed form alike);
 /// `N = n_segments * n_springs`, the stiffnesses segment-major.
 pub struct HessianOut<'a> {
-    /// `dP/dk`: `3 x N`, mm per N/mm.
-    pub by_stiffness: &'a mut [f64],
-    /// `dP/dl_t`: 3.
-    pub by_tendon: &'a mut [f64],
+    /// `dP/dk` (`3 x N`, mm per N/mm) and `dP/dl_t` (3).
+    pub gradient: Sensitivity<'a>,
     /// `d2P/dk dk'`: `3 x N x N`, mm per (N/mm)^2.
     pub by_stiffness_stiffness: &'a mut [f64],
     /// `d2P/dk dl_t`: `3 x N`, per N/mm.
@@ -366,9 +384,9 @@ impl LoadedProblem<'_> {
         let position_first = &here.tip_jacobian * &first;
         for r in 0..3 {
             for w in 0..n_stiffness {
-                out.by_stiffness[r * n_stiffness + w] = position_first[(r, w)];
+                out.gradient.by_stiffness[r * n_stiffness + w] = position_first[(r, w)];
             }
-            out.by_tendon[r] = position_first[(r, n_stiffness)];
+            out.gradient.by_tendon[r] = position_first[(r, n_stiffness)];
         }
         let all_springs: Vec<Vec<(usize, f64)>> = (0..coordinates.len())
             .map(|i| (0..m).map(|v| (v, self.stiffness[i * m + v])).collect())
@@ -425,6 +443,7 @@ impl LoadedProblem<'_> {
 mod tests {
     use super::super::{LoadedProblem, Loads, TendonHold};
     use crate::kinematics::{forward_loaded, ArmPose};
+    use crate::model::Configuration;
     use crate::model::{ArmGeometry, Collisions, LengthModel, Model, SpringLaw};
     use crate::test_support::Rng;
 
@@ -464,7 +483,12 @@ mod tests {
             };
             let mut pose = ArmPose::new(&arm);
             let solve = |k: &[f64], pose: &mut crate::kinematics::ArmPose| {
-                forward_loaded(&arm, k, tendon, options, Loads::none(), pose).unwrap()
+                forward_loaded(
+                    &Configuration::new(&arm, k, tendon, options),
+                    Loads::none(),
+                    pose,
+                )
+                .unwrap()
             };
             let here = solve(&stiffness, &mut pose);
             let Ok(value) = here.tip_stiffness(hold) else {

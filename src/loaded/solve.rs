@@ -677,6 +677,7 @@ impl LoadedProblem<'_> {
 
 #[cfg(test)]
 mod tests {
+    use crate::model::Configuration;
     use nalgebra::{DVector, Vector2, Vector3};
 
     use super::super::problem::{
@@ -731,7 +732,11 @@ mod tests {
         loads: Loads,
     ) -> crate::Result<(LoadedEquilibrium, ArmPose)> {
         let mut pose = ArmPose::new(arm);
-        let equilibrium = forward_loaded(arm, stiffness, tendon, Model::exact(), loads, &mut pose)?;
+        let equilibrium = forward_loaded(
+            &Configuration::new(arm, stiffness, tendon, Model::exact()),
+            loads,
+            &mut pose,
+        )?;
         Ok((equilibrium, pose))
     }
 
@@ -750,7 +755,11 @@ mod tests {
                 tendon = arm.rest_length_total() * rng.uniform(0.3, 0.5);
             }
             let mut pose = ArmPose::new(&arm);
-            forward(&arm, &stiffness, tendon, Model::exact(), &mut pose).unwrap();
+            forward(
+                &Configuration::new(&arm, &stiffness, tendon, Model::exact()),
+                &mut pose,
+            )
+            .unwrap();
             let start: Vec<SegmentPose> = pose
                 .segments
                 .iter()

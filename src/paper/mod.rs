@@ -37,6 +37,6 @@ pub(crate) use real::{squared, Real};
 pub use ring::{check_conditioning, RingSums, MAX_CONDITION};
 pub(crate) use ring::{direct_forms_hold, free_bending, RingMoments};
 pub use segment::{bending_scale, equilibrium_matrices, SegmentPose};
-pub(crate) use segment::{spring_length, EnergySum};
+pub(crate) use segment::{bending_shortening, EnergySum};
 pub use tension::{axial_force, axial_response, SegmentState};
-pub(crate) use tension::{compression, free_pull, tension_share, CompressionSums};
+pub(crate) use tension::{free_pull, tension_share, CompressionSums};

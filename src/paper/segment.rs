@@ -98,7 +98,7 @@ impl SegmentPose {
     /// Length of spring `v` with direction `e_v` (Eq. 35): `|l_v| = d - 2R e_v . s` (mm).
     #[inline]
     pub fn spring_length(&self, geometry: &SegmentGeometry, direction: [f64; 2]) -> f64 {
-        spring_length(geometry, direction, self.length, self.bending())
+        self.length - bending_shortening(geometry, direction, self.bending())
     }
 
     /// Vector along spring `v` (Eq. 34): parallel to `p`, `l_v = p |l_v| / d` (mm).
@@ -146,15 +146,16 @@ pub(crate) fn frame_parts<T: Real>(s: [T; 2], length: T) -> (Rows3<T>, [T; 3], [
     (rotation, tip, [cz, -sy, sx, T::splat(0.0)])
 }
 
-/// Length of the spring with direction `e_v` (Eq. 35): `|l_v| = d - 2R e_v . s` (mm).
+/// How much the bending `s` shortens the spring with direction `e_v` beyond the segment's
+/// own length: `2R e_v . s` (mm), so `|l_v| = d - 2R e_v . s` (Eq. 35) and its compression
+/// is `(l0 - d) + 2R e_v . s`.
 #[inline(always)]
-pub(crate) fn spring_length<T: Real>(
+pub(crate) fn bending_shortening<T: Real>(
     geometry: &SegmentGeometry,
     direction: [f64; 2],
-    length: T,
     s: [T; 2],
 ) -> T {
-    length - along(direction, s) * (2.0 * geometry.spring_radius)
+    along(direction, s) * (2.0 * geometry.spring_radius)
 }
 
 /// Eq. 13 summed spring by spring: `1/2 sum_v k_v (l0 - |l_v|)^2` (N mm), the sum started at

@@ -20,9 +20,9 @@
 
 use nalgebra::Vector2;
 
-use super::real::{along, dot, squared, Real};
+use super::real::{dot, squared, Real};
 use super::ring::RingSums;
-use super::segment::SegmentPose;
+use super::segment::{bending_shortening, SegmentPose};
 use crate::model::{Collisions, SegmentGeometry};
 
 /// Spring compressions `r_v = l0 - |l_v|` (mm) are summed as `(sum k r, E_s)`.
@@ -35,22 +35,15 @@ fn compression_sums(
     let (s, shortening) = ([pose.s.x, pose.s.y], geometry.rest_length - pose.length);
     let mut sums = CompressionSums::new();
     for (&k, &e) in ring.iter().zip(directions) {
-        sums.add(geometry, k, e, compression(geometry, e, shortening, s));
+        sums.add(
+            geometry,
+            k,
+            e,
+            shortening + bending_shortening(geometry, e, s),
+        );
     }
     let [gx, gy] = sums.gradient;
     (sums.pull, Vector2::new(gx, gy))
-}
-
-/// Spring `v`'s compression `r_v = (l0 - d) + 2R e_v . s` (Eq. 35; mm) from the segment's
-/// shortening `l0 - d` and bending `s`.
-#[inline(always)]
-pub(crate) fn compression<T: Real>(
-    geometry: &SegmentGeometry,
-    direction: [f64; 2],
-    shortening: T,
-    s: [T; 2],
-) -> T {
-    shortening + along(direction, s) * (2.0 * geometry.spring_radius)
 }
 
 /// A segment's spring compressions summed as its pull `sum_v k_v r_v` (N) and Eq. 13's
@@ -71,7 +64,7 @@ impl<T: Real> CompressionSums<T> {
         }
     }
 
-    /// A spring of stiffness `k` (N/mm) and direction `e`, compressed by `r` ([`compression`]).
+    /// A spring of stiffness `k` (N/mm) and direction `e`, compressed by `r` (`(l0 - d) + 2R e.s`, Eq. 35).
     #[inline(always)]
     pub(crate) fn add(&mut self, geometry: &SegmentGeometry, k: T, [ex, ey]: [f64; 2], r: T) {
         self.pull = self.pull + k * r;
@@ -119,7 +112,12 @@ pub fn axial_force(
     if pose.at_limit && sigma > 0.0 {
         let mut compressions = CompressionSums::new();
         for (&k, &e) in ring.iter().zip(directions) {
-            compressions.add(geometry, k, e, compression(geometry, e, shortening, s));
+            compressions.add(
+                geometry,
+                k,
+                e,
+                shortening + bending_shortening(geometry, e, s),
+            );
         }
         compressions.on_limit(geometry.max_inclination_slope(pose.length), s, sigma)
     } else {
@@ -191,7 +189,7 @@ pub fn axial_response(
         .zip(bending_by_stiffness)
         .zip(directions)
     {
-        let r = compression(geometry, [ex, ey], u, [pose.s.x, pose.s.y]);
+        let r = u + bending_shortening(geometry, [ex, ey], [pose.s.x, pose.s.y]);
         let mixed = match (limited, workspace) {
             (true, Collisions::Project) => slope / sigma * gradient.dot(s_k),
             (true, Collisions::Exact) => mu * s_k.dot(&s_d),

@@ -13,7 +13,7 @@ use crate::control::{ring_for_tip, solve_arm_stiffness, ArmSolve, SpringBounds, 
 use crate::error::Error;
 use crate::loaded::TendonHold;
 use crate::model::validate::{check_bounds, check_segment_count, per_segment};
-use crate::model::{ArmGeometry, Model, Quantity as ModelQuantity};
+use crate::model::{ArmGeometry, Model, Quantity as ModelQuantity, SegmentGeometry};
 use crate::solvers::QpOutcome;
 use crate::vectorised::{
     landscape, reach, visit_quantity, ArmKernel, Quantity, QuantityVisitor, VECTORISED,
@@ -62,6 +62,17 @@ impl<'py> QuantityVisitor for Runner<'_, 'py> {
 }
 
 impl ArmCore {
+    /// Whether the default model builds `quantity`, unloaded, for this arm's springs (the
+    /// single-segment and whole-arm tasks that take no model).
+    fn supports_unloaded(&self, quantity: ModelQuantity) -> Result<(), Error> {
+        Model::default().supports(quantity, self.geometry.is_linear(), false)
+    }
+
+    /// One value of every segment's geometry, base first.
+    fn per_segment(&self, value: impl Fn(&SegmentGeometry) -> f64) -> Vec<f64> {
+        self.geometry.segments().iter().map(value).collect()
+    }
+
     /// The `(stiffness, tendon_length)` arguments. A one-segment arm also takes stiffness as
     /// `(..., n_springs)`: unless its second-to-last axis has length 1, that is how it is read.
     fn stiffness_tendon<'py>(
@@ -151,68 +162,30 @@ impl ArmCore {
         Ok(ArmCore { geometry: build()? })
     }
 
-    /// Each segment's rest length, mm.
-    #[getter]
-    fn rest_length(&self) -> Vec<f64> {
-        self.geometry
-            .segments()
-            .iter()
-            .map(|s| s.rest_length)
-            .collect()
-    }
-
-    /// Each segment's spring radius, mm.
-    #[getter]
-    fn spring_radius(&self) -> Vec<f64> {
-        self.geometry
-            .segments()
-            .iter()
-            .map(|s| s.spring_radius)
-            .collect()
-    }
-
-    /// Each segment's plate radius, mm.
-    #[getter]
-    fn plate_radius(&self) -> Vec<f64> {
-        self.geometry
-            .segments()
-            .iter()
-            .map(|s| s.plate_radius)
-            .collect()
-    }
-
-    /// Each segment's plate thickness, mm.
-    #[getter]
-    fn plate_thickness(&self) -> Vec<f64> {
-        self.geometry
-            .segments()
-            .iter()
-            .map(|s| s.plate_thickness)
-            .collect()
-    }
-
-    /// Each segment's top-plate mass, kg.
-    #[getter]
-    fn plate_mass(&self) -> Vec<f64> {
-        (0..self.geometry.n_segments())
-            .map(|i| self.geometry.plate_mass(i))
-            .collect()
-    }
-
-    #[getter]
-    fn n_segments(&self) -> usize {
-        self.geometry.n_segments()
-    }
-
-    #[getter]
-    fn n_springs(&self) -> usize {
-        self.geometry.n_springs()
-    }
-
-    /// Every ring's spring angles (rad), segment-major, ring offsets included.
-    #[getter]
-    fn spring_angles(&self) -> Vec<f64> {
-        self.geometry.spring_angles().to_vec()
+    /// The arm as built, a dict of lists: each segment's `rest_length`, `spring_radius`,
+    /// `plate_radius` and `plate_thickness` (mm) and `plate_mass` (kg), base first, and
+    /// `spring_angles` (rad), every ring's, segment-major, ring offsets included.
+    fn geometry<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let arm = &self.geometry;
+        let geometry = PyDict::new(py);
+        geometry.set_item(
+            "rest_length",
+            self.per_segment(|segment| segment.rest_length),
+        )?;
+        geometry.set_item(
+            "spring_radius",
+            self.per_segment(|segment| segment.spring_radius),
+        )?;
+        geometry.set_item(
+            "plate_radius",
+            self.per_segment(|segment| segment.plate_radius),
+        )?;
+        let thickness = self.per_segment(|segment| segment.plate_thickness);
+        geometry.set_item("plate_thickness", thickness)?;
+        let masses: Vec<f64> = (0..arm.n_segments()).map(|i| arm.plate_mass(i)).collect();
+        geometry.set_item("plate_mass", masses)?;
+        geometry.set_item("spring_angles", arm.spring_angles())?;
+        Ok(geometry)
     }
 
     /// One segment: the chord tip (mm, segment frame) whose top plate's outer face centre is at
@@ -321,11 +294,7 @@ impl ArmCore {
         x: PyReadonlyArrayDyn<'py, f64>,
         y: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        Model::default().supports(
-            ModelQuantity::EnergyLandscape,
-            self.geometry.is_linear(),
-            false,
-        )?;
+        self.supports_unloaded(ModelQuantity::EnergyLandscape)?;
         let (index, geometry) = self.segment(segment)?;
         let kernel = landscape(geometry, self.geometry.directions(index));
         let args = [
@@ -397,11 +366,7 @@ impl ArmCore {
         upper: Vec<f64>,
         reference: Vec<f64>,
     ) -> PyResult<Option<Vec<f64>>> {
-        Model::default().supports(
-            ModelQuantity::StiffnessSolve,
-            self.geometry.is_linear(),
-            false,
-        )?;
+        self.supports_unloaded(ModelQuantity::StiffnessSolve)?;
         let (index, geometry) = self.segment(segment)?;
         let directions = self.geometry.directions(index);
         let tip = nalgebra::Vector2::new(tip[0], tip[1]);
@@ -427,7 +392,7 @@ impl ArmCore {
         lower: Vec<f64>,
         upper: Vec<f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        Model::default().supports(ModelQuantity::Reach, self.geometry.is_linear(), false)?;
+        self.supports_unloaded(ModelQuantity::Reach)?;
         let (index, geometry) = self.segment(segment)?;
         let bounds = SpringBounds {
             lower: &lower,

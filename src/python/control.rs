@@ -164,13 +164,13 @@ impl ControllerCore {
     #[pyo3(signature = (stiffness, target, tendon_length, *, dt, measured=None))]
     fn rate<'py>(
         &self,
-        py: Python<'py>,
         stiffness: Vec<f64>,
         target: [f64; 3],
         tendon_length: f64,
         dt: &Bound<'py, PyAny>,
         measured: Option<[f64; 3]>,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let py = dt.py();
         let mut rate = vec![0.0; self.inner.arm().n_stiffness()];
         let mut scratch = self.inner.new_scratch();
         let info = self.inner.step(

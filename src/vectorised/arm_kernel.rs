@@ -5,12 +5,12 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use super::kernel::{run_rows, ChunkInputs, ChunkOutputs, InputRow, Kernel, Output, OutputRow};
+use super::kernel::{run_rows, Chunk, Kernel, Output, Row};
 use crate::derivatives::{HessianScratch, JacobianScratch, PositionJacobian};
 use crate::error::{Error, Result};
 use crate::kinematics::{forward, forward_loaded, ArmPose};
 use crate::loaded::{LoadedEquilibrium, Loads};
-use crate::model::{ArmGeometry, Model, Quantity as ModelQuantity};
+use crate::model::{ArmGeometry, Configuration, Model, Quantity as ModelQuantity};
 use crate::paper::quaternion_parts;
 
 /// Declares a quantity's outputs once, in slot order: a slot constant for each, and
@@ -29,6 +29,8 @@ macro_rules! declare_outputs {
         }
     };
     (@slots $index:expr; $first:ident $(, $rest:ident)*) => {
+        // A kernel may take a run of slots from its first (`Row::get_consecutive`).
+        #[allow(dead_code)]
         pub(crate) const $first: usize = $index;
         declare_outputs!(@slots $index + 1usize; $($rest),*);
     };
@@ -104,49 +106,46 @@ impl ForArm for (ArmPose, JacobianScratch) {
     }
 }
 
-/// One configuration of a call: the arm, the model options, and its inputs.
+/// One configuration of a call with its loads; it reads as its [`Configuration`].
 pub(crate) struct At<'a> {
-    pub arm: &'a ArmGeometry,
-    pub options: Model,
-    /// `n_segments * n_springs` values, N/mm.
-    pub stiffness: &'a [f64],
-    /// mm.
-    pub tendon_length: f64,
+    pub configuration: Configuration<'a>,
     /// The tip force and gravity of a loaded call.
     pub loads: Option<Loads>,
+}
+
+impl<'a> std::ops::Deref for At<'a> {
+    type Target = Configuration<'a>;
+
+    fn deref(&self) -> &Configuration<'a> {
+        &self.configuration
+    }
 }
 
 impl At<'_> {
     /// Whether this call's model builds `quantity` for the arm's springs (an unloaded
     /// quantity: [`crate::model::Model::supports`]).
     pub(super) fn supports(&self, quantity: ModelQuantity) -> Result<()> {
-        self.options.supports(quantity, self.arm.is_linear(), false)
+        self.configuration.supports(quantity, false)
+    }
+
+    /// The equilibrium of this configuration into `pose`, once its model is checked to build
+    /// `quantity` ([`At::supports`]).
+    pub(super) fn forward_for(&self, quantity: ModelQuantity, pose: &mut ArmPose) -> Result<()> {
+        self.supports(quantity)?;
+        self.forward(pose)
     }
 
     /// The equilibrium of this configuration, into `pose`.
     pub(super) fn forward(&self, pose: &mut ArmPose) -> Result<()> {
         match self.loads {
             Some(loads) => self.loaded(loads, pose).map(|_| ()),
-            None => forward(
-                self.arm,
-                self.stiffness,
-                self.tendon_length,
-                self.options,
-                pose,
-            ),
+            None => forward(&self.configuration, pose),
         }
     }
 
     /// The equilibrium under `loads`, into `pose`, with what its derivatives need.
     pub(super) fn loaded(&self, loads: Loads, pose: &mut ArmPose) -> Result<LoadedEquilibrium> {
-        forward_loaded(
-            self.arm,
-            self.stiffness,
-            self.tendon_length,
-            self.options,
-            loads,
-            pose,
-        )
+        forward_loaded(&self.configuration, loads, pose)
     }
 
     /// The loaded-model equilibrium of this configuration (no load if the call has none).
@@ -154,9 +153,6 @@ impl At<'_> {
         self.loaded(self.loads.unwrap_or_else(Loads::none), pose)
     }
 }
-
-/// The outputs of one configuration.
-pub(super) type Row<'a, 'b> = OutputRow<'a, 'b>;
 
 /// One quantity of an arm's equilibrium, computed per configuration.
 pub(crate) trait Quantity: Declared + Sync {
@@ -173,13 +169,13 @@ pub(crate) trait Quantity: Declared + Sync {
     fn compute_chunk(
         kernel: &ArmKernel<'_, Self>,
         scratch: &mut Self::Scratch,
-        inputs: &ChunkInputs<'_>,
-        outputs: &mut ChunkOutputs<'_, '_>,
+        chunk: &mut Chunk<'_, '_>,
     ) -> Result<()>
     where
         Self: Sized,
     {
-        run_rows(kernel, scratch, inputs, outputs, 0..inputs.rows)
+        let rows = chunk.inputs.rows;
+        run_rows(kernel, scratch, chunk, 0..rows)
     }
 }
 
@@ -215,32 +211,25 @@ impl<Q: Quantity> Kernel for ArmKernel<'_, Q> {
         Q::declared(self.arm)
     }
 
-    fn run(
-        &self,
-        scratch: &mut Q::Scratch,
-        inputs: &InputRow<'_>,
-        out: &mut OutputRow<'_, '_>,
-    ) -> Result<()> {
+    fn run(&self, scratch: &mut Q::Scratch, row: &mut Row<'_, '_>) -> Result<()> {
+        let inputs = &row.inputs;
         let at = At {
-            arm: self.arm,
-            options: self.options,
-            stiffness: inputs.get(STIFFNESS),
-            tendon_length: inputs.scalar(TENDON_LENGTH),
+            configuration: Configuration::new(
+                self.arm,
+                inputs.get(STIFFNESS),
+                inputs.scalar(TENDON_LENGTH),
+                self.options,
+            ),
             loads: self.loaded.then(|| Loads {
                 tip_force: Vector3::from_column_slice(inputs.get(TIP_FORCE)),
                 gravity: Vector3::from_column_slice(inputs.get(GRAVITY)),
             }),
         };
-        self.quantity.compute(&at, scratch, out)
+        self.quantity.compute(&at, scratch, row)
     }
 
-    fn run_chunk(
-        &self,
-        scratch: &mut Q::Scratch,
-        inputs: &ChunkInputs<'_>,
-        outputs: &mut ChunkOutputs<'_, '_>,
-    ) -> Result<()> {
-        Q::compute_chunk(self, scratch, inputs, outputs)
+    fn run_chunk(&self, scratch: &mut Q::Scratch, chunk: &mut Chunk<'_, '_>) -> Result<()> {
+        Q::compute_chunk(self, scratch, chunk)
     }
 }
 

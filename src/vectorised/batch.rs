@@ -6,7 +6,7 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
-use super::kernel::{ChunkInputs, ChunkOutputs, Input, Kernel, Values};
+use super::kernel::{Chunk, ChunkInputs, Input, Kernel, Values};
 use super::pool::current_pool;
 use crate::error::{Error, Result};
 use crate::memory::try_filled;
@@ -349,19 +349,19 @@ pub fn run_batch_into<K: Kernel>(
         let wanted_flags = wanted_flags.into_iter().map(Rows::initialise).collect();
         let mut real_slices = interleave(&real_kinds, wanted_reals, &mut sink_reals);
         let mut flag_slices = interleave(&flag_kinds, wanted_flags, &mut sink_flags);
-        let chunk_inputs = ChunkInputs {
-            inputs,
-            batch,
-            start,
-            rows,
-        };
-        let mut chunk_outputs = ChunkOutputs {
+        let mut chunk = Chunk {
+            inputs: ChunkInputs {
+                inputs,
+                batch,
+                start,
+                rows,
+            },
             reals: &mut real_slices,
             flags: &mut flag_slices,
             places: &places,
             wanted: &keep,
         };
-        kernel.run_chunk(&mut kernel.scratch()?, &chunk_inputs, &mut chunk_outputs)
+        kernel.run_chunk(&mut kernel.scratch()?, &mut chunk)
     };
 
     let (threads, pool) = if n_chunks > 1 {
@@ -443,7 +443,7 @@ pub fn run_batch_into<K: Kernel>(
 
 #[cfg(test)]
 mod tests {
-    use super::super::kernel::{InputRow, Output, OutputRow};
+    use super::super::kernel::{Output, Row};
     use super::super::pool::{set_threads, threads, MAX_THREADS};
     use super::*;
 
@@ -457,18 +457,13 @@ mod tests {
         fn outputs(&self) -> Vec<Output> {
             vec![Output::real("double", &[2]), Output::real("sum", &[])]
         }
-        fn run(
-            &self,
-            _: &mut (),
-            inputs: &InputRow<'_>,
-            outputs: &mut OutputRow<'_, '_>,
-        ) -> Result<()> {
-            let x = inputs.get(0);
+        fn run(&self, _: &mut (), row: &mut Row<'_, '_>) -> Result<()> {
+            let x = row.inputs.get(0);
             if x[0] < 0.0 {
                 return Err(Error::invalid("x", "", x[0], ">= 0"));
             }
-            outputs.get(0).copy_from_slice(&[2.0 * x[0], 2.0 * x[1]]);
-            outputs.get(1)[0] = x[0] + inputs.scalar(1);
+            row.get(0).copy_from_slice(&[2.0 * x[0], 2.0 * x[1]]);
+            row.get(1)[0] = x[0] + row.inputs.scalar(1);
             Ok(())
         }
     }

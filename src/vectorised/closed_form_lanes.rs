@@ -20,8 +20,8 @@ use crate::kinematics::{beyond_limit, misses_the_tendon, onto_limit};
 use crate::model::validate::STIFFNESS_RANGE;
 use crate::model::{ArmGeometry, Collisions, LengthModel, Model, SMALLEST_SQUARE};
 use crate::paper::{
-    axial_admissible, compression, direct_forms_hold, free_bending, free_pull, series_compliance,
-    series_force, series_length, spring_length, squared, tendon_admissible, tension_share,
+    axial_admissible, bending_shortening, direct_forms_hold, free_bending, free_pull,
+    series_compliance, series_force, series_length, squared, tendon_admissible, tension_share,
     CompressionSums, EnergySum, Placement, Real, RingMoments,
 };
 
@@ -172,12 +172,17 @@ pub(crate) fn forward_lanes(
         let mut segment_energy = EnergySum::new();
         let mut compressions = CompressionSums::new();
         for (v, (&k, &e)) in poses.stiffness[i].iter().zip(arm.directions(i)).enumerate() {
-            let spring_length = spring_length(geometry, e, length, s);
+            let spring_length = length - bending_shortening(geometry, e, s);
             let stretch = splat(geometry.rest_length) - spring_length;
             poses.spring_lengths[i][v] = spring_length;
             poses.spring_forces[i][v] = k * stretch;
             segment_energy.add(k, stretch);
-            compressions.add(geometry, k, e, compression(geometry, e, shortening, s));
+            compressions.add(
+                geometry,
+                k,
+                e,
+                shortening + bending_shortening(geometry, e, s),
+            );
         }
         energy = energy + segment_energy.total();
         // The paper model's tension (the exact modes' is the series force).
@@ -273,9 +278,15 @@ mod tests {
         let shortening = T::splat(geometry.rest_length) - length;
         let (mut energy, mut compressions) = (EnergySum::new(), CompressionSums::new());
         for (&k, &e) in ring.iter().zip(directions) {
-            let stretch = T::splat(geometry.rest_length) - spring_length(geometry, e, length, s);
+            let stretch =
+                T::splat(geometry.rest_length) - (length - bending_shortening(geometry, e, s));
             energy.add(k, stretch);
-            compressions.add(geometry, k, e, compression(geometry, e, shortening, s));
+            compressions.add(
+                geometry,
+                k,
+                e,
+                shortening + bending_shortening(geometry, e, s),
+            );
         }
         let slope = length.each(|d| geometry.max_inclination_slope(d));
         let pull = compressions.on_limit(slope, s, squared(s).sqrt());

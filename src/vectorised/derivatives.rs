@@ -4,11 +4,11 @@
 
 use nalgebra::Vector2;
 
-use super::arm_kernel::{declare_outputs, write_tip, At, Declared, Quantity, Row};
-use super::kernel::Output;
+use super::arm_kernel::{declare_outputs, write_tip, At, Declared, Quantity};
+use super::kernel::{Output, Row};
 use crate::derivatives::{
     bending_derivatives, control_matrix, control_matrix_derivative, position_hessian, HessianOut,
-    HessianScratch, JacobianOut, JacobianScratch, PositionJacobian,
+    HessianScratch, JacobianOut, JacobianScratch, PositionJacobian, Sensitivity,
 };
 use crate::error::Result;
 use crate::kinematics::ArmPose;
@@ -26,9 +26,8 @@ impl Quantity for ControlMatrix {
     type Scratch = ArmPose;
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        at.forward_for(ModelQuantity::ControlMatrix, pose)?;
         let arm = at.arm;
-        at.supports(ModelQuantity::ControlMatrix)?;
-        at.forward(pose)?;
         let block = 2 * arm.n_springs();
         for (i, slot) in out.get(Self::M).chunks_exact_mut(block).enumerate() {
             control_matrix(
@@ -54,21 +53,9 @@ declare_outputs!(ControlMatrixDerivative, |arm| {
 impl Quantity for ControlMatrixDerivative {
     type Scratch = (ArmPose, PositionJacobian);
 
-    fn compute(
-        &self,
-        at: &At<'_>,
-        (pose, work): &mut Self::Scratch,
-        out: &mut Row<'_, '_>,
-    ) -> Result<()> {
-        control_matrix_derivative(
-            at.arm,
-            at.stiffness,
-            at.tendon_length,
-            at.options,
-            pose,
-            work,
-            out.get(Self::DERIVATIVE),
-        )
+    fn compute(&self, at: &At<'_>, work: &mut Self::Scratch, out: &mut Row<'_, '_>) -> Result<()> {
+        let (pose, work) = work;
+        control_matrix_derivative(&at.configuration, pose, work, out.get(Self::DERIVATIVE))
     }
 }
 
@@ -89,38 +76,20 @@ declare_outputs!(Hessian, |arm| {
 impl Quantity for Hessian {
     type Scratch = (ArmPose, HessianScratch);
 
-    fn compute(
-        &self,
-        at: &At<'_>,
-        (pose, scratch): &mut Self::Scratch,
-        out: &mut Row<'_, '_>,
-    ) -> Result<()> {
-        let [position, by_stiffness, by_tendon, by_stiffness_stiffness, by_stiffness_tendon, by_tendon_tendon] =
-            out.get_disjoint([
-                Self::POSITION,
-                Self::BY_STIFFNESS,
-                Self::BY_TENDON,
-                Self::BY_STIFFNESS_STIFFNESS,
-                Self::BY_STIFFNESS_TENDON,
-                Self::BY_TENDON_TENDON,
-            ]);
-        position_hessian(
-            at.arm,
-            at.stiffness,
-            at.tendon_length,
-            at.options,
-            pose,
-            scratch,
-            HessianOut {
-                by_stiffness,
-                by_tendon,
-                by_stiffness_stiffness,
-                by_stiffness_tendon,
-                by_tendon_tendon,
-            },
-        )?;
+    fn compute(&self, at: &At<'_>, work: &mut Self::Scratch, out: &mut Row<'_, '_>) -> Result<()> {
+        let (pose, scratch) = work;
+        let [by_stiffness, by_tendon, by_stiffness_stiffness, by_stiffness_tendon, by_tendon_tendon] =
+            out.get_consecutive(Self::BY_STIFFNESS);
+        let hessian = HessianOut {
+            gradient: Sensitivity::new(by_stiffness, by_tendon),
+            by_stiffness_stiffness,
+            by_stiffness_tendon,
+            by_tendon_tendon,
+        };
+        position_hessian(&at.configuration, pose, scratch, hessian)?;
         let tip = pose.tip().origin;
-        position.copy_from_slice(&[tip.x, tip.y, tip.z]);
+        out.get(Self::POSITION)
+            .copy_from_slice(&[tip.x, tip.y, tip.z]);
         Ok(())
     }
 }
@@ -136,15 +105,10 @@ declare_outputs!(TipSensitivity, |arm| {
 impl Quantity for TipSensitivity {
     type Scratch = (ArmPose, Vec<Vector2<f64>>);
 
-    fn compute(
-        &self,
-        at: &At<'_>,
-        (pose, by_stiffness): &mut Self::Scratch,
-        out: &mut Row<'_, '_>,
-    ) -> Result<()> {
+    fn compute(&self, at: &At<'_>, work: &mut Self::Scratch, out: &mut Row<'_, '_>) -> Result<()> {
+        let (pose, by_stiffness) = work;
+        at.forward_for(ModelQuantity::TipSensitivity, pose)?;
         let arm = at.arm;
-        at.supports(ModelQuantity::TipSensitivity)?;
-        at.forward(pose)?;
         let m = arm.n_springs();
         for (i, slot) in out
             .get(Self::SENSITIVITY)
@@ -162,7 +126,7 @@ impl Quantity for TipSensitivity {
                 &arm.segments()[i],
                 arm.directions(i),
                 segment,
-                at.options.collisions(),
+                at.model.collisions(),
                 by_stiffness,
             );
             // xi = d s at fixed d.
@@ -215,38 +179,16 @@ fn write_pose_fields(pose: &ArmPose, out: &mut Row<'_, '_>, slots: [usize; 3]) {
 impl Quantity for Jacobian {
     type Scratch = (ArmPose, JacobianScratch);
 
-    fn compute(
-        &self,
-        at: &At<'_>,
-        (pose, jacobian): &mut Self::Scratch,
-        out: &mut Row<'_, '_>,
-    ) -> Result<()> {
-        let arm = at.arm;
+    fn compute(&self, at: &At<'_>, work: &mut Self::Scratch, out: &mut Row<'_, '_>) -> Result<()> {
+        let (pose, jacobian) = work;
         let [position_by_stiffness, position_by_tendon, quaternion_by_stiffness, quaternion_by_tendon, force_by_stiffness, force_by_tendon] =
-            out.get_disjoint([
-                Self::POSITION_BY_STIFFNESS,
-                Self::POSITION_BY_TENDON,
-                Self::QUATERNION_BY_STIFFNESS,
-                Self::QUATERNION_BY_TENDON,
-                Self::FORCE_BY_STIFFNESS,
-                Self::FORCE_BY_TENDON,
-            ]);
-        crate::derivatives::jacobian(
-            arm,
-            at.stiffness,
-            at.tendon_length,
-            at.options,
-            pose,
-            jacobian,
-            JacobianOut {
-                position_by_stiffness,
-                position_by_tendon,
-                quaternion_by_stiffness,
-                quaternion_by_tendon,
-                force_by_stiffness,
-                force_by_tendon,
-            },
-        )?;
+            out.get_consecutive(Self::POSITION_BY_STIFFNESS);
+        let derivatives = JacobianOut {
+            position: Sensitivity::new(position_by_stiffness, position_by_tendon),
+            quaternion: Sensitivity::new(quaternion_by_stiffness, quaternion_by_tendon),
+            force: Sensitivity::new(force_by_stiffness, force_by_tendon),
+        };
+        crate::derivatives::jacobian(&at.configuration, pose, jacobian, derivatives)?;
         write_pose_fields(
             pose,
             out,
@@ -278,26 +220,45 @@ impl Quantity for LoadedJacobian {
             at.stiffness,
             at.tendon_length,
             loads,
-            at.options.collisions(),
+            at.model.collisions(),
         );
         let derivatives = problem.derivatives(&equilibrium)?;
-        out.get(Self::POSITION_BY_STIFFNESS)
-            .copy_from_slice(&derivatives.position_by_stiffness);
-        out.get(Self::POSITION_BY_TENDON)
-            .copy_from_slice(derivatives.position_by_tendon.as_slice());
-        out.get(Self::QUATERNION_BY_STIFFNESS)
-            .copy_from_slice(&derivatives.quaternion_by_stiffness);
-        out.get(Self::QUATERNION_BY_TENDON)
-            .copy_from_slice(&derivatives.quaternion_by_tendon);
-        out.get(Self::FORCE_BY_STIFFNESS)
-            .copy_from_slice(&derivatives.force_by_stiffness);
-        out.get(Self::FORCE_BY_TENDON)[0] = derivatives.force_by_tendon;
-        out.get(Self::POSITION_BY_TIP_FORCE)
-            .copy_from_slice(derivatives.position_by_tip_force.as_slice());
-        out.get(Self::QUATERNION_BY_TIP_FORCE)
-            .copy_from_slice(&derivatives.quaternion_by_tip_force);
-        out.get(Self::FORCE_BY_TIP_FORCE)
-            .copy_from_slice(&derivatives.force_by_tip_force);
+        // Row-major slots; `dP/dF_tip` is the tip compliance, symmetric, so nalgebra's
+        // column-major storage of it is row-major too.
+        for (slot, values) in [
+            (
+                Self::POSITION_BY_STIFFNESS,
+                &derivatives.position_by_stiffness[..],
+            ),
+            (
+                Self::POSITION_BY_TENDON,
+                derivatives.position_by_tendon.as_slice(),
+            ),
+            (
+                Self::QUATERNION_BY_STIFFNESS,
+                &derivatives.quaternion_by_stiffness,
+            ),
+            (
+                Self::QUATERNION_BY_TENDON,
+                &derivatives.quaternion_by_tendon,
+            ),
+            (Self::FORCE_BY_STIFFNESS, &derivatives.force_by_stiffness),
+            (
+                Self::FORCE_BY_TENDON,
+                std::slice::from_ref(&derivatives.force_by_tendon),
+            ),
+            (
+                Self::POSITION_BY_TIP_FORCE,
+                derivatives.position_by_tip_force.as_slice(),
+            ),
+            (
+                Self::QUATERNION_BY_TIP_FORCE,
+                &derivatives.quaternion_by_tip_force,
+            ),
+            (Self::FORCE_BY_TIP_FORCE, &derivatives.force_by_tip_force),
+        ] {
+            out.get(slot).copy_from_slice(values);
+        }
         write_pose_fields(
             pose,
             out,

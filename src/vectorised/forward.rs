@@ -3,10 +3,10 @@
 //! `frames`, every plate's transform.
 
 use super::arm_kernel::{
-    declare_outputs, write_tip, ArmKernel, At, Declared, Quantity, Row, STIFFNESS, TENDON_LENGTH,
+    declare_outputs, write_tip, ArmKernel, At, Declared, Quantity, STIFFNESS, TENDON_LENGTH,
 };
 use super::closed_form_lanes::{forward_lanes, ClosedForm, LanePoses};
-use super::kernel::{run_rows, ChunkInputs, ChunkOutputs, InputRow, Output};
+use super::kernel::{run_rows, Chunk, InputRow, Output, Row};
 use super::lanes::{with_vector_units, F64x4, Mask4, LANES};
 use crate::error::Result;
 use crate::kinematics::ArmPose;
@@ -45,25 +45,24 @@ impl Quantity for Forward {
     fn compute_chunk(
         kernel: &ArmKernel<'_, Self>,
         pose: &mut ArmPose,
-        inputs: &ChunkInputs<'_>,
-        outputs: &mut ChunkOutputs<'_, '_>,
+        chunk: &mut Chunk<'_, '_>,
     ) -> Result<()> {
-        let arm = kernel.arm;
+        let (arm, rows) = (kernel.arm, chunk.inputs.rows);
         let model = match ClosedForm::of(arm, kernel.options) {
             Some(model) if !kernel.loaded => model,
-            _ => return run_rows(kernel, pose, inputs, outputs, 0..inputs.rows),
+            _ => return run_rows(kernel, pose, chunk, 0..rows),
         };
-        let blocks = inputs.rows / LANES;
+        let blocks = rows / LANES;
         if blocks == 0 {
-            return run_rows(kernel, pose, inputs, outputs, 0..inputs.rows);
+            return run_rows(kernel, pose, chunk, 0..rows);
         }
         // The lanes never fail: the rows they leave are computed afterwards, in order, so the
         // lowest failing row still reports first.
-        let mut left = Vec::new();
+        let (inputs, mut left) = (chunk.inputs, Vec::new());
         with_vector_units(
             #[inline(always)]
             || {
-                let mut fields = Forward::fields(outputs);
+                let mut fields = Forward::fields(chunk);
                 let mut lanes = LanePoses::new();
                 for first in (0..blocks).map(|block| block * LANES) {
                     let rows: [InputRow<'_>; LANES] =
@@ -80,8 +79,8 @@ impl Quantity for Forward {
                 }
             },
         );
-        for row in left.into_iter().chain(blocks * LANES..inputs.rows) {
-            run_rows(kernel, pose, inputs, outputs, row..row + 1)?;
+        for row in left.into_iter().chain(blocks * LANES..rows) {
+            run_rows(kernel, pose, chunk, row..row + 1)?;
         }
         Ok(())
     }
@@ -144,7 +143,7 @@ impl Forward {
     }
 
     /// The chunk's rows of the fields asked for.
-    fn fields<'c>(outputs: &'c mut ChunkOutputs<'_, '_>) -> ForwardFields<'c> {
+    fn fields<'c>(outputs: &'c mut Chunk<'_, '_>) -> ForwardFields<'c> {
         let (reals, [at_limit]) = outputs.wanted(
             [
                 Self::POSITION,
@@ -315,9 +314,10 @@ impl Quantity for Frames {
 mod tests {
     use super::super::batch::run_batch;
     use super::super::derivatives::Jacobian;
-    use super::super::kernel::{Input, Kernel, OutputRow};
+    use super::super::kernel::{Input, Kernel, Row};
     use super::super::segments::Equilibrium;
     use super::*;
+    use crate::model::Configuration;
     use crate::model::{Collisions, LengthModel, Model};
     use crate::test_support::hardware_arm;
 
@@ -364,13 +364,8 @@ mod tests {
         fn outputs(&self) -> Vec<Output> {
             self.0.outputs()
         }
-        fn run(
-            &self,
-            scratch: &mut K::Scratch,
-            inputs: &InputRow<'_>,
-            out: &mut OutputRow<'_, '_>,
-        ) -> Result<()> {
-            self.0.run(scratch, inputs, out)
+        fn run(&self, scratch: &mut K::Scratch, row: &mut Row<'_, '_>) -> Result<()> {
+            self.0.run(scratch, row)
         }
     }
 
@@ -582,7 +577,8 @@ mod tests {
         assert_eq!([last[3], last[7], last[11]], forward[Forward::POSITION][..]);
         let matrices = run_batch(&kernel(&arm, options, Equilibrium), 1, &inputs).unwrap();
         let mut pose = ArmPose::new(&arm);
-        crate::kinematics::forward(&arm, &k, 40.0, options, &mut pose).unwrap();
+        crate::kinematics::forward(&Configuration::new(&arm, &k, 40.0, options), &mut pose)
+            .unwrap();
         for i in 0..2 {
             let a = &matrices[Equilibrium::A][4 * i..4 * i + 4];
             let b = &matrices[Equilibrium::B][2 * i..2 * i + 2];

@@ -27,8 +27,10 @@ impl<'a> InputRow<'a> {
     }
 }
 
-/// The outputs of one configuration, within its chunk.
-pub struct OutputRow<'a, 'b> {
+/// One configuration of a chunk: its inputs, and its outputs within the chunk.
+pub struct Row<'a, 'b> {
+    /// The configuration's inputs.
+    pub inputs: InputRow<'a>,
     /// The real outputs' chunks, in slot order among the real outputs.
     reals: &'a mut [&'b mut [f64]],
     /// The flag outputs' chunks.
@@ -40,7 +42,7 @@ pub struct OutputRow<'a, 'b> {
     row: usize,
 }
 
-impl OutputRow<'_, '_> {
+impl Row<'_, '_> {
     /// Whether output `k` was asked for: a kernel may skip computing one that was not (its
     /// slot is then a scratch buffer whose values are dropped).
     #[inline]
@@ -55,6 +57,12 @@ impl OutputRow<'_, '_> {
         let (size, index) = self.places[k];
         let start = if self.wanted[k] { self.row * size } else { 0 };
         (index, start..start + size)
+    }
+
+    /// The `N` real outputs declared in a row from slot `first`, at once.
+    #[inline]
+    pub fn get_consecutive<const N: usize>(&mut self, first: usize) -> [&mut [f64]; N] {
+        self.get_disjoint(std::array::from_fn(|k| first + k))
     }
 
     /// Real output `k` of this configuration (a slot declared `real`).
@@ -176,23 +184,14 @@ pub trait Kernel: Sync {
     fn scratch(&self) -> Result<Self::Scratch>;
     /// The outputs, in the order of the slots `run` writes; declared once per kernel.
     fn outputs(&self) -> Vec<Output>;
-    fn run(
-        &self,
-        scratch: &mut Self::Scratch,
-        inputs: &InputRow<'_>,
-        outputs: &mut OutputRow<'_, '_>,
-    ) -> Result<()>;
+    fn run(&self, scratch: &mut Self::Scratch, row: &mut Row<'_, '_>) -> Result<()>;
 
     /// The rows of one chunk: one [`Kernel::run`] each, unless the kernel computes several at
     /// once, which it must do bit for bit as `run` would. The error of the lowest failing row
     /// comes back, tagged with its flat batch index.
-    fn run_chunk(
-        &self,
-        scratch: &mut Self::Scratch,
-        inputs: &ChunkInputs<'_>,
-        outputs: &mut ChunkOutputs<'_, '_>,
-    ) -> Result<()> {
-        run_rows(self, scratch, inputs, outputs, 0..inputs.rows)
+    fn run_chunk(&self, scratch: &mut Self::Scratch, chunk: &mut Chunk<'_, '_>) -> Result<()> {
+        let rows = chunk.inputs.rows;
+        run_rows(self, scratch, chunk, 0..rows)
     }
 }
 
@@ -201,22 +200,23 @@ pub trait Kernel: Sync {
 pub fn run_rows<K: Kernel + ?Sized>(
     kernel: &K,
     scratch: &mut K::Scratch,
-    inputs: &ChunkInputs<'_>,
-    outputs: &mut ChunkOutputs<'_, '_>,
+    chunk: &mut Chunk<'_, '_>,
     rows: std::ops::Range<usize>,
 ) -> Result<()> {
+    let start = chunk.inputs.start;
     for row in rows {
         if crate::interrupt::stop_requested() {
             return Err(Error::Interrupted);
         }
         kernel
-            .run(scratch, &inputs.row(row), &mut outputs.row(row))
-            .map_err(|e| e.at_batch_index(inputs.start + row))?;
+            .run(scratch, &mut chunk.row(row))
+            .map_err(|e| e.at_batch_index(start + row))?;
     }
     Ok(())
 }
 
 /// The inputs of one chunk's rows.
+#[derive(Clone, Copy)]
 pub struct ChunkInputs<'a> {
     pub(super) inputs: &'a [Input<'a>],
     pub(super) batch: &'a [usize],
@@ -238,15 +238,17 @@ impl<'a> ChunkInputs<'a> {
     }
 }
 
-/// The outputs of one chunk's rows.
-pub struct ChunkOutputs<'a, 'b> {
+/// One chunk of a batch: its rows' inputs, and their outputs.
+pub struct Chunk<'a, 'b> {
+    /// The rows' inputs.
+    pub inputs: ChunkInputs<'a>,
     pub(super) reals: &'a mut [&'b mut [f64]],
     pub(super) flags: &'a mut [&'b mut [bool]],
     pub(super) places: &'a [(usize, usize)],
     pub(super) wanted: &'a [bool],
 }
 
-impl<'b> ChunkOutputs<'_, 'b> {
+impl<'b> Chunk<'_, 'b> {
     /// The chunk's rows of the real outputs `reals` and the flag outputs `flags` (each slot
     /// distinct, of its kind), `None` for those not asked for.
     pub fn wanted<const R: usize, const F: usize>(
@@ -260,10 +262,11 @@ impl<'b> ChunkOutputs<'_, 'b> {
         )
     }
 
-    /// The outputs of the chunk's row `row`.
+    /// The chunk's row `row`: its inputs and outputs.
     #[inline]
-    pub fn row(&mut self, row: usize) -> OutputRow<'_, 'b> {
-        OutputRow {
+    pub fn row(&mut self, row: usize) -> Row<'_, 'b> {
+        Row {
+            inputs: self.inputs.row(row),
             reals: self.reals,
             flags: self.flags,
             places: self.places,

@@ -8,7 +8,7 @@ use super::derivatives::{
 };
 use super::forward::{Forward, Frames};
 use super::segments::{Equilibrium, Stability};
-use super::tip_stiffness::{TipCompliance, TipStiffness, TipStiffnessJacobian};
+use super::tip_stiffness::{Compliance, Stiffness, TipMatrix, TipStiffnessJacobian};
 use crate::loaded::TendonHold;
 use crate::model::Quantity as ModelQuantity;
 
@@ -39,8 +39,8 @@ pub(crate) fn visit_quantity<V: QuantityVisitor>(
         Q::Jacobian => visitor.visit(Jacobian),
         Q::Hessian => visitor.visit(Hessian),
         Q::Stability => visitor.visit(Stability),
-        Q::TipStiffness => visitor.visit(TipStiffness { hold }),
-        Q::TipCompliance => visitor.visit(TipCompliance { hold }),
+        Q::TipStiffness => visitor.visit(TipMatrix::<Stiffness>::new(hold)),
+        Q::TipCompliance => visitor.visit(TipMatrix::<Compliance>::new(hold)),
         Q::TipStiffnessJacobian => visitor.visit(TipStiffnessJacobian { hold }),
         Q::EnergyLandscape | Q::StiffnessSolve | Q::Reach | Q::Controller => return None,
     })

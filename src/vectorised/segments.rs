@@ -5,8 +5,8 @@
 
 use nalgebra::Vector2;
 
-use super::arm_kernel::{declare_outputs, At, Declared, Quantity, Row};
-use super::kernel::{InputRow, Kernel, Output, OutputRow};
+use super::arm_kernel::{declare_outputs, At, Declared, Quantity};
+use super::kernel::{InputRow, Kernel, Output, Row};
 use crate::control::{reach_along, SpringBounds};
 use crate::error::{Error, Result};
 use crate::exact::segment_stability;
@@ -30,7 +30,7 @@ impl Quantity for Equilibrium {
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let arm = at.arm;
         at.supports(ModelQuantity::EquilibriumMatrices)?;
-        segment_lengths(arm, at.stiffness, at.tendon_length, at.options, pose)?;
+        segment_lengths(&at.configuration, pose)?;
         let [a_out, b_out] = out.get_disjoint([Self::A, Self::B]);
         for i in 0..arm.n_segments() {
             let (a, b) = equilibrium_matrices(&pose.sums[i], &arm.segments()[i], pose.lengths()[i]);
@@ -60,9 +60,8 @@ impl Quantity for Stability {
     type Scratch = ArmPose;
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
+        at.forward_for(ModelQuantity::Stability, pose)?;
         let arm = at.arm;
-        at.supports(ModelQuantity::Stability)?;
-        at.forward(pose)?;
         let m = arm.n_springs();
         let [torque, shear_force, torsional, shear, twist_shear, torsion_required, shear_required] =
             out.get_disjoint([
@@ -112,8 +111,8 @@ impl<F: Fn(&InputRow<'_>) -> Result<f64> + Sync> Kernel for Pointwise<F> {
         vec![Output::real(self.name, &[])]
     }
 
-    fn run(&self, _: &mut (), inputs: &InputRow<'_>, out: &mut OutputRow<'_, '_>) -> Result<()> {
-        out.get(0)[0] = (self.value)(inputs)?;
+    fn run(&self, _: &mut (), row: &mut Row<'_, '_>) -> Result<()> {
+        row.get(0)[0] = (self.value)(&row.inputs)?;
         Ok(())
     }
 }

@@ -1,65 +1,75 @@
 //! The kernels of the tip's stiffness at the (loaded) equilibrium: its compliance, its
 //! stiffness, and the stiffness's derivative in every spring.
 
+use std::marker::PhantomData;
+
 use nalgebra::Matrix3;
 
-use super::arm_kernel::{declare_outputs, At, Declared, Quantity, Row};
-use super::kernel::Output;
+use super::arm_kernel::{declare_outputs, At, Declared, Quantity};
+use super::kernel::{Output, Row};
 use crate::error::Result;
 use crate::kinematics::ArmPose;
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads, TendonHold};
 use crate::model::ArmGeometry;
 
-/// The 3x3 matrix `matrix` takes from the (loaded) equilibrium of `at`, into `slot` (symmetric:
-/// row- and column-major agree).
-fn write_tip_matrix(
-    at: &At<'_>,
-    pose: &mut ArmPose,
-    slot: &mut [f64],
-    matrix: impl FnOnce(&LoadedEquilibrium) -> Result<Matrix3<f64>>,
-) -> Result<()> {
-    let equilibrium = at.equilibrium(pose)?;
-    slot.copy_from_slice(matrix(&equilibrium)?.as_slice());
-    Ok(())
+/// Which 3x3 matrix of the tip a [`TipMatrix`] kernel writes, under the output name `NAME`.
+pub(crate) trait TipMatrixKind: Sync + Send {
+    const NAME: &'static str;
+    fn of(equilibrium: &LoadedEquilibrium, hold: TendonHold) -> Result<Matrix3<f64>>;
 }
 
 /// `tip_compliance`: `C = dP/dF` (mm/N), the end effector's displacement per small extra tip
 /// force at the (loaded) equilibrium (`LoadedEquilibrium::tip_compliance`).
-pub(crate) struct TipCompliance {
-    pub hold: TendonHold,
-}
+pub(crate) struct Compliance;
 
-declare_outputs!(TipCompliance, |_arm| {
-    COMPLIANCE: real "tip_compliance" [3, 3],
-});
-
-impl Quantity for TipCompliance {
-    type Scratch = ArmPose;
-
-    fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
-        write_tip_matrix(at, pose, out.get(Self::COMPLIANCE), |equilibrium| {
-            equilibrium.tip_compliance(self.hold)
-        })
+impl TipMatrixKind for Compliance {
+    const NAME: &'static str = "tip_compliance";
+    fn of(equilibrium: &LoadedEquilibrium, hold: TendonHold) -> Result<Matrix3<f64>> {
+        equilibrium.tip_compliance(hold)
     }
 }
 
 /// `tip_stiffness`: `K_tip = C^-1` (N/mm), the stiffness the end effector presents there; an
 /// error where the tip is rigid along some direction (`C` singular).
-pub(crate) struct TipStiffness {
-    pub hold: TendonHold,
+pub(crate) struct Stiffness;
+
+impl TipMatrixKind for Stiffness {
+    const NAME: &'static str = "tip_stiffness";
+    fn of(equilibrium: &LoadedEquilibrium, hold: TendonHold) -> Result<Matrix3<f64>> {
+        equilibrium.tip_stiffness(hold)
+    }
 }
 
-declare_outputs!(TipStiffness, |_arm| {
-    STIFFNESS: real "tip_stiffness" [3, 3],
-});
+/// The kernel of one of the tip's 3x3 matrices at the (loaded) equilibrium, the tendon held
+/// as `hold` says; symmetric, so row- and column-major agree.
+pub(crate) struct TipMatrix<K> {
+    pub hold: TendonHold,
+    kind: PhantomData<K>,
+}
 
-impl Quantity for TipStiffness {
+impl<K> TipMatrix<K> {
+    pub(crate) fn new(hold: TendonHold) -> Self {
+        Self {
+            hold,
+            kind: PhantomData,
+        }
+    }
+}
+
+impl<K: TipMatrixKind> Declared for TipMatrix<K> {
+    fn declared(_arm: &ArmGeometry) -> Vec<Output> {
+        vec![Output::real(K::NAME, &[3, 3])]
+    }
+}
+
+impl<K: TipMatrixKind> Quantity for TipMatrix<K> {
     type Scratch = ArmPose;
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
-        write_tip_matrix(at, pose, out.get(Self::STIFFNESS), |equilibrium| {
-            equilibrium.tip_stiffness(self.hold)
-        })
+        let equilibrium = at.equilibrium(pose)?;
+        out.get(0)
+            .copy_from_slice(K::of(&equilibrium, self.hold)?.as_slice());
+        Ok(())
     }
 }
 
@@ -84,7 +94,7 @@ impl Quantity for TipStiffnessJacobian {
 
     fn compute(&self, at: &At<'_>, pose: &mut ArmPose, out: &mut Row<'_, '_>) -> Result<()> {
         let equilibrium = at.equilibrium(pose)?;
-        let workspace = at.options.collisions();
+        let workspace = at.model.collisions();
         let problem = LoadedProblem::new(
             at.arm,
             at.stiffness,
