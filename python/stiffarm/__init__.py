@@ -47,6 +47,7 @@ from ._results import (
     StiffnessSolution,
 )
 from .calibration import (
+    Basin,
     Calibration,
     Combination,
     Measurements,
@@ -68,6 +69,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
 
 __all__ = [
     "Arm",
+    "Basin",
     "Calibration",
     "Combination",
     "EquilibriumMatrices",

@@ -28,6 +28,7 @@ from .._bounds import spring_bounds
 from .._core import Model
 from .._errors import StiffarmError, invalid
 from .._results import Prediction, Result
+from ._basins import Basin, ambiguity_threshold, describe
 from ._inputs import (
     _LOSSES,
     _SIGMA_UNITS,
@@ -46,7 +47,16 @@ from ._inputs import (
 )
 from ._measurements import Measurements
 from ._problem import KINDS, FitProblem
-from ._search import _FINISHED, _evaluate, _factor, _one_blas_thread, _screening, _search, _solve
+from ._search import (
+    Found,
+    _evaluate,
+    _factor,
+    _one_blas_thread,
+    _search,
+    _solve,
+    data_cost,
+    search_steps,
+)
 from ._uncertainty import Combination, Uncertainty, analyse
 
 #: With the sigmas estimated, the fit is repeated this many times with the sigmas rescaled.
@@ -76,15 +86,22 @@ class Calibration(Result):
             setting in order: ``position_mm`` ``(n, 3)``, ``orientation_deg`` ``(n,)`` the
             rotation angle between them, ``force_N`` ``(n,)``.
         rms: the RMS of each kind's residual (``position_mm`` of ``|residual|``).
-        success: whether the solver reports convergence.
-        status: ``"converged"`` (a tolerance met) or ``"max_evaluations"`` (``max_nfev``
-            reached first).
+        success: whether the solver reports convergence and no other basin fits as well.
+        status: ``"converged"`` (a tolerance met), ``"max_evaluations"`` (``max_nfev``
+            reached first) or ``"ambiguous"`` (converged, but another basin fits as well:
+            see ``basins``).
         message: the solver's report, in words (and where an estimated sigma was held at its
             floor, that the data look noise-free).
         nfev: how many times the model was evaluated.
         cost: the final cost (whitened, with the pull).
         at_bound: the labels of the stiffnesses that ended on a bound (their standard errors
             assume an interior optimum).
+        basins: every distinct local optimum the search finished in (:class:`Basin`: its
+            cost, its excess ``2 (cost - best)``, its rings and parameters, how many starts
+            ended near it), the fit's own first. Where another one's excess is within
+            chi-square's 95% point with one degree of freedom (3.84), the data cannot
+            choose between them: ``success`` is False, ``status`` ``"ambiguous"`` and
+            ``message`` says which.
     """
 
     arm: Arm
@@ -104,6 +121,7 @@ class Calibration(Result):
     free: Tuple[str, ...]
     _problem: FitProblem
     _theta: np.ndarray
+    basins: Tuple[Basin, ...] = ()
 
     @property
     def cov(self) -> np.ndarray:
@@ -372,12 +390,13 @@ def calibrate(
         _check_orientation_order(problem)
     # The starts screened, the best finished (and once more in the model asked for where the
     # screening model is another), and with estimated sigmas the refits.
-    steps = int(n_starts) + min(_FINISHED, int(n_starts)) + (_REFITS if estimate else 0)
-    steps += int(_screening(problem) != problem.model)
+    steps = search_steps(problem, int(n_starts)) + (_REFITS if estimate else 0)
     bar = _progress.Bar(show, steps, "calibrate", "fit")
     noise_free: Dict[str, float] = {}
     with bar, _one_blas_thread():
-        best, best_state = _search(problem, int(n_starts), rng, guess, options, low, high, bar)
+        best, best_state, found = _search(
+            problem, int(n_starts), rng, guess, options, low, high, bar
+        )
         problem.registration0, problem.marker0 = best_state
         problem.set(best.x)
         for _ in range(_REFITS if estimate else 0):
@@ -399,9 +418,16 @@ def calibrate(
     if estimate:
         _warn_implausible_sigma(problem)
         _warn_noise_free(noise_free)
+    with _one_blas_thread():
+        basins = _basins(problem, theta, found, options, single)
     result = _result(
         problem, theta, residual, uncertainty, best, estimate, single, free_names, loss != "linear"
     )
+    result = replace(result, basins=basins)
+    ambiguous, words = describe(basins)
+    if ambiguous:
+        result = replace(result, success=False, status="ambiguous", message=words)
+        warnings.warn(words, UserWarning, stacklevel=2)
     if noise_free:
         held = ", ".join(f"{kind} {SIGMA_RANGE[0]:g} {_SIGMA_UNITS[kind]}" for kind in noise_free)
         note = f"; the data look noise-free: sigma held at its floor ({held})"
@@ -476,6 +502,59 @@ def _warn_implausible_sigma(problem: FitProblem) -> None:
             )
 
 
+def _parameters(problem: FitProblem, values: Dict[str, np.ndarray]) -> Dict[str, Any]:
+    """Every parameter by name, as :attr:`Calibration.parameters` holds them."""
+    q_reg, t = problem.registration(values)
+    transform = np.eye(4)
+    transform[:3, :3], transform[:3, 3] = rot.to_matrix(q_reg), t
+    return {
+        "registration": transform,
+        "marker_offset": values["marker_offset"],
+        "marker_rotation": problem.marker_axes(values),
+        "tendon_offset": float(values["tendon_offset"]),
+        "rest_length": values["rest_length"],
+        "spring_radius": values["spring_radius"],
+        "plate_thickness": values["plate_thickness"],
+        "ring_offset": values["ring_offset"],
+        "spring_law": values["spring_law"],
+    }
+
+
+def _basins(
+    problem: FitProblem, theta: np.ndarray, found: List[Found], options: dict, single: bool
+) -> Tuple[Basin, ...]:
+    """The basins the search found, best first, their costs of the data at the final sigmas
+    (the best's at the fit itself): where the sigmas were estimated, the other basins' costs
+    are at their optima under the first sigmas, a few steps from their own."""
+    state = (problem.registration0.copy(), problem.marker0.copy())
+    best_cost = data_cost(problem, theta, options)
+    out = [(best_cost, theta, state, found[0].starts if found else 0)]
+    for other in found[1:]:
+        problem.registration0, problem.marker0 = other.state
+        out.append(
+            (data_cost(problem, other.trial.x, options), other.trial.x, other.state, other.starts)
+        )
+    threshold = ambiguity_threshold()
+    results = []
+    for rank, (cost, x, (registration0, marker0), starts) in enumerate(out):
+        problem.registration0, problem.marker0 = registration0, marker0
+        values = problem.unpack(x)
+        excess = 2.0 * (cost - best_cost)
+        results.append(
+            Basin(
+                cost=float(cost),
+                excess=float(excess),
+                stiffness=values["stiffness"][0] if single else values["stiffness"],
+                parameters=_parameters(problem, values),
+                starts=int(starts),
+                ambiguous=bool(rank > 0 and excess <= threshold),
+            )
+        )
+    problem.registration0, problem.marker0 = state
+    order = [0] + sorted(range(1, len(results)), key=lambda i: results[i].cost)
+    return tuple(results[i] for i in order)
+
+
 def _result(
     problem: FitProblem,
     theta: np.ndarray,
@@ -488,20 +567,7 @@ def _result(
     robust: bool,
 ) -> Calibration:
     values = problem.unpack(theta)
-    q_reg, t = problem.registration(values)
-    transform = np.eye(4)
-    transform[:3, :3], transform[:3, 3] = rot.to_matrix(q_reg), t
-    parameters: Dict[str, Any] = {
-        "registration": transform,
-        "marker_offset": values["marker_offset"],
-        "marker_rotation": problem.marker_axes(values),
-        "tendon_offset": float(values["tendon_offset"]),
-        "rest_length": values["rest_length"],
-        "spring_radius": values["spring_radius"],
-        "plate_thickness": values["plate_thickness"],
-        "ring_offset": values["ring_offset"],
-        "spring_law": values["spring_law"],
-    }
+    parameters = _parameters(problem, values)
     # Each kind's residuals by sample, in its unit, written straight into the arrays the
     # result keeps (no copies of the whitened residual vector, whose memory is the samples').
     by_kind: Dict[str, List[slice]] = {}

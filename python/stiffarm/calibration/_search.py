@@ -4,6 +4,7 @@ screens starts in the paper's closed form."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import (
     Any,
     Callable,
@@ -20,6 +21,7 @@ from .._arm import Arm
 from .._arrays import require
 from .._core import Model
 from .._errors import SolverError, StiffarmError
+from . import _basins as basins_module
 from ._inputs import _PIECE, _guess_registration
 from ._measurements import Measurements
 from ._problem import PENALTY, FitProblem
@@ -307,17 +309,22 @@ def _search(
     low: np.ndarray,
     high: np.ndarray,
     bar: _progress.Bar,
-) -> Tuple[Any, Tuple[np.ndarray, np.ndarray]]:
-    """The best of several local fits. A several-segment sweep has local minima (a ring
-    bent the wrong way, found from about a third of random starts on a three-segment arm),
-    so every start is first fitted loosely, in the paper's closed form where the model has
-    no loads and linear springs (about 30x cheaper than the exact modes at the plate
-    limit, and about as close to the data), the best ``_FINISHED`` converge there and the
-    best of those is finished in the model asked for."""
+) -> Tuple[Any, Tuple[np.ndarray, np.ndarray], List[Found]]:
+    """The best of several local fits, and every distinct basin they found. A several-segment
+    sweep has local minima (a ring bent the wrong way, found from about a third of random
+    starts on a three-segment arm), so every start is first fitted loosely, in the paper's
+    closed form where the model has no loads and linear springs (about 30x cheaper than the
+    exact modes at the plate limit, and about as close to the data). With several settings
+    each setting's rings are then searched on their own, the shared parameters held
+    (:mod:`._basins`), and the best rings of every setting assembled into one more start.
+    The best ``_FINISHED`` starts, the assembly and its alternatives (another basin of one
+    setting that screened about as well) converge there; the distinct basins among them
+    are finished in the model asked for."""
     first = {name: block.value.copy() for name, block in problem.blocks.items()}
     final = problem.model
     screen = _screening(problem)
-    candidates = []
+    loose = dict(options, ftol=_SCREEN, max_nfev=_SCREEN_EVALUATIONS)
+    candidates: List[_Candidate] = []
     for attempt in range(n_starts):
         for name, value in first.items():
             problem.blocks[name].value = value.copy()
@@ -331,29 +338,255 @@ def _search(
         start = problem.theta()
         x, cost = start, 0.0
         if n_starts > 1:
-            loose = dict(options, ftol=_SCREEN, max_nfev=_SCREEN_EVALUATIONS)
             trial = _solve(problem, start, start, loose)
             x, cost = trial.x, float(trial.cost)
         candidates.append(
-            (cost, attempt, x, start, problem.registration0.copy(), problem.marker0.copy())
+            _Candidate(
+                cost, attempt, x, start, (problem.registration0.copy(), problem.marker0.copy())
+            )
         )
         bar.update()
-    candidates.sort(key=lambda item: (item[0], item[1]))
-    finished = []
-    for _, attempt, x, start, registration0, marker0 in candidates[:_FINISHED]:
-        problem.registration0, problem.marker0 = registration0, marker0
-        trial = _solve(problem, x, start, options)
-        finished.append((float(trial.cost), attempt, trial, start, (registration0, marker0)))
+    candidates.sort(key=lambda item: (item.cost, item.attempt))
+    chosen = candidates[:_FINISHED]
+    if _by_setting_search(problem, n_starts):
+        # Rounds: each setting's rings searched with the shared parameters of the best start
+        # so far, assembled and fitted together, which moves the shared parameters; again
+        # while that lowers the cost by more than the ambiguity threshold (a start with one
+        # setting in a wrong basin holds frames that are off for every setting).
+        best = candidates[0]
+        for _ in range(_ROUNDS):
+            assembled = _assemble(problem, best, rng, n_starts, loose, low, high, bar)
+            chosen = chosen + assembled
+            gain = 2.0 * (best.cost - assembled[0].cost)
+            if assembled[0].cost < best.cost:
+                best = assembled[0]
+            if gain <= basins_module.ambiguity_threshold():
+                break
+    finished: List[Tuple[_Candidate, Any]] = []
+    for candidate in chosen:
+        problem.registration0, problem.marker0 = candidate.state
+        trial = _solve(problem, candidate.x, candidate.start, options)
+        finished.append((candidate, trial))
         bar.update()
-    _, _, best, best_start, best_state = min(finished, key=lambda item: (item[0], item[1]))
-    problem.model = final
+    basins = _distinct(problem, finished)
     if screen != final:
         # From the closed form's optimum the exact model is a few steps away (crawling
-        # along a sloppy valley there would cost 30x as much per step).
-        problem.registration0, problem.marker0 = best_state
-        best = _solve(problem, best.x, best_start, options)
+        # along a sloppy valley there would cost 30x as much per step): each distinct basin
+        # that screened near the best is finished there.
+        problem.model = final
+        threshold = 4.0 * basins_module.ambiguity_threshold()
+        kept = [b for b in basins if 2.0 * (b.cost - basins[0].cost) <= threshold][:_BASINS]
+        for found in kept:
+            problem.registration0, problem.marker0 = found.state
+            trial = _solve(problem, found.trial.x, found.start, options)
+            found.trial, found.cost = trial, float(trial.cost)
+            bar.update()
+        for found in kept:
+            problem.registration0, problem.marker0 = found.state
+            found.residuals, _ = _evaluate(problem, found.trial.x)
+        groups = basins_module.cluster([b.residuals for b in kept], [b.cost for b in kept])
+        for group in groups:
+            kept[group[0]].starts = sum(kept[i].starts for i in group)
+        basins = [kept[group[0]] for group in groups]
+    problem.model = final
+    best = basins[0]
+    problem.registration0, problem.marker0 = best.state
+    best.trial, best.start = _polish(problem, best.trial, options, screen)
+    best.state = (problem.registration0.copy(), problem.marker0.copy())
+    best.cost = float(best.trial.cost)
+    _count_starts(problem, basins, [c for c in candidates if c not in chosen])
+    return best.trial, best.state, basins
+
+
+#: The best fit is restarted while a restart lowers its cost by more than this (relative),
+#: at most ``_RESTARTS`` times.
+_RESTART_GAIN = 1e-7
+_RESTARTS = 3
+
+
+def _polish(
+    problem: FitProblem, trial: Any, options: dict, screen: Model
+) -> Tuple[Any, np.ndarray]:
+    """``trial`` restarted from where it stopped, the rotations re-referenced there, the pull
+    centred there and a fresh trust region (through the screening model's optimum first,
+    where it is another), while that lowers the cost; and the last start. At the plate
+    limit the cost has kinks (a segment reaching or leaving the limit), where a fit's steps
+    shrink until a tolerance stops it short (a lab take of four settings stopped 7 above a
+    restart's optimum in twice the cost, more than a parameter's worth)."""
+    final, start = problem.model, trial.x
+    for _ in range(_RESTARTS):
+        problem.set(trial.x)
+        start = trial.x = problem.theta()  # the same point, its rotations now 0
+        point = start
+        if screen != final:
+            problem.model = screen
+            point = _solve(problem, start, start, options).x
+            problem.model = final
+        again = _solve(problem, point, start, options)
+        gain = float(trial.cost) - float(again.cost)
+        if gain <= 0:
+            break
+        again.nfev = int(again.nfev) + int(trial.nfev)
+        trial = again
+        if gain <= _RESTART_GAIN * abs(float(trial.cost)):
+            break
+    problem.model = final
+    return trial, start
+
+
+#: Each setting's rings: ``n_starts`` starts, then more until its best basin was reached
+#: ``_HITS`` times, ``_SETTING_STARTS * n_starts`` at the most. (A hard setting of a lab take,
+#: three segments at the plate limit, had ten basins among 32 starts, its best reached from
+#: one start in six.)
+_SETTING_STARTS = 2
+_HITS = 4
+
+#: At most this many rounds of the per-setting search.
+_ROUNDS = 3
+
+#: At most this many basins are finished in the model asked for (after the screening model).
+_BASINS = 4
+
+
+@dataclass
+class _Candidate:
+    """A screened start: its loose cost, its number, where it ended and began, and the
+    reference rotations its parameters turn from."""
+
+    cost: float
+    attempt: int
+    x: np.ndarray
+    start: np.ndarray
+    state: Tuple[np.ndarray, np.ndarray]
+
+
+@dataclass
+class Found:
+    """A distinct basin the search finished in: its fit, start and reference rotations, its
+    whitened residuals (for telling basins apart), and how many screened starts were near."""
+
+    cost: float
+    trial: Any
+    start: np.ndarray
+    state: Tuple[np.ndarray, np.ndarray]
+    residuals: np.ndarray
+    starts: int = 0
+
+
+def _by_setting_search(problem: FitProblem, n_starts: int) -> bool:
+    """Whether the settings' rings are searched one setting at a time: several settings,
+    their rings free, several starts."""
+    return n_starts > 1 and len(problem.settings) > 1 and "stiffness" in problem.free
+
+
+def search_steps(problem: FitProblem, n_starts: int) -> int:
+    """How many steps :func:`_search` reports to the progress bar (its most)."""
+    steps = n_starts + min(_FINISHED, n_starts)
+    if _by_setting_search(problem, n_starts):
+        settings = len(problem.settings)
+        steps += _ROUNDS * (settings * _SETTING_STARTS * n_starts + 2 * (1 + settings))
+    if _screening(problem) != problem.model:
+        steps += _BASINS
+    return steps
+
+
+def _assemble(
+    problem: FitProblem,
+    best: _Candidate,
+    rng: np.random.Generator,
+    n_starts: int,
+    loose: dict,
+    low: np.ndarray,
+    high: np.ndarray,
+    bar: _progress.Bar,
+) -> List[_Candidate]:
+    """From the best screened start, each setting's rings searched alone (``n_starts``
+    starts: its current rings and random ones, the shared parameters held), the best of every
+    setting assembled into one start, and one alternative per setting where another of its
+    basins screened within four times the ambiguity threshold; each fitted loosely together."""
+    problem.registration0, problem.marker0 = best.state
+    problem.set(best.x)
+    state = (problem.registration0.copy(), problem.marker0.copy())
+    rings = problem.blocks["stiffness"].value.copy()
+    alternatives: List[Tuple[int, np.ndarray]] = []
+    margin = 4.0 * basins_module.ambiguity_threshold()
+    for s in range(len(problem.settings)):
+        one = basins_module.setting_problem(problem, s)
+        ring = rings[s : s + 1]
+        fits: List[Tuple[float, np.ndarray, np.ndarray]] = []
+        for attempt in range(_SETTING_STARTS * n_starts):
+            one.blocks["stiffness"].value = (
+                ring.copy() if attempt == 0 else _random_rings(rng, problem.arm, ring, low, high)
+            )
+            start = one.theta()
+            trial = _solve(one, start, start, loose)
+            values = one.unpack(trial.x)["stiffness"]
+            fits.append((float(trial.cost), values[0], one.residuals(trial.x)))
+            bar.update()
+            if attempt + 1 >= n_starts and attempt + 1 < _SETTING_STARTS * n_starts:
+                groups = basins_module.cluster([f[2] for f in fits], [f[0] for f in fits])
+                if len(groups[0]) >= _HITS:
+                    break
+        groups = basins_module.cluster([f[2] for f in fits], [f[0] for f in fits])
+        rings[s] = fits[groups[0][0]][1]
+        near = [g for g in groups[1:] if 2.0 * (fits[g[0]][0] - fits[groups[0][0]][0]) <= margin]
+        if near:
+            alternatives.append((s, fits[near[0][0]][1]))
+    out = []
+    for k, (s, ring) in enumerate([(None, None)] + alternatives):
+        problem.registration0, problem.marker0 = state[0].copy(), state[1].copy()
+        trial_rings = rings.copy()
+        if s is not None:
+            trial_rings[s] = ring
+        problem.blocks["stiffness"].value = trial_rings
+        start = problem.theta()
+        trial = _solve(problem, start, start, loose)
+        out.append(_Candidate(float(trial.cost), -1 - k, trial.x, start, state))
         bar.update()
-    return best, best_state
+    return out
+
+
+def _distinct(problem: FitProblem, finished: List[Tuple[_Candidate, Any]]) -> List[Found]:
+    """The finished fits grouped into basins by their predictions, best first (each basin
+    kept as its best fit)."""
+    found = []
+    for candidate, trial in finished:
+        problem.registration0, problem.marker0 = candidate.state
+        residual, failure = _evaluate(problem, trial.x)
+        found.append(Found(float(trial.cost), trial, candidate.start, candidate.state, residual))
+    groups = basins_module.cluster([f.residuals for f in found], [f.cost for f in found])
+    for group in groups:
+        found[group[0]].starts = len(group)
+    return [found[group[0]] for group in groups]
+
+
+def data_cost(problem: FitProblem, x: np.ndarray, options: dict) -> float:
+    """The cost of the data alone at ``x`` (half the sum of the loss of the whitened
+    residuals, without the pull towards the start); the no-pose cost where a sample has no
+    pose."""
+    loss = options.get("loss", "linear")
+    f_scale = float(options.get("f_scale", 1.0))
+    folded = _Fold(x.size, loss, f_scale, False)
+    failure = _each_piece(problem, x, folded.take, jacobian=False, size=_BLOCK)
+    return 0.5 * (_no_pose_sum(problem, loss, f_scale) if failure is not None else folded.sum)
+
+
+def _count_starts(problem: FitProblem, basins: List[Found], candidates: List[_Candidate]) -> None:
+    """Add to each basin's finished starts the screened starts that were not finished but
+    ended near it (their loose fits' whitened residuals within ``NEAR_BASIN`` RMS of its),
+    in the model asked for."""
+    for found in basins:
+        problem.registration0, problem.marker0 = found.state
+        found.residuals, _ = _evaluate(problem, found.trial.x)
+    for candidate in candidates:
+        problem.registration0, problem.marker0 = candidate.state
+        residual, failure = _evaluate(problem, candidate.x)
+        if failure is not None:
+            continue
+        distances = [basins_module.distance(residual, b.residuals) for b in basins]
+        nearest = int(np.argmin(distances))
+        if distances[nearest] < basins_module.NEAR_BASIN:
+            basins[nearest].starts += 1
 
 
 def _screening(problem: FitProblem) -> Model:

@@ -1,0 +1,117 @@
+"""The several-setting search and the basins it reports, on lab takes generated in
+``lab_scenario.py`` (independently of the calibration's measurement model)."""
+
+import warnings
+
+import numpy as np
+import pytest
+import stiffarm
+from experiment import bending_vectors
+from lab_scenario import FREE, lab_take
+from stiffarm.calibration import _fit, _search
+
+#: Linear springs and thin, light plates: the fast variant of the take. The marker's axes are
+#: then held at the truth (without gravity or a law, turning the tracker frame about the base
+#: axis is a symmetry of linear springs: no bending vector would be identifiable), and the
+#: tendon force is measured (without it nothing fixes the rings' scale).
+FAST = dict(law=None, heavy=False, force_n=0.02)
+BOUNDS = (0.2, 4.0)
+
+
+def _fit_take(take, **options):
+    truth = take.truth()
+    free = tuple(name for name in FREE if name != "marker_rotation")
+    held = {"marker_rotation": truth["marker_rotation"]}
+    keywords = dict(free=free, sigma=take.sigma, gravity=take.gravity, progress=False)
+    keywords.update(options)
+    initial = keywords.pop("initial", held)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return stiffarm.calibrate(take.arm, take.data, *BOUNDS, initial=initial, **keywords)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [2, 5, 8])
+def test_a_blind_fit_of_four_settings_ends_where_a_fit_from_the_truth_does(seed):
+    take = lab_take(seed, **FAST)
+    blind = _fit_take(take, seed=seed, n_starts=8)
+    from_truth = _fit_take(take, initial=take.truth(), n_starts=1)
+    # The blind search ends in the basin of the fit started at the truth: every setting's
+    # bending vectors within 0.15 of its (the other basins of these takes are 0.3-0.6 away
+    # in some segment), at a cost within 5 of its. Not within 1: along the plate limit the
+    # cost has a kink wherever a sample's segment reaches or leaves it, and fits from
+    # either end stop short there (refits from a blind fit lowered its cost 1-4 more).
+    assert blind.cost <= from_truth.cost + 5.0, (blind.cost, from_truth.cost)
+    for s in range(len(take.data)):
+        gap = bending_vectors(take.arm, blind.stiffness[s]) - bending_vectors(
+            take.arm, from_truth.stiffness[s]
+        )
+        assert np.abs(gap).max() < 0.15, (s, np.round(gap, 2))
+    assert blind.basins[0].cost == pytest.approx(blind.cost, rel=1e-6, abs=1e-6)
+    assert blind.basins[0].starts >= 1
+
+
+def test_searching_each_setting_alone_finds_what_joint_starts_miss(monkeypatch):
+    """Four settings, four starts: joint random starts alone rarely draw every setting's
+    basin at once; the per-setting search needs each setting's own basin only."""
+    take = lab_take(4, **FAST)
+    from_truth = _fit_take(take, initial=take.truth(), n_starts=1)
+    with_settings = _fit_take(take, seed=3, n_starts=4)
+    monkeypatch.setattr(_search, "_by_setting_search", lambda problem, n_starts: False)
+    joint_only = _fit_take(take, seed=3, n_starts=4)
+    assert with_settings.cost <= from_truth.cost + 5.0, (with_settings.cost, from_truth.cost)
+    assert joint_only.cost > with_settings.cost + 5.0, (joint_only.cost, with_settings.cost)
+
+
+def _two_basins(monkeypatch, excess):
+    """A calibration whose search reports a second basin: the best fit moved along its
+    most determined stiffness direction until twice its cost rises by about ``excess``."""
+    take = lab_take(1, **FAST, settings=2, readings_per_setting=60)
+    real = _search._search
+
+    def search(problem, *args):
+        best, state, found = real(problem, *args)
+        problem.registration0, problem.marker0 = state
+        column = problem.index("stiffness").reshape(-1)
+        column = column[column >= 0][0]
+        base = _search.data_cost(problem, best.x, {})
+        step, other = 1e-3, best.x.copy()
+        for _ in range(60):
+            other = best.x.copy()
+            other[column] += step
+            if 2 * (_search.data_cost(problem, other, {}) - base) >= excess:
+                break
+            step *= 1.5
+        copy = _search.Found(
+            float(best.cost), type(best)(x=other), found[0].start, state, found[0].residuals
+        )
+        return best, state, [*found, copy]
+
+    monkeypatch.setattr(_fit, "_search", search)
+    return _fit_take(take, seed=0, n_starts=2)
+
+
+def test_another_basin_within_the_threshold_makes_the_fit_ambiguous(monkeypatch):
+    fit = _two_basins(monkeypatch, 2.0)
+    assert [b.ambiguous for b in fit.basins] == [False, True]
+    assert 2.0 <= fit.basins[1].excess < stiffarm.calibration._basins.ambiguity_threshold()
+    assert not fit.success and fit.status == "ambiguous"
+    assert "other basin" in fit.message
+
+
+def test_a_basin_beyond_the_threshold_leaves_the_fit_successful(monkeypatch):
+    fit = _two_basins(monkeypatch, 12.0)
+    assert fit.basins[1].excess >= 12.0 and not fit.basins[1].ambiguous
+    assert fit.success and fit.status == "converged"
+
+
+def test_a_basin_reads_by_name():
+    take = lab_take(3, **FAST, settings=2, readings_per_setting=40)
+    fit = _fit_take(take, seed=1, n_starts=3)
+    basin = fit.basins[0]
+    assert isinstance(basin, stiffarm.Basin)
+    assert basin.keys() == ["cost", "excess", "stiffness", "parameters", "starts", "ambiguous"]
+    assert basin["stiffness"].shape == fit.stiffness.shape
+    np.testing.assert_allclose(basin.parameters["registration"], fit.registration, atol=1e-9)
+    with pytest.raises(TypeError, match="not iterable"):
+        list(basin)
