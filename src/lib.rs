@@ -31,6 +31,8 @@
 //!   `dM/dK`, the Hessian.
 //! - [`control`]: the stiffness controller (Sec. IV, Eq. 20-31), its simulation, and the direct
 //!   stiffness solves (Problem 2.2).
+//! - [`measurement`]: what a motion-capture tracker sees of the arm (a calibration's
+//!   measurement model) and its Jacobian in every parameter a calibration may free.
 //! - `vectorised` (crate-internal): the batch driver and the kernels of the vectorised API,
 //!   and the four-lane closed form; `python`: the binding layer over them.
 
@@ -44,6 +46,7 @@ pub mod interrupt;
 pub mod jet;
 pub mod kinematics;
 pub mod loaded;
+pub mod measurement;
 mod memory;
 pub mod model;
 pub mod paper;

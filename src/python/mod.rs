@@ -5,6 +5,7 @@ mod batch;
 mod control;
 mod errors;
 mod law;
+mod measurement;
 mod model;
 mod values;
 
@@ -24,6 +25,9 @@ mod _core {
 
     #[pymodule_export]
     use super::law::SpringLawCore;
+
+    #[pymodule_export]
+    use super::measurement::tracker_view;
 
     #[pymodule_export]
     use super::model::PyModel;
