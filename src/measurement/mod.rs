@@ -19,6 +19,8 @@
 pub mod frames;
 mod geometry;
 mod plate;
+#[cfg(test)]
+mod tests;
 mod tracker;
 
 use nalgebra::Vector3;
