@@ -23,6 +23,7 @@ __all__ = [
     "get_threads",
     "set_threads",
     "thread_setting_problem",
+    "tracker_view",
 ]
 
 CORE_VERSION: str
@@ -103,6 +104,27 @@ class Model:
 def set_threads(threads: int) -> None: ...
 def get_threads() -> int: ...
 def thread_setting_problem() -> Optional[str]: ...
+def tracker_view(
+    arm: ArmCore,
+    stiffness: np.ndarray,
+    tendon_reading: np.ndarray,
+    *,
+    model: Model,
+    registration_reference: list[float],
+    registration: list[float],
+    marker_offset: list[float],
+    marker_reference: list[float],
+    marker_rotation: list[float],
+    tendon_offset: float,
+    tip_force: Optional[np.ndarray] = None,
+    gravity: Optional[list[float]] = None,
+    derivatives: bool = False,
+    geometry: list[str] = ...,
+    geometry_index: list[int] = ...,
+    geometry_step: list[float] = ...,
+    geometry_central: list[bool] = ...,
+    spring_law: list[float] = ...,
+) -> dict[str, np.ndarray]: ...
 
 class StiffarmError(ValueError):
     argument: Optional[str]

@@ -13,10 +13,11 @@ stiffness ``k_s``, tendon ``l + tendon_offset``, tip force ``R^T F``):
   the angle itself (rad) for small errors;
 - tendon force ``T`` (N).
 
-Residuals are divided by their ``sigma`` (whitened). The Jacobian is analytical in the
-stiffness, the registration, the marker, its axes and the tendon offset; the geometry and
-spring-law columns are central differences of the model (no analytical derivative in the
-geometry exists yet; step sizes in ``_STEP``).
+Residuals are divided by their ``sigma`` (whitened). The predictions and their Jacobian come
+from one core call per setting (``stiffarm._core.tracker_view``): analytical in the stiffness,
+the registration, the marker, its axes and the tendon offset; central differences of the
+predictions in the geometry and spring-law columns (no analytical derivative in the geometry
+exists yet; step sizes in ``_STEP``), the stepped arms built once per call in the core.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .. import _core
 from .. import _rotations as rot
 from .._arm import Arm
 from .._core import Model
@@ -46,7 +48,7 @@ PARAMETERS = (
     "ring_offset",
     "spring_law",
 )
-#: Parameters whose Jacobian columns are central differences.
+#: Parameters whose Jacobian columns are central differences (the core's names).
 GEOMETRY = ("rest_length", "spring_radius", "plate_thickness", "ring_offset", "spring_law")
 UNITS = {
     "stiffness": "N/mm",
@@ -79,7 +81,6 @@ _STEP = {
 }
 #: A residual for trial parameters where the model has no pose (the trust region rejects it).
 PENALTY = 1e6
-_HALF = np.vstack([np.zeros(3), 0.5 * np.eye(3)])  # dq = R(q) [0; omega/2] for q <- exp(omega) q
 
 
 @dataclass
@@ -240,6 +241,27 @@ class FitProblem:
         )
 
     # -- predictions -----------------------------------------------------------------------
+    def geometry_columns(self, values: Dict[str, np.ndarray]) -> Dict[str, list]:
+        """The differenced columns of the free geometry entries, in ``theta``'s order, as the
+        core takes them: each one's parameter, entry, step (``_STEP`` times the value's size,
+        at least 1) and whether it is central (one-sided where a step down would leave its
+        lower bound, a plate thickness of 0)."""
+        names, indices, steps, central = [], [], [], []
+        for name in GEOMETRY:
+            if name not in self.free:
+                continue
+            block = self.blocks[name]
+            value, lower = values[name].reshape(-1), block.lower.reshape(-1)
+            for entry in np.flatnonzero(block.free.reshape(-1)):
+                step = _STEP[name] * max(1.0, abs(float(value[entry])))
+                names.append(name)
+                indices.append(int(entry))
+                steps.append(step)
+                central.append(bool(value[entry] - step >= lower[entry]))
+        return dict(
+            geometry=names, geometry_index=indices, geometry_step=steps, geometry_central=central
+        )
+
     def predict(
         self,
         values: Dict[str, np.ndarray],
@@ -249,75 +271,47 @@ class FitProblem:
         derivatives: bool,
     ) -> dict:
         """The tracker's view of samples: ``position`` ``(n, 3)``, ``quaternion`` ``(n, 4)``
-        and ``tendon_force`` ``(n,)``; with ``derivatives``, their analytical derivatives by
-        the stiffness (``..._k``, last axes ``(n_segments, n_springs)`` flattened), the tendon
-        offset (``..._l``), the registration's rotation and translation, the marker and its
-        axes."""
+        and ``tendon_force`` ``(n,)``; with ``derivatives``, their Jacobians
+        ``position_jacobian`` ``(n, 3, P)``, ``quaternion_jacobian`` ``(n, 4, P)`` and
+        ``tendon_force_jacobian`` ``(n, P)`` in the core's columns (:meth:`core_columns`):
+        analytic in the stiffness, registration, marker, its axes and the tendon offset,
+        central differences in the free geometry entries, all in one core call."""
         arm = self.arm_for(values)
-        q_reg, t = self.registration(values)
-        rotation = rot.to_matrix(q_reg)
-        q_m = self.marker_axes(values)
-        marker = values["marker_offset"]
-        tendon = tendon_reading + values["tendon_offset"]
-        base_force = None if tip_force is None else tip_force @ rotation
-        loaded = base_force is not None or self.gravity is not None
-        options: Dict[str, Any] = dict(model=self.model)
-        if loaded:
-            options.update(tip_force=base_force, gravity=self.gravity)
-        tip: Any = (arm.jacobian if derivatives else arm.forward)(stiffness, tendon, **options)
-        p, q = np.atleast_2d(tip.position), np.atleast_2d(tip.quaternion)
-        plate = rot.to_matrix(q)
-        point = p + plate @ marker
-        body = rot.multiply(q, q_m)
-        out = {
-            "position": point @ rotation.T + t,
-            "quaternion": rot.multiply(q_reg, body),
-            "tendon_force": np.atleast_1d(tip.tendon_force),
-        }
-        if not derivatives:
-            return out
-        n = p.shape[0]
-        by_q = rot.rotate_by_quaternion(q, marker)  # d(R(q) m)/dq
-        point_k = tip.position_by_stiffness.reshape(n, 3, -1) + by_q @ (
-            tip.quaternion_by_stiffness.reshape(n, 4, -1)
+        registration = values["registration"]
+        options: Dict[str, Any] = {}
+        if derivatives:
+            options.update(self.geometry_columns(values))
+            if "spring_law" in self.free:
+                options["spring_law"] = values["spring_law"].tolist()
+        return _core.tracker_view(
+            arm._core,
+            np.asarray(stiffness, dtype=float),
+            np.asarray(tendon_reading, dtype=float),
+            model=self.model,
+            registration_reference=self.registration0.tolist(),
+            registration=registration.tolist(),
+            marker_offset=values["marker_offset"].tolist(),
+            marker_reference=self.marker0.tolist(),
+            marker_rotation=values["marker_rotation"].tolist(),
+            tendon_offset=float(values["tendon_offset"].reshape(-1)[0]),
+            tip_force=None if tip_force is None else np.asarray(tip_force, dtype=float),
+            gravity=None if self.gravity is None else np.asarray(self.gravity).tolist(),
+            derivatives=derivatives,
+            **options,
         )
-        point_l = tip.position_by_tendon_length.reshape(n, 3) + np.einsum(
-            "nij,nj->ni", by_q, tip.quaternion_by_tendon_length.reshape(n, 4)
-        )
-        quat_map = rot.left(q_reg) @ rot.right(q_m)  # dq_pred = L(q_reg) R(q_m) dq
-        jl = rot.left_jacobian(values["registration"][:3])
-        seen = point @ rotation.T
-        position_omega = -rot.skew(seen) @ jl
-        quaternion_omega = rot.right(body) @ rot.right(q_reg) @ _HALF @ jl
-        force_omega = np.zeros((n, 3))
-        if base_force is not None and tip_force is not None:
-            # F_base = R^T F moves with the registration: dF_base/domega = R^T [F]x J_l.
-            turn = rotation.T @ rot.skew(tip_force) @ jl
-            point_f = tip.position_by_tip_force.reshape(n, 3, 3) + by_q @ (
-                tip.quaternion_by_tip_force.reshape(n, 4, 3)
-            )
-            position_omega = position_omega + rotation @ point_f @ turn
-            quaternion_omega = quaternion_omega + quat_map @ (
-                tip.quaternion_by_tip_force.reshape(n, 4, 3) @ turn
-            )
-            force_omega = np.einsum("ni,nij->nj", tip.tendon_force_by_tip_force.reshape(n, 3), turn)
-        out.update(
-            position_k=rotation @ point_k,
-            position_l=point_l @ rotation.T,
-            position_omega=position_omega,
-            position_marker=rotation @ plate,
-            quaternion_k=quat_map @ tip.quaternion_by_stiffness.reshape(n, 4, -1),
-            quaternion_l=tip.quaternion_by_tendon_length.reshape(n, 4) @ quat_map.T,
-            quaternion_omega=quaternion_omega,
-            quaternion_marker_rotation=rot.left(rot.multiply(q_reg, q))
-            @ rot.right(q_m)
-            @ _HALF
-            @ rot.left_jacobian(values["marker_rotation"]),
-            force_k=np.asarray(tip.tendon_force_by_stiffness).reshape(n, -1),
-            force_l=np.atleast_1d(tip.tendon_force_by_tendon_length),
-            force_omega=force_omega,
-        )
-        return out
+
+    def core_columns(self, setting: int) -> np.ndarray:
+        """Where each column of the core's Jacobian (:meth:`predict`) goes in ``theta``: the
+        setting's stiffness, the registration, the marker offset and axes, the tendon offset,
+        then the free geometry entries (-1 where held)."""
+        parts = [self.index("stiffness")[setting].reshape(-1)]
+        for name in ("registration", "marker_offset", "marker_rotation", "tendon_offset"):
+            parts.append(self.index(name).reshape(-1))
+        slices = self._column_slices()
+        for name in GEOMETRY:
+            if name in slices:
+                parts.append(np.arange(*slices[name]))
+        return np.concatenate(parts)
 
     # -- residuals -------------------------------------------------------------------------
     def rows(self) -> List[Tuple[int, str, slice]]:
@@ -351,39 +345,7 @@ class FitProblem:
             self.last_error = error
             return np.full(self.size(), PENALTY), np.zeros((self.size(), theta.size))
         assert analytic is not None
-        self._difference_geometry(theta, lambda t: self._analytic(t, False)[0], r, analytic)
         return r, analytic
-
-    def _difference_geometry(
-        self,
-        theta: np.ndarray,
-        evaluate: Any,
-        at_theta: np.ndarray,
-        out: np.ndarray,
-    ) -> None:
-        """Central differences of ``evaluate(theta)`` in every geometry column, into
-        ``out[..., column]``: one-sided at a lower bound (a plate thickness of 0), and 0 where
-        a step leaves the model without a pose."""
-        slices = self._column_slices()
-        lower = self.vector("lower")
-        for name in GEOMETRY:
-            if name not in slices:
-                continue
-            for column in range(*slices[name]):
-                step = _STEP[name] * max(1.0, abs(theta[column]))
-                plus, minus = theta.copy(), theta.copy()
-                plus[column] += step
-                minus[column] -= step
-                central = minus[column] >= lower[column]
-                if not central:
-                    minus[column] = theta[column]
-                try:
-                    high = evaluate(plus)
-                    low = evaluate(minus) if central else at_theta
-                except StiffarmError:
-                    out[..., column] = 0.0
-                    continue
-                out[..., column] = (high - low) / (plus[column] - minus[column])
 
     def position_gradient(
         self,
@@ -396,16 +358,9 @@ class FitProblem:
         positions: analytical columns as in the fit, central differences for the geometry."""
         values = self.unpack(theta)
         seen = self.predict(values, values["stiffness"][setting], tendon, tip_force, True)
-        sigma = self.sigma["position"]
-        parts = self.derivatives("position", np.zeros((tendon.size, 3)), seen)[1]
-        gradient = self.place(parts, setting, theta.size).reshape(tendon.size, 3, -1) * sigma
-
-        def positions(t: np.ndarray) -> np.ndarray:
-            v = self.unpack(t)
-            return self.predict(v, v["stiffness"][setting], tendon, tip_force, False)["position"]
-
-        self._difference_geometry(theta, positions, seen["position"], gradient)
-        return seen, gradient
+        return seen, self.place(seen["position_jacobian"], setting, theta.size).reshape(
+            tendon.size, 3, -1
+        )
 
     def _analytic(
         self, theta: np.ndarray, jacobian: bool
@@ -428,58 +383,33 @@ class FitProblem:
 
     def derivatives(
         self, kind: str, measured: np.ndarray, seen: dict, jacobian: bool = True
-    ) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
-        """One kind's whitened residual ``(n, width)`` against ``measured`` and its
-        derivatives ``(n, width, m)`` by each analytically differentiated parameter."""
-        n, sigma = measured.shape[0], self.sigma[kind]
+    ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """One kind's whitened residual ``(n, width)`` against ``measured`` and, with
+        ``jacobian``, its derivatives ``(n, width, P)`` in the core's columns."""
+        sigma = self.sigma[kind]
         if kind == "position":
             residual = (seen["position"] - measured) / sigma
-            if not jacobian:
-                return residual, {}
-            translation = np.broadcast_to(np.eye(3), (n, 3, 3))
-            return residual, {
-                "stiffness": seen["position_k"] / sigma,
-                "tendon_offset": seen["position_l"][:, :, None] / sigma,
-                "registration": np.concatenate([seen["position_omega"], translation], 2) / sigma,
-                "marker_offset": seen["position_marker"] / sigma,
-            }
+            return residual, (seen["position_jacobian"] / sigma if jacobian else None)
         if kind == "orientation":
             error = rot.multiply(rot.conjugate(measured), seen["quaternion"])
             sign = np.where(error[:, 0] < 0, -1.0, 1.0)[:, None]
             residual = 2.0 * sign * error[:, 1:] / sigma
             if not jacobian:
-                return residual, {}
+                return residual, None
             # d(2 s vec(q_meas^* q_pred)) = 2 s [L(q_meas^*)] rows 1-3, times dq_pred.
             chain = 2.0 * sign[:, :, None] * rot.left(rot.conjugate(measured))[:, 1:, :]
-            chain = chain / sigma
-            return residual, {
-                "stiffness": chain @ seen["quaternion_k"],
-                "tendon_offset": (chain @ seen["quaternion_l"][:, :, None]),
-                "registration": np.concatenate(
-                    [chain @ seen["quaternion_omega"], np.zeros((n, 3, 3))], 2
-                ),
-                "marker_rotation": chain @ seen["quaternion_marker_rotation"],
-            }
+            return residual, chain @ seen["quaternion_jacobian"] / sigma
         residual = ((seen["tendon_force"] - measured) / sigma)[:, None]
         if not jacobian:
-            return residual, {}
-        return residual, {
-            "stiffness": seen["force_k"][:, None, :] / sigma,
-            "tendon_offset": seen["force_l"][:, None, None] / sigma,
-            "registration": np.concatenate([seen["force_omega"], np.zeros((n, 3))], 1)[:, None, :]
-            / sigma,
-        }
+            return residual, None
+        return residual, seen["tendon_force_jacobian"][:, None, :] / sigma
 
-    def place(self, derivatives: Dict[str, np.ndarray], setting: int, size: int) -> np.ndarray:
-        """The rows of one kind's Jacobian: each parameter's derivative in its columns."""
-        first = next(iter(derivatives.values()))
-        n, width = first.shape[:2]
+    def place(self, derivatives: np.ndarray, setting: int, size: int) -> np.ndarray:
+        """The rows of one kind's Jacobian in ``theta``'s ``size`` columns, from its
+        derivatives ``(n, width, P)`` in the core's columns."""
+        n, width = derivatives.shape[:2]
+        at = self.core_columns(setting)
+        keep = at >= 0
         block = np.zeros((n, width, size))
-        for name, derivative in derivatives.items():
-            if name not in self.free:
-                continue
-            at = self.index(name)
-            at = (at[setting] if name == "stiffness" else at).reshape(-1)
-            keep = at >= 0
-            block[:, :, at[keep]] += derivative[:, :, keep]
+        block[:, :, at[keep]] = derivatives[:, :, keep]
         return block.reshape(n * width, size)
