@@ -16,13 +16,12 @@ import argparse
 import contextlib
 import os
 import platform
-import statistics
-import time
 import warnings
 from typing import Any, Iterator, Optional
 
 import numpy as np
 import stiffarm
+from jacobian import median_seconds as median  # benches/ is the script's folder
 from stiffarm import _rotations as rot
 from stiffarm._errors import StiffarmError
 from stiffarm.calibration import _problem
@@ -30,13 +29,7 @@ from stiffarm.calibration._problem import GEOMETRY, FitProblem
 
 # -- the Python path the core's call replaced (as it was, for the comparison) ---------------
 
-_STEP = {
-    "rest_length": 1e-5,
-    "spring_radius": 1e-5,
-    "plate_thickness": 1e-5,
-    "ring_offset": 1e-7,
-    "spring_law": 1e-8,
-}
+_STEP = _problem._STEP  # the same steps as the core's columns
 _HALF = np.vstack([np.zeros(3), 0.5 * np.eye(3)])
 
 
@@ -288,16 +281,6 @@ def fit(arm, data, initial, gravity, max_nfev: Optional[int]):
             arm, data, 0.2, 4.0, free=FREE, sigma=SIGMA, initial=initial, n_starts=1,
             max_nfev=max_nfev, gravity=gravity, progress=False,
         )  # fmt: skip
-
-
-def median(function, repeat: int) -> float:
-    function()
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
