@@ -39,6 +39,8 @@ UNITS: Dict[str, str] = {
     "position_by_stiffness_tendon_length": "per N/mm",
     "position_by_tendon_length_tendon_length": "per mm",
     "position_stderr": "mm",
+    "orientation_stderr": "rad",
+    "marker_error": "mm",
     "stiffness": "N/mm",
     "stiffness_rate": "N/mm/s",
     "tendon_rate": "mm/s",
@@ -62,6 +64,7 @@ COMPONENTS: Dict[str, Tuple[str, ...]] = {
     "quaternion": ("qw", "qx", "qy", "qz"),
     "tip_force": ("fx", "fy", "fz"),
     "position_stderr": ("x_stderr", "y_stderr", "z_stderr"),
+    "orientation_stderr": ("rx_stderr", "ry_stderr", "rz_stderr"),
     "boundary": ("x", "y", "z"),
     "samples": ("x", "y", "z"),
 }

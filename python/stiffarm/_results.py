@@ -7,13 +7,13 @@ their own, live with the calibration and use the same mixin.)"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-from typing import Any, Iterator, List, Optional, Tuple, Type, TypeVar, Union
+from dataclasses import dataclass, field, fields
+from typing import Any, Dict, Iterator, List, Optional, Tuple, Type, TypeVar, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _display
+from . import _display, _rotations
 from ._arrays import as_float_array
 from ._errors import invalid
 
@@ -569,19 +569,33 @@ class Prediction(Result):
         tendon_force: ``(n,)`` N.
         position_stderr: ``(n, 3)`` the standard error of ``position`` from the calibration's
             covariance (mm; ``inf`` where it depends on something the data did not fix).
+        orientation_stderr: ``(n, 3)`` the standard error of the body's orientation as a small
+            turn about each of the tracker's axes (rad; ``inf`` likewise).
     """
 
     position: np.ndarray
     quaternion: np.ndarray
     tendon_force: np.ndarray
     position_stderr: np.ndarray
+    orientation_stderr: np.ndarray
 
     def _headline(self) -> str:
         return f"{len(self.tendon_force)} samples"
 
+    @property
+    def pose(self) -> np.ndarray:
+        """``(n, 4, 4)`` the tracked body's pose in the tracker's frame as rigid transforms
+        (mm): its axes ``quaternion`` and its origin, the tracked point ``position``."""
+        out = np.zeros((len(self.position), 4, 4))
+        out[:, :3, :3] = _rotations.to_matrix(self.quaternion)
+        out[:, :3, 3] = self.position
+        out[:, 3, 3] = 1.0
+        return out
+
     def to_dataframe(self):
         """A pandas DataFrame with one row per sample: ``x, y, z`` (mm), ``qw, qx, qy, qz``,
-        ``tendon_force`` (N) and ``x_stderr, y_stderr, z_stderr`` (mm). Needs pandas."""
+        ``tendon_force`` (N), ``x_stderr, y_stderr, z_stderr`` (mm) and ``rx_stderr,
+        ry_stderr, rz_stderr`` (rad). Needs pandas."""
         return _display.dataframe(
             _display.field_items(self), (len(self.tendon_force),), "Prediction"
         )
@@ -599,6 +613,15 @@ class MotiveTake(Result):
             X, Y, Z, W).
         rigid_body: the rigid body's name.
         length_unit: the file's ``Length Units`` (positions are converted to mm).
+        marker_error: ``(n,)`` mm, Motive's Mean Marker Error of the body per frame (its
+            markers' mean distance from where the body's definition puts them; NaN where
+            the cell is empty), or None where the export has no such column.
+        markers: ``{name: (n, 3)}`` mm, the body's labelled markers as seen (Motive's
+            ``Marker`` columns named ``rigid_body:...``; NaN where a marker was not seen).
+        body_markers: ``{name: (n, 3)}`` mm, where the body's definition puts each marker at
+            the solved pose (``Rigid Body Marker`` columns).
+        marker_quality: ``{name: (n,)}`` Motive's Marker Quality of each rigid-body marker
+            (0 to 1).
     """
 
     frame: np.ndarray
@@ -607,14 +630,19 @@ class MotiveTake(Result):
     quaternion: np.ndarray
     rigid_body: str
     length_unit: str
+    marker_error: Optional[np.ndarray] = None
+    markers: Dict[str, np.ndarray] = field(default_factory=dict)
+    body_markers: Dict[str, np.ndarray] = field(default_factory=dict)
+    marker_quality: Dict[str, np.ndarray] = field(default_factory=dict)
 
     def _headline(self) -> str:
         return f"{self.rigid_body!r}, {len(self.frame)} frames, file in {self.length_unit}"
 
     def to_dataframe(self):
         """A pandas DataFrame with one row per frame: ``frame``, ``time`` (s), ``x, y, z``
-        (mm) and ``qw, qx, qy, qz``. Needs pandas."""
-        names = ("frame", "time", "position", "quaternion")
+        (mm), ``qw, qx, qy, qz`` and ``marker_error`` (mm, where the export has it). Needs
+        pandas."""
+        names = ("frame", "time", "position", "quaternion", "marker_error")
         return _display.dataframe(
             [(name, getattr(self, name)) for name in names], (len(self.frame),), "MotiveTake"
         )

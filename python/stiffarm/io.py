@@ -5,7 +5,9 @@ Motive writes a format row of ``key,value`` pairs (``Format Version``, ..., ``Ro
 ``Name``, ``ID``, the ``Rotation``/``Position`` row and the axis row ``Frame, Time (Seconds), X,
 Y, Z, W, X, Y, Z, ...``; then one row per frame. Quaternions are in the order X, Y, Z, W;
 positions in the ``Length Units``; the frame is Motive's, Y up by default. A frame where the
-rigid body was not tracked has empty cells.
+rigid body was not tracked has empty cells. A rigid body's columns may also hold its ``Mean
+Marker Error`` (an empty axis cell) and be followed by its markers' (``Rigid Body Marker``:
+Position X, Y, Z and ``Marker Quality``; ``Marker``: Position X, Y, Z), named ``body:marker``.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import csv
 import io
 import math
 import os
-from typing import List, Optional, Union
+from typing import Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -166,9 +168,18 @@ def read_motive_csv(
         missing: frames where the body was not tracked (empty cells): ``"raise"`` (default,
             a ``StiffarmError`` naming the first such frames) or ``"drop"`` (left out).
 
+    Besides the pose it keeps what Motive writes of the body's fit (each may be absent from
+    an export, and empty in a tracked frame, read as NaN): the ``Mean Marker Error`` column
+    (the mean distance of the body's markers from where its definition puts them, in mm:
+    Motive's own mislabel signal, many times its median on a mislabelled frame), the
+    ``Marker`` columns of the body's labelled markers (named ``rigid_body:...``, as seen) and
+    its ``Rigid Body Marker`` columns (where the definition puts each at the solved pose) with
+    their ``Marker Quality``. Unlabelled markers and other bodies' are not read.
+
     Returns:
         a :class:`MotiveTake`: positions in mm, quaternions ``[w, x, y, z]``, at least one
-        frame.
+        frame; ``marker_error`` mm (None without the column), ``markers``,
+        ``body_markers`` (mm) and ``marker_quality`` by marker name.
 
     Raises:
         StiffarmError: ``path`` not a path; not a Motive CSV, an Euler export (``Rotation
@@ -177,7 +188,8 @@ def read_motive_csv(
             name, no or several rigid bodies without ``rigid_body``, an unknown name, two
             rigid bodies of that name, no frame rows; a cell that is not a finite number (a
             frame number that is not an integer, a position beyond float64 in mm), naming its
-            line and column; untracked frames with ``missing="raise"``, or every frame
+            line and column, in the marker columns too; a marker without all of Position X,
+            Y, Z; untracked frames with ``missing="raise"``, or every frame
             untracked.
         OSError: the file cannot be read (``FileNotFoundError``, ...).
     """
@@ -286,6 +298,15 @@ def read_motive_csv(
     rotation_columns = [column("Rotation", a) for a in ("W", "X", "Y", "Z")]
     position_columns = [column("Position", a) for a in ("X", "Y", "Z")]
     wanted = rotation_columns + position_columns
+    error_columns = [
+        c
+        for c, kind in enumerate(kinds)
+        if kind == "Rigid Body"
+        and names[c] == rigid_body
+        and c < len(quantities)
+        and quantities[c] == "Mean Marker Error"
+    ]
+    extra = _marker_columns(name, kinds, names, quantities, axes, rigid_body)
     data = [
         (line, row)
         for line, row in zip(lines[axis_index + 1 :], rows[axis_index + 1 :])
@@ -298,6 +319,10 @@ def read_motive_csv(
     frame = np.empty(len(data), dtype=np.int64)
     time = np.empty(len(data))
     values = np.full((len(data), len(wanted)), np.nan)
+    # The marker error and the markers may be empty in a tracked frame (a marker hidden):
+    # NaN there, never a reason to drop the frame.
+    optional = error_columns[:1] + [c for _, _, cells in extra for c in cells]
+    optional_values = np.full((len(data), len(optional)), np.nan)
     width = len(rows[axis_index])
     for r, (line, row) in enumerate(data):
         # A row longer than the header (an unquoted decimal comma, say) shifts every column
@@ -323,6 +348,15 @@ def read_motive_csv(
                         "a finite position",
                     )
                 values[r, k] = value
+        for k, c in enumerate(optional):
+            cell = _cell(row, c)
+            if cell:
+                label = " ".join(part for part in (names[c], quantities[c], axes[c]) if part)
+                where = f"{name} line {line}, column {c + 1} ({label})"
+                value = _number(cell, where)
+                if quantities[c] != "Marker Quality" and not math.isfinite(value * scale):
+                    raise invalid("path", f"{where}: {cell} {unit} is beyond float64's range in mm")
+                optional_values[r, k] = value
     untracked = np.isnan(values).any(axis=1)
     if untracked.all():
         raise invalid(
@@ -338,6 +372,13 @@ def read_motive_csv(
             f"(empty cells; first: {shown}); pass missing='drop' to leave them out",
         )
     kept = ~untracked
+    optional_values = optional_values[kept]
+    at = len(error_columns[:1])
+    groups: Dict[str, Dict[str, np.ndarray]] = {"Marker": {}, "Rigid Body Marker": {}, "": {}}
+    for kind, marker, cells in extra:
+        groups[kind][marker] = optional_values[:, at : at + len(cells)]
+        at += len(cells)
+    quality = {marker: q[:, 0] for marker, q in groups[""].items()}
     return MotiveTake(
         frame=frame[kept],
         time=time[kept],
@@ -345,4 +386,47 @@ def read_motive_csv(
         quaternion=values[kept, 0:4],
         rigid_body=rigid_body,
         length_unit=unit,
+        marker_error=optional_values[:, 0] * scale if error_columns else None,
+        markers={m: p * scale for m, p in groups["Marker"].items()},
+        body_markers={m: p * scale for m, p in groups["Rigid Body Marker"].items()},
+        marker_quality=quality,
     )
+
+
+def _marker_columns(
+    name: str,
+    kinds: List[str],
+    names: List[str],
+    quantities: List[str],
+    axes: List[str],
+    rigid_body: str,
+) -> List[Tuple[str, str, List[int]]]:
+    """The rigid body's marker columns as ``(kind, marker name, columns)``: each ``Marker``
+    (the labelled marker as seen) and ``Rigid Body Marker`` (where the body's definition puts
+    it at the solved pose) of a name ``rigid_body:...`` with its Position X, Y, Z columns, and
+    kind ``""`` for a rigid-body marker's ``Marker Quality`` column."""
+    prefix = f"{rigid_body}:"
+    found: Dict[Tuple[str, str], Dict[str, int]] = {}
+    for c, kind in enumerate(kinds):
+        if kind not in ("Marker", "Rigid Body Marker") or c >= len(names):
+            continue
+        if not names[c].startswith(prefix) or c >= len(quantities):
+            continue
+        if quantities[c] == "Position" and c < len(axes) and axes[c] in ("X", "Y", "Z"):
+            found.setdefault((kind, names[c]), {}).setdefault(axes[c], c)
+        elif quantities[c] == "Marker Quality":
+            found.setdefault(("", names[c]), {}).setdefault("quality", c)
+    out: List[Tuple[str, str, List[int]]] = []
+    for (kind, marker), cells in found.items():
+        if kind == "":
+            out.append((kind, marker, [cells["quality"]]))
+            continue
+        absent = [a for a in ("X", "Y", "Z") if a not in cells]
+        if absent:
+            raise invalid(
+                "path",
+                f"{name}: the {kind} {marker!r} has no Position {', '.join(absent)} column "
+                f"(its columns: {', '.join(str(c + 1) for c in cells.values())})",
+            )
+        out.append((kind, marker, [cells[a] for a in ("X", "Y", "Z")]))
+    return out

@@ -45,6 +45,7 @@ from ._inputs import (
     _tip_forces,
 )
 from ._measurements import Measurements
+from ._order import check_orientation_order
 from ._problem import KINDS, FitProblem
 from ._search import _FINISHED, _evaluate, _factor, _one_blas_thread, _screening, _search, _solve
 from ._uncertainty import Combination, Uncertainty, analyse
@@ -183,7 +184,12 @@ class Calibration(Result):
     ) -> Prediction:
         """What the tracker would see at encoder readings ``tendon_length`` (``(n,)`` mm)
         with known tip forces ``(n, 3)`` N (tracker's frame), at stiffness setting
-        ``setting``, with the standard error of each position coordinate."""
+        ``setting``: the tracked body's pose in the tracker's frame (``position`` the
+        tracked point, mm, and ``quaternion`` the body's axes; ``pose`` both as 4x4
+        transforms), the tendon force, and the standard errors from the calibration's
+        covariance: ``position_stderr`` per coordinate (mm) and ``orientation_stderr`` per
+        axis of the body's small turn in the tracker's frame (rad); ``inf`` where the value
+        depends on what the data did not fix."""
         problem = self._problem
         tendon = as_float_array("tendon_length", tendon_length).reshape(-1)
         if tendon.size == 0:
@@ -196,10 +202,23 @@ class Calibration(Result):
             raise invalid("setting", f"got {setting}, allowed 0..{len(problem.settings) - 1}")
         force = _tip_forces("tip_force", "", tip_force, tendon.size)
         seen, d = problem.position_gradient(self._theta, setting, tendon, force)
-        variance = np.einsum("nri,ij,nrj->nr", d, self.cov, d)
-        hidden = self.uncertainty.null_share(d)
-        stderr = np.where(hidden > 1e-4, np.inf, np.sqrt(np.maximum(variance, 0.0)))
-        return Prediction(seen["position"], seen["quaternion"], seen["tendon_force"], stderr)
+        # The body's turn in its own axes (rad), carried into the tracker's frame.
+        turn = problem.view_gradient("orientation", self._theta, setting, tendon, force)[1]
+        turn = np.einsum("nij,njm->nim", rot.to_matrix(seen["quaternion"]), turn)
+        return Prediction(
+            seen["position"],
+            seen["quaternion"],
+            seen["tendon_force"],
+            self._stderr(d),
+            self._stderr(turn),
+        )
+
+    def _stderr(self, gradient: np.ndarray) -> np.ndarray:
+        """The standard error of quantities of gradient ``(n, 3, m)``: ``inf`` where they
+        move along what the data did not fix."""
+        variance = np.einsum("nri,ij,nrj->nr", gradient, self.cov, gradient)
+        hidden = self.uncertainty.null_share(gradient)
+        return np.where(hidden > 1e-4, np.inf, np.sqrt(np.maximum(variance, 0.0)))
 
     def summary(self) -> str:
         """A readable report: data, fit, residuals against sigma, what is and is not known."""
@@ -476,6 +495,31 @@ def _warn_implausible_sigma(problem: FitProblem) -> None:
             )
 
 
+#: A sample is an outlier where its residual's RMS per component exceeds this many times the
+#: bulk's spread (1.4826 x the median absolute component: sigma for Gaussian noise, whatever
+#: the outliers); Gaussian noise gets there once in 1e15 samples of three components.
+_OUTLIER = 5.0
+
+
+def _outlier_advice(residual: np.ndarray, parts: List[slice], width: int, squares: float) -> str:
+    """Where outliers carry most of a kind's squared residuals under the linear loss, advice
+    naming a robust loss and what it does; else ``""``."""
+    whitened = np.concatenate([residual[rows] for rows in parts]).reshape(-1, width)
+    spread = 1.4826 * float(np.median(np.abs(whitened)))
+    per_sample = np.einsum("ij,ij->i", whitened, whitened)
+    outlying = per_sample > width * (_OUTLIER * spread) ** 2
+    share = float(per_sample[outlying].sum()) / squares if squares > 0 else 0.0
+    if share <= 0.5:
+        return ""
+    return (
+        f"{int(outlying.sum())} of {len(per_sample)} samples lie beyond {_OUTLIER:g}x the "
+        f"others' spread and carry {share:.0%} of the squared residuals: outliers (mislabelled "
+        "frames, say), which the default loss='linear' squares, so that a few pull the whole "
+        "fit; loss='soft_l1' (or 'huber', 'cauchy') weighs a residual beyond 3 sigma by its "
+        "size rather than its square"
+    )
+
+
 def _result(
     problem: FitProblem,
     theta: np.ndarray,
@@ -530,6 +574,7 @@ def _result(
         residuals[name] = out.reshape(-1, 3) if kind == "position" else out
         rms[name] = float(np.sqrt(float(out @ out) / samples))  # of |residual| per sample
         squares = sum(float(residual[rows] @ residual[rows]) for rows in parts)
+        advice = "" if robust else _outlier_advice(residual, parts, width, squares)
         if not estimated:
             # A robust loss expects outliers: judge its residuals by their median spread.
             if robust is False:
@@ -543,10 +588,14 @@ def _result(
                 warnings.warn(
                     f"{kind} residuals are {size:.1f} sigma ({measure}): sigma "
                     "is too small or the model misses something (free more parameters, "
-                    "check units and frames)",
+                    f"check units and frames){'; ' + advice if advice else ''}",
                     UserWarning,
                     stacklevel=3,
                 )
+                advice = ""
+        if advice:
+            warnings.warn(f"{kind} residuals: {advice}", UserWarning, stacklevel=3)
+    check_orientation_order(problem, theta, "soft_l1" if robust else "linear")
     block = problem.blocks["stiffness"]
     at_bound = [
         label

@@ -25,7 +25,7 @@ from .._arrays import as_float_array, as_real
 from .._bounds import reference_ring
 from .._core import Model
 from .._errors import StiffarmError, invalid
-from ._measurements import Measurements
+from ._measurements import MARKER_ERROR_RATIO, Measurements
 from ._problem import KINDS, PARAMETERS, Block, FitProblem, measured_kinds
 
 #: The robust losses of ``scipy.optimize.least_squares``.
@@ -43,6 +43,11 @@ _SIGMA_UNITS = {"position": "mm", "orientation": "rad", "force": "N"}
 #: error). An estimated sigma is held at the range's floor (noise-free data; a warning says
 #: so).
 SIGMA_RANGE = (1e-9, 1e9)
+#: An orientation sigma above this (rad, 5 deg) is warned about as degrees taken for rad: a
+#: tracked body's orientation noise is 0.05-1 deg, and the 0.1-5 a sigma in degrees is
+#: typed as lies above it in rad (0.5 rad is 29 deg: 57x a 0.5 deg noise, so the
+#: orientations weigh 3,300x too little). The same 5 deg bounds an estimated sigma.
+ORIENTATION_SIGMA_LIMIT = float(np.deg2rad(5.0))
 
 
 def _count(n: int, noun: str) -> str:
@@ -81,7 +86,32 @@ def _settings(data: Union[Measurements, Sequence[Measurements]]) -> Tuple[List[M
             raise invalid(
                 "data", f"{where}measures nothing but the tendon (no position, quaternion or force)"
             )
-    return list(settings), single
+    return _without_flagged_frames(list(settings), single), single
+
+
+def _without_flagged_frames(settings: List[Measurements], single: bool) -> List[Measurements]:
+    """Each setting without the frames :meth:`Measurements.flagged_frames` flags (a marker
+    error far above its median: a mislabel, whose pose is wrong, not noisy), with a warning
+    that says how many and which."""
+    out = []
+    for s, data in enumerate(settings):
+        flagged = data.flagged_frames()
+        if not flagged.any():
+            out.append(data)
+            continue
+        where = "" if single else f"setting {s}: "
+        shown = ", ".join(str(i) for i in np.flatnonzero(flagged)[:8])
+        warnings.warn(
+            f"data: {where}{int(flagged.sum())} of {len(data)} frames left out (samples {shown}"
+            f"{', ...' if flagged.sum() > 8 else ''}): their marker_error is above "
+            f"{data._marker_error_limit():.3g} mm, over {MARKER_ERROR_RATIO:g}x the median: "
+            "mislabelled markers, whose pose is wrong; to keep them pass "
+            "dataclasses.replace(data, marker_error=None)",
+            UserWarning,
+            stacklevel=4,
+        )
+        out.append(data._rows(~flagged))
+    return out
 
 
 def _check_samples(settings: List[Measurements]) -> None:
@@ -127,6 +157,16 @@ def _sigma(
                 f"{kind}: {reason} (the noise per coordinate; beyond this range the fit's "
                 "whitened residuals or its covariance leave float64's range)",
             ) from None
+    if "orientation" in sigma and out["orientation"] > ORIENTATION_SIGMA_LIMIT:
+        given = out["orientation"]
+        warnings.warn(
+            f"sigma: orientation {given:g} rad is {np.rad2deg(given):.3g} deg, more than any "
+            f"motion-capture system's orientation noise (under "
+            f"{np.rad2deg(ORIENTATION_SIGMA_LIMIT):g} deg): sigma is in rad; if you meant "
+            f"{given:g} deg pass np.deg2rad({given:g}) = {np.deg2rad(given):.3g}",
+            UserWarning,
+            stacklevel=3,
+        )
     missing = [kind for kind in measured if kind not in sigma]
     if missing:
         raise invalid(
@@ -477,18 +517,51 @@ def _check_orientation_order(problem: FitProblem) -> None:
         )
 
 
+class _PointPairs:
+    """The means of model points and measured ones and their centred cross-covariance, added
+    a piece at a time (pieces combined by the parallel-axis rule): what the best rotation of
+    the one onto the other (Kabsch) needs, without holding the points."""
+
+    def __init__(self) -> None:
+        self.count, self.cross = 0, np.zeros((3, 3))
+        self.point_mean, self.measured_mean = np.zeros(3), np.zeros(3)
+        self.point_moment = np.zeros((3, 3))
+
+    def add(self, p: np.ndarray, y: np.ndarray) -> None:
+        n, p_mean, y_mean = len(p), p.mean(axis=0), y.mean(axis=0)
+        total = self.count + n
+        dp, dy = p_mean - self.point_mean, y_mean - self.measured_mean
+        share = self.count * n / total
+        self.cross = self.cross + (p - p_mean).T @ (y - y_mean) + share * np.outer(dp, dy)
+        self.point_moment = self.point_moment + (p - p_mean).T @ (p - p_mean)
+        self.point_moment = self.point_moment + share * np.outer(dp, dp)
+        self.point_mean = self.point_mean + dp * (n / total)
+        self.measured_mean = self.measured_mean + dy * (n / total)
+        self.count = total
+
+    def rotation(self) -> np.ndarray:
+        """The rotation matrix that best maps the centred model points onto the measured."""
+        u, _, vt = np.linalg.svd(self.cross)
+        flip = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T)) or 1.0])
+        return vt.T @ flip @ u.T
+
+    def spans_a_plane(self) -> bool:
+        """Whether the model points fix a rotation (not all on one line)."""
+        spread = np.linalg.eigvalsh(self.point_moment)
+        return self.count >= 3 and spread[1] > 1e-6 * max(spread[2], 1e-300)
+
+
 def _guess_registration(problem: FitProblem) -> None:
     """A first registration from the data at the start's parameters: the chordal mean of
     ``q_meas q_model^*`` where orientations are measured, else the best rotation of the
     model's points onto the measured ones; the translation from the means. The samples are
-    taken a piece at a time: the turns' ``sum q q^T``, the points' means and their centred
-    cross-covariance (pieces combined by the parallel-axis rule) are what the guess needs."""
+    taken a piece at a time: the turns' ``sum q q^T`` and the points' :class:`_PointPairs`
+    are what the guess needs."""
     values = problem.unpack(problem.theta())
     values["registration"][:] = 0.0
     saved = problem.registration0
     problem.registration0 = np.array([1.0, 0.0, 0.0, 0.0])
-    moment, turned = np.zeros((4, 4)), False
-    count, point_mean, measured_mean, cross = 0, np.zeros(3), np.zeros(3), np.zeros((3, 3))
+    moment, turned, pairs = np.zeros((4, 4)), False, _PointPairs()
     try:
         for s, data in _by_setting(problem):
             seen = problem.predict(
@@ -499,28 +572,19 @@ def _guess_registration(problem: FitProblem) -> None:
                 moment += turns.T @ turns
                 turned = True
             if data.position is not None:
-                p, y = seen["position"], data.position
-                n, p_mean, y_mean = len(p), p.mean(axis=0), y.mean(axis=0)
-                piece_cross = (p - p_mean).T @ (y - y_mean)
-                total = count + n
-                dp, dy = p_mean - point_mean, y_mean - measured_mean
-                cross = cross + piece_cross + (count * n / total) * np.outer(dp, dy)
-                point_mean = point_mean + dp * (n / total)
-                measured_mean = measured_mean + dy * (n / total)
-                count = total
+                pairs.add(seen["position"], data.position)
     except StiffarmError:
         problem.registration0 = saved
         return
     if turned:
         top = np.linalg.eigh(moment)[1][:, -1]
         q = top if top[0] >= 0 else -top
-    elif count >= 3:
-        # Kabsch: the rotation that best maps the centred model points onto the measured.
-        u, _, vt = np.linalg.svd(cross)
-        flip = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T)) or 1.0])
-        q = rot.from_matrix(vt.T @ flip @ u.T)
+    elif pairs.count >= 3:
+        q = rot.from_matrix(pairs.rotation())
     else:
         q = saved
     problem.registration0 = q
-    if count:
-        problem.blocks["registration"].value[3:] = measured_mean - rot.to_matrix(q) @ point_mean
+    if pairs.count:
+        problem.blocks["registration"].value[3:] = (
+            pairs.measured_mean - rot.to_matrix(q) @ pairs.point_mean
+        )

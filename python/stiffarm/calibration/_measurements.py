@@ -21,10 +21,25 @@ DEFAULT_COLUMNS: Dict[str, Union[str, Sequence[str]]] = {
     "quaternion": ("qw", "qx", "qy", "qz"),
     "tendon_force": "tendon_force",
     "tip_force": ("fx", "fy", "fz"),
+    "marker_error": "marker_error",
 }
 
 _WIDTHS = {"position": 3, "quaternion": 4, "tip_force": 3}
-_FIELDS = ("tendon_length", "position", "quaternion", "tendon_force", "tip_force")
+_FIELDS = (
+    "tendon_length",
+    "position",
+    "quaternion",
+    "tendon_force",
+    "tip_force",
+    "marker_error",
+)
+#: A frame is flagged where its mean marker error exceeds this many times its take's median
+#: (Motive's error on a mislabelled frame is 10-25x its median; a good frame's stays within
+#: about 2x) ...
+MARKER_ERROR_RATIO = 5.0
+#: ... and this many mm (below it an error is a tracker's resolution, whatever the median:
+#: a take whose median is 0.01 mm is not mislabelled at 0.06 mm).
+MARKER_ERROR_FLOOR = 0.1
 
 
 def _samples(name: str, value: ArrayLike, count: int, width: Optional[int]) -> np.ndarray:
@@ -58,9 +73,15 @@ class Measurements:
         tendon_force: ``(n,)`` the tendon's tension, N (positive; a slack tendon's noisy
             readings may dip below 0), or None.
         tip_force: ``(n, 3)`` a known force on the end effector (N, tracker's frame), or None.
+        marker_error: ``(n,)`` the tracker's own per-frame fit error of the tracked body, mm
+            (>= 0; Motive's Mean Marker Error, which :func:`stiffarm.io.read_motive_csv`
+            reads), or None. :func:`stiffarm.calibrate` leaves out the frames
+            :meth:`flagged_frames` flags.
 
     Positions whose spread looks like metres (under 1 mm over all samples, every coordinate
-    under 5 in size) are warned about: the library works in mm.
+    under 5 in size) are warned about: the library works in mm. So are marker errors whose
+    median is below 0.005 mm (metres: a tracker's error of 0.1-1 mm is 1e-4-1e-3 m; no
+    optical tracker fits its markers to 5 micrometres).
     """
 
     tendon_length: np.ndarray
@@ -68,6 +89,7 @@ class Measurements:
     quaternion: Optional[np.ndarray] = None
     tendon_force: Optional[np.ndarray] = None
     tip_force: Optional[np.ndarray] = None
+    marker_error: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         tendon = as_float_array("tendon_length", self.tendon_length)
@@ -77,10 +99,16 @@ class Measurements:
             )
         count = tendon.size
         object.__setattr__(self, "tendon_length", _samples("tendon_length", tendon, count, None))
-        for name in ("position", "quaternion", "tendon_force", "tip_force"):
+        for name in _FIELDS[1:]:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, _samples(name, value, count, _WIDTHS.get(name)))
+        if self.marker_error is not None and (self.marker_error < 0).any():
+            row = int(np.argmax(self.marker_error < 0))
+            raise invalid(
+                "marker_error",
+                f"sample {row} is {self.marker_error[row]!r} mm, allowed: a distance >= 0 mm",
+            )
         self._warn_implausible()
 
     def _warn_implausible(self) -> None:
@@ -117,21 +145,46 @@ class Measurements:
             if np.median(last) > 0.9 and np.median(first) < 0.5:
                 warnings.warn(
                     "quaternion: the last component is near 1 and the first small in most "
-                    "samples; these look like [x, y, z, w] (the order Motive and ROS use), not "
-                    "the library's [w, x, y, z]: reorder with q[:, [3, 0, 1, 2]]",
+                    "samples; these look like [x, y, z, w] (the order Motive and ROS use) of "
+                    "a body near the tracker's axes, not the library's [w, x, y, z]: reorder "
+                    "with q[:, [3, 0, 1, 2]] (a body turned half a turn about z looks so in "
+                    "either order: calibrate tells them apart by the fitted arm)",
                     UserWarning,
                     stacklevel=3,
                 )
+        if self.marker_error is not None and np.median(self.marker_error) < 0.005:
+            warnings.warn(
+                f"marker_error: the median is {np.median(self.marker_error):.3g}, below any "
+                "optical tracker's 0.005 mm; it looks like metres (Motive writes the file's "
+                "length units), and the library works in mm (multiply by 1000)",
+                UserWarning,
+                stacklevel=3,
+            )
+
+    def flagged_frames(self) -> np.ndarray:
+        """``(n,)`` bool: the frames whose ``marker_error`` is more than
+        :data:`MARKER_ERROR_RATIO` (5) times the median over these samples and above
+        :data:`MARKER_ERROR_FLOOR` (0.1 mm); all False without ``marker_error``.
+
+        Such a frame is a mislabel (a marker taken for another, or a stray reflection taken
+        for a marker), not a noisier measurement: the tracker solved the body's pose from the
+        wrong points, so the pose is off by up to the markers' spacing. A calibration leaves
+        these frames out rather than down-weights them, since no weight makes a wrong pose
+        right. The median is robust as long as fewer than half the frames are mislabelled."""
+        if self.marker_error is None:
+            return np.zeros(len(self), dtype=bool)
+        return self.marker_error > self._marker_error_limit()
+
+    def _marker_error_limit(self) -> float:
+        """The marker error (mm) above which :meth:`flagged_frames` flags a frame."""
+        assert self.marker_error is not None
+        return max(MARKER_ERROR_RATIO * float(np.median(self.marker_error)), MARKER_ERROR_FLOOR)
 
     def __len__(self) -> int:
         return int(self.tendon_length.size)
 
     def __repr__(self) -> str:
-        kinds = [
-            name
-            for name in ("position", "quaternion", "tendon_force", "tip_force")
-            if getattr(self, name) is not None
-        ]
+        kinds = [name for name in _FIELDS[1:] if getattr(self, name) is not None]
         low, high = float(self.tendon_length.min()), float(self.tendon_length.max())
         return (
             f"Measurements({len(self)} samples, tendon {low:g}-{high:g} mm, "
@@ -150,7 +203,8 @@ class Measurements:
         ``columns`` maps a field to its column name (``tendon_length``, ``tendon_force``) or
         names (``position``: x, y, z; ``quaternion``: w, x, y, z; ``tip_force``: x, y, z),
         overriding :data:`DEFAULT_COLUMNS` (``"tendon_length"``, ``("x", "y", "z")``,
-        ``("qw", "qx", "qy", "qz")``, ``"tendon_force"``, ``("fx", "fy", "fz")``). A field
+        ``("qw", "qx", "qy", "qz")``, ``"tendon_force"``, ``("fx", "fy", "fz")``,
+        ``"marker_error"``). A field
         whose columns are all absent is None; partly present is an error.
 
         Raises:
@@ -197,9 +251,13 @@ class Measurements:
         """Samples ``start:stop`` as views, unchecked (they were checked whole): pieces of a
         calibration's samples, so that per-sample derivatives need not exist for all of them
         at once."""
+        return self._rows(slice(start, stop))
+
+    def _rows(self, rows: Union[slice, np.ndarray]) -> Measurements:
+        """The samples ``rows`` selects (a slice: views; a mask: copies), unchecked."""
         return _unchecked(
             **{
-                name: None if getattr(self, name) is None else getattr(self, name)[start:stop]
+                name: None if getattr(self, name) is None else getattr(self, name)[rows]
                 for name in _FIELDS
             }
         )

@@ -394,17 +394,36 @@ class FitProblem:
     ) -> Tuple[dict, np.ndarray]:
         """The tracker's view of samples and ``dy/dtheta`` ``(n, 3, len(theta))`` of their
         positions: analytical columns as in the fit, central differences for the geometry."""
+        return self.view_gradient("position", theta, setting, tendon, tip_force)
+
+    def view_gradient(
+        self,
+        kind: str,
+        theta: np.ndarray,
+        setting: int,
+        tendon: np.ndarray,
+        tip_force: Optional[np.ndarray],
+    ) -> Tuple[dict, np.ndarray]:
+        """The tracker's view of samples and the derivative ``(n, 3, len(theta))`` of one
+        ``kind`` of it: ``"position"`` mm, or ``"orientation"``, the small turn of the tracked
+        body in its own axes, rad (the fit's orientation residual against the view at
+        ``theta`` itself). Analytical columns as in the fit, central differences for the
+        geometry."""
         values = self.unpack(theta)
         seen = self.predict(values, values["stiffness"][setting], tendon, tip_force, True)
-        sigma = self.sigma["position"]
-        parts = self.derivatives("position", np.zeros((tendon.size, 3)), seen)[1]
+        sigma = self.sigma[kind]
+        # The orientation residual against the view at theta is the turn away from it.
+        at = np.zeros((tendon.size, 3)) if kind == "position" else seen["quaternion"]
+        parts = self.derivatives(kind, at, seen)[1]
         gradient = self.place(parts, setting, theta.size).reshape(tendon.size, 3, -1) * sigma
 
-        def positions(t: np.ndarray) -> np.ndarray:
+        def view(t: np.ndarray) -> np.ndarray:
             v = self.unpack(t)
-            return self.predict(v, v["stiffness"][setting], tendon, tip_force, False)["position"]
+            moved = self.predict(v, v["stiffness"][setting], tendon, tip_force, False)
+            return self.derivatives(kind, at, moved, False)[0] * sigma
 
-        self._difference_geometry(theta, positions, seen["position"], gradient)
+        here = seen["position"] if kind == "position" else np.zeros((tendon.size, 3))
+        self._difference_geometry(theta, view, here, gradient)
         return seen, gradient
 
     def _analytic(

@@ -1,0 +1,126 @@
+"""Whether measured orientations are in the right component order: the fitted arm compared
+with the same data reordered from ``[x, y, z, w]``, refitted (a body turned on its plate
+hides the order from any check that holds the body's axes fixed)."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+from typing import Dict, Iterator, List, Tuple
+
+import numpy as np
+
+from .. import _rotations as rot
+from .._errors import StiffarmError
+from ._inputs import _by_setting, _PointPairs, _unit
+from ._measurements import Measurements
+from ._problem import FitProblem
+from ._search import _solve
+
+#: Samples per setting the comparison refits at most (every k-th): its cost stays that of a
+#: small fit, whatever the data's size.
+_SAMPLES = 256
+#: The reordered fit must lower chi^2 by this much and by this share of the given order's:
+#: 25 is a likelihood ratio of e^12.5 between the orders; the share keeps a model that
+#: misses something from reading its own misfit as a wrong order.
+_MIN_GAIN, _MIN_SHARE = 25.0, 0.1
+
+
+def _plate_poses(
+    problem: FitProblem, values: Dict[str, np.ndarray]
+) -> Iterator[Tuple[Measurements, np.ndarray, np.ndarray]]:
+    """Each piece's samples with the model's tracked point (base frame, mm) and top-plate
+    orientation at ``values``, taken back out of the tracker's view of them."""
+    q_reg, t = problem.registration(values)
+    q_m = rot.conjugate(problem.marker_axes(values))
+    for s, data in _by_setting(problem):
+        seen = problem.predict(
+            values, values["stiffness"][s], data.tendon_length, data.tip_force, False
+        )
+        point = (seen["position"] - t) @ rot.to_matrix(q_reg)
+        plate = rot.multiply(rot.multiply(rot.conjugate(q_reg), seen["quaternion"]), q_m)
+        yield data, point, plate
+
+
+def _reordered_start(problem: FitProblem, values: Dict[str, np.ndarray]) -> Tuple:
+    """Where a fit of the reordered orientations starts: the registration from the positions
+    alone (the fitted arm's points turned onto the measured ones; the fit's where positions
+    cannot fix it), so that orientations in the wrong order cannot have pulled it, and the
+    body's axes on its plate that best explain the reordered orientations."""
+    pairs = _PointPairs()
+    for data, point, _ in _plate_poses(problem, values):
+        if data.position is not None:
+            pairs.add(point, data.position)
+    registration, translation = problem.registration(values)
+    if pairs.spans_a_plane():
+        turn = pairs.rotation()
+        registration = rot.from_matrix(turn)
+        translation = pairs.measured_mean - turn @ pairs.point_mean
+    moment = np.zeros((4, 4))
+    for data, _, plate in _plate_poses(problem, values):
+        if data.quaternion is not None:
+            axes = rot.multiply(rot.conjugate(rot.multiply(registration, plate)), data.quaternion)
+            moment += axes.T @ axes
+    return registration, translation, np.linalg.eigh(moment)[1][:, -1]  # the chordal mean
+
+
+def _subsample(problem: FitProblem, order: List[int]) -> List[Measurements]:
+    out = []
+    for data in problem.settings:
+        piece = data._rows(slice(None, None, -(-len(data) // _SAMPLES)))
+        if piece.quaternion is not None:
+            piece = replace(piece, quaternion=_unit(piece.quaternion[:, order]))
+        out.append(piece)
+    return out
+
+
+def check_orientation_order(problem: FitProblem, theta: np.ndarray, loss: str) -> None:
+    """Warn where the measured orientations, reordered from ``[x, y, z, w]``, fit the arm
+    far better than as given.
+
+    Both orders are fitted again on a subsample (at most :data:`_SAMPLES` per setting) with
+    everything the calibration fits: the given order from its fit, the reordered from a
+    registration taken from the positions and the body's axes that best explain it. The
+    reordered order is reported where its chi^2 is lower by :data:`_MIN_GAIN` and by
+    :data:`_MIN_SHARE` of the given's. A turned body is no sign of a wrong order (its axes
+    are fitted either way). Orientations alone cannot tell the orders apart on a
+    one-segment arm (the reordered quaternions are ``A' q B'`` for other constant ``A'``,
+    ``B'``: a swap of four components is a reflection of R^4, and a segment's ``q`` lie in a
+    hyperplane a reflection keeps): both fit alike and nothing is reported."""
+    if not any(data.quaternion is not None for data in problem.settings):
+        return
+    values = problem.unpack(theta)
+    options = dict(loss=loss, f_scale=3.0, max_nfev=None)
+    costs = []
+    try:
+        for order in ([0, 1, 2, 3], [3, 0, 1, 2]):
+            sub = FitProblem(
+                problem.arm,
+                _subsample(problem, order),
+                {name: replace(b, value=values[name].copy()) for name, b in problem.blocks.items()},
+                problem.free,
+                problem.sigma,
+                problem.model,
+                problem.gravity,
+                (problem.registration0, problem.marker0),
+            )
+            sub.law_given = problem.law_given
+            if order[0] == 3:
+                registration, translation, axes = _reordered_start(sub, values)
+                sub.registration0, sub.marker0 = registration, axes
+                sub.blocks["registration"].value[3:] = translation
+            start = sub.theta()
+            costs.append(float(_solve(sub, start, start, options).cost))
+    except StiffarmError:
+        return
+    given, reordered = 2.0 * costs[0], 2.0 * costs[1]
+    if given - reordered > max(_MIN_GAIN, _MIN_SHARE * given):
+        warnings.warn(
+            "data: quaternion: reordered from [x, y, z, w], the measured orientations fit the "
+            f"arm far better (chi^2 {reordered:.4g} against {given:.4g} as given, refitted on "
+            f"up to {_SAMPLES} samples per setting, the tracked body's axes free either way): "
+            "they look like [x, y, z, w] (Motive's and ROS's order); Measurements takes "
+            "[w, x, y, z]: pass quaternion=q[:, [3, 0, 1, 2]] and calibrate again",
+            UserWarning,
+            stacklevel=4,
+        )
