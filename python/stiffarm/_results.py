@@ -646,3 +646,37 @@ class MotiveTake(Result):
         return _display.dataframe(
             [(name, getattr(self, name)) for name in names], (len(self.frame),), "MotiveTake"
         )
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class ClockAlignment(Result):
+    """The offset between an encoder log's clock and a take's (from
+    :func:`stiffarm.io.align_clock`).
+
+    Attributes:
+        offset: s, what to add to the log's times to put them on the take's clock.
+        correlation: the multiple correlation (0 to 1) of the tendon length with the tip's
+            motion at ``offset``; near 1 where the tip's motion follows the tendon.
+        runner_up: the best correlation at an offset at least a quarter of the searched
+            range away from ``offset``: near ``correlation`` where the motion repeats and
+            the clocks are not told apart (a periodic sweep: narrow ``max_offset`` or add a
+            sync event).
+        tendon_length: ``(n,)`` mm, the log's tendon length at the take's times (linear
+            interpolation; NaN where the log does not cover a frame).
+        success: whether the peak is clear: ``correlation`` above 0.5 and the runner-up's
+            unexplained variance ``1 - runner_up^2`` at least twice the best's.
+        status: ``"aligned"``, ``"ambiguous"`` (the runner-up is as good) or ``"no_match"``
+            (no offset correlates).
+        message: the status in words.
+    """
+
+    offset: float
+    correlation: float
+    runner_up: float
+    tendon_length: np.ndarray
+    success: bool
+    status: str
+    message: str
+
+    def _headline(self) -> str:
+        return f"offset {self.offset:.6g} s, {self.status}"

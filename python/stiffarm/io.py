@@ -1,4 +1,5 @@
-"""Reading lab data: OptiTrack Motive's CSV export (the paper's tracker, Sec. V).
+"""Reading lab data: OptiTrack Motive's CSV export (the paper's tracker, Sec. V), and an
+encoder log's clock aligned with a take's.
 
 Motive writes a format row of ``key,value`` pairs (``Format Version``, ..., ``Rotation Type``,
 ``Length Units``, ...), a blank line, then header rows ``Type`` (``Rigid Body``, ``Marker``, ...),
@@ -17,15 +18,16 @@ import csv
 import io
 import math
 import os
+import warnings
 from typing import Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
-from ._arrays import as_choice
+from ._arrays import as_choice, as_float_array, as_real
 from ._errors import invalid
-from ._results import MotiveTake
+from ._results import ClockAlignment, MotiveTake
 
-__all__ = ["MotiveTake", "read_motive_csv"]
+__all__ = ["ClockAlignment", "MotiveTake", "align_clock", "read_motive_csv"]
 
 _UNITS = {"meters": 1000.0, "centimeters": 10.0, "millimeters": 1.0}
 
@@ -174,7 +176,8 @@ def read_motive_csv(
     Motive's own mislabel signal, many times its median on a mislabelled frame), the
     ``Marker`` columns of the body's labelled markers (named ``rigid_body:...``, as seen) and
     its ``Rigid Body Marker`` columns (where the definition puts each at the solved pose) with
-    their ``Marker Quality``. Unlabelled markers and other bodies' are not read.
+    their ``Marker Quality``. Unlabelled markers, other bodies' and a marker without all of
+    Position X, Y, Z are not read.
 
     Returns:
         a :class:`MotiveTake`: positions in mm, quaternions ``[w, x, y, z]``, at least one
@@ -188,9 +191,8 @@ def read_motive_csv(
             name, no or several rigid bodies without ``rigid_body``, an unknown name, two
             rigid bodies of that name, no frame rows; a cell that is not a finite number (a
             frame number that is not an integer, a position beyond float64 in mm), naming its
-            line and column, in the marker columns too; a marker without all of Position X,
-            Y, Z; untracked frames with ``missing="raise"``, or every frame
-            untracked.
+            line and column, in the marker columns too; untracked frames with
+            ``missing="raise"``, or every frame untracked.
         OSError: the file cannot be read (``FileNotFoundError``, ...).
     """
     name = _as_path(path)
@@ -306,7 +308,7 @@ def read_motive_csv(
         and c < len(quantities)
         and quantities[c] == "Mean Marker Error"
     ]
-    extra = _marker_columns(name, kinds, names, quantities, axes, rigid_body)
+    extra = _marker_columns(kinds, names, quantities, axes, rigid_body)
     data = [
         (line, row)
         for line, row in zip(lines[axis_index + 1 :], rows[axis_index + 1 :])
@@ -394,7 +396,6 @@ def read_motive_csv(
 
 
 def _marker_columns(
-    name: str,
     kinds: List[str],
     names: List[str],
     quantities: List[str],
@@ -421,12 +422,193 @@ def _marker_columns(
         if kind == "":
             out.append((kind, marker, [cells["quality"]]))
             continue
-        absent = [a for a in ("X", "Y", "Z") if a not in cells]
-        if absent:
-            raise invalid(
-                "path",
-                f"{name}: the {kind} {marker!r} has no Position {', '.join(absent)} column "
-                f"(its columns: {', '.join(str(c + 1) for c in cells.values())})",
-            )
-        out.append((kind, marker, [cells[a] for a in ("X", "Y", "Z")]))
+        if all(a in cells for a in ("X", "Y", "Z")):  # (a marker cut short is not read)
+            out.append((kind, marker, [cells[a] for a in ("X", "Y", "Z")]))
     return out
+
+
+def _times(name: str, value: object) -> np.ndarray:
+    """Sample times (s): 1-D, finite, strictly increasing, at least 4."""
+    times = as_float_array(name, value)
+    if times.ndim != 1 or times.size < 4:
+        raise invalid(name, f"expected s of shape (n,) with n >= 4, got shape {times.shape}")
+    if not np.all(np.isfinite(times)):
+        raise invalid(name, f"sample {int(np.argmin(np.isfinite(times)))} is not finite")
+    steps = np.diff(times)
+    if np.any(steps <= 0):
+        at = int(np.argmax(steps <= 0)) + 1
+        raise invalid(name, f"sample {at} is not after the one before it: times must increase")
+    return times
+
+
+def _track(name: str, value: object, count: int, width: Optional[int]) -> np.ndarray:
+    array = as_float_array(name, value)
+    shape = (count,) if width is None else (count, width)
+    if array.shape != shape:
+        raise invalid(name, f"expected shape {shape} (one row per time), got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        row = int(np.argwhere(~np.isfinite(array))[0][0])
+        raise invalid(name, f"sample {row} is not finite (drop untracked frames first)")
+    return array
+
+
+#: Coarse offsets tried at most; the best is refined on a grid a tenth of a frame fine.
+_COARSE = 4000
+#: Frames the coarse search correlates at most (every k-th).
+_FRAMES = 2000
+#: A peak is clear where every other leaves this many times its unexplained variance.
+_CLEAR = 2.0
+
+
+def align_clock(
+    log_time: object,
+    tendon_length: object,
+    take_time: object,
+    position: object,
+    *,
+    guess: float = 0.0,
+    max_offset: Optional[float] = None,
+) -> ClockAlignment:
+    """The offset between an encoder log's clock and a motion-capture take's, from the
+    motion itself: the tendon length is cross-correlated with the tip's motion.
+
+    The score of an offset ``d`` is the multiple correlation of the log's tendon length
+    (linearly interpolated at the take's times minus ``d``) with the features ``x, y, z,
+    |p - mean|^2`` of the tracked point ``p``: a tendon sweep moves the tip towards and away
+    from the base, and the squared distance from any fixed point (the base, wherever it is in
+    the tracker's frame) is linear in these features, so no registration, sign or scale
+    needs to be known. Offsets are tried on a grid (at most 4,000 points, no coarser than a
+    frame) over every offset within ``max_offset`` of ``guess`` where the records overlap by
+    at least half the shorter; the best is refined on a grid a tenth of the take's frame
+    fine, then by a parabola through its neighbours.
+
+    A motion that repeats (a periodic sweep) correlates as well one period away:
+    ``runner_up`` says so and ``status`` is ``"ambiguous"`` (with a warning); narrow
+    ``max_offset`` below half a period around a ``guess``, or start the log with a sync
+    event the take sees too (a quick tug on the tendon before the sweep), which only the
+    right offset lines up.
+
+    Args:
+        log_time: ``(m,)`` s, the encoder log's times on its own clock, increasing.
+        tendon_length: ``(m,)`` mm, the encoder's readings (any zero: only their changes
+            matter).
+        take_time: ``(n,)`` s, the take's times (``MotiveTake.time``), increasing.
+        position: ``(n, 3)`` mm, the tracked point (``MotiveTake.position``), tracker's frame.
+        guess: s, the offset the search is centred on (default 0).
+        max_offset: s > 0, how far from ``guess`` to search; None: every offset where the
+            records overlap by half the shorter.
+
+    Returns:
+        a :class:`ClockAlignment`: ``offset`` (add it to ``log_time`` to put the log on the
+        take's clock), ``correlation``, ``runner_up``, ``tendon_length`` at the take's
+        times, ``success``, ``status``, ``message``.
+
+    Raises:
+        StiffarmError: times not 1-D, finite and increasing (at least 4 of each), a track
+            of another length than its times or not finite (untracked frames: drop them),
+            ``guess`` not finite, ``max_offset`` not > 0, or no offset within it where the
+            records overlap by half the shorter.
+    """
+    log = _times("log_time", log_time)
+    tendon = _track("tendon_length", tendon_length, log.size, None)
+    take = _times("take_time", take_time)
+    point = _track("position", position, take.size, 3)
+    centre = as_real("guess", guess, unit="s")
+    reach = (
+        None
+        if max_offset is None
+        else as_real("max_offset", max_offset, low=0.0, low_open=True, unit="s")
+    )
+    overlap = 0.5 * min(log[-1] - log[0], take[-1] - take[0])
+    low, high = take[0] - log[-1] + overlap, take[-1] - log[0] - overlap
+    if reach is not None:
+        low, high = max(low, centre - reach), min(high, centre + reach)
+    if not low <= high:
+        raise invalid(
+            "max_offset",
+            f"no offset within {reach:g} s of guess {centre:g} s makes the records overlap by half "
+            f"the shorter ({overlap:.4g} s): the offsets that do lie in "
+            f"[{take[0] - log[-1] + overlap:.6g}, {take[-1] - log[0] - overlap:.6g}] s",
+        )
+    centred = point - point.mean(axis=0)
+    features = np.column_stack(
+        [np.ones(take.size), centred, np.einsum("ij,ij->i", centred, centred)]
+    )
+    frame = float(np.median(np.diff(take)))
+    step = max(frame, (high - low) / _COARSE)
+    offsets = np.arange(low, high + 0.5 * step, step)
+    every = max(1, take.size // _FRAMES)
+    scores = np.array([_score(d, log, tendon, take[::every], features[::every]) for d in offsets])
+    best = int(np.argmax(scores))
+    fine = np.arange(offsets[best] - step, offsets[best] + step + frame / 20, frame / 10)
+    fine_scores = np.array([_score(d, log, tendon, take, features) for d in fine])
+    at = int(np.argmax(fine_scores))
+    offset = float(fine[at])
+    if 0 < at < fine.size - 1:
+        left, middle, right = fine_scores[at - 1 : at + 2]
+        curvature = left - 2 * middle + right
+        if curvature < 0:
+            offset += 0.5 * (left - right) / curvature * (frame / 10)
+    correlation = _score(offset, log, tendon, take, features)
+    runner_up = _runner_up(scores, best)
+    if correlation < 0.5:
+        status = "no_match"
+        message = (
+            f"no offset correlates the tendon with the tip's motion (best {correlation:.3f}): "
+            "is the log from this take?"
+        )
+    elif 1.0 - runner_up**2 < _CLEAR * (1.0 - correlation**2):
+        status = "ambiguous"
+        message = (
+            f"offsets far apart correlate alike ({runner_up:.3f} against {correlation:.3f} at "
+            f"{offset:.6g} s): the motion repeats; narrow max_offset around a guess or add a "
+            "sync event"
+        )
+    else:
+        status, message = "aligned", f"aligned at {offset:.6g} s (correlation {correlation:.4f})"
+    if status != "aligned":
+        warnings.warn(f"align_clock: {message}", UserWarning, stacklevel=2)
+    resampled = np.interp(take - offset, log, tendon, left=np.nan, right=np.nan)
+    return ClockAlignment(
+        offset=offset,
+        correlation=correlation,
+        runner_up=runner_up,
+        tendon_length=resampled,
+        success=status == "aligned",
+        status=status,
+        message=message,
+    )
+
+
+def _score(
+    offset: float, log: np.ndarray, tendon: np.ndarray, take: np.ndarray, features: np.ndarray
+) -> float:
+    """The multiple correlation of the log's tendon, shifted by ``offset``, with the
+    features of the take's frames it covers (0 where fewer than 8 or it does not vary)."""
+    moved = take - offset
+    inside = (moved >= log[0]) & (moved <= log[-1])
+    if inside.sum() < 8:
+        return 0.0
+    target = np.interp(moved[inside], log, tendon)
+    target = target - target.mean()
+    total = float(target @ target)
+    if total <= 0:
+        return 0.0
+    fitted = features[inside]
+    coefficients = np.linalg.lstsq(fitted, target, rcond=None)[0]
+    left = target - fitted @ coefficients
+    return float(np.sqrt(max(0.0, 1.0 - float(left @ left) / total)))
+
+
+def _runner_up(scores: np.ndarray, best: int) -> float:
+    """The highest local maximum of ``scores`` outside the best's own peak (where the
+    scores stay above halfway from their median to the best)."""
+    half = 0.5 * (scores[best] + float(np.median(scores)))
+    below = np.flatnonzero(scores <= half)
+    left = below[below < best]
+    right = below[below > best]
+    start = int(left[-1]) if left.size else 0
+    stop = int(right[0]) if right.size else scores.size - 1
+    peaks = np.flatnonzero((scores[1:-1] >= scores[:-2]) & (scores[1:-1] >= scores[2:])) + 1
+    others = peaks[(peaks < start) | (peaks > stop)]
+    return float(scores[others].max()) if others.size else 0.0

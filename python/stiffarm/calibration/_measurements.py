@@ -107,7 +107,8 @@ class Measurements:
             row = int(np.argmax(self.marker_error < 0))
             raise invalid(
                 "marker_error",
-                f"sample {row} is {self.marker_error[row]!r} mm, allowed: a distance >= 0 mm",
+                f"sample {row} is {float(self.marker_error[row]):g} mm, allowed: a distance "
+                ">= 0 mm",
             )
         self._warn_implausible()
 

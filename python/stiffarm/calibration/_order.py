@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import replace
-from typing import Dict, Iterator, List, Tuple
+from typing import Dict, Iterator, List, Optional, Tuple
 
 import numpy as np
 
@@ -16,10 +16,13 @@ from ._inputs import _by_setting, _PointPairs, _unit
 from ._measurements import Measurements
 from ._problem import FitProblem
 from ._search import _solve
+from ._trf import robust
 
-#: Samples per setting the comparison refits at most (every k-th): its cost stays that of a
-#: small fit, whatever the data's size.
-_SAMPLES = 256
+#: Samples per setting the comparison refits at most (every k-th), and the evaluations a
+#: refit may take (None: until it converges, which a fresh start needs): its cost is that
+#: of a small fit, whatever the data's size.
+_SAMPLES: int = 256
+_EVALUATIONS: Optional[int] = None
 #: The reordered fit must lower chi^2 by this much and by this share of the given order's:
 #: 25 is a likelihood ratio of e^12.5 between the orders; the share keeps a model that
 #: misses something from reading its own misfit as a wrong order.
@@ -42,11 +45,29 @@ def _plate_poses(
         yield data, point, plate
 
 
-def _reordered_start(problem: FitProblem, values: Dict[str, np.ndarray]) -> Tuple:
-    """Where a fit of the reordered orientations starts: the registration from the positions
+def _copy(
+    problem: FitProblem, settings: List[Measurements], values: Dict[str, np.ndarray]
+) -> FitProblem:
+    """``problem`` over other ``settings``, its parameters at ``values``."""
+    out = FitProblem(
+        problem.arm,
+        settings,
+        {name: replace(block, value=values[name].copy()) for name, block in problem.blocks.items()},
+        problem.free,
+        problem.sigma,
+        problem.model,
+        problem.gravity,
+        (problem.registration0, problem.marker0),
+    )
+    out.law_given = problem.law_given
+    return out
+
+
+def _fresh_start(problem: FitProblem, values: Dict[str, np.ndarray]) -> Tuple:
+    """A start for a fit of ``problem``'s orientations: the registration from the positions
     alone (the fitted arm's points turned onto the measured ones; the fit's where positions
-    cannot fix it), so that orientations in the wrong order cannot have pulled it, and the
-    body's axes on its plate that best explain the reordered orientations."""
+    cannot fix it), so that orientations in a wrong order cannot have pulled it, and the
+    body's axes on its plate that best explain the orientations."""
     pairs = _PointPairs()
     for data, point, _ in _plate_poses(problem, values):
         if data.position is not None:
@@ -74,15 +95,29 @@ def _subsample(problem: FitProblem, order: List[int]) -> List[Measurements]:
     return out
 
 
+def _refit(
+    problem: FitProblem, order: List[int], values: Dict[str, np.ndarray], options: dict
+) -> float:
+    """chi^2 of the subsample's orientations in ``order`` refitted from a fresh start."""
+    sub = _copy(problem, _subsample(problem, order), values)
+    registration, translation, axes = _fresh_start(sub, values)
+    sub.registration0, sub.marker0 = registration, axes
+    sub.blocks["registration"].value[3:] = translation
+    start = sub.theta()
+    return 2.0 * float(_solve(sub, start, start, options).cost)
+
+
 def check_orientation_order(problem: FitProblem, theta: np.ndarray, loss: str) -> None:
     """Warn where the measured orientations, reordered from ``[x, y, z, w]``, fit the arm
     far better than as given.
 
-    Both orders are fitted again on a subsample (at most :data:`_SAMPLES` per setting) with
-    everything the calibration fits: the given order from its fit, the reordered from a
-    registration taken from the positions and the body's axes that best explain it. The
-    reordered order is reported where its chi^2 is lower by :data:`_MIN_GAIN` and by
-    :data:`_MIN_SHARE` of the given's. A turned body is no sign of a wrong order (its axes
+    On a subsample (at most :data:`_SAMPLES` per setting) the reordered orientations are
+    fitted again with everything the calibration fits, from a registration taken from the
+    positions and the body's axes that best explain them, and compared with the given
+    order at the calibration's fit; where the reordered fit is lower in chi^2 by
+    :data:`_MIN_GAIN` and by :data:`_MIN_SHARE` of the given's, the given order is refitted
+    from a start made alike too (a fit in a local minimum is no wrong order), and if the
+    reordered still wins it is reported. A turned body is no sign of a wrong order (its axes
     are fitted either way). Orientations alone cannot tell the orders apart on a
     one-segment arm (the reordered quaternions are ``A' q B'`` for other constant ``A'``,
     ``B'``: a swap of four components is a reflection of R^4, and a segment's ``q`` lie in a
@@ -90,30 +125,18 @@ def check_orientation_order(problem: FitProblem, theta: np.ndarray, loss: str) -
     if not any(data.quaternion is not None for data in problem.settings):
         return
     values = problem.unpack(theta)
-    options = dict(loss=loss, f_scale=3.0, max_nfev=None)
-    costs = []
+    options = dict(loss=loss, f_scale=3.0, max_nfev=_EVALUATIONS)
+    given_order, reordered_order = [0, 1, 2, 3], [3, 0, 1, 2]
     try:
-        for order in ([0, 1, 2, 3], [3, 0, 1, 2]):
-            sub = FitProblem(
-                problem.arm,
-                _subsample(problem, order),
-                {name: replace(b, value=values[name].copy()) for name, b in problem.blocks.items()},
-                problem.free,
-                problem.sigma,
-                problem.model,
-                problem.gravity,
-                (problem.registration0, problem.marker0),
-            )
-            sub.law_given = problem.law_given
-            if order[0] == 3:
-                registration, translation, axes = _reordered_start(sub, values)
-                sub.registration0, sub.marker0 = registration, axes
-                sub.blocks["registration"].value[3:] = translation
-            start = sub.theta()
-            costs.append(float(_solve(sub, start, start, options).cost))
+        sub = _copy(problem, _subsample(problem, given_order), values)
+        given = robust(loss, sub.residuals(sub.theta()), None, 3.0)[0]
+        reordered = _refit(problem, reordered_order, values, options)
+        if given - reordered > max(_MIN_GAIN, _MIN_SHARE * given):
+            # The given order too from a start made alike, so that a fit that stopped in a
+            # local minimum does not read as a wrong order.
+            given = min(given, _refit(problem, given_order, values, options))
     except StiffarmError:
         return
-    given, reordered = 2.0 * costs[0], 2.0 * costs[1]
     if given - reordered > max(_MIN_GAIN, _MIN_SHARE * given):
         warnings.warn(
             "data: quaternion: reordered from [x, y, z, w], the measured orientations fit the "
