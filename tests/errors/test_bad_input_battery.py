@@ -541,6 +541,20 @@ BATTERY = [
         stiffarm.StiffarmError,
         r"path: .*line 8: 11 cells, more than the 9 of the axis header row",
     ),
+    (
+        "a marker error that is no distance",
+        lambda: stiffarm.Measurements([9.0, 8.0], marker_error=[0.2, -0.1]),
+        stiffarm.StiffarmError,
+        r"marker_error: sample 1 is -0.1 mm, allowed: a distance >= 0 mm",
+    ),
+    (
+        "clock-alignment times that do not increase",
+        lambda: stiffarm.io.align_clock(
+            [0.0, 1.0, 1.0, 2.0], np.ones(4), np.arange(6.0), np.zeros((6, 3))
+        ),
+        stiffarm.StiffarmError,
+        r"log_time: sample 2 is not after the one before it: times must increase",
+    ),
 ]
 
 
