@@ -497,7 +497,8 @@ def _warn_implausible_sigma(problem: FitProblem) -> None:
 
 #: A sample is an outlier where its residual's RMS per component exceeds this many times the
 #: bulk's spread (1.4826 x the median absolute component: sigma for Gaussian noise, whatever
-#: the outliers); Gaussian noise gets there once in 1e15 samples of three components.
+#: the outliers) and this many sigma; Gaussian noise gets there once in 1e15 samples of three
+#: components.
 _OUTLIER = 5.0
 
 
@@ -507,7 +508,8 @@ def _outlier_advice(residual: np.ndarray, parts: List[slice], width: int, square
     whitened = np.concatenate([residual[rows] for rows in parts]).reshape(-1, width)
     spread = 1.4826 * float(np.median(np.abs(whitened)))
     per_sample = np.einsum("ij,ij->i", whitened, whitened)
-    outlying = per_sample > width * (_OUTLIER * spread) ** 2
+    # Beyond 5 sigma too: round-off of noise-free data has no outliers, however it spreads.
+    outlying = per_sample > width * (_OUTLIER * max(spread, 1.0)) ** 2
     share = float(per_sample[outlying].sum()) / squares if squares > 0 else 0.0
     if share <= 0.5:
         return ""
