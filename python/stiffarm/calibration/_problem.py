@@ -356,11 +356,29 @@ class FitProblem:
     ) -> Tuple[dict, np.ndarray]:
         """The tracker's view of samples and ``dy/dtheta`` ``(n, 3, len(theta))`` of their
         positions: analytical columns as in the fit, central differences for the geometry."""
+        return self.view_gradient("position", theta, setting, tendon, tip_force)
+
+    def view_gradient(
+        self,
+        kind: str,
+        theta: np.ndarray,
+        setting: int,
+        tendon: np.ndarray,
+        tip_force: Optional[np.ndarray],
+    ) -> Tuple[dict, np.ndarray]:
+        """The tracker's view of samples and the derivative ``(n, 3, len(theta))`` of one
+        ``kind`` of it: ``"position"`` mm, or ``"orientation"``, the small turn of the tracked
+        body in its own axes, rad (the fit's orientation residual against the view at
+        ``theta`` itself). Analytical columns as in the fit, central differences for the
+        geometry."""
         values = self.unpack(theta)
         seen = self.predict(values, values["stiffness"][setting], tendon, tip_force, True)
-        return seen, self.place(seen["position_jacobian"], setting, theta.size).reshape(
-            tendon.size, 3, -1
-        )
+        if kind == "position":
+            columns = seen["position_jacobian"]
+        else:
+            # The orientation residual against the view at theta itself: the turn away from it.
+            columns = self.derivatives(kind, seen["quaternion"], seen)[1] * self.sigma[kind]
+        return seen, self.place(columns, setting, theta.size).reshape(tendon.size, 3, -1)
 
     def _analytic(
         self, theta: np.ndarray, jacobian: bool
