@@ -81,6 +81,26 @@ pub fn forward_loaded(
     loads: Loads,
     pose: &mut ArmPose,
 ) -> Result<LoadedEquilibrium> {
+    let problem = solve_loaded(configuration, loads, pose)?;
+    Ok(problem.equilibrium(&mut pose.loaded))
+}
+
+/// [`forward_loaded`] into `pose` alone, without the equilibrium its derivatives start from
+/// (what a batch of poses needs: nothing is allocated per configuration).
+pub fn forward_loaded_pose(
+    configuration: &Configuration<'_>,
+    loads: Loads,
+    pose: &mut ArmPose,
+) -> Result<()> {
+    solve_loaded(configuration, loads, pose).map(|_| ())
+}
+
+/// The loaded solve of [`forward_loaded`] in `pose`'s working memory, written into `pose`.
+fn solve_loaded<'a>(
+    configuration: &Configuration<'a>,
+    loads: Loads,
+    pose: &mut ArmPose,
+) -> Result<LoadedProblem<'a>> {
     let &Configuration { arm, model, .. } = configuration;
     for (argument, vector) in [("tip_force", loads.tip_force), ("gravity", loads.gravity)] {
         for (axis, &value) in ["x", "y", "z"].iter().zip(vector.iter()) {
@@ -105,24 +125,25 @@ pub fn forward_loaded(
         loads,
         model.collisions(),
     );
-    let equilibrium = problem.solve(&pose.segments, pose.tendon_force > 0.0)?;
-    for (i, segment) in equilibrium.segments.iter().enumerate() {
+    problem.solve_in(&pose.segments, pose.tendon_force > 0.0, &mut pose.loaded)?;
+    for i in 0..arm.n_segments() {
+        let segment = problem.solved_segment(&pose.loaded, i);
         let geometry = &arm.segments()[i];
         if model.collisions() == Collisions::None {
-            check_springs_above_zero(arm, i, segment)?;
+            check_springs_above_zero(arm, i, &segment)?;
         }
         pose.lengths[i] = segment.length;
         pose.bending[i] = segment.s;
-        pose.frames[i + 1] = pose.frames[i].then(segment, geometry.plate_thickness, i == 0);
-        pose.segments[i] = *segment;
+        pose.frames[i + 1] = pose.frames[i].then(&segment, geometry.plate_thickness, i == 0);
+        pose.segments[i] = segment;
     }
     pose.by_program = true;
-    pose.tendon_force = equilibrium.tendon_force;
-    pose.series_force = equilibrium.tendon_force;
-    pose.energy = equilibrium.energy;
-    pose.potential = equilibrium.potential;
+    pose.tendon_force = pose.loaded.tendon_force();
+    pose.series_force = pose.tendon_force;
+    pose.energy = pose.loaded.energy();
+    pose.potential = pose.loaded.potential();
     check_pose(arm, configuration.tendon_length, pose)?;
-    Ok(equilibrium)
+    Ok(problem)
 }
 
 /// Without plates (`workspace='none'`) nothing keeps a spring of segment `i` from passing

@@ -157,29 +157,29 @@ fn law_lengths_by_newton(
     pose: &mut ArmPose,
 ) -> Result<()> {
     exact_lengths(arm, tendon_length, workspace, pose)?;
-    let start = (0..arm.n_segments())
-        .map(|i| {
-            if pose.by_program {
-                searched_pose(arm, i, workspace, pose)
-            } else {
-                solve_segment(
-                    &pose.sums[i],
-                    &arm.segments()[i],
-                    pose.lengths[i],
-                    workspace,
-                    i,
-                )
-            }
-        })
-        .collect::<Result<Vec<SegmentPose>>>()?;
+    // The start, in `pose.segments` (which `forward` writes afresh).
+    for i in 0..arm.n_segments() {
+        pose.segments[i] = if pose.by_program {
+            searched_pose(arm, i, workspace, pose)?
+        } else {
+            solve_segment(
+                &pose.sums[i],
+                &arm.segments()[i],
+                pose.lengths[i],
+                workspace,
+                i,
+            )?
+        };
+    }
     let problem = LoadedProblem::new(arm, stiffness, tendon_length, Loads::none(), workspace);
-    let equilibrium = problem.solve(&start, pose.tendon_force > 0.0)?;
-    for (i, segment) in equilibrium.segments.iter().enumerate() {
+    problem.solve_in(&pose.segments, pose.tendon_force > 0.0, &mut pose.loaded)?;
+    for i in 0..arm.n_segments() {
+        let segment = problem.solved_segment(&pose.loaded, i);
         pose.lengths[i] = segment.length;
         pose.bending[i] = segment.s;
     }
     pose.by_program = true;
-    pose.tendon_force = equilibrium.tendon_force;
+    pose.tendon_force = pose.loaded.tendon_force();
     pose.series_force = pose.tendon_force;
     Ok(())
 }

@@ -18,7 +18,7 @@ mod pose;
 mod segment;
 
 pub(crate) use forward::misses_the_tendon;
-pub use forward::{forward, forward_loaded};
+pub use forward::{forward, forward_loaded, forward_loaded_pose};
 pub use lengths::segment_lengths;
 pub use pose::ArmPose;
 pub use segment::solve_segment;

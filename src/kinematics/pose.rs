@@ -4,6 +4,7 @@
 
 use nalgebra::Vector2;
 
+use crate::loaded::LoadedWorkspace;
 use crate::model::ArmGeometry;
 use crate::paper::{Frame, RingSums, SegmentPose};
 
@@ -33,6 +34,9 @@ pub struct ArmPose {
     /// Whether the lengths (and `bending`) came from the whole-arm program of `lengths='exact'`.
     pub(super) by_program: bool,
     pub(super) bending: Vec<Vector2<f64>>,
+    /// The working memory of the whole-arm Newton solve (loads, a nonlinear law), grown on
+    /// its first use and kept for the next configuration.
+    pub(super) loaded: LoadedWorkspace,
 }
 
 impl ArmPose {
@@ -51,6 +55,7 @@ impl ArmPose {
             lengths: vec![0.0; n],
             by_program: false,
             bending: vec![Vector2::zeros(); n],
+            loaded: LoadedWorkspace::default(),
         }
     }
 

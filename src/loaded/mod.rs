@@ -18,13 +18,16 @@
 //! The answer has a positive definite reduced Hessian (a stable equilibrium) or is an error.
 //! The segment frames and energies are written once in second-order jets (`crate::jet`), and
 //! the chain of frames gives the loads' Hessian exactly (`derivatives` differentiates the
-//! result implicitly).
+//! result implicitly). The solve works in a [`LoadedWorkspace`] that a batch reuses from one
+//! configuration to the next (`workspace`), so its iterations do not allocate.
 
 mod derivatives;
 mod problem;
 mod second_order;
 mod solve;
+mod workspace;
 
 pub use derivatives::LoadedDerivatives;
 pub use problem::{LoadedEquilibrium, LoadedProblem, Loads, TendonHold};
 pub use second_order::{HessianOut, Sensitivity};
+pub use workspace::LoadedWorkspace;

@@ -3,7 +3,9 @@
 //! (Eq. 32-33) and spring energy as second-order jets, and the total potential with its exact
 //! gradient and Hessian.
 
-use nalgebra::{DMatrix, DVector, Matrix3xX, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Vector2, Vector3};
+
+use super::workspace::{Chain, Point};
 
 use crate::jet::{FrameJets, Jet};
 use crate::model::validate::named_options;
@@ -138,27 +140,20 @@ pub(super) fn cone_radius(geometry: &SegmentGeometry, workspace: Collisions, len
     }
 }
 
-/// A segment's frame (Eq. 32-33 and its plate offset) and energy as jets in its coordinates.
+/// A segment's frame (Eq. 32-33 and its plate offset) as jets in its coordinates.
 pub(super) struct SegmentJets {
     pub(super) frame: FrameJets,
     /// The top plate's orientation `[w, x, y, z] = [c, -s_y, s_x, 0]` (Eq. 11-12).
     pub(super) quaternion: [Jet; 4],
-    pub(super) energy: Jet,
-    /// The least law slope `f'` among its springs.
-    pub(super) least_slope: f64,
 }
 
-/// A configuration's potential with its derivatives in all coordinates.
+/// The potential's derivatives in all coordinates at an equilibrium, as its derivatives use
+/// them.
 pub(super) struct Evaluation {
-    pub(super) potential: f64,
-    pub(super) energy: f64,
     pub(super) gradient: DVector<f64>,
     pub(super) hessian: DMatrix<f64>,
     /// `dP_tip / dz`.
     pub(super) tip_jacobian: Matrix3xX<f64>,
-    /// The end effector, mm.
-    pub(super) tip: Vector3<f64>,
-    pub(super) least_slope: f64,
 }
 
 /// One configuration's problem.
@@ -297,18 +292,10 @@ impl<'a> LoadedProblem<'a> {
         }
     }
 
-    /// The tendon's tension at a stationary point with it taut: `grad Phi + T a = 0` along the
-    /// open segments' lengths, `T = -mean dPhi/dd`.
-    pub(super) fn tension(coordinates: &[Coordinates], gradient: &DVector<f64>) -> f64 {
-        let rows = length_rows(coordinates);
-        -rows.iter().map(|&r| gradient[r]).sum::<f64>() / rows.len().max(1) as f64
-    }
-
-    pub(super) fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
+    /// Segment `i`'s spring energy as a jet in its coordinates, from its bending jets, and the
+    /// least law slope `f'` among its springs.
+    fn spring_energy(&self, i: usize, (sx, sy, d): (Jet, Jet, Jet)) -> (Jet, f64) {
         let geometry = &self.arm.segments()[i];
-        let (sx, sy, d) = self.bending_jets(i, coordinates);
-        let frame = FrameJets::new(sx, sy, d, geometry.plate_thickness);
-        let c = frame.cosine;
         let law = self.arm.law(i);
         let mut energy = Jet::constant(0.0);
         let mut least_slope = f64::INFINITY;
@@ -318,68 +305,130 @@ impl<'a> LoadedProblem<'a> {
             least_slope = least_slope.min(slope);
             energy = energy + delta.compose(work, force, slope).scale(k);
         }
+        (energy, least_slope)
+    }
+
+    pub(super) fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
+        let geometry = &self.arm.segments()[i];
+        let (sx, sy, d) = self.bending_jets(i, coordinates);
+        let frame = FrameJets::new(sx, sy, d, geometry.plate_thickness);
+        let c = frame.cosine;
         SegmentJets {
             frame,
             quaternion: [c, -sy, sx, Jet::constant(0.0)],
-            energy,
-            least_slope,
         }
     }
 
-    /// The potential, its gradient and Hessian in the coordinates, and the tip's Jacobian.
-    pub(super) fn evaluate(&self, coordinates: &[Coordinates]) -> Evaluation {
+    /// The potential (N mm), its gradient and Hessian in the coordinates and the tip's
+    /// Jacobian.
+    #[cfg(test)]
+    pub(super) fn evaluate(&self, coordinates: &[Coordinates]) -> (f64, Evaluation) {
+        let mut point = Point::default();
+        self.evaluate_into(coordinates, true, &mut point, &mut Chain::default());
+        (point.potential, point.to_evaluation())
+    }
+
+    /// The potential with its gradient and Hessian at `coordinates`, into `point` (in the
+    /// memory it has) and, with `frames`, the loads' part (the work of the tip force and of
+    /// gravity on the plates, through the chain of frames), the tip and its Jacobian; without,
+    /// the springs' energy alone, which is the potential when there is no load.
+    pub(super) fn evaluate_into(
+        &self,
+        coordinates: &[Coordinates],
+        frames: bool,
+        point: &mut Point,
+        chain: &mut Chain,
+    ) {
         let n = coordinates.len();
-        let offsets = offsets(coordinates);
-        let total = offsets[n - 1] + coordinates[n - 1].dim();
-        let jets: Vec<SegmentJets> = (0..n)
-            .map(|i| self.segment_jets(i, &coordinates[i]))
-            .collect();
-        let (rotations, origins) = FrameJets::compose(jets.iter().map(|jet| &jet.frame));
-        let mut gradient = DVector::zeros(total);
-        let mut hessian = DMatrix::zeros(total, total);
-        let mut tip_jacobian = Matrix3xX::zeros(total);
-        let mut energy = 0.0;
-        for (i, jet) in jets.iter().enumerate() {
-            let (o, k) = (offsets[i], coordinates[i].dim());
-            energy += jet.energy.value;
+        chain.offsets.clear();
+        let mut total = 0;
+        for c in coordinates {
+            chain.offsets.push(total);
+            total += c.dim();
+        }
+        point.reset(coordinates, self.loads, frames, total);
+        chain.frames.clear();
+        let (mut energy, mut least_slope) = (0.0, f64::INFINITY);
+        for (i, c) in coordinates.iter().enumerate() {
+            let bending = self.bending_jets(i, c);
+            let (jet, least) = self.spring_energy(i, bending);
+            let (o, k) = (chain.offsets[i], c.dim());
+            energy += jet.value;
+            least_slope = least_slope.min(least);
             for a in 0..k {
-                gradient[o + a] += jet.energy.gradient[a];
+                point.gradient[o + a] += jet.gradient[a];
                 for b in 0..k {
-                    hessian[(o + a, o + b)] += jet.energy.hessian[(a, b)];
+                    point.hessian[(o + a) + (o + b) * total] += jet.hessian[(a, b)];
                 }
             }
+            if frames {
+                let (sx, sy, d) = bending;
+                let thickness = self.arm.segments()[i].plate_thickness;
+                chain.frames.push(FrameJets::new(sx, sy, d, thickness));
+            }
+        }
+        point.energy = energy;
+        point.potential = energy;
+        point.least_slope = least_slope;
+        if !frames {
+            return;
+        }
+        let Chain {
+            frames,
+            rotations,
+            origins,
+            moments,
+            offsets,
+        } = chain;
+        rotations.clear();
+        origins.clear();
+        rotations.push(Matrix3::identity());
+        origins.push(Vector3::zeros());
+        for (i, jets) in frames.iter().enumerate() {
+            let t = Vector3::from_fn(|r, _| jets.translation[r].value);
+            origins.push(origins[i] + rotations[i] * t);
+            rotations.push(rotations[i] * jets.rotation_value());
         }
         // The loaded points: each plate's centre (its mass) and the end effector.
         let gravity = self.loads.gravity;
-        let mut points: Vec<(usize, Vector3<f64>, Vector3<f64>, bool)> = (0..n)
-            .filter(|&i| self.arm.plate_mass(i) > 0.0 && gravity != Vector3::zeros())
-            .map(|i| {
-                let offset = Vector3::z() * (-0.5 * self.arm.segments()[i].plate_thickness);
-                (i + 1, offset, gravity * self.arm.plate_mass(i), false)
-            })
-            .collect();
-        points.push((n, Vector3::zeros(), self.loads.tip_force, true));
         let mut work = 0.0;
         // D[k][b] = sum over the points beyond segment k of dP/dz_kb x F (the cross terms).
-        let mut moments = vec![[Vector3::zeros(); 3]; n];
-        for &(frame, offset, force, is_tip) in &points {
-            let point = origins[frame] + rotations[frame] * offset;
-            work += force.dot(&point);
+        moments.clear();
+        moments.resize(n, [Vector3::zeros(); 3]);
+        for index in 0..=n {
+            let (frame, offset, force, is_tip) = if index < n {
+                if !(self.arm.plate_mass(index) > 0.0 && gravity != Vector3::zeros()) {
+                    continue;
+                }
+                let thickness = self.arm.segments()[index].plate_thickness;
+                let offset = Vector3::z() * (-0.5 * thickness);
+                (
+                    index + 1,
+                    offset,
+                    gravity * self.arm.plate_mass(index),
+                    false,
+                )
+            } else {
+                (n, Vector3::zeros(), self.loads.tip_force, true)
+            };
+            let point_at = origins[frame] + rotations[frame] * offset;
+            work += force.dot(&point_at);
             for seg in 0..frame {
-                let jet = &jets[seg].frame;
-                let local = rotations[seg + 1].transpose() * (point - origins[seg + 1]);
+                let jet = &frames[seg];
+                let local = rotations[seg + 1].transpose() * (point_at - origins[seg + 1]);
                 let parent = &rotations[seg];
                 let (o, k) = (offsets[seg], coordinates[seg].dim());
                 for a in 0..k {
                     let velocity = parent * jet.point_velocity(&local, a);
-                    gradient[o + a] -= force.dot(&velocity);
+                    point.load_gradient[o + a] -= force.dot(&velocity);
                     moments[seg][a] += velocity.cross(&force);
                     if is_tip {
-                        tip_jacobian.set_column(o + a, &velocity);
+                        point.tip_jacobian[3 * (o + a)..3 * (o + a) + 3]
+                            .copy_from_slice(velocity.as_slice());
                     }
                     for b in 0..k {
                         let second = parent * jet.point_acceleration(&local, a, b);
-                        hessian[(o + a, o + b)] -= force.dot(&second);
+                        point.load_hessian[(o + a) + (o + b) * total] -= force.dot(&second);
                     }
                 }
             }
@@ -387,28 +436,25 @@ impl<'a> LoadedProblem<'a> {
         // d2P / dz_ja dz_kb = omega_ja x dP/dz_kb for j < k (FrameJets::angular_velocity).
         for j in 0..n {
             for a in 0..coordinates[j].dim() {
-                let omega = jets[j].frame.angular_velocity(&rotations[j], a);
+                let omega = frames[j].angular_velocity(&rotations[j], a);
                 for k in j + 1..n {
                     for b in 0..coordinates[k].dim() {
                         let entry = -omega.dot(&moments[k][b]);
-                        hessian[(offsets[j] + a, offsets[k] + b)] += entry;
-                        hessian[(offsets[k] + b, offsets[j] + a)] += entry;
+                        let (row, column) = (offsets[j] + a, offsets[k] + b);
+                        point.load_hessian[row + column * total] += entry;
+                        point.load_hessian[column + row * total] += entry;
                     }
                 }
             }
         }
-        Evaluation {
-            potential: energy - work,
-            energy,
-            gradient,
-            hessian,
-            tip_jacobian,
-            tip: origins[n],
-            least_slope: jets
-                .iter()
-                .map(|j| j.least_slope)
-                .fold(f64::INFINITY, f64::min),
+        for (value, load) in point.gradient.iter_mut().zip(&point.load_gradient) {
+            *value += load;
         }
+        for (value, load) in point.hessian.iter_mut().zip(&point.load_hessian) {
+            *value += load;
+        }
+        point.potential = energy - work;
+        point.tip = origins[n];
     }
 
     /// The basis of the moves that keep a taut tendon's `sum d` (the last open segment's
@@ -496,7 +542,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let here = problem.evaluate(&coordinates);
+            let (_, here) = problem.evaluate(&coordinates);
             let total = here.gradient.len();
             let h = 1e-5;
             let shifted = |index: usize, step: f64| {
@@ -506,9 +552,9 @@ mod tests {
             };
             let scale = here.hessian.abs().max().max(1.0);
             for index in 0..total {
-                let plus = problem.evaluate(&shifted(index, h));
-                let minus = problem.evaluate(&shifted(index, -h));
-                let first = (plus.potential - minus.potential) / (2.0 * h);
+                let (plus_potential, plus) = problem.evaluate(&shifted(index, h));
+                let (minus_potential, minus) = problem.evaluate(&shifted(index, -h));
+                let first = (plus_potential - minus_potential) / (2.0 * h);
                 assert!(
                     (here.gradient[index] - first).abs() < 1e-6 * scale,
                     "{trial} {index}: {} vs {first}",

@@ -1,12 +1,14 @@
 //! The loaded equilibrium's solve: an active-set Newton method, the loads applied by
-//! continuation from the unloaded pose (see the module documentation).
+//! continuation from the unloaded pose (see the module documentation), in a
+//! [`LoadedWorkspace`]'s memory.
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector2, Vector3};
 
 use super::problem::{
-    cone_radius, first_crossing, length_rows, offsets, Blocking, Coordinates, Evaluation,
-    LoadedEquilibrium, LoadedProblem, Loads, Mode,
+    cone_radius, first_crossing, Blocking, Coordinates, LoadedEquilibrium, LoadedProblem, Loads,
+    Mode,
 };
+use super::workspace::{Answer, LoadedWorkspace};
 use crate::error::{Error, Result};
 use crate::model::Collisions;
 use crate::paper::SegmentPose;
@@ -34,13 +36,6 @@ const NEUTRAL: f64 = 1e-10;
 /// branch (the branch folds there: the arm buckles or snaps through); longer ones may not.
 const SMALLEST_INCREMENT: f64 = 1.0 / 64.0;
 
-/// The active set and the coordinates.
-#[derive(Debug, Clone)]
-struct State {
-    coordinates: Vec<Coordinates>,
-    taut: bool,
-}
-
 impl Loads {
     /// The loads times `factor`.
     fn scaled(&self, factor: f64) -> Loads {
@@ -51,15 +46,12 @@ impl Loads {
     }
 }
 
-/// A direction that descends: Newton's where the Hessian is positive definite; elsewhere
-/// Newton's on the Hessian with its eigenvalues made positive (`|lambda|`, neutral ones left
-/// out), plus the eigenvector of the most negative one (a saddle's way down, where the gradient
-/// vanishes). Also whether the Hessian has a negative eigenvalue.
-fn descent_direction(hessian: &DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<f64>, bool) {
-    if let Some(factor) = hessian.clone().cholesky() {
-        return (-factor.solve(gradient), false);
-    }
-    let eigen = SymmetricEigen::new(hessian.clone());
+/// Where the reduced Hessian is not positive definite, a direction that descends: Newton's on
+/// the Hessian with its eigenvalues made positive (`|lambda|`, neutral ones left out), plus the
+/// eigenvector of the most negative one (a saddle's way down, where the gradient vanishes).
+/// Also whether the Hessian has a negative eigenvalue.
+fn eigen_descent_direction(hessian: DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<f64>, bool) {
+    let eigen = SymmetricEigen::new(hessian);
     let largest = eigen.eigenvalues.amax().max(f64::MIN_POSITIVE);
     let floor = NEUTRAL * largest;
     let mut direction = DVector::zeros(gradient.len());
@@ -90,8 +82,8 @@ fn descent_direction(hessian: &DMatrix<f64>, gradient: &DVector<f64>) -> (DVecto
 }
 
 /// The unit eigenvector of the Hessian's most negative eigenvalue.
-fn most_negative_direction(hessian: &DMatrix<f64>) -> DVector<f64> {
-    let eigen = SymmetricEigen::new(hessian.clone());
+fn most_negative_direction(hessian: DMatrix<f64>) -> DVector<f64> {
+    let eigen = SymmetricEigen::new(hessian);
     eigen
         .eigenvectors
         .column(eigen.eigenvalues.imin())
@@ -101,8 +93,8 @@ fn most_negative_direction(hessian: &DMatrix<f64>) -> DVector<f64> {
 /// Newton's step restricted to the Hessian's directions that are not nearly neutral
 /// (eigenvalues beyond 1e-6 of the largest), and the gradient's size along those: along a
 /// nearly neutral one the potential changes below its rounding for any step a gradient asks.
-fn resolved_newton(hessian: &DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<f64>, f64) {
-    let eigen = SymmetricEigen::new(hessian.clone());
+fn resolved_newton(hessian: DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<f64>, f64) {
+    let eigen = SymmetricEigen::new(hessian);
     let largest = eigen.eigenvalues.amax();
     let mut step = DVector::zeros(gradient.len());
     let mut left = 0.0;
@@ -117,35 +109,64 @@ fn resolved_newton(hessian: &DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<
     (step, left.sqrt())
 }
 
+/// Where segment `i`'s coordinates start.
+fn offset_of(coordinates: &[Coordinates], i: usize) -> usize {
+    coordinates[..i].iter().map(|c| c.dim()).sum()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
 impl LoadedProblem<'_> {
     /// Solve from the unloaded equilibrium `start` (its segments and whether its tendon is
     /// taut): the loads grow from 0 in stages that each keep to the branch they start on
     /// (positive definite Hessians all the way), halved down to `SMALLEST_INCREMENT` where
     /// they would not; a stage that short may leave its branch, which is then a fold.
     pub fn solve(&self, start: &[SegmentPose], taut: bool) -> Result<LoadedEquilibrium> {
-        let coordinates = start
-            .iter()
-            .map(|segment| {
-                if segment.length <= 0.0 {
-                    Coordinates::closed()
-                } else if segment.at_limit {
-                    Coordinates::limited(segment.length, segment.s.y.atan2(segment.s.x))
-                } else {
-                    Coordinates::free(segment.length, segment.s)
-                }
-            })
-            .collect();
+        let mut work = LoadedWorkspace::default();
+        self.solve_in(start, taut, &mut work)?;
+        Ok(self.equilibrium(&mut work))
+    }
+
+    /// [`LoadedProblem::solve`] in `work`'s memory (Newton's iterations allocate nothing once
+    /// it has grown to the arm), which keeps the answer: [`LoadedProblem::solved_segment`],
+    /// [`LoadedWorkspace::tendon_force`], [`LoadedProblem::equilibrium`].
+    pub fn solve_in(
+        &self,
+        start: &[SegmentPose],
+        taut: bool,
+        work: &mut LoadedWorkspace,
+    ) -> Result<()> {
+        work.reserve(self.arm.n_segments())?;
         for (i, segment) in start.iter().enumerate() {
             if segment.length > 0.0 && segment.s.norm() >= 1.0 - 1e-12 {
                 // Folded flat already (|s| = 1, beyond Eq. 3's range): no derivative, no load.
                 return Err(self.folded_flat(i));
             }
         }
-        let mut state = State { coordinates, taut };
-        if state.taut {
-            self.meet_tendon(&mut state.coordinates);
+        work.state.coordinates.clear();
+        work.state.coordinates.extend(start.iter().map(|segment| {
+            if segment.length <= 0.0 {
+                Coordinates::closed()
+            } else if segment.at_limit {
+                Coordinates::limited(segment.length, segment.s.y.atan2(segment.s.x))
+            } else {
+                Coordinates::free(segment.length, segment.s)
+            }
+        }));
+        work.state.taut = taut;
+        if taut {
+            self.meet_tendon(&mut work.state.coordinates);
         }
         let mut budget = MAX_ITERATIONS;
+        if self.loads == Loads::none() {
+            // Without a load the potential is the springs' energy, convex in every segment's
+            // `(d, s)` under convex constraints: one minimum and no branch to follow, so one
+            // Newton solve, which a positive definite Hessian need not guard.
+            self.newton(work, false, &mut budget)?;
+            return self.finish(work);
+        }
         let (mut done, mut increment) = (0.0, 1.0);
         while done < 1.0 {
             let next = if done + increment > 1.0 - 1e-12 {
@@ -158,68 +179,145 @@ impl LoadedProblem<'_> {
                 ..*self
             };
             let strict = increment > SMALLEST_INCREMENT;
-            match stage.newton(state.clone(), strict, &mut budget)? {
-                Some(reached) if !strict || self.on_branch(&state, done, &reached, next) => {
-                    state = reached;
-                    done = next;
-                    increment = (2.0 * increment).min(1.0);
-                }
-                _ => increment *= 0.5,
+            // The branch's tangent where the stage starts (its point is the stage's first
+            // Newton point when the stage ends at the full loads).
+            let tangent = if strict {
+                self.tip_tangent(work, done)
+            } else {
+                None
+            };
+            work.saved.clone_from(&work.state);
+            let reached = stage.newton(work, strict, &mut budget)?;
+            if reached && (!strict || self.on_branch(work, tangent, next - done)) {
+                done = next;
+                increment = (2.0 * increment).min(1.0);
+            } else {
+                work.state.clone_from(&work.saved);
+                increment *= 0.5;
             }
         }
-        self.finish(state)
+        self.finish(work)
     }
 
-    /// Whether a stage from `from` (at load fraction `at`) to `reached` (at `to`) stayed on its
-    /// branch: the tip moved as the branch's tangent predicts, to within half the predicted
-    /// move and 1% of the arm's length. A stage can descend into a neighbouring basin without
-    /// meeting negative curvature; its tip then jumps away from the prediction.
-    fn on_branch(&self, from: &State, at: f64, reached: &State, to: f64) -> bool {
-        let Some((tip, tangent)) = self.tip_tangent(from, at) else {
+    /// Whether a stage that moved the load fraction by `by` stayed on its branch, given the
+    /// tip and the branch's tangent where it started: the tip moved as the tangent predicts,
+    /// to within half the predicted move and 1% of the arm's length. A stage can descend into
+    /// a neighbouring basin without meeting negative curvature; its tip then jumps away from
+    /// the prediction.
+    fn on_branch(
+        &self,
+        work: &mut LoadedWorkspace,
+        tangent: Option<(Vector3<f64>, Vector3<f64>)>,
+        by: f64,
+    ) -> bool {
+        let Some((tip, tangent)) = tangent else {
             return true;
         };
-        let predicted = tangent * (to - at);
-        let moved = self.evaluate(&reached.coordinates).tip - tip;
+        let predicted = tangent * by;
+        // At the full loads: the point `finish` asks for after the last stage.
+        self.evaluate_trial(work, true);
+        let moved = work.trial.tip - tip;
         (moved - predicted).norm() <= 0.5 * predicted.norm() + 0.01 * self.arm.rest_length_total()
     }
 
-    /// The tip and its derivative in the load fraction along the branch at `state` (loads
+    /// The state's point at these loads into `work.trial`, unless it is there already.
+    fn evaluate_trial(&self, work: &mut LoadedWorkspace, frames: bool) {
+        let LoadedWorkspace {
+            trial,
+            chain,
+            state,
+            ..
+        } = work;
+        if !trial.is_at(&state.coordinates, self.loads, frames) {
+            self.evaluate_into(&state.coordinates, frames, trial, chain);
+        }
+    }
+
+    /// The state's point at these loads into `work.here`: the trial's where it is that
+    /// point (a line search's accepted step), else evaluated.
+    fn evaluate_here(&self, work: &mut LoadedWorkspace, frames: bool) {
+        let LoadedWorkspace {
+            here,
+            trial,
+            chain,
+            state,
+            ..
+        } = work;
+        if here.is_at(&state.coordinates, self.loads, frames) {
+            return;
+        }
+        if trial.is_at(&state.coordinates, self.loads, frames) {
+            std::mem::swap(here, trial);
+        } else {
+            self.evaluate_into(&state.coordinates, frames, here, chain);
+        }
+    }
+
+    /// The tip and its derivative in the load fraction along the branch at the state (loads
     /// times `at`): `dz/dlambda = -Z (Z^T H Z)^-1 Z^T dg/dlambda`, the loads' potential being
-    /// linear in the fraction. `None` where the reduced Hessian is not positive definite.
-    fn tip_tangent(&self, state: &State, at: f64) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        let stage = LoadedProblem {
-            loads: self.loads.scaled(at),
-            ..*self
-        };
-        let unloaded = LoadedProblem {
-            loads: Loads::none(),
-            ..*self
-        };
-        let here = stage.evaluate(&state.coordinates);
-        let slope = self.evaluate(&state.coordinates).gradient
-            - unloaded.evaluate(&state.coordinates).gradient;
-        let basis = Self::null_space(&state.coordinates, state.taut);
-        let factor = (basis.transpose() * &here.hessian * &basis).cholesky()?;
-        let change = -(&basis * factor.solve(&(basis.transpose() * slope)));
-        Some((here.tip, &here.tip_jacobian * change))
+    /// linear in the fraction, so one evaluation at the full loads gives both. `None` where
+    /// the reduced Hessian is not positive definite.
+    fn tip_tangent(
+        &self,
+        work: &mut LoadedWorkspace,
+        at: f64,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        self.evaluate_trial(work, true);
+        let LoadedWorkspace {
+            trial,
+            reduced,
+            direction,
+            step,
+            state,
+            ..
+        } = work;
+        reduced.build(&state.coordinates, state.taut, trial, at);
+        if !reduced.factor() {
+            return None;
+        }
+        reduced.reduce_into(&trial.load_gradient, direction);
+        reduced.solve_in_place(direction);
+        reduced.expand_into(direction, trial.total, step);
+        let mut tangent = Vector3::zeros();
+        for (column, &change) in step.iter().enumerate() {
+            let velocity = &trial.tip_jacobian[3 * column..3 * column + 3];
+            tangent -= Vector3::from_column_slice(velocity) * change;
+        }
+        Some((trial.tip, tangent))
     }
 
     /// A taut tendon's equality, exactly: the last open segment takes the rounding.
     fn meet_tendon(&self, coordinates: &mut [Coordinates]) {
-        let open: Vec<usize> = (0..coordinates.len())
-            .filter(|&i| coordinates[i].mode != Mode::Closed)
-            .collect();
-        if let Some((&last, others)) = open.split_last() {
-            let sum: f64 = others.iter().map(|&i| coordinates[i].length()).sum();
-            coordinates[last].values[0] = self.tendon_length - sum;
-        }
+        let Some(last) = coordinates.iter().rposition(|c| c.mode != Mode::Closed) else {
+            return;
+        };
+        let sum: f64 = coordinates[..last]
+            .iter()
+            .filter(|c| c.mode != Mode::Closed)
+            .map(|c| c.length())
+            .sum();
+        coordinates[last].values[0] = self.tendon_length - sum;
     }
 
-    /// Newton's method at these loads from `state`, the active set updated on the way. With
-    /// `strict`, `None` as soon as a Hessian is not positive semi-definite (the stage would
-    /// leave the branch it starts on).
-    fn newton(&self, mut state: State, strict: bool, budget: &mut usize) -> Result<Option<State>> {
-        let n = state.coordinates.len();
+    /// The tendon's tension at a stationary point with it taut: `grad Phi + T a = 0` along the
+    /// open segments' lengths, `T = -mean dPhi/dd`.
+    fn tension_at(coordinates: &[Coordinates], gradient: &[f64]) -> f64 {
+        let (mut sum, mut count, mut row) = (0.0, 0usize, 0);
+        for c in coordinates {
+            if c.mode != Mode::Closed {
+                sum += gradient[row];
+                count += 1;
+            }
+            row += c.dim();
+        }
+        -sum / count.max(1) as f64
+    }
+
+    /// Newton's method at these loads from `work.state`, the active set updated on the way;
+    /// false, with `strict`, as soon as a Hessian is not positive semi-definite (the stage
+    /// would leave the branch it starts on).
+    fn newton(&self, work: &mut LoadedWorkspace, strict: bool, budget: &mut usize) -> Result<bool> {
+        let n = work.state.coordinates.len();
         let scale_length = self.arm.rest_length_total();
         let scale_force = (0..n)
             .map(|i| {
@@ -234,11 +332,14 @@ impl LoadedProblem<'_> {
             .iter()
             .map(|g| 2.0 * g.spring_radius)
             .fold(1.0, f64::max);
+        // Without a load the springs' energy is the potential: no frames needed.
+        let frames = self.loads != Loads::none();
         let mut releases = 0;
         while *budget > 0 {
             *budget -= 1;
             crate::interrupt::poll()?;
-            let here = self.evaluate(&state.coordinates);
+            self.evaluate_here(work, frames);
+            let here = &work.here;
             if !(here.potential.is_finite() && here.hessian.iter().all(|v| v.is_finite())) {
                 return Err(Error::Solver(
                     "the loaded equilibrium left the poses of the model (a non-finite value \
@@ -246,46 +347,56 @@ impl LoadedProblem<'_> {
                         .into(),
                 ));
             }
-            let basis = Self::null_space(&state.coordinates, state.taut);
-            let reduced_gradient = basis.transpose() * &here.gradient;
-            let reduced_hessian = basis.transpose() * &here.hessian * &basis;
-            let (direction, indefinite) = descent_direction(&reduced_hessian, &reduced_gradient);
+            work.reduced
+                .build(&work.state.coordinates, work.state.taut, here, 1.0);
+            let reduced_gradient_norm = dot(&work.reduced.gradient, &work.reduced.gradient).sqrt();
+            let indefinite = if work.reduced.factor() {
+                work.direction.clone_from(&work.reduced.gradient);
+                work.reduced.solve_in_place(&mut work.direction);
+                for value in &mut work.direction {
+                    *value = -*value;
+                }
+                false
+            } else {
+                let (hessian, gradient) = work.reduced.to_matrices();
+                let (direction, indefinite) = eigen_descent_direction(hessian, &gradient);
+                work.direction.clear();
+                work.direction.extend_from_slice(direction.as_slice());
+                indefinite
+            };
             if indefinite && strict {
-                return Ok(None);
+                return Ok(false);
             }
-            let step = &basis * direction;
-            let movement = self.movement(&state.coordinates, &step);
-            let stationary =
-                reduced_gradient.norm() <= GRADIENT_TOLERANCE * scale_force * moment_arm;
+            let total = work.here.total;
+            work.reduced
+                .expand_into(&work.direction, total, &mut work.step);
+            let movement = self.movement(&work.state.coordinates, &work.step);
+            let stationary = reduced_gradient_norm <= GRADIENT_TOLERANCE * scale_force * moment_arm;
             let last = !indefinite && (movement <= STEP_TOLERANCE * scale_length || stationary);
-            let (limit, blocking) = self.max_step(&state.coordinates, &step, state.taut);
-            let t = self.line_search(&mut state.coordinates, &here, &step, limit.min(1.0), {
-                // Near the minimum the potential changes below its rounding: there Newton's
-                // full step is taken on trust (quadratic convergence), elsewhere it descends.
-                !indefinite && movement <= 1e-5 * scale_length
-            });
+            let (limit, blocking) =
+                self.max_step(&work.state.coordinates, &work.step, work.state.taut);
+            // Near the minimum the potential changes below its rounding: there Newton's full
+            // step is taken on trust (quadratic convergence), elsewhere it descends.
+            let trusted = !indefinite && movement <= 1e-5 * scale_length;
+            let t = self.line_search(work, frames, limit.min(1.0), trusted);
             if let (Some(blocking), true) = (blocking, t >= limit && limit <= 1.0) {
-                self.activate(&mut state, blocking, &step)?;
+                self.activate(work, blocking)?;
                 continue;
             }
             if indefinite && t == 0.0 {
                 // At a saddle the combined step may not descend where its parts would (an
                 // exactly symmetric arm past buckling): down the most negative curvature alone,
                 // either way.
-                let curvature = &basis * most_negative_direction(&reduced_hessian);
+                let curvature = most_negative_direction(work.reduced.to_matrices().0);
                 let mut moved = false;
                 for sign in [1.0, -1.0] {
-                    let step = &curvature * (0.1 * sign);
-                    let (limit, blocking) = self.max_step(&state.coordinates, &step, state.taut);
-                    let t = self.line_search(
-                        &mut state.coordinates,
-                        &here,
-                        &step,
-                        limit.min(1.0),
-                        false,
-                    );
+                    let scaled: Vec<f64> = curvature.iter().map(|v| v * 0.1 * sign).collect();
+                    work.reduced.expand_into(&scaled, total, &mut work.step);
+                    let (limit, blocking) =
+                        self.max_step(&work.state.coordinates, &work.step, work.state.taut);
+                    let t = self.line_search(work, frames, limit.min(1.0), false);
                     if let (Some(blocking), true) = (blocking, t >= limit && limit <= 1.0) {
-                        self.activate(&mut state, blocking, &step)?;
+                        self.activate(work, blocking)?;
                     }
                     if t > 0.0 {
                         moved = true;
@@ -308,15 +419,17 @@ impl LoadedProblem<'_> {
             // floor, otherwise a failure, not a pose.
             let mut stalled = t == 0.0 && !last && !indefinite;
             if stalled {
-                let (resolved, gradient_left) =
-                    resolved_newton(&reduced_hessian, &reduced_gradient);
-                let step = &basis * resolved;
-                let (limit, blocking) = self.max_step(&state.coordinates, &step, state.taut);
-                let small = self.movement(&state.coordinates, &step) <= 1e-5 * scale_length;
-                let t =
-                    self.line_search(&mut state.coordinates, &here, &step, limit.min(1.0), small);
+                let (hessian, gradient) = work.reduced.to_matrices();
+                let (resolved, gradient_left) = resolved_newton(hessian, &gradient);
+                work.reduced
+                    .expand_into(resolved.as_slice(), total, &mut work.step);
+                let (limit, blocking) =
+                    self.max_step(&work.state.coordinates, &work.step, work.state.taut);
+                let small =
+                    self.movement(&work.state.coordinates, &work.step) <= 1e-5 * scale_length;
+                let t = self.line_search(work, frames, limit.min(1.0), small);
                 if let (Some(blocking), true) = (blocking, t >= limit && limit <= 1.0) {
-                    self.activate(&mut state, blocking, &step)?;
+                    self.activate(work, blocking)?;
                     continue;
                 }
                 if t > 0.0 {
@@ -333,8 +446,8 @@ impl LoadedProblem<'_> {
             }
             let last = last || stalled;
             if last {
-                match self.release(&state, scale_force, &here) {
-                    None => return Ok(Some(state)),
+                match self.release(work, scale_force, frames) {
+                    None => return Ok(true),
                     Some(_) if releases >= 4 * n + 4 => {
                         return Err(Error::Solver(
                             "the loaded equilibrium's active set does not settle (a plate limit \
@@ -344,7 +457,7 @@ impl LoadedProblem<'_> {
                     }
                     Some(release) => {
                         releases += 1;
-                        self.release_one(&mut state, release);
+                        self.release_one(work, release, frames);
                     }
                 }
             }
@@ -354,24 +467,34 @@ impl LoadedProblem<'_> {
         )))
     }
 
-    /// Backtracking from `t` along `step` (Armijo on the potential, or taken as is when
-    /// `trusted`); moves `coordinates` and returns the fraction taken (0: none descends).
+    /// Backtracking from `t` along `work.step` from `work.here` (Armijo on the potential, or
+    /// taken as is when `trusted`); moves the state's coordinates and returns the fraction
+    /// taken (0: none descends). A point it evaluated and took stays in `work.trial`.
     fn line_search(
         &self,
-        coordinates: &mut Vec<Coordinates>,
-        here: &Evaluation,
-        step: &DVector<f64>,
+        work: &mut LoadedWorkspace,
+        frames: bool,
         mut t: f64,
         trusted: bool,
     ) -> f64 {
-        let slope = here.gradient.dot(step);
+        let LoadedWorkspace {
+            here,
+            trial,
+            chain,
+            step,
+            state,
+            moved,
+            ..
+        } = work;
+        let slope = dot(&here.gradient, step);
         loop {
-            let next = self.moved(coordinates, step, t);
+            self.moved_into(&state.coordinates, step, t, moved);
             if trusted || t == 0.0 || {
-                let there = self.evaluate(&next).potential;
+                self.evaluate_into(moved, frames, trial, chain);
+                let there = trial.potential;
                 there <= here.potential + 1e-4 * t * slope && there < here.potential
             } {
-                *coordinates = next;
+                std::mem::swap(&mut state.coordinates, moved);
                 return t;
             }
             t *= 0.5;
@@ -383,43 +506,58 @@ impl LoadedProblem<'_> {
     }
 
     /// The largest distance (mm) a step moves a segment's length or bending.
-    fn movement(&self, coordinates: &[Coordinates], step: &DVector<f64>) -> f64 {
+    fn movement(&self, coordinates: &[Coordinates], step: &[f64]) -> f64 {
         let mut largest: f64 = 0.0;
-        for (c, start) in coordinates.iter().zip(offsets(coordinates)) {
+        let mut start = 0;
+        for c in coordinates {
             let reach = c.length().abs().max(1e-3 * self.arm.rest_length_total());
             for a in 0..c.dim() {
                 let size = step[start + a].abs();
                 largest = largest.max(if a == 0 { size } else { size * reach });
             }
+            start += c.dim();
         }
         largest
     }
 
+    /// `coordinates + t step` into `out`.
+    fn moved_into(
+        &self,
+        coordinates: &[Coordinates],
+        step: &[f64],
+        t: f64,
+        out: &mut Vec<Coordinates>,
+    ) {
+        out.clear();
+        let mut start = 0;
+        for c in coordinates {
+            let mut next = *c;
+            for a in 0..c.dim() {
+                next.values[a] += t * step[start + a];
+            }
+            start += c.dim();
+            out.push(next);
+        }
+    }
+
     /// `coordinates + t step`.
+    #[cfg(test)]
     pub(super) fn moved(
         &self,
         coordinates: &[Coordinates],
         step: &DVector<f64>,
         t: f64,
     ) -> Vec<Coordinates> {
-        coordinates
-            .iter()
-            .zip(offsets(coordinates))
-            .map(|(c, start)| {
-                let mut next = *c;
-                for a in 0..c.dim() {
-                    next.values[a] += t * step[start + a];
-                }
-                next
-            })
-            .collect()
+        let mut out = Vec::new();
+        self.moved_into(coordinates, step.as_slice(), t, &mut out);
+        out
     }
 
     /// The largest fraction of `step` that stays feasible, and the constraint met there.
     fn max_step(
         &self,
         coordinates: &[Coordinates],
-        step: &DVector<f64>,
+        step: &[f64],
         taut: bool,
     ) -> (f64, Option<Blocking>) {
         let mut limit = f64::INFINITY;
@@ -431,12 +569,15 @@ impl LoadedProblem<'_> {
             }
         };
         let (mut lengths, mut growth) = (0.0, 0.0);
-        for (i, (c, start)) in coordinates.iter().zip(offsets(coordinates)).enumerate() {
+        let mut start = 0;
+        for (i, c) in coordinates.iter().enumerate() {
+            let here = start;
+            start += c.dim();
             if c.mode == Mode::Closed {
                 continue;
             }
             let geometry = &self.arm.segments()[i];
-            let (d, dd) = (c.length(), step[start]);
+            let (d, dd) = (c.length(), step[here]);
             lengths += d;
             growth += dd;
             if dd < 0.0 {
@@ -446,7 +587,7 @@ impl LoadedProblem<'_> {
                 Mode::Free => {
                     let (s, ds) = (
                         Vector2::new(c.values[1], c.values[2]),
-                        Vector2::new(step[start + 1], step[start + 2]),
+                        Vector2::new(step[here + 1], step[here + 2]),
                     );
                     // |s + t ds|^2 <= 1 and, with the plates, <= ((d + t dd) / (2 R_o))^2.
                     let unit =
@@ -484,8 +625,9 @@ impl LoadedProblem<'_> {
         (limit, blocking)
     }
 
-    /// Make `blocking` active (its constraint met by the step just taken).
-    fn activate(&self, state: &mut State, blocking: Blocking, step: &DVector<f64>) -> Result<()> {
+    /// Make `blocking` active (its constraint met by the step `work.step` just taken).
+    fn activate(&self, work: &mut LoadedWorkspace, blocking: Blocking) -> Result<()> {
+        let state = &mut work.state;
         match blocking {
             Blocking::Tendon => {
                 state.taut = true;
@@ -506,11 +648,11 @@ impl LoadedProblem<'_> {
                     });
                 }
                 // At the apex (d = s = 0) the step says which way the plate tilts.
-                let start = offsets(&state.coordinates)[i];
+                let start = offset_of(&state.coordinates, i);
                 let towards = if s.norm() > 0.0 {
                     s
                 } else {
-                    Vector2::new(step[start + 1], step[start + 2])
+                    Vector2::new(work.step[start + 1], work.step[start + 2])
                 };
                 state.coordinates[i] = Coordinates::limited(d, towards.y.atan2(towards.x));
             }
@@ -541,49 +683,70 @@ impl LoadedProblem<'_> {
         }
     }
 
+    /// The gradient in segment `i`'s coordinates `(d, s)` with it freed where it is (the state
+    /// otherwise kept), evaluated into `work.trial`: its first row.
+    fn freed_gradient(&self, work: &mut LoadedWorkspace, i: usize, frames: bool) -> usize {
+        let LoadedWorkspace {
+            trial,
+            chain,
+            state,
+            moved,
+            ..
+        } = work;
+        moved.clone_from(&state.coordinates);
+        let c = state.coordinates[i];
+        moved[i] = Coordinates::free(c.length(), self.bending(i, &c));
+        self.evaluate_into(moved, frames, trial, chain);
+        offset_of(moved, i)
+    }
+
     /// At a stationary point of the current active set: the constraint to release, if a
     /// multiplier has the wrong sign (the most wrong, relative to its scale).
-    fn release(&self, state: &State, scale_force: f64, here: &Evaluation) -> Option<Blocking> {
-        let coordinates = &state.coordinates;
+    fn release(
+        &self,
+        work: &mut LoadedWorkspace,
+        scale_force: f64,
+        frames: bool,
+    ) -> Option<Blocking> {
         let mut worst: Option<(f64, Blocking)> = None;
         let mut consider = |violation: f64, blocking: Blocking| {
             if violation > MULTIPLIER_TOLERANCE && worst.is_none_or(|(w, _)| violation > w) {
                 worst = Some((violation, blocking));
             }
         };
-        let tension = if state.taut {
-            Self::tension(coordinates, &here.gradient)
+        let taut = work.state.taut;
+        let tension = if taut {
+            Self::tension_at(&work.state.coordinates, &work.here.gradient)
         } else {
             0.0
         };
-        if state.taut {
+        if taut {
             // A tendon cannot push.
             consider(-tension / scale_force, Blocking::Tendon);
         }
-        for (i, c) in coordinates.iter().enumerate() {
+        for i in 0..work.state.coordinates.len() {
+            let c = work.state.coordinates[i];
             if c.mode == Mode::Free {
                 continue;
             }
             // The multiplier, from the gradient with the segment freed where it is.
-            let s = self.bending(i, c);
-            let mut freed = coordinates.clone();
-            freed[i] = Coordinates::free(c.length(), s);
-            let at = self.evaluate(&freed);
-            let start = offsets(&freed)[i];
+            let s = self.bending(i, &c);
+            let start = self.freed_gradient(work, i, frames);
+            let gradient = &work.trial.gradient;
             let scale = 2.0 * self.arm.segments()[i].spring_radius * scale_force;
             match c.mode {
                 Mode::Limit => {
                     // Positive: the plates would have to pull the segment outwards.
-                    let radial = Vector2::new(at.gradient[start + 1], at.gradient[start + 2])
-                        .dot(&s.normalize());
+                    let radial =
+                        Vector2::new(gradient[start + 1], gradient[start + 2]).dot(&s.normalize());
                     consider(radial / scale, Blocking::Cone(i));
                 }
                 Mode::Closed => {
                     // Opening runs up the edge of the plate cone, `s = d / (2 R_o) u` towards
                     // the steepest `u`: the slope there is `dPhi/dd + T - |grad_s Phi| / (2
                     // R_o)`; negative, opening lowers the potential.
-                    let bending = Vector2::new(at.gradient[start + 1], at.gradient[start + 2]);
-                    let slope = at.gradient[start] + tension
+                    let bending = Vector2::new(gradient[start + 1], gradient[start + 2]);
+                    let slope = gradient[start] + tension
                         - bending.norm() * 0.5 / self.arm.segments()[i].plate_radius;
                     consider(-slope / scale_force, Blocking::Close(i));
                 }
@@ -595,46 +758,50 @@ impl LoadedProblem<'_> {
 
     /// Release `blocking`: a slack tendon, a segment off its limit, a closed segment opening
     /// on its plate limit (towards where its springs push it).
-    fn release_one(&self, state: &mut State, blocking: Blocking) {
+    fn release_one(&self, work: &mut LoadedWorkspace, blocking: Blocking, frames: bool) {
         match blocking {
-            Blocking::Tendon => state.taut = false,
+            Blocking::Tendon => work.state.taut = false,
             Blocking::Cone(i) => {
-                let c = state.coordinates[i];
-                state.coordinates[i] = Coordinates::free(c.length(), self.bending(i, &c));
+                let c = work.state.coordinates[i];
+                work.state.coordinates[i] = Coordinates::free(c.length(), self.bending(i, &c));
             }
             Blocking::Close(i) => {
-                let mut freed = state.coordinates.clone();
-                freed[i] = Coordinates::free(0.0, Vector2::zeros());
-                let at = self.evaluate(&freed);
-                let start = offsets(&freed)[i];
-                let downhill = -Vector2::new(at.gradient[start + 1], at.gradient[start + 2]);
-                state.coordinates[i] = Coordinates::limited(0.0, downhill.y.atan2(downhill.x));
+                // Closed, its bending is 0: freed at the apex.
+                let start = self.freed_gradient(work, i, frames);
+                let gradient = &work.trial.gradient;
+                let downhill = -Vector2::new(gradient[start + 1], gradient[start + 2]);
+                work.state.coordinates[i] = Coordinates::limited(0.0, downhill.y.atan2(downhill.x));
             }
             Blocking::FoldFlat(_) => {}
         }
     }
 
-    /// The equilibrium at `state`, checked: stable (the reduced Hessian positive
+    /// The equilibrium at the state, checked: stable (the reduced Hessian positive
     /// semi-definite, definite unless a direction is neutral), every spring on a stiffening
-    /// part of its law.
-    fn finish(&self, state: State) -> Result<LoadedEquilibrium> {
-        let State { coordinates, taut } = state;
-        let here = self.evaluate(&coordinates);
-        let basis = Self::null_space(&coordinates, taut);
-        let reduced = basis.transpose() * &here.hessian * &basis;
-        let neutral = match reduced.clone().cholesky() {
-            Some(_) => false,
-            None => {
-                let eigen = reduced.symmetric_eigenvalues();
-                if eigen.min() < -NEUTRAL * eigen.amax() {
-                    return Err(Error::Solver(
-                        "the loads leave no stable equilibrium on the path from the unloaded \
-                         pose (the potential's Hessian is not positive definite there)"
-                            .into(),
-                    ));
-                }
-                true
+    /// part of its law; the answer kept in `work`.
+    fn finish(&self, work: &mut LoadedWorkspace) -> Result<()> {
+        let frames = self.loads != Loads::none();
+        self.evaluate_here(work, frames);
+        let LoadedWorkspace {
+            here,
+            reduced,
+            state,
+            answer,
+            ..
+        } = work;
+        reduced.build(&state.coordinates, state.taut, here, 1.0);
+        let neutral = if reduced.factor() {
+            false
+        } else {
+            let eigen = reduced.to_matrices().0.symmetric_eigenvalues();
+            if eigen.min() < -NEUTRAL * eigen.amax() {
+                return Err(Error::Solver(
+                    "the loads leave no stable equilibrium on the path from the unloaded \
+                     pose (the potential's Hessian is not positive definite there)"
+                        .into(),
+                ));
             }
+            true
         };
         if here.least_slope <= 0.0 {
             return Err(Error::InvalidOption {
@@ -646,32 +813,62 @@ impl LoadedProblem<'_> {
                 ),
             });
         }
-        let segments = coordinates
-            .iter()
-            .enumerate()
-            .map(|(i, c)| SegmentPose {
-                length: c.length(),
-                s: self.bending(i, c),
-                // A closed segment's plates are together: on their limit (as the exact
-                // modes say).
-                at_limit: c.mode != Mode::Free && self.workspace == Collisions::Exact,
-            })
-            .collect();
-        let tendon_force = if taut && !length_rows(&coordinates).is_empty() {
-            Self::tension(&coordinates, &here.gradient).max(0.0)
+        let open = state.coordinates.iter().any(|c| c.mode != Mode::Closed);
+        let tendon_force = if state.taut && open {
+            Self::tension_at(&state.coordinates, &here.gradient).max(0.0)
         } else {
             0.0
         };
-        Ok(LoadedEquilibrium {
-            segments,
+        *answer = Answer {
             tendon_force,
-            energy: here.energy,
-            potential: here.potential,
-            coordinates,
-            tendon_taut: taut,
             neutral,
-            evaluation: here,
-        })
+        };
+        Ok(())
+    }
+
+    /// Segment `i` of the equilibrium [`LoadedProblem::solve_in`] left in `work`.
+    pub fn solved_segment(&self, work: &LoadedWorkspace, i: usize) -> SegmentPose {
+        let c = &work.state.coordinates[i];
+        SegmentPose {
+            length: c.length(),
+            s: self.bending(i, c),
+            // A closed segment's plates are together: on their limit (as the exact modes say).
+            at_limit: c.mode != Mode::Free && self.workspace == Collisions::Exact,
+        }
+    }
+
+    /// The equilibrium [`LoadedProblem::solve_in`] left in `work`, with what its derivatives
+    /// need (the potential's derivatives and the tip's Jacobian there).
+    pub fn equilibrium(&self, work: &mut LoadedWorkspace) -> LoadedEquilibrium {
+        self.evaluate_here(work, true);
+        let n = work.state.coordinates.len();
+        LoadedEquilibrium {
+            segments: (0..n).map(|i| self.solved_segment(work, i)).collect(),
+            tendon_force: work.answer.tendon_force,
+            energy: work.here.energy,
+            potential: work.here.potential,
+            coordinates: work.state.coordinates.clone(),
+            tendon_taut: work.state.taut,
+            neutral: work.answer.neutral,
+            evaluation: work.here.to_evaluation(),
+        }
+    }
+}
+
+impl LoadedWorkspace {
+    /// The tendon force of the last solve, N (0 when slack).
+    pub fn tendon_force(&self) -> f64 {
+        self.answer.tendon_force
+    }
+
+    /// The springs' energy of the last solve, N mm.
+    pub fn energy(&self) -> f64 {
+        self.here.energy
+    }
+
+    /// The total potential of the last solve (springs less the loads' work), N mm.
+    pub fn potential(&self) -> f64 {
+        self.here.potential
     }
 }
 
@@ -841,7 +1038,7 @@ mod tests {
             checked += 1;
             let problem = LoadedProblem::new(&arm, &stiffness, tendon, loads, Collisions::Exact);
             let z = found.coordinates.clone();
-            let phi = |coordinates: &[Coordinates]| problem.evaluate(coordinates).potential;
+            let phi = |coordinates: &[Coordinates]| problem.evaluate(coordinates).0;
             let total: usize = z.iter().map(|c| c.dim()).sum();
             let starts = offsets(&z);
             let open: Vec<usize> = (0..n).filter(|&i| z[i].mode != Mode::Closed).collect();

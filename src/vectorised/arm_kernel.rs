@@ -8,7 +8,7 @@ use nalgebra::{Vector2, Vector3};
 use super::kernel::{run_rows, Chunk, Kernel, Output, Row};
 use crate::derivatives::{HessianScratch, JacobianScratch, PositionJacobian};
 use crate::error::{Error, Result};
-use crate::kinematics::{forward, forward_loaded, ArmPose};
+use crate::kinematics::{forward, forward_loaded, forward_loaded_pose, ArmPose};
 use crate::loaded::{LoadedEquilibrium, Loads};
 use crate::model::{ArmGeometry, Configuration, Model, Quantity as ModelQuantity};
 use crate::paper::quaternion_parts;
@@ -138,7 +138,7 @@ impl At<'_> {
     /// The equilibrium of this configuration, into `pose`.
     pub(super) fn forward(&self, pose: &mut ArmPose) -> Result<()> {
         match self.loads {
-            Some(loads) => self.loaded(loads, pose).map(|_| ()),
+            Some(loads) => forward_loaded_pose(&self.configuration, loads, pose),
             None => forward(&self.configuration, pose),
         }
     }
