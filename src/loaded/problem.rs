@@ -200,28 +200,22 @@ pub(super) enum Blocking {
 /// zero upwards (leaves the feasible side), if any.
 pub(super) fn first_crossing(a: f64, b: f64, c: f64) -> Option<f64> {
     let c = c.min(0.0);
-    let roots: Vec<f64> = if a.abs() < 1e-300 {
-        if b > 0.0 {
-            vec![-c / b]
-        } else {
-            vec![]
-        }
+    // At most two roots, on the stack (this runs in every Newton step).
+    let roots: [Option<f64>; 2] = if a.abs() < 1e-300 {
+        [(b > 0.0).then(|| -c / b), None]
     } else {
         let discriminant = b * b - 4.0 * a * c;
         if discriminant < 0.0 {
-            vec![]
+            [None, None]
         } else {
             // The numerically stable pair.
             let q = -0.5 * (b + b.signum() * discriminant.sqrt());
-            let mut roots = vec![q / a];
-            if q != 0.0 {
-                roots.push(c / q);
-            }
-            roots
+            [Some(q / a), (q != 0.0).then(|| c / q)]
         }
     };
     roots
         .into_iter()
+        .flatten()
         // Leaving: rising through zero, or from a double root at 0 (a step out of the apex of
         // a cone, `s = 0` at `d = 0`).
         .filter(|&t| {

@@ -215,9 +215,23 @@ impl LoadedProblem<'_> {
         };
         let predicted = tangent * by;
         // At the full loads: the point `finish` asks for after the last stage.
-        self.evaluate_trial(work, true);
-        let moved = work.trial.tip - tip;
+        let point = if self.full_point(work) {
+            &work.here
+        } else {
+            &work.trial
+        };
+        let moved = point.tip - tip;
         (moved - predicted).norm() <= 0.5 * predicted.norm() + 0.01 * self.arm.rest_length_total()
+    }
+
+    /// The state's point at these loads with the frames: `work.here` where Newton left it
+    /// there (true), else `work.trial`, evaluated unless it is there already.
+    fn full_point(&self, work: &mut LoadedWorkspace) -> bool {
+        if work.here.is_at(&work.state.coordinates, self.loads, true) {
+            return true;
+        }
+        self.evaluate_trial(work, true);
+        false
     }
 
     /// The state's point at these loads into `work.trial`, unless it is there already.
@@ -262,8 +276,9 @@ impl LoadedProblem<'_> {
         work: &mut LoadedWorkspace,
         at: f64,
     ) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        self.evaluate_trial(work, true);
+        let in_here = self.full_point(work);
         let LoadedWorkspace {
+            here,
             trial,
             reduced,
             direction,
@@ -271,19 +286,20 @@ impl LoadedProblem<'_> {
             state,
             ..
         } = work;
-        reduced.build(&state.coordinates, state.taut, trial, at);
+        let point = if in_here { &*here } else { &*trial };
+        reduced.build(&state.coordinates, state.taut, point, at);
         if !reduced.factor() {
             return None;
         }
-        reduced.reduce_into(&trial.load_gradient, direction);
+        reduced.reduce_into(&point.load_gradient, direction);
         reduced.solve_in_place(direction);
-        reduced.expand_into(direction, trial.total, step);
+        reduced.expand_into(direction, point.total, step);
         let mut tangent = Vector3::zeros();
         for (column, &change) in step.iter().enumerate() {
-            let velocity = &trial.tip_jacobian[3 * column..3 * column + 3];
+            let velocity = &point.tip_jacobian[3 * column..3 * column + 3];
             tangent -= Vector3::from_column_slice(velocity) * change;
         }
-        Some((trial.tip, tangent))
+        Some((point.tip, tangent))
     }
 
     /// A taut tendon's equality, exactly: the last open segment takes the rounding.
@@ -378,7 +394,14 @@ impl LoadedProblem<'_> {
             // Near the minimum the potential changes below its rounding: there Newton's full
             // step is taken on trust (quadratic convergence), elsewhere it descends.
             let trusted = !indefinite && movement <= 1e-5 * scale_length;
-            let t = self.line_search(work, frames, limit.min(1.0), trusted);
+            let within_rounding = !indefinite && movement <= STEP_TOLERANCE * scale_length;
+            let t = if within_rounding && limit > 0.0 {
+                // A step below the rounding of the pose: staying keeps this point's
+                // evaluation for what follows (the multipliers, the branch check, `finish`).
+                0.0
+            } else {
+                self.line_search(work, frames, limit.min(1.0), trusted)
+            };
             if let (Some(blocking), true) = (blocking, t >= limit && limit <= 1.0) {
                 self.activate(work, blocking)?;
                 continue;
@@ -683,9 +706,11 @@ impl LoadedProblem<'_> {
         }
     }
 
-    /// The gradient in segment `i`'s coordinates `(d, s)` with it freed where it is (the state
-    /// otherwise kept), evaluated into `work.trial`: its first row.
-    fn freed_gradient(&self, work: &mut LoadedWorkspace, i: usize, frames: bool) -> usize {
+    /// The gradient with every segment in free coordinates `(d, s)` where it is (a closed
+    /// one at `d = 0`, `s = 0`), evaluated into `work.trial`. A segment's partial derivatives
+    /// do not depend on how the others are held (their poses are kept either way), so this
+    /// one point gives every held segment's multiplier.
+    fn freed_gradient(&self, work: &mut LoadedWorkspace, frames: bool) {
         let LoadedWorkspace {
             trial,
             chain,
@@ -693,11 +718,15 @@ impl LoadedProblem<'_> {
             moved,
             ..
         } = work;
-        moved.clone_from(&state.coordinates);
-        let c = state.coordinates[i];
-        moved[i] = Coordinates::free(c.length(), self.bending(i, &c));
+        moved.clear();
+        moved.extend(
+            state
+                .coordinates
+                .iter()
+                .enumerate()
+                .map(|(i, c)| Coordinates::free(c.length(), self.bending(i, c))),
+        );
         self.evaluate_into(moved, frames, trial, chain);
-        offset_of(moved, i)
     }
 
     /// At a stationary point of the current active set: the constraint to release, if a
@@ -724,15 +753,18 @@ impl LoadedProblem<'_> {
             // A tendon cannot push.
             consider(-tension / scale_force, Blocking::Tendon);
         }
-        for i in 0..work.state.coordinates.len() {
-            let c = work.state.coordinates[i];
+        if work.state.coordinates.iter().all(|c| c.mode == Mode::Free) {
+            return worst.map(|(_, blocking)| blocking);
+        }
+        // The multipliers, from the gradient with the segments freed where they are.
+        self.freed_gradient(work, frames);
+        let gradient = &work.trial.gradient;
+        for (i, c) in work.state.coordinates.iter().enumerate() {
             if c.mode == Mode::Free {
                 continue;
             }
-            // The multiplier, from the gradient with the segment freed where it is.
-            let s = self.bending(i, &c);
-            let start = self.freed_gradient(work, i, frames);
-            let gradient = &work.trial.gradient;
+            let s = self.bending(i, c);
+            let start = 3 * i;
             let scale = 2.0 * self.arm.segments()[i].spring_radius * scale_force;
             match c.mode {
                 Mode::Limit => {
@@ -767,9 +799,9 @@ impl LoadedProblem<'_> {
             }
             Blocking::Close(i) => {
                 // Closed, its bending is 0: freed at the apex.
-                let start = self.freed_gradient(work, i, frames);
+                self.freed_gradient(work, frames);
                 let gradient = &work.trial.gradient;
-                let downhill = -Vector2::new(gradient[start + 1], gradient[start + 2]);
+                let downhill = -Vector2::new(gradient[3 * i + 1], gradient[3 * i + 2]);
                 work.state.coordinates[i] = Coordinates::limited(0.0, downhill.y.atan2(downhill.x));
             }
             Blocking::FoldFlat(_) => {}

@@ -70,16 +70,6 @@ impl Point {
             && self.coordinates.as_slice() == coordinates
     }
 
-    /// `H[row, column]`.
-    pub(super) fn hessian_at(&self, row: usize, column: usize) -> f64 {
-        self.hessian[row + column * self.total]
-    }
-
-    /// The loads' `H[row, column]`.
-    fn load_hessian_at(&self, row: usize, column: usize) -> f64 {
-        self.load_hessian[row + column * self.total]
-    }
-
     /// As the owned [`Evaluation`] an equilibrium keeps (evaluated with the frames).
     pub(super) fn to_evaluation(&self) -> Evaluation {
         debug_assert!(self.frames, "an equilibrium keeps the tip's Jacobian");
@@ -118,6 +108,11 @@ pub(super) struct Reduced {
     pub(super) hessian: Vec<f64>,
     pub(super) gradient: Vec<f64>,
     factor: Vec<f64>,
+    /// The factor's diagonal's reciprocals.
+    inverse: Vec<f64>,
+    /// The eliminated row's column and each coordinate's weight in its balance.
+    across: Vec<f64>,
+    weights: Vec<f64>,
 }
 
 impl Reduced {
@@ -161,34 +156,37 @@ impl Reduced {
         load_factor: f64,
     ) {
         self.rows_of(coordinates, taut);
-        let m = self.dim();
+        let (m, total) = (self.dim(), point.total);
         let shift = load_factor - 1.0;
-        let entry = |r: usize, c: usize| {
-            let value = point.hessian_at(r, c);
-            if shift != 0.0 {
-                value + shift * point.load_hessian_at(r, c)
+        let full = |r: usize, c: usize| {
+            let at = r + c * total;
+            if shift == 0.0 {
+                point.hessian[at]
             } else {
-                value
+                point.hessian[at] + shift * point.load_hessian[at]
             }
         };
         zeroed(&mut self.hessian, m * m);
-        for j in 0..m {
-            let (cj, bj) = (self.rows[j], self.balances[j]);
-            for i in 0..m {
-                let (ri, bi) = (self.rows[i], self.balances[i]);
-                let mut value = entry(ri, cj);
-                if let Some(l) = self.eliminated {
-                    if bi {
-                        value -= entry(l, cj);
-                    }
-                    if bj {
-                        value -= entry(ri, l);
-                    }
-                    if bi && bj {
-                        value += entry(l, l);
-                    }
+        for (j, &cj) in self.rows.iter().enumerate() {
+            for (slot, &ri) in self.hessian[j * m..(j + 1) * m].iter_mut().zip(&self.rows) {
+                *slot = full(ri, cj);
+            }
+        }
+        if let Some(l) = self.eliminated {
+            // Z e_j = e_(row j) - w_j e_l (w_j = 1 for a balancing length):
+            // (Z^T H Z)_ij = H_ij - w_i H_lj - w_j H_il + w_i w_j H_ll.
+            let corner = full(l, l);
+            self.across.clear();
+            self.across.extend(self.rows.iter().map(|&r| full(r, l)));
+            self.weights.clear();
+            self.weights
+                .extend(self.balances.iter().map(|&b| if b { 1.0 } else { 0.0 }));
+            for j in 0..m {
+                let (wj, lj) = (self.weights[j], self.across[j]);
+                let column = &mut self.hessian[j * m..(j + 1) * m];
+                for ((slot, &wi), &li) in column.iter_mut().zip(&self.weights).zip(&self.across) {
+                    *slot += wi * wj * corner - wi * lj - wj * li;
                 }
-                self.hessian[i + j * m] = value;
             }
         }
         self.gradient.clear();
@@ -228,12 +226,12 @@ impl Reduced {
     pub(super) fn factor(&mut self) -> bool {
         let m = self.dim();
         self.factor.clone_from(&self.hessian);
-        cholesky_in_place(&mut self.factor, m)
+        cholesky_in_place(&mut self.factor, m, &mut self.inverse)
     }
 
     /// `x <- S^-1 x` with the factor of [`Reduced::factor`].
     pub(super) fn solve_in_place(&self, x: &mut [f64]) {
-        cholesky_solve(&self.factor, self.dim(), x);
+        cholesky_solve(&self.factor, &self.inverse, self.dim(), x);
     }
 
     /// The reduced Hessian and gradient as nalgebra's (for the rare eigen-decompositions).
@@ -247,45 +245,52 @@ impl Reduced {
 }
 
 /// The lower Cholesky factor of the symmetric `a` (`m x m`, column-major; its lower triangle
-/// is read), in place; false where `a` is not positive definite.
-fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
+/// is read), in place, column by column, with its diagonal's reciprocals into `inverse`;
+/// false where `a` is not positive definite.
+fn cholesky_in_place(a: &mut [f64], m: usize, inverse: &mut Vec<f64>) -> bool {
+    inverse.clear();
     for j in 0..m {
-        let mut diagonal = a[j + j * m];
+        let (done, rest) = a.split_at_mut(j * m);
+        let column = &mut rest[..m];
+        // column[j..] -= L[j.., k] L[j, k] over the columns k < j already factored.
         for k in 0..j {
-            diagonal -= a[j + k * m] * a[j + k * m];
+            let factored = &done[k * m..(k + 1) * m];
+            let weight = factored[j];
+            for (value, &l) in column[j..].iter_mut().zip(&factored[j..]) {
+                *value -= l * weight;
+            }
         }
+        let diagonal = column[j];
         // Also false for NaN.
         if !(diagonal > 0.0) {
             return false;
         }
-        let pivot = diagonal.sqrt();
-        a[j + j * m] = pivot;
-        for i in j + 1..m {
-            let mut value = a[i + j * m];
-            for k in 0..j {
-                value -= a[i + k * m] * a[j + k * m];
-            }
-            a[i + j * m] = value / pivot;
+        let reciprocal = 1.0 / diagonal.sqrt();
+        for value in &mut column[j..] {
+            *value *= reciprocal;
         }
+        inverse.push(reciprocal);
     }
     true
 }
 
-/// `x <- (L L^T)^-1 x` for the factor `l` of [`cholesky_in_place`].
-fn cholesky_solve(l: &[f64], m: usize, x: &mut [f64]) {
-    for i in 0..m {
-        let mut value = x[i];
-        for k in 0..i {
-            value -= l[i + k * m] * x[k];
+/// `x <- (L L^T)^-1 x` for the factor `l` of [`cholesky_in_place`] and its diagonal's
+/// reciprocals.
+fn cholesky_solve(l: &[f64], inverse: &[f64], m: usize, x: &mut [f64]) {
+    for k in 0..m {
+        let value = x[k] * inverse[k];
+        x[k] = value;
+        for (target, &entry) in x[k + 1..m].iter_mut().zip(&l[k * m + k + 1..(k + 1) * m]) {
+            *target -= entry * value;
         }
-        x[i] = value / l[i + i * m];
     }
     for i in (0..m).rev() {
-        let mut value = x[i];
-        for k in i + 1..m {
-            value -= l[k + i * m] * x[k];
-        }
-        x[i] = value / l[i + i * m];
+        let below: f64 = l[i * m + i + 1..(i + 1) * m]
+            .iter()
+            .zip(&x[i + 1..m])
+            .map(|(a, b)| a * b)
+            .sum();
+        x[i] = (x[i] - below) * inverse[i];
     }
 }
 
@@ -387,16 +392,16 @@ mod tests {
             let a = DMatrix::from_fn(m, m, |_, _| rng.uniform(-1.0, 1.0));
             let spd = &a * a.transpose() + DMatrix::identity(m, m) * 0.1;
             let b = DVector::from_fn(m, |_, _| rng.uniform(-1.0, 1.0));
-            let mut factor = spd.as_slice().to_vec();
-            assert!(cholesky_in_place(&mut factor, m));
+            let (mut factor, mut inverse) = (spd.as_slice().to_vec(), Vec::new());
+            assert!(cholesky_in_place(&mut factor, m, &mut inverse));
             let mut x = b.as_slice().to_vec();
-            cholesky_solve(&factor, m, &mut x);
+            cholesky_solve(&factor, &inverse, m, &mut x);
             let theirs = spd.clone().cholesky().unwrap().solve(&b);
             for (ours, theirs) in x.iter().zip(theirs.iter()) {
                 assert!((ours - theirs).abs() < 1e-9 * theirs.abs().max(1.0));
             }
             let mut indefinite = (spd - DMatrix::identity(m, m) * 1e3).as_slice().to_vec();
-            assert!(!cholesky_in_place(&mut indefinite, m));
+            assert!(!cholesky_in_place(&mut indefinite, m, &mut inverse));
         }
     }
 }
