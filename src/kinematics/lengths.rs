@@ -215,6 +215,18 @@ fn law_lengths_by_force_search(
     pose.series_force = pose.tendon_force;
 }
 
+/// The force search of a law's minimum with the plates, written into `pose` (an independent
+/// solver the other modules' tests compare Newton's answer with).
+#[cfg(test)]
+pub(crate) fn law_lengths_by_force_search_for_tests(
+    arm: &ArmGeometry,
+    stiffness: &[f64],
+    tendon_length: f64,
+    pose: &mut ArmPose,
+) {
+    law_lengths_by_force_search(arm, stiffness, tendon_length, Collisions::Exact, pose);
+}
+
 /// Segment `i`'s pose as the whole-arm force search left it (`lengths='exact'` where a
 /// limit binds or a segment closes).
 pub(super) fn searched_pose(

@@ -19,6 +19,8 @@ mod segment;
 
 pub(crate) use forward::misses_the_tendon;
 pub use forward::{forward, forward_loaded, forward_loaded_pose};
+#[cfg(test)]
+pub(crate) use lengths::law_lengths_by_force_search_for_tests;
 pub use lengths::segment_lengths;
 pub use pose::ArmPose;
 pub use segment::solve_segment;

@@ -139,6 +139,9 @@ impl LoadedProblem<'_> {
         work: &mut LoadedWorkspace,
     ) -> Result<()> {
         work.reserve(self.arm.n_segments())?;
+        // The points it keeps are another configuration's: never reused here.
+        work.here.forget();
+        work.trial.forget();
         for (i, segment) in start.iter().enumerate() {
             if segment.length > 0.0 && segment.s.norm() >= 1.0 - 1e-12 {
                 // Folded flat already (|s| = 1, beyond Eq. 3's range): no derivative, no load.
@@ -1275,5 +1278,79 @@ mod tests {
             );
             assert!((pose.tip().origin.z - (total + n as f64)).abs() < 1e-9 * tendon);
         }
+    }
+
+    /// One pose (its workspace) reused along a sweep gives every configuration bit for bit
+    /// what a fresh pose gives: nothing of one solve leaks into the next. The sweep shortens
+    /// the tendon from slack (every configuration then starts from the same straight pose
+    /// whatever its rings) across the plate limits, under gravity and under a nonlinear law
+    /// without load; and without load the one Newton solve is the force search's minimum
+    /// (no continuation needed), to 1e-8 mm.
+    #[test]
+    fn a_reused_workspace_is_a_fresh_one_along_a_sweep_across_the_plate_limit() {
+        use crate::kinematics::forward_loaded_pose;
+        let mut rng = Rng(95);
+        let law = SpringLaw::polynomial(&[0.02]).unwrap();
+        let gravity = Loads {
+            tip_force: Vector3::zeros(),
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+        };
+        let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3])
+            .unwrap()
+            .with_plate_thickness(&[4.0; 3])
+            .unwrap()
+            .with_plate_masses(&[0.058; 3])
+            .unwrap();
+        let law_arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3])
+            .unwrap()
+            .with_spring_laws(&[law])
+            .unwrap();
+        let (mut reused, mut reused_law) = (ArmPose::new(&arm), ArmPose::new(&law_arm));
+        let (mut limited, mut slack) = (0, 0);
+        for step in 0..60 {
+            let tendon = 100.0 - 70.0 * step as f64 / 59.0;
+            let stiffness: Vec<f64> = (0..18).map(|_| rng.uniform(0.5, 2.0)).collect();
+            for (arm, loads, pose) in [
+                (&arm, gravity, &mut reused),
+                (&law_arm, Loads::none(), &mut reused_law),
+            ] {
+                let configuration = Configuration::new(arm, &stiffness, tendon, Model::exact());
+                let mut fresh = ArmPose::new(arm);
+                let ours = if loads == Loads::none() {
+                    forward(&configuration, pose).map(|_| ())
+                } else {
+                    forward_loaded_pose(&configuration, loads, pose)
+                };
+                let theirs = if loads == Loads::none() {
+                    forward(&configuration, &mut fresh).map(|_| ())
+                } else {
+                    forward_loaded_pose(&configuration, loads, &mut fresh)
+                };
+                assert_eq!(ours.is_ok(), theirs.is_ok(), "{step}");
+                if ours.is_err() {
+                    continue;
+                }
+                assert_eq!(pose.tip().origin, fresh.tip().origin, "{step}");
+                assert_eq!(pose.tendon_force, fresh.tendon_force, "{step}");
+                assert_eq!(pose.energy, fresh.energy, "{step}");
+                limited += pose.segments.iter().filter(|s| s.at_limit).count();
+                slack += usize::from(pose.tendon_force == 0.0);
+            }
+            // Without load: the force search over law segments, an independent solver.
+            let mut searched = reused_law.clone();
+            crate::kinematics::law_lengths_by_force_search_for_tests(
+                &law_arm,
+                &stiffness,
+                tendon,
+                &mut searched,
+            );
+            for (d, s) in searched.lengths().iter().zip(&reused_law.segments) {
+                assert!((d - s.length).abs() < 1e-8, "{step}: {d} vs {}", s.length);
+            }
+        }
+        assert!(
+            limited > 20 && slack > 4,
+            "{limited} limited, {slack} slack"
+        );
     }
 }

@@ -63,7 +63,13 @@ impl Point {
         self.frames = frames;
     }
 
-    /// Whether this is the point at `coordinates` under `loads`, with the frames if asked.
+    /// Forget the point (another configuration's problem is next).
+    pub(super) fn forget(&mut self) {
+        self.loads = None;
+    }
+
+    /// Whether this is the point at `coordinates` under `loads`, with the frames if asked
+    /// (of the same configuration: [`Point::forget`] between configurations).
     pub(super) fn is_at(&self, coordinates: &[Coordinates], loads: Loads, frames: bool) -> bool {
         self.loads == Some(loads)
             && (self.frames || !frames)
