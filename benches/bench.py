@@ -330,27 +330,48 @@ def run(quick: bool) -> List[Dict[str, object]]:
             target=(">=", 0.2) if plate == 63.0 else None,
         )
 
-    # The loaded equilibrium (Newton over every segment) against the unloaded exact
-    # mode on the same batch; then a nonlinear law without loads.
-    heavy = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, plate_mass=0.058)
-    unloaded = median(lambda: heavy.forward(k3, t3, model=stiffarm.Model.exact()))
-    payload = dict(gravity=[0.0, 0.0, -9.81], tip_force=[0.5, 0.2, -1.0])
-    loaded = median(lambda: heavy.forward(k3, t3, model=stiffarm.Model.exact(), **payload))
+    # The whole-arm Newton solves against the linear exact forward (`Model.exact()`, no law,
+    # no load) of the same configurations: non-uniform rings of 0.5-2 N/mm, 3 segments.
+    linear = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0)
+    heavy = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, plate_mass=0.058, plate_thickness=4.0)
+    stiffening = stiffarm.SpringLaw.polynomial([0.02])
+    cubic = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_law=stiffening)
+    # Alternated run by run, so that a change in the machine's speed moves all three alike.
+    times: Dict[str, List[float]] = {"linear": [], "loaded": [], "law": []}
+    calls = {
+        "linear": lambda: linear.forward(k3, t3, model=stiffarm.Model.exact()),
+        "loaded": lambda: heavy.forward(
+            k3, t3, model=stiffarm.Model.exact(), gravity=[0, 0, -9.81]
+        ),
+        "law": lambda: cubic.forward(k3, t3, model=stiffarm.Model.exact()),
+    }
+    for call in calls.values():
+        call()
+    for _ in range(5):
+        for name, call in calls.items():
+            start = time.perf_counter()
+            call()
+            times[name].append(time.perf_counter() - start)
+    linear_time = statistics.median(times["linear"])
+    loaded = statistics.median(times["loaded"])
     row(
         f"7. loaded forward, 3 segments, {n2:,} configs",
         loaded,
-        "unloaded exact modes",
-        unloaded,
-        "58 g plates under gravity and a 1.1 N tip force",
+        "linear exact forward",
+        linear_time,
+        f"4 mm / 58 g plates under gravity; {loaded / n2 * 1e6:.1f} us per configuration "
+        f"(target: <= 5x the linear exact forward)",
+        target=(">=", 0.2),
     )
-    cubic = stiffarm.Arm(3, 6, 31.0, 25.0, 63.0, spring_law=stiffarm.SpringLaw.polynomial([0.02]))
-    law = median(lambda: cubic.forward(k3, t3, model=stiffarm.Model.exact()))
+    law = statistics.median(times["law"])
     row(
         f"7. nonlinear law forward, 3 segments, {n2:,} configs",
         law,
-        "unloaded exact modes",
-        unloaded,
-        "f = delta + 0.02 delta^2, no load",
+        "linear exact forward",
+        linear_time,
+        f"f = delta + 0.02 delta^2, no load; {law / n2 * 1e6:.1f} us per configuration "
+        f"(target: <= 10x the linear exact forward)",
+        target=(">=", 0.1),
     )
     return rows
 

@@ -22,6 +22,7 @@
 //! configuration to the next (`workspace`), so its iterations do not allocate.
 
 mod derivatives;
+mod evaluate;
 mod problem;
 mod second_order;
 mod solve;
