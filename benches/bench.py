@@ -147,7 +147,7 @@ def run(quick: bool) -> List[Dict[str, object]]:
     base = median(lambda: numpy_forward_one_segment(k1, t1, 31.0, 25.0, 63.0))
     row(f"1. forward, 1 segment, {n1:,} configs", ours, "NumPy", base)
     pose = segment.forward(k1, t1, model=stiffarm.Model.paper())
-    fields = [np.asarray(f) for f in pose]
+    fields = [np.asarray(pose[name]) for name in pose.keys()]
 
     def copy_time(moved: int) -> float:
         source = np.empty(moved // 8)
