@@ -111,10 +111,10 @@ impl LoadedProblem<'_> {
                 let local = rotations[seg + 1].transpose() * (point_at - origins[seg + 1]);
                 let parent = &rotations[seg];
                 let (o, k) = (offsets[seg], coordinates[seg].dim());
-                for a in 0..k {
+                for (a, moment) in moments[seg].iter_mut().enumerate().take(k) {
                     let velocity = parent * jet.point_velocity(&local, a);
                     point.load_gradient[o + a] -= force.dot(&velocity);
-                    moments[seg][a] += velocity.cross(&force);
+                    *moment += velocity.cross(&force);
                     if is_tip {
                         point.tip_jacobian[3 * (o + a)..3 * (o + a) + 3]
                             .copy_from_slice(velocity.as_slice());
@@ -131,8 +131,8 @@ impl LoadedProblem<'_> {
             for a in 0..coordinates[j].dim() {
                 let omega = frames[j].angular_velocity(&rotations[j], a);
                 for k in j + 1..n {
-                    for b in 0..coordinates[k].dim() {
-                        let entry = -omega.dot(&moments[k][b]);
+                    for (b, moment) in moments[k].iter().enumerate().take(coordinates[k].dim()) {
+                        let entry = -omega.dot(moment);
                         let (row, column) = (offsets[j] + a, offsets[k] + b);
                         point.load_hessian[row + column * total] += entry;
                         point.load_hessian[column + row * total] += entry;

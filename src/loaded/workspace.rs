@@ -267,8 +267,7 @@ fn cholesky_in_place(a: &mut [f64], m: usize, inverse: &mut Vec<f64>) -> bool {
             }
         }
         let diagonal = column[j];
-        // Also false for NaN.
-        if !(diagonal > 0.0) {
+        if diagonal.is_nan() || diagonal <= 0.0 {
             return false;
         }
         let reciprocal = 1.0 / diagonal.sqrt();
