@@ -138,27 +138,20 @@ pub(super) fn cone_radius(geometry: &SegmentGeometry, workspace: Collisions, len
     }
 }
 
-/// A segment's frame (Eq. 32-33 and its plate offset) and energy as jets in its coordinates.
+/// A segment's frame (Eq. 32-33 and its plate offset) as jets in its coordinates.
 pub(super) struct SegmentJets {
     pub(super) frame: FrameJets,
     /// The top plate's orientation `[w, x, y, z] = [c, -s_y, s_x, 0]` (Eq. 11-12).
     pub(super) quaternion: [Jet; 4],
-    pub(super) energy: Jet,
-    /// The least law slope `f'` among its springs.
-    pub(super) least_slope: f64,
 }
 
-/// A configuration's potential with its derivatives in all coordinates.
+/// The potential's derivatives in all coordinates at an equilibrium, as its derivatives use
+/// them.
 pub(super) struct Evaluation {
-    pub(super) potential: f64,
-    pub(super) energy: f64,
     pub(super) gradient: DVector<f64>,
     pub(super) hessian: DMatrix<f64>,
     /// `dP_tip / dz`.
     pub(super) tip_jacobian: Matrix3xX<f64>,
-    /// The end effector, mm.
-    pub(super) tip: Vector3<f64>,
-    pub(super) least_slope: f64,
 }
 
 /// One configuration's problem.
@@ -205,28 +198,22 @@ pub(super) enum Blocking {
 /// zero upwards (leaves the feasible side), if any.
 pub(super) fn first_crossing(a: f64, b: f64, c: f64) -> Option<f64> {
     let c = c.min(0.0);
-    let roots: Vec<f64> = if a.abs() < 1e-300 {
-        if b > 0.0 {
-            vec![-c / b]
-        } else {
-            vec![]
-        }
+    // At most two roots, on the stack (this runs in every Newton step).
+    let roots: [Option<f64>; 2] = if a.abs() < 1e-300 {
+        [(b > 0.0).then(|| -c / b), None]
     } else {
         let discriminant = b * b - 4.0 * a * c;
         if discriminant < 0.0 {
-            vec![]
+            [None, None]
         } else {
             // The numerically stable pair.
             let q = -0.5 * (b + b.signum() * discriminant.sqrt());
-            let mut roots = vec![q / a];
-            if q != 0.0 {
-                roots.push(c / q);
-            }
-            roots
+            [Some(q / a), (q != 0.0).then(|| c / q)]
         }
     };
     roots
         .into_iter()
+        .flatten()
         // Leaving: rising through zero, or from a double root at 0 (a step out of the apex of
         // a cone, `s = 0` at `d = 0`).
         .filter(|&t| {
@@ -297,18 +284,10 @@ impl<'a> LoadedProblem<'a> {
         }
     }
 
-    /// The tendon's tension at a stationary point with it taut: `grad Phi + T a = 0` along the
-    /// open segments' lengths, `T = -mean dPhi/dd`.
-    pub(super) fn tension(coordinates: &[Coordinates], gradient: &DVector<f64>) -> f64 {
-        let rows = length_rows(coordinates);
-        -rows.iter().map(|&r| gradient[r]).sum::<f64>() / rows.len().max(1) as f64
-    }
-
-    pub(super) fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
+    /// Segment `i`'s spring energy as a jet in its coordinates, from its bending jets, and the
+    /// least law slope `f'` among its springs.
+    pub(super) fn spring_energy(&self, i: usize, (sx, sy, d): (Jet, Jet, Jet)) -> (Jet, f64) {
         let geometry = &self.arm.segments()[i];
-        let (sx, sy, d) = self.bending_jets(i, coordinates);
-        let frame = FrameJets::new(sx, sy, d, geometry.plate_thickness);
-        let c = frame.cosine;
         let law = self.arm.law(i);
         let mut energy = Jet::constant(0.0);
         let mut least_slope = f64::INFINITY;
@@ -318,96 +297,17 @@ impl<'a> LoadedProblem<'a> {
             least_slope = least_slope.min(slope);
             energy = energy + delta.compose(work, force, slope).scale(k);
         }
+        (energy, least_slope)
+    }
+
+    pub(super) fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
+        let geometry = &self.arm.segments()[i];
+        let (sx, sy, d) = self.bending_jets(i, coordinates);
+        let frame = FrameJets::new(sx, sy, d, geometry.plate_thickness);
+        let c = frame.cosine;
         SegmentJets {
             frame,
             quaternion: [c, -sy, sx, Jet::constant(0.0)],
-            energy,
-            least_slope,
-        }
-    }
-
-    /// The potential, its gradient and Hessian in the coordinates, and the tip's Jacobian.
-    pub(super) fn evaluate(&self, coordinates: &[Coordinates]) -> Evaluation {
-        let n = coordinates.len();
-        let offsets = offsets(coordinates);
-        let total = offsets[n - 1] + coordinates[n - 1].dim();
-        let jets: Vec<SegmentJets> = (0..n)
-            .map(|i| self.segment_jets(i, &coordinates[i]))
-            .collect();
-        let (rotations, origins) = FrameJets::compose(jets.iter().map(|jet| &jet.frame));
-        let mut gradient = DVector::zeros(total);
-        let mut hessian = DMatrix::zeros(total, total);
-        let mut tip_jacobian = Matrix3xX::zeros(total);
-        let mut energy = 0.0;
-        for (i, jet) in jets.iter().enumerate() {
-            let (o, k) = (offsets[i], coordinates[i].dim());
-            energy += jet.energy.value;
-            for a in 0..k {
-                gradient[o + a] += jet.energy.gradient[a];
-                for b in 0..k {
-                    hessian[(o + a, o + b)] += jet.energy.hessian[(a, b)];
-                }
-            }
-        }
-        // The loaded points: each plate's centre (its mass) and the end effector.
-        let gravity = self.loads.gravity;
-        let mut points: Vec<(usize, Vector3<f64>, Vector3<f64>, bool)> = (0..n)
-            .filter(|&i| self.arm.plate_mass(i) > 0.0 && gravity != Vector3::zeros())
-            .map(|i| {
-                let offset = Vector3::z() * (-0.5 * self.arm.segments()[i].plate_thickness);
-                (i + 1, offset, gravity * self.arm.plate_mass(i), false)
-            })
-            .collect();
-        points.push((n, Vector3::zeros(), self.loads.tip_force, true));
-        let mut work = 0.0;
-        // D[k][b] = sum over the points beyond segment k of dP/dz_kb x F (the cross terms).
-        let mut moments = vec![[Vector3::zeros(); 3]; n];
-        for &(frame, offset, force, is_tip) in &points {
-            let point = origins[frame] + rotations[frame] * offset;
-            work += force.dot(&point);
-            for seg in 0..frame {
-                let jet = &jets[seg].frame;
-                let local = rotations[seg + 1].transpose() * (point - origins[seg + 1]);
-                let parent = &rotations[seg];
-                let (o, k) = (offsets[seg], coordinates[seg].dim());
-                for a in 0..k {
-                    let velocity = parent * jet.point_velocity(&local, a);
-                    gradient[o + a] -= force.dot(&velocity);
-                    moments[seg][a] += velocity.cross(&force);
-                    if is_tip {
-                        tip_jacobian.set_column(o + a, &velocity);
-                    }
-                    for b in 0..k {
-                        let second = parent * jet.point_acceleration(&local, a, b);
-                        hessian[(o + a, o + b)] -= force.dot(&second);
-                    }
-                }
-            }
-        }
-        // d2P / dz_ja dz_kb = omega_ja x dP/dz_kb for j < k (FrameJets::angular_velocity).
-        for j in 0..n {
-            for a in 0..coordinates[j].dim() {
-                let omega = jets[j].frame.angular_velocity(&rotations[j], a);
-                for k in j + 1..n {
-                    for b in 0..coordinates[k].dim() {
-                        let entry = -omega.dot(&moments[k][b]);
-                        hessian[(offsets[j] + a, offsets[k] + b)] += entry;
-                        hessian[(offsets[k] + b, offsets[j] + a)] += entry;
-                    }
-                }
-            }
-        }
-        Evaluation {
-            potential: energy - work,
-            energy,
-            gradient,
-            hessian,
-            tip_jacobian,
-            tip: origins[n],
-            least_slope: jets
-                .iter()
-                .map(|j| j.least_slope)
-                .fold(f64::INFINITY, f64::min),
         }
     }
 
@@ -496,7 +396,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let here = problem.evaluate(&coordinates);
+            let (_, here) = problem.evaluate(&coordinates);
             let total = here.gradient.len();
             let h = 1e-5;
             let shifted = |index: usize, step: f64| {
@@ -506,9 +406,9 @@ mod tests {
             };
             let scale = here.hessian.abs().max().max(1.0);
             for index in 0..total {
-                let plus = problem.evaluate(&shifted(index, h));
-                let minus = problem.evaluate(&shifted(index, -h));
-                let first = (plus.potential - minus.potential) / (2.0 * h);
+                let (plus_potential, plus) = problem.evaluate(&shifted(index, h));
+                let (minus_potential, minus) = problem.evaluate(&shifted(index, -h));
+                let first = (plus_potential - minus_potential) / (2.0 * h);
                 assert!(
                     (here.gradient[index] - first).abs() < 1e-6 * scale,
                     "{trial} {index}: {} vs {first}",
