@@ -24,7 +24,8 @@ import numpy as np
 from .. import _display
 from .._errors import SolverError
 from .._results import Result
-from ._problem import GEOMETRY, UNITS, FitProblem
+from ._problem import GEOMETRY, FitProblem
+from ._quantities import named_quantities, ring_quantities
 
 #: The fit's pull towards its start, per typical parameter size, in units of one sigma: it
 #: holds what the data cannot see and shifts what they can by less than ``PULL^2 / s^2``.
@@ -156,54 +157,6 @@ def _right_singular(jacobian: np.ndarray, scale: np.ndarray) -> Tuple[np.ndarray
     return singular, vt
 
 
-def _ring_quantities(
-    problem: FitProblem, values: Dict[str, np.ndarray]
-) -> List[Tuple[int, int, dict]]:
-    """Per setting and segment: the ring's ``A``, ``b``, ``u = A^-1 b``, axial stiffness and
-    the gradients of each in the ring's stiffnesses, and its harmonic matrix."""
-    angles = problem.arm_for(values).spring_angles
-    out = []
-    for s in range(values["stiffness"].shape[0]):
-        for i in range(problem.arm.n_segments):
-            k = values["stiffness"][s, i]
-            e = np.column_stack([np.cos(angles[i]), np.sin(angles[i])])
-            a = (k[:, None, None] * e[:, :, None] * e[:, None, :]).sum(axis=0)
-            b = k @ e
-            u = np.linalg.solve(a, b)
-            along = e @ u  # e_v . u
-            # du/dk_v = A^-1 e_v (1 - e_v.u);  d(sum k - b.u)/dk_v = (1 - e_v.u)^2
-            bending_grad = np.linalg.solve(a, (e * (1 - along)[:, None]).T)
-            exact = problem.model.lengths == "exact"
-            axial = float(k.sum() - b @ u) if exact else float(k.sum())
-            axial_grad = (1 - along) ** 2 if exact else np.ones_like(k)
-            harmonics = np.array(
-                [
-                    np.ones_like(k),
-                    e[:, 0],
-                    e[:, 1],
-                    np.cos(2 * angles[i]),
-                    np.sin(2 * angles[i]),
-                ]
-            )
-            out.append(
-                (
-                    s,
-                    i,
-                    dict(
-                        a=a,
-                        b=b,
-                        u=u,
-                        bending_grad=bending_grad,
-                        axial=axial,
-                        axial_grad=axial_grad,
-                        e=e,
-                        harmonics=harmonics,
-                    ),
-                )
-            )
-    return out
-
-
 def analyse(problem: FitProblem, theta: np.ndarray, jacobian: np.ndarray) -> Uncertainty:
     """The :class:`Uncertainty` of ``problem`` at ``theta`` from the data rows of its whitened
     Jacobian, or from any matrix with the same ``J^T J`` (its triangular factor from
@@ -241,57 +194,13 @@ def analyse(problem: FitProblem, theta: np.ndarray, jacobian: np.ndarray) -> Unc
 
     values = problem.unpack(theta)
     single = len(problem.settings) == 1
-    identifiable: List[Combination] = []
-
-    def offer(name: str, value: float, gradient: np.ndarray, unit: str) -> None:
-        if fixes(gradient):
-            identifiable.append(Combination(name, float(value), error(gradient), unit))
-
-    rings = _ring_quantities(problem, values) if "stiffness" in problem.free else []
+    rings = ring_quantities(problem, values) if "stiffness" in problem.free else []
     index = problem.index("stiffness")
-
-    def lift(s: int, i: int, ring_gradient: np.ndarray) -> np.ndarray:
-        g = np.zeros(theta.size)
-        at = index[s, i]
-        keep = at >= 0
-        g[at[keep]] = ring_gradient[keep]
-        return g
-
-    def where(s: int, i: int) -> str:
-        return f"[{i}]" if single else f"[{s}, {i}]"
-
-    axial_by_setting: Dict[int, List[Tuple[float, np.ndarray]]] = {}
-    for s, i, ring in rings:
-        for axis, label in enumerate("xy"):
-            offer(
-                f"bending_vector{where(s, i)}.{label}",
-                ring["u"][axis],
-                lift(s, i, ring["bending_grad"][axis]),
-                "",
-            )
-        axial_by_setting.setdefault(s, []).append((ring["axial"], lift(s, i, ring["axial_grad"])))
-    for s, entries in axial_by_setting.items():
-        first, first_grad = entries[0]
-        for i, (value, gradient) in enumerate(entries[1:], start=1):
-            offer(
-                f"axial_ratio{where(s, i)}",
-                value / first,
-                (gradient * first - value * first_grad) / first**2,
-                "",
-            )
-    for s, i, ring in rings:
-        e = ring["e"]
-        offer(
-            f"axial_stiffness{where(s, i)}", ring["axial"], lift(s, i, ring["axial_grad"]), "N/mm"
-        )
-        for label, (r, c) in (("xx", (0, 0)), ("xy", (0, 1)), ("yy", (1, 1))):
-            # dA_rc/dk_v = e_v,r e_v,c (Eq. 15)
-            offer(f"A{where(s, i)}.{label}", ring["a"][r, c], lift(s, i, e[:, r] * e[:, c]), "N/mm")
-        for axis, label in enumerate("xy"):
-            offer(f"b{where(s, i)}.{label}", ring["b"][axis], lift(s, i, e[:, axis]), "N/mm")
-    units = _units(problem)
-    for column, name in enumerate(names):
-        offer(name, theta[column], np.eye(theta.size)[column], units[column])
+    identifiable = [
+        Combination(quantity.name, float(quantity.value), error(quantity.gradient), quantity.unit)
+        for quantity in named_quantities(problem, theta, rings)
+        if fixes(quantity.gradient)
+    ]
 
     stderr: Dict[str, np.ndarray] = {}
     for name in problem.free:
@@ -317,20 +226,6 @@ def analyse(problem: FitProblem, theta: np.ndarray, jacobian: np.ndarray) -> Unc
         _null=null,
         _scale=scale,
     )
-
-
-def _units(problem: FitProblem) -> List[str]:
-    out = []
-    for name in problem.free:
-        block = problem.blocks[name]
-        for label, keep in zip(block.labels, block.free.reshape(-1)):
-            if not keep:
-                continue
-            if name == "registration":
-                out.append("rad" if "rotation" in label else "mm")
-            else:
-                out.append(UNITS[name])
-    return out
 
 
 def _describe(
