@@ -541,7 +541,31 @@ BATTERY = [
         stiffarm.StiffarmError,
         r"path: .*line 8: 11 cells, more than the 9 of the axis header row",
     ),
+    (
+        "an interval of a quantity the calibration does not name",
+        lambda: _small_calibration().interval("bending_vector[7].x"),
+        stiffarm.StiffarmError,
+        r"name: got 'bending_vector\[7\].x'; allowed: a quantity the data fix \(bending_vector",
+    ),
+    (
+        "a confidence level outside (0, 0.9999]",
+        lambda: _small_calibration().bootstrap(10, level=1.0),
+        stiffarm.StiffarmError,
+        r"level: got 1.0, allowed: one finite number > 0 and <= 0.9999",
+    ),
 ]
+
+
+def _small_calibration():
+    """A one-segment calibration of a short sweep (for the interval cases)."""
+    lengths = np.linspace(9.0, 5.0, 6)
+    stiffness = np.array([0.9, 0.1, 0.9, 0.1, 0.9, 0.1])
+    pose = SEGMENT.forward(stiffness, lengths, model=stiffarm.Model.paper())
+    data = stiffarm.Measurements(lengths, position=pose.position)
+    return stiffarm.calibrate(
+        SEGMENT, data, 0.05, 2.0, sigma={"position": 0.01}, n_starts=1, initial=stiffness,
+        model=stiffarm.Model.paper(),
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize("label, call, error, pattern", BATTERY, ids=[row[0] for row in BATTERY])

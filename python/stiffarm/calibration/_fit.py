@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import html
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import (
     Any,
     Dict,
@@ -28,6 +28,8 @@ from .._bounds import spring_bounds
 from .._core import Model
 from .._errors import StiffarmError, invalid
 from .._results import Prediction, Result
+from ._bootstrap import Bootstrap
+from ._bootstrap import bootstrap as run_bootstrap
 from ._inputs import (
     _LOSSES,
     _SIGMA_UNITS,
@@ -44,8 +46,10 @@ from ._inputs import (
     _stiffness_start,
     _tip_forces,
 )
+from ._intervals import WIDER, Interval, as_level
 from ._measurements import Measurements
 from ._problem import KINDS, FitProblem
+from ._profile import profile_interval, threshold
 from ._search import _FINISHED, _evaluate, _factor, _one_blas_thread, _screening, _search, _solve
 from ._uncertainty import Combination, Uncertainty, analyse
 
@@ -104,6 +108,10 @@ class Calibration(Result):
     free: Tuple[str, ...]
     _problem: FitProblem
     _theta: np.ndarray
+    #: The solver's options of the fit (its loss), which the intervals' refits share.
+    _options: Dict[str, Any] = field(default_factory=dict)
+    #: The intervals computed so far, by quantity and method (what ``summary`` reports).
+    _intervals: Dict[Tuple[str, str], Interval] = field(default_factory=dict)
 
     @property
     def cov(self) -> np.ndarray:
@@ -201,6 +209,80 @@ class Calibration(Result):
         stderr = np.where(hidden > 1e-4, np.inf, np.sqrt(np.maximum(variance, 0.0)))
         return Prediction(seen["position"], seen["quaternion"], seen["tendon_force"], stderr)
 
+    def interval(self, name: str, level: float = 0.95) -> Interval:
+        """The profile-likelihood confidence :class:`Interval` of a named quantity: the values
+        ``c`` of ``g(theta)`` where the cost minimised with ``g(theta) = c`` held (every other
+        parameter refitted, within its bounds) stays within ``2 delta cost <= chi2_1(level)``
+        of the fit's (whitened residuals; with ``sigma`` estimated, ``F(1, rows - rank;
+        level)``, which allows for the estimate). Unlike the linearised ``value -+ z stderr``
+        it follows the cost where it is a curved valley; it carries the linearised interval
+        and how much wider it is, and ``summary()`` then lists it.
+
+        Args:
+            name: an identifiable combination's name (``bending_vector[0].x``,
+                ``axial_ratio[1]``, ``axial_stiffness[0]``, ``A[0].xy``, ``b[0].x``; ``[s, i]``
+                with several settings) or a free parameter's label (``stiffness[0, 2]``,
+                ``registration.translation_x``, ``marker_offset.x``, ``spring_law[1]``, ...):
+                see ``identifiable``.
+            level: the confidence level, in ``(0, 0.9999]``.
+
+        Each end takes a few constrained refits (about 4-8, each a fraction of the fit's
+        time, warm-started). An end that the parameter bounds stop first has ``status``
+        ``"at_bound"``; one not closed within 200 standard errors ``"open"``; a refit below
+        the fit's cost ``"lower_cost"`` (the fit was no minimum)."""
+        names = [item.name for item in self.identifiable]
+        if not isinstance(name, str) or name not in names:
+            raise invalid(
+                "name",
+                f"got {name!r}; allowed: a quantity the data fix ({', '.join(names[:8])}"
+                f"{', ...' if len(names) > 8 else ''}; see `identifiable`)",
+            )
+        level = as_level(level)
+        problem = self._problem
+        limit = threshold(level, self.sigma_estimated, problem.size(), self.rank)
+        result = profile_interval(problem, self._theta, self.cov, name, level, self._options, limit)
+        self._intervals[name, "profile"] = result
+        return result
+
+    def bootstrap(
+        self,
+        n: int = 200,
+        *,
+        seed: Seed = None,
+        level: float = 0.95,
+        workers: Optional[int] = None,
+    ) -> Bootstrap:
+        """A parametric bootstrap: ``n`` data sets simulated from the fitted model (the same
+        tendon readings, tip loads and measured kinds, Gaussian noise of the fitted
+        ``sigma``: per coordinate, an orientation's as a rotation vector per axis), each
+        refitted from the fit (the same bounds, loss and free parameters, the sigmas held),
+        and the percentile intervals of every identifiable combination over the refits.
+
+        Args:
+            n: how many data sets, 2 to 100,000 (200 reads a 95% interval's percentiles to
+                about 10%; fewer than 200 leave under five refits in a tail).
+            seed: ``None`` (fresh), an integer >= 0 or a ``numpy.random.Generator``: the
+                simulated noise, the same for any ``workers``.
+            level: the confidence level, in ``(0, 0.9999]``.
+            workers: threads the refits run in (default: the machine's cores, at most 8).
+
+        Returns:
+            a :class:`Bootstrap`; its intervals are also listed by ``summary()``."""
+        import os
+
+        n = as_count("n", n, 2, 100_000)
+        level = as_level(level)
+        default = min(os.cpu_count() or 1, 8)
+        workers = default if workers is None else as_count("workers", workers, 1, 256)
+        rng = np.random.default_rng(as_seed("seed", seed))
+        reference = {item.name: (item.value, item.stderr, item.unit) for item in self.identifiable}
+        result = run_bootstrap(
+            self._problem, self._theta, reference, n, rng, level, workers, self._options
+        )
+        for name, interval in result.intervals.items():
+            self._intervals[name, "bootstrap"] = interval
+        return result
+
     def summary(self) -> str:
         """A readable report: data, fit, residuals against sigma, what is and is not known."""
         problem = self._problem
@@ -222,7 +304,36 @@ class Calibration(Result):
         if self.at_bound:
             lines.append(f"at a bound: {', '.join(self.at_bound)}")
         lines.append(self.uncertainty.summary())
+        lines += self._interval_summary()
         return "\n".join(lines)
+
+    def _interval_summary(self) -> List[str]:
+        """The intervals computed so far against the linearised ones."""
+        if not self._intervals:
+            return [
+                "the standard errors above are linearised (Gauss-Newton); interval(name) and "
+                "bootstrap(n) check them where the cost is not quadratic"
+            ]
+        lines = ["intervals (against the linearised value -+ z stderr):"]
+        for interval in self._intervals.values():
+            note = "" if interval.status == "closed" else f", {interval.status}"
+            lines.append(
+                f"  {interval.name}: {interval.method} {100 * interval.level:g}% "
+                f"[{interval.lower:.4g}, {interval.upper:.4g}], linearised "
+                f"[{interval.linearised[0]:.4g}, {interval.linearised[1]:.4g}] "
+                f"({interval.widening:.2g}x{note})"
+            )
+        doubtful = sorted({i.name for i in self._intervals.values() if not i.trusted})
+        if doubtful:
+            lines.append(
+                "the linearised standard errors are not to be trusted for "
+                + ", ".join(doubtful)
+                + f": an interval is over {WIDER:g}x as wide on a side (the cost is a curved "
+                "valley there); quote the profile or bootstrap interval"
+            )
+        else:
+            lines.append(f"the linearised standard errors hold (within {WIDER:g}x) for these")
+        return lines
 
     def __repr__(self) -> str:
         rms = ", ".join(f"{kind} {value:.3g}" for kind, value in self.rms.items())
@@ -402,6 +513,7 @@ def calibrate(
     result = _result(
         problem, theta, residual, uncertainty, best, estimate, single, free_names, loss != "linear"
     )
+    result = replace(result, _options=dict(options))
     if noise_free:
         held = ", ".join(f"{kind} {SIGMA_RANGE[0]:g} {_SIGMA_UNITS[kind]}" for kind in noise_free)
         note = f"; the data look noise-free: sigma held at its floor ({held})"

@@ -237,14 +237,23 @@ def _no_pose_sum(problem: FitProblem, loss: str, f_scale: float) -> float:
     return total
 
 
-def _solve(problem: FitProblem, start: np.ndarray, reference: np.ndarray, options: dict) -> Any:
+def _solve(
+    problem: FitProblem,
+    start: np.ndarray,
+    reference: np.ndarray,
+    options: dict,
+    constraint: Optional[
+        Callable[[np.ndarray, bool], Tuple[np.ndarray, Optional[np.ndarray]]]
+    ] = None,
+) -> Any:
     """The weighted least-squares fit from ``start``, with the pull towards ``reference``:
     ``least_squares``' trust-region reflective method (``trf``, the exact trust-region
     solver) with the same options, bounds, ``x_scale``, losses, tolerances and result, but
     on the folded normal equations: each point's residuals and Jacobian are evaluated piece
     by piece and kept only as the triangular factor ``R`` of ``[J | r]`` (``m + 1`` square:
     ``J^T J = R^T R``, ``J^T r = R^T z``) and the cost, so that no matrix of rows x
-    parameters exists (SciPy kept four, 127 MiB at 50,000 samples)."""
+    parameters exists (SciPy kept four, 127 MiB at 50,000 samples). ``constraint(x, jacobian)``
+    gives rows appended to the pull's, outside the loss (a profile's penalty)."""
     optimize: Any = require("scipy.optimize", "fit", "calibrate")
     scale = problem.vector("scale")
     pull = PULL / scale
@@ -254,7 +263,14 @@ def _solve(problem: FitProblem, start: np.ndarray, reference: np.ndarray, option
     n = start.size
 
     def pulled(x: np.ndarray, jacobian: bool) -> Tuple[float, np.ndarray, Optional[np.ndarray]]:
-        return robust(loss, pull * (x - reference), np.diag(pull) if jacobian else None, f_scale)
+        total, f, rows = robust(
+            loss, pull * (x - reference), np.diag(pull) if jacobian else None, f_scale
+        )
+        if constraint is None:
+            return total, f, rows
+        extra, extra_rows = constraint(x, jacobian)
+        joined = None if rows is None or extra_rows is None else np.vstack([rows, extra_rows])
+        return total + float(extra @ extra), np.concatenate([f, extra]), joined
 
     def evaluate(x: np.ndarray) -> Optional[float]:
         """The cost at a trial point (None where a residual is not finite)."""

@@ -1,0 +1,166 @@
+"""Calibration intervals beyond the linearised ones: the named quantities' gradients, the
+profile-likelihood interval (its definition checked by an independent constrained
+minimisation with SciPy, and against the linearised interval where the cost is nearly
+quadratic), the parametric bootstrap, and what ``summary`` says of the linearised errors.
+The full coverage study over 50 noise realisations of a curved valley is
+``benches/calibration_intervals.py``."""
+
+import warnings
+
+import numpy as np
+import pytest
+import stiffarm
+from experiment import Truth, observe, sweep
+from scipy.optimize import minimize
+from scipy.stats import chi2
+from stiffarm.calibration._intervals import WIDER
+from stiffarm.calibration._quantities import quantities_at
+
+SIGMA = {"position": 0.5, "orientation": np.deg2rad(0.5)}
+
+
+def _ring(arm, level, bending):
+    e = np.stack([np.cos(arm.spring_angles[0]), np.sin(arm.spring_angles[0])], axis=-1)
+    return level * (1 + e @ np.asarray(bending))[None, :]
+
+
+@pytest.fixture(scope="module")
+def loaded():
+    """A nearly quadratic design: one segment swept to its plate limit, under known tip
+    loads (which reveal every harmonic of the ring), positions and orientations measured
+    through a free registration."""
+    arm = stiffarm.Arm(1, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
+    truth = Truth(arm=arm, stiffness=_ring(arm, 1.2, [0.3, -0.2]), marker=np.zeros(3))
+    readings = np.tile(sweep(cycles=1, shortest=12.0, longest=31.0, points=30), 2)
+    loads = np.zeros((readings.size, 3))
+    loads[: readings.size // 2] = [1.0, 0.0, 0.0]
+    loads[readings.size // 2 :] = [0.0, 0.0, -1.0]
+    data = observe(truth, readings, np.random.default_rng(7), tip_force=loads)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = stiffarm.calibrate(
+            arm, data, 0.05, 5.0, free=("stiffness", "registration"), sigma=SIGMA, seed=7,
+            n_starts=4,
+        )  # fmt: skip
+    return fit
+
+
+def test_the_named_quantities_gradients_match_finite_differences(loaded):
+    problem, theta = loaded._problem, loaded._theta
+    quantities = quantities_at(problem, theta)
+    assert {"bending_vector[0].x", "A[0].xy", "b[0].y", "axial_stiffness[0]"} <= {
+        q.name for q in quantities
+    }
+    scale = problem.vector("scale")
+    for column in range(theta.size):
+        step = 1e-6 * scale[column]
+        plus, minus = theta.copy(), theta.copy()
+        plus[column] += step
+        minus[column] -= step
+        high, low = quantities_at(problem, plus), quantities_at(problem, minus)
+        for q, h, lo in zip(quantities, high, low):
+            difference = (h.value - lo.value) / (2 * step)
+            assert abs(q.gradient[column] - difference) <= 1e-6 * (1 + abs(difference)), (
+                q.name,
+                column,
+            )
+
+
+def test_profile_ends_are_where_the_constrained_cost_crosses_chi2(loaded):
+    # An independent check of the definition: SciPy's SLSQP minimises the whitened cost with
+    # g(theta) = c held, at each end the profile found; 2 delta cost must be chi2_1(0.95).
+    problem, theta = loaded._problem, loaded._theta
+    name = "bending_vector[0].x"
+    interval = loaded.interval(name)
+    assert interval.status == "closed" and interval.success
+
+    def cost(x):
+        r, j = problem.linearise(x)
+        return 0.5 * float(r @ r), j.T @ r
+
+    def g(x):
+        return next(q for q in quantities_at(problem, x) if q.name == name)
+
+    scale = problem.vector("scale")
+    bounds = list(zip(problem.vector("lower") / scale, problem.vector("upper") / scale))
+    best = minimize(
+        lambda y: cost(y * scale)[0], theta / scale, jac=lambda y: cost(y * scale)[1] * scale,
+        bounds=bounds, method="SLSQP", options=dict(ftol=1e-12, maxiter=500),
+    )  # fmt: skip
+    floor = min(best.fun, cost(theta)[0])
+    for end in (interval.lower, interval.upper):
+        found = minimize(
+            lambda y: cost(y * scale)[0], theta / scale,
+            jac=lambda y: cost(y * scale)[1] * scale, bounds=bounds, method="SLSQP",
+            constraints=[dict(type="eq", fun=lambda y, c=end: (g(y * scale).value - c) * 100,
+                              jac=lambda y: g(y * scale).gradient * scale * 100)],
+            options=dict(ftol=1e-12, maxiter=500),
+        )  # fmt: skip
+        assert found.success, found.message
+        rise = 2 * (found.fun - floor)
+        assert abs(rise - chi2.ppf(0.95, 1)) < 0.1 * chi2.ppf(0.95, 1), (end, rise)
+
+
+def _determined(fit):
+    """The stiffness combinations the data fix to 10% of their value (a poorly determined one,
+    the axial stiffness here at 180%, reaches the stiffness bounds within its interval)."""
+    return [
+        c.name
+        for c in fit.identifiable
+        if not c.name.startswith(("registration", "stiffness")) and c.stderr < 0.1 * abs(c.value)
+    ]
+
+
+def test_profile_and_linearised_intervals_agree_where_the_cost_is_nearly_quadratic(loaded):
+    names = _determined(loaded)
+    assert {"bending_vector[0].x", "bending_vector[0].y"} <= set(names)
+    for name in names:
+        interval = loaded.interval(name)
+        assert interval.success, interval
+        below = (interval.value - interval.lower) / (interval.value - interval.linearised[0])
+        above = (interval.upper - interval.value) / (interval.linearised[1] - interval.value)
+        assert 0.8 <= below <= 1.2 and 0.8 <= above <= 1.2, (name, below, above)
+        assert interval.trusted
+    text = loaded.summary()
+    assert "the linearised standard errors hold" in text and "not to be trusted" not in text
+
+
+def test_the_bootstrap_is_the_same_in_threads_and_its_intervals_are_its_percentiles(loaded):
+    one = loaded.bootstrap(6, seed=3, workers=1)
+    two = loaded.bootstrap(6, seed=3, workers=2)
+    name = "bending_vector[0].x"
+    assert np.array_equal(one.samples[name], two.samples[name])
+    assert one.status == "thin_tails" and not one.success  # 6 refits leave no tail
+    ends = np.quantile(one.samples[name], [0.025, 0.975])
+    assert (one.intervals[name].lower, one.intervals[name].upper) == pytest.approx(ends)
+    assert one.intervals[name].method == "bootstrap"
+    # The refits scatter as the noise does: a different seed gives other values.
+    other = loaded.bootstrap(6, seed=4, workers=1)
+    assert not np.array_equal(one.samples[name], other.samples[name])
+
+
+def test_the_bootstrap_spread_matches_the_linearised_error_where_the_cost_is_quadratic(loaded):
+    result = loaded.bootstrap(60, seed=11, workers=2)
+    assert result.n_failed == 0
+    ratios = []
+    for name in _determined(loaded):
+        spread = np.std(result.samples[name], ddof=1)
+        ratios.append(spread / loaded.uncertainty.combination(name).stderr)
+    # 60 refits: a standard deviation's relative error is about 1 / sqrt(2 * 59) = 9%;
+    # 0.7-1.3 is over three of them.
+    assert np.all((np.array(ratios) > 0.7) & (np.array(ratios) < 1.3)), ratios
+
+
+def test_summary_flags_exactly_the_intervals_wider_than_the_factor(loaded):
+    interval = loaded.interval("b[0].x")
+    fake = type(interval)(**{**{k: interval[k] for k in interval.keys()}, "widening": 2.0,
+                             "trusted": False, "name": "b[0].y"})  # fmt: skip
+    loaded._intervals["b[0].y", "profile"] = fake
+    try:
+        flagged = [line for line in loaded.summary().splitlines() if "not to be trusted" in line]
+        assert len(flagged) == 1 and f"over {WIDER:g}x as wide" in flagged[0]
+        named = flagged[0].split("trusted for ")[1].split(":")[0].split(", ")
+        doubtful = {i.name for i in loaded._intervals.values() if i.widening > WIDER}
+        assert "b[0].y" in named and set(named) == doubtful
+    finally:
+        del loaded._intervals["b[0].y", "profile"]
