@@ -70,6 +70,11 @@ class Bar:
         if self._bar is not None and value > self._bar.n:
             self._bar.update(value - self._bar.n)
 
+    def settle(self) -> None:
+        """The work took fewer units than the most it could: the total becomes what was done."""
+        if self._bar is not None and self._bar.n < self._bar.total:
+            self._bar.total = self._bar.n
+
     def describe(self, text: str) -> None:
         if self._bar is not None:
             self._bar.set_postfix_str(text, refresh=False)

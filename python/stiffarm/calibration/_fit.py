@@ -539,6 +539,7 @@ def calibrate(
             best = _solve(problem, theta, theta, options)
             problem.set(best.x)
             bar.update()
+        bar.settle()  # the search's count is its most (its rounds stop early)
     theta = problem.theta()
     with _one_blas_thread():
         residual, factor, failure = _factor(problem, theta)
