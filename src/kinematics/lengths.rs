@@ -10,7 +10,8 @@ use crate::loaded::{LoadedProblem, Loads};
 use crate::model::validate::count_error;
 use crate::model::{ArmGeometry, Collisions, Configuration, LengthModel, Quantity};
 use crate::paper::{
-    axial_admissible, check_conditioning, springs_in_series, RingSums, SegmentPose,
+    axial_admissible, check_conditioning, springs_in_series, tendon_admissible, RingSums,
+    SegmentPose,
 };
 
 /// Validate one configuration and fill the ring sums, the segment lengths under the tendon
@@ -24,12 +25,22 @@ pub fn segment_lengths(configuration: &Configuration<'_>, pose: &mut ArmPose) ->
     let &Configuration { arm, model, .. } = configuration;
     if configuration.stiffness.len() != arm.n_stiffness() {
         return Err(count_error(
-            "configuration.stiffness",
+            "stiffness",
             configuration.stiffness.len(),
             &format!("n_segments * n_springs = {}", arm.n_stiffness()),
         ));
     }
     arm.validate_stiffness(configuration.stiffness)?;
+    // Checked here for every length model: the law's and the loaded solves do not go through
+    // Eq. 18's closed form, which refuses it too.
+    if !tendon_admissible(configuration.tendon_length) {
+        return Err(Error::invalid(
+            "tendon_length",
+            "",
+            configuration.tendon_length,
+            "finite and > 0 mm",
+        ));
+    }
     configuration.supports(Quantity::Forward, false)?;
     if !arm.is_linear() {
         arm.laws_stiffen(model.collisions() == Collisions::Exact)?;
@@ -49,8 +60,8 @@ pub fn segment_lengths(configuration: &Configuration<'_>, pose: &mut ArmPose) ->
         if !axial_admissible(pose.axial_stiffness[i]) {
             // Never a pose that contradicts its own tendon: say the precision is gone.
             return Err(Error::Solver(format!(
-                "segment {}'s axial configuration.stiffness is not representable for this ring (got {}); \
-                 its configuration.stiffness ratios are too extreme for double precision",
+                "segment {}'s axial stiffness is not representable for this ring (got {}); \
+                 its stiffness ratios are too extreme for double precision",
                 i + 1,
                 pose.axial_stiffness[i]
             )));
@@ -266,6 +277,28 @@ mod tests {
     use crate::model::Model;
     use crate::solvers::{solve_arm_program, SegmentProblem};
     use nalgebra::Vector2;
+
+    #[test]
+    fn a_tendon_of_no_length_is_refused_by_name_in_every_length_model() {
+        // The law's and the loaded solves skip Eq. 18's closed form, which refuses it too;
+        // without this check they reported a precision failure.
+        let linear = crate::test_support::hardware_arm(3);
+        let law = crate::model::SpringLaw::polynomial(&[0.02]).unwrap();
+        let stiffening = linear.clone().with_spring_laws(&[law]).unwrap();
+        let k = crate::test_support::TABLE1_II;
+        for (arm, model) in [
+            (&linear, Model::paper()),
+            (&linear, Model::exact()),
+            (&stiffening, Model::exact()),
+        ] {
+            for tendon in [-0.5, 0.0, f64::NAN] {
+                let mut pose = ArmPose::new(arm);
+                let error =
+                    forward(&Configuration::new(arm, &k, tendon, model), &mut pose).unwrap_err();
+                assert_eq!(error.argument(), Some("tendon_length"), "{error}");
+            }
+        }
+    }
 
     #[test]
     fn worked_example_exact_lengths() {

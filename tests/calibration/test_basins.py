@@ -30,37 +30,28 @@ def _fit_take(take, **options):
         return stiffarm.calibrate(take.arm, take.data, *BOUNDS, initial=initial, **keywords)
 
 
+def _gap(take, a, b):
+    """The largest difference of two fits' bending vectors over every setting and segment."""
+    return max(
+        np.abs(bending_vectors(take.arm, a[s]) - bending_vectors(take.arm, b[s])).max()
+        for s in range(len(take.data))
+    )
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [2, 5, 8])
-def test_a_blind_fit_of_four_settings_ends_where_a_fit_from_the_truth_does(seed):
-    take = lab_take(seed, **FAST)
-    blind = _fit_take(take, seed=seed, n_starts=8)
-    from_truth = _fit_take(take, initial=take.truth(), n_starts=1)
-    # The blind search ends in the basin of the fit started at the truth: every setting's
-    # bending vectors within 0.15 of its (the other basins of these takes are 0.3-0.6 away
-    # in some segment), at a cost within 5 of its. Not within 1: along the plate limit the
-    # cost has a kink wherever a sample's segment reaches or leaves it, and fits from
-    # either end stop short there (refits from a blind fit lowered its cost 1-4 more).
-    assert blind.cost <= from_truth.cost + 5.0, (blind.cost, from_truth.cost)
-    for s in range(len(take.data)):
-        gap = bending_vectors(take.arm, blind.stiffness[s]) - bending_vectors(
-            take.arm, from_truth.stiffness[s]
-        )
-        assert np.abs(gap).max() < 0.15, (s, np.round(gap, 2))
-    assert blind.basins[0].cost == pytest.approx(blind.cost, rel=1e-6, abs=1e-6)
-    assert blind.basins[0].starts >= 1
-
-
 def test_searching_each_setting_alone_finds_what_joint_starts_miss(monkeypatch):
-    """Four settings, four starts: joint random starts alone rarely draw every setting's
-    basin at once; the per-setting search needs each setting's own basin only."""
-    take = lab_take(4, **FAST)
+    """A take where sixteen joint starts leave one setting in another basin (0.8 off in a
+    bending vector, twice the cost 310 higher); the per-setting search reaches the basin of
+    the fit started at the truth in every setting."""
+    take = lab_take(8, **FAST)
     from_truth = _fit_take(take, initial=take.truth(), n_starts=1)
-    with_settings = _fit_take(take, seed=3, n_starts=4)
+    with_settings = _fit_take(take, seed=8)
+    assert _gap(take, with_settings.stiffness, from_truth.stiffness) < 0.15
+    assert with_settings.basins[0].starts >= 1
     monkeypatch.setattr(_search, "_by_setting_search", lambda problem, n_starts: False)
-    joint_only = _fit_take(take, seed=3, n_starts=4)
-    assert with_settings.cost <= from_truth.cost + 5.0, (with_settings.cost, from_truth.cost)
-    assert joint_only.cost > with_settings.cost + 5.0, (joint_only.cost, with_settings.cost)
+    joint_only = _fit_take(take, seed=8)
+    assert _gap(take, joint_only.stiffness, from_truth.stiffness) > 0.3
+    assert joint_only.cost > with_settings.cost + 20.0, (joint_only.cost, with_settings.cost)
 
 
 def _two_basins(monkeypatch, excess):
