@@ -6,6 +6,7 @@ use super::pose::ArmPose;
 use super::segment::solve_segment;
 use crate::error::{Error, Result};
 use crate::loaded::{LoadedEquilibrium, LoadedProblem, Loads};
+use crate::model::validate::check_finite;
 use crate::model::{ArmGeometry, Collisions, Configuration, LengthModel, Quantity};
 use crate::paper::{axial_force, series_compliance, tension_share, Real, SegmentPose};
 
@@ -103,16 +104,9 @@ fn solve_loaded<'a>(
 ) -> Result<LoadedProblem<'a>> {
     let &Configuration { arm, model, .. } = configuration;
     for (argument, vector) in [("tip_force", loads.tip_force), ("gravity", loads.gravity)] {
-        for (axis, &value) in ["x", "y", "z"].iter().zip(vector.iter()) {
-            if !value.is_finite() {
-                return Err(Error::invalid(
-                    argument,
-                    format!("component {axis}"),
-                    value,
-                    "finite (N for tip_force, m/s^2 for gravity)",
-                ));
-            }
-        }
+        let axis = |index: usize| format!("component {}", ["x", "y", "z"][index]);
+        let allowed = "finite (N for tip_force, m/s^2 for gravity)";
+        check_finite(argument, vector.iter(), axis, allowed)?;
     }
     // The loaded engine is the exact model's minimum of the total potential, with or
     // without a load.

@@ -253,20 +253,15 @@ impl LoadedProblem<'_> {
     /// The state's point at these loads into `work.here`: the trial's where it is that
     /// point (a line search's accepted step), else evaluated.
     fn evaluate_here(&self, work: &mut LoadedWorkspace, frames: bool) {
-        let LoadedWorkspace {
-            here,
-            trial,
-            chain,
-            state,
-            ..
-        } = work;
-        if here.is_at(&state.coordinates, self.loads, frames) {
+        let (here, trial) = (&mut work.here, &mut work.trial);
+        let coordinates = &work.state.coordinates;
+        if here.is_at(coordinates, self.loads, frames) {
             return;
         }
-        if trial.is_at(&state.coordinates, self.loads, frames) {
+        if trial.is_at(coordinates, self.loads, frames) {
             std::mem::swap(here, trial);
         } else {
-            self.evaluate_into(&state.coordinates, frames, here, chain);
+            self.evaluate_into(coordinates, frames, here, &mut work.chain);
         }
     }
 
@@ -714,22 +709,11 @@ impl LoadedProblem<'_> {
     /// do not depend on how the others are held (their poses are kept either way), so this
     /// one point gives every held segment's multiplier.
     fn freed_gradient(&self, work: &mut LoadedWorkspace, frames: bool) {
-        let LoadedWorkspace {
-            trial,
-            chain,
-            state,
-            moved,
-            ..
-        } = work;
-        moved.clear();
-        moved.extend(
-            state
-                .coordinates
-                .iter()
-                .enumerate()
-                .map(|(i, c)| Coordinates::free(c.length(), self.bending(i, c))),
-        );
-        self.evaluate_into(moved, frames, trial, chain);
+        work.moved.clear();
+        let freed = work.state.coordinates.iter().enumerate();
+        work.moved
+            .extend(freed.map(|(i, c)| Coordinates::free(c.length(), self.bending(i, c))));
+        self.evaluate_into(&work.moved, frames, &mut work.trial, &mut work.chain);
     }
 
     /// At a stationary point of the current active set: the constraint to release, if a

@@ -16,14 +16,14 @@ pub(super) struct Point {
     pub(super) potential: f64,
     pub(super) energy: f64,
     pub(super) least_slope: f64,
-    /// The number of coordinates.
-    pub(super) total: usize,
     pub(super) gradient: Vec<f64>,
     /// `total x total`, column-major.
     pub(super) hessian: Vec<f64>,
     /// The loads' part of `gradient` and `hessian` (zero without frames).
     pub(super) load_gradient: Vec<f64>,
     pub(super) load_hessian: Vec<f64>,
+    /// The number of coordinates.
+    pub(super) total: usize,
     /// `dP_tip/dz`, `3 x total` column-major (with frames).
     pub(super) tip_jacobian: Vec<f64>,
     /// The end effector, mm (with frames).

@@ -33,7 +33,7 @@ pub use tracker::{Columns, PlateDerivatives, PlatePose, Tracker, TrackerFrames, 
 use crate::error::{Error, Result};
 use crate::kinematics::ArmPose;
 use crate::loaded::Loads;
-use crate::model::{ArmGeometry, Configuration, Model};
+use crate::model::{validate, ArmGeometry, Configuration, Model};
 
 /// One sample's inputs.
 #[derive(Debug, Clone, Copy)]
@@ -225,17 +225,12 @@ impl<'a> MeasurementModel<'a> {
     }
 }
 
-/// Every value finite, or the error naming `argument`.
+/// Every value finite, or the error naming `argument` and the component.
 fn check_finite<'v>(argument: &'static str, values: impl Iterator<Item = &'v f64>) -> Result<()> {
-    for (index, &value) in values.enumerate() {
-        if !value.is_finite() {
-            return Err(Error::invalid(
-                argument,
-                format!("component {index}"),
-                value,
-                "finite",
-            ));
-        }
-    }
-    Ok(())
+    validate::check_finite(
+        argument,
+        values,
+        |index| format!("component {index}"),
+        "finite",
+    )
 }

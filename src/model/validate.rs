@@ -54,6 +54,24 @@ pub(crate) fn count_error(argument: &'static str, got: usize, expected: &str) ->
     }
 }
 
+/// Every one of `values` finite, or the error naming `argument` at the first that is not,
+/// as `location(index)` says where (built only for the error), with what is `allowed`.
+pub(crate) fn check_finite<'v>(
+    argument: &'static str,
+    values: impl IntoIterator<Item = &'v f64>,
+    location: impl Fn(usize) -> String,
+    allowed: &str,
+) -> Result<()> {
+    match values
+        .into_iter()
+        .enumerate()
+        .find(|(_, value)| !value.is_finite())
+    {
+        Some((index, &value)) => Err(Error::invalid(argument, location(index), value, allowed)),
+        None => Ok(()),
+    }
+}
+
 /// A value that must be finite and `>= 0` (a plate's thickness or mass, a rate), or the error
 /// naming `argument` at `location` with what is `allowed`.
 pub(crate) fn check_finite_non_negative(
