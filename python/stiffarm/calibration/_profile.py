@@ -4,12 +4,22 @@ The interval of a quantity ``g(theta)`` at level ``p`` is the set of values ``c`
 profile cost ``C(c) = min {cost(theta) : g(theta) = c}`` stays within ``2 (C(c) - C_fit) <=
 q``, ``q`` the chi-square quantile ``chi2_1(p)`` on the whitened residuals (with sigmas
 estimated from the residuals, the F quantile ``F(1, rows - rank; p)``, which allows for the
-estimate). Each ``C(c)`` is the calibration's own fit (the same trust region, bounds and
-loss) with the constraint as a stiff penalty row ``(g(theta) - c) / (tau s)``. Each end is
-found by a safeguarded secant on the signed root ``z(c) = sqrt(2 (C(c) - C_fit))``, which is
-linear in ``c`` for a quadratic cost (``z = |c - g| / s``, ``s`` the linearised standard
-error) and close to linear in a curved valley, each fit started from the nearest point found
-before, moved along the linear predictor ``cov grad g / s^2``.
+estimate).
+
+Each profile point is the calibration's own fit (the same trust region, bounds and loss)
+with a loose penalty row ``(g(theta) - T) / (w s)`` towards a target ``T``, ``s`` the
+linearised standard error. Its minimiser ``x`` is the exact constrained minimiser at the
+value it reached, ``c = g(x)`` (the penalty's gradient is along ``grad g``, so ``x`` meets
+the conditions of ``min cost s.t. g = c``, bounds included), and its data cost is ``C(c)``:
+the constraint is eliminated rather than enforced, and the penalty can be loose enough
+(``w = 0.5``) to leave the trust region a well-conditioned problem (a stiff one, ``w =
+0.01``, stopped on the solver's tolerances up to 10 above the constrained minimum in a
+curved valley). Each point is refitted from where it stopped, with a fresh trust region,
+until its cost stops falling (as the search's polish), started from the nearest point found
+before; a point whose cost is above a farther one's on the same side stopped short and is
+refitted from the farther one. Each end is found by a safeguarded secant on the signed root
+``z(c) = sqrt(2 (C(c) - C_fit))``, which is linear in ``c`` for a quadratic cost (``z = |c -
+g| / s``) and close to linear in a curved valley.
 """
 
 from __future__ import annotations
@@ -26,24 +36,29 @@ from ._problem import FitProblem
 from ._quantities import quantity_at
 from ._search import _one_blas_thread, _solve
 
-#: The penalty row's scale in linearised standard errors: the constraint then holds to about
-#: ``tau^2 |c - g|`` (1e-4 of the distance), below the interval's resolution, while the
-#: penalty's singular value stays within 100 of the data's along the quantity (at 1e-3 the
-#: trust region stopped on its step tolerance short of the constrained minimum in a curved
-#: valley, at costs up to 10 above it).
-_TAU = 1e-2
+#: The penalty row's width in linearised standard errors. The point's value is read where
+#: the fit reached, so the width sets only the problem's conditioning and how far short of
+#: its target a fit lands (by ``1 + h w^2`` for a profile of curvature ``h``, aimed for).
+_WIDTH = 0.5
+#: A point is refitted while a refit lowers ``2 cost`` by more than this, at most
+#: ``_REFITS`` times; one still falling then is not converged.
+_SETTLED = 0.01
+_REFITS = 4
+#: The solver's tolerances for the profile's fits: tighter than a fit's own (``1e-8``),
+#: which stopped short while the trust region crawled along a curved valley.
+_TIGHT = dict(ftol=1e-12, xtol=1e-12, gtol=1e-10)
 #: An end is accepted where ``z`` is within this share of the threshold's root (about 1% of
 #: the half-width), or the bracket around it is narrower than this share of its distance.
 _TOLERANCE = 0.01
-#: Constrained fits per side at most.
+#: Constrained fits per side at most (refits of a point not counted).
 _STEPS = 14
 #: An interval that has not closed this many linearised standard errors out is ``"open"``.
 _FARTHEST = 200.0
-#: A value the bounds let the quantity reach: the fit's constraint met to this share of a
-#: linearised standard error (beyond the penalty's own ``tau^2`` share of the distance).
-_REACHED = 0.01
 #: A constrained cost this far below the fit's (``2 delta cost``) shows the fit is no minimum.
 _BELOW = 0.01
+#: A side where a fit aimed this far beyond the last point moved the quantity less than this
+#: share of the way has reached what the bounds allow.
+_STALLED = 0.05
 
 
 def threshold(level: float, estimated: bool, rows: int, rank: int) -> float:
@@ -57,9 +72,11 @@ def threshold(level: float, estimated: bool, rows: int, rank: int) -> float:
 
 @dataclass
 class _Point:
-    t: float  # distance from the fitted value, in linearised standard errors
-    z: float  # sqrt(2 delta cost)
+    t: float  # distance reached from the fitted value, in linearised standard errors
+    z: float  # sqrt(2 delta cost), signed negative where the cost is below the fit's
     x: np.ndarray
+    target: float  # the penalty's target, in the same units
+    settled: bool  # whether refits stopped lowering the cost
 
 
 @dataclass
@@ -86,40 +103,56 @@ class _Profile:
         self.options = dict(
             loss=options.get("loss", "linear"), f_scale=float(options.get("f_scale", 1.0))
         )
+        self.options.update(_TIGHT)
+        self.lower, self.upper = problem.vector("lower"), problem.vector("upper")
+        self.labels = problem.labels()
+        self.refits = 0
         # The optimum polished with its pull centred on itself (the fit's pull was centred on
         # its start): the profile's costs are then all of one function.
-        best = _solve(problem, theta, theta, self.options)
+        self.theta = theta
+        best, self.settled = self._settle(theta, None)
         self.theta, self.cost = np.asarray(best.x), float(best.cost)
         quantity = quantity_at(problem, self.theta, name)
         self.value, self.unit = float(quantity.value), quantity.unit
         self.stderr = float(np.sqrt(max(quantity.gradient @ cov @ quantity.gradient, 0.0)))
         self.shift = cov @ quantity.gradient / self.stderr**2 if self.stderr > 0 else None
-        self.lower, self.upper = problem.vector("lower"), problem.vector("upper")
-        self.labels = problem.labels()
 
-    def at(self, t: float, direction: int, start: np.ndarray) -> Tuple[np.ndarray, float, bool]:
-        """The constrained fit at ``g = value + direction t s`` from ``start``: its
-        parameters, ``2 delta cost`` and whether the constraint holds there."""
-        target = self.value + direction * t * self.stderr
-        width = _TAU * self.stderr
+    def _settle(self, start: np.ndarray, constraint: Any) -> Tuple[Any, bool]:
+        """The fit from ``start`` refitted from where it stopped, with a fresh trust region,
+        while that lowers ``2 cost`` by over ``_SETTLED``; and whether it stopped falling."""
+        fit = _solve(
+            self.problem, np.clip(start, self.lower, self.upper), self.theta, self.options,
+            constraint,
+        )  # fmt: skip
+        for _ in range(_REFITS):
+            again = _solve(self.problem, fit.x, self.theta, self.options, constraint)
+            self.refits += 1
+            drop = 2.0 * (float(fit.cost) - float(again.cost))
+            if drop > 0:
+                fit = again
+            if drop <= _SETTLED:
+                return fit, True
+        return fit, False
+
+    def at(self, target: float, direction: int, start: np.ndarray) -> _Point:
+        """The profile point of the fit pulled towards ``g = value + direction target s``
+        from ``start``: where it reached, its ``z`` and parameters."""
+        goal = self.value + direction * target * self.stderr
+        width = _WIDTH * self.stderr
         problem, name = self.problem, self.name
 
         def constraint(x: np.ndarray, jacobian: bool) -> Tuple[np.ndarray, Optional[np.ndarray]]:
             quantity = quantity_at(problem, x, name)
             rows = quantity.gradient[None, :] / width if jacobian else None
-            return np.array([(quantity.value - target) / width]), rows
+            return np.array([(quantity.value - goal) / width]), rows
 
-        fit = _solve(
-            problem,
-            np.clip(start, self.lower, self.upper),
-            self.theta,
-            self.options,
-            constraint,
-        )
+        fit, settled = self._settle(start, constraint)
         reached = quantity_at(problem, fit.x, name).value
-        penalty = 0.5 * ((reached - target) / width) ** 2
-        held = abs(reached - target) <= (_REACHED + 2 * _TAU**2 * t) * self.stderr
-        return np.asarray(fit.x), 2.0 * (float(fit.cost) - penalty - self.cost), held
+        penalty = 0.5 * ((reached - goal) / width) ** 2
+        rise = 2.0 * (float(fit.cost) - penalty - self.cost)
+        z = math.copysign(math.sqrt(abs(rise)), rise)
+        t = direction * (reached - self.value) / self.stderr
+        return _Point(t, z, np.asarray(fit.x), target, settled)
 
     def reach(self, direction: int) -> float:
         """How far (linearised standard errors) a parameter profiled by its label may go
@@ -130,84 +163,118 @@ class _Profile:
         bound = self.upper[column] if direction > 0 else self.lower[column]
         return abs(bound - self.value) / self.stderr if np.isfinite(bound) else math.inf
 
-    def side(self, direction: int) -> _End:
+    def _aim(self, wanted: float, points: List[_Point]) -> float:
+        """The target that lands a fit near ``wanted``: a profile of curvature ``h`` (read
+        from the nearest point, ``h = (z / t)^2``) stops a penalty of width ``w`` short of
+        its target by the factor ``1 + h w^2``."""
+        near = min(points, key=lambda p: abs(p.t - wanted))
+        h = (near.z / near.t) ** 2 if near.t > 1e-9 and near.z > 0 else 1.0
+        return wanted * (1.0 + h * _WIDTH**2)
+
+    def _fit_towards(self, wanted: float, direction: int, points: List[_Point]) -> _Point:
+        """The point aimed at ``wanted``, started from the nearest point found, moved along
+        the linear predictor ``cov grad g / s^2``."""
+        near = min(points, key=lambda p: abs(p.t - wanted))
+        assert self.shift is not None
+        start = near.x + direction * (wanted - near.t) * self.stderr * self.shift
+        return self.at(self._aim(wanted, points), direction, start)
+
+    def _monotone(self, points: List[_Point], direction: int) -> None:
+        """Refit each point whose cost is above a farther one's from that one (it stopped
+        short: the profile rises monotonically away from the optimum), keeping the lower."""
+        points.sort(key=lambda p: p.t)
+        for i in range(len(points) - 1, 0, -1):
+            farther = min(points[i:], key=lambda p: p.z)
+            if points[i - 1].z > farther.z + 1e-9 and points[i - 1].t > 0:
+                again = self.at(points[i - 1].target, direction, farther.x)
+                if again.z < points[i - 1].z:
+                    points[i - 1] = again
+        points.sort(key=lambda p: p.t)
+
+    def side(self, direction: int) -> Tuple[_End, List[_Point]]:
         root = self.root
         cap = self.reach(direction)
+        points: List[_Point] = [_Point(0.0, 0.0, self.theta, 0.0, True)]
         if cap <= 1e-9:
-            return _End(0.0, "at_bound", "the fitted value is on its bound")
-        below: List[_Point] = [_Point(0.0, 0.0, self.theta)]
-        above: Optional[_Point] = None
-        unreachable = math.inf
-        t = min(root, cap)
+            return _End(0.0, "at_bound", "the fitted value is on its bound"), points
+        wanted = min(root, cap)
         for _ in range(_STEPS):
-            known = below + ([above] if above is not None else [])
-            near = min(known, key=lambda point: abs(point.t - t))
-            assert self.shift is not None
-            start = near.x + direction * (t - near.t) * self.stderr * self.shift
-            x, rise, held = self.at(t, direction, start)
-            if rise < -_BELOW:
-                return _End(
-                    t,
-                    "lower_cost",
-                    f"a cost {-rise / 2:.3g} below the fit's at {self._at(t, direction):.6g}: "
-                    "the fit is no minimum (refit from there)",
-                    x,
+            before = max(p.t for p in points)
+            point = self._fit_towards(wanted, direction, points)
+            if point.z < -math.sqrt(_BELOW):
+                note = (
+                    f"a cost {point.z**2 / 2:.3g} below the fit's at "
+                    f"{self._at(point.t, direction):.6g}: the fit is no minimum (refit from there)"
                 )
-            if not held:
-                unreachable = min(unreachable, t)
-            else:
-                z = math.sqrt(max(rise, 0.0))
-                point = _Point(t, z, x)
-                if z < root:
-                    below.append(point)
-                    below.sort(key=lambda p: p.t)
-                elif above is None or t < above.t:
-                    above = point
-                if abs(z - root) <= _TOLERANCE * root:
-                    return _End(t, "closed", "")
-            last = below[-1]
-            if above is not None:
-                if above.t - last.t <= _TOLERANCE * above.t:
-                    return _End(self._crossing(last, above), "closed", "")
-                t = self._crossing(last, above)
-                # Safeguard: at least 5% into the bracket from either end.
-                span = above.t - last.t
-                t = min(max(t, last.t + 0.05 * span), above.t - 0.05 * span)
+                return _End(point.t, "lower_cost", note, point.x), points
+            points.append(point)
+            self._monotone(points, direction)
+            below = [p for p in points if p.z < root]
+            above = [p for p in points if p.z >= root]
+            last = max(below, key=lambda p: p.t)
+            first = min(above, key=lambda p: p.t) if above else None
+            if first is not None and first.t < last.t:
+                first = None  # not monotone even after refits: search beyond the last below
+            close = [p for p in points if abs(p.z - root) <= _TOLERANCE * root]
+            if close:
+                return self._end(min(close, key=lambda p: p.t).t, direction, points), points
+            if first is not None:
+                if first.t - last.t <= _TOLERANCE * first.t:
+                    return self._end(self._crossing(last, first), direction, points), points
+                t = self._crossing(last, first)
+                span = first.t - last.t
+                wanted = min(max(t, last.t + 0.05 * span), first.t - 0.05 * span)
                 continue
-            limit = min(unreachable, cap)
-            near_limit = math.isfinite(limit) and limit - last.t <= _TOLERANCE * max(limit, 1.0)
-            if last.t >= cap * (1 - 1e-9) or near_limit:
-                return _End(
-                    last.t,
-                    "at_bound",
+            moved = point.t - before
+            stalled = wanted > before and moved < _STALLED * (wanted - before)
+            if last.t >= cap * (1 - 1e-9) or (stalled and before > 0):
+                note = (
                     "the parameter bounds (k_min, k_max or the parameter's own) stop the "
                     f"quantity at {self._at(last.t, direction):.6g} before the cost reaches "
-                    "the threshold",
+                    "the threshold"
                 )
+                return _End(last.t, "at_bound", note), points
             if last.t >= _FARTHEST:
-                return _End(last.t, "open", f"not closed {_FARTHEST:g} standard errors out")
-            t = self._extrapolate(below)
-            if t >= unreachable:
-                t = 0.5 * (last.t + unreachable)
-            t = min(t, cap)
-        last = below[-1]
-        if above is not None:
-            return _End(self._crossing(last, above), "closed", "")
-        return _End(last.t, "open", f"not closed after {_STEPS} constrained fits")
+                return _End(last.t, "open", f"not closed {_FARTHEST:g} standard errors out"), points
+            wanted = min(self._extrapolate(sorted(below, key=lambda p: p.t)), cap)
+            if stalled:
+                wanted = max(wanted, 4.0 * max(before, point.t, 1e-3))
+        below = [p for p in points if p.z < root]
+        above = [p for p in points if p.z >= root]
+        last = max(below, key=lambda p: p.t)
+        if above:
+            first = min(above, key=lambda p: p.t)
+            return self._end(self._crossing(last, first), direction, points), points
+        return _End(last.t, "open", f"not closed after {_STEPS} constrained fits"), points
+
+    def _end(self, t: float, direction: int, points: List[_Point]) -> _End:
+        """A closed end at ``t``, or ``"unconverged"`` where a point next to it was still
+        falling when its refits ran out."""
+        near = sorted(points[1:], key=lambda p: abs(p.t - t))[:2]
+        loose = [p for p in near if not p.settled]
+        if loose:
+            return _End(
+                t, "unconverged",
+                f"the constrained fit at {self._at(loose[0].t, direction):.6g} "
+                f"was still lowering its cost after {_REFITS} refits: the end may be too near",
+            )  # fmt: skip
+        return _End(t, "closed", "")
 
     def _extrapolate(self, below: List[_Point]) -> float:
         """The next distance beyond the points below the threshold: the secant through the
         last two towards the root, at least 1.2 and at most 4 times the last distance."""
         last, before = below[-1], below[-2] if len(below) > 1 else below[0]
-        if last.t == 0:
-            return self.root  # every point out so far was beyond reach: start again there
+        if last.t <= 0:
+            return self.root
         guess = 4.0 * last.t
-        if last.z > before.z:
+        if last.z > before.z and last.t > before.t:
             guess = last.t + (self.root - last.z) * (last.t - before.t) / (last.z - before.z)
         return float(min(max(guess, 1.2 * last.t), 4.0 * last.t, _FARTHEST * 1.01))
 
     def _crossing(self, below: _Point, above: _Point) -> float:
         """Where ``z`` reaches the root between a point below and one above (``z`` linear)."""
+        if above.z == below.z:
+            return above.t
         return below.t + (self.root - below.z) * (above.t - below.t) / (above.z - below.z)
 
     def _at(self, t: float, direction: int) -> float:
@@ -232,10 +299,14 @@ def profile_interval(
                 name, curve.value, 0.0, curve.unit, level, "profile", (curve.value,) * 2,
                 "closed", "the quantity does not move with the data",
             )  # fmt: skip
-        ends = [curve.side(-1), curve.side(+1)]
+        ends = [curve.side(-1)[0], curve.side(+1)[0]]
     statuses = [end.status for end in ends]
-    status = next((s for s in ("lower_cost", "open", "at_bound") if s in statuses), "closed")
+    order = ("lower_cost", "unconverged", "open", "at_bound")
+    status = next((s for s in order if s in statuses), "closed")
     notes = [f"{side}: {end.note}" for side, end in zip(("lower", "upper"), ends) if end.note]
+    if not curve.settled:
+        status = "unconverged" if status == "closed" else status
+        notes.insert(0, f"the fit was still lowering its cost after {_REFITS} refits")
     message = "; ".join(notes) if notes else "both ends found where the cost crosses the threshold"
     lower = curve.value - ends[0].t * curve.stderr
     upper = curve.value + ends[1].t * curve.stderr
