@@ -59,6 +59,12 @@ _BELOW = 0.01
 #: A side where a fit aimed this far beyond the last point moved the quantity less than this
 #: share of the way has reached what the bounds allow.
 _STALLED = 0.05
+#: The farthest a side's search steps beyond its last point below the threshold, in
+#: linearised standard errors (or twice that point's distance): a fit started far out along
+#: the linear predictor lands outside a curved valley and stops far above its floor.
+_STRIDE = 1.0
+#: The stiffest penalty a side tightens to, where fits jump over a bracket's inside.
+_TIGHTEST = 0.01
 
 
 def threshold(level: float, estimated: bool, rows: int, rank: int) -> float:
@@ -77,6 +83,22 @@ class _Point:
     x: np.ndarray
     target: float  # the penalty's target, in the same units
     settled: bool  # whether refits stopped lowering the cost
+    width: float = _WIDTH  # the penalty's width, in the same units
+    checked: bool = False  # refitted from the point below it, as the bracket's upper end
+
+    @property
+    def slope(self) -> float:
+        """The profile's ``d delta cost / dt`` here: the penalty's pull, ``(T - t) / w^2``
+        (its gradient balances the cost's along ``grad g``)."""
+        return (self.target - self.t) / self.width**2
+
+    @property
+    def total(self) -> float:
+        """The penalised cost the point minimised, above the fit's: two fits of one target
+        compare by it."""
+        return 0.5 * math.copysign(self.z**2, self.z) + 0.5 * (
+            (self.target - self.t) / self.width
+        ) ** 2
 
 
 @dataclass
@@ -134,25 +156,28 @@ class _Profile:
                 return fit, True
         return fit, False
 
-    def at(self, target: float, direction: int, start: np.ndarray) -> _Point:
+    def at(
+        self, target: float, direction: int, start: np.ndarray, width: float = _WIDTH
+    ) -> _Point:
         """The profile point of the fit pulled towards ``g = value + direction target s``
-        from ``start``: where it reached, its ``z`` and parameters."""
+        by a penalty of ``width`` standard errors from ``start``: where it reached, its
+        ``z`` and parameters."""
         goal = self.value + direction * target * self.stderr
-        width = _WIDTH * self.stderr
+        scaled = width * self.stderr
         problem, name = self.problem, self.name
 
         def constraint(x: np.ndarray, jacobian: bool) -> Tuple[np.ndarray, Optional[np.ndarray]]:
             quantity = quantity_at(problem, x, name)
-            rows = quantity.gradient[None, :] / width if jacobian else None
-            return np.array([(quantity.value - goal) / width]), rows
+            rows = quantity.gradient[None, :] / scaled if jacobian else None
+            return np.array([(quantity.value - goal) / scaled]), rows
 
         fit, settled = self._settle(start, constraint)
         reached = quantity_at(problem, fit.x, name).value
-        penalty = 0.5 * ((reached - goal) / width) ** 2
+        penalty = 0.5 * ((reached - goal) / scaled) ** 2
         rise = 2.0 * (float(fit.cost) - penalty - self.cost)
         z = math.copysign(math.sqrt(abs(rise)), rise)
         t = direction * (reached - self.value) / self.stderr
-        return _Point(t, z, np.asarray(fit.x), target, settled)
+        return _Point(t, z, np.asarray(fit.x), target, settled, width)
 
     def reach(self, direction: int) -> float:
         """How far (linearised standard errors) a parameter profiled by its label may go
@@ -163,44 +188,72 @@ class _Profile:
         bound = self.upper[column] if direction > 0 else self.lower[column]
         return abs(bound - self.value) / self.stderr if np.isfinite(bound) else math.inf
 
-    def _aim(self, wanted: float, points: List[_Point]) -> float:
-        """The target that lands a fit near ``wanted``: a profile of curvature ``h`` (read
-        from the nearest point, ``h = (z / t)^2``) stops a penalty of width ``w`` short of
-        its target by the factor ``1 + h w^2``."""
-        near = min(points, key=lambda p: abs(p.t - wanted))
-        h = (near.z / near.t) ** 2 if near.t > 1e-9 and near.z > 0 else 1.0
-        return wanted * (1.0 + h * _WIDTH**2)
+    def _aim(self, wanted: float, points: List[_Point], width: float) -> float:
+        """The target that lands a fit near ``wanted``: ``wanted + w^2 C'(wanted)``, the
+        profile's slope ``C'`` interpolated between the two points nearest (each point's
+        own is the penalty's pull there); ``C' = t`` (a quadratic profile) with one."""
+        near = sorted(points, key=lambda p: abs(p.t - wanted))[:2]
+        slope = wanted
+        if len(near) == 2 and abs(near[0].t - near[1].t) > 1e-9:
+            a, b = near
+            slope = a.slope + (wanted - a.t) * (b.slope - a.slope) / (b.t - a.t)
+        return wanted + width**2 * max(slope, 0.0)
 
-    def _fit_towards(self, wanted: float, direction: int, points: List[_Point]) -> _Point:
-        """The point aimed at ``wanted``, started from the nearest point found, moved along
-        the linear predictor ``cov grad g / s^2``."""
-        near = min(points, key=lambda p: abs(p.t - wanted))
+    def _from(self, near: _Point, target: float, direction: int, width: float) -> _Point:
+        """The point of ``target`` started from ``near``, moved along the linear predictor
+        ``cov grad g / s^2`` to where a quadratic profile would land."""
         assert self.shift is not None
-        start = near.x + direction * (wanted - near.t) * self.stderr * self.shift
-        return self.at(self._aim(wanted, points), direction, start)
+        step = target / (1.0 + width**2) - near.t
+        start = near.x + direction * step * self.stderr * self.shift
+        return self.at(target, direction, start, width)
+
+    def _better(self, point: _Point, near: _Point, direction: int) -> _Point:
+        """``point`` or its target's fit from ``near``, whichever minimised the penalised
+        cost further: a fit that jumped out of a curved valley stops far above its floor,
+        and one that crawled along it stops short."""
+        again = self.at(point.target, direction, near.x, point.width)
+        return again if again.total < point.total else point
 
     def _monotone(self, points: List[_Point], direction: int) -> None:
         """Refit each point whose cost is above a farther one's from that one (it stopped
-        short: the profile rises monotonically away from the optimum), keeping the lower."""
+        short: the profile rises away from the optimum), and the first point above the
+        threshold from the last below it (it may have jumped out of the valley)."""
         points.sort(key=lambda p: p.t)
         for i in range(len(points) - 1, 0, -1):
             farther = min(points[i:], key=lambda p: p.z)
-            if points[i - 1].z > farther.z + 1e-9 and points[i - 1].t > 0:
-                again = self.at(points[i - 1].target, direction, farther.x)
-                if again.z < points[i - 1].z:
-                    points[i - 1] = again
+            if points[i - 1].z > farther.z + 1e-9:
+                points[i - 1] = self._better(points[i - 1], farther, direction)
         points.sort(key=lambda p: p.t)
+        last, first = self._bracket(points)
+        if first is not None and not first.checked:
+            points[points.index(first)] = self._better(first, last, direction)
+            points[points.index(first) if first in points else -1].checked = True
+            points.sort(key=lambda p: p.t)
+
+    def _bracket(self, points: List[_Point]) -> Tuple[_Point, Optional[_Point]]:
+        """The farthest point below the threshold and the nearest above beyond it."""
+        last = max((p for p in points if p.z < self.root), key=lambda p: p.t)
+        above = [p for p in points if p.z >= self.root and p.t > last.t]
+        return last, min(above, key=lambda p: p.t) if above else None
 
     def side(self, direction: int) -> Tuple[_End, List[_Point]]:
         root = self.root
         cap = self.reach(direction)
-        points: List[_Point] = [_Point(0.0, 0.0, self.theta, 0.0, True)]
+        points: List[_Point] = [_Point(0.0, 0.0, self.theta, 0.0, True, True)]
         if cap <= 1e-9:
             return _End(0.0, "at_bound", "the fitted value is on its bound"), points
-        wanted = min(root, cap)
+        wanted = min(root, _STRIDE, cap)
+        width = _WIDTH
         for _ in range(_STEPS):
-            before = max(p.t for p in points)
-            point = self._fit_towards(wanted, direction, points)
+            before, _first = self._bracket(points)
+            target = self._aim(wanted, points, width)
+            near = min(points, key=lambda p: abs(p.t - wanted))
+            point = self._from(near, target, direction, width)
+            if _first is not None and not before.t < point.t < _first.t:
+                # The fit jumped over the bracket's inside: the profile's curvature is below
+                # the penalty's -1 / w^2 there (a concave stretch between two branches of
+                # the valley); a stiffer penalty reaches into it.
+                width = max(0.25 * width, _TIGHTEST)
             if point.z < -math.sqrt(_BELOW):
                 note = (
                     f"a cost {point.z**2 / 2:.3g} below the fit's at "
@@ -209,12 +262,7 @@ class _Profile:
                 return _End(point.t, "lower_cost", note, point.x), points
             points.append(point)
             self._monotone(points, direction)
-            below = [p for p in points if p.z < root]
-            above = [p for p in points if p.z >= root]
-            last = max(below, key=lambda p: p.t)
-            first = min(above, key=lambda p: p.t) if above else None
-            if first is not None and first.t < last.t:
-                first = None  # not monotone even after refits: search beyond the last below
+            last, first = self._bracket(points)
             close = [p for p in points if abs(p.z - root) <= _TOLERANCE * root]
             if close:
                 return self._end(min(close, key=lambda p: p.t).t, direction, points), points
@@ -225,9 +273,8 @@ class _Profile:
                 span = first.t - last.t
                 wanted = min(max(t, last.t + 0.05 * span), first.t - 0.05 * span)
                 continue
-            moved = point.t - before
-            stalled = wanted > before and moved < _STALLED * (wanted - before)
-            if last.t >= cap * (1 - 1e-9) or (stalled and before > 0):
+            stalled = wanted > before.t and last.t - before.t < _STALLED * (wanted - before.t)
+            if last.t >= cap * (1 - 1e-9) or (stalled and before.t > 0):
                 note = (
                     "the parameter bounds (k_min, k_max or the parameter's own) stop the "
                     f"quantity at {self._at(last.t, direction):.6g} before the cost reaches "
@@ -236,14 +283,10 @@ class _Profile:
                 return _End(last.t, "at_bound", note), points
             if last.t >= _FARTHEST:
                 return _End(last.t, "open", f"not closed {_FARTHEST:g} standard errors out"), points
-            wanted = min(self._extrapolate(sorted(below, key=lambda p: p.t)), cap)
-            if stalled:
-                wanted = max(wanted, 4.0 * max(before, point.t, 1e-3))
-        below = [p for p in points if p.z < root]
-        above = [p for p in points if p.z >= root]
-        last = max(below, key=lambda p: p.t)
-        if above:
-            first = min(above, key=lambda p: p.t)
+            below = sorted((p for p in points if p.z < root), key=lambda p: p.t)
+            wanted = min(self._extrapolate(below), max(2.0 * last.t, last.t + _STRIDE), cap)
+        last, first = self._bracket(points)
+        if first is not None:
             return self._end(self._crossing(last, first), direction, points), points
         return _End(last.t, "open", f"not closed after {_STEPS} constrained fits"), points
 
