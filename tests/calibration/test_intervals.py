@@ -2,8 +2,8 @@
 profile-likelihood interval (its definition checked by an independent constrained
 minimisation with SciPy, and against the linearised interval where the cost is nearly
 quadratic), the parametric bootstrap, and what ``summary`` says of the linearised errors.
-The full coverage study over 50 noise realisations of a curved valley is
-``benches/calibration_intervals.py``."""
+The profile's ends in a curved valley are checked the same way; the coverage study over
+noise realisations of that valley is ``benches/calibration_intervals.py``."""
 
 import warnings
 
@@ -99,6 +99,87 @@ def test_profile_ends_are_where_the_constrained_cost_crosses_chi2(loaded):
         assert found.success, found.message
         rise = 2 * (found.fun - floor)
         assert abs(rise - chi2.ppf(0.95, 1)) < 0.1 * chi2.ppf(0.95, 1), (end, rise)
+
+
+def _rings(arm, levels, bending):
+    e = np.stack([np.cos(arm.spring_angles), np.sin(arm.spring_angles)], axis=-1)
+    return np.asarray(levels)[:, None] * (1 + np.einsum("svi,si->sv", e, np.asarray(bending)))
+
+
+@pytest.fixture(scope="module")
+def valley():
+    """A curved valley: three segments, one sweep off the plate limits, no loads, the
+    registration free (the coverage study's scenario, one realisation), where the profile of
+    ``bending_vector[0].y`` is about 1.5x the linearised interval on a side and springs sit
+    on their bounds."""
+    arm = stiffarm.paper.hardware_arm()
+    stiffness = _rings(arm, [1.8, 1.3, 0.9], [[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]])
+    truth = Truth(arm=arm, stiffness=stiffness, marker=np.zeros(3))
+    data = observe(truth, sweep(cycles=1, shortest=45.0, longest=92.0), np.random.default_rng(0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return stiffarm.calibrate(
+            arm, data, 0.2, 4.0, free=("stiffness", "registration"), sigma=SIGMA, seed=0
+        )
+
+
+def _constrained_rise(fit, name, value):
+    """``2 (min {cost : g = value} - min cost)`` by SciPy's SLSQP from the fit and from the
+    linear predictor's start (the lower of the two), on the whitened residuals."""
+    problem, theta = fit._problem, fit._theta
+
+    def cost(x):
+        r, j = problem.linearise(x)
+        return 0.5 * float(r @ r), j.T @ r
+
+    def g(x):
+        return next(q for q in quantities_at(problem, x) if q.name == name)
+
+    scale = problem.vector("scale")
+    bounds = list(zip(problem.vector("lower") / scale, problem.vector("upper") / scale))
+    objective = dict(fun=lambda y: cost(y * scale)[0], jac=lambda y: cost(y * scale)[1] * scale)
+    options = dict(ftol=1e-14, maxiter=1000)
+    best = minimize(x0=theta / scale, bounds=bounds, method="SLSQP", options=options, **objective)
+    floor = min(best.fun, cost(theta)[0])
+    quantity = g(theta)
+    shift = fit.cov @ quantity.gradient / (quantity.gradient @ fit.cov @ quantity.gradient)
+    rises = []
+    for start in (theta, theta + (value - quantity.value) * shift):
+        found = minimize(
+            x0=np.clip(start, problem.vector("lower"), problem.vector("upper")) / scale,
+            bounds=bounds, method="SLSQP", options=options,
+            constraints=[dict(type="eq", fun=lambda y: (g(y * scale).value - value) * 100,
+                              jac=lambda y: g(y * scale).gradient * scale * 100)],
+            **objective,
+        )  # fmt: skip
+        if found.success and abs(g(found.x * scale).value - value) < 1e-6:
+            rises.append(2 * (found.fun - floor))
+    assert rises, "SLSQP met the constraint from neither start"
+    return min(rises)
+
+
+def test_profile_ends_in_a_curved_valley_meet_chi2_by_an_independent_minimisation(valley):
+    # The constrained refits used to stop short of the constrained minimum here (the ends too
+    # near, 2 delta cost there 0.2-3 by SLSQP where it should be 3.84); each end must now be
+    # where an independent constrained minimisation's 2 delta cost is chi2_1(0.95).
+    name = "bending_vector[0].y"
+    interval = valley.interval(name)
+    assert interval.status == "closed" and interval.success, interval.message
+    assert interval.widening > 1.2  # the valley is curved: the linearised interval is off
+    target = chi2.ppf(0.95, 1)
+    for end in (interval.lower, interval.upper):
+        rise = _constrained_rise(valley, name, end)
+        assert abs(rise - target) < 0.03 * target, (end, rise)
+
+
+def test_a_profile_point_still_falling_after_its_refits_is_reported(loaded, monkeypatch):
+    from stiffarm.calibration import _profile
+
+    # A threshold below any cost change: no refit counts as settled.
+    monkeypatch.setattr(_profile, "_SETTLED", -1.0)
+    interval = loaded.interval("bending_vector[0].x")
+    assert interval.status == "unconverged" and not interval.success
+    assert "still lowering its cost" in interval.message
 
 
 def _determined(fit):
