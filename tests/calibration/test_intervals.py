@@ -69,35 +69,11 @@ def test_the_named_quantities_gradients_match_finite_differences(loaded):
 def test_profile_ends_are_where_the_constrained_cost_crosses_chi2(loaded):
     # An independent check of the definition: SciPy's SLSQP minimises the whitened cost with
     # g(theta) = c held, at each end the profile found; 2 delta cost must be chi2_1(0.95).
-    problem, theta = loaded._problem, loaded._theta
     name = "bending_vector[0].x"
     interval = loaded.interval(name)
     assert interval.status == "closed" and interval.success
-
-    def cost(x):
-        r, j = problem.linearise(x)
-        return 0.5 * float(r @ r), j.T @ r
-
-    def g(x):
-        return next(q for q in quantities_at(problem, x) if q.name == name)
-
-    scale = problem.vector("scale")
-    bounds = list(zip(problem.vector("lower") / scale, problem.vector("upper") / scale))
-    best = minimize(
-        lambda y: cost(y * scale)[0], theta / scale, jac=lambda y: cost(y * scale)[1] * scale,
-        bounds=bounds, method="SLSQP", options=dict(ftol=1e-12, maxiter=500),
-    )  # fmt: skip
-    floor = min(best.fun, cost(theta)[0])
     for end in (interval.lower, interval.upper):
-        found = minimize(
-            lambda y: cost(y * scale)[0], theta / scale,
-            jac=lambda y: cost(y * scale)[1] * scale, bounds=bounds, method="SLSQP",
-            constraints=[dict(type="eq", fun=lambda y, c=end: (g(y * scale).value - c) * 100,
-                              jac=lambda y: g(y * scale).gradient * scale * 100)],
-            options=dict(ftol=1e-12, maxiter=500),
-        )  # fmt: skip
-        assert found.success, found.message
-        rise = 2 * (found.fun - floor)
+        rise = _constrained_rise(loaded, name, end)
         assert abs(rise - chi2.ppf(0.95, 1)) < 0.1 * chi2.ppf(0.95, 1), (end, rise)
 
 

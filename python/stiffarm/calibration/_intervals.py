@@ -65,7 +65,9 @@ class Interval(Result):
             (``status == "closed"``).
         status: ``"closed"``; ``"at_bound"`` (an end reaches the range the parameter bounds
             allow, ``k_min``/``k_max``; the interval ends there); ``"open"`` (the cost did
-            not reach the threshold on a side within the search); ``"lower_cost"`` (a point
+            not reach the threshold on a side within the search); ``"unconverged"`` (a
+            constrained refit next to an end, or the fit itself, was still lowering its cost
+            when its restarts ran out: that end may be too near); ``"lower_cost"`` (a point
             with a lower cost than the fit's was found: the fit is no minimum, refit from
             it); for a bootstrap, ``"failed_refits"`` (over 10% of the refits failed) or
             ``"thin_tails"`` (under five refits beyond a percentile).

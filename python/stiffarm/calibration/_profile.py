@@ -96,9 +96,10 @@ class _Point:
     def total(self) -> float:
         """The penalised cost the point minimised, above the fit's: two fits of one target
         compare by it."""
-        return 0.5 * math.copysign(self.z**2, self.z) + 0.5 * (
-            (self.target - self.t) / self.width
-        ) ** 2
+        return (
+            0.5 * math.copysign(self.z**2, self.z)
+            + 0.5 * ((self.target - self.t) / self.width) ** 2
+        )
 
 
 @dataclass
@@ -128,7 +129,6 @@ class _Profile:
         self.options.update(_TIGHT)
         self.lower, self.upper = problem.vector("lower"), problem.vector("upper")
         self.labels = problem.labels()
-        self.refits = 0
         # The optimum polished with its pull centred on itself (the fit's pull was centred on
         # its start): the profile's costs are then all of one function.
         self.theta = theta
@@ -148,7 +148,6 @@ class _Profile:
         )  # fmt: skip
         for _ in range(_REFITS):
             again = _solve(self.problem, fit.x, self.theta, self.options, constraint)
-            self.refits += 1
             drop = 2.0 * (float(fit.cost) - float(again.cost))
             if drop > 0:
                 fit = again
@@ -156,9 +155,7 @@ class _Profile:
                 return fit, True
         return fit, False
 
-    def at(
-        self, target: float, direction: int, start: np.ndarray, width: float = _WIDTH
-    ) -> _Point:
+    def at(self, target: float, direction: int, start: np.ndarray, width: float = _WIDTH) -> _Point:
         """The profile point of the fit pulled towards ``g = value + direction target s``
         by a penalty of ``width`` standard errors from ``start``: where it reached, its
         ``z`` and parameters."""
@@ -221,13 +218,14 @@ class _Profile:
         points.sort(key=lambda p: p.t)
         for i in range(len(points) - 1, 0, -1):
             farther = min(points[i:], key=lambda p: p.z)
-            if points[i - 1].z > farther.z + 1e-9:
+            if i > 1 and points[i - 1].z > farther.z + 1e-9:  # (the fit itself stays)
                 points[i - 1] = self._better(points[i - 1], farther, direction)
         points.sort(key=lambda p: p.t)
         last, first = self._bracket(points)
         if first is not None and not first.checked:
-            points[points.index(first)] = self._better(first, last, direction)
-            points[points.index(first) if first in points else -1].checked = True
+            at = points.index(first)
+            points[at] = self._better(first, last, direction)
+            points[at].checked = True
             points.sort(key=lambda p: p.t)
 
     def _bracket(self, points: List[_Point]) -> Tuple[_Point, Optional[_Point]]:
