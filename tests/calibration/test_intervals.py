@@ -158,6 +158,24 @@ def test_a_profile_point_still_falling_after_its_refits_is_reported(loaded, monk
     assert "still lowering its cost" in interval.message
 
 
+def test_a_profile_about_a_fit_that_stopped_short_says_so(loaded):
+    from stiffarm.calibration._profile import profile_interval
+
+    # The fit moved one standard error along the quantity's predictor (2 delta cost about 1):
+    # the profile refits the optimum, centres the interval there and reports the fit's fall.
+    name = "bending_vector[0].x"
+    problem, theta, cov = loaded._problem, loaded._theta, loaded.cov
+    fitted = next(q for q in quantities_at(problem, theta) if q.name == name)
+    stderr = np.sqrt(fitted.gradient @ cov @ fitted.gradient)
+    moved = theta + cov @ fitted.gradient / stderr
+    limit = chi2.ppf(0.95, 1)
+    interval = profile_interval(problem, moved, cov, name, 0.95, loaded._options, limit)
+    assert interval.status == "lower_cost" and not interval.success
+    assert "the fit is no minimum" in interval.message
+    assert abs(interval.value - fitted.value) < 0.05 * stderr
+    assert interval.lower < fitted.value < interval.upper
+
+
 def _determined(fit):
     """The stiffness combinations the data fix to 10% of their value (a poorly determined one,
     the axial stiffness here at 180%, reaches the stiffness bounds within its interval)."""

@@ -68,7 +68,8 @@ class Interval(Result):
             not reach the threshold on a side within the search); ``"unconverged"`` (a
             constrained refit next to an end, or the fit itself, was still lowering its cost
             when its restarts ran out: that end may be too near); ``"lower_cost"`` (a point
-            with a lower cost than the fit's was found: the fit is no minimum, refit from
+            with a lower cost than the fit's was found, or the fit refitted from where it
+            stopped fell by over 0.1 in twice the cost: the fit is no minimum, refit from
             it); for a bootstrap, ``"failed_refits"`` (over 10% of the refits failed) or
             ``"thin_tails"`` (under five refits beyond a percentile).
         message: the same in words, with the side.

@@ -34,7 +34,7 @@ from .._arrays import require
 from ._intervals import Interval, make_interval
 from ._problem import FitProblem
 from ._quantities import quantity_at
-from ._search import _one_blas_thread, _solve
+from ._search import _one_blas_thread, _solve, data_cost
 
 #: The penalty row's width in linearised standard errors. The point's value is read where
 #: the fit reached, so the width sets only the problem's conditioning and how far short of
@@ -56,6 +56,10 @@ _STEPS = 14
 _FARTHEST = 200.0
 #: A constrained cost this far below the fit's (``2 delta cost``) shows the fit is no minimum.
 _BELOW = 0.01
+#: A fit whose refits from where it stopped lower ``2 cost`` by more than this is no
+#: minimum: the interval is then about the refitted optimum, and says so (below it the ends
+#: move by under 2% of the half-width; fits of a curved valley stopped up to 4 short).
+_SHORT = 0.1
 #: A side where a fit aimed this far beyond the last point moved the quantity less than this
 #: share of the way has reached what the bounds allow.
 _STALLED = 0.05
@@ -133,6 +137,10 @@ class _Profile:
         # its start): the profile's costs are then all of one function.
         self.theta = theta
         best, self.settled = self._settle(theta, None)
+        # How far the fit stopped short of the optimum refitted here (2 delta cost).
+        self.fallen = 2.0 * (
+            data_cost(problem, theta, options) - data_cost(problem, best.x, options)
+        )
         self.theta, self.cost = np.asarray(best.x), float(best.cost)
         quantity = quantity_at(problem, self.theta, name)
         self.value, self.unit = float(quantity.value), quantity.unit
@@ -348,6 +356,14 @@ def profile_interval(
     if not curve.settled:
         status = "unconverged" if status == "closed" else status
         notes.insert(0, f"the fit was still lowering its cost after {_REFITS} refits")
+    if curve.fallen > _SHORT:
+        status = "lower_cost" if status in ("closed", "unconverged") else status
+        notes.insert(
+            0,
+            f"refitted from where the fit stopped, 2 cost fell by {curve.fallen:.3g}: the fit "
+            f"is no minimum (refit from there); the interval is about the refitted value "
+            f"{curve.value:.6g}",
+        )
     message = "; ".join(notes) if notes else "both ends found where the cost crosses the threshold"
     lower = curve.value - ends[0].t * curve.stderr
     upper = curve.value + ends[1].t * curve.stderr
