@@ -79,7 +79,10 @@ def coverage(realisations, first=0):
             linear_hits += linear
             total += 1
             statuses[interval.status] = statuses.get(interval.status, 0) + 1
-            row.append(f"{'P' if inside else 'p'}{'L' if linear else 'l'}{interval.widening:.2f}")
+            note = "" if interval.status == "closed" else f"({interval.status})"
+            row.append(
+                f"{'P' if inside else 'p'}{'L' if linear else 'l'}{interval.widening:.2f}{note}"
+            )
         doubtful = "not to be trusted" in calibration.summary()
         flagged += doubtful
         seconds.append(time.perf_counter() - start)
