@@ -80,7 +80,7 @@ def threshold(level: float, estimated: bool, rows: int, rank: int) -> float:
     return float(stats.chi2.ppf(level, 1))
 
 
-@dataclass
+@dataclass(eq=False)  # points are told apart by identity (each holds its parameters)
 class _Point:
     t: float  # distance reached from the fitted value, in linearised standard errors
     z: float  # sqrt(2 delta cost), signed negative where the cost is below the fit's
