@@ -176,6 +176,15 @@ def test_a_profile_about_a_fit_that_stopped_short_says_so(loaded):
     assert interval.lower < fitted.value < interval.upper
 
 
+def test_profile_points_of_one_distance_and_cost_are_told_apart():
+    from stiffarm.calibration._profile import _Point
+
+    # Two fits can reach one value at one cost from different parameters; the bracket's
+    # point is then found in the list by identity (comparing parameter arrays raised).
+    one, two = (_Point(1.0, 1.0, np.array([0.0, k]), 1.5, True) for k in (1.0, 2.0))
+    assert [one, two].index(two) == 1 and one != two
+
+
 def _determined(fit):
     """The stiffness combinations the data fix to 10% of their value (a poorly determined one,
     the axial stiffness here at 180%, reaches the stiffness bounds within its interval)."""
