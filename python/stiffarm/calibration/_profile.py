@@ -260,15 +260,21 @@ class _Profile:
                 # the penalty's -1 / w^2 there (a concave stretch between two branches of
                 # the valley); a stiffer penalty reaches into it.
                 width = max(0.25 * width, _TIGHTEST)
-            if point.z < -math.sqrt(_BELOW):
-                note = (
-                    f"a cost {point.z**2 / 2:.3g} below the fit's at "
-                    f"{self._at(point.t, direction):.6g}: the fit is no minimum (refit from there)"
-                )
-                return _End(point.t, "lower_cost", note, point.x), points
             points.append(point)
             self._monotone(points, direction)
+            lowest = min(points, key=lambda p: p.z)
+            if lowest.z < -math.sqrt(_BELOW):
+                note = (
+                    f"a cost {lowest.z**2 / 2:.3g} below the fit's at "
+                    f"{self._at(lowest.t, direction):.6g}: the fit is no minimum (refit from there)"
+                )
+                return _End(lowest.t, "lower_cost", note, lowest.x), points
             last, first = self._bracket(points)
+            narrowed = first is not None and (_first is None or first.t < _first.t)
+            if last.t <= before.t and not narrowed:
+                # No progress: the penalised fit's best lies back at a point found (a kink
+                # where springs leave their bounds); a stiffer penalty holds it further out.
+                width = max(0.25 * width, _TIGHTEST)
             close = [p for p in points if abs(p.z - root) <= _TOLERANCE * root]
             if close:
                 return self._end(min(close, key=lambda p: p.t).t, direction, points), points
@@ -280,7 +286,7 @@ class _Profile:
                 wanted = min(max(t, last.t + 0.05 * span), first.t - 0.05 * span)
                 continue
             stalled = wanted > before.t and last.t - before.t < _STALLED * (wanted - before.t)
-            if last.t >= cap * (1 - 1e-9) or (stalled and before.t > 0):
+            if last.t >= cap * (1 - 1e-9) or (stalled and before.t > 0 and width <= _TIGHTEST):
                 note = (
                     "the parameter bounds (k_min, k_max or the parameter's own) stop the "
                     f"quantity at {self._at(last.t, direction):.6g} before the cost reaches "
