@@ -263,10 +263,14 @@ class Calibration(Result):
                 see ``identifiable``.
             level: the confidence level, in ``(0, 0.9999]``.
 
-        Each end takes a few constrained refits (about 4-8, each a fraction of the fit's
-        time, warm-started). An end that the parameter bounds stop first has ``status``
-        ``"at_bound"``; one not closed within 200 standard errors ``"open"``; a refit below
-        the fit's cost ``"lower_cost"`` (the fit was no minimum)."""
+        Each profile point is the fit's own trust region with a loose penalty towards ``c``,
+        read at the value it reached (there it is the constrained minimum) and refitted from
+        where it stopped until its cost settles; each side steps out about a standard error
+        at a time. An end that the parameter bounds stop first has ``status``
+        ``"at_bound"``; one not closed within 200 standard errors ``"open"``; a point next to
+        an end still falling when its refits ran out ``"unconverged"``; a refit below the
+        fit's cost ``"lower_cost"`` (the fit was no minimum: the interval is then about the
+        refitted optimum)."""
         names = [item.name for item in self.identifiable]
         if not isinstance(name, str) or name not in names:
             raise invalid(
