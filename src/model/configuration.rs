@@ -13,7 +13,6 @@ use crate::error::Result;
 /// let arm = ArmGeometry::new(6, &[31.0; 3], &[25.0; 3], &[63.0; 3]).unwrap();
 /// let stiffness = [1.0; 18];
 /// let configuration = Configuration::new(&arm, &stiffness, 80.0, Model::exact());
-/// assert_eq!(configuration.with_tendon_length(85.0).tendon_length, 85.0);
 /// assert_eq!(configuration.stiffness.len(), arm.n_stiffness());
 /// ```
 #[derive(Debug, Clone, Copy)]
@@ -42,22 +41,6 @@ impl<'a> Configuration<'a> {
             stiffness,
             tendon_length,
             model,
-        }
-    }
-
-    /// The same arm and model at other stiffnesses (what a finite difference steps).
-    pub fn with_stiffness<'b>(&self, stiffness: &'b [f64]) -> Configuration<'b>
-    where
-        'a: 'b,
-    {
-        Configuration { stiffness, ..*self }
-    }
-
-    /// The same arm, stiffnesses and model at another tendon length, mm.
-    pub fn with_tendon_length(&self, tendon_length: f64) -> Self {
-        Self {
-            tendon_length,
-            ..*self
         }
     }
 

@@ -29,8 +29,6 @@ macro_rules! declare_outputs {
         }
     };
     (@slots $index:expr; $first:ident $(, $rest:ident)*) => {
-        // A kernel may take a run of slots from its first (`Row::get_consecutive`).
-        #[allow(dead_code)]
         pub(crate) const $first: usize = $index;
         declare_outputs!(@slots $index + 1usize; $($rest),*);
     };

@@ -79,7 +79,13 @@ impl Quantity for Hessian {
     fn compute(&self, at: &At<'_>, work: &mut Self::Scratch, out: &mut Row<'_, '_>) -> Result<()> {
         let (pose, scratch) = work;
         let [by_stiffness, by_tendon, by_stiffness_stiffness, by_stiffness_tendon, by_tendon_tendon] =
-            out.get_consecutive(Self::BY_STIFFNESS);
+            out.get_disjoint([
+                Self::BY_STIFFNESS,
+                Self::BY_TENDON,
+                Self::BY_STIFFNESS_STIFFNESS,
+                Self::BY_STIFFNESS_TENDON,
+                Self::BY_TENDON_TENDON,
+            ]);
         let hessian = HessianOut {
             gradient: Sensitivity::new(by_stiffness, by_tendon),
             by_stiffness_stiffness,
@@ -182,7 +188,14 @@ impl Quantity for Jacobian {
     fn compute(&self, at: &At<'_>, work: &mut Self::Scratch, out: &mut Row<'_, '_>) -> Result<()> {
         let (pose, jacobian) = work;
         let [position_by_stiffness, position_by_tendon, quaternion_by_stiffness, quaternion_by_tendon, force_by_stiffness, force_by_tendon] =
-            out.get_consecutive(Self::POSITION_BY_STIFFNESS);
+            out.get_disjoint([
+                Self::POSITION_BY_STIFFNESS,
+                Self::POSITION_BY_TENDON,
+                Self::QUATERNION_BY_STIFFNESS,
+                Self::QUATERNION_BY_TENDON,
+                Self::FORCE_BY_STIFFNESS,
+                Self::FORCE_BY_TENDON,
+            ]);
         let derivatives = JacobianOut {
             position: Sensitivity::new(position_by_stiffness, position_by_tendon),
             quaternion: Sensitivity::new(quaternion_by_stiffness, quaternion_by_tendon),

@@ -59,12 +59,6 @@ impl Row<'_, '_> {
         (index, start..start + size)
     }
 
-    /// The `N` real outputs declared in a row from slot `first`, at once.
-    #[inline]
-    pub fn get_consecutive<const N: usize>(&mut self, first: usize) -> [&mut [f64]; N] {
-        self.get_disjoint(std::array::from_fn(|k| first + k))
-    }
-
     /// Real output `k` of this configuration (a slot declared `real`).
     #[inline]
     pub fn get(&mut self, k: usize) -> &mut [f64] {

@@ -79,13 +79,17 @@ impl Kernel for MeasurementKernel<'_> {
         let wanted = self.derivatives.then_some(jacobian.as_mut_slice());
         self.model
             .predict(&sample, memory, &mut predictions, wanted)?;
-        let [position, quaternion, force] = row.get_consecutive(POSITION);
+        let [position, quaternion, force] = row.get_disjoint([POSITION, QUATERNION, TENDON_FORCE]);
         position.copy_from_slice(&predictions[..3]);
         quaternion.copy_from_slice(&predictions[3..7]);
         force[0] = predictions[7];
         if self.derivatives {
             let width = jacobian.len() / PREDICTIONS;
-            let [by_position, by_quaternion, by_force] = row.get_consecutive(POSITION_JACOBIAN);
+            let [by_position, by_quaternion, by_force] = row.get_disjoint([
+                POSITION_JACOBIAN,
+                QUATERNION_JACOBIAN,
+                TENDON_FORCE_JACOBIAN,
+            ]);
             by_position.copy_from_slice(&jacobian[..3 * width]);
             by_quaternion.copy_from_slice(&jacobian[3 * width..7 * width]);
             by_force.copy_from_slice(&jacobian[7 * width..]);
@@ -93,9 +97,3 @@ impl Kernel for MeasurementKernel<'_> {
         Ok(())
     }
 }
-
-// The slots are consecutive as `get_consecutive` reads them.
-const _: () = assert!(QUATERNION == POSITION + 1 && TENDON_FORCE == POSITION + 2);
-const _: () = assert!(
-    QUATERNION_JACOBIAN == POSITION_JACOBIAN + 1 && TENDON_FORCE_JACOBIAN == POSITION_JACOBIAN + 2
-);

@@ -11,7 +11,7 @@ its own starts. The joint fit then polishes what the settings found.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Tuple
 
 import numpy as np
 
@@ -122,7 +122,7 @@ def cluster(
     return groups
 
 
-def describe(basins: List[Basin], labels: Optional[List[str]] = None) -> Tuple[bool, str]:
+def describe(basins: List[Basin]) -> Tuple[bool, str]:
     """Whether another basin is as good as the best, and a sentence saying so."""
     others = [b for b in basins[1:] if b.ambiguous]
     if not others:
