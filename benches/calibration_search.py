@@ -1,6 +1,7 @@
 """The calibration's search on the tests' lab take: a blind fit (the default 16 starts), the
 same with the per-setting search switched off (joint random starts only), and a fit started at
-the truth, per seed; how far each blind fit's bending vectors are from the truth-started fit's.
+the truth, per seed; how far each blind fit's bending vectors are from the truth-started fit's,
+and their RMS z against the truth (the fit's error minus the truth over its standard error).
 
     python benches/calibration_search.py [--variant fast|lab] [--seeds 1-10]
 
@@ -41,6 +42,23 @@ def _gap(take, a, b):
     )
 
 
+def _rms_z(take, fit):
+    """RMS over every setting's bending components of (fit - truth) / the fit's standard
+    error, and how many components the fit could not identify."""
+    true = [bending_vectors(take.arm, ring) for ring in take.stiffness]
+    z, missing = [], 0
+    for s, vectors in enumerate(true):
+        for i, vector in enumerate(vectors):
+            for axis, label in enumerate("xy"):
+                try:
+                    item = fit.uncertainty.combination(f"bending_vector[{s}, {i}].{label}")
+                except KeyError:
+                    missing += 1
+                    continue
+                z.append((item.value - vector[axis]) / item.stderr)
+    return float(np.sqrt(np.mean(np.square(z)))) if z else float("nan"), missing
+
+
 def run(seed, variant, joint):
     take, free, held = _take(seed, variant)
     keywords = dict(free=free, sigma=take.sigma, gravity=take.gravity, progress=False)
@@ -52,10 +70,12 @@ def run(seed, variant, joint):
 
     blind, blind_time = fit(seed=seed, initial=held)
     truth, truth_time = fit(initial=take.truth(), n_starts=1)
+    z, missing = _rms_z(take, blind)
     line = (
         f"seed {seed} {variant}: blind {blind.cost:.1f} ({blind_time:.0f} s, {blind.status}, "
         f"{len(blind.basins)} basins) from the truth {truth.cost:.1f} ({truth_time:.0f} s), "
-        f"bending gap {_gap(take, blind.stiffness, truth.stiffness):.2f}"
+        f"bending gap {_gap(take, blind.stiffness, truth.stiffness):.2f}, bending RMS z "
+        f"{z:.2f}" + (f" ({missing} not identifiable)" if missing else "")
     )
     if joint:
         real = _search._by_setting_search

@@ -18,9 +18,10 @@ from ._problem import FitProblem
 from ._search import _solve
 from ._trf import robust
 
-#: Samples per setting the comparison refits at most (every k-th), and the evaluations a
+#: Samples the comparison refits at most (every k-th of each setting), and the evaluations a
 #: refit may take (None: until it converges, which a fresh start needs): its cost is that
-#: of a small fit, whatever the data's size.
+#: of a small fit, whatever the data's size and settings. (A wrong order's gain in chi^2
+#: was 10-20 a sample on a three-segment sweep, over the 25 it needs.)
 _SAMPLES: int = 256
 _EVALUATIONS: Optional[int] = None
 #: The reordered fit must lower chi^2 by this much and by this share of the given order's:
@@ -87,8 +88,9 @@ def _fresh_start(problem: FitProblem, values: Dict[str, np.ndarray]) -> Tuple:
 
 def _subsample(problem: FitProblem, order: List[int]) -> List[Measurements]:
     out = []
+    every = -(-sum(len(data) for data in problem.settings) // _SAMPLES)
     for data in problem.settings:
-        piece = data._rows(slice(None, None, -(-len(data) // _SAMPLES)))
+        piece = data._rows(slice(None, None, every))
         if piece.quaternion is not None:
             piece = replace(piece, quaternion=_unit(piece.quaternion[:, order]))
         out.append(piece)
@@ -111,7 +113,7 @@ def check_orientation_order(problem: FitProblem, theta: np.ndarray, loss: str) -
     """Warn where the measured orientations, reordered from ``[x, y, z, w]``, fit the arm
     far better than as given.
 
-    On a subsample (at most :data:`_SAMPLES` per setting) the reordered orientations are
+    On a subsample (at most :data:`_SAMPLES` in all) the reordered orientations are
     fitted again with everything the calibration fits, from a registration taken from the
     positions and the body's axes that best explain them, and compared with the given
     order at the calibration's fit; where the reordered fit is lower in chi^2 by
@@ -141,7 +143,7 @@ def check_orientation_order(problem: FitProblem, theta: np.ndarray, loss: str) -
         warnings.warn(
             "data: quaternion: reordered from [x, y, z, w], the measured orientations fit the "
             f"arm far better (chi^2 {reordered:.4g} against {given:.4g} as given, refitted on "
-            f"up to {_SAMPLES} samples per setting, the tracked body's axes free either way): "
+            f"up to {_SAMPLES} samples, the tracked body's axes free either way): "
             "they look like [x, y, z, w] (Motive's and ROS's order); Measurements takes "
             "[w, x, y, z]: pass quaternion=q[:, [3, 0, 1, 2]] and calibrate again",
             UserWarning,
