@@ -28,6 +28,14 @@ _EVALUATIONS: Optional[int] = None
 #: 25 is a likelihood ratio of e^12.5 between the orders; the share keeps a model that
 #: misses something from reading its own misfit as a wrong order.
 _MIN_GAIN, _MIN_SHARE = 25.0, 0.1
+#: First the reordered orientations are refitted with the frames alone free (the tracker's
+#: and the body's), the rings held where the positions put them: where that stays above this
+#: many times the given order's chi^2, no refit of everything is tried. (On four
+#: three-segment sweeps a right order's frames-only refit ended at 2.8-6x the given's, its
+#: refit of everything at 1.5-4x after 400-640 evaluations; a wrong order's frames-only
+#: refit at 0.9-1.04x.)
+_FRAMES_ONLY = 1.5
+_FRAMES = ("registration", "marker_offset", "marker_rotation")
 
 
 def _plate_poses(
@@ -47,14 +55,18 @@ def _plate_poses(
 
 
 def _copy(
-    problem: FitProblem, settings: List[Measurements], values: Dict[str, np.ndarray]
+    problem: FitProblem,
+    settings: List[Measurements],
+    values: Dict[str, np.ndarray],
+    free: Optional[Tuple[str, ...]] = None,
 ) -> FitProblem:
-    """``problem`` over other ``settings``, its parameters at ``values``."""
+    """``problem`` over other ``settings``, its parameters at ``values`` (only ``free`` of
+    its free ones free, where given)."""
     out = FitProblem(
         problem.arm,
         settings,
         {name: replace(block, value=values[name].copy()) for name, block in problem.blocks.items()},
-        problem.free,
+        problem.free if free is None else free,
         problem.sigma,
         problem.model,
         problem.gravity,
@@ -98,10 +110,15 @@ def _subsample(problem: FitProblem, order: List[int]) -> List[Measurements]:
 
 
 def _refit(
-    problem: FitProblem, order: List[int], values: Dict[str, np.ndarray], options: dict
+    problem: FitProblem,
+    order: List[int],
+    values: Dict[str, np.ndarray],
+    options: dict,
+    free: Optional[Tuple[str, ...]] = None,
 ) -> float:
-    """chi^2 of the subsample's orientations in ``order`` refitted from a fresh start."""
-    sub = _copy(problem, _subsample(problem, order), values)
+    """chi^2 of the subsample's orientations in ``order`` refitted from a fresh start (only
+    ``free`` free, where given)."""
+    sub = _copy(problem, _subsample(problem, order), values, free)
     registration, translation, axes = _fresh_start(sub, values)
     sub.registration0, sub.marker0 = registration, axes
     sub.blocks["registration"].value[3:] = translation
@@ -132,6 +149,10 @@ def check_orientation_order(problem: FitProblem, theta: np.ndarray, loss: str) -
     try:
         sub = _copy(problem, _subsample(problem, given_order), values)
         given = robust(loss, sub.residuals(sub.theta()), None, 3.0)[0]
+        frames = tuple(name for name in problem.free if name in _FRAMES)
+        if frames and frames != problem.free:
+            if _refit(problem, reordered_order, values, options, frames) > _FRAMES_ONLY * given:
+                return
         reordered = _refit(problem, reordered_order, values, options)
         if given - reordered > max(_MIN_GAIN, _MIN_SHARE * given):
             # The given order too from a start made alike, so that a fit that stopped in a

@@ -4,6 +4,7 @@ screens starts in the paper's closed form."""
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from typing import (
     Any,
@@ -354,7 +355,8 @@ def _search(
         start = problem.theta()
         x, cost = start, 0.0
         if n_starts > 1:
-            trial = _solve(problem, start, start, loose)
+            with _thinned(problem):
+                trial = _solve(problem, start, start, loose)
             x, cost = trial.x, float(trial.cost)
         candidates.append(
             _Candidate(
@@ -371,9 +373,10 @@ def _search(
         # setting in a wrong basin holds frames that are off for every setting).
         best = candidates[0]
         for _ in range(_ROUNDS):
-            assembled = _assemble(problem, best, rng, n_starts, loose, low, high, bar)
+            with _thinned(problem) as every:
+                assembled = _assemble(problem, best, rng, n_starts, loose, (low, high), bar, every)
             chosen = chosen + assembled
-            gain = 2.0 * (best.cost - assembled[0].cost)
+            gain = 2.0 * (best.cost - assembled[0].cost) * every
             if assembled[0].cost < best.cost:
                 best = assembled[0]
             if gain <= basins_module.ambiguity_threshold():
@@ -450,6 +453,26 @@ def _polish(
     return trial, start
 
 
+#: The screening fits (the loose ones of the starts and of the per-setting search) see at most
+#: this many samples per setting, every k-th: a sweep's basins are the shape of its cost, not
+#: its noise, and 150 samples of a sweep cost three times 50.
+_SCREEN_SAMPLES = 64
+
+
+@contextlib.contextmanager
+def _thinned(problem: FitProblem) -> Iterator[int]:
+    """``problem``'s settings thinned to every k-th sample, at most ``_SCREEN_SAMPLES`` per
+    setting, while the block runs; yields k (1: nothing thinned)."""
+    saved = problem.settings
+    every = -(-max(len(data) for data in saved) // _SCREEN_SAMPLES)
+    if every > 1:
+        problem.settings = [data._rows(slice(None, None, every)) for data in saved]
+    try:
+        yield every
+    finally:
+        problem.settings = saved
+
+
 #: Each setting's rings: ``n_starts`` starts, then more until its best basin was reached
 #: ``_HITS`` times, ``_SETTING_STARTS * n_starts`` at the most. (A hard setting of a lab take,
 #: three segments at the plate limit, had ten basins among 32 starts, its best reached from
@@ -512,20 +535,22 @@ def _assemble(
     rng: np.random.Generator,
     n_starts: int,
     loose: dict,
-    low: np.ndarray,
-    high: np.ndarray,
+    bounds: Tuple[np.ndarray, np.ndarray],
     bar: _progress.Bar,
+    every: int,
 ) -> List[_Candidate]:
     """From the best screened start, each setting's rings searched alone (``n_starts``
     starts: its current rings and random ones, the shared parameters held), the best of every
     setting assembled into one start, and one alternative per setting where another of its
-    basins screened within four times the ambiguity threshold; each fitted loosely together."""
+    basins screened within four times the ambiguity threshold (on samples thinned to every
+    ``every``-th, whose costs are the whole's over ``every``); each fitted loosely together."""
+    low, high = bounds
     problem.registration0, problem.marker0 = best.state
     problem.set(best.x)
     state = (problem.registration0.copy(), problem.marker0.copy())
     rings = problem.blocks["stiffness"].value.copy()
     alternatives: List[Tuple[int, np.ndarray]] = []
-    margin = 4.0 * basins_module.ambiguity_threshold()
+    margin = 4.0 * basins_module.ambiguity_threshold() / every
     for s in range(len(problem.settings)):
         one = basins_module.setting_problem(problem, s)
         ring = rings[s : s + 1]
