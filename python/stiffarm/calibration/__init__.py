@@ -7,6 +7,7 @@ from ._fit import Calibration, calibrate
 from ._intervals import Interval
 from ._measurements import Measurements
 from ._planning import expected_uncertainty
+from ._priors import Prior
 from ._uncertainty import Combination, Uncertainty
 
 __all__ = [
@@ -16,6 +17,7 @@ __all__ = [
     "Combination",
     "Interval",
     "Measurements",
+    "Prior",
     "Uncertainty",
     "calibrate",
     "expected_uncertainty",

@@ -97,6 +97,7 @@ def setting_problem(problem: FitProblem, setting: int) -> FitProblem:
         (problem.registration0.copy(), problem.marker0.copy()),
     )
     one.law_given = problem.law_given or "spring_law" in problem.free
+    one.priors = problem.priors
     return one
 
 

@@ -111,7 +111,9 @@ def _refit(
     """The named quantities refitted to one simulated data set, or None where the refit
     failed. Each refit has its own copy of the problem (the fit swaps its settings)."""
     replica = copy.copy(problem)
-    replica.settings = simulate(problem, theta, np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    replica.settings = simulate(problem, theta, rng)
+    replica.priors = problem.drawn_priors(theta, rng)
     replica._arms = {}
     replica.last_error = None
     fit = _solve(replica, theta, theta, options)

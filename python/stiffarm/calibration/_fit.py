@@ -42,6 +42,7 @@ from ._inputs import (
     _free,
     _initial,
     _measured_kinds,
+    _priors,
     _settings,
     _sigma,
     _stiffness_start,
@@ -50,6 +51,7 @@ from ._inputs import (
 from ._intervals import WIDER, Interval, as_level
 from ._measurements import Measurements
 from ._order import check_orientation_order
+from ._priors import Prior
 from ._problem import KINDS, FitProblem
 from ._profile import profile_interval, threshold
 from ._search import (
@@ -405,6 +407,7 @@ def calibrate(
     gravity: Optional[ArrayLike] = None,
     max_nfev: Optional[int] = None,
     progress: Optional[bool] = None,
+    prior: Optional[Mapping[str, Prior]] = None,
 ) -> Calibration:
     """Calibrate an arm from measurements: weighted nonlinear least squares over positions,
     orientations and tendon forces (each over its ``sigma``), under known tip loads where
@@ -498,6 +501,8 @@ def calibrate(
     seed = as_seed("seed", seed)
     max_nfev = None if max_nfev is None else as_count("max_nfev", max_nfev, 1)
     as_arm(arm)
+    priors, prior_starts = _priors(prior, free_names, arm, start_values)
+    start_values = {**prior_starts, **start_values}
     low, high = spring_bounds(arm, k_min, k_max)
     stiffness = _stiffness_start(arm, start_values.get("stiffness"), len(settings), low, high)
     problem = _fit_problem(
@@ -512,6 +517,7 @@ def calibrate(
         high,
         stiffness,
     )
+    problem.priors = priors
     if problem.theta().size == 0:
         raise invalid(
             "k_max",

@@ -26,6 +26,7 @@ from .._bounds import reference_ring
 from .._core import Model
 from .._errors import StiffarmError, invalid
 from ._measurements import MARKER_ERROR_RATIO, Measurements
+from ._priors import PriorRows, check_priors
 from ._problem import KINDS, PARAMETERS, Block, FitProblem, measured_kinds
 
 #: The robust losses of ``scipy.optimize.least_squares``.
@@ -201,6 +202,15 @@ def _initial(initial: Any) -> Dict[str, Any]:
             )
         return dict(initial)
     return {"stiffness": initial}
+
+
+def _priors(
+    prior: Optional[Mapping[str, Any]], free: Tuple[str, ...], arm: Arm, initial: Dict[str, Any]
+) -> Tuple[List[PriorRows], Dict[str, Any]]:
+    """The checked priors and the start values they give where ``initial`` gives none."""
+    law_size = _law_coefficients(arm, initial, free).size if "spring_law" in free else 0
+    rows, starts = check_priors(prior, free, law_size)
+    return rows, {name: value for name, value in starts.items() if name not in initial}
 
 
 def _registration(value: Any, argument: str = "initial") -> Tuple[np.ndarray, np.ndarray]:

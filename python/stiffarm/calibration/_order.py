@@ -60,6 +60,7 @@ def _copy(
         (problem.registration0, problem.marker0),
     )
     out.law_given = problem.law_given
+    out.priors = problem.priors
     return out
 
 

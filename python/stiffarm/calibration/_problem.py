@@ -34,6 +34,7 @@ from .._core import Model
 from .._errors import StiffarmError
 from .._law import SpringLaw
 from ._measurements import Measurements
+from ._priors import PriorRows, rotation_rows
 
 #: The parameters a calibration may free, in the parameter vector's order.
 PARAMETERS = (
@@ -129,6 +130,8 @@ class FitProblem:
         #: The last error that made a trial's residuals the no-pose penalty (for messages).
         self.last_error: Optional[StiffarmError] = None
         self.kinds = [measured_kinds(data) for data in self.settings]
+        #: What is known of parameters from outside the data (``calibrate(prior=...)``).
+        self.priors: List[PriorRows] = []
 
     def measured(self, setting: int, kind: str) -> np.ndarray:
         """A setting's measured values of a kind; orientations as unit quaternions (a tracker's
@@ -200,6 +203,71 @@ class FitProblem:
         values["marker_rotation"][:] = 0.0
         for name, block in self.blocks.items():
             block.value = values[name]
+
+    # -- priors ----------------------------------------------------------------------------
+    def prior_rows(
+        self, theta: np.ndarray, jacobian: bool
+    ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """The priors' whitened residual rows ``(parameter - value) / sd`` at ``theta`` (a
+        rotation's the rotation vector of its turn from the prior's, over its sd) and, with
+        ``jacobian``, their derivative in ``theta``; a prior on a parameter this problem holds
+        (the per-setting search's copy) adds none."""
+        values = self.unpack(theta)
+        residuals, rows = [], []
+        for prior in self.priors:
+            if prior.name not in self.free:
+                continue
+            columns = self.index(prior.name).reshape(-1)
+            flat = values[prior.name].reshape(-1)
+            if prior.turn is not None:
+                reference = self.registration0 if prior.name == "registration" else self.marker0
+                r, chain = rotation_rows(prior.turn, prior.turn_sd, flat[:3], reference)
+                residuals.append(r)
+                block = np.zeros((3, theta.size))
+                block[:, columns[:3]] = chain
+                rows.append(block)
+            at = prior.entries
+            residuals.append((flat[at] - prior.target) / prior.sd)
+            block = np.zeros((at.size, theta.size))
+            block[np.arange(at.size), columns[at]] = 1.0 / prior.sd
+            rows.append(block)
+        r = np.concatenate(residuals) if residuals else np.zeros(0)
+        if not jacobian:
+            return r, None
+        return r, (np.vstack(rows) if rows else np.zeros((0, theta.size)))
+
+    def with_priors(self, constraint: Optional[Any]) -> Optional[Any]:
+        """``constraint(x, jacobian) -> (rows, derivative)`` (extra residual rows outside the
+        loss, a profile's penalty, or None) with the priors' rows before its own."""
+        if not any(prior.name in self.free for prior in self.priors):
+            return constraint
+
+        def joined(x: np.ndarray, jacobian: bool) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+            r, d = self.prior_rows(x, jacobian)
+            if constraint is None:
+                return r, d
+            extra, extra_d = constraint(x, jacobian)
+            both = None if d is None or extra_d is None else np.vstack([d, extra_d])
+            return np.concatenate([r, extra]), both
+
+        return joined
+
+    def drawn_priors(self, theta: np.ndarray, rng: np.random.Generator) -> List[PriorRows]:
+        """The priors as a parametric bootstrap simulates them: each value drawn from
+        ``N(fitted, sd)`` about the fit at ``theta``, as the data are about its predictions
+        (the prior is a measurement too; holding its value fixed would understate the
+        spread of what it fixes)."""
+        values = self.unpack(theta)
+        out = []
+        for prior in self.priors:
+            flat = values[prior.name].reshape(-1)
+            turn = None
+            if prior.turn is not None and prior.name == "registration":
+                turn = self.registration(values)[0]
+            elif prior.turn is not None:
+                turn = self.marker_axes(values)
+            out.append(prior.drawn(rng, flat[prior.entries], turn))
+        return out
 
     # -- rotations -------------------------------------------------------------------------
     def registration(self, values: Dict[str, np.ndarray]) -> Tuple[np.ndarray, np.ndarray]:

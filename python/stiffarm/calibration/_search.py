@@ -189,6 +189,7 @@ def _factor(
         factor = fold(factor, j[keep])
 
     failure = _each_piece(problem, theta, take, prepare)
+    factor = fold(factor, problem.prior_rows(theta, True)[1])  # the priors are measurements too
     return residual, factor, failure
 
 
@@ -255,8 +256,10 @@ def _solve(
     by piece and kept only as the triangular factor ``R`` of ``[J | r]`` (``m + 1`` square:
     ``J^T J = R^T R``, ``J^T r = R^T z``) and the cost, so that no matrix of rows x
     parameters exists (SciPy kept four, 127 MiB at 50,000 samples). ``constraint(x, jacobian)``
-    gives rows appended to the pull's, outside the loss (a profile's penalty)."""
+    gives rows appended to the pull's, outside the loss (a profile's penalty), after the
+    priors' (:meth:`FitProblem.prior_rows`)."""
     optimize: Any = require("scipy.optimize", "fit", "calibrate")
+    constraint = problem.with_priors(constraint)
     scale = problem.vector("scale")
     pull = PULL / scale
     lower, upper = problem.vector("lower"), problem.vector("upper")
@@ -577,14 +580,16 @@ def _distinct(problem: FitProblem, finished: List[Tuple[_Candidate, Any]]) -> Li
 
 
 def data_cost(problem: FitProblem, x: np.ndarray, options: dict) -> float:
-    """The cost of the data alone at ``x`` (half the sum of the loss of the whitened
-    residuals, without the pull towards the start); the no-pose cost where a sample has no
-    pose."""
+    """The cost of the data and the priors at ``x`` (half the sum of the loss of the whitened
+    residuals and of the priors' squared rows, without the pull towards the start); the
+    no-pose cost where a sample has no pose."""
     loss = options.get("loss", "linear")
     f_scale = float(options.get("f_scale", 1.0))
     folded = _Fold(x.size, loss, f_scale, False)
     failure = _each_piece(problem, x, folded.take, jacobian=False, size=_BLOCK)
-    return 0.5 * (_no_pose_sum(problem, loss, f_scale) if failure is not None else folded.sum)
+    prior = problem.prior_rows(x, False)[0]
+    data = _no_pose_sum(problem, loss, f_scale) if failure is not None else folded.sum
+    return 0.5 * (data + float(prior @ prior))
 
 
 def _count_starts(problem: FitProblem, basins: List[Found], candidates: List[_Candidate]) -> None:
