@@ -22,12 +22,21 @@ import warnings
 from typing import Dict, List, Optional, Tuple, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from . import _rotations as rot
 from ._arrays import as_choice, as_float_array, as_real
 from ._errors import invalid
 from ._results import ClockAlignment, MotiveTake
+from .calibration._priors import Prior
 
-__all__ = ["ClockAlignment", "MotiveTake", "align_clock", "read_motive_csv"]
+__all__ = [
+    "ClockAlignment",
+    "MotiveTake",
+    "align_clock",
+    "read_motive_csv",
+    "registration_from_body",
+]
 
 _UNITS = {"meters": 1000.0, "centimeters": 10.0, "millimeters": 1.0}
 
@@ -612,3 +621,96 @@ def _runner_up(scores: np.ndarray, best: int) -> float:
     peaks = np.flatnonzero((scores[1:-1] >= scores[:-2]) & (scores[1:-1] >= scores[2:])) + 1
     others = peaks[(peaks < start) | (peaks > stop)]
     return float(scores[others].max()) if others.size else 0.0
+
+
+#: How well a base-plate body's frame is known on the arm's base, beyond its frames' scatter
+#: (mm, deg): where its definition in Motive puts its origin and axes against the plate's
+#: machined ones.
+BASE_BODY_FLOOR_MM = 1.0
+BASE_BODY_FLOOR_DEG = 0.5
+#: A base body whose frames scatter beyond this (mm, deg per axis) moved during the take.
+_BASE_MOVED_MM = 2.0
+_BASE_MOVED_DEG = 1.0
+
+
+def registration_from_body(
+    take: MotiveTake,
+    body_in_base: Optional[ArrayLike] = None,
+    *,
+    floor_mm: float = BASE_BODY_FLOOR_MM,
+    floor_deg: float = BASE_BODY_FLOOR_DEG,
+) -> Prior:
+    """The registration as a :class:`~stiffarm.Prior`, from a rigid body on the arm's base
+    plate tracked in the same take (``read_motive_csv(path, rigid_body="Base")``): for
+    ``calibrate(..., prior={"registration": registration_from_body(base)})``. With the
+    marker axes free, turning the tracker frame about the base's z axis is otherwise a
+    symmetry of the fit that no sweep removes.
+
+    Args:
+        take: the base body's :class:`MotiveTake` (its pose in the tracker's frame, mm).
+        body_in_base: the body's pose in the arm's base frame, a 4x4 transform (mm) mapping
+            the body's coordinates to the base frame's (the base frame: origin at the base
+            plate's centre, z along the arm, x towards spring 1); ``None`` (default) for the
+            identity, a body defined in Motive with its pivot at the plate's centre and its
+            axes along the base's.
+        floor_mm: how well the body's origin is known on the base, mm (default 1.0).
+        floor_deg: how well its axes are known on the base, deg (default 0.5).
+
+    Returns:
+        ``Prior(value, sd, sd_deg)``: ``value`` the 4x4 base-to-tracker transform from the
+        body's mean pose (the chordal mean of its quaternions, the mean of its positions),
+        ``sd`` mm and ``sd_deg`` the RMS per axis of the frames' own registrations about it
+        combined with the floors in quadrature (the frames' scatter is not divided by their
+        count: a static body's tracking errors are correlated from frame to frame, and what
+        the floor stands for does not average out).
+
+    Warns:
+        UserWarning: the body's frames scatter over 2 mm or 1 deg per axis (a base that moved,
+            or mislabelled markers): the registration is then no single transform.
+    """
+    if not isinstance(take, MotiveTake):
+        raise invalid(
+            "take",
+            "expected the base body's MotiveTake (read_motive_csv(path, rigid_body=...)), got "
+            f"{type(take).__name__}",
+        )
+    floor_mm = as_real("floor_mm", floor_mm, low=1e-9, high=1e9, unit="mm")
+    floor_deg = as_real("floor_deg", floor_deg, low=1e-7, high=180.0, unit="deg")
+    placed = np.eye(4) if body_in_base is None else as_float_array("body_in_base", body_in_base)
+    rotation = placed[:3, :3] if placed.shape == (4, 4) else None
+    if (
+        rotation is None
+        or not np.all(np.isfinite(placed))
+        or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6)
+        or np.linalg.det(rotation) < 0
+        or not np.allclose(placed[3], [0.0, 0.0, 0.0, 1.0])
+    ):
+        raise invalid(
+            "body_in_base", f"expected a finite 4x4 rigid transform (mm), got shape {placed.shape}"
+        )
+    q = take.quaternion / np.linalg.norm(take.quaternion, axis=1, keepdims=True)
+    # Each frame's registration: the body's pose times the inverse of its pose on the base.
+    inverse = rot.conjugate(rot.from_matrix(rotation))
+    turns = rot.multiply(q, inverse)
+    shifts = take.position - np.einsum("nij,j->ni", rot.to_matrix(turns), placed[:3, 3])
+    mean = rot.mean(turns)
+    spread = np.array([rot.to_rotation_vector(rot.multiply(rot.conjugate(mean), t)) for t in turns])
+    scatter_deg = float(np.rad2deg(np.sqrt(np.mean(spread**2))))
+    translation = shifts.mean(axis=0)
+    scatter_mm = float(np.sqrt(np.mean((shifts - translation) ** 2)))
+    if scatter_mm > _BASE_MOVED_MM or scatter_deg > _BASE_MOVED_DEG:
+        warnings.warn(
+            f"take: the base body {take.rigid_body!r} scatters {scatter_mm:.3g} mm and "
+            f"{scatter_deg:.3g} deg per axis over its {len(q)} frames, more than a static "
+            f"body's ({_BASE_MOVED_MM:g} mm, {_BASE_MOVED_DEG:g} deg): the base moved or its "
+            "markers were mislabelled; the prior's sd includes the scatter",
+            UserWarning,
+            stacklevel=2,
+        )
+    registration = np.eye(4)
+    registration[:3, :3], registration[:3, 3] = rot.to_matrix(mean), translation
+    return Prior(
+        registration,
+        sd=float(np.hypot(scatter_mm, floor_mm)),
+        sd_deg=float(np.hypot(scatter_deg, floor_deg)),
+    )

@@ -22,6 +22,7 @@ from typing import Dict, List, Tuple
 import numpy as np
 
 from .. import _display
+from .. import _rotations as rot
 from .._errors import SolverError
 from .._results import Result
 from ._problem import GEOMETRY, FitProblem
@@ -259,7 +260,8 @@ def _describe(
         if fresh.shape[1] == 0:
             return
         removed = _orthonormal(np.hstack([removed, fresh]))
-        words.append(text.format(count=fresh.shape[1], s="" if fresh.shape[1] == 1 else "s"))
+        count = fresh.shape[1]
+        words.append(text.replace("{count}", str(count)).replace("{s}", "" if count == 1 else "s"))
 
     def ring_vectors(s: int, i: int, ring_directions: np.ndarray) -> np.ndarray:
         out = np.zeros((size, ring_directions.shape[1]))
@@ -298,6 +300,8 @@ def _describe(
             f"segment {i}'s ring{setting(s)}: A and b beyond its bending vector A^-1 b and "
             "its axial stiffness ({count} direction{s}); known tip loads reveal them",
         )
+    for direction, text in _frame_symmetries(problem, values, rings, index, size):
+        try_name(direction, text)
     frame = [j for j, name in enumerate(names) if name.startswith(("registration", "marker"))]
     tracked = any(kind != "force" for kinds in problem.kinds for kind in kinds)
     if frame and not tracked:
@@ -306,21 +310,189 @@ def _describe(
             "the registration and the marker ({count} direction{s}): nothing the tracker sees "
             "was measured",
         )
-    left = _orthonormal(null - removed @ (removed.T @ null))
+    # The named directions lie in the null space to 1e-3 (try_name's test): what is left of
+    # them after the projection is that small, far below the unit of a fresh direction.
+    left = _orthonormal(null - removed @ (removed.T @ null), tolerance=0.1)
     if left.shape[1]:
-        weight = np.sum(left**2, axis=1)
-        top = [names[j] for j in np.argsort(weight)[::-1][:4] if weight[j] > 1e-3]
         count = left.shape[1]
         plural = "s" if count > 1 else ""
+        weight = np.sum(left**2, axis=1)
+        where, advice = _where(rings, index, names, left, single)
         in_frame = float(weight[frame].sum()) if frame else 0.0
         if 0.05 < in_frame < count - 0.05:
             # Part tracker frame or marker, part arm: the data cannot tell them apart.
             words.append(
                 f"{count} direction{plural} that {'trade' if plural else 'trades'} the "
                 "registration and marker against the arm (a turned tracker frame with a moved "
-                "marker looks like a bend here), mostly in " + ", ".join(top) + ": measure the "
-                "marker offset or the registration, reach the plate limits or add known tip loads"
+                f"marker looks like a bend here), in {where}: fixed by "
+                + "; ".join([_ADVICE["frame"]] + [a for a in advice if a != _ADVICE["frame"]])
             )
         else:
-            words.append(f"{count} further direction{plural}, mostly in " + ", ".join(top))
+            words.append(
+                f"{count} further direction{plural} the data see too faintly to fix (below the "
+                f"Jacobian's noise floor), in {where}: fixed by " + "; ".join(advice)
+            )
     return words
+
+
+def _frame_symmetries(
+    problem: FitProblem,
+    values: Dict[str, np.ndarray],
+    rings: list,
+    index: np.ndarray,
+    size: int,
+) -> List[Tuple[np.ndarray, str]]:
+    """The tracker frame's exact symmetries as directions in ``theta`` with their words
+    (:func:`_describe` keeps those that lie in the null space). Turning the registration by
+    ``-a`` about the base's z axis while every ring's pattern (its harmonics 0-2, all that
+    linear springs feel), the marker offset and the marker axes turn by ``a`` about it leaves
+    every prediction as it was: the arm's pose turns by ``a`` (``p -> Rz p``, the plate's axes
+    ``Q -> Rz Q Rz^T``: the springs sit still while their stiffnesses turn) and the tracker
+    frame turns it back. Gravity along the base's z keeps it; a stiffening law breaks it only
+    through a ring's 3rd harmonic."""
+    if "registration" not in problem.free:
+        return []
+    q_reg, _ = problem.registration(values)
+    axis = rot.to_matrix(q_reg)[:, 2]  # the base's z in the tracker's frame
+    turn = np.zeros(size)
+    turn[problem.index("registration")[:3]] = -axis
+    for s, i, ring in rings:
+        h = ring["harmonics"]
+        c = np.linalg.lstsq(h.T, values["stiffness"][s, i], rcond=None)[0]
+        angles = problem.arm_for(values).spring_angles[i]
+        # -dk/dphi of the ring's harmonics 0-2: the pattern turned by +a.
+        slope = (
+            -c[1] * np.sin(angles) + c[2] * np.cos(angles)
+            - 2 * c[3] * np.sin(2 * angles) + 2 * c[4] * np.cos(2 * angles)
+        )  # fmt: skip
+        at = index[s, i]
+        keep = at >= 0
+        turn[at[keep]] = -slope[keep]
+    m = values["marker_offset"]
+    moved = []
+    marker = problem.index("marker_offset")
+    if "marker_offset" in problem.free and np.hypot(m[0], m[1]) > 1e-9:
+        turn[marker[:2]] = [-m[1], m[0]]
+        moved.append("the marker offset")
+    seen_axes = any("orientation" in kinds for kinds in problem.kinds)
+    axes_free = "marker_rotation" in problem.free and seen_axes
+    if axes_free:
+        turn[problem.index("marker_rotation")[2]] = 1.0
+        moved.append("the marker axes")
+    cures = [
+        "the registration (a base-plate rigid body: prior={'registration': "
+        "stiffarm.io.registration_from_body(...)})"
+    ]
+    if axes_free:
+        cures.append("the marker axes (prior={'marker_rotation': ...})")
+    if moved and moved[0] == "the marker offset":
+        cures.append("the marker offset (prior={'marker_offset': ...}; it lies off the axis)")
+    with_axes = ", with the marker axes free" if axes_free else ""
+    turning = " and ".join([", ".join(["the rings"] + moved[:-1])] + moved[-1:])
+    out = [
+        (
+            turn[:, None],
+            f"turning the tracker frame about the arm's base z axis{with_axes} ({{count}} "
+            f"direction{{s}}): {turning} turn with it and every pose looks the same; give "
+            + " or ".join(cures),
+        )
+    ]
+    # A still top plate (an unbent sweep): a shift of the registration along the base's z
+    # axis against the marker's z, or against the tendon's zero (the height follows the
+    # tendon one for one).
+    shift = np.zeros(size)
+    shift[problem.index("registration")[3:]] = axis
+    if "marker_offset" in problem.free:
+        along = shift.copy()
+        along[marker[2]] = -1.0
+        out.append(
+            (
+                along[:, None],
+                "shifting the tracker frame along the arm's base z axis against the marker "
+                "offset's z ({count} direction{s}): the top plate never turns in the sweep; "
+                "bend the arm in it, or give the marker offset (prior={'marker_offset': ...})",
+            )
+        )
+    if "tendon_offset" in problem.free:
+        along = shift.copy()
+        along[problem.index("tendon_offset").reshape(-1)[0]] = -1.0
+        out.append(
+            (
+                along[:, None],
+                "shifting the tracker frame along the arm's base z axis against the tendon "
+                "offset ({count} direction{s}): the arm stays straight and its height follows "
+                "the tendon; bend the arm in the sweep, or give the encoder's zero "
+                "(prior={'tendon_offset': ...})",
+            )
+        )
+    return out
+
+
+#: What fixes each kind of leftover direction, in a user's words.
+_ADVICE = {
+    "bending": "a sweep that bends {segments} further (to the plate limits) or known tip loads",
+    "level": "the tendon force or known tip loads (the stiffness scale)",
+    "harmonics": "larger spring compressions (only a stiffening law tells a ring's harmonics "
+    "above the 2nd apart, and faintly)",
+    "frame": "a prior on the registration or the marker (prior=)",
+    "tendon_offset": "the encoder's zero (prior={'tendon_offset': ...})",
+    "spring_law": "a bench test of a spring (prior={'spring_law': ...})",
+    "geometry": "measuring it (leave it out of free, initial= the measured value)",
+    "stiffness": "a sweep that bends that segment further, or known tip loads",
+}
+
+
+def _where(
+    rings: list, index: np.ndarray, names: List[str], left: np.ndarray, single: bool
+) -> Tuple[str, List[str]]:
+    """Where the orthonormal directions ``left`` (columns, scaled parameters) lie, by what a
+    lab would change: each ring's level, bending (its harmonics 1-2: ``b`` and ``A``) and
+    harmonics above the 2nd, the frames, the tendon offset, the law, the geometry: the
+    largest shares in words, and what would fix each."""
+    total = float(np.sum(left**2)) or 1.0
+    shares: Dict[Tuple[str, str], float] = {}
+
+    def add(kind: str, label: str, share: float) -> None:
+        shares[kind, label] = shares.get((kind, label), 0.0) + share
+
+    for s, i, ring in rings:
+        at = index[s, i]
+        if not np.all(at >= 0):
+            continue  # a ring with a held spring: its springs are counted one by one below
+        block = left[at]
+        label = f"segment {i}" + ("" if single else f" (setting {s})")
+        basis = _orthonormal(ring["harmonics"].T)  # the ring's harmonics 0-2
+        level = basis[:, :1]
+        bending = _orthonormal(basis - level @ (level.T @ basis))
+        seen = [float(np.sum((part.T @ block) ** 2)) for part in (level, bending)]
+        add("level", label, seen[0])
+        add("bending", label, seen[1])
+        add("harmonics", label, max(float(np.sum(block**2)) - sum(seen), 0.0))
+    counted = {int(j) for _, _, ring_at in [(s, i, index[s, i]) for s, i, _ in rings]
+               if np.all(ring_at >= 0) for j in ring_at}  # fmt: skip
+    for j, name in enumerate(names):
+        if j in counted:
+            continue
+        kind = name.split(".")[0].split("[")[0]
+        weight = float(np.sum(left[j] ** 2))
+        if kind in ("registration", "marker_offset", "marker_rotation"):
+            add("frame", kind.replace("_", " "), weight)
+        elif kind in ("tendon_offset", "spring_law"):
+            add(kind, kind.replace("_", " "), weight)
+        else:
+            add("stiffness" if kind == "stiffness" else "geometry", name, weight)
+    ranked = [item for item in sorted(shares.items(), key=lambda item: -item[1])[:4]]
+    ranked = [item for item in ranked if item[1] / total >= 0.05] or ranked[:1]
+    bent = ", ".join(label for (kind, label), _ in ranked if kind == "bending")
+    parts, advice = [], []
+    for (kind, label), share in ranked:
+        noun = {
+            "level": f"{label}'s ring level",
+            "bending": f"{label}'s ring bending (b, A)",
+            "harmonics": f"{label}'s ring harmonics above the 2nd",
+        }.get(kind, label)
+        parts.append(f"{noun} {share / total:.0%}")
+        text = _ADVICE[kind].replace("{segments}", bent)
+        if text not in advice:
+            advice.append(text)
+    return ", ".join(parts), advice
