@@ -182,7 +182,9 @@ def test_a_base_plate_body_in_the_same_motive_take_removes_the_turn(tmp_path):
     def about_base_z(fit):
         """The fit's registration error about the base's z axis (rad) and its stderr."""
         error = Rotation.from_matrix(fit.registration[:3, :3] @ true_rotation.T).as_rotvec()
-        return float(error @ true_rotation[:, 2]), _base_z_turn_stderr(fit.uncertainty, fit._problem)
+        return float(error @ true_rotation[:, 2]), _base_z_turn_stderr(
+            fit.uncertainty, fit._problem
+        )
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the free turn's residuals are fine; no warning asserted

@@ -567,6 +567,25 @@ BATTERY = [
         stiffarm.StiffarmError,
         r"level: got 1.0, allowed: one finite number > 0 and <= 0.9999",
     ),
+    (
+        "a prior on a parameter the calibration holds",
+        lambda: stiffarm.calibrate(
+            SEGMENT, _samples(), 0.05, 2.0, sigma={"position": 0.1},
+            prior={"tendon_offset": stiffarm.Prior(0.0, sd=1.0)},
+        ),  # fmt: skip
+        stiffarm.StiffarmError,
+        r"prior: a prior on 'tendon_offset', which is held \(not in free\)",
+    ),
+    (
+        "a prior whose standard deviation is not > 0",
+        lambda: stiffarm.calibrate(
+            SEGMENT, _samples(), 0.05, 2.0, sigma={"position": 0.1},
+            free=("stiffness", "tendon_offset"),
+            prior={"tendon_offset": stiffarm.Prior(0.0, sd=0.0)},
+        ),  # fmt: skip
+        stiffarm.StiffarmError,
+        r"prior: tendon_offset: sd 0.0, allowed: finite, within \[1e-09, 1e\+09\] mm",
+    ),
 ]
 
 

@@ -100,7 +100,7 @@ class Calibration(Result):
         message: the solver's report, in words (and where an estimated sigma was held at its
             floor, that the data look noise-free).
         nfev: how many times the model was evaluated.
-        cost: the final cost (whitened, with the pull).
+        cost: the final cost (whitened, with the pull and the priors' rows).
         at_bound: the labels of the stiffnesses that ended on a bound (their standard errors
             assume an interior optimum).
         basins: every distinct local optimum the search finished in (:class:`Basin`: its
@@ -299,7 +299,10 @@ class Calibration(Result):
         tendon readings, tip loads and measured kinds, Gaussian noise of the fitted
         ``sigma``: per coordinate, an orientation's as a rotation vector per axis), each
         refitted from the fit (the same bounds, loss and free parameters, the sigmas held),
-        and the percentile intervals of every identifiable combination over the refits.
+        and the percentile intervals of every identifiable combination over the refits. A
+        ``prior`` is simulated as a measurement too: each refit's prior value is drawn from
+        ``N(fitted value, sd)`` (a rotation's as a turn of ``sd`` per axis), so that what the
+        prior fixes spreads as its own noise does.
 
         Args:
             n: how many data sets, 2 to 100,000 (200 reads a 95% interval's percentiles to
@@ -466,6 +469,17 @@ def calibrate(
         progress: a progress bar over the starts (tqdm): ``None`` shows one in Jupyter or a
             terminal when tqdm is installed and the fit runs over half a second, ``False``
             never, ``True`` always.
+        prior: what is known of free parameters from outside the data, ``{name:
+            stiffarm.Prior(value, sd=..., sd_deg=...)}`` for ``"registration"`` (``sd`` mm,
+            ``sd_deg``), ``"marker_offset"`` (``sd`` mm), ``"marker_rotation"`` (``sd_deg``),
+            ``"tendon_offset"`` (``sd`` mm) and ``"spring_law"`` (``sd`` in the coefficients'
+            units); rotation sds in degrees. Each adds whitened rows ``(parameter - value) /
+            sd`` (a rotation's the rotation vector of its turn from ``value``) to the fit, its
+            covariance, intervals and search; the parameter starts at ``value`` unless
+            ``initial`` gives one. With the marker axes free, turning the tracker frame about
+            the base's z axis is a symmetry that only a registration prior
+            (:func:`stiffarm.io.registration_from_body`), the marker axes' or an off-axis
+            marker offset's removes. A prior on a parameter not in ``free`` is refused.
 
     Returns:
         a :class:`Calibration`: the fitted values, their covariance on the identifiable
