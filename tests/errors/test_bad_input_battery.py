@@ -570,7 +570,11 @@ BATTERY = [
     (
         "a prior on a parameter the calibration holds",
         lambda: stiffarm.calibrate(
-            SEGMENT, _samples(), 0.05, 2.0, sigma={"position": 0.1},
+            SEGMENT,
+            _samples(),
+            0.05,
+            2.0,
+            sigma={"position": 0.1},
             prior={"tendon_offset": stiffarm.Prior(0.0, sd=1.0)},
         ),  # fmt: skip
         stiffarm.StiffarmError,
@@ -579,7 +583,11 @@ BATTERY = [
     (
         "a prior whose standard deviation is not > 0",
         lambda: stiffarm.calibrate(
-            SEGMENT, _samples(), 0.05, 2.0, sigma={"position": 0.1},
+            SEGMENT,
+            _samples(),
+            0.05,
+            2.0,
+            sigma={"position": 0.1},
             free=("stiffness", "tendon_offset"),
             prior={"tendon_offset": stiffarm.Prior(0.0, sd=0.0)},
         ),  # fmt: skip
