@@ -3,7 +3,7 @@
 //! (Eq. 32-33) and spring energy as second-order jets, and the total potential with its exact
 //! gradient and Hessian.
 
-use nalgebra::{DMatrix, DVector, Matrix3xX, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Vector2, Vector3};
 
 use crate::jet::{FrameJets, Jet};
 use crate::model::validate::named_options;
@@ -285,19 +285,67 @@ impl<'a> LoadedProblem<'a> {
     }
 
     /// Segment `i`'s spring energy as a jet in its coordinates, from its bending jets, and the
-    /// least law slope `f'` among its springs.
+    /// least law slope `f'` among its springs. Each compression (Eq. 35) is linear in
+    /// `u = (s_x, s_y, d)`, `delta_v = l0 + w_v . u` with `w_v = (2R e_v, -1)`, so the ring's
+    /// derivatives in `u` are two sums over its springs, `sum k f w` and `sum k f' w w^T`,
+    /// carried to the coordinates once through `u`'s jets (the chain rule) rather than
+    /// spring by spring.
     pub(super) fn spring_energy(&self, i: usize, (sx, sy, d): (Jet, Jet, Jet)) -> (Jet, f64) {
         let geometry = &self.arm.segments()[i];
         let law = self.arm.law(i);
-        let mut energy = Jet::constant(0.0);
+        let twice = 2.0 * geometry.spring_radius;
+        let mut energy = 0.0;
         let mut least_slope = f64::INFINITY;
+        // sum k f (e_x, e_y, 1) and the upper triangle of sum k f' (e_x, e_y, 1)^T (e_x, e_y, 1).
+        let (mut fx, mut fy, mut f1) = (0.0, 0.0, 0.0);
+        let (mut xx, mut xy, mut x1, mut yy, mut y1, mut one) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         for (&k, &[ex, ey]) in self.ring(i).iter().zip(self.arm.directions(i)) {
-            let delta = compression(geometry, [ex, ey], sx, sy, d);
-            let (force, slope, work) = law.evaluate(delta.value);
+            let delta = (sx.value * ex + sy.value * ey) * twice - d.value + geometry.rest_length;
+            let (force, slope, work) = law.evaluate(delta);
             least_slope = least_slope.min(slope);
-            energy = energy + delta.compose(work, force, slope).scale(k);
+            energy += k * work;
+            let (kf, ks) = (k * force, k * slope);
+            fx += kf * ex;
+            fy += kf * ey;
+            f1 += kf;
+            let (sx_weight, sy_weight) = (ks * ex, ks * ey);
+            xx += sx_weight * ex;
+            xy += sx_weight * ey;
+            x1 += sx_weight;
+            yy += sy_weight * ey;
+            y1 += sy_weight;
+            one += ks;
         }
-        (energy, least_slope)
+        // In u: the gradient (2R fx, 2R fy, -f1) and the Hessian with w's factors.
+        let first = [twice * fx, twice * fy, -f1];
+        let square = twice * twice;
+        let second = Matrix3::new(
+            square * xx,
+            square * xy,
+            -twice * x1,
+            square * xy,
+            square * yy,
+            -twice * y1,
+            -twice * x1,
+            -twice * y1,
+            one,
+        );
+        let jacobian = Matrix3::from_rows(&[
+            sx.gradient.transpose(),
+            sy.gradient.transpose(),
+            d.gradient.transpose(),
+        ]);
+        let hessian = jacobian.tr_mul(&(second * jacobian))
+            + sx.hessian * first[0]
+            + sy.hessian * first[1]
+            + d.hessian * first[2];
+        let jet = Jet {
+            value: energy,
+            gradient: jacobian.tr_mul(&Vector3::from(first)),
+            // Symmetric to the bit, as the eigen-decompositions and the factor's triangle read it.
+            hessian: (hessian + hessian.transpose()) * 0.5,
+        };
+        (jet, least_slope)
     }
 
     pub(super) fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {
