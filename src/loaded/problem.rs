@@ -7,7 +7,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Vector2, Vector3};
 
 use crate::jet::{FrameJets, Jet};
 use crate::model::validate::named_options;
-use crate::model::{ArmGeometry, Collisions, SegmentGeometry};
+use crate::model::{ArmGeometry, Collisions, SegmentGeometry, SpringLaw};
 use crate::paper::SegmentPose;
 
 /// The loads on one configuration, in the base frame.
@@ -154,6 +154,18 @@ pub(super) struct Evaluation {
     pub(super) tip_jacobian: Matrix3xX<f64>,
 }
 
+/// One ring's sums over its springs at a point (`LoadedProblem::ring_sums`).
+struct RingSums {
+    /// `sum k W`, N mm.
+    energy: f64,
+    /// The least `f'` among the springs.
+    least_slope: f64,
+    /// `sum k f (e_x, e_y, 1)`.
+    force: [f64; 3],
+    /// The upper triangle of `sum k f' (e_x, e_y, 1)^T (e_x, e_y, 1)`, row by row.
+    stiffness: [f64; 6],
+}
+
 /// One configuration's problem.
 #[derive(Clone, Copy)]
 pub struct LoadedProblem<'a> {
@@ -292,30 +304,22 @@ impl<'a> LoadedProblem<'a> {
     /// spring by spring.
     pub(super) fn spring_energy(&self, i: usize, (sx, sy, d): (Jet, Jet, Jet)) -> (Jet, f64) {
         let geometry = &self.arm.segments()[i];
-        let law = self.arm.law(i);
         let twice = 2.0 * geometry.spring_radius;
-        let mut energy = 0.0;
-        let mut least_slope = f64::INFINITY;
-        // sum k f (e_x, e_y, 1) and the upper triangle of sum k f' (e_x, e_y, 1)^T (e_x, e_y, 1).
-        let (mut fx, mut fy, mut f1) = (0.0, 0.0, 0.0);
-        let (mut xx, mut xy, mut x1, mut yy, mut y1, mut one) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for (&k, &[ex, ey]) in self.ring(i).iter().zip(self.arm.directions(i)) {
-            let delta = (sx.value * ex + sy.value * ey) * twice - d.value + geometry.rest_length;
-            let (force, slope, work) = law.evaluate(delta);
-            least_slope = least_slope.min(slope);
-            energy += k * work;
-            let (kf, ks) = (k * force, k * slope);
-            fx += kf * ex;
-            fy += kf * ey;
-            f1 += kf;
-            let (sx_weight, sy_weight) = (ks * ex, ks * ey);
-            xx += sx_weight * ex;
-            xy += sx_weight * ey;
-            x1 += sx_weight;
-            yy += sy_weight * ey;
-            y1 += sy_weight;
-            one += ks;
-        }
+        // Eq. 7's law inline (it is `SpringLaw::evaluate`'s value to the bit); others called.
+        let sums = match self.arm.law(i) {
+            SpringLaw::Linear => self.ring_sums(i, (sx.value, sy.value, d.value), |delta| {
+                (delta, 1.0, 0.5 * delta * delta)
+            }),
+            law => self.ring_sums(i, (sx.value, sy.value, d.value), |delta| {
+                law.evaluate(delta)
+            }),
+        };
+        let RingSums {
+            energy,
+            least_slope,
+            force: [fx, fy, f1],
+            stiffness: [xx, xy, x1, yy, y1, one],
+        } = sums;
         // In u: the gradient (2R fx, 2R fy, -f1) and the Hessian with w's factors.
         let first = [twice * fx, twice * fy, -f1];
         let square = twice * twice;
@@ -346,6 +350,43 @@ impl<'a> LoadedProblem<'a> {
             hessian: (hessian + hessian.transpose()) * 0.5,
         };
         (jet, least_slope)
+    }
+
+    /// The sums over segment `i`'s springs at `(s_x, s_y, d)` that its energy's derivatives
+    /// need, with the law `(f, f', W) = law(delta)`.
+    fn ring_sums(
+        &self,
+        i: usize,
+        (sx, sy, d): (f64, f64, f64),
+        law: impl Fn(f64) -> (f64, f64, f64),
+    ) -> RingSums {
+        let geometry = &self.arm.segments()[i];
+        let twice = 2.0 * geometry.spring_radius;
+        let mut sums = RingSums {
+            energy: 0.0,
+            least_slope: f64::INFINITY,
+            force: [0.0; 3],
+            stiffness: [0.0; 6],
+        };
+        for (&k, &[ex, ey]) in self.ring(i).iter().zip(self.arm.directions(i)) {
+            let delta = (sx * ex + sy * ey) * twice - d + geometry.rest_length;
+            let (force, slope, work) = law(delta);
+            sums.least_slope = sums.least_slope.min(slope);
+            sums.energy += k * work;
+            let (kf, ks) = (k * force, k * slope);
+            sums.force[0] += kf * ex;
+            sums.force[1] += kf * ey;
+            sums.force[2] += kf;
+            let (x_weight, y_weight) = (ks * ex, ks * ey);
+            let stiffness = &mut sums.stiffness;
+            stiffness[0] += x_weight * ex;
+            stiffness[1] += x_weight * ey;
+            stiffness[2] += x_weight;
+            stiffness[3] += y_weight * ey;
+            stiffness[4] += y_weight;
+            stiffness[5] += ks;
+        }
+        sums
     }
 
     pub(super) fn segment_jets(&self, i: usize, coordinates: &Coordinates) -> SegmentJets {

@@ -142,6 +142,7 @@ impl LoadedProblem<'_> {
         // The points it keeps are another configuration's: never reused here.
         work.here.forget();
         work.trial.forget();
+        work.reduced.forget();
         for (i, segment) in start.iter().enumerate() {
             if segment.length > 0.0 && segment.s.norm() >= 1.0 - 1e-12 {
                 // Folded flat already (|s| = 1, beyond Eq. 3's range): no derivative, no load.
@@ -285,8 +286,7 @@ impl LoadedProblem<'_> {
             ..
         } = work;
         let point = if in_here { &*here } else { &*trial };
-        reduced.build(&state.coordinates, state.taut, point, at);
-        if !reduced.factor() {
+        if !reduced.prepare(&state.coordinates, state.taut, point, at) {
             return None;
         }
         reduced.reduce_into(&point.load_gradient, direction);
@@ -361,10 +361,11 @@ impl LoadedProblem<'_> {
                         .into(),
                 ));
             }
-            work.reduced
-                .build(&work.state.coordinates, work.state.taut, here, 1.0);
+            let definite =
+                work.reduced
+                    .prepare(&work.state.coordinates, work.state.taut, here, 1.0);
             let reduced_gradient_norm = dot(&work.reduced.gradient, &work.reduced.gradient).sqrt();
-            let indefinite = if work.reduced.factor() {
+            let indefinite = if definite {
                 work.direction.clone_from(&work.reduced.gradient);
                 work.reduced.solve_in_place(&mut work.direction);
                 for value in &mut work.direction {
@@ -808,8 +809,7 @@ impl LoadedProblem<'_> {
             answer,
             ..
         } = work;
-        reduced.build(&state.coordinates, state.taut, here, 1.0);
-        let neutral = if reduced.factor() {
+        let neutral = if reduced.prepare(&state.coordinates, state.taut, here, 1.0) {
             false
         } else {
             let eigen = reduced.to_matrices().0.symmetric_eigenvalues();

@@ -63,6 +63,11 @@ impl Point {
         self.frames = frames;
     }
 
+    /// What the point was evaluated at: its coordinates, loads and whether with the frames.
+    fn identity(&self) -> (&[Coordinates], Option<Loads>, bool) {
+        (&self.coordinates, self.loads, self.frames)
+    }
+
     /// Forget the point (another configuration's problem is next).
     pub(super) fn forget(&mut self) {
         self.loads = None;
@@ -119,6 +124,20 @@ pub(super) struct Reduced {
     /// The eliminated row's column and each coordinate's weight in its balance.
     across: Vec<f64>,
     weights: Vec<f64>,
+    /// What the system was last built and factored from, and whether the factor exists: the
+    /// same request again (the final checks at Newton's last point) reuses it.
+    built_from: Option<Built>,
+}
+
+/// The inputs of a [`Reduced`] system and its factorisation's outcome.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Built {
+    coordinates: Vec<Coordinates>,
+    taut: bool,
+    loads: Option<Loads>,
+    frames: bool,
+    load_factor: f64,
+    definite: bool,
 }
 
 impl Reduced {
@@ -152,15 +171,48 @@ impl Reduced {
         self.rows.len()
     }
 
-    /// `Z^T (H_springs + load_factor H_loads) Z` and `Z^T g` at `point` (`point.hessian` is
-    /// `H_springs + H_loads`; `load_factor = 1` is the point's own problem).
-    pub(super) fn build(
+    /// [`Reduced::build`] then [`Reduced::factor`] (whether the reduced Hessian is positive
+    /// definite), unless the system is already that of these inputs.
+    pub(super) fn prepare(
         &mut self,
         coordinates: &[Coordinates],
         taut: bool,
         point: &Point,
         load_factor: f64,
-    ) {
+    ) -> bool {
+        let (at, loads, frames) = point.identity();
+        if let Some(built) = &self.built_from {
+            if built.coordinates == coordinates
+                && at == coordinates
+                && built.taut == taut
+                && built.loads == loads
+                && loads.is_some()
+                && built.frames == frames
+                && built.load_factor == load_factor
+            {
+                return built.definite;
+            }
+        }
+        self.build(coordinates, taut, point, load_factor);
+        let definite = self.factor();
+        let built = self.built_from.get_or_insert_with(Built::default);
+        built.coordinates.clear();
+        built.coordinates.extend_from_slice(coordinates);
+        (built.taut, built.loads, built.frames) = (taut, loads, frames);
+        (built.load_factor, built.definite) = (load_factor, definite);
+        definite
+    }
+
+    /// Forget the system (another configuration's problem is next).
+    pub(super) fn forget(&mut self) {
+        if let Some(built) = &mut self.built_from {
+            built.loads = None;
+        }
+    }
+
+    /// `Z^T (H_springs + load_factor H_loads) Z` and `Z^T g` at `point` (`point.hessian` is
+    /// `H_springs + H_loads`; `load_factor = 1` is the point's own problem).
+    fn build(&mut self, coordinates: &[Coordinates], taut: bool, point: &Point, load_factor: f64) {
         self.rows_of(coordinates, taut);
         let (m, total) = (self.dim(), point.total);
         let shift = load_factor - 1.0;
@@ -174,8 +226,17 @@ impl Reduced {
         };
         zeroed(&mut self.hessian, m * m);
         for (j, &cj) in self.rows.iter().enumerate() {
-            for (slot, &ri) in self.hessian[j * m..(j + 1) * m].iter_mut().zip(&self.rows) {
-                *slot = full(ri, cj);
+            let column = &mut self.hessian[j * m..(j + 1) * m];
+            let springs = &point.hessian[cj * total..(cj + 1) * total];
+            if shift == 0.0 {
+                for (slot, &ri) in column.iter_mut().zip(&self.rows) {
+                    *slot = springs[ri];
+                }
+            } else {
+                let loads = &point.load_hessian[cj * total..(cj + 1) * total];
+                for (slot, &ri) in column.iter_mut().zip(&self.rows) {
+                    *slot = springs[ri] + shift * loads[ri];
+                }
             }
         }
         if let Some(l) = self.eliminated {
@@ -229,7 +290,7 @@ impl Reduced {
     }
 
     /// Factor the reduced Hessian; false where it is not positive definite.
-    pub(super) fn factor(&mut self) -> bool {
+    fn factor(&mut self) -> bool {
         let m = self.dim();
         self.factor.clone_from(&self.hessian);
         cholesky_in_place(&mut self.factor, m, &mut self.inverse)
