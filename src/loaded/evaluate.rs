@@ -185,3 +185,156 @@ fn second_derivatives(jet: &FrameJets, a: usize, b: usize) -> (Matrix3<f64>, Vec
         Vector3::from_fn(|r, _| jet.translation[r].hessian[(a, b)]),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{DMatrix, DVector, Vector2, Vector3};
+
+    use super::super::problem::{compression, Coordinates, LoadedProblem, Loads};
+    use crate::jet::{FrameJets, Jet};
+    use crate::model::{ArmGeometry, Collisions, SpringLaw};
+    use crate::test_support::Rng;
+
+    /// The potential's gradient and Hessian summed the long way, spring by spring and loaded
+    /// point by point through every segment below it, with the frames' jets:
+    /// `-sum_p f_p . d2P_p/dz2` and `sum_v k_v W(delta_v)` composed per spring.
+    fn long_way(
+        problem: &LoadedProblem<'_>,
+        coordinates: &[Coordinates],
+    ) -> (f64, DVector<f64>, DMatrix<f64>) {
+        let arm = problem.arm;
+        let n = coordinates.len();
+        let offsets: Vec<usize> = (0..n)
+            .map(|i| coordinates[..i].iter().map(|c| c.dim()).sum())
+            .collect();
+        let total: usize = coordinates.iter().map(|c| c.dim()).sum();
+        let (mut potential, mut gradient, mut hessian) =
+            (0.0, DVector::zeros(total), DMatrix::zeros(total, total));
+        let mut frames = Vec::new();
+        for (i, c) in coordinates.iter().enumerate() {
+            let (sx, sy, d) = problem.bending_jets(i, c);
+            let geometry = &arm.segments()[i];
+            let mut energy = Jet::constant(0.0);
+            for (&k, &[ex, ey]) in problem.ring(i).iter().zip(arm.directions(i)) {
+                let delta = compression(geometry, [ex, ey], sx, sy, d);
+                let (force, slope, work) = arm.law(i).evaluate(delta.value);
+                energy = energy + delta.compose(work, force, slope).scale(k);
+            }
+            potential += energy.value;
+            for a in 0..c.dim() {
+                gradient[offsets[i] + a] += energy.gradient[a];
+                for b in 0..c.dim() {
+                    hessian[(offsets[i] + a, offsets[i] + b)] += energy.hessian[(a, b)];
+                }
+            }
+            frames.push(FrameJets::new(sx, sy, d, geometry.plate_thickness));
+        }
+        let (rotations, origins) = FrameJets::compose(&frames);
+        let mut points = vec![(n, Vector3::zeros(), problem.loads.tip_force)];
+        for i in 0..n {
+            let offset = Vector3::z() * (-0.5 * arm.segments()[i].plate_thickness);
+            points.push((i + 1, offset, problem.loads.gravity * arm.plate_mass(i)));
+        }
+        for (frame, offset, force) in points {
+            let at = origins[frame] + rotations[frame] * offset;
+            potential -= force.dot(&at);
+            // dP/dz for every coordinate below the point, then d2P within and across segments.
+            let mut velocities = vec![Vector3::zeros(); total];
+            for seg in 0..frame {
+                let local = rotations[seg + 1].transpose() * (at - origins[seg + 1]);
+                for a in 0..coordinates[seg].dim() {
+                    let row = offsets[seg] + a;
+                    velocities[row] = rotations[seg] * frames[seg].point_velocity(&local, a);
+                    gradient[row] -= force.dot(&velocities[row]);
+                    for b in 0..coordinates[seg].dim() {
+                        let second = rotations[seg] * frames[seg].point_acceleration(&local, a, b);
+                        hessian[(row, offsets[seg] + b)] -= force.dot(&second);
+                    }
+                }
+            }
+            for j in 0..frame {
+                for a in 0..coordinates[j].dim() {
+                    let omega = frames[j].angular_velocity(&rotations[j], a);
+                    for k in j + 1..frame {
+                        for b in 0..coordinates[k].dim() {
+                            let (row, column) = (offsets[j] + a, offsets[k] + b);
+                            let entry = -force.dot(&omega.cross(&velocities[column]));
+                            hessian[(row, column)] += entry;
+                            hessian[(column, row)] += entry;
+                        }
+                    }
+                }
+            }
+        }
+        (potential, gradient, hessian)
+    }
+
+    /// The evaluation (each ring's two sums over its springs, each segment's force and moment
+    /// matrix beyond it) is the long way's to rounding: free, held and closed segments, linear
+    /// and stiffening laws, a tip force and gravity on plates of different masses, 1-4
+    /// segments.
+    #[test]
+    fn the_gathered_sums_are_the_long_ways_to_rounding() {
+        let mut rng = Rng(37);
+        for trial in 0..60 {
+            let n = 1 + trial % 4;
+            let rest: Vec<f64> = (0..n).map(|_| rng.uniform(20.0, 35.0)).collect();
+            let radius: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 25.0)).collect();
+            let plates: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 2.5)).collect();
+            let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 4.0)).collect();
+            let masses: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 0.1)).collect();
+            let law = if trial % 2 == 0 {
+                SpringLaw::Linear
+            } else {
+                SpringLaw::polynomial(&[0.03, 0.002]).unwrap()
+            };
+            let arm = ArmGeometry::new(6, &rest, &radius, &plates)
+                .unwrap()
+                .with_plate_thickness(&thickness)
+                .unwrap()
+                .with_plate_masses(&masses)
+                .unwrap()
+                .with_spring_laws(&[law])
+                .unwrap();
+            let stiffness: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.3, 3.0)).collect();
+            let loads = Loads {
+                tip_force: Vector3::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0), -2.0),
+                gravity: Vector3::new(rng.uniform(-9.0, 9.0), rng.uniform(-9.0, 9.0), -9.81),
+            };
+            let problem = LoadedProblem::new(&arm, &stiffness, 40.0, loads, Collisions::Exact);
+            let coordinates: Vec<Coordinates> = (0..n)
+                .map(|i| {
+                    let d = rest[i] * rng.uniform(0.5, 0.9);
+                    match rng.uniform(0.0, 1.0) {
+                        u if u < 0.4 => Coordinates::limited(d, rng.uniform(0.0, 6.0)),
+                        u if u < 0.9 => {
+                            let r = arm.segments()[i].max_inclination_sine(d) * 0.6;
+                            Coordinates::free(
+                                d,
+                                Vector2::new(rng.uniform(-r, r), rng.uniform(-r, r)),
+                            )
+                        }
+                        _ => Coordinates::closed(),
+                    }
+                })
+                .collect();
+            let (potential, ours) = problem.evaluate(&coordinates);
+            let (theirs_potential, gradient, hessian) = long_way(&problem, &coordinates);
+            let scale = hessian.abs().max().max(1.0);
+            assert!(
+                (potential - theirs_potential).abs() <= 1e-12 * theirs_potential.abs().max(1.0),
+                "{trial}: {potential} vs {theirs_potential}"
+            );
+            for (row, (a, b)) in ours.gradient.iter().zip(gradient.iter()).enumerate() {
+                let allowed = 1e-12 * gradient.abs().max().max(1.0);
+                assert!((a - b).abs() <= allowed, "{trial} g[{row}]: {a} vs {b}");
+            }
+            for (index, (a, b)) in ours.hessian.iter().zip(hessian.iter()).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-12 * scale,
+                    "{trial} H[{index}]: {a} vs {b}"
+                );
+            }
+        }
+    }
+}
