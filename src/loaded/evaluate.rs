@@ -120,7 +120,7 @@ impl LoadedProblem<'_> {
             let moment = parent.tr_mul(&(first - force * origins[seg + 1].transpose())) * child;
             let tip_local = child.tr_mul(&(tip - origins[seg + 1]));
             let (o, k) = (offsets[seg], coordinates[seg].dim());
-            for a in 0..k {
+            for (a, moment_a) in moments[seg].iter_mut().enumerate().take(k) {
                 let (turn, shift) = first_derivatives(jet, a);
                 point.load_gradient[o + a] -= local_force.dot(&shift) + turn.dot(&moment);
                 // sum over the points of dP/dz_a x f = R_seg (dt x F' + sum (dR l) x f'),
@@ -131,7 +131,7 @@ impl LoadedProblem<'_> {
                     spin[(2, 0)] - spin[(0, 2)],
                     spin[(0, 1)] - spin[(1, 0)],
                 );
-                moments[seg][a] = parent * (shift.cross(&local_force) + axial);
+                *moment_a = parent * (shift.cross(&local_force) + axial);
                 let velocity = parent * (shift + turn * tip_local);
                 point.tip_jacobian[3 * (o + a)..3 * (o + a) + 3]
                     .copy_from_slice(velocity.as_slice());
