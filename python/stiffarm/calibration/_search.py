@@ -384,11 +384,29 @@ def _search(
                 best = assembled[0]
             if gain <= basins_module.ambiguity_threshold():
                 break
+    # Every chosen start to a medium tolerance, then those near the best to convergence: a
+    # start far from the best in cost is another basin whatever its last digits, and the
+    # converging crawl (hundreds of evaluations at the plate limit) was most of a lab take's
+    # search.
+    medium = dict(options, ftol=_MEDIUM, xtol=_MEDIUM, max_nfev=_MEDIUM_EVALUATIONS)
     finished: List[Tuple[_Candidate, Any]] = []
     for candidate in chosen:
         problem.registration0, problem.marker0 = candidate.state
-        trial = _solve(problem, candidate.x, candidate.start, options)
+        trial = _solve(problem, candidate.x, candidate.start, medium)
         finished.append((candidate, trial))
+        bar.update()
+    lowest = min(float(trial.cost) for _, trial in finished)
+    margin = 4.0 * basins_module.ambiguity_threshold()
+    near = sorted(
+        (k for k, (_, trial) in enumerate(finished) if 2.0 * (trial.cost - lowest) <= margin),
+        key=lambda k: float(finished[k][1].cost),
+    )[:_BASINS]
+    for k in near:
+        candidate, trial = finished[k]
+        problem.registration0, problem.marker0 = candidate.state
+        converged = _solve(problem, trial.x, candidate.start, options)
+        converged.nfev = int(converged.nfev) + int(trial.nfev)
+        finished[k] = (candidate, converged)
         bar.update()
     basins = _distinct(problem, finished)
     if screen != final:
@@ -486,8 +504,12 @@ _HITS = 4
 #: At most this many rounds of the per-setting search.
 _ROUNDS = 3
 
-#: At most this many basins are finished in the model asked for (after the screening model).
+#: At most this many basins are finished in the model asked for (after the screening model),
+#: and converged after the medium tolerance's fits.
 _BASINS = 4
+#: The chosen starts' first fits: this relative tolerance, at most this many evaluations.
+_MEDIUM = 1e-6
+_MEDIUM_EVALUATIONS = 40
 
 
 @dataclass
@@ -523,7 +545,7 @@ def _by_setting_search(problem: FitProblem, n_starts: int) -> bool:
 
 def search_steps(problem: FitProblem, n_starts: int) -> int:
     """How many steps :func:`_search` reports to the progress bar (its most)."""
-    steps = n_starts + min(_FINISHED, n_starts)
+    steps = n_starts + min(_FINISHED, n_starts) + _BASINS
     if _by_setting_search(problem, n_starts):
         settings = len(problem.settings)
         steps += _ROUNDS * (settings * _SETTING_STARTS * n_starts + 2 * (1 + settings))
