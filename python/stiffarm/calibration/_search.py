@@ -388,7 +388,9 @@ def _search(
     # start far from the best in cost is another basin whatever its last digits, and the
     # converging crawl (hundreds of evaluations at the plate limit) was most of a lab take's
     # search.
-    medium = dict(options, ftol=_MEDIUM, xtol=_MEDIUM, max_nfev=_MEDIUM_EVALUATIONS)
+    budget = options.get("max_nfev")
+    medium = dict(options, ftol=_MEDIUM, xtol=_MEDIUM)
+    medium["max_nfev"] = min(_MEDIUM_EVALUATIONS, budget or _MEDIUM_EVALUATIONS)
     finished: List[Tuple[_Candidate, Any]] = []
     for candidate in chosen:
         problem.registration0, problem.marker0 = candidate.state
@@ -403,8 +405,11 @@ def _search(
     )[:_BASINS]
     for k in near:
         candidate, trial = finished[k]
+        left = None if budget is None else int(budget) - int(trial.nfev)
+        if left is not None and left < 1:
+            continue  # the evaluations asked for are spent: the fit stays where it stopped
         problem.registration0, problem.marker0 = candidate.state
-        converged = _solve(problem, trial.x, candidate.start, options)
+        converged = _solve(problem, trial.x, candidate.start, dict(options, max_nfev=left))
         converged.nfev = int(converged.nfev) + int(trial.nfev)
         finished[k] = (candidate, converged)
         bar.update()
