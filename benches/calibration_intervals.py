@@ -23,6 +23,8 @@ import warnings
 import numpy as np
 import stiffarm
 from scipy.stats import beta
+from stiffarm.calibration._intervals import WIDER as WIDER_FACTOR
+from stiffarm.calibration._intervals import normal_quantile
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 from experiment import Truth, bending_vectors, observe, sweep  # noqa: E402
@@ -59,45 +61,86 @@ def clopper_pearson(hits, n, level=0.95):
     return low, high
 
 
+def _rate(hits, n):
+    low, high = clopper_pearson(hits, n)
+    return f"{hits}/{n} = {hits / max(n, 1):.3f} (Clopper-Pearson 95%: {low:.3f}-{high:.3f})"
+
+
 def coverage(realisations, first=0):
+    """Per realisation one line: per bending component ``P``/``p`` (the profile interval
+    covers the truth or not), ``L``/``l`` (the fit's linearised interval, the summary's
+    standard errors), ``M``/``m`` (the linearised interval about the optimum the profile
+    refitted), the widening and any status besides closed; then whether the summary flags
+    the linearised errors. The totals at the end."""
     truth, readings = scenario()
     true = bending_vectors(truth.arm, truth.stiffness)
     values = {name: true[int(name[15]), "xy".index(name[-1])] for name in BENDING}
-    profile_hits = linear_hits = flagged = total = 0
-    statuses = {}
-    seconds = []
+    hits = {"profile": 0, "fit's linearised": 0, "optimum's linearised": 0}
+    widenings, statuses, seconds = [], {}, []
+    total = fits = 0
+    # Per fit: whether the summary flagged it, and how many fit's linearised intervals missed.
+    flags, misses = [], []
+    # Per interval: whether it was wider than the factor, and whether its linearised one missed.
+    wide, wide_misses = [], []
     for seed in range(first, first + realisations):
         data = observe(truth, readings, np.random.default_rng(seed))
         start = time.perf_counter()
         calibration = fit(truth, data, seed)
-        row = []
+        row, missed = [], 0
         for name in BENDING:
             interval = calibration.interval(name)
-            inside = interval.lower <= values[name] <= interval.upper
-            linear = interval.linearised[0] <= values[name] <= interval.linearised[1]
-            profile_hits += inside
-            linear_hits += linear
+            true_value = values[name]
+            combination = calibration.uncertainty.combination(name)
+            inside = bool(interval.lower <= true_value <= interval.upper)
+            linear = bool(
+                abs(combination.value - true_value) <= normal_quantile(0.95) * combination.stderr
+            )
+            about = bool(interval.linearised[0] <= true_value <= interval.linearised[1])
+            hits["profile"] += inside
+            hits["fit's linearised"] += linear
+            hits["optimum's linearised"] += about
+            missed += not linear
             total += 1
+            widenings.append(interval.widening)
+            wide.append(not interval.trusted)
+            wide_misses.append(not linear)
             statuses[interval.status] = statuses.get(interval.status, 0) + 1
             note = "" if interval.status == "closed" else f"({interval.status})"
-            row.append(
-                f"{'P' if inside else 'p'}{'L' if linear else 'l'}{interval.widening:.2f}{note}"
-            )
+            row.append(f"{'pP'[inside]}{'lL'[linear]}{'mM'[about]}{interval.widening:.2f}{note}")
         doubtful = "not to be trusted" in calibration.summary()
-        flagged += doubtful
+        flags.append(doubtful)
+        misses.append(missed)
+        fits += 1
         seconds.append(time.perf_counter() - start)
         print(
             f"seed {seed:2d}: {seconds[-1]:5.1f} s  {' '.join(row)}  flagged {doubtful}",
             flush=True,
         )
-    low, high = clopper_pearson(profile_hits, total)
+    print(f"{fits} realisations, {total} intervals (six bending components each):")
+    for method, count in hits.items():
+        print(f"  95% {method} intervals cover the truth in {_rate(count, total)}")
+    flagged = sum(flags)
     print(
-        f"profile 95% intervals cover the truth in {profile_hits}/{total} = "
-        f"{profile_hits / total:.3f} (Clopper-Pearson 95%: {low:.3f}-{high:.3f}); linearised "
-        f"{linear_hits}/{total} = {linear_hits / total:.3f}; summary flags the linearised "
-        f"errors in {flagged}/{realisations} fits; statuses {statuses}; "
-        f"{np.median(seconds):.1f} s median per fit and six intervals"
+        f"  the summary flags the linearised errors in {flagged}/{fits} fits; fits with a "
+        f"linearised interval missing: {sum(1 for f, m in zip(flags, misses) if f and m)}/"
+        f"{flagged} flagged, {sum(1 for f, m in zip(flags, misses) if not f and m)}/"
+        f"{fits - flagged} not flagged"
     )
+    n_wide = sum(wide)
+    print(
+        f"  intervals over {WIDER_FACTOR:g}x: {n_wide}/{total}; their linearised intervals "
+        f"missed in {sum(w and m for w, m in zip(wide, wide_misses))}/{n_wide}, the others' "
+        f"in {sum(not w and m for w, m in zip(wide, wide_misses))}/{total - n_wide}"
+    )
+    finite = np.array([w for w in widenings if np.isfinite(w)])
+    if finite.size:
+        print(
+            f"  widening (profile over linearised, the wider side) {finite.min():.2f}-"
+            f"{finite.max():.2f}, median {np.median(finite):.2f}; statuses {statuses}; "
+            f"{np.median(seconds):.1f} s median ({min(seconds):.0f}-{max(seconds):.0f} s) per "
+            "fit and six intervals",
+            flush=True,
+        )
 
 
 def bootstrap_speed(n):

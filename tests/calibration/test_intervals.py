@@ -158,22 +158,34 @@ def test_a_profile_point_still_falling_after_its_refits_is_reported(loaded, monk
     assert "still lowering its cost" in interval.message
 
 
-def test_a_profile_about_a_fit_that_stopped_short_says_so(loaded):
+def test_a_profile_about_a_fit_that_stopped_short_is_about_the_refitted_optimum(loaded):
     from stiffarm.calibration._profile import profile_interval
 
     # The fit moved one standard error along the quantity's predictor (2 delta cost about 1):
-    # the profile refits the optimum, centres the interval there and reports the fit's fall.
+    # the profile refits the optimum and is about it: the same interval as from the optimum
+    # itself (to the ends' 1% tolerance), reported as recentred with both values.
     name = "bending_vector[0].x"
     problem, theta, cov = loaded._problem, loaded._theta, loaded.cov
     fitted = next(q for q in quantities_at(problem, theta) if q.name == name)
     stderr = np.sqrt(fitted.gradient @ cov @ fitted.gradient)
-    moved = theta + cov @ fitted.gradient / stderr
+    moved = np.clip(
+        theta + cov @ fitted.gradient / stderr, problem.vector("lower"), problem.vector("upper")
+    )
+    stopped = next(q for q in quantities_at(problem, moved) if q.name == name).value
     limit = chi2.ppf(0.95, 1)
+    about = profile_interval(problem, theta, cov, name, 0.95, loaded._options, limit)
     interval = profile_interval(problem, moved, cov, name, 0.95, loaded._options, limit)
-    assert interval.status == "lower_cost" and not interval.success
-    assert "the fit is no minimum" in interval.message
+    assert about.status == "closed"
+    assert interval.status == "recentred" and interval.success, interval.message
+    assert "stopped short of the optimum" in interval.message
+    assert f"not the fit's {stopped:.6g}" in interval.message
+    assert abs(stopped - fitted.value) > 0.5 * stderr
     assert abs(interval.value - fitted.value) < 0.05 * stderr
-    assert interval.lower < fitted.value < interval.upper
+    half = about.upper - about.lower
+    assert abs(interval.lower - about.lower) < 0.03 * half
+    assert abs(interval.upper - about.upper) < 0.03 * half
+    # The linearised interval is the optimum's own, not the moved point's.
+    assert interval.linearised == pytest.approx(about.linearised, rel=1e-3)
 
 
 def test_profile_points_of_one_distance_and_cost_are_told_apart():

@@ -62,16 +62,19 @@ class Interval(Result):
             :data:`WIDER`.
         unit: the quantity's unit.
         success: whether both ends were found where the cost crosses the threshold
-            (``status == "closed"``).
-        status: ``"closed"``; ``"at_bound"`` (an end reaches the range the parameter bounds
-            allow, ``k_min``/``k_max``; the interval ends there); ``"open"`` (the cost did
-            not reach the threshold on a side within the search); ``"unconverged"`` (a
-            constrained refit next to an end, or the fit itself, was still lowering its cost
-            when its restarts ran out: that end may be too near); ``"lower_cost"`` (a point
-            with a lower cost than the fit's was found, or the fit refitted from where it
-            stopped fell by over 0.1 in twice the cost: the fit is no minimum, refit from
-            it); for a bootstrap, ``"failed_refits"`` (over 10% of the refits failed) or
-            ``"thin_tails"`` (under five refits beyond a percentile).
+            (``status`` ``"closed"`` or ``"recentred"``).
+        status: ``"closed"``; ``"recentred"`` (closed, about an optimum below the fit: the
+            fit refitted from where it stopped, or a constrained refit, fell by over 0.1 in
+            twice the cost, so the fit had stopped short; ``value``, the ends, the threshold
+            and ``linearised`` are all about the refitted optimum, and ``message`` gives both
+            values: refit from there); ``"at_bound"`` (an end reaches the range the
+            parameter bounds allow, ``k_min``/``k_max``; the interval ends there); ``"open"``
+            (the cost did not reach the threshold on a side within the search);
+            ``"unconverged"`` (a constrained refit next to an end, or the fit itself, was
+            still lowering its cost when its restarts ran out: that end may be too near);
+            ``"lower_cost"`` (refits kept finding lower costs after the profile had started
+            again about them twice); for a bootstrap, ``"failed_refits"`` (over 10% of the
+            refits failed) or ``"thin_tails"`` (under five refits beyond a percentile).
         message: the same in words, with the side.
     """
 
@@ -133,7 +136,7 @@ def make_interval(
         widening=float(wider),
         trusted=bool(wider <= WIDER),
         unit=unit,
-        success=status == "closed",
+        success=status in ("closed", "recentred"),
         status=status,
         message=message,
     )

@@ -34,7 +34,8 @@ from .._arrays import require
 from ._intervals import Interval, make_interval
 from ._problem import FitProblem
 from ._quantities import quantity_at
-from ._search import _one_blas_thread, _solve, data_cost
+from ._search import _factor, _one_blas_thread, _solve, data_cost
+from ._uncertainty import analyse
 
 #: The penalty row's width in linearised standard errors. The point's value is read where
 #: the fit reached, so the width sets only the problem's conditioning and how far short of
@@ -60,6 +61,8 @@ _BELOW = 0.01
 #: minimum: the interval is then about the refitted optimum, and says so (below it the ends
 #: move by under 2% of the half-width; fits of a curved valley stopped up to 4 short).
 _SHORT = 0.1
+#: How many times a profile starts again about a lower cost one of its refits found.
+_RECENTRES = 2
 #: A side where a fit aimed this far beyond the last point moved the quantity less than this
 #: share of the way has reached what the bounds allow.
 _STALLED = 0.05
@@ -125,6 +128,7 @@ class _Profile:
         name: str,
         options: dict,
         root: float,
+        fitted: float,
     ) -> None:
         self.problem, self.name, self.root = problem, name, root
         self.options = dict(
@@ -137,15 +141,23 @@ class _Profile:
         # its start): the profile's costs are then all of one function.
         self.theta = theta
         best, self.settled = self._settle(theta, None)
-        # How far the fit stopped short of the optimum refitted here (2 delta cost).
-        self.fallen = 2.0 * (
-            data_cost(problem, theta, options) - data_cost(problem, best.x, options)
-        )
         self.theta, self.cost = np.asarray(best.x), float(best.cost)
+        # How far the calibration's fit (data cost ``fitted``) stopped short of the optimum
+        # refitted here (2 delta cost).
+        self.fallen = 2.0 * (fitted - data_cost(problem, self.theta, options))
+        if self.recentred:
+            # The linearised interval about the optimum the profile is about, not about where
+            # the fit stopped (in a curved valley the Jacobian turns within a standard error).
+            cov = covariance_at(problem, self.theta)
         quantity = quantity_at(problem, self.theta, name)
         self.value, self.unit = float(quantity.value), quantity.unit
         self.stderr = float(np.sqrt(max(quantity.gradient @ cov @ quantity.gradient, 0.0)))
         self.shift = cov @ quantity.gradient / self.stderr**2 if self.stderr > 0 else None
+
+    @property
+    def recentred(self) -> bool:
+        """Whether the fit stopped short of the optimum this profile is about."""
+        return self.fallen > _SHORT
 
     def _settle(self, start: np.ndarray, constraint: Any) -> Tuple[Any, bool]:
         """The fit from ``start`` refitted from where it stopped, with a fresh trust region,
@@ -336,6 +348,18 @@ class _Profile:
         return self.value + direction * t * self.stderr
 
 
+def covariance_at(problem: FitProblem, theta: np.ndarray) -> np.ndarray:
+    """The Gauss-Newton covariance of the parameters at ``theta`` (as the fit's own)."""
+    _, factor, failure = _factor(problem, theta, residuals=False)
+    if failure is not None:
+        raise failure
+    return analyse(problem, theta, factor).cov
+
+
+def _ends(curve: _Profile) -> List[_End]:
+    return [curve.side(-1)[0], curve.side(+1)[0]]
+
+
 def profile_interval(
     problem: FitProblem,
     theta: np.ndarray,
@@ -346,15 +370,27 @@ def profile_interval(
     limit: float,
 ) -> Interval:
     """The profile-likelihood :class:`Interval` of the quantity ``name`` at ``level``, with
-    ``limit`` the largest ``2 delta cost`` inside (:func:`threshold`)."""
+    ``limit`` the largest ``2 delta cost`` inside (:func:`threshold`).
+
+    The interval is about the lowest cost the profile finds: where the fit, refitted from
+    where it stopped, or a constrained refit falls below the fit's cost, the profile starts
+    again about that optimum (its value, its linearised error and the threshold all measured
+    from there), at most ``_RECENTRES`` times, and says so (``"recentred"``)."""
     with _one_blas_thread():
-        curve = _Profile(problem, theta, cov, name, options, math.sqrt(limit))
-        if curve.stderr == 0:
-            return make_interval(
-                name, curve.value, 0.0, curve.unit, level, "profile", (curve.value,) * 2,
-                "closed", "the quantity does not move with the data",
-            )  # fmt: skip
-        ends = [curve.side(-1)[0], curve.side(+1)[0]]
+        fitted = data_cost(problem, theta, options)
+        start = theta
+        for _ in range(_RECENTRES + 1):
+            curve = _Profile(problem, start, cov, name, options, math.sqrt(limit), fitted)
+            if curve.stderr == 0:
+                return make_interval(
+                    name, curve.value, 0.0, curve.unit, level, "profile", (curve.value,) * 2,
+                    "closed", "the quantity does not move with the data",
+                )  # fmt: skip
+            ends = _ends(curve)
+            lowest = next((end.x for end in ends if end.status == "lower_cost"), None)
+            if lowest is None:
+                break
+            start = lowest
     statuses = [end.status for end in ends]
     order = ("lower_cost", "unconverged", "open", "at_bound")
     status = next((s for s in order if s in statuses), "closed")
@@ -362,13 +398,15 @@ def profile_interval(
     if not curve.settled:
         status = "unconverged" if status == "closed" else status
         notes.insert(0, f"the fit was still lowering its cost after {_REFITS} refits")
-    if curve.fallen > _SHORT:
-        status = "lower_cost" if status in ("closed", "unconverged") else status
+    if curve.recentred:
+        status = "recentred" if status == "closed" else status
+        fit_value = quantity_at(problem, theta, name).value
         notes.insert(
             0,
-            f"refitted from where the fit stopped, 2 cost fell by {curve.fallen:.3g}: the fit "
-            f"is no minimum (refit from there); the interval is about the refitted value "
-            f"{curve.value:.6g}",
+            f"the fit had stopped short of the optimum (refitted, 2 cost fell by "
+            f"{curve.fallen:.3g}; refit from there): the interval, its value and its "
+            f"linearised one are about the refitted optimum {curve.value:.6g}, not the fit's "
+            f"{fit_value:.6g}",
         )
     message = "; ".join(notes) if notes else "both ends found where the cost crosses the threshold"
     lower = curve.value - ends[0].t * curve.stderr
