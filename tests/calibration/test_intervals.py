@@ -221,6 +221,56 @@ def test_profile_and_linearised_intervals_agree_where_the_cost_is_nearly_quadrat
     assert "the linearised standard errors hold" in text and "not to be trusted" not in text
 
 
+@pytest.fixture(scope="module")
+def loaded_three():
+    """A nearly quadratic three-segment design: the paper's hardware arm swept to its plate
+    limits (28 -> 92 mm, 25 readings) under each of four known 3 N tip loads (+-x, +-y), 100
+    poses, positions and orientations at 0.2 mm / 0.2 deg through a free registration. At
+    0.5 mm / 0.5 deg (or 1.5 N) the same arm's cost is still a curved valley along the top
+    segment's axial stiffness (its profile 1.4-1.9x the linearised interval on one side over
+    seeds, no pose changing its plate contact there): see the documentation's table."""
+    arm = stiffarm.paper.hardware_arm()
+    stiffness = _rings(arm, [1.8, 1.3, 0.9], [[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]])
+    truth = Truth(arm=arm, stiffness=stiffness, marker=np.zeros(3))
+    one = sweep(cycles=1, shortest=28.0, longest=92.0, points=25)
+    directions = [[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0]]
+    loads = np.concatenate([np.tile(3.0 * np.array(d), (one.size, 1)) for d in directions])
+    readings = np.tile(one, len(directions))
+    rng = np.random.default_rng(5)
+    data = observe(truth, readings, rng, position_mm=0.2, orientation_deg=0.2, tip_force=loads)
+    sigma = {"position": 0.2, "orientation": np.deg2rad(0.2)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return stiffarm.calibrate(
+            arm, data, 0.2, 4.0, free=("stiffness", "registration"), sigma=sigma, seed=5
+        )
+
+
+def test_three_segment_profile_and_linearised_intervals_agree_within_20_percent(loaded_three):
+    # Every segment's bending vector and axial stiffness: each side's half-width within 20%
+    # of the linearised one (0.8-1.25), both ends closed, and the summary trusts the errors.
+    assert loaded_three.at_bound == []
+    names = [f"bending_vector[{i}].{a}" for i in range(3) for a in "xy"]
+    names += [f"axial_stiffness[{i}]" for i in range(3)]
+    ratios = {}
+    for name in names:
+        interval = loaded_three.interval(name)
+        assert interval.status == "closed", interval
+        below = (interval.value - interval.lower) / (interval.value - interval.linearised[0])
+        above = (interval.upper - interval.value) / (interval.linearised[1] - interval.value)
+        ratios[name] = (below, above)
+    assert all(0.8 <= r <= 1.25 for pair in ratios.values() for r in pair), ratios
+    text = loaded_three.summary()
+    assert "the linearised standard errors hold" in text and "not to be trusted" not in text
+    # The end farthest from its linearised one is where an independent constrained
+    # minimisation's 2 delta cost is chi2_1(0.95).
+    name, pair = max(ratios.items(), key=lambda item: max(abs(np.log(r)) for r in item[1]))
+    interval = loaded_three.interval(name)
+    end = interval.lower if abs(np.log(pair[0])) > abs(np.log(pair[1])) else interval.upper
+    rise = _constrained_rise(loaded_three, name, end)
+    assert abs(rise - chi2.ppf(0.95, 1)) < 0.05 * chi2.ppf(0.95, 1), (name, end, rise)
+
+
 def test_the_bootstrap_is_the_same_in_threads_and_its_intervals_are_its_percentiles(loaded):
     one = loaded.bootstrap(6, seed=3, workers=1)
     two = loaded.bootstrap(6, seed=3, workers=2)
