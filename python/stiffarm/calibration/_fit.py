@@ -268,9 +268,10 @@ class Calibration(Result):
         where it stopped until its cost settles; each side steps out about a standard error
         at a time. An end that the parameter bounds stop first has ``status``
         ``"at_bound"``; one not closed within 200 standard errors ``"open"``; a point next to
-        an end still falling when its refits ran out ``"unconverged"``; a refit below the
-        fit's cost ``"lower_cost"`` (the fit was no minimum: the interval is then about the
-        refitted optimum)."""
+        an end still falling when its refits ran out ``"unconverged"``; where a refit fell
+        below the fit's cost (the fit had stopped short) the profile starts again about the
+        refitted optimum, ``"recentred"`` (its value, linearised interval and threshold from
+        there; refit from it)."""
         names = [item.name for item in self.identifiable]
         if not isinstance(name, str) or name not in names:
             raise invalid(
