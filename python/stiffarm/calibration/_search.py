@@ -358,7 +358,7 @@ def _search(
         start = problem.theta()
         x, cost = start, 0.0
         if n_starts > 1:
-            with _thinned(problem):
+            with _thinned(problem, screen == final):
                 trial = _solve(problem, start, start, loose)
             x, cost = trial.x, float(trial.cost)
         candidates.append(
@@ -376,7 +376,7 @@ def _search(
         # setting in a wrong basin holds frames that are off for every setting).
         best = candidates[0]
         for _ in range(_ROUNDS):
-            with _thinned(problem) as every:
+            with _thinned(problem, screen == final) as every:
                 assembled = _assemble(problem, best, rng, n_starts, loose, (low, high), bar, every)
             chosen = chosen + assembled
             gain = 2.0 * (best.cost - assembled[0].cost) * every
@@ -384,13 +384,15 @@ def _search(
                 best = assembled[0]
             if gain <= basins_module.ambiguity_threshold():
                 break
-    # Every chosen start to a medium tolerance, then those near the best to convergence: a
-    # start far from the best in cost is another basin whatever its last digits, and the
-    # converging crawl (hundreds of evaluations at the plate limit) was most of a lab take's
-    # search.
+    # Where the starts were screened in the model asked for (a law, loads), every chosen start
+    # to a medium tolerance, then those near the best to convergence: a start far from the
+    # best in cost is another basin whatever its last digits, and the converging crawl
+    # (hundreds of evaluations at the plate limit) was most of a lab take's search.
     budget = options.get("max_nfev")
-    medium = dict(options, ftol=_MEDIUM, xtol=_MEDIUM)
-    medium["max_nfev"] = min(_MEDIUM_EVALUATIONS, budget or _MEDIUM_EVALUATIONS)
+    medium = dict(options)
+    if screen == final:
+        medium.update(ftol=_MEDIUM, xtol=_MEDIUM)
+        medium["max_nfev"] = min(_MEDIUM_EVALUATIONS, budget or _MEDIUM_EVALUATIONS)
     finished: List[Tuple[_Candidate, Any]] = []
     for candidate in chosen:
         problem.registration0, problem.marker0 = candidate.state
@@ -403,7 +405,7 @@ def _search(
         (k for k, (_, trial) in enumerate(finished) if 2.0 * (trial.cost - lowest) <= margin),
         key=lambda k: float(finished[k][1].cost),
     )[:_BASINS]
-    for k in near:
+    for k in near if screen == final else []:
         candidate, trial = finished[k]
         left = None if budget is None else int(budget) - int(trial.nfev)
         if left is not None and left < 1:
@@ -479,18 +481,21 @@ def _polish(
     return trial, start
 
 
-#: The screening fits (the loose ones of the starts and of the per-setting search) see at most
-#: this many samples per setting, every k-th: a sweep's basins are the shape of its cost, not
-#: its noise, and 150 samples of a sweep cost three times 50.
-_SCREEN_SAMPLES = 64
+#: Where the starts are screened in the model asked for (a law, loads), the screening fits
+#: (the loose ones of the starts and of the per-setting search) see at most this many samples
+#: per setting, every k-th: a sweep's basins are the shape of its cost, not its noise, and a
+#: sweep of 150 samples screened on 75 costs half as much. (In the closed form, 30x cheaper,
+#: the whole data cost little; thinned there, the tests' linear take ended in another basin
+#: on one seed of three tried, 30 above.)
+_SCREEN_SAMPLES = 80
 
 
 @contextlib.contextmanager
-def _thinned(problem: FitProblem) -> Iterator[int]:
+def _thinned(problem: FitProblem, thin: bool = True) -> Iterator[int]:
     """``problem``'s settings thinned to every k-th sample, at most ``_SCREEN_SAMPLES`` per
-    setting, while the block runs; yields k (1: nothing thinned)."""
+    setting, while the block runs (where ``thin``); yields k (1: nothing thinned)."""
     saved = problem.settings
-    every = -(-max(len(data) for data in saved) // _SCREEN_SAMPLES)
+    every = -(-max(len(data) for data in saved) // _SCREEN_SAMPLES) if thin else 1
     if every > 1:
         problem.settings = [data._rows(slice(None, None, every)) for data in saved]
     try:
