@@ -484,10 +484,10 @@ def _polish(
 #: Where the starts are screened in the model asked for (a law, loads), the screening fits
 #: (the loose ones of the starts and of the per-setting search) see at most this many samples
 #: per setting, every k-th: a sweep's basins are the shape of its cost, not its noise, and a
-#: sweep of 150 samples screened on 75 costs half as much. (In the closed form, 30x cheaper,
-#: the whole data cost little; thinned there, the tests' linear take ended in another basin
-#: on one seed of three tried, 30 above.)
-_SCREEN_SAMPLES = 80
+#: sweep of 150 samples screened on 50 costs a third. (In the closed form, 30x cheaper,
+#: the whole data cost little; thinned there to 64 or 80 samples, the tests' linear take
+#: ended in another basin, 30-110 above, on a seed where the whole data found the best.)
+_SCREEN_SAMPLES = 64
 
 
 @contextlib.contextmanager
