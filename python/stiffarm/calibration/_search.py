@@ -485,8 +485,9 @@ def _polish(
 #: (the loose ones of the starts and of the per-setting search) see at most this many samples
 #: per setting, every k-th: a sweep's basins are the shape of its cost, not its noise, and a
 #: sweep of 150 samples screened on 50 costs a third. (In the closed form, 30x cheaper,
-#: the whole data cost little; thinned there to 64 or 80 samples, the tests' linear take
-#: ended in another basin, 30-110 above, on a seed where the whole data found the best.)
+#: the whole data cost little; thinned there, the tests' linear take ended in another basin
+#: on a seed where the whole data found the best: 30 above at 80 samples, and 110 above at
+#: 64 with the medium pass too, where either alone found the best.)
 _SCREEN_SAMPLES = 64
 
 
