@@ -106,3 +106,37 @@ def test_a_basin_reads_by_name():
     np.testing.assert_allclose(basin.parameters["registration"], fit.registration, atol=1e-9)
     with pytest.raises(TypeError, match="not iterable"):
         list(basin)
+
+
+def test_the_screening_sees_every_kth_sample_and_gives_the_samples_back(monkeypatch):
+    # Every k-th sample of every setting while the block runs (at most _SCREEN_SAMPLES per
+    # setting), all of them after, even when the block raises; nothing thinned when asked not.
+    take = lab_take(3, **FAST, settings=2)
+    problem = _fit_take(take, initial=take.truth(), n_starts=1, max_nfev=1)._problem
+    lengths = [len(data) for data in problem.settings]
+    monkeypatch.setattr(_search, "_SCREEN_SAMPLES", 40)
+    every = -(-max(lengths) // 40)
+    assert every >= 2
+    with _search._thinned(problem) as k:
+        assert k == every
+        for data, length in zip(problem.settings, lengths):
+            assert len(data) == -(-length // every)
+        inside = problem.settings[0].tendon_length.copy()
+    whole = take.data[0].tendon_length
+    assert np.array_equal(inside, whole[::every])
+    assert [len(data) for data in problem.settings] == lengths
+    with pytest.raises(RuntimeError), _search._thinned(problem):
+        raise RuntimeError
+    assert [len(data) for data in problem.settings] == lengths
+    with _search._thinned(problem, False) as k:
+        assert k == 1 and [len(data) for data in problem.settings] == lengths
+
+
+def test_a_law_under_gravity_is_screened_in_its_own_model_and_keeps_max_nfev():
+    # The closed form has neither laws nor loads: a lab take is screened in the model asked
+    # for, and the medium pass and the converging fits together stay within max_nfev.
+    take = lab_take(3, settings=1, readings_per_setting=40)
+    problem = _fit_take(take, initial=take.truth(), n_starts=1, max_nfev=1)._problem
+    assert _search._screening(problem) == problem.model
+    fit = _fit_take(take, n_starts=2, max_nfev=7, seed=0)
+    assert fit.status == "max_evaluations" and fit.nfev <= 7 * 4  # polish: up to 3 restarts
