@@ -4,7 +4,7 @@
 use nalgebra::Vector2;
 
 use crate::kinematics::ArmPose;
-use crate::model::{ArmGeometry, Collisions, LengthModel, SegmentGeometry};
+use crate::model::{ArmGeometry, Collisions, LengthModel, SegmentGeometry, SpringLaw};
 use crate::paper::SegmentPose;
 
 /// A random-arm derivative test covered both cases: at least 5 free poses and, where the mode
@@ -110,6 +110,35 @@ pub(crate) fn random_arm(
     let k: Vec<f64> = (0..n * m).map(|_| rng.uniform(0.3, 2.0)).collect();
     let tendon = rest.iter().sum::<f64>() * rng.uniform(0.3, 0.95);
     (arm, k, tendon)
+}
+
+/// A random arm of `n` segments of six springs with plates up to 4 mm thick, under `law`
+/// (with plate masses up to 0.1 kg where `masses`), its stiffness and a tendon shorter than
+/// the rest lengths' sum (taut): the loaded path's test arm.
+pub(crate) fn loaded_arm(
+    rng: &mut Rng,
+    n: usize,
+    law: SpringLaw,
+    masses: bool,
+) -> (ArmGeometry, Vec<f64>, f64) {
+    let rest: Vec<f64> = (0..n).map(|_| rng.uniform(20.0, 35.0)).collect();
+    let radius: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 25.0)).collect();
+    let plates: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 2.5)).collect();
+    let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 4.0)).collect();
+    let mass: Vec<f64> = (0..n)
+        .map(|_| if masses { rng.uniform(0.0, 0.1) } else { 0.0 })
+        .collect();
+    let arm = ArmGeometry::new(6, &rest, &radius, &plates)
+        .unwrap()
+        .with_plate_thickness(&thickness)
+        .unwrap()
+        .with_plate_masses(&mass)
+        .unwrap()
+        .with_spring_laws(&[law])
+        .unwrap();
+    let stiffness: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.3, 3.0)).collect();
+    let tendon = arm.rest_length_total() * rng.uniform(0.5, 0.95);
+    (arm, stiffness, tendon)
 }
 
 /// The five mode pairs (`lengths="exact"` with `workspace="project"` is refused).

@@ -157,8 +157,8 @@ mod tests {
 
     use super::super::problem::{compression, Coordinates, LoadedProblem, Loads};
     use crate::jet::{FrameJets, Jet};
-    use crate::model::{ArmGeometry, Collisions, SpringLaw};
-    use crate::test_support::Rng;
+    use crate::model::{Collisions, SpringLaw};
+    use crate::test_support::{loaded_arm, Rng};
 
     /// The potential's gradient and Hessian summed the long way, spring by spring and loaded
     /// point by point through every segment below it, with the frames' jets:
@@ -243,25 +243,12 @@ mod tests {
         let mut rng = Rng(37);
         for trial in 0..60 {
             let n = 1 + trial % 4;
-            let rest: Vec<f64> = (0..n).map(|_| rng.uniform(20.0, 35.0)).collect();
-            let radius: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 25.0)).collect();
-            let plates: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 2.5)).collect();
-            let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 4.0)).collect();
-            let masses: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 0.1)).collect();
             let law = if trial % 2 == 0 {
                 SpringLaw::Linear
             } else {
                 SpringLaw::polynomial(&[0.03, 0.002]).unwrap()
             };
-            let arm = ArmGeometry::new(6, &rest, &radius, &plates)
-                .unwrap()
-                .with_plate_thickness(&thickness)
-                .unwrap()
-                .with_plate_masses(&masses)
-                .unwrap()
-                .with_spring_laws(&[law])
-                .unwrap();
-            let stiffness: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.3, 3.0)).collect();
+            let (arm, stiffness, _) = loaded_arm(&mut rng, n, law, true);
             let loads = Loads {
                 tip_force: Vector3::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0), -2.0),
                 gravity: Vector3::new(rng.uniform(-9.0, 9.0), rng.uniform(-9.0, 9.0), -9.81),
@@ -269,7 +256,7 @@ mod tests {
             let problem = LoadedProblem::new(&arm, &stiffness, 40.0, loads, Collisions::Exact);
             let coordinates: Vec<Coordinates> = (0..n)
                 .map(|i| {
-                    let d = rest[i] * rng.uniform(0.5, 0.9);
+                    let d = arm.segments()[i].rest_length * rng.uniform(0.5, 0.9);
                     match rng.uniform(0.0, 1.0) {
                         u if u < 0.4 => Coordinates::limited(d, rng.uniform(0.0, 6.0)),
                         u if u < 0.9 => {

@@ -430,26 +430,7 @@ mod tests {
     use crate::kinematics::{forward, forward_loaded, ArmPose};
     use crate::model::Configuration;
     use crate::model::{LengthModel, Model, SpringLaw};
-    use crate::test_support::Rng;
-
-    fn random_arm(rng: &mut Rng, n: usize, law: SpringLaw) -> (ArmGeometry, Vec<f64>, f64) {
-        let rest: Vec<f64> = (0..n).map(|_| rng.uniform(20.0, 35.0)).collect();
-        let radius: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 25.0)).collect();
-        let plates: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 2.5)).collect();
-        let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 4.0)).collect();
-        let masses: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 0.1)).collect();
-        let arm = ArmGeometry::new(6, &rest, &radius, &plates)
-            .unwrap()
-            .with_plate_thickness(&thickness)
-            .unwrap()
-            .with_plate_masses(&masses)
-            .unwrap()
-            .with_spring_laws(&[law])
-            .unwrap();
-        let stiffness: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.3, 3.0)).collect();
-        let tendon = arm.rest_length_total() * rng.uniform(0.5, 0.95);
-        (arm, stiffness, tendon)
-    }
+    use crate::test_support::{loaded_arm, Rng};
 
     fn exact() -> Model {
         Model::new(LengthModel::Exact, Collisions::Exact).unwrap()
@@ -467,7 +448,7 @@ mod tests {
             } else {
                 SpringLaw::polynomial(&[0.03, 0.002]).unwrap()
             };
-            let (arm, stiffness, tendon) = random_arm(&mut rng, n, law);
+            let (arm, stiffness, tendon) = loaded_arm(&mut rng, n, law, true);
             let loads = Loads {
                 tip_force: Vector3::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0), -2.0),
                 gravity: Vector3::new(rng.uniform(-9.0, 9.0), 0.0, -9.81),
@@ -538,7 +519,7 @@ mod tests {
             } else {
                 SpringLaw::Linear
             };
-            let (arm, stiffness, mut tendon) = random_arm(&mut rng, n, law);
+            let (arm, stiffness, mut tendon) = loaded_arm(&mut rng, n, law, true);
             if trial % 7 == 0 {
                 tendon = arm.rest_length_total() * 1.1;
             } else if trial % 2 == 1 {
@@ -589,7 +570,7 @@ mod tests {
         let mut rng = Rng(33);
         for trial in 0..20 {
             let n = 2 + trial % 2;
-            let (arm, stiffness, tendon) = random_arm(&mut rng, n, SpringLaw::Linear);
+            let (arm, stiffness, tendon) = loaded_arm(&mut rng, n, SpringLaw::Linear, true);
             let base = Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), -1.0);
             let loads = |force: Vector3<f64>| Loads {
                 tip_force: force,

@@ -902,35 +902,7 @@ mod tests {
     use crate::kinematics::{forward, forward_loaded, ArmPose};
     use crate::model::{ArmGeometry, Collisions, Model, SpringLaw};
     use crate::paper::SegmentPose;
-    use crate::test_support::Rng;
-
-    /// A random arm of `n` segments with thick plates, under `law`, its stiffness and a
-    /// tendon shorter than the rest lengths' sum (taut).
-    fn random_arm(
-        rng: &mut Rng,
-        n: usize,
-        law: SpringLaw,
-        masses: bool,
-    ) -> (ArmGeometry, Vec<f64>, f64) {
-        let rest: Vec<f64> = (0..n).map(|_| rng.uniform(20.0, 35.0)).collect();
-        let radius: Vec<f64> = (0..n).map(|_| rng.uniform(10.0, 25.0)).collect();
-        let plates: Vec<f64> = radius.iter().map(|r| r * rng.uniform(1.0, 2.5)).collect();
-        let thickness: Vec<f64> = (0..n).map(|_| rng.uniform(0.0, 4.0)).collect();
-        let mass: Vec<f64> = (0..n)
-            .map(|_| if masses { rng.uniform(0.0, 0.1) } else { 0.0 })
-            .collect();
-        let arm = ArmGeometry::new(6, &rest, &radius, &plates)
-            .unwrap()
-            .with_plate_thickness(&thickness)
-            .unwrap()
-            .with_plate_masses(&mass)
-            .unwrap()
-            .with_spring_laws(&[law])
-            .unwrap();
-        let stiffness: Vec<f64> = (0..6 * n).map(|_| rng.uniform(0.3, 3.0)).collect();
-        let tendon = arm.rest_length_total() * rng.uniform(0.5, 0.95);
-        (arm, stiffness, tendon)
-    }
+    use crate::test_support::{loaded_arm, Rng};
 
     fn law(trial: usize) -> SpringLaw {
         if trial % 3 == 2 {
@@ -966,7 +938,7 @@ mod tests {
         let mut limited = 0;
         for trial in 0..18 {
             let n = 1 + trial % 3;
-            let (arm, stiffness, mut tendon) = random_arm(&mut rng, n, law(trial), false);
+            let (arm, stiffness, mut tendon) = loaded_arm(&mut rng, n, law(trial), false);
             if trial % 2 == 1 {
                 tendon = arm.rest_length_total() * rng.uniform(0.3, 0.5);
             }
@@ -1031,7 +1003,7 @@ mod tests {
         let (mut held, mut taut, mut slack, mut checked) = (0, 0, 0, 0);
         for trial in 0..30 {
             let n = 1 + trial % 3;
-            let (arm, stiffness, mut tendon) = random_arm(&mut rng, n, law(trial), true);
+            let (arm, stiffness, mut tendon) = loaded_arm(&mut rng, n, law(trial), true);
             if trial % 2 == 1 {
                 // Short tendons bend the segments onto their plate limits.
                 tendon = arm.rest_length_total() * rng.uniform(0.3, 0.5);
@@ -1150,7 +1122,7 @@ mod tests {
         let mut tested = 0;
         for trial in 0..24 {
             let n = 1 + trial % 3;
-            let (arm, stiffness, tendon) = random_arm(&mut rng, n, law(trial), false);
+            let (arm, stiffness, tendon) = loaded_arm(&mut rng, n, law(trial), false);
             let (rest, pose) = loaded(&arm, &stiffness, tendon, Loads::none()).unwrap();
             let compliance = rest.tip_compliance(TendonHold::Length).unwrap();
             let direction = Vector3::new(
