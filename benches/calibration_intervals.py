@@ -27,22 +27,14 @@ from stiffarm.calibration._intervals import WIDER as WIDER_FACTOR
 from stiffarm.calibration._intervals import normal_quantile
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
-from experiment import Truth, bending_vectors, observe, sweep  # noqa: E402
+from experiment import bending_vectors, bent_truth, observe, sweep  # noqa: E402
 
 SIGMA = {"position": 0.5, "orientation": np.deg2rad(0.5)}
 BENDING = [f"bending_vector[{i}].{axis}" for i in range(3) for axis in "xy"]
 
 
-def rings(arm, levels, bending):
-    """``k_v = c (1 + u . e_v)``: for six equally spaced springs ``A^-1 b = u``."""
-    e = np.stack([np.cos(arm.spring_angles), np.sin(arm.spring_angles)], axis=-1)
-    return np.asarray(levels)[:, None] * (1 + np.einsum("svi,si->sv", e, np.asarray(bending)))
-
-
 def scenario():
-    arm = stiffarm.paper.hardware_arm()
-    stiffness = rings(arm, [1.8, 1.3, 0.9], [[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]])
-    truth = Truth(arm=arm, stiffness=stiffness, marker=np.zeros(3))
+    truth = bent_truth(marker=np.zeros(3))
     return truth, sweep(cycles=1, shortest=45.0, longest=92.0)
 
 

@@ -39,6 +39,26 @@ class Truth:
         return out
 
 
+def rings(arm, levels, bending):
+    """Rings ``k_v = c (1 + u . e_v)``: for six equally spaced springs ``A^-1 b = u`` exactly
+    (``sum_v e_v e_v^T = 3 I`` and ``sum_v (u . e_v) e_v e_v^T = 0``), so every segment
+    bends visibly and in a direction chosen here."""
+    e = np.stack([np.cos(arm.spring_angles), np.sin(arm.spring_angles)], axis=-1)
+    return np.asarray(levels)[:, None] * (1 + np.einsum("svi,si->sv", e, np.asarray(bending)))
+
+
+#: The calibration tests' three-segment truth: each ring's level (N/mm) and bending vector.
+TRUE_LEVELS = [1.8, 1.3, 0.9]
+TRUE_BENDING = [[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]]
+
+
+def bent_truth(**changes):
+    """The hardware arm with the rings of ``TRUE_LEVELS`` and ``TRUE_BENDING`` (``changes`` to the
+    tracker's side of :class:`Truth`)."""
+    arm = paper.hardware_arm()
+    return Truth(arm=arm, stiffness=rings(arm, TRUE_LEVELS, TRUE_BENDING), **changes)
+
+
 def sweep(cycles=3, shortest=40.0, longest=93.0, points=45):
     """Pull-release cycles of the tendon, mm: ``points`` readings per cycle."""
     down = np.linspace(longest, shortest, points // 2 + 1)

@@ -14,6 +14,7 @@ from typing import List, Optional
 
 import numpy as np
 import stiffarm
+from experiment import rings
 from scipy.spatial.transform import Rotation
 from stiffarm import paper
 
@@ -37,12 +38,6 @@ def lab_arm(law: Optional[tuple] = LAW, heavy: bool = True) -> stiffarm.Arm:
         plate_mass=0.058 if heavy else 0.0,
         spring_law=None if law is None else stiffarm.SpringLaw.polynomial(law),
     )
-
-
-def rings(arm: stiffarm.Arm, levels, bending) -> np.ndarray:
-    """Rings ``k_v = c (1 + u . e_v)`` (for six equally spaced springs ``A^-1 b = u``)."""
-    e = np.stack([np.cos(arm.spring_angles), np.sin(arm.spring_angles)], axis=-1)
-    return np.asarray(levels)[:, None] * (1 + np.einsum("svi,si->sv", e, np.asarray(bending)))
 
 
 def settings_for(arm: stiffarm.Arm, rng: np.random.Generator, count: int = 4) -> np.ndarray:

@@ -8,27 +8,24 @@ import warnings
 import numpy as np
 import pytest
 import stiffarm
-from experiment import EXACT, Truth, bending_vectors, observe, sweep, write_motive
+from experiment import (
+    EXACT,
+    TRUE_BENDING,
+    TRUE_LEVELS,
+    Truth,
+    bending_vectors,
+    bent_truth,
+    observe,
+    rings,
+    sweep,
+    write_motive,
+)
 from scipy.spatial.transform import Rotation
 from stiffarm import paper
 
 SIGMA = {"position": 0.5, "orientation": np.deg2rad(0.5)}
 FREE = ("stiffness", "registration", "marker_offset")
 BENDING = [f"bending_vector[{i}].{axis}" for i in range(3) for axis in "xy"]
-
-
-def _rings(arm, levels, bending):
-    """Rings ``k_v = c (1 + u . e_v)``: for six equally spaced springs ``A^-1 b = u`` exactly
-    (``sum_v e_v e_v^T = 3 I`` and ``sum_v (u . e_v) e_v e_v^T = 0``), so every segment
-    bends visibly and in a direction chosen here."""
-    e = np.stack([np.cos(arm.spring_angles), np.sin(arm.spring_angles)], axis=-1)
-    return np.asarray(levels)[:, None] * (1 + np.einsum("svi,si->sv", e, np.asarray(bending)))
-
-
-def _truth(**changes):
-    arm = paper.hardware_arm()
-    stiffness = _rings(arm, [1.8, 1.3, 0.9], [[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]])
-    return Truth(arm=arm, stiffness=stiffness, **changes)
 
 
 def _true_values(truth):
@@ -59,7 +56,7 @@ def _normalised_errors(truth, calibration):
 def study():
     """Twenty noise seeds of one experiment (three pull-release cycles to 35 mm, 135 poses),
     each calibrated from a nominal stiffness 20% off the truth (what the experimenter set)."""
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(shortest=35.0)
     fits = []
     for seed in range(20):
@@ -79,7 +76,7 @@ def test_positions_and_orientations_give_the_bending_vectors_from_a_blind_start(
     # mid-bound rings and the default
     # multi-start search (a ring bent the wrong way is a local minimum about two thirds of
     # the starts fall into).
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(shortest=35.0)
     data = observe(truth, readings, np.random.default_rng(100))
     fit = stiffarm.calibrate(truth.arm, data, 0.2, 4.0, free=FREE, sigma=SIGMA, seed=1)
@@ -151,7 +148,7 @@ def test_rank_follows_the_angular_harmonics():
     readings = sweep(cycles=1, shortest=60.0)
     for n_springs, harmonics in ((6, 5), (8, 5), (4, 4)):
         arm = stiffarm.Arm(3, n_springs, rest_length=31.0, spring_radius=25.0, plate_radius=63.0)
-        stiffness = _rings(arm, [1.8, 1.3, 0.9], [[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]])
+        stiffness = rings(arm, TRUE_LEVELS, TRUE_BENDING)
         assert not arm.forward(stiffness, readings, **EXACT).at_limit.any()
         sigma = {"position": 0.5, "orientation": 0.01, "force": 0.02}
 
@@ -167,7 +164,7 @@ def test_rank_follows_the_angular_harmonics():
 
 
 def test_a_calibration_under_tip_loads_sees_what_the_harmonics_allow():
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(cycles=2, shortest=60.0, points=45)
     rng = np.random.default_rng(3)
     loads = rng.normal(0.0, 2.0, (readings.size, 3))
@@ -188,8 +185,8 @@ def test_a_calibration_under_tip_loads_sees_what_the_harmonics_allow():
 
 
 def test_several_stiffness_settings_share_the_geometry():
-    truth = _truth()
-    other = _rings(truth.arm, [1.0, 1.6, 1.2], [[-0.3, 0.1], [0.2, -0.3], [0.3, 0.3]])
+    truth = bent_truth()
+    other = rings(truth.arm, [1.0, 1.6, 1.2], [[-0.3, 0.1], [0.2, -0.3], [0.3, 0.3]])
     readings = sweep(cycles=2, shortest=35.0)
     rng = np.random.default_rng(5)
     first = observe(truth, readings, rng)
@@ -219,7 +216,7 @@ def test_several_stiffness_settings_share_the_geometry():
 
 
 def test_a_motive_csv_round_trip_calibrates_the_same(tmp_path):
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(shortest=35.0)
     data = observe(truth, readings, np.random.default_rng(8))
     path = tmp_path / "take.csv"
@@ -241,7 +238,7 @@ def test_a_motive_csv_round_trip_calibrates_the_same(tmp_path):
 
 def test_a_dataframe_round_trip_calibrates_the_same():
     # The tracker's frame is the base frame here and the marker at the plate's centre.
-    truth = _truth(rotation=Rotation.identity(), shift=np.zeros(3), marker=np.zeros(3))
+    truth = bent_truth(rotation=Rotation.identity(), shift=np.zeros(3), marker=np.zeros(3))
     readings = sweep(cycles=1, shortest=40.0)
     data = observe(truth, readings, np.random.default_rng(9), measure=("position", "force"))
     back = stiffarm.Measurements.from_frame(data.to_frame())
@@ -252,7 +249,7 @@ def test_a_dataframe_round_trip_calibrates_the_same():
 
 
 def test_without_sigma_the_noise_is_estimated():
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(shortest=35.0)
     data = observe(truth, readings, np.random.default_rng(12), 0.3, 0.8)
     fit = stiffarm.calibrate(
@@ -265,7 +262,7 @@ def test_without_sigma_the_noise_is_estimated():
 
 
 def test_residuals_far_above_sigma_are_warned_about():
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(cycles=1, shortest=40.0)
     data = observe(truth, readings, np.random.default_rng(13), 2.0, 0.5)
     with pytest.warns(UserWarning, match="position residuals are .* sigma"):
@@ -275,7 +272,7 @@ def test_residuals_far_above_sigma_are_warned_about():
 
 
 def test_the_encoder_zero_is_fitted():
-    truth = _truth(tendon_offset=1.5)
+    truth = bent_truth(tendon_offset=1.5)
     readings = sweep(shortest=35.0) - 1.5
     data = observe(truth, readings, np.random.default_rng(14))
     fit = stiffarm.calibrate(
@@ -297,7 +294,7 @@ def test_a_polynomial_spring_law_is_fitted_with_tip_loads():
     arm = stiffarm.Arm(
         3, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0, spring_law=law
     )
-    truth = Truth(arm=arm, stiffness=_truth().stiffness)
+    truth = Truth(arm=arm, stiffness=bent_truth().stiffness)
     readings = sweep(cycles=2, shortest=45.0, points=30)
     rng = np.random.default_rng(15)
     data = observe(truth, readings, rng, tip_force=rng.normal(0, 1.5, (readings.size, 3)))
@@ -532,7 +529,7 @@ def test_a_free_tracker_frame_and_marker_off_the_limits_are_named_as_a_confound(
     # Off the plate limits, a registration and a marker offset
     # both free can mimic a bend; the words say so, and fixing either (or reaching the limits,
     # or loading the tip) removes it.
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(cycles=1, shortest=70.0, points=40)
     options = dict(registration=truth.transform(), marker_offset=truth.marker)
 
@@ -554,7 +551,7 @@ def test_a_free_tracker_frame_and_marker_off_the_limits_are_named_as_a_confound(
 
 
 def test_what_the_model_cannot_take_is_refused_or_warned_about():
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(cycles=1, shortest=40.0)
     data = observe(truth, readings, np.random.default_rng(20))
     options = dict(free=FREE, initial=truth.stiffness, n_starts=1)
@@ -594,7 +591,7 @@ def test_what_the_model_cannot_take_is_refused_or_warned_about():
 def test_predictions_carry_the_geometry_uncertainty_too():
     # With geometry free the prediction's standard error
     # left out the differenced columns (and came out inf).
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(shortest=35.0)
     data = observe(truth, readings, np.random.default_rng(21))
     fit = stiffarm.calibrate(
@@ -620,7 +617,7 @@ def test_the_fits_jacobian_is_the_central_differences_of_its_residuals():
     arm = stiffarm.Arm(
         3, 6, rest_length=31.0, spring_radius=25.0, plate_radius=63.0, plate_mass=0.05
     )
-    truth = _truth(tendon_offset=1.0)
+    truth = bent_truth(tendon_offset=1.0)
     truth.arm = arm
     rng = np.random.default_rng(1)
     readings = sweep(cycles=1, shortest=30.0, points=12)

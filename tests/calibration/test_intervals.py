@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 import pytest
 import stiffarm
-from experiment import Truth, observe, sweep
+from experiment import Truth, bent_truth, observe, sweep
 from scipy.optimize import minimize
 from scipy.stats import chi2
 from stiffarm.calibration._intervals import WIDER
@@ -77,25 +77,18 @@ def test_profile_ends_are_where_the_constrained_cost_crosses_chi2(loaded):
         assert abs(rise - chi2.ppf(0.95, 1)) < 0.1 * chi2.ppf(0.95, 1), (end, rise)
 
 
-def _rings(arm, levels, bending):
-    e = np.stack([np.cos(arm.spring_angles), np.sin(arm.spring_angles)], axis=-1)
-    return np.asarray(levels)[:, None] * (1 + np.einsum("svi,si->sv", e, np.asarray(bending)))
-
-
 @pytest.fixture(scope="module")
 def valley():
     """A curved valley: three segments, one sweep off the plate limits, no loads, the
     registration free (the coverage study's scenario, one realisation), where the profile of
     ``bending_vector[0].y`` is about 1.5x the linearised interval on a side and springs sit
     on their bounds."""
-    arm = stiffarm.paper.hardware_arm()
-    stiffness = _rings(arm, [1.8, 1.3, 0.9], [[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]])
-    truth = Truth(arm=arm, stiffness=stiffness, marker=np.zeros(3))
+    truth = bent_truth(marker=np.zeros(3))
     data = observe(truth, sweep(cycles=1, shortest=45.0, longest=92.0), np.random.default_rng(0))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return stiffarm.calibrate(
-            arm, data, 0.2, 4.0, free=("stiffness", "registration"), sigma=SIGMA, seed=0
+            truth.arm, data, 0.2, 4.0, free=("stiffness", "registration"), sigma=SIGMA, seed=0
         )
 
 
@@ -229,9 +222,7 @@ def loaded_three():
     0.5 mm / 0.5 deg (or 1.5 N) the same arm's cost is still a curved valley along the top
     segment's axial stiffness (its profile 1.4-1.9x the linearised interval on one side over
     seeds, no pose changing its plate contact there): see the documentation's table."""
-    arm = stiffarm.paper.hardware_arm()
-    stiffness = _rings(arm, [1.8, 1.3, 0.9], [[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]])
-    truth = Truth(arm=arm, stiffness=stiffness, marker=np.zeros(3))
+    truth = bent_truth(marker=np.zeros(3))
     one = sweep(cycles=1, shortest=28.0, longest=92.0, points=25)
     directions = [[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0]]
     loads = np.concatenate([np.tile(3.0 * np.array(d), (one.size, 1)) for d in directions])
@@ -242,7 +233,7 @@ def loaded_three():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return stiffarm.calibrate(
-            arm, data, 0.2, 4.0, free=("stiffness", "registration"), sigma=sigma, seed=5
+            truth.arm, data, 0.2, 4.0, free=("stiffness", "registration"), sigma=sigma, seed=5
         )
 
 

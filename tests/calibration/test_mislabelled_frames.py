@@ -9,9 +9,8 @@ import warnings
 import numpy as np
 import pytest
 import stiffarm
-from experiment import Truth, observe, sweep
+from experiment import bent_truth, observe, sweep
 from scipy.spatial.transform import Rotation
-from stiffarm import paper
 
 SIGMA = {"position": 0.5, "orientation": np.deg2rad(0.5)}
 FREE = ("stiffness", "registration", "marker_offset")
@@ -118,14 +117,6 @@ def test_a_marker_error_that_is_no_distance_is_refused_or_warned():
         stiffarm.Measurements([50.0, 40.0, 30.0], marker_error=[2e-4, 3e-4, 2e-4])
 
 
-def _truth():
-    arm = paper.hardware_arm()
-    e = np.stack([np.cos(arm.spring_angles), np.sin(arm.spring_angles)], axis=-1)
-    u = np.array([[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]])
-    stiffness = np.array([1.8, 1.3, 0.9])[:, None] * (1 + np.einsum("svi,si->sv", e, u))
-    return Truth(arm=arm, stiffness=stiffness)
-
-
 def _mislabelled_take(truth, readings, rng, bad):
     """A take of the truth with the ``bad`` frames mislabelled: each pose moved by 15 mm
     and turned by 20 deg, its mean marker error 10-25x the good frames'."""
@@ -153,7 +144,7 @@ def _prediction_error(truth, readings, fit):
 
 @pytest.mark.parametrize("seed", range(5))
 def test_frames_flagged_by_their_marker_error_leave_the_fit_closer_to_the_truth(tmp_path, seed):
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(shortest=35.0)
     rng = np.random.default_rng(100 + seed)
     bad = np.sort(rng.choice(readings.size, 8, replace=False))
@@ -185,7 +176,7 @@ def test_frames_flagged_by_their_marker_error_leave_the_fit_closer_to_the_truth(
 
 
 def test_clean_data_draw_no_outlier_advice():
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(shortest=35.0)
     for seed in range(3):
         data = observe(truth, readings, np.random.default_rng(200 + seed))

@@ -7,20 +7,11 @@ import warnings
 import numpy as np
 import pytest
 import stiffarm
-from experiment import Truth, observe, sweep
+from experiment import bent_truth, observe, sweep
 from scipy.spatial.transform import Rotation
-from stiffarm import paper
 
 SIGMA = {"position": 0.5, "orientation": np.deg2rad(0.5)}
 ORDER = "fit the arm far better"
-
-
-def _truth():
-    arm = paper.hardware_arm()
-    e = np.stack([np.cos(arm.spring_angles), np.sin(arm.spring_angles)], axis=-1)
-    u = np.array([[0.3, 0.2], [-0.3, 0.3], [0.1, -0.3]])
-    stiffness = np.array([1.8, 1.3, 0.9])[:, None] * (1 + np.einsum("svi,si->sv", e, u))
-    return Truth(arm=arm, stiffness=stiffness)
 
 
 def _fit(truth, data, start, **options):
@@ -31,7 +22,7 @@ def _fit(truth, data, start, **options):
 
 
 def test_an_orientation_sigma_in_degrees_is_warned_about():
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(cycles=1, shortest=35.0)
     data = observe(truth, readings, np.random.default_rng(3))
     options = dict(free=("stiffness", "registration", "marker_offset"))
@@ -48,7 +39,7 @@ def test_an_orientation_sigma_in_degrees_is_warned_about():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_xyzw_quaternions_of_a_turned_body_are_detected_and_the_right_order_is_not(seed):
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(shortest=35.0)
     rng = np.random.default_rng(300 + seed)
     data = observe(truth, readings, rng)
@@ -74,7 +65,7 @@ def test_xyzw_quaternions_of_a_turned_body_are_detected_and_the_right_order_is_n
 
 
 def test_the_tracked_body_s_pose_and_its_uncertainty_match_the_seeds_spread():
-    truth = _truth()
+    truth = bent_truth()
     readings = sweep(shortest=35.0)
     probe = np.array([40.0, 60.0, 90.0])
     exact = observe(truth, probe, np.random.default_rng(0), 0.0, 0.0)
