@@ -343,6 +343,8 @@ def _search(
     first = {name: block.value.copy() for name, block in problem.blocks.items()}
     final = problem.model
     screen = _screening(problem)
+    # Screened in the model asked for (a law, loads): its evaluations are the costly ones.
+    in_model = screen == final
     loose = dict(options, ftol=_SCREEN, max_nfev=_SCREEN_EVALUATIONS)
     candidates: List[_Candidate] = []
     for attempt in range(n_starts):
@@ -358,7 +360,7 @@ def _search(
         start = problem.theta()
         x, cost = start, 0.0
         if n_starts > 1:
-            with _thinned(problem, screen == final):
+            with _thinned(problem, in_model):
                 trial = _solve(problem, start, start, loose)
             x, cost = trial.x, float(trial.cost)
         candidates.append(
@@ -376,7 +378,7 @@ def _search(
         # setting in a wrong basin holds frames that are off for every setting).
         best = candidates[0]
         for _ in range(_ROUNDS):
-            with _thinned(problem, screen == final) as every:
+            with _thinned(problem, in_model) as every:
                 assembled = _assemble(problem, best, rng, n_starts, loose, (low, high), bar, every)
             chosen = chosen + assembled
             gain = 2.0 * (best.cost - assembled[0].cost) * every
@@ -390,7 +392,7 @@ def _search(
     # (hundreds of evaluations at the plate limit) was most of a lab take's search.
     budget = options.get("max_nfev")
     medium = dict(options)
-    if screen == final:
+    if in_model:
         medium.update(ftol=_MEDIUM, xtol=_MEDIUM)
         medium["max_nfev"] = min(_MEDIUM_EVALUATIONS, budget or _MEDIUM_EVALUATIONS)
     finished: List[Tuple[_Candidate, Any]] = []
@@ -399,13 +401,7 @@ def _search(
         trial = _solve(problem, candidate.x, candidate.start, medium)
         finished.append((candidate, trial))
         bar.update()
-    lowest = min(float(trial.cost) for _, trial in finished)
-    margin = 4.0 * basins_module.ambiguity_threshold()
-    near = sorted(
-        (k for k, (_, trial) in enumerate(finished) if 2.0 * (trial.cost - lowest) <= margin),
-        key=lambda k: float(finished[k][1].cost),
-    )[:_BASINS]
-    for k in near if screen == final else []:
+    for k in _near_best([float(trial.cost) for _, trial in finished]) if in_model else []:
         candidate, trial = finished[k]
         left = None if budget is None else int(budget) - int(trial.nfev)
         if left is not None and left < 1:
@@ -421,8 +417,7 @@ def _search(
         # along a sloppy valley there would cost 30x as much per step): each distinct basin
         # that screened near the best is finished there.
         problem.model = final
-        threshold = 4.0 * basins_module.ambiguity_threshold()
-        kept = [b for b in basins if 2.0 * (b.cost - basins[0].cost) <= threshold][:_BASINS]
+        kept = [basins[k] for k in _near_best([b.cost for b in basins])]
         for found in kept:
             problem.registration0, problem.marker0 = found.state
             trial = _solve(problem, found.trial.x, found.start, options)
@@ -621,6 +616,14 @@ def _assemble(
         out.append(_Candidate(float(trial.cost), -1 - k, trial.x, start, state))
         bar.update()
     return out
+
+
+def _near_best(costs: List[float]) -> List[int]:
+    """The indices of the costs within four times the ambiguity threshold of the lowest (in
+    twice the cost), lowest first, at most ``_BASINS``."""
+    margin = 4.0 * basins_module.ambiguity_threshold()
+    near = [k for k, cost in enumerate(costs) if 2.0 * (cost - min(costs)) <= margin]
+    return sorted(near, key=lambda k: costs[k])[:_BASINS]
 
 
 def _distinct(problem: FitProblem, finished: List[Tuple[_Candidate, Any]]) -> List[Found]:
