@@ -451,10 +451,10 @@ def _polish(
 ) -> Tuple[Any, np.ndarray]:
     """``trial`` restarted from where it stopped, the rotations re-referenced there, the pull
     centred there and a fresh trust region (through the screening model's optimum first,
-    where it is another), while that lowers the cost; and the last start. At the plate
-    limit the cost has kinks (a segment reaching or leaving the limit), where a fit's steps
-    shrink until a tolerance stops it short (a lab take of four settings stopped 7 above a
-    restart's optimum in twice the cost, more than a parameter's worth)."""
+    where it is another), while that lowers the cost; and the last start. In a curved
+    valley (the ring patterns a law barely fixes) a fit's steps shrink until a tolerance
+    stops it short (a lab take of four settings stopped 7 above a restart's optimum in twice
+    the cost, more than a parameter's worth)."""
     final, start = problem.model, trial.x
     for _ in range(_RESTARTS):
         problem.set(trial.x)
