@@ -2,6 +2,7 @@
 ``lab_scenario.py`` (independently of the calibration's measurement model)."""
 
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -140,3 +141,31 @@ def test_a_law_under_gravity_is_screened_in_its_own_model_and_keeps_max_nfev():
     assert _search._screening(problem) == problem.model
     fit = _fit_take(take, n_starts=2, max_nfev=7, seed=0)
     assert fit.status == "max_evaluations" and fit.nfev <= 7 * 4  # polish: up to 3 restarts
+
+
+@pytest.mark.slow
+def test_the_valley_walk_goes_down_a_displaced_fit_and_keeps_its_budget():
+    # A law's fit displaced from its optimum along every parameter: the walk (Gauss-Newton
+    # steps shortened by a line search) must take back nearly all the cost the displacement
+    # added, stay within the bounds, and spend no more evaluations than it is given.
+    take = lab_take(3, settings=1, readings_per_setting=40)
+    fit = _fit_take(take, initial=take.truth(), n_starts=1)
+    problem, optimum = fit._problem, fit._theta
+    lower, upper = problem.vector("lower"), problem.vector("upper")
+    rng = np.random.default_rng(4)
+    displaced = np.clip(
+        optimum + 0.03 * problem.vector("scale") * rng.standard_normal(optimum.size), lower, upper
+    )
+    _, evaluate = _search._objective(problem, optimum, fit._options)
+
+    def start():
+        return SimpleNamespace(x=displaced.copy(), cost=evaluate(displaced), nfev=0)
+
+    added = start().cost - fit.cost
+    assert added > 5.0  # the displacement is more than noise
+    walked = _search._walk(problem, start(), optimum, fit._options)
+    assert walked.cost <= fit.cost + 0.05 * added
+    assert np.all((walked.x >= lower) & (walked.x <= upper))
+    assert 0 < walked.nfev <= _search._WALK_EVALUATIONS
+    short = _search._walk(problem, start(), optimum, dict(fit._options, max_nfev=6))
+    assert short.nfev <= 6 and short.cost < start().cost

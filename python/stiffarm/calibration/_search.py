@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import (
     Any,
     Callable,
+    Iterable,
     Iterator,
     List,
     Optional,
@@ -26,7 +27,7 @@ from . import _basins as basins_module
 from ._inputs import _PIECE, _guess_registration
 from ._measurements import Measurements
 from ._problem import PENALTY, FitProblem
-from ._trf import TOLERANCE, robust, trf
+from ._trf import TOLERANCE, _strictly_feasible, robust, trf
 from ._uncertainty import PULL, fold
 
 #: Several starts: each runs to this relative cost tolerance (or this many evaluations), and
@@ -241,32 +242,25 @@ def _no_pose_sum(problem: FitProblem, loss: str, f_scale: float) -> float:
     return total
 
 
-def _solve(
+def _objective(
     problem: FitProblem,
-    start: np.ndarray,
     reference: np.ndarray,
     options: dict,
     constraint: Optional[
         Callable[[np.ndarray, bool], Tuple[np.ndarray, Optional[np.ndarray]]]
     ] = None,
-) -> Any:
-    """The weighted least-squares fit from ``start``, with the pull towards ``reference``:
-    ``least_squares``' trust-region reflective method (``trf``, the exact trust-region
-    solver) with the same options, bounds, ``x_scale``, losses, tolerances and result, but
-    on the folded normal equations: each point's residuals and Jacobian are evaluated piece
-    by piece and kept only as the triangular factor ``R`` of ``[J | r]`` (``m + 1`` square:
-    ``J^T J = R^T R``, ``J^T r = R^T z``) and the cost, so that no matrix of rows x
-    parameters exists (SciPy kept four, 127 MiB at 50,000 samples). ``constraint(x, jacobian)``
-    gives rows appended to the pull's, outside the loss (a profile's penalty), after the
-    priors' (:meth:`FitProblem.prior_rows`)."""
-    optimize: Any = require("scipy.optimize", "fit", "calibrate")
+) -> Tuple[
+    Callable[[np.ndarray], Tuple[float, np.ndarray, np.ndarray]],
+    Callable[[np.ndarray], Optional[float]],
+]:
+    """The fit's cost with the pull towards ``reference`` (and the priors' and
+    ``constraint``'s rows), as ``linearise(x)`` (the cost, ``R`` and ``z`` of the folded
+    ``[J | r]``) and ``evaluate(x)`` (a trial's cost, None where a residual is not finite)."""
     constraint = problem.with_priors(constraint)
-    scale = problem.vector("scale")
-    pull = PULL / scale
-    lower, upper = problem.vector("lower"), problem.vector("upper")
+    pull = PULL / problem.vector("scale")
     loss = options.get("loss", "linear")
     f_scale = float(options.get("f_scale", 1.0))
-    n = start.size
+    n = reference.size
 
     def pulled(x: np.ndarray, jacobian: bool) -> Tuple[float, np.ndarray, Optional[np.ndarray]]:
         total, f, rows = robust(
@@ -303,6 +297,31 @@ def _solve(
         factor = fold(factor, np.column_stack([rows, f]))
         return 0.5 * (data + total), factor[:n, :n], factor[:n, n]
 
+    return linearise, evaluate
+
+
+def _solve(
+    problem: FitProblem,
+    start: np.ndarray,
+    reference: np.ndarray,
+    options: dict,
+    constraint: Optional[
+        Callable[[np.ndarray, bool], Tuple[np.ndarray, Optional[np.ndarray]]]
+    ] = None,
+) -> Any:
+    """The weighted least-squares fit from ``start``, with the pull towards ``reference``:
+    ``least_squares``' trust-region reflective method (``trf``, the exact trust-region
+    solver) with the same options, bounds, ``x_scale``, losses, tolerances and result, but
+    on the folded normal equations: each point's residuals and Jacobian are evaluated piece
+    by piece and kept only as the triangular factor ``R`` of ``[J | r]`` (``m + 1`` square:
+    ``J^T J = R^T R``, ``J^T r = R^T z``) and the cost, so that no matrix of rows x
+    parameters exists (SciPy kept four, 127 MiB at 50,000 samples). ``constraint(x, jacobian)``
+    gives rows appended to the pull's, outside the loss (a profile's penalty), after the
+    priors' (:meth:`FitProblem.prior_rows`)."""
+    optimize: Any = require("scipy.optimize", "fit", "calibrate")
+    linearise, evaluate = _objective(problem, reference, options, constraint)
+    lower, upper = problem.vector("lower"), problem.vector("upper")
+    n = start.size
     with _one_blas_thread():
         result = trf(
             linearise,
@@ -310,7 +329,7 @@ def _solve(
             np.clip(start, lower, upper),
             lower,
             upper,
-            scale,
+            problem.vector("scale"),
             problem.size() + n,
             float(options.get("ftol", TOLERANCE)),
             float(options.get("xtol", TOLERANCE)),
@@ -318,6 +337,92 @@ def _solve(
             options.get("max_nfev") or 100 * n,
         )
     return optimize.OptimizeResult(**result)
+
+
+#: The valley walk (:func:`_walk`) stops where a step lowers the cost by less than this, and
+#: after this many evaluations.
+_WALK_GAIN = 1e-3
+_WALK_EVALUATIONS = 400
+
+
+def _along(
+    evaluate: Callable[[np.ndarray], Optional[float]],
+    bounds: Tuple[np.ndarray, np.ndarray],
+    x: np.ndarray,
+    cost: float,
+    direction: np.ndarray,
+    lengths: Iterable[float],
+    left: int,
+) -> Tuple[float, np.ndarray, float, int]:
+    """The lowest cost at ``x + t direction`` over ``lengths`` in turn, stopping at the first
+    that is worse than one found before or after ``left`` evaluations: its cost, point and
+    ``t`` (``t = 0`` where none is lower than ``cost``), and the evaluations spent."""
+    best, spent = (cost, x, 0.0), 0
+    for t in lengths:
+        if spent >= left:
+            break
+        trial = _strictly_feasible(x + t * direction, *bounds, 0.0)
+        value = evaluate(trial)
+        spent += 1
+        if value is not None and value < best[0]:
+            best = (value, trial, t)
+        elif best[2] > 0:
+            break  # past the best length
+    return best[0], best[1], best[2], spent
+
+
+def _walk(problem: FitProblem, trial: Any, reference: np.ndarray, options: dict) -> Any:
+    """``trial`` carried on along the Gauss-Newton step, shortened by a line search, and then
+    along the line through the point two steps back (parallel tangents: the steps zig-zag
+    across a narrow valley, their sum follows it), while that lowers the cost. Where the data
+    barely fix some directions (a ring's spring pattern beyond its bending vector and axial
+    stiffness, seen only through a law's few percent) the cost has a long curved valley along
+    which the trust region's steps shrink until a tolerance stops them: on a lab take's seed
+    3, 5 above the optimum a tolerance of 1e-15 reached after 2,900 evaluations. The step is
+    bounded (a bounded linear least squares on ``R``); the walk's evaluations count in
+    ``nfev``."""
+    optimize: Any = require("scipy.optimize", "fit", "calibrate")
+    linearise, evaluate = _objective(problem, reference, options)
+    bounds = (problem.vector("lower"), problem.vector("upper"))
+    movable = bounds[1] > bounds[0]
+    budget = options.get("max_nfev")
+    limit = _WALK_EVALUATIONS
+    if budget is not None:
+        limit = min(limit, int(budget) - int(trial.nfev))
+    x, cost, spent, length = np.asarray(trial.x, dtype=float), float(trial.cost), 0, 1.0
+    behind: List[np.ndarray] = [x]
+    with _one_blas_thread():
+        while spent + 2 <= limit:
+            _, r, z = linearise(x)
+            spent += 1
+            step = np.zeros_like(x)
+            room = (bounds[0][movable] - x[movable], bounds[1][movable] - x[movable])
+            step[movable] = optimize.lsq_linear(r[:, movable], -z, bounds=room, method="bvls").x
+            if not 0.5 * float(z @ z - np.sum((r @ step + z) ** 2)) > _WALK_GAIN:
+                break
+            halving = (min(1.0, 2.0 * length) * 0.5**k for k in range(14))
+            value, x_new, length, used = _along(
+                evaluate, bounds, x, cost, step, halving, limit - spent
+            )
+            spent += used
+            if length == 0.0:
+                break
+            behind.append(x_new)
+            if len(behind) >= 3:
+                doubling = (2.0**k for k in range(6))
+                value, x_far, t, used = _along(
+                    evaluate, bounds, x_new, value, x_new - behind[-3], doubling, limit - spent
+                )
+                spent += used
+                if t > 0:
+                    behind[-1] = x_new = x_far
+            gain, x, cost = cost - value, x_new, value
+            if gain < _WALK_GAIN:
+                break
+    if spent:
+        trial.x, trial.cost = x, cost
+        trial.nfev = int(trial.nfev) + spent
+    return trial
 
 
 def _search(
@@ -454,7 +559,7 @@ def _polish(
     where it is another), while that lowers the cost; and the last start. In a curved
     valley (the ring patterns a law barely fixes) a fit's steps shrink until a tolerance
     stops it short (a lab take of four settings stopped 7 above a restart's optimum in twice
-    the cost, more than a parameter's worth)."""
+    the cost, more than a parameter's worth); then the valley walk (:func:`_walk`)."""
     final, start = problem.model, trial.x
     for _ in range(_RESTARTS):
         problem.set(trial.x)
@@ -473,7 +578,7 @@ def _polish(
         if gain <= _RESTART_GAIN * abs(float(trial.cost)):
             break
     problem.model = final
-    return trial, start
+    return _walk(problem, trial, start, options), start
 
 
 #: Where the starts are screened in the model asked for (a law, loads), the screening fits
