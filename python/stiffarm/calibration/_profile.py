@@ -34,7 +34,7 @@ from .._arrays import require
 from ._intervals import Interval, make_interval
 from ._problem import FitProblem
 from ._quantities import quantity_at
-from ._search import _factor, _one_blas_thread, _solve, data_cost
+from ._search import _factor, _one_blas_thread, _solve, _walk, data_cost
 from ._uncertainty import analyse
 
 #: The penalty row's width in linearised standard errors. The point's value is read where
@@ -161,7 +161,8 @@ class _Profile:
 
     def _settle(self, start: np.ndarray, constraint: Any) -> Tuple[Any, bool]:
         """The fit from ``start`` refitted from where it stopped, with a fresh trust region,
-        while that lowers ``2 cost`` by over ``_SETTLED``; and whether it stopped falling."""
+        while that lowers ``2 cost`` by over ``_SETTLED``, then walked along its valley as
+        the best fit was (:func:`._search._walk`); and whether it stopped falling."""
         fit = _solve(
             self.problem, np.clip(start, self.lower, self.upper), self.theta, self.options,
             constraint,
@@ -172,7 +173,7 @@ class _Profile:
             if drop > 0:
                 fit = again
             if drop <= _SETTLED:
-                return fit, True
+                return _walk(self.problem, fit, self.theta, self.options, constraint), True
         return fit, False
 
     def at(self, target: float, direction: int, start: np.ndarray, width: float = _WIDTH) -> _Point:

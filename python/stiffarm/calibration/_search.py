@@ -371,7 +371,15 @@ def _along(
     return best[0], best[1], best[2], spent
 
 
-def _walk(problem: FitProblem, trial: Any, reference: np.ndarray, options: dict) -> Any:
+def _walk(
+    problem: FitProblem,
+    trial: Any,
+    reference: np.ndarray,
+    options: dict,
+    constraint: Optional[
+        Callable[[np.ndarray, bool], Tuple[np.ndarray, Optional[np.ndarray]]]
+    ] = None,
+) -> Any:
     """``trial`` carried on along the Gauss-Newton step, shortened by a line search, and then
     along the line through the point two steps back (parallel tangents: the steps zig-zag
     across a narrow valley, their sum follows it), while that lowers the cost. Where the data
@@ -380,9 +388,9 @@ def _walk(problem: FitProblem, trial: Any, reference: np.ndarray, options: dict)
     which the trust region's steps shrink until a tolerance stops them: on a lab take's seed
     3, 5 above the optimum a tolerance of 1e-15 reached after 2,900 evaluations. The step is
     bounded (a bounded linear least squares on ``R``); the walk's evaluations count in
-    ``nfev``."""
+    ``nfev``. ``constraint`` as :func:`_solve`'s (a profile's penalty)."""
     optimize: Any = require("scipy.optimize", "fit", "calibrate")
-    linearise, evaluate = _objective(problem, reference, options)
+    linearise, evaluate = _objective(problem, reference, options, constraint)
     bounds = (problem.vector("lower"), problem.vector("upper"))
     movable = bounds[1] > bounds[0]
     budget = options.get("max_nfev")
