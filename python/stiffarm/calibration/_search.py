@@ -549,6 +549,18 @@ def _search(
     best.trial, best.start = _polish(problem, best.trial, options, screen)
     best.state = (problem.registration0.copy(), problem.marker0.copy())
     best.cost = float(best.trial.cost)
+    # The other basins near the best walked alike, so that their costs compare with the
+    # walked best's (the ambiguity test reads the difference); one may end below it.
+    for k in _near_best([b.cost for b in basins])[1:] if len(basins) > 1 else []:
+        found = basins[k]
+        if found is best:
+            continue
+        problem.registration0, problem.marker0 = found.state
+        found.trial = _walk(problem, found.trial, found.start, options)
+        found.cost = float(found.trial.cost)
+    basins.sort(key=lambda found: found.cost)
+    best = basins[0]
+    problem.registration0, problem.marker0 = best.state
     _count_starts(problem, basins, [c for c in candidates if c not in chosen])
     return best.trial, best.state, basins
 
