@@ -32,6 +32,10 @@ const MULTIPLIER_TOLERANCE: f64 = 1e-10;
 /// Eigenvalues within this fraction of the largest of zero are neutral, not negative.
 const NEUTRAL: f64 = 1e-10;
 
+/// Eigenvalues within this fraction of the largest of zero are nearly neutral: along them the
+/// potential changes below its rounding for any step a gradient asks.
+const NEARLY_NEUTRAL: f64 = 1e-6;
+
 /// The smallest load increment of the continuation. A stage shorter than this may leave its
 /// branch (the branch folds there: the arm buckles or snaps through); longer ones may not.
 const SMALLEST_INCREMENT: f64 = 1.0 / 64.0;
@@ -81,17 +85,20 @@ fn eigen_descent_direction(hessian: DMatrix<f64>, gradient: &DVector<f64>) -> (D
     (direction, indefinite)
 }
 
-/// The unit eigenvector of the Hessian's most negative eigenvalue.
-fn most_negative_direction(hessian: DMatrix<f64>) -> DVector<f64> {
+/// The unit eigenvector of the Hessian's most negative eigenvalue, and that eigenvalue
+/// relative to the largest in size.
+fn most_negative_direction(hessian: DMatrix<f64>) -> (DVector<f64>, f64) {
     let eigen = SymmetricEigen::new(hessian);
-    eigen
-        .eigenvectors
-        .column(eigen.eigenvalues.imin())
-        .into_owned()
+    let least = eigen.eigenvalues.imin();
+    let largest = eigen.eigenvalues.amax().max(f64::MIN_POSITIVE);
+    (
+        eigen.eigenvectors.column(least).into_owned(),
+        eigen.eigenvalues[least] / largest,
+    )
 }
 
 /// Newton's step restricted to the Hessian's directions that are not nearly neutral
-/// (eigenvalues beyond 1e-6 of the largest), and the gradient's size along those: along a
+/// (eigenvalues beyond `NEARLY_NEUTRAL` of the largest), and the gradient's size along those: along a
 /// nearly neutral one the potential changes below its rounding for any step a gradient asks.
 fn resolved_newton(hessian: DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<f64>, f64) {
     let eigen = SymmetricEigen::new(hessian);
@@ -99,7 +106,7 @@ fn resolved_newton(hessian: DMatrix<f64>, gradient: &DVector<f64>) -> (DVector<f
     let mut step = DVector::zeros(gradient.len());
     let mut left = 0.0;
     for (i, &value) in eigen.eigenvalues.iter().enumerate() {
-        if value.abs() > 1e-6 * largest {
+        if value.abs() > NEARLY_NEUTRAL * largest {
             let vector = eigen.eigenvectors.column(i);
             let along = vector.dot(gradient);
             step -= vector * (along / value.abs());
@@ -405,12 +412,13 @@ impl LoadedProblem<'_> {
                 self.activate(work, blocking)?;
                 continue;
             }
+            let mut nearly_neutral = false;
             if indefinite && t == 0.0 {
                 // At a saddle the combined step may not descend where its parts would (an
                 // exactly symmetric arm past buckling): down the most negative curvature alone,
                 // either way.
-                let curvature = most_negative_direction(work.reduced.to_matrices().0);
-                let mut moved = false;
+                let (curvature, least) = most_negative_direction(work.reduced.to_matrices().0);
+                let mut changed = false;
                 for sign in [1.0, -1.0] {
                     let scaled: Vec<f64> = curvature.iter().map(|v| v * 0.1 * sign).collect();
                     work.reduced.expand_into(&scaled, total, &mut work.step);
@@ -419,27 +427,37 @@ impl LoadedProblem<'_> {
                     let t = self.line_search(work, frames, limit.min(1.0), false);
                     if let (Some(blocking), true) = (blocking, t >= limit && limit <= 1.0) {
                         self.activate(work, blocking)?;
+                        changed = true;
                     }
                     if t > 0.0 {
-                        moved = true;
+                        changed = true;
                         break;
                     }
                 }
-                if !moved {
+                if changed {
+                    continue;
+                }
+                // Neither way descends. A curvature this slight is a neutral direction that
+                // rounding put below zero (an axisymmetric arm bent under an axial load turns
+                // freely about its axis; away from the stationary point the straight step
+                // along the turn curves by the gradient's size, either sign): handled as a
+                // nearly neutral direction below, whatever the bits of the Hessian.
+                if least >= -NEARLY_NEUTRAL {
+                    nearly_neutral = true;
+                } else {
                     return Err(Error::Solver(
                         "the loaded equilibrium is stuck at a saddle of the potential: no step \
                          descends to rounding"
                             .into(),
                     ));
                 }
-                continue;
             }
             // No descent left along a direction that should descend: a nearly neutral direction
             // (a ring symmetric about its axis turning on its plate limit) takes Newton's step,
             // along which the potential changes below its rounding. Step along the others only;
             // stationary if that finds nothing and the gradient off them is at its rounding
             // floor, otherwise a failure, not a pose.
-            let mut stalled = t == 0.0 && !last && !indefinite;
+            let mut stalled = t == 0.0 && !last && (!indefinite || nearly_neutral);
             if stalled {
                 let (hessian, gradient) = work.reduced.to_matrices();
                 let (resolved, gradient_left) = resolved_newton(hessian, &gradient);
@@ -1308,5 +1326,43 @@ mod tests {
             limited > 20 && slack > 4,
             "{limited} limited, {slack} slack"
         );
+    }
+
+    /// An axisymmetric arm (every ring uniform, linear springs) pushed along its axis past
+    /// buckling, with a slack tendon: the straight pose is a saddle, and the bent pose the solve
+    /// finds can turn freely about the axis, a neutral direction that rounding puts on either
+    /// side of zero on the way. Over many rings and pushes the solve ends at a stable bent pose
+    /// of lower potential than the straight one, `sum P^2 / (12 k_i) + P (sum d_i + n t)` with
+    /// `d_i = l0 - P / (6 k_i)`.
+    #[test]
+    fn an_axisymmetric_arm_past_buckling_bends_whatever_the_rounding() {
+        let mut rng = Rng(96);
+        let arm = ArmGeometry::new(6, &[20.0; 3], &[8.0; 3], &[30.0; 3])
+            .unwrap()
+            .with_plate_thickness(&[4.0; 3])
+            .unwrap();
+        for trial in 0..40 {
+            let rings: Vec<f64> = (0..3).map(|_| rng.uniform(0.8, 1.2)).collect();
+            let stiffness: Vec<f64> = rings.iter().flat_map(|&k| [k; 6]).collect();
+            let push = rng.uniform(3.0, 5.0) * rings.iter().cloned().fold(f64::INFINITY, f64::min);
+            let loads = Loads {
+                tip_force: Vector3::new(0.0, 0.0, -push),
+                gravity: Vector3::zeros(),
+            };
+            let (found, pose) = loaded(&arm, &stiffness, 300.0, loads)
+                .unwrap_or_else(|error| panic!("{trial} (push {push} N): {error}"));
+            let tip = pose.tip().origin;
+            assert!(tip.xy().norm() > 10.0, "{trial}: not bent, tip {tip:?}");
+            let straight: f64 = rings
+                .iter()
+                .map(|&k| push * push / (12.0 * k) + push * (20.0 - push / (6.0 * k) + 4.0))
+                .sum();
+            assert!(
+                found.potential < straight,
+                "{trial}: {} >= {straight}",
+                found.potential
+            );
+            assert!(!found.tendon_taut, "{trial}");
+        }
     }
 }
