@@ -115,15 +115,15 @@ pub(super) struct Reduced {
     balances: Vec<bool>,
     /// The eliminated row (a taut tendon's last open length).
     eliminated: Option<usize>,
-    /// `m x m`, column-major.
+    /// `m x m`, column-major, its lower triangle written (all the factor and the
+    /// eigen-decompositions read).
     pub(super) hessian: Vec<f64>,
     pub(super) gradient: Vec<f64>,
     factor: Vec<f64>,
     /// The factor's diagonal's reciprocals.
     inverse: Vec<f64>,
-    /// The eliminated row's column and each coordinate's weight in its balance.
+    /// The eliminated row's column.
     across: Vec<f64>,
-    weights: Vec<f64>,
     /// What the system was last built and factored from, and whether the factor exists: the
     /// same request again (the final checks at Newton's last point) reuses it.
     built_from: Option<Built>,
@@ -210,8 +210,8 @@ impl Reduced {
         }
     }
 
-    /// `Z^T (H_springs + load_factor H_loads) Z` and `Z^T g` at `point` (`point.hessian` is
-    /// `H_springs + H_loads`; `load_factor = 1` is the point's own problem).
+    /// `Z^T (H_springs + load_factor H_loads) Z` (its lower triangle) and `Z^T g` at `point`
+    /// (`point.hessian` is `H_springs + H_loads`; `load_factor = 1` is the point's own problem).
     fn build(&mut self, coordinates: &[Coordinates], taut: bool, point: &Point, load_factor: f64) {
         self.rows_of(coordinates, taut);
         let (m, total) = (self.dim(), point.total);
@@ -226,33 +226,38 @@ impl Reduced {
         };
         zeroed(&mut self.hessian, m * m);
         for (j, &cj) in self.rows.iter().enumerate() {
-            let column = &mut self.hessian[j * m..(j + 1) * m];
+            let column = &mut self.hessian[j * m + j..(j + 1) * m];
+            let rows = &self.rows[j..];
             let springs = &point.hessian[cj * total..(cj + 1) * total];
             if shift == 0.0 {
-                for (slot, &ri) in column.iter_mut().zip(&self.rows) {
+                for (slot, &ri) in column.iter_mut().zip(rows) {
                     *slot = springs[ri];
                 }
             } else {
                 let loads = &point.load_hessian[cj * total..(cj + 1) * total];
-                for (slot, &ri) in column.iter_mut().zip(&self.rows) {
+                for (slot, &ri) in column.iter_mut().zip(rows) {
                     *slot = springs[ri] + shift * loads[ri];
                 }
             }
         }
         if let Some(l) = self.eliminated {
             // Z e_j = e_(row j) - w_j e_l (w_j = 1 for a balancing length):
-            // (Z^T H Z)_ij = H_ij - w_i H_lj - w_j H_il + w_i w_j H_ll.
+            // (Z^T H Z)_ij = H_ij - w_i H_lj - w_j H_il + w_i w_j H_ll, which moves only the
+            // rows and columns of the balancing lengths.
             let corner = full(l, l);
             self.across.clear();
             self.across.extend(self.rows.iter().map(|&r| full(r, l)));
-            self.weights.clear();
-            self.weights
-                .extend(self.balances.iter().map(|&b| if b { 1.0 } else { 0.0 }));
             for j in 0..m {
-                let (wj, lj) = (self.weights[j], self.across[j]);
-                let column = &mut self.hessian[j * m..(j + 1) * m];
-                for ((slot, &wi), &li) in column.iter_mut().zip(&self.weights).zip(&self.across) {
-                    *slot += wi * wj * corner - wi * lj - wj * li;
+                let (bj, lj) = (self.balances[j], self.across[j]);
+                for i in j..m {
+                    let (bi, li) = (self.balances[i], self.across[i]);
+                    let slot = &mut self.hessian[i + j * m];
+                    match (bi, bj) {
+                        (true, true) => *slot += corner - lj - li,
+                        (true, false) => *slot -= lj,
+                        (false, true) => *slot -= li,
+                        (false, false) => {}
+                    }
                 }
             }
         }
@@ -301,11 +306,13 @@ impl Reduced {
         cholesky_solve(&self.factor, &self.inverse, self.dim(), x);
     }
 
-    /// The reduced Hessian and gradient as nalgebra's (for the rare eigen-decompositions).
+    /// The reduced Hessian (its upper triangle mirrored from the lower) and gradient as
+    /// nalgebra's (for the rare eigen-decompositions).
     pub(super) fn to_matrices(&self) -> (DMatrix<f64>, DVector<f64>) {
         let m = self.dim();
+        let lower = DMatrix::from_column_slice(m, m, &self.hessian);
         (
-            DMatrix::from_column_slice(m, m, &self.hessian),
+            DMatrix::from_fn(m, m, |i, j| lower[(i.max(j), i.min(j))]),
             DVector::from_column_slice(&self.gradient),
         )
     }
