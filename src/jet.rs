@@ -89,14 +89,22 @@ impl Add for Jet {
 impl Sub for Jet {
     type Output = Jet;
     fn sub(self, other: Jet) -> Jet {
-        self + (-other)
+        Jet {
+            value: self.value - other.value,
+            gradient: self.gradient - other.gradient,
+            hessian: self.hessian - other.hessian,
+        }
     }
 }
 
 impl Neg for Jet {
     type Output = Jet;
     fn neg(self) -> Jet {
-        self.scale(-1.0)
+        Jet {
+            value: -self.value,
+            gradient: -self.gradient,
+            hessian: -self.hessian,
+        }
     }
 }
 
@@ -146,16 +154,14 @@ impl FrameJets {
     /// The frame of bending `(sx, sy)` and length `d`.
     pub fn new(sx: Jet, sy: Jet, d: Jet, thickness: f64) -> Self {
         let one = Jet::constant(1.0);
-        let c = (one - sx * sx - sy * sy).sqrt();
         let (xx, yy, xy) = (sx * sx, sy * sy, sx * sy);
+        let c = (one - xx - yy).sqrt();
+        // Each product once (the same bits as writing them out entry by entry).
+        let (xy2, xc2, yc2) = (xy.scale(2.0), (sx * c).scale(2.0), (sy * c).scale(2.0));
         let rotation = [
-            [one - xx.scale(2.0), -xy.scale(2.0), (sx * c).scale(2.0)],
-            [-xy.scale(2.0), one - yy.scale(2.0), (sy * c).scale(2.0)],
-            [
-                -(sx * c).scale(2.0),
-                -(sy * c).scale(2.0),
-                one - (xx + yy).scale(2.0),
-            ],
+            [one - xx.scale(2.0), -xy2, xc2],
+            [-xy2, one - yy.scale(2.0), yc2],
+            [-xc2, -yc2, one - (xx + yy).scale(2.0)],
         ];
         let translation = [
             d * sx + rotation[0][2].scale(thickness),
