@@ -82,43 +82,79 @@ impl LoadedProblem<'_> {
             origins.push(origins[i] + rotations[i] * t);
             rotations.push(rotations[i] * jets.rotation_value());
         }
-        // The loaded points: each plate's centre (its mass) and the end effector.
-        let gravity = self.loads.gravity;
-        let mut work = 0.0;
         // D[k][b] = sum over the points beyond segment k of dP/dz_kb x F (the cross terms).
         moments.clear();
         moments.resize(n, [Vector3::zeros(); 3]);
-        for index in 0..=n {
-            let (frame, offset, force, is_tip) = if index < n {
-                if !(self.arm.plate_mass(index) > 0.0 && gravity != Vector3::zeros()) {
-                    continue;
+        let mut work = 0.0;
+        let gravity = self.loads.gravity;
+        if gravity != Vector3::zeros() {
+            // The plates' weights, gathered going down the chain: `force` and `first` are the
+            // total weight beyond segment `seg` (in frames after it) and `sum w c^T` (`c` each
+            // plate's centre, base frame), so that segment's derivatives of their work are one
+            // sum over its jets whatever the number of plates (linear in the segments).
+            let (mut force, mut first) = (Vector3::zeros(), Matrix3::zeros());
+            for seg in (0..n).rev() {
+                if self.arm.plate_mass(seg) > 0.0 {
+                    let weight = gravity * self.arm.plate_mass(seg);
+                    let offset = Vector3::z() * (-0.5 * self.arm.segments()[seg].plate_thickness);
+                    let centre = origins[seg + 1] + rotations[seg + 1] * offset;
+                    work += weight.dot(&centre);
+                    force += weight;
+                    first += weight * centre.transpose();
                 }
-                let thickness = self.arm.segments()[index].plate_thickness;
-                let offset = Vector3::z() * (-0.5 * thickness);
-                (
-                    index + 1,
-                    offset,
-                    gravity * self.arm.plate_mass(index),
-                    false,
-                )
-            } else {
-                (n, Vector3::zeros(), self.loads.tip_force, true)
-            };
-            let point_at = origins[frame] + rotations[frame] * offset;
-            work += force.dot(&point_at);
-            for seg in 0..frame {
+                if force == Vector3::zeros() {
+                    continue; // No weight beyond this segment.
+                }
                 let jet = &frames[seg];
-                let local = rotations[seg + 1].transpose() * (point_at - origins[seg + 1]);
-                let parent = &rotations[seg];
+                let (parent, child) = (&rotations[seg], &rotations[seg + 1]);
+                // With c = O_seg + R_seg (t + R l) for each centre (l in the frame after the
+                // segment): dW/dz_a = F' . dt/dz_a + <dR/dz_a, M>, F' = R_seg^T F and
+                // M = sum w' l^T = R_seg^T (sum w (c - O_(seg+1))^T) R_(seg+1); the same for
+                // the second derivatives.
+                let local_force = parent.tr_mul(&force);
+                let moment = parent.tr_mul(&(first - force * origins[seg + 1].transpose())) * child;
                 let (o, k) = (offsets[seg], coordinates[seg].dim());
-                for (a, moment) in moments[seg].iter_mut().enumerate().take(k) {
-                    let velocity = parent * jet.point_velocity(&local, a);
-                    point.load_gradient[o + a] -= force.dot(&velocity);
-                    *moment += velocity.cross(&force);
-                    if is_tip {
-                        point.tip_jacobian[3 * (o + a)..3 * (o + a) + 3]
-                            .copy_from_slice(velocity.as_slice());
+                for (a, moment_a) in moments[seg].iter_mut().enumerate().take(k) {
+                    let (turn, shift) = first_derivatives(jet, a);
+                    point.load_gradient[o + a] -= local_force.dot(&shift) + turn.dot(&moment);
+                    // sum over the centres of dc/dz_a x w = R_seg (dt x F' + sum (dR l) x w'),
+                    // the last the axial vector of dR M^T.
+                    let spin = turn * moment.transpose();
+                    let axial = Vector3::new(
+                        spin[(1, 2)] - spin[(2, 1)],
+                        spin[(2, 0)] - spin[(0, 2)],
+                        spin[(0, 1)] - spin[(1, 0)],
+                    );
+                    *moment_a += parent * (shift.cross(&local_force) + axial);
+                    for b in a..k {
+                        let (turn, shift) = second_derivatives(jet, a, b);
+                        let entry = local_force.dot(&shift) + turn.dot(&moment);
+                        point.load_hessian[(o + a) + (o + b) * total] -= entry;
+                        if b != a {
+                            point.load_hessian[(o + b) + (o + a) * total] -= entry;
+                        }
                     }
+                }
+            }
+        }
+        // The end effector, one point through every segment below it (its velocities are the
+        // tip's Jacobian, needed with or without a tip force; a single point has nothing to
+        // gather).
+        let (tip, force) = (origins[n], self.loads.tip_force);
+        work += force.dot(&tip);
+        let pushed = force != Vector3::zeros();
+        for seg in 0..n {
+            let jet = &frames[seg];
+            let local = rotations[seg + 1].transpose() * (tip - origins[seg + 1]);
+            let parent = &rotations[seg];
+            let (o, k) = (offsets[seg], coordinates[seg].dim());
+            for (a, moment) in moments[seg].iter_mut().enumerate().take(k) {
+                let velocity = parent * jet.point_velocity(&local, a);
+                point.load_gradient[o + a] -= force.dot(&velocity);
+                *moment += velocity.cross(&force);
+                point.tip_jacobian[3 * (o + a)..3 * (o + a) + 3]
+                    .copy_from_slice(velocity.as_slice());
+                if pushed {
                     for b in 0..k {
                         let second = parent * jet.point_acceleration(&local, a, b);
                         point.load_hessian[(o + a) + (o + b) * total] -= force.dot(&second);
@@ -149,6 +185,22 @@ impl LoadedProblem<'_> {
         point.potential = energy - work;
         point.tip = origins[n];
     }
+}
+
+/// `dR/dz_a` and `dt/dz_a` of a segment's frame.
+fn first_derivatives(jet: &FrameJets, a: usize) -> (Matrix3<f64>, Vector3<f64>) {
+    (
+        Matrix3::from_fn(|r, c| jet.rotation[r][c].gradient[a]),
+        Vector3::from_fn(|r, _| jet.translation[r].gradient[a]),
+    )
+}
+
+/// `d2R/dz_a dz_b` and `d2t/dz_a dz_b` of a segment's frame.
+fn second_derivatives(jet: &FrameJets, a: usize, b: usize) -> (Matrix3<f64>, Vector3<f64>) {
+    (
+        Matrix3::from_fn(|r, c| jet.rotation[r][c].hessian[(a, b)]),
+        Vector3::from_fn(|r, _| jet.translation[r].hessian[(a, b)]),
+    )
 }
 
 #[cfg(test)]
