@@ -1329,34 +1329,48 @@ mod tests {
     }
 
     /// An axisymmetric arm (every ring uniform, linear springs) pushed along its axis past
-    /// buckling, with a slack tendon: the straight pose is a saddle, and the bent pose the solve
-    /// finds can turn freely about the axis, a neutral direction that rounding puts on either
-    /// side of zero on the way. Over many rings and pushes the solve ends at a stable bent pose
-    /// of lower potential than the straight one, `sum P^2 / (12 k_i) + P (sum d_i + n t)` with
-    /// `d_i = l0 - P / (6 k_i)`.
+    /// buckling, with a slack tendon, its plates weightless or heavy under gravity along the
+    /// axis: the straight pose is a saddle, and the bent pose the solve finds can turn freely
+    /// about the axis, a neutral direction that rounding puts on either side of zero on the way.
+    /// Over many rings and pushes the solve ends at a stable bent pose of lower potential than
+    /// the straight one, where segment `i` carries `F_i = P + g sum_(j >= i) m_j`:
+    /// `sum F_i^2 / (12 k_i) + P z_tip + g sum m_j z_j`, with `d_i = l0 - F_i / (6 k_i)` and
+    /// `z_j` plate `j`'s centre.
     #[test]
     fn an_axisymmetric_arm_past_buckling_bends_whatever_the_rounding() {
         let mut rng = Rng(96);
-        let arm = ArmGeometry::new(6, &[20.0; 3], &[8.0; 3], &[30.0; 3])
-            .unwrap()
-            .with_plate_thickness(&[4.0; 3])
-            .unwrap();
-        for trial in 0..40 {
+        let (thickness, g) = (4.0, 9.81);
+        for trial in 0..60 {
+            let masses = if trial % 2 == 0 {
+                [0.0; 3]
+            } else {
+                [0.03, 0.05, 0.04]
+            };
+            let arm = ArmGeometry::new(6, &[20.0; 3], &[8.0; 3], &[30.0; 3])
+                .unwrap()
+                .with_plate_thickness(&[thickness; 3])
+                .unwrap()
+                .with_plate_masses(&masses)
+                .unwrap();
             let rings: Vec<f64> = (0..3).map(|_| rng.uniform(0.8, 1.2)).collect();
             let stiffness: Vec<f64> = rings.iter().flat_map(|&k| [k; 6]).collect();
             let push = rng.uniform(3.0, 5.0) * rings.iter().cloned().fold(f64::INFINITY, f64::min);
             let loads = Loads {
                 tip_force: Vector3::new(0.0, 0.0, -push),
-                gravity: Vector3::zeros(),
+                gravity: Vector3::new(0.0, 0.0, -g),
             };
             let (found, pose) = loaded(&arm, &stiffness, 300.0, loads)
                 .unwrap_or_else(|error| panic!("{trial} (push {push} N): {error}"));
             let tip = pose.tip().origin;
             assert!(tip.xy().norm() > 10.0, "{trial}: not bent, tip {tip:?}");
-            let straight: f64 = rings
-                .iter()
-                .map(|&k| push * push / (12.0 * k) + push * (20.0 - push / (6.0 * k) + 4.0))
-                .sum();
+            let (mut straight, mut height) = (0.0, 0.0);
+            for (i, &k) in rings.iter().enumerate() {
+                let carried = push + g * masses[i..].iter().sum::<f64>();
+                straight += carried * carried / (12.0 * k);
+                height += 20.0 - carried / (6.0 * k) + thickness;
+                straight += g * masses[i] * (height - 0.5 * thickness);
+            }
+            straight += push * height;
             assert!(
                 found.potential < straight,
                 "{trial}: {} >= {straight}",
