@@ -242,13 +242,16 @@ def _no_pose_sum(problem: FitProblem, loss: str, f_scale: float) -> float:
     return total
 
 
+#: Rows appended to a fit's cost outside the loss, ``constraint(x, jacobian) -> (rows,
+#: their Jacobian)`` (a profile's penalty), or None.
+Constraint = Optional[Callable[[np.ndarray, bool], Tuple[np.ndarray, Optional[np.ndarray]]]]
+
+
 def _objective(
     problem: FitProblem,
     reference: np.ndarray,
     options: dict,
-    constraint: Optional[
-        Callable[[np.ndarray, bool], Tuple[np.ndarray, Optional[np.ndarray]]]
-    ] = None,
+    constraint: Constraint = None,
 ) -> Tuple[
     Callable[[np.ndarray], Tuple[float, np.ndarray, np.ndarray]],
     Callable[[np.ndarray], Optional[float]],
@@ -305,9 +308,7 @@ def _solve(
     start: np.ndarray,
     reference: np.ndarray,
     options: dict,
-    constraint: Optional[
-        Callable[[np.ndarray, bool], Tuple[np.ndarray, Optional[np.ndarray]]]
-    ] = None,
+    constraint: Constraint = None,
 ) -> Any:
     """The weighted least-squares fit from ``start``, with the pull towards ``reference``:
     ``least_squares``' trust-region reflective method (``trf``, the exact trust-region
@@ -376,9 +377,7 @@ def _walk(
     trial: Any,
     reference: np.ndarray,
     options: dict,
-    constraint: Optional[
-        Callable[[np.ndarray, bool], Tuple[np.ndarray, Optional[np.ndarray]]]
-    ] = None,
+    constraint: Constraint = None,
 ) -> Any:
     """``trial`` carried on along the Gauss-Newton step, shortened by a line search, and then
     along the line through the point two steps back (parallel tangents: the steps zig-zag
