@@ -194,6 +194,22 @@ impl FrameJets {
         (rotations, origins)
     }
 
+    /// `dR/dz_a` and `dt/dz_a` of the frame.
+    pub fn first_derivatives(&self, a: usize) -> (Matrix3<f64>, Vector3<f64>) {
+        (
+            Matrix3::from_fn(|r, c| self.rotation[r][c].gradient[a]),
+            Vector3::from_fn(|r, _| self.translation[r].gradient[a]),
+        )
+    }
+
+    /// `d2R/dz_a dz_b` and `d2t/dz_a dz_b` of the frame.
+    pub fn second_derivatives(&self, a: usize, b: usize) -> (Matrix3<f64>, Vector3<f64>) {
+        (
+            Matrix3::from_fn(|r, c| self.rotation[r][c].hessian[(a, b)]),
+            Vector3::from_fn(|r, _| self.translation[r].hessian[(a, b)]),
+        )
+    }
+
     /// `d/dz_a` of the point at `local` in the next frame (`t + R local`), in this frame's
     /// parent.
     pub fn point_velocity(&self, local: &Vector3<f64>, a: usize) -> Vector3<f64> {
@@ -220,8 +236,7 @@ impl FrameJets {
     /// Everything beyond this frame turns with it, so for a later segment's coordinate `b`
     /// `d2P/dz_a dz_b = omega_a x dP/dz_b`.
     pub fn angular_velocity(&self, parent: &Matrix3<f64>, a: usize) -> Vector3<f64> {
-        let d_r = Matrix3::from_fn(|row, col| self.rotation[row][col].gradient[a]);
-        let spin = d_r * self.rotation_value().transpose();
+        let spin = self.first_derivatives(a).0 * self.rotation_value().transpose();
         parent * Vector3::new(spin[(2, 1)], spin[(0, 2)], spin[(1, 0)])
     }
 }

@@ -115,7 +115,7 @@ impl LoadedProblem<'_> {
                 let moment = parent.tr_mul(&(first - force * origins[seg + 1].transpose())) * child;
                 let (o, k) = (offsets[seg], coordinates[seg].dim());
                 for (a, moment_a) in moments[seg].iter_mut().enumerate().take(k) {
-                    let (turn, shift) = first_derivatives(jet, a);
+                    let (turn, shift) = jet.first_derivatives(a);
                     point.load_gradient[o + a] -= local_force.dot(&shift) + turn.dot(&moment);
                     // sum over the centres of dc/dz_a x w = R_seg (dt x F' + sum (dR l) x w'),
                     // the last the axial vector of dR M^T.
@@ -127,7 +127,7 @@ impl LoadedProblem<'_> {
                     );
                     *moment_a += parent * (shift.cross(&local_force) + axial);
                     for b in a..k {
-                        let (turn, shift) = second_derivatives(jet, a, b);
+                        let (turn, shift) = jet.second_derivatives(a, b);
                         let entry = local_force.dot(&shift) + turn.dot(&moment);
                         point.load_hessian[(o + a) + (o + b) * total] -= entry;
                         if b != a {
@@ -185,22 +185,6 @@ impl LoadedProblem<'_> {
         point.potential = energy - work;
         point.tip = origins[n];
     }
-}
-
-/// `dR/dz_a` and `dt/dz_a` of a segment's frame.
-fn first_derivatives(jet: &FrameJets, a: usize) -> (Matrix3<f64>, Vector3<f64>) {
-    (
-        Matrix3::from_fn(|r, c| jet.rotation[r][c].gradient[a]),
-        Vector3::from_fn(|r, _| jet.translation[r].gradient[a]),
-    )
-}
-
-/// `d2R/dz_a dz_b` and `d2t/dz_a dz_b` of a segment's frame.
-fn second_derivatives(jet: &FrameJets, a: usize, b: usize) -> (Matrix3<f64>, Vector3<f64>) {
-    (
-        Matrix3::from_fn(|r, c| jet.rotation[r][c].hessian[(a, b)]),
-        Vector3::from_fn(|r, _| jet.translation[r].hessian[(a, b)]),
-    )
 }
 
 #[cfg(test)]
