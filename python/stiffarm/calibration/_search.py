@@ -4,11 +4,13 @@ screens starts in the paper's closed form."""
 
 from __future__ import annotations
 
+import collections
 import contextlib
 from dataclasses import dataclass
 from typing import (
     Any,
     Callable,
+    Deque,
     Iterable,
     Iterator,
     List,
@@ -27,7 +29,7 @@ from . import _basins as basins_module
 from ._inputs import _PIECE, _guess_registration
 from ._measurements import Measurements
 from ._problem import PENALTY, FitProblem
-from ._trf import TOLERANCE, _strictly_feasible, robust, trf
+from ._trf import TOLERANCE, robust, strictly_feasible, trf
 from ._uncertainty import PULL, fold
 
 #: Several starts: each runs to this relative cost tolerance (or this many evaluations), and
@@ -362,7 +364,7 @@ def _along(
     for t in lengths:
         if spent >= left:
             break
-        trial = _strictly_feasible(x + t * direction, *bounds, 0.0)
+        trial = strictly_feasible(x + t * direction, *bounds, 0.0)
         value = evaluate(trial)
         spent += 1
         if value is not None and value < best[0]:
@@ -397,7 +399,7 @@ def _walk(
     if budget is not None:
         limit = min(limit, int(budget) - int(trial.nfev))
     x, cost, spent, length = np.asarray(trial.x, dtype=float), float(trial.cost), 0, 1.0
-    behind: List[np.ndarray] = [x]
+    behind: Deque[np.ndarray] = collections.deque([x], maxlen=3)  # the last three points
     with _one_blas_thread():
         while spent + 2 <= limit:
             _, r, z = linearise(x)
@@ -415,10 +417,10 @@ def _walk(
             if length == 0.0:
                 break
             behind.append(x_new)
-            if len(behind) >= 3:
+            if len(behind) == 3:
                 doubling = (2.0**k for k in range(6))
                 value, x_far, t, used = _along(
-                    evaluate, bounds, x_new, value, x_new - behind[-3], doubling, limit - spent
+                    evaluate, bounds, x_new, value, x_new - behind[0], doubling, limit - spent
                 )
                 spent += used
                 if t > 0:
@@ -550,10 +552,7 @@ def _search(
     best.cost = float(best.trial.cost)
     # The other basins near the best walked alike, so that their costs compare with the
     # walked best's (the ambiguity test reads the difference); one may end below it.
-    for k in _near_best([b.cost for b in basins])[1:] if len(basins) > 1 else []:
-        found = basins[k]
-        if found is best:
-            continue
+    for found in [basins[k] for k in _near_best([b.cost for b in basins]) if k != 0]:
         problem.registration0, problem.marker0 = found.state
         found.trial = _walk(problem, found.trial, found.start, options)
         found.cost = float(found.trial.cost)

@@ -81,7 +81,7 @@ def trf(
     ``U^T f`` is ``U_R^T z``, the gradient ``R^T z``, and the model's quadratic forms norms
     of ``R D s``. ``rows`` is the count of residuals (the rank test's)."""
     bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
-    x = _strictly_feasible(x0, lower, upper, 1e-10)
+    x = strictly_feasible(x0, lower, upper, 1e-10)
     n = x.size
     cost, r, z = linearise(x)
     nfev = njev = 1
@@ -132,7 +132,7 @@ def trf(
                 step, step_h, predicted = _select_step(
                     x, j_h, diag_h, g_h, d * p_h, p_h, d, delta, lower, upper, back
                 )
-                x_new = _strictly_feasible(x + step, lower, upper, 0.0)
+                x_new = strictly_feasible(x + step, lower, upper, 0.0)
             cost_new = evaluate(x_new)
             nfev += 1
             step_h_norm = float(np.linalg.norm(step_h))
@@ -265,7 +265,7 @@ def _active(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, rtol: float) ->
     return active
 
 
-def _strictly_feasible(
+def strictly_feasible(
     x: np.ndarray, lower: np.ndarray, upper: np.ndarray, rstep: float
 ) -> np.ndarray:
     """``x`` moved off its bounds: by ``rstep`` (relative, at least absolute), or to the next
